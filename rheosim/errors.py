@@ -1,0 +1,34 @@
+"""rheosim's exception types.
+
+User mistakes (bad config, bad data, impossible model) raise a subclass of ``RheosimError`` with a
+message that names what is wrong and what is expected. The CLI maps these to exit code 2; any other
+exception is an internal error (exit code 1).
+"""
+
+
+class RheosimError(Exception):
+    """Base class of all errors caused by user input."""
+
+
+class ModelError(RheosimError, ValueError):
+    """An impossible or invalid rheological model (e.g. a non-positive modulus)."""
+
+
+class MeshError(RheosimError, ValueError):
+    """An invalid mesh: degenerate or inverted triangles, missing node sets, bad file."""
+
+
+class ProtocolError(RheosimError, ValueError):
+    """An invalid loading protocol: plate off the body, push deeper than the body, dt <= 0."""
+
+
+class ConfigError(RheosimError):
+    """An invalid configuration file (YAML syntax, unknown key, missing field, bad value)."""
+
+
+class DataError(RheosimError):
+    """An invalid experiment data file (missing column, NaN, unsorted times, marker outside)."""
+
+
+class FitError(RheosimError):
+    """A parameter estimation that cannot be carried out with the given data or options."""
