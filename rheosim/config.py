@@ -1,0 +1,493 @@
+"""Run configuration: YAML files validated by pydantic v2 schemas (``extra="forbid"``).
+
+A config file has the sections ``geometry``, ``material``, ``protocol``, ``solver`` and, for fits,
+``experiment`` and ``fit``. All quantities are SI (m, s, Pa, Pa·s, kg/m³). Every field's
+``description`` states its unit; the README's "Configuration reference" lists them.
+
+Errors are one line naming the file, the line, the YAML path and what is expected, e.g.::
+
+    clay.yaml:14: material.branches[1].E: expected a number > 0 (Young's modulus ..., Pa), got -5
+
+The YAML is parsed with PyYAML's node API so that the start line of every node is known, and
+pydantic's error locations (tuples such as ``('material', 'branches', 1, 'E')``) map to lines.
+"""
+
+from __future__ import annotations
+
+import difflib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from rheosim.errors import ConfigError
+
+Loc = tuple[str | int, ...]
+Positive = typing.Annotated[float, Field(gt=0)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# ----------------------------------------------------------------------------------- schemas
+class Mesh(_Strict):
+    """Either a structured triangulation {nx, ny, pattern} of W × H, or {file: path}."""
+
+    nx: int | None = Field(None, ge=1, le=1000, description="cells across the width (-)")
+    ny: int | None = Field(None, ge=1, le=1000, description="cells over the height (-)")
+    pattern: str = Field("crossed", description="diagonal pattern of the cells, e.g. crossed")
+    file: Path | None = Field(None, description="mesh file (.msh or .h5), relative to the config")
+
+    @model_validator(mode="after")
+    def _grid_or_file(self) -> Mesh:
+        grid = self.nx is not None or self.ny is not None
+        if self.file is not None and grid:
+            raise ValueError("give either {nx, ny, pattern} or {file}, not both")
+        if self.file is None and (self.nx is None or self.ny is None):
+            raise ValueError("give both nx and ny (cells across and over the body), or a file")
+        return self
+
+
+class Geometry(_Strict):
+    width: float = Field(..., gt=0, description="body width W along x (x from 0 to W), m")
+    height: float = Field(..., gt=0, description="body height H along y (floor y = 0), m")
+    thickness: float = Field(..., gt=0, description="out-of-plane thickness h, m")
+    mesh: Mesh = Field(..., description="{nx, ny, pattern} or {file: path}")
+
+
+class Branch(_Strict):
+    """One element of a parallel model: a Maxwell branch, a parallel dashpot or a spring."""
+
+    type: Literal["maxwell", "dashpot", "spring"] = Field(
+        ..., description="maxwell (E and c), dashpot (c) or spring (E)"
+    )
+    E: float | None = Field(None, gt=0, description="Young's modulus of the spring, Pa")
+    c: float | None = Field(None, gt=0, description="viscous modulus of the dashpot, Pa·s")
+    alpha: float = Field(
+        0.0, description="dual-moduli offset (Eq. 35): c+alpha up to the end of holding, "
+        "c-alpha after, Pa·s"
+    )
+
+    @model_validator(mode="after")
+    def _fields_of_type(self) -> Branch:
+        need = {"maxwell": ("E", "c"), "dashpot": ("c",), "spring": ("E",)}[self.type]
+        for name in need:
+            if getattr(self, name) is None:
+                raise ValueError(f"a {self.type} branch needs '{name}'")
+        for name in sorted({"E", "c"} - set(need)):
+            if getattr(self, name) is not None:
+                raise ValueError(f"a {self.type} branch takes no '{name}'")
+        if self.alpha != 0.0 and (self.c is None or not abs(self.alpha) < self.c):
+            raise ValueError(
+                f"alpha = {self.alpha} Pa·s must satisfy |alpha| < c so that c±alpha stay positive"
+            )
+        return self
+
+
+class Serial(_Strict):
+    """A generalized serial model (Fig. 3); it is converted to its parallel equivalent."""
+
+    E: list[Positive] = Field(..., description="Kelvin spring moduli E_i, Pa")
+    c: list[Positive] = Field(..., description="Kelvin dashpot moduli c_i, Pa·s")
+    dashpot: float = Field(..., gt=0, description="series dashpot c_{n+1}, Pa·s")
+    spring: float | None = Field(None, gt=0, description="series spring E_{n+1} (type 2), Pa")
+
+
+class Material(_Strict):
+    density: float = Field(..., gt=0, description="mass density, kg/m³")
+    poisson: float = Field(..., gt=0, lt=0.5, description="Poisson's ratio γ, 0 < γ < 0.5 (-)")
+    branches: list[Branch] | None = Field(
+        None, min_length=1, description="parallel model: a list of {type, E, c, alpha}"
+    )
+    serial: Serial | None = Field(None, description="serial model {E, c, dashpot, spring}")
+
+    @model_validator(mode="after")
+    def _one_model(self) -> Material:
+        if (self.branches is None) == (self.serial is None):
+            raise ValueError("give exactly one of 'branches' (parallel model) or 'serial'")
+        return self
+
+
+class Plate(_Strict):
+    width: float = Field(..., gt=0, description="plate width along x, m")
+    center: float | None = Field(None, description="x of the plate centre, m (default W/2)")
+    contact: Literal["stick", "slip"] = Field("stick", description="stick (x fixed) or slip")
+
+
+class Protocol(_Strict):
+    plate: Plate
+    floor: Literal["fixed", "rollers"] = Field("fixed", description="fixed, or rollers (x free)")
+    speed: float = Field(..., gt=0, description="plate speed while pushing (downward), m/s")
+    push_time: float = Field(..., gt=0, description="pushing time t_p, s")
+    hold_time: float = Field(..., ge=0, description="holding time t_h, s")
+    recovery_time: float = Field(..., ge=0, description="recovery time t_r after release, s")
+
+    @property
+    def end_time(self) -> float:
+        """t_p + t_h + t_r, s."""
+        return self.push_time + self.hold_time + self.recovery_time
+
+
+class Solver(_Strict):
+    dt: float = Field(..., gt=0, description="fixed time step, s")
+    output_interval: float = Field(1.0, gt=0, description="time between stored shapes, s")
+    mass: Literal["lumped", "consistent"] = Field("lumped", description="mass matrix")
+
+
+class Experiment(_Strict):
+    force: Path | None = Field(None, description="force CSV (time_s,force_N), relative to config")
+    markers: Path | None = Field(
+        None, description="markers CSV (x0_m,y0_m,x_held_m,y_held_m,x_final_m,y_final_m)"
+    )
+    final_time: float | None = Field(
+        None, gt=0, description="time of the final-shape measurement, s (default: end of run)"
+    )
+
+
+class Bounds(_Strict):
+    E: tuple[Positive, Positive] = Field((1e2, 1e8), description="search range of E_i, Pa")
+    c: tuple[Positive, Positive] = Field((1e3, 1e10), description="search range of c_i, Pa·s")
+    poisson: tuple[Positive, Positive] = Field((0.05, 0.49), description="range of γ (-)")
+
+
+class Weights(_Strict):
+    force: float = Field(1.0, ge=0, description="weight of the force error in the joint fit")
+    shape: float = Field(1.0, ge=0, description="weight of the residual-shape error")
+
+
+class Fit(_Strict):
+    layers: int = Field(2, ge=1, le=6, description="number of Maxwell layers n")
+    mode: Literal["free", "viscosity-sum", "dual", "joint"] = Field(
+        "free", description="free | viscosity-sum (Σc fixed) | dual (dual moduli) | joint"
+    )
+    dashpot: bool = Field(False, description="add a parallel dashpot (parallel type 1)")
+    bounds: Bounds = Field(default_factory=Bounds)
+    seed: int = Field(0, description="seed of the deterministic multi-start")
+    starts: int = Field(16, ge=1, le=1000, description="number of multi-start initial guesses")
+    weights: Weights = Field(default_factory=Weights)
+
+
+class RunConfig(_Strict):
+    geometry: Geometry
+    material: Material
+    protocol: Protocol
+    solver: Solver
+    experiment: Experiment | None = None
+    fit: Fit = Field(default_factory=Fit)
+
+
+class FitFile(_Strict):
+    """A fit result file: a ``material:`` block (usable in a config) and a ``fit:`` block."""
+
+    material: Material
+    fit: dict[str, Any] = Field(default_factory=dict, description="fit statistics (free form)")
+
+
+# ------------------------------------------------------------------------------ loaded config
+@dataclass(frozen=True)
+class LoadedConfig:
+    """A validated config with its file, text and the line of every YAML path."""
+
+    config: RunConfig
+    path: Path
+    text: str
+    marks: dict[Loc, int] = field(repr=False, default_factory=dict)
+
+    def resolve(self, p: Path) -> Path:
+        """A path from the config, resolved relative to the config file's directory."""
+        return p if p.is_absolute() else (self.path.parent / p)
+
+    def where(self, loc: Loc) -> str:
+        """``file:line: dotted.path`` for one-line messages."""
+        return f"{self.path}:{line_of(self.marks, loc)}: {format_loc(loc)}"
+
+
+def format_loc(loc: Loc) -> str:
+    """('material', 'branches', 1, 'E') -> 'material.branches[1].E'."""
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def line_of(marks: dict[Loc, int], loc: Loc) -> int | str:
+    """Line of ``loc``, or of its nearest existing ancestor (the parent of a missing key)."""
+    for k in range(len(loc), -1, -1):
+        if tuple(loc[:k]) in marks:
+            return marks[tuple(loc[:k])]
+    return "?"
+
+
+def _collect_marks(node: yaml.Node, loc: Loc, out: dict[Loc, int]) -> None:
+    out[loc] = node.start_mark.line + 1
+    if isinstance(node, yaml.MappingNode):
+        for key, value in node.value:
+            _collect_marks(value, (*loc, key.value), out)
+            out[(*loc, key.value)] = key.start_mark.line + 1  # a key's own line reads best
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _collect_marks(item, (*loc, i), out)
+
+
+def read_yaml(path: Path) -> tuple[Any, dict[Loc, int], str]:
+    """Parse a YAML file, returning (data, line of every YAML path, text).
+
+    Raises
+    ------
+    ConfigError
+        The file is missing, unreadable, or not valid YAML (message with the line).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read the file ({exc})") from None
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        data = loader.construct_document(node) if node is not None else None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+        line = mark.line + 1 if mark is not None else "?"
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{path}:{line}: malformed YAML: {problem}") from None
+    finally:
+        loader.dispose()
+    marks: dict[Loc, int] = {}
+    if node is not None:
+        _collect_marks(node, (), marks)
+    return data, marks, text
+
+
+def apply_overrides(data: dict, overrides: typing.Sequence[str]) -> dict:
+    """Apply ``dotted.key=value`` overrides (the value parsed as YAML) to a config mapping.
+
+    Used by ``--set solver.dt=0.05`` on the command line, e.g. for quick smoke runs.
+    """
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        parts = key.strip().split(".")
+        if not sep or not all(parts):
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. solver.dt=0.05")
+        node = data
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {item!r}: '{part}' is not a section")
+        try:
+            node[parts[-1]] = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            raise ConfigError(f"--set {item!r}: the value is not valid YAML") from None
+    return data
+
+
+# ----------------------------------------------------------------------- error messages
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    """The BaseModel classes inside an annotation (unwrapping Optional, list, Union)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType, list, tuple):
+        return [m for a in typing.get_args(annotation) for m in _models_in(a)]
+    return []
+
+
+def _field_at(root: type[BaseModel], loc: Loc) -> tuple[list[type[BaseModel]], Any]:
+    """The models that own ``loc[-1]`` and the FieldInfo of ``loc[-1]`` (None if unknown)."""
+    owners: list[type[BaseModel]] = [root]
+    info = None
+    names = [p for p in loc if isinstance(p, str)]
+    for k, name in enumerate(names):
+        infos = [m.model_fields[name] for m in owners if name in m.model_fields]
+        if not infos:
+            return (owners, None) if k == len(names) - 1 else ([], None)
+        info = infos[0]
+        if k == len(names) - 1:
+            break
+        owners = _models_in(info.annotation)
+    if loc and isinstance(loc[-1], int):
+        return owners, None
+    return owners, info
+
+
+_EXPECT = {
+    "greater_than": "a number > {gt}",
+    "greater_than_equal": "a number >= {ge}",
+    "less_than": "a number < {lt}",
+    "less_than_equal": "a number <= {le}",
+    "float_parsing": "a number",
+    "float_type": "a number",
+    "finite_number": "a finite number",
+    "int_parsing": "an integer",
+    "int_type": "an integer",
+    "int_from_float": "an integer",
+    "bool_parsing": "true or false",
+    "bool_type": "true or false",
+    "string_type": "a string",
+    "literal_error": "one of {expected}",
+    "model_type": "a mapping of keys",
+    "model_attributes_type": "a mapping of keys",
+    "dict_type": "a mapping of keys",
+    "list_type": "a list",
+    "too_short": "at least {min_length} item(s)",
+    "too_long": "at most {max_length} item(s)",
+    "tuple_type": "a list [low, high]",
+    "path_type": "a file path",
+}
+
+
+def error_line(err: dict, root: type[BaseModel], marks: dict[Loc, int], source: Path) -> str:
+    """One line for one pydantic error: file, line, YAML path, what was expected, what came."""
+    loc: Loc = tuple(err["loc"])
+    where = f"{source}:{line_of(marks, loc)}: {format_loc(loc) or '(top level)'}"
+    kind = err["type"]
+    owners, info = _field_at(root, loc)
+    doc = f" ({info.description})" if info is not None and info.description else ""
+    if kind == "extra_forbidden" and loc:
+        allowed = sorted({k for m in owners for k in m.model_fields})
+        close = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        return f"{where}: unknown key, expected one of: {', '.join(allowed)}{hint}"
+    if kind == "missing":
+        return f"{where}: missing required field{doc}"
+    if kind in ("value_error", "assertion_error"):
+        return f"{where}: {str(err['msg']).removeprefix('Value error, ')}"
+    template = _EXPECT.get(kind)
+    expected = template.format(**(err.get("ctx") or {})) if template else str(err["msg"]).lower()
+    return f"{where}: expected {expected}{doc}, got {err.get('input')!r}"
+
+
+def validate_data(model: type[BaseModel], data: Any, marks: dict[Loc, int], source: Path):
+    """Validate ``data`` against ``model``; raise a one-line ConfigError on the first error."""
+    if not isinstance(data, dict):
+        kind = "an empty file" if data is None else f"a {type(data).__name__}"
+        raise ConfigError(f"{source}:1: expected a mapping of sections, got {kind}")
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        errors = exc.errors(include_url=False)
+        # a misspelt key also shows up as a missing field; the unknown key is the better message
+        err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
+        raise ConfigError(error_line(err, model, marks, source)) from None
+
+
+# ------------------------------------------------------------------------------ cross checks
+def _cross_check(cfg: RunConfig, where) -> None:
+    g, p = cfg.geometry, cfg.protocol
+    plate = p.plate
+    if plate.width > g.width * (1 + 1e-12):
+        raise ConfigError(
+            f"{where(('protocol', 'plate', 'width'))}: plate width {plate.width:g} m is wider "
+            f"than the body (geometry.width = {g.width:g} m); expected at most the body width"
+        )
+    center = g.width / 2 if plate.center is None else plate.center
+    tol = 1e-9 * g.width  # floating-point slack only
+    if center - plate.width / 2 < -tol or center + plate.width / 2 > g.width + tol:
+        raise ConfigError(
+            f"{where(('protocol', 'plate', 'center'))}: the plate [{center - plate.width / 2:g}, "
+            f"{center + plate.width / 2:g}] m is off the body [0, {g.width:g}] m "
+            "(geometry.width); expected center within [width/2, W - width/2]"
+        )
+    depth = p.speed * p.push_time
+    if depth >= g.height:
+        raise ConfigError(
+            f"{where(('protocol', 'speed'))}: push depth speed·push_time = {depth:g} m is not "
+            f"less than the body height (geometry.height = {g.height:g} m)"
+        )
+    if cfg.solver.dt > p.push_time:
+        raise ConfigError(
+            f"{where(('solver', 'dt'))}: dt = {cfg.solver.dt:g} s is longer than "
+            f"protocol.push_time = {p.push_time:g} s; expected dt well below the push time"
+        )
+
+
+def load_config(path: Path | str, overrides: typing.Sequence[str] = (),
+                material: Path | str | None = None) -> LoadedConfig:
+    """Read, validate and cross-check a run config.
+
+    Parameters
+    ----------
+    path : the YAML config file.
+    overrides : ``dotted.key=value`` strings applied before validation.
+    material : optional fit file (YAML with a ``material:`` block) replacing the config's material.
+
+    Raises
+    ------
+    ConfigError
+        On any problem, with a one-line message naming file, line, YAML path and expectation.
+    """
+    path = Path(path)
+    data, marks, text = read_yaml(path)
+    if isinstance(data, dict):
+        data = apply_overrides(data, overrides)
+        for item in overrides:
+            key = tuple(item.partition("=")[0].strip().split("."))
+            marks[key] = "--set"  # type: ignore[assignment]
+    if material is not None:
+        fit = load_fit_file(material)
+        if isinstance(data, dict):
+            data = {**data, "material": fit.material.model_dump(exclude_none=True)}
+    cfg = validate_data(RunConfig, data, marks, path)
+    loaded = LoadedConfig(config=cfg, path=path, text=text, marks=marks)
+    _cross_check(cfg, loaded.where)
+    return loaded
+
+
+def load_fit_file(path: Path | str) -> FitFile:
+    """Read a fit file written by ``fit-shape`` or ``fit-force`` (material + fit blocks)."""
+    path = Path(path)
+    data, marks, _ = read_yaml(path)
+    return validate_data(FitFile, data, marks, path)
+
+
+def material_model(material: Material):
+    """The parallel model (``rheosim.physics.models.ParallelModel``) of a config material.
+
+    Maxwell branches become the model's layers; dashpot and spring branches add in parallel
+    (parallel dashpots add their viscosities, parallel springs their moduli). A serial model is
+    converted with ``rheosim.physics.conversion.to_parallel`` (Section II: every serial model has
+    a parallel equivalent).
+    """
+    from rheosim.physics.models import ParallelModel, SerialModel
+
+    if material.serial is not None:
+        from rheosim.physics.conversion import to_parallel
+
+        s = material.serial
+        return to_parallel(SerialModel(E=tuple(s.E), c=tuple(s.c), dashpot=s.dashpot,
+                                       spring=s.spring))
+    maxwell = [b for b in material.branches if b.type == "maxwell"]
+    dashpots = [b for b in material.branches if b.type == "dashpot"]
+    springs = [b for b in material.branches if b.type == "spring"]
+    return ParallelModel(
+        E=tuple(b.E for b in maxwell),
+        c=tuple(b.c for b in maxwell),
+        alpha=tuple(b.alpha for b in maxwell),
+        dashpot=sum(b.c for b in dashpots),
+        dashpot_alpha=sum(b.alpha for b in dashpots),
+        spring=sum(b.E for b in springs),
+    )
+
+
+def material_block(model, density: float, poisson: float) -> dict:
+    """A ``material:`` mapping (plain floats) for a parallel model, usable as-is in a config."""
+    branches: list[dict] = []
+    for E, c, a in zip(model.E, model.c, model.alpha, strict=True):
+        b = {"type": "maxwell", "E": float(E), "c": float(c)}
+        if a != 0.0:
+            b["alpha"] = float(a)
+        branches.append(b)
+    if model.dashpot > 0:
+        b = {"type": "dashpot", "c": float(model.dashpot)}
+        if model.dashpot_alpha != 0.0:
+            b["alpha"] = float(model.dashpot_alpha)
+        branches.append(b)
+    if model.spring > 0:
+        branches.append({"type": "spring", "E": float(model.spring)})
+    return {"density": float(density), "poisson": float(poisson), "branches": branches}

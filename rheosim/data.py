@@ -1,0 +1,215 @@
+"""Experiment data files: plate force and marker positions (CSV), converted to SI once, here.
+
+* Force: header ``time_s,force_N`` (also ``time_ms``, ``force_mN``), one sample per row.
+* Markers: header ``x0_m,y0_m,x_held_m,y_held_m,x_final_m,y_final_m`` (also ``_mm`` columns),
+  one marker per row: its initial position, its position in the held shape (end of holding) and
+  in the final shape (after recovery).
+
+Lines starting with ``#`` and blank lines are skipped. Every error names the file, the line (as
+in the file, the header being line 1 when it comes first) and the column.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rheosim.errors import DataError
+
+#: unit suffix -> factor to SI
+_UNITS = {"s": 1.0, "ms": 1e-3, "N": 1.0, "mN": 1e-3, "m": 1.0, "mm": 1e-3, "um": 1e-6}
+FORCE_COLUMNS = ("time", "force")
+MARKER_COLUMNS = ("x0", "y0", "x_held", "y_held", "x_final", "y_final")
+_ALLOWED_UNITS = {"time": ("s", "ms"), "force": ("N", "mN")}
+MIN_FORCE_SAMPLES = 20  # a two-layer fit has 4 parameters; fewer samples cannot determine them
+
+
+@dataclass(frozen=True)
+class ForceData:
+    """Measured plate force.
+
+    Attributes
+    ----------
+    time : sample times, s, shape (N,), strictly increasing.
+    force : plate force, N, shape (N,), positive in compression.
+    path : the file it came from.
+    """
+
+    time: np.ndarray
+    force: np.ndarray
+    path: Path
+
+
+@dataclass(frozen=True)
+class MarkerData:
+    """Measured marker positions on the body's face, m, each shape (M, 2).
+
+    Attributes
+    ----------
+    initial : positions before pushing.
+    held : positions at the end of holding (the held shape).
+    final : positions after recovery (the final, residual shape).
+    path : the file it came from.
+    """
+
+    initial: np.ndarray
+    held: np.ndarray
+    final: np.ndarray
+    path: Path
+    lines: tuple[int, ...] = ()
+
+
+def _read_table(path: Path, names: tuple[str, ...], units: dict[str, tuple[str, ...]],
+                kind: str) -> tuple[np.ndarray, list[int], list[str]]:
+    """Read a numeric CSV whose columns are ``<name>_<unit>``; return SI values (rows × names).
+
+    Returns the values, the file line of each row, and the header column of each name.
+    """
+    path = Path(path)
+    try:
+        handle = path.open(newline="", encoding="utf-8")
+    except FileNotFoundError:
+        raise DataError(f"{path}: {kind} file not found") from None
+    except OSError as exc:
+        raise DataError(f"{path}: cannot open the {kind} file ({exc})") from None
+    with handle:
+        rows = [(i + 1, r) for i, r in enumerate(csv.reader(handle))
+                if r and not r[0].lstrip().startswith("#") and any(x.strip() for x in r)]
+    if not rows:
+        raise DataError(f"{path}: empty {kind} file; expected a header line "
+                        f"{','.join(n + '_' + units[n][0] for n in names)}")
+    header_line, header = rows[0]
+    header = [h.strip() for h in header]
+    index, factor, column = {}, {}, {}
+    for name in names:
+        for unit in units[name]:
+            if f"{name}_{unit}" in header:
+                index[name] = header.index(f"{name}_{unit}")
+                factor[name] = _UNITS[unit]
+                column[name] = f"{name}_{unit}"
+                break
+        else:
+            want = " or ".join(f"{name}_{u}" for u in units[name])
+            raise DataError(f"{path}:{header_line}: missing column {want} "
+                            f"(header has: {','.join(header)})")
+    values = np.empty((len(rows) - 1, len(names)))
+    lines = []
+    for k, (line, row) in enumerate(rows[1:]):
+        lines.append(line)
+        for j, name in enumerate(names):
+            col = index[name]
+            if col >= len(row) or not row[col].strip():
+                raise DataError(f"{path}:{line}: column {column[name]}: value missing")
+            try:
+                v = float(row[col])
+            except ValueError:
+                raise DataError(f"{path}:{line}: column {column[name]}: expected a number, "
+                                f"got {row[col].strip()!r}") from None
+            if not math.isfinite(v):
+                raise DataError(f"{path}:{line}: column {column[name]}: expected a finite "
+                                f"number, got {row[col].strip()!r}")
+            values[k, j] = v * factor[name]
+    return values, lines, [column[n] for n in names]
+
+
+def read_force(path: Path | str, min_samples: int = MIN_FORCE_SAMPLES) -> ForceData:
+    """Read a force CSV (``time_s,force_N``; ``time_ms``/``force_mN`` also accepted).
+
+    Raises
+    ------
+    DataError
+        Missing file or column, a non-numeric or non-finite value, times not strictly increasing,
+        fewer than ``min_samples`` samples.
+    """
+    path = Path(path)
+    values, lines, cols = _read_table(path, FORCE_COLUMNS, _ALLOWED_UNITS, "force")
+    t = values[:, 0]
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise DataError(f"{path}:{lines[k]}: column {cols[0]}: times must be strictly "
+                        f"increasing, got {t[k]:g} s after {t[k - 1]:g} s")
+    if len(values) < min_samples:
+        raise DataError(f"{path}: {len(values)} force samples; expected at least {min_samples} "
+                        "to fit the force")
+    return ForceData(time=t.copy(), force=values[:, 1].copy(), path=path)
+
+
+def read_markers(path: Path | str) -> MarkerData:
+    """Read a markers CSV (``x0_m,y0_m,x_held_m,y_held_m,x_final_m,y_final_m``; ``_mm`` too).
+
+    Raises
+    ------
+    DataError
+        Missing file or column, a non-numeric or non-finite value, no marker rows.
+    """
+    path = Path(path)
+    units = {n: ("m", "mm") for n in MARKER_COLUMNS}
+    values, lines, _ = _read_table(path, MARKER_COLUMNS, units, "markers")
+    if len(values) == 0:
+        raise DataError(f"{path}: no markers; expected one row per marker after the header")
+    return MarkerData(initial=values[:, 0:2].copy(), held=values[:, 2:4].copy(),
+                      final=values[:, 4:6].copy(), path=path, lines=tuple(lines))
+
+
+def markers_outside(points: np.ndarray, nodes: np.ndarray, triangles: np.ndarray,
+                    rel_tol: float = 1e-6) -> np.ndarray:
+    """Indices of points that lie in no triangle of the mesh.
+
+    Parameters
+    ----------
+    points : (M, 2) positions, m.
+    nodes : (n_nodes, 2) node positions, m.
+    triangles : (n_tri, 3) node indices.
+    rel_tol : slack on the barycentric coordinates (relative), so that a marker exactly on the
+        boundary counts as inside despite rounding.
+    """
+    p = nodes[triangles]  # (T, 3, 2)
+    a, b, c = p[:, 0], p[:, 1], p[:, 2]
+    det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+    d = points[:, None, :] - a[None]  # (M, T, 2)
+    l1 = (d[..., 0] * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * d[..., 1]) / det
+    l2 = ((b[:, 0] - a[:, 0]) * d[..., 1] - d[..., 0] * (b[:, 1] - a[:, 1])) / det
+    inside = (l1 >= -rel_tol) & (l2 >= -rel_tol) & (1 - l1 - l2 >= -rel_tol)
+    return np.flatnonzero(~inside.any(axis=1))
+
+
+def check_markers_inside(markers: MarkerData, nodes: np.ndarray, triangles: np.ndarray) -> None:
+    """Raise DataError naming the first marker whose initial position is outside the body."""
+    out = markers_outside(markers.initial, nodes, triangles)
+    if out.size:
+        k = int(out[0])
+        x, y = markers.initial[k]
+        lo, hi = nodes.min(axis=0), nodes.max(axis=0)
+        line = markers.lines[k] if k < len(markers.lines) else f"marker {k + 1}"
+        more = f" ({out.size} markers are outside)" if out.size > 1 else ""
+        raise DataError(
+            f"{markers.path}:{line}: columns x0,y0: marker at ({x:g}, {y:g}) m is outside the "
+            f"body (x in [{lo[0]:g}, {hi[0]:g}] m, y in [{lo[1]:g}, {hi[1]:g}] m){more}"
+        )
+
+
+def write_force_csv(path: Path | str, time: np.ndarray, force: np.ndarray) -> None:
+    """Write ``time_s,force_N`` (atomically)."""
+    from rheosim.results import atomic_output
+
+    with atomic_output(path) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["time_s", "force_N"])
+        w.writerows(zip((f"{t:.6f}" for t in time), (f"{v:.6e}" for v in force), strict=True))
+
+
+def write_markers_csv(path: Path | str, initial: np.ndarray, held: np.ndarray,
+                      final: np.ndarray) -> None:
+    """Write ``x0_m,y0_m,x_held_m,y_held_m,x_final_m,y_final_m`` (atomically)."""
+    from rheosim.results import atomic_output
+
+    with atomic_output(path) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([f"{c}_m" for c in MARKER_COLUMNS])
+        for row in np.hstack([initial, held, final]):
+            w.writerow([f"{v:.7e}" for v in row])

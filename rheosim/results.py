@@ -1,0 +1,169 @@
+"""HDF5 results files and atomic writing of every output file.
+
+Layout of a results file (float64 everywhere, a ``units`` attribute on every dataset)::
+
+    /                      attrs: rheosim_version, config (YAML text), config_path, created (UTC)
+    /mesh/nodes            (n_nodes, 2)   m      initial node positions
+    /mesh/triangles        (n_tri, 3)     1      node indices (int64)
+    /time                  (n_steps,)     s      time of every stored plate-force sample
+    /plate_force           (n_steps,)     N      plate force, positive in compression
+    /output_time           (n_out,)       s      times of the stored displacements
+    /displacement          (n_out, n_nodes, 2) m displacement of every node at output_time
+    /shapes/initial|held|final (n_nodes, 2) m    node positions: before, end of holding, final
+    /model/E, /model/c, /model/alpha (n,) Pa, Pa·s, Pa·s  attrs: dashpot, dashpot_alpha, spring,
+                                                  poisson, density (SI)
+    /protocol              attrs: speed, push_time, hold_time, recovery_time, plate_width,
+                                  plate_center (SI)
+    /experiment/time, /experiment/force            s, N  (when the config gives a force file)
+    /experiment/markers/initial|held|final (M, 2)  m     (when the config gives markers)
+
+A failed run never leaves a partial file: everything is written to a temporary file in the target
+directory and renamed with :func:`os.replace` (atomic on POSIX) only when complete.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+
+import h5py
+import numpy as np
+import yaml
+
+from rheosim import __version__
+from rheosim.errors import DataError
+
+
+@contextlib.contextmanager
+def atomic_output(path: Path | str) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; rename it to ``path`` only if the block succeeds.
+
+    The parent directory is created when needed. On any exception the temporary file is removed
+    and ``path`` is left untouched.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, path)
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
+
+
+def write_yaml(path: Path | str, data: dict, header: str = "") -> None:
+    """Write a mapping as YAML, atomically; ``header`` lines are written as ``#`` comments."""
+    text = "".join(f"# {line}\n" for line in header.splitlines())
+    text += yaml.safe_dump(data, sort_keys=False, allow_unicode=True, width=100)
+    with atomic_output(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+@dataclass(frozen=True)
+class Results:
+    """The content of a results file (see the module docstring for shapes and units)."""
+
+    nodes: np.ndarray
+    triangles: np.ndarray
+    time: np.ndarray
+    plate_force: np.ndarray
+    output_time: np.ndarray
+    displacement: np.ndarray
+    initial_shape: np.ndarray
+    held_shape: np.ndarray
+    final_shape: np.ndarray
+    model: dict = field(default_factory=dict)
+    protocol: dict = field(default_factory=dict)
+    experiment_time: np.ndarray | None = None
+    experiment_force: np.ndarray | None = None
+    markers: dict[str, np.ndarray] | None = None
+    attrs: dict = field(default_factory=dict)
+
+
+def _put(group: h5py.Group, name: str, data, units: str, description: str = "") -> None:
+    arr = np.asarray(data)
+    arr = arr.astype(np.int64) if np.issubdtype(arr.dtype, np.integer) else arr.astype(np.float64)
+    ds = group.create_dataset(name, data=arr)
+    ds.attrs["units"] = units
+    if description:
+        ds.attrs["description"] = description
+
+
+def write_results(path: Path | str, res: Results, config_text: str = "",
+                  config_path: str = "") -> None:
+    """Write a results file atomically (layout in the module docstring)."""
+    with atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["rheosim_version"] = __version__
+        f.attrs["config"] = config_text
+        f.attrs["config_path"] = str(config_path)
+        f.attrs["created"] = datetime.now(UTC).isoformat(timespec="seconds")
+        for key, value in res.attrs.items():
+            f.attrs[key] = value
+        _put(f, "mesh/nodes", res.nodes, "m", "initial node positions (x, y)")
+        _put(f, "mesh/triangles", res.triangles, "1", "node indices of each triangle")
+        _put(f, "time", res.time, "s", "times of the plate-force samples")
+        _put(f, "plate_force", res.plate_force, "N", "plate force, positive in compression")
+        _put(f, "output_time", res.output_time, "s", "times of the stored displacements")
+        _put(f, "displacement", res.displacement, "m", "node displacements (time, node, xy)")
+        _put(f, "shapes/initial", res.initial_shape, "m", "node positions before pushing")
+        _put(f, "shapes/held", res.held_shape, "m", "node positions at the end of holding")
+        _put(f, "shapes/final", res.final_shape, "m", "node positions at the end of the run")
+        m = res.model
+        _put(f, "model/E", m.get("E", ()), "Pa", "Maxwell spring moduli E_i")
+        _put(f, "model/c", m.get("c", ()), "Pa*s", "Maxwell viscous moduli c_i")
+        _put(f, "model/alpha", m.get("alpha", ()), "Pa*s", "dual-moduli offsets alpha_i")
+        for key in ("dashpot", "dashpot_alpha", "spring", "poisson", "density"):
+            f["model"].attrs[key] = float(m.get(key, 0.0))
+        g = f.create_group("protocol")
+        for key, value in res.protocol.items():
+            g.attrs[key] = value
+        if res.experiment_time is not None:
+            _put(f, "experiment/time", res.experiment_time, "s", "measured force sample times")
+            _put(f, "experiment/force", res.experiment_force, "N", "measured plate force")
+        if res.markers is not None:
+            for key in ("initial", "held", "final"):
+                _put(f, f"experiment/markers/{key}", res.markers[key], "m",
+                     f"measured marker positions, {key} shape")
+
+
+def read_results(path: Path | str) -> Results:
+    """Read a results file written by :func:`write_results`.
+
+    Raises
+    ------
+    DataError
+        The file is missing or is not a rheosim results file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: results file not found")
+    try:
+        with h5py.File(path, "r") as f:
+            get = lambda name: np.asarray(f[name])  # noqa: E731
+            exp = "experiment" in f
+            return Results(
+                nodes=get("mesh/nodes"), triangles=get("mesh/triangles"), time=get("time"),
+                plate_force=get("plate_force"), output_time=get("output_time"),
+                displacement=get("displacement"), initial_shape=get("shapes/initial"),
+                held_shape=get("shapes/held"), final_shape=get("shapes/final"),
+                model={**{k: get(f"model/{k}") for k in ("E", "c", "alpha")},
+                       **{k: float(v) for k, v in f["model"].attrs.items()}},
+                protocol={k: float(v) for k, v in f["protocol"].attrs.items()},
+                experiment_time=get("experiment/time") if exp and "time" in f["experiment"]
+                else None,
+                experiment_force=get("experiment/force") if exp and "force" in f["experiment"]
+                else None,
+                markers={k: get(f"experiment/markers/{k}") for k in ("initial", "held", "final")}
+                if exp and "markers" in f["experiment"] else None,
+                attrs={k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()},
+            )
+    except (OSError, KeyError) as exc:
+        raise DataError(f"{path}: not a rheosim results file ({exc})") from None
