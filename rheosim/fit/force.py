@@ -1,0 +1,528 @@
+"""Force fit: minimise Eq. 33 over E_i, c_i with the analytic plate force of Eqs. 31-32.
+
+The plate force of a generalized parallel model pushed at speed v for t_p and held for t_h is
+
+    F(t) = g v [ Σ_i c_i φ_i(t) + c_d ψ(t) ],     (Eqs. 31-32, with the dashpot term of Eq. 20)
+    φ_i(t) = 1 − e^{−r_i t}                       (0 ≤ t ≤ t_p),
+    φ_i(t) = (1 − e^{−r_i t_p}) e^{−r_i (t − t_p)}  (t_p < t ≤ t_p + t_h),
+    ψ(t) = 1 for t ≤ t_p, 0 after,
+
+with r_i = E_i / c_i and g the plate-force factor of the mesh at the fitted Poisson ratio
+(plate force of M_γ v_push per unit viscous modulus and unit speed, in m). During loading a
+dual-moduli branch has viscosity c_i + α_i, so the force fit always returns loading viscosities.
+
+Numerics. The model is linear in c_i given the rates, so every start solves the c_i by
+non-negative linear least squares for its rates, and then the full problem is polished by
+``scipy.optimize.least_squares`` (trust-region reflective, analytic Jacobian) in well-scaled
+variables: log-rates (bounded by the relaxation-time bounds) and log c_i (free mode) or softmax
+weights of Σc (fixed-Σc mode, which keeps every c_i > 0 and Σc exact). Starts are a seeded Latin
+hypercube over the log-rates plus one evenly spread start (and the user's initial guess if given).
+
+Canonical order: layers are reported by decreasing relaxation time τ_i = c_i/E_i, slowest first
+(the layout of the paper's Table I, where layer 1 is the slow one).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares, nnls
+
+from rheosim.errors import DataError, FitError
+from rheosim.fit import stats
+from rheosim.physics.models import ParallelModel
+
+#: Relative tolerance on the cost within which a start counts as having reached the best fit.
+REACH_RTOL = 1e-4
+#: Largest number of samples used to compare the multi-start runs (free mode).
+STAGE_SAMPLES = 1000
+
+
+def force_basis(
+    t: np.ndarray, rates: np.ndarray, push_time: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-branch force shapes φ_i(t) of Eqs. 31-32 and their derivatives ∂φ_i/∂log r_i.
+
+    Parameters
+    ----------
+    t : (N,) sample times in s, 0 ≤ t ≤ t_p + t_h, sorted.
+    rates : (n,) relaxation rates r_i = E_i/c_i in 1/s.
+    push_time : t_p in s.
+
+    Returns
+    -------
+    phi, dphi : (N, n) arrays, dimensionless.
+    """
+    t = np.asarray(t, dtype=float)
+    r = np.asarray(rates, dtype=float)[None, :]
+    tp = float(push_time)
+    k = int(np.searchsorted(t, tp, side="right"))  # samples [0, k) are in the push phase
+    tpush = t[:k, None]
+    th = t[k:, None] - tp
+    phi = np.empty((t.size, r.size))
+    dphi = np.empty_like(phi)
+    # Push (Eq. 31): φ = 1 − e^{−rt}, r ∂φ/∂r = r t e^{−rt}; expm1 keeps accuracy for r t ≪ 1.
+    one_minus = -np.expm1(-r * tpush)
+    phi[:k] = one_minus
+    dphi[:k] = r * tpush * (1.0 - one_minus)
+    # Hold (Eq. 32): φ = a e^{−r t_h'}, a = 1 − e^{−r t_p};
+    # r ∂φ/∂r = r (t_p e^{−r t_p} − t_h' a) e^{−r t_h'}.
+    a = -np.expm1(-r * tp)
+    decay = np.exp(-r * th)
+    phi[k:] = a * decay
+    dphi[k:] = (r * tp * (1.0 - a) - r * th * a) * decay
+    return phi, dphi
+
+
+def surrogate_force(
+    model: ParallelModel, t: np.ndarray, g: float, speed: float, push_time: float
+) -> np.ndarray:
+    """Analytic plate force (Eqs. 31-32 + Eq. 20's dashpot term) in N for t ≤ t_p + t_h.
+
+    Uses the loading viscosities (c_i + α_i) of a dual-moduli model. ``g`` in m, ``speed`` in m/s.
+    """
+    m = model.loading()
+    t = np.asarray(t, dtype=float)
+    phi, _ = force_basis(t, m.relaxation_rates, push_time)
+    f = phi @ np.asarray(m.c) + m.dashpot * (t <= push_time)
+    return g * speed * f
+
+
+@dataclass(frozen=True)
+class ForceFit:
+    """Result of a force fit (Eq. 33). Natural parameters in SI units, canonical layer order.
+
+    ``parameter_names`` lists E_1..E_n (Pa), c_1..c_n (Pa·s) and ``c_d`` (Pa·s, parallel dashpot)
+    when fitted; ``values``, ``standard_errors``, ``ci95_low``/``ci95_high`` follow that order and
+    ``correlation`` is (p, p). In the fixed-Σc mode the c's obey Σc = ``viscosity_sum`` exactly,
+    so one of them is not free (``n_free`` counts the free parameters).
+    """
+
+    model: ParallelModel
+    mode: str
+    viscosity_sum: float | None
+    g: float
+    speed: float
+    push_time: float
+    hold_time: float
+    parameter_names: tuple[str, ...]
+    values: np.ndarray
+    standard_errors: np.ndarray
+    ci95_low: np.ndarray
+    ci95_high: np.ndarray
+    correlation: np.ndarray
+    cost: float
+    rmse: float
+    r_squared: float
+    n_samples: int
+    n_free: int
+    aic: float
+    bic: float
+    n_starts: int
+    n_reached_best: int
+    start_costs: np.ndarray
+    n_evaluations: int
+    wall_time: float
+
+    def predict(self, t: np.ndarray) -> np.ndarray:
+        """Fitted plate force in N at times ``t`` (s, ≤ t_p + t_h)."""
+        return surrogate_force(self.model, t, self.g, self.speed, self.push_time)
+
+    def to_dict(self) -> dict:
+        """Plain floats/lists for YAML output."""
+        return {
+            "mode": self.mode,
+            "viscosity_sum": None if self.viscosity_sum is None else float(self.viscosity_sum),
+            "E": [float(v) for v in self.model.E],
+            "c": [float(v) for v in self.model.c],
+            "dashpot": float(self.model.dashpot),
+            "parameters": {
+                name: {
+                    "value": float(v),
+                    "standard_error": float(se),
+                    "ci95": [float(lo), float(hi)],
+                }
+                for name, v, se, lo, hi in zip(
+                    self.parameter_names,
+                    self.values,
+                    self.standard_errors,
+                    self.ci95_low,
+                    self.ci95_high,
+                    strict=True,
+                )
+            },
+            "correlation": np.asarray(self.correlation, dtype=float).tolist(),
+            "cost_N2": float(self.cost),
+            "rmse_N": float(self.rmse),
+            "r_squared": float(self.r_squared),
+            "n_samples": int(self.n_samples),
+            "n_free_parameters": int(self.n_free),
+            "aic": float(self.aic),
+            "bic": float(self.bic),
+            "n_starts": int(self.n_starts),
+            "n_reached_best": int(self.n_reached_best),
+            "n_evaluations": int(self.n_evaluations),
+            "wall_time_s": float(self.wall_time),
+            "g_m": float(self.g),
+            "speed_m_per_s": float(self.speed),
+            "push_time_s": float(self.push_time),
+            "hold_time_s": float(self.hold_time),
+        }
+
+
+@dataclass(frozen=True)
+class _Problem:
+    t: np.ndarray
+    y: np.ndarray
+    gs: float
+    push_time: float
+    n: int
+    dashpot: bool
+    fixed_sum: float | None
+    scale: float
+
+    @property
+    def m(self) -> int:
+        return self.n + int(self.dashpot)
+
+    def design(self, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        phi, dphi = force_basis(self.t, rates, self.push_time)
+        if self.dashpot:
+            phi = np.column_stack([phi, (self.t <= self.push_time).astype(float)])
+        return phi, dphi
+
+    def coefficients(self, x: np.ndarray) -> np.ndarray:
+        if self.fixed_sum is None:
+            return np.exp(x[self.n :])
+        s = np.append(x[self.n :], 0.0)
+        w = np.exp(s - s.max())
+        return self.fixed_sum * w / w.sum()
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        A, _ = self.design(np.exp(x[: self.n]))
+        return (self.gs * (A @ self.coefficients(x)) - self.y) / self.scale
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        n = self.n
+        A, dphi = self.design(np.exp(x[:n]))
+        c = self.coefficients(x)
+        J = np.empty((self.t.size, x.size))
+        J[:, :n] = dphi * c[:n]
+        if self.fixed_sum is None:
+            J[:, n:] = A * c
+        else:
+            # c_k = S softmax(s)_k:  ∂F/∂s_j = c_j (a_j − Σ_k c_k a_k / S)
+            mean = (A @ c) / self.fixed_sum
+            J[:, n:] = (A[:, : self.m - 1] - mean[:, None]) * c[: self.m - 1]
+        return J * (self.gs / self.scale)
+
+    def varpro(self, log_rates: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Variable projection (free mode): c solved linearly for the rates.
+
+        Returns the scaled residual (N,), its exact Golub-Pereyra Jacobian w.r.t. the log-rates
+        (N, n), and c (m,). c ≥ 0 by NNLS when the unconstrained solution has a negative entry;
+        the Jacobian then uses the active (positive) columns only.
+        """
+        A, dphi = self.design(np.exp(log_rates))
+        B = A * (self.gs / self.scale)
+        yb = self.y / self.scale
+        c = np.linalg.lstsq(B, yb, rcond=None)[0]
+        if np.any(c <= 0.0):
+            c, _ = nnls(B, yb)
+        act = np.flatnonzero(c > 0.0)
+        res = B @ c - yb
+        J = np.zeros((self.t.size, self.n))
+        if act.size:
+            Q, R = np.linalg.qr(B[:, act])
+            D = dphi * (self.gs / self.scale)
+            for k in range(self.n):
+                if c[k] <= 0.0:
+                    continue
+                v = c[k] * D[:, k]
+                J[:, k] = v - Q @ (Q.T @ v)
+                ek = (act == k).astype(float)
+                J[:, k] -= Q @ np.linalg.solve(R.T, ek) * (D[:, k] @ res)
+        return res, J, c
+
+    def initial_x(self, log_rates: np.ndarray, c0: np.ndarray | None) -> np.ndarray:
+        """Start vector: log-rates plus the c's (given, or by NNLS for these rates)."""
+        if c0 is None:
+            A, _ = self.design(np.exp(log_rates))
+            c0, _ = nnls(self.gs * A / self.scale, self.y / self.scale)
+        c0 = np.asarray(c0, dtype=float)
+        if not np.any(c0 > 0.0):
+            c0 = np.full(self.m, self.y.max() / (self.gs * self.m))
+        c0 = np.maximum(c0, 1e-6 * c0.max())
+        if self.fixed_sum is None:
+            return np.concatenate([log_rates, np.log(c0)])
+        s = np.log(c0 / c0[-1])[:-1]
+        return np.concatenate([log_rates, s])
+
+
+def _validate(time, force, g, speed, push_time, hold_time):
+    t = np.asarray(time, dtype=float)
+    f = np.asarray(force, dtype=float)
+    if t.ndim != 1 or f.shape != t.shape:
+        raise DataError(f"time and force must be 1-D arrays of equal length, got {t.shape} and {f.shape}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(f))):
+        raise DataError("time and force must be finite (found NaN or inf)")
+    if t.size > 1 and np.any(np.diff(t) <= 0.0):
+        raise DataError("force sample times must be strictly increasing")
+    for name, v in (("g", g), ("speed", speed), ("push_time", push_time)):
+        if not np.isfinite(v) or v <= 0.0:
+            raise FitError(f"{name} must be a positive finite number, got {v!r}")
+    if not np.isfinite(hold_time) or hold_time < 0.0:
+        raise FitError(f"hold_time must be >= 0 s, got {hold_time!r}")
+    keep = (t >= 0.0) & (t <= push_time + hold_time * (1.0 + 1e-12))
+    return t[keep], f[keep]
+
+
+def _rate_bounds(t: np.ndarray, bounds) -> tuple[float, float]:
+    if bounds is None:
+        dt = float(np.min(np.diff(t))) if t.size > 1 else 1e-3
+        tau_lo, tau_hi = dt, 1e3 * float(t.max())
+    else:
+        tau_lo, tau_hi = (float(b) for b in bounds)
+    if not (0.0 < tau_lo < tau_hi < np.inf):
+        raise FitError(
+            f"relaxation-time bounds must satisfy 0 < lower < upper (s), got {(tau_lo, tau_hi)}"
+        )
+    return -np.log(tau_hi), -np.log(tau_lo)
+
+
+def _starts(n: int, n_starts: int, lo: float, hi: float, seed: int) -> list[np.ndarray]:
+    """One evenly spread start plus a seeded Latin hypercube over the log-rates (sorted)."""
+    starts = []
+    if n_starts >= 1:
+        starts.append(lo + (hi - lo) * (np.arange(n) + 0.5) / n)
+    k = n_starts - len(starts)
+    if k > 0:
+        rng = np.random.default_rng(seed)
+        u = (np.argsort(rng.random((n, k)), axis=1).T + rng.random((k, n))) / k
+        starts.extend(np.sort(lo + (hi - lo) * u, axis=1))
+    return [np.sort(s) for s in starts]
+
+
+def fit_force(
+    time: np.ndarray,
+    force: np.ndarray,
+    g: float,
+    speed: float,
+    push_time: float,
+    hold_time: float,
+    n_layers: int = 2,
+    dashpot: bool = False,
+    viscosity_sum: float | None = None,
+    seed: int = 0,
+    n_starts: int = 8,
+    bounds: tuple[float, float] | None = None,
+    initial: ParallelModel | None = None,
+) -> ForceFit:
+    """Fit n Maxwell layers (and optionally a parallel dashpot) to a measured plate force (Eq. 33).
+
+    Parameters
+    ----------
+    time, force : (N,) sample times in s and plate force in N (positive compressing). Only samples
+        with 0 ≤ t ≤ t_p + t_h are used.
+    g : plate-force factor of the mesh at the fitted Poisson ratio, m (FE ``plate_force_factor``).
+    speed : plate speed, m/s. push_time, hold_time : t_p and t_h in s.
+    n_layers : number of Maxwell layers n ≥ 1. dashpot : also fit a parallel dashpot c_d (Eq. 20).
+    viscosity_sum : None = mode (a), free; a value (Pa·s) = mode (b), Σc_i (+ c_d) fixed to it
+        (e.g. from :func:`rheosim.fit.shape.fit_shape`).
+    seed, n_starts : deterministic multi-start (Latin hypercube over log-rates).
+    bounds : (τ_min, τ_max) relaxation-time bounds in s; default (smallest sample spacing,
+        1000 × last sample time).
+    initial : optional initial guess (its rates and viscous moduli), tried as an extra start.
+
+    Returns
+    -------
+    ForceFit with the best start, how many starts reached it (cost within ``REACH_RTOL``),
+    e(θ) in N², RMSE, R², Jacobian standard errors and 95% intervals, correlations, AIC/BIC.
+    """
+    t0 = _time.perf_counter()
+    t, y = _validate(time, force, g, speed, push_time, hold_time)
+    n = int(n_layers)
+    if n < 1:
+        raise FitError(f"n_layers must be >= 1, got {n_layers!r}")
+    if viscosity_sum is not None and not (np.isfinite(viscosity_sum) and viscosity_sum > 0):
+        raise FitError(f"viscosity_sum must be a positive Pa·s value, got {viscosity_sum!r}")
+    m = n + int(dashpot)
+    p_free = n + (m if viscosity_sum is None else m - 1)
+    if t.size <= p_free + 1:
+        raise DataError(
+            f"need more than {p_free + 1} force samples in 0 <= t <= t_p + t_h to fit "
+            f"{p_free} parameters, got {t.size}"
+        )
+    scale = float(np.max(np.abs(y))) or 1.0
+    prob = _Problem(t, y, float(g) * float(speed), float(push_time), n, bool(dashpot),
+                    None if viscosity_sum is None else float(viscosity_sum), scale)
+    lo, hi = _rate_bounds(t, bounds)
+    x0s = [prob.initial_x(s, None) for s in _starts(n, int(n_starts), lo, hi, seed)]
+    if initial is not None:
+        init = initial.loading()
+        if init.n != n:
+            raise FitError(f"initial guess has {init.n} layers, expected n_layers = {n}")
+        c0 = list(init.c) + ([max(init.dashpot, 1e-6 * max(init.c))] if dashpot else [])
+        x0s.insert(0, prob.initial_x(np.clip(np.log(init.relaxation_rates), lo, hi), np.array(c0)))
+    if not x0s:
+        raise FitError("no start: give n_starts >= 1 or an initial guess")
+    lb = np.concatenate([np.full(n, lo), np.full(x0s[0].size - n, -np.inf)])
+    ub = np.concatenate([np.full(n, hi), np.full(x0s[0].size - n, np.inf)])
+    n_eval = 0
+    if prob.fixed_sum is None:
+        # Free mode: variable projection over the log-rates only (c solved linearly), then one
+        # polish of the full problem from the best start (a few iterations).
+        cache: dict[bytes, tuple] = {}
+
+        def vp(x):
+            key = x.tobytes()
+            if key not in cache:
+                cache.clear()
+                cache[key] = stage.varpro(x)
+            return cache[key]
+
+        # The starts are compared on a strided subsample of at most STAGE_SAMPLES samples (the
+        # basins of attraction do not depend on the sampling density); the best start is then
+        # polished on all samples.
+        stride = max(1, -(-t.size // STAGE_SAMPLES))
+        stage = _Problem(t[::stride], y[::stride], prob.gs, prob.push_time, n, prob.dashpot,
+                         None, scale) if stride > 1 else prob
+        vres = []
+        for x0 in x0s:
+            x0 = np.clip(x0[:n], lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
+            r = least_squares(lambda x: vp(x)[0], x0, jac=lambda x: vp(x)[1], bounds=(lb[:n], ub[:n]),
+                              method="trf", ftol=1e-9, xtol=1e-9, gtol=1e-9, max_nfev=100 * n)
+            n_eval += r.nfev + (r.njev or 0)
+            vres.append(r)
+        costs = np.array([2.0 * r.cost for r in vres]) * scale**2 * stride
+        best = int(np.argmin(costs))
+        stage = prob
+        cache.clear()
+        pol = least_squares(lambda x: vp(x)[0], vres[best].x, jac=lambda x: vp(x)[1],
+                            bounds=(lb[:n], ub[:n]), method="trf", ftol=1e-13, xtol=1e-13,
+                            gtol=1e-13, max_nfev=100 * n)
+        n_eval += pol.nfev + (pol.njev or 0)
+        x_start = prob.initial_x(pol.x, prob.varpro(pol.x)[2])
+    else:
+        results = []
+        for x0 in x0s:
+            x0 = np.clip(x0, lb + 1e-9 * (hi - lo), ub - 1e-9 * (hi - lo))
+            r = least_squares(prob.residual, x0, jac=prob.jacobian, bounds=(lb, ub), method="trf",
+                              ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=200 * x0.size)
+            n_eval += r.nfev + (r.njev or 0)
+            results.append(r)
+        costs = np.array([2.0 * r.cost for r in results]) * scale**2  # lsq cost = ½Σr²
+        best = int(np.argmin(costs))
+        x_start = results[best].x
+    x_start = np.clip(x_start, lb + 1e-9 * (hi - lo), ub - 1e-9 * (hi - lo))
+    polish = least_squares(prob.residual, x_start, jac=prob.jacobian, bounds=(lb, ub),
+                           method="trf", ftol=1e-14, xtol=1e-14, gtol=1e-14, max_nfev=50 * x_start.size)
+    n_eval += polish.nfev + (polish.njev or 0)
+    x_best = polish.x if 2.0 * polish.cost * scale**2 <= costs[best] else x_start
+    reached = int(np.sum(costs <= costs[best] * (1.0 + REACH_RTOL) + 1e-14 * np.sum(y**2)))
+    return _finish(prob, x_best, costs, reached, n_eval, t0, push_time, hold_time, g,
+                   speed)
+
+
+def _finish(prob: _Problem, x, costs, reached, n_eval, t0, push_time, hold_time, g, speed):
+    n = prob.n
+    rates = np.exp(x[:n])
+    c = prob.coefficients(x)
+    order = np.argsort(rates)  # slowest first = decreasing relaxation time
+    rates, c_layers = rates[order], c[:n][order]
+    c_d = float(c[n]) if prob.dashpot else 0.0
+    E = c_layers * rates
+    model = ParallelModel(E=tuple(E), c=tuple(c_layers), dashpot=c_d)
+    # Residual Jacobian in N w.r.t. natural log parameters (log E_i, log c_i, log c_d).
+    A, dphi = prob.design(rates)
+    c_all = np.concatenate([c_layers, [c_d]]) if prob.dashpot else c_layers
+    dlogE = prob.gs * dphi * c_layers
+    dlogc = prob.gs * A * c_all
+    dlogc[:, :n] -= dlogE
+    J = np.column_stack([dlogE, dlogc])
+    resid = prob.gs * (A @ c_all) - prob.y
+    cost = float(resid @ resid)
+    values = np.concatenate([E, c_all])
+    constraint = None
+    if prob.fixed_sum is not None:
+        constraint = np.concatenate([np.zeros(n), c_all])
+    cov = stats.natural_covariance(values, stats.covariance_log(J, cost, constraint))
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    n_free = values.size - (0 if constraint is None else 1)
+    dof = max(prob.t.size - n_free, 1)
+    q = stats.t_quantile(dof)
+    sst = float(np.sum((prob.y - prob.y.mean()) ** 2))
+    aic, bic = stats.information_criteria(cost, prob.t.size, n_free)
+    names = tuple([f"E{i + 1}" for i in range(n)] + [f"c{i + 1}" for i in range(n)]
+                  + (["c_d"] if prob.dashpot else []))
+    return ForceFit(
+        model=model,
+        mode="free" if prob.fixed_sum is None else "fixed-sum",
+        viscosity_sum=prob.fixed_sum,
+        g=float(g), speed=float(speed), push_time=float(push_time), hold_time=float(hold_time),
+        parameter_names=names, values=values, standard_errors=se,
+        ci95_low=values - q * se, ci95_high=values + q * se,
+        correlation=stats.correlation(cov),
+        cost=cost, rmse=float(np.sqrt(cost / prob.t.size)),
+        r_squared=1.0 - cost / sst if sst > 0 else float("nan"),
+        n_samples=int(prob.t.size), n_free=int(n_free), aic=aic, bic=bic,
+        n_starts=len(costs), n_reached_best=int(reached), start_costs=np.asarray(costs),
+        n_evaluations=int(n_eval), wall_time=_time.perf_counter() - t0,
+    )
+
+
+@dataclass(frozen=True)
+class LayerSelection:
+    """Fits with n = 1..max_layers and their information criteria (lower is better)."""
+
+    fits: tuple[ForceFit, ...]
+    aic: np.ndarray
+    bic: np.ndarray
+
+    @property
+    def best_aic(self) -> int:
+        """Number of layers with the lowest AIC."""
+        return int(self.fits[int(np.argmin(self.aic))].model.n)
+
+    @property
+    def best_bic(self) -> int:
+        """Number of layers with the lowest BIC."""
+        return int(self.fits[int(np.argmin(self.bic))].model.n)
+
+    def to_dict(self) -> dict:
+        return {
+            "n_layers": [int(f.model.n) for f in self.fits],
+            "aic": [float(v) for v in self.aic],
+            "bic": [float(v) for v in self.bic],
+            "cost_N2": [float(f.cost) for f in self.fits],
+            "best_aic": self.best_aic,
+            "best_bic": self.best_bic,
+            "fits": [f.to_dict() for f in self.fits],
+        }
+
+
+def select_layers(
+    time: np.ndarray,
+    force: np.ndarray,
+    g: float,
+    speed: float,
+    push_time: float,
+    hold_time: float,
+    max_layers: int = 4,
+    dashpot: bool = False,
+    viscosity_sum: float | None = None,
+    seed: int = 0,
+    n_starts: int = 8,
+    bounds: tuple[float, float] | None = None,
+) -> LayerSelection:
+    """Fit n = 1..``max_layers`` Maxwell layers and report AIC/BIC (same arguments as fit_force)."""
+    if int(max_layers) < 1:
+        raise FitError(f"max_layers must be >= 1, got {max_layers!r}")
+    fits = tuple(
+        fit_force(time, force, g, speed, push_time, hold_time, n_layers=k, dashpot=dashpot,
+                  viscosity_sum=viscosity_sum, seed=seed, n_starts=n_starts, bounds=bounds)
+        for k in range(1, int(max_layers) + 1)
+    )
+    return LayerSelection(fits, np.array([f.aic for f in fits]), np.array([f.bic for f in fits]))

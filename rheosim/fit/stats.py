@@ -1,0 +1,83 @@
+"""Least-squares statistics shared by the fits: covariance, intervals, information criteria.
+
+For a least-squares objective S(θ) = Σ_k r_k(θ)² with independent Gaussian errors of common
+variance σ², the estimator's covariance is, to first order, σ² (JᵀJ)⁻¹ with J = ∂r/∂θ at the
+optimum, and σ² is estimated by s² = S(θ̂)/(N − p) (N residuals, p free parameters). A linear
+equality constraint Cᵀθ = const is handled by restricting the normal matrix to the constraint's
+null space Z: Cov = s² Z (Zᵀ JᵀJ Z)⁻¹ Zᵀ.
+
+The fits work in log parameters (well scaled), so J is taken with respect to log θ; the natural
+parameters' covariance follows by the delta method, Cov(θ) = diag(θ) Cov(log θ) diag(θ).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import stats as _st
+
+
+def covariance_log(
+    jac_log: np.ndarray, cost: float, constraint: np.ndarray | None = None
+) -> np.ndarray:
+    """Covariance of log parameters from the residual Jacobian.
+
+    Parameters
+    ----------
+    jac_log : (N, p) Jacobian of the residuals (same units as the residuals) w.r.t. log θ.
+    cost : S(θ̂) = Σ r², residual units squared.
+    constraint : optional (p,) vector C; the parameters obey Cᵀ δlogθ = 0 (one linear constraint).
+
+    Returns
+    -------
+    (p, p) covariance of log θ (dimensionless). Unidentifiable directions get a pseudo-inverse
+    (rank-deficient JᵀJ), which the caller sees as enormous standard errors rather than a crash.
+    """
+    n_res, p = jac_log.shape
+    p_free = p - (0 if constraint is None else 1)
+    dof = max(n_res - p_free, 1)
+    s2 = cost / dof
+    if constraint is None:
+        Z = np.eye(p)
+    else:
+        # Orthonormal basis of the null space of Cᵀ.
+        _, _, vt = np.linalg.svd(np.atleast_2d(constraint))
+        Z = vt[1:].T
+    # Scale columns before inverting so that the pseudo-inverse threshold is meaningful.
+    JZ = jac_log @ Z
+    scale = np.linalg.norm(JZ, axis=0)
+    scale[scale == 0.0] = 1.0
+    normal = (JZ / scale).T @ (JZ / scale)
+    inv = np.linalg.pinv(normal, rcond=1e-13, hermitian=True) / np.outer(scale, scale)
+    return s2 * (Z @ inv @ Z.T)
+
+
+def natural_covariance(values: np.ndarray, cov_log: np.ndarray) -> np.ndarray:
+    """Delta method: Cov(θ) = diag(θ) Cov(log θ) diag(θ)."""
+    values = np.asarray(values, dtype=float)
+    return cov_log * np.outer(values, values)
+
+
+def correlation(cov: np.ndarray) -> np.ndarray:
+    """Correlation matrix of a covariance matrix (zero-variance rows give 0 off-diagonal)."""
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    denom = np.outer(sd, sd)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = np.where(denom > 0.0, cov / denom, 0.0)
+    np.fill_diagonal(corr, 1.0)
+    return corr
+
+
+def t_quantile(dof: int, level: float = 0.95) -> float:
+    """Two-sided Student-t quantile for a ``level`` confidence interval with ``dof`` degrees."""
+    return float(_st.t.ppf(0.5 + level / 2.0, max(int(dof), 1)))
+
+
+def information_criteria(cost: float, n: int, k: int) -> tuple[float, float]:
+    """AIC and BIC of a Gaussian least-squares fit (additive constants dropped).
+
+    AIC = N ln(S/N) + 2k, BIC = N ln(S/N) + k ln N, with S the sum of squared residuals, N the
+    number of samples and k the number of free parameters. Only differences between models fitted
+    to the same data mean anything.
+    """
+    base = n * np.log(max(cost, np.finfo(float).tiny) / n)
+    return float(base + 2 * k), float(base + k * np.log(n))
