@@ -1,17 +1,100 @@
-"""rheosim's command-line interface (Typer). Thin: it only wires config → engine → output."""
+"""rheosim's command-line interface (Typer). Thin: each command calls one ``workflow`` function.
+
+Exit codes: 0 success; 2 a user error (any :class:`rheosim.errors.RheosimError`: config, data,
+model, mesh, protocol, fit; or bad arguments); 1 an internal error (a bug: a short message, and
+the traceback only with ``RHEOSIM_DEBUG=1``). :func:`_guarded` is the one place that maps
+exceptions to messages and exit codes.
+"""
 
 from __future__ import annotations
+
+import os
+import sys
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any
 
 import typer
 
 from rheosim import __version__
+from rheosim.errors import RheosimError
 
 app = typer.Typer(
     name="rheosim",
-    help="Rheological objects on 2D FE meshes: simulate push-hold-release tests and fit parameters.",
+    help="Rheological objects on 2D FE meshes: simulate push-hold-release tests and fit "
+    "parameters (Wang & Hirai). Run 'rheosim COMMAND --help' for a worked example.",
     no_args_is_help=True,
     add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
 )
+
+EXIT_USER, EXIT_INTERNAL = 2, 1
+
+Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars and no summary.")]
+Sets = Annotated[
+    list[str] | None,
+    typer.Option("--set", metavar="KEY=VALUE",
+                 help="Override a config value, e.g. --set solver.dt=0.1 (repeatable)."),
+]
+
+
+def _guarded(work: Callable[[], Any]) -> Any:
+    """Run ``work``; map user errors to exit 2 and anything else to exit 1, one line each."""
+    try:
+        return work()
+    except RheosimError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(EXIT_USER) from None
+    except KeyboardInterrupt:
+        typer.echo("interrupted; no output written", err=True)
+        raise typer.Exit(130) from None
+    except Exception as exc:  # an internal error: short message, traceback only on request
+        if os.environ.get("RHEOSIM_DEBUG"):
+            traceback.print_exc(file=sys.stderr)
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        typer.echo(f"internal error: {type(exc).__name__}: {first} (this is a bug in rheosim; "
+                   "rerun with RHEOSIM_DEBUG=1 for a traceback)", err=True)
+        raise typer.Exit(EXIT_INTERNAL) from None
+
+
+def _run(work: Callable[[Callable[[float], None] | None], Any], quiet: bool,
+         label: str) -> None:
+    """Run a workflow function with a progress bar (unless quiet) and print its summary."""
+    from rich.console import Console
+
+    err = Console(stderr=True)
+    if quiet:
+        summary = _guarded(lambda: work(None))
+    else:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        with Progress(TextColumn("{task.description}"), BarColumn(),
+                      TextColumn("{task.percentage:>5.1f}%"), TimeElapsedColumn(),
+                      console=err, transient=True) as bar:
+            task = bar.add_task(label, total=1.0)
+
+            def progress(fraction: float) -> None:
+                bar.update(task, completed=min(max(float(fraction), 0.0), 1.0))
+
+            summary = _guarded(lambda: work(progress))
+    if not quiet:
+        _print_summary(summary)
+
+
+def _print_summary(summary) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"rheosim {summary.title}", title_justify="left", show_header=True)
+    table.add_column("quantity")
+    table.add_column("value", overflow="fold")
+    for key, value in summary.rows:
+        table.add_row(key, value)
+    for path in summary.outputs:
+        table.add_row("wrote", str(path))
+    Console(soft_wrap=False, highlight=False, markup=False).print(table)
 
 
 def _version_callback(value: bool) -> None:
@@ -22,11 +105,47 @@ def _version_callback(value: bool) -> None:
 
 @app.callback()
 def _root(
-    version: bool = typer.Option(
-        False, "--version", callback=_version_callback, is_eager=True, help="Print the version."
-    ),
+    version: Annotated[bool, typer.Option("--version", callback=_version_callback,
+                                          is_eager=True, help="Print the version.")] = False,
 ) -> None:
     """rheosim: spring-dashpot models on 2D FE meshes (Wang & Hirai)."""
+
+
+Config = Annotated[Path, typer.Argument(help="YAML config file (see the README).",
+                                        show_default=False)]
+
+
+@app.command("mesh", epilog="Example:  rheosim mesh configs/clay.yaml -o out/clay/mesh.h5 "
+             "--plot out/clay/mesh.png")
+def mesh_cmd(
+    config: Config,
+    output: Annotated[Path, typer.Option("--output", "-o", help="HDF5 mesh file to write.")],
+    plot: Annotated[Path | None, typer.Option(help="Also draw the mesh into this PNG.")] = None,
+    overrides: Sets = None,
+    quiet: Quiet = False,
+) -> None:
+    """Build the body's triangle mesh from a config and write it (HDF5, optional PNG)."""
+    from rheosim.workflow import run_mesh
+
+    _run(lambda progress: run_mesh(config, output, plot, overrides or ()), quiet, "mesh")
+
+
+@app.command("simulate", epilog="Example:  rheosim simulate configs/clay.yaml -o "
+             "out/clay/results.h5 --plots out/clay/plots --material out/clay/force_fit.yaml")
+def simulate_cmd(
+    config: Config,
+    output: Annotated[Path, typer.Option("--output", "-o", help="HDF5 results file to write.")],
+    plots: Annotated[Path | None, typer.Option(help="Folder for force/shape/mesh PNGs.")] = None,
+    material: Annotated[Path | None, typer.Option(
+        help="Fit file whose material: block replaces the config's material.")] = None,
+    overrides: Sets = None,
+    quiet: Quiet = False,
+) -> None:
+    """Simulate the push-hold-release test of a config with the FE model (Eq. 29)."""
+    from rheosim.workflow import run_simulate
+
+    _run(lambda progress: run_simulate(config, output, plots, material, overrides or (),
+                                       progress), quiet, "simulating")
 
 
 def main() -> None:

@@ -1,0 +1,222 @@
+"""Plain functions behind each command: config → engine → output files.
+
+Each ``run_*`` function can be called and tested without the CLI. It reads and validates its
+inputs first (so bad input fails before any long computation), computes, and writes every output
+atomically at the end, so a failure never leaves a partial file. It returns a :class:`Summary`
+that the CLI prints as a table.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rheosim.config import LoadedConfig, load_config, material_model
+from rheosim.data import ForceData, MarkerData, check_markers_inside, read_force, read_markers
+from rheosim.errors import ConfigError
+from rheosim.results import Results, write_results
+
+Progress = Callable[[float], None] | None
+
+
+@dataclass(frozen=True)
+class Summary:
+    """What a command did: (quantity, value) rows for the summary table and the files written."""
+
+    title: str
+    rows: list[tuple[str, str]] = field(default_factory=list)
+    outputs: list[Path] = field(default_factory=list)
+
+
+# ----------------------------------------------------------------------------- building blocks
+def build_mesh(loaded: LoadedConfig):
+    """The body's triangle mesh (``rheosim.fe.mesh.TriMesh``) from ``geometry.mesh``.
+
+    A mesh file must span [0, W] × [0, H] of ``geometry`` (the protocol is placed on it).
+    """
+    from rheosim.fe.mesh import PATTERNS, rectangle_mesh
+
+    g = loaded.config.geometry
+    if g.mesh.file is None:
+        if g.mesh.pattern not in PATTERNS:
+            raise ConfigError(f"{loaded.where(('geometry', 'mesh', 'pattern'))}: expected one of "
+                              f"{', '.join(PATTERNS)}, got {g.mesh.pattern!r}")
+        return rectangle_mesh(g.width, g.height, g.mesh.nx, g.mesh.ny, g.mesh.pattern)
+    from rheosim.fe.mesh_io import read_mesh
+
+    path = loaded.resolve(g.mesh.file)
+    if not path.is_file():
+        raise ConfigError(f"{loaded.where(('geometry', 'mesh', 'file'))}: mesh file {path} "
+                          "not found")
+    mesh = read_mesh(path)
+    x0, y0, x1, y1 = mesh.bounding_box
+    tol = 1e-6 * max(g.width, g.height)
+    if max(abs(x0), abs(y0), abs(x1 - g.width), abs(y1 - g.height)) > tol:
+        raise ConfigError(
+            f"{loaded.where(('geometry', 'mesh', 'file'))}: the mesh spans "
+            f"[{x0:g}, {x1:g}] × [{y0:g}, {y1:g}] m, expected [0, geometry.width = {g.width:g}] "
+            f"× [0, geometry.height = {g.height:g}] m"
+        )
+    return mesh
+
+
+def plate_center(loaded: LoadedConfig) -> float:
+    """x of the plate centre in m (default: the middle of the body)."""
+    c = loaded.config
+    return c.geometry.width / 2 if c.protocol.plate.center is None else c.protocol.plate.center
+
+
+def build_protocol(loaded: LoadedConfig):
+    """The push-hold-release protocol value (``rheosim.fe.protocol``) of the config."""
+    from rheosim.fe.protocol import push_hold_release
+
+    p = loaded.config.protocol
+    return push_hold_release(
+        speed=p.speed, push_time=p.push_time, hold_time=p.hold_time,
+        recovery_time=p.recovery_time, plate_width=p.plate.width,
+        plate_center=plate_center(loaded), contact=p.plate.contact, floor=p.floor,
+    )
+
+
+def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
+                    need_markers: bool = False) -> tuple[ForceData | None, MarkerData | None]:
+    """Read and validate the experiment files named in the config (markers against the mesh)."""
+    exp = loaded.config.experiment
+    for need, key in ((need_force, "force"), (need_markers, "markers")):
+        if need and (exp is None or getattr(exp, key) is None):
+            raise ConfigError(f"{loaded.path}: experiment.{key} is required for this command "
+                              f"(a {key} CSV, relative to the config file)")
+    force = markers = None
+    if exp is not None and exp.force is not None:
+        force = read_force(loaded.resolve(exp.force))
+    if exp is not None and exp.markers is not None:
+        markers = read_markers(loaded.resolve(exp.markers))
+        check_markers_inside(markers, mesh.nodes, mesh.triangles)
+    return force, markers
+
+
+def _fmt(value: float, unit: str) -> str:
+    return f"{value:.4g} {unit}".strip()
+
+
+# ---------------------------------------------------------------------------------- commands
+def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = None,
+             overrides: Sequence[str] = ()) -> Summary:
+    """``rheosim mesh``: build the mesh of a config and write it as an HDF5 mesh (+ a PNG)."""
+    from rheosim.fe.mesh import node_sets
+    from rheosim.fe.mesh_io import write_mesh_h5
+
+    loaded = load_config(config, overrides)
+    mesh = build_mesh(loaded)
+    p = loaded.config.protocol
+    sets = node_sets(mesh, p.plate.width, plate_center(loaded))
+    outputs = []
+    if plot is not None:  # the PNG first: a failed plot must not leave a mesh file either
+        from rheosim.plots import plot_mesh
+
+        c = plate_center(loaded)
+        outputs.append(plot_mesh(plot, mesh.nodes, mesh.triangles,
+                                 plate=(c - p.plate.width / 2, c + p.plate.width / 2)))
+    write_mesh_h5(mesh, output)
+    outputs.insert(0, Path(output))
+    rows = [("nodes", str(mesh.n_nodes)), ("triangles", str(mesh.n_elements)),
+            ("area", _fmt(mesh.area, "m²")), ("plate nodes", str(len(sets.plate))),
+            ("floor nodes", str(len(sets.floor)))]
+    return Summary("mesh", rows, outputs)
+
+
+def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None):
+    """Run the FE simulation of a loaded config; return (mesh, SimulationResult, model)."""
+    from rheosim.fe.solver import simulate
+
+    cfg = loaded.config
+    mesh = build_mesh(loaded) if mesh is None else mesh
+    model = material_model(cfg.material)
+    output_every = max(1, int(round(cfg.solver.output_interval / cfg.solver.dt)))
+    result = simulate(
+        mesh, thickness=cfg.geometry.thickness, density=cfg.material.density, model=model,
+        poisson=cfg.material.poisson, protocol=build_protocol(loaded), dt=cfg.solver.dt,
+        output_every=output_every, mass=cfg.solver.mass, progress=progress,
+    )
+    return mesh, result, model
+
+
+def protocol_attrs(loaded: LoadedConfig) -> dict:
+    """The protocol's numbers (SI) for results files and plots."""
+    p = loaded.config.protocol
+    return {"speed": p.speed, "push_time": p.push_time, "hold_time": p.hold_time,
+            "recovery_time": p.recovery_time, "plate_width": p.plate.width,
+            "plate_center": plate_center(loaded)}
+
+
+def model_attrs(model, material) -> dict:
+    """A parallel model's parameters (SI) for results files."""
+    return {"E": list(model.E), "c": list(model.c), "alpha": list(model.alpha),
+            "dashpot": model.dashpot, "dashpot_alpha": model.dashpot_alpha,
+            "spring": model.spring, "poisson": material.poisson, "density": material.density}
+
+
+def write_plots(directory: Path | str, res: Results, stem: str = "") -> list[Path]:
+    """Force, shapes and mesh PNGs of a results object into ``directory``."""
+    from rheosim.plots import plot_force, plot_mesh, plot_shapes
+
+    d = Path(directory)
+    p = res.protocol
+    out = [
+        plot_force(d / f"{stem}force.png", res.time, res.plate_force, p["push_time"],
+                   p["hold_time"], res.experiment_time, res.experiment_force),
+        plot_shapes(d / f"{stem}shapes.png", res.triangles, res.initial_shape, res.held_shape,
+                    res.final_shape, res.markers),
+        plot_mesh(d / f"{stem}mesh.png", res.nodes, res.triangles,
+                  plate=(p["plate_center"] - p["plate_width"] / 2,
+                         p["plate_center"] + p["plate_width"] / 2)),
+    ]
+    return out
+
+
+def run_simulate(config: Path | str, output: Path | str, plots: Path | str | None = None,
+                 material: Path | str | None = None, overrides: Sequence[str] = (),
+                 progress: Progress = None) -> Summary:
+    """``rheosim simulate``: FE push-hold-release run → HDF5 results (+ PNG plots).
+
+    ``material`` is a fit file whose ``material:`` block replaces the config's material.
+    """
+    loaded = load_config(config, overrides, material=material)
+    mesh = build_mesh(loaded)
+    build_protocol(loaded)  # protocol errors before the long run
+    force, markers = load_experiment(loaded, mesh)
+    mesh, sim, model = simulate_config(loaded, mesh, progress)
+    res = Results(
+        nodes=mesh.nodes, triangles=mesh.triangles, time=sim.time, plate_force=sim.plate_force,
+        output_time=sim.output_time, displacement=sim.displacement,
+        initial_shape=sim.initial_shape, held_shape=sim.held_shape, final_shape=sim.final_shape,
+        model=model_attrs(model, loaded.config.material), protocol=protocol_attrs(loaded),
+        experiment_time=None if force is None else force.time,
+        experiment_force=None if force is None else force.force,
+        markers=None if markers is None else {"initial": markers.initial, "held": markers.held,
+                                              "final": markers.final},
+        attrs={"material_file": str(material or "")},
+    )
+    outputs = write_plots(plots, res) if plots is not None else []
+    write_results(output, res, config_text=loaded.text, config_path=str(loaded.path))
+    outputs.insert(0, Path(output))
+    top = np.max(mesh.nodes[:, 1])
+    rows = [("nodes / triangles", f"{mesh.n_nodes} / {mesh.n_elements}"),
+            ("time steps", str(len(sim.time) - 1)),
+            ("peak plate force", _fmt(float(np.max(sim.plate_force)), "N")),
+            ("force at end of hold", _fmt(_force_at(sim, loaded), "N")),
+            ("residual depth (top, final)",
+             _fmt(float(top - np.min(sim.final_shape[mesh.nodes[:, 1] >= top - 1e-12, 1])), "m"))]
+    if force is not None:
+        f_sim = np.interp(force.time, sim.time, sim.plate_force)
+        rows.append(("force RMSE vs experiment",
+                     _fmt(float(np.sqrt(np.mean((f_sim - force.force) ** 2))), "N")))
+    return Summary("simulate", rows, outputs)
+
+
+def _force_at(sim, loaded: LoadedConfig) -> float:
+    p = loaded.config.protocol
+    return float(np.interp(p.push_time + p.hold_time, sim.time, sim.plate_force))
