@@ -1,0 +1,196 @@
+"""Dual-moduli fit (§V-B, Table II): loading viscosities from the force, unloading from the shape.
+
+A dual-moduli branch has viscosity c_i⁺ = c_i + α_i up to the end of holding and
+c_i⁻ = c_i − α_i after it (Eqs. 35-37). The force up to release sees only c⁺, so the free force
+fit fixes E_i and c_i⁺. After release the residual depth (plate residual displacement along the
+push pattern v̂, see ``rheosim.fe.quasistatic``) is
+
+    s(∞) = Σ_i c_i⁻ x_i / Σ_i c_i⁻,   x_i = (1/c_i⁺) ∫_0^T σ_i dt   (at strain rate V: m),
+
+a weighted mean of the branch viscous displacements x_i with weights ∝ c_i⁻ (a parallel dashpot
+joins with x_d = V t_p). Hence s(∞) must lie strictly between min x_i and max x_i (else FitError),
+and for n ≥ 2 the final shape fixes only the ratios of the c_i⁻: a one-parameter (scale) family
+for n = 2 and more freedom for larger n.
+
+Rule that picks one member: the smallest change in log-viscosity,
+    minimise Σ_i (log c_i⁻ − log c_i⁺)²  subject to  s_model(τ_m) = s_measured,
+where s_model(τ_m) is the model's residual depth at the time τ_m after release at which the final
+shape was measured (``physics.ramp_hold.recovery_strain``, exact stress-free recovery), or s(∞)
+when the recovery was complete. Matching at τ_m rather than at ∞ accounts for a member that has
+not finished recovering; the result reports how far its recovery still has to go.
+
+When a recovery time history (residual depth s(τ_k) at several times after release) is given,
+the c_i⁻ are instead fitted to it by least squares (log c_i⁻, bounded), starting from the rule's
+member, and the rule is not used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares, minimize
+
+from rheosim.errors import FitError
+from rheosim.fit.force import ForceFit
+from rheosim.physics.models import ParallelModel
+from rheosim.physics.ramp_hold import hold_end_viscous_strains, recovery_strain, residual_strain
+
+#: Bound on |log c_i⁻ − log c_i⁺| (a factor e^20 ≈ 5e8 either way).
+MAX_LOG_CHANGE = 20.0
+
+
+@dataclass(frozen=True)
+class DualFit:
+    """Dual-moduli parameters (Table II layout) and how the residual shape is met.
+
+    model : ParallelModel with c = (c⁺ + c⁻)/2 and alpha = (c⁺ − c⁻)/2 (Pa·s).
+    branch_depths : x_i in m (the residual depth a branch alone would leave).
+    residual_depth_target / residual_depth_model : measured and modelled residual depth at
+        ``final_time`` (s after release; None = complete recovery), m.
+    residual_depth_limit : the model's s(∞), m; ``remaining_recovery`` = s_model(τ_m) − s(∞) as a
+        fraction of s(∞) (≈ 0 when the member had finished recovering at τ_m).
+    rule : "min-log-change" or "recovery-history".
+    """
+
+    model: ParallelModel
+    loading_c: np.ndarray
+    unloading_c: np.ndarray
+    branch_depths: np.ndarray
+    residual_depth_target: float
+    residual_depth_model: float
+    residual_depth_limit: float
+    remaining_recovery: float
+    final_time: float | None
+    rule: str
+    history_rmse: float | None = None
+
+    def to_dict(self) -> dict:
+        return {
+            "E": [float(v) for v in self.model.E],
+            "c": [float(v) for v in self.model.c],
+            "alpha": [float(v) for v in self.model.alpha],
+            "dashpot": float(self.model.dashpot),
+            "dashpot_alpha": float(self.model.dashpot_alpha),
+            "loading_c": [float(v) for v in self.loading_c],
+            "unloading_c": [float(v) for v in self.unloading_c],
+            "branch_depths_m": [float(v) for v in self.branch_depths],
+            "residual_depth_target_m": float(self.residual_depth_target),
+            "residual_depth_model_m": float(self.residual_depth_model),
+            "residual_depth_limit_m": float(self.residual_depth_limit),
+            "remaining_recovery": float(self.remaining_recovery),
+            "final_time_s": None if self.final_time is None else float(self.final_time),
+            "rule": self.rule,
+            "history_rmse_m": None if self.history_rmse is None else float(self.history_rmse),
+        }
+
+
+def dual_model(loading: ParallelModel, unloading_c: np.ndarray) -> ParallelModel:
+    """Dual-moduli model with loading viscosities of ``loading`` and unloading ``unloading_c``.
+
+    ``unloading_c`` holds c_i⁻ for the n branches (and the dashpot's last, if ``loading`` has one).
+    """
+    cp = np.asarray(loading.c, dtype=float)
+    cm = np.asarray(unloading_c, dtype=float)
+    n = loading.n
+    d_p, d_m = loading.dashpot, (float(cm[n]) if loading.dashpot > 0 else 0.0)
+    return ParallelModel(E=loading.E, c=tuple((cp + cm[:n]) / 2), alpha=tuple((cp - cm[:n]) / 2),
+                         dashpot=(d_p + d_m) / 2, dashpot_alpha=(d_p - d_m) / 2,
+                         spring=loading.spring)
+
+
+def fit_dual(
+    force_fit: ForceFit,
+    residual_depth: float,
+    final_time: float | None = None,
+    recovery_time: np.ndarray | None = None,
+    recovery_depth: np.ndarray | None = None,
+) -> DualFit:
+    """Choose the unloading viscosities c_i − α_i that reproduce the residual shape.
+
+    Parameters
+    ----------
+    force_fit : the free force fit (gives E_i and c_i + α_i; its speed, t_p, t_h are used).
+    residual_depth : measured residual depth s_m in m at ``final_time`` (``ShapeFit.
+        residual_depth_measured``).
+    final_time : s after release at which s_m was measured; None = complete recovery.
+    recovery_time, recovery_depth : optional recovery history, s after release and residual depth
+        in m; when given, the c_i⁻ are fitted to it (module docstring).
+
+    Raises
+    ------
+    FitError when the residual depth cannot be reached by any choice of c⁻ (outside the range of
+    the branch depths), or the model has a parallel spring (complete recovery).
+    """
+    lo = force_fit.model.loading()
+    if lo.spring > 0:
+        raise FitError("a model with a parallel spring recovers completely; no dual-moduli "
+                       "choice gives a residual shape")
+    V, tp, th = force_fit.speed, force_fit.push_time, force_fit.hold_time
+    x = hold_end_viscous_strains(lo, V, tp, th)
+    cp = np.asarray(lo.c, dtype=float)
+    if lo.dashpot > 0:
+        x, cp = np.append(x, V * tp), np.append(cp, lo.dashpot)
+    s_target = float(residual_depth)
+    if not np.isfinite(s_target) or s_target <= 0:
+        raise FitError(f"residual_depth must be a positive depth in m, got {residual_depth!r}")
+    if final_time is None and not (x.min() < s_target < x.max()):
+        raise FitError(
+            f"the residual depth {s_target:.4g} m is not reachable: a dual-moduli model's residual "
+            f"is a weighted mean of the branch depths, which span {x.min():.4g}..{x.max():.4g} m "
+            "(give more layers, or check the data)"
+        )
+
+    def model_of(z):
+        return dual_model(lo, cp * np.exp(z))
+
+    def depth_at(z, tau):
+        m = model_of(z)
+        if tau is None:
+            return residual_strain(m, V, tp, th)
+        return recovery_strain(m, V, tp, th, tau)
+
+    # Rule start: the ratio-only solution with one common shift (closed form for complete
+    # recovery: move the log-weights of the branches below and above the target apart).
+    z0 = np.zeros(cp.size)
+    above = x > s_target
+    if 0 < above.sum() < above.size:
+        # Σ c⁺ e^{z} (x − s) = 0 with z = +a on one side, −a on the other: solve for a.
+        pos = np.sum(cp[above] * (x[above] - s_target))
+        neg = np.sum(cp[~above] * (s_target - x[~above]))
+        a = 0.5 * np.log(neg / pos)
+        z0 = np.where(above, a, -a)
+    bnd = [(-MAX_LOG_CHANGE, MAX_LOG_CHANGE)] * cp.size
+    cons = {"type": "eq", "fun": lambda z: np.atleast_1d(depth_at(z, final_time) / s_target - 1.0)}
+    res = minimize(lambda z: float(z @ z), z0, jac=lambda z: 2 * z, constraints=[cons],
+                   bounds=bnd, method="SLSQP", options={"ftol": 1e-14, "maxiter": 500})
+    z = res.x
+    if abs(depth_at(z, final_time) / s_target - 1.0) > 1e-6:
+        raise FitError(
+            f"no dual-moduli unloading viscosities reproduce the residual depth {s_target:.4g} m "
+            f"at {final_time} s after release (branch depths {np.round(x, 9).tolist()} m)"
+        )
+    rule, hist_rmse = "min-log-change", None
+    if recovery_time is not None or recovery_depth is not None:
+        tau = np.asarray(recovery_time, dtype=float)
+        obs = np.asarray(recovery_depth, dtype=float)
+        if tau.shape != obs.shape or tau.ndim != 1 or tau.size < cp.size:
+            raise FitError(f"recovery history needs >= {cp.size} (time, depth) pairs of equal "
+                           f"length, got {tau.shape} and {obs.shape}")
+        if np.any(tau < 0) or not np.all(np.isfinite(obs)):
+            raise FitError("recovery history times must be >= 0 s after release and depths finite")
+        scale = float(np.max(np.abs(obs)))
+        fit = least_squares(lambda zz: (depth_at(zz, tau) - obs) / scale, z,
+                            bounds=(-MAX_LOG_CHANGE, MAX_LOG_CHANGE), method="trf",
+                            x_scale=1.0, ftol=1e-12, xtol=1e-12, gtol=1e-12)
+        z, rule = fit.x, "recovery-history"
+        hist_rmse = float(np.sqrt(np.mean((depth_at(z, tau) - obs) ** 2)))
+    m = model_of(z)
+    s_model = float(depth_at(z, final_time))
+    s_inf = float(depth_at(z, None))
+    return DualFit(
+        model=m, loading_c=cp, unloading_c=cp * np.exp(z), branch_depths=x,
+        residual_depth_target=s_target, residual_depth_model=s_model, residual_depth_limit=s_inf,
+        remaining_recovery=(s_model - s_inf) / s_inf, final_time=final_time, rule=rule,
+        history_rmse=hist_rmse,
+    )

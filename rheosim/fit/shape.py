@@ -1,0 +1,215 @@
+"""Shape fit: Poisson's ratio γ from the held shape, Σc from the residual shape (§IV-B, Eq. 34).
+
+Order of steps (the paper's, with the finite-measurement-time correction added):
+
+1. γ: bounded 1D minimisation of the RMS marker distance between the measured held shape and
+   the simulated one. The held shape depends on γ alone (FE notes): held displacement =
+   push depth (V t_p) × unit push field v̂(γ), one quasi-static elastic solve per evaluation.
+2. Residual depth: the final marker displacements are fitted, by linear least squares over the
+   markers, as s_m · v̂(γ̂) (the whole recovery stays in the pattern v̂: see
+   ``rheosim.fe.quasistatic``). s_m is the residual plate depth at the measurement time, m.
+3. Finite measurement time: a final shape measured τ_m after release is not yet the limit.
+   With a model's stress-free recovery curve ε(T + τ) (``physics.ramp_hold.recovery_strain``),
+   κ = ε(T + τ_m)/ε(∞) ≥ 1 and s_∞ = s_m/κ. The recovery curve needs the relaxation rates,
+   i.e. a force fit: call :func:`fit_shape` first without a model (κ = 1), fit the force, then
+   :func:`correct_viscosity_sum` with the fitted model (cheap: no new FE solve). The curve
+   depends on the individual c_i, so for the Σc-constrained story iterate fit-force(Σc) ↔
+   correction until Σc settles (``rheosim.fit.paper.fit_experiment`` does this).
+4. Σc from Eq. 34: s_∞ = ∫_0^T F dt / (Σc · g), so Σc = ∫F dt / (g s_∞), with ∫F dt from the
+   measured force by the trapezoid rule (F(0) = 0 assumed if the first sample is later).
+
+Standard error of γ (curvature based). The objective is S(γ) = Σ_k r_k(γ)², k over the N = 2m
+marker coordinates. For least squares S'' = 2(JᵀJ + Σ_k r_k r_k''); at a good fit the residuals
+are zero-mean noise and the second term is negligible, so JᵀJ ≈ S''/2 and the usual
+Var(γ̂) = σ² (JᵀJ)⁻¹ becomes Var(γ̂) ≈ 2σ²/S'', with σ² estimated by S(γ̂)/(N − 1). S'' comes from
+a central second difference at γ̂ (two extra solves).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from rheosim.errors import DataError, FitError
+from rheosim.fe.quasistatic import QuasiStatic
+from rheosim.fit.markers import MarkerData, marker_operator, rms_distance
+from rheosim.physics.models import ParallelModel
+from rheosim.physics.ramp_hold import recovery_strain, residual_strain
+
+#: Step of the central second difference of S(γ) used for the standard error of γ.
+CURVATURE_STEP = 2e-3
+
+
+@dataclass(frozen=True)
+class ShapeFit:
+    """Result of :func:`fit_shape`. Lengths in m, viscous moduli in Pa·s.
+
+    ``residual_depth_measured`` is s_m (plate residual depth at the measurement time),
+    ``residual_depth`` the limit s_∞ = s_m/κ; ``recovery_fraction`` is κ = ε(T+τ_m)/ε(∞) (1 when
+    the final shape was measured after complete recovery or no model was given), and
+    ``correction`` = Σc/Σc_uncorrected − 1 the relative change of Σc it causes.
+    """
+
+    poisson: float
+    poisson_se: float
+    g: float
+    force_integral: float
+    viscosity_sum: float
+    viscosity_sum_se: float
+    viscosity_sum_uncorrected: float
+    residual_depth: float
+    residual_depth_measured: float
+    recovery_fraction: float
+    correction: float
+    final_time: float | None
+    held_rms: float
+    final_rms: float
+    n_markers: int
+    n_evaluations: int
+    wall_time: float
+
+    def to_dict(self) -> dict:
+        """Plain floats for YAML output."""
+        out = {k: (float(v) if isinstance(v, float | np.floating) else v)
+               for k, v in self.__dict__.items()}
+        out["n_markers"] = int(self.n_markers)
+        out["n_evaluations"] = int(self.n_evaluations)
+        return out
+
+
+def force_integral(time: np.ndarray, force: np.ndarray, release_time: float) -> float:
+    """∫_0^T F dt in N·s by the trapezoid rule over samples with 0 ≤ t ≤ T (F(0) = 0 prepended).
+
+    Raises DataError when fewer than 2 samples lie in [0, T] or they do not reach T.
+    """
+    t = np.asarray(time, dtype=float)
+    f = np.asarray(force, dtype=float)
+    if t.shape != f.shape or t.ndim != 1:
+        raise DataError(f"time and force must be 1-D arrays of equal length, got {t.shape}, {f.shape}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(f))):
+        raise DataError("time and force must be finite (found NaN or inf)")
+    keep = (t >= 0.0) & (t <= release_time * (1 + 1e-12))
+    t, f = t[keep], f[keep]
+    if t.size < 2 or t[-1] < release_time * (1 - 1e-3):
+        raise DataError(
+            f"the force samples must cover 0 <= t <= t_p + t_h = {release_time:g} s for Eq. 34; "
+            f"they end at {t[-1] if t.size else float('nan'):g} s"
+        )
+    if t[0] > 0.0:
+        t, f = np.concatenate([[0.0], t]), np.concatenate([[0.0], f])
+    return float(np.trapezoid(f, t))
+
+
+def recovery_fraction(model: ParallelModel, push_time: float, hold_time: float,
+                      final_time: float | None) -> float:
+    """κ = ε(T + τ_m)/ε(∞) of the model's stress-free recovery (1 for τ_m = None)."""
+    if final_time is None:
+        return 1.0
+    limit = residual_strain(model, 1.0, push_time, hold_time)
+    if limit <= 0.0:
+        raise FitError("the recovery model recovers completely (ε(∞) = 0); it cannot explain a "
+                       "residual shape — give a model without a parallel spring")
+    return float(recovery_strain(model, 1.0, push_time, hold_time, final_time)) / limit
+
+
+def fit_shape(
+    quasi: QuasiStatic,
+    markers: MarkerData,
+    time: np.ndarray,
+    force: np.ndarray,
+    speed: float,
+    push_time: float,
+    hold_time: float,
+    recovery_model: ParallelModel | None = None,
+    poisson_bounds: tuple[float, float] = (0.0, 0.499),
+    xatol: float = 1e-5,
+) -> ShapeFit:
+    """Fit γ to the held shape and Σc to the residual shape (module docstring, steps 1-4).
+
+    Parameters
+    ----------
+    quasi : quasi-static solver of the mesh and plate geometry (``QuasiStatic.build``).
+    markers : measured marker positions (m) and the final-shape measurement time.
+    time, force : (N,) plate force samples, s and N (for ∫F dt of Eq. 34).
+    speed : plate speed V, m/s. push_time, hold_time : t_p, t_h in s.
+    recovery_model : model whose recovery curve corrects a final shape measured at a finite time
+        (``markers.final_time``); None = no correction (κ = 1).
+    poisson_bounds : search interval of γ. xatol : absolute tolerance on γ.
+
+    Returns
+    -------
+    ShapeFit (γ and its curvature standard error, g at γ̂, Σc with its marker-noise standard
+    error, residual depths, correction size, RMS shape errors).
+    """
+    t0 = _time.perf_counter()
+    lo, hi = (float(b) for b in poisson_bounds)
+    if not (-1.0 < lo < hi < 0.5):
+        raise FitError(f"poisson_bounds must satisfy -1 < lower < upper < 0.5, got {poisson_bounds}")
+    if not (np.isfinite(speed) and speed > 0 and push_time > 0 and hold_time >= 0):
+        raise FitError("speed and push_time must be > 0 and hold_time >= 0")
+    W = marker_operator(quasi.mesh, markers.initial)
+    depth = speed * push_time
+    held_disp = markers.held - markers.initial
+    n_eval = 0
+
+    def unit_field(gamma: float) -> np.ndarray:
+        nonlocal n_eval
+        n_eval += 1
+        return W @ quasi.push_velocity(gamma, 1.0)
+
+    def sse(gamma: float) -> float:
+        r = held_disp - depth * unit_field(gamma)
+        return float(np.sum(r * r))
+
+    opt = minimize_scalar(sse, bounds=(lo, hi), method="bounded", options={"xatol": xatol})
+    gamma = float(opt.x)
+    s_min = sse(gamma)
+    h = min(CURVATURE_STEP, 0.5 * (gamma - lo), 0.5 * (hi - gamma))
+    curv = (sse(gamma + h) - 2.0 * s_min + sse(gamma - h)) / h**2
+    n_obs = 2 * markers.n
+    sigma2 = s_min / max(n_obs - 1, 1)
+    gamma_se = float(np.sqrt(2.0 * sigma2 / curv)) if curv > 0 else float("inf")
+
+    w = unit_field(gamma)
+    g = float(quasi.plate_force_factor(gamma))
+    final_disp = markers.final - markers.initial
+    ww = float(np.sum(w * w))
+    s_m = float(np.sum(final_disp * w)) / ww
+    if s_m <= 0.0:
+        raise FitError("the final shape shows no residual deformation along the push pattern "
+                       f"(fitted residual depth {s_m:.3g} m); Σc (Eq. 34) needs a residual shape")
+    r_final = final_disp - s_m * w
+    s_m_se = float(np.sqrt(np.sum(r_final**2) / max(n_obs - 1, 1) / ww))
+    F_int = force_integral(time, force, push_time + hold_time)
+    sum_unc = F_int / (g * s_m)
+    fit = ShapeFit(
+        poisson=gamma, poisson_se=gamma_se, g=g, force_integral=F_int,
+        viscosity_sum=sum_unc, viscosity_sum_se=sum_unc * s_m_se / s_m,
+        viscosity_sum_uncorrected=sum_unc, residual_depth=s_m, residual_depth_measured=s_m,
+        recovery_fraction=1.0, correction=0.0, final_time=markers.final_time,
+        held_rms=rms_distance(markers.held, markers.initial + depth * w),
+        final_rms=rms_distance(markers.final, markers.initial + s_m * w),
+        n_markers=markers.n, n_evaluations=n_eval, wall_time=0.0,
+    )
+    if recovery_model is not None:
+        fit = correct_viscosity_sum(fit, recovery_model, push_time, hold_time)
+    return replace(fit, wall_time=_time.perf_counter() - t0)
+
+
+def correct_viscosity_sum(fit: ShapeFit, recovery_model: ParallelModel, push_time: float,
+                          hold_time: float) -> ShapeFit:
+    """Apply the finite-measurement-time correction of step 3 with ``recovery_model``.
+
+    Recomputes κ, s_∞ = s_m/κ and Σc = ∫F dt/(g s_∞) from the uncorrected values (so it can be
+    called repeatedly in an iteration); no FE solve.
+    """
+    kappa = recovery_fraction(recovery_model, push_time, hold_time, fit.final_time)
+    s_inf = fit.residual_depth_measured / kappa
+    vsum = fit.force_integral / (fit.g * s_inf)
+    rel_se = fit.viscosity_sum_se / fit.viscosity_sum
+    return replace(fit, residual_depth=s_inf, recovery_fraction=kappa, viscosity_sum=vsum,
+                   viscosity_sum_se=vsum * rel_se,
+                   correction=vsum / fit.viscosity_sum_uncorrected - 1.0)
