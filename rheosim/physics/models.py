@@ -63,7 +63,8 @@ class ParallelModel:
         c = _as_tuple(self.c, "c")
         if len(E) != len(c):
             raise ModelError(f"E and c must have the same length, got {len(E)} and {len(c)}")
-        alpha = _as_tuple(self.alpha, "alpha") if len(np.atleast_1d(self.alpha)) else (0.0,) * len(E)
+        has_alpha = len(np.atleast_1d(self.alpha)) > 0
+        alpha = _as_tuple(self.alpha, "alpha") if has_alpha else (0.0,) * len(E)
         if len(alpha) != len(E):
             raise ModelError(f"alpha must have one entry per branch ({len(E)}), got {len(alpha)}")
         _check_positive(E, "E", "Pa")
@@ -118,7 +119,7 @@ class ParallelModel:
         return any(a != 0.0 for a in self.alpha) or self.dashpot_alpha != 0.0
 
     def loading(self) -> ParallelModel:
-        """The linear model in force up to the end of holding: viscosities c_i + α_i (Eq. 36, κ=1)."""
+        """The linear model in force up to the end of holding: c_i + α_i (Eq. 36, κ=1)."""
         return ParallelModel(
             E=self.E,
             c=tuple(np.asarray(self.c) + np.asarray(self.alpha)),
