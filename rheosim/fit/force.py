@@ -319,6 +319,7 @@ def fit_force(
     n_starts: int = 8,
     bounds: tuple[float, float] | None = None,
     initial: ParallelModel | None = None,
+    g_se: float = 0.0,
 ) -> ForceFit:
     """Fit n Maxwell layers (and optionally a parallel dashpot) to a measured plate force (Eq. 33).
 
@@ -335,6 +336,9 @@ def fit_force(
     bounds : (τ_min, τ_max) relaxation-time bounds in s; default (smallest sample spacing,
         1000 × last sample time).
     initial : optional initial guess (its rates and viscous moduli), tried as an extra start.
+    g_se : standard error of g in m (from the γ fit, ``ShapeFit.g_se``). g scales the whole
+        force, so its uncertainty adds s_g² v vᵀ to Cov(log θ), v = ∂log θ̂/∂log g from the
+        implicit-function theorem (v = −1 for every parameter in the free mode). 0 = g exact.
 
     Returns
     -------
@@ -422,11 +426,14 @@ def fit_force(
     n_eval += polish.nfev + (polish.njev or 0)
     x_best = polish.x if 2.0 * polish.cost * scale**2 <= costs[best] else x_start
     reached = int(np.sum(costs <= costs[best] * (1.0 + REACH_RTOL) + 1e-14 * np.sum(y**2)))
+    if not (np.isfinite(g_se) and g_se >= 0):
+        raise FitError(f"g_se must be a standard error >= 0 in m, got {g_se!r}")
     return _finish(prob, x_best, costs, reached, n_eval, t0, push_time, hold_time, g,
-                   speed)
+                   speed, float(g_se) / float(g))
 
 
-def _finish(prob: _Problem, x, costs, reached, n_eval, t0, push_time, hold_time, g, speed):
+def _finish(prob: _Problem, x, costs, reached, n_eval, t0, push_time, hold_time, g, speed,
+            g_rel_se=0.0):
     n = prob.n
     rates = np.exp(x[:n])
     c = prob.coefficients(x)
@@ -448,7 +455,15 @@ def _finish(prob: _Problem, x, costs, reached, n_eval, t0, push_time, hold_time,
     constraint = None
     if prob.fixed_sum is not None:
         constraint = np.concatenate([np.zeros(n), c_all])
-    cov = stats.natural_covariance(values, stats.covariance_log(J, cost, constraint))
+    cov_log = stats.covariance_log(J, cost, constraint)
+    if g_rel_se > 0.0:
+        # ∂r/∂log g = F_model; θ̂(g) moves by v = −(JᵀJ)⁻¹JᵀF (restricted to the constraint).
+        Z = np.eye(values.size) if constraint is None else np.linalg.svd(
+            np.atleast_2d(constraint))[2][1:].T
+        a = np.linalg.lstsq(J @ Z, -(prob.gs * (A @ c_all)), rcond=None)[0]
+        v = Z @ a
+        cov_log = cov_log + g_rel_se**2 * np.outer(v, v)
+    cov = stats.natural_covariance(values, cov_log)
     se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     n_free = values.size - (0 if constraint is None else 1)
     dof = max(prob.t.size - n_free, 1)

@@ -14,7 +14,7 @@ Order of steps (the paper's, with the finite-measurement-time correction added):
    i.e. a force fit: call :func:`fit_shape` first without a model (κ = 1), fit the force, then
    :func:`correct_viscosity_sum` with the fitted model (cheap: no new FE solve). The curve
    depends on the individual c_i, so for the Σc-constrained story iterate fit-force(Σc) ↔
-   correction until Σc settles (``rheosim.fit.paper.fit_experiment`` does this).
+   correction until Σc settles (``rheosim.fit.pipeline.fit_experiment`` does this).
 4. Σc from Eq. 34: s_∞ = ∫_0^T F dt / (Σc · g), so Σc = ∫F dt / (g s_∞), with ∫F dt from the
    measured force by the trapezoid rule (F(0) = 0 assumed if the first sample is later).
 
@@ -51,11 +51,15 @@ class ShapeFit:
     ``residual_depth`` the limit s_∞ = s_m/κ; ``recovery_fraction`` is κ = ε(T+τ_m)/ε(∞) (1 when
     the final shape was measured after complete recovery or no model was given), and
     ``correction`` = Σc/Σc_uncorrected − 1 the relative change of Σc it causes.
+    ``g_se`` and ``viscosity_sum_se`` include the propagated uncertainty of γ̂ (g(γ) and the push
+    pattern change with γ); ``viscosity_sum_se`` also has the marker noise on s_m (the force
+    integral's noise is negligible and ignored).
     """
 
     poisson: float
     poisson_se: float
     g: float
+    g_se: float
     force_integral: float
     viscosity_sum: float
     viscosity_sum_se: float
@@ -176,18 +180,35 @@ def fit_shape(
     w = unit_field(gamma)
     g = float(quasi.plate_force_factor(gamma))
     final_disp = markers.final - markers.initial
+
+    def depth_of(wk: np.ndarray) -> float:
+        return float(np.sum(final_disp * wk)) / float(np.sum(wk * wk))
+
     ww = float(np.sum(w * w))
-    s_m = float(np.sum(final_disp * w)) / ww
+    s_m = depth_of(w)
     if s_m <= 0.0:
         raise FitError("the final shape shows no residual deformation along the push pattern "
                        f"(fitted residual depth {s_m:.3g} m); Σc (Eq. 34) needs a residual shape")
     r_final = final_disp - s_m * w
     s_m_se = float(np.sqrt(np.sum(r_final**2) / max(n_obs - 1, 1) / ww))
+    # γ's uncertainty reaches g and, through the push pattern, s_m: propagate it (the same
+    # γ̂ ± h solves as the curvature, cached by the quasi-static solver).
+    g_p, g_n = quasi.plate_force_factor(gamma + h), quasi.plate_force_factor(gamma - h)
+    g_se = abs(g_p - g_n) / (2 * h) * gamma_se
+    dlog_gs = (np.log(g_p * depth_of(unit_field(gamma + h)))
+               - np.log(g_n * depth_of(unit_field(gamma - h)))) / (2 * h)
+    # δlog Σc = −(k δγ + a), a = wᵀ(e_f − e_0)/(wᵀw s_m) the direct marker noise of s_m. The
+    # initial-position noise e_0 enters both δγ and a, so Cov(δγ, a) = σ_0² J_γᵀw /(J_γᵀJ_γ wᵀw s_m)
+    # with J_γ = V t_p ∂w/∂γ and σ_0² = half the residual variance (equal noise in every shape).
+    J_g = depth * (unit_field(gamma + h) - unit_field(gamma - h)) / (2 * h)
+    cov_ga = 0.5 * sigma2 * float(np.sum(J_g * w)) / (float(np.sum(J_g * J_g)) * ww * s_m)
+    var = (s_m_se / s_m) ** 2 + (dlog_gs * gamma_se) ** 2 + 2 * dlog_gs * cov_ga
+    sum_rel_se = float(np.sqrt(max(var, (s_m_se / s_m) ** 2 * 1e-4)))
     F_int = force_integral(time, force, push_time + hold_time)
     sum_unc = F_int / (g * s_m)
     fit = ShapeFit(
-        poisson=gamma, poisson_se=gamma_se, g=g, force_integral=F_int,
-        viscosity_sum=sum_unc, viscosity_sum_se=sum_unc * s_m_se / s_m,
+        poisson=gamma, poisson_se=gamma_se, g=g, g_se=float(g_se), force_integral=F_int,
+        viscosity_sum=sum_unc, viscosity_sum_se=sum_unc * sum_rel_se,
         viscosity_sum_uncorrected=sum_unc, residual_depth=s_m, residual_depth_measured=s_m,
         recovery_fraction=1.0, correction=0.0, final_time=markers.final_time,
         held_rms=rms_distance(markers.held, markers.initial + depth * w),
