@@ -8,7 +8,8 @@ reduces to the zeros of
 (a compliance or a modulus over s evaluated at s = −x). φ increases strictly between
 consecutive poles from −∞ to +∞, so it has exactly one zero in each interval (p_{k−1}, p_k), and
 one more in (p_last, p_last + Σw/C] when C > 0 (there φ rises from −∞ to C, and at
-x = p_last + Σw/C already Σ_k w_k/(x − p_k) ≤ Σw/(x − p_last) = C).
+x = p_last + Σw/C already Σ_k w_k/(x − p_k) ≤ Σw/(x − p_last) = C; the search bracket ends at
+p_last + 2Σw/C, where φ >= C/2 > 0 strictly, so rounding cannot hide the sign change).
 
 The zeros are found by a bracketed root finder (Brent) on φ multiplied by the bracket's
 distances to its poles, h(x) = φ(x)(x − lo)(hi − x), which is finite at the bracket ends, so
@@ -59,7 +60,8 @@ def interlaced_roots(p: np.ndarray, w: np.ndarray, constant: float = 0.0) -> np.
 
     Returns
     -------
-    zeros, shape (m − 1,) if constant == 0 else (m,); zero k lies in (p[k], p[k+1]).
+    zeros, shape (m − 1,) if constant == 0 else (m,); zero k lies in (p[k], p[k+1]) (the last,
+    when constant > 0, beyond p[-1]).
     """
     p = np.asarray(p, dtype=float)
     w = np.asarray(w, dtype=float)
@@ -78,7 +80,7 @@ def interlaced_roots(p: np.ndarray, w: np.ndarray, constant: float = 0.0) -> np.
         roots.append(brentq(h, lo, hi, xtol=1e-300, rtol=_RTOL, maxiter=500))
     if constant > 0.0 and m > 0:
         lo = p[-1]
-        hi = lo + np.sum(w) / constant
+        hi = lo + 2.0 * np.sum(w) / constant   # φ(hi) >= C/2 > 0 (module docstring)
         po, wo, wlo = p[:-1], w[:-1], w[-1]
 
         def h_last(x):
@@ -91,9 +93,9 @@ def interlaced_roots(p: np.ndarray, w: np.ndarray, constant: float = 0.0) -> np.
 def residue_weights(x: np.ndarray, p: np.ndarray, w: np.ndarray) -> np.ndarray:
     """1 / (x_k Σ_i w_i/(p_i − x_k)²) for each zero x_k: the weights of the reciprocal function.
 
-    If φ(−s)... has zeros x_k, then 1/(s·φ) (serial → parallel) or 1/φ (parallel → serial)
-    has simple poles at s = −x_k with residues fixed by φ'(x_k) = Σ w_i/(p_i − x_k)²; all
-    terms are positive, so the result is positive and accurate.
+    With s = −x, the reciprocal of the partial-fraction function has simple poles at the zeros
+    x_k, with residues fixed by φ'(x_k) = Σ_i w_i/(p_i − x_k)² (see conversion.py for the two
+    uses). All terms are positive, so the result is positive and accurate to rounding.
 
     Parameters
     ----------

@@ -106,3 +106,94 @@ def recovery_dae(model: ParallelModel, p: float, tp: float, th: float, tau_eval:
     vals = np.array([strain(sol.y[:, k]) for k in range(len(ts))])
     lookup = dict(zip(ts, vals, strict=True))
     return np.array([lookup[t] for t in np.asarray(tau_eval, float)]), lookup[tau_end]
+
+
+def parallel_stress_ode(model: ParallelModel, t: np.ndarray, strain: np.ndarray,
+                        switch_time: float = np.inf) -> np.ndarray:
+    """Stress of a parallel model for a piecewise-linear strain, interval by interval (Radau).
+
+    Branch viscosities c + α on intervals ending at or before switch_time, c − α after; the
+    dashpot stress at sample k is c_d × the rate of the interval ending there (left limit), at
+    t_0 the rate of the first interval. Branches start at E_i ε(t_0) (a step from rest).
+    """
+    E = np.asarray(model.E)
+    alpha = np.asarray(model.alpha)
+    t = np.asarray(t, float)
+    strain = np.asarray(strain, float)
+    if t[0] < switch_time < t[-1] and switch_time not in t:
+        k = int(np.searchsorted(t, switch_time))
+        strain = np.insert(strain, k, np.interp(switch_time, t, strain))
+        t = np.insert(t, k, switch_time)
+        drop = k
+    else:
+        drop = None
+    sig = E * strain[0]
+    out = np.empty(len(t))
+    rates = np.diff(strain) / np.diff(t)
+    scale = max(np.max(np.abs(strain)) * (np.sum(E) + 1.0), 1e-300)
+    cd_first = model.dashpot + (model.dashpot_alpha if t[1] <= switch_time else
+                                -model.dashpot_alpha)
+    out[0] = np.sum(sig) + cd_first * rates[0] + model.spring * strain[0]
+    for k in range(len(t) - 1):
+        kappa = 1.0 if t[k + 1] <= switch_time else -1.0
+        c = np.asarray(model.c) + kappa * alpha
+        q = rates[k]
+        sol = solve_ivp(lambda _t, y, c=c, q=q: E * q - E / c * y, (t[k], t[k + 1]), sig,
+                        method="Radau", jac=lambda _t, y, c=c: np.diag(-E / c), rtol=RTOL,
+                        atol=1e-14 * scale)
+        sig = sol.y[:, -1]
+        cd = model.dashpot + kappa * model.dashpot_alpha
+        out[k + 1] = np.sum(sig) + cd * q + model.spring * strain[k + 1]
+    return np.delete(out, drop) if drop is not None else out
+
+
+def serial_stress_ode(model, t: np.ndarray, strain: np.ndarray) -> np.ndarray:
+    """Stress of a serial model (Eq. 2) for a piecewise-linear strain from rest, ε(t_0) = 0.
+
+    Type 1: with Kelvin strains ε_i, σ = c_d(q + Σ r_i ε_i)/(1 + c_d Σ 1/c_i) (eliminating the
+    dashpot strain ε − Σε_i), ε̇_i = σ/c_i − r_i ε_i. Type 2: states ε_i and the dashpot strain
+    ε_d, σ = E_s(ε − Σε_i − ε_d), ε̇_d = σ/c_d. Dashpot rates are left limits at the samples.
+    """
+    E, c = np.asarray(model.E), np.asarray(model.c)
+    r, w, cd, n = E / c, 1.0 / c, model.dashpot, len(E)
+    rates = np.diff(strain) / np.diff(t)
+    if model.spring is None:
+        def sigma(y, q, _t):
+            return cd * (q + np.dot(r, y)) / (1.0 + cd * np.sum(w))
+
+        def rhs(_t, y, q):
+            return w * sigma(y, q, _t) - r * y
+
+        y = np.zeros(n)
+    else:
+        Es = model.spring
+
+        def sigma(y, q, _t, t0=None, e0=None):
+            return Es * (_strain(_t) - np.sum(y[:n]) - y[n])
+
+        def rhs(_t, y, q):
+            s = sigma(y, q, _t)
+            return np.concatenate((w * s - r * y[:n], [s / cd]))
+
+        y = np.zeros(n + 1)
+
+    def _strain(tt):
+        return np.interp(tt, t, strain)
+
+    out = np.empty(len(t))
+    out[0] = sigma(y, rates[0], t[0])
+    scale = np.max(np.abs(strain))
+    for k in range(len(t) - 1):
+        q = rates[k]
+        sol = solve_ivp(rhs, (t[k], t[k + 1]), y, method="Radau", args=(q,), rtol=RTOL,
+                        atol=1e-15 * scale)
+        y = sol.y[:, -1]
+        out[k + 1] = sigma(y, q, t[k + 1])
+    return out
+
+
+def random_history(rng, n_samples: int = 12, t_end: float = 30.0):
+    """Random piecewise-linear strain from rest: non-uniform times, rates of both signs."""
+    t = np.sort(np.concatenate(([0.0, t_end], rng.uniform(0, t_end, n_samples - 2))))
+    strain = np.concatenate(([0.0], np.cumsum(rng.normal(0, 0.02, n_samples - 1))))
+    return t, strain
