@@ -26,3 +26,39 @@ bench: install
 
 clean:
 	rm -rf $(VENV) out build *.egg-info
+
+# ---- demo: the paper's whole workflow on both sample experiments (owned by the CLI layer) ----
+# One file target per step under out/<sample>/, so `make -j2 demo` runs the samples in parallel
+# and an interrupted run resumes where it stopped. Copy this pattern for batch runs of your own.
+SAMPLES := clay sweets
+RHEOSIM := $(BIN)/rheosim
+
+demo: $(SAMPLES:%=out/%/report/report.md)
+	@echo
+	@for s in $(SAMPLES); do echo "report: out/$$s/report/report.md"; done
+
+out/%/mesh.h5: configs/%.yaml $(STAMP)
+	$(RHEOSIM) mesh $< -o $@ --plot out/$*/mesh.png -q
+
+out/%/shape_fit.yaml: configs/%.yaml out/%/mesh.h5
+	$(RHEOSIM) fit-shape $< -o $@ -q
+
+out/%/force_fit_free.yaml: configs/%.yaml out/%/shape_fit.yaml
+	$(RHEOSIM) fit-force $< -o $@ --shape-fit out/$*/shape_fit.yaml --free -q
+
+out/%/force_fit_sum.yaml: configs/%.yaml out/%/shape_fit.yaml
+	$(RHEOSIM) fit-force $< -o $@ --shape-fit out/$*/shape_fit.yaml -q
+
+out/%/dual_fit.yaml: configs/%.yaml out/%/shape_fit.yaml
+	$(RHEOSIM) fit-force $< -o $@ --shape-fit out/$*/shape_fit.yaml --dual-moduli -q
+
+out/%/results.h5: configs/%.yaml out/%/dual_fit.yaml
+	$(RHEOSIM) simulate $< -o $@ --material out/$*/dual_fit.yaml -q
+
+out/%/report/report.md: out/%/results.h5 out/%/shape_fit.yaml out/%/force_fit_free.yaml \
+		out/%/force_fit_sum.yaml out/%/dual_fit.yaml
+	$(RHEOSIM) report $< out/$*/shape_fit.yaml out/$*/force_fit_free.yaml \
+		out/$*/force_fit_sum.yaml out/$*/dual_fit.yaml -o out/$*/report -q
+
+.PRECIOUS: out/%/mesh.h5 out/%/shape_fit.yaml out/%/force_fit_free.yaml out/%/force_fit_sum.yaml \
+	out/%/dual_fit.yaml out/%/results.h5

@@ -148,6 +148,80 @@ def simulate_cmd(
                                        progress), quiet, "simulating")
 
 
+@app.command("fit-shape", epilog="Example:  rheosim fit-shape configs/clay.yaml -o "
+             "out/clay/shape_fit.yaml")
+def fit_shape_cmd(
+    config: Config,
+    output: Annotated[Path, typer.Option("--output", "-o", help="Fit file (YAML) to write.")],
+    overrides: Sets = None,
+    quiet: Quiet = False,
+) -> None:
+    """Fit Poisson's ratio to the held shape and Σc to the residual shape (Eq. 34).
+
+    Needs experiment.force and experiment.markers in the config. The written file has a
+    material: block (the config's branches with the fitted γ) and a fit: block with γ, Σc,
+    their standard errors, the finite-measurement-time correction and the RMS shape errors.
+    """
+    from rheosim.workflow_fit import run_fit_shape
+
+    _run(lambda progress: run_fit_shape(config, output, overrides or (), progress), quiet,
+         "fitting the shape")
+
+
+@app.command("fit-force", epilog="Examples:  rheosim fit-force configs/clay.yaml -o "
+             "out/clay/force_fit.yaml --shape-fit out/clay/shape_fit.yaml --free   "
+             "(Table I, set 1);  rheosim fit-force configs/clay.yaml -o out/clay/sum_fit.yaml "
+             "--shape-fit out/clay/shape_fit.yaml   (set 2, Σc from the shape);  "
+             "rheosim fit-force configs/sweets.yaml -o out/sweets/dual_fit.yaml --shape-fit "
+             "out/sweets/shape_fit.yaml --dual-moduli   (Table II)")
+def fit_force_cmd(
+    config: Config,
+    output: Annotated[Path, typer.Option("--output", "-o", help="Fit file (YAML) to write.")],
+    shape_fit: Annotated[Path | None, typer.Option(
+        help="Shape fit file: γ for g, and Σc (fixed) unless --free or --dual-moduli.")] = None,
+    viscosity_sum: Annotated[float | None, typer.Option(
+        help="Fix Σc to this value, Pa·s (excludes --shape-fit).")] = None,
+    layers: Annotated[int | None, typer.Option(
+        help="Number of Maxwell layers (default: fit.layers of the config).")] = None,
+    dual_moduli: Annotated[bool, typer.Option(
+        "--dual-moduli", help="Dual-moduli fit (Eqs. 35-37): loading viscosities from the "
+        "force, unloading ones from the residual shape (needs --shape-fit).")] = False,
+    free: Annotated[bool, typer.Option(
+        "--free", help="Free fit of all E_i, c_i (Table I, first set), even with --shape-fit."
+    )] = False,
+    overrides: Sets = None,
+    quiet: Quiet = False,
+) -> None:
+    """Fit E_i and c_i to the plate force with the analytic Eqs. 31-33 (no FE in the loop).
+
+    The mode comes from the options (--dual-moduli, --viscosity-sum, --free; --shape-fit alone
+    fixes Σc to the shape fit's value), else from fit.mode of the config. Every fit is checked by
+    an FE re-simulation; its force and shape errors are in the fit file.
+    """
+    from rheosim.workflow_fit import run_fit_force
+
+    _run(lambda progress: run_fit_force(config, output, shape_fit, viscosity_sum, layers,
+                                        dual_moduli, free, overrides or (), progress),
+         quiet, "fitting the force")
+
+
+@app.command("report", epilog="Example:  rheosim report out/clay/results.h5 "
+             "out/clay/shape_fit.yaml out/clay/force_fit.yaml -o out/clay/report")
+def report_cmd(
+    results: Annotated[Path, typer.Argument(help="HDF5 results file from 'rheosim simulate'.",
+                                            show_default=False)],
+    fits: Annotated[list[Path] | None, typer.Argument(
+        help="Fit files from fit-shape / fit-force.", show_default=False)] = None,
+    output: Annotated[Path, typer.Option("--output", "-o", help="Report folder to write.")] = ...,
+    quiet: Quiet = False,
+) -> None:
+    """Write a report folder: force/shape/mesh PNGs and report.md with Table I/II-style tables,
+    fit statistics and FE re-simulation errors."""
+    from rheosim.report import write_report
+
+    _run(lambda progress: write_report(results, fits or [], output), quiet, "report")
+
+
 def main() -> None:
     """Console-script entry point."""
     app()

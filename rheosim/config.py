@@ -150,9 +150,21 @@ class Experiment(_Strict):
 
 
 class Bounds(_Strict):
-    E: tuple[Positive, Positive] = Field((1e2, 1e8), description="search range of E_i, Pa")
-    c: tuple[Positive, Positive] = Field((1e3, 1e10), description="search range of c_i, Pa·s")
-    poisson: tuple[Positive, Positive] = Field((0.05, 0.49), description="range of γ (-)")
+    relaxation_time: tuple[Positive, Positive] | None = Field(
+        None, description="search range [low, high] of τ_i = c_i/E_i, s (default: from the "
+        "sampling interval to 1000 × the test length)"
+    )
+    poisson: tuple[Positive, Positive] = Field((0.05, 0.49), description="search range of γ")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Bounds:
+        for name in ("relaxation_time", "poisson"):
+            b = getattr(self, name)
+            if b is not None and not b[0] < b[1]:
+                raise ValueError(f"{name}: expected [low, high] with low < high, got {list(b)}")
+        if not self.poisson[1] < 0.5:
+            raise ValueError(f"poisson: expected an upper bound < 0.5, got {self.poisson[1]}")
+        return self
 
 
 class Weights(_Strict):
@@ -169,7 +181,8 @@ class Fit(_Strict):
     bounds: Bounds = Field(default_factory=Bounds)
     seed: int = Field(0, description="seed of the deterministic multi-start")
     starts: int = Field(16, ge=1, le=1000, description="number of multi-start initial guesses")
-    weights: Weights = Field(default_factory=Weights)
+    weights: Weights = Field(default_factory=Weights,
+                             description="joint mode: λ = shape / (force + shape)")
 
 
 class RunConfig(_Strict):

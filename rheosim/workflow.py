@@ -106,10 +106,10 @@ def _fmt(value: float, unit: str) -> str:
 def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = None,
              overrides: Sequence[str] = ()) -> Summary:
     """``rheosim mesh``: build the mesh of a config and write it as an HDF5 mesh (+ a PNG)."""
+    loaded = load_config(config, overrides)
     from rheosim.fe.mesh import node_sets
     from rheosim.fe.mesh_io import write_mesh_h5
 
-    loaded = load_config(config, overrides)
     mesh = build_mesh(loaded)
     p = loaded.config.protocol
     sets = node_sets(mesh, p.plate.width, plate_center(loaded))
@@ -128,17 +128,22 @@ def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = N
     return Summary("mesh", rows, outputs)
 
 
-def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None):
-    """Run the FE simulation of a loaded config; return (mesh, SimulationResult, model)."""
+def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, model=None,
+                    poisson: float | None = None):
+    """Run the FE simulation of a loaded config; return (mesh, SimulationResult, model).
+
+    ``model`` (a ParallelModel) and ``poisson`` replace the config's material when given.
+    """
     from rheosim.fe.solver import simulate
 
     cfg = loaded.config
     mesh = build_mesh(loaded) if mesh is None else mesh
-    model = material_model(cfg.material)
+    model = material_model(cfg.material) if model is None else model
     output_every = max(1, int(round(cfg.solver.output_interval / cfg.solver.dt)))
     result = simulate(
         mesh, thickness=cfg.geometry.thickness, density=cfg.material.density, model=model,
-        poisson=cfg.material.poisson, protocol=build_protocol(loaded), dt=cfg.solver.dt,
+        poisson=cfg.material.poisson if poisson is None else poisson,
+        protocol=build_protocol(loaded), dt=cfg.solver.dt,
         output_every=output_every, mass=cfg.solver.mass, progress=progress,
     )
     return mesh, result, model
@@ -186,8 +191,8 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     """
     loaded = load_config(config, overrides, material=material)
     mesh = build_mesh(loaded)
-    build_protocol(loaded)  # protocol errors before the long run
-    force, markers = load_experiment(loaded, mesh)
+    force, markers = load_experiment(loaded, mesh)  # data errors before the long run
+    build_protocol(loaded)
     mesh, sim, model = simulate_config(loaded, mesh, progress)
     res = Results(
         nodes=mesh.nodes, triangles=mesh.triangles, time=sim.time, plate_force=sim.plate_force,
@@ -219,4 +224,6 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
 
 def _force_at(sim, loaded: LoadedConfig) -> float:
     p = loaded.config.protocol
-    return float(np.interp(p.push_time + p.hold_time, sim.time, sim.plate_force))
+    # just before the release: at t_p + t_h itself the stored sample may already be unloaded
+    t = (p.push_time + p.hold_time) * (1 - 1e-9)
+    return float(np.interp(t, sim.time, sim.plate_force))

@@ -1,0 +1,39 @@
+# Commercial clay (paper Table I, clay set 1), synthetic experiment in sample_data/clay.
+# All quantities SI: m, s, Pa, Pa·s, kg/m³.
+geometry:
+  width: 0.06        # m
+  height: 0.02       # m
+  thickness: 0.03    # m (out of plane)
+  mesh: {nx: 24, ny: 8, pattern: crossed}
+
+material:            # the model `simulate` runs (here: the values that made the sample data);
+                     # fits ignore E/c and write a fit file with the same block
+  density: 1800.0    # kg/m³
+  poisson: 0.2902
+  branches:
+    - {type: maxwell, E: 3.1753e4, c: 1.3291e7}
+    - {type: maxwell, E: 7.2168e4, c: 6.9737e5}
+
+protocol:
+  plate: {width: 0.02, center: 0.03, contact: stick}
+  floor: fixed
+  speed: 1.0e-3      # m/s
+  push_time: 5.0     # s
+  hold_time: 60.0    # s
+  recovery_time: 200.0  # s
+
+solver:
+  dt: 0.05           # s
+  output_interval: 1.0  # s
+  mass: lumped
+
+experiment:
+  force: ../sample_data/clay/force.csv
+  markers: ../sample_data/clay/markers.csv
+  final_time: 265.0  # s, when the final shape was photographed
+
+fit:
+  layers: 2
+  mode: free
+  seed: 0
+  starts: 16

@@ -1,0 +1,213 @@
+"""``rheosim report``: a folder with the plots and a ``report.md`` for one experiment.
+
+The report holds parameter tables shaped like the paper's Table I (c1+c2, γ, E_i, c_i, e(θ)) and
+Table II (dual moduli E_i, c_i, α_i), the fit statistics (standard errors, 95 % intervals, starts,
+AIC/BIC, shape-fit errors), the FE re-simulation errors of every fit, and the errors of the
+results file's own simulation against the experiment.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from rheosim import __version__
+from rheosim.config import load_fit_file
+from rheosim.errors import ConfigError
+from rheosim.results import Results, atomic_output, read_results
+from rheosim.workflow import Summary, write_plots
+
+_SUP = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+MODE_TITLES = {"free": "free (Table I, set 1)", "viscosity-sum": "Σc fixed (Table I, set 2)",
+               "dual": "dual moduli (Table II)", "joint": "joint force + shape"}
+
+
+def sci(value: float | None, digits: int = 4) -> str:
+    """1.3291e7 → '1.3291×10⁷' (the paper's notation); None → '–'."""
+    if value is None or not np.isfinite(value):
+        return "–"
+    if value == 0:
+        return "0"
+    exp = int(np.floor(np.log10(abs(value))))
+    if -2 <= exp <= 3:
+        return f"{value:.{digits}g}"
+    return f"{value / 10**exp:.{digits}f}×10{str(exp).translate(_SUP)}"
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _load_fits(paths: Sequence[Path | str]) -> list[tuple[Path, dict, dict]]:
+    fits = []
+    for p in paths:
+        f = load_fit_file(p)
+        if f.fit.get("kind") not in ("shape", "force"):
+            raise ConfigError(f"{p}: fit.kind must be 'shape' or 'force' (a file written by "
+                              "rheosim fit-shape or fit-force)")
+        fits.append((Path(p), f.fit, f.material.model_dump(exclude_none=True)))
+    return fits
+
+
+def table_one(force_fits: list[tuple[Path, dict, dict]]) -> str:
+    """Table I layout: one row per linear force fit (free, Σc fixed, joint)."""
+    n = max(len(f["force"]["E"]) for _, f, _ in force_fits)
+    header = ["fit", "c₁+…+cₙ (Pa·s)", "γ", *[f"E{i} (Pa)" for i in range(1, n + 1)],
+              *[f"c{i} (Pa·s)" for i in range(1, n + 1)], "e(θ) (N²)"]
+    rows = []
+    for path, fit, _ in force_fits:
+        model = fit["joint"] if fit["mode"] == "joint" else fit["force"]
+        E, c = list(model["E"]), list(model["c"])
+        E += [None] * (n - len(E))
+        c += [None] * (n - len(c))
+        cost = fit["joint"]["force_cost_N2"] if fit["mode"] == "joint" else fit["force"]["cost_N2"]
+        total = sum(v for v in c if v is not None) + float(model.get("dashpot", 0.0))
+        rows.append([f"{MODE_TITLES.get(fit['mode'], fit['mode'])} `{path.name}`", sci(total),
+                     f"{fit['poisson']:.4f}", *map(sci, E), *map(sci, c), sci(cost)])
+    return _table(header, rows)
+
+
+def table_two(path: Path, fit: dict) -> str:
+    """Table II layout (dual moduli) with the loading and unloading viscosities."""
+    d = fit["dual"]
+    rows = [[str(i), sci(E), sci(c), sci(a), sci(lo), sci(un)] for i, (E, c, a, lo, un) in
+            enumerate(zip(d["E"], d["c"], d["alpha"], d["loading_c"], d["unloading_c"],
+                          strict=False), start=1)]
+    return (f"From `{path.name}` (γ = {fit['poisson']:.4f}; residual depth "
+            f"{d['residual_depth_model_m'] * 1e3:.4g} mm modelled vs "
+            f"{d['residual_depth_target_m'] * 1e3:.4g} mm measured; rule: {d['rule']}).\n\n"
+            + _table(["layer i", "E_i (Pa)", "c_i (Pa·s)", "α_i (Pa·s)",
+                      "c_i+α_i (loading)", "c_i−α_i (unloading)"], rows))
+
+
+def _force_statistics(path: Path, fit: dict) -> str:
+    ff = fit["force"]
+    rows = [[name, sci(p["value"]), sci(p["standard_error"], 3),
+             f"[{sci(p['ci95'][0])}, {sci(p['ci95'][1])}]"] for name, p in
+            ff["parameters"].items()]
+    what = " force fit of the loading viscosities c_i+α_i:" if fit["mode"] == "dual" else ""
+    out = (f"**{MODE_TITLES.get(fit['mode'], fit['mode'])}** (`{path.name}`):{what} e(θ) = "
+           f"{sci(ff['cost_N2'])} N², RMSE = {ff['rmse_N']:.4g} N, R² = {ff['r_squared']:.6f}, "
+           f"{ff['n_samples']} samples, {ff['n_free_parameters']} free parameters; "
+           f"{ff['n_reached_best']} of {ff['n_starts']} starts reached the best fit; "
+           f"{ff['n_evaluations']} evaluations in {ff['wall_time_s'] * 1e3:.0f} ms.\n\n")
+    out += _table(["parameter", "value", "standard error", "95 % interval"], rows)
+    if "layer_selection" in fit:
+        ls = fit["layer_selection"]
+        out += "\nModel selection (lower is better):\n\n" + _table(
+            ["layers n", "e(θ) (N²)", "AIC", "BIC"],
+            [[str(k), sci(c), f"{a:.1f}", f"{b:.1f}"] for k, c, a, b in
+             zip(ls["n_layers"], ls["cost_N2"], ls["aic"], ls["bic"], strict=True)])
+        out += f"\nAIC prefers n = {ls['best_aic']}, BIC prefers n = {ls['best_bic']}.\n"
+    return out + "\n"
+
+
+def _shape_statistics(path: Path, fit: dict) -> str:
+    s = fit["shape"]
+    rows = [["Poisson's ratio γ", f"{s['poisson']:.4f}", f"{s['poisson_se']:.4f}"],
+            ["Σc (Eq. 34), Pa·s", sci(s["viscosity_sum"]), sci(s["viscosity_sum_se"], 3)],
+            ["Σc before the finite-time correction, Pa·s", sci(s["viscosity_sum_uncorrected"]),
+             ""],
+            ["finite-time correction of Σc", f"{100 * s['correction']:+.3f} %", ""],
+            ["residual depth measured / limit, mm", f"{s['residual_depth_measured'] * 1e3:.4f} / "
+             f"{s['residual_depth'] * 1e3:.4f}", ""],
+            ["held / final RMS marker error, µm", f"{s['held_rms'] * 1e6:.1f} / "
+             f"{s['final_rms'] * 1e6:.1f}", ""],
+            ["markers", str(s["n_markers"]), ""]]
+    return f"**Shape fit** (`{path.name}`):\n\n" + _table(["quantity", "value", "standard error"],
+                                                          rows) + "\n"
+
+
+def _selfcheck_table(force_fits: list[tuple[Path, dict, dict]]) -> str:
+    rows = []
+    for _, fit, _ in force_fits:
+        c = fit.get("selfcheck")
+        if not c:
+            continue
+
+        def get(k, scale=1.0, fmt="{:.4g}", c=c):
+            return fmt.format(c[k] * scale) if k in c else "–"
+
+        rows.append([f"{MODE_TITLES.get(fit['mode'], fit['mode'])}",
+                     get("fe_force_rmse"), get("surrogate_force_rmse"),
+                     get("fe_force_rmse_relative", 100, "{:.2f} %"),
+                     get("fe_held_rms", 1e6, "{:.1f}"), get("fe_final_rms", 1e6, "{:.1f}"),
+                     get("fe_residual_depth_error", 100, "{:+.2f} %"),
+                     get("surrogate_residual_depth_error", 100, "{:+.2f} %")])
+    if not rows:
+        return "No fit file carries an FE re-simulation.\n"
+    return _table(["fit", "FE force RMSE (N)", "surrogate force RMSE (N)", "FE RMSE / peak",
+                   "FE held RMS (µm)", "FE final RMS (µm)", "FE residual depth error",
+                   "surrogate residual depth error"], rows)
+
+
+def results_errors(res: Results) -> list[tuple[str, str]]:
+    """The results file's simulation against its experiment data (force; markers)."""
+    from rheosim.fe.mesh import TriMesh
+    from rheosim.fit.markers import marker_displacements
+
+    rows = []
+    if res.experiment_time is not None:
+        f = np.interp(res.experiment_time, res.time, res.plate_force)
+        err = f - res.experiment_force
+        peak = float(np.max(np.abs(res.experiment_force)))
+        rmse = float(np.sqrt(np.mean(err**2)))
+        rows += [("force RMSE over the whole run", f"{rmse:.4g} N ({100 * rmse / peak:.2f} % "
+                  "of the peak)"), ("peak force simulated / measured",
+                                    f"{np.max(res.plate_force):.4g} / {peak:.4g} N")]
+    if res.markers is not None:
+        mesh = TriMesh(res.nodes, res.triangles)
+        ini = res.markers["initial"]
+        for key, shape in (("held", res.held_shape), ("final", res.final_shape)):
+            sim = ini + marker_displacements(mesh, shape - res.nodes, ini)
+            rms = float(np.sqrt(np.mean(np.sum((sim - res.markers[key]) ** 2, axis=1))))
+            rows.append((f"{key}-shape RMS marker error", f"{rms * 1e6:.1f} µm"))
+    return rows
+
+
+def write_report(results: Path | str, fits: Sequence[Path | str], output: Path | str) -> Summary:
+    """Write ``output/`` with force.png, shapes.png, mesh.png and report.md."""
+    res = read_results(results)
+    loaded = _load_fits(fits)
+    out = Path(output)
+    plots = write_plots(out, res)
+    shape_fits = [f for f in loaded if f[1]["kind"] == "shape"]
+    force_fits = [f for f in loaded if f[1]["kind"] == "force"]
+    linear = [f for f in force_fits if f[1]["mode"] != "dual"]
+    dual = [f for f in force_fits if f[1]["mode"] == "dual"]
+    m = res.model
+    md = [f"# rheosim report: `{Path(results).name}`\n",
+          f"rheosim {__version__}; results created {res.attrs.get('created', '?')} from "
+          f"`{res.attrs.get('config_path', '?')}`"
+          + (f" with material `{res.attrs['material_file']}`" if res.attrs.get("material_file")
+             else "") + ".\n",
+          "## Simulated model\n",
+          _table(["γ", "density (kg/m³)", "E_i (Pa)", "c_i (Pa·s)", "α_i (Pa·s)"],
+                 [[f"{m['poisson']:.4f}", f"{m['density']:g}", ", ".join(map(sci, m["E"])),
+                   ", ".join(map(sci, m["c"])), ", ".join(map(sci, m["alpha"]))]]),
+          "\n![plate force](force.png)\n\n![shapes](shapes.png)\n\n![mesh](mesh.png)\n",
+          "## Simulation against the experiment\n"]
+    errs = results_errors(res)
+    md.append(_table(["quantity", "value"], errs) if errs else "No experiment data in the "
+              "results file.\n")
+    if linear:
+        md += ["\n## Table I: linear force fits\n", table_one(linear)]
+    for path, fit, _ in dual:
+        md += ["\n## Table II: dual-moduli fit\n", table_two(path, fit)]
+    if shape_fits or force_fits:
+        md.append("\n## Fit statistics\n")
+        md += [_shape_statistics(p, f) for p, f, _ in shape_fits]
+        md += [_force_statistics(p, f) for p, f, _ in force_fits]
+    if force_fits:
+        md += ["## FE re-simulation of every fit\n",
+               "Each fitted model simulated with the full dynamic FE model beside the analytic "
+               "surrogate used in the fit (force up to release; shapes at the markers).\n\n",
+               _selfcheck_table(force_fits)]
+    with atomic_output(out / "report.md") as tmp:
+        tmp.write_text("\n".join(md), encoding="utf-8")
+    rows = [("fit files", str(len(loaded))), *errs]
+    return Summary("report", rows, [out / "report.md", *plots])

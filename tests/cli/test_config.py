@@ -1,0 +1,119 @@
+"""Config loading: every sample config validates; every bad input is one precise line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from rheosim.config import format_loc, load_config, load_fit_file, material_model
+from rheosim.errors import ConfigError
+
+from .conftest import CONFIGS, edited
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
+def test_every_sample_config_loads(path: Path) -> None:
+    loaded = load_config(path)
+    cfg = loaded.config
+    assert cfg.experiment is not None
+    # experiment paths resolve relative to the config file, so they exist from any cwd
+    assert loaded.resolve(cfg.experiment.force).is_file()
+    assert loaded.resolve(cfg.experiment.markers).is_file()
+    model = material_model(cfg.material)
+    assert model.n == len([b for b in cfg.material.branches if b.type == "maxwell"])
+
+
+def test_format_loc() -> None:
+    assert format_loc(("material", "branches", 1, "E")) == "material.branches[1].E"
+    assert format_loc(()) == ""
+
+
+# (old text, new text, substrings the one-line message must contain)
+BAD = {
+    "malformed YAML": ("  floor: fixed", "  floor: [fixed", ["malformed YAML", ":20:"]),
+    "unknown key": ("hold_time:", "hold_tme:", ["protocol.hold_tme", "unknown key",
+                                                "did you mean 'hold_time'", ":22:"]),
+    "missing field": ("  density: 1800.0    # kg/m³\n", "", ["material.density",
+                                                             "missing required field", "kg/m³"]),
+    "negative modulus": ("E: 7.2168e4", "E: -5", ["material.branches[1].E", "> 0", ":15:",
+                                                  "got -5"]),
+    "zero modulus": ("c: 1.3291e7", "c: 0", ["material.branches[0].c", "> 0", ":14:"]),
+    "gamma zero": ("poisson: 0.2902", "poisson: 0", ["material.poisson", "> 0"]),
+    "gamma half": ("poisson: 0.2902", "poisson: 0.5", ["material.poisson", "< 0.5"]),
+    "dt zero": ("dt: 0.05", "dt: 0", ["solver.dt", "> 0", ":26:"]),
+    "dt negative": ("dt: 0.05", "dt: -0.01", ["solver.dt", "> 0"]),
+    "plate wider": ("{width: 0.02, center: 0.03", "{width: 0.08, center: 0.03",
+                    ["protocol.plate.width", "geometry.width", "wider than the body"]),
+    "plate off body": ("center: 0.03", "center: 0.055", ["protocol.plate.center", "off the body"]),
+    "push too deep": ("push_time: 5.0", "push_time: 25.0", ["protocol.speed", "push depth",
+                                                            "geometry.height"]),
+    "bad enum": ("contact: stick", "contact: glue", ["protocol.plate.contact", "'stick'",
+                                                     "'glue'"]),
+    "branch field": ("{type: maxwell, E: 3.1753e4, c: 1.3291e7}", "{type: dashpot, E: 1, c: 2}",
+                     ["material.branches[0]", "takes no 'E'"]),
+    "text for number": ("width: 0.06", "width: six", ["geometry.width", "a number", "'six'"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD), ids=str)
+def test_bad_config_is_one_precise_line(case: str, clay_copy: Path) -> None:
+    old, new, parts = BAD[case]
+    edited(clay_copy, old, new)
+    with pytest.raises(ConfigError) as info:
+        load_config(clay_copy)
+    msg = str(info.value)
+    assert "\n" not in msg
+    assert msg.startswith(str(clay_copy))
+    for part in parts:
+        assert part in msg, (part, msg)
+
+
+def test_missing_config_file(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="file not found"):
+        load_config(tmp_path / "nope.yaml")
+
+
+def test_empty_and_non_mapping_config(tmp_path: Path) -> None:
+    (tmp_path / "e.yaml").write_text("")
+    with pytest.raises(ConfigError, match="empty file"):
+        load_config(tmp_path / "e.yaml")
+    (tmp_path / "l.yaml").write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="expected a mapping"):
+        load_config(tmp_path / "l.yaml")
+
+
+def test_overrides_apply_and_are_validated(clay_copy: Path) -> None:
+    cfg = load_config(clay_copy, overrides=["solver.dt=0.5", "fit.layers=3"]).config
+    assert cfg.solver.dt == 0.5 and cfg.fit.layers == 3
+    with pytest.raises(ConfigError, match=r"solver\.dt.*> 0"):
+        load_config(clay_copy, overrides=["solver.dt=-1"])
+    with pytest.raises(ConfigError, match="KEY=VALUE"):
+        load_config(clay_copy, overrides=["solver.dt"])
+
+
+def test_serial_model_is_converted(clay_copy: Path) -> None:
+    """A serial type-1 model with one Kelvin element is a 3-element model; its parallel
+    equivalent must have the same total viscosity seen by a slow creep (c_dashpot) – we only
+    check here that the config path reaches the converter and yields a valid parallel model."""
+    text = clay_copy.read_text()
+    start = text.index("  branches:")
+    end = text.index("protocol:")
+    clay_copy.write_text(text[:start] + "  serial: {E: [3.0e4], c: [1.0e6], dashpot: 1.0e7}\n\n"
+                         + text[end:])
+    model = material_model(load_config(clay_copy).config.material)
+    assert model.n >= 1
+    assert all(e > 0 for e in model.E)
+
+
+def test_material_override_from_fit_file(clay_copy: Path, tmp_path: Path) -> None:
+    fit = tmp_path / "fit.yaml"
+    fit.write_text("material:\n  density: 1000.0\n  poisson: 0.3\n  branches:\n"
+                   "    - {type: maxwell, E: 1.0e4, c: 1.0e6}\nfit: {mode: free}\n")
+    cfg = load_config(clay_copy, material=fit).config
+    assert cfg.material.poisson == 0.3 and len(cfg.material.branches) == 1
+    assert load_fit_file(fit).fit == {"mode": "free"}
+    fit.write_text("material:\n  density: 1000.0\n  poisson: 0.3\n  branches:\n"
+                   "    - {type: maxwell, E: -1.0e4, c: 1.0e6}\n")
+    with pytest.raises(ConfigError, match=r"fit\.yaml:5: material\.branches\[0\]\.E"):
+        load_config(clay_copy, material=fit)
