@@ -1,0 +1,130 @@
+"""Factorized symmetric positive definite systems, reused for many back-substitutions.
+
+Two back ends, chosen by size:
+
+* banded Cholesky after reverse Cuthill–McKee (LAPACK dpbtrf/dpbtrs called directly, no
+  per-call checks): the fastest back-substitution for small and medium 2D meshes;
+* SuperLU with the MMD_AT_PLUS_A ordering: less fill than the band once the band gets wide.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.linalg.lapack import dpbtrf, dpbtrs
+from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+#: the banded back end is used while n·(bandwidth+1) stays below this many entries (~8 MB).
+BANDED_MAX_ENTRIES = 1_000_000
+
+
+def rcm_order(A: sp.csr_matrix) -> np.ndarray:
+    """Reverse Cuthill–McKee permutation of a structurally symmetric matrix, shape (n,)."""
+    return np.asarray(reverse_cuthill_mckee(A.tocsr(), symmetric_mode=True), dtype=np.int64)
+
+
+def bandwidth(A: sp.spmatrix) -> int:
+    """Half bandwidth max |i − j| over the non-zeros of A."""
+    C = A.tocoo()
+    return int(np.abs(C.row - C.col).max()) if C.nnz else 0
+
+
+def choose_backend(A: sp.csr_matrix, backend: str = "auto") -> str:
+    """"banded" or "superlu" for a matrix already in RCM order ("auto": by band size)."""
+    if backend in ("banded", "superlu"):
+        return backend
+    if backend != "auto":
+        raise ValueError(f"unknown linear solver {backend!r}; expected auto, banded or superlu")
+    return "banded" if A.shape[0] * (bandwidth(A) + 1) <= BANDED_MAX_ENTRIES else "superlu"
+
+
+class SPDFactor:
+    """A factorized SPD matrix; ``solve(b)`` overwrites and returns b for the banded back end.
+
+    Parameters
+    ----------
+    A : SPD matrix, shape (n, n), ideally already in RCM order (the band is what it is).
+    backend : "banded" or "superlu".
+    """
+
+    def __init__(self, A: sp.csr_matrix, backend: str) -> None:
+        self.backend = backend
+        self.n = A.shape[0]
+        if backend == "banded":
+            U = sp.triu(A, format="coo")
+            kd = int((U.col - U.row).max()) if U.nnz else 0
+            ab = np.zeros((kd + 1, self.n), order="F")
+            ab[kd + U.row - U.col, U.col] = U.data
+            cb, info = dpbtrf(ab, lower=0, overwrite_ab=1)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"system matrix not positive definite (info={info})")
+            self._cb = cb
+            self.nbytes = cb.nbytes
+        else:
+            self._lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A")
+            self.nbytes = int((self._lu.L.nnz + self._lu.U.nnz) * 12)
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """x = A⁻¹ b, shape (n,)."""
+        if self.backend == "banded":
+            x, _ = dpbtrs(self._cb, b, lower=0, overwrite_b=1)
+            return x
+        return self._lu.solve(b)
+
+
+_SETTERS = (
+    ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
+    ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
+    ("openblas_set_num_threads", "openblas_get_num_threads"),
+    ("openblas_set_num_threads64_", "openblas_get_num_threads64_"),
+)
+
+
+def _openblas_handles() -> list[tuple[object, object]]:
+    """(set, get) thread-count functions of every OpenBLAS loaded in this process (Linux)."""
+    if not sys.platform.startswith("linux"):
+        return []
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = {line.split()[-1] for line in fh if "openblas" in line.lower()}
+    except OSError:
+        return []
+    out = []
+    for path in sorted(paths):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for set_name, get_name in _SETTERS:
+            setter, getter = getattr(lib, set_name, None), getattr(lib, get_name, None)
+            if setter is not None and getter is not None:
+                getter.restype = ctypes.c_int
+                out.append((setter, getter))
+                break
+    return out
+
+
+@contextmanager
+def single_threaded_blas() -> Iterator[None]:
+    """Run BLAS/LAPACK single-threaded inside the block, restoring the thread counts after.
+
+    Why: each time step does one banded back-substitution of ~10⁵ flops plus short vector
+    operations; OpenBLAS threads only add synchronisation there. Measured on the 2-core
+    machine (40×20 mesh, 1,640 dofs): dpbtrs 40 µs single-threaded vs 65 µs threaded, dpbtrf
+    0.5 ms vs 10-70 ms when other processes share the cores. No-op where OpenBLAS is not found.
+    """
+    handles = _openblas_handles()
+    saved = [(setter, getter()) for setter, getter in handles]
+    for setter, _ in saved:
+        setter(1)
+    try:
+        yield
+    finally:
+        for setter, n in saved:
+            setter(n)
