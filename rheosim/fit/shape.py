@@ -84,8 +84,14 @@ class ShapeFit:
         return out
 
 
-def force_integral(time: np.ndarray, force: np.ndarray, release_time: float) -> float:
+def force_integral(time: np.ndarray, force: np.ndarray, release_time: float,
+                   return_se: bool = False) -> float | tuple[float, float]:
     """∫_0^T F dt in N·s by the trapezoid rule over samples with 0 ≤ t ≤ T (F(0) = 0 prepended).
+
+    With ``return_se`` also its standard error from the force noise: σ_F is estimated without a
+    model from the second differences of the samples (white noise gives Var(Δ²F) = 6σ_F²; the
+    median absolute deviation ignores the few kinks of the signal), and Var(∫F) = σ_F² Σ w_k²
+    with the trapezoid weights w_k.
 
     Raises DataError when fewer than 2 samples lie in [0, T] or they do not reach T.
     """
@@ -102,9 +108,20 @@ def force_integral(time: np.ndarray, force: np.ndarray, release_time: float) -> 
             f"the force samples must cover 0 <= t <= t_p + t_h = {release_time:g} s for Eq. 34; "
             f"they end at {t[-1] if t.size else float('nan'):g} s"
         )
+    noisy_f = f
     if t[0] > 0.0:
         t, f = np.concatenate([[0.0], t]), np.concatenate([[0.0], f])
-    return float(np.trapezoid(f, t))
+    value = float(np.trapezoid(f, t))
+    if not return_se:
+        return value
+    d2 = np.diff(noisy_f, 2)
+    sigma = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / np.sqrt(6.0) if d2.size else 0.0
+    w = np.zeros(t.size)
+    w[:-1] += 0.5 * np.diff(t)
+    w[1:] += 0.5 * np.diff(t)
+    if t.size > noisy_f.size:
+        w = w[1:]  # the prepended F(0) = 0 is exact
+    return value, sigma * float(np.sqrt(np.sum(w * w)))
 
 
 def recovery_fraction(model: ParallelModel, push_time: float, hold_time: float,
@@ -204,7 +221,8 @@ def fit_shape(
     cov_ga = 0.5 * sigma2 * float(np.sum(J_g * w)) / (float(np.sum(J_g * J_g)) * ww * s_m)
     var = (s_m_se / s_m) ** 2 + (dlog_gs * gamma_se) ** 2 + 2 * dlog_gs * cov_ga
     sum_rel_se = float(np.sqrt(max(var, (s_m_se / s_m) ** 2 * 1e-4)))
-    F_int = force_integral(time, force, push_time + hold_time)
+    F_int, F_int_se = force_integral(time, force, push_time + hold_time, return_se=True)
+    sum_rel_se = float(np.hypot(sum_rel_se, F_int_se / F_int))
     sum_unc = F_int / (g * s_m)
     fit = ShapeFit(
         poisson=gamma, poisson_se=gamma_se, g=g, g_se=float(g_se), force_integral=F_int,

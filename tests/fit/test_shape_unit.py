@@ -91,3 +91,17 @@ def test_force_integral_and_errors():
     with pytest.raises(FitError, match="poisson_bounds"):
         fit_shape(QS, data(np.random.default_rng(2)), TIME, FORCE, V, T_P, T_H,
                   poisson_bounds=(0.2, 0.6))
+
+
+def test_force_integral_standard_error_matches_monte_carlo():
+    # Smooth signal with kinks (Eqs. 31-32) + white noise: the second-difference noise estimate
+    # and Σw² must reproduce the Monte-Carlo spread of ∫F dt (200 draws: ±10% sampling; 20%).
+    rng = np.random.default_rng(8)
+    sigma = 0.01 * FORCE.max()
+    vals, ses = [], []
+    for _ in range(200):
+        v, se = force_integral(TIME, FORCE + sigma * rng.standard_normal(TIME.size), T_P + T_H,
+                               return_se=True)
+        vals.append(v)
+        ses.append(se)
+    assert np.std(vals, ddof=1) == pytest.approx(np.mean(ses), rel=0.2)

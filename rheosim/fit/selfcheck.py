@@ -1,0 +1,140 @@
+"""Every fit checks itself: re-simulate the fitted material with the FE engine (Eqs. 29-30, 37).
+
+The fits use the analytic surrogate (Eqs. 31-32 force, quasi-static push field, exact 1D
+recovery). :func:`selfcheck` runs the full dynamic FE simulation of the same protocol with the
+fitted parameters and reports, beside the surrogate's errors against the data:
+
+* force: RMSE (N) and e(θ) (N², Eq. 33) over the force samples with t ≤ t_p + t_h, and the RMSE
+  relative to the peak measured force;
+* shape: RMS marker distance of the held and final shapes (m), and the residual depth (the
+  least-squares amplitude of the final marker displacements along the unit push field at the
+  markers, m) with its error relative to the measured residual depth.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass
+
+import numpy as np
+
+from rheosim.errors import FitError
+from rheosim.fe.mesh import TriMesh
+from rheosim.fe.protocol import push_hold_release
+from rheosim.fe.quasistatic import QuasiStatic
+from rheosim.fe.solver import simulate
+from rheosim.fit.force import surrogate_force
+from rheosim.fit.markers import MarkerData, marker_operator, rms_distance
+from rheosim.physics.models import ParallelModel
+from rheosim.physics.ramp_hold import recovery_strain, residual_strain
+
+
+@dataclass(frozen=True)
+class SelfCheck:
+    """FE re-simulation errors beside the surrogate's (N, N², m; relative errors dimensionless)."""
+
+    peak_force: float
+    fe_force_rmse: float
+    fe_force_cost: float
+    surrogate_force_rmse: float
+    surrogate_force_cost: float
+    fe_held_rms: float
+    fe_final_rms: float
+    surrogate_held_rms: float
+    surrogate_final_rms: float
+    measured_residual_depth: float
+    fe_residual_depth: float
+    surrogate_residual_depth: float
+    fe_residual_depth_error: float
+    surrogate_residual_depth_error: float
+    recovery_time: float
+    dt: float
+    wall_time: float
+
+    @property
+    def fe_force_rmse_relative(self) -> float:
+        """FE force RMSE / peak measured force."""
+        return self.fe_force_rmse / self.peak_force
+
+    def to_dict(self) -> dict:
+        out = {k: float(v) for k, v in self.__dict__.items()}
+        out["fe_force_rmse_relative"] = float(self.fe_force_rmse_relative)
+        return out
+
+
+def selfcheck(
+    mesh: TriMesh,
+    thickness: float,
+    density: float,
+    model: ParallelModel,
+    poisson: float,
+    time: np.ndarray,
+    force: np.ndarray,
+    markers: MarkerData,
+    speed: float,
+    push_time: float,
+    hold_time: float,
+    plate_width: float,
+    plate_center: float,
+    contact: str = "stick",
+    floor: str = "fixed",
+    dt: float | None = None,
+    recovery_time: float | None = None,
+) -> SelfCheck:
+    """Simulate ``model`` with the FE engine and compare force and shapes with the data.
+
+    Parameters
+    ----------
+    mesh, thickness (m), density (kg/m³), model, poisson : the fitted material on the body.
+    time, force : measured force samples (s, N). markers : measured marker positions.
+    speed (m/s), push_time, hold_time (s), plate_width, plate_center (m), contact, floor : the
+        experiment's protocol and geometry.
+    dt : FE time step in s (default t_p/100). recovery_time : simulated time after release, s
+        (default ``markers.final_time``; required when that is None).
+    """
+    t0 = _time.perf_counter()
+    t_rec = markers.final_time if recovery_time is None else float(recovery_time)
+    if t_rec is None or t_rec <= 0:
+        raise FitError("selfcheck needs the time after release at which the final shape was "
+                       "measured: set markers.final_time or give recovery_time (> 0 s)")
+    h = push_time / 100.0 if dt is None else float(dt)
+    protocol = push_hold_release(speed, push_time, hold_time, t_rec, plate_width, plate_center,
+                                 contact, floor)
+    out_every = max(1, int(round((push_time + hold_time + t_rec) / h)) // 4)
+    sim = simulate(mesh, thickness, density, model, poisson, protocol, h, output_every=out_every)
+    t = np.asarray(time, dtype=float)
+    f = np.asarray(force, dtype=float)
+    keep = (t >= 0) & (t <= (push_time + hold_time) * (1 + 1e-12))
+    t, f = t[keep], f[keep]
+    fe_f = np.interp(t, sim.time, sim.plate_force)
+    quasi = QuasiStatic.build(mesh, thickness, plate_width, plate_center, contact, floor)
+    sur_f = surrogate_force(model, t, quasi.plate_force_factor(poisson), speed, push_time)
+    W = marker_operator(mesh, markers.initial)
+    w = W @ quasi.push_velocity(poisson, 1.0)
+    held_fe = markers.initial + W @ (sim.held_shape - sim.initial_shape)
+    final_fe = markers.initial + W @ (sim.final_shape - sim.initial_shape)
+
+    def depth(final_positions):
+        return float(np.sum((final_positions - markers.initial) * w) / np.sum(w * w))
+
+    s_meas = depth(markers.final)
+    s_fe = depth(final_fe)
+    if markers.final_time is None and recovery_time is None:
+        s_sur = residual_strain(model, speed, push_time, hold_time)
+    else:
+        s_sur = float(recovery_strain(model, speed, push_time, hold_time, t_rec))
+    e_fe, e_sur = fe_f - f, sur_f - f
+    return SelfCheck(
+        peak_force=float(np.max(np.abs(f))),
+        fe_force_rmse=float(np.sqrt(np.mean(e_fe**2))), fe_force_cost=float(e_fe @ e_fe),
+        surrogate_force_rmse=float(np.sqrt(np.mean(e_sur**2))),
+        surrogate_force_cost=float(e_sur @ e_sur),
+        fe_held_rms=rms_distance(held_fe, markers.held),
+        fe_final_rms=rms_distance(final_fe, markers.final),
+        surrogate_held_rms=rms_distance(markers.initial + speed * push_time * w, markers.held),
+        surrogate_final_rms=rms_distance(markers.initial + s_sur * w, markers.final),
+        measured_residual_depth=s_meas, fe_residual_depth=s_fe, surrogate_residual_depth=s_sur,
+        fe_residual_depth_error=(s_fe - s_meas) / s_meas,
+        surrogate_residual_depth_error=(s_sur - s_meas) / s_meas,
+        recovery_time=float(t_rec), dt=h, wall_time=_time.perf_counter() - t0,
+    )
