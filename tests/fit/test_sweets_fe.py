@@ -1,0 +1,59 @@
+"""The paper's sweets story (§V, Tables I-II) on FE-simulated data from the dual-moduli Table II.
+
+Truth: Table II, E = (1.0553e4, 3.7340e4) Pa, c = (6.6093e6, 7.8618e4) Pa·s,
+α = (6.6027e6, 3.7403e4) Pa·s, γ = 0.3353 (Table I); c + α is Table I's first sweets set. The
+force carries 0.5% noise, the markers 20 µm; the final shape is taken 200 s after release.
+"""
+
+import numpy as np
+import pytest
+
+from rheosim.fit.pipeline import fit_experiment
+from rheosim.fit.selfcheck import selfcheck
+from rheosim.physics.models import ParallelModel
+
+from .synthetic import T_H, T_P, V, simulate_experiment
+
+TABLE2 = ParallelModel(E=(1.0553e4, 3.7340e4), c=(6.6093e6, 7.8618e4), alpha=(6.6027e6, 3.7403e4))
+TABLE1_SET1 = np.array([1.0553e4, 3.7340e4, 1.3212e7, 1.1602e5])  # E1, E2, c1, c2
+
+
+@pytest.fixture(scope="module")
+def story():
+    exp = simulate_experiment(TABLE2, 0.3353)
+    f, md = exp.noisy(np.random.default_rng(0), force_noise=0.005)
+    fit = fit_experiment(exp.quasi, md, exp.time, f, V, T_P, T_H, dual=True)
+    return exp, f, md, fit
+
+
+def test_free_linear_fit_returns_table_1_first_set(story):
+    _, _, _, fit = story
+    tol = np.maximum(0.02 * TABLE1_SET1, 3 * fit.free.standard_errors)
+    assert np.all(np.abs(fit.free.values - TABLE1_SET1) <= tol)
+    assert fit.shape.poisson == pytest.approx(0.3353, abs=0.005)
+
+
+def test_honouring_the_residual_shape_raises_the_force_error_many_fold(story):
+    exp, f, md, fit = story
+    # Σc from the residual shape (Eq. 34) is far below the free fit's Σc, as in Table I.
+    assert fit.constrained.model.viscosity_sum == pytest.approx(fit.shape.viscosity_sum, rel=1e-9)
+    assert fit.shape.viscosity_sum < 0.2 * fit.free.model.viscosity_sum
+    # Paper: e(θ) 0.8388 → 186.48 N² (×222). Here: at least ×20.
+    assert fit.constrained.cost > 20 * fit.free.cost
+    # And the free fit, good in force, misses the residual shape badly (FE re-simulation).
+    chk = selfcheck(model=fit.free.model, poisson=fit.shape.poisson, time=exp.time, force=f,
+                    markers=md, **exp.selfcheck_kwargs())
+    assert chk.fe_force_rmse_relative < 0.0055  # ≈ the 0.5% noise
+    assert chk.fe_residual_depth_error < -0.5
+
+
+def test_dual_moduli_fit_reproduces_force_and_residual_shape_in_fe(story):
+    exp, f, md, fit = story
+    d = fit.dual
+    np.testing.assert_allclose(d.loading_c, fit.free.model.c, rtol=1e-12)
+    chk = selfcheck(model=d.model, poisson=fit.shape.poisson, time=exp.time, force=f,
+                    markers=md, **exp.selfcheck_kwargs())
+    assert chk.fe_force_rmse_relative <= 0.02
+    assert abs(chk.fe_residual_depth_error) <= 0.05
+    # The picked member has (nearly) finished recovering at the measurement time.
+    assert abs(d.remaining_recovery) < 0.01
