@@ -57,3 +57,19 @@ def test_dual_moduli_fit_reproduces_force_and_residual_shape_in_fe(story):
     assert abs(chk.fe_residual_depth_error) <= 0.05
     # The picked member has (nearly) finished recovering at the measurement time.
     assert abs(d.remaining_recovery) < 0.01
+
+
+def test_joint_fit_shows_the_compromise(story):
+    from rheosim.fit.joint import joint_tradeoff
+
+    exp, f, md, fit = story
+    sweep = joint_tradeoff(fit.free, exp.time, f, fit.shape.residual_depth_measured,
+                           md.final_time, weights=(0.0, 0.1, 0.5, 0.9, 0.99))
+    costs = np.array([j.force_cost for j in sweep])
+    errs = np.abs([j.residual_depth_error for j in sweep])
+    # λ = 0 is the free force fit; raising λ trades force error for shape error, monotonically.
+    assert costs[0] == pytest.approx(fit.free.cost, rel=1e-6)
+    assert np.all(np.diff(costs) > 0) and np.all(np.diff(errs) < 0)
+    assert errs[0] > 0.5 and errs[-1] < 0.01
+    assert costs[-1] > 100 * costs[0]
+    assert sweep[2].to_dict()["weight"] == 0.5
