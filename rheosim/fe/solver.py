@@ -158,7 +158,7 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_eve
     layers = np.zeros((out_idx.size, n_lay, mesh.n_nodes, 2)) if store_layer_forces else None
     n_y = n_lay + (1 if model.spring > 0 else 0)
     state = np.zeros((2 + n_y, n_dof))  # [u, v, F_1..F_n, (E_s M_γ u)] in the original ordering
-    every = max(1, n_total // 100)
+    every = -(-n_total // 100)  # at most ~100 progress calls
     held = None
 
     def store(i: int, u: np.ndarray, Y: np.ndarray, inv: np.ndarray) -> None:
