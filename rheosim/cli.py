@@ -65,7 +65,7 @@ def _run(work: Callable[[Callable[[float], None] | None], Any], quiet: bool,
     from rich.console import Console
 
     err = Console(stderr=True)
-    if quiet:
+    if quiet or not err.is_terminal:  # no bar in logs and pipes (make, CI)
         summary = _guarded(lambda: work(None))
     else:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn

@@ -217,7 +217,7 @@ class LoadedConfig:
 
     def where(self, loc: Loc) -> str:
         """``file:line: dotted.path`` for one-line messages."""
-        return f"{self.path}:{line_of(self.marks, loc)}: {format_loc(loc)}"
+        return place(self.path, self.marks, loc)
 
 
 def format_loc(loc: Loc) -> str:
@@ -226,6 +226,13 @@ def format_loc(loc: Loc) -> str:
     for part in loc:
         out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
     return out
+
+
+def place(source: Path, marks: dict[Loc, int], loc: Loc) -> str:
+    """``file:line: dotted.path`` (``file (--set): path`` for command-line overrides)."""
+    line = line_of(marks, loc)
+    head = f"{source} (--set)" if line == "--set" else f"{source}:{line}"
+    return f"{head}: {format_loc(loc) or '(top level)'}"
 
 
 def line_of(marks: dict[Loc, int], loc: Loc) -> int | str:
@@ -358,7 +365,7 @@ _EXPECT = {
 def error_line(err: dict, root: type[BaseModel], marks: dict[Loc, int], source: Path) -> str:
     """One line for one pydantic error: file, line, YAML path, what was expected, what came."""
     loc: Loc = tuple(err["loc"])
-    where = f"{source}:{line_of(marks, loc)}: {format_loc(loc) or '(top level)'}"
+    where = place(source, marks, loc)
     kind = err["type"]
     owners, info = _field_at(root, loc)
     doc = f" ({info.description})" if info is not None and info.description else ""

@@ -107,7 +107,8 @@ Files per material:
   the front face) in the initial shape, the held shape (end of holding) and the final shape (end
   of the run, t = 265 s), with Gaussian tracking noise σ = 20 µm on every coordinate.
 
-| material | source | γ | E_i (Pa) | c_i (Pa·s) | α_i (Pa·s) | peak force (N) | held / final depth (mm) | seed |
+| material | source | γ | E_i (Pa) | c_i (Pa·s) | α_i (Pa·s) | peak force (N) \
+| held / final depth (mm) | seed |
 |---|---|---|---|---|---|---|---|---|
 """
 

@@ -1,0 +1,135 @@
+"""The paper's whole workflow through the CLI on both sample experiments (CliRunner).
+
+The sample data were made by scripts/make_sample_data.py with the FE engine on a 48 x 16 mesh
+(dt = 0.01 s) from the paper's parameters, with 0.5 % force noise and 20 µm marker noise; the
+fits here run on the configs' 24 x 8 mesh. Tolerances therefore cover the discretisation gap
+between the two meshes (it shifts g and the push pattern by ~1 %, hence γ by ~0.003) plus the
+noise, not just the noise. The run is shared by the tests of one sample (module fixture).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from rheosim.cli import app
+from rheosim.config import load_config
+
+from .conftest import ROOT
+
+runner = CliRunner()
+TRUTH = {  # the parameters that made the sample data (paper Table I clay set 1, Table II)
+    "clay": {"poisson": 0.2902, "E": [3.1753e4, 7.2168e4], "c": [1.3291e7, 6.9737e5]},
+    "sweets": {"poisson": 0.3353, "E": [1.0553e4, 3.7340e4], "c+alpha": [1.3212e7, 1.16021e5]},
+}
+
+
+def _ok(args: list[str]) -> None:
+    r = runner.invoke(app, [str(a) for a in args])
+    assert r.exit_code == 0, r.output
+
+
+@pytest.fixture(scope="module", params=["clay", "sweets"])
+def workflow(request, tmp_path_factory):
+    name = request.param
+    out = tmp_path_factory.mktemp(name)
+    cfg = ROOT / "configs" / f"{name}.yaml"
+    _ok(["fit-shape", cfg, "-o", out / "shape.yaml", "-q"])
+    _ok(["fit-force", cfg, "-o", out / "free.yaml", "--shape-fit", out / "shape.yaml", "--free",
+         "-q"])
+    _ok(["fit-force", cfg, "-o", out / "sum.yaml", "--shape-fit", out / "shape.yaml", "-q"])
+    _ok(["fit-force", cfg, "-o", out / "dual.yaml", "--shape-fit", out / "shape.yaml",
+         "--dual-moduli", "-q"])
+    _ok(["simulate", cfg, "-o", out / "results.h5", "--material", out / "dual.yaml", "--plots",
+         out / "plots", "-q"])
+    r = runner.invoke(app, [str(a) for a in ["report", out / "results.h5", out / "shape.yaml",
+                                             out / "free.yaml", out / "sum.yaml",
+                                             out / "dual.yaml", "-o", out / "report"]])
+    assert r.exit_code == 0, r.output
+    fits = {k: yaml.safe_load((out / f"{k}.yaml").read_text()) for k in
+            ("shape", "free", "sum", "dual")}
+    return name, out, fits, r.stdout
+
+
+def test_shape_fit_recovers_poisson_and_viscosity_sum(workflow) -> None:
+    name, _, fits, _ = workflow
+    fit = fits["shape"]["fit"]
+    # γ: the held shape on a coarser mesh than the data's; ±0.01 covers the mesh gap (~0.003)
+    assert abs(fit["poisson"] - TRUTH[name]["poisson"]) < 0.01
+    assert fits["shape"]["material"]["poisson"] == fit["poisson"]
+    assert fit["shape"]["n_markers"] == 28
+    assert fit["shape"]["held_rms"] < 3 * 20e-6 * np.sqrt(2)  # ~ the 20 µm tracking noise
+
+
+def test_free_force_fit_returns_table_one_set_one(workflow) -> None:
+    name, _, fits, _ = workflow
+    f = fits["free"]["fit"]["force"]
+    truth = TRUTH[name]
+    c_true = truth.get("c", truth.get("c+alpha"))
+    # 5 %: γ is off by ~0.003 through the mesh gap, which moves g and thus every modulus by ~3 %
+    np.testing.assert_allclose(f["E"], truth["E"], rtol=0.05)
+    np.testing.assert_allclose(f["c"], c_true, rtol=0.05)
+    assert f["n_reached_best"] >= f["n_starts"] // 2
+    assert fits["free"]["fit"]["layer_selection"]["best_bic"] == 2  # the data hold two layers
+    # the fit file's material block is a valid config material, and is the fitted model
+    m = fits["free"]["material"]
+    assert [b["E"] for b in m["branches"]] == f["E"]
+
+
+def test_paper_contradiction_and_dual_moduli_resolution(workflow) -> None:
+    """§V: honouring Σc costs force accuracy; the dual-moduli model gets force and shape."""
+    name, _, fits, _ = workflow
+    free, fixed, dual = (fits[k]["fit"]["selfcheck"] for k in ("free", "sum", "dual"))
+    assert dual["fe_force_rmse_relative"] < 0.02  # issue 4: ≤ 2 % of the peak
+    assert abs(dual["fe_residual_depth_error"]) < 0.05  # issue 4: ≤ 5 % of the residual depth
+    if name == "sweets":  # the linear model cannot do both for sweets (Fig. 8)
+        assert abs(free["fe_residual_depth_error"]) > 0.5
+        assert fixed["fe_force_rmse"] > 5 * free["fe_force_rmse"]
+    else:  # clay's two Σc values are close (Table I): both linear fits do reasonably
+        assert abs(free["fe_residual_depth_error"]) < 0.1
+
+
+def test_simulate_with_fitted_material_writes_documented_layout(workflow) -> None:
+    _, out, fits, _ = workflow
+    with h5py.File(out / "results.h5") as f:
+        for name in ("mesh/nodes", "mesh/triangles", "time", "plate_force", "displacement",
+                     "shapes/initial", "shapes/held", "shapes/final", "experiment/force",
+                     "experiment/markers/final"):
+            assert "units" in f[name].attrs
+        n_nodes = f["mesh/nodes"].shape[0]
+        assert f["displacement"].shape[1:] == (n_nodes, 2)
+        assert f["displacement"].dtype == np.float64
+        assert "material" in f.attrs["config"]
+        np.testing.assert_allclose(f["model/alpha"][()], fits["dual"]["fit"]["dual"]["alpha"])
+        # the re-run of the fitted model reproduces the measured force to ~ the 0.5 % noise
+        t, fe = f["time"][()], f["plate_force"][()]
+        et, ef = f["experiment/time"][()], f["experiment/force"][()]
+        rmse = np.sqrt(np.mean((np.interp(et, t, fe) - ef) ** 2))
+        assert rmse < 0.01 * ef.max()
+    assert sorted(p.name for p in (out / "plots").iterdir()) == ["force.png", "mesh.png",
+                                                                 "shapes.png"]
+
+
+def test_report_has_paper_tables_and_errors(workflow) -> None:
+    _, out, fits, stdout = workflow
+    md = (out / "report" / "report.md").read_text()
+    for part in ("## Table I", "## Table II", "e(θ) (N²)", "c₁+…+cₙ (Pa·s)", "α_i (Pa·s)",
+                 "## FE re-simulation", "Model selection", "force.png"):
+        assert part in md, part
+    gamma = f"{fits['free']['fit']['poisson']:.4f}"
+    assert gamma in md
+    for png in ("force.png", "shapes.png", "mesh.png"):
+        assert (out / "report" / png).stat().st_size > 10_000
+    assert "force RMSE" in stdout  # the summary table
+
+
+def test_fit_file_material_block_is_usable_in_a_config(workflow) -> None:
+    name, out, fits, _ = workflow
+    loaded = load_config(ROOT / "configs" / f"{name}.yaml", material=out / "dual.yaml")
+    assert [b.alpha for b in loaded.config.material.branches] == fits["dual"]["fit"]["dual"][
+        "alpha"]
