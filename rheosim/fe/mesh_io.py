@@ -1,0 +1,107 @@
+"""Mesh files: Gmsh .msh through meshio (optional dependency) and rheosim's own HDF5 mesh.
+
+rheosim's HDF5 mesh: datasets ``/mesh/nodes`` (n_nodes, 2) float64 in m and ``/mesh/triangles``
+(n_el, 3) int64, counter-clockwise (the same layout the results file uses for its mesh).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from rheosim.errors import MeshError
+from rheosim.fe.mesh import TriMesh, _signed_areas
+
+MESHIO_HINT = "install it with pip install 'rheosim[gmsh]' or pip install meshio"
+
+
+def read_mesh(path: str | os.PathLike) -> TriMesh:
+    """Read a 2D triangle mesh from ``.msh`` (Gmsh, via meshio) or ``.h5`` (rheosim).
+
+    For .msh files only linear triangle cells are kept, nodes no triangle uses are dropped, and
+    x, y are used (z must be constant). A mesh whose triangles are all clockwise (a surface
+    oriented towards −z) is flipped to counter-clockwise; mixed orientations are an error.
+
+    Raises
+    ------
+    MeshError : missing file, unknown suffix, meshio not installed, no triangles, bad datasets.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise MeshError(f"mesh file {path} does not exist")
+    suffix = path.suffix.lower()
+    if suffix == ".msh":
+        return _read_msh(path)
+    if suffix in (".h5", ".hdf5"):
+        return _read_h5(path)
+    raise MeshError(f"unknown mesh file type {path.suffix!r} ({path}); expected .msh or .h5")
+
+
+def _read_msh(path: Path) -> TriMesh:
+    try:
+        import meshio
+    except ImportError as exc:
+        raise MeshError(f"reading Gmsh file {path} needs meshio: {MESHIO_HINT}") from exc
+    try:
+        m = meshio.read(path)
+    except Exception as exc:  # meshio raises many types for malformed files
+        raise MeshError(f"cannot read Gmsh file {path}: {exc}") from exc
+    blocks = [np.asarray(c.data) for c in m.cells if c.type == "triangle"]
+    if not blocks:
+        types = sorted({c.type for c in m.cells})
+        raise MeshError(f"{path} has no linear triangle cells (found {types}); expected triangles")
+    tris = np.vstack(blocks).astype(np.int64)
+    pts = np.asarray(m.points, dtype=float)
+    if pts.shape[1] > 2 and np.ptp(pts[np.unique(tris), 2]) > 1e-12 * max(np.ptp(pts), 1e-300):
+        raise MeshError(f"{path} is not a planar mesh in the x-y plane (z varies)")
+    return _compact(pts[:, :2], tris)
+
+
+def _compact(nodes: np.ndarray, tris: np.ndarray) -> TriMesh:
+    """Drop unused nodes, renumber, orient counter-clockwise if all triangles are clockwise."""
+    used, inverse = np.unique(tris, return_inverse=True)
+    tris = inverse.reshape(tris.shape)
+    nodes = nodes[used]
+    area = _signed_areas(nodes, tris)
+    if np.all(area < 0):
+        tris = tris[:, [0, 2, 1]]
+    return TriMesh(nodes, tris)
+
+
+def _read_h5(path: Path) -> TriMesh:
+    try:
+        with h5py.File(path, "r") as f:
+            for name in ("mesh/nodes", "mesh/triangles"):
+                if name not in f:
+                    raise MeshError(f"{path} has no dataset /{name}; expected a rheosim mesh file")
+            nodes = np.asarray(f["mesh/nodes"][...], dtype=float)
+            tris = np.asarray(f["mesh/triangles"][...])
+    except OSError as exc:
+        raise MeshError(f"cannot read HDF5 mesh {path}: {exc}") from exc
+    return TriMesh(nodes, tris)
+
+
+def write_mesh_h5(mesh: TriMesh, path: str | os.PathLike) -> Path:
+    """Write rheosim's HDF5 mesh atomically (temporary file in the same folder, then replace).
+
+    Returns the path written.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as f:
+            g = f.create_group("mesh")
+            d = g.create_dataset("nodes", data=np.asarray(mesh.nodes, dtype=np.float64))
+            d.attrs["unit"] = "m"
+            g.create_dataset("triangles", data=np.asarray(mesh.triangles, dtype=np.int64))
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
