@@ -37,7 +37,8 @@ def to_parallel(model: SerialModel) -> ParallelModel:
 
     Parameters
     ----------
-    model : serial type 1 (n Kelvin + dashpot) or type 2 (n Kelvin + Maxwell).
+    model : serial type 1 (n Kelvin + dashpot) or type 2 (n Kelvin + Maxwell). A
+        ParallelModel is returned unchanged (so callers may pass either kind).
 
     Returns
     -------
@@ -77,6 +78,7 @@ def to_serial(model: ParallelModel) -> SerialModel:
     Parameters
     ----------
     model : parallel type 1 (n Maxwell + dashpot) or type 2 (n Maxwell), linear, no spring.
+        A SerialModel is returned unchanged.
 
     Returns
     -------
