@@ -120,7 +120,8 @@ def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = N
         c = plate_center(loaded)
         outputs.append(plot_mesh(plot, mesh.nodes, mesh.triangles,
                                  plate=(c - p.plate.width / 2, c + p.plate.width / 2)))
-    write_mesh_h5(mesh, output)
+    Path(output).parent.mkdir(parents=True, exist_ok=True)
+    write_mesh_h5(mesh, output)  # atomic itself
     outputs.insert(0, Path(output))
     rows = [("nodes", str(mesh.n_nodes)), ("triangles", str(mesh.n_elements)),
             ("area", _fmt(mesh.area, "m²")), ("plate nodes", str(len(sets.plate))),

@@ -9,8 +9,6 @@ noise, not just the noise. The run is shared by the tests of one sample (module 
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import h5py
 import numpy as np
 import pytest

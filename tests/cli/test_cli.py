@@ -1,0 +1,141 @@
+"""The command line through typer's CliRunner: every command, exit codes, one-line errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import pytest
+from typer.testing import CliRunner
+
+from rheosim import __version__
+from rheosim.cli import app
+
+from .conftest import ROOT, copy_data, edited
+from .test_config import BAD
+
+runner = CliRunner()
+
+
+def _one_line_error(result, code: int = 2) -> str:
+    assert result.exit_code == code, result.output
+    err = result.stderr.strip()
+    assert err.count("\n") == 0, err
+    assert "Traceback" not in result.output
+    return err
+
+
+def test_version_and_help() -> None:
+    r = runner.invoke(app, ["--version"])
+    assert r.exit_code == 0 and r.stdout.strip() == f"rheosim {__version__}"
+    r = runner.invoke(app, ["--help"])
+    assert r.exit_code == 0
+    for cmd in ("mesh", "simulate", "fit-shape", "fit-force", "report"):
+        assert cmd in r.stdout
+        sub = runner.invoke(app, [cmd, "--help"])
+        assert sub.exit_code == 0, sub.output
+        assert "Example" in sub.stdout and f"rheosim {cmd} " in sub.stdout  # a worked example
+
+
+def test_bad_arguments_exit_2() -> None:
+    r = runner.invoke(app, ["simulate", str(ROOT / "configs" / "clay.yaml")])  # no -o
+    assert r.exit_code == 2 and "Missing option" in r.output
+    r = runner.invoke(app, ["no-such-command"])
+    assert r.exit_code == 2
+
+
+def test_mesh_command(tmp_path: Path) -> None:
+    out, png = tmp_path / "m" / "mesh.h5", tmp_path / "m" / "mesh.png"
+    r = runner.invoke(app, ["mesh", str(ROOT / "configs" / "clay.yaml"), "-o", str(out),
+                            "--plot", str(png)])
+    assert r.exit_code == 0, r.output
+    assert "nodes" in r.stdout and "wrote" in r.stdout  # the summary table
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    with h5py.File(out) as f:  # 24 x 8 crossed cells: (25*9 corner + 24*8 centre) nodes
+        assert f["mesh/nodes"].shape == (25 * 9 + 24 * 8, 2)
+    r = runner.invoke(app, ["mesh", str(ROOT / "configs" / "clay.yaml"), "-o", str(out), "-q"])
+    assert r.exit_code == 0 and r.stdout == ""
+
+
+def test_mesh_file_in_a_config(tmp_path: Path, clay_copy: Path) -> None:
+    """A mesh written by 'rheosim mesh' is read back through geometry.mesh.file."""
+    mesh = tmp_path / "mesh.h5"
+    _ok = runner.invoke(app, ["mesh", str(clay_copy), "-o", str(mesh), "-q",
+                              "--set", "geometry.mesh.nx=12", "--set", "geometry.mesh.ny=4"])
+    assert _ok.exit_code == 0, _ok.output
+    edited(clay_copy, "mesh: {nx: 24, ny: 8, pattern: crossed}", "mesh: {file: mesh.h5}")
+    r = runner.invoke(app, ["mesh", str(clay_copy), "-o", str(tmp_path / "again.h5")])
+    assert r.exit_code == 0, r.output
+    with h5py.File(mesh) as a, h5py.File(tmp_path / "again.h5") as b:
+        assert (a["mesh/nodes"][()] == b["mesh/nodes"][()]).all()
+    # a mesh that does not span the configured body is refused, naming both
+    edited(clay_copy, "width: 0.06", "width: 0.07")
+    err = _one_line_error(runner.invoke(app, ["mesh", str(clay_copy), "-o",
+                                              str(tmp_path / "x.h5")]))
+    assert "geometry.mesh.file" in err and "geometry.width = 0.07" in err
+    assert not (tmp_path / "x.h5").exists()
+
+
+@pytest.mark.parametrize("case", sorted(BAD), ids=str)
+def test_bad_config_through_cli(case: str, clay_copy: Path, tmp_path: Path) -> None:
+    old, new, parts = BAD[case]
+    edited(clay_copy, old, new)
+    out = tmp_path / "out" / "results.h5"
+    r = runner.invoke(app, ["simulate", str(clay_copy), "-o", str(out), "--plots",
+                            str(tmp_path / "out")])
+    err = _one_line_error(r)
+    assert err.startswith("error: ") and parts[0] in err
+    assert not (tmp_path / "out").exists()  # no output file (nor folder) left behind
+
+
+@pytest.mark.parametrize(
+    ("file", "old", "new", "part"),
+    [
+        ("force.csv", None, None, "force file not found"),
+        ("force.csv", "time_s,force_N", "time_s,force", "missing column force_N"),
+        ("force.csv", "\n10.000000,", "\nnan,", "finite"),
+        ("force.csv", "\n10.000000,", "\n9.000000,", "strictly increasing"),
+        ("markers.csv", None, None, "markers file not found"),
+        ("markers.csv", "x_final_m,", "x_fin_m,", "missing column x_final_m"),
+        ("markers.csv", "first x0", "0.07", "outside the body"),
+    ],
+    ids=["no force file", "force column", "NaN time", "unsorted", "no markers file",
+         "marker column", "marker outside"],
+)
+def test_bad_data_through_cli(tmp_path: Path, file, old, new, part) -> None:
+    data = copy_data(tmp_path)
+    cfg = tmp_path / "clay.yaml"
+    cfg.write_text((ROOT / "configs" / "clay.yaml").read_text().replace("../sample_data/clay/",
+                                                                        "clay/"))
+    if old is None:
+        (data / file).unlink()
+    elif old == "first x0":  # move the first marker 10 mm beyond the right face (W = 60 mm)
+        lines = (data / file).read_text().splitlines(keepends=True)
+        lines[1] = new + lines[1][lines[1].index(","):]
+        (data / file).write_text("".join(lines))
+    else:
+        edited(data / file, old, new)
+    out = tmp_path / "out" / "results.h5"
+    err = _one_line_error(runner.invoke(app, ["simulate", str(cfg), "-o", str(out)]))
+    assert part in err and str(data / file) in err
+    assert not out.exists()
+
+
+def test_missing_config_is_a_user_error(tmp_path: Path) -> None:
+    err = _one_line_error(runner.invoke(app, ["mesh", str(tmp_path / "x.yaml"), "-o",
+                                              str(tmp_path / "m.h5")]))
+    assert "file not found" in err
+
+
+def test_internal_error_exit_1_and_debug_traceback(monkeypatch, tmp_path: Path) -> None:
+    import rheosim.workflow
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("float division by zero")
+
+    monkeypatch.setattr(rheosim.workflow, "run_mesh", broken)
+    args = ["mesh", str(ROOT / "configs" / "clay.yaml"), "-o", str(tmp_path / "m.h5")]
+    err = _one_line_error(runner.invoke(app, args), code=1)
+    assert err.startswith("internal error: ZeroDivisionError") and "RHEOSIM_DEBUG" in err
+    r = runner.invoke(app, args, env={"RHEOSIM_DEBUG": "1"})
+    assert r.exit_code == 1 and "Traceback" in r.stderr
