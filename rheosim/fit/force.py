@@ -37,7 +37,7 @@ from rheosim.physics.models import ParallelModel
 #: Relative tolerance on the cost within which a start counts as having reached the best fit.
 REACH_RTOL = 1e-4
 #: Largest number of samples used to compare the multi-start runs (free mode).
-STAGE_SAMPLES = 1000
+STAGE_SAMPLES = 500
 
 
 def force_basis(
@@ -228,22 +228,24 @@ class _Problem:
         A, dphi = self.design(np.exp(log_rates))
         B = A * (self.gs / self.scale)
         yb = self.y / self.scale
-        c = np.linalg.lstsq(B, yb, rcond=None)[0]
+        Q, R = np.linalg.qr(B)
+        c = np.linalg.solve(R, Q.T @ yb) if np.all(np.abs(np.diag(R)) > 0) else -np.ones(self.m)
+        act = np.arange(self.m)
         if np.any(c <= 0.0):
             c, _ = nnls(B, yb)
-        act = np.flatnonzero(c > 0.0)
+            act = np.flatnonzero(c > 0.0)
+            Q, R = np.linalg.qr(B[:, act]) if act.size else (None, None)
         res = B @ c - yb
         J = np.zeros((self.t.size, self.n))
         if act.size:
-            Q, R = np.linalg.qr(B[:, act])
-            D = dphi * (self.gs / self.scale)
-            for k in range(self.n):
-                if c[k] <= 0.0:
-                    continue
-                v = c[k] * D[:, k]
-                J[:, k] = v - Q @ (Q.T @ v)
-                ek = (act == k).astype(float)
-                J[:, k] -= Q @ np.linalg.solve(R.T, ek) * (D[:, k] @ res)
+            # Golub-Pereyra: ∂res/∂θ_k = P⊥ (c_k a'_k) − (A⁺)ᵀ e_k (a'_k · res), with A = QR.
+            D = np.zeros((self.t.size, self.m))
+            D[:, : self.n] = dphi * (self.gs / self.scale)
+            Da = D[:, act]
+            V = Da * c[act]
+            Jact = V - Q @ (Q.T @ V) - (Q @ np.linalg.inv(R).T) * (Da.T @ res)
+            lay = act < self.n
+            J[:, act[lay]] = Jact[:, lay]
         return res, J, c
 
     def initial_x(self, log_rates: np.ndarray, c0: np.ndarray | None) -> np.ndarray:
@@ -303,6 +305,41 @@ def _starts(n: int, n_starts: int, lo: float, hi: float, seed: int) -> list[np.n
         u = (np.argsort(rng.random((n, k)), axis=1).T + rng.random((k, n))) / k
         starts.extend(np.sort(lo + (hi - lo) * u, axis=1))
     return [np.sort(s) for s in starts]
+
+
+def _lm(fun, x0, lo, hi, ftol, max_iter=100):
+    """Bounded Levenberg-Marquardt (Marquardt scaling, steps clipped to [lo, hi]) for the small
+    VarPro problems; ``fun(x) -> (residual, jacobian, ...)``. Returns (x, Σr², evaluations).
+
+    Hand-written because it costs ~one residual evaluation per iteration, a few times less than
+    scipy's general trust-region machinery on these 1-4 parameter problems.
+    """
+    x = np.asarray(x0, dtype=float)
+    r, J = fun(x)[:2]
+    cost, nfev, mu = float(r @ r), 1, 1e-3
+    for _ in range(max_iter):
+        g = J.T @ r
+        H = J.T @ J
+        d = np.diag(H).copy()
+        d[d <= 0] = 1.0
+        improved = False
+        while mu < 1e12:
+            step = np.linalg.solve(H + mu * np.diag(d), -g)
+            xn = np.clip(x + step, lo, hi)
+            rn, Jn = fun(xn)[:2]
+            nfev += 1
+            cn = float(rn @ rn)
+            if cn < cost:
+                improved = True
+                break
+            mu *= 4.0
+        if not improved:
+            break
+        done = cost - cn <= ftol * cost or np.max(np.abs(xn - x)) <= 1e-12
+        x, r, J, cost, mu = xn, rn, Jn, cn, max(mu / 3.0, 1e-12)
+        if done:
+            break
+    return x, cost, nfev
 
 
 def fit_force(
@@ -395,20 +432,15 @@ def fit_force(
                          None, scale) if stride > 1 else prob
         vres = []
         for x0 in x0s:
-            x0 = np.clip(x0[:n], lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
-            r = least_squares(lambda x: vp(x)[0], x0, jac=lambda x: vp(x)[1], bounds=(lb[:n], ub[:n]),
-                              method="trf", ftol=1e-9, xtol=1e-9, gtol=1e-9, max_nfev=100 * n)
-            n_eval += r.nfev + (r.njev or 0)
-            vres.append(r)
-        costs = np.array([2.0 * r.cost for r in vres]) * scale**2 * stride
+            x0 = np.clip(x0[:n], lo, hi)
+            vres.append(_lm(stage.varpro, x0, lo, hi, ftol=1e-9))
+            n_eval += vres[-1][2]
+        costs = np.array([v[1] for v in vres]) * scale**2 * stride
         best = int(np.argmin(costs))
-        stage = prob
-        cache.clear()
-        pol = least_squares(lambda x: vp(x)[0], vres[best].x, jac=lambda x: vp(x)[1],
-                            bounds=(lb[:n], ub[:n]), method="trf", ftol=1e-13, xtol=1e-13,
-                            gtol=1e-13, max_nfev=100 * n)
-        n_eval += pol.nfev + (pol.njev or 0)
-        x_start = prob.initial_x(pol.x, prob.varpro(pol.x)[2])
+        xv, _, ne = _lm(prob.varpro, vres[best][0], lo, hi, ftol=1e-14)
+        n_eval += ne
+        c_v = prob.varpro(xv)[2]
+        x_start = prob.initial_x(xv, c_v)
     else:
         results = []
         for x0 in x0s:
@@ -419,12 +451,17 @@ def fit_force(
             results.append(r)
         costs = np.array([2.0 * r.cost for r in results]) * scale**2  # lsq cost = ½Σr²
         best = int(np.argmin(costs))
-        x_start = results[best].x
-    x_start = np.clip(x_start, lb + 1e-9 * (hi - lo), ub - 1e-9 * (hi - lo))
-    polish = least_squares(prob.residual, x_start, jac=prob.jacobian, bounds=(lb, ub),
-                           method="trf", ftol=1e-14, xtol=1e-14, gtol=1e-14, max_nfev=50 * x_start.size)
-    n_eval += polish.nfev + (polish.njev or 0)
-    x_best = polish.x if 2.0 * polish.cost * scale**2 <= costs[best] else x_start
+        x_start, c_v = results[best].x, np.ones(1)
+    x_best = np.clip(x_start, lb + 1e-9 * (hi - lo), ub - 1e-9 * (hi - lo))
+    if prob.fixed_sum is not None or np.any(c_v <= 0.0):
+        # Polish the full problem (all c in log form) unless VarPro found an interior optimum,
+        # which is the full problem's optimum already.
+        polish = least_squares(prob.residual, x_best, jac=prob.jacobian, bounds=(lb, ub),
+                               method="trf", ftol=1e-14, xtol=1e-14, gtol=1e-14,
+                               max_nfev=50 * x_best.size)
+        n_eval += polish.nfev + (polish.njev or 0)
+        if 2.0 * polish.cost * scale**2 <= costs[best] * (1 + 1e-12):
+            x_best = polish.x
     reached = int(np.sum(costs <= costs[best] * (1.0 + REACH_RTOL) + 1e-14 * np.sum(y**2)))
     if not (np.isfinite(g_se) and g_se >= 0):
         raise FitError(f"g_se must be a standard error >= 0 in m, got {g_se!r}")
