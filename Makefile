@@ -40,7 +40,7 @@ demo: $(SAMPLES:%=out/%/report/report.md)
 out/%/mesh.h5: configs/%.yaml $(STAMP)
 	$(RHEOSIM) mesh $< -o $@ --plot out/$*/mesh.png -q
 
-out/%/shape_fit.yaml: configs/%.yaml out/%/mesh.h5
+out/%/shape_fit.yaml: configs/%.yaml sample_data/%/force.csv sample_data/%/markers.csv out/%/mesh.h5
 	$(RHEOSIM) fit-shape $< -o $@ -q
 
 out/%/force_fit_free.yaml: configs/%.yaml out/%/shape_fit.yaml
