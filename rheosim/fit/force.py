@@ -11,12 +11,17 @@ with r_i = E_i / c_i and g the plate-force factor of the mesh at the fitted Pois
 (plate force of M_γ v_push per unit viscous modulus and unit speed, in m). During loading a
 dual-moduli branch has viscosity c_i + α_i, so the force fit always returns loading viscosities.
 
-Numerics. The model is linear in c_i given the rates, so every start solves the c_i by
-non-negative linear least squares for its rates, and then the full problem is polished by
-``scipy.optimize.least_squares`` (trust-region reflective, analytic Jacobian) in well-scaled
-variables: log-rates (bounded by the relaxation-time bounds) and log c_i (free mode) or softmax
-weights of Σc (fixed-Σc mode, which keeps every c_i > 0 and Σc exact). Starts are a seeded Latin
-hypercube over the log-rates plus one evenly spread start (and the user's initial guess if given).
+Numerics (free mode). The model is linear in the c_i given the rates, so the fit is separable:
+variable projection (Golub-Pereyra) over the log-rates only, the c_i solved by linear least
+squares (NNLS when a c_i would turn negative) at every evaluation, with the exact VarPro
+Jacobian and a small bounded Levenberg-Marquardt solver. Deterministic multi-start: one evenly
+spread start plus a seeded Latin hypercube over the log-rates within the relaxation-time bounds
+(and the user's initial guess, if given). The starts are compared on a strided subsample of at
+most ``STAGE_SAMPLES`` samples (the basins do not depend on the sampling density); the best one is
+polished on all samples. Fixed-Σc mode: the full problem in log-rates and softmax weights of Σc
+(every c_i > 0 and Σc exact) by ``scipy.optimize.least_squares`` (trust-region reflective,
+analytic Jacobian) from every start. The model and solver pieces live in
+:mod:`rheosim.fit.force_model`.
 
 Canonical order: layers are reported by decreasing relaxation time τ_i = c_i/E_i, slowest first
 (the layout of the paper's Table I, where layer 1 is the slow one).
@@ -28,66 +33,27 @@ import time as _time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares, nnls
+from scipy.optimize import least_squares
 
 from rheosim.errors import DataError, FitError
 from rheosim.fit import stats
+from rheosim.fit.force_model import (
+    ForceProblem,
+    force_basis,
+    levenberg_marquardt,
+    log_rate_starts,
+    rate_bounds,
+    surrogate_force,
+)
 from rheosim.physics.models import ParallelModel
+
+__all__ = ["ForceFit", "LayerSelection", "fit_force", "force_basis", "select_layers",
+           "surrogate_force"]
 
 #: Relative tolerance on the cost within which a start counts as having reached the best fit.
 REACH_RTOL = 1e-4
 #: Largest number of samples used to compare the multi-start runs (free mode).
 STAGE_SAMPLES = 500
-
-
-def force_basis(
-    t: np.ndarray, rates: np.ndarray, push_time: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per-branch force shapes φ_i(t) of Eqs. 31-32 and their derivatives ∂φ_i/∂log r_i.
-
-    Parameters
-    ----------
-    t : (N,) sample times in s, 0 ≤ t ≤ t_p + t_h, sorted.
-    rates : (n,) relaxation rates r_i = E_i/c_i in 1/s.
-    push_time : t_p in s.
-
-    Returns
-    -------
-    phi, dphi : (N, n) arrays, dimensionless.
-    """
-    t = np.asarray(t, dtype=float)
-    r = np.asarray(rates, dtype=float)[None, :]
-    tp = float(push_time)
-    k = int(np.searchsorted(t, tp, side="right"))  # samples [0, k) are in the push phase
-    tpush = t[:k, None]
-    th = t[k:, None] - tp
-    phi = np.empty((t.size, r.size))
-    dphi = np.empty_like(phi)
-    # Push (Eq. 31): φ = 1 − e^{−rt}, r ∂φ/∂r = r t e^{−rt}; expm1 keeps accuracy for r t ≪ 1.
-    one_minus = -np.expm1(-r * tpush)
-    phi[:k] = one_minus
-    dphi[:k] = r * tpush * (1.0 - one_minus)
-    # Hold (Eq. 32): φ = a e^{−r t_h'}, a = 1 − e^{−r t_p};
-    # r ∂φ/∂r = r (t_p e^{−r t_p} − t_h' a) e^{−r t_h'}.
-    a = -np.expm1(-r * tp)
-    decay = np.exp(-r * th)
-    phi[k:] = a * decay
-    dphi[k:] = (r * tp * (1.0 - a) - r * th * a) * decay
-    return phi, dphi
-
-
-def surrogate_force(
-    model: ParallelModel, t: np.ndarray, g: float, speed: float, push_time: float
-) -> np.ndarray:
-    """Analytic plate force (Eqs. 31-32 + Eq. 20's dashpot term) in N for t ≤ t_p + t_h.
-
-    Uses the loading viscosities (c_i + α_i) of a dual-moduli model. ``g`` in m, ``speed`` in m/s.
-    """
-    m = model.loading()
-    t = np.asarray(t, dtype=float)
-    phi, _ = force_basis(t, m.relaxation_rates, push_time)
-    f = phi @ np.asarray(m.c) + m.dashpot * (t <= push_time)
-    return g * speed * f
 
 
 @dataclass(frozen=True)
@@ -172,102 +138,12 @@ class ForceFit:
         }
 
 
-@dataclass(frozen=True)
-class _Problem:
-    t: np.ndarray
-    y: np.ndarray
-    gs: float
-    push_time: float
-    n: int
-    dashpot: bool
-    fixed_sum: float | None
-    scale: float
-
-    @property
-    def m(self) -> int:
-        return self.n + int(self.dashpot)
-
-    def design(self, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        phi, dphi = force_basis(self.t, rates, self.push_time)
-        if self.dashpot:
-            phi = np.column_stack([phi, (self.t <= self.push_time).astype(float)])
-        return phi, dphi
-
-    def coefficients(self, x: np.ndarray) -> np.ndarray:
-        if self.fixed_sum is None:
-            return np.exp(x[self.n :])
-        s = np.append(x[self.n :], 0.0)
-        w = np.exp(s - s.max())
-        return self.fixed_sum * w / w.sum()
-
-    def residual(self, x: np.ndarray) -> np.ndarray:
-        A, _ = self.design(np.exp(x[: self.n]))
-        return (self.gs * (A @ self.coefficients(x)) - self.y) / self.scale
-
-    def jacobian(self, x: np.ndarray) -> np.ndarray:
-        n = self.n
-        A, dphi = self.design(np.exp(x[:n]))
-        c = self.coefficients(x)
-        J = np.empty((self.t.size, x.size))
-        J[:, :n] = dphi * c[:n]
-        if self.fixed_sum is None:
-            J[:, n:] = A * c
-        else:
-            # c_k = S softmax(s)_k:  ∂F/∂s_j = c_j (a_j − Σ_k c_k a_k / S)
-            mean = (A @ c) / self.fixed_sum
-            J[:, n:] = (A[:, : self.m - 1] - mean[:, None]) * c[: self.m - 1]
-        return J * (self.gs / self.scale)
-
-    def varpro(self, log_rates: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Variable projection (free mode): c solved linearly for the rates.
-
-        Returns the scaled residual (N,), its exact Golub-Pereyra Jacobian w.r.t. the log-rates
-        (N, n), and c (m,). c ≥ 0 by NNLS when the unconstrained solution has a negative entry;
-        the Jacobian then uses the active (positive) columns only.
-        """
-        A, dphi = self.design(np.exp(log_rates))
-        B = A * (self.gs / self.scale)
-        yb = self.y / self.scale
-        Q, R = np.linalg.qr(B)
-        c = np.linalg.solve(R, Q.T @ yb) if np.all(np.abs(np.diag(R)) > 0) else -np.ones(self.m)
-        act = np.arange(self.m)
-        if np.any(c <= 0.0):
-            c, _ = nnls(B, yb)
-            act = np.flatnonzero(c > 0.0)
-            Q, R = np.linalg.qr(B[:, act]) if act.size else (None, None)
-        res = B @ c - yb
-        J = np.zeros((self.t.size, self.n))
-        if act.size:
-            # Golub-Pereyra: ∂res/∂θ_k = P⊥ (c_k a'_k) − (A⁺)ᵀ e_k (a'_k · res), with A = QR.
-            D = np.zeros((self.t.size, self.m))
-            D[:, : self.n] = dphi * (self.gs / self.scale)
-            Da = D[:, act]
-            V = Da * c[act]
-            Jact = V - Q @ (Q.T @ V) - (Q @ np.linalg.inv(R).T) * (Da.T @ res)
-            lay = act < self.n
-            J[:, act[lay]] = Jact[:, lay]
-        return res, J, c
-
-    def initial_x(self, log_rates: np.ndarray, c0: np.ndarray | None) -> np.ndarray:
-        """Start vector: log-rates plus the c's (given, or by NNLS for these rates)."""
-        if c0 is None:
-            A, _ = self.design(np.exp(log_rates))
-            c0, _ = nnls(self.gs * A / self.scale, self.y / self.scale)
-        c0 = np.asarray(c0, dtype=float)
-        if not np.any(c0 > 0.0):
-            c0 = np.full(self.m, self.y.max() / (self.gs * self.m))
-        c0 = np.maximum(c0, 1e-6 * c0.max())
-        if self.fixed_sum is None:
-            return np.concatenate([log_rates, np.log(c0)])
-        s = np.log(c0 / c0[-1])[:-1]
-        return np.concatenate([log_rates, s])
-
-
 def _validate(time, force, g, speed, push_time, hold_time):
     t = np.asarray(time, dtype=float)
     f = np.asarray(force, dtype=float)
     if t.ndim != 1 or f.shape != t.shape:
-        raise DataError(f"time and force must be 1-D arrays of equal length, got {t.shape} and {f.shape}")
+        raise DataError("time and force must be 1-D arrays of equal length, got "
+                        f"{t.shape} and {f.shape}")
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(f))):
         raise DataError("time and force must be finite (found NaN or inf)")
     if t.size > 1 and np.any(np.diff(t) <= 0.0):
@@ -279,67 +155,6 @@ def _validate(time, force, g, speed, push_time, hold_time):
         raise FitError(f"hold_time must be >= 0 s, got {hold_time!r}")
     keep = (t >= 0.0) & (t <= push_time + hold_time * (1.0 + 1e-12))
     return t[keep], f[keep]
-
-
-def _rate_bounds(t: np.ndarray, bounds) -> tuple[float, float]:
-    if bounds is None:
-        dt = float(np.min(np.diff(t))) if t.size > 1 else 1e-3
-        tau_lo, tau_hi = dt, 1e3 * float(t.max())
-    else:
-        tau_lo, tau_hi = (float(b) for b in bounds)
-    if not (0.0 < tau_lo < tau_hi < np.inf):
-        raise FitError(
-            f"relaxation-time bounds must satisfy 0 < lower < upper (s), got {(tau_lo, tau_hi)}"
-        )
-    return -np.log(tau_hi), -np.log(tau_lo)
-
-
-def _starts(n: int, n_starts: int, lo: float, hi: float, seed: int) -> list[np.ndarray]:
-    """One evenly spread start plus a seeded Latin hypercube over the log-rates (sorted)."""
-    starts = []
-    if n_starts >= 1:
-        starts.append(lo + (hi - lo) * (np.arange(n) + 0.5) / n)
-    k = n_starts - len(starts)
-    if k > 0:
-        rng = np.random.default_rng(seed)
-        u = (np.argsort(rng.random((n, k)), axis=1).T + rng.random((k, n))) / k
-        starts.extend(np.sort(lo + (hi - lo) * u, axis=1))
-    return [np.sort(s) for s in starts]
-
-
-def _lm(fun, x0, lo, hi, ftol, max_iter=100):
-    """Bounded Levenberg-Marquardt (Marquardt scaling, steps clipped to [lo, hi]) for the small
-    VarPro problems; ``fun(x) -> (residual, jacobian, ...)``. Returns (x, Σr², evaluations).
-
-    Hand-written because it costs ~one residual evaluation per iteration, a few times less than
-    scipy's general trust-region machinery on these 1-4 parameter problems.
-    """
-    x = np.asarray(x0, dtype=float)
-    r, J = fun(x)[:2]
-    cost, nfev, mu = float(r @ r), 1, 1e-3
-    for _ in range(max_iter):
-        g = J.T @ r
-        H = J.T @ J
-        d = np.diag(H).copy()
-        d[d <= 0] = 1.0
-        improved = False
-        while mu < 1e12:
-            step = np.linalg.solve(H + mu * np.diag(d), -g)
-            xn = np.clip(x + step, lo, hi)
-            rn, Jn = fun(xn)[:2]
-            nfev += 1
-            cn = float(rn @ rn)
-            if cn < cost:
-                improved = True
-                break
-            mu *= 4.0
-        if not improved:
-            break
-        done = cost - cn <= ftol * cost or np.max(np.abs(xn - x)) <= 1e-12
-        x, r, J, cost, mu = xn, rn, Jn, cn, max(mu / 3.0, 1e-12)
-        if done:
-            break
-    return x, cost, nfev
 
 
 def fit_force(
@@ -397,10 +212,10 @@ def fit_force(
             f"{p_free} parameters, got {t.size}"
         )
     scale = float(np.max(np.abs(y))) or 1.0
-    prob = _Problem(t, y, float(g) * float(speed), float(push_time), n, bool(dashpot),
+    prob = ForceProblem(t, y, float(g) * float(speed), float(push_time), n, bool(dashpot),
                     None if viscosity_sum is None else float(viscosity_sum), scale)
-    lo, hi = _rate_bounds(t, bounds)
-    x0s = [prob.initial_x(s, None) for s in _starts(n, int(n_starts), lo, hi, seed)]
+    lo, hi = rate_bounds(t, bounds)
+    x0s = [prob.initial_x(s, None) for s in log_rate_starts(n, int(n_starts), lo, hi, seed)]
     if initial is not None:
         init = initial.loading()
         if init.n != n:
@@ -428,16 +243,16 @@ def fit_force(
         # basins of attraction do not depend on the sampling density); the best start is then
         # polished on all samples.
         stride = max(1, -(-t.size // STAGE_SAMPLES))
-        stage = _Problem(t[::stride], y[::stride], prob.gs, prob.push_time, n, prob.dashpot,
+        stage = ForceProblem(t[::stride], y[::stride], prob.gs, prob.push_time, n, prob.dashpot,
                          None, scale) if stride > 1 else prob
         vres = []
         for x0 in x0s:
             x0 = np.clip(x0[:n], lo, hi)
-            vres.append(_lm(stage.varpro, x0, lo, hi, ftol=1e-9))
+            vres.append(levenberg_marquardt(stage.varpro, x0, lo, hi, ftol=1e-9))
             n_eval += vres[-1][2]
         costs = np.array([v[1] for v in vres]) * scale**2 * stride
         best = int(np.argmin(costs))
-        xv, _, ne = _lm(prob.varpro, vres[best][0], lo, hi, ftol=1e-14)
+        xv, _, ne = levenberg_marquardt(prob.varpro, vres[best][0], lo, hi, ftol=1e-14)
         n_eval += ne
         c_v = prob.varpro(xv)[2]
         x_start = prob.initial_x(xv, c_v)
@@ -469,7 +284,7 @@ def fit_force(
                    speed, float(g_se) / float(g))
 
 
-def _finish(prob: _Problem, x, costs, reached, n_eval, t0, push_time, hold_time, g, speed,
+def _finish(prob: ForceProblem, x, costs, reached, n_eval, t0, push_time, hold_time, g, speed,
             g_rel_se=0.0):
     n = prob.n
     rates = np.exp(x[:n])

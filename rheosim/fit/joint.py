@@ -98,7 +98,8 @@ def fit_joint(
 
     def model_of(x):
         e = np.exp(x)
-        return ParallelModel(E=tuple(e[:n]), c=tuple(e[n:2 * n]), dashpot=e[2 * n] if has_d else 0.0)
+        return ParallelModel(E=tuple(e[:n]), c=tuple(e[n:2 * n]),
+                             dashpot=e[2 * n] if has_d else 0.0)
 
     def residuals(x):
         m = model_of(x)

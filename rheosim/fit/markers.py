@@ -20,7 +20,8 @@ from rheosim.fe.mesh import TriMesh, locate_points
 def _positions(values, name: str) -> np.ndarray:
     a = np.asarray(values, dtype=float)
     if a.ndim != 2 or a.shape[1] != 2 or a.shape[0] < 1:
-        raise DataError(f"{name} marker positions must have shape (m, 2) with m >= 1, got {a.shape}")
+        raise DataError(
+            f"{name} marker positions must have shape (m, 2) with m >= 1, got {a.shape}")
     if not np.all(np.isfinite(a)):
         raise DataError(f"{name} marker positions must be finite (found NaN or inf)")
     return a

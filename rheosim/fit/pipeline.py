@@ -66,9 +66,10 @@ def fit_experiment(
     kw = dict(n_layers=n_layers, dashpot=dashpot, seed=seed, n_starts=n_starts,
               g_se=shape0.g_se)
     free = fit_force(time, force, shape0.g, speed, push_time, hold_time, **kw)
-    shape, model, it = shape0, free.model, 0
+    shape, model, n_iter = shape0, free.model, 0
     constrained = None
-    for it in range(1, max_iter + 1):
+    for _ in range(max_iter):
+        n_iter += 1
         if markers.final_time is not None:
             shape = correct_viscosity_sum(shape0, model, push_time, hold_time)
         constrained = fit_force(time, force, shape0.g, speed, push_time, hold_time,
@@ -83,4 +84,5 @@ def fit_experiment(
     else:
         raise FitError(f"the finite-time Σc correction did not settle in {max_iter} iterations")
     d = fit_dual(free, shape0.residual_depth_measured, markers.final_time) if dual else None
-    return ExperimentFit(shape=shape, free=free, constrained=constrained, dual=d, n_iterations=it)
+    return ExperimentFit(shape=shape, free=free, constrained=constrained, dual=d,
+                         n_iterations=n_iter)

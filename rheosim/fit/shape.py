@@ -98,7 +98,8 @@ def force_integral(time: np.ndarray, force: np.ndarray, release_time: float,
     t = np.asarray(time, dtype=float)
     f = np.asarray(force, dtype=float)
     if t.shape != f.shape or t.ndim != 1:
-        raise DataError(f"time and force must be 1-D arrays of equal length, got {t.shape}, {f.shape}")
+        raise DataError("time and force must be 1-D arrays of equal length, got "
+                        f"{t.shape} and {f.shape}")
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(f))):
         raise DataError("time and force must be finite (found NaN or inf)")
     keep = (t >= 0.0) & (t <= release_time * (1 + 1e-12))
@@ -168,7 +169,8 @@ def fit_shape(
     t0 = _time.perf_counter()
     lo, hi = (float(b) for b in poisson_bounds)
     if not (-1.0 < lo < hi < 0.5):
-        raise FitError(f"poisson_bounds must satisfy -1 < lower < upper < 0.5, got {poisson_bounds}")
+        raise FitError("poisson_bounds must satisfy -1 < lower < upper < 0.5, got "
+                       f"{poisson_bounds}")
     if not (np.isfinite(speed) and speed > 0 and push_time > 0 and hold_time >= 0):
         raise FitError("speed and push_time must be > 0 and hold_time >= 0")
     W = marker_operator(quasi.mesh, markers.initial)

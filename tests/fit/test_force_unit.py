@@ -9,6 +9,7 @@ import pytest
 
 from rheosim.errors import DataError, FitError
 from rheosim.fit import force as F
+from rheosim.fit import force_model as FM
 from rheosim.physics.models import ParallelModel
 
 T_P, T_H, SPEED, G = 5.0, 60.0, 1e-3, 0.05
@@ -43,7 +44,7 @@ def test_basis_matches_eqs_31_32():
 def test_full_jacobian_matches_finite_differences(dashpot, fixed):
     rng = np.random.default_rng(3)
     y = rng.random(TIME.size)
-    prob = F._Problem(TIME, y, G * SPEED, T_P, 2, dashpot, fixed, 1.0)
+    prob = FM.ForceProblem(TIME, y, G * SPEED, T_P, 2, dashpot, fixed, 1.0)
     m = 2 + int(dashpot)
     x = np.concatenate([np.log([0.01, 0.7]), rng.normal(size=m if fixed is None else m - 1)
                         + (np.log(1e5) if fixed is None else 0.0)])
@@ -55,7 +56,7 @@ def test_varpro_jacobian_matches_finite_differences():
     model = ParallelModel(E=(1e4, 4e4), c=(1e6, 5e4))
     rng = np.random.default_rng(4)
     y = F.surrogate_force(model, TIME, G, SPEED, T_P) * (1 + 0.05 * rng.standard_normal(TIME.size))
-    prob = F._Problem(TIME, y, G * SPEED, T_P, 2, False, None, y.max())
+    prob = FM.ForceProblem(TIME, y, G * SPEED, T_P, 2, False, None, y.max())
     x = np.log([0.02, 0.5])
     J = prob.varpro(x)[1]
     np.testing.assert_allclose(J, _central_diff(lambda z: prob.varpro(z)[0], x), rtol=1e-5,
