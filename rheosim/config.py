@@ -40,7 +40,8 @@ class Mesh(_Strict):
 
     nx: int | None = Field(None, ge=1, le=1000, description="cells across the width (-)")
     ny: int | None = Field(None, ge=1, le=1000, description="cells over the height (-)")
-    pattern: str = Field("crossed", description="diagonal pattern of the cells, e.g. crossed")
+    pattern: str = Field("crossed", description="diagonal pattern: crossed, right, left or "
+                         "alternating")
     file: Path | None = Field(None, description="mesh file (.msh or .h5), relative to the config")
 
     @model_validator(mode="after")
@@ -511,3 +512,30 @@ def material_block(model, density: float, poisson: float) -> dict:
     if model.spring > 0:
         branches.append({"type": "spring", "E": float(model.spring)})
     return {"density": float(density), "poisson": float(poisson), "branches": branches}
+
+
+def reference_markdown() -> str:
+    """The "Configuration reference" of the README, generated from the schemas' descriptions.
+
+    A test checks that the README holds exactly this text, so the docs follow the code.
+    """
+    sections = [("geometry", Geometry), ("geometry.mesh", Mesh), ("material", Material),
+                ("material.branches[i]", Branch), ("material.serial", Serial),
+                ("protocol", Protocol), ("protocol.plate", Plate), ("solver", Solver),
+                ("experiment", Experiment), ("fit", Fit), ("fit.bounds", Bounds),
+                ("fit.weights", Weights)]
+    out = []
+    for name, model in sections:
+        out.append(f"`{name}`\n\n| key | default | meaning |\n|---|---|---|")
+        for key, info in model.model_fields.items():
+            if info.is_required():
+                default = "required"
+            elif info.default_factory is not None:
+                default = "see below"
+            else:
+                default = "–" if info.default is None else f"`{info.default}`"
+            desc = info.description or (f"see `{name}.{key}`" if _models_in(info.annotation)
+                                        else "")
+            out.append(f"| `{key}` | {default} | {desc} |")
+        out.append("")
+    return "\n".join(out)
