@@ -79,7 +79,8 @@ def ramp_hold_stress(model: ParallelModel | SerialModel, t, strain_rate: float,
     σ(t) = Σ c_i p (1 − e^{−r_i t_p}) e^{−r_i (t − t_p)} + E_s p t_p       (t > t_p)
 
     The parallel dashpot term c_d p holds on the closed push interval (left limit at t_p, the
-    convention of stress_response). Dual-moduli models use the loading viscosities c + α.
+    convention of stress_response). The hold formula applies to every t > t_p: the caller cuts
+    at t_p + t_h (after release σ = 0). Dual-moduli models use the loading viscosities c + α.
 
     Parameters
     ----------

@@ -168,17 +168,14 @@ def serial_stress_ode(model, t: np.ndarray, strain: np.ndarray) -> np.ndarray:
     else:
         Es = model.spring
 
-        def sigma(y, q, _t, t0=None, e0=None):
-            return Es * (_strain(_t) - np.sum(y[:n]) - y[n])
+        def sigma(y, q, _t):
+            return Es * (np.interp(_t, t, strain) - np.sum(y[:n]) - y[n])
 
         def rhs(_t, y, q):
             s = sigma(y, q, _t)
             return np.concatenate((w * s - r * y[:n], [s / cd]))
 
         y = np.zeros(n + 1)
-
-    def _strain(tt):
-        return np.interp(tt, t, strain)
 
     out = np.empty(len(t))
     out[0] = sigma(y, rates[0], t[0])
