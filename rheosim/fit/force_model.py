@@ -58,12 +58,14 @@ def surrogate_force(
 ) -> np.ndarray:
     """Analytic plate force (Eqs. 31-32 + Eq. 20's dashpot term) in N for t ≤ t_p + t_h.
 
+    The dashpot term c_d V acts for 0 < t ≤ t_p (F(0) = 0: the plate has not moved yet).
+
     Uses the loading viscosities (c_i + α_i) of a dual-moduli model. ``g`` in m, ``speed`` in m/s.
     """
     m = model.loading()
     t = np.asarray(t, dtype=float)
     phi, _ = force_basis(t, m.relaxation_rates, push_time)
-    f = phi @ np.asarray(m.c) + m.dashpot * (t <= push_time)
+    f = phi @ np.asarray(m.c) + m.dashpot * ((t > 0.0) & (t <= push_time))
     return g * speed * f
 
 
@@ -85,7 +87,8 @@ class ForceProblem:
     def design(self, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         phi, dphi = force_basis(self.t, rates, self.push_time)
         if self.dashpot:
-            phi = np.column_stack([phi, (self.t <= self.push_time).astype(float)])
+            push = (self.t > 0.0) & (self.t <= self.push_time)
+            phi = np.column_stack([phi, push.astype(float)])
         return phi, dphi
 
     def coefficients(self, x: np.ndarray) -> np.ndarray:
