@@ -1,0 +1,91 @@
+"""fit-force options and modes, report inputs: CliRunner, fast settings (coarse FE step)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from rheosim.cli import app
+
+from .conftest import ROOT
+
+runner = CliRunner()
+CLAY = str(ROOT / "configs" / "clay.yaml")
+FAST = ["--set", "solver.dt=0.25", "--set", "fit.starts=4", "-q"]
+
+
+@pytest.fixture(scope="module")
+def shape_fit(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("fit") / "shape.yaml"
+    r = runner.invoke(app, ["fit-shape", CLAY, "-o", str(out), *FAST])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def _error(args: list[str]) -> str:
+    r = runner.invoke(app, [str(a) for a in args])
+    assert r.exit_code == 2, r.output
+    assert r.stderr.strip().count("\n") == 0 and "Traceback" not in r.output
+    return r.stderr
+
+
+@pytest.mark.parametrize(
+    ("extra", "part"),
+    [
+        (["--shape-fit", "SHAPE", "--viscosity-sum", "1e7"], "exclude each other"),
+        (["--free", "--dual-moduli"], "at most one of"),
+        (["--dual-moduli"], "needs the residual shape: give --shape-fit"),
+        (["--viscosity-sum", "-5"], "expected a positive Σc"),
+        (["--layers", "0"], "expected 1..6 Maxwell layers"),
+        (["--shape-fit", "CONFIG"], "expected one of: fit, material"),
+    ],
+    ids=["shape+sum", "free+dual", "dual without shape", "negative sum", "zero layers",
+         "config as shape fit"],
+)
+def test_fit_force_bad_options(extra, part, shape_fit: Path, tmp_path: Path) -> None:
+    extra = [str(shape_fit) if a == "SHAPE" else CLAY if a == "CONFIG" else a for a in extra]
+    out = tmp_path / "f.yaml"
+    err = _error(["fit-force", CLAY, "-o", out, *extra, *FAST])
+    assert part in err
+    assert not out.exists()
+
+
+def test_fit_force_with_given_viscosity_sum_and_layers(tmp_path: Path) -> None:
+    out = tmp_path / "f.yaml"
+    r = runner.invoke(app, ["fit-force", CLAY, "-o", str(out), "--viscosity-sum", "1.2e7",
+                            "--layers", "3", *FAST])
+    assert r.exit_code == 0, r.output
+    fit = yaml.safe_load(out.read_text())
+    assert fit["fit"]["mode"] == "viscosity-sum" and fit["fit"]["poisson_source"] == "config"
+    c = [b["c"] for b in fit["material"]["branches"]]
+    assert len(c) == 3 and sum(c) == pytest.approx(1.2e7, rel=1e-9)  # Σc is held exactly
+
+
+def test_joint_mode_from_the_config(shape_fit: Path, tmp_path: Path) -> None:
+    out = tmp_path / "j.yaml"
+    """fit.mode: joint with fit.weights: λ = shape / (force + shape); both errors reported."""
+    args = ["fit-force", CLAY, "-o", str(out), "--set", "fit.mode=joint", "--set",
+            "fit.weights.shape=3", *FAST]
+    assert "needs the residual shape" in _error(args)
+    r = runner.invoke(app, [*args, "--shape-fit", str(shape_fit)])
+    assert r.exit_code == 0, r.output
+    fit = yaml.safe_load(out.read_text())["fit"]
+    assert fit["mode"] == "joint" and fit["joint"]["weight"] == pytest.approx(0.75)
+    assert {"force_rmse_N", "residual_depth_error"} <= set(fit["joint"])
+
+
+def test_report_without_fits_and_bad_inputs(tmp_path: Path) -> None:
+    res = tmp_path / "r.h5"
+    r = runner.invoke(app, ["simulate", CLAY, "-o", str(res), *FAST])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["report", str(res), "-o", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.output
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "## Simulation against the experiment" in md and "Table I" not in md
+    err = _error(["report", tmp_path / "none.h5", "-o", tmp_path / "rep2"])
+    assert "results file not found" in err and not (tmp_path / "rep2").exists()
+    err = _error(["report", res, CLAY, "-o", tmp_path / "rep3"])
+    assert "clay.yaml" in err and not (tmp_path / "rep3").exists()
