@@ -115,7 +115,8 @@ def fit_dual(
         residual_depth_measured``).
     final_time : s after release at which s_m was measured; None = complete recovery.
     recovery_time, recovery_depth : optional recovery history, s after release and residual depth
-        in m; when given, the c_i⁻ are fitted to it (module docstring).
+        in m; when given, the c_i⁻ are fitted to it (module docstring). Leave out τ = 0: the
+        model's elastic spring-back at release is instantaneous, a measured one is not.
 
     Raises
     ------

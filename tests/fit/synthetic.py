@@ -43,31 +43,47 @@ class Experiment:
     held: np.ndarray
     final: np.ndarray
     dt: float
+    recovery_time: float = T_R
+    history_time: np.ndarray | None = None
+    history_depth: np.ndarray | None = None
 
     def noisy(self, rng, force_noise=0.01, marker_noise=20e-6):
         """Force with Gaussian noise of ``force_noise`` × peak; markers with ``marker_noise`` m."""
         f = self.force + force_noise * self.force.max() * rng.standard_normal(self.force.size)
         e = [marker_noise * rng.standard_normal(self.initial.shape) for _ in range(3)]
-        md = MarkerData(self.initial + e[0], self.held + e[1], self.final + e[2], T_R)
+        md = MarkerData(self.initial + e[0], self.held + e[1], self.final + e[2],
+                        self.recovery_time)
         return f, md
 
     def selfcheck_kwargs(self) -> dict:
         return dict(mesh=self.mesh, thickness=THICKNESS, density=DENSITY, speed=V,
                     push_time=T_P, hold_time=T_H, plate_width=PLATE_WIDTH,
-                    plate_center=PLATE_CENTER, dt=self.dt)
+                    plate_center=PLATE_CENTER, dt=self.dt, recovery_time=self.recovery_time)
 
 
 def simulate_experiment(model: ParallelModel, poisson: float, nx: int = 24, ny: int = 12,
-                        dt: float = 0.05) -> Experiment:
+                        dt: float = 0.05, recovery_time: float = T_R,
+                        history_every: int | None = None) -> Experiment:
+    """One FE run. ``history_every`` (steps): also record the recovery history, i.e. the depth
+    of the top node at the plate centre (where the unit push field is −1 in y) after release."""
     mesh = rectangle_mesh(WIDTH, HEIGHT, nx, ny, pattern="crossed")
-    protocol = push_hold_release(V, T_P, T_H, T_R, PLATE_WIDTH, PLATE_CENTER)
-    sim = simulate(mesh, THICKNESS, DENSITY, model, poisson, protocol, dt, output_every=10**6)
+    protocol = push_hold_release(V, T_P, T_H, recovery_time, PLATE_WIDTH, PLATE_CENTER)
+    sim = simulate(mesh, THICKNESS, DENSITY, model, poisson, protocol, dt,
+                   output_every=history_every or 10**6)
     keep = sim.time <= T_P + T_H + 1e-9
     pts = marker_points()
     W = marker_operator(mesh, pts)
+    h_t = h_d = None
+    if history_every:
+        top = np.flatnonzero(np.isclose(mesh.nodes[:, 1], HEIGHT)
+                             & np.isclose(mesh.nodes[:, 0], PLATE_CENTER))[0]
+        after = sim.output_time >= T_P + T_H - 1e-9
+        h_t = sim.output_time[after] - (T_P + T_H)
+        h_d = -sim.displacement[after, top, 1]
     return Experiment(
         mesh=mesh, quasi=QuasiStatic.build(mesh, THICKNESS, PLATE_WIDTH, PLATE_CENTER),
         model=model, poisson=poisson, time=sim.time[keep], force=sim.plate_force[keep],
         initial=pts, held=pts + W @ (sim.held_shape - sim.initial_shape),
         final=pts + W @ (sim.final_shape - sim.initial_shape), dt=dt,
+        recovery_time=recovery_time, history_time=h_t, history_depth=h_d,
     )

@@ -103,3 +103,16 @@ def test_selfcheck_fe_resimulation_reproduces_the_data(exp):
     assert chk.fe_held_rms < 60e-6 and chk.fe_final_rms < 60e-6
     assert abs(chk.fe_residual_depth_error) < 0.01
     assert set(chk.to_dict()) >= {"fe_force_rmse", "surrogate_force_rmse", "fe_final_rms"}
+
+
+def test_final_shape_measured_before_recovery_completes_is_corrected():
+    # Final shape taken 2 s after release, ~1.5% short of its limit: Eq. 34 with the limit
+    # would bias Σc low by that much; the recovery-curve correction removes it (noise-free data;
+    # 0.5% covers FE time stepping and inertia).
+    early = simulate_experiment(TRUTH, GAMMA, recovery_time=2.0)
+    f, md = early.noisy(np.random.default_rng(0), force_noise=0.0, marker_noise=0.0)
+    r = fit_experiment(early.quasi, md, early.time, f, V, T_P, T_H)
+    assert r.shape.viscosity_sum_uncorrected / TRUTH.viscosity_sum - 1 < -0.01
+    assert r.shape.viscosity_sum == pytest.approx(TRUTH.viscosity_sum, rel=0.005)
+    assert r.shape.correction > 0.01 and r.shape.recovery_fraction > 1.01
+    np.testing.assert_allclose(r.constrained.values, _truth_vector(), rtol=0.005)

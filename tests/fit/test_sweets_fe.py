@@ -73,3 +73,20 @@ def test_joint_fit_shows_the_compromise(story):
     assert errs[0] > 0.5 and errs[-1] < 0.01
     assert costs[-1] > 100 * costs[0]
     assert sweep[2].to_dict()["weight"] == 0.5
+
+
+def test_dual_fit_to_the_fe_recovery_history_recovers_table_2():
+    # With the plate-centre rebound recorded every second after release, the unloading
+    # viscosities are fitted to the history instead of the min-log-change rule. τ = 0 is left
+    # out: the model's elastic spring-back at release is instantaneous, the FE's is not.
+    exp = simulate_experiment(TABLE2, 0.3353, history_every=20)
+    f, md = exp.noisy(np.random.default_rng(0), force_noise=0.005)
+    fit = fit_experiment(exp.quasi, md, exp.time, f, V, T_P, T_H)
+    from rheosim.fit.dual import fit_dual
+
+    d = fit_dual(fit.free, fit.shape.residual_depth_measured, md.final_time,
+                 exp.history_time[1:], exp.history_depth[1:])
+    assert d.rule == "recovery-history"
+    # c⁻ = c − α of Table II within 1% (the loading side carries the force fit's ~0.2% errors).
+    np.testing.assert_allclose(d.unloading_c, np.asarray(TABLE2.unloading().c), rtol=0.01)
+    assert d.history_rmse < 1e-3 * fit.shape.residual_depth_measured
