@@ -34,6 +34,6 @@ experiment:
 
 fit:
   layers: 2
-  mode: dual
+  mode: auto         # free; Σc fixed when fit-force gets --shape-fit
   seed: 0
   starts: 16

@@ -194,9 +194,9 @@ def fit_force_cmd(
 ) -> None:
     """Fit E_i and c_i to the plate force with the analytic Eqs. 31-33 (no FE in the loop).
 
-    The mode comes from the options (--dual-moduli, --viscosity-sum, --free; --shape-fit alone
-    fixes Σc to the shape fit's value unless fit.mode is dual or joint), else from fit.mode of
-    the config. Every fit is checked by
+    The mode comes from the options (--dual-moduli, --viscosity-sum, --free), else from fit.mode
+    of the config; its default 'auto' fixes Σc to the shape fit's value when --shape-fit is
+    given and fits freely otherwise. --shape-fit also gives γ (else material.poisson). Every fit is checked by
     an FE re-simulation; its force and shape errors are in the fit file.
     """
     from rheosim.workflow_fit import run_fit_force

@@ -175,8 +175,9 @@ class Weights(_Strict):
 
 class Fit(_Strict):
     layers: int = Field(2, ge=1, le=6, description="number of Maxwell layers n")
-    mode: Literal["free", "viscosity-sum", "dual", "joint"] = Field(
-        "free", description="free | viscosity-sum (Σc fixed) | dual (dual moduli) | joint"
+    mode: Literal["auto", "free", "viscosity-sum", "dual", "joint"] = Field(
+        "auto", description="auto (free; Σc fixed when fit-force gets --shape-fit) | free | "
+        "viscosity-sum (Σc fixed) | dual (dual moduli) | joint (force + residual shape)"
     )
     dashpot: bool = Field(False, description="add a parallel dashpot (parallel type 1)")
     bounds: Bounds = Field(default_factory=Bounds)

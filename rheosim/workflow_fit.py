@@ -143,9 +143,9 @@ def resolve_mode(config_mode: str, shape_fit: Path | None, viscosity_sum: float 
                  dual_moduli: bool, free: bool) -> str:
     """The force-fit mode from the command-line options and the config's ``fit.mode``.
 
-    ``--dual-moduli``, ``--viscosity-sum`` and ``--free`` decide; else ``--shape-fit`` alone
-    means Σc fixed to the shape fit's value, unless the config's ``fit.mode`` is dual or joint
-    (which use the shape fit's residual shape); else the config's ``fit.mode``.
+    ``--dual-moduli``, ``--viscosity-sum`` and ``--free`` decide; else an explicit config
+    ``fit.mode``; else (``auto``) Σc fixed to the shape fit's value when ``--shape-fit`` is given
+    and free otherwise (the command line of the issue: ``[--shape-fit F | --viscosity-sum V]``).
     """
     if shape_fit is not None and viscosity_sum is not None:
         raise ConfigError("--shape-fit and --viscosity-sum exclude each other: Σc comes either "
@@ -158,9 +158,9 @@ def resolve_mode(config_mode: str, shape_fit: Path | None, viscosity_sum: float 
         return "viscosity-sum"
     if free:
         return "free"
-    if shape_fit is not None and config_mode not in ("dual", "joint"):
-        return "viscosity-sum"
-    return config_mode
+    if config_mode != "auto":
+        return config_mode
+    return "viscosity-sum" if shape_fit is not None else "free"
 
 
 def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str | None = None,
