@@ -139,3 +139,16 @@ def test_internal_error_exit_1_and_debug_traceback(monkeypatch, tmp_path: Path) 
     assert err.startswith("internal error: ZeroDivisionError") and "RHEOSIM_DEBUG" in err
     r = runner.invoke(app, args, env={"RHEOSIM_DEBUG": "1"})
     assert r.exit_code == 1 and "Traceback" in r.stderr
+
+
+def test_progress_bar_on_a_terminal(tmp_path: Path) -> None:
+    """On a terminal the engine's progress(fraction) callback drives a rich bar to 100 %."""
+    r = runner.invoke(app, ["simulate", str(ROOT / "configs" / "clay.yaml"), "-o",
+                            str(tmp_path / "r.h5"), "--set", "solver.dt=0.25"],
+                      env={"FORCE_COLOR": "1", "TTY_COMPATIBLE": "1"})  # rich: act as a tty
+    assert r.exit_code == 0, r.output
+    assert "simulating" in r.stderr and "100.0%" in r.stderr
+    quiet = runner.invoke(app, ["simulate", str(ROOT / "configs" / "clay.yaml"), "-o",
+                                str(tmp_path / "r.h5"), "--set", "solver.dt=0.25", "-q"],
+                          env={"FORCE_COLOR": "1", "TTY_COMPATIBLE": "1"})
+    assert quiet.exit_code == 0 and quiet.stderr == "" and quiet.stdout == ""
