@@ -54,6 +54,8 @@ __all__ = ["ForceFit", "LayerSelection", "fit_force", "force_basis", "select_lay
 REACH_RTOL = 1e-4
 #: Largest number of samples used to compare the multi-start runs (free mode).
 STAGE_SAMPLES = 500
+#: Half-width of the bounds on the log of the linear parameters (a factor e^40 ≈ 2e17).
+LOG_C_RANGE = 40.0
 
 
 @dataclass(frozen=True)
@@ -63,7 +65,9 @@ class ForceFit:
     ``parameter_names`` lists E_1..E_n (Pa), c_1..c_n (Pa·s) and ``c_d`` (Pa·s, parallel dashpot)
     when fitted; ``values``, ``standard_errors``, ``ci95_low``/``ci95_high`` follow that order and
     ``correlation`` is (p, p). In the fixed-Σc mode the c's obey Σc = ``viscosity_sum`` exactly,
-    so one of them is not free (``n_free`` counts the free parameters).
+    so one of them is not free (``n_free`` counts the free parameters). ``start_costs`` are the
+    starts' final costs in N² (free mode: on the multi-start subsample, scaled to all samples);
+    ``n_reached_best`` counts those within ``REACH_RTOL`` of the best.
     """
 
     model: ParallelModel
@@ -224,8 +228,13 @@ def fit_force(
         x0s.insert(0, prob.initial_x(np.clip(np.log(init.relaxation_rates), lo, hi), np.array(c0)))
     if not x0s:
         raise FitError("no start: give n_starts >= 1 or an initial guess")
-    lb = np.concatenate([np.full(n, lo), np.full(x0s[0].size - n, -np.inf)])
-    ub = np.concatenate([np.full(n, hi), np.full(x0s[0].size - n, np.inf)])
+    # Bounds of the linear parameters keep exp() finite: log c within ±LOG_C_RANGE of the c that
+    # alone would give the peak force (free mode), softmax weights within ±LOG_C_RANGE (fixed).
+    k = x0s[0].size - n
+    centre = np.log(scale / prob.gs) if viscosity_sum is None else 0.0
+    lb = np.concatenate([np.full(n, lo), np.full(k, centre - LOG_C_RANGE)])
+    ub = np.concatenate([np.full(n, hi), np.full(k, centre + LOG_C_RANGE)])
+    x0s = [np.clip(x0, lb, ub) for x0 in x0s]
     n_eval = 0
     if prob.fixed_sum is None:
         # Free mode: variable projection over the log-rates only (c solved linearly), then one
