@@ -65,6 +65,14 @@ def test_reported_standard_errors_are_honest_over_20_noise_draws(exp):
         vals.append(np.concatenate([[r.shape.poisson, r.shape.viscosity_sum], r.free.values]))
         ses.append(np.concatenate([[r.shape.poisson_se, r.shape.viscosity_sum_se],
                                    r.free.standard_errors]))
+    vals, ses = np.array(vals), np.array(ses)
+    # Every draw meets γ ±0.005 and Σc 3%. For the moduli, max(3 SE, 1%) is a 3σ test: over
+    # 20 × 4 checks a Gaussian estimator exceeds it 0.2 times on average; allow one.
+    assert np.all(np.abs(vals[:, 0] - GAMMA) <= 0.005)
+    assert np.all(np.abs(vals[:, 1] / TRUTH.viscosity_sum - 1) <= 0.03)
+    miss = np.abs(vals[:, 2:] - _truth_vector()) > np.maximum(3 * ses[:, 2:],
+                                                               0.01 * _truth_vector())
+    assert miss.sum() <= 1
     ratio = np.std(vals, axis=0, ddof=1) / np.mean(ses, axis=0)
     np.testing.assert_allclose(ratio, 1.0, atol=0.3, err_msg="spread / mean SE per parameter "
                                "(γ, Σc, E1, E2, c1, c2)")
