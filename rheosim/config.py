@@ -8,25 +8,31 @@ Errors are one line naming the file, the line, the YAML path and what is expecte
 
     clay.yaml:14: material.branches[1].E: expected a number > 0 (Young's modulus ..., Pa), got -5
 
-The YAML is parsed with PyYAML's node API so that the start line of every node is known, and
-pydantic's error locations (tuples such as ``('material', 'branches', 1, 'E')``) map to lines.
+The YAML is parsed with line marks (:mod:`rheosim.yaml_marks`), so that pydantic's error
+locations (tuples such as ``('material', 'branches', 1, 'E')``) map to lines.
 """
 
 from __future__ import annotations
 
-import difflib
-import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from rheosim.errors import ConfigError
+from rheosim.yaml_marks import (  # noqa: F401  (format_loc, line_of: part of this module's API)
+    Loc,
+    _models_in,
+    apply_overrides,
+    format_loc,
+    line_of,
+    place,
+    read_yaml,
+    validate_data,
+)
 
-Loc = tuple[str | int, ...]
 Positive = typing.Annotated[float, Field(gt=0)]
 
 
@@ -220,183 +226,6 @@ class LoadedConfig:
     def where(self, loc: Loc) -> str:
         """``file:line: dotted.path`` for one-line messages."""
         return place(self.path, self.marks, loc)
-
-
-def format_loc(loc: Loc) -> str:
-    """('material', 'branches', 1, 'E') -> 'material.branches[1].E'."""
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
-
-
-def place(source: Path, marks: dict[Loc, int], loc: Loc) -> str:
-    """``file:line: dotted.path`` (``file (--set): path`` for command-line overrides)."""
-    line = line_of(marks, loc)
-    head = f"{source} (--set)" if line == "--set" else f"{source}:{line}"
-    return f"{head}: {format_loc(loc) or '(top level)'}"
-
-
-def line_of(marks: dict[Loc, int], loc: Loc) -> int | str:
-    """Line of ``loc``, or of its nearest existing ancestor (the parent of a missing key)."""
-    for k in range(len(loc), -1, -1):
-        if tuple(loc[:k]) in marks:
-            return marks[tuple(loc[:k])]
-    return "?"
-
-
-def _collect_marks(node: yaml.Node, loc: Loc, out: dict[Loc, int]) -> None:
-    out[loc] = node.start_mark.line + 1
-    if isinstance(node, yaml.MappingNode):
-        for key, value in node.value:
-            _collect_marks(value, (*loc, key.value), out)
-            out[(*loc, key.value)] = key.start_mark.line + 1  # a key's own line reads best
-    elif isinstance(node, yaml.SequenceNode):
-        for i, item in enumerate(node.value):
-            _collect_marks(item, (*loc, i), out)
-
-
-def read_yaml(path: Path) -> tuple[Any, dict[Loc, int], str]:
-    """Parse a YAML file, returning (data, line of every YAML path, text).
-
-    Raises
-    ------
-    ConfigError
-        The file is missing, unreadable, or not valid YAML (message with the line).
-    """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read the file ({exc})") from None
-    loader = yaml.SafeLoader(text)
-    try:
-        node = loader.get_single_node()
-        data = loader.construct_document(node) if node is not None else None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
-        line = mark.line + 1 if mark is not None else "?"
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{path}:{line}: malformed YAML: {problem}") from None
-    finally:
-        loader.dispose()
-    marks: dict[Loc, int] = {}
-    if node is not None:
-        _collect_marks(node, (), marks)
-    return data, marks, text
-
-
-def apply_overrides(data: dict, overrides: typing.Sequence[str]) -> dict:
-    """Apply ``dotted.key=value`` overrides (the value parsed as YAML) to a config mapping.
-
-    Used by ``--set solver.dt=0.05`` on the command line, e.g. for quick smoke runs.
-    """
-    for item in overrides:
-        key, sep, raw = item.partition("=")
-        parts = key.strip().split(".")
-        if not sep or not all(parts):
-            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. solver.dt=0.05")
-        node = data
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"--set {item!r}: '{part}' is not a section")
-        try:
-            node[parts[-1]] = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            raise ConfigError(f"--set {item!r}: the value is not valid YAML") from None
-    return data
-
-
-# ----------------------------------------------------------------------- error messages
-def _models_in(annotation: Any) -> list[type[BaseModel]]:
-    """The BaseModel classes inside an annotation (unwrapping Optional, list, Union)."""
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return [annotation]
-    if typing.get_origin(annotation) in (typing.Union, types.UnionType, list, tuple):
-        return [m for a in typing.get_args(annotation) for m in _models_in(a)]
-    return []
-
-
-def _field_at(root: type[BaseModel], loc: Loc) -> tuple[list[type[BaseModel]], Any]:
-    """The models that own ``loc[-1]`` and the FieldInfo of ``loc[-1]`` (None if unknown)."""
-    owners: list[type[BaseModel]] = [root]
-    info = None
-    names = [p for p in loc if isinstance(p, str)]
-    for k, name in enumerate(names):
-        infos = [m.model_fields[name] for m in owners if name in m.model_fields]
-        if not infos:
-            return (owners, None) if k == len(names) - 1 else ([], None)
-        info = infos[0]
-        if k == len(names) - 1:
-            break
-        owners = _models_in(info.annotation)
-    if loc and isinstance(loc[-1], int):
-        return owners, None
-    return owners, info
-
-
-_EXPECT = {
-    "greater_than": "a number > {gt}",
-    "greater_than_equal": "a number >= {ge}",
-    "less_than": "a number < {lt}",
-    "less_than_equal": "a number <= {le}",
-    "float_parsing": "a number",
-    "float_type": "a number",
-    "finite_number": "a finite number",
-    "int_parsing": "an integer",
-    "int_type": "an integer",
-    "int_from_float": "an integer",
-    "bool_parsing": "true or false",
-    "bool_type": "true or false",
-    "string_type": "a string",
-    "literal_error": "one of {expected}",
-    "model_type": "a mapping of keys",
-    "model_attributes_type": "a mapping of keys",
-    "dict_type": "a mapping of keys",
-    "list_type": "a list",
-    "too_short": "at least {min_length} item(s)",
-    "too_long": "at most {max_length} item(s)",
-    "tuple_type": "a list [low, high]",
-    "path_type": "a file path",
-}
-
-
-def error_line(err: dict, root: type[BaseModel], marks: dict[Loc, int], source: Path) -> str:
-    """One line for one pydantic error: file, line, YAML path, what was expected, what came."""
-    loc: Loc = tuple(err["loc"])
-    where = place(source, marks, loc)
-    kind = err["type"]
-    owners, info = _field_at(root, loc)
-    doc = f" ({info.description})" if info is not None and info.description else ""
-    if kind == "extra_forbidden" and loc:
-        allowed = sorted({k for m in owners for k in m.model_fields})
-        close = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
-        hint = f"; did you mean '{close[0]}'?" if close else ""
-        return f"{where}: unknown key, expected one of: {', '.join(allowed)}{hint}"
-    if kind == "missing":
-        return f"{where}: missing required field{doc}"
-    if kind in ("value_error", "assertion_error"):
-        return f"{where}: {str(err['msg']).removeprefix('Value error, ')}"
-    template = _EXPECT.get(kind)
-    expected = template.format(**(err.get("ctx") or {})) if template else str(err["msg"]).lower()
-    return f"{where}: expected {expected}{doc}, got {err.get('input')!r}"
-
-
-def validate_data(model: type[BaseModel], data: Any, marks: dict[Loc, int], source: Path):
-    """Validate ``data`` against ``model``; raise a one-line ConfigError on the first error."""
-    if not isinstance(data, dict):
-        kind = "an empty file" if data is None else f"a {type(data).__name__}"
-        raise ConfigError(f"{source}:1: expected a mapping of sections, got {kind}")
-    try:
-        return model.model_validate(data)
-    except ValidationError as exc:
-        errors = exc.errors(include_url=False)
-        # a misspelt key also shows up as a missing field; the unknown key is the better message
-        err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
-        raise ConfigError(error_line(err, model, marks, source)) from None
 
 
 # ------------------------------------------------------------------------------ cross checks
