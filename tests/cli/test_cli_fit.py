@@ -89,3 +89,18 @@ def test_report_without_fits_and_bad_inputs(tmp_path: Path) -> None:
     assert "results file not found" in err and not (tmp_path / "rep2").exists()
     err = _error(["report", res, CLAY, "-o", tmp_path / "rep3"])
     assert "clay.yaml" in err and not (tmp_path / "rep3").exists()
+
+
+def test_force_only_self_check_without_markers(tmp_path: Path) -> None:
+    """Without markers the FE re-simulation compares the force only (up to release)."""
+    out = tmp_path / "f.yaml"
+    r = runner.invoke(app, ["fit-force", CLAY, "-o", str(out), "--set", "experiment.markers=null",
+                            *FAST])
+    assert r.exit_code == 0, r.output
+    check = yaml.safe_load(out.read_text())["fit"]["selfcheck"]
+    assert set(check) == {"fe_force_rmse", "fe_force_cost", "fe_force_rmse_relative"}
+    # the fitted model re-simulated on the FE mesh (dt = 0.25 s) stays near the 0.5 % noise
+    assert check["fe_force_rmse_relative"] < 0.02
+    r = runner.invoke(app, ["fit-shape", CLAY, "-o", str(tmp_path / "s.yaml"), "--set",
+                            "experiment.markers=null", *FAST])
+    assert r.exit_code == 2 and "experiment.markers is required" in r.stderr
