@@ -124,3 +124,24 @@ def test_final_shape_measured_before_recovery_completes_is_corrected():
     assert r.shape.viscosity_sum == pytest.approx(TRUTH.viscosity_sum, rel=0.005)
     assert r.shape.correction > 0.01 and r.shape.recovery_fraction > 1.01
     np.testing.assert_allclose(r.constrained.values, _truth_vector(), rtol=0.005)
+
+
+def test_a_slow_layer_is_reported_as_poorly_determined_not_biased():
+    # τ_1 = c_1/E_1 = 2000 s, long against the 60 s hold: the force barely constrains c_1. The
+    # fit must say so through c_1's standard error (here ~7%, 20× the others), not hide a bias:
+    # over 20 draws the mean z-score of c_1 is ~0 (|z̄| < 3/√20) and its spread matches its SE.
+    slow = ParallelModel(E=(1e4, 4e4), c=(2e7, 4e4))
+    truth = np.concatenate([slow.E, slow.c])
+    exp = simulate_experiment(slow, GAMMA)
+    rng = np.random.default_rng(77)
+    vals, ses = [], []
+    for _ in range(20):
+        r, _, _ = _fit(exp, rng)
+        vals.append(r.free.values)
+        ses.append(r.free.standard_errors)
+    vals, ses = np.array(vals), np.array(ses)
+    rel = np.mean(ses / vals, axis=0)
+    assert rel[2] > 0.05 and np.all(rel[2] > 5 * rel[[0, 1, 3]])
+    z = (vals - truth) / ses
+    assert abs(z[:, 2].mean()) < 3 / np.sqrt(20)
+    assert np.std(vals[:, 2], ddof=1) / ses[:, 2].mean() == pytest.approx(1.0, abs=0.3)
