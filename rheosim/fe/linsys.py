@@ -71,11 +71,17 @@ class SPDFactor:
             self.nbytes = int((self._lu.L.nnz + self._lu.U.nnz) * 12)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
-        """x = A⁻¹ b, shape (n,)."""
+        """x = A⁻¹ b, shape (n,) (b may be overwritten)."""
         if self.backend == "banded":
             x, _ = dpbtrs(self._cb, b, lower=0, overwrite_b=1)
             return x
         return self._lu.solve(b)
+
+    def solve_into(self, b: np.ndarray) -> None:
+        """b ← A⁻¹ b in place (b a contiguous float64 vector, e.g. a row slice)."""
+        x = self.solve(b)
+        if x is not b and not np.may_share_memory(x, b):
+            b[:] = x
 
 
 _SETTERS = (

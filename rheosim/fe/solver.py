@@ -138,77 +138,71 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_eve
     bd = boundary_dofs(mesh, sets, protocol.contact, protocol.floor, protocol.plate_center)
 
     n_dof = 2 * mesh.n_nodes
+    lumped = mass == "lumped"
     attached = [p.plate_attached for p in protocol.phases]
     always = bd.constrained(True) if all(attached) else bd.floor
     need_rows = np.arange(n_dof) if store_layer_forces else np.setdiff1d(np.arange(n_dof), always)
     orders = {
         a: make_ordering(Mg, M, bd.constrained(a), bd.plate_y if a else np.zeros(0, np.int64),
-                         need_rows)
+                         need_rows, lumped)
         for a in set(attached)
     }
+    del J_lambda, J_mu, Mg, M  # the orderings hold what the steps need
 
     n_total = sum(n for n, _ in steps)
     time = np.empty(n_total + 1)
     force = np.zeros(n_total + 1)
-    out_idx = np.unique(np.append(np.arange(0, n_total + 1, int(output_every)), n_total))
+    out_idx = np.unique(np.append(np.arange(0, n_total + 1, output_every), n_total))
     is_out = np.zeros(n_total + 1, dtype=bool)
     is_out[out_idx] = True
+    every = -(-n_total // 100)  # at most ~100 progress calls
+    if progress is not None:
+        is_out[every::every] = True  # the store callback also reports progress
+        is_out[n_total] = True
     disp = np.zeros((out_idx.size, mesh.n_nodes, 2))
     n_lay = model.n
     layers = np.zeros((out_idx.size, n_lay, mesh.n_nodes, 2)) if store_layer_forces else None
     n_y = n_lay + (1 if model.spring > 0 else 0)
-    state = np.zeros((2 + n_y, n_dof))  # [u, v, F_1..F_n, (E_s M_γ u)] in the original ordering
-    every = -(-n_total // 100)  # at most ~100 progress calls
+    state = np.zeros((2 + n_y, n_dof))  # [u, F_1..F_n, (E_s M_γ u), v], original ordering
     held = None
 
-    def store(i: int, u: np.ndarray, Y: np.ndarray, inv: np.ndarray) -> None:
+    def store(i: int, y: np.ndarray, inv: np.ndarray) -> None:
         j = int(np.searchsorted(out_idx, i))
-        disp[j] = u[inv].reshape(-1, 2)
-        if layers is not None:
-            layers[j] = Y[:n_lay][:, inv].reshape(n_lay, -1, 2)
+        if j < out_idx.size and out_idx[j] == i:
+            disp[j] = y[0][inv].reshape(-1, 2)
+            if layers is not None:
+                layers[j] = y[1 : 1 + n_lay][:, inv].reshape(n_lay, -1, 2)
+        if progress is not None and (i % every == 0 or i == n_total) and i > 0:
+            progress(i / n_total)
 
-    store(0, state[0], state[2:], np.arange(n_dof))
-    cache: dict = {}
-
-    def system(order, switch, beta):
-        key = (id(order), switch, beta)
-        if key not in cache:
-            cache[key] = phase_system(order, model, switch, beta, linear_solver)
-        return cache[key]
-
-    def keep_only(keys) -> None:
-        for key in [key for key in cache if key not in keys]:
-            del cache[key]  # factorizations no later step uses (memory)
+    store(0, state, np.arange(n_dof))
+    bdf_cache: dict = {}  # BDF2 systems by (attached, switch, β); push and hold share one
 
     step0, t0 = 0, 0.0
     for ip, (p, (n, h)) in enumerate(zip(protocol.phases, steps, strict=True)):
         order = orders[p.plate_attached]
-        later = set()
-        for q, (_, hq) in zip(protocol.phases[ip + 1 :], steps[ip + 1 :], strict=True):
-            oq = id(orders[q.plate_attached])
-            later |= {(oq, q.viscosity_switch, b) for b in (hq / 2, hq, 2 * hq / 3)}
+        sw = p.viscosity_switch
         vc = np.zeros(n_dof - order.nf)
         vc[: order.npy] = -p.plate_velocity
-        stepper = Stepper(order, state.shape[0], vc, lumped=(mass == "lumped"))
-        f1 = stepper.start(state[:, order.perm], system(order, p.viscosity_switch, h / 2),
-                           system(order, p.viscosity_switch, h))
-        bdf = system(order, p.viscosity_switch, 2 * h / 3) if n > 1 else None
-        keep_only(later | ({(id(order), p.viscosity_switch, 2 * h / 3)} if n > 1 else set()))
-
-        def on_step(s, f, u, Y, step0=step0, t0=t0, h=h, inv=order.inv):
-            i = step0 + s
-            force[i] = f
-            time[i] = t0 + s * h
-            if is_out[i]:
-                store(i, u, Y, inv)
-            if progress is not None and (i % every == 0 or i == n_total):
-                progress(i / n_total)
-
-        time[step0] = t0
-        on_step(1, f1, stepper.current[0], stepper.current[2:])
+        stepper = Stepper(order, state.shape[0], vc, lumped)
+        # start systems are used once: built here and dropped right after (memory)
+        f1 = stepper.start(state[:, order.perm],
+                           phase_system(order, model, sw, h / 2, linear_solver),
+                           phase_system(order, model, sw, h, linear_solver))
+        time[step0 : step0 + n + 1] = t0 + h * np.arange(n + 1)
+        force[step0 + 1] = f1
+        if is_out[step0 + 1]:
+            store(step0 + 1, stepper.current, order.inv)
         if n > 1:
-            stepper.run(bdf, n - 1, lambda s, f, u, Y, cb=on_step: cb(s + 1, f, u, Y))
-        keep_only(later)
+            key = (p.plate_attached, sw, 2 * h / 3)
+            if key not in bdf_cache:
+                bdf_cache[key] = phase_system(order, model, sw, 2 * h / 3, linear_solver)
+            stepper.run(bdf_cache[key], n - 1, force[step0 + 1 :], is_out[step0 + 1 :],
+                        lambda s, y, i0=step0 + 1, inv=order.inv: store(i0 + s, y, inv))
+        later = {(q.plate_attached, q.viscosity_switch, 2 * hq / 3)
+                 for q, (_, hq) in zip(protocol.phases[ip + 1 :], steps[ip + 1 :], strict=True)}
+        for key in [key for key in bdf_cache if key not in later]:
+            del bdf_cache[key]  # no later phase uses it (memory)
         state = stepper.current[:, order.inv]
         step0, t0 = step0 + n, t0 + p.duration
         if p.plate_attached:

@@ -28,41 +28,67 @@ from rheosim.physics.models import ParallelModel
 
 @dataclass(frozen=True, eq=False)
 class Ordering:
-    """Dof ordering for one constraint set: [free dofs in RCM order, plate-y dofs, other fixed]."""
+    """Dof ordering for one constraint set.
+
+    Positions: [free dofs in RCM order | plate-y dofs | other tracked constrained dofs |
+    untracked constrained dofs]; "tracked" rows (plate-y included when tracked) get P = M_γ v
+    every step because their layer forces matter later (after release) or are stored.
+    """
 
     perm: np.ndarray  # position -> original dof
     inv: np.ndarray  # original dof -> position
     nf: int  # number of free dofs
     npy: int  # number of plate-y dofs (positions nf .. nf+npy-1)
-    Mg: sp.csr_matrix  # M_γ in this ordering
-    M: sp.csr_matrix  # mass in this ordering
-    M_f: sp.csr_matrix  # its free rows
-    M_py: sp.csr_matrix  # its plate-y rows
-    m: np.ndarray  # its diagonal (the lumped mass)
-    tracked: np.ndarray  # positions (>= nf) of constrained rows whose P is computed
-    support: np.ndarray  # columns those rows touch
+    nt: int  # number of tracked constrained rows (positions nf .. nf+nt-1)
+    Mg_ff: sp.csr_matrix  # M_γ, free rows and columns
+    M_ff: sp.csr_matrix | None  # consistent mass: free block (None when lumped)
+    M_f: sp.csr_matrix | None  # consistent mass: free rows, all columns
+    M_py: sp.csr_matrix | None  # consistent mass: plate-y rows, all columns
+    Mg_fc: sp.csr_matrix  # M_γ, free rows, constrained columns
+    M_fc: sp.csr_matrix | None  # consistent mass: free rows, constrained columns
+    m: np.ndarray  # lumped mass per position (diagonal of the mass matrix)
+    support: np.ndarray  # columns the tracked rows touch
     D: np.ndarray  # dense block M_γ[tracked, support]
 
 
 def make_ordering(
     Mg: sp.csr_matrix, M: sp.csr_matrix, constrained: np.ndarray, plate_y: np.ndarray,
-    need_rows: np.ndarray,
+    need_rows: np.ndarray, lumped: bool = True,
 ) -> Ordering:
-    """Ordering for a constraint set; need_rows = original dofs whose layer forces are tracked."""
+    """Ordering for a constraint set; need_rows = original dofs whose layer forces are tracked.
+
+    The plate-y dofs must be all tracked or all untracked (they are: either the plate is
+    released later, or layer forces are stored, or neither).
+    """
     n = Mg.shape[0]
     free = np.setdiff1d(np.arange(n), constrained)
-    cblock = np.concatenate([plate_y, np.setdiff1d(constrained, plate_y)]).astype(np.int64)
+    others = np.setdiff1d(constrained, plate_y)
+    tracked_others = others[np.isin(others, need_rows)]
+    cblock = np.concatenate([plate_y, tracked_others, np.setdiff1d(others, tracked_others)])
+    cblock = cblock.astype(np.int64)
     perm = np.concatenate([free[rcm_order(Mg[free][:, free])], cblock])
     inv = np.argsort(perm)
+    nf, npy = free.size, plate_y.size
+    py_tracked = bool(np.isin(plate_y, need_rows).all()) if npy else True
+    nt = (npy if py_tracked else 0) + tracked_others.size
+    if not py_tracked and tracked_others.size:
+        raise ValueError("plate-y rows must be tracked whenever other constrained rows are")
     Mg_p = Mg[perm][:, perm].tocsr()
     M_p = M[perm][:, perm].tocsr()
-    nf, npy = free.size, plate_y.size
-    tracked = nf + np.flatnonzero(np.isin(cblock, need_rows))
-    block = Mg_p[tracked]
+    block = Mg_p[nf : nf + nt]
     support = np.unique(block.indices) if block.nnz else np.zeros(0, dtype=np.int64)
-    D = block[:, support].toarray() if support.size else np.zeros((tracked.size, 0))
-    return Ordering(perm, inv, nf, npy, Mg_p, M_p, M_p[:nf].tocsr(),
-                    M_p[nf : nf + npy].tocsr(), M_p.diagonal(), tracked, support, D)
+    D = block[:, support].toarray() if support.size else np.zeros((nt, 0))
+    dense_mass = None if lumped else M_p
+    return Ordering(
+        perm, inv, nf, npy, nt,
+        Mg_p[:nf, :nf].tocsr(),
+        None if lumped else M_p[:nf, :nf].tocsr(),
+        None if dense_mass is None else M_p[:nf].tocsr(),
+        None if dense_mass is None else M_p[nf : nf + npy].tocsr(),
+        Mg_p[:nf, nf:].tocsr(),
+        None if lumped else M_p[:nf, nf:].tocsr(),
+        M_p.diagonal().copy(), support, np.ascontiguousarray(D),
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,6 +102,8 @@ class PhaseSystem:
     k: float
     factor: SPDFactor
     K_fc: sp.csr_matrix  # free rows, constrained columns
+    wb: np.ndarray  # β ω, (n_y,)
+    A: np.ndarray  # [diag(ω) | δ], (n_y, n_y + 1): F⁺ = A @ [F̂; P]
 
 
 def layer_coefficients(model: ParallelModel, switch: bool, beta: float):
@@ -95,11 +123,16 @@ def phase_system(
 ) -> PhaseSystem:
     """Assemble and factorize the free-dof system for one β (s)."""
     omega, delta, k = layer_coefficients(model, switch, beta)
-    K = (order.M + (beta * k) * order.Mg).tocsr()
     nf = order.nf
-    K_ff = K[:nf, :nf]
+    mass_ff = sp.diags(order.m[:nf]) if order.M_ff is None else order.M_ff
+    K_ff = (mass_ff + (beta * k) * order.Mg_ff).tocsr()
+    K_fc = (beta * k) * order.Mg_fc
+    if order.M_fc is not None:
+        K_fc = K_fc + order.M_fc
     factor = SPDFactor(K_ff, choose_backend(K_ff, backend))
-    return PhaseSystem(order, beta, omega, delta, k, factor, K[:nf, nf:].tocsr())
+    A = np.hstack([np.diag(omega), delta[:, None]]) if omega.size else np.zeros((0, 1))
+    return PhaseSystem(order, beta, omega, delta, k, factor, K_fc.tocsr(), omega * beta,
+                       np.ascontiguousarray(A))
 
 
 class Stepper:
@@ -111,90 +144,131 @@ class Stepper:
     vc : prescribed velocities of the constrained dofs (positions nf..N-1), m/s, constant over
         the phase (the prescribed displacement is linear in time within a phase);
     lumped : diagonal mass (fast path) or consistent mass.
+
+    State rows: [u, F_1..F_n, (S), v]. The step reads the history combination from
+    ``hat`` = [û, F̂.., v̂, P, v⁺], so that u⁺ = û + βv⁺ and F⁺ = ωF̂ + δP are one matrix product
+    of contiguous rows, and the prescribed part of v⁺ is written once. All views are made once
+    here: a step is ~15 short vector operations plus the back-substitution.
     """
 
     def __init__(self, order: Ordering, n_blocks: int, vc: np.ndarray, lumped: bool) -> None:
         self.o = order
-        N = order.perm.size
-        self.S = np.zeros((2, n_blocks, N))  # ring buffer of y_n, y_{n-1}
-        self.hat = np.empty((n_blocks, N))
+        self.nb = nb = n_blocks
+        N, nf, npy, nt = order.perm.size, order.nf, order.npy, order.nt
+        self.S = np.zeros((2, nb, N))  # ring buffer: y_n and y_{n-1}
+        self.slots = (self.S[0], self.S[1])  # persistent views
+        self.mid, self.two = np.zeros((nb, N)), np.zeros((nb, N))  # start-step states
+        self.hat = hat = np.zeros((nb + 2, N))
+        hat[nb + 1, nf:] = vc  # prescribed velocities: the same every step of the phase
         self.Rb = np.empty(N)
-        self.P = np.zeros(N)
-        self.rhs0 = np.empty(order.nf)
-        self.tmp = np.empty(order.nf)
+        self.rhs0 = np.empty(nf)
+        self.tmp = np.empty(nf)
         self.vc = vc
         self.lumped = lumped
+        self.mf = order.m[:nf].copy()
+        self.mpy = order.m[nf : nf + npy].copy()
+        self.ones_py = np.ones(npy)
+        self.m_vc = float(np.dot(self.mpy, vc[:npy]))
+        self.Yh, self.vh, self.P, self.vn = hat[1 : nb - 1], hat[nb - 1], hat[nb], hat[nb + 1]
+        self.vh_f, self.vh_py = self.vh[:nf], self.vh[nf : nf + npy]
+        self.Pf, self.Pt, self.P_py = self.P[:nf], self.P[nf : nf + nt], self.P[nf : nf + npy]
+        self.vf = self.vn[:nf]
+        self.Rb_f, self.Rb_py = self.Rb[:nf], self.Rb[nf : nf + npy]
+        self._c0: list[tuple[PhaseSystem, np.ndarray, np.ndarray]] = []
         self.cur = 0
 
-    def step(self, H: np.ndarray, sysm: PhaseSystem, out: np.ndarray) -> float:
-        """One implicit step from the history combination H (n_blocks, N) into out; → force, N."""
-        o, nf, npy = self.o, self.o.nf, self.o.npy
-        beta, k, vc, P, Rb = sysm.beta, sysm.k, self.vc, self.P, self.Rb
-        rhs0, tmp = self.rhs0, self.tmp
-        uh, vh, Yh = H[0], H[1], H[2:]
-        np.dot(sysm.omega * beta, Yh, out=Rb)  # β R̂
+    def _prepare(self, sysm: PhaseSystem) -> tuple[np.ndarray, np.ndarray]:
+        """(K_fc·v_c, update matrix B) for a system, cached (held, so identities stay valid).
+
+        B (nb−1, nb+2) maps hat to [u⁺, F⁺..]: u⁺ = û + βv⁺, F_i⁺ = ω_i F̂_i + δ_i P.
+        """
+        for known, c0, B in self._c0:
+            if known is sysm:
+                return c0, B
+        nb = self.nb
+        c0 = sysm.K_fc @ self.vc if self.vc.size else np.zeros(self.o.nf)
+        B = np.zeros((nb - 1, nb + 2))
+        B[0, 0], B[0, nb + 1] = 1.0, sysm.beta
+        idx = np.arange(1, nb - 1)
+        B[idx, idx] = sysm.omega
+        B[idx, nb] = sysm.delta
+        self._c0.append((sysm, c0, B))
+        return c0, B
+
+    def step(self, sysm: PhaseSystem, out: np.ndarray) -> float:
+        """One implicit step from the history combination in ``hat`` into out (n_blocks, N).
+
+        Returns the plate force in N.
+        """
+        o = self.o
+        c0, B = self._prepare(sysm)
+        beta, k, rhs0, vf = sysm.beta, sysm.k, self.rhs0, self.vf
+        np.dot(sysm.wb, self.Yh, out=self.Rb)  # β R̂
         if self.lumped:
-            np.multiply(o.m[:nf], vh[:nf], out=rhs0)
+            np.multiply(self.mf, self.vh_f, out=rhs0)
         else:
-            rhs0[:] = o.M_f @ vh
-        rhs0 -= Rb[:nf]
-        rhs = rhs0 - sysm.K_fc @ vc if vc.size else rhs0.copy()
-        x = sysm.factor.solve(rhs)
-        vnew = out[1]
-        vnew[:nf] = x
-        vnew[nf:] = vc
-        np.multiply(vnew, beta, out=out[0])
-        out[0] += uh
+            rhs0[:] = o.M_f @ self.vh
+        rhs0 -= self.Rb_f
+        np.subtract(rhs0, c0, out=vf)
+        sysm.factor.solve_into(vf)
+        # P = M_γ v⁺: free rows from the solved equations, tracked constrained rows directly
+        tmp = self.tmp
         if self.lumped:
-            np.multiply(o.m[:nf], x, out=tmp)
+            np.multiply(self.mf, vf, out=tmp)
         else:
-            tmp[:] = o.M_f @ vnew
-        np.subtract(rhs0, tmp, out=P[:nf])
-        P[:nf] *= 1.0 / (beta * k)
-        if o.tracked.size:
-            P[o.tracked] = o.D @ vnew[o.support]
-        np.multiply(Yh, sysm.omega[:, None], out=out[2:])
-        out[2:] += sysm.delta[:, None] * P
-        if not npy:
+            tmp[:] = o.M_f @ self.vn
+        np.subtract(rhs0, tmp, out=self.Pf)
+        self.Pf *= 1.0 / (beta * k)
+        if o.nt:
+            np.dot(o.D, self.vn[o.support], out=self.Pt)
+        np.dot(B, self.hat, out=out[: self.nb - 1])  # u⁺, F⁺ (and S⁺ = Ŝ + βE_s P)
+        np.copyto(out[self.nb - 1], self.vn)
+        if not o.npy:
             return 0.0
+        # reaction on the plate rows: λ = M(v⁺ − v̂)/β + R̂ + kP; plate force = −Σ λ_y
         if self.lumped:
-            inertia = float(np.dot(o.m[nf : nf + npy], vc[:npy] - vh[nf : nf + npy]))
+            inertia = self.m_vc - np.dot(self.mpy, self.vh_py)
         else:
-            inertia = float((o.M_py @ (vnew - vh)).sum())
-        lam = (inertia + Rb[nf : nf + npy].sum()) / beta + k * P[nf : nf + npy].sum()
-        return -lam
+            inertia = float((o.M_py @ (self.vn - self.vh)).sum())
+        ones = self.ones_py
+        return -((inertia + np.dot(ones, self.Rb_py)) / beta + k * np.dot(ones, self.P_py))
 
     def start(self, y0: np.ndarray, half: PhaseSystem, full: PhaseSystem) -> float:
         """Second-order L-stable start: y1 = 2·BE(h/2)∘BE(h/2) − BE(h) (Richardson on backward
-        Euler, local error O(h³), amplification → 0 for stiff modes). Sets y_0, y_1; → force."""
-        S = self.S
-        S[0] = y0
-        mid = np.empty_like(y0)
-        two = np.empty_like(y0)
-        f_mid = self.step(y0, half, mid)  # noqa: F841  (intermediate force not reported)
-        f_two = self.step(mid, half, two)
-        f_one = self.step(y0, full, S[1])
-        S[1] *= -1.0
-        S[1] += 2.0 * two
+        Euler: local error O(h³), amplification → 0 for stiff modes). Sets y_0, y_1; → force."""
+        nb, hat, (y_0, y_1), mid, two = self.nb, self.hat, self.slots, self.mid, self.two
+        y_0[:] = y0
+        hat[:nb] = y0
+        self.step(half, mid)  # the intermediate force at h/2 is not reported
+        hat[:nb] = mid
+        f_two = self.step(half, two)
+        hat[:nb] = y0
+        f_one = self.step(full, y_1)
+        y_1 *= -1.0
+        y_1 += 2.0 * two
         self.cur = 1
+        self._c0 = [e for e in self._c0 if e[0] is not half and e[0] is not full]  # free them
         return 2.0 * f_two - f_one
 
-    def run(self, sysm: PhaseSystem, n: int, on_step) -> None:
-        """n BDF2 steps; on_step(s, force, u, Y) after each (s = 1..n, u/Y views of y_{n+1})."""
-        S, hat = self.S, self.hat
+    def run(self, sysm: PhaseSystem, n: int, force: np.ndarray, hit: np.ndarray, store) -> None:
+        """n BDF2 steps; force[s] receives step s's plate force (s = 1..n) and store(s, y) is
+        called where hit[s] (y = the new state, this ordering)."""
+        S, nb = self.S, self.nb
         S2 = S.reshape(2, -1)
-        hb = hat.reshape(-1)
+        hb = self.hat[:nb].reshape(-1)
         coef = (np.array([4.0 / 3.0, -1.0 / 3.0]), np.array([-1.0 / 3.0, 4.0 / 3.0]))
+        slots = self.slots
         cur = self.cur
         step = self.step
         for s in range(1, n + 1):
             np.dot(coef[cur], S2, out=hb)
             cur = 1 - cur
-            f = step(hat, sysm, S[cur])
-            on_step(s, f, S[cur, 0], S[cur, 2:])
+            force[s] = step(sysm, slots[cur])
+            if hit[s]:
+                store(s, slots[cur])
         self.cur = cur
 
     @property
     def current(self) -> np.ndarray:
         """y_n, shape (n_blocks, N), in this ordering."""
-        return self.S[self.cur]
+        return self.slots[self.cur]
