@@ -208,6 +208,8 @@ def fit_force(
         raise FitError(f"n_layers must be >= 1, got {n_layers!r}")
     if viscosity_sum is not None and not (np.isfinite(viscosity_sum) and viscosity_sum > 0):
         raise FitError(f"viscosity_sum must be a positive Pa·s value, got {viscosity_sum!r}")
+    if not (np.isfinite(g_se) and g_se >= 0):
+        raise FitError(f"g_se must be a standard error >= 0 in m, got {g_se!r}")
     m = n + int(dashpot)
     p_free = n + (m if viscosity_sum is None else m - 1)
     if t.size <= p_free + 1:
@@ -217,7 +219,7 @@ def fit_force(
         )
     scale = float(np.max(np.abs(y))) or 1.0
     prob = ForceProblem(t, y, float(g) * float(speed), float(push_time), n, bool(dashpot),
-                    None if viscosity_sum is None else float(viscosity_sum), scale)
+                        None if viscosity_sum is None else float(viscosity_sum), scale)
     lo, hi = rate_bounds(t, bounds)
     x0s = [prob.initial_x(s, None) for s in log_rate_starts(n, int(n_starts), lo, hi, seed)]
     if initial is not None:
@@ -237,23 +239,13 @@ def fit_force(
     x0s = [np.clip(x0, lb, ub) for x0 in x0s]
     n_eval = 0
     if prob.fixed_sum is None:
-        # Free mode: variable projection over the log-rates only (c solved linearly), then one
-        # polish of the full problem from the best start (a few iterations).
-        cache: dict[bytes, tuple] = {}
-
-        def vp(x):
-            key = x.tobytes()
-            if key not in cache:
-                cache.clear()
-                cache[key] = stage.varpro(x)
-            return cache[key]
-
-        # The starts are compared on a strided subsample of at most STAGE_SAMPLES samples (the
+        # Free mode: variable projection over the log-rates only (c solved linearly). The
+        # starts are compared on a strided subsample of at most STAGE_SAMPLES samples (the
         # basins of attraction do not depend on the sampling density); the best start is then
         # polished on all samples.
         stride = max(1, -(-t.size // STAGE_SAMPLES))
-        stage = ForceProblem(t[::stride], y[::stride], prob.gs, prob.push_time, n, prob.dashpot,
-                         None, scale) if stride > 1 else prob
+        stage = ForceProblem(t[::stride], y[::stride], prob.gs, prob.push_time, n,
+                             prob.dashpot, None, scale) if stride > 1 else prob
         vres = []
         for x0 in x0s:
             x0 = np.clip(x0[:n], lo, hi)
@@ -284,11 +276,10 @@ def fit_force(
                                method="trf", ftol=1e-14, xtol=1e-14, gtol=1e-14,
                                max_nfev=50 * x_best.size)
         n_eval += polish.nfev + (polish.njev or 0)
-        if 2.0 * polish.cost * scale**2 <= costs[best] * (1 + 1e-12):
+        r0 = prob.residual(x_best)
+        if polish.cost <= 0.5 * float(r0 @ r0) * (1 + 1e-12):
             x_best = polish.x
     reached = int(np.sum(costs <= costs[best] * (1.0 + REACH_RTOL) + 1e-14 * np.sum(y**2)))
-    if not (np.isfinite(g_se) and g_se >= 0):
-        raise FitError(f"g_se must be a standard error >= 0 in m, got {g_se!r}")
     return _finish(prob, x_best, costs, reached, n_eval, t0, push_time, hold_time, g,
                    speed, float(g_se) / float(g))
 
