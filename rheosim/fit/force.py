@@ -132,6 +132,7 @@ class ForceFit:
             "aic": float(self.aic),
             "bic": float(self.bic),
             "n_starts": int(self.n_starts),
+            "start_costs_N2": [float(v) for v in self.start_costs],
             "n_reached_best": int(self.n_reached_best),
             "n_evaluations": int(self.n_evaluations),
             "wall_time_s": float(self.wall_time),

@@ -163,8 +163,9 @@ def fit_shape(
 
     Returns
     -------
-    ShapeFit (γ and its curvature standard error, g at γ̂, Σc with its marker-noise standard
-    error, residual depths, correction size, RMS shape errors).
+    ShapeFit (γ and its curvature standard error, g at γ̂ with the standard error γ̂ gives it,
+    Σc with its standard error from marker noise, γ̂ and force noise, residual depths, correction
+    size, RMS shape errors).
     """
     t0 = _time.perf_counter()
     lo, hi = (float(b) for b in poisson_bounds)
