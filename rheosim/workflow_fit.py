@@ -73,14 +73,17 @@ def _header(loaded: LoadedConfig, kind: str) -> dict:
             "created": datetime.now(UTC).isoformat(timespec="seconds")}
 
 
-def _force_fit(loaded: LoadedConfig, force, g: float, layers: int, viscosity_sum=None):
+def _force_fit(loaded: LoadedConfig, force, g: float, layers: int, viscosity_sum=None,
+               g_se: float = 0.0):
+    """Eq. 33 fit with the config's fit options; ``g_se`` propagates γ's uncertainty."""
     from rheosim.fit.force import fit_force
 
     cfg = loaded.config
     p, f = cfg.protocol, cfg.fit
     return fit_force(force.time, force.force, g, p.speed, p.push_time, p.hold_time,
                      n_layers=layers, dashpot=f.dashpot, viscosity_sum=viscosity_sum,
-                     seed=f.seed, n_starts=f.starts, bounds=f.bounds.relaxation_time)
+                     seed=f.seed, n_starts=f.starts, bounds=f.bounds.relaxation_time,
+                     g_se=g_se)
 
 
 def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[str] = (),
@@ -196,25 +199,26 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     p = cfg.protocol
     gamma = shape.poisson if shape is not None else cfg.material.poisson
     g = float(quasi.plate_force_factor(gamma))
+    g_se = float(shape.g_se) if shape is not None else 0.0  # γ given in the config: exact
     fit: dict = {**_header(loaded, "force"), "mode": mode, "poisson": float(gamma),
                  "poisson_source": str(shape_fit) if shape is not None else "config"}
     if mode == "viscosity-sum":
         if viscosity_sum is not None:
-            ff = _force_fit(loaded, force, g, n, viscosity_sum)
+            ff = _force_fit(loaded, force, g, n, viscosity_sum, g_se)
         else:
             # Σc of the shape fit was corrected for the finite measurement time with a free
             # fit's recovery curve; the constrained model recovers differently, so iterate.
-            ff = _force_fit(loaded, force, g, n, shape.viscosity_sum)
+            ff = _force_fit(loaded, force, g, n, shape.viscosity_sum, g_se)
             for _ in range(SUM_ITERATIONS):
                 shape = correct_viscosity_sum(shape, ff.model, p.push_time, p.hold_time)
                 done = abs(shape.viscosity_sum / ff.viscosity_sum - 1) < 1e-6
                 if done:
                     break
-                ff = _force_fit(loaded, force, g, n, shape.viscosity_sum)
+                ff = _force_fit(loaded, force, g, n, shape.viscosity_sum, g_se)
             fit["viscosity_sum_correction"] = float(shape.correction)
         model = ff.model
     else:
-        ff = _force_fit(loaded, force, g, n)
+        ff = _force_fit(loaded, force, g, n, g_se=g_se)
         model = ff.model
     fit["force"] = ff.to_dict()
     if progress:
