@@ -90,3 +90,17 @@ def test_dual_fit_to_the_fe_recovery_history_recovers_table_2():
     # c⁻ = c − α of Table II within 1% (the loading side carries the force fit's ~0.2% errors).
     np.testing.assert_allclose(d.unloading_c, np.asarray(TABLE2.unloading().c), rtol=0.01)
     assert d.history_rmse < 1e-3 * fit.shape.residual_depth_measured
+
+
+def test_every_result_serialises_to_plain_yaml(story):
+    import yaml
+
+    from rheosim.fit.joint import fit_joint
+
+    exp, f, md, fit = story
+    chk = selfcheck(model=fit.dual.model, poisson=fit.shape.poisson, time=exp.time, force=f,
+                    markers=md, **exp.selfcheck_kwargs())
+    joint = fit_joint(fit.free, exp.time, f, fit.shape.residual_depth_measured, md.final_time)
+    for result in (fit, fit.shape, fit.free, fit.dual, chk, joint):
+        d = result.to_dict()
+        assert yaml.safe_load(yaml.safe_dump(d)) == d  # plain floats/lists/str/None only
