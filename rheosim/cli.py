@@ -111,12 +111,17 @@ def _root(
     """rheosim: spring-dashpot models on 2D FE meshes (Wang & Hirai)."""
 
 
+def _examples(*lines: str) -> str:
+    """An epilog click prints verbatim (the \\b marker stops its re-wrapping)."""
+    return "\b\nExample:\n" + "\n".join(f"  {line}" for line in lines)
+
+
 Config = Annotated[Path, typer.Argument(help="YAML config file (see the README).",
                                         show_default=False)]
 
 
-@app.command("mesh", epilog="Example:  rheosim mesh configs/clay.yaml -o out/clay/mesh.h5 "
-             "--plot out/clay/mesh.png")
+@app.command("mesh", epilog=_examples(
+    "rheosim mesh configs/clay.yaml -o out/clay/mesh.h5 --plot out/clay/mesh.png"))
 def mesh_cmd(
     config: Config,
     output: Annotated[Path, typer.Option("--output", "-o", help="HDF5 mesh file to write.")],
@@ -130,8 +135,10 @@ def mesh_cmd(
     _run(lambda progress: run_mesh(config, output, plot, overrides or ()), quiet, "mesh")
 
 
-@app.command("simulate", epilog="Example:  rheosim simulate configs/clay.yaml -o "
-             "out/clay/results.h5 --plots out/clay/plots --material out/clay/force_fit.yaml")
+@app.command("simulate", epilog=_examples(
+    "rheosim simulate configs/clay.yaml -o out/clay/results.h5 --plots out/clay/plots",
+    "rheosim simulate configs/clay.yaml -o out/clay/refit.h5 --material out/clay/force_fit.yaml",
+    "rheosim simulate configs/clay.yaml -o out/clay/fast.h5 --set solver.dt=0.25"))
 def simulate_cmd(
     config: Config,
     output: Annotated[Path, typer.Option("--output", "-o", help="HDF5 results file to write.")],
@@ -148,8 +155,8 @@ def simulate_cmd(
                                        progress), quiet, "simulating")
 
 
-@app.command("fit-shape", epilog="Example:  rheosim fit-shape configs/clay.yaml -o "
-             "out/clay/shape_fit.yaml")
+@app.command("fit-shape", epilog=_examples(
+    "rheosim fit-shape configs/clay.yaml -o out/clay/shape_fit.yaml"))
 def fit_shape_cmd(
     config: Config,
     output: Annotated[Path, typer.Option("--output", "-o", help="Fit file (YAML) to write.")],
@@ -168,12 +175,16 @@ def fit_shape_cmd(
          "fitting the shape")
 
 
-@app.command("fit-force", epilog="Examples:  rheosim fit-force configs/clay.yaml -o "
-             "out/clay/force_fit.yaml --shape-fit out/clay/shape_fit.yaml --free   "
-             "(Table I, set 1);  rheosim fit-force configs/clay.yaml -o out/clay/sum_fit.yaml "
-             "--shape-fit out/clay/shape_fit.yaml   (set 2, Σc from the shape);  "
-             "rheosim fit-force configs/sweets.yaml -o out/sweets/dual_fit.yaml --shape-fit "
-             "out/sweets/shape_fit.yaml --dual-moduli   (Table II)")
+@app.command("fit-force", epilog=_examples(
+    "# Table I, first set (free), with γ from the shape fit:",
+    "rheosim fit-force configs/clay.yaml -o out/clay/force_fit.yaml \\",
+    "    --shape-fit out/clay/shape_fit.yaml --free",
+    "# Table I, second set (Σc from the residual shape):",
+    "rheosim fit-force configs/clay.yaml -o out/clay/sum_fit.yaml \\",
+    "    --shape-fit out/clay/shape_fit.yaml",
+    "# Table II (dual moduli):",
+    "rheosim fit-force configs/sweets.yaml -o out/sweets/dual_fit.yaml \\",
+    "    --shape-fit out/sweets/shape_fit.yaml --dual-moduli"))
 def fit_force_cmd(
     config: Config,
     output: Annotated[Path, typer.Option("--output", "-o", help="Fit file (YAML) to write.")],
@@ -196,8 +207,8 @@ def fit_force_cmd(
 
     The mode comes from the options (--dual-moduli, --viscosity-sum, --free), else from fit.mode
     of the config; its default 'auto' fixes Σc to the shape fit's value when --shape-fit is
-    given and fits freely otherwise. --shape-fit also gives γ (else material.poisson). Every fit is checked by
-    an FE re-simulation; its force and shape errors are in the fit file.
+    given and fits freely otherwise. --shape-fit also gives γ (else material.poisson). Every fit
+    is checked by an FE re-simulation; its force and shape errors are in the fit file.
     """
     from rheosim.workflow_fit import run_fit_force
 
@@ -206,8 +217,9 @@ def fit_force_cmd(
          quiet, "fitting the force")
 
 
-@app.command("report", epilog="Example:  rheosim report out/clay/results.h5 "
-             "out/clay/shape_fit.yaml out/clay/force_fit.yaml -o out/clay/report")
+@app.command("report", epilog=_examples(
+    "rheosim report out/clay/results.h5 out/clay/shape_fit.yaml out/clay/force_fit.yaml \\",
+    "    -o out/clay/report"))
 def report_cmd(
     results: Annotated[Path, typer.Argument(help="HDF5 results file from 'rheosim simulate'.",
                                             show_default=False)],
