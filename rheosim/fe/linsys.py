@@ -84,6 +84,53 @@ class SPDFactor:
             b[:] = x
 
 
+class PCGSolver:
+    """Solve A x = b by conjugate gradients preconditioned with a factorized nearby matrix.
+
+    Used for the few start steps of a phase, whose matrices M + β'k' M_γ differ from the
+    factorized BDF2 matrix M + βk M_γ only by the weight of M_γ: the preconditioned spectrum
+    lies between 1 and β'k'/(βk) (≤ 1.5 here), so CG reaches round-off in ~10-20 iterations
+    without a second factorization (memory).
+
+    Parameters
+    ----------
+    apply : x ↦ A x, shape (n,) → (n,); precond : factor of the nearby SPD matrix;
+    rtol : relative residual at which to stop; maxiter : iteration limit.
+    """
+
+    def __init__(self, apply, precond: SPDFactor, rtol: float = 1e-14, maxiter: int = 200):
+        self.apply, self.precond, self.rtol, self.maxiter = apply, precond, rtol, maxiter
+        self.backend = f"pcg({precond.backend})"
+        self.nbytes = 0
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        b = np.array(b, dtype=float)
+        x = np.zeros_like(b)
+        r = b.copy()
+        nb = np.linalg.norm(b)
+        if nb == 0.0:
+            return x
+        z = self.precond.solve(r.copy())
+        p = z.copy()
+        rz = float(r @ z)
+        for _ in range(self.maxiter):
+            Ap = self.apply(p)
+            alpha = rz / float(p @ Ap)
+            x += alpha * p
+            r -= alpha * Ap
+            if np.linalg.norm(r) <= self.rtol * nb:
+                return x
+            z = self.precond.solve(r.copy())
+            rz_new = float(r @ z)
+            p *= rz_new / rz
+            p += z
+            rz = rz_new
+        raise np.linalg.LinAlgError(f"PCG did not converge in {self.maxiter} iterations")
+
+    def solve_into(self, b: np.ndarray) -> None:
+        b[:] = self.solve(b)
+
+
 _SETTERS = (
     ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
     ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),

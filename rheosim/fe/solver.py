@@ -21,7 +21,8 @@ Speed: the layer forces are carried in force space with the velocity's stiffness
 P = M_γ v taken from the solved equations themselves ((M_γ v)_free = (rhs − M v)_free/(βk)), so a
 step costs one back-substitution, vector updates, and a small product for the plate rows only.
 The free-dof matrix M + βk M_γ is factorized once per (constraint set, viscosities, step) and
-reused; push and hold share it.
+reused; push and hold share it. The start steps of each phase (other β) are solved by conjugate
+gradients preconditioned with that factor, so only one factor is alive at a time.
 """
 
 from __future__ import annotations
@@ -185,19 +186,20 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_eve
         vc = np.zeros(n_dof - order.nf)
         vc[: order.npy] = -p.plate_velocity
         stepper = Stepper(order, state.shape[0], vc, lumped)
-        # start systems are used once: built here and dropped right after (memory)
+        key = (p.plate_attached, sw, 2 * h / 3)
+        if key not in bdf_cache:
+            bdf_cache[key] = phase_system(order, model, sw, 2 * h / 3, linear_solver)
+        bdf = bdf_cache[key]
+        # start steps (β = h/2, h) solve by CG preconditioned with the BDF2 factor (no new one)
         f1 = stepper.start(state[:, order.perm],
-                           phase_system(order, model, sw, h / 2, linear_solver),
-                           phase_system(order, model, sw, h, linear_solver))
+                           phase_system(order, model, sw, h / 2, precond=bdf),
+                           phase_system(order, model, sw, h, precond=bdf))
         time[step0 : step0 + n + 1] = t0 + h * np.arange(n + 1)
         force[step0 + 1] = f1
         if is_out[step0 + 1]:
             store(step0 + 1, stepper.current, order.inv)
         if n > 1:
-            key = (p.plate_attached, sw, 2 * h / 3)
-            if key not in bdf_cache:
-                bdf_cache[key] = phase_system(order, model, sw, 2 * h / 3, linear_solver)
-            stepper.run(bdf_cache[key], n - 1, force[step0 + 1 :], is_out[step0 + 1 :],
+            stepper.run(bdf, n - 1, force[step0 + 1 :], is_out[step0 + 1 :],
                         lambda s, y, i0=step0 + 1, inv=order.inv: store(i0 + s, y, inv))
         later = {(q.plate_attached, q.viscosity_switch, 2 * hq / 3)
                  for q, (_, hq) in zip(protocol.phases[ip + 1 :], steps[ip + 1 :], strict=True)}

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from rheosim.fe.linsys import SPDFactor, choose_backend, rcm_order
+from rheosim.fe.linsys import PCGSolver, SPDFactor, choose_backend, rcm_order
 from rheosim.physics.models import ParallelModel
 
 
@@ -100,7 +100,7 @@ class PhaseSystem:
     omega: np.ndarray  # (n_y,)
     delta: np.ndarray  # (n_y,)
     k: float
-    factor: SPDFactor
+    factor: SPDFactor | PCGSolver
     K_fc: sp.csr_matrix  # free rows, constrained columns
     wb: np.ndarray  # β ω, (n_y,)
     A: np.ndarray  # [diag(ω) | δ], (n_y, n_y + 1): F⁺ = A @ [F̂; P]
@@ -119,17 +119,33 @@ def layer_coefficients(model: ParallelModel, switch: bool, beta: float):
 
 
 def phase_system(
-    order: Ordering, model: ParallelModel, switch: bool, beta: float, backend: str = "auto"
+    order: Ordering, model: ParallelModel, switch: bool, beta: float, backend: str = "auto",
+    precond: PhaseSystem | None = None,
 ) -> PhaseSystem:
-    """Assemble and factorize the free-dof system for one β (s)."""
+    """Assemble and factorize the free-dof system for one β (s).
+
+    With ``precond`` (a factorized system of the same ordering and another β), nothing is
+    factorized: solves run by conjugate gradients preconditioned with it (start steps).
+    """
     omega, delta, k = layer_coefficients(model, switch, beta)
     nf = order.nf
-    mass_ff = sp.diags(order.m[:nf]) if order.M_ff is None else order.M_ff
-    K_ff = (mass_ff + (beta * k) * order.Mg_ff).tocsr()
     K_fc = (beta * k) * order.Mg_fc
     if order.M_fc is not None:
         K_fc = K_fc + order.M_fc
-    factor = SPDFactor(K_ff, choose_backend(K_ff, backend))
+    if precond is not None:
+        Mg_ff, M_ff, m_f, a = order.Mg_ff, order.M_ff, order.m[:nf], beta * k
+        if M_ff is None:
+            def apply(x):
+                return m_f * x + a * (Mg_ff @ x)
+        else:
+            def apply(x):
+                return M_ff @ x + a * (Mg_ff @ x)
+        factor = PCGSolver(apply, precond.factor)
+    else:
+        mass_ff = sp.diags(order.m[:nf]) if order.M_ff is None else order.M_ff
+        K_ff = (mass_ff + (beta * k) * order.Mg_ff).tocsr()
+        factor = SPDFactor(K_ff, choose_backend(K_ff, backend))
+        del K_ff
     A = np.hstack([np.diag(omega), delta[:, None]]) if omega.size else np.zeros((0, 1))
     return PhaseSystem(order, beta, omega, delta, k, factor, K_fc.tocsr(), omega * beta,
                        np.ascontiguousarray(A))
