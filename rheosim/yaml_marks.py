@@ -176,6 +176,8 @@ def error_line(err: dict, root: type[BaseModel], marks: dict[Loc, int], source: 
         close = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
         hint = f"; did you mean '{close[0]}'?" if close else ""
         return f"{where}: unknown key, expected one of: {', '.join(allowed)}{hint}"
+    if kind == "missing" and len(loc) == 1:  # a whole section: no line to point at
+        return f"{source}: {loc[0]}: missing required section"
     if kind == "missing":
         return f"{where}: missing required field{doc}"
     if kind in ("value_error", "assertion_error"):

@@ -52,6 +52,8 @@ BAD = {
                                                      "'glue'"]),
     "branch field": ("{type: maxwell, E: 3.1753e4, c: 1.3291e7}", "{type: dashpot, E: 1, c: 2}",
                      ["material.branches[0]", "takes no 'E'"]),
+    "missing section": ("solver:\n  dt: 0.05           # s\n  output_interval: 1.0  # s\n"
+                        "  mass: lumped\n", "", ["solver: missing required section"]),
     "text for number": ("width: 0.06", "width: six", ["geometry.width", "a number", "'six'"]),
 }
 
