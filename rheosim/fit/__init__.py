@@ -1,0 +1,8 @@
+"""Parameter estimation from one push-hold-release experiment (Wang & Hirai §IV-B, §V).
+
+Modules (see docs/architecture.md, "rheosim.fit API"): ``markers`` (marker data and shape-function
+interpolation), ``shape`` (γ from the held shape, Σc from the residual shape, Eq. 34), ``force``
+(Eq. 33 fits, multi-start, statistics, layer selection; model pieces in ``force_model``),
+``dual`` (dual-moduli, Table II), ``joint`` (force + residual-shape objective), ``selfcheck``
+(FE re-simulation of a fit), ``pipeline`` (the paper's steps in order), ``stats``.
+"""
