@@ -4,8 +4,9 @@ Paper-like protocol: t_p = 5 s, t_h = 60 s, t_r = 200 s, dt = 0.01 s (26,500 ste
 layers (Table I, clay), 0.06 × 0.02 × 0.03 m block, stick plate a quarter of the width at the
 centre, fixed floor, "right" diagonal meshes 20×10 … 160×80 (40×20: 1,618 free dofs while the
 plate is attached). For each mesh: wall time, steps/s, one back-substitution of the factorized
-push/hold matrix, their ratio, peak traced memory (tracemalloc, a second run) against the size of
-the stored outputs (displacements every 1 s = 100 steps, force and time every step).
+push/hold matrix, their ratio, peak memory (tracemalloc, a second run; plus the size of a SuperLU
+factor, which tracemalloc cannot see) against the size of the stored outputs (displacements every
+1 s = 100 steps, force and time every step).
 
 Run alone with ``python benchmarks/bench_fe.py [sizes...]``, e.g. ``40x20``.
 """
@@ -34,8 +35,9 @@ DT, OUTPUT_EVERY = 0.01, 100
 SIZES = ((20, 10), (40, 20), (80, 40), (160, 80))
 
 
-def back_substitution_time(mesh) -> tuple[float, int, str]:
-    """Seconds per back-substitution of the push/hold BDF2 matrix, its size and back end."""
+def back_substitution_time(mesh) -> tuple[float, int, str, int]:
+    """Seconds per back-substitution of the push/hold BDF2 matrix, its size, back end and the
+    bytes of a SuperLU factor (allocated in C, so tracemalloc does not see it; 0 if banded)."""
     J_lambda, J_mu = connection_matrices(mesh, THICK)
     Mg = stiffness_per_modulus(J_lambda, J_mu, GAMMA)
     M = mass_matrix(mesh, THICK, RHO)
@@ -53,7 +55,8 @@ def back_substitution_time(mesh) -> tuple[float, int, str]:
                 system.factor.solve(rhs.copy())
             best = min(best, (time.perf_counter() - t0) / reps)
         # the copy is part of every step too; subtract nothing (conservative ratio)
-    return best, order.nf, system.factor.backend
+    f = system.factor
+    return best, order.nf, f.backend, (f.nbytes if f.backend == "superlu" else 0)
 
 
 def run(nx: int, ny: int) -> dict:
@@ -62,7 +65,7 @@ def run(nx: int, ny: int) -> dict:
     res = simulate(mesh, THICK, RHO, MODEL, GAMMA, PROTOCOL, DT, output_every=OUTPUT_EVERY)
     wall = time.perf_counter() - t0
     n_steps = res.time.size - 1
-    solve, nf, backend = back_substitution_time(mesh)
+    solve, nf, backend, untraced = back_substitution_time(mesh)
     out_bytes = sum(a.nbytes for a in (res.time, res.plate_force, res.output_time,
                                        res.displacement, res.held_shape, res.final_shape,
                                        res.initial_shape))
@@ -73,7 +76,7 @@ def run(nx: int, ny: int) -> dict:
     tracemalloc.stop()
     del res
     return dict(mesh=f"{nx}x{ny}", dofs=nf, backend=backend, wall=wall, steps=n_steps,
-                per_step=wall / n_steps, solve=solve, peak=peak, out=out_bytes)
+                per_step=wall / n_steps, solve=solve, peak=peak + untraced, out=out_bytes)
 
 
 def main(argv: list[str] | None = None) -> None:

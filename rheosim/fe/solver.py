@@ -206,6 +206,7 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_eve
         for key in [key for key in bdf_cache if key not in later]:
             del bdf_cache[key]  # no later phase uses it (memory)
         state = stepper.current[:, order.inv]
+        del stepper  # its buffers before the next phase's (memory)
         step0, t0 = step0 + n, t0 + p.duration
         if p.plate_attached:
             held = state[0].reshape(-1, 2).copy()

@@ -173,7 +173,6 @@ class Stepper:
         N, nf, npy, nt = order.perm.size, order.nf, order.npy, order.nt
         self.S = np.zeros((2, nb, N))  # ring buffer: y_n and y_{n-1}
         self.slots = (self.S[0], self.S[1])  # persistent views
-        self.mid, self.two = np.zeros((nb, N)), np.zeros((nb, N))  # start-step states
         self.hat = hat = np.zeros((nb + 2, N))
         hat[nb + 1, nf:] = vc  # prescribed velocities: the same every step of the phase
         self.Rb = np.empty(N)
@@ -252,7 +251,8 @@ class Stepper:
     def start(self, y0: np.ndarray, half: PhaseSystem, full: PhaseSystem) -> float:
         """Second-order L-stable start: y1 = 2·BE(h/2)∘BE(h/2) − BE(h) (Richardson on backward
         Euler: local error O(h³), amplification → 0 for stiff modes). Sets y_0, y_1; → force."""
-        nb, hat, (y_0, y_1), mid, two = self.nb, self.hat, self.slots, self.mid, self.two
+        nb, hat, (y_0, y_1) = self.nb, self.hat, self.slots
+        mid, two = np.zeros_like(y_0), np.zeros_like(y_0)
         y_0[:] = y0
         hat[:nb] = y0
         self.step(half, mid)  # the intermediate force at h/2 is not reported
