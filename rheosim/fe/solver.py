@@ -8,14 +8,17 @@ constraints A ᵀu = b(t) (floor, plate) are imposed by eliminating the prescrib
 constraint force, is recovered exactly from the constrained rows of the discrete equations, and
 the plate force is −Σ λ_y over the plate nodes (positive when compressing).
 
-Time integration: fixed-step BDF2, restarted with one backward-Euler step at the start of every
-phase (where the prescribed velocity jumps). Why BDF2: it is A- and L-stable and second order with
-one linear solve per step. L-stability matters here: a parallel dashpot (and the Maxwell layers
-seen through the mass) create modes far faster than any practical step; the trapezoidal rule and
-generalized-α keep their amplification near −1 for such modes and leave a decaying sawtooth in
-the plate force after each velocity jump, while BDF2 (and backward Euler) damp them in a step.
-TR-BDF2 would need two solves per step. The backward-Euler start (local error O(dt²), once per
-phase) keeps the global error O(dt²) and avoids stepping the two-step formula across the kink.
+Time integration: fixed-step BDF2, restarted at the start of every phase (where the prescribed
+velocity jumps) with one extrapolated backward-Euler step, y1 = 2·BE(h/2)∘BE(h/2) − BE(h).
+Why BDF2: it is A- and L-stable and second order with one linear solve per step. L-stability
+matters here: a parallel dashpot (and the Maxwell layers seen through the mass) create modes far
+faster than any practical step; the trapezoidal rule and generalized-α keep their amplification
+near −1 for such modes and leave a decaying sawtooth in the plate force after each velocity
+jump, while BDF2 damps them within a step or two. TR-BDF2 would need two solves per step. Why
+this start: stepping the two-step formula across the kink, or starting with plain backward Euler
+(local error O(h²) with a large constant, r²h²/2), measurably lowers the observed order (~1.3 at
+r·h ≈ 0.1-1); the extrapolated start has local error O(h³), and its amplification still tends
+to 0 for stiff modes. Phases are stepped with the largest step <= dt that divides them.
 
 Speed: the layer forces are carried in force space with the velocity's stiffness image
 P = M_γ v taken from the solved equations themselves ((M_γ v)_free = (rhs − M v)_free/(βk)), so a
@@ -207,6 +210,8 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_eve
             del bdf_cache[key]  # no later phase uses it (memory)
         state = stepper.current[:, order.inv]
         del stepper  # its buffers before the next phase's (memory)
+        if all(q.plate_attached != p.plate_attached for q in protocol.phases[ip + 1 :]):
+            del orders[p.plate_attached], order  # no later phase uses this ordering
         step0, t0 = step0 + n, t0 + p.duration
         if p.plate_attached:
             held = state[0].reshape(-1, 2).copy()
