@@ -209,7 +209,7 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_eve
         for key in [key for key in bdf_cache if key not in later]:
             del bdf_cache[key]  # no later phase uses it (memory)
         state = stepper.current[:, order.inv]
-        del stepper  # its buffers before the next phase's (memory)
+        del stepper, bdf  # buffers and (if evicted) the factor, before the next phase's (memory)
         if all(q.plate_attached != p.plate_attached for q in protocol.phases[ip + 1 :]):
             del orders[p.plate_attached], order  # no later phase uses this ordering
         step0, t0 = step0 + n, t0 + p.duration
