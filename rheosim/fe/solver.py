@@ -146,12 +146,16 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_eve
     attached = [p.plate_attached for p in protocol.phases]
     always = bd.constrained(True) if all(attached) else bd.floor
     need_rows = np.arange(n_dof) if store_layer_forces else np.setdiff1d(np.arange(n_dof), always)
-    orders = {
-        a: make_ordering(Mg, M, bd.constrained(a), bd.plate_y if a else np.zeros(0, np.int64),
-                         need_rows, lumped)
-        for a in set(attached)
-    }
-    del J_lambda, J_mu, Mg, M  # the orderings hold what the steps need
+    orders: dict = {}  # built when first needed, dropped after the last phase using it (memory)
+
+    def ordering(a: bool):
+        if a not in orders:
+            orders[a] = make_ordering(Mg, M, bd.constrained(a),
+                                      bd.plate_y if a else np.zeros(0, np.int64), need_rows,
+                                      lumped)
+        return orders[a]
+
+    del J_lambda, J_mu
 
     n_total = sum(n for n, _ in steps)
     time = np.empty(n_total + 1)
@@ -184,7 +188,9 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_eve
 
     step0, t0 = 0, 0.0
     for ip, (p, (n, h)) in enumerate(zip(protocol.phases, steps, strict=True)):
-        order = orders[p.plate_attached]
+        order = ordering(p.plate_attached)
+        if all(q.plate_attached == p.plate_attached for q in protocol.phases[ip:]):
+            Mg = M = None  # no other ordering will be needed (memory)
         sw = p.viscosity_switch
         vc = np.zeros(n_dof - order.nf)
         vc[: order.npy] = -p.plate_velocity

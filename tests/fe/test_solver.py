@@ -256,3 +256,23 @@ def test_protocol_helpers():
     assert (p.push_time, p.hold_time, p.release_time, p.total_time) == (5.0, 60.0, 65.0, 265.0)
     assert p.push_depth == pytest.approx(0.01) and p.speed == 2e-3
     assert [ph.viscosity_switch for ph in p.phases] == [False, False, True]
+
+
+def test_cyclic_protocol_value_with_several_phases():
+    """Protocols are values: push, hold, a second push, hold, then two free phases. The force
+    of the linear model follows the superposition of two ramp-hold histories (Eqs. 31-32)."""
+    mesh = rectangle_mesh(W, H, 6, 2, "crossed")
+    model = ParallelModel(E=(1e4, 3e4), c=(1e6, 3e4))
+    phases = (Phase("push", 1.0, V), Phase("hold", 1.0), Phase("push2", 1.0, V),
+              Phase("hold2", 1.0), Phase("free", 2.0, 0.0, False, True),
+              Phase("free2", 2.0, 0.0, False, True))
+    protocol = Protocol(phases, 0.02, W / 2)
+    assert protocol.push_time == 2.0 and protocol.release_time == 4.0
+    res = simulate(mesh, THICK, RHO, model, 0.3, protocol, 0.01, output_every=50)
+    g = QuasiStatic.build(mesh, THICK, 0.02, W / 2).plate_force_factor(0.3)
+    t = res.time[res.time <= 4.0]
+    first = ramp_hold_plate_force(model, g, t, V, 1.0)
+    second = np.where(t > 2.0, ramp_hold_plate_force(model, g, t - 2.0, V, 1.0), 0.0)
+    exact = first + second
+    assert np.abs(res.plate_force[: t.size] - exact).max() < 1e-3 * exact.max()
+    assert np.allclose(res.phase_end_times, [1, 2, 3, 4, 6, 8])
