@@ -9,7 +9,7 @@ constraint force, is recovered exactly from the constrained rows of the discrete
 the plate force is −Σ λ_y over the plate nodes (positive when compressing).
 
 Time integration: fixed-step BDF2, restarted at the start of every phase (where the prescribed
-velocity jumps) with one extrapolated backward-Euler step, y1 = 2·BE(h/2)∘BE(h/2) − BE(h).
+velocity jumps) with one extrapolated backward-Euler step, y1 = 2·BE(h/4)⁴ − BE(h/2)².
 Why BDF2: it is A- and L-stable and second order with one linear solve per step. L-stability
 matters here: a parallel dashpot (and the Maxwell layers seen through the mass) create modes far
 faster than any practical step; the trapezoidal rule and generalized-α keep their amplification
@@ -178,8 +178,8 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_eve
         j = int(np.searchsorted(out_idx, i))
         if j < out_idx.size and out_idx[j] == i:
             disp[j] = y[0][inv].reshape(-1, 2)
-            if layers is not None:
-                layers[j] = y[1 : 1 + n_lay][:, inv].reshape(n_lay, -1, 2)
+            if layers is not None and n_lay:
+                layers[j] = y[1 : 1 + n_lay][:, inv].reshape(n_lay, mesh.n_nodes, 2)
         if progress is not None and (i % every == 0 or i == n_total) and i > 0:
             progress(i / n_total)
 
@@ -199,10 +199,10 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_eve
         if key not in bdf_cache:
             bdf_cache[key] = phase_system(order, model, sw, 2 * h / 3, linear_solver)
         bdf = bdf_cache[key]
-        # start steps (β = h/2, h) solve by CG preconditioned with the BDF2 factor (no new one)
+        # start steps (β = h/4, h/2) solve by CG preconditioned with the BDF2 factor (no new one)
         f1 = stepper.start(state[:, order.perm],
-                           phase_system(order, model, sw, h / 2, precond=bdf),
-                           phase_system(order, model, sw, h, precond=bdf))
+                           phase_system(order, model, sw, h / 4, precond=bdf),
+                           phase_system(order, model, sw, h / 2, precond=bdf))
         time[step0 : step0 + n + 1] = t0 + h * np.arange(n + 1)
         force[step0 + 1] = f1
         if is_out[step0 + 1]:

@@ -248,23 +248,39 @@ class Stepper:
         ones = self.ones_py
         return -((inertia + np.dot(ones, self.Rb_py)) / beta + k * np.dot(ones, self.P_py))
 
-    def start(self, y0: np.ndarray, half: PhaseSystem, full: PhaseSystem) -> float:
-        """Second-order L-stable start: y1 = 2·BE(h/2)∘BE(h/2) − BE(h) (Richardson on backward
-        Euler: local error O(h³), amplification → 0 for stiff modes). Sets y_0, y_1; → force."""
+    def start(self, y0: np.ndarray, fine: PhaseSystem, coarse: PhaseSystem) -> float:
+        """Second-order L-stable start over one step h, by Richardson extrapolation of backward
+        Euler: y1 = 2·BE(h/4)⁴ − BE(h/2)² (fine: β = h/4, coarse: β = h/2). Local error O(h³);
+        for stiff modes (z = λh → −∞) the amplification 2/(1−z/4)⁴ − 1/(1−z/2)² ~ −4/z² → 0,
+        faster than the single-step variant's ~1/z, so a velocity jump leaves no visible
+        transient. Sets y_0 (with the post-jump velocity) and y_1; returns the force at t0 + h.
+        """
         nb, hat, (y_0, y_1) = self.nb, self.hat, self.slots
-        mid, two = np.zeros_like(y_0), np.zeros_like(y_0)
+        a, b = np.zeros_like(y_0), np.zeros_like(y_0)
         y_0[:] = y0
-        hat[:nb] = y0
-        self.step(half, mid)  # the intermediate force at h/2 is not reported
-        hat[:nb] = mid
-        f_two = self.step(half, two)
-        hat[:nb] = y0
-        f_one = self.step(full, y_1)
-        y_1 *= -1.0
-        y_1 += 2.0 * two
+
+        def be_steps(system, count, out, keep_half=None):
+            hat[:nb] = y0
+            f = 0.0
+            for i in range(count):
+                f = self.step(system, out)
+                if keep_half is not None and i == count // 2 - 1:
+                    keep_half[:] = out[nb - 1]
+                hat[:nb] = out
+            return f
+
+        v_half = np.empty_like(y_0[nb - 1])
+        f_fine = be_steps(fine, 4, a, keep_half=v_half)
+        f_coarse = be_steps(coarse, 2, b)
+        np.multiply(a, 2.0, out=y_1)
+        y_1 -= b
+        # The velocity may jump at t0 (sub-step inertial boundary layer): give BDF2 the
+        # post-jump history v(t0+) ≈ 2 v(h/2) − v(h) (O(h²)) instead of the pre-jump v(t0−).
+        # u and the forces are continuous at t0 and keep their values.
+        np.subtract(2.0 * v_half, y_1[nb - 1], out=y_0[nb - 1])
         self.cur = 1
-        self._c0 = [e for e in self._c0 if e[0] is not half and e[0] is not full]  # free them
-        return 2.0 * f_two - f_one
+        self._c0 = [e for e in self._c0 if e[0] is not fine and e[0] is not coarse]  # free them
+        return 2.0 * f_fine - f_coarse
 
     def run(self, sysm: PhaseSystem, n: int, force: np.ndarray, hit: np.ndarray, store) -> None:
         """n BDF2 steps; force[s] receives step s's plate force (s = 1..n) and store(s, y) is
