@@ -9,7 +9,8 @@ constraint force, is recovered exactly from the constrained rows of the discrete
 the plate force is −Σ λ_y over the plate nodes (positive when compressing).
 
 Time integration: fixed-step BDF2, restarted at the start of every phase (where the prescribed
-velocity jumps) with one extrapolated backward-Euler step, y1 = 2·BE(h/4)⁴ − BE(h/2)².
+velocity jumps) with two one-step steps, each an extrapolated backward Euler,
+y⁺ = 2·BE(h/4)⁴ − BE(h/2)², so that both BDF2 history points lie after the jump.
 Why BDF2: it is A- and L-stable and second order with one linear solve per step. L-stability
 matters here: a parallel dashpot (and the Maxwell layers seen through the mass) create modes far
 faster than any practical step; the trapezoidal rule and generalized-α keep their amplification
@@ -200,16 +201,17 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_eve
             bdf_cache[key] = phase_system(order, model, sw, 2 * h / 3, linear_solver)
         bdf = bdf_cache[key]
         # start steps (β = h/4, h/2) solve by CG preconditioned with the BDF2 factor (no new one)
-        f1 = stepper.start(state[:, order.perm],
-                           phase_system(order, model, sw, h / 4, precond=bdf),
-                           phase_system(order, model, sw, h / 2, precond=bdf))
         time[step0 : step0 + n + 1] = t0 + h * np.arange(n + 1)
-        force[step0 + 1] = f1
-        if is_out[step0 + 1]:
-            store(step0 + 1, stepper.current, order.inv)
-        if n > 1:
-            stepper.run(bdf, n - 1, force[step0 + 1 :], is_out[step0 + 1 :],
-                        lambda s, y, i0=step0 + 1, inv=order.inv: store(i0 + s, y, inv))
+        n_start = min(n, 2)
+        inv = order.inv
+        stepper.start(state[:, order.perm], phase_system(order, model, sw, h / 4, precond=bdf),
+                      phase_system(order, model, sw, h / 2, precond=bdf), n_start,
+                      force[step0:], is_out[step0:],
+                      lambda s, y, i0=step0, inv=inv: store(i0 + s, y, inv))
+        if n > n_start:
+            i0 = step0 + n_start
+            stepper.run(bdf, n - n_start, force[i0:], is_out[i0:],
+                        lambda s, y, i0=i0, inv=inv: store(i0 + s, y, inv))
         later = {(q.plate_attached, q.viscosity_switch, 2 * hq / 3)
                  for q, (_, hq) in zip(protocol.phases[ip + 1 :], steps[ip + 1 :], strict=True)}
         for key in [key for key in bdf_cache if key not in later]:

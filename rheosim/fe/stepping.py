@@ -248,39 +248,35 @@ class Stepper:
         ones = self.ones_py
         return -((inertia + np.dot(ones, self.Rb_py)) / beta + k * np.dot(ones, self.P_py))
 
-    def start(self, y0: np.ndarray, fine: PhaseSystem, coarse: PhaseSystem) -> float:
-        """Second-order L-stable start over one step h, by Richardson extrapolation of backward
-        Euler: y1 = 2·BE(h/4)⁴ − BE(h/2)² (fine: β = h/4, coarse: β = h/2). Local error O(h³);
-        for stiff modes (z = λh → −∞) the amplification 2/(1−z/4)⁴ − 1/(1−z/2)² ~ −4/z² → 0,
-        faster than the single-step variant's ~1/z, so a velocity jump leaves no visible
-        transient. Sets y_0 (with the post-jump velocity) and y_1; returns the force at t0 + h.
+    def start(self, y0: np.ndarray, fine: PhaseSystem, coarse: PhaseSystem, count: int,
+              force: np.ndarray, hit: np.ndarray, store) -> None:
+        """Start a phase with ``count`` (1 or 2) one-step steps of size h, no history needed.
+
+        Each is a Richardson extrapolation of backward Euler, y⁺ = 2·BE(h/4)⁴ − BE(h/2)² (fine:
+        β = h/4, coarse: β = h/2): local error O(h³), and for stiff modes (z = λh → −∞) the
+        amplification 2/(1−z/4)⁴ − 1/(1−z/2)² ~ −4/z² → 0, so a velocity jump leaves no visible
+        transient. Two such steps put both BDF2 history points after the jump at t0 (where v and
+        its sub-step boundary layer are not smooth). force[s], hit[s], store(s, y) as in run.
         """
-        nb, hat, (y_0, y_1) = self.nb, self.hat, self.slots
-        a, b = np.zeros_like(y_0), np.zeros_like(y_0)
-        y_0[:] = y0
-
-        def be_steps(system, count, out, keep_half=None):
-            hat[:nb] = y0
-            f = 0.0
-            for i in range(count):
-                f = self.step(system, out)
-                if keep_half is not None and i == count // 2 - 1:
-                    keep_half[:] = out[nb - 1]
-                hat[:nb] = out
-            return f
-
-        v_half = np.empty_like(y_0[nb - 1])
-        f_fine = be_steps(fine, 4, a, keep_half=v_half)
-        f_coarse = be_steps(coarse, 2, b)
-        np.multiply(a, 2.0, out=y_1)
-        y_1 -= b
-        # The velocity may jump at t0 (sub-step inertial boundary layer): give BDF2 the
-        # post-jump history v(t0+) ≈ 2 v(h/2) − v(h) (O(h²)) instead of the pre-jump v(t0−).
-        # u and the forces are continuous at t0 and keep their values.
-        np.subtract(2.0 * v_half, y_1[nb - 1], out=y_0[nb - 1])
+        nb, hat = self.nb, self.hat
+        a, b = np.zeros_like(self.slots[0]), np.zeros_like(self.slots[0])
+        history = [np.array(y0, dtype=float)]
+        for s in range(1, count + 1):
+            for system, n_sub, out in ((fine, 4, a), (coarse, 2, b)):
+                hat[:nb] = history[-1]
+                for _ in range(n_sub):
+                    f = self.step(system, out)
+                    hat[:nb] = out
+                if system is fine:
+                    f_fine = f
+            y = 2.0 * a - b
+            force[s] = 2.0 * f_fine - f
+            if hit[s]:
+                store(s, y)
+            history.append(y)
+        self.slots[0][:], self.slots[1][:] = history[-2], history[-1]  # y_{n-1}, y_n
         self.cur = 1
         self._c0 = [e for e in self._c0 if e[0] is not fine and e[0] is not coarse]  # free them
-        return 2.0 * f_fine - f_coarse
 
     def run(self, sysm: PhaseSystem, n: int, force: np.ndarray, hit: np.ndarray, store) -> None:
         """n BDF2 steps; force[s] receives step s's plate force (s = 1..n) and store(s, y) is
