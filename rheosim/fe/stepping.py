@@ -1,16 +1,16 @@
 """Time stepping of the FE dynamic model: factorized phase systems and the step kernels.
 
-State per dof ordering: blocks [u, v, F_1..F_n, (S = E_s M_γ u)], shape (n_blocks, N), in a dof
+State per dof ordering: blocks [u, F_1..F_n, (S = E_s M_γ u), v], shape (n_blocks, N), in a dof
 ordering [free dofs (RCM order), plate-y dofs, other constrained dofs] that depends on the
-constraint set only. An implicit step y⁺ = ŷ + β f(y⁺) (backward Euler: ŷ = y_n, β = h; BDF2:
-ŷ = (4 y_n − y_{n−1})/3, β = 2h/3) reads, with P = M_γ v⁺:
+constraint set only. An implicit step y⁺ = ŷ + β f(y⁺) (backward Euler sub-steps of the start:
+ŷ = y_n, β = h/4 or h/2; BDF2: ŷ = (4 y_n − y_{n−1})/3, β = 2h/3) reads, with P = M_γ v⁺:
 
     u⁺ = û + β v⁺,   F_i⁺ = ω_i F̂_i + δ_i P,   ω_i = 1/(1 + β r_i),  δ_i = ω_i β E_i,
     S⁺ = Ŝ + β E_s P,   R⁺ = R̂ + k P,   R̂ = Σ ω F̂ (+ Ŝ),   k = Σ δ + c_d   (Pa·s),
     (M + βk M_γ) v⁺ = M v̂ − β R̂ + β A λ.
 
-Free rows give v⁺_free by one back-substitution; the same rows then give
-P_free = (M v̂ − β R̂ − M v⁺)_free / (βk) without a product with M_γ. Constrained rows whose layer
+Free rows give v⁺_free by one back-substitution; scaling the system by s = 1/(βk), the same rows
+give P_free = s(M v̂ − β R̂ − M v⁺)_free without a product with M_γ. Constrained rows whose layer
 forces matter later (the plate rows, which become free after release) get P by a small dense
 product. The plate force is −Σ over plate-y rows of λ = M(v⁺ − v̂)/β + R̂ + kP.
 """
@@ -93,17 +93,21 @@ def make_ordering(
 
 @dataclass(frozen=True, eq=False)
 class PhaseSystem:
-    """Factorized free-dof matrix M + βk M_γ of one (constraint set, viscosities, β)."""
+    """Factorized free-dof matrix of one (constraint set, viscosities, β), scaled by 1/(βk).
+
+    Scaling the system (M + βk M_γ) v = rhs by s = 1/(βk) to (s M + M_γ) v = s·rhs makes the
+    scaled right-hand side minus s M v⁺ equal to P = M_γ v⁺ on the free rows directly.
+    """
 
     order: Ordering
     beta: float
     omega: np.ndarray  # (n_y,)
     delta: np.ndarray  # (n_y,)
-    k: float
-    factor: SPDFactor | PCGSolver
-    K_fc: sp.csr_matrix  # free rows, constrained columns
-    wb: np.ndarray  # β ω, (n_y,)
-    A: np.ndarray  # [diag(ω) | δ], (n_y, n_y + 1): F⁺ = A @ [F̂; P]
+    k: float  # Pa·s
+    scale: float  # s = 1/(βk)
+    factor: SPDFactor | PCGSolver  # of s·(M + βk M_γ)_ff
+    K_fc: sp.csr_matrix  # s·(M + βk M_γ), free rows, constrained columns
+    wb: np.ndarray  # s β ω = ω/k, (n_y,): wb·F̂ = s β R̂
 
 
 def layer_coefficients(model: ParallelModel, switch: bool, beta: float):
@@ -122,33 +126,30 @@ def phase_system(
     order: Ordering, model: ParallelModel, switch: bool, beta: float, backend: str = "auto",
     precond: PhaseSystem | None = None,
 ) -> PhaseSystem:
-    """Assemble and factorize the free-dof system for one β (s).
+    """Assemble and factorize the (scaled) free-dof system for one β (s).
 
     With ``precond`` (a factorized system of the same ordering and another β), nothing is
     factorized: solves run by conjugate gradients preconditioned with it (start steps).
     """
     omega, delta, k = layer_coefficients(model, switch, beta)
+    scale = 1.0 / (beta * k)
     nf = order.nf
-    K_fc = (beta * k) * order.Mg_fc
-    if order.M_fc is not None:
-        K_fc = K_fc + order.M_fc
+    K_fc = order.Mg_fc if order.M_fc is None else order.Mg_fc + scale * order.M_fc
     if precond is not None:
-        Mg_ff, M_ff, m_f, a = order.Mg_ff, order.M_ff, order.m[:nf], beta * k
+        Mg_ff, M_ff, m_f = order.Mg_ff, order.M_ff, scale * order.m[:nf]
         if M_ff is None:
             def apply(x):
-                return m_f * x + a * (Mg_ff @ x)
+                return m_f * x + Mg_ff @ x
         else:
             def apply(x):
-                return M_ff @ x + a * (Mg_ff @ x)
+                return scale * (M_ff @ x) + Mg_ff @ x
         factor = PCGSolver(apply, precond.factor)
     else:
         mass_ff = sp.diags(order.m[:nf]) if order.M_ff is None else order.M_ff
-        K_ff = (mass_ff + (beta * k) * order.Mg_ff).tocsr()
+        K_ff = (scale * mass_ff + order.Mg_ff).tocsr()
         factor = SPDFactor(K_ff, choose_backend(K_ff, backend))
         del K_ff
-    A = np.hstack([np.diag(omega), delta[:, None]]) if omega.size else np.zeros((0, 1))
-    return PhaseSystem(order, beta, omega, delta, k, factor, K_fc.tocsr(), omega * beta,
-                       np.ascontiguousarray(A))
+    return PhaseSystem(order, beta, omega, delta, k, scale, factor, K_fc.tocsr(), omega / k)
 
 
 class Stepper:
@@ -189,51 +190,60 @@ class Stepper:
         self.Pf, self.Pt, self.P_py = self.P[:nf], self.P[nf : nf + nt], self.P[nf : nf + npy]
         self.vf = self.vn[:nf]
         self.Rb_f, self.Rb_py = self.Rb[:nf], self.Rb[nf : nf + npy]
-        self._c0: list[tuple[PhaseSystem, np.ndarray, np.ndarray]] = []
+        self._c0: list[tuple] = []
+        self._last: tuple | None = None
         self.cur = 0
 
-    def _prepare(self, sysm: PhaseSystem) -> tuple[np.ndarray, np.ndarray]:
-        """(K_fc·v_c, update matrix B) for a system, cached (held, so identities stay valid).
+    def _prepare(self, sysm: PhaseSystem) -> tuple:
+        """Per-system constants, cached (the system is held, so identities stay valid):
+        (system, s·K_fc·v_c, B, s·m_free, m_py/β, m_py·v_c/β).
 
         B (nb−1, nb+2) maps hat to [u⁺, F⁺..]: u⁺ = û + βv⁺, F_i⁺ = ω_i F̂_i + δ_i P.
         """
-        for known, c0, B in self._c0:
-            if known is sysm:
-                return c0, B
-        nb = self.nb
+        if self._last is not None and self._last[0] is sysm:
+            return self._last
+        for entry in self._c0:
+            if entry[0] is sysm:
+                self._last = entry
+                return entry
+        nb, beta = self.nb, sysm.beta
         c0 = sysm.K_fc @ self.vc if self.vc.size else np.zeros(self.o.nf)
         B = np.zeros((nb - 1, nb + 2))
-        B[0, 0], B[0, nb + 1] = 1.0, sysm.beta
+        B[0, 0], B[0, nb + 1] = 1.0, beta
         idx = np.arange(1, nb - 1)
         B[idx, idx] = sysm.omega
         B[idx, nb] = sysm.delta
-        self._c0.append((sysm, c0, B))
-        return c0, B
+        entry = (sysm, c0, B, sysm.scale * self.mf, self.mpy / beta, self.m_vc / beta)
+        self._c0.append(entry)
+        self._last = entry
+        return entry
 
     def step(self, sysm: PhaseSystem, out: np.ndarray) -> float:
         """One implicit step from the history combination in ``hat`` into out (n_blocks, N).
 
-        Returns the plate force in N.
+        Returns the plate force in N. With s = 1/(βk) and the scaled system:
+        rhs_s = s M v̂ − s β R̂ (free rows), (s K)_ff v⁺ = rhs_s − s K_fc v_c,
+        P_free = rhs_s − s (M v⁺)_free.
         """
         o = self.o
-        c0, B = self._prepare(sysm)
-        beta, k, rhs0, vf = sysm.beta, sysm.k, self.rhs0, self.vf
-        np.dot(sysm.wb, self.Yh, out=self.Rb)  # β R̂
+        _, c0, B, mfs, mpy_b, mvc_b = self._prepare(sysm)
+        rhs0, vf, Rb = self.rhs0, self.vf, self.Rb
+        np.dot(sysm.wb, self.Yh, out=Rb)  # s β R̂ = R̂/k
         if self.lumped:
-            np.multiply(self.mf, self.vh_f, out=rhs0)
+            np.multiply(mfs, self.vh_f, out=rhs0)
         else:
             rhs0[:] = o.M_f @ self.vh
+            rhs0 *= sysm.scale
         rhs0 -= self.Rb_f
         np.subtract(rhs0, c0, out=vf)
         sysm.factor.solve_into(vf)
         # P = M_γ v⁺: free rows from the solved equations, tracked constrained rows directly
-        tmp = self.tmp
         if self.lumped:
-            np.multiply(self.mf, vf, out=tmp)
+            np.multiply(mfs, vf, out=self.tmp)
         else:
-            tmp[:] = o.M_f @ self.vn
-        np.subtract(rhs0, tmp, out=self.Pf)
-        self.Pf *= 1.0 / (beta * k)
+            self.tmp[:] = o.M_f @ self.vn
+            self.tmp *= sysm.scale
+        np.subtract(rhs0, self.tmp, out=self.Pf)
         if o.nt:
             np.dot(o.D, self.vn[o.support], out=self.Pt)
         np.dot(B, self.hat, out=out[: self.nb - 1])  # u⁺, F⁺ (and S⁺ = Ŝ + βE_s P)
@@ -242,11 +252,11 @@ class Stepper:
             return 0.0
         # reaction on the plate rows: λ = M(v⁺ − v̂)/β + R̂ + kP; plate force = −Σ λ_y
         if self.lumped:
-            inertia = self.m_vc - np.dot(self.mpy, self.vh_py)
+            inertia = mvc_b - np.dot(mpy_b, self.vh_py)
         else:
-            inertia = float((o.M_py @ (self.vn - self.vh)).sum())
+            inertia = float((o.M_py @ (self.vn - self.vh)).sum()) / sysm.beta
         ones = self.ones_py
-        return -((inertia + np.dot(ones, self.Rb_py)) / beta + k * np.dot(ones, self.P_py))
+        return -(inertia + sysm.k * (np.dot(ones, self.Rb_py) + np.dot(ones, self.P_py)))
 
     def start(self, y0: np.ndarray, fine: PhaseSystem, coarse: PhaseSystem, count: int,
               force: np.ndarray, hit: np.ndarray, store) -> None:
@@ -277,6 +287,7 @@ class Stepper:
         self.slots[0][:], self.slots[1][:] = history[-2], history[-1]  # y_{n-1}, y_n
         self.cur = 1
         self._c0 = [e for e in self._c0 if e[0] is not fine and e[0] is not coarse]  # free them
+        self._last = None
 
     def run(self, sysm: PhaseSystem, n: int, force: np.ndarray, hit: np.ndarray, store) -> None:
         """n BDF2 steps; force[s] receives step s's plate force (s = 1..n) and store(s, y) is
