@@ -249,6 +249,10 @@ def test_user_errors():
         Protocol((Phase("a", 1.0, 0.0, False), Phase("b", 1.0, V, True)), 0.02, W / 2)
     with pytest.raises(ProtocolError, match="contact"):
         push_hold_release(V, 1.0, 1.0, 1.0, 0.02, W / 2, contact="glue")
+    with pytest.raises(ProtocolError, match="detached plate"):
+        Phase("lift", 1.0, V, plate_attached=False)
+    with pytest.raises(ProtocolError, match="output_every"):
+        simulate(mesh, THICK, RHO, model, 0.3, ok, dt=0.1, output_every=0)
 
 
 def test_protocol_helpers():
