@@ -268,24 +268,24 @@ class Stepper:
         transient. Two such steps put both BDF2 history points after the jump at t0 (where v and
         its sub-step boundary layer are not smooth). force[s], hit[s], store(s, y) as in run.
         """
-        nb, hat = self.nb, self.hat
-        a, b = np.zeros_like(self.slots[0]), np.zeros_like(self.slots[0])
-        history = [np.array(y0, dtype=float)]
+        nb, hat, (y_prev, y_new) = self.nb, self.hat, self.slots
+        a, b = np.zeros_like(y_new), np.zeros_like(y_new)
+        y_new[:] = y0
         for s in range(1, count + 1):
+            y_prev[:] = y_new
             for system, n_sub, out in ((fine, 4, a), (coarse, 2, b)):
-                hat[:nb] = history[-1]
+                hat[:nb] = y_prev
                 for _ in range(n_sub):
                     f = self.step(system, out)
                     hat[:nb] = out
                 if system is fine:
                     f_fine = f
-            y = 2.0 * a - b
+            np.multiply(a, 2.0, out=y_new)
+            y_new -= b
             force[s] = 2.0 * f_fine - f
             if hit[s]:
-                store(s, y)
-            history.append(y)
-        self.slots[0][:], self.slots[1][:] = history[-2], history[-1]  # y_{n-1}, y_n
-        self.cur = 1
+                store(s, y_new)
+        self.cur = 1  # slots: y_{n-1}, y_n
         self._c0 = [e for e in self._c0 if e[0] is not fine and e[0] is not coarse]  # free them
         self._last = None
 
