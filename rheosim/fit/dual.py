@@ -12,12 +12,26 @@ joins with x_d = V t_p). Hence s(∞) must lie strictly between min x_i and max 
 and for n ≥ 2 the final shape fixes only the ratios of the c_i⁻: a one-parameter (scale) family
 for n = 2 and more freedom for larger n.
 
-Rule that picks one member: the smallest change in log-viscosity,
-    minimise Σ_i (log c_i⁻ − log c_i⁺)²  subject to  s_model(τ_m) = s_measured,
+Rule that picks one member ("min-log-drop"): the smallest change in log-viscosity among the
+members whose viscosities only drop after release,
+    minimise Σ_i (log c_i⁻ − log c_i⁺)²  subject to  c_i⁻ ≤ c_i⁺ (α_i ≥ 0)
+                                           and  s_model(τ_m) = s_measured,
 where s_model(τ_m) is the model's residual depth at the time τ_m after release at which the final
 shape was measured (``physics.ramp_hold.recovery_strain``, exact stress-free recovery), or s(∞)
-when the recovery was complete. Matching at τ_m rather than at ∞ accounts for a member that has
-not finished recovering; the result reports how far its recovery still has to go.
+when the recovery was complete. α_i ≥ 0 is the sign pattern of the paper's Table II (a viscosity
+that drops on release, the physical reading of "dual moduli"); without it the minimal change
+splits the needed change of the weight ratio symmetrically and so gives one branch c⁻ > c⁺
+(α < 0) by construction. With α ≥ 0 only the branches on the wrong side of the target (whose
+weight must shrink) change; for complete recovery and n = 2 that is one branch, in closed form.
+Matching at τ_m rather than at ∞ accounts for a member that has not finished recovering; the
+result reports how far its recovery still has to go.
+
+``remaining_recovery`` = (s_model(τ_m) − s(∞))/s(∞) may be negative: at release the springs
+unload at once to the E-weighted mean of the branch viscous strains, Σ E_i x_i/Σ E_i, and the
+depth then creeps monotonically (n = 2: one exponential) to the c⁻-weighted mean s(∞). When the
+springback undershoots s(∞), the depth still grows after τ_m (negative remaining recovery) —
+a property of the model, not a sign slip (tests/fit/test_dual_unit.py checks both signs
+against the modal solution).
 
 When a recovery time history (residual depth s(τ_k) at several times after release) is given,
 the c_i⁻ are instead fitted to it by least squares (log c_i⁻, bounded), starting from the rule's
@@ -36,8 +50,16 @@ from rheosim.fit.force import ForceFit
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import hold_end_viscous_strains, recovery_strain, residual_strain
 
-#: Bound on |log c_i⁻ − log c_i⁺| (a factor e^20 ≈ 5e8 either way).
+#: Bound on |log c_i⁻ − log c_i⁺| (a factor e^20 ≈ 5e8).
 MAX_LOG_CHANGE = 20.0
+#: The rules that pick the unloading viscosities, as reported in ``DualFit.to_dict``.
+RULES = {
+    "min-log-drop": "smallest sum of (log c_i- - log c_i+)^2 subject to c_i- <= c_i+ "
+                    "(alpha_i >= 0: viscosity only drops after release, Table II's signs) and "
+                    "the residual depth at the final-shape time",
+    "recovery-history": "least-squares fit of log c_i- to the recovery history (data decide, "
+                        "no sign constraint), started from the min-log-drop member",
+}
 
 
 @dataclass(frozen=True)
@@ -50,7 +72,7 @@ class DualFit:
         ``final_time`` (s after release; None = complete recovery), m.
     residual_depth_limit : the model's s(∞), m; ``remaining_recovery`` = s_model(τ_m) − s(∞) as a
         fraction of s(∞) (≈ 0 when the member had finished recovering at τ_m).
-    rule : "min-log-change" or "recovery-history".
+    rule : "min-log-drop" (module docstring) or "recovery-history".
     """
 
     model: ParallelModel
@@ -81,6 +103,7 @@ class DualFit:
             "remaining_recovery": float(self.remaining_recovery),
             "final_time_s": None if self.final_time is None else float(self.final_time),
             "rule": self.rule,
+            "rule_description": RULES[self.rule],
             "history_rmse_m": None if self.history_rmse is None else float(self.history_rmse),
         }
 
@@ -151,17 +174,17 @@ def fit_dual(
             return residual_strain(m, V, tp, th)
         return recovery_strain(m, V, tp, th, tau)
 
-    # Rule start: the ratio-only solution with one common shift (closed form for complete
-    # recovery: move the log-weights of the branches below and above the target apart).
+    # Rule start (closed form for complete recovery): Σ c⁺ e^{z} (x − s) = 0 with z = −b on
+    # the side whose weight must shrink and 0 on the other (α ≥ 0: c⁻ ≤ c⁺).
     z0 = np.zeros(cp.size)
     above = x > s_target
     if 0 < above.sum() < above.size:
-        # Σ c⁺ e^{z} (x − s) = 0 with z = +a on one side, −a on the other: solve for a.
         pos = np.sum(cp[above] * (x[above] - s_target))
         neg = np.sum(cp[~above] * (s_target - x[~above]))
-        a = 0.5 * np.log(neg / pos)
-        z0 = np.where(above, a, -a)
-    bnd = [(-MAX_LOG_CHANGE, MAX_LOG_CHANGE)] * cp.size
+        b = np.log(neg / pos)  # > 0: shrink the branches below the target; < 0: above it
+        z0 = np.where(above, min(b, 0.0), -max(b, 0.0))
+    z0 = np.clip(z0, -MAX_LOG_CHANGE, 0.0)
+    bnd = [(-MAX_LOG_CHANGE, 0.0)] * cp.size
     cons = {"type": "eq", "fun": lambda z: np.atleast_1d(depth_at(z, final_time) / s_target - 1.0)}
     res = minimize(lambda z: float(z @ z), z0, jac=lambda z: 2 * z, constraints=[cons],
                    bounds=bnd, method="SLSQP", options={"ftol": 1e-14, "maxiter": 500})
@@ -171,7 +194,7 @@ def fit_dual(
             f"no dual-moduli unloading viscosities reproduce the residual depth {s_target:.4g} m "
             f"at {final_time} s after release (branch depths {np.round(x, 9).tolist()} m)"
         )
-    rule, hist_rmse = "min-log-change", None
+    rule, hist_rmse = "min-log-drop", None
     if recovery_time is not None or recovery_depth is not None:
         tau = np.asarray(recovery_time, dtype=float)
         obs = np.asarray(recovery_depth, dtype=float)

@@ -17,10 +17,12 @@ squares (NNLS when a c_i would turn negative) at every evaluation, with the exac
 Jacobian and a small bounded Levenberg-Marquardt solver. Deterministic multi-start: one evenly
 spread start plus a seeded Latin hypercube over the log-rates within the relaxation-time bounds
 (and the user's initial guess, if given). The starts are compared on a strided subsample of at
-most ``STAGE_SAMPLES`` samples (the basins do not depend on the sampling density); the best one is
-polished on all samples. Fixed-Σc mode: the full problem in log-rates and softmax weights of Σc
-(every c_i > 0 and Σc exact) by ``scipy.optimize.least_squares`` (trust-region reflective,
-analytic Jacobian) from every start. The model and solver pieces live in
+most ``STAGE_SAMPLES`` samples (the basins do not depend on the sampling density), costed on
+all samples, and the best one is polished on all samples. Fixed-Σc mode: the same VarPro, the
+c_i solving the linear least-squares problem with the equality Σc = S eliminated (and c ≥ 0 by
+an active set) — ``ForceProblem.varpro_fixed``. Only when a layer vanishes (c_i = 0) is the
+full problem (log-rates and log c or softmax weights of Σc) polished by
+``scipy.optimize.least_squares``. The model and solver pieces live in
 :mod:`rheosim.fit.force_model`.
 
 Canonical order: layers are reported by decreasing relaxation time τ_i = c_i/E_i, slowest first
@@ -30,7 +32,7 @@ Canonical order: layers are reported by decreasing relaxation time τ_i = c_i/E_
 from __future__ import annotations
 
 import time as _time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -54,6 +56,12 @@ __all__ = ["ForceFit", "LayerSelection", "fit_force", "force_basis", "select_lay
 REACH_RTOL = 1e-4
 #: Largest number of samples used to compare the multi-start runs (free mode).
 STAGE_SAMPLES = 500
+#: Relative cost-decrease tolerance of the multi-start runs (the polish uses 1e-14).
+STAGE_FTOL = 1e-9
+#: Distance in every log-rate within which a start is merged with an earlier end point.
+MERGE_TOL = 0.1
+#: Relative step of Σc in the refits that give ∂log θ̂/∂log Σc (fixed-Σc mode).
+SUM_STEP = 1e-3
 #: Half-width of the bounds on the log of the linear parameters (a factor e^40 ≈ 2e17).
 LOG_C_RANGE = 40.0
 
@@ -66,8 +74,13 @@ class ForceFit:
     when fitted; ``values``, ``standard_errors``, ``ci95_low``/``ci95_high`` follow that order and
     ``correlation`` is (p, p). In the fixed-Σc mode the c's obey Σc = ``viscosity_sum`` exactly,
     so one of them is not free (``n_free`` counts the free parameters). ``start_costs`` are the
-    starts' final costs in N² (free mode: on the multi-start subsample, scaled to all samples);
-    ``n_reached_best`` counts those within ``REACH_RTOL`` of the best.
+    starts' final costs in N² on all samples (each start is run on the subsample and its end
+    point costed on all samples; ``cost`` ≤ their minimum after polishing); ``n_reached_best``
+    counts those within ``REACH_RTOL`` of the best. ``ci95_low``/``ci95_high`` are built in log
+    space (always positive). ``viscosity_sum_se``: SE of the fixed Σc, propagated into the SEs;
+    ``viscosity_sum_shape``: the shape fit's Σc when fit-force iterated the finite-time
+    correction to ``viscosity_sum``. ``g_mesh_change``, ``mesh_systematic_rel``, ``warnings``:
+    the mesh check of the shape fit (``rheosim.fit.shape``), None/empty without one.
     """
 
     model: ParallelModel
@@ -95,6 +108,11 @@ class ForceFit:
     start_costs: np.ndarray
     n_evaluations: int
     wall_time: float
+    viscosity_sum_se: float = 0.0
+    viscosity_sum_shape: float | None = None
+    g_mesh_change: float | None = None
+    mesh_systematic_rel: float | None = None
+    warnings: tuple[str, ...] = ()
 
     def predict(self, t: np.ndarray) -> np.ndarray:
         """Fitted plate force in N at times ``t`` (s, ≤ t_p + t_h)."""
@@ -131,6 +149,14 @@ class ForceFit:
             "n_free_parameters": int(self.n_free),
             "aic": float(self.aic),
             "bic": float(self.bic),
+            "ci95_method": "log-space",
+            "viscosity_sum_se": float(self.viscosity_sum_se),
+            "viscosity_sum_shape": None if self.viscosity_sum_shape is None
+            else float(self.viscosity_sum_shape),
+            "g_mesh_change": None if self.g_mesh_change is None else float(self.g_mesh_change),
+            "mesh_systematic_rel": None if self.mesh_systematic_rel is None
+            else float(self.mesh_systematic_rel),
+            "warnings": [str(w) for w in self.warnings],
             "n_starts": int(self.n_starts),
             "start_costs_N2": [float(v) for v in self.start_costs],
             "n_reached_best": int(self.n_reached_best),
@@ -177,6 +203,8 @@ def fit_force(
     bounds: tuple[float, float] | None = None,
     initial: ParallelModel | None = None,
     g_se: float = 0.0,
+    viscosity_sum_se: float = 0.0,
+    shape=None,
 ) -> ForceFit:
     """Fit n Maxwell layers (and optionally a parallel dashpot) to a measured plate force (Eq. 33).
 
@@ -196,11 +224,18 @@ def fit_force(
     g_se : standard error of g in m (from the γ fit, ``ShapeFit.g_se``). g scales the whole
         force, so its uncertainty adds s_g² v vᵀ to Cov(log θ), v = ∂log θ̂/∂log g from the
         implicit-function theorem (v = −1 for every parameter in the free mode). 0 = g exact.
+    viscosity_sum_se : standard error of the fixed Σc in Pa·s (``ShapeFit.viscosity_sum_se``),
+        fixed-Σc mode only: adds s_S² u uᵀ to Cov(log θ), u = ∂log θ̂/∂log Σc from two
+        warm-started refits at Σc(1 ± ``SUM_STEP``). g's and Σc's errors are treated as
+        independent (their correlation through γ̂ is neglected). 0 = Σc exact.
+    shape : the ShapeFit g came from (optional); its mesh check (``g_mesh_change``,
+        ``mesh_systematic_rel``, ``warnings``) is copied into the result.
 
     Returns
     -------
     ForceFit with the best start, how many starts reached it (cost within ``REACH_RTOL``),
-    e(θ) in N², RMSE, R², Jacobian standard errors and 95% intervals, correlations, AIC/BIC.
+    e(θ) in N², RMSE, R², Jacobian standard errors (delta method) and 95% intervals (log
+    space, t quantile q: [θ e^{−q se/θ}, θ e^{q se/θ}]), correlations, AIC/BIC.
     """
     t0 = _time.perf_counter()
     t, y = _validate(time, force, g, speed, push_time, hold_time)
@@ -209,6 +244,9 @@ def fit_force(
         raise FitError(f"n_layers must be >= 1, got {n_layers!r}")
     if viscosity_sum is not None and not (np.isfinite(viscosity_sum) and viscosity_sum > 0):
         raise FitError(f"viscosity_sum must be a positive Pa·s value, got {viscosity_sum!r}")
+    if not (np.isfinite(viscosity_sum_se) and viscosity_sum_se >= 0):
+        raise FitError(f"viscosity_sum_se must be a standard error >= 0 in Pa·s, got "
+                       f"{viscosity_sum_se!r}")
     if not (np.isfinite(g_se) and g_se >= 0):
         raise FitError(f"g_se must be a standard error >= 0 in m, got {g_se!r}")
     m = n + int(dashpot)
@@ -239,40 +277,32 @@ def fit_force(
     ub = np.concatenate([np.full(n, hi), np.full(k, centre + LOG_C_RANGE)])
     x0s = [np.clip(x0, lb, ub) for x0 in x0s]
     n_eval = 0
-    if prob.fixed_sum is None:
-        # Free mode: variable projection over the log-rates only (c solved linearly). The
-        # starts are compared on a strided subsample of at most STAGE_SAMPLES samples (the
-        # basins of attraction do not depend on the sampling density); the best start is then
-        # polished on all samples.
-        stride = max(1, -(-t.size // STAGE_SAMPLES))
-        stage = ForceProblem(t[::stride], y[::stride], prob.gs, prob.push_time, n,
-                             prob.dashpot, None, scale) if stride > 1 else prob
-        vres = []
-        for x0 in x0s:
-            x0 = np.clip(x0[:n], lo, hi)
-            vres.append(levenberg_marquardt(stage.varpro, x0, lo, hi, ftol=1e-9))
-            n_eval += vres[-1][2]
-        costs = np.array([v[1] for v in vres]) * scale**2 * stride
-        best = int(np.argmin(costs))
-        xv, _, ne = levenberg_marquardt(prob.varpro, vres[best][0], lo, hi, ftol=1e-14)
-        n_eval += ne
-        c_v = prob.varpro(xv)[2]
-        x_start = prob.initial_x(xv, c_v)
-    else:
-        results = []
-        for x0 in x0s:
-            x0 = np.clip(x0, lb + 1e-9 * (hi - lo), ub - 1e-9 * (hi - lo))
-            r = least_squares(prob.residual, x0, jac=prob.jacobian, bounds=(lb, ub), method="trf",
-                              ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=200 * x0.size)
-            n_eval += r.nfev + (r.njev or 0)
-            results.append(r)
-        costs = np.array([2.0 * r.cost for r in results]) * scale**2  # lsq cost = ½Σr²
-        best = int(np.argmin(costs))
-        x_start, c_v = results[best].x, np.ones(1)
-    x_best = np.clip(x_start, lb + 1e-9 * (hi - lo), ub - 1e-9 * (hi - lo))
-    if prob.fixed_sum is not None or np.any(c_v <= 0.0):
-        # Polish the full problem (all c in log form) unless VarPro found an interior optimum,
-        # which is the full problem's optimum already.
+    # Both modes: variable projection over the log-rates only (c solved linearly for the rates;
+    # with Σc fixed, with the equality eliminated). The starts are run on a strided subsample
+    # of at most STAGE_SAMPLES samples (the basins of attraction do not depend on the sampling
+    # density), their end points are then costed on ALL samples (so ``start_costs`` compare
+    # with ``cost``), and the best one is polished on all samples.
+    vp_name = "varpro" if prob.fixed_sum is None else "varpro_fixed"
+    stride = max(1, -(-t.size // STAGE_SAMPLES))
+    stage = ForceProblem(t[::stride], y[::stride], prob.gs, prob.push_time, n, prob.dashpot,
+                         prob.fixed_sum, scale) if stride > 1 else prob
+    vres = []
+    for x0 in x0s:
+        vres.append(levenberg_marquardt(getattr(stage, vp_name), np.clip(x0[:n], lo, hi), lo, hi,
+                                        ftol=STAGE_FTOL, known=[v[:2] for v in vres],
+                                        merge_tol=MERGE_TOL))
+        n_eval += vres[-1][2]
+    full = getattr(prob, vp_name)
+    costs = np.array([float(r @ r) for r in (full(v[0])[0] for v in vres)]) * scale**2
+    n_eval += len(vres)
+    best = int(np.argmin(costs))
+    xv, _, ne = levenberg_marquardt(full, vres[best][0], lo, hi, ftol=1e-14)
+    n_eval += ne
+    c_v = full(xv)[2]
+    x_best = np.clip(prob.initial_x(xv, c_v), lb + 1e-9 * (hi - lo), ub - 1e-9 * (hi - lo))
+    if np.any(c_v <= 0.0):
+        # A layer vanished (c on its bound 0): polish the full problem (all c in log form);
+        # an interior VarPro optimum is the full problem's optimum already.
         polish = least_squares(prob.residual, x_best, jac=prob.jacobian, bounds=(lb, ub),
                                method="trf", ftol=1e-14, xtol=1e-14, gtol=1e-14,
                                max_nfev=50 * x_best.size)
@@ -281,12 +311,38 @@ def fit_force(
         if polish.cost <= 0.5 * float(r0 @ r0) * (1 + 1e-12):
             x_best = polish.x
     reached = int(np.sum(costs <= costs[best] * (1.0 + REACH_RTOL) + 1e-14 * np.sum(y**2)))
-    return _finish(prob, x_best, costs, reached, n_eval, t0, push_time, hold_time, g,
-                   speed, float(g_se) / float(g))
+    sum_sens = None
+    if prob.fixed_sum is not None and viscosity_sum_se > 0.0:
+        # Σc's uncertainty: ∂log θ̂/∂log Σc by two warm-started refits at Σc(1 ± δ).
+        sols = []
+        for sgn in (1.0, -1.0):
+            pr = replace(prob, fixed_sum=prob.fixed_sum * (1.0 + sgn * SUM_STEP))
+            xs, _, ne = levenberg_marquardt(pr.varpro_fixed, xv, lo, hi, ftol=1e-14)
+            n_eval += ne
+            sols.append(_natural_values(pr, xs, pr.varpro_fixed(xs)[2]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sum_sens = (np.log(sols[0]) - np.log(sols[1])) / np.log((1 + SUM_STEP) / (1 - SUM_STEP))
+        sum_sens = np.where(np.isfinite(sum_sens), sum_sens, 0.0)
+    fit = _finish(prob, x_best, costs, reached, n_eval, t0, push_time, hold_time, g,
+                  speed, float(g_se) / float(g), sum_sens,
+                  0.0 if prob.fixed_sum is None else float(viscosity_sum_se) / prob.fixed_sum)
+    if shape is not None:
+        fit = replace(fit, g_mesh_change=shape.g_mesh_change,
+                      mesh_systematic_rel=shape.mesh_systematic_rel,
+                      warnings=tuple(shape.warnings))
+    return fit
+
+
+def _natural_values(prob: ForceProblem, log_rates: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(E_1..E_n, c_1..c_n[, c_d]) in canonical order (slowest first) from log-rates and c."""
+    rates = np.exp(log_rates)
+    order = np.argsort(rates)
+    c_l = c[: prob.n][order]
+    return np.concatenate([c_l * rates[order], c_l, c[prob.n :]])
 
 
 def _finish(prob: ForceProblem, x, costs, reached, n_eval, t0, push_time, hold_time, g, speed,
-            g_rel_se=0.0):
+            g_rel_se=0.0, sum_sens=None, sum_rel_se=0.0):
     n = prob.n
     rates = np.exp(x[:n])
     c = prob.coefficients(x)
@@ -316,6 +372,9 @@ def _finish(prob: ForceProblem, x, costs, reached, n_eval, t0, push_time, hold_t
         a = np.linalg.lstsq(J @ Z, -(prob.gs * (A @ c_all)), rcond=None)[0]
         v = Z @ a
         cov_log = cov_log + g_rel_se**2 * np.outer(v, v)
+    if sum_sens is not None and sum_rel_se > 0.0:
+        # Σc's SE (fixed-Σc mode): θ̂(Σc) moves by ∂log θ̂/∂log Σc (from refits) per log Σc.
+        cov_log = cov_log + sum_rel_se**2 * np.outer(sum_sens, sum_sens)
     cov = stats.natural_covariance(values, cov_log)
     se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     n_free = values.size - (0 if constraint is None else 1)
@@ -323,6 +382,8 @@ def _finish(prob: ForceProblem, x, costs, reached, n_eval, t0, push_time, hold_t
     q = stats.t_quantile(dof)
     sst = float(np.sum((prob.y - prob.y.mean()) ** 2))
     aic, bic = stats.information_criteria(cost, prob.t.size, n_free)
+    # 95% intervals in the fit variables log θ (always > 0): exp(log θ ± q·se/θ).
+    ci_low, ci_high = stats.log_interval(values, se, q)
     names = tuple([f"E{i + 1}" for i in range(n)] + [f"c{i + 1}" for i in range(n)]
                   + (["c_d"] if prob.dashpot else []))
     return ForceFit(
@@ -331,13 +392,14 @@ def _finish(prob: ForceProblem, x, costs, reached, n_eval, t0, push_time, hold_t
         viscosity_sum=prob.fixed_sum,
         g=float(g), speed=float(speed), push_time=float(push_time), hold_time=float(hold_time),
         parameter_names=names, values=values, standard_errors=se,
-        ci95_low=values - q * se, ci95_high=values + q * se,
+        ci95_low=ci_low, ci95_high=ci_high,
         correlation=stats.correlation(cov),
         cost=cost, rmse=float(np.sqrt(cost / prob.t.size)),
         r_squared=1.0 - cost / sst if sst > 0 else float("nan"),
         n_samples=int(prob.t.size), n_free=int(n_free), aic=aic, bic=bic,
         n_starts=len(costs), n_reached_best=int(reached), start_costs=np.asarray(costs),
         n_evaluations=int(n_eval), wall_time=_time.perf_counter() - t0,
+        viscosity_sum_se=float(sum_rel_se * prob.fixed_sum) if prob.fixed_sum else 0.0,
     )
 
 

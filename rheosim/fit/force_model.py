@@ -126,25 +126,75 @@ class ForceProblem:
         A, dphi = self.design(np.exp(log_rates))
         B = A * (self.gs / self.scale)
         yb = self.y / self.scale
-        Q, R = np.linalg.qr(B)
-        c = np.linalg.solve(R, Q.T @ yb) if np.all(np.abs(np.diag(R)) > 0) else -np.ones(self.m)
+        P = _pinv_t(B)
+        c = P.T @ yb
         act = np.arange(self.m)
         if np.any(c <= 0.0):
             c, _ = nnls(B, yb)
             act = np.flatnonzero(c > 0.0)
-            Q, R = np.linalg.qr(B[:, act]) if act.size else (None, None)
+            P = _pinv_t(B[:, act]) if act.size else None
         res = B @ c - yb
         J = np.zeros((self.t.size, self.n))
-        if act.size:
-            # Golub-Pereyra: ∂res/∂θ_k = P⊥ (c_k a'_k) − (A⁺)ᵀ e_k (a'_k · res), with A = QR.
-            D = np.zeros((self.t.size, self.m))
-            D[:, : self.n] = dphi * (self.gs / self.scale)
-            Da = D[:, act]
-            V = Da * c[act]
-            Jact = V - Q @ (Q.T @ V) - (Q @ np.linalg.inv(R).T) * (Da.T @ res)
-            lay = act < self.n
-            J[:, act[lay]] = Jact[:, lay]
+        lay = act[act < self.n]
+        if lay.size:
+            # Golub-Pereyra: ∂res/∂θ_k = P⊥ (c_k a'_k) − (B⁺)ᵀ e_k (a'_k · res), B⁺ = Pᵀ.
+            Da = dphi[:, lay] * (self.gs / self.scale)
+            V = Da * c[lay]
+            J[:, lay] = V - P @ (B[:, act].T @ V) - P[:, : lay.size] * (Da.T @ res)
         return res, J, c
+
+    def varpro_fixed(self, log_rates: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Variable projection with Σc fixed: c solves min ‖B c − y‖ s.t. 1ᵀc = S, c ≥ 0.
+
+        The equality is eliminated: c = S e_m + T c', T = [I; −1ᵀ] (m × m−1), so c' solves an
+        unconstrained linear least-squares problem with B̃ = B T and ỹ = y − S b_m. When an entry
+        of c would be ≤ 0, the active set comes from NNLS on B with the constraint appended as a
+        heavily weighted row, and the elimination is redone on it (exact Σc). Jacobian
+        (Golub-Pereyra with a parameter-dependent right-hand side): for a layer k,
+        ∂r/∂log r_k = P⊥(c_k a'_k) − (B̃⁺)ᵀ T_kᵀ (a'_k · r), T_k the k-th row of T.
+        Returns (scaled residual (N,), Jacobian (N, n), c (m,) in Pa·s).
+        """
+        A, dphi = self.design(np.exp(log_rates))
+        B = A * (self.gs / self.scale)
+        yb = self.y / self.scale
+        S = float(self.fixed_sum)
+        act = np.arange(self.m)
+        c, Bt, P, T = self._eliminated(B, yb, act)
+        if np.any(c[act] <= 0.0):
+            w = 1e6 * float(np.max(np.linalg.norm(B, axis=0))) / S
+            cn, _ = nnls(np.vstack([B, np.full((1, self.m), w)]), np.append(yb, w * S))
+            act = np.flatnonzero(cn > 1e-12 * S)
+            if act.size == 0:
+                act = np.array([int(np.argmax(cn))])
+            c, Bt, P, T = self._eliminated(B, yb, act)
+            c = np.maximum(c, 0.0)
+        res = B @ c - yb
+        J = np.zeros((self.t.size, self.n))
+        lay = act[act < self.n]
+        Da = dphi[:, lay] * (self.gs / self.scale)  # a'_k of the active layers
+        V = Da * c[lay]
+        if P is None:
+            J[:, lay] = V
+        else:
+            G = P @ T[np.searchsorted(act, lay)].T
+            J[:, lay] = V - P @ (Bt.T @ V) - G * (Da.T @ res)
+        return res, J, c
+
+    def _eliminated(self, B, yb, act):
+        """c with Σc = S on the columns ``act`` (others 0), and B̃, (B̃⁺)ᵀ and T used."""
+        S = float(self.fixed_sum)
+        c = np.zeros(self.m)
+        if act.size == 1:
+            c[act] = S
+            return c, None, None, None
+        Ba = B[:, act]
+        T = np.vstack([np.eye(act.size - 1), -np.ones((1, act.size - 1))])
+        Bt = Ba[:, :-1] - Ba[:, -1:]
+        P = _pinv_t(Bt)
+        cp = P.T @ (yb - S * Ba[:, -1])
+        c[act[:-1]] = cp
+        c[act[-1]] = S - cp.sum()
+        return c, Bt, P, T
 
     def initial_x(self, log_rates: np.ndarray, c0: np.ndarray | None) -> np.ndarray:
         """Start vector: log-rates plus the c's (given, or by NNLS for these rates)."""
@@ -159,6 +209,28 @@ class ForceProblem:
             return np.concatenate([log_rates, np.log(c0)])
         s = np.log(c0 / c0[-1])[:-1]
         return np.concatenate([log_rates, s])
+
+
+def _pinv_t(M: np.ndarray) -> np.ndarray:
+    """(M⁺)ᵀ = M (MᵀM)⁻¹ of a tall (N, k) matrix, k small.
+
+    By the column-scaled normal equations while they are well conditioned (every pivot of the
+    unit-diagonal Cholesky factor > 1e-4, i.e. cond(M) ≲ 1e4, so the squared condition costs
+    < 1e-8 relative accuracy), which is several times cheaper than a QR for k ≤ 5; by QR
+    (R⁻ᵀ via a pseudo-inverse for a rank-deficient M) otherwise.
+    """
+    G = M.T @ M
+    d = np.sqrt(np.diag(G))
+    if np.all(d > 0):
+        Gs = G / np.outer(d, d)
+        try:
+            L = np.linalg.cholesky(Gs)
+            if np.min(np.diag(L)) > 1e-4:
+                return M @ (np.linalg.inv(Gs) / np.outer(d, d))
+        except np.linalg.LinAlgError:
+            pass
+    Q, R = np.linalg.qr(M)
+    return Q @ np.linalg.pinv(R).T
 
 
 def rate_bounds(t: np.ndarray, bounds) -> tuple[float, float]:
@@ -187,17 +259,26 @@ def log_rate_starts(n: int, n_starts: int, lo: float, hi: float, seed: int) -> l
     return [np.sort(s) for s in starts]
 
 
-def levenberg_marquardt(fun, x0, lo, hi, ftol, max_iter=100):
+def levenberg_marquardt(fun, x0, lo, hi, ftol, max_iter=100, known=(), merge_tol=0.0):
     """Bounded Levenberg-Marquardt (Marquardt scaling, steps clipped to [lo, hi]) for the small
     VarPro problems; ``fun(x) -> (residual, jacobian, ...)``. Returns (x, Σr², evaluations).
 
     Hand-written because it costs ~one residual evaluation per iteration, a few times less than
     scipy's general trust-region machinery on these 1-4 parameter problems.
+
+    ``known`` : (x, Σr²) end points of earlier multi-start runs; an iterate within ``merge_tol``
+    of one of them (max norm, with a lower cost than the iterate's) is taken to converge to it
+    and that end point is returned (the multi-start's "clustering" shortcut: a start that has
+    entered a known minimum's immediate neighbourhood would only repeat its last iterations).
     """
     x = np.asarray(x0, dtype=float)
     r, J = fun(x)[:2]
     cost, nfev, mu = float(r @ r), 1, 1e-3
     for _ in range(max_iter):
+        for xk, ck in known:
+            # Sorted: the layers are interchangeable, so a permuted end point is the same fit.
+            if ck <= cost and np.max(np.abs(np.sort(x) - np.sort(xk))) <= merge_tol:
+                return xk, ck, nfev
         g = J.T @ r
         H = J.T @ J
         d = np.diag(H).copy()

@@ -9,11 +9,16 @@
    → refit with that Σc" until Σc changes by less than ``rtol`` (it converges in a few steps,
    because the correction depends only weakly on how Σc is split among the layers).
 4. Optionally the dual-moduli fit (Table II) from the free fit and s_m.
+
+Uncertainties carried between the steps: g's SE (from γ̂) into both force fits; the shape fit's
+Σc SE — marker, γ̂ and force noise plus the finite-time correction's SE through the free fit's
+covariance (``rheosim.fit.shape``) — into the Σc-constrained fit's SEs. The mesh check of g
+(systematic, not in the SEs) and its warnings are copied into the force fits.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -23,6 +28,10 @@ from rheosim.fit.dual import DualFit, fit_dual
 from rheosim.fit.force import ForceFit, fit_force
 from rheosim.fit.markers import MarkerData
 from rheosim.fit.shape import ShapeFit, correct_viscosity_sum, fit_shape
+
+#: Relative difference between the shape fit's Σc and the one fit-force settles on, above which
+#: the force fit warns.
+SUM_CHANGE_WARN = 1e-3
 
 
 @dataclass(frozen=True)
@@ -63,26 +72,79 @@ def fit_experiment(
 ) -> ExperimentFit:
     """Run steps 1-4 of the module docstring (arguments as in fit_shape and fit_force)."""
     shape0 = fit_shape(quasi, markers, time, force, speed, push_time, hold_time)
-    kw = dict(n_layers=n_layers, dashpot=dashpot, seed=seed, n_starts=n_starts,
-              g_se=shape0.g_se)
-    free = fit_force(time, force, shape0.g, speed, push_time, hold_time, **kw)
-    shape, model, n_iter = shape0, free.model, 0
-    constrained = None
-    for _ in range(max_iter):
-        n_iter += 1
-        if markers.final_time is not None:
-            shape = correct_viscosity_sum(shape0, model, push_time, hold_time)
-        constrained = fit_force(time, force, shape0.g, speed, push_time, hold_time,
-                                viscosity_sum=shape.viscosity_sum, **kw)
-        model = constrained.model
-        if markers.final_time is None:
-            break
-        again = correct_viscosity_sum(shape0, model, push_time, hold_time)
-        if abs(again.viscosity_sum / shape.viscosity_sum - 1.0) < rtol:
-            shape = again
-            break
-    else:
-        raise FitError(f"the finite-time Σc correction did not settle in {max_iter} iterations")
+    kw = dict(n_layers=n_layers, dashpot=dashpot, seed=seed, n_starts=n_starts)
+    free = fit_force(time, force, shape0.g, speed, push_time, hold_time, g_se=shape0.g_se,
+                     shape=shape0, **kw)
+    shape = shape0
+    if markers.final_time is not None:
+        # The free fit's recovery curve and covariance give the first Σc and its SE.
+        shape = correct_viscosity_sum(shape0, free.model, push_time, hold_time, free)
+    constrained, shape, n_iter = _iterate_sum(time, force, shape, speed, push_time, hold_time,
+                                              kw, max_iter, rtol)
     d = fit_dual(free, shape0.residual_depth_measured, markers.final_time) if dual else None
     return ExperimentFit(shape=shape, free=free, constrained=constrained, dual=d,
                          n_iterations=n_iter)
+
+
+def _iterate_sum(time, force, shape: ShapeFit, speed, push_time, hold_time, kw, max_iter, rtol):
+    """Σc-fixed fit, re-correcting Σc with the constrained model until it settles.
+
+    Σc's SE stays the one of ``shape`` (its correction SE comes from the free fit's covariance,
+    the constrained fit's own covariance does not describe the free recovery curve).
+    Returns (ForceFit, the ShapeFit with the final Σc, number of fits).
+    """
+    se = float(shape.viscosity_sum_se)
+    current, n_iter = shape, 0
+    for _ in range(max_iter):
+        n_iter += 1
+        fit = fit_force(time, force, shape.g, speed, push_time, hold_time,
+                        viscosity_sum=current.viscosity_sum, g_se=shape.g_se,
+                        viscosity_sum_se=se * current.viscosity_sum / shape.viscosity_sum,
+                        shape=shape, **kw)
+        if shape.final_time is None:
+            break
+        again = correct_viscosity_sum(current, fit.model, push_time, hold_time)
+        if abs(again.viscosity_sum / current.viscosity_sum - 1.0) < rtol:
+            break
+        current = again
+    else:
+        raise FitError(f"the finite-time Σc correction did not settle in {max_iter} iterations")
+    current = replace(current, viscosity_sum_se=se * current.viscosity_sum / shape.viscosity_sum,
+                      correction_se=shape.correction_se)
+    warn = list(fit.warnings)
+    change = current.viscosity_sum / shape.viscosity_sum - 1.0
+    if abs(change) > SUM_CHANGE_WARN:
+        warn.append(
+            f"Σc was re-corrected for the finite measurement time with the constrained model: "
+            f"{current.viscosity_sum:.5g} Pa·s used instead of the shape fit's "
+            f"{shape.viscosity_sum:.5g} Pa·s ({100 * change:+.2f}%)")
+    fit = replace(fit, viscosity_sum_shape=float(shape.viscosity_sum), warnings=tuple(warn))
+    return fit, current, n_iter
+
+
+def fit_force_with_shape(
+    time: np.ndarray,
+    force: np.ndarray,
+    shape: ShapeFit,
+    speed: float,
+    push_time: float,
+    hold_time: float,
+    n_layers: int = 2,
+    dashpot: bool = False,
+    seed: int = 0,
+    n_starts: int = 8,
+    bounds: tuple[float, float] | None = None,
+    max_iter: int = 20,
+    rtol: float = 1e-6,
+) -> ForceFit:
+    """Σc-fixed force fit (Table I, second set) from a shape fit, as ``rheosim fit-force`` does.
+
+    Uses the shape fit's g, g_se, Σc and Σc's SE (already corrected for the finite measurement
+    time with a free fit's recovery curve, e.g. by ``rheosim fit-shape``). When the final shape
+    was measured at a finite time, Σc is re-corrected with the constrained model's recovery
+    curve and refitted until it changes by less than ``rtol``; the result then reports the Σc
+    used (``viscosity_sum``) and the shape fit's (``viscosity_sum_shape``), with a warning when
+    they differ by more than ``SUM_CHANGE_WARN``. Other arguments as in :func:`fit_force`.
+    """
+    kw = dict(n_layers=n_layers, dashpot=dashpot, seed=seed, n_starts=n_starts, bounds=bounds)
+    return _iterate_sum(time, force, shape, speed, push_time, hold_time, kw, max_iter, rtol)[0]

@@ -18,6 +18,21 @@ Order of steps (the paper's, with the finite-measurement-time correction added):
 4. Σc from Eq. 34: s_∞ = ∫_0^T F dt / (Σc · g), so Σc = ∫F dt / (g s_∞), with ∫F dt from the
    measured force by the trapezoid rule (F(0) = 0 assumed if the first sample is later).
 
+Mesh discretization of g (systematic, not in any SE). Every fitted modulus and Σc scales as 1/g
+(the force fit's model is linear in g·c), and g converges only to first order in the element
+size on a stick plate (plate-edge singularity). The fit answers for the FE model on the given
+mesh; to say how far that is from the continuum, g is solved once more on the uniformly refined
+mesh (:func:`rheosim.fe.refine.refine_uniform`, same discrete plate) at γ̂:
+``g_mesh_change`` = g_refined/g − 1, ``g_extrapolated`` = 2 g_refined − g (first-order
+Richardson) and ``mesh_systematic_rel`` = |g/g_extrapolated − 1|, the implied systematic relative
+uncertainty of every modulus and of Σc. It is reported beside the statistical SEs, not in them
+(they describe the noise only), with a warning when |g_mesh_change| > ``MESH_WARN``.
+
+Finite-time correction uncertainty. κ depends on the recovery model's rates and modulus ratios;
+its SE is the delta method through the recovery (free) fit's covariance of log E_i, log c_i
+(``correction_se``, gradient by central differences of the analytic recovery curve); it is added
+in quadrature to the marker/γ/force SE of Σc (``viscosity_sum_se_uncorrected``).
+
 Standard error of γ (curvature based). The objective is S(γ) = Σ_k r_k(γ)², k over the N = 2m
 marker coordinates. For least squares S'' = 2(JᵀJ + Σ_k r_k r_k''); at a good fit the residuals
 are zero-mean noise and the second term is negligible, so JᵀJ ≈ S''/2 and the usual
@@ -35,12 +50,17 @@ from scipy.optimize import minimize_scalar
 
 from rheosim.errors import DataError, FitError
 from rheosim.fe.quasistatic import QuasiStatic
+from rheosim.fe.refine import refine_uniform
 from rheosim.fit.markers import MarkerData, marker_operator, rms_distance
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import recovery_strain, residual_strain
 
 #: Step of the central second difference of S(γ) used for the standard error of γ.
 CURVATURE_STEP = 2e-3
+#: |g_refined/g − 1| above which the result warns that the mesh is too coarse.
+MESH_WARN = 0.01
+#: Step in log θ of the central differences of log κ (delta method of the correction's SE).
+KAPPA_STEP = 1e-4
 
 
 @dataclass(frozen=True)
@@ -52,8 +72,11 @@ class ShapeFit:
     the final shape was measured after complete recovery or no model was given), and
     ``correction`` = Σc/Σc_uncorrected − 1 the relative change of Σc it causes.
     ``g_se`` and ``viscosity_sum_se`` include the propagated uncertainty of γ̂ (g(γ) and the push
-    pattern change with γ); ``viscosity_sum_se`` also has the marker noise on s_m (the force
-    integral's noise is negligible and ignored).
+    pattern change with γ); ``viscosity_sum_se`` also has the marker noise on s_m, the force
+    integral's noise and the finite-time correction's SE ``correction_se`` (in quadrature with
+    ``viscosity_sum_se_uncorrected``). ``g_refined``, ``g_mesh_change``, ``g_extrapolated``,
+    ``mesh_systematic_rel`` and ``warnings``: the mesh discretization check of the module
+    docstring (None when skipped).
     """
 
     poisson: float
@@ -74,6 +97,19 @@ class ShapeFit:
     n_markers: int
     n_evaluations: int
     wall_time: float
+    viscosity_sum_se_uncorrected: float | None = None
+    correction_se: float = 0.0
+    g_refined: float | None = None
+    g_mesh_change: float | None = None
+    g_extrapolated: float | None = None
+    mesh_systematic_rel: float | None = None
+    warnings: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        # A ShapeFit rebuilt from its YAML (lists) keeps the tuple type (hashable, immutable).
+        object.__setattr__(self, "warnings", tuple(str(w) for w in self.warnings))
+        if self.viscosity_sum_se_uncorrected is None:
+            object.__setattr__(self, "viscosity_sum_se_uncorrected", self.viscosity_sum_se)
 
     def to_dict(self) -> dict:
         """Plain floats for YAML output."""
@@ -81,7 +117,32 @@ class ShapeFit:
                for k, v in self.__dict__.items()}
         out["n_markers"] = int(self.n_markers)
         out["n_evaluations"] = int(self.n_evaluations)
+        out["warnings"] = list(self.warnings)
         return out
+
+
+def mesh_check(quasi: QuasiStatic, poisson: float, g: float) -> dict:
+    """g on the uniformly refined mesh at ``poisson`` and the implied systematic uncertainty.
+
+    The refined mesh carries the same discrete plate (the x-extent of the plate nodes), contact,
+    floor and thickness. Returns the ShapeFit fields ``g_refined`` (m), ``g_mesh_change``,
+    ``g_extrapolated`` (m), ``mesh_systematic_rel`` and ``warnings`` (module docstring).
+    """
+    xs = quasi.mesh.nodes[quasi.sets.plate, 0]
+    x0, _, x1, _ = quasi.mesh.bounding_box
+    width = max(float(xs.max() - xs.min()), 1e-9 * (x1 - x0))
+    fine = QuasiStatic.build(refine_uniform(quasi.mesh), quasi.thickness, width,
+                             0.5 * float(xs.max() + xs.min()), quasi.contact, quasi.floor)
+    g_ref = float(fine.plate_force_factor(poisson))
+    change = g_ref / g - 1.0
+    g_ext = 2.0 * g_ref - g
+    warn = []
+    if abs(change) > MESH_WARN:
+        warn.append(f"refine the mesh: g changes by {100 * change:+.2f}% under uniform refinement "
+                    f"(moduli and Σc scale as 1/g; estimated mesh bias "
+                    f"{100 * abs(g / g_ext - 1):.1f}%)")
+    return {"g_refined": g_ref, "g_mesh_change": change, "g_extrapolated": g_ext,
+            "mesh_systematic_rel": abs(g / g_ext - 1.0), "warnings": tuple(warn)}
 
 
 def force_integral(time: np.ndarray, force: np.ndarray, release_time: float,
@@ -148,6 +209,8 @@ def fit_shape(
     recovery_model: ParallelModel | None = None,
     poisson_bounds: tuple[float, float] = (0.0, 0.499),
     xatol: float = 1e-5,
+    refine: bool = True,
+    recovery_fit=None,
 ) -> ShapeFit:
     """Fit γ to the held shape and Σc to the residual shape (module docstring, steps 1-4).
 
@@ -160,6 +223,10 @@ def fit_shape(
     recovery_model : model whose recovery curve corrects a final shape measured at a finite time
         (``markers.final_time``); None = no correction (κ = 1).
     poisson_bounds : search interval of γ. xatol : absolute tolerance on γ.
+    refine : also solve g on the uniformly refined mesh at γ̂ (one solve with 4× the elements)
+        and report the mesh systematic (module docstring); False leaves those fields None.
+    recovery_fit : the ForceFit whose model is ``recovery_model`` (its covariance gives
+        ``correction_se``); None = correction treated as exact.
 
     Returns
     -------
@@ -235,23 +302,71 @@ def fit_shape(
         held_rms=rms_distance(markers.held, markers.initial + depth * w),
         final_rms=rms_distance(markers.final, markers.initial + s_m * w),
         n_markers=markers.n, n_evaluations=n_eval, wall_time=0.0,
+        viscosity_sum_se_uncorrected=sum_unc * sum_rel_se,
     )
+    if refine:
+        fit = replace(fit, **mesh_check(quasi, gamma, g))
     if recovery_model is not None:
-        fit = correct_viscosity_sum(fit, recovery_model, push_time, hold_time)
+        fit = correct_viscosity_sum(fit, recovery_model, push_time, hold_time, recovery_fit)
     return replace(fit, wall_time=_time.perf_counter() - t0)
 
 
 def correct_viscosity_sum(fit: ShapeFit, recovery_model: ParallelModel, push_time: float,
-                          hold_time: float) -> ShapeFit:
+                          hold_time: float, recovery_fit=None) -> ShapeFit:
     """Apply the finite-measurement-time correction of step 3 with ``recovery_model``.
 
     Recomputes κ, s_∞ = s_m/κ and Σc = ∫F dt/(g s_∞) from the uncorrected values (so it can be
-    called repeatedly in an iteration); no FE solve.
+    called repeatedly in an iteration); no FE solve. With ``recovery_fit`` (a ForceFit whose
+    ``model`` is ``recovery_model``) the correction's SE is propagated from its covariance
+    (module docstring) into ``correction_se`` and ``viscosity_sum_se``.
     """
     kappa = recovery_fraction(recovery_model, push_time, hold_time, fit.final_time)
     s_inf = fit.residual_depth_measured / kappa
     vsum = fit.force_integral / (fit.g * s_inf)
-    rel_se = fit.viscosity_sum_se / fit.viscosity_sum
+    rel_unc = fit.viscosity_sum_se_uncorrected / fit.viscosity_sum_uncorrected
+    rel_kappa = 0.0
+    if recovery_fit is not None and fit.final_time is not None:
+        rel_kappa = kappa_log_se(recovery_fit, push_time, hold_time, fit.final_time)
     return replace(fit, residual_depth=s_inf, recovery_fraction=kappa, viscosity_sum=vsum,
-                   viscosity_sum_se=vsum * rel_se,
-                   correction=vsum / fit.viscosity_sum_uncorrected - 1.0)
+                   viscosity_sum_se=vsum * float(np.hypot(rel_unc, rel_kappa)),
+                   correction=vsum / fit.viscosity_sum_uncorrected - 1.0,
+                   correction_se=kappa * rel_kappa)
+
+
+def kappa_log_se(recovery_fit, push_time: float, hold_time: float, final_time: float) -> float:
+    """SE of log κ (κ = ε(T+τ_m)/ε(∞)) by the delta method through a ForceFit's covariance.
+
+    Parameters
+    ----------
+    recovery_fit : ForceFit (``values`` = E_1..E_n, c_1..c_n[, c_d] in its canonical order,
+        ``standard_errors`` and ``correlation`` give Cov(θ)).
+    push_time, hold_time, final_time : t_p, t_h and τ_m in s.
+
+    Returns
+    -------
+    SE of log κ (dimensionless); Σc ∝ κ, so this is also the correction's relative share of
+    Σc's relative SE. Gradient ∂log κ/∂log θ by central differences (step ``KAPPA_STEP``).
+    """
+    values = np.asarray(recovery_fit.values, dtype=float)
+    se = np.asarray(recovery_fit.standard_errors, dtype=float)
+    if not np.all(np.isfinite(se)):
+        return float("inf")
+    n = recovery_fit.model.n
+    dashpot = "c_d" in recovery_fit.parameter_names
+    base = recovery_fit.model
+
+    def log_kappa(logv: np.ndarray) -> float:
+        v = np.exp(logv)
+        m = ParallelModel(E=tuple(v[:n]), c=tuple(v[n:2 * n]),
+                          dashpot=float(v[2 * n]) if dashpot else 0.0, spring=base.spring)
+        return float(np.log(recovery_fraction(m, push_time, hold_time, final_time)))
+
+    lv = np.log(values)
+    grad = np.empty(values.size)
+    for k in range(values.size):
+        step = np.zeros(values.size)
+        step[k] = KAPPA_STEP
+        grad[k] = (log_kappa(lv + step) - log_kappa(lv - step)) / (2 * KAPPA_STEP)
+    rel = se / values
+    cov_log = np.asarray(recovery_fit.correlation, dtype=float) * np.outer(rel, rel)
+    return float(np.sqrt(max(float(grad @ cov_log @ grad), 0.0)))

@@ -81,3 +81,21 @@ def information_criteria(cost: float, n: int, k: int) -> tuple[float, float]:
     """
     base = n * np.log(max(cost, np.finfo(float).tiny) / n)
     return float(base + 2 * k), float(base + k * np.log(n))
+
+
+def log_interval(values: np.ndarray, se: np.ndarray, q: float) -> tuple[np.ndarray, np.ndarray]:
+    """Interval built in log space: exp(log θ ± q·se/θ) (se/θ = delta-method SE of log θ).
+
+    Always within (0, ∞) for θ > 0 and asymmetric in natural units, as the fit variables are
+    log θ. θ ≤ 0 or an infinite SE gives (0, inf); an upper end past the float range gives inf.
+    """
+    v = np.asarray(values, dtype=float)
+    se = np.asarray(se, dtype=float)
+    pos = (v > 0) & np.isfinite(se)
+    with np.errstate(divide="ignore"):
+        lv = np.where(pos, np.log(np.where(pos, v, 1.0)), 0.0)
+    half = np.where(pos, q * np.where(pos, se, 0.0) / np.where(pos, v, 1.0), 0.0)
+    big = np.log(np.finfo(float).max)
+    low = np.where(pos, np.exp(np.clip(lv - half, -big, big)), 0.0)
+    high = np.where(pos & (lv + half < big), np.exp(np.minimum(lv + half, big)), np.inf)
+    return low, high
