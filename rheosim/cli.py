@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from typer.core import TyperArgument, TyperCommand
 
 from rheosim import __version__
 from rheosim.errors import RheosimError
@@ -111,21 +112,34 @@ def _root(
     """rheosim: spring-dashpot models on 2D FE meshes (Wang & Hirai)."""
 
 
+class _Command(TyperCommand):
+    """A command whose arguments show their metavar (CONFIG.yaml, FIT.yaml...) without typer's
+    type label (``<path>``, ``<list[Path]>``): the metavar already says what to give."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        for param in self.params:
+            if isinstance(param, TyperArgument) and param.metavar is not None:
+                param.display_type_rich = lambda ctx: None  # type: ignore[method-assign]
+
+
 def _examples(*lines: str) -> str:
     """An epilog click prints verbatim (the \\b marker stops its re-wrapping)."""
     return "\b\nExample:\n" + "\n".join(f"  {line}" for line in lines)
 
 
 Config = Annotated[Path, typer.Argument(help="YAML config file (see the README).",
-                                        show_default=False)]
+                                        metavar="CONFIG.yaml", show_default=False)]
 
 
-@app.command("mesh", epilog=_examples(
+@app.command("mesh", cls=_Command, epilog=_examples(
     "rheosim mesh configs/clay.yaml -o out/clay/mesh.h5 --plot out/clay/mesh.png"))
 def mesh_cmd(
     config: Config,
-    output: Annotated[Path, typer.Option("--output", "-o", help="HDF5 mesh file to write.")],
-    plot: Annotated[Path | None, typer.Option(help="Also draw the mesh into this PNG.")] = None,
+    output: Annotated[Path, typer.Option("--output", "-o", metavar="MESH.h5",
+                                         help="HDF5 mesh file to write.")],
+    plot: Annotated[Path | None, typer.Option(metavar="MESH.png",
+                                              help="Also draw the mesh into this PNG.")] = None,
     overrides: Sets = None,
     quiet: Quiet = False,
 ) -> None:
@@ -135,16 +149,19 @@ def mesh_cmd(
     _run(lambda progress: run_mesh(config, output, plot, overrides or ()), quiet, "mesh")
 
 
-@app.command("simulate", epilog=_examples(
+@app.command("simulate", cls=_Command, epilog=_examples(
     "rheosim simulate configs/clay.yaml -o out/clay/results.h5 --plots out/clay/plots",
     "rheosim simulate configs/clay.yaml -o out/clay/refit.h5 --material out/clay/force_fit.yaml",
     "rheosim simulate configs/clay.yaml -o out/clay/fast.h5 --set solver.dt=0.25"))
 def simulate_cmd(
     config: Config,
-    output: Annotated[Path, typer.Option("--output", "-o", help="HDF5 results file to write.")],
-    plots: Annotated[Path | None, typer.Option(help="Folder for force/shape/mesh PNGs.")] = None,
+    output: Annotated[Path, typer.Option("--output", "-o", metavar="RESULTS.h5",
+                                         help="HDF5 results file to write.")],
+    plots: Annotated[Path | None, typer.Option(metavar="DIR",
+                                               help="Folder for force/shape/mesh PNGs.")] = None,
     material: Annotated[Path | None, typer.Option(
-        help="Fit file whose material: block replaces the config's material.")] = None,
+        metavar="FIT.yaml", help="Fit file whose material: block replaces the config's material."
+    )] = None,
     overrides: Sets = None,
     quiet: Quiet = False,
 ) -> None:
@@ -155,11 +172,12 @@ def simulate_cmd(
                                        progress), quiet, "simulating")
 
 
-@app.command("fit-shape", epilog=_examples(
+@app.command("fit-shape", cls=_Command, epilog=_examples(
     "rheosim fit-shape configs/clay.yaml -o out/clay/shape_fit.yaml"))
 def fit_shape_cmd(
     config: Config,
-    output: Annotated[Path, typer.Option("--output", "-o", help="Fit file (YAML) to write.")],
+    output: Annotated[Path, typer.Option("--output", "-o", metavar="SHAPE_FIT.yaml",
+                                         help="Fit file (YAML) to write.")],
     overrides: Sets = None,
     quiet: Quiet = False,
 ) -> None:
@@ -175,7 +193,7 @@ def fit_shape_cmd(
          "fitting the shape")
 
 
-@app.command("fit-force", epilog=_examples(
+@app.command("fit-force", cls=_Command, epilog=_examples(
     "# Table I, first set (free), with γ from the shape fit:",
     "rheosim fit-force configs/clay.yaml -o out/clay/force_fit.yaml \\",
     "    --shape-fit out/clay/shape_fit.yaml --free",
@@ -187,13 +205,15 @@ def fit_shape_cmd(
     "    --shape-fit out/sweets/shape_fit.yaml --dual-moduli"))
 def fit_force_cmd(
     config: Config,
-    output: Annotated[Path, typer.Option("--output", "-o", help="Fit file (YAML) to write.")],
+    output: Annotated[Path, typer.Option("--output", "-o", metavar="FORCE_FIT.yaml",
+                                         help="Fit file (YAML) to write.")],
     shape_fit: Annotated[Path | None, typer.Option(
+        metavar="SHAPE_FIT.yaml",
         help="Shape fit file: γ for g, and Σc (fixed) unless --free or --dual-moduli.")] = None,
     viscosity_sum: Annotated[float | None, typer.Option(
-        help="Fix Σc to this value, Pa·s (excludes --shape-fit).")] = None,
+        metavar="PA_S", help="Fix Σc to this value, Pa·s (excludes --shape-fit).")] = None,
     layers: Annotated[int | None, typer.Option(
-        help="Number of Maxwell layers (default: fit.layers of the config).")] = None,
+        metavar="N", help="Number of Maxwell layers (default: fit.layers of the config).")] = None,
     dual_moduli: Annotated[bool, typer.Option(
         "--dual-moduli", help="Dual-moduli fit (Eqs. 35-37): loading viscosities from the "
         "force, unloading ones from the residual shape (needs --shape-fit).")] = False,
@@ -217,15 +237,17 @@ def fit_force_cmd(
          quiet, "fitting the force")
 
 
-@app.command("report", epilog=_examples(
+@app.command("report", cls=_Command, epilog=_examples(
     "rheosim report out/clay/results.h5 out/clay/shape_fit.yaml out/clay/force_fit.yaml \\",
     "    -o out/clay/report"))
 def report_cmd(
     results: Annotated[Path, typer.Argument(help="HDF5 results file from 'rheosim simulate'.",
-                                            show_default=False)],
+                                            metavar="RESULTS.h5", show_default=False)],
     fits: Annotated[list[Path] | None, typer.Argument(
-        help="Fit files from fit-shape / fit-force.", show_default=False)] = None,
-    output: Annotated[Path, typer.Option("--output", "-o", help="Report folder to write.")] = ...,
+        help="Fit files from fit-shape / fit-force (any number).", metavar="FIT.yaml",
+        show_default=False)] = None,
+    output: Annotated[Path, typer.Option("--output", "-o", metavar="DIR",
+                                         help="Report folder to write.")] = ...,
     quiet: Quiet = False,
 ) -> None:
     """Write a report folder: force/shape/mesh PNGs and report.md with Table I/II-style tables,

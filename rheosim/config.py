@@ -37,7 +37,9 @@ Positive = typing.Annotated[float, Field(gt=0)]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: YAML's .inf/.nan are numbers to pydantic, never a physical value here;
+    # rejecting them in the schema gives the usual "file:line: path: expected" message
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 # ----------------------------------------------------------------------------------- schemas

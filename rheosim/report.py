@@ -16,7 +16,7 @@ import numpy as np
 from rheosim import __version__
 from rheosim.config import load_fit_file
 from rheosim.errors import ConfigError
-from rheosim.results import Results, atomic_output, read_results
+from rheosim.results import Results, atomic_output, check_output_dir, read_results
 from rheosim.workflow import Summary, write_plots
 
 _SUP = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
@@ -171,9 +171,9 @@ def results_errors(res: Results) -> list[tuple[str, str]]:
 
 def write_report(results: Path | str, fits: Sequence[Path | str], output: Path | str) -> Summary:
     """Write ``output/`` with force.png, shapes.png, mesh.png and report.md."""
+    out = check_output_dir(output, "--output")
     res = read_results(results)
     loaded = _load_fits(fits)
-    out = Path(output)
     plots = write_plots(out, res)
     shape_fits = [f for f in loaded if f[1]["kind"] == "shape"]
     force_fits = [f for f in loaded if f[1]["kind"] == "force"]

@@ -26,7 +26,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -36,7 +36,64 @@ import numpy as np
 import yaml
 
 from rheosim import __version__
-from rheosim.errors import DataError
+from rheosim.errors import ConfigError, DataError
+
+
+def _writable_parent(path: Path, option: str) -> None:
+    """The nearest existing ancestor of ``path`` must be a writable directory."""
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ConfigError(f"{option} {path}: {parent} is a file, not a folder; expected a path "
+                          "inside a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"{option} {path}: the folder {parent} is not writable")
+
+
+def check_output_file(path: Path | str, option: str = "--output",
+                      inputs: Sequence[Path | str | None] = ()) -> Path:
+    """Check, before any work, that ``path`` can be written as a file; return it as a Path.
+
+    Refused: an existing folder at ``path``, a file where a parent folder should be, a folder
+    that is not writable, and any of the command's ``inputs`` (an output must never overwrite
+    the config or data it is made from). An existing file at ``path`` is replaced.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the option, the path and what is expected.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{option} {path}: is an existing folder; expected a file name, "
+                          f"e.g. {path / ('output' + (path.suffix or '.h5'))}")
+    for given in inputs:
+        if given is not None and path.resolve() == Path(given).resolve():
+            raise ConfigError(f"{option} {path}: is also an input of this command; expected a "
+                              "new file name (outputs never overwrite inputs)")
+    _writable_parent(path, option)
+    return path
+
+
+def check_output_dir(path: Path | str, option: str = "--output") -> Path:
+    """Check, before any work, that ``path`` is an existing folder or can be created as one.
+
+    Raises
+    ------
+    ConfigError
+        ``path`` is an existing file, or its nearest existing ancestor is not a writable folder.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{option} {path}: is an existing file; expected a folder (existing "
+                          "or new) for the output files")
+    if path.is_dir():
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise ConfigError(f"{option} {path}: the folder is not writable")
+        return path
+    _writable_parent(path, option)
+    return path
 
 
 @contextlib.contextmanager
@@ -53,6 +110,9 @@ def atomic_output(path: Path | str) -> Iterator[Path]:
     tmp_path = Path(tmp)
     try:
         yield tmp_path
+        umask = os.umask(0)  # mkstemp makes files 0600; outputs get the usual 0666 & ~umask
+        os.umask(umask)
+        os.chmod(tmp_path, 0o666 & ~umask)
         os.replace(tmp_path, path)
     except BaseException:
         tmp_path.unlink(missing_ok=True)

@@ -17,7 +17,13 @@ import numpy as np
 from rheosim.config import LoadedConfig, load_config, material_model
 from rheosim.data import ForceData, MarkerData, check_markers_inside, read_force, read_markers
 from rheosim.errors import ConfigError
-from rheosim.results import Results, write_results
+from rheosim.results import (
+    Results,
+    atomic_output,
+    check_output_dir,
+    check_output_file,
+    write_results,
+)
 
 Progress = Callable[[float], None] | None
 
@@ -98,6 +104,18 @@ def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
     return force, markers
 
 
+def input_files(loaded: LoadedConfig, *extra: Path | str | None) -> list[Path]:
+    """Every file a command reads: the config, its mesh and experiment files, and ``extra``."""
+    c = loaded.config
+    files = [loaded.path, *(Path(e) for e in extra if e is not None)]
+    if c.geometry.mesh.file is not None:
+        files.append(loaded.resolve(c.geometry.mesh.file))
+    if c.experiment is not None:
+        files += [loaded.resolve(p) for p in (c.experiment.force, c.experiment.markers)
+                  if p is not None]
+    return files
+
+
 def _fmt(value: float, unit: str) -> str:
     return f"{value:.4g} {unit}".strip()
 
@@ -107,6 +125,12 @@ def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = N
              overrides: Sequence[str] = ()) -> Summary:
     """``rheosim mesh``: build the mesh of a config and write it as an HDF5 mesh (+ a PNG)."""
     loaded = load_config(config, overrides)
+    check_output_file(output, "--output", input_files(loaded))
+    if plot is not None:
+        check_output_file(plot, "--plot", input_files(loaded))
+        if Path(plot).resolve() == Path(output).resolve():
+            raise ConfigError(f"--plot {plot}: the same file as --output; expected a PNG path "
+                              "of its own, e.g. mesh.png")
     from rheosim.fe.mesh import node_sets
     from rheosim.fe.mesh_io import write_mesh_h5
 
@@ -120,8 +144,8 @@ def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = N
         c = plate_center(loaded)
         outputs.append(plot_mesh(plot, mesh.nodes, mesh.triangles,
                                  plate=(c - p.plate.width / 2, c + p.plate.width / 2)))
-    Path(output).parent.mkdir(parents=True, exist_ok=True)
-    write_mesh_h5(mesh, output)  # atomic itself
+    with atomic_output(output) as tmp:  # write_mesh_h5 is atomic itself; this sets the mode
+        write_mesh_h5(mesh, tmp)
     outputs.insert(0, Path(output))
     rows = [("nodes", str(mesh.n_nodes)), ("triangles", str(mesh.n_elements)),
             ("area", _fmt(mesh.area, "m²")), ("plate nodes", str(len(sets.plate))),
@@ -191,6 +215,9 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     ``material`` is a fit file whose ``material:`` block replaces the config's material.
     """
     loaded = load_config(config, overrides, material=material)
+    check_output_file(output, "--output", input_files(loaded, material))
+    if plots is not None:
+        check_output_dir(plots, "--plots")
     mesh = build_mesh(loaded)
     force, markers = load_experiment(loaded, mesh)  # data errors before the long run
     build_protocol(loaded)

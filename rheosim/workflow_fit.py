@@ -32,8 +32,16 @@ from rheosim.config import (
     material_model,
 )
 from rheosim.errors import ConfigError
-from rheosim.results import write_yaml
-from rheosim.workflow import Progress, Summary, _fmt, build_mesh, load_experiment, plate_center
+from rheosim.results import check_output_file, write_yaml
+from rheosim.workflow import (
+    Progress,
+    Summary,
+    _fmt,
+    build_mesh,
+    input_files,
+    load_experiment,
+    plate_center,
+)
 
 MAX_SELECT_LAYERS = 4
 SELFCHECK_ROWS = (("fe_force_rmse", "force RMSE", "N"),
@@ -96,6 +104,7 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
     from rheosim.fit.shape import correct_viscosity_sum, fit_shape
 
     loaded = load_config(config, overrides)
+    check_output_file(output, "--output", input_files(loaded))
     cfg = loaded.config
     mesh, quasi, force, markers = _prepare(loaded, need_markers=True)
     p = cfg.protocol
@@ -181,6 +190,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     from rheosim.fit.shape import correct_viscosity_sum
 
     loaded = load_config(config, overrides)
+    check_output_file(output, "--output", input_files(loaded, shape_fit))
     cfg = loaded.config
     mode = resolve_mode(cfg.fit.mode, None if shape_fit is None else Path(shape_fit),
                         viscosity_sum, dual_moduli, free)

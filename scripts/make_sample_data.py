@@ -10,8 +10,11 @@ made from the paper's own estimates:
 
 Geometry and protocol come from ``configs/<material>.yaml`` (a 60 × 20 mm block, 30 mm thick,
 a 20 mm stick plate at the centre, fixed floor, 1 mm/s for t_p = 5 s, t_h = 60 s, t_r = 200 s).
-The experiment is simulated on a mesh twice as fine as the config's (48 × 16 cells) with
-dt = 0.01 s, so that a fit on the config's mesh does not meet its own discretisation.
+The experiment is simulated on a mesh twice as fine as the config's (96 × 32 against 48 × 16
+cells) with dt = 0.01 s, so that a fit on the config's mesh does not meet its own
+discretisation (no inverse crime): the plate-force factor g converges to first order in the cell
+size, and the configs' g is about 1 % larger than the data's, so fitted moduli come out about
+1 % low -- an honest, documented mesh bias (the README table gives both g).
 
 Measurement model (deterministic seed per material):
 
@@ -51,7 +54,9 @@ SAMPLES = {
         poisson=0.3353, seed=20260102, source="Table II, Japanese sweets, dual-moduli model",
     ),
 }
-FINE = ["geometry.mesh.nx=48", "geometry.mesh.ny=16", "solver.dt=0.01", "solver.output_interval=1"]
+DATA_MESH = (96, 32)  # cells; the configs use 48 × 16
+FINE = [f"geometry.mesh.nx={DATA_MESH[0]}", f"geometry.mesh.ny={DATA_MESH[1]}", "solver.dt=0.01",
+        "solver.output_interval=1"]
 FORCE_RATE = 50.0  # Hz
 FORCE_NOISE = 0.005  # of the peak force
 MARKER_NOISE = 20e-6  # m
@@ -82,7 +87,20 @@ def make(name: str) -> dict:
     return {"name": name, "source": spec["source"], "seed": spec["seed"], "peak": peak,
             "n_force": t.size, "held_depth": float(0.02 - sim.held_shape[top, 1].min()),
             "final_depth": float(0.02 - sim.final_shape[top, 1].min()), "model": spec["model"],
-            "poisson": spec["poisson"]}
+            "poisson": spec["poisson"], "g_data": plate_force_factor(loaded, spec["poisson"]),
+            "g_config": plate_force_factor(load_config(ROOT / "configs" / f"{name}.yaml"),
+                                           spec["poisson"])}
+
+
+def plate_force_factor(loaded, poisson: float) -> float:
+    """g (m) of Eq. 31 on the mesh of a loaded config, at Poisson's ratio ``poisson``."""
+    from rheosim.fe.quasistatic import QuasiStatic
+    from rheosim.workflow import plate_center
+
+    p = loaded.config.protocol
+    quasi = QuasiStatic.build(build_mesh(loaded), loaded.config.geometry.thickness,
+                              p.plate.width, plate_center(loaded), p.plate.contact, p.floor)
+    return float(quasi.plate_force_factor(poisson))
 
 
 README = """# Sample data (synthetic)
@@ -95,9 +113,13 @@ The configs that use them are `configs/clay.yaml` and `configs/sweets.yaml`.
 
 Setting (both): a 60 mm × 20 mm block, 30 mm thick; a 20 mm wide plate at the centre of the top
 surface (stick contact), fixed floor; the plate pushes at 1 mm/s for t_p = 5 s, holds for
-t_h = 60 s and is lifted; the block recovers for t_r = 200 s. Simulated on a 48 × 16 crossed
-mesh with dt = 0.01 s (finer than the configs' 24 × 8 mesh, so that a fit does not meet its own
-discretisation).
+t_h = 60 s and is lifted; the block recovers for t_r = 200 s. Simulated on a **96 × 32** crossed
+mesh with dt = 0.01 s, twice as fine as the configs' 48 × 16 mesh, so that a fit does not meet
+its own discretisation. The plate-force factor g (force per unit E and push speed, Eq. 31)
+converges to first order in the cell size (the stick plate's edges are stress singularities),
+so the configs' mesh is stiffer than the data's mesh: fits on the configs' mesh give moduli
+E_i, c_i that differ by about g_data / g_config − 1 (last column but one: about 1 % low) from
+the values that made the data. That is the honest size of the demo's mesh bias.
 
 Files per material:
 
@@ -108,8 +130,8 @@ Files per material:
   of the run, t = 265 s), with Gaussian tracking noise σ = 20 µm on every coordinate.
 
 | material | source | γ | E_i (Pa) | c_i (Pa·s) | α_i (Pa·s) | peak force (N) \
-| held / final depth (mm) | seed |
-|---|---|---|---|---|---|---|---|---|
+| held / final depth (mm) | g on 96 × 32 / 48 × 16 (m) | g_data / g_config − 1 | seed |
+|---|---|---|---|---|---|---|---|---|---|---|
 """
 
 
@@ -121,7 +143,8 @@ def main() -> int:
         fmt = lambda v: ", ".join(f"{x:.4e}" for x in v)  # noqa: E731
         rows.append(f"| {name} | {r['source']} | {r['poisson']} | {fmt(m.E)} | {fmt(m.c)} | "
                     f"{fmt(m.alpha)} | {r['peak']:.3f} | {1e3 * r['held_depth']:.3f} / "
-                    f"{1e3 * r['final_depth']:.3f} | {r['seed']} |")
+                    f"{1e3 * r['final_depth']:.3f} | {r['g_data']:.5f} / {r['g_config']:.5f} | "
+                    f"{100 * (r['g_data'] / r['g_config'] - 1):+.2f} % | {r['seed']} |")
         print(f"{name}: peak {r['peak']:.3f} N, {r['n_force']} force samples, held depth "
               f"{1e3 * r['held_depth']:.3f} mm, final depth {1e3 * r['final_depth']:.3f} mm")
     with atomic_output(ROOT / "sample_data" / "README.md") as tmp:

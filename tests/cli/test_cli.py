@@ -51,8 +51,8 @@ def test_mesh_command(tmp_path: Path) -> None:
     assert r.exit_code == 0, r.output
     assert "nodes" in r.stdout and "wrote" in r.stdout  # the summary table
     assert png.read_bytes()[:4] == b"\x89PNG"
-    with h5py.File(out) as f:  # 24 x 8 crossed cells: (25*9 corner + 24*8 centre) nodes
-        assert f["mesh/nodes"].shape == (25 * 9 + 24 * 8, 2)
+    with h5py.File(out) as f:  # 48 x 16 crossed cells: (49*17 corner + 48*16 centre) nodes
+        assert f["mesh/nodes"].shape == (49 * 17 + 48 * 16, 2)
     r = runner.invoke(app, ["mesh", str(ROOT / "configs" / "clay.yaml"), "-o", str(out), "-q"])
     assert r.exit_code == 0 and r.stdout == ""
 
@@ -63,7 +63,7 @@ def test_mesh_file_in_a_config(tmp_path: Path, clay_copy: Path) -> None:
     _ok = runner.invoke(app, ["mesh", str(clay_copy), "-o", str(mesh), "-q",
                               "--set", "geometry.mesh.nx=12", "--set", "geometry.mesh.ny=4"])
     assert _ok.exit_code == 0, _ok.output
-    edited(clay_copy, "mesh: {nx: 24, ny: 8, pattern: crossed}", "mesh: {file: mesh.h5}")
+    edited(clay_copy, "mesh: {nx: 48, ny: 16, pattern: crossed}", "mesh: {file: mesh.h5}")
     r = runner.invoke(app, ["mesh", str(clay_copy), "-o", str(tmp_path / "again.h5")])
     assert r.exit_code == 0, r.output
     with h5py.File(mesh) as a, h5py.File(tmp_path / "again.h5") as b:
@@ -152,3 +152,17 @@ def test_progress_bar_on_a_terminal(tmp_path: Path) -> None:
                                 str(tmp_path / "r.h5"), "--set", "solver.dt=0.25", "-q"],
                           env={"FORCE_COLOR": "1", "TTY_COMPATIBLE": "1"})
     assert quiet.exit_code == 0 and quiet.stderr == "" and quiet.stdout == ""
+
+
+def test_help_shows_readable_metavars() -> None:
+    """QA: 'report --help' showed typer's '<list[Path]>'; arguments read as file kinds."""
+    expected = {"report": ["{RESULTS.h5} [FIT.yaml]...", "-o, --output DIR"],
+                "simulate": ["{CONFIG.yaml}", "RESULTS.h5", "--plots DIR", "--material FIT.yaml"],
+                "mesh": ["MESH.h5", "--plot MESH.png"],
+                "fit-shape": ["SHAPE_FIT.yaml"],
+                "fit-force": ["FORCE_FIT.yaml", "--shape-fit SHAPE_FIT.yaml", "--layers N"]}
+    for cmd, parts in expected.items():
+        text = runner.invoke(app, [cmd, "--help"], env={"COLUMNS": "100"}).stdout
+        assert "<list" not in text and "<path>" not in text, text
+        for part in parts:
+            assert part in text, (cmd, part, text)

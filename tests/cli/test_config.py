@@ -31,17 +31,17 @@ def test_format_loc() -> None:
 
 # (old text, new text, substrings the one-line message must contain)
 BAD = {
-    "malformed YAML": ("  floor: fixed", "  floor: [fixed", ["malformed YAML", ":20:"]),
+    "malformed YAML": ("  floor: fixed", "  floor: [fixed", ["malformed YAML", ":23:"]),
     "unknown key": ("hold_time:", "hold_tme:", ["protocol.hold_tme", "unknown key",
-                                                "did you mean 'hold_time'", ":22:"]),
+                                                "did you mean 'hold_time'", ":25:"]),
     "missing field": ("  density: 1800.0    # kg/m³\n", "", ["material.density",
                                                              "missing required field", "kg/m³"]),
-    "negative modulus": ("E: 7.2168e4", "E: -5", ["material.branches[1].E", "> 0", ":15:",
+    "negative modulus": ("E: 7.2168e4", "E: -5", ["material.branches[1].E", "> 0", ":18:",
                                                   "got -5"]),
-    "zero modulus": ("c: 1.3291e7", "c: 0", ["material.branches[0].c", "> 0", ":14:"]),
+    "zero modulus": ("c: 1.3291e7", "c: 0", ["material.branches[0].c", "> 0", ":17:"]),
     "gamma zero": ("poisson: 0.2902", "poisson: 0", ["material.poisson", "> 0"]),
     "gamma half": ("poisson: 0.2902", "poisson: 0.5", ["material.poisson", "< 0.5"]),
-    "dt zero": ("dt: 0.05", "dt: 0", ["solver.dt", "> 0", ":26:"]),
+    "dt zero": ("dt: 0.05", "dt: 0", ["solver.dt", "> 0", ":29:"]),
     "dt negative": ("dt: 0.05", "dt: -0.01", ["solver.dt", "> 0"]),
     "plate wider": ("{width: 0.02, center: 0.03", "{width: 0.08, center: 0.03",
                     ["protocol.plate.width", "geometry.width", "wider than the body"]),
@@ -55,6 +55,14 @@ BAD = {
     "missing section": ("solver:\n  dt: 0.05           # s\n  output_interval: 1.0  # s\n"
                         "  mass: lumped\n", "", ["solver: missing required section"]),
     "text for number": ("width: 0.06", "width: six", ["geometry.width", "a number", "'six'"]),
+    # YAML's .inf/.nan are floats to pydantic: the schema must refuse them with file:line: path
+    "infinite modulus": ("E: 7.2168e4", "E: .inf", ["material.branches[1].E",
+                                                    "a finite number", ":18:", "got inf"]),
+    "nan step": ("dt: 0.05", "dt: .nan", ["solver.dt", "a finite number", ":29:"]),
+    "infinite bound in a list": ("starts: 16",
+                                 "starts: 16\n  bounds: {relaxation_time: [1.0, .inf]}",
+                                 ["fit.bounds.relaxation_time[1]", "a finite number"]),
+    "negative infinite speed": ("speed: 1.0e-3", "speed: -.inf", ["protocol.speed", "finite"]),
 }
 
 

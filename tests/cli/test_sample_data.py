@@ -30,7 +30,7 @@ def test_sample_data_as_documented(sample: str) -> None:
     nominal = np.array([[x, y] for y in NOMINAL_Y for x in NOMINAL_X])
     # 56 coordinates estimate the 20 µm tracking noise to ~10 %; 30 % tolerance
     assert np.std(markers.initial - nominal) == pytest.approx(20e-6, rel=0.3)
-    mesh = rectangle_mesh(0.06, 0.02, 24, 8)
+    mesh = rectangle_mesh(0.06, 0.02, 48, 16)  # the configs' mesh
     check_markers_inside(markers, mesh.nodes, mesh.triangles)
     # the held shape is pushed down under the plate, the final one partly recovered
     under = np.abs(markers.initial[:, 0] - 0.03) < 0.01
