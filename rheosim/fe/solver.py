@@ -195,11 +195,11 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_eve
         sw = p.viscosity_switch
         vc = np.zeros(n_dof - order.nf)
         vc[: order.npy] = -p.plate_velocity
-        stepper = Stepper(order, state.shape[0], vc, lumped)
         key = (p.plate_attached, sw, 2 * h / 3)
         if key not in bdf_cache:
             bdf_cache[key] = phase_system(order, model, sw, 2 * h / 3, linear_solver)
         bdf = bdf_cache[key]
+        stepper = Stepper(order, state.shape[0], vc, lumped)  # after the factorization (peak)
         # start steps (β = h/4, h/2) solve by CG preconditioned with the BDF2 factor (no new one)
         time[step0 : step0 + n + 1] = t0 + h * np.arange(n + 1)
         n_start = min(n, 2)
