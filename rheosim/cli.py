@@ -95,7 +95,11 @@ def _print_summary(summary) -> None:
         table.add_row(key, value)
     for path in summary.outputs:
         table.add_row("wrote", str(path))
+    for text in summary.warnings:
+        table.add_row("WARNING", text, style="bold")
     Console(soft_wrap=False, highlight=False, markup=False).print(table)
+    for text in summary.warnings:  # also on stderr, so that logs and pipes keep them
+        typer.echo(f"warning: {text}", err=True)
 
 
 def _version_callback(value: bool) -> None:

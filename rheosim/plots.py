@@ -100,14 +100,18 @@ def plot_force(path: Path | str, time: np.ndarray, force: np.ndarray, push_time:
 
 def plot_shapes(path: Path | str, triangles: np.ndarray, initial: np.ndarray, held: np.ndarray,
                 final: np.ndarray, markers: dict[str, np.ndarray] | None = None,
+                simulated: dict[str, np.ndarray] | None = None,
                 title: str = "Initial, held and final shapes") -> Path:
-    """Outlines of the initial, held and final shapes, with measured markers overlaid.
+    """Outlines of the initial, held and final shapes, with measured and simulated markers.
 
     Parameters
     ----------
     triangles : (n_tri, 3) node indices.
     initial, held, final : (n_nodes, 2) node positions, m.
     markers : optional {'initial', 'held', 'final'} → (M, 2) measured marker positions, m.
+    simulated : optional {'held', 'final'} → (M, 2) simulated positions of the same markers
+        (the FE displacement interpolated at the measured initial positions), m; drawn as
+        filled dots inside the measured (hollow) symbols, so a miss shows as a gap.
     """
     fig = _new((6.4, 3.6))
     ax = fig.add_subplot()
@@ -121,8 +125,13 @@ def plot_shapes(path: Path | str, triangles: np.ndarray, initial: np.ndarray, he
         kinds = [("initial", "o", "0.45"), ("held", "s", "#2471a3"), ("final", "^", "#c0392b")]
         for key, marker, color in kinds:
             p = markers[key] * _MM
-            ax.plot(p[:, 0], p[:, 1], marker, ms=3.5, mfc="none", mec=color, mew=0.9, ls="none",
+            ax.plot(p[:, 0], p[:, 1], marker, ms=4.0, mfc="none", mec=color, mew=0.9, ls="none",
                     label=f"measured markers, {key}")
+    if simulated is not None:
+        for key, color in (("held", "#2471a3"), ("final", "#c0392b")):
+            p = simulated[key] * _MM
+            ax.plot(p[:, 0], p[:, 1], "o", ms=1.8, color=color, ls="none",
+                    label=f"simulated markers, {key}")
     lo = np.min([initial.min(0), held.min(0), final.min(0)], axis=0) * _MM
     hi = np.max([initial.max(0), held.max(0), final.max(0)], axis=0) * _MM
     pad = 0.04 * (hi - lo).max()
@@ -132,7 +141,8 @@ def plot_shapes(path: Path | str, triangles: np.ndarray, initial: np.ndarray, he
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_title(title)
-    fig.legend(loc="outside lower center", ncols=3, frameon=False, fontsize=8)
+    fig.legend(loc="outside lower center", ncols=3 if simulated is None else 4, frameon=False,
+               fontsize=8)
     return _save(fig, path)
 
 

@@ -53,21 +53,38 @@ def _load_fits(paths: Sequence[Path | str]) -> list[tuple[Path, dict, dict]]:
     return fits
 
 
+def _dashpot(fit: dict) -> float | None:
+    """The parallel dashpot c_d of a force fit, Pa·s (None when the model has none)."""
+    model = fit["joint"] if fit["mode"] == "joint" else fit["force"]
+    c_d = model.get("dashpot", fit["force"].get("dashpot", 0.0))
+    fitted = "c_d" in fit["force"].get("parameters", {})
+    return float(c_d) if fitted or float(c_d) > 0 else None
+
+
 def table_one(force_fits: list[tuple[Path, dict, dict]]) -> str:
-    """Table I layout: one row per linear force fit (free, Σc fixed, joint)."""
+    """Table I layout: one row per linear force fit (free, Σc fixed, joint).
+
+    With a parallel dashpot (``fit.dashpot: true``) a c_d column is added and the Σc column says
+    that it includes c_d (Σc = c₁+…+cₙ + c_d is what Eq. 34 measures).
+    """
     n = max(len(f["force"]["E"]) for _, f, _ in force_fits)
-    header = ["fit", "c₁+…+cₙ (Pa·s)", "γ", *[f"E{i} (Pa)" for i in range(1, n + 1)],
-              *[f"c{i} (Pa·s)" for i in range(1, n + 1)], "e(θ) (N²)"]
+    dashpots = [_dashpot(f) for _, f, _ in force_fits]
+    has_cd = any(d is not None for d in dashpots)
+    header = ["fit", "c₁+…+cₙ + c_d (Pa·s)" if has_cd else "c₁+…+cₙ (Pa·s)", "γ",
+              *[f"E{i} (Pa)" for i in range(1, n + 1)],
+              *[f"c{i} (Pa·s)" for i in range(1, n + 1)],
+              *(["c_d (Pa·s)"] if has_cd else []), "e(θ) (N²)"]
     rows = []
-    for path, fit, _ in force_fits:
+    for (path, fit, _), c_d in zip(force_fits, dashpots, strict=True):
         model = fit["joint"] if fit["mode"] == "joint" else fit["force"]
         E, c = list(model["E"]), list(model["c"])
         E += [None] * (n - len(E))
         c += [None] * (n - len(c))
         cost = fit["joint"]["force_cost_N2"] if fit["mode"] == "joint" else fit["force"]["cost_N2"]
-        total = sum(v for v in c if v is not None) + float(model.get("dashpot", 0.0))
+        total = sum(v for v in c if v is not None) + (c_d or 0.0)
         rows.append([f"{MODE_TITLES.get(fit['mode'], fit['mode'])} `{path.name}`", sci(total),
-                     f"{fit['poisson']:.4f}", *map(sci, E), *map(sci, c), sci(cost)])
+                     f"{fit['poisson']:.4f}", *map(sci, E), *map(sci, c),
+                     *([sci(c_d) if c_d is not None else "–"] if has_cd else []), sci(cost)])
     return _table(header, rows)
 
 
@@ -77,16 +94,36 @@ def table_two(path: Path, fit: dict) -> str:
     rows = [[str(i), sci(E), sci(c), sci(a), sci(lo), sci(un)] for i, (E, c, a, lo, un) in
             enumerate(zip(d["E"], d["c"], d["alpha"], d["loading_c"], d["unloading_c"],
                           strict=False), start=1)]
+    rule = d["rule"] + (f": {d['rule_description']}" if d.get("rule_description") else "")
     return (f"From `{path.name}` (γ = {fit['poisson']:.4f}; residual depth "
             f"{d['residual_depth_model_m'] * 1e3:.4g} mm modelled vs "
-            f"{d['residual_depth_target_m'] * 1e3:.4g} mm measured; rule: {d['rule']}).\n\n"
+            f"{d['residual_depth_target_m'] * 1e3:.4g} mm measured).\n\n"
+            f"Rule splitting c_i+α_i into c_i and α_i: {rule}.\n\n"
             + _table(["layer i", "E_i (Pa)", "c_i (Pa·s)", "α_i (Pa·s)",
                       "c_i+α_i (loading)", "c_i−α_i (unloading)"], rows))
 
 
+def _parameter_label(name: str, dual: bool) -> str:
+    if name == "c_d":
+        return "c_d (parallel dashpot), Pa·s"
+    if dual and name.startswith("c"):
+        return f"c{name[1:]}+α{name[1:]} (loading), Pa·s"
+    return f"{name}, {'Pa' if name.startswith('E') else 'Pa·s'}"
+
+
+def _mesh_row(block: dict | None) -> list[list[str]]:
+    if not block:
+        return []
+    return [["g change under uniform mesh refinement", f"{100 * block['g_mesh_change']:+.2f} %",
+             ""],
+            ["mesh systematic error of moduli and Σc (not in the SEs)",
+             f"± {100 * block['mesh_systematic_rel']:.2f} %", ""]]
+
+
 def _force_statistics(path: Path, fit: dict) -> str:
     ff = fit["force"]
-    rows = [[name, sci(p["value"]), sci(p["standard_error"], 3),
+    dual = fit["mode"] == "dual"
+    rows = [[_parameter_label(name, dual), sci(p["value"]), sci(p["standard_error"], 3),
              f"[{sci(p['ci95'][0])}, {sci(p['ci95'][1])}]"] for name, p in
             ff["parameters"].items()]
     what = " force fit of the loading viscosities c_i+α_i:" if fit["mode"] == "dual" else ""
@@ -95,7 +132,18 @@ def _force_statistics(path: Path, fit: dict) -> str:
            f"{ff['n_samples']} samples, {ff['n_free_parameters']} free parameters; "
            f"{ff['n_reached_best']} of {ff['n_starts']} starts reached the best fit; "
            f"{ff['n_evaluations']} evaluations in {ff['wall_time_s'] * 1e3:.0f} ms.\n\n")
-    out += _table(["parameter", "value", "standard error", "95 % interval"], rows)
+    method = ff.get("ci95_method")
+    out += _table(["parameter", "value", "standard error",
+                   "95 % interval" + (f" ({method})" if method else "")], rows)
+    extra = []
+    if fit.get("viscosity_sum_used") is not None:
+        extra.append(["Σc used (fixed), Pa·s", sci(fit["viscosity_sum_used"]),
+                      sci(fit.get("viscosity_sum_used_se"), 3)])
+        if fit.get("viscosity_sum_shape") is not None:
+            extra.append(["Σc of the shape fit file, Pa·s", sci(fit["viscosity_sum_shape"]), ""])
+    extra += _mesh_row(fit.get("mesh_check"))
+    if extra:
+        out += "\n" + _table(["quantity", "value", "standard error"], extra)
     if "layer_selection" in fit:
         ls = fit["layer_selection"]
         out += "\nModel selection (lower is better):\n\n" + _table(
@@ -112,12 +160,15 @@ def _shape_statistics(path: Path, fit: dict) -> str:
             ["Σc (Eq. 34), Pa·s", sci(s["viscosity_sum"]), sci(s["viscosity_sum_se"], 3)],
             ["Σc before the finite-time correction, Pa·s", sci(s["viscosity_sum_uncorrected"]),
              ""],
-            ["finite-time correction of Σc", f"{100 * s['correction']:+.3f} %", ""],
+            ["finite-time correction of Σc (its SE is in Σc's)",
+             f"{100 * s['correction']:+.3f} %", f"{100 * s.get('correction_se', 0.0):.3f} %"],
             ["residual depth measured / limit, mm", f"{s['residual_depth_measured'] * 1e3:.4f} / "
              f"{s['residual_depth'] * 1e3:.4f}", ""],
             ["held / final RMS marker error, µm", f"{s['held_rms'] * 1e6:.1f} / "
              f"{s['final_rms'] * 1e6:.1f}", ""],
-            ["markers", str(s["n_markers"]), ""]]
+            ["markers", str(s["n_markers"]), ""],
+            ["plate-force factor g, m", f"{s['g']:.5g}", f"{s.get('g_se', 0.0):.2g}"],
+            *_mesh_row(fit.get("mesh_check"))]
     return f"**Shape fit** (`{path.name}`):\n\n" + _table(["quantity", "value", "standard error"],
                                                           rows) + "\n"
 
@@ -169,6 +220,18 @@ def results_errors(res: Results) -> list[tuple[str, str]]:
     return rows
 
 
+def fit_warnings(fits: Sequence[tuple[Path, dict, dict]]) -> dict[str, list[str]]:
+    """Every distinct warning of the fit files → the names of the files that carry it."""
+    out: dict[str, list[str]] = {}
+    for path, fit, _ in fits:
+        found = list(fit.get("warnings") or [])
+        for key in ("shape", "force"):
+            found += list((fit.get(key) or {}).get("warnings") or [])
+        for w in dict.fromkeys(found):
+            out.setdefault(str(w), []).append(path.name)
+    return out
+
+
 def write_report(results: Path | str, fits: Sequence[Path | str], output: Path | str) -> Summary:
     """Write ``output/`` with force.png, shapes.png, mesh.png and report.md."""
     out = check_output_dir(output, "--output")
@@ -194,6 +257,10 @@ def write_report(results: Path | str, fits: Sequence[Path | str], output: Path |
     errs = results_errors(res)
     md.append(_table(["quantity", "value"], errs) if errs else "No experiment data in the "
               "results file.\n")
+    warnings = fit_warnings(loaded)
+    if warnings:  # before the tables, so that nobody reads the numbers without them
+        md[2:2] = ["## Warnings\n", "".join(f"* **{w}** ({', '.join(f'`{n}`' for n in names)})\n"
+                                             for w, names in warnings.items())]
     if linear:
         md += ["\n## Table I: linear force fits\n", table_one(linear)]
     for path, fit, _ in dual:
@@ -210,4 +277,4 @@ def write_report(results: Path | str, fits: Sequence[Path | str], output: Path |
     with atomic_output(out / "report.md") as tmp:
         tmp.write_text("\n".join(md), encoding="utf-8")
     rows = [("fit files", str(len(loaded))), *errs]
-    return Summary("report", rows, [out / "report.md", *plots])
+    return Summary("report", rows, [out / "report.md", *plots], list(warnings))

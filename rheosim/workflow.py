@@ -30,11 +30,13 @@ Progress = Callable[[float], None] | None
 
 @dataclass(frozen=True)
 class Summary:
-    """What a command did: (quantity, value) rows for the summary table and the files written."""
+    """What a command did: (quantity, value) rows for the summary table, the files written and
+    warnings (shown in the table and on stderr)."""
 
     title: str
     rows: list[tuple[str, str]] = field(default_factory=list)
     outputs: list[Path] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
 
 # ----------------------------------------------------------------------------- building blocks
@@ -189,6 +191,22 @@ def model_attrs(model, material) -> dict:
             "spring": model.spring, "poisson": material.poisson, "density": material.density}
 
 
+def simulated_markers(res: Results) -> dict[str, np.ndarray] | None:
+    """Simulated held and final positions of the measured markers, m, shape (M, 2) each.
+
+    The FE displacement of the held and final shapes, interpolated with the element shape
+    functions at the markers' measured initial positions (None without markers).
+    """
+    if res.markers is None:
+        return None
+    from rheosim.fe.mesh import TriMesh, interpolate
+
+    mesh = TriMesh(res.nodes, res.triangles)
+    x0 = res.markers["initial"]
+    return {key: x0 + interpolate(mesh, shape - res.nodes, x0)
+            for key, shape in (("held", res.held_shape), ("final", res.final_shape))}
+
+
 def write_plots(directory: Path | str, res: Results, stem: str = "") -> list[Path]:
     """Force, shapes and mesh PNGs of a results object into ``directory``."""
     from rheosim.plots import plot_force, plot_mesh, plot_shapes
@@ -199,7 +217,7 @@ def write_plots(directory: Path | str, res: Results, stem: str = "") -> list[Pat
         plot_force(d / f"{stem}force.png", res.time, res.plate_force, p["push_time"],
                    p["hold_time"], res.experiment_time, res.experiment_force),
         plot_shapes(d / f"{stem}shapes.png", res.triangles, res.initial_shape, res.held_shape,
-                    res.final_shape, res.markers),
+                    res.final_shape, res.markers, simulated_markers(res)),
         plot_mesh(d / f"{stem}mesh.png", res.nodes, res.triangles,
                   plate=(p["plate_center"] - p["plate_width"] / 2,
                          p["plate_center"] + p["plate_width"] / 2)),

@@ -49,7 +49,6 @@ SELFCHECK_ROWS = (("fe_force_rmse", "force RMSE", "N"),
                   ("fe_held_rms", "held-shape RMS marker error", "m"),
                   ("fe_final_rms", "final-shape RMS marker error", "m"),
                   ("fe_residual_depth_error", "residual depth error (relative)", ""))
-SUM_ITERATIONS = 8  # fit-force(Σc) <-> finite-time correction; settles in 2-3 (relative 1e-6)
 
 
 def _prepare(loaded: LoadedConfig, need_markers: bool):
@@ -82,8 +81,9 @@ def _header(loaded: LoadedConfig, kind: str) -> dict:
 
 
 def _force_fit(loaded: LoadedConfig, force, g: float, layers: int, viscosity_sum=None,
-               g_se: float = 0.0):
-    """Eq. 33 fit with the config's fit options; ``g_se`` propagates γ's uncertainty."""
+               g_se: float = 0.0, shape=None):
+    """Eq. 33 fit with the config's fit options; ``g_se`` propagates γ's uncertainty and
+    ``shape`` (the ShapeFit g came from) carries its mesh check and warnings into the result."""
     from rheosim.fit.force import fit_force
 
     cfg = loaded.config
@@ -91,7 +91,56 @@ def _force_fit(loaded: LoadedConfig, force, g: float, layers: int, viscosity_sum
     return fit_force(force.time, force.force, g, p.speed, p.push_time, p.hold_time,
                      n_layers=layers, dashpot=f.dashpot, viscosity_sum=viscosity_sum,
                      seed=f.seed, n_starts=f.starts, bounds=f.bounds.relaxation_time,
-                     g_se=g_se)
+                     g_se=g_se, shape=shape)
+
+
+def mesh_check_block(result) -> dict | None:
+    """The mesh-discretisation check of g (from a ShapeFit or ForceFit) for the fit: block."""
+    change = getattr(result, "g_mesh_change", None)
+    if change is None:
+        return None
+    out = {"g_mesh_change": float(change),
+           "mesh_systematic_rel": float(result.mesh_systematic_rel),
+           "note": "g on the uniformly refined mesh vs this mesh; mesh_systematic_rel is the "
+                   "implied systematic relative error of every modulus and of Σc (not in the "
+                   "standard errors)"}
+    for key in ("g", "g_refined", "g_extrapolated"):
+        if getattr(result, key, None) is not None:
+            out[key] = float(getattr(result, key))
+    return out
+
+
+def mesh_rows(result) -> list[tuple[str, str]]:
+    """Summary rows of the mesh check (none when it was not run)."""
+    if getattr(result, "g_mesh_change", None) is None:
+        return []
+    return [("g change under mesh refinement", f"{100 * result.g_mesh_change:+.2f} %"),
+            ("mesh systematic (moduli, Σc; not in SEs)",
+             f"± {100 * result.mesh_systematic_rel:.2f} %")]
+
+
+def sum_label(dashpot: bool) -> str:
+    """The Σc label, saying whether the parallel dashpot c_d is part of the sum (Eq. 34)."""
+    return "Σc = c₁+…+cₙ + c_d" if dashpot else "Σc = c₁+…+cₙ"
+
+
+def parameter_rows(ff, loading: bool = False) -> list[tuple[str, str]]:
+    """One summary row per fitted parameter: value ± SE [95 % interval], with units.
+
+    ``loading``: the c_i of a dual-moduli fit's force fit are the loading viscosities c_i+α_i.
+    """
+    rows = []
+    for name, v, se, lo, hi in zip(ff.parameter_names, ff.values, ff.standard_errors,
+                                   ff.ci95_low, ff.ci95_high, strict=True):
+        unit = "Pa" if name.startswith("E") else "Pa·s"
+        if name == "c_d":
+            label = "c_d (parallel dashpot)"
+        elif loading and name.startswith("c"):
+            label = f"{name}+α{name[1:]} (loading)"
+        else:
+            label = name
+        rows.append((label, f"{v:.4e} ± {se:.2e} {unit}  [95 %: {lo:.4e}, {hi:.4e}]"))
+    return rows
 
 
 def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[str] = (),
@@ -113,7 +162,8 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
     if progress:
         progress(0.5)
     recovery = _force_fit(loaded, force, shape.g, cfg.fit.layers)
-    shape = correct_viscosity_sum(shape, recovery.model, p.push_time, p.hold_time)
+    shape = correct_viscosity_sum(shape, recovery.model, p.push_time, p.hold_time,
+                                  recovery_fit=recovery)
     if progress:
         progress(1.0)
     material = cfg.material.model_dump(exclude_none=True)
@@ -123,18 +173,21 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
            "correction_model": {"E": [float(v) for v in recovery.model.E],
                                 "c": [float(v) for v in recovery.model.c],
                                 "note": "free force fit whose recovery curve corrects Σc for "
-                                        "the finite measurement time"}}
+                                        "the finite measurement time"},
+           "mesh_check": mesh_check_block(shape), "warnings": list(shape.warnings)}
     write_yaml(output, {"material": material, "fit": fit},
                header=f"rheosim fit-shape of {loaded.path} (material: config's branches with "
                       "the fitted Poisson's ratio)")
     rows = [("Poisson's ratio γ", f"{shape.poisson:.4f} ± {shape.poisson_se:.4f}"),
             ("Σc (Eq. 34)", f"{shape.viscosity_sum:.4e} ± {shape.viscosity_sum_se:.2e} Pa·s"),
-            ("finite-time correction of Σc", f"{100 * shape.correction:+.2f} %"),
+            ("finite-time correction of Σc",
+             f"{100 * shape.correction:+.2f} ± {100 * shape.correction_se:.2f} % (SE in Σc's)"),
             ("residual depth (measured → limit)",
              f"{shape.residual_depth_measured:.4e} → {shape.residual_depth:.4e} m"),
             ("held / final RMS marker error", f"{shape.held_rms:.3e} / {shape.final_rms:.3e} m"),
-            ("markers", str(shape.n_markers))]
-    return Summary("fit-shape", rows, [Path(output)])
+            ("markers", str(shape.n_markers)), ("plate-force factor g", _fmt(shape.g, "m")),
+            *mesh_rows(shape)]
+    return Summary("fit-shape", rows, [Path(output)], list(shape.warnings))
 
 
 def _shape_from_file(path: Path | str):
@@ -187,7 +240,6 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     γ comes from ``shape_fit`` when given, else from the config's ``material.poisson``.
     """
     from rheosim.fit.force import select_layers
-    from rheosim.fit.shape import correct_viscosity_sum
 
     loaded = load_config(config, overrides)
     check_output_file(output, "--output", input_files(loaded, shape_fit))
@@ -212,25 +264,28 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     g_se = float(shape.g_se) if shape is not None else 0.0  # γ given in the config: exact
     fit: dict = {**_header(loaded, "force"), "mode": mode, "poisson": float(gamma),
                  "poisson_source": str(shape_fit) if shape is not None else "config"}
-    if mode == "viscosity-sum":
-        if viscosity_sum is not None:
-            ff = _force_fit(loaded, force, g, n, viscosity_sum, g_se)
-        else:
-            # Σc of the shape fit was corrected for the finite measurement time with a free
-            # fit's recovery curve; the constrained model recovers differently, so iterate.
-            ff = _force_fit(loaded, force, g, n, shape.viscosity_sum, g_se)
-            for _ in range(SUM_ITERATIONS):
-                shape = correct_viscosity_sum(shape, ff.model, p.push_time, p.hold_time)
-                done = abs(shape.viscosity_sum / ff.viscosity_sum - 1) < 1e-6
-                if done:
-                    break
-                ff = _force_fit(loaded, force, g, n, shape.viscosity_sum, g_se)
-            fit["viscosity_sum_correction"] = float(shape.correction)
-        model = ff.model
+    if mode == "viscosity-sum" and viscosity_sum is not None:
+        ff = _force_fit(loaded, force, g, n, viscosity_sum, g_se)
+    elif mode == "viscosity-sum":
+        from rheosim.fit.pipeline import fit_force_with_shape
+
+        # Σc of the shape fit was corrected for the finite measurement time with a free fit's
+        # recovery curve; the constrained model recovers differently: this iterates the two
+        f = cfg.fit
+        ff = fit_force_with_shape(force.time, force.force, shape, p.speed, p.push_time,
+                                  p.hold_time, n_layers=n, dashpot=f.dashpot, seed=f.seed,
+                                  n_starts=f.starts, bounds=f.bounds.relaxation_time)
     else:
-        ff = _force_fit(loaded, force, g, n, g_se=g_se)
-        model = ff.model
+        ff = _force_fit(loaded, force, g, n, g_se=g_se, shape=shape)
+    model = ff.model
+    if mode == "viscosity-sum":
+        fit["viscosity_sum_used"] = float(ff.viscosity_sum)
+        fit["viscosity_sum_used_se"] = float(ff.viscosity_sum_se)
+        fit["viscosity_sum_shape"] = (float(shape.viscosity_sum) if shape is not None
+                                      and viscosity_sum is None else None)
     fit["force"] = ff.to_dict()
+    fit["mesh_check"] = mesh_check_block(ff)
+    warnings = list(ff.warnings)
     if progress:
         progress(0.3)
     if mode == "free":
@@ -259,15 +314,25 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
         progress(0.5)
     if selfcheck:
         fit["selfcheck"] = _selfcheck(loaded, mesh, model, gamma, force, markers, progress)
+    fit["warnings"] = warnings
     material = material_block(model, cfg.material.density, gamma)
     write_yaml(output, {"material": material, "fit": fit},
                header=f"rheosim fit-force ({mode}) of {loaded.path}")
     rows = [("mode", mode), ("Poisson's ratio γ (for g)", f"{gamma:.4f}"),
-            ("plate-force factor g", _fmt(g, "m"))]
-    for i, (E, c, a) in enumerate(zip(model.E, model.c, model.alpha, strict=True), start=1):
-        rows.append((f"layer {i}: E, c" + (", α" if mode == "dual" else ""),
-                     f"{E:.4e} Pa, {c:.4e} Pa·s" + (f", {a:.4e} Pa·s" if mode == "dual" else "")))
-    rows += [("Σc", _fmt(model.viscosity_sum, "Pa·s")), ("e(θ) (Eq. 33)", _fmt(ff.cost, "N²")),
+            ("plate-force factor g", _fmt(g, "m")), *mesh_rows(ff)]
+    rows += parameter_rows(ff, loading=mode == "dual")
+    if mode == "dual":
+        for i, (c, a) in enumerate(zip(model.c, model.alpha, strict=True), start=1):
+            rows.append((f"layer {i}: c{i}, α{i} (dual moduli)", f"{c:.4e}, {a:.4e} Pa·s"))
+        rows.append(("dual-moduli rule", fit["dual"]["rule"]))
+    rows.append((sum_label(model.dashpot > 0 or cfg.fit.dashpot),
+                 _fmt(model.viscosity_sum, "Pa·s")))
+    if mode == "viscosity-sum":
+        used = f"{ff.viscosity_sum:.4e} ± {ff.viscosity_sum_se:.2e} Pa·s"
+        if fit["viscosity_sum_shape"] is not None:
+            used += f" (shape file: {fit['viscosity_sum_shape']:.4e})"
+        rows.append(("Σc used (fixed)", used))
+    rows += [("e(θ) (Eq. 33)", _fmt(ff.cost, "N²")),
              ("force RMSE / R²", f"{ff.rmse:.4g} N / {ff.r_squared:.6f}"),
              ("starts reaching the best fit", f"{ff.n_reached_best} of {ff.n_starts}")]
     if "layer_selection" in fit:
@@ -277,7 +342,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     for key, label, unit in SELFCHECK_ROWS:
         if key in check:
             rows.append((f"FE re-simulation: {label}", _fmt(check[key], unit)))
-    return Summary(f"fit-force ({mode})", rows, [Path(output)])
+    return Summary(f"fit-force ({mode})", rows, [Path(output)], warnings)
 
 
 def _selfcheck(loaded, mesh, model, gamma, force, markers, progress) -> dict:

@@ -38,3 +38,59 @@ def test_plots_are_png_files(tmp_path: Path) -> None:
     for p in out:
         assert p.read_bytes()[:8] == PNG and p.stat().st_size > 10_000
     assert sorted(x.name for x in tmp_path.iterdir()) == ["f.png", "m.png", "s.png"]
+
+
+def _affine_results(rng):
+    from rheosim.results import Results
+
+    mesh = rectangle_mesh(0.06, 0.02, 12, 4)
+    A_held = np.array([[1.02, 0.01], [-0.03, 0.85]])  # any affine map: linear triangles
+    A_final = np.array([[1.001, 0.0], [0.004, 0.97]])  # reproduce it exactly
+    b = np.array([1e-4, -2e-4])
+    held, final = mesh.nodes @ A_held.T + b, mesh.nodes @ A_final.T
+    x0 = rng.uniform([0.001, 0.001], [0.059, 0.019], size=(15, 2))
+    res = Results(nodes=mesh.nodes, triangles=mesh.triangles, time=np.arange(2.0),
+                  plate_force=np.zeros(2), output_time=np.arange(2.0),
+                  displacement=np.zeros((2, mesh.n_nodes, 2)), initial_shape=mesh.nodes,
+                  held_shape=held, final_shape=final,
+                  markers={"initial": x0, "held": x0 @ A_held.T + b, "final": x0 @ A_final.T})
+    return res
+
+
+def test_simulated_markers_follow_the_fe_displacement() -> None:
+    """QA: the shape plot showed no simulated markers. They are the FE displacement
+    interpolated at the measured initial positions: exact for an affine field (P1 elements)."""
+    from rheosim.results import Results
+    from rheosim.workflow import simulated_markers
+
+    res = _affine_results(np.random.default_rng(3))
+    sim = simulated_markers(res)
+    # 1e-15 m: round-off only (positions ~1e-2 m), the field is reproduced exactly
+    np.testing.assert_allclose(sim["held"], res.markers["held"], atol=1e-15)
+    np.testing.assert_allclose(sim["final"], res.markers["final"], atol=1e-15)
+    assert simulated_markers(Results(**{**res.__dict__, "markers": None})) is None
+
+
+def test_shape_plot_draws_simulated_markers(tmp_path: Path, monkeypatch) -> None:
+    import rheosim.plots
+    from rheosim.workflow import simulated_markers, write_plots
+
+    drawn = {}
+    real_save = rheosim.plots._save
+
+    def spy(fig, path):
+        drawn[Path(path).name] = {line.get_label(): line.get_xydata() for ax in fig.axes
+                                  for line in ax.get_lines()}
+        return real_save(fig, path)
+
+    monkeypatch.setattr(rheosim.plots, "_save", spy)
+    res = _affine_results(np.random.default_rng(4))
+    res = type(res)(**{**res.__dict__, "protocol": {"push_time": 0.5, "hold_time": 0.5,
+                                                     "plate_width": 0.02, "plate_center": 0.03}})
+    write_plots(tmp_path, res)
+    lines = drawn["shapes.png"]
+    sim = simulated_markers(res)
+    for key in ("held", "final"):
+        # drawn in mm at the simulated positions
+        np.testing.assert_allclose(lines[f"simulated markers, {key}"], sim[key] * 1e3)
+        assert f"measured markers, {key}" in lines
