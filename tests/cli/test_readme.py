@@ -30,9 +30,8 @@ def test_configuration_reference_is_generated_from_the_schemas() -> None:
 
 
 def test_command_examples_use_existing_commands_and_options() -> None:
-    block = re.search(r"```bash\n(.*?)```", _section("Command-line use"), flags=re.S).group(1)
     runner = CliRunner()
-    for line in block.splitlines():
+    for line in _command_block():
         args = shlex.split(line.split("#")[0])
         assert args[0] == "rheosim"
         if args[1].startswith("--"):
@@ -41,6 +40,45 @@ def test_command_examples_use_existing_commands_and_options() -> None:
         help_text = runner.invoke(app, [args[1], "--help"]).stdout
         for opt in (a for a in args[2:] if a.startswith("-")):
             assert opt in help_text, (line, opt)
+
+
+def _command_block() -> list[str]:
+    block = re.search(r"```bash\n(.*?)```", _section("Command-line use"), flags=re.S).group(1)
+    return [line for line in block.splitlines() if line.strip()]
+
+
+# speed only (the commands are otherwise as written): coarse mesh and step, few starts
+QUICK = ["--set", "geometry.mesh.nx=12", "--set", "geometry.mesh.ny=4", "--set",
+         "solver.dt=0.25", "--set", "fit.starts=2", "-q"]
+
+
+def test_command_sequence_runs_as_written(tmp_path: Path, monkeypatch) -> None:
+    """QA: the README used out/sweets/shape_fit.yaml that no earlier command made. Run the
+    block in a fresh folder holding only configs/ and sample_data/: every file a command reads
+    must exist (from the repo or an earlier line) and every command must succeed."""
+    import shutil
+
+    for folder in ("configs", "sample_data"):
+        shutil.copytree(ROOT / folder, tmp_path / folder)
+    monkeypatch.chdir(tmp_path)
+    runner = CliRunner()
+    made: list[str] = []
+    for n, line in enumerate(_command_block(), start=1):
+        args = shlex.split(line.split("#")[0])[1:]
+        if args[0].startswith("--"):
+            assert runner.invoke(app, args).exit_code == 0
+            continue
+        outs = {args[i + 1] for i, a in enumerate(args) if a in ("-o", "--output", "--plot",
+                                                                  "--plots")}
+        for arg in args[1:]:
+            if arg.endswith((".yaml", ".h5", ".csv")) and arg not in outs:
+                assert Path(arg).is_file(), f"README line {n}: {arg} is made by no earlier line"
+        r = runner.invoke(app, [*args, *(QUICK if args[0] != "report" else ["-q"])])
+        assert r.exit_code == 0, (line, r.output)
+        for out in outs:
+            assert Path(out).exists(), (line, out)
+        made += outs
+    assert "out/sweets/dual.yaml" in made and "out/clay/report" in made
 
 
 def test_h5py_example_runs(tmp_path: Path, monkeypatch) -> None:
