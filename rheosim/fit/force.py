@@ -276,6 +276,8 @@ def fit_force(
     lb = np.concatenate([np.full(n, lo), np.full(k, centre - LOG_C_RANGE)])
     ub = np.concatenate([np.full(n, hi), np.full(k, centre + LOG_C_RANGE)])
     x0s = [np.clip(x0, lb, ub) for x0 in x0s]
+    prob = replace(prob, log_rate_bounds=(lo, hi),
+                   log_c_bounds=(centre - LOG_C_RANGE, centre + LOG_C_RANGE))
     n_eval = 0
     # Both modes: variable projection over the log-rates only (c solved linearly for the rates;
     # with Σc fixed, with the equality eliminated). The starts are run on a strided subsample
@@ -284,8 +286,7 @@ def fit_force(
     # with ``cost``), and the best one is polished on all samples.
     vp_name = "varpro" if prob.fixed_sum is None else "varpro_fixed"
     stride = max(1, -(-t.size // STAGE_SAMPLES))
-    stage = ForceProblem(t[::stride], y[::stride], prob.gs, prob.push_time, n, prob.dashpot,
-                         prob.fixed_sum, scale) if stride > 1 else prob
+    stage = replace(prob, t=t[::stride], y=y[::stride]) if stride > 1 else prob
     vres = []
     for x0 in x0s:
         vres.append(levenberg_marquardt(getattr(stage, vp_name), np.clip(x0[:n], lo, hi), lo, hi,
@@ -335,7 +336,7 @@ def fit_force(
 
 def _natural_values(prob: ForceProblem, log_rates: np.ndarray, c: np.ndarray) -> np.ndarray:
     """(E_1..E_n, c_1..c_n[, c_d]) in canonical order (slowest first) from log-rates and c."""
-    rates = np.exp(log_rates)
+    rates = prob.rates(log_rates)
     order = np.argsort(rates)
     c_l = c[: prob.n][order]
     return np.concatenate([c_l * rates[order], c_l, c[prob.n :]])
@@ -344,7 +345,7 @@ def _natural_values(prob: ForceProblem, log_rates: np.ndarray, c: np.ndarray) ->
 def _finish(prob: ForceProblem, x, costs, reached, n_eval, t0, push_time, hold_time, g, speed,
             g_rel_se=0.0, sum_sens=None, sum_rel_se=0.0):
     n = prob.n
-    rates = np.exp(x[:n])
+    rates = prob.rates(x[:n])
     c = prob.coefficients(x)
     order = np.argsort(rates)  # slowest first = decreasing relaxation time
     rates, c_layers = rates[order], c[:n][order]

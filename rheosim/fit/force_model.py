@@ -16,6 +16,9 @@ from scipy.optimize import nnls
 from rheosim.errors import FitError
 from rheosim.physics.models import ParallelModel
 
+#: Default clip of log variables before exp(): e^700 is still a finite double.
+LOG_LIMIT = 700.0
+
 
 def force_basis(
     t: np.ndarray, rates: np.ndarray, push_time: float
@@ -79,10 +82,19 @@ class ForceProblem:
     dashpot: bool
     fixed_sum: float | None
     scale: float
+    #: Bounds of the log-rates and of the log linear parameters (log c, or softmax weights).
+    #: Every exp() of a fit variable clips it to these first, so a trial point of an optimiser
+    #: (or a finite-difference step) past a bound cannot overflow.
+    log_rate_bounds: tuple[float, float] = (-LOG_LIMIT, LOG_LIMIT)
+    log_c_bounds: tuple[float, float] = (-LOG_LIMIT, LOG_LIMIT)
 
     @property
     def m(self) -> int:
         return self.n + int(self.dashpot)
+
+    def rates(self, log_rates: np.ndarray) -> np.ndarray:
+        """r_i = exp(log r_i) with the log-rates clipped to their bounds (1/s)."""
+        return np.exp(np.clip(log_rates, *self.log_rate_bounds))
 
     def design(self, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         phi, dphi = force_basis(self.t, rates, self.push_time)
@@ -92,19 +104,20 @@ class ForceProblem:
         return phi, dphi
 
     def coefficients(self, x: np.ndarray) -> np.ndarray:
+        z = np.clip(x[self.n :], *self.log_c_bounds)
         if self.fixed_sum is None:
-            return np.exp(x[self.n :])
-        s = np.append(x[self.n :], 0.0)
+            return np.exp(z)
+        s = np.append(z, 0.0)
         w = np.exp(s - s.max())
         return self.fixed_sum * w / w.sum()
 
     def residual(self, x: np.ndarray) -> np.ndarray:
-        A, _ = self.design(np.exp(x[: self.n]))
+        A, _ = self.design(self.rates(x[: self.n]))
         return (self.gs * (A @ self.coefficients(x)) - self.y) / self.scale
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
         n = self.n
-        A, dphi = self.design(np.exp(x[:n]))
+        A, dphi = self.design(self.rates(x[:n]))
         c = self.coefficients(x)
         J = np.empty((self.t.size, x.size))
         J[:, :n] = dphi * c[:n]
@@ -123,7 +136,7 @@ class ForceProblem:
         (N, n), and c (m,). c ≥ 0 by NNLS when the unconstrained solution has a negative entry;
         the Jacobian then uses the active (positive) columns only.
         """
-        A, dphi = self.design(np.exp(log_rates))
+        A, dphi = self.design(self.rates(log_rates))
         B = A * (self.gs / self.scale)
         yb = self.y / self.scale
         P = _pinv_t(B)
@@ -154,7 +167,7 @@ class ForceProblem:
         ∂r/∂log r_k = P⊥(c_k a'_k) − (B̃⁺)ᵀ T_kᵀ (a'_k · r), T_k the k-th row of T.
         Returns (scaled residual (N,), Jacobian (N, n), c (m,) in Pa·s).
         """
-        A, dphi = self.design(np.exp(log_rates))
+        A, dphi = self.design(self.rates(log_rates))
         B = A * (self.gs / self.scale)
         yb = self.y / self.scale
         S = float(self.fixed_sum)
@@ -199,7 +212,7 @@ class ForceProblem:
     def initial_x(self, log_rates: np.ndarray, c0: np.ndarray | None) -> np.ndarray:
         """Start vector: log-rates plus the c's (given, or by NNLS for these rates)."""
         if c0 is None:
-            A, _ = self.design(np.exp(log_rates))
+            A, _ = self.design(self.rates(log_rates))
             c0, _ = nnls(self.gs * A / self.scale, self.y / self.scale)
         c0 = np.asarray(c0, dtype=float)
         if not np.any(c0 > 0.0):

@@ -145,3 +145,19 @@ def test_correction_se_enters_the_viscosity_sum_se():
     # Repeated correction (fit-force's iteration) does not compound the SE.
     again = correct_viscosity_sum(corr, fit.model, 4.0, 40.0, fit)
     assert again.viscosity_sum_se == pytest.approx(corr.viscosity_sum_se, rel=1e-12)
+
+
+def test_log_variables_are_clipped_before_exp():
+    """A trial point far past the bounds (as an optimiser's step or a finite difference may
+    produce) evaluates finitely and silently: exp() sees the clipped log variables."""
+    y = _noisy(SWEETS, np.random.default_rng(8), 0.01)
+    for fixed in (None, SWEETS.viscosity_sum):
+        prob = FM.ForceProblem(TIME, y, G * SPEED, T_P, 2, False, fixed, y.max(),
+                               log_rate_bounds=(-10.0, 3.0), log_c_bounds=(-30.0, 30.0))
+        k = 2 if fixed is None else 1
+        x = np.concatenate([[800.0, -900.0], np.full(k, 1e3)])
+        with np.errstate(over="raise", invalid="raise", divide="raise"):  # underflow is benign
+            r, J = prob.residual(x), prob.jacobian(x)
+            clipped = np.concatenate([[3.0, -10.0], np.full(k, 30.0)])
+            np.testing.assert_array_equal(r, prob.residual(clipped))
+        assert np.all(np.isfinite(r)) and np.all(np.isfinite(J))
