@@ -37,3 +37,38 @@ def test_sample_data_as_documented(sample: str) -> None:
     drop_held = (markers.initial - markers.held)[under, 1].mean()
     drop_final = (markers.initial - markers.final)[under, 1].mean()
     assert 0 < drop_final < drop_held
+
+
+def test_configs_mesh_bias_against_the_data_mesh_is_small_and_documented() -> None:
+    """QA: the configs' 24 × 8 mesh was 2 % stiffer than the 48 × 16 mesh that made the data.
+    Now the data come from a mesh twice as fine as the configs' (no inverse crime), and the gap
+    in g is the ~1 % that sample_data/README.md states. g converges to first order here (the
+    stick plate's edges are singular), so halving the cells halves the change: ratio ≈ 2."""
+    import re
+
+    from rheosim.config import load_config
+    from rheosim.fe.quasistatic import QuasiStatic
+    from rheosim.workflow import build_mesh
+
+    readme = (ROOT / "sample_data" / "README.md").read_text()
+    assert "**96 × 32**" in readme
+    for sample, gamma in (("clay", 0.2902), ("sweets", 0.3353)):
+        loaded = load_config(ROOT / "configs" / f"{sample}.yaml")
+        m = loaded.config.geometry.mesh
+        assert (m.nx, m.ny) == (48, 16)
+
+        def g(nx: int, ny: int, gamma: float = gamma) -> float:
+            mesh = rectangle_mesh(0.06, 0.02, nx, ny, "crossed")
+            return QuasiStatic.build(mesh, 0.03, 0.02, 0.03).plate_force_factor(gamma)
+
+        g_config = QuasiStatic.build(build_mesh(loaded), 0.03, 0.02, 0.03).plate_force_factor(
+            gamma)
+        g24, g96 = g(24, 8), g(96, 32)
+        assert g_config == pytest.approx(g(48, 16), rel=1e-12)
+        # first order: the change from 24×8 to 48×16 is twice that from 48×16 to 96×32 (±15 %)
+        assert (g24 - g_config) / (g_config - g96) == pytest.approx(2.0, rel=0.15)
+        bias = g96 / g_config - 1
+        assert -0.015 < bias < -0.005  # ~1 % stiff, as documented
+        row = next(line for line in readme.splitlines() if line.startswith(f"| {sample} |"))
+        documented = float(re.search(r"\| ([+-]\d+\.\d+) % \|", row).group(1)) / 100
+        assert documented == pytest.approx(bias, abs=5e-5)  # the README's number, to 0.01 %

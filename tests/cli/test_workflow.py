@@ -1,10 +1,11 @@
 """The paper's whole workflow through the CLI on both sample experiments (CliRunner).
 
-The sample data were made by scripts/make_sample_data.py with the FE engine on a 48 x 16 mesh
+The sample data were made by scripts/make_sample_data.py with the FE engine on a 96 x 32 mesh
 (dt = 0.01 s) from the paper's parameters, with 0.5 % force noise and 20 µm marker noise; the
-fits here run on the configs' 24 x 8 mesh. Tolerances therefore cover the discretisation gap
-between the two meshes (it shifts g and the push pattern by ~1 %, hence γ by ~0.003) plus the
-noise, not just the noise. The run is shared by the tests of one sample (module fixture).
+fits here run on the configs' 48 x 16 mesh. Tolerances therefore cover the discretisation gap
+between the two meshes (g is ~1.05 % larger on 48 x 16, so fitted moduli come out ~1 % low, and
+γ moves by ~0.002) plus the noise, not just the noise. The run is shared by the tests of one
+sample (module fixture).
 """
 
 from __future__ import annotations
@@ -57,8 +58,9 @@ def workflow(request, tmp_path_factory):
 def test_shape_fit_recovers_poisson_and_viscosity_sum(workflow) -> None:
     name, _, fits, _ = workflow
     fit = fits["shape"]["fit"]
-    # γ: the held shape on a coarser mesh than the data's; ±0.01 covers the mesh gap (~0.003)
-    assert abs(fit["poisson"] - TRUTH[name]["poisson"]) < 0.01
+    # γ: the held shape on a coarser mesh than the data's; ±0.005 covers the mesh gap (~0.002)
+    # and 2 SE of the marker noise (SE ~0.0012)
+    assert abs(fit["poisson"] - TRUTH[name]["poisson"]) < 0.005
     assert fits["shape"]["material"]["poisson"] == fit["poisson"]
     assert fit["shape"]["n_markers"] == 28
     assert fit["shape"]["held_rms"] < 3 * 20e-6 * np.sqrt(2)  # ~ the 20 µm tracking noise
@@ -69,9 +71,18 @@ def test_free_force_fit_returns_table_one_set_one(workflow) -> None:
     f = fits["free"]["fit"]["force"]
     truth = TRUTH[name]
     c_true = truth.get("c", truth.get("c+alpha"))
-    # 5 %: γ is off by ~0.003 through the mesh gap, which moves g and thus every modulus by ~3 %
-    np.testing.assert_allclose(f["E"], truth["E"], rtol=0.05)
+    # 3 % on E: the mesh gap (~1 %) and γ's error (~0.002, ~0.7 % in g) bias every modulus low by
+    # 1-2 %, the noise adds ~0.3 %; 5 % on c: the slow layer's c has an SE of ~2 % (τ ≫ t_h)
+    np.testing.assert_allclose(f["E"], truth["E"], rtol=0.03)
     np.testing.assert_allclose(f["c"], c_true, rtol=0.05)
+    # the reported uncertainty is honest: the truth lies within the mesh systematic error of the
+    # fit file plus 3 standard errors (the SEs alone, noise only, would miss it by ~6 SE)
+    sys_rel = fits["free"]["fit"]["mesh_check"]["mesh_systematic_rel"]
+    assert 0.01 < sys_rel < 0.03  # 48 x 16: ~2 % (first-order convergence of g)
+    for k, values in (("E", truth["E"]), ("c", c_true)):
+        for i, v_true in enumerate(values, start=1):
+            p = f["parameters"][f"{k}{i}"]
+            assert abs(p["value"] / v_true - 1) < sys_rel + 3 * p["standard_error"] / p["value"]
     assert f["n_reached_best"] >= f["n_starts"] // 2
     assert fits["free"]["fit"]["layer_selection"]["best_bic"] == 2  # the data hold two layers
     # the fit file's material block is a valid config material, and is the fitted model
