@@ -21,20 +21,24 @@ SWEETS = ParallelModel(E=(1.0553e4, 3.7340e4), c=(1.3212e7, 1.1602e5))  # Table 
 
 
 def bench_force(repeats: int = 15) -> None:
+    """Free and Σc-fixed modes at 8 and 16 starts (the configs use 16)."""
     t = np.linspace(0.0, T_P + T_H, 5001)[1:]
     g = 0.05
     f = surrogate_force(SWEETS, t, g, V, T_P)
     y = f + 0.005 * f.max() * np.random.default_rng(0).standard_normal(t.size)
+    fixed = 0.8 * SWEETS.viscosity_sum  # binding, as the paper's Σc from the shape
     fit_force(t, y, g, V, T_P, T_H)  # warm-up (imports, caches)
-    times, fit = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fit = fit_force(t, y, g, V, T_P, T_H)
-        times.append(time.perf_counter() - t0)
-    print(f"fit-force  2 layers, {t.size} samples, {fit.n_starts} starts: "
-          f"median {1e3 * np.median(times):.1f} ms, min {1e3 * np.min(times):.1f} ms "
-          f"(target <= 50 ms); {fit.n_evaluations} evaluations, "
-          f"{fit.n_reached_best}/{fit.n_starts} starts reached the best")
+    for label, vs in (("free", None), ("Σc fixed", fixed)):
+        for n_starts in (8, 16):
+            times, fit = [], None
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                fit = fit_force(t, y, g, V, T_P, T_H, viscosity_sum=vs, n_starts=n_starts)
+                times.append(time.perf_counter() - t0)
+            print(f"fit-force  {label:8s} 2 layers, {t.size} samples, {n_starts:2d} starts: "
+                  f"median {1e3 * np.median(times):.1f} ms, min {1e3 * np.min(times):.1f} ms "
+                  f"(target <= 50 ms); {fit.n_evaluations} evaluations, "
+                  f"{fit.n_reached_best}/{fit.n_starts} starts reached the best")
 
 
 def bench_shape(nx: int = 40, ny: int = 20, repeats: int = 3) -> None:
@@ -64,7 +68,8 @@ def bench_shape(nx: int = 40, ny: int = 20, repeats: int = 3) -> None:
     print(f"fit-shape  {nx}x{ny} crossed mesh ({mesh.n_nodes} nodes), {md.n} markers: "
           f"fit {np.median(fits):.3f} s + build {np.median(builds):.3f} s = "
           f"{np.median(fits) + np.median(builds):.3f} s (target <= 1 s); "
-          f"{fit.n_evaluations} elastic solves; γ = {fit.poisson:.4f} ± {fit.poisson_se:.4f}, "
+          f"{fit.n_evaluations} elastic solves + 1 on the refined mesh (g_mesh_change "
+          f"{fit.g_mesh_change:+.2%}); γ = {fit.poisson:.4f} ± {fit.poisson_se:.4f}, "
           f"Σc error {fit.viscosity_sum / model.viscosity_sum - 1:+.2%}")
 
 

@@ -16,9 +16,14 @@ variable projection (Golub-Pereyra) over the log-rates only, the c_i solved by l
 squares (NNLS when a c_i would turn negative) at every evaluation, with the exact VarPro
 Jacobian and a small bounded Levenberg-Marquardt solver. Deterministic multi-start: one evenly
 spread start plus a seeded Latin hypercube over the log-rates within the relaxation-time bounds
-(and the user's initial guess, if given). The starts are compared on a strided subsample of at
-most ``STAGE_SAMPLES`` samples (the basins do not depend on the sampling density), costed on
-all samples, and the best one is polished on all samples. Fixed-Σc mode: the same VarPro, the
+(and the user's initial guess, if given). The starts run on a strided subsample of at most
+``STAGE_SAMPLES`` samples (the basins do not depend on the sampling density), first without
+c ≥ 0 (smooth; NNLS-zeroed layers would stall their rates) and then, if a c ended ≤ 0, with it;
+a start that comes within ``MERGE_TOL`` (every log-rate) of an earlier end point is merged
+with it. The end points are costed on all samples and the best one is polished on all samples
+(profiled: the time is ~15 evaluations per start, each dominated by numpy call overhead on
+these small arrays, so fewer evaluations and cheaper small solves are what counts). Fixed-Σc
+mode: the same VarPro, the
 c_i solving the linear least-squares problem with the equality Σc = S eliminated (and c ≥ 0 by
 an active set) — ``ForceProblem.varpro_fixed``. Only when a layer vanishes (c_i = 0) is the
 full problem (log-rates and log c or softmax weights of Σc) polished by
@@ -183,12 +188,24 @@ def fit_force(
     vp_name = "varpro" if prob.fixed_sum is None else "varpro_fixed"
     stride = max(1, -(-t.size // STAGE_SAMPLES))
     stage = replace(prob, t=t[::stride], y=y[::stride]) if stride > 1 else prob
+    # Each start first runs without c ≥ 0 (a smooth separable problem: no NNLS, whose zeroed
+    # layers stall the rates) and continues with c ≥ 0 only if it ended with a c ≤ 0.
+    stage_fun = getattr(stage, vp_name)
+
+    def smooth(x):
+        return stage_fun(x, positive=False)
+
     vres = []
     for x0 in x0s:
-        vres.append(levenberg_marquardt(getattr(stage, vp_name), np.clip(x0[:n], lo, hi), lo, hi,
-                                        ftol=STAGE_FTOL, known=[v[:2] for v in vres],
-                                        merge_tol=MERGE_TOL))
-        n_eval += vres[-1][2]
+        done = [v[:2] for v in vres]
+        x1, c1, ne = levenberg_marquardt(smooth, np.clip(x0[:n], lo, hi), lo, hi,
+                                         ftol=STAGE_FTOL, known=done, merge_tol=MERGE_TOL)
+        n_eval += ne + 1
+        if np.any(stage_fun(x1, positive=False)[2] <= 0.0):
+            x1, c1, ne = levenberg_marquardt(stage_fun, x1, lo, hi, ftol=STAGE_FTOL, known=done,
+                                             merge_tol=MERGE_TOL)
+            n_eval += ne
+        vres.append((x1, c1, ne))
     full = getattr(prob, vp_name)
     costs = np.array([float(r @ r) for r in (full(v[0])[0] for v in vres)]) * scale**2
     n_eval += len(vres)

@@ -129,12 +129,14 @@ class ForceProblem:
             J[:, n:] = (A[:, : self.m - 1] - mean[:, None]) * c[: self.m - 1]
         return J * (self.gs / self.scale)
 
-    def varpro(self, log_rates: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def varpro(self, log_rates: np.ndarray, positive: bool = True
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Variable projection (free mode): c solved linearly for the rates.
 
         Returns the scaled residual (N,), its exact Golub-Pereyra Jacobian w.r.t. the log-rates
         (N, n), and c (m,). c ≥ 0 by NNLS when the unconstrained solution has a negative entry;
-        the Jacobian then uses the active (positive) columns only.
+        the Jacobian then uses the active (positive) columns only. ``positive=False`` skips
+        that (plain separable least squares; c may be negative).
         """
         A, dphi = self.design(self.rates(log_rates))
         B = A * (self.gs / self.scale)
@@ -142,7 +144,7 @@ class ForceProblem:
         P = _pinv_t(B)
         c = P.T @ yb
         act = np.arange(self.m)
-        if np.any(c <= 0.0):
+        if positive and np.any(c <= 0.0):
             c, _ = nnls(B, yb)
             act = np.flatnonzero(c > 0.0)
             P = _pinv_t(B[:, act]) if act.size else None
@@ -156,7 +158,8 @@ class ForceProblem:
             J[:, lay] = V - P @ (B[:, act].T @ V) - P[:, : lay.size] * (Da.T @ res)
         return res, J, c
 
-    def varpro_fixed(self, log_rates: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def varpro_fixed(self, log_rates: np.ndarray, positive: bool = True
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Variable projection with Σc fixed: c solves min ‖B c − y‖ s.t. 1ᵀc = S, c ≥ 0.
 
         The equality is eliminated: c = S e_m + T c', T = [I; −1ᵀ] (m × m−1), so c' solves an
@@ -165,7 +168,8 @@ class ForceProblem:
         heavily weighted row, and the elimination is redone on it (exact Σc). Jacobian
         (Golub-Pereyra with a parameter-dependent right-hand side): for a layer k,
         ∂r/∂log r_k = P⊥(c_k a'_k) − (B̃⁺)ᵀ T_kᵀ (a'_k · r), T_k the k-th row of T.
-        Returns (scaled residual (N,), Jacobian (N, n), c (m,) in Pa·s).
+        ``positive=False`` skips the c ≥ 0 active set. Returns (scaled residual (N,), Jacobian
+        (N, n), c (m,) in Pa·s).
         """
         A, dphi = self.design(self.rates(log_rates))
         B = A * (self.gs / self.scale)
@@ -173,7 +177,7 @@ class ForceProblem:
         S = float(self.fixed_sum)
         act = np.arange(self.m)
         c, Bt, P, T = self._eliminated(B, yb, act)
-        if np.any(c[act] <= 0.0):
+        if positive and np.any(c[act] <= 0.0):
             w = 1e6 * float(np.max(np.linalg.norm(B, axis=0))) / S
             cn, _ = nnls(np.vstack([B, np.full((1, self.m), w)]), np.append(yb, w * S))
             act = np.flatnonzero(cn > 1e-12 * S)
