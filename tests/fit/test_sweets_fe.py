@@ -57,6 +57,12 @@ def test_dual_moduli_fit_reproduces_force_and_residual_shape_in_fe(story):
     assert abs(chk.fe_residual_depth_error) <= 0.05
     # The picked member has (nearly) finished recovering at the measurement time.
     assert abs(d.remaining_recovery) < 0.01
+    # The rule keeps Table II's signs (α ≥ 0) and puts the whole drop on the slow layer:
+    # measured α1 = 6.609e6 (Table II 6.6027e6), α2 = 0 (Table II 3.7403e4; the final shape
+    # alone cannot separate the two drops — the recovery history can, test below).
+    assert d.rule == "min-log-drop"
+    assert np.all(np.asarray(d.model.alpha) >= 0.0)
+    assert d.model.alpha[0] == pytest.approx(TABLE2.alpha[0], rel=0.02)
 
 
 def test_joint_fit_shows_the_compromise(story):
