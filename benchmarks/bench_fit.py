@@ -42,7 +42,7 @@ def bench_force(repeats: int = 15) -> None:
 
 
 def bench_shape(nx: int = 40, ny: int = 20, repeats: int = 3) -> None:
-    mesh = rectangle_mesh(0.06, 0.02, nx, ny, pattern="crossed")
+    mesh = rectangle_mesh(0.06, 0.02, nx, ny, pattern="crossed", x_breaks=(0.02, 0.04))
     gamma = 0.33
     ref = QuasiStatic.build(mesh, 0.03, 0.02, 0.03)
     x = np.linspace(0.0013, 0.0587, 13)
