@@ -1,7 +1,8 @@
 """The 2D finite-element dynamic engine (Wang & Hirai §IV, Eqs. 29-34 and 37).
 
 Modules (see docs/architecture.md): ``mesh`` (TriMesh, rectangle_mesh, node sets, marker
-location and interpolation), ``mesh_io`` (Gmsh .msh via meshio, rheosim .h5), ``assembly``
+location and interpolation), ``grid`` (grid lines through given x, e.g. the plate edges; the
+plate-contact edge check), ``mesh_io`` (Gmsh .msh via meshio, rheosim .h5), ``assembly``
 (J_λ, J_μ, mass, M_γ), ``constraints`` (floor and plate dofs), ``protocol`` (the protocol as a
 value), ``solver`` (``simulate`` → SimulationResult; BDF2, exact plate reaction), ``stepping``
 and ``linsys`` (its step kernels and factorized systems), ``quasistatic`` (v_N^push, g,

@@ -7,6 +7,7 @@ counter-clockwise; everything is vectorised over elements and points.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -14,6 +15,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from rheosim.errors import MeshError
+from rheosim.fe.grid import contact_edges, grid_lines, plate_edges
 
 PATTERNS = ("right", "left", "alternating", "crossed")
 
@@ -137,7 +139,12 @@ def _signed_areas(nodes: np.ndarray, tris: np.ndarray) -> np.ndarray:
 
 
 def rectangle_mesh(
-    width: float, height: float, nx: int, ny: int, pattern: str = "crossed"
+    width: float,
+    height: float,
+    nx: int,
+    ny: int,
+    pattern: str = "crossed",
+    x_breaks: Sequence[float] = (),
 ) -> TriMesh:
     """Structured triangulation of the rectangle [0, width] × [0, height].
 
@@ -148,11 +155,20 @@ def rectangle_mesh(
     pattern : diagonal pattern of each cell: ``"right"`` (diagonal bottom-left to top-right),
         ``"left"`` (bottom-right to top-left), ``"alternating"`` (right/left in a checkerboard),
         ``"crossed"`` (both diagonals: a centre node and 4 triangles per cell, mirror-symmetric).
+    x_breaks : x positions in m that must be grid lines, e.g. the plate edges
+        (``plate_edges(plate_width, plate_center)``); values at 0 or ``width`` are ignored.
+        The nx columns are shared among the segments between breaks in proportion to their
+        lengths (see :func:`grid_lines`); without breaks the grid is uniform.
 
     Returns
     -------
     TriMesh with (nx+1)(ny+1) grid nodes (numbered row by row from the floor; centre nodes of
     "crossed" follow) and 2·nx·ny (4·nx·ny for "crossed") triangles.
+
+    Raises
+    ------
+    MeshError for non-positive sizes or cell counts, an unknown pattern, a break outside
+    [0, width], or fewer columns than segments between breaks.
     """
     for name, v in (("width", width), ("height", height)):
         if not np.isfinite(v) or v <= 0:
@@ -163,7 +179,7 @@ def rectangle_mesh(
     if pattern not in PATTERNS:
         raise MeshError(f"unknown mesh pattern {pattern!r}; expected one of {', '.join(PATTERNS)}")
     nx, ny = int(nx), int(ny)
-    x = np.linspace(0.0, width, nx + 1)
+    x = grid_lines(width, nx, x_breaks)
     y = np.linspace(0.0, height, ny + 1)
     X, Y = np.meshgrid(x, y)
     nodes = np.column_stack([X.ravel(), Y.ravel()])
@@ -220,23 +236,33 @@ def node_sets(
 
     Returns
     -------
-    NodeSets; ``plate`` = top nodes with |x − plate_center| <= plate_width/2 + tol.
+    NodeSets; ``plate`` = top nodes between the plate edges (each widened by its edge
+    tolerance below).
 
     Raises
     ------
-    MeshError if the plate touches no node of the top surface.
+    MeshError if the plate touches no node of the top surface, or if a plate edge (inside the
+    top surface) has no top node within max(tol, EDGE_TOL × the local top-edge length)
+    (rheosim.fe.grid.contact_edges): the contact would silently end at the last node inside,
+    narrower than the plate. Why that tolerance: moving an edge by δ changes the contact width,
+    hence g, by about δ/plate width, so 10⁻³ of an element keeps that error below 10⁻³ even for
+    a one-element plate, while node coordinates rounded to ~6 significant digits (mesh files)
+    still pass.
     """
     x0, y0, x1, y1 = mesh.bounding_box
     if tol is None:
         tol = 1e-6 * max(x1 - x0, y1 - y0)
     x, y = mesh.nodes[:, 0], mesh.nodes[:, 1]
     top = np.flatnonzero(y >= y1 - tol)
-    plate = top[np.abs(x[top] - plate_center) <= plate_width / 2 + tol]
-    if plate.size == 0:
+    lo, hi = plate_edges(plate_width, plate_center)
+    inside = top[(x[top] >= lo - tol) & (x[top] <= hi + tol)]
+    if inside.size == 0:
         raise MeshError(
             f"the plate (width {plate_width} m, centre x = {plate_center} m) touches no node of "
             f"the top surface y = {y1} m; expected it to cover at least one top node"
         )
+    edges, etol = contact_edges(np.unique(x[top]), lo, hi, tol, x[inside])
+    plate = top[(x[top] >= edges[0] - etol[0]) & (x[top] <= edges[1] + etol[1])]
     return NodeSets(
         floor=np.flatnonzero(y <= y0 + tol),
         top=top,

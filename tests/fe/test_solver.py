@@ -217,7 +217,7 @@ def test_outputs_layer_forces_progress_and_solver_backends():
 
 
 def test_time_step_that_does_not_divide_a_phase_is_shortened():
-    mesh = rectangle_mesh(W, H, 4, 2, "right")
+    mesh = rectangle_mesh(W, H, 4, 2, "right", x_breaks=(0.02, 0.04))  # the plate edges
     protocol = push_hold_release(V, 0.25, 0.1, 0.1, 0.02, W / 2)
     res = simulate(mesh, THICK, RHO, ParallelModel(E=(1e4,), c=(1e4,)), 0.3, protocol, dt=0.03)
     assert np.allclose(np.diff(res.time)[:9], 0.25 / 9)  # ceil(0.25/0.03) = 9 steps
