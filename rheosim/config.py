@@ -46,11 +46,13 @@ class _Strict(BaseModel):
 class Mesh(_Strict):
     """Either a structured triangulation {nx, ny, pattern} of W × H, or {file: path}."""
 
-    nx: int | None = Field(None, ge=1, le=1000, description="cells across the width (-)")
+    nx: int | None = Field(None, ge=1, le=1000, description="cells across the width (-); the "
+                           "grid lines pass through the plate edges")
     ny: int | None = Field(None, ge=1, le=1000, description="cells over the height (-)")
     pattern: str = Field("crossed", description="diagonal pattern: crossed, right, left or "
                          "alternating")
-    file: Path | None = Field(None, description="mesh file (.msh or .h5), relative to the config")
+    file: Path | None = Field(None, description="mesh file (.msh or .h5), relative to the config; "
+                              "needs top nodes at the plate edges")
 
     @model_validator(mode="after")
     def _grid_or_file(self) -> Mesh:

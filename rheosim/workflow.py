@@ -45,14 +45,21 @@ def build_mesh(loaded: LoadedConfig):
 
     A mesh file must span [0, W] × [0, H] of ``geometry`` (the protocol is placed on it).
     """
-    from rheosim.fe.mesh import PATTERNS, rectangle_mesh
+    from rheosim.errors import MeshError
+    from rheosim.fe.grid import plate_edges
+    from rheosim.fe.mesh import PATTERNS, node_sets, rectangle_mesh
 
     g = loaded.config.geometry
+    plate = loaded.config.protocol.plate
+    edges = plate_edges(plate.width, plate_center(loaded))
     if g.mesh.file is None:
         if g.mesh.pattern not in PATTERNS:
             raise ConfigError(f"{loaded.where(('geometry', 'mesh', 'pattern'))}: expected one of "
                               f"{', '.join(PATTERNS)}, got {g.mesh.pattern!r}")
-        return rectangle_mesh(g.width, g.height, g.mesh.nx, g.mesh.ny, g.mesh.pattern)
+        # grid lines through the plate edges: the discrete contact is then exactly the plate
+        # (an edge between nodes would end the contact at the last node inside, changing g)
+        return rectangle_mesh(g.width, g.height, g.mesh.nx, g.mesh.ny, g.mesh.pattern,
+                              x_breaks=edges)
     from rheosim.fe.mesh_io import read_mesh
 
     path = loaded.resolve(g.mesh.file)
@@ -68,6 +75,13 @@ def build_mesh(loaded: LoadedConfig):
             f"[{x0:g}, {x1:g}] × [{y0:g}, {y1:g}] m, expected [0, geometry.width = {g.width:g}] "
             f"× [0, geometry.height = {g.height:g}] m"
         )
+    try:  # an imported mesh must have top nodes at the plate edges (checked by node_sets)
+        node_sets(mesh, plate.width, plate_center(loaded))
+    except MeshError as exc:
+        why = str(exc).split(", or for a rectangle mesh")[0]  # the API hint is no CLI option
+        raise ConfigError(f"{loaded.where(('geometry', 'mesh', 'file'))}: mesh {path} does not "
+                          f"fit protocol.plate: {why} (or use geometry.mesh: {{nx, ny}}, whose "
+                          "grid follows the plate)") from None
     return mesh
 
 

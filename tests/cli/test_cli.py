@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -166,3 +167,34 @@ def test_help_shows_readable_metavars() -> None:
         assert "<list" not in text and "<path>" not in text, text
         for part in parts:
             assert part in text, (cmd, part, text)
+
+
+def test_config_grid_passes_the_plate_edges(tmp_path: Path) -> None:
+    """nx = 10 on W = 60 mm puts uniform grid lines every 6 mm, none at the plate edges 20 and
+    40 mm; the config's mesh bends its grid so that top nodes sit exactly on both edges."""
+    out = tmp_path / "m.h5"
+    r = runner.invoke(app, ["mesh", str(ROOT / "configs" / "clay.yaml"), "-o", str(out), "-q",
+                            "--set", "geometry.mesh.nx=10", "--set", "geometry.mesh.ny=4"])
+    assert r.exit_code == 0, r.output
+    with h5py.File(out) as f:
+        nodes = f["mesh/nodes"][()]
+    top_x = np.sort(nodes[np.isclose(nodes[:, 1], 0.02), 0])
+    for edge in (0.02, 0.04):
+        assert np.min(np.abs(top_x - edge)) < 1e-15  # on the edge, to round-off
+    assert top_x.min() == 0.0 and top_x.max() == pytest.approx(0.06, abs=1e-15)
+
+
+def test_imported_mesh_with_misaligned_plate_edges(tmp_path: Path, clay_copy: Path) -> None:
+    """A mesh file whose top nodes miss the plate edges would shrink the contact silently:
+    one line naming geometry.mesh.file, exit 2, no output."""
+    from rheosim.fe.mesh import rectangle_mesh
+    from rheosim.fe.mesh_io import write_mesh_h5
+
+    write_mesh_h5(rectangle_mesh(0.06, 0.02, 10, 4), tmp_path / "mesh.h5")  # 6 mm columns
+    edited(clay_copy, "mesh: {nx: 48, ny: 16, pattern: crossed}", "mesh: {file: mesh.h5}")
+    for cmd in ("mesh", "simulate", "fit-shape"):
+        out = tmp_path / f"{cmd}.out"
+        err = _one_line_error(runner.invoke(app, [cmd, str(clay_copy), "-o", str(out)]))
+        assert f"{clay_copy}:" in err and "geometry.mesh.file" in err, err
+        assert "plate edges" in err and "x_breaks" not in err, err
+        assert not out.exists()
