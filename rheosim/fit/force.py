@@ -59,7 +59,7 @@ __all__ = ["ForceFit", "LayerSelection", "fit_force", "force_basis", "select_lay
            "surrogate_force"]
 
 #: Largest number of samples used to compare the multi-start runs (free mode).
-STAGE_SAMPLES = 500
+STAGE_SAMPLES = 300
 #: Relative cost-decrease tolerance of the multi-start runs (the polish uses 1e-14).
 STAGE_FTOL = 1e-9
 #: Distance in every log-rate within which a start is merged with an earlier end point.
@@ -161,22 +161,22 @@ def fit_force(
     prob = ForceProblem(t, y, float(g) * float(speed), float(push_time), n, bool(dashpot),
                         None if viscosity_sum is None else float(viscosity_sum), scale)
     lo, hi = rate_bounds(t, bounds)
-    x0s = [prob.initial_x(s, None) for s in log_rate_starts(n, int(n_starts), lo, hi, seed)]
+    # Starts: log-rates only (VarPro solves the c's; the initial guess's c's are not needed).
+    x0s = list(log_rate_starts(n, int(n_starts), lo, hi, seed))
     if initial is not None:
         init = initial.loading()
         if init.n != n:
             raise FitError(f"initial guess has {init.n} layers, expected n_layers = {n}")
-        c0 = list(init.c) + ([max(init.dashpot, 1e-6 * max(init.c))] if dashpot else [])
-        x0s.insert(0, prob.initial_x(np.clip(np.log(init.relaxation_rates), lo, hi), np.array(c0)))
+        x0s.insert(0, np.log(init.relaxation_rates))
     if not x0s:
         raise FitError("no start: give n_starts >= 1 or an initial guess")
     # Bounds of the linear parameters keep exp() finite: log c within ±LOG_C_RANGE of the c that
     # alone would give the peak force (free mode), softmax weights within ±LOG_C_RANGE (fixed).
-    k = x0s[0].size - n
+    k = m if viscosity_sum is None else m - 1
     centre = np.log(scale / prob.gs) if viscosity_sum is None else 0.0
     lb = np.concatenate([np.full(n, lo), np.full(k, centre - LOG_C_RANGE)])
     ub = np.concatenate([np.full(n, hi), np.full(k, centre + LOG_C_RANGE)])
-    x0s = [np.clip(x0, lb, ub) for x0 in x0s]
+    x0s = [np.clip(x0, lo, hi) for x0 in x0s]
     prob = replace(prob, log_rate_bounds=(lo, hi),
                    log_c_bounds=(centre - LOG_C_RANGE, centre + LOG_C_RANGE))
     n_eval = 0
@@ -198,7 +198,7 @@ def fit_force(
     vres = []
     for x0 in x0s:
         done = [v[:2] for v in vres]
-        x1, c1, ne = levenberg_marquardt(smooth, np.clip(x0[:n], lo, hi), lo, hi,
+        x1, c1, ne = levenberg_marquardt(smooth, x0, lo, hi,
                                          ftol=STAGE_FTOL, known=done, merge_tol=MERGE_TOL)
         n_eval += ne + 1
         if np.any(stage_fun(x1, positive=False)[2] <= 0.0):

@@ -291,11 +291,16 @@ def levenberg_marquardt(fun, x0, lo, hi, ftol, max_iter=100, known=(), merge_tol
     x = np.asarray(x0, dtype=float)
     r, J = fun(x)[:2]
     cost, nfev, mu = float(r @ r), 1, 1e-3
+    if len(known):
+        # Sorted: the layers are interchangeable, so a permuted end point is the same fit.
+        K = np.sort(np.array([k[0] for k in known]), axis=1)
+        Kc = np.array([k[1] for k in known])
     for _ in range(max_iter):
-        for xk, ck in known:
-            # Sorted: the layers are interchangeable, so a permuted end point is the same fit.
-            if ck <= cost and np.max(np.abs(np.sort(x) - np.sort(xk))) <= merge_tol:
-                return xk, ck, nfev
+        if len(known):
+            near = (np.abs(K - np.sort(x)).max(axis=1) <= merge_tol) & (Kc <= cost)
+            if near.any():
+                j = int(np.flatnonzero(near)[0])
+                return known[j][0], known[j][1], nfev
         g = J.T @ r
         H = J.T @ J
         d = np.diag(H).copy()
