@@ -30,13 +30,16 @@ def bench_force(repeats: int = 15) -> None:
     fit_force(t, y, g, V, T_P, T_H)  # warm-up (imports, caches)
     for label, vs in (("free", None), ("Σc fixed", fixed)):
         for n_starts in (8, 16):
-            times, fit = [], None
+            times, cpu, fit = [], [], None
             for _ in range(repeats):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 fit = fit_force(t, y, g, V, T_P, T_H, viscosity_sum=vs, n_starts=n_starts)
                 times.append(time.perf_counter() - t0)
+                cpu.append(time.process_time() - c0)
+            # CPU time too: on a shared, loaded machine the wall time says more about the load.
             print(f"fit-force  {label:8s} 2 layers, {t.size} samples, {n_starts:2d} starts: "
-                  f"median {1e3 * np.median(times):.1f} ms, min {1e3 * np.min(times):.1f} ms "
+                  f"median {1e3 * np.median(times):.1f} ms, min {1e3 * np.min(times):.1f} ms, "
+                  f"CPU median {1e3 * np.median(cpu):.1f} ms "
                   f"(target <= 50 ms); {fit.n_evaluations} evaluations, "
                   f"{fit.n_reached_best}/{fit.n_starts} starts reached the best")
 
