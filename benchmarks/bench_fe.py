@@ -2,27 +2,36 @@
 
 Paper-like protocol: t_p = 5 s, t_h = 60 s, t_r = 200 s, dt = 0.01 s (26,500 steps), two Maxwell
 layers (Table I, clay), 0.06 × 0.02 × 0.03 m block, stick plate a quarter of the width at the
-centre, fixed floor, "right" diagonal meshes 20×10 … 160×80 (40×20: 1,618 free dofs while the
-plate is attached). For each mesh: wall time, steps/s, one back-substitution of the factorized
-push/hold matrix, their ratio, peak memory (tracemalloc, a second run; plus the size of a SuperLU
-factor, which tracemalloc cannot see) against the size of the stored outputs (displacements every
-1 s = 100 steps, force and time every step).
+centre, fixed floor, "right" diagonal meshes 20×10 … 160×80 with grid lines at the plate edges
+(40×20: 1,618 free dofs while the plate is attached). For each mesh: wall time, steps/s, one
+back-substitution of the factorized push/hold matrix, their ratio, and peak memory against the
+size of the stored outputs (displacements every 1 s = 100 steps, force and time every step).
+
+Memory method (one simulation per mesh, no second traced run): each mesh runs in a fresh Python
+process, which first does a short warm-up simulation on a 4×2 mesh (lazy imports, BLAS
+buffers; tiny, so it leaves little freed heap memory for the timed run to reuse), then resets
+the kernel's peak-RSS mark (``/proc/self/clear_refs`` ← 5) and reads VmRSS; the reported peak
+is VmHWM − VmRSS over the timed simulation: every byte it touched, NumPy, LAPACK (banded or
+SuperLU factor) and Python objects alike. Where clear_refs is unavailable, ru_maxrss is used
+instead (then the warm-up's peak is a floor under the figure; it is far smaller here).
 
 Run alone with ``python benchmarks/bench_fe.py [sizes...]``, e.g. ``40x20``.
 """
 
 from __future__ import annotations
 
+import json
+import resource
+import subprocess
 import sys
 import time
-import tracemalloc
 
 import numpy as np
 
 from rheosim.fe.assembly import connection_matrices, mass_matrix, stiffness_per_modulus
 from rheosim.fe.constraints import boundary_dofs
 from rheosim.fe.linsys import single_threaded_blas
-from rheosim.fe.mesh import node_sets, rectangle_mesh
+from rheosim.fe.mesh import node_sets, plate_edges, rectangle_mesh
 from rheosim.fe.protocol import push_hold_release
 from rheosim.fe.solver import simulate
 from rheosim.fe.stepping import make_ordering, phase_system
@@ -31,13 +40,18 @@ from rheosim.physics.models import ParallelModel
 W, H, THICK, RHO, GAMMA = 0.06, 0.02, 0.03, 1200.0, 0.2902
 MODEL = ParallelModel(E=(3.1753e4, 7.2168e4), c=(1.3291e7, 6.9737e5))
 PROTOCOL = push_hold_release(1e-3, 5.0, 60.0, 200.0, W / 4, W / 2, contact="stick", floor="fixed")
+WARM_UP = push_hold_release(1e-3, 0.05, 0.05, 0.05, W / 4, W / 2, contact="stick", floor="fixed")
 DT, OUTPUT_EVERY = 0.01, 100
 SIZES = ((20, 10), (40, 20), (80, 40), (160, 80))
 
 
-def back_substitution_time(mesh) -> tuple[float, int, str, int]:
-    """Seconds per back-substitution of the push/hold BDF2 matrix, its size, back end and the
-    bytes of a SuperLU factor (allocated in C, so tracemalloc does not see it; 0 if banded)."""
+def bench_mesh(nx: int, ny: int):
+    return rectangle_mesh(W, H, nx, ny, "right",
+                          x_breaks=plate_edges(PROTOCOL.plate_width, PROTOCOL.plate_center))
+
+
+def back_substitution_time(mesh) -> tuple[float, int, str]:
+    """Seconds per back-substitution of the push/hold BDF2 matrix, its size and back end."""
     J_lambda, J_mu = connection_matrices(mesh, THICK)
     Mg = stiffness_per_modulus(J_lambda, J_mu, GAMMA)
     M = mass_matrix(mesh, THICK, RHO)
@@ -55,43 +69,82 @@ def back_substitution_time(mesh) -> tuple[float, int, str, int]:
                 system.factor.solve(rhs.copy())
             best = min(best, (time.perf_counter() - t0) / reps)
         # the copy is part of every step too; subtract nothing (conservative ratio)
-    f = system.factor
-    return best, order.nf, f.backend, (f.nbytes if f.backend == "superlu" else 0)
+    return best, order.nf, system.factor.backend
 
 
-def run(nx: int, ny: int) -> dict:
-    mesh = rectangle_mesh(W, H, nx, ny, "right")
+def _proc_status(*keys: str) -> dict[str, int]:
+    """Fields of /proc/self/status in bytes (VmRSS, VmHWM)."""
+    out = {}
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            key, _, value = line.partition(":")
+            if key in keys:
+                out[key] = int(value.split()[0]) * 1024
+    return out
+
+
+def child(nx: int, ny: int) -> dict:
+    """One timed simulation with its peak-RSS increase (run in a fresh process)."""
+    # warm-up on a tiny mesh: lazy imports and BLAS buffers, but little freed heap memory that
+    # the timed run could reuse unseen by the RSS mark
+    simulate(bench_mesh(4, 2), THICK, RHO, MODEL, GAMMA, WARM_UP, DT)
+    mesh = bench_mesh(nx, ny)
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")  # reset VmHWM to the current RSS
+        method = "VmHWM-VmRSS"
+        before = _proc_status("VmRSS")["VmRSS"]
+    except OSError:
+        method = "ru_maxrss-VmRSS"
+        before = _proc_status("VmRSS")["VmRSS"] if sys.platform.startswith("linux") else 0
     t0 = time.perf_counter()
     res = simulate(mesh, THICK, RHO, MODEL, GAMMA, PROTOCOL, DT, output_every=OUTPUT_EVERY)
     wall = time.perf_counter() - t0
-    n_steps = res.time.size - 1
-    solve, nf, backend, untraced = back_substitution_time(mesh)
+    if method == "VmHWM-VmRSS":
+        peak = _proc_status("VmHWM")["VmHWM"]
+    else:
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # KiB on Linux
     out_bytes = sum(a.nbytes for a in (res.time, res.plate_force, res.output_time,
                                        res.displacement, res.held_shape, res.final_shape,
                                        res.initial_shape))
-    del res
-    tracemalloc.start()
-    res = simulate(mesh, THICK, RHO, MODEL, GAMMA, PROTOCOL, DT, output_every=OUTPUT_EVERY)
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    del res
-    return dict(mesh=f"{nx}x{ny}", dofs=nf, backend=backend, wall=wall, steps=n_steps,
-                per_step=wall / n_steps, solve=solve, peak=peak + untraced, out=out_bytes)
+    return dict(wall=wall, steps=res.time.size - 1, peak=peak - before, out=out_bytes,
+                method=method)
+
+
+def run(nx: int, ny: int) -> dict:
+    proc = subprocess.run([sys.executable, __file__, "--child", f"{nx}x{ny}"],
+                          capture_output=True, text=True, check=True)
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    solve, nf, backend = back_substitution_time(bench_mesh(nx, ny))
+    r.update(mesh=f"{nx}x{ny}", dofs=nf, backend=backend, per_step=r["wall"] / r["steps"],
+             solve=solve)
+    return r
+
+
+def _size(arg: str) -> tuple[int, int]:
+    nx, ny = (int(v) for v in arg.lower().split("x"))
+    return nx, ny
 
 
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
-    sizes = [tuple(int(v) for v in a.lower().split("x")) for a in argv] or SIZES
+    if argv[:1] == ["--child"]:
+        print(json.dumps(child(*_size(argv[1]))))
+        return
+    sizes = [_size(a) for a in argv] or SIZES
     print(f"protocol t_p=5 s, t_h=60 s, t_r=200 s, dt={DT} s, two Maxwell layers, stick plate")
     head = (f"{'mesh':>8} {'free dofs':>9} {'solver':>7} {'wall s':>7} {'steps/s':>8} "
             f"{'solve µs':>8} {'step µs':>8} {'ratio':>5} {'peak MB':>8} {'out MB':>7} {'mem×':>5}")
     print(head)
+    method = ""
     for nx, ny in sizes:
         r = run(nx, ny)
+        method = r["method"]
         print(f"{r['mesh']:>8} {r['dofs']:>9} {r['backend']:>7} {r['wall']:7.2f} "
               f"{r['steps'] / r['wall']:8.0f} {r['solve'] * 1e6:8.1f} {r['per_step'] * 1e6:8.1f} "
               f"{r['per_step'] / r['solve']:5.2f} {r['peak'] / 1e6:8.2f} {r['out'] / 1e6:7.2f} "
               f"{r['peak'] / r['out']:5.2f}", flush=True)
+    print(f"peak = increase of the peak RSS over one simulation in a fresh process ({method})")
     print("targets: 40x20 <= 2 s; step/solve ratio <= 3; peak memory <= 2x outputs")
 
 
