@@ -57,8 +57,8 @@ def make_ordering(
 ) -> Ordering:
     """Ordering for a constraint set; need_rows = original dofs whose layer forces are tracked.
 
-    The plate-y dofs must be all tracked or all untracked (they are: either the plate is
-    released later, or layer forces are stored, or neither).
+    The plate-y dofs are always tracked: their P = M_γ v enters the plate reaction every step
+    (and their layer forces matter after a release).
     """
     n = Mg.shape[0]
     free = np.setdiff1d(np.arange(n), constrained)
@@ -69,10 +69,7 @@ def make_ordering(
     perm = np.concatenate([free[rcm_order(Mg[free][:, free])], cblock])
     inv = np.argsort(perm)
     nf, npy = free.size, plate_y.size
-    py_tracked = bool(np.isin(plate_y, need_rows).all()) if npy else True
-    nt = (npy if py_tracked else 0) + tracked_others.size
-    if not py_tracked and tracked_others.size:
-        raise ValueError("plate-y rows must be tracked whenever other constrained rows are")
+    nt = npy + tracked_others.size
     Mg_p = Mg[perm][:, perm].tocsr()
     M_p = M[perm][:, perm].tocsr()
     block = Mg_p[nf : nf + nt]

@@ -280,3 +280,17 @@ def test_cyclic_protocol_value_with_several_phases():
     exact = first + second
     assert np.abs(res.plate_force[: t.size] - exact).max() < 1e-3 * exact.max()
     assert np.allclose(res.phase_end_times, [1, 2, 3, 4, 6, 8])
+
+
+def test_plate_never_released_force_matches_eqs_31_32():
+    """A protocol that ends with the plate attached (push, hold; no release) and no stored layer
+    forces: the plate rows must still get P = M_γ v for the reaction (they once did not, and the
+    force came out ≤ 0). Same 0.1 %-of-peak tolerance as the paper's setting."""
+    mesh = rectangle_mesh(W, H, 6, 2, "crossed")
+    model = ParallelModel(E=(1e4, 3e4), c=(1e6, 3e4))
+    protocol = Protocol((Phase("push", 1.0, V), Phase("hold", 1.0)), 0.02, W / 2)
+    g = QuasiStatic.build(mesh, THICK, 0.02, W / 2).plate_force_factor(0.3)
+    for store in (False, True):
+        res = simulate(mesh, THICK, RHO, model, 0.3, protocol, 0.01, store_layer_forces=store)
+        exact = ramp_hold_plate_force(model, g, res.time, V, 1.0)
+        assert np.abs(res.plate_force - exact).max() < 1e-3 * exact.max()
