@@ -96,8 +96,12 @@ def fit_joint(
     x0 = np.log(np.concatenate([m0.E, m0.c, [m0.dashpot] if has_d else []]))
     wf, ws = np.sqrt((1.0 - weight) / t.size), np.sqrt(weight)
 
+    # Bounds: each log parameter within ±40 of its start (a factor e^40 ≈ 2e17), clipped before
+    # exp() so that no trial point (or finite-difference step) can overflow.
+    lb, ub = x0 - 40.0, x0 + 40.0
+
     def model_of(x):
-        e = np.exp(x)
+        e = np.exp(np.clip(x, lb, ub))
         return ParallelModel(E=tuple(e[:n]), c=tuple(e[n:2 * n]),
                              dashpot=e[2 * n] if has_d else 0.0)
 
@@ -107,8 +111,8 @@ def fit_joint(
         rs = (_depth(m, V, tp, th, final_time) - residual_depth) / residual_depth
         return np.append(wf * rf, ws * rs)
 
-    res = least_squares(residuals, x0, method="trf", x_scale=1.0, ftol=1e-12, xtol=1e-12,
-                        gtol=1e-12, max_nfev=200 * x0.size)
+    res = least_squares(residuals, x0, method="trf", bounds=(lb, ub), x_scale=1.0, ftol=1e-12,
+                        xtol=1e-12, gtol=1e-12, max_nfev=200 * x0.size)
     m = model_of(res.x)
     r = surrogate_force(m, t, g, V, tp) - f
     s = _depth(m, V, tp, th, final_time)
