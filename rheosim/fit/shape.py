@@ -59,6 +59,8 @@ from rheosim.physics.ramp_hold import recovery_strain, residual_strain
 CURVATURE_STEP = 2e-3
 #: |g_refined/g − 1| above which the result warns that the mesh is too coarse.
 MESH_WARN = 0.01
+#: Start of the warning issued when the correction's SE exceeds half of it (and 1%).
+CORRECTION_WARNING = "the finite-time correction of Σc"
 #: Step in log θ of the central differences of log κ (delta method of the correction's SE).
 KAPPA_STEP = 1e-4
 
@@ -327,10 +329,15 @@ def correct_viscosity_sum(fit: ShapeFit, recovery_model: ParallelModel, push_tim
     rel_kappa = 0.0
     if recovery_fit is not None and fit.final_time is not None:
         rel_kappa = kappa_log_se(recovery_fit, push_time, hold_time, fit.final_time)
+    correction = vsum / fit.viscosity_sum_uncorrected - 1.0
+    warn = [w for w in fit.warnings if not w.startswith(CORRECTION_WARNING)]
+    if kappa * rel_kappa > 0.5 * abs(correction) and kappa * rel_kappa > 0.01:
+        warn.append(f"{CORRECTION_WARNING} is poorly determined: {100 * correction:+.1f}% ± "
+                    f"{100 * kappa * rel_kappa:.1f}% (the recovery fit's slow layer is uncertain;"
+                    " measure the final shape later, hold longer, or give a recovery history)")
     return replace(fit, residual_depth=s_inf, recovery_fraction=kappa, viscosity_sum=vsum,
                    viscosity_sum_se=vsum * float(np.hypot(rel_unc, rel_kappa)),
-                   correction=vsum / fit.viscosity_sum_uncorrected - 1.0,
-                   correction_se=kappa * rel_kappa)
+                   correction=correction, correction_se=kappa * rel_kappa, warnings=tuple(warn))
 
 
 def kappa_log_se(recovery_fit, push_time: float, hold_time: float, final_time: float) -> float:

@@ -161,3 +161,25 @@ def test_log_variables_are_clipped_before_exp():
             clipped = np.concatenate([[3.0, -10.0], np.full(k, 30.0)])
             np.testing.assert_array_equal(r, prob.residual(clipped))
         assert np.all(np.isfinite(r)) and np.all(np.isfinite(J))
+
+
+@pytest.mark.parametrize("noise,warned", [(0.002, False), (0.03, True)])
+def test_poorly_determined_correction_is_warned_about(noise, warned):
+    """The QA's case in small: a slow layer (τ = 400 s, hold 40 s, τ_m = 200 s). At 0.2% noise
+    the correction is well determined; at 3% its SE exceeds half of it and the fit says so,
+    once, however often the correction is re-applied."""
+    model = ParallelModel(E=(2e4, 6e4), c=(8e6, 6e5))
+    t = np.linspace(0, 44.0, 881)[1:]
+    y = _noisy(model, np.random.default_rng(9), noise, t=t, push_time=4.0, speed=1.5e-3)
+    fit = F.fit_force(t, y, G, 1.5e-3, 4.0, 40.0)
+    base = ShapeFit(poisson=0.3, poisson_se=0.001, g=G, g_se=0.0, force_integral=1e7 * G * 1e-3,
+                    viscosity_sum=1e7, viscosity_sum_se=2e5, viscosity_sum_uncorrected=1e7,
+                    residual_depth=1e-3, residual_depth_measured=1e-3, recovery_fraction=1.0,
+                    correction=0.0, final_time=200.0, held_rms=0.0, final_rms=0.0, n_markers=9,
+                    n_evaluations=0, wall_time=0.0, warnings=("refine the mesh: kept",))
+    corr = correct_viscosity_sum(correct_viscosity_sum(base, fit.model, 4.0, 40.0, fit),
+                                 fit.model, 4.0, 40.0, fit)
+    flagged = [w for w in corr.warnings if w.startswith("the finite-time correction")]
+    assert len(flagged) == int(warned)
+    assert (corr.correction_se > 0.5 * corr.correction) == warned
+    assert "refine the mesh: kept" in corr.warnings
