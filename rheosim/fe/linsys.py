@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import ctypes
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from functools import partial
 
 import numpy as np
 import scipy.sparse as sp
@@ -85,6 +86,19 @@ class SPDFactor:
         x = self.solve(b)
         if x is not b and not np.may_share_memory(x, b):
             b[:] = x
+
+    def in_place_kernel(self, b: np.ndarray) -> Callable[[], object] | None:
+        """A no-argument callable doing b ← A⁻¹ b with the least call overhead, or None.
+
+        Banded back end only: a partial of dpbtrs bound to this buffer (no Python frame per
+        call), after one probe solve (b's current content is overwritten by its solution)
+        confirms that LAPACK writes into b itself rather than into a copy.
+        """
+        if self.backend != "banded" or not (b.flags.c_contiguous and b.dtype == np.float64):
+            return None
+        kernel = partial(dpbtrs, self._cb, b, lower=0, overwrite_b=1)
+        x, info = kernel()
+        return kernel if (x is b or np.shares_memory(x, b)) and info == 0 else None
 
 
 class PCGSolver:

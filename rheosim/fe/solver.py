@@ -23,7 +23,8 @@ to 0 for stiff modes. Phases are stepped with the largest step <= dt that divide
 
 Speed: the layer forces are carried in force space with the velocity's stiffness image
 P = M_γ v taken from the solved equations themselves ((M_γ v)_free = (rhs − M v)_free/(βk)), so a
-step costs one back-substitution, vector updates, and a small product for the plate rows only.
+step costs one back-substitution, vector updates, and a small product for the plate rows only
+(with a lumped mass: 10 NumPy calls in all, Stepper._run_lumped).
 The free-dof matrix M + βk M_γ is factorized once per (constraint set, viscosities, step) and
 reused; push and hold share it. The start steps of each phase (other β) are solved by conjugate
 gradients preconditioned with that factor, so only one factor is alive at a time.

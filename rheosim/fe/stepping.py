@@ -162,7 +162,10 @@ class Stepper:
     State rows: [u, F_1..F_n, (S), v]. The step reads the history combination from
     ``hat`` = [û, F̂.., v̂, P, v⁺], so that u⁺ = û + βv⁺ and F⁺ = ωF̂ + δP are one matrix product
     of contiguous rows, and the prescribed part of v⁺ is written once. All views are made once
-    here: a step is ~15 short vector operations plus the back-substitution.
+    here: a step is ~15 short vector operations plus the back-substitution. With a lumped mass
+    and the banded factor, the BDF2 steps run in :meth:`_run_lumped`, fused to 10 NumPy calls
+    (measured 20×10: 19 → 15 µs a step, back-substitution ~8 µs; at 40×20 and up the
+    back-substitution dominates and the two loops cost the same).
     """
 
     def __init__(self, order: Ordering, n_blocks: int, vc: np.ndarray, lumped: bool) -> None:
@@ -288,7 +291,9 @@ class Stepper:
 
     def run(self, sysm: PhaseSystem, n: int, force: np.ndarray, hit: np.ndarray, store) -> None:
         """n BDF2 steps; force[s] receives step s's plate force (s = 1..n) and store(s, y) is
-        called where hit[s] (y = the new state, this ordering)."""
+        called where hit[s] (y = the new state, this ordering; rows 0..n_layers are u, F_i)."""
+        if self.lumped and self._run_lumped(sysm, n, force, hit, store):
+            return
         S, nb = self.S, self.nb
         S2 = S.reshape(2, -1)
         hb = self.hat[:nb].reshape(-1)
@@ -308,3 +313,78 @@ class Stepper:
     def current(self) -> np.ndarray:
         """y_n, shape (n_blocks, N), in this ordering."""
         return self.slots[self.cur]
+
+    def _run_lumped(self, sysm: PhaseSystem, n: int, force: np.ndarray, hit: np.ndarray,
+                    store) -> bool:
+        """The BDF2 loop of :meth:`run` for a diagonal mass, fused to 10 NumPy calls a step.
+
+        Same equations as :meth:`step`, rearranged so that every combination is one product:
+        the history also carries z = s·m∘v (s = 1/(βk) of this system), so the free-row
+        right-hand side r = ẑ − R̂/k is one product over [F̂.., Ŝ, ẑ]; z⁺ = s·m∘v⁺ is the same
+        product that P_free = r − s·m∘v⁺ needs; one product with B makes [u⁺, F⁺.., S⁺, z⁺, v⁺];
+        the plate force k·Σ_plate(r − P) − Σ m v_c/β is one dot over the contiguous stretch of
+        ``work`` from r's plate entries to P's (rows r, P adjacent; zero weights in between).
+        Returns False (nothing done) when the factor cannot solve in place (SuperLU).
+        """
+        o, nb = self.o, self.nb
+        N, nf, npy, nt = o.perm.size, o.nf, o.npy, o.nt
+        ne = nb + 1  # history rows [u, F.., (S), z, v]
+        iz, iv = nb - 1, nb
+        work = np.zeros((ne + 4, N))  # [history (ne) | r | P | z⁺ | v⁺]
+        ir, iP, izn, ivn = ne, ne + 1, ne + 2, ne + 3
+        vf = work[ivn, :nf]
+        solve = sysm.factor.in_place_kernel(vf) if hasattr(sysm.factor, "in_place_kernel") \
+            else None
+        if solve is None:
+            return False
+        _, c0, _, mfs, _, mvc_b = self._prepare(sysm)
+        sm = sysm.scale * o.m
+        S = np.empty((2, ne, N))
+        for k in range(2):  # the start steps' states, with their z row
+            y = self.S[k]
+            S[k, :iz] = y[:iz]
+            S[k, iv] = y[nb - 1]
+            np.multiply(sm, y[nb - 1], out=S[k, iz])
+        work[ivn, nf:] = self.vc
+        work[izn, nf:] = sm[nf:] * self.vc  # z⁺ of the prescribed dofs: constant in the phase
+        B = np.zeros((ne, ne + 4))
+        B[0, 0], B[0, ivn] = 1.0, sysm.beta
+        idx = np.arange(1, iz)
+        B[idx, idx] = sysm.omega
+        B[idx, iP] = sysm.delta
+        B[iz, izn] = B[iv, ivn] = 1.0
+        cvec = np.append(-sysm.wb, 1.0)  # r = ẑ − Σ ω F̂/k (− Ŝ/k)
+        flat = work.reshape(-1)
+        seg = flat[ir * N + nf : iP * N + nf + npy]
+        w = np.zeros(seg.size)
+        w[:npy], w[N : N + npy] = sysm.k, -sysm.k
+        hb, S2, Yz = work[:ne].reshape(-1), S.reshape(2, -1), work[1:ne - 1]
+        r, r_f, zf, Pf = work[ir], work[ir, :nf], work[izn, :nf], work[iP, :nf]
+        Pt, vn, D, support = work[iP, nf : nf + nt], work[ivn], o.D, o.support
+        gathered = np.empty(support.size)
+        coef = (np.array([4.0 / 3.0, -1.0 / 3.0]), np.array([-1.0 / 3.0, 4.0 / 3.0]))
+        slots = (S[0], S[1])
+        dot, subtract, multiply, take = np.dot, np.subtract, np.multiply, np.take
+        cur = self.cur
+        for s in range(1, n + 1):
+            dot(coef[cur], S2, out=hb)  # hat = (4 y_n − y_{n−1})/3
+            cur = 1 - cur
+            dot(cvec, Yz, out=r)
+            subtract(r_f, c0, out=vf)
+            solve()
+            multiply(mfs, vf, out=zf)
+            subtract(r_f, zf, out=Pf)
+            if nt:
+                take(vn, support, out=gathered)
+                dot(D, gathered, out=Pt)
+            y = slots[cur]
+            dot(B, work, out=y)
+            if npy:
+                force[s] = dot(w, seg) - mvc_b
+            if hit[s]:
+                store(s, y)
+        for k in range(2):  # back to the [u, F.., (S), v] layout of the start steps
+            self.S[k, :iz] = S[k, :iz]
+            self.S[k, nb - 1] = S[k, iv]
+        self.cur = cur
+        return True
