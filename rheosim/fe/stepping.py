@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from rheosim.fe.linsys import PCGSolver, SPDFactor, choose_backend, rcm_order
+from rheosim.fe.linsys import PCGSolver, SPDFactor, choose_backend, rcm_order, release_free_heap
 from rheosim.physics.models import ParallelModel
 
 
@@ -146,6 +146,7 @@ def phase_system(
         K_ff = (scale * mass_ff + order.Mg_ff).tocsr()
         factor = SPDFactor(K_ff, choose_backend(K_ff, backend))
         del K_ff
+        release_free_heap()  # the factorization's scratch (peak memory)
     return PhaseSystem(order, beta, omega, delta, k, scale, factor, K_fc.tocsr(), omega / k)
 
 
