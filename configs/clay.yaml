@@ -5,9 +5,9 @@ geometry:
   height: 0.02       # m
   thickness: 0.03    # m (out of plane)
   # The plate-force factor g converges only to first order in the cell size (the stick plate's
-  # edges are stress singularities): g is 4.3 % too stiff on 24 × 8, 2.1 % on 48 × 16, 1.1 % on
-  # 96 × 32 (vs the extrapolated limit). 48 × 16 keeps a fit-force FE check to a few seconds.
-  mesh: {nx: 48, ny: 16, pattern: crossed}
+  # edges are stress singularities): vs the extrapolated limit g is 4.3 % too stiff on 24 × 8,
+  # 2.1 % on 48 × 16, 1.7 % on this 60 × 20 (its change under refinement stays below 1 %).
+  mesh: {nx: 60, ny: 20, pattern: crossed}
 
 material:            # the model `simulate` runs (here: the values that made the sample data);
                      # fits ignore E/c and write a fit file with the same block

@@ -10,7 +10,7 @@ made from the paper's own estimates:
 
 Geometry and protocol come from ``configs/<material>.yaml`` (a 60 × 20 mm block, 30 mm thick,
 a 20 mm stick plate at the centre, fixed floor, 1 mm/s for t_p = 5 s, t_h = 60 s, t_r = 200 s).
-The experiment is simulated on a mesh twice as fine as the config's (96 × 32 against 48 × 16
+The experiment is simulated on a mesh twice as fine as the config's (120 × 40 against 60 × 20
 cells) with dt = 0.01 s, so that a fit on the config's mesh does not meet its own
 discretisation (no inverse crime): the plate-force factor g converges to first order in the cell
 size, and the configs' g is about 1 % larger than the data's, so fitted moduli come out about
@@ -54,7 +54,7 @@ SAMPLES = {
         poisson=0.3353, seed=20260102, source="Table II, Japanese sweets, dual-moduli model",
     ),
 }
-DATA_MESH = (96, 32)  # cells; the configs use 48 × 16
+DATA_MESH = (120, 40)  # cells; the configs use 60 × 20
 FINE = [f"geometry.mesh.nx={DATA_MESH[0]}", f"geometry.mesh.ny={DATA_MESH[1]}", "solver.dt=0.01",
         "solver.output_interval=1"]
 FORCE_RATE = 50.0  # Hz
@@ -113,8 +113,8 @@ The configs that use them are `configs/clay.yaml` and `configs/sweets.yaml`.
 
 Setting (both): a 60 mm × 20 mm block, 30 mm thick; a 20 mm wide plate at the centre of the top
 surface (stick contact), fixed floor; the plate pushes at 1 mm/s for t_p = 5 s, holds for
-t_h = 60 s and is lifted; the block recovers for t_r = 200 s. Simulated on a **96 × 32** crossed
-mesh with dt = 0.01 s, twice as fine as the configs' 48 × 16 mesh, so that a fit does not meet
+t_h = 60 s and is lifted; the block recovers for t_r = 200 s. Simulated on a **120 × 40** crossed
+mesh with dt = 0.01 s, twice as fine as the configs' 60 × 20 mesh, so that a fit does not meet
 its own discretisation. The plate-force factor g (force per unit E and push speed, Eq. 31)
 converges to first order in the cell size (the stick plate's edges are stress singularities),
 so the configs' mesh is stiffer than the data's mesh: fits on the configs' mesh give moduli
@@ -130,7 +130,7 @@ Files per material:
   of the run, t = 265 s), with Gaussian tracking noise σ = 20 µm on every coordinate.
 
 | material | source | γ | E_i (Pa) | c_i (Pa·s) | α_i (Pa·s) | peak force (N) \
-| held / final depth (mm) | g on 96 × 32 / 48 × 16 (m) | g_data / g_config − 1 | seed |
+| held / final depth (mm) | g on 120 × 40 / 60 × 20 (m) | g_data / g_config − 1 | seed |
 |---|---|---|---|---|---|---|---|---|---|---|
 """
 

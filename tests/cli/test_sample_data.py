@@ -30,7 +30,7 @@ def test_sample_data_as_documented(sample: str) -> None:
     nominal = np.array([[x, y] for y in NOMINAL_Y for x in NOMINAL_X])
     # 56 coordinates estimate the 20 µm tracking noise to ~10 %; 30 % tolerance
     assert np.std(markers.initial - nominal) == pytest.approx(20e-6, rel=0.3)
-    mesh = rectangle_mesh(0.06, 0.02, 48, 16)  # the configs' mesh
+    mesh = rectangle_mesh(0.06, 0.02, 60, 20)  # the configs' mesh
     check_markers_inside(markers, mesh.nodes, mesh.triangles)
     # the held shape is pushed down under the plate, the final one partly recovered
     under = np.abs(markers.initial[:, 0] - 0.03) < 0.01
@@ -51,11 +51,11 @@ def test_configs_mesh_bias_against_the_data_mesh_is_small_and_documented() -> No
     from rheosim.workflow import build_mesh
 
     readme = (ROOT / "sample_data" / "README.md").read_text()
-    assert "**96 × 32**" in readme
+    assert "**120 × 40**" in readme
     for sample, gamma in (("clay", 0.2902), ("sweets", 0.3353)):
         loaded = load_config(ROOT / "configs" / f"{sample}.yaml")
         m = loaded.config.geometry.mesh
-        assert (m.nx, m.ny) == (48, 16)
+        assert (m.nx, m.ny) == (60, 20)
 
         def g(nx: int, ny: int, gamma: float = gamma) -> float:
             mesh = rectangle_mesh(0.06, 0.02, nx, ny, "crossed")
@@ -63,11 +63,11 @@ def test_configs_mesh_bias_against_the_data_mesh_is_small_and_documented() -> No
 
         g_config = QuasiStatic.build(build_mesh(loaded), 0.03, 0.02, 0.03).plate_force_factor(
             gamma)
-        g24, g96 = g(24, 8), g(96, 32)
-        assert g_config == pytest.approx(g(48, 16), rel=1e-12)
-        # first order: the change from 24×8 to 48×16 is twice that from 48×16 to 96×32 (±15 %)
-        assert (g24 - g_config) / (g_config - g96) == pytest.approx(2.0, rel=0.15)
-        bias = g96 / g_config - 1
+        g_coarse, g_fine = g(30, 10), g(120, 40)
+        assert g_config == pytest.approx(g(60, 20), rel=1e-12)
+        # first order: the change from 30×10 to 60×20 is twice that from 60×20 to 120×40 (±15 %)
+        assert (g_coarse - g_config) / (g_config - g_fine) == pytest.approx(2.0, rel=0.15)
+        bias = g_fine / g_config - 1
         assert -0.015 < bias < -0.005  # ~1 % stiff, as documented
         row = next(line for line in readme.splitlines() if line.startswith(f"| {sample} |"))
         documented = float(re.search(r"\| ([+-]\d+\.\d+) % \|", row).group(1)) / 100

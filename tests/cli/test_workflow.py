@@ -1,9 +1,9 @@
 """The paper's whole workflow through the CLI on both sample experiments (CliRunner).
 
-The sample data were made by scripts/make_sample_data.py with the FE engine on a 96 x 32 mesh
+The sample data were made by scripts/make_sample_data.py with the FE engine on a 120 x 40 mesh
 (dt = 0.01 s) from the paper's parameters, with 0.5 % force noise and 20 µm marker noise; the
-fits here run on the configs' 48 x 16 mesh. Tolerances therefore cover the discretisation gap
-between the two meshes (g is ~1.05 % larger on 48 x 16, so fitted moduli come out ~1 % low, and
+fits here run on the configs' 60 x 20 mesh. Tolerances therefore cover the discretisation gap
+between the two meshes (g is ~0.85 % larger on 60 x 20, so fitted moduli come out ~1 % low, and
 γ moves by ~0.002) plus the noise, not just the noise. The run is shared by the tests of one
 sample (module fixture).
 """
@@ -78,7 +78,7 @@ def test_free_force_fit_returns_table_one_set_one(workflow) -> None:
     # the reported uncertainty is honest: the truth lies within the mesh systematic error of the
     # fit file plus 3 standard errors (the SEs alone, noise only, would miss it by ~6 SE)
     sys_rel = fits["free"]["fit"]["mesh_check"]["mesh_systematic_rel"]
-    assert 0.01 < sys_rel < 0.03  # 48 x 16: ~2 % (first-order convergence of g)
+    assert 0.01 < sys_rel < 0.03  # 60 x 20: ~1.7 % (first-order convergence of g)
     for k, values in (("E", truth["E"]), ("c", c_true)):
         for i, v_true in enumerate(values, start=1):
             p = f["parameters"][f"{k}{i}"]
