@@ -165,8 +165,9 @@ class Stepper:
     of contiguous rows, and the prescribed part of v⁺ is written once. All views are made once
     here: a step is ~15 short vector operations plus the back-substitution. With a lumped mass
     and the banded factor, the BDF2 steps run in :meth:`_run_lumped`, fused to 10 NumPy calls
-    (measured 20×10: 19 → 15 µs a step, back-substitution ~8 µs; at 40×20 and up the
-    back-substitution dominates and the two loops cost the same).
+    (measured interleaved on the bench protocol, best of 5: 20×10 16.3 → 15.7 µs a step with a
+    ~7.5 µs back-substitution; 40×20 61-62 µs either way, where the back-substitution and the
+    vector work dominate).
     """
 
     def __init__(self, order: Ordering, n_blocks: int, vc: np.ndarray, lumped: bool) -> None:
