@@ -158,6 +158,11 @@ class Experiment(_Strict):
     final_time: float | None = Field(
         None, gt=0, description="time of the final-shape measurement, s (default: end of run)"
     )
+    marker_tolerance: float | None = Field(
+        None, gt=0, description="how far a marker's initial position may lie outside the body "
+        "and be taken as the nearest boundary point, m (default: 5 × the marker noise that "
+        "fit-shape estimates from the held-shape residuals)"
+    )
 
 
 class Bounds(_Strict):
@@ -195,6 +200,11 @@ class Fit(_Strict):
     starts: int = Field(16, ge=1, le=1000, description="number of multi-start initial guesses")
     weights: Weights = Field(default_factory=Weights,
                              description="joint mode: λ = shape / (force + shape)")
+    mesh: Literal["continuum", "as-given"] = Field(
+        "continuum", description="continuum: constants of the specimen (g, held-shape field "
+        "and Σc extrapolated to zero cell size from the mesh and two uniform refinements) | "
+        "as-given: constants of the FE model on the given mesh (the paper's Tables I-II)"
+    )
 
 
 class RunConfig(_Strict):

@@ -32,3 +32,15 @@ class DataError(RheosimError):
 
 class FitError(RheosimError):
     """A parameter estimation that cannot be carried out with the given data or options."""
+
+
+class MarkerOutsideError(DataError):
+    """A marker's initial position lies farther outside the body than the projection tolerance.
+
+    Carries ``index`` (0-based marker), ``distance`` and ``tolerance`` (m) so that the edge layer
+    can name the file row.
+    """
+
+    def __init__(self, message: str, index: int, distance: float, tolerance: float) -> None:
+        super().__init__(message)
+        self.index, self.distance, self.tolerance = int(index), float(distance), float(tolerance)

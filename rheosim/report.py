@@ -114,6 +114,17 @@ def _parameter_label(name: str, dual: bool) -> str:
 def _mesh_row(block: dict | None) -> list[list[str]]:
     if not block:
         return []
+    if "g_mesh_change" not in block:  # continuum constants (fit.mesh: continuum)
+        rows = [["mesh uncertainty of moduli (in the 95 % intervals)",
+                 f"± {100 * block['mesh_systematic_rel']:.3f} %", ""]]
+        if "g_given_mesh" in block:
+            rows.insert(0, ["g on the given mesh → continuum (observed order), m",
+                            f"{block['g_given_mesh']:.5g} → {block['g']:.5g} "
+                            f"({block['g_order']:.2f})", sci(block["g_mesh_se"], 2)])
+            rows += [["mesh uncertainty of γ", f"± {block['poisson_mesh_se']:.4f}", ""],
+                     ["mesh uncertainty of Σc, Pa·s", f"± {sci(block['viscosity_sum_mesh_se'])}",
+                      ""]]
+        return rows
     return [["g change under uniform mesh refinement", f"{100 * block['g_mesh_change']:+.2f} %",
              ""],
             ["mesh systematic error of moduli and Σc (not in the SEs)",
@@ -166,7 +177,12 @@ def _shape_statistics(path: Path, fit: dict) -> str:
              f"{s['residual_depth'] * 1e3:.4f}", ""],
             ["held / final RMS marker error, µm", f"{s['held_rms'] * 1e6:.1f} / "
              f"{s['final_rms'] * 1e6:.1f}", ""],
-            ["markers", str(s["n_markers"]), ""],
+            ["markers (projected onto the outline; farthest, µm)",
+             f"{s['n_markers']} ({s.get('n_projected', 0)}; "
+             f"{s.get('max_projection_distance', 0.0) * 1e6:.1f})", ""],
+            ["marker noise σ̂ / projection tolerance, µm",
+             f"{(s.get('marker_noise') or 0.0) * 1e6:.1f} / "
+             f"{(s.get('marker_tolerance') or 0.0) * 1e6:.1f}", ""],
             ["plate-force factor g, m", f"{s['g']:.5g}", f"{s.get('g_se', 0.0):.2g}"],
             *_mesh_row(fit.get("mesh_check"))]
     return f"**Shape fit** (`{path.name}`):\n\n" + _table(["quantity", "value", "standard error"],

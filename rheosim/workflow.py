@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from rheosim.config import LoadedConfig, load_config, material_model
-from rheosim.data import ForceData, MarkerData, check_markers_inside, read_force, read_markers
-from rheosim.errors import ConfigError
+from rheosim.data import ForceData, MarkerData, read_force, read_markers
+from rheosim.errors import ConfigError, DataError
 from rheosim.results import (
     Results,
     atomic_output,
@@ -116,8 +116,38 @@ def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
         force = read_force(loaded.resolve(exp.force))
     if exp is not None and exp.markers is not None:
         markers = read_markers(loaded.resolve(exp.markers))
-        check_markers_inside(markers, mesh.nodes, mesh.triangles)
+        check_marker_positions(markers, mesh, exp.marker_tolerance)
     return force, markers
+
+
+def marker_error(markers: MarkerData, exc) -> DataError:
+    """A fit layer's MarkerOutsideError as a one-line error naming the markers file's row."""
+    k = exc.index
+    line = markers.lines[k] if k < len(markers.lines) else f"marker {k + 1}"
+    x, y = markers.initial[k]
+    return DataError(f"{markers.path}:{line}: columns x0,y0: marker at ({x:g}, {y:g}) m: {exc}")
+
+
+def check_marker_positions(markers: MarkerData, mesh, tolerance: float | None) -> None:
+    """Refuse markers farther outside the body than ``experiment.marker_tolerance`` (m).
+
+    Without a configured tolerance only gross outliers (farther than ``GROSS_FRACTION`` of the
+    body's smaller side: a unit or coordinate mistake) are refused here; fit-shape then applies
+    the tolerance derived from the marker noise (``rheosim.fit.markers``).
+    """
+    from rheosim.errors import MarkerOutsideError
+    from rheosim.fit.markers import GROSS_FRACTION, project_markers
+
+    proj = project_markers(mesh, markers.initial)
+    x0, y0, x1, y1 = mesh.bounding_box
+    try:
+        if tolerance is not None:
+            proj.check(float(tolerance), "experiment.marker_tolerance")
+        else:
+            proj.check(GROSS_FRACTION * min(x1 - x0, y1 - y0),
+                       f"{GROSS_FRACTION:g} of the body's smaller side")
+    except MarkerOutsideError as exc:
+        raise marker_error(markers, exc) from None
 
 
 def input_files(loaded: LoadedConfig, *extra: Path | str | None) -> list[Path]:
@@ -213,11 +243,12 @@ def simulated_markers(res: Results) -> dict[str, np.ndarray] | None:
     """
     if res.markers is None:
         return None
-    from rheosim.fe.mesh import TriMesh, interpolate
+    from rheosim.fe.mesh import TriMesh
+    from rheosim.fit.markers import marker_displacements
 
     mesh = TriMesh(res.nodes, res.triangles)
     x0 = res.markers["initial"]
-    return {key: x0 + interpolate(mesh, shape - res.nodes, x0)
+    return {key: x0 + marker_displacements(mesh, shape - res.nodes, x0)
             for key, shape in (("held", res.held_shape), ("final", res.final_shape))}
 
 

@@ -31,7 +31,7 @@ from rheosim.config import (
     material_block,
     material_model,
 )
-from rheosim.errors import ConfigError
+from rheosim.errors import ConfigError, MarkerOutsideError
 from rheosim.results import check_output_file, write_yaml
 from rheosim.workflow import (
     Progress,
@@ -40,6 +40,7 @@ from rheosim.workflow import (
     build_mesh,
     input_files,
     load_experiment,
+    marker_error,
     plate_center,
 )
 
@@ -81,7 +82,7 @@ def _header(loaded: LoadedConfig, kind: str) -> dict:
 
 
 def _force_fit(loaded: LoadedConfig, force, g: float, layers: int, viscosity_sum=None,
-               g_se: float = 0.0, shape=None):
+               g_se: float = 0.0, shape=None, g_mesh_se: float = 0.0):
     """Eq. 33 fit with the config's fit options; ``g_se`` propagates γ's uncertainty and
     ``shape`` (the ShapeFit g came from) carries its mesh check and warnings into the result."""
     from rheosim.fit.force import fit_force
@@ -91,11 +92,44 @@ def _force_fit(loaded: LoadedConfig, force, g: float, layers: int, viscosity_sum
     return fit_force(force.time, force.force, g, p.speed, p.push_time, p.hold_time,
                      n_layers=layers, dashpot=f.dashpot, viscosity_sum=viscosity_sum,
                      seed=f.seed, n_starts=f.starts, bounds=f.bounds.relaxation_time,
-                     g_se=g_se, shape=shape)
+                     g_se=g_se, shape=shape, g_mesh_se=g_mesh_se)
+
+
+def _plate_force_factor(quasi, gamma: float, shape, mesh: str) -> tuple[float, float]:
+    """g (m) for the force fit and its mesh standard uncertainty (m).
+
+    From the shape fit when one is given (its g is the continuum's or the given mesh's, as that
+    fit was run); else at the config's γ: continuum by refinement and extrapolation
+    (``fit.mesh: continuum``) or on the given mesh (``as-given``, no mesh uncertainty).
+    """
+    if shape is not None:
+        return float(shape.g), 0.0  # fit_force takes the mesh uncertainty from the shape fit
+    if mesh == "continuum":
+        from rheosim.fe.extrapolate import RefinementLevels
+
+        cp = RefinementLevels.build(quasi).push(gamma)
+        return cp.g, cp.g_uncertainty
+    return float(quasi.plate_force_factor(gamma)), 0.0
 
 
 def mesh_check_block(result) -> dict | None:
     """The mesh-discretisation check of g (from a ShapeFit or ForceFit) for the fit: block."""
+    if getattr(result, "mesh", None) == "continuum":
+        return {"method": "continuum: g, v̂ at the markers and Σc from the given mesh and two "
+                          "nested uniform refinements, Richardson-extrapolated (h^1, h^2 "
+                          "eliminated); mesh uncertainty = |two-term − first-order estimate|",
+                "g": float(result.g), "g_mesh_se": float(result.g_mesh_se),
+                "g_given_mesh": float(result.g_given_mesh),
+                "g_levels": [float(v) for v in result.g_levels],
+                "g_order": float(result.g_order),
+                "mesh_systematic_rel": float(result.mesh_systematic_rel),
+                "poisson_mesh_se": float(result.poisson_mesh_se),
+                "viscosity_sum_mesh_se": float(result.viscosity_sum_mesh_se)}
+    if getattr(result, "mesh_rel_se", 0.0) > 0.0:
+        return {"method": "continuum (see the shape fit)", "g": float(result.g),
+                "mesh_systematic_rel": float(result.mesh_rel_se),
+                "note": "relative mesh uncertainty of every modulus, combined with the standard "
+                        "errors in the 95 % intervals"}
     change = getattr(result, "g_mesh_change", None)
     if change is None:
         return None
@@ -112,6 +146,15 @@ def mesh_check_block(result) -> dict | None:
 
 def mesh_rows(result) -> list[tuple[str, str]]:
     """Summary rows of the mesh check (none when it was not run)."""
+    if getattr(result, "mesh", None) == "continuum":
+        return [("g on the given mesh / continuum",
+                 f"{result.g_given_mesh:.6g} / {result.g:.6g} m (observed order "
+                 f"{result.g_order:.2f})"),
+                ("mesh uncertainty of moduli (in the 95 % intervals)",
+                 f"± {100 * result.mesh_systematic_rel:.3f} %")]
+    if getattr(result, "mesh_rel_se", 0.0) > 0.0:
+        return [("mesh uncertainty of moduli (in the 95 % intervals)",
+                 f"± {100 * result.mesh_rel_se:.3f} %")]
     if getattr(result, "g_mesh_change", None) is None:
         return []
     return [("g change under mesh refinement", f"{100 * result.g_mesh_change:+.2f} %"),
@@ -157,11 +200,15 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
     cfg = loaded.config
     mesh, quasi, force, markers = _prepare(loaded, need_markers=True)
     p = cfg.protocol
-    shape = fit_shape(quasi, markers, force.time, force.force, p.speed, p.push_time,
-                      p.hold_time, poisson_bounds=cfg.fit.bounds.poisson)
+    try:
+        shape = fit_shape(quasi, markers, force.time, force.force, p.speed, p.push_time,
+                          p.hold_time, poisson_bounds=cfg.fit.bounds.poisson, mesh=cfg.fit.mesh,
+                          marker_tolerance=cfg.experiment.marker_tolerance)
+    except MarkerOutsideError as exc:
+        raise marker_error(_marker_file(loaded), exc) from None
     if progress:
         progress(0.5)
-    recovery = _force_fit(loaded, force, shape.g, cfg.fit.layers)
+    recovery = _force_fit(loaded, force, shape.g, cfg.fit.layers, shape=shape)
     shape = correct_viscosity_sum(shape, recovery.model, p.push_time, p.hold_time,
                                   recovery_fit=recovery)
     if progress:
@@ -178,16 +225,39 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
     write_yaml(output, {"material": material, "fit": fit},
                header=f"rheosim fit-shape of {loaded.path} (material: config's branches with "
                       "the fitted Poisson's ratio)")
-    rows = [("Poisson's ratio γ", f"{shape.poisson:.4f} ± {shape.poisson_se:.4f}"),
-            ("Σc (Eq. 34)", f"{shape.viscosity_sum:.4e} ± {shape.viscosity_sum_se:.2e} Pa·s"),
+    rows = [("Poisson's ratio γ", _with_mesh(shape, "poisson", "{:.4f}", "")),
+            ("Σc (Eq. 34)", _with_mesh(shape, "viscosity_sum", "{:.4e}", " Pa·s")),
             ("finite-time correction of Σc",
              f"{100 * shape.correction:+.2f} ± {100 * shape.correction_se:.2f} % (SE in Σc's)"),
             ("residual depth (measured → limit)",
              f"{shape.residual_depth_measured:.4e} → {shape.residual_depth:.4e} m"),
             ("held / final RMS marker error", f"{shape.held_rms:.3e} / {shape.final_rms:.3e} m"),
-            ("markers", str(shape.n_markers)), ("plate-force factor g", _fmt(shape.g, "m")),
+            ("markers (projected onto the outline; farthest)",
+             f"{shape.n_markers} ({shape.n_projected}; {shape.max_projection_distance:.2e} m)"),
+            ("marker noise σ̂ / projection tolerance",
+             f"{shape.marker_noise:.2e} / {shape.marker_tolerance:.2e} m"),
+            ("plate-force factor g", _with_mesh(shape, "g", "{:.6g}", " m")),
             *mesh_rows(shape)]
     return Summary("fit-shape", rows, [Path(output)], list(shape.warnings))
+
+
+def _with_mesh(shape, name: str, fmt: str, unit: str) -> str:
+    """"value ± SE (mesh ± u) [95 %: lo, hi]" of a continuum shape fit, else "value ± SE"."""
+    value, se = getattr(shape, name), getattr(shape, f"{name}_se")
+    text = f"{fmt.format(value)} ± {se:.2e}{unit}"
+    if getattr(shape, "mesh", "as-given") != "continuum":
+        return text
+    mesh_se = getattr(shape, f"{name}_mesh_se")
+    half = 1.959964 * float(np.hypot(se, mesh_se))
+    return (f"{text}, mesh ± {mesh_se:.2e}  [95 %: {fmt.format(value - half)}, "
+            f"{fmt.format(value + half)}]")
+
+
+def _marker_file(loaded: LoadedConfig):
+    """The markers CSV of a config as read by the edge (for error rows)."""
+    from rheosim.data import read_markers
+
+    return read_markers(loaded.resolve(loaded.config.experiment.markers))
 
 
 def _shape_from_file(path: Path | str):
@@ -260,12 +330,12 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     mesh, quasi, force, markers = _prepare(loaded, need_markers=False)  # markers if given
     p = cfg.protocol
     gamma = shape.poisson if shape is not None else cfg.material.poisson
-    g = float(quasi.plate_force_factor(gamma))
+    g, g_mesh_se = _plate_force_factor(quasi, gamma, shape, cfg.fit.mesh)
     g_se = float(shape.g_se) if shape is not None else 0.0  # γ given in the config: exact
     fit: dict = {**_header(loaded, "force"), "mode": mode, "poisson": float(gamma),
                  "poisson_source": str(shape_fit) if shape is not None else "config"}
     if mode == "viscosity-sum" and viscosity_sum is not None:
-        ff = _force_fit(loaded, force, g, n, viscosity_sum, g_se)
+        ff = _force_fit(loaded, force, g, n, viscosity_sum, g_se, g_mesh_se=g_mesh_se)
     elif mode == "viscosity-sum":
         from rheosim.fit.pipeline import fit_force_with_shape
 
@@ -276,7 +346,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
                                   p.hold_time, n_layers=n, dashpot=f.dashpot, seed=f.seed,
                                   n_starts=f.starts, bounds=f.bounds.relaxation_time)
     else:
-        ff = _force_fit(loaded, force, g, n, g_se=g_se, shape=shape)
+        ff = _force_fit(loaded, force, g, n, g_se=g_se, shape=shape, g_mesh_se=g_mesh_se)
     model = ff.model
     if mode == "viscosity-sum":
         fit["viscosity_sum_used"] = float(ff.viscosity_sum)

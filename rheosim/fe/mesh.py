@@ -272,10 +272,10 @@ def node_sets(
     )
 
 
-def locate_points(
+def locate_points_or_none(
     mesh: TriMesh, points: np.ndarray, tol: float = 1e-9
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Element containing each point and the point's barycentric coordinates there.
+    """Element containing each point (−1 outside the body) and its barycentric coordinates.
 
     A KD-tree on element centroids proposes the nearest candidates; a vectorised barycentric
     test decides; the few points not resolved that way are tested against all elements.
@@ -288,11 +288,8 @@ def locate_points(
 
     Returns
     -------
-    element_index : shape (m,) int; barycentric : shape (m, 3), rows sum to 1.
-
-    Raises
-    ------
-    MeshError naming the first point (index and position) that lies outside the body.
+    element_index : shape (m,) int, −1 for points outside; barycentric : shape (m, 3), rows sum
+    to 1 (zeros for points outside).
     """
     pts = np.asarray(points, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 2:
@@ -324,7 +321,21 @@ def locate_points(
         ok = score[np.arange(idx.size), best] >= -tol
         elem[idx[ok]] = best[ok]
         bary[idx[ok]] = lam[np.arange(idx.size)[ok], best[ok]]
+    return elem, bary
+
+
+def locate_points(
+    mesh: TriMesh, points: np.ndarray, tol: float = 1e-9
+) -> tuple[np.ndarray, np.ndarray]:
+    """As :func:`locate_points_or_none`, for points that must all lie inside the body.
+
+    Raises
+    ------
+    MeshError naming the first point (index and position) that lies outside the body.
+    """
+    elem, bary = locate_points_or_none(mesh, points, tol)
     if (elem < 0).any():
+        pts = np.asarray(points, dtype=float)
         bad = int(np.flatnonzero(elem < 0)[0])
         raise MeshError(
             f"point {bad} at ({pts[bad, 0]:.6g}, {pts[bad, 1]:.6g}) m lies outside the body; "

@@ -31,11 +31,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from rheosim.errors import ProtocolError
 from rheosim.fe.assembly import connection_matrices, stiffness_per_modulus
 from rheosim.fe.constraints import BoundaryDofs, boundary_dofs
+from rheosim.fe.linsys import solve_spd
 from rheosim.fe.mesh import NodeSets, TriMesh, node_sets
 from rheosim.physics.models import ParallelModel
 
@@ -151,7 +151,7 @@ class QuasiStatic:
             v = np.zeros(n)
             v[self.dofs.plate_y] = -1.0
             rhs = -(K[free][:, fixed] @ v[fixed])
-            v[free] = spla.splu(K[free][:, free].tocsc(), permc_spec="MMD_AT_PLUS_A").solve(rhs)
+            v[free] = solve_spd(K[free][:, free], rhs)
             g = -float((K[self.dofs.plate_y] @ v).sum())
             self._cache[key] = (v, g)
         return self._cache[key]

@@ -106,6 +106,7 @@ def fit_force(
     g_se: float = 0.0,
     viscosity_sum_se: float = 0.0,
     shape=None,
+    g_mesh_se: float = 0.0,
 ) -> ForceFit:
     """Fit n Maxwell layers (and optionally a parallel dashpot) to a measured plate force (Eq. 33).
 
@@ -130,7 +131,11 @@ def fit_force(
         warm-started refits at Σc(1 ± ``SUM_STEP``). g's and Σc's errors are treated as
         independent (their correlation through γ̂ is neglected). 0 = Σc exact.
     shape : the ShapeFit g came from (optional); its mesh check (``g_mesh_change``,
-        ``mesh_systematic_rel``, ``warnings``) is copied into the result.
+        ``mesh_systematic_rel``, ``warnings``) is copied into the result, and for a continuum
+        shape fit its mesh uncertainty (of g; with Σc fixed, the larger of g's and Σc's) goes
+        into the intervals (:func:`with_mesh_uncertainty`).
+    g_mesh_se : mesh standard uncertainty of a continuum g, m (when g did not come from
+        ``shape``); 0 = none. Reported as ``mesh_rel_se`` and combined into the intervals only.
 
     Returns
     -------
@@ -244,7 +249,31 @@ def fit_force(
         fit = replace(fit, g_mesh_change=shape.g_mesh_change,
                       mesh_systematic_rel=shape.mesh_systematic_rel,
                       warnings=tuple(shape.warnings))
+        if getattr(shape, "mesh", "as-given") == "continuum":
+            rel = float(shape.g_mesh_se) / float(shape.g)
+            if prob.fixed_sum is not None and shape.viscosity_sum > 0:
+                rel = max(rel, float(shape.viscosity_sum_mesh_se) / float(shape.viscosity_sum))
+            g_mesh_se = max(float(g_mesh_se), rel * float(g))
+    if g_mesh_se > 0.0:
+        fit = with_mesh_uncertainty(fit, float(g_mesh_se) / float(g))
     return fit
+
+
+def with_mesh_uncertainty(fit: ForceFit, mesh_rel: float) -> ForceFit:
+    """Add the continuum extrapolation's remaining uncertainty to a fit's intervals.
+
+    Every fitted modulus scales as 1/g (the model is linear in g·c, and with Σc fixed Σc scales
+    as 1/g too), so a relative mesh uncertainty u of g (``rheosim.fe.extrapolate``) gives each
+    parameter the mesh standard uncertainty θ·u, fully correlated between parameters. Rule of
+    the reported 95 % intervals: log space, exp(log θ ± q·√((SE/θ)² + u²)), q the t quantile of
+    the fit — the statistical SE and the mesh uncertainty combined in quadrature. The SEs
+    themselves stay statistical; ``mesh_rel_se`` = u is reported beside them.
+    """
+    values = np.asarray(fit.values, dtype=float)
+    total = np.hypot(np.asarray(fit.standard_errors, dtype=float), values * mesh_rel)
+    q = stats.t_quantile(max(fit.n_samples - fit.n_free, 1))
+    lo, hi = stats.log_interval(values, total, q)
+    return replace(fit, ci95_low=lo, ci95_high=hi, mesh_rel_se=float(mesh_rel))
 
 
 def _natural_values(prob: ForceProblem, log_rates: np.ndarray, c: np.ndarray) -> np.ndarray:

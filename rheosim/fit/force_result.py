@@ -66,6 +66,7 @@ class ForceFit:
     g_mesh_change: float | None = None
     mesh_systematic_rel: float | None = None
     warnings: tuple[str, ...] = ()
+    mesh_rel_se: float = 0.0
 
     def predict(self, t: np.ndarray) -> np.ndarray:
         """Fitted plate force in N at times ``t`` (s, ≤ t_p + t_h)."""
@@ -110,6 +111,9 @@ class ForceFit:
             "mesh_systematic_rel": None if self.mesh_systematic_rel is None
             else float(self.mesh_systematic_rel),
             "warnings": [str(w) for w in self.warnings],
+            "mesh_rel_se": float(self.mesh_rel_se),
+            "ci95_rule": "exp(log θ ± q·√((SE/θ)² + mesh_rel_se²)), q the t quantile"
+            if self.mesh_rel_se > 0 else "exp(log θ ± q·SE/θ), q the t quantile",
             "n_starts": int(self.n_starts),
             "start_costs_N2": [float(v) for v in self.start_costs],
             "n_reached_best": int(self.n_reached_best),

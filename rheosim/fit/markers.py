@@ -13,8 +13,19 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
-from rheosim.errors import DataError, MeshError
-from rheosim.fe.mesh import TriMesh, locate_points
+from rheosim.errors import DataError, MarkerOutsideError, MeshError
+from rheosim.fe.boundary import nearest_boundary_points
+from rheosim.fe.mesh import TriMesh, locate_points, locate_points_or_none
+
+#: Data-derived projection tolerance: this many times the estimated marker noise σ̂ (per
+#: coordinate). The outside distance of a boundary marker is |normal noise| ~ |N(0, σ)|, which
+#: exceeds 5σ with probability 6e-7.
+TOLERANCE_NOISE_FACTOR = 5.0
+#: A projection farther than this many σ̂ is reported as a warning (P(|N(0,1)| > 3) = 0.3 %).
+WARN_NOISE_FACTOR = 3.0
+#: Before the noise is known (reading the data): markers farther outside than this fraction of
+#: the body's smaller side are refused at once (a unit or coordinate mistake, not noise).
+GROSS_FRACTION = 0.02
 
 
 def _positions(values, name: str) -> np.ndarray:
@@ -68,6 +79,70 @@ class MarkerData:
         return int(self.initial.shape[0])
 
 
+@dataclass(frozen=True)
+class MarkerProjection:
+    """Initial marker positions as used by the fits: outside markers moved onto the outline.
+
+    ``points`` (m, 2) in m: the measured initial positions, except that a position outside the
+    body is replaced by the nearest point of the body's boundary (the marker was painted on the
+    outline and photographed with noise); ``distance`` (m,) in m: how far each measured position
+    lay outside (0 inside). The measured held and final displacements are kept as measured.
+    """
+
+    points: np.ndarray
+    distance: np.ndarray
+
+    @property
+    def n_projected(self) -> int:
+        """Number of markers that were outside and projected."""
+        return int(np.count_nonzero(self.distance > 0.0))
+
+    @property
+    def max_distance(self) -> float:
+        """Largest projection distance, m (0 when none was outside)."""
+        return float(self.distance.max()) if self.distance.size else 0.0
+
+    def check(self, tolerance: float, source: str) -> None:
+        """Raise MarkerOutsideError for the farthest marker if it lies beyond ``tolerance`` (m).
+
+        ``source`` says where the tolerance came from (for the message's remedy).
+        """
+        if self.distance.size == 0 or self.max_distance <= tolerance:
+            return
+        k = int(np.argmax(self.distance))
+        n_far = int(np.count_nonzero(self.distance > tolerance))
+        more = f" ({n_far} markers are beyond it)" if n_far > 1 else ""
+        raise MarkerOutsideError(
+            f"marker {k + 1} lies {self.distance[k]:.3g} m outside the body, beyond the "
+            f"projection tolerance {tolerance:.3g} m ({source}){more}; check its position and "
+            "units, or set experiment.marker_tolerance (m)", k, self.distance[k], tolerance)
+
+
+def project_markers(mesh: TriMesh, initial: np.ndarray) -> MarkerProjection:
+    """Move markers outside the body onto its nearest boundary point (see MarkerProjection)."""
+    pts = _positions(initial, "initial")
+    elem, _ = locate_points_or_none(mesh, pts)
+    out = np.flatnonzero(elem < 0)
+    points, dist = pts.copy(), np.zeros(len(pts))
+    if out.size:
+        near, d = nearest_boundary_points(mesh, pts[out])
+        points[out], dist[out] = near, np.maximum(d, np.finfo(float).tiny)
+    return MarkerProjection(points, dist)
+
+
+def marker_noise(residuals: np.ndarray) -> float:
+    """Marker noise σ̂ (m, per coordinate of one photographed position) from held residuals.
+
+    A held-shape residual r = (held − initial) − model holds the noise of two photographed
+    positions, Var r = 2σ² per coordinate; σ̂ = 1.4826·MAD(r)/√2 (the median absolute deviation
+    ignores a few gross markers, which would inflate an RMS estimate and hence the tolerance).
+    """
+    r = np.asarray(residuals, dtype=float).ravel()
+    if r.size == 0:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(r - np.median(r))) / np.sqrt(2.0))
+
+
 def marker_operator(mesh: TriMesh, points: np.ndarray) -> sparse.csr_matrix:
     """Sparse interpolation matrix W (m, n_nodes): marker values = W @ nodal values.
 
@@ -89,11 +164,14 @@ def marker_operator(mesh: TriMesh, points: np.ndarray) -> sparse.csr_matrix:
 
 
 def marker_displacements(mesh: TriMesh, displacement: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Displacements (m, 2) in m of markers at initial ``points`` from nodal ``displacement``."""
+    """Displacements (m, 2) in m of markers at initial ``points`` from nodal ``displacement``.
+
+    A point outside the body is taken at its nearest boundary point (:func:`project_markers`).
+    """
     u = np.asarray(displacement, dtype=float)
     if u.shape != (mesh.n_nodes, 2):
         raise DataError(f"displacement must have shape ({mesh.n_nodes}, 2), got {u.shape}")
-    return marker_operator(mesh, points) @ u
+    return marker_operator(mesh, project_markers(mesh, points).points) @ u
 
 
 def rms_distance(a: np.ndarray, b: np.ndarray) -> float:

@@ -69,9 +69,10 @@ def fit_experiment(
     n_starts: int = 8,
     max_iter: int = 20,
     rtol: float = 1e-6,
+    mesh: str = "continuum",
 ) -> ExperimentFit:
     """Run steps 1-4 of the module docstring (arguments as in fit_shape and fit_force)."""
-    shape0 = fit_shape(quasi, markers, time, force, speed, push_time, hold_time)
+    shape0 = fit_shape(quasi, markers, time, force, speed, push_time, hold_time, mesh=mesh)
     kw = dict(n_layers=n_layers, dashpot=dashpot, seed=seed, n_starts=n_starts)
     free = fit_force(time, force, shape0.g, speed, push_time, hold_time, g_se=shape0.g_se,
                      shape=shape0, **kw)

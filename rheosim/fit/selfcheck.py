@@ -24,7 +24,7 @@ from rheosim.fe.protocol import push_hold_release
 from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fe.solver import simulate
 from rheosim.fit.force import surrogate_force
-from rheosim.fit.markers import MarkerData, marker_operator, rms_distance
+from rheosim.fit.markers import MarkerData, marker_operator, project_markers, rms_distance
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import recovery_strain, residual_strain
 
@@ -109,7 +109,7 @@ def selfcheck(
     fe_f = np.interp(t, sim.time, sim.plate_force)
     quasi = QuasiStatic.build(mesh, thickness, plate_width, plate_center, contact, floor)
     sur_f = surrogate_force(model, t, quasi.plate_force_factor(poisson), speed, push_time)
-    W = marker_operator(mesh, markers.initial)
+    W = marker_operator(mesh, project_markers(mesh, markers.initial).points)
     w = W @ quasi.push_velocity(poisson, 1.0)
     held_fe = markers.initial + W @ (sim.held_shape - sim.initial_shape)
     final_fe = markers.initial + W @ (sim.final_shape - sim.initial_shape)

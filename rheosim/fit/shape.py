@@ -49,9 +49,20 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from rheosim.errors import DataError, FitError
+from rheosim.fe.extrapolate import ORDERS, ContinuumPush, RefinementLevels, richardson
 from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fe.refine import refine_uniform
-from rheosim.fit.markers import MarkerData, marker_operator, rms_distance
+from rheosim.fit.markers import (
+    GROSS_FRACTION,
+    TOLERANCE_NOISE_FACTOR,
+    WARN_NOISE_FACTOR,
+    MarkerData,
+    MarkerProjection,
+    marker_noise,
+    marker_operator,
+    project_markers,
+    rms_distance,
+)
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import recovery_strain, residual_strain
 
@@ -63,6 +74,16 @@ MESH_WARN = 0.01
 CORRECTION_WARNING = "the finite-time correction of Σc"
 #: Step in log θ of the central differences of log κ (delta method of the correction's SE).
 KAPPA_STEP = 1e-4
+#: What the constants answer for: the continuum (default), or the FE model on the given mesh
+#: (with or without the single-refinement check of g).
+MESH_MODES = ("continuum", "as-given", "as-given-unchecked")
+#: The continuum correction of v̂ and g is computed at the current γ̂ and held fixed while γ is
+#: refitted; it is recomputed at the new γ̂ if γ̂ moved by more than this (it varies slowly with γ).
+CONTINUUM_REEVALUATE = 0.01
+#: At most this many continuum evaluations (each: one solve per mesh level).
+CONTINUUM_MAX_EVALUATIONS = 3
+#: Observed orders of g outside this range warn that the levels are not yet asymptotic.
+ORDER_RANGE = (0.3, 2.5)
 
 
 @dataclass(frozen=True)
@@ -106,10 +127,23 @@ class ShapeFit:
     g_extrapolated: float | None = None
     mesh_systematic_rel: float | None = None
     warnings: tuple[str, ...] = ()
+    mesh: str = "as-given"
+    poisson_mesh_se: float = 0.0
+    g_mesh_se: float = 0.0
+    viscosity_sum_mesh_se: float = 0.0
+    g_given_mesh: float | None = None
+    g_levels: tuple[float, ...] = ()
+    g_order: float | None = None
+    marker_noise: float | None = None
+    marker_tolerance: float | None = None
+    marker_tolerance_source: str | None = None
+    n_projected: int = 0
+    max_projection_distance: float = 0.0
 
     def __post_init__(self) -> None:
         # A ShapeFit rebuilt from its YAML (lists) keeps the tuple type (hashable, immutable).
         object.__setattr__(self, "warnings", tuple(str(w) for w in self.warnings))
+        object.__setattr__(self, "g_levels", tuple(float(v) for v in self.g_levels))
         if self.viscosity_sum_se_uncorrected is None:
             object.__setattr__(self, "viscosity_sum_se_uncorrected", self.viscosity_sum_se)
 
@@ -119,8 +153,22 @@ class ShapeFit:
                for k, v in self.__dict__.items()}
         out["n_markers"] = int(self.n_markers)
         out["n_evaluations"] = int(self.n_evaluations)
+        out["n_projected"] = int(self.n_projected)
         out["warnings"] = list(self.warnings)
+        out["g_levels"] = [float(v) for v in self.g_levels]
         return out
+
+    def interval(self, name: str) -> tuple[float, float]:
+        """95 % interval of ``poisson`` or ``viscosity_sum`` with the mesh uncertainty.
+
+        Rule: value ± 1.96·√(SE² + u_mesh²), the statistical SE and the mesh's standard
+        uncertainty (module docstring of ``rheosim.fe.extrapolate``) combined in quadrature.
+        """
+        value = float(getattr(self, name))
+        se = float(getattr(self, f"{name}_se"))
+        mesh_se = float(getattr(self, f"{name}_mesh_se"))
+        half = 1.959964 * float(np.hypot(se, mesh_se))
+        return value - half, value + half
 
 
 def mesh_check(quasi: QuasiStatic, poisson: float, g: float) -> dict:
@@ -200,6 +248,29 @@ def recovery_fraction(model: ParallelModel, push_time: float, hold_time: float,
     return float(recovery_strain(model, 1.0, push_time, hold_time, final_time)) / limit
 
 
+@dataclass(frozen=True)
+class _HeldModel:
+    """The held-shape model of step 1: held displacement = V t_p · (v̂_mesh(γ) + offset).
+
+    ``offset`` (m, 2) is the continuum correction of v̂ at the markers (0 on the given mesh);
+    ``g_ratio`` the continuum correction of g (g = g_ratio · g_mesh(γ)).
+    """
+
+    offset: np.ndarray | float = 0.0
+    g_ratio: float = 1.0
+
+
+def _continuum_models(levels: RefinementLevels, gamma: float, points: np.ndarray
+                      ) -> tuple[_HeldModel, _HeldModel, ContinuumPush]:
+    """Two-term (best) and first-order (for the uncertainty) continuum models at γ."""
+    cp = levels.push(gamma, points)
+    base_f, base_g = cp.field_levels[0], cp.g_levels[0]
+    first_f = richardson(cp.field_levels, ORDERS[:1])
+    first_g = float(richardson(np.asarray(cp.g_levels), ORDERS[:1]))
+    return (_HeldModel(cp.field - base_f, cp.g / base_g),
+            _HeldModel(first_f - base_f, first_g / base_g), cp)
+
+
 def fit_shape(
     quasi: QuasiStatic,
     markers: MarkerData,
@@ -211,8 +282,10 @@ def fit_shape(
     recovery_model: ParallelModel | None = None,
     poisson_bounds: tuple[float, float] = (0.0, 0.499),
     xatol: float = 1e-5,
-    refine: bool = True,
+    mesh: str = "continuum",
     recovery_fit=None,
+    marker_tolerance: float | None = None,
+    levels: RefinementLevels | None = None,
 ) -> ShapeFit:
     """Fit γ to the held shape and Σc to the residual shape (module docstring, steps 1-4).
 
@@ -225,16 +298,23 @@ def fit_shape(
     recovery_model : model whose recovery curve corrects a final shape measured at a finite time
         (``markers.final_time``); None = no correction (κ = 1).
     poisson_bounds : search interval of γ. xatol : absolute tolerance on γ.
-    refine : also solve g on the uniformly refined mesh at γ̂ (one solve with 4× the elements)
-        and report the mesh systematic (module docstring); False leaves those fields None.
+    mesh : "continuum" (default): γ, g and Σc of the continuum, with the mesh error removed by
+        nested refinement and Richardson extrapolation and its remainder estimated (module
+        docstring); "as-given": of the FE model on the given mesh (the paper's Tables I-II), with
+        g's change under one uniform refinement reported; "as-given-unchecked": the same without
+        the refined solve.
     recovery_fit : the ForceFit whose model is ``recovery_model`` (its covariance gives
         ``correction_se``); None = correction treated as exact.
+    marker_tolerance : how far (m) a marker's initial position may lie outside the body and be
+        taken as the nearest boundary point; None = ``TOLERANCE_NOISE_FACTOR`` × the marker
+        noise estimated from the held-shape residuals (``rheosim.fit.markers``).
+    levels : the refinement levels of ``quasi`` (built here when None; pass them to reuse).
 
     Returns
     -------
     ShapeFit (γ and its curvature standard error, g at γ̂ with the standard error γ̂ gives it,
     Σc with its standard error from marker noise, γ̂ and force noise, residual depths, correction
-    size, RMS shape errors).
+    size, RMS shape errors, mesh uncertainties, marker projection).
     """
     t0 = _time.perf_counter()
     lo, hi = (float(b) for b in poisson_bounds)
@@ -243,31 +323,56 @@ def fit_shape(
                        f"{poisson_bounds}")
     if not (np.isfinite(speed) and speed > 0 and push_time > 0 and hold_time >= 0):
         raise FitError("speed and push_time must be > 0 and hold_time >= 0")
-    W = marker_operator(quasi.mesh, markers.initial)
+    if mesh not in MESH_MODES:
+        raise FitError(f"mesh must be one of {MESH_MODES}, got {mesh!r}")
+    x0, y0, x1, y1 = quasi.mesh.bounding_box
+    size = min(x1 - x0, y1 - y0)
+    proj = project_markers(quasi.mesh, markers.initial)
+    if marker_tolerance is not None:
+        proj.check(float(marker_tolerance), "experiment.marker_tolerance")
+    else:
+        proj.check(GROSS_FRACTION * size, f"{GROSS_FRACTION:g} of the body's smaller side, "
+                   "before the marker noise is known")
+    W = marker_operator(quasi.mesh, proj.points)
     depth = speed * push_time
     held_disp = markers.held - markers.initial
     n_eval = 0
 
-    def unit_field(gamma: float) -> np.ndarray:
+    def unit_field(gamma: float, model: _HeldModel) -> np.ndarray:
         nonlocal n_eval
         n_eval += 1
-        return W @ quasi.push_velocity(gamma, 1.0)
+        return W @ quasi.push_velocity(gamma, 1.0) + model.offset
 
-    def sse(gamma: float) -> float:
-        r = held_disp - depth * unit_field(gamma)
+    def sse(gamma: float, model: _HeldModel) -> float:
+        r = held_disp - depth * unit_field(gamma, model)
         return float(np.sum(r * r))
 
-    opt = minimize_scalar(sse, bounds=(lo, hi), method="bounded", options={"xatol": xatol})
-    gamma = float(opt.x)
-    s_min = sse(gamma)
+    def fit_gamma(model: _HeldModel) -> float:
+        opt = minimize_scalar(sse, bounds=(lo, hi), args=(model,), method="bounded",
+                              options={"xatol": xatol})
+        return float(opt.x)
+
+    best = alt = _HeldModel()
+    gamma = fit_gamma(best)
+    cp = None
+    if mesh == "continuum":
+        levels = levels if levels is not None else RefinementLevels.build(quasi)
+        for _ in range(CONTINUUM_MAX_EVALUATIONS):
+            best, alt, cp = _continuum_models(levels, gamma, proj.points)
+            new = fit_gamma(best)
+            moved = abs(new - gamma)
+            gamma = new
+            if moved < CONTINUUM_REEVALUATE:
+                break
+    s_min = sse(gamma, best)
     h = min(CURVATURE_STEP, 0.5 * (gamma - lo), 0.5 * (hi - gamma))
-    curv = (sse(gamma + h) - 2.0 * s_min + sse(gamma - h)) / h**2
+    curv = (sse(gamma + h, best) - 2.0 * s_min + sse(gamma - h, best)) / h**2
     n_obs = 2 * markers.n
     sigma2 = s_min / max(n_obs - 1, 1)
     gamma_se = float(np.sqrt(2.0 * sigma2 / curv)) if curv > 0 else float("inf")
 
-    w = unit_field(gamma)
-    g = float(quasi.plate_force_factor(gamma))
+    w = unit_field(gamma, best)
+    g = best.g_ratio * float(quasi.plate_force_factor(gamma))
     final_disp = markers.final - markers.initial
 
     def depth_of(wk: np.ndarray) -> float:
@@ -282,20 +387,22 @@ def fit_shape(
     s_m_se = float(np.sqrt(np.sum(r_final**2) / max(n_obs - 1, 1) / ww))
     # γ's uncertainty reaches g and, through the push pattern, s_m: propagate it (the same
     # γ̂ ± h solves as the curvature, cached by the quasi-static solver).
-    g_p, g_n = quasi.plate_force_factor(gamma + h), quasi.plate_force_factor(gamma - h)
+    g_p = best.g_ratio * quasi.plate_force_factor(gamma + h)
+    g_n = best.g_ratio * quasi.plate_force_factor(gamma - h)
     g_se = abs(g_p - g_n) / (2 * h) * gamma_se
-    dlog_gs = (np.log(g_p * depth_of(unit_field(gamma + h)))
-               - np.log(g_n * depth_of(unit_field(gamma - h)))) / (2 * h)
+    dlog_gs = (np.log(g_p * depth_of(unit_field(gamma + h, best)))
+               - np.log(g_n * depth_of(unit_field(gamma - h, best)))) / (2 * h)
     # δlog Σc = −(k δγ + a), a = wᵀ(e_f − e_0)/(wᵀw s_m) the direct marker noise of s_m. The
     # initial-position noise e_0 enters both δγ and a, so Cov(δγ, a) = σ_0² J_γᵀw /(J_γᵀJ_γ wᵀw s_m)
     # with J_γ = V t_p ∂w/∂γ and σ_0² = half the residual variance (equal noise in every shape).
-    J_g = depth * (unit_field(gamma + h) - unit_field(gamma - h)) / (2 * h)
+    J_g = depth * (unit_field(gamma + h, best) - unit_field(gamma - h, best)) / (2 * h)
     cov_ga = 0.5 * sigma2 * float(np.sum(J_g * w)) / (float(np.sum(J_g * J_g)) * ww * s_m)
     var = (s_m_se / s_m) ** 2 + (dlog_gs * gamma_se) ** 2 + 2 * dlog_gs * cov_ga
     sum_rel_se = float(np.sqrt(max(var, (s_m_se / s_m) ** 2 * 1e-4)))
     F_int, F_int_se = force_integral(time, force, push_time + hold_time, return_se=True)
     sum_rel_se = float(np.hypot(sum_rel_se, F_int_se / F_int))
     sum_unc = F_int / (g * s_m)
+    noise = marker_noise(held_disp - depth * w)
     fit = ShapeFit(
         poisson=gamma, poisson_se=gamma_se, g=g, g_se=float(g_se), force_integral=F_int,
         viscosity_sum=sum_unc, viscosity_sum_se=sum_unc * sum_rel_se,
@@ -304,13 +411,62 @@ def fit_shape(
         held_rms=rms_distance(markers.held, markers.initial + depth * w),
         final_rms=rms_distance(markers.final, markers.initial + s_m * w),
         n_markers=markers.n, n_evaluations=n_eval, wall_time=0.0,
-        viscosity_sum_se_uncorrected=sum_unc * sum_rel_se,
+        viscosity_sum_se_uncorrected=sum_unc * sum_rel_se, mesh=mesh,
+        marker_noise=noise, **_projection_fields(proj, marker_tolerance, noise, size),
     )
-    if refine:
-        fit = replace(fit, **mesh_check(quasi, gamma, g))
+    if cp is not None:
+        gamma_alt = fit_gamma(alt)
+        g_alt = alt.g_ratio * float(quasi.plate_force_factor(gamma_alt))
+        sum_alt = F_int / (g_alt * depth_of(unit_field(gamma_alt, alt)))
+        fit = replace(fit, **_continuum_fields(fit, cp, gamma_alt, g_alt, sum_alt,
+                                               float(quasi.plate_force_factor(gamma))))
+    elif mesh == "as-given":
+        check = mesh_check(quasi, gamma, g)
+        fit = replace(fit, **{**check, "warnings": fit.warnings + check["warnings"]})
     if recovery_model is not None:
         fit = correct_viscosity_sum(fit, recovery_model, push_time, hold_time, recovery_fit)
     return replace(fit, wall_time=_time.perf_counter() - t0)
+
+
+def _projection_fields(proj: MarkerProjection, tolerance: float | None, noise: float,
+                       size: float) -> dict:
+    """Projection tolerance (given or from the noise), its check, and the ShapeFit fields."""
+    if tolerance is None:
+        tol = max(TOLERANCE_NOISE_FACTOR * noise, 1e-6 * size)
+        source = f"{TOLERANCE_NOISE_FACTOR:g} × the marker noise estimated from the held shape"
+        proj.check(tol, source)
+    else:
+        tol, source = float(tolerance), "experiment.marker_tolerance"
+    warn = ()
+    if proj.n_projected and proj.max_distance > WARN_NOISE_FACTOR * noise:
+        warn = (f"{proj.n_projected} markers lay outside the body and were projected onto it, "
+                f"the farthest by {proj.max_distance:.3g} m = "
+                f"{proj.max_distance / max(noise, 1e-300):.1f} × the marker noise "
+                f"({noise:.3g} m): check those markers' positions",)
+    return {"n_projected": proj.n_projected, "max_projection_distance": proj.max_distance,
+            "marker_tolerance": tol, "marker_tolerance_source": source, "warnings": warn}
+
+
+def _continuum_fields(fit: ShapeFit, cp: ContinuumPush, gamma_alt: float, g_alt: float,
+                      sum_alt: float, g_given: float) -> dict:
+    """Mesh uncertainties (two-term vs first-order extrapolation) and the levels' figures."""
+    g_mesh = abs(fit.g - g_alt)
+    order = cp.g_order
+    warn = list(fit.warnings)
+    if g_mesh > MESH_WARN * fit.g:
+        warn.append(f"the continuum extrapolation of g is uncertain by {100 * g_mesh / fit.g:.1f}%"
+                    " (moduli and Σc scale as 1/g): refine the config's mesh")
+    if not (ORDER_RANGE[0] <= order <= ORDER_RANGE[1]):
+        warn.append(f"g's observed convergence order over the mesh levels is {order:.2f}, "
+                    f"outside [{ORDER_RANGE[0]}, {ORDER_RANGE[1]}]: the mesh may be too coarse "
+                    "for the extrapolation; refine the config's mesh")
+    return {"poisson_mesh_se": abs(fit.poisson - gamma_alt), "g_mesh_se": g_mesh,
+            "viscosity_sum_mesh_se": abs(fit.viscosity_sum - sum_alt),
+            "mesh_systematic_rel": g_mesh / fit.g, "g_given_mesh": g_given,
+            "g_levels": cp.g_levels, "g_order": order,
+            "g_refined": g_given * cp.g_levels[1] / cp.g_levels[0],
+            "g_mesh_change": cp.g_levels[1] / cp.g_levels[0] - 1.0,
+            "g_extrapolated": fit.g, "warnings": tuple(warn)}
 
 
 def correct_viscosity_sum(fit: ShapeFit, recovery_model: ParallelModel, push_time: float,
@@ -335,8 +491,10 @@ def correct_viscosity_sum(fit: ShapeFit, recovery_model: ParallelModel, push_tim
         warn.append(f"{CORRECTION_WARNING} is poorly determined: {100 * correction:+.1f}% ± "
                     f"{100 * kappa * rel_kappa:.1f}% (the recovery fit's slow layer is uncertain;"
                     " measure the final shape later, hold longer, or give a recovery history)")
+    mesh_rel = fit.viscosity_sum_mesh_se / fit.viscosity_sum
     return replace(fit, residual_depth=s_inf, recovery_fraction=kappa, viscosity_sum=vsum,
                    viscosity_sum_se=vsum * float(np.hypot(rel_unc, rel_kappa)),
+                   viscosity_sum_mesh_se=vsum * mesh_rel,
                    correction=correction, correction_se=kappa * rel_kappa, warnings=tuple(warn))
 
 

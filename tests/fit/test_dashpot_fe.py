@@ -20,7 +20,7 @@ def exp():
 
 def test_noise_free_five_element_recovery(exp):
     f, md = exp.noisy(np.random.default_rng(0), force_noise=0.0, marker_noise=0.0)
-    r = fit_experiment(exp.quasi, md, exp.time, f, V, T_P, T_H, dashpot=True)
+    r = fit_experiment(exp.quasi, md, exp.time, f, V, T_P, T_H, dashpot=True, mesh="as-given")
     assert r.free.parameter_names == ("E1", "E2", "c1", "c2", "c_d")
     np.testing.assert_allclose(r.free.values, VALUES, rtol=0.005)
     assert r.shape.viscosity_sum == pytest.approx(TRUTH.viscosity_sum, rel=0.005)  # c1+c2+c_d
@@ -28,7 +28,7 @@ def test_noise_free_five_element_recovery(exp):
 
 def test_noisy_five_element_recovery_within_reported_errors(exp):
     f, md = exp.noisy(np.random.default_rng(1))
-    r = fit_experiment(exp.quasi, md, exp.time, f, V, T_P, T_H, dashpot=True)
+    r = fit_experiment(exp.quasi, md, exp.time, f, V, T_P, T_H, dashpot=True, mesh="as-given")
     tol = np.maximum(3 * r.free.standard_errors, 0.01 * VALUES)
     assert np.all(np.abs(r.free.values - VALUES) <= tol)
     assert r.shape.viscosity_sum == pytest.approx(TRUTH.viscosity_sum, rel=0.03)

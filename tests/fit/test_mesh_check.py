@@ -75,7 +75,7 @@ def coarse_shape_fit():
     md = MarkerData(pts, pts + V * T_P * w, pts + 0.4 * V * T_P * w)
     t = np.linspace(0.0, T_P + T_H, 651)
     f = np.where(t < T_P, 0.3 * t / T_P, 0.3 * np.exp(-(t - T_P) / 20.0))
-    return fit_shape(q, md, t, f, V, T_P, T_H)
+    return fit_shape(q, md, t, f, V, T_P, T_H, mesh="as-given")
 
 
 def test_shape_fit_reports_the_mesh_systematic_beside_the_se(coarse_shape_fit):
@@ -93,7 +93,7 @@ def test_shape_fit_reports_the_mesh_systematic_beside_the_se(coarse_shape_fit):
     assert back.warnings == fit.warnings and back.mesh_systematic_rel == fit.mesh_systematic_rel
 
 
-def test_refine_false_skips_the_check(coarse_shape_fit):
+def test_unchecked_as_given_skips_the_check(coarse_shape_fit):
     pts = marker_points()
     q = QuasiStatic.build(rectangle_mesh(0.06, 0.02, 12, 4, "crossed"), THICKNESS, PLATE_WIDTH,
                           PLATE_CENTER)
@@ -101,6 +101,6 @@ def test_refine_false_skips_the_check(coarse_shape_fit):
     md = MarkerData(pts, pts + V * T_P * w, pts + 0.4 * V * T_P * w)
     t = np.linspace(0.0, T_P + T_H, 651)
     f = np.where(t < T_P, 0.3 * t / T_P, 0.3 * np.exp(-(t - T_P) / 20.0))
-    fit = fit_shape(q, md, t, f, V, T_P, T_H, refine=False)
+    fit = fit_shape(q, md, t, f, V, T_P, T_H, mesh="as-given-unchecked")
     assert fit.g_refined is None and fit.warnings == ()
     assert fit.viscosity_sum == pytest.approx(coarse_shape_fit.viscosity_sum, rel=1e-9)

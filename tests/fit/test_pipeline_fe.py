@@ -27,7 +27,7 @@ def runs():
     out = []
     for _ in range(20):
         f, md = exp.noisy(rng)
-        out.append((fit_experiment(exp.quasi, md, exp.time, f, V, T_P, T_H), f, md))
+        out.append((fit_experiment(exp.quasi, md, exp.time, f, V, T_P, T_H, mesh="as-given"), f, md))
     return exp, out
 
 
@@ -64,7 +64,7 @@ def test_constrained_fit_carries_the_sum_uncertainty(runs):
 def test_fit_force_with_shape_reports_both_sums(runs):
     exp, out = runs
     _, f, md = out[0]
-    shape = fit_shape(exp.quasi, md, exp.time, f, V, T_P, T_H)
+    shape = fit_shape(exp.quasi, md, exp.time, f, V, T_P, T_H, mesh="as-given")
     free = fit_force(exp.time, f, shape.g, V, T_P, T_H, g_se=shape.g_se, shape=shape)
     shape = correct_viscosity_sum(shape, free.model, T_P, T_H, free)  # what fit-shape writes
     fit = fit_force_with_shape(exp.time, f, shape, V, T_P, T_H)

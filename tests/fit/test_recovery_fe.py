@@ -26,7 +26,7 @@ def exp():
 
 def _fit(exp, rng, **noise):
     f, md = exp.noisy(rng, **noise)
-    return fit_experiment(exp.quasi, md, exp.time, f, V, T_P, T_H), f, md
+    return fit_experiment(exp.quasi, md, exp.time, f, V, T_P, T_H, mesh="as-given"), f, md
 
 
 def _truth_vector():
@@ -119,7 +119,7 @@ def test_final_shape_measured_before_recovery_completes_is_corrected():
     # 0.5% covers FE time stepping and inertia).
     early = simulate_experiment(TRUTH, GAMMA, recovery_time=2.0)
     f, md = early.noisy(np.random.default_rng(0), force_noise=0.0, marker_noise=0.0)
-    r = fit_experiment(early.quasi, md, early.time, f, V, T_P, T_H)
+    r = fit_experiment(early.quasi, md, early.time, f, V, T_P, T_H, mesh="as-given")
     assert r.shape.viscosity_sum_uncorrected / TRUTH.viscosity_sum - 1 < -0.01
     assert r.shape.viscosity_sum == pytest.approx(TRUTH.viscosity_sum, rel=0.005)
     assert r.shape.correction > 0.01 and r.shape.recovery_fraction > 1.01
