@@ -15,12 +15,14 @@ expansion Q_h = Q + a h + b h^2 + … is the energy-functional expansion of a co
 singularity of exponent 1/2 plus the smooth part; the remaining error is the next term. The
 same extrapolation is applied to v̂ at fixed points (the markers), coordinate by coordinate.
 
-Uncertainty. The standard uncertainty of an extrapolated value is taken as the change from the
-first-order estimate of the two finest levels (2 Q_{h/4} − Q_{h/2}) to the two-term one:
-|Q_{12} − Q_1|. That is the size of the h^2 term the first-order estimate leaves in, a
-conservative bound of what the two-term estimate leaves (measured on the block above: g's
-two-term estimate from 40 × 20 … 160 × 80 is 0.06% from the five-level limit, the uncertainty
-0.14%).
+Uncertainty. The standard uncertainty of an extrapolated value is taken as ``SAFETY`` (3) times
+the change from the first-order estimate of the two finest levels (2 Q_{h/4} − Q_{h/2}) to the
+two-term one: 3·|Q_{12} − Q_1|, the size of the h^2 term the first-order estimate leaves in
+with the safety factor of a grid convergence index whose orders are assumed rather than
+observed. Measured against independent references 4-16 × finer (tests/fit/test_continuum.py):
+g's two-term error on 40 × 20 and 30 × 10 meshes is 0.01-0.2 %, within |Q_{12} − Q_1| itself;
+for γ (through the marker field, which near the plate edges converges more slowly) the error
+reached 2-3 × |γ_{12} − γ_1| on a 30 × 10 mesh, hence the factor.
 
 Cost: the three levels have 1, 4 and 16 times the base mesh's elements; the h/4 solve dominates
 (banded Cholesky after RCM; 51,682 dofs in 0.7 s on this project's 2-core machine).
@@ -68,9 +70,14 @@ def richardson(values: np.ndarray, orders: Sequence[float] = ORDERS) -> np.ndarr
     return T[-1]
 
 
+#: Safety factor on |Q_{12} − Q_1| (Roache's grid convergence index uses 1.25 with an observed
+#: order and 3 without one; the expansion's orders are assumed here, not observed: 3).
+SAFETY = 3.0
+
+
 def extrapolation_uncertainty(values: np.ndarray) -> np.ndarray:
-    """Standard uncertainty |Q_{12} − Q_1| of :func:`richardson` (module docstring), same shape."""
-    return np.abs(richardson(values, ORDERS) - richardson(values, ORDERS[:1]))
+    """Standard uncertainty SAFETY·|Q_{12} − Q_1| of :func:`richardson` (module docstring)."""
+    return SAFETY * np.abs(richardson(values, ORDERS) - richardson(values, ORDERS[:1]))
 
 
 def observed_order(values: Sequence[float]) -> float:

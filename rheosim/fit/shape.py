@@ -47,9 +47,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import minimize_scalar
+from scipy.special import ndtri
 
 from rheosim.errors import DataError, FitError
-from rheosim.fe.extrapolate import ORDERS, ContinuumPush, RefinementLevels, richardson
+from rheosim.fe.extrapolate import ORDERS, SAFETY, ContinuumPush, RefinementLevels, richardson
 from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fe.refine import refine_uniform
 from rheosim.fit.markers import (
@@ -82,6 +83,8 @@ MESH_MODES = ("continuum", "as-given", "as-given-unchecked")
 CONTINUUM_REEVALUATE = 0.01
 #: At most this many continuum evaluations (each: one solve per mesh level).
 CONTINUUM_MAX_EVALUATIONS = 3
+#: Chance that pure marker noise triggers the projection warning.
+WARN_PROBABILITY = 0.01
 #: Observed orders of g outside this range warn that the levels are not yet asymptotic.
 ORDER_RANGE = (0.3, 2.5)
 
@@ -438,7 +441,10 @@ def _projection_fields(proj: MarkerProjection, tolerance: float | None, noise: f
     else:
         tol, source = float(tolerance), "experiment.marker_tolerance"
     warn = ()
-    if proj.n_projected and proj.max_distance > WARN_NOISE_FACTOR * noise:
+    # Under pure noise the farthest of m outside distances exceeds z·σ with probability ≈
+    # 2m(1 − Φ(z)); warn at the z of WARN_PROBABILITY (z ≈ 3.6 for 37 markers).
+    z = max(WARN_NOISE_FACTOR, -float(ndtri(WARN_PROBABILITY / (2 * max(proj.distance.size, 1)))))
+    if proj.n_projected and proj.max_distance > z * noise:
         warn = (f"{proj.n_projected} markers lay outside the body and were projected onto it, "
                 f"the farthest by {proj.max_distance:.3g} m = "
                 f"{proj.max_distance / max(noise, 1e-300):.1f} × the marker noise "
@@ -450,7 +456,7 @@ def _projection_fields(proj: MarkerProjection, tolerance: float | None, noise: f
 def _continuum_fields(fit: ShapeFit, cp: ContinuumPush, gamma_alt: float, g_alt: float,
                       sum_alt: float, g_given: float) -> dict:
     """Mesh uncertainties (two-term vs first-order extrapolation) and the levels' figures."""
-    g_mesh = abs(fit.g - g_alt)
+    g_mesh = SAFETY * abs(fit.g - g_alt)
     order = cp.g_order
     warn = list(fit.warnings)
     if g_mesh > MESH_WARN * fit.g:
@@ -460,8 +466,8 @@ def _continuum_fields(fit: ShapeFit, cp: ContinuumPush, gamma_alt: float, g_alt:
         warn.append(f"g's observed convergence order over the mesh levels is {order:.2f}, "
                     f"outside [{ORDER_RANGE[0]}, {ORDER_RANGE[1]}]: the mesh may be too coarse "
                     "for the extrapolation; refine the config's mesh")
-    return {"poisson_mesh_se": abs(fit.poisson - gamma_alt), "g_mesh_se": g_mesh,
-            "viscosity_sum_mesh_se": abs(fit.viscosity_sum - sum_alt),
+    return {"poisson_mesh_se": SAFETY * abs(fit.poisson - gamma_alt), "g_mesh_se": g_mesh,
+            "viscosity_sum_mesh_se": SAFETY * abs(fit.viscosity_sum - sum_alt),
             "mesh_systematic_rel": g_mesh / fit.g, "g_given_mesh": g_given,
             "g_levels": cp.g_levels, "g_order": order,
             "g_refined": g_given * cp.g_levels[1] / cp.g_levels[0],
