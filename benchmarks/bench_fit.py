@@ -1,6 +1,7 @@
 """Benchmarks of the fits (printed, never asserted). Targets on the 2-core machine (issue 4):
-fit-force, two layers, 5,000 samples, with multi-start: ≤ 50 ms; fit-shape (γ and Σc) on a
-40×20 mesh: ≤ 1 s. Run alone with ``python benchmarks/bench_fit.py``.
+fit-force, two layers, 5,000 samples, with multi-start: ≤ 50 ms (issue 8: the fit inside
+fit-force ≤ 0.1 s); fit-shape (γ and Σc, continuum extrapolation) on a 40×20 mesh: ≤ 2 s.
+Run alone with ``python benchmarks/bench_fit.py``.
 """
 
 from __future__ import annotations
@@ -45,13 +46,21 @@ def bench_force(repeats: int = 15) -> None:
 
 
 def bench_shape(nx: int = 40, ny: int = 20, repeats: int = 3) -> None:
+    """fit-shape on continuum-like data (fields of a 4× finer mesh) in both mesh modes.
+
+    Target (issue 8): fit-shape ≤ 2 s on a 40 × 20 mesh with the continuum extrapolation.
+    """
+    from rheosim.fe.extrapolate import RefinementLevels
+
     mesh = rectangle_mesh(0.06, 0.02, nx, ny, pattern="crossed", x_breaks=(0.02, 0.04))
+    fine = rectangle_mesh(0.06, 0.02, 4 * nx, 4 * ny, pattern="crossed", x_breaks=(0.02, 0.04))
     gamma = 0.33
-    ref = QuasiStatic.build(mesh, 0.03, 0.02, 0.03)
-    x = np.linspace(0.0013, 0.0587, 13)
-    X, Y = np.meshgrid(x, np.linspace(0.0011, 0.0193, 5))
-    pts = np.column_stack([X.ravel(), Y.ravel()])
-    vhat = marker_operator(mesh, pts) @ ref.push_velocity(gamma, 1.0)
+    ref = QuasiStatic.build(fine, 0.03, 0.02, 0.03)
+    top = np.column_stack([np.linspace(0.0024, 0.0576, 25), np.full(25, 0.02)])
+    ys = np.linspace(0.002, 0.018, 6)
+    pts = np.vstack([top, np.column_stack([np.zeros(6), ys]), np.column_stack([np.full(6, 0.06),
+                                                                               ys])])
+    vhat = marker_operator(fine, pts) @ ref.push_velocity(gamma, 1.0)
     model = ParallelModel(E=(1.5e4, 4e4), c=(3e5, 4e4))
     rng = np.random.default_rng(1)
     e = [20e-6 * rng.standard_normal(pts.shape) for _ in range(3)]
@@ -59,21 +68,24 @@ def bench_shape(nx: int = 40, ny: int = 20, repeats: int = 3) -> None:
                     pts + residual_scale(model, V, T_P, T_H) * vhat + e[2])
     tt = np.linspace(0.0, T_P + T_H, 1301)
     f = surrogate_force(model, tt, ref.plate_force_factor(gamma), V, T_P)
-    builds, fits, fit = [], [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        quasi = QuasiStatic.build(mesh, 0.03, 0.02, 0.03)  # fresh: no cached solves
-        t1 = time.perf_counter()
-        fit = fit_shape(quasi, md, tt, f, V, T_P, T_H)
-        t2 = time.perf_counter()
-        builds.append(t1 - t0)
-        fits.append(t2 - t1)
-    print(f"fit-shape  {nx}x{ny} crossed mesh ({mesh.n_nodes} nodes), {md.n} markers: "
-          f"fit {np.median(fits):.3f} s + build {np.median(builds):.3f} s = "
-          f"{np.median(fits) + np.median(builds):.3f} s (target <= 1 s); "
-          f"{fit.n_evaluations} elastic solves + 1 on the refined mesh (g_mesh_change "
-          f"{fit.g_mesh_change:+.2%}); γ = {fit.poisson:.4f} ± {fit.poisson_se:.4f}, "
-          f"Σc error {fit.viscosity_sum / model.viscosity_sum - 1:+.2%}")
+    for mode in ("continuum", "as-given"):
+        builds, fits, cpu, fit = [], [], [], None
+        for _ in range(repeats):
+            t0, c0 = time.perf_counter(), time.process_time()
+            quasi = QuasiStatic.build(mesh, 0.03, 0.02, 0.03)  # fresh: no cached solves
+            t1 = time.perf_counter()
+            fit = fit_shape(quasi, md, tt, f, V, T_P, T_H, mesh=mode)
+            t2 = time.perf_counter()
+            builds.append(t1 - t0)
+            fits.append(t2 - t1)
+            cpu.append(time.process_time() - c0)
+        levels = RefinementLevels.build(QuasiStatic.build(mesh, 0.03, 0.02, 0.03))
+        dofs = "/".join(str(2 * q.mesh.n_nodes) for q in levels.levels)
+        print(f"fit-shape  {nx}x{ny} {mode:9s} ({dofs} dofs on the levels), {md.n} outline "
+              f"markers ({fit.n_projected} projected): {np.median(fits) + np.median(builds):.3f}"
+              f" s wall, CPU {np.median(cpu):.3f} s (target <= 2 s); {fit.n_evaluations} base "
+              f"solves; γ = {fit.poisson:.4f} ± {fit.poisson_se:.4f} (truth {gamma}, 4× finer "
+              f"mesh), g {fit.g:.5g} m (4× finer mesh: {ref.plate_force_factor(gamma):.5g})")
 
 
 def main() -> None:

@@ -4,10 +4,10 @@ geometry:
   width: 0.06        # m
   height: 0.02       # m
   thickness: 0.03    # m (out of plane)
-  # The plate-force factor g converges only to first order in the cell size (the stick plate's
-  # edges are stress singularities): vs the extrapolated limit g is 4.3 % too stiff on 24 × 8,
-  # 2.1 % on 48 × 16, 1.7 % on this 60 × 20 (its change under refinement stays below 1 %).
-  mesh: {nx: 60, ny: 20, pattern: crossed}
+  # g converges slowly (the stick plate's edges are singular): on this mesh it is ~2 % too stiff.
+  # Fits (fit.mesh: continuum) also solve on two uniform refinements of it and extrapolate g,
+  # the held-shape field and Σc to zero cell size: they give the specimen's constants.
+  mesh: {nx: 40, ny: 20, pattern: crossed}
 
 material:            # the model `simulate` runs (here: the values that made the sample data);
                      # fits ignore E/c and write a fit file with the same block

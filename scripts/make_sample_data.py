@@ -1,4 +1,4 @@
-"""Generate the synthetic sample experiments in ``sample_data/`` with rheosim's FE engine.
+"""Generate the synthetic sample experiments in ``sample_data/``: data without any mesh error.
 
 The paper's experiments (Wang & Hirai, Fig. 5) are not public, so rheosim ships synthetic ones
 made from the paper's own estimates:
@@ -10,22 +10,27 @@ made from the paper's own estimates:
 
 Geometry and protocol come from ``configs/<material>.yaml`` (a 60 × 20 mm block, 30 mm thick,
 a 20 mm stick plate at the centre, fixed floor, 1 mm/s for t_p = 5 s, t_h = 60 s, t_r = 200 s).
-The experiment is simulated on a mesh twice as fine as the config's (120 × 40 against 60 × 20
-cells) with dt = 0.01 s, so that a fit on the config's mesh does not meet its own
-discretisation (no inverse crime): the plate-force factor g converges to first order in the cell
-size, and the configs' g is about 1 % larger than the data's, so fitted moduli come out about
-1 % low -- an honest, documented mesh bias (the README table gives both g).
+
+The data are those of the continuum, not of any mesh, so that a fit meets neither its own
+discretisation nor another mesh's: the plate-force factor g and the unit push field v̂ at the
+markers are solved on a 96 × 32 crossed mesh and its two uniform refinements (~197,000 dofs)
+and Richardson-extrapolated to zero cell size (``rheosim.fe.extrapolate``; the configs' mesh is
+2.4 × coarser than the coarsest of these). Quasi-statically (``rheosim.fe.quasistatic``) the
+plate force is g times the 1D stress at strain rate V (Eqs. 31-32, dual moduli through the
+loading viscosities), the held displacement V t_p·v̂ and the final one ε(T + τ)·v̂ with ε the
+model's exact stress-free recovery curve (``physics.ramp_hold.recovery_strain``).
 
 Measurement model (deterministic seed per material):
 
-* force: the simulated plate force sampled at 50 Hz, plus Gaussian sensor noise with
-  σ = 0.5 % of the peak force;
-* markers: 28 markers (7 columns × 4 rows) on the front face; their initial, held (end of
-  holding) and final (end of the run) positions are interpolated with the element shape
-  functions, plus Gaussian tracking noise σ = 20 µm on every coordinate.
+* force: sampled at 50 Hz over the whole run (0 after release: the plate is lifted), plus
+  Gaussian sensor noise with σ = 0.5 % of the peak force;
+* markers: 37 markers on the outline (25 on the top surface, 6 on each side face); their
+  initial, held (end of holding) and final (end of the run) positions with Gaussian tracking
+  noise σ = 20 µm on every coordinate — so about half of them lie slightly outside the body,
+  as photographed boundary markers do.
 
-Run ``.venv/bin/python scripts/make_sample_data.py`` from the repository root; it rewrites
-``sample_data/{clay,sweets}/{force,markers}.csv`` and ``sample_data/README.md``.
+Run ``.venv/bin/python scripts/make_sample_data.py`` from the repository root (about 2 minutes);
+it rewrites ``sample_data/{clay,sweets}/{force,markers}.csv`` and ``sample_data/README.md``.
 """
 
 from __future__ import annotations
@@ -37,10 +42,14 @@ import numpy as np
 
 from rheosim.config import load_config
 from rheosim.data import write_force_csv, write_markers_csv
-from rheosim.fe.mesh import interpolate
+from rheosim.fe.extrapolate import RefinementLevels
+from rheosim.fe.grid import plate_edges
+from rheosim.fe.mesh import rectangle_mesh
+from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.physics.models import ParallelModel
+from rheosim.physics.ramp_hold import ramp_hold_stress, recovery_strain
 from rheosim.results import atomic_output
-from rheosim.workflow import build_mesh, simulate_config
+from rheosim.workflow import build_mesh, plate_center
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = {
@@ -54,83 +63,91 @@ SAMPLES = {
         poisson=0.3353, seed=20260102, source="Table II, Japanese sweets, dual-moduli model",
     ),
 }
-DATA_MESH = (120, 40)  # cells; the configs use 60 × 20
-FINE = [f"geometry.mesh.nx={DATA_MESH[0]}", f"geometry.mesh.ny={DATA_MESH[1]}", "solver.dt=0.01",
-        "solver.output_interval=1"]
+REFERENCE_MESH = (96, 32)  # cells of the reference family's coarsest level
 FORCE_RATE = 50.0  # Hz
 FORCE_NOISE = 0.005  # of the peak force
 MARKER_NOISE = 20e-6  # m
-MARKER_X = np.linspace(0.006, 0.054, 7)  # m
-MARKER_Y = np.array([0.003, 0.008, 0.013, 0.018])  # m
+
+
+def boundary_markers(width: float, height: float) -> np.ndarray:
+    """Marker positions on the outline (m): 25 on the top surface, 6 on each side face."""
+    top = np.column_stack([np.linspace(0.04 * width, 0.96 * width, 25), np.full(25, height)])
+    ys = np.linspace(0.1 * height, 0.9 * height, 6)
+    return np.vstack([top, np.column_stack([np.zeros(6), ys]),
+                      np.column_stack([np.full(6, width), ys])])
 
 
 def make(name: str) -> dict:
-    """Simulate one sample and write its CSVs; return figures for the README."""
+    """Compute one sample's continuum fields, write its CSVs; return figures for the README."""
     spec = SAMPLES[name]
-    loaded = load_config(ROOT / "configs" / f"{name}.yaml",
-                         overrides=[*FINE, f"material.poisson={spec['poisson']}"])
-    mesh = build_mesh(loaded)
-    _, sim, _ = simulate_config(loaded, mesh, model=spec["model"])
+    model, gamma = spec["model"], spec["poisson"]
+    loaded = load_config(ROOT / "configs" / f"{name}.yaml")
+    cfg, p = loaded.config, loaded.config.protocol
+    W, H = cfg.geometry.width, cfg.geometry.height
+    centre = plate_center(loaded)
+    fine = rectangle_mesh(W, H, *REFERENCE_MESH, "crossed",
+                          x_breaks=plate_edges(p.plate.width, centre))
+    quasi = QuasiStatic.build(fine, cfg.geometry.thickness, p.plate.width, centre,
+                              p.plate.contact, p.floor)
+    x0 = boundary_markers(W, H)
+    cp = RefinementLevels.build(quasi).push(gamma, x0)
     rng = np.random.default_rng(spec["seed"])
-    stride = max(1, int(round(1.0 / (FORCE_RATE * loaded.config.solver.dt))))
-    t, f = sim.time[::stride], sim.plate_force[::stride]
-    peak = float(np.max(sim.plate_force))
+    release = p.push_time + p.hold_time
+    t = np.arange(int(round(p.end_time * FORCE_RATE)) + 1) / FORCE_RATE
+    loaded_part = t <= release * (1 + 1e-12)
+    f = np.zeros_like(t)
+    f[loaded_part] = cp.g * ramp_hold_stress(model, t[loaded_part], p.speed, p.push_time)
+    peak = float(f.max())
     f_meas = f + rng.normal(0.0, FORCE_NOISE * peak, f.size)
-    x0 = np.array([[x, y] for y in MARKER_Y for x in MARKER_X])
-    held = x0 + interpolate(mesh, sim.held_shape - mesh.nodes, x0)
-    final = x0 + interpolate(mesh, sim.final_shape - mesh.nodes, x0)
-    noisy = [p + rng.normal(0.0, MARKER_NOISE, p.shape) for p in (x0, held, final)]
+    tau = (cfg.experiment.final_time or p.end_time) - release
+    held = x0 + p.speed * p.push_time * cp.field
+    final = x0 + float(recovery_strain(model, p.speed, p.push_time, p.hold_time, tau)) * cp.field
+    noisy = [q + rng.normal(0.0, MARKER_NOISE, q.shape) for q in (x0, held, final)]
     out = ROOT / "sample_data" / name
     write_force_csv(out / "force.csv", t, f_meas)
     write_markers_csv(out / "markers.csv", *noisy)
-    top = mesh.nodes[:, 1] >= mesh.nodes[:, 1].max() - 1e-12
+    g_config = QuasiStatic.build(build_mesh(loaded), cfg.geometry.thickness, p.plate.width,
+                                 centre, p.plate.contact, p.floor).plate_force_factor(gamma)
+    top = np.abs(x0[:, 0] - centre) < 0.5 * p.plate.width
     return {"name": name, "source": spec["source"], "seed": spec["seed"], "peak": peak,
-            "n_force": t.size, "held_depth": float(0.02 - sim.held_shape[top, 1].min()),
-            "final_depth": float(0.02 - sim.final_shape[top, 1].min()), "model": spec["model"],
-            "poisson": spec["poisson"], "g_data": plate_force_factor(loaded, spec["poisson"]),
-            "g_config": plate_force_factor(load_config(ROOT / "configs" / f"{name}.yaml"),
-                                           spec["poisson"])}
-
-
-def plate_force_factor(loaded, poisson: float) -> float:
-    """g (m) of Eq. 31 on the mesh of a loaded config, at Poisson's ratio ``poisson``."""
-    from rheosim.fe.quasistatic import QuasiStatic
-    from rheosim.workflow import plate_center
-
-    p = loaded.config.protocol
-    quasi = QuasiStatic.build(build_mesh(loaded), loaded.config.geometry.thickness,
-                              p.plate.width, plate_center(loaded), p.plate.contact, p.floor)
-    return float(quasi.plate_force_factor(poisson))
+            "n_force": t.size, "held_depth": -float(held[top, 1].min() - H),
+            "final_depth": -float(final[top, 1].min() - H), "model": model, "poisson": gamma,
+            "g": cp.g, "g_uncertainty": cp.g_uncertainty, "g_config": float(g_config),
+            "config_mesh": f"{cfg.geometry.mesh.nx} × {cfg.geometry.mesh.ny}"}
 
 
 README = """# Sample data (synthetic)
 
 These are **synthetic** experiments, not measurements. They were generated by
 `scripts/make_sample_data.py` (run `.venv/bin/python scripts/make_sample_data.py`; the noise is
-seeded, so the files are reproducible) with rheosim's own FE engine from the parameters that
-Wang & Hirai estimated for their two materials, so that rheosim's workflow can be run end to end.
-The configs that use them are `configs/clay.yaml` and `configs/sweets.yaml`.
+seeded, so the files are reproducible) from the parameters that Wang & Hirai estimated for
+their two materials, so that rheosim's workflow can be run end to end. The configs that use
+them are `configs/clay.yaml` and `configs/sweets.yaml`.
 
 Setting (both): a 60 mm × 20 mm block, 30 mm thick; a 20 mm wide plate at the centre of the top
 surface (stick contact), fixed floor; the plate pushes at 1 mm/s for t_p = 5 s, holds for
-t_h = 60 s and is lifted; the block recovers for t_r = 200 s. Simulated on a **120 × 40** crossed
-mesh with dt = 0.01 s, twice as fine as the configs' 60 × 20 mesh, so that a fit does not meet
-its own discretisation. The plate-force factor g (force per unit E and push speed, Eq. 31)
-converges to first order in the cell size (the stick plate's edges are stress singularities),
-so the configs' mesh is stiffer than the data's mesh: fits on the configs' mesh give moduli
-E_i, c_i that differ by about g_data / g_config − 1 (last column but one: about 1 % low) from
-the values that made the data. That is the honest size of the demo's mesh bias.
+t_h = 60 s and is lifted; the block recovers for t_r = 200 s.
+
+**Data without mesh error.** The plate-force factor g (force per unit E and push speed,
+Eqs. 31-32) and the push field at the markers are those of the continuum: solved on a 96 × 32
+crossed mesh and its two uniform refinements (up to ~197,000 dofs) and extrapolated to zero cell
+size. A fit on the configs' mesh (default `fit.mesh: continuum`) should therefore return the
+parameters below within its reported intervals; with `fit.mesh: as-given` it returns the
+constants of the FE model on the configs' mesh, which differ by g_continuum / g_config − 1
+(last column but one: the configs' mesh is stiffer).
 
 Files per material:
 
-* `force.csv` — `time_s,force_N`: plate force sampled at 50 Hz over the whole run, with Gaussian
-  sensor noise σ = 0.5 % of the peak force.
-* `markers.csv` — `x0_m,y0_m,x_held_m,y_held_m,x_final_m,y_final_m`: 28 markers (7 × 4 grid on
-  the front face) in the initial shape, the held shape (end of holding) and the final shape (end
-  of the run, t = 265 s), with Gaussian tracking noise σ = 20 µm on every coordinate.
+* `force.csv` — `time_s,force_N`: plate force sampled at 50 Hz over the whole run (zero after
+  release, when the plate is lifted), with Gaussian sensor noise σ = 0.5 % of the peak force.
+* `markers.csv` — `x0_m,y0_m,x_held_m,y_held_m,x_final_m,y_final_m`: 37 markers on the outline
+  (25 on the top surface, 6 on each side face) in the initial shape, the held shape (end of
+  holding) and the final shape (end of the run, t = 265 s), with Gaussian tracking noise
+  σ = 20 µm on every coordinate: about half of them lie slightly outside the body, as
+  photographed boundary markers do, and fit-shape projects them onto the outline.
 
 | material | source | γ | E_i (Pa) | c_i (Pa·s) | α_i (Pa·s) | peak force (N) \
-| held / final depth (mm) | g on 120 × 40 / 60 × 20 (m) | g_data / g_config − 1 | seed |
+| held / final depth (mm) | g continuum / config mesh (m) | g_continuum / g_config − 1 | seed |
 |---|---|---|---|---|---|---|---|---|---|---|
 """
 
@@ -143,10 +160,12 @@ def main() -> int:
         fmt = lambda v: ", ".join(f"{x:.4e}" for x in v)  # noqa: E731
         rows.append(f"| {name} | {r['source']} | {r['poisson']} | {fmt(m.E)} | {fmt(m.c)} | "
                     f"{fmt(m.alpha)} | {r['peak']:.3f} | {1e3 * r['held_depth']:.3f} / "
-                    f"{1e3 * r['final_depth']:.3f} | {r['g_data']:.5f} / {r['g_config']:.5f} | "
-                    f"{100 * (r['g_data'] / r['g_config'] - 1):+.2f} % | {r['seed']} |")
+                    f"{1e3 * r['final_depth']:.3f} | {r['g']:.5f} / {r['g_config']:.5f} "
+                    f"({r['config_mesh']}) | {100 * (r['g'] / r['g_config'] - 1):+.2f} % | "
+                    f"{r['seed']} |")
         print(f"{name}: peak {r['peak']:.3f} N, {r['n_force']} force samples, held depth "
-              f"{1e3 * r['held_depth']:.3f} mm, final depth {1e3 * r['final_depth']:.3f} mm")
+              f"{1e3 * r['held_depth']:.3f} mm, final depth {1e3 * r['final_depth']:.3f} mm, "
+              f"g {r['g']:.6g} ± {r['g_uncertainty']:.1e} m")
     with atomic_output(ROOT / "sample_data" / "README.md") as tmp:
         tmp.write_text(README + "\n".join(rows) + "\n", encoding="utf-8")
     return 0

@@ -52,8 +52,8 @@ def test_mesh_command(tmp_path: Path) -> None:
     assert r.exit_code == 0, r.output
     assert "nodes" in r.stdout and "wrote" in r.stdout  # the summary table
     assert png.read_bytes()[:4] == b"\x89PNG"
-    with h5py.File(out) as f:  # 60 x 20 crossed cells: (61*21 corner + 60*20 centre) nodes
-        assert f["mesh/nodes"].shape == (61 * 21 + 60 * 20, 2)
+    with h5py.File(out) as f:  # 40 x 20 crossed cells: (41*21 corner + 40*20 centre) nodes
+        assert f["mesh/nodes"].shape == (41 * 21 + 40 * 20, 2)
     r = runner.invoke(app, ["mesh", str(ROOT / "configs" / "clay.yaml"), "-o", str(out), "-q"])
     assert r.exit_code == 0 and r.stdout == ""
 
@@ -64,7 +64,7 @@ def test_mesh_file_in_a_config(tmp_path: Path, clay_copy: Path) -> None:
     _ok = runner.invoke(app, ["mesh", str(clay_copy), "-o", str(mesh), "-q",
                               "--set", "geometry.mesh.nx=12", "--set", "geometry.mesh.ny=4"])
     assert _ok.exit_code == 0, _ok.output
-    edited(clay_copy, "mesh: {nx: 60, ny: 20, pattern: crossed}", "mesh: {file: mesh.h5}")
+    edited(clay_copy, "mesh: {nx: 40, ny: 20, pattern: crossed}", "mesh: {file: mesh.h5}")
     r = runner.invoke(app, ["mesh", str(clay_copy), "-o", str(tmp_path / "again.h5")])
     assert r.exit_code == 0, r.output
     with h5py.File(mesh) as a, h5py.File(tmp_path / "again.h5") as b:
@@ -191,7 +191,7 @@ def test_imported_mesh_with_misaligned_plate_edges(tmp_path: Path, clay_copy: Pa
     from rheosim.fe.mesh_io import write_mesh_h5
 
     write_mesh_h5(rectangle_mesh(0.06, 0.02, 10, 4), tmp_path / "mesh.h5")  # 6 mm columns
-    edited(clay_copy, "mesh: {nx: 60, ny: 20, pattern: crossed}", "mesh: {file: mesh.h5}")
+    edited(clay_copy, "mesh: {nx: 40, ny: 20, pattern: crossed}", "mesh: {file: mesh.h5}")
     for cmd in ("mesh", "simulate", "fit-shape"):
         out = tmp_path / f"{cmd}.out"
         err = _one_line_error(runner.invoke(app, [cmd, str(clay_copy), "-o", str(out)]))

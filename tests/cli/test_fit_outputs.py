@@ -2,8 +2,9 @@
 of g with its warning (fit file, summary table, stderr, report), the Σc used against the shape
 file's, the Σc correction's SE, log-space intervals and the dual-moduli rule.
 
-One coarse run (12 × 4 mesh, dt = 0.25 s, 4 starts) serves every test: on this mesh g changes by
-several % under refinement, so the mesh warning must fire.
+One coarse run (12 × 4 mesh, dt = 0.25 s, 4 starts, ``fit.mesh: as-given``) serves most tests: on
+this mesh g changes by several % under refinement, so the mesh warning must fire. The continuum
+default is shown through the CLI by its own run.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from .conftest import ROOT
 runner = CliRunner()
 CLAY = str(ROOT / "configs" / "clay.yaml")
 COARSE = ["--set", "solver.dt=0.25", "--set", "fit.starts=4", "--set", "geometry.mesh.nx=12",
-          "--set", "geometry.mesh.ny=4"]
+          "--set", "geometry.mesh.ny=4", "--set", "fit.mesh=as-given"]
 
 
 def _run(args: list) -> tuple[str, str]:
@@ -122,3 +123,23 @@ def test_log_space_intervals_and_dual_rule(run) -> None:
     dual = run["dual.yaml"]["fit"]["dual"]
     assert dual["rule"] in run["md"] and "Rule splitting c_i+α_i" in run["md"]
     assert dual["rule_description"] in run["md"]
+
+
+def test_continuum_constants_are_shown_with_their_mesh_uncertainty(tmp_path) -> None:
+    """fit.mesh: continuum (the default): the fit file, summary and report give the continuum g
+    beside the given mesh's, the observed order and the mesh uncertainties of γ, Σc, moduli."""
+    coarse = [a for a in COARSE if a != "fit.mesh=as-given"][:-1]
+    stdout, _ = _run(["fit-shape", CLAY, "-o", tmp_path / "shape.yaml", *coarse])
+    fit = yaml.safe_load((tmp_path / "shape.yaml").read_text())["fit"]
+    block, shape = fit["mesh_check"], fit["shape"]
+    assert block["method"].startswith("continuum") and len(block["g_levels"]) == 3
+    assert block["g_given_mesh"] > block["g"]  # the 12 × 4 mesh is too stiff
+    assert shape["mesh"] == "continuum" and shape["poisson_mesh_se"] > 0
+    assert "g on the given mesh / continuum" in stdout and "mesh ±" in stdout
+    _run(["fit-force", CLAY, "-o", tmp_path / "free.yaml", "--shape-fit", tmp_path / "shape.yaml",
+          "--free", "-q", *coarse])
+    force = yaml.safe_load((tmp_path / "free.yaml").read_text())["fit"]["force"]
+    assert force["mesh_rel_se"] == pytest.approx(block["mesh_systematic_rel"])
+    assert "mesh_rel_se" in force["ci95_rule"]
+    for p in force["parameters"].values():  # the intervals include the mesh uncertainty
+        assert p["ci95"][1] / p["value"] - 1 > 1.9 * force["mesh_rel_se"]

@@ -2,16 +2,29 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
-from rheosim.data import check_markers_inside, read_force, read_markers
-from rheosim.fe.mesh import rectangle_mesh
+from rheosim.config import load_config
+from rheosim.data import read_force, read_markers
+from rheosim.fe.extrapolate import RefinementLevels
+from rheosim.fe.quasistatic import QuasiStatic
+from rheosim.fit.markers import project_markers
+from rheosim.workflow import build_mesh
 
 from .conftest import ROOT
 
-NOMINAL_X = np.linspace(0.006, 0.054, 7)  # m, the generator's marker grid
-NOMINAL_Y = np.array([0.003, 0.008, 0.013, 0.018])
+GAMMA = {"clay": 0.2902, "sweets": 0.3353}
+
+
+def nominal_markers(width: float = 0.06, height: float = 0.02) -> np.ndarray:
+    """The generator's 37 outline markers: 25 on the top, 6 on each side face (m)."""
+    top = np.column_stack([np.linspace(0.04 * width, 0.96 * width, 25), np.full(25, height)])
+    ys = np.linspace(0.1 * height, 0.9 * height, 6)
+    return np.vstack([top, np.column_stack([np.zeros(6), ys]),
+                      np.column_stack([np.full(6, width), ys])])
 
 
 @pytest.mark.parametrize("sample", ["clay", "sweets"])
@@ -21,17 +34,19 @@ def test_sample_data_as_documented(sample: str) -> None:
     assert force.time[0] == 0.0 and force.time[-1] == pytest.approx(265.0)
     peak = force.force.max()
     # after release (t_p + t_h = 65 s) the plate is off: the record there is pure sensor noise.
-    # ~9,700 samples estimate its σ to ~1 %; 5 % tolerance on the documented 0.5 % of the peak.
-    noise = force.force[force.time > 70.0]
+    # ~10,000 samples estimate its σ to ~1 %; 5 % tolerance on the documented 0.5 % of the peak.
+    noise = force.force[force.time > 65.5]
     assert abs(noise.mean()) < 4 * noise.std() / np.sqrt(noise.size)
     assert noise.std() == pytest.approx(0.005 * peak, rel=0.05)
     markers = read_markers(ROOT / "sample_data" / sample / "markers.csv")
-    assert markers.initial.shape == (28, 2)
-    nominal = np.array([[x, y] for y in NOMINAL_Y for x in NOMINAL_X])
-    # 56 coordinates estimate the 20 µm tracking noise to ~10 %; 30 % tolerance
+    nominal = nominal_markers()
+    assert markers.initial.shape == nominal.shape
+    # 74 coordinates estimate the 20 µm tracking noise to ~8 %; 30 % tolerance
     assert np.std(markers.initial - nominal) == pytest.approx(20e-6, rel=0.3)
-    mesh = rectangle_mesh(0.06, 0.02, 60, 20)  # the configs' mesh
-    check_markers_inside(markers, mesh.nodes, mesh.triangles)
+    mesh = build_mesh(load_config(ROOT / "configs" / f"{sample}.yaml"))
+    proj = project_markers(mesh, markers.initial)
+    # outline markers photographed with noise: about half outside, none by more than 5 σ
+    assert 8 <= proj.n_projected <= 30 and proj.max_distance < 5 * 20e-6
     # the held shape is pushed down under the plate, the final one partly recovered
     under = np.abs(markers.initial[:, 0] - 0.03) < 0.01
     drop_held = (markers.initial - markers.held)[under, 1].mean()
@@ -39,36 +54,18 @@ def test_sample_data_as_documented(sample: str) -> None:
     assert 0 < drop_final < drop_held
 
 
-def test_configs_mesh_bias_against_the_data_mesh_is_small_and_documented() -> None:
-    """QA: the configs' 24 × 8 mesh was 2 % stiffer than the 48 × 16 mesh that made the data.
-    Now the data come from a mesh twice as fine as the configs' (no inverse crime), and the gap
-    in g is the ~1 % that sample_data/README.md states. g converges to first order here (the
-    stick plate's edges are singular), so halving the cells halves the change: ratio ≈ 2."""
-    import re
-
-    from rheosim.config import load_config
-    from rheosim.fe.quasistatic import QuasiStatic
-    from rheosim.workflow import build_mesh
-
+@pytest.mark.parametrize("sample", ["clay", "sweets"])
+def test_readme_g_is_the_continuum_and_the_configs_extrapolation_agrees(sample: str) -> None:
+    """The README's continuum g (from a 96 × 32 family) against the fits' own extrapolation from
+    the configs' 40 × 20 mesh (an independent, 2.4 × coarser family): they agree within the
+    latter's reported uncertainty, while the configs' mesh alone is > 1 % stiff."""
     readme = (ROOT / "sample_data" / "README.md").read_text()
-    assert "**120 × 40**" in readme
-    for sample, gamma in (("clay", 0.2902), ("sweets", 0.3353)):
-        loaded = load_config(ROOT / "configs" / f"{sample}.yaml")
-        m = loaded.config.geometry.mesh
-        assert (m.nx, m.ny) == (60, 20)
-
-        def g(nx: int, ny: int, gamma: float = gamma) -> float:
-            mesh = rectangle_mesh(0.06, 0.02, nx, ny, "crossed")
-            return QuasiStatic.build(mesh, 0.03, 0.02, 0.03).plate_force_factor(gamma)
-
-        g_config = QuasiStatic.build(build_mesh(loaded), 0.03, 0.02, 0.03).plate_force_factor(
-            gamma)
-        g_coarse, g_fine = g(30, 10), g(120, 40)
-        assert g_config == pytest.approx(g(60, 20), rel=1e-12)
-        # first order: the change from 30×10 to 60×20 is twice that from 60×20 to 120×40 (±15 %)
-        assert (g_coarse - g_config) / (g_config - g_fine) == pytest.approx(2.0, rel=0.15)
-        bias = g_fine / g_config - 1
-        assert -0.015 < bias < -0.005  # ~1 % stiff, as documented
-        row = next(line for line in readme.splitlines() if line.startswith(f"| {sample} |"))
-        documented = float(re.search(r"\| ([+-]\d+\.\d+) % \|", row).group(1)) / 100
-        assert documented == pytest.approx(bias, abs=5e-5)  # the README's number, to 0.01 %
+    row = next(line for line in readme.splitlines() if line.startswith(f"| {sample} |"))
+    g_cont, g_conf = (float(v) for v in re.search(r"\| (\d\.\d+) / (\d\.\d+) \(", row).groups())
+    loaded = load_config(ROOT / "configs" / f"{sample}.yaml")
+    p = loaded.config.protocol
+    quasi = QuasiStatic.build(build_mesh(loaded), 0.03, p.plate.width, 0.03)
+    assert quasi.plate_force_factor(GAMMA[sample]) == pytest.approx(g_conf, abs=1e-5)
+    cp = RefinementLevels.build(quasi).push(GAMMA[sample])
+    assert g_conf / g_cont - 1 > 0.01
+    assert abs(cp.g - g_cont) <= cp.g_uncertainty + 1e-5  # README rounds g to 1e-5 m

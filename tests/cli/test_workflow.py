@@ -1,11 +1,11 @@
 """The paper's whole workflow through the CLI on both sample experiments (CliRunner).
 
-The sample data were made by scripts/make_sample_data.py with the FE engine on a 120 x 40 mesh
-(dt = 0.01 s) from the paper's parameters, with 0.5 % force noise and 20 µm marker noise; the
-fits here run on the configs' 60 x 20 mesh. Tolerances therefore cover the discretisation gap
-between the two meshes (g is ~0.85 % larger on 60 x 20, so fitted moduli come out ~1 % low, and
-γ moves by ~0.002) plus the noise, not just the noise. The run is shared by the tests of one
-sample (module fixture).
+The sample data are data without mesh error (scripts/make_sample_data.py: continuum g and
+push field from a 96 × 32 mesh family extrapolated to zero cell size) from the paper's
+parameters, with 0.5 % force noise and 20 µm noise on 37 outline markers. The fits run on the
+configs' 40 × 20 mesh with the default ``fit.mesh: continuum``, so the truth must lie within the
+reported uncertainty (statistical SE and mesh uncertainty), with no mesh bias left to allow
+for. The run is shared by the tests of one sample (module fixture).
 """
 
 from __future__ import annotations
@@ -58,12 +58,14 @@ def workflow(request, tmp_path_factory):
 def test_shape_fit_recovers_poisson_and_viscosity_sum(workflow) -> None:
     name, _, fits, _ = workflow
     fit = fits["shape"]["fit"]
-    # γ: the held shape on a coarser mesh than the data's; ±0.005 covers the mesh gap (~0.002)
-    # and 2 SE of the marker noise (SE ~0.0012)
-    assert abs(fit["poisson"] - TRUTH[name]["poisson"]) < 0.005
+    s = fit["shape"]
+    # γ of the continuum: within 0.005 (the issue's target) and 3 combined SEs (SE ~0.001)
+    err = abs(fit["poisson"] - TRUTH[name]["poisson"])
+    assert err < 0.005 and err < 3 * np.hypot(s["poisson_se"], s["poisson_mesh_se"])
     assert fits["shape"]["material"]["poisson"] == fit["poisson"]
-    assert fit["shape"]["n_markers"] == 28
-    assert fit["shape"]["held_rms"] < 3 * 20e-6 * np.sqrt(2)  # ~ the 20 µm tracking noise
+    assert s["n_markers"] == 37 and 8 <= s["n_projected"] <= 30  # outline markers, noisy
+    assert s["held_rms"] < 3 * 20e-6 * np.sqrt(2)  # ~ the 20 µm tracking noise
+    assert s["marker_noise"] == pytest.approx(20e-6, rel=0.35)
 
 
 def test_free_force_fit_returns_table_one_set_one(workflow) -> None:
@@ -71,18 +73,16 @@ def test_free_force_fit_returns_table_one_set_one(workflow) -> None:
     f = fits["free"]["fit"]["force"]
     truth = TRUTH[name]
     c_true = truth.get("c", truth.get("c+alpha"))
-    # 3 % on E: the mesh gap (~1 %) and γ's error (~0.002, ~0.7 % in g) bias every modulus low by
-    # 1-2 %, the noise adds ~0.3 %; 5 % on c: the slow layer's c has an SE of ~2 % (τ ≫ t_h)
-    np.testing.assert_allclose(f["E"], truth["E"], rtol=0.03)
-    np.testing.assert_allclose(f["c"], c_true, rtol=0.05)
-    # the reported uncertainty is honest: the truth lies within the mesh systematic error of the
-    # fit file plus 3 standard errors (the SEs alone, noise only, would miss it by ~6 SE)
-    sys_rel = fits["free"]["fit"]["mesh_check"]["mesh_systematic_rel"]
-    assert 0.01 < sys_rel < 0.03  # 60 x 20: ~1.7 % (first-order convergence of g)
+    # no mesh bias is left: every E_i and c_i within 3 combined SEs (statistical and mesh) of
+    # the truth, and within max(1 %, 3 SE) as the issue's target says
+    mesh_rel = f["mesh_rel_se"]
+    assert 0 < mesh_rel < 0.005
     for k, values in (("E", truth["E"]), ("c", c_true)):
         for i, v_true in enumerate(values, start=1):
             p = f["parameters"][f"{k}{i}"]
-            assert abs(p["value"] / v_true - 1) < sys_rel + 3 * p["standard_error"] / p["value"]
+            rel, rel_se = abs(p["value"] / v_true - 1), p["standard_error"] / p["value"]
+            assert rel < 3 * np.hypot(rel_se, mesh_rel), (k, i, rel)
+            assert rel < max(0.01, 3 * rel_se)
     assert f["n_reached_best"] >= f["n_starts"] // 2
     assert fits["free"]["fit"]["layer_selection"]["best_bic"] == 2  # the data hold two layers
     # the fit file's material block is a valid config material, and is the fitted model

@@ -27,7 +27,8 @@ def runs():
     out = []
     for _ in range(20):
         f, md = exp.noisy(rng)
-        out.append((fit_experiment(exp.quasi, md, exp.time, f, V, T_P, T_H, mesh="as-given"), f, md))
+        fit = fit_experiment(exp.quasi, md, exp.time, f, V, T_P, T_H, mesh="as-given")
+        out.append((fit, f, md))
     return exp, out
 
 
