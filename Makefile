@@ -44,7 +44,8 @@ out/%/shape_fit.yaml: configs/%.yaml sample_data/%/force.csv sample_data/%/marke
 	$(RHEOSIM) fit-shape $< -o $@ -q
 
 out/%/force_fit_free.yaml: configs/%.yaml out/%/shape_fit.yaml
-	$(RHEOSIM) fit-force $< -o $@ --shape-fit out/$*/shape_fit.yaml --free -q
+	$(RHEOSIM) fit-force $< -o $@ --shape-fit out/$*/shape_fit.yaml --free \
+		--compare-layers -q
 
 out/%/force_fit_sum.yaml: configs/%.yaml out/%/shape_fit.yaml
 	$(RHEOSIM) fit-force $< -o $@ --shape-fit out/$*/shape_fit.yaml -q

@@ -224,6 +224,12 @@ def fit_force_cmd(
     free: Annotated[bool, typer.Option(
         "--free", help="Free fit of all E_i, c_i (Table I, first set), even with --shape-fit."
     )] = False,
+    compare_layers: Annotated[bool, typer.Option(
+        "--compare-layers", help="Also fit n = 1..4 free layers and report AIC/BIC "
+        "(fit.layer_selection; ~1 s more: the n = 3, 4 fits are over-parametrised).")] = False,
+    no_check: Annotated[bool, typer.Option(
+        "--no-check", help="Skip the FE re-simulation of the fitted model (batch work; most "
+        "of the run time). The fit file then says that the check was skipped.")] = False,
     overrides: Sets = None,
     quiet: Quiet = False,
 ) -> None:
@@ -232,12 +238,15 @@ def fit_force_cmd(
     The mode comes from the options (--dual-moduli, --viscosity-sum, --free), else from fit.mode
     of the config; its default 'auto' fixes Σc to the shape fit's value when --shape-fit is
     given and fits freely otherwise. --shape-fit also gives γ (else material.poisson). Every fit
-    is checked by an FE re-simulation; its force and shape errors are in the fit file.
+    is checked by an FE re-simulation (unless --no-check); its force and shape errors are in the
+    fit file. --compare-layers adds the layer-count comparison (AIC/BIC of n = 1..4).
     """
     from rheosim.workflow_fit import run_fit_force
 
     _run(lambda progress: run_fit_force(config, output, shape_fit, viscosity_sum, layers,
-                                        dual_moduli, free, overrides or (), progress),
+                                        dual_moduli, free, overrides or (), progress,
+                                        selfcheck=not no_check,
+                                        compare_layers=compare_layers),
          quiet, "fitting the force")
 
 

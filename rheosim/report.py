@@ -178,6 +178,9 @@ def _selfcheck_table(force_fits: list[tuple[Path, dict, dict]]) -> str:
     for _, fit, _ in force_fits:
         c = fit.get("selfcheck")
         if not c:
+            if fit.get("selfcheck_skipped"):
+                rows.append([MODE_TITLES.get(fit["mode"], fit["mode"]),
+                             "skipped (--no-check)", *["–"] * 6])
             continue
 
         def get(k, scale=1.0, fmt="{:.4g}", c=c):

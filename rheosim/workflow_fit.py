@@ -11,8 +11,9 @@ Fit files are YAML with a ``material:`` block that a config can use as is (``sim
       force: {...}   ForceFit.to_dict()               (force fits)
       dual: {...}    DualFit.to_dict()                (dual-moduli fits)
       joint: {...}   JointFit.to_dict()               (joint fits)
-      layer_selection: {...}  n = 1..4 with AIC/BIC   (free force fits)
-      selfcheck: {...}        FE re-simulation errors (when available)
+      layer_selection: {...}  free fits n = 1..4 with AIC/BIC (with --compare-layers)
+      selfcheck: {...}        FE re-simulation errors (null with --no-check, and then
+      selfcheck_skipped: why  a sentence saying that the check was skipped)
 """
 
 from __future__ import annotations
@@ -49,6 +50,9 @@ SELFCHECK_ROWS = (("fe_force_rmse", "force RMSE", "N"),
                   ("fe_held_rms", "held-shape RMS marker error", "m"),
                   ("fe_final_rms", "final-shape RMS marker error", "m"),
                   ("fe_residual_depth_error", "residual depth error (relative)", ""))
+
+SELFCHECK_SKIPPED = ("skipped (--no-check): the fitted model was not re-simulated with the FE "
+                     "engine, so the surrogate's force and shape errors are unchecked")
 
 
 def _prepare(loaded: LoadedConfig, need_markers: bool):
@@ -231,13 +235,19 @@ def resolve_mode(config_mode: str, shape_fit: Path | None, viscosity_sum: float 
 def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str | None = None,
                   viscosity_sum: float | None = None, layers: int | None = None,
                   dual_moduli: bool = False, free: bool = False, overrides: Sequence[str] = (),
-                  progress: Progress = None, selfcheck: bool = True) -> Summary:
+                  progress: Progress = None, selfcheck: bool = True,
+                  compare_layers: bool = False) -> Summary:
     """``rheosim fit-force``: E_i, c_i from the plate force (Eqs. 31-33), as in Table I/II.
 
     Modes: free (Table I, first set); viscosity-sum (Σc fixed, from ``shape_fit`` or
     ``viscosity_sum``: Table I, second set); dual (free loading fit, then c_i − α_i from the
     residual shape: Table II); joint (force and residual shape with ``fit.weights``).
     γ comes from ``shape_fit`` when given, else from the config's ``material.poisson``.
+    ``selfcheck`` (CLI: on unless ``--no-check``): FE re-simulation of the fitted model; when
+    off, ``fit.selfcheck`` is null and ``fit.selfcheck_skipped`` says so. ``compare_layers``
+    (CLI ``--compare-layers``, off by default: the n = 3, 4 fits are over-parametrised and cost
+    ~1 s): free fits with n = 1..``MAX_SELECT_LAYERS`` and their AIC/BIC in
+    ``fit.layer_selection``, in any mode.
     """
     from rheosim.fit.force import select_layers
 
@@ -288,13 +298,13 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     warnings = list(ff.warnings)
     if progress:
         progress(0.3)
-    if mode == "free":
+    if compare_layers:
         sel = select_layers(force.time, force.force, g, p.speed, p.push_time, p.hold_time,
                             max_layers=MAX_SELECT_LAYERS, dashpot=cfg.fit.dashpot,
                             seed=cfg.fit.seed, n_starts=cfg.fit.starts,
                             bounds=cfg.fit.bounds.relaxation_time)
         fit["layer_selection"] = {k: v for k, v in sel.to_dict().items() if k != "fits"}
-    elif mode == "dual":
+    if mode == "dual":
         from rheosim.fit.dual import fit_dual
 
         dual = fit_dual(ff, shape.residual_depth_measured, final_time=shape.final_time)
@@ -314,6 +324,9 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
         progress(0.5)
     if selfcheck:
         fit["selfcheck"] = _selfcheck(loaded, mesh, model, gamma, force, markers, progress)
+    else:
+        fit["selfcheck"] = None
+        fit["selfcheck_skipped"] = SELFCHECK_SKIPPED
     fit["warnings"] = warnings
     material = material_block(model, cfg.material.density, gamma)
     write_yaml(output, {"material": material, "fit": fit},
@@ -338,7 +351,9 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     if "layer_selection" in fit:
         ls = fit["layer_selection"]
         rows.append(("layers preferred by AIC / BIC", f"{ls['best_aic']} / {ls['best_bic']}"))
-    check = fit.get("selfcheck", {})
+    check = fit.get("selfcheck") or {}
+    if not selfcheck:
+        rows.append(("FE re-simulation", "skipped (--no-check)"))
     for key, label, unit in SELFCHECK_ROWS:
         if key in check:
             rows.append((f"FE re-simulation: {label}", _fmt(check[key], unit)))

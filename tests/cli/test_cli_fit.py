@@ -104,3 +104,30 @@ def test_force_only_self_check_without_markers(tmp_path: Path) -> None:
     r = runner.invoke(app, ["fit-shape", CLAY, "-o", str(tmp_path / "s.yaml"), "--set",
                             "experiment.markers=null", *FAST])
     assert r.exit_code == 2 and "experiment.markers is required" in r.stderr
+
+
+def test_no_check_and_compare_layers_flags(tmp_path: Path) -> None:
+    """--no-check skips the FE re-simulation and says so (fit file, summary, report);
+    --compare-layers (off by default) adds the AIC/BIC comparison of n = 1..4 free fits."""
+    out = tmp_path / "f.yaml"
+    fast = [a for a in FAST if a != "-q"]
+    r = runner.invoke(app, ["fit-force", CLAY, "-o", str(out), "--no-check", *fast])
+    assert r.exit_code == 0, r.output
+    assert "skipped (--no-check)" in r.stdout
+    fit = yaml.safe_load(out.read_text())["fit"]
+    assert fit["selfcheck"] is None and "not re-simulated" in fit["selfcheck_skipped"]
+    assert "layer_selection" not in fit  # opt-in
+    res = tmp_path / "r.h5"
+    assert runner.invoke(app, ["simulate", CLAY, "-o", str(res), *FAST]).exit_code == 0
+    r = runner.invoke(app, ["report", str(res), str(out), "-o", str(tmp_path / "rep"), "-q"])
+    assert r.exit_code == 0, r.output
+    assert "skipped (--no-check)" in (tmp_path / "rep" / "report.md").read_text()
+    out2 = tmp_path / "g.yaml"
+    r = runner.invoke(app, ["fit-force", CLAY, "-o", str(out2), "--compare-layers", *FAST])
+    assert r.exit_code == 0, r.output
+    fit2 = yaml.safe_load(out2.read_text())["fit"]
+    assert fit2["layer_selection"]["n_layers"] == [1, 2, 3, 4]
+    assert fit2["layer_selection"]["best_bic"] == 2  # the sample data hold two layers
+    assert set(fit2["selfcheck"]) >= {"fe_force_rmse", "fe_held_rms"}  # check on by default
+    help_text = runner.invoke(app, ["fit-force", "--help"]).stdout
+    assert "--no-check" in help_text and "--compare-layers" in help_text

@@ -40,7 +40,7 @@ def workflow(request, tmp_path_factory):
     cfg = ROOT / "configs" / f"{name}.yaml"
     _ok(["fit-shape", cfg, "-o", out / "shape.yaml", "-q"])
     _ok(["fit-force", cfg, "-o", out / "free.yaml", "--shape-fit", out / "shape.yaml", "--free",
-         "-q"])
+         "--compare-layers", "-q"])
     _ok(["fit-force", cfg, "-o", out / "sum.yaml", "--shape-fit", out / "shape.yaml", "-q"])
     _ok(["fit-force", cfg, "-o", out / "dual.yaml", "--shape-fit", out / "shape.yaml",
          "--dual-moduli", "-q"])
