@@ -120,14 +120,27 @@ def _mesh_row(block: dict | None) -> list[list[str]]:
              f"± {100 * block['mesh_systematic_rel']:.2f} %", ""]]
 
 
+def _joint_header(path: Path, fit: dict) -> str:
+    """The joint fit's own errors (its model is the one written), then its free start's."""
+    j, ff = fit["joint"], fit["force"]
+    return (f"**{MODE_TITLES['joint']}** (`{path.name}`, weight λ = {j['weight']:.3g}): e(θ) = "
+            f"{sci(j['force_cost_N2'])} N², RMSE = {j['force_rmse_N']:.4g} N, R² = "
+            f"{j['r_squared']:.6f}, residual depth error {100 * j['residual_depth_error']:+.2f} %"
+            f"; standard errors from the joint Jacobian ({j['se_method']}). Free starting fit: "
+            f"e(θ) = {sci(ff['cost_N2'])} N², {ff['n_reached_best']} of {ff['n_starts']} starts "
+            "reached its best fit.\n\n")
+
+
 def _force_statistics(path: Path, fit: dict) -> str:
     ff = fit["force"]
     dual = fit["mode"] == "dual"
+    joint = fit["mode"] == "joint" and "parameters" in fit.get("joint", {})
     rows = [[_parameter_label(name, dual), sci(p["value"]), sci(p["standard_error"], 3),
              f"[{sci(p['ci95'][0])}, {sci(p['ci95'][1])}]"] for name, p in
-            ff["parameters"].items()]
+            (fit["joint"] if joint else ff)["parameters"].items()]
     what = " force fit of the loading viscosities c_i+α_i:" if fit["mode"] == "dual" else ""
-    out = (f"**{MODE_TITLES.get(fit['mode'], fit['mode'])}** (`{path.name}`):{what} e(θ) = "
+    out = _joint_header(path, fit) if joint else (
+           f"**{MODE_TITLES.get(fit['mode'], fit['mode'])}** (`{path.name}`):{what} e(θ) = "
            f"{sci(ff['cost_N2'])} N², RMSE = {ff['rmse_N']:.4g} N, R² = {ff['r_squared']:.6f}, "
            f"{ff['n_samples']} samples, {ff['n_free_parameters']} free parameters; "
            f"{ff['n_reached_best']} of {ff['n_starts']} starts reached the best fit; "

@@ -98,6 +98,17 @@ def _force_fit(loaded: LoadedConfig, force, g: float, layers: int, viscosity_sum
                      g_se=g_se, shape=shape)
 
 
+def depth_rel_se(shape) -> float:
+    """Relative SE of the measured residual depth s_m for the joint and dual-moduli fits.
+
+    The shape fit's relative SE of the uncorrected Σc = ∫F dt/(g s_m) (Eq. 34): the marker noise
+    on s_m, γ̂ through g·s_m and the force integral's noise. A proxy for s_m's own SE (the shape
+    file does not carry that one); g's SE also enters the force fit, their correlation is
+    neglected.
+    """
+    return float(shape.viscosity_sum_se_uncorrected / shape.viscosity_sum_uncorrected)
+
+
 def mesh_check_block(result) -> dict | None:
     """The mesh-discretisation check of g (from a ShapeFit or ForceFit) for the fit: block."""
     change = getattr(result, "g_mesh_change", None)
@@ -317,7 +328,9 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
         if w.force + w.shape <= 0:
             raise ConfigError(f"{loaded.where(('fit', 'weights'))}: expected force + shape > 0")
         joint = fit_joint(ff, force.time, force.force, shape.residual_depth_measured,
-                          final_time=shape.final_time, weight=w.shape / (w.force + w.shape))
+                          final_time=shape.final_time, weight=w.shape / (w.force + w.shape),
+                          residual_depth_se=depth_rel_se(shape) * shape.residual_depth_measured,
+                          g_se=g_se)
         model = joint.model
         fit["joint"] = joint.to_dict()
     if progress:
@@ -333,7 +346,8 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
                header=f"rheosim fit-force ({mode}) of {loaded.path}")
     rows = [("mode", mode), ("Poisson's ratio γ (for g)", f"{gamma:.4f}"),
             ("plate-force factor g", _fmt(g, "m")), *mesh_rows(ff)]
-    rows += parameter_rows(ff, loading=mode == "dual")
+    # joint: the model written is the joint fit's, so are the parameters and errors shown
+    rows += parameter_rows(joint if mode == "joint" else ff, loading=mode == "dual")
     if mode == "dual":
         for i, (c, a) in enumerate(zip(model.c, model.alpha, strict=True), start=1):
             rows.append((f"layer {i}: c{i}, α{i} (dual moduli)", f"{c:.4e}, {a:.4e} Pa·s"))
@@ -345,9 +359,16 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
         if fit["viscosity_sum_shape"] is not None:
             used += f" (shape file: {fit['viscosity_sum_shape']:.4e})"
         rows.append(("Σc used (fixed)", used))
-    rows += [("e(θ) (Eq. 33)", _fmt(ff.cost, "N²")),
-             ("force RMSE / R²", f"{ff.rmse:.4g} N / {ff.r_squared:.6f}"),
-             ("starts reaching the best fit", f"{ff.n_reached_best} of {ff.n_starts}")]
+    if mode == "joint":
+        rows += [("e(θ) (Eq. 33)", _fmt(joint.force_cost, "N²")),
+                 ("force RMSE / R²", f"{joint.force_rmse:.4g} N / {joint.r_squared:.6f}"),
+                 ("residual depth error (relative)", f"{100 * joint.residual_depth_error:+.2f} %"),
+                 ("free starting fit: e(θ)", _fmt(ff.cost, "N²"))]
+    else:
+        rows += [("e(θ) (Eq. 33)", _fmt(ff.cost, "N²")),
+                 ("force RMSE / R²", f"{ff.rmse:.4g} N / {ff.r_squared:.6f}")]
+    rows.append(("starts reaching the best fit" + (" (free start)" if mode == "joint" else ""),
+                 f"{ff.n_reached_best} of {ff.n_starts}"))
     if "layer_selection" in fit:
         ls = fit["layer_selection"]
         rows.append(("layers preferred by AIC / BIC", f"{ls['best_aic']} / {ls['best_bic']}"))

@@ -77,6 +77,34 @@ def test_joint_mode_from_the_config(shape_fit: Path, tmp_path: Path) -> None:
     assert {"force_rmse_N", "residual_depth_error"} <= set(fit["joint"])
 
 
+def test_joint_mode_shows_the_joint_fit(shape_fit: Path, tmp_path: Path) -> None:
+    """Summary and report show the joint fit (the model written), with its own SEs, not the
+    free starting fit's (issue 8, §3)."""
+    from rheosim.report import _force_statistics
+    from rheosim.workflow_fit import run_fit_force
+
+    out = tmp_path / "j.yaml"
+    summary = run_fit_force(CLAY, out, shape_fit, overrides=["fit.mode=joint",
+                            "fit.weights.shape=3", "solver.dt=0.25", "fit.starts=4"],
+                            selfcheck=False)
+    doc = yaml.safe_load(out.read_text())
+    joint, free = doc["fit"]["joint"]["parameters"], doc["fit"]["force"]["parameters"]
+    assert [b["E"] for b in doc["material"]["branches"]] == [joint["E1"]["value"],
+                                                             joint["E2"]["value"]]
+    # the joint fit moved away from the free start, and has its own, finite SEs
+    assert abs(joint["c1"]["value"] / free["c1"]["value"] - 1) > 1e-3
+    assert all(0 < p["standard_error"] < 0.5 * p["value"] for p in joint.values())
+    assert joint["c1"]["standard_error"] != pytest.approx(free["c1"]["standard_error"], rel=1e-3)
+    rows = dict(summary.rows)
+    assert rows["c1"].startswith(f"{joint['c1']['value']:.4e} ± "
+                                 f"{joint['c1']['standard_error']:.2e}")
+    assert rows["e(θ) (Eq. 33)"] == f"{doc['fit']['joint']['force_cost_N2']:.4g} N²"
+    assert rows["free starting fit: e(θ)"] == f"{doc['fit']['force']['cost_N2']:.4g} N²"
+    md = _force_statistics(out, doc["fit"])
+    assert "joint Jacobian" in md
+    assert f"{joint['c1']['value'] / 1e7:.4f}×10⁷" in md
+
+
 def test_report_without_fits_and_bad_inputs(tmp_path: Path) -> None:
     res = tmp_path / "r.h5"
     r = runner.invoke(app, ["simulate", CLAY, "-o", str(res), *FAST])
