@@ -95,12 +95,21 @@ def table_two(path: Path, fit: dict) -> str:
             enumerate(zip(d["E"], d["c"], d["alpha"], d["loading_c"], d["unloading_c"],
                           strict=False), start=1)]
     rule = d["rule"] + (f": {d['rule_description']}" if d.get("rule_description") else "")
+    header = ["layer i", "E_i (Pa)", "c_i (Pa·s)", "α_i (Pa·s)", "c_i+α_i (loading)",
+              "c_i−α_i (unloading)"]
+    note = ""
+    if d.get("se_note"):  # fit files before issue 8 carry no α SEs
+        header[3:4] = ["α_i (Pa·s)", "SE of α_i"]
+        header.append("SE of c_i−α_i")
+        for row, a_se, c_se in zip(rows, d["alpha_se"], d["unloading_c_se"], strict=False):
+            row.insert(4, sci(a_se, 3) if a_se is not None else "none (see below)")
+            row.append(sci(c_se, 3) if c_se is not None else "none (see below)")
+        note = f"Standard errors: {d['se_note']}.\n\n"
     return (f"From `{path.name}` (γ = {fit['poisson']:.4f}; residual depth "
             f"{d['residual_depth_model_m'] * 1e3:.4g} mm modelled vs "
             f"{d['residual_depth_target_m'] * 1e3:.4g} mm measured).\n\n"
             f"Rule splitting c_i+α_i into c_i and α_i: {rule}.\n\n"
-            + _table(["layer i", "E_i (Pa)", "c_i (Pa·s)", "α_i (Pa·s)",
-                      "c_i+α_i (loading)", "c_i−α_i (unloading)"], rows))
+            + _table(header, rows) + ("\n" + note if note else ""))
 
 
 def _parameter_label(name: str, dual: bool) -> str:

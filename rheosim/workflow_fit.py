@@ -318,7 +318,8 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     if mode == "dual":
         from rheosim.fit.dual import fit_dual
 
-        dual = fit_dual(ff, shape.residual_depth_measured, final_time=shape.final_time)
+        dual = fit_dual(ff, shape.residual_depth_measured, final_time=shape.final_time,
+                        residual_depth_se=depth_rel_se(shape) * shape.residual_depth_measured)
         model = dual.model
         fit["dual"] = dual.to_dict()
     elif mode == "joint":
@@ -350,8 +351,14 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     rows += parameter_rows(joint if mode == "joint" else ff, loading=mode == "dual")
     if mode == "dual":
         for i, (c, a) in enumerate(zip(model.c, model.alpha, strict=True), start=1):
-            rows.append((f"layer {i}: c{i}, α{i} (dual moduli)", f"{c:.4e}, {a:.4e} Pa·s"))
+            a_se = dual.alpha_se[i - 1] if dual.alpha_se else None
+            rows.append((f"layer {i}: c{i}, α{i} (dual moduli)", f"{c:.4e}, {a:.4e}"
+                         + (f" ± {a_se:.2e}" if a_se is not None else " (no SE)") + " Pa·s"))
         rows.append(("dual-moduli rule", fit["dual"]["rule"]))
+        given = any(v is not None for v in dual.alpha_se)
+        rows.append(("α standard errors", ("delta method through the residual constraint"
+                                           if given else "none") + " (fit.dual.se_note says "
+                     "how, and why not where missing)"))
     rows.append((sum_label(model.dashpot > 0 or cfg.fit.dashpot),
                  _fmt(model.viscosity_sum, "Pa·s")))
     if mode == "viscosity-sum":

@@ -36,6 +36,18 @@ against the modal solution).
 When a recovery time history (residual depth s(τ_k) at several times after release) is given,
 the c_i⁻ are instead fitted to it by least squares (log c_i⁻, bounded), starting from the rule's
 member, and the rule is not used.
+
+Standard errors (delta method through the residual constraint). The rule's member is a function
+z(p) of the inputs p = (log E_i, log c_i⁺[, log c_d⁺], log s_m): the free force fit's
+parameters and the measured residual depth. With Cov(p) = blockdiag(Cov(log θ) of the force fit,
+(SE(s_m)/s_m)²) (independent: the force and the final shape are separate measurements; g's
+share through γ̂ is in both and neglected), Cov(q) = G Cov(p) Gᵀ for q = (c_i⁻, α_i) with
+G = ∂q/∂p by central differences (step ``SE_STEP``) of the rule re-solved at p ± h e_j
+(c⁻ = c⁺ e^z, α = (c⁺ − c⁻)/2). This holds while the set of branches on the bound α_i = 0
+stays the same; where it changes within the step, no SE is given. An α_i on the bound itself
+(the rule keeps c_i⁻ = c_i⁺) has a one-sided distribution: no SE either. Each reason is stated
+in ``se_note``. For n ≥ 2 the final shape fixes only the ratios of the c_i⁻, so these SEs are
+those of the rule's member (how it moves with the data), not an identification of each α_i.
 """
 
 from __future__ import annotations
@@ -52,6 +64,10 @@ from rheosim.physics.ramp_hold import hold_end_viscous_strains, recovery_strain,
 
 #: Bound on |log c_i⁻ − log c_i⁺| (a factor e^20 ≈ 5e8).
 MAX_LOG_CHANGE = 20.0
+#: Step in the log inputs of the central differences of the rule's member (standard errors).
+SE_STEP = 1e-3
+#: z_i = log(c_i⁻/c_i⁺) above −BOUND_TOL counts as on the bound α_i = 0.
+BOUND_TOL = 1e-7
 #: The rules that pick the unloading viscosities, as reported in ``DualFit.to_dict``.
 RULES = {
     "min-log-drop": "smallest sum of (log c_i- - log c_i+)^2 subject to c_i- <= c_i+ "
@@ -73,6 +89,9 @@ class DualFit:
     residual_depth_limit : the model's s(∞), m; ``remaining_recovery`` = s_model(τ_m) − s(∞) as a
         fraction of s(∞) (≈ 0 when the member had finished recovering at τ_m).
     rule : "min-log-drop" (module docstring) or "recovery-history".
+    unloading_c_se, alpha_se : SEs of c_i⁻ and α_i (Pa·s; branches then the dashpot, as
+        ``unloading_c``), None where none can be given (an α_i on its bound 0: its c_i⁻ = c_i⁺
+        keeps an SE); ``se_note`` says how or why not.
     """
 
     model: ParallelModel
@@ -86,6 +105,9 @@ class DualFit:
     final_time: float | None
     rule: str
     history_rmse: float | None = None
+    unloading_c_se: tuple[float | None, ...] = ()
+    alpha_se: tuple[float | None, ...] = ()
+    se_note: str = ""
 
     def to_dict(self) -> dict:
         return {
@@ -105,6 +127,9 @@ class DualFit:
             "rule": self.rule,
             "rule_description": RULES[self.rule],
             "history_rmse_m": None if self.history_rmse is None else float(self.history_rmse),
+            "unloading_c_se": [None if v is None else float(v) for v in self.unloading_c_se],
+            "alpha_se": [None if v is None else float(v) for v in self.alpha_se],
+            "se_note": self.se_note,
         }
 
 
@@ -128,6 +153,7 @@ def fit_dual(
     final_time: float | None = None,
     recovery_time: np.ndarray | None = None,
     recovery_depth: np.ndarray | None = None,
+    residual_depth_se: float = 0.0,
 ) -> DualFit:
     """Choose the unloading viscosities c_i − α_i that reproduce the residual shape.
 
@@ -140,6 +166,8 @@ def fit_dual(
     recovery_time, recovery_depth : optional recovery history, s after release and residual depth
         in m; when given, the c_i⁻ are fitted to it (module docstring). Leave out τ = 0: the
         model's elastic spring-back at release is instantaneous, a measured one is not.
+    residual_depth_se : SE of s_m in m (0 = exact); with the force fit's covariance it gives the
+        standard errors of c_i⁻ and α_i (module docstring).
 
     Raises
     ------
@@ -147,17 +175,55 @@ def fit_dual(
     the branch depths), or the model has a parallel spring (complete recovery).
     """
     lo = force_fit.model.loading()
+    V, tp, th = force_fit.speed, force_fit.push_time, force_fit.hold_time
+    s_target = float(residual_depth)
+    z, x, cp, depth_at, model_of = _rule_member(lo, V, tp, th, s_target, final_time)
+    rule, hist_rmse = "min-log-drop", None
+    if recovery_time is not None or recovery_depth is not None:
+        tau = np.asarray(recovery_time, dtype=float)
+        obs = np.asarray(recovery_depth, dtype=float)
+        if tau.shape != obs.shape or tau.ndim != 1 or tau.size < cp.size:
+            raise FitError(f"recovery history needs >= {cp.size} (time, depth) pairs of equal "
+                           f"length, got {tau.shape} and {obs.shape}")
+        if np.any(tau < 0) or not np.all(np.isfinite(obs)):
+            raise FitError("recovery history times must be >= 0 s after release and depths finite")
+        scale = float(np.max(np.abs(obs)))
+        fit = least_squares(lambda zz: (depth_at(zz, tau) - obs) / scale, z,
+                            bounds=(-MAX_LOG_CHANGE, MAX_LOG_CHANGE), method="trf",
+                            x_scale=1.0, ftol=1e-12, xtol=1e-12, gtol=1e-12)
+        z, rule = fit.x, "recovery-history"
+        hist_rmse = float(np.sqrt(np.mean((depth_at(z, tau) - obs) ** 2)))
+    m = model_of(z)
+    s_model = float(depth_at(z, final_time))
+    s_inf = float(depth_at(z, None))
+    if rule == "min-log-drop":
+        c_se, a_se, note = _rule_standard_errors(force_fit, z, s_target, residual_depth_se,
+                                                 final_time)
+    else:
+        c_se, a_se = (None,) * cp.size, (None,) * cp.size
+        note = ("no standard errors for the recovery-history rule: the noise of the history "
+                "is not propagated")
+    return DualFit(
+        model=m, loading_c=cp, unloading_c=cp * np.exp(z), branch_depths=x,
+        residual_depth_target=s_target, residual_depth_model=s_model, residual_depth_limit=s_inf,
+        remaining_recovery=(s_model - s_inf) / s_inf, final_time=final_time, rule=rule,
+        history_rmse=hist_rmse, unloading_c_se=c_se, alpha_se=a_se, se_note=note,
+    )
+
+
+def _rule_member(lo: ParallelModel, V, tp, th, s_target: float, final_time, z_start=None):
+    """The min-log-drop member z = log(c⁻/c⁺) for loading model ``lo`` and residual depth
+    ``s_target`` (m): returns (z, branch depths x (m), c⁺ (Pa·s), depth_at(z, τ) (m) and
+    model_of(z) (the dual-moduli model)). ``z_start``: optional start (else the closed form)."""
     if lo.spring > 0:
         raise FitError("a model with a parallel spring recovers completely; no dual-moduli "
                        "choice gives a residual shape")
-    V, tp, th = force_fit.speed, force_fit.push_time, force_fit.hold_time
     x = hold_end_viscous_strains(lo, V, tp, th)
     cp = np.asarray(lo.c, dtype=float)
     if lo.dashpot > 0:
         x, cp = np.append(x, V * tp), np.append(cp, lo.dashpot)
-    s_target = float(residual_depth)
     if not np.isfinite(s_target) or s_target <= 0:
-        raise FitError(f"residual_depth must be a positive depth in m, got {residual_depth!r}")
+        raise FitError(f"residual_depth must be a positive depth in m, got {s_target!r}")
     if final_time is None and not (x.min() < s_target < x.max()):
         raise FitError(
             f"the residual depth {s_target:.4g} m is not reachable: a dual-moduli model's residual "
@@ -183,7 +249,7 @@ def fit_dual(
         neg = np.sum(cp[~above] * (s_target - x[~above]))
         b = np.log(neg / pos)  # > 0: shrink the branches below the target; < 0: above it
         z0 = np.where(above, min(b, 0.0), -max(b, 0.0))
-    z0 = np.clip(z0, -MAX_LOG_CHANGE, 0.0)
+    z0 = np.clip(z0 if z_start is None else z_start, -MAX_LOG_CHANGE, 0.0)
     bnd = [(-MAX_LOG_CHANGE, 0.0)] * cp.size
     cons = {"type": "eq", "fun": lambda z: np.atleast_1d(depth_at(z, final_time) / s_target - 1.0)}
     res = minimize(lambda z: float(z @ z), z0, jac=lambda z: 2 * z, constraints=[cons],
@@ -194,27 +260,62 @@ def fit_dual(
             f"no dual-moduli unloading viscosities reproduce the residual depth {s_target:.4g} m "
             f"at {final_time} s after release (branch depths {np.round(x, 9).tolist()} m)"
         )
-    rule, hist_rmse = "min-log-drop", None
-    if recovery_time is not None or recovery_depth is not None:
-        tau = np.asarray(recovery_time, dtype=float)
-        obs = np.asarray(recovery_depth, dtype=float)
-        if tau.shape != obs.shape or tau.ndim != 1 or tau.size < cp.size:
-            raise FitError(f"recovery history needs >= {cp.size} (time, depth) pairs of equal "
-                           f"length, got {tau.shape} and {obs.shape}")
-        if np.any(tau < 0) or not np.all(np.isfinite(obs)):
-            raise FitError("recovery history times must be >= 0 s after release and depths finite")
-        scale = float(np.max(np.abs(obs)))
-        fit = least_squares(lambda zz: (depth_at(zz, tau) - obs) / scale, z,
-                            bounds=(-MAX_LOG_CHANGE, MAX_LOG_CHANGE), method="trf",
-                            x_scale=1.0, ftol=1e-12, xtol=1e-12, gtol=1e-12)
-        z, rule = fit.x, "recovery-history"
-        hist_rmse = float(np.sqrt(np.mean((depth_at(z, tau) - obs) ** 2)))
-    m = model_of(z)
-    s_model = float(depth_at(z, final_time))
-    s_inf = float(depth_at(z, None))
-    return DualFit(
-        model=m, loading_c=cp, unloading_c=cp * np.exp(z), branch_depths=x,
-        residual_depth_target=s_target, residual_depth_model=s_model, residual_depth_limit=s_inf,
-        remaining_recovery=(s_model - s_inf) / s_inf, final_time=final_time, rule=rule,
-        history_rmse=hist_rmse,
-    )
+    return z, x, cp, depth_at, model_of
+
+
+def _rule_standard_errors(force_fit: ForceFit, z: np.ndarray, s_target: float, s_se: float,
+                          final_time) -> tuple[tuple, tuple, str]:
+    """SEs of c_i⁻ and α_i (Pa·s) by the delta method of the module docstring, and a note."""
+    lo = force_fit.model.loading()
+    V, tp, th = force_fit.speed, force_fit.push_time, force_fit.hold_time
+    n, has_d = lo.n, "c_d" in force_fit.parameter_names
+    none = (None,) * z.size
+    values = np.asarray(force_fit.values, dtype=float)
+    if np.any(values <= 0) or z.size != n + int(has_d):
+        return none, none, ("no standard errors: a force-fit parameter is 0 (a vanished layer "
+                            "or dashpot), on the boundary of its range")
+    rel = np.asarray(force_fit.standard_errors, dtype=float) / values
+    if not np.all(np.isfinite(rel)):
+        return none, none, "no standard errors: the force fit's parameters have none (infinite)"
+    p0 = np.append(np.log(values), np.log(s_target))
+    cov_p = np.zeros((p0.size, p0.size))
+    cov_p[:-1, :-1] = np.asarray(force_fit.correlation, dtype=float) * np.outer(rel, rel)
+    cov_p[-1, -1] = (float(s_se) / s_target) ** 2
+    on_bound = z > -BOUND_TOL
+
+    def member(p):
+        e = np.exp(p)
+        m = ParallelModel(E=tuple(e[:n]), c=tuple(e[n:2 * n]),
+                          dashpot=float(e[2 * n]) if has_d else 0.0)
+        zz = _rule_member(m, V, tp, th, float(e[-1]), final_time, z_start=z)[0]
+        if not np.array_equal(zz > -BOUND_TOL, on_bound):
+            raise FitError("active set changed")
+        c_plus = np.exp(p[n:-1])
+        return np.concatenate([c_plus * np.exp(zz), 0.5 * c_plus * (1 - np.exp(zz))])
+
+    G = np.empty((2 * z.size, p0.size))
+    try:
+        for j in range(p0.size):
+            d = np.zeros(p0.size)
+            d[j] = SE_STEP
+            G[:, j] = (member(p0 + d) - member(p0 - d)) / (2 * SE_STEP)
+    except FitError:
+        return none, none, (
+            "no standard errors: the set of branches on the bound alpha_i = 0 (or the "
+            f"reachability of the residual depth) changes within a step of {SE_STEP:g} in the "
+            "log inputs, so the rule's member is not differentiable there")
+    se = np.sqrt(np.clip(np.diag(G @ cov_p @ G.T), 0.0, None))
+    c_se = tuple(float(v) for v in se[:z.size])  # c⁻ = c⁺ on the bound: smooth, SE valid
+    a_se = tuple(None if b else float(v) for b, v in zip(on_bound, se[z.size:], strict=True))
+    note = ("delta method through the residual constraint: Cov(c-, alpha) = G Cov(p) G^T, "
+            "p = (log E_i, log c_i+, log s_m) with the force fit's covariance and "
+            f"SE(s_m)/s_m = {float(s_se) / s_target:.3g}, G by central differences of the "
+            "re-solved rule")
+    if on_bound.any():
+        note += ("; no SE for branch(es) " + ", ".join(str(i + 1) for i in
+                 np.flatnonzero(on_bound)) + ": alpha = 0 on the bound alpha >= 0 (the rule "
+                 "keeps c- = c+), a one-sided distribution")
+    if z.size >= 2:
+        note += ("; the final shape fixes only the ratios of the c_i- (n >= 2): these are the "
+                 "SEs of the rule's member, not an identification of each alpha_i")
+    return c_se, a_se, note
