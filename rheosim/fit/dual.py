@@ -312,9 +312,10 @@ def _rule_standard_errors(force_fit: ForceFit, z: np.ndarray, s_target: float, s
             f"SE(s_m)/s_m = {float(s_se) / s_target:.3g}, G by central differences of the "
             "re-solved rule")
     if on_bound.any():
-        note += ("; no SE for branch(es) " + ", ".join(str(i + 1) for i in
-                 np.flatnonzero(on_bound)) + ": alpha = 0 on the bound alpha >= 0 (the rule "
-                 "keeps c- = c+), a one-sided distribution")
+        note += ("; no SE for " + ", ".join(f"alpha_{i + 1}" if i < n else "the dashpot's "
+                                            "alpha" for i in np.flatnonzero(on_bound))
+                 + ": 0 on the bound alpha >= 0 (the rule keeps c- = c+), a one-sided "
+                 "distribution")
     if z.size >= 2:
         note += ("; the final shape fixes only the ratios of the c_i- (n >= 2): these are the "
                  "SEs of the rule's member, not an identification of each alpha_i")
