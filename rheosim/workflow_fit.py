@@ -257,7 +257,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     ``selfcheck`` (CLI: on unless ``--no-check``): FE re-simulation of the fitted model; when
     off, ``fit.selfcheck`` is null and ``fit.selfcheck_skipped`` says so. ``compare_layers``
     (CLI ``--compare-layers``, off by default: the n = 3, 4 fits are over-parametrised and cost
-    ~1 s): free fits with n = 1..``MAX_SELECT_LAYERS`` and their AIC/BIC in
+    ~1.5 s): free fits with n = 1..``MAX_SELECT_LAYERS`` and their AIC/BIC in
     ``fit.layer_selection``, in any mode.
     """
     from rheosim.fit.force import select_layers
