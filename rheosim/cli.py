@@ -226,7 +226,7 @@ def fit_force_cmd(
     )] = False,
     compare_layers: Annotated[bool, typer.Option(
         "--compare-layers", help="Also fit n = 1..4 free layers and report AIC/BIC "
-        "(fit.layer_selection; ~1 s more: the n = 3, 4 fits are over-parametrised).")] = False,
+        "(fit.layer_selection; ~1.5 s more: the n = 3, 4 fits are over-parametrised).")] = False,
     no_check: Annotated[bool, typer.Option(
         "--no-check", help="Skip the FE re-simulation of the fitted model (batch work; most "
         "of the run time). The fit file then says that the check was skipped.")] = False,
