@@ -95,12 +95,21 @@ def table_two(path: Path, fit: dict) -> str:
             enumerate(zip(d["E"], d["c"], d["alpha"], d["loading_c"], d["unloading_c"],
                           strict=False), start=1)]
     rule = d["rule"] + (f": {d['rule_description']}" if d.get("rule_description") else "")
+    header = ["layer i", "E_i (Pa)", "c_i (Pa·s)", "α_i (Pa·s)", "c_i+α_i (loading)",
+              "c_i−α_i (unloading)"]
+    note = ""
+    if d.get("se_note"):  # fit files before issue 8 carry no α SEs
+        header[3:4] = ["α_i (Pa·s)", "SE of α_i"]
+        header.append("SE of c_i−α_i")
+        for row, a_se, c_se in zip(rows, d["alpha_se"], d["unloading_c_se"], strict=False):
+            row.insert(4, sci(a_se, 3) if a_se is not None else "none (see below)")
+            row.append(sci(c_se, 3) if c_se is not None else "none (see below)")
+        note = f"Standard errors: {d['se_note']}.\n\n"
     return (f"From `{path.name}` (γ = {fit['poisson']:.4f}; residual depth "
             f"{d['residual_depth_model_m'] * 1e3:.4g} mm modelled vs "
             f"{d['residual_depth_target_m'] * 1e3:.4g} mm measured).\n\n"
             f"Rule splitting c_i+α_i into c_i and α_i: {rule}.\n\n"
-            + _table(["layer i", "E_i (Pa)", "c_i (Pa·s)", "α_i (Pa·s)",
-                      "c_i+α_i (loading)", "c_i−α_i (unloading)"], rows))
+            + _table(header, rows) + ("\n" + note if note else ""))
 
 
 def _parameter_label(name: str, dual: bool) -> str:
@@ -131,14 +140,27 @@ def _mesh_row(block: dict | None) -> list[list[str]]:
              f"± {100 * block['mesh_systematic_rel']:.2f} %", ""]]
 
 
+def _joint_header(path: Path, fit: dict) -> str:
+    """The joint fit's own errors (its model is the one written), then its free start's."""
+    j, ff = fit["joint"], fit["force"]
+    return (f"**{MODE_TITLES['joint']}** (`{path.name}`, weight λ = {j['weight']:.3g}): e(θ) = "
+            f"{sci(j['force_cost_N2'])} N², RMSE = {j['force_rmse_N']:.4g} N, R² = "
+            f"{j['r_squared']:.6f}, residual depth error {100 * j['residual_depth_error']:+.2f} %"
+            f"; standard errors from the joint Jacobian ({j['se_method']}). Free starting fit: "
+            f"e(θ) = {sci(ff['cost_N2'])} N², {ff['n_reached_best']} of {ff['n_starts']} starts "
+            "reached its best fit.\n\n")
+
+
 def _force_statistics(path: Path, fit: dict) -> str:
     ff = fit["force"]
     dual = fit["mode"] == "dual"
+    joint = fit["mode"] == "joint" and "parameters" in fit.get("joint", {})
     rows = [[_parameter_label(name, dual), sci(p["value"]), sci(p["standard_error"], 3),
              f"[{sci(p['ci95'][0])}, {sci(p['ci95'][1])}]"] for name, p in
-            ff["parameters"].items()]
+            (fit["joint"] if joint else ff)["parameters"].items()]
     what = " force fit of the loading viscosities c_i+α_i:" if fit["mode"] == "dual" else ""
-    out = (f"**{MODE_TITLES.get(fit['mode'], fit['mode'])}** (`{path.name}`):{what} e(θ) = "
+    out = _joint_header(path, fit) if joint else (
+           f"**{MODE_TITLES.get(fit['mode'], fit['mode'])}** (`{path.name}`):{what} e(θ) = "
            f"{sci(ff['cost_N2'])} N², RMSE = {ff['rmse_N']:.4g} N, R² = {ff['r_squared']:.6f}, "
            f"{ff['n_samples']} samples, {ff['n_free_parameters']} free parameters; "
            f"{ff['n_reached_best']} of {ff['n_starts']} starts reached the best fit; "
@@ -194,6 +216,9 @@ def _selfcheck_table(force_fits: list[tuple[Path, dict, dict]]) -> str:
     for _, fit, _ in force_fits:
         c = fit.get("selfcheck")
         if not c:
+            if fit.get("selfcheck_skipped"):
+                rows.append([MODE_TITLES.get(fit["mode"], fit["mode"]),
+                             "skipped (--no-check)", *["–"] * 6])
             continue
 
         def get(k, scale=1.0, fmt="{:.4g}", c=c):

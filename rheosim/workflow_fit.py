@@ -11,8 +11,9 @@ Fit files are YAML with a ``material:`` block that a config can use as is (``sim
       force: {...}   ForceFit.to_dict()               (force fits)
       dual: {...}    DualFit.to_dict()                (dual-moduli fits)
       joint: {...}   JointFit.to_dict()               (joint fits)
-      layer_selection: {...}  n = 1..4 with AIC/BIC   (free force fits)
-      selfcheck: {...}        FE re-simulation errors (when available)
+      layer_selection: {...}  free fits n = 1..4 with AIC/BIC (with --compare-layers)
+      selfcheck: {...}        FE re-simulation errors (null with --no-check, and then
+      selfcheck_skipped: why  a sentence saying that the check was skipped)
 """
 
 from __future__ import annotations
@@ -50,6 +51,9 @@ SELFCHECK_ROWS = (("fe_force_rmse", "force RMSE", "N"),
                   ("fe_held_rms", "held-shape RMS marker error", "m"),
                   ("fe_final_rms", "final-shape RMS marker error", "m"),
                   ("fe_residual_depth_error", "residual depth error (relative)", ""))
+
+SELFCHECK_SKIPPED = ("skipped (--no-check): the fitted model was not re-simulated with the FE "
+                     "engine, so the surrogate's force and shape errors are unchecked")
 
 
 def _prepare(loaded: LoadedConfig, need_markers: bool):
@@ -110,6 +114,17 @@ def _plate_force_factor(quasi, gamma: float, shape, mesh: str) -> tuple[float, f
         cp = RefinementLevels.build(quasi).push(gamma)
         return cp.g, cp.g_uncertainty
     return float(quasi.plate_force_factor(gamma)), 0.0
+
+
+def depth_rel_se(shape) -> float:
+    """Relative SE of the measured residual depth s_m for the joint and dual-moduli fits.
+
+    The shape fit's relative SE of the uncorrected Σc = ∫F dt/(g s_m) (Eq. 34): the marker noise
+    on s_m, γ̂ through g·s_m and the force integral's noise. A proxy for s_m's own SE (the shape
+    file does not carry that one); g's SE also enters the force fit, their correlation is
+    neglected.
+    """
+    return float(shape.viscosity_sum_se_uncorrected / shape.viscosity_sum_uncorrected)
 
 
 def mesh_check_block(result) -> dict | None:
@@ -301,13 +316,19 @@ def resolve_mode(config_mode: str, shape_fit: Path | None, viscosity_sum: float 
 def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str | None = None,
                   viscosity_sum: float | None = None, layers: int | None = None,
                   dual_moduli: bool = False, free: bool = False, overrides: Sequence[str] = (),
-                  progress: Progress = None, selfcheck: bool = True) -> Summary:
+                  progress: Progress = None, selfcheck: bool = True,
+                  compare_layers: bool = False) -> Summary:
     """``rheosim fit-force``: E_i, c_i from the plate force (Eqs. 31-33), as in Table I/II.
 
     Modes: free (Table I, first set); viscosity-sum (Σc fixed, from ``shape_fit`` or
     ``viscosity_sum``: Table I, second set); dual (free loading fit, then c_i − α_i from the
     residual shape: Table II); joint (force and residual shape with ``fit.weights``).
     γ comes from ``shape_fit`` when given, else from the config's ``material.poisson``.
+    ``selfcheck`` (CLI: on unless ``--no-check``): FE re-simulation of the fitted model; when
+    off, ``fit.selfcheck`` is null and ``fit.selfcheck_skipped`` says so. ``compare_layers``
+    (CLI ``--compare-layers``, off by default: the n = 3, 4 fits are over-parametrised and cost
+    ~1.5 s): free fits with n = 1..``MAX_SELECT_LAYERS`` and their AIC/BIC in
+    ``fit.layer_selection``, in any mode.
     """
     from rheosim.fit.force import select_layers
 
@@ -358,16 +379,17 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     warnings = list(ff.warnings)
     if progress:
         progress(0.3)
-    if mode == "free":
+    if compare_layers:
         sel = select_layers(force.time, force.force, g, p.speed, p.push_time, p.hold_time,
                             max_layers=MAX_SELECT_LAYERS, dashpot=cfg.fit.dashpot,
                             seed=cfg.fit.seed, n_starts=cfg.fit.starts,
                             bounds=cfg.fit.bounds.relaxation_time)
         fit["layer_selection"] = {k: v for k, v in sel.to_dict().items() if k != "fits"}
-    elif mode == "dual":
+    if mode == "dual":
         from rheosim.fit.dual import fit_dual
 
-        dual = fit_dual(ff, shape.residual_depth_measured, final_time=shape.final_time)
+        dual = fit_dual(ff, shape.residual_depth_measured, final_time=shape.final_time,
+                        residual_depth_se=depth_rel_se(shape) * shape.residual_depth_measured)
         model = dual.model
         fit["dual"] = dual.to_dict()
     elif mode == "joint":
@@ -377,24 +399,36 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
         if w.force + w.shape <= 0:
             raise ConfigError(f"{loaded.where(('fit', 'weights'))}: expected force + shape > 0")
         joint = fit_joint(ff, force.time, force.force, shape.residual_depth_measured,
-                          final_time=shape.final_time, weight=w.shape / (w.force + w.shape))
+                          final_time=shape.final_time, weight=w.shape / (w.force + w.shape),
+                          residual_depth_se=depth_rel_se(shape) * shape.residual_depth_measured,
+                          g_se=g_se)
         model = joint.model
         fit["joint"] = joint.to_dict()
     if progress:
         progress(0.5)
     if selfcheck:
         fit["selfcheck"] = _selfcheck(loaded, mesh, model, gamma, force, markers, progress)
+    else:
+        fit["selfcheck"] = None
+        fit["selfcheck_skipped"] = SELFCHECK_SKIPPED
     fit["warnings"] = warnings
     material = material_block(model, cfg.material.density, gamma)
     write_yaml(output, {"material": material, "fit": fit},
                header=f"rheosim fit-force ({mode}) of {loaded.path}")
     rows = [("mode", mode), ("Poisson's ratio γ (for g)", f"{gamma:.4f}"),
             ("plate-force factor g", _fmt(g, "m")), *mesh_rows(ff)]
-    rows += parameter_rows(ff, loading=mode == "dual")
+    # joint: the model written is the joint fit's, so are the parameters and errors shown
+    rows += parameter_rows(joint if mode == "joint" else ff, loading=mode == "dual")
     if mode == "dual":
         for i, (c, a) in enumerate(zip(model.c, model.alpha, strict=True), start=1):
-            rows.append((f"layer {i}: c{i}, α{i} (dual moduli)", f"{c:.4e}, {a:.4e} Pa·s"))
+            a_se = dual.alpha_se[i - 1] if dual.alpha_se else None
+            rows.append((f"layer {i}: c{i}, α{i} (dual moduli)", f"{c:.4e}, {a:.4e}"
+                         + (f" ± {a_se:.2e}" if a_se is not None else " (no SE)") + " Pa·s"))
         rows.append(("dual-moduli rule", fit["dual"]["rule"]))
+        given = any(v is not None for v in dual.alpha_se)
+        rows.append(("α standard errors", ("delta method through the residual constraint"
+                                           if given else "none") + " (fit.dual.se_note says "
+                     "how, and why not where missing)"))
     rows.append((sum_label(model.dashpot > 0 or cfg.fit.dashpot),
                  _fmt(model.viscosity_sum, "Pa·s")))
     if mode == "viscosity-sum":
@@ -402,13 +436,22 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
         if fit["viscosity_sum_shape"] is not None:
             used += f" (shape file: {fit['viscosity_sum_shape']:.4e})"
         rows.append(("Σc used (fixed)", used))
-    rows += [("e(θ) (Eq. 33)", _fmt(ff.cost, "N²")),
-             ("force RMSE / R²", f"{ff.rmse:.4g} N / {ff.r_squared:.6f}"),
-             ("starts reaching the best fit", f"{ff.n_reached_best} of {ff.n_starts}")]
+    if mode == "joint":
+        rows += [("e(θ) (Eq. 33)", _fmt(joint.force_cost, "N²")),
+                 ("force RMSE / R²", f"{joint.force_rmse:.4g} N / {joint.r_squared:.6f}"),
+                 ("residual depth error (relative)", f"{100 * joint.residual_depth_error:+.2f} %"),
+                 ("free starting fit: e(θ)", _fmt(ff.cost, "N²"))]
+    else:
+        rows += [("e(θ) (Eq. 33)", _fmt(ff.cost, "N²")),
+                 ("force RMSE / R²", f"{ff.rmse:.4g} N / {ff.r_squared:.6f}")]
+    rows.append(("starts reaching the best fit" + (" (free start)" if mode == "joint" else ""),
+                 f"{ff.n_reached_best} of {ff.n_starts}"))
     if "layer_selection" in fit:
         ls = fit["layer_selection"]
         rows.append(("layers preferred by AIC / BIC", f"{ls['best_aic']} / {ls['best_bic']}"))
-    check = fit.get("selfcheck", {})
+    check = fit.get("selfcheck") or {}
+    if not selfcheck:
+        rows.append(("FE re-simulation", "skipped (--no-check)"))
     for key, label, unit in SELFCHECK_ROWS:
         if key in check:
             rows.append((f"FE re-simulation: {label}", _fmt(check[key], unit)))
