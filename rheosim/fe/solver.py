@@ -98,6 +98,7 @@ def simulate(
     store_layer_forces: bool = False,
     progress: Callable[[float], None] | None = None,
     linear_solver: str = "auto",
+    displacement_sink: Callable[[int, np.ndarray], None] | None = None,
 ) -> SimulationResult:
     """Simulate the FE dynamic model (Eqs. 29-30, 37) under a protocol.
 
@@ -114,6 +115,9 @@ def simulate(
     store_layer_forces : also store every Maxwell layer's nodal forces at output times.
     progress : optional callback receiving the completed fraction (0..1], called <= ~100 times.
     linear_solver : "auto", "banded" (RCM + LAPACK banded Cholesky) or "superlu".
+    displacement_sink : optional ``sink(j, u)`` receiving the j-th stored displacement u, m,
+        shape (n_nodes, 2), instead of keeping them all (for runs too large for memory; e.g.
+        written straight to an HDF5 file). ``displacement`` is then empty, shape (0, n_nodes, 2).
 
     Returns
     -------
@@ -131,11 +135,11 @@ def simulate(
     protocol.check_against(mesh)
     with single_threaded_blas():
         return _simulate(mesh, thickness, density, model, poisson, protocol, dt, int(output_every),
-                         mass, store_layer_forces, progress, linear_solver)
+                         mass, store_layer_forces, progress, linear_solver, displacement_sink)
 
 
 def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_every, mass,
-              store_layer_forces, progress, linear_solver) -> SimulationResult:
+              store_layer_forces, progress, linear_solver, sink=None) -> SimulationResult:
     steps = _steps(protocol, dt)
     J_lambda, J_mu = connection_matrices(mesh, thickness)
     Mg = stiffness_per_modulus(J_lambda, J_mu, poisson)
@@ -169,7 +173,7 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_eve
     if progress is not None:
         is_out[every::every] = True  # the store callback also reports progress
         is_out[n_total] = True
-    disp = np.zeros((out_idx.size, mesh.n_nodes, 2))
+    disp = np.zeros((out_idx.size if sink is None else 0, mesh.n_nodes, 2))
     n_lay = model.n
     layers = np.zeros((out_idx.size, n_lay, mesh.n_nodes, 2)) if store_layer_forces else None
     n_y = n_lay + (1 if model.spring > 0 else 0)
@@ -179,7 +183,10 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_eve
     def store(i: int, y: np.ndarray, inv: np.ndarray) -> None:
         j = int(np.searchsorted(out_idx, i))
         if j < out_idx.size and out_idx[j] == i:
-            disp[j] = y[0][inv].reshape(-1, 2)
+            if sink is None:
+                disp[j] = y[0][inv].reshape(-1, 2)
+            else:
+                sink(j, y[0][inv].reshape(-1, 2))
             if layers is not None and n_lay:
                 layers[j] = y[1 : 1 + n_lay][:, inv].reshape(n_lay, mesh.n_nodes, 2)
         if progress is not None and (i % every == 0 or i == n_total) and i > 0:
