@@ -41,20 +41,41 @@ Sets = Annotated[
 ]
 
 
+MESSAGE_LIMIT = 500  # characters of a one-line message (long paths included)
+
+
+def one_line(text: str, limit: int = MESSAGE_LIMIT) -> str:
+    """A message as one line of at most ``limit`` characters (the middle cut out if longer)."""
+    text = " ".join(str(text).split())
+    if len(text) <= limit:
+        return text
+    half = (limit - 5) // 2
+    return f"{text[:half]} ... {text[-half:]}"
+
+
 def _guarded(work: Callable[[], Any]) -> Any:
-    """Run ``work``; map user errors to exit 2 and anything else to exit 1, one line each."""
+    """Run ``work``; map user errors to exit 2 and anything else to exit 1, one line each.
+
+    SIGTERM is handled like SIGINT (exit 128 + signal number): the outputs are staged, so
+    nothing new is left (rheosim.outputs).
+    """
+    from rheosim.outputs import Terminated, handle_signals
+
     try:
-        return work()
+        with handle_signals():
+            return work()
     except RheosimError as exc:
-        typer.echo(f"error: {exc}", err=True)
+        typer.echo(f"error: {one_line(exc)}", err=True)
         raise typer.Exit(EXIT_USER) from None
-    except KeyboardInterrupt:
-        typer.echo("interrupted; no output written", err=True)
-        raise typer.Exit(130) from None
+    except KeyboardInterrupt as exc:
+        signum = exc.signum if isinstance(exc, Terminated) else 2
+        what = "terminated (SIGTERM)" if signum == 15 else "interrupted"
+        typer.echo(f"{what}; no output written", err=True)
+        raise typer.Exit(128 + signum) from None
     except Exception as exc:  # an internal error: short message, traceback only on request
         if os.environ.get("RHEOSIM_DEBUG"):
             traceback.print_exc(file=sys.stderr)
-        first = str(exc).splitlines()[0] if str(exc) else ""
+        first = one_line(str(exc).splitlines()[0], 160) if str(exc) else ""
         typer.echo(f"internal error: {type(exc).__name__}: {first} (this is a bug in rheosim; "
                    "rerun with RHEOSIM_DEBUG=1 for a traceback)", err=True)
         raise typer.Exit(EXIT_INTERNAL) from None
@@ -99,7 +120,7 @@ def _print_summary(summary) -> None:
         table.add_row("WARNING", text, style="bold")
     Console(soft_wrap=False, highlight=False, markup=False).print(table)
     for text in summary.warnings:  # also on stderr, so that logs and pipes keep them
-        typer.echo(f"warning: {text}", err=True)
+        typer.echo(f"warning: {one_line(text)}", err=True)
 
 
 def _version_callback(value: bool) -> None:
@@ -252,13 +273,16 @@ def report_cmd(
         show_default=False)] = None,
     output: Annotated[Path, typer.Option("--output", "-o", metavar="DIR",
                                          help="Report folder to write.")] = ...,
+    mixed: Annotated[bool, typer.Option(
+        "--mixed", help="Report fit files of another experiment than the results file side "
+        "by side (refused otherwise).")] = False,
     quiet: Quiet = False,
 ) -> None:
     """Write a report folder: force/shape/mesh PNGs and report.md with Table I/II-style tables,
-    fit statistics and FE re-simulation errors."""
+    fit statistics and FE re-simulation errors. The folder is replaced as a whole."""
     from rheosim.report import write_report
 
-    _run(lambda progress: write_report(results, fits or [], output), quiet, "report")
+    _run(lambda progress: write_report(results, fits or [], output, mixed), quiet, "report")
 
 
 def main() -> None:

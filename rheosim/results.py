@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -37,6 +36,8 @@ import yaml
 
 from rheosim import __version__
 from rheosim.errors import ConfigError, DataError
+from rheosim.outputs import OutputSet, refuse_protected
+from rheosim.textfiles import short
 
 
 def _writable_parent(path: Path, option: str) -> None:
@@ -73,11 +74,16 @@ def check_output_file(path: Path | str, option: str = "--output",
             raise ConfigError(f"{option} {path}: is also an input of this command; expected a "
                               "new file name (outputs never overwrite inputs)")
     _writable_parent(path, option)
+    refuse_protected(path, option)
     return path
 
 
-def check_output_dir(path: Path | str, option: str = "--output") -> Path:
+def check_output_dir(path: Path | str, option: str = "--output",
+                     names: Sequence[str] = ()) -> Path:
     """Check, before any work, that ``path`` is an existing folder or can be created as one.
+
+    A read-only folder, or a read-only file among ``names`` (the files the command writes into
+    it), is refused.
 
     Raises
     ------
@@ -91,6 +97,9 @@ def check_output_dir(path: Path | str, option: str = "--output") -> Path:
     if path.is_dir():
         if not os.access(path, os.W_OK | os.X_OK):
             raise ConfigError(f"{option} {path}: the folder is not writable")
+        refuse_protected(path, option)
+        for name in names:
+            refuse_protected(path / name, option)
         return path
     _writable_parent(path, option)
     return path
@@ -101,22 +110,11 @@ def atomic_output(path: Path | str) -> Iterator[Path]:
     """Yield a temporary path next to ``path``; rename it to ``path`` only if the block succeeds.
 
     The parent directory is created when needed. On any exception the temporary file is removed
-    and ``path`` is left untouched.
+    and ``path`` is left untouched. A read-only ``path`` is refused (ConfigError); stale
+    temporaries of ``path`` from killed runs are removed (:mod:`rheosim.outputs`).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    try:
-        yield tmp_path
-        umask = os.umask(0)  # mkstemp makes files 0600; outputs get the usual 0666 & ~umask
-        os.umask(umask)
-        os.chmod(tmp_path, 0o666 & ~umask)
-        os.replace(tmp_path, path)
-    except BaseException:
-        tmp_path.unlink(missing_ok=True)
-        raise
+    with OutputSet() as out:
+        yield out.file(path)
 
 
 def write_yaml(path: Path | str, data: dict, header: str = "") -> None:
@@ -161,37 +159,61 @@ def write_results(path: Path | str, res: Results, config_text: str = "",
                   config_path: str = "") -> None:
     """Write a results file atomically (layout in the module docstring)."""
     with atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs["rheosim_version"] = __version__
-        f.attrs["config"] = config_text
-        f.attrs["config_path"] = str(config_path)
-        f.attrs["created"] = datetime.now(UTC).isoformat(timespec="seconds")
-        for key, value in res.attrs.items():
-            f.attrs[key] = value
-        _put(f, "mesh/nodes", res.nodes, "m", "initial node positions (x, y)")
-        _put(f, "mesh/triangles", res.triangles, "1", "node indices of each triangle")
-        _put(f, "time", res.time, "s", "times of the plate-force samples")
-        _put(f, "plate_force", res.plate_force, "N", "plate force, positive in compression")
-        _put(f, "output_time", res.output_time, "s", "times of the stored displacements")
+        write_results_into(f, res, config_text, config_path)
+
+
+class DisplacementSink:
+    """``/displacement`` written one stored shape at a time (``sink(j, u)``, u (n_nodes, 2) in m)
+    into an open results file: for runs whose displacements would not fit in memory."""
+
+    def __init__(self, f: h5py.File, n_nodes: int) -> None:
+        self.ds = f.create_dataset("displacement", shape=(0, n_nodes, 2),
+                                   maxshape=(None, n_nodes, 2), chunks=(1, n_nodes, 2),
+                                   dtype=np.float64)
+        self.ds.attrs["units"] = "m"
+        self.ds.attrs["description"] = "node displacements (time, node, xy)"
+
+    def __call__(self, j: int, u: np.ndarray) -> None:
+        if j >= self.ds.shape[0]:
+            self.ds.resize(j + 1, axis=0)
+        self.ds[j] = u
+
+
+def write_results_into(f: h5py.File, res: Results, config_text: str = "",
+                       config_path: str = "") -> None:
+    """Write a results object into an open HDF5 file (``/displacement`` unless already there)."""
+    f.attrs["rheosim_version"] = __version__
+    f.attrs["config"] = config_text
+    f.attrs["config_path"] = str(config_path)
+    f.attrs["created"] = datetime.now(UTC).isoformat(timespec="seconds")
+    for key, value in res.attrs.items():
+        f.attrs[key] = value
+    _put(f, "mesh/nodes", res.nodes, "m", "initial node positions (x, y)")
+    _put(f, "mesh/triangles", res.triangles, "1", "node indices of each triangle")
+    _put(f, "time", res.time, "s", "times of the plate-force samples")
+    _put(f, "plate_force", res.plate_force, "N", "plate force, positive in compression")
+    _put(f, "output_time", res.output_time, "s", "times of the stored displacements")
+    if "displacement" not in f:
         _put(f, "displacement", res.displacement, "m", "node displacements (time, node, xy)")
-        _put(f, "shapes/initial", res.initial_shape, "m", "node positions before pushing")
-        _put(f, "shapes/held", res.held_shape, "m", "node positions at the end of holding")
-        _put(f, "shapes/final", res.final_shape, "m", "node positions at the end of the run")
-        m = res.model
-        _put(f, "model/E", m.get("E", ()), "Pa", "Maxwell spring moduli E_i")
-        _put(f, "model/c", m.get("c", ()), "Pa*s", "Maxwell viscous moduli c_i")
-        _put(f, "model/alpha", m.get("alpha", ()), "Pa*s", "dual-moduli offsets alpha_i")
-        for key in ("dashpot", "dashpot_alpha", "spring", "poisson", "density"):
-            f["model"].attrs[key] = float(m.get(key, 0.0))
-        g = f.create_group("protocol")
-        for key, value in res.protocol.items():
-            g.attrs[key] = value
-        if res.experiment_time is not None:
-            _put(f, "experiment/time", res.experiment_time, "s", "measured force sample times")
-            _put(f, "experiment/force", res.experiment_force, "N", "measured plate force")
-        if res.markers is not None:
-            for key in ("initial", "held", "final"):
-                _put(f, f"experiment/markers/{key}", res.markers[key], "m",
-                     f"measured marker positions, {key} shape")
+    _put(f, "shapes/initial", res.initial_shape, "m", "node positions before pushing")
+    _put(f, "shapes/held", res.held_shape, "m", "node positions at the end of holding")
+    _put(f, "shapes/final", res.final_shape, "m", "node positions at the end of the run")
+    m = res.model
+    _put(f, "model/E", m.get("E", ()), "Pa", "Maxwell spring moduli E_i")
+    _put(f, "model/c", m.get("c", ()), "Pa*s", "Maxwell viscous moduli c_i")
+    _put(f, "model/alpha", m.get("alpha", ()), "Pa*s", "dual-moduli offsets alpha_i")
+    for key in ("dashpot", "dashpot_alpha", "spring", "poisson", "density"):
+        f["model"].attrs[key] = float(m.get(key, 0.0))
+    g = f.create_group("protocol")
+    for key, value in res.protocol.items():
+        g.attrs[key] = value
+    if res.experiment_time is not None:
+        _put(f, "experiment/time", res.experiment_time, "s", "measured force sample times")
+        _put(f, "experiment/force", res.experiment_force, "N", "measured plate force")
+    if res.markers is not None:
+        for key in ("initial", "held", "final"):
+            _put(f, f"experiment/markers/{key}", res.markers[key], "m",
+                 f"measured marker positions, {key} shape")
 
 
 def read_results(path: Path | str) -> Results:
@@ -225,5 +247,7 @@ def read_results(path: Path | str) -> Results:
                 if exp and "markers" in f["experiment"] else None,
                 attrs={k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()},
             )
-    except (OSError, KeyError) as exc:
-        raise DataError(f"{path}: not a rheosim results file ({exc})") from None
+    except (OSError, KeyError, ValueError, TypeError, AttributeError) as exc:
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise DataError(f"{path}: not a rheosim results file, or a damaged one "
+                        f"({short(why, 80)})") from None
