@@ -16,8 +16,9 @@ import numpy as np
 from rheosim import __version__
 from rheosim.config import load_fit_file
 from rheosim.errors import ConfigError
-from rheosim.results import Results, atomic_output, check_output_dir, read_results
-from rheosim.workflow import Summary, write_plots
+from rheosim.outputs import OutputSet
+from rheosim.results import Results, check_output_dir, read_results
+from rheosim.workflow import PLOT_NAMES, Summary, write_plots
 
 _SUP = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 MODE_TITLES = {"free": "free (Table I, set 1)", "viscosity-sum": "Σc fixed (Table I, set 2)",
@@ -232,12 +233,94 @@ def fit_warnings(fits: Sequence[tuple[Path, dict, dict]]) -> dict[str, list[str]
     return out
 
 
-def write_report(results: Path | str, fits: Sequence[Path | str], output: Path | str) -> Summary:
-    """Write ``output/`` with force.png, shapes.png, mesh.png and report.md."""
-    out = check_output_dir(output, "--output")
+REPORT_NAMES = (*PLOT_NAMES, "report.md")
+
+
+def _experiment_of_results(res: Results) -> tuple[str | None, str]:
+    """(experiment id, config file) recorded in a results file (id None before provenance)."""
+    return res.attrs.get("experiment_id") or None, str(res.attrs.get("config_path", "?"))
+
+
+def _experiment_of_fit(fit: dict) -> tuple[str | None, str]:
+    prov = fit.get("provenance") or {}
+    return prov.get("experiment_id"), str(prov.get("config_file", fit.get("config", "?")))
+
+
+def check_same_experiment(results: Path | str, res: Results,
+                          fits: Sequence[tuple[Path, dict, dict]], mixed: bool) -> list[str]:
+    """Refuse fit files of another experiment than the results file (ConfigError naming both).
+
+    With ``mixed`` (``report --mixed``) they are reported side by side, with a warning.
+    Files written before provenance was recorded are not compared.
+    """
+    ref, ref_cfg = _experiment_of_results(res)
+    notes = []
+    for path, fit, _ in fits:
+        exp, cfg = _experiment_of_fit(fit)
+        if ref is None or exp is None or exp == ref:
+            continue
+        if not mixed:
+            raise ConfigError(
+                f"{path}: fit of experiment {exp} (config {cfg}), but {results} is of "
+                f"experiment {ref} (config {ref_cfg}); expected inputs of one experiment, or "
+                "--mixed to report them side by side")
+        notes.append(f"{path.name} is of another experiment ({exp}, config {cfg}) than the "
+                     f"results file ({ref}, config {ref_cfg}): reported side by side (--mixed)")
+    return notes
+
+
+def _provenance_section(results: Path | str, res: Results,
+                        fits: Sequence[tuple[Path, dict, dict]]) -> str:
+    """Where each input came from: config, --set overrides, experiment id."""
+    import json
+
+    try:
+        overrides = json.loads(res.attrs.get("overrides", "[]"))
+    except ValueError:
+        overrides = []
+    rows = [[f"`{Path(results).name}`", f"`{res.attrs.get('config_path', '?')}`",
+             ", ".join(f"`--set {o}`" for o in overrides) or "none",
+             str(res.attrs.get("experiment_id", "not recorded"))]]
+    for path, fit, _ in fits:
+        prov = fit.get("provenance") or {}
+        rows.append([f"`{path.name}`", f"`{prov.get('config_file', fit.get('config', '?'))}`",
+                     ", ".join(f"`--set {o}`" for o in prov.get("overrides", [])) or "none",
+                     str(prov.get("experiment_id", "not recorded"))])
+    return ("\n## Provenance\n\nEach input with its config, the `--set` overrides it was run with "
+            "and its experiment id (geometry, protocol and the data files' content); the full "
+            "effective config is in each file (HDF5 attribute `config`, `fit.provenance`).\n\n"
+            + _table(["file", "config", "overrides", "experiment"], rows))
+
+
+def write_report(results: Path | str, fits: Sequence[Path | str], output: Path | str,
+                 mixed: bool = False) -> Summary:
+    """Write ``output/`` with force.png, shapes.png, mesh.png and report.md (as one unit: the
+    folder is replaced whole, or left as it was)."""
+    out = check_output_dir(output, "--output", REPORT_NAMES)
+    _not_around_cwd(out)
     res = read_results(results)
     loaded = _load_fits(fits)
-    plots = write_plots(out, res)
+    notes = check_same_experiment(results, res, loaded, mixed)
+    staging = OutputSet()
+    folder = staging.folder(out)
+    try:
+        return _write_report(results, res, loaded, out, folder, notes, staging)
+    except BaseException:
+        staging.abort()
+        raise
+
+
+def _not_around_cwd(out: Path) -> None:
+    """A report folder is replaced whole: never the current folder or one of its parents."""
+    here = Path.cwd().resolve()
+    if out.exists() and (out.resolve() == here or out.resolve() in here.parents):
+        raise ConfigError(f"--output {out}: is the current folder or contains it; expected a "
+                          "report folder of its own, e.g. report/")
+
+
+def _write_report(results, res, loaded, out: Path, folder: Path, notes: list[str],
+                  staging: OutputSet) -> Summary:
+    plots = [out / p.name for p in write_plots(folder, res)]
     shape_fits = [f for f in loaded if f[1]["kind"] == "shape"]
     force_fits = [f for f in loaded if f[1]["kind"] == "force"]
     linear = [f for f in force_fits if f[1]["mode"] != "dual"]
@@ -258,6 +341,8 @@ def write_report(results: Path | str, fits: Sequence[Path | str], output: Path |
     md.append(_table(["quantity", "value"], errs) if errs else "No experiment data in the "
               "results file.\n")
     warnings = fit_warnings(loaded)
+    for note in notes:
+        warnings[note] = [Path(results).name]
     if warnings:  # before the tables, so that nobody reads the numbers without them
         md[2:2] = ["## Warnings\n", "".join(f"* **{w}** ({', '.join(f'`{n}`' for n in names)})\n"
                                              for w, names in warnings.items())]
@@ -274,7 +359,8 @@ def write_report(results: Path | str, fits: Sequence[Path | str], output: Path |
                "Each fitted model simulated with the full dynamic FE model beside the analytic "
                "surrogate used in the fit (force up to release; shapes at the markers).\n\n",
                _selfcheck_table(force_fits)]
-    with atomic_output(out / "report.md") as tmp:
-        tmp.write_text("\n".join(md), encoding="utf-8")
+    md.append(_provenance_section(results, res, loaded))
+    (folder / "report.md").write_text("\n".join(md), encoding="utf-8")
+    staging.commit()
     rows = [("fit files", str(len(loaded))), *errs]
     return Summary("report", rows, [out / "report.md", *plots], list(warnings))

@@ -17,15 +17,18 @@ import numpy as np
 from rheosim.config import LoadedConfig, load_config, material_model
 from rheosim.data import ForceData, MarkerData, check_markers_inside, read_force, read_markers
 from rheosim.errors import ConfigError
+from rheosim.outputs import OutputSet
 from rheosim.results import (
+    DisplacementSink,
     Results,
-    atomic_output,
     check_output_dir,
     check_output_file,
-    write_results,
+    write_results_into,
 )
+from rheosim.runsize import RunSize, check_run_size
 
 Progress = Callable[[float], None] | None
+PLOT_NAMES = ("force.png", "shapes.png", "mesh.png")
 
 
 @dataclass(frozen=True)
@@ -150,30 +153,55 @@ def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = N
     from rheosim.fe.mesh import node_sets
     from rheosim.fe.mesh_io import write_mesh_h5
 
+    check_mesh_size(loaded, None, steps=False)
     mesh = build_mesh(loaded)
+    check_mesh_size(loaded, mesh, steps=False)
     p = loaded.config.protocol
     sets = node_sets(mesh, p.plate.width, plate_center(loaded))
-    outputs = []
-    if plot is not None:  # the PNG first: a failed plot must not leave a mesh file either
-        from rheosim.plots import plot_mesh
+    with OutputSet() as out:  # the PNG and the mesh file: both or neither
+        if plot is not None:
+            from rheosim.plots import plot_mesh
 
-        c = plate_center(loaded)
-        outputs.append(plot_mesh(plot, mesh.nodes, mesh.triangles,
-                                 plate=(c - p.plate.width / 2, c + p.plate.width / 2)))
-    with atomic_output(output) as tmp:  # write_mesh_h5 is atomic itself; this sets the mode
+            c = plate_center(loaded)
+            plot_mesh(out.file(plot, "--plot"), mesh.nodes, mesh.triangles,
+                      plate=(c - p.plate.width / 2, c + p.plate.width / 2))
+        tmp = out.file(output)
         write_mesh_h5(mesh, tmp)
-    outputs.insert(0, Path(output))
+        _stamp_h5(tmp, loaded, input_files(loaded))
+    outputs = [Path(output)] + ([Path(plot)] if plot is not None else [])
     rows = [("nodes", str(mesh.n_nodes)), ("triangles", str(mesh.n_elements)),
             ("area", _fmt(mesh.area, "m²")), ("plate nodes", str(len(sets.plate))),
             ("floor nodes", str(len(sets.floor)))]
     return Summary("mesh", rows, outputs)
 
 
+def check_mesh_size(loaded: LoadedConfig, mesh=None, steps: bool = True,
+                    output: Path | str | None = None) -> RunSize | None:
+    """The run-size check (:mod:`rheosim.runsize`): from the grid before the mesh is built
+    (``mesh`` None), from the node count of a mesh read from a file after."""
+    from_file = loaded.config.geometry.mesh.file is not None
+    if from_file != (mesh is not None):
+        return None
+    return check_run_size(loaded, None if mesh is None else mesh.n_nodes, steps, output)
+
+
+def _stamp_h5(path: Path, loaded: LoadedConfig, inputs: list[Path]) -> None:
+    """Add the provenance attributes (:mod:`rheosim.provenance`) to an HDF5 file's root."""
+    import h5py
+
+    from rheosim.provenance import hdf5_attrs
+
+    with h5py.File(path, "a") as f:
+        for key, value in hdf5_attrs(loaded, inputs).items():
+            f.attrs[key] = value
+
+
 def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, model=None,
-                    poisson: float | None = None):
+                    poisson: float | None = None, sink=None):
     """Run the FE simulation of a loaded config; return (mesh, SimulationResult, model).
 
-    ``model`` (a ParallelModel) and ``poisson`` replace the config's material when given.
+    ``model`` (a ParallelModel) and ``poisson`` replace the config's material when given;
+    ``sink`` receives the displacements instead of the result (``solver.simulate``).
     """
     from rheosim.fe.solver import simulate
 
@@ -186,6 +214,7 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
         poisson=cfg.material.poisson if poisson is None else poisson,
         protocol=build_protocol(loaded), dt=cfg.solver.dt,
         output_every=output_every, mass=cfg.solver.mass, progress=progress,
+        **({} if sink is None else {"displacement_sink": sink}),
     )
     return mesh, result, model
 
@@ -246,28 +275,45 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
 
     ``material`` is a fit file whose ``material:`` block replaces the config's material.
     """
+    from rheosim.provenance import hdf5_attrs
+
     loaded = load_config(config, overrides, material=material)
-    check_output_file(output, "--output", input_files(loaded, material))
+    inputs = input_files(loaded, material)
+    check_output_file(output, "--output", inputs)
     if plots is not None:
-        check_output_dir(plots, "--plots")
+        check_output_dir(plots, "--plots", PLOT_NAMES)
+    size = check_mesh_size(loaded, None, output=output)
     mesh = build_mesh(loaded)
+    size = check_mesh_size(loaded, mesh, output=output) or size
     force, markers = load_experiment(loaded, mesh)  # data errors before the long run
     build_protocol(loaded)
-    mesh, sim, model = simulate_config(loaded, mesh, progress)
-    res = Results(
-        nodes=mesh.nodes, triangles=mesh.triangles, time=sim.time, plate_force=sim.plate_force,
-        output_time=sim.output_time, displacement=sim.displacement,
-        initial_shape=sim.initial_shape, held_shape=sim.held_shape, final_shape=sim.final_shape,
-        model=model_attrs(model, loaded.config.material), protocol=protocol_attrs(loaded),
-        experiment_time=None if force is None else force.time,
-        experiment_force=None if force is None else force.force,
-        markers=None if markers is None else {"initial": markers.initial, "held": markers.held,
-                                              "final": markers.final},
-        attrs={"material_file": str(material or "")},
-    )
-    outputs = write_plots(plots, res) if plots is not None else []
-    write_results(output, res, config_text=loaded.text, config_path=str(loaded.path))
-    outputs.insert(0, Path(output))
+    attrs = {"material_file": str(material or ""), **hdf5_attrs(loaded, inputs)}
+    import h5py
+
+    with OutputSet() as out:  # the results file and the plots folder: both or neither
+        plot_dir = out.folder(plots, "--plots") if plots is not None else None
+        tmp = out.file(output)
+        with h5py.File(tmp, "w") as f:  # large runs stream their displacements into it
+            sink = DisplacementSink(f, mesh.n_nodes) if size is not None and size.streamed \
+                else None
+            mesh, sim, model = simulate_config(loaded, mesh, progress, sink=sink)
+            res = Results(
+                nodes=mesh.nodes, triangles=mesh.triangles, time=sim.time,
+                plate_force=sim.plate_force, output_time=sim.output_time,
+                displacement=sim.displacement, initial_shape=sim.initial_shape,
+                held_shape=sim.held_shape, final_shape=sim.final_shape,
+                model=model_attrs(model, loaded.config.material),
+                protocol=protocol_attrs(loaded),
+                experiment_time=None if force is None else force.time,
+                experiment_force=None if force is None else force.force,
+                markers=None if markers is None else {
+                    "initial": markers.initial, "held": markers.held, "final": markers.final},
+                attrs=attrs,
+            )
+            write_results_into(f, res, config_path=str(loaded.path))
+        if plot_dir is not None:
+            write_plots(plot_dir, res)
+    outputs = [Path(output)] + ([Path(plots) / n for n in PLOT_NAMES] if plots else [])
     top = np.max(mesh.nodes[:, 1])
     rows = [("nodes / triangles", f"{mesh.n_nodes} / {mesh.n_elements}"),
             ("time steps", str(len(sim.time) - 1)),
@@ -275,6 +321,10 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
             ("force at end of hold", _fmt(_force_at(sim, loaded), "N")),
             ("residual depth (top, final)",
              _fmt(float(top - np.min(sim.final_shape[mesh.nodes[:, 1] >= top - 1e-12, 1])), "m"))]
+    if size is not None:
+        rows.append(("memory estimated before the run",
+                     f"{size.memory / 2**20:.4g} MB"
+                     + (" (displacements streamed to the file)" if size.streamed else "")))
     if force is not None:
         f_sim = np.interp(force.time, sim.time, sim.plate_force)
         rows.append(("force RMSE vs experiment",

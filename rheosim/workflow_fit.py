@@ -32,12 +32,14 @@ from rheosim.config import (
     material_model,
 )
 from rheosim.errors import ConfigError
+from rheosim.fit_checks import force_fit_warnings, numeric_warnings, recording_numeric_warnings
 from rheosim.results import check_output_file, write_yaml
 from rheosim.workflow import (
     Progress,
     Summary,
     _fmt,
     build_mesh,
+    check_mesh_size,
     input_files,
     load_experiment,
     plate_center,
@@ -58,6 +60,7 @@ def _prepare(loaded: LoadedConfig, need_markers: bool):
 
     cfg = loaded.config
     mesh = build_mesh(loaded)
+    check_mesh_size(loaded, mesh, steps=False)
     force, markers = load_experiment(loaded, mesh, need_force=True, need_markers=need_markers)
     p = cfg.protocol
     quasi = QuasiStatic.build(mesh, cfg.geometry.thickness, p.plate.width, plate_center(loaded),
@@ -143,6 +146,22 @@ def parameter_rows(ff, loading: bool = False) -> list[tuple[str, str]]:
     return rows
 
 
+def finish_fit(fit: dict, loaded: LoadedConfig, inputs: list[Path], ff=None,
+               force=None) -> None:
+    """Add the checks of the fit (:mod:`rheosim.fit_checks`) to ``fit["warnings"]`` (in place)
+    and its provenance (:mod:`rheosim.provenance`) to ``fit["provenance"]``."""
+    from rheosim.provenance import provenance
+
+    found = []
+    if ff is not None:
+        found += force_fit_warnings(ff, force.time, loaded.config.fit.bounds.relaxation_time,
+                                    str(loaded.path))
+    found += numeric_warnings()
+    fit["warnings"] += [w for w in found if w not in fit["warnings"]]
+    fit["provenance"] = provenance(loaded, inputs)
+
+
+@recording_numeric_warnings
 def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[str] = (),
                   progress: Progress = None) -> Summary:
     """``rheosim fit-shape``: γ from the held shape, Σc from the residual shape (Eq. 34).
@@ -154,6 +173,7 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
 
     loaded = load_config(config, overrides)
     check_output_file(output, "--output", input_files(loaded))
+    check_mesh_size(loaded, None, steps=False)
     cfg = loaded.config
     mesh, quasi, force, markers = _prepare(loaded, need_markers=True)
     p = cfg.protocol
@@ -175,6 +195,7 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
                                 "note": "free force fit whose recovery curve corrects Σc for "
                                         "the finite measurement time"},
            "mesh_check": mesh_check_block(shape), "warnings": list(shape.warnings)}
+    finish_fit(fit, loaded, input_files(loaded), recovery, force)
     write_yaml(output, {"material": material, "fit": fit},
                header=f"rheosim fit-shape of {loaded.path} (material: config's branches with "
                       "the fitted Poisson's ratio)")
@@ -187,7 +208,7 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
             ("held / final RMS marker error", f"{shape.held_rms:.3e} / {shape.final_rms:.3e} m"),
             ("markers", str(shape.n_markers)), ("plate-force factor g", _fmt(shape.g, "m")),
             *mesh_rows(shape)]
-    return Summary("fit-shape", rows, [Path(output)], list(shape.warnings))
+    return Summary("fit-shape", rows, [Path(output)], list(fit["warnings"]))
 
 
 def _shape_from_file(path: Path | str):
@@ -228,6 +249,7 @@ def resolve_mode(config_mode: str, shape_fit: Path | None, viscosity_sum: float 
     return "viscosity-sum" if shape_fit is not None else "free"
 
 
+@recording_numeric_warnings
 def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str | None = None,
                   viscosity_sum: float | None = None, layers: int | None = None,
                   dual_moduli: bool = False, free: bool = False, overrides: Sequence[str] = (),
@@ -243,6 +265,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
 
     loaded = load_config(config, overrides)
     check_output_file(output, "--output", input_files(loaded, shape_fit))
+    check_mesh_size(loaded, None, steps=selfcheck)
     cfg = loaded.config
     mode = resolve_mode(cfg.fit.mode, None if shape_fit is None else Path(shape_fit),
                         viscosity_sum, dual_moduli, free)
@@ -315,6 +338,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     if selfcheck:
         fit["selfcheck"] = _selfcheck(loaded, mesh, model, gamma, force, markers, progress)
     fit["warnings"] = warnings
+    finish_fit(fit, loaded, input_files(loaded, shape_fit), ff, force)
     material = material_block(model, cfg.material.density, gamma)
     write_yaml(output, {"material": material, "fit": fit},
                header=f"rheosim fit-force ({mode}) of {loaded.path}")

@@ -1,0 +1,144 @@
+"""Size of a run, estimated from the config before any work, and refused when too large.
+
+The estimate (bytes) of an FE run on a structured mesh, calibrated on this machine against the
+peak resident memory of ``simulate`` (40×20, 120×40 and 240×80 meshes: within ±15 %)::
+
+    40 MB + 3 kB · n_dof + 8 B · n_dof · (bandwidth + 1)      matrices and the banded factor
+          + 25 B · n_steps                                   time, force, output flags
+          + 16 B · n_nodes · n_out                            displacements (unless streamed)
+
+with the RCM half bandwidth ≈ 4 (min(nx, ny) + 1) for the crossed pattern (2 (…) + 2 otherwise).
+Displacements larger than :func:`stream_bytes` are streamed into the HDF5 file instead of held.
+Limits: the memory limit is half the machine's RAM (``RHEOSIM_MAX_MEMORY_MB`` sets another),
+at most :data:`MAX_STEPS` time steps, and a results file must fit on its disk.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from dataclasses import dataclass
+from math import ceil
+from pathlib import Path
+
+from rheosim.config import LoadedConfig
+from rheosim.errors import ConfigError
+
+MAX_STEPS = 20_000_000
+_MB = 2**20
+
+
+@dataclass(frozen=True)
+class RunSize:
+    """The estimated size of one FE run."""
+
+    n_nodes: int
+    n_steps: int
+    n_out: int
+    memory: float  # bytes, displacements included unless streamed
+    displacement: float  # bytes of all stored displacements
+    streamed: bool
+    seconds: float  # rough wall time on this project's machine
+
+
+def memory_limit() -> float:
+    """Bytes a run may use: RHEOSIM_MAX_MEMORY_MB, else half the physical memory."""
+    env = os.environ.get("RHEOSIM_MAX_MEMORY_MB")
+    if env:
+        try:
+            return float(env) * _MB
+        except ValueError:
+            raise ConfigError(f"RHEOSIM_MAX_MEMORY_MB={env[:30]!r}: expected a number of "
+                              "megabytes") from None
+    try:
+        return 0.5 * os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 8.0 * 2**30
+
+
+def stream_bytes() -> float:
+    """Displacements above this size are streamed to the file (RHEOSIM_STREAM_MB, else 256 MB
+    or a quarter of the memory limit, whichever is smaller)."""
+    env = os.environ.get("RHEOSIM_STREAM_MB")
+    if env:
+        try:
+            return float(env) * _MB
+        except ValueError:
+            raise ConfigError(f"RHEOSIM_STREAM_MB={env[:30]!r}: expected a number of "
+                              "megabytes") from None
+    return min(256.0 * _MB, memory_limit() / 4)
+
+
+def _grid(loaded: LoadedConfig, n_nodes: int | None) -> tuple[int, int]:
+    """(n_nodes, half bandwidth) from the config's grid, or from a read mesh's node count."""
+    m = loaded.config.geometry.mesh
+    if n_nodes is None and m.nx is not None and m.ny is not None:
+        crossed = m.pattern == "crossed"
+        n_nodes = (m.nx + 1) * (m.ny + 1) + (m.nx * m.ny if crossed else 0)
+        low = min(m.nx, m.ny) + 1
+        return n_nodes, 4 * low if crossed else 2 * low + 2
+    n = int(n_nodes or 0)
+    return n, int(4 * n**0.5) + 4  # a square-ish unstructured mesh
+
+
+def estimate(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = True) -> RunSize:
+    """The size of the config's FE run (``steps=False``: a quasi-static solve, no stepping)."""
+    cfg = loaded.config
+    n, band = _grid(loaded, n_nodes)
+    n_dof = 2 * n
+    n_steps = n_out = 0
+    if steps:
+        p, dt = cfg.protocol, cfg.solver.dt
+        phases = [d for d in (p.push_time, p.hold_time, p.recovery_time) if d > 0]
+        n_steps = sum(max(1, ceil(d / dt - 1e-9)) for d in phases)
+        every = max(1, int(round(cfg.solver.output_interval / dt)))
+        n_out = n_steps // every + 2
+    disp = 16.0 * n * n_out
+    streamed = disp > stream_bytes()
+    memory = 40 * _MB + 3e3 * n_dof + 8.0 * n_dof * (band + 1) + 25.0 * n_steps
+    memory += 0.0 if streamed else disp
+    seconds = n_steps * 5.3e-9 * max(n_dof, 1) ** 1.34
+    return RunSize(n, n_steps, n_out, memory, disp, streamed, seconds)
+
+
+def _fmt_bytes(b: float) -> str:
+    return f"{b / 2**30:.3g} GB" if b >= 2**30 else f"{b / _MB:.3g} MB"
+
+
+def check_run_size(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = True,
+                   output: Path | str | None = None) -> RunSize:
+    """Refuse (ConfigError naming the keys and the estimate) a run too large to finish.
+
+    ``output``: the results file, whose folder must have room for the displacements.
+    """
+    size = estimate(loaded, n_nodes, steps)
+    where = loaded.where
+    mesh_keys = (where(("geometry", "mesh", "nx")) + " × ny" if n_nodes is None
+                 else where(("geometry", "mesh", "file")))
+    if steps and size.n_steps > MAX_STEPS:
+        p = loaded.config.protocol
+        raise ConfigError(
+            f"{where(('solver', 'dt'))}: {size.n_steps:,} time steps (t_p + t_h + t_r = "
+            f"{p.end_time:g} s / dt = {loaded.config.solver.dt:g} s) exceed the limit of "
+            f"{MAX_STEPS:,}; expected a larger dt (the run would take "
+            f"~{size.seconds / 3600:.3g} h)")
+    limit = memory_limit()
+    if size.memory > limit:
+        what = "" if size.streamed or not steps else (
+            f", {_fmt_bytes(size.displacement)} of them displacements "
+            f"({size.n_out:,} outputs: solver.output_interval)")
+        raise ConfigError(
+            f"{mesh_keys}: the run needs ~{_fmt_bytes(size.memory)} of memory for "
+            f"{size.n_nodes:,} nodes{what}; the limit is {_fmt_bytes(limit)} (half the RAM, or "
+            "RHEOSIM_MAX_MEMORY_MB); expected a coarser mesh")
+    if output is not None and steps:
+        folder = Path(output).resolve().parent
+        while not folder.exists():
+            folder = folder.parent
+        free = shutil.disk_usage(folder).free
+        if size.displacement > free:
+            raise ConfigError(
+                f"{where(('solver', 'output_interval'))}: {size.n_out:,} stored shapes of "
+                f"{size.n_nodes:,} nodes need ~{_fmt_bytes(size.displacement)}, but {folder} has "
+                f"{_fmt_bytes(free)} free; expected a longer output_interval or a coarser mesh")
+    return size
