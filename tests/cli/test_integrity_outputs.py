@@ -1,0 +1,232 @@
+"""Issue 12, outputs: protections kept, multi-file outputs as one unit, signals, stale temporaries,
+inputs of one experiment, provenance. Every case through the CLI, asserting the exit code, the
+one-line message and the files left (none new, old ones byte-identical, modes unchanged)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from rheosim.cli import app
+
+from .conftest import ROOT
+
+runner = CliRunner()
+CLAY = ROOT / "configs" / "clay.yaml"
+TINY = ["--set", "solver.dt=0.25", "--set", "fit.starts=2", "--set", "geometry.mesh.nx=8",
+        "--set", "geometry.mesh.ny=4", "--set", "protocol.hold_time=10",
+        "--set", "protocol.recovery_time=10", "-q"]
+
+
+def snapshot(folder: Path) -> dict[str, tuple[str, int]]:
+    """Every file under ``folder`` (hidden ones too): sha256 and mode."""
+    return {str(p.relative_to(folder)): (hashlib.sha256(p.read_bytes()).hexdigest(),
+                                         p.stat().st_mode)
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def invoke(args: list) -> tuple[int, str]:
+    r = runner.invoke(app, [str(a) for a in args])
+    return r.exit_code, r.stderr.strip()
+
+
+def user_error(args: list) -> str:
+    code, err = invoke(args)
+    assert code == 2, err
+    assert err.count("\n") == 0 and err.startswith("error: ") and len(err) < 500, err
+    return err
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory) -> Path:
+    """A results file and a force fit of the tiny clay run (with overrides)."""
+    d = tmp_path_factory.mktemp("made")
+    code, err = invoke(["simulate", CLAY, "-o", d / "r.h5", *TINY])
+    assert code == 0, err
+    code, err = invoke(["fit-force", CLAY, "-o", d / "ff.yaml", *TINY])
+    assert code == 0, err
+    return d
+
+
+# ------------------------------------------------------------------------------ protections
+@pytest.mark.parametrize("command", ["mesh", "simulate", "fit-force"])
+def test_read_only_output_is_refused(command: str, tmp_path: Path) -> None:
+    out = tmp_path / "protected.out"
+    out.write_bytes(b"precious result")
+    out.chmod(0o444)
+    before = snapshot(tmp_path)
+    err = user_error([command, CLAY, "-o", out, *TINY])
+    assert f"--output {out}: is read-only (mode 0444)" in err
+    assert snapshot(tmp_path) == before and oct(out.stat().st_mode & 0o777) == "0o444"
+
+
+def test_read_only_report_file_and_plot_are_refused(made: Path, tmp_path: Path) -> None:
+    rep = tmp_path / "rep"
+    rep.mkdir()
+    (rep / "report.md").write_text("old report")
+    (rep / "report.md").chmod(0o444)
+    before = snapshot(tmp_path)
+    err = user_error(["report", made / "r.h5", made / "ff.yaml", "-o", rep, "-q"])
+    assert f"{rep / 'report.md'}: is read-only (mode 0444)" in err
+    assert snapshot(tmp_path) == before
+    png = tmp_path / "m.png"
+    png.write_bytes(b"old png")
+    png.chmod(0o444)
+    before = snapshot(tmp_path)
+    err = user_error(["mesh", CLAY, "-o", tmp_path / "m.h5", "--plot", png, *TINY])
+    assert f"--plot {png}: is read-only" in err and snapshot(tmp_path) == before
+
+
+# --------------------------------------------------------------------------- one unit each
+def test_failed_report_leaves_the_old_folder(made: Path, tmp_path: Path, monkeypatch) -> None:
+    rep = tmp_path / "rep"
+    rep.mkdir()
+    (rep / "report.md").write_text("old report")
+    (rep / "force.png").write_bytes(b"old png")
+    before = snapshot(tmp_path)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk on fire")
+
+    monkeypatch.setattr("rheosim.report._provenance_section", broken)  # after the PNGs
+    code, err = invoke(["report", made / "r.h5", made / "ff.yaml", "-o", rep, "-q"])
+    assert code == 1 and "disk on fire" in err and err.count("\n") == 0
+    assert snapshot(tmp_path) == before  # no new PNG beside the old report, no temporary
+
+
+def test_report_replaces_the_folder_keeping_other_files(made: Path, tmp_path: Path) -> None:
+    rep = tmp_path / "rep"
+    rep.mkdir()
+    (rep / "report.md").write_text("old report")
+    note = rep / "notes.txt"
+    note.write_text("lab notes")
+    note.chmod(0o444)
+    inode = note.stat().st_ino
+    code, err = invoke(["report", made / "r.h5", made / "ff.yaml", "-o", rep, "-q"])
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]  # no temporary left
+    assert sorted(p.name for p in rep.iterdir()) == ["force.png", "mesh.png", "notes.txt",
+                                                     "report.md", "shapes.png"]
+    assert "old report" not in (rep / "report.md").read_text()
+    assert note.read_text() == "lab notes" and note.stat().st_ino == inode
+    assert oct(note.stat().st_mode & 0o777) == "0o444"
+
+
+def test_simulate_plots_and_results_are_one_unit(tmp_path: Path, monkeypatch) -> None:
+    plots = tmp_path / "plots"
+    plots.mkdir()
+    (plots / "force.png").write_bytes(b"old force plot")
+    (tmp_path / "r.h5").write_bytes(b"old results")
+    before = snapshot(tmp_path)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no fonts")
+
+    monkeypatch.setattr("rheosim.plots.plot_mesh", broken)  # the last PNG fails
+    code, err = invoke(["simulate", CLAY, "-o", tmp_path / "r.h5", "--plots", plots, *TINY])
+    assert code == 1 and "no fonts" in err
+    assert snapshot(tmp_path) == before  # the results file is not written either
+    monkeypatch.undo()
+    code, err = invoke(["simulate", CLAY, "-o", tmp_path / "r.h5", "--plots", plots, *TINY])
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plots", "r.h5"]
+    assert sorted(p.name for p in plots.iterdir()) == ["force.png", "mesh.png", "shapes.png"]
+
+
+# ------------------------------------------------------------------------------- experiments
+def test_report_refuses_inputs_of_two_experiments(made: Path, tmp_path: Path) -> None:
+    other = tmp_path / "other.h5"
+    code, err = invoke(["simulate", CLAY, "-o", other, *TINY, "--set", "protocol.hold_time=12"])
+    assert code == 0, err
+    before = snapshot(tmp_path)
+    err = user_error(["report", other, made / "ff.yaml", "-o", tmp_path / "rep", "-q"])
+    assert f"{made / 'ff.yaml'}: fit of experiment" in err and f"but {other} is" in err
+    assert "--mixed" in err and snapshot(tmp_path) == before
+    code, err = invoke(["report", other, made / "ff.yaml", "-o", tmp_path / "rep", "--mixed",
+                        "-q"])
+    assert code == 0, err
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "another experiment" in md and "(--mixed)" in md
+
+
+# -------------------------------------------------------------------------------- provenance
+def test_overrides_recorded_in_every_output(made: Path, tmp_path: Path) -> None:
+    sets = [a.split("=", 1)[0] + "=" + a.split("=", 1)[1] for a in TINY[1:-1:2]]
+    with h5py.File(made / "r.h5") as f:
+        assert json.loads(f.attrs["overrides"]) == sets
+        eff = yaml.safe_load(f.attrs["config"])
+        assert eff["solver"]["dt"] == 0.25 and eff["geometry"]["mesh"]["nx"] == 8
+        assert f.attrs["config_text"] == CLAY.read_text()
+        prov = json.loads(f.attrs["provenance"])
+        assert prov["experiment_id"] == f.attrs["experiment_id"]
+        assert prov["config_file_sha256"] == hashlib.sha256(CLAY.read_bytes()).hexdigest()
+    fit = yaml.safe_load((made / "ff.yaml").read_text())["fit"]["provenance"]
+    assert fit["overrides"] == sets and fit["effective_config"]["solver"]["dt"] == 0.25
+    assert fit["experiment_id"] == prov["experiment_id"]
+    code, err = invoke(["report", made / "r.h5", made / "ff.yaml", "-o", tmp_path / "rep", "-q"])
+    assert code == 0, err
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "## Provenance" in md and "`--set solver.dt=0.25`" in md
+
+
+def test_mesh_file_records_provenance(tmp_path: Path) -> None:
+    code, err = invoke(["mesh", CLAY, "-o", tmp_path / "m.h5", *TINY])
+    assert code == 0, err
+    with h5py.File(tmp_path / "m.h5") as f:
+        assert "geometry.mesh.nx=8" in json.loads(f.attrs["overrides"])
+
+
+# ---------------------------------------------------------------------------------- signals
+def _start(tmp_path: Path, out: Path) -> subprocess.Popen:
+    env = {**os.environ, "RHEOSIM_STREAM_MB": "0"}  # the results file exists during the run
+    args = [sys.executable, "-m", "rheosim", "simulate", str(CLAY), "-o", str(out),
+            "--set", "solver.dt=0.002", "--set", "geometry.mesh.nx=24",
+            "--set", "geometry.mesh.ny=8", "-q"]
+    proc = subprocess.Popen(args, env=env, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    deadline = time.time() + 60
+    while not any(p.name.endswith(".tmp") for p in tmp_path.iterdir()):
+        assert proc.poll() is None and time.time() < deadline, proc.stderr.read()
+        time.sleep(0.05)
+    time.sleep(0.3)
+    return proc
+
+
+def test_sigterm_is_a_clean_interrupt(tmp_path: Path) -> None:
+    (tmp_path / "r.h5").write_bytes(b"old results")
+    before = snapshot(tmp_path)
+    proc = _start(tmp_path, tmp_path / "r.h5")
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert err.strip() == "terminated (SIGTERM); no output written"
+    assert snapshot(tmp_path) == before  # no temporary, the old file untouched
+
+
+def test_stale_temporary_of_a_killed_run_is_removed(tmp_path: Path) -> None:
+    proc = _start(tmp_path, tmp_path / "r.h5")
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    stale = [p for p in tmp_path.iterdir() if p.name.startswith(".r.h5.")]
+    assert len(stale) == 1 and not (tmp_path / "r.h5").exists()
+    code, err = invoke(["simulate", CLAY, "-o", tmp_path / "r.h5", *TINY])
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.h5"]
+
+
+def test_live_temporary_of_another_writer_is_kept(tmp_path: Path) -> None:
+    live = tmp_path / f".r.h5.{os.getppid()}.abcdefgh.tmp"  # a process that exists
+    live.write_bytes(b"being written")
+    code, err = invoke(["simulate", CLAY, "-o", tmp_path / "r.h5", *TINY])
+    assert code == 0, err
+    assert live.read_bytes() == b"being written"
