@@ -191,7 +191,7 @@ class Fit(_Strict):
     )
     dashpot: bool = Field(False, description="add a parallel dashpot (parallel type 1)")
     bounds: Bounds = Field(default_factory=Bounds)
-    seed: int = Field(0, description="seed of the deterministic multi-start")
+    seed: int = Field(0, ge=0, le=2**32 - 1, description="seed of the deterministic multi-start")
     starts: int = Field(16, ge=1, le=1000, description="number of multi-start initial guesses")
     weights: Weights = Field(default_factory=Weights,
                              description="joint mode: λ = shape / (force + shape)")
@@ -222,6 +222,8 @@ class LoadedConfig:
     path: Path
     text: str
     marks: dict[Loc, int] = field(repr=False, default_factory=dict)
+    overrides: tuple[str, ...] = ()
+    material_file: Path | None = None
 
     def resolve(self, p: Path) -> Path:
         """A path from the config, resolved relative to the config file's directory."""
@@ -281,15 +283,21 @@ def load_config(path: Path | str, overrides: typing.Sequence[str] = (),
     data, marks, text = read_yaml(path)
     if isinstance(data, dict):
         data = apply_overrides(data, overrides)
-        for item in overrides:
+        for item in overrides:  # errors at or below an overridden key name the --set
             key = tuple(item.partition("=")[0].strip().split("."))
-            marks[key] = "--set"  # type: ignore[assignment]
+            for old in [m for m in marks if m[: len(key)] == key]:
+                del marks[old]
+            for k in range(1, len(key) + 1):
+                if key[:k] not in marks or k == len(key):
+                    marks[key[:k]] = f"--set {'.'.join(key)}"  # type: ignore[assignment]
     if material is not None:
         fit = load_fit_file(material)
         if isinstance(data, dict):
             data = {**data, "material": fit.material.model_dump(exclude_none=True)}
     cfg = validate_data(RunConfig, data, marks, path)
-    loaded = LoadedConfig(config=cfg, path=path, text=text, marks=marks)
+    loaded = LoadedConfig(config=cfg, path=path, text=text, marks=marks,
+                          overrides=tuple(overrides),
+                          material_file=None if material is None else Path(material))
     _cross_check(cfg, loaded.where)
     return loaded
 

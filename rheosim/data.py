@@ -12,6 +12,7 @@ in the file, the header being line 1 when it comes first) and the column.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,12 +20,14 @@ from pathlib import Path
 import numpy as np
 
 from rheosim.errors import DataError
+from rheosim.textfiles import read_text, short
 
 #: unit suffix -> factor to SI
 _UNITS = {"s": 1.0, "ms": 1e-3, "N": 1.0, "mN": 1e-3, "m": 1.0, "mm": 1e-3, "um": 1e-6}
 FORCE_COLUMNS = ("time", "force")
 MARKER_COLUMNS = ("x0", "y0", "x_held", "y_held", "x_final", "y_final")
 _ALLOWED_UNITS = {"time": ("s", "ms"), "force": ("N", "mN")}
+MAX_CSV_BYTES = 256 * 2**20  # ~5 million force samples
 MIN_FORCE_SAMPLES = 20  # a two-layer fit has 4 parameters; fewer samples cannot determine them
 
 
@@ -63,6 +66,15 @@ class MarkerData:
     lines: tuple[int, ...] = ()
 
 
+def _separator_hint(header: list[str]) -> str:
+    """A hint when the header looks separated by ';' or tabs (a spreadsheet's export)."""
+    for sep, name in ((";", "semicolon"), ("\t", "tab")):
+        if len(header) == 1 and sep in header[0]:
+            return (f"; the file looks {name}-separated: expected comma-separated values with a "
+                    "decimal point (export as 'CSV, comma-separated')")
+    return ""
+
+
 def _read_table(path: Path, names: tuple[str, ...], units: dict[str, tuple[str, ...]],
                 kind: str) -> tuple[np.ndarray, list[int], list[str]]:
     """Read a numeric CSV whose columns are ``<name>_<unit>``; return SI values (rows × names).
@@ -70,22 +82,29 @@ def _read_table(path: Path, names: tuple[str, ...], units: dict[str, tuple[str, 
     Returns the values, the file line of each row, and the header column of each name.
     """
     path = Path(path)
+    text = read_text(path, DataError, kind, MAX_CSV_BYTES)
     try:
-        handle = path.open(newline="", encoding="utf-8")
-    except FileNotFoundError:
-        raise DataError(f"{path}: {kind} file not found") from None
-    except OSError as exc:
-        raise DataError(f"{path}: cannot open the {kind} file ({exc})") from None
-    with handle:
-        rows = [(i + 1, r) for i, r in enumerate(csv.reader(handle))
+        rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text, newline="")))
                 if r and not r[0].lstrip().startswith("#") and any(x.strip() for x in r)]
+    except csv.Error as exc:  # e.g. a field over csv.field_size_limit()
+        raise DataError(f"{path}: not a readable CSV file ({short(exc, 80)}); expected "
+                        "comma-separated numbers") from None
     if not rows:
         raise DataError(f"{path}: empty {kind} file; expected a header line "
                         f"{','.join(n + '_' + units[n][0] for n in names)}")
     header_line, header = rows[0]
     header = [h.strip() for h in header]
+    for j, h in enumerate(header):
+        if h and header.index(h) != j:
+            raise DataError(f"{path}:{header_line}: column {short(h, 30)} appears twice "
+                            f"(columns {header.index(h) + 1} and {j + 1}); expected each "
+                            "column once")
     index, factor, column = {}, {}, {}
     for name in names:
+        found = [f"{name}_{u}" for u in units[name] if f"{name}_{u}" in header]
+        if len(found) > 1:
+            raise DataError(f"{path}:{header_line}: columns {' and '.join(found)} both given; "
+                            "expected one unit per quantity")
         for unit in units[name]:
             if f"{name}_{unit}" in header:
                 index[name] = header.index(f"{name}_{unit}")
@@ -94,8 +113,8 @@ def _read_table(path: Path, names: tuple[str, ...], units: dict[str, tuple[str, 
                 break
         else:
             want = " or ".join(f"{name}_{u}" for u in units[name])
-            raise DataError(f"{path}:{header_line}: missing column {want} "
-                            f"(header has: {','.join(header)})")
+            raise DataError(f"{path}:{header_line}: missing column {want} (header has: "
+                            f"{short(','.join(header), 80)}){_separator_hint(header)}")
     values = np.empty((len(rows) - 1, len(names)))
     lines = []
     for k, (line, row) in enumerate(rows[1:]):
@@ -108,10 +127,10 @@ def _read_table(path: Path, names: tuple[str, ...], units: dict[str, tuple[str, 
                 v = float(row[col])
             except ValueError:
                 raise DataError(f"{path}:{line}: column {column[name]}: expected a number, "
-                                f"got {row[col].strip()!r}") from None
+                                f"got {short(repr(row[col].strip()))}") from None
             if not math.isfinite(v):
                 raise DataError(f"{path}:{line}: column {column[name]}: expected a finite "
-                                f"number, got {row[col].strip()!r}")
+                                f"number, got {short(repr(row[col].strip()))}")
             values[k, j] = v * factor[name]
     return values, lines, [column[n] for n in names]
 

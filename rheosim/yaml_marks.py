@@ -9,6 +9,7 @@ pydantic's error locations). :func:`validate_data` turns the first validation er
 from __future__ import annotations
 
 import difflib
+import re
 import types
 import typing
 from pathlib import Path
@@ -18,6 +19,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from rheosim.errors import ConfigError
+from rheosim.textfiles import read_text, short
 
 Loc = tuple[str | int, ...]
 
@@ -31,9 +33,12 @@ def format_loc(loc: Loc) -> str:
 
 
 def place(source: Path, marks: dict[Loc, int], loc: Loc) -> str:
-    """``file:line: dotted.path`` (``file (--set): path`` for command-line overrides)."""
+    """``file:line: dotted.path`` (``--set KEY (over file): path`` for command-line overrides)."""
     line = line_of(marks, loc)
-    head = f"{source} (--set)" if line == "--set" else f"{source}:{line}"
+    if isinstance(line, str) and line.startswith("--set"):
+        head = f"{line} (over {source})"
+    else:
+        head = f"{source}:{line}"
     return f"{head}: {format_loc(loc) or '(top level)'}"
 
 
@@ -45,15 +50,71 @@ def line_of(marks: dict[Loc, int], loc: Loc) -> int | str:
     return "?"
 
 
-def _collect_marks(node: yaml.Node, loc: Loc, out: dict[Loc, int]) -> None:
+MAX_YAML_BYTES = 4 * 2**20  # a config or fit file is a few kB
+MAX_YAML_NODES = 100_000  # after alias expansion; a config has ~100
+_INT = "tag:yaml.org,2002:int"
+_FLOAT = "tag:yaml.org,2002:float"
+OCTAL = re.compile(r"^[-+]?0[0-7_]+$")  # YAML 1.1 reads 012 as 10
+SEXAGESIMAL = re.compile(r"^[-+]?[0-9][0-9_]*(:[0-5]?[0-9])+(\.[0-9_]*)?$")  # 1:30 is 90
+
+
+def number_trap(value: str) -> str | None:
+    """Why a plain YAML scalar would not read as the decimal number it looks like (or None)."""
+    if OCTAL.match(value):
+        return (f"{value} is read by YAML as the octal number {yaml.safe_load(value)}; expected a "
+                f"decimal number without leading zeros ({value.lstrip('+-0_') or '0'})")
+    if SEXAGESIMAL.match(value):
+        return (f"{value} is read by YAML as the base-60 number {yaml.safe_load(value)}; expected "
+                "a plain number (quote it if it is text)")
+    return None
+
+
+def _expanded_size(node: yaml.Node, path: Path) -> None:
+    """Refuse YAML whose aliases expand to more than MAX_YAML_NODES nodes ("billion laughs").
+
+    Linear in the node graph (sizes memoized per node), not in its expansion.
+    """
+    sizes: dict[int, int] = {}
+
+    def size(n: yaml.Node) -> int:
+        key = id(n)
+        if key not in sizes:
+            sizes[key] = 0  # a recursive alias counts once
+            if isinstance(n, yaml.MappingNode):
+                total = 1 + sum(size(k) + size(v) for k, v in n.value)
+            elif isinstance(n, yaml.SequenceNode):
+                total = 1 + sum(size(v) for v in n.value)
+            else:
+                total = 1
+            sizes[key] = min(total, MAX_YAML_NODES + 1)
+        return sizes[key]
+
+    if size(node) > MAX_YAML_NODES:
+        raise ConfigError(f"{path}:{node.start_mark.line + 1}: YAML aliases expand to more than "
+                          f"{MAX_YAML_NODES} values (an alias bomb?); expected a plain config")
+
+
+def _collect_marks(node: yaml.Node, loc: Loc, out: dict[Loc, int], path: Path) -> None:
     out[loc] = node.start_mark.line + 1
     if isinstance(node, yaml.MappingNode):
+        seen: dict[Any, int] = {}
         for key, value in node.value:
-            _collect_marks(value, (*loc, key.value), out)
+            if isinstance(key, yaml.ScalarNode) and key.tag != "tag:yaml.org,2002:merge":
+                line = key.start_mark.line + 1
+                if key.value in seen:
+                    raise ConfigError(f"{path}:{line}: {format_loc((*loc, key.value))}: key "
+                                      f"repeated (first on line {seen[key.value]}); expected "
+                                      "each key once")
+                seen[key.value] = line
+            _collect_marks(value, (*loc, key.value), out, path)
             out[(*loc, key.value)] = key.start_mark.line + 1  # a key's own line reads best
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
-            _collect_marks(item, (*loc, i), out)
+            _collect_marks(item, (*loc, i), out, path)
+    elif node.tag in (_INT, _FLOAT) and node.style is None:
+        why = number_trap(node.value)
+        if why:
+            raise ConfigError(f"{path}:{node.start_mark.line + 1}: {format_loc(loc)}: {why}")
 
 
 def read_yaml(path: Path) -> tuple[Any, dict[Loc, int], str]:
@@ -62,29 +123,32 @@ def read_yaml(path: Path) -> tuple[Any, dict[Loc, int], str]:
     Raises
     ------
     ConfigError
-        The file is missing, unreadable, or not valid YAML (message with the line).
+        The file is missing, unreadable, not UTF-8, too large, not valid YAML (message with the
+        line), an alias bomb, or has a repeated key or an octal-looking number.
     """
     path = Path(path)
+    text = read_text(path, ConfigError, "config", MAX_YAML_BYTES)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read the file ({exc})") from None
-    loader = yaml.SafeLoader(text)
+        loader = yaml.SafeLoader(text)
+    except yaml.YAMLError as exc:  # the reader's check of unprintable characters
+        raise ConfigError(f"{path}: not YAML text ({short(exc, 120)})") from None
     try:
         node = loader.get_single_node()
+        marks: dict[Loc, int] = {}
+        if node is not None:  # before constructing: merge keys (<<) rewrite the nodes
+            _expanded_size(node, path)
+            _collect_marks(node, (), marks, path)
         data = loader.construct_document(node) if node is not None else None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
         line = mark.line + 1 if mark is not None else "?"
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{path}:{line}: malformed YAML: {problem}") from None
+        raise ConfigError(f"{path}:{line}: malformed YAML: {short(problem, 120)}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: YAML nested too deeply; expected a config of a few "
+                          "levels") from None
     finally:
         loader.dispose()
-    marks: dict[Loc, int] = {}
-    if node is not None:
-        _collect_marks(node, (), marks)
     return data, marks, text
 
 
@@ -97,16 +161,19 @@ def apply_overrides(data: dict, overrides: typing.Sequence[str]) -> dict:
         key, sep, raw = item.partition("=")
         parts = key.strip().split(".")
         if not sep or not all(parts):
-            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. solver.dt=0.05")
+            raise ConfigError(f"--set {short(item)}: expected KEY=VALUE, e.g. solver.dt=0.05")
         node = data
         for part in parts[:-1]:
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
-                raise ConfigError(f"--set {item!r}: '{part}' is not a section")
+                raise ConfigError(f"--set {short(key, 40)}: '{short(part, 30)}' is not a section")
+        why = number_trap(raw.strip())
+        if why:
+            raise ConfigError(f"--set {short(key, 40)}: {why}")
         try:
             node[parts[-1]] = yaml.safe_load(raw)
         except yaml.YAMLError:
-            raise ConfigError(f"--set {item!r}: the value is not valid YAML") from None
+            raise ConfigError(f"--set {short(item)}: the value is not valid YAML") from None
     return data
 
 
@@ -184,7 +251,7 @@ def error_line(err: dict, root: type[BaseModel], marks: dict[Loc, int], source: 
         return f"{where}: {str(err['msg']).removeprefix('Value error, ')}"
     template = _EXPECT.get(kind)
     expected = template.format(**(err.get("ctx") or {})) if template else str(err["msg"]).lower()
-    return f"{where}: expected {expected}{doc}, got {err.get('input')!r}"
+    return f"{where}: expected {expected}{doc}, got {short(repr(err.get('input')))}"
 
 
 def validate_data(model: type[BaseModel], data: Any, marks: dict[Loc, int], source: Path):

@@ -1,0 +1,59 @@
+"""Reading the text inputs (YAML configs and fit files, CSV data) with limits and encodings named.
+
+Accepted: UTF-8, with or without the byte-order mark that spreadsheet programs write. Refused
+with one line naming the file and what is expected: UTF-16/UTF-32 (by their byte-order mark),
+other encodings such as latin-1 (the first byte that is not UTF-8, with its line), NUL bytes
+(a binary file), files over a size limit (also endless inputs such as /dev/zero: at most
+limit + 1 bytes are ever read), and folders.
+"""
+
+from __future__ import annotations
+
+import codecs
+from pathlib import Path
+
+_BOMS = ((codecs.BOM_UTF32_LE, "UTF-32"), (codecs.BOM_UTF32_BE, "UTF-32"),
+         (codecs.BOM_UTF16_LE, "UTF-16"), (codecs.BOM_UTF16_BE, "UTF-16"))
+
+
+def short(value: object, limit: int = 60) -> str:
+    """``repr``-like text of ``value`` cut to ``limit`` characters (for one-line messages)."""
+    text = value if isinstance(value, str) else repr(value)
+    text = text.replace("\n", "\\n").replace("\r", "\\r")
+    return text if len(text) <= limit else text[: limit - 1] + f"… ({len(text)} characters)"
+
+
+def read_text(path: Path, error: type[Exception], what: str, limit: int) -> str:
+    """The text of ``path`` (UTF-8, BOM removed); ``error`` (one line) on any problem.
+
+    Parameters
+    ----------
+    path : the file. error : the exception type to raise (ConfigError, DataError).
+    what : what the file is, for messages ("config", "force"). limit : maximum size in bytes.
+    """
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read(limit + 1)
+    except FileNotFoundError:
+        raise error(f"{path}: {what} file not found") from None
+    except IsADirectoryError:
+        raise error(f"{path}: is a folder; expected a {what} file") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what} file ({exc.strerror or exc})") from None
+    if len(data) > limit:
+        raise error(f"{path}: larger than {limit / 2**20:g} MB, the limit of a {what} file; "
+                    f"expected a {what} file (not a device or a huge export)")
+    for bom, name in _BOMS:
+        if data.startswith(bom):
+            raise error(f"{path}: is {name} encoded; expected UTF-8 text (save it as UTF-8)")
+    nul = data.find(b"\0")
+    if nul >= 0:
+        line = data[:nul].count(b"\n") + 1
+        raise error(f"{path}:{line}: contains NUL bytes (a binary file, or UTF-16 without a "
+                    "byte-order mark?); expected UTF-8 text")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise error(f"{path}:{line}: byte 0x{data[exc.start]:02x} is not UTF-8 (latin-1 or "
+                    "Windows-1252?); expected UTF-8 text (save it as UTF-8)") from None
