@@ -87,7 +87,7 @@ def _read_table(path: Path, names: tuple[str, ...], units: dict[str, tuple[str, 
         rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text, newline="")))
                 if r and not r[0].lstrip().startswith("#") and any(x.strip() for x in r)]
     except csv.Error as exc:  # e.g. a field over csv.field_size_limit()
-        raise DataError(f"{path}: not a readable CSV file ({short(exc, 80)}); expected "
+        raise DataError(f"{path}: not a readable CSV file ({short(str(exc), 80)}); expected "
                         "comma-separated numbers") from None
     if not rows:
         raise DataError(f"{path}: empty {kind} file; expected a header line "
