@@ -59,11 +59,19 @@ def _guarded(work: Callable[[], Any]) -> Any:
     SIGTERM is handled like SIGINT (exit 128 + signal number): the outputs are staged, so
     nothing new is left (rheosim.outputs).
     """
+    import warnings
+
     from rheosim.outputs import Terminated, handle_signals
 
     try:
-        with handle_signals():
-            return work()
+        with handle_signals(), warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RuntimeWarning)
+            result = work()
+        # NumPy/SciPy warnings outside the fits (those are in the fit files): one line each
+        for text in dict.fromkeys(str(w.message).splitlines()[0] for w in caught
+                                  if issubclass(w.category, RuntimeWarning)):
+            typer.echo(f"warning: numerical: {one_line(text, 160)}", err=True)
+        return result
     except RheosimError as exc:
         typer.echo(f"error: {one_line(exc)}", err=True)
         raise typer.Exit(EXIT_USER) from None

@@ -32,3 +32,29 @@ class DataError(RheosimError):
 
 class FitError(RheosimError):
     """A parameter estimation that cannot be carried out with the given data or options."""
+
+
+def _names_a_source(message: str) -> bool:
+    """True if a message starts with its source: a path (``file:line:``) or an option."""
+    from pathlib import Path
+
+    head = message.split(": ", 1)[0].split(" (", 1)[0]
+    head = head.rsplit(":", 1)[0] if head.rsplit(":", 1)[-1].isdigit() else head
+    return head.startswith("-") or (bool(head) and Path(head).exists())
+
+
+def naming_the_config(fn):
+    """Decorate a ``run_*(config, ...)`` function: an engine or fit error whose message does not
+    start with its source gets the config (and so its experiment data) named in front."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(config, *args, **kwargs):
+        try:
+            return fn(config, *args, **kwargs)
+        except (DataError, FitError, ModelError, MeshError, ProtocolError) as exc:
+            if _names_a_source(str(exc)):
+                raise
+            raise type(exc)(f"{config} (config and its experiment data): {exc}") from None
+
+    return wrapper

@@ -1,7 +1,8 @@
 """Size of a run, estimated from the config before any work, and refused when too large.
 
 The estimate (bytes) of an FE run on a structured mesh, calibrated on this machine against the
-peak resident memory of ``simulate`` (40×20, 120×40 and 240×80 meshes: within ±15 %)::
+growth of the peak resident memory of ``simulate`` (40×20, 120×40 and 240×80 meshes: 0.90,
+1.08 and 0.95 of the measured 62, 132 and 569 MB)::
 
     40 MB + 3 kB · n_dof + 8 B · n_dof · (bandwidth + 1)      matrices and the banded factor
           + 25 B · n_steps                                   time, force, output flags
@@ -38,7 +39,7 @@ class RunSize:
     memory: float  # bytes, displacements included unless streamed
     displacement: float  # bytes of all stored displacements
     streamed: bool
-    seconds: float  # rough wall time on this project's machine
+    seconds: float  # a lower bound of the stepping time (README's per-step figures)
 
 
 def memory_limit() -> float:
@@ -120,7 +121,7 @@ def check_run_size(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool
         raise ConfigError(
             f"{where(('solver', 'dt'))}: {size.n_steps:,} time steps (t_p + t_h + t_r = "
             f"{p.end_time:g} s / dt = {loaded.config.solver.dt:g} s) exceed the limit of "
-            f"{MAX_STEPS:,}; expected a larger dt (the run would take "
+            f"{MAX_STEPS:,}; expected a larger dt (stepping alone would take at least "
             f"~{size.seconds / 3600:.3g} h)")
     limit = memory_limit()
     if size.memory > limit:

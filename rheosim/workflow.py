@@ -16,7 +16,7 @@ import numpy as np
 
 from rheosim.config import LoadedConfig, load_config, material_model
 from rheosim.data import ForceData, MarkerData, check_markers_inside, read_force, read_markers
-from rheosim.errors import ConfigError
+from rheosim.errors import ConfigError, naming_the_config
 from rheosim.outputs import OutputSet
 from rheosim.results import (
     DisplacementSink,
@@ -140,6 +140,7 @@ def _fmt(value: float, unit: str) -> str:
 
 
 # ---------------------------------------------------------------------------------- commands
+@naming_the_config
 def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = None,
              overrides: Sequence[str] = ()) -> Summary:
     """``rheosim mesh``: build the mesh of a config and write it as an HDF5 mesh (+ a PNG)."""
@@ -268,6 +269,7 @@ def write_plots(directory: Path | str, res: Results, stem: str = "") -> list[Pat
     return out
 
 
+@naming_the_config
 def run_simulate(config: Path | str, output: Path | str, plots: Path | str | None = None,
                  material: Path | str | None = None, overrides: Sequence[str] = (),
                  progress: Progress = None) -> Summary:

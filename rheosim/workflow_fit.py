@@ -31,7 +31,7 @@ from rheosim.config import (
     material_block,
     material_model,
 )
-from rheosim.errors import ConfigError
+from rheosim.errors import ConfigError, naming_the_config
 from rheosim.fit_checks import force_fit_warnings, numeric_warnings, recording_numeric_warnings
 from rheosim.results import check_output_file, write_yaml
 from rheosim.workflow import (
@@ -162,6 +162,7 @@ def finish_fit(fit: dict, loaded: LoadedConfig, inputs: list[Path], ff=None,
 
 
 @recording_numeric_warnings
+@naming_the_config
 def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[str] = (),
                   progress: Progress = None) -> Summary:
     """``rheosim fit-shape``: γ from the held shape, Σc from the residual shape (Eq. 34).
@@ -250,6 +251,7 @@ def resolve_mode(config_mode: str, shape_fit: Path | None, viscosity_sum: float 
 
 
 @recording_numeric_warnings
+@naming_the_config
 def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str | None = None,
                   viscosity_sum: float | None = None, layers: int | None = None,
                   dual_moduli: bool = False, free: bool = False, overrides: Sequence[str] = (),

@@ -263,3 +263,13 @@ def test_yaml_still_reads_the_sample_configs() -> None:
 
     for cfg in sorted((ROOT / "configs").glob("*.yaml")):
         assert load_config(cfg).overrides == ()
+
+
+def test_data_check_after_reading_names_the_config(lab: Path) -> None:
+    markers = lab / "clay" / "markers.csv"
+    lines = markers.read_text().splitlines()
+    rows = [r.split(",") for r in lines[1:]]
+    markers.write_text("\n".join([lines[0]] + [",".join(r[:2] * 3) for r in rows]) + "\n")
+    err = user_error(["fit-shape", lab / "clay.yaml", "-o", lab / "s.yaml", *TINY])
+    assert err.startswith(f"error: {lab / 'clay.yaml'} (config and its experiment data): ")
+    assert not (lab / "s.yaml").exists()
