@@ -230,3 +230,17 @@ def test_live_temporary_of_another_writer_is_kept(tmp_path: Path) -> None:
     code, err = invoke(["simulate", CLAY, "-o", tmp_path / "r.h5", *TINY])
     assert code == 0, err
     assert live.read_bytes() == b"being written"
+
+
+def test_readme_provenance_example_runs(tmp_path: Path, monkeypatch, capsys) -> None:
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Reliability", 1)[1].split("\n## ", 1)[0]
+    code = re.search(r"```python\n(.*?)```", section, flags=re.S).group(1)
+    monkeypatch.chdir(tmp_path)
+    rc, err = invoke(["simulate", CLAY, "-o", "out/clay/results.h5", *TINY])
+    assert rc == 0, err
+    exec(compile(code, "README.md", "exec"), {})  # noqa: S102
+    printed = capsys.readouterr().out
+    assert str(CLAY) in printed and "solver.dt=0.25" in printed
