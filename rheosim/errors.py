@@ -36,11 +36,15 @@ class FitError(RheosimError):
 
 def _names_a_source(message: str) -> bool:
     """True if a message starts with its source: a path (``file:line:``) or an option."""
+    import re
     from pathlib import Path
 
     head = message.split(": ", 1)[0].split(" (", 1)[0]
     head = head.rsplit(":", 1)[0] if head.rsplit(":", 1)[-1].isdigit() else head
-    return head.startswith("-") or (bool(head) and Path(head).exists())
+    if head.startswith("-") or (bool(head) and Path(head).exists()):
+        return True
+    files = re.findall(r"[\w./~+-]+\.(?:h5|msh|yaml|yml|csv)\b", message)
+    return any(Path(f).exists() for f in files)
 
 
 def naming_the_config(fn):

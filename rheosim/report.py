@@ -50,8 +50,32 @@ def _load_fits(paths: Sequence[Path | str]) -> list[tuple[Path, dict, dict]]:
         if f.fit.get("kind") not in ("shape", "force"):
             raise ConfigError(f"{p}: fit.kind must be 'shape' or 'force' (a file written by "
                               "rheosim fit-shape or fit-force)")
+        _check_fit_keys(Path(p), f.fit)
         fits.append((Path(p), f.fit, f.material.model_dump(exclude_none=True)))
     return fits
+
+
+_FIT_KEYS = {
+    "shape": ("poisson", "poisson_se", "viscosity_sum", "viscosity_sum_se",
+              "viscosity_sum_uncorrected", "correction", "residual_depth_measured",
+              "residual_depth", "held_rms", "final_rms", "n_markers", "g"),
+    "force": ("E", "c", "cost_N2", "parameters", "rmse_N", "r_squared", "n_samples",
+              "n_free_parameters", "n_reached_best", "n_starts", "n_evaluations", "wall_time_s"),
+}
+
+
+def _check_fit_keys(path: Path, fit: dict) -> None:
+    """The keys the report reads must be there (ConfigError naming the file and the key)."""
+    kind = fit["kind"]
+    need = [("poisson",)] + ([("mode",), (fit.get("mode"),)] if kind == "force" else [])
+    need += [(kind, key) for key in _FIT_KEYS[kind]]
+    for keys in need:
+        node = fit
+        for k in keys:
+            if not isinstance(node, dict) or k not in node:
+                raise ConfigError(f"{path}: fit.{'.'.join(map(str, keys))} missing; expected a "
+                                  f"fit file written by rheosim fit-{kind} (of this version)")
+            node = node[k]
 
 
 def _dashpot(fit: dict) -> float | None:

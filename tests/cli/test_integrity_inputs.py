@@ -273,3 +273,17 @@ def test_data_check_after_reading_names_the_config(lab: Path) -> None:
     err = user_error(["fit-shape", lab / "clay.yaml", "-o", lab / "s.yaml", *TINY])
     assert err.startswith(f"error: {lab / 'clay.yaml'} (config and its experiment data): ")
     assert not (lab / "s.yaml").exists()
+
+
+def test_corrupt_mesh_file_and_incomplete_fit_file_are_named(lab: Path) -> None:
+    bad = lab / "m.h5"
+    bad.write_text("not hdf5")
+    err = _simulate_error(lab / "clay.yaml", "--set", f"geometry.mesh={{file: {bad}}}")
+    assert f"cannot read HDF5 mesh {bad}" in err
+    code, err = invoke(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY])
+    assert code == 0, err
+    fit = lab / "f.yaml"
+    fit.write_text("material: {density: 1, poisson: 0.3, branches: [{type: spring, E: 1}]}\n"
+                   "fit: {kind: force, poisson: 0.3, mode: free, free: {}}\n")
+    err = user_error(["report", lab / "r.h5", fit, "-o", lab / "rep", "-q"])
+    assert f"{fit}: fit.force.E missing" in err and not (lab / "rep").exists()
