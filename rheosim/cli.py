@@ -78,7 +78,9 @@ def _guarded(work: Callable[[], Any]) -> Any:
     except KeyboardInterrupt as exc:
         signum = exc.signum if isinstance(exc, Terminated) else 2
         what = "terminated (SIGTERM)" if signum == 15 else "interrupted"
-        typer.echo(f"{what}; no output written", err=True)
+        done = isinstance(exc, Terminated) and exc.written
+        typer.echo(f"{what}; " + ("the outputs were written" if done else "no output written"),
+                   err=True)
         raise typer.Exit(128 + signum) from None
     except Exception as exc:  # an internal error: short message, traceback only on request
         if os.environ.get("RHEOSIM_DEBUG"):

@@ -39,9 +39,10 @@ _PENDING: list[int] = []
 class Terminated(KeyboardInterrupt):
     """SIGINT or SIGTERM arrived; ``signum`` says which (exit code 128 + signum)."""
 
-    def __init__(self, signum: int) -> None:
+    def __init__(self, signum: int, written: bool = False) -> None:
         super().__init__(signal.Signals(signum).name)
         self.signum = signum
+        self.written = written  # arrived during a commit, raised once the outputs were in place
 
 
 def _on_signal(signum: int, frame) -> None:  # noqa: ARG001 (signal handler signature)
@@ -216,6 +217,7 @@ class OutputSet:
     def folder(self, path: Path | str, option: str = "--output") -> Path:
         """A staging folder for the folder ``path`` (created; mode as the old one or 0777−umask)."""
         path = Path(path)
+        path = path.resolve() if path.is_symlink() else path  # swap the folder, not the link
         refuse_protected(path, option)
         remove_stale(path)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -270,7 +272,7 @@ class OutputSet:
         finally:
             _COMMITTING = False
         if _PENDING:
-            raise Terminated(_PENDING.pop())
+            raise Terminated(_PENDING.pop(), written=True)
 
     @staticmethod
     def _check_folder(staging: Path, folder: Path) -> None:

@@ -67,7 +67,9 @@ _FIT_KEYS = {
 def _check_fit_keys(path: Path, fit: dict) -> None:
     """The keys the report reads must be there (ConfigError naming the file and the key)."""
     kind = fit["kind"]
-    need = [("poisson",)] + ([("mode",), (fit.get("mode"),)] if kind == "force" else [])
+    need = [("poisson",)] + ([("mode",)] if kind == "force" else [])
+    if kind == "force" and fit.get("mode") in ("dual", "joint"):
+        need.append((fit["mode"],))
     need += [(kind, key) for key in _FIT_KEYS[kind]]
     for keys in need:
         node = fit

@@ -2,7 +2,9 @@
 
 Layout of a results file (float64 everywhere, a ``units`` attribute on every dataset)::
 
-    /                      attrs: rheosim_version, config (YAML text), config_path, created (UTC)
+    /                      attrs: rheosim_version, config (the effective config, YAML), config_text
+                           (the file as written), config_path, overrides (JSON), experiment_id,
+                           effective_config_sha256, provenance (JSON), created (UTC)
     /mesh/nodes            (n_nodes, 2)   m      initial node positions
     /mesh/triangles        (n_tri, 3)     1      node indices (int64)
     /time                  (n_steps,)     s      time of every stored plate-force sample
@@ -18,7 +20,8 @@ Layout of a results file (float64 everywhere, a ``units`` attribute on every dat
     /experiment/markers/initial|held|final (M, 2)  m     (when the config gives markers)
 
 A failed run never leaves a partial file: everything is written to a temporary file in the target
-directory and renamed with :func:`os.replace` (atomic on POSIX) only when complete.
+directory and renamed with :func:`os.replace` (atomic on POSIX) only when complete; several
+outputs of one command are committed together (:mod:`rheosim.outputs`).
 """
 
 from __future__ import annotations

@@ -147,15 +147,15 @@ def parameter_rows(ff, loading: bool = False) -> list[tuple[str, str]]:
 
 
 def finish_fit(fit: dict, loaded: LoadedConfig, inputs: list[Path], ff=None,
-               force=None) -> None:
+               force=None, label: str = "") -> None:
     """Add the checks of the fit (:mod:`rheosim.fit_checks`) to ``fit["warnings"]`` (in place)
     and its provenance (:mod:`rheosim.provenance`) to ``fit["provenance"]``."""
     from rheosim.provenance import provenance
 
     found = []
     if ff is not None:
-        found += force_fit_warnings(ff, force.time, loaded.config.fit.bounds.relaxation_time,
-                                    str(loaded.path))
+        found += [label + w for w in force_fit_warnings(
+            ff, force.time, loaded.config.fit.bounds.relaxation_time, str(loaded.path))]
     found += numeric_warnings()
     fit["warnings"] += [w for w in found if w not in fit["warnings"]]
     fit["provenance"] = provenance(loaded, inputs)
@@ -196,7 +196,8 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
                                 "note": "free force fit whose recovery curve corrects Σc for "
                                         "the finite measurement time"},
            "mesh_check": mesh_check_block(shape), "warnings": list(shape.warnings)}
-    finish_fit(fit, loaded, input_files(loaded), recovery, force)
+    finish_fit(fit, loaded, input_files(loaded), recovery, force,
+               label="correction model (free force fit): ")
     write_yaml(output, {"material": material, "fit": fit},
                header=f"rheosim fit-shape of {loaded.path} (material: config's branches with "
                       "the fitted Poisson's ratio)")

@@ -284,6 +284,6 @@ def test_corrupt_mesh_file_and_incomplete_fit_file_are_named(lab: Path) -> None:
     assert code == 0, err
     fit = lab / "f.yaml"
     fit.write_text("material: {density: 1, poisson: 0.3, branches: [{type: spring, E: 1}]}\n"
-                   "fit: {kind: force, poisson: 0.3, mode: free, free: {}}\n")
+                   "fit: {kind: force, poisson: 0.3, mode: free}\n")
     err = user_error(["report", lab / "r.h5", fit, "-o", lab / "rep", "-q"])
     assert f"{fit}: fit.force.E missing" in err and not (lab / "rep").exists()
