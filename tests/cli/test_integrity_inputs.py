@@ -219,7 +219,7 @@ def test_streamed_displacements_equal_held_ones(tmp_path: Path) -> None:
         r = runner.invoke(app, ["simulate", str(CLAY), "-o", str(tmp_path / name),
                                 *TINY[:-1]], env=env)
         assert r.exit_code == 0, r.output
-        assert ("streamed" in r.stdout) == bool(env)
+        assert ("(displacements streamed" in r.stdout) == bool(env)
     with h5py.File(tmp_path / "held.h5") as a, h5py.File(tmp_path / "streamed.h5") as b:
         assert a["displacement"].shape == b["displacement"].shape
         assert np.array_equal(a["displacement"][()], b["displacement"][()])
