@@ -324,7 +324,7 @@ def write_report(results: Path | str, fits: Sequence[Path | str], output: Path |
     folder is replaced whole, or left as it was)."""
     out = check_output_dir(output, "--output", REPORT_NAMES)
     _not_around_cwd(out)
-    res = read_results(results)
+    res = read_results(results, displacement=False)  # the report draws the three shapes only
     loaded = _load_fits(fits)
     notes = check_same_experiment(results, res, loaded, mixed)
     staging = OutputSet()

@@ -219,8 +219,11 @@ def write_results_into(f: h5py.File, res: Results, config_text: str = "",
                  f"measured marker positions, {key} shape")
 
 
-def read_results(path: Path | str) -> Results:
+def read_results(path: Path | str, displacement: bool = True) -> Results:
     """Read a results file written by :func:`write_results`.
+
+    ``displacement=False`` leaves ``/displacement`` on disk (an empty (0, n_nodes, 2) array):
+    what ``report`` needs, for results files larger than memory.
 
     Raises
     ------
@@ -237,7 +240,8 @@ def read_results(path: Path | str) -> Results:
             return Results(
                 nodes=get("mesh/nodes"), triangles=get("mesh/triangles"), time=get("time"),
                 plate_force=get("plate_force"), output_time=get("output_time"),
-                displacement=get("displacement"), initial_shape=get("shapes/initial"),
+                displacement=get("displacement") if displacement else np.zeros(
+                    (0, *f["displacement"].shape[1:])), initial_shape=get("shapes/initial"),
                 held_shape=get("shapes/held"), final_shape=get("shapes/final"),
                 model={**{k: get(f"model/{k}") for k in ("E", "c", "alpha")},
                        **{k: float(v) for k, v in f["model"].attrs.items()}},

@@ -83,7 +83,11 @@ def _grid(loaded: LoadedConfig, n_nodes: int | None) -> tuple[int, int]:
 
 
 def estimate(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = True) -> RunSize:
-    """The size of the config's FE run (``steps=False``: a quasi-static solve, no stepping)."""
+    """The size of the config's FE run (``steps=False``: a quasi-static solve, no stepping).
+
+    ``streamed`` says whether ``simulate`` streams the displacements; the FE re-simulation of
+    ``fit-force`` keeps none, so the estimate is an upper bound there.
+    """
     cfg = loaded.config
     n, band = _grid(loaded, n_nodes)
     n_dof = 2 * n

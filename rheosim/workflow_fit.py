@@ -390,7 +390,8 @@ def _selfcheck(loaded, mesh, model, gamma, force, markers, progress) -> dict:
         return check.to_dict()
     from rheosim.workflow import simulate_config
 
-    _, sim, _ = simulate_config(loaded, mesh, progress=progress, model=model, poisson=gamma)
+    _, sim, _ = simulate_config(loaded, mesh, progress=progress, model=model, poisson=gamma,
+                                sink=lambda j, u: None)  # only the force is compared
     keep = force.time <= p.push_time + p.hold_time
     err = np.interp(force.time[keep], sim.time, sim.plate_force) - force.force[keep]
     rmse = float(np.sqrt(np.mean(err**2)))

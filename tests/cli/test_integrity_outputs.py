@@ -244,3 +244,37 @@ def test_readme_provenance_example_runs(tmp_path: Path, monkeypatch, capsys) -> 
     exec(compile(code, "README.md", "exec"), {})  # noqa: S102
     printed = capsys.readouterr().out
     assert str(CLAY) in printed and "solver.dt=0.25" in printed
+
+
+def test_results_file_inside_the_plots_folder(tmp_path: Path) -> None:
+    plots = tmp_path / "run"
+    plots.mkdir()
+    (plots / "notes.txt").write_text("keep me")
+    code, err = invoke(["simulate", CLAY, "-o", plots / "r.h5", "--plots", plots, *TINY])
+    assert code == 0, err
+    assert sorted(p.name for p in plots.iterdir()) == ["force.png", "mesh.png", "notes.txt",
+                                                       "r.h5", "shapes.png"]
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+def test_read_only_plots_folder_and_report_into_the_current_folder(
+        made: Path, tmp_path: Path, monkeypatch) -> None:
+    plots = tmp_path / "plots"
+    plots.mkdir()
+    plots.chmod(0o555)
+    before = snapshot(tmp_path)
+    err = user_error(["simulate", CLAY, "-o", tmp_path / "r.h5", "--plots", plots, *TINY])
+    assert f"--plots {plots}: is read-only (mode 0555)" in err and snapshot(tmp_path) == before
+    plots.chmod(0o755)
+    monkeypatch.chdir(plots)
+    err = user_error(["report", made / "r.h5", "-o", ".", "-q"])
+    assert "is the current folder or contains it" in err and list(plots.iterdir()) == []
+
+
+def test_report_of_a_streamed_results_file(tmp_path: Path) -> None:
+    r = runner.invoke(app, ["simulate", str(CLAY), "-o", str(tmp_path / "r.h5"), *TINY],
+                      env={"RHEOSIM_STREAM_MB": "0"})
+    assert r.exit_code == 0, r.output
+    code, err = invoke(["report", tmp_path / "r.h5", "-o", tmp_path / "rep", "-q"])
+    assert code == 0, err
+    assert (tmp_path / "rep" / "report.md").is_file()
