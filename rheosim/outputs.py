@@ -203,6 +203,7 @@ class OutputSet:
     def __init__(self) -> None:
         self._files: list[tuple[Path, Path]] = []  # (temporary, target)
         self._folders: list[tuple[Path, Path]] = []
+        self._made: list[Path] = []  # parent folders created for the outputs (gone on abort)
         self._done = False
 
     def __enter__(self) -> OutputSet:
@@ -220,7 +221,7 @@ class OutputSet:
         path = path.resolve() if path.is_symlink() else path  # swap the folder, not the link
         refuse_protected(path, option)
         remove_stale(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
+        self._mkdir(path.parent)
         staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".tmpdir",
                                         dir=path.parent))
         mode = stat.S_IMODE(path.stat().st_mode) if path.is_dir() else _umask_mode(0o777)
@@ -240,9 +241,19 @@ class OutputSet:
                 self._files.append((tmp, staging / path.name))
                 return tmp
         remove_stale(path)
+        self._mkdir(path.parent)
         tmp = temp_file(path)
         self._files.append((tmp, path))
         return tmp
+
+    def _mkdir(self, folder: Path) -> None:
+        missing = []
+        while not folder.exists() and folder != folder.parent:
+            missing.append(folder)
+            folder = folder.parent
+        for d in reversed(missing):
+            d.mkdir(exist_ok=True)
+            self._made.append(d)
 
     def commit(self) -> None:
         """Rename every staged file and swap every staged folder into place."""
@@ -305,4 +316,7 @@ class OutputSet:
             tmp.unlink(missing_ok=True)
         for staging, _ in self._folders:
             shutil.rmtree(staging, ignore_errors=True)
+        for d in reversed(self._made):
+            with contextlib.suppress(OSError):
+                d.rmdir()  # only if still empty
         self._done = True

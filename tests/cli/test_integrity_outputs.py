@@ -278,3 +278,14 @@ def test_report_of_a_streamed_results_file(tmp_path: Path) -> None:
     code, err = invoke(["report", tmp_path / "r.h5", "-o", tmp_path / "rep", "-q"])
     assert code == 0, err
     assert (tmp_path / "rep" / "report.md").is_file()
+
+
+def test_failed_run_leaves_no_new_folder(tmp_path: Path, monkeypatch) -> None:
+    def broken(*args, **kwargs):
+        raise RuntimeError("solver exploded")
+
+    monkeypatch.setattr("rheosim.fe.solver._simulate", broken)
+    code, err = invoke(["simulate", CLAY, "-o", tmp_path / "new" / "deep" / "r.h5",
+                        "--plots", tmp_path / "p" / "plots", *TINY])
+    assert code == 1 and "solver exploded" in err
+    assert list(tmp_path.iterdir()) == []
