@@ -27,7 +27,7 @@ _UNITS = {"s": 1.0, "ms": 1e-3, "N": 1.0, "mN": 1e-3, "m": 1.0, "mm": 1e-3, "um"
 FORCE_COLUMNS = ("time", "force")
 MARKER_COLUMNS = ("x0", "y0", "x_held", "y_held", "x_final", "y_final")
 _ALLOWED_UNITS = {"time": ("s", "ms"), "force": ("N", "mN")}
-MAX_CSV_BYTES = 256 * 2**20  # ~5 million force samples
+MAX_CSV_BYTES = 64 * 2**20  # ~2 million force samples (1 kHz for 30 min is 1.8 million)
 MIN_FORCE_SAMPLES = 20  # a two-layer fit has 4 parameters; fewer samples cannot determine them
 
 

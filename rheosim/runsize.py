@@ -82,8 +82,10 @@ def _grid(loaded: LoadedConfig, n_nodes: int | None) -> tuple[int, int]:
     return n, int(4 * n**0.5) + 4  # a square-ish unstructured mesh
 
 
-def estimate(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = True) -> RunSize:
-    """The size of the config's FE run (``steps=False``: a quasi-static solve, no stepping).
+def estimate(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = True,
+             solve: bool = True) -> RunSize:
+    """The size of the config's FE run (``steps=False``: a quasi-static solve, no stepping;
+    ``solve=False``: only the mesh, ~1.5 kB per node).
 
     ``streamed`` says whether ``simulate`` streams the displacements; the FE re-simulation of
     ``fit-force`` keeps none, so the estimate is an upper bound there.
@@ -100,7 +102,8 @@ def estimate(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = Tru
         n_out = n_steps // every + 2
     disp = 16.0 * n * n_out
     streamed = disp > stream_bytes()
-    memory = 40 * _MB + 3e3 * n_dof + 8.0 * n_dof * (band + 1) + 25.0 * n_steps
+    memory = 40 * _MB + (3e3 * n_dof + 8.0 * n_dof * (band + 1) if solve else 1.5e3 * n)
+    memory += 25.0 * n_steps
     memory += 0.0 if streamed else disp
     seconds = n_steps * 5.3e-9 * max(n_dof, 1) ** 1.34
     return RunSize(n, n_steps, n_out, memory, disp, streamed, seconds)
@@ -111,12 +114,12 @@ def _fmt_bytes(b: float) -> str:
 
 
 def check_run_size(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = True,
-                   output: Path | str | None = None) -> RunSize:
+                   output: Path | str | None = None, solve: bool = True) -> RunSize:
     """Refuse (ConfigError naming the keys and the estimate) a run too large to finish.
 
     ``output``: the results file, whose folder must have room for the displacements.
     """
-    size = estimate(loaded, n_nodes, steps)
+    size = estimate(loaded, n_nodes, steps and solve, solve)
     where = loaded.where
     mesh_keys = (where(("geometry", "mesh", "nx")) + " × ny" if n_nodes is None
                  else where(("geometry", "mesh", "file")))

@@ -154,9 +154,9 @@ def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = N
     from rheosim.fe.mesh import node_sets
     from rheosim.fe.mesh_io import write_mesh_h5
 
-    check_mesh_size(loaded, None, steps=False)
+    check_mesh_size(loaded, None, steps=False, solve=False)
     mesh = build_mesh(loaded)
-    check_mesh_size(loaded, mesh, steps=False)
+    check_mesh_size(loaded, mesh, steps=False, solve=False)
     p = loaded.config.protocol
     sets = node_sets(mesh, p.plate.width, plate_center(loaded))
     with OutputSet() as out:  # the PNG and the mesh file: both or neither
@@ -177,13 +177,13 @@ def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = N
 
 
 def check_mesh_size(loaded: LoadedConfig, mesh=None, steps: bool = True,
-                    output: Path | str | None = None) -> RunSize | None:
+                    output: Path | str | None = None, solve: bool = True) -> RunSize | None:
     """The run-size check (:mod:`rheosim.runsize`): from the grid before the mesh is built
     (``mesh`` None), from the node count of a mesh read from a file after."""
     from_file = loaded.config.geometry.mesh.file is not None
     if from_file != (mesh is not None):
         return None
-    return check_run_size(loaded, None if mesh is None else mesh.n_nodes, steps, output)
+    return check_run_size(loaded, None if mesh is None else mesh.n_nodes, steps, output, solve)
 
 
 def _stamp_h5(path: Path, loaded: LoadedConfig, inputs: list[Path]) -> None:

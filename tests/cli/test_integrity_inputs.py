@@ -103,7 +103,7 @@ def test_dev_zero_as_config_and_as_data(lab: Path) -> None:
     cfg = lab / "clay.yaml"
     cfg.write_text(cfg.read_text().replace("clay/force.csv", "/dev/zero"))
     err = _simulate_error(cfg)
-    assert "/dev/zero: larger than 256 MB, the limit of a force file" in err
+    assert "/dev/zero: larger than 64 MB, the limit of a force file" in err
     assert time.perf_counter() - t < 30
 
 
@@ -191,6 +191,10 @@ def test_huge_mesh_is_refused_before_work(lab: Path) -> None:
     assert time.perf_counter() - t < 5
     assert err.startswith("error: --set geometry.mesh.nx (over ") and "× ny" in err
     assert "GB of memory for 2,002,001 nodes" in err and "RHEOSIM_MAX_MEMORY_MB" in err
+    err = user_error(["mesh", lab / "clay.yaml", "-o", lab / "m.h5", *TINY,
+                      "--set", "geometry.mesh.nx=1000", "--set", "geometry.mesh.ny=1000"],
+                     env={"RHEOSIM_MAX_MEMORY_MB": "1000"})  # a mesh alone needs ~3 GB
+    assert "GB of memory for 2,002,001 nodes" in err and not (lab / "m.h5").exists()
 
 
 def test_tiny_dt_is_refused_before_work(lab: Path) -> None:
