@@ -161,6 +161,21 @@ def finish_fit(fit: dict, loaded: LoadedConfig, inputs: list[Path], ff=None,
     fit["provenance"] = provenance(loaded, inputs)
 
 
+def check_shape_fit_experiment(loaded: LoadedConfig, shape_fit: Path | str | None) -> None:
+    """A --shape-fit of another experiment (geometry, protocol, data) than the config's is
+    refused: its γ and Σc belong to another test. Older files (no provenance) pass."""
+    from rheosim.provenance import experiment_id
+
+    if shape_fit is None or not Path(shape_fit).is_file():
+        return
+    prov = (load_fit_file(shape_fit).fit.get("provenance") or {})
+    theirs, ours = prov.get("experiment_id"), experiment_id(loaded)
+    if theirs is not None and theirs != ours:
+        raise ConfigError(f"--shape-fit {shape_fit}: fit of experiment {theirs} (config "
+                          f"{prov.get('config_file', '?')}), but {loaded.path} is of experiment "
+                          f"{ours}; expected a shape fit of the same geometry, protocol and data")
+
+
 @recording_numeric_warnings
 @naming_the_config
 def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[str] = (),
@@ -269,6 +284,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     loaded = load_config(config, overrides)
     check_output_file(output, "--output", input_files(loaded, shape_fit))
     check_mesh_size(loaded, None, steps=selfcheck)
+    check_shape_fit_experiment(loaded, shape_fit)
     cfg = loaded.config
     mode = resolve_mode(cfg.fit.mode, None if shape_fit is None else Path(shape_fit),
                         viscosity_sum, dual_moduli, free)

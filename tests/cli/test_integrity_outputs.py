@@ -289,3 +289,14 @@ def test_failed_run_leaves_no_new_folder(tmp_path: Path, monkeypatch) -> None:
                         "--plots", tmp_path / "p" / "plots", *TINY])
     assert code == 1 and "solver exploded" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_fit_force_refuses_a_shape_fit_of_another_experiment(made: Path, tmp_path: Path) -> None:
+    shape = tmp_path / "shape.yaml"
+    code, err = invoke(["fit-shape", CLAY, "-o", shape, *TINY])
+    assert code == 0, err
+    before = snapshot(tmp_path)
+    err = user_error(["fit-force", CLAY, "-o", tmp_path / "f.yaml", "--shape-fit", shape,
+                      *TINY, "--set", "protocol.hold_time=12"])
+    assert f"--shape-fit {shape}: fit of experiment" in err and "same geometry" in err
+    assert snapshot(tmp_path) == before
