@@ -147,7 +147,7 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path: Path) -> None:
     with pytest.raises(RuntimeError), atomic_output(out) as tmp:
         tmp.write_text("partial")
         raise RuntimeError("boom")
-    assert list((tmp_path / "sub").iterdir()) == []
+    assert not (tmp_path / "sub").exists()  # the folder made for it is gone too (issue 12)
     # an existing file is kept intact when a rewrite fails
     write_yaml(tmp_path / "a.yaml", {"x": 1})
     with pytest.raises(RuntimeError), atomic_output(tmp_path / "a.yaml") as tmp:
