@@ -300,3 +300,14 @@ def test_fit_force_refuses_a_shape_fit_of_another_experiment(made: Path, tmp_pat
                       *TINY, "--set", "protocol.hold_time=12"])
     assert f"--shape-fit {shape}: fit of experiment" in err and "same geometry" in err
     assert snapshot(tmp_path) == before
+
+
+def test_stale_report_staging_of_a_dead_process_is_removed(made: Path, tmp_path: Path) -> None:
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    stale = tmp_path / f".rep.{dead}.abcd1234.tmpdir"
+    stale.mkdir()
+    (stale / "force.png").write_bytes(b"half a plot")
+    code, err = invoke(["report", made / "r.h5", "-o", tmp_path / "rep", "-q"])
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
