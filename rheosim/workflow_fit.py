@@ -32,13 +32,15 @@ from rheosim.config import (
     material_block,
     material_model,
 )
-from rheosim.errors import ConfigError, MarkerOutsideError
+from rheosim.errors import ConfigError, MarkerOutsideError, naming_the_config
+from rheosim.fit_checks import force_fit_warnings, numeric_warnings, recording_numeric_warnings
 from rheosim.results import check_output_file, write_yaml
 from rheosim.workflow import (
     Progress,
     Summary,
     _fmt,
     build_mesh,
+    check_mesh_size,
     input_files,
     load_experiment,
     marker_error,
@@ -63,6 +65,7 @@ def _prepare(loaded: LoadedConfig, need_markers: bool):
 
     cfg = loaded.config
     mesh = build_mesh(loaded)
+    check_mesh_size(loaded, mesh, steps=False)
     force, markers = load_experiment(loaded, mesh, need_force=True, need_markers=need_markers)
     p = cfg.protocol
     quasi = QuasiStatic.build(mesh, cfg.geometry.thickness, p.plate.width, plate_center(loaded),
@@ -201,6 +204,38 @@ def parameter_rows(ff, loading: bool = False) -> list[tuple[str, str]]:
     return rows
 
 
+def finish_fit(fit: dict, loaded: LoadedConfig, inputs: list[Path], ff=None,
+               force=None, label: str = "") -> None:
+    """Add the checks of the fit (:mod:`rheosim.fit_checks`) to ``fit["warnings"]`` (in place)
+    and its provenance (:mod:`rheosim.provenance`) to ``fit["provenance"]``."""
+    from rheosim.provenance import provenance
+
+    found = []
+    if ff is not None:
+        found += [label + w for w in force_fit_warnings(
+            ff, force.time, loaded.config.fit.bounds.relaxation_time, str(loaded.path))]
+    found += numeric_warnings()
+    fit["warnings"] += [w for w in found if w not in fit["warnings"]]
+    fit["provenance"] = provenance(loaded, inputs)
+
+
+def check_shape_fit_experiment(loaded: LoadedConfig, shape_fit: Path | str | None) -> None:
+    """A --shape-fit of another experiment (geometry, protocol, data) than the config's is
+    refused: its γ and Σc belong to another test. Older files (no provenance) pass."""
+    from rheosim.provenance import experiment_id
+
+    if shape_fit is None or not Path(shape_fit).is_file():
+        return
+    prov = (load_fit_file(shape_fit).fit.get("provenance") or {})
+    theirs, ours = prov.get("experiment_id"), experiment_id(loaded)
+    if theirs is not None and theirs != ours:
+        raise ConfigError(f"--shape-fit {shape_fit}: fit of experiment {theirs} (config "
+                          f"{prov.get('config_file', '?')}), but {loaded.path} is of experiment "
+                          f"{ours}; expected a shape fit of the same geometry, protocol and data")
+
+
+@recording_numeric_warnings
+@naming_the_config
 def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[str] = (),
                   progress: Progress = None) -> Summary:
     """``rheosim fit-shape``: γ from the held shape, Σc from the residual shape (Eq. 34).
@@ -212,6 +247,7 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
 
     loaded = load_config(config, overrides)
     check_output_file(output, "--output", input_files(loaded))
+    check_mesh_size(loaded, None, steps=False)
     cfg = loaded.config
     mesh, quasi, force, markers = _prepare(loaded, need_markers=True)
     p = cfg.protocol
@@ -237,6 +273,8 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
                                 "note": "free force fit whose recovery curve corrects Σc for "
                                         "the finite measurement time"},
            "mesh_check": mesh_check_block(shape), "warnings": list(shape.warnings)}
+    finish_fit(fit, loaded, input_files(loaded), recovery, force,
+               label="correction model (free force fit): ")
     write_yaml(output, {"material": material, "fit": fit},
                header=f"rheosim fit-shape of {loaded.path} (material: config's branches with "
                       "the fitted Poisson's ratio)")
@@ -253,7 +291,7 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
              f"{shape.marker_noise:.2e} / {shape.marker_tolerance:.2e} m"),
             ("plate-force factor g", _with_mesh(shape, "g", "{:.6g}", " m")),
             *mesh_rows(shape)]
-    return Summary("fit-shape", rows, [Path(output)], list(shape.warnings))
+    return Summary("fit-shape", rows, [Path(output)], list(fit["warnings"]))
 
 
 def _with_mesh(shape, name: str, fmt: str, unit: str) -> str:
@@ -313,6 +351,8 @@ def resolve_mode(config_mode: str, shape_fit: Path | None, viscosity_sum: float 
     return "viscosity-sum" if shape_fit is not None else "free"
 
 
+@recording_numeric_warnings
+@naming_the_config
 def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str | None = None,
                   viscosity_sum: float | None = None, layers: int | None = None,
                   dual_moduli: bool = False, free: bool = False, overrides: Sequence[str] = (),
@@ -334,6 +374,8 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
 
     loaded = load_config(config, overrides)
     check_output_file(output, "--output", input_files(loaded, shape_fit))
+    check_mesh_size(loaded, None, steps=selfcheck)
+    check_shape_fit_experiment(loaded, shape_fit)
     cfg = loaded.config
     mode = resolve_mode(cfg.fit.mode, None if shape_fit is None else Path(shape_fit),
                         viscosity_sum, dual_moduli, free)
@@ -412,6 +454,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
         fit["selfcheck"] = None
         fit["selfcheck_skipped"] = SELFCHECK_SKIPPED
     fit["warnings"] = warnings
+    finish_fit(fit, loaded, input_files(loaded, shape_fit), ff, force)
     material = material_block(model, cfg.material.density, gamma)
     write_yaml(output, {"material": material, "fit": fit},
                header=f"rheosim fit-force ({mode}) of {loaded.path}")
@@ -476,7 +519,8 @@ def _selfcheck(loaded, mesh, model, gamma, force, markers, progress) -> dict:
         return check.to_dict()
     from rheosim.workflow import simulate_config
 
-    _, sim, _ = simulate_config(loaded, mesh, progress=progress, model=model, poisson=gamma)
+    _, sim, _ = simulate_config(loaded, mesh, progress=progress, model=model, poisson=gamma,
+                                sink=lambda j, u: None)  # only the force is compared
     keep = force.time <= p.push_time + p.hold_time
     err = np.interp(force.time[keep], sim.time, sim.plate_force) - force.force[keep]
     rmse = float(np.sqrt(np.mean(err**2)))

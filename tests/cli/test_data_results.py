@@ -9,8 +9,6 @@ import numpy as np
 import pytest
 
 from rheosim.data import (
-    check_markers_inside,
-    markers_outside,
     read_force,
     read_markers,
     write_force_csv,
@@ -88,16 +86,26 @@ def test_markers_roundtrip_units_and_inside_check(tmp_path: Path) -> None:
     mm = tmp_path / "mm.csv"
     mm.write_text("x0_mm,y0_mm,x_held_mm,y_held_mm,x_final_mm,y_final_mm\n10,10,10,9,10,9.5\n")
     assert read_markers(mm).final[0, 1] == pytest.approx(9.5e-3)
-    # a unit square made of two triangles
-    nodes = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
-    tri = np.array([[0, 1, 2], [0, 2, 3]])
+    # a unit square made of two triangles: the fe boundary geometry decides what is outside
+    from rheosim.fe.boundary import outside_distance
+    from rheosim.fe.mesh import TriMesh
+    from rheosim.workflow import check_marker_positions
+
+    mesh = TriMesh(np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float),
+                   np.array([[0, 1, 2], [0, 2, 3]]))
     pts = np.array([[0.5, 0.5], [1.0, 1.0], [1.2, 0.5], [0.5, -0.01]])
-    assert markers_outside(pts, nodes, tri).tolist() == [2, 3]
+    np.testing.assert_allclose(outside_distance(mesh, pts), [0.0, 0.0, 0.2, 0.01], atol=1e-12)
     bad = tmp_path / "bad.csv"
     bad.write_text("x0_m,y0_m,x_held_m,y_held_m,x_final_m,y_final_m\n"
                    "0.5,0.5,0.5,0.4,0.5,0.45\n2.0,0.5,2.0,0.4,2.0,0.45\n")
-    with pytest.raises(DataError, match=r"bad\.csv:3: columns x0,y0: .*outside the body"):
-        check_markers_inside(read_markers(bad), nodes, tri)
+    with pytest.raises(DataError, match=r"bad\.csv:3: columns x0,y0: .*1 m outside the body"):
+        check_marker_positions(read_markers(bad), mesh, None)
+    near = tmp_path / "near.csv"  # 10 µm outside: within the tolerance, taken on the outline
+    near.write_text("x0_m,y0_m,x_held_m,y_held_m,x_final_m,y_final_m\n"
+                    "0.5,1.00001,0.5,0.9,0.5,0.95\n")
+    check_marker_positions(read_markers(near), mesh, None)
+    with pytest.raises(DataError, match=r"near\.csv:2: .*experiment\.marker_tolerance"):
+        check_marker_positions(read_markers(near), mesh, 1e-6)
 
 
 def test_markers_missing_column(tmp_path: Path) -> None:
@@ -147,7 +155,7 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path: Path) -> None:
     with pytest.raises(RuntimeError), atomic_output(out) as tmp:
         tmp.write_text("partial")
         raise RuntimeError("boom")
-    assert list((tmp_path / "sub").iterdir()) == []
+    assert not (tmp_path / "sub").exists()  # the folder made for it is gone too (issue 12)
     # an existing file is kept intact when a rewrite fails
     write_yaml(tmp_path / "a.yaml", {"x": 1})
     with pytest.raises(RuntimeError), atomic_output(tmp_path / "a.yaml") as tmp:
