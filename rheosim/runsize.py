@@ -83,7 +83,7 @@ def _grid(loaded: LoadedConfig, n_nodes: int | None) -> tuple[int, int]:
 
 
 def estimate(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = True,
-             solve: bool = True) -> RunSize:
+             solve: bool = True, refine: int = 0) -> RunSize:
     """The size of the config's FE run (``steps=False``: a quasi-static solve, no stepping;
     ``solve=False``: only the mesh, ~1.5 kB per node).
 
@@ -92,6 +92,8 @@ def estimate(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = Tru
     """
     cfg = loaded.config
     n, band = _grid(loaded, n_nodes)
+    # ``refine`` uniform refinements (the continuum fits' finest level): nodes × 4, band × 2 each
+    n, band = n * 4**refine, band * 2**refine
     n_dof = 2 * n
     n_steps = n_out = 0
     if steps:
@@ -114,12 +116,14 @@ def _fmt_bytes(b: float) -> str:
 
 
 def check_run_size(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = True,
-                   output: Path | str | None = None, solve: bool = True) -> RunSize:
+                   output: Path | str | None = None, solve: bool = True,
+                   refine: int = 0) -> RunSize:
     """Refuse (ConfigError naming the keys and the estimate) a run too large to finish.
 
     ``output``: the results file, whose folder must have room for the displacements.
+    ``refine``: the solve is on the mesh refined that many times (``fit.mesh: continuum``).
     """
-    size = estimate(loaded, n_nodes, steps and solve, solve)
+    size = estimate(loaded, n_nodes, steps and solve, solve, refine)
     where = loaded.where
     mesh_keys = (where(("geometry", "mesh", "nx")) + " × ny" if n_nodes is None
                  else where(("geometry", "mesh", "file")))
@@ -138,7 +142,9 @@ def check_run_size(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool
         raise ConfigError(
             f"{mesh_keys}: the run needs ~{_fmt_bytes(size.memory)} of memory for "
             f"{size.n_nodes:,} nodes{what}; the limit is {_fmt_bytes(limit)} (half the RAM, or "
-            "RHEOSIM_MAX_MEMORY_MB); expected a coarser mesh")
+            "RHEOSIM_MAX_MEMORY_MB); expected a coarser mesh"
+            + (f" (fit.mesh: continuum solves on {refine} uniform refinements of it; "
+               "fit.mesh: as-given does not)" if refine else ""))
     if output is not None and steps:
         folder = Path(output).resolve().parent
         while not folder.exists():

@@ -207,13 +207,16 @@ def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = N
 
 
 def check_mesh_size(loaded: LoadedConfig, mesh=None, steps: bool = True,
-                    output: Path | str | None = None, solve: bool = True) -> RunSize | None:
+                    output: Path | str | None = None, solve: bool = True,
+                    refine: int = 0) -> RunSize | None:
     """The run-size check (:mod:`rheosim.runsize`): from the grid before the mesh is built
-    (``mesh`` None), from the node count of a mesh read from a file after."""
+    (``mesh`` None), from the node count of a mesh read from a file after; ``refine``: the
+    solve is on that many uniform refinements (continuum fits)."""
     from_file = loaded.config.geometry.mesh.file is not None
     if from_file != (mesh is not None):
         return None
-    return check_run_size(loaded, None if mesh is None else mesh.n_nodes, steps, output, solve)
+    return check_run_size(loaded, None if mesh is None else mesh.n_nodes, steps, output, solve,
+                          refine)
 
 
 def _stamp_h5(path: Path, loaded: LoadedConfig, inputs: list[Path]) -> None:

@@ -65,7 +65,7 @@ def _prepare(loaded: LoadedConfig, need_markers: bool):
 
     cfg = loaded.config
     mesh = build_mesh(loaded)
-    check_mesh_size(loaded, mesh, steps=False)
+    check_mesh_size(loaded, mesh, steps=False, refine=2 if cfg.fit.mesh == "continuum" else 0)
     force, markers = load_experiment(loaded, mesh, need_force=True, need_markers=need_markers)
     p = cfg.protocol
     quasi = QuasiStatic.build(mesh, cfg.geometry.thickness, p.plate.width, plate_center(loaded),
@@ -247,8 +247,9 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
 
     loaded = load_config(config, overrides)
     check_output_file(output, "--output", input_files(loaded))
-    check_mesh_size(loaded, None, steps=False)
     cfg = loaded.config
+    refine = 2 if cfg.fit.mesh == "continuum" else 1  # the levels / the as-given mesh check
+    check_mesh_size(loaded, None, steps=False, refine=refine)
     mesh, quasi, force, markers = _prepare(loaded, need_markers=True)
     p = cfg.protocol
     try:
