@@ -159,3 +159,41 @@ def test_no_check_and_compare_layers_flags(tmp_path: Path) -> None:
     assert set(fit2["selfcheck"]) >= {"fe_force_rmse", "fe_held_rms"}  # check on by default
     help_text = runner.invoke(app, ["fit-force", "--help"]).stdout
     assert "--no-check" in help_text and "--compare-layers" in help_text
+
+
+def test_outline_markers_outside_the_body_through_the_cli(tmp_path) -> None:
+    """Issue 8: noisy outline markers are projected (fit file and summary say how many and how
+    far); one 0.2 mm outside (10 σ of the 20 µm noise) is refused after the fit with its row,
+    distance and the noise-derived tolerance; one 1 mm outside already when the data are read."""
+    from .conftest import copy_data, edited
+
+    data = copy_data(tmp_path)
+    cfg = tmp_path / "clay.yaml"
+    cfg.write_text((ROOT / "configs" / "clay.yaml").read_text()
+                   .replace("../sample_data/clay/", f"{data}/"))
+    fast = ["--set", "geometry.mesh.nx=12", "--set", "geometry.mesh.ny=4", "--set",
+            "fit.starts=4"]
+    out = tmp_path / "shape.yaml"
+    r = runner.invoke(app, ["fit-shape", str(cfg), "-o", str(out), *fast],
+                      env={"COLUMNS": "200"})
+    assert r.exit_code == 0, r.output
+    shape = yaml.safe_load(out.read_text())["fit"]["shape"]
+    assert shape["n_projected"] > 5 and 0 < shape["max_projection_distance"] < 1e-4
+    assert shape["marker_tolerance"] == pytest.approx(5 * shape["marker_noise"])
+    assert "projected onto the outline" in r.stdout
+    lines = (data / "markers.csv").read_text().splitlines()
+    x0, y0, *rest = lines[3].split(",")  # row 3 of the file: the 3rd top-surface marker
+    for lift, where in ((2e-4, "projection tolerance"), (1e-3, "0.02 of the body")):
+        bad = [*lines[:3], ",".join([x0, f"{0.02 + lift:.7e}", *rest]), *lines[4:]]
+        (data / "markers.csv").write_text("\n".join(bad) + "\n")
+        out.unlink(missing_ok=True)
+        r = runner.invoke(app, ["fit-shape", str(cfg), "-o", str(out), *fast])
+        assert r.exit_code == 2, r.output
+        err = r.stderr.strip()
+        assert err.count("\n") == 0 and "markers.csv:4: columns x0,y0" in err, err
+        assert f"{lift:.3g} m outside the body" in err and where in err, err
+        assert "experiment.marker_tolerance" in err and not out.exists()
+    edited(cfg, "final_time: 265.0", "final_time: 265.0\n  marker_tolerance: 2.0e-3")
+    r = runner.invoke(app, ["fit-shape", str(cfg), "-o", str(out), *fast])
+    assert r.exit_code == 0, r.output  # an explicit tolerance admits it, with a warning
+    assert "projected" in " ".join(yaml.safe_load(out.read_text())["fit"]["warnings"])
