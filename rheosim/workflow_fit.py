@@ -30,7 +30,6 @@ from rheosim.config import (
     load_config,
     load_fit_file,
     material_block,
-    material_model,
 )
 from rheosim.errors import ConfigError, MarkerOutsideError, naming_the_config
 from rheosim.fit_checks import force_fit_warnings, numeric_warnings, recording_numeric_warnings
@@ -527,8 +526,3 @@ def _selfcheck(loaded, mesh, model, gamma, force, markers, progress) -> dict:
     rmse = float(np.sqrt(np.mean(err**2)))
     return {"fe_force_rmse": rmse, "fe_force_cost": float(err @ err),
             "fe_force_rmse_relative": rmse / float(np.max(np.abs(force.force[keep])))}
-
-
-def material_of_fit(path: Path | str):
-    """The parallel model of a fit file's material block (for reports)."""
-    return material_model(load_fit_file(path).material)

@@ -6,7 +6,8 @@ spatial pattern M_γ·v (FE notes, last section). Quasi-statically the push velo
 call it v̂ (dimensionless) and let g = plate force of M_γ·v̂, in m (= N per Pa·m: force per unit of
 "modulus × speed", since M_γ is a stiffness per unit Young's modulus). Then for a 1D stress
 history σ(t) obtained with strain rate p = V (the plate speed), the FE plate force is F(t) = g·σ(t)
-(Eqs. 31-32, plus c_d·V during pushing for a parallel dashpot, Eq. 20).
+(Eqs. 31-32, plus c_d·V during pushing for a parallel dashpot, Eq. 20) — i.e. g times
+``physics.ramp_hold.ramp_hold_stress`` at strain rate V.
 
 Residual shape (Eq. 34, derived here in FE form). Write each layer force F_i = M_γ w_i and split
 the displacement into the layer's elastic and viscous parts, u = w_i/E_i + s_i with
@@ -38,65 +39,15 @@ from rheosim.fe.constraints import BoundaryDofs, boundary_dofs
 from rheosim.fe.linsys import solve_spd
 from rheosim.fe.mesh import NodeSets, TriMesh, node_sets
 from rheosim.physics.models import ParallelModel
-
-
-def ramp_hold_plate_force(
-    model: ParallelModel, g: float, t: np.ndarray, speed: float, push_time: float
-) -> np.ndarray:
-    """FE plate force of a push at constant speed and a hold (Eqs. 31-32, with Eq. 20's dashpot).
-
-    F(t) = g·[Σ c_i V (1 − e^{−r_i t}) + c_d V + E_s V t]                 for 0 < t <= t_p,
-    F(t) = g·[Σ c_i V (1 − e^{−r_i t_p}) e^{−r_i (t − t_p)} + E_s V t_p]   for t > t_p,
-    with loading viscosities c_i + α_i for a dual-moduli model (Eq. 36, κ = 1), r_i = E_i/c_i.
-    At t = 0 the force is 0 (the plate has not moved yet). Valid up to the end of holding.
-
-    Parameters
-    ----------
-    model : parallel model; g : plate-force factor in m; t : times in s, any shape;
-    speed : plate speed V in m/s; push_time : t_p in s.
-
-    Returns
-    -------
-    plate force in N, same shape as t.
-    """
-    t = np.asarray(t, dtype=float)
-    m = model.loading()
-    E, c = np.asarray(m.E), np.asarray(m.c)
-    r = E / c
-    tp = float(push_time)
-    push = t <= tp
-    tt = np.minimum(t, tp)[..., None]
-    layers = c * speed * (1.0 - np.exp(-r * tt))
-    layers = np.where(push[..., None], layers, layers * np.exp(-r * (t[..., None] - tp)))
-    out = layers.sum(axis=-1) + m.spring * speed * np.minimum(t, tp)
-    out = out + np.where(push & (t > 0), m.dashpot * speed, 0.0)
-    return g * out
+from rheosim.physics.ramp_hold import residual_strain
 
 
 def residual_scale(
     model: ParallelModel, speed: float, push_time: float, hold_time: float
 ) -> float:
-    """ε(∞) of the module docstring: u(∞) = ε(∞)·v̂, in m.
-
-    ε(∞) = [Σ c_i⁻ s_i(T) + c_d⁻ V t_p] / (Σ c_i⁻ + c_d⁻), s_i(T) = (1/c_i⁺) ∫_0^T σ_i dt, with
-    σ_i = c_i⁺ V (1 − e^{−r_i t}) while pushing and its exponential decay while holding
-    (Eq. 27 generalised to dual moduli; equals Eq. 27 for a linear model; 0 with a spring).
-
-    Parameters
-    ----------
-    model : parallel model; speed : V in m/s; push_time, hold_time : t_p, t_h in s.
-    """
-    if model.spring > 0:
-        return 0.0
-    lo, un = model.loading(), model.unloading()
-    cp, cm = np.asarray(lo.c), np.asarray(un.c)
-    r = np.asarray(lo.E) / cp
-    tp, th = float(push_time), float(hold_time)
-    # ∫_0^T σ_i dt / c_i⁺: push part V(t_p − (1 − e^{−r t_p})/r) plus hold part
-    decay_p = -np.expm1(-r * tp)
-    s = speed * (tp - decay_p / r) + speed * decay_p * (-np.expm1(-r * th)) / r
-    num = float(np.sum(cm * s)) + un.dashpot * speed * tp
-    return num / (float(np.sum(cm)) + un.dashpot)
+    """ε(∞) of the module docstring: u(∞) = ε(∞)·v̂, in m (``physics.residual_strain`` at strain
+    rate V: Eq. 27 generalised to dual moduli; 0 with a parallel spring)."""
+    return float(residual_strain(model, speed, push_time, hold_time))
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,15 +124,6 @@ class QuasiStatic:
     def plate_force_factor(self, poisson: float) -> float:
         """g = plate force of M_γ·v̂ per unit speed, in m (N per Pa·m/s·s; Eqs. 31-32)."""
         return self._unit_push(poisson)[1]
-
-    def analytic_plate_force(
-        self, model: ParallelModel, poisson: float, t: np.ndarray, speed: float, push_time: float
-    ) -> np.ndarray:
-        """Eqs. 31-32 plate force in N at times t (s) up to the end of holding.
-
-        See :func:`ramp_hold_plate_force` (which takes g directly, for fits that know g).
-        """
-        return ramp_hold_plate_force(model, self.plate_force_factor(poisson), t, speed, push_time)
 
     def residual_shape(
         self, poisson: float, force_integral: float, viscosity_sum: float

@@ -15,6 +15,7 @@ from scipy.optimize import nnls
 
 from rheosim.errors import FitError
 from rheosim.physics.models import ParallelModel
+from rheosim.physics.ramp_hold import ramp_hold_stress
 
 #: Default clip of log variables before exp(): e^700 is still a finite double.
 LOG_LIMIT = 700.0
@@ -61,15 +62,14 @@ def surrogate_force(
 ) -> np.ndarray:
     """Analytic plate force (Eqs. 31-32 + Eq. 20's dashpot term) in N for t ≤ t_p + t_h.
 
-    The dashpot term c_d V acts for 0 < t ≤ t_p (F(0) = 0: the plate has not moved yet).
-
-    Uses the loading viscosities (c_i + α_i) of a dual-moduli model. ``g`` in m, ``speed`` in m/s.
+    g (m) times the 1D ramp-hold stress at strain rate V (``physics.ramp_hold_stress``, with
+    the loading viscosities c_i + α_i of a dual-moduli model). ``speed`` V in m/s. At t = 0 the
+    plate is at rest, so F(0) = 0, where the closed form gives the right limit c_d V of a
+    parallel dashpot (the first FE sample and a measured curve both start at 0).
     """
-    m = model.loading()
     t = np.asarray(t, dtype=float)
-    phi, _ = force_basis(t, m.relaxation_rates, push_time)
-    f = phi @ np.asarray(m.c) + m.dashpot * ((t > 0.0) & (t <= push_time))
-    return g * speed * f
+    sigma = ramp_hold_stress(model, t, float(speed), float(push_time))
+    return float(g) * np.where(t > 0.0, sigma, 0.0)
 
 
 @dataclass(frozen=True)

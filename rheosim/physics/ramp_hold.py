@@ -81,6 +81,8 @@ def ramp_hold_stress(model: ParallelModel | SerialModel, t, strain_rate: float,
     The parallel dashpot term c_d p holds on the closed push interval (left limit at t_p, the
     convention of stress_response). The hold formula applies to every t > t_p: the caller cuts
     at t_p + t_h (after release σ = 0). Dual-moduli models use the loading viscosities c + α.
+    This is the one closed form of the ramp-hold force: the FE plate force and the fits'
+    surrogate are g times it (Eqs. 31-32; the surrogate takes F(0) = 0, the plate at rest).
 
     Parameters
     ----------

@@ -6,10 +6,18 @@ from scipy.integrate import quad
 
 from rheosim.errors import ProtocolError
 from rheosim.fe.mesh import rectangle_mesh
-from rheosim.fe.quasistatic import QuasiStatic, ramp_hold_plate_force, residual_scale
+from rheosim.fe.quasistatic import QuasiStatic, residual_scale
 from rheosim.physics.models import ParallelModel
+from rheosim.physics.ramp_hold import ramp_hold_stress
 
 W, H, THICK = 0.06, 0.02, 0.03
+
+
+def _plate_force(model, g, t, speed, push_time):
+    """Eqs. 31-32 plate force: g times the 1D ramp-hold stress at strain rate V (N); F(0) = 0
+    (the plate at rest, the FE's first sample) where the closed form has the limit c_d V."""
+    t = np.asarray(t, dtype=float)
+    return g * np.where(t > 0.0, ramp_hold_stress(model, t, speed, push_time), 0.0)
 
 
 @pytest.mark.parametrize("pattern", ["right", "crossed"])
@@ -31,7 +39,7 @@ def test_ramp_hold_plate_force_closed_form_and_integral():
     model = ParallelModel(E=(1e4, 3e4), c=(2e5, 6e3), dashpot=1e3, spring=50.0)
     g, V, tp = 0.05, 1e-3, 5.0
     t = np.array([0.0, 1.0, 5.0, 5.0 + 1e-12, 30.0])
-    F = ramp_hold_plate_force(model, g, t, V, tp)
+    F = _plate_force(model, g, t, V, tp)
     r = np.array([1e4 / 2e5, 3e4 / 6e3])
     c = np.array([2e5, 6e3])
     push = lambda s: g * (np.sum(c * V * (1 - np.exp(-r * s))) + 1e3 * V + 50 * V * s)  # noqa: E731
@@ -47,7 +55,7 @@ def test_ramp_hold_plate_force_closed_form_and_integral():
 def test_residual_scale_is_eq27_for_linear_and_weights_dual_moduli():
     V, tp, th = 1e-3, 5.0, 60.0
     lin = ParallelModel(E=(1e4, 3e4), c=(2e5, 6e3), dashpot=1e3)
-    sigma = lambda s: ramp_hold_plate_force(lin, 1.0, np.array([s]), V, tp)[0]  # noqa: E731
+    sigma = lambda s: _plate_force(lin, 1.0, np.array([s]), V, tp)[0]  # noqa: E731
     integral = quad(sigma, 0, tp, limit=200)[0] + quad(sigma, tp, tp + th, limit=200)[0]
     assert residual_scale(lin, V, tp, th) == pytest.approx(integral / lin.viscosity_sum, rel=1e-9)
     # dual moduli: ε(∞) = [Σ c⁻_i (1/c⁺_i)∫σ_i + c_d⁻ V t_p] / Σ c⁻, checked branch by branch
@@ -56,7 +64,7 @@ def test_residual_scale_is_eq27_for_linear_and_weights_dual_moduli():
     num = 0.0
     for E, cp, cm in zip(dual.E, dual.loading().c, dual.unloading().c, strict=True):
         one = ParallelModel(E=(E,), c=(cp,))
-        s = lambda q: ramp_hold_plate_force(one, 1.0, np.array([q]), V, tp)[0]  # noqa: B023,E731
+        s = lambda q: _plate_force(one, 1.0, np.array([q]), V, tp)[0]  # noqa: B023,E731
         num += cm / cp * (quad(s, 0, tp)[0] + quad(s, tp, tp + th, limit=200)[0])
     num += (1e3 - 500.0) * V * tp
     den = sum(dual.unloading().c) + 500.0

@@ -12,13 +12,21 @@ import pytest
 from rheosim.errors import ModelError, ProtocolError
 from rheosim.fe.mesh import rectangle_mesh
 from rheosim.fe.protocol import Phase, Protocol, push_hold_release
-from rheosim.fe.quasistatic import QuasiStatic, ramp_hold_plate_force
+from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fe.solver import simulate
 from rheosim.physics.models import ParallelModel
+from rheosim.physics.ramp_hold import ramp_hold_stress
 
 W, H, THICK, RHO = 0.06, 0.02, 0.03, 1200.0
 V = 1e-3  # plate speed, m/s
 CLAY = ParallelModel(E=(3.1753e4, 7.2168e4), c=(1.3291e7, 6.9737e5))  # Table I, clay, set 1
+
+
+def _plate_force(model, g, t, speed, push_time):
+    """Eqs. 31-32 plate force: g times the 1D ramp-hold stress at strain rate V (N); F(0) = 0
+    (the plate at rest, the FE's first sample) where the closed form has the limit c_d V."""
+    t = np.asarray(t, dtype=float)
+    return g * np.where(t > 0.0, ramp_hold_stress(model, t, speed, push_time), 0.0)
 
 
 def test_homogeneous_compression_matches_the_closed_form():
@@ -67,7 +75,7 @@ def test_paper_setting_force_matches_eqs_31_32(paper_setting, name):
     res, model = s["runs"][name], MODELS[name]
     g = s["qs"].plate_force_factor(s["gamma"])
     m = res.time <= s["tp"] + s["th"]
-    exact = ramp_hold_plate_force(model, g, res.time[m], V, s["tp"])
+    exact = _plate_force(model, g, res.time[m], V, s["tp"])
     assert np.abs(res.plate_force[m] - exact).max() < 1e-3 * exact.max()
     assert np.all(res.plate_force[~m] == 0.0)  # the plate is lifted
 
@@ -119,8 +127,8 @@ def test_five_element_no_sawtooth_after_velocity_jumps(paper_setting):
     d2_hold = np.diff(F[ip + 1 : ir + 1], 2)
     assert np.all(d2_push < 0) and np.all(d2_hold > 0)
     g = s["qs"].plate_force_factor(s["gamma"])
-    jump = ramp_hold_plate_force(model, g, np.array([s["tp"]]), V, s["tp"])[0] - \
-        ramp_hold_plate_force(model, g, np.array([s["tp"] + 0.01]), V, s["tp"])[0]
+    jump = _plate_force(model, g, np.array([s["tp"]]), V, s["tp"])[0] - \
+        _plate_force(model, g, np.array([s["tp"] + 0.01]), V, s["tp"])[0]
     assert F[ip] - F[ip + 1] == pytest.approx(jump, rel=1e-2)
     assert jump > 0.5 * model.dashpot * V * g
 
@@ -176,7 +184,7 @@ def test_parallel_spring_recovers_completely_and_adds_its_force():
     res = simulate(mesh, THICK, RHO, model, 0.3, protocol, 0.01, output_every=1000)
     g = QuasiStatic.build(mesh, THICK, 0.02, W / 2).plate_force_factor(0.3)
     m = res.time <= 2.0
-    exact = ramp_hold_plate_force(model, g, res.time[m], V, 1.0)
+    exact = _plate_force(model, g, res.time[m], V, 1.0)
     assert np.abs(res.plate_force[m] - exact).max() < 1e-3 * exact.max()
     assert np.abs(res.final_shape - res.initial_shape).max() < 1e-4 * V  # complete recovery
 
@@ -275,8 +283,8 @@ def test_cyclic_protocol_value_with_several_phases():
     res = simulate(mesh, THICK, RHO, model, 0.3, protocol, 0.01, output_every=50)
     g = QuasiStatic.build(mesh, THICK, 0.02, W / 2).plate_force_factor(0.3)
     t = res.time[res.time <= 4.0]
-    first = ramp_hold_plate_force(model, g, t, V, 1.0)
-    second = np.where(t > 2.0, ramp_hold_plate_force(model, g, t - 2.0, V, 1.0), 0.0)
+    first = _plate_force(model, g, t, V, 1.0)
+    second = _plate_force(model, g, np.maximum(t - 2.0, 0.0), V, 1.0)
     exact = first + second
     assert np.abs(res.plate_force[: t.size] - exact).max() < 1e-3 * exact.max()
     assert np.allclose(res.phase_end_times, [1, 2, 3, 4, 6, 8])
@@ -292,7 +300,7 @@ def test_plate_never_released_force_matches_eqs_31_32():
     g = QuasiStatic.build(mesh, THICK, 0.02, W / 2).plate_force_factor(0.3)
     for store in (False, True):
         res = simulate(mesh, THICK, RHO, model, 0.3, protocol, 0.01, store_layer_forces=store)
-        exact = ramp_hold_plate_force(model, g, res.time, V, 1.0)
+        exact = _plate_force(model, g, res.time, V, 1.0)
         assert np.abs(res.plate_force - exact).max() < 1e-3 * exact.max()
 
 
