@@ -145,8 +145,16 @@ class Protocol(_Strict):
 
 
 class Solver(_Strict):
-    dt: float = Field(..., gt=0, description="fixed time step, s")
-    output_interval: float = Field(1.0, gt=0, description="time between stored shapes, s")
+    dt: float | None = Field(None, gt=0, description="fixed time step, s (reproduces a "
+                             "fixed-step run); default: error-controlled steps (rtol, atol)")
+    rtol: float = Field(3e-5, gt=0, lt=1e-1, description="adaptive steps: relative tolerance of "
+                        "each step's local error in the displacement and in every layer force, "
+                        "against the field's largest magnitude (-); below ~1e-6 the steps "
+                        "start to resolve the elastic waves")
+    atol: float = Field(1e-9, gt=0, description="adaptive steps: absolute tolerance of that "
+                        "error, m of displacement (layer forces F_i as F_i/(E_i·diag M_γ))")
+    output_interval: float = Field(1.0, gt=0, description="time between stored shapes, s "
+                                   "(dense output)")
     mass: Literal["lumped", "consistent"] = Field("lumped", description="mass matrix")
 
 
@@ -255,7 +263,7 @@ def _cross_check(cfg: RunConfig, where) -> None:
             f"{where(('protocol', 'speed'))}: push depth speed·push_time = {depth:g} m is not "
             f"less than the body height (geometry.height = {g.height:g} m)"
         )
-    if cfg.solver.dt > p.push_time:
+    if cfg.solver.dt is not None and cfg.solver.dt > p.push_time:
         raise ConfigError(
             f"{where(('solver', 'dt'))}: dt = {cfg.solver.dt:g} s is longer than "
             f"protocol.push_time = {p.push_time:g} s; expected dt well below the push time"

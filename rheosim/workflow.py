@@ -180,14 +180,25 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
     cfg = loaded.config
     mesh = build_mesh(loaded) if mesh is None else mesh
     model = material_model(cfg.material) if model is None else model
-    output_every = max(1, int(round(cfg.solver.output_interval / cfg.solver.dt)))
+    s = cfg.solver
+    exp = cfg.experiment
     result = simulate(
         mesh, thickness=cfg.geometry.thickness, density=cfg.material.density, model=model,
         poisson=cfg.material.poisson if poisson is None else poisson,
-        protocol=build_protocol(loaded), dt=cfg.solver.dt,
-        output_every=output_every, mass=cfg.solver.mass, progress=progress,
+        protocol=build_protocol(loaded), dt=s.dt, rtol=s.rtol, atol=s.atol,
+        output_interval=s.output_interval, mass=s.mass, progress=progress,
+        final_time=_final_time(loaded, exp.final_time if exp is not None else None),
     )
     return mesh, result, model
+
+
+def _final_time(loaded: LoadedConfig, final_time: float | None) -> float | None:
+    """experiment.final_time, checked against the protocol's end (None: the end)."""
+    end = loaded.config.protocol.end_time
+    if final_time is not None and final_time > end * (1 + 1e-12):
+        raise ConfigError(f"{loaded.where(('experiment', 'final_time'))}: final_time = "
+                          f"{final_time:g} s is after the end of the protocol ({end:g} s)")
+    return None if final_time is None else min(final_time, end)
 
 
 def protocol_attrs(loaded: LoadedConfig) -> dict:
@@ -270,13 +281,13 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     outputs.insert(0, Path(output))
     top = np.max(mesh.nodes[:, 1])
     rows = [("nodes / triangles", f"{mesh.n_nodes} / {mesh.n_elements}"),
-            ("time steps", str(len(sim.time) - 1)),
+            ("time steps (rejected)", f"{sim.counts.accepted} ({sim.counts.rejected})"),
             ("peak plate force", _fmt(float(np.max(sim.plate_force)), "N")),
             ("force at end of hold", _fmt(_force_at(sim, loaded), "N")),
             ("residual depth (top, final)",
              _fmt(float(top - np.min(sim.final_shape[mesh.nodes[:, 1] >= top - 1e-12, 1])), "m"))]
     if force is not None:
-        f_sim = np.interp(force.time, sim.time, sim.plate_force)
+        f_sim = sim.force_at(force.time)  # the force's own interpolant, not a chord
         rows.append(("force RMSE vs experiment",
                      _fmt(float(np.sqrt(np.mean((f_sim - force.force) ** 2))), "N")))
     return Summary("simulate", rows, outputs)
@@ -286,4 +297,4 @@ def _force_at(sim, loaded: LoadedConfig) -> float:
     p = loaded.config.protocol
     # just before the release: at t_p + t_h itself the stored sample may already be unloaded
     t = (p.push_time + p.hold_time) * (1 - 1e-9)
-    return float(np.interp(t, sim.time, sim.plate_force))
+    return float(sim.force_at(np.array([t]))[0])

@@ -359,13 +359,13 @@ def _selfcheck(loaded, mesh, model, gamma, force, markers, progress) -> dict:
         check = selfcheck(mesh, cfg.geometry.thickness, cfg.material.density, model, gamma,
                           force.time, force.force, markers, p.speed, p.push_time, p.hold_time,
                           p.plate.width, plate_center(loaded), p.plate.contact, p.floor,
-                          dt=cfg.solver.dt)
+                          dt=cfg.solver.dt, rtol=cfg.solver.rtol, atol=cfg.solver.atol)
         return check.to_dict()
     from rheosim.workflow import simulate_config
 
     _, sim, _ = simulate_config(loaded, mesh, progress=progress, model=model, poisson=gamma)
     keep = force.time <= p.push_time + p.hold_time
-    err = np.interp(force.time[keep], sim.time, sim.plate_force) - force.force[keep]
+    err = sim.force_at(force.time[keep]) - force.force[keep]
     rmse = float(np.sqrt(np.mean(err**2)))
     return {"fe_force_rmse": rmse, "fe_force_cost": float(err @ err),
             "fe_force_rmse_relative": rmse / float(np.max(np.abs(force.force[keep])))}

@@ -12,8 +12,6 @@ Two back ends:
 
 from __future__ import annotations
 
-import ctypes
-import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from functools import partial
@@ -101,126 +99,17 @@ class SPDFactor:
         return kernel if (x is b or np.shares_memory(x, b)) and info == 0 else None
 
 
-class PCGSolver:
-    """Solve A x = b by conjugate gradients preconditioned with a factorized nearby matrix.
-
-    Used for the few start steps of a phase, whose matrices M + β'k' M_γ differ from the
-    factorized BDF2 matrix M + βk M_γ only by the weight of M_γ: the preconditioned spectrum
-    lies between 1 and β'k'/(βk) (≤ 1.5 here), so CG reaches round-off in ~10-20 iterations
-    without a second factorization (memory).
-
-    Parameters
-    ----------
-    apply : x ↦ A x, shape (n,) → (n,); precond : factor of the nearby SPD matrix;
-    rtol : relative residual at which to stop; maxiter : iteration limit.
-    """
-
-    def __init__(self, apply, precond: SPDFactor, rtol: float = 1e-14, maxiter: int = 200):
-        self.apply, self.precond, self.rtol, self.maxiter = apply, precond, rtol, maxiter
-        self.backend = f"pcg({precond.backend})"
-        self.nbytes = 0
-
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        b = np.array(b, dtype=float)
-        x = np.zeros_like(b)
-        r = b.copy()
-        nb = np.linalg.norm(b)
-        if nb == 0.0:
-            return x
-        z = self.precond.solve(r.copy())
-        p = z.copy()
-        rz = float(r @ z)
-        for _ in range(self.maxiter):
-            Ap = self.apply(p)
-            alpha = rz / float(p @ Ap)
-            x += alpha * p
-            r -= alpha * Ap
-            if np.linalg.norm(r) <= self.rtol * nb:
-                return x
-            z = self.precond.solve(r.copy())
-            rz_new = float(r @ z)
-            p *= rz_new / rz
-            p += z
-            rz = rz_new
-        raise np.linalg.LinAlgError(f"PCG did not converge in {self.maxiter} iterations")
-
-    def solve_into(self, b: np.ndarray) -> None:
-        b[:] = self.solve(b)
-
-
-def _load_malloc_trim():
-    """glibc's malloc_trim, or None (other C libraries, other systems)."""
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        return ctypes.CDLL("libc.so.6").malloc_trim
-    except (OSError, AttributeError):
-        return None
-
-
-_MALLOC_TRIM = _load_malloc_trim()
-
-
-def release_free_heap() -> None:
-    """Return freed heap memory to the operating system (glibc malloc_trim; else a no-op).
-
-    Why: assembling and factorizing a system frees several MB of scratch (the free-dof CSR
-    matrix, its triangle in COO form, index arrays) that glibc keeps resident in its heap once
-    its mmap threshold has grown. Measured on 160×80 (paper protocol): the simulation's peak
-    RSS drops from 109 MiB to 100 MiB (outputs 53 MiB, factor 34 MiB). Costs ~1 ms a call,
-    called once per factorization.
-    """
-    if _MALLOC_TRIM is not None:
-        _MALLOC_TRIM(0)
-
-
-_SETTERS = (
-    ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
-    ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
-    ("openblas_set_num_threads", "openblas_get_num_threads"),
-    ("openblas_set_num_threads64_", "openblas_get_num_threads64_"),
-)
-
-
-def _openblas_handles() -> list[tuple[object, object]]:
-    """(set, get) thread-count functions of every OpenBLAS loaded in this process (Linux)."""
-    if not sys.platform.startswith("linux"):
-        return []
-    try:
-        with open("/proc/self/maps") as fh:
-            paths = {line.split()[-1] for line in fh if "openblas" in line.lower()}
-    except OSError:
-        return []
-    out = []
-    for path in sorted(paths):
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for set_name, get_name in _SETTERS:
-            setter, getter = getattr(lib, set_name, None), getattr(lib, get_name, None)
-            if setter is not None and getter is not None:
-                getter.restype = ctypes.c_int
-                out.append((setter, getter))
-                break
-    return out
-
-
 @contextmanager
 def single_threaded_blas() -> Iterator[None]:
-    """Run BLAS/LAPACK single-threaded inside the block, restoring the thread counts after.
+    """Run BLAS/LAPACK single-threaded inside the block (threadpoolctl), restoring it after.
 
     Why: each time step does one banded back-substitution of ~10⁵ flops plus short vector
-    operations; OpenBLAS threads only add synchronisation there. Measured on the 2-core
-    machine (40×20 mesh, 1,640 dofs): dpbtrs 40 µs single-threaded vs 65 µs threaded, dpbtrf
-    0.5 ms vs 10-70 ms when other processes share the cores. No-op where OpenBLAS is not found.
+    operations; OpenBLAS threads only add synchronisation there, and with other processes on
+    the cores (``make -j2 demo``) they oversubscribe them. Measured on the 2-core machine (40×20
+    mesh, 1,640 dofs): dpbtrs 40 µs single-threaded vs 65 µs threaded, dpbtrf 0.5 ms vs
+    10-70 ms when other processes share the cores.
     """
-    handles = _openblas_handles()
-    saved = [(setter, getter()) for setter, getter in handles]
-    for setter, _ in saved:
-        setter(1)
-    try:
+    from threadpoolctl import threadpool_limits  # ~10 ms import, only where the engine runs
+
+    with threadpool_limits(limits=1, user_api="blas"):
         yield
-    finally:
-        for setter, n in saved:
-            setter(n)

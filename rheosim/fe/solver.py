@@ -8,32 +8,24 @@ constraints A ᵀu = b(t) (floor, plate) are imposed by eliminating the prescrib
 constraint force, is recovered exactly from the constrained rows of the discrete equations, and
 the plate force is −Σ λ_y over the plate nodes (positive when compressing).
 
-Time integration: fixed-step BDF2, restarted at the start of every phase (where the prescribed
-velocity jumps) with two one-step steps, each an extrapolated backward Euler,
-y⁺ = 2·BE(h/4)⁴ − BE(h/2)², so that both BDF2 history points lie after the jump.
-Why BDF2: it is A- and L-stable and second order with one linear solve per step. L-stability
-matters here: a parallel dashpot (and the Maxwell layers seen through the mass) create modes far
-faster than any practical step; the trapezoidal rule and generalized-α keep their amplification
-near −1 for such modes and leave a decaying sawtooth in the plate force after each velocity
-jump, while BDF2 damps them within a step or two. TR-BDF2 would need two solves per step. Why
-this start: stepping the two-step formula across the kink, or starting with plain backward Euler
-(local error O(h²) with a large constant, r²h²/2), measurably lowers the observed order (~1.3 at
-r·h ≈ 0.1-1); the extrapolated start has local error O(h³), and its amplification still tends
-to 0 for stiff modes. Phases are stepped with the largest step <= dt that divides them.
+Time integration (rheosim.fe.integrate): BDF2, L-stable and second order, restarted at every
+phase (where the prescribed velocity jumps) with two extrapolated backward-Euler steps;
+error-controlled by default (steps D·2^(−j) chosen by a PI controller from the local error of
+the displacement and the layer forces against rtol/atol), or with a fixed step dt (the largest
+step <= dt that divides each phase). Shapes are stored at requested times by dense output; the
+plate force is sampled at the accepted steps (:meth:`SimulationResult.force_at` interpolates it).
 
 Speed: the layer forces are carried in force space with the velocity's stiffness image
 P = M_γ v taken from the solved equations themselves ((M_γ v)_free = (rhs − M v)_free/(βk)), so a
 step costs one back-substitution, vector updates, and a small product for the plate rows only
-(with a lumped mass: 10 NumPy calls in all, Stepper._run_lumped).
-The free-dof matrix M + βk M_γ is factorized once per (constraint set, viscosities, step) and
-reused; push and hold share it. The start steps of each phase (other β) are solved by conjugate
-gradients preconditioned with that factor, so only one factor is alive at a time.
+(rheosim.fe.stepping.StepKernel). The free-dof matrix M + βk M_γ is factorized once per
+(constraint set, viscosities, β) and kept while it is among the few most recently used.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from math import ceil, isfinite
 
 import numpy as np
@@ -41,10 +33,18 @@ import numpy as np
 from rheosim.errors import ModelError, ProtocolError
 from rheosim.fe.assembly import connection_matrices, mass_matrix, stiffness_per_modulus
 from rheosim.fe.constraints import boundary_dofs
+from rheosim.fe.integrate import (
+    DEFAULT_ATOL,
+    DEFAULT_RTOL,
+    ErrorNorm,
+    PhaseIntegrator,
+    StepCounts,
+    lagrange_weights,
+)
 from rheosim.fe.linsys import single_threaded_blas
 from rheosim.fe.mesh import TriMesh, node_sets
 from rheosim.fe.protocol import Protocol
-from rheosim.fe.stepping import Stepper, make_ordering, phase_system
+from rheosim.fe.stepping import StepKernel, SystemLadder, make_ordering
 from rheosim.physics.models import ParallelModel
 
 
@@ -52,15 +52,17 @@ from rheosim.physics.models import ParallelModel
 class SimulationResult:
     """In-memory results of :func:`simulate` (SI units).
 
-    time : step times in s, shape (n_steps+1,).
+    time : times of the plate-force samples (t = 0 and every accepted step) in s, (n_steps+1,).
     plate_force : N, positive when compressing, shape (n_steps+1,) (0 once the plate is lifted).
-    output_time : s, shape (n_out,) (every ``output_every`` steps, plus the last step).
-    displacement : m, shape (n_out, n_nodes, 2).
+    output_time : s, shape (n_out,) (the requested output times, the end always included).
+    displacement : m, shape (n_out, n_nodes, 2), at output_time (dense output).
     initial_shape, held_shape, final_shape : node positions in m, shape (n_nodes, 2), at t = 0,
-        at the release (t_p + t_h; the end for protocols without release) and at the end.
+        at the release (t_p + t_h; the end for protocols without release) and at final_time.
     phase_end_times : s, shape (n_phases,).
     layer_forces : nodal forces F_i of the Maxwell layers in N, shape (n_out, n_layers,
         n_nodes, 2), or None.
+    counts : accepted and rejected steps and factorizations.
+    final_time : time of final_shape, s.
     """
 
     time: np.ndarray
@@ -72,17 +74,47 @@ class SimulationResult:
     final_shape: np.ndarray
     phase_end_times: np.ndarray
     layer_forces: np.ndarray | None = None
+    counts: StepCounts = field(default_factory=StepCounts)
+    final_time: float = float("nan")
+
+    def force_at(self, t: np.ndarray) -> np.ndarray:
+        """Plate force in N at times t (s), by the quadratic through the nearest three samples
+        of the same phase (the BDF2 interpolant; the force jumps between phases, at velocity
+        jumps, so no interpolant spans a phase start). Shape of t."""
+        t = np.asarray(t, dtype=float)
+        flat = t.ravel()
+        out = np.empty(flat.size)
+        ends = self.phase_end_times
+        phase = np.minimum(np.searchsorted(ends, flat * (1 - 1e-14), side="left"), ends.size - 1)
+        starts = np.concatenate([[0.0], ends[:-1]])
+        for p in np.unique(phase):
+            q = phase == p
+            lo = int(np.searchsorted(self.time, starts[p], side="right"))  # after the start
+            hi = int(np.searchsorted(self.time, ends[p] * (1 + 1e-14), side="right"))
+            ts, fs = self.time[lo:hi], self.plate_force[lo:hi]
+            if ts.size < 3:
+                out[q] = np.interp(flat[q], ts, fs) if ts.size else 0.0
+                continue
+            k = np.clip(np.searchsorted(ts, flat[q], side="left"), 2, ts.size - 1)  # (k−2..k]
+            vals = np.empty(k.size)
+            for i, (kk, tt) in enumerate(zip(k, flat[q], strict=True)):
+                vals[i] = lagrange_weights(ts[kk - 2 : kk + 1], tt) @ fs[kk - 2 : kk + 1]
+            out[q] = vals
+        return out.reshape(t.shape)
 
 
-def _steps(protocol: Protocol, dt: float) -> list[tuple[int, float]]:
-    """(number of steps, step) per phase: the largest step <= dt dividing the phase duration."""
+def _steps(protocol: Protocol, dt: float) -> list[int]:
+    """Steps per phase: the largest step <= dt dividing the phase duration."""
     if not isfinite(dt) or dt <= 0:
         raise ProtocolError(f"time step dt must be a positive time in s, got {dt!r}")
-    out = []
-    for p in protocol.phases:
-        n = max(1, ceil(p.duration / dt - 1e-9))
-        out.append((n, p.duration / n))
-    return out
+    return [max(1, ceil(p.duration / dt - 1e-9)) for p in protocol.phases]
+
+
+def _check_tolerances(rtol: float, atol: float) -> None:
+    if not (isfinite(rtol) and 0 < rtol < 1):
+        raise ProtocolError(f"rtol must be a relative tolerance in (0, 1), got {rtol!r}")
+    if not (isfinite(atol) and atol > 0):
+        raise ProtocolError(f"atol must be a positive displacement in m, got {atol!r}")
 
 
 def simulate(
@@ -92,12 +124,17 @@ def simulate(
     model: ParallelModel,
     poisson: float,
     protocol: Protocol,
-    dt: float,
+    dt: float | None = None,
     output_every: int = 1,
     mass: str = "lumped",
     store_layer_forces: bool = False,
     progress: Callable[[float], None] | None = None,
     linear_solver: str = "auto",
+    *,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    output_interval: float | None = None,
+    final_time: float | None = None,
 ) -> SimulationResult:
     """Simulate the FE dynamic model (Eqs. 29-30, 37) under a protocol.
 
@@ -108,12 +145,19 @@ def simulate(
         equivalent, rheosim.physics.conversion.to_parallel).
     poisson : Poisson's ratio γ shared by all layers (plane strain).
     protocol : phases, plate geometry, contact and floor (rheosim.fe.protocol).
-    dt : maximum time step in s; each phase uses the largest step <= dt that divides it.
-    output_every : store displacements every this many steps (the last step is always stored).
+    dt : fixed time step in s (each phase uses the largest step <= dt that divides it), or None
+        for error-controlled steps (rtol, atol).
+    output_every : without output_interval, store shapes every this many (accepted) steps.
     mass : "lumped" (diagonal, fastest) or "consistent".
     store_layer_forces : also store every Maxwell layer's nodal forces at output times.
     progress : optional callback receiving the completed fraction (0..1], called <= ~100 times.
     linear_solver : "auto", "banded" (RCM + LAPACK banded Cholesky) or "superlu".
+    rtol : relative tolerance of the local error per step in the displacement and in every
+        layer force, against the field's largest current magnitude (-).
+    atol : absolute tolerance of that local error in m: of the displacement, and of each layer
+        force's elastic displacement image F_i/(E_i·diag M_γ).
+    output_interval : store shapes every this many s (dense output) instead of output_every.
+    final_time : time of ``final_shape`` in s (default: the end of the protocol).
 
     Returns
     -------
@@ -128,114 +172,147 @@ def simulate(
         raise ModelError(f"mass must be 'lumped' or 'consistent', got {mass!r}")
     if int(output_every) != output_every or output_every < 1:
         raise ProtocolError(f"output_every must be a positive integer, got {output_every!r}")
+    if output_interval is not None and not (isfinite(output_interval) and output_interval > 0):
+        raise ProtocolError(f"output_interval must be a positive time in s, got "
+                            f"{output_interval!r}")
+    end = protocol.total_time
+    if final_time is not None and not (isfinite(final_time) and 0 < final_time <= end):
+        raise ProtocolError(f"final_time must lie in (0, {end:g}] s (the protocol), got "
+                            f"{final_time!r}")
+    steps = _steps(protocol, dt) if dt is not None else None
+    _check_tolerances(rtol, atol)
     protocol.check_against(mesh)
+    outputs = _OutputPlan(end, output_every, output_interval,
+                          end if final_time is None else float(final_time))
     with single_threaded_blas():
-        return _simulate(mesh, thickness, density, model, poisson, protocol, dt, int(output_every),
-                         mass, store_layer_forces, progress, linear_solver)
+        return _simulate(mesh, thickness, density, model, poisson, protocol, steps,
+                         (rtol, atol), outputs, mass, store_layer_forces, progress, linear_solver)
 
 
-def _simulate(mesh, thickness, density, model, poisson, protocol, dt, output_every, mass,
-              store_layer_forces, progress, linear_solver) -> SimulationResult:
-    steps = _steps(protocol, dt)
+@dataclass
+class _OutputPlan:
+    """Which times get stored shapes: every ``every`` steps or a uniform grid, and final_time."""
+
+    end: float
+    every: int
+    interval: float | None
+    final_time: float
+
+    def grid(self) -> np.ndarray:
+        if self.interval is None:
+            return np.array([self.end])
+        n = int(np.floor(self.end / self.interval * (1 + 1e-12)))
+        return np.unique(np.append(self.interval * np.arange(n + 1), self.end))
+
+
+def _initial_step(model: ParallelModel, duration: float, rtol: float) -> float:
+    """First step of a phase, D·2^(−j) <= 0.5·√rtol·τ_min and <= D/4 (start steps are first
+    order in their error estimate, ε ~ (h/τ)², so this is near the accepted size)."""
+    tau = [float(t) for m in (model.loading(), model.unloading()) for t in m.relaxation_times]
+    guess = 0.5 * np.sqrt(rtol) * min(tau) if tau else duration / 64
+    j = max(2, ceil(np.log2(duration / guess)))
+    return duration * 2.0**-j
+
+
+def _simulate(mesh, thickness, density, model, poisson, protocol, steps, tolerances, outputs,
+              mass, store_layer_forces, progress, linear_solver) -> SimulationResult:
     J_lambda, J_mu = connection_matrices(mesh, thickness)
     Mg = stiffness_per_modulus(J_lambda, J_mu, poisson)
     M = mass_matrix(mesh, thickness, density, lumped=(mass == "lumped"))
+    del J_lambda, J_mu
     sets = node_sets(mesh, protocol.plate_width, protocol.plate_center)
     bd = boundary_dofs(mesh, sets, protocol.contact, protocol.floor, protocol.plate_center)
 
     n_dof = 2 * mesh.n_nodes
     lumped = mass == "lumped"
-    attached = [p.plate_attached for p in protocol.phases]
+    phases = protocol.phases
+    attached = [p.plate_attached for p in phases]
     always = bd.constrained(True) if all(attached) else bd.floor
     need_rows = np.arange(n_dof) if store_layer_forces else np.setdiff1d(np.arange(n_dof), always)
-    orders: dict = {}  # built when first needed, dropped after the last phase using it (memory)
-
-    def ordering(a: bool):
-        if a not in orders:
-            orders[a] = make_ordering(Mg, M, bd.constrained(a),
-                                      bd.plate_y if a else np.zeros(0, np.int64), need_rows,
-                                      lumped)
-        return orders[a]
-
-    del J_lambda, J_mu
-
-    n_total = sum(n for n, _ in steps)
-    time = np.empty(n_total + 1)
-    force = np.zeros(n_total + 1)
-    out_idx = np.unique(np.append(np.arange(0, n_total + 1, output_every), n_total))
-    is_out = np.zeros(n_total + 1, dtype=bool)
-    is_out[out_idx] = True
-    every = -(-n_total // 100)  # at most ~100 progress calls
-    if progress is not None:
-        is_out[every::every] = True  # the store callback also reports progress
-        is_out[n_total] = True
-    disp = np.zeros((out_idx.size, mesh.n_nodes, 2))
     n_lay = model.n
-    layers = np.zeros((out_idx.size, n_lay, mesh.n_nodes, 2)) if store_layer_forces else None
     n_y = n_lay + (1 if model.spring > 0 else 0)
-    state = np.zeros((2 + n_y, n_dof))  # [u, F_1..F_n, (E_s M_γ u), v], original ordering
+    n_blocks = 2 + n_y
+    E_rows = np.append(np.asarray(model.E, dtype=float), [model.spring] if model.spring else [])
+    store_rows = 1 + (n_lay if store_layer_forces else 0)
+    ladders: dict = {}  # SystemLadder by (attached, switch), dropped after its last phase
+    counts = StepCounts()
+    grid = outputs.grid()
+    ends = np.cumsum([p.duration for p in phases])
+    ends[-1] = outputs.end
+
+    time, force = [0.0], [0.0]
+    out_t, out_y = [0.0], [np.zeros((store_rows, n_dof))]
+    final = [None]
     held = None
+    state = np.zeros((n_blocks, n_dof))  # [u, F_1..F_n, (E_s M_γ u), v], original ordering
+    reported = [0.0]
 
-    def store(i: int, y: np.ndarray, inv: np.ndarray) -> None:
-        j = int(np.searchsorted(out_idx, i))
-        if j < out_idx.size and out_idx[j] == i:
-            disp[j] = y[0][inv].reshape(-1, 2)
-            if layers is not None and n_lay:
-                layers[j] = y[1 : 1 + n_lay][:, inv].reshape(n_lay, mesh.n_nodes, 2)
-        if progress is not None and (i % every == 0 or i == n_total) and i > 0:
-            progress(i / n_total)
+    def on_accept(integ: PhaseIntegrator, t_prev: float, t_new: float, f: float) -> None:
+        time.append(t_new)
+        force.append(f)
+        inv = integ.kernel.order.inv
+        if outputs.interval is None:
+            due = (len(time) - 1) % outputs.every == 0 or t_new == outputs.end
+            wanted = [t_new] if due else []
+        else:
+            i0, i1 = np.searchsorted(grid, [t_prev, t_new], side="right")
+            wanted = list(grid[i0:i1])
+        for t in wanted:
+            out_t.append(t)
+            out_y.append(integ.interpolate(t, store_rows)[:, inv])
+        if t_prev < outputs.final_time <= t_new:
+            final[0] = integ.interpolate(outputs.final_time, 1)[0, inv]
+        if progress is not None and (t_new - reported[0] >= 0.01 * outputs.end
+                                     or t_new == outputs.end):
+            reported[0] = t_new
+            progress(t_new / outputs.end)
 
-    store(0, state, np.arange(n_dof))
-    bdf_cache: dict = {}  # BDF2 systems by (attached, switch, β); push and hold share one
-
-    step0, t0 = 0, 0.0
-    for ip, (p, (n, h)) in enumerate(zip(protocol.phases, steps, strict=True)):
-        order = ordering(p.plate_attached)
-        if all(q.plate_attached == p.plate_attached for q in protocol.phases[ip:]):
+    t0 = 0.0
+    for ip, p in enumerate(phases):
+        key = (p.plate_attached, p.viscosity_switch)
+        if key not in ladders:
+            order = make_ordering(Mg, M, bd.constrained(p.plate_attached),
+                                  bd.plate_y if p.plate_attached else np.zeros(0, np.int64),
+                                  need_rows, lumped)
+            ladders[key] = SystemLadder(order, model, p.viscosity_switch, linear_solver)
+        ladder = ladders[key]
+        order = ladder.order
+        later = phases[ip + 1 :]
+        if all((q.plate_attached, q.viscosity_switch) == key for q in later):
             Mg = M = None  # no other ordering will be needed (memory)
-        sw = p.viscosity_switch
-        vc = np.zeros(n_dof - order.nf)
-        vc[: order.npy] = -p.plate_velocity
-        key = (p.plate_attached, sw, 2 * h / 3)
-        if key not in bdf_cache:
-            bdf_cache[key] = phase_system(order, model, sw, 2 * h / 3, linear_solver)
-        bdf = bdf_cache[key]
-        stepper = Stepper(order, state.shape[0], vc, lumped)  # after the factorization (peak)
-        # start steps (β = h/4, h/2) solve by CG preconditioned with the BDF2 factor (no new one)
-        time[step0 : step0 + n + 1] = t0 + h * np.arange(n + 1)
-        n_start = min(n, 2)
-        inv = order.inv
-        stepper.start(state[:, order.perm], phase_system(order, model, sw, h / 4, precond=bdf),
-                      phase_system(order, model, sw, h / 2, precond=bdf), n_start,
-                      force[step0:], is_out[step0:],
-                      lambda s, y, i0=step0, inv=inv: store(i0 + s, y, inv))
-        if n > n_start:
-            i0 = step0 + n_start
-            stepper.run(bdf, n - n_start, force[i0:], is_out[i0:],
-                        lambda s, y, i0=i0, inv=inv: store(i0 + s, y, inv))
-        later = {(q.plate_attached, q.viscosity_switch, 2 * hq / 3)
-                 for q, (_, hq) in zip(protocol.phases[ip + 1 :], steps[ip + 1 :], strict=True)}
-        for key in [key for key in bdf_cache if key not in later]:
-            del bdf_cache[key]  # no later phase uses it (memory)
-        state = stepper.current[:, order.inv]
-        del stepper, bdf  # buffers and (if evicted) the factor, before the next phase's (memory)
-        if all(q.plate_attached != p.plate_attached for q in protocol.phases[ip + 1 :]):
-            del orders[p.plate_attached], order  # no later phase uses this ordering
-        step0, t0 = step0 + n, t0 + p.duration
+        v_prescribed = np.zeros(n_dof - order.nf)
+        v_prescribed[: order.npy] = -p.plate_velocity
+        kernel = StepKernel(order, n_blocks, v_prescribed, lumped)
+        duration = float(ends[ip] - t0)
+        integ = PhaseIntegrator(kernel, ladder, state[:, order.perm], t0, duration, counts,
+                                on_accept)
+        if steps is not None:
+            integ.run_fixed(steps[ip])
+        else:
+            to_m = np.ones((n_blocks - 1, n_dof))
+            to_m[1:] = 1.0 / (E_rows[:, None] * order.mg_diag[None, :])
+            rtol, atol = tolerances
+            integ.run_adaptive(_initial_step(model, duration, rtol),
+                               ErrorNorm(to_m, rtol, atol))
+        state = integ.current[:, order.inv]
+        if all((q.plate_attached, q.viscosity_switch) != key for q in later):
+            counts.factorizations += ladder.factorizations
+            del ladders[key]  # its factors and ordering (memory)
+        del integ, kernel, ladder, order
+        t0 = float(ends[ip])
         if p.plate_attached:
             held = state[0].reshape(-1, 2).copy()
-    time[-1] = t0
     initial = mesh.nodes.copy()
-    final = initial + state[0].reshape(-1, 2)
-    held_shape = initial + (held if held is not None else state[0].reshape(-1, 2))
+    final_u = final[0] if final[0] is not None else state[0]
+    layers = None
+    if store_layer_forces:
+        layers = np.array([y[1 : 1 + n_lay] for y in out_y]).reshape(len(out_y), n_lay,
+                                                                     mesh.n_nodes, 2)
+    disp = np.array([y[0] for y in out_y]).reshape(len(out_y), mesh.n_nodes, 2)
+    held_u = held if held is not None else state[0].reshape(-1, 2)
     return SimulationResult(
-        time=time,
-        plate_force=force,
-        output_time=time[out_idx],
-        displacement=disp,
-        initial_shape=initial,
-        held_shape=held_shape,
-        final_shape=final,
-        phase_end_times=np.cumsum([p.duration for p in protocol.phases]),
-        layer_forces=layers,
+        time=np.array(time), plate_force=np.array(force), output_time=np.array(out_t),
+        displacement=disp, initial_shape=initial, held_shape=initial + held_u,
+        final_shape=initial + final_u.reshape(-1, 2), phase_end_times=ends.copy(),
+        layer_forces=layers, counts=counts, final_time=outputs.final_time,
     )

@@ -1,9 +1,10 @@
-"""Time stepping of the FE dynamic model: factorized phase systems and the step kernels.
+"""The FE dynamic model's implicit step: dof orderings, factorized step systems, the kernel.
 
 State per dof ordering: blocks [u, F_1..F_n, (S = E_s M_γ u), v], shape (n_blocks, N), in a dof
 ordering [free dofs (RCM order), plate-y dofs, other constrained dofs] that depends on the
-constraint set only. An implicit step y⁺ = ŷ + β f(y⁺) (backward Euler sub-steps of the start:
-ŷ = y_n, β = h/4 or h/2; BDF2: ŷ = (4 y_n − y_{n−1})/3, β = 2h/3) reads, with P = M_γ v⁺:
+constraint set only. Every step of every scheme (backward Euler sub-steps of a phase start:
+ŷ = y_n, β = h_sub; BDF2: ŷ = (4 y_n − y_{n−1})/3, β = 2h/3) is one implicit step
+y⁺ = ŷ + β f(y⁺), which reads, with P = M_γ v⁺:
 
     u⁺ = û + β v⁺,   F_i⁺ = ω_i F̂_i + δ_i P,   ω_i = 1/(1 + β r_i),  δ_i = ω_i β E_i,
     S⁺ = Ŝ + β E_s P,   R⁺ = R̂ + k P,   R̂ = Σ ω F̂ (+ Ŝ),   k = Σ δ + c_d   (Pa·s),
@@ -17,12 +18,13 @@ product. The plate force is −Σ over plate-y rows of λ = M(v⁺ − v̂)/β +
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
-from rheosim.fe.linsys import PCGSolver, SPDFactor, choose_backend, rcm_order, release_free_heap
+from rheosim.fe.linsys import SPDFactor, choose_backend, rcm_order
 from rheosim.physics.models import ParallelModel
 
 
@@ -49,6 +51,7 @@ class Ordering:
     m: np.ndarray  # lumped mass per position (diagonal of the mass matrix)
     support: np.ndarray  # columns the tracked rows touch
     D: np.ndarray  # dense block M_γ[tracked, support]
+    mg_diag: np.ndarray  # diagonal of M_γ per position (m of stiffness per Pa), error scaling
 
 
 def make_ordering(
@@ -84,8 +87,10 @@ def make_ordering(
         None if dense_mass is None else M_p[nf : nf + npy].tocsr(),
         Mg_p[:nf, nf:].tocsr(),
         None if lumped else M_p[:nf, nf:].tocsr(),
-        M_p.diagonal().copy(), support, np.ascontiguousarray(D),
+        M_p.diagonal().copy(), support, np.ascontiguousarray(D), Mg_p.diagonal().copy(),
     )
+
+
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,9 +107,9 @@ class PhaseSystem:
     delta: np.ndarray  # (n_y,)
     k: float  # Pa·s
     scale: float  # s = 1/(βk)
-    factor: SPDFactor | PCGSolver  # of s·(M + βk M_γ)_ff
+    factor: SPDFactor  # of s·(M + βk M_γ)_ff
     K_fc: sp.csr_matrix  # s·(M + βk M_γ), free rows, constrained columns
-    wb: np.ndarray  # s β ω = ω/k, (n_y,): wb·F̂ = s β R̂
+    force_weights: np.ndarray  # s β ω = ω/k, (n_y,): force_weights·F̂ = s β R̂
 
 
 def layer_coefficients(model: ParallelModel, switch: bool, beta: float):
@@ -119,274 +124,157 @@ def layer_coefficients(model: ParallelModel, switch: bool, beta: float):
     return omega, delta, float(delta.sum() + m.dashpot)
 
 
-def phase_system(
-    order: Ordering, model: ParallelModel, switch: bool, beta: float, backend: str = "auto",
-    precond: PhaseSystem | None = None,
-) -> PhaseSystem:
-    """Assemble and factorize the (scaled) free-dof system for one β (s).
-
-    With ``precond`` (a factorized system of the same ordering and another β), nothing is
-    factorized: solves run by conjugate gradients preconditioned with it (start steps).
-    """
+def phase_system(order: Ordering, model: ParallelModel, switch: bool, beta: float,
+                 backend: str = "auto") -> PhaseSystem:
+    """Assemble and factorize the (scaled) free-dof system for one β (s)."""
     omega, delta, k = layer_coefficients(model, switch, beta)
     scale = 1.0 / (beta * k)
     nf = order.nf
     K_fc = order.Mg_fc if order.M_fc is None else order.Mg_fc + scale * order.M_fc
-    if precond is not None:
-        Mg_ff, M_ff, m_f = order.Mg_ff, order.M_ff, scale * order.m[:nf]
-        if M_ff is None:
-            def apply(x):
-                return m_f * x + Mg_ff @ x
-        else:
-            def apply(x):
-                return scale * (M_ff @ x) + Mg_ff @ x
-        factor = PCGSolver(apply, precond.factor)
-    else:
-        mass_ff = sp.diags(order.m[:nf]) if order.M_ff is None else order.M_ff
-        K_ff = (scale * mass_ff + order.Mg_ff).tocsr()
-        factor = SPDFactor(K_ff, choose_backend(K_ff, backend))
-        del K_ff
-        release_free_heap()  # the factorization's scratch (peak memory)
+    mass_ff = sp.diags(order.m[:nf]) if order.M_ff is None else order.M_ff
+    K_ff = (scale * mass_ff + order.Mg_ff).tocsr()
+    factor = SPDFactor(K_ff, choose_backend(K_ff, backend))
     return PhaseSystem(order, beta, omega, delta, k, scale, factor, K_fc.tocsr(), omega / k)
 
 
-class Stepper:
-    """Buffers and step kernels for one phase (one ordering, one prescribed velocity).
+class SystemLadder:
+    """The factorized systems of one (ordering, viscosity set) by step coefficient β, kept LRU.
+
+    Adaptive steps are D·2^(−j) for a phase of duration D, so β takes few distinct values (a
+    ladder) and each is factorized once while it stays among the ``keep`` most recently used
+    (memory: one factor is 33 MB on 160×80). ``factorizations`` counts what was factorized.
+    """
+
+    def __init__(self, order: Ordering, model: ParallelModel, switch: bool, backend: str = "auto",
+                 keep: int = 4) -> None:
+        self.order, self.model, self.switch, self.backend, self.keep = (order, model, switch,
+                                                                        backend, keep)
+        self.systems: OrderedDict[float, PhaseSystem] = OrderedDict()
+        self.factorizations = 0
+
+    def get(self, beta: float) -> PhaseSystem:
+        """The factorized system for β (s), factorizing it if it is not kept."""
+        system = self.systems.get(beta)
+        if system is not None:
+            self.systems.move_to_end(beta)
+            return system
+        while len(self.systems) >= self.keep:
+            self.systems.popitem(last=False)  # before factorizing: peak memory
+        system = phase_system(self.order, self.model, self.switch, beta, self.backend)
+        self.factorizations += 1
+        self.systems[beta] = system
+        return system
+
+    def keep_only(self, beta: float) -> None:
+        """Drop every kept system except β's (fixed steps after the phase start: memory)."""
+        for key in [key for key in self.systems if key != beta]:
+            del self.systems[key]
+
+
+class StepKernel:
+    """One implicit step y⁺ = ŷ + β f(y⁺) of one phase (one ordering, one prescribed velocity).
 
     Parameters
     ----------
     order : the phase's dof ordering; n_blocks : 2 + number of force blocks;
-    vc : prescribed velocities of the constrained dofs (positions nf..N-1), m/s, constant over
+    v_prescribed : velocities of the constrained dofs (positions nf..N-1), m/s, constant over
         the phase (the prescribed displacement is linear in time within a phase);
     lumped : diagonal mass (fast path) or consistent mass.
 
-    State rows: [u, F_1..F_n, (S), v]. The step reads the history combination from
-    ``hat`` = [û, F̂.., v̂, P, v⁺], so that u⁺ = û + βv⁺ and F⁺ = ωF̂ + δP are one matrix product
-    of contiguous rows, and the prescribed part of v⁺ is written once. All views are made once
-    here: a step is ~15 short vector operations plus the back-substitution. With a lumped mass
-    and the banded factor, the BDF2 steps run in :meth:`_run_lumped`, fused to 10 NumPy calls
-    (measured interleaved on the bench protocol, best of 5: 20×10 16.3 → 15.7 µs a step with a
-    ~7.5 µs back-substitution; 40×20 61-62 µs either way, where the back-substitution and the
-    vector work dominate).
+    The caller writes ŷ into :attr:`hat` and calls :meth:`step`. The buffer ``work`` holds
+    [û, F̂.., (Ŝ), v̂, P, v⁺], so that [u⁺, F⁺.., (S⁺)] = ``update``·work is one product of
+    contiguous rows (u⁺ = û + βv⁺, F_i⁺ = ω_i F̂_i + δ_i P, S⁺ = Ŝ + βE_s P) and the prescribed
+    part of v⁺ is written once. All views are made once here: a step is ~14 NumPy calls, one
+    of them the back-substitution (with the banded factor, dpbtrs bound to the v⁺ buffer).
     """
 
-    def __init__(self, order: Ordering, n_blocks: int, vc: np.ndarray, lumped: bool) -> None:
-        self.o = order
-        self.nb = nb = n_blocks
+    def __init__(self, order: Ordering, n_blocks: int, v_prescribed: np.ndarray,
+                 lumped: bool) -> None:
+        self.order = order
+        self.n_blocks = nb = n_blocks
         N, nf, npy, nt = order.perm.size, order.nf, order.npy, order.nt
-        self.S = np.zeros((2, nb, N))  # ring buffer: y_n and y_{n-1}
-        self.slots = (self.S[0], self.S[1])  # persistent views
-        self.hat = hat = np.zeros((nb + 2, N))
-        hat[nb + 1, nf:] = vc  # prescribed velocities: the same every step of the phase
-        self.Rb = np.empty(N)
-        self.rhs0 = np.empty(nf)
-        self.tmp = np.empty(nf)
-        self.vc = vc
+        self.work = work = np.zeros((nb + 2, N))
+        work[nb + 1, nf:] = v_prescribed  # the same every step of the phase
+        self.hat = work[:nb]
+        self.v_prescribed = v_prescribed
         self.lumped = lumped
-        self.mf = order.m[:nf].copy()
-        self.mpy = order.m[nf : nf + npy].copy()
-        self.ones_py = np.ones(npy)
-        self.m_vc = float(np.dot(self.mpy, vc[:npy]))
-        self.Yh, self.vh, self.P, self.vn = hat[1 : nb - 1], hat[nb - 1], hat[nb], hat[nb + 1]
-        self.vh_f, self.vh_py = self.vh[:nf], self.vh[nf : nf + npy]
-        self.Pf, self.Pt, self.P_py = self.P[:nf], self.P[nf : nf + nt], self.P[nf : nf + npy]
-        self.vf = self.vn[:nf]
-        self.Rb_f, self.Rb_py = self.Rb[:nf], self.Rb[nf : nf + npy]
-        self._c0: list[tuple] = []
-        self._last: tuple | None = None
-        self.cur = 0
+        self.m_free = order.m[:nf].copy()
+        self.m_plate = order.m[nf : nf + npy].copy()
+        self.ones_plate = np.ones(npy)
+        self.plate_momentum = float(np.dot(self.m_plate, v_prescribed[:npy]))  # Σ m v_c, kg·m/s
+        self.hat_forces, self.hat_v = work[1 : nb - 1], work[nb - 1]
+        self.P, self.v_new = work[nb], work[nb + 1]
+        self.hat_v_free, self.hat_v_plate = self.hat_v[:nf], self.hat_v[nf : nf + npy]
+        self.P_free, self.P_tracked = self.P[:nf], self.P[nf : nf + nt]
+        self.P_plate = self.P[nf : nf + npy]
+        self.v_free = self.v_new[:nf]
+        self.R_over_k = np.empty(N)  # R̂/k = s β R̂
+        self.R_over_k_free, self.R_over_k_plate = self.R_over_k[:nf], self.R_over_k[nf : nf + npy]
+        self.rhs = np.empty(nf)
+        self.tmp = np.empty(nf)
+        self.gathered = np.empty(order.support.size)
+        self._constants: dict[int, tuple] = {}
 
-    def _prepare(self, sysm: PhaseSystem) -> tuple:
-        """Per-system constants, cached (the system is held, so identities stay valid):
-        (system, s·K_fc·v_c, B, s·m_free, m_py/β, m_py·v_c/β).
-
-        B (nb−1, nb+2) maps hat to [u⁺, F⁺..]: u⁺ = û + βv⁺, F_i⁺ = ω_i F̂_i + δ_i P.
-        """
-        if self._last is not None and self._last[0] is sysm:
-            return self._last
-        for entry in self._c0:
-            if entry[0] is sysm:
-                self._last = entry
-                return entry
-        nb, beta = self.nb, sysm.beta
-        c0 = sysm.K_fc @ self.vc if self.vc.size else np.zeros(self.o.nf)
-        B = np.zeros((nb - 1, nb + 2))
-        B[0, 0], B[0, nb + 1] = 1.0, beta
+    def _constants_of(self, system: PhaseSystem) -> tuple:
+        """Per-system constants, cached by identity (the tuple holds the system, so ids stay
+        valid): (system, s·K_fc·v_c, update matrix, s·m_free, m_plate/β, Σ m v_c/β, solve)."""
+        entry = self._constants.get(id(system))
+        if entry is not None:
+            return entry
+        nb, beta, nf = self.n_blocks, system.beta, self.order.nf
+        vc = self.v_prescribed
+        c0 = system.K_fc @ vc if vc.size else np.zeros(nf)
+        update = np.zeros((nb - 1, nb + 2))
+        update[0, 0], update[0, nb + 1] = 1.0, beta
         idx = np.arange(1, nb - 1)
-        B[idx, idx] = sysm.omega
-        B[idx, nb] = sysm.delta
-        entry = (sysm, c0, B, sysm.scale * self.mf, self.mpy / beta, self.m_vc / beta)
-        self._c0.append(entry)
-        self._last = entry
+        update[idx, idx] = system.omega
+        update[idx, nb] = system.delta
+        solve = system.factor.in_place_kernel(self.v_free)
+        if solve is None:  # SuperLU: solves into a copy
+            def solve(factor=system.factor, b=self.v_free):
+                factor.solve_into(b)
+        entry = (system, c0, update, system.scale * self.m_free, self.m_plate / beta,
+                 self.plate_momentum / beta, solve)
+        if len(self._constants) >= 6:  # systems of other step sizes come and go
+            self._constants.pop(next(iter(self._constants)))
+        self._constants[id(system)] = entry
         return entry
 
-    def step(self, sysm: PhaseSystem, out: np.ndarray) -> float:
-        """One implicit step from the history combination in ``hat`` into out (n_blocks, N).
+    def step(self, system: PhaseSystem, out: np.ndarray) -> float:
+        """One implicit step from ŷ in :attr:`hat` into out (n_blocks, N); the plate force, N.
 
-        Returns the plate force in N. With s = 1/(βk) and the scaled system:
-        rhs_s = s M v̂ − s β R̂ (free rows), (s K)_ff v⁺ = rhs_s − s K_fc v_c,
-        P_free = rhs_s − s (M v⁺)_free.
+        With s = 1/(βk) and the scaled system: rhs_s = s M v̂ − s β R̂ (free rows),
+        (s K)_ff v⁺ = rhs_s − s K_fc v_c, P_free = rhs_s − s (M v⁺)_free. The reaction on the
+        plate rows is λ = M(v⁺ − v̂)/β + R̂ + kP, and the plate force −Σ λ_y.
         """
-        o = self.o
-        _, c0, B, mfs, mpy_b, mvc_b = self._prepare(sysm)
-        rhs0, vf, Rb = self.rhs0, self.vf, self.Rb
-        np.dot(sysm.wb, self.Yh, out=Rb)  # s β R̂ = R̂/k
+        o = self.order
+        _, c0, update, m_free_s, m_plate_b, momentum_b, solve = self._constants_of(system)
+        rhs, R_over_k = self.rhs, self.R_over_k
+        np.dot(system.force_weights, self.hat_forces, out=R_over_k)
         if self.lumped:
-            np.multiply(mfs, self.vh_f, out=rhs0)
+            np.multiply(m_free_s, self.hat_v_free, out=rhs)
         else:
-            rhs0[:] = o.M_f @ self.vh
-            rhs0 *= sysm.scale
-        rhs0 -= self.Rb_f
-        np.subtract(rhs0, c0, out=vf)
-        sysm.factor.solve_into(vf)
+            np.multiply(o.M_f @ self.hat_v, system.scale, out=rhs)
+        rhs -= self.R_over_k_free
+        np.subtract(rhs, c0, out=self.v_free)
+        solve()
         # P = M_γ v⁺: free rows from the solved equations, tracked constrained rows directly
         if self.lumped:
-            np.multiply(mfs, vf, out=self.tmp)
+            np.multiply(m_free_s, self.v_free, out=self.tmp)
         else:
-            self.tmp[:] = o.M_f @ self.vn
-            self.tmp *= sysm.scale
-        np.subtract(rhs0, self.tmp, out=self.Pf)
+            np.multiply(o.M_f @ self.v_new, system.scale, out=self.tmp)
+        np.subtract(rhs, self.tmp, out=self.P_free)
         if o.nt:
-            np.dot(o.D, self.vn[o.support], out=self.Pt)
-        np.dot(B, self.hat, out=out[: self.nb - 1])  # u⁺, F⁺ (and S⁺ = Ŝ + βE_s P)
-        np.copyto(out[self.nb - 1], self.vn)
+            np.take(self.v_new, o.support, out=self.gathered)
+            np.dot(o.D, self.gathered, out=self.P_tracked)
+        np.dot(update, self.work, out=out[: self.n_blocks - 1])
+        np.copyto(out[self.n_blocks - 1], self.v_new)
         if not o.npy:
             return 0.0
-        # reaction on the plate rows: λ = M(v⁺ − v̂)/β + R̂ + kP; plate force = −Σ λ_y
         if self.lumped:
-            inertia = mvc_b - np.dot(mpy_b, self.vh_py)
+            inertia = momentum_b - np.dot(m_plate_b, self.hat_v_plate)
         else:
-            inertia = float((o.M_py @ (self.vn - self.vh)).sum()) / sysm.beta
-        ones = self.ones_py
-        return -(inertia + sysm.k * (np.dot(ones, self.Rb_py) + np.dot(ones, self.P_py)))
-
-    def start(self, y0: np.ndarray, fine: PhaseSystem, coarse: PhaseSystem, count: int,
-              force: np.ndarray, hit: np.ndarray, store) -> None:
-        """Start a phase with ``count`` (1 or 2) one-step steps of size h, no history needed.
-
-        Each is a Richardson extrapolation of backward Euler, y⁺ = 2·BE(h/4)⁴ − BE(h/2)² (fine:
-        β = h/4, coarse: β = h/2): local error O(h³), and for stiff modes (z = λh → −∞) the
-        amplification 2/(1−z/4)⁴ − 1/(1−z/2)² ~ −4/z² → 0, so a velocity jump leaves no visible
-        transient. Two such steps put both BDF2 history points after the jump at t0 (where v and
-        its sub-step boundary layer are not smooth). force[s], hit[s], store(s, y) as in run.
-        """
-        nb, hat, (y_prev, y_new) = self.nb, self.hat, self.slots
-        a, b = np.zeros_like(y_new), np.zeros_like(y_new)
-        y_new[:] = y0
-        for s in range(1, count + 1):
-            y_prev[:] = y_new
-            for system, n_sub, out in ((fine, 4, a), (coarse, 2, b)):
-                hat[:nb] = y_prev
-                for _ in range(n_sub):
-                    f = self.step(system, out)
-                    hat[:nb] = out
-                if system is fine:
-                    f_fine = f
-            np.multiply(a, 2.0, out=y_new)
-            y_new -= b
-            force[s] = 2.0 * f_fine - f
-            if hit[s]:
-                store(s, y_new)
-        self.cur = 1  # slots: y_{n-1}, y_n
-        self._c0 = [e for e in self._c0 if e[0] is not fine and e[0] is not coarse]  # free them
-        self._last = None
-
-    def run(self, sysm: PhaseSystem, n: int, force: np.ndarray, hit: np.ndarray, store) -> None:
-        """n BDF2 steps; force[s] receives step s's plate force (s = 1..n) and store(s, y) is
-        called where hit[s] (y = the new state, this ordering; rows 0..n_layers are u, F_i)."""
-        if self.lumped and self._run_lumped(sysm, n, force, hit, store):
-            return
-        S, nb = self.S, self.nb
-        S2 = S.reshape(2, -1)
-        hb = self.hat[:nb].reshape(-1)
-        coef = (np.array([4.0 / 3.0, -1.0 / 3.0]), np.array([-1.0 / 3.0, 4.0 / 3.0]))
-        slots = self.slots
-        cur = self.cur
-        step = self.step
-        for s in range(1, n + 1):
-            np.dot(coef[cur], S2, out=hb)
-            cur = 1 - cur
-            force[s] = step(sysm, slots[cur])
-            if hit[s]:
-                store(s, slots[cur])
-        self.cur = cur
-
-    @property
-    def current(self) -> np.ndarray:
-        """y_n, shape (n_blocks, N), in this ordering."""
-        return self.slots[self.cur]
-
-    def _run_lumped(self, sysm: PhaseSystem, n: int, force: np.ndarray, hit: np.ndarray,
-                    store) -> bool:
-        """The BDF2 loop of :meth:`run` for a diagonal mass, fused to 10 NumPy calls a step.
-
-        Same equations as :meth:`step`, rearranged so that every combination is one product:
-        the history also carries z = s·m∘v (s = 1/(βk) of this system), so the free-row
-        right-hand side r = ẑ − R̂/k is one product over [F̂.., Ŝ, ẑ]; z⁺ = s·m∘v⁺ is the same
-        product that P_free = r − s·m∘v⁺ needs; one product with B makes [u⁺, F⁺.., S⁺, z⁺, v⁺];
-        the plate force k·Σ_plate(r − P) − Σ m v_c/β is one dot over the contiguous stretch of
-        ``work`` from r's plate entries to P's (rows r, P adjacent; zero weights in between).
-        Returns False (nothing done) when the factor cannot solve in place (SuperLU).
-        """
-        o, nb = self.o, self.nb
-        N, nf, npy, nt = o.perm.size, o.nf, o.npy, o.nt
-        ne = nb + 1  # history rows [u, F.., (S), z, v]
-        iz, iv = nb - 1, nb
-        work = np.zeros((ne + 4, N))  # [history (ne) | r | P | z⁺ | v⁺]
-        ir, iP, izn, ivn = ne, ne + 1, ne + 2, ne + 3
-        vf = work[ivn, :nf]
-        solve = sysm.factor.in_place_kernel(vf) if hasattr(sysm.factor, "in_place_kernel") \
-            else None
-        if solve is None:
-            return False
-        _, c0, _, mfs, _, mvc_b = self._prepare(sysm)
-        sm = sysm.scale * o.m
-        S = np.empty((2, ne, N))
-        for k in range(2):  # the start steps' states, with their z row
-            y = self.S[k]
-            S[k, :iz] = y[:iz]
-            S[k, iv] = y[nb - 1]
-            np.multiply(sm, y[nb - 1], out=S[k, iz])
-        work[ivn, nf:] = self.vc
-        work[izn, nf:] = sm[nf:] * self.vc  # z⁺ of the prescribed dofs: constant in the phase
-        B = np.zeros((ne, ne + 4))
-        B[0, 0], B[0, ivn] = 1.0, sysm.beta
-        idx = np.arange(1, iz)
-        B[idx, idx] = sysm.omega
-        B[idx, iP] = sysm.delta
-        B[iz, izn] = B[iv, ivn] = 1.0
-        cvec = np.append(-sysm.wb, 1.0)  # r = ẑ − Σ ω F̂/k (− Ŝ/k)
-        flat = work.reshape(-1)
-        seg = flat[ir * N + nf : iP * N + nf + npy]
-        w = np.zeros(seg.size)
-        w[:npy], w[N : N + npy] = sysm.k, -sysm.k
-        hb, S2, Yz = work[:ne].reshape(-1), S.reshape(2, -1), work[1:ne - 1]
-        r, r_f, zf, Pf = work[ir], work[ir, :nf], work[izn, :nf], work[iP, :nf]
-        Pt, vn, D, support = work[iP, nf : nf + nt], work[ivn], o.D, o.support
-        gathered = np.empty(support.size)
-        coef = (np.array([4.0 / 3.0, -1.0 / 3.0]), np.array([-1.0 / 3.0, 4.0 / 3.0]))
-        slots = (S[0], S[1])
-        dot, subtract, multiply, take = np.dot, np.subtract, np.multiply, np.take
-        cur = self.cur
-        for s in range(1, n + 1):
-            dot(coef[cur], S2, out=hb)  # hat = (4 y_n − y_{n−1})/3
-            cur = 1 - cur
-            dot(cvec, Yz, out=r)
-            subtract(r_f, c0, out=vf)
-            solve()
-            multiply(mfs, vf, out=zf)
-            subtract(r_f, zf, out=Pf)
-            if nt:
-                take(vn, support, out=gathered)
-                dot(D, gathered, out=Pt)
-            y = slots[cur]
-            dot(B, work, out=y)
-            if npy:
-                force[s] = dot(w, seg) - mvc_b
-            if hit[s]:
-                store(s, y)
-        for k in range(2):  # back to the [u, F.., (S), v] layout of the start steps
-            self.S[k, :iz] = S[k, :iz]
-            self.S[k, nb - 1] = S[k, iv]
-        self.cur = cur
-        return True
+            inertia = float((o.M_py @ (self.v_new - self.hat_v)).sum()) / system.beta
+        ones = self.ones_plate
+        return -(inertia + system.k * (np.dot(ones, self.R_over_k_plate)
+                                       + np.dot(ones, self.P_plate)))

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rheosim.errors import FitError
+from rheosim.fe.integrate import DEFAULT_ATOL, DEFAULT_RTOL
 from rheosim.fe.mesh import TriMesh
 from rheosim.fe.protocol import push_hold_release
 from rheosim.fe.quasistatic import QuasiStatic
@@ -48,7 +49,8 @@ class SelfCheck:
     fe_residual_depth_error: float
     surrogate_residual_depth_error: float
     recovery_time: float
-    dt: float
+    dt: float  # fixed step, s (0: error-controlled steps)
+    n_steps: int
     wall_time: float
 
     @property
@@ -80,6 +82,8 @@ def selfcheck(
     floor: str = "fixed",
     dt: float | None = None,
     recovery_time: float | None = None,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
 ) -> SelfCheck:
     """Simulate ``model`` with the FE engine and compare force and shapes with the data.
 
@@ -89,24 +93,24 @@ def selfcheck(
     time, force : measured force samples (s, N). markers : measured marker positions.
     speed (m/s), push_time, hold_time (s), plate_width, plate_center (m), contact, floor : the
         experiment's protocol and geometry.
-    dt : FE time step in s (default t_p/100). recovery_time : simulated time after release, s
-        (default ``markers.final_time``; required when that is None).
+    dt : fixed FE time step in s, or None (default) for error-controlled steps with rtol (-)
+        and atol (m) (rheosim.fe.solver.simulate). recovery_time : simulated time after
+        release, s (default ``markers.final_time``; required when that is None).
     """
     t0 = _time.perf_counter()
     t_rec = markers.final_time if recovery_time is None else float(recovery_time)
     if t_rec is None or t_rec <= 0:
         raise FitError("selfcheck needs the time after release at which the final shape was "
                        "measured: set markers.final_time or give recovery_time (> 0 s)")
-    h = push_time / 100.0 if dt is None else float(dt)
     protocol = push_hold_release(speed, push_time, hold_time, t_rec, plate_width, plate_center,
                                  contact, floor)
-    out_every = max(1, int(round((push_time + hold_time + t_rec) / h)) // 4)
-    sim = simulate(mesh, thickness, density, model, poisson, protocol, h, output_every=out_every)
+    sim = simulate(mesh, thickness, density, model, poisson, protocol, dt, rtol=rtol, atol=atol,
+                   output_interval=protocol.total_time / 4)
     t = np.asarray(time, dtype=float)
     f = np.asarray(force, dtype=float)
     keep = (t >= 0) & (t <= (push_time + hold_time) * (1 + 1e-12))
     t, f = t[keep], f[keep]
-    fe_f = np.interp(t, sim.time, sim.plate_force)
+    fe_f = sim.force_at(t)
     quasi = QuasiStatic.build(mesh, thickness, plate_width, plate_center, contact, floor)
     sur_f = surrogate_force(model, t, quasi.plate_force_factor(poisson), speed, push_time)
     W = marker_operator(mesh, markers.initial)
@@ -136,5 +140,6 @@ def selfcheck(
         measured_residual_depth=s_meas, fe_residual_depth=s_fe, surrogate_residual_depth=s_sur,
         fe_residual_depth_error=(s_fe - s_meas) / s_meas,
         surrogate_residual_depth_error=(s_sur - s_meas) / s_meas,
-        recovery_time=float(t_rec), dt=h, wall_time=_time.perf_counter() - t0,
+        recovery_time=float(t_rec), dt=0.0 if dt is None else float(dt),
+        n_steps=sim.counts.accepted, wall_time=_time.perf_counter() - t0,
     )

@@ -294,27 +294,3 @@ def test_plate_never_released_force_matches_eqs_31_32():
         res = simulate(mesh, THICK, RHO, model, 0.3, protocol, 0.01, store_layer_forces=store)
         exact = ramp_hold_plate_force(model, g, res.time, V, 1.0)
         assert np.abs(res.plate_force - exact).max() < 1e-3 * exact.max()
-
-
-def test_fused_lumped_loop_equals_the_generic_step_kernel(monkeypatch):
-    """The fused BDF2 loop (Stepper._run_lumped: z = s·m∘v history row, one-dot plate force)
-    is a rearrangement of Stepper.step: same results to round-off (1e-12 relative, observed
-    ~1e-15), here with a parallel dashpot, a parallel spring and stored layer forces."""
-    from rheosim.fe import stepping
-
-    mesh = rectangle_mesh(W, H, 6, 2, "crossed")
-    model = ParallelModel(E=(1e4, 3e4), c=(1e5, 3e3), dashpot=2e3, spring=5e2)
-    protocol = push_hold_release(V, 0.5, 0.5, 0.5, 0.02, W / 2)
-    used = []
-    fused = stepping.Stepper._run_lumped
-    monkeypatch.setattr(stepping.Stepper, "_run_lumped",
-                        lambda self, *a: used.append(fused(self, *a)) or used[-1])
-    a = simulate(mesh, THICK, RHO, model, 0.3, protocol, 0.01, output_every=7,
-                 store_layer_forces=True)
-    assert used and all(used)  # every BDF2 run went through the fused loop
-    monkeypatch.setattr(stepping.Stepper, "_run_lumped", lambda self, *a: False)
-    b = simulate(mesh, THICK, RHO, model, 0.3, protocol, 0.01, output_every=7,
-                 store_layer_forces=True)
-    for x, y in ((a.plate_force, b.plate_force), (a.displacement, b.displacement),
-                 (a.layer_forces, b.layer_forces), (a.final_shape, b.final_shape)):
-        assert np.abs(x - y).max() <= 1e-12 * np.abs(y).max()

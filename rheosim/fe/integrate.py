@@ -1,0 +1,312 @@
+"""Stepping one phase in time: fixed-step or error-controlled BDF2, with dense output.
+
+Scheme. BDF2, y_{n+1} = (4 y_n − y_{n−1})/3 + (2h/3) f(y_{n+1}), is L-stable and second order
+with one linear solve per step; the parallel dashpot and the Maxwell layers seen through the
+mass (kHz elastic waves at ρ = 1200-1800 kg/m³) create modes far faster than any useful step,
+which it damps within a step or two (the trapezoidal rule and generalized-α leave them ringing
+near −1). Each phase starts (the prescribed velocity jumps) with two one-step steps of size h
+(three when adaptive), each an extrapolated backward Euler y = 2·BE(h/6)⁶ − BE(h/3)³: local
+error O(h³), stiff amplification 2/(1 − z/6)⁶ − 1/(1 − z/3)³ ~ 27/z³ → 0, so the BDF2 history
+points lie after the jump and no transient is left. Why BDF2 rather than TR-BDF2 or an ESDIRK
+pair: the same order and L-stability with one solve per step instead of two or more, and one
+matrix (β = 2h/3) per step size, where TR-BDF2's two stages need two (γh/2 and the BDF2 stage).
+
+Step sizes. Steps are D·2^(−j) for a phase of duration D and change by factors of two: β = 2h/3
+(and h/3, h/6 for the start sub-steps) then takes few distinct values whose factorizations
+:class:`~rheosim.fe.stepping.SystemLadder` keeps. The history is kept at the step's spacing
+("quasi-constant step", as in scipy's BDF): doubling uses y(t_n − 2h), a stored point, and is
+allowed only where the phase time is a multiple of 2h, so every phase ends exactly at its end
+time; halving takes y(t_n − h/2) from the quadratic through the last three points (O(h³)).
+
+Error control. The local error of a BDF2 step is estimated from the predictor, the quadratic
+extrapolation y_p of the last three points: LTE ≈ (2/7)(y_{n+1} − y_p) (BDF2's error constant
+−2/9 against the extrapolation's 1); that of a start step by BE(h/6)⁶ − BE(h/3)³, the error of
+the first-order part (conservative: small steps at phase starts). The error is measured on the
+displacement u (m) and on every layer force F_i (and S) converted to displacement units by
+1/(E_i·diag M_γ) (its elastic displacement image, m); the velocity is excluded, because its
+inertial transients are the fast modes the L-stable steps damp, not resolve. A step is
+accepted when, in every field, max |LTE| ≤ atol + rtol·max |value| (the field's largest current
+magnitude). Step control on the ladder: f = 0.9·max(ε_n, ε_{n−1})^(−1/3) (the elementary
+controller on the larger of the last two errors, so one lucky step does not double h); h doubles
+when f ≥ 2, i.e. when the doubled step's error, 8ε, is expected below 0.73; a rejected step is
+retried with h·2^(−k), 2^(−k) <= f. (A PI controller's smoothing, e.g. Gustafsson's, needs
+continuous step ratios: on a ladder of doublings it only delays them.)
+
+Dense output: between accepted points the state is the quadratic through the last three
+points, the interpolant of the BDF2 history.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from math import ceil, log2
+
+import numpy as np
+
+from rheosim.errors import ProtocolError
+from rheosim.fe.stepping import StepKernel, SystemLadder
+
+#: default relative tolerance of the local error, per field (displacement, layer forces)
+DEFAULT_RTOL = 3e-5
+#: default absolute tolerance of the local error in m (displacement and layer-force images)
+DEFAULT_ATOL = 1e-9
+SAFETY = 0.9
+LTE_BDF2 = 2.0 / 7.0  # LTE ≈ (2/7)(y_{n+1} − predictor): BDF2 error constant −2/9 vs 1
+
+
+@dataclass
+class StepCounts:
+    """Accepted and rejected steps (start steps included) and factorizations of a run."""
+
+    accepted: int = 0
+    rejected: int = 0
+    factorizations: int = 0
+
+
+def lagrange_weights(nodes: np.ndarray, t: float) -> np.ndarray:
+    """Weights w with p(t) = Σ w_i y_i for the polynomial through (nodes_i, y_i), shape (k,)."""
+    k = nodes.size
+    w = np.ones(k)
+    for i in range(k):
+        for j in range(k):
+            if j != i:
+                w[i] *= (t - nodes[j]) / (nodes[i] - nodes[j])
+    return w
+
+
+class ErrorNorm:
+    """ε = max over fields of max |e| / (atol + rtol·max |y|) (module docstring).
+
+    Parameters
+    ----------
+    to_displacement : (n_blocks − 1, N) factors converting rows [u, F_1.., (S)] to m (1 for u,
+        1/(E_i·diag M_γ) for the force rows, 1/(E_s·diag M_γ) for S).
+    rtol : relative tolerance (-); atol : absolute tolerance, m.
+    """
+
+    def __init__(self, to_displacement: np.ndarray, rtol: float, atol: float) -> None:
+        self.to_displacement, self.rtol, self.atol = to_displacement, rtol, atol
+        self.tmp = np.empty_like(to_displacement)
+
+    def __call__(self, err: np.ndarray, y: np.ndarray) -> float:
+        """ε for the error rows err and state rows y, both (n_blocks − 1, N)."""
+        tmp = self.tmp
+        np.multiply(err, self.to_displacement, out=tmp)
+        e = np.abs(tmp, out=tmp).max(axis=1)
+        np.multiply(y, self.to_displacement, out=tmp)
+        scale = self.atol + self.rtol * np.abs(tmp, out=tmp).max(axis=1)
+        return float(np.max(e / scale))
+
+
+class PhaseIntegrator:
+    """Steps one phase from y0 at t0 to t0 + duration, keeping the last three points.
+
+    ``on_accept(self, t_prev, t_new, force)`` is called for every accepted point (time s, plate
+    force N) once the points it needs for dense output (:meth:`interpolate`) exist.
+    """
+
+    def __init__(self, kernel: StepKernel, ladder: SystemLadder, y0: np.ndarray, t0: float,
+                 duration: float, counts: StepCounts,
+                 on_accept: Callable[[PhaseIntegrator, float, float, float], None]) -> None:
+        self.kernel, self.ladder, self.counts, self.on_accept = kernel, ladder, counts, on_accept
+        self.t0, self.duration = t0, duration
+        nb, N = y0.shape
+        self.n_blocks = nb
+        self.slots = np.zeros((4, nb, N))  # three points and the one being computed
+        self.flat = self.slots.reshape(4, -1)
+        self.slot_time = np.zeros(4)
+        self.slots[0] = y0
+        self.slot_time[0] = t0
+        self.points = [0]  # slot indices, oldest first
+        self.be_fine, self.be_coarse = np.zeros((nb, N)), np.zeros((nb, N))
+        self.hat_flat = kernel.hat.reshape(-1)
+        self.coef = np.zeros(4)
+
+    # ------------------------------------------------------------------------ points, output
+    @property
+    def spare(self) -> int:
+        return next(i for i in range(4) if i not in self.points)
+
+    @property
+    def current(self) -> np.ndarray:
+        """The newest point's state, shape (n_blocks, N)."""
+        return self.slots[self.points[-1]]
+
+    def _weights(self, t: float) -> np.ndarray:
+        """Weights over the four slots of the polynomial through the points, at t."""
+        w = np.zeros(4)
+        w[self.points] = lagrange_weights(self.slot_time[self.points], t)
+        return w
+
+    def interpolate(self, t: float, rows: int) -> np.ndarray:
+        """Dense output: rows 0..rows−1 of the state at t (within the last points), (rows, N)."""
+        w = self._weights(t)
+        return (w @ self.flat[:, : rows * self.slots.shape[2]]).reshape(rows, -1)
+
+    def _accept(self, t: float) -> int:
+        slot = self.spare
+        self.slot_time[slot] = t
+        self.points.append(slot)
+        if len(self.points) > 3:
+            self.points.pop(0)
+        self.counts.accepted += 1
+        return slot
+
+    # ------------------------------------------------------------------------------ the steps
+    def _backward_euler(self, y: np.ndarray, h_sub: float, n_sub: int, out: np.ndarray) -> float:
+        system = self.ladder.get(h_sub)  # BE: y⁺ = y + h f(y⁺), β = h
+        hat = self.kernel.hat
+        hat[:] = y
+        force = 0.0
+        for i in range(n_sub):
+            force = self.kernel.step(system, out)
+            if i + 1 < n_sub:
+                hat[:] = out
+        return force
+
+    def start_step(self, h: float) -> tuple[float, np.ndarray]:
+        """Extrapolated BE step of size h from the newest point into the spare slot.
+
+        Returns (plate force, error estimate rows BE(h/6)⁶ − BE(h/3)³, (n_blocks−1, N)).
+        """
+        y, out = self.current, self.slots[self.spare]
+        f_fine = self._backward_euler(y, h / 6.0, 6, self.be_fine)
+        f_coarse = self._backward_euler(y, h / 3.0, 3, self.be_coarse)
+        np.multiply(self.be_fine, 2.0, out=out)
+        out -= self.be_coarse
+        self.be_fine -= self.be_coarse
+        return 2.0 * f_fine - f_coarse, self.be_fine[:-1]
+
+    def bdf2_step(self, h: float) -> float:
+        """BDF2 step of size h from the newest point into the spare slot; the plate force.
+
+        ŷ = (4 y_n − y(t_n − h))/3 with y(t_n − h) from the points (a point itself, or their
+        quadratic after a step reduction): one product over the slots.
+        """
+        t_n = self.slot_time[self.points[-1]]
+        w = self._weights(t_n - h)
+        coef = self.coef
+        np.multiply(w, -1.0 / 3.0, out=coef)
+        coef[self.points[-1]] += 4.0 / 3.0
+        np.dot(coef, self.flat, out=self.hat_flat)
+        return self.kernel.step(self.ladder.get(2.0 * h / 3.0), self.slots[self.spare])
+
+    # ------------------------------------------------------------------------------- drivers
+    def _start(self, h: float, count: int, norm: ErrorNorm | None) -> float:
+        """``count`` start steps of h (fewer if the phase is shorter); returns the last ε.
+
+        With three, y0 (before the jump) leaves the points: neither the predictor nor the dense
+        output then spans t0, where the slow solution may jump (the elastic recovery at a
+        release happens within the fast transient that the L-stable steps damp).
+        """
+        accepted, eps = [], 0.0
+        tried: dict[float, float] = {}  # step -> ε of this start step's attempts
+        while len(accepted) < count and self._fraction(h) <= 1.0 + 1e-12:
+            force, err = self.start_step(h)
+            if norm is not None:
+                eps = norm(err, self.slots[self.spare][:-1])
+                if eps > 1.0:
+                    h_next = self._retry_start(h, eps, tried)
+                    if h_next is not None:
+                        h = h_next
+                        continue
+                tried.clear()
+            t_prev = self.slot_time[self.points[-1]]
+            t_new = self.t0 + self.duration * min(1.0, self._fraction(h))
+            self._accept(t_new)
+            accepted.append((t_prev, t_new, force))
+        for t_prev, t_new, force in accepted:  # now the points for dense output exist
+            self.on_accept(self, t_prev, t_new, force)
+        return eps
+
+    def _retry_start(self, h: float, eps: float, tried: dict[float, float]) -> float | None:
+        """Next start step after a rejected one (ε > 1), or None to accept this one.
+
+        Smooth error: BE's ε ∝ h², so h shrinks by 2^k. Stiff error: if a smaller step gave a
+        larger ε, the estimate is the fast transient (elastic waves after a release) that the
+        steps are meant to damp, not resolve, and damping needs |λh| ≫ 1: the step grows
+        instead, up to D/4; if no step passes, the one with the smallest ε is taken.
+        """
+        self.counts.rejected += 1
+        tried[h] = eps
+        smaller = [e for step, e in tried.items() if step < h]
+        larger = [step for step in tried if step > h]
+        stiff = bool(smaller) and min(smaller) > eps or bool(larger) and min(
+            tried[step] for step in larger) < eps
+        if not stiff:
+            h_next = h * 0.5 ** max(1, ceil(0.5 * log2(eps / SAFETY**2)))  # BE error ∝ h²
+            self._check_step(h_next)
+            return h_next if h_next not in tried else None
+        h_next = 2.0 * max(tried)
+        if h_next <= self.duration / 4 * (1 + 1e-12) and self._fraction(h_next) <= 1.0:
+            return h_next
+        best = min(tried, key=tried.get)
+        if best == h:
+            return None
+        tried.clear()
+        tried[best] = 0.0  # retake it and accept (the transient is damped, not resolved)
+        return best
+
+    def _fraction(self, h: float) -> float:
+        """Fraction of the phase done after a step of h from the newest point."""
+        return (self.slot_time[self.points[-1]] - self.t0 + h) / self.duration
+
+    def _check_step(self, h: float) -> None:
+        if h < 1e-12 * self.duration:
+            raise ProtocolError(f"adaptive stepping failed: step {h:.3g} s below 1e-12 of the "
+                                f"phase ({self.duration:g} s); loosen solver.rtol/atol")
+
+    def run_fixed(self, n: int) -> None:
+        """n steps of h = duration/n: two start steps, then BDF2 (one factorization)."""
+        h = self.duration / n
+        self._start(h, 2, None)
+        self.ladder.keep_only(2.0 * h / 3.0)  # drop the start systems before BDF2's (memory)
+        for i in range(len(self.points), n + 1):
+            force = self.bdf2_step(h)
+            t_prev = self.slot_time[self.points[-1]]
+            self._accept(self.t0 + self.duration * (i / n))
+            self.on_accept(self, t_prev, self.slot_time[self.points[-1]], force)
+
+    def run_adaptive(self, h0: float, norm: ErrorNorm) -> None:
+        """Error-controlled steps D·2^(−j) to the phase end (module docstring); h0 on the ladder."""
+        D = self.duration
+        eps_prev = self._start(h0, 3, norm)
+        pts = self.points
+        h = self.slot_time[pts[-1]] - self.slot_time[pts[-2]]
+        nb = self.n_blocks
+        rows = nb - 1
+        predicted = np.empty((rows, self.slots.shape[2]))
+        err = np.empty_like(predicted)
+        flat_rows = self.flat[:, : predicted.size]
+        while self.slot_time[pts[-1]] < self.t0 + D:
+            t_n = self.slot_time[pts[-1]]
+            done = (t_n - self.t0) / D
+            force = self.bdf2_step(h)
+            new = self.slots[self.spare]
+            np.dot(self._weights(t_n + h), flat_rows, out=predicted.reshape(-1))
+            np.subtract(new[:rows], predicted, out=err)
+            err *= LTE_BDF2
+            eps = max(norm(err, new[:rows]), 1e-10)
+            factor = SAFETY * max(eps, eps_prev) ** (-1.0 / 3.0)
+            if eps > 1.0:
+                self.counts.rejected += 1
+                h *= 0.5 ** max(1, ceil(-log2(min(factor, 0.5))))
+                self._check_step(h)
+                continue
+            eps_prev = eps
+            frac = done + h / D
+            self._accept(self.t0 + D if frac >= 1.0 - 1e-12 else self.t0 + D * frac)
+            self.on_accept(self, t_n, self.slot_time[pts[-1]], force)
+            if factor >= 2.0 and self._may_double(h, frac):
+                h *= 2.0
+
+    def _may_double(self, h: float, frac: float) -> bool:
+        """2h fits the ladder: three points h apart, phase time a multiple of 2h, 2h ≤ D/4."""
+        t = self.slot_time[self.points]
+        if len(t) < 3 or 2.0 * h > self.duration / 4 * (1 + 1e-12):
+            return False
+        if not np.allclose(np.diff(t), h, rtol=1e-9, atol=0.0):
+            return False
+        m = frac * self.duration / (2.0 * h)
+        return abs(m - round(m)) < 1e-9
