@@ -32,6 +32,14 @@ when f ≥ 2, i.e. when the doubled step's error, 8ε, is expected below 0.73; a
 retried with h·2^(−k), 2^(−k) <= f. (A PI controller's smoothing, e.g. Gustafsson's, needs
 continuous step ratios: on a ladder of doublings it only delays them.)
 
+Wave-damping floor. The elastic waves (kHz for ρ = 1200-1800 kg/m³) are damped by the steps,
+not resolved: a step far above their period (|λh| ≫ 1) damps them by ~1/|λh| (BDF2) or 27/|λh|³
+(start step). Error control alone would, at tight tolerances or when a phase starts from rest
+(every field ~0, so the tolerance is tiny), shrink the steps into the resolving regime, where the
+nearly undamped waves then keep the estimate high: thousands of µs steps. No step goes below
+WAVE_DAMPING/ω_min (ω_min the slowest wave, :func:`slowest_wave`); a step there is accepted
+(``counts.floored``): its error is the inertial transient, ~1e-4 of the quasi-static response.
+
 Dense output: between accepted points the state is the quadratic through the last three
 points, the interpolant of the BDF2 history.
 """
@@ -45,7 +53,7 @@ from math import ceil, log2
 import numpy as np
 
 from rheosim.errors import ProtocolError
-from rheosim.fe.stepping import StepKernel, SystemLadder
+from rheosim.fe.stepping import PhaseSystem, StepKernel, SystemLadder
 
 #: default relative tolerance of the local error, per field (displacement, layer forces)
 DEFAULT_RTOL = 3e-5
@@ -55,13 +63,43 @@ SAFETY = 0.9
 LTE_BDF2 = 2.0 / 7.0  # LTE ≈ (2/7)(y_{n+1} − predictor): BDF2 error constant −2/9 vs 1
 
 
+#: smallest |λh| of the slowest elastic wave a step may take (damping floor, see below)
+WAVE_DAMPING = 8.0
+
+
 @dataclass
 class StepCounts:
-    """Accepted and rejected steps (start steps included) and factorizations of a run."""
+    """Accepted and rejected steps (start steps included), factorizations, and steps accepted
+    at the wave-damping floor with ε > 1 (``floored``)."""
 
     accepted: int = 0
     rejected: int = 0
     factorizations: int = 0
+    floored: int = 0
+
+
+def slowest_wave(system: PhaseSystem, instantaneous_modulus: float, iterations: int = 25) -> float:
+    """Angular frequency of the slowest elastic wave of the free dofs, rad/s (an estimate).
+
+    ω² = E·μ_min with μ_min the smallest eigenvalue of M_γ x = μ M x (E the instantaneous
+    modulus Σ E_i + E_s). Power iteration on (s M + M_γ)⁻¹ M, whose largest eigenvalue is
+    1/(μ_min + s), with an already factorized step system; Rayleigh quotient at the end
+    (a factor-of-two estimate suffices for the damping floor).
+    """
+    o = system.order
+    nf = o.nf
+    if nf == 0 or instantaneous_modulus <= 0:
+        return 0.0
+
+    def mass(x):
+        return o.m[:nf] * x if o.M_ff is None else o.M_ff @ x
+
+    x = np.random.default_rng(0).standard_normal(nf)
+    for _ in range(iterations):
+        x = system.factor.solve(mass(x) * system.scale)
+        x /= np.linalg.norm(x)
+    mu = float(x @ (o.Mg_ff @ x)) / float(x @ mass(x))
+    return float(np.sqrt(instantaneous_modulus * max(mu, 0.0)))
 
 
 def lagrange_weights(nodes: np.ndarray, t: float) -> np.ndarray:
@@ -121,6 +159,7 @@ class PhaseIntegrator:
         self.points = [0]  # slot indices, oldest first
         self.be_fine, self.be_coarse = np.zeros((nb, N)), np.zeros((nb, N))
         self.hat_flat = kernel.hat.reshape(-1)
+        self.h_floor = 0.0  # smallest adaptive step, s (run_adaptive)
         self.coef = np.zeros(4)
 
     # ------------------------------------------------------------------------ points, output
@@ -236,6 +275,9 @@ class PhaseIntegrator:
             tried[step] for step in larger) < eps
         if not stiff:
             h_next = h * 0.5 ** max(1, ceil(0.5 * log2(eps / SAFETY**2)))  # BE error ∝ h²
+            if h_next < self.h_floor:
+                self.counts.floored += 1
+                return None
             self._check_step(h_next)
             return h_next if h_next not in tried else None
         h_next = 2.0 * max(tried)
@@ -268,9 +310,18 @@ class PhaseIntegrator:
             self._accept(self.t0 + self.duration * (i / n))
             self.on_accept(self, t_prev, self.slot_time[self.points[-1]], force)
 
-    def run_adaptive(self, h0: float, norm: ErrorNorm) -> None:
-        """Error-controlled steps D·2^(−j) to the phase end (module docstring); h0 on the ladder."""
+    def run_adaptive(self, h0: float, norm: ErrorNorm, h_floor: float = 0.0) -> None:
+        """Error-controlled steps D·2^(−j) to the phase end (module docstring).
+
+        h0 : first step, on the ladder. h_floor : no step below it (s; the wave-damping floor
+            WAVE_DAMPING/ω_min: smaller steps would start to resolve the elastic waves, which
+            are undamped physically, instead of damping them; steps there are accepted and
+            counted in ``counts.floored``).
+        """
         D = self.duration
+        self.h_floor = h_floor
+        while h0 < h_floor and 2 * h0 <= D / 4 * (1 + 1e-12):
+            h0 *= 2.0
         eps_prev = self._start(h0, 3, norm)
         pts = self.points
         h = self.slot_time[pts[-1]] - self.slot_time[pts[-2]]
@@ -289,11 +340,14 @@ class PhaseIntegrator:
             err *= LTE_BDF2
             eps = max(norm(err, new[:rows]), 1e-10)
             factor = SAFETY * max(eps, eps_prev) ** (-1.0 / 3.0)
-            if eps > 1.0:
+            if eps > 1.0 and h * 0.5 >= self.h_floor:
                 self.counts.rejected += 1
                 h *= 0.5 ** max(1, ceil(-log2(min(factor, 0.5))))
+                while h < self.h_floor:
+                    h *= 2.0
                 self._check_step(h)
                 continue
+            self.counts.floored += eps > 1.0
             eps_prev = eps
             frac = done + h / D
             self._accept(self.t0 + D if frac >= 1.0 - 1e-12 else self.t0 + D * frac)

@@ -36,10 +36,12 @@ from rheosim.fe.constraints import boundary_dofs
 from rheosim.fe.integrate import (
     DEFAULT_ATOL,
     DEFAULT_RTOL,
+    WAVE_DAMPING,
     ErrorNorm,
     PhaseIntegrator,
     StepCounts,
     lagrange_weights,
+    slowest_wave,
 )
 from rheosim.fe.linsys import single_threaded_blas
 from rheosim.fe.mesh import TriMesh, node_sets
@@ -100,6 +102,7 @@ class SimulationResult:
             for i, (kk, tt) in enumerate(zip(k, flat[q], strict=True)):
                 vals[i] = lagrange_weights(ts[kk - 2 : kk + 1], tt) @ fs[kk - 2 : kk + 1]
             out[q] = vals
+        out[flat <= self.time[0]] = self.plate_force[0]  # the sample at t = 0 itself
         return out.reshape(t.shape)
 
 
@@ -235,6 +238,7 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, steps, toleran
     E_rows = np.append(np.asarray(model.E, dtype=float), [model.spring] if model.spring else [])
     store_rows = 1 + (n_lay if store_layer_forces else 0)
     ladders: dict = {}  # SystemLadder by (attached, switch), dropped after its last phase
+    wave_rate: dict = {}  # ω_min of the slowest elastic wave by (attached, switch), rad/s
     counts = StepCounts()
     grid = outputs.grid()
     ends = np.cumsum([p.duration for p in phases])
@@ -292,8 +296,12 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, steps, toleran
             to_m = np.ones((n_blocks - 1, n_dof))
             to_m[1:] = 1.0 / (E_rows[:, None] * order.mg_diag[None, :])
             rtol, atol = tolerances
-            integ.run_adaptive(_initial_step(model, duration, rtol),
-                               ErrorNorm(to_m, rtol, atol))
+            h0 = _initial_step(model, duration, rtol)
+            if key not in wave_rate:  # slowest elastic wave of this constraint set
+                e_inst = float(np.sum(model.E) + model.spring)
+                wave_rate[key] = slowest_wave(ladder.get(2 * h0 / 3), e_inst)
+            h_floor = WAVE_DAMPING / wave_rate[key] if wave_rate[key] > 0 else 0.0
+            integ.run_adaptive(h0, ErrorNorm(to_m, rtol, atol), h_floor)
         state = integ.current[:, order.inv]
         if all((q.plate_attached, q.viscosity_switch) != key for q in later):
             counts.factorizations += ladder.factorizations
