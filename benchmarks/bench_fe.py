@@ -1,11 +1,18 @@
-"""FE engine performance (issue 3, "Performance"): printed, never asserted.
+"""FE engine performance (issues 3 and 10, "Performance"): printed, never asserted.
 
-Paper-like protocol: t_p = 5 s, t_h = 60 s, t_r = 200 s, dt = 0.01 s (26,500 steps), two Maxwell
-layers (Table I, clay), 0.06 × 0.02 × 0.03 m block, stick plate a quarter of the width at the
-centre, fixed floor, "right" diagonal meshes 20×10 … 160×80 with grid lines at the plate edges
-(40×20: 1,618 free dofs while the plate is attached). For each mesh: wall time, steps/s, one
-back-substitution of the factorized push/hold matrix, their ratio, and peak memory against the
-size of the stored outputs (displacements every 1 s = 100 steps, force and time every step).
+Paper-like protocol: t_p = 5 s, t_h = 60 s, t_r = 200 s, two Maxwell layers (Table I, clay),
+0.06 × 0.02 × 0.03 m block, ρ = 1200 kg/m³, stick plate a quarter of the width at the centre,
+fixed floor, "right" diagonal meshes 20×10 … 160×80 with grid lines at the plate edges (40×20:
+1,618 free dofs while the plate is attached). For each mesh, fixed steps dt = 0.01 s (26,500
+steps) against error-controlled steps with the default tolerances: accepted/rejected steps,
+factorizations, wall time, plate-force error against a reference (max over the samples up to
+the release, ÷ peak; also excluding the first 0.1 s after each velocity jump, where the
+inertial transient that dt = 0.001 partly resolves and larger steps damp dominates), and for
+the fixed run the per-step cost, one back-substitution and peak memory ÷ stored outputs.
+
+Reference: fixed dt = 0.001 s (265,000 steps) on 20×10 and 40×20; on 80×40 and 160×80, where
+that costs minutes to an hour, an adaptive run at rtol = 1e-7, atol = 1e-12 (its own error
+against dt = 0.001 is printed on the two small meshes, where both exist).
 
 Memory method (one simulation per mesh, no second traced run): each mesh runs in a fresh Python
 process, which first does a short warm-up simulation on a 4×2 mesh (lazy imports, BLAS
@@ -42,6 +49,8 @@ MODEL = ParallelModel(E=(3.1753e4, 7.2168e4), c=(1.3291e7, 6.9737e5))
 PROTOCOL = push_hold_release(1e-3, 5.0, 60.0, 200.0, W / 4, W / 2, contact="stick", floor="fixed")
 WARM_UP = push_hold_release(1e-3, 0.05, 0.05, 0.05, W / 4, W / 2, contact="stick", floor="fixed")
 DT, OUTPUT_EVERY = 0.01, 100
+FINE_DT, TIGHT = 0.001, dict(rtol=1e-7, atol=1e-12)
+SMALL = ((20, 10), (40, 20))  # meshes with a dt = 0.001 reference
 SIZES = ((20, 10), (40, 20), (80, 40), (160, 80))
 
 
@@ -83,11 +92,22 @@ def _proc_status(*keys: str) -> dict[str, int]:
     return out
 
 
+def _force_error(res, ref) -> tuple[float, float]:
+    """max |F − F_ref| ÷ peak over ref's samples up to the release; and excluding 0.1 s after
+    each velocity jump (t = 0, t_p)."""
+    t = ref.time[(ref.time > 0) & (ref.time <= PROTOCOL.release_time)]
+    f_ref = ref.force_at(t)
+    err = np.abs(res.force_at(t) - f_ref) / np.abs(f_ref).max()
+    late = (t > 0.1) & ((t < PROTOCOL.push_time) | (t > PROTOCOL.push_time + 0.1))
+    return float(err.max()), float(err[late].max())
+
+
 def child(nx: int, ny: int) -> dict:
-    """One timed simulation with its peak-RSS increase (run in a fresh process)."""
+    """Timed fixed and adaptive simulations, their errors, peak-RSS increase (fresh process)."""
     # warm-up on a tiny mesh: lazy imports and BLAS buffers, but little freed heap memory that
     # the timed run could reuse unseen by the RSS mark
     simulate(bench_mesh(4, 2), THICK, RHO, MODEL, GAMMA, WARM_UP, DT)
+    simulate(bench_mesh(4, 2), THICK, RHO, MODEL, GAMMA, WARM_UP)
     mesh = bench_mesh(nx, ny)
     try:
         with open("/proc/self/clear_refs", "w") as fh:
@@ -107,8 +127,22 @@ def child(nx: int, ny: int) -> dict:
     out_bytes = sum(a.nbytes for a in (res.time, res.plate_force, res.output_time,
                                        res.displacement, res.held_shape, res.final_shape,
                                        res.initial_shape))
+    t0 = time.perf_counter()
+    ada = simulate(mesh, THICK, RHO, MODEL, GAMMA, PROTOCOL, output_interval=1.0)
+    wall_ada = time.perf_counter() - t0
+    if (nx, ny) in SMALL:
+        ref = simulate(mesh, THICK, RHO, MODEL, GAMMA, PROTOCOL, FINE_DT, output_every=10**7)
+        tight = simulate(mesh, THICK, RHO, MODEL, GAMMA, PROTOCOL, **TIGHT)
+        ref_note = "dt=0.001 (tight adaptive vs it: {:.1e} / {:.1e})".format(
+            *_force_error(tight, ref))
+    else:
+        ref = simulate(mesh, THICK, RHO, MODEL, GAMMA, PROTOCOL, **TIGHT)
+        ref_note = "adaptive rtol=1e-7"
+    c, a = res.counts, ada.counts
     return dict(wall=wall, steps=res.time.size - 1, peak=peak - before, out=out_bytes,
-                method=method)
+                method=method, fact=c.factorizations, err=_force_error(res, ref),
+                wall_ada=wall_ada, acc=a.accepted, rej=a.rejected, fact_ada=a.factorizations,
+                err_ada=_force_error(ada, ref), ref=ref_note)
 
 
 def run(nx: int, ny: int) -> dict:
@@ -132,20 +166,25 @@ def main(argv: list[str] | None = None) -> None:
         print(json.dumps(child(*_size(argv[1]))))
         return
     sizes = [_size(a) for a in argv] or SIZES
-    print(f"protocol t_p=5 s, t_h=60 s, t_r=200 s, dt={DT} s, two Maxwell layers, stick plate")
-    head = (f"{'mesh':>8} {'free dofs':>9} {'solver':>7} {'wall s':>7} {'steps/s':>8} "
-            f"{'solve µs':>8} {'step µs':>8} {'ratio':>5} {'peak MB':>8} {'out MB':>7} {'mem×':>5}")
+    print("protocol t_p=5 s, t_h=60 s, t_r=200 s, two Maxwell layers, stick plate; fixed "
+          f"dt={DT} s vs adaptive (default rtol/atol); force error ÷ peak: all / >0.1 s after "
+          "jumps")
+    head = (f"{'mesh':>8} {'dofs':>6} | {'fixed s':>7} {'steps':>6} {'fact':>4} "
+            f"{'err':>15} {'step µs':>7} {'solve µs':>8} {'mem×':>5} | {'adapt s':>7} "
+            f"{'acc':>4} {'rej':>3} {'fact':>4} {'err':>15} | reference")
     print(head)
     method = ""
     for nx, ny in sizes:
         r = run(nx, ny)
         method = r["method"]
-        print(f"{r['mesh']:>8} {r['dofs']:>9} {r['backend']:>7} {r['wall']:7.2f} "
-              f"{r['steps'] / r['wall']:8.0f} {r['solve'] * 1e6:8.1f} {r['per_step'] * 1e6:8.1f} "
-              f"{r['per_step'] / r['solve']:5.2f} {r['peak'] / 1e6:8.2f} {r['out'] / 1e6:7.2f} "
-              f"{r['peak'] / r['out']:5.2f}", flush=True)
-    print(f"peak = increase of the peak RSS over one simulation in a fresh process ({method})")
-    print("targets: 40x20 <= 2 s; step/solve ratio <= 3; peak memory <= 2x outputs")
+        e, ea = r["err"], r["err_ada"]
+        print(f"{r['mesh']:>8} {r['dofs']:>6} | {r['wall']:7.2f} {r['steps']:>6} {r['fact']:>4} "
+              f"{e[0]:7.1e}/{e[1]:7.1e} {r['per_step'] * 1e6:7.1f} {r['solve'] * 1e6:8.1f} "
+              f"{r['peak'] / r['out']:5.2f} | {r['wall_ada']:7.3f} {r['acc']:>4} {r['rej']:>3} "
+              f"{r['fact_ada']:>4} {ea[0]:7.1e}/{ea[1]:7.1e} | {r['ref']}", flush=True)
+    print(f"mem× = increase of the peak RSS over the fixed-step run ÷ its stored outputs "
+          f"({method})")
+    print("targets: adaptive 40x20 <= 0.15 s, 160x80 <= 8 s; force error vs dt=0.01 <= 1e-4")
 
 
 if __name__ == "__main__":

@@ -13,7 +13,6 @@ parameters' covariance follows by the delta method, Cov(θ) = diag(θ) Cov(log �
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats as _st
 
 
 def covariance_log(
@@ -69,7 +68,10 @@ def correlation(cov: np.ndarray) -> np.ndarray:
 
 def t_quantile(dof: int, level: float = 0.95) -> float:
     """Two-sided Student-t quantile for a ``level`` confidence interval with ``dof`` degrees."""
-    return float(_st.t.ppf(0.5 + level / 2.0, max(int(dof), 1)))
+    # imported here: scipy.stats costs 0.2-0.4 s of import, and only the fit reports need it
+    from scipy.stats import t as student_t
+
+    return float(student_t.ppf(0.5 + level / 2.0, max(int(dof), 1)))
 
 
 def information_criteria(cost: float, n: int, k: int) -> tuple[float, float]:
