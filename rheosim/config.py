@@ -149,8 +149,8 @@ class Solver(_Strict):
                              "fixed-step run); default: error-controlled steps (rtol, atol)")
     rtol: float = Field(3e-5, gt=0, lt=1e-1, description="adaptive steps: relative tolerance of "
                         "each step's local error in the displacement and in every layer force, "
-                        "against the field's largest magnitude (-); below ~1e-6 the steps "
-                        "start to resolve the elastic waves")
+                        "against the field's largest magnitude (-); steps stay above 8/ω of the "
+                        "slowest elastic wave, which they damp rather than resolve")
     atol: float = Field(1e-9, gt=0, description="adaptive steps: absolute tolerance of that "
                         "error, m of displacement (layer forces F_i as F_i/(E_i·diag M_γ))")
     output_interval: float = Field(1.0, gt=0, description="time between stored shapes, s "

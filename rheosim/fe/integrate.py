@@ -299,16 +299,47 @@ class PhaseIntegrator:
             raise ProtocolError(f"adaptive stepping failed: step {h:.3g} s below 1e-12 of the "
                                 f"phase ({self.duration:g} s); loosen solver.rtol/atol")
 
-    def run_fixed(self, n: int) -> None:
-        """n steps of h = duration/n: two start steps, then BDF2 (one factorization)."""
+    def run_fixed(self, n: int, due: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                  on_output: Callable[[PhaseIntegrator, float, float, int], None],
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """n steps of h = duration/n: two start steps (through ``on_accept``), then BDF2 with
+        one factorization in a tight loop. ``due(t_prev, t_new)`` (arrays) marks the steps that
+        need ``on_output`` (dense output); returns the BDF2 steps' (times, plate forces)."""
         h = self.duration / n
         self._start(h, 2, None)
         self.ladder.keep_only(2.0 * h / 3.0)  # drop the start systems before BDF2's (memory)
-        for i in range(len(self.points), n + 1):
-            force = self.bdf2_step(h)
-            t_prev = self.slot_time[self.points[-1]]
-            self._accept(self.t0 + self.duration * (i / n))
-            self.on_accept(self, t_prev, self.slot_time[self.points[-1]], force)
+        i0 = len(self.points)
+        times = self.t0 + self.duration * (np.arange(i0 - 1, n + 1) / n)
+        forces = np.empty(n + 1 - i0)
+        if i0 > n:
+            return times[1:], forces
+        system = self.ladder.get(2.0 * h / 3.0)
+        # slots cycle: at step k the newest point is cycle[(2+k)%4], the previous one
+        # cycle[(1+k)%4], and the new state goes to cycle[(3+k)%4]
+        cycle = [*self.points, self.spare]
+        coefs = np.zeros((4, 4))
+        for r in range(4):
+            coefs[r, cycle[(2 + r) % 4]] = 4.0 / 3.0
+            coefs[r, cycle[(1 + r) % 4]] = -1.0 / 3.0
+        targets = [self.slots[cycle[(3 + r) % 4]] for r in range(4)]
+        notify = due(times[:-1], times[1:])
+        step, flat, hat = self.kernel.step, self.flat, self.hat_flat
+        for k in range(n + 1 - i0):
+            r = k % 4
+            np.dot(coefs[r], flat, out=hat)
+            forces[k] = step(system, targets[r])
+            if notify[k]:
+                self._set_points(cycle, k, times[k + 1], h)
+                on_output(self, times[k], times[k + 1], k)
+        self._set_points(cycle, n - i0, times[-1], h)
+        self.counts.accepted += n + 1 - i0
+        return times[1:], forces
+
+    def _set_points(self, cycle: list[int], k: int, t_newest: float, h: float) -> None:
+        """Points after fixed step k: the three newest slots of the cycle, h apart."""
+        self.points[:] = [cycle[(k + 1 + j) % 4] for j in range(3)]
+        for j, slot in enumerate(self.points):
+            self.slot_time[slot] = t_newest - (2 - j) * h
 
     def run_adaptive(self, h0: float, norm: ErrorNorm, h_floor: float = 0.0) -> None:
         """Error-controlled steps D·2^(−j) to the phase end (module docstring).

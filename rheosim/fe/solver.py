@@ -251,13 +251,26 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, steps, toleran
     state = np.zeros((n_blocks, n_dof))  # [u, F_1..F_n, (E_s M_γ u), v], original ordering
     reported = [0.0]
 
-    def on_accept(integ: PhaseIntegrator, t_prev: float, t_new: float, f: float) -> None:
-        time.append(t_new)
-        force.append(f)
+    def due(t_prev: np.ndarray, t_new: np.ndarray) -> np.ndarray:
+        """Steps (t_prev, t_new] that need dense output, final_time or a progress call."""
+        if outputs.interval is None:
+            index = len(time) + np.arange(t_new.size)  # global step numbers
+            mask = (index % outputs.every == 0) | (t_new == outputs.end)
+        else:
+            mask = np.searchsorted(grid, t_prev, "right") != np.searchsorted(grid, t_new, "right")
+        mask |= (t_prev < outputs.final_time) & (outputs.final_time <= t_new)
+        if progress is not None:
+            pct = np.floor(100 * t_new / outputs.end)
+            mask |= np.diff(np.concatenate([[np.floor(100 * t_prev[0] / outputs.end)], pct])) > 0
+        return mask
+
+    def emit(integ: PhaseIntegrator, t_prev: float, t_new: float, k: int = 0) -> None:
+        """Dense output for (t_prev, t_new], the step numbered len(time) + k: stored shapes,
+        final shape, progress."""
         inv = integ.kernel.order.inv
         if outputs.interval is None:
-            due = (len(time) - 1) % outputs.every == 0 or t_new == outputs.end
-            wanted = [t_new] if due else []
+            index = len(time) + k
+            wanted = [t_new] if index % outputs.every == 0 or t_new == outputs.end else []
         else:
             i0, i1 = np.searchsorted(grid, [t_prev, t_new], side="right")
             wanted = list(grid[i0:i1])
@@ -270,6 +283,11 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, steps, toleran
                                      or t_new == outputs.end):
             reported[0] = t_new
             progress(t_new / outputs.end)
+
+    def on_accept(integ: PhaseIntegrator, t_prev: float, t_new: float, f: float) -> None:
+        emit(integ, t_prev, t_new)  # before recording: due() counts the steps recorded so far
+        time.append(t_new)
+        force.append(f)
 
     t0 = 0.0
     for ip, p in enumerate(phases):
@@ -291,7 +309,9 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, steps, toleran
         integ = PhaseIntegrator(kernel, ladder, state[:, order.perm], t0, duration, counts,
                                 on_accept)
         if steps is not None:
-            integ.run_fixed(steps[ip])
+            t_steps, f_steps = integ.run_fixed(steps[ip], due, emit)
+            time.extend(t_steps.tolist())
+            force.extend(f_steps.tolist())
         else:
             to_m = np.ones((n_blocks - 1, n_dof))
             to_m[1:] = 1.0 / (E_rows[:, None] * order.mg_diag[None, :])
