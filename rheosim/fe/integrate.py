@@ -11,7 +11,9 @@ points lie after the jump and no transient is left. Why BDF2 rather than TR-BDF2
 pair: the same order and L-stability with one solve per step instead of two or more, and one
 matrix (β = 2h/3) per step size, where TR-BDF2's two stages need two (γh/2 and the BDF2 stage).
 
-Step sizes. Steps are D·2^(−j) for a phase of duration D and change by factors of two: β = 2h/3
+Step sizes. Steps are b·2^(−j) (b: the duration of the first phase with the same constraints and
+viscosities if it divides this phase's duration D, else D; so push and hold share their
+factorizations) and change by factors of two: β = 2h/3
 (and h/3, h/6 for the start sub-steps) then takes few distinct values whose factorizations
 :class:`~rheosim.fe.stepping.SystemLadder` keeps. The history is kept at the step's spacing
 ("quasi-constant step", as in scipy's BDF): doubling uses y(t_n − 2h), a stored point, and is
@@ -387,9 +389,13 @@ class PhaseIntegrator:
                 h *= 2.0
 
     def _may_double(self, h: float, frac: float) -> bool:
-        """2h fits the ladder: three points h apart, phase time a multiple of 2h, 2h ≤ D/4."""
+        """2h fits the ladder: three points h apart, the phase time done and the duration D
+        multiples of 2h (the phase then ends exactly), 2h ≤ D/4."""
         t = self.slot_time[self.points]
         if len(t) < 3 or 2.0 * h > self.duration / 4 * (1 + 1e-12):
+            return False
+        whole = self.duration / (2.0 * h)
+        if abs(whole - round(whole)) > 1e-9 * whole:
             return False
         if not np.allclose(np.diff(t), h, rtol=1e-9, atol=0.0):
             return False

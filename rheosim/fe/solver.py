@@ -40,7 +40,6 @@ from rheosim.fe.integrate import (
     ErrorNorm,
     PhaseIntegrator,
     StepCounts,
-    lagrange_weights,
     slowest_wave,
 )
 from rheosim.fe.linsys import single_threaded_blas
@@ -98,10 +97,10 @@ class SimulationResult:
                 out[q] = np.interp(flat[q], ts, fs) if ts.size else 0.0
                 continue
             k = np.clip(np.searchsorted(ts, flat[q], side="left"), 2, ts.size - 1)  # (k−2..k]
-            vals = np.empty(k.size)
-            for i, (kk, tt) in enumerate(zip(k, flat[q], strict=True)):
-                vals[i] = lagrange_weights(ts[kk - 2 : kk + 1], tt) @ fs[kk - 2 : kk + 1]
-            out[q] = vals
+            x, (t0, t1, t2) = flat[q], (ts[k - 2], ts[k - 1], ts[k])
+            out[q] = (fs[k - 2] * (x - t1) * (x - t2) / ((t0 - t1) * (t0 - t2))
+                      + fs[k - 1] * (x - t0) * (x - t2) / ((t1 - t0) * (t1 - t2))
+                      + fs[k] * (x - t0) * (x - t1) / ((t2 - t0) * (t2 - t1)))
         out[flat <= self.time[0]] = self.plate_force[0]  # the sample at t = 0 itself
         return out.reshape(t.shape)
 
@@ -208,13 +207,19 @@ class _OutputPlan:
         return np.unique(np.append(self.interval * np.arange(n + 1), self.end))
 
 
-def _initial_step(model: ParallelModel, duration: float, rtol: float) -> float:
-    """First step of a phase, D·2^(−j) <= 0.5·√rtol·τ_min and <= D/4 (start steps are first
+def _initial_step(model: ParallelModel, duration: float, base: float, rtol: float) -> float:
+    """First step of a phase, base·2^(−j) <= 0.5·√rtol·τ_min and <= D/4 (start steps are first
     order in their error estimate, ε ~ (h/τ)², so this is near the accepted size)."""
     tau = [float(t) for m in (model.loading(), model.unloading()) for t in m.relaxation_times]
-    guess = 0.5 * np.sqrt(rtol) * min(tau) if tau else duration / 64
-    j = max(2, ceil(np.log2(duration / guess)))
-    return duration * 2.0**-j
+    guess = min(0.5 * np.sqrt(rtol) * min(tau) if tau else duration / 64, duration / 4)
+    j = max(0, ceil(np.log2(base / guess)))
+    return base * 2.0**-j
+
+
+def _ladder_base(first: float, duration: float) -> float:
+    """The step ladder's base: the family's first phase duration if it divides this one."""
+    ratio = duration / first
+    return first if ratio >= 1 and abs(ratio - round(ratio)) < 1e-9 * ratio else duration
 
 
 def _simulate(mesh, thickness, density, model, poisson, protocol, steps, tolerances, outputs,
@@ -239,6 +244,7 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, steps, toleran
     store_rows = 1 + (n_lay if store_layer_forces else 0)
     ladders: dict = {}  # SystemLadder by (attached, switch), dropped after its last phase
     wave_rate: dict = {}  # ω_min of the slowest elastic wave by (attached, switch), rad/s
+    bases: dict = {}  # step-ladder base by (attached, switch), s
     counts = StepCounts()
     grid = outputs.grid()
     ends = np.cumsum([p.duration for p in phases])
@@ -316,10 +322,11 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, steps, toleran
             to_m = np.ones((n_blocks - 1, n_dof))
             to_m[1:] = 1.0 / (E_rows[:, None] * order.mg_diag[None, :])
             rtol, atol = tolerances
-            h0 = _initial_step(model, duration, rtol)
-            if key not in wave_rate:  # slowest elastic wave of this constraint set
+            base = _ladder_base(bases.setdefault(key, duration), duration)
+            h0 = _initial_step(model, duration, base, rtol)
+            if key not in wave_rate:  # slowest elastic wave, with the start's first system
                 e_inst = float(np.sum(model.E) + model.spring)
-                wave_rate[key] = slowest_wave(ladder.get(2 * h0 / 3), e_inst)
+                wave_rate[key] = slowest_wave(ladder.get(h0 / 6.0), e_inst)
             h_floor = WAVE_DAMPING / wave_rate[key] if wave_rate[key] > 0 else 0.0
             integ.run_adaptive(h0, ErrorNorm(to_m, rtol, atol), h_floor)
         state = integ.current[:, order.inv]

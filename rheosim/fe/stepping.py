@@ -140,15 +140,16 @@ def phase_system(order: Ordering, model: ParallelModel, switch: bool, beta: floa
 class SystemLadder:
     """The factorized systems of one (ordering, viscosity set) by step coefficient β, kept LRU.
 
-    Adaptive steps are D·2^(−j) for a phase of duration D, so β takes few distinct values (a
-    ladder) and each is factorized once while it stays among the ``keep`` most recently used
-    (memory: one factor is 33 MB on 160×80). ``factorizations`` counts what was factorized.
+    Adaptive steps are b·2^(−j), so β takes few distinct values (a ladder) and each is
+    factorized once while it stays among the most recently used: at least ``keep``, more while
+    they take at most ``budget`` bytes (one factor is ~1 MB on 40×20, 33 MB on 160×80).
+    ``factorizations`` counts what was factorized.
     """
 
     def __init__(self, order: Ordering, model: ParallelModel, switch: bool, backend: str = "auto",
-                 keep: int = 4) -> None:
-        self.order, self.model, self.switch, self.backend, self.keep = (order, model, switch,
-                                                                        backend, keep)
+                 keep: int = 4, budget: float = 256e6) -> None:
+        self.order, self.model, self.switch, self.backend = order, model, switch, backend
+        self.keep, self.budget = keep, budget
         self.systems: OrderedDict[float, PhaseSystem] = OrderedDict()
         self.factorizations = 0
 
@@ -158,7 +159,12 @@ class SystemLadder:
         if system is not None:
             self.systems.move_to_end(beta)
             return system
-        while len(self.systems) >= self.keep:
+        def full() -> bool:
+            held = len(self.systems)
+            size = sum(x.factor.nbytes for x in self.systems.values()) * (held + 1) / max(held, 1)
+            return held >= self.keep and size > self.budget
+
+        while self.systems and full():
             self.systems.popitem(last=False)  # before factorizing: peak memory
         system = phase_system(self.order, self.model, self.switch, beta, self.backend)
         self.factorizations += 1
