@@ -155,6 +155,9 @@ class Solver(_Strict):
                         "error, m of displacement (layer forces F_i as F_i/(E_i·diag M_γ))")
     output_interval: float = Field(1.0, gt=0, description="time between stored shapes, s "
                                    "(dense output)")
+    force_interval: float | None = Field(None, gt=0, description="also store the plate force "
+                                         "on a uniform grid of this spacing, s (/force_grid; "
+                                         "e.g. the measured sampling interval)")
     mass: Literal["lumped", "consistent"] = Field("lumped", description="mass matrix")
 
 

@@ -7,6 +7,7 @@ Layout of a results file (float64 everywhere, a ``units`` attribute on every dat
     /mesh/triangles        (n_tri, 3)     1      node indices (int64)
     /time                  (n_steps,)     s      time of every stored plate-force sample
     /plate_force           (n_steps,)     N      plate force, positive in compression
+    /force_grid/time, /force_grid/plate_force  s, N  the force on a uniform grid (when asked)
     /output_time           (n_out,)       s      times of the stored displacements
     /displacement          (n_out, n_nodes, 2) m displacement of every node at output_time
     /shapes/initial|held|final (n_nodes, 2) m    node positions: before, end of holding, final
@@ -146,6 +147,8 @@ class Results:
     experiment_force: np.ndarray | None = None
     markers: dict[str, np.ndarray] | None = None
     attrs: dict = field(default_factory=dict)
+    force_grid_time: np.ndarray | None = None
+    force_grid: np.ndarray | None = None
 
 
 def _put(group: h5py.Group, name: str, data, units: str, description: str = "") -> None:
@@ -171,11 +174,15 @@ def write_results(path: Path | str, res: Results, config_text: str = "",
         _put(f, "mesh/triangles", res.triangles, "1", "node indices of each triangle")
         _put(f, "time", res.time, "s", "times of the plate-force samples")
         _put(f, "plate_force", res.plate_force, "N", "plate force, positive in compression")
+        if res.force_grid_time is not None:
+            _put(f, "force_grid/time", res.force_grid_time, "s", "uniform time grid")
+            _put(f, "force_grid/plate_force", res.force_grid, "N",
+                 "plate force on the grid (interpolant of the samples)")
         _put(f, "output_time", res.output_time, "s", "times of the stored displacements")
         _put(f, "displacement", res.displacement, "m", "node displacements (time, node, xy)")
         _put(f, "shapes/initial", res.initial_shape, "m", "node positions before pushing")
         _put(f, "shapes/held", res.held_shape, "m", "node positions at the end of holding")
-        _put(f, "shapes/final", res.final_shape, "m", "node positions at the end of the run")
+        _put(f, "shapes/final", res.final_shape, "m", "node positions at the final time")
         m = res.model
         _put(f, "model/E", m.get("E", ()), "Pa", "Maxwell spring moduli E_i")
         _put(f, "model/c", m.get("c", ()), "Pa*s", "Maxwell viscous moduli c_i")
@@ -224,6 +231,8 @@ def read_results(path: Path | str) -> Results:
                 markers={k: get(f"experiment/markers/{k}") for k in ("initial", "held", "final")}
                 if exp and "markers" in f["experiment"] else None,
                 attrs={k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()},
+                force_grid_time=get("force_grid/time") if "force_grid" in f else None,
+                force_grid=get("force_grid/plate_force") if "force_grid" in f else None,
             )
     except (OSError, KeyError) as exc:
         raise DataError(f"{path}: not a rheosim results file ({exc})") from None

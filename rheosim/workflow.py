@@ -275,6 +275,7 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
         markers=None if markers is None else {"initial": markers.initial, "held": markers.held,
                                               "final": markers.final},
         attrs={"material_file": str(material or "")},
+        **_force_grid(sim, loaded.config.solver.force_interval),
     )
     outputs = write_plots(plots, res) if plots is not None else []
     write_results(output, res, config_text=loaded.text, config_path=str(loaded.path))
@@ -291,6 +292,15 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
         rows.append(("force RMSE vs experiment",
                      _fmt(float(np.sqrt(np.mean((f_sim - force.force) ** 2))), "N")))
     return Summary("simulate", rows, outputs)
+
+
+def _force_grid(sim, interval: float | None) -> dict:
+    """The plate force on a uniform grid (solver.force_interval) for the results file."""
+    if interval is None:
+        return {}
+    end = float(sim.time[-1])
+    t = np.arange(0.0, end * (1 + 1e-12), interval)
+    return {"force_grid_time": t, "force_grid": sim.force_at(t)}
 
 
 def _force_at(sim, loaded: LoadedConfig) -> float:
