@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from rheosim.errors import MeshError
 from rheosim.fe.grid import contact_edges, grid_lines, plate_edges
@@ -128,7 +127,11 @@ class TriMesh:
         return np.linalg.inv(T)
 
     @cached_property
-    def _centroid_tree(self) -> cKDTree:
+    def _centroid_tree(self):
+        # imported here: scipy.spatial costs ~0.2 s of import (of a 1 s `simulate`), and only
+        # marker location needs it
+        from scipy.spatial import cKDTree
+
         return cKDTree(self.nodes[self.triangles].mean(axis=1))
 
 
