@@ -26,6 +26,8 @@ from rheosim.config import LoadedConfig
 from rheosim.errors import ConfigError
 
 MAX_STEPS = 20_000_000
+#: Adaptive runs: accepted steps per phase, generously (the paper's test takes ~120-150 a phase).
+ADAPTIVE_STEPS_PER_PHASE = 2_000
 _MB = 2**20
 
 
@@ -99,9 +101,13 @@ def estimate(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = Tru
     if steps:
         p, dt = cfg.protocol, cfg.solver.dt
         phases = [d for d in (p.push_time, p.hold_time, p.recovery_time) if d > 0]
-        n_steps = sum(max(1, ceil(d / dt - 1e-9)) for d in phases)
-        every = max(1, int(round(cfg.solver.output_interval / dt)))
-        n_out = n_steps // every + 2
+        if dt is None:  # adaptive: a few hundred steps a phase; shapes on the output grid
+            n_steps = ADAPTIVE_STEPS_PER_PHASE * len(phases)
+            n_out = int(ceil(p.end_time / cfg.solver.output_interval)) + 2
+        else:
+            n_steps = sum(max(1, ceil(d / dt - 1e-9)) for d in phases)
+            every = max(1, int(round(cfg.solver.output_interval / dt)))
+            n_out = n_steps // every + 2
     disp = 16.0 * n * n_out
     streamed = disp > stream_bytes()
     memory = 40 * _MB + (3e3 * n_dof + 8.0 * n_dof * (band + 1) if solve else 1.5e3 * n)

@@ -242,15 +242,26 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
     cfg = loaded.config
     mesh = build_mesh(loaded) if mesh is None else mesh
     model = material_model(cfg.material) if model is None else model
-    output_every = max(1, int(round(cfg.solver.output_interval / cfg.solver.dt)))
+    s = cfg.solver
+    exp = cfg.experiment
     result = simulate(
         mesh, thickness=cfg.geometry.thickness, density=cfg.material.density, model=model,
         poisson=cfg.material.poisson if poisson is None else poisson,
-        protocol=build_protocol(loaded), dt=cfg.solver.dt,
-        output_every=output_every, mass=cfg.solver.mass, progress=progress,
+        protocol=build_protocol(loaded), dt=s.dt, rtol=s.rtol, atol=s.atol,
+        output_interval=s.output_interval, mass=s.mass, progress=progress,
+        final_time=_final_time(loaded, exp.final_time if exp is not None else None),
         **({} if sink is None else {"displacement_sink": sink}),
     )
     return mesh, result, model
+
+
+def _final_time(loaded: LoadedConfig, final_time: float | None) -> float | None:
+    """experiment.final_time, checked against the protocol's end (None: the end)."""
+    end = loaded.config.protocol.end_time
+    if final_time is not None and final_time > end * (1 + 1e-12):
+        raise ConfigError(f"{loaded.where(('experiment', 'final_time'))}: final_time = "
+                          f"{final_time:g} s is after the end of the protocol ({end:g} s)")
+    return None if final_time is None else min(final_time, end)
 
 
 def protocol_attrs(loaded: LoadedConfig) -> dict:
@@ -344,7 +355,7 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
                 experiment_force=None if force is None else force.force,
                 markers=None if markers is None else {
                     "initial": markers.initial, "held": markers.held, "final": markers.final},
-                attrs=attrs,
+                attrs=attrs, **_force_grid(sim, loaded.config.solver.force_interval),
             )
             write_results_into(f, res, config_path=str(loaded.path))
         if plot_dir is not None:
@@ -352,7 +363,7 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     outputs = [Path(output)] + ([Path(plots) / n for n in PLOT_NAMES] if plots else [])
     top = np.max(mesh.nodes[:, 1])
     rows = [("nodes / triangles", f"{mesh.n_nodes} / {mesh.n_elements}"),
-            ("time steps", str(len(sim.time) - 1)),
+            ("time steps (rejected)", f"{sim.counts.accepted} ({sim.counts.rejected})"),
             ("peak plate force", _fmt(float(np.max(sim.plate_force)), "N")),
             ("force at end of hold", _fmt(_force_at(sim, loaded), "N")),
             ("residual depth (top, final)",
@@ -362,14 +373,23 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
                      f"{size.memory / 2**20:.4g} MB"
                      + (" (displacements streamed to the file)" if size.streamed else "")))
     if force is not None:
-        f_sim = np.interp(force.time, sim.time, sim.plate_force)
+        f_sim = sim.force_at(force.time)  # the force's own interpolant, not a chord
         rows.append(("force RMSE vs experiment",
                      _fmt(float(np.sqrt(np.mean((f_sim - force.force) ** 2))), "N")))
     return Summary("simulate", rows, outputs)
+
+
+def _force_grid(sim, interval: float | None) -> dict:
+    """The plate force on a uniform grid (solver.force_interval) for the results file."""
+    if interval is None:
+        return {}
+    end = float(sim.time[-1])
+    t = np.arange(0.0, end * (1 + 1e-12), interval)
+    return {"force_grid_time": t, "force_grid": sim.force_at(t)}
 
 
 def _force_at(sim, loaded: LoadedConfig) -> float:
     p = loaded.config.protocol
     # just before the release: at t_p + t_h itself the stored sample may already be unloaded
     t = (p.push_time + p.hold_time) * (1 - 1e-9)
-    return float(np.interp(t, sim.time, sim.plate_force))
+    return float(sim.force_at(np.array([t]))[0])

@@ -21,7 +21,7 @@ runner = CliRunner()
 CLAY = ROOT / "configs" / "clay.yaml"
 TINY = ["--set", "solver.dt=0.25", "--set", "fit.starts=2", "--set", "geometry.mesh.nx=8",
         "--set", "geometry.mesh.ny=4", "--set", "protocol.hold_time=10",
-        "--set", "protocol.recovery_time=10", "-q"]
+        "--set", "protocol.recovery_time=10", "--set", "experiment.final_time=25", "-q"]
 
 
 def invoke(args: list, env: dict | None = None) -> tuple[int, str]:
@@ -139,9 +139,9 @@ def test_repeated_csv_column(lab: Path) -> None:
 
 def test_repeated_yaml_key(lab: Path) -> None:
     cfg = lab / "clay.yaml"
-    cfg.write_text(cfg.read_text().replace("  dt: 0.05", "  dt: 0.05\n  dt: 0.5"))
+    cfg.write_text(cfg.read_text().replace("  mass: lumped", "  mass: lumped\n  mass: consistent"))
     err = _simulate_error(cfg)
-    assert f"{cfg}:" in err and "solver.dt: key repeated (first on line" in err
+    assert f"{cfg}:" in err and "solver.mass: key repeated (first on line" in err
 
 
 def test_octal_looking_integer(lab: Path) -> None:

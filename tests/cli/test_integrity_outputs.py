@@ -26,7 +26,7 @@ runner = CliRunner()
 CLAY = ROOT / "configs" / "clay.yaml"
 TINY = ["--set", "solver.dt=0.25", "--set", "fit.starts=2", "--set", "geometry.mesh.nx=8",
         "--set", "geometry.mesh.ny=4", "--set", "protocol.hold_time=10",
-        "--set", "protocol.recovery_time=10", "-q"]
+        "--set", "protocol.recovery_time=10", "--set", "experiment.final_time=25", "-q"]
 
 
 def snapshot(folder: Path) -> dict[str, tuple[str, int]]:
