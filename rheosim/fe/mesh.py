@@ -275,6 +275,10 @@ def node_sets(
     )
 
 
+#: Up to this many point × element pairs, points are located by testing every element.
+BRUTE_FORCE_PAIRS = 400_000
+
+
 def locate_points_or_none(
     mesh: TriMesh, points: np.ndarray, tol: float = 1e-9
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -301,6 +305,17 @@ def locate_points_or_none(
     elem = np.full(m, -1, dtype=np.int64)
     bary = np.zeros((m, 3))
     if m == 0:
+        return elem, bary
+    if m * mesh.n_elements <= BRUTE_FORCE_PAIRS:
+        # few points (markers): test every element at once, without building the KD-tree
+        # (scipy.spatial's import alone is ~0.2 s of a 1 s command)
+        lam = _barycentric(mesh, pts[:, None, :], np.broadcast_to(np.arange(mesh.n_elements),
+                                                                  (m, mesh.n_elements)))
+        score = lam.min(axis=2)
+        best = np.argmax(score, axis=1)
+        ok = score[np.arange(m), best] >= -tol
+        elem[ok] = best[ok]
+        bary[ok] = lam[np.arange(m)[ok], best[ok]]
         return elem, bary
     k = min(mesh.n_elements, 12)
     _, cand = mesh._centroid_tree.query(pts, k=k)

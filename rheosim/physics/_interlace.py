@@ -22,7 +22,14 @@ six decades give coefficients over 36).
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import brentq
+
+
+def _brentq(*args, **kwargs):
+    """scipy.optimize.brentq, imported when a conversion needs it (~0.1 s of import that every
+    command would otherwise pay through ``rheosim.physics``)."""
+    from scipy.optimize import brentq
+
+    return brentq(*args, **kwargs)
 
 _RTOL = 4.0 * np.finfo(float).eps
 # Relative separation under which two poles are treated as one (pole-zero cancellation).
@@ -77,7 +84,7 @@ def interlaced_roots(p: np.ndarray, w: np.ndarray, constant: float = 0.0) -> np.
             return (-wlo * (hi - x) + whi * (x - lo)
                     + (x - lo) * (hi - x) * (constant + np.sum(wo / (po - x))))
 
-        roots.append(brentq(h, lo, hi, xtol=1e-300, rtol=_RTOL, maxiter=500))
+        roots.append(_brentq(h, lo, hi, xtol=1e-300, rtol=_RTOL, maxiter=500))
     if constant > 0.0 and m > 0:
         lo = p[-1]
         hi = lo + 2.0 * np.sum(w) / constant   # φ(hi) >= C/2 > 0 (module docstring)
@@ -86,7 +93,7 @@ def interlaced_roots(p: np.ndarray, w: np.ndarray, constant: float = 0.0) -> np.
         def h_last(x):
             return -wlo + (x - lo) * (constant + np.sum(wo / (po - x)))
 
-        roots.append(brentq(h_last, lo, hi, xtol=1e-300, rtol=_RTOL, maxiter=500))
+        roots.append(_brentq(h_last, lo, hi, xtol=1e-300, rtol=_RTOL, maxiter=500))
     return np.asarray(roots, dtype=float)
 
 
