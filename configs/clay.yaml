@@ -26,7 +26,7 @@ protocol:
   recovery_time: 200.0  # s
 
 solver:
-  rtol: 3.0e-5       # error-controlled steps (set dt: s for fixed steps)
+  rtol: 1.0e-5       # error-controlled steps (set dt: s for fixed steps)
   output_interval: 1.0  # s
   mass: lumped
 

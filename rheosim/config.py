@@ -147,7 +147,7 @@ class Protocol(_Strict):
 class Solver(_Strict):
     dt: float | None = Field(None, gt=0, description="fixed time step, s (default: "
                              "error-controlled steps, rtol/atol)")
-    rtol: float = Field(3e-5, gt=0, lt=1e-1, description="adaptive steps: relative tolerance of "
+    rtol: float = Field(1e-5, gt=0, lt=1e-1, description="adaptive steps: relative tolerance of "
                         "each step's local error in the displacement and in every layer force, "
                         "against the field's largest magnitude (-); steps stay above 8/ω of the "
                         "slowest elastic wave, which they damp rather than resolve")

@@ -58,7 +58,7 @@ from rheosim.errors import ProtocolError
 from rheosim.fe.stepping import PhaseSystem, StepKernel, SystemLadder
 
 #: default relative tolerance of the local error, per field (displacement, layer forces)
-DEFAULT_RTOL = 3e-5
+DEFAULT_RTOL = 1e-5
 #: default absolute tolerance of the local error in m (displacement and layer-force images)
 DEFAULT_ATOL = 1e-9
 SAFETY = 0.9

@@ -41,9 +41,9 @@ BAD = {
     "zero modulus": ("c: 1.3291e7", "c: 0", ["material.branches[0].c", "> 0", ":17:"]),
     "gamma zero": ("poisson: 0.2902", "poisson: 0", ["material.poisson", "> 0"]),
     "gamma half": ("poisson: 0.2902", "poisson: 0.5", ["material.poisson", "< 0.5"]),
-    "dt zero": ("rtol: 3.0e-5", "dt: 0", ["solver.dt", "> 0", ":29:"]),
-    "dt negative": ("rtol: 3.0e-5", "dt: -0.01", ["solver.dt", "> 0"]),
-    "rtol zero": ("rtol: 3.0e-5", "rtol: 0", ["solver.rtol", "> 0", ":29:"]),
+    "dt zero": ("rtol: 1.0e-5", "dt: 0", ["solver.dt", "> 0", ":29:"]),
+    "dt negative": ("rtol: 1.0e-5", "dt: -0.01", ["solver.dt", "> 0"]),
+    "rtol zero": ("rtol: 1.0e-5", "rtol: 0", ["solver.rtol", "> 0", ":29:"]),
     "plate wider": ("{width: 0.02, center: 0.03", "{width: 0.08, center: 0.03",
                     ["protocol.plate.width", "geometry.width", "wider than the body"]),
     "plate off body": ("center: 0.03", "center: 0.055", ["protocol.plate.center", "off the body"]),
@@ -53,14 +53,14 @@ BAD = {
                                                      "'glue'"]),
     "branch field": ("{type: maxwell, E: 3.1753e4, c: 1.3291e7}", "{type: dashpot, E: 1, c: 2}",
                      ["material.branches[0]", "takes no 'E'"]),
-    "missing section": ("solver:\n  rtol: 3.0e-5       # error-controlled steps (set dt: s for "
+    "missing section": ("solver:\n  rtol: 1.0e-5       # error-controlled steps (set dt: s for "
                         "fixed steps)\n  output_interval: 1.0  # s\n"
                         "  mass: lumped\n", "", ["solver: missing required section"]),
     "text for number": ("width: 0.06", "width: six", ["geometry.width", "a number", "'six'"]),
     # YAML's .inf/.nan are floats to pydantic: the schema must refuse them with file:line: path
     "infinite modulus": ("E: 7.2168e4", "E: .inf", ["material.branches[1].E",
                                                     "a finite number", ":18:", "got inf"]),
-    "nan step": ("rtol: 3.0e-5", "dt: .nan", ["solver.dt", "a finite number", ":29:"]),
+    "nan step": ("rtol: 1.0e-5", "dt: .nan", ["solver.dt", "a finite number", ":29:"]),
     "infinite bound in a list": ("starts: 16",
                                  "starts: 16\n  bounds: {relaxation_time: [1.0, .inf]}",
                                  ["fit.bounds.relaxation_time[1]", "a finite number"]),

@@ -104,7 +104,7 @@ def test_adaptive_force_and_residual_shape_match_eqs_31_32_34(closed_form_settin
     expected = s["qs"].model_residual_shape(model, s["gamma"], V, s["tp"], s["th"])
     depth = np.abs(expected[:, 1]).max()
     assert np.abs(res.final_shape - res.initial_shape - expected).max() < 1e-3 * depth
-    assert res.counts.accepted < 400
+    assert res.counts.accepted < 600  # ~440 at the default rtol = 1e-5 (26,500 at dt = 0.01)
 
 
 def test_homogeneous_compression_adaptive():
