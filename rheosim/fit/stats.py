@@ -68,10 +68,11 @@ def correlation(cov: np.ndarray) -> np.ndarray:
 
 def t_quantile(dof: int, level: float = 0.95) -> float:
     """Two-sided Student-t quantile for a ``level`` confidence interval with ``dof`` degrees."""
-    # imported here: scipy.stats costs 0.2-0.4 s of import, and only the fit reports need it
-    from scipy.stats import t as student_t
+    # scipy.special's inverse Student-t CDF: the same numbers as scipy.stats.t.ppf without
+    # importing scipy.stats (0.6 s of a 3 s fit-shape process)
+    from scipy.special import stdtrit
 
-    return float(student_t.ppf(0.5 + level / 2.0, max(int(dof), 1)))
+    return float(stdtrit(max(int(dof), 1), 0.5 + level / 2.0))
 
 
 def information_criteria(cost: float, n: int, k: int) -> tuple[float, float]:

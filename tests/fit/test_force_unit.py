@@ -149,3 +149,14 @@ def test_input_errors():
         F.fit_force(TIME, y, G, SPEED, T_P, T_H, bounds=(10.0, 1.0))
     with pytest.raises(FitError, match="g must be"):
         F.fit_force(TIME, y, 0.0, SPEED, T_P, T_H)
+
+
+def test_t_quantile_equals_scipy_stats():
+    """stats.t_quantile (scipy.special.stdtrit, no scipy.stats import) vs scipy.stats.t.ppf."""
+    from scipy.stats import t as student_t
+
+    from rheosim.fit.stats import t_quantile
+
+    for dof in (1, 2, 7, 40, 5000):
+        assert t_quantile(dof) == pytest.approx(student_t.ppf(0.975, dof), rel=1e-12)
+    assert t_quantile(10, 0.9) == pytest.approx(student_t.ppf(0.95, 10), rel=1e-12)
