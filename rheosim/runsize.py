@@ -44,15 +44,22 @@ class RunSize:
     seconds: float  # a lower bound of the stepping time (README's per-step figures)
 
 
+def _megabytes_from_env(name: str) -> float | None:
+    """Bytes from an environment variable in MB (None when unset; ConfigError when not a number)."""
+    env = os.environ.get(name)
+    if not env:
+        return None
+    try:
+        return float(env) * _MB
+    except ValueError:
+        raise ConfigError(f"{name}={env[:30]!r}: expected a number of megabytes") from None
+
+
 def memory_limit() -> float:
     """Bytes a run may use: RHEOSIM_MAX_MEMORY_MB, else half the physical memory."""
-    env = os.environ.get("RHEOSIM_MAX_MEMORY_MB")
-    if env:
-        try:
-            return float(env) * _MB
-        except ValueError:
-            raise ConfigError(f"RHEOSIM_MAX_MEMORY_MB={env[:30]!r}: expected a number of "
-                              "megabytes") from None
+    env = _megabytes_from_env("RHEOSIM_MAX_MEMORY_MB")
+    if env is not None:
+        return env
     try:
         return 0.5 * os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     except (ValueError, OSError, AttributeError):
@@ -62,13 +69,9 @@ def memory_limit() -> float:
 def stream_bytes() -> float:
     """Displacements above this size are streamed to the file (RHEOSIM_STREAM_MB, else 256 MB
     or a quarter of the memory limit, whichever is smaller)."""
-    env = os.environ.get("RHEOSIM_STREAM_MB")
-    if env:
-        try:
-            return float(env) * _MB
-        except ValueError:
-            raise ConfigError(f"RHEOSIM_STREAM_MB={env[:30]!r}: expected a number of "
-                              "megabytes") from None
+    env = _megabytes_from_env("RHEOSIM_STREAM_MB")
+    if env is not None:
+        return env
     return min(256.0 * _MB, memory_limit() / 4)
 
 
