@@ -25,7 +25,7 @@ TOLERANCE_NOISE_FACTOR = 5.0
 WARN_NOISE_FACTOR = 3.0
 #: Before the noise is known (reading the data): markers farther outside than this fraction of
 #: the body's smaller side are refused at once (a unit or coordinate mistake, not noise).
-GROSS_FRACTION = 0.02
+GROSS_FRACTION = 0.05
 
 
 def _positions(values, name: str) -> np.ndarray:

@@ -183,7 +183,7 @@ def test_outline_markers_outside_the_body_through_the_cli(tmp_path) -> None:
     assert "projected onto the outline" in r.stdout
     lines = (data / "markers.csv").read_text().splitlines()
     x0, y0, *rest = lines[3].split(",")  # row 3 of the file: the 3rd top-surface marker
-    for lift, where in ((2e-4, "projection tolerance"), (1e-3, "0.02 of the body")):
+    for lift, where in ((2e-4, "projection tolerance"), (2e-3, "0.05 of the body")):
         bad = [*lines[:3], ",".join([x0, f"{0.02 + lift:.7e}", *rest]), *lines[4:]]
         (data / "markers.csv").write_text("\n".join(bad) + "\n")
         out.unlink(missing_ok=True)
@@ -193,7 +193,7 @@ def test_outline_markers_outside_the_body_through_the_cli(tmp_path) -> None:
         assert err.count("\n") == 0 and "markers.csv:4: columns x0,y0" in err, err
         assert f"{lift:.3g} m outside the body" in err and where in err, err
         assert "experiment.marker_tolerance" in err and not out.exists()
-    edited(cfg, "final_time: 265.0", "final_time: 265.0\n  marker_tolerance: 2.0e-3")
+    edited(cfg, "final_time: 265.0", "final_time: 265.0\n  marker_tolerance: 3.0e-3")
     r = runner.invoke(app, ["fit-shape", str(cfg), "-o", str(out), *fast])
     assert r.exit_code == 0, r.output  # an explicit tolerance admits it, with a warning
     assert "projected" in " ".join(yaml.safe_load(out.read_text())["fit"]["warnings"])
