@@ -97,7 +97,13 @@ def force_fit_warnings(ff, time: np.ndarray, bounds: tuple[float, float] | None,
             break
     r2 = float(ff.r_squared)
     if not math.isfinite(r2) or r2 < 0.5:
-        out.append(f"R² = {r2:.3g}: the model does not explain the force (a degenerate fit)")
+        if ff.viscosity_sum is not None:  # Σc fixed: the force-shape contradiction of §V
+            out.append(f"R² = {r2:.3g}: with Σc fixed to {ff.viscosity_sum:.4g} Pa·s the linear "
+                       "model cannot explain the force (the paper's force–shape contradiction, "
+                       "§V; a dual-moduli fit can do both)")
+        else:
+            out.append(f"R² = {r2:.3g}: the model does not explain the force (a degenerate "
+                       "fit)")
     se = np.asarray(ff.standard_errors, dtype=float)
     undetermined = [n for n, v, s in zip(names, values, se, strict=True)
                     if not math.isfinite(s) or s > 10 * abs(v)]
