@@ -11,13 +11,16 @@ import time
 import numpy as np
 
 from rheosim.fe.mesh import rectangle_mesh
+from rheosim.fe.protocol import push_hold_release
 from rheosim.fe.quasistatic import QuasiStatic, residual_scale
 from rheosim.fit.force import fit_force, surrogate_force
 from rheosim.fit.markers import MarkerData, marker_operator
+from rheosim.fit.options import FitOptions, ShapeOptions
 from rheosim.fit.shape import fit_shape
 from rheosim.physics.models import ParallelModel
 
 V, T_P, T_H = 1e-3, 5.0, 60.0
+PROTOCOL = push_hold_release(V, T_P, T_H, 1.0, 1.0, 0.5)  # the fits read V, t_p, t_h
 SWEETS = ParallelModel(E=(1.0553e4, 3.7340e4), c=(1.3212e7, 1.1602e5))  # Table I, sweets set 1
 
 
@@ -28,13 +31,14 @@ def bench_force(repeats: int = 15) -> None:
     f = surrogate_force(SWEETS, t, g, V, T_P)
     y = f + 0.005 * f.max() * np.random.default_rng(0).standard_normal(t.size)
     fixed = 0.8 * SWEETS.viscosity_sum  # binding, as the paper's Σc from the shape
-    fit_force(t, y, g, V, T_P, T_H)  # warm-up (imports, caches)
+    fit_force(t, y, g, PROTOCOL)  # warm-up (imports, caches)
     for label, vs in (("free", None), ("Σc fixed", fixed)):
         for n_starts in (8, 16):
             times, cpu, fit = [], [], None
             for _ in range(repeats):
                 t0, c0 = time.perf_counter(), time.process_time()
-                fit = fit_force(t, y, g, V, T_P, T_H, viscosity_sum=vs, n_starts=n_starts)
+                fit = fit_force(t, y, g, PROTOCOL, options=FitOptions(n_starts=n_starts),
+                                viscosity_sum=vs)
                 times.append(time.perf_counter() - t0)
                 cpu.append(time.process_time() - c0)
             # CPU time too: on a shared, loaded machine the wall time says more about the load.
@@ -74,7 +78,7 @@ def bench_shape(nx: int = 40, ny: int = 20, repeats: int = 3) -> None:
             t0, c0 = time.perf_counter(), time.process_time()
             quasi = QuasiStatic.build(mesh, 0.03, 0.02, 0.03)  # fresh: no cached solves
             t1 = time.perf_counter()
-            fit = fit_shape(quasi, md, tt, f, V, T_P, T_H, mesh=mode)
+            fit = fit_shape(quasi, md, tt, f, PROTOCOL, ShapeOptions(mesh=mode))
             t2 = time.perf_counter()
             builds.append(t1 - t0)
             fits.append(t2 - t1)

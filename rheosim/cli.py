@@ -272,12 +272,12 @@ def fit_force_cmd(
     is checked by an FE re-simulation (unless --no-check); its force and shape errors are in the
     fit file. --compare-layers adds the layer-count comparison (AIC/BIC of n = 1..4).
     """
-    from rheosim.workflow_fit import run_fit_force
+    from rheosim.workflow_fit import ForceRequest, run_fit_force
 
-    _run(lambda progress: run_fit_force(config, output, shape_fit, viscosity_sum, layers,
-                                        dual_moduli, free, overrides or (), progress,
-                                        selfcheck=not no_check,
-                                        compare_layers=compare_layers),
+    request = ForceRequest(viscosity_sum=viscosity_sum, layers=layers, dual_moduli=dual_moduli,
+                           free=free, selfcheck=not no_check, compare_layers=compare_layers)
+    _run(lambda progress: run_fit_force(config, output, shape_fit, request, overrides or (),
+                                        progress),
          quiet, "fitting the force")
 
 

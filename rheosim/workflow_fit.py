@@ -19,6 +19,7 @@ Fit files are YAML with a ``material:`` block that a config can use as is (``sim
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -39,11 +40,11 @@ from rheosim.workflow import (
     Summary,
     _fmt,
     build_mesh,
+    build_protocol,
     check_mesh_size,
     input_files,
     load_experiment,
     marker_error,
-    plate_center,
 )
 
 MAX_SELECT_LAYERS = 4
@@ -58,7 +59,7 @@ SELFCHECK_SKIPPED = ("skipped (--no-check): the fitted model was not re-simulate
 
 
 def _prepare(loaded: LoadedConfig, need_markers: bool):
-    """Mesh, quasi-static solver, force data and (fit-layer) marker data of a config."""
+    """Mesh, the test's protocol, quasi-static solver, force data and (fit-layer) marker data."""
     from rheosim.fe.quasistatic import QuasiStatic
     from rheosim.fit.markers import MarkerData
 
@@ -67,8 +68,9 @@ def _prepare(loaded: LoadedConfig, need_markers: bool):
     check_mesh_size(loaded, mesh, steps=False, refine=2 if cfg.fit.mesh == "continuum" else 0)
     force, markers = load_experiment(loaded, mesh, need_force=True, need_markers=need_markers)
     p = cfg.protocol
-    quasi = QuasiStatic.build(mesh, cfg.geometry.thickness, p.plate.width, plate_center(loaded),
-                              p.plate.contact, p.floor)
+    protocol = build_protocol(loaded)
+    quasi = QuasiStatic.build(mesh, cfg.geometry.thickness, protocol.plate_width,
+                              protocol.plate_center, protocol.contact, protocol.floor)
     fit_markers = None
     if markers is not None:
         t_final = cfg.experiment.final_time if cfg.experiment.final_time is not None \
@@ -79,7 +81,19 @@ def _prepare(loaded: LoadedConfig, need_markers: bool):
                               f"must be measured after release (t_p + t_h = "
                               f"{p.push_time + p.hold_time:g} s), got {t_final:g} s")
         fit_markers = MarkerData(markers.initial, markers.held, markers.final, final_time=tau)
-    return mesh, quasi, force, fit_markers
+    return _Prepared(mesh, protocol, quasi, force, fit_markers)
+
+
+@dataclass(frozen=True, eq=False)
+class _Prepared:
+    """What the fit commands read from a config: mesh, protocol (resolved once, by
+    ``rheosim.workflow.build_protocol``), quasi-static solver, force and marker data."""
+
+    mesh: object
+    protocol: object
+    quasi: object
+    force: object
+    markers: object
 
 
 def _header(loaded: LoadedConfig, kind: str) -> dict:
@@ -87,18 +101,23 @@ def _header(loaded: LoadedConfig, kind: str) -> dict:
             "created": datetime.now(UTC).isoformat(timespec="seconds")}
 
 
-def _force_fit(loaded: LoadedConfig, force, g: float, layers: int, viscosity_sum=None,
-               g_se: float = 0.0, shape=None, g_mesh_se: float = 0.0):
-    """Eq. 33 fit with the config's fit options; ``g_se`` propagates γ's uncertainty and
-    ``shape`` (the ShapeFit g came from) carries its mesh check and warnings into the result."""
-    from rheosim.fit.force import fit_force
+def fit_options(loaded: LoadedConfig, layers: int):
+    """The config's force-fit options (``rheosim.fit.options.FitOptions``) with n layers."""
+    from rheosim.fit.options import FitOptions
 
-    cfg = loaded.config
-    p, f = cfg.protocol, cfg.fit
-    return fit_force(force.time, force.force, g, p.speed, p.push_time, p.hold_time,
-                     n_layers=layers, dashpot=f.dashpot, viscosity_sum=viscosity_sum,
-                     seed=f.seed, n_starts=f.starts, bounds=f.bounds.relaxation_time,
-                     g_se=g_se, shape=shape, g_mesh_se=g_mesh_se)
+    f = loaded.config.fit
+    return FitOptions(n_layers=layers, dashpot=f.dashpot, seed=f.seed, n_starts=f.starts,
+                      bounds=f.bounds.relaxation_time)
+
+
+def _force_fit(prep: _Prepared, options, g: float, viscosity_sum=None, shape=None, errors=None):
+    """Eq. 33 fit with the config's fit options; ``errors`` (ForceErrors) propagates γ's
+    uncertainty and ``shape`` (the ShapeFit g came from) carries its mesh check and warnings
+    into the result."""
+    from rheosim.fit.force import ForceErrors, fit_force
+
+    return fit_force(prep.force.time, prep.force.force, g, prep.protocol, options, viscosity_sum,
+                     shape=shape, errors=ForceErrors() if errors is None else errors)
 
 
 def _plate_force_factor(quasi, gamma: float, shape, mesh: str) -> tuple[float, float]:
@@ -242,6 +261,7 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
     The final shape is usually measured before recovery is complete; the finite-time correction
     uses the recovery curve of a free force fit (``fit.layers`` layers, at the fitted γ).
     """
+    from rheosim.fit.options import ShapeOptions
     from rheosim.fit.shape import correct_viscosity_sum, fit_shape
 
     loaded = load_config(config, overrides)
@@ -249,18 +269,18 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
     cfg = loaded.config
     refine = 2 if cfg.fit.mesh == "continuum" else 1  # the levels / the as-given mesh check
     check_mesh_size(loaded, None, steps=False, refine=refine)
-    mesh, quasi, force, markers = _prepare(loaded, need_markers=True)
-    p = cfg.protocol
+    prep = _prepare(loaded, need_markers=True)
+    force, protocol = prep.force, prep.protocol
+    options = ShapeOptions(poisson_bounds=cfg.fit.bounds.poisson, mesh=cfg.fit.mesh,
+                           marker_tolerance=cfg.experiment.marker_tolerance)
     try:
-        shape = fit_shape(quasi, markers, force.time, force.force, p.speed, p.push_time,
-                          p.hold_time, poisson_bounds=cfg.fit.bounds.poisson, mesh=cfg.fit.mesh,
-                          marker_tolerance=cfg.experiment.marker_tolerance)
+        shape = fit_shape(prep.quasi, prep.markers, force.time, force.force, protocol, options)
     except MarkerOutsideError as exc:
         raise marker_error(_marker_file(loaded), exc) from None
     if progress:
         progress(0.5)
-    recovery = _force_fit(loaded, force, shape.g, cfg.fit.layers, shape=shape)
-    shape = correct_viscosity_sum(shape, recovery.model, p.push_time, p.hold_time,
+    recovery = _force_fit(prep, fit_options(loaded, cfg.fit.layers), shape.g, shape=shape)
+    shape = correct_viscosity_sum(shape, recovery.model, protocol.push_time, protocol.hold_time,
                                   recovery_fit=recovery)
     if progress:
         progress(1.0)
@@ -351,144 +371,198 @@ def resolve_mode(config_mode: str, shape_fit: Path | None, viscosity_sum: float 
     return "viscosity-sum" if shape_fit is not None else "free"
 
 
+@dataclass(frozen=True)
+class ForceRequest:
+    """The command-line choices of ``rheosim fit-force`` (see :func:`run_fit_force`)."""
+
+    viscosity_sum: float | None = None
+    layers: int | None = None
+    dual_moduli: bool = False
+    free: bool = False
+    selfcheck: bool = True
+    compare_layers: bool = False
+
+
+@dataclass(eq=False)
+class _ForceRun:
+    """One fit-force run: the config, its prepared data, the shape fit, mode, n, γ and g."""
+
+    loaded: LoadedConfig
+    prep: _Prepared
+    shape: object
+    mode: str
+    n: int
+    gamma: float
+    g: float
+    g_mesh_se: float
+    g_se: float
+
+
 @recording_numeric_warnings
 @naming_the_config
 def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str | None = None,
-                  viscosity_sum: float | None = None, layers: int | None = None,
-                  dual_moduli: bool = False, free: bool = False, overrides: Sequence[str] = (),
-                  progress: Progress = None, selfcheck: bool = True,
-                  compare_layers: bool = False) -> Summary:
+                  request: ForceRequest = ForceRequest(), overrides: Sequence[str] = (),
+                  progress: Progress = None) -> Summary:
     """``rheosim fit-force``: E_i, c_i from the plate force (Eqs. 31-33), as in Table I/II.
 
     Modes: free (Table I, first set); viscosity-sum (Σc fixed, from ``shape_fit`` or
-    ``viscosity_sum``: Table I, second set); dual (free loading fit, then c_i − α_i from the
-    residual shape: Table II); joint (force and residual shape with ``fit.weights``).
+    ``request.viscosity_sum``: Table I, second set); dual (free loading fit, then c_i − α_i from
+    the residual shape: Table II); joint (force and residual shape with ``fit.weights``).
     γ comes from ``shape_fit`` when given, else from the config's ``material.poisson``.
-    ``selfcheck`` (CLI: on unless ``--no-check``): FE re-simulation of the fitted model; when
-    off, ``fit.selfcheck`` is null and ``fit.selfcheck_skipped`` says so. ``compare_layers``
-    (CLI ``--compare-layers``, off by default: the n = 3, 4 fits are over-parametrised and cost
-    ~1.5 s): free fits with n = 1..``MAX_SELECT_LAYERS`` and their AIC/BIC in
-    ``fit.layer_selection``, in any mode.
+    ``request.selfcheck`` (CLI: on unless ``--no-check``): FE re-simulation of the fitted model;
+    when off, ``fit.selfcheck`` is null and ``fit.selfcheck_skipped`` says so.
+    ``request.compare_layers`` (CLI ``--compare-layers``, off by default: the n = 3, 4 fits are
+    over-parametrised and cost ~1.5 s): free fits with n = 1..``MAX_SELECT_LAYERS`` and their
+    AIC/BIC in ``fit.layer_selection``, in any mode.
     """
-    from rheosim.fit.force import select_layers
-
     loaded = load_config(config, overrides)
     check_output_file(output, "--output", input_files(loaded, shape_fit))
-    check_mesh_size(loaded, None, steps=selfcheck)
+    check_mesh_size(loaded, None, steps=request.selfcheck)
     check_shape_fit_experiment(loaded, shape_fit)
+    run = _force_run(loaded, shape_fit, request)
     cfg = loaded.config
-    mode = resolve_mode(cfg.fit.mode, None if shape_fit is None else Path(shape_fit),
-                        viscosity_sum, dual_moduli, free)
-    n = cfg.fit.layers if layers is None else int(layers)
-    if not 1 <= n <= 6:
-        raise ConfigError(f"--layers {n}: expected 1..6 Maxwell layers")
-    if viscosity_sum is not None and not (np.isfinite(viscosity_sum) and viscosity_sum > 0):
-        raise ConfigError(f"--viscosity-sum {viscosity_sum}: expected a positive Σc in Pa·s")
-    shape = _shape_from_file(shape_fit) if shape_fit is not None else None
-    needs_shape = mode in ("dual", "joint") or (mode == "viscosity-sum" and viscosity_sum is None)
-    if needs_shape and shape is None:
-        raise ConfigError(f"fit mode '{mode}' needs the residual shape: give --shape-fit "
-                          "shape_fit.yaml (from 'rheosim fit-shape')"
-                          + (" or --viscosity-sum VALUE" if mode == "viscosity-sum" else ""))
-    mesh, quasi, force, markers = _prepare(loaded, need_markers=False)  # markers if given
-    p = cfg.protocol
-    gamma = shape.poisson if shape is not None else cfg.material.poisson
-    g, g_mesh_se = _plate_force_factor(quasi, gamma, shape, cfg.fit.mesh)
-    g_se = float(shape.g_se) if shape is not None else 0.0  # γ given in the config: exact
-    fit: dict = {**_header(loaded, "force"), "mode": mode, "poisson": float(gamma),
-                 "poisson_source": str(shape_fit) if shape is not None else "config"}
-    if mode == "viscosity-sum" and viscosity_sum is not None:
-        ff = _force_fit(loaded, force, g, n, viscosity_sum, g_se, g_mesh_se=g_mesh_se)
-    elif mode == "viscosity-sum":
-        from rheosim.fit.pipeline import fit_force_with_shape
-
-        # Σc of the shape fit was corrected for the finite measurement time with a free fit's
-        # recovery curve; the constrained model recovers differently: this iterates the two
-        f = cfg.fit
-        ff = fit_force_with_shape(force.time, force.force, shape, p.speed, p.push_time,
-                                  p.hold_time, n_layers=n, dashpot=f.dashpot, seed=f.seed,
-                                  n_starts=f.starts, bounds=f.bounds.relaxation_time)
-    else:
-        ff = _force_fit(loaded, force, g, n, g_se=g_se, shape=shape, g_mesh_se=g_mesh_se)
-    model = ff.model
-    if mode == "viscosity-sum":
+    fit: dict = {**_header(loaded, "force"), "mode": run.mode, "poisson": float(run.gamma),
+                 "poisson_source": str(shape_fit) if run.shape is not None else "config"}
+    ff = _FORCE_FITS[run.mode if run.mode == "viscosity-sum" else "other"](run, request)
+    if run.mode == "viscosity-sum":
         fit["viscosity_sum_used"] = float(ff.viscosity_sum)
         fit["viscosity_sum_used_se"] = float(ff.viscosity_sum_se)
-        fit["viscosity_sum_shape"] = (float(shape.viscosity_sum) if shape is not None
-                                      and viscosity_sum is None else None)
+        fit["viscosity_sum_shape"] = (float(run.shape.viscosity_sum) if run.shape is not None
+                                      and request.viscosity_sum is None else None)
     fit["force"] = ff.to_dict()
     fit["mesh_check"] = mesh_check_block(ff)
     warnings = list(ff.warnings)
     if progress:
         progress(0.3)
-    if compare_layers:
-        sel = select_layers(force.time, force.force, g, p.speed, p.push_time, p.hold_time,
-                            max_layers=MAX_SELECT_LAYERS, dashpot=cfg.fit.dashpot,
-                            seed=cfg.fit.seed, n_starts=cfg.fit.starts,
-                            bounds=cfg.fit.bounds.relaxation_time)
-        fit["layer_selection"] = {k: v for k, v in sel.to_dict().items() if k != "fits"}
-    if mode == "dual":
-        from rheosim.fit.dual import fit_dual
-
-        dual = fit_dual(ff, shape.residual_depth_measured, final_time=shape.final_time,
-                        residual_depth_se=depth_rel_se(shape) * shape.residual_depth_measured)
-        model = dual.model
-        fit["dual"] = dual.to_dict()
-    elif mode == "joint":
-        from rheosim.fit.joint import fit_joint
-
-        w = cfg.fit.weights
-        if w.force + w.shape <= 0:
-            raise ConfigError(f"{loaded.where(('fit', 'weights'))}: expected force + shape > 0")
-        joint = fit_joint(ff, force.time, force.force, shape.residual_depth_measured,
-                          final_time=shape.final_time, weight=w.shape / (w.force + w.shape),
-                          residual_depth_se=depth_rel_se(shape) * shape.residual_depth_measured,
-                          g_se=g_se)
-        model = joint.model
-        fit["joint"] = joint.to_dict()
+    if request.compare_layers:
+        fit["layer_selection"] = _layer_selection(run)
+    model, extra = ff.model, None
+    if run.mode in _SHAPE_STEPS:
+        key, extra = _SHAPE_STEPS[run.mode](run, ff)
+        model = extra.model
+        fit[key] = extra.to_dict()
     if progress:
         progress(0.5)
-    if selfcheck:
-        fit["selfcheck"] = _selfcheck(loaded, mesh, model, gamma, force, markers, progress)
+    if request.selfcheck:
+        fit["selfcheck"] = _selfcheck(run, model, progress)
     else:
         fit["selfcheck"] = None
         fit["selfcheck_skipped"] = SELFCHECK_SKIPPED
     fit["warnings"] = warnings
-    finish_fit(fit, loaded, input_files(loaded, shape_fit), ff, force)
-    material = material_block(model, cfg.material.density, gamma)
+    finish_fit(fit, loaded, input_files(loaded, shape_fit), ff, run.prep.force)
+    material = material_block(model, cfg.material.density, run.gamma)
     write_yaml(output, {"material": material, "fit": fit},
-               header=f"rheosim fit-force ({mode}) of {loaded.path}")
-    rows = [("mode", mode), ("Poisson's ratio γ (for g)", f"{gamma:.4f}"),
-            ("plate-force factor g", _fmt(g, "m")), *mesh_rows(ff)]
+               header=f"rheosim fit-force ({run.mode}) of {loaded.path}")
+    rows = _force_rows(run, fit, ff, extra, request.selfcheck)
+    return Summary(f"fit-force ({run.mode})", rows, [Path(output)], warnings)
+
+
+def _force_run(loaded: LoadedConfig, shape_fit, request: ForceRequest) -> _ForceRun:
+    """Check the request against the config, read the shape fit and the data; γ and g."""
+    cfg = loaded.config
+    mode = resolve_mode(cfg.fit.mode, None if shape_fit is None else Path(shape_fit),
+                        request.viscosity_sum, request.dual_moduli, request.free)
+    n = cfg.fit.layers if request.layers is None else int(request.layers)
+    if not 1 <= n <= 6:
+        raise ConfigError(f"--layers {n}: expected 1..6 Maxwell layers")
+    vs = request.viscosity_sum
+    if vs is not None and not (np.isfinite(vs) and vs > 0):
+        raise ConfigError(f"--viscosity-sum {vs}: expected a positive Σc in Pa·s")
+    shape = _shape_from_file(shape_fit) if shape_fit is not None else None
+    needs_shape = mode in ("dual", "joint") or (mode == "viscosity-sum" and vs is None)
+    if needs_shape and shape is None:
+        raise ConfigError(f"fit mode '{mode}' needs the residual shape: give --shape-fit "
+                          "shape_fit.yaml (from 'rheosim fit-shape')"
+                          + (" or --viscosity-sum VALUE" if mode == "viscosity-sum" else ""))
+    prep = _prepare(loaded, need_markers=False)  # markers if given
+    gamma = shape.poisson if shape is not None else cfg.material.poisson
+    g, g_mesh_se = _plate_force_factor(prep.quasi, gamma, shape, cfg.fit.mesh)
+    g_se = float(shape.g_se) if shape is not None else 0.0  # γ given in the config: exact
+    return _ForceRun(loaded, prep, shape, mode, n, gamma, g, g_mesh_se, g_se)
+
+
+def _sum_fit(run: _ForceRun, request: ForceRequest):
+    """Σc fixed: to --viscosity-sum, or to the shape fit's Σc (iterated, see below)."""
+    from rheosim.fit.force import ForceErrors
+
+    options = fit_options(run.loaded, run.n)
+    if request.viscosity_sum is not None:
+        return _force_fit(run.prep, options, run.g, request.viscosity_sum,
+                          errors=ForceErrors(g_se=run.g_se, g_mesh_se=run.g_mesh_se))
+    from rheosim.fit.pipeline import fit_force_with_shape
+
+    # Σc of the shape fit was corrected for the finite measurement time with a free fit's
+    # recovery curve; the constrained model recovers differently: this iterates the two
+    force = run.prep.force
+    return fit_force_with_shape(force.time, force.force, run.shape, run.prep.protocol, options)
+
+
+def _free_fit(run: _ForceRun, request: ForceRequest):
+    """The free force fit (modes free, dual and joint start from it)."""
+    from rheosim.fit.force import ForceErrors
+
+    return _force_fit(run.prep, fit_options(run.loaded, run.n), run.g, shape=run.shape,
+                      errors=ForceErrors(g_se=run.g_se, g_mesh_se=run.g_mesh_se))
+
+
+_FORCE_FITS = {"viscosity-sum": _sum_fit, "other": _free_fit}
+
+
+def _layer_selection(run: _ForceRun) -> dict:
+    """AIC/BIC of free fits with n = 1..MAX_SELECT_LAYERS layers."""
+    from rheosim.fit.force import select_layers
+
+    force = run.prep.force
+    sel = select_layers(force.time, force.force, run.g, run.prep.protocol,
+                        fit_options(run.loaded, run.n), max_layers=MAX_SELECT_LAYERS)
+    return {k: v for k, v in sel.to_dict().items() if k != "fits"}
+
+
+def _dual_step(run: _ForceRun, ff):
+    """Table II: c_i − α_i from the residual shape, after the free loading fit."""
+    from rheosim.fit.dual import fit_dual
+
+    shape = run.shape
+    return "dual", fit_dual(ff, shape.residual_depth_measured, final_time=shape.final_time,
+                            residual_depth_se=depth_rel_se(shape)
+                            * shape.residual_depth_measured)
+
+
+def _joint_step(run: _ForceRun, ff):
+    """Force and residual shape together, weighted by fit.weights."""
+    from rheosim.fit.joint import JointErrors, fit_joint
+
+    loaded, shape, force = run.loaded, run.shape, run.prep.force
+    w = loaded.config.fit.weights
+    if w.force + w.shape <= 0:
+        raise ConfigError(f"{loaded.where(('fit', 'weights'))}: expected force + shape > 0")
+    return "joint", fit_joint(ff, force.time, force.force, shape.residual_depth_measured,
+                              final_time=shape.final_time, weight=w.shape / (w.force + w.shape),
+                              errors=JointErrors(depth_rel_se(shape)
+                                                 * shape.residual_depth_measured, run.g_se))
+
+
+_SHAPE_STEPS = {"dual": _dual_step, "joint": _joint_step}
+
+
+def _force_rows(run: _ForceRun, fit: dict, ff, extra, selfcheck: bool) -> list:
+    """The summary rows of fit-force."""
+    mode = run.mode
+    model = ff.model if extra is None else extra.model
+    rows = [("mode", mode), ("Poisson's ratio γ (for g)", f"{run.gamma:.4f}"),
+            ("plate-force factor g", _fmt(run.g, "m")), *mesh_rows(ff)]
     # joint: the model written is the joint fit's, so are the parameters and errors shown
-    rows += parameter_rows(joint if mode == "joint" else ff, loading=mode == "dual")
+    rows += parameter_rows(extra if mode == "joint" else ff, loading=mode == "dual")
     if mode == "dual":
-        for i, (c, a) in enumerate(zip(model.c, model.alpha, strict=True), start=1):
-            a_se = dual.alpha_se[i - 1] if dual.alpha_se else None
-            rows.append((f"layer {i}: c{i}, α{i} (dual moduli)", f"{c:.4e}, {a:.4e}"
-                         + (f" ± {a_se:.2e}" if a_se is not None else " (no SE)") + " Pa·s"))
-        rows.append(("dual-moduli rule", fit["dual"]["rule"]))
-        given = any(v is not None for v in dual.alpha_se)
-        rows.append(("α standard errors", ("delta method through the residual constraint"
-                                           if given else "none") + " (fit.dual.se_note says "
-                     "how, and why not where missing)"))
-    rows.append((sum_label(model.dashpot > 0 or cfg.fit.dashpot),
+        rows += _dual_rows(model, extra, fit)
+    rows.append((sum_label(model.dashpot > 0 or run.loaded.config.fit.dashpot),
                  _fmt(model.viscosity_sum, "Pa·s")))
     if mode == "viscosity-sum":
         used = f"{ff.viscosity_sum:.4e} ± {ff.viscosity_sum_se:.2e} Pa·s"
         if fit["viscosity_sum_shape"] is not None:
             used += f" (shape file: {fit['viscosity_sum_shape']:.4e})"
         rows.append(("Σc used (fixed)", used))
-    if mode == "joint":
-        rows += [("e(θ) (Eq. 33)", _fmt(joint.force_cost, "N²")),
-                 ("force RMSE / R²", f"{joint.force_rmse:.4g} N / {joint.r_squared:.6f}"),
-                 ("residual depth error (relative)", f"{100 * joint.residual_depth_error:+.2f} %"),
-                 ("free starting fit: e(θ)", _fmt(ff.cost, "N²"))]
-    else:
-        rows += [("e(θ) (Eq. 33)", _fmt(ff.cost, "N²")),
-                 ("force RMSE / R²", f"{ff.rmse:.4g} N / {ff.r_squared:.6f}")]
-    rows.append(("starts reaching the best fit" + (" (free start)" if mode == "joint" else ""),
-                 f"{ff.n_reached_best} of {ff.n_starts}"))
+    rows += _cost_rows(ff, extra if mode == "joint" else None)
     if "layer_selection" in fit:
         ls = fit["layer_selection"]
         rows.append(("layers preferred by AIC / BIC", f"{ls['best_aic']} / {ls['best_bic']}"))
@@ -498,24 +572,58 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     for key, label, unit in SELFCHECK_ROWS:
         if key in check:
             rows.append((f"FE re-simulation: {label}", _fmt(check[key], unit)))
-    return Summary(f"fit-force ({mode})", rows, [Path(output)], warnings)
+    return rows
 
 
-def _selfcheck(loaded, mesh, model, gamma, force, markers, progress) -> dict:
+def _dual_rows(model, dual, fit: dict) -> list:
+    """Summary rows of the dual-moduli fit: c_i, α_i with SEs, the rule, the SE note."""
+    rows = []
+    for i, (c, a) in enumerate(zip(model.c, model.alpha, strict=True), start=1):
+        a_se = dual.alpha_se[i - 1] if dual.alpha_se else None
+        rows.append((f"layer {i}: c{i}, α{i} (dual moduli)", f"{c:.4e}, {a:.4e}"
+                     + (f" ± {a_se:.2e}" if a_se is not None else " (no SE)") + " Pa·s"))
+    rows.append(("dual-moduli rule", fit["dual"]["rule"]))
+    given = any(v is not None for v in dual.alpha_se)
+    rows.append(("α standard errors", ("delta method through the residual constraint"
+                                       if given else "none") + " (fit.dual.se_note says "
+                 "how, and why not where missing)"))
+    return rows
+
+
+def _cost_rows(ff, joint) -> list:
+    """Summary rows of the cost, RMSE, R² and the starts (of the joint fit when given)."""
+    if joint is not None:
+        rows = [("e(θ) (Eq. 33)", _fmt(joint.force_cost, "N²")),
+                ("force RMSE / R²", f"{joint.force_rmse:.4g} N / {joint.r_squared:.6f}"),
+                ("residual depth error (relative)", f"{100 * joint.residual_depth_error:+.2f} %"),
+                ("free starting fit: e(θ)", _fmt(ff.cost, "N²"))]
+    else:
+        rows = [("e(θ) (Eq. 33)", _fmt(ff.cost, "N²")),
+                ("force RMSE / R²", f"{ff.rmse:.4g} N / {ff.r_squared:.6f}")]
+    rows.append(("starts reaching the best fit" + (" (free start)" if joint is not None else ""),
+                 f"{ff.n_reached_best} of {ff.n_starts}"))
+    return rows
+
+
+def _selfcheck(run: _ForceRun, model, progress) -> dict:
     """FE re-simulation of the fitted model: force and shape errors beside the surrogate's.
 
-    With markers this is :func:`rheosim.fit.selfcheck.selfcheck`; without, only the force is
-    compared (the FE run of the config's protocol against the measured force up to release).
+    With markers this is :func:`rheosim.fit.selfcheck.selfcheck` (the protocol run until the
+    final shape's time); without, only the force is compared (the FE run of the config's
+    protocol against the measured force up to release).
     """
+    loaded, mesh, gamma = run.loaded, run.prep.mesh, run.gamma
+    force, markers = run.prep.force, run.prep.markers
     cfg = loaded.config
     p = cfg.protocol
     if markers is not None:
+        from rheosim.fe.solver import Body, SolverOptions
         from rheosim.fit.selfcheck import selfcheck
 
-        check = selfcheck(mesh, cfg.geometry.thickness, cfg.material.density, model, gamma,
-                          force.time, force.force, markers, p.speed, p.push_time, p.hold_time,
-                          p.plate.width, plate_center(loaded), p.plate.contact, p.floor,
-                          dt=cfg.solver.dt, rtol=cfg.solver.rtol, atol=cfg.solver.atol)
+        check = selfcheck(Body(mesh, cfg.geometry.thickness, cfg.material.density), model,
+                          gamma, force.time, force.force, markers,
+                          run.prep.protocol.with_recovery(markers.final_time),
+                          SolverOptions(cfg.solver.dt, cfg.solver.rtol, cfg.solver.atol))
         return check.to_dict()
     from rheosim.workflow import simulate_config
 

@@ -19,8 +19,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rheosim.fe.extrapolate import RefinementLevels  # noqa: E402
 from rheosim.fit.force import fit_force  # noqa: E402
+from rheosim.fit.options import FitOptions, ForceErrors, ShapeOptions
 from rheosim.fit.shape import fit_shape  # noqa: E402
-from tests.fit.continuum_data import CLAY, T_H, T_P, V, experiment, reference  # noqa: E402
+from tests.fit.continuum_data import CLAY, PROTOCOL, experiment, reference  # noqa: E402
 
 
 def main(n: int) -> int:
@@ -34,10 +35,11 @@ def main(n: int) -> int:
             err, unc = [], []
             for seed in range(n):
                 ex = experiment(ref, CLAY, np.random.default_rng(5000 + seed))
-                s = fit_shape(quasi, ex.markers, ex.time, ex.force, V, T_P, T_H,
-                              recovery_model=CLAY, levels=levels)
-                f = fit_force(ex.time, ex.force, s.g, V, T_P, T_H, n_layers=2, shape=s,
-                              g_se=s.g_se, n_starts=4)
+                s = fit_shape(quasi, ex.markers, ex.time, ex.force, PROTOCOL,
+                              ShapeOptions(levels=levels), recovery_model=CLAY)
+                f = fit_force(ex.time, ex.force, s.g, PROTOCOL,
+                              options=FitOptions(n_layers=2, n_starts=4), shape=s,
+                              errors=ForceErrors(g_se=s.g_se))
                 lo_g, hi_g = s.interval("poisson")
                 lo_s, hi_s = s.interval("viscosity_sum")
                 hit += [lo_g <= ref.poisson <= hi_g, lo_s <= sum(CLAY.c) <= hi_s,

@@ -8,7 +8,7 @@ plate's downward speed while attached, and which viscosities the dual-moduli ele
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from math import isfinite
 
 from rheosim.errors import ProtocolError
@@ -121,6 +121,40 @@ class Protocol:
     def speed(self) -> float:
         """Plate speed of the first moving phase, m/s (0 if the plate never moves)."""
         return next((p.plate_velocity for p in self.phases if p.plate_velocity != 0), 0.0)
+
+    def require_push_hold(self, what: str = "this fit") -> Protocol:
+        """The protocol itself if it is the paper's push-hold test, else ProtocolError.
+
+        Push-hold means: a first phase pushing the attached plate at a constant speed > 0, a
+        second phase holding it (attached, at rest), and after that only phases with the plate
+        lifted (release/recovery). The closed forms of Eqs. 31-34 (force and shape fits, their
+        checks) hold for this protocol only; protocols of more phases (cyclic, force-controlled)
+        flow through the FE engine unchanged but are refused here with a clear message.
+        """
+        ph = self.phases
+        ok = (len(ph) >= 2 and ph[0].plate_attached and ph[0].plate_velocity > 0
+              and ph[1].plate_attached and ph[1].plate_velocity == 0
+              and not any(p.plate_attached for p in ph[2:]))
+        if not ok:
+            names = ", ".join(f"{p.name}({'attached' if p.plate_attached else 'lifted'}, "
+                              f"{p.plate_velocity:g} m/s)" for p in ph)
+            raise ProtocolError(
+                f"{what} needs a push-hold protocol (push at constant speed, hold, then only "
+                f"lifted phases; Eqs. 31-34), got the phases {names}"
+            )
+        return self
+
+    @property
+    def recovery_time(self) -> float:
+        """Time simulated after the plate is lifted (total − release time), s."""
+        return self.total_time - self.release_time
+
+    def with_recovery(self, recovery_time: float) -> Protocol:
+        """The same protocol with its lifted phases replaced by one release of this length, s
+        (e.g. to end when the final shape was measured)."""
+        attached = tuple(p for p in self.phases if p.plate_attached)
+        release = Phase("release", float(recovery_time), 0.0, False, True)
+        return replace(self, phases=attached + (release,))
 
     def check_against(self, mesh: TriMesh) -> None:
         """ProtocolError if the plate is wider than the body, off it, or pushes through it."""

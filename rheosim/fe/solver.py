@@ -105,6 +105,27 @@ class SimulationResult:
         return out.reshape(t.shape)
 
 
+@dataclass(frozen=True, eq=False)
+class Body:
+    """The body to simulate: mesh (m), thickness h in m, density ρ in kg/m³."""
+
+    mesh: TriMesh
+    thickness: float
+    density: float
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Time-stepping options of :func:`simulate` (see its parameters of the same names).
+
+    dt : fixed step in s, or None for error-controlled steps with rtol (-) and atol (m).
+    """
+
+    dt: float | None = None
+    rtol: float = DEFAULT_RTOL
+    atol: float = DEFAULT_ATOL
+
+
 def _steps(protocol: Protocol, dt: float) -> list[int]:
     """Steps per phase: the largest step <= dt dividing the phase duration."""
     if not isfinite(dt) or dt <= 0:

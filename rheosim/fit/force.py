@@ -43,6 +43,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from rheosim.errors import DataError, FitError
+from rheosim.fe.protocol import Protocol
 from rheosim.fit import stats
 from rheosim.fit.force_model import (
     ForceProblem,
@@ -53,10 +54,11 @@ from rheosim.fit.force_model import (
     surrogate_force,
 )
 from rheosim.fit.force_result import REACH_RTOL, ForceFit, LayerSelection
+from rheosim.fit.options import FitOptions, ForceErrors
 from rheosim.physics.models import ParallelModel
 
-__all__ = ["ForceFit", "LayerSelection", "fit_force", "force_basis", "select_layers",
-           "surrogate_force"]
+__all__ = ["FitOptions", "ForceErrors", "ForceFit", "LayerSelection", "fit_force", "force_basis",
+           "select_layers", "surrogate_force"]
 
 #: Largest number of samples used to compare the multi-start runs (free mode).
 STAGE_SAMPLES = 300
@@ -93,20 +95,11 @@ def fit_force(
     time: np.ndarray,
     force: np.ndarray,
     g: float,
-    speed: float,
-    push_time: float,
-    hold_time: float,
-    n_layers: int = 2,
-    dashpot: bool = False,
+    protocol: Protocol,
+    options: FitOptions = FitOptions(),
     viscosity_sum: float | None = None,
-    seed: int = 0,
-    n_starts: int = 8,
-    bounds: tuple[float, float] | None = None,
-    initial: ParallelModel | None = None,
-    g_se: float = 0.0,
-    viscosity_sum_se: float = 0.0,
     shape=None,
-    g_mesh_se: float = 0.0,
+    errors: ForceErrors = ForceErrors(),
 ) -> ForceFit:
     """Fit n Maxwell layers (and optionally a parallel dashpot) to a measured plate force (Eq. 33).
 
@@ -115,27 +108,22 @@ def fit_force(
     time, force : (N,) sample times in s and plate force in N (positive compressing). Only samples
         with 0 ≤ t ≤ t_p + t_h are used.
     g : plate-force factor of the mesh at the fitted Poisson ratio, m (FE ``plate_force_factor``).
-    speed : plate speed, m/s. push_time, hold_time : t_p and t_h in s.
-    n_layers : number of Maxwell layers n ≥ 1. dashpot : also fit a parallel dashpot c_d (Eq. 20).
+    protocol : the test (:class:`rheosim.fe.protocol.Protocol`); must be push-hold (its speed,
+        t_p and t_h enter Eqs. 31-32), else ProtocolError.
+    options : n_layers, dashpot, seed, n_starts, bounds, initial (:class:`FitOptions`).
     viscosity_sum : None = mode (a), free; a value (Pa·s) = mode (b), Σc_i (+ c_d) fixed to it
         (e.g. from :func:`rheosim.fit.shape.fit_shape`).
-    seed, n_starts : deterministic multi-start (Latin hypercube over log-rates).
-    bounds : (τ_min, τ_max) relaxation-time bounds in s; default (smallest sample spacing,
-        1000 × last sample time).
-    initial : optional initial guess (its rates and viscous moduli), tried as an extra start.
-    g_se : standard error of g in m (from the γ fit, ``ShapeFit.g_se``). g scales the whole
-        force, so its uncertainty adds s_g² v vᵀ to Cov(log θ), v = ∂log θ̂/∂log g from the
-        implicit-function theorem (v = −1 for every parameter in the free mode). 0 = g exact.
-    viscosity_sum_se : standard error of the fixed Σc in Pa·s (``ShapeFit.viscosity_sum_se``),
-        fixed-Σc mode only: adds s_S² u uᵀ to Cov(log θ), u = ∂log θ̂/∂log Σc from two
-        warm-started refits at Σc(1 ± ``SUM_STEP``). g's and Σc's errors are treated as
-        independent (their correlation through γ̂ is neglected). 0 = Σc exact.
     shape : the ShapeFit g came from (optional); its mesh check (``g_mesh_change``,
         ``mesh_systematic_rel``, ``warnings``) is copied into the result, and for a continuum
         shape fit its mesh uncertainty (of g; with Σc fixed, the larger of g's and Σc's) goes
         into the intervals (:func:`with_mesh_uncertainty`).
-    g_mesh_se : mesh standard uncertainty of a continuum g, m (when g did not come from
-        ``shape``); 0 = none. Reported as ``mesh_rel_se`` and combined into the intervals only.
+    errors : standard uncertainties of the fixed inputs (:class:`ForceErrors`). g scales the
+        whole force, so ``g_se`` adds s_g² v vᵀ to Cov(log θ), v = ∂log θ̂/∂log g from the
+        implicit-function theorem (v = −1 for every parameter in the free mode).
+        ``viscosity_sum_se`` (fixed-Σc mode only) adds s_S² u uᵀ, u = ∂log θ̂/∂log Σc from two
+        warm-started refits at Σc(1 ± ``SUM_STEP``); g's and Σc's errors are treated as
+        independent. ``g_mesh_se`` is reported as ``mesh_rel_se`` and combined into the
+        intervals only.
 
     Returns
     -------
@@ -144,39 +132,18 @@ def fit_force(
     space, t quantile q: [θ e^{−q se/θ}, θ e^{q se/θ}]), correlations, AIC/BIC.
     """
     t0 = _time.perf_counter()
-    t, y = _validate(time, force, g, speed, push_time, hold_time)
-    n = int(n_layers)
-    if n < 1:
-        raise FitError(f"n_layers must be >= 1, got {n_layers!r}")
-    if viscosity_sum is not None and not (np.isfinite(viscosity_sum) and viscosity_sum > 0):
-        raise FitError(f"viscosity_sum must be a positive Pa·s value, got {viscosity_sum!r}")
-    if not (np.isfinite(viscosity_sum_se) and viscosity_sum_se >= 0):
-        raise FitError(f"viscosity_sum_se must be a standard error >= 0 in Pa·s, got "
-                       f"{viscosity_sum_se!r}")
-    if not (np.isfinite(g_se) and g_se >= 0):
-        raise FitError(f"g_se must be a standard error >= 0 in m, got {g_se!r}")
-    m = n + int(dashpot)
-    p_free = n + (m if viscosity_sum is None else m - 1)
-    if t.size <= p_free + 1:
-        raise DataError(
-            f"need more than {p_free + 1} force samples in 0 <= t <= t_p + t_h to fit "
-            f"{p_free} parameters, got {t.size}"
-        )
+    protocol.require_push_hold("the force fit")
+    t, y = _validate(time, force, g, protocol.speed, protocol.push_time, protocol.hold_time)
+    n = _check_options(t, options, viscosity_sum, errors)
     scale = float(np.max(np.abs(y))) or 1.0
-    prob = ForceProblem(t, y, float(g) * float(speed), float(push_time), n, bool(dashpot),
+    prob = ForceProblem(t, y, float(g) * float(protocol.speed), float(protocol.push_time), n,
+                        bool(options.dashpot),
                         None if viscosity_sum is None else float(viscosity_sum), scale)
-    lo, hi = rate_bounds(t, bounds)
-    # Starts: log-rates only (VarPro solves the c's; the initial guess's c's are not needed).
-    x0s = list(log_rate_starts(n, int(n_starts), lo, hi, seed))
-    if initial is not None:
-        init = initial.loading()
-        if init.n != n:
-            raise FitError(f"initial guess has {init.n} layers, expected n_layers = {n}")
-        x0s.insert(0, np.log(init.relaxation_rates))
-    if not x0s:
-        raise FitError("no start: give n_starts >= 1 or an initial guess")
+    lo, hi = rate_bounds(t, options.bounds)
+    x0s = _starts(n, options, lo, hi)
     # Bounds of the linear parameters keep exp() finite: log c within ±LOG_C_RANGE of the c that
     # alone would give the peak force (free mode), softmax weights within ±LOG_C_RANGE (fixed).
+    m = n + int(options.dashpot)
     k = m if viscosity_sum is None else m - 1
     centre = np.log(scale / prob.gs) if viscosity_sum is None else 0.0
     lb = np.concatenate([np.full(n, lo), np.full(k, centre - LOG_C_RANGE)])
@@ -184,15 +151,76 @@ def fit_force(
     x0s = [np.clip(x0, lo, hi) for x0 in x0s]
     prob = replace(prob, log_rate_bounds=(lo, hi),
                    log_c_bounds=(centre - LOG_C_RANGE, centre + LOG_C_RANGE))
+    costs, xv, n_eval = _multistart(prob, x0s, lo, hi)
+    best = int(np.argmin(costs))
+    full = getattr(prob, "varpro" if prob.fixed_sum is None else "varpro_fixed")
+    c_v = full(xv)[2]
+    x_best = np.clip(prob.initial_x(xv, c_v), lb + 1e-9 * (hi - lo), ub - 1e-9 * (hi - lo))
+    if np.any(c_v <= 0.0):
+        # A layer vanished (c on its bound 0): polish the full problem (all c in log form);
+        # an interior VarPro optimum is the full problem's optimum already.
+        x_best, ne = _polish_full(prob, x_best, lb, ub)
+        n_eval += ne
+    reached = int(np.sum(costs <= costs[best] * (1.0 + REACH_RTOL) + 1e-14 * np.sum(y**2)))
+    sum_sens = None
+    if prob.fixed_sum is not None and errors.viscosity_sum_se > 0.0:
+        sum_sens, ne = _sum_sensitivity(prob, xv, lo, hi)
+        n_eval += ne
+    sum_rel_se = (0.0 if prob.fixed_sum is None
+                  else float(errors.viscosity_sum_se) / prob.fixed_sum)
+    fit = _finish(prob, x_best, (costs, reached, n_eval, t0), protocol, g,
+                  (float(errors.g_se) / float(g), sum_sens, sum_rel_se))
+    return _with_shape_check(fit, prob, g, shape, errors.g_mesh_se)
+
+
+def _check_options(t: np.ndarray, options: FitOptions, viscosity_sum, errors: ForceErrors) -> int:
+    """FitError/DataError for bad options or too few samples; the number of layers n."""
+    n = int(options.n_layers)
+    if n < 1:
+        raise FitError(f"n_layers must be >= 1, got {options.n_layers!r}")
+    if viscosity_sum is not None and not (np.isfinite(viscosity_sum) and viscosity_sum > 0):
+        raise FitError(f"viscosity_sum must be a positive Pa·s value, got {viscosity_sum!r}")
+    if not (np.isfinite(errors.viscosity_sum_se) and errors.viscosity_sum_se >= 0):
+        raise FitError(f"viscosity_sum_se must be a standard error >= 0 in Pa·s, got "
+                       f"{errors.viscosity_sum_se!r}")
+    if not (np.isfinite(errors.g_se) and errors.g_se >= 0):
+        raise FitError(f"g_se must be a standard error >= 0 in m, got {errors.g_se!r}")
+    m = n + int(options.dashpot)
+    p_free = n + (m if viscosity_sum is None else m - 1)
+    if t.size <= p_free + 1:
+        raise DataError(
+            f"need more than {p_free + 1} force samples in 0 <= t <= t_p + t_h to fit "
+            f"{p_free} parameters, got {t.size}"
+        )
+    return n
+
+
+def _starts(n: int, options: FitOptions, lo: float, hi: float) -> list[np.ndarray]:
+    """Log-rate starts (VarPro solves the c's; the initial guess's c's are not needed)."""
+    x0s = list(log_rate_starts(n, int(options.n_starts), lo, hi, options.seed))
+    if options.initial is not None:
+        init = options.initial.loading()
+        if init.n != n:
+            raise FitError(f"initial guess has {init.n} layers, expected n_layers = {n}")
+        x0s.insert(0, np.log(init.relaxation_rates))
+    if not x0s:
+        raise FitError("no start: give n_starts >= 1 or an initial guess")
+    return x0s
+
+
+def _multistart(prob: ForceProblem, x0s, lo: float, hi: float):
+    """(costs of the starts' end points on all samples in N², polished best log-rates, n_eval).
+
+    Both modes: variable projection over the log-rates only (c solved linearly for the rates;
+    with Σc fixed, with the equality eliminated). The starts are run on a strided subsample
+    of at most STAGE_SAMPLES samples (the basins of attraction do not depend on the sampling
+    density), their end points are then costed on ALL samples (so ``start_costs`` compare
+    with ``cost``), and the best one is polished on all samples.
+    """
     n_eval = 0
-    # Both modes: variable projection over the log-rates only (c solved linearly for the rates;
-    # with Σc fixed, with the equality eliminated). The starts are run on a strided subsample
-    # of at most STAGE_SAMPLES samples (the basins of attraction do not depend on the sampling
-    # density), their end points are then costed on ALL samples (so ``start_costs`` compare
-    # with ``cost``), and the best one is polished on all samples.
     vp_name = "varpro" if prob.fixed_sum is None else "varpro_fixed"
-    stride = max(1, -(-t.size // STAGE_SAMPLES))
-    stage = replace(prob, t=t[::stride], y=y[::stride]) if stride > 1 else prob
+    stride = max(1, -(-prob.t.size // STAGE_SAMPLES))
+    stage = replace(prob, t=prob.t[::stride], y=prob.y[::stride]) if stride > 1 else prob
     # Each start first runs without c ≥ 0 (a smooth separable problem: no NNLS, whose zeroed
     # layers stall the rates) and continues with c ≥ 0 only if it ended with a c ≤ 0.
     stage_fun = getattr(stage, vp_name)
@@ -212,39 +240,41 @@ def fit_force(
             n_eval += ne
         vres.append((x1, c1, ne))
     full = getattr(prob, vp_name)
-    costs = np.array([float(r @ r) for r in (full(v[0])[0] for v in vres)]) * scale**2
+    costs = np.array([float(r @ r) for r in (full(v[0])[0] for v in vres)]) * prob.scale**2
     n_eval += len(vres)
     best = int(np.argmin(costs))
     xv, _, ne = levenberg_marquardt(full, vres[best][0], lo, hi, ftol=1e-14)
-    n_eval += ne
-    c_v = full(xv)[2]
-    x_best = np.clip(prob.initial_x(xv, c_v), lb + 1e-9 * (hi - lo), ub - 1e-9 * (hi - lo))
-    if np.any(c_v <= 0.0):
-        # A layer vanished (c on its bound 0): polish the full problem (all c in log form);
-        # an interior VarPro optimum is the full problem's optimum already.
-        polish = least_squares(prob.residual, x_best, jac=prob.jacobian, bounds=(lb, ub),
-                               method="trf", ftol=1e-14, xtol=1e-14, gtol=1e-14,
-                               max_nfev=50 * x_best.size)
-        n_eval += polish.nfev + (polish.njev or 0)
-        r0 = prob.residual(x_best)
-        if polish.cost <= 0.5 * float(r0 @ r0) * (1 + 1e-12):
-            x_best = polish.x
-    reached = int(np.sum(costs <= costs[best] * (1.0 + REACH_RTOL) + 1e-14 * np.sum(y**2)))
-    sum_sens = None
-    if prob.fixed_sum is not None and viscosity_sum_se > 0.0:
-        # Σc's uncertainty: ∂log θ̂/∂log Σc by two warm-started refits at Σc(1 ± δ).
-        sols = []
-        for sgn in (1.0, -1.0):
-            pr = replace(prob, fixed_sum=prob.fixed_sum * (1.0 + sgn * SUM_STEP))
-            xs, _, ne = levenberg_marquardt(pr.varpro_fixed, xv, lo, hi, ftol=1e-14)
-            n_eval += ne
-            sols.append(_natural_values(pr, xs, pr.varpro_fixed(xs)[2]))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            sum_sens = (np.log(sols[0]) - np.log(sols[1])) / np.log((1 + SUM_STEP) / (1 - SUM_STEP))
-        sum_sens = np.where(np.isfinite(sum_sens), sum_sens, 0.0)
-    fit = _finish(prob, x_best, costs, reached, n_eval, t0, push_time, hold_time, g,
-                  speed, float(g_se) / float(g), sum_sens,
-                  0.0 if prob.fixed_sum is None else float(viscosity_sum_se) / prob.fixed_sum)
+    return costs, xv, n_eval + ne
+
+
+def _polish_full(prob: ForceProblem, x_best, lb, ub):
+    """Polish the full problem (log-rates and log c or softmax weights) by least_squares."""
+    polish = least_squares(prob.residual, x_best, jac=prob.jacobian, bounds=(lb, ub),
+                           method="trf", ftol=1e-14, xtol=1e-14, gtol=1e-14,
+                           max_nfev=50 * x_best.size)
+    n_eval = polish.nfev + (polish.njev or 0)
+    r0 = prob.residual(x_best)
+    if polish.cost <= 0.5 * float(r0 @ r0) * (1 + 1e-12):
+        x_best = polish.x
+    return x_best, n_eval
+
+
+def _sum_sensitivity(prob: ForceProblem, xv, lo: float, hi: float):
+    """Σc's uncertainty: ∂log θ̂/∂log Σc by two warm-started refits at Σc(1 ± δ); n_eval."""
+    sols, n_eval = [], 0
+    for sgn in (1.0, -1.0):
+        pr = replace(prob, fixed_sum=prob.fixed_sum * (1.0 + sgn * SUM_STEP))
+        xs, _, ne = levenberg_marquardt(pr.varpro_fixed, xv, lo, hi, ftol=1e-14)
+        n_eval += ne
+        sols.append(_natural_values(pr, xs, pr.varpro_fixed(xs)[2]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sum_sens = (np.log(sols[0]) - np.log(sols[1])) / np.log((1 + SUM_STEP) / (1 - SUM_STEP))
+    return np.where(np.isfinite(sum_sens), sum_sens, 0.0), n_eval
+
+
+def _with_shape_check(fit: ForceFit, prob: ForceProblem, g: float, shape,
+                      g_mesh_se: float) -> ForceFit:
+    """Copy the shape fit's mesh check into the result; add a continuum g's mesh uncertainty."""
     if shape is not None:
         fit = replace(fit, g_mesh_change=shape.g_mesh_change,
                       mesh_systematic_rel=shape.mesh_systematic_rel,
@@ -284,8 +314,13 @@ def _natural_values(prob: ForceProblem, log_rates: np.ndarray, c: np.ndarray) ->
     return np.concatenate([c_l * rates[order], c_l, c[prob.n :]])
 
 
-def _finish(prob: ForceProblem, x, costs, reached, n_eval, t0, push_time, hold_time, g, speed,
-            g_rel_se=0.0, sum_sens=None, sum_rel_se=0.0):
+def _finish(prob: ForceProblem, x, run: tuple, protocol: Protocol, g: float,
+            extra: tuple = (0.0, None, 0.0)) -> ForceFit:
+    """The ForceFit of the optimum x. run = (start costs, n reached, n_eval, start time);
+    extra = (relative SE of g, ∂log θ̂/∂log Σc or None, relative SE of Σc)."""
+    costs, reached, n_eval, t0 = run
+    g_rel_se, sum_sens, sum_rel_se = extra
+    push_time, hold_time, speed = protocol.push_time, protocol.hold_time, protocol.speed
     n = prob.n
     rates = prob.rates(x[:n])
     c = prob.coefficients(x)
@@ -350,22 +385,17 @@ def select_layers(
     time: np.ndarray,
     force: np.ndarray,
     g: float,
-    speed: float,
-    push_time: float,
-    hold_time: float,
+    protocol: Protocol,
+    options: FitOptions = FitOptions(),
     max_layers: int = 4,
-    dashpot: bool = False,
     viscosity_sum: float | None = None,
-    seed: int = 0,
-    n_starts: int = 8,
-    bounds: tuple[float, float] | None = None,
 ) -> LayerSelection:
-    """Fit n = 1..``max_layers`` Maxwell layers and report AIC/BIC (same arguments as fit_force)."""
+    """Fit n = 1..``max_layers`` Maxwell layers and report AIC/BIC (arguments as fit_force;
+    ``options.n_layers`` is ignored)."""
     if int(max_layers) < 1:
         raise FitError(f"max_layers must be >= 1, got {max_layers!r}")
     fits = tuple(
-        fit_force(time, force, g, speed, push_time, hold_time, n_layers=k, dashpot=dashpot,
-                  viscosity_sum=viscosity_sum, seed=seed, n_starts=n_starts, bounds=bounds)
+        fit_force(time, force, g, protocol, replace(options, n_layers=k), viscosity_sum)
         for k in range(1, int(max_layers) + 1)
     )
     return LayerSelection(fits, np.array([f.aic for f in fits]), np.array([f.bic for f in fits]))

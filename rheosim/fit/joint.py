@@ -116,6 +116,16 @@ class JointFit:
         }
 
 
+@dataclass(frozen=True)
+class JointErrors:
+    """Uncertainties of the joint fit's data: residual_depth_se (m) and g_se (m), 0 = exact;
+    force_noise σ_F in N, None = the force fit's √(e(θ)/(N − p))."""
+
+    residual_depth_se: float = 0.0
+    g_se: float = 0.0
+    force_noise: float | None = None
+
+
 def _depth(model: ParallelModel, speed, tp, th, final_time) -> float:
     if final_time is None:
         return residual_strain(model, speed, tp, th)
@@ -130,9 +140,7 @@ def fit_joint(
     final_time: float | None = None,
     weight: float = 0.5,
     start: ParallelModel | None = None,
-    residual_depth_se: float = 0.0,
-    g_se: float = 0.0,
-    force_noise: float | None = None,
+    errors: JointErrors = JointErrors(),
 ) -> JointFit:
     """Minimise the joint objective of the module docstring over log E_i, log c_i (log c_d).
 
@@ -143,14 +151,16 @@ def fit_joint(
     residual_depth : measured residual depth s_m in m at ``final_time`` (s after release; None =
         complete recovery). weight : λ in [0, 1]. start : optional start model (default the
         force fit's model).
-    residual_depth_se : SE of s_m in m (0 = exact). g_se : SE of g in m (0 = exact).
-    force_noise : σ_F in N; default the force fit's √(e(θ)/(N − p)) (noise of a fit that is
-        not pulled by the shape).
+    errors : the data's uncertainties (:class:`JointErrors`): residual_depth_se, SE of s_m in m
+        (0 = exact); g_se, SE of g in m (0 = exact); force_noise, σ_F in N, default the force
+        fit's √(e(θ)/(N − p)) (noise of a fit that is not pulled by the shape).
 
     Returns
     -------
     JointFit with the standard errors of the module docstring.
     """
+    residual_depth_se, g_se, force_noise = (errors.residual_depth_se, errors.g_se,
+                                            errors.force_noise)
     if not 0.0 <= weight <= 1.0:
         raise FitError(f"weight must lie in [0, 1], got {weight!r}")
     if not (np.isfinite(residual_depth) and residual_depth > 0):
@@ -191,7 +201,7 @@ def fit_joint(
                                                          1)))
     x = np.clip(res.x, lb, ub)
     cov_log = joint_covariance(x, lambda u: residuals(u), lambda u: _joint_jacobian(
-        model_of(u), t, g, V, tp, th, final_time, wf / peak, ws / residual_depth, has_d),
+        model_of(u), t, (g, V, tp, th), final_time, (wf / peak, ws / residual_depth), has_d),
         np.append(np.full(t.size, wf / peak * force_noise),
                   ws * s / residual_depth**2 * float(residual_depth_se)),
         np.append(wf / peak * surrogate_force(m, t, g, V, tp), 0.0), float(g_se) / g)
@@ -219,9 +229,11 @@ def fit_joint(
     )
 
 
-def _joint_jacobian(model, t, g, V, tp, th, final_time, a_f, a_s, has_d) -> np.ndarray:
+def _joint_jacobian(model, t, test: tuple, final_time, scales: tuple, has_d) -> np.ndarray:
     """K = ∂ρ/∂(log E, log c[, log c_d]): analytic force rows (Eqs. 31-32), depth row by central
-    differences (``DEPTH_STEP``). (N + 1, p)."""
+    differences (``DEPTH_STEP``). (N + 1, p). test = (g, V, t_p, t_h); scales = (a_f, a_s)."""
+    g, V, tp, th = test
+    a_f, a_s = scales
     n = model.n
     c = np.asarray(model.c, dtype=float)
     phi, dphi = force_basis(t, model.relaxation_rates, tp)

@@ -23,15 +23,21 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from rheosim.errors import FitError
+from rheosim.fe.protocol import Protocol
 from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fit.dual import DualFit, fit_dual
 from rheosim.fit.force import ForceFit, fit_force
 from rheosim.fit.markers import MarkerData
+from rheosim.fit.options import FitOptions, ForceErrors, ShapeOptions
 from rheosim.fit.shape import ShapeFit, correct_viscosity_sum, fit_shape
 
 #: Relative difference between the shape fit's Σc and the one fit-force settles on, above which
 #: the force fit warns.
 SUM_CHANGE_WARN = 1e-3
+#: Most force fits of the finite-time Σc iteration.
+MAX_ITER = 20
+#: Relative change of Σc below which the finite-time Σc iteration stops.
+SUM_RTOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -59,35 +65,30 @@ def fit_experiment(
     markers: MarkerData,
     time: np.ndarray,
     force: np.ndarray,
-    speed: float,
-    push_time: float,
-    hold_time: float,
-    n_layers: int = 2,
-    dashpot: bool = False,
+    protocol: Protocol,
+    options: FitOptions = FitOptions(),
     dual: bool = False,
-    seed: int = 0,
-    n_starts: int = 8,
-    max_iter: int = 20,
-    rtol: float = 1e-6,
     mesh: str = "continuum",
 ) -> ExperimentFit:
-    """Run steps 1-4 of the module docstring (arguments as in fit_shape and fit_force)."""
-    shape0 = fit_shape(quasi, markers, time, force, speed, push_time, hold_time, mesh=mesh)
-    kw = dict(n_layers=n_layers, dashpot=dashpot, seed=seed, n_starts=n_starts)
-    free = fit_force(time, force, shape0.g, speed, push_time, hold_time, g_se=shape0.g_se,
-                     shape=shape0, **kw)
+    """Run steps 1-4 of the module docstring (arguments as in fit_shape and fit_force; the
+    protocol must be push-hold). The Σc iteration runs at most ``MAX_ITER`` fits and stops when
+    Σc changes by less than ``SUM_RTOL``."""
+    protocol.require_push_hold("the paper's fit pipeline")
+    shape0 = fit_shape(quasi, markers, time, force, protocol, ShapeOptions(mesh=mesh))
+    free = fit_force(time, force, shape0.g, protocol, options, shape=shape0,
+                     errors=ForceErrors(g_se=shape0.g_se))
     shape = shape0
     if markers.final_time is not None:
         # The free fit's recovery curve and covariance give the first Σc and its SE.
-        shape = correct_viscosity_sum(shape0, free.model, push_time, hold_time, free)
-    constrained, shape, n_iter = _iterate_sum(time, force, shape, speed, push_time, hold_time,
-                                              kw, max_iter, rtol)
+        shape = correct_viscosity_sum(shape0, free.model, protocol.push_time,
+                                      protocol.hold_time, free)
+    constrained, shape, n_iter = _iterate_sum(time, force, shape, protocol, options)
     d = fit_dual(free, shape0.residual_depth_measured, markers.final_time) if dual else None
     return ExperimentFit(shape=shape, free=free, constrained=constrained, dual=d,
                          n_iterations=n_iter)
 
 
-def _iterate_sum(time, force, shape: ShapeFit, speed, push_time, hold_time, kw, max_iter, rtol):
+def _iterate_sum(time, force, shape: ShapeFit, protocol: Protocol, options: FitOptions):
     """Σc-fixed fit, re-correcting Σc with the constrained model until it settles.
 
     Σc's SE stays the one of ``shape`` (its correction SE comes from the free fit's covariance,
@@ -96,20 +97,20 @@ def _iterate_sum(time, force, shape: ShapeFit, speed, push_time, hold_time, kw, 
     """
     se = float(shape.viscosity_sum_se)
     current, n_iter = shape, 0
-    for _ in range(max_iter):
+    for _ in range(MAX_ITER):
         n_iter += 1
-        fit = fit_force(time, force, shape.g, speed, push_time, hold_time,
-                        viscosity_sum=current.viscosity_sum, g_se=shape.g_se,
-                        viscosity_sum_se=se * current.viscosity_sum / shape.viscosity_sum,
-                        shape=shape, **kw)
+        errors = ForceErrors(g_se=shape.g_se,
+                             viscosity_sum_se=se * current.viscosity_sum / shape.viscosity_sum)
+        fit = fit_force(time, force, shape.g, protocol, options, current.viscosity_sum,
+                        shape=shape, errors=errors)
         if shape.final_time is None:
             break
-        again = correct_viscosity_sum(current, fit.model, push_time, hold_time)
-        if abs(again.viscosity_sum / current.viscosity_sum - 1.0) < rtol:
+        again = correct_viscosity_sum(current, fit.model, protocol.push_time, protocol.hold_time)
+        if abs(again.viscosity_sum / current.viscosity_sum - 1.0) < SUM_RTOL:
             break
         current = again
     else:
-        raise FitError(f"the finite-time Σc correction did not settle in {max_iter} iterations")
+        raise FitError(f"the finite-time Σc correction did not settle in {MAX_ITER} iterations")
     current = replace(current, viscosity_sum_se=se * current.viscosity_sum / shape.viscosity_sum,
                       correction_se=shape.correction_se)
     warn = list(fit.warnings)
@@ -127,25 +128,18 @@ def fit_force_with_shape(
     time: np.ndarray,
     force: np.ndarray,
     shape: ShapeFit,
-    speed: float,
-    push_time: float,
-    hold_time: float,
-    n_layers: int = 2,
-    dashpot: bool = False,
-    seed: int = 0,
-    n_starts: int = 8,
-    bounds: tuple[float, float] | None = None,
-    max_iter: int = 20,
-    rtol: float = 1e-6,
+    protocol: Protocol,
+    options: FitOptions = FitOptions(),
 ) -> ForceFit:
     """Σc-fixed force fit (Table I, second set) from a shape fit, as ``rheosim fit-force`` does.
 
     Uses the shape fit's g, g_se, Σc and Σc's SE (already corrected for the finite measurement
     time with a free fit's recovery curve, e.g. by ``rheosim fit-shape``). When the final shape
     was measured at a finite time, Σc is re-corrected with the constrained model's recovery
-    curve and refitted until it changes by less than ``rtol``; the result then reports the Σc
-    used (``viscosity_sum``) and the shape fit's (``viscosity_sum_shape``), with a warning when
-    they differ by more than ``SUM_CHANGE_WARN``. Other arguments as in :func:`fit_force`.
+    curve and refitted until it changes by less than ``SUM_RTOL`` (at most ``MAX_ITER`` fits);
+    the result then reports the Σc used (``viscosity_sum``) and the shape fit's
+    (``viscosity_sum_shape``), with a warning when they differ by more than
+    ``SUM_CHANGE_WARN``. Other arguments as in :func:`fit_force`.
     """
-    kw = dict(n_layers=n_layers, dashpot=dashpot, seed=seed, n_starts=n_starts, bounds=bounds)
-    return _iterate_sum(time, force, shape, speed, push_time, hold_time, kw, max_iter, rtol)[0]
+    protocol.require_push_hold("the Σc-constrained force fit")
+    return _iterate_sum(time, force, shape, protocol, options)[0]

@@ -19,15 +19,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from rheosim.errors import FitError
-from rheosim.fe.integrate import DEFAULT_ATOL, DEFAULT_RTOL
-from rheosim.fe.mesh import TriMesh
-from rheosim.fe.protocol import push_hold_release
+from rheosim.fe.protocol import Protocol
 from rheosim.fe.quasistatic import QuasiStatic
-from rheosim.fe.solver import simulate
+from rheosim.fe.solver import Body, SolverOptions, simulate
 from rheosim.fit.force import surrogate_force
 from rheosim.fit.markers import MarkerData, marker_operator, project_markers, rms_distance
 from rheosim.physics.models import ParallelModel
-from rheosim.physics.ramp_hold import recovery_strain, residual_strain
+from rheosim.physics.ramp_hold import recovery_strain
 
 
 @dataclass(frozen=True)
@@ -65,53 +63,46 @@ class SelfCheck:
 
 
 def selfcheck(
-    mesh: TriMesh,
-    thickness: float,
-    density: float,
+    body: Body,
     model: ParallelModel,
     poisson: float,
     time: np.ndarray,
     force: np.ndarray,
     markers: MarkerData,
-    speed: float,
-    push_time: float,
-    hold_time: float,
-    plate_width: float,
-    plate_center: float,
-    contact: str = "stick",
-    floor: str = "fixed",
-    dt: float | None = None,
-    recovery_time: float | None = None,
-    rtol: float = DEFAULT_RTOL,
-    atol: float = DEFAULT_ATOL,
+    protocol: Protocol,
+    solver: SolverOptions = SolverOptions(),
 ) -> SelfCheck:
     """Simulate ``model`` with the FE engine and compare force and shapes with the data.
 
     Parameters
     ----------
-    mesh, thickness (m), density (kg/m³), model, poisson : the fitted material on the body.
+    body : mesh, thickness (m) and density (kg/m³) (:class:`rheosim.fe.solver.Body`).
+    model, poisson : the fitted material on the body.
     time, force : measured force samples (s, N). markers : measured marker positions.
-    speed (m/s), push_time, hold_time (s), plate_width, plate_center (m), contact, floor : the
-        experiment's protocol and geometry.
-    dt : fixed FE time step in s, or None (default) for error-controlled steps with rtol (-)
-        and atol (m) (rheosim.fe.solver.simulate). recovery_time : simulated time after
-        release, s (default ``markers.final_time``; required when that is None).
+    protocol : the experiment's push-hold protocol and plate geometry (else ProtocolError); it is
+        simulated as given, so its phases after release should last until the final shape was
+        measured (``Protocol.with_recovery(markers.final_time)``). The recovery time (> 0 s) is
+        its time after release.
+    solver : fixed FE time step or error-controlled steps
+        (:class:`rheosim.fe.solver.SolverOptions`).
     """
     t0 = _time.perf_counter()
-    t_rec = markers.final_time if recovery_time is None else float(recovery_time)
-    if t_rec is None or t_rec <= 0:
+    protocol.require_push_hold("selfcheck")
+    t_rec = protocol.recovery_time
+    if t_rec <= 0:
         raise FitError("selfcheck needs the time after release at which the final shape was "
-                       "measured: set markers.final_time or give recovery_time (> 0 s)")
-    protocol = push_hold_release(speed, push_time, hold_time, t_rec, plate_width, plate_center,
-                                 contact, floor)
-    sim = simulate(mesh, thickness, density, model, poisson, protocol, dt, rtol=rtol, atol=atol,
-                   output_interval=protocol.total_time / 4)
+                       "measured: a protocol with a release phase (> 0 s)")
+    speed, push_time, hold_time = protocol.speed, protocol.push_time, protocol.hold_time
+    mesh = body.mesh
+    sim = simulate(mesh, body.thickness, body.density, model, poisson, protocol, solver.dt,
+                   rtol=solver.rtol, atol=solver.atol, output_interval=protocol.total_time / 4)
     t = np.asarray(time, dtype=float)
     f = np.asarray(force, dtype=float)
     keep = (t >= 0) & (t <= (push_time + hold_time) * (1 + 1e-12))
     t, f = t[keep], f[keep]
     fe_f = sim.force_at(t)
-    quasi = QuasiStatic.build(mesh, thickness, plate_width, plate_center, contact, floor)
+    quasi = QuasiStatic.build(mesh, body.thickness, protocol.plate_width,
+                              protocol.plate_center, protocol.contact, protocol.floor)
     sur_f = surrogate_force(model, t, quasi.plate_force_factor(poisson), speed, push_time)
     W = marker_operator(mesh, project_markers(mesh, markers.initial).points)
     w = W @ quasi.push_velocity(poisson, 1.0)
@@ -123,10 +114,7 @@ def selfcheck(
 
     s_meas = depth(markers.final)
     s_fe = depth(final_fe)
-    if markers.final_time is None and recovery_time is None:
-        s_sur = residual_strain(model, speed, push_time, hold_time)
-    else:
-        s_sur = float(recovery_strain(model, speed, push_time, hold_time, t_rec))
+    s_sur = float(recovery_strain(model, speed, push_time, hold_time, t_rec))
     e_fe, e_sur = fe_f - f, sur_f - f
     return SelfCheck(
         peak_force=float(np.max(np.abs(f))),
@@ -140,6 +128,6 @@ def selfcheck(
         measured_residual_depth=s_meas, fe_residual_depth=s_fe, surrogate_residual_depth=s_sur,
         fe_residual_depth_error=(s_fe - s_meas) / s_meas,
         surrogate_residual_depth_error=(s_sur - s_meas) / s_meas,
-        recovery_time=float(t_rec), dt=0.0 if dt is None else float(dt),
+        recovery_time=float(t_rec), dt=0.0 if solver.dt is None else float(solver.dt),
         n_steps=sim.counts.accepted, wall_time=_time.perf_counter() - t0,
     )

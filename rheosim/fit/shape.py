@@ -51,6 +51,7 @@ from scipy.special import ndtri
 
 from rheosim.errors import DataError, FitError
 from rheosim.fe.extrapolate import ORDERS, SAFETY, ContinuumPush, RefinementLevels, richardson
+from rheosim.fe.protocol import Protocol
 from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fe.refine import refine_uniform
 from rheosim.fit.markers import (
@@ -64,6 +65,7 @@ from rheosim.fit.markers import (
     project_markers,
     rms_distance,
 )
+from rheosim.fit.options import ShapeOptions
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import recovery_strain, residual_strain
 
@@ -274,21 +276,52 @@ def _continuum_models(levels: RefinementLevels, gamma: float, points: np.ndarray
             _HeldModel(first_f - base_f, first_g / base_g), cp)
 
 
+def _check_shape_inputs(options: ShapeOptions, speed, push_time, hold_time):
+    """FitError for bad shape-fit options or protocol numbers; γ's search interval."""
+    lo, hi = (float(b) for b in options.poisson_bounds)
+    if not (-1.0 < lo < hi < 0.5):
+        raise FitError("poisson_bounds must satisfy -1 < lower < upper < 0.5, got "
+                       f"{options.poisson_bounds}")
+    if not (np.isfinite(speed) and speed > 0 and push_time > 0 and hold_time >= 0):
+        raise FitError("speed and push_time must be > 0 and hold_time >= 0")
+    if options.mesh not in MESH_MODES:
+        raise FitError(f"mesh must be one of {MESH_MODES}, got {options.mesh!r}")
+    return lo, hi
+
+
+def _projected_markers(quasi: QuasiStatic, markers: MarkerData, tolerance, size: float):
+    """The markers' initial positions projected onto the body, grossly-outside ones refused."""
+    proj = project_markers(quasi.mesh, markers.initial)
+    if tolerance is not None:
+        proj.check(float(tolerance), "experiment.marker_tolerance")
+    else:
+        proj.check(GROSS_FRACTION * size, f"{GROSS_FRACTION:g} of the body's smaller side, "
+                   "before the marker noise is known")
+    return proj
+
+
+def _continuum_gamma(levels: RefinementLevels, gamma: float, points, fit_gamma):
+    """Refit γ on the continuum models until it moves less than CONTINUUM_REEVALUATE:
+    (γ, best model, alternative model, ContinuumPush)."""
+    for _ in range(CONTINUUM_MAX_EVALUATIONS):
+        best, alt, cp = _continuum_models(levels, gamma, points)
+        new = fit_gamma(best)
+        moved = abs(new - gamma)
+        gamma = new
+        if moved < CONTINUUM_REEVALUATE:
+            break
+    return gamma, best, alt, cp
+
+
 def fit_shape(
     quasi: QuasiStatic,
     markers: MarkerData,
     time: np.ndarray,
     force: np.ndarray,
-    speed: float,
-    push_time: float,
-    hold_time: float,
+    protocol: Protocol,
+    options: ShapeOptions = ShapeOptions(),
     recovery_model: ParallelModel | None = None,
-    poisson_bounds: tuple[float, float] = (0.0, 0.499),
-    xatol: float = 1e-5,
-    mesh: str = "continuum",
     recovery_fit=None,
-    marker_tolerance: float | None = None,
-    levels: RefinementLevels | None = None,
 ) -> ShapeFit:
     """Fit γ to the held shape and Σc to the residual shape (module docstring, steps 1-4).
 
@@ -297,7 +330,9 @@ def fit_shape(
     quasi : quasi-static solver of the mesh and plate geometry (``QuasiStatic.build``).
     markers : measured marker positions (m) and the final-shape measurement time.
     time, force : (N,) plate force samples, s and N (for ∫F dt of Eq. 34).
-    speed : plate speed V, m/s. push_time, hold_time : t_p, t_h in s.
+    protocol : the test (:class:`rheosim.fe.protocol.Protocol`); must be push-hold (V, t_p and
+        t_h enter Eq. 34), else ProtocolError.
+    options : poisson_bounds, xatol, mesh, marker_tolerance, levels (:class:`ShapeOptions`).
     recovery_model : model whose recovery curve corrects a final shape measured at a finite time
         (``markers.final_time``); None = no correction (κ = 1).
     poisson_bounds : search interval of γ. xatol : absolute tolerance on γ.
@@ -320,22 +355,13 @@ def fit_shape(
     size, RMS shape errors, mesh uncertainties, marker projection).
     """
     t0 = _time.perf_counter()
-    lo, hi = (float(b) for b in poisson_bounds)
-    if not (-1.0 < lo < hi < 0.5):
-        raise FitError("poisson_bounds must satisfy -1 < lower < upper < 0.5, got "
-                       f"{poisson_bounds}")
-    if not (np.isfinite(speed) and speed > 0 and push_time > 0 and hold_time >= 0):
-        raise FitError("speed and push_time must be > 0 and hold_time >= 0")
-    if mesh not in MESH_MODES:
-        raise FitError(f"mesh must be one of {MESH_MODES}, got {mesh!r}")
+    protocol.require_push_hold("the shape fit")
+    speed, push_time, hold_time = protocol.speed, protocol.push_time, protocol.hold_time
+    lo, hi = _check_shape_inputs(options, speed, push_time, hold_time)
+    xatol, mesh, marker_tolerance = options.xatol, options.mesh, options.marker_tolerance
     x0, y0, x1, y1 = quasi.mesh.bounding_box
     size = min(x1 - x0, y1 - y0)
-    proj = project_markers(quasi.mesh, markers.initial)
-    if marker_tolerance is not None:
-        proj.check(float(marker_tolerance), "experiment.marker_tolerance")
-    else:
-        proj.check(GROSS_FRACTION * size, f"{GROSS_FRACTION:g} of the body's smaller side, "
-                   "before the marker noise is known")
+    proj = _projected_markers(quasi, markers, marker_tolerance, size)
     W = marker_operator(quasi.mesh, proj.points)
     depth = speed * push_time
     held_disp = markers.held - markers.initial
@@ -359,14 +385,8 @@ def fit_shape(
     gamma = fit_gamma(best)
     cp = None
     if mesh == "continuum":
-        levels = levels if levels is not None else RefinementLevels.build(quasi)
-        for _ in range(CONTINUUM_MAX_EVALUATIONS):
-            best, alt, cp = _continuum_models(levels, gamma, proj.points)
-            new = fit_gamma(best)
-            moved = abs(new - gamma)
-            gamma = new
-            if moved < CONTINUUM_REEVALUATE:
-                break
+        levels = options.levels if options.levels is not None else RefinementLevels.build(quasi)
+        gamma, best, alt, cp = _continuum_gamma(levels, gamma, proj.points, fit_gamma)
     s_min = sse(gamma, best)
     h = min(CURVATURE_STEP, 0.5 * (gamma - lo), 0.5 * (hi - gamma))
     curv = (sse(gamma + h, best) - 2.0 * s_min + sse(gamma - h, best)) / h**2

@@ -81,12 +81,12 @@ def test_joint_mode_shows_the_joint_fit(shape_fit: Path, tmp_path: Path) -> None
     """Summary and report show the joint fit (the model written), with its own SEs, not the
     free starting fit's (issue 8, §3)."""
     from rheosim.report import _force_statistics
-    from rheosim.workflow_fit import run_fit_force
+    from rheosim.workflow_fit import ForceRequest, run_fit_force
 
     out = tmp_path / "j.yaml"
-    summary = run_fit_force(CLAY, out, shape_fit, overrides=["fit.mode=joint",
-                            "fit.weights.shape=3", "solver.dt=0.25", "fit.starts=4"],
-                            selfcheck=False)
+    summary = run_fit_force(CLAY, out, shape_fit, ForceRequest(selfcheck=False),
+                            overrides=["fit.mode=joint", "fit.weights.shape=3",
+                                       "solver.dt=0.25", "fit.starts=4"])
     doc = yaml.safe_load(out.read_text())
     joint, free = doc["fit"]["joint"]["parameters"], doc["fit"]["force"]["parameters"]
     assert [b["E"] for b in doc["material"]["branches"]] == [joint["E1"]["value"],

@@ -20,6 +20,7 @@ import numpy as np
 
 from rheosim.fe.grid import plate_edges
 from rheosim.fe.mesh import rectangle_mesh
+from rheosim.fe.protocol import push_hold_release
 from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fit.markers import MarkerData
 from rheosim.physics.models import ParallelModel
@@ -27,6 +28,8 @@ from rheosim.physics.ramp_hold import ramp_hold_stress, recovery_strain
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 V, T_P, T_H = 1e-3, 5.0, 60.0
+#: The protocol the fits read V, t_p and t_h from (plate geometry: the quasi-static solvers').
+PROTOCOL = push_hold_release(V, T_P, T_H, 200.0, 1.0, 0.5)
 TAU_FINAL = 200.0  # s after release at which the final shape is photographed
 RATE = 50.0  # Hz
 CLAY = ParallelModel(E=(3.1753e4, 7.2168e4), c=(1.3291e7, 6.9737e5))

@@ -15,13 +15,15 @@ import numpy as np
 from rheosim.fe.mesh import TriMesh, rectangle_mesh
 from rheosim.fe.protocol import push_hold_release
 from rheosim.fe.quasistatic import QuasiStatic
-from rheosim.fe.solver import simulate
+from rheosim.fe.solver import Body, SolverOptions, simulate
 from rheosim.fit.markers import MarkerData, marker_operator
 from rheosim.physics.models import ParallelModel
 
 WIDTH, HEIGHT, THICKNESS, DENSITY = 0.06, 0.02, 0.03, 1200.0
 PLATE_WIDTH, PLATE_CENTER = 0.02, 0.03
 V, T_P, T_H, T_R = 1e-3, 5.0, 60.0, 200.0
+#: The synthetic experiments' protocol (the fits read V, t_p and t_h from it).
+PROTOCOL = push_hold_release(V, T_P, T_H, T_R, PLATE_WIDTH, PLATE_CENTER)
 
 
 def marker_points() -> np.ndarray:
@@ -56,9 +58,9 @@ class Experiment:
         return f, md
 
     def selfcheck_kwargs(self) -> dict:
-        return dict(mesh=self.mesh, thickness=THICKNESS, density=DENSITY, speed=V,
-                    push_time=T_P, hold_time=T_H, plate_width=PLATE_WIDTH,
-                    plate_center=PLATE_CENTER, dt=self.dt, recovery_time=self.recovery_time)
+        return dict(body=Body(self.mesh, THICKNESS, DENSITY),
+                    protocol=PROTOCOL.with_recovery(self.recovery_time),
+                    solver=SolverOptions(dt=self.dt))
 
 
 def simulate_experiment(model: ParallelModel, poisson: float, nx: int = 24, ny: int = 12,

@@ -21,10 +21,11 @@ from rheosim.fe.extrapolate import (
 )
 from rheosim.fit.force import fit_force
 from rheosim.fit.markers import MarkerData, project_markers
+from rheosim.fit.options import FitOptions, ForceErrors, ShapeOptions
 from rheosim.fit.shape import fit_shape
 from rheosim.physics.models import ParallelModel
 
-from .continuum_data import CLAY, T_H, T_P, V, experiment, reference
+from .continuum_data import CLAY, PROTOCOL, experiment, reference
 
 SWEETS_LINEAR = ParallelModel(E=(1.0553e4, 3.7340e4), c=(1.3212e7, 1.1602e5))  # Table I set 1
 CASES = [("clay", CLAY), ("gel42", CLAY), ("sweets", SWEETS_LINEAR), ("offset_slip", CLAY)]
@@ -64,10 +65,11 @@ def fitted(request):
     out = []
     for seed in range(3):
         ex = experiment(ref, model, np.random.default_rng(seed))
-        shape = fit_shape(quasi, ex.markers, ex.time, ex.force, V, T_P, T_H,
-                          recovery_model=model, levels=levels)
-        ff = fit_force(ex.time, ex.force, shape.g, V, T_P, T_H, n_layers=2, shape=shape,
-                       g_se=shape.g_se, n_starts=8)
+        shape = fit_shape(quasi, ex.markers, ex.time, ex.force, PROTOCOL,
+                          ShapeOptions(levels=levels), recovery_model=model)
+        ff = fit_force(ex.time, ex.force, shape.g, PROTOCOL,
+                       options=FitOptions(n_layers=2, n_starts=8), shape=shape,
+                       errors=ForceErrors(g_se=shape.g_se))
         out.append((shape, ff))
     return ref, model, out
 
@@ -93,11 +95,11 @@ def test_as_given_mesh_keeps_the_fe_model_constants():
     ref = reference("clay")
     quasi = ref.quasi(40, 20)
     ex = experiment(ref, CLAY, np.random.default_rng(7), force_noise=0.0, marker_noise=0.0)
-    given = fit_shape(quasi, ex.markers, ex.time, ex.force, V, T_P, T_H, mesh="as-given")
-    cont = fit_shape(quasi, ex.markers, ex.time, ex.force, V, T_P, T_H)
+    given = fit_shape(quasi, ex.markers, ex.time, ex.force, PROTOCOL, ShapeOptions(mesh="as-given"))
+    cont = fit_shape(quasi, ex.markers, ex.time, ex.force, PROTOCOL)
     assert given.g == pytest.approx(quasi.plate_force_factor(given.poisson), rel=1e-12)
     assert given.g / ref.g - 1 > 0.01 and abs(cont.g / ref.g - 1) < 0.002
-    ff = fit_force(ex.time, ex.force, given.g, V, T_P, T_H, n_layers=2)
+    ff = fit_force(ex.time, ex.force, given.g, PROTOCOL, options=FitOptions(n_layers=2))
     assert np.allclose(ff.values * given.g / ref.g, [*CLAY.E, *CLAY.c], rtol=2e-3)
 
 
@@ -119,24 +121,24 @@ def test_a_marker_beyond_the_tolerance_is_refused_with_its_distance():
     ini[4, 1] = ref.height + 3e-4  # 0.3 mm above the top surface: 15 σ, not noise
     bad = MarkerData(ini, ex.markers.held, ex.markers.final, ex.markers.final_time)
     with pytest.raises(MarkerOutsideError, match=r"marker 5 lies 0.000\d+ m outside") as err:
-        fit_shape(quasi, bad, ex.time, ex.force, V, T_P, T_H, mesh="as-given-unchecked")
+        fit_shape(quasi, bad, ex.time, ex.force, PROTOCOL, ShapeOptions(mesh="as-given-unchecked"))
     assert err.value.index == 4 and err.value.distance == pytest.approx(3e-4, rel=0.2)
     assert 4 * 20e-6 < err.value.tolerance < 7 * 20e-6  # 5 σ̂, σ̂ from the held residuals
     # an explicit tolerance decides instead of the noise estimate
-    fit = fit_shape(quasi, bad, ex.time, ex.force, V, T_P, T_H, mesh="as-given-unchecked",
-                    marker_tolerance=1e-3)
+    fit = fit_shape(quasi, bad, ex.time, ex.force, PROTOCOL,
+                    ShapeOptions(mesh="as-given-unchecked", marker_tolerance=1e-3))
     assert fit.marker_tolerance == 1e-3 and fit.max_projection_distance > 2e-4
     assert any("projected" in w for w in fit.warnings)  # far against the marker noise
     with pytest.raises(MarkerOutsideError, match="experiment.marker_tolerance"):
-        fit_shape(quasi, bad, ex.time, ex.force, V, T_P, T_H, mesh="as-given-unchecked",
-                  marker_tolerance=1e-4)
+        fit_shape(quasi, bad, ex.time, ex.force, PROTOCOL, ShapeOptions(mesh="as-given-unchecked",
+                                                                        marker_tolerance=1e-4))
 
 
 def test_noise_estimate_and_no_warning_on_ordinary_boundary_noise():
     ref = reference("sweets")
     quasi = ref.quasi(40, 20)
     ex = experiment(ref, SWEETS_LINEAR, np.random.default_rng(11))
-    fit = fit_shape(quasi, ex.markers, ex.time, ex.force, V, T_P, T_H)
+    fit = fit_shape(quasi, ex.markers, ex.time, ex.force, PROTOCOL)
     assert fit.marker_noise == pytest.approx(20e-6, rel=0.35)
     assert 10 <= fit.n_projected <= 30 and fit.max_projection_distance < 3.5 * 20e-6
     assert not any("projected" in w for w in fit.warnings)
@@ -155,14 +157,15 @@ def test_reported_intervals_cover_the_truth_over_50_noise_draws():
     n = 50
     for seed in range(n):
         ex = experiment(ref, CLAY, np.random.default_rng(1000 + seed))
-        shape = fit_shape(quasi, ex.markers, ex.time, ex.force, V, T_P, T_H,
-                          recovery_model=CLAY, levels=levels)
+        shape = fit_shape(quasi, ex.markers, ex.time, ex.force, PROTOCOL,
+                          ShapeOptions(levels=levels), recovery_model=CLAY)
         lo, hi = shape.interval("poisson")
         hits["γ"] += lo <= ref.poisson <= hi
         lo, hi = shape.interval("viscosity_sum")
         hits["Σc"] += lo <= sum(CLAY.c) <= hi
-        ff = fit_force(ex.time, ex.force, shape.g, V, T_P, T_H, n_layers=2, shape=shape,
-                       g_se=shape.g_se, n_starts=4)
+        ff = fit_force(ex.time, ex.force, shape.g, PROTOCOL,
+                       options=FitOptions(n_layers=2, n_starts=4), shape=shape,
+                       errors=ForceErrors(g_se=shape.g_se))
         hits["θ"] += (ff.ci95_low <= truth) & (truth <= ff.ci95_high)
     assert hits["γ"] >= 0.88 * n and hits["Σc"] >= 0.88 * n, hits
     assert np.all(hits["θ"] >= 0.88 * n), hits

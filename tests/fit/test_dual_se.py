@@ -11,6 +11,7 @@ differences used in ``rheosim.fit.dual``.
 import numpy as np
 import pytest
 
+from rheosim.fe.protocol import push_hold_release
 from rheosim.fit.dual import _rule_member, fit_dual
 from rheosim.fit.force import fit_force, surrogate_force
 from rheosim.physics.models import ParallelModel
@@ -18,6 +19,7 @@ from rheosim.physics.ramp_hold import recovery_strain
 
 TABLE2 = ParallelModel(E=(1.0553e4, 3.7340e4), c=(6.6093e6, 7.8618e4), alpha=(6.6027e6, 3.7403e4))
 V, T_P, T_H, G = 1e-3, 5.0, 60.0, 0.05
+PROTOCOL = push_hold_release(V, T_P, T_H, 1.0, 1.0, 0.5)  # the fits read V, t_p, t_h
 TIME = np.linspace(0.0, T_P + T_H, 401)[1:]
 REL_S = 0.02
 
@@ -26,7 +28,7 @@ REL_S = 0.02
 def free_fit():
     f = surrogate_force(TABLE2, TIME, G, V, T_P)
     noisy = f + 0.01 * f.max() * np.random.default_rng(11).normal(size=TIME.size)
-    return fit_force(TIME, noisy, G, V, T_P, T_H)
+    return fit_force(TIME, noisy, G, PROTOCOL)
 
 
 @pytest.mark.parametrize(("tau", "draws", "rtol"), [(None, 300, 0.15), (2.0, 80, 0.25)],

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from rheosim.errors import FitError
+from rheosim.fe.protocol import push_hold_release
 from rheosim.fit.dual import fit_dual
 from rheosim.fit.force import fit_force, surrogate_force
 from rheosim.physics.models import ParallelModel
@@ -11,12 +12,13 @@ from rheosim.physics.ramp_hold import hold_end_viscous_strains, recovery_strain,
 
 TABLE2 = ParallelModel(E=(1.0553e4, 3.7340e4), c=(6.6093e6, 7.8618e4), alpha=(6.6027e6, 3.7403e4))
 V, T_P, T_H, G = 1e-3, 5.0, 60.0, 0.05
+PROTOCOL = push_hold_release(V, T_P, T_H, 1.0, 1.0, 0.5)  # the fits read V, t_p, t_h
 TIME = np.linspace(0.0, T_P + T_H, 1301)[1:]
 
 
 @pytest.fixture(scope="module")
 def free_fit():
-    return fit_force(TIME, surrogate_force(TABLE2, TIME, G, V, T_P), G, V, T_P, T_H)
+    return fit_force(TIME, surrogate_force(TABLE2, TIME, G, V, T_P), G, PROTOCOL)
 
 
 def test_free_fit_sees_the_loading_viscosities(free_fit):

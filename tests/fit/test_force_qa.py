@@ -9,13 +9,16 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
+from rheosim.fe.protocol import push_hold_release
 from rheosim.fit import force as F
 from rheosim.fit import force_model as FM
+from rheosim.fit.options import FitOptions, ForceErrors
 from rheosim.fit.shape import ShapeFit, correct_viscosity_sum, kappa_log_se, recovery_fraction
 from rheosim.fit.stats import t_quantile
 from rheosim.physics.models import ParallelModel
 
 T_P, T_H, SPEED, G = 5.0, 60.0, 1e-3, 0.05
+PROTOCOL = push_hold_release(SPEED, T_P, T_H, 1.0, 1.0, 0.5)  # the fits read V, t_p, t_h
 TIME = np.linspace(0.0, T_P + T_H, 1301)[1:]
 SWEETS = ParallelModel(E=(1.0553e4, 3.7340e4), c=(1.3212e7, 1.1602e5))  # Table I, set 1
 
@@ -46,7 +49,7 @@ def test_fixed_sum_fit_matches_an_independent_optimiser():
     truth: the same optimum (cost to 1e-9 relative: both converge to 1e-12-ish tolerances)."""
     y = _noisy(SWEETS, np.random.default_rng(2), 0.005)
     S = 0.8 * SWEETS.viscosity_sum  # binding: the force error rises
-    fit = F.fit_force(TIME, y, G, SPEED, T_P, T_H, viscosity_sum=S, n_starts=8)
+    fit = F.fit_force(TIME, y, G, PROTOCOL, options=FitOptions(n_starts=8), viscosity_sum=S)
     prob = FM.ForceProblem(TIME, y, G * SPEED, T_P, 2, False, S, y.max())
     x0 = prob.initial_x(np.log(SWEETS.relaxation_rates), np.asarray(SWEETS.c))
     ref = least_squares(prob.residual, x0, jac=prob.jacobian, method="trf", ftol=1e-15,
@@ -62,7 +65,7 @@ def test_start_costs_are_on_all_samples():
     y = _noisy(SWEETS, np.random.default_rng(3), 0.005, t=np.linspace(0, T_P + T_H, 5001)[1:])
     t = np.linspace(0, T_P + T_H, 5001)[1:]
     for vs in (None, 0.9 * SWEETS.viscosity_sum):
-        fit = F.fit_force(t, y, G, SPEED, T_P, T_H, viscosity_sum=vs, n_starts=8)
+        fit = F.fit_force(t, y, G, PROTOCOL, options=FitOptions(n_starts=8), viscosity_sum=vs)
         assert fit.start_costs.min() >= fit.cost * (1 - 1e-12)
         assert fit.start_costs.min() <= fit.cost * 1.02
         assert fit.to_dict()["start_costs_N2"][0] == pytest.approx(fit.start_costs[0])
@@ -74,7 +77,7 @@ def test_intervals_are_built_in_log_space():
     model = ParallelModel(E=(2e4, 6e4), c=(8e6, 6e5))  # τ1 = 400 s, hold 40 s
     t = np.linspace(0, 44.0, 881)[1:]
     y = _noisy(model, np.random.default_rng(4), 0.03, t=t, push_time=4.0, speed=1.5e-3)
-    fit = F.fit_force(t, y, G, 1.5e-3, 4.0, 40.0)
+    fit = F.fit_force(t, y, G, push_hold_release(1.5e-3, 4.0, 40.0, 1.0, 1.0, 0.5))
     q = t_quantile(fit.n_samples - fit.n_free)
     rel = fit.standard_errors / fit.values
     np.testing.assert_allclose(fit.ci95_low, fit.values * np.exp(-q * rel), rtol=1e-12)
@@ -94,12 +97,13 @@ def test_sum_se_is_propagated_into_the_constrained_fit():
     for _ in range(60):
         S = SWEETS.viscosity_sum * (1 + 0.03 * rng.standard_normal())
         y = f + 0.005 * f.max() * rng.standard_normal(f.size)
-        fit = F.fit_force(TIME, y, G, SPEED, T_P, T_H, viscosity_sum=S, n_starts=2,
-                          viscosity_sum_se=0.03 * S, initial=SWEETS)
+        fit = F.fit_force(TIME, y, G, PROTOCOL, options=FitOptions(n_starts=2, initial=SWEETS),
+                          viscosity_sum=S, errors=ForceErrors(viscosity_sum_se=0.03 * S))
         vals.append(fit.values)
         ses.append(fit.standard_errors)
         assert fit.viscosity_sum_se == pytest.approx(0.03 * S)
-    fit0 = F.fit_force(TIME, y, G, SPEED, T_P, T_H, viscosity_sum=S, n_starts=2, initial=SWEETS)
+    fit0 = F.fit_force(TIME, y, G, PROTOCOL, options=FitOptions(n_starts=2, initial=SWEETS),
+                       viscosity_sum=S)
     bare = fit0.standard_errors
     spread = np.std(vals, axis=0, ddof=1)
     np.testing.assert_allclose(spread, np.mean(ses, axis=0), rtol=0.25)
@@ -117,8 +121,9 @@ def test_correction_se_matches_the_spread_of_the_correction():
     rng = np.random.default_rng(6)
     lk, se = [], []
     for _ in range(60):
-        fit = F.fit_force(t, f + 0.002 * f.max() * rng.standard_normal(f.size), G, 1.5e-3,
-                          4.0, 40.0, n_starts=2, initial=model)
+        fit = F.fit_force(t, f + 0.002 * f.max() * rng.standard_normal(f.size), G,
+                          push_hold_release(1.5e-3, 4.0, 40.0, 1.0, 1.0, 0.5),
+                          options=FitOptions(n_starts=2, initial=model))
         lk.append(np.log(recovery_fraction(fit.model, 4.0, 40.0, 200.0)))
         se.append(kappa_log_se(fit, 4.0, 40.0, 200.0))
     assert np.std(lk, ddof=1) == pytest.approx(np.mean(se), rel=0.25)
@@ -130,7 +135,7 @@ def test_correction_se_enters_the_viscosity_sum_se():
     model = ParallelModel(E=(2e4, 6e4), c=(8e6, 6e5))
     t = np.linspace(0, 44.0, 881)[1:]
     y = _noisy(model, np.random.default_rng(7), 0.01, t=t, push_time=4.0, speed=1.5e-3)
-    fit = F.fit_force(t, y, G, 1.5e-3, 4.0, 40.0)
+    fit = F.fit_force(t, y, G, push_hold_release(1.5e-3, 4.0, 40.0, 1.0, 1.0, 0.5))
     base = ShapeFit(poisson=0.3, poisson_se=0.001, g=G, g_se=0.0, force_integral=1e7 * G * 1e-3,
                     viscosity_sum=1e7, viscosity_sum_se=2e5, viscosity_sum_uncorrected=1e7,
                     residual_depth=1e-3, residual_depth_measured=1e-3, recovery_fraction=1.0,
@@ -171,7 +176,7 @@ def test_poorly_determined_correction_is_warned_about(noise, warned):
     model = ParallelModel(E=(2e4, 6e4), c=(8e6, 6e5))
     t = np.linspace(0, 44.0, 881)[1:]
     y = _noisy(model, np.random.default_rng(9), noise, t=t, push_time=4.0, speed=1.5e-3)
-    fit = F.fit_force(t, y, G, 1.5e-3, 4.0, 40.0)
+    fit = F.fit_force(t, y, G, push_hold_release(1.5e-3, 4.0, 40.0, 1.0, 1.0, 0.5))
     base = ShapeFit(poisson=0.3, poisson_se=0.001, g=G, g_se=0.0, force_integral=1e7 * G * 1e-3,
                     viscosity_sum=1e7, viscosity_sum_se=2e5, viscosity_sum_uncorrected=1e7,
                     residual_depth=1e-3, residual_depth_measured=1e-3, recovery_fraction=1.0,

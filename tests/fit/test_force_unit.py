@@ -8,11 +8,14 @@ import numpy as np
 import pytest
 
 from rheosim.errors import DataError, FitError
+from rheosim.fe.protocol import push_hold_release
 from rheosim.fit import force as F
 from rheosim.fit import force_model as FM
+from rheosim.fit.options import FitOptions
 from rheosim.physics.models import ParallelModel
 
 T_P, T_H, SPEED, G = 5.0, 60.0, 1e-3, 0.05
+PROTOCOL = push_hold_release(SPEED, T_P, T_H, 1.0, 1.0, 0.5)  # the fits read V, t_p, t_h
 TIME = np.linspace(0.0, T_P + T_H, 1301)[1:]
 
 
@@ -74,7 +77,8 @@ def test_varpro_jacobian_matches_finite_differences():
 )
 def test_noise_free_analytic_data_recovered_exactly(model):
     y = F.surrogate_force(model, TIME, G, SPEED, T_P)
-    fit = F.fit_force(TIME, y, G, SPEED, T_P, T_H, n_layers=model.n, dashpot=model.dashpot > 0)
+    fit = F.fit_force(TIME, y, G, PROTOCOL, options=FitOptions(n_layers=model.n,
+                                                               dashpot=model.dashpot > 0))
     # Exact data: only the optimiser's tolerance limits the agreement (1e-6 relative).
     np.testing.assert_allclose(fit.model.E, model.E, rtol=1e-6)
     np.testing.assert_allclose(fit.model.c, model.c, rtol=1e-6)
@@ -86,11 +90,11 @@ def test_noise_free_analytic_data_recovered_exactly(model):
 def test_fixed_sum_mode_keeps_the_sum_and_recovers_a_consistent_truth():
     model = ParallelModel(E=(1.5e4, 4e4), c=(3e5, 4e4))
     y = F.surrogate_force(model, TIME, G, SPEED, T_P)
-    fit = F.fit_force(TIME, y, G, SPEED, T_P, T_H, viscosity_sum=model.viscosity_sum)
+    fit = F.fit_force(TIME, y, G, PROTOCOL, viscosity_sum=model.viscosity_sum)
     np.testing.assert_allclose(fit.model.c, model.c, rtol=1e-6)
     assert fit.model.viscosity_sum == pytest.approx(model.viscosity_sum, rel=1e-12)
     # A wrong sum gives a strictly worse fit, and the sum is still honoured exactly.
-    bad = F.fit_force(TIME, y, G, SPEED, T_P, T_H, viscosity_sum=0.3 * model.viscosity_sum)
+    bad = F.fit_force(TIME, y, G, PROTOCOL, viscosity_sum=0.3 * model.viscosity_sum)
     assert bad.model.viscosity_sum == pytest.approx(0.3 * model.viscosity_sum, rel=1e-12)
     assert bad.cost > 1e3 * max(fit.cost, 1e-12)
     assert bad.n_free == 3
@@ -99,7 +103,7 @@ def test_fixed_sum_mode_keeps_the_sum_and_recovers_a_consistent_truth():
 def test_canonical_order_is_slowest_first():
     model = ParallelModel(E=(4e4, 1.5e4), c=(4e4, 3e5))  # fast layer given first
     y = F.surrogate_force(model, TIME, G, SPEED, T_P)
-    fit = F.fit_force(TIME, y, G, SPEED, T_P, T_H)
+    fit = F.fit_force(TIME, y, G, PROTOCOL)
     assert fit.model.relaxation_times[0] > fit.model.relaxation_times[1]
     assert fit.parameter_names == ("E1", "E2", "c1", "c2")
     d = fit.to_dict()
@@ -115,8 +119,8 @@ def test_standard_errors_of_a_one_layer_fit_match_monte_carlo():
     rng = np.random.default_rng(11)
     vals, ses = [], []
     for _ in range(200):
-        fit = F.fit_force(TIME, f + 0.01 * f.max() * rng.standard_normal(f.size), G, SPEED, T_P,
-                          T_H, n_layers=1, n_starts=1)
+        fit = F.fit_force(TIME, f + 0.01 * f.max() * rng.standard_normal(f.size), G, PROTOCOL,
+                          options=FitOptions(n_layers=1, n_starts=1))
         vals.append(fit.values)
         ses.append(fit.standard_errors)
     spread = np.std(vals, axis=0, ddof=1)
@@ -127,7 +131,7 @@ def test_select_layers_prefers_the_true_number():
     model = ParallelModel(E=(1.5e4, 4e4), c=(3e5, 4e4))
     f = F.surrogate_force(model, TIME, G, SPEED, T_P)
     y = f + 0.01 * f.max() * np.random.default_rng(5).standard_normal(f.size)
-    sel = F.select_layers(TIME, y, G, SPEED, T_P, T_H, max_layers=3)
+    sel = F.select_layers(TIME, y, G, PROTOCOL, max_layers=3)
     assert [fit.model.n for fit in sel.fits] == [1, 2, 3]
     assert sel.best_bic == 2
     assert sel.aic[1] < sel.aic[0]
@@ -136,19 +140,19 @@ def test_select_layers_prefers_the_true_number():
 def test_input_errors():
     y = np.ones(TIME.size)
     with pytest.raises(DataError, match="strictly increasing"):
-        F.fit_force(TIME[::-1], y, G, SPEED, T_P, T_H)
+        F.fit_force(TIME[::-1], y, G, PROTOCOL)
     with pytest.raises(DataError, match="finite"):
-        F.fit_force(TIME, np.where(TIME > 3, np.nan, 1.0), G, SPEED, T_P, T_H)
+        F.fit_force(TIME, np.where(TIME > 3, np.nan, 1.0), G, PROTOCOL)
     with pytest.raises(DataError, match="need more than"):
-        F.fit_force(TIME[:4], y[:4], G, SPEED, T_P, T_H)
+        F.fit_force(TIME[:4], y[:4], G, PROTOCOL)
     with pytest.raises(FitError, match="n_layers"):
-        F.fit_force(TIME, y, G, SPEED, T_P, T_H, n_layers=0)
+        F.fit_force(TIME, y, G, PROTOCOL, options=FitOptions(n_layers=0))
     with pytest.raises(FitError, match="viscosity_sum"):
-        F.fit_force(TIME, y, G, SPEED, T_P, T_H, viscosity_sum=-1.0)
+        F.fit_force(TIME, y, G, PROTOCOL, viscosity_sum=-1.0)
     with pytest.raises(FitError, match="bounds"):
-        F.fit_force(TIME, y, G, SPEED, T_P, T_H, bounds=(10.0, 1.0))
+        F.fit_force(TIME, y, G, PROTOCOL, options=FitOptions(bounds=(10.0, 1.0)))
     with pytest.raises(FitError, match="g must be"):
-        F.fit_force(TIME, y, 0.0, SPEED, T_P, T_H)
+        F.fit_force(TIME, y, 0.0, PROTOCOL)
 
 
 def test_t_quantile_equals_scipy_stats():
@@ -160,3 +164,15 @@ def test_t_quantile_equals_scipy_stats():
     for dof in (1, 2, 7, 40, 5000):
         assert t_quantile(dof) == pytest.approx(student_t.ppf(0.975, dof), rel=1e-12)
     assert t_quantile(10, 0.9) == pytest.approx(student_t.ppf(0.95, 10), rel=1e-12)
+
+
+def test_fits_refuse_a_protocol_that_is_not_push_hold():
+    """Eqs. 31-34 hold for push-hold only: a cyclic protocol is refused with a clear message."""
+    from rheosim.errors import ProtocolError
+    from rheosim.fe.protocol import Phase, Protocol
+
+    cyclic = Protocol((Phase("push", T_P, SPEED), Phase("hold", T_H), Phase("push 2", T_P, SPEED),
+                       Phase("hold 2", T_H)), plate_width=1.0, plate_center=0.5)
+    with pytest.raises(ProtocolError, match="push-hold protocol"):
+        F.fit_force(TIME, np.ones(TIME.size), G, cyclic)
+    assert PROTOCOL.require_push_hold() is PROTOCOL

@@ -7,13 +7,16 @@ the only errors are the drawn ones: 1 % force noise, 2 % residual-depth noise, 0
 import numpy as np
 import pytest
 
+from rheosim.fe.protocol import push_hold_release
 from rheosim.fit.force import fit_force, surrogate_force
-from rheosim.fit.joint import fit_joint
+from rheosim.fit.joint import JointErrors, fit_joint
+from rheosim.fit.options import FitOptions
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import recovery_strain
 
 TRUTH = ParallelModel(E=(3.2e4, 7.2e4), c=(1.33e7, 7.0e5))
 G, V, T_P, T_H, TAU = 0.03, 1e-3, 5.0, 60.0, 200.0
+PROTOCOL = push_hold_release(V, T_P, T_H, 1.0, 1.0, 0.5)  # the fits read V, t_p, t_h
 TIME = np.linspace(0.0, T_P + T_H, 201)[1:]
 F0 = surrogate_force(TRUTH, TIME, G, V, T_P)
 S0 = float(recovery_strain(TRUTH, V, T_P, T_H, TAU))
@@ -23,9 +26,9 @@ SIG_F, REL_S, REL_G = 0.01 * float(F0.max()), 0.02, 0.005
 def _draw(rng, bias):
     f = F0 * np.exp(REL_G * rng.normal()) + SIG_F * rng.normal(size=TIME.size)
     s = S0 * (1 + bias) * (1 + REL_S * rng.normal())
-    ff = fit_force(TIME, f, G, V, T_P, T_H, n_layers=2, n_starts=4)
-    return fit_joint(ff, TIME, f, s, TAU, weight=0.5, residual_depth_se=REL_S * s,
-                     g_se=REL_G * G)
+    ff = fit_force(TIME, f, G, PROTOCOL, options=FitOptions(n_layers=2, n_starts=4))
+    return fit_joint(ff, TIME, f, s, TAU, weight=0.5,
+                     errors=JointErrors(residual_depth_se=REL_S * s, g_se=REL_G * G))
 
 
 def test_joint_standard_errors_match_the_monte_carlo_spread():

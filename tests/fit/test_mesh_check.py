@@ -7,8 +7,18 @@ from rheosim.fe.mesh import TriMesh, rectangle_mesh
 from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fe.refine import refine_uniform
 from rheosim.fit.markers import MarkerData, marker_operator
+from rheosim.fit.options import ShapeOptions
 from rheosim.fit.shape import MESH_WARN, ShapeFit, fit_shape, mesh_check
-from tests.fit.synthetic import PLATE_CENTER, PLATE_WIDTH, T_H, T_P, THICKNESS, V, marker_points
+from tests.fit.synthetic import (
+    PLATE_CENTER,
+    PLATE_WIDTH,
+    PROTOCOL,
+    T_H,
+    T_P,
+    THICKNESS,
+    V,
+    marker_points,
+)
 
 GAMMA = 0.29
 
@@ -75,7 +85,7 @@ def coarse_shape_fit():
     md = MarkerData(pts, pts + V * T_P * w, pts + 0.4 * V * T_P * w)
     t = np.linspace(0.0, T_P + T_H, 651)
     f = np.where(t < T_P, 0.3 * t / T_P, 0.3 * np.exp(-(t - T_P) / 20.0))
-    return fit_shape(q, md, t, f, V, T_P, T_H, mesh="as-given")
+    return fit_shape(q, md, t, f, PROTOCOL, ShapeOptions(mesh="as-given"))
 
 
 def test_shape_fit_reports_the_mesh_systematic_beside_the_se(coarse_shape_fit):
@@ -101,6 +111,6 @@ def test_unchecked_as_given_skips_the_check(coarse_shape_fit):
     md = MarkerData(pts, pts + V * T_P * w, pts + 0.4 * V * T_P * w)
     t = np.linspace(0.0, T_P + T_H, 651)
     f = np.where(t < T_P, 0.3 * t / T_P, 0.3 * np.exp(-(t - T_P) / 20.0))
-    fit = fit_shape(q, md, t, f, V, T_P, T_H, mesh="as-given-unchecked")
+    fit = fit_shape(q, md, t, f, PROTOCOL, ShapeOptions(mesh="as-given-unchecked"))
     assert fit.g_refined is None and fit.warnings == ()
     assert fit.viscosity_sum == pytest.approx(coarse_shape_fit.viscosity_sum, rel=1e-9)

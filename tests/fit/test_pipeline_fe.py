@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 from rheosim.fit.force import fit_force
+from rheosim.fit.options import ForceErrors, ShapeOptions
 from rheosim.fit.pipeline import fit_experiment, fit_force_with_shape
 from rheosim.fit.shape import correct_viscosity_sum, fit_shape
 from rheosim.physics.models import ParallelModel
 
-from .synthetic import T_H, T_P, V, simulate_experiment
+from .synthetic import PROTOCOL, T_H, T_P, simulate_experiment
 
 TRUTH = ParallelModel(E=(2e4, 6e4), c=(8e6, 6e5))
 GAMMA = 0.33
@@ -27,7 +28,7 @@ def runs():
     out = []
     for _ in range(20):
         f, md = exp.noisy(rng)
-        fit = fit_experiment(exp.quasi, md, exp.time, f, V, T_P, T_H, mesh="as-given")
+        fit = fit_experiment(exp.quasi, md, exp.time, f, PROTOCOL, mesh="as-given")
         out.append((fit, f, md))
     return exp, out
 
@@ -65,10 +66,11 @@ def test_constrained_fit_carries_the_sum_uncertainty(runs):
 def test_fit_force_with_shape_reports_both_sums(runs):
     exp, out = runs
     _, f, md = out[0]
-    shape = fit_shape(exp.quasi, md, exp.time, f, V, T_P, T_H, mesh="as-given")
-    free = fit_force(exp.time, f, shape.g, V, T_P, T_H, g_se=shape.g_se, shape=shape)
+    shape = fit_shape(exp.quasi, md, exp.time, f, PROTOCOL, ShapeOptions(mesh="as-given"))
+    free = fit_force(exp.time, f, shape.g, PROTOCOL, shape=shape,
+                     errors=ForceErrors(g_se=shape.g_se))
     shape = correct_viscosity_sum(shape, free.model, T_P, T_H, free)  # what fit-shape writes
-    fit = fit_force_with_shape(exp.time, f, shape, V, T_P, T_H)
+    fit = fit_force_with_shape(exp.time, f, shape, PROTOCOL)
     assert fit.viscosity_sum_shape == pytest.approx(shape.viscosity_sum, rel=1e-12)
     assert fit.model.viscosity_sum == pytest.approx(fit.viscosity_sum, rel=1e-12)
     change = fit.viscosity_sum / shape.viscosity_sum - 1

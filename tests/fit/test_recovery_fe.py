@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from rheosim.fit.force import fit_force, select_layers
+from rheosim.fit.options import FitOptions
 from rheosim.fit.pipeline import fit_experiment
 from rheosim.fit.selfcheck import selfcheck
 from rheosim.physics.models import ParallelModel
 
-from .synthetic import T_H, T_P, V, simulate_experiment
+from .synthetic import PROTOCOL, simulate_experiment
 
 TRUTH = ParallelModel(E=(1.5e4, 4e4), c=(3e5, 4e4))
 GAMMA = 0.33
@@ -26,7 +27,7 @@ def exp():
 
 def _fit(exp, rng, **noise):
     f, md = exp.noisy(rng, **noise)
-    return fit_experiment(exp.quasi, md, exp.time, f, V, T_P, T_H, mesh="as-given"), f, md
+    return fit_experiment(exp.quasi, md, exp.time, f, PROTOCOL, mesh="as-given"), f, md
 
 
 def _truth_vector():
@@ -82,19 +83,18 @@ def test_ten_random_initial_guesses_over_two_decades_give_the_same_fit(exp):
     rng = np.random.default_rng(5)
     f, md = exp.noisy(rng)
     g = exp.quasi.plate_force_factor(GAMMA)
-    best = fit_force(exp.time, f, g, V, T_P, T_H)
+    best = fit_force(exp.time, f, g, PROTOCOL)
     for _ in range(10):
         k = 10.0 ** rng.uniform(-1, 1, size=4)  # each modulus off by up to a decade either way
         guess = ParallelModel(E=tuple(TRUTH.E * k[:2]), c=tuple(TRUTH.c * k[2:]))
-        local = fit_force(exp.time, f, g, V, T_P, T_H, initial=guess, n_starts=0)
+        local = fit_force(exp.time, f, g, PROTOCOL, options=FitOptions(initial=guess, n_starts=0))
         # Same minimum: agreement to 1e-5 relative (optimiser tolerance), far below the SEs.
         np.testing.assert_allclose(local.values, best.values, rtol=1e-5)
 
 
 def test_layer_selection_on_fe_data_supports_two_layers(exp):
     f, md = exp.noisy(np.random.default_rng(9))
-    sel = select_layers(exp.time, f, exp.quasi.plate_force_factor(GAMMA), V, T_P, T_H,
-                        max_layers=4)
+    sel = select_layers(exp.time, f, exp.quasi.plate_force_factor(GAMMA), PROTOCOL, max_layers=4)
     assert sel.best_bic == 2
     assert sel.bic[0] - sel.bic[1] > 100  # one layer is decisively rejected
 
@@ -119,7 +119,7 @@ def test_final_shape_measured_before_recovery_completes_is_corrected():
     # 0.5% covers FE time stepping and inertia).
     early = simulate_experiment(TRUTH, GAMMA, recovery_time=2.0)
     f, md = early.noisy(np.random.default_rng(0), force_noise=0.0, marker_noise=0.0)
-    r = fit_experiment(early.quasi, md, early.time, f, V, T_P, T_H, mesh="as-given")
+    r = fit_experiment(early.quasi, md, early.time, f, PROTOCOL, mesh="as-given")
     assert r.shape.viscosity_sum_uncorrected / TRUTH.viscosity_sum - 1 < -0.01
     assert r.shape.viscosity_sum == pytest.approx(TRUTH.viscosity_sum, rel=0.005)
     assert r.shape.correction > 0.01 and r.shape.recovery_fraction > 1.01
