@@ -40,7 +40,7 @@ from rheosim.fe.constraints import boundary_dofs
 from rheosim.fe.linsys import single_threaded_blas
 from rheosim.fe.mesh import node_sets, plate_edges, rectangle_mesh
 from rheosim.fe.protocol import push_hold_release
-from rheosim.fe.solver import simulate
+from rheosim.fe.solver import Body, OutputOptions, SolverOptions, simulate
 from rheosim.fe.stepping import make_ordering, phase_system
 from rheosim.physics.models import ParallelModel
 
@@ -106,8 +106,8 @@ def child(nx: int, ny: int) -> dict:
     """Timed fixed and adaptive simulations, their errors, peak-RSS increase (fresh process)."""
     # warm-up on a tiny mesh: lazy imports and BLAS buffers, but little freed heap memory that
     # the timed run could reuse unseen by the RSS mark
-    simulate(bench_mesh(4, 2), THICK, RHO, MODEL, GAMMA, WARM_UP, DT)
-    simulate(bench_mesh(4, 2), THICK, RHO, MODEL, GAMMA, WARM_UP)
+    simulate(Body(bench_mesh(4, 2), THICK, RHO), MODEL, GAMMA, WARM_UP, SolverOptions(dt=DT))
+    simulate(Body(bench_mesh(4, 2), THICK, RHO), MODEL, GAMMA, WARM_UP)
     mesh = bench_mesh(nx, ny)
     try:
         with open("/proc/self/clear_refs", "w") as fh:
@@ -118,7 +118,8 @@ def child(nx: int, ny: int) -> dict:
         method = "ru_maxrss-VmRSS"
         before = _proc_status("VmRSS")["VmRSS"] if sys.platform.startswith("linux") else 0
     t0 = time.perf_counter()
-    res = simulate(mesh, THICK, RHO, MODEL, GAMMA, PROTOCOL, DT, output_every=OUTPUT_EVERY)
+    res = simulate(Body(mesh, THICK, RHO), MODEL, GAMMA, PROTOCOL, SolverOptions(dt=DT),
+                   OutputOptions(every=OUTPUT_EVERY))
     wall = time.perf_counter() - t0
     if method == "VmHWM-VmRSS":
         peak = _proc_status("VmHWM")["VmHWM"]
@@ -128,15 +129,17 @@ def child(nx: int, ny: int) -> dict:
                                        res.displacement, res.held_shape, res.final_shape,
                                        res.initial_shape))
     t0 = time.perf_counter()
-    ada = simulate(mesh, THICK, RHO, MODEL, GAMMA, PROTOCOL, output_interval=1.0)
+    ada = simulate(Body(mesh, THICK, RHO), MODEL, GAMMA, PROTOCOL,
+                   output=OutputOptions(interval=1.0))
     wall_ada = time.perf_counter() - t0
     if (nx, ny) in SMALL:
-        ref = simulate(mesh, THICK, RHO, MODEL, GAMMA, PROTOCOL, FINE_DT, output_every=10**7)
-        tight = simulate(mesh, THICK, RHO, MODEL, GAMMA, PROTOCOL, **TIGHT)
+        ref = simulate(Body(mesh, THICK, RHO), MODEL, GAMMA, PROTOCOL, SolverOptions(dt=FINE_DT),
+                       OutputOptions(every=10**7))
+        tight = simulate(Body(mesh, THICK, RHO), MODEL, GAMMA, PROTOCOL, SolverOptions(**TIGHT))
         ref_note = "dt=0.001 (tight adaptive vs it: {:.1e} / {:.1e})".format(
             *_force_error(tight, ref))
     else:
-        ref = simulate(mesh, THICK, RHO, MODEL, GAMMA, PROTOCOL, **TIGHT)
+        ref = simulate(Body(mesh, THICK, RHO), MODEL, GAMMA, PROTOCOL, SolverOptions(**TIGHT))
         ref_note = "adaptive rtol=1e-7"
     c, a = res.counts, ada.counts
     return dict(wall=wall, steps=res.time.size - 1, peak=peak - before, out=out_bytes,

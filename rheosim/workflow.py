@@ -237,7 +237,7 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
     ``model`` (a ParallelModel) and ``poisson`` replace the config's material when given;
     ``sink`` receives the displacements instead of the result (``solver.simulate``).
     """
-    from rheosim.fe.solver import simulate
+    from rheosim.fe.solver import Body, OutputOptions, SolverOptions, simulate
 
     cfg = loaded.config
     mesh = build_mesh(loaded) if mesh is None else mesh
@@ -245,12 +245,12 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
     s = cfg.solver
     exp = cfg.experiment
     result = simulate(
-        mesh, thickness=cfg.geometry.thickness, density=cfg.material.density, model=model,
-        poisson=cfg.material.poisson if poisson is None else poisson,
-        protocol=build_protocol(loaded), dt=s.dt, rtol=s.rtol, atol=s.atol,
-        output_interval=s.output_interval, mass=s.mass, progress=progress,
-        final_time=_final_time(loaded, exp.final_time if exp is not None else None),
-        **({} if sink is None else {"displacement_sink": sink}),
+        Body(mesh, cfg.geometry.thickness, cfg.material.density), model,
+        cfg.material.poisson if poisson is None else poisson, build_protocol(loaded),
+        SolverOptions(dt=s.dt, rtol=s.rtol, atol=s.atol, mass=s.mass),
+        OutputOptions(interval=s.output_interval,
+                      final_time=_final_time(loaded, exp.final_time if exp is not None else None)),
+        progress=progress, displacement_sink=sink,
     )
     return mesh, result, model
 

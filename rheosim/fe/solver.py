@@ -116,14 +116,43 @@ class Body:
 
 @dataclass(frozen=True)
 class SolverOptions:
-    """Time-stepping options of :func:`simulate` (see its parameters of the same names).
+    """Time-stepping options of :func:`simulate`.
 
-    dt : fixed step in s, or None for error-controlled steps with rtol (-) and atol (m).
+    Parameters
+    ----------
+    dt : fixed time step in s (each phase uses the largest step <= dt that divides it), or None
+        for error-controlled steps (rtol, atol).
+    rtol : relative tolerance of the local error per step in the displacement and in every
+        layer force, against the field's largest current magnitude (-).
+    atol : absolute tolerance of that local error in m: of the displacement, and of each layer
+        force's elastic displacement image F_i/(E_i·diag M_γ).
+    mass : "lumped" (diagonal, fastest) or "consistent".
+    linear_solver : "auto", "banded" (RCM + LAPACK banded Cholesky) or "superlu".
     """
 
     dt: float | None = None
     rtol: float = DEFAULT_RTOL
     atol: float = DEFAULT_ATOL
+    mass: str = "lumped"
+    linear_solver: str = "auto"
+
+
+@dataclass(frozen=True)
+class OutputOptions:
+    """What :func:`simulate` stores.
+
+    Parameters
+    ----------
+    every : without ``interval``, store shapes every this many (accepted) steps.
+    interval : store shapes every this many s (dense output) instead of ``every``.
+    final_time : time of ``final_shape`` in s (default: the end of the protocol).
+    layer_forces : also store every Maxwell layer's nodal forces at output times.
+    """
+
+    every: int = 1
+    interval: float | None = None
+    final_time: float | None = None
+    layer_forces: bool = False
 
 
 def _steps(protocol: Protocol, dt: float) -> list[int]:
@@ -140,48 +169,40 @@ def _check_tolerances(rtol: float, atol: float) -> None:
         raise ProtocolError(f"atol must be a positive displacement in m, got {atol!r}")
 
 
+def _check_outputs(output: OutputOptions, end: float) -> None:
+    every, interval, final_time = output.every, output.interval, output.final_time
+    if int(every) != every or every < 1:
+        raise ProtocolError(f"output_every must be a positive integer, got {every!r}")
+    if interval is not None and not (isfinite(interval) and interval > 0):
+        raise ProtocolError(f"output_interval must be a positive time in s, got {interval!r}")
+    if final_time is not None and not (isfinite(final_time) and 0 < final_time <= end):
+        raise ProtocolError(f"final_time must lie in (0, {end:g}] s (the protocol), got "
+                            f"{final_time!r}")
+
+
 def simulate(
-    mesh: TriMesh,
-    thickness: float,
-    density: float,
+    body: Body,
     model: ParallelModel,
     poisson: float,
     protocol: Protocol,
-    dt: float | None = None,
-    output_every: int = 1,
-    mass: str = "lumped",
-    store_layer_forces: bool = False,
+    solver: SolverOptions = SolverOptions(),
+    output: OutputOptions = OutputOptions(),
     progress: Callable[[float], None] | None = None,
-    linear_solver: str = "auto",
-    *,
-    rtol: float = DEFAULT_RTOL,
-    atol: float = DEFAULT_ATOL,
-    output_interval: float | None = None,
-    final_time: float | None = None,
     displacement_sink: Callable[[int, np.ndarray], None] | None = None,
 ) -> SimulationResult:
     """Simulate the FE dynamic model (Eqs. 29-30, 37) under a protocol.
 
     Parameters
     ----------
-    mesh : the body (m); thickness : h in m; density : ρ in kg/m³.
+    body : the mesh (m), thickness h in m and density ρ in kg/m³ (:class:`Body`).
     model : parallel model on every element (a serial model enters through its parallel
         equivalent, rheosim.physics.conversion.to_parallel).
     poisson : Poisson's ratio γ shared by all layers (plane strain).
-    protocol : phases, plate geometry, contact and floor (rheosim.fe.protocol).
-    dt : fixed time step in s (each phase uses the largest step <= dt that divides it), or None
-        for error-controlled steps (rtol, atol).
-    output_every : without output_interval, store shapes every this many (accepted) steps.
-    mass : "lumped" (diagonal, fastest) or "consistent".
-    store_layer_forces : also store every Maxwell layer's nodal forces at output times.
+    protocol : phases, plate geometry, contact and floor (rheosim.fe.protocol); any number of
+        phases.
+    solver : fixed or error-controlled steps, mass matrix, linear solver (:class:`SolverOptions`).
+    output : stored shapes, final-shape time, layer forces (:class:`OutputOptions`).
     progress : optional callback receiving the completed fraction (0..1], called <= ~100 times.
-    linear_solver : "auto", "banded" (RCM + LAPACK banded Cholesky) or "superlu".
-    rtol : relative tolerance of the local error per step in the displacement and in every
-        layer force, against the field's largest current magnitude (-).
-    atol : absolute tolerance of that local error in m: of the displacement, and of each layer
-        force's elastic displacement image F_i/(E_i·diag M_γ).
-    output_interval : store shapes every this many s (dense output) instead of output_every.
-    final_time : time of ``final_shape`` in s (default: the end of the protocol).
     displacement_sink : optional ``sink(j, u)`` receiving the j-th stored displacement u, m,
         shape (n_nodes, 2), instead of keeping them all (for runs too large for memory; e.g.
         written straight to an HDF5 file). ``displacement`` is then empty, shape (0, n_nodes, 2).
@@ -195,26 +216,18 @@ def simulate(
             f"simulate needs a ParallelModel, got {type(model).__name__}; convert serial models "
             "with rheosim.physics.conversion.to_parallel"
         )
-    if mass not in ("lumped", "consistent"):
-        raise ModelError(f"mass must be 'lumped' or 'consistent', got {mass!r}")
-    if int(output_every) != output_every or output_every < 1:
-        raise ProtocolError(f"output_every must be a positive integer, got {output_every!r}")
-    if output_interval is not None and not (isfinite(output_interval) and output_interval > 0):
-        raise ProtocolError(f"output_interval must be a positive time in s, got "
-                            f"{output_interval!r}")
+    if solver.mass not in ("lumped", "consistent"):
+        raise ModelError(f"mass must be 'lumped' or 'consistent', got {solver.mass!r}")
     end = protocol.total_time
-    if final_time is not None and not (isfinite(final_time) and 0 < final_time <= end):
-        raise ProtocolError(f"final_time must lie in (0, {end:g}] s (the protocol), got "
-                            f"{final_time!r}")
-    steps = _steps(protocol, dt) if dt is not None else None
-    _check_tolerances(rtol, atol)
-    protocol.check_against(mesh)
-    outputs = _OutputPlan(end, output_every, output_interval,
-                          end if final_time is None else float(final_time))
+    _check_outputs(output, end)
+    steps = _steps(protocol, solver.dt) if solver.dt is not None else None
+    _check_tolerances(solver.rtol, solver.atol)
+    protocol.check_against(body.mesh)
+    outputs = _OutputPlan(end, output.every, output.interval,
+                          end if output.final_time is None else float(output.final_time))
+    run = _Run(steps, solver, outputs, output.layer_forces, progress, displacement_sink)
     with single_threaded_blas():
-        return _simulate(mesh, thickness, density, model, poisson, protocol, steps,
-                         (rtol, atol), outputs, mass, store_layer_forces, progress, linear_solver,
-                         displacement_sink)
+        return _simulate(body, model, poisson, protocol, run)
 
 
 @dataclass
@@ -233,6 +246,18 @@ class _OutputPlan:
         return np.unique(np.append(self.interval * np.arange(n + 1), self.end))
 
 
+@dataclass(frozen=True, eq=False)
+class _Run:
+    """A checked simulate call: steps per phase (None: adaptive), options, callbacks."""
+
+    steps: list[int] | None
+    solver: SolverOptions
+    outputs: _OutputPlan
+    layer_forces: bool
+    progress: Callable[[float], None] | None
+    sink: Callable[[int, np.ndarray], None] | None
+
+
 def _initial_step(model: ParallelModel, duration: float, base: float, rtol: float) -> float:
     """First step of a phase, base·2^(−j) <= 0.5·√rtol·τ_min and <= D/4 (start steps are first
     order in their error estimate, ε ~ (h/τ)², so this is near the accepted size)."""
@@ -248,85 +273,96 @@ def _ladder_base(first: float, duration: float) -> float:
     return first if ratio >= 1 and abs(ratio - round(ratio)) < 1e-9 * ratio else duration
 
 
-def _simulate(mesh, thickness, density, model, poisson, protocol, steps, tolerances, outputs,
-              mass, store_layer_forces, progress, linear_solver, sink=None) -> SimulationResult:
-    J_lambda, J_mu = connection_matrices(mesh, thickness)
+class _Recorder:
+    """The accepted steps' times and plate forces, the stored (dense-output) states, the final
+    shape and the progress calls of one run."""
+
+    def __init__(self, run: _Run, n_nodes: int, store_rows: int, n_dof: int) -> None:
+        self.outputs, self.progress, self.sink = run.outputs, run.progress, run.sink
+        self.n_nodes, self.store_rows = n_nodes, store_rows
+        self.grid = self.outputs.grid()
+        self.time, self.force = [0.0], [0.0]
+        self.out_t, self.out_y = [0.0], [np.zeros((store_rows, n_dof))]
+        if self.sink is not None:  # stream displacements: keep only the layer rows (if any)
+            self.sink(0, np.zeros((n_nodes, 2)))
+            self.out_y[0] = self.out_y[0][1:]
+        self.final = None
+        self.reported = 0.0
+
+    def due(self, t_prev: np.ndarray, t_new: np.ndarray) -> np.ndarray:
+        """Steps (t_prev, t_new] that need dense output, final_time or a progress call."""
+        outputs = self.outputs
+        if outputs.interval is None:
+            index = len(self.time) + np.arange(t_new.size)  # global step numbers
+            mask = (index % outputs.every == 0) | (t_new == outputs.end)
+        else:
+            grid = self.grid
+            mask = np.searchsorted(grid, t_prev, "right") != np.searchsorted(grid, t_new, "right")
+        mask |= (t_prev < outputs.final_time) & (outputs.final_time <= t_new)
+        if self.progress is not None:
+            pct = np.floor(100 * t_new / outputs.end)
+            mask |= np.diff(np.concatenate([[np.floor(100 * t_prev[0] / outputs.end)], pct])) > 0
+        return mask
+
+    def _wanted(self, t_prev: float, t_new: float, k: int) -> list:
+        outputs = self.outputs
+        if outputs.interval is None:
+            index = len(self.time) + k
+            return [t_new] if index % outputs.every == 0 or t_new == outputs.end else []
+        i0, i1 = np.searchsorted(self.grid, [t_prev, t_new], side="right")
+        return list(self.grid[i0:i1])
+
+    def emit(self, integ: PhaseIntegrator, t_prev: float, t_new: float, k: int = 0) -> None:
+        """Dense output for (t_prev, t_new], the step numbered len(time) + k: stored shapes,
+        final shape, progress."""
+        inv = integ.kernel.order.inv
+        outputs = self.outputs
+        for t in self._wanted(t_prev, t_new, k):
+            self.out_t.append(t)
+            y = integ.interpolate(t, self.store_rows)[:, inv]
+            if self.sink is not None:
+                self.sink(len(self.out_t) - 1, y[0].reshape(-1, 2))
+                y = y[1:]
+            self.out_y.append(y)
+        if t_prev < outputs.final_time <= t_new:
+            self.final = integ.interpolate(outputs.final_time, 1)[0, inv]
+        if self.progress is not None and (t_new - self.reported >= 0.01 * outputs.end
+                                          or t_new == outputs.end):
+            self.reported = t_new
+            self.progress(t_new / outputs.end)
+
+    def on_accept(self, integ: PhaseIntegrator, t_prev: float, t_new: float, f: float) -> None:
+        self.emit(integ, t_prev, t_new)  # before recording: due() counts the steps so far
+        self.time.append(t_new)
+        self.force.append(f)
+
+
+def _simulate(body: Body, model: ParallelModel, poisson: float, protocol: Protocol,
+              run: _Run) -> SimulationResult:
+    mesh, lumped = body.mesh, run.solver.mass == "lumped"
+    J_lambda, J_mu = connection_matrices(mesh, body.thickness)
     Mg = stiffness_per_modulus(J_lambda, J_mu, poisson)
-    M = mass_matrix(mesh, thickness, density, lumped=(mass == "lumped"))
+    M = mass_matrix(mesh, body.thickness, body.density, lumped=lumped)
     del J_lambda, J_mu
     sets = node_sets(mesh, protocol.plate_width, protocol.plate_center)
     bd = boundary_dofs(mesh, sets, protocol.contact, protocol.floor, protocol.plate_center)
 
     n_dof = 2 * mesh.n_nodes
-    lumped = mass == "lumped"
     phases = protocol.phases
-    attached = [p.plate_attached for p in phases]
-    always = bd.constrained(True) if all(attached) else bd.floor
-    need_rows = np.arange(n_dof) if store_layer_forces else np.setdiff1d(np.arange(n_dof), always)
+    always = bd.constrained(True) if all(p.plate_attached for p in phases) else bd.floor
+    need_rows = np.arange(n_dof) if run.layer_forces else np.setdiff1d(np.arange(n_dof), always)
     n_lay = model.n
-    n_y = n_lay + (1 if model.spring > 0 else 0)
-    n_blocks = 2 + n_y
+    n_blocks = 2 + n_lay + (1 if model.spring > 0 else 0)
     E_rows = np.append(np.asarray(model.E, dtype=float), [model.spring] if model.spring else [])
-    store_rows = 1 + (n_lay if store_layer_forces else 0)
+    rec = _Recorder(run, mesh.n_nodes, 1 + (n_lay if run.layer_forces else 0), n_dof)
     ladders: dict = {}  # SystemLadder by (attached, switch), dropped after its last phase
     wave_rate: dict = {}  # ω_min of the slowest elastic wave by (attached, switch), rad/s
     bases: dict = {}  # step-ladder base by (attached, switch), s
     counts = StepCounts()
-    grid = outputs.grid()
     ends = np.cumsum([p.duration for p in phases])
-    ends[-1] = outputs.end
-
-    time, force = [0.0], [0.0]
-    out_t, out_y = [0.0], [np.zeros((store_rows, n_dof))]
-    if sink is not None:  # stream displacements: keep only the layer rows (if any) here
-        sink(0, np.zeros((mesh.n_nodes, 2)))
-        out_y[0] = out_y[0][1:]
-    final = [None]
+    ends[-1] = run.outputs.end
     held = None
     state = np.zeros((n_blocks, n_dof))  # [u, F_1..F_n, (E_s M_γ u), v], original ordering
-    reported = [0.0]
-
-    def due(t_prev: np.ndarray, t_new: np.ndarray) -> np.ndarray:
-        """Steps (t_prev, t_new] that need dense output, final_time or a progress call."""
-        if outputs.interval is None:
-            index = len(time) + np.arange(t_new.size)  # global step numbers
-            mask = (index % outputs.every == 0) | (t_new == outputs.end)
-        else:
-            mask = np.searchsorted(grid, t_prev, "right") != np.searchsorted(grid, t_new, "right")
-        mask |= (t_prev < outputs.final_time) & (outputs.final_time <= t_new)
-        if progress is not None:
-            pct = np.floor(100 * t_new / outputs.end)
-            mask |= np.diff(np.concatenate([[np.floor(100 * t_prev[0] / outputs.end)], pct])) > 0
-        return mask
-
-    def emit(integ: PhaseIntegrator, t_prev: float, t_new: float, k: int = 0) -> None:
-        """Dense output for (t_prev, t_new], the step numbered len(time) + k: stored shapes,
-        final shape, progress."""
-        inv = integ.kernel.order.inv
-        if outputs.interval is None:
-            index = len(time) + k
-            wanted = [t_new] if index % outputs.every == 0 or t_new == outputs.end else []
-        else:
-            i0, i1 = np.searchsorted(grid, [t_prev, t_new], side="right")
-            wanted = list(grid[i0:i1])
-        for t in wanted:
-            out_t.append(t)
-            y = integ.interpolate(t, store_rows)[:, inv]
-            if sink is not None:
-                sink(len(out_t) - 1, y[0].reshape(-1, 2))
-                y = y[1:]
-            out_y.append(y)
-        if t_prev < outputs.final_time <= t_new:
-            final[0] = integ.interpolate(outputs.final_time, 1)[0, inv]
-        if progress is not None and (t_new - reported[0] >= 0.01 * outputs.end
-                                     or t_new == outputs.end):
-            reported[0] = t_new
-            progress(t_new / outputs.end)
-
-    def on_accept(integ: PhaseIntegrator, t_prev: float, t_new: float, f: float) -> None:
-        emit(integ, t_prev, t_new)  # before recording: due() counts the steps recorded so far
-        time.append(t_new)
-        force.append(f)
 
     t0 = 0.0
     for ip, p in enumerate(phases):
@@ -335,7 +371,8 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, steps, toleran
             order = make_ordering(Mg, M, bd.constrained(p.plate_attached),
                                   bd.plate_y if p.plate_attached else np.zeros(0, np.int64),
                                   need_rows, lumped)
-            ladders[key] = SystemLadder(order, model, p.viscosity_switch, linear_solver)
+            ladders[key] = SystemLadder(order, model, p.viscosity_switch,
+                                        run.solver.linear_solver)
         ladder = ladders[key]
         order = ladder.order
         later = phases[ip + 1 :]
@@ -346,15 +383,15 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, steps, toleran
         kernel = StepKernel(order, n_blocks, v_prescribed, lumped)
         duration = float(ends[ip] - t0)
         integ = PhaseIntegrator(kernel, ladder, state[:, order.perm], t0, duration, counts,
-                                on_accept)
-        if steps is not None:
-            t_steps, f_steps = integ.run_fixed(steps[ip], due, emit)
-            time.extend(t_steps.tolist())
-            force.extend(f_steps.tolist())
+                                rec.on_accept)
+        if run.steps is not None:
+            t_steps, f_steps = integ.run_fixed(run.steps[ip], rec.due, rec.emit)
+            rec.time.extend(t_steps.tolist())
+            rec.force.extend(f_steps.tolist())
         else:
             to_m = np.ones((n_blocks - 1, n_dof))
             to_m[1:] = 1.0 / (E_rows[:, None] * order.mg_diag[None, :])
-            rtol, atol = tolerances
+            rtol, atol = run.solver.rtol, run.solver.atol
             base = _ladder_base(bases.setdefault(key, duration), duration)
             h0 = _initial_step(model, duration, base, rtol)
             if key not in wave_rate:  # slowest elastic wave, with the start's first system
@@ -370,19 +407,28 @@ def _simulate(mesh, thickness, density, model, poisson, protocol, steps, toleran
         t0 = float(ends[ip])
         if p.plate_attached:
             held = state[0].reshape(-1, 2).copy()
+    return _result(mesh, rec, run, (n_lay, held, state, ends, counts))
+
+
+def _result(mesh: TriMesh, rec: _Recorder, run: _Run, end_state: tuple) -> SimulationResult:
+    """The SimulationResult of a finished run; end_state = (n_layers, held displacement or None,
+    last state, phase end times, step counts)."""
+    n_lay, held, state, ends, counts = end_state
     initial = mesh.nodes.copy()
-    final_u = final[0] if final[0] is not None else state[0]
+    final_u = rec.final if rec.final is not None else state[0]
     layers = None
-    first = 0 if sink is not None else 1  # the layer rows' offset in out_y
-    if store_layer_forces:
+    out_y = rec.out_y
+    first = 0 if run.sink is not None else 1  # the layer rows' offset in out_y
+    if run.layer_forces:
         layers = np.array([y[first : first + n_lay] for y in out_y]).reshape(
             len(out_y), n_lay, mesh.n_nodes, 2)
-    disp = (np.zeros((0, mesh.n_nodes, 2)) if sink is not None else
+    disp = (np.zeros((0, mesh.n_nodes, 2)) if run.sink is not None else
             np.array([y[0] for y in out_y]).reshape(len(out_y), mesh.n_nodes, 2))
     held_u = held if held is not None else state[0].reshape(-1, 2)
     return SimulationResult(
-        time=np.array(time), plate_force=np.array(force), output_time=np.array(out_t),
-        displacement=disp, initial_shape=initial, held_shape=initial + held_u,
-        final_shape=initial + final_u.reshape(-1, 2), phase_end_times=ends.copy(),
-        layer_forces=layers, counts=counts, final_time=outputs.final_time,
+        time=np.array(rec.time), plate_force=np.array(rec.force),
+        output_time=np.array(rec.out_t), displacement=disp, initial_shape=initial,
+        held_shape=initial + held_u, final_shape=initial + final_u.reshape(-1, 2),
+        phase_end_times=ends.copy(), layer_forces=layers, counts=counts,
+        final_time=run.outputs.final_time,
     )

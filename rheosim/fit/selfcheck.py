@@ -21,7 +21,7 @@ import numpy as np
 from rheosim.errors import FitError
 from rheosim.fe.protocol import Protocol
 from rheosim.fe.quasistatic import QuasiStatic
-from rheosim.fe.solver import Body, SolverOptions, simulate
+from rheosim.fe.solver import Body, OutputOptions, SolverOptions, simulate
 from rheosim.fit.force import surrogate_force
 from rheosim.fit.markers import MarkerData, marker_operator, project_markers, rms_distance
 from rheosim.physics.models import ParallelModel
@@ -94,8 +94,8 @@ def selfcheck(
                        "measured: a protocol with a release phase (> 0 s)")
     speed, push_time, hold_time = protocol.speed, protocol.push_time, protocol.hold_time
     mesh = body.mesh
-    sim = simulate(mesh, body.thickness, body.density, model, poisson, protocol, solver.dt,
-                   rtol=solver.rtol, atol=solver.atol, output_interval=protocol.total_time / 4)
+    sim = simulate(body, model, poisson, protocol, solver,
+                   OutputOptions(interval=protocol.total_time / 4))
     t = np.asarray(time, dtype=float)
     f = np.asarray(force, dtype=float)
     keep = (t >= 0) & (t <= (push_time + hold_time) * (1 + 1e-12))

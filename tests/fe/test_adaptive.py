@@ -14,7 +14,7 @@ from rheosim.errors import ProtocolError
 from rheosim.fe.mesh import rectangle_mesh
 from rheosim.fe.protocol import push_hold_release
 from rheosim.fe.quasistatic import QuasiStatic
-from rheosim.fe.solver import simulate
+from rheosim.fe.solver import Body, OutputOptions, SolverOptions, simulate
 from rheosim.fit.force_model import surrogate_force
 from rheosim.physics.models import ParallelModel
 
@@ -30,9 +30,9 @@ def clay_runs():
     adaptive with the default tolerances."""
     mesh = rectangle_mesh(W, H, 12, 4, "crossed", x_breaks=(0.02, 0.04))
     protocol = push_hold_release(V, 5.0, 60.0, 200.0, 0.02, W / 2)
-    args = (mesh, THICK, 1800.0, CLAY, 0.2902, protocol)
-    fixed = simulate(*args, 0.01, output_every=10**6)
-    adaptive = simulate(*args, output_interval=5.0, final_time=250.0)
+    args = (Body(mesh, THICK, 1800.0), CLAY, 0.2902, protocol)
+    fixed = simulate(*args, SolverOptions(dt=0.01), OutputOptions(every=10**6))
+    adaptive = simulate(*args, output=OutputOptions(interval=5.0, final_time=250.0))
     return dict(mesh=mesh, protocol=protocol, args=args, fixed=fixed, adaptive=adaptive)
 
 
@@ -64,7 +64,8 @@ def test_shapes_at_the_requested_times(clay_runs):
     s = clay_runs
     adaptive = s["adaptive"]
     assert np.allclose(adaptive.output_time, np.arange(0.0, 265.1, 5.0), rtol=0, atol=1e-12)
-    ref = simulate(*s["args"], 0.01, output_interval=5.0, final_time=250.0)
+    ref = simulate(*s["args"], SolverOptions(dt=0.01),
+                   OutputOptions(interval=5.0, final_time=250.0))
     assert np.allclose(ref.output_time, adaptive.output_time, rtol=0, atol=1e-12)
     depth = V * 5.0
     assert np.abs(adaptive.displacement - ref.displacement).max() < 1e-4 * depth
@@ -89,7 +90,8 @@ def closed_form_setting():
     gamma, tp, th = 0.3, 2.0, 4.0
     protocol = push_hold_release(V, tp, th, 100.0, 0.02, W / 2)
     qs = QuasiStatic.build(mesh, THICK, 0.02, W / 2, contact="stick", floor="fixed")
-    runs = {name: simulate(mesh, THICK, 1200.0, m, gamma, protocol) for name, m in MODELS.items()}
+    runs = {name: simulate(Body(mesh, THICK, 1200.0), m, gamma, protocol)
+            for name, m in MODELS.items()}
     return dict(gamma=gamma, tp=tp, th=th, qs=qs, runs=runs)
 
 
@@ -113,7 +115,7 @@ def test_homogeneous_compression_adaptive():
     gamma, tp, th = 0.2902, 5.0, 10.0
     mesh = rectangle_mesh(W, H, 6, 3, "crossed")
     protocol = push_hold_release(V, tp, th, 1.0, W, W / 2, contact="slip", floor="rollers")
-    res = simulate(mesh, THICK, 1200.0, CLAY, gamma, protocol)
+    res = simulate(Body(mesh, THICK, 1200.0), CLAY, gamma, protocol)
     t = np.linspace(0.0, tp + th, 301)
     r, c = np.array(CLAY.E) / np.array(CLAY.c), np.array(CLAY.c)
     shape = np.where((t <= tp)[:, None], 1.0 - np.exp(-r * t[:, None]),
@@ -134,13 +136,15 @@ def test_error_follows_the_tolerance_over_three_decades():
     mesh = rectangle_mesh(W, H, 6, 2, "crossed")
     model = ParallelModel(E=(1e4, 3e4), c=(1e5, 3e4), dashpot=1e3)  # r = 0.1, 1 1/s
     protocol = push_hold_release(V, 1.0, 2.0, 3.0, 0.02, W / 2)
-    ref = simulate(mesh, THICK, 1e-3, model, 0.3, protocol, 1 / 5120, output_every=10**6)
+    ref = simulate(Body(mesh, THICK, 1e-3), model, 0.3, protocol, SolverOptions(dt=1 / 5120),
+                   OutputOptions(every=10**6))
     peak = ref.plate_force.max()
     m = (ref.time <= 3.0) & (ref.time > 0)
     tols = np.array([1e-2, 1e-3, 1e-4, 1e-5])
     errs = []
     for rtol in tols:
-        res = simulate(mesh, THICK, 1e-3, model, 0.3, protocol, rtol=rtol, atol=1e-12)
+        res = simulate(Body(mesh, THICK, 1e-3), model, 0.3, protocol,
+                       SolverOptions(rtol=rtol, atol=1e-12))
         errs.append(np.abs(res.force_at(ref.time[m]) - ref.plate_force[m]).max() / peak)
     errs = np.array(errs)
     slope = np.polyfit(np.log(tols), np.log(errs), 1)[0]
@@ -157,7 +161,7 @@ def test_no_ringing_after_the_velocity_jumps_with_a_parallel_dashpot():
     model = ParallelModel(E=(1e4, 3e4), c=(1e6, 3e4), dashpot=2e4)
     tp, th = 2.0, 4.0
     protocol = push_hold_release(V, tp, th, 10.0, 0.02, W / 2)
-    res = simulate(mesh, THICK, 1200.0, model, 0.3, protocol)
+    res = simulate(Body(mesh, THICK, 1200.0), model, 0.3, protocol)
     t, F = res.time, res.plate_force
 
     def second_divided(tt, ff):
@@ -182,10 +186,11 @@ def test_adaptive_backends_and_layer_forces_agree():
     mesh = rectangle_mesh(W, H, 6, 2, "right")
     model = ParallelModel(E=(1e4, 3e4), c=(1e5, 3e3))
     protocol = push_hold_release(V, 0.5, 0.5, 0.5, 0.02, W / 2)
-    a = simulate(mesh, THICK, 1200.0, model, 0.3, protocol, output_interval=0.25,
-                 store_layer_forces=True)
-    b = simulate(mesh, THICK, 1200.0, model, 0.3, protocol, output_interval=0.25,
-                 store_layer_forces=True, linear_solver="superlu")
+    a = simulate(Body(mesh, THICK, 1200.0), model, 0.3, protocol,
+                 output=OutputOptions(interval=0.25, layer_forces=True))
+    b = simulate(Body(mesh, THICK, 1200.0), model, 0.3, protocol,
+                 SolverOptions(linear_solver="superlu"),
+                 OutputOptions(interval=0.25, layer_forces=True))
     assert np.array_equal(a.time, b.time)
     assert np.abs(a.plate_force - b.plate_force).max() < 1e-9 * a.plate_force.max()
     assert np.allclose(a.output_time, [0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5])
@@ -197,10 +202,10 @@ def test_tolerance_and_time_errors():
     model = ParallelModel(E=(1e4,), c=(1e4,))
     ok = push_hold_release(V, 1.0, 1.0, 1.0, 0.02, W / 2)
     with pytest.raises(ProtocolError, match="rtol"):
-        simulate(mesh, THICK, 1200.0, model, 0.3, ok, rtol=0.0)
+        simulate(Body(mesh, THICK, 1200.0), model, 0.3, ok, SolverOptions(rtol=0.0))
     with pytest.raises(ProtocolError, match="atol"):
-        simulate(mesh, THICK, 1200.0, model, 0.3, ok, atol=-1.0)
+        simulate(Body(mesh, THICK, 1200.0), model, 0.3, ok, SolverOptions(atol=-1.0))
     with pytest.raises(ProtocolError, match="final_time"):
-        simulate(mesh, THICK, 1200.0, model, 0.3, ok, final_time=4.0)
+        simulate(Body(mesh, THICK, 1200.0), model, 0.3, ok, output=OutputOptions(final_time=4.0))
     with pytest.raises(ProtocolError, match="output_interval"):
-        simulate(mesh, THICK, 1200.0, model, 0.3, ok, output_interval=0.0)
+        simulate(Body(mesh, THICK, 1200.0), model, 0.3, ok, output=OutputOptions(interval=0.0))

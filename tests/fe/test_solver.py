@@ -13,7 +13,7 @@ from rheosim.errors import ModelError, ProtocolError
 from rheosim.fe.mesh import rectangle_mesh
 from rheosim.fe.protocol import Phase, Protocol, push_hold_release
 from rheosim.fe.quasistatic import QuasiStatic
-from rheosim.fe.solver import simulate
+from rheosim.fe.solver import Body, OutputOptions, SolverOptions, simulate
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import ramp_hold_stress
 
@@ -36,7 +36,8 @@ def test_homogeneous_compression_matches_the_closed_form():
     gamma, tp, th = 0.2902, 5.0, 10.0
     mesh = rectangle_mesh(W, H, 6, 3, "crossed")
     protocol = push_hold_release(V, tp, th, 1.0, W, W / 2, contact="slip", floor="rollers")
-    res = simulate(mesh, THICK, RHO, CLAY, gamma, protocol, dt=0.02, output_every=50)
+    res = simulate(Body(mesh, THICK, RHO), CLAY, gamma, protocol, SolverOptions(dt=0.02),
+                   OutputOptions(every=50))
     t = res.time[res.time <= tp + th]
     E, c = np.array(CLAY.E), np.array(CLAY.c)
     r = E / c
@@ -64,7 +65,8 @@ def paper_setting():
     gamma, tp, th, tr = 0.3, 2.0, 4.0, 100.0
     protocol = push_hold_release(V, tp, th, tr, 0.02, W / 2)
     qs = QuasiStatic.build(mesh, THICK, 0.02, W / 2, contact="stick", floor="fixed")
-    runs = {name: simulate(mesh, THICK, RHO, m, gamma, protocol, dt=0.01, output_every=20)
+    runs = {name: simulate(Body(mesh, THICK, RHO), m, gamma, protocol, SolverOptions(dt=0.01),
+                           OutputOptions(every=20))
             for name, m in MODELS.items()}
     return dict(mesh=mesh, gamma=gamma, tp=tp, th=th, qs=qs, runs=runs)
 
@@ -150,11 +152,13 @@ def test_time_step_order_is_second():
     model = ParallelModel(E=(1e4, 3e4), c=(1e5, 3e4), dashpot=1e3)  # r = 0.1, 1 1/s
     protocol = push_hold_release(V, 1.0, 2.0, 0.5, 0.02, W / 2)
     ref_dt = 1 / 2560
-    ref = simulate(mesh, THICK, 1e-3, model, 0.3, protocol, ref_dt, output_every=10_000)
+    ref = simulate(Body(mesh, THICK, 1e-3), model, 0.3, protocol, SolverOptions(dt=ref_dt),
+                   OutputOptions(every=10_000))
     dts = np.array([1 / 10, 1 / 20, 1 / 40, 1 / 80, 1 / 160])
     errs = []
     for dt in dts:
-        res = simulate(mesh, THICK, 1e-3, model, 0.3, protocol, dt, output_every=10_000)
+        res = simulate(Body(mesh, THICK, 1e-3), model, 0.3, protocol, SolverOptions(dt=dt),
+                       OutputOptions(every=10_000))
         stride = int(round(dt / ref_dt))
         m = res.time <= 3.0 + 1e-9
         errs.append(np.abs(res.plate_force[m] - ref.plate_force[::stride][m]).max())
@@ -181,7 +185,8 @@ def test_parallel_spring_recovers_completely_and_adds_its_force():
     mesh = rectangle_mesh(W, H, 6, 2, "crossed")
     model = ParallelModel(E=(1e4,), c=(1e4,), spring=5e3)
     protocol = push_hold_release(V, 1.0, 1.0, 30.0, 0.02, W / 2)
-    res = simulate(mesh, THICK, RHO, model, 0.3, protocol, 0.01, output_every=1000)
+    res = simulate(Body(mesh, THICK, RHO), model, 0.3, protocol, SolverOptions(dt=0.01),
+                   OutputOptions(every=1000))
     g = QuasiStatic.build(mesh, THICK, 0.02, W / 2).plate_force_factor(0.3)
     m = res.time <= 2.0
     exact = _plate_force(model, g, res.time[m], V, 1.0)
@@ -194,8 +199,8 @@ def test_outputs_layer_forces_progress_and_solver_backends():
     model = ParallelModel(E=(1e4, 3e4), c=(1e5, 3e3))
     protocol = push_hold_release(V, 0.5, 0.5, 0.5, 0.02, W / 2)
     calls = []
-    res = simulate(mesh, THICK, RHO, model, 0.3, protocol, 0.01, output_every=7,
-                   store_layer_forces=True, progress=calls.append)
+    res = simulate(Body(mesh, THICK, RHO), model, 0.3, protocol, SolverOptions(dt=0.01),
+                   OutputOptions(every=7, layer_forces=True), progress=calls.append)
     n = res.time.size
     assert n == 151 and res.plate_force.shape == (n,)
     assert np.allclose(res.time[[50, 100, 150]], [0.5, 1.0, 1.5])
@@ -212,14 +217,15 @@ def test_outputs_layer_forces_progress_and_solver_backends():
     assert from_layers == pytest.approx(res.plate_force[i], rel=1e-6)
     # consistent mass: the mass distribution only matters in the inertial transients right after
     # the velocity jumps (observed 3e-4 of the peak in the first step, < 1e-6 a few steps later)
-    other = simulate(mesh, THICK, RHO, model, 0.3, protocol, 0.01, output_every=7,
-                     mass="consistent", linear_solver="superlu")
+    other = simulate(Body(mesh, THICK, RHO), model, 0.3, protocol,
+                     SolverOptions(dt=0.01, mass="consistent", linear_solver="superlu"),
+                     OutputOptions(every=7))
     peak = res.plate_force.max()
     diff = np.abs(other.plate_force - res.plate_force)
     assert diff.max() < 1e-3 * peak and np.median(diff) < 1e-5 * peak
     # the SuperLU back end gives the banded Cholesky's answer to round-off
-    same = simulate(mesh, THICK, RHO, model, 0.3, protocol, 0.01, output_every=7,
-                    linear_solver="superlu")
+    same = simulate(Body(mesh, THICK, RHO), model, 0.3, protocol,
+                    SolverOptions(dt=0.01, linear_solver="superlu"), OutputOptions(every=7))
     assert np.abs(same.plate_force - res.plate_force).max() < 1e-10 * peak
     assert np.abs(same.final_shape - res.final_shape).max() < 1e-14
 
@@ -227,7 +233,8 @@ def test_outputs_layer_forces_progress_and_solver_backends():
 def test_time_step_that_does_not_divide_a_phase_is_shortened():
     mesh = rectangle_mesh(W, H, 4, 2, "right", x_breaks=(0.02, 0.04))  # the plate edges
     protocol = push_hold_release(V, 0.25, 0.1, 0.1, 0.02, W / 2)
-    res = simulate(mesh, THICK, RHO, ParallelModel(E=(1e4,), c=(1e4,)), 0.3, protocol, dt=0.03)
+    res = simulate(Body(mesh, THICK, RHO), ParallelModel(E=(1e4,), c=(1e4,)), 0.3, protocol,
+                   SolverOptions(dt=0.03))
     assert np.allclose(np.diff(res.time)[:9], 0.25 / 9)  # ceil(0.25/0.03) = 9 steps
     assert np.isclose(res.time[9], 0.25) and np.isclose(res.time[-1], 0.45)
 
@@ -237,18 +244,19 @@ def test_user_errors():
     model = ParallelModel(E=(1e4,), c=(1e4,))
     ok = push_hold_release(V, 1.0, 1.0, 1.0, 0.02, W / 2)
     with pytest.raises(ProtocolError, match="dt"):
-        simulate(mesh, THICK, RHO, model, 0.3, ok, dt=0.0)
+        simulate(Body(mesh, THICK, RHO), model, 0.3, ok, SolverOptions(dt=0.0))
     with pytest.raises(ProtocolError, match="deep"):
-        simulate(mesh, THICK, RHO, model, 0.3, push_hold_release(0.01, 2.0, 1, 1, 0.02, W / 2),
-                 dt=0.1)
+        simulate(Body(mesh, THICK, RHO), model, 0.3,
+                 push_hold_release(0.01, 2.0, 1, 1, 0.02, W / 2), SolverOptions(dt=0.1))
     with pytest.raises(ProtocolError, match="wider"):
-        simulate(mesh, THICK, RHO, model, 0.3, push_hold_release(V, 1, 1, 1, 0.1, W / 2), 0.1)
+        simulate(Body(mesh, THICK, RHO), model, 0.3, push_hold_release(V, 1, 1, 1, 0.1, W / 2),
+                 SolverOptions(dt=0.1))
     with pytest.raises(ModelError, match="ParallelModel"):
-        simulate(mesh, THICK, RHO, object(), 0.3, ok, dt=0.1)
+        simulate(Body(mesh, THICK, RHO), object(), 0.3, ok, SolverOptions(dt=0.1))
     with pytest.raises(ModelError, match="mass"):
-        simulate(mesh, THICK, RHO, model, 0.3, ok, dt=0.1, mass="diagonal")
+        simulate(Body(mesh, THICK, RHO), model, 0.3, ok, SolverOptions(dt=0.1, mass="diagonal"))
     with pytest.raises(ModelError, match="Poisson"):
-        simulate(mesh, THICK, RHO, model, 0.5, ok, dt=0.1)
+        simulate(Body(mesh, THICK, RHO), model, 0.5, ok, SolverOptions(dt=0.1))
     with pytest.raises(ProtocolError, match="speed"):
         push_hold_release(-V, 1.0, 1.0, 1.0, 0.02, W / 2)
     with pytest.raises(ProtocolError, match="duration"):
@@ -260,7 +268,8 @@ def test_user_errors():
     with pytest.raises(ProtocolError, match="detached plate"):
         Phase("lift", 1.0, V, plate_attached=False)
     with pytest.raises(ProtocolError, match="output_every"):
-        simulate(mesh, THICK, RHO, model, 0.3, ok, dt=0.1, output_every=0)
+        simulate(Body(mesh, THICK, RHO), model, 0.3, ok, SolverOptions(dt=0.1),
+                 OutputOptions(every=0))
 
 
 def test_protocol_helpers():
@@ -280,7 +289,8 @@ def test_cyclic_protocol_value_with_several_phases():
               Phase("free2", 2.0, 0.0, False, True))
     protocol = Protocol(phases, 0.02, W / 2)
     assert protocol.push_time == 2.0 and protocol.release_time == 4.0
-    res = simulate(mesh, THICK, RHO, model, 0.3, protocol, 0.01, output_every=50)
+    res = simulate(Body(mesh, THICK, RHO), model, 0.3, protocol, SolverOptions(dt=0.01),
+                   OutputOptions(every=50))
     g = QuasiStatic.build(mesh, THICK, 0.02, W / 2).plate_force_factor(0.3)
     t = res.time[res.time <= 4.0]
     first = _plate_force(model, g, t, V, 1.0)
@@ -299,6 +309,7 @@ def test_plate_never_released_force_matches_eqs_31_32():
     protocol = Protocol((Phase("push", 1.0, V), Phase("hold", 1.0)), 0.02, W / 2)
     g = QuasiStatic.build(mesh, THICK, 0.02, W / 2).plate_force_factor(0.3)
     for store in (False, True):
-        res = simulate(mesh, THICK, RHO, model, 0.3, protocol, 0.01, store_layer_forces=store)
+        res = simulate(Body(mesh, THICK, RHO), model, 0.3, protocol, SolverOptions(dt=0.01),
+                       OutputOptions(layer_forces=store))
         exact = _plate_force(model, g, res.time, V, 1.0)
         assert np.abs(res.plate_force - exact).max() < 1e-3 * exact.max()

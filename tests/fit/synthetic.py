@@ -15,7 +15,7 @@ import numpy as np
 from rheosim.fe.mesh import TriMesh, rectangle_mesh
 from rheosim.fe.protocol import push_hold_release
 from rheosim.fe.quasistatic import QuasiStatic
-from rheosim.fe.solver import Body, SolverOptions, simulate
+from rheosim.fe.solver import Body, OutputOptions, SolverOptions, simulate
 from rheosim.fit.markers import MarkerData, marker_operator
 from rheosim.physics.models import ParallelModel
 
@@ -70,8 +70,8 @@ def simulate_experiment(model: ParallelModel, poisson: float, nx: int = 24, ny: 
     of the top node at the plate centre (where the unit push field is −1 in y) after release."""
     mesh = rectangle_mesh(WIDTH, HEIGHT, nx, ny, pattern="crossed")
     protocol = push_hold_release(V, T_P, T_H, recovery_time, PLATE_WIDTH, PLATE_CENTER)
-    sim = simulate(mesh, THICKNESS, DENSITY, model, poisson, protocol, dt,
-                   output_every=history_every or 10**6)
+    sim = simulate(Body(mesh, THICKNESS, DENSITY), model, poisson, protocol, SolverOptions(dt=dt),
+                   OutputOptions(every=history_every or 10**6))
     keep = sim.time <= T_P + T_H + 1e-9
     pts = marker_points()
     W = marker_operator(mesh, pts)
