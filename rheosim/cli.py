@@ -238,7 +238,7 @@ def fit_shape_cmd(
     "# Table II (dual moduli):",
     "rheosim fit-force configs/sweets.yaml -o out/sweets/dual_fit.yaml \\",
     "    --shape-fit out/sweets/shape_fit.yaml --dual-moduli"))
-def fit_force_cmd(
+def fit_force_cmd(  # noqa: PLR0913 -- Typer: one parameter per command-line option
     config: Config,
     output: Annotated[Path, typer.Option("--output", "-o", metavar="FORCE_FIT.yaml",
                                          help="Fit file (YAML) to write.")],

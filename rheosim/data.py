@@ -75,6 +75,30 @@ def _separator_hint(header: list[str]) -> str:
     return ""
 
 
+def _columns(where: str, header: list[str], names: tuple[str, ...],
+             units: dict[str, tuple[str, ...]]) -> tuple[dict, dict, dict]:
+    """Column index, SI factor and header column of each name (DataError if missing/twice)."""
+    for j, h in enumerate(header):
+        if h and header.index(h) != j:
+            raise DataError(f"{where}: column {short(h, 30)} appears twice "
+                            f"(columns {header.index(h) + 1} and {j + 1}); expected each "
+                            "column once")
+    index, factor, column = {}, {}, {}
+    for name in names:
+        found = [f"{name}_{u}" for u in units[name] if f"{name}_{u}" in header]
+        if len(found) > 1:
+            raise DataError(f"{where}: columns {' and '.join(found)} both given; "
+                            "expected one unit per quantity")
+        if not found:
+            want = " or ".join(f"{name}_{u}" for u in units[name])
+            raise DataError(f"{where}: missing column {want} (header has: "
+                            f"{short(','.join(header), 80)}){_separator_hint(header)}")
+        index[name] = header.index(found[0])
+        factor[name] = _UNITS[found[0][len(name) + 1:]]
+        column[name] = found[0]
+    return index, factor, column
+
+
 def _read_table(path: Path, names: tuple[str, ...], units: dict[str, tuple[str, ...]],
                 kind: str) -> tuple[np.ndarray, list[int], list[str]]:
     """Read a numeric CSV whose columns are ``<name>_<unit>``; return SI values (rows × names).
@@ -94,27 +118,7 @@ def _read_table(path: Path, names: tuple[str, ...], units: dict[str, tuple[str, 
                         f"{','.join(n + '_' + units[n][0] for n in names)}")
     header_line, header = rows[0]
     header = [h.strip() for h in header]
-    for j, h in enumerate(header):
-        if h and header.index(h) != j:
-            raise DataError(f"{path}:{header_line}: column {short(h, 30)} appears twice "
-                            f"(columns {header.index(h) + 1} and {j + 1}); expected each "
-                            "column once")
-    index, factor, column = {}, {}, {}
-    for name in names:
-        found = [f"{name}_{u}" for u in units[name] if f"{name}_{u}" in header]
-        if len(found) > 1:
-            raise DataError(f"{path}:{header_line}: columns {' and '.join(found)} both given; "
-                            "expected one unit per quantity")
-        for unit in units[name]:
-            if f"{name}_{unit}" in header:
-                index[name] = header.index(f"{name}_{unit}")
-                factor[name] = _UNITS[unit]
-                column[name] = f"{name}_{unit}"
-                break
-        else:
-            want = " or ".join(f"{name}_{u}" for u in units[name])
-            raise DataError(f"{path}:{header_line}: missing column {want} (header has: "
-                            f"{short(','.join(header), 80)}){_separator_hint(header)}")
+    index, factor, column = _columns(f"{path}:{header_line}", header, names, units)
     values = np.empty((len(rows) - 1, len(names)))
     lines = []
     for k, (line, row) in enumerate(rows[1:]):

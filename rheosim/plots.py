@@ -56,8 +56,8 @@ def _shade_phases(ax, push_time: float, hold_time: float, end_time: float) -> No
 
 
 def plot_force(path: Path | str, time: np.ndarray, force: np.ndarray, push_time: float,
-               hold_time: float, exp_time: np.ndarray | None = None,
-               exp_force: np.ndarray | None = None,
+               hold_time: float,
+               experiment: tuple[np.ndarray | None, np.ndarray | None] | None = None,
                extra: Sequence[tuple[str, np.ndarray, np.ndarray]] = (),
                title: str = "Plate force") -> Path:
     """Plate force vs time: simulation (line), experiment (dots), phases shaded.
@@ -69,9 +69,10 @@ def plot_force(path: Path | str, time: np.ndarray, force: np.ndarray, push_time:
     ----------
     time, force : simulated force, s and N, shape (N,).
     push_time, hold_time : t_p and t_h, s (for the shaded phases).
-    exp_time, exp_force : measured force, s and N (optional).
+    experiment : (time, force) measured, s and N (optional; either may be None).
     extra : further (label, time, force) curves, e.g. the analytic Eqs. 31-32 force.
     """
+    exp_time, exp_force = experiment if experiment is not None else (None, None)
     fig = _new((7.2, 3.4))
     axes = fig.subplots(1, 2, width_ratios=[2, 1], sharey=True)
     end = float(max(time[-1], exp_time[-1] if exp_time is not None else 0.0))

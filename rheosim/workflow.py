@@ -304,7 +304,7 @@ def write_plots(directory: Path | str, res: Results, stem: str = "") -> list[Pat
     p = res.protocol
     out = [
         plot_force(d / f"{stem}force.png", res.time, res.plate_force, p["push_time"],
-                   p["hold_time"], res.experiment_time, res.experiment_force),
+                   p["hold_time"], (res.experiment_time, res.experiment_force)),
         plot_shapes(d / f"{stem}shapes.png", res.triangles, res.initial_shape, res.held_shape,
                     res.final_shape, res.markers, simulated_markers(res)),
         plot_mesh(d / f"{stem}mesh.png", res.nodes, res.triangles,

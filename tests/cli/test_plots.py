@@ -30,7 +30,7 @@ def test_plots_are_png_files(tmp_path: Path) -> None:
     f = np.where(t < 5, t, np.exp(-(t - 5)))
     held = mesh.nodes * [1.0, 0.9]
     out = [
-        plot_force(tmp_path / "f.png", t, f, 5.0, 10.0, t, f + 0.01),
+        plot_force(tmp_path / "f.png", t, f, 5.0, 10.0, (t, f + 0.01)),
         plot_shapes(tmp_path / "s.png", mesh.triangles, mesh.nodes, held, mesh.nodes * [1, 0.97],
                     {"initial": mesh.nodes[:3], "held": held[:3], "final": held[:3]}),
         plot_mesh(tmp_path / "m.png", mesh.nodes, mesh.triangles, plate=(0.02, 0.04)),
