@@ -256,6 +256,12 @@ class LoadedConfig:
 
 
 # ------------------------------------------------------------------------------ cross checks
+def plate_center(cfg: RunConfig) -> float:
+    """x of the plate centre in m: ``protocol.plate.center``, default the middle of the body."""
+    center = cfg.protocol.plate.center
+    return cfg.geometry.width / 2 if center is None else center
+
+
 def _cross_check(cfg: RunConfig, where) -> None:
     g, p = cfg.geometry, cfg.protocol
     plate = p.plate
@@ -264,7 +270,7 @@ def _cross_check(cfg: RunConfig, where) -> None:
             f"{where(('protocol', 'plate', 'width'))}: plate width {plate.width:g} m is wider "
             f"than the body (geometry.width = {g.width:g} m); expected at most the body width"
         )
-    center = g.width / 2 if plate.center is None else plate.center
+    center = plate_center(cfg)
     tol = 1e-9 * g.width  # floating-point slack only
     if center - plate.width / 2 < -tol or center + plate.width / 2 > g.width + tol:
         raise ConfigError(

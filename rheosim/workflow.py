@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rheosim.config import LoadedConfig, load_config, material_model
+from rheosim.config import LoadedConfig, load_config, material_model, plate_center
 from rheosim.data import ForceData, MarkerData, read_force, read_markers
 from rheosim.errors import ConfigError, DataError, naming_the_config
 from rheosim.outputs import OutputSet
@@ -43,18 +43,19 @@ class Summary:
 
 
 # ----------------------------------------------------------------------------- building blocks
-def build_mesh(loaded: LoadedConfig):
+def build_mesh(loaded: LoadedConfig, protocol=None):
     """The body's triangle mesh (``rheosim.fe.mesh.TriMesh``) from ``geometry.mesh``.
 
     A mesh file must span [0, W] × [0, H] of ``geometry`` (the protocol is placed on it).
+    ``protocol``: the config's :func:`build_protocol` value when already resolved.
     """
     from rheosim.errors import MeshError
     from rheosim.fe.grid import plate_edges
     from rheosim.fe.mesh import PATTERNS, node_sets, rectangle_mesh
 
     g = loaded.config.geometry
-    plate = loaded.config.protocol.plate
-    edges = plate_edges(plate.width, plate_center(loaded))
+    protocol = build_protocol(loaded) if protocol is None else protocol
+    edges = plate_edges(protocol.plate_width, protocol.plate_center)
     if g.mesh.file is None:
         if g.mesh.pattern not in PATTERNS:
             raise ConfigError(f"{loaded.where(('geometry', 'mesh', 'pattern'))}: expected one of "
@@ -79,7 +80,7 @@ def build_mesh(loaded: LoadedConfig):
             f"× [0, geometry.height = {g.height:g}] m"
         )
     try:  # an imported mesh must have top nodes at the plate edges (checked by node_sets)
-        node_sets(mesh, plate.width, plate_center(loaded))
+        node_sets(mesh, protocol.plate_width, protocol.plate_center)
     except MeshError as exc:
         why = str(exc).split(", or for a rectangle mesh")[0]  # the API hint is no CLI option
         raise ConfigError(f"{loaded.where(('geometry', 'mesh', 'file'))}: mesh {path} does not "
@@ -88,21 +89,21 @@ def build_mesh(loaded: LoadedConfig):
     return mesh
 
 
-def plate_center(loaded: LoadedConfig) -> float:
-    """x of the plate centre in m (default: the middle of the body)."""
-    c = loaded.config
-    return c.geometry.width / 2 if c.protocol.plate.center is None else c.protocol.plate.center
-
-
 def build_protocol(loaded: LoadedConfig):
-    """The push-hold-release protocol value (``rheosim.fe.protocol``) of the config."""
+    """The test of the config as one value: the push-hold-release ``rheosim.fe.protocol.Protocol``
+    (phases, plate width and centre — default the middle of the body —, contact, floor).
+
+    The one place the edge turns ``protocol:`` into the value that fe and fit take; the
+    commands resolve it once and pass it down. The final shape's time is not part of it: it is
+    a time of the measurement (``experiment.final_time``, the fits' ``MarkerData.final_time``).
+    """
     from rheosim.fe.protocol import push_hold_release
 
     p = loaded.config.protocol
     return push_hold_release(
         speed=p.speed, push_time=p.push_time, hold_time=p.hold_time,
         recovery_time=p.recovery_time, plate_width=p.plate.width,
-        plate_center=plate_center(loaded), contact=p.plate.contact, floor=p.floor,
+        plate_center=plate_center(loaded.config), contact=p.plate.contact, floor=p.floor,
     )
 
 
@@ -185,17 +186,17 @@ def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = N
     from rheosim.fe.mesh_io import write_mesh_h5
 
     check_mesh_size(loaded, None, steps=False, solve=False)
-    mesh = build_mesh(loaded)
+    protocol = build_protocol(loaded)
+    mesh = build_mesh(loaded, protocol)
     check_mesh_size(loaded, mesh, steps=False, solve=False)
-    p = loaded.config.protocol
-    sets = node_sets(mesh, p.plate.width, plate_center(loaded))
+    sets = node_sets(mesh, protocol.plate_width, protocol.plate_center)
     with OutputSet() as out:  # the PNG and the mesh file: both or neither
         if plot is not None:
             from rheosim.plots import plot_mesh
 
-            c = plate_center(loaded)
+            c, w = protocol.plate_center, protocol.plate_width
             plot_mesh(out.file(plot, "--plot"), mesh.nodes, mesh.triangles,
-                      plate=(c - p.plate.width / 2, c + p.plate.width / 2))
+                      plate=(c - w / 2, c + w / 2))
         tmp = out.file(output)
         write_mesh_h5(mesh, tmp)
         _stamp_h5(tmp, loaded, input_files(loaded))
@@ -231,22 +232,24 @@ def _stamp_h5(path: Path, loaded: LoadedConfig, inputs: list[Path]) -> None:
 
 
 def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, model=None,
-                    poisson: float | None = None, sink=None):
+                    poisson: float | None = None, sink=None, protocol=None):
     """Run the FE simulation of a loaded config; return (mesh, SimulationResult, model).
 
     ``model`` (a ParallelModel) and ``poisson`` replace the config's material when given;
-    ``sink`` receives the displacements instead of the result (``solver.simulate``).
+    ``sink`` receives the displacements instead of the result (``solver.simulate``);
+    ``protocol``: the config's :func:`build_protocol` value when already resolved.
     """
     from rheosim.fe.solver import Body, OutputOptions, SolverOptions, simulate
 
     cfg = loaded.config
-    mesh = build_mesh(loaded) if mesh is None else mesh
+    protocol = build_protocol(loaded) if protocol is None else protocol
+    mesh = build_mesh(loaded, protocol) if mesh is None else mesh
     model = material_model(cfg.material) if model is None else model
     s = cfg.solver
     exp = cfg.experiment
     result = simulate(
         Body(mesh, cfg.geometry.thickness, cfg.material.density), model,
-        cfg.material.poisson if poisson is None else poisson, build_protocol(loaded),
+        cfg.material.poisson if poisson is None else poisson, protocol,
         SolverOptions(dt=s.dt, rtol=s.rtol, atol=s.atol, mass=s.mass),
         OutputOptions(interval=s.output_interval,
                       final_time=_final_time(loaded, exp.final_time if exp is not None else None)),
@@ -264,12 +267,12 @@ def _final_time(loaded: LoadedConfig, final_time: float | None) -> float | None:
     return None if final_time is None else min(final_time, end)
 
 
-def protocol_attrs(loaded: LoadedConfig) -> dict:
-    """The protocol's numbers (SI) for results files and plots."""
+def protocol_attrs(loaded: LoadedConfig, protocol) -> dict:
+    """The protocol's numbers (SI) for results files and plots (``protocol``: its value)."""
     p = loaded.config.protocol
     return {"speed": p.speed, "push_time": p.push_time, "hold_time": p.hold_time,
-            "recovery_time": p.recovery_time, "plate_width": p.plate.width,
-            "plate_center": plate_center(loaded)}
+            "recovery_time": p.recovery_time, "plate_width": protocol.plate_width,
+            "plate_center": protocol.plate_center}
 
 
 def model_attrs(model, material) -> dict:
@@ -330,10 +333,10 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     if plots is not None:
         check_output_dir(plots, "--plots", PLOT_NAMES)
     size = check_mesh_size(loaded, None, output=output)
-    mesh = build_mesh(loaded)
+    protocol = build_protocol(loaded)
+    mesh = build_mesh(loaded, protocol)
     size = check_mesh_size(loaded, mesh, output=output) or size
     force, markers = load_experiment(loaded, mesh)  # data errors before the long run
-    build_protocol(loaded)
     attrs = {"material_file": str(material or ""), **hdf5_attrs(loaded, inputs)}
     import h5py
 
@@ -343,14 +346,15 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
         with h5py.File(tmp, "w") as f:  # large runs stream their displacements into it
             sink = DisplacementSink(f, mesh.n_nodes) if size is not None and size.streamed \
                 else None
-            mesh, sim, model = simulate_config(loaded, mesh, progress, sink=sink)
+            mesh, sim, model = simulate_config(loaded, mesh, progress, sink=sink,
+                                               protocol=protocol)
             res = Results(
                 nodes=mesh.nodes, triangles=mesh.triangles, time=sim.time,
                 plate_force=sim.plate_force, output_time=sim.output_time,
                 displacement=sim.displacement, initial_shape=sim.initial_shape,
                 held_shape=sim.held_shape, final_shape=sim.final_shape,
                 model=model_attrs(model, loaded.config.material),
-                protocol=protocol_attrs(loaded),
+                protocol=protocol_attrs(loaded, protocol),
                 experiment_time=None if force is None else force.time,
                 experiment_force=None if force is None else force.force,
                 markers=None if markers is None else {

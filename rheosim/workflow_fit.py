@@ -64,11 +64,11 @@ def _prepare(loaded: LoadedConfig, need_markers: bool):
     from rheosim.fit.markers import MarkerData
 
     cfg = loaded.config
-    mesh = build_mesh(loaded)
+    protocol = build_protocol(loaded)
+    mesh = build_mesh(loaded, protocol)
     check_mesh_size(loaded, mesh, steps=False, refine=2 if cfg.fit.mesh == "continuum" else 0)
     force, markers = load_experiment(loaded, mesh, need_force=True, need_markers=need_markers)
     p = cfg.protocol
-    protocol = build_protocol(loaded)
     quasi = QuasiStatic.build(mesh, cfg.geometry.thickness, protocol.plate_width,
                               protocol.plate_center, protocol.contact, protocol.floor)
     fit_markers = None
@@ -628,6 +628,7 @@ def _selfcheck(run: _ForceRun, model, progress) -> dict:
     from rheosim.workflow import simulate_config
 
     _, sim, _ = simulate_config(loaded, mesh, progress=progress, model=model, poisson=gamma,
+                                protocol=run.prep.protocol,
                                 sink=lambda j, u: None)  # only the force is compared
     keep = force.time <= p.push_time + p.hold_time
     err = sim.force_at(force.time[keep]) - force.force[keep]
