@@ -69,8 +69,7 @@ def _prepare(loaded: LoadedConfig, need_markers: bool):
     check_mesh_size(loaded, mesh, steps=False, refine=2 if cfg.fit.mesh == "continuum" else 0)
     force, markers = load_experiment(loaded, mesh, need_force=True, need_markers=need_markers)
     p = cfg.protocol
-    quasi = QuasiStatic.build(mesh, cfg.geometry.thickness, protocol.plate_width,
-                              protocol.plate_center, protocol.contact, protocol.floor)
+    quasi = QuasiStatic.for_protocol(mesh, cfg.geometry.thickness, protocol)
     fit_markers = None
     if markers is not None:
         t_final = cfg.experiment.final_time if cfg.experiment.final_time is not None \

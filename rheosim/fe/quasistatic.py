@@ -29,6 +29,7 @@ with v(T) = 0 at the end of holding.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
@@ -40,6 +41,9 @@ from rheosim.fe.linsys import solve_spd
 from rheosim.fe.mesh import NodeSets, TriMesh, node_sets
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import residual_strain
+
+if TYPE_CHECKING:  # fe.protocol imports this module (the plate checks)
+    from rheosim.fe.protocol import Protocol
 
 
 def residual_scale(
@@ -85,6 +89,13 @@ class QuasiStatic:
         sets = node_sets(mesh, plate_width, plate_center)
         dofs = boundary_dofs(mesh, sets, contact, floor, plate_center)
         return cls(mesh, float(thickness), J_lambda, J_mu, sets, dofs, contact, floor)
+
+    @classmethod
+    def for_protocol(cls, mesh: TriMesh, thickness: float, protocol: Protocol) -> QuasiStatic:
+        """:meth:`build` with the plate geometry, contact and floor of a protocol value
+        (``rheosim.fe.protocol.Protocol``); thickness in m."""
+        return cls.build(mesh, thickness, protocol.plate_width, protocol.plate_center,
+                         protocol.contact, protocol.floor)
 
     def stiffness(self, poisson: float) -> sp.csr_matrix:
         """M_γ in m (stiffness per unit Young's modulus), shape (2·n_nodes, 2·n_nodes)."""

@@ -101,8 +101,7 @@ def selfcheck(
     keep = (t >= 0) & (t <= (push_time + hold_time) * (1 + 1e-12))
     t, f = t[keep], f[keep]
     fe_f = sim.force_at(t)
-    quasi = QuasiStatic.build(mesh, body.thickness, protocol.plate_width,
-                              protocol.plate_center, protocol.contact, protocol.floor)
+    quasi = QuasiStatic.for_protocol(mesh, body.thickness, protocol)
     sur_f = surrogate_force(model, t, quasi.plate_force_factor(poisson), speed, push_time)
     W = marker_operator(mesh, project_markers(mesh, markers.initial).points)
     w = W @ quasi.push_velocity(poisson, 1.0)
