@@ -279,8 +279,7 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
     if progress:
         progress(0.5)
     recovery = _force_fit(prep, fit_options(loaded, cfg.fit.layers), shape.g, shape=shape)
-    shape = correct_viscosity_sum(shape, recovery.model, protocol.push_time, protocol.hold_time,
-                                  recovery_fit=recovery)
+    shape = correct_viscosity_sum(shape, recovery.model, protocol, recovery_fit=recovery)
     if progress:
         progress(1.0)
     material = cfg.material.model_dump(exclude_none=True)

@@ -80,8 +80,7 @@ def fit_experiment(
     shape = shape0
     if markers.final_time is not None:
         # The free fit's recovery curve and covariance give the first Σc and its SE.
-        shape = correct_viscosity_sum(shape0, free.model, protocol.push_time,
-                                      protocol.hold_time, free)
+        shape = correct_viscosity_sum(shape0, free.model, protocol, free)
     constrained, shape, n_iter = _iterate_sum(time, force, shape, protocol, options)
     d = fit_dual(free, shape0.residual_depth_measured, markers.final_time) if dual else None
     return ExperimentFit(shape=shape, free=free, constrained=constrained, dual=d,
@@ -105,7 +104,7 @@ def _iterate_sum(time, force, shape: ShapeFit, protocol: Protocol, options: FitO
                         shape=shape, errors=errors)
         if shape.final_time is None:
             break
-        again = correct_viscosity_sum(current, fit.model, protocol.push_time, protocol.hold_time)
+        again = correct_viscosity_sum(current, fit.model, protocol)
         if abs(again.viscosity_sum / current.viscosity_sum - 1.0) < SUM_RTOL:
             break
         current = again

@@ -447,7 +447,7 @@ def fit_shape(
         check = mesh_check(quasi, gamma, g)
         fit = replace(fit, **{**check, "warnings": fit.warnings + check["warnings"]})
     if recovery_model is not None:
-        fit = correct_viscosity_sum(fit, recovery_model, push_time, hold_time, recovery_fit)
+        fit = correct_viscosity_sum(fit, recovery_model, protocol, recovery_fit)
     return replace(fit, wall_time=_time.perf_counter() - t0)
 
 
@@ -495,15 +495,19 @@ def _continuum_fields(fit: ShapeFit, cp: ContinuumPush, gamma_alt: float, g_alt:
             "g_extrapolated": fit.g, "warnings": tuple(warn)}
 
 
-def correct_viscosity_sum(fit: ShapeFit, recovery_model: ParallelModel, push_time: float,
-                          hold_time: float, recovery_fit=None) -> ShapeFit:
+def correct_viscosity_sum(fit: ShapeFit, recovery_model: ParallelModel, protocol: Protocol,
+                          recovery_fit=None) -> ShapeFit:
     """Apply the finite-measurement-time correction of step 3 with ``recovery_model``.
+
+    ``protocol``: the push-hold test (its t_p and t_h; ProtocolError for other protocols).
 
     Recomputes κ, s_∞ = s_m/κ and Σc = ∫F dt/(g s_∞) from the uncorrected values (so it can be
     called repeatedly in an iteration); no FE solve. With ``recovery_fit`` (a ForceFit whose
     ``model`` is ``recovery_model``) the correction's SE is propagated from its covariance
     (module docstring) into ``correction_se`` and ``viscosity_sum_se``.
     """
+    protocol.require_push_hold("the finite-time correction of Σc")
+    push_time, hold_time = protocol.push_time, protocol.hold_time
     kappa = recovery_fraction(recovery_model, push_time, hold_time, fit.final_time)
     s_inf = fit.residual_depth_measured / kappa
     vsum = fit.force_integral / (fit.g * s_inf)

@@ -19,6 +19,7 @@ from rheosim.physics.models import ParallelModel
 
 T_P, T_H, SPEED, G = 5.0, 60.0, 1e-3, 0.05
 PROTOCOL = push_hold_release(SPEED, T_P, T_H, 1.0, 1.0, 0.5)  # the fits read V, t_p, t_h
+PROTOCOL_QA = push_hold_release(1.5e-3, 4.0, 40.0, 1.0, 1.0, 0.5)
 TIME = np.linspace(0.0, T_P + T_H, 1301)[1:]
 SWEETS = ParallelModel(E=(1.0553e4, 3.7340e4), c=(1.3212e7, 1.1602e5))  # Table I, set 1
 
@@ -77,7 +78,7 @@ def test_intervals_are_built_in_log_space():
     model = ParallelModel(E=(2e4, 6e4), c=(8e6, 6e5))  # τ1 = 400 s, hold 40 s
     t = np.linspace(0, 44.0, 881)[1:]
     y = _noisy(model, np.random.default_rng(4), 0.03, t=t, push_time=4.0, speed=1.5e-3)
-    fit = F.fit_force(t, y, G, push_hold_release(1.5e-3, 4.0, 40.0, 1.0, 1.0, 0.5))
+    fit = F.fit_force(t, y, G, PROTOCOL_QA)
     q = t_quantile(fit.n_samples - fit.n_free)
     rel = fit.standard_errors / fit.values
     np.testing.assert_allclose(fit.ci95_low, fit.values * np.exp(-q * rel), rtol=1e-12)
@@ -121,8 +122,7 @@ def test_correction_se_matches_the_spread_of_the_correction():
     rng = np.random.default_rng(6)
     lk, se = [], []
     for _ in range(60):
-        fit = F.fit_force(t, f + 0.002 * f.max() * rng.standard_normal(f.size), G,
-                          push_hold_release(1.5e-3, 4.0, 40.0, 1.0, 1.0, 0.5),
+        fit = F.fit_force(t, f + 0.002 * f.max() * rng.standard_normal(f.size), G, PROTOCOL_QA,
                           options=FitOptions(n_starts=2, initial=model))
         lk.append(np.log(recovery_fraction(fit.model, 4.0, 40.0, 200.0)))
         se.append(kappa_log_se(fit, 4.0, 40.0, 200.0))
@@ -135,20 +135,20 @@ def test_correction_se_enters_the_viscosity_sum_se():
     model = ParallelModel(E=(2e4, 6e4), c=(8e6, 6e5))
     t = np.linspace(0, 44.0, 881)[1:]
     y = _noisy(model, np.random.default_rng(7), 0.01, t=t, push_time=4.0, speed=1.5e-3)
-    fit = F.fit_force(t, y, G, push_hold_release(1.5e-3, 4.0, 40.0, 1.0, 1.0, 0.5))
+    fit = F.fit_force(t, y, G, PROTOCOL_QA)
     base = ShapeFit(poisson=0.3, poisson_se=0.001, g=G, g_se=0.0, force_integral=1e7 * G * 1e-3,
                     viscosity_sum=1e7, viscosity_sum_se=2e5, viscosity_sum_uncorrected=1e7,
                     residual_depth=1e-3, residual_depth_measured=1e-3, recovery_fraction=1.0,
                     correction=0.0, final_time=200.0, held_rms=0.0, final_rms=0.0, n_markers=9,
                     n_evaluations=0, wall_time=0.0)
-    corr = correct_viscosity_sum(base, fit.model, 4.0, 40.0, fit)
+    corr = correct_viscosity_sum(base, fit.model, PROTOCOL_QA, fit)
     k = recovery_fraction(fit.model, 4.0, 40.0, 200.0)
     s_log = kappa_log_se(fit, 4.0, 40.0, 200.0)
     assert corr.correction == pytest.approx(k - 1, rel=1e-9)
     assert corr.correction_se == pytest.approx(k * s_log, rel=1e-12)
     assert corr.viscosity_sum_se / corr.viscosity_sum == pytest.approx(np.hypot(0.02, s_log))
     # Repeated correction (fit-force's iteration) does not compound the SE.
-    again = correct_viscosity_sum(corr, fit.model, 4.0, 40.0, fit)
+    again = correct_viscosity_sum(corr, fit.model, PROTOCOL_QA, fit)
     assert again.viscosity_sum_se == pytest.approx(corr.viscosity_sum_se, rel=1e-12)
 
 
@@ -176,14 +176,14 @@ def test_poorly_determined_correction_is_warned_about(noise, warned):
     model = ParallelModel(E=(2e4, 6e4), c=(8e6, 6e5))
     t = np.linspace(0, 44.0, 881)[1:]
     y = _noisy(model, np.random.default_rng(9), noise, t=t, push_time=4.0, speed=1.5e-3)
-    fit = F.fit_force(t, y, G, push_hold_release(1.5e-3, 4.0, 40.0, 1.0, 1.0, 0.5))
+    fit = F.fit_force(t, y, G, PROTOCOL_QA)
     base = ShapeFit(poisson=0.3, poisson_se=0.001, g=G, g_se=0.0, force_integral=1e7 * G * 1e-3,
                     viscosity_sum=1e7, viscosity_sum_se=2e5, viscosity_sum_uncorrected=1e7,
                     residual_depth=1e-3, residual_depth_measured=1e-3, recovery_fraction=1.0,
                     correction=0.0, final_time=200.0, held_rms=0.0, final_rms=0.0, n_markers=9,
                     n_evaluations=0, wall_time=0.0, warnings=("refine the mesh: kept",))
-    corr = correct_viscosity_sum(correct_viscosity_sum(base, fit.model, 4.0, 40.0, fit),
-                                 fit.model, 4.0, 40.0, fit)
+    corr = correct_viscosity_sum(correct_viscosity_sum(base, fit.model, PROTOCOL_QA, fit),
+                                 fit.model, PROTOCOL_QA, fit)
     flagged = [w for w in corr.warnings if w.startswith("the finite-time correction")]
     assert len(flagged) == int(warned)
     assert (corr.correction_se > 0.5 * corr.correction) == warned

@@ -15,7 +15,7 @@ from rheosim.fit.pipeline import fit_experiment, fit_force_with_shape
 from rheosim.fit.shape import correct_viscosity_sum, fit_shape
 from rheosim.physics.models import ParallelModel
 
-from .synthetic import PROTOCOL, T_H, T_P, simulate_experiment
+from .synthetic import PROTOCOL, simulate_experiment
 
 TRUTH = ParallelModel(E=(2e4, 6e4), c=(8e6, 6e5))
 GAMMA = 0.33
@@ -69,7 +69,7 @@ def test_fit_force_with_shape_reports_both_sums(runs):
     shape = fit_shape(exp.quasi, md, exp.time, f, PROTOCOL, ShapeOptions(mesh="as-given"))
     free = fit_force(exp.time, f, shape.g, PROTOCOL, shape=shape,
                      errors=ForceErrors(g_se=shape.g_se))
-    shape = correct_viscosity_sum(shape, free.model, T_P, T_H, free)  # what fit-shape writes
+    shape = correct_viscosity_sum(shape, free.model, PROTOCOL, free)  # what fit-shape writes
     fit = fit_force_with_shape(exp.time, f, shape, PROTOCOL)
     assert fit.viscosity_sum_shape == pytest.approx(shape.viscosity_sum, rel=1e-12)
     assert fit.model.viscosity_sum == pytest.approx(fit.viscosity_sum, rel=1e-12)

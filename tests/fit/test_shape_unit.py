@@ -74,7 +74,7 @@ def test_finite_time_correction_uses_the_recovery_curve():
     md = data(np.random.default_rng(1), 0.0, final_depth=s10, final_time=2.0)
     raw = fit_shape(QS, md, TIME, FORCE, PROTOCOL, ShapeOptions(mesh="as-given"))
     assert raw.viscosity_sum / MODEL.viscosity_sum - 1 < -0.01  # uncorrected: biased low
-    fixed = correct_viscosity_sum(raw, MODEL, T_P, T_H)
+    fixed = correct_viscosity_sum(raw, MODEL, PROTOCOL)
     assert fixed.viscosity_sum == pytest.approx(MODEL.viscosity_sum, rel=1e-4)
     kappa = recovery_fraction(MODEL, T_P, T_H, 2.0)
     assert fixed.recovery_fraction == pytest.approx(kappa)
