@@ -4,6 +4,13 @@ The solver walks the phases in order and knows nothing about "push", "hold" or "
 such: each phase says how long it lasts, whether the plate is attached to the top surface, the
 plate's downward speed while attached, and which viscosities the dual-moduli elements use
 (Eq. 36). Cyclic protocols are lists of more phases.
+
+A ``Protocol`` is the one value for the test that the edge resolves from the config
+(``rheosim.workflow.build_protocol``) and passes through fe and fit. The FE engine takes any
+protocol; the fits whose closed forms need the paper's push-hold test (Eqs. 31-34) call
+:meth:`Protocol.require_push_hold`. The time at which the final shape was measured is not part
+of it: it belongs to the measurement (``MarkerData.final_time``); a re-simulation that must end
+then uses :meth:`Protocol.with_recovery`.
 """
 
 from __future__ import annotations

@@ -4,5 +4,7 @@ Modules (see docs/architecture.md, "rheosim.fit API"): ``markers`` (marker data 
 interpolation), ``shape`` (γ from the held shape, Σc from the residual shape, Eq. 34), ``force``
 (Eq. 33 fits, multi-start, statistics, layer selection; model pieces in ``force_model``),
 ``dual`` (dual-moduli, Table II), ``joint`` (force + residual-shape objective), ``selfcheck``
-(FE re-simulation of a fit), ``pipeline`` (the paper's steps in order), ``stats``.
+(FE re-simulation of a fit), ``pipeline`` (the paper's steps in order), ``options`` (the
+fits' option values), ``stats``. Every fit takes the test as one value, the
+:class:`rheosim.fe.protocol.Protocol`, and refuses one that is not push-hold.
 """

@@ -130,8 +130,8 @@ def test_a_marker_beyond_the_tolerance_is_refused_with_its_distance():
     assert fit.marker_tolerance == 1e-3 and fit.max_projection_distance > 2e-4
     assert any("projected" in w for w in fit.warnings)  # far against the marker noise
     with pytest.raises(MarkerOutsideError, match="experiment.marker_tolerance"):
-        fit_shape(quasi, bad, ex.time, ex.force, PROTOCOL, ShapeOptions(mesh="as-given-unchecked",
-                                                                        marker_tolerance=1e-4))
+        fit_shape(quasi, bad, ex.time, ex.force, PROTOCOL,
+                  ShapeOptions(mesh="as-given-unchecked", marker_tolerance=1e-4))
 
 
 def test_noise_estimate_and_no_warning_on_ordinary_boundary_noise():

@@ -77,8 +77,8 @@ def test_varpro_jacobian_matches_finite_differences():
 )
 def test_noise_free_analytic_data_recovered_exactly(model):
     y = F.surrogate_force(model, TIME, G, SPEED, T_P)
-    fit = F.fit_force(TIME, y, G, PROTOCOL, options=FitOptions(n_layers=model.n,
-                                                               dashpot=model.dashpot > 0))
+    fit = F.fit_force(TIME, y, G, PROTOCOL,
+                      options=FitOptions(n_layers=model.n, dashpot=model.dashpot > 0))
     # Exact data: only the optimiser's tolerance limits the agreement (1e-6 relative).
     np.testing.assert_allclose(fit.model.E, model.E, rtol=1e-6)
     np.testing.assert_allclose(fit.model.c, model.c, rtol=1e-6)
