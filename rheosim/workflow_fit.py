@@ -443,6 +443,11 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
         progress(0.5)
     if request.selfcheck:
         fit["selfcheck"] = _selfcheck(run, model, progress)
+        given = getattr(run.shape, "g_given_mesh", None)
+        if getattr(run.shape, "mesh", None) == "continuum" and given:
+            # the check runs on the given mesh, whose g (hence force) is this much stiffer
+            # than the continuum's that the constants were fitted with
+            fit["selfcheck"]["given_mesh_stiffness"] = float(given / run.g - 1.0)
     else:
         fit["selfcheck"] = None
         fit["selfcheck_skipped"] = SELFCHECK_SKIPPED
@@ -570,6 +575,10 @@ def _force_rows(run: _ForceRun, fit: dict, ff, extra, selfcheck: bool) -> list:
     for key, label, unit in SELFCHECK_ROWS:
         if key in check:
             rows.append((f"FE re-simulation: {label}", _fmt(check[key], unit)))
+    if "given_mesh_stiffness" in check:
+        rows.append(("FE re-simulation runs on the given mesh",
+                     f"its g is {100 * check['given_mesh_stiffness']:+.2f} % off the continuum "
+                     "constants' (part of the errors above)"))
     return rows
 
 

@@ -138,7 +138,11 @@ def test_continuum_constants_are_shown_with_their_mesh_uncertainty(tmp_path) -> 
     assert "g on the given mesh / continuum" in stdout and "mesh ±" in stdout
     _run(["fit-force", CLAY, "-o", tmp_path / "free.yaml", "--shape-fit", tmp_path / "shape.yaml",
           "--free", "-q", *coarse])
-    force = yaml.safe_load((tmp_path / "free.yaml").read_text())["fit"]["force"]
+    fit_force = yaml.safe_load((tmp_path / "free.yaml").read_text())["fit"]
+    force = fit_force["force"]
+    # the FE check runs on the given (stiffer) mesh: the fit file says by how much
+    stiff = fit_force["selfcheck"]["given_mesh_stiffness"]
+    assert stiff == pytest.approx(block["g_given_mesh"] / block["g"] - 1, rel=1e-9) and stiff > 0
     assert force["mesh_rel_se"] == pytest.approx(block["mesh_systematic_rel"])
     assert "mesh_rel_se" in force["ci95_rule"]
     for p in force["parameters"].values():  # the intervals include the mesh uncertainty
