@@ -18,6 +18,15 @@ class MeshError(RheosimError, ValueError):
     """An invalid mesh: degenerate or inverted triangles, missing node sets, bad file."""
 
 
+class PlateEdgeError(MeshError):
+    """The plate edges miss the mesh's top nodes. ``fact`` is the finding and its remedy in mesh
+    terms, without the Python-API hint (x_breaks) of the full message."""
+
+    def __init__(self, message: str, fact: str) -> None:
+        super().__init__(message)
+        self.fact = fact
+
+
 class ProtocolError(RheosimError, ValueError):
     """An invalid loading protocol: plate off the body, push deeper than the body, dt <= 0."""
 

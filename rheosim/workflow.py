@@ -49,7 +49,7 @@ def build_mesh(loaded: LoadedConfig, protocol=None):
     A mesh file must span [0, W] × [0, H] of ``geometry`` (the protocol is placed on it).
     ``protocol``: the config's :func:`build_protocol` value when already resolved.
     """
-    from rheosim.errors import MeshError
+    from rheosim.errors import PlateEdgeError
     from rheosim.fe.grid import plate_edges
     from rheosim.fe.mesh import PATTERNS, node_sets, rectangle_mesh
 
@@ -81,11 +81,10 @@ def build_mesh(loaded: LoadedConfig, protocol=None):
         )
     try:  # an imported mesh must have top nodes at the plate edges (checked by node_sets)
         node_sets(mesh, protocol.plate_width, protocol.plate_center)
-    except MeshError as exc:
-        why = str(exc).split(", or for a rectangle mesh")[0]  # the API hint is no CLI option
+    except PlateEdgeError as exc:
         raise ConfigError(f"{loaded.where(('geometry', 'mesh', 'file'))}: mesh {path} does not "
-                          f"fit protocol.plate: {why} (or use geometry.mesh: {{nx, ny}}, whose "
-                          "grid follows the plate)") from None
+                          f"fit protocol.plate: {exc.fact} (or use geometry.mesh: {{nx, ny}}, "
+                          "whose grid follows the plate)") from None
     return mesh
 
 

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from rheosim.errors import MeshError
+from rheosim.errors import MeshError, PlateEdgeError
 
 #: a plate edge may miss the nearest top node by this fraction of the local top-edge length
 EDGE_TOL = 1e-3
@@ -98,10 +98,10 @@ def contact_edges(
     if missed:
         narrower = 1.0 - float(np.ptp(x_inside)) / (edges[1] - edges[0])
         where = " and ".join(f"{e:.6g}" for e in missed)
-        raise MeshError(
-            f"the plate edges x = {lo:.6g} m and {hi:.6g} m miss the mesh nodes: the top nodes "
-            f"under the plate span only x = {x_inside.min():.6g}..{x_inside.max():.6g} m "
-            f"({narrower:.1%} narrower contact); put top-surface nodes at x = {where} m, or "
-            "for a rectangle mesh pass the plate edges as x_breaks to align the grid"
-        )
+        fact = (f"the plate edges x = {lo:.6g} m and {hi:.6g} m miss the mesh nodes: the top "
+                f"nodes under the plate span only x = {x_inside.min():.6g}.."
+                f"{x_inside.max():.6g} m ({narrower:.1%} narrower contact); put top-surface "
+                f"nodes at x = {where} m")
+        raise PlateEdgeError(f"{fact}, or for a rectangle mesh pass the plate edges as x_breaks "
+                             "to align the grid", fact)
     return edges, (etol[0], etol[1])

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from physics_reference import random_history, serial_stress_ode
 
 from rheosim.errors import ModelError
 from rheosim.physics.conversion import to_parallel, to_serial
 from rheosim.physics.elements import transfer_function
 from rheosim.physics.models import ParallelModel, SerialModel
 from rheosim.physics.response import stress_response
+
+from .physics_reference import random_history, serial_stress_ode
 
 
 def serial_for(rng, n, type2=False, decades=6):

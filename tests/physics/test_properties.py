@@ -12,7 +12,6 @@ import numpy as np
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.linalg import expm
-from test_constitutive import assert_coefficients, parallel_reference, serial_reference
 
 from rheosim.physics.constitutive import constitutive_law
 from rheosim.physics.conversion import to_parallel, to_serial
@@ -26,6 +25,8 @@ from rheosim.physics.ramp_hold import (
     residual_strain,
 )
 from rheosim.physics.response import stress_response
+
+from .test_constitutive import assert_coefficients, parallel_reference, serial_reference
 
 SETTINGS = settings(max_examples=200, deadline=None)
 log_E = st.floats(2.0, 8.0)

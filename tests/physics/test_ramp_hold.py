@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from physics_reference import ramp_hold_ode, recovery_dae
 
 from rheosim.errors import ProtocolError
 from rheosim.physics.models import ParallelModel, SerialModel
@@ -18,6 +17,8 @@ from rheosim.physics.ramp_hold import (
     recovery_strain,
     residual_strain,
 )
+
+from .physics_reference import ramp_hold_ode, recovery_dae
 
 P, TP, TH = 0.05, 5.0, 60.0  # strain rate 1/s, push and hold time s (paper-like protocol)
 

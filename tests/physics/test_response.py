@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from physics_reference import parallel_stress_ode, random_history
 from scipy.integrate import quad, solve_ivp
 
 from rheosim.errors import ModelError, ProtocolError
@@ -12,6 +11,8 @@ from rheosim.physics.elements import transfer_function
 from rheosim.physics.models import ParallelModel, SerialModel
 from rheosim.physics.ramp_hold import ramp_hold_stress
 from rheosim.physics.response import relaxation_modulus, strain_response, stress_response
+
+from .physics_reference import parallel_stress_ode, random_history
 
 
 def model_for(rng, n, dashpot=False, spring=False, dual=False):
