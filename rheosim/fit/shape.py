@@ -335,14 +335,17 @@ def fit_shape(
     options : poisson_bounds, xatol, mesh, marker_tolerance, levels (:class:`ShapeOptions`).
     recovery_model : model whose recovery curve corrects a final shape measured at a finite time
         (``markers.final_time``); None = no correction (κ = 1).
+    recovery_fit : the ForceFit whose model is ``recovery_model`` (its covariance gives
+        ``correction_se``); None = correction treated as exact.
+
+    The fields of ``options``:
+
     poisson_bounds : search interval of γ. xatol : absolute tolerance on γ.
     mesh : "continuum" (default): γ, g and Σc of the continuum, with the mesh error removed by
         nested refinement and Richardson extrapolation and its remainder estimated (module
         docstring); "as-given": of the FE model on the given mesh (the paper's Tables I-II), with
         g's change under one uniform refinement reported; "as-given-unchecked": the same without
         the refined solve.
-    recovery_fit : the ForceFit whose model is ``recovery_model`` (its covariance gives
-        ``correction_se``); None = correction treated as exact.
     marker_tolerance : how far (m) a marker's initial position may lie outside the body and be
         taken as the nearest boundary point; None = ``TOLERANCE_NOISE_FACTOR`` × the marker
         noise estimated from the held-shape residuals (``rheosim.fit.markers``).
