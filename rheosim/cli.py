@@ -57,11 +57,11 @@ def _guarded(work: Callable[[], Any]) -> Any:
     """Run ``work``; map user errors to exit 2 and anything else to exit 1, one line each.
 
     SIGTERM is handled like SIGINT (exit 128 + signal number): the outputs are staged, so
-    nothing new is left (rheosim.outputs).
+    nothing new is left (rheosim.io.outputs).
     """
     import warnings
 
-    from rheosim.outputs import Terminated, handle_signals
+    from rheosim.io.outputs import Terminated, handle_signals
 
     try:
         with handle_signals(), warnings.catch_warnings(record=True) as caught:
@@ -179,7 +179,7 @@ def mesh_cmd(
     quiet: Quiet = False,
 ) -> None:
     """Build the body's triangle mesh from a config and write it (HDF5, optional PNG)."""
-    from rheosim.workflow import run_mesh
+    from rheosim.commands.mesh import run_mesh
 
     _run(lambda progress: run_mesh(config, output, plot, overrides or ()), quiet, "mesh")
 
@@ -201,7 +201,7 @@ def simulate_cmd(
     quiet: Quiet = False,
 ) -> None:
     """Simulate the push-hold-release test of a config with the FE model (Eq. 29)."""
-    from rheosim.workflow import run_simulate
+    from rheosim.commands.simulate import run_simulate
 
     _run(lambda progress: run_simulate(config, output, plots, material, overrides or (),
                                        progress), quiet, "simulating")
@@ -222,7 +222,7 @@ def fit_shape_cmd(
     material: block (the config's branches with the fitted γ) and a fit: block with γ, Σc,
     their standard errors, the finite-measurement-time correction and the RMS shape errors.
     """
-    from rheosim.workflow_fit import run_fit_shape
+    from rheosim.commands.fit_shape import run_fit_shape
 
     _run(lambda progress: run_fit_shape(config, output, overrides or (), progress), quiet,
          "fitting the shape")
@@ -272,7 +272,7 @@ def fit_force_cmd(  # noqa: PLR0913 -- Typer: one parameter per command-line opt
     is checked by an FE re-simulation (unless --no-check); its force and shape errors are in the
     fit file. --compare-layers adds the layer-count comparison (AIC/BIC of n = 1..4).
     """
-    from rheosim.workflow_fit import ForceRequest, run_fit_force
+    from rheosim.commands.fit_force import ForceRequest, run_fit_force
 
     request = ForceRequest(viscosity_sum=viscosity_sum, layers=layers, dual_moduli=dual_moduli,
                            free=free, selfcheck=not no_check, compare_layers=compare_layers)
@@ -299,7 +299,7 @@ def report_cmd(
 ) -> None:
     """Write a report folder: force/shape/mesh PNGs and report.md with Table I/II-style tables,
     fit statistics and FE re-simulation errors. The folder is replaced as a whole."""
-    from rheosim.report import write_report
+    from rheosim.commands.report import write_report
 
     _run(lambda progress: write_report(results, fits or [], output, mixed), quiet, "report")
 

@@ -40,16 +40,16 @@ from pathlib import Path
 
 import numpy as np
 
-from rheosim.config import load_config
-from rheosim.data import write_force_csv, write_markers_csv
+from rheosim.commands.common import build_mesh
 from rheosim.fe.extrapolate import RefinementLevels
 from rheosim.fe.grid import plate_edges
 from rheosim.fe.mesh import rectangle_mesh
 from rheosim.fe.quasistatic import QuasiStatic
+from rheosim.io.config import load_config, plate_center
+from rheosim.io.data import write_force_csv, write_markers_csv
+from rheosim.io.results import atomic_output
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import ramp_hold_stress, recovery_strain
-from rheosim.results import atomic_output
-from rheosim.workflow import build_mesh, plate_center
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = {

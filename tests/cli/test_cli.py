@@ -129,12 +129,12 @@ def test_missing_config_is_a_user_error(tmp_path: Path) -> None:
 
 
 def test_internal_error_exit_1_and_debug_traceback(monkeypatch, tmp_path: Path) -> None:
-    import rheosim.workflow
+    import rheosim.commands.mesh
 
     def broken(*args, **kwargs):
         raise ZeroDivisionError("float division by zero")
 
-    monkeypatch.setattr(rheosim.workflow, "run_mesh", broken)
+    monkeypatch.setattr(rheosim.commands.mesh, "run_mesh", broken)
     args = ["mesh", str(ROOT / "configs" / "clay.yaml"), "-o", str(tmp_path / "m.h5")]
     err = _one_line_error(runner.invoke(app, args), code=1)
     assert err.startswith("internal error: ZeroDivisionError") and "RHEOSIM_DEBUG" in err

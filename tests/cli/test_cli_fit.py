@@ -80,8 +80,8 @@ def test_joint_mode_from_the_config(shape_fit: Path, tmp_path: Path) -> None:
 def test_joint_mode_shows_the_joint_fit(shape_fit: Path, tmp_path: Path) -> None:
     """Summary and report show the joint fit (the model written), with its own SEs, not the
     free starting fit's (issue 8, §3)."""
-    from rheosim.report import _force_statistics
-    from rheosim.workflow_fit import ForceRequest, run_fit_force
+    from rheosim.commands.fit_force import ForceRequest, run_fit_force
+    from rheosim.commands.report import _force_statistics
 
     out = tmp_path / "j.yaml"
     summary = run_fit_force(CLAY, out, shape_fit, ForceRequest(selfcheck=False),

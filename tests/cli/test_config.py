@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from rheosim.config import format_loc, load_config, load_fit_file, material_model
 from rheosim.errors import ConfigError
+from rheosim.io.config import format_loc, load_config, load_fit_file, material_model
 
 from .conftest import CONFIGS, edited
 

@@ -8,14 +8,14 @@ import h5py
 import numpy as np
 import pytest
 
-from rheosim.data import (
+from rheosim.errors import DataError
+from rheosim.io.data import (
     read_force,
     read_markers,
     write_force_csv,
     write_markers_csv,
 )
-from rheosim.errors import DataError
-from rheosim.results import Results, atomic_output, read_results, write_results, write_yaml
+from rheosim.io.results import Results, atomic_output, read_results, write_results, write_yaml
 
 
 def _force_file(tmp_path: Path, rows: list[str], header: str = "time_s,force_N") -> Path:
@@ -87,9 +87,9 @@ def test_markers_roundtrip_units_and_inside_check(tmp_path: Path) -> None:
     mm.write_text("x0_mm,y0_mm,x_held_mm,y_held_mm,x_final_mm,y_final_mm\n10,10,10,9,10,9.5\n")
     assert read_markers(mm).final[0, 1] == pytest.approx(9.5e-3)
     # a unit square made of two triangles: the fe boundary geometry decides what is outside
+    from rheosim.commands.common import check_marker_positions
     from rheosim.fe.boundary import outside_distance
     from rheosim.fe.mesh import TriMesh
-    from rheosim.workflow import check_marker_positions
 
     mesh = TriMesh(np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float),
                    np.array([[0, 1, 2], [0, 2, 3]]))

@@ -14,7 +14,7 @@ import yaml
 from typer.testing import CliRunner
 
 from rheosim.cli import app
-from rheosim.report import sci
+from rheosim.commands.report import sci
 
 from .conftest import ROOT
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import h5py
 import numpy as np
 
-from rheosim.workflow import run_simulate
+from rheosim.commands.simulate import run_simulate
 
 from .conftest import ROOT
 

@@ -263,7 +263,7 @@ def test_non_finite_fit_is_no_fit(tmp_path: Path, monkeypatch) -> None:
 
 
 def test_yaml_still_reads_the_sample_configs() -> None:
-    from rheosim.config import load_config
+    from rheosim.io.config import load_config
 
     for cfg in sorted((ROOT / "configs").glob("*.yaml")):
         assert load_config(cfg).overrides == ()

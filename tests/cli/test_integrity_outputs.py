@@ -99,7 +99,7 @@ def test_failed_report_leaves_the_old_folder(made: Path, tmp_path: Path, monkeyp
     def broken(*args, **kwargs):
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setattr("rheosim.report._provenance_section", broken)  # after the PNGs
+    monkeypatch.setattr("rheosim.commands.report._provenance_section", broken)  # after the PNGs
     code, err = invoke(["report", made / "r.h5", made / "ff.yaml", "-o", rep, "-q"])
     assert code == 1 and "disk on fire" in err and err.count("\n") == 0
     assert snapshot(tmp_path) == before  # no new PNG beside the old report, no temporary
@@ -133,7 +133,7 @@ def test_simulate_plots_and_results_are_one_unit(tmp_path: Path, monkeypatch) ->
     def broken(*args, **kwargs):
         raise RuntimeError("no fonts")
 
-    monkeypatch.setattr("rheosim.plots.plot_mesh", broken)  # the last PNG fails
+    monkeypatch.setattr("rheosim.commands.plots.plot_mesh", broken)  # the last PNG fails
     code, err = invoke(["simulate", CLAY, "-o", tmp_path / "r.h5", "--plots", plots, *TINY])
     assert code == 1 and "no fonts" in err
     assert snapshot(tmp_path) == before  # the results file is not written either

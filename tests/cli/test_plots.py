@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rheosim.commands.plots import boundary_edges, plot_force, plot_mesh, plot_shapes
 from rheosim.fe.mesh import rectangle_mesh
-from rheosim.plots import boundary_edges, plot_force, plot_mesh, plot_shapes
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -41,7 +41,7 @@ def test_plots_are_png_files(tmp_path: Path) -> None:
 
 
 def _affine_results(rng):
-    from rheosim.results import Results
+    from rheosim.io.results import Results
 
     mesh = rectangle_mesh(0.06, 0.02, 12, 4)
     A_held = np.array([[1.02, 0.01], [-0.03, 0.85]])  # any affine map: linear triangles
@@ -60,8 +60,8 @@ def _affine_results(rng):
 def test_simulated_markers_follow_the_fe_displacement() -> None:
     """QA: the shape plot showed no simulated markers. They are the FE displacement
     interpolated at the measured initial positions: exact for an affine field (P1 elements)."""
-    from rheosim.results import Results
-    from rheosim.workflow import simulated_markers
+    from rheosim.commands.common import simulated_markers
+    from rheosim.io.results import Results
 
     res = _affine_results(np.random.default_rng(3))
     sim = simulated_markers(res)
@@ -72,18 +72,18 @@ def test_simulated_markers_follow_the_fe_displacement() -> None:
 
 
 def test_shape_plot_draws_simulated_markers(tmp_path: Path, monkeypatch) -> None:
-    import rheosim.plots
-    from rheosim.workflow import simulated_markers, write_plots
+    import rheosim.commands.plots
+    from rheosim.commands.common import simulated_markers, write_plots
 
     drawn = {}
-    real_save = rheosim.plots._save
+    real_save = rheosim.commands.plots._save
 
     def spy(fig, path):
         drawn[Path(path).name] = {line.get_label(): line.get_xydata() for ax in fig.axes
                                   for line in ax.get_lines()}
         return real_save(fig, path)
 
-    monkeypatch.setattr(rheosim.plots, "_save", spy)
+    monkeypatch.setattr(rheosim.commands.plots, "_save", spy)
     res = _affine_results(np.random.default_rng(4))
     res = type(res)(**{**res.__dict__, "protocol": {"push_time": 0.5, "hold_time": 0.5,
                                                      "plate_width": 0.02, "plate_center": 0.03}})

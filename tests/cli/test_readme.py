@@ -9,8 +9,8 @@ from pathlib import Path
 from typer.testing import CliRunner
 
 from rheosim.cli import app
-from rheosim.config import reference_markdown
-from rheosim.results import Results, write_results
+from rheosim.io.config import reference_markdown
+from rheosim.io.results import Results, write_results
 
 from .conftest import ROOT
 

@@ -7,12 +7,12 @@ import re
 import numpy as np
 import pytest
 
-from rheosim.config import load_config
-from rheosim.data import read_force, read_markers
+from rheosim.commands.common import build_mesh
 from rheosim.fe.extrapolate import RefinementLevels
 from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fit.markers import project_markers
-from rheosim.workflow import build_mesh
+from rheosim.io.config import load_config
+from rheosim.io.data import read_force, read_markers
 
 from .conftest import ROOT
 

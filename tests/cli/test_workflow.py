@@ -17,7 +17,7 @@ import yaml
 from typer.testing import CliRunner
 
 from rheosim.cli import app
-from rheosim.config import load_config
+from rheosim.io.config import load_config
 
 from .conftest import ROOT
 

@@ -8,26 +8,23 @@ that the CLI prints as a table.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from rheosim.config import LoadedConfig, load_config, material_model, plate_center
-from rheosim.data import ForceData, MarkerData, read_force, read_markers
-from rheosim.errors import ConfigError, DataError, naming_the_config
-from rheosim.outputs import OutputSet
-from rheosim.results import (
-    DisplacementSink,
+from rheosim.commands.runsize import RunSize, check_run_size
+from rheosim.errors import ConfigError, DataError
+from rheosim.io.config import LoadedConfig, material_model, plate_center
+from rheosim.io.data import ForceData, MarkerData, read_force, read_markers
+from rheosim.io.results import (
     Results,
-    check_output_dir,
-    check_output_file,
-    write_results_into,
 )
-from rheosim.runsize import RunSize, check_run_size
 
 Progress = Callable[[float], None] | None
+
+
 PLOT_NAMES = ("force.png", "shapes.png", "mesh.png")
 
 
@@ -165,51 +162,14 @@ def input_files(loaded: LoadedConfig, *extra: Path | str | None) -> list[Path]:
     return files
 
 
-def _fmt(value: float, unit: str) -> str:
+def fmt(value: float, unit: str) -> str:
     return f"{value:.4g} {unit}".strip()
-
-
-# ---------------------------------------------------------------------------------- commands
-@naming_the_config
-def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = None,
-             overrides: Sequence[str] = ()) -> Summary:
-    """``rheosim mesh``: build the mesh of a config and write it as an HDF5 mesh (+ a PNG)."""
-    loaded = load_config(config, overrides)
-    check_output_file(output, "--output", input_files(loaded))
-    if plot is not None:
-        check_output_file(plot, "--plot", input_files(loaded))
-        if Path(plot).resolve() == Path(output).resolve():
-            raise ConfigError(f"--plot {plot}: the same file as --output; expected a PNG path "
-                              "of its own, e.g. mesh.png")
-    from rheosim.fe.mesh import node_sets
-    from rheosim.fe.mesh_io import write_mesh_h5
-
-    check_mesh_size(loaded, None, steps=False, solve=False)
-    protocol = build_protocol(loaded)
-    mesh = build_mesh(loaded, protocol)
-    check_mesh_size(loaded, mesh, steps=False, solve=False)
-    sets = node_sets(mesh, protocol.plate_width, protocol.plate_center)
-    with OutputSet() as out:  # the PNG and the mesh file: both or neither
-        if plot is not None:
-            from rheosim.plots import plot_mesh
-
-            c, w = protocol.plate_center, protocol.plate_width
-            plot_mesh(out.file(plot, "--plot"), mesh.nodes, mesh.triangles,
-                      plate=(c - w / 2, c + w / 2))
-        tmp = out.file(output)
-        write_mesh_h5(mesh, tmp)
-        _stamp_h5(tmp, loaded, input_files(loaded))
-    outputs = [Path(output)] + ([Path(plot)] if plot is not None else [])
-    rows = [("nodes", str(mesh.n_nodes)), ("triangles", str(mesh.n_elements)),
-            ("area", _fmt(mesh.area, "m²")), ("plate nodes", str(len(sets.plate))),
-            ("floor nodes", str(len(sets.floor)))]
-    return Summary("mesh", rows, outputs)
 
 
 def check_mesh_size(loaded: LoadedConfig, mesh=None, steps: bool = True,
                     output: Path | str | None = None, solve: bool = True,
                     refine: int = 0) -> RunSize | None:
-    """The run-size check (:mod:`rheosim.runsize`): from the grid before the mesh is built
+    """The run-size check (:mod:`rheosim.commands.runsize`): from the grid before the mesh is built
     (``mesh`` None), from the node count of a mesh read from a file after; ``refine``: the
     solve is on that many uniform refinements (continuum fits)."""
     from_file = loaded.config.geometry.mesh.file is not None
@@ -219,11 +179,11 @@ def check_mesh_size(loaded: LoadedConfig, mesh=None, steps: bool = True,
                           refine)
 
 
-def _stamp_h5(path: Path, loaded: LoadedConfig, inputs: list[Path]) -> None:
-    """Add the provenance attributes (:mod:`rheosim.provenance`) to an HDF5 file's root."""
+def stamp_h5(path: Path, loaded: LoadedConfig, inputs: list[Path]) -> None:
+    """Add the provenance attributes (:mod:`rheosim.io.provenance`) to an HDF5 file's root."""
     import h5py
 
-    from rheosim.provenance import hdf5_attrs
+    from rheosim.io.provenance import hdf5_attrs
 
     with h5py.File(path, "a") as f:
         for key, value in hdf5_attrs(loaded, inputs).items():
@@ -300,7 +260,7 @@ def simulated_markers(res: Results) -> dict[str, np.ndarray] | None:
 
 def write_plots(directory: Path | str, res: Results, stem: str = "") -> list[Path]:
     """Force, shapes and mesh PNGs of a results object into ``directory``."""
-    from rheosim.plots import plot_force, plot_mesh, plot_shapes
+    from rheosim.commands.plots import plot_force, plot_mesh, plot_shapes
 
     d = Path(directory)
     p = res.protocol
@@ -314,85 +274,3 @@ def write_plots(directory: Path | str, res: Results, stem: str = "") -> list[Pat
                          p["plate_center"] + p["plate_width"] / 2)),
     ]
     return out
-
-
-@naming_the_config
-def run_simulate(config: Path | str, output: Path | str, plots: Path | str | None = None,
-                 material: Path | str | None = None, overrides: Sequence[str] = (),
-                 progress: Progress = None) -> Summary:
-    """``rheosim simulate``: FE push-hold-release run → HDF5 results (+ PNG plots).
-
-    ``material`` is a fit file whose ``material:`` block replaces the config's material.
-    """
-    from rheosim.provenance import hdf5_attrs
-
-    loaded = load_config(config, overrides, material=material)
-    inputs = input_files(loaded, material)
-    check_output_file(output, "--output", inputs)
-    if plots is not None:
-        check_output_dir(plots, "--plots", PLOT_NAMES)
-    size = check_mesh_size(loaded, None, output=output)
-    protocol = build_protocol(loaded)
-    mesh = build_mesh(loaded, protocol)
-    size = check_mesh_size(loaded, mesh, output=output) or size
-    force, markers = load_experiment(loaded, mesh)  # data errors before the long run
-    attrs = {"material_file": str(material or ""), **hdf5_attrs(loaded, inputs)}
-    import h5py
-
-    with OutputSet() as out:  # the results file and the plots folder: both or neither
-        plot_dir = out.folder(plots, "--plots") if plots is not None else None
-        tmp = out.file(output)
-        with h5py.File(tmp, "w") as f:  # large runs stream their displacements into it
-            sink = DisplacementSink(f, mesh.n_nodes) if size is not None and size.streamed \
-                else None
-            mesh, sim, model = simulate_config(loaded, mesh, progress, sink=sink,
-                                               protocol=protocol)
-            res = Results(
-                nodes=mesh.nodes, triangles=mesh.triangles, time=sim.time,
-                plate_force=sim.plate_force, output_time=sim.output_time,
-                displacement=sim.displacement, initial_shape=sim.initial_shape,
-                held_shape=sim.held_shape, final_shape=sim.final_shape,
-                model=model_attrs(model, loaded.config.material),
-                protocol=protocol_attrs(loaded, protocol),
-                experiment_time=None if force is None else force.time,
-                experiment_force=None if force is None else force.force,
-                markers=None if markers is None else {
-                    "initial": markers.initial, "held": markers.held, "final": markers.final},
-                attrs=attrs, **_force_grid(sim, loaded.config.solver.force_interval),
-            )
-            write_results_into(f, res, config_path=str(loaded.path))
-        if plot_dir is not None:
-            write_plots(plot_dir, res)
-    outputs = [Path(output)] + ([Path(plots) / n for n in PLOT_NAMES] if plots else [])
-    top = np.max(mesh.nodes[:, 1])
-    rows = [("nodes / triangles", f"{mesh.n_nodes} / {mesh.n_elements}"),
-            ("time steps (rejected)", f"{sim.counts.accepted} ({sim.counts.rejected})"),
-            ("peak plate force", _fmt(float(np.max(sim.plate_force)), "N")),
-            ("force at end of hold", _fmt(_force_at(sim, loaded), "N")),
-            ("residual depth (top, final)",
-             _fmt(float(top - np.min(sim.final_shape[mesh.nodes[:, 1] >= top - 1e-12, 1])), "m"))]
-    if size is not None:
-        rows.append(("memory estimated before the run",
-                     f"{size.memory / 2**20:.4g} MB"
-                     + (" (displacements streamed to the file)" if size.streamed else "")))
-    if force is not None:
-        f_sim = sim.force_at(force.time)  # the force's own interpolant, not a chord
-        rows.append(("force RMSE vs experiment",
-                     _fmt(float(np.sqrt(np.mean((f_sim - force.force) ** 2))), "N")))
-    return Summary("simulate", rows, outputs)
-
-
-def _force_grid(sim, interval: float | None) -> dict:
-    """The plate force on a uniform grid (solver.force_interval) for the results file."""
-    if interval is None:
-        return {}
-    end = float(sim.time[-1])
-    t = np.arange(0.0, end * (1 + 1e-12), interval)
-    return {"force_grid_time": t, "force_grid": sim.force_at(t)}
-
-
-def _force_at(sim, loaded: LoadedConfig) -> float:
-    p = loaded.config.protocol
-    # just before the release: at t_p + t_h itself the stored sample may already be unloaded
-    t = (p.push_time + p.hold_time) * (1 - 1e-9)
-    return float(sim.force_at(np.array([t]))[0])

@@ -8,7 +8,7 @@ Errors are one line naming the file, the line, the YAML path and what is expecte
 
     clay.yaml:14: material.branches[1].E: expected a number > 0 (Young's modulus ..., Pa), got -5
 
-The YAML is parsed with line marks (:mod:`rheosim.yaml_marks`), so that pydantic's error
+The YAML is parsed with line marks (:mod:`rheosim.io.yaml_marks`), so that pydantic's error
 locations (tuples such as ``('material', 'branches', 1, 'E')``) map to lines.
 """
 
@@ -22,7 +22,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from rheosim.errors import ConfigError
-from rheosim.yaml_marks import (  # noqa: F401  (format_loc, line_of: part of this module's API)
+from rheosim.io.yaml_marks import (  # noqa: F401  (format_loc, line_of: part of this module's API)
     Loc,
     _models_in,
     apply_overrides,

@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 
 from rheosim import __version__
-from rheosim.config import load_fit_file
+from rheosim.commands.common import PLOT_NAMES, Summary, write_plots
 from rheosim.errors import ConfigError
-from rheosim.outputs import OutputSet
-from rheosim.results import Results, check_output_dir, read_results
-from rheosim.workflow import PLOT_NAMES, Summary, write_plots
+from rheosim.io.config import load_fit_file
+from rheosim.io.outputs import OutputSet
+from rheosim.io.results import Results, check_output_dir, read_results
 
 _SUP = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 MODE_TITLES = {"free": "free (Table I, set 1)", "viscosity-sum": "Σc fixed (Table I, set 2)",

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 from math import ceil
 from pathlib import Path
 
-from rheosim.config import LoadedConfig
 from rheosim.errors import ConfigError
+from rheosim.io.config import LoadedConfig
 
 MAX_STEPS = 20_000_000
 #: Adaptive runs: accepted steps per phase, generously (the paper's test takes ~120-150 a phase).

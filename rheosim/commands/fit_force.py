@@ -20,315 +20,56 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
 
-from rheosim import __version__
-from rheosim.config import (
+from rheosim.commands.common import (
+    Progress,
+    Summary,
+    check_mesh_size,
+    fmt,
+    input_files,
+)
+from rheosim.commands.fit_checks import (
+    recording_numeric_warnings,
+)
+from rheosim.commands.fitting import (
+    Prepared,
+    _plate_force_factor,
+    check_shape_fit_experiment,
+    depth_rel_se,
+    finish_fit,
+    fit_header,
+    fit_options,
+    force_fit,
+    mesh_check_block,
+    mesh_rows,
+    parameter_rows,
+    prepare,
+    sum_label,
+)
+from rheosim.errors import ConfigError, naming_the_config
+from rheosim.io.config import (
     LoadedConfig,
     load_config,
     load_fit_file,
     material_block,
 )
-from rheosim.errors import ConfigError, MarkerOutsideError, naming_the_config
-from rheosim.fit_checks import force_fit_warnings, numeric_warnings, recording_numeric_warnings
-from rheosim.results import check_output_file, write_yaml
-from rheosim.workflow import (
-    Progress,
-    Summary,
-    _fmt,
-    build_mesh,
-    build_protocol,
-    check_mesh_size,
-    input_files,
-    load_experiment,
-    marker_error,
-)
+from rheosim.io.results import check_output_file, write_yaml
 
 MAX_SELECT_LAYERS = 4
+
+
 SELFCHECK_ROWS = (("fe_force_rmse", "force RMSE", "N"),
                   ("fe_force_rmse_relative", "force RMSE / peak", ""),
                   ("fe_held_rms", "held-shape RMS marker error", "m"),
                   ("fe_final_rms", "final-shape RMS marker error", "m"),
                   ("fe_residual_depth_error", "residual depth error (relative)", ""))
 
+
 SELFCHECK_SKIPPED = ("skipped (--no-check): the fitted model was not re-simulated with the FE "
                      "engine, so the surrogate's force and shape errors are unchecked")
-
-
-def _prepare(loaded: LoadedConfig, need_markers: bool):
-    """Mesh, the test's protocol, quasi-static solver, force data and (fit-layer) marker data."""
-    from rheosim.fe.quasistatic import QuasiStatic
-    from rheosim.fit.markers import MarkerData
-
-    cfg = loaded.config
-    protocol = build_protocol(loaded)
-    mesh = build_mesh(loaded, protocol)
-    check_mesh_size(loaded, mesh, steps=False, refine=2 if cfg.fit.mesh == "continuum" else 0)
-    force, markers = load_experiment(loaded, mesh, need_force=True, need_markers=need_markers)
-    p = cfg.protocol
-    quasi = QuasiStatic.for_protocol(mesh, cfg.geometry.thickness, protocol)
-    fit_markers = None
-    if markers is not None:
-        t_final = cfg.experiment.final_time if cfg.experiment.final_time is not None \
-            else p.end_time
-        tau = t_final - (p.push_time + p.hold_time)
-        if tau <= 0:
-            raise ConfigError(f"{loaded.where(('experiment', 'final_time'))}: the final shape "
-                              f"must be measured after release (t_p + t_h = "
-                              f"{p.push_time + p.hold_time:g} s), got {t_final:g} s")
-        fit_markers = MarkerData(markers.initial, markers.held, markers.final, final_time=tau)
-    return _Prepared(mesh, protocol, quasi, force, fit_markers)
-
-
-@dataclass(frozen=True, eq=False)
-class _Prepared:
-    """What the fit commands read from a config: mesh, protocol (resolved once, by
-    ``rheosim.workflow.build_protocol``), quasi-static solver, force and marker data."""
-
-    mesh: object
-    protocol: object
-    quasi: object
-    force: object
-    markers: object
-
-
-def _header(loaded: LoadedConfig, kind: str) -> dict:
-    return {"kind": kind, "config": str(loaded.path), "rheosim_version": __version__,
-            "created": datetime.now(UTC).isoformat(timespec="seconds")}
-
-
-def fit_options(loaded: LoadedConfig, layers: int):
-    """The config's force-fit options (``rheosim.fit.options.FitOptions``) with n layers."""
-    from rheosim.fit.options import FitOptions
-
-    f = loaded.config.fit
-    return FitOptions(n_layers=layers, dashpot=f.dashpot, seed=f.seed, n_starts=f.starts,
-                      bounds=f.bounds.relaxation_time)
-
-
-def _force_fit(prep: _Prepared, options, g: float, viscosity_sum=None, shape=None, errors=None):
-    """Eq. 33 fit with the config's fit options; ``errors`` (ForceErrors) propagates γ's
-    uncertainty and ``shape`` (the ShapeFit g came from) carries its mesh check and warnings
-    into the result."""
-    from rheosim.fit.force import ForceErrors, fit_force
-
-    return fit_force(prep.force.time, prep.force.force, g, prep.protocol, options, viscosity_sum,
-                     shape=shape, errors=ForceErrors() if errors is None else errors)
-
-
-def _plate_force_factor(quasi, gamma: float, shape, mesh: str) -> tuple[float, float]:
-    """g (m) for the force fit and its mesh standard uncertainty (m).
-
-    From the shape fit when one is given (its g is the continuum's or the given mesh's, as that
-    fit was run); else at the config's γ: continuum by refinement and extrapolation
-    (``fit.mesh: continuum``) or on the given mesh (``as-given``, no mesh uncertainty).
-    """
-    if shape is not None:
-        return float(shape.g), 0.0  # fit_force takes the mesh uncertainty from the shape fit
-    if mesh == "continuum":
-        from rheosim.fe.extrapolate import RefinementLevels
-
-        cp = RefinementLevels.build(quasi).push(gamma)
-        return cp.g, cp.g_uncertainty
-    return float(quasi.plate_force_factor(gamma)), 0.0
-
-
-def depth_rel_se(shape) -> float:
-    """Relative SE of the measured residual depth s_m for the joint and dual-moduli fits.
-
-    The shape fit's relative SE of the uncorrected Σc = ∫F dt/(g s_m) (Eq. 34): the marker noise
-    on s_m, γ̂ through g·s_m and the force integral's noise. A proxy for s_m's own SE (the shape
-    file does not carry that one); g's SE also enters the force fit, their correlation is
-    neglected.
-    """
-    return float(shape.viscosity_sum_se_uncorrected / shape.viscosity_sum_uncorrected)
-
-
-def mesh_check_block(result) -> dict | None:
-    """The mesh-discretisation check of g (from a ShapeFit or ForceFit) for the fit: block."""
-    if getattr(result, "mesh", None) == "continuum":
-        return {"method": "continuum: g, v̂ at the markers and Σc from the given mesh and two "
-                          "nested uniform refinements, Richardson-extrapolated (h^1, h^2 "
-                          "eliminated); mesh uncertainty = |two-term − first-order estimate|",
-                "g": float(result.g), "g_mesh_se": float(result.g_mesh_se),
-                "g_given_mesh": float(result.g_given_mesh),
-                "g_levels": [float(v) for v in result.g_levels],
-                "g_order": float(result.g_order),
-                "mesh_systematic_rel": float(result.mesh_systematic_rel),
-                "poisson_mesh_se": float(result.poisson_mesh_se),
-                "viscosity_sum_mesh_se": float(result.viscosity_sum_mesh_se)}
-    if getattr(result, "mesh_rel_se", 0.0) > 0.0:
-        return {"method": "continuum (see the shape fit)", "g": float(result.g),
-                "mesh_systematic_rel": float(result.mesh_rel_se),
-                "note": "relative mesh uncertainty of every modulus, combined with the standard "
-                        "errors in the 95 % intervals"}
-    change = getattr(result, "g_mesh_change", None)
-    if change is None:
-        return None
-    out = {"g_mesh_change": float(change),
-           "mesh_systematic_rel": float(result.mesh_systematic_rel),
-           "note": "g on the uniformly refined mesh vs this mesh; mesh_systematic_rel is the "
-                   "implied systematic relative error of every modulus and of Σc (not in the "
-                   "standard errors)"}
-    for key in ("g", "g_refined", "g_extrapolated"):
-        if getattr(result, key, None) is not None:
-            out[key] = float(getattr(result, key))
-    return out
-
-
-def mesh_rows(result) -> list[tuple[str, str]]:
-    """Summary rows of the mesh check (none when it was not run)."""
-    if getattr(result, "mesh", None) == "continuum":
-        return [("g on the given mesh / continuum",
-                 f"{result.g_given_mesh:.6g} / {result.g:.6g} m (observed order "
-                 f"{result.g_order:.2f})"),
-                ("mesh uncertainty of moduli (in the 95 % intervals)",
-                 f"± {100 * result.mesh_systematic_rel:.3f} %")]
-    if getattr(result, "mesh_rel_se", 0.0) > 0.0:
-        return [("mesh uncertainty of moduli (in the 95 % intervals)",
-                 f"± {100 * result.mesh_rel_se:.3f} %")]
-    if getattr(result, "g_mesh_change", None) is None:
-        return []
-    return [("g change under mesh refinement", f"{100 * result.g_mesh_change:+.2f} %"),
-            ("mesh systematic (moduli, Σc; not in SEs)",
-             f"± {100 * result.mesh_systematic_rel:.2f} %")]
-
-
-def sum_label(dashpot: bool) -> str:
-    """The Σc label, saying whether the parallel dashpot c_d is part of the sum (Eq. 34)."""
-    return "Σc = c₁+…+cₙ + c_d" if dashpot else "Σc = c₁+…+cₙ"
-
-
-def parameter_rows(ff, loading: bool = False) -> list[tuple[str, str]]:
-    """One summary row per fitted parameter: value ± SE [95 % interval], with units.
-
-    ``loading``: the c_i of a dual-moduli fit's force fit are the loading viscosities c_i+α_i.
-    """
-    rows = []
-    for name, v, se, lo, hi in zip(ff.parameter_names, ff.values, ff.standard_errors,
-                                   ff.ci95_low, ff.ci95_high, strict=True):
-        unit = "Pa" if name.startswith("E") else "Pa·s"
-        if name == "c_d":
-            label = "c_d (parallel dashpot)"
-        elif loading and name.startswith("c"):
-            label = f"{name}+α{name[1:]} (loading)"
-        else:
-            label = name
-        rows.append((label, f"{v:.4e} ± {se:.2e} {unit}  [95 %: {lo:.4e}, {hi:.4e}]"))
-    return rows
-
-
-def finish_fit(fit: dict, loaded: LoadedConfig, inputs: list[Path], ff=None,
-               force=None, label: str = "") -> None:
-    """Add the checks of the fit (:mod:`rheosim.fit_checks`) to ``fit["warnings"]`` (in place)
-    and its provenance (:mod:`rheosim.provenance`) to ``fit["provenance"]``."""
-    from rheosim.provenance import provenance
-
-    found = []
-    if ff is not None:
-        found += [label + w for w in force_fit_warnings(
-            ff, force.time, loaded.config.fit.bounds.relaxation_time, str(loaded.path))]
-    found += numeric_warnings()
-    fit["warnings"] += [w for w in found if w not in fit["warnings"]]
-    fit["provenance"] = provenance(loaded, inputs)
-
-
-def check_shape_fit_experiment(loaded: LoadedConfig, shape_fit: Path | str | None) -> None:
-    """A --shape-fit of another experiment (geometry, protocol, data) than the config's is
-    refused: its γ and Σc belong to another test. Older files (no provenance) pass."""
-    from rheosim.provenance import experiment_id
-
-    if shape_fit is None or not Path(shape_fit).is_file():
-        return
-    prov = (load_fit_file(shape_fit).fit.get("provenance") or {})
-    theirs, ours = prov.get("experiment_id"), experiment_id(loaded)
-    if theirs is not None and theirs != ours:
-        raise ConfigError(f"--shape-fit {shape_fit}: fit of experiment {theirs} (config "
-                          f"{prov.get('config_file', '?')}), but {loaded.path} is of experiment "
-                          f"{ours}; expected a shape fit of the same geometry, protocol and data")
-
-
-@recording_numeric_warnings
-@naming_the_config
-def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[str] = (),
-                  progress: Progress = None) -> Summary:
-    """``rheosim fit-shape``: γ from the held shape, Σc from the residual shape (Eq. 34).
-
-    The final shape is usually measured before recovery is complete; the finite-time correction
-    uses the recovery curve of a free force fit (``fit.layers`` layers, at the fitted γ).
-    """
-    from rheosim.fit.options import ShapeOptions
-    from rheosim.fit.shape import correct_viscosity_sum, fit_shape
-
-    loaded = load_config(config, overrides)
-    check_output_file(output, "--output", input_files(loaded))
-    cfg = loaded.config
-    refine = 2 if cfg.fit.mesh == "continuum" else 1  # the levels / the as-given mesh check
-    check_mesh_size(loaded, None, steps=False, refine=refine)
-    prep = _prepare(loaded, need_markers=True)
-    force, protocol = prep.force, prep.protocol
-    options = ShapeOptions(poisson_bounds=cfg.fit.bounds.poisson, mesh=cfg.fit.mesh,
-                           marker_tolerance=cfg.experiment.marker_tolerance)
-    try:
-        shape = fit_shape(prep.quasi, prep.markers, force.time, force.force, protocol, options)
-    except MarkerOutsideError as exc:
-        raise marker_error(_marker_file(loaded), exc) from None
-    if progress:
-        progress(0.5)
-    recovery = _force_fit(prep, fit_options(loaded, cfg.fit.layers), shape.g, shape=shape)
-    shape = correct_viscosity_sum(shape, recovery.model, protocol, recovery_fit=recovery)
-    if progress:
-        progress(1.0)
-    material = cfg.material.model_dump(exclude_none=True)
-    material["poisson"] = float(shape.poisson)
-    fit = {**_header(loaded, "shape"), "poisson": float(shape.poisson),
-           "viscosity_sum": float(shape.viscosity_sum), "shape": shape.to_dict(),
-           "correction_model": {"E": [float(v) for v in recovery.model.E],
-                                "c": [float(v) for v in recovery.model.c],
-                                "note": "free force fit whose recovery curve corrects Σc for "
-                                        "the finite measurement time"},
-           "mesh_check": mesh_check_block(shape), "warnings": list(shape.warnings)}
-    finish_fit(fit, loaded, input_files(loaded), recovery, force,
-               label="correction model (free force fit): ")
-    write_yaml(output, {"material": material, "fit": fit},
-               header=f"rheosim fit-shape of {loaded.path} (material: config's branches with "
-                      "the fitted Poisson's ratio)")
-    rows = [("Poisson's ratio γ", _with_mesh(shape, "poisson", "{:.4f}", "")),
-            ("Σc (Eq. 34)", _with_mesh(shape, "viscosity_sum", "{:.4e}", " Pa·s")),
-            ("finite-time correction of Σc",
-             f"{100 * shape.correction:+.2f} ± {100 * shape.correction_se:.2f} % (SE in Σc's)"),
-            ("residual depth (measured → limit)",
-             f"{shape.residual_depth_measured:.4e} → {shape.residual_depth:.4e} m"),
-            ("held / final RMS marker error", f"{shape.held_rms:.3e} / {shape.final_rms:.3e} m"),
-            ("markers (projected onto the outline; farthest)",
-             f"{shape.n_markers} ({shape.n_projected}; {shape.max_projection_distance:.2e} m)"),
-            ("marker noise σ̂ / projection tolerance",
-             f"{shape.marker_noise:.2e} / {shape.marker_tolerance:.2e} m"),
-            ("plate-force factor g", _with_mesh(shape, "g", "{:.6g}", " m")),
-            *mesh_rows(shape)]
-    return Summary("fit-shape", rows, [Path(output)], list(fit["warnings"]))
-
-
-def _with_mesh(shape, name: str, fmt: str, unit: str) -> str:
-    """"value ± SE (mesh ± u) [95 %: lo, hi]" of a continuum shape fit, else "value ± SE"."""
-    value, se = getattr(shape, name), getattr(shape, f"{name}_se")
-    text = f"{fmt.format(value)} ± {se:.2e}{unit}"
-    if getattr(shape, "mesh", "as-given") != "continuum":
-        return text
-    mesh_se = getattr(shape, f"{name}_mesh_se")
-    half = 1.959964 * float(np.hypot(se, mesh_se))
-    return (f"{text}, mesh ± {mesh_se:.2e}  [95 %: {fmt.format(value - half)}, "
-            f"{fmt.format(value + half)}]")
-
-
-def _marker_file(loaded: LoadedConfig):
-    """The markers CSV of a config as read by the edge (for error rows)."""
-    from rheosim.data import read_markers
-
-    return read_markers(loaded.resolve(loaded.config.experiment.markers))
 
 
 def _shape_from_file(path: Path | str):
@@ -386,7 +127,7 @@ class _ForceRun:
     """One fit-force run: the config, its prepared data, the shape fit, mode, n, γ and g."""
 
     loaded: LoadedConfig
-    prep: _Prepared
+    prep: Prepared
     shape: object
     mode: str
     n: int
@@ -419,7 +160,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     check_shape_fit_experiment(loaded, shape_fit)
     run = _force_run(loaded, shape_fit, request)
     cfg = loaded.config
-    fit: dict = {**_header(loaded, "force"), "mode": run.mode, "poisson": float(run.gamma),
+    fit: dict = {**fit_header(loaded, "force"), "mode": run.mode, "poisson": float(run.gamma),
                  "poisson_source": str(shape_fit) if run.shape is not None else "config"}
     ff = _FORCE_FITS[run.mode if run.mode == "viscosity-sum" else "other"](run, request)
     if run.mode == "viscosity-sum":
@@ -477,7 +218,7 @@ def _force_run(loaded: LoadedConfig, shape_fit, request: ForceRequest) -> _Force
         raise ConfigError(f"fit mode '{mode}' needs the residual shape: give --shape-fit "
                           "shape_fit.yaml (from 'rheosim fit-shape')"
                           + (" or --viscosity-sum VALUE" if mode == "viscosity-sum" else ""))
-    prep = _prepare(loaded, need_markers=False)  # markers if given
+    prep = prepare(loaded, need_markers=False)  # markers if given
     gamma = shape.poisson if shape is not None else cfg.material.poisson
     g, g_mesh_se = _plate_force_factor(prep.quasi, gamma, shape, cfg.fit.mesh)
     g_se = float(shape.g_se) if shape is not None else 0.0  # γ given in the config: exact
@@ -490,7 +231,7 @@ def _sum_fit(run: _ForceRun, request: ForceRequest):
 
     options = fit_options(run.loaded, run.n)
     if request.viscosity_sum is not None:
-        return _force_fit(run.prep, options, run.g, request.viscosity_sum,
+        return force_fit(run.prep, options, run.g, request.viscosity_sum,
                           errors=ForceErrors(g_se=run.g_se, g_mesh_se=run.g_mesh_se))
     from rheosim.fit.pipeline import fit_force_with_shape
 
@@ -504,7 +245,7 @@ def _free_fit(run: _ForceRun, request: ForceRequest):
     """The free force fit (modes free, dual and joint start from it)."""
     from rheosim.fit.force import ForceErrors
 
-    return _force_fit(run.prep, fit_options(run.loaded, run.n), run.g, shape=run.shape,
+    return force_fit(run.prep, fit_options(run.loaded, run.n), run.g, shape=run.shape,
                       errors=ForceErrors(g_se=run.g_se, g_mesh_se=run.g_mesh_se))
 
 
@@ -553,13 +294,13 @@ def _force_rows(run: _ForceRun, fit: dict, ff, extra, selfcheck: bool) -> list:
     mode = run.mode
     model = ff.model if extra is None else extra.model
     rows = [("mode", mode), ("Poisson's ratio γ (for g)", f"{run.gamma:.4f}"),
-            ("plate-force factor g", _fmt(run.g, "m")), *mesh_rows(ff)]
+            ("plate-force factor g", fmt(run.g, "m")), *mesh_rows(ff)]
     # joint: the model written is the joint fit's, so are the parameters and errors shown
     rows += parameter_rows(extra if mode == "joint" else ff, loading=mode == "dual")
     if mode == "dual":
         rows += _dual_rows(model, extra, fit)
     rows.append((sum_label(model.dashpot > 0 or run.loaded.config.fit.dashpot),
-                 _fmt(model.viscosity_sum, "Pa·s")))
+                 fmt(model.viscosity_sum, "Pa·s")))
     if mode == "viscosity-sum":
         used = f"{ff.viscosity_sum:.4e} ± {ff.viscosity_sum_se:.2e} Pa·s"
         if fit["viscosity_sum_shape"] is not None:
@@ -574,7 +315,7 @@ def _force_rows(run: _ForceRun, fit: dict, ff, extra, selfcheck: bool) -> list:
         rows.append(("FE re-simulation", "skipped (--no-check)"))
     for key, label, unit in SELFCHECK_ROWS:
         if key in check:
-            rows.append((f"FE re-simulation: {label}", _fmt(check[key], unit)))
+            rows.append((f"FE re-simulation: {label}", fmt(check[key], unit)))
     if "given_mesh_stiffness" in check:
         rows.append(("FE re-simulation runs on the given mesh",
                      f"its g is {100 * check['given_mesh_stiffness']:+.2f} % off the continuum "
@@ -600,12 +341,12 @@ def _dual_rows(model, dual, fit: dict) -> list:
 def _cost_rows(ff, joint) -> list:
     """Summary rows of the cost, RMSE, R² and the starts (of the joint fit when given)."""
     if joint is not None:
-        rows = [("e(θ) (Eq. 33)", _fmt(joint.force_cost, "N²")),
+        rows = [("e(θ) (Eq. 33)", fmt(joint.force_cost, "N²")),
                 ("force RMSE / R²", f"{joint.force_rmse:.4g} N / {joint.r_squared:.6f}"),
                 ("residual depth error (relative)", f"{100 * joint.residual_depth_error:+.2f} %"),
-                ("free starting fit: e(θ)", _fmt(ff.cost, "N²"))]
+                ("free starting fit: e(θ)", fmt(ff.cost, "N²"))]
     else:
-        rows = [("e(θ) (Eq. 33)", _fmt(ff.cost, "N²")),
+        rows = [("e(θ) (Eq. 33)", fmt(ff.cost, "N²")),
                 ("force RMSE / R²", f"{ff.rmse:.4g} N / {ff.r_squared:.6f}")]
     rows.append(("starts reaching the best fit" + (" (free start)" if joint is not None else ""),
                  f"{ff.n_reached_best} of {ff.n_starts}"))
@@ -632,7 +373,7 @@ def _selfcheck(run: _ForceRun, model, progress) -> dict:
                           run.prep.protocol.with_recovery(markers.final_time),
                           SolverOptions(cfg.solver.dt, cfg.solver.rtol, cfg.solver.atol))
         return check.to_dict()
-    from rheosim.workflow import simulate_config
+    from rheosim.commands.common import simulate_config
 
     _, sim, _ = simulate_config(loaded, mesh, progress=progress, model=model, poisson=gamma,
                                 protocol=run.prep.protocol,

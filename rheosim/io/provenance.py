@@ -19,7 +19,7 @@ import hashlib
 import json
 from pathlib import Path
 
-from rheosim.config import LoadedConfig
+from rheosim.io.config import LoadedConfig
 
 
 def file_sha256(path: Path | str) -> str:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from rheosim.errors import DataError
-from rheosim.textfiles import read_text, short
+from rheosim.io.textfiles import read_text, short
 
 #: unit suffix -> factor to SI
 _UNITS = {"s": 1.0, "ms": 1e-3, "N": 1.0, "mN": 1e-3, "m": 1.0, "mm": 1e-3, "um": 1e-6}
@@ -181,7 +181,7 @@ def read_markers(path: Path | str) -> MarkerData:
 
 def write_force_csv(path: Path | str, time: np.ndarray, force: np.ndarray) -> None:
     """Write ``time_s,force_N`` (atomically)."""
-    from rheosim.results import atomic_output
+    from rheosim.io.results import atomic_output
 
     with atomic_output(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
@@ -192,7 +192,7 @@ def write_force_csv(path: Path | str, time: np.ndarray, force: np.ndarray) -> No
 def write_markers_csv(path: Path | str, initial: np.ndarray, held: np.ndarray,
                       final: np.ndarray) -> None:
     """Write ``x0_m,y0_m,x_held_m,y_held_m,x_final_m,y_final_m`` (atomically)."""
-    from rheosim.results import atomic_output
+    from rheosim.io.results import atomic_output
 
     with atomic_output(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)

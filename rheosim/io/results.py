@@ -22,7 +22,7 @@ Layout of a results file (float64 everywhere, a ``units`` attribute on every dat
 
 A failed run never leaves a partial file: everything is written to a temporary file in the target
 directory and renamed with :func:`os.replace` (atomic on POSIX) only when complete; several
-outputs of one command are committed together (:mod:`rheosim.outputs`).
+outputs of one command are committed together (:mod:`rheosim.io.outputs`).
 """
 
 from __future__ import annotations
@@ -40,8 +40,8 @@ import yaml
 
 from rheosim import __version__
 from rheosim.errors import ConfigError, DataError
-from rheosim.outputs import OutputSet, refuse_protected
-from rheosim.textfiles import short
+from rheosim.io.outputs import OutputSet, refuse_protected
+from rheosim.io.textfiles import short
 
 
 def _writable_parent(path: Path, option: str) -> None:
@@ -115,7 +115,7 @@ def atomic_output(path: Path | str) -> Iterator[Path]:
 
     The parent directory is created when needed. On any exception the temporary file is removed
     and ``path`` is left untouched. A read-only ``path`` is refused (ConfigError); stale
-    temporaries of ``path`` from killed runs are removed (:mod:`rheosim.outputs`).
+    temporaries of ``path`` from killed runs are removed (:mod:`rheosim.io.outputs`).
     """
     with OutputSet() as out:
         yield out.file(path)

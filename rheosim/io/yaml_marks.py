@@ -19,7 +19,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from rheosim.errors import ConfigError
-from rheosim.textfiles import read_text, short
+from rheosim.io.textfiles import read_text, short
 
 Loc = tuple[str | int, ...]
 

@@ -1,0 +1,115 @@
+"""``rheosim fit-shape``: γ from the held shape, Σc from the residual shape (paper §IV-B,
+Eq. 34)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from rheosim.commands.common import (
+    Progress,
+    Summary,
+    check_mesh_size,
+    input_files,
+    marker_error,
+)
+from rheosim.commands.fit_checks import (
+    recording_numeric_warnings,
+)
+from rheosim.commands.fitting import (
+    finish_fit,
+    fit_header,
+    fit_options,
+    force_fit,
+    mesh_check_block,
+    mesh_rows,
+    prepare,
+)
+from rheosim.errors import MarkerOutsideError, naming_the_config
+from rheosim.io.config import (
+    LoadedConfig,
+    load_config,
+)
+from rheosim.io.results import check_output_file, write_yaml
+
+
+@recording_numeric_warnings
+@naming_the_config
+def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[str] = (),
+                  progress: Progress = None) -> Summary:
+    """``rheosim fit-shape``: γ from the held shape, Σc from the residual shape (Eq. 34).
+
+    The final shape is usually measured before recovery is complete; the finite-time correction
+    uses the recovery curve of a free force fit (``fit.layers`` layers, at the fitted γ).
+    """
+    from rheosim.fit.options import ShapeOptions
+    from rheosim.fit.shape import correct_viscosity_sum, fit_shape
+
+    loaded = load_config(config, overrides)
+    check_output_file(output, "--output", input_files(loaded))
+    cfg = loaded.config
+    refine = 2 if cfg.fit.mesh == "continuum" else 1  # the levels / the as-given mesh check
+    check_mesh_size(loaded, None, steps=False, refine=refine)
+    prep = prepare(loaded, need_markers=True)
+    force, protocol = prep.force, prep.protocol
+    options = ShapeOptions(poisson_bounds=cfg.fit.bounds.poisson, mesh=cfg.fit.mesh,
+                           marker_tolerance=cfg.experiment.marker_tolerance)
+    try:
+        shape = fit_shape(prep.quasi, prep.markers, force.time, force.force, protocol, options)
+    except MarkerOutsideError as exc:
+        raise marker_error(_marker_file(loaded), exc) from None
+    if progress:
+        progress(0.5)
+    recovery = force_fit(prep, fit_options(loaded, cfg.fit.layers), shape.g, shape=shape)
+    shape = correct_viscosity_sum(shape, recovery.model, protocol, recovery_fit=recovery)
+    if progress:
+        progress(1.0)
+    material = cfg.material.model_dump(exclude_none=True)
+    material["poisson"] = float(shape.poisson)
+    fit = {**fit_header(loaded, "shape"), "poisson": float(shape.poisson),
+           "viscosity_sum": float(shape.viscosity_sum), "shape": shape.to_dict(),
+           "correction_model": {"E": [float(v) for v in recovery.model.E],
+                                "c": [float(v) for v in recovery.model.c],
+                                "note": "free force fit whose recovery curve corrects Σc for "
+                                        "the finite measurement time"},
+           "mesh_check": mesh_check_block(shape), "warnings": list(shape.warnings)}
+    finish_fit(fit, loaded, input_files(loaded), recovery, force,
+               label="correction model (free force fit): ")
+    write_yaml(output, {"material": material, "fit": fit},
+               header=f"rheosim fit-shape of {loaded.path} (material: config's branches with "
+                      "the fitted Poisson's ratio)")
+    rows = [("Poisson's ratio γ", _with_mesh(shape, "poisson", "{:.4f}", "")),
+            ("Σc (Eq. 34)", _with_mesh(shape, "viscosity_sum", "{:.4e}", " Pa·s")),
+            ("finite-time correction of Σc",
+             f"{100 * shape.correction:+.2f} ± {100 * shape.correction_se:.2f} % (SE in Σc's)"),
+            ("residual depth (measured → limit)",
+             f"{shape.residual_depth_measured:.4e} → {shape.residual_depth:.4e} m"),
+            ("held / final RMS marker error", f"{shape.held_rms:.3e} / {shape.final_rms:.3e} m"),
+            ("markers (projected onto the outline; farthest)",
+             f"{shape.n_markers} ({shape.n_projected}; {shape.max_projection_distance:.2e} m)"),
+            ("marker noise σ̂ / projection tolerance",
+             f"{shape.marker_noise:.2e} / {shape.marker_tolerance:.2e} m"),
+            ("plate-force factor g", _with_mesh(shape, "g", "{:.6g}", " m")),
+            *mesh_rows(shape)]
+    return Summary("fit-shape", rows, [Path(output)], list(fit["warnings"]))
+
+
+def _with_mesh(shape, name: str, fmt: str, unit: str) -> str:
+    """"value ± SE (mesh ± u) [95 %: lo, hi]" of a continuum shape fit, else "value ± SE"."""
+    value, se = getattr(shape, name), getattr(shape, f"{name}_se")
+    text = f"{fmt.format(value)} ± {se:.2e}{unit}"
+    if getattr(shape, "mesh", "as-given") != "continuum":
+        return text
+    mesh_se = getattr(shape, f"{name}_mesh_se")
+    half = 1.959964 * float(np.hypot(se, mesh_se))
+    return (f"{text}, mesh ± {mesh_se:.2e}  [95 %: {fmt.format(value - half)}, "
+            f"{fmt.format(value + half)}]")
+
+
+def _marker_file(loaded: LoadedConfig):
+    """The markers CSV of a config as read by the edge (for error rows)."""
+    from rheosim.io.data import read_markers
+
+    return read_markers(loaded.resolve(loaded.config.experiment.markers))

@@ -1,0 +1,117 @@
+"""``rheosim simulate``: the FE push-hold-release (or any protocol) run of a config → HDF5 results
+(+ PNG plots)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from rheosim.commands.common import (
+    PLOT_NAMES,
+    Progress,
+    Summary,
+    build_mesh,
+    build_protocol,
+    check_mesh_size,
+    fmt,
+    input_files,
+    load_experiment,
+    model_attrs,
+    protocol_attrs,
+    simulate_config,
+    write_plots,
+)
+from rheosim.errors import naming_the_config
+from rheosim.io.config import LoadedConfig, load_config
+from rheosim.io.outputs import OutputSet
+from rheosim.io.results import (
+    DisplacementSink,
+    Results,
+    check_output_dir,
+    check_output_file,
+    write_results_into,
+)
+
+
+@naming_the_config
+def run_simulate(config: Path | str, output: Path | str, plots: Path | str | None = None,
+                 material: Path | str | None = None, overrides: Sequence[str] = (),
+                 progress: Progress = None) -> Summary:
+    """``rheosim simulate``: FE push-hold-release run → HDF5 results (+ PNG plots).
+
+    ``material`` is a fit file whose ``material:`` block replaces the config's material.
+    """
+    from rheosim.io.provenance import hdf5_attrs
+
+    loaded = load_config(config, overrides, material=material)
+    inputs = input_files(loaded, material)
+    check_output_file(output, "--output", inputs)
+    if plots is not None:
+        check_output_dir(plots, "--plots", PLOT_NAMES)
+    size = check_mesh_size(loaded, None, output=output)
+    protocol = build_protocol(loaded)
+    mesh = build_mesh(loaded, protocol)
+    size = check_mesh_size(loaded, mesh, output=output) or size
+    force, markers = load_experiment(loaded, mesh)  # data errors before the long run
+    attrs = {"material_file": str(material or ""), **hdf5_attrs(loaded, inputs)}
+    import h5py
+
+    with OutputSet() as out:  # the results file and the plots folder: both or neither
+        plot_dir = out.folder(plots, "--plots") if plots is not None else None
+        tmp = out.file(output)
+        with h5py.File(tmp, "w") as f:  # large runs stream their displacements into it
+            sink = DisplacementSink(f, mesh.n_nodes) if size is not None and size.streamed \
+                else None
+            mesh, sim, model = simulate_config(loaded, mesh, progress, sink=sink,
+                                               protocol=protocol)
+            res = Results(
+                nodes=mesh.nodes, triangles=mesh.triangles, time=sim.time,
+                plate_force=sim.plate_force, output_time=sim.output_time,
+                displacement=sim.displacement, initial_shape=sim.initial_shape,
+                held_shape=sim.held_shape, final_shape=sim.final_shape,
+                model=model_attrs(model, loaded.config.material),
+                protocol=protocol_attrs(loaded, protocol),
+                experiment_time=None if force is None else force.time,
+                experiment_force=None if force is None else force.force,
+                markers=None if markers is None else {
+                    "initial": markers.initial, "held": markers.held, "final": markers.final},
+                attrs=attrs, **_force_grid(sim, loaded.config.solver.force_interval),
+            )
+            write_results_into(f, res, config_path=str(loaded.path))
+        if plot_dir is not None:
+            write_plots(plot_dir, res)
+    outputs = [Path(output)] + ([Path(plots) / n for n in PLOT_NAMES] if plots else [])
+    top = np.max(mesh.nodes[:, 1])
+    rows = [("nodes / triangles", f"{mesh.n_nodes} / {mesh.n_elements}"),
+            ("time steps (rejected)", f"{sim.counts.accepted} ({sim.counts.rejected})"),
+            ("peak plate force", fmt(float(np.max(sim.plate_force)), "N")),
+            ("force at end of hold", fmt(_force_at(sim, loaded), "N")),
+            ("residual depth (top, final)",
+             fmt(float(top - np.min(sim.final_shape[mesh.nodes[:, 1] >= top - 1e-12, 1])), "m"))]
+    if size is not None:
+        rows.append(("memory estimated before the run",
+                     f"{size.memory / 2**20:.4g} MB"
+                     + (" (displacements streamed to the file)" if size.streamed else "")))
+    if force is not None:
+        f_sim = sim.force_at(force.time)  # the force's own interpolant, not a chord
+        rows.append(("force RMSE vs experiment",
+                     fmt(float(np.sqrt(np.mean((f_sim - force.force) ** 2))), "N")))
+    return Summary("simulate", rows, outputs)
+
+
+def _force_grid(sim, interval: float | None) -> dict:
+    """The plate force on a uniform grid (solver.force_interval) for the results file."""
+    if interval is None:
+        return {}
+    end = float(sim.time[-1])
+    t = np.arange(0.0, end * (1 + 1e-12), interval)
+    return {"force_grid_time": t, "force_grid": sim.force_at(t)}
+
+
+def _force_at(sim, loaded: LoadedConfig) -> float:
+    p = loaded.config.protocol
+    # just before the release: at t_p + t_h itself the stored sample may already be unloaded
+    t = (p.push_time + p.hold_time) * (1 - 1e-9)
+    return float(sim.force_at(np.array([t]))[0])
