@@ -17,7 +17,7 @@ import numpy as np
 from rheosim.commands.runsize import RunSize, check_run_size
 from rheosim.errors import ConfigError, DataError
 from rheosim.io.config import LoadedConfig, material_model, plate_center
-from rheosim.io.data import ForceData, MarkerData, read_force, read_markers
+from rheosim.io.data import ForceData, MarkerFile, read_force, read_markers
 from rheosim.io.results import (
     Results,
 )
@@ -104,7 +104,7 @@ def build_protocol(loaded: LoadedConfig):
 
 
 def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
-                    need_markers: bool = False) -> tuple[ForceData | None, MarkerData | None]:
+                    need_markers: bool = False) -> tuple[ForceData | None, MarkerFile | None]:
     """Read and validate the experiment files named in the config (markers against the mesh)."""
     exp = loaded.config.experiment
     for need, key in ((need_force, "force"), (need_markers, "markers")):
@@ -120,15 +120,15 @@ def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
     return force, markers
 
 
-def marker_error(markers: MarkerData, exc) -> DataError:
+def marker_error(markers: MarkerFile, exc) -> DataError:
     """A fit layer's MarkerOutsideError as a one-line error naming the markers file's row."""
     k = exc.index
     line = markers.lines[k] if k < len(markers.lines) else f"marker {k + 1}"
-    x, y = markers.initial[k]
+    x, y = markers.markers.initial[k]
     return DataError(f"{markers.path}:{line}: columns x0,y0: marker at ({x:g}, {y:g}) m: {exc}")
 
 
-def check_marker_positions(markers: MarkerData, mesh, tolerance: float | None) -> None:
+def check_marker_positions(markers: MarkerFile, mesh, tolerance: float | None) -> None:
     """Refuse markers farther outside the body than ``experiment.marker_tolerance`` (m).
 
     Without a configured tolerance only gross outliers (farther than ``GROSS_FRACTION`` of the
@@ -138,7 +138,7 @@ def check_marker_positions(markers: MarkerData, mesh, tolerance: float | None) -
     from rheosim.errors import MarkerOutsideError
     from rheosim.fit.markers import GROSS_FRACTION, project_markers
 
-    proj = project_markers(mesh, markers.initial)
+    proj = project_markers(mesh, markers.markers.initial)
     x0, y0, x1, y1 = mesh.bounding_box
     try:
         if tolerance is not None:

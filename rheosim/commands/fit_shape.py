@@ -22,7 +22,6 @@ from rheosim.commands.fitting import (
     finish_fit,
     fit_header,
     fit_options,
-    force_fit,
     mesh_check_block,
     mesh_rows,
     prepare,
@@ -45,7 +44,7 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
     uses the recovery curve of a free force fit (``fit.layers`` layers, at the fitted γ).
     """
     from rheosim.fit.options import ShapeOptions
-    from rheosim.fit.shape import correct_viscosity_sum, fit_shape
+    from rheosim.fit.pipeline import shape_with_correction
 
     loaded = load_config(config, overrides)
     check_output_file(output, "--output", input_files(loaded))
@@ -56,14 +55,12 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
     force, protocol = prep.force, prep.protocol
     options = ShapeOptions(poisson_bounds=cfg.fit.bounds.poisson, mesh=cfg.fit.mesh,
                            marker_tolerance=cfg.experiment.marker_tolerance)
-    try:
-        shape = fit_shape(prep.quasi, prep.markers, force.time, force.force, protocol, options)
+    try:  # the paper's steps 1-2, as rheosim.fit.pipeline runs them
+        shape, recovery = shape_with_correction(prep.quasi, prep.markers, force.time,
+                                                force.force, protocol, options,
+                                                fit_options(loaded, cfg.fit.layers))
     except MarkerOutsideError as exc:
         raise marker_error(_marker_file(loaded), exc) from None
-    if progress:
-        progress(0.5)
-    recovery = force_fit(prep, fit_options(loaded, cfg.fit.layers), shape.g, shape=shape)
-    shape = correct_viscosity_sum(shape, recovery.model, protocol, recovery_fit=recovery)
     if progress:
         progress(1.0)
     material = cfg.material.model_dump(exclude_none=True)

@@ -18,7 +18,7 @@ Fit files are YAML with a ``material:`` block that a config can use as is (``sim
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -43,7 +43,6 @@ from rheosim.io.config import (
 def prepare(loaded: LoadedConfig, need_markers: bool):
     """Mesh, the test's protocol, quasi-static solver, force data and (fit-layer) marker data."""
     from rheosim.fe.quasistatic import QuasiStatic
-    from rheosim.fit.markers import MarkerData
 
     cfg = loaded.config
     protocol = build_protocol(loaded)
@@ -61,7 +60,7 @@ def prepare(loaded: LoadedConfig, need_markers: bool):
             raise ConfigError(f"{loaded.where(('experiment', 'final_time'))}: the final shape "
                               f"must be measured after release (t_p + t_h = "
                               f"{p.push_time + p.hold_time:g} s), got {t_final:g} s")
-        fit_markers = MarkerData(markers.initial, markers.held, markers.final, final_time=tau)
+        fit_markers = replace(markers.markers, final_time=tau)
     return Prepared(mesh, protocol, quasi, force, fit_markers)
 
 

@@ -76,7 +76,8 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
                 experiment_time=None if force is None else force.time,
                 experiment_force=None if force is None else force.force,
                 markers=None if markers is None else {
-                    "initial": markers.initial, "held": markers.held, "final": markers.final},
+                    "initial": markers.markers.initial, "held": markers.markers.held,
+                    "final": markers.markers.final},
                 attrs=attrs, **_force_grid(sim, loaded.config.solver.force_interval),
             )
             write_results_into(f, res, config_path=str(loaded.path))

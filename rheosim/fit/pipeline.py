@@ -68,23 +68,42 @@ def fit_experiment(
     protocol: Protocol,
     options: FitOptions = FitOptions(),
     dual: bool = False,
-    mesh: str = "continuum",
+    shape_options: ShapeOptions = ShapeOptions(),
 ) -> ExperimentFit:
-    """Run steps 1-4 of the module docstring (arguments as in fit_shape and fit_force; the
-    protocol must be push-hold). The Σc iteration runs at most ``MAX_ITER`` fits and stops when
-    Σc changes by less than ``SUM_RTOL``."""
+    """Run steps 1-4 of the module docstring: :func:`shape_with_correction` (what ``rheosim
+    fit-shape`` runs), :func:`fit_force_with_shape` (``rheosim fit-force`` with a shape fit) and
+    the dual-moduli fit (``--dual-moduli``). Arguments as in fit_shape and fit_force; the
+    protocol must be push-hold."""
     protocol.require_push_hold("the paper's fit pipeline")
-    shape0 = fit_shape(quasi, markers, time, force, protocol, ShapeOptions(mesh=mesh))
-    free = fit_force(time, force, shape0.g, protocol, options, shape=shape0,
-                     errors=ForceErrors(g_se=shape0.g_se))
-    shape = shape0
-    if markers.final_time is not None:
-        # The free fit's recovery curve and covariance give the first Σc and its SE.
-        shape = correct_viscosity_sum(shape0, free.model, protocol, free)
+    shape, free = shape_with_correction(quasi, markers, time, force, protocol, shape_options,
+                                        options)
     constrained, shape, n_iter = _iterate_sum(time, force, shape, protocol, options)
-    d = fit_dual(free, shape0.residual_depth_measured, markers.final_time) if dual else None
+    d = fit_dual(free, shape.residual_depth_measured, markers.final_time) if dual else None
     return ExperimentFit(shape=shape, free=free, constrained=constrained, dual=d,
                          n_iterations=n_iter)
+
+
+def shape_with_correction(
+    quasi: QuasiStatic,
+    markers: MarkerData,
+    time: np.ndarray,
+    force: np.ndarray,
+    protocol: Protocol,
+    shape_options: ShapeOptions = ShapeOptions(),
+    options: FitOptions = FitOptions(),
+) -> tuple[ShapeFit, ForceFit]:
+    """Steps 1-2: the shape fit and the free force fit whose recovery curve corrects Σc for the
+    finite measurement time (``rheosim fit-shape``). Returns (corrected ShapeFit, free ForceFit).
+
+    The free fit carries g's SE (from γ̂) in its standard errors.
+    """
+    shape = fit_shape(quasi, markers, time, force, protocol, shape_options)
+    free = fit_force(time, force, shape.g, protocol, options, shape=shape,
+                     errors=ForceErrors(g_se=shape.g_se))
+    if markers.final_time is not None:
+        # The free fit's recovery curve and covariance give the first Σc and its SE.
+        shape = correct_viscosity_sum(shape, free.model, protocol, recovery_fit=free)
+    return shape, free
 
 
 def _iterate_sum(time, force, shape: ShapeFit, protocol: Protocol, options: FitOptions):

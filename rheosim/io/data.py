@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from rheosim.errors import DataError
+from rheosim.fit.markers import MarkerData
 from rheosim.io.textfiles import read_text, short
 
 #: unit suffix -> factor to SI
@@ -48,20 +49,18 @@ class ForceData:
 
 
 @dataclass(frozen=True)
-class MarkerData:
-    """Measured marker positions on the body's face, m, each shape (M, 2).
+class MarkerFile:
+    """A markers CSV as read: the markers and where each came from.
 
     Attributes
     ----------
-    initial : positions before pushing.
-    held : positions at the end of holding (the held shape).
-    final : positions after recovery (the final, residual shape).
-    path : the file it came from.
+    markers : the measured positions (``rheosim.fit.markers.MarkerData``, m); their
+        ``final_time`` is not set here: it is a time of the config's protocol.
+    path : the file.
+    lines : the file's line number of each marker row (for messages).
     """
 
-    initial: np.ndarray
-    held: np.ndarray
-    final: np.ndarray
+    markers: MarkerData
     path: Path
     lines: tuple[int, ...] = ()
 
@@ -162,7 +161,7 @@ def read_force(path: Path | str, min_samples: int = MIN_FORCE_SAMPLES) -> ForceD
     return ForceData(time=t.copy(), force=values[:, 1].copy(), path=path)
 
 
-def read_markers(path: Path | str) -> MarkerData:
+def read_markers(path: Path | str) -> MarkerFile:
     """Read a markers CSV (``x0_m,y0_m,x_held_m,y_held_m,x_final_m,y_final_m``; ``_mm`` too).
 
     Raises
@@ -175,8 +174,9 @@ def read_markers(path: Path | str) -> MarkerData:
     values, lines, _ = _read_table(path, MARKER_COLUMNS, units, "markers")
     if len(values) == 0:
         raise DataError(f"{path}: no markers; expected one row per marker after the header")
-    return MarkerData(initial=values[:, 0:2].copy(), held=values[:, 2:4].copy(),
-                      final=values[:, 4:6].copy(), path=path, lines=tuple(lines))
+    markers = MarkerData(initial=values[:, 0:2].copy(), held=values[:, 2:4].copy(),
+                         final=values[:, 4:6].copy())
+    return MarkerFile(markers, path, tuple(lines))
 
 
 def write_force_csv(path: Path | str, time: np.ndarray, force: np.ndarray) -> None:

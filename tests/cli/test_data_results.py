@@ -81,11 +81,11 @@ def test_comment_lines_keep_file_line_numbers(tmp_path: Path) -> None:
 def test_markers_roundtrip_units_and_inside_check(tmp_path: Path) -> None:
     x0 = np.array([[0.01, 0.01], [0.03, 0.019], [0.05, 0.005]])
     write_markers_csv(tmp_path / "m.csv", x0, x0 - 1e-3, x0 - 2e-4)
-    m = read_markers(tmp_path / "m.csv")
+    m = read_markers(tmp_path / "m.csv").markers
     np.testing.assert_allclose(m.held, x0 - 1e-3, rtol=1e-7)
     mm = tmp_path / "mm.csv"
     mm.write_text("x0_mm,y0_mm,x_held_mm,y_held_mm,x_final_mm,y_final_mm\n10,10,10,9,10,9.5\n")
-    assert read_markers(mm).final[0, 1] == pytest.approx(9.5e-3)
+    assert read_markers(mm).markers.final[0, 1] == pytest.approx(9.5e-3)
     # a unit square made of two triangles: the fe boundary geometry decides what is outside
     from rheosim.commands.common import check_marker_positions
     from rheosim.fe.boundary import outside_distance

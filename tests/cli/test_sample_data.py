@@ -38,7 +38,7 @@ def test_sample_data_as_documented(sample: str) -> None:
     noise = force.force[force.time > 65.5]
     assert abs(noise.mean()) < 4 * noise.std() / np.sqrt(noise.size)
     assert noise.std() == pytest.approx(0.005 * peak, rel=0.05)
-    markers = read_markers(ROOT / "sample_data" / sample / "markers.csv")
+    markers = read_markers(ROOT / "sample_data" / sample / "markers.csv").markers
     nominal = nominal_markers()
     assert markers.initial.shape == nominal.shape
     # 74 coordinates estimate the 20 µm tracking noise to ~8 %; 30 % tolerance

@@ -4,7 +4,7 @@ the dashpot is fitted (Eq. 20's jump at t_p) and Σc from the residual shape inc
 import numpy as np
 import pytest
 
-from rheosim.fit.options import FitOptions
+from rheosim.fit.options import FitOptions, ShapeOptions
 from rheosim.fit.pipeline import fit_experiment
 from rheosim.physics.models import ParallelModel
 
@@ -22,7 +22,7 @@ def exp():
 def test_noise_free_five_element_recovery(exp):
     f, md = exp.noisy(np.random.default_rng(0), force_noise=0.0, marker_noise=0.0)
     r = fit_experiment(exp.quasi, md, exp.time, f, PROTOCOL, options=FitOptions(dashpot=True),
-                       mesh="as-given")
+                       shape_options=ShapeOptions(mesh="as-given"))
     assert r.free.parameter_names == ("E1", "E2", "c1", "c2", "c_d")
     np.testing.assert_allclose(r.free.values, VALUES, rtol=0.005)
     assert r.shape.viscosity_sum == pytest.approx(TRUTH.viscosity_sum, rel=0.005)  # c1+c2+c_d
@@ -31,7 +31,7 @@ def test_noise_free_five_element_recovery(exp):
 def test_noisy_five_element_recovery_within_reported_errors(exp):
     f, md = exp.noisy(np.random.default_rng(1))
     r = fit_experiment(exp.quasi, md, exp.time, f, PROTOCOL, options=FitOptions(dashpot=True),
-                       mesh="as-given")
+                       shape_options=ShapeOptions(mesh="as-given"))
     tol = np.maximum(3 * r.free.standard_errors, 0.01 * VALUES)
     assert np.all(np.abs(r.free.values - VALUES) <= tol)
     assert r.shape.viscosity_sum == pytest.approx(TRUTH.viscosity_sum, rel=0.03)

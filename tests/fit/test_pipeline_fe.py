@@ -17,6 +17,8 @@ from rheosim.physics.models import ParallelModel
 
 from .synthetic import PROTOCOL, simulate_experiment
 
+AS_GIVEN = ShapeOptions(mesh="as-given")
+
 TRUTH = ParallelModel(E=(2e4, 6e4), c=(8e6, 6e5))
 GAMMA = 0.33
 
@@ -28,7 +30,7 @@ def runs():
     out = []
     for _ in range(20):
         f, md = exp.noisy(rng)
-        fit = fit_experiment(exp.quasi, md, exp.time, f, PROTOCOL, mesh="as-given")
+        fit = fit_experiment(exp.quasi, md, exp.time, f, PROTOCOL, shape_options=AS_GIVEN)
         out.append((fit, f, md))
     return exp, out
 

@@ -9,12 +9,14 @@ import numpy as np
 import pytest
 
 from rheosim.fit.force import fit_force, select_layers
-from rheosim.fit.options import FitOptions
+from rheosim.fit.options import FitOptions, ShapeOptions
 from rheosim.fit.pipeline import fit_experiment
 from rheosim.fit.selfcheck import selfcheck
 from rheosim.physics.models import ParallelModel
 
 from .synthetic import PROTOCOL, simulate_experiment
+
+AS_GIVEN = ShapeOptions(mesh="as-given")
 
 TRUTH = ParallelModel(E=(1.5e4, 4e4), c=(3e5, 4e4))
 GAMMA = 0.33
@@ -27,7 +29,7 @@ def exp():
 
 def _fit(exp, rng, **noise):
     f, md = exp.noisy(rng, **noise)
-    return fit_experiment(exp.quasi, md, exp.time, f, PROTOCOL, mesh="as-given"), f, md
+    return fit_experiment(exp.quasi, md, exp.time, f, PROTOCOL, shape_options=AS_GIVEN), f, md
 
 
 def _truth_vector():
@@ -119,7 +121,7 @@ def test_final_shape_measured_before_recovery_completes_is_corrected():
     # 0.5% covers FE time stepping and inertia).
     early = simulate_experiment(TRUTH, GAMMA, recovery_time=2.0)
     f, md = early.noisy(np.random.default_rng(0), force_noise=0.0, marker_noise=0.0)
-    r = fit_experiment(early.quasi, md, early.time, f, PROTOCOL, mesh="as-given")
+    r = fit_experiment(early.quasi, md, early.time, f, PROTOCOL, shape_options=AS_GIVEN)
     assert r.shape.viscosity_sum_uncorrected / TRUTH.viscosity_sum - 1 < -0.01
     assert r.shape.viscosity_sum == pytest.approx(TRUTH.viscosity_sum, rel=0.005)
     assert r.shape.correction > 0.01 and r.shape.recovery_fraction > 1.01

@@ -8,11 +8,14 @@ force carries 0.5% noise, the markers 20 µm; the final shape is taken 200 s aft
 import numpy as np
 import pytest
 
+from rheosim.fit.options import ShapeOptions
 from rheosim.fit.pipeline import fit_experiment
 from rheosim.fit.selfcheck import selfcheck
 from rheosim.physics.models import ParallelModel
 
 from .synthetic import PROTOCOL, simulate_experiment
+
+AS_GIVEN = ShapeOptions(mesh="as-given")
 
 TABLE2 = ParallelModel(E=(1.0553e4, 3.7340e4), c=(6.6093e6, 7.8618e4), alpha=(6.6027e6, 3.7403e4))
 TABLE1_SET1 = np.array([1.0553e4, 3.7340e4, 1.3212e7, 1.1602e5])  # E1, E2, c1, c2
@@ -22,7 +25,7 @@ TABLE1_SET1 = np.array([1.0553e4, 3.7340e4, 1.3212e7, 1.1602e5])  # E1, E2, c1, 
 def story():
     exp = simulate_experiment(TABLE2, 0.3353)
     f, md = exp.noisy(np.random.default_rng(0), force_noise=0.005)
-    fit = fit_experiment(exp.quasi, md, exp.time, f, PROTOCOL, dual=True, mesh="as-given")
+    fit = fit_experiment(exp.quasi, md, exp.time, f, PROTOCOL, dual=True, shape_options=AS_GIVEN)
     return exp, f, md, fit
 
 
@@ -87,7 +90,7 @@ def test_dual_fit_to_the_fe_recovery_history_recovers_table_2():
     # out: the model's elastic spring-back at release is instantaneous, the FE's is not.
     exp = simulate_experiment(TABLE2, 0.3353, history_every=20)
     f, md = exp.noisy(np.random.default_rng(0), force_noise=0.005)
-    fit = fit_experiment(exp.quasi, md, exp.time, f, PROTOCOL, mesh="as-given")
+    fit = fit_experiment(exp.quasi, md, exp.time, f, PROTOCOL, shape_options=AS_GIVEN)
     from rheosim.fit.dual import fit_dual
 
     d = fit_dual(fit.free, fit.shape.residual_depth_measured, md.final_time,
