@@ -1,9 +1,15 @@
 """The loading protocol as a value: phases with their plate constraint and duration.
 
 The solver walks the phases in order and knows nothing about "push", "hold" or "release" as
-such: each phase says how long it lasts, whether the plate is attached to the top surface, the
-plate's downward speed while attached, and which viscosities the dual-moduli elements use
-(Eq. 36). Cyclic protocols are lists of more phases.
+such: each phase says how long it lasts, whether the plate is there, how it moves (a constant
+downward speed, a tabulated or sine displacement path) or which force it applies (creep), and
+which viscosities the dual-moduli elements use (Eq. 36). Cyclic protocols are lists of more
+phases. Phase kinds: move / hold / path (displacement-controlled), force (the plate position
+is an unknown), release (the plate taken away; only releases may follow).
+
+Contact: ``Protocol.unilateral = False`` is the paper's shorthand (plate nodes attached until the
+release, also in tension); ``True`` is unilateral contact with lift-off and re-contact
+(rheosim.fe.contact), for step schedules.
 
 A ``Protocol`` is the one value for the test that the edge resolves from the config
 (``rheosim.workflow.build_protocol``) and passes through fe and fit. The FE engine takes any
@@ -16,12 +22,102 @@ then uses :meth:`Protocol.with_recovery`.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from math import isfinite
+from math import isfinite, pi
+
+import numpy as np
 
 from rheosim.errors import ProtocolError
 from rheosim.fe.constraints import check_contact_floor
 from rheosim.fe.mesh import TriMesh
 from rheosim.fe.quasistatic import check_plate_on_body
+
+
+@dataclass(frozen=True)
+class PlatePath:
+    """A prescribed plate displacement history of one phase (times relative to the phase start).
+
+    Two kinds (build them with :meth:`tabulated` or :meth:`sine`):
+
+    * tabulated: piecewise-linear d(τ) through (times, displacements), m, positive down,
+      *absolute* (measured from the plate just touching the undeformed top surface); times in s
+      from the phase start, strictly increasing, the first 0; after the last time d stays at the
+      last value.
+    * sine: d(τ) = d_start + A·sin(2π f τ), A in m, f in Hz, *relative* to the plate position
+      d_start at the phase start.
+    """
+
+    times: tuple[float, ...] = ()
+    displacements: tuple[float, ...] = ()
+    amplitude: float = 0.0
+    frequency: float = 0.0
+
+    @classmethod
+    def tabulated(cls, times, displacements) -> PlatePath:
+        """Piecewise-linear absolute displacement (m, positive down) at times (s) from the
+        phase start."""
+        return cls(tuple(float(t) for t in times), tuple(float(d) for d in displacements))
+
+    @classmethod
+    def sine(cls, amplitude: float, frequency: float) -> PlatePath:
+        """d_start + A sin(2π f τ): amplitude A in m, frequency f in Hz."""
+        return cls(amplitude=float(amplitude), frequency=float(frequency))
+
+    @property
+    def is_sine(self) -> bool:
+        return not self.times
+
+    def check(self, name: str) -> None:
+        """ProtocolError naming the phase if the path is not a valid history."""
+        if self.is_sine:
+            if not (isfinite(self.amplitude) and isfinite(self.frequency) and self.frequency > 0):
+                raise ProtocolError(f"phase {name!r}: a sine path needs a finite amplitude (m) and "
+                                    f"a positive frequency (Hz), got {self.amplitude!r}, "
+                                    f"{self.frequency!r}")
+            return
+        t, d = np.asarray(self.times), np.asarray(self.displacements)
+        if t.size < 2 or d.shape != t.shape or not (np.all(np.isfinite(t))
+                                                    and np.all(np.isfinite(d))):
+            raise ProtocolError(f"phase {name!r}: a displacement path needs >= 2 finite (time, "
+                                f"displacement) points of equal count, got {t.size} and {d.size}")
+        if np.any(np.diff(t) <= 0):
+            k = int(np.argmax(np.diff(t) <= 0)) + 1
+            raise ProtocolError(f"phase {name!r}: path times must increase, but point {k} "
+                                f"(t = {t[k]:g} s) does not come after t = {t[k - 1]:g} s")
+        if t[0] != 0.0:
+            raise ProtocolError(f"phase {name!r}: path times are relative to the phase start and "
+                                f"must begin at 0 s, got {t[0]:g} s")
+
+    def displacement(self, tau, start: float = 0.0) -> np.ndarray:
+        """Plate displacement d(τ) in m (positive down) at τ s after the phase start; ``start`` =
+        d at the start, used by the sine (relative) kind only."""
+        tau = np.asarray(tau, dtype=float)
+        if self.is_sine:
+            return start + self.amplitude * np.sin(2 * pi * self.frequency * tau)
+        return np.interp(tau, self.times, self.displacements)
+
+    def velocity(self, tau) -> np.ndarray:
+        """Plate velocity ḋ(τ) in m/s (positive down); at a tabulated point the next segment's."""
+        tau = np.asarray(tau, dtype=float)
+        if self.is_sine:
+            w = 2 * pi * self.frequency
+            return self.amplitude * w * np.cos(w * tau)
+        t, d = np.asarray(self.times), np.asarray(self.displacements)
+        rates = np.append(np.diff(d) / np.diff(t), 0.0)
+        return rates[np.clip(np.searchsorted(t, tau, side="right") - 1, 0, t.size - 1)]
+
+    def extremes(self, start: float, duration: float) -> tuple[float, float]:
+        """(min, max) of d over the phase, m."""
+        if self.is_sine:
+            if self.frequency * duration >= 0.5:
+                a = abs(self.amplitude)
+                return start - a, start + a
+            tau = np.linspace(0.0, duration, 257)
+            d = self.displacement(tau, start)
+        else:
+            t = np.asarray(self.times)
+            tau = np.append(t[t < duration], duration)
+            d = self.displacement(tau)
+        return float(d.min()), float(d.max())
 
 
 @dataclass(frozen=True)
@@ -32,11 +128,17 @@ class Phase:
     ----------
     name : label, e.g. "push".
     duration : s (> 0).
-    plate_velocity : downward plate speed in m/s while attached (0 = hold).
-    plate_attached : True if the plate nodes are constrained (u_y prescribed; u_x fixed for
-        "stick"); False once the plate is lifted (the top surface is free).
+    plate_velocity : downward plate speed in m/s while attached (0 = hold; negative = up).
+    plate_attached : True while the plate is there (attached, or in unilateral contact); False
+        once the plate is taken away (release: the top surface is free for good).
     viscosity_switch : False = loading viscosities c_i + α_i (κ = 1 in Eq. 36), True = unloading
         viscosities c_i − α_i (κ = −1). Irrelevant for linear models.
+    plate_force : N (positive compressive) for a force-controlled (creep) phase: the plate's
+        vertical position is then an unknown; None for displacement control.
+    plate_path : a :class:`PlatePath` (tabulated or sine displacement history) instead of the
+        constant ``plate_velocity``; None otherwise.
+
+    The phase's :attr:`kind` is "release", "force", "path", "move" or "hold".
     """
 
     name: str
@@ -44,6 +146,8 @@ class Phase:
     plate_velocity: float = 0.0
     plate_attached: bool = True
     viscosity_switch: bool = False
+    plate_force: float | None = None
+    plate_path: PlatePath | None = None
 
     def __post_init__(self) -> None:
         if not isfinite(self.duration) or self.duration <= 0:
@@ -57,6 +161,58 @@ class Phase:
                 f"phase {self.name!r}: a detached plate cannot prescribe a velocity "
                 f"({self.plate_velocity!r} m/s); expected 0"
             )
+        given = [self.plate_velocity != 0.0, self.plate_force is not None,
+                 self.plate_path is not None]
+        if sum(given) > 1:
+            raise ProtocolError(f"phase {self.name!r}: give one of plate_velocity, plate_force, "
+                                "plate_path, not several")
+        if not self.plate_attached and sum(given):
+            raise ProtocolError(f"phase {self.name!r}: a released plate can prescribe neither a "
+                                "force nor a path")
+        if self.plate_force is not None and not isfinite(self.plate_force):
+            raise ProtocolError(f"phase {self.name!r}: plate_force must be finite (N), got "
+                                f"{self.plate_force!r}")
+        if self.plate_path is not None:
+            self.plate_path.check(self.name)
+
+    @property
+    def kind(self) -> str:
+        """"release", "force", "path", "move" or "hold"."""
+        if not self.plate_attached:
+            return "release"
+        if self.plate_force is not None:
+            return "force"
+        if self.plate_path is not None:
+            return "path"
+        return "move" if self.plate_velocity != 0.0 else "hold"
+
+    @property
+    def is_displacement_controlled(self) -> bool:
+        """True for move, hold and path phases (the plate position is prescribed)."""
+        return self.kind in ("move", "hold", "path")
+
+    def displacement(self, tau, start: float) -> np.ndarray:
+        """Prescribed plate displacement (m, positive down) τ s after the phase start, given the
+        displacement ``start`` there; NaN for force and release phases."""
+        tau = np.asarray(tau, dtype=float)
+        if not self.is_displacement_controlled:
+            return np.full(tau.shape, np.nan)
+        if self.plate_path is not None:
+            return self.plate_path.displacement(tau, start)
+        return start + self.plate_velocity * tau
+
+    def velocity(self, tau) -> np.ndarray:
+        """Prescribed plate velocity, m/s (positive down); NaN for force and release phases."""
+        tau = np.asarray(tau, dtype=float)
+        if not self.is_displacement_controlled:
+            return np.full(tau.shape, np.nan)
+        if self.plate_path is not None:
+            return self.plate_path.velocity(tau)
+        return np.full(tau.shape, self.plate_velocity)
+
+    def end_displacement(self, start: float) -> float:
+        """Plate displacement at the phase end, m (NaN for force and release phases)."""
+        return float(self.displacement(self.duration, start))
 
 
 @dataclass(frozen=True)
@@ -67,8 +223,14 @@ class Protocol:
     ----------
     phases : the phases in time order.
     plate_width : m; plate_center : x of the plate centre, m.
-    contact : "stick" (plate nodes' x fixed while attached) or "slip" (x free).
+    contact : "stick" (plate nodes' x fixed while in contact) or "slip" (x free).
     floor : "fixed" (floor nodes fixed) or "rollers" (y fixed, one x pinned).
+    unilateral : False (the paper's shorthand): the plate nodes are attached, also in tension,
+        from t = 0 until the release. True: unilateral contact — a top node under the plate is in
+        contact while the plate pushes it, leaves the plate where its reaction would turn
+        tensile and comes back when the plate meets it again (step schedules). The plate starts
+        just touching the undeformed top surface (displacement 0); negative displacements
+        (plate above the top) are allowed.
     """
 
     phases: tuple[Phase, ...]
@@ -76,6 +238,7 @@ class Protocol:
     plate_center: float
     contact: str = "stick"
     floor: str = "fixed"
+    unilateral: bool = False
 
     def __post_init__(self) -> None:
         phases = tuple(self.phases)
@@ -88,11 +251,58 @@ class Protocol:
         for p in phases:
             if p.plate_attached and seen_detached:
                 raise ProtocolError(
-                    f"phase {p.name!r} re-attaches the plate after release; unilateral contact "
-                    "(re-attachment) is not supported yet"
+                    f"phase {p.name!r} re-attaches the plate after release; only release phases "
+                    "may follow a release (use move steps with unilateral contact to lift the "
+                    "plate and bring it back)"
                 )
             seen_detached |= not p.plate_attached
         object.__setattr__(self, "phases", phases)
+
+    @property
+    def phase_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.phases)
+
+    @property
+    def phase_end_times(self) -> np.ndarray:
+        """End time of every phase, s, shape (n_phases,)."""
+        return np.cumsum([p.duration for p in self.phases])
+
+    @property
+    def is_displacement_controlled(self) -> bool:
+        """True if no phase prescribes the plate force (the plate position is known a priori)."""
+        return all(p.kind != "force" for p in self.phases)
+
+    @property
+    def needs_contact_engine(self) -> bool:
+        """True unless the protocol is the bilateral move/hold/release kind that the classic
+        constant-velocity path of the solver runs (whose numbers stay as they were)."""
+        return self.unilateral or any(p.kind in ("force", "path") for p in self.phases)
+
+    def phase_start_displacements(self) -> np.ndarray:
+        """Plate displacement at every phase start, m (positive down, 0 = just touching); NaN
+        after a force or release phase until a tabulated (absolute) path, shape (n_phases,)."""
+        d, out = 0.0, []
+        for p in self.phases:
+            if p.plate_path is not None and not p.plate_path.is_sine:
+                d = float(p.plate_path.displacements[0])  # absolute: starts there
+            out.append(d)
+            d = p.end_displacement(d)
+        return np.array(out)
+
+    def plate_displacement(self, t) -> np.ndarray:
+        """The prescribed plate displacement history d(t) in m (positive down) at times t (s):
+        NaN in force and release phases and wherever the position depends on a force phase. At a
+        phase boundary the value of the phase ending there (t = 0: the first phase). Shape of t."""
+        t = np.asarray(t, dtype=float)
+        ends = self.phase_end_times
+        starts = np.concatenate([[0.0], ends[:-1]])
+        k = np.minimum(np.searchsorted(ends, t, side="left"), ends.size - 1)
+        d0 = self.phase_start_displacements()
+        out = np.full(t.shape, np.nan)
+        for i in np.unique(k):
+            q = k == i
+            out[q] = self.phases[i].displacement(t[q] - starts[i], d0[i])
+        return out
 
     @property
     def push_time(self) -> float:
@@ -139,12 +349,11 @@ class Protocol:
         flow through the FE engine unchanged but are refused here with a clear message.
         """
         ph = self.phases
-        ok = (len(ph) >= 2 and ph[0].plate_attached and ph[0].plate_velocity > 0
-              and ph[1].plate_attached and ph[1].plate_velocity == 0
+        ok = (len(ph) >= 2 and ph[0].kind == "move" and ph[0].plate_velocity > 0
+              and ph[1].kind == "hold"
               and not any(p.plate_attached for p in ph[2:]))
         if not ok:
-            names = ", ".join(f"{p.name}({'attached' if p.plate_attached else 'lifted'}, "
-                              f"{p.plate_velocity:g} m/s)" for p in ph)
+            names = ", ".join(f"{p.name}({p.kind}, {p.plate_velocity:g} m/s)" for p in ph)
             raise ProtocolError(
                 f"{what} needs a push-hold protocol (push at constant speed, hold, then only "
                 f"lifted phases; Eqs. 31-34), got the phases {names}"
@@ -164,18 +373,22 @@ class Protocol:
         return replace(self, phases=attached + (release,))
 
     def check_against(self, mesh: TriMesh) -> None:
-        """ProtocolError if the plate is wider than the body, off it, or pushes through it."""
+        """ProtocolError if the plate is wider than the body, off it, or pushes through it (a
+        displacement-controlled phase reaching displacement >= height, named)."""
         check_plate_on_body(mesh, self.plate_width, self.plate_center)
-        depth, deepest = 0.0, 0.0
-        for p in self.phases:
-            if p.plate_attached:
-                depth += p.duration * p.plate_velocity
-                deepest = max(deepest, depth)
-        if deepest >= mesh.height:
-            raise ProtocolError(
-                f"the plate pushes {deepest:.6g} m deep into a body {mesh.height:.6g} m high; "
-                "expected speed·push_time < height"
-            )
+        d0 = self.phase_start_displacements()
+        for p, d in zip(self.phases, d0, strict=True):
+            if not p.is_displacement_controlled or not isfinite(d):
+                continue
+            if p.plate_path is not None:
+                deepest = p.plate_path.extremes(d, p.duration)[1]
+            else:
+                deepest = max(d, p.end_displacement(d))
+            if deepest >= mesh.height:
+                raise ProtocolError(
+                    f"phase {p.name!r}: the plate pushes {deepest:.6g} m deep into a body "
+                    f"{mesh.height:.6g} m high; expected speed·push_time < height"
+                )
 
 
 def push_hold_release(
