@@ -56,6 +56,7 @@ import numpy as np
 
 from rheosim.errors import ProtocolError
 from rheosim.fe.stepping import PhaseSystem, StepKernel, SystemLadder
+from rheosim.physics.models import ParallelModel
 
 #: default relative tolerance of the local error, per field (displacement, layer forces)
 DEFAULT_RTOL = 1e-5
@@ -102,6 +103,15 @@ def slowest_wave(system: PhaseSystem, instantaneous_modulus: float, iterations: 
         x /= np.linalg.norm(x)
     mu = float(x @ (o.Mg_ff @ x)) / float(x @ mass(x))
     return float(np.sqrt(instantaneous_modulus * max(mu, 0.0)))
+
+
+def initial_step(model: ParallelModel, duration: float, base: float, rtol: float) -> float:
+    """First step of a phase, base·2^(−j) <= 0.5·√rtol·τ_min and <= D/4 (start steps are first
+    order in their error estimate, ε ~ (h/τ)², so this is near the accepted size)."""
+    tau = [float(t) for m in (model.loading(), model.unloading()) for t in m.relaxation_times]
+    guess = min(0.5 * np.sqrt(rtol) * min(tau) if tau else duration / 64, duration / 4)
+    j = max(0, ceil(np.log2(base / guess)))
+    return base * 2.0**-j
 
 
 def lagrange_weights(nodes: np.ndarray, t: float) -> np.ndarray:

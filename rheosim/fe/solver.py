@@ -33,6 +33,15 @@ import numpy as np
 from rheosim.errors import ModelError, ProtocolError
 from rheosim.fe.assembly import connection_matrices, mass_matrix, stiffness_per_modulus
 from rheosim.fe.constraints import boundary_dofs
+from rheosim.fe.contact import (
+    Candidates,
+    ContactEvent,
+    ContactKernel,
+    ContactSystems,
+    ContactWatch,
+    PlateMotion,
+    SegmentIntegrator,
+)
 from rheosim.fe.integrate import (
     DEFAULT_ATOL,
     DEFAULT_RTOL,
@@ -40,6 +49,7 @@ from rheosim.fe.integrate import (
     ErrorNorm,
     PhaseIntegrator,
     StepCounts,
+    initial_step,
     slowest_wave,
 )
 from rheosim.fe.linsys import single_threaded_blas
@@ -64,6 +74,16 @@ class SimulationResult:
         n_nodes, 2), or None.
     counts : accepted and rejected steps and factorizations.
     final_time : time of final_shape, s.
+    plate_position : plate displacement from first touch in m, positive down, at ``time``
+        (prescribed, or solved in force phases; NaN after a release), (n_steps+1,).
+    contact_width : m, at ``time``: the length of the top surface in contact (the x-extent of
+        the top edges whose two nodes touch the plate; 0 when off), (n_steps+1,).
+    phase_shapes : node positions in m at the end of every phase, (n_phases, n_nodes, 2);
+        phase_names : the phases' names.
+    contact_tension : N, at ``time``: the largest tensile reaction of a node in contact (0 if
+        none; bounded by the contact tolerance, rheosim.fe.contact), (n_steps+1,).
+    penetration : m, at ``time``: the deepest penetration of a free node under the plate into
+        it (0 if none), (n_steps+1,).
     """
 
     time: np.ndarray
@@ -77,6 +97,12 @@ class SimulationResult:
     layer_forces: np.ndarray | None = None
     counts: StepCounts = field(default_factory=StepCounts)
     final_time: float = float("nan")
+    plate_position: np.ndarray | None = None
+    contact_width: np.ndarray | None = None
+    phase_shapes: np.ndarray | None = None
+    phase_names: tuple[str, ...] = ()
+    contact_tension: np.ndarray | None = None
+    penetration: np.ndarray | None = None
 
     def force_at(self, t: np.ndarray) -> np.ndarray:
         """Plate force in N at times t (s), by the quadratic through the nearest three samples
@@ -227,6 +253,8 @@ def simulate(
                           end if output.final_time is None else float(output.final_time))
     run = _Run(steps, solver, outputs, output.layer_forces, progress, displacement_sink)
     with single_threaded_blas():
+        if protocol.needs_contact_engine:
+            return _ContactRun(body, model, poisson, protocol, run).run()
         return _simulate(body, model, poisson, protocol, run)
 
 
@@ -256,15 +284,6 @@ class _Run:
     layer_forces: bool
     progress: Callable[[float], None] | None
     sink: Callable[[int, np.ndarray], None] | None
-
-
-def _initial_step(model: ParallelModel, duration: float, base: float, rtol: float) -> float:
-    """First step of a phase, base·2^(−j) <= 0.5·√rtol·τ_min and <= D/4 (start steps are first
-    order in their error estimate, ε ~ (h/τ)², so this is near the accepted size)."""
-    tau = [float(t) for m in (model.loading(), model.unloading()) for t in m.relaxation_times]
-    guess = min(0.5 * np.sqrt(rtol) * min(tau) if tau else duration / 64, duration / 4)
-    j = max(0, ceil(np.log2(base / guess)))
-    return base * 2.0**-j
 
 
 def _ladder_base(first: float, duration: float) -> float:
@@ -363,6 +382,7 @@ def _simulate(body: Body, model: ParallelModel, poisson: float, protocol: Protoc
     ends[-1] = run.outputs.end
     held = None
     state = np.zeros((n_blocks, n_dof))  # [u, F_1..F_n, (E_s M_γ u), v], original ordering
+    rec.phase_u = []
 
     t0 = 0.0
     for ip, p in enumerate(phases):
@@ -393,7 +413,7 @@ def _simulate(body: Body, model: ParallelModel, poisson: float, protocol: Protoc
             to_m[1:] = 1.0 / (E_rows[:, None] * order.mg_diag[None, :])
             rtol, atol = run.solver.rtol, run.solver.atol
             base = _ladder_base(bases.setdefault(key, duration), duration)
-            h0 = _initial_step(model, duration, base, rtol)
+            h0 = initial_step(model, duration, base, rtol)
             if key not in wave_rate:  # slowest elastic wave, with the start's first system
                 e_inst = float(np.sum(model.E) + model.spring)
                 wave_rate[key] = slowest_wave(ladder.get(h0 / 6.0), e_inst)
@@ -405,12 +425,26 @@ def _simulate(body: Body, model: ParallelModel, poisson: float, protocol: Protoc
             del ladders[key]  # its factors and ordering (memory)
         del integ, kernel, ladder, order
         t0 = float(ends[ip])
+        rec.phase_u.append(state[0].copy())
         if p.plate_attached:
             held = state[0].reshape(-1, 2).copy()
-    return _result(mesh, rec, run, (n_lay, held, state, ends, counts))
+    _bilateral_samples(rec, protocol, mesh, sets)
+    return _result(mesh, rec, run, (n_lay, held, state, ends, counts), protocol)
 
 
-def _result(mesh: TriMesh, rec: _Recorder, run: _Run, end_state: tuple) -> SimulationResult:
+def _bilateral_samples(rec: _Recorder, protocol: Protocol, mesh: TriMesh, sets) -> None:
+    """Plate position and contact width of the classic bilateral path, from the protocol (the
+    plate nodes are attached until the release)."""
+    t = np.array(rec.time)
+    cand = Candidates.build(mesh.nodes, sets.plate, sets.floor, mesh.bounding_box[3])
+    attached = t <= protocol.release_time * (1 + 1e-14)
+    rec.position = np.where(attached, protocol.plate_displacement(t), np.nan).tolist()
+    rec.width = np.where(attached, cand.width(np.ones(cand.n, dtype=bool)), 0.0).tolist()
+    rec.tension = rec.penetration = [0.0] * t.size
+
+
+def _result(mesh: TriMesh, rec: _Recorder, run: _Run, end_state: tuple,
+            protocol: Protocol) -> SimulationResult:
     """The SimulationResult of a finished run; end_state = (n_layers, held displacement or None,
     last state, phase end times, step counts)."""
     n_lay, held, state, ends, counts = end_state
@@ -431,4 +465,197 @@ def _result(mesh: TriMesh, rec: _Recorder, run: _Run, end_state: tuple) -> Simul
         held_shape=initial + held_u, final_shape=initial + final_u.reshape(-1, 2),
         phase_end_times=ends.copy(), layer_forces=layers, counts=counts,
         final_time=run.outputs.final_time,
+        plate_position=np.array(rec.position, dtype=float),
+        contact_width=np.array(rec.width, dtype=float),
+        phase_shapes=initial[None] + np.array(rec.phase_u).reshape(-1, mesh.n_nodes, 2),
+        phase_names=protocol.phase_names,
+        contact_tension=np.array(rec.tension, dtype=float),
+        penetration=np.array(rec.penetration, dtype=float),
     )
+
+
+class _AcceptAll:
+    """Error norm of fixed steps on the contact path: every step passes, none doubles."""
+
+    def __call__(self, err: np.ndarray, y: np.ndarray) -> float:
+        return 1.0
+
+
+def _pieces(p, t0: float, t1: float) -> list[tuple[float, float]]:
+    """A phase split at the kinks of a tabulated path (each piece starts like a phase)."""
+    cuts = [t0, t1]
+    if p.plate_path is not None and not p.plate_path.is_sine:
+        inner = [t0 + t for t in p.plate_path.times if 0.0 < t < t1 - t0 - 1e-12 * (t1 - t0)]
+        cuts = [t0, *inner, t1]
+    return list(zip(cuts[:-1], cuts[1:], strict=True))
+
+
+class _ContactRun:
+    """A simulation on the contact path (rheosim.fe.contact): any schedule, unilateral contact,
+    force control. State in the original dof ordering between segments of constant contact."""
+
+    def __init__(self, body: Body, model: ParallelModel, poisson: float, protocol: Protocol,
+                 run: _Run) -> None:
+        mesh, lumped = body.mesh, run.solver.mass == "lumped"
+        J_lambda, J_mu = connection_matrices(mesh, body.thickness)
+        Mg = stiffness_per_modulus(J_lambda, J_mu, poisson)
+        M = mass_matrix(mesh, body.thickness, body.density, lumped=lumped)
+        sets = node_sets(mesh, protocol.plate_width, protocol.plate_center)
+        bd = boundary_dofs(mesh, sets, protocol.contact, protocol.floor, protocol.plate_center)
+        n_dof = 2 * mesh.n_nodes
+        need_rows = np.arange(n_dof) if run.layer_forces else np.setdiff1d(np.arange(n_dof),
+                                                                            bd.floor)
+        self.mesh, self.model, self.protocol, self.opts, self.lumped = (mesh, model, protocol,
+                                                                         run, lumped)
+        self.cand = Candidates.build(mesh.nodes, sets.plate, sets.floor, mesh.bounding_box[3])
+        backend = run.solver.linear_solver
+        self.systems = ContactSystems(
+            Mg, M, bd, self.cand, protocol.contact, need_rows,
+            lambda order, switch: SystemLadder(order, model, switch, backend), lumped)
+        self.n_blocks = 2 + model.n + (1 if model.spring > 0 else 0)
+        self.E_rows = np.append(np.asarray(model.E, dtype=float),
+                                [model.spring] if model.spring else [])
+        self.rec = _Recorder(run, mesh.n_nodes, 1 + (model.n if run.layer_forces else 0), n_dof)
+        self.counts = StepCounts()
+        self.state = np.zeros((self.n_blocks, n_dof))
+        self.mask = np.zeros(self.cand.n, dtype=bool)  # candidates in contact
+        self.x_target = np.zeros(self.cand.n)  # stuck u_x of the contact nodes, m
+        self.r_contact = np.zeros(0)  # their reactions at the last point, N
+        self.d = 0.0  # plate displacement, m
+        self.watch = ContactWatch(self.cand, mesh.height)
+        self.phase = protocol.phases[0]
+        self.seg = None  # (integrator, mask, ordering) of the running segment
+        first = protocol.phases[0]
+        if not protocol.unilateral and first.plate_attached:
+            self.mask[:] = True
+        self.rec.position, self.rec.width = [0.0], [self.cand.width(self.mask)]
+        self.rec.tension, self.rec.penetration = [0.0], [0.0]
+        self.rec.phase_u = []
+
+    # ------------------------------------------------------------------------------ the run
+    def run(self) -> SimulationResult:
+        protocol, held = self.protocol, None
+        ends = np.cumsum([p.duration for p in protocol.phases])
+        ends[-1] = self.opts.outputs.end
+        t0 = 0.0
+        for ip, p in enumerate(protocol.phases):
+            self.phase = p
+            if not p.plate_attached:
+                self.mask[:] = False
+            elif not protocol.unilateral:
+                self.mask[:] = True
+            motion = PlateMotion(p, t0, self.d)
+            for a, b in _pieces(p, t0, float(ends[ip])):
+                self._piece(motion, a, b)
+            if p.is_displacement_controlled:
+                self.d = motion.displacement(float(ends[ip]))
+            self.rec.phase_u.append(self.state[0].copy())
+            if p.plate_attached:
+                held = self.state[0].reshape(-1, 2).copy()
+            t0 = float(ends[ip])
+        self.counts.factorizations += self.systems.total_factorizations()
+        return _result(self.mesh, self.rec, self.opts,
+                       (self.model.n, held, self.state, ends, self.counts), protocol)
+
+    def _piece(self, motion: PlateMotion, a: float, b: float) -> None:
+        """Integrate [a, b] of one phase, restarting at every contact event."""
+        t, repeats = a, 0
+        limit = 4 * self.cand.n + 8
+        while t < b - 1e-12 * max(b, 1.0):
+            try:
+                integ = self._segment(motion, t, b)
+            except ContactEvent as ev:
+                repeats = repeats + 1 if ev.time <= t + 1e-12 * max(b, 1.0) else 0
+                if repeats > limit:
+                    raise ProtocolError(
+                        f"phase {self.phase.name!r}: the contact set does not settle at "
+                        f"t = {t:.6g} s (nodes keep entering and leaving contact); try a "
+                        "smaller time step or a finer mesh") from None
+                self._event(ev)
+                t = ev.time
+                continue
+            integ_end = integ.slot_of(b)
+            self.state = integ.current[:, self.seg[2].inv]
+            self.d = float(integ.slot_d[integ_end])
+            self.r_contact = integ.slot_r[integ_end].copy()
+            t = b
+
+    def _segment(self, motion: PlateMotion, t: float, b: float) -> SegmentIntegrator:
+        p, systems = self.phase, self.systems
+        mask = self.mask.copy()
+        if p.kind == "force" and not mask.any():
+            raise ProtocolError(
+                f"phase {p.name!r} (force step) at t = {t:.6g} s: no node is in contact with "
+                "the plate; add a move step to bring the plate into contact first")
+        order, ladder, key = systems.get(mask, p.viscosity_switch)
+        kernel = ContactKernel(order, self.n_blocks, self.lumped,
+                               systems.contact_data(order, mask, self.x_target), motion)
+        duration = b - t
+        integ = SegmentIntegrator(kernel, ladder, self.state[:, order.perm], t,
+                                  (duration, self.d), self.counts, self._on_accept)
+        self.seg = (integ, mask, order)
+        if self._watching:
+            self.watch.reset(mask, self._indicators(mask, self.state[0], np.arange(
+                self.state.shape[1]), self.d, self.r_contact))
+        solver = self.opts.solver
+        if solver.dt is not None:
+            n = max(1, ceil(duration / solver.dt - 1e-9))
+            integ.run_adaptive(duration / n, _AcceptAll())
+            return integ
+        to_m = np.ones((self.n_blocks - 1, order.perm.size))
+        to_m[1:] = 1.0 / (self.E_rows[:, None] * order.mg_diag[None, :])
+        h0 = initial_step(self.model, duration, duration, solver.rtol)
+        if key not in systems.wave:
+            e_inst = float(np.sum(self.model.E) + self.model.spring)
+            systems.wave[key] = slowest_wave(ladder.get(h0 / 6.0), e_inst)
+        wave = systems.wave[key]
+        h_floor = WAVE_DAMPING / wave if wave > 0 else 0.0
+        integ.run_adaptive(h0, ErrorNorm(to_m, solver.rtol, solver.atol), h_floor)
+        return integ
+
+    @property
+    def _watching(self) -> bool:
+        return self.protocol.unilateral and self.phase.plate_attached
+
+    def _indicators(self, mask, u, inv, d, r) -> np.ndarray:
+        if not self.phase.plate_attached:
+            return np.zeros(self.cand.n)
+        return self.watch.indicators(mask, u, inv, d, r)
+
+    # ------------------------------------------------------------------------- callbacks
+    def _on_accept(self, integ: SegmentIntegrator, t_prev: float, t_new: float,
+                   force: float) -> None:
+        _, mask, order = self.seg
+        slot = integ.slot_of(t_new)
+        d, r = float(integ.slot_d[slot]), integ.slot_r[slot]
+        if self._watching:
+            ind = self.watch.indicators(mask, integ.slots[slot][0], order.inv, d, r)
+            self.watch.check(mask, ind, d, t_prev, t_new)  # ContactEvent: see _event
+        self._record(integ, t_prev, t_new, force, d)
+
+    def _record(self, integ, t_prev: float, t_new: float, force: float, d: float) -> None:
+        rec, mask = self.rec, self.seg[1]
+        rec.emit(integ, t_prev, t_new)
+        rec.time.append(t_new)
+        rec.force.append(force)
+        rec.position.append(d if self.phase.plate_attached else np.nan)
+        rec.width.append(self.cand.width(mask))
+        tension, depth = self.watch.worst if self._watching else (0.0, 0.0)
+        rec.tension.append(max(0.0, -tension))
+        rec.penetration.append(max(0.0, depth))
+
+    def _event(self, ev: ContactEvent) -> None:
+        """Restart state at a contact event: dense output at t*, the new contact set."""
+        integ, mask, order = self.seg
+        y, d, r = integ.at(ev.time)
+        if ev.time > self.rec.time[-1] * (1 + 1e-14) + 1e-300:
+            self._record(integ, self.rec.time[-1], ev.time, float(r.sum()), d)
+        self.state = y[:, order.inv]
+        self.d = d
+        new = mask ^ ev.switch
+        enter = new & ~mask
+        self.x_target[enter] = self.state[0][2 * self.cand.nodes[enter]]
+        full = np.zeros(self.cand.n)
+        full[mask] = r
+        self.r_contact = full[new]
+        self.mask = new

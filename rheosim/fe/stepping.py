@@ -253,8 +253,15 @@ class StepKernel:
         (s K)_ff v⁺ = rhs_s − s K_fc v_c, P_free = rhs_s − s (M v⁺)_free. The reaction on the
         plate rows is λ = M(v⁺ − v̂)/β + R̂ + kP, and the plate force −Σ λ_y.
         """
+        constants = self._constants_of(system)
+        return self._step(system, out, constants[1], constants[5], constants)
+
+    def _step(self, system: PhaseSystem, out: np.ndarray, c0: np.ndarray, momentum_b: float,
+              constants: tuple) -> float:
+        """:meth:`step` with the prescribed velocities' terms given: c0 = s·K_fc·v_c (free rows)
+        and momentum_b = Σ m v_c/β over the plate-y rows (the velocities in ``work`` must match)."""
         o = self.order
-        _, c0, update, m_free_s, m_plate_b, momentum_b, solve = self._constants_of(system)
+        _, _, update, m_free_s, m_plate_b, _, solve = constants
         rhs, R_over_k = self.rhs, self.R_over_k
         np.dot(system.force_weights, self.hat_forces, out=R_over_k)
         if self.lumped:
@@ -284,3 +291,13 @@ class StepKernel:
         ones = self.ones_plate
         return -(inertia + system.k * (np.dot(ones, self.R_over_k_plate)
                                        + np.dot(ones, self.P_plate)))
+
+    def plate_reactions(self, system: PhaseSystem) -> np.ndarray:
+        """Compressive reaction −λ_y of every plate-y row after the last :meth:`step`, N, shape
+        (npy,): −[M(v⁺ − v̂)/β + R̂ + kP] on those rows (their sum is the plate force)."""
+        o, nf, npy = self.order, self.order.nf, self.order.npy
+        if self.lumped:
+            inertia = self.m_plate * (self.v_new[nf : nf + npy] - self.hat_v_plate) / system.beta
+        else:
+            inertia = (o.M_py @ (self.v_new - self.hat_v)) / system.beta
+        return -(inertia + system.k * (self.R_over_k_plate + self.P_plate))
