@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from rheosim.commands.protocol import build_protocol
 from rheosim.commands.runsize import RunSize, check_run_size
 from rheosim.errors import ConfigError, DataError
-from rheosim.io.config import LoadedConfig, material_model, plate_center
+from rheosim.io.config import LoadedConfig, material_model
 from rheosim.io.data import ForceData, MarkerFile, read_force, read_markers
 from rheosim.io.results import (
     Results,
@@ -83,24 +84,6 @@ def build_mesh(loaded: LoadedConfig, protocol=None):
                           f"fit protocol.plate: {exc.fact} (or use geometry.mesh: {{nx, ny}}, "
                           "whose grid follows the plate)") from None
     return mesh
-
-
-def build_protocol(loaded: LoadedConfig):
-    """The test of the config as one value: the push-hold-release ``rheosim.fe.protocol.Protocol``
-    (phases, plate width and centre — default the middle of the body —, contact, floor).
-
-    The one place the edge turns ``protocol:`` into the value that fe and fit take; the
-    commands resolve it once and pass it down. The final shape's time is not part of it: it is
-    a time of the measurement (``experiment.final_time``, the fits' ``MarkerData.final_time``).
-    """
-    from rheosim.fe.protocol import push_hold_release
-
-    p = loaded.config.protocol
-    return push_hold_release(
-        speed=p.speed, push_time=p.push_time, hold_time=p.hold_time,
-        recovery_time=p.recovery_time, plate_width=p.plate.width,
-        plate_center=plate_center(loaded.config), contact=p.plate.contact, floor=p.floor,
-    )
 
 
 def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
@@ -211,15 +194,16 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
         cfg.material.poisson if poisson is None else poisson, protocol,
         SolverOptions(dt=s.dt, rtol=s.rtol, atol=s.atol, mass=s.mass),
         OutputOptions(interval=s.output_interval,
-                      final_time=_final_time(loaded, exp.final_time if exp is not None else None)),
+                      final_time=_final_time(loaded, protocol,
+                                             exp.final_time if exp is not None else None)),
         progress=progress, displacement_sink=sink,
     )
     return mesh, result, model
 
 
-def _final_time(loaded: LoadedConfig, final_time: float | None) -> float | None:
+def _final_time(loaded: LoadedConfig, protocol, final_time: float | None) -> float | None:
     """experiment.final_time, checked against the protocol's end (None: the end)."""
-    end = loaded.config.protocol.end_time
+    end = protocol.total_time
     if final_time is not None and final_time > end * (1 + 1e-12):
         raise ConfigError(f"{loaded.where(('experiment', 'final_time'))}: final_time = "
                           f"{final_time:g} s is after the end of the protocol ({end:g} s)")
@@ -227,11 +211,18 @@ def _final_time(loaded: LoadedConfig, final_time: float | None) -> float | None:
 
 
 def protocol_attrs(loaded: LoadedConfig, protocol) -> dict:
-    """The protocol's numbers (SI) for results files and plots (``protocol``: its value)."""
+    """The protocol's numbers (SI) for results files and plots (``protocol``: its value):
+    its kind, plate, phases and, for the paper's push-hold-release, its four numbers."""
     p = loaded.config.protocol
-    return {"speed": p.speed, "push_time": p.push_time, "hold_time": p.hold_time,
-            "recovery_time": p.recovery_time, "plate_width": protocol.plate_width,
-            "plate_center": protocol.plate_center}
+    out = {"kind": "schedule" if p.is_schedule else "push-hold",
+           "plate_width": protocol.plate_width, "plate_center": protocol.plate_center,
+           "phase_names": list(protocol.phase_names),
+           "phase_kinds": [ph.kind for ph in protocol.phases],
+           "phase_end_times": np.asarray(protocol.phase_end_times, dtype=float)}
+    if not p.is_schedule:
+        out.update(speed=p.speed, push_time=p.push_time, hold_time=p.hold_time,
+                   recovery_time=p.recovery_time)
+    return out
 
 
 def model_attrs(model, material) -> dict:

@@ -363,7 +363,6 @@ def _selfcheck(run: _ForceRun, model, progress) -> dict:
     loaded, mesh, gamma = run.loaded, run.prep.mesh, run.gamma
     force, markers = run.prep.force, run.prep.markers
     cfg = loaded.config
-    p = cfg.protocol
     if markers is not None:
         from rheosim.fe.solver import Body, SolverOptions
         from rheosim.fit.selfcheck import selfcheck
@@ -378,7 +377,7 @@ def _selfcheck(run: _ForceRun, model, progress) -> dict:
     _, sim, _ = simulate_config(loaded, mesh, progress=progress, model=model, poisson=gamma,
                                 protocol=run.prep.protocol,
                                 sink=lambda j, u: None)  # only the force is compared
-    keep = force.time <= p.push_time + p.hold_time
+    keep = force.time <= run.prep.protocol.release_time
     err = sim.force_at(force.time[keep]) - force.force[keep]
     rmse = float(np.sqrt(np.mean(err**2)))
     return {"fe_force_rmse": rmse, "fe_force_cost": float(err @ err),

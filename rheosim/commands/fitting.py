@@ -25,7 +25,6 @@ from pathlib import Path
 from rheosim import __version__
 from rheosim.commands.common import (
     build_mesh,
-    build_protocol,
     check_mesh_size,
     load_experiment,
 )
@@ -33,6 +32,7 @@ from rheosim.commands.fit_checks import (
     force_fit_warnings,
     numeric_warnings,
 )
+from rheosim.commands.protocol import build_protocol
 from rheosim.errors import ConfigError
 from rheosim.io.config import (
     LoadedConfig,
@@ -49,17 +49,16 @@ def prepare(loaded: LoadedConfig, need_markers: bool):
     mesh = build_mesh(loaded, protocol)
     check_mesh_size(loaded, mesh, steps=False, refine=2 if cfg.fit.mesh == "continuum" else 0)
     force, markers = load_experiment(loaded, mesh, need_force=True, need_markers=need_markers)
-    p = cfg.protocol
     quasi = QuasiStatic.for_protocol(mesh, cfg.geometry.thickness, protocol)
     fit_markers = None
     if markers is not None:
         t_final = cfg.experiment.final_time if cfg.experiment.final_time is not None \
-            else p.end_time
-        tau = t_final - (p.push_time + p.hold_time)
+            else protocol.total_time
+        tau = t_final - protocol.release_time
         if tau <= 0:
             raise ConfigError(f"{loaded.where(('experiment', 'final_time'))}: the final shape "
                               f"must be measured after release (t_p + t_h = "
-                              f"{p.push_time + p.hold_time:g} s), got {t_final:g} s")
+                              f"{protocol.release_time:g} s), got {t_final:g} s")
         fit_markers = replace(markers.markers, final_time=tau)
     return Prepared(mesh, protocol, quasi, force, fit_markers)
 
@@ -67,7 +66,7 @@ def prepare(loaded: LoadedConfig, need_markers: bool):
 @dataclass(frozen=True, eq=False)
 class Prepared:
     """What the fit commands read from a config: mesh, protocol (resolved once, by
-    ``rheosim.commands.common.build_protocol``), quasi-static solver, force and marker data."""
+    ``rheosim.commands.protocol.build_protocol``), quasi-static solver, force and marker data."""
 
     mesh: object
     protocol: object

@@ -8,12 +8,12 @@ from pathlib import Path
 from rheosim.commands.common import (
     Summary,
     build_mesh,
-    build_protocol,
     check_mesh_size,
     fmt,
     input_files,
     stamp_h5,
 )
+from rheosim.commands.protocol import build_protocol
 from rheosim.errors import ConfigError, naming_the_config
 from rheosim.io.config import load_config
 from rheosim.io.outputs import OutputSet

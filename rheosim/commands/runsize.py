@@ -102,11 +102,13 @@ def estimate(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = Tru
     n_dof = 2 * n
     n_steps = n_out = 0
     if steps:
-        p, dt = cfg.protocol, cfg.solver.dt
-        phases = [d for d in (p.push_time, p.hold_time, p.recovery_time) if d > 0]
+        from rheosim.commands.protocol import build_protocol
+
+        protocol, dt = build_protocol(loaded), cfg.solver.dt
+        phases = [ph.duration for ph in protocol.phases]
         if dt is None:  # adaptive: a few hundred steps a phase; shapes on the output grid
             n_steps = ADAPTIVE_STEPS_PER_PHASE * len(phases)
-            n_out = int(ceil(p.end_time / cfg.solver.output_interval)) + 2
+            n_out = int(ceil(protocol.total_time / cfg.solver.output_interval)) + 2
         else:
             n_steps = sum(max(1, ceil(d / dt - 1e-9)) for d in phases)
             every = max(1, int(round(cfg.solver.output_interval / dt)))
@@ -137,10 +139,12 @@ def check_run_size(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool
     mesh_keys = (where(("geometry", "mesh", "nx")) + " × ny" if n_nodes is None
                  else where(("geometry", "mesh", "file")))
     if steps and size.n_steps > MAX_STEPS:
-        p = loaded.config.protocol
+        from rheosim.commands.protocol import build_protocol
+
+        end = build_protocol(loaded).total_time
         raise ConfigError(
-            f"{where(('solver', 'dt'))}: {size.n_steps:,} time steps (t_p + t_h + t_r = "
-            f"{p.end_time:g} s / dt = {loaded.config.solver.dt:g} s) exceed the limit of "
+            f"{where(('solver', 'dt'))}: {size.n_steps:,} time steps (the protocol's "
+            f"{end:g} s / dt = {loaded.config.solver.dt:g} s) exceed the limit of "
             f"{MAX_STEPS:,}; expected a larger dt (stepping alone would take at least "
             f"~{size.seconds / 3600:.3g} h)")
     limit = memory_limit()

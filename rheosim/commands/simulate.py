@@ -13,7 +13,6 @@ from rheosim.commands.common import (
     Progress,
     Summary,
     build_mesh,
-    build_protocol,
     check_mesh_size,
     fmt,
     input_files,
@@ -23,8 +22,9 @@ from rheosim.commands.common import (
     simulate_config,
     write_plots,
 )
+from rheosim.commands.protocol import build_protocol
 from rheosim.errors import naming_the_config
-from rheosim.io.config import LoadedConfig, load_config
+from rheosim.io.config import load_config
 from rheosim.io.outputs import OutputSet
 from rheosim.io.results import (
     DisplacementSink,
@@ -79,6 +79,10 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
                     "initial": markers.markers.initial, "held": markers.markers.held,
                     "final": markers.markers.final},
                 attrs=attrs, **_force_grid(sim, loaded.config.solver.force_interval),
+                plate_position=_plate_position(sim, protocol), contact_width=sim.contact_width,
+                phase_shapes=None if sim.phase_shapes is None else dict(
+                    zip(protocol.phase_names, sim.phase_shapes, strict=True)),
+                experiment_distance=None if force is None else force.distance,
             )
             write_results_into(f, res, config_path=str(loaded.path))
         if plot_dir is not None:
@@ -88,7 +92,8 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     rows = [("nodes / triangles", f"{mesh.n_nodes} / {mesh.n_elements}"),
             ("time steps (rejected)", f"{sim.counts.accepted} ({sim.counts.rejected})"),
             ("peak plate force", fmt(float(np.max(sim.plate_force)), "N")),
-            ("force at end of hold", fmt(_force_at(sim, loaded), "N")),
+            *(_step_rows(sim, protocol) if loaded.config.protocol.is_schedule
+              else [("force at end of hold", fmt(_force_at(sim, protocol), "N"))]),
             ("residual depth (top, final)",
              fmt(float(top - np.min(sim.final_shape[mesh.nodes[:, 1] >= top - 1e-12, 1])), "m"))]
     if size is not None:
@@ -111,8 +116,36 @@ def _force_grid(sim, interval: float | None) -> dict:
     return {"force_grid_time": t, "force_grid": sim.force_at(t)}
 
 
-def _force_at(sim, loaded: LoadedConfig) -> float:
-    p = loaded.config.protocol
+def _force_at(sim, protocol) -> float:
     # just before the release: at t_p + t_h itself the stored sample may already be unloaded
-    t = (p.push_time + p.hold_time) * (1 - 1e-9)
+    t = protocol.release_time * (1 - 1e-9)
     return float(sim.force_at(np.array([t]))[0])
+
+
+def _plate_position(sim, protocol) -> np.ndarray:
+    """The plate's displacement at the force samples, m (the engine's where it solved for it,
+    else the prescribed history; NaN once the plate is taken away)."""
+    if sim.plate_position is not None:
+        return sim.plate_position
+    return protocol.plate_displacement(sim.time)
+
+
+MAX_STEP_ROWS = 12  # a long schedule's summary shows its first steps; the file has them all
+
+
+def _step_rows(sim, protocol) -> list[tuple[str, str]]:
+    """Plate force, position and contact width at the end of each step (summary rows)."""
+    rows = []
+    ends = protocol.phase_end_times
+    k = np.searchsorted(sim.time, ends * (1 - 1e-12), side="left")
+    k = np.minimum(k, sim.time.size - 1)
+    position = _plate_position(sim, protocol)
+    width = sim.contact_width if sim.contact_width is not None else np.zeros_like(sim.time)
+    for name, j in list(zip(protocol.phase_names, k, strict=True))[:MAX_STEP_ROWS]:
+        d = position[j]
+        where = "plate away" if not np.isfinite(d) else f"d = {d:.4g} m"
+        rows.append((f"end of {name}", f"F = {sim.plate_force[j]:.4g} N, {where}, contact "
+                     f"{width[j]:.3g} m"))
+    if len(ends) > MAX_STEP_ROWS:
+        rows.append(("further steps", f"{len(ends) - MAX_STEP_ROWS} (in the results file)"))
+    return rows

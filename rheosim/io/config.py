@@ -130,18 +130,92 @@ class Plate(_Strict):
     contact: Literal["stick", "slip"] = Field("stick", description="stick (x fixed) or slip")
 
 
-class Protocol(_Strict):
-    plate: Plate
-    floor: Literal["fixed", "rollers"] = Field("fixed", description="fixed, or rollers (x free)")
-    speed: float = Field(..., gt=0, description="plate speed while pushing (downward), m/s")
-    push_time: float = Field(..., gt=0, description="pushing time t_p, s")
-    hold_time: float = Field(..., ge=0, description="holding time t_h, s")
-    recovery_time: float = Field(..., ge=0, description="recovery time t_r after release, s")
+class Sine(_Strict):
+    amplitude: float = Field(..., gt=0, description="plate displacement amplitude, m")
+    frequency: float = Field(..., gt=0, description="frequency, Hz")
+    cycles: float = Field(..., gt=0, description="number of cycles (-)")
+
+
+#: The kinds of protocol step, each named by its key, with the keys that go with it.
+STEP_KINDS = {"move": ("speed",), "hold": (), "force": ("time",), "release": (), "file": (),
+              "sine": ()}
+
+
+class Step(_Strict):
+    """One step of ``protocol.steps``: exactly one of move, hold, force, release, file, sine."""
+
+    move: float | None = Field(None, description="move: plate displacement change, m (positive "
+                               "down, negative up), at `speed`")
+    speed: float | None = Field(None, gt=0, description="move: plate speed, m/s")
+    hold: float | None = Field(None, gt=0, description="hold: plate still for this time, s")
+    force: float | None = Field(None, gt=0, description="force (creep): plate force held, N "
+                                "(compressive), for `time`; the plate moves")
+    time: float | None = Field(None, gt=0, description="force: duration, s")
+    release: float | None = Field(None, gt=0, description="release: plate taken away, free "
+                                  "recovery for this time, s")
+    file: Path | None = Field(None, description="file: plate displacement history CSV (time_s, "
+                              "displacement_m or _mm / distance_mm), relative to the config")
+    sine: Sine | None = Field(None, description="sine: {amplitude m, frequency Hz, cycles} "
+                              "about the current plate position")
+
+    @model_validator(mode="after")
+    def _one_kind(self) -> Step:
+        kinds = [k for k in STEP_KINDS if getattr(self, k) is not None]
+        if len(kinds) != 1:
+            raise ValueError(f"expected exactly one of {', '.join(STEP_KINDS)}, got "
+                             f"{' and '.join(kinds) or 'none'}")
+        kind = kinds[0]
+        for key in ("speed", "time"):
+            given = getattr(self, key) is not None
+            if given != (key in STEP_KINDS[kind]):
+                raise ValueError(f"a {kind} step {'needs' if not given else 'takes no'} `{key}`"
+                                 + (f" ({self.model_fields[key].description})" if not given
+                                    else ""))
+        if kind == "move" and self.move == 0:
+            raise ValueError("move: expected a non-zero displacement, m (positive down)")
+        return self
 
     @property
-    def end_time(self) -> float:
-        """t_p + t_h + t_r, s."""
-        return self.push_time + self.hold_time + self.recovery_time
+    def kind(self) -> str:
+        return next(k for k in STEP_KINDS if getattr(self, k) is not None)
+
+
+_PAPER_KEYS = ("speed", "push_time", "hold_time", "recovery_time")
+
+
+class Protocol(_Strict):
+    """The test: the paper's push-hold-release (speed, push_time, hold_time, recovery_time) or a
+    schedule of ``steps`` run in order from the plate just touching the top surface."""
+
+    plate: Plate
+    floor: Literal["fixed", "rollers"] = Field("fixed", description="fixed, or rollers (x free)")
+    speed: float | None = Field(None, gt=0, description="plate speed while pushing (downward), "
+                                "m/s")
+    push_time: float | None = Field(None, gt=0, description="pushing time t_p, s")
+    hold_time: float | None = Field(None, ge=0, description="holding time t_h, s")
+    recovery_time: float | None = Field(None, ge=0, description="recovery time t_r after "
+                                        "release, s")
+    steps: list[Step] | None = Field(None, min_length=1, description="a schedule instead of the "
+                                     "four above: move, hold, force, release, file, sine steps "
+                                     "(unilateral contact: the body leaves the plate where it "
+                                     "would pull on it and comes back when the plate meets it)")
+
+    @model_validator(mode="after")
+    def _paper_or_steps(self) -> Protocol:
+        given = [k for k in _PAPER_KEYS if getattr(self, k) is not None]
+        if self.steps is not None and given:
+            raise ValueError(f"give either steps or {', '.join(_PAPER_KEYS)}, not both (got "
+                             f"steps and {', '.join(given)})")
+        if self.steps is None and len(given) != len(_PAPER_KEYS):
+            missing = [k for k in _PAPER_KEYS if k not in given]
+            raise ValueError(f"missing {', '.join(missing)} (the paper's push-hold-release test; "
+                             "or give a list of steps)")
+        return self
+
+    @property
+    def is_schedule(self) -> bool:
+        """True for a ``steps`` schedule, False for the paper's push-hold-release shorthand."""
+        return self.steps is not None
 
 
 class Solver(_Strict):
@@ -162,7 +236,9 @@ class Solver(_Strict):
 
 
 class Experiment(_Strict):
-    force: Path | None = Field(None, description="force CSV (time_s,force_N), relative to config")
+    force: Path | None = Field(None, description="force CSV (time_s|ms, force_N|mN|gf|kgf, "
+                               "optional distance_mm|m: a texture analyser's export), relative "
+                               "to the config")
     markers: Path | None = Field(
         None, description="markers CSV (x0_m,y0_m,x_held_m,y_held_m,x_final_m,y_final_m)"
     )
@@ -278,6 +354,8 @@ def _cross_check(cfg: RunConfig, where) -> None:
             f"{center + plate.width / 2:g}] m is off the body [0, {g.width:g}] m "
             "(geometry.width); expected center within [width/2, W - width/2]"
         )
+    if p.is_schedule:
+        return  # a schedule is checked against the body when it is built (build_protocol)
     depth = p.speed * p.push_time
     if depth >= g.height:
         raise ConfigError(
@@ -390,7 +468,8 @@ def reference_markdown() -> str:
     """
     sections = [("geometry", Geometry), ("geometry.mesh", Mesh), ("material", Material),
                 ("material.branches[i]", Branch), ("material.serial", Serial),
-                ("protocol", Protocol), ("protocol.plate", Plate), ("solver", Solver),
+                ("protocol", Protocol), ("protocol.plate", Plate),
+                ("protocol.steps[i]", Step), ("protocol.steps[i].sine", Sine), ("solver", Solver),
                 ("experiment", Experiment), ("fit", Fit), ("fit.bounds", Bounds),
                 ("fit.weights", Weights)]
     out = []

@@ -9,15 +9,23 @@ Layout of a results file (float64 everywhere, a ``units`` attribute on every dat
     /mesh/triangles        (n_tri, 3)     1      node indices (int64)
     /time                  (n_steps,)     s      time of every stored plate-force sample
     /plate_force           (n_steps,)     N      plate force, positive in compression
+    /plate_position        (n_steps,)     m      plate displacement from first touch, positive
+                                                  down (NaN once the plate is taken away)
+    /contact_width         (n_steps,)     m      length of the top surface touching the plate
     /force_grid/time, /force_grid/plate_force  s, N  the force on a uniform grid (when asked)
     /output_time           (n_out,)       s      times of the stored displacements
     /displacement          (n_out, n_nodes, 2) m displacement of every node at output_time
     /shapes/initial|held|final (n_nodes, 2) m    node positions: before, end of holding, final
+    /shapes/steps/<name>   (n_nodes, 2)   m      node positions at the end of every protocol phase
+                                                  (attr end_time, s; names step1_move, … or
+                                                  push, hold, release)
     /model/E, /model/c, /model/alpha (n,) Pa, Pa·s, Pa·s  attrs: dashpot, dashpot_alpha, spring,
                                                   poisson, density (SI)
-    /protocol              attrs: speed, push_time, hold_time, recovery_time, plate_width,
-                                  plate_center (SI)
+    /protocol              attrs: kind (push-hold | schedule), plate_width, plate_center, and
+                                  for push-hold speed, push_time, hold_time, recovery_time (SI);
+                                  phase_names (JSON), phase_kinds (JSON), phase_end_times (s)
     /experiment/time, /experiment/force            s, N  (when the config gives a force file)
+    /experiment/distance                           m     (when the force file has a distance)
     /experiment/markers/initial|held|final (M, 2)  m     (when the config gives markers)
 
 A failed run never leaves a partial file: everything is written to a temporary file in the target
@@ -28,6 +36,7 @@ outputs of one command are committed together (:mod:`rheosim.io.outputs`).
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -150,6 +159,10 @@ class Results:
     attrs: dict = field(default_factory=dict)
     force_grid_time: np.ndarray | None = None
     force_grid: np.ndarray | None = None
+    plate_position: np.ndarray | None = None
+    contact_width: np.ndarray | None = None
+    phase_shapes: dict[str, np.ndarray] | None = None
+    experiment_distance: np.ndarray | None = None
 
 
 def _put(group: h5py.Group, name: str, data, units: str, description: str = "") -> None:
@@ -185,6 +198,24 @@ class DisplacementSink:
         self.ds[j] = u
 
 
+def _put_schedule(f: h5py.File, res: Results) -> None:
+    """The plate's position and contact width, the shapes at every phase end, the measured
+    distance (datasets a results file has when the run or the data gave them)."""
+    if res.plate_position is not None:
+        _put(f, "plate_position", res.plate_position, "m",
+             "plate displacement from first touch, positive down (NaN: plate taken away)")
+    if res.contact_width is not None:
+        _put(f, "contact_width", res.contact_width, "m",
+             "length of the top surface in contact with the plate")
+    ends = res.protocol.get("phase_end_times", ())
+    for (name, shape), end in zip((res.phase_shapes or {}).items(), ends, strict=False):
+        _put(f, f"shapes/steps/{name}", shape, "m", f"node positions at the end of {name}")
+        f[f"shapes/steps/{name}"].attrs["end_time"] = float(end)
+    if res.experiment_distance is not None:
+        _put(f, "experiment/distance", res.experiment_distance, "m",
+             "measured plate travel from first touch, positive down")
+
+
 def write_results_into(f: h5py.File, res: Results, config_text: str = "",
                        config_path: str = "") -> None:
     """Write a results object into an open HDF5 file (``/displacement`` unless already there)."""
@@ -216,14 +247,44 @@ def write_results_into(f: h5py.File, res: Results, config_text: str = "",
         f["model"].attrs[key] = float(m.get(key, 0.0))
     g = f.create_group("protocol")
     for key, value in res.protocol.items():
-        g.attrs[key] = value
+        g.attrs[key] = json.dumps(list(value)) if key in _JSON_ATTRS else value
     if res.experiment_time is not None:
         _put(f, "experiment/time", res.experiment_time, "s", "measured force sample times")
         _put(f, "experiment/force", res.experiment_force, "N", "measured plate force")
+    _put_schedule(f, res)
     if res.markers is not None:
         for key in ("initial", "held", "final"):
             _put(f, f"experiment/markers/{key}", res.markers[key], "m",
                  f"measured marker positions, {key} shape")
+
+
+_JSON_ATTRS = ("phase_names", "phase_kinds")
+
+
+def _protocol_attrs(group: h5py.Group) -> dict:
+    """/protocol's attributes: numbers as float, kind as str, phase lists as lists."""
+    out = {}
+    for key, value in group.attrs.items():
+        if isinstance(value, bytes):
+            value = value.decode()
+        if key in _JSON_ATTRS:
+            out[key] = json.loads(value)
+        elif key == "kind":
+            out[key] = str(value)
+        elif np.ndim(value):
+            out[key] = np.asarray(value, dtype=float)
+        else:
+            out[key] = float(value)
+    out.setdefault("kind", "push-hold")  # files written before schedules
+    return out
+
+
+def _phase_shapes(f: h5py.File) -> dict[str, np.ndarray] | None:
+    """/shapes/steps in time order (HDF5 lists names alphabetically: step10 before step2)."""
+    if "shapes/steps" not in f:
+        return None
+    items = sorted(f["shapes/steps"].items(), key=lambda kv: float(kv[1].attrs["end_time"]))
+    return {k: np.asarray(v) for k, v in items}
 
 
 def read_results(path: Path | str, displacement: bool = True) -> Results:
@@ -252,7 +313,7 @@ def read_results(path: Path | str, displacement: bool = True) -> Results:
                 held_shape=get("shapes/held"), final_shape=get("shapes/final"),
                 model={**{k: get(f"model/{k}") for k in ("E", "c", "alpha")},
                        **{k: float(v) for k, v in f["model"].attrs.items()}},
-                protocol={k: float(v) for k, v in f["protocol"].attrs.items()},
+                protocol=_protocol_attrs(f["protocol"]),
                 experiment_time=get("experiment/time") if exp and "time" in f["experiment"]
                 else None,
                 experiment_force=get("experiment/force") if exp and "force" in f["experiment"]
@@ -262,6 +323,11 @@ def read_results(path: Path | str, displacement: bool = True) -> Results:
                 attrs={k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()},
                 force_grid_time=get("force_grid/time") if "force_grid" in f else None,
                 force_grid=get("force_grid/plate_force") if "force_grid" in f else None,
+                plate_position=get("plate_position") if "plate_position" in f else None,
+                experiment_distance=get("experiment/distance")
+                if exp and "distance" in f["experiment"] else None,
+                contact_width=get("contact_width") if "contact_width" in f else None,
+                phase_shapes=_phase_shapes(f),
             )
     except (OSError, KeyError, ValueError, TypeError, AttributeError) as exc:
         why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
