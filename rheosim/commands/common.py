@@ -217,12 +217,19 @@ def protocol_attrs(loaded: LoadedConfig, protocol) -> dict:
     out = {"kind": "schedule" if p.is_schedule else "push-hold",
            "plate_width": protocol.plate_width, "plate_center": protocol.plate_center,
            "phase_names": list(protocol.phase_names),
-           "phase_kinds": [ph.kind for ph in protocol.phases],
+           "phase_kinds": [_kind(ph) for ph in protocol.phases],
            "phase_end_times": np.asarray(protocol.phase_end_times, dtype=float)}
     if not p.is_schedule:
         out.update(speed=p.speed, push_time=p.push_time, hold_time=p.hold_time,
                    recovery_time=p.recovery_time)
     return out
+
+
+def _kind(phase) -> str:
+    """A phase's kind for results and plots: move split by direction ("down", "up")."""
+    if phase.kind == "move":
+        return "down" if phase.plate_velocity > 0 else "up"
+    return phase.kind
 
 
 def model_attrs(model, material) -> dict:
@@ -250,18 +257,32 @@ def simulated_markers(res: Results) -> dict[str, np.ndarray] | None:
 
 
 def write_plots(directory: Path | str, res: Results, stem: str = "") -> list[Path]:
-    """Force, shapes and mesh PNGs of a results object into ``directory``."""
-    from rheosim.commands.plots import plot_force, plot_mesh, plot_shapes
+    """Force (a schedule: force and plate position), shapes and mesh PNGs of a results object
+    into ``directory``."""
+    from rheosim.commands.plots import plot_force, plot_mesh, plot_schedule, plot_shapes
 
     d = Path(directory)
     p = res.protocol
-    out = [
-        plot_force(d / f"{stem}force.png", res.time, res.plate_force, p["push_time"],
-                   p["hold_time"], (res.experiment_time, res.experiment_force)),
+    if p.get("kind") == "schedule":
+        force = plot_schedule(d / f"{stem}force.png", res.time, res.plate_force,
+                              res.plate_position, schedule_spans(p),
+                              (res.experiment_time, res.experiment_force,
+                               res.experiment_distance))
+    else:
+        force = plot_force(d / f"{stem}force.png", res.time, res.plate_force, p["push_time"],
+                           p["hold_time"], (res.experiment_time, res.experiment_force))
+    return [
+        force,
         plot_shapes(d / f"{stem}shapes.png", res.triangles, res.initial_shape, res.held_shape,
                     res.final_shape, res.markers, simulated_markers(res)),
         plot_mesh(d / f"{stem}mesh.png", res.nodes, res.triangles,
                   plate=(p["plate_center"] - p["plate_width"] / 2,
                          p["plate_center"] + p["plate_width"] / 2)),
     ]
-    return out
+
+
+def schedule_spans(protocol: dict) -> list[tuple[str, str, float, float]]:
+    """(name, kind, start, end) of every phase of a results file's protocol attrs."""
+    ends = [float(e) for e in protocol["phase_end_times"]]
+    return list(zip(protocol["phase_names"], protocol["phase_kinds"], [0.0, *ends[:-1]], ends,
+                    strict=True))

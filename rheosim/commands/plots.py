@@ -18,6 +18,10 @@ from rheosim.io.results import atomic_output
 _MM = 1e3  # m -> mm for display
 _STYLE = {"font.size": 10, "axes.titlesize": 11, "axes.labelsize": 10, "legend.fontsize": 9}
 PHASE_COLORS = {"push": "#fde0c5", "hold": "#d6e6f5", "recovery": "#e2f0d9"}
+#: shading of a schedule's phases by kind (move down/up, hold, creep, file or sine path, release)
+STEP_COLORS = {"down": "#fde0c5", "up": "#f5e6f7", "hold": "#d6e6f5", "force": "#fff4c2",
+               "path": "#e8e8e8", "release": "#e2f0d9"}
+STEP_LABELS = {"down": "down", "up": "up", "force": "creep"}
 
 
 def _save(fig: Figure, path: Path | str) -> Path:
@@ -169,4 +173,51 @@ def plot_mesh(path: Path | str, nodes: np.ndarray, triangles: np.ndarray,
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_title(title or f"Mesh: {len(nodes)} nodes, {len(triangles)} triangles")
+    return _save(fig, path)
+
+
+def plot_schedule(path: Path | str, time: np.ndarray, force: np.ndarray,
+                  position: np.ndarray | None, phases: Sequence[tuple[str, str, float, float]],
+                  experiment: tuple[np.ndarray | None, ...] | None = None,
+                  title: str = "Plate force and position") -> Path:
+    """A schedule's plate force (top) and plate position (bottom) vs time, steps shaded.
+
+    Parameters
+    ----------
+    time, force : simulated force, s and N; position : plate displacement, m (positive down;
+        NaN once the plate is taken away), or None.
+    phases : (name, shading kind: a key of ``STEP_COLORS``, start s, end s) per phase.
+    experiment : (time s, force N, distance m or None), measured (optional).
+    """
+    exp = tuple(experiment) + (None,) * (3 - len(experiment)) if experiment else (None,) * 3
+    fig = _new((7.2, 4.6))
+    ax_f, ax_d = fig.subplots(2, 1, sharex=True, height_ratios=[3, 2])
+    if exp[0] is not None and exp[1] is not None:
+        step = max(1, exp[0].size // 1500)
+        ax_f.plot(exp[0][::step], exp[1][::step], ".", ms=2.0, color="0.35", label="experiment")
+        if exp[2] is not None:
+            ax_d.plot(exp[0][::step], _MM * exp[2][::step], ".", ms=2.0, color="0.35")
+    ax_f.plot(time, force, "-", lw=1.4, color="#c0392b", label="FE simulation")
+    if position is not None:
+        ax_d.plot(time, _MM * position, "-", lw=1.4, color="#2471a3")
+    end = float(max(time[-1], exp[0][-1] if exp[0] is not None else 0.0))
+    ax_f.set_xlim(0, end)
+    for ax in (ax_f, ax_d):
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.grid(alpha=0.3, lw=0.5)
+        for _, kind, a, b in phases:
+            ax.axvspan(a, b, color=STEP_COLORS.get(kind, "#eeeeee"), zorder=0, lw=0)
+    lo, hi = ax_f.get_xlim()
+    for _, kind, a, b in phases:  # label only bands wide enough
+        if min(b, hi) - max(a, lo) > 0.1 * (hi - lo):
+            ax_f.text(0.5 * (max(a, lo) + min(b, hi)), 0.97, STEP_LABELS.get(kind, kind),
+                      transform=ax_f.get_xaxis_transform(), ha="center", va="top", fontsize=8,
+                      color="0.35")
+    ax_d.invert_yaxis()  # down is down: the plate's travel into the body
+    ax_f.set_ylabel("plate force F (N)")
+    ax_d.set_ylabel("plate position (mm, down)")
+    ax_d.set_xlabel("time t (s)")
+    ax_f.set_title(title)
+    handles, labels = ax_f.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), frameon=False)
     return _save(fig, path)
