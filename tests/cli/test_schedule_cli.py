@@ -239,3 +239,31 @@ def test_bad_plate_files_and_schedules(tmp_path: Path) -> None:
     err = _error(_config(tmp_path, "    - {move: -0.002, speed: 1.0e-3}\n"
                                    "    - {force: 1.0, time: 5.0}\n"), tmp_path)
     assert "step2_force" in err and "contact" in err
+
+
+def test_sine_step_steady_amplitude_and_phase_follow_the_complex_modulus(tmp_path: Path) -> None:
+    """Preload 2 mm, hold, then 10 cycles of 0.2 mm at 0.5 Hz: over the last 4 cycles the force
+    is a slow drift (the preload's relaxation, a quadratic in t here) plus
+    a_eff·|E*(ω)|·(A/H)·sin(ωτ + φ), E*(ω) = E_s + Σ E_i iωτ_i/(1 + iωτ_i), φ = arg E*.
+    Tolerances: amplitude 1e-3 relative, phase 1e-3 rad (the BDF2 error at rtol 1e-6; the
+    quadratic drift model's own error is below 1e-4 over 8 s against τ_1 = 20 s)."""
+    amp, freq, cycles = 2.0e-4, 0.5, 10
+    steps = ("    - {move: 0.002, speed: 1.0e-3}\n    - {hold: 10.0}\n"
+             f"    - {{sine: {{amplitude: {amp}, frequency: {freq}, cycles: {cycles}}}}}\n")
+    res = _simulate(_config(tmp_path, steps), tmp_path / "sine.h5")
+    t0 = 12.0
+    omega = 2 * np.pi * freq
+    window = res["time"] >= t0 + (cycles - 4) / freq
+    tt, ff = res["time"][window], res["plate_force"][window]
+    tau_ = tt - t0
+    basis = np.column_stack([np.ones_like(tt), tau_, tau_**2, np.sin(omega * tau_),
+                             np.cos(omega * tau_)])
+    coef = np.linalg.lstsq(basis, ff, rcond=None)[0]
+    amplitude = np.hypot(coef[3], coef[4])
+    phase = np.arctan2(coef[4], coef[3])
+    tau = C / E
+    e_star = E_S + np.sum(E * 1j * omega * tau / (1 + 1j * omega * tau))
+    a_eff = W * THICK / (1 - GAMMA**2)
+    assert amplitude == pytest.approx(a_eff * abs(e_star) * amp / H, rel=1e-3)
+    assert phase == pytest.approx(np.angle(e_star), abs=1e-3)
+    assert res["contact_width"][window].min() == pytest.approx(W)  # never lifts off
