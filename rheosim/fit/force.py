@@ -55,10 +55,11 @@ from rheosim.fit.force_model import (
 )
 from rheosim.fit.force_result import REACH_RTOL, ForceFit, LayerSelection
 from rheosim.fit.options import FitOptions, ForceErrors
+from rheosim.fit.schedule import DisplacementSchedule, as_schedule, check_full_contact
 from rheosim.physics.models import ParallelModel
 
-__all__ = ["FitOptions", "ForceErrors", "ForceFit", "LayerSelection", "fit_force", "force_basis",
-           "select_layers", "surrogate_force"]
+__all__ = ["FitOptions", "ForceErrors", "ForceFit", "LayerSelection", "fit_force",
+           "fit_force_schedule", "force_basis", "select_layers", "surrogate_force"]
 
 #: Largest number of samples used to compare the multi-start runs (free mode).
 STAGE_SAMPLES = 300
@@ -72,7 +73,7 @@ SUM_STEP = 1e-3
 LOG_C_RANGE = 40.0
 
 
-def _validate(time, force, g, speed, push_time, hold_time):
+def _validate(time, force, g, schedule: DisplacementSchedule):
     t = np.asarray(time, dtype=float)
     f = np.asarray(force, dtype=float)
     if t.ndim != 1 or f.shape != t.shape:
@@ -82,13 +83,21 @@ def _validate(time, force, g, speed, push_time, hold_time):
         raise DataError("time and force must be finite (found NaN or inf)")
     if t.size > 1 and np.any(np.diff(t) <= 0.0):
         raise DataError("force sample times must be strictly increasing")
-    for name, v in (("g", g), ("speed", speed), ("push_time", push_time)):
+    if not np.isfinite(g) or g <= 0.0:
+        raise FitError(f"g must be a positive finite number, got {g!r}")
+    keep = (t >= 0.0) & (t <= schedule.end * (1.0 + 1e-12))
+    return t[keep], f[keep]
+
+
+def _push_hold_schedule(protocol: Protocol) -> DisplacementSchedule:
+    protocol.require_push_hold("the force fit")
+    speed, push_time, hold_time = protocol.speed, protocol.push_time, protocol.hold_time
+    for name, v in (("speed", speed), ("push_time", push_time)):
         if not np.isfinite(v) or v <= 0.0:
             raise FitError(f"{name} must be a positive finite number, got {v!r}")
     if not np.isfinite(hold_time) or hold_time < 0.0:
         raise FitError(f"hold_time must be >= 0 s, got {hold_time!r}")
-    keep = (t >= 0.0) & (t <= push_time + hold_time * (1.0 + 1e-12))
-    return t[keep], f[keep]
+    return DisplacementSchedule.ramp_hold(speed, push_time, hold_time)
 
 
 def fit_force(
@@ -102,6 +111,9 @@ def fit_force(
     errors: ForceErrors = ForceErrors(),
 ) -> ForceFit:
     """Fit n Maxwell layers (and optionally a parallel dashpot) to a measured plate force (Eq. 33).
+
+    The paper's push-hold case of :func:`fit_force_schedule` (the same code path, the schedule
+    d = V t then held; Eqs. 31-32), plus the shape fit's mesh check and uncertainties.
 
     Parameters
     ----------
@@ -132,11 +144,73 @@ def fit_force(
     space, t quantile q: [θ e^{−q se/θ}, θ e^{q se/θ}]), correlations, AIC/BIC.
     """
     t0 = _time.perf_counter()
-    protocol.require_push_hold("the force fit")
-    t, y = _validate(time, force, g, protocol.speed, protocol.push_time, protocol.hold_time)
+    schedule = _push_hold_schedule(protocol)
+    fit, prob = _fit_schedule(time, force, g, schedule, options, viscosity_sum, errors, t0)
+    fit = replace(fit, speed=float(protocol.speed), push_time=float(protocol.push_time),
+                  hold_time=float(protocol.hold_time))
+    return _with_shape_check(fit, prob, g, shape, errors.g_mesh_se)
+
+
+def fit_force_schedule(
+    time: np.ndarray,
+    force: np.ndarray,
+    g: float,
+    schedule: DisplacementSchedule | Protocol,
+    options: FitOptions = FitOptions(),
+    viscosity_sum: float | None = None,
+    errors: ForceErrors = ForceErrors(),
+    allow_lift_off: bool = False,
+) -> ForceFit:
+    """The analytic route for any displacement-controlled schedule: F(t) = g · σ_1D(d(t)).
+
+    The same variable projection, multi-start, bounds and statistics as :func:`fit_force` (which
+    is the push-hold case of this function), with the basis columns g c_i φ_i(t), φ_i the exact
+    convolution of ḋ with e^{−r_i(t−s)} (:func:`rheosim.fit.force_model.schedule_basis`), and
+    g c_d ḋ(t) for a parallel dashpot.
+
+    Parameters
+    ----------
+    time, force : (N,) sample times in s and plate force in N; samples with 0 ≤ t ≤ the last
+        knot are used.
+    g : plate-force factor at the fitted Poisson ratio, m.
+    schedule : a :class:`~rheosim.fit.schedule.DisplacementSchedule` (plate displacement d(t),
+        m, positive down), or a Protocol (through ``schedule_from_protocol``: ProtocolError for
+        a force-controlled phase).
+    options, viscosity_sum, errors : as :func:`fit_force` (``errors.g_mesh_se`` included).
+    allow_lift_off : the analytic route holds only while the whole plate is in contact. After
+        the fit, :func:`~rheosim.fit.schedule.check_full_contact` checks that the fitted model's
+        1D stress is never tensile over the schedule; if it is, FitError (use the FE-in-the-loop
+        route, ``rheosim.fit.fe_loop``) unless ``allow_lift_off`` (then a warning in the fit).
+
+    Returns
+    -------
+    ForceFit with ``route`` = "analytic", ``schedule`` and ``contact`` (the check) set; ``speed``
+    is the schedule's reference speed, ``push_time``/``hold_time`` its moving/resting time.
+    """
+    t0 = _time.perf_counter()
+    sched = as_schedule(schedule)
+    fit, prob = _fit_schedule(time, force, g, sched, options, viscosity_sum, errors, t0)
+    contact = check_full_contact(fit.model, sched, prob.t)
+    fit = replace(fit, contact=contact)
+    if not contact.full_contact:
+        msg = (f"the analytic force route does not apply: for the fitted model {contact.reason}; "
+               "fit with the FE in the loop (rheosim.fit.fe_loop.fit_force_fe)")
+        if not allow_lift_off:
+            raise FitError(msg)
+        fit = replace(fit, warnings=fit.warnings + (msg,))
+    if errors.g_mesh_se > 0.0:
+        fit = with_mesh_uncertainty(fit, float(errors.g_mesh_se) / float(g))
+    return fit
+
+
+def _fit_schedule(time, force, g, schedule: DisplacementSchedule, options: FitOptions,
+                  viscosity_sum, errors: ForceErrors, t0: float) -> tuple[ForceFit, ForceProblem]:
+    """The one code path of the analytic force fits: (ForceFit, its ForceProblem)."""
+    t, y = _validate(time, force, g, schedule)
     n = _check_options(t, options, viscosity_sum, errors)
     scale = float(np.max(np.abs(y))) or 1.0
-    prob = ForceProblem(t, y, float(g) * float(protocol.speed), float(protocol.push_time), n,
+    v_ref = schedule.reference_speed
+    prob = ForceProblem(t, y, float(g) * v_ref, schedule.scaled(1.0 / v_ref), n,
                         bool(options.dashpot),
                         None if viscosity_sum is None else float(viscosity_sum), scale)
     lo, hi = rate_bounds(t, options.bounds)
@@ -168,9 +242,9 @@ def fit_force(
         n_eval += ne
     sum_rel_se = (0.0 if prob.fixed_sum is None
                   else float(errors.viscosity_sum_se) / prob.fixed_sum)
-    fit = _finish(prob, x_best, (costs, reached, n_eval, t0), protocol, g,
+    fit = _finish(prob, x_best, (costs, reached, n_eval, t0), (g, schedule),
                   (float(errors.g_se) / float(g), sum_sens, sum_rel_se))
-    return _with_shape_check(fit, prob, g, shape, errors.g_mesh_se)
+    return fit, prob
 
 
 def _check_options(t: np.ndarray, options: FitOptions, viscosity_sum, errors: ForceErrors) -> int:
@@ -314,13 +388,16 @@ def _natural_values(prob: ForceProblem, log_rates: np.ndarray, c: np.ndarray) ->
     return np.concatenate([c_l * rates[order], c_l, c[prob.n :]])
 
 
-def _finish(prob: ForceProblem, x, run: tuple, protocol: Protocol, g: float,
+def _finish(prob: ForceProblem, x, run: tuple, meta: tuple,
             extra: tuple = (0.0, None, 0.0)) -> ForceFit:
     """The ForceFit of the optimum x. run = (start costs, n reached, n_eval, start time);
-    extra = (relative SE of g, ∂log θ̂/∂log Σc or None, relative SE of Σc)."""
+    meta = (g in m, the DisplacementSchedule); extra = (relative SE of g, ∂log θ̂/∂log Σc or
+    None, relative SE of Σc)."""
     costs, reached, n_eval, t0 = run
+    g, schedule = meta
     g_rel_se, sum_sens, sum_rel_se = extra
-    push_time, hold_time, speed = protocol.push_time, protocol.hold_time, protocol.speed
+    push_time, hold_time = schedule.moving_time, schedule.resting_time
+    speed = schedule.reference_speed
     n = prob.n
     rates = prob.rates(x[:n])
     c = prob.coefficients(x)
@@ -378,6 +455,7 @@ def _finish(prob: ForceProblem, x, run: tuple, protocol: Protocol, g: float,
         n_starts=len(costs), n_reached_best=int(reached), start_costs=np.asarray(costs),
         n_evaluations=int(n_eval), wall_time=_time.perf_counter() - t0,
         viscosity_sum_se=float(sum_rel_se * prob.fixed_sum) if prob.fixed_sum else 0.0,
+        route="analytic", schedule=schedule,
     )
 
 

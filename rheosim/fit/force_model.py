@@ -14,8 +14,10 @@ import numpy as np
 from scipy.optimize import nnls
 
 from rheosim.errors import FitError
+from rheosim.fit.schedule import DisplacementSchedule
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import ramp_hold_stress
+from rheosim.physics.response import branch_response_unchecked
 
 #: Default clip of log variables before exp(): e^700 is still a finite double.
 LOG_LIMIT = 700.0
@@ -25,6 +27,9 @@ def force_basis(
     t: np.ndarray, rates: np.ndarray, push_time: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per-branch force shapes φ_i(t) of Eqs. 31-32 and their derivatives ∂φ_i/∂log r_i.
+
+    The unit-speed ramp-hold case of :func:`schedule_basis` (push 1 m/s for t_p, then hold):
+    φ = 1 − e^{−rt} while pushing, (1 − e^{−r t_p}) e^{−r (t − t_p)} after.
 
     Parameters
     ----------
@@ -36,25 +41,22 @@ def force_basis(
     -------
     phi, dphi : (N, n) arrays, dimensionless.
     """
-    t = np.asarray(t, dtype=float)
-    r = np.asarray(rates, dtype=float)[None, :]
     tp = float(push_time)
-    k = int(np.searchsorted(t, tp, side="right"))  # samples [0, k) are in the push phase
-    tpush = t[:k, None]
-    th = t[k:, None] - tp
-    phi = np.empty((t.size, r.size))
-    dphi = np.empty_like(phi)
-    # Push (Eq. 31): φ = 1 − e^{−rt}, r ∂φ/∂r = r t e^{−rt}; expm1 keeps accuracy for r t ≪ 1.
-    one_minus = -np.expm1(-r * tpush)
-    phi[:k] = one_minus
-    dphi[:k] = r * tpush * (1.0 - one_minus)
-    # Hold (Eq. 32): φ = a e^{−r t_h'}, a = 1 − e^{−r t_p};
-    # r ∂φ/∂r = r (t_p e^{−r t_p} − t_h' a) e^{−r t_h'}.
-    a = -np.expm1(-r * tp)
-    decay = np.exp(-r * th)
-    phi[k:] = a * decay
-    dphi[k:] = (r * tp * (1.0 - a) - r * th * a) * decay
-    return phi, dphi
+    return schedule_basis(t, rates, DisplacementSchedule(np.array([0.0, tp]), np.array([0.0, tp])))
+
+
+def schedule_basis(t: np.ndarray, rates: np.ndarray, schedule: DisplacementSchedule
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-branch force shapes φ_i(t) = r_i ∫_0^t ḋ(s) e^{−r_i (t−s)} ds for a piecewise-linear
+    d(t) (the schedule; exact, ``physics.response.maxwell_branch_response``) and r_i ∂φ_i/∂r_i.
+
+    A branch with viscous modulus c_i contributes g c_i φ_i(t) to the plate force. Units: those
+    of d per s (dimensionless for a schedule scaled to unit reference speed). Shapes (N, n).
+    """
+    return branch_response_unchecked(np.asarray(t, dtype=float), schedule.time,
+                                     schedule.displacement,
+                                     np.atleast_1d(np.asarray(rates, dtype=float)),
+                                     derivative=True)
 
 
 def surrogate_force(
@@ -74,10 +76,17 @@ def surrogate_force(
 
 @dataclass(frozen=True)
 class ForceProblem:
+    """The scaled least-squares problem of the force fit for one displacement schedule.
+
+    ``schedule``: the plate displacement scaled to unit reference speed (d/V_ref, in s), so that
+    ``gs`` = g·V_ref; a number is taken as t_p of the unit-speed push-hold (Eqs. 31-32). Basis
+    columns: the branches' φ_i (:func:`schedule_basis`), then the parallel dashpot's ḋ/V_ref.
+    """
+
     t: np.ndarray
     y: np.ndarray
     gs: float
-    push_time: float
+    schedule: DisplacementSchedule | float
     n: int
     dashpot: bool
     fixed_sum: float | None
@@ -88,6 +97,12 @@ class ForceProblem:
     log_rate_bounds: tuple[float, float] = (-LOG_LIMIT, LOG_LIMIT)
     log_c_bounds: tuple[float, float] = (-LOG_LIMIT, LOG_LIMIT)
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.schedule, DisplacementSchedule):
+            tp = float(self.schedule)
+            object.__setattr__(self, "schedule", DisplacementSchedule(np.array([0.0, tp]),
+                                                                      np.array([0.0, tp])))
+
     @property
     def m(self) -> int:
         return self.n + int(self.dashpot)
@@ -97,10 +112,9 @@ class ForceProblem:
         return np.exp(np.clip(log_rates, *self.log_rate_bounds))
 
     def design(self, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        phi, dphi = force_basis(self.t, rates, self.push_time)
+        phi, dphi = schedule_basis(self.t, rates, self.schedule)
         if self.dashpot:
-            push = (self.t > 0.0) & (self.t <= self.push_time)
-            phi = np.column_stack([phi, push.astype(float)])
+            phi = np.column_stack([phi, self.schedule.rate_at(self.t)])
         return phi, dphi
 
     def coefficients(self, x: np.ndarray) -> np.ndarray:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rheosim.fit.force_model import surrogate_force
+from rheosim.fit.schedule import ContactCheck, DisplacementSchedule, schedule_force
 from rheosim.physics.models import ParallelModel
 
 __all__ = ["ForceFit", "LayerSelection"]
@@ -34,6 +35,9 @@ class ForceFit:
     ``viscosity_sum_shape``: the shape fit's Σc when fit-force iterated the finite-time
     correction to ``viscosity_sum``. ``g_mesh_change``, ``mesh_systematic_rel``, ``warnings``:
     the mesh check of the shape fit (``rheosim.fit.shape``), None/empty without one.
+    ``route``: "analytic" (g · σ_1D over ``schedule``, the plate displacement history; for
+    push-hold d = V t then held); ``contact``: the full-contact check of the fitted model over
+    the schedule (``rheosim.fit.schedule.check_full_contact``), set by ``fit_force_schedule``.
     """
 
     model: ParallelModel
@@ -67,10 +71,16 @@ class ForceFit:
     mesh_systematic_rel: float | None = None
     warnings: tuple[str, ...] = ()
     mesh_rel_se: float = 0.0
+    route: str = "analytic"
+    schedule: DisplacementSchedule | None = None
+    contact: ContactCheck | None = None
 
     def predict(self, t: np.ndarray) -> np.ndarray:
-        """Fitted plate force in N at times ``t`` (s, ≤ t_p + t_h)."""
-        return surrogate_force(self.model, t, self.g, self.speed, self.push_time)
+        """Fitted plate force in N at times ``t`` (s, within the schedule: ≤ t_p + t_h for
+        push-hold), g σ_1D(d(t)) over the fit's schedule (push-hold: Eqs. 31-32)."""
+        if self.schedule is None:
+            return surrogate_force(self.model, t, self.g, self.speed, self.push_time)
+        return schedule_force(self.model, t, self.g, self.schedule)
 
     def to_dict(self) -> dict:
         """Plain floats/lists for YAML output."""
@@ -123,6 +133,9 @@ class ForceFit:
             "speed_m_per_s": float(self.speed),
             "push_time_s": float(self.push_time),
             "hold_time_s": float(self.hold_time),
+            "route": self.route,
+            "schedule": None if self.schedule is None else self.schedule.to_dict(),
+            "contact": None if self.contact is None else self.contact.to_dict(),
         }
 
 

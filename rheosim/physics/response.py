@@ -53,6 +53,63 @@ def _history(t, values, name: str) -> tuple[np.ndarray, np.ndarray]:
     return t, v
 
 
+def maxwell_branch_response(t, knot_time, knot_strain, rates, initial=None,
+                            derivative: bool = False):
+    """Unit-viscosity Maxwell branch stresses s_i(t) for a piecewise-linear strain, exact.
+
+    A Maxwell branch (E_i, c_i) has σ_i = c_i s_i with ṡ_i + r_i s_i = r_i ε̇ (r_i = E_i/c_i), so
+        s_i(t) = s_i(τ_0) e^{−r_i (t−τ_0)} + r_i ∫_{τ_0}^t ε̇(u) e^{−r_i (t−u)} du.
+    For ε linear between knots τ_k (rate q_k) this is, for τ_k < t <= τ_{k+1},
+        s_i(t) = s_i(τ_k) e^{−x} + q_k (1 − e^{−x}),   x = r_i (t − τ_k),
+    and r ∂s/∂r = (r ∂s/∂r)(τ_k) e^{−x} + (q_k − s_i(τ_k)) x e^{−x}. This is the one home of the
+    formula: :func:`stress_response` and the force fits' basis (``rheosim.fit.force_model``)
+    both use it. After the last knot the strain is held (q = 0).
+
+    Parameters
+    ----------
+    t : (N,) evaluation times in s, >= τ_0, any order.
+    knot_time : (K,) knot times τ_k in s, strictly increasing.
+    knot_strain : (K,) strain at the knots (any unit u; s then has units u/s).
+    rates : (n,) relaxation rates r_i in 1/s.
+    initial : (n,) s_i(τ_0) (default 0: at rest; a step ε(τ_0) ≠ 0 is the caller's, see
+        :func:`stress_response`).
+    derivative : also return r_i ∂s_i/∂r_i (the initial value held fixed).
+
+    Returns
+    -------
+    s : (N, n); and ds : (N, n) when ``derivative``.
+    """
+    tk, ek = _history(knot_time, knot_strain, "knot strain")
+    return branch_response_unchecked(np.asarray(t, dtype=float), tk, ek,
+                                     np.atleast_1d(np.asarray(rates, dtype=float)), initial,
+                                     derivative)
+
+
+def branch_response_unchecked(t, tk, ek, r, initial=None, derivative=False):
+    """:func:`maxwell_branch_response` without the input checks (float arrays, knots already
+    validated), for the fits' inner loops."""
+    q = np.diff(ek) / np.diff(tk)
+    s_k = np.empty((tk.size, r.size))
+    d_k = np.zeros_like(s_k)
+    s_k[0] = 0.0 if initial is None else np.asarray(initial, dtype=float)
+    for k in range(tk.size - 1):
+        x = r * (tk[k + 1] - tk[k])
+        em1 = np.expm1(-x)                              # e^{−x} − 1, accurate for small x
+        s_k[k + 1] = s_k[k] * (1.0 + em1) - q[k] * em1
+        if derivative:
+            d_k[k + 1] = (d_k[k] + (q[k] - s_k[k]) * x) * (1.0 + em1)
+    seg = np.searchsorted(tk, t, side="left") - 1    # τ_seg < t <= τ_seg+1
+    np.clip(seg, 0, tk.size - 1, out=seg)
+    qs = np.append(q, 0.0)[seg][:, None]             # held after the last knot
+    x = r * (t - tk[seg])[:, None]
+    em1 = np.expm1(-x)                               # e^{−x} − 1
+    ss = s_k[seg]
+    s = ss * (1.0 + em1) - qs * em1
+    if not derivative:
+        return s
+    return s, (d_k[seg] + (qs - ss) * x) * (1.0 + em1)
+
+
 def stress_response(model: ParallelModel | SerialModel, t, strain,
                     switch_time: float | None = None) -> np.ndarray:
     """Stress σ(t_k) for a piecewise-linear strain history (exact; conventions in module doc).
@@ -83,15 +140,21 @@ def stress_response(model: ParallelModel | SerialModel, t, strain,
     load, unload = pm.loading(), pm.unloading()
     E = np.asarray(pm.E)
     c_load, c_unl = np.asarray(load.c), np.asarray(unload.c)
-    dt = np.diff(t)
-    q = np.diff(eps) / dt if len(t) > 1 else np.zeros(0)
+    q = np.diff(eps) / np.diff(t) if len(t) > 1 else np.zeros(0)
     after = t[1:] > ts                              # interval k lies after the switch
+    # Branch stresses σ_i = c_i s_i (maxwell_branch_response); at t_0 a step E_i ε(t_0).
+    k_sw = int(np.searchsorted(t, ts, side="right"))  # samples [0, k_sw) at or before the switch
     sigma_b = np.empty((len(t), len(E)))
-    sigma_b[0] = E * eps[0]
-    for k in range(len(dt)):
-        c = c_unl if after[k] else c_load
-        decay = np.expm1(-E / c * dt[k])            # e^{−rΔt} − 1, accurate for small rΔt
-        sigma_b[k + 1] = sigma_b[k] * (1.0 + decay) - c * q[k] * decay
+    if len(E) and k_sw == 0:                       # the whole history after the switch
+        sigma_b[:] = c_unl * maxwell_branch_response(t, t, eps, E / c_unl,
+                                                     initial=E / c_unl * eps[0])
+    elif len(E):
+        sigma_b[:k_sw] = c_load * maxwell_branch_response(
+            t[:k_sw], t[:k_sw], eps[:k_sw], E / c_load, initial=E / c_load * eps[0])
+        if k_sw < len(t):                          # after the switch: c − α from σ_i(t_s)
+            j = k_sw - 1
+            sigma_b[k_sw:] = c_unl * maxwell_branch_response(
+                t[k_sw:], t[j:], eps[j:], E / c_unl, initial=sigma_b[j] / c_unl)
     cd = np.where(after, unload.dashpot, load.dashpot)
     dash = np.concatenate((cd[:1] * q[:1], cd * q)) if len(q) else np.zeros(1)
     sigma = sigma_b.sum(axis=1) + dash + pm.spring * eps
