@@ -158,6 +158,10 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     check_output_file(output, "--output", input_files(loaded, shape_fit))
     check_mesh_size(loaded, None, steps=request.selfcheck)
     check_shape_fit_experiment(loaded, shape_fit)
+    if loaded.config.protocol.is_schedule:  # any plate schedule: its own routes
+        from rheosim.commands.fit_force_schedule import run_schedule_fit
+
+        return run_schedule_fit(loaded, output, shape_fit, request, progress)
     run = _force_run(loaded, shape_fit, request)
     cfg = loaded.config
     fit: dict = {**fit_header(loaded, "force"), "mode": run.mode, "poisson": float(run.gamma),

@@ -164,14 +164,17 @@ class OneDForward:
 @dataclass(frozen=True)
 class LoopOptions:
     """Options of :func:`fit_force_fe`: LM iterations, forward-difference step in log θ,
-    convergence tolerances (relative cost decrease, max |Δlog θ|), processes for the Jacobian
-    (1 = in this process; 2 pays when a forward run takes ≳ 0.1 s)."""
+    convergence tolerances (relative cost decrease, max |Δlog θ|, and ``step_sigma``: a step
+    smaller than this fraction of every parameter's standard error ends the fit; 0 turns it
+    off), processes for the Jacobian (1 = in this process; 2 pays when a forward run takes
+    ≳ 0.1 s and two cores are free)."""
 
     max_iter: int = 30
     fd_step: float = 1e-3
     ftol: float = 1e-8
     xtol: float = 1e-5
     workers: int = 1
+    step_sigma: float = 0.05
 
 
 @dataclass(frozen=True, eq=False)
@@ -359,13 +362,25 @@ def _levenberg_marquardt(ev: _Evaluator, x, lo, hi, options: LoopOptions):
         if not accepted:
             converged = True  # no descent step left: a (numerical) minimum
             break
-        small = cost - cn <= options.ftol * cost or np.max(np.abs(xn - x)) <= options.xtol
+        small = (cost - cn <= options.ftol * cost or np.max(np.abs(xn - x)) <= options.xtol
+                 or _insignificant(xn - x, J, cn, options.step_sigma))
         x, r, cost, mu = xn, rn, cn, max(mu / 10.0, 1e-12)
         J = ev.jacobian(x, r)
         if small:
             converged = True
             break
     return x, r, J, it, converged
+
+
+def _insignificant(step: np.ndarray, J: np.ndarray, cost: float, step_sigma: float) -> bool:
+    """True if the accepted step moved every log-parameter by less than ``step_sigma`` of its
+    standard error (from J at the previous point): further iterations would change the fit by
+    much less than its own uncertainty. Unidentifiable parameters (huge SEs) then no longer
+    keep the loop (and its FE runs) going; each FE run costs ~1 s on a 40 × 20 mesh."""
+    if step_sigma <= 0.0:
+        return False
+    se = np.sqrt(np.clip(np.diag(stats.covariance_log(J, cost)), 0.0, None))
+    return bool(np.all(np.abs(step) <= step_sigma * np.maximum(se, 1e-300)))
 
 
 def _result(layout: _Layout, x, r, J, run: tuple) -> LoopFit:
