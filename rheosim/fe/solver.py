@@ -520,14 +520,13 @@ class _ContactRun:
         self.state = np.zeros((self.n_blocks, n_dof))
         self.mask = np.zeros(self.cand.n, dtype=bool)  # candidates in contact
         self.x_target = np.zeros(self.cand.n)  # stuck u_x of the contact nodes, m
-        self.r_contact = np.zeros(0)  # their reactions at the last point, N
         self.d = 0.0  # plate displacement, m
         self.watch = ContactWatch(self.cand, mesh.height)
         self.phase = protocol.phases[0]
         self.seg = None  # (integrator, mask, ordering) of the running segment
-        first = protocol.phases[0]
-        if not protocol.unilateral and first.plate_attached:
+        if protocol.phases[0].plate_attached:  # the plate starts just touching the top
             self.mask[:] = True
+        self.r_contact = np.zeros(int(self.mask.sum()))  # their reactions at the last point, N
         self.rec.position, self.rec.width = [0.0], [self.cand.width(self.mask)]
         self.rec.tension, self.rec.penetration = [0.0], [0.0]
         self.rec.phase_u = []
@@ -648,6 +647,9 @@ class _ContactRun:
         """Restart state at a contact event: dense output at t*, the new contact set."""
         integ, mask, order = self.seg
         y, d, r = integ.at(ev.time)
+        ind = self.watch.indicators(mask, y[0], order.inv, d, r)
+        self.watch.worst = (float(ind[mask].min()) if mask.any() else 0.0,
+                            float(-ind[~mask].min()) if (~mask).any() else 0.0)
         if ev.time > self.rec.time[-1] * (1 + 1e-14) + 1e-300:
             self._record(integ, self.rec.time[-1], ev.time, float(r.sum()), d)
         self.state = y[:, order.inv]
