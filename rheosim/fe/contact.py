@@ -20,7 +20,7 @@ the reactions of the contact nodes and the gaps of the others are checked; a rea
 −tol_r (tensile) or a gap below −tol_g (penetration) is an event: its time t* is located by the
 linear zero of that quantity between the last two accepted points (O(h²) in time), the state at
 t* is the BDF2 dense output (the quadratic through the last points, which all have the old
-set), the nodes crossing first (within 1e-6 of the step) change set, and the integration
+set; t* is then refined to the zero of that node's indicator on it, regula falsi), the nodes crossing first (within 1e-4 of the step) change set, and the integration
 restarts at t* like a phase start (extrapolated backward-Euler start steps, where velocities
 jump). If the new set is itself violated at once (the active-set iteration at one time), the set
 is changed again at the same time; more than ``4·n + 8`` such changes in a row (n candidates)
@@ -57,7 +57,7 @@ CONTACT_RTOL = 1e-6
 #: contact sets whose orderings and factorizations are kept (LRU)
 CACHE_SETS = 6
 #: nodes crossing within this fraction of the step of the first one change set together
-EVENT_WINDOW = 1e-6
+EVENT_WINDOW = 1e-4
 
 
 @dataclass(frozen=True)
@@ -113,11 +113,35 @@ class Candidates:
 
 class ContactEvent(Exception):  # noqa: N818 (a control-flow signal, not an error)
     """Raised from the step callback: the contact set changes at ``time`` (s) for the candidates
-    in ``switch`` (bool mask)."""
+    in ``switch`` (bool mask). ``bracket`` = (t_prev, t_new, indicator at t_prev, index of the
+    first crossing candidate) for refining the time (:func:`refine_event`)."""
 
-    def __init__(self, time: float, switch: np.ndarray) -> None:
+    def __init__(self, time: float, switch: np.ndarray, bracket: tuple) -> None:
         super().__init__(time)
-        self.time, self.switch = time, switch
+        self.time, self.switch, self.bracket = time, switch, bracket
+
+
+def refine_event(ev: ContactEvent, indicator: Callable[[float], float],
+                 iterations: int = 4) -> float:
+    """The event time as the zero of the first crossing candidate's indicator on the dense
+    output (Illinois regula falsi from the linear zero, a few iterations), s."""
+    a, b, fa, _ = ev.bracket
+    t = ev.time
+    if not a < t < b:
+        return t
+    fb = indicator(b)
+    for _ in range(iterations):
+        ft = indicator(t)
+        if ft == 0.0 or not np.isfinite(ft):
+            break
+        if (ft > 0) == (fa > 0):
+            a, fa, fb = t, ft, fb * 0.5
+        else:
+            b, fb, fa = t, ft, fa * 0.5
+        if fa == fb:
+            break
+        t = a + (b - a) * fa / (fa - fb)
+    return float(min(max(t, ev.bracket[0]), ev.bracket[1]))
 
 
 class ContactKernel(StepKernel):
@@ -340,6 +364,8 @@ class ContactWatch:
         prev = np.maximum(self.prev, 0.0)
         phi = np.ones(self.cand.n)
         phi[viol] = np.clip(prev[viol] / (prev[viol] - ind[viol]), 0.0, 1.0)
-        first = float(phi.min())
+        k = int(np.argmin(phi))
+        first = float(phi[k])
         switch = viol & (phi <= first + EVENT_WINDOW)
-        raise ContactEvent(t_prev + first * (t_new - t_prev), switch)
+        raise ContactEvent(t_prev + first * (t_new - t_prev), switch,
+                           (t_prev, t_new, float(prev[k]), k))

@@ -41,6 +41,7 @@ from rheosim.fe.contact import (
     ContactWatch,
     PlateMotion,
     SegmentIntegrator,
+    refine_event,
 )
 from rheosim.fe.integrate import (
     DEFAULT_ATOL,
@@ -646,8 +647,14 @@ class _ContactRun:
     def _event(self, ev: ContactEvent) -> None:
         """Restart state at a contact event: dense output at t*, the new contact set."""
         integ, mask, order = self.seg
-        y, d, r = integ.at(ev.time)
-        ind = self.watch.indicators(mask, y[0], order.inv, d, r)
+
+        def at(t):
+            y, d, r = integ.at(t)
+            return y, d, r, self.watch.indicators(mask, y[0], order.inv, d, r)
+
+        if ev.bracket[0] > integ.t0:  # not at the segment start: the indicator's dense zero
+            ev.time = refine_event(ev, lambda t: at(t)[3][ev.bracket[3]])
+        y, d, r, ind = at(ev.time)
         self.watch.worst = (float(ind[mask].min()) if mask.any() else 0.0,
                             float(-ind[~mask].min()) if (~mask).any() else 0.0)
         if ev.time > self.rec.time[-1] * (1 + 1e-14) + 1e-300:
