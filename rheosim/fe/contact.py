@@ -55,7 +55,7 @@ from rheosim.fe.stepping import Ordering, PhaseSystem, StepKernel, SystemLadder,
 #: relative tolerance of the contact conditions (tensile reaction, penetration)
 CONTACT_RTOL = 1e-6
 #: contact sets whose orderings and factorizations are kept (LRU)
-CACHE_SETS = 6
+CACHE_SETS = 4
 #: nodes crossing within this fraction of the step of the first one change set together
 EVENT_WINDOW = 1e-4
 
