@@ -17,15 +17,23 @@ need no constant speed, and a node that makes contact is put on the plate exactl
 
 Active set and events. The contact set is constant between events. After every accepted step
 the reactions of the contact nodes and the gaps of the others are checked; a reaction below
-−tol_r (tensile) or a gap below −tol_g (penetration) is an event: its time t* is located by the
-linear zero of that quantity between the last two accepted points (O(h²) in time), the state at
-t* is the BDF2 dense output (the quadratic through the last points, which all have the old
-set; t* is then refined to the zero of that node's indicator on it, regula falsi), the nodes crossing first (within 1e-4 of the step) change set, and the integration
-restarts at t* like a phase start (extrapolated backward-Euler start steps, where velocities
-jump). If the new set is itself violated at once (the active-set iteration at one time), the set
-is changed again at the same time; more than ``4·n + 8`` such changes in a row (n candidates)
-raise a ProtocolError (a cycling set). Tolerances: tol_r = CONTACT_RTOL × the largest nodal
-reaction so far, tol_g = CONTACT_RTOL × max(largest |d| so far, 10⁻³ H).
+−tol_r (tensile) or a gap below −tol_g (penetration) is an event. Its time t* is first the
+linear zero of that quantity between the last two accepted points, then refined (regula falsi)
+to the zero of the first crossing node's indicator on the BDF2 dense output (the quadratic
+through the last points, which all have the old set); the state at t* is that dense output.
+The nodes crossing first (within EVENT_WINDOW of the step) change set, and the integration
+restarts at t* like a phase start (extrapolated backward-Euler start steps, made for velocity
+jumps). If the new set is itself violated at once (the active-set iteration at one time), the
+set is changed again at the same time; more than ``4·n + 8`` such changes in a row (n
+candidates) raise a ProtocolError (a cycling set). Tolerances: tol_r = CONTACT_RTOL × the
+largest nodal reaction so far, tol_g = CONTACT_RTOL × max(largest |d| so far, 10⁻³ H).
+
+Time-step convergence: with events located this way the force and the event times converge at
+second order in the step (tests/fe/test_schedule.py).
+
+With one Poisson's ratio for all layers (this engine's model) the quasi-static fields of a fixed
+contact set are one pattern times a scalar history, so a set that starts complete (the plate
+starts touching) lifts off and re-contacts all at once; partial sets arise from inertia only.
 
 Factorizations: a contact set fixes the constrained dofs, hence the dof ordering and the step
 systems; both are cached per (contact set, viscosity set) in a small LRU (CACHE_SETS entries),
