@@ -144,7 +144,7 @@ def test_lift_off_recovery_and_re_contact_match_the_1d_model(tmp_path: Path) -> 
     err = np.abs(res["plate_force"] - ref)
     assert err.max() < 1e-3 * peak, (err.max() / peak, res["time"][np.argmax(err)])
     # lift-off: the force is 0 (no tension) and the contact width 0 where the 1D body is free
-    free = ref == 0.0
+    free = (ref == 0.0) & (res["time"] > 0.0)  # at t = 0 the plate touches, with no force
     assert free.sum() > 20
     assert np.all(res["plate_force"] >= -1e-3 * peak)
     assert np.all(res["contact_width"][free & (np.abs(res["plate_force"]) < 1e-9)] == 0.0)
