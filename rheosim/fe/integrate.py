@@ -376,6 +376,10 @@ class PhaseIntegrator:
         while self.slot_time[pts[-1]] < self.t0 + D:
             t_n = self.slot_time[pts[-1]]
             done = (t_n - self.t0) / D
+            while done + h / D > 1.0 + 1e-12:
+                # never past the phase end: after start steps that grew (a stiff transient)
+                # the time done can be an odd multiple of the step; halving stays on the ladder
+                h *= 0.5
             force = self.bdf2_step(h)
             new = self.slots[self.spare]
             np.dot(self._weights(t_n + h), flat_rows, out=predicted.reshape(-1))
