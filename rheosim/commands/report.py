@@ -15,6 +15,12 @@ import numpy as np
 
 from rheosim import __version__
 from rheosim.commands.common import PLOT_NAMES, Summary, write_plots
+from rheosim.commands.report_schedule import (
+    is_schedule_fit,
+    schedule_fit_keys,
+    schedule_fit_section,
+    texture_section,
+)
 from rheosim.errors import ConfigError
 from rheosim.io.config import load_fit_file
 from rheosim.io.outputs import OutputSet
@@ -71,6 +77,8 @@ def _check_fit_keys(path: Path, fit: dict) -> None:
     if kind == "force" and fit.get("mode") in ("dual", "joint"):
         need.append((fit["mode"],))
     need += [(kind, key) for key in _FIT_KEYS[kind]]
+    if is_schedule_fit(fit):
+        need = schedule_fit_keys(fit)
     for keys in need:
         node = fit
         for k in keys:
@@ -389,7 +397,8 @@ def _write_report(results, res, loaded, out: Path, folder: Path, notes: list[str
                   staging: OutputSet) -> Summary:
     plots = [out / p.name for p in write_plots(folder, res)]
     shape_fits = [f for f in loaded if f[1]["kind"] == "shape"]
-    force_fits = [f for f in loaded if f[1]["kind"] == "force"]
+    schedule_fits = [f for f in loaded if is_schedule_fit(f[1])]
+    force_fits = [f for f in loaded if f[1]["kind"] == "force" and not is_schedule_fit(f[1])]
     linear = [f for f in force_fits if f[1]["mode"] != "dual"]
     dual = [f for f in force_fits if f[1]["mode"] == "dual"]
     m = res.model
@@ -413,6 +422,8 @@ def _write_report(results, res, loaded, out: Path, folder: Path, notes: list[str
     if warnings:  # before the tables, so that nobody reads the numbers without them
         md[2:2] = ["## Warnings\n", "".join(f"* **{w}** ({', '.join(f'`{n}`' for n in names)})\n"
                                              for w, names in warnings.items())]
+    md.append(texture_section(res))
+    md.append(schedule_fit_section(schedule_fits, sci))
     if linear:
         md += ["\n## Table I: linear force fits\n", table_one(linear)]
     for path, fit, _ in dual:

@@ -19,7 +19,8 @@ def test_every_sample_config_loads(path: Path) -> None:
     assert cfg.experiment is not None
     # experiment paths resolve relative to the config file, so they exist from any cwd
     assert loaded.resolve(cfg.experiment.force).is_file()
-    assert loaded.resolve(cfg.experiment.markers).is_file()
+    if not cfg.protocol.is_schedule:  # the paper's test has markers; a texture analyser none
+        assert loaded.resolve(cfg.experiment.markers).is_file()
     model = material_model(cfg.material)
     assert model.n == len([b for b in cfg.material.branches if b.type == "maxwell"])
 

@@ -32,8 +32,11 @@ def test_console_script_version() -> None:
 def test_console_script_on_every_config(config: Path, tmp_path: Path) -> None:
     env = {**os.environ, "RHEOSIM_DEBUG": "1"}  # a crash shows its traceback in the test log
     fast = ["--set", "solver.dt=0.25"]  # a coarse step keeps the smoke run short
+    schedule = "steps:" in config.read_text()  # a texture analyser's test: no markers
+    second = (["mesh", config, "-o", tmp_path / "mesh.h5"] if schedule
+              else ["fit-shape", config, "-o", tmp_path / "shape.yaml"])
     for args in (["simulate", config, "-o", tmp_path / "r.h5", "--plots", tmp_path, *fast],
-                 ["fit-shape", config, "-o", tmp_path / "shape.yaml"]):
+                 second):
         r = subprocess.run([_rheosim(), *map(str, args)], capture_output=True, text=True,
                            check=False, env=env)
         assert r.returncode == 0, r.stderr

@@ -1,0 +1,105 @@
+"""The report's sections for plate schedules: texture profile analysis (measured beside
+simulated) and the fits of schedule experiments (their route, parameters and intervals)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from rheosim.io.results import Results
+
+#: (TextureProfile field, label, unit, display scale)
+TPA_ROWS = (("hardness", "hardness", "N", 1.0), ("cohesiveness", "cohesiveness", "–", 1.0),
+            ("springiness", "springiness (distance ratio)", "–", 1.0),
+            ("resilience", "resilience", "–", 1.0), ("adhesiveness", "adhesiveness", "mJ", 1e3),
+            ("gumminess", "gumminess", "N", 1.0), ("chewiness", "chewiness", "N", 1.0))
+TPA_SOURCES = ("Friedman, Whitney & Szczesniak 1963, J. Food Sci. 28:390; Bourne 1978, Food "
+               "Technol. 32(7):62; Bourne, Food Texture and Viscosity, 2002 (definitions in "
+               "`rheosim.fit.texture_profile`)")
+
+
+def is_schedule_fit(fit: dict) -> bool:
+    """True for a fit-force file of a schedule experiment (``protocol.steps``)."""
+    return fit.get("kind") == "force" and fit.get("protocol") == "schedule"
+
+
+def schedule_fit_keys(fit: dict) -> list[tuple[str, ...]]:
+    """The keys the report reads from a schedule fit file."""
+    return [("poisson",), ("mode",), ("route",), ("force", "E"), ("force", "c"),
+            ("force", "parameters")]
+
+
+def _texture(time, distance, force):
+    from rheosim.fit.texture_profile import TextureProfileError, texture_profile
+
+    ok = np.isfinite(distance)
+    try:
+        return texture_profile(time[ok], distance[ok], force[ok]), None
+    except TextureProfileError as exc:
+        return None, str(exc)
+
+
+def _measured_distance(res: Results) -> np.ndarray | None:
+    """The measured plate travel: the file's distance column, else the simulated (prescribed)
+    plate position at the measured times."""
+    if res.experiment_distance is not None:
+        return res.experiment_distance
+    if res.plate_position is None:
+        return None
+    return np.interp(res.experiment_time, res.time, res.plate_position)
+
+
+def texture_section(res: Results) -> str:
+    """The TPA figures of the measured and of the simulated curve side by side (a two-cycle
+    compression schedule), or '' for another test."""
+    if res.protocol.get("kind") != "schedule" or res.plate_position is None:
+        return ""
+    sim, why = _texture(res.time, res.plate_position, res.plate_force)
+    if sim is None:
+        return ""  # not a two-cycle compression: no texture profile
+    meas, why = None, "no measured force in the results file"
+    distance = _measured_distance(res) if res.experiment_time is not None else None
+    if distance is not None:
+        meas, why = _texture(res.experiment_time, distance, res.experiment_force)
+    rows = []
+    for key, label, unit, scale in TPA_ROWS:
+        s = getattr(sim, key) * scale
+        m = None if meas is None else getattr(meas, key) * scale
+        diff = "–" if m is None or m == 0 else f"{100 * (s / m - 1):+.2f} %"
+        rows.append([label, unit, "–" if m is None else f"{m:.4g}", f"{s:.4g}", diff])
+    head = ("\n## Texture profile analysis\n\nThe two-cycle compression's texture-profile "
+            f"figures ({TPA_SOURCES}); areas as works ∫F|dd|, adhesiveness as a positive "
+            "number.\n\n")
+    note = "" if meas is not None else f"\nMeasured curve: not analysed ({why}).\n"
+    table = ["| figure | unit | measured | simulated | simulated / measured − 1 |",
+             "|---|---|---|---|---|"] + ["| " + " | ".join(r) + " |" for r in rows]
+    return head + "\n".join(table) + "\n" + note
+
+
+def schedule_fit_section(fits: list[tuple[Path, dict, dict]], sci) -> str:
+    """One table per schedule fit: route (and why), γ, parameters with SE and 95 % interval."""
+    if not fits:
+        return ""
+    out = ["\n## Fits of the schedule experiment\n"]
+    for path, fit, _ in fits:
+        ff = fit["force"]
+        rmse = ff.get("rmse_N")
+        if rmse is None and isinstance(ff.get("rmse"), dict):
+            rmse = ff["rmse"].get("force_N")
+        pos = ff.get("rmse", {}).get("position_m") if isinstance(ff.get("rmse"), dict) else None
+        out.append(f"**{fit['mode']}, route {fit['route']}** (`{path.name}`): "
+                   f"{fit.get('why_route', '')}; γ = {fit['poisson']:.4f}"
+                   + (f"; force RMSE {rmse:.4g} N" if rmse is not None else "")
+                   + (f"; plate-position RMSE {pos * 1e6:.3g} µm" if pos is not None else "")
+                   + (f"; {ff['n_fe_runs']} FE runs in {ff['wall_time_s']:.3g} s"
+                      if "n_fe_runs" in ff else "") + ".\n")
+        rows = [f"| {name} | {sci(p['value'])} | {sci(p['standard_error'], 3)} | "
+                f"[{sci(p['ci95'][0])}, {sci(p['ci95'][1])}] |"
+                for name, p in ff["parameters"].items()]
+        out += ["| parameter | value | standard error | 95 % interval |", "|---|---|---|---|",
+                *rows, ""]
+        if "mesh_scale" in ff:
+            out.append(f"Fitted on the given mesh and scaled by g_mesh/g = "
+                       f"{ff['mesh_scale']:.6g} to the specimen's constants.\n")
+    return "\n".join(out) + "\n"
