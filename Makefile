@@ -31,11 +31,12 @@ clean:
 # One file target per step under out/<sample>/, so `make -j2 demo` runs the samples in parallel
 # and an interrupted run resumes where it stopped. Copy this pattern for batch runs of your own.
 SAMPLES := clay sweets
+SCHEDULES := tpa creep  # texture-analyser tests: a two-cycle TPA, a creep test (no markers)
 RHEOSIM := $(BIN)/rheosim
 
-demo: $(SAMPLES:%=out/%/report/report.md)
+demo: $(SAMPLES:%=out/%/report/report.md) $(SCHEDULES:%=out/%/report/report.md)
 	@echo
-	@for s in $(SAMPLES); do echo "report: out/$$s/report/report.md"; done
+	@for s in $(SAMPLES) $(SCHEDULES); do echo "report: out/$$s/report/report.md"; done
 
 out/%/mesh.h5: configs/%.yaml $(STAMP)
 	$(RHEOSIM) mesh $< -o $@ --plot out/$*/mesh.png -q
@@ -61,5 +62,16 @@ out/%/report/report.md: out/%/results.h5 out/%/shape_fit.yaml out/%/force_fit_fr
 	$(RHEOSIM) report $< out/$*/shape_fit.yaml out/$*/force_fit_free.yaml \
 		out/$*/force_fit_sum.yaml out/$*/dual_fit.yaml -o out/$*/report -q
 
+# schedules: fit-force picks its route (analytic, or the FE model in the loop), simulate reruns
+# the fitted model, report adds the texture profile (measured beside simulated)
+$(SCHEDULES:%=out/%/fit.yaml): out/%/fit.yaml: configs/%.yaml $(STAMP)
+	$(RHEOSIM) fit-force $< -o $@ -q
+
+$(SCHEDULES:%=out/%/results.h5): out/%/results.h5: configs/%.yaml out/%/fit.yaml
+	$(RHEOSIM) simulate $< -o $@ --material out/$*/fit.yaml --plots out/$*/plots -q
+
+$(SCHEDULES:%=out/%/report/report.md): out/%/report/report.md: out/%/results.h5 out/%/fit.yaml
+	$(RHEOSIM) report $< out/$*/fit.yaml -o out/$*/report -q
+
 .PRECIOUS: out/%/mesh.h5 out/%/shape_fit.yaml out/%/force_fit_free.yaml out/%/force_fit_sum.yaml \
-	out/%/dual_fit.yaml out/%/results.h5
+	out/%/dual_fit.yaml out/%/results.h5 out/%/fit.yaml

@@ -105,6 +105,10 @@ def slowest_wave(system: PhaseSystem, instantaneous_modulus: float, iterations: 
     return float(np.sqrt(instantaneous_modulus * max(mu, 0.0)))
 
 
+#: A step that ends within this fraction of itself from the phase end ends at the end.
+SNAP = 1e-6
+
+
 def initial_step(model: ParallelModel, duration: float, base: float, rtol: float) -> float:
     """First step of a phase, base·2^(−j) <= 0.5·√rtol·τ_min and <= D/4 (start steps are first
     order in their error estimate, ε ~ (h/τ)², so this is near the accepted size)."""
@@ -376,7 +380,7 @@ class PhaseIntegrator:
         while self.slot_time[pts[-1]] < self.t0 + D:
             t_n = self.slot_time[pts[-1]]
             done = (t_n - self.t0) / D
-            while done + h / D > 1.0 + 1e-12:
+            while done + h / D > 1.0 + SNAP * h / D:
                 # never past the phase end: after start steps that grew (a stiff transient)
                 # the time done can be an odd multiple of the step; halving stays on the ladder
                 h *= 0.5
@@ -397,7 +401,9 @@ class PhaseIntegrator:
             self.counts.floored += eps > 1.0
             eps_prev = eps
             frac = done + h / D
-            self._accept(self.t0 + D if frac >= 1.0 - 1e-12 else self.t0 + D * frac)
+            # a step ending within SNAP·h of the end ends there (the times are sums of
+            # ladder steps, exact only up to rounding: no 1e-12 s step is left over)
+            self._accept(self.t0 + D if frac >= 1.0 - SNAP * h / D else self.t0 + D * frac)
             self.on_accept(self, t_n, self.slot_time[pts[-1]], force)
             if factor >= 2.0 and self._may_double(h, frac):
                 h *= 2.0

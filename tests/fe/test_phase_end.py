@@ -1,7 +1,8 @@
-"""Error-controlled steps never go past a phase end (regression: after start steps that grew
-through a stiff transient at a re-contact, the time done could be an odd multiple of the
-step, and the last BDF2 step overshot the end of the phase by one step while being recorded
-at it: the plate 0.1 mm deeper than prescribed at the end of a compression)."""
+"""Error-controlled steps end exactly at a phase end (regressions: the segment's times are
+sums of ladder steps, so the last regular step could end 7e-12 s short of the end; that step
+was accepted as ending at the end while it went a whole step past it — the plate 0.1 mm deeper
+than prescribed at the end of a compression —, and, once steps were kept inside the phase, a
+7e-12 s BDF2 step was left over, whose force sample was 16 N amid 4.5 N ones)."""
 
 import numpy as np
 
@@ -26,4 +27,9 @@ def test_every_sample_is_at_the_prescribed_plate_position():
                    OutputOptions(every=10**9))
     np.testing.assert_allclose(sim.plate_position, protocol.plate_displacement(sim.time),
                                rtol=0, atol=1e-12)
-    assert np.all(np.diff(sim.time) > 0)
+    # no step of rounding size is left before a phase end (a 7e-12 s BDF2 step there gave a
+    # 16 N force sample amid 4.5 N ones): steps > 1e-9 s, no force spike against neighbours
+    assert np.diff(sim.time).min() > 1e-9
+    f = sim.plate_force
+    spike = np.abs(f[1:-1] - 0.5 * (f[:-2] + f[2:]))
+    assert spike.max() < 0.05 * f.max()
