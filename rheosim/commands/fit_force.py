@@ -1,4 +1,6 @@
-"""Plain functions behind ``rheosim fit-shape`` and ``rheosim fit-force`` (paper §IV-B, §V).
+"""``rheosim fit-force``: E_i, c_i from the plate force (paper §IV-B, §V; Eqs. 31-33, 35-37),
+in the mode the options and the config choose; schedules go to
+:mod:`rheosim.commands.fit_force_schedule`.
 
 Fit files are YAML with a ``material:`` block that a config can use as is (``simulate
 --material FIT.yaml``) and a ``fit:`` block with the statistics::
@@ -6,6 +8,7 @@ Fit files are YAML with a ``material:`` block that a config can use as is (``sim
     fit:
       kind: shape | force
       mode: free | viscosity-sum | dual | joint      (force fits)
+      route: analytic | fe-in-the-loop, why_route     (fits of a schedule of steps)
       poisson: γ used for g, poisson_source: where it came from
       shape: {...}   ShapeFit.to_dict()               (shape fits)
       force: {...}   ForceFit.to_dict()               (force fits)

@@ -1,20 +1,7 @@
-"""Plain functions behind ``rheosim fit-shape`` and ``rheosim fit-force`` (paper §IV-B, §V).
-
-Fit files are YAML with a ``material:`` block that a config can use as is (``simulate
---material FIT.yaml``) and a ``fit:`` block with the statistics::
-
-    fit:
-      kind: shape | force
-      mode: free | viscosity-sum | dual | joint      (force fits)
-      poisson: γ used for g, poisson_source: where it came from
-      shape: {...}   ShapeFit.to_dict()               (shape fits)
-      force: {...}   ForceFit.to_dict()               (force fits)
-      dual: {...}    DualFit.to_dict()                (dual-moduli fits)
-      joint: {...}   JointFit.to_dict()               (joint fits)
-      layer_selection: {...}  free fits n = 1..4 with AIC/BIC (with --compare-layers)
-      selfcheck: {...}        FE re-simulation errors (null with --no-check, and then
-      selfcheck_skipped: why  a sentence saying that the check was skipped)
-"""
+"""What ``rheosim fit-shape`` and ``rheosim fit-force`` share: the data a fit reads from a
+config (mesh, protocol, quasi-static solver, force and markers), the fit options, the fit file's
+header, mesh-check block and checks, and the summary rows of parameters and of the mesh check.
+The fit file's layout is described in :mod:`rheosim.commands.fit_force`."""
 
 from __future__ import annotations
 

@@ -35,6 +35,7 @@ import numpy as np
 
 from rheosim.errors import DataError, FitError
 from rheosim.fit import stats
+from rheosim.fit.force_model import LMSettings, levenberg_marquardt
 from rheosim.fit.options import FitOptions
 from rheosim.fit.schedule import DisplacementSchedule, as_schedule, schedule_force
 from rheosim.physics.models import ParallelModel
@@ -332,44 +333,18 @@ def fit_force_fe(forward: Callable[[ParallelModel], np.ndarray], data: Observati
         raise DataError(f"need more than {p} observations to fit {p} parameters, "
                         f"got {data.time.size}")
     ev = _Evaluator(forward, data, layout, options)
+    settings = LMSettings(options.ftol, options.max_iter, xtol=options.xtol, mu0=1e-3)
+
+    def stop(step, J, cost):
+        return _insignificant(step, J, cost, options.step_sigma)
+
     try:
-        x, r, J, it, converged = _levenberg_marquardt(ev, x, lo, hi, options)
+        res = levenberg_marquardt(ev.residual, x, lo, hi, settings, jacobian=ev.jacobian,
+                                  stop=stop)
     finally:
         ev.close()
+    x, r, J, it, converged = res.x, res.r, res.J, res.n_iter, res.converged
     return _result(layout, x, r, J, (data, start, it, converged, ev.runs, t0))
-
-
-def _levenberg_marquardt(ev: _Evaluator, x, lo, hi, options: LoopOptions):
-    """LM with the Jacobian at accepted points only; returns (x, r, J at x, iterations, ok)."""
-    r = ev.residual(x)
-    cost = float(r @ r)
-    J = ev.jacobian(x, r)
-    mu, converged, it = 1e-3, False, 0
-    while it < options.max_iter:
-        it += 1
-        g, H = J.T @ r, J.T @ J
-        d = np.diag(H).copy()
-        d[d <= 0.0] = 1.0
-        accepted = False
-        while mu < 1e10:
-            xn = np.clip(x + np.linalg.solve(H + mu * np.diag(d), -g), lo, hi)
-            rn = ev.residual(xn)
-            cn = float(rn @ rn)
-            if cn < cost:
-                accepted = True
-                break
-            mu *= 10.0
-        if not accepted:
-            converged = True  # no descent step left: a (numerical) minimum
-            break
-        small = (cost - cn <= options.ftol * cost or np.max(np.abs(xn - x)) <= options.xtol
-                 or _insignificant(xn - x, J, cn, options.step_sigma))
-        x, r, cost, mu = xn, rn, cn, max(mu / 10.0, 1e-12)
-        J = ev.jacobian(x, r)
-        if small:
-            converged = True
-            break
-    return x, r, J, it, converged
 
 
 def _insignificant(step: np.ndarray, J: np.ndarray, cost: float, step_sigma: float) -> bool:

@@ -47,6 +47,7 @@ from rheosim.fe.protocol import Protocol
 from rheosim.fit import stats
 from rheosim.fit.force_model import (
     ForceProblem,
+    LMSettings,
     force_basis,
     levenberg_marquardt,
     log_rate_starts,
@@ -305,20 +306,21 @@ def _multistart(prob: ForceProblem, x0s, lo: float, hi: float):
     vres = []
     for x0 in x0s:
         done = [v[:2] for v in vres]
-        x1, c1, ne = levenberg_marquardt(smooth, x0, lo, hi,
-                                         ftol=STAGE_FTOL, known=done, merge_tol=MERGE_TOL)
+        stage_lm = LMSettings(STAGE_FTOL, merge_tol=MERGE_TOL)
+        res = levenberg_marquardt(smooth, x0, lo, hi, stage_lm, known=done)
+        x1, c1, ne = res.x, res.cost, res.n_eval
         n_eval += ne + 1
         if np.any(stage_fun(x1, positive=False)[2] <= 0.0):
-            x1, c1, ne = levenberg_marquardt(stage_fun, x1, lo, hi, ftol=STAGE_FTOL, known=done,
-                                             merge_tol=MERGE_TOL)
+            res = levenberg_marquardt(stage_fun, x1, lo, hi, stage_lm, known=done)
+            x1, c1, ne = res.x, res.cost, res.n_eval
             n_eval += ne
         vres.append((x1, c1, ne))
     full = getattr(prob, vp_name)
     costs = np.array([float(r @ r) for r in (full(v[0])[0] for v in vres)]) * prob.scale**2
     n_eval += len(vres)
     best = int(np.argmin(costs))
-    xv, _, ne = levenberg_marquardt(full, vres[best][0], lo, hi, ftol=1e-14)
-    return costs, xv, n_eval + ne
+    res = levenberg_marquardt(full, vres[best][0], lo, hi, LMSettings(1e-14))
+    return costs, res.x, n_eval + res.n_eval
 
 
 def _polish_full(prob: ForceProblem, x_best, lb, ub):
@@ -338,8 +340,9 @@ def _sum_sensitivity(prob: ForceProblem, xv, lo: float, hi: float):
     sols, n_eval = [], 0
     for sgn in (1.0, -1.0):
         pr = replace(prob, fixed_sum=prob.fixed_sum * (1.0 + sgn * SUM_STEP))
-        xs, _, ne = levenberg_marquardt(pr.varpro_fixed, xv, lo, hi, ftol=1e-14)
-        n_eval += ne
+        res = levenberg_marquardt(pr.varpro_fixed, xv, lo, hi, LMSettings(1e-14))
+        xs = res.x
+        n_eval += res.n_eval
         sols.append(_natural_values(pr, xs, pr.varpro_fixed(xs)[2]))
     with np.errstate(divide="ignore", invalid="ignore"):
         sum_sens = (np.log(sols[0]) - np.log(sols[1])) / np.log((1 + SUM_STEP) / (1 - SUM_STEP))

@@ -290,33 +290,77 @@ def log_rate_starts(n: int, n_starts: int, lo: float, hi: float, seed: int) -> l
     return [np.sort(s) for s in starts]
 
 
-def levenberg_marquardt(fun, x0, lo, hi, ftol, max_iter=100, known=(), merge_tol=0.0):
-    """Bounded Levenberg-Marquardt (Marquardt scaling, steps clipped to [lo, hi]) for the small
-    VarPro problems; ``fun(x) -> (residual, jacobian, ...)``. Returns (x, Σr², evaluations).
+@dataclass(frozen=True)
+class LMSettings:
+    """Settings of :func:`levenberg_marquardt`: ``ftol`` (stop when an accepted step lowers Σr²
+    by less than this fraction), ``max_iter``, ``merge_tol`` (see ``known``), ``xtol`` (stop
+    when no parameter moves by more), ``mu0`` (the first damping)."""
+
+    ftol: float
+    max_iter: int = 100
+    merge_tol: float = 0.0
+    xtol: float = 1e-12
+    mu0: float = 1e-2
+
+
+@dataclass(frozen=True, eq=False)
+class LMResult:
+    """End point ``x``, its residual ``r`` and Jacobian ``J`` (None after a ``known`` merge),
+    ``cost`` = Σr², residual evaluations ``n_eval``, iterations ``n_iter``, and ``converged``
+    (a stopping rule met or no descent step left, not ``max_iter``)."""
+
+    x: np.ndarray
+    r: np.ndarray | None
+    J: np.ndarray | None
+    cost: float
+    n_eval: int
+    n_iter: int
+    converged: bool
+
+
+def levenberg_marquardt(fun, x0, lo, hi, settings: LMSettings, known=(), jacobian=None,
+                        stop=None) -> LMResult:
+    """Bounded Levenberg-Marquardt (Marquardt scaling, steps clipped to [lo, hi]), the one LM of
+    the fits: the small VarPro problems and the FE-in-the-loop fit.
+
+    ``fun(x)`` returns ``(residual, jacobian, ...)``, or, with ``jacobian`` given, the residual
+    alone and ``jacobian(x, r)`` is called at accepted points only (each Jacobian of the
+    FE-in-the-loop fit costs p forward runs). ``stop(step, J, cost)`` may end the iteration
+    after an accepted step (e.g. a step small against the standard errors).
 
     Hand-written because it costs ~one residual evaluation per iteration, a few times less than
     scipy's general trust-region machinery on these 1-4 parameter problems. Damping μ starts at
-    1e-2 and moves by ×10 / ÷10 on rejected / accepted steps (measured over 1-3 layer fits in
-    both modes: ~30% fewer evaluations than ×4 / ÷3 from 1e-3, same optima).
+    ``mu0`` (1e-2) and moves by ×10 / ÷10 on rejected / accepted steps (measured over 1-3 layer
+    fits in both modes: ~30% fewer evaluations than ×4 / ÷3 from 1e-3, same optima).
 
-    ``known`` : (x, Σr²) end points of earlier multi-start runs; an iterate within ``merge_tol``
-    of one of them (max norm, with a lower cost than the iterate's) is taken to converge to it
-    and that end point is returned (the multi-start's "clustering" shortcut: a start that has
-    entered a known minimum's immediate neighbourhood would only repeat its last iterations).
+    ``known`` : (x, Σr²) end points of earlier multi-start runs; an iterate within
+    ``settings.merge_tol`` of one of them (max norm, with a lower cost than the iterate's) is
+    taken to converge to it and that end point is returned (the multi-start's "clustering"
+    shortcut: a start that has entered a known minimum's immediate neighbourhood would only
+    repeat its last iterations).
     """
+    def evaluate(x):
+        out = fun(x)
+        return (out, jacobian(x, out)) if jacobian is not None else out[:2]
+
+    def trial(x):
+        return fun(x) if jacobian is not None else fun(x)[:2]
+
     x = np.asarray(x0, dtype=float)
-    r, J = fun(x)[:2]
-    cost, nfev, mu = float(r @ r), 1, 1e-2
+    r, J = evaluate(x)
+    cost, nfev, mu = float(r @ r), 1, settings.mu0
     if len(known):
         # Sorted: the layers are interchangeable, so a permuted end point is the same fit.
         K = np.sort(np.array([k[0] for k in known]), axis=1)
         Kc = np.array([k[1] for k in known])
-    for _ in range(max_iter):
+    converged, it = False, 0
+    while it < settings.max_iter:
+        it += 1
         if len(known):
-            near = (np.abs(K - np.sort(x)).max(axis=1) <= merge_tol) & (Kc <= cost)
+            near = (np.abs(K - np.sort(x)).max(axis=1) <= settings.merge_tol) & (Kc <= cost)
             if near.any():
                 j = int(np.flatnonzero(near)[0])
-                return known[j][0], known[j][1], nfev
+                return LMResult(known[j][0], None, None, known[j][1], nfev, it, True)
         g = J.T @ r
         H = J.T @ J
         d = np.diag(H).copy()
@@ -325,17 +369,23 @@ def levenberg_marquardt(fun, x0, lo, hi, ftol, max_iter=100, known=(), merge_tol
         while mu < 1e12:
             step = np.linalg.solve(H + mu * np.diag(d), -g)
             xn = np.clip(x + step, lo, hi)
-            rn, Jn = fun(xn)[:2]
+            out = trial(xn)
             nfev += 1
+            rn = out if jacobian is not None else out[0]
             cn = float(rn @ rn)
             if cn < cost:
                 improved = True
                 break
             mu *= 10.0
         if not improved:
+            converged = True  # no descent step left: a (numerical) minimum
             break
-        done = cost - cn <= ftol * cost or np.max(np.abs(xn - x)) <= 1e-12
+        done = (cost - cn <= settings.ftol * cost
+                or np.max(np.abs(xn - x)) <= settings.xtol
+                or (stop is not None and stop(xn - x, J, cn)))
+        Jn = jacobian(xn, rn) if jacobian is not None else out[1]
         x, r, J, cost, mu = xn, rn, Jn, cn, max(mu / 10.0, 1e-12)
         if done:
+            converged = True
             break
-    return x, cost, nfev
+    return LMResult(x, r, J, cost, nfev, it, converged)
