@@ -40,6 +40,12 @@ from rheosim.io.results import write_yaml
 
 #: Most layers of an FE-in-the-loop fit (each costs two FE runs per Jacobian).
 MAX_LOOP_LAYERS = 3
+#: A force step rings: the dynamic body (Eq. 29) vibrates at its lowest elastic mode, period
+#: ~4H/c with c = √(E_inst/ρ), until the steps' damping removes it (measured: < 1e-3 of the
+#: creep depth after ~12 periods). Its amplitude depends on the mesh and on how fast the
+#: instrument really applied the force, not on the material's viscous constants: plate-position
+#: samples within this many periods after a force step starts are left out of the fit.
+RINGING_PERIODS = 15.0
 
 
 def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | str | None,
@@ -70,9 +76,13 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
             raise ConfigError("--viscosity-sum: the plate lifts off or a step is force-"
                               "controlled, so the fit needs the FE model in the loop, which "
                               "fits Σc freely; drop --viscosity-sum")
-        loop, scale = _fe_loop(run, data, analytic)
+        loop, scale, excluded = _fe_loop(run, data, analytic)
         model, rows, force_block, warnings = _loop_result(run, loop, scale)
         fit["route"] = "fe-in-the-loop"
+        if excluded["n_samples"]:
+            fit["excluded_after_force_steps"] = excluded
+            rows.append(("samples left out after force steps (ringing)",
+                         f"{excluded['n_samples']} in {excluded['window_s']:.3g} s"))
     fit["force"] = force_block
     fit["why_route"] = _why(protocol, analytic)
     fit["warnings"] = warnings
@@ -154,6 +164,7 @@ def _fe_loop(run: _ForceRun, data, analytic):
         raise ConfigError(f"{run.loaded.where(('fit', 'layers'))}: {run.n} layers; the FE-in-"
                           f"the-loop fit takes at most {MAX_LOOP_LAYERS}")
     start = _start(run, data, analytic)
+    data, excluded = _without_ringing(run, data, start)
     s = cfg.solver
     forward = FEForward(Body(run.prep.mesh, cfg.geometry.thickness, cfg.material.density),
                         run.gamma, run.prep.protocol,
@@ -161,7 +172,30 @@ def _fe_loop(run: _ForceRun, data, analytic):
                         data.time, data.kind)
     loop = fit_force_fe(forward, data, start, LoopOptions())
     g_mesh = float(run.prep.quasi.plate_force_factor(run.gamma))
-    return loop, g_mesh / run.g
+    return loop, g_mesh / run.g, excluded
+
+
+def _without_ringing(run: _ForceRun, data, start):
+    """The observations without the plate positions of the first RINGING_PERIODS periods of
+    the lowest elastic mode after each force step's start (period from the start model's
+    instantaneous modulus and the density); (observations, {window_s, n_samples})."""
+    from rheosim.fit.fe_loop import POSITION, Observations
+
+    cfg = run.loaded.config
+    e_inst = float(np.sum(start.E) + start.spring)
+    period = 4.0 * cfg.geometry.height / np.sqrt(e_inst / cfg.material.density)
+    window = RINGING_PERIODS * period
+    protocol = run.prep.protocol
+    starts = np.concatenate([[0.0], protocol.phase_end_times[:-1]])
+    drop = np.zeros(data.time.size, dtype=bool)
+    for phase, t0 in zip(protocol.phases, starts, strict=True):
+        if phase.kind == "force":
+            drop |= (data.kind == POSITION) & (data.time >= t0) & (data.time < t0 + window)
+    kept = Observations(data.time[~drop], data.values[~drop], data.kind[~drop],
+                        data.sigma[~drop])
+    return kept, {"window_s": float(window), "n_samples": int(drop.sum()),
+                  "why": "the ringing of the body after a force step (lowest elastic mode, "
+                         f"{RINGING_PERIODS:g} periods of 4H/√(E_inst/ρ))"}
 
 
 def _start(run: _ForceRun, data, analytic):

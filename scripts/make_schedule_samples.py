@@ -1,0 +1,126 @@
+"""Generate the synthetic texture-analyser experiments in ``sample_data/{tpa,creep}/``.
+
+* ``tpa``   — texture profile analysis of a soft gel (``configs/tpa.yaml``): two compressions
+  of 5 mm at 1 mm/s with 5 s between them; the gel lets go of the plate on the upstrokes and
+  is met again, partly recovered, by the second compression.
+* ``creep`` — a dough under a constant 2 N plate force for 120 s (``configs/creep.yaml``),
+  then the plate taken away.
+
+Each is the FE model of its config (geometry, material, schedule, stick plate 20 mm wide, fixed
+floor) run on a 3 × finer crossed mesh (120 × 60, ~14,600 nodes) with tight error control
+(rtol 1e-7), then brought to the continuum: with one Poisson's ratio for every layer the plate
+force of a displacement-controlled schedule is g times a 1D response and the plate position of
+a force-controlled one is a 1D response over g, so the fine mesh's force is scaled by
+g_continuum/g_fine (TPA) and its plate position by g_fine/g_continuum (creep); g_continuum is
+Richardson-extrapolated from a 60 × 30 crossed mesh and its two uniform refinements
+(``rheosim.fe.extrapolate``, ~116,000 dofs). The data thus carry no mesh error of their own.
+
+Measurement model, as a texture analyser exports it (``time_s,distance_mm,force_N``, 50 Hz):
+force noise σ = 0.5 % of the peak force (TPA) or of the set force (creep), distance noise
+σ = 2 µm; seeded, so the files are reproducible.
+
+Run ``.venv/bin/python scripts/make_schedule_samples.py`` from the repository root (about a
+minute); it rewrites ``sample_data/{tpa,creep}/`` (CSV and README.md).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from rheosim.commands.protocol import build_protocol
+from rheosim.fe.extrapolate import RefinementLevels
+from rheosim.fe.grid import plate_edges
+from rheosim.fe.mesh import rectangle_mesh
+from rheosim.fe.quasistatic import QuasiStatic
+from rheosim.fe.solver import Body, OutputOptions, SolverOptions, simulate
+from rheosim.io.config import load_config, material_model
+from rheosim.io.results import atomic_output
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = {"tpa": 20261216, "creep": 20261217}
+FINE = 3  # the data mesh is this many times finer than the config's
+REFERENCE_MESH = (60, 30)  # coarsest level of the continuum g (refined twice: 240 × 120)
+RATE = 50.0  # Hz
+FORCE_NOISE = 0.005  # of the peak (TPA) or set (creep) force
+DISTANCE_NOISE = 2e-6  # m
+
+
+def make(name: str) -> dict:
+    loaded = load_config(ROOT / "configs" / f"{name}.yaml")
+    cfg = loaded.config
+    protocol = build_protocol(loaded)
+    g_, m_ = cfg.geometry, cfg.geometry.mesh
+    mesh = rectangle_mesh(g_.width, g_.height, FINE * m_.nx, FINE * m_.ny, "crossed",
+                          x_breaks=plate_edges(protocol.plate_width, protocol.plate_center))
+    model, gamma = material_model(cfg.material), cfg.material.poisson
+    sim = simulate(Body(mesh, g_.thickness, cfg.material.density), model, gamma, protocol,
+                   SolverOptions(rtol=1e-7), OutputOptions(every=10**9))
+    quasi = QuasiStatic.for_protocol(mesh, g_.thickness, protocol)
+    g_fine = float(quasi.plate_force_factor(gamma))
+    base = rectangle_mesh(g_.width, g_.height, *REFERENCE_MESH, "crossed",
+                          x_breaks=plate_edges(protocol.plate_width, protocol.plate_center))
+    g_cont = RefinementLevels.build(QuasiStatic.for_protocol(base, g_.thickness, protocol)
+                                    ).push(gamma).g
+    t = np.arange(int(round(protocol.total_time * RATE)) + 1) / RATE
+    force = sim.force_at(t)
+    position = np.interp(t, sim.time, sim.plate_position)
+    creep = not protocol.is_displacement_controlled
+    if creep:
+        position = np.where(np.isfinite(position), position * g_fine / g_cont, np.nan)
+        scale = max(p.plate_force for p in protocol.phases if p.kind == "force")
+    else:
+        force = force * g_cont / g_fine
+        scale = float(force.max())
+    rng = np.random.default_rng(SAMPLES[name])
+    force_meas = force + rng.normal(0.0, FORCE_NOISE * scale, t.size)
+    # after a release the analyser reports its own travel; here: the plate back at 0, noise
+    distance = np.nan_to_num(position, nan=0.0) + rng.normal(0.0, DISTANCE_NOISE, t.size)
+    out = ROOT / "sample_data" / name
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_output(out / f"{name}.csv") as tmp:
+        lines = ["time_s,distance_mm,force_N"] + [
+            f"{a:.3f},{1e3 * b:.5f},{c:.5f}" for a, b, c in zip(t, distance, force_meas,
+                                                              strict=True)]
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return {"name": name, "n": t.size, "peak": float(force.max()),
+            "depth": float(np.nanmax(position)), "g_fine": g_fine, "g": g_cont,
+            "model": model, "poisson": gamma, "mesh": f"{FINE * m_.nx} × {FINE * m_.ny}",
+            "nodes": mesh.n_nodes, "noise": FORCE_NOISE * scale, "seed": SAMPLES[name]}
+
+
+def readme(r: dict) -> str:
+    m = r["model"]
+    what = ("two-cycle texture profile analysis (configs/tpa.yaml)" if r["name"] == "tpa"
+            else "creep under a constant plate force, then removal (configs/creep.yaml)")
+    return f"""# Sample data: {r['name']} (synthetic)
+
+A **synthetic** {what}, generated by `scripts/make_schedule_samples.py` (seed {r['seed']}): the
+config's FE model on a {r['mesh']} crossed mesh ({r['nodes']} nodes), brought to the continuum
+(g_continuum / g_mesh = {r['g'] / r['g_fine']:.6f}), sampled at 50 Hz with Gaussian noise (force
+σ = {r['noise']:.4g} N, distance σ = 2 µm).
+
+* `{r['name']}.csv` — `time_s,distance_mm,force_N`, as a texture analyser exports it: the plate's
+  travel from first touch (positive down) and the plate force (positive in compression).
+
+| γ | E_i (Pa) | c_i (Pa·s) | peak force (N) | deepest plate position (mm) | g continuum (m) |
+|---|---|---|---|---|---|
+| {r['poisson']} | {', '.join(f'{v:.4e}' for v in m.E)} | {', '.join(f'{v:.4e}' for v in m.c)} \
+| {r['peak']:.4f} | {1e3 * r['depth']:.4f} | {r['g']:.6f} |
+"""
+
+
+def main() -> int:
+    for name in SAMPLES:
+        r = make(name)
+        with atomic_output(ROOT / "sample_data" / name / "README.md") as tmp:
+            tmp.write_text(readme(r), encoding="utf-8")
+        print(f"{name}: {r['n']} samples, peak {r['peak']:.4f} N, deepest "
+              f"{1e3 * r['depth']:.4f} mm, g {r['g']:.6g} m (fine mesh {r['g_fine']:.6g} m)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
