@@ -19,6 +19,7 @@ from rheosim.commands.report_schedule import (
     is_schedule_fit,
     schedule_fit_keys,
     schedule_fit_section,
+    simulated_mesh_scale,
     texture_section,
 )
 from rheosim.errors import ConfigError
@@ -422,7 +423,7 @@ def _write_report(results, res, loaded, out: Path, folder: Path, notes: list[str
     if warnings:  # before the tables, so that nobody reads the numbers without them
         md[2:2] = ["## Warnings\n", "".join(f"* **{w}** ({', '.join(f'`{n}`' for n in names)})\n"
                                              for w, names in warnings.items())]
-    md.append(texture_section(res))
+    md.append(texture_section(res, simulated_mesh_scale(res, schedule_fits)))
     md.append(schedule_fit_section(schedule_fits, sci))
     if linear:
         md += ["\n## Table I: linear force fits\n", table_one(linear)]

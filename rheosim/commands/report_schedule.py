@@ -30,12 +30,16 @@ def schedule_fit_keys(fit: dict) -> list[tuple[str, ...]]:
             ("force", "parameters")]
 
 
-def _texture(time, distance, force):
+def _texture(time, distance, force, measured: bool = False):
+    """The texture profile of a curve (None and why if it is not a two-cycle compression); a
+    measured one with its force noise (robust SD of the sampled force) for adhesiveness."""
+    from rheosim.fit.stats import noise_level
     from rheosim.fit.texture_profile import TextureProfileError, texture_profile
 
     ok = np.isfinite(distance)
+    noise = noise_level(force[ok]) if measured else 0.0
     try:
-        return texture_profile(time[ok], distance[ok], force[ok]), None
+        return texture_profile(time[ok], distance[ok], force[ok], force_noise=noise), None
     except TextureProfileError as exc:
         return None, str(exc)
 
@@ -50,9 +54,10 @@ def _measured_distance(res: Results) -> np.ndarray | None:
     return np.interp(res.experiment_time, res.time, res.plate_position)
 
 
-def texture_section(res: Results) -> str:
+def texture_section(res: Results, mesh_scale: float | None = None) -> str:
     """The TPA figures of the measured and of the simulated curve side by side (a two-cycle
-    compression schedule), or '' for another test."""
+    compression schedule), or '' for another test. ``mesh_scale``: g_mesh/g of the fit whose
+    constants were simulated (the given mesh's excess stiffness, noted under the table)."""
     if res.protocol.get("kind") != "schedule" or res.plate_position is None:
         return ""
     sim, why = _texture(res.time, res.plate_position, res.plate_force)
@@ -61,7 +66,7 @@ def texture_section(res: Results) -> str:
     meas, why = None, "no measured force in the results file"
     distance = _measured_distance(res) if res.experiment_time is not None else None
     if distance is not None:
-        meas, why = _texture(res.experiment_time, distance, res.experiment_force)
+        meas, why = _texture(res.experiment_time, distance, res.experiment_force, measured=True)
     rows = []
     for key, label, unit, scale in TPA_ROWS:
         s = getattr(sim, key) * scale
@@ -72,9 +77,23 @@ def texture_section(res: Results) -> str:
             f"figures ({TPA_SOURCES}); areas as works ∫F|dd|, adhesiveness as a positive "
             "number.\n\n")
     note = "" if meas is not None else f"\nMeasured curve: not analysed ({why}).\n"
+    if mesh_scale is not None and abs(mesh_scale - 1.0) > 1e-6:
+        note += (f"\nThe simulation runs the specimen's constants on the given mesh, which is "
+                 f"{100 * (mesh_scale - 1):+.2f} % stiffer than the continuum (g_mesh/g): its "
+                 "forces, hence hardness, gumminess and chewiness, are that much higher than "
+                 "the specimen's; the ratios are not affected.\n")
     table = ["| figure | unit | measured | simulated | simulated / measured − 1 |",
              "|---|---|---|---|---|"] + ["| " + " | ".join(r) + " |" for r in rows]
     return head + "\n".join(table) + "\n" + note
+
+
+def simulated_mesh_scale(res: Results, fits: list[tuple[Path, dict, dict]]) -> float | None:
+    """g_mesh/g of the schedule fit whose material the results file simulated, if any."""
+    used = res.attrs.get("material_file") or ""
+    for path, fit, _ in fits:
+        if used and Path(used).resolve() == path.resolve():
+            return fit["force"].get("mesh_scale")
+    return None
 
 
 def schedule_fit_section(fits: list[tuple[Path, dict, dict]], sci) -> str:

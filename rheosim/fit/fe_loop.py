@@ -38,6 +38,7 @@ from rheosim.fit import stats
 from rheosim.fit.force_model import LMSettings, levenberg_marquardt
 from rheosim.fit.options import FitOptions
 from rheosim.fit.schedule import DisplacementSchedule, as_schedule, schedule_force
+from rheosim.fit.stats import noise_level
 from rheosim.physics.models import ParallelModel
 
 #: Observable kinds: plate force (N; displacement-controlled plate) and plate position (m,
@@ -45,18 +46,6 @@ from rheosim.physics.models import ParallelModel
 FORCE, POSITION = 0, 1
 #: Half-width of the log-parameter box around the start (a factor e^8 ≈ 3000 either way).
 LOG_RANGE = 8.0
-
-
-def noise_level(y) -> float:
-    """Robust noise SD of a sampled curve: 1.4826 · MAD of the first differences / √2.
-
-    For white noise of SD s on a curve smooth on the sampling scale, the differences have SD
-    s√2 and the MAD (× 1.4826, Gaussian consistency) ignores the curve's own jumps.
-    """
-    d = np.diff(np.asarray(y, dtype=float))
-    if d.size < 2:
-        return 0.0
-    return float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2.0))
 
 
 @dataclass(frozen=True, eq=False)

@@ -102,3 +102,20 @@ def log_interval(values: np.ndarray, se: np.ndarray, q: float) -> tuple[np.ndarr
     low = np.where(pos, np.exp(np.clip(lv - half, -big, big)), 0.0)
     high = np.where(pos & (lv + half < big), np.exp(np.minimum(lv + half, big)), np.inf)
     return low, high
+
+
+def noise_level(y, order: int = 1) -> float:
+    """Robust noise SD of a sampled curve: 1.4826 · MAD of its differences of ``order`` 1 or 2,
+    divided by √2 or √6.
+
+    For white noise of SD s on a curve smooth on the sampling scale, the first differences have
+    SD s√2, the second s√6, and the MAD (× 1.4826, Gaussian consistency) ignores the curve's
+    own jumps. Second differences also ignore a piecewise-linear curve's slopes (a plate path
+    sampled coarsely: zero noise, where the first differences would take the slope changes
+    between strokes for noise).
+    """
+    d = np.diff(np.asarray(y, dtype=float), n=order)
+    if d.size < 2:
+        return 0.0
+    scale = np.sqrt(2.0) if order == 1 else np.sqrt(6.0)
+    return float(1.4826 * np.median(np.abs(d - np.median(d))) / scale)

@@ -19,7 +19,8 @@ found from the plate displacement d (m, positive down) — never from fixed time
   ``trigger`` (N) in the downstroke, linearly interpolated; default 2 % of the hardness.
 * resilience (-): positive-force area of upstroke 1 / that of downstroke 1.
 * adhesiveness (J): work of the negative force after compression 1's downstroke (upstroke 1 and
-  the wait before downstroke 2), REPORTED AS A POSITIVE NUMBER (its magnitude; Bourne draws it as
+  the wait before downstroke 2; of a measured curve only the force below 3 noise SDs), REPORTED
+  AS A POSITIVE NUMBER (its magnitude; Bourne draws it as
   a negative area).
 * gumminess (N) = hardness × cohesiveness; chewiness (N) = gumminess × springiness (springiness
   being a ratio here, chewiness has the unit of force, as in most texture-analyser software).
@@ -32,9 +33,17 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from rheosim.errors import DataError
+from rheosim.fit.stats import noise_level
 
-#: Default hysteresis of the stroke detection, as a fraction of the displacement range.
+#: Default hysteresis of the stroke detection: this fraction of the displacement range, or
+#: NOISE_FACTOR × the displacement's noise SD (a measured distance), whichever is larger.
 TOLERANCE_FRACTION = 1e-3
+NOISE_FACTOR = 6.0
+#: ... at most this fraction of the range (a curve sampled only at its kinks has second
+#: differences that are all signal).
+NOISE_CAP = 0.05
+#: Adhesion is force below this many force-noise SDs (``force_noise``).
+ADHESION_NOISE = 3.0
 #: Default contact trigger, as a fraction of the hardness.
 TRIGGER_FRACTION = 0.02
 
@@ -134,8 +143,16 @@ def _contact_distance(d, f, lo: int, peak: int, trigger: float) -> float:
     return float(d[peak] - d_c)
 
 
+def _adhesion(d: np.ndarray, f: np.ndarray, neg: np.ndarray, force_noise: float) -> np.ndarray:
+    """Per-segment negative-force work counted as adhesion: all of it for a noise-free curve;
+    for a measured one, the force where it lies below −ADHESION_NOISE × the noise SD."""
+    if force_noise <= 0.0:
+        return neg
+    return _areas(d, np.where(f < -ADHESION_NOISE * force_noise, f, 0.0))[1]
+
+
 def texture_profile(time, displacement, force, trigger: float | None = None,
-                    tolerance: float | None = None) -> TextureProfile:
+                    tolerance: float | None = None, force_noise: float = 0.0) -> TextureProfile:
     """TPA figures of a two-cycle compression curve (definitions in the module doc).
 
     Parameters
@@ -143,8 +160,13 @@ def texture_profile(time, displacement, force, trigger: float | None = None,
     time : (N,) s, strictly increasing. displacement : (N,) plate displacement in m, positive
         down. force : (N,) plate force in N, positive in compression (negative = adhesion).
     trigger : contact force in N for springiness (default ``TRIGGER_FRACTION`` × hardness).
+    force_noise : the force's noise SD in N (a measured curve): adhesiveness then counts the
+        force only where it lies below −``ADHESION_NOISE`` × it, so that sensor noise about zero
+        after the body has let go of the plate is not taken for adhesion (0: every negative
+        force counts).
     tolerance : hysteresis of the stroke detection in m (default ``TOLERANCE_FRACTION`` × the
-        displacement range).
+        displacement range or ``NOISE_FACTOR`` × its robust noise SD, the larger: a measured
+        distance's noise must not make strokes).
 
     Returns
     -------
@@ -154,7 +176,11 @@ def texture_profile(time, displacement, force, trigger: float | None = None,
     span = float(np.ptp(d))
     if span <= 0.0:
         raise TextureProfileError("the plate never moves: not a TPA curve")
-    tol = TOLERANCE_FRACTION * span if tolerance is None else float(tolerance)
+    if tolerance is None:
+        noise = min(NOISE_FACTOR * noise_level(d, order=2), NOISE_CAP * span)
+        tol = max(TOLERANCE_FRACTION * span, noise)
+    else:
+        tol = float(tolerance)
     tp = turning_points(d, tol)
     # down to tp[0], up to tp[1], down to tp[2], up to tp[3]
     if len(tp) != 4:
@@ -178,7 +204,8 @@ def texture_profile(time, displacement, force, trigger: float | None = None,
     gumminess = hardness * cohesiveness
     return TextureProfile(
         hardness=hardness, cohesiveness=cohesiveness, springiness=float(springiness),
-        resilience=float(up1 / down1), adhesiveness=float(neg[b1:t1].sum()),
+        resilience=float(up1 / down1),
+        adhesiveness=float(_adhesion(d, f, neg, force_noise)[b1:t1].sum()),
         gumminess=float(gumminess), chewiness=float(gumminess * springiness),
         area_down1=float(down1), area_up1=float(up1), area_down2=float(down2),
         area_up2=float(up2), contact_distance1=dist1, contact_distance2=dist2,

@@ -267,3 +267,27 @@ def test_sine_step_steady_amplitude_and_phase_follow_the_complex_modulus(tmp_pat
     assert amplitude == pytest.approx(a_eff * abs(e_star) * amp / H, rel=1e-3)
     assert phase == pytest.approx(np.angle(e_star), abs=1e-3)
     assert res["contact_width"][window].min() == pytest.approx(W)  # never lifts off
+
+
+def test_tpa_report_on_the_sample_texture_analyser_file(tmp_path: Path) -> None:
+    """configs/tpa.yaml (the sample's own constants) simulated on its 40 × 20 mesh, reported
+    against sample_data/tpa/tpa.csv (continuum data, 2 µm and 0.5 % noise): the texture-profile
+    table has the measured and the simulated figures side by side. The ratios agree to 3 %
+    (mesh and noise); forces are higher by the mesh's excess stiffness, g_mesh/g − 1 ≈ 2.5 %,
+    so hardness agrees to 4 %; the measured noise about zero after lift-off is no adhesion."""
+    root = Path(__file__).resolve().parents[2]
+    out = tmp_path / "r.h5"
+    r = runner.invoke(app, ["simulate", str(root / "configs" / "tpa.yaml"), "-o", str(out),
+                            "-q"])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["report", str(out), "-o", str(tmp_path / "rep"), "-q"])
+    assert r.exit_code == 0, r.output
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "## Texture profile analysis" in md and "Bourne" in md
+    rows = {line.split("|")[1].strip(): line.split("|")[3:5] for line in md.splitlines()
+            if line.startswith("| ") and line.count("|") == 6}
+    for name, tol in (("hardness", 0.04), ("cohesiveness", 0.03), ("resilience", 0.03),
+                      ("springiness (distance ratio)", 0.03), ("gumminess", 0.05)):
+        measured, simulated = (float(v) for v in rows[name])
+        assert simulated == pytest.approx(measured, rel=tol), name
+    assert float(rows["adhesiveness"][0]) == 0.0

@@ -84,3 +84,22 @@ def test_not_two_cycles_is_a_clear_error(knots, match):
     with pytest.raises(TextureProfileError, match=match) as info:
         texture_profile(*_curve(knots))
     assert isinstance(info.value, ValueError) and isinstance(info.value, DataError)
+
+
+def test_measured_noise_neither_makes_strokes_nor_adhesion():
+    """A measured curve: 2 µm distance noise at 50 Hz (waits included) and 0.5 % force noise.
+    The stroke hysteresis follows the distance noise (6 σ̂ from second differences), and with
+    ``force_noise`` the noise about zero after lift-off is not counted as adhesion (without it,
+    its negative half would be: ~σ/√(2π) times the upstroke's travel)."""
+    t, d, f = _curve(per=250)
+    rng = np.random.default_rng(3)
+    sigma_f = 0.005 * 40.0
+    d_noisy = d + 2e-6 * rng.standard_normal(d.size)
+    f_noisy = f + sigma_f * rng.standard_normal(f.size)
+    exact = texture_profile(t, d, f, trigger=0.0)
+    naive = texture_profile(t, d_noisy, f_noisy, trigger=2.0)
+    clean = texture_profile(t, d_noisy, f_noisy, trigger=2.0, force_noise=sigma_f)
+    assert clean.cohesiveness == pytest.approx(exact.cohesiveness, rel=0.01)
+    assert clean.resilience == pytest.approx(exact.resilience, rel=0.01)
+    assert clean.adhesiveness == pytest.approx(exact.adhesiveness, rel=0.05)
+    assert naive.adhesiveness > clean.adhesiveness
