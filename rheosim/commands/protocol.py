@@ -21,8 +21,16 @@ sine phases use the loading ones.
 
 from __future__ import annotations
 
+import numpy as np
+
 from rheosim.errors import ConfigError, ProtocolError
 from rheosim.io.config import LoadedConfig, Step, plate_center
+
+#: A measured plate path is reduced to knots within this many noise SDs of every sample (the
+#: largest of ~10⁴ Gaussian deviates is ~4 SDs: noise then makes no knots, strokes do).
+PATH_NOISE = 5.0
+#: Fewer samples than this make a table of knots, whose noise is taken as 0.
+MIN_MEASURED_SAMPLES = 50
 
 
 def build_protocol(loaded: LoadedConfig):
@@ -45,10 +53,9 @@ def build_protocol(loaded: LoadedConfig):
     for i, step in enumerate(p.steps):
         where = loaded.where(("protocol", "steps", i))
         try:
-            phase = _phase(loaded, i, step, switch)
+            phase = _phase(loaded, i, step, switch, depth)
         except ProtocolError as exc:
             raise ConfigError(f"{where}: {exc}") from None
-        _check_path_start(where, phase, depth)
         switch, depth = phase.viscosity_switch, phase.end_displacement(depth)
         phases.append(phase)
     try:
@@ -59,26 +66,14 @@ def build_protocol(loaded: LoadedConfig):
         raise ConfigError(f"{loaded.where(('protocol', 'steps'))}: {exc}") from None
 
 
-def _check_path_start(where: str, phase, depth: float) -> None:
-    """A file step must start where the plate is (a jump of the plate is no test)."""
-    path = phase.plate_path
-    if path is None or path.is_sine or depth != depth:  # NaN: after a force step, unknown
-        return
-    start = path.displacements[0]
-    if abs(start - depth) > 1e-9 + 1e-6 * max(abs(d) for d in path.displacements):
-        raise ConfigError(f"{where}: the plate path starts at {start:.6g} m, but the plate is at "
-                          f"{depth:.6g} m when the step begins; expected the file's first "
-                          "displacement to be the current plate position (m, positive down "
-                          "from first touch)")
-
-
 def step_name(i: int, step: Step) -> str:
     """The phase name of step i (0-based): ``step<i+1>_<kind>``, e.g. ``step3_move``."""
     return f"step{i + 1}_{step.kind}"
 
 
-def _phase(loaded: LoadedConfig, i: int, step: Step, switch: bool):
-    """The fe phase of one step; ``switch``: the previous phase's viscosity switch."""
+def _phase(loaded: LoadedConfig, i: int, step: Step, switch: bool, depth: float):
+    """The fe phase of one step; ``switch``: the previous phase's viscosity switch; ``depth``:
+    the plate's displacement when the step begins, m (NaN after a force step)."""
     from rheosim.fe.protocol import Phase, PlatePath
 
     name, kind = step_name(i, step), step.kind
@@ -95,18 +90,64 @@ def _phase(loaded: LoadedConfig, i: int, step: Step, switch: bool):
         s = step.sine
         return Phase(name, s.cycles / s.frequency,
                      plate_path=PlatePath.sine(s.amplitude, s.frequency))
-    return _file_phase(loaded, i, step, name)
+    return _file_phase(loaded, (i, step, name), depth)
 
 
-def _file_phase(loaded: LoadedConfig, i: int, step: Step, name: str):
+def _file_phase(loaded: LoadedConfig, which: tuple, depth: float):
+    """A ``file`` step: the plate path read, its noise (a measured distance) smoothed away.
+
+    The path is reduced to the fewest knots that keep every sample within PATH_NOISE (5) noise SDs
+    (Ramer-Douglas-Peucker on the displacement; noise from second differences,
+    ``rheosim.fit.stats.noise_level``): the plate of a texture analyser moves in straight
+    strokes, and the time stepping restarts at every knot. Its first displacement must be the
+    plate's position when the step begins, to within 6 noise SDs (a jump of the plate is no
+    test); it is then set to it.
+    """
     from rheosim.fe.protocol import Phase, PlatePath
+    from rheosim.fit.stats import noise_level
     from rheosim.io.data import read_plate_path
 
+    i, step, name = which
     path = loaded.resolve(step.file)
     if not path.is_file():
         raise ConfigError(f"{loaded.where(('protocol', 'steps', i, 'file'))}: plate path file "
                           f"{path} not found (a CSV time_s,displacement_mm, relative to the "
                           "config)")
     table = read_plate_path(path)
-    tau = table.time - table.time[0]
-    return Phase(name, float(tau[-1]), plate_path=PlatePath.tabulated(tau, table.displacement))
+    tau, d = table.time - table.time[0], table.displacement.copy()
+    # a measured path (many samples per stroke) has noise to smooth; a table of its knots
+    # alone has second differences that are all kinks, not noise
+    noise = noise_level(d, order=2) if d.size >= MIN_MEASURED_SAMPLES else 0.0
+    slack = 1e-9 + 1e-6 * float(np.max(np.abs(d)))
+    if depth == depth and abs(d[0] - depth) > 6.0 * noise + slack:  # NaN: after a force step
+        raise ConfigError(f"{loaded.where(('protocol', 'steps', i))}: the plate path {path} "
+                          f"starts at {d[0]:.6g} m, but the plate is at {depth:.6g} m when the "
+                          "step begins; expected the file's first displacement to be the "
+                          "current plate position (m, positive down from first touch)")
+    keep = simplified_path(tau, d, PATH_NOISE * noise + slack)
+    knots = d[keep]
+    if depth == depth:
+        knots[0] = depth
+    return Phase(name, float(tau[-1]), plate_path=PlatePath.tabulated(tau[keep], knots))
+
+
+def simplified_path(t: np.ndarray, d: np.ndarray, tolerance: float) -> np.ndarray:
+    """Indices of the fewest knots (first and last kept) whose piecewise-linear interpolant is
+    within ``tolerance`` of every sample d(t) (Ramer-Douglas-Peucker on the vertical
+    distance), increasing."""
+    keep = np.zeros(t.size, dtype=bool)
+    keep[[0, -1]] = True
+    stack = [(0, t.size - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b - a < 2:
+            continue
+        inner = np.arange(a + 1, b)
+        line = d[a] + (d[b] - d[a]) * (t[inner] - t[a]) / (t[b] - t[a])
+        dev = np.abs(d[inner] - line)
+        k = int(np.argmax(dev))
+        if dev[k] > tolerance:
+            m = int(inner[k])
+            keep[m] = True
+            stack += [(a, m), (m, b)]
+    return np.flatnonzero(keep)

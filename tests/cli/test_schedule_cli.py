@@ -291,3 +291,35 @@ def test_tpa_report_on_the_sample_texture_analyser_file(tmp_path: Path) -> None:
         measured, simulated = (float(v) for v in rows[name])
         assert simulated == pytest.approx(measured, rel=tol), name
     assert float(rows["adhesiveness"][0]) == 0.0
+
+
+def test_simplified_path_keeps_the_strokes_and_drops_the_noise() -> None:
+    """Ramer-Douglas-Peucker on a noisy three-stroke path (1501 samples): within the tolerance
+    of every sample, with the stroke ends among a few knots (5 σ: noise makes next to none)."""
+    from rheosim.commands.protocol import simplified_path
+
+    t = np.linspace(0.0, 15.0, 1501)
+    true = np.interp(t, [0.0, 5.0, 10.0, 15.0], [0.0, 5e-3, 0.0, 0.0])
+    d = true + 2e-6 * np.random.default_rng(0).standard_normal(t.size)
+    keep = simplified_path(t, d, 5 * 2e-6)
+    assert np.abs(np.interp(t, t[keep], d[keep]) - d).max() <= 1e-5
+    assert keep.size <= 12
+    assert all(np.min(np.abs(t[keep] - k)) <= 0.05 for k in (0.0, 5.0, 10.0, 15.0))
+
+
+def test_noisy_texture_analyser_file_step_equals_the_same_strokes(tmp_path: Path) -> None:
+    """A texture analyser's export (50 Hz, 2 µm distance noise, its own force column) as a
+    {file: ...} step: the plate force equals that of the same strokes written as move steps to
+    1e-3 of the peak (the path's knots sit at the stroke ends, its noise smoothed away)."""
+    steps = "    - {move: 0.004, speed: 1.0e-3}\n    - {move: -0.004, speed: 1.0e-3}\n"
+    a = _simulate(_config(tmp_path, steps, name="a.yaml"), tmp_path / "a.h5")
+    t = np.arange(0.0, 8.0 + 1e-9, 0.02)
+    d = np.interp(t, [0.0, 4.0, 8.0], [0.0, 4e-3, 0.0])
+    d = d + 2e-6 * np.random.default_rng(1).standard_normal(t.size)
+    (tmp_path / "ta.csv").write_text("time_s,distance_mm,force_N\n" + "".join(
+        f"{ti:.2f},{1e3 * di:.6f},0.0\n" for ti, di in zip(t, d, strict=True)))
+    b = _simulate(_config(tmp_path, "    - {file: ta.csv}\n", name="b.yaml"), tmp_path / "b.h5")
+    grid = np.linspace(0.0, 8.0, 801)
+    fa = np.interp(grid, a["time"], a["plate_force"])
+    fb = np.interp(grid, b["time"], b["plate_force"])
+    assert np.abs(fa - fb).max() < 1e-3 * fa.max()
