@@ -163,6 +163,11 @@ def _examples(*lines: str) -> str:
     return "\b\nExample:\n" + "\n".join(f"  {line}" for line in lines)
 
 
+def _output(metavar: str, text: str):
+    """The ``--output/-o`` option of a command: what it writes (metavar) and a help line."""
+    return typer.Option("--output", "-o", metavar=metavar, help=text)
+
+
 Config = Annotated[Path, typer.Argument(help="YAML config file (see the README).",
                                         metavar="CONFIG.yaml", show_default=False)]
 
@@ -171,8 +176,7 @@ Config = Annotated[Path, typer.Argument(help="YAML config file (see the README).
     "rheosim mesh configs/clay.yaml -o out/clay/mesh.h5 --plot out/clay/mesh.png"))
 def mesh_cmd(
     config: Config,
-    output: Annotated[Path, typer.Option("--output", "-o", metavar="MESH.h5",
-                                         help="HDF5 mesh file to write.")],
+    output: Annotated[Path, _output("MESH.h5", "HDF5 mesh file to write.")],
     plot: Annotated[Path | None, typer.Option(metavar="MESH.png",
                                               help="Also draw the mesh into this PNG.")] = None,
     overrides: Sets = None,
@@ -190,8 +194,7 @@ def mesh_cmd(
     "rheosim simulate configs/clay.yaml -o out/clay/fast.h5 --set solver.dt=0.25"))
 def simulate_cmd(
     config: Config,
-    output: Annotated[Path, typer.Option("--output", "-o", metavar="RESULTS.h5",
-                                         help="HDF5 results file to write.")],
+    output: Annotated[Path, _output("RESULTS.h5", "HDF5 results file to write.")],
     plots: Annotated[Path | None, typer.Option(metavar="DIR",
                                                help="Folder for force/shape/mesh PNGs.")] = None,
     material: Annotated[Path | None, typer.Option(
@@ -200,7 +203,8 @@ def simulate_cmd(
     overrides: Sets = None,
     quiet: Quiet = False,
 ) -> None:
-    """Simulate the push-hold-release test of a config with the FE model (Eq. 29)."""
+    """Simulate the test of a config with the FE model (Eq. 29): the paper's push-hold-release
+    or a schedule of steps (unilateral contact, creep)."""
     from rheosim.commands.simulate import run_simulate
 
     _run(lambda progress: run_simulate(config, output, plots, material, overrides or (),
@@ -211,8 +215,7 @@ def simulate_cmd(
     "rheosim fit-shape configs/clay.yaml -o out/clay/shape_fit.yaml"))
 def fit_shape_cmd(
     config: Config,
-    output: Annotated[Path, typer.Option("--output", "-o", metavar="SHAPE_FIT.yaml",
-                                         help="Fit file (YAML) to write.")],
+    output: Annotated[Path, _output("SHAPE_FIT.yaml", "Fit file (YAML) to write.")],
     overrides: Sets = None,
     quiet: Quiet = False,
 ) -> None:
@@ -240,8 +243,7 @@ def fit_shape_cmd(
     "    --shape-fit out/sweets/shape_fit.yaml --dual-moduli"))
 def fit_force_cmd(  # noqa: PLR0913 -- Typer: one parameter per command-line option
     config: Config,
-    output: Annotated[Path, typer.Option("--output", "-o", metavar="FORCE_FIT.yaml",
-                                         help="Fit file (YAML) to write.")],
+    output: Annotated[Path, _output("FORCE_FIT.yaml", "Fit file (YAML) to write.")],
     shape_fit: Annotated[Path | None, typer.Option(
         metavar="SHAPE_FIT.yaml",
         help="Shape fit file: γ for g, and Σc (fixed) unless --free or --dual-moduli.")] = None,
@@ -264,7 +266,8 @@ def fit_force_cmd(  # noqa: PLR0913 -- Typer: one parameter per command-line opt
     overrides: Sets = None,
     quiet: Quiet = False,
 ) -> None:
-    """Fit E_i and c_i to the plate force with the analytic Eqs. 31-33 (no FE in the loop).
+    """Fit E_i and c_i to the plate force with the analytic Eqs. 31-33 (no FE in the loop);
+    for a schedule of steps with lift-off or creep, with the FE model in the loop.
 
     The mode comes from the options (--dual-moduli, --viscosity-sum, --free), else from fit.mode
     of the config; its default 'auto' fixes Σc to the shape fit's value when --shape-fit is
@@ -290,8 +293,7 @@ def report_cmd(
     fits: Annotated[list[Path] | None, typer.Argument(
         help="Fit files from fit-shape / fit-force (any number).", metavar="FIT.yaml",
         show_default=False)] = None,
-    output: Annotated[Path, typer.Option("--output", "-o", metavar="DIR",
-                                         help="Report folder to write.")] = ...,
+    output: Annotated[Path, _output("DIR", "Report folder to write.")] = ...,
     mixed: Annotated[bool, typer.Option(
         "--mixed", help="Report fit files of another experiment than the results file side "
         "by side (refused otherwise).")] = False,

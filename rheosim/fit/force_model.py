@@ -9,6 +9,7 @@ Levenberg-Marquardt solver.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.optimize import nnls
@@ -17,7 +18,7 @@ from rheosim.errors import FitError
 from rheosim.fit.schedule import DisplacementSchedule
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import ramp_hold_stress
-from rheosim.physics.response import branch_response_unchecked
+from rheosim.physics.response import BranchHistory
 
 #: Default clip of log variables before exp(): e^700 is still a finite double.
 LOG_LIMIT = 700.0
@@ -53,10 +54,8 @@ def schedule_basis(t: np.ndarray, rates: np.ndarray, schedule: DisplacementSched
     A branch with viscous modulus c_i contributes g c_i φ_i(t) to the plate force. Units: those
     of d per s (dimensionless for a schedule scaled to unit reference speed). Shapes (N, n).
     """
-    return branch_response_unchecked(np.asarray(t, dtype=float), schedule.time,
-                                     schedule.displacement,
-                                     np.atleast_1d(np.asarray(rates, dtype=float)),
-                                     derivative=True)
+    return BranchHistory.build(t, schedule.time, schedule.displacement).response(
+        np.atleast_1d(np.asarray(rates, dtype=float)), derivative=True)
 
 
 def surrogate_force(
@@ -111,8 +110,14 @@ class ForceProblem:
         """r_i = exp(log r_i) with the log-rates clipped to their bounds (1/s)."""
         return np.exp(np.clip(log_rates, *self.log_rate_bounds))
 
+    @cached_property
+    def history(self) -> BranchHistory:
+        """The schedule at the sample times, prepared once for every design()."""
+        return BranchHistory.build(self.t, self.schedule.time, self.schedule.displacement)
+
     def design(self, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        phi, dphi = schedule_basis(self.t, rates, self.schedule)
+        phi, dphi = self.history.response(np.atleast_1d(np.asarray(rates, dtype=float)),
+                                          derivative=True)
         if self.dashpot:
             phi = np.column_stack([phi, self.schedule.rate_at(self.t)])
         return phi, dphi

@@ -24,6 +24,8 @@ Conventions
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from rheosim.errors import ModelError, ProtocolError
@@ -88,26 +90,80 @@ def maxwell_branch_response(t, knot_time, knot_strain, rates, initial=None,
 def branch_response_unchecked(t, tk, ek, r, initial=None, derivative=False):
     """:func:`maxwell_branch_response` without the input checks (float arrays, knots already
     validated), for the fits' inner loops."""
-    q = np.diff(ek) / np.diff(tk)
-    s_k = np.empty((tk.size, r.size))
-    d_k = np.zeros_like(s_k)
-    s_k[0] = 0.0 if initial is None else np.asarray(initial, dtype=float)
-    for k in range(tk.size - 1):
-        x = r * (tk[k + 1] - tk[k])
-        em1 = np.expm1(-x)                              # e^{−x} − 1, accurate for small x
-        s_k[k + 1] = s_k[k] * (1.0 + em1) - q[k] * em1
-        if derivative:
-            d_k[k + 1] = (d_k[k] + (q[k] - s_k[k]) * x) * (1.0 + em1)
-    seg = np.searchsorted(tk, t, side="left") - 1    # τ_seg < t <= τ_seg+1
-    np.clip(seg, 0, tk.size - 1, out=seg)
-    qs = np.append(q, 0.0)[seg][:, None]             # held after the last knot
-    x = r * (t - tk[seg])[:, None]
-    em1 = np.expm1(-x)                               # e^{−x} − 1
-    ss = s_k[seg]
-    s = ss * (1.0 + em1) - qs * em1
-    if not derivative:
-        return s
-    return s, (d_k[seg] + (qs - ss) * x) * (1.0 + em1)
+    return BranchHistory.build(t, tk, ek).response(r, initial, derivative)
+
+
+@dataclass(frozen=True, eq=False)
+class BranchHistory:
+    """A piecewise-linear strain history (knots ``tk``, rates ``q`` with 0 appended: held after
+    the last knot) and the times ``t`` to evaluate it at, prepared once: the force fits evaluate
+    :meth:`response` ~10² times per fit for new relaxation rates on the same history.
+    ``bounds``: for sorted t, the samples of knot interval k are ``bounds[k]:bounds[k+1]``
+    (None for unsorted t)."""
+
+    t: np.ndarray
+    tk: np.ndarray
+    q: np.ndarray
+    bounds: np.ndarray | None
+
+    @classmethod
+    def build(cls, t, tk, ek) -> BranchHistory:
+        t = np.asarray(t, dtype=float)
+        q = np.append(np.diff(ek) / np.diff(tk), 0.0)
+        bounds = None
+        if t.size > 1 and np.all(t[1:] >= t[:-1]):
+            bounds = np.searchsorted(t, tk, side="right")
+            bounds[0] = 0                          # t <= τ_0 belongs to the first interval
+            bounds = np.append(bounds, t.size)
+        return cls(t, tk, q, bounds)
+
+    def response(self, r, initial=None, derivative: bool = False):
+        """s_i(t) (N, n) for rates r (n,), and r_i ∂s_i/∂r_i with ``derivative`` (see
+        :func:`maxwell_branch_response`)."""
+        tk, q = self.tk, self.q
+        s_k = np.empty((tk.size, r.size))
+        d_k = np.zeros_like(s_k)
+        s_k[0] = 0.0 if initial is None else np.asarray(initial, dtype=float)
+        for k in range(tk.size - 1):
+            x = r * (tk[k + 1] - tk[k])
+            em1 = np.expm1(-x)                          # e^{−x} − 1, accurate for small x
+            s_k[k + 1] = s_k[k] * (1.0 + em1) - q[k] * em1
+            if derivative:
+                d_k[k + 1] = (d_k[k] + (q[k] - s_k[k]) * x) * (1.0 + em1)
+        if self.bounds is not None:
+            return self._sorted(r, s_k, d_k, derivative)
+        t = self.t
+        seg = np.searchsorted(tk, t, side="left") - 1    # τ_seg < t <= τ_seg+1
+        np.clip(seg, 0, tk.size - 1, out=seg)
+        qs = q[seg][:, None]
+        x = r * (t - tk[seg])[:, None]
+        em1 = np.expm1(-x)                               # e^{−x} − 1
+        ss = s_k[seg]
+        s = ss * (1.0 + em1) - qs * em1
+        if not derivative:
+            return s
+        return s, (d_k[seg] + (qs - ss) * x) * (1.0 + em1)
+
+    def _sorted(self, r, s_k, d_k, derivative: bool):
+        """Sorted t: one slice per knot interval instead of per-sample gathers."""
+        t, tk, q, bounds = self.t, self.tk, self.q, self.bounds
+        s = np.empty((t.size, r.size))
+        ds = np.empty_like(s) if derivative else None
+        for k in range(tk.size):
+            a, b = bounds[k], bounds[k + 1]
+            if a >= b:
+                continue
+            x = np.multiply.outer(t[a:b] - tk[k], r)
+            em1 = np.expm1(-x)                          # e^{−x} − 1, accurate for small x
+            jump = q[k] - s_k[k]
+            np.multiply(em1, -jump, out=s[a:b])
+            s[a:b] += s_k[k]
+            if derivative:
+                x *= jump
+                x += d_k[k]
+                em1 += 1.0                              # e^{−x}
+                np.multiply(x, em1, out=ds[a:b])
+        return (s, ds) if derivative else s
 
 
 def stress_response(model: ParallelModel | SerialModel, t, strain,
