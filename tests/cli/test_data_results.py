@@ -170,3 +170,25 @@ def test_read_results_rejects_other_files(tmp_path: Path) -> None:
     (tmp_path / "x.h5").write_text("not hdf5")
     with pytest.raises(DataError, match="not a rheosim results file"):
         read_results(tmp_path / "x.h5")
+
+
+def test_texture_analyser_export_units_and_plate_paths(tmp_path: Path) -> None:
+    """A texture analyser's export: ms, mm and gram- or kilogram-force converted to SI at the
+    edge (1 gf = 9.80665e-3 N); the distance column is optional for a force file and the plate
+    column of a plate path; both a displacement and a distance column is an error."""
+    from rheosim.io.data import read_plate_path
+
+    rows = "".join(f"{10 * k},{0.01 * k},{2 * k}\n" for k in range(30))
+    (tmp_path / "ta.csv").write_text("time_ms,distance_mm,force_gf\n" + rows)
+    f = read_force(tmp_path / "ta.csv")
+    assert f.time[3] == pytest.approx(0.03) and f.distance[3] == pytest.approx(3e-5)
+    assert f.force[3] == pytest.approx(6 * 9.80665e-3)
+    (tmp_path / "kgf.csv").write_text("time_s,force_kgf\n" + "".join(
+        f"{k},{0.5}\n" for k in range(30)))
+    kg = read_force(tmp_path / "kgf.csv")
+    assert kg.distance is None and kg.force[0] == pytest.approx(0.5 * 9.80665)
+    path = read_plate_path(tmp_path / "ta.csv")
+    assert path.displacement[3] == pytest.approx(3e-5) and path.lines[0] == 2
+    (tmp_path / "both.csv").write_text("time_s,distance_mm,displacement_mm\n0,0,0\n1,1,1\n")
+    with pytest.raises(DataError, match="one plate column"):
+        read_plate_path(tmp_path / "both.csv")

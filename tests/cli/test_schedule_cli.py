@@ -148,6 +148,14 @@ def test_lift_off_recovery_and_re_contact_match_the_1d_model(tmp_path: Path) -> 
     assert free.sum() > 20
     assert np.all(res["plate_force"] >= -1e-3 * peak)
     assert np.all(res["contact_width"][free & (np.abs(res["plate_force"]) < 1e-9)] == 0.0)
+    # a shape at the end of every step, named by step, in step order
+    with h5py.File(tmp_path / "r.h5") as f:
+        names = list(f["shapes/steps"])
+        ends = sorted(float(f[f"shapes/steps/{n}"].attrs["end_time"]) for n in names)
+        assert f["plate_position"].shape == f["plate_force"].shape == f["contact_width"].shape
+    assert sorted(names) == ["step1_move", "step2_move", "step3_hold", "step4_move",
+                             "step5_move"]
+    np.testing.assert_allclose(ends, np.cumsum([4, 5, 4, 5, 5]))
     # the plate position is the prescribed schedule
     d = np.interp(res["time"], np.cumsum([0, 4, 5, 4, 5, 5]), [0, 4e-3, -1e-3, -1e-3, 4e-3,
                                                                  -1e-3])
