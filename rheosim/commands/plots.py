@@ -210,14 +210,14 @@ def plot_schedule(path: Path | str, time: np.ndarray, force: np.ndarray,
     lo, hi = ax_f.get_xlim()
     for _, kind, a, b in phases:  # label only bands wide enough
         if min(b, hi) - max(a, lo) > 0.1 * (hi - lo):
-            ax_f.text(0.5 * (max(a, lo) + min(b, hi)), 0.97, STEP_LABELS.get(kind, kind),
-                      transform=ax_f.get_xaxis_transform(), ha="center", va="top", fontsize=8,
-                      color="0.35")
+            ax_f.text(0.5 * (max(a, lo) + min(b, hi)), 1.01, STEP_LABELS.get(kind, kind),
+                      transform=ax_f.get_xaxis_transform(), ha="center", va="bottom",
+                      fontsize=8, color="0.35")  # above the panel: never on the data
     ax_d.invert_yaxis()  # down is down: the plate's travel into the body
     ax_f.set_ylabel("plate force F (N)")
     ax_d.set_ylabel("plate position (mm, down)")
     ax_d.set_xlabel("time t (s)")
-    ax_f.set_title(title)
+    ax_f.set_title(title, pad=16)
     handles, labels = ax_f.get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), frameon=False)
     return _save(fig, path)
