@@ -71,6 +71,8 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
     if analytic is not None and analytic.contact.full_contact:
         model, rows, force_block, warnings = _analytic_result(run, analytic)
         fit["route"] = "analytic"
+        fit["selfcheck"] = _selfcheck(run, model, data) if request.selfcheck else None
+        rows += _selfcheck_rows(fit["selfcheck"], request.selfcheck)
     else:
         if request.viscosity_sum is not None:
             raise ConfigError("--viscosity-sum: the plate lifts off or a step is force-"
@@ -130,6 +132,32 @@ def _observations(run: _ForceRun):
         return Observations.build(t[use], values[use], kind[use])
     except FitError as exc:
         raise DataError(f"{force.path}: {exc}") from None
+
+
+def _selfcheck(run: _ForceRun, model, data) -> dict:
+    """FE re-simulation of an analytic fit on the given mesh: its force against the measured
+    one where it was fitted (the analytic route assumes the whole plate in contact; this shows
+    what the FE model, with its unilateral contact and inertia, makes of the fitted model)."""
+    from rheosim.commands.common import simulate_config
+
+    _, sim, _ = simulate_config(run.loaded, run.prep.mesh, model=model, poisson=run.gamma,
+                                protocol=run.prep.protocol, sink=lambda j, u: None)
+    err = sim.force_at(data.time) - data.values
+    rmse = float(np.sqrt(np.mean(err**2)))
+    g_mesh = float(run.prep.quasi.plate_force_factor(run.gamma))
+    return {"fe_force_rmse": rmse,
+            "fe_force_rmse_relative": rmse / float(np.max(np.abs(data.values))),
+            "given_mesh_stiffness": g_mesh / run.g - 1.0}
+
+
+def _selfcheck_rows(check: dict | None, asked: bool) -> list[tuple[str, str]]:
+    if check is None:
+        return [("FE re-simulation", "skipped (--no-check)" if not asked else "none")]
+    return [("FE re-simulation: force RMSE", fmt(check["fe_force_rmse"], "N")),
+            ("FE re-simulation: force RMSE / peak", f"{check['fe_force_rmse_relative']:.4g}"),
+            ("FE re-simulation runs on the given mesh",
+             f"its g is {100 * check['given_mesh_stiffness']:+.2f} % off the continuum "
+             "constants' (part of the error above)")]
 
 
 def _analytic(run: _ForceRun, request: ForceRequest):

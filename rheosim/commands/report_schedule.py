@@ -118,6 +118,13 @@ def schedule_fit_section(fits: list[tuple[Path, dict, dict]], sci) -> str:
                 for name, p in ff["parameters"].items()]
         out += ["| parameter | value | standard error | 95 % interval |", "|---|---|---|---|",
                 *rows, ""]
+        check = fit.get("selfcheck")
+        if check:
+            rel, stiff = check["fe_force_rmse_relative"], check["given_mesh_stiffness"]
+            out.append(f"FE re-simulation of the fitted model on the given mesh: force RMSE "
+                       f"{check['fe_force_rmse']:.4g} N ({100 * rel:.2f} % of the peak; the "
+                       f"mesh is {100 * stiff:+.2f} % stiffer than the continuum the constants "
+                       "are of).\n")
         if "mesh_scale" in ff:
             out.append(f"Fitted on the given mesh and scaled by g_mesh/g = "
                        f"{ff['mesh_scale']:.6g} to the specimen's constants.\n")

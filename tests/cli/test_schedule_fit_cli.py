@@ -90,6 +90,9 @@ def test_relaxation_at_two_depths_takes_the_analytic_route(tmp_path: Path) -> No
     fit = _fit(_experiment(tmp_path, steps, seed=1), tmp_path)
     assert fit["fit"]["route"] == "analytic"
     assert "never lifts off" in fit["fit"]["why_route"]
+    # the FE re-simulation of the fitted model (as-given: same mesh) reproduces the data
+    check = fit["fit"]["selfcheck"]
+    assert check["fe_force_rmse_relative"] < 0.01 and abs(check["given_mesh_stiffness"]) < 1e-12
     _check_recovery(fit)
     assert fit["material"]["poisson"] == 0.35
 
