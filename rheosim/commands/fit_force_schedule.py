@@ -198,9 +198,20 @@ def _fe_loop(run: _ForceRun, data, analytic):
                         run.gamma, run.prep.protocol,
                         SolverOptions(dt=s.dt, rtol=s.rtol, atol=s.atol, mass=s.mass),
                         data.time, data.kind)
-    loop = fit_force_fe(forward, data, start, LoopOptions())
+    loop = fit_force_fe(forward, data, _within_record(start, data.time), LoopOptions())
     g_mesh = float(run.prep.quasi.plate_force_factor(run.gamma))
     return loop, g_mesh / run.g, excluded
+
+
+def _within_record(model, time: np.ndarray):
+    """The start model with its relaxation times clipped to what the record can show, between
+    two sample intervals and its length (a warm start fitted to part of the curve may put a
+    layer's τ far beyond: a start that far off the rest of the curve stalls the FE loop)."""
+    from dataclasses import replace as _replace
+
+    dt = float(np.median(np.diff(time))) if time.size > 1 else 1.0
+    tau = np.clip(np.asarray(model.c) / np.asarray(model.E), 2.0 * dt, float(np.ptp(time)))
+    return _replace(model, c=tuple(np.asarray(model.E) * tau))
 
 
 def _without_ringing(run: _ForceRun, data, start):
@@ -227,9 +238,10 @@ def _without_ringing(run: _ForceRun, data, start):
 
 
 def _start(run: _ForceRun, data, analytic):
-    """Warm start: the analytic fit to the curve before the first lift-off; for a schedule
-    that starts with a force step, the 1D creep fit of that step; else the analytic fit to the
-    displacement-controlled steps before the first force step."""
+    """Start model for the FE loop: the analytic fit to the curve before the first lift-off;
+    for a schedule that starts with a force step, the 1D creep fit of that step; for one that
+    reaches its first force step through displacement-controlled steps, the analytic fit to
+    those (its relaxation times then clipped to the record by the caller)."""
     from rheosim.fit.fe_loop import warm_start
     from rheosim.fit.schedule import DisplacementSchedule
 
@@ -237,24 +249,25 @@ def _start(run: _ForceRun, data, analytic):
     options = fit_options(run.loaded, run.n)
     if analytic is not None:
         return warm_start(force.time, force.force, run.g, protocol, options)
+    ends = protocol.phase_end_times
     if protocol.phases[0].kind == "force":
-        return _creep_start(run, data, protocol.phases[0].duration)
+        return _creep_start(run, data, float(ends[0]))
     k = next(i for i, p in enumerate(protocol.phases) if p.kind == "force")
-    t_force = float(protocol.phase_end_times[k - 1])
-    keep = force.time < t_force
+    t0 = float(ends[k - 1])
+    keep = force.time < t0
     if keep.sum() < 20:
         raise DataError(f"{force.path}: {int(keep.sum())} force samples before the first force "
-                        f"step ({protocol.phases[k].name}, t = {t_force:g} s); the FE-in-the-"
-                        "loop fit starts from an analytic fit to them and needs at least 20")
-    knots = np.union1d(np.linspace(0.0, t_force, 513), protocol.phase_end_times[:k])
+                        f"step ({protocol.phases[k].name}, t = {t0:g} s); the FE-in-the-loop "
+                        "fit starts from an analytic fit to them and needs at least 20")
+    knots = np.union1d(np.linspace(0.0, t0, 513), ends[:k])
     schedule = DisplacementSchedule(knots, protocol.plate_displacement(knots))
     return warm_start(force.time[keep], force.force[keep], run.g, schedule, options)
 
 
 def _creep_start(run: _ForceRun, data, duration: float):
     """A 1D creep fit (``OneDForward``: the position under the measured force, applied from
-    rest) to the first force step, from moduli set by the instantaneous compliance and
-    relaxation times spread over the step."""
+    rest) to the first step, a force step of ``duration`` s, from moduli set by the
+    instantaneous compliance and relaxation times spread over the step."""
     from rheosim.fit.fe_loop import POSITION, LoopOptions, Observations, OneDForward, fit_force_fe
     from rheosim.physics.models import ParallelModel
 

@@ -127,3 +127,15 @@ def test_schedule_fit_errors(tmp_path: Path) -> None:
     r = runner.invoke(app, ["fit-force", str(cfg), "-o", str(tmp_path / "f.yaml"),
                             "--dual-moduli", "--shape-fit", str(tmp_path / "none.yaml")])
     assert r.exit_code == 2 and not (tmp_path / "f.yaml").exists()
+
+
+def test_push_then_creep_then_unload(tmp_path: Path) -> None:
+    """A mixed schedule: a 2 mm push (force observed), a 30 s creep at 1.5 N (position
+    observed), a 4 mm move up (force, lift-off): FE in the loop from the analytic fit to the
+    push, its relaxation times clipped to the record (a regression: unclipped, τ₁ ≈ 2000 s from
+    the 2 s push stalled the loop far from the truth)."""
+    steps = ("    - {move: 0.002, speed: 1.0e-3}\n    - {force: 1.5, time: 30.0}\n"
+             "    - {move: -0.004, speed: 1.0e-3}\n")
+    fit = _fit(_experiment(tmp_path, steps, seed=7), tmp_path)
+    assert fit["fit"]["route"] == "fe-in-the-loop"
+    _check_recovery(fit)
