@@ -40,6 +40,12 @@ def build_protocol(loaded: LoadedConfig):
     The final shape's time is not part of it: it is a time of the measurement
     (``experiment.final_time``, the fits' ``MarkerData.final_time``).
     """
+    if "protocol" not in loaded.derived:  # the run-size check and the command share it
+        loaded.derived["protocol"] = _build_protocol(loaded)
+    return loaded.derived["protocol"]
+
+
+def _build_protocol(loaded: LoadedConfig):
     from rheosim.fe.protocol import Protocol, push_hold_release
 
     p = loaded.config.protocol

@@ -321,6 +321,9 @@ class LoadedConfig:
     marks: dict[Loc, int] = field(repr=False, default_factory=dict)
     overrides: tuple[str, ...] = ()
     material_file: Path | None = None
+    #: values derived once from this config and reused by every step of a command (the
+    #: protocol, whose file steps are read and smoothed: commands.protocol.build_protocol)
+    derived: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def resolve(self, p: Path) -> Path:
         """A path from the config, resolved relative to the config file's directory."""
