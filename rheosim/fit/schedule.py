@@ -232,3 +232,45 @@ def check_full_contact(model: ParallelModel, schedule, times=None,
     t_off = float(grid[tensile[0]])
     return ContactCheck(False, t_off, ratio,
                         f"the 1D stress turns tensile at t = {t_off:.6g} s (lift-off)")
+
+
+#: Straight pieces per period of a sine phase in :func:`plate_segments` (chord error
+#: ~ (π/32)²/2 ≈ 0.5 % of the amplitude at the crests).
+SINE_PIECES = 64
+
+
+def plate_segments(protocol, g: float) -> list:
+    """The protocol as 1D plate segments (``rheosim.physics.unilateral.PlateSegment``), the
+    plate force of force steps as the stress q = F/g (Pa·m): move and hold phases one segment
+    each, a tabulated path one per knot interval (absolute displacements), a sine phase
+    ``SINE_PIECES`` chords per period (relative), a force step one force segment, a release the
+    free recovery. The one adapter from a Protocol to the unilateral 1D model."""
+    from rheosim.physics.unilateral import FORCE, FREE, MOVE, PlateSegment
+
+    out = []
+    for p in protocol.phases:
+        kind = p.kind
+        if kind == "release":
+            out.append(PlateSegment(p.duration, FREE))
+        elif kind == "force":
+            out.append(PlateSegment(p.duration, FORCE, load=float(p.plate_force) / float(g)))
+        elif kind == "path" and not p.plate_path.is_sine:
+            tk = np.asarray(p.plate_path.times, dtype=float)
+            dk = np.asarray(p.plate_path.displacements, dtype=float)
+            keep = tk < p.duration
+            tk = np.append(tk[keep], p.duration)
+            dk = p.plate_path.displacement(tk)
+            for k in range(tk.size - 1):
+                dt = tk[k + 1] - tk[k]
+                out.append(PlateSegment(dt, MOVE, rate=(dk[k + 1] - dk[k]) / dt,
+                                        start=float(dk[k]) if k == 0 else None))
+        elif kind == "path":
+            n = max(int(np.ceil(SINE_PIECES * p.plate_path.frequency * p.duration)), 1)
+            tk = np.linspace(0.0, p.duration, n + 1)
+            dk = p.plate_path.displacement(tk, 0.0)
+            out.extend(PlateSegment(tk[k + 1] - tk[k], MOVE,
+                                    rate=(dk[k + 1] - dk[k]) / (tk[k + 1] - tk[k]))
+                       for k in range(n))
+        else:
+            out.append(PlateSegment(p.duration, MOVE, rate=float(p.plate_velocity)))
+    return out
