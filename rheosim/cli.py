@@ -1,8 +1,10 @@
 """rheosim's command-line interface (Typer). Thin: each command calls one ``workflow`` function.
 
 Exit codes: 0 success; 2 a user error (any :class:`rheosim.errors.RheosimError`: config, data,
-model, mesh, protocol, fit; or bad arguments); 1 an internal error (a bug: a short message, and
-the traceback only with ``RHEOSIM_DEBUG=1``). :func:`_guarded` is the one place that maps
+model, mesh, protocol, fit; or bad arguments); 3 a fit that ran but failed its checks
+(``fit.status: poor``; its fit file is written, the reasons printed; ``--accept-poor`` makes it
+0); 1 an internal error (a bug: a short message, and the traceback only with
+``RHEOSIM_DEBUG=1``). :func:`_guarded` is the one place that maps
 exceptions to messages and exit codes.
 """
 
@@ -31,9 +33,12 @@ app = typer.Typer(
     rich_markup_mode=None,
 )
 
-EXIT_USER, EXIT_INTERNAL = 2, 1
+EXIT_USER, EXIT_INTERNAL, EXIT_POOR = 2, 1, 3
 
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars and no summary.")]
+AcceptPoor = Annotated[bool, typer.Option(
+    "--accept-poor", help="Exit 0 also when the fit fails its checks (fit.status: poor; the "
+    "fit file and its reasons are written either way). Default: exit 3.")]
 Sets = Annotated[
     list[str] | None,
     typer.Option("--set", metavar="KEY=VALUE",
@@ -92,8 +97,9 @@ def _guarded(work: Callable[[], Any]) -> Any:
 
 
 def _run(work: Callable[[Callable[[float], None] | None], Any], quiet: bool,
-         label: str) -> None:
-    """Run a workflow function with a progress bar (unless quiet) and print its summary."""
+         label: str, accept_poor: bool = True) -> None:
+    """Run a workflow function with a progress bar (unless quiet) and print its summary; a
+    summary of status "poor" (a fit that failed its checks) exits 3 unless ``accept_poor``."""
     from rich.console import Console
 
     err = Console(stderr=True)
@@ -113,6 +119,13 @@ def _run(work: Callable[[Callable[[float], None] | None], Any], quiet: bool,
             summary = _guarded(lambda: work(progress))
     if not quiet:
         _print_summary(summary)
+    if getattr(summary, "status", "ok") == "poor":
+        where = ", ".join(str(p) for p in summary.outputs)
+        typer.echo(f"fit status: poor (the reasons are the warnings above and fit."
+                   f"status_reasons in {where})"
+                   + ("; --accept-poor: exit 0" if accept_poor else ""), err=True)
+        if not accept_poor:
+            raise typer.Exit(EXIT_POOR)
 
 
 def _print_summary(summary) -> None:
@@ -216,6 +229,7 @@ def simulate_cmd(
 def fit_shape_cmd(
     config: Config,
     output: Annotated[Path, _output("SHAPE_FIT.yaml", "Fit file (YAML) to write.")],
+    accept_poor: AcceptPoor = False,
     overrides: Sets = None,
     quiet: Quiet = False,
 ) -> None:
@@ -228,7 +242,7 @@ def fit_shape_cmd(
     from rheosim.commands.fit_shape import run_fit_shape
 
     _run(lambda progress: run_fit_shape(config, output, overrides or (), progress), quiet,
-         "fitting the shape")
+         "fitting the shape", accept_poor)
 
 
 @app.command("fit-force", cls=_Command, epilog=_examples(
@@ -263,6 +277,7 @@ def fit_force_cmd(  # noqa: PLR0913 -- Typer: one parameter per command-line opt
     no_check: Annotated[bool, typer.Option(
         "--no-check", help="Skip the FE re-simulation of the fitted model (batch work; most "
         "of the run time). The fit file then says that the check was skipped.")] = False,
+    accept_poor: AcceptPoor = False,
     overrides: Sets = None,
     quiet: Quiet = False,
 ) -> None:
@@ -281,7 +296,7 @@ def fit_force_cmd(  # noqa: PLR0913 -- Typer: one parameter per command-line opt
                            free=free, selfcheck=not no_check, compare_layers=compare_layers)
     _run(lambda progress: run_fit_force(config, output, shape_fit, request, overrides or (),
                                         progress),
-         quiet, "fitting the force")
+         quiet, "fitting the force", accept_poor)
 
 
 @app.command("report", cls=_Command, epilog=_examples(

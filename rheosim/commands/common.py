@@ -38,6 +38,7 @@ class Summary:
     rows: list[tuple[str, str]] = field(default_factory=list)
     outputs: list[Path] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    status: str = "ok"  # a fit's fit.status: "poor" exits 3 (unless --accept-poor)
 
 
 # ----------------------------------------------------------------------------- building blocks

@@ -12,6 +12,7 @@ import functools
 import math
 import warnings as _warnings
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -110,4 +111,138 @@ def force_fit_warnings(ff, time: np.ndarray, bounds: tuple[float, float] | None,
     if undetermined:
         out.append(f"{', '.join(undetermined)}: standard error over 10× the value or not "
                    "finite; the data do not determine them")
+    return out
+
+
+# ------------------------------------------------------------------ the honest outcome of a fit
+#: A fit is poor when an observable's RMSE exceeds this multiple of its estimated noise (the
+#: model does not explain the data; 3 leaves room for a noise estimate from differences that
+#: misses slow correlated noise), when R² is below R2_POOR, or the information matrix is
+#: numerically singular (column-scaled condition number above COND_POOR).
+RMSE_POOR, R2_POOR, COND_POOR = 3.0, 0.5, 1e14
+#: A parameter is undetermined when its SE exceeds this multiple of its value.
+SE_POOR = 10.0
+
+
+@dataclass(frozen=True)
+class FitFacts:
+    """What the quality checks need of any fit: parameter ``names``/``values``/``ses`` (SI),
+    relaxation times ``taus`` (s), per observable ``rmse``/``noise``/``r2`` ({"force"|
+    "position": value}), ``converged`` and ``stop`` (why it stopped), the multi-start
+    (``n_starts``, ``n_reached``), the information matrix's ``condition`` and ``times`` (the
+    fitted samples, s: the default relaxation-time bounds)."""
+
+    names: tuple[str, ...]
+    values: np.ndarray
+    ses: np.ndarray
+    taus: np.ndarray
+    rmse: dict
+    noise: dict
+    r2: dict
+    converged: bool
+    stop: str
+    n_starts: int
+    n_reached: int
+    condition: float
+    times: np.ndarray
+
+
+def schedule_fit_facts(fit, data) -> FitFacts:
+    """FitFacts of a schedule fit: a ForceFit (analytic route; the force noise from ``data``,
+    rheosim.fit.fe_loop.Observations) or a LoopFit (1D-contact or FE-in-the-loop route)."""
+    E, c = np.asarray(fit.model.E, float), np.asarray(fit.model.c, float)
+    common = dict(names=tuple(fit.parameter_names), values=np.asarray(fit.values, float),
+                  ses=np.asarray(fit.standard_errors, float), taus=c / E,
+                  n_starts=int(fit.n_starts), n_reached=int(fit.n_reached_best),
+                  times=np.asarray(data.time, float))
+    if hasattr(fit, "r_squared") and isinstance(fit.r_squared, dict):   # LoopFit
+        name = {0: "force", 1: "position"}
+        return FitFacts(**common, rmse={name[k]: v for k, v in fit.rmse.items()},
+                        noise={name[k]: v for k, v in fit.noise.items()},
+                        r2={name[k]: v for k, v in fit.r_squared.items()},
+                        converged=bool(fit.converged), stop=fit.stop_reason,
+                        condition=float(fit.information_condition))
+    force = data.kind == 0
+    noise = float(data.sigma[force][0]) if force.any() else float("nan")
+    return FitFacts(**common, rmse={"force": float(fit.rmse)}, noise={"force": noise},
+                    r2={"force": float(fit.r_squared)}, converged=True, stop="variable "
+                    "projection, multi-start", condition=_correlation_condition(fit))
+
+
+def _correlation_condition(fit) -> float:
+    corr = np.asarray(getattr(fit, "correlation", np.eye(1)), dtype=float)
+    if corr.size == 0 or not np.all(np.isfinite(corr)):
+        return float("inf")
+    sv = np.linalg.svd(corr, compute_uv=False)
+    return float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+
+
+def fit_quality(facts: FitFacts, bounds: tuple[float, float] | None,
+                selfcheck: dict | None = None) -> tuple[list[str], list[str]]:
+    """(warnings, poor reasons) of a fit: every reason is also a warning; a fit with reasons
+    is ``fit.status: poor`` (exit 3 unless --accept-poor). The checks: non-convergence, a
+    relaxation time at a bound, a parameter with SE > SE_POOR × value (undetermined), an RMSE
+    above RMSE_POOR × the noise, R² < R2_POOR, a singular information matrix; the FE check's
+    misfit far above the 1D model's is a warning (inertia or the mesh matter)."""
+    reasons = []
+    if not facts.converged:
+        reasons.append(f"the fit did not converge (stopped by '{facts.stop}'): the constants "
+                       "are not a minimum of the misfit")
+    reasons += _bound_reasons(facts, bounds)
+    loose = [n for n, v, s in zip(facts.names, facts.values, facts.ses, strict=True)
+             if not (math.isfinite(s) and s <= SE_POOR * abs(v))]
+    if loose:
+        reasons.append(f"{', '.join(loose)}: standard error over {SE_POOR:g}× the value or "
+                       "not finite; the data do not determine them (fit fewer layers or add "
+                       "data that inform them: a longer record, the recovery)")
+    reasons += _misfit_reasons(facts)
+    if not math.isfinite(facts.condition) or facts.condition > COND_POOR:
+        reasons.append(f"the information matrix is singular (condition {facts.condition:.3g}):"
+                       " some combination of the parameters is not determined by the data")
+    warnings = list(reasons)
+    if facts.n_starts > 1 and facts.n_reached == 1:
+        warnings.append(f"only 1 of {facts.n_starts} starts reached the best fit: the misfit "
+                        "has several minima; more starts (fit.starts) may find a lower one")
+    return warnings + _selfcheck_warnings(facts, selfcheck), reasons
+
+
+def _bound_reasons(facts: FitFacts, bounds) -> list[str]:
+    low, high = bounds if bounds is not None else _default_bounds(facts.times)
+    span = math.log(high) - math.log(low) if high > low > 0 else 1.0
+    out = []
+    for i, tau in enumerate(facts.taus, start=1):
+        for b, side in ((low, "lower"), (high, "upper")):
+            if tau > 0 and abs(math.log(tau) - math.log(b)) <= BOUND_REL * span:
+                out.append(f"τ{i} = {tau:.3g} s is at the {side} bound of the relaxation-"
+                           f"time search ({b:.3g} s): the data do not bound it; widen "
+                           "fit.bounds.relaxation_time or fit fewer layers")
+    return out
+
+
+def _misfit_reasons(facts: FitFacts) -> list[str]:
+    out = []
+    for kind, rmse in facts.rmse.items():
+        noise = facts.noise.get(kind, float("nan"))
+        if math.isfinite(noise) and noise > 0 and rmse > RMSE_POOR * noise:
+            out.append(f"{kind} RMSE {rmse:.3g} is {rmse / noise:.1f}× the estimated noise "
+                       f"{noise:.3g}: the model does not explain the data (another layer "
+                       "count, a wrong protocol or units, or behaviour the linear model lacks)")
+    for kind, r2 in facts.r2.items():
+        if not math.isfinite(r2) or r2 < R2_POOR:
+            out.append(f"{kind} R² = {r2:.3g} < {R2_POOR:g}: the model does not explain the "
+                       "data")
+    return out
+
+
+def _selfcheck_warnings(facts: FitFacts, selfcheck: dict | None) -> list[str]:
+    out = []
+    for kind in ("force", "position"):
+        fe = (selfcheck or {}).get(f"fe_{kind}_rmse")
+        noise = (selfcheck or {}).get(f"{kind}_noise")
+        fitted = facts.rmse.get(kind)
+        if fe is not None and fitted is not None and noise and fe > max(RMSE_POOR * noise,
+                                                                         2.0 * fitted):
+            out.append(f"the FE re-simulation's {kind} RMSE {fe:.3g} is far above the fit's "
+                       f"{fitted:.3g}: inertia or the mesh matter here (a finer mesh, slower "
+                       "steps)")
     return out

@@ -2,17 +2,27 @@
 
 * **analytic** — every step displacement-controlled and the fitted model's 1D stress never
   tensile (the whole plate stays in contact): F(t) = g · σ_1D(d(t)), the paper's Eqs. 31-33
-  generalised to any plate history (``rheosim.fit.force.fit_force_schedule``), g at the
-  continuum (``fit.mesh: continuum``) or on the given mesh;
-* **fe-in-the-loop** — the plate lifts off (the fitted 1D stress turns tensile) or a step is
-  force-controlled (creep): Levenberg-Marquardt with the FE model on the given mesh in the
-  loop (``rheosim.fit.fe_loop``), warm-started by the analytic fit to the curve before the
-  first lift-off or, for creep, by the 1D creep fit. The observables are the plate force where
-  the plate is displacement-controlled and the plate position (the force file's ``distance``
-  column) where it is force-controlled; samples after a release carry no information and are
-  left out. The moduli fitted on the given mesh are then scaled by g_mesh/g (g: the continuum's
-  in ``fit.mesh: continuum``), the factor by which the mesh is too stiff, so that they are the
-  specimen's constants; the mesh uncertainty of g enters the 95 % intervals.
+  generalised to any plate history (``rheosim.fit.force.fit_force_schedule``, variable
+  projection over the relaxation rates);
+* **1d-contact** — the plate lifts off (the fitted 1D stress turns tensile) or a step is
+  force-controlled (creep): quasi-statically and with one Poisson ratio the FE plate force is
+  still g × the 1D stress response, now with lift-off, free recovery, re-contact and force
+  control (``rheosim.physics.unilateral``, exact), so the constants are fitted to that model
+  (``rheosim.fit.contact_fit``: multi-start over the whole relaxation-time range, warm-started
+  also by the analytic fit before the first lift-off), each evaluation a few ms. The observables
+  are the plate force where the plate is displacement-controlled and the plate position (the
+  force file's ``distance`` column) where it is force-controlled; samples after a release carry
+  no information and are left out.
+
+Both routes fit the specimen's constants with its g (the continuum's in ``fit.mesh:
+continuum``); g's uncertainty (from γ) and its mesh uncertainty enter the intervals. One FE
+re-simulation on the given mesh then checks the fit (inertia, contact on the mesh): the moduli
+are scaled by g/g_mesh for it, so that the mesh's stiffness error does not hide in the check.
+The FE model in the loop (``rheosim.fit.fe_loop``) is kept for what breaks the 1D structure
+(regions of different Poisson ratios, large deformation).
+
+Every route ends in the same checks (``rheosim.commands.fit_checks.fit_quality``): a fit that
+fails them is written with ``fit.status: poor`` and its reasons, and the command exits 3.
 
 Modes: free (the default) and ``--viscosity-sum`` (analytic route only). The dual-moduli and
 joint fits and Σc from a shape fit need the paper's push-hold test and are refused.
@@ -26,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from rheosim.commands.common import Summary, fmt, input_files
+from rheosim.commands.fit_checks import fit_quality, schedule_fit_facts
 from rheosim.commands.fit_force import ForceRequest, _force_run, _ForceRun
 from rheosim.commands.fitting import (
     finish_fit,
@@ -38,14 +49,16 @@ from rheosim.errors import ConfigError, DataError, FitError
 from rheosim.io.config import LoadedConfig, material_block
 from rheosim.io.results import write_yaml
 
-#: Most layers of an FE-in-the-loop fit (each costs two FE runs per Jacobian).
-MAX_LOOP_LAYERS = 3
 #: A force step rings: the dynamic body (Eq. 29) vibrates at its lowest elastic mode, period
 #: ~4H/c with c = √(E_inst/ρ), until the steps' damping removes it (measured: < 1e-3 of the
 #: creep depth after ~12 periods). Its amplitude depends on the mesh and on how fast the
 #: instrument really applied the force, not on the material's viscous constants: plate-position
 #: samples within this many periods after a force step starts are left out of the fit.
 RINGING_PERIODS = 15.0
+#: Multi-start size of the 1D-contact fit per layer (at most ``fit.starts``).
+CONTACT_STARTS_PER_LAYER = 3
+#: Most layers of ``--compare-layers`` on a schedule.
+MAX_COMPARE_LAYERS = 4
 
 
 def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | str | None,
@@ -63,39 +76,51 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
     fit: dict = {**fit_header(loaded, "force"), "mode": run.mode, "poisson": float(run.gamma),
                  "poisson_source": str(shape_fit) if run.shape is not None else "config",
                  "protocol": "schedule"}
-    analytic = None
-    if protocol.is_displacement_controlled:
-        analytic = _analytic(run, request)
+    analytic = _analytic(run, request) if protocol.is_displacement_controlled else None
     if progress:
-        progress(0.2)
+        progress(0.15)
     if analytic is not None and analytic.contact.full_contact:
-        model, rows, force_block, warnings = _analytic_result(run, analytic)
+        model, rows, force_block = _analytic_result(run, analytic)
         fit["route"] = "analytic"
-        fit["selfcheck"] = _selfcheck(run, model, data) if request.selfcheck else None
-        rows += _selfcheck_rows(fit["selfcheck"], request.selfcheck)
+        facts = schedule_fit_facts(analytic, data)
     else:
         if request.viscosity_sum is not None:
             raise ConfigError("--viscosity-sum: the plate lifts off or a step is force-"
-                              "controlled, so the fit needs the FE model in the loop, which "
+                              "controlled, so the fit runs on the 1D contact model, which "
                               "fits Σc freely; drop --viscosity-sum")
-        loop, scale, excluded = _fe_loop(run, data, analytic)
-        model, rows, force_block, warnings = _loop_result(run, loop, scale)
-        fit["route"] = "fe-in-the-loop"
+        loop, excluded = _contact_fit(run, data, analytic)
+        model, rows, force_block = _contact_result(run, loop)
+        fit["route"] = "1d-contact"
+        facts = schedule_fit_facts(loop, data)
         if excluded["n_samples"]:
             fit["excluded_after_force_steps"] = excluded
             rows.append(("samples left out after force steps (ringing)",
                          f"{excluded['n_samples']} in {excluded['window_s']:.3g} s"))
+    if progress:
+        progress(0.6)
     fit["force"] = force_block
     fit["why_route"] = _why(protocol, analytic)
+    if request.compare_layers:
+        fit["layer_selection"] = _layer_selection(run, data, analytic)
+    fit["selfcheck"] = _selfcheck(run, model, data) if request.selfcheck else None
+    rows += _selfcheck_rows(fit["selfcheck"], request.selfcheck)
+    if progress:
+        progress(0.95)
+    warnings, reasons = fit_quality(facts, loaded.config.fit.bounds.relaxation_time,
+                                    fit["selfcheck"])
     fit["warnings"] = warnings
+    fit["status"] = "poor" if reasons else "ok"
+    fit["status_reasons"] = reasons
     finish_fit(fit, loaded, input_files(loaded, shape_fit))
     material = material_block(model, loaded.config.material.density, run.gamma)
     write_yaml(output, {"material": material, "fit": fit},
                header=f"rheosim fit-force ({run.mode}, {fit['route']}) of {loaded.path}")
     rows = [("mode / route", f"{run.mode} / {fit['route']}"), ("why this route", fit["why_route"]),
             ("Poisson's ratio γ", f"{run.gamma:.4f}"), ("plate-force factor g", fmt(run.g, "m")),
-            *rows]
-    return Summary(f"fit-force ({run.mode}, {fit['route']})", rows, [Path(output)], warnings)
+            *rows, ("fit status", fit["status"] + (f" ({len(reasons)} reasons)" if reasons
+                                                    else ""))]
+    return Summary(f"fit-force ({run.mode}, {fit['route']})", rows, [Path(output)],
+                   fit["warnings"], status=fit["status"])
 
 
 def _why(protocol, analytic) -> str:
@@ -119,7 +144,7 @@ def _observations(run: _ForceRun):
     ends = protocol.phase_end_times
     k = np.minimum(np.searchsorted(ends, t * (1 - 1e-12), side="left"), ends.size - 1)
     kinds = np.array([p.kind for p in protocol.phases])[k]
-    use = (kinds != "release") & (t <= ends[-1])
+    use = (kinds != "release") & (t <= ends[-1]) & (t > 0.0)
     creep = kinds == "force"
     if np.any(creep & use) and force.distance is None:
         raise DataError(f"{force.path}: the protocol has force-controlled steps (creep), whose "
@@ -135,39 +160,54 @@ def _observations(run: _ForceRun):
 
 
 def _selfcheck(run: _ForceRun, model, data) -> dict:
-    """FE re-simulation of an analytic fit on the given mesh: its force against the measured
-    one where it was fitted (the analytic route assumes the whole plate in contact; this shows
-    what the FE model, with its unilateral contact and inertia, makes of the fitted model)."""
+    """FE re-simulation of the fit on the given mesh, its moduli scaled by g/g_mesh so that the
+    mesh reproduces the specimen's plate-force factor: what is left of the misfit is the FE
+    model's own (inertia, contact on the mesh), beside the fit's RMSE on the 1D model."""
     from rheosim.commands.common import simulate_config
+    from rheosim.fit.fe_loop import FORCE, sampled_observables
 
-    _, sim, _ = simulate_config(run.loaded, run.prep.mesh, model=model, poisson=run.gamma,
-                                protocol=run.prep.protocol, sink=lambda j, u: None)
-    err = sim.force_at(data.time) - data.values
-    rmse = float(np.sqrt(np.mean(err**2)))
     g_mesh = float(run.prep.quasi.plate_force_factor(run.gamma))
-    return {"fe_force_rmse": rmse,
-            "fe_force_rmse_relative": rmse / float(np.max(np.abs(data.values))),
-            "given_mesh_stiffness": g_mesh / run.g - 1.0}
+    scale = run.g / g_mesh
+    _, sim, _ = simulate_config(run.loaded, run.prep.mesh, model=_scaled(model, scale),
+                                poisson=run.gamma, protocol=run.prep.protocol,
+                                sink=lambda j, u: None)
+    err = sampled_observables(sim, data.time, data.kind) - data.values
+    out = {"moduli_scale": float(scale), "given_mesh_stiffness": g_mesh / run.g - 1.0}
+    for kind, name in ((FORCE, "force"), (1 - FORCE, "position")):
+        sel = data.kind == kind
+        if sel.any():
+            rmse = float(np.sqrt(np.mean(err[sel] ** 2)))
+            out[f"fe_{name}_rmse"] = rmse
+            out[f"fe_{name}_rmse_relative"] = rmse / float(np.max(np.abs(data.values[sel])))
+            out[f"{name}_noise"] = float(data.sigma[sel][0])
+    return out
 
 
 def _selfcheck_rows(check: dict | None, asked: bool) -> list[tuple[str, str]]:
     if check is None:
         return [("FE re-simulation", "skipped (--no-check)" if not asked else "none")]
-    return [("FE re-simulation: force RMSE", fmt(check["fe_force_rmse"], "N")),
-            ("FE re-simulation: force RMSE / peak", f"{check['fe_force_rmse_relative']:.4g}"),
-            ("FE re-simulation runs on the given mesh",
-             f"its g is {100 * check['given_mesh_stiffness']:+.2f} % off the continuum "
-             "constants' (part of the error above)")]
+    rows = []
+    if "fe_force_rmse" in check:
+        rows.append(("FE re-simulation: force RMSE",
+                     f"{fmt(check['fe_force_rmse'], 'N')} "
+                     f"({100 * check['fe_force_rmse_relative']:.3g} % of the peak)"))
+    if "fe_position_rmse" in check:
+        rows.append(("FE re-simulation: plate-position RMSE", fmt(check["fe_position_rmse"], "m")))
+    rows.append(("FE re-simulation on the given mesh",
+                 f"moduli × {check['moduli_scale']:.6g} (the mesh is "
+                 f"{100 * check['given_mesh_stiffness']:+.2f} % stiffer than the continuum)"))
+    return rows
 
 
-def _analytic(run: _ForceRun, request: ForceRequest):
+def _analytic(run: _ForceRun, request: ForceRequest, n: int | None = None):
     """The analytic route's fit (lift-off allowed: checked by the caller)."""
     from rheosim.fit.force import ForceErrors, fit_force_schedule
 
     force = run.prep.force
     keep = force.time <= run.prep.protocol.release_time
     return fit_force_schedule(force.time[keep], force.force[keep], run.g, run.prep.protocol,
-                              fit_options(run.loaded, run.n), request.viscosity_sum,
+                              fit_options(run.loaded, run.n if n is None else n),
+                              request.viscosity_sum,
                               ForceErrors(g_se=run.g_se, g_mesh_se=run.g_mesh_se),
                               allow_lift_off=True)
 
@@ -179,50 +219,55 @@ def _analytic_result(run: _ForceRun, ff):
     check = mesh_check_block(ff)
     if check is not None:
         block["mesh_check"] = check
-    return ff.model, rows, block, list(ff.warnings)
+    return ff.model, rows, block
 
 
-def _fe_loop(run: _ForceRun, data, analytic):
-    """The FE-in-the-loop fit on the given mesh and the factor g_mesh/g of its moduli."""
-    from rheosim.fe.solver import Body, SolverOptions
-    from rheosim.fit.fe_loop import FEForward, LoopOptions, fit_force_fe
+def _contact_fit(run: _ForceRun, data, analytic, n: int | None = None):
+    """The 1D-contact fit (``rheosim.fit.contact_fit``) with the specimen's g, multi-start over
+    the whole relaxation-time range, warm-started also by the analytic fit before the first
+    lift-off. Returns (LoopFit, the samples left out after force steps)."""
+    from rheosim.fit.contact_fit import ContactForward, ContactOptions, fit_contact
+    from rheosim.fit.schedule import plate_segments
 
     cfg = run.loaded.config
-    if run.n > MAX_LOOP_LAYERS:
-        raise ConfigError(f"{run.loaded.where(('fit', 'layers'))}: {run.n} layers; the FE-in-"
-                          f"the-loop fit takes at most {MAX_LOOP_LAYERS}")
-    start = _start(run, data, analytic)
-    data, excluded = _without_ringing(run, data, start)
-    s = cfg.solver
-    forward = FEForward(Body(run.prep.mesh, cfg.geometry.thickness, cfg.material.density),
-                        run.gamma, run.prep.protocol,
-                        SolverOptions(dt=s.dt, rtol=s.rtol, atol=s.atol, mass=s.mass),
-                        data.time, data.kind)
-    loop = fit_force_fe(forward, data, _within_record(start, data.time), LoopOptions())
-    g_mesh = float(run.prep.quasi.plate_force_factor(run.gamma))
-    return loop, g_mesh / run.g, excluded
+    n = run.n if n is None else n
+    warm = _start(run, analytic, n)
+    data, excluded = _without_ringing(run, data, _instantaneous_modulus(run, data, warm))
+    forward = ContactForward(run.g, tuple(plate_segments(run.prep.protocol, run.g)),
+                             data.time, data.kind)
+    options = ContactOptions(n_layers=n, dashpot=cfg.fit.dashpot,
+                             n_starts=min(int(cfg.fit.starts), CONTACT_STARTS_PER_LAYER * n),
+                             seed=cfg.fit.seed, bounds=cfg.fit.bounds.relaxation_time,
+                             starts=() if warm is None else (warm,))
+    return fit_contact(forward, data, options), excluded
 
 
-def _within_record(model, time: np.ndarray):
-    """The start model with its relaxation times clipped to what the record can show, between
-    two sample intervals and its length (a warm start fitted to part of the curve may put a
-    layer's τ far beyond: a start that far off the rest of the curve stalls the FE loop)."""
-    from dataclasses import replace as _replace
+def _instantaneous_modulus(run: _ForceRun, data, warm) -> float:
+    """E_inst (Pa) for the ringing window: the warm start's, else F/(g e) from the first plate
+    positions of the first force step."""
+    from rheosim.fit.fe_loop import POSITION
 
-    dt = float(np.median(np.diff(time))) if time.size > 1 else 1.0
-    tau = np.clip(np.asarray(model.c) / np.asarray(model.E), 2.0 * dt, float(np.ptp(time)))
-    return _replace(model, c=tuple(np.asarray(model.E) * tau))
+    if warm is not None:
+        return float(np.sum(warm.E) + warm.spring)
+    protocol = run.prep.protocol
+    k = next((i for i, p in enumerate(protocol.phases) if p.kind == "force"), None)
+    if k is None:
+        return 1e6
+    t0 = float(np.concatenate([[0.0], protocol.phase_end_times])[k])
+    sel = (data.kind == POSITION) & (data.time > t0)
+    e = float(np.median(data.values[sel][:5])) if sel.any() else 0.0
+    force = float(protocol.phases[k].plate_force)
+    return force / (run.g * e) if e > 0 and force > 0 else 1e6
 
 
-def _without_ringing(run: _ForceRun, data, start):
+def _without_ringing(run: _ForceRun, data, e_inst: float):
     """The observations without the plate positions of the first RINGING_PERIODS periods of
-    the lowest elastic mode after each force step's start (period from the start model's
-    instantaneous modulus and the density); (observations, {window_s, n_samples})."""
+    the lowest elastic mode after each force step's start (period from the instantaneous
+    modulus ``e_inst``, Pa, and the density); (observations, {window_s, n_samples})."""
     from rheosim.fit.fe_loop import POSITION, Observations
 
     cfg = run.loaded.config
-    e_inst = float(np.sum(start.E) + start.spring)
-    period = 4.0 * cfg.geometry.height / np.sqrt(e_inst / cfg.material.density)
+    period = 4.0 * cfg.geometry.height / np.sqrt(max(e_inst, 1e-30) / cfg.material.density)
     window = RINGING_PERIODS * period
     protocol = run.prep.protocol
     starts = np.concatenate([[0.0], protocol.phase_end_times[:-1]])
@@ -237,87 +282,121 @@ def _without_ringing(run: _ForceRun, data, start):
                          f"{RINGING_PERIODS:g} periods of 4H/√(E_inst/ρ))"}
 
 
-def _start(run: _ForceRun, data, analytic):
-    """Start model for the FE loop: the analytic fit to the curve before the first lift-off;
-    for a schedule that starts with a force step, the 1D creep fit of that step; for one that
-    reaches its first force step through displacement-controlled steps, the analytic fit to
-    those (its relaxation times then clipped to the record by the caller)."""
+def _start(run: _ForceRun, analytic, n: int):
+    """A warm start for the 1D-contact fit: the analytic fit to the curve before the first
+    lift-off (displacement-controlled schedules); for a schedule that reaches its first force
+    step through displacement-controlled steps, the analytic fit to those; None when the test
+    starts with a force step (the multi-start alone then)."""
     from rheosim.fit.fe_loop import warm_start
     from rheosim.fit.schedule import DisplacementSchedule
 
     protocol, force = run.prep.protocol, run.prep.force
-    options = fit_options(run.loaded, run.n)
-    if analytic is not None:
-        return warm_start(force.time, force.force, run.g, protocol, options)
-    ends = protocol.phase_end_times
-    if protocol.phases[0].kind == "force":
-        return _creep_start(run, data, float(ends[0]))
+    options = fit_options(run.loaded, n)
+    try:
+        if analytic is not None:
+            return warm_start(force.time, force.force, run.g, protocol, options)
+        if protocol.phases[0].kind == "force" or not _push_start_possible(protocol, force, n):
+            return _creep_start(run, n)
+        ends = protocol.phase_end_times
+        k = next(i for i, p in enumerate(protocol.phases) if p.kind == "force")
+        t0 = float(ends[k - 1])
+        keep = force.time < t0
+        knots = np.union1d(np.linspace(0.0, t0, 513), ends[:k])
+        schedule = DisplacementSchedule(knots, protocol.plate_displacement(knots))
+        return warm_start(force.time[keep], force.force[keep], run.g, schedule, options)
+    except (FitError, DataError):
+        return None   # the multi-start does without it
+
+
+def _push_start_possible(protocol, force, n: int) -> bool:
+    """Enough force samples before the first force step for an analytic warm start."""
     k = next(i for i, p in enumerate(protocol.phases) if p.kind == "force")
-    t0 = float(ends[k - 1])
-    keep = force.time < t0
-    if keep.sum() < 20:
-        raise DataError(f"{force.path}: {int(keep.sum())} force samples before the first force "
-                        f"step ({protocol.phases[k].name}, t = {t0:g} s); the FE-in-the-loop "
-                        "fit starts from an analytic fit to them and needs at least 20")
-    knots = np.union1d(np.linspace(0.0, t0, 513), ends[:k])
-    schedule = DisplacementSchedule(knots, protocol.plate_displacement(knots))
-    return warm_start(force.time[keep], force.force[keep], run.g, schedule, options)
+    t0 = float(protocol.phase_end_times[k - 1]) if k > 0 else 0.0
+    return int(np.sum(force.time < t0)) >= 4 * n + 4
 
 
-def _creep_start(run: _ForceRun, data, duration: float):
-    """A 1D creep fit (``OneDForward``: the position under the measured force, applied from
-    rest) to the first step, a force step of ``duration`` s, from moduli set by the
-    instantaneous compliance and relaxation times spread over the step."""
-    from rheosim.fit.fe_loop import POSITION, LoopOptions, Observations, OneDForward, fit_force_fe
-    from rheosim.physics.models import ParallelModel
+def _creep_start(run: _ForceRun, n: int):
+    """The creep-compliance start (``rheosim.fit.contact_fit.creep_start``) from the plate
+    positions of the first force step."""
+    from rheosim.fit.contact_fit import creep_start
 
-    force = run.prep.force
-    sel = (data.kind == POSITION) & (data.time <= duration)
-    t, d = data.time[sel], data.values[sel]
-    f = np.interp(t, force.time, force.force)
-    d0 = max(float(np.median(d[: max(3, d.size // 50)])), 1e-12)
-    total = float(np.median(f)) / (run.g * d0)  # Σ E_i from the instantaneous compliance
-    tau = np.geomspace(duration / 30.0, 3.0 * duration, run.n)
-    start = ParallelModel(E=tuple(total / run.n * np.ones(run.n)),
-                          c=tuple(total / run.n * tau))
-    one_d = OneDForward(run.g, t, np.full(t.size, POSITION), plate_force=f)
-    fit = fit_force_fe(one_d, Observations(t, d, data.kind[sel], data.sigma[sel]), start,
-                       LoopOptions(max_iter=60))
-    return fit.model
+    protocol, force = run.prep.protocol, run.prep.force
+    if force.distance is None:
+        return None
+    k = next(i for i, p in enumerate(protocol.phases) if p.kind == "force")
+    bounds = np.concatenate([[0.0], protocol.phase_end_times])
+    t0, t1 = float(bounds[k]), float(bounds[k + 1])
+    sel = (force.time > t0) & (force.time <= t1)
+    before = force.distance[force.time <= t0]
+    e0 = float(before[-1]) if before.size else 0.0
+    return creep_start(force.time[sel] - t0, force.distance[sel],
+                       float(protocol.phases[k].plate_force) / run.g, n,
+                       run.loaded.config.fit.dashpot, e0)
 
 
-def _loop_result(run: _ForceRun, loop, scale: float):
-    """The loop's model scaled to the specimen's constants, rows and the fit-file block."""
-    model = _scaled(loop.model, scale)
+def _contact_result(run: _ForceRun, loop):
+    """Rows and the fit-file block of a 1D-contact fit: intervals widened by g's standard
+    error (from γ) and its mesh uncertainty (every modulus scales as 1/g)."""
+    from rheosim.fit.stats import t_quantile
+
     mesh_rel = run.g_mesh_se / run.g if run.g > 0 else 0.0
-    rel = np.hypot(loop.standard_errors / loop.values, run.g_se / run.g)
-    values = loop.values * scale
+    values = loop.values
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.hypot(loop.standard_errors / values, run.g_se / run.g)
     # log-normal intervals (the fit is in log θ), widened by the mesh uncertainty of g
-    width = np.exp(1.959964 * np.hypot(rel, mesh_rel))
+    tq = t_quantile(max(loop.n_samples - values.size, 1))
+    with np.errstate(over="ignore", invalid="ignore"):
+        width = np.exp(tq * np.hypot(rel, mesh_rel))
     lows, highs = values / width, values * width
     rows = []
     for name, v, r, lo, hi in zip(loop.parameter_names, values, rel, lows, highs, strict=True):
         unit = "Pa" if name.startswith("E") else "Pa·s"
         rows.append((name, f"{v:.4e} ± {r * v:.2e} {unit}  [95 %: {lo:.4e}, {hi:.4e}]"))
     for kind, value in loop.rmse.items():
-        rows.append(("force RMSE" if kind == 0 else "plate-position RMSE",
-                     fmt(value, "N" if kind == 0 else "m")))
-    rows += [("FE runs / LM iterations", f"{loop.n_fe_runs} / {loop.n_iterations}"
-              + ("" if loop.converged else " (not converged)")),
-             ("wall time of the FE-in-the-loop fit", f"{loop.wall_time:.3g} s"),
-             ("mesh stiffness g_mesh/g (moduli scaled by it)", f"{scale:.6g}")]
+        label, unit = ("force", "N") if kind == 0 else ("plate-position", "m")
+        rows.append((f"{label} RMSE / noise", f"{fmt(value, unit)} / "
+                     f"{fmt(loop.noise[kind], unit)}"))
+    rows += [("starts reaching the best fit", f"{loop.n_reached_best} of {loop.n_starts}"),
+             ("stop", f"{loop.stop_reason} after {loop.n_iterations} iterations (scaled "
+                      f"gradient {loop.gradient:.2g})" + ("" if loop.converged
+                                                          else ", NOT converged")),
+             ("1D runs / wall time", f"{loop.n_fe_runs} / {loop.wall_time:.3g} s")]
     block = loop.to_dict()
-    block.update(E=[float(v) for v in model.E], c=[float(v) for v in model.c],
-                 dashpot=float(model.dashpot), spring=float(model.spring),
-                 mesh_scale=float(scale), mesh_rel_se=float(mesh_rel), g=float(run.g),
+    block.update(mesh_rel_se=float(mesh_rel), g=float(run.g),
                  parameters={n: {"value": float(v), "standard_error": float(r * v),
                                  "ci95": [float(lo), float(hi)]}
                              for n, v, r, lo, hi in zip(loop.parameter_names, values, rel, lows,
                                                         highs, strict=True)},
-                 note="parameters fitted on the given mesh with the FE model in the loop, "
-                      "then scaled by mesh_scale = g_mesh/g (the mesh's excess stiffness); "
-                      "standard errors include g's (from γ), intervals also the mesh's")
-    return model, rows, block, list(loop.warnings)
+                 note="the specimen's constants, fitted with its g to the exact 1D unilateral "
+                      "model (lift-off, re-contact, force control); standard errors include "
+                      "g's (from γ), intervals also g's mesh uncertainty")
+    return loop.model, rows, block
+
+
+def _layer_selection(run: _ForceRun, data, analytic) -> dict:
+    """``--compare-layers`` on a schedule: free fits of n = 1..MAX_COMPARE_LAYERS layers on
+    the route the main fit took, with AIC/BIC on the noise-scaled residuals."""
+    from rheosim.fit.stats import information_criteria
+
+    rows = []
+    for n in range(1, MAX_COMPARE_LAYERS + 1):
+        try:
+            if analytic is not None and analytic.contact.full_contact:
+                ff = _analytic(run, ForceRequest(), n)
+                cost, k, samples = ff.cost, ff.n_free, ff.n_samples
+            else:
+                loop, _ = _contact_fit(run, data, None, n)
+                cost, k, samples = loop.cost, loop.values.size, loop.n_samples
+        except (FitError, DataError) as exc:
+            rows.append({"layers": n, "error": str(exc)})
+            continue
+        aic, bic = information_criteria(cost, samples, k)
+        rows.append({"layers": n, "cost": float(cost), "parameters": int(k),
+                     "aic": aic, "bic": bic})
+    scored = [r for r in rows if "bic" in r]
+    best = min(scored, key=lambda r: r["bic"])["layers"] if scored else None
+    return {"fits": rows, "best_by_bic": best,
+            "note": "AIC/BIC of the same data and route; only differences mean anything"}
 
 
 def _scaled(model, scale: float):

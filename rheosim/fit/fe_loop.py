@@ -77,12 +77,28 @@ class Observations:
         for kk in np.unique(k):
             sel = k == kk
             s = (noise or {}).get(int(kk))
-            s = noise_level(y[sel]) if s is None else float(s)
+            s = observed_noise(y[sel]) if s is None else float(s)
             if not (np.isfinite(s) and s > 0.0):
                 raise FitError(f"the noise level of observable kind {int(kk)} is {s!r}; give it "
                                "(noise={kind: SD}) for noise-free data")
             sigma[sel] = s
         return cls(t, y, k, sigma)
+
+
+def observed_noise(y: np.ndarray) -> float:
+    """Noise SD of a sampled observable: the robust estimate from second differences
+    (``noise_level(y, 2)``: slopes and the strokes' corners do not count), at least the
+    quantisation noise q/√12 of a channel whose values lie on a grid of step q (the smallest
+    non-zero difference; quantised slow curves otherwise give 0)."""
+    y = np.asarray(y, dtype=float)
+    s = noise_level(y, 2)
+    d = np.abs(np.diff(y))
+    d = d[d > 0]
+    if d.size:
+        q = float(d.min())
+        if np.allclose(np.round(y / q) * q, y, rtol=0.0, atol=1e-6 * q):
+            s = max(s, q / np.sqrt(12.0))
+    return s
 
 
 @dataclass(frozen=True, eq=False)
@@ -192,6 +208,12 @@ class LoopFit:
     start: ParallelModel
     route: str = "fe-in-the-loop"
     warnings: tuple[str, ...] = field(default=())
+    n_starts: int = 1
+    n_reached_best: int = 1
+    stop_reason: str = ""
+    gradient: float = float("nan")
+    r_squared: dict = field(default_factory=dict)
+    information_condition: float = float("nan")
 
     def to_dict(self) -> dict:
         return {
@@ -209,8 +231,14 @@ class LoopFit:
                      for k, v in self.rmse.items()},
             "noise": {("force_N" if k == FORCE else "position_m"): float(v)
                       for k, v in self.noise.items()},
+            "r_squared": {("force" if k == FORCE else "position"): float(v)
+                          for k, v in self.r_squared.items()},
             "n_samples": int(self.n_samples), "n_iterations": int(self.n_iterations),
-            "converged": bool(self.converged), "n_fe_runs": int(self.n_fe_runs),
+            "converged": bool(self.converged), "stop_reason": self.stop_reason,
+            "scaled_gradient": float(self.gradient),
+            "information_condition": float(self.information_condition),
+            "n_starts": int(self.n_starts), "n_starts_reaching_best": int(self.n_reached_best),
+            "n_forward_runs": int(self.n_fe_runs),
             "wall_time_s": float(self.wall_time),
             "start": {"E": list(self.start.E), "c": list(self.start.c),
                       "dashpot": self.start.dashpot, "spring": self.start.spring},

@@ -299,20 +299,25 @@ def log_rate_starts(n: int, n_starts: int, lo: float, hi: float, seed: int) -> l
 class LMSettings:
     """Settings of :func:`levenberg_marquardt`: ``ftol`` (stop when an accepted step lowers Σr²
     by less than this fraction), ``max_iter``, ``merge_tol`` (see ``known``), ``xtol`` (stop
-    when no parameter moves by more), ``mu0`` (the first damping)."""
+    when no parameter moves by more), ``mu0`` (the first damping), ``gtol`` (stop when the
+    scaled gradient, max_j |J_jᵀ r| / (‖J_j‖ ‖r‖), the cosine between the residual and each
+    Jacobian column, is at most this: a stationary point; 0 = off)."""
 
     ftol: float
     max_iter: int = 100
     merge_tol: float = 0.0
     xtol: float = 1e-12
     mu0: float = 1e-2
+    gtol: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
 class LMResult:
     """End point ``x``, its residual ``r`` and Jacobian ``J`` (None after a ``known`` merge),
     ``cost`` = Σr², residual evaluations ``n_eval``, iterations ``n_iter``, and ``converged``
-    (a stopping rule met or no descent step left, not ``max_iter``)."""
+    (a stopping rule met or no descent step left, not ``max_iter``); ``reason`` the rule that
+    stopped it ("gradient", "cost", "step", "no descent", "stop rule", "merged", "max_iter")
+    and ``gradient`` the scaled gradient at the end point (see LMSettings.gtol)."""
 
     x: np.ndarray
     r: np.ndarray | None
@@ -321,6 +326,8 @@ class LMResult:
     n_eval: int
     n_iter: int
     converged: bool
+    reason: str = ""
+    gradient: float = float("nan")
 
 
 def levenberg_marquardt(fun, x0, lo, hi, settings: LMSettings, known=(), jacobian=None,
@@ -358,14 +365,17 @@ def levenberg_marquardt(fun, x0, lo, hi, settings: LMSettings, known=(), jacobia
         # Sorted: the layers are interchangeable, so a permuted end point is the same fit.
         K = np.sort(np.array([k[0] for k in known]), axis=1)
         Kc = np.array([k[1] for k in known])
-    converged, it = False, 0
+    converged, it, reason = False, 0, "max_iter"
     while it < settings.max_iter:
         it += 1
         if len(known):
             near = (np.abs(K - np.sort(x)).max(axis=1) <= settings.merge_tol) & (Kc <= cost)
             if near.any():
                 j = int(np.flatnonzero(near)[0])
-                return LMResult(known[j][0], None, None, known[j][1], nfev, it, True)
+                return LMResult(known[j][0], None, None, known[j][1], nfev, it, True, "merged")
+        if settings.gtol > 0.0 and scaled_gradient(J, r) <= settings.gtol:
+            converged, reason = True, "gradient"
+            break
         g = J.T @ r
         H = J.T @ J
         d = np.diag(H).copy()
@@ -383,14 +393,23 @@ def levenberg_marquardt(fun, x0, lo, hi, settings: LMSettings, known=(), jacobia
                 break
             mu *= 10.0
         if not improved:
-            converged = True  # no descent step left: a (numerical) minimum
+            converged, reason = True, "no descent"  # no descent step left: a numerical minimum
             break
-        done = (cost - cn <= settings.ftol * cost
-                or np.max(np.abs(xn - x)) <= settings.xtol
-                or (stop is not None and stop(xn - x, J, cn)))
+        why = ("cost" if cost - cn <= settings.ftol * cost
+               else "step" if np.max(np.abs(xn - x)) <= settings.xtol
+               else "stop rule" if stop is not None and stop(xn - x, J, cn) else "")
         Jn = jacobian(xn, rn) if jacobian is not None else out[1]
         x, r, J, cost, mu = xn, rn, Jn, cn, max(mu / 10.0, 1e-12)
-        if done:
-            converged = True
+        if why:
+            converged, reason = True, why
             break
-    return LMResult(x, r, J, cost, nfev, it, converged)
+    return LMResult(x, r, J, cost, nfev, it, converged, reason, scaled_gradient(J, r))
+
+
+def scaled_gradient(J: np.ndarray, r: np.ndarray) -> float:
+    """max_j |J_jᵀ r| / (‖J_j‖ ‖r‖): the largest cosine between the residual and a Jacobian
+    column (0 at a stationary point, scale-free; a column of zeros counts 0)."""
+    norms = np.linalg.norm(J, axis=0) * max(float(np.linalg.norm(r)), 1e-300)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.where(norms > 0.0, np.abs(J.T @ r) / norms, 0.0)
+    return float(np.max(cos, initial=0.0))

@@ -137,14 +137,22 @@ class _Modes:
         c0, c1 = self.k_q * q0 + self.k_qd * qdot, self.k_q * qdot
         lt = np.multiply.outer(tau, self.lam)
         t = tau[:, None]
-        p1, p2 = _phi(lt, 1), _phi(lt, 2)
+        kmax = 1 + int(c0 != 0.0 or c1 != 0.0) + int(c1 != 0.0 and not self.coupled)
+        phi = _phis(lt, kmax)
+        grow = np.exp(lt)
         if self.coupled:
-            z0 = self.Vinv @ x0
-            z = np.exp(lt) * z0 + (t * p1 * c0 + t * t * p2 * c1) * self.ones
+            z = grow * (self.Vinv @ x0)
+            if kmax > 1:
+                z += (t * phi[0] * c0 + t * t * phi[1] * c1) * self.ones
             return z @ self.V.T
         z0 = self.Vinv @ x0[:-1]
-        z = np.exp(lt) * z0 + (t * p1 * c0 + t * t * p2 * c1) * self.ones
-        integral = t * p1 * z0 + (t * t * p2 * c0 + t ** 3 * _phi(lt, 3) * c1) * self.ones
+        z = grow * z0
+        integral = t * phi[0] * z0
+        if kmax > 1:
+            z += (t * phi[0] * c0 + t * t * phi[1] * c1) * self.ones
+            integral += t * t * phi[1] * c0 * self.ones
+            if c1 != 0.0:
+                integral += t ** 3 * phi[2] * c1 * self.ones
         e = x0[-1] + (integral @ self.V.T) @ self.a + c0 * tau + 0.5 * c1 * tau * tau
         return np.column_stack([z @ self.V.T, e])
 
@@ -168,15 +176,33 @@ class _Degenerate(Exception):
     pass
 
 
-def _phi(x: np.ndarray, k: int) -> np.ndarray:
-    """φ_k(x) = (eˣ − Σ_{j<k} x^j/j!)/x^k (φ₁ = (eˣ−1)/x, ...), by its series near 0."""
-    from math import factorial
+_SERIES_TERMS = 10
+_INV_FACTORIAL = 1.0 / np.cumprod(np.r_[1.0, np.arange(1.0, _SERIES_TERMS + 4)])
 
-    small = np.abs(x) < 0.05
-    safe = np.where(small, 1.0, x)
-    head = np.expm1(safe) - sum(safe ** j / factorial(j) for j in range(1, k))
-    series = sum(x ** j / factorial(j + k) for j in range(8))
-    return np.where(small, series, head / safe ** k)
+
+def _phis(x: np.ndarray, kmax: int) -> list[np.ndarray]:
+    """[φ₁, .., φ_kmax](x), φ_k(x) = (eˣ − Σ_{j<k} x^j/j!)/x^k. φ₁ = expm1(x)/x is accurate for
+    every x ≠ 0 (φ₁(0) = 1); φ₂, φ₃ by the recursion φ_k = (φ_{k−1} − 1/(k−1)!)/x for
+    |x| >= 0.1 (relative error < 1e-13) and by the Taylor series Σ_j x^j/(j+k)! in Horner form
+    below (10 terms: < 1e-16)."""
+    zero = x == 0.0
+    safe = np.where(zero, 1.0, x)
+    p1 = np.where(zero, 1.0, np.expm1(safe) / safe)
+    out = [p1]
+    if kmax == 1:
+        return out
+    small = np.abs(x) < 0.1
+    for k in range(2, kmax + 1):
+        rec = np.where(small, 0.0, (out[-1] - _INV_FACTORIAL[k - 1]) / np.where(small, 1.0, x))
+        if small.any():
+            xs = x[small]
+            acc = np.full(xs.shape, _INV_FACTORIAL[_SERIES_TERMS - 1 + k])
+            for j in range(_SERIES_TERMS - 2, -1, -1):
+                acc *= xs
+                acc += _INV_FACTORIAL[j + k]
+            rec[small] = acc
+        out.append(rec)
+    return out
 
 
 def _modes(model: ParallelModel) -> _Modes:
@@ -190,12 +216,23 @@ def _modes(model: ParallelModel) -> _Modes:
 
 
 def _root(fun, a: float, b: float, fa: float) -> float:
-    """Root of fun in [a, b] (fun(a) = fa > 0 >= fun(b)) by Brent's method, ~1e-13 of b − a."""
-    from scipy.optimize import brentq
-
+    """The first root of ``fun`` (vectorised over τ) in [a, b], fun(a) = fa > 0 >= fun(b):
+    the bracket is narrowed four times on 33 points (to (b − a)/32⁴ ≈ 1e-6 of it), then the
+    root is interpolated linearly (error ~ width² f''/f', ~1e-12 of the segment): four array
+    calls instead of a scalar root finder's dozen."""
     if fa <= 0.0:
         return a
-    return float(brentq(fun, a, b, xtol=1e-13 * max(b - a, 1e-300), rtol=1e-15))
+    fb = float(fun(np.array([b]))[0])
+    for _ in range(4):
+        grid = np.linspace(a, b, 33)
+        vals = fun(grid)
+        j = int(np.argmax(vals <= 0.0))
+        if vals[j] > 0.0:                       # no sign change left (rounding): take b
+            return b
+        a, b, fa, fb = float(grid[j - 1]), float(grid[j]), float(vals[j - 1]), float(vals[j])
+        if j == 0:
+            return a
+    return a + (b - a) * fa / (fa - fb) if fa != fb else a
 
 
 @dataclass
@@ -250,7 +287,7 @@ class _Integrator:
                 st, v, np.array([0.0]))[0][0])
 
             def f(x):
-                return float(self._contact_stress(st, v, np.array([x]))[0][0])
+                return self._contact_stress(st, v, x)[0]
 
             end = _root(f, a, float(taus[j]), fa)
         tt = self.t[sl] - t0
@@ -290,7 +327,7 @@ class _Integrator:
                 fa = float(gap[j - 1]) if j > 0 else float(x0[-1] - st.p)
 
                 def f(x):
-                    return float(m.evolve(x0, np.array([x]), 0.0, 0.0)[0, -1] - (st.p + v * x))
+                    return m.evolve(x0, x, 0.0, 0.0)[:, -1] - (st.p + v * x)
 
                 end = _root(f, a, float(taus[j]), max(fa, 0.0) if j > 0 else fa)
         sl = self._slice(t0, t1)

@@ -1,7 +1,7 @@
 """``rheosim fit-force`` on schedules through the CLI: the route each fit takes and parameter
 recovery from noisy FE data (a texture analyser's CSV: time, distance, force).
 
-The data are made by the FE model on the same small mesh the fit uses (``fit.mesh:
+The data are made by the dynamic FE model on the same small mesh the fit uses (``fit.mesh:
 as-given``, so that mesh error is not part of these checks: the continuum scaling has its own
 tests), sampled at 20 Hz, with Gaussian noise: force σ = 0.5 % of the peak, distance σ = 1 µm.
 Recovery is asserted within 3.5 standard errors (a 4-parameter check at 3.5σ fails by chance
@@ -97,14 +97,16 @@ def test_relaxation_at_two_depths_takes_the_analytic_route(tmp_path: Path) -> No
     assert fit["material"]["poisson"] == 0.35
 
 
-def test_two_cycle_compression_takes_the_fe_route_and_recovers_the_model(tmp_path: Path) -> None:
+def test_two_cycle_compression_takes_the_contact_route_and_recovers_the_model(tmp_path: Path
+                                                                           ) -> None:
     steps = ("    - {move: 0.004, speed: 1.0e-3}\n    - {move: -0.004, speed: 1.0e-3}\n"
              "    - {hold: 3.0}\n    - {move: 0.004, speed: 1.0e-3}\n"
              "    - {move: -0.004, speed: 1.0e-3}\n")
     fit = _fit(_experiment(tmp_path, steps, seed=2), tmp_path)
     f = fit["fit"]
-    assert f["route"] == "fe-in-the-loop" and "lifts off" in f["why_route"]
-    assert f["force"]["mesh_scale"] == pytest.approx(1.0)  # as-given: no continuum scaling
+    assert f["route"] == "1d-contact" and "lifts off" in f["why_route"]
+    assert f["selfcheck"]["moduli_scale"] == pytest.approx(1.0)  # as-given: g is the mesh's
+    assert f["status"] == "ok" and f["force"]["converged"]
     _check_recovery(fit)
 
 
@@ -112,7 +114,7 @@ def test_creep_fits_the_plate_position(tmp_path: Path) -> None:
     steps = "    - {force: 1.0, time: 30.0}\n    - {release: 5.0}\n"
     fit = _fit(_experiment(tmp_path, steps, seed=3), tmp_path)
     f = fit["fit"]
-    assert f["route"] == "fe-in-the-loop" and "force-controlled" in f["why_route"]
+    assert f["route"] == "1d-contact" and "force-controlled" in f["why_route"]
     assert "position_m" in f["force"]["rmse"]
     _check_recovery(fit, names=("E1", "E2", "c2"))  # τ1 = 10 s is within the 30 s creep
 
@@ -131,11 +133,11 @@ def test_schedule_fit_errors(tmp_path: Path) -> None:
 
 def test_push_then_creep_then_unload(tmp_path: Path) -> None:
     """A mixed schedule: a 2 mm push (force observed), a 30 s creep at 1.5 N (position
-    observed), a 4 mm move up (force, lift-off): FE in the loop from the analytic fit to the
-    push, its relaxation times clipped to the record (a regression: unclipped, τ₁ ≈ 2000 s from
-    the 2 s push stalled the loop far from the truth)."""
+    observed), a 4 mm move up (force, lift-off): the 1D-contact fit, warm-started also by the
+    analytic fit to the push (whose τ₁ ≈ 2000 s from the 2 s push once stalled the FE loop far
+    from the truth; the multi-start over the whole τ range does not depend on it)."""
     steps = ("    - {move: 0.002, speed: 1.0e-3}\n    - {force: 1.5, time: 30.0}\n"
              "    - {move: -0.004, speed: 1.0e-3}\n")
     fit = _fit(_experiment(tmp_path, steps, seed=7), tmp_path)
-    assert fit["fit"]["route"] == "fe-in-the-loop"
+    assert fit["fit"]["route"] == "1d-contact"
     _check_recovery(fit)

@@ -53,7 +53,7 @@ def test_one_d_forward_recovers_the_truth_from_a_cold_start():
     an = fit_force_schedule(TIME, y, G, STEPS, FitOptions(n_layers=2))
     np.testing.assert_allclose(fit.values, an.values, rtol=1e-4)
     np.testing.assert_allclose(fit.standard_errors, an.standard_errors, rtol=0.05)
-    assert fit.to_dict()["n_fe_runs"] == fit.n_fe_runs > 0
+    assert fit.to_dict()["n_forward_runs"] == fit.n_fe_runs > 0
 
 
 def test_creep_positions_through_the_serial_equivalent():

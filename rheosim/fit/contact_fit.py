@@ -1,0 +1,415 @@
+"""Schedule force fit on the exact 1D unilateral model: lift-off, re-contact, creep, in ms.
+
+Quasi-statically and with one Poisson ratio, the FE plate force is g·σ_1D of the plate
+displacement with lift-off, free recovery, re-contact and force control included
+(:mod:`rheosim.physics.unilateral`): the field is one elastic shape times a scalar. So the
+constants of any schedule — TPA with lift-off, creep after a push — are fitted to the
+observables of that 1D model (plate force where the plate is displacement-controlled, plate
+position where it is force-controlled; ``rheosim.fit.fe_loop.Observations``), each evaluation a
+few ms. The FE model then checks the result once (inertia, mesh: the command's job).
+
+Parameters x = (log E_i, log τ_i[, log c_d][, log E_s]), τ_i = c_i/E_i, fitted by the one
+Levenberg-Marquardt (``rheosim.fit.force_model``) with forward-difference Jacobians (1D runs
+are cheap; events move smoothly with the parameters, located to ~1e-13 of a segment).
+
+Search (why it finds the best constants from any start): the relaxation times of the starts
+span the whole range the data can inform — from the sample spacing to ``TAU_RANGE`` × the
+record (a slow layer far beyond the record still bends the force and the recovery), a
+Latin hypercube over log τ plus any warm starts given (the analytic fit before the first
+lift-off, the user's initial guess). For each start the moduli are set equal and scaled by the
+one factor the data fix (exact for a displacement-controlled plate: all moduli × k scale the
+force by k and keep the events). Every start runs ``STAGE_ITER`` LM iterations on at most
+``STAGE_SAMPLES`` samples; the ``POLISH`` best distinct end points are then run to convergence on
+all samples. The result says how many starts reached the best cost.
+
+Stop rule (a stop that means a minimum): the scaled gradient max_j |J_jᵀr|/(‖J_j‖‖r‖) ≤
+``GTOL`` (stationary), or a relative cost decrease ≤ ``FTOL`` with a scaled gradient ≤
+``GTOL_ACCEPT``; otherwise the fit is not converged. Never a step measured in standard errors
+(those are huge exactly when a parameter is undetermined).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from rheosim.errors import DataError, FitError
+from rheosim.fit import stats
+from rheosim.fit.fe_loop import FORCE, LoopFit, Observations
+from rheosim.fit.force_model import LMSettings, levenberg_marquardt, log_rate_starts
+from rheosim.physics.models import ParallelModel
+from rheosim.physics.unilateral import unilateral_response
+
+#: Upper end of the relaxation-time search, as a multiple of the record length.
+TAU_RANGE = 1000.0
+#: LM iterations of each start on the subsample, and the subsample's size.
+STAGE_ITER, STAGE_SAMPLES = 10, 300
+#: Distinct end points of the stage polished on all samples.
+POLISH = 3
+#: Stop rules (module docstring) and the iteration limit of the polish.
+GTOL, FTOL, GTOL_ACCEPT, MAX_ITER = 1e-7, 1e-10, 1e-3, 200
+#: Forward-difference step in the log-parameters.
+FD_STEP = 1e-6
+#: A start "reached the best fit" with a stage cost within AGREE_RTOL of the best stage cost or
+#: every log E, log τ within AGREE_LOG of the best fit's (28 %: the stage stops early).
+AGREE_RTOL, AGREE_LOG = 1e-3, 0.25
+
+
+@dataclass(frozen=True, eq=False)
+class ContactForward:
+    """The 1D unilateral model's observables at the data: ``g``·σ (N) where ``kind`` is FORCE,
+    the body's top displacement e (m; the plate position of a force step) where POSITION.
+    ``segments``: the plate history (``rheosim.fit.schedule.plate_segments``)."""
+
+    g: float
+    segments: tuple
+    time: np.ndarray
+    kind: np.ndarray
+
+    def __call__(self, model: ParallelModel) -> np.ndarray:
+        r = unilateral_response(model, self.segments, self.time)
+        return np.where(self.kind == FORCE, self.g * r.stress, r.body)
+
+    def subsample(self, keep: np.ndarray) -> ContactForward:
+        return replace(self, time=self.time[keep], kind=self.kind[keep])
+
+
+@dataclass(frozen=True)
+class ContactOptions:
+    """What to fit (``n_layers``, ``dashpot``, ``spring``) and the search (``n_starts``,
+    ``seed``, relaxation-time ``bounds`` (s) or None = (sample spacing, TAU_RANGE × record),
+    extra ``starts``: models tried as starts too, e.g. warm starts)."""
+
+    n_layers: int = 2
+    dashpot: bool = False
+    spring: bool = False
+    n_starts: int = 6
+    seed: int = 0
+    bounds: tuple[float, float] | None = None
+    starts: tuple[ParallelModel, ...] = ()
+
+
+@dataclass(frozen=True)
+class _Layout:
+    n: int
+    dashpot: bool
+    spring: bool
+
+    @property
+    def size(self) -> int:
+        return 2 * self.n + int(self.dashpot) + int(self.spring)
+
+    def model(self, x: np.ndarray) -> ParallelModel:
+        v = np.exp(x)
+        n = self.n
+        E, tau = v[:n], v[n:2 * n]
+        k = 2 * n
+        return ParallelModel(E=tuple(E), c=tuple(E * tau),
+                             dashpot=float(v[k]) if self.dashpot else 0.0,
+                             spring=float(v[k + int(self.dashpot)]) if self.spring else 0.0)
+
+    def vector(self, m: ParallelModel) -> np.ndarray:
+        E, c = np.asarray(m.E, float), np.asarray(m.c, float)
+        extra = ([max(m.dashpot, 1e-300)] if self.dashpot else []) + \
+            ([max(m.spring, 1e-300)] if self.spring else [])
+        return np.log(np.concatenate([E, c / E, extra]))
+
+    def names(self) -> tuple[str, ...]:
+        return tuple([f"E{i + 1}" for i in range(self.n)] + [f"c{i + 1}" for i in range(self.n)]
+                     + (["c_d"] if self.dashpot else []) + (["E_s"] if self.spring else []))
+
+    def canonical(self, x: np.ndarray) -> np.ndarray:
+        """Layers sorted slowest first (the fits' canonical order)."""
+        n = self.n
+        order = np.argsort(-x[n:2 * n], kind="stable")
+        return np.concatenate([x[:n][order], x[n:2 * n][order], x[2 * n:]])
+
+
+class _Problem:
+    """Scaled residuals and forward-difference Jacobians of one data set, counting runs."""
+
+    def __init__(self, forward: ContactForward, data: Observations, layout: _Layout):
+        self.forward, self.data, self.layout = forward, data, layout
+        self.runs = 0
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        self.runs += 1
+        try:
+            f = self.forward(self.layout.model(x))
+        except (FitError, ArithmeticError, ValueError):
+            return np.full(self.data.values.size, 1e150)   # a model the 1D run cannot take
+        r = (f - self.data.values) / self.data.sigma
+        return r if np.all(np.isfinite(r)) else np.full(r.size, 1e150)
+
+    def jacobian(self, x: np.ndarray, r: np.ndarray) -> np.ndarray:
+        cols = []
+        for j in range(x.size):
+            xj = x.copy()
+            xj[j] += FD_STEP
+            cols.append((self.residual(xj) - r) / FD_STEP)
+        return np.column_stack(cols)
+
+
+def fit_contact(forward: ContactForward, data: Observations,
+                options: ContactOptions = ContactOptions()) -> LoopFit:
+    """Fit a parallel model to schedule observables with the 1D unilateral model (module doc).
+
+    Parameters
+    ----------
+    forward : :class:`ContactForward` at the data's times and kinds.
+    data : :class:`rheosim.fit.fe_loop.Observations` (values, kinds, noise SDs).
+    options : :class:`ContactOptions`.
+
+    Returns
+    -------
+    LoopFit, route "1d-contact", with ``n_starts``, ``n_reached_best``, ``stop_reason`` and
+    ``gradient`` (the scaled gradient at the end point).
+    """
+    t0 = _time.perf_counter()
+    layout = _Layout(options.n_layers, options.dashpot, options.spring)
+    p = layout.size
+    if data.time.size <= p + 1:
+        raise DataError(f"need more than {p + 1} observations to fit {p} parameters, got "
+                        f"{data.time.size}")
+    lo, hi = _box(layout, data, options)
+    full = _Problem(forward, data, layout)
+    stage = _stage_problem(forward, data, layout)
+    starts = _starts(layout, stage, options, lo, hi)
+    ends = []
+    for x0 in starts:
+        res = levenberg_marquardt(stage.residual, x0, lo, hi,
+                                  LMSettings(FTOL, STAGE_ITER, gtol=GTOL, mu0=1e-2),
+                                  jacobian=stage.jacobian)
+        ends.append((res.cost, layout.canonical(res.x)))
+    ends.sort(key=lambda e: e[0])
+    # polish the distinct end points that compete with the best (the others are far up the
+    # misfit: a χ² margin of 50 and a factor 4 above the best stage cost)
+    picked = [e for e in _distinct(ends, POLISH) if e[0] <= 4.0 * ends[0][0] + 50.0]
+    best = None
+    for _, x0 in picked:
+        res = levenberg_marquardt(full.residual, x0, lo, hi,
+                                  LMSettings(FTOL, MAX_ITER, gtol=GTOL, mu0=1e-3),
+                                  jacobian=full.jacobian)
+        if best is None or res.cost < best.cost:
+            best = res
+    x = layout.canonical(best.x)
+    stage_costs = np.array([e[0] for e in ends])
+    x_stage = np.array([e[1] for e in ends])
+    near = np.max(np.abs(x_stage[:, :2 * layout.n] - x[None, :2 * layout.n]), axis=1) < AGREE_LOG
+    reached = int(np.sum(near | (stage_costs <= stage_costs[0] * (1 + AGREE_RTOL))))
+    converged = best.reason == "gradient" or (best.reason in ("cost", "no descent", "step")
+                                              and best.gradient <= GTOL_ACCEPT)
+    r = full.residual(x)
+    J = full.jacobian(x, r)
+    return _result(layout, x, r, J, data, dict(
+        converged=converged, iterations=best.n_iter, runs=full.runs + stage.runs,
+        start=layout.model(starts[0]), n_starts=len(starts), reached=max(reached, 1),
+        reason=best.reason, gradient=best.gradient, wall=_time.perf_counter() - t0))
+
+
+def _stage_problem(forward, data: Observations, layout: _Layout) -> _Problem:
+    """The problem on at most STAGE_SAMPLES samples, strided per observable kind."""
+    keep = np.zeros(data.time.size, dtype=bool)
+    for k in np.unique(data.kind):
+        idx = np.flatnonzero(data.kind == k)
+        step = max(1, int(np.ceil(idx.size * np.unique(data.kind).size / STAGE_SAMPLES)))
+        keep[idx[::step]] = True
+    sub = Observations(data.time[keep], data.values[keep], data.kind[keep], data.sigma[keep])
+    return _Problem(forward.subsample(keep), sub, layout)
+
+
+def _box(layout: _Layout, data: Observations, options: ContactOptions):
+    """Bounds of x: log τ within the relaxation-time bounds, log moduli within ±46 (e^46 ≈
+    1e20) of 1 Pa·(scale) — wide: the moduli are scaled by the data at every start."""
+    tau_lo, tau_hi = _tau_bounds(data.time, options.bounds)
+    n = layout.n
+    lo = np.full(layout.size, np.log(1e-6))
+    hi = np.full(layout.size, np.log(1e15))
+    lo[n:2 * n], hi[n:2 * n] = np.log(tau_lo), np.log(tau_hi)
+    if layout.dashpot:
+        lo[2 * n], hi[2 * n] = np.log(1e-6), np.log(1e20)
+    return lo, hi
+
+
+def _tau_bounds(time: np.ndarray, bounds) -> tuple[float, float]:
+    if bounds is not None:
+        a, b = (float(v) for v in bounds)
+        if not 0.0 < a < b < np.inf:
+            raise FitError(f"relaxation-time bounds must satisfy 0 < lower < upper (s), got "
+                           f"{(a, b)}")
+        return a, b
+    dt = float(np.min(np.diff(np.unique(time)))) if time.size > 1 else 1e-3
+    return dt, TAU_RANGE * float(np.ptp(time))
+
+
+def _starts(layout: _Layout, prob: _Problem, options: ContactOptions, lo, hi) -> list:
+    """The start vectors: warm starts, then a Latin hypercube over log τ with equal moduli,
+    each scaled by the one factor the data fix (module docstring)."""
+    n = layout.n
+    out = []
+    for m in options.starts:
+        if m is not None and m.n == n:
+            out.append(np.clip(layout.vector(_with_layout(m, layout)), lo, hi))
+    rate_lo, rate_hi = -hi[n], -lo[n]
+    for rates in log_rate_starts(n, options.n_starts, rate_lo, rate_hi, options.seed):
+        x = np.zeros(layout.size)
+        x[n:2 * n] = -rates
+        if layout.dashpot:
+            x[2 * n] = float(np.median(-rates))       # c_d ~ E τ of a middle layer
+        if layout.spring:
+            x[-1] = np.log(0.1)
+        out.append(x)
+    return [_scaled_start(prob, x, lo, hi) for x in out]
+
+
+def _with_layout(m: ParallelModel, layout: _Layout) -> ParallelModel:
+    """A warm-start model with the fitted layout's dashpot/spring (small if it had none)."""
+    scale = float(np.sum(m.E))
+    tau = float(np.median(np.asarray(m.c) / np.asarray(m.E)))
+    return ParallelModel(E=m.E, c=m.c,
+                         dashpot=(m.dashpot or 0.1 * scale * tau) if layout.dashpot else 0.0,
+                         spring=(m.spring or 0.05 * scale) if layout.spring else 0.0)
+
+
+def _scaled_start(prob: _Problem, x: np.ndarray, lo, hi) -> np.ndarray:
+    """x with every modulus times the k that best matches the data: forces scale as k and
+    positions as 1/k (exactly so when the plate is displacement-controlled)."""
+    n, lay = prob.layout.n, prob.layout
+    moduli = np.r_[np.arange(n), np.arange(2 * n, lay.size)]
+    f = prob.forward(lay.model(x))
+    y, s, force = prob.data.values, prob.data.sigma, prob.data.kind == FORCE
+
+    def cost(logk):
+        k = np.exp(logk)
+        pred = np.where(force, k * f, f / k)
+        return float(np.sum(((pred - y) / s) ** 2))
+
+    grid = np.linspace(-46.0, 46.0, 185)
+    costs = [cost(v) for v in grid]
+    j = int(np.argmin(costs))
+    a, b = grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]
+    for _ in range(40):                                  # golden section within the bracket
+        m1, m2 = a + 0.382 * (b - a), a + 0.618 * (b - a)
+        if cost(m1) < cost(m2):
+            b = m2
+        else:
+            a = m1
+    out = x.copy()
+    out[moduli] += 0.5 * (a + b)
+    return np.clip(out, lo, hi)
+
+
+def _distinct(ends: list, k: int) -> list:
+    """The k lowest-cost end points that differ by > 0.05 in some log-parameter."""
+    picked = []
+    for cost, x in ends:
+        if all(np.max(np.abs(x - y)) > 0.05 for _, y in picked):
+            picked.append((cost, x))
+        if len(picked) == k:
+            break
+    return picked
+
+
+def _result(layout: _Layout, x, r, J, data: Observations, run: dict) -> LoopFit:
+    """Statistics in (log E, log c): log c = log E + log τ is linear, so J and Cov transform by
+    a constant matrix; natural covariance by the delta method."""
+    n = layout.n
+    T = np.eye(layout.size)
+    T[n:2 * n, :n] = np.eye(n)                           # (log E, log c) = T (log E, log τ)
+    cost = float(r @ r)
+    cov_x = stats.covariance_log(J, cost)
+    cov_log = T @ cov_x @ T.T
+    xe = T @ x
+    values = np.exp(xe)
+    cov = stats.natural_covariance(values, cov_log)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    q = stats.t_quantile(max(data.time.size - x.size, 1))
+    lo, hi = stats.log_interval(values, se, q)
+    resid = r * data.sigma
+    kinds = [int(k) for k in np.unique(data.kind)]
+    rmse = {k: float(np.sqrt(np.mean(resid[data.kind == k] ** 2))) for k in kinds}
+    noise = {k: float(data.sigma[data.kind == k][0]) for k in kinds}
+    r2 = {}
+    for k in kinds:
+        y = data.values[data.kind == k]
+        ss = float(np.sum((y - y.mean()) ** 2))
+        r2[k] = 1.0 - float(np.sum(resid[data.kind == k] ** 2)) / ss if ss > 0 else float("nan")
+    warnings = () if run["converged"] else (
+        f"the fit did not reach a stationary point (stopped by '{run['reason']}' after "
+        f"{run['iterations']} iterations, scaled gradient {run['gradient']:.2g})",)
+    return LoopFit(model=layout.model(x), parameter_names=layout.names(), values=values,
+                   standard_errors=se, ci95_low=lo, ci95_high=hi,
+                   correlation=stats.correlation(cov), cost=cost, rmse=rmse, noise=noise,
+                   n_samples=int(data.time.size), n_iterations=int(run["iterations"]),
+                   converged=bool(run["converged"]), n_fe_runs=int(run["runs"]),
+                   wall_time=float(run["wall"]), start=run["start"], route="1d-contact",
+                   warnings=warnings, n_starts=int(run["n_starts"]),
+                   n_reached_best=int(run["reached"]), stop_reason=str(run["reason"]),
+                   gradient=float(run["gradient"]), r_squared=r2,
+                   information_condition=_condition(J))
+
+
+def _condition(J: np.ndarray) -> float:
+    """Condition number of the column-scaled information matrix JᵀJ (inf when singular)."""
+    norms = np.linalg.norm(J, axis=0)
+    if np.any(norms == 0.0):
+        return float("inf")
+    sv = np.linalg.svd(J / norms, compute_uv=False)
+    return float((sv[0] / sv[-1]) ** 2) if sv[-1] > 0 else float("inf")
+
+
+def creep_start(time: np.ndarray, position: np.ndarray, stress: float, n_layers: int,
+                dashpot: bool, start_position: float = 0.0) -> ParallelModel | None:
+    """A start model from one creep step by variable projection of its compliance.
+
+    Under a constant stress q (= F/g, Pa·m) from rest, a parallel model of n Maxwell branches
+    creeps as its serial equivalent (Eqs. 2-14, ``rheosim.physics.conversion``): without a
+    parallel dashpot n−1 Kelvin elements in series with a Maxwell element,
+    e/q = J₀ + t/η + Σ_k J_k (1 − e^{−t/λ_k}); with one, n Kelvin elements and a dashpot (no
+    J₀). Given the retardation times λ_k the compliances are linear (NNLS); the λ_k are searched
+    on a log grid from the sample spacing to 10 × the step. The best serial model, converted to
+    the parallel one, is the start; None when no combination has every compliance positive.
+
+    time : (N,) s from the step's start; position : (N,) plate positions, m (positive down);
+    start_position : the position before the step, m (subtracted: memory neglected).
+    """
+    from itertools import combinations
+
+    from scipy.optimize import nnls
+
+    from rheosim.physics.conversion import to_parallel
+    from rheosim.physics.models import SerialModel
+
+    t = np.asarray(time, dtype=float)
+    y = (np.asarray(position, dtype=float) - start_position) / float(stress)
+    if t.size < 2 * n_layers + 2 or not np.all(np.isfinite(y)) or stress <= 0:
+        return None
+    kelvins = n_layers if dashpot else n_layers - 1
+    dt = float(np.min(np.diff(np.unique(t)))) if t.size > 1 else 1e-3
+    grid = np.geomspace(max(dt, 1e-6), 10.0 * float(t.max()), 30 if kelvins <= 2 else 12)
+    fixed = [t] if dashpot else [np.ones_like(t), t]
+    best = None
+    for lam in combinations(grid, kelvins):
+        A = np.column_stack(fixed + [-np.expm1(-t / v) for v in lam])
+        scale = np.linalg.norm(A, axis=0)
+        coef, res = nnls(A / scale, y)
+        coef = coef / scale
+        if np.all(coef > 0) and (best is None or res < best[0]):
+            best = (res, coef, lam)
+    if best is None:
+        return None
+    _, coef, lam = best
+    if dashpot:
+        flow, kel = coef[0], coef[1:]
+        serial = SerialModel(E=tuple(1.0 / kel), c=tuple(np.array(lam) / kel),
+                             dashpot=1.0 / flow)
+    else:
+        j0, flow, kel = coef[0], coef[1], coef[2:]
+        serial = SerialModel(E=tuple(1.0 / kel), c=tuple(np.array(lam) / kel),
+                             dashpot=1.0 / flow, spring=1.0 / j0)
+    try:
+        return to_parallel(serial)
+    except (FitError, ArithmeticError, ValueError):
+        return None
