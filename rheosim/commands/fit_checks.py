@@ -235,6 +235,9 @@ def _misfit_reasons(facts: FitFacts) -> list[str]:
 
 
 def _selfcheck_warnings(facts: FitFacts, selfcheck: dict | None) -> list[str]:
+    if selfcheck and "error" in selfcheck:
+        return [f"the FE re-simulation of the fitted model failed ({selfcheck['error']}); the "
+                "fit stands on the 1D model alone"]
     out = []
     for kind in ("force", "position"):
         fe = (selfcheck or {}).get(f"fe_{kind}_rmse")

@@ -102,7 +102,7 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
     fit["why_route"] = _why(protocol, analytic)
     if request.compare_layers:
         fit["layer_selection"] = _layer_selection(run, data, analytic)
-    fit["selfcheck"] = _selfcheck(run, model, data) if request.selfcheck else None
+    fit["selfcheck"] = _checked(run, model, data) if request.selfcheck else None
     rows += _selfcheck_rows(fit["selfcheck"], request.selfcheck)
     if progress:
         progress(0.95)
@@ -159,6 +159,18 @@ def _observations(run: _ForceRun):
         raise DataError(f"{force.path}: {exc}") from None
 
 
+def _checked(run: _ForceRun, model, data) -> dict:
+    """:func:`_selfcheck`, or the reason the FE model could not run the fitted model (the fit
+    stands on the 1D model; the check's failure is reported, not fatal)."""
+    from rheosim.errors import RheosimError
+
+    try:
+        return _selfcheck(run, model, data)
+    except RheosimError as exc:
+        return {"error": str(exc).splitlines()[0][:300],
+                "moduli_scale": float("nan"), "given_mesh_stiffness": float("nan")}
+
+
 def _selfcheck(run: _ForceRun, model, data) -> dict:
     """FE re-simulation of the fit on the given mesh, its moduli scaled by g/g_mesh so that the
     mesh reproduces the specimen's plate-force factor: what is left of the misfit is the FE
@@ -186,6 +198,8 @@ def _selfcheck(run: _ForceRun, model, data) -> dict:
 def _selfcheck_rows(check: dict | None, asked: bool) -> list[tuple[str, str]]:
     if check is None:
         return [("FE re-simulation", "skipped (--no-check)" if not asked else "none")]
+    if "error" in check:
+        return [("FE re-simulation", f"failed: {check['error']}")]
     rows = []
     if "fe_force_rmse" in check:
         rows.append(("FE re-simulation: force RMSE",

@@ -35,7 +35,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rheosim.errors import DataError, FitError
+from rheosim.errors import DataError, FitError, RheosimError
 from rheosim.fit import stats
 from rheosim.fit.fe_loop import FORCE, LoopFit, Observations
 from rheosim.fit.force_model import LMSettings, levenberg_marquardt, log_rate_starts
@@ -49,7 +49,7 @@ STAGE_ITER, STAGE_SAMPLES = 10, 300
 #: Distinct end points of the stage polished on all samples.
 POLISH = 3
 #: Stop rules (module docstring) and the iteration limit of the polish.
-GTOL, FTOL, GTOL_ACCEPT, MAX_ITER = 1e-7, 1e-10, 1e-3, 200
+GTOL, FTOL, GTOL_ACCEPT, MAX_ITER = 1e-7, 1e-10, 1e-3, 100
 #: Forward-difference step in the log-parameters.
 FD_STEP = 1e-6
 #: A start "reached the best fit" with a stage cost within AGREE_RTOL of the best stage cost or
@@ -396,11 +396,14 @@ def creep_start(time: np.ndarray, position: np.ndarray, stress: float, n_layers:
         scale = np.linalg.norm(A, axis=0)
         coef, res = nnls(A / scale, y)
         coef = coef / scale
-        if np.all(coef > 0) and (best is None or res < best[0]):
-            best = (res, coef, lam)
+        if np.any(coef > 0) and (best is None or res < best[0]):
+            best = (res, coef, lam, np.max(np.abs(A), axis=0))
     if best is None:
         return None
-    _, coef, lam = best
+    _, coef, lam, size = best
+    # an element NNLS switched off gets a small compliance (a start needs every element):
+    # 1e-3 of the largest element's contribution to the creep
+    coef = np.maximum(coef, 1e-3 * np.max(coef * size) / np.maximum(size, 1e-300))
     if dashpot:
         flow, kel = coef[0], coef[1:]
         serial = SerialModel(E=tuple(1.0 / kel), c=tuple(np.array(lam) / kel),
@@ -411,5 +414,5 @@ def creep_start(time: np.ndarray, position: np.ndarray, stress: float, n_layers:
                              dashpot=1.0 / flow, spring=1.0 / j0)
     try:
         return to_parallel(serial)
-    except (FitError, ArithmeticError, ValueError):
+    except (RheosimError, ArithmeticError, ValueError, np.linalg.LinAlgError):
         return None

@@ -1,0 +1,120 @@
+"""Schedule fits on the 1D contact model (rheosim.fit.contact_fit): parameter recovery from data
+made by an independent route — the Radau integration with events of
+``tests/physics/test_unilateral.reference`` (not the fitted code) times a plate-force factor
+g — with Gaussian noise, from the default multi-start and from starts far from the truth.
+
+Targets (issue "schedule fits you can trust"): every constant within max(2 %, 3 SE) of the truth,
+the 95 % intervals covering it, the RMSE of each observable within 1.5 × the noise, a stop
+at a stationary point, and ``fit_quality`` finding no reason to call the fit poor. A fit of
+too few layers must be called poor. Noise: force 0.5 % of the peak, position 2 µm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rheosim.commands.fit_checks import fit_quality, schedule_fit_facts
+from rheosim.fit.contact_fit import ContactForward, ContactOptions, creep_start, fit_contact
+from rheosim.fit.fe_loop import FORCE, POSITION, Observations
+from rheosim.physics.models import ParallelModel
+from rheosim.physics.unilateral import FORCE as FORCE_STEP
+from rheosim.physics.unilateral import FREE, MOVE, PlateSegment
+
+
+def _load_reference():
+    """The independent integration of tests/physics/test_unilateral.py (another test package)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "physics" / "test_unilateral.py"
+    spec = importlib.util.spec_from_file_location("unilateral_reference", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.reference
+
+
+reference = _load_reference()
+
+G = 0.0556  # m: a 60 × 20 mm block, 30 mm thick, under a 20 mm plate (order of magnitude)
+V = 1e-3
+# two bites of 25 % of a 20 mm height at 1 mm/s, 5 s apart: a 25 s record
+TPA = (PlateSegment(5.0, MOVE, rate=V), PlateSegment(5.0, MOVE, rate=-V),
+       PlateSegment(5.0, MOVE), PlateSegment(5.0, MOVE, rate=V),
+       PlateSegment(5.0, MOVE, rate=-V))
+# clay-like: the slow layer's τ = 420 s is 17 × the record
+CLAY = ParallelModel(E=(3.0e4, 7.0e4), c=(3.0e4 * 420.0, 7.0e4 * 2.0))
+
+
+def _truth_vector(model: ParallelModel) -> np.ndarray:
+    return np.array([*model.E, *model.c] + ([model.dashpot] if model.dashpot else []))
+
+
+def _tpa_data(model: ParallelModel, seed: int):
+    t = np.arange(1, 1251) * 0.02                      # 50 Hz
+    sigma, _, _, _, _ = reference(model, TPA, t)
+    f = G * sigma
+    rng = np.random.default_rng(seed)
+    y = f + rng.normal(0.0, 0.005 * f.max(), t.size)
+    kind = np.full(t.size, FORCE)
+    return ContactForward(G, TPA, t, kind), Observations.build(t, y, kind), 0.005 * f.max()
+
+
+def _check(fit, truth: ParallelModel, noise: dict) -> None:
+    tv = _truth_vector(truth)
+    err = np.abs(fit.values - tv)
+    assert np.all(err <= np.maximum(0.02 * tv, 3.0 * fit.standard_errors)), (
+        fit.parameter_names, fit.values / tv - 1, fit.standard_errors / tv)
+    assert np.all((fit.ci95_low <= tv) & (tv <= fit.ci95_high))
+    for kind, sd in noise.items():
+        assert fit.rmse[kind] < 1.5 * sd
+    assert fit.converged and fit.stop_reason in ("gradient", "cost", "no descent", "step")
+
+
+def test_tpa_with_a_layer_17_times_slower_than_the_record():
+    forward, data, sd = _tpa_data(CLAY, seed=11)
+    fit = fit_contact(forward, data, ContactOptions(n_layers=2))
+    _check(fit, CLAY, {FORCE: sd})
+    assert fit.n_reached_best >= 2
+    warnings, reasons = fit_quality(schedule_fit_facts(fit, data), None)
+    assert reasons == [], reasons
+
+
+def test_a_start_far_from_the_truth_reaches_the_same_minimum():
+    """The only warm start 100 × too stiff with τ 1000 × off, and a different seed: the same
+    minimum as the default search (cost to 1e-6, constants to 1e-4)."""
+    forward, data, _ = _tpa_data(CLAY, seed=12)
+    far = ParallelModel(E=(3e6, 7e6), c=(3e6 * 0.42, 7e6 * 2000.0))
+    a = fit_contact(forward, data, ContactOptions(n_layers=2))
+    b = fit_contact(forward, data, ContactOptions(n_layers=2, seed=5, starts=(far,)))
+    assert b.cost == pytest.approx(a.cost, rel=1e-6)
+    np.testing.assert_allclose(b.values, a.values, rtol=1e-4)
+
+
+def test_push_then_three_layer_creep_with_a_dashpot():
+    """A 1 mm push (force observed), 60 s at 8 N (plate position observed), release: three
+    Maxwell layers (τ = 500, 10, 0.2 s) and a parallel dashpot; the creep-compliance start."""
+    truth = ParallelModel(E=(8e3, 2e4, 3e4), c=(8e3 * 500, 2e4 * 10, 3e4 * 0.2), dashpot=5e4)
+    segs = (PlateSegment(1.0, MOVE, rate=V), PlateSegment(60.0, FORCE_STEP, load=8.0 / G),
+            PlateSegment(120.0, FREE))
+    t = np.arange(1, 3051) * 0.02
+    kind = np.where(t > 1.0, POSITION, FORCE)
+    sigma, e, _, _, _ = reference(truth, segs, t)
+    clean = np.where(kind == FORCE, G * sigma, e)
+    rng = np.random.default_rng(4)
+    f_sd, p_sd = 0.005 * np.max(clean[kind == FORCE]), 2e-6
+    y = clean + np.where(kind == FORCE, rng.normal(0, f_sd, t.size), rng.normal(0, p_sd, t.size))
+    data = Observations.build(t, y, kind)
+    creep = kind == POSITION
+    start = creep_start(t[creep] - 1.0, y[creep], 8.0 / G, 3, True, 1e-3)
+    assert start is not None
+    fit = fit_contact(ContactForward(G, segs, t, kind), data,
+                      ContactOptions(n_layers=3, dashpot=True, starts=(start,)))
+    _check(fit, truth, {FORCE: f_sd, POSITION: p_sd})
+
+
+def test_too_few_layers_is_called_poor():
+    forward, data, _ = _tpa_data(CLAY, seed=13)
+    fit = fit_contact(forward, data, ContactOptions(n_layers=1))
+    _, reasons = fit_quality(schedule_fit_facts(fit, data), None)
+    assert any("RMSE" in r and "noise" in r for r in reasons), reasons
