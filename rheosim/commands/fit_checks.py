@@ -249,3 +249,61 @@ def _selfcheck_warnings(facts: FitFacts, selfcheck: dict | None) -> list[str]:
                        f"{fitted:.3g}: inertia or the mesh matter here (a finer mesh, slower "
                        "steps)")
     return out
+
+
+def push_hold_status(ff, force, release_time: float, mode: str) -> list[str]:
+    """Poor reasons of a push-hold force fit (ForceFit ``ff`` of the force data ``force``,
+    rheosim.io.data.ForceData): the checks of :func:`fit_quality` on the force, and a record
+    that stops before the hold ends (its intervals describe the part, not the test). With Σc
+    fixed (``mode`` viscosity-sum) the misfit is the constraint's (the paper's force-shape
+    contradiction, §V) and stays a warning."""
+    from rheosim.fit.fe_loop import Observations
+
+    t, f = np.asarray(force.time, float), np.asarray(force.force, float)
+    keep = (t > 0) & (t <= release_time * (1 + 1e-12))
+    data = Observations.build(t[keep], f[keep]) if keep.sum() > 3 else None
+    reasons = []
+    if data is not None:
+        facts = schedule_fit_facts(ff, data)
+        if mode == "viscosity-sum":
+            facts = FitFacts(**{**facts.__dict__, "rmse": {}, "r2": {}})
+        _, reasons = fit_quality(facts, None)
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    if t.size and t[-1] < release_time - 2.0 * dt:
+        reasons.append(f"the force record ends at t = {t[-1]:.4g} s but the hold ends at "
+                       f"t_p + t_h = {release_time:.4g} s: a fit to part of the test (give the "
+                       "whole record, or a protocol that ends where the record does)")
+    return reasons
+
+
+def shape_fit_status(shape, markers) -> list[str]:
+    """Poor reasons of a shape fit (ShapeFit ``shape`` of the marker data ``markers``,
+    rheosim.fit.markers.MarkerData): too few markers for γ and a noise estimate, duplicated
+    markers (they shrink the SEs), held displacements within the marker noise (no signal),
+    final-shape residuals far above the held shape's noise (the residual shape is not the
+    model's), γ at a bound of its search or undetermined."""
+    out = []
+    n = int(shape.n_markers)
+    if n < 3:
+        out.append(f"{n} marker(s): at least 3 are needed to estimate γ and the marker noise")
+    x0 = np.asarray(getattr(markers, "initial", np.zeros((0, 2))), dtype=float)
+    if x0.size and np.unique(np.round(x0, 12), axis=0).shape[0] < x0.shape[0]:
+        dup = x0.shape[0] - np.unique(np.round(x0, 12), axis=0).shape[0]
+        out.append(f"{dup} duplicated marker row(s) (the same initial position): duplicates "
+                   "count the same measurement twice and shrink the standard errors")
+    held = np.asarray(getattr(markers, "held", np.zeros((0, 2))), dtype=float)
+    noise = float(shape.marker_noise or 0.0)
+    if held.shape == x0.shape and held.size and noise > 0:
+        signal = float(np.sqrt(np.mean(np.sum((held - x0) ** 2, axis=1))))
+        if signal < 3.0 * noise:
+            out.append(f"the held-shape displacements (RMS {signal:.3g} m) are within 3× the "
+                       f"marker noise ({noise:.3g} m): the markers do not show the held shape")
+    if noise > 0 and shape.final_rms > RMSE_POOR * max(noise, 1e-300):
+        out.append(f"final-shape RMS marker error {shape.final_rms:.3g} m is "
+                   f"{shape.final_rms / noise:.1f}× the marker noise: the residual shape is not "
+                   "the model's (markers, final_time or the protocol)")
+    if not (0.0 < shape.poisson < 0.4989) or not math.isfinite(shape.poisson_se) \
+            or shape.poisson_se > 0.1:
+        out.append(f"γ = {shape.poisson:.4f} ± {shape.poisson_se:.3g} is at a bound of its "
+                   "search or undetermined by the markers")
+    return out

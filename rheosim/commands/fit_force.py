@@ -35,6 +35,7 @@ from rheosim.commands.common import (
     input_files,
 )
 from rheosim.commands.fit_checks import (
+    push_hold_status,
     recording_numeric_warnings,
 )
 from rheosim.commands.fitting import (
@@ -201,11 +202,15 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
         fit["selfcheck_skipped"] = SELFCHECK_SKIPPED
     fit["warnings"] = warnings
     finish_fit(fit, loaded, input_files(loaded, shape_fit), ff, run.prep.force)
+    reasons = push_hold_status(ff, run.prep.force, run.prep.protocol.release_time, run.mode)
+    fit["warnings"] += [r for r in reasons if r not in fit["warnings"]]
+    fit["status"], fit["status_reasons"] = ("poor" if reasons else "ok"), reasons
     material = material_block(model, cfg.material.density, run.gamma)
     write_yaml(output, {"material": material, "fit": fit},
                header=f"rheosim fit-force ({run.mode}) of {loaded.path}")
-    rows = _force_rows(run, fit, ff, extra, request.selfcheck)
-    return Summary(f"fit-force ({run.mode})", rows, [Path(output)], warnings)
+    rows = [*_force_rows(run, fit, ff, extra, request.selfcheck), ("fit status", fit["status"])]
+    return Summary(f"fit-force ({run.mode})", rows, [Path(output)], fit["warnings"],
+                   status=fit["status"])
 
 
 def _force_run(loaded: LoadedConfig, shape_fit, request: ForceRequest) -> _ForceRun:

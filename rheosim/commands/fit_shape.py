@@ -17,6 +17,7 @@ from rheosim.commands.common import (
 )
 from rheosim.commands.fit_checks import (
     recording_numeric_warnings,
+    shape_fit_status,
 )
 from rheosim.commands.fitting import (
     finish_fit,
@@ -74,6 +75,9 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
            "mesh_check": mesh_check_block(shape), "warnings": list(shape.warnings)}
     finish_fit(fit, loaded, input_files(loaded), recovery, force,
                label="correction model (free force fit): ")
+    reasons = shape_fit_status(shape, prep.markers)
+    fit["warnings"] += [r for r in reasons if r not in fit["warnings"]]
+    fit["status"], fit["status_reasons"] = ("poor" if reasons else "ok"), reasons
     write_yaml(output, {"material": material, "fit": fit},
                header=f"rheosim fit-shape of {loaded.path} (material: config's branches with "
                       "the fitted Poisson's ratio)")
@@ -89,8 +93,9 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
             ("marker noise σ̂ / projection tolerance",
              f"{shape.marker_noise:.2e} / {shape.marker_tolerance:.2e} m"),
             ("plate-force factor g", _with_mesh(shape, "g", "{:.6g}", " m")),
-            *mesh_rows(shape)]
-    return Summary("fit-shape", rows, [Path(output)], list(fit["warnings"]))
+            *mesh_rows(shape), ("fit status", fit["status"])]
+    return Summary("fit-shape", rows, [Path(output)], list(fit["warnings"]),
+                   status=fit["status"])
 
 
 def _with_mesh(shape, name: str, fmt: str, unit: str) -> str:
