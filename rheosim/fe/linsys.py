@@ -6,8 +6,11 @@ Two back ends:
   per-call checks). Measured on this 2-core machine it beats SuperLU at every benchmark size,
   in time and memory: 40×20 (1,618 dofs) 40 µs vs ~105 µs per solve; 160×80 (25,600 dofs)
   4.1 ms vs 6.0-7.2 ms, factor 33 MB vs 42 MB (SuperLU treats the SPD matrix as unsymmetric);
-* SuperLU with the MMD_AT_PLUS_A ordering, used only when the band would exceed
-  ``BANDED_MAX_ENTRIES`` (very wide meshes, e.g. a fine 3D one).
+* SuperLU with the COLAMD ordering, used when the band would exceed ``BANDED_MAX_ENTRIES``
+  (very wide meshes), and for one-shot solves (``solve_spd``) past ``ONE_SHOT_BANDED_MAX``:
+  on the 51,246-dof level of a 40 × 20 crossed mesh refined twice, COLAMD factors and solves
+  in 1.5 s with a 107 MB factor where the band (615 wide) needs 252 MB and 2.0 s (both with
+  another process on the cores); MMD_AT_PLUS_A took 4.8 s.
 """
 
 from __future__ import annotations
@@ -24,6 +27,9 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 #: the banded back end is used while n·(bandwidth+1) stays below this many entries (400 MB).
 BANDED_MAX_ENTRIES = 50_000_000
+#: ``solve_spd`` (one factorization, one solve) takes SuperLU past this many band entries
+#: (64 MB): there the band costs more memory and time than COLAMD's fill-in.
+ONE_SHOT_BANDED_MAX = 8_000_000
 
 
 def rcm_order(A: sp.csr_matrix) -> np.ndarray:
@@ -69,7 +75,7 @@ class SPDFactor:
             self._cb = cb
             self.nbytes = cb.nbytes
         else:
-            self._lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A")
+            self._lu = spla.splu(A.tocsc(), permc_spec="COLAMD")
             self.nbytes = int((self._lu.L.nnz + self._lu.U.nnz) * 12)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
@@ -100,15 +106,16 @@ class SPDFactor:
 
 
 def solve_spd(A: sp.spmatrix, b: np.ndarray, backend: str = "auto") -> np.ndarray:
-    """x = A⁻¹ b for one SPD system: RCM order, then the banded Cholesky (or SuperLU) above.
+    """x = A⁻¹ b for one SPD system: RCM order, then the banded Cholesky, or SuperLU (COLAMD)
+    when the band would pass ``ONE_SHOT_BANDED_MAX`` entries (module docstring).
 
-    For the quasi-static elastic solves (one per Poisson's ratio and mesh level). Measured on a
-    51,682-dof crossed mesh: 0.7 s, against 14 s for SuperLU with MMD_AT_PLUS_A (its fill-in on
-    these meshes is far larger than the RCM band).
+    For the quasi-static elastic solves (one per Poisson's ratio and mesh level).
     """
     A = sp.csr_matrix(A)
     perm = rcm_order(A)
     Ap = A[perm][:, perm].tocsr()
+    if backend == "auto" and Ap.shape[0] * (bandwidth(Ap) + 1) > ONE_SHOT_BANDED_MAX:
+        backend = "superlu"
     # single-threaded: with another process on the cores a threaded dpbtrf of this band took
     # 18.7 s instead of 0.66 s (oversubscription; see single_threaded_blas)
     with single_threaded_blas():
