@@ -309,6 +309,8 @@ def _start(run: _ForceRun, analytic, n: int):
     try:
         if analytic is not None:
             return warm_start(force.time, force.force, run.g, protocol, options)
+        if protocol.is_displacement_controlled:
+            return None
         if protocol.phases[0].kind == "force" or not _push_start_possible(protocol, force, n):
             return _creep_start(run, n)
         ends = protocol.phase_end_times
@@ -399,7 +401,9 @@ def _layer_selection(run: _ForceRun, data, analytic) -> dict:
                 ff = _analytic(run, ForceRequest(), n)
                 cost, k, samples = ff.cost, ff.n_free, ff.n_samples
             else:
-                loop, _ = _contact_fit(run, data, None, n)
+                an = (_analytic(run, ForceRequest(), n)
+                      if run.prep.protocol.is_displacement_controlled else None)
+                loop, _ = _contact_fit(run, data, an, n)
                 cost, k, samples = loop.cost, loop.values.size, loop.n_samples
         except (FitError, DataError) as exc:
             rows.append({"layers": n, "error": str(exc)})

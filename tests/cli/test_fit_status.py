@@ -83,3 +83,15 @@ def test_a_record_cut_short_is_poor(clay_copy: Path, tmp_path: Path) -> None:
     assert r.exit_code == 3, r.output
     reasons = yaml.safe_load(out.read_text())["fit"]["status_reasons"]
     assert any("record ends" in s for s in reasons), reasons
+
+
+def test_compare_layers_on_a_schedule(tmp_path: Path) -> None:
+    """--compare-layers on a TPA: n = 1..4 on the same route with AIC/BIC; the sample's two
+    layers (its truth) win by BIC."""
+    cfg, out = _tpa(tmp_path), tmp_path / "fit.yaml"
+    r = runner.invoke(app, ["fit-force", str(cfg), "-o", str(out), "--compare-layers",
+                            "--accept-poor", *FAST])
+    assert r.exit_code == 0, r.output
+    sel = yaml.safe_load(out.read_text())["fit"]["layer_selection"]
+    assert [f["layers"] for f in sel["fits"]] == [1, 2, 3, 4]
+    assert sel["best_by_bic"] == 2
