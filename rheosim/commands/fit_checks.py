@@ -122,6 +122,10 @@ def force_fit_warnings(ff, time: np.ndarray, bounds: tuple[float, float] | None,
 RMSE_POOR, R2_POOR, COND_POOR = 3.0, 0.5, 1e14
 #: A parameter is undetermined when its SE exceeds this multiple of its value.
 SE_POOR = 10.0
+#: A shape fit is poor when the final-shape marker RMS exceeds this multiple of the marker
+#: noise (from the held shape): looser than RMSE_POOR, since a linear model's residual shape
+#: differs from a dual-moduli material's by design (§V) and a coarse mesh adds its own error.
+FINAL_POOR = 5.0
 
 
 @dataclass(frozen=True)
@@ -298,7 +302,7 @@ def shape_fit_status(shape, markers) -> list[str]:
         if signal < 3.0 * noise:
             out.append(f"the held-shape displacements (RMS {signal:.3g} m) are within 3× the "
                        f"marker noise ({noise:.3g} m): the markers do not show the held shape")
-    if noise > 0 and shape.final_rms > RMSE_POOR * max(noise, 1e-300):
+    if noise > 0 and shape.final_rms > FINAL_POOR * max(noise, 1e-300):
         out.append(f"final-shape RMS marker error {shape.final_rms:.3g} m is "
                    f"{shape.final_rms / noise:.1f}× the marker noise: the residual shape is not "
                    "the model's (markers, final_time or the protocol)")

@@ -57,8 +57,10 @@ def test_fit_force_with_given_viscosity_sum_and_layers(tmp_path: Path) -> None:
     out = tmp_path / "f.yaml"
     r = runner.invoke(app, ["fit-force", CLAY, "-o", str(out), "--viscosity-sum", "1.2e7",
                             "--layers", "3", *FAST])
-    assert r.exit_code == 0, r.output
+    assert r.exit_code == 3, r.output   # three layers for two-layer data: undetermined, poor
     fit = yaml.safe_load(out.read_text())
+    assert fit["fit"]["status"] == "poor"
+    assert any("do not determine" in s for s in fit["fit"]["status_reasons"])
     assert fit["fit"]["mode"] == "viscosity-sum" and fit["fit"]["poisson_source"] == "config"
     c = [b["c"] for b in fit["material"]["branches"]]
     assert len(c) == 3 and sum(c) == pytest.approx(1.2e7, rel=1e-9)  # Σc is held exactly
@@ -195,5 +197,7 @@ def test_outline_markers_outside_the_body_through_the_cli(tmp_path) -> None:
         assert "experiment.marker_tolerance" in err and not out.exists()
     edited(cfg, "final_time: 265.0", "final_time: 265.0\n  marker_tolerance: 3.0e-3")
     r = runner.invoke(app, ["fit-shape", str(cfg), "-o", str(out), *fast])
-    assert r.exit_code == 0, r.output  # an explicit tolerance admits it, with a warning
+    # an explicit tolerance admits it, with a warning; the marker 2 mm off then spoils the
+    # final shape (residuals 10 × the noise): the fit is written and called poor (exit 3)
+    assert r.exit_code == 3, r.output
     assert "projected" in " ".join(yaml.safe_load(out.read_text())["fit"]["warnings"])

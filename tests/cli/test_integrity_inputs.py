@@ -234,10 +234,12 @@ def test_fit_at_absurd_bounds_is_flagged(tmp_path: Path) -> None:
     out = tmp_path / "f.yaml"
     r = runner.invoke(app, ["fit-force", str(CLAY), "-o", str(out), *TINY[:-1],
                             "--set", "fit.bounds.relaxation_time=[1e-300, 1e300]"])
-    assert r.exit_code == 0, r.output
-    warnings = yaml.safe_load(out.read_text())["fit"]["warnings"]
-    assert any("physically implausible" in w for w in warnings), warnings
-    assert all(line.startswith("warning: ") for line in r.stderr.splitlines()), r.stderr
+    assert r.exit_code == 3, r.output   # written, flagged poor, exit 3
+    fit = yaml.safe_load(out.read_text())["fit"]
+    assert any("physically implausible" in w for w in fit["warnings"]), fit["warnings"]
+    assert fit["status"] == "poor" and fit["status_reasons"]
+    lines = r.stderr.splitlines()
+    assert all(ln.startswith(("warning: ", "fit status: poor")) for ln in lines), r.stderr
     assert "RuntimeWarning" not in r.stderr
     code, err = invoke(["simulate", CLAY, "-o", tmp_path / "r.h5", *TINY])
     assert code == 0, err
