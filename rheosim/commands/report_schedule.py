@@ -92,8 +92,32 @@ def simulated_mesh_scale(res: Results, fits: list[tuple[Path, dict, dict]]) -> f
     used = res.attrs.get("material_file") or ""
     for path, fit, _ in fits:
         if used and Path(used).resolve() == path.resolve():
-            return fit["force"].get("mesh_scale")
+            if "mesh_scale" in fit["force"]:                 # files of rheosim <= 0.1 (FE loop)
+                return fit["force"]["mesh_scale"]
+            stiff = (fit.get("selfcheck") or {}).get("given_mesh_stiffness")
+            return None if stiff is None or stiff != stiff else 1.0 + float(stiff)
     return None
+
+
+def _selfcheck_lines(check: dict | None) -> list[str]:
+    """The FE re-simulation of a schedule fit: its RMSE per observable on the given mesh."""
+    if not check:
+        return []
+    if "error" in check:
+        return [f"FE re-simulation of the fitted model failed: {check['error']}\n"]
+    parts = []
+    if "fe_force_rmse" in check:
+        parts.append(f"force RMSE {check['fe_force_rmse']:.4g} N "
+                     f"({100 * check['fe_force_rmse_relative']:.2f} % of the peak)")
+    if "fe_position_rmse" in check:
+        parts.append(f"plate-position RMSE {1e6 * check['fe_position_rmse']:.3g} µm")
+    scale = check.get("moduli_scale")
+    note = (f"; moduli × {scale:.6g} so that the mesh, {100 * check['given_mesh_stiffness']:+.2f} "
+            "% stiffer than the continuum, has the specimen's plate-force factor"
+            if scale is not None else f"; the mesh is {100 * check['given_mesh_stiffness']:+.2f}"
+            " % stiffer than the continuum the constants are of")
+    return ["FE re-simulation of the fitted model on the given mesh: " + ", ".join(parts)
+            + note + ".\n"]
 
 
 def schedule_fit_section(fits: list[tuple[Path, dict, dict]], sci) -> str:
@@ -111,21 +135,18 @@ def schedule_fit_section(fits: list[tuple[Path, dict, dict]], sci) -> str:
                    f"{fit.get('why_route', '')}; γ = {fit['poisson']:.4f}"
                    + (f"; force RMSE {rmse:.4g} N" if rmse is not None else "")
                    + (f"; plate-position RMSE {pos * 1e6:.3g} µm" if pos is not None else "")
-                   + (f"; {ff['n_fe_runs']} FE runs in {ff['wall_time_s']:.3g} s"
-                      if "n_fe_runs" in ff else "") + ".\n")
+                   + (f"; {ff['n_forward_runs']} model runs in {ff['wall_time_s']:.3g} s, "
+                      f"{ff['n_starts_reaching_best']} of {ff['n_starts']} starts reaching the "
+                      f"best fit, stopped by {ff['stop_reason']}"
+                      if "n_forward_runs" in ff else "") + ".\n")
         rows = [f"| {name} | {sci(p['value'])} | {sci(p['standard_error'], 3)} | "
                 f"[{sci(p['ci95'][0])}, {sci(p['ci95'][1])}] |"
                 for name, p in ff["parameters"].items()]
         out += ["| parameter | value | standard error | 95 % interval |", "|---|---|---|---|",
                 *rows, ""]
-        check = fit.get("selfcheck")
-        if check:
-            rel, stiff = check["fe_force_rmse_relative"], check["given_mesh_stiffness"]
-            out.append(f"FE re-simulation of the fitted model on the given mesh: force RMSE "
-                       f"{check['fe_force_rmse']:.4g} N ({100 * rel:.2f} % of the peak; the "
-                       f"mesh is {100 * stiff:+.2f} % stiffer than the continuum the constants "
-                       "are of).\n")
-        if "mesh_scale" in ff:
-            out.append(f"Fitted on the given mesh and scaled by g_mesh/g = "
-                       f"{ff['mesh_scale']:.6g} to the specimen's constants.\n")
+        out += _selfcheck_lines(fit.get("selfcheck"))
+        status = fit.get("status")
+        if status:
+            out.append(f"Fit status: **{status}**" + ("" if status == "ok" else ": " + "; ".join(
+                fit.get("status_reasons", []))) + ".\n")
     return "\n".join(out) + "\n"
