@@ -16,11 +16,13 @@ Search (why it finds the best constants from any start): the relaxation times of
 span the whole range the data can inform — from the sample spacing to ``TAU_RANGE`` × the
 record (a slow layer far beyond the record still bends the force and the recovery), a
 Latin hypercube over log τ plus any warm starts given (the analytic fit before the first
-lift-off, the user's initial guess). For each start the moduli are set equal and scaled by the
-one factor the data fix (exact for a displacement-controlled plate: all moduli × k scale the
-force by k and keep the events). Every start runs ``STAGE_ITER`` LM iterations on at most
-``STAGE_SAMPLES`` samples; the ``POLISH`` best distinct end points are then run to convergence on
-all samples. The result says how many starts reached the best cost.
+lift-off, a creep step's compliance, the user's initial guess). For each start the moduli are
+set equal and scaled by the one factor the data fix (exact for a displacement-controlled
+plate: all moduli × k scale the force by k and keep the events). Every start runs
+``STAGE_ITER`` LM iterations on at most ``STAGE_SAMPLES`` samples; the best end point is run to
+convergence on all samples, and up to ``POLISH`` − 1 distinct rivals near its cost get
+2 × ``STAGE_ITER`` iterations there, and the full polish if they undercut it. The result says
+how many starts reached the best cost.
 
 Stop rule (a stop that means a minimum): the scaled gradient max_j |J_jᵀr|/(‖J_j‖‖r‖) ≤
 ``GTOL`` (stationary), or a relative cost decrease ≤ ``FTOL`` with a scaled gradient ≤
@@ -187,13 +189,19 @@ def fit_contact(forward: ContactForward, data: Observations,
     # polish the distinct end points that compete with the best (the others are far up the
     # misfit: a χ² margin of 50 and a factor 4 above the best stage cost)
     picked = [e for e in _distinct(ends, POLISH) if e[0] <= 4.0 * ends[0][0] + 50.0]
-    best = None
-    for _, x0 in picked:
+    polish = LMSettings(FTOL, MAX_ITER, gtol=GTOL, mu0=1e-3)
+    best = levenberg_marquardt(full.residual, picked[0][1], lo, hi, polish,
+                               jacobian=full.jacobian)
+    for _, x0 in picked[1:]:
+        # a rival gets 2 × STAGE_ITER on all samples, and the full polish only if it then
+        # undercuts the best (a flat valley would otherwise cost MAX_ITER iterations each)
         res = levenberg_marquardt(full.residual, x0, lo, hi,
-                                  LMSettings(FTOL, MAX_ITER, gtol=GTOL, mu0=1e-3),
+                                  LMSettings(FTOL, 2 * STAGE_ITER, gtol=GTOL, mu0=1e-3),
                                   jacobian=full.jacobian)
-        if best is None or res.cost < best.cost:
-            best = res
+        if res.cost < best.cost * (1.0 - 1e-9):
+            res = levenberg_marquardt(full.residual, res.x, lo, hi, polish,
+                                      jacobian=full.jacobian)
+            best = res if res.cost < best.cost else best
     x = layout.canonical(best.x)
     stage_costs = np.array([e[0] for e in ends])
     x_stage = np.array([e[1] for e in ends])
