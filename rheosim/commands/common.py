@@ -18,7 +18,7 @@ from rheosim.commands.protocol import build_protocol
 from rheosim.commands.runsize import RunSize, check_run_size
 from rheosim.errors import ConfigError, DataError
 from rheosim.io.config import LoadedConfig, material_model
-from rheosim.io.data import ForceData, MarkerFile, read_force, read_markers
+from rheosim.io.data import ForceData, MarkerFile, read_force, read_markers, read_options
 from rheosim.io.results import (
     Results,
 )
@@ -96,11 +96,60 @@ def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
                               f"(a {key} CSV, relative to the config file)")
     force = markers = None
     if exp is not None and exp.force is not None:
-        force = read_force(loaded.resolve(exp.force))
+        force = read_force(loaded.resolve(exp.force), options=read_options(exp))
+        force = _aligned(loaded, force)
+        _check_height(loaded, force)
+        loaded.derived.setdefault("data_import", {})["experiment.force"] = {
+            "file": str(force.path), **force.source}
     if exp is not None and exp.markers is not None:
         markers = read_markers(loaded.resolve(exp.markers))
         check_marker_positions(markers, mesh, exp.marker_tolerance)
     return force, markers
+
+
+def _aligned(loaded: LoadedConfig, force: ForceData) -> ForceData:
+    """The force record on the protocol's clock: ``experiment.time_offset`` added; without it,
+    a schedule that starts with a plate-path file other than the force file must see the force
+    record start at the protocol's start (t = 0, first touch), as the plate path does."""
+    from dataclasses import replace
+
+    offset = loaded.config.experiment.time_offset
+    if offset is not None:
+        return replace(force, time=force.time + offset)
+    p = loaded.config.protocol
+    if not p.is_schedule or p.steps[0].kind != "file":
+        return force
+    plate = loaded.resolve(p.steps[0].file)
+    if plate.resolve() == force.path.resolve():
+        return force
+    dt = float(np.median(np.diff(force.time))) if force.time.size > 1 else 0.0
+    if abs(force.time[0]) > 2.0 * dt + 1e-9:
+        raise DataError(f"{force.path}: the force record starts at t = {force.time[0]:.6g} s, "
+                        f"but the plate path {plate} (protocol.steps[0]) starts at 0 s (first "
+                        "touch); expected the same time zero, or set experiment.time_offset "
+                        f"(s added to the force times, e.g. {-force.time[0]:.6g})")
+    return force
+
+
+def _check_height(loaded: LoadedConfig, force: ForceData) -> None:
+    """A specimen height the file records must be geometry.height within 5 %."""
+    h, height = force.specimen_height, loaded.config.geometry.height
+    if h is not None and abs(h - height) > 0.05 * height:
+        raise DataError(f"{force.path}: the file records a specimen height of {h * 1e3:.4g} mm, "
+                        f"but geometry.height is {height * 1e3:.4g} mm "
+                        f"({loaded.where(('geometry', 'height'))}); expected them within "
+                        "5 % (the specimen of this export?)")
+
+
+def import_rows(loaded: LoadedConfig) -> list[tuple[str, str]]:
+    """Summary rows of how the experiment's records were read (instrument, columns, contact,
+    tare, sign); none for rheosim's own format read as written."""
+    from rheosim.io.data import describe_source
+
+    rows = []
+    for key, source in loaded.derived.get("data_import", {}).items():
+        rows += [(f"{key}: {label}", text) for label, text in describe_source(source)]
+    return rows
 
 
 def marker_error(markers: MarkerFile, exc) -> DataError:

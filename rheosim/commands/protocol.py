@@ -102,16 +102,21 @@ def _phase(loaded: LoadedConfig, i: int, step: Step, switch: bool, depth: float)
 def _file_phase(loaded: LoadedConfig, which: tuple, depth: float):
     """A ``file`` step: the plate path read, its noise (a measured distance) smoothed away.
 
-    The path is reduced to the fewest knots that keep every sample within PATH_NOISE (5) noise SDs
+    The record is read as :func:`rheosim.io.data.read_plate_path` reads it (an instrument's
+    export; with a force column it starts at contact, as the force record does). The path is
+    reduced to the fewest knots that keep every sample within PATH_NOISE (5) noise SDs
     (Ramer-Douglas-Peucker on the displacement; noise from second differences,
-    ``rheosim.fit.stats.noise_level``): the plate of a texture analyser moves in straight
-    strokes, and the time stepping restarts at every knot. Its first displacement must be the
+    ``rheosim.fit.stats.noise_level``, at least the channel's quantisation step, so that the
+    steps of a quantised distance make no knots): the plate of a texture analyser moves in
+    straight strokes, and the time stepping restarts at every knot. Motion faster than the
+    samples resolve (:func:`check_resolved`) is refused. Its first displacement must be the
     plate's position when the step begins, to within 6 noise SDs (a jump of the plate is no
     test); it is then set to it.
     """
     from rheosim.fe.protocol import Phase, PlatePath
     from rheosim.fit.stats import noise_level
-    from rheosim.io.data import read_plate_path
+    from rheosim.io.contact import channel_noise
+    from rheosim.io.data import read_options, read_plate_path
 
     i, step, name = which
     path = loaded.resolve(step.file)
@@ -119,22 +124,78 @@ def _file_phase(loaded: LoadedConfig, which: tuple, depth: float):
         raise ConfigError(f"{loaded.where(('protocol', 'steps', i, 'file'))}: plate path file "
                           f"{path} not found (a CSV time_s,displacement_mm, relative to the "
                           "config)")
-    table = read_plate_path(path)
+    table = read_plate_path(path, read_options(loaded.config.experiment))
+    loaded.derived.setdefault("data_import", {})[f"protocol.steps[{i}].file"] = {
+        "file": str(path), **table.source}
     tau, d = table.time - table.time[0], table.displacement.copy()
     # a measured path (many samples per stroke) has noise to smooth; a table of its knots
     # alone has second differences that are all kinks, not noise
-    noise = noise_level(d, order=2) if d.size >= MIN_MEASURED_SAMPLES else 0.0
+    noise = channel_noise(d, noise_level(d, order=2)) if d.size >= MIN_MEASURED_SAMPLES else 0.0
     slack = 1e-9 + 1e-6 * float(np.max(np.abs(d)))
     if depth == depth and abs(d[0] - depth) > 6.0 * noise + slack:  # NaN: after a force step
         raise ConfigError(f"{loaded.where(('protocol', 'steps', i))}: the plate path {path} "
                           f"starts at {d[0]:.6g} m, but the plate is at {depth:.6g} m when the "
                           "step begins; expected the file's first displacement to be the "
                           "current plate position (m, positive down from first touch)")
+    if d.size >= MIN_MEASURED_SAMPLES:
+        check_resolved(tau, d, noise, f"{loaded.where(('protocol', 'steps', i))}: the plate "
+                       f"path {path}")
     keep = simplified_path(tau, d, PATH_NOISE * noise + slack)
+    if d.size >= MIN_MEASURED_SAMPLES:
+        check_knots(tau, keep, f"{loaded.where(('protocol', 'steps', i))}: the plate path "
+                    f"{path}")
     knots = d[keep]
     if depth == depth:
         knots[0] = depth
     return Phase(name, float(tau[-1]), plate_path=PlatePath.tabulated(tau[keep], knots))
+
+
+#: A narrow spectral line holding this share of the second differences' power is motion, not
+#: noise; with fewer than MIN_SAMPLES_PER_CYCLE samples per cycle the samples do not resolve it.
+LINE_SHARE = 0.5
+MIN_SAMPLES_PER_CYCLE = 8
+#: This many consecutive knots at most MAX_KNOT_GAP samples apart: a path the samples do not
+#: resolve (each sample its own stroke).
+KNOT_RUN = 10
+MAX_KNOT_GAP = 2
+
+
+def check_resolved(t: np.ndarray, d: np.ndarray, noise: float, where: str) -> None:
+    """Refuse a periodic motion faster than the sampling resolves (ConfigError).
+
+    The second differences of white noise spread their power over all frequencies; an
+    oscillation puts it in one line. A line holding LINE_SHARE of the power, above the noise,
+    at fewer than MIN_SAMPLES_PER_CYCLE samples per cycle would be taken for noise and
+    smoothed away (a flattened path), so it is an error.
+    """
+    d2 = np.diff(d, n=2)
+    if d2.size < 16 or not np.any(d2):
+        return
+    power = np.abs(np.fft.rfft(d2 - d2.mean())) ** 2
+    k = int(np.argmax(power[1:])) + 1
+    share = float(power[max(k - 2, 1):k + 3].sum() / max(power[1:].sum(), 1e-300))
+    per_cycle = d2.size / k
+    gain = max(2.0 - 2.0 * np.cos(2.0 * np.pi / per_cycle), 1e-12)  # of d2 on a sine
+    amplitude = 2.0 * float(np.sqrt(power[k])) / d2.size / gain
+    if share > LINE_SHARE and per_cycle < MIN_SAMPLES_PER_CYCLE and amplitude > 2.0 * noise:
+        dt = float(np.median(np.diff(t)))
+        raise ConfigError(f"{where} moves at about {1.0 / (per_cycle * dt):.3g} Hz, sampled at "
+                          f"{1.0 / dt:.3g} Hz ({per_cycle:.2g} samples per cycle): faster than "
+                          f"the samples resolve; expected at least {MIN_SAMPLES_PER_CYCLE} "
+                          "samples per cycle (sample faster, or use a sine step)")
+
+
+def check_knots(t: np.ndarray, keep: np.ndarray, where: str) -> None:
+    """Refuse a reduced path whose knots are every sample or two over a long stretch."""
+    gaps = np.diff(keep) <= MAX_KNOT_GAP
+    run = 0
+    for j, small in enumerate(gaps):
+        run = run + 1 if small else 0
+        if run >= KNOT_RUN:
+            raise ConfigError(f"{where} changes direction every {MAX_KNOT_GAP} samples or "
+                              f"faster near t = {t[keep[j]]:.4g} s: motion faster than the "
+                              "samples resolve; expected strokes of several samples each "
+                              "(sample faster, or check the distance column)")
 
 
 def simplified_path(t: np.ndarray, d: np.ndarray, tolerance: float) -> np.ndarray:

@@ -235,10 +235,48 @@ class Solver(_Strict):
     mass: Literal["lumped", "consistent"] = Field("lumped", description="mass matrix")
 
 
+class Columns(_Strict):
+    """Header names of an export's columns (exact, as in the file's header line)."""
+
+    time: str | None = Field(None, min_length=1, description="the time column's header")
+    force: str | None = Field(None, min_length=1, description="the force column's header")
+    distance: str | None = Field(None, min_length=1, description="the plate travel column's "
+                                 "header (positive or negative down: the sign is recognised)")
+
+
+class Units(_Strict):
+    """Units of an export's columns where the header does not say them."""
+
+    time: Literal["s", "ms", "min"] | None = Field(None, description="unit of the time column")
+    force: Literal["N", "mN", "kN", "g", "gf", "kg", "kgf", "lbf"] | None = Field(
+        None, description="unit of the force column (g, kg: gram-, kilogram-force)")
+    distance: Literal["m", "mm", "um", "in"] | None = Field(None, description="unit of the "
+                                                              "distance column")
+
+
 class Experiment(_Strict):
-    force: Path | None = Field(None, description="force CSV (time_s|ms, force_N|mN|gf|kgf, "
-                               "optional distance_mm|m: a texture analyser's export), relative "
-                               "to the config")
+    force: Path | None = Field(None, description="force record, relative to the config: "
+                               "rheosim's CSV (time_s|ms, force_N|mN|gf|kgf, optional "
+                               "distance_mm|m) or an instrument's export (Exponent, testXpert, "
+                               "Bluehill, Mecmesin, Brookfield; others through columns/units)")
+    columns: Columns = Field(default_factory=Columns, description="header names of the time, "
+                             "force and distance columns of an export that is not recognised")
+    units: Units = Field(default_factory=Units, description="units of those columns where the "
+                         "header does not say them")
+    delimiter: Literal["comma", "semicolon", "tab"] | None = Field(
+        None, description="the export's delimiter (default: detected)")
+    decimal: Literal["point", "comma"] | None = Field(
+        None, description="the export's decimal mark (default: detected)")
+    contact: Literal["auto", "trigger", "at-start"] = Field(
+        "auto", description="where the test starts in a record: auto (at the trigger when the "
+        "record begins with a flat pre-contact baseline of >= 10 samples, else at the first "
+        "sample) | trigger (always at the trigger) | at-start (the first sample, as written)")
+    trigger_force: float | None = Field(
+        None, gt=0, description="trigger force above the pre-contact level, N (default: 5 x the "
+        "baseline noise, at least 3 quantisation steps)")
+    time_offset: float | None = Field(
+        None, description="s added to the force record's times (after the contact zero): a "
+        "force file whose clock is shifted from the plate path file's")
     markers: Path | None = Field(
         None, description="markers CSV (x0_m,y0_m,x_held_m,y_held_m,x_final_m,y_final_m)"
     )
@@ -473,7 +511,8 @@ def reference_markdown() -> str:
                 ("material.branches[i]", Branch), ("material.serial", Serial),
                 ("protocol", Protocol), ("protocol.plate", Plate),
                 ("protocol.steps[i]", Step), ("protocol.steps[i].sine", Sine), ("solver", Solver),
-                ("experiment", Experiment), ("fit", Fit), ("fit.bounds", Bounds),
+                ("experiment", Experiment), ("experiment.columns", Columns),
+                ("experiment.units", Units), ("fit", Fit), ("fit.bounds", Bounds),
                 ("fit.weights", Weights)]
     out = []
     for name, model in sections:

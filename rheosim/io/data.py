@@ -10,6 +10,12 @@
   one marker per row: its initial position, its position in the held shape (end of holding) and
   in the final shape (after recovery).
 
+Instrument exports (Stable Micro Systems Exponent, Zwick testXpert, Instron Bluehill, Mecmesin,
+Brookfield, or any table mapped by ``experiment.columns``/``units``) are read by
+:mod:`rheosim.io.exports` (layout, encoding, instrument, units); a file whose header has
+rheosim's own ``<name>_<unit>`` columns is read here as before. Force and plate-path records
+then start where the test starts (:mod:`rheosim.io.contact`: sign, contact, tare, zero).
+
 Lines starting with ``#`` and blank lines are skipped. Every error names the file, the line (as
 in the file, the header being line 1 when it comes first) and the column.
 """
@@ -19,14 +25,17 @@ from __future__ import annotations
 import csv
 import io
 import math
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from rheosim.errors import DataError
 from rheosim.fit.markers import MarkerData
-from rheosim.io.textfiles import read_text, short
+from rheosim.io.contact import Start, find_start
+from rheosim.io.exports import ImportOptions, read_export
+from rheosim.io.textfiles import read_data_text, short
 
 #: unit suffix -> factor to SI
 _GRAM_FORCE = 9.80665e-3  # N: standard gravity × 1 g (texture analysers report gf, kgf)
@@ -51,12 +60,19 @@ class ForceData:
     path : the file it came from.
     distance : the plate's downward travel from first touch, m, shape (N,), when the file has a
         ``distance_*`` column (a texture analyser's export), else None.
+    source : how the file was read (``instrument``, ``columns``, ``units``, ``encoding``, ...,
+        and ``start``: the contact, tare and sign, :class:`rheosim.io.contact.Start`).
+    start : where the test starts in the record (None: read as written).
+    specimen_height : the specimen height the file records, m, else None.
     """
 
     time: np.ndarray
     force: np.ndarray
     path: Path
     distance: np.ndarray | None = None
+    source: dict = field(default_factory=dict)
+    start: Start | None = None
+    specimen_height: float | None = None
 
 
 @dataclass(frozen=True)
@@ -71,6 +87,7 @@ class PlatePathData:
     displacement: np.ndarray
     path: Path
     lines: tuple[int, ...] = ()
+    source: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -136,7 +153,13 @@ def _read_table(path: Path, names: tuple[str, ...], units: dict[str, tuple[str, 
     each row, and the header column of each name found.
     """
     path = Path(path)
-    text = read_text(path, DataError, kind, MAX_CSV_BYTES)
+    text, _ = read_data_text(path, DataError, kind, MAX_CSV_BYTES)
+    return _table_of_text(path, text, names, units, kind, optional)
+
+
+def _table_of_text(path: Path, text: str, names: tuple[str, ...],
+                   units: dict[str, tuple[str, ...]], kind: str, optional: tuple[str, ...]
+                   ) -> tuple[dict[str, np.ndarray], list[int], dict[str, str]]:
     try:
         rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text, newline="")))
                 if r and not r[0].lstrip().startswith("#") and any(x.strip() for x in r)]
@@ -182,30 +205,115 @@ def _increasing_times(path: Path, t: np.ndarray, lines: list[int], column: str) 
                         f"increasing, got {t[k]:g} s after {t[k - 1]:g} s")
 
 
-def read_force(path: Path | str, min_samples: int = MIN_FORCE_SAMPLES) -> ForceData:
-    """Read a force CSV (``time_s,force_N``; also ``time_ms``, ``force_mN|gf|kgf`` and an
-    optional ``distance_m|mm`` column, the plate's downward travel, as texture analysers export).
+_OWN_COLUMN = re.compile(r"(time|force|distance|displacement)_[A-Za-zµ]+")
+
+
+@dataclass(frozen=True)
+class ReadOptions:
+    """The config's say on reading a force or plate-path record (``experiment``): the export's
+    columns, units, delimiter and decimal mark (:class:`rheosim.io.exports.ImportOptions`), the
+    contact mode (``auto`` | ``trigger`` | ``at-start``) and trigger force (N, None: from the
+    noise), :mod:`rheosim.io.contact`."""
+
+    imports: ImportOptions = field(default_factory=ImportOptions)
+    contact: str = "auto"
+    trigger_force: float | None = None
+
+
+def _own_format(text: str) -> bool:
+    """Whether the header (first line that is not blank or a comment) has rheosim's own
+    ``<name>_<unit>`` comma-separated columns."""
+    for line in text.splitlines():
+        if line.strip() and not line.lstrip().startswith("#"):
+            cells = next(csv.reader([line]), [])
+            return any(_OWN_COLUMN.fullmatch(c.strip()) for c in cells)
+    return True
+
+
+def _record(path: Path, kind: str, options: ReadOptions, own: tuple, required: tuple
+            ) -> tuple[dict[str, np.ndarray], list[int], dict[str, str], dict, float | None]:
+    """(SI values by quantity, file lines, header per quantity, source, specimen height).
+
+    ``own``: (names, optional names) in rheosim's format; ``required``: quantities of an export.
+    """
+    text, encoding = read_data_text(path, DataError, kind, MAX_CSV_BYTES)
+    if _own_format(text) and not options.imports.columns:
+        names, optional = own
+        values, lines, cols = _table_of_text(path, text, names, _ALLOWED_UNITS, kind, optional)
+        given = [n for n in ("displacement", "distance") if n in values]
+        if "displacement" in names and len(given) != 1:
+            got = " and ".join(cols[n] for n in given) or "none"
+            raise DataError(f"{path}: expected one plate column, displacement_m|mm or "
+                            f"distance_m|mm, got {got}")
+        if "displacement" in values:
+            values["distance"] = values.pop("displacement")
+            cols["distance"] = cols.pop("displacement")
+        source = {"instrument": "rheosim", "columns": dict(cols), "encoding": encoding}
+        return values, lines, cols, source, None
+    table = read_export(path, text, encoding, options.imports, ("time", "force", "distance"),
+                        required)
+    return (dict(table.values), table.lines, dict(table.columns), table.describe(),
+            table.specimen_height)
+
+
+def _started(values: dict, lines: list[int], options: ReadOptions
+             ) -> tuple[Start | None, dict, list[int]]:
+    """The record from the start of the test (:func:`rheosim.io.contact.find_start`)."""
+    if "force" not in values:
+        return None, values, lines
+    start, t, f, d = find_start(values["time"], values["force"], values.get("distance"),
+                                options.contact, options.trigger_force)
+    out = {"time": t, "force": f}
+    if d is not None:
+        out["distance"] = d
+    return start, out, lines[start.index:]
+
+
+def read_force(path: Path | str, min_samples: int = MIN_FORCE_SAMPLES,
+               options: ReadOptions | None = None) -> ForceData:
+    """Read a force record: rheosim's CSV (``time_s,force_N``; also ``time_ms``,
+    ``force_mN|gf|kgf`` and an optional ``distance_m|mm`` column, the plate's downward travel)
+    or an instrument export (:mod:`rheosim.io.exports`), from the start of the test
+    (:mod:`rheosim.io.contact`).
 
     Raises
     ------
     DataError
         Missing file or column, a non-numeric or non-finite value, times not strictly increasing,
-        fewer than ``min_samples`` samples.
+        fewer than ``min_samples`` samples (after the approach is cut).
     """
     path = Path(path)
-    values, lines, cols = _read_table(path, (*FORCE_COLUMNS, "distance"), _ALLOWED_UNITS,
-                                      "force", optional=("distance",))
+    options = options or ReadOptions()
+    values, lines, cols, source, height = _record(
+        path, "force", options, ((*FORCE_COLUMNS, "distance"), ("distance",)),
+        ("time", "force"))
+    _check_values(path, values, lines, cols)
+    start, values, lines = _started(values, lines, options)
     t = values["time"]
-    _increasing_times(path, t, lines, cols["time"])
     if len(t) < min_samples:
-        raise DataError(f"{path}: {len(t)} force samples; expected at least {min_samples} "
+        cut = f" from contact (line {lines[0]})" if start is not None and start.cut else ""
+        raise DataError(f"{path}: {len(t)} force samples{cut}; expected at least {min_samples} "
                         "to fit the force")
-    return ForceData(time=t, force=values["force"], path=path, distance=values.get("distance"))
+    source["start"] = start.describe() if start is not None else None
+    return ForceData(time=t, force=values["force"], path=path, distance=values.get("distance"),
+                     source=source, start=start, specimen_height=height)
 
 
-def read_plate_path(path: Path | str) -> PlatePathData:
-    """Read a plate displacement history (``time_s`` or ``time_ms`` and ``displacement_m|mm``
-    or ``distance_m|mm``, downward from first touch; other columns, e.g. a force, ignored).
+def _check_values(path: Path, values: dict, lines: list[int], cols: dict) -> None:
+    """Finite values, strictly increasing times."""
+    for q, v in values.items():
+        bad = np.flatnonzero(~np.isfinite(v))
+        if bad.size:
+            raise DataError(f"{path}:{lines[int(bad[0])]}: column {short(cols[q], 40)}: expected "
+                            "a finite number")
+    _increasing_times(path, values["time"], lines, cols["time"])
+
+
+def read_plate_path(path: Path | str, options: ReadOptions | None = None) -> PlatePathData:
+    """Read a plate displacement history: rheosim's CSV (``time_s`` or ``time_ms`` and
+    ``displacement_m|mm`` or ``distance_m|mm``, downward from first touch; other columns
+    ignored) or an instrument export with a distance column; a record with a force column
+    starts where the test starts, as :func:`read_force` reads it (the same time zero).
 
     Raises
     ------
@@ -214,19 +322,19 @@ def read_plate_path(path: Path | str) -> PlatePathData:
         times not strictly increasing, fewer than two samples.
     """
     path = Path(path)
-    values, lines, cols = _read_table(path, ("time", "displacement", "distance"),
-                                      _ALLOWED_UNITS, "plate path",
-                                      optional=("displacement", "distance"))
-    given = [n for n in ("displacement", "distance") if n in values]
-    if len(given) != 1:
-        got = " and ".join(cols[n] for n in given) or "none"
-        raise DataError(f"{path}: expected one plate column, displacement_m|mm or "
-                        f"distance_m|mm, got {got}")
+    options = options or ReadOptions()
+    values, lines, cols, source, _ = _record(
+        path, "plate path", options,
+        (("time", "displacement", "distance", "force"), ("displacement", "distance", "force")),
+        ("time", "distance"))
+    _check_values(path, values, lines, cols)
+    start, values, lines = _started(values, lines, options)
     t = values["time"]
-    _increasing_times(path, t, lines, cols["time"])
     if len(t) < 2:
         raise DataError(f"{path}: {len(t)} plate sample; expected at least two")
-    return PlatePathData(time=t, displacement=values[given[0]], path=path, lines=tuple(lines))
+    source["start"] = start.describe() if start is not None else None
+    return PlatePathData(time=t, displacement=values["distance"], path=path,
+                         lines=tuple(lines), source=source)
 
 
 def read_markers(path: Path | str) -> MarkerFile:
@@ -268,3 +376,39 @@ def write_markers_csv(path: Path | str, initial: np.ndarray, held: np.ndarray,
         w.writerow([f"{c}_m" for c in MARKER_COLUMNS])
         for row in np.hstack([initial, held, final]):
             w.writerow([f"{v:.7e}" for v in row])
+
+
+def read_options(experiment) -> ReadOptions:
+    """The :class:`ReadOptions` of a config's ``experiment`` section (None: the defaults)."""
+    if experiment is None:
+        return ReadOptions()
+    names = {"comma": ",", "semicolon": ";", "tab": "\t", "point": ".", None: None}
+    cols = {q: v for q, v in experiment.columns.model_dump().items() if v is not None}
+    units = {q: v for q, v in experiment.units.model_dump().items() if v is not None}
+    return ReadOptions(ImportOptions(cols, units, names[experiment.delimiter],
+                                     names[experiment.decimal]),
+                       experiment.contact, experiment.trigger_force)
+
+
+def describe_source(source: dict) -> list[tuple[str, str]]:
+    """Summary rows of how a record was read: nothing for rheosim's format read as written."""
+    start = source.get("start") or {}
+    rows = []
+    if source.get("instrument") != "rheosim":
+        cols = ", ".join(f"{q} {source['columns'][q]!r} ({source['units'][q]})"
+                         for q in source.get("columns", {}))
+        rows.append(("read as", f"{source['instrument']}: {cols}; {source['encoding']}, "
+                     f"{source['delimiter']} delimiter, decimal {source['decimal']}"))
+    notes = []
+    if start.get("approach_cut"):
+        d = start["contact_distance_m"]
+        where = "" if d is None else f", distance {d * 1e3:.4g} mm"
+        notes.append(f"approach cut: contact at t = {start['contact_time_s']:.4g} s{where}, "
+                     f"force {start['contact_force_N']:.3g} N (tare {start['tare_N']:.3g} N, "
+                     f"trigger {start['trigger_force_N']:.3g} N); time and distance zeroed there")
+    if start.get("force_sign_flipped"):
+        notes.append("compression recorded as negative force: sign flipped")
+    if start.get("distance_sign_flipped"):
+        notes.append("distance recorded as negative going down: sign flipped")
+    rows += [("start of the test", n) for n in notes]
+    return rows

@@ -7,6 +7,8 @@ Recorded in every results file (HDF5 root attributes), fit file (``fit.provenanc
 * ``effective_config``: the validated config after overrides (and ``--material``), all defaults
   filled in, and ``effective_config_sha256`` of its canonical JSON;
 * ``inputs``: SHA-256 of every file read (config, mesh, experiment data, fit files);
+* ``data_import``: how each experiment record was read (instrument, columns, units, encoding,
+  delimiter; contact, tare, trigger and sign: :mod:`rheosim.io.contact`);
 * ``experiment_id``: a digest of what defines the experiment — geometry (without the mesh),
   protocol, ``experiment.final_time`` and the *content* of the force and marker files. Files from
   the same experiment share it whatever their mesh, solver or fit options, so ``report`` can
@@ -71,6 +73,7 @@ def provenance(loaded: LoadedConfig, inputs: list[Path]) -> dict:
         "effective_config_sha256": _canonical_sha(eff),
         "inputs": {str(p): file_sha256(p) for p in dict.fromkeys(inputs)},
         "effective_config": eff,
+        "data_import": loaded.derived.get("data_import", {}),
     }
 
 

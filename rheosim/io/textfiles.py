@@ -1,6 +1,8 @@
 """Reading the text inputs (YAML configs and fit files, CSV data) with limits and encodings named.
 
-Accepted: UTF-8, with or without the byte-order mark that spreadsheet programs write. Refused
+Configs (:func:`read_text`): UTF-8, with or without the byte-order mark that spreadsheet
+programs write; data exports (:func:`read_data_text`) also UTF-16 with its BOM and latin-1 /
+Windows-1252, as instruments write them. Refused
 with one line naming the file and what is expected: UTF-16/UTF-32 (by their byte-order mark),
 other encodings such as latin-1 (the first byte that is not UTF-8, with its line), NUL bytes
 (a binary file), files over a size limit (also endless inputs such as /dev/zero: at most
@@ -57,3 +59,56 @@ def read_text(path: Path, error: type[Exception], what: str, limit: int) -> str:
         line = data[: exc.start].count(b"\n") + 1
         raise error(f"{path}:{line}: byte 0x{data[exc.start]:02x} is not UTF-8 (latin-1 or "
                     "Windows-1252?); expected UTF-8 text (save it as UTF-8)") from None
+
+
+def _read_bytes(path: Path, error: type[Exception], what: str, limit: int) -> bytes:
+    """At most ``limit`` bytes of ``path`` (``error`` naming the file on any problem)."""
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read(limit + 1)
+    except FileNotFoundError:
+        raise error(f"{path}: {what} file not found") from None
+    except IsADirectoryError:
+        raise error(f"{path}: is a folder; expected a {what} file") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what} file ({exc.strerror or exc})") from None
+    if len(data) > limit:
+        raise error(f"{path}: larger than {limit / 2**20:g} MB, the limit of a {what} file; "
+                    f"expected a {what} file (not a device or a huge export)")
+    return data
+
+
+def read_data_text(path: Path, error: type[Exception], what: str, limit: int
+                   ) -> tuple[str, str]:
+    """The text of a data export and the encoding it was read in (``error``: one line).
+
+    Instruments write what their PC's locale gives: UTF-8 (with or without a byte-order mark),
+    UTF-16 with its byte-order mark (Windows "Unicode"), or latin-1 / Windows-1252 (testXpert's
+    German headers ``Prüfzeit``). Detected in that order: a BOM decides; else UTF-8 if the bytes
+    are valid UTF-8; else Windows-1252 (latin-1 where a byte is undefined there). NUL bytes
+    without a BOM (a binary file) and UTF-32 are refused.
+    """
+    data = _read_bytes(path, error, what, limit)
+    for bom, name in _BOMS[:2]:
+        if data.startswith(bom):
+            raise error(f"{path}: is {name} encoded; expected UTF-8, UTF-16 or latin-1 text")
+    for bom, codec in ((codecs.BOM_UTF16_LE, "utf-16"), (codecs.BOM_UTF16_BE, "utf-16")):
+        if data.startswith(bom):
+            try:
+                return data.decode(codec), "UTF-16"
+            except UnicodeDecodeError:
+                raise error(f"{path}: has a UTF-16 byte-order mark but is not valid UTF-16; "
+                            "expected a text export") from None
+    nul = data.find(b"\0")
+    if nul >= 0:
+        line = data[:nul].count(b"\n") + 1
+        raise error(f"{path}:{line}: contains NUL bytes (a binary file, or UTF-16 without a "
+                    "byte-order mark?); expected a text export")
+    try:
+        return data.decode("utf-8-sig"), "UTF-8"
+    except UnicodeDecodeError:
+        pass
+    try:
+        return data.decode("cp1252"), "Windows-1252"
+    except UnicodeDecodeError:
+        return data.decode("latin-1"), "latin-1"

@@ -87,13 +87,13 @@ def test_config_in_another_encoding(lab: Path, encoding: str, expected: str) -> 
     assert expected in _simulate_error(cfg)
 
 
-@pytest.mark.parametrize("encoding, expected", [
-    ("utf-16", "is UTF-16 encoded"), ("latin-1", "is not UTF-8")])
-def test_csv_in_another_encoding(lab: Path, encoding: str, expected: str) -> None:
+@pytest.mark.parametrize("encoding", ["utf-16", "latin-1"])
+def test_csv_in_another_encoding_is_read(lab: Path, encoding: str) -> None:
+    # instruments write UTF-16 (with its BOM) or latin-1: data files are read in either
     force = lab / "clay" / "force.csv"
     force.write_bytes(("# µN\n" + force.read_text()).encode(encoding))
-    err = _simulate_error(lab / "clay.yaml")
-    assert str(force) in err and expected in err
+    code, err = invoke(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY])
+    assert code == 0, err
 
 
 def test_dev_zero_as_config_and_as_data(lab: Path) -> None:
@@ -121,12 +121,12 @@ def test_huge_field_in_csv(lab: Path) -> None:
     assert f"{force}: not a readable CSV file (field larger than field limit" in err
 
 
-@pytest.mark.parametrize("sep, name", [(";", "semicolon"), ("\t", "tab")])
-def test_semicolon_or_tab_separated_csv_gets_a_hint(lab: Path, sep: str, name: str) -> None:
+@pytest.mark.parametrize("sep", [";", "\t"])
+def test_semicolon_or_tab_separated_csv_is_read(lab: Path, sep: str) -> None:
     force = lab / "clay" / "force.csv"
     force.write_text(force.read_text().replace(",", sep))
-    err = _simulate_error(lab / "clay.yaml")
-    assert f"{force}:1: missing column" in err and f"looks {name}-separated" in err
+    code, err = invoke(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY])
+    assert code == 0, err
 
 
 def test_repeated_csv_column(lab: Path) -> None:

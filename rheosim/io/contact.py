@@ -1,0 +1,163 @@
+"""The test as the instrument starts it: sign, contact, tare and zero of a measured record.
+
+A texture analyser starts its probe above the sample: the record begins with an *approach* (the
+plate travels, the load cell reads its offset and noise), then the probe touches and the force
+rises. rheosim's model starts at first touch (t = 0, plate at 0, force 0). This module turns a
+record into that start, once, at the edge:
+
+1. **Sign.** Compression recorded as negative force (the dominant excursion from the first
+   sample is negative) is flipped; so is a distance that goes negative as the plate goes down
+   (negative at the force peak). Both are noted.
+2. **Noise and quantisation.** The baseline noise is the robust second-difference SD
+   (``rheosim.fit.stats.noise_level``) of the first samples, at least the channel's
+   quantisation step (:func:`quantisation_step`): a quantised channel is never noise-free.
+3. **Trigger.** The trigger force is ``experiment.trigger_force`` (N) or
+   ``TRIGGER_NOISE`` (5) × that noise, at least ``TRIGGER_STEPS`` (3) quantisation steps, above
+   the level of the first samples. Contact is the last sample before the first crossing that is
+   still at or below that level (first touch, not the trigger's late crossing).
+4. **Cut, tare, zero.** The samples before contact are the approach: cut off; the load cell is
+   tared by the median of the approach; time and distance are zeroed at contact.
+
+``experiment.contact`` chooses: ``auto`` (default) cuts only where the record has a flat
+pre-contact baseline of at least ``MIN_BASELINE`` samples, so a record that starts in contact
+(rheosim's own format: t = 0 at first touch, force ~0) is used exactly as written; ``trigger``
+always cuts at the trigger (no tare when there is no baseline); ``at-start``: never (sign only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+TRIGGER_NOISE = 5.0  # trigger = this × baseline noise (the largest of ~10³ Gaussian deviates)
+TRIGGER_STEPS = 3.0  # ... and at least this many quantisation steps
+MIN_BASELINE = 10  # samples of flat approach before the auto mode cuts
+_LEVEL_SAMPLES = 10  # the first samples that give the pre-contact level
+_NOISE_SAMPLES = 50  # ... and its noise
+
+
+def quantisation_step(y: np.ndarray) -> float:
+    """The step of a quantised channel (its values on a grid k·q), else 0.
+
+    q is the smallest nonzero difference between sorted distinct values, accepted when most
+    differences are near-integer multiples of it (an ADC's or a display's resolution); a
+    channel with continuous values gives 0.
+    """
+    v = np.unique(np.asarray(y, dtype=float))
+    if v.size < 3:
+        return 0.0
+    gaps = np.diff(v)
+    scale = max(float(np.max(np.abs(v))), 1e-300)
+    gaps = gaps[gaps > 1e-12 * scale]
+    if gaps.size < 2:
+        return 0.0
+    q = float(np.min(gaps))
+    ratio = gaps / q
+    near = np.abs(ratio - np.round(ratio)) < 0.02
+    return q if float(np.mean(near)) > 0.9 else 0.0
+
+
+def channel_noise(y: np.ndarray, noise: float) -> float:
+    """A noise estimate of a channel raised to at least its quantisation step."""
+    return max(float(noise), quantisation_step(y))
+
+
+@dataclass(frozen=True)
+class Start:
+    """Where the test starts in a record, and what was done to it.
+
+    index : first sample kept (contact); time, distance : the record's values there (s, m;
+    distance None without a distance channel); force : the tared force there, N; tare : N
+    subtracted; trigger : N above the level; noise : baseline force noise, N; cut : whether an
+    approach was cut; flipped_force, flipped_distance : sign changes.
+    """
+
+    index: int = 0
+    time: float = 0.0
+    distance: float | None = None
+    force: float = 0.0
+    tare: float = 0.0
+    trigger: float = 0.0
+    noise: float = 0.0
+    cut: bool = False
+    flipped_force: bool = False
+    flipped_distance: bool = False
+
+    def describe(self) -> dict:
+        """Plain types for the provenance and the fit file."""
+        return {"approach_cut": self.cut, "contact_sample": self.index,
+                "contact_time_s": self.time, "contact_distance_m": self.distance,
+                "contact_force_N": self.force, "tare_N": self.tare,
+                "trigger_force_N": self.trigger, "force_sign_flipped": self.flipped_force,
+                "distance_sign_flipped": self.flipped_distance}
+
+
+def _contact(force: np.ndarray, trigger: float | None) -> tuple[int, int, float, float, float]:
+    """(contact index, crossing index or -1, level, trigger, noise) of a force record."""
+    from rheosim.fit.stats import noise_level
+
+    level = float(np.median(force[:_LEVEL_SAMPLES]))
+    noise = channel_noise(force[:_NOISE_SAMPLES], noise_level(force[:_NOISE_SAMPLES], order=2))
+    if trigger is None:
+        trigger = max(TRIGGER_NOISE * noise, TRIGGER_STEPS * quantisation_step(force))
+    above = np.flatnonzero(force - level > trigger)
+    if above.size == 0:
+        return 0, -1, level, trigger, noise
+    k = int(above[0])
+    below = np.flatnonzero(force[:k] - level <= 0.0)
+    return (int(below[-1]) if below.size else 0), k, level, trigger, noise
+
+
+def _flat(force: np.ndarray, c: int, trigger: float) -> bool:
+    """Whether force[:c] is a flat baseline (its two halves' medians within the trigger)."""
+    if c < MIN_BASELINE:
+        return False
+    h = c // 2
+    return abs(float(np.median(force[h:c])) - float(np.median(force[:h]))) <= trigger
+
+
+def find_start(time: np.ndarray, force: np.ndarray, distance: np.ndarray | None,
+               mode: str = "auto", trigger_force: float | None = None
+               ) -> tuple[Start, np.ndarray, np.ndarray, np.ndarray | None]:
+    """The start of the test in a record and the record from it (time s, force N, distance m).
+
+    Parameters
+    ----------
+    time, force : shape (N,); distance : shape (N,) or None.
+    mode : ``auto`` | ``trigger`` | ``at-start`` (module docstring).
+    trigger_force : N above the pre-contact level (None: from the baseline noise).
+
+    Returns
+    -------
+    (Start, time, force, distance) — the arrays cut, tared and zeroed as ``Start`` says; with no
+    cut they are the input arrays (sign flips aside), untouched.
+    """
+    flip_f = bool(force.size) and _negative(force - force[0])
+    if flip_f:
+        force = -force
+    start = Start(time=float(time[0]) if time.size else 0.0,
+                  distance=None if distance is None or not distance.size else float(distance[0]),
+                  force=float(force[0]) if force.size else 0.0, flipped_force=flip_f)
+    if mode != "at-start" and force.size > 2:
+        c, k, level, trig, noise = _contact(force, trigger_force)
+        if mode == "trigger" or (k >= 0 and _flat(force, c, trig)):
+            tare = float(np.median(force[:c])) if c >= 2 else 0.0
+            t0, time, force = float(time[c]), time[c:] - time[c], force[c:] - tare
+            d0 = None
+            if distance is not None:
+                d0, distance = float(distance[c]), distance[c:] - distance[c]
+            start = Start(c, t0, d0, float(force[0]), tare, float(trig), float(noise), c > 0,
+                          flip_f)
+    if distance is not None and distance.size and force.size:
+        peak = int(np.argmax(force))
+        if distance[peak] - distance[0] < 0:
+            distance = -distance
+            start = replace(start, flipped_distance=True,
+                            distance=None if start.distance is None else -start.distance)
+    return start, time, force, distance
+
+
+def _negative(excursion: np.ndarray) -> bool:
+    """Whether the dominant excursion of a force record is negative (compression < 0)."""
+    return float(-np.min(excursion)) > float(np.max(excursion))
