@@ -32,6 +32,7 @@ from rheosim.commands.common import (
     Summary,
     check_mesh_size,
     fmt,
+    import_rows,
     input_files,
 )
 from rheosim.commands.fit_checks import (
@@ -204,7 +205,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     material = material_block(model, cfg.material.density, run.gamma)
     write_yaml(output, {"material": material, "fit": fit},
                header=f"rheosim fit-force ({run.mode}) of {loaded.path}")
-    rows = _force_rows(run, fit, ff, extra, request.selfcheck)
+    rows = [*_force_rows(run, fit, ff, extra, request.selfcheck), *import_rows(loaded)]
     return Summary(f"fit-force ({run.mode})", rows, [Path(output)], warnings)
 
 

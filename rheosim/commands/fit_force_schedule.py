@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rheosim.commands.common import Summary, fmt, input_files
+from rheosim.commands.common import Summary, fmt, import_rows, input_files
 from rheosim.commands.fit_force import ForceRequest, _force_run, _ForceRun
 from rheosim.commands.fitting import (
     finish_fit,
@@ -94,7 +94,7 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
                header=f"rheosim fit-force ({run.mode}, {fit['route']}) of {loaded.path}")
     rows = [("mode / route", f"{run.mode} / {fit['route']}"), ("why this route", fit["why_route"]),
             ("Poisson's ratio γ", f"{run.gamma:.4f}"), ("plate-force factor g", fmt(run.g, "m")),
-            *rows]
+            *rows, *import_rows(loaded)]
     return Summary(f"fit-force ({run.mode}, {fit['route']})", rows, [Path(output)], warnings)
 
 

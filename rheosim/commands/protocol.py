@@ -115,7 +115,7 @@ def _file_phase(loaded: LoadedConfig, which: tuple, depth: float):
     """
     from rheosim.fe.protocol import Phase, PlatePath
     from rheosim.fit.stats import noise_level
-    from rheosim.io.contact import channel_noise
+    from rheosim.io.contact import channel_noise, quantisation_step
     from rheosim.io.data import read_options, read_plate_path
 
     i, step, name = which
@@ -138,7 +138,7 @@ def _file_phase(loaded: LoadedConfig, which: tuple, depth: float):
                           "step begins; expected the file's first displacement to be the "
                           "current plate position (m, positive down from first touch)")
     if d.size >= MIN_MEASURED_SAMPLES:
-        check_resolved(tau, d, noise, f"{loaded.where(('protocol', 'steps', i))}: the plate "
+        check_resolved(tau, d, quantisation_step(d), f"{loaded.where(('protocol', 'steps', i))}: the plate "
                        f"path {path}")
     keep = simplified_path(tau, d, PATH_NOISE * noise + slack)
     if d.size >= MIN_MEASURED_SAMPLES:
@@ -160,13 +160,14 @@ KNOT_RUN = 10
 MAX_KNOT_GAP = 2
 
 
-def check_resolved(t: np.ndarray, d: np.ndarray, noise: float, where: str) -> None:
+def check_resolved(t: np.ndarray, d: np.ndarray, step: float, where: str) -> None:
     """Refuse a periodic motion faster than the sampling resolves (ConfigError).
 
     The second differences of white noise spread their power over all frequencies; an
-    oscillation puts it in one line. A line holding LINE_SHARE of the power, above the noise,
-    at fewer than MIN_SAMPLES_PER_CYCLE samples per cycle would be taken for noise and
-    smoothed away (a flattened path), so it is an error.
+    oscillation puts it in one line. A line holding LINE_SHARE of the power at fewer than
+    MIN_SAMPLES_PER_CYCLE samples per cycle would be taken for noise and smoothed away (a
+    flattened path), so it is an error; unless its amplitude is within 3 quantisation steps
+    ``step`` (m): a quantised ramp's staircase is periodic too, and no motion.
     """
     d2 = np.diff(d, n=2)
     if d2.size < 16 or not np.any(d2):
@@ -177,7 +178,7 @@ def check_resolved(t: np.ndarray, d: np.ndarray, noise: float, where: str) -> No
     per_cycle = d2.size / k
     gain = max(2.0 - 2.0 * np.cos(2.0 * np.pi / per_cycle), 1e-12)  # of d2 on a sine
     amplitude = 2.0 * float(np.sqrt(power[k])) / d2.size / gain
-    if share > LINE_SHARE and per_cycle < MIN_SAMPLES_PER_CYCLE and amplitude > 2.0 * noise:
+    if share > LINE_SHARE and per_cycle < MIN_SAMPLES_PER_CYCLE and amplitude > 3.0 * step:
         dt = float(np.median(np.diff(t)))
         raise ConfigError(f"{where} moves at about {1.0 / (per_cycle * dt):.3g} Hz, sampled at "
                           f"{1.0 / dt:.3g} Hz ({per_cycle:.2g} samples per cycle): faster than "

@@ -15,6 +15,7 @@ from rheosim.commands.common import (
     build_mesh,
     check_mesh_size,
     fmt,
+    import_rows,
     input_files,
     load_experiment,
     model_attrs,
@@ -104,7 +105,7 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
         f_sim = sim.force_at(force.time)  # the force's own interpolant, not a chord
         rows.append(("force RMSE vs experiment",
                      fmt(float(np.sqrt(np.mean((f_sim - force.force) ** 2))), "N")))
-    return Summary("simulate", rows, outputs)
+    return Summary("simulate", [*rows, *import_rows(loaded)], outputs)
 
 
 def _force_grid(sim, interval: float | None) -> dict:

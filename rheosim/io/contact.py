@@ -40,8 +40,9 @@ _NOISE_SAMPLES = 50  # ... and its noise
 def quantisation_step(y: np.ndarray) -> float:
     """The step of a quantised channel (its values on a grid k·q), else 0.
 
-    q is the smallest nonzero difference between sorted distinct values, accepted when most
-    differences are near-integer multiples of it (an ADC's or a display's resolution); a
+    q is the smallest of the differences between sorted distinct values (or of their lowest
+    quantiles: a few off-grid values aside) of which at least 90 % of the differences are
+    near-integer multiples (an ADC's or a display's resolution); a
     channel with continuous values gives 0.
     """
     v = np.unique(np.asarray(y, dtype=float))
@@ -52,10 +53,13 @@ def quantisation_step(y: np.ndarray) -> float:
     gaps = gaps[gaps > 1e-12 * scale]
     if gaps.size < 2:
         return 0.0
-    q = float(np.min(gaps))
-    ratio = gaps / q
-    near = np.abs(ratio - np.round(ratio)) < 0.02
-    return q if float(np.mean(near)) > 0.9 else 0.0
+    for share in (0.0, 0.02, 0.05, 0.1, 0.25, 0.5):  # the smallest step that fits, a few
+        q = float(np.quantile(gaps, share))            # off-grid values (a tare) aside
+        ratio = gaps / q
+        near = (np.abs(ratio - np.round(ratio)) < 0.02) | (ratio < 0.5)
+        if float(np.mean(near)) > 0.9:
+            return q
+    return 0.0
 
 
 def channel_noise(y: np.ndarray, noise: float) -> float:

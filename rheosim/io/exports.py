@@ -286,7 +286,8 @@ def _unit(where: str, quantity: str, header: str, unit: str | None, row_unit: st
                         f"a {quantity} unit rheosim knows; expected "
                         f"{'|'.join(CONFIG_UNITS[quantity])} (or set experiment.units."
                         f"{quantity})")
-    return (given if given is not None else token), UNITS[quantity][token]
+    shown = {u.lower(): u for u in CONFIG_UNITS[quantity]}.get(token, token)
+    return (given if given is not None else shown), UNITS[quantity][token]
 
 
 def specimen_height(lines: list[str]) -> float | None:
