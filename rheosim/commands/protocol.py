@@ -138,8 +138,8 @@ def _file_phase(loaded: LoadedConfig, which: tuple, depth: float):
                           "step begins; expected the file's first displacement to be the "
                           "current plate position (m, positive down from first touch)")
     if d.size >= MIN_MEASURED_SAMPLES:
-        check_resolved(tau, d, quantisation_step(d), f"{loaded.where(('protocol', 'steps', i))}: the plate "
-                       f"path {path}")
+        check_resolved(tau, d, quantisation_step(d),
+                       f"{loaded.where(('protocol', 'steps', i))}: the plate path {path}")
     keep = simplified_path(tau, d, PATH_NOISE * noise + slack)
     if d.size >= MIN_MEASURED_SAMPLES:
         check_knots(tau, keep, f"{loaded.where(('protocol', 'steps', i))}: the plate path "
