@@ -144,7 +144,7 @@ def _check_height(loaded: LoadedConfig, force: ForceData) -> None:
 def import_rows(loaded: LoadedConfig) -> list[tuple[str, str]]:
     """Summary rows of how the experiment's records were read (instrument, columns, contact,
     tare, sign); none for rheosim's own format read as written."""
-    from rheosim.io.data import describe_source
+    from rheosim.io.contact import describe_source
 
     rows = []
     for key, source in loaded.derived.get("data_import", {}).items():

@@ -389,26 +389,3 @@ def read_options(experiment) -> ReadOptions:
                                      names[experiment.decimal]),
                        experiment.contact, experiment.trigger_force)
 
-
-def describe_source(source: dict) -> list[tuple[str, str]]:
-    """Summary rows of how a record was read: nothing for rheosim's format read as written."""
-    start = source.get("start") or {}
-    rows = []
-    if source.get("instrument") != "rheosim":
-        cols = ", ".join(f"{q} {source['columns'][q]!r} ({source['units'][q]})"
-                         for q in source.get("columns", {}))
-        rows.append(("read as", f"{source['instrument']}: {cols}; {source['encoding']}, "
-                     f"{source['delimiter']} delimiter, decimal {source['decimal']}"))
-    notes = []
-    if start.get("approach_cut"):
-        d = start["contact_distance_m"]
-        where = "" if d is None else f", distance {d * 1e3:.4g} mm"
-        notes.append(f"approach cut: contact at t = {start['contact_time_s']:.4g} s{where}, "
-                     f"force {start['contact_force_N']:.3g} N (tare {start['tare_N']:.3g} N, "
-                     f"trigger {start['trigger_force_N']:.3g} N); time and distance zeroed there")
-    if start.get("force_sign_flipped"):
-        notes.append("compression recorded as negative force: sign flipped")
-    if start.get("distance_sign_flipped"):
-        notes.append("distance recorded as negative going down: sign flipped")
-    rows += [("start of the test", n) for n in notes]
-    return rows
