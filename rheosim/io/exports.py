@@ -83,6 +83,7 @@ _HEIGHT = re.compile(r"(probenh(?:ö|oe)he|specimen height|sample height|probenh
                      r"anfangsmesslänge|h0)\b[^0-9+-]*([+-]?\d+(?:[.,]\d+)?)\s*[;,\t ]*"
                      r"[\[(]?\s*(mm|cm|m|µm|um)?", re.IGNORECASE)
 _NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
+MAX_FOOTER = 20  # lines of text (results, "end of data") an export may write after its table
 _LAYOUTS = (("\t", "."), ("\t", ","), (";", "."), (";", ","), (",", "."))
 _NAMES = {"\t": "tab", ";": "semicolon", ",": "comma", ".": "point"}
 
@@ -141,17 +142,21 @@ def _skip(line: str) -> bool:
     return not s or s.startswith("#")
 
 
-def _block(lines: list[str], delimiter: str, decimal: str) -> tuple[int, int, int]:
-    """(first row, number of rows, columns) of the table of numbers that ends the file."""
-    k, n, first = 0, 0, len(lines)
+def _block(lines: list[str], delimiter: str, decimal: str) -> tuple[int, int, int, int]:
+    """(first row, end, number of rows, columns) of the last table of numbers in the file
+    (a footer of up to MAX_FOOTER lines of text after it is skipped)."""
+    k, n, first, end = 0, 0, len(lines), len(lines)
     for i in range(len(lines) - 1, -1, -1):
         if _skip(lines[i]):
             continue
         cells = _cells(lines[i], delimiter)
         if not _numbers(cells, decimal) or (k and len(cells) != k):
+            if n == 0 and len(lines) - i <= MAX_FOOTER:
+                end = i
+                continue
             break
         k, n, first = len(cells), n + 1, i
-    return first, n, k
+    return first, end, n, k
 
 
 def _unit_token(cell: str) -> str:
@@ -172,8 +177,9 @@ def _above(lines: list[str], first: int) -> int:
 
 
 def layout(path: Path, lines: list[str], options: ImportOptions
-           ) -> tuple[str, str, int, int, int | None]:
-    """(delimiter, decimal, header line index, first data row index, units row index or None).
+           ) -> tuple[str, str, int, tuple[int, int], int | None]:
+    """(delimiter, decimal, header line index, (first, end) of the data rows, units row index
+    or None).
 
     Raises DataError when no reading gives a header over a table of numbers, or two readings
     with different delimiters do.
@@ -182,7 +188,7 @@ def layout(path: Path, lines: list[str], options: ImportOptions
     for delimiter, decimal in _LAYOUTS:
         if options.delimiter not in (None, delimiter) or options.decimal not in (None, decimal):
             continue
-        first, n, k = _block(lines, delimiter, decimal)
+        first, end, n, k = _block(lines, delimiter, decimal)
         head = _above(lines, first)
         if n < 2 or head < 0:
             continue
@@ -190,7 +196,7 @@ def layout(path: Path, lines: list[str], options: ImportOptions
         if _units_row(_cells(lines[head], delimiter)):
             units, head = head, _above(lines, head)
         if head >= 0 and len(_cells(lines[head], delimiter)) == k:
-            fits.append((n, delimiter, decimal, head, first, units))
+            fits.append((n, delimiter, decimal, head, (first, end), units))
     if not fits:
         raise DataError(f"{path}: no header line over rows of numbers found (with comma, "
                         "semicolon or tab delimiters and a decimal point or comma, as many "
@@ -228,8 +234,7 @@ def _candidates(inst: Instrument, heads: list[tuple], quantity: str) -> list[int
         found = [j for j, (name, unit, style) in enumerate(heads)
                  if name and re.fullmatch(pattern, name)
                  and (inst.style is None or style in inst.style)
-                 and (unit is None or unit in UNITS[quantity]
-                      or (unit not in _OTHER_UNITS and quantity != "distance"))]
+                 and unit not in _OTHER_UNITS]
         if found:
             return found
     return []
@@ -329,7 +334,8 @@ def read_export(path: Path, text: str, encoding: str, options: ImportOptions,
         unit_of[q], factor = _unit(where, q, header[j], unit, row_unit, options)
         name_of[q] = header[j]
         values[q] = factor
-    data, rows = _parse_rows(path, lines[first:], first, delimiter, decimal, cols, header)
+    data, rows = _parse_rows(path, lines[first[0]:first[1]], first[0], delimiter, decimal, cols,
+                             header)
     return ExportTable({q: data[q] * values[q] for q in cols}, rows, instrument, name_of,
                        unit_of, encoding, delimiter, decimal, specimen_height(lines[:head]))
 

@@ -59,11 +59,13 @@ def _write(path: Path, lines: list[str], encoding: str = "utf-8", newline: str =
 
 @pytest.fixture
 def exponent_tab(tmp_path: Path) -> Path:
-    """Exponent .tab: a title line, names, a units row ``g mm sec``, tabs, force in grams."""
+    """Exponent .tab: a title line, names, a units row ``g mm sec``, tabs, force in grams, a
+    footer line."""
     t, f, d = _record()
     rows = [f"{fi / GF:.3f}\t{di:.4f}\t{ti:.3f}" for ti, fi, di in zip(t, f, d, strict=True)]
     return _write(tmp_path / "gel.tab", ["Gel TPA batch 3", "Force\tDistance\tTime",
-                                         "g\tmm\tsec", *rows], newline="\r\n")
+                                         "g\tmm\tsec", *rows, "", "End of test data"],
+                  newline="\r\n")
 
 
 def test_exponent_tab_with_title_and_units_row(exponent_tab: Path) -> None:
