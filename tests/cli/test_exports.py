@@ -329,3 +329,27 @@ def test_zwick_tpa_export_fits_like_the_own_format(tmp_path: Path) -> None:
     assert start["approach_cut"] and start["force_sign_flipped"]
     assert start["contact_time_s"] == pytest.approx(1.0, abs=0.04)
     assert start["tare_N"] == pytest.approx(0.35, abs=0.02)
+
+
+def test_contact_opt_out_and_explicit_trigger(exponent_tab: Path) -> None:
+    written = read_force(exponent_tab, options=ReadOptions(contact="at-start"))
+    assert not written.start.cut and written.time.size == 300
+    assert written.force[0] == pytest.approx(TARE, abs=5 * NOISE)
+    late = read_force(exponent_tab, options=ReadOptions(trigger_force=0.5))
+    assert late.start.cut and late.start.trigger == 0.5
+    assert late.start.time == pytest.approx(1.0, abs=2 * DT)  # contact, not the crossing
+
+
+def test_time_offset_aligns_a_shifted_force_clock(tmp_path: Path) -> None:
+    from rheosim.commands.common import load_experiment
+    from rheosim.io.config import load_config
+
+    _write(tmp_path / "plate.csv", ["time_s,distance_mm", *(f"{0.1 * k:.2f},{0.01 * k:.3f}"
+                                                            for k in range(60))])
+    _write(tmp_path / "force.csv", ["time_s,force_N", *(f"{10 + 0.1 * k:.2f},{0.2 * k:.3f}"
+                                                        for k in range(60))])
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(PATH_CONFIG.format(file="plate.csv", experiment="experiment:\n"
+                                      "  force: force.csv\n  time_offset: -10.0\n"))
+    force, _ = load_experiment(load_config(cfg), None, need_force=True)
+    assert force.time[0] == pytest.approx(0.0, abs=1e-9)
