@@ -79,9 +79,8 @@ INSTRUMENTS = (
     Instrument("Brookfield CT3", {"time": ("time",), "force": ("load",),
                                   "distance": ("distance",)}),
 )
-_HEIGHT = re.compile(r"(probenh(?:ö|oe)he|specimen height|sample height|probenhoehe|"
-                     r"anfangsmesslänge|h0)\b[^0-9+-]*([+-]?\d+(?:[.,]\d+)?)\s*[;,\t ]*"
-                     r"[\[(]?\s*(mm|cm|m|µm|um)?", re.IGNORECASE)
+_HEIGHT = re.compile(r"probenh(?:ö|oe)he|specimen height|sample height", re.IGNORECASE)
+_HEIGHT_UNIT = re.compile(r"(?<![A-Za-zµ])(mm|cm|µm|um|m)(?![A-Za-z])")
 _NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
 MAX_FOOTER = 20  # lines of text (results, "end of data") an export may write after its table
 _LAYOUTS = (("\t", "."), ("\t", ","), (";", "."), (";", ","), (",", "."))
@@ -296,12 +295,18 @@ def _unit(where: str, quantity: str, header: str, unit: str | None, row_unit: st
 
 
 def specimen_height(lines: list[str]) -> float | None:
-    """The specimen height recorded in a preamble (m), or None."""
+    """The specimen height recorded in a preamble (m; mm when no unit is written), or None."""
     for line in lines:
-        m = _HEIGHT.search(line)
-        if m:
-            value = float(m.group(2).replace(",", "."))
-            return value * UNITS["distance"].get((m.group(3) or "mm").lower(), 1e-3)
+        key = _HEIGHT.search(line)
+        if key is None:
+            continue
+        rest = line[key.end():]
+        number = re.search(r"[+-]?\d+(?:[.,]\d+)?", rest)
+        if number is None:
+            continue
+        unit = _HEIGHT_UNIT.search(rest)
+        factor = UNITS["distance"][unit.group(1) if unit else "mm"]
+        return float(number.group(0).replace(",", ".")) * factor
     return None
 
 
