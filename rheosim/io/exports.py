@@ -187,6 +187,8 @@ def layout(path: Path, lines: list[str], options: ImportOptions
     for delimiter, decimal in _LAYOUTS:
         if options.delimiter not in (None, delimiter) or options.decimal not in (None, decimal):
             continue
+        if _block(lines[-(MAX_FOOTER + 50):], delimiter, decimal)[2] < 2:
+            continue  # the end of the file decides most layouts cheaply
         first, end, n, k = _block(lines, delimiter, decimal)
         head = _above(lines, first)
         if n < 2 or head < 0:
