@@ -200,6 +200,9 @@ def simulate_cmd(
     material: Annotated[Path | None, typer.Option(
         metavar="FIT.yaml", help="Fit file whose material: block replaces the config's material."
     )] = None,
+    fields: Annotated[Path | None, typer.Option(
+        metavar="DIR", help="Folder for the ParaView fields (XDMF + HDF5) and curve CSVs, as "
+        "'rheosim export' writes them.")] = None,
     overrides: Sets = None,
     quiet: Quiet = False,
 ) -> None:
@@ -208,7 +211,23 @@ def simulate_cmd(
     from rheosim.commands.simulate import run_simulate
 
     _run(lambda progress: run_simulate(config, output, plots, material, overrides or (),
-                                       progress), quiet, "simulating")
+                                       progress, fields), quiet, "simulating")
+
+
+@app.command("export", cls=_Command, epilog=_examples(
+    "rheosim export out/clay/results.h5 -o out/clay/fields"))
+def export_cmd(
+    results: Annotated[Path, typer.Argument(help="HDF5 results file from 'rheosim simulate'.",
+                                            metavar="RESULTS.h5", show_default=False)],
+    output: Annotated[Path, _output("DIR", "Folder to write (replaced as a whole).")],
+    quiet: Quiet = False,
+) -> None:
+    """Export a results file for ParaView and spreadsheets: fields.xdmf + fields.h5 (mesh,
+    displacement, strain, stress and each branch's stress at every output time) and
+    curves.csv (time, plate force, plate position, contact width; units in the header)."""
+    from rheosim.commands.export import run_export
+
+    _run(lambda progress: run_export(results, output), quiet, "exporting")
 
 
 @app.command("fit-shape", cls=_Command, epilog=_examples(

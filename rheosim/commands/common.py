@@ -218,6 +218,7 @@ def protocol_attrs(loaded: LoadedConfig, protocol) -> dict:
            "plate_width": protocol.plate_width, "plate_center": protocol.plate_center,
            "phase_names": list(protocol.phase_names),
            "phase_kinds": [_kind(ph) for ph in protocol.phases],
+           "phase_switches": [bool(ph.viscosity_switch) for ph in protocol.phases],
            "phase_end_times": np.asarray(protocol.phase_end_times, dtype=float)}
     if not p.is_schedule:
         out.update(speed=p.speed, push_time=p.push_time, hold_time=p.hold_time,

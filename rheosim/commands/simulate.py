@@ -22,6 +22,14 @@ from rheosim.commands.common import (
     simulate_config,
     write_plots,
 )
+from rheosim.commands.export import (
+    FIELD_NAMES,
+    close_fields,
+    curve_columns,
+    experiment_columns,
+    open_fields,
+    switch_schedule,
+)
 from rheosim.commands.protocol import build_protocol
 from rheosim.errors import naming_the_config
 from rheosim.io.config import load_config
@@ -38,10 +46,12 @@ from rheosim.io.results import (
 @naming_the_config
 def run_simulate(config: Path | str, output: Path | str, plots: Path | str | None = None,
                  material: Path | str | None = None, overrides: Sequence[str] = (),
-                 progress: Progress = None) -> Summary:
-    """``rheosim simulate``: FE push-hold-release run → HDF5 results (+ PNG plots).
+                 progress: Progress = None, fields: Path | str | None = None) -> Summary:
+    """``rheosim simulate``: FE push-hold-release run → HDF5 results (+ PNG plots, + fields).
 
-    ``material`` is a fit file whose ``material:`` block replaces the config's material.
+    ``material`` is a fit file whose ``material:`` block replaces the config's material;
+    ``fields`` a folder for the ParaView fields and curve CSVs (:mod:`rheosim.commands.export`),
+    written from the solver's output events beside the results file's displacements.
     """
     from rheosim.io.provenance import hdf5_attrs
 
@@ -50,6 +60,8 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     check_output_file(output, "--output", inputs)
     if plots is not None:
         check_output_dir(plots, "--plots", PLOT_NAMES)
+    if fields is not None:
+        check_output_dir(fields, "--fields", FIELD_NAMES)
     size = check_mesh_size(loaded, None, output=output)
     protocol = build_protocol(loaded)
     mesh = build_mesh(loaded, protocol)
@@ -58,14 +70,21 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     attrs = {"material_file": str(material or ""), **hdf5_attrs(loaded, inputs)}
     import h5py
 
-    with OutputSet() as out:  # the results file and the plots folder: both or neither
+    with OutputSet() as out:  # the results file, plots and fields folders: all or none
         plot_dir = out.folder(plots, "--plots") if plots is not None else None
+        field_dir = out.folder(fields, "--fields") if fields is not None else None
         tmp = out.file(output)
-        with h5py.File(tmp, "w") as f:  # large runs stream their displacements into it
-            sink = DisplacementSink(f, mesh.n_nodes) if size is not None and size.streamed \
-                else None
-            mesh, sim, model = simulate_config(loaded, mesh, progress, sink=sink,
-                                               protocol=protocol)
+        with h5py.File(tmp, "w") as f:  # large runs (and --fields) stream displacements into it
+            streamed = size is not None and size.streamed
+            sink = DisplacementSink(f, mesh.n_nodes) if streamed or field_dir else None
+            writer = open_fields(field_dir, mesh.nodes, mesh.triangles) if field_dir else None
+            try:
+                mesh, sim, model = simulate_config(loaded, mesh, progress,
+                                                   sink=_tee(sink, writer), protocol=protocol)
+            except BaseException:
+                if writer is not None:
+                    writer.close()
+                raise
             res = Results(
                 nodes=mesh.nodes, triangles=mesh.triangles, time=sim.time,
                 plate_force=sim.plate_force, output_time=sim.output_time,
@@ -85,9 +104,15 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
                 experiment_distance=None if force is None else force.distance,
             )
             write_results_into(f, res, config_path=str(loaded.path))
+        if writer is not None:
+            close_fields(field_dir, writer, sim.output_time, (
+                model, loaded.config.material.poisson, switch_schedule(
+                    protocol.phase_end_times, [p.viscosity_switch for p in protocol.phases])),
+                curve_columns(res), experiment_columns(res))
         if plot_dir is not None:
             write_plots(plot_dir, res)
     outputs = [Path(output)] + ([Path(plots) / n for n in PLOT_NAMES] if plots else [])
+    outputs += [Path(fields) / n for n in FIELD_NAMES[:3]] if fields else []
     top = np.max(mesh.nodes[:, 1])
     rows = [("nodes / triangles", f"{mesh.n_nodes} / {mesh.n_elements}"),
             ("time steps (rejected)", f"{sim.counts.accepted} ({sim.counts.rejected})"),
@@ -105,6 +130,19 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
         rows.append(("force RMSE vs experiment",
                      fmt(float(np.sqrt(np.mean((f_sim - force.force) ** 2))), "N")))
     return Summary("simulate", rows, outputs)
+
+
+def _tee(*sinks):
+    """One displacement sink feeding every given one (None: none given)."""
+    given = [s for s in sinks if s is not None]
+    if len(given) <= 1:
+        return given[0] if given else None
+
+    def sink(j: int, u: np.ndarray) -> None:
+        for s in given:
+            s(j, u)
+
+    return sink
 
 
 def _force_grid(sim, interval: float | None) -> dict:

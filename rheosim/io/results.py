@@ -23,7 +23,8 @@ Layout of a results file (float64 everywhere, a ``units`` attribute on every dat
                                                   poisson, density (SI)
     /protocol              attrs: kind (push-hold | schedule), plate_width, plate_center, and
                                   for push-hold speed, push_time, hold_time, recovery_time (SI);
-                                  phase_names (JSON), phase_kinds (JSON), phase_end_times (s)
+                                  phase_names (JSON), phase_kinds (JSON), phase_end_times (s),
+                                  phase_switches (JSON: unloading viscosities, Eq. 36)
     /experiment/time, /experiment/force            s, N  (when the config gives a force file)
     /experiment/distance                           m     (when the force file has a distance)
     /experiment/markers/initial|held|final (M, 2)  m     (when the config gives markers)
@@ -258,7 +259,7 @@ def write_results_into(f: h5py.File, res: Results, config_text: str = "",
                  f"measured marker positions, {key} shape")
 
 
-_JSON_ATTRS = ("phase_names", "phase_kinds")
+_JSON_ATTRS = ("phase_names", "phase_kinds", "phase_switches")
 
 
 def _protocol_attrs(group: h5py.Group) -> dict:

@@ -1,0 +1,132 @@
+"""``rheosim export``: a results file's fields for ParaView (XDMF + HDF5) and its curves (CSV).
+
+The folder gets ``fields.xdmf`` + ``fields.h5`` (:mod:`rheosim.io.xdmf`: mesh, displacement,
+strain, stress and every branch's stress at every stored output time), ``curves.csv`` (the
+simulated time, plate force, plate position and contact width) and, when the results file holds
+the measured curve, ``experiment.csv``. ``simulate --fields DIR`` writes the same folder at the
+end of its run, from the solver's output events (:func:`open_fields`, :func:`close_fields`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from rheosim.commands.common import Summary
+from rheosim.errors import DataError
+
+FIELD_NAMES = ("fields.xdmf", "fields.h5", "curves.csv", "experiment.csv")
+
+
+def open_fields(staging: Path, nodes: np.ndarray, triangles: np.ndarray):
+    """A :class:`rheosim.io.xdmf.FieldWriter` into a staged output folder (the sink to feed)."""
+    from rheosim.io.xdmf import H5_NAME, FieldWriter
+
+    return FieldWriter(staging / H5_NAME, nodes, triangles)
+
+
+def switch_schedule(ends, switches):
+    """``t → bool``: the viscosity switch of the phase holding the interval that ends at t (s)."""
+    ends = np.asarray(ends, float)
+    flags = [bool(s) for s in switches]
+
+    def at(t: float) -> bool:
+        if not flags:
+            return False
+        k = int(np.searchsorted(ends, t * (1 - 1e-12), side="left"))
+        return flags[min(k, len(flags) - 1)]
+
+    return at
+
+
+def close_fields(staging: Path, writer, times, material: tuple, curves: dict,
+                 experiment: dict | None = None) -> None:
+    """Finish the field writer (stresses, XDMF text) and write the curve CSVs into ``staging``.
+
+    ``material`` = (ParallelModel, poisson, switch_at); ``curves`` / ``experiment``: columns
+    name_unit → array (:func:`rheosim.io.xdmf.write_curves`).
+    """
+    from rheosim.io.xdmf import XDMF_NAME, write_curves
+
+    model, poisson, switch_at = material
+    try:
+        writer.finish(times, model, poisson, switch_at)
+    finally:
+        writer.close()
+    (staging / XDMF_NAME).write_text(writer.xdmf(), encoding="utf-8")
+    write_curves(staging / "curves.csv", curves)
+    if experiment:
+        write_curves(staging / "experiment.csv", experiment)
+
+
+def curve_columns(res) -> dict[str, np.ndarray]:
+    """The simulated curves of a results object, columns with units in their names."""
+    nan = np.full(res.time.shape, np.nan)
+    return {"time_s": res.time, "plate_force_N": res.plate_force,
+            "plate_position_m": nan if res.plate_position is None else res.plate_position,
+            "contact_width_m": nan if res.contact_width is None else res.contact_width}
+
+
+def experiment_columns(res) -> dict[str, np.ndarray] | None:
+    """The measured curve of a results object (None without one)."""
+    if res.experiment_time is None:
+        return None
+    out = {"time_s": res.experiment_time, "force_N": res.experiment_force}
+    if res.experiment_distance is not None:
+        out["distance_m"] = res.experiment_distance
+    return out
+
+
+def results_material(res):
+    """(ParallelModel, poisson, switch_at) of a results object's ``/model`` and ``/protocol``."""
+    from rheosim.physics.models import ParallelModel
+
+    m, p = res.model, res.protocol
+    model = ParallelModel(E=tuple(m["E"]), c=tuple(m["c"]), dashpot=m.get("dashpot", 0.0),
+                          spring=m.get("spring", 0.0), alpha=tuple(m.get("alpha", ())),
+                          dashpot_alpha=m.get("dashpot_alpha", 0.0))
+    ends = p.get("phase_end_times", ())
+    switches = p.get("phase_switches")
+    if switches is None:  # files before phase_switches: push-hold switches after the hold
+        release = p.get("push_time", np.inf) + p.get("hold_time", 0.0)
+        switches = [float(e) > release * (1 + 1e-12) for e in ends]
+    return model, float(m["poisson"]), switch_schedule(ends, switches)
+
+
+def run_export(results: Path | str, output: Path | str) -> Summary:
+    """``rheosim export``: fields (XDMF + HDF5) and curves (CSV) of a results file into a folder.
+
+    Raises
+    ------
+    DataError
+        The results file is missing, damaged, or stores no displacements.
+    """
+    import h5py
+
+    from rheosim.io.outputs import OutputSet
+    from rheosim.io.results import check_output_dir, read_results
+
+    res = read_results(results, displacement=False)
+    check_output_dir(output, "--output", FIELD_NAMES)
+    with h5py.File(results, "r") as f:
+        frames = f["displacement"]
+        if frames.shape[0] != res.output_time.size:
+            raise DataError(f"{results}: /displacement has {frames.shape[0]} frames for "
+                            f"{res.output_time.size} output times; expected one per time")
+        with OutputSet() as out:
+            staging = out.folder(output)
+            writer = open_fields(staging, res.nodes, res.triangles)
+            try:
+                for j in range(frames.shape[0]):  # the same events as simulate's sink
+                    writer(j, frames[j])
+            except BaseException:
+                writer.close()
+                raise
+            close_fields(staging, writer, res.output_time, results_material(res),
+                         curve_columns(res), experiment_columns(res))
+    names = [n for n in FIELD_NAMES if n != "experiment.csv" or res.experiment_time is not None]
+    rows = [("output times", str(res.output_time.size)),
+            ("nodes / triangles", f"{len(res.nodes)} / {len(res.triangles)}"),
+            ("fields", ", ".join(n for n, _, _ in writer.fields))]
+    return Summary("export", rows, [Path(output) / n for n in names])

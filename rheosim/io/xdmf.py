@@ -1,0 +1,148 @@
+"""Fields for ParaView: an XDMF 3 time series (``fields.xdmf`` + ``fields.h5``) of a run.
+
+Written by :class:`FieldWriter`, a listener on the solver's output events: ``writer(j, u)`` is
+the displacement sink of :func:`rheosim.fe.solver.simulate` (``simulate --fields``), and
+``export`` feeds it the frames of a results file in the same way, so there is one path.
+
+Layout of ``fields.h5`` (float64, SI; one dataset per output time j, zero-padded)::
+
+    /mesh/points        (n_nodes, 3) m   initial node positions (z = 0: the r–z or x–y section)
+    /mesh/triangles     (n_tri, 3)       node indices
+    /displacement/J     (n_nodes, 3) m   node displacement (u_z = 0)               point data
+    /strain/J           (n_tri, 9)   1   strain tensor, row-major 3 × 3 (plane strain) cell data
+    /stress/J           (n_tri, 9)   Pa  total stress tensor                         cell data
+    /stress_<branch>/J  (n_tri, 9)   Pa  stress of each branch (branch1.., dashpot, spring)
+
+``fields.xdmf`` has one temporal collection; each time step's grid includes the shared mesh
+(``xi:include``), ``<Time Value=…>`` in s, and the attributes above (displacement a Vector,
+the rest Tensors). How strain and stress are computed: :mod:`rheosim.fe.fields`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import h5py
+import numpy as np
+
+from rheosim.fe.fields import StressIntegrator, element_strain, strain_operator, strain_tensor
+from rheosim.physics.models import ParallelModel
+
+XDMF_NAME, H5_NAME = "fields.xdmf", "fields.h5"
+UNITS = {"displacement": "m", "strain": "1", "stress": "Pa"}
+
+
+def _frame(j: int) -> str:
+    return f"{j:06d}"
+
+
+class FieldWriter:
+    """Displacement and strain at every output event, stress at :meth:`finish`.
+
+    Parameters
+    ----------
+    h5_path : the HDF5 file to write (a temporary of the output folder).
+    nodes : initial node positions in m, (n_nodes, 2); triangles : (n_tri, 3).
+    """
+
+    def __init__(self, h5_path: Path | str, nodes: np.ndarray, triangles: np.ndarray) -> None:
+        self.f = h5py.File(h5_path, "w")
+        self.n_nodes, self.n_tri = len(nodes), len(triangles)
+        points = np.zeros((self.n_nodes, 3))
+        points[:, :2] = nodes
+        self._put("mesh/points", points, "m")
+        self._put("mesh/triangles", np.asarray(triangles, np.int64), "1")
+        self.op = strain_operator(nodes, triangles)
+        self.frames = 0
+        self.fields: list[tuple[str, str, str]] = [("displacement", "Vector", "Node"),
+                                                   ("strain", "Tensor", "Cell")]
+
+    def _put(self, name: str, data: np.ndarray, units: str) -> None:
+        ds = self.f.create_dataset(name, data=data)
+        ds.attrs["units"] = units
+
+    def __call__(self, j: int, u: np.ndarray) -> None:
+        """The j-th stored displacement u in m, (n_nodes, 2) (the solver's sink signature)."""
+        u3 = np.zeros((self.n_nodes, 3))
+        u3[:, :2] = np.asarray(u, float).reshape(-1, 2)
+        self._put(f"displacement/{_frame(j)}", u3, "m")
+        strain = element_strain(self.op, u)
+        self._put(f"strain/{_frame(j)}", strain_tensor(strain).reshape(-1, 9), "1")
+        self.frames = max(self.frames, j + 1)
+
+    def finish(self, times: np.ndarray, model: ParallelModel | None, poisson: float,
+               switch_at=None) -> None:
+        """Stresses of every frame (from the stored strains, in time order), then close.
+
+        ``times``: the output times in s, one per frame; ``switch_at(t)`` → True where the
+        unloading viscosities hold (dual moduli); ``model`` None: no stresses.
+        """
+        times = np.asarray(times, float)
+        if times.size != self.frames:
+            raise ValueError(f"{times.size} output times for {self.frames} frames")
+        if model is not None:
+            integ = StressIntegrator(model, poisson, self.n_tri)
+            names = None
+            for j, t in enumerate(times):
+                voigt = self._voigt(j)
+                stresses = integ.step(float(t), voigt, bool(switch_at(t)) if switch_at else False)
+                for key, s in stresses.items():
+                    name = "stress" if key == "total" else f"stress_{key}"
+                    self._put(f"{name}/{_frame(j)}", s.reshape(-1, 9), "Pa")
+                names = list(stresses)
+            self.fields += [("stress" if k == "total" else f"stress_{k}", "Tensor", "Cell")
+                            for k in (["total"] + [k for k in names if k != "total"])]
+        self.f.attrs["time"] = times
+        self.times = times
+        self.f.close()
+
+    def _voigt(self, j: int) -> np.ndarray:
+        e = np.asarray(self.f[f"strain/{_frame(j)}"]).reshape(-1, 3, 3)
+        return np.stack([e[:, 0, 0], e[:, 1, 1], 2 * e[:, 0, 1]], axis=1)
+
+    def close(self) -> None:
+        """Close the HDF5 file (after a failure; :meth:`finish` closes it otherwise)."""
+        if self.f.id.valid:
+            self.f.close()
+
+    def xdmf(self, h5_name: str = H5_NAME) -> str:
+        """The XDMF 3 text of the finished series (``h5_name``: the HDF5 file's name beside it)."""
+        n, m = self.n_nodes, self.n_tri
+
+        def item(path: str, dims: str, kind: str = "Float") -> str:
+            return (f'<DataItem DataType="{kind}" Dimensions="{dims}" Format="HDF" '
+                    f'Precision="8">{h5_name}:/{path}</DataItem>')
+
+        lines = ['<?xml version="1.0"?>',
+                 '<Xdmf Version="3.0" xmlns:xi="http://www.w3.org/2001/XInclude">',
+                 "<Domain>",
+                 '<Grid Name="mesh" GridType="Uniform">',
+                 f'<Geometry GeometryType="XYZ">{item("mesh/points", f"{n} 3")}</Geometry>',
+                 f'<Topology TopologyType="Triangle" NumberOfElements="{m}">'
+                 f'{item("mesh/triangles", f"{m} 3", "Int")}</Topology>',
+                 "</Grid>",
+                 '<Grid Name="TimeSeries" GridType="Collection" CollectionType="Temporal">']
+        include = ('<xi:include xpointer="xpointer(//Grid[@Name=&quot;mesh&quot;]/*'
+                   '[self::Topology or self::Geometry])"/>')
+        for j, t in enumerate(self.times):
+            lines += [f'<Grid Name="step{_frame(j)}" GridType="Uniform">', include,
+                      f'<Time Value="{float(t)!r}"/>']
+            for name, kind, center in self.fields:
+                dims = f"{n} 3" if center == "Node" else f"{m} 9"
+                lines.append(f"<Attribute Name={quoteattr(name)} AttributeType=\"{kind}\" "
+                             f'Center="{center}">{item(f"{name}/{_frame(j)}", dims)}</Attribute>')
+            lines.append("</Grid>")
+        lines += ["</Grid>", "</Domain>", "</Xdmf>", ""]
+        return "\n".join(lines)
+
+
+def write_curves(path: Path | str, columns: dict[str, np.ndarray]) -> None:
+    """A CSV of curves: header ``name_unit`` columns (e.g. ``time_s``), full precision (%.17g);
+    NaN written as empty fields (e.g. the plate position once the plate is taken away)."""
+    names = list(columns)
+    data = np.column_stack([np.asarray(columns[k], float) for k in names])
+    with open(path, "w", encoding="utf-8") as handle:
+        handle.write(",".join(names) + "\n")
+        for row in data:
+            handle.write(",".join("" if not np.isfinite(v) else f"{v:.17g}" for v in row) + "\n")
