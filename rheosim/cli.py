@@ -325,6 +325,28 @@ def report_cmd(
     _run(lambda progress: write_report(results, fits or [], output, mixed), quiet, "report")
 
 
+@app.command("table", cls=_Command, epilog=_examples(
+    "rheosim table out/clay/shape_fit.yaml out/clay/force_fit_free.yaml \\",
+    "    out/clay/force_fit_sum.yaml out/clay/dual_fit.yaml -o out/clay/fits.csv",
+    "rheosim table out/*/*fit*.yaml -o out/fits.json --format json"))
+def table_cmd(
+    fits: Annotated[list[Path], typer.Argument(
+        help="Fit files from fit-shape / fit-force (any number; a shell glob works).",
+        metavar="FIT.yaml", show_default=False)],
+    output: Annotated[Path, _output("TABLE.csv", "Table to write (CSV, or JSON).")],
+    fmt: Annotated[str, typer.Option("--format", metavar="csv|json",
+                                     help="Output format.")] = "csv",
+    quiet: Quiet = False,
+) -> None:
+    """One row per fit file: every parameter's value, standard error and 95 % interval (units
+    in the header, full precision), γ, Σc, RMSE, noise, status, route/mode, TPA figures and
+    the provenance (config, data file hashes). Files of different modes: the union of the
+    columns, blanks where a file has none."""
+    from rheosim.commands.table import run_table
+
+    _run(lambda progress: run_table(fits, output, fmt), quiet, "table")
+
+
 def main() -> None:
     """Console-script entry point."""
     app()

@@ -1,0 +1,141 @@
+"""``rheosim table`` and the typed fit-file reader (issue 19, items 2, 7 and 9): fit files of
+every mode, written by the real commands on tiny meshes (the FE-in-the-loop route on a 6 × 3
+mesh), a glob of 200 files, and one-line errors for malformed files."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from rheosim.cli import app
+from rheosim.errors import DataError
+from rheosim.io.fitfiles import Estimate, read_fit_file
+
+from .conftest import ROOT
+
+runner = CliRunner()
+CLAY, TPA = str(ROOT / "configs" / "clay.yaml"), str(ROOT / "configs" / "tpa.yaml")
+TINY = ["--set", "solver.dt=0.25", "--set", "fit.starts=4", "--set", "geometry.mesh.nx=12",
+        "--set", "geometry.mesh.ny=4", "--set", "fit.mesh=as-given", "-q"]
+TPA_TINY = ["--set", "geometry.mesh.nx=6", "--set", "geometry.mesh.ny=3", "--set",
+            "fit.mesh=as-given", "-q"]
+
+
+def _ok(args: list) -> None:
+    r = runner.invoke(app, [str(a) for a in args])
+    assert r.exit_code == 0, r.output
+
+
+@pytest.fixture(scope="module")
+def fits(tmp_path_factory) -> dict[str, Path]:
+    """One fit file per kind, mode and route."""
+    d = tmp_path_factory.mktemp("fits")
+    out = {m: d / f"{m}.yaml" for m in ("shape", "free", "viscosity-sum", "dual", "joint",
+                                        "schedule-analytic", "schedule-fe")}
+    _ok(["fit-shape", CLAY, "-o", out["shape"], *TINY])
+    shape = ["--shape-fit", out["shape"], "--no-check"]
+    _ok(["fit-force", CLAY, "-o", out["free"], "--free", "--no-check", *TINY])
+    _ok(["fit-force", CLAY, "-o", out["viscosity-sum"], *shape, *TINY])
+    _ok(["fit-force", CLAY, "-o", out["dual"], "--dual-moduli", *shape, *TINY])
+    _ok(["fit-force", CLAY, "-o", out["joint"], "--set", "fit.mode=joint", *shape, *TINY])
+    _ok(["fit-force", TPA, "-o", out["schedule-analytic"], "--no-check", "--set",
+         "protocol.steps=[{move: 0.005, speed: 1.0e-3}, {hold: 5.0}]", *TPA_TINY])
+    _ok(["fit-force", TPA, "-o", out["schedule-fe"], *TPA_TINY])
+    return out
+
+
+def _rows(path: Path) -> tuple[list[str], list[dict]]:
+    with open(path, newline="", encoding="utf-8") as handle:
+        rows = list(csv.reader(handle))
+    return rows[0], [dict(zip(rows[0], r, strict=True)) for r in rows[1:]]
+
+
+def test_every_mode_in_one_table(fits: dict[str, Path], tmp_path: Path) -> None:
+    out = tmp_path / "fits.csv"
+    _ok(["table", *fits.values(), "-o", out, "-q"])
+    header, rows = _rows(out)
+    assert len(header) == len(set(header))  # no column twice
+    assert [r["mode"] for r in rows] == ["shape", "free", "viscosity-sum", "dual", "joint",
+                                         "free", "free"]
+    assert [r["route"] for r in rows][-2:] == ["analytic", "fe-in-the-loop"]
+    for col in ("E1 [Pa]", "E1_se [Pa]", "E1_ci95_low [Pa]", "c2_ci95_high [Pa·s]",
+                "poisson [1]", "viscosity_sum [Pa·s]", "rmse_force [N]", "noise_force [N]",
+                "alpha1 [Pa·s]", "poisson_se [1]", "config_sha256", "data_sha256"):
+        assert col in header, col
+    by_mode = {r["file"]: r for r in rows}
+    free = yaml.safe_load(fits["free"].read_text())["fit"]
+    row = by_mode[str(fits["free"])]
+    p = free["force"]["parameters"]["c1"]
+    assert float(row["c1 [Pa·s]"]) == p["value"]  # full precision: the same float
+    assert float(row["c1_ci95_low [Pa·s]"]) == p["ci95"][0]
+    assert float(row["rmse_force [N]"]) == free["force"]["rmse_N"]
+    inputs = free["provenance"]["inputs"]
+    assert row["data_sha256"].split(";") == [inputs[p] for p in row["data_files"].split(";")]
+    shape = by_mode[str(fits["shape"])]
+    assert shape["E1 [Pa]"] == "" and shape["poisson_se [1]"] != ""  # blanks where absent
+    assert by_mode[str(fits["schedule-fe"])]["noise_force [N]"] != ""
+
+
+def test_json_and_status(fits: dict[str, Path], tmp_path: Path) -> None:
+    edited = tmp_path / "poor.yaml"
+    data = yaml.safe_load(fits["free"].read_text())
+    data["fit"].update(status="poor", status_reasons=["RMSE > 3 × noise", "E1 at its bound"])
+    edited.write_text(yaml.safe_dump(data, sort_keys=False))
+    out = tmp_path / "fits.json"
+    _ok(["table", edited, fits["dual"], "-o", out, "--format", "json", "-q"])
+    table = json.loads(out.read_text())
+    units = {c["name"]: c["unit"] for c in table["columns"]}
+    assert units["E1"] == "Pa" and units["c1_se"] == "Pa·s"
+    first, second = table["rows"]
+    assert first["status"] == "poor" and "E1 at its bound" in first["status_reasons"]
+    assert second["status"] == "" and second["alpha1"] is not None
+
+
+def test_two_hundred_files_from_a_glob(fits: dict[str, Path], tmp_path: Path) -> None:
+    sources = list(fits.values())
+    for i in range(200):
+        shutil.copy(sources[i % len(sources)], tmp_path / f"fit_{i:03d}.yaml")
+    out = tmp_path / "all.csv"
+    start = time.perf_counter()
+    _ok(["table", *sorted(tmp_path.glob("fit_*.yaml")), "-o", out, "-q"])
+    assert time.perf_counter() - start < 5.0  # ≈ 2 ms per file with libyaml
+    assert len(_rows(out)[1]) == 200
+
+
+def test_estimate_round_trip() -> None:
+    e = Estimate(1.5e4, 12.0, (1.4e4, 1.6e4), "Pa")
+    assert Estimate.from_dict(e.to_dict()) == e
+
+
+@pytest.mark.parametrize(("edit", "part"), [
+    (lambda d: d["fit"]["force"]["parameters"]["E1"].pop("value"), "fit.force.parameters.E1"),
+    (lambda d: d["fit"].update(rheosim_version="9.0.0"), "fit file of rheosim 9.0.0"),
+    (lambda d: d["fit"].update(kind="mesh"), "fit.kind: 'mesh' is not one of"),
+    (lambda d: d["fit"]["force"].update(rmse_N="about 0.1"), "fit.force.rmse_N: expected a "
+     "number"),
+    (lambda d: d.pop("fit"), "no fit: block"),
+], ids=["no value", "other version", "other kind", "text for a number", "a config"])
+def test_malformed_files_are_one_line_errors(fits, tmp_path: Path, edit, part) -> None:
+    data = yaml.safe_load(fits["free"].read_text())
+    edit(data)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(data))
+    with pytest.raises(DataError, match="bad.yaml"):
+        read_fit_file(bad)
+    r = runner.invoke(app, ["table", str(fits["free"]), str(bad), "-o", str(tmp_path / "t.csv")])
+    assert r.exit_code == 2 and part in r.stderr and r.stderr.strip().count("\n") == 0
+    assert not (tmp_path / "t.csv").exists()
+
+
+def test_not_yaml(tmp_path: Path) -> None:
+    bad = tmp_path / "x.yaml"
+    bad.write_text("fit: [unclosed\n")
+    with pytest.raises(DataError, match="x.yaml:.*not valid YAML"):
+        read_fit_file(bad)
