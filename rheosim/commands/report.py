@@ -51,12 +51,12 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 
 def _load_fits(paths: Sequence[Path | str]) -> list[tuple[Path, dict, dict]]:
+    from rheosim.io.fitfiles import read_fit_file
+
     fits = []
     for p in paths:
+        read_fit_file(p)  # kind, version and the typed fields: a one-line DataError
         f = load_fit_file(p)
-        if f.fit.get("kind") not in ("shape", "force"):
-            raise ConfigError(f"{p}: fit.kind must be 'shape' or 'force' (a file written by "
-                              "rheosim fit-shape or fit-force)")
         _check_fit_keys(Path(p), f.fit)
         fits.append((Path(p), f.fit, f.material.model_dump(exclude_none=True)))
     return fits
