@@ -22,7 +22,7 @@ def _load(name: str):
 
 
 def main() -> int:
-    for name in ("bench_fe", "bench_fit", "bench_schedule"):
+    for name in ("bench_cli", "bench_fe", "bench_fit", "bench_schedule"):
         print(f"\n=== {name} ===", flush=True)
         _load(name).main()
     return 0

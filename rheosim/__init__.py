@@ -5,11 +5,8 @@ simultaneous reproduction of force and deformation": generalized serial/parallel
 models, a 2D FE dynamic model (Eq. 29), and fast parameter estimation (Eqs. 31-34).
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("rheosim")
-except PackageNotFoundError:  # running from a source tree without installation
-    __version__ = "0.1.0"
+# Written here, not read from the installed metadata: importlib.metadata costs ~50 ms at every
+# start of the CLI. tests/cli/test_help_examples.py checks it against pyproject.toml.
+__version__ = "0.1.0"
 
 __all__ = ["__version__"]

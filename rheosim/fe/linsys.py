@@ -18,7 +18,6 @@ from functools import partial
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from scipy.linalg.lapack import dpbtrf, dpbtrs
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
@@ -68,7 +67,9 @@ class SPDFactor:
                 raise np.linalg.LinAlgError(f"system matrix not positive definite (info={info})")
             self._cb = cb
             self.nbytes = cb.nbytes
-        else:
+        else:  # scipy.sparse.linalg imported here: ~0.1 s of every banded run's start
+            import scipy.sparse.linalg as spla
+
             self._lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A")
             self.nbytes = int((self._lu.L.nnz + self._lu.U.nnz) * 12)
 
