@@ -94,13 +94,16 @@ def _guarded(work: Callable[[], Any]) -> Any:
 def _run(work: Callable[[Callable[[float], None] | None], Any], quiet: bool,
          label: str) -> None:
     """Run a workflow function with a progress bar (unless quiet) and print its summary."""
-    if quiet or not sys.stderr.isatty():  # no bar in logs and pipes (make, CI); no rich import
-        summary = _guarded(lambda: work(None))
-    else:
+    err = None
+    if not quiet:  # rich only when something is shown (its import is ~35 ms of every start)
         from rich.console import Console
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
         err = Console(stderr=True)
+    if err is None or not err.is_terminal:  # no bar in logs and pipes (make, CI)
+        summary = _guarded(lambda: work(None))
+    else:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
         with Progress(TextColumn("{task.description}"), BarColumn(),
                       TextColumn("{task.percentage:>5.1f}%"), TimeElapsedColumn(),
                       console=err, transient=True) as bar:
