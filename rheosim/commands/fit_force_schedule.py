@@ -78,7 +78,7 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
             raise ConfigError("--viscosity-sum: the plate lifts off or a step is force-"
                               "controlled, so the fit needs the FE model in the loop, which "
                               "fits Σc freely; drop --viscosity-sum")
-        loop, scale, excluded = _fe_loop(run, data, analytic)
+        loop, scale, excluded = _fe_loop(run, data, analytic, progress)
         model, rows, force_block, warnings = _loop_result(run, loop, scale)
         fit["route"] = "fe-in-the-loop"
         if excluded["n_samples"]:
@@ -182,7 +182,7 @@ def _analytic_result(run: _ForceRun, ff):
     return ff.model, rows, block, list(ff.warnings)
 
 
-def _fe_loop(run: _ForceRun, data, analytic):
+def _fe_loop(run: _ForceRun, data, analytic, progress=None):
     """The FE-in-the-loop fit on the given mesh and the factor g_mesh/g of its moduli."""
     from rheosim.fe.solver import Body, SolverOptions
     from rheosim.fit.fe_loop import FEForward, LoopOptions, fit_force_fe
@@ -198,7 +198,8 @@ def _fe_loop(run: _ForceRun, data, analytic):
                         run.gamma, run.prep.protocol,
                         SolverOptions(dt=s.dt, rtol=s.rtol, atol=s.atol, mass=s.mass),
                         data.time, data.kind)
-    loop = fit_force_fe(forward, data, _within_record(start, data.time), LoopOptions())
+    loop = fit_force_fe(forward, data, _within_record(start, data.time), LoopOptions(),
+                        (lambda f: progress(0.2 + 0.75 * f)) if progress else None)
     g_mesh = float(run.prep.quasi.plate_force_factor(run.gamma))
     return loop, g_mesh / run.g, excluded
 

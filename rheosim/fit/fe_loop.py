@@ -264,8 +264,10 @@ class _Evaluator:
     """Scaled residuals and forward-difference Jacobians, counting forward runs; a process pool
     of ``workers`` (forked once, the forward model sent once) for the Jacobian columns."""
 
-    def __init__(self, forward, data: Observations, layout: _Layout, options: LoopOptions):
+    def __init__(self, forward, data: Observations, layout: _Layout, options: LoopOptions,
+                 progress: Callable[[float], None] | None = None):
         self.forward, self.data, self.layout, self.options = forward, data, layout, options
+        self.progress = progress
         self.runs = 0
         self.pool = None
         if options.workers > 1:
@@ -277,16 +279,27 @@ class _Evaluator:
     def residual(self, x: np.ndarray) -> np.ndarray:
         self.runs += 1
         f = np.asarray(self.forward(self.layout.model(x)), dtype=float)
+        self._report()
         return (f - self.data.values) / self.data.sigma
+
+    def _report(self) -> None:
+        if self.progress is not None:
+            scale = 2.0 * (len(self.layout.names()) + 1)
+            self.progress(1.0 - 1.0 / (1.0 + self.runs / scale))
 
     def jacobian(self, x: np.ndarray, r: np.ndarray) -> np.ndarray:
         h = self.options.fd_step
         models = [self.layout.model(x + h * (np.arange(x.size) == j)) for j in range(x.size)]
-        self.runs += len(models)
         if self.pool is not None:
             outs = list(self.pool.map(_worker_run, models))
+            self.runs += len(models)
+            self._report()
         else:
-            outs = [self.forward(m) for m in models]
+            outs = []
+            for m in models:
+                outs.append(self.forward(m))
+                self.runs += 1
+                self._report()
         cols = [((np.asarray(o, dtype=float) - self.data.values) / self.data.sigma - r) / h
                 for o in outs]
         return np.column_stack(cols)
@@ -297,7 +310,8 @@ class _Evaluator:
 
 
 def fit_force_fe(forward: Callable[[ParallelModel], np.ndarray], data: Observations,
-                 start: ParallelModel, options: LoopOptions = LoopOptions()) -> LoopFit:
+                 start: ParallelModel, options: LoopOptions = LoopOptions(),
+                 progress: Callable[[float], None] | None = None) -> LoopFit:
     """Fit a parallel model by LM with the forward model in the loop (see the module doc).
 
     Parameters
@@ -308,6 +322,10 @@ def fit_force_fe(forward: Callable[[ParallelModel], np.ndarray], data: Observati
     start : the start model (e.g. :func:`warm_start`); its layout (n layers, dashpot > 0,
         spring > 0) is the fitted one. The parameters are kept within e^{±LOG_RANGE} of it.
     options : :class:`LoopOptions`.
+    progress : optional callback receiving a fraction in [0, 1) after every forward run (1 at
+        the end): 1 − 1/(1 + runs/(2(p+1))) for p parameters, so it moves with every run and
+        every iteration (a third done after the first Jacobian), without knowing in advance
+        how many iterations LM will take.
 
     Returns
     -------
@@ -321,7 +339,7 @@ def fit_force_fe(forward: Callable[[ParallelModel], np.ndarray], data: Observati
     if data.time.size <= p:
         raise DataError(f"need more than {p} observations to fit {p} parameters, "
                         f"got {data.time.size}")
-    ev = _Evaluator(forward, data, layout, options)
+    ev = _Evaluator(forward, data, layout, options, progress)
     settings = LMSettings(options.ftol, options.max_iter, xtol=options.xtol, mu0=1e-3)
 
     def stop(step, J, cost):
@@ -332,6 +350,8 @@ def fit_force_fe(forward: Callable[[ParallelModel], np.ndarray], data: Observati
                                   stop=stop)
     finally:
         ev.close()
+    if progress is not None:
+        progress(1.0)
     x, r, J, it, converged = res.x, res.r, res.J, res.n_iter, res.converged
     return _result(layout, x, r, J, (data, start, it, converged, ev.runs, t0))
 

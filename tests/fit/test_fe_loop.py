@@ -126,3 +126,15 @@ def test_fe_in_the_loop_from_a_cold_start(fe_push_hold):
     fe = L.fit_force_fe(fw, L.Observations.build(t, y), COLD)
     assert fe.converged
     assert np.all(np.abs(fe.values - TRUE_VALUES) < 3 * fe.standard_errors)
+
+
+def test_progress_moves_with_every_forward_run():
+    """Issue 19: the FE-in-the-loop stage reports progress through its iterations."""
+    rng = np.random.default_rng(3)
+    f = schedule_force(TRUTH, TIME, G, STEPS)
+    data = L.Observations.build(TIME, f + 0.01 * f.max() * rng.standard_normal(TIME.size))
+    seen: list[float] = []
+    fit = L.fit_force_fe(L.OneDForward(G, TIME, data.kind, schedule=STEPS), data, COLD,
+                         progress=seen.append)
+    assert len(seen) == fit.n_fe_runs + 1 and seen[-1] == 1.0
+    assert np.all(np.diff(seen) > 0) and 0.0 < seen[0] < 0.2 and seen[-2] < 1.0
