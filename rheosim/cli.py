@@ -170,11 +170,23 @@ def _output(metavar: str, text: str):
     return typer.Option("--output", "-o", metavar=metavar, help=text)
 
 
+SHORT = {  # the one-line help of each command in `rheosim --help` (whole phrases: click
+           # cuts a docstring at its first period, e.g. after "Eq.")
+    "mesh": "Build a config's triangle mesh (HDF5, optional PNG).",
+    "simulate": "Simulate a config's test with the FE model (HDF5 results).",
+    "fit-shape": "Fit Poisson's ratio and Σc to the measured shapes.",
+    "export": "Fields for ParaView (XDMF) and curves (CSV) of results.",
+    "fit-force": "Fit E_i, c_i to the plate force (analytic or FE in the loop).",
+    "report": "Write a report folder: report.md with tables, and PNGs.",
+    "table": "One row per fit file (CSV or JSON), for many fits.",
+}
+
+
 Config = Annotated[Path, typer.Argument(help="YAML config file (see the README).",
                                         metavar="CONFIG.yaml", show_default=False)]
 
 
-@app.command("mesh", cls=_Command, epilog=_examples(
+@app.command("mesh", cls=_Command, short_help=SHORT["mesh"], epilog=_examples(
     "rheosim mesh configs/clay.yaml -o out/clay/mesh.h5 --plot out/clay/mesh.png"))
 def mesh_cmd(
     config: Config,
@@ -190,9 +202,10 @@ def mesh_cmd(
     _run(lambda progress: run_mesh(config, output, plot, overrides or ()), quiet, "mesh")
 
 
-@app.command("simulate", cls=_Command, epilog=_examples(
+@app.command("simulate", cls=_Command, short_help=SHORT["simulate"], epilog=_examples(
     "rheosim simulate configs/clay.yaml -o out/clay/results.h5 --plots out/clay/plots",
-    "rheosim simulate configs/clay.yaml -o out/clay/refit.h5 --material out/clay/force_fit.yaml",
+    "rheosim simulate configs/clay.yaml -o out/clay/refit.h5 \\",
+    "    --material out/clay/force_fit_free.yaml --fields out/clay/refit_fields",
     "rheosim simulate configs/clay.yaml -o out/clay/fast.h5 --set solver.dt=0.25"))
 def simulate_cmd(
     config: Config,
@@ -216,7 +229,7 @@ def simulate_cmd(
                                        progress, fields), quiet, "simulating")
 
 
-@app.command("export", cls=_Command, epilog=_examples(
+@app.command("export", cls=_Command, short_help=SHORT["export"], epilog=_examples(
     "rheosim export out/clay/results.h5 -o out/clay/fields"))
 def export_cmd(
     results: Annotated[Path, typer.Argument(help="HDF5 results file from 'rheosim simulate'.",
@@ -232,8 +245,9 @@ def export_cmd(
     _run(lambda progress: run_export(results, output), quiet, "exporting")
 
 
-@app.command("fit-shape", cls=_Command, epilog=_examples(
-    "rheosim fit-shape configs/clay.yaml -o out/clay/shape_fit.yaml"))
+@app.command("fit-shape", cls=_Command, short_help=SHORT["fit-shape"], epilog=_examples(
+    "rheosim fit-shape configs/clay.yaml -o out/clay/shape_fit.yaml",
+    "rheosim fit-shape configs/sweets.yaml -o out/sweets/shape_fit.yaml"))
 def fit_shape_cmd(
     config: Config,
     output: Annotated[Path, _output("SHAPE_FIT.yaml", "Fit file (YAML) to write.")],
@@ -252,12 +266,12 @@ def fit_shape_cmd(
          "fitting the shape")
 
 
-@app.command("fit-force", cls=_Command, epilog=_examples(
+@app.command("fit-force", cls=_Command, short_help=SHORT["fit-force"], epilog=_examples(
     "# Table I, first set (free), with γ from the shape fit:",
-    "rheosim fit-force configs/clay.yaml -o out/clay/force_fit.yaml \\",
+    "rheosim fit-force configs/clay.yaml -o out/clay/force_fit_free.yaml \\",
     "    --shape-fit out/clay/shape_fit.yaml --free",
     "# Table I, second set (Σc from the residual shape):",
-    "rheosim fit-force configs/clay.yaml -o out/clay/sum_fit.yaml \\",
+    "rheosim fit-force configs/clay.yaml -o out/clay/force_fit_sum.yaml \\",
     "    --shape-fit out/clay/shape_fit.yaml",
     "# Table II (dual moduli):",
     "rheosim fit-force configs/sweets.yaml -o out/sweets/dual_fit.yaml \\",
@@ -305,9 +319,9 @@ def fit_force_cmd(  # noqa: PLR0913 -- Typer: one parameter per command-line opt
          quiet, "fitting the force")
 
 
-@app.command("report", cls=_Command, epilog=_examples(
-    "rheosim report out/clay/results.h5 out/clay/shape_fit.yaml out/clay/force_fit.yaml \\",
-    "    -o out/clay/report"))
+@app.command("report", cls=_Command, short_help=SHORT["report"], epilog=_examples(
+    "rheosim report out/clay/results.h5 out/clay/shape_fit.yaml \\",
+    "    out/clay/force_fit_free.yaml out/clay/force_fit_sum.yaml -o out/clay/report"))
 def report_cmd(
     results: Annotated[Path, typer.Argument(help="HDF5 results file from 'rheosim simulate'.",
                                             metavar="RESULTS.h5", show_default=False)],
@@ -327,9 +341,9 @@ def report_cmd(
     _run(lambda progress: write_report(results, fits or [], output, mixed), quiet, "report")
 
 
-@app.command("table", cls=_Command, epilog=_examples(
+@app.command("table", cls=_Command, short_help=SHORT["table"], epilog=_examples(
     "rheosim table out/clay/shape_fit.yaml out/clay/force_fit_free.yaml \\",
-    "    out/clay/force_fit_sum.yaml out/clay/dual_fit.yaml -o out/clay/fits.csv",
+    "    out/clay/force_fit_sum.yaml -o out/clay/fits.csv",
     "rheosim table out/*/*fit*.yaml -o out/fits.json --format json"))
 def table_cmd(
     fits: Annotated[list[Path], typer.Argument(

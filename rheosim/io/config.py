@@ -1,8 +1,9 @@
 """Run configuration: YAML files validated by pydantic v2 schemas (``extra="forbid"``).
 
-A config file has the sections ``geometry``, ``material``, ``protocol``, ``solver`` and, for fits,
-``experiment`` and ``fit``. All quantities are SI (m, s, Pa, Pa·s, kg/m³). Every field's
-``description`` states its unit; the README's "Configuration reference" lists them.
+A config file has the sections ``geometry``, ``material``, ``protocol``, ``solver`` (optional:
+every key has a default) and, for fits, ``experiment`` and ``fit``. All quantities are SI (m, s,
+Pa, Pa·s, kg/m³). Every field's ``description`` states its unit; the README's "Configuration
+reference" lists them.
 
 Errors are one line naming the file, the line, the YAML path and what is expected, e.g.::
 
@@ -298,7 +299,7 @@ class RunConfig(_Strict):
     geometry: Geometry
     material: Material
     protocol: Protocol
-    solver: Solver
+    solver: Solver = Field(default_factory=Solver)  # every key has a default
     experiment: Experiment | None = None
     fit: Fit = Field(default_factory=Fit)
 

@@ -54,9 +54,10 @@ BAD = {
                                                      "'glue'"]),
     "branch field": ("{type: maxwell, E: 3.1753e4, c: 1.3291e7}", "{type: dashpot, E: 1, c: 2}",
                      ["material.branches[0]", "takes no 'E'"]),
-    "missing section": ("solver:\n  rtol: 1.0e-5       # error-controlled steps (set dt: s for "
-                        "fixed steps)\n  output_interval: 1.0  # s\n"
-                        "  mass: lumped\n", "", ["solver: missing required section"]),
+    "missing section": ("protocol:\n  plate: {width: 0.02, center: 0.03, contact: stick}\n"
+                        "  floor: fixed\n  speed: 1.0e-3      # m/s\n  push_time: 5.0     # s\n"
+                        "  hold_time: 60.0    # s\n  recovery_time: 200.0  # s\n", "",
+                        ["protocol: missing required section"]),
     "text for number": ("width: 0.06", "width: six", ["geometry.width", "a number", "'six'"]),
     # YAML's .inf/.nan are floats to pydantic: the schema must refuse them with file:line: path
     "infinite modulus": ("E: 7.2168e4", "E: .inf", ["material.branches[1].E",
@@ -67,6 +68,16 @@ BAD = {
                                  ["fit.bounds.relaxation_time[1]", "a finite number"]),
     "negative infinite speed": ("speed: 1.0e-3", "speed: -.inf", ["protocol.speed", "finite"]),
 }
+
+
+def test_solver_section_is_optional(clay_copy: Path) -> None:
+    """Issue 19: every solver key has a default, so the section may be left out."""
+    from rheosim.io.config import Solver, load_config
+
+    edited(clay_copy, "solver:\n  rtol: 1.0e-5       # error-controlled steps (set dt: s for "
+           "fixed steps)\n  output_interval: 1.0  # s\n  mass: lumped\n", "")
+    assert load_config(clay_copy).config.solver == Solver()
+    assert load_config(clay_copy, ["solver.dt=0.5"]).config.solver.dt == 0.5
 
 
 @pytest.mark.parametrize("case", sorted(BAD), ids=str)

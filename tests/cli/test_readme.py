@@ -73,7 +73,8 @@ def test_command_sequence_runs_as_written(tmp_path: Path, monkeypatch) -> None:
         for arg in args[1:]:
             if arg.endswith((".yaml", ".h5", ".csv")) and arg not in outs:
                 assert Path(arg).is_file(), f"README line {n}: {arg} is made by no earlier line"
-        r = runner.invoke(app, [*args, *(QUICK if args[0] != "report" else ["-q"])])
+        quick = QUICK if args[0] not in ("report", "export", "table") else ["-q"]
+        r = runner.invoke(app, [*args, *quick])
         assert r.exit_code == 0, (line, r.output)
         for out in outs:
             assert Path(out).exists(), (line, out)
