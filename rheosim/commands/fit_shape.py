@@ -51,14 +51,20 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
     cfg = loaded.config
     refine = 2 if cfg.fit.mesh == "continuum" else 1  # the levels / the as-given mesh check
     check_mesh_size(loaded, None, steps=False, refine=refine)
-    prep = prepare(loaded, need_markers=True)
+    if progress:
+        progress(0.05)
+    prep = prepare(loaded, need_markers=True)  # the quasi-static solves on every level
+    if progress:
+        progress(0.4)
     force, protocol = prep.force, prep.protocol
     options = ShapeOptions(poisson_bounds=cfg.fit.bounds.poisson, mesh=cfg.fit.mesh,
                            marker_tolerance=cfg.experiment.marker_tolerance)
     try:  # the paper's steps 1-2, as rheosim.fit.pipeline runs them
         shape, recovery = shape_with_correction(prep.quasi, prep.markers, force.time,
                                                 force.force, protocol, options,
-                                                fit_options(loaded, cfg.fit.layers))
+                                                fit_options(loaded, cfg.fit.layers),
+                                                (lambda f: progress(0.4 + 0.6 * f))
+                                                if progress else None)
     except MarkerOutsideError as exc:
         raise marker_error(_marker_file(loaded), exc) from None
     if progress:

@@ -51,13 +51,14 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 
 def _load_fits(paths: Sequence[Path | str]) -> list[tuple[Path, dict, dict]]:
-    from rheosim.io.fitfiles import read_fit_file
+    from rheosim.io.fitfiles import KINDS, read_fit_file
 
     fits = []
     for p in paths:
-        read_fit_file(p)  # kind, version and the typed fields: a one-line DataError
         f = load_fit_file(p)
-        _check_fit_keys(Path(p), f.fit)
+        if f.fit.get("kind") in KINDS:
+            _check_fit_keys(Path(p), f.fit)  # the keys the report reads, named first
+        read_fit_file(p)  # kind, version and the typed fields: a one-line DataError
         fits.append((Path(p), f.fit, f.material.model_dump(exclude_none=True)))
     return fits
 

@@ -18,6 +18,7 @@ covariance (``rheosim.fit.shape``) — into the Σc-constrained fit's SEs. The m
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -91,15 +92,21 @@ def shape_with_correction(
     protocol: Protocol,
     shape_options: ShapeOptions = ShapeOptions(),
     options: FitOptions = FitOptions(),
+    progress: Callable[[float], None] | None = None,
 ) -> tuple[ShapeFit, ForceFit]:
     """Steps 1-2: the shape fit and the free force fit whose recovery curve corrects Σc for the
     finite measurement time (``rheosim fit-shape``). Returns (corrected ShapeFit, free ForceFit).
 
-    The free fit carries g's SE (from γ̂) in its standard errors.
+    The free fit carries g's SE (from γ̂) in its standard errors. ``progress`` (optional)
+    receives the completed fraction after each step.
     """
     shape = fit_shape(quasi, markers, time, force, protocol, shape_options)
+    if progress is not None:
+        progress(0.6)
     free = fit_force(time, force, shape.g, protocol, options, shape=shape,
                      errors=ForceErrors(g_se=shape.g_se))
+    if progress is not None:
+        progress(0.9)
     if markers.final_time is not None:
         # The free fit's recovery curve and covariance give the first Σc and its SE.
         shape = correct_viscosity_sum(shape, free.model, protocol, recovery_fit=free)

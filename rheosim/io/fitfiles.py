@@ -178,7 +178,12 @@ def _load(path: Path) -> dict:
 
 
 def _check_version(r: _Reader) -> str:
-    version = str(r.node("rheosim_version"))
+    """The file's rheosim version: another major.minor is refused; none (a hand-written
+    file) is read as this version's."""
+    version = r.node("rheosim_version", required=False)
+    if version is None:
+        return ""
+    version = str(version)
     if version.split(".")[:2] != __version__.split(".")[:2]:
         raise DataError(f"{r.path}: fit.rheosim_version: a fit file of rheosim {version}; this "
                         f"is rheosim {__version__} (rerun the fit, or use that version)")
