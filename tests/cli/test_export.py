@@ -64,8 +64,14 @@ def test_export_round_trips_through_meshio(clay_copy: Path, tmp_path: Path):
     assert (tmp_path / "fields" / "experiment.csv").is_file()
 
 
+DUAL = ["--set", "material.branches=[{type: maxwell, E: 3.1753e4, c: 1.3291e7, alpha: 2.0e6}, "
+        "{type: maxwell, E: 7.2168e4, c: 6.9737e5}]"]
+
+
 def test_simulate_fields_equal_export(clay_copy: Path, tmp_path: Path):
-    res = _simulate(clay_copy, tmp_path, "--fields", str(tmp_path / "live"))
+    """Dual moduli: the live writer takes the switch from the protocol, export from the
+    results file's /protocol phase_switches; both give the same stresses."""
+    res = _simulate(clay_copy, tmp_path, "--fields", str(tmp_path / "live"), *DUAL)
     _check_fields(tmp_path / "live", res)
     runner.invoke(app, ["export", str(res), "-o", str(tmp_path / "again"), "-q"])
     with h5py.File(tmp_path / "live" / "fields.h5") as a, \
