@@ -105,7 +105,7 @@ def test_two_hundred_files_from_a_glob(fits: dict[str, Path], tmp_path: Path) ->
     out = tmp_path / "all.csv"
     start = time.perf_counter()
     _ok(["table", *sorted(tmp_path.glob("fit_*.yaml")), "-o", out, "-q"])
-    assert time.perf_counter() - start < 10.0  # ≈ 2 ms per file with libyaml (1 s on a quiet machine)
+    assert time.perf_counter() - start < 10.0  # ≈ 2 ms per file with libyaml: 1 s when quiet
     assert len(_rows(out)[1]) == 200
 
 
