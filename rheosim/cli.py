@@ -100,10 +100,12 @@ def _run(work: Callable[[Callable[[float], None] | None], Any], quiet: bool,
          label: str, accept_poor: bool = True) -> None:
     """Run a workflow function with a progress bar (unless quiet) and print its summary; a
     summary of status "poor" (a fit that failed its checks) exits 3 unless ``accept_poor``."""
-    from rich.console import Console
+    err = None
+    if not quiet:  # rich only when something is shown (its import is ~35 ms of every start)
+        from rich.console import Console
 
-    err = Console(stderr=True)
-    if quiet or not err.is_terminal:  # no bar in logs and pipes (make, CI)
+        err = Console(stderr=True)
+    if err is None or not err.is_terminal:  # no bar in logs and pipes (make, CI)
         summary = _guarded(lambda: work(None))
     else:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -181,11 +183,23 @@ def _output(metavar: str, text: str):
     return typer.Option("--output", "-o", metavar=metavar, help=text)
 
 
+SHORT = {  # the one-line help of each command in `rheosim --help` (whole phrases: click
+           # cuts a docstring at its first period, e.g. after "Eq.")
+    "mesh": "Build a config's triangle mesh (HDF5, optional PNG).",
+    "simulate": "Simulate a config's test with the FE model (HDF5 results).",
+    "fit-shape": "Fit Poisson's ratio and Σc to the measured shapes.",
+    "export": "Fields for ParaView (XDMF) and curves (CSV) of results.",
+    "fit-force": "Fit E_i, c_i to the plate force (analytic or FE in the loop).",
+    "report": "Write a report folder: report.md with tables, and PNGs.",
+    "table": "One row per fit file (CSV or JSON), for many fits.",
+}
+
+
 Config = Annotated[Path, typer.Argument(help="YAML config file (see the README).",
                                         metavar="CONFIG.yaml", show_default=False)]
 
 
-@app.command("mesh", cls=_Command, epilog=_examples(
+@app.command("mesh", cls=_Command, short_help=SHORT["mesh"], epilog=_examples(
     "rheosim mesh configs/clay.yaml -o out/clay/mesh.h5 --plot out/clay/mesh.png"))
 def mesh_cmd(
     config: Config,
@@ -201,9 +215,10 @@ def mesh_cmd(
     _run(lambda progress: run_mesh(config, output, plot, overrides or ()), quiet, "mesh")
 
 
-@app.command("simulate", cls=_Command, epilog=_examples(
+@app.command("simulate", cls=_Command, short_help=SHORT["simulate"], epilog=_examples(
     "rheosim simulate configs/clay.yaml -o out/clay/results.h5 --plots out/clay/plots",
-    "rheosim simulate configs/clay.yaml -o out/clay/refit.h5 --material out/clay/force_fit.yaml",
+    "rheosim simulate configs/clay.yaml -o out/clay/refit.h5 \\",
+    "    --material out/clay/force_fit_free.yaml --fields out/clay/refit_fields",
     "rheosim simulate configs/clay.yaml -o out/clay/fast.h5 --set solver.dt=0.25"))
 def simulate_cmd(
     config: Config,
@@ -213,6 +228,9 @@ def simulate_cmd(
     material: Annotated[Path | None, typer.Option(
         metavar="FIT.yaml", help="Fit file whose material: block replaces the config's material."
     )] = None,
+    fields: Annotated[Path | None, typer.Option(
+        metavar="DIR", help="Folder for the ParaView fields (XDMF + HDF5) and curve CSVs, as "
+        "'rheosim export' writes them.")] = None,
     overrides: Sets = None,
     quiet: Quiet = False,
 ) -> None:
@@ -221,11 +239,28 @@ def simulate_cmd(
     from rheosim.commands.simulate import run_simulate
 
     _run(lambda progress: run_simulate(config, output, plots, material, overrides or (),
-                                       progress), quiet, "simulating")
+                                       progress, fields), quiet, "simulating")
 
 
-@app.command("fit-shape", cls=_Command, epilog=_examples(
-    "rheosim fit-shape configs/clay.yaml -o out/clay/shape_fit.yaml"))
+@app.command("export", cls=_Command, short_help=SHORT["export"], epilog=_examples(
+    "rheosim export out/clay/results.h5 -o out/clay/fields"))
+def export_cmd(
+    results: Annotated[Path, typer.Argument(help="HDF5 results file from 'rheosim simulate'.",
+                                            metavar="RESULTS.h5", show_default=False)],
+    output: Annotated[Path, _output("DIR", "Folder to write (replaced as a whole).")],
+    quiet: Quiet = False,
+) -> None:
+    """Export a results file for ParaView and spreadsheets: fields.xdmf + fields.h5 (mesh,
+    displacement, strain, stress and each branch's stress at every output time) and
+    curves.csv (time, plate force, plate position, contact width; units in the header)."""
+    from rheosim.commands.export import run_export
+
+    _run(lambda progress: run_export(results, output), quiet, "exporting")
+
+
+@app.command("fit-shape", cls=_Command, short_help=SHORT["fit-shape"], epilog=_examples(
+    "rheosim fit-shape configs/clay.yaml -o out/clay/shape_fit.yaml",
+    "rheosim fit-shape configs/sweets.yaml -o out/sweets/shape_fit.yaml"))
 def fit_shape_cmd(
     config: Config,
     output: Annotated[Path, _output("SHAPE_FIT.yaml", "Fit file (YAML) to write.")],
@@ -245,12 +280,12 @@ def fit_shape_cmd(
          "fitting the shape", accept_poor)
 
 
-@app.command("fit-force", cls=_Command, epilog=_examples(
+@app.command("fit-force", cls=_Command, short_help=SHORT["fit-force"], epilog=_examples(
     "# Table I, first set (free), with γ from the shape fit:",
-    "rheosim fit-force configs/clay.yaml -o out/clay/force_fit.yaml \\",
+    "rheosim fit-force configs/clay.yaml -o out/clay/force_fit_free.yaml \\",
     "    --shape-fit out/clay/shape_fit.yaml --free",
     "# Table I, second set (Σc from the residual shape):",
-    "rheosim fit-force configs/clay.yaml -o out/clay/sum_fit.yaml \\",
+    "rheosim fit-force configs/clay.yaml -o out/clay/force_fit_sum.yaml \\",
     "    --shape-fit out/clay/shape_fit.yaml",
     "# Table II (dual moduli):",
     "rheosim fit-force configs/sweets.yaml -o out/sweets/dual_fit.yaml \\",
@@ -299,9 +334,9 @@ def fit_force_cmd(  # noqa: PLR0913 -- Typer: one parameter per command-line opt
          quiet, "fitting the force", accept_poor)
 
 
-@app.command("report", cls=_Command, epilog=_examples(
-    "rheosim report out/clay/results.h5 out/clay/shape_fit.yaml out/clay/force_fit.yaml \\",
-    "    -o out/clay/report"))
+@app.command("report", cls=_Command, short_help=SHORT["report"], epilog=_examples(
+    "rheosim report out/clay/results.h5 out/clay/shape_fit.yaml \\",
+    "    out/clay/force_fit_free.yaml out/clay/force_fit_sum.yaml -o out/clay/report"))
 def report_cmd(
     results: Annotated[Path, typer.Argument(help="HDF5 results file from 'rheosim simulate'.",
                                             metavar="RESULTS.h5", show_default=False)],
@@ -319,6 +354,28 @@ def report_cmd(
     from rheosim.commands.report import write_report
 
     _run(lambda progress: write_report(results, fits or [], output, mixed), quiet, "report")
+
+
+@app.command("table", cls=_Command, short_help=SHORT["table"], epilog=_examples(
+    "rheosim table out/clay/shape_fit.yaml out/clay/force_fit_free.yaml \\",
+    "    out/clay/force_fit_sum.yaml -o out/clay/fits.csv",
+    "rheosim table out/*/*fit*.yaml -o out/fits.json --format json"))
+def table_cmd(
+    fits: Annotated[list[Path], typer.Argument(
+        help="Fit files from fit-shape / fit-force (any number; a shell glob works).",
+        metavar="FIT.yaml", show_default=False)],
+    output: Annotated[Path, _output("TABLE.csv", "Table to write (CSV, or JSON).")],
+    fmt: Annotated[str, typer.Option("--format", metavar="csv|json",
+                                     help="Output format.")] = "csv",
+    quiet: Quiet = False,
+) -> None:
+    """One row per fit file: every parameter's value, standard error and 95 % interval (units
+    in the header, full precision), γ, Σc, RMSE, noise, status, route/mode, TPA figures and
+    the provenance (config, data file hashes). Files of different modes: the union of the
+    columns, blanks where a file has none."""
+    from rheosim.commands.table import run_table
+
+    _run(lambda progress: run_table(fits, output, fmt), quiet, "table")
 
 
 def main() -> None:
