@@ -1,82 +1,132 @@
-"""Texture profile analysis (TPA) of a two-cycle compression curve. Pure: arrays in, numbers out.
+"""Texture profile analysis (TPA) of a two-cycle compression curve, as Bourne and instrument
+software define it. Pure: arrays in, numbers out.
 
-Definitions (Friedman, Whitney & Szczesniak 1963, J. Food Sci. 28:390; Bourne 1978, Food
-Technol. 32(7):62; Bourne, Food Texture and Viscosity, 2nd ed., 2002, ch. 4), with the cycles
-found from the plate displacement d (m, positive down) — never from fixed times:
+Sources: Friedman, Whitney & Szczesniak 1963, J. Food Sci. 28:390 [FWS63]; Bourne 1978, Food
+Technol. 32(7):62-66, 72 [B78]; Bourne, Food Texture and Viscosity, 2nd ed., 2002, ch. 4
+[B02]; Stable Micro Systems, Exponent "TPA" macro and its help page "TPA: texture profile
+analysis" [SMS]. All areas are FORCE-TIME areas ∫F dt (N·s), as in [B78] and [SMS]: a hold at
+the bottom of a bite counts (a work ∫F dd would not).
 
-* strokes: turning points of d with hysteresis ``tolerance`` (m): downstroke 1, upstroke 1,
-  downstroke 2, upstroke 2 (holds and waits in between allowed). Anything else (one cycle,
-  three, starting upwards) raises :class:`TextureProfileError` (a DataError and a ValueError).
-* areas are works W = ∫ F |dd| in J over force-displacement segments (exact for a piecewise-
-  linear curve, including segments where F changes sign). For a constant crosshead speed v they
-  equal v times the classical force-time areas, so every area RATIO is the classical one.
-* hardness (N): peak force of the first compression (downstroke 1 and any hold at its bottom).
-* cohesiveness (-): positive-force area of compression 2 / that of compression 1, each counting
-  its downstroke AND its upstroke (Bourne 2002: A2/A1).
-* springiness (-): DISTANCE travelled by the plate during compression 2 from first contact to the
-  peak force, divided by that of compression 1 (at constant speed equal to the time ratio, the
-  Stable Micro Systems convention). First contact: where the force first rises above
-  ``trigger`` (N) in the downstroke, linearly interpolated; default 2 % of the hardness.
-* resilience (-): positive-force area of upstroke 1 / that of downstroke 1.
-* adhesiveness (J): work of the negative force after compression 1's downstroke (upstroke 1 and
-  the wait before downstroke 2; of a measured curve only the force below 3 noise SDs), REPORTED
-  AS A POSITIVE NUMBER (its magnitude; Bourne draws it as
-  a negative area).
-* gumminess (N) = hardness × cohesiveness; chewiness (N) = gumminess × springiness (springiness
-  being a ratio here, chewiness has the unit of force, as in most texture-analyser software).
+The bites are found from the plate displacement d (m, positive down), never from fixed times
+(:func:`rheosim.fit.tpa_strokes.find_strokes`: smoothing and a hysteresis from the distance
+noise). Bite k runs from its CONTACT (the force first rising above ``trigger_force`` in its
+downstroke, interpolated) to the END OF ITS UPSTROKE, holds at the bottom included; its positive
+area ends where the force falls to zero after the peak (its RELEASE, interpolated; the end of
+the upstroke if it never does).
+
+* hardness H (N): the peak force of bite 1 [B78; SMS "Hardness"].
+* fracturability (N): the first significant peak before H in bite 1 — a local maximum followed
+  by a drop of more than ``FRACTURE_NOISE`` force-noise SDs plus ``FRACTURE_FRACTION`` × H
+  before the force rises again [B78; SMS "Fracturability"]; None when there is none.
+* cohesiveness (-): A₂/A₁, Aₖ = ∫ F dt of bite k from its contact to its release [B78 "Area
+  2/Area 1"; SMS "Cohesiveness"].
+* adhesiveness (N·s): the negative force-time area after bite 1's positive area, from its
+  release to the contact of bite 2, reported as a POSITIVE number (its magnitude) [B78 "A3";
+  SMS "Adhesiveness"]; also in g·s when ``force_unit`` is "g" (the export was in grams-force).
+* resilience (-): ∫ F dt of bite 1 from its peak to its release (a hold after the peak
+  included) / ∫ F dt from its contact to its peak [SMS "Resilience"].
+* springiness (-): a DISTANCE ratio: the plate travel from bite 2's contact to its peak over that
+  of bite 1 [B78 "distance 2/distance 1"; SMS: "Springiness" as distance (or, at constant
+  speed, time) of the second compression over the first].
+* gumminess (N) = H × cohesiveness [B78]; chewiness (N) = gumminess × springiness [B78; SMS
+  with springiness as a ratio].
+
+Contact trigger: ``trigger_force`` in N (as the instrument's trigger); default
+``TRIGGER_NOISE`` × the force-noise SD σ_F (at least ``TRIGGER_FLOOR`` × the largest force, for
+a noise-free curve).
+
+Uncertainties (first order, white noise of SD σ_F on each force sample and σ_d on each distance
+sample): an area A = w·F (trapezoid weights w, :func:`~rheosim.fit.tpa_strokes.window_weights`)
+has SD σ_F ‖w‖ ≈ σ_F √(Σ Δt_k²); a ratio or product of areas and samples has SD σ_F ‖∇‖ with
+its gradient in the force samples (areas that share samples correlated correctly); springiness's
+distances each carry √2 σ_d and the contact's force trigger σ_F / (dF/dd); chewiness adds
+gumminess's and springiness's in quadrature. The crossings (contact, release) and the peak
+sample are taken as fixed: exact when the force changes by more than a few σ_F per sample
+there. A figure smaller than ``ZERO_SDS`` of its SD is reported as 0 within noise (its SD kept;
+listed in ``within_noise``).
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from rheosim.errors import DataError
-from rheosim.fit.stats import noise_level
+from rheosim.fit.tpa_strokes import (
+    TextureProfileError,
+    crossing,
+    distance_noise,
+    find_strokes,
+    interp_at,
+    window_weights,
+)
 
-#: Default hysteresis of the stroke detection: this fraction of the displacement range, or
-#: NOISE_FACTOR × the displacement's noise SD (a measured distance), whichever is larger.
-TOLERANCE_FRACTION = 1e-3
-NOISE_FACTOR = 6.0
-#: ... at most this fraction of the range (a curve sampled only at its kinks has second
-#: differences that are all signal).
-NOISE_CAP = 0.05
-#: Adhesion is force below this many force-noise SDs (``force_noise``).
-ADHESION_NOISE = 3.0
-#: Default contact trigger, as a fraction of the hardness.
-TRIGGER_FRACTION = 0.02
+__all__ = ["TextureProfile", "TextureProfileError", "texture_profile", "fracture_peak"]
 
+#: Default contact trigger: this many force-noise SDs (at least TRIGGER_FLOOR × the peak).
+TRIGGER_NOISE = 5.0
+TRIGGER_FLOOR = 1e-6
+#: A fracture: a drop of more than FRACTURE_NOISE σ_F + FRACTURE_FRACTION × hardness.
+FRACTURE_NOISE = 3.0
+FRACTURE_FRACTION = 0.01
+#: A figure below this many SDs is 0 within noise.
+ZERO_SDS = 2.0
+#: grams-force per newton (a force_unit of "g")
+GRAMS_PER_NEWTON = 1.0 / 9.80665e-3
 
-class TextureProfileError(DataError, ValueError):
-    """A compression curve that is not a two-cycle TPA test (or bad arrays)."""
+UNITS = {"hardness": "N", "fracturability": "N", "cohesiveness": "-", "springiness": "-",
+         "resilience": "-", "adhesiveness": "N·s", "gumminess": "N", "chewiness": "N",
+         "area1": "N·s", "area2": "N·s", "contact_distance1": "m", "contact_distance2": "m"}
+FIGURES = ("hardness", "fracturability", "cohesiveness", "springiness", "resilience",
+           "adhesiveness", "gumminess", "chewiness")
 
 
 @dataclass(frozen=True)
 class TextureProfile:
-    """TPA figures (see the module doc for definitions and units) and the stroke boundaries
-    (sample indices: start, bottom 1, top 1, bottom 2, end)."""
+    """TPA figures (definitions and units in the module doc), their standard errors
+    (``se[name]``, same unit), the bites' areas and travels, and the stroke boundaries (sample
+    indices: start, bottom 1, top 1, bottom 2, end).
+
+    ``fracturability`` and its time are None when bite 1 has no fracture peak.
+    ``within_noise``: the figures set to 0 because they were below ``ZERO_SDS`` SDs.
+    """
 
     hardness: float
+    fracturability: float | None
     cohesiveness: float
     springiness: float
     resilience: float
     adhesiveness: float
     gumminess: float
     chewiness: float
-    area_down1: float
-    area_up1: float
-    area_down2: float
-    area_up2: float
+    area1: float
+    area2: float
     contact_distance1: float
     contact_distance2: float
     strokes: tuple[int, ...]
+    se: dict[str, float] = field(default_factory=dict)
+    within_noise: tuple[str, ...] = ()
+    trigger_force: float = 0.0
+    force_noise: float = 0.0
+    distance_noise: float = 0.0
+    fracture_time: float | None = None
+    force_unit: str = "N"
+
+    @property
+    def adhesiveness_g_s(self) -> float:
+        """Adhesiveness in g·s (grams-force × s)."""
+        return self.adhesiveness * GRAMS_PER_NEWTON
 
     def to_dict(self) -> dict:
-        out = asdict(self)
+        """Plain values, SEs and units (YAML/JSON-ready)."""
+        out = {name: getattr(self, name) for name in (*UNITS, "trigger_force", "force_noise",
+                                                      "distance_noise", "fracture_time")}
         out["strokes"] = list(self.strokes)
-        out["units"] = {"hardness": "N", "gumminess": "N", "chewiness": "N", "adhesiveness": "J",
-                        "area_*": "J", "contact_distance*": "m", "springiness": "distance ratio"}
+        out["se"] = dict(self.se)
+        out["within_noise"] = list(self.within_noise)
+        out["units"] = dict(UNITS)
+        if self.force_unit == "g":
+            out["adhesiveness_g_s"] = self.adhesiveness_g_s
         return out
 
 
@@ -92,121 +142,142 @@ def _check(time, displacement, force):
     return t, d, f
 
 
-def turning_points(displacement, tolerance: float) -> list[int]:
-    """Indices of the displacement's turning points (hysteresis ``tolerance`` in m): each is the
-    LAST sample of its extreme (so a hold at a bottom or top belongs to the stroke before)."""
-    d = np.asarray(displacement, dtype=float)
-    points, direction, ext = [], 0, 0  # direction +1: moving down (d increasing), −1: up
-    for k in range(1, d.size):
-        if direction == 0:
-            if d[k] < d[0] - tolerance:
-                raise TextureProfileError("the plate first moves up: a TPA curve starts with a "
-                                          "downstroke (displacement positive down)")
-            if d[k] > d[0] + tolerance:
-                direction, ext = 1, k
-        elif direction * (d[k] - d[ext]) >= 0.0:   # on (or level with) the current extreme
-            ext = k
-        elif abs(d[k] - d[ext]) > tolerance:       # reversed beyond the hysteresis
-            points.append(ext)
-            direction, ext = -direction, k
-    return points + ([ext] if direction != 0 else [])
+def fracture_peak(f: np.ndarray, lo: int, peak: int, drop: float) -> int | None:
+    """Index of the first local maximum in samples lo..peak after which the force drops by
+    more than ``drop`` (N) before it rises above that maximum again; None if there is none."""
+    top, k_top = -np.inf, None
+    for k in range(lo, peak + 1):
+        if f[k] > top:
+            top, k_top = f[k], k
+        elif top - f[k] > drop and k_top is not None and k_top < peak:
+            return k_top
+    return None
 
 
-def _areas(d: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-segment positive- and negative-force works ∫ F⁺|dd|, ∫ F⁻|dd| (J, both >= 0),
-    exact for F linear in d on each segment."""
-    h = np.abs(np.diff(d))
-    a, b = f[:-1], f[1:]
-    pos = np.where((a >= 0) & (b >= 0), 0.5 * (a + b), 0.0)
-    neg = np.where((a <= 0) & (b <= 0), -0.5 * (a + b), 0.0)
-    cross = a * b < 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        span = np.abs(a) + np.abs(b)
-        p = np.maximum(a, b)
-        pos = np.where(cross, 0.5 * p**2 / span, pos)
-        neg = np.where(cross, 0.5 * np.minimum(a, b) ** 2 / span, neg)
-    return pos * h, neg * h
+@dataclass(frozen=True)
+class _Bite:
+    """One bite's contact, peak and release (times s, peak index) and its area weights."""
+
+    contact: float
+    peak: int
+    release: float
+    rising: np.ndarray   # weights contact → peak
+    falling: np.ndarray  # weights peak → release
 
 
-def _contact_distance(d, f, lo: int, peak: int, trigger: float) -> float:
-    """Distance (m) from the first rise of F above ``trigger`` in samples lo..peak (linearly
-    interpolated) to the peak; 0 if the force never rises above it."""
-    above = np.flatnonzero(f[lo : peak + 1] > trigger)
-    if above.size == 0:
-        return 0.0
-    k = lo + int(above[0])
-    if k == lo:
-        d_c = d[k]
-    else:
-        w = (trigger - f[k - 1]) / (f[k] - f[k - 1])
-        d_c = d[k - 1] + w * (d[k] - d[k - 1])
-    return float(d[peak] - d_c)
+def _bite(t, f, lo: int, hi: int, trigger: float) -> _Bite:
+    """The bite in samples lo..hi (its downstroke starts at lo, its upstroke ends at hi)."""
+    contact = crossing(t, f, trigger, lo, hi, rising=True)
+    if contact is None:
+        raise TextureProfileError(f"the force never rises above the trigger {trigger:.4g} N in "
+                                  f"the bite from t = {t[lo]:.4g} s to {t[hi]:.4g} s")
+    k0 = int(np.searchsorted(t, contact))
+    peak = k0 + int(np.argmax(f[k0 : hi + 1]))
+    release = crossing(t, f, 0.0, peak, hi, rising=False)
+    release = float(t[hi]) if release is None else release
+    return _Bite(contact, peak, release, window_weights(t, contact, float(t[peak])),
+                 window_weights(t, float(t[peak]), release))
 
 
-def _adhesion(d: np.ndarray, f: np.ndarray, neg: np.ndarray, force_noise: float) -> np.ndarray:
-    """Per-segment negative-force work counted as adhesion: all of it for a noise-free curve;
-    for a measured one, the force where it lies below −ADHESION_NOISE × the noise SD."""
-    if force_noise <= 0.0:
-        return neg
-    return _areas(d, np.where(f < -ADHESION_NOISE * force_noise, f, 0.0))[1]
+def _ratio(num: np.ndarray, den: np.ndarray, f: np.ndarray) -> tuple[float, np.ndarray]:
+    """(N/D, its gradient in the force samples) for areas N = num·f, D = den·f."""
+    n, d = float(num @ f), float(den @ f)
+    r = n / d
+    return r, (num - r * den) / d
 
 
-def texture_profile(time, displacement, force, trigger: float | None = None,
-                    tolerance: float | None = None, force_noise: float = 0.0) -> TextureProfile:
-    """TPA figures of a two-cycle compression curve (definitions in the module doc).
+def _travel_sd(t, d, f, contact: float, sigma_f: float, sigma_d: float) -> float:
+    """SD of a contact-to-peak travel: √2 σ_d and the trigger's σ_F / (dF/dd) at the contact
+    (the slope of the segment the contact lies on)."""
+    if sigma_f == 0.0:
+        return float(np.sqrt(2.0) * sigma_d)
+    k = int(np.clip(np.searchsorted(t, contact, side="right") - 1, 0, t.size - 2))
+    dd = d[k + 1] - d[k]
+    slope = abs((f[k + 1] - f[k]) / dd) if dd != 0 else np.inf
+    return float(np.sqrt(2 * sigma_d**2 + (sigma_f / slope) ** 2)) if slope > 0 else np.inf
+
+
+def texture_profile(time, displacement, force, trigger_force: float | None = None,
+                    tolerance: float | None = None, force_noise: float = 0.0,
+                    distance_noise_sd: float | None = None,
+                    force_unit: str = "N") -> TextureProfile:
+    """TPA figures of a two-cycle compression curve (definitions, sources and the propagation
+    of the noise in the module doc).
 
     Parameters
     ----------
     time : (N,) s, strictly increasing. displacement : (N,) plate displacement in m, positive
         down. force : (N,) plate force in N, positive in compression (negative = adhesion).
-    trigger : contact force in N for springiness (default ``TRIGGER_FRACTION`` × hardness).
-    force_noise : the force's noise SD in N (a measured curve): adhesiveness then counts the
-        force only where it lies below −``ADHESION_NOISE`` × it, so that sensor noise about zero
-        after the body has let go of the plate is not taken for adhesion (0: every negative
-        force counts).
-    tolerance : hysteresis of the stroke detection in m (default ``TOLERANCE_FRACTION`` × the
-        displacement range or ``NOISE_FACTOR`` × its robust noise SD, the larger: a measured
-        distance's noise must not make strokes).
+    trigger_force : contact trigger in N (default ``TRIGGER_NOISE`` × ``force_noise``).
+    tolerance : hysteresis of the stroke detection in m (default from the distance noise,
+        :func:`rheosim.fit.tpa_strokes.find_strokes`).
+    force_noise : the force's noise SD σ_F in N (0: a noise-free curve, no SEs).
+    distance_noise_sd : the distance's noise SD σ_d in m (default: estimated from the curve).
+    force_unit : the unit of the export ("N" or "g"): "g" adds adhesiveness in g·s.
 
     Returns
     -------
     TextureProfile. TextureProfileError if the curve is not exactly two compression cycles.
     """
     t, d, f = _check(time, displacement, force)
-    span = float(np.ptp(d))
-    if span <= 0.0:
+    if np.ptp(d) <= 0.0:
         raise TextureProfileError("the plate never moves: not a TPA curve")
-    if tolerance is None:
-        noise = min(NOISE_FACTOR * noise_level(d, order=2), NOISE_CAP * span)
-        tol = max(TOLERANCE_FRACTION * span, noise)
-    else:
-        tol = float(tolerance)
-    tp = turning_points(d, tol)
-    # down to tp[0], up to tp[1], down to tp[2], up to tp[3]
-    if len(tp) != 4:
+    sigma_d = distance_noise(d) if distance_noise_sd is None else float(distance_noise_sd)
+    tp, _ = find_strokes(d, tolerance, sigma_d)
+    if len(tp) != 4:  # down to tp[0], up to tp[1], down to tp[2], up to tp[3]
         raise TextureProfileError(f"a TPA curve has exactly two compression cycles (down, up, "
                                   f"down, up), found {len(tp)} strokes in the displacement")
     b1, t1, b2, end = tp
-    pos, neg = _areas(d, f)
-    down1, up1 = pos[:b1].sum(), pos[b1:t1].sum()
-    # the second downstroke starts at the last sample of top 1 (t1); waits add no work
-    down2, up2 = pos[t1:b2].sum(), pos[b2:end].sum()
-    hardness = float(np.max(f[: b1 + 1]))
-    if hardness <= 0.0:
+    sigma_f = float(force_noise)
+    if np.max(f[: t1 + 1]) <= 0.0:
         raise TextureProfileError("the first compression has no positive force")
-    trig = TRIGGER_FRACTION * hardness if trigger is None else float(trigger)
-    peak1 = int(np.argmax(f[: b1 + 1]))
-    peak2 = t1 + int(np.argmax(f[t1 : b2 + 1]))
-    dist1 = _contact_distance(d, f, 0, peak1, trig)
-    dist2 = _contact_distance(d, f, t1, peak2, trig)
-    cohesiveness = float((down2 + up2) / (down1 + up1))
-    springiness = dist2 / dist1 if dist1 > 0 else float("nan")
-    gumminess = hardness * cohesiveness
+    trigger = (max(TRIGGER_NOISE * sigma_f, TRIGGER_FLOOR * float(np.max(f)))
+               if trigger_force is None else float(trigger_force))
+    one, two = _bite(t, f, 0, t1, trigger), _bite(t, f, t1, end, trigger)
+    return _figures(t, d, f, (one, two), (sigma_f, sigma_d, trigger, force_unit),
+                    (0, b1, t1, b2, end))
+
+
+def _figures(t, d, f, bites: tuple[_Bite, _Bite], noise: tuple, strokes) -> TextureProfile:
+    """Every figure with its SE from the two bites (noise: σ_F, σ_d, trigger, force unit)."""
+    one, two = bites
+    sigma_f, sigma_d, trigger, unit = noise
+    a1, a2 = one.rising + one.falling, two.rising + two.falling
+    hard_w = np.zeros(f.size)
+    hard_w[one.peak] = 1.0
+    hardness = float(f[one.peak])
+    coh, g_coh = _ratio(a2, a1, f)
+    res, g_res = _ratio(one.falling, one.rising, f)
+    adh_w = -window_weights(t, one.release, two.contact)
+    adhesive = float(adh_w @ f)
+    gum = hardness * coh
+    g_gum = coh * hard_w + hardness * g_coh
+    dist = [interp_at(t, d, float(t[b.peak])) - interp_at(t, d, b.contact) for b in bites]
+    spring = dist[1] / dist[0] if dist[0] > 0 else float("nan")
+    sd_dist = [_travel_sd(t, d, f, b.contact, sigma_f, sigma_d) for b in bites]
+    se_spring = (abs(spring) * float(np.hypot(sd_dist[0] / dist[0], sd_dist[1] / dist[1]))
+                 if dist[0] > 0 and dist[1] != 0 else float("nan"))
+    se = {"hardness": sigma_f, "cohesiveness": sigma_f * float(np.linalg.norm(g_coh)),
+          "resilience": sigma_f * float(np.linalg.norm(g_res)),
+          "adhesiveness": sigma_f * float(np.linalg.norm(adh_w)),
+          "gumminess": sigma_f * float(np.linalg.norm(g_gum)), "springiness": se_spring,
+          "area1": sigma_f * float(np.linalg.norm(a1)),
+          "area2": sigma_f * float(np.linalg.norm(a2)),
+          "contact_distance1": sd_dist[0], "contact_distance2": sd_dist[1]}
+    se["chewiness"] = float(np.hypot(spring * se["gumminess"], gum * se_spring))
+    k0 = int(np.searchsorted(t, one.contact))
+    k_frac = fracture_peak(f, k0, one.peak,
+                          FRACTURE_NOISE * sigma_f + FRACTURE_FRACTION * hardness)
+    if k_frac is not None:
+        se["fracturability"] = sigma_f
+    values = {"adhesiveness": adhesive}
+    zero = tuple(k for k, v in values.items() if sigma_f > 0 and abs(v) < ZERO_SDS * se[k])
     return TextureProfile(
-        hardness=hardness, cohesiveness=cohesiveness, springiness=float(springiness),
-        resilience=float(up1 / down1),
-        adhesiveness=float(_adhesion(d, f, neg, force_noise)[b1:t1].sum()),
-        gumminess=float(gumminess), chewiness=float(gumminess * springiness),
-        area_down1=float(down1), area_up1=float(up1), area_down2=float(down2),
-        area_up2=float(up2), contact_distance1=dist1, contact_distance2=dist2,
-        strokes=(0, b1, t1, b2, end))
+        hardness=hardness, fracturability=None if k_frac is None else float(f[k_frac]),
+        cohesiveness=coh, springiness=float(spring), resilience=res,
+        adhesiveness=0.0 if "adhesiveness" in zero else adhesive, gumminess=float(gum),
+        chewiness=float(gum * spring), area1=float(a1 @ f), area2=float(a2 @ f),
+        contact_distance1=float(dist[0]), contact_distance2=float(dist[1]),
+        strokes=tuple(int(k) for k in strokes), se=se, within_noise=zero,
+        trigger_force=float(trigger), force_noise=sigma_f, distance_noise=sigma_d,
+        fracture_time=None if k_frac is None else float(t[k_frac]), force_unit=unit)

@@ -1,12 +1,21 @@
-"""TPA figures against hand-computed values of a piecewise-linear two-cycle curve.
+"""TPA figures against hand-computed force-time areas of piecewise-linear two-bite curves.
 
-Plate at 1 mm/s. Cycle 1: contact at d = 2 mm, force linear to 40 N at 10 mm; upstroke to 0 N at
-6 mm, adhesion down to −4 N at 4 mm and back to 0 N at 0 mm; wait 5 s at the top. Cycle 2:
-contact at 4 mm, linear to 30 N at 10 mm, back to 0 N at 6 mm. Works (J = N·m), triangles:
-down1 ½·40·0.008 = 0.16, up1 ½·40·0.004 = 0.08, adhesion ½·4·0.006 = 0.012,
-down2 ½·30·0.006 = 0.09, up2 ½·30·0.004 = 0.06. Hence cohesiveness 0.15/0.24 = 0.625,
-resilience 0.5, springiness (contact at the zero-force knot, trigger 0) 6/8 = 0.75, gumminess
-25 N, chewiness 18.75 N. Linear sampling makes every area exact, so tolerances are rounding.
+Plate at 1 mm/s. Bite 1: contact at t = 2 s (d = 2 mm), force linear to 40 N at t = 10 s
+(d = 10 mm); HOLD at the bottom for 2 s, the force relaxing to 20 N; upstroke to 0 N at t = 16 s
+(d = 6 mm), adhesion down to −4 N at 18 s and back to 0 N at 22 s (d = 0); wait 5 s at the top.
+Bite 2: contact at t = 31 s (d = 4 mm), linear to 30 N at 37 s (d = 10 mm), hold 2 s relaxing to
+15 N, back to 0 N at 43 s (d = 6 mm), up to d = 0 at 49 s.
+
+Force-time areas (N·s), triangles and trapezoids:
+  bite 1: contact → peak ½·40·8 = 160; peak → release (40+20)/2·2 + ½·20·4 = 60 + 40 = 100;
+          A₁ = 260.
+  bite 2: ½·30·6 + (30+15)/2·2 + ½·15·4 = 90 + 45 + 30 = 165 = A₂.
+  adhesion: ½·4·2 + ½·4·4 = 12.
+Hence cohesiveness 165/260, resilience 100/160 = 0.625, springiness (distances contact → peak,
+trigger 0) 6/8 = 0.75, hardness 40 N, gumminess 40·165/260 N, chewiness × 0.75. Linear sampling
+makes every area exact (the trapezoid rule on a piecewise-linear curve), so tolerances are
+rounding. The work-based figures of before (∫F|dd|) would miss the holds: cohesiveness 0.625
+from works instead of 0.635 here.
 """
 
 import numpy as np
@@ -14,11 +23,12 @@ import pytest
 
 from rheosim.errors import DataError
 from rheosim.fit.texture_profile import TextureProfileError, texture_profile
+from rheosim.fit.tpa_strokes import find_strokes, window_weights
 
 KNOTS = np.array([
     # t (s), d (mm), F (N)
-    [0, 0, 0], [2, 2, 0], [10, 10, 40], [14, 6, 0], [16, 4, -4], [20, 0, 0], [25, 0, 0],
-    [29, 4, 0], [35, 10, 30], [39, 6, 0], [45, 0, 0],
+    [0, 0, 0], [2, 2, 0], [10, 10, 40], [12, 10, 20], [16, 6, 0], [18, 4, -4], [22, 0, 0],
+    [27, 0, 0], [31, 4, 0], [37, 10, 30], [39, 10, 15], [43, 6, 0], [49, 0, 0],
 ], dtype=float)
 
 
@@ -31,53 +41,86 @@ def _curve(knots=KNOTS, per=10):
     return t, d, f
 
 
-def test_hand_computed_figures():
-    tpa = texture_profile(*_curve(), trigger=0.0)
+def test_hand_computed_force_time_areas_with_holds():
+    tpa = texture_profile(*_curve(), trigger_force=0.0)
     assert tpa.hardness == pytest.approx(40.0, rel=1e-12)
-    assert (tpa.area_down1, tpa.area_up1, tpa.area_down2, tpa.area_up2) == pytest.approx(
-        (0.16, 0.08, 0.09, 0.06), rel=1e-12)
-    assert tpa.adhesiveness == pytest.approx(0.012, rel=1e-12)
-    assert tpa.cohesiveness == pytest.approx(0.625, rel=1e-12)
-    assert tpa.resilience == pytest.approx(0.5, rel=1e-12)
+    assert (tpa.area1, tpa.area2) == pytest.approx((260.0, 165.0), rel=1e-12)
+    assert tpa.cohesiveness == pytest.approx(165 / 260, rel=1e-12)
+    assert tpa.resilience == pytest.approx(0.625, rel=1e-12)
+    assert tpa.adhesiveness == pytest.approx(12.0, rel=1e-12)
     assert tpa.springiness == pytest.approx(0.75, rel=1e-12)
-    assert tpa.gumminess == pytest.approx(25.0, rel=1e-12)
-    assert tpa.chewiness == pytest.approx(18.75, rel=1e-12)
-    assert tpa.to_dict()["units"]["adhesiveness"] == "J"
+    assert tpa.gumminess == pytest.approx(40 * 165 / 260, rel=1e-12)
+    assert tpa.chewiness == pytest.approx(0.75 * 40 * 165 / 260, rel=1e-12)
+    assert tpa.fracturability is None
+    assert tpa.to_dict()["units"]["adhesiveness"] == "N·s"
+    assert all(v == 0 for k, v in tpa.se.items() if not k.startswith("contact")), tpa.se
 
 
-def test_default_trigger_interpolates_first_contact():
-    """Trigger 2 % of the hardness = 0.8 N: contact 1 at 2 + 8·0.8/40 = 2.16 mm, contact 2 at
-    4 + 6·0.8/30 = 4.16 mm, so springiness = 5.84/7.84."""
-    tpa = texture_profile(*_curve())
-    assert tpa.contact_distance1 == pytest.approx(7.84e-3, rel=1e-12)
-    assert tpa.springiness == pytest.approx(5.84 / 7.84, rel=1e-12)
+def test_grams_force_export_adds_g_s():
+    tpa = texture_profile(*_curve(), trigger_force=0.0, force_unit="g")
+    assert tpa.to_dict()["adhesiveness_g_s"] == pytest.approx(12.0 / 9.80665e-3, rel=1e-12)
 
 
 def test_sign_change_inside_a_segment_is_exact():
-    """Coarse sampling: upstroke 1 one segment from (10 mm, 40 N) to (4 mm, −20 N): zero at
-    6 mm, positive work ½·40·0.004 = 0.08 J, negative ½·20·0.002 + ½·20·0.004 = 0.06 J."""
+    """Coarse sampling: upstroke 1 one segment from (t 10 s, 40 N) to (16 s, −20 N): zero at
+    t = 14 s: positive area ½·40·4 = 80 N·s after the peak, negative ½·20·2 + ½·20·4 = 60."""
     knots = np.array([[0, 0, 0], [2, 2, 0], [10, 10, 40], [16, 4, -20], [20, 0, 0], [25, 0, 0],
                       [29, 4, 0], [35, 10, 30], [39, 6, 0], [45, 0, 0]], dtype=float)
-    tpa = texture_profile(*_curve(knots, per=1), trigger=0.0)
-    assert tpa.area_up1 == pytest.approx(0.08, rel=1e-12)
-    assert tpa.adhesiveness == pytest.approx(0.06, rel=1e-12)
+    tpa = texture_profile(*_curve(knots, per=1), trigger_force=0.0)
+    assert tpa.area1 == pytest.approx(160 + 80, rel=1e-12)
+    assert tpa.resilience == pytest.approx(0.5, rel=1e-12)
+    assert tpa.adhesiveness == pytest.approx(60.0, rel=1e-12)
 
 
-def test_strokes_found_from_the_displacement_despite_noise():
-    t, d, f = _curve()
-    d = d + 1e-6 * np.random.default_rng(0).standard_normal(d.size)  # 1 µm, tolerance 10 µm
-    tpa = texture_profile(t, d, f, trigger=0.0)
-    exact = texture_profile(*_curve(), trigger=0.0)
-    # The top turning point may fall anywhere in the 5 s wait (samples 50..60, where the noisy
-    # displacement is lowest); the wait carries no work, so the figures do not move.
-    assert tpa.strokes[:2] + tpa.strokes[3:] == exact.strokes[:2] + exact.strokes[3:]
-    assert 50 <= tpa.strokes[2] <= 60
-    assert tpa.cohesiveness == pytest.approx(0.625, rel=1e-3)
+def test_window_weights_integrate_partial_segments_exactly():
+    t = np.array([0.0, 1.0, 3.0, 4.0])
+    f = np.array([0.0, 2.0, 6.0, 4.0])  # linear pieces
+    # ∫ from 0.5 to 3.5: [0.5,1]: (1+2)/2·0.5 = 0.75; [1,3]: 8; [3,3.5]: (6+5)/2·0.5 = 2.75
+    assert window_weights(t, 0.5, 3.5) @ f == pytest.approx(11.5, rel=1e-14)
+
+
+def test_default_trigger_follows_the_force_noise():
+    """Trigger 5 σ_F = 1 N: contact 1 at d = 2 + 8·1/40 = 2.2 mm, contact 2 at 4 + 6/30 = 4.2 mm
+    (springiness 5.8/7.8); the area then starts at the trigger: 160 − ½·1·0.2 s."""
+    tpa = texture_profile(*_curve(), force_noise=0.2)
+    assert tpa.trigger_force == pytest.approx(1.0)
+    assert tpa.contact_distance1 == pytest.approx(7.8e-3, rel=1e-12)
+    assert tpa.springiness == pytest.approx(5.8 / 7.8, rel=1e-12)
+
+
+def test_distance_noise_in_the_wait_still_two_bites():
+    """A measured curve whose distance is noisy only in the wait (20 µm at 50 Hz, a wobbling
+    crosshead at rest): the noise estimate comes from the non-zero second differences, so the
+    hysteresis follows it and two bites are found (before: 'found 6 strokes')."""
+    t, d, f = _curve(per=100)
+    wait = (t > 22) & (t < 27)
+    d = d + np.where(wait, 20e-6 * np.random.default_rng(1).standard_normal(d.size), 0.0)
+    tpa = texture_profile(t, d, f, trigger_force=0.0)
+    assert len(tpa.strokes) == 5
+    assert tpa.cohesiveness == pytest.approx(165 / 260, rel=1e-9)
+    assert tpa.distance_noise == pytest.approx(20e-6, rel=0.3)
+
+
+def test_short_spikes_are_merged_not_strokes():
+    t, d, f = _curve(per=50)
+    d = d.copy()
+    d[700:702] += 5e-4  # a two-sample glitch of 0.5 mm in the wait
+    points, _ = find_strokes(d, noise=0.0)
+    assert len(points) == 4
+
+
+def test_fracture_peak_found_before_the_maximum():
+    """Bite 1 rises to 25 N at t = 6 s, drops to 18 N at 7 s (a fracture), then rises to 40 N."""
+    knots = np.insert(KNOTS, 2, [[6, 6, 25], [7, 7, 18]], axis=0)
+    tpa = texture_profile(*_curve(knots), trigger_force=0.0)
+    assert tpa.fracturability == pytest.approx(25.0)
+    assert tpa.fracture_time == pytest.approx(6.0)
+    assert tpa.hardness == pytest.approx(40.0)
 
 
 @pytest.mark.parametrize("knots,match", [
-    (KNOTS[:6], "two compression cycles"),                                  # one cycle
-    (np.vstack([KNOTS, KNOTS[1:] + [45, 0, 0]]), "two compression cycles"),  # four cycles
+    (KNOTS[:8], "two compression cycles"),                                  # one cycle
+    (np.vstack([KNOTS, KNOTS[1:] + [49, 0, 0]]), "two compression cycles"),  # four cycles
     (np.array([[0, 0, 0], [1, -1, 0], [2, 0, 0], [3, 1, 1], [4, 0, 0]], float), "first moves up"),
 ])
 def test_not_two_cycles_is_a_clear_error(knots, match):
@@ -86,20 +129,29 @@ def test_not_two_cycles_is_a_clear_error(knots, match):
     assert isinstance(info.value, ValueError) and isinstance(info.value, DataError)
 
 
-def test_measured_noise_neither_makes_strokes_nor_adhesion():
-    """A measured curve: 2 µm distance noise at 50 Hz (waits included) and 0.5 % force noise.
-    The stroke hysteresis follows the distance noise (6 σ̂ from second differences), and with
-    ``force_noise`` the noise about zero after lift-off is not counted as adhesion (without it,
-    its negative half would be: ~σ/√(2π) times the upstroke's travel)."""
-    t, d, f = _curve(per=250)
-    rng = np.random.default_rng(3)
-    sigma_f = 0.005 * 40.0
-    d_noisy = d + 2e-6 * rng.standard_normal(d.size)
-    f_noisy = f + sigma_f * rng.standard_normal(f.size)
-    exact = texture_profile(t, d, f, trigger=0.0)
-    naive = texture_profile(t, d_noisy, f_noisy, trigger=2.0)
-    clean = texture_profile(t, d_noisy, f_noisy, trigger=2.0, force_noise=sigma_f)
-    assert clean.cohesiveness == pytest.approx(exact.cohesiveness, rel=0.01)
-    assert clean.resilience == pytest.approx(exact.resilience, rel=0.01)
-    assert clean.adhesiveness == pytest.approx(exact.adhesiveness, rel=0.05)
-    assert naive.adhesiveness > clean.adhesiveness
+def test_noise_alone_is_zero_adhesiveness_within_noise():
+    knots = KNOTS.copy()
+    knots[5, 2] = 0.0  # no adhesion
+    t, d, f = _curve(knots, per=100)
+    sigma = 0.05
+    f = f + sigma * np.random.default_rng(4).standard_normal(f.size)
+    tpa = texture_profile(t, d, f, force_noise=sigma)
+    assert tpa.adhesiveness == 0.0 and "adhesiveness" in tpa.within_noise
+    assert tpa.se["adhesiveness"] > 0
+
+
+def test_standard_errors_match_monte_carlo():
+    """300 draws of white force noise (σ_F = 0.05 N) on the curve with holds: the reported SE of
+    each figure within 20 % of the SD over the draws (the trigger fixed, as an instrument's)."""
+    t, d, f = _curve(per=60)
+    rng = np.random.default_rng(7)
+    sigma = 0.05
+    names = ("cohesiveness", "resilience", "adhesiveness", "gumminess", "area1", "area2")
+    draws = []
+    for _ in range(300):
+        tpa = texture_profile(t, d, f + sigma * rng.standard_normal(f.size), trigger_force=1.0,
+                              force_noise=sigma, distance_noise_sd=0.0)
+        draws.append([getattr(tpa, k) for k in names])
+    empirical = np.std(np.array(draws), axis=0, ddof=1)
+    reported = np.array([tpa.se[k] for k in names])
+    assert reported == pytest.approx(empirical, rel=0.2), dict(zip(names, empirical, strict=True))

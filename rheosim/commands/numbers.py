@@ -1,0 +1,145 @@
+"""The one number format of summaries and reports (pure functions: floats in, text out).
+
+Rules (Guide to the expression of uncertainty in measurement, JCGM 100:2008 §7.2.2; the
+convention of the CODATA tables):
+
+* a value with a standard error (SE): the SE rounded to TWO significant digits and the value
+  rounded to the same decimal place, written ``(1.399 ± 0.030)×10⁷`` — the ± form, everywhere;
+* one power of ten per value, chosen from the larger of |value| and SE; none between 10⁻² and
+  10⁴ (``0.634 ± 0.012``, ``40.1 ± 1.2``); a table may pass one ``exponent`` for a whole column;
+* a value without an SE: ``DIGITS`` significant digits in the same notation;
+* a zero SE (a fixed or exact value): the value alone, ``DIGITS`` significant digits;
+* |value| below ``resolution`` (e.g. rounding noise of a length, ``9.5e-18 m``): ``0``;
+* None, NaN: ``–``.
+* :func:`quantity` picks an SI prefix (m → mm, µm; s → ms; …) for a row with its own unit,
+  the same way in the command summaries and in the report, so both show the same units.
+"""
+
+from __future__ import annotations
+
+import math
+
+#: Significant digits of a value that has no standard error.
+DIGITS = 4
+#: Without an explicit exponent, plain decimals for 10**PLAIN_MIN <= |x| < 10**PLAIN_MAX.
+PLAIN_MIN, PLAIN_MAX = -2, 4
+DASH = "–"
+_SUP = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+#: SI prefixes by power of ten (engineering steps)
+PREFIXES = {-9: "n", -6: "µ", -3: "m", 0: "", 3: "k", 6: "M", 9: "G"}
+#: units that take an SI prefix in :func:`quantity` (others are shown with a power of ten)
+PREFIXABLE = ("m", "s", "N", "Pa", "J")
+
+
+def _finite(x) -> bool:
+    return x is not None and math.isfinite(float(x))
+
+
+def _order(x: float) -> int:
+    """floor(log10 |x|) (0 for x = 0)."""
+    return 0 if x == 0 else math.floor(math.log10(abs(x)))
+
+
+def power(x: float) -> int:
+    """The power of ten used to write |x| (0 in the plain range)."""
+    k = _order(x)
+    return 0 if PLAIN_MIN <= k < PLAIN_MAX else k
+
+
+def common_exponent(values) -> int:
+    """One power of ten for a table column: that of its largest finite |value| (0 if none)."""
+    finite = [abs(float(v)) for v in values if _finite(v)]
+    return power(max(finite)) if finite else 0
+
+
+def _times(exp: int) -> str:
+    return "" if exp == 0 else f"×10{str(exp).translate(_SUP)}"
+
+
+def _fixed(x: float, decimals: int) -> str:
+    text = f"{x:.{max(decimals, 0)}f}"
+    if float(text) == 0.0:
+        text = text.lstrip("-")  # no "-0.00"
+    return text
+
+
+def round_se(se: float) -> tuple[float, int]:
+    """The SE rounded to two significant digits and the decimal place of its last digit
+    (e.g. 3.005e5 → (3.0e5, -4): the last kept digit is 10⁴)."""
+    place = _order(se) - 1
+    rounded = round(se, -place)
+    if _order(rounded) - 1 != place:  # 9.96 → 10: still two digits, one place up
+        place += 1
+        rounded = round(se, -place)
+    return rounded, place
+
+
+def value(x, se=None, exponent: int | None = None, resolution: float = 0.0) -> str:
+    """A value (and its SE) in the report's notation, without unit.
+
+    Parameters
+    ----------
+    x : the value (any unit); None or NaN gives '–'.
+    se : its standard error, same unit (None: no SE; 0: exact).
+    exponent : the power of ten to write (a table column's, :func:`common_exponent`); default
+        chosen from max(|x|, SE).
+    resolution : |x| (and SE) below it print as 0 (rounding noise), same unit as x.
+
+    Examples
+    --------
+    >>> value(1.3990e7, 3.005e5)
+    '(1.399 ± 0.030)×10⁷'
+    >>> value(0.63462, 0.0123)
+    '0.635 ± 0.012'
+    """
+    if not _finite(x):
+        return DASH
+    x = float(x)
+    if abs(x) < resolution:
+        x = 0.0
+    if se is None or not _finite(se) or float(se) <= resolution:
+        exp = power(x) if exponent is None else exponent
+        scaled = x / 10.0**exp
+        if scaled == 0:
+            return "0"
+        decimals = DIGITS - 1 - _order(scaled)
+        return _fixed(scaled, decimals) + _times(exp)
+    se = abs(float(se))
+    exp = power(max(abs(x), se)) if exponent is None else exponent
+    se_r, place = round_se(se / 10.0**exp)
+    decimals = -place
+    body = f"{_fixed(round(x / 10.0**exp, decimals), decimals)} ± {_fixed(se_r, decimals)}"
+    return body if exp == 0 else f"({body}){_times(exp)}"
+
+
+def quantity(x, unit: str, se=None, resolution: float = 0.0) -> str:
+    """A value with its unit, an SI prefix chosen from its size for the units in
+    ``PREFIXABLE`` (``0.00481 m`` → ``4.810 mm``), else a power of ten.
+
+    The summary tables of the commands and the report both use it, so a quantity reads the
+    same in both. ``resolution`` as in :func:`value` (in the unit's SI base).
+    """
+    if not _finite(x):
+        return DASH
+    x = float(x)
+    if abs(x) < resolution:
+        x = 0.0
+    if unit not in PREFIXABLE or x == 0 and se is None:
+        return f"{value(x, se, resolution=resolution)} {unit}".strip()
+    big = max(abs(x), abs(float(se)) if _finite(se) else 0.0)
+    k = 3 * math.floor(_order(big) / 3) if big > 0 else 0
+    k = min(max(k, min(PREFIXES)), max(PREFIXES))
+    scale = 10.0**k
+    text = value(x / scale, None if se is None else float(se) / scale, exponent=0,
+                 resolution=resolution / scale)
+    return f"{text} {PREFIXES[k]}{unit}"
+
+
+def percent(x, se=None, signed: bool = False) -> str:
+    """A fraction as a percentage with two decimals (0.0123 → '1.23 %', signed '+1.23 %'); with
+    an SE in the :func:`value` form ('1.2 ± 0.3 %')."""
+    if not _finite(x):
+        return DASH
+    if se is not None and _finite(se) and float(se) > 0:
+        return f"{value(100 * float(x), 100 * float(se), exponent=0)} %"
+    return f"{100 * float(x):{'+' if signed else ''}.2f} %"
