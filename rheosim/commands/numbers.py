@@ -142,4 +142,7 @@ def percent(x, se=None, signed: bool = False) -> str:
         return DASH
     if se is not None and _finite(se) and float(se) > 0:
         return f"{value(100 * float(x), 100 * float(se), exponent=0)} %"
-    return f"{100 * float(x):{'+' if signed else ''}.2f} %"
+    text = f"{100 * float(x):{'+' if signed else ''}.2f}"
+    if float(text) == 0.0:
+        text = "0.00"  # no "-0.00 %"
+    return f"{text} %"

@@ -9,14 +9,31 @@ import numpy as np
 
 from rheosim.io.results import Results
 
-#: (TextureProfile field, label, unit, display scale)
-TPA_ROWS = (("hardness", "hardness", "N", 1.0), ("cohesiveness", "cohesiveness", "–", 1.0),
-            ("springiness", "springiness (distance ratio)", "–", 1.0),
-            ("resilience", "resilience", "–", 1.0), ("adhesiveness", "adhesiveness", "mJ", 1e3),
-            ("gumminess", "gumminess", "N", 1.0), ("chewiness", "chewiness", "N", 1.0))
-TPA_SOURCES = ("Friedman, Whitney & Szczesniak 1963, J. Food Sci. 28:390; Bourne 1978, Food "
-               "Technol. 32(7):62; Bourne, Food Texture and Viscosity, 2002 (definitions in "
-               "`rheosim.fit.texture_profile`)")
+#: (TextureProfile field, label, unit, definition with its source) — the report's definition
+#: lines; the docstring of :mod:`rheosim.fit.texture_profile` says the same at length.
+TPA_ROWS = (
+    ("hardness", "hardness", "N", "peak force of bite 1 [B78; SMS]"),
+    ("fracturability", "fracturability", "N",
+     "first significant peak before the hardness in bite 1: a drop of more than 3 σ_F + 1 % "
+     "of the hardness follows it [B78; SMS]; – when there is none"),
+    ("cohesiveness", "cohesiveness", "–",
+     "A₂/A₁, Aₖ = ∫F dt of bite k from its contact (the trigger) to its release (F back to 0 "
+     "after the peak), holds at the bottom included [B78; SMS]"),
+    ("springiness", "springiness", "–",
+     "plate travel from contact to peak of bite 2 over that of bite 1, a distance ratio [B78; "
+     "SMS: distance (at constant speed, time) of compression 2 over compression 1]"),
+    ("resilience", "resilience", "–",
+     "∫F dt of bite 1 from its peak to its release (a hold after the peak included) over ∫F dt "
+     "from its contact to its peak [SMS]"),
+    ("adhesiveness", "adhesiveness", "N·s",
+     "magnitude of the negative force-time area from bite 1's release to the end of its "
+     "upstroke and the wait after it, up to bite 2's downstroke [B78 (A₃); SMS]"),
+    ("gumminess", "gumminess", "N", "hardness × cohesiveness [B78]"),
+    ("chewiness", "chewiness", "N", "gumminess × springiness [B78; SMS]"),
+)
+TPA_SOURCES = ("[B78] Bourne 1978, Food Technol. 32(7):62-66, 72; [SMS] Stable Micro Systems, "
+               "Exponent TPA macro and help page; Friedman, Whitney & Szczesniak 1963, J. Food "
+               "Sci. 28:390; Bourne, Food Texture and Viscosity, 2nd ed., 2002, ch. 4")
 
 
 def is_schedule_fit(fit: dict) -> bool:
@@ -30,16 +47,18 @@ def schedule_fit_keys(fit: dict) -> list[tuple[str, ...]]:
             ("force", "parameters")]
 
 
-def _texture(time, distance, force, measured: bool = False):
+def _texture(time, distance, force, measured: bool = False, trigger: float | None = None):
     """The texture profile of a curve (None and why if it is not a two-cycle compression); a
-    measured one with its force noise (robust SD of the sampled force) for adhesiveness."""
+    measured one with its force noise (robust SD of the sampled force) for the trigger, the
+    standard errors and what is 0 within noise."""
     from rheosim.fit.stats import noise_level
     from rheosim.fit.texture_profile import TextureProfileError, texture_profile
 
     ok = np.isfinite(distance)
     noise = noise_level(force[ok]) if measured else 0.0
     try:
-        return texture_profile(time[ok], distance[ok], force[ok], force_noise=noise), None
+        return texture_profile(time[ok], distance[ok], force[ok], trigger_force=trigger,
+                               force_noise=noise), None
     except TextureProfileError as exc:
         return None, str(exc)
 
@@ -54,28 +73,48 @@ def _measured_distance(res: Results) -> np.ndarray | None:
     return np.interp(res.experiment_time, res.time, res.plate_position)
 
 
+def _tpa_cells(key: str, meas, sim) -> list[str]:
+    """Measured (± SE, or 0 within noise), simulated and their relative difference."""
+    from rheosim.commands.numbers import DASH, percent, value
+
+    s = getattr(sim, key)
+    m = None if meas is None else getattr(meas, key)
+    if m is None:
+        cell_m = DASH
+    elif key in meas.within_noise:
+        cell_m = f"{value(0.0, meas.se[key])} (0 within noise)"
+    else:
+        cell_m = value(m, meas.se.get(key))
+    diff = DASH if m is None or s is None or m == 0 else percent(s / m - 1, signed=True)
+    return [cell_m, value(s), diff]
+
+
 def texture_section(res: Results, mesh_scale: float | None = None) -> str:
     """The TPA figures of the measured and of the simulated curve side by side (a two-cycle
-    compression schedule), or '' for another test. ``mesh_scale``: g_mesh/g of the fit whose
-    constants were simulated (the given mesh's excess stiffness, noted under the table)."""
+    compression schedule), with a definition line per figure, or '' for another test.
+    ``mesh_scale``: g_mesh/g of the fit whose constants were simulated (the given mesh's excess
+    stiffness, noted under the table). Both curves are analysed with the measured curve's
+    trigger (5 force-noise SDs), so that contact is the same event in both."""
     if res.protocol.get("kind") != "schedule" or res.plate_position is None:
         return ""
-    sim, why = _texture(res.time, res.plate_position, res.plate_force)
-    if sim is None:
-        return ""  # not a two-cycle compression: no texture profile
     meas, why = None, "no measured force in the results file"
     distance = _measured_distance(res) if res.experiment_time is not None else None
     if distance is not None:
         meas, why = _texture(res.experiment_time, distance, res.experiment_force, measured=True)
-    rows = []
-    for key, label, unit, scale in TPA_ROWS:
-        s = getattr(sim, key) * scale
-        m = None if meas is None else getattr(meas, key) * scale
-        diff = "–" if m is None or m == 0 else f"{100 * (s / m - 1):+.2f} %"
-        rows.append([label, unit, "–" if m is None else f"{m:.4g}", f"{s:.4g}", diff])
-    head = ("\n## Texture profile analysis\n\nThe two-cycle compression's texture-profile "
-            f"figures ({TPA_SOURCES}); areas as works ∫F|dd|, adhesiveness as a positive "
-            "number.\n\n")
+    sim, _ = _texture(res.time, res.plate_position, res.plate_force,
+                      trigger=None if meas is None else meas.trigger_force)
+    if sim is None:
+        return ""  # not a two-cycle compression: no texture profile
+    rows = [[label, unit, *_tpa_cells(key, meas, sim)] for key, label, unit, _ in TPA_ROWS]
+    head = ("\n## Texture profile analysis\n\nThe two-bite compression's texture-profile "
+            "figures as Bourne (1978) and instrument software define them: force-time areas, "
+            "holds included. Measured values with their standard error from the measured noise "
+            "(value ± SE, first-order propagation of the force and distance noise, "
+            "`rheosim.fit.texture_profile`); the simulation is noise-free.\n\n")
+    trig = "" if meas is None else (
+        f"Contact trigger {value_of(meas.trigger_force)} N (5 × the force noise SD "
+        f"{value_of(meas.force_noise)} N); distance noise SD "
+        f"{value_of(meas.distance_noise * 1e6)} µm.\n")
     note = "" if meas is not None else f"\nMeasured curve: not analysed ({why}).\n"
     if mesh_scale is not None and abs(mesh_scale - 1.0) > 1e-6:
         note += (f"\nThe simulation runs the specimen's constants on the given mesh, which is "
@@ -84,7 +123,16 @@ def texture_section(res: Results, mesh_scale: float | None = None) -> str:
                  "the specimen's; the ratios are not affected.\n")
     table = ["| figure | unit | measured | simulated | simulated / measured − 1 |",
              "|---|---|---|---|---|"] + ["| " + " | ".join(r) + " |" for r in rows]
-    return head + "\n".join(table) + "\n" + note
+    defs = ["", "Definitions:", ""] + [f"* **{label}**: {text}." for _, label, _, text in
+                                       TPA_ROWS] + ["", f"Sources: {TPA_SOURCES}.", ""]
+    return head + "\n".join(table) + "\n\n" + trig + "\n".join(defs) + note
+
+
+def value_of(x: float) -> str:
+    """A number without SE in the report's notation."""
+    from rheosim.commands.numbers import value
+
+    return value(x)
 
 
 def simulated_mesh_scale(res: Results, fits: list[tuple[Path, dict, dict]]) -> float | None:

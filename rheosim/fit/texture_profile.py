@@ -21,8 +21,9 @@ the upstroke if it never does).
 * cohesiveness (-): A₂/A₁, Aₖ = ∫ F dt of bite k from its contact to its release [B78 "Area
   2/Area 1"; SMS "Cohesiveness"].
 * adhesiveness (N·s): the negative force-time area after bite 1's positive area, from its
-  release to the contact of bite 2, reported as a POSITIVE number (its magnitude) [B78 "A3";
-  SMS "Adhesiveness"]; also in g·s when ``force_unit`` is "g" (the export was in grams-force).
+  release to the end of its upstroke and the wait after it (up to bite 2's downstroke),
+  reported as a POSITIVE number (its magnitude) [B78 "A3"; SMS "Adhesiveness"]; also in g·s
+  when ``force_unit`` is "g" (the export was in grams-force).
 * resilience (-): ∫ F dt of bite 1 from its peak to its release (a hold after the peak
   included) / ∫ F dt from its contact to its peak [SMS "Resilience"].
 * springiness (-): a DISTANCE ratio: the plate travel from bite 2's contact to its peak over that
@@ -43,7 +44,7 @@ distances each carry √2 σ_d and the contact's force trigger σ_F / (dF/dd); c
 gumminess's and springiness's in quadrature. The crossings (contact, release) and the peak
 sample are taken as fixed: exact when the force changes by more than a few σ_F per sample
 there. A figure smaller than ``ZERO_SDS`` of its SD is reported as 0 within noise (its SD kept;
-listed in ``within_noise``).
+listed in ``within_noise``); of a noise-free curve, adhesiveness below ``ROUNDING`` × A₁.
 """
 
 from __future__ import annotations
@@ -71,6 +72,8 @@ FRACTURE_NOISE = 3.0
 FRACTURE_FRACTION = 0.01
 #: A figure below this many SDs is 0 within noise.
 ZERO_SDS = 2.0
+#: ... or, for a noise-free curve, below this fraction of A₁ (solver rounding).
+ROUNDING = 1e-6
 #: grams-force per newton (a force_unit of "g")
 GRAMS_PER_NEWTON = 1.0 / 9.80665e-3
 
@@ -248,7 +251,7 @@ def _figures(t, d, f, bites: tuple[_Bite, _Bite], noise: tuple, strokes) -> Text
     hardness = float(f[one.peak])
     coh, g_coh = _ratio(a2, a1, f)
     res, g_res = _ratio(one.falling, one.rising, f)
-    adh_w = -window_weights(t, one.release, two.contact)
+    adh_w = -window_weights(t, one.release, max(float(t[strokes[2]]), one.release))
     adhesive = float(adh_w @ f)
     gum = hardness * coh
     g_gum = coh * hard_w + hardness * g_coh
@@ -271,7 +274,8 @@ def _figures(t, d, f, bites: tuple[_Bite, _Bite], noise: tuple, strokes) -> Text
     if k_frac is not None:
         se["fracturability"] = sigma_f
     values = {"adhesiveness": adhesive}
-    zero = tuple(k for k, v in values.items() if sigma_f > 0 and abs(v) < ZERO_SDS * se[k])
+    floor = {k: ZERO_SDS * se[k] if sigma_f > 0 else ROUNDING * float(a1 @ f) for k in values}
+    zero = tuple(k for k, v in values.items() if abs(v) < floor[k])
     return TextureProfile(
         hardness=hardness, fracturability=None if k_frac is None else float(f[k_frac]),
         cohesiveness=coh, springiness=float(spring), resilience=res,

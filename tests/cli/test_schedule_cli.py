@@ -282,7 +282,8 @@ def test_tpa_report_on_the_sample_texture_analyser_file(tmp_path: Path) -> None:
     against sample_data/tpa/tpa.csv (continuum data, 2 µm and 0.5 % noise): the texture-profile
     table has the measured and the simulated figures side by side. The ratios agree to 3 %
     (mesh and noise); forces are higher by the mesh's excess stiffness, g_mesh/g − 1 ≈ 2.5 %,
-    so hardness agrees to 4 %; the measured noise about zero after lift-off is no adhesion."""
+    so hardness agrees to 4 %; the measured noise about zero after lift-off is no adhesion (0
+    within noise). Labels and cells changed with the force-time definitions (issue 19)."""
     root = Path(__file__).resolve().parents[2]
     out = tmp_path / "r.h5"
     r = runner.invoke(app, ["simulate", str(root / "configs" / "tpa.yaml"), "-o", str(out),
@@ -295,10 +296,12 @@ def test_tpa_report_on_the_sample_texture_analyser_file(tmp_path: Path) -> None:
     rows = {line.split("|")[1].strip(): line.split("|")[3:5] for line in md.splitlines()
             if line.startswith("| ") and line.count("|") == 6}
     for name, tol in (("hardness", 0.04), ("cohesiveness", 0.03), ("resilience", 0.03),
-                      ("springiness (distance ratio)", 0.03), ("gumminess", 0.05)):
-        measured, simulated = (float(v) for v in rows[name])
+                      ("springiness", 0.03), ("gumminess", 0.05)):
+        measured, simulated = (float(v.split("±")[0]) for v in rows[name])
         assert simulated == pytest.approx(measured, rel=tol), name
-    assert float(rows["adhesiveness"][0]) == 0.0
+        assert "±" in rows[name][0]  # the measured figure with its SE from the noise
+    assert "(0 within noise)" in rows["adhesiveness"][0]
+    assert "Definitions:" in md and "holds at the bottom included" in md
 
 
 def test_simplified_path_keeps_the_strokes_and_drops_the_noise() -> None:

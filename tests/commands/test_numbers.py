@@ -1,0 +1,60 @@
+"""The one number format of summaries and reports: value to the digit of its SE, SE to two
+significant digits, one power of ten, tiny rounding noise as 0."""
+
+import math
+
+import pytest
+
+from rheosim.commands.numbers import common_exponent, percent, quantity, round_se, value
+
+
+@pytest.mark.parametrize("x,se,text", [
+    (1.3990e7, 3.005e5, "(1.399 ± 0.030)×10⁷"),   # the issue's case
+    (0.63462, 0.0123, "0.635 ± 0.012"),
+    (40.1234, 1.26, "40.1 ± 1.3"),
+    (9.96, 0.996, "10.0 ± 1.0"),                    # SE rounds up to the next decade
+    (3.2, 45.0, "3 ± 45"),                          # SE larger than the value
+    (0.5, 45.0, "0 ± 45"),
+    (-1.234, 0.0567, "-1.234 ± 0.057"),             # negative value
+    (-2.5e-5, 3.1e-7, "(-2.500 ± 0.031)×10⁻⁵"),
+    (0.0, 0.01, "0.000 ± 0.010"),
+    (2.0e4, 0.0, "2.000×10⁴"),                      # zero SE: the value alone
+    (2.0e4, None, "2.000×10⁴"),
+    (2380.0, None, "2380"),
+    (float("nan"), 1.0, "–"),
+    (None, None, "–"),
+    (1.0, float("nan"), "1.000"),
+])
+def test_value_rounding(x, se, text):
+    assert value(x, se) == text
+
+
+def test_se_rounding_and_digits():
+    assert round_se(3.005e5) == (3.0e5, 4)
+    assert round_se(0.0996) == (0.1, -2)
+
+
+def test_one_exponent_per_column():
+    column = [1.3990e7, 5.112e5, float("nan")]
+    exp = common_exponent(column)
+    assert exp == 7
+    assert value(5.112e5, 2.0e3, exponent=exp) == "(0.05112 ± 0.00020)×10⁷"
+
+
+def test_tiny_rounding_noise_is_zero():
+    assert value(9.541e-18, resolution=1e-12) == "0"
+    assert quantity(9.541e-18, "m", resolution=1e-12) == "0 m"
+
+
+def test_quantity_si_prefix_same_in_summary_and_report():
+    assert quantity(0.00481, "m") == "4.810 mm"
+    assert quantity(1.99e-6, "m") == "1.990 µm"
+    assert quantity(5.837, "N", 0.0123) == "5.837 ± 0.012 N"
+    assert quantity(1.5e-3, "N²") == "1.500×10⁻³ N²"   # no prefix for a squared unit
+
+
+def test_percent():
+    assert percent(0.0133, signed=True) == "+1.33 %"
+    assert percent(-1e-6, signed=True) == "0.00 %"
+    assert percent(0.0123, 0.003) == "1.23 ± 0.30 %"
+    assert percent(math.nan) == "–"
