@@ -145,8 +145,12 @@ def input_files(loaded: LoadedConfig, *extra: Path | str | None) -> list[Path]:
     return files
 
 
-def fmt(value: float, unit: str) -> str:
-    return f"{value:.4g} {unit}".strip()
+def fmt(value: float, unit: str, se: float | None = None, resolution: float = 0.0) -> str:
+    """A summary value with its unit, as the report writes it (:func:`rheosim.commands.numbers.
+    quantity`: an SI prefix for m, s, N, Pa, J; |value| below ``resolution`` as 0)."""
+    from rheosim.commands.numbers import quantity
+
+    return quantity(value, unit, se, resolution)
 
 
 def check_mesh_size(loaded: LoadedConfig, mesh=None, steps: bool = True,

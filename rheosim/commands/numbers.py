@@ -11,7 +11,8 @@ convention of the CODATA tables):
 * a zero SE (a fixed or exact value): the value alone, ``DIGITS`` significant digits;
 * |value| below ``resolution`` (e.g. rounding noise of a length, ``9.5e-18 m``): ``0``;
 * None, NaN: ``–``.
-* :func:`quantity` picks an SI prefix (m → mm, µm; s → ms; …) for a row with its own unit,
+* :func:`quantity` picks an SI prefix for lengths and times (m → mm, µm; s → ms) of a row
+  with its own unit,
   the same way in the command summaries and in the report, so both show the same units.
 """
 
@@ -27,8 +28,9 @@ DASH = "–"
 _SUP = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 #: SI prefixes by power of ten (engineering steps)
 PREFIXES = {-9: "n", -6: "µ", -3: "m", 0: "", 3: "k", 6: "M", 9: "G"}
-#: units that take an SI prefix in :func:`quantity` (others are shown with a power of ten)
-PREFIXABLE = ("m", "s", "N", "Pa", "J")
+#: units that take an SI prefix in :func:`quantity` (lengths and times; forces stay in N and
+#: moduli in Pa with a power of ten, as in the report's tables)
+PREFIXABLE = ("m", "s")
 
 
 def _finite(x) -> bool:
@@ -114,7 +116,7 @@ def value(x, se=None, exponent: int | None = None, resolution: float = 0.0) -> s
 
 def quantity(x, unit: str, se=None, resolution: float = 0.0) -> str:
     """A value with its unit, an SI prefix chosen from its size for the units in
-    ``PREFIXABLE`` (``0.00481 m`` → ``4.810 mm``), else a power of ten.
+    ``PREFIXABLE`` (``0.00481 m`` → ``4.810 mm``), else as :func:`value`.
 
     The summary tables of the commands and the report both use it, so a quantity reads the
     same in both. ``resolution`` as in :func:`value` (in the unit's SI base).
@@ -146,3 +148,52 @@ def percent(x, se=None, signed: bool = False) -> str:
     if float(text) == 0.0:
         text = "0.00"  # no "-0.00 %"
     return f"{text} %"
+
+
+def uncertainty(se, exponent: int | None = None) -> str:
+    """A standard error on its own, two significant digits (``3.005e5`` → ``3.0×10⁵``)."""
+    if not _finite(se):
+        return DASH
+    se = abs(float(se))
+    if se == 0:
+        return "0"
+    exp = power(se) if exponent is None else exponent
+    rounded, place = round_se(se / 10.0**exp)
+    return _fixed(rounded, -place) + _times(exp)
+
+
+def interval(lo, hi, se=None, exponent: int | None = None) -> str:
+    """A 95 % interval ``[lo, hi]`` to the digit of the SE or of (hi − lo)/3.92, the larger (one
+    power of ten, that of the larger end unless given); else ``DIGITS`` significant digits."""
+    if not (_finite(lo) and _finite(hi)):
+        return DASH
+    lo, hi = float(lo), float(hi)
+    exp = power(max(abs(lo), abs(hi))) if exponent is None else exponent
+    # to the digit of the SE, or of the interval's own spread if wider (an interval that
+    # includes a systematic part): half its width / 1.96
+    spread = max(abs(float(se)) if _finite(se) else 0.0, (hi - lo) / 3.92)
+    if spread > 0:
+        decimals = -round_se(spread / 10.0**exp)[1]
+    else:
+        decimals = DIGITS - 1 - _order(max(abs(lo), abs(hi)) / 10.0**exp)
+    ends = ", ".join(_fixed(round(v / 10.0**exp, decimals), decimals) for v in (lo, hi))
+    return f"[{ends}]{_times(exp)}"
+
+
+def rounded(x, se) -> str:
+    """The value alone to the digit of its SE (a table with the SE in the next column); without
+    a usable SE as :func:`value`."""
+    if not _finite(x) or not _finite(se) or float(se) <= 0:
+        return value(x)
+    exp = power(max(abs(float(x)), abs(float(se))))
+    decimals = -round_se(abs(float(se)) / 10.0**exp)[1]
+    return _fixed(round(float(x) / 10.0**exp, decimals), decimals) + _times(exp)
+
+
+def estimate(x, se, ci95) -> list[str]:
+    """A fitted parameter's cells: 'value ± SE' (to the digit of its SE) and its 95 % interval
+    (``ci95`` = (lo, hi)), in one power of ten."""
+    lo, hi = ci95
+    big = max(abs(float(x)), abs(float(se)) if _finite(se) else 0.0) if _finite(x) else 0.0
+    exp = power(big)
+    return [value(x, se, exponent=exp), interval(lo, hi, se, exponent=exp)]

@@ -15,6 +15,7 @@ import numpy as np
 
 from rheosim import __version__
 from rheosim.commands.common import PLOT_NAMES, Summary, write_plots
+from rheosim.commands.numbers import estimate, percent, quantity, uncertainty, value
 from rheosim.commands.report_schedule import (
     is_schedule_fit,
     schedule_fit_keys,
@@ -27,21 +28,14 @@ from rheosim.io.config import load_fit_file
 from rheosim.io.outputs import OutputSet
 from rheosim.io.results import Results, check_output_dir, read_results
 
-_SUP = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 MODE_TITLES = {"free": "free (Table I, set 1)", "viscosity-sum": "Σc fixed (Table I, set 2)",
                "dual": "dual moduli (Table II)", "joint": "joint force + shape"}
 
 
-def sci(value: float | None, digits: int = 4) -> str:
-    """1.3291e7 → '1.3291×10⁷' (the paper's notation); None → '–'."""
-    if value is None or not np.isfinite(value):
-        return "–"
-    if value == 0:
-        return "0"
-    exp = int(np.floor(np.log10(abs(value))))
-    if -2 <= exp <= 3:
-        return f"{value:.{digits}g}"
-    return f"{value / 10**exp:.{digits}f}×10{str(exp).translate(_SUP)}"
+def sci(x: float | None, digits: int = 4) -> str:
+    """A value in the report's one notation (:mod:`rheosim.commands.numbers`: 4 significant
+    digits, ``1.329×10⁷``); ``digits`` < 4 marks a standard error (two significant digits)."""
+    return uncertainty(x) if digits < 4 else value(x)
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -142,8 +136,8 @@ def table_two(path: Path, fit: dict) -> str:
             row.append(sci(c_se, 3) if c_se is not None else "none (see below)")
         note = f"Standard errors: {d['se_note']}.\n\n"
     return (f"From `{path.name}` (γ = {fit['poisson']:.4f}; residual depth "
-            f"{d['residual_depth_model_m'] * 1e3:.4g} mm modelled vs "
-            f"{d['residual_depth_target_m'] * 1e3:.4g} mm measured).\n\n"
+            f"{value(d['residual_depth_model_m'] * 1e3)} mm modelled vs "
+            f"{value(d['residual_depth_target_m'] * 1e3)} mm measured).\n\n"
             f"Rule splitting c_i+α_i into c_i and α_i: {rule}.\n\n"
             + _table(header, rows) + ("\n" + note if note else ""))
 
@@ -157,30 +151,33 @@ def _parameter_label(name: str, dual: bool) -> str:
 
 
 def _mesh_row(block: dict | None) -> list[list[str]]:
+    """(quantity, value) rows of a fit's mesh check."""
     if not block:
         return []
     if "g_mesh_change" not in block:  # continuum constants (fit.mesh: continuum)
         rows = [["mesh uncertainty of moduli (in the 95 % intervals)",
-                 f"± {100 * block['mesh_systematic_rel']:.3f} %", ""]]
+                 f"± {percent(block['mesh_systematic_rel'])}"]]
         if "g_given_mesh" in block:
             rows.insert(0, ["g on the given mesh → continuum (observed order), m",
-                            f"{block['g_given_mesh']:.5g} → {block['g']:.5g} "
-                            f"({block['g_order']:.2f})", sci(block["g_mesh_se"], 2)])
-            rows += [["mesh uncertainty of γ", f"± {block['poisson_mesh_se']:.4f}", ""],
-                     ["mesh uncertainty of Σc, Pa·s", f"± {sci(block['viscosity_sum_mesh_se'])}",
-                      ""]]
+                            f"{value(block['g_given_mesh'])} → "
+                            f"{value(block['g'], block['g_mesh_se'])} "
+                            f"({block['g_order']:.2f})"])
+            rows += [["mesh uncertainty of γ", f"± {uncertainty(block['poisson_mesh_se'])}"],
+                     ["mesh uncertainty of Σc, Pa·s",
+                      f"± {uncertainty(block['viscosity_sum_mesh_se'])}"]]
         return rows
-    return [["g change under uniform mesh refinement", f"{100 * block['g_mesh_change']:+.2f} %",
-             ""],
+    return [["g change under uniform mesh refinement",
+             percent(block["g_mesh_change"], signed=True)],
             ["mesh systematic error of moduli and Σc (not in the SEs)",
-             f"± {100 * block['mesh_systematic_rel']:.2f} %", ""]]
+             f"± {percent(block['mesh_systematic_rel'])}"]]
 
 
 def _joint_header(path: Path, fit: dict) -> str:
     """The joint fit's own errors (its model is the one written), then its free start's."""
     j, ff = fit["joint"], fit["force"]
     return (f"**{MODE_TITLES['joint']}** (`{path.name}`, weight λ = {j['weight']:.3g}): e(θ) = "
-            f"{sci(j['force_cost_N2'])} N², RMSE = {j['force_rmse_N']:.4g} N, R² = "
+            f"{sci(j['force_cost_N2'])} N², fit RMSE (its samples) = {value(j['force_rmse_N'])} N, "
+            "R² = "
             f"{j['r_squared']:.6f}, residual depth error {100 * j['residual_depth_error']:+.2f} %"
             f"; standard errors from the joint Jacobian ({j['se_method']}). Free starting fit: "
             f"e(θ) = {sci(ff['cost_N2'])} N², {ff['n_reached_best']} of {ff['n_starts']} starts "
@@ -191,28 +188,29 @@ def _force_statistics(path: Path, fit: dict) -> str:
     ff = fit["force"]
     dual = fit["mode"] == "dual"
     joint = fit["mode"] == "joint" and "parameters" in fit.get("joint", {})
-    rows = [[_parameter_label(name, dual), sci(p["value"]), sci(p["standard_error"], 3),
-             f"[{sci(p['ci95'][0])}, {sci(p['ci95'][1])}]"] for name, p in
-            (fit["joint"] if joint else ff)["parameters"].items()]
+    params = (fit["joint"] if joint else ff)["parameters"]
+    rows = [[_parameter_label(name, dual), *estimate(p["value"], p["standard_error"], p["ci95"])]
+            for name, p in params.items()]
     what = " force fit of the loading viscosities c_i+α_i:" if fit["mode"] == "dual" else ""
     out = _joint_header(path, fit) if joint else (
            f"**{MODE_TITLES.get(fit['mode'], fit['mode'])}** (`{path.name}`):{what} e(θ) = "
-           f"{sci(ff['cost_N2'])} N², RMSE = {ff['rmse_N']:.4g} N, R² = {ff['r_squared']:.6f}, "
+           f"{sci(ff['cost_N2'])} N², fit RMSE (its samples) = {value(ff['rmse_N'])} N, R² = "
+           f"{ff['r_squared']:.6f}, "
            f"{ff['n_samples']} samples, {ff['n_free_parameters']} free parameters; "
            f"{ff['n_reached_best']} of {ff['n_starts']} starts reached the best fit; "
            f"{ff['n_evaluations']} evaluations in {ff['wall_time_s'] * 1e3:.0f} ms.\n\n")
     method = ff.get("ci95_method")
-    out += _table(["parameter", "value", "standard error",
+    out += _table(["parameter, unit", "value ± standard error",
                    "95 % interval" + (f" ({method})" if method else "")], rows)
     extra = []
     if fit.get("viscosity_sum_used") is not None:
-        extra.append(["Σc used (fixed), Pa·s", sci(fit["viscosity_sum_used"]),
-                      sci(fit.get("viscosity_sum_used_se"), 3)])
+        extra.append(["Σc used (fixed), Pa·s",
+                      value(fit["viscosity_sum_used"], fit.get("viscosity_sum_used_se"))])
         if fit.get("viscosity_sum_shape") is not None:
-            extra.append(["Σc of the shape fit file, Pa·s", sci(fit["viscosity_sum_shape"]), ""])
+            extra.append(["Σc of the shape fit file, Pa·s", value(fit["viscosity_sum_shape"])])
     extra += _mesh_row(fit.get("mesh_check"))
     if extra:
-        out += "\n" + _table(["quantity", "value", "standard error"], extra)
+        out += "\n" + _table(["quantity, unit", "value ± standard error"], extra)
     if "layer_selection" in fit:
         ls = fit["layer_selection"]
         out += "\nModel selection (lower is better):\n\n" + _table(
@@ -225,26 +223,28 @@ def _force_statistics(path: Path, fit: dict) -> str:
 
 def _shape_statistics(path: Path, fit: dict) -> str:
     s = fit["shape"]
-    rows = [["Poisson's ratio γ", f"{s['poisson']:.4f}", f"{s['poisson_se']:.4f}"],
-            ["Σc (Eq. 34), Pa·s", sci(s["viscosity_sum"]), sci(s["viscosity_sum_se"], 3)],
-            ["Σc before the finite-time correction, Pa·s", sci(s["viscosity_sum_uncorrected"]),
-             ""],
+
+    def um(x):
+        return value((x or 0.0) * 1e6, resolution=1e-6)
+
+    rows = [["Poisson's ratio γ", value(s["poisson"], s["poisson_se"])],
+            ["Σc (Eq. 34), Pa·s", value(s["viscosity_sum"], s["viscosity_sum_se"])],
+            ["Σc before the finite-time correction, Pa·s", value(s["viscosity_sum_uncorrected"])],
             ["finite-time correction of Σc (its SE is in Σc's)",
-             f"{100 * s['correction']:+.3f} %", f"{100 * s.get('correction_se', 0.0):.3f} %"],
-            ["residual depth measured / limit, mm", f"{s['residual_depth_measured'] * 1e3:.4f} / "
-             f"{s['residual_depth'] * 1e3:.4f}", ""],
-            ["held / final RMS marker error, µm", f"{s['held_rms'] * 1e6:.1f} / "
-             f"{s['final_rms'] * 1e6:.1f}", ""],
+             percent(s["correction"], s.get("correction_se"))],
+            ["residual depth measured / limit", f"{quantity(s['residual_depth_measured'], 'm')}"
+             f" / {quantity(s['residual_depth'], 'm')}"],
+            ["held / final RMS marker error", f"{quantity(s['held_rms'], 'm')} / "
+             f"{quantity(s['final_rms'], 'm')}"],
             ["markers (projected onto the outline; farthest, µm)",
              f"{s['n_markers']} ({s.get('n_projected', 0)}; "
-             f"{s.get('max_projection_distance', 0.0) * 1e6:.1f})", ""],
+             f"{um(s.get('max_projection_distance'))})"],
             ["marker noise σ̂ / projection tolerance, µm",
-             f"{(s.get('marker_noise') or 0.0) * 1e6:.1f} / "
-             f"{(s.get('marker_tolerance') or 0.0) * 1e6:.1f}", ""],
-            ["plate-force factor g, m", f"{s['g']:.5g}", f"{s.get('g_se', 0.0):.2g}"],
+             f"{um(s.get('marker_noise'))} / {um(s.get('marker_tolerance'))}"],
+            ["plate-force factor g, m", value(s["g"], s.get("g_se"))],
             *_mesh_row(fit.get("mesh_check"))]
-    return f"**Shape fit** (`{path.name}`):\n\n" + _table(["quantity", "value", "standard error"],
-                                                          rows) + "\n"
+    return (f"**Shape fit** (`{path.name}`):\n\n"
+            + _table(["quantity, unit", "value ± standard error"], rows) + "\n")
 
 
 def _selfcheck_table(force_fits: list[tuple[Path, dict, dict]]) -> str:
@@ -257,18 +257,21 @@ def _selfcheck_table(force_fits: list[tuple[Path, dict, dict]]) -> str:
                              "skipped (--no-check)", *["–"] * 6])
             continue
 
-        def get(k, scale=1.0, fmt="{:.4g}", c=c):
-            return fmt.format(c[k] * scale) if k in c else "–"
+        def get(k, scale=1.0, fmt=None, c=c):
+            if k not in c:
+                return "–"
+            return value(c[k] * scale) if fmt is None else fmt.format(c[k] * scale)
 
         rows.append([f"{MODE_TITLES.get(fit['mode'], fit['mode'])}",
                      get("fe_force_rmse"), get("surrogate_force_rmse"),
                      get("fe_force_rmse_relative", 100, "{:.2f} %"),
-                     get("fe_held_rms", 1e6, "{:.1f}"), get("fe_final_rms", 1e6, "{:.1f}"),
+                     get("fe_held_rms", 1e6), get("fe_final_rms", 1e6),
                      get("fe_residual_depth_error", 100, "{:+.2f} %"),
                      get("surrogate_residual_depth_error", 100, "{:+.2f} %")])
     if not rows:
         return "No fit file carries an FE re-simulation.\n"
-    return _table(["fit", "FE force RMSE (N)", "surrogate force RMSE (N)", "FE RMSE / peak",
+    return _table(["fit", "FE force RMSE up to release (N)",
+                   "surrogate force RMSE up to release (N)", "FE RMSE / peak",
                    "FE held RMS (µm)", "FE final RMS (µm)", "FE residual depth error",
                    "surrogate residual depth error"], rows)
 
@@ -284,16 +287,17 @@ def results_errors(res: Results) -> list[tuple[str, str]]:
         err = f - res.experiment_force
         peak = float(np.max(np.abs(res.experiment_force)))
         rmse = float(np.sqrt(np.mean(err**2)))
-        rows += [("force RMSE over the whole run", f"{rmse:.4g} N ({100 * rmse / peak:.2f} % "
-                  "of the peak)"), ("peak force simulated / measured",
-                                    f"{np.max(res.plate_force):.4g} / {peak:.4g} N")]
+        rows += [("force RMSE, whole run (this simulation)",
+                  f"{value(rmse)} N ({percent(rmse / peak)} of the peak)"),
+                 ("peak force simulated / measured",
+                  f"{value(np.max(res.plate_force))} / {value(peak)} N")]
     if res.markers is not None:
         mesh = TriMesh(res.nodes, res.triangles)
         ini = res.markers["initial"]
         for key, shape in (("held", res.held_shape), ("final", res.final_shape)):
             sim = ini + marker_displacements(mesh, shape - res.nodes, ini)
             rms = float(np.sqrt(np.mean(np.sum((sim - res.markers[key]) ** 2, axis=1))))
-            rows.append((f"{key}-shape RMS marker error", f"{rms * 1e6:.1f} µm"))
+            rows.append((f"{key}-shape RMS marker error", quantity(rms, "m")))
     return rows
 
 

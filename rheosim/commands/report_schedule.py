@@ -144,8 +144,11 @@ def simulated_mesh_scale(res: Results, fits: list[tuple[Path, dict, dict]]) -> f
     return None
 
 
-def schedule_fit_section(fits: list[tuple[Path, dict, dict]], sci) -> str:
-    """One table per schedule fit: route (and why), γ, parameters with SE and 95 % interval."""
+def schedule_fit_section(fits: list[tuple[Path, dict, dict]], sci=None) -> str:
+    """One table per schedule fit: route (and why), γ, parameters with unit, value (to the digit
+    of its SE), SE and 95 % interval (``sci``: unused, kept for callers)."""
+    from rheosim.commands.numbers import estimate, percent, quantity, value
+
     if not fits:
         return ""
     out = ["\n## Fits of the schedule experiment\n"]
@@ -157,22 +160,24 @@ def schedule_fit_section(fits: list[tuple[Path, dict, dict]], sci) -> str:
         pos = ff.get("rmse", {}).get("position_m") if isinstance(ff.get("rmse"), dict) else None
         out.append(f"**{fit['mode']}, route {fit['route']}** (`{path.name}`): "
                    f"{fit.get('why_route', '')}; γ = {fit['poisson']:.4f}"
-                   + (f"; force RMSE {rmse:.4g} N" if rmse is not None else "")
-                   + (f"; plate-position RMSE {pos * 1e6:.3g} µm" if pos is not None else "")
-                   + (f"; {ff['n_fe_runs']} FE runs in {ff['wall_time_s']:.3g} s"
+                   + (f"; fit force RMSE (its samples) {value(rmse)} N" if rmse is not None
+                      else "")
+                   + (f"; fit plate-position RMSE (its samples) {quantity(pos, 'm')}"
+                      if pos is not None else "")
+                   + (f"; {ff['n_fe_runs']} FE runs in {value(ff['wall_time_s'])} s"
                       if "n_fe_runs" in ff else "") + ".\n")
-        rows = [f"| {name} | {sci(p['value'])} | {sci(p['standard_error'], 3)} | "
-                f"[{sci(p['ci95'][0])}, {sci(p['ci95'][1])}] |"
+        rows = [f"| {name} | {'Pa' if name.startswith('E') else 'Pa·s'} | "
+                + " | ".join(estimate(p["value"], p["standard_error"], p["ci95"])) + " |"
                 for name, p in ff["parameters"].items()]
-        out += ["| parameter | value | standard error | 95 % interval |", "|---|---|---|---|",
-                *rows, ""]
+        out += ["| parameter | unit | value ± standard error | 95 % interval |",
+                "|---|---|---|---|", *rows, ""]
         check = fit.get("selfcheck")
         if check:
             rel, stiff = check["fe_force_rmse_relative"], check["given_mesh_stiffness"]
             out.append(f"FE re-simulation of the fitted model on the given mesh: force RMSE "
-                       f"{check['fe_force_rmse']:.4g} N ({100 * rel:.2f} % of the peak; the "
-                       f"mesh is {100 * stiff:+.2f} % stiffer than the continuum the constants "
-                       "are of).\n")
+                       f"{value(check['fe_force_rmse'])} N ({percent(rel)} of the peak; the "
+                       f"mesh is {percent(stiff, signed=True)} stiffer than the continuum the "
+                       "constants are of).\n")
         if "mesh_scale" in ff:
             out.append(f"Fitted on the given mesh and scaled by g_mesh/g = "
                        f"{ff['mesh_scale']:.6g} to the specimen's constants.\n")

@@ -102,7 +102,7 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
                      + (" (displacements streamed to the file)" if size.streamed else "")))
     if force is not None:
         f_sim = sim.force_at(force.time)  # the force's own interpolant, not a chord
-        rows.append(("force RMSE vs experiment",
+        rows.append(("force RMSE, whole run (vs experiment)",
                      fmt(float(np.sqrt(np.mean((f_sim - force.force) ** 2))), "N")))
     return Summary("simulate", rows, outputs)
 
@@ -130,6 +130,8 @@ def _plate_position(sim, protocol) -> np.ndarray:
     return protocol.plate_displacement(sim.time)
 
 
+#: plate positions below this fraction of the deepest are rounding noise (shown as 0)
+LENGTH_ROUNDING = 1e-9
 MAX_STEP_ROWS = 12  # a long schedule's summary shows its first steps; the file has them all
 
 
@@ -141,11 +143,13 @@ def _step_rows(sim, protocol) -> list[tuple[str, str]]:
     k = np.minimum(k, sim.time.size - 1)
     position = _plate_position(sim, protocol)
     width = sim.contact_width if sim.contact_width is not None else np.zeros_like(sim.time)
+    finite = position[np.isfinite(position)]
+    tiny = LENGTH_ROUNDING * max(float(np.max(np.abs(finite))) if finite.size else 0.0, 1e-300)
     for name, j in list(zip(protocol.phase_names, k, strict=True))[:MAX_STEP_ROWS]:
         d = position[j]
-        where = "plate away" if not np.isfinite(d) else f"d = {d:.4g} m"
-        rows.append((f"end of {name}", f"F = {sim.plate_force[j]:.4g} N, {where}, contact "
-                     f"{width[j]:.3g} m"))
+        where = "plate away" if not np.isfinite(d) else f"d = {fmt(d, 'm', resolution=tiny)}"
+        rows.append((f"end of {name}", f"F = {fmt(sim.plate_force[j], 'N')}, {where}, contact "
+                     f"{fmt(width[j], 'm')}"))
     if len(ends) > MAX_STEP_ROWS:
         rows.append(("further steps", f"{len(ends) - MAX_STEP_ROWS} (in the results file)"))
     return rows

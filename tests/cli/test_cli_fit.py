@@ -9,6 +9,7 @@ import yaml
 from typer.testing import CliRunner
 
 from rheosim.cli import app
+from rheosim.commands.numbers import value
 
 from .conftest import ROOT
 
@@ -102,7 +103,8 @@ def test_joint_mode_shows_the_joint_fit(shape_fit: Path, tmp_path: Path) -> None
     assert rows["free starting fit: e(θ)"] == f"{doc['fit']['force']['cost_N2']:.4g} N²"
     md = _force_statistics(out, doc["fit"])
     assert "joint Jacobian" in md
-    assert f"{joint['c1']['value'] / 1e7:.4f}×10⁷" in md
+    # the report's one format (rheosim.commands.numbers): value ± SE of the joint fit
+    assert value(joint["c1"]["value"], joint["c1"]["standard_error"]) in md
 
 
 def test_report_without_fits_and_bad_inputs(tmp_path: Path) -> None:

@@ -50,6 +50,7 @@ def test_quantity_si_prefix_same_in_summary_and_report():
     assert quantity(0.00481, "m") == "4.810 mm"
     assert quantity(1.99e-6, "m") == "1.990 µm"
     assert quantity(5.837, "N", 0.0123) == "5.837 ± 0.012 N"
+    assert quantity(0.0614, "N") == "0.06140 N"  # forces stay in N, as in the tables
     assert quantity(1.5e-3, "N²") == "1.500×10⁻³ N²"   # no prefix for a squared unit
 
 
