@@ -26,7 +26,7 @@ from rheosim.io.results import (
 Progress = Callable[[float], None] | None
 
 
-PLOT_NAMES = ("force.png", "shapes.png", "mesh.png")
+PLOT_NAMES = ("force.png", "shapes.png", "mesh.png", "force_distance.png")  # the last: schedules
 
 
 @dataclass(frozen=True)
@@ -261,28 +261,94 @@ def simulated_markers(res: Results) -> dict[str, np.ndarray] | None:
 
 
 def write_plots(directory: Path | str, res: Results, stem: str = "") -> list[Path]:
-    """Force (a schedule: force and plate position), shapes and mesh PNGs of a results object
-    into ``directory``."""
-    from rheosim.commands.plots import plot_force, plot_mesh, plot_schedule, plot_shapes
+    """Force (a schedule: force and plate position, and force against travel), shapes and mesh
+    PNGs of a results object into ``directory``; the paths written."""
+    from rheosim.commands.plots import (
+        plot_force,
+        plot_force_distance,
+        plot_mesh,
+        plot_schedule,
+        plot_shapes,
+    )
 
     d = Path(directory)
     p = res.protocol
-    if p.get("kind") == "schedule":
+    schedule = p.get("kind") == "schedule"
+    extra = []
+    if schedule:
         force = plot_schedule(d / f"{stem}force.png", res.time, res.plate_force,
                               res.plate_position, schedule_spans(p),
                               (res.experiment_time, res.experiment_force,
                                res.experiment_distance))
+        if res.plate_position is not None:
+            extra.append(plot_force_distance(d / f"{stem}force_distance.png",
+                                             res.plate_position, res.plate_force,
+                                             _measured_travel(res)))
     else:
         force = plot_force(d / f"{stem}force.png", res.time, res.plate_force, p["push_time"],
                            p["hold_time"], (res.experiment_time, res.experiment_force))
     return [
         force,
-        plot_shapes(d / f"{stem}shapes.png", res.triangles, res.initial_shape, res.held_shape,
-                    res.final_shape, res.markers, simulated_markers(res)),
+        plot_shapes(d / f"{stem}shapes.png", res.triangles, res.initial_shape,
+                    _middle_shapes(res) if schedule else res.held_shape, res.final_shape,
+                    res.markers, simulated_markers(res),
+                    title="Initial, most compressed and final shapes" if schedule
+                    else "Initial, held and final shapes"),
         plot_mesh(d / f"{stem}mesh.png", res.nodes, res.triangles,
                   plate=(p["plate_center"] - p["plate_width"] / 2,
                          p["plate_center"] + p["plate_width"] / 2)),
+        *extra,
     ]
+
+
+def _middle_shapes(res: Results) -> list[tuple[str, str, np.ndarray]]:
+    """A schedule's outlines between initial and final: the most compressed shape, and the
+    held one (at the release) where it differs from the final and the most compressed."""
+    out = []
+    deepest = most_compressed(res)
+    if deepest is not None:
+        out.append(("compressed", *deepest))
+    size = float(np.ptp(res.nodes)) or 1.0
+    others = [res.final_shape] + ([deepest[1]] if deepest is not None else [])
+    if all(np.max(np.abs(res.held_shape - o)) > 1e-9 * size for o in others):
+        out.append(("held", "held (at the release)", res.held_shape))
+    return out
+
+
+def _measured_travel(res: Results) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(measured plate travel m, measured force N): the file's distance column, else the
+    simulated plate position at the measured times; (None, None) without measured force."""
+    if res.experiment_time is None or res.experiment_force is None:
+        return None, None
+    if res.experiment_distance is not None:
+        return res.experiment_distance, res.experiment_force
+    if res.plate_position is None:
+        return None, None
+    return (np.interp(res.experiment_time, res.time, res.plate_position),
+            res.experiment_force)
+
+
+def most_compressed(res: Results) -> tuple[str, np.ndarray] | None:
+    """(label, node positions m) of the most compressed stored shape of a schedule: the phase
+    end (``/shapes/steps``) with the largest plate displacement; without phase shapes, the
+    stored displacement frame at the largest plate displacement (the label says so); None if
+    neither is stored."""
+    if res.plate_position is None:
+        return None
+    depth = np.where(np.isfinite(res.plate_position), res.plate_position, -np.inf)
+    if res.phase_shapes:
+        ends = [float(e) for e in res.protocol["phase_end_times"]]
+        at = np.interp(ends, res.time, depth)
+        k = int(np.flatnonzero(at >= np.max(at) * (1 - 1e-9))[0])  # the first of equal depths
+        name = list(res.phase_shapes)[k]
+        return (f"most compressed (end of {name}, d = {1e3 * at[k]:.3g} mm)",
+                res.phase_shapes[name])
+    if res.displacement is not None and len(res.displacement):
+        at = np.interp(res.output_time, res.time, depth)
+        k = int(np.argmax(at))
+        return (f"most compressed stored frame (t = {res.output_time[k]:.3g} s, d = "
+                f"{1e3 * at[k]:.3g} mm)", res.nodes + res.displacement[k])
+    return None
 
 
 def schedule_spans(protocol: dict) -> list[tuple[str, str, float, float]]:

@@ -416,7 +416,10 @@ def _write_report(results, res, loaded, out: Path, folder: Path, notes: list[str
           _table(["γ", "density (kg/m³)", "E_i (Pa)", "c_i (Pa·s)", "α_i (Pa·s)"],
                  [[f"{m['poisson']:.4f}", f"{m['density']:g}", ", ".join(map(sci, m["E"])),
                    ", ".join(map(sci, m["c"])), ", ".join(map(sci, m["alpha"]))]]),
-          "\n![plate force](force.png)\n\n![shapes](shapes.png)\n\n![mesh](mesh.png)\n",
+          "\n![plate force](force.png)\n\n"
+          + ("![plate force against plate travel](force_distance.png)\n\n"
+             if any(p.name == "force_distance.png" for p in plots) else "")
+          + "![shapes](shapes.png)\n\n![mesh](mesh.png)\n",
           "## Simulation against the experiment\n"]
     errs = results_errors(res)
     md.append(_table(["quantity", "value"], errs) if errs else "No experiment data in the "

@@ -85,9 +85,8 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
                 experiment_distance=None if force is None else force.distance,
             )
             write_results_into(f, res, config_path=str(loaded.path))
-        if plot_dir is not None:
-            write_plots(plot_dir, res)
-    outputs = [Path(output)] + ([Path(plots) / n for n in PLOT_NAMES] if plots else [])
+        written = write_plots(plot_dir, res) if plot_dir is not None else []
+    outputs = [Path(output)] + [Path(plots) / p.name for p in written]
     top = np.max(mesh.nodes[:, 1])
     rows = [("nodes / triangles", f"{mesh.n_nodes} / {mesh.n_elements}"),
             ("time steps (rejected)", f"{sim.counts.accepted} ({sim.counts.rejected})"),
