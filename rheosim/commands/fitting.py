@@ -170,10 +170,13 @@ def sum_label(dashpot: bool) -> str:
 
 
 def parameter_rows(ff, loading: bool = False) -> list[tuple[str, str]]:
-    """One summary row per fitted parameter: value ± SE [95 % interval], with units.
+    """One summary row per fitted parameter: value ± SE [95 % interval], with units, in the
+    report's format (:func:`rheosim.commands.numbers.estimate`).
 
     ``loading``: the c_i of a dual-moduli fit's force fit are the loading viscosities c_i+α_i.
     """
+    from rheosim.commands.numbers import estimate
+
     rows = []
     for name, v, se, lo, hi in zip(ff.parameter_names, ff.values, ff.standard_errors,
                                    ff.ci95_low, ff.ci95_high, strict=True):
@@ -184,7 +187,8 @@ def parameter_rows(ff, loading: bool = False) -> list[tuple[str, str]]:
             label = f"{name}+α{name[1:]} (loading)"
         else:
             label = name
-        rows.append((label, f"{v:.4e} ± {se:.2e} {unit}  [95 %: {lo:.4e}, {hi:.4e}]"))
+        cell, ci = estimate(v, se, (lo, hi))  # the report's format (rheosim.commands.numbers)
+        rows.append((label, f"{cell} {unit}  [95 %: {ci}]"))
     return rows
 
 

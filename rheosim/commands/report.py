@@ -158,9 +158,9 @@ def _mesh_row(block: dict | None) -> list[list[str]]:
         rows = [["mesh uncertainty of moduli (in the 95 % intervals)",
                  f"± {percent(block['mesh_systematic_rel'])}"]]
         if "g_given_mesh" in block:
-            rows.insert(0, ["g on the given mesh → continuum (observed order), m",
-                            f"{value(block['g_given_mesh'])} → "
-                            f"{value(block['g'], block['g_mesh_se'])} "
+            rows.insert(0, ["g on the given mesh → continuum (observed order)",
+                            f"{quantity(block['g_given_mesh'], 'm')} → "
+                            f"{quantity(block['g'], 'm', block['g_mesh_se'])} "
                             f"({block['g_order']:.2f})"])
             rows += [["mesh uncertainty of γ", f"± {uncertainty(block['poisson_mesh_se'])}"],
                      ["mesh uncertainty of Σc, Pa·s",
@@ -241,7 +241,7 @@ def _shape_statistics(path: Path, fit: dict) -> str:
              f"{um(s.get('max_projection_distance'))})"],
             ["marker noise σ̂ / projection tolerance, µm",
              f"{um(s.get('marker_noise'))} / {um(s.get('marker_tolerance'))}"],
-            ["plate-force factor g, m", value(s["g"], s.get("g_se"))],
+            ["plate-force factor g", quantity(s["g"], "m", s.get("g_se"))],
             *_mesh_row(fit.get("mesh_check"))]
     return (f"**Shape fit** (`{path.name}`):\n\n"
             + _table(["quantity, unit", "value ± standard error"], rows) + "\n")

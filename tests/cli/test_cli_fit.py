@@ -97,8 +97,7 @@ def test_joint_mode_shows_the_joint_fit(shape_fit: Path, tmp_path: Path) -> None
     assert all(0 < p["standard_error"] < 0.5 * p["value"] for p in joint.values())
     assert joint["c1"]["standard_error"] != pytest.approx(free["c1"]["standard_error"], rel=1e-3)
     rows = dict(summary.rows)
-    assert rows["c1"].startswith(f"{joint['c1']['value']:.4e} ± "
-                                 f"{joint['c1']['standard_error']:.2e}")
+    assert rows["c1"].startswith(value(joint["c1"]["value"], joint["c1"]["standard_error"]))
     assert rows["e(θ) (Eq. 33)"] == f"{doc['fit']['joint']['force_cost_N2']:.4g} N²"
     assert rows["free starting fit: e(θ)"] == f"{doc['fit']['force']['cost_N2']:.4g} N²"
     md = _force_statistics(out, doc["fit"])
