@@ -155,3 +155,32 @@ def test_standard_errors_match_monte_carlo():
     empirical = np.std(np.array(draws), axis=0, ddof=1)
     reported = np.array([tpa.se[k] for k in names])
     assert reported == pytest.approx(empirical, rel=0.2), dict(zip(names, empirical, strict=True))
+
+
+def test_springiness_and_chewiness_standard_errors_with_distance_noise():
+    """300 draws of force (0.05 N) and distance (2 µm) noise: springiness's SE (√2 σ_d per travel
+    and the trigger's σ_F/(dF/dd)) and chewiness's (gumminess and springiness in quadrature)
+    within 20 % of the spread over the draws; hardness's SE is σ_F."""
+    t, d, f = _curve(per=60)
+    rng = np.random.default_rng(2)
+    names = ("springiness", "chewiness", "hardness")
+    draws, reported = [], None
+    for _ in range(300):
+        tpa = texture_profile(t, d + 2e-6 * rng.standard_normal(d.size),
+                              f + 0.05 * rng.standard_normal(f.size), trigger_force=1.0,
+                              force_noise=0.05, distance_noise_sd=2e-6)
+        draws.append([getattr(tpa, k) for k in names])
+        reported = [tpa.se[k] for k in names]
+    empirical = np.std(np.array(draws), axis=0, ddof=1)
+    assert reported == pytest.approx(empirical, rel=0.2)
+
+
+def test_distance_noise_in_the_hold_at_the_bottom_still_two_bites():
+    """Noise of 20 µm on the plate while it holds at the bottom of both bites."""
+    t, d, f = _curve(per=100)
+    hold = ((t > 10) & (t < 12)) | ((t > 37) & (t < 39))
+    d = d + np.where(hold, 20e-6 * np.random.default_rng(5).standard_normal(d.size), 0.0)
+    tpa = texture_profile(t, d, f, trigger_force=0.0)
+    assert len(tpa.strokes) == 5
+    assert tpa.cohesiveness == pytest.approx(165 / 260, rel=1e-9)
+    assert tpa.resilience == pytest.approx(0.625, rel=1e-9)
