@@ -197,3 +197,17 @@ def estimate(x, se, ci95) -> list[str]:
     big = max(abs(float(x)), abs(float(se)) if _finite(se) else 0.0) if _finite(x) else 0.0
     exp = power(big)
     return [value(x, se, exponent=exp), interval(lo, hi, se, exponent=exp)]
+
+
+def column(values, unit: str, ses=None) -> tuple[str, list[str]]:
+    """A table column in one power of ten, written once in its header: ('10⁴ Pa', cells) with
+    cells as :func:`value` of value/10ⁿ (± SE/10ⁿ); None or NaN cells '–'. ``unit`` '' for a
+    ratio ('10⁴' or '')."""
+    ses = [None] * len(values) if ses is None else list(ses)
+    exp = common_exponent(values)
+    scale = 10.0**exp
+    cells = [value(None if v is None else float(v) / scale,
+                   None if s is None or not _finite(s) else float(s) / scale, exponent=0)
+             for v, s in zip(values, ses, strict=True)]
+    head = f"10{str(exp).translate(_SUP)} {unit}".strip() if exp else unit
+    return head, cells

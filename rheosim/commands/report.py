@@ -15,7 +15,7 @@ import numpy as np
 
 from rheosim import __version__
 from rheosim.commands.common import PLOT_NAMES, Summary, write_plots
-from rheosim.commands.numbers import estimate, percent, quantity, uncertainty, value
+from rheosim.commands.numbers import column, estimate, percent, quantity, uncertainty, value
 from rheosim.commands.report_schedule import (
     is_schedule_fit,
     schedule_fit_keys,
@@ -91,8 +91,21 @@ def _dashpot(fit: dict) -> float | None:
     return float(c_d) if fitted or float(c_d) > 0 else None
 
 
+def _columns(names_units: Sequence[tuple[str, str]], columns: Sequence[Sequence],
+             ses: Sequence[Sequence | None] | None = None) -> tuple[list[str], list[list[str]]]:
+    """Headers 'name (10ⁿ unit)' and cells of numeric columns, one power of ten per column."""
+    ses = ses or [None] * len(columns)
+    heads, cells = [], []
+    for (name, unit), col, se in zip(names_units, columns, ses, strict=True):
+        head, c = column(col, unit, se)
+        heads.append(f"{name} ({head})" if head else name)
+        cells.append(c)
+    return heads, [list(r) for r in zip(*cells, strict=True)]
+
+
 def table_one(force_fits: list[tuple[Path, dict, dict]]) -> str:
-    """Table I layout: one row per linear force fit (free, Σc fixed, joint).
+    """Table I layout: one row per linear force fit (free, Σc fixed, joint), each column in one
+    power of ten (in its header).
 
     With a parallel dashpot (``fit.dashpot: true``) a c_d column is added and the Σc column says
     that it includes c_d (Σc = c₁+…+cₙ + c_d is what Eq. 34 measures).
@@ -100,11 +113,11 @@ def table_one(force_fits: list[tuple[Path, dict, dict]]) -> str:
     n = max(len(f["force"]["E"]) for _, f, _ in force_fits)
     dashpots = [_dashpot(f) for _, f, _ in force_fits]
     has_cd = any(d is not None for d in dashpots)
-    header = ["fit", "c₁+…+cₙ + c_d (Pa·s)" if has_cd else "c₁+…+cₙ (Pa·s)", "γ",
-              *[f"E{i} (Pa)" for i in range(1, n + 1)],
-              *[f"c{i} (Pa·s)" for i in range(1, n + 1)],
-              *(["c_d (Pa·s)"] if has_cd else []), "e(θ) (N²)"]
-    rows = []
+    names = [("c₁+…+cₙ + c_d" if has_cd else "c₁+…+cₙ", "Pa·s"),
+             *[(f"E{i}", "Pa") for i in range(1, n + 1)],
+             *[(f"c{i}", "Pa·s") for i in range(1, n + 1)],
+             *([("c_d", "Pa·s")] if has_cd else []), ("e(θ)", "N²")]
+    labels, gammas, data = [], [], []
     for (path, fit, _), c_d in zip(force_fits, dashpots, strict=True):
         model = fit["joint"] if fit["mode"] == "joint" else fit["force"]
         E, c = list(model["E"]), list(model["c"])
@@ -112,34 +125,42 @@ def table_one(force_fits: list[tuple[Path, dict, dict]]) -> str:
         c += [None] * (n - len(c))
         cost = fit["joint"]["force_cost_N2"] if fit["mode"] == "joint" else fit["force"]["cost_N2"]
         total = sum(v for v in c if v is not None) + (c_d or 0.0)
-        rows.append([f"{MODE_TITLES.get(fit['mode'], fit['mode'])} `{path.name}`", sci(total),
-                     f"{fit['poisson']:.4f}", *map(sci, E), *map(sci, c),
-                     *([sci(c_d) if c_d is not None else "–"] if has_cd else []), sci(cost)])
+        labels.append(f"{MODE_TITLES.get(fit['mode'], fit['mode'])} `{path.name}`")
+        gammas.append(f"{fit['poisson']:.4f}")
+        data.append([total, *E, *c, *([c_d] if has_cd else []), cost])
+    heads, cells = _columns(names, [list(col) for col in zip(*data, strict=True)])
+    header = ["fit", heads[0], "γ", *heads[1:]]
+    rows = [[lab, row[0], g, *row[1:]] for lab, g, row in zip(labels, gammas, cells, strict=True)]
     return _table(header, rows)
 
 
 def table_two(path: Path, fit: dict) -> str:
-    """Table II layout (dual moduli) with the loading and unloading viscosities."""
+    """Table II layout (dual moduli) with the loading and unloading viscosities, each column in
+    one power of ten (in its header); α_i and c_i−α_i with their SEs where the fit has them."""
     d = fit["dual"]
-    rows = [[str(i), sci(E), sci(c), sci(a), sci(lo), sci(un)] for i, (E, c, a, lo, un) in
-            enumerate(zip(d["E"], d["c"], d["alpha"], d["loading_c"], d["unloading_c"],
-                          strict=False), start=1)]
+    n = len(d["E"])
+    has_se = bool(d.get("se_note"))  # fit files before issue 8 carry no α SEs
+    a_se = list(d.get("alpha_se") or [None] * n) if has_se else [None] * n
+    u_se = list(d.get("unloading_c_se") or [None] * n) if has_se else [None] * n
+    names = [("E_i", "Pa"), ("c_i", "Pa·s"), ("α_i ± SE" if has_se else "α_i", "Pa·s"),
+             ("c_i+α_i (loading)", "Pa·s"),
+             ("c_i−α_i (unloading) ± SE" if has_se else "c_i−α_i (unloading)", "Pa·s")]
+    cols = [d["E"], d["c"], d["alpha"], d["loading_c"], d["unloading_c"]]
+    heads, cells = _columns(names, [list(c)[:n] for c in cols],
+                            [None, None, a_se[:n], None, u_se[:n]])
+    for row, ase, use in zip(cells, a_se, u_se, strict=False):
+        if has_se and ase is None:
+            row[2] += " (no SE, see below)"
+        if has_se and use is None:
+            row[4] += " (no SE, see below)"
+    rows = [[str(i), *row] for i, row in enumerate(cells, start=1)]
     rule = d["rule"] + (f": {d['rule_description']}" if d.get("rule_description") else "")
-    header = ["layer i", "E_i (Pa)", "c_i (Pa·s)", "α_i (Pa·s)", "c_i+α_i (loading)",
-              "c_i−α_i (unloading)"]
-    note = ""
-    if d.get("se_note"):  # fit files before issue 8 carry no α SEs
-        header[3:4] = ["α_i (Pa·s)", "SE of α_i"]
-        header.append("SE of c_i−α_i")
-        for row, a_se, c_se in zip(rows, d["alpha_se"], d["unloading_c_se"], strict=False):
-            row.insert(4, sci(a_se, 3) if a_se is not None else "none (see below)")
-            row.append(sci(c_se, 3) if c_se is not None else "none (see below)")
-        note = f"Standard errors: {d['se_note']}.\n\n"
+    note = f"Standard errors: {d['se_note']}.\n\n" if has_se else ""
     return (f"From `{path.name}` (γ = {fit['poisson']:.4f}; residual depth "
-            f"{value(d['residual_depth_model_m'] * 1e3)} mm modelled vs "
-            f"{value(d['residual_depth_target_m'] * 1e3)} mm measured).\n\n"
+            f"{quantity(d['residual_depth_model_m'], 'm')} modelled vs "
+            f"{quantity(d['residual_depth_target_m'], 'm')} measured).\n\n"
             f"Rule splitting c_i+α_i into c_i and α_i: {rule}.\n\n"
-            + _table(header, rows) + ("\n" + note if note else ""))
+            + _table(["layer i", *heads], rows) + ("\n" + note if note else ""))
 
 
 def _parameter_label(name: str, dual: bool) -> str:

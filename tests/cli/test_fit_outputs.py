@@ -14,7 +14,6 @@ import yaml
 from typer.testing import CliRunner
 
 from rheosim.cli import app
-from rheosim.commands.report import sci
 
 from .conftest import ROOT
 
@@ -85,12 +84,22 @@ def test_parallel_dashpot_is_shown_and_counted_in_the_sum(run) -> None:
     assert "c_d (parallel dashpot)" in stdout and "Σc = c₁+…+cₙ + c_d" in stdout
     md = run["md"]
     table = md.split("## Table I")[1].split("##")[0]
-    assert "c₁+…+cₙ + c_d (Pa·s)" in table and "| c_d (Pa·s) |" in table
+    first = next(line for line in table.splitlines() if line.startswith("|"))
+    header = [h.strip() for h in first.strip("|").split("|")]
+    assert header[1].startswith("c₁+…+cₙ + c_d (") and header[-2].startswith("c_d (")
     row = next(line for line in table.splitlines() if "free.yaml" in line)
     cells = [c.strip() for c in row.strip("|").split("|")]
     c = fit["fit"]["force"]["c"]
-    assert cells[1] == sci(sum(c) + params["c_d"]["value"])  # Σc includes c_d
-    assert cells[-2] == sci(params["c_d"]["value"])
+
+    def number(cell: str, head: str) -> float:  # a cell in its column's power of ten
+        power = head.split("(")[1].split()[0]
+        exp = int(power[2:].translate(str.maketrans("⁻⁰¹²³⁴⁵⁶⁷⁸⁹", "-0123456789"))) \
+            if power.startswith("10") else 0
+        return float(cell) * 10.0**exp
+
+    # Σc includes c_d
+    assert number(cells[1], header[1]) == pytest.approx(sum(c) + params["c_d"]["value"], 1e-3)
+    assert number(cells[-2], header[-2]) == pytest.approx(params["c_d"]["value"], rel=1e-3)
     # the fixed-Σc fit had no dashpot: its c_d cell is a dash, not a zero
     row = next(line for line in table.splitlines() if "sum.yaml" in line)
     assert [c.strip() for c in row.strip("|").split("|")][-2] == "–"

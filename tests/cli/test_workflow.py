@@ -127,7 +127,7 @@ def test_simulate_with_fitted_material_writes_documented_layout(workflow) -> Non
 def test_report_has_paper_tables_and_errors(workflow) -> None:
     _, out, fits, stdout = workflow
     md = (out / "report" / "report.md").read_text()
-    for part in ("## Table I", "## Table II", "e(θ) (N²)", "c₁+…+cₙ (Pa·s)", "α_i (Pa·s)",
+    for part in ("## Table I", "## Table II", "e(θ) (N²)", "c₁+…+cₙ (", "α_i ",
                  "## FE re-simulation", "Model selection", "force.png"):
         assert part in md, part
     gamma = f"{fits['free']['fit']['poisson']:.4f}"
