@@ -15,6 +15,7 @@ import numpy as np
 
 from rheosim import __version__
 from rheosim.commands.common import PLOT_NAMES, Summary, write_plots
+from rheosim.commands.numbers import column, estimate, percent, quantity, uncertainty, value
 from rheosim.commands.report_schedule import (
     is_schedule_fit,
     schedule_fit_keys,
@@ -27,21 +28,14 @@ from rheosim.io.config import load_fit_file
 from rheosim.io.outputs import OutputSet
 from rheosim.io.results import Results, check_output_dir, read_results
 
-_SUP = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 MODE_TITLES = {"free": "free (Table I, set 1)", "viscosity-sum": "Σc fixed (Table I, set 2)",
                "dual": "dual moduli (Table II)", "joint": "joint force + shape"}
 
 
-def sci(value: float | None, digits: int = 4) -> str:
-    """1.3291e7 → '1.3291×10⁷' (the paper's notation); None → '–'."""
-    if value is None or not np.isfinite(value):
-        return "–"
-    if value == 0:
-        return "0"
-    exp = int(np.floor(np.log10(abs(value))))
-    if -2 <= exp <= 3:
-        return f"{value:.{digits}g}"
-    return f"{value / 10**exp:.{digits}f}×10{str(exp).translate(_SUP)}"
+def sci(x: float | None, digits: int = 4) -> str:
+    """A value in the report's one notation (:mod:`rheosim.commands.numbers`: 4 significant
+    digits, ``1.329×10⁷``); ``digits`` < 4 marks a standard error (two significant digits)."""
+    return uncertainty(x) if digits < 4 else value(x)
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -98,8 +92,21 @@ def _dashpot(fit: dict) -> float | None:
     return float(c_d) if fitted or float(c_d) > 0 else None
 
 
+def _columns(names_units: Sequence[tuple[str, str]], columns: Sequence[Sequence],
+             ses: Sequence[Sequence | None] | None = None) -> tuple[list[str], list[list[str]]]:
+    """Headers 'name (10ⁿ unit)' and cells of numeric columns, one power of ten per column."""
+    ses = ses or [None] * len(columns)
+    heads, cells = [], []
+    for (name, unit), col, se in zip(names_units, columns, ses, strict=True):
+        head, c = column(col, unit, se)
+        heads.append(f"{name} ({head})" if head else name)
+        cells.append(c)
+    return heads, [list(r) for r in zip(*cells, strict=True)]
+
+
 def table_one(force_fits: list[tuple[Path, dict, dict]]) -> str:
-    """Table I layout: one row per linear force fit (free, Σc fixed, joint).
+    """Table I layout: one row per linear force fit (free, Σc fixed, joint), each column in one
+    power of ten (in its header).
 
     With a parallel dashpot (``fit.dashpot: true``) a c_d column is added and the Σc column says
     that it includes c_d (Σc = c₁+…+cₙ + c_d is what Eq. 34 measures).
@@ -107,11 +114,11 @@ def table_one(force_fits: list[tuple[Path, dict, dict]]) -> str:
     n = max(len(f["force"]["E"]) for _, f, _ in force_fits)
     dashpots = [_dashpot(f) for _, f, _ in force_fits]
     has_cd = any(d is not None for d in dashpots)
-    header = ["fit", "c₁+…+cₙ + c_d (Pa·s)" if has_cd else "c₁+…+cₙ (Pa·s)", "γ",
-              *[f"E{i} (Pa)" for i in range(1, n + 1)],
-              *[f"c{i} (Pa·s)" for i in range(1, n + 1)],
-              *(["c_d (Pa·s)"] if has_cd else []), "e(θ) (N²)"]
-    rows = []
+    names = [("c₁+…+cₙ + c_d" if has_cd else "c₁+…+cₙ", "Pa·s"),
+             *[(f"E{i}", "Pa") for i in range(1, n + 1)],
+             *[(f"c{i}", "Pa·s") for i in range(1, n + 1)],
+             *([("c_d", "Pa·s")] if has_cd else []), ("e(θ)", "N²")]
+    labels, gammas, data = [], [], []
     for (path, fit, _), c_d in zip(force_fits, dashpots, strict=True):
         model = fit["joint"] if fit["mode"] == "joint" else fit["force"]
         E, c = list(model["E"]), list(model["c"])
@@ -119,34 +126,42 @@ def table_one(force_fits: list[tuple[Path, dict, dict]]) -> str:
         c += [None] * (n - len(c))
         cost = fit["joint"]["force_cost_N2"] if fit["mode"] == "joint" else fit["force"]["cost_N2"]
         total = sum(v for v in c if v is not None) + (c_d or 0.0)
-        rows.append([f"{MODE_TITLES.get(fit['mode'], fit['mode'])} `{path.name}`", sci(total),
-                     f"{fit['poisson']:.4f}", *map(sci, E), *map(sci, c),
-                     *([sci(c_d) if c_d is not None else "–"] if has_cd else []), sci(cost)])
+        labels.append(f"{MODE_TITLES.get(fit['mode'], fit['mode'])} `{path.name}`")
+        gammas.append(f"{fit['poisson']:.4f}")
+        data.append([total, *E, *c, *([c_d] if has_cd else []), cost])
+    heads, cells = _columns(names, [list(col) for col in zip(*data, strict=True)])
+    header = ["fit", heads[0], "γ", *heads[1:]]
+    rows = [[lab, row[0], g, *row[1:]] for lab, g, row in zip(labels, gammas, cells, strict=True)]
     return _table(header, rows)
 
 
 def table_two(path: Path, fit: dict) -> str:
-    """Table II layout (dual moduli) with the loading and unloading viscosities."""
+    """Table II layout (dual moduli) with the loading and unloading viscosities, each column in
+    one power of ten (in its header); α_i and c_i−α_i with their SEs where the fit has them."""
     d = fit["dual"]
-    rows = [[str(i), sci(E), sci(c), sci(a), sci(lo), sci(un)] for i, (E, c, a, lo, un) in
-            enumerate(zip(d["E"], d["c"], d["alpha"], d["loading_c"], d["unloading_c"],
-                          strict=False), start=1)]
+    n = len(d["E"])
+    has_se = bool(d.get("se_note"))  # fit files before issue 8 carry no α SEs
+    a_se = list(d.get("alpha_se") or [None] * n) if has_se else [None] * n
+    u_se = list(d.get("unloading_c_se") or [None] * n) if has_se else [None] * n
+    names = [("E_i", "Pa"), ("c_i", "Pa·s"), ("α_i ± SE" if has_se else "α_i", "Pa·s"),
+             ("c_i+α_i (loading)", "Pa·s"),
+             ("c_i−α_i (unloading) ± SE" if has_se else "c_i−α_i (unloading)", "Pa·s")]
+    cols = [d["E"], d["c"], d["alpha"], d["loading_c"], d["unloading_c"]]
+    heads, cells = _columns(names, [list(c)[:n] for c in cols],
+                            [None, None, a_se[:n], None, u_se[:n]])
+    for row, ase, use in zip(cells, a_se, u_se, strict=False):
+        if has_se and ase is None:
+            row[2] += " (no SE, see below)"
+        if has_se and use is None:
+            row[4] += " (no SE, see below)"
+    rows = [[str(i), *row] for i, row in enumerate(cells, start=1)]
     rule = d["rule"] + (f": {d['rule_description']}" if d.get("rule_description") else "")
-    header = ["layer i", "E_i (Pa)", "c_i (Pa·s)", "α_i (Pa·s)", "c_i+α_i (loading)",
-              "c_i−α_i (unloading)"]
-    note = ""
-    if d.get("se_note"):  # fit files before issue 8 carry no α SEs
-        header[3:4] = ["α_i (Pa·s)", "SE of α_i"]
-        header.append("SE of c_i−α_i")
-        for row, a_se, c_se in zip(rows, d["alpha_se"], d["unloading_c_se"], strict=False):
-            row.insert(4, sci(a_se, 3) if a_se is not None else "none (see below)")
-            row.append(sci(c_se, 3) if c_se is not None else "none (see below)")
-        note = f"Standard errors: {d['se_note']}.\n\n"
+    note = f"Standard errors: {d['se_note']}.\n\n" if has_se else ""
     return (f"From `{path.name}` (γ = {fit['poisson']:.4f}; residual depth "
-            f"{d['residual_depth_model_m'] * 1e3:.4g} mm modelled vs "
-            f"{d['residual_depth_target_m'] * 1e3:.4g} mm measured).\n\n"
+            f"{quantity(d['residual_depth_model_m'], 'm')} modelled vs "
+            f"{quantity(d['residual_depth_target_m'], 'm')} measured).\n\n"
             f"Rule splitting c_i+α_i into c_i and α_i: {rule}.\n\n"
-            + _table(header, rows) + ("\n" + note if note else ""))
+            + _table(["layer i", *heads], rows) + ("\n" + note if note else ""))
 
 
 def _parameter_label(name: str, dual: bool) -> str:
@@ -158,30 +173,33 @@ def _parameter_label(name: str, dual: bool) -> str:
 
 
 def _mesh_row(block: dict | None) -> list[list[str]]:
+    """(quantity, value) rows of a fit's mesh check."""
     if not block:
         return []
     if "g_mesh_change" not in block:  # continuum constants (fit.mesh: continuum)
         rows = [["mesh uncertainty of moduli (in the 95 % intervals)",
-                 f"± {100 * block['mesh_systematic_rel']:.3f} %", ""]]
+                 f"± {percent(block['mesh_systematic_rel'])}"]]
         if "g_given_mesh" in block:
-            rows.insert(0, ["g on the given mesh → continuum (observed order), m",
-                            f"{block['g_given_mesh']:.5g} → {block['g']:.5g} "
-                            f"({block['g_order']:.2f})", sci(block["g_mesh_se"], 2)])
-            rows += [["mesh uncertainty of γ", f"± {block['poisson_mesh_se']:.4f}", ""],
-                     ["mesh uncertainty of Σc, Pa·s", f"± {sci(block['viscosity_sum_mesh_se'])}",
-                      ""]]
+            rows.insert(0, ["g on the given mesh → continuum (observed order)",
+                            f"{quantity(block['g_given_mesh'], 'm')} → "
+                            f"{quantity(block['g'], 'm', block['g_mesh_se'])} "
+                            f"({block['g_order']:.2f})"])
+            rows += [["mesh uncertainty of γ", f"± {uncertainty(block['poisson_mesh_se'])}"],
+                     ["mesh uncertainty of Σc, Pa·s",
+                      f"± {uncertainty(block['viscosity_sum_mesh_se'])}"]]
         return rows
-    return [["g change under uniform mesh refinement", f"{100 * block['g_mesh_change']:+.2f} %",
-             ""],
+    return [["g change under uniform mesh refinement",
+             percent(block["g_mesh_change"], signed=True)],
             ["mesh systematic error of moduli and Σc (not in the SEs)",
-             f"± {100 * block['mesh_systematic_rel']:.2f} %", ""]]
+             f"± {percent(block['mesh_systematic_rel'])}"]]
 
 
 def _joint_header(path: Path, fit: dict) -> str:
     """The joint fit's own errors (its model is the one written), then its free start's."""
     j, ff = fit["joint"], fit["force"]
     return (f"**{MODE_TITLES['joint']}** (`{path.name}`, weight λ = {j['weight']:.3g}): e(θ) = "
-            f"{sci(j['force_cost_N2'])} N², RMSE = {j['force_rmse_N']:.4g} N, R² = "
+            f"{sci(j['force_cost_N2'])} N², fit RMSE (its samples) = {value(j['force_rmse_N'])} N, "
+            "R² = "
             f"{j['r_squared']:.6f}, residual depth error {100 * j['residual_depth_error']:+.2f} %"
             f"; standard errors from the joint Jacobian ({j['se_method']}). Free starting fit: "
             f"e(θ) = {sci(ff['cost_N2'])} N², {ff['n_reached_best']} of {ff['n_starts']} starts "
@@ -192,28 +210,29 @@ def _force_statistics(path: Path, fit: dict) -> str:
     ff = fit["force"]
     dual = fit["mode"] == "dual"
     joint = fit["mode"] == "joint" and "parameters" in fit.get("joint", {})
-    rows = [[_parameter_label(name, dual), sci(p["value"]), sci(p["standard_error"], 3),
-             f"[{sci(p['ci95'][0])}, {sci(p['ci95'][1])}]"] for name, p in
-            (fit["joint"] if joint else ff)["parameters"].items()]
+    params = (fit["joint"] if joint else ff)["parameters"]
+    rows = [[_parameter_label(name, dual), *estimate(p["value"], p["standard_error"], p["ci95"])]
+            for name, p in params.items()]
     what = " force fit of the loading viscosities c_i+α_i:" if fit["mode"] == "dual" else ""
     out = _joint_header(path, fit) if joint else (
            f"**{MODE_TITLES.get(fit['mode'], fit['mode'])}** (`{path.name}`):{what} e(θ) = "
-           f"{sci(ff['cost_N2'])} N², RMSE = {ff['rmse_N']:.4g} N, R² = {ff['r_squared']:.6f}, "
+           f"{sci(ff['cost_N2'])} N², fit RMSE (its samples) = {value(ff['rmse_N'])} N, R² = "
+           f"{ff['r_squared']:.6f}, "
            f"{ff['n_samples']} samples, {ff['n_free_parameters']} free parameters; "
            f"{ff['n_reached_best']} of {ff['n_starts']} starts reached the best fit; "
            f"{ff['n_evaluations']} evaluations in {ff['wall_time_s'] * 1e3:.0f} ms.\n\n")
     method = ff.get("ci95_method")
-    out += _table(["parameter", "value", "standard error",
+    out += _table(["parameter, unit", "value ± standard error",
                    "95 % interval" + (f" ({method})" if method else "")], rows)
     extra = []
     if fit.get("viscosity_sum_used") is not None:
-        extra.append(["Σc used (fixed), Pa·s", sci(fit["viscosity_sum_used"]),
-                      sci(fit.get("viscosity_sum_used_se"), 3)])
+        extra.append(["Σc used (fixed), Pa·s",
+                      value(fit["viscosity_sum_used"], fit.get("viscosity_sum_used_se"))])
         if fit.get("viscosity_sum_shape") is not None:
-            extra.append(["Σc of the shape fit file, Pa·s", sci(fit["viscosity_sum_shape"]), ""])
+            extra.append(["Σc of the shape fit file, Pa·s", value(fit["viscosity_sum_shape"])])
     extra += _mesh_row(fit.get("mesh_check"))
     if extra:
-        out += "\n" + _table(["quantity", "value", "standard error"], extra)
+        out += "\n" + _table(["quantity, unit", "value ± standard error"], extra)
     if "layer_selection" in fit:
         ls = fit["layer_selection"]
         out += "\nModel selection (lower is better):\n\n" + _table(
@@ -226,26 +245,28 @@ def _force_statistics(path: Path, fit: dict) -> str:
 
 def _shape_statistics(path: Path, fit: dict) -> str:
     s = fit["shape"]
-    rows = [["Poisson's ratio γ", f"{s['poisson']:.4f}", f"{s['poisson_se']:.4f}"],
-            ["Σc (Eq. 34), Pa·s", sci(s["viscosity_sum"]), sci(s["viscosity_sum_se"], 3)],
-            ["Σc before the finite-time correction, Pa·s", sci(s["viscosity_sum_uncorrected"]),
-             ""],
+
+    def um(x):
+        return value((x or 0.0) * 1e6, resolution=1e-6)
+
+    rows = [["Poisson's ratio γ", value(s["poisson"], s["poisson_se"])],
+            ["Σc (Eq. 34), Pa·s", value(s["viscosity_sum"], s["viscosity_sum_se"])],
+            ["Σc before the finite-time correction, Pa·s", value(s["viscosity_sum_uncorrected"])],
             ["finite-time correction of Σc (its SE is in Σc's)",
-             f"{100 * s['correction']:+.3f} %", f"{100 * s.get('correction_se', 0.0):.3f} %"],
-            ["residual depth measured / limit, mm", f"{s['residual_depth_measured'] * 1e3:.4f} / "
-             f"{s['residual_depth'] * 1e3:.4f}", ""],
-            ["held / final RMS marker error, µm", f"{s['held_rms'] * 1e6:.1f} / "
-             f"{s['final_rms'] * 1e6:.1f}", ""],
+             percent(s["correction"], s.get("correction_se"))],
+            ["residual depth measured / limit", f"{quantity(s['residual_depth_measured'], 'm')}"
+             f" / {quantity(s['residual_depth'], 'm')}"],
+            ["held / final RMS marker error", f"{quantity(s['held_rms'], 'm')} / "
+             f"{quantity(s['final_rms'], 'm')}"],
             ["markers (projected onto the outline; farthest, µm)",
              f"{s['n_markers']} ({s.get('n_projected', 0)}; "
-             f"{s.get('max_projection_distance', 0.0) * 1e6:.1f})", ""],
+             f"{um(s.get('max_projection_distance'))})"],
             ["marker noise σ̂ / projection tolerance, µm",
-             f"{(s.get('marker_noise') or 0.0) * 1e6:.1f} / "
-             f"{(s.get('marker_tolerance') or 0.0) * 1e6:.1f}", ""],
-            ["plate-force factor g, m", f"{s['g']:.5g}", f"{s.get('g_se', 0.0):.2g}"],
+             f"{um(s.get('marker_noise'))} / {um(s.get('marker_tolerance'))}"],
+            ["plate-force factor g", quantity(s["g"], "m", s.get("g_se"))],
             *_mesh_row(fit.get("mesh_check"))]
-    return f"**Shape fit** (`{path.name}`):\n\n" + _table(["quantity", "value", "standard error"],
-                                                          rows) + "\n"
+    return (f"**Shape fit** (`{path.name}`):\n\n"
+            + _table(["quantity, unit", "value ± standard error"], rows) + "\n")
 
 
 def _selfcheck_table(force_fits: list[tuple[Path, dict, dict]]) -> str:
@@ -258,18 +279,21 @@ def _selfcheck_table(force_fits: list[tuple[Path, dict, dict]]) -> str:
                              "skipped (--no-check)", *["–"] * 6])
             continue
 
-        def get(k, scale=1.0, fmt="{:.4g}", c=c):
-            return fmt.format(c[k] * scale) if k in c else "–"
+        def get(k, scale=1.0, fmt=None, c=c):
+            if k not in c:
+                return "–"
+            return value(c[k] * scale) if fmt is None else fmt.format(c[k] * scale)
 
         rows.append([f"{MODE_TITLES.get(fit['mode'], fit['mode'])}",
                      get("fe_force_rmse"), get("surrogate_force_rmse"),
                      get("fe_force_rmse_relative", 100, "{:.2f} %"),
-                     get("fe_held_rms", 1e6, "{:.1f}"), get("fe_final_rms", 1e6, "{:.1f}"),
+                     get("fe_held_rms", 1e6), get("fe_final_rms", 1e6),
                      get("fe_residual_depth_error", 100, "{:+.2f} %"),
                      get("surrogate_residual_depth_error", 100, "{:+.2f} %")])
     if not rows:
         return "No fit file carries an FE re-simulation.\n"
-    return _table(["fit", "FE force RMSE (N)", "surrogate force RMSE (N)", "FE RMSE / peak",
+    return _table(["fit", "FE force RMSE up to release (N)",
+                   "surrogate force RMSE up to release (N)", "FE RMSE / peak",
                    "FE held RMS (µm)", "FE final RMS (µm)", "FE residual depth error",
                    "surrogate residual depth error"], rows)
 
@@ -285,16 +309,17 @@ def results_errors(res: Results) -> list[tuple[str, str]]:
         err = f - res.experiment_force
         peak = float(np.max(np.abs(res.experiment_force)))
         rmse = float(np.sqrt(np.mean(err**2)))
-        rows += [("force RMSE over the whole run", f"{rmse:.4g} N ({100 * rmse / peak:.2f} % "
-                  "of the peak)"), ("peak force simulated / measured",
-                                    f"{np.max(res.plate_force):.4g} / {peak:.4g} N")]
+        rows += [("force RMSE, whole run (this simulation)",
+                  f"{value(rmse)} N ({percent(rmse / peak)} of the peak)"),
+                 ("peak force simulated / measured",
+                  f"{value(np.max(res.plate_force))} / {value(peak)} N")]
     if res.markers is not None:
         mesh = TriMesh(res.nodes, res.triangles)
         ini = res.markers["initial"]
         for key, shape in (("held", res.held_shape), ("final", res.final_shape)):
             sim = ini + marker_displacements(mesh, shape - res.nodes, ini)
             rms = float(np.sqrt(np.mean(np.sum((sim - res.markers[key]) ** 2, axis=1))))
-            rows.append((f"{key}-shape RMS marker error", f"{rms * 1e6:.1f} µm"))
+            rows.append((f"{key}-shape RMS marker error", quantity(rms, "m")))
     return rows
 
 
@@ -413,7 +438,10 @@ def _write_report(results, res, loaded, out: Path, folder: Path, notes: list[str
           _table(["γ", "density (kg/m³)", "E_i (Pa)", "c_i (Pa·s)", "α_i (Pa·s)"],
                  [[f"{m['poisson']:.4f}", f"{m['density']:g}", ", ".join(map(sci, m["E"])),
                    ", ".join(map(sci, m["c"])), ", ".join(map(sci, m["alpha"]))]]),
-          "\n![plate force](force.png)\n\n![shapes](shapes.png)\n\n![mesh](mesh.png)\n",
+          "\n![plate force](force.png)\n\n"
+          + ("![plate force against plate travel](force_distance.png)\n\n"
+             if any(p.name == "force_distance.png" for p in plots) else "")
+          + "![shapes](shapes.png)\n\n![mesh](mesh.png)\n",
           "## Simulation against the experiment\n"]
     errs = results_errors(res)
     md.append(_table(["quantity", "value"], errs) if errs else "No experiment data in the "
