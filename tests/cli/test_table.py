@@ -1,6 +1,6 @@
 """``rheosim table`` and the typed fit-file reader (issue 19, items 2, 7 and 9): fit files of
-every mode, written by the real commands on tiny meshes (the FE-in-the-loop route on a 6 × 3
-mesh), a glob of 200 files, and one-line errors for malformed files."""
+every mode, written by the real commands on tiny meshes (the schedule routes on a 6 × 3
+mesh: the 1D-contact route), a glob of 200 files, and one-line errors for malformed files."""
 
 from __future__ import annotations
 
@@ -29,7 +29,10 @@ TPA_TINY = ["--set", "geometry.mesh.nx=6", "--set", "geometry.mesh.ny=3", "--set
 
 
 def _ok(args: list) -> None:
-    r = runner.invoke(app, [str(a) for a in args])
+    # fits on these tiny meshes and cut protocols may be poor (exit 3 otherwise): the table
+    # reads their status as written
+    fit = args[0] in ("fit-shape", "fit-force")
+    r = runner.invoke(app, [str(a) for a in args] + (["--accept-poor"] if fit else []))
     assert r.exit_code == 0, r.output
 
 
@@ -64,7 +67,8 @@ def test_every_mode_in_one_table(fits: dict[str, Path], tmp_path: Path) -> None:
     assert len(header) == len(set(header))  # no column twice
     assert [r["mode"] for r in rows] == ["shape", "free", "viscosity-sum", "dual", "joint",
                                          "free", "free"]
-    assert [r["route"] for r in rows][-2:] == ["analytic", "fe-in-the-loop"]
+    assert [r["route"] for r in rows][-2:] == ["analytic", "1d-contact"]
+    assert all(r["status"] in ("ok", "poor") for r in rows)
     for col in ("E1 [Pa]", "E1_se [Pa]", "E1_ci95_low [Pa]", "c2_ci95_high [Pa·s]",
                 "poisson [1]", "viscosity_sum [Pa·s]", "rmse_force [N]", "noise_force [N]",
                 "alpha1 [Pa·s]", "poisson_se [1]", "config_sha256", "data_sha256"):
@@ -95,7 +99,8 @@ def test_json_and_status(fits: dict[str, Path], tmp_path: Path) -> None:
     assert units["E1"] == "Pa" and units["c1_se"] == "Pa·s"
     first, second = table["rows"]
     assert first["status"] == "poor" and "E1 at its bound" in first["status_reasons"]
-    assert second["status"] == "" and second["alpha1"] is not None
+    dual = yaml.safe_load(fits["dual"].read_text())["fit"]
+    assert second["status"] == dual["status"] and second["alpha1"] is not None
 
 
 def test_two_hundred_files_from_a_glob(fits: dict[str, Path], tmp_path: Path) -> None:
