@@ -1,14 +1,16 @@
 """rheosim's command-line interface (Typer). Thin: each command calls one ``workflow`` function.
 
 Exit codes: 0 success; 2 a user error (any :class:`rheosim.errors.RheosimError`: config, data,
-model, mesh, protocol, fit; or bad arguments); 1 an internal error (a bug: a short message, and
-the traceback only with ``RHEOSIM_DEBUG=1``). :func:`_guarded` is the one place that maps
-exceptions to messages and exit codes.
+model, mesh, protocol, fit; or bad arguments) or the machine's state (disk full, file name too
+long, no permission, out of memory: :func:`rheosim.errors.machine_error`); 1 an internal error
+(a bug: a short message, and the traceback only with ``RHEOSIM_DEBUG=1``). :func:`_guarded` is
+the one place that maps exceptions to messages and exit codes.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 import sys
 import traceback
 from collections.abc import Callable
@@ -19,7 +21,7 @@ import typer
 from typer.core import TyperArgument, TyperCommand
 
 from rheosim import __version__
-from rheosim.errors import RheosimError
+from rheosim.errors import RheosimError, machine_error
 
 app = typer.Typer(
     name="rheosim",
@@ -56,8 +58,8 @@ def one_line(text: str, limit: int = MESSAGE_LIMIT) -> str:
 def _guarded(work: Callable[[], Any]) -> Any:
     """Run ``work``; map user errors to exit 2 and anything else to exit 1, one line each.
 
-    SIGTERM is handled like SIGINT (exit 128 + signal number): the outputs are staged, so
-    nothing new is left (rheosim.io.outputs).
+    SIGTERM and SIGHUP are handled like SIGINT (exit 128 + signal number): the outputs are
+    staged, so nothing new is left (rheosim.io.outputs).
     """
     import warnings
 
@@ -77,18 +79,29 @@ def _guarded(work: Callable[[], Any]) -> Any:
         raise typer.Exit(EXIT_USER) from None
     except KeyboardInterrupt as exc:
         signum = exc.signum if isinstance(exc, Terminated) else 2
-        what = "terminated (SIGTERM)" if signum == 15 else "interrupted"
+        what = "interrupted" if signum == 2 else f"terminated ({signal.Signals(signum).name})"
         done = isinstance(exc, Terminated) and exc.written
         typer.echo(f"{what}; " + ("the outputs were written" if done else "no output written"),
                    err=True)
         raise typer.Exit(128 + signum) from None
+    except (OSError, MemoryError, RuntimeError) as exc:  # the machine's state, else a bug
+        text = machine_error(exc)
+        if text is None:
+            _internal(exc)
+        typer.echo(f"error: {one_line(text)}", err=True)
+        raise typer.Exit(EXIT_USER) from None
     except Exception as exc:  # an internal error: short message, traceback only on request
-        if os.environ.get("RHEOSIM_DEBUG"):
-            traceback.print_exc(file=sys.stderr)
-        first = one_line(str(exc).splitlines()[0], 160) if str(exc) else ""
-        typer.echo(f"internal error: {type(exc).__name__}: {first} (this is a bug in rheosim; "
-                   "rerun with RHEOSIM_DEBUG=1 for a traceback)", err=True)
-        raise typer.Exit(EXIT_INTERNAL) from None
+        _internal(exc)
+
+
+def _internal(exc: BaseException) -> None:
+    """Report an internal error (a bug) in one line and exit 1."""
+    if os.environ.get("RHEOSIM_DEBUG"):
+        traceback.print_exc(file=sys.stderr)
+    first = one_line(str(exc).splitlines()[0], 160) if str(exc) else ""
+    typer.echo(f"internal error: {type(exc).__name__}: {first} (this is a bug in rheosim; "
+               "rerun with RHEOSIM_DEBUG=1 for a traceback)", err=True)
+    raise typer.Exit(EXIT_INTERNAL) from None
 
 
 def _run(work: Callable[[Callable[[float], None] | None], Any], quiet: bool,

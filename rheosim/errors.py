@@ -83,3 +83,56 @@ def naming_the_config(fn):
             raise type(exc)(f"{config} (config and its experiment data): {exc}") from None
 
     return wrapper
+
+
+#: errno of an output or input the machine refuses (not a bug): name, remedy
+_MACHINE_ERRNO = {
+    "ENOSPC": ("no space left on the device", "free some space or write elsewhere"),
+    "EDQUOT": ("disk quota exceeded", "free some space or write elsewhere"),
+    "EFBIG": ("file too large for the file system", "write elsewhere or a smaller run"),
+    "ENAMETOOLONG": ("file name too long", "expected a shorter name (at most ~200 characters "
+                                           "a name)"),
+    "EACCES": ("permission denied", "expected a folder you may write (or chmod it)"),
+    "EPERM": ("operation not permitted", "expected a file or folder you own"),
+    "EROFS": ("read-only file system", "write to a writable folder"),
+    "EIO": ("input/output error of the device", "check the disk or write elsewhere"),
+    "EMFILE": ("too many open files", "raise ulimit -n"),
+    "ENOTDIR": ("a part of the path is a file, not a folder", "expected a path of folders"),
+    "ELOOP": ("too many levels of symbolic links (a symlink loop)", "expected a real path"),
+}
+#: words of libraries (HDF5) that report those errors in the text only
+_MACHINE_TEXT = (("No space left", "ENOSPC"), ("errno = 28", "ENOSPC"),
+                 ("Disk quota", "EDQUOT"), ("File name too long", "ENAMETOOLONG"),
+                 ("errno = 36", "ENAMETOOLONG"), ("Permission denied", "EACCES"),
+                 ("errno = 13", "EACCES"), ("Read-only file system", "EROFS"),
+                 ("errno = 30", "EROFS"))
+
+
+def machine_error(exc: BaseException) -> str | None:
+    """One line for an error of the machine's state (disk full, name too long, no permission,
+    out of memory), or None for any other exception (then it is a bug).
+
+    The line names the file when the error carries it, says what happened and the remedy.
+    """
+    import errno as errnos
+
+    if isinstance(exc, MemoryError):
+        return ("out of memory; expected a smaller run (a coarser geometry.mesh, a longer "
+                "solver.output_interval or solver.force_interval) or RHEOSIM_MAX_MEMORY_MB set "
+                "to what this machine can give")
+    if isinstance(exc, RuntimeError) and str(exc).startswith("Symlink loop from"):
+        return f"{str(exc).removeprefix('Symlink loop from ')}: {_MACHINE_ERRNO['ELOOP'][0]}; " \
+            f"{_MACHINE_ERRNO['ELOOP'][1]}"
+    if not isinstance(exc, OSError):
+        return None
+    name = errnos.errorcode.get(exc.errno or -1)
+    if name not in _MACHINE_ERRNO:
+        text = str(exc)
+        name = next((code for words, code in _MACHINE_TEXT if words in text), None)
+    if name not in _MACHINE_ERRNO:
+        return None
+    what, remedy = _MACHINE_ERRNO[name]
+    where = exc.filename if getattr(exc, "filename", None) else None
+    if where is not None and len(str(where)) > 120:
+        where = f"{str(where)[:60]}…{str(where)[-40:]} ({len(str(where))} characters)"
+    return f"{where + ': ' if where else ''}{what} ({name}); {remedy}"

@@ -22,6 +22,7 @@ from rheosim.io.data import ForceData, MarkerFile, read_force, read_markers
 from rheosim.io.results import (
     Results,
 )
+from rheosim.io.textfiles import check_regular
 
 Progress = Callable[[float], None] | None
 
@@ -53,7 +54,9 @@ def build_mesh(loaded: LoadedConfig, protocol=None):
 
     g = loaded.config.geometry
     protocol = build_protocol(loaded) if protocol is None else protocol
-    edges = plate_edges(protocol.plate_width, protocol.plate_center)
+    # a platen wider than the body covers its whole top: its edges are the body's
+    edges = tuple(min(max(e, 0.0), g.width)
+                  for e in plate_edges(protocol.plate_width, protocol.plate_center))
     if g.mesh.file is None:
         if g.mesh.pattern not in PATTERNS:
             raise ConfigError(f"{loaded.where(('geometry', 'mesh', 'pattern'))}: expected one of "
@@ -65,9 +68,10 @@ def build_mesh(loaded: LoadedConfig, protocol=None):
     from rheosim.fe.mesh_io import read_mesh
 
     path = loaded.resolve(g.mesh.file)
-    if not path.is_file():
-        raise ConfigError(f"{loaded.where(('geometry', 'mesh', 'file'))}: mesh file {path} "
-                          "not found")
+    try:
+        check_regular(path, ConfigError, "mesh")
+    except ConfigError as exc:
+        raise ConfigError(f"{loaded.where(('geometry', 'mesh', 'file'))}: {exc}") from None
     mesh = read_mesh(path)
     x0, y0, x1, y1 = mesh.bounding_box
     tol = 1e-6 * max(g.width, g.height)
@@ -97,10 +101,26 @@ def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
     force = markers = None
     if exp is not None and exp.force is not None:
         force = read_force(loaded.resolve(exp.force))
+        if need_force:
+            check_compressive(force)
     if exp is not None and exp.markers is not None:
         markers = read_markers(loaded.resolve(exp.markers))
         check_marker_positions(markers, mesh, exp.marker_tolerance)
     return force, markers
+
+
+def check_compressive(force: ForceData) -> None:
+    """Refuse a force record a fit cannot use: no compressive (positive) force at all, or one
+    whose largest magnitude is negative (compression written as negative)."""
+    f = force.force
+    peak, low = float(np.max(f)), float(np.min(f))
+    if peak <= 0 and low == 0:
+        raise DataError(f"{force.path}: the force column is zero everywhere; expected the "
+                        "measured plate force, N (positive in compression)")
+    if peak <= 0 or -low > 2 * peak:
+        raise DataError(f"{force.path}: the force is mostly negative (from {low:.4g} to "
+                        f"{peak:.4g} N); expected the plate force positive in compression "
+                        "(flip the sign of the column)")
 
 
 def marker_error(markers: MarkerFile, exc) -> DataError:
@@ -187,6 +207,10 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
     protocol = build_protocol(loaded) if protocol is None else protocol
     mesh = build_mesh(loaded, protocol) if mesh is None else mesh
     model = material_model(cfg.material) if model is None else model
+    from rheosim.commands.feasibility import check_creep_depth
+
+    check_creep_depth(loaded, protocol, mesh, model,
+                      cfg.material.poisson if poisson is None else poisson)
     s = cfg.solver
     exp = cfg.experiment
     result = simulate(

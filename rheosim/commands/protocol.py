@@ -112,13 +112,15 @@ def _file_phase(loaded: LoadedConfig, which: tuple, depth: float):
     from rheosim.fe.protocol import Phase, PlatePath
     from rheosim.fit.stats import noise_level
     from rheosim.io.data import read_plate_path
+    from rheosim.io.textfiles import check_regular
 
     i, step, name = which
     path = loaded.resolve(step.file)
-    if not path.is_file():
-        raise ConfigError(f"{loaded.where(('protocol', 'steps', i, 'file'))}: plate path file "
-                          f"{path} not found (a CSV time_s,displacement_mm, relative to the "
-                          "config)")
+    try:
+        check_regular(path, ConfigError, "plate path")
+    except ConfigError as exc:
+        raise ConfigError(f"{loaded.where(('protocol', 'steps', i, 'file'))}: {exc} (a CSV "
+                          "time_s,displacement_mm, relative to the config)") from None
     table = read_plate_path(path)
     tau, d = table.time - table.time[0], table.displacement.copy()
     # a measured path (many samples per stroke) has noise to smooth; a table of its knots

@@ -375,12 +375,20 @@ def write_report(results: Path | str, fits: Sequence[Path | str], output: Path |
     out = check_output_dir(output, "--output", REPORT_NAMES)
     _not_around_cwd(out)
     res = read_results(results, displacement=False)  # the report draws the three shapes only
-    loaded = _load_fits(fits)
-    notes = check_same_experiment(results, res, loaded, mixed)
+    from rheosim.commands.report_errors import MALFORMED, load_fits_named, malformed_fit_error
+
+    loaded = load_fits_named(_load_fits, fits)
+    try:
+        notes = check_same_experiment(results, res, loaded, mixed)
+    except MALFORMED as exc:
+        raise malformed_fit_error(exc, loaded) from None
     staging = OutputSet()
     folder = staging.folder(out)
     try:
         return _write_report(results, res, loaded, out, folder, notes, staging)
+    except MALFORMED as exc:
+        staging.abort()
+        raise malformed_fit_error(exc, loaded) from None
     except BaseException:
         staging.abort()
         raise

@@ -11,7 +11,13 @@ growth of the peak resident memory of ``simulate`` (40×20, 120×40 and 240×80 
 with the RCM half bandwidth ≈ 4 (min(nx, ny) + 1) for the crossed pattern (2 (…) + 2 otherwise).
 Displacements larger than :func:`stream_bytes` are streamed into the HDF5 file instead of held.
 Limits: the memory limit is half the machine's RAM (``RHEOSIM_MAX_MEMORY_MB`` sets another),
-at most :data:`MAX_STEPS` time steps, and a results file must fit on its disk.
+at most :data:`MAX_STEPS` time steps and :data:`MAX_HOURS` hours of stepping (estimated;
+``RHEOSIM_MAX_HOURS`` sets another), at most :data:`MAX_FORCE_GRID` samples of
+``solver.force_interval``, and a results file must fit on its disk.
+
+Adaptive runs are estimated from what makes their steps small: a sine step takes ~100 steps a
+cycle (BDF2 at rtol 1e-5: a local error (hω)³/12 of 1e-5 is hω ≈ 0.05; ∝ rtol^(-1/3)), a
+tabulated path ~20 steps a knot, any phase ~150 steps (the paper's test takes ~120-150).
 """
 
 from __future__ import annotations
@@ -26,6 +32,10 @@ from rheosim.errors import ConfigError
 from rheosim.io.config import LoadedConfig
 
 MAX_STEPS = 20_000_000
+MAX_HOURS = 4.0  # estimated stepping time (RHEOSIM_MAX_HOURS)
+MAX_FORCE_GRID = 50_000_000  # samples of /force_grid (solver.force_interval): 800 MB
+#: Adaptive runs: steps a phase, a sine cycle (at rtol 1e-5) and a tabulated path's knot.
+STEPS_PER_PHASE, STEPS_PER_CYCLE, STEPS_PER_KNOT = 150, 100, 20
 #: Adaptive runs: accepted steps per phase, generously (the paper's test takes ~120-150 a phase).
 ADAPTIVE_STEPS_PER_PHASE = 2_000
 _MB = 2**20
@@ -42,6 +52,8 @@ class RunSize:
     displacement: float  # bytes of all stored displacements
     streamed: bool
     seconds: float  # a lower bound of the stepping time (README's per-step figures)
+    steps_estimate: int = 0  # time steps expected (adaptive: the estimate of the docstring)
+    force_grid: int = 0  # samples of /force_grid
 
 
 def _megabytes_from_env(name: str) -> float | None:
@@ -75,6 +87,31 @@ def stream_bytes() -> float:
     return min(256.0 * _MB, memory_limit() / 4)
 
 
+def _max_hours() -> float:
+    env = os.environ.get("RHEOSIM_MAX_HOURS")
+    if not env:
+        return MAX_HOURS
+    try:
+        return float(env)
+    except ValueError:
+        raise ConfigError(f"RHEOSIM_MAX_HOURS={env[:30]!r}: expected a number of hours") from None
+
+
+def _phase_steps(phase, rtol: float) -> float:
+    """Accepted steps an error-controlled phase is expected to take (module docstring)."""
+    n, path = float(STEPS_PER_PHASE), phase.plate_path
+    if path is not None and path.is_sine:
+        n += STEPS_PER_CYCLE * (1e-5 / rtol) ** (1.0 / 3.0) * path.frequency * phase.duration
+    elif path is not None:
+        n += STEPS_PER_KNOT * len(path.times)
+    return n
+
+
+def adaptive_steps(protocol, rtol: float) -> int:
+    """Accepted steps an error-controlled run is expected to take (module docstring)."""
+    return int(min(sum(_phase_steps(ph, rtol) for ph in protocol.phases), 1e18))
+
+
 def _grid(loaded: LoadedConfig, n_nodes: int | None) -> tuple[int, int]:
     """(n_nodes, half bandwidth) from the config's grid, or from a read mesh's node count."""
     m = loaded.config.geometry.mesh
@@ -100,26 +137,75 @@ def estimate(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = Tru
     # ``refine`` uniform refinements (the continuum fits' finest level): nodes × 4, band × 2 each
     n, band = n * 4**refine, band * 2**refine
     n_dof = 2 * n
-    n_steps = n_out = 0
+    n_steps = n_out = expected = grid = 0
     if steps:
         from rheosim.commands.protocol import build_protocol
 
         protocol, dt = build_protocol(loaded), cfg.solver.dt
         phases = [ph.duration for ph in protocol.phases]
         if dt is None:  # adaptive: a few hundred steps a phase; shapes on the output grid
-            n_steps = ADAPTIVE_STEPS_PER_PHASE * len(phases)
-            n_out = int(ceil(protocol.total_time / cfg.solver.output_interval)) + 2
+            expected = adaptive_steps(protocol, cfg.solver.rtol)
+            n_steps = max(ADAPTIVE_STEPS_PER_PHASE * len(phases), expected)
+            n_out = int(min(ceil(protocol.total_time / cfg.solver.output_interval), 1e18)) + 2
         else:
-            n_steps = sum(max(1, ceil(d / dt - 1e-9)) for d in phases)
-            every = max(1, int(round(cfg.solver.output_interval / dt)))
+            n_steps = int(min(sum(max(1, ceil(d / dt - 1e-9)) for d in phases), 1e18))
+            every = max(1, int(min(round(cfg.solver.output_interval / dt), 1e18)))
             n_out = n_steps // every + 2
+            expected = n_steps
+        if cfg.solver.force_interval is not None:
+            grid = int(min(protocol.total_time / cfg.solver.force_interval, 1e18)) + 1
     disp = 16.0 * n * n_out
     streamed = disp > stream_bytes()
     memory = 40 * _MB + (3e3 * n_dof + 8.0 * n_dof * (band + 1) if solve else 1.5e3 * n)
-    memory += 25.0 * n_steps
+    memory += 25.0 * n_steps + 48.0 * grid  # the force grid: times, forces, interpolation
     memory += 0.0 if streamed else disp
-    seconds = n_steps * 5.3e-9 * max(n_dof, 1) ** 1.34
-    return RunSize(n, n_steps, n_out, memory, disp, streamed, seconds)
+    seconds = expected * 5.3e-9 * max(n_dof, 1) ** 1.34
+    return RunSize(n, n_steps, n_out, memory, disp, streamed, seconds, expected, grid)
+
+
+def _check_steps(loaded: LoadedConfig, size: RunSize) -> None:
+    """Refuse runs of too many steps, too long a stepping time or too fine a force grid, naming
+    the key to change."""
+    from rheosim.commands.protocol import build_protocol
+
+    cfg, where = loaded.config, loaded.where
+    protocol = build_protocol(loaded)
+    end, dt, hours = protocol.total_time, cfg.solver.dt, size.seconds / 3600
+    if dt is None:
+        key = _longest_phase_key(loaded, protocol)
+        what = (f"~{size.steps_estimate:,} error-controlled time steps (estimated for the "
+                f"protocol's {end:g} s: {len(protocol.phases)} phases"
+                + (", sine cycles" if any(p.plate_path is not None and p.plate_path.is_sine
+                                          for p in protocol.phases) else "") + ")")
+        fix = f"expected a shorter protocol (e.g. fewer cycles at {key}) or a looser solver.rtol"
+        head = where(key) if key[0] == "protocol" else where(("solver", "rtol"))
+    else:
+        what = f"{size.n_steps:,} time steps (the protocol's {end:g} s / dt = {dt:g} s)"
+        fix, head = "expected a larger dt", where(("solver", "dt"))
+    if size.steps_estimate > MAX_STEPS:
+        raise ConfigError(f"{head}: {what} exceed the limit of {MAX_STEPS:,}; {fix} (stepping "
+                          f"alone would take at least ~{hours:.3g} h)")
+    if hours > _max_hours():
+        raise ConfigError(f"{head}: {what} would take at least ~{hours:.3g} h of stepping, over "
+                          f"the limit of {_max_hours():g} h (RHEOSIM_MAX_HOURS); {fix} or a "
+                          "coarser mesh")
+    if size.force_grid > MAX_FORCE_GRID:
+        raise ConfigError(f"{where(('solver', 'force_interval'))}: force_interval = "
+                          f"{cfg.solver.force_interval:g} s gives {size.force_grid:,} force "
+                          f"samples over the protocol's {end:g} s, over the limit of "
+                          f"{MAX_FORCE_GRID:,}; expected the measured sampling interval (e.g. "
+                          "0.01 s)")
+
+
+def _longest_phase_key(loaded: LoadedConfig, protocol) -> tuple:
+    """The YAML key of the step that takes the most adaptive steps (a sine's cycles)."""
+    if not loaded.config.protocol.is_schedule:
+        return ("solver", "rtol")
+    counts = [_phase_steps(ph, loaded.config.solver.rtol) for ph in protocol.phases]
+    i = max(range(len(counts)), key=counts.__getitem__)
+    step = loaded.config.protocol.steps[i]
+    return ("protocol", "steps", i, "sine", "cycles") if step.sine is not None \
+        else ("protocol", "steps", i)
 
 
 def _fmt_bytes(b: float) -> str:
@@ -138,15 +224,8 @@ def check_run_size(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool
     where = loaded.where
     mesh_keys = (where(("geometry", "mesh", "nx")) + " × ny" if n_nodes is None
                  else where(("geometry", "mesh", "file")))
-    if steps and size.n_steps > MAX_STEPS:
-        from rheosim.commands.protocol import build_protocol
-
-        end = build_protocol(loaded).total_time
-        raise ConfigError(
-            f"{where(('solver', 'dt'))}: {size.n_steps:,} time steps (the protocol's "
-            f"{end:g} s / dt = {loaded.config.solver.dt:g} s) exceed the limit of "
-            f"{MAX_STEPS:,}; expected a larger dt (stepping alone would take at least "
-            f"~{size.seconds / 3600:.3g} h)")
+    if steps:
+        _check_steps(loaded, size)
     limit = memory_limit()
     if size.memory > limit:
         what = "" if size.streamed or not steps else (

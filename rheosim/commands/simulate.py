@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from rheosim.commands.common import (
     write_plots,
 )
 from rheosim.commands.protocol import build_protocol
-from rheosim.errors import naming_the_config
+from rheosim.errors import ConfigError, naming_the_config
 from rheosim.io.config import load_config
 from rheosim.io.outputs import OutputSet
 from rheosim.io.results import (
@@ -50,6 +51,9 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     check_output_file(output, "--output", inputs)
     if plots is not None:
         check_output_dir(plots, "--plots", PLOT_NAMES)
+        if os.path.realpath(plots) == os.path.realpath(output):
+            raise ConfigError(f"--plots {plots}: is also the --output file; expected a folder "
+                              "of its own for the PNGs, e.g. plots/")
     size = check_mesh_size(loaded, None, output=output)
     protocol = build_protocol(loaded)
     mesh = build_mesh(loaded, protocol)

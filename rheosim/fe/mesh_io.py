@@ -31,8 +31,9 @@ def read_mesh(path: str | os.PathLike) -> TriMesh:
     MeshError : missing file, unknown suffix, meshio not installed, no triangles, bad datasets.
     """
     path = Path(path)
-    if not path.is_file():
-        raise MeshError(f"mesh file {path} does not exist")
+    from rheosim.paths import check_regular
+
+    check_regular(path, MeshError, "mesh")
     suffix = path.suffix.lower()
     if suffix == ".msh":
         return _read_msh(path)
@@ -47,15 +48,21 @@ def _read_msh(path: Path) -> TriMesh:
     except ImportError as exc:
         raise MeshError(f"reading Gmsh file {path} needs meshio: {MESHIO_HINT}") from exc
     try:
-        m = meshio.read(path)
-    except Exception as exc:  # meshio raises many types for malformed files
-        raise MeshError(f"cannot read Gmsh file {path}: {exc}") from exc
-    blocks = [np.asarray(c.data) for c in m.cells if c.type == "triangle"]
-    if not blocks:
+        m = meshio.gmsh.read(str(path))  # meshio.read prints and exits on a bad file
+        blocks = [np.asarray(c.data) for c in m.cells if c.type == "triangle"]
         types = sorted({c.type for c in m.cells})
+        tris = np.vstack(blocks).astype(np.int64) if blocks else None
+        pts = np.asarray(m.points, dtype=float)
+    except (Exception, SystemExit) as exc:  # meshio raises many types for malformed files
+        what = type(exc).__name__ if not str(exc) else str(exc).splitlines()[0][:80]
+        raise MeshError(f"{path}: not a readable Gmsh mesh ({what}); expected a Gmsh .msh file "
+                        "(format 2.2 or 4.1) with triangle cells") from None
+    if tris is None:
         raise MeshError(f"{path} has no linear triangle cells (found {types}); expected triangles")
-    tris = np.vstack(blocks).astype(np.int64)
-    pts = np.asarray(m.points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] < 2 or tris.size == 0 or tris.min() < 0 \
+            or tris.max() >= len(pts):
+        raise MeshError(f"{path}: the triangles refer to nodes the file does not have; expected "
+                        "a complete Gmsh mesh")
     if pts.shape[1] > 2 and np.ptp(pts[np.unique(tris), 2]) > 1e-12 * max(np.ptp(pts), 1e-300):
         raise MeshError(f"{path} is not a planar mesh in the x-y plane (z varies)")
     return _compact(pts[:, :2], tris)
@@ -78,11 +85,32 @@ def _read_h5(path: Path) -> TriMesh:
             for name in ("mesh/nodes", "mesh/triangles"):
                 if name not in f:
                     raise MeshError(f"{path} has no dataset /{name}; expected a rheosim mesh file")
-            nodes = np.asarray(f["mesh/nodes"][...], dtype=float)
-            tris = np.asarray(f["mesh/triangles"][...])
+            nodes = _dataset(f, path, "mesh/nodes", np.floating)
+            tris = _dataset(f, path, "mesh/triangles", np.integer)
     except OSError as exc:
-        raise MeshError(f"cannot read HDF5 mesh {path}: {exc}") from exc
+        what = str(exc).splitlines()[0][:80] if str(exc) else type(exc).__name__
+        raise MeshError(f"{path}: not a readable HDF5 mesh ({what}); expected a rheosim mesh "
+                        "file") from None
+    if nodes.ndim != 2 or nodes.shape[1] != 2 or tris.ndim != 2 or tris.shape[1] != 3:
+        raise MeshError(f"{path}: /mesh/nodes has shape {nodes.shape} and /mesh/triangles "
+                        f"{tris.shape}; expected (n_nodes, 2) and (n_triangles, 3)")
+    if tris.size and (tris.min() < 0 or tris.max() >= len(nodes)):
+        raise MeshError(f"{path}: /mesh/triangles refers to nodes outside 0..{len(nodes) - 1}; "
+                        "expected node indices of /mesh/nodes")
+    if not np.all(np.isfinite(nodes)):
+        raise MeshError(f"{path}: /mesh/nodes has values that are not finite numbers")
     return TriMesh(nodes, tris)
+
+
+def _dataset(f, path: Path, name: str, kind) -> np.ndarray:
+    """A numeric dataset of a mesh file (MeshError naming it if it holds text or the like)."""
+    d = f[name]
+    if not isinstance(d, h5py.Dataset) or not (np.issubdtype(d.dtype, kind)
+                                               or np.issubdtype(d.dtype, np.integer)):
+        what = d.dtype if isinstance(d, h5py.Dataset) else "a group"
+        raise MeshError(f"{path}: /{name} holds {what}; expected "
+                        f"{'numbers (m)' if kind is np.floating else 'integer node indices'}")
+    return np.asarray(d[...], dtype=float if kind is np.floating else np.int64)
 
 
 def write_mesh_h5(mesh: TriMesh, path: str | os.PathLike) -> Path:

@@ -163,18 +163,20 @@ class QuasiStatic:
 
 
 def check_plate_on_body(mesh: TriMesh, plate_width: float, plate_center: float) -> None:
-    """ProtocolError unless the plate (width, centre x in m) lies within the top of the body."""
+    """ProtocolError unless the plate (width, centre x in m) lies within the top of the body or,
+    wider than the body (a texture analyser's platen), covers the whole top (full contact)."""
     x0, _, x1, _ = mesh.bounding_box
     tol = 1e-9 * (x1 - x0)
     if not np.isfinite(plate_width) or plate_width <= 0:
         raise ProtocolError(f"plate width must be positive in m, got {plate_width!r}")
-    if plate_width > (x1 - x0) + tol:
-        raise ProtocolError(
-            f"the plate ({plate_width} m) is wider than the body ({x1 - x0} m); "
-            "expected plate_width <= body width"
-        )
     lo, hi = plate_center - plate_width / 2, plate_center + plate_width / 2
-    if lo < x0 - tol or hi > x1 + tol:
+    if plate_width > (x1 - x0) + tol and (lo > x0 + tol or hi < x1 - tol):
+        raise ProtocolError(
+            f"the plate ({plate_width} m) is wider than the body ({x1 - x0} m) but spans only "
+            f"x = {lo:.6g}..{hi:.6g} m of its top x = {x0:.6g}..{x1:.6g} m; expected a platen "
+            "over the whole top or a plate on the body"
+        )
+    if plate_width <= (x1 - x0) + tol and (lo < x0 - tol or hi > x1 + tol):
         raise ProtocolError(
             f"the plate spans x = {lo:.6g}..{hi:.6g} m, off the body's top x = "
             f"{x0:.6g}..{x1:.6g} m; expected the plate within the body"

@@ -628,6 +628,12 @@ class _ContactRun:
         _, mask, order = self.seg
         slot = integ.slot_of(t_new)
         d, r = float(integ.slot_d[slot]), integ.slot_r[slot]
+        if self.phase.kind == "force" and not d < self.mesh.height:  # NaN too
+            raise ProtocolError(
+                f"phase {self.phase.name!r}: at t = {t_new:.4g} s the plate under "
+                f"{self.phase.plate_force:g} N has sunk {d:.4g} m, through the body "
+                f"({self.mesh.height:.4g} m high) to the floor; expected a force the body "
+                "can carry (N) or a shorter time")
         if self._watching:
             ind = self.watch.indicators(mask, integ.slots[slot][0], order.inv, d, r)
             self.watch.check(mask, ind, d, t_prev, t_new)  # ContactEvent: see _event

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from rheosim.errors import ConfigError
 from rheosim.io.yaml_marks import (  # noqa: F401  (format_loc, line_of: part of this module's API)
@@ -36,10 +36,27 @@ from rheosim.io.yaml_marks import (  # noqa: F401  (format_loc, line_of: part of
 Positive = typing.Annotated[float, Field(gt=0)]
 
 
+def _has_bool(value: Any) -> bool:
+    """True for a YAML boolean (yes/no/on/off/true/false), also inside a list."""
+    if isinstance(value, bool):
+        return True
+    return isinstance(value, list | tuple) and any(isinstance(v, bool) for v in value)
+
+
 class _Strict(BaseModel):
     # allow_inf_nan=False: YAML's .inf/.nan are numbers to pydantic, never a physical value here;
     # rejecting them in the schema gives the usual "file:line: path: expected" message
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_bool_for_numbers(cls, value: Any, info) -> Any:
+        """YAML 1.1 reads yes/no/on/off as booleans, which pydantic would take as 1 and 0:
+        a number field refuses them (``width: yes`` is a typo, never 1 m)."""
+        if _has_bool(value) and "bool" not in str(cls.model_fields[info.field_name].annotation):
+            raise ValueError(f"expected a number, got {value!r} (YAML reads yes/no/on/off/"
+                             "true/false as booleans)")
+        return value
 
 
 # ----------------------------------------------------------------------------------- schemas
@@ -181,6 +198,9 @@ class Step(_Strict):
 
 
 _PAPER_KEYS = ("speed", "push_time", "hold_time", "recovery_time")
+#: steps of a schedule at most (the results file keeps one attribute entry per step; a longer
+#: history is a file step)
+MAX_STEPS_LISTED = 1000
 
 
 class Protocol(_Strict):
@@ -192,10 +212,11 @@ class Protocol(_Strict):
     speed: float | None = Field(None, gt=0, description="plate speed while pushing (downward), "
                                 "m/s")
     push_time: float | None = Field(None, gt=0, description="pushing time t_p, s")
-    hold_time: float | None = Field(None, ge=0, description="holding time t_h, s")
-    recovery_time: float | None = Field(None, ge=0, description="recovery time t_r after "
+    hold_time: float | None = Field(None, gt=0, description="holding time t_h, s")
+    recovery_time: float | None = Field(None, gt=0, description="recovery time t_r after "
                                         "release, s")
-    steps: list[Step] | None = Field(None, min_length=1, description="a schedule instead of the "
+    steps: list[Step] | None = Field(None, min_length=1, max_length=MAX_STEPS_LISTED,
+                                     description="a schedule instead of the "
                                      "four above: move, hold, force, release, file, sine steps "
                                      "(unilateral contact: the body leaves the plate where it "
                                      "would pull on it and comes back when the plate meets it)")
@@ -342,20 +363,25 @@ def plate_center(cfg: RunConfig) -> float:
 
 
 def _cross_check(cfg: RunConfig, where) -> None:
+    from rheosim.io.magnitudes import check_magnitudes
+
     g, p = cfg.geometry, cfg.protocol
+    check_magnitudes(cfg, where)
     plate = p.plate
-    if plate.width > g.width * (1 + 1e-12):
-        raise ConfigError(
-            f"{where(('protocol', 'plate', 'width'))}: plate width {plate.width:g} m is wider "
-            f"than the body (geometry.width = {g.width:g} m); expected at most the body width"
-        )
     center = plate_center(cfg)
     tol = 1e-9 * g.width  # floating-point slack only
-    if center - plate.width / 2 < -tol or center + plate.width / 2 > g.width + tol:
+    lo, hi = center - plate.width / 2, center + plate.width / 2
+    if plate.width >= g.width * (1 - 1e-12) and (lo > tol or hi < g.width - tol):
         raise ConfigError(
-            f"{where(('protocol', 'plate', 'center'))}: the plate [{center - plate.width / 2:g}, "
-            f"{center + plate.width / 2:g}] m is off the body [0, {g.width:g}] m "
-            "(geometry.width); expected center within [width/2, W - width/2]"
+            f"{where(('protocol', 'plate', 'center'))}: the plate [{lo:g}, {hi:g}] m is wider "
+            f"than the body [0, {g.width:g}] m (geometry.width) but does not cover its whole top; "
+            "expected a platen over the whole top (center = width/2) or a plate on the body"
+        )
+    if plate.width < g.width * (1 - 1e-12) and (lo < -tol or hi > g.width + tol):
+        raise ConfigError(
+            f"{where(('protocol', 'plate', 'center'))}: the plate [{lo:g}, {hi:g}] m is off the "
+            f"body [0, {g.width:g}] m (geometry.width); expected center within "
+            "[width/2, W - width/2]"
         )
     if p.is_schedule:
         return  # a schedule is checked against the body when it is built (build_protocol)
@@ -364,6 +390,7 @@ def _cross_check(cfg: RunConfig, where) -> None:
         raise ConfigError(
             f"{where(('protocol', 'speed'))}: push depth speed·push_time = {depth:g} m is not "
             f"less than the body height (geometry.height = {g.height:g} m)"
+            + ("; did you mean mm/s? rheosim reads SI (m/s, s)" if depth > 2 * g.height else "")
         )
     if cfg.solver.dt is not None and cfg.solver.dt > p.push_time:
         raise ConfigError(

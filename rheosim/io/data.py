@@ -160,17 +160,27 @@ def _read_table(path: Path, names: tuple[str, ...], units: dict[str, tuple[str, 
 
 
 def _number(path: Path, line: int, row: list[str], col: int, column: str) -> float:
-    """The finite number in a CSV cell (DataError naming file, line and column)."""
+    """The finite number in a CSV cell (DataError naming file, line and column).
+
+    Strict: a plain decimal number (``12``, ``-0.5``, ``1.5e-3``); Python's extras are refused:
+    digit separators (``1_0`` would read as 10), ``nan``, ``inf`` and ``infinity``. A cell is
+    quoted in a message only when it is short and looks like a number (never a file's text).
+    """
     if col >= len(row) or not row[col].strip():
         raise DataError(f"{path}:{line}: column {column}: value missing")
+    cell = row[col].strip()
+    shown = repr(cell) if len(cell) <= 24 and cell.isprintable() else f"{len(cell)} characters"
+    if "_" in cell:
+        raise DataError(f"{path}:{line}: column {column}: expected a plain number, got {shown} "
+                        "(digit separators '_' are not accepted)")
     try:
-        v = float(row[col])
+        v = float(cell)
     except ValueError:
-        raise DataError(f"{path}:{line}: column {column}: expected a number, "
-                        f"got {short(repr(row[col].strip()))}") from None
+        raise DataError(f"{path}:{line}: column {column}: expected a number, got "
+                        f"{shown}") from None
     if not math.isfinite(v):
-        raise DataError(f"{path}:{line}: column {column}: expected a finite "
-                        f"number, got {short(repr(row[col].strip()))}")
+        raise DataError(f"{path}:{line}: column {column}: expected a finite number, got {shown} "
+                        "(a missing or out-of-range sample: remove the row)")
     return v
 
 

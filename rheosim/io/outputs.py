@@ -11,8 +11,8 @@ the new one, and a failed or interrupted command leaves no new file and the old 
   (:func:`refuse_protected`), even for root, whose writes the mode does not stop.
 * Files of an existing folder that the command does not write (notes beside a report) are
   carried into the new folder (hard links, so the same files, permissions and all).
-* SIGTERM is handled like SIGINT (:func:`handle_signals`); a signal during the commit is held
-  until the commit is complete.
+* SIGTERM and SIGHUP are handled like SIGINT (:func:`handle_signals`); a signal during the commit
+  is held until the commit is complete.
 * Temporaries carry the writer's process id; those of the same output name whose process is
   gone (killed with SIGKILL) are removed by the next run (:func:`remove_stale`).
 """
@@ -32,12 +32,15 @@ from pathlib import Path
 
 from rheosim.errors import ConfigError
 
+#: the signals that stop a command cleanly (staged outputs removed, exit 128 + signal number)
+HANDLED_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
+                        if hasattr(signal, name))
 _COMMITTING = False
 _PENDING: list[int] = []
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGINT or SIGTERM arrived; ``signum`` says which (exit code 128 + signum)."""
+    """SIGINT, SIGTERM or SIGHUP arrived; ``signum`` says which (exit code 128 + signum)."""
 
     def __init__(self, signum: int, written: bool = False) -> None:
         super().__init__(signal.Signals(signum).name)
@@ -54,7 +57,8 @@ def _on_signal(signum: int, frame) -> None:  # noqa: ARG001 (signal handler sign
 
 @contextlib.contextmanager
 def handle_signals() -> Iterator[None]:
-    """Turn SIGINT and SIGTERM into :class:`Terminated` (a KeyboardInterrupt) for the block.
+    """Turn SIGINT, SIGTERM and SIGHUP (the terminal closed, an ssh session dropped) into
+    :class:`Terminated` (a KeyboardInterrupt) for the block.
 
     Only in the main thread (elsewhere Python cannot install handlers; the block runs as is).
     """
@@ -63,7 +67,7 @@ def handle_signals() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, _on_signal) for s in HANDLED_SIGNALS}
     try:
         yield
     finally:

@@ -52,6 +52,28 @@ from rheosim.errors import ConfigError, DataError
 from rheosim.io.outputs import OutputSet, refuse_protected
 from rheosim.io.textfiles import short
 
+#: bytes of an output's name at most: its temporary (``.NAME.PID.XXXXXXXX.tmpdir``) must stay
+#: within the file systems' 255-byte names
+MAX_NAME_BYTES = 200
+
+
+def _name_fits(path: Path, option: str) -> None:
+    """ConfigError when the output's name is too long for its temporary."""
+    n = len(os.fsencode(path.name))
+    if n > MAX_NAME_BYTES:
+        raise ConfigError(f"{option} {path.name[:40]}…: the name is {n} bytes long; expected at "
+                          f"most {MAX_NAME_BYTES} (a file name may have 255, and the output is "
+                          "staged under a longer temporary name)")
+
+
+def _not_around_cwd(path: Path, option: str) -> None:
+    """A folder output is replaced whole: never the current folder or one of its parents."""
+    here = Path.cwd().resolve()
+    target = Path(os.path.realpath(path))  # never raises (a symlink loop)
+    if target == here or target in here.parents:
+        raise ConfigError(f"{option} {path}: is the current folder or contains it; expected a "
+                          "folder of its own for the output files, e.g. plots/")
+
 
 def _writable_parent(path: Path, option: str) -> None:
     """The nearest existing ancestor of ``path`` must be a writable directory."""
@@ -79,11 +101,12 @@ def check_output_file(path: Path | str, option: str = "--output",
         One line naming the option, the path and what is expected.
     """
     path = Path(path)
+    _name_fits(path, option)
     if path.is_dir():
         raise ConfigError(f"{option} {path}: is an existing folder; expected a file name, "
                           f"e.g. {path / ('output' + (path.suffix or '.h5'))}")
-    for given in inputs:
-        if given is not None and path.resolve() == Path(given).resolve():
+    for given in inputs:  # realpath: never raises (a symlink loop is the reader's message)
+        if given is not None and os.path.realpath(path) == os.path.realpath(given):
             raise ConfigError(f"{option} {path}: is also an input of this command; expected a "
                               "new file name (outputs never overwrite inputs)")
     _writable_parent(path, option)
@@ -104,6 +127,8 @@ def check_output_dir(path: Path | str, option: str = "--output",
         ``path`` is an existing file, or its nearest existing ancestor is not a writable folder.
     """
     path = Path(path)
+    _name_fits(path, option)
+    _not_around_cwd(path, option)
     if path.exists() and not path.is_dir():
         raise ConfigError(f"{option} {path}: is an existing file; expected a folder (existing "
                           "or new) for the output files")
@@ -299,8 +324,9 @@ def read_results(path: Path | str, displacement: bool = True) -> Results:
         The file is missing or is not a rheosim results file.
     """
     path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: results file not found")
+    from rheosim.io.textfiles import check_regular
+
+    check_regular(path, DataError, "results")
     try:
         with h5py.File(path, "r") as f:
             get = lambda name: np.asarray(f[name])  # noqa: E731

@@ -3,8 +3,9 @@
 Accepted: UTF-8, with or without the byte-order mark that spreadsheet programs write. Refused
 with one line naming the file and what is expected: UTF-16/UTF-32 (by their byte-order mark),
 other encodings such as latin-1 (the first byte that is not UTF-8, with its line), NUL bytes
-(a binary file), files over a size limit (also endless inputs such as /dev/zero: at most
-limit + 1 bytes are ever read), and folders.
+(a binary file), files over a size limit, and anything but a regular file: folders, FIFOs
+(named pipes, which would block forever), devices (/dev/zero), sockets and symlink loops, each
+named for what it is (checked with ``stat`` before the file is opened).
 """
 
 from __future__ import annotations
@@ -12,15 +13,32 @@ from __future__ import annotations
 import codecs
 from pathlib import Path
 
+from rheosim.paths import check_regular  # noqa: F401  (part of this module's API)
+
 _BOMS = ((codecs.BOM_UTF32_LE, "UTF-32"), (codecs.BOM_UTF32_BE, "UTF-32"),
          (codecs.BOM_UTF16_LE, "UTF-16"), (codecs.BOM_UTF16_BE, "UTF-16"))
 
 
 def short(value: object, limit: int = 60) -> str:
-    """``repr``-like text of ``value`` cut to ``limit`` characters (for one-line messages)."""
-    text = value if isinstance(value, str) else repr(value)
+    """``repr``-like text of ``value`` cut to ``limit`` characters (for one-line messages).
+
+    Bounded work: a large or deeply nested value (an expanded YAML alias) is abbreviated by
+    :mod:`reprlib` before it is cut, never written out in full first.
+    """
+    import reprlib
+
+    if isinstance(value, str):
+        text, length = value[: 2 * limit], len(value)
+    else:
+        r = reprlib.Repr()
+        r.maxlevel, r.maxlist, r.maxtuple, r.maxdict = 3, 6, 6, 6
+        r.maxstring = r.maxother = limit
+        text = r.repr(value).replace("\n", "\\n").replace("\r", "\\r")
+        return text if len(text) <= limit else text[: limit - 1] + "…"
     text = text.replace("\n", "\\n").replace("\r", "\\r")
-    return text if len(text) <= limit else text[: limit - 1] + f"… ({len(text)} characters)"
+    if len(text) <= limit and length <= 2 * limit:
+        return text
+    return text[: limit - 1] + f"… ({length} characters)"
 
 
 def read_text(path: Path, error: type[Exception], what: str, limit: int) -> str:
@@ -31,6 +49,7 @@ def read_text(path: Path, error: type[Exception], what: str, limit: int) -> str:
     path : the file. error : the exception type to raise (ConfigError, DataError).
     what : what the file is, for messages ("config", "force"). limit : maximum size in bytes.
     """
+    check_regular(path, error, what)
     try:
         with open(path, "rb") as handle:
             data = handle.read(limit + 1)

@@ -170,11 +170,32 @@ def apply_overrides(data: dict, overrides: typing.Sequence[str]) -> dict:
         why = number_trap(raw.strip())
         if why:
             raise ConfigError(f"--set {short(key, 40)}: {why}")
-        try:
-            node[parts[-1]] = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            raise ConfigError(f"--set {short(item)}: the value is not valid YAML") from None
+        node[parts[-1]] = _override_value(key, raw)
     return data
+
+
+def _override_value(key: str, raw: str) -> Any:
+    """The YAML value of a ``--set`` (aliases bounded as in a file: an alias bomb is refused
+    before it is expanded)."""
+    loader = yaml.SafeLoader(raw)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        try:
+            _expanded_size(node, Path(f"--set {short(key, 40)}"))
+        except ConfigError:
+            raise ConfigError(f"--set {short(key, 40)}: the value's YAML aliases expand to more "
+                              f"than {MAX_YAML_NODES} values (an alias bomb?); expected a plain "
+                              "value") from None
+        return loader.construct_document(node)
+    except yaml.YAMLError:
+        raise ConfigError(f"--set {short(key, 40)}: the value is not valid YAML "
+                          f"({short(raw, 40)})") from None
+    except RecursionError:
+        raise ConfigError(f"--set {short(key, 40)}: the value is nested too deeply") from None
+    finally:
+        loader.dispose()
 
 
 # ----------------------------------------------------------------------- error messages
@@ -251,7 +272,12 @@ def error_line(err: dict, root: type[BaseModel], marks: dict[Loc, int], source: 
         return f"{where}: {str(err['msg']).removeprefix('Value error, ')}"
     template = _EXPECT.get(kind)
     expected = template.format(**(err.get("ctx") or {})) if template else str(err["msg"]).lower()
-    return f"{where}: expected {expected}{doc}, got {short(repr(err.get('input')))}"
+    return f"{where}: expected {expected}{doc}, got {_shown(err.get('input'))}"
+
+
+def _shown(value: Any) -> str:
+    """A value for a message, its text bounded before it is built (a long list, a long text)."""
+    return short(repr(value[:200])) if isinstance(value, str) else short(value)
 
 
 def validate_data(model: type[BaseModel], data: Any, marks: dict[Loc, int], source: Path):

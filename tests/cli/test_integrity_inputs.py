@@ -99,11 +99,11 @@ def test_csv_in_another_encoding(lab: Path, encoding: str, expected: str) -> Non
 def test_dev_zero_as_config_and_as_data(lab: Path) -> None:
     t = time.perf_counter()
     err = _simulate_error(Path("/dev/zero"))
-    assert "/dev/zero: larger than 4 MB, the limit of a config file" in err
+    assert "/dev/zero: is a character device; expected a config file" in err
     cfg = lab / "clay.yaml"
     cfg.write_text(cfg.read_text().replace("clay/force.csv", "/dev/zero"))
     err = _simulate_error(cfg)
-    assert "/dev/zero: larger than 64 MB, the limit of a force file" in err
+    assert "/dev/zero: is a character device; expected a force file" in err
     assert time.perf_counter() - t < 30
 
 
@@ -283,7 +283,7 @@ def test_corrupt_mesh_file_and_incomplete_fit_file_are_named(lab: Path) -> None:
     bad = lab / "m.h5"
     bad.write_text("not hdf5")
     err = _simulate_error(lab / "clay.yaml", "--set", f"geometry.mesh={{file: {bad}}}")
-    assert f"cannot read HDF5 mesh {bad}" in err
+    assert f"{bad}: not a readable HDF5 mesh" in err
     code, err = invoke(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY])
     assert code == 0, err
     fit = lab / "f.yaml"

@@ -239,7 +239,7 @@ def test_bad_plate_files_and_schedules(tmp_path: Path) -> None:
     err = _error(_config(tmp_path, "    - {file: jump.csv}\n"), tmp_path)
     assert "starts at 0.001 m" in err and "protocol.steps[0]" in err
     err = _error(_config(tmp_path, "    - {move: 0.03, speed: 1.0e-3}\n"), tmp_path)
-    assert "step1_move" in err and "deep" in err
+    assert "protocol.steps[0].move" in err and "deeper" in err and "did you mean mm" in err
     text = _config(tmp_path, "    - {hold: 1.0}\n").read_text()
     (tmp_path / "both.yaml").write_text(text.replace("  steps:", "  speed: 1.0e-3\n  steps:"))
     err = _error(tmp_path / "both.yaml", tmp_path)

@@ -85,7 +85,7 @@ def test_residual_shape_is_scalar_times_push_field():
 def test_plate_off_the_body_is_rejected():
     mesh = rectangle_mesh(W, H, 6, 2)
     with pytest.raises(ProtocolError, match="wider than the body"):
-        QuasiStatic.build(mesh, THICK, 0.07, W / 2)
+        QuasiStatic.build(mesh, THICK, 0.07, W / 2 + 0.01)  # a platen off the whole top
     with pytest.raises(ProtocolError, match="off the body"):
         QuasiStatic.build(mesh, THICK, 0.02, 0.055)
     with pytest.raises(ProtocolError, match="contact"):

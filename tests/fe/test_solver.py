@@ -249,7 +249,7 @@ def test_user_errors():
         simulate(Body(mesh, THICK, RHO), model, 0.3,
                  push_hold_release(0.01, 2.0, 1, 1, 0.02, W / 2), SolverOptions(dt=0.1))
     with pytest.raises(ProtocolError, match="wider"):
-        simulate(Body(mesh, THICK, RHO), model, 0.3, push_hold_release(V, 1, 1, 1, 0.1, W / 2),
+        simulate(Body(mesh, THICK, RHO), model, 0.3, push_hold_release(V, 1, 1, 1, 0.1, W),
                  SolverOptions(dt=0.1))
     with pytest.raises(ModelError, match="ParallelModel"):
         simulate(Body(mesh, THICK, RHO), object(), 0.3, ok, SolverOptions(dt=0.1))

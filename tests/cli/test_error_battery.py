@@ -1,0 +1,333 @@
+"""Issue 17, items 4-5: impossible runs refused before the work, and every user error (or the
+machine's state) a one-line message naming its file or key, exit 2. Each case through the CLI:
+the exit code, one line starting ``error:`` with the expected words, no traceback, no output
+file and no temporary left."""
+
+from __future__ import annotations
+
+import errno
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from rheosim.cli import app
+
+from .conftest import ROOT, copy_data
+
+runner = CliRunner()
+MESH = ["--set", "geometry.mesh.nx=8", "--set", "geometry.mesh.ny=4", "--set", "solver.dt=0.25",
+        "-q"]
+TINY = ["--set", "geometry.mesh.nx=8", "--set", "geometry.mesh.ny=4", "--set", "fit.starts=2",
+        "--set", "solver.dt=0.25", "--set", "protocol.hold_time=10",
+        "--set", "protocol.recovery_time=10", "--set", "experiment.final_time=25", "-q"]
+
+
+def invoke(args: list, env: dict | None = None) -> tuple[int, str]:
+    r = runner.invoke(app, [str(a) for a in args], env=env)
+    return r.exit_code, r.stderr.strip()
+
+
+def no_temporaries(folder: Path) -> bool:
+    return not [p for p in folder.rglob(".*") if ".tmp" in p.name or p.name.endswith(".old")]
+
+
+def one_line_error(args: list, *words: str, env: dict | None = None,
+                   folder: Path | None = None) -> str:
+    """Run; assert exit 2, one line ``error: ...`` holding ``words``, nothing left behind."""
+    code, err = invoke(args, env)
+    assert code == 2, err
+    assert err.count("\n") == 0 and err.startswith("error: ") and len(err) < 500, err
+    assert "Traceback" not in err and "internal error" not in err, err
+    for w in words:
+        assert w in err, (w, err)
+    if folder is not None:
+        assert no_temporaries(folder), list(folder.rglob(".*"))
+    return err
+
+
+@pytest.fixture
+def lab(tmp_path: Path) -> Path:
+    """configs/clay.yaml in tmp_path with its data copied to tmp_path/clay/."""
+    copy_data(tmp_path)
+    text = (ROOT / "configs" / "clay.yaml").read_text().replace("../sample_data/clay/", "clay/")
+    (tmp_path / "clay.yaml").write_text(text)
+    return tmp_path
+
+
+def _edit(path: Path, old: str, new: str) -> Path:
+    text = path.read_text()
+    assert old in text, old
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+# ----------------------------------------------------------- config values (schema, magnitudes)
+CONFIG_CASES = {
+    "bool for a number": ("width: 0.06", "width: yes", ["geometry.width", ":4:", "booleans"]),
+    "bool in a list": ("{type: maxwell, E: 3.1753e4", "{type: maxwell, E: on",
+                       ["material.branches[0].E", "booleans"]),
+    "hold time zero": ("hold_time: 60.0", "hold_time: 0", ["protocol.hold_time", ":25:", "> 0"]),
+    "speed in mm/s": ("speed: 1.0e-3", "speed: 1.0", ["protocol.speed", "did you mean mm/s",
+                                                       "SI (m/s)"]),
+    "geometry in mm": ("width: 0.06", "width: 60", ["geometry.width", "did you mean mm"]),
+    "absurd modulus": ("E: 3.1753e4", "E: 1.0e300", ["material.branches[0].E", "stiffer"]),
+    "tiny viscosity": ("c: 1.3291e7", "c: 1.0e-300", ["material.branches[0].c",
+                                                      "no dashpot"]),
+    "absurd wave speed": ("density: 1800.0", "density: 1.0e-12", ["material.density",
+                                                                  "wave speed"]),
+    "platen off the whole top": ("{width: 0.02, center: 0.03", "{width: 0.08, center: 0.015",
+                                 ["protocol.plate.center", "whole top"]),
+}
+
+
+@pytest.mark.parametrize("old, new, words", CONFIG_CASES.values(), ids=CONFIG_CASES)
+def test_config_values(lab: Path, old: str, new: str, words: list) -> None:
+    cfg = _edit(lab / "clay.yaml", old, new)
+    out = lab / "r.h5"
+    one_line_error(["simulate", cfg, "-o", out, *MESH], str(cfg), *words, folder=lab)
+    assert not out.exists()
+
+
+HOLDS = ", ".join(["{hold: 1}"] * 10001)
+SET_CASES = {
+    "force grid of 1e9 samples a s": (["solver.force_interval=1e-9"],
+                                      ["solver.force_interval", "limit"]),
+    "10,001 steps": ([f"protocol={{plate: {{width: 0.02}}, steps: [{HOLDS}]}}"],
+                     ["protocol.steps", "at most 1000"]),
+    "a million sine cycles": (["protocol={plate: {width: 0.02}, steps: [{move: 0.001, speed: "
+                               "0.001}, {sine: {amplitude: 1.0e-4, frequency: 1, cycles: 1.0e6}}"
+                               "]}", "solver.dt=null"],
+                              ["protocol.steps[1].sine.cycles", "error-controlled time steps",
+                               "exceed the limit"]),
+    "a fixed-step sine of 1e4 cycles": (["protocol={plate: {width: 0.02}, steps: [{move: 0.001, "
+                                         "speed: 0.001}, {sine: {amplitude: 1.0e-4, frequency: "
+                                         "10, cycles: 1.0e4}}]}", "solver.dt=1.0e-5"],
+                                        ["solver.dt", "time steps", "larger dt"]),
+    "creep through the body": (["protocol={plate: {width: 0.02}, steps: [{force: 1.0e9, time: "
+                                "120}, {release: 10}]}"],
+                               ["protocol.steps[0].force", "would push the plate", "90%"]),
+    "move in mm": (["protocol={plate: {width: 0.02}, steps: [{move: 5, speed: 0.001}]}"],
+                   ["protocol.steps[0].move", "did you mean mm"]),
+    "alias bomb": (["fit.weights={a: &a [1,1,1,1,1,1,1,1,1], b: &b [*a,*a,*a,*a,*a,*a,*a,*a,*a], "
+                    "c: &c [*b,*b,*b,*b,*b,*b,*b,*b,*b], d: &d [*c,*c,*c,*c,*c,*c,*c,*c,*c], "
+                    "e: &e [*d,*d,*d,*d,*d,*d,*d,*d,*d], f: &f [*e,*e,*e,*e,*e,*e,*e,*e,*e]}"],
+                   ["--set fit.weights", "alias bomb"]),
+}
+
+
+@pytest.mark.parametrize("sets, words", SET_CASES.values(), ids=SET_CASES)
+def test_runs_refused_before_the_work(lab: Path, sets: list, words: list) -> None:
+    out = lab / "r.h5"
+    extra = [x for s in sets for x in ("--set", s)]
+    t = time.perf_counter()
+    one_line_error(["simulate", lab / "clay.yaml", "-o", out, *TINY, *extra], *words,
+                   folder=lab)
+    assert time.perf_counter() - t < 30 and not out.exists()  # no stepping: YAML and schema
+
+
+def test_stepping_time_limit_names_its_variable(lab: Path) -> None:
+    one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY,
+                    "--set", "solver.dt=0.001"], "solver.dt", "RHEOSIM_MAX_HOURS",
+                   env={"RHEOSIM_MAX_HOURS": "1e-6"}, folder=lab)
+
+
+# ----------------------------------------------------------------- input files of every kind
+def _fifo(path: Path) -> Path:
+    os.mkfifo(path)
+    return path
+
+
+def _loop(path: Path) -> Path:
+    os.symlink(path.name, path)
+    return path
+
+
+SPECIAL = {"fifo": (_fifo, "is a FIFO"), "folder": (lambda p: (p.mkdir(), p)[1], "is a folder"),
+           "symlink loop": (_loop, "symbolic link loop"),
+           "device": (lambda p: Path("/dev/zero"), "is a character device")}
+
+
+@pytest.mark.parametrize("kind", SPECIAL)
+def test_special_files_as_config_and_csv(lab: Path, kind: str) -> None:
+    make, words = SPECIAL[kind]
+    special = make(lab / "special")
+    one_line_error(["simulate", special, "-o", lab / "r.h5", *TINY], str(special), words)
+    cfg = _edit(lab / "clay.yaml", "clay/force.csv", str(special))
+    one_line_error(["simulate", cfg, "-o", lab / "r.h5", *TINY], str(special), words,
+                   folder=lab)
+    assert not (lab / "r.h5").exists()
+
+
+@pytest.mark.parametrize("cell, words", [("1_0", "digit separators"), ("nan", "finite"),
+                                         ("inf", "finite"), ("x" * 300, "300 characters")])
+def test_csv_numbers_are_strict(lab: Path, cell: str, words: str) -> None:
+    force = lab / "clay" / "force.csv"
+    lines = force.read_text().splitlines()
+    k = next(i for i, line in enumerate(lines) if line[:1].isdigit())
+    parts = lines[k].split(",")
+    parts[1] = cell
+    lines[k] = ",".join(parts)
+    force.write_text("\n".join(lines) + "\n")
+    err = one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY],
+                         f"{force}:{k + 1}: column force_N", words, folder=lab)
+    assert "x" * 30 not in err  # never the file's content
+
+
+@pytest.mark.parametrize("content, words", [
+    (b"$MeshFormat\n2.2 0 8\n$EndMeshFormat\n$Nodes\n3\n1 0 0\n", "not a readable Gmsh mesh"),
+    (b"garbage\x00\x01", "not a readable Gmsh mesh"),
+])
+def test_garbage_gmsh_file(lab: Path, content: bytes, words: str) -> None:
+    (lab / "m.msh").write_bytes(content)
+    cfg = _edit(lab / "clay.yaml", "mesh: {nx: 40, ny: 20, pattern: crossed}",
+                "mesh: {file: m.msh}")
+    one_line_error(["simulate", cfg, "-o", lab / "r.h5", "-q"], "m.msh", words, folder=lab)
+
+
+def test_mesh_h5_with_text_nodes(lab: Path) -> None:
+    with h5py.File(lab / "m.h5", "w") as f:
+        f["mesh/nodes"] = np.array([[b"a", b"b"]] * 3)
+        f["mesh/triangles"] = np.array([[0, 1, 2]])
+    cfg = _edit(lab / "clay.yaml", "mesh: {nx: 40, ny: 20, pattern: crossed}",
+                "mesh: {file: m.h5}")
+    one_line_error(["simulate", cfg, "-o", lab / "r.h5", "-q"], "m.h5", "/mesh/nodes holds",
+                   folder=lab)
+
+
+@pytest.mark.parametrize("scale, words", [(0.0, "zero everywhere"), (-1.0, "mostly negative")])
+def test_force_a_fit_cannot_use(lab: Path, scale: float, words: str) -> None:
+    force = lab / "clay" / "force.csv"
+    rows = [line.split(",") for line in force.read_text().splitlines()]
+    text = "\n".join(",".join([r[0], repr(float(r[1]) * scale), *r[2:]]) if r[0][:1].isdigit()
+                     else ",".join(r) for r in rows)
+    force.write_text(text + "\n")
+    one_line_error(["fit-force", lab / "clay.yaml", "-o", lab / "f.yaml", *TINY], str(force),
+                   words, folder=lab)
+    assert not (lab / "f.yaml").exists()
+
+
+# -------------------------------------------------------------------------------- outputs
+def test_output_names_and_plot_folders(lab: Path, monkeypatch) -> None:
+    cfg = lab / "clay.yaml"
+    long = lab / ("r" * 300 + ".h5")
+    one_line_error(["simulate", cfg, "-o", long, *TINY], "--output", "303 bytes", folder=lab)
+    out = lab / "r.h5"
+    one_line_error(["simulate", cfg, "-o", out, "--plots", out, *TINY], "--plots",
+                   "also the --output", folder=lab)
+    (lab / "run").mkdir()
+    monkeypatch.chdir(lab / "run")
+    for plots in (".", ".."):
+        one_line_error(["simulate", cfg, "-o", out, "--plots", plots, *TINY],
+                       f"--plots {plots}", "current folder", folder=lab)
+    assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory) -> Path:
+    """A results file and a force fit of the tiny clay run."""
+    d = tmp_path_factory.mktemp("made")
+    cfg = ROOT / "configs" / "clay.yaml"
+    for args in (["simulate", cfg, "-o", d / "r.h5"], ["fit-force", cfg, "-o", d / "ff.yaml"]):
+        code, err = invoke([*args, *TINY, "--set", "fit.starts=1"])
+        assert code == 0, err
+    return d
+
+
+def _no_space(*args, **kwargs):
+    raise OSError(errno.ENOSPC, "No space left on device", str(args[-1]))
+
+
+def test_disk_full_in_report_and_fit_force(made: Path, tmp_path: Path, monkeypatch) -> None:
+    import rheosim.io.outputs as outputs
+
+    monkeypatch.setattr(outputs.os, "replace", _no_space)
+    one_line_error(["report", made / "r.h5", made / "ff.yaml", "-o", tmp_path / "rep", "-q"],
+                   "no space left on the device (ENOSPC)", folder=tmp_path)
+    assert not (tmp_path / "rep").exists()
+    one_line_error(["fit-force", ROOT / "configs" / "clay.yaml", "-o", tmp_path / "f.yaml",
+                    *TINY, "--no-check"], "f.yaml", "(ENOSPC)", folder=tmp_path)
+    assert not (tmp_path / "f.yaml").exists()
+
+
+EDITS = {
+    "text for a number": (("fit", "rmse_N"), "lots"),
+    "list for a mapping": (("fit", "force"), [1, 2]),
+    "a key removed": (("fit", "force", "E"), None),
+}
+
+
+@pytest.mark.parametrize("keys, value", EDITS.values(), ids=EDITS)
+def test_hand_edited_fit_files_in_report(made: Path, tmp_path: Path, keys: tuple,
+                                         value) -> None:
+    data = yaml.safe_load((made / "ff.yaml").read_text())
+    node = data
+    for k in keys[:-1]:
+        node = node[k]
+    if keys[-1] not in node:  # the force fit's statistics sit under fit (older layouts)
+        pytest.skip(f"no {keys} in this fit file")
+    if value is None:
+        del node[keys[-1]]
+    else:
+        node[keys[-1]] = value
+    fit = tmp_path / "edited.yaml"
+    fit.write_text(yaml.safe_dump(data))
+    one_line_error(["report", made / "r.h5", fit, "-o", tmp_path / "rep", "-q"], str(fit),
+                   folder=tmp_path)
+    assert not (tmp_path / "rep").exists()
+
+
+# -------------------------------------------------------------------------------- signals
+def test_sighup_is_a_clean_interrupt(tmp_path: Path) -> None:
+    out = tmp_path / "r.h5"
+    env = {**os.environ, "RHEOSIM_STREAM_MB": "0"}
+    args = [sys.executable, "-m", "rheosim", "simulate", str(ROOT / "configs" / "clay.yaml"),
+            "-o", str(out), "--set", "solver.dt=0.002", "--set", "geometry.mesh.nx=24",
+            "--set", "geometry.mesh.ny=8", "-q"]
+    proc = subprocess.Popen(args, env=env, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    deadline = time.time() + 60
+    while not any(p.name.endswith(".tmp") for p in tmp_path.iterdir()):
+        assert proc.poll() is None and time.time() < deadline, proc.stderr.read()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGHUP)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGHUP, err
+    assert err.strip() == "terminated (SIGHUP); no output written"
+    assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------------- a platen (wide)
+def test_platen_wider_than_the_body_is_full_contact(tmp_path: Path) -> None:
+    cfg = ROOT / "configs" / "clay.yaml"
+    force = {}
+    for width in (0.06, 0.12):
+        out = tmp_path / f"w{width}.h5"
+        code, err = invoke(["simulate", cfg, "-o", out, *TINY, "--set",
+                            f"protocol.plate={{width: {width}}}"])
+        assert code == 0, err
+        with h5py.File(out) as f:
+            force[width] = np.asarray(f["plate_force"])
+    assert np.array_equal(force[0.06], force[0.12])
+
+
+def test_plate_passing_the_floor_stops_the_run() -> None:
+    """The run-time guard of a creep step (the estimate before the run is bypassed here)."""
+    from rheosim.errors import ProtocolError
+    from rheosim.fe.mesh import rectangle_mesh
+    from rheosim.fe.protocol import Phase, Protocol
+    from rheosim.fe.solver import Body, SolverOptions, simulate
+    from rheosim.physics.models import ParallelModel
+
+    mesh = rectangle_mesh(0.06, 0.02, 8, 4, "crossed")
+    protocol = Protocol((Phase("sink", 10.0, plate_force=1e6),), 0.06, 0.03, unilateral=True)
+    with pytest.raises(ProtocolError, match="through the body"):
+        simulate(Body(mesh, 0.03, 1000.0), ParallelModel(E=(1e3,), c=(1e3,)), 0.3, protocol,
+                 SolverOptions(dt=0.5))
