@@ -44,13 +44,66 @@ def _render_one(entry: tuple) -> None:
     r.fit_warnings([entry])
 
 
+#: leaves of a fit block tried when looking for the one at fault (bounded work)
+MAX_TRIALS = 400
+
+
+def _nodes(node, loc: tuple = ()):
+    """(location, value) of every value in a fit block, depth first (provenance skipped)."""
+    if isinstance(node, dict):
+        for k, v in node.items():
+            if k != "provenance":
+                yield (*loc, k), v
+                yield from _nodes(v, (*loc, k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield (*loc, i), v
+            yield from _nodes(v, (*loc, i))
+
+
+def _replaced(node, loc: tuple, value):
+    """A copy of ``node`` with the value at ``loc`` replaced (containers along it copied)."""
+    if not loc:
+        return value
+    head = loc[0]
+    out = dict(node) if isinstance(node, dict) else list(node)
+    out[head] = _replaced(node[head], loc[1:], value)
+    return out
+
+
+def _culprit(entry: tuple) -> str | None:
+    """The key whose value breaks the report: a text where a number (or an interval) belongs,
+    tried as 1.0 (or [1, 1]), or a list where one value belongs, tried as its first item."""
+    path, fit, material = entry
+    tried = 0
+    for loc, value in _nodes(fit):
+        if isinstance(value, str):
+            trials = (1.0, [1.0, 1.0])
+        elif isinstance(value, list) and value and not isinstance(value[0], list | dict):
+            trials = (value[0],)
+        else:
+            continue
+        for trial in trials:
+            tried += 1
+            if tried > MAX_TRIALS:
+                return None
+            try:
+                _render_one((path, _replaced(fit, loc, trial), material))
+            except Exception:  # noqa: BLE001 -- still broken (or broken otherwise): not this one
+                continue
+            return "fit." + ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in loc)
+    return None
+
+
 def malformed_fit_error(exc: BaseException, loaded: Sequence[tuple]) -> ConfigError:
     """A one-line ConfigError naming the fit file (and key) whose content broke the report."""
     for entry in loaded:
         try:
             _render_one(entry)
         except MALFORMED as one:
-            return ConfigError(f"{entry[0]}: {_what(one)}; expected a fit file written by "
+            key = _culprit(entry)
+            what = f"{key}: a value of the wrong type or form" if key else _what(one)
+            return ConfigError(f"{entry[0]}: {what}; expected a fit file written by "
                                "rheosim fit-shape or fit-force (was it edited by hand?)")
     names = ", ".join(str(Path(p)) for p, _, _ in loaded) or "the fit files"
     return ConfigError(f"{names}: {_what(exc)}; expected fit files written by rheosim "

@@ -28,6 +28,7 @@ from rheosim.errors import ConfigError, naming_the_config
 from rheosim.io.config import load_config
 from rheosim.io.outputs import OutputSet
 from rheosim.io.results import (
+    H5_LIBVER,
     DisplacementSink,
     Results,
     check_output_dir,
@@ -65,7 +66,7 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     with OutputSet() as out:  # the results file and the plots folder: both or neither
         plot_dir = out.folder(plots, "--plots") if plots is not None else None
         tmp = out.file(output)
-        with h5py.File(tmp, "w") as f:  # large runs stream their displacements into it
+        with h5py.File(tmp, "w", libver=H5_LIBVER) as f:  # large runs stream displacements
             sink = DisplacementSink(f, mesh.n_nodes) if size is not None and size.streamed \
                 else None
             mesh, sim, model = simulate_config(loaded, mesh, progress, sink=sink,

@@ -122,7 +122,7 @@ def write_mesh_h5(mesh: TriMesh, path: str | os.PathLike) -> Path:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
     os.close(fd)
     try:
-        with h5py.File(tmp, "w") as f:
+        with h5py.File(tmp, "w", libver=("v108", "latest")) as f:  # attributes > 64 kB
             g = f.create_group("mesh")
             d = g.create_dataset("nodes", data=np.asarray(mesh.nodes, dtype=np.float64))
             d.attrs["unit"] = "m"

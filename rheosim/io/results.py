@@ -52,6 +52,10 @@ from rheosim.errors import ConfigError, DataError
 from rheosim.io.outputs import OutputSet, refuse_protected
 from rheosim.io.textfiles import short
 
+#: HDF5 file format of the files written: 1.8's, whose dense attribute storage holds attributes
+#: over 64 kB (a long config text, many steps' names); the oldest format refuses them after the
+#: run ("object header message is too large")
+H5_LIBVER = ("v108", "latest")
 #: bytes of an output's name at most: its temporary (``.NAME.PID.XXXXXXXX.tmpdir``) must stay
 #: within the file systems' 255-byte names
 MAX_NAME_BYTES = 200
@@ -202,7 +206,7 @@ def _put(group: h5py.Group, name: str, data, units: str, description: str = "") 
 def write_results(path: Path | str, res: Results, config_text: str = "",
                   config_path: str = "") -> None:
     """Write a results file atomically (layout in the module docstring)."""
-    with atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
+    with atomic_output(path) as tmp, h5py.File(tmp, "w", libver=H5_LIBVER) as f:
         write_results_into(f, res, config_text, config_path)
 
 

@@ -258,30 +258,34 @@ def test_disk_full_in_report_and_fit_force(made: Path, tmp_path: Path, monkeypat
     assert not (tmp_path / "f.yaml").exists()
 
 
-EDITS = {
-    "text for a number": (("fit", "rmse_N"), "lots"),
-    "list for a mapping": (("fit", "force"), [1, 2]),
-    "a key removed": (("fit", "force", "E"), None),
+EDITS = {  # where to edit, the value put there (None: removed), the key the message names
+    "text for a number": (("fit", "force", "rmse_N"), "lots", "fit.force.rmse_N"),
+    "text for a standard error": (("fit", "force", "parameters", "E1", "standard_error"), "big",
+                                  "fit.force.parameters.E1.standard_error"),
+    "text for an interval": (("fit", "force", "parameters", "c1", "ci95"), "wide",
+                             "fit.force.parameters.c1.ci95"),
+    "a list for the mode": (("fit", "mode"), ["free"], "fit.mode"),
+    "list for a mapping": (("fit", "force"), [1, 2], "fit.force"),
+    "a key removed": (("fit", "force", "E"), None, "fit.force.E missing"),
 }
 
 
-@pytest.mark.parametrize("keys, value", EDITS.values(), ids=EDITS)
-def test_hand_edited_fit_files_in_report(made: Path, tmp_path: Path, keys: tuple,
-                                         value) -> None:
+@pytest.mark.parametrize("keys, value, named", EDITS.values(), ids=EDITS)
+def test_hand_edited_fit_files_in_report(made: Path, tmp_path: Path, keys: tuple, value,
+                                         named: str) -> None:
     data = yaml.safe_load((made / "ff.yaml").read_text())
     node = data
     for k in keys[:-1]:
         node = node[k]
-    if keys[-1] not in node:  # the force fit's statistics sit under fit (older layouts)
-        pytest.skip(f"no {keys} in this fit file")
+    assert keys[-1] in node, keys
     if value is None:
         del node[keys[-1]]
     else:
         node[keys[-1]] = value
     fit = tmp_path / "edited.yaml"
     fit.write_text(yaml.safe_dump(data))
-    one_line_error(["report", made / "r.h5", fit, "-o", tmp_path / "rep", "-q"], str(fit),
-                   folder=tmp_path)
+    one_line_error(["report", made / "r.h5", fit, "-o", tmp_path / "rep", "-q"],
+                   f"{fit}: {named}", folder=tmp_path)
     assert not (tmp_path / "rep").exists()
 
 
@@ -302,6 +306,17 @@ def test_sighup_is_a_clean_interrupt(tmp_path: Path) -> None:
     assert proc.returncode == 128 + signal.SIGHUP, err
     assert err.strip() == "terminated (SIGHUP); no output written"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_config_text_over_64_kb_is_written(lab: Path) -> None:
+    """HDF5's oldest format refuses attributes over 64 kB after the run; the 1.8 format holds
+    them (the config text, with its comments, is a root attribute)."""
+    cfg = lab / "clay.yaml"
+    cfg.write_text(cfg.read_text() + "# a long note\n" * 8000)
+    code, err = invoke(["simulate", cfg, "-o", lab / "r.h5", *TINY])
+    assert code == 0, err
+    with h5py.File(lab / "r.h5") as f:
+        assert len(f.attrs["config_text"]) > 100_000
 
 
 # ------------------------------------------------------------------------- a platen (wide)

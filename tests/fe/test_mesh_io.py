@@ -29,7 +29,7 @@ def test_h5_errors(tmp_path):
         f["mesh/nodes"] = np.zeros((3, 2))
     with pytest.raises(MeshError, match="/mesh/triangles"):
         read_mesh(bad)
-    with pytest.raises(MeshError, match="does not exist"):
+    with pytest.raises(MeshError, match="mesh file not found"):
         read_mesh(tmp_path / "missing.h5")
     other = tmp_path / "mesh.vtk"
     other.write_text("")
