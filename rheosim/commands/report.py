@@ -375,9 +375,15 @@ def write_report(results: Path | str, fits: Sequence[Path | str], output: Path |
     out = check_output_dir(output, "--output", REPORT_NAMES)
     _not_around_cwd(out)
     res = read_results(results, displacement=False)  # the report draws the three shapes only
-    from rheosim.commands.report_errors import MALFORMED, load_fits_named, malformed_fit_error
+    from rheosim.commands.report_errors import (
+        MALFORMED,
+        check_fits_render,
+        load_fits_named,
+        malformed_fit_error,
+    )
 
     loaded = load_fits_named(_load_fits, fits)
+    check_fits_render(loaded)  # a malformed fit file before the plots are drawn
     try:
         notes = check_same_experiment(results, res, loaded, mixed)
     except MALFORMED as exc:

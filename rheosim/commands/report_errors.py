@@ -95,6 +95,15 @@ def _culprit(entry: tuple) -> str | None:
     return None
 
 
+def check_fits_render(loaded: Sequence[tuple]) -> None:
+    """Render every fit file's sections alone before any work; a malformed one named."""
+    for entry in loaded:
+        try:
+            _render_one(entry)
+        except MALFORMED as exc:
+            raise malformed_fit_error(exc, [entry]) from None
+
+
 def malformed_fit_error(exc: BaseException, loaded: Sequence[tuple]) -> ConfigError:
     """A one-line ConfigError naming the fit file (and key) whose content broke the report."""
     for entry in loaded:

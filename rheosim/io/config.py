@@ -53,7 +53,8 @@ class _Strict(BaseModel):
     def _no_bool_for_numbers(cls, value: Any, info) -> Any:
         """YAML 1.1 reads yes/no/on/off as booleans, which pydantic would take as 1 and 0:
         a number field refuses them (``width: yes`` is a typo, never 1 m)."""
-        if _has_bool(value) and "bool" not in str(cls.model_fields[info.field_name].annotation):
+        kind = str(cls.model_fields[info.field_name].annotation)
+        if _has_bool(value) and "bool" not in kind and ("float" in kind or "int" in kind):
             raise ValueError(f"expected a number, got {value!r} (YAML reads yes/no/on/off/"
                              "true/false as booleans)")
         return value
