@@ -61,13 +61,16 @@ def handle_signals() -> Iterator[None]:
     :class:`Terminated` (a KeyboardInterrupt) for the block.
 
     Only in the main thread (elsewhere Python cannot install handlers; the block runs as is).
+    A SIGHUP that is ignored when the command starts (``nohup rheosim ...``) stays ignored.
     """
     import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = {s: signal.signal(s, _on_signal) for s in HANDLED_SIGNALS}
+    hup = getattr(signal, "SIGHUP", None)
+    old = {s: signal.signal(s, _on_signal) for s in HANDLED_SIGNALS
+           if not (s == hup and signal.getsignal(s) == signal.SIG_IGN)}
     try:
         yield
     finally:

@@ -319,6 +319,23 @@ def test_config_text_over_64_kb_is_written(lab: Path) -> None:
         assert len(f.attrs["config_text"]) > 100_000
 
 
+def test_sighup_stays_ignored_under_nohup(tmp_path: Path) -> None:
+    out = tmp_path / "r.h5"
+    args = [sys.executable, "-m", "rheosim", "simulate", str(ROOT / "configs" / "clay.yaml"),
+            "-o", str(out), *TINY]
+    proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                            preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
+    deadline = time.time() + 60
+    while proc.poll() is None and not any(p.name.endswith(".tmp") for p in tmp_path.iterdir()):
+        assert time.time() < deadline
+        time.sleep(0.02)
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGHUP)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert out.exists()
+
+
 # ------------------------------------------------------------------------- a platen (wide)
 def test_platen_wider_than_the_body_is_full_contact(tmp_path: Path) -> None:
     cfg = ROOT / "configs" / "clay.yaml"
