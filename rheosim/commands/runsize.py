@@ -150,14 +150,16 @@ def estimate(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = Tru
         else:
             n_steps = int(min(sum(max(1, ceil(d / dt - 1e-9)) for d in phases), 1e18))
             every = max(1, int(min(round(cfg.solver.output_interval / dt), 1e18)))
-            n_out = n_steps // every + 2
+            # shapes on the output grid (dense output between steps when it is finer)
+            n_out = max(n_steps // every + 2,
+                        int(min(ceil(protocol.total_time / cfg.solver.output_interval), 1e18)) + 2)
             expected = n_steps
         if cfg.solver.force_interval is not None:
             grid = int(min(protocol.total_time / cfg.solver.force_interval, 1e18)) + 1
     disp = 16.0 * n * n_out
     streamed = disp > stream_bytes()
     memory = 40 * _MB + (3e3 * n_dof + 8.0 * n_dof * (band + 1) if solve else 1.5e3 * n)
-    memory += 25.0 * n_steps + 48.0 * grid  # the force grid: times, forces, interpolation
+    memory += 25.0 * n_steps + 48.0 * grid + 24.0 * n_out  # the force and output grids' times
     memory += 0.0 if streamed else disp
     seconds = expected * 5.3e-9 * max(n_dof, 1) ** 1.34
     return RunSize(n, n_steps, n_out, memory, disp, streamed, seconds, expected, grid)
@@ -189,6 +191,11 @@ def _check_steps(loaded: LoadedConfig, size: RunSize) -> None:
         raise ConfigError(f"{head}: {what} would take at least ~{hours:.3g} h of stepping, over "
                           f"the limit of {_max_hours():g} h (RHEOSIM_MAX_HOURS); {fix} or a "
                           "coarser mesh")
+    if size.n_out > MAX_STEPS:
+        raise ConfigError(f"{where(('solver', 'output_interval'))}: output_interval = "
+                          f"{cfg.solver.output_interval:g} s gives {size.n_out:,} stored shapes "
+                          f"over the protocol's {end:g} s, over the limit of {MAX_STEPS:,}; "
+                          "expected a longer output_interval (e.g. 1 s)")
     if size.force_grid > MAX_FORCE_GRID:
         raise ConfigError(f"{where(('solver', 'force_interval'))}: force_interval = "
                           f"{cfg.solver.force_interval:g} s gives {size.force_grid:,} force "

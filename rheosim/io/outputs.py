@@ -101,6 +101,22 @@ def refuse_protected(path: Path | str, option: str) -> None:
                           "another name)")
 
 
+def refuse_special(path: Path | str, option: str) -> None:
+    """Raise ConfigError if ``path`` exists and is neither a regular file nor a folder (a
+    device such as /dev/full, a FIFO, a socket): an output would replace it by a file."""
+    path = Path(path)
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        return  # missing (or a broken link: replaced like a missing file)
+    if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+        kind = ("a character device" if stat.S_ISCHR(mode) else "a block device"
+                if stat.S_ISBLK(mode) else "a FIFO (named pipe)" if stat.S_ISFIFO(mode)
+                else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+        raise ConfigError(f"{option} {path}: is {kind}; expected a file name for the output "
+                          "(outputs are written as new files, never into devices or pipes)")
+
+
 def _umask_mode(bits: int) -> int:
     umask = os.umask(0)
     os.umask(umask)
@@ -239,6 +255,7 @@ class OutputSet:
     def file(self, path: Path | str, option: str = "--output") -> Path:
         """A temporary file for ``path`` (the usual mode 0666−umask once committed)."""
         path = Path(path)
+        refuse_special(path, option)
         refuse_protected(path, option)
         for staging, folder in self._folders:
             if path.parent.resolve() == folder.resolve():

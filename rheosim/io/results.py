@@ -49,7 +49,7 @@ import yaml
 
 from rheosim import __version__
 from rheosim.errors import ConfigError, DataError
-from rheosim.io.outputs import OutputSet, refuse_protected
+from rheosim.io.outputs import OutputSet, refuse_protected, refuse_special
 from rheosim.io.textfiles import short
 
 #: HDF5 file format of the files written: 1.8's, whose dense attribute storage holds attributes
@@ -114,6 +114,7 @@ def check_output_file(path: Path | str, option: str = "--output",
             raise ConfigError(f"{option} {path}: is also an input of this command; expected a "
                               "new file name (outputs never overwrite inputs)")
     _writable_parent(path, option)
+    refuse_special(path, option)
     refuse_protected(path, option)
     return path
 

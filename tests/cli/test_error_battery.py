@@ -101,6 +101,8 @@ HOLDS = ", ".join(["{hold: 1}"] * 10001)
 SET_CASES = {
     "force grid of 1e9 samples a s": (["solver.force_interval=1e-9"],
                                       ["solver.force_interval", "limit"]),
+    "shapes stored every ns": (["solver.output_interval=1e-9"],
+                               ["solver.output_interval", "stored shapes", "limit"]),
     "10,001 steps": ([f"protocol={{plate: {{width: 0.02}}, steps: [{HOLDS}]}}"],
                      ["protocol.steps", "at most 1000"]),
     "a million sine cycles": (["protocol={plate: {width: 0.02}, steps: [{move: 0.001, speed: "
@@ -229,6 +231,13 @@ def test_output_names_and_plot_folders(lab: Path, monkeypatch) -> None:
         one_line_error(["simulate", cfg, "-o", out, "--plots", plots, *TINY],
                        f"--plots {plots}", "current folder", folder=lab)
     assert not out.exists()
+
+
+def test_output_onto_a_fifo_is_refused(lab: Path) -> None:
+    fifo = _fifo(lab / "out.h5")
+    one_line_error(["simulate", lab / "clay.yaml", "-o", fifo, *TINY], f"--output {fifo}",
+                   "is a FIFO", folder=lab)
+    assert fifo.is_fifo()
 
 
 @pytest.fixture(scope="module")
