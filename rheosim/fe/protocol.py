@@ -373,8 +373,9 @@ class Protocol:
         return replace(self, phases=attached + (release,))
 
     def check_against(self, mesh: TriMesh) -> None:
-        """ProtocolError if the plate is wider than the body, off it, or pushes through it (a
-        displacement-controlled phase reaching displacement >= height, named)."""
+        """ProtocolError if the plate is off the body (a platen wider than the body must cover its
+        whole top: full contact), or pushes through it (a displacement-controlled phase
+        reaching displacement >= height, named)."""
         check_plate_on_body(mesh, self.plate_width, self.plate_center)
         d0 = self.phase_start_displacements()
         for p, d in zip(self.phases, d0, strict=True):
