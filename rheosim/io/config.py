@@ -441,7 +441,7 @@ def load_config(path: Path | str, overrides: typing.Sequence[str] = (),
 def load_fit_file(path: Path | str) -> FitFile:
     """Read a fit file written by ``fit-shape`` or ``fit-force`` (material + fit blocks)."""
     path = Path(path)
-    data, marks, _ = read_yaml(path)
+    data, marks, _ = read_yaml(path, "fit")
     return validate_data(FitFile, data, marks, path)
 
 

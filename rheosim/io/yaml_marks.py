@@ -117,7 +117,7 @@ def _collect_marks(node: yaml.Node, loc: Loc, out: dict[Loc, int], path: Path) -
             raise ConfigError(f"{path}:{node.start_mark.line + 1}: {format_loc(loc)}: {why}")
 
 
-def read_yaml(path: Path) -> tuple[Any, dict[Loc, int], str]:
+def read_yaml(path: Path, what: str = "config") -> tuple[Any, dict[Loc, int], str]:
     """Parse a YAML file, returning (data, line of every YAML path, text).
 
     Raises
@@ -127,7 +127,7 @@ def read_yaml(path: Path) -> tuple[Any, dict[Loc, int], str]:
         line), an alias bomb, or has a repeated key or an octal-looking number.
     """
     path = Path(path)
-    text = read_text(path, ConfigError, "config", MAX_YAML_BYTES)
+    text = read_text(path, ConfigError, what, MAX_YAML_BYTES)
     try:
         loader = yaml.SafeLoader(text)
     except yaml.YAMLError as exc:  # the reader's check of unprintable characters
