@@ -401,12 +401,26 @@ def write_report(results: Path | str, fits: Sequence[Path | str], output: Path |
     out = check_output_dir(output, "--output", REPORT_NAMES)
     _not_around_cwd(out)
     res = read_results(results, displacement=False)  # the report draws the three shapes only
-    loaded = _load_fits(fits)
-    notes = check_same_experiment(results, res, loaded, mixed)
+    from rheosim.commands.report_errors import (
+        MALFORMED,
+        check_fits_render,
+        load_fits_named,
+        malformed_fit_error,
+    )
+
+    loaded = load_fits_named(_load_fits, fits)
+    check_fits_render(loaded)  # a malformed fit file before the plots are drawn
+    try:
+        notes = check_same_experiment(results, res, loaded, mixed)
+    except MALFORMED as exc:
+        raise malformed_fit_error(exc, loaded) from None
     staging = OutputSet()
     folder = staging.folder(out)
     try:
         return _write_report(results, res, loaded, out, folder, notes, staging)
+    except MALFORMED as exc:
+        staging.abort()
+        raise malformed_fit_error(exc, loaded) from None
     except BaseException:
         staging.abort()
         raise

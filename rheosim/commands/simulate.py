@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -32,10 +33,11 @@ from rheosim.commands.export import (
     switch_schedule,
 )
 from rheosim.commands.protocol import build_protocol
-from rheosim.errors import naming_the_config
+from rheosim.errors import ConfigError, naming_the_config
 from rheosim.io.config import load_config
 from rheosim.io.outputs import OutputSet
 from rheosim.io.results import (
+    H5_LIBVER,
     DisplacementSink,
     Results,
     check_output_dir,
@@ -61,6 +63,9 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     check_output_file(output, "--output", inputs)
     if plots is not None:
         check_output_dir(plots, "--plots", PLOT_NAMES)
+        if os.path.realpath(plots) == os.path.realpath(output):
+            raise ConfigError(f"--plots {plots}: is also the --output file; expected a folder "
+                              "of its own for the PNGs, e.g. plots/")
     if fields is not None:
         check_output_dir(fields, "--fields", FIELD_NAMES)
     size = check_mesh_size(loaded, None, output=output)
@@ -75,7 +80,7 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
         plot_dir = out.folder(plots, "--plots") if plots is not None else None
         field_dir = out.folder(fields, "--fields") if fields is not None else None
         tmp = out.file(output)
-        with h5py.File(tmp, "w") as f:  # large runs (and --fields) stream displacements into it
+        with h5py.File(tmp, "w", libver=H5_LIBVER) as f:  # large runs (and --fields) stream
             streamed = size is not None and size.streamed
             sink = DisplacementSink(f, mesh.n_nodes) if streamed or field_dir else None
             writer = open_fields(field_dir, mesh.nodes, mesh.triangles) if field_dir else None

@@ -11,8 +11,8 @@ the new one, and a failed or interrupted command leaves no new file and the old 
   (:func:`refuse_protected`), even for root, whose writes the mode does not stop.
 * Files of an existing folder that the command does not write (notes beside a report) are
   carried into the new folder (hard links, so the same files, permissions and all).
-* SIGTERM is handled like SIGINT (:func:`handle_signals`); a signal during the commit is held
-  until the commit is complete.
+* SIGTERM and SIGHUP are handled like SIGINT (:func:`handle_signals`); a signal during the commit
+  is held until the commit is complete.
 * Temporaries carry the writer's process id; those of the same output name whose process is
   gone (killed with SIGKILL) are removed by the next run (:func:`remove_stale`).
 """
@@ -32,12 +32,15 @@ from pathlib import Path
 
 from rheosim.errors import ConfigError
 
+#: the signals that stop a command cleanly (staged outputs removed, exit 128 + signal number)
+HANDLED_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
+                        if hasattr(signal, name))
 _COMMITTING = False
 _PENDING: list[int] = []
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGINT or SIGTERM arrived; ``signum`` says which (exit code 128 + signum)."""
+    """SIGINT, SIGTERM or SIGHUP arrived; ``signum`` says which (exit code 128 + signum)."""
 
     def __init__(self, signum: int, written: bool = False) -> None:
         super().__init__(signal.Signals(signum).name)
@@ -54,16 +57,20 @@ def _on_signal(signum: int, frame) -> None:  # noqa: ARG001 (signal handler sign
 
 @contextlib.contextmanager
 def handle_signals() -> Iterator[None]:
-    """Turn SIGINT and SIGTERM into :class:`Terminated` (a KeyboardInterrupt) for the block.
+    """Turn SIGINT, SIGTERM and SIGHUP (the terminal closed, an ssh session dropped) into
+    :class:`Terminated` (a KeyboardInterrupt) for the block.
 
     Only in the main thread (elsewhere Python cannot install handlers; the block runs as is).
+    A SIGHUP that is ignored when the command starts (``nohup rheosim ...``) stays ignored.
     """
     import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    hup = getattr(signal, "SIGHUP", None)
+    old = {s: signal.signal(s, _on_signal) for s in HANDLED_SIGNALS
+           if not (s == hup and signal.getsignal(s) == signal.SIG_IGN)}
     try:
         yield
     finally:
@@ -92,6 +99,22 @@ def refuse_protected(path: Path | str, option: str) -> None:
         raise ConfigError(f"{option} {path}: is read-only (mode {mode:04o}); expected a writable "
                           "output (protected results are never replaced: chmod u+w it or choose "
                           "another name)")
+
+
+def refuse_special(path: Path | str, option: str) -> None:
+    """Raise ConfigError if ``path`` exists and is neither a regular file nor a folder (a
+    device such as /dev/full, a FIFO, a socket): an output would replace it by a file."""
+    path = Path(path)
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        return  # missing (or a broken link: replaced like a missing file)
+    if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+        kind = ("a character device" if stat.S_ISCHR(mode) else "a block device"
+                if stat.S_ISBLK(mode) else "a FIFO (named pipe)" if stat.S_ISFIFO(mode)
+                else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+        raise ConfigError(f"{option} {path}: is {kind}; expected a file name for the output "
+                          "(outputs are written as new files, never into devices or pipes)")
 
 
 def _umask_mode(bits: int) -> int:
@@ -232,6 +255,7 @@ class OutputSet:
     def file(self, path: Path | str, option: str = "--output") -> Path:
         """A temporary file for ``path`` (the usual mode 0666−umask once committed)."""
         path = Path(path)
+        refuse_special(path, option)
         refuse_protected(path, option)
         for staging, folder in self._folders:
             if path.parent.resolve() == folder.resolve():
