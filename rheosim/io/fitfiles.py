@@ -62,14 +62,29 @@ class Estimate:
     def from_dict(cls, data: dict, unit: str = "") -> Estimate:
         """From ``{value, standard_error?, ci95?: [lo, hi], unit?}`` (ValueError if malformed)."""
         if not isinstance(data, dict) or "value" not in data:
-            raise ValueError("expected a mapping with a value")
+            raise FieldError("", "expected a mapping with a value")
         se, ci = data.get("standard_error"), data.get("ci95")
         if ci is not None and (not isinstance(ci, list | tuple) or len(ci) != 2):
-            raise ValueError(f"ci95 must be [low, high], got {ci!r}")
-        return cls(value=_number(data["value"]),
-                   standard_error=None if se is None else _number(se),
-                   ci95=None if ci is None else (_number(ci[0]), _number(ci[1])),
+            raise FieldError("ci95", f"expected [low, high], got {ci!r}")
+
+        def number(field: str, v):
+            try:
+                return _number(v)
+            except (TypeError, ValueError):
+                raise FieldError(field, f"expected a number, got {v!r}") from None
+
+        return cls(value=number("value", data["value"]),
+                   standard_error=None if se is None else number("standard_error", se),
+                   ci95=None if ci is None else (number("ci95", ci[0]), number("ci95", ci[1])),
                    unit=str(data.get("unit", unit)))
+
+
+class FieldError(ValueError):
+    """A malformed field of an estimate: ``field`` is its key ("" for the estimate itself)."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(message)
+        self.field = field
 
 
 @dataclass(frozen=True)
@@ -149,6 +164,9 @@ class _Reader:
         for name, item in block.items():
             try:
                 out[str(name)] = Estimate.from_dict(item, parameter_unit(str(name)))
+            except FieldError as exc:
+                where = (*keys, name, exc.field) if exc.field else (*keys, name)
+                raise self.error(where, str(exc)) from None
             except (TypeError, ValueError) as exc:
                 raise self.error((*keys, name), str(exc)) from None
         return out

@@ -15,7 +15,7 @@ from __future__ import annotations
 import codecs
 from pathlib import Path
 
-from rheosim.paths import check_regular  # noqa: F401  (part of this module's API)
+from rheosim.paths import check_regular  # also part of this module's API
 
 _BOMS = ((codecs.BOM_UTF32_LE, "UTF-32"), (codecs.BOM_UTF32_BE, "UTF-32"),
          (codecs.BOM_UTF16_LE, "UTF-16"), (codecs.BOM_UTF16_BE, "UTF-16"))
@@ -81,7 +81,9 @@ def read_text(path: Path, error: type[Exception], what: str, limit: int) -> str:
 
 
 def _read_bytes(path: Path, error: type[Exception], what: str, limit: int) -> bytes:
-    """At most ``limit`` bytes of ``path`` (``error`` naming the file on any problem)."""
+    """At most ``limit`` bytes of ``path`` (``error`` naming the file on any problem; FIFOs,
+    devices, folders and symlink loops refused before opening: a FIFO would block)."""
+    check_regular(path, error, what)
     try:
         with open(path, "rb") as handle:
             data = handle.read(limit + 1)

@@ -205,8 +205,10 @@ def test_mesh_h5_with_text_nodes(lab: Path) -> None:
                    folder=lab)
 
 
-@pytest.mark.parametrize("scale, words", [(0.0, "zero everywhere"), (-1.0, "mostly negative")])
+@pytest.mark.parametrize("scale, words", [(0.0, "zero everywhere")])
 def test_force_a_fit_cannot_use(lab: Path, scale: float, words: str) -> None:
+    """(Compression written as negative force is no longer refused: the reader flips it with a
+    note, tests/cli/test_exports.py.)"""
     force = lab / "clay" / "force.csv"
     rows = [line.split(",") for line in force.read_text().splitlines()]
     text = "\n".join(",".join([r[0], repr(float(r[1]) * scale), *r[2:]]) if r[0][:1].isdigit()
