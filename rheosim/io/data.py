@@ -35,7 +35,7 @@ from rheosim.errors import DataError
 from rheosim.fit.markers import MarkerData
 from rheosim.io.contact import Start, find_start
 from rheosim.io.exports import ImportOptions, read_export
-from rheosim.io.textfiles import read_data_text, short
+from rheosim.io.textfiles import column_list, read_data_text, short
 
 #: unit suffix -> factor to SI
 _GRAM_FORCE = 9.80665e-3  # N: standard gravity × 1 g (texture analysers report gf, kgf)
@@ -137,7 +137,7 @@ def _columns(where: str, header: list[str], names: tuple[str, ...],
         if not found:
             want = " or ".join(f"{name}_{u}" for u in units[name])
             raise DataError(f"{where}: missing column {want} (header has: "
-                            f"{short(','.join(header), 80)}){_separator_hint(header)}")
+                            f"{column_list(header)}){_separator_hint(header)}")
         index[name] = header.index(found[0])
         factor[name] = _UNITS[found[0][len(name) + 1:]]
         column[name] = found[0]

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from rheosim.errors import DataError
-from rheosim.io.textfiles import short
+from rheosim.io.textfiles import column_list, short
 
 _GF = 9.80665e-3  # N: 1 gram-force (texture analysers report "g" for gram-force)
 #: quantity -> unit token (lowercase, as written after normalisation) -> factor to SI
@@ -254,7 +254,7 @@ def recognise(path: Path, where: str, header: list[str], options: ImportOptions,
         if len(hits) != 1:
             what = "appears in more than one column" if hits else "is not in the header"
             raise DataError(f"{where}: experiment.columns.{q} {short(name, 40)!r} {what} (header: "
-                            f"{short(' | '.join(header), 200)}); expected one exact header name")
+                            f"{column_list(header, ' | ')}); expected one exact header name")
         chosen[q] = hits[0]
     best, names = {}, []
     for inst in INSTRUMENTS:
@@ -330,7 +330,7 @@ def read_export(path: Path, text: str, encoding: str, options: ImportOptions,
     for q in required:
         if q not in cols:
             raise DataError(f"{where}: no {q} column recognised (header: "
-                            f"{short(' | '.join(header), 200)}); expected an export of "
+                            f"{column_list(header, ' | ')}); expected an export of "
                             f"{', '.join(i.name for i in INSTRUMENTS[1:])}, or set "
                             f"experiment.columns.{q} (and experiment.units.{q})")
     row_units = _cells(lines[units_at], delimiter) if units_at is not None else []

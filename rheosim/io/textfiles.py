@@ -13,6 +13,7 @@ named for what it is (checked with ``stat`` before the file is opened).
 from __future__ import annotations
 
 import codecs
+import re
 from pathlib import Path
 
 from rheosim.paths import check_regular  # also part of this module's API
@@ -133,3 +134,16 @@ def read_data_text(path: Path, error: type[Exception], what: str, limit: int
         return data.decode("cp1252"), "Windows-1252"
     except UnicodeDecodeError:
         return data.decode("latin-1"), "latin-1"
+
+
+_COLUMN_NAME = re.compile(r"^[\w .,;:()\[\]/%°µ·²³+\-#\"'*]{1,40}$")
+
+
+def column_list(header: list[str], joiner: str = ",", limit: int = 20) -> str:
+    """The header's column names for a message, or only what the first line is when it does not
+    look like column names (a file that is no data file: its content is never echoed)."""
+    names = [str(h).strip() for h in header]
+    if 0 < len(names) <= limit and all(_COLUMN_NAME.match(n) for n in names if n):
+        return joiner.join(names)
+    size = sum(len(n) for n in names)
+    return f"a first line of {size} characters that is not a list of column names"

@@ -374,3 +374,15 @@ def test_plate_passing_the_floor_stops_the_run() -> None:
     with pytest.raises(ProtocolError, match="through the body"):
         simulate(Body(mesh, 0.03, 1000.0), ParallelModel(E=(1e3,), c=(1e3,)), 0.3, protocol,
                  SolverOptions(dt=0.5))
+
+
+@pytest.mark.parametrize("first", ["root:x:0:0:root:/root:/bin/bash",
+                                   "tt,this column name is far too long to be any real name"])
+def test_file_content_is_never_echoed(lab: Path, first: str) -> None:
+    """A file read as CSV whose first line is no list of column names: the message says what
+    the line is, never what it holds."""
+    force = lab / "clay" / "force.csv"
+    force.write_text(first + "\n" + "".join(f"{k},{k}\n" for k in range(30)))
+    code, err = invoke(["fit-force", lab / "clay.yaml", "-o", lab / "f.yaml", *TINY])
+    assert code == 2 and err.count("\n") <= 1, err
+    assert "root:x" not in err and "far too long" not in err, err
