@@ -247,6 +247,15 @@ def stamp_h5(path: Path, loaded: LoadedConfig, inputs: list[Path]) -> None:
             f.attrs[key] = value
 
 
+def solver_options(loaded: LoadedConfig):
+    """The config's ``solver:`` block as the FE engine's SolverOptions (the one place: every
+    run of a config, simulate and the fits' checks, steps the same way, mass matrix included)."""
+    from rheosim.fe.solver import SolverOptions
+
+    s = loaded.config.solver
+    return SolverOptions(dt=s.dt, rtol=s.rtol, atol=s.atol, mass=s.mass)
+
+
 def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, model=None,
                     poisson: float | None = None, sink=None, protocol=None):
     """Run the FE simulation of a loaded config; return (mesh, SimulationResult, model).
@@ -255,7 +264,7 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
     ``sink`` receives the displacements instead of the result (``solver.simulate``);
     ``protocol``: the config's :func:`build_protocol` value when already resolved.
     """
-    from rheosim.fe.solver import Body, OutputOptions, SolverOptions, simulate
+    from rheosim.fe.solver import Body, OutputOptions, simulate
 
     cfg = loaded.config
     protocol = build_protocol(loaded) if protocol is None else protocol
@@ -270,7 +279,7 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
     result = simulate(
         Body(mesh, cfg.geometry.thickness, cfg.material.density), model,
         cfg.material.poisson if poisson is None else poisson, protocol,
-        SolverOptions(dt=s.dt, rtol=s.rtol, atol=s.atol, mass=s.mass),
+        solver_options(loaded),
         OutputOptions(interval=s.output_interval,
                       final_time=_final_time(loaded, protocol,
                                              exp.final_time if exp is not None else None)),

@@ -378,13 +378,15 @@ def _selfcheck(run: _ForceRun, model, progress) -> dict:
     force, markers = run.prep.force, run.prep.markers
     cfg = loaded.config
     if markers is not None:
-        from rheosim.fe.solver import Body, SolverOptions
+        from rheosim.commands.common import solver_options
+        from rheosim.fe.solver import Body
         from rheosim.fit.selfcheck import selfcheck
 
+        # the config's mass matrix too (it was dropped here: the check ran lumped always)
         check = selfcheck(Body(mesh, cfg.geometry.thickness, cfg.material.density), model,
                           gamma, force.time, force.force, markers,
                           run.prep.protocol.with_recovery(markers.final_time),
-                          SolverOptions(cfg.solver.dt, cfg.solver.rtol, cfg.solver.atol))
+                          solver_options(loaded))
         return check.to_dict()
     from rheosim.commands.common import simulate_config
 
