@@ -144,8 +144,9 @@ def schedule_from_protocol(protocol) -> DisplacementSchedule:
     """The plate displacement schedule of a displacement-controlled protocol (the adapter).
 
     Walks the phases while the plate is attached: a velocity phase adds a linear segment; a
-    path phase (``plate_path`` set, extended protocols) is sampled through
-    ``protocol.plate_displacement(t)`` at ``PATH_SAMPLES`` points; the first lifted phase ends
+    tabulated path phase adds its own knots (exact: it is piecewise linear); a sine phase is
+    sampled through ``protocol.plate_displacement(t)`` at ``PATH_SAMPLES`` points; the first
+    lifted phase ends
     the schedule. ProtocolError for a force-controlled phase (creep: the analytic route does not
     apply, use ``rheosim.fit.fe_loop``). Unilateral contact (``protocol.unilateral``) does not
     change the schedule: whether the plate stays in contact is :func:`check_full_contact`'s.
@@ -160,7 +161,15 @@ def schedule_from_protocol(protocol) -> DisplacementSchedule:
         if not p.plate_attached:
             break
         t0 = times[-1]
-        if getattr(p, "plate_path", None) is not None:
+        path = getattr(p, "plate_path", None)
+        if path is not None and not path.is_sine:
+            # a tabulated path is piecewise linear: its own knots are exact (and few, once a
+            # measured export is reduced to its strokes), where sampling would make 400
+            tk = np.asarray(path.times, dtype=float)
+            ts = t0 + np.append(tk[(tk > 0.0) & (tk < p.duration)], p.duration)
+            times.extend(ts.tolist())
+            disp.extend(np.asarray(protocol.plate_displacement(ts), dtype=float).tolist())
+        elif path is not None:
             ts = t0 + p.duration * np.linspace(0.0, 1.0, PATH_SAMPLES + 1)[1:]
             times.extend(ts.tolist())
             disp.extend(np.asarray(protocol.plate_displacement(ts), dtype=float).tolist())
