@@ -39,7 +39,7 @@ import numpy as np
 
 from rheosim.errors import DataError, FitError, RheosimError
 from rheosim.fit import stats
-from rheosim.fit.fe_loop import FORCE, LoopFit, Observations
+from rheosim.fit.fe_loop import FORCE, LoopFit, Observations, log_estimates, per_kind
 from rheosim.fit.force_model import LMSettings, levenberg_marquardt, log_rate_starts
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.unilateral import unilateral_response
@@ -328,22 +328,8 @@ def _result(layout: _Layout, x, r, J, data: Observations, run: dict) -> LoopFit:
     T[n:2 * n, :n] = np.eye(n)                           # (log E, log c) = T (log E, log τ)
     cost = float(r @ r)
     cov_x = stats.covariance_log(J, cost)
-    cov_log = T @ cov_x @ T.T
-    xe = T @ x
-    values = np.exp(xe)
-    cov = stats.natural_covariance(values, cov_log)
-    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    q = stats.t_quantile(max(data.time.size - x.size, 1))
-    lo, hi = stats.log_interval(values, se, q)
-    resid = r * data.sigma
-    kinds = [int(k) for k in np.unique(data.kind)]
-    rmse = {k: float(np.sqrt(np.mean(resid[data.kind == k] ** 2))) for k in kinds}
-    noise = {k: float(data.sigma[data.kind == k][0]) for k in kinds}
-    r2 = {}
-    for k in kinds:
-        y = data.values[data.kind == k]
-        ss = float(np.sum((y - y.mean()) ** 2))
-        r2[k] = 1.0 - float(np.sum(resid[data.kind == k] ** 2)) / ss if ss > 0 else float("nan")
+    values, se, lo, hi, cov = log_estimates(T @ x, T @ cov_x @ T.T, data.time.size)
+    rmse, noise, r2 = per_kind(r, data)
     warnings = () if run["converged"] else (
         f"the fit did not reach a stationary point (stopped by '{run['reason']}' after "
         f"{run['iterations']} iterations, scaled gradient {run['gradient']:.2g})",)

@@ -405,16 +405,8 @@ def _result(layout: _Layout, x, r, J, run: tuple) -> LoopFit:
     perm = np.concatenate([order, n + order, np.arange(2 * n, x.size)])
     x, J = x[perm], J[:, perm]
     model = layout.model(x)
-    cov_log = stats.covariance_log(J, cost)
-    values = np.exp(x)
-    cov = stats.natural_covariance(values, cov_log)
-    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    q = stats.t_quantile(max(data.time.size - x.size, 1))
-    lo, hi = stats.log_interval(values, se, q)
-    resid = r * data.sigma
-    kinds = [int(k) for k in np.unique(data.kind)]
-    rmse = {k: float(np.sqrt(np.mean(resid[data.kind == k] ** 2))) for k in kinds}
-    noise = {k: float(data.sigma[data.kind == k][0]) for k in kinds}
+    values, se, lo, hi, cov = log_estimates(x, stats.covariance_log(J, cost), data.time.size)
+    rmse, noise, _ = per_kind(r, data)
     warnings = () if converged else (f"LM did not converge in {it} iterations",)
     return LoopFit(model=model, parameter_names=layout.names(), values=values,
                    standard_errors=se, ci95_low=lo, ci95_high=hi,
@@ -422,6 +414,32 @@ def _result(layout: _Layout, x, r, J, run: tuple) -> LoopFit:
                    n_samples=int(data.time.size), n_iterations=int(it), converged=converged,
                    n_fe_runs=int(runs), wall_time=_time.perf_counter() - t0, start=start,
                    warnings=warnings)
+
+
+def log_estimates(x_log: np.ndarray, cov_log: np.ndarray, n_samples: int):
+    """(values, SEs, 95 % interval low, high, natural covariance) of parameters fitted in log
+    form: delta method, log-space t intervals (``rheosim.fit.stats``)."""
+    values = np.exp(x_log)
+    cov = stats.natural_covariance(values, cov_log)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    q = stats.t_quantile(max(n_samples - x_log.size, 1))
+    lo, hi = stats.log_interval(values, se, q)
+    return values, se, lo, hi, cov
+
+
+def per_kind(r: np.ndarray, data: Observations) -> tuple[dict, dict, dict]:
+    """RMSE (in the observable's unit), noise SD and R² per observable kind of noise-scaled
+    residuals ``r`` of ``data``."""
+    resid = r * data.sigma
+    rmse, noise, r2 = {}, {}, {}
+    for k in (int(v) for v in np.unique(data.kind)):
+        sel = data.kind == k
+        rmse[k] = float(np.sqrt(np.mean(resid[sel] ** 2)))
+        noise[k] = float(data.sigma[sel][0])
+        y = data.values[sel]
+        ss = float(np.sum((y - y.mean()) ** 2))
+        r2[k] = 1.0 - float(np.sum(resid[sel] ** 2)) / ss if ss > 0 else float("nan")
+    return rmse, noise, r2
 
 
 def contact_end_time(time, force, noise: float | None = None) -> float | None:

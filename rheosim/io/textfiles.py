@@ -52,19 +52,7 @@ def read_text(path: Path, error: type[Exception], what: str, limit: int) -> str:
     path : the file. error : the exception type to raise (ConfigError, DataError).
     what : what the file is, for messages ("config", "force"). limit : maximum size in bytes.
     """
-    check_regular(path, error, what)
-    try:
-        with open(path, "rb") as handle:
-            data = handle.read(limit + 1)
-    except FileNotFoundError:
-        raise error(f"{path}: {what} file not found") from None
-    except IsADirectoryError:
-        raise error(f"{path}: is a folder; expected a {what} file") from None
-    except OSError as exc:
-        raise error(f"{path}: cannot read the {what} file ({exc.strerror or exc})") from None
-    if len(data) > limit:
-        raise error(f"{path}: larger than {limit / 2**20:g} MB, the limit of a {what} file; "
-                    f"expected a {what} file (not a device or a huge export)")
+    data = _read_bytes(path, error, what, limit)
     for bom, name in _BOMS:
         if data.startswith(bom):
             raise error(f"{path}: is {name} encoded; expected UTF-8 text (save it as UTF-8)")
