@@ -286,7 +286,10 @@ def _scaled_start(prob: _Problem, x: np.ndarray, lo, hi) -> np.ndarray:
     positions as 1/k (exactly so when the plate is displacement-controlled)."""
     n, lay = prob.layout.n, prob.layout
     moduli = np.r_[np.arange(n), np.arange(2 * n, lay.size)]
-    f = prob.forward(lay.model(x))
+    try:
+        f = prob.forward(lay.model(x))
+    except (RheosimError, ArithmeticError, ValueError):
+        return np.clip(x, lo, hi)                        # a start the 1D run cannot take
     y, s, force = prob.data.values, prob.data.sigma, prob.data.kind == FORCE
 
     def cost(logk):

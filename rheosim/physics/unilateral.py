@@ -47,6 +47,8 @@ MOVE, FORCE, FREE = "move", "force", "free"
 EVENT_GRID = 48
 #: Events within one segment before the integration gives up (chattering contact).
 MAX_EVENTS = 64
+#: Successive events at one instant after which the contact is taken as grazing (kept).
+GRAZING_EVENTS = 3
 
 
 @dataclass(frozen=True)
@@ -269,8 +271,10 @@ class _Integrator:
         sigma = m.spring * (st.p + v * tau) + m.dashpot * v + s.sum(axis=1)
         return sigma, s
 
-    def contact_run(self, st: _State, t0: float, t1: float, v: float) -> float:
-        """In contact from t0 to at most t1 (s); returns the time spent (< t1 − t0: lift-off)."""
+    def contact_run(self, st: _State, t0: float, t1: float, v: float,
+                    hold: bool = False) -> float:
+        """In contact from t0 to at most t1 (s); returns the time spent (< t1 − t0: lift-off).
+        ``hold``: stay in contact to t1 (a grazing contact, see :meth:`move`)."""
         T = t1 - t0
         sl = self._slice(t0, t1)
         taus = np.union1d(self.t[sl] - t0, np.linspace(0.0, T, EVENT_GRID + 1)[1:])
@@ -280,7 +284,7 @@ class _Integrator:
         tol = 1e-12 * self.scale
         bad = np.flatnonzero(sigma < -tol)
         end = T
-        if bad.size:
+        if bad.size and not hold:
             j = int(bad[0])
             a = float(taus[j - 1]) if j > 0 else 0.0
             fa = float(sigma[j - 1]) if j > 0 else float(self._contact_stress(
@@ -377,20 +381,32 @@ class _Integrator:
         elif not np.isfinite(st.p):
             raise ProtocolError("a displacement-controlled segment after the plate was taken "
                                 "away needs an absolute start")
-        done, events, t1 = 0.0, 0, t0 + seg.duration
-        while done < seg.duration * (1.0 - 1e-14):
-            rest = t1 - (t0 + done)
-            if st.contact:
-                spent = self.contact_run(st, t0 + done, t1, seg.rate)
+        # the clock runs in absolute time and a run that reaches the end sets it to t1 exactly:
+        # sums of spans left ~1e-16 s short of t1 and looped on ever smaller remainders
+        now, events, t1, idle = t0, 0, t0 + seg.duration, 0
+        eps = 1e-12 * max(1.0, abs(t1))
+        while now < t1 - eps:
+            rest = t1 - now
+            if idle >= GRAZING_EVENTS:
+                # lift-off and re-contact at one instant, again and again: the body follows
+                # the plate with σ ≈ 0 (grazing); it stays in contact, σ clipped at 0, to the
+                # segment's end instead of chattering there
+                st.contact = True
+                spent = self.contact_run(st, now, t1, seg.rate, hold=True)
+            elif st.contact:
+                spent = self.contact_run(st, now, t1, seg.rate)
             else:
-                spent = self.free_run(st, t0 + done, t1, seg.rate)
-            done += spent
+                spent = self.free_run(st, now, t1, seg.rate)
+            idle = idle + 1 if spent <= 1e-9 * seg.duration else 0
             if spent < rest:
+                now += spent
                 events += 1
                 if events > MAX_EVENTS:
                     raise ModelError(f"the contact switches more than {MAX_EVENTS} times "
-                                     f"within one plate segment near t = {t0 + done:.6g} s "
+                                     f"within one plate segment near t = {now:.6g} s "
                                      "(chattering contact)")
+            else:
+                now = t1
 
 
 def unilateral_response(model: ParallelModel, segments, time) -> UnilateralResponse:

@@ -174,3 +174,20 @@ def test_absolute_path_segments_and_homogeneity():
             PlateSegment(5.0, MOVE, rate=-V), PlateSegment(10.0, FREE)]
     c = unilateral_response(model, path, t)
     assert np.allclose(c.stress, a.stress, atol=1e-12 * a.stress.max())
+
+
+def test_many_short_segments_after_a_long_one_finish():
+    """Regression: 256 chords of a sine (31 ms each) after a 2 s move. Sums of spans left the
+    clock ~1e-16 s short of a chord's end and the walk looped on ever smaller remainders; the
+    clock now ends each segment exactly. Two lift-offs and re-contacts per cycle at most."""
+    model = MODELS["gel"]
+    tau = np.linspace(0.0, 8.0, 257)
+    d = 5e-4 * np.sin(2 * np.pi * 0.5 * tau)
+    segs = [PlateSegment(2.0, MOVE, rate=V)] + [
+        PlateSegment(tau[k + 1] - tau[k], MOVE, rate=(d[k + 1] - d[k]) / (tau[k + 1] - tau[k]))
+        for k in range(256)]
+    t = np.linspace(0.0, 10.0, 501)
+    got = unilateral_response(model, segs, t)
+    assert np.all(got.stress >= 0.0) and len(got.lift_offs) <= 8
+    free = ~got.contact & np.isfinite(got.plate)
+    assert np.all(got.body[free] >= got.plate[free] - 1e-12)
