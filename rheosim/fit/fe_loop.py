@@ -170,17 +170,18 @@ class OneDForward:
 @dataclass(frozen=True)
 class LoopOptions:
     """Options of :func:`fit_force_fe`: LM iterations, forward-difference step in log θ,
-    convergence tolerances (relative cost decrease, max |Δlog θ|, and ``step_sigma``: a step
-    smaller than this fraction of every parameter's standard error ends the fit; 0 turns it
-    off), processes for the Jacobian (1 = in this process; 2 pays when a forward run takes
-    ≳ 0.1 s and two cores are free)."""
+    convergence tolerances (relative cost decrease, max |Δlog θ|, and ``gtol``: the scaled
+    gradient of a stationary point, ``rheosim.fit.force_model.scaled_gradient``), processes
+    for the Jacobian (1 = in this process; 2 pays when a forward run takes ≳ 0.1 s and two
+    cores are free). A step small against the standard errors no longer stops the fit: the
+    SEs are huge exactly when a parameter is undetermined, and that stop then meant nothing."""
 
     max_iter: int = 30
     fd_step: float = 1e-3
     ftol: float = 1e-8
     xtol: float = 1e-5
     workers: int = 1
-    step_sigma: float = 0.05
+    gtol: float = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -368,31 +369,16 @@ def fit_force_fe(forward: Callable[[ParallelModel], np.ndarray], data: Observati
         raise DataError(f"need more than {p} observations to fit {p} parameters, "
                         f"got {data.time.size}")
     ev = _Evaluator(forward, data, layout, options, progress)
-    settings = LMSettings(options.ftol, options.max_iter, xtol=options.xtol, mu0=1e-3)
-
-    def stop(step, J, cost):
-        return _insignificant(step, J, cost, options.step_sigma)
-
+    settings = LMSettings(options.ftol, options.max_iter, xtol=options.xtol, mu0=1e-3,
+                          gtol=options.gtol)
     try:
-        res = levenberg_marquardt(ev.residual, x, lo, hi, settings, jacobian=ev.jacobian,
-                                  stop=stop)
+        res = levenberg_marquardt(ev.residual, x, lo, hi, settings, jacobian=ev.jacobian)
     finally:
         ev.close()
     if progress is not None:
         progress(1.0)
     x, r, J, it, converged = res.x, res.r, res.J, res.n_iter, res.converged
     return _result(layout, x, r, J, (data, start, it, converged, ev.runs, t0))
-
-
-def _insignificant(step: np.ndarray, J: np.ndarray, cost: float, step_sigma: float) -> bool:
-    """True if the accepted step moved every log-parameter by less than ``step_sigma`` of its
-    standard error (from J at the previous point): further iterations would change the fit by
-    much less than its own uncertainty. Unidentifiable parameters (huge SEs) then no longer
-    keep the loop (and its FE runs) going; each FE run costs ~1 s on a 40 × 20 mesh."""
-    if step_sigma <= 0.0:
-        return False
-    se = np.sqrt(np.clip(np.diag(stats.covariance_log(J, cost)), 0.0, None))
-    return bool(np.all(np.abs(step) <= step_sigma * np.maximum(se, 1e-300)))
 
 
 def _result(layout: _Layout, x, r, J, run: tuple) -> LoopFit:
