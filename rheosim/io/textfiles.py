@@ -56,17 +56,22 @@ def read_text(path: Path, error: type[Exception], what: str, limit: int) -> str:
     for bom, name in _BOMS:
         if data.startswith(bom):
             raise error(f"{path}: is {name} encoded; expected UTF-8 text (save it as UTF-8)")
-    nul = data.find(b"\0")
-    if nul >= 0:
-        line = data[:nul].count(b"\n") + 1
-        raise error(f"{path}:{line}: contains NUL bytes (a binary file, or UTF-16 without a "
-                    "byte-order mark?); expected UTF-8 text")
+    _refuse_nul(data, path, error, "UTF-8 text")
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = data[: exc.start].count(b"\n") + 1
         raise error(f"{path}:{line}: byte 0x{data[exc.start]:02x} is not UTF-8 (latin-1 or "
                     "Windows-1252?); expected UTF-8 text (save it as UTF-8)") from None
+
+
+def _refuse_nul(data: bytes, path: Path, error: type[Exception], expected: str) -> None:
+    """``error`` naming the line of the first NUL byte (a binary file, or UTF-16 without BOM)."""
+    nul = data.find(b"\0")
+    if nul >= 0:
+        line = data[:nul].count(b"\n") + 1
+        raise error(f"{path}:{line}: contains NUL bytes (a binary file, or UTF-16 without a "
+                    f"byte-order mark?); expected {expected}")
 
 
 def _read_bytes(path: Path, error: type[Exception], what: str, limit: int) -> bytes:
@@ -109,11 +114,7 @@ def read_data_text(path: Path, error: type[Exception], what: str, limit: int
             except UnicodeDecodeError:
                 raise error(f"{path}: has a UTF-16 byte-order mark but is not valid UTF-16; "
                             "expected a text export") from None
-    nul = data.find(b"\0")
-    if nul >= 0:
-        line = data[:nul].count(b"\n") + 1
-        raise error(f"{path}:{line}: contains NUL bytes (a binary file, or UTF-16 without a "
-                    "byte-order mark?); expected a text export")
+    _refuse_nul(data, path, error, "a text export")
     try:
         return data.decode("utf-8-sig"), "UTF-8"
     except UnicodeDecodeError:
