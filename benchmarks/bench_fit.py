@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 
+from rheosim.fe.body import Body
 from rheosim.fe.mesh import rectangle_mesh
 from rheosim.fe.protocol import push_hold_release
 from rheosim.fe.quasistatic import QuasiStatic, residual_scale
@@ -59,7 +60,7 @@ def bench_shape(nx: int = 40, ny: int = 20, repeats: int = 3) -> None:
     mesh = rectangle_mesh(0.06, 0.02, nx, ny, pattern="crossed", x_breaks=(0.02, 0.04))
     fine = rectangle_mesh(0.06, 0.02, 4 * nx, 4 * ny, pattern="crossed", x_breaks=(0.02, 0.04))
     gamma = 0.33
-    ref = QuasiStatic.build(fine, 0.03, 0.02, 0.03)
+    ref = QuasiStatic.build(Body(fine, 0.03, 1000.0), 0.02, 0.03)
     top = np.column_stack([np.linspace(0.0024, 0.0576, 25), np.full(25, 0.02)])
     ys = np.linspace(0.002, 0.018, 6)
     pts = np.vstack([top, np.column_stack([np.zeros(6), ys]), np.column_stack([np.full(6, 0.06),
@@ -76,14 +77,15 @@ def bench_shape(nx: int = 40, ny: int = 20, repeats: int = 3) -> None:
         builds, fits, cpu, fit = [], [], [], None
         for _ in range(repeats):
             t0, c0 = time.perf_counter(), time.process_time()
-            quasi = QuasiStatic.build(mesh, 0.03, 0.02, 0.03)  # fresh: no cached solves
+            # fresh: no cached solves
+            quasi = QuasiStatic.build(Body(mesh, 0.03, 1000.0), 0.02, 0.03)
             t1 = time.perf_counter()
             fit = fit_shape(quasi, md, tt, f, PROTOCOL, ShapeOptions(mesh=mode))
             t2 = time.perf_counter()
             builds.append(t1 - t0)
             fits.append(t2 - t1)
             cpu.append(time.process_time() - c0)
-        levels = RefinementLevels.build(QuasiStatic.build(mesh, 0.03, 0.02, 0.03))
+        levels = RefinementLevels.build(QuasiStatic.build(Body(mesh, 0.03, 1000.0), 0.02, 0.03))
         dofs = "/".join(str(2 * q.mesh.n_nodes) for q in levels.levels)
         print(f"fit-shape  {nx}x{ny} {mode:9s} ({dofs} dofs on the levels), {md.n} outline "
               f"markers ({fit.n_projected} projected): {np.median(fits) + np.median(builds):.3f}"

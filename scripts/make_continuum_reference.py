@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rheosim.fe.body import Body
 from rheosim.fe.extrapolate import RefinementLevels
 from rheosim.fe.grid import plate_edges
 from rheosim.fe.mesh import rectangle_mesh
@@ -51,7 +52,8 @@ def make(name: str) -> None:
     W, H, T, pw, pc, contact, floor, gamma, nx, ny = CASES[name]
     t0 = time.perf_counter()
     mesh = rectangle_mesh(W, H, nx, ny, "crossed", x_breaks=plate_edges(pw, pc))
-    levels = RefinementLevels.build(QuasiStatic.build(mesh, T, pw, pc, contact, floor), 3)
+    quasi = QuasiStatic.build(Body(mesh, T, 1000.0), pw, pc, contact, floor)
+    levels = RefinementLevels.build(quasi, 3)
     points = boundary_markers(W, H)
     cp = levels.push(gamma, points)
     np.savez(ROOT / "tests" / "data" / f"continuum_{name}.npz",

@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from rheosim.commands.common import build_mesh
+from rheosim.fe.body import Body
 from rheosim.fe.extrapolate import RefinementLevels
 from rheosim.fe.grid import plate_edges
 from rheosim.fe.mesh import rectangle_mesh
@@ -87,7 +88,7 @@ def make(name: str) -> dict:
     centre = plate_center(loaded)
     fine = rectangle_mesh(W, H, *REFERENCE_MESH, "crossed",
                           x_breaks=plate_edges(p.plate.width, centre))
-    quasi = QuasiStatic.build(fine, cfg.geometry.thickness, p.plate.width, centre,
+    quasi = QuasiStatic.build(Body(fine, cfg.geometry.thickness, 1000.0), p.plate.width, centre,
                               p.plate.contact, p.floor)
     x0 = boundary_markers(W, H)
     cp = RefinementLevels.build(quasi).push(gamma, x0)
@@ -106,7 +107,8 @@ def make(name: str) -> dict:
     out = ROOT / "sample_data" / name
     write_force_csv(out / "force.csv", t, f_meas)
     write_markers_csv(out / "markers.csv", *noisy)
-    g_config = QuasiStatic.build(build_mesh(loaded), cfg.geometry.thickness, p.plate.width,
+    body = Body(build_mesh(loaded), cfg.geometry.thickness, 1000.0)
+    g_config = QuasiStatic.build(body, p.plate.width,
                                  centre, p.plate.contact, p.floor).plate_force_factor(gamma)
     top = np.abs(x0[:, 0] - centre) < 0.5 * p.plate.width
     return {"name": name, "source": spec["source"], "seed": spec["seed"], "peak": peak,

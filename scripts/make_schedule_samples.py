@@ -58,12 +58,12 @@ def make(name: str) -> dict:
     model, gamma = material_model(cfg.material), cfg.material.poisson
     sim = simulate(Body(mesh, g_.thickness, cfg.material.density), model, gamma, protocol,
                    SolverOptions(rtol=1e-7), OutputOptions(every=10**9))
-    quasi = QuasiStatic.for_protocol(mesh, g_.thickness, protocol)
+    quasi = QuasiStatic.for_protocol(Body(mesh, g_.thickness, 1000.0), protocol)
     g_fine = float(quasi.plate_force_factor(gamma))
     base = rectangle_mesh(g_.width, g_.height, *REFERENCE_MESH, "crossed",
                           x_breaks=plate_edges(protocol.plate_width, protocol.plate_center))
-    g_cont = RefinementLevels.build(QuasiStatic.for_protocol(base, g_.thickness, protocol)
-                                    ).push(gamma).g
+    quasi_base = QuasiStatic.for_protocol(Body(base, g_.thickness, 1000.0), protocol)
+    g_cont = RefinementLevels.build(quasi_base).push(gamma).g
     t = np.arange(int(round(protocol.total_time * RATE)) + 1) / RATE
     force = sim.force_at(t)
     position = np.interp(t, sim.time, sim.plate_position)

@@ -91,6 +91,21 @@ def build_mesh(loaded: LoadedConfig, protocol=None):
     return mesh
 
 
+def build_body(loaded: LoadedConfig, mesh=None, protocol=None):
+    """The discretised body of the config (``rheosim.fe.body.Body``: mesh, section, density,
+    material regions), built once per command and kept with the config."""
+    body = loaded.derived.get("body")
+    if body is None or (mesh is not None and body.mesh is not mesh):
+        from rheosim.fe.body import Body
+
+        cfg = loaded.config
+        mesh = build_mesh(loaded, protocol) if mesh is None else mesh
+        g = cfg.geometry
+        body = Body(mesh, g.thickness, cfg.material.density, g.section)
+        loaded.derived["body"] = body
+    return body
+
+
 def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
                     need_markers: bool = False) -> tuple[ForceData | None, MarkerFile | None]:
     """Read and validate the experiment files named in the config (markers against the mesh)."""
@@ -264,7 +279,7 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
     ``sink`` receives the displacements instead of the result (``solver.simulate``);
     ``protocol``: the config's :func:`build_protocol` value when already resolved.
     """
-    from rheosim.fe.solver import Body, OutputOptions, simulate
+    from rheosim.fe.solver import OutputOptions, simulate
 
     cfg = loaded.config
     protocol = build_protocol(loaded) if protocol is None else protocol
@@ -277,7 +292,7 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
     s = cfg.solver
     exp = cfg.experiment
     result = simulate(
-        Body(mesh, cfg.geometry.thickness, cfg.material.density), model,
+        build_body(loaded, mesh, protocol), model,
         cfg.material.poisson if poisson is None else poisson, protocol,
         solver_options(loaded),
         OutputOptions(interval=s.output_interval,

@@ -25,10 +25,11 @@ def check_creep_depth(loaded: LoadedConfig, protocol, mesh, model, poisson: floa
     than DEPTH_LIMIT of the body height (m)."""
     if all(p.kind != "force" for p in protocol.phases):
         return
+    from rheosim.commands.common import build_body
     from rheosim.fe.quasistatic import QuasiStatic
     from rheosim.physics.creep import creep_strain
 
-    g = QuasiStatic.for_protocol(mesh, loaded.config.geometry.thickness,
+    g = QuasiStatic.for_protocol(build_body(loaded, mesh, protocol),
                                  protocol).plate_force_factor(poisson)
     height = mesh.height
     starts = protocol.phase_start_displacements()

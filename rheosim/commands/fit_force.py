@@ -376,14 +376,12 @@ def _selfcheck(run: _ForceRun, model, progress) -> dict:
     """
     loaded, mesh, gamma = run.loaded, run.prep.mesh, run.gamma
     force, markers = run.prep.force, run.prep.markers
-    cfg = loaded.config
     if markers is not None:
-        from rheosim.commands.common import solver_options
-        from rheosim.fe.solver import Body
+        from rheosim.commands.common import build_body, solver_options
         from rheosim.fit.selfcheck import selfcheck
 
         # the config's mass matrix too (it was dropped here: the check ran lumped always)
-        check = selfcheck(Body(mesh, cfg.geometry.thickness, cfg.material.density), model,
+        check = selfcheck(build_body(loaded, mesh), model,
                           gamma, force.time, force.force, markers,
                           run.prep.protocol.with_recovery(markers.final_time),
                           solver_options(loaded))

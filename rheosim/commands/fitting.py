@@ -11,6 +11,7 @@ from pathlib import Path
 
 from rheosim import __version__
 from rheosim.commands.common import (
+    build_body,
     build_mesh,
     check_mesh_size,
     load_experiment,
@@ -36,7 +37,7 @@ def prepare(loaded: LoadedConfig, need_markers: bool):
     mesh = build_mesh(loaded, protocol)
     check_mesh_size(loaded, mesh, steps=False, refine=2 if cfg.fit.mesh == "continuum" else 0)
     force, markers = load_experiment(loaded, mesh, need_force=True, need_markers=need_markers)
-    quasi = QuasiStatic.for_protocol(mesh, cfg.geometry.thickness, protocol)
+    quasi = QuasiStatic.for_protocol(build_body(loaded, mesh, protocol), protocol)
     fit_markers = None
     if markers is not None:
         t_final = cfg.experiment.final_time if cfg.experiment.final_time is not None \

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from rheosim.errors import ConfigError, ProtocolError
-from rheosim.io.config import LoadedConfig, Step, plate_center
+from rheosim.io.config import LoadedConfig, Step, plate_center, plate_width
 
 #: A measured plate path is reduced to knots within this many noise SDs of every sample (the
 #: largest of ~10⁴ Gaussian deviates is ~4 SDs: noise then makes no knots, strokes do).
@@ -52,7 +52,7 @@ def _build_protocol(loaded: LoadedConfig):
     if not p.is_schedule:
         return push_hold_release(
             speed=p.speed, push_time=p.push_time, hold_time=p.hold_time,
-            recovery_time=p.recovery_time, plate_width=p.plate.width,
+            recovery_time=p.recovery_time, plate_width=plate_width(loaded.config),
             plate_center=plate_center(loaded.config), contact=p.plate.contact, floor=p.floor,
         )
     phases, switch, depth = [], False, 0.0
@@ -65,7 +65,7 @@ def _build_protocol(loaded: LoadedConfig):
         switch, depth = phase.viscosity_switch, phase.end_displacement(depth)
         phases.append(phase)
     try:
-        return Protocol(tuple(phases), plate_width=p.plate.width,
+        return Protocol(tuple(phases), plate_width=plate_width(loaded.config),
                         plate_center=plate_center(loaded.config), contact=p.plate.contact,
                         floor=p.floor, unilateral=True)
     except ProtocolError as exc:

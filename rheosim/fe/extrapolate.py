@@ -38,7 +38,6 @@ from scipy import sparse
 
 from rheosim.fe.mesh import locate_points
 from rheosim.fe.quasistatic import QuasiStatic
-from rheosim.fe.refine import refine_uniform
 
 #: Orders of the error terms eliminated (h^1: plate-edge singularity; h^2: the smooth part).
 ORDERS: tuple[float, ...] = (1.0, 2.0)
@@ -127,15 +126,9 @@ class RefinementLevels:
     @classmethod
     def build(cls, quasi: QuasiStatic, n_levels: int = N_LEVELS) -> RefinementLevels:
         """The given solver and n_levels − 1 uniform refinements of its mesh."""
-        xs = quasi.mesh.nodes[quasi.sets.plate, 0]
-        x0, _, x1, _ = quasi.mesh.bounding_box
-        width = max(float(xs.max() - xs.min()), 1e-9 * (x1 - x0))
-        centre = 0.5 * float(xs.max() + xs.min())
-        levels, mesh = [quasi], quasi.mesh
+        levels = [quasi]
         for _ in range(int(n_levels) - 1):
-            mesh = refine_uniform(mesh)
-            levels.append(QuasiStatic.build(mesh, quasi.thickness, width, centre, quasi.contact,
-                                            quasi.floor))
+            levels.append(levels[-1].refined())
         return cls(tuple(levels))
 
     @property

@@ -27,9 +27,8 @@ from math import isfinite, pi
 import numpy as np
 
 from rheosim.errors import ProtocolError
+from rheosim.fe.body import Body
 from rheosim.fe.constraints import check_contact_floor
-from rheosim.fe.mesh import TriMesh
-from rheosim.fe.quasistatic import check_plate_on_body
 
 
 @dataclass(frozen=True)
@@ -372,11 +371,12 @@ class Protocol:
         release = Phase("release", float(recovery_time), 0.0, False, True)
         return replace(self, phases=attached + (release,))
 
-    def check_against(self, mesh: TriMesh) -> None:
+    def check_against(self, body: Body) -> None:
         """ProtocolError if the plate is off the body (a platen wider than the body must cover its
         whole top: full contact), or pushes through it (a displacement-controlled phase
-        reaching displacement >= height, named)."""
-        check_plate_on_body(mesh, self.plate_width, self.plate_center)
+        reaching displacement >= height, named). ``body``: rheosim.fe.body.Body."""
+        body.check_plate(self.plate_width, self.plate_center)
+        mesh = body.mesh
         d0 = self.phase_start_displacements()
         for p, d in zip(self.phases, d0, strict=True):
             if not p.is_displacement_controlled or not isfinite(d):

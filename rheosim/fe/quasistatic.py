@@ -34,15 +34,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.sparse as sp
 
-from rheosim.errors import ProtocolError
-from rheosim.fe.assembly import connection_matrices, stiffness_per_modulus
-from rheosim.fe.constraints import BoundaryDofs, boundary_dofs
+from rheosim.errors import ModelError
+from rheosim.fe.body import Body
+from rheosim.fe.constraints import BoundaryDofs
 from rheosim.fe.linsys import solve_spd
-from rheosim.fe.mesh import NodeSets, TriMesh, node_sets
+from rheosim.fe.mesh import NodeSets, TriMesh
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import residual_strain
 
-if TYPE_CHECKING:  # fe.protocol imports this module (the plate checks)
+if TYPE_CHECKING:
     from rheosim.fe.protocol import Protocol
 
 
@@ -56,50 +56,72 @@ def residual_scale(
 
 @dataclass(frozen=True, eq=False)
 class QuasiStatic:
-    """Quasi-static elastic solves on a fixed mesh and plate geometry (built once, reused).
+    """Quasi-static elastic solves on a fixed body and plate geometry (built once, reused).
 
-    Use :meth:`build`. Caches J_λ, J_μ, node sets and constrained dofs; results per Poisson's
-    ratio are cached as well, so γ searches that call push_velocity and plate_force_factor for
-    the same γ solve once.
+    Use :meth:`build` or :meth:`for_protocol`. The body (rheosim.fe.body.Body) keeps J_λ, J_μ,
+    the node sets and constrained dofs; results per Poisson's ratio are cached here, so γ
+    searches that call push_velocity and plate_force_factor for the same γ solve once.
     """
 
-    mesh: TriMesh
-    thickness: float
-    J_lambda: sp.csr_matrix
-    J_mu: sp.csr_matrix
+    body: Body
     sets: NodeSets
     dofs: BoundaryDofs
     contact: str
     floor: str
+    plate_width: float
+    plate_center: float
     _cache: dict = field(default_factory=dict, repr=False)
 
     @classmethod
     def build(
         cls,
-        mesh: TriMesh,
-        thickness: float,
+        body: Body,
         plate_width: float,
         plate_center: float,
         contact: str = "stick",
         floor: str = "fixed",
     ) -> QuasiStatic:
-        """Assemble J_λ, J_μ and the node sets for a plate of given width (m) and centre x (m)."""
-        check_plate_on_body(mesh, plate_width, plate_center)
-        J_lambda, J_mu = connection_matrices(mesh, thickness)
-        sets = node_sets(mesh, plate_width, plate_center)
-        dofs = boundary_dofs(mesh, sets, contact, floor, plate_center)
-        return cls(mesh, float(thickness), J_lambda, J_mu, sets, dofs, contact, floor)
+        """The solver of a body under a plate of given width (m) and centre x (m) (an
+        axisymmetric plate: centre 0, width twice its radius)."""
+        if body.regions:
+            raise ModelError(
+                "the quasi-static shortcuts (v̂, g, Eq. 34) need one material on the whole body; "
+                "a body with regions is fitted by the FE-in-the-loop route")
+        sets, dofs = body.boundary(plate_width, plate_center, contact, floor)
+        return cls(body, sets, dofs, contact, floor, float(plate_width), float(plate_center))
 
     @classmethod
-    def for_protocol(cls, mesh: TriMesh, thickness: float, protocol: Protocol) -> QuasiStatic:
+    def for_protocol(cls, body: Body, protocol: Protocol) -> QuasiStatic:
         """:meth:`build` with the plate geometry, contact and floor of a protocol value
-        (``rheosim.fe.protocol.Protocol``); thickness in m."""
-        return cls.build(mesh, thickness, protocol.plate_width, protocol.plate_center,
+        (``rheosim.fe.protocol.Protocol``)."""
+        return cls.build(body, protocol.plate_width, protocol.plate_center,
                          protocol.contact, protocol.floor)
+
+    @property
+    def mesh(self) -> TriMesh:
+        return self.body.mesh
+
+    def with_body(self, body: Body) -> QuasiStatic:
+        """The same plate geometry, contact and floor on another body (e.g. a refinement)."""
+        return QuasiStatic.build(body, self.plate_width, self.plate_center, self.contact,
+                                 self.floor)
+
+    def refined(self) -> QuasiStatic:
+        """The solver on the uniform refinement of the body (``Body.refined``) under this mesh's
+        discrete plate: the x-extent of its plate nodes (about the axis, axisymmetric), so that
+        refinements differ only in resolution."""
+        xs = self.mesh.nodes[self.sets.plate, 0]
+        x0, _, x1, _ = self.mesh.bounding_box
+        if self.body.axisymmetric:
+            width, centre = 2.0 * max(float(xs.max()), 1e-9 * x1), 0.0
+        else:
+            width = max(float(xs.max() - xs.min()), 1e-9 * (x1 - x0))
+            centre = 0.5 * float(xs.max() + xs.min())
+        return QuasiStatic.build(self.body.refined(), width, centre, self.contact, self.floor)
 
     def stiffness(self, poisson: float) -> sp.csr_matrix:
         """M_γ in m (stiffness per unit Young's modulus), shape (2·n_nodes, 2·n_nodes)."""
-        return stiffness_per_modulus(self.J_lambda, self.J_mu, poisson)
+        return self.body.stiffness(poisson)
 
     def _unit_push(self, poisson: float) -> tuple[np.ndarray, float]:
         key = float(poisson)
@@ -160,24 +182,3 @@ class QuasiStatic:
         """u(∞) = ε(∞)·v̂ for any parallel model, dual-moduli included (module docstring), m."""
         v, _ = self._unit_push(poisson)
         return (residual_scale(model, speed, push_time, hold_time) * v).reshape(-1, 2)
-
-
-def check_plate_on_body(mesh: TriMesh, plate_width: float, plate_center: float) -> None:
-    """ProtocolError unless the plate (width, centre x in m) lies within the top of the body or,
-    wider than the body (a texture analyser's platen), covers the whole top (full contact)."""
-    x0, _, x1, _ = mesh.bounding_box
-    tol = 1e-9 * (x1 - x0)
-    if not np.isfinite(plate_width) or plate_width <= 0:
-        raise ProtocolError(f"plate width must be positive in m, got {plate_width!r}")
-    lo, hi = plate_center - plate_width / 2, plate_center + plate_width / 2
-    if plate_width > (x1 - x0) + tol and (lo > x0 + tol or hi < x1 - tol):
-        raise ProtocolError(
-            f"the plate ({plate_width} m) is wider than the body ({x1 - x0} m) but spans only "
-            f"x = {lo:.6g}..{hi:.6g} m of its top x = {x0:.6g}..{x1:.6g} m; expected a platen "
-            "over the whole top or a plate on the body"
-        )
-    if plate_width <= (x1 - x0) + tol and (lo < x0 - tol or hi > x1 + tol):
-        raise ProtocolError(
-            f"the plate spans x = {lo:.6g}..{hi:.6g} m, off the body's top x = "
-            f"{x0:.6g}..{x1:.6g} m; expected the plate within the body"
-        )

@@ -31,8 +31,7 @@ from math import ceil, isfinite
 import numpy as np
 
 from rheosim.errors import ModelError, ProtocolError
-from rheosim.fe.assembly import connection_matrices, mass_matrix, stiffness_per_modulus
-from rheosim.fe.constraints import boundary_dofs
+from rheosim.fe.body import Body
 from rheosim.fe.contact import (
     Candidates,
     ContactEvent,
@@ -54,7 +53,7 @@ from rheosim.fe.integrate import (
     slowest_wave,
 )
 from rheosim.fe.linsys import single_threaded_blas
-from rheosim.fe.mesh import TriMesh, node_sets
+from rheosim.fe.mesh import TriMesh
 from rheosim.fe.protocol import Protocol
 from rheosim.fe.stepping import StepKernel, SystemLadder, make_ordering
 from rheosim.physics.models import ParallelModel
@@ -130,15 +129,6 @@ class SimulationResult:
                       + fs[k] * (x - t0) * (x - t1) / ((t2 - t0) * (t2 - t1)))
         out[flat <= self.time[0]] = self.plate_force[0]  # the sample at t = 0 itself
         return out.reshape(t.shape)
-
-
-@dataclass(frozen=True, eq=False)
-class Body:
-    """The body to simulate: mesh (m), thickness h in m, density ρ in kg/m³."""
-
-    mesh: TriMesh
-    thickness: float
-    density: float
 
 
 @dataclass(frozen=True)
@@ -221,10 +211,11 @@ def simulate(
 
     Parameters
     ----------
-    body : the mesh (m), thickness h in m and density ρ in kg/m³ (:class:`Body`).
+    body : the discretised body: mesh (m), section, density (kg/m³), regions
+        (:class:`rheosim.fe.body.Body`).
     model : parallel model on every element (a serial model enters through its parallel
         equivalent, rheosim.physics.conversion.to_parallel).
-    poisson : Poisson's ratio γ shared by all layers (plane strain).
+    poisson : Poisson's ratio γ shared by all layers (of the elements no region claims).
     protocol : phases, plate geometry, contact and floor (rheosim.fe.protocol); any number of
         phases.
     solver : fixed or error-controlled steps, mass matrix, linear solver (:class:`SolverOptions`).
@@ -249,7 +240,7 @@ def simulate(
     _check_outputs(output, end)
     steps = _steps(protocol, solver.dt) if solver.dt is not None else None
     _check_tolerances(solver.rtol, solver.atol)
-    protocol.check_against(body.mesh)
+    protocol.check_against(body)
     outputs = _OutputPlan(end, output.every, output.interval,
                           end if output.final_time is None else float(output.final_time))
     run = _Run(steps, solver, outputs, output.layer_forces, progress, displacement_sink)
@@ -360,12 +351,10 @@ class _Recorder:
 def _simulate(body: Body, model: ParallelModel, poisson: float, protocol: Protocol,
               run: _Run) -> SimulationResult:
     mesh, lumped = body.mesh, run.solver.mass == "lumped"
-    J_lambda, J_mu = connection_matrices(mesh, body.thickness)
-    Mg = stiffness_per_modulus(J_lambda, J_mu, poisson)
-    M = mass_matrix(mesh, body.thickness, body.density, lumped=lumped)
-    del J_lambda, J_mu
-    sets = node_sets(mesh, protocol.plate_width, protocol.plate_center)
-    bd = boundary_dofs(mesh, sets, protocol.contact, protocol.floor, protocol.plate_center)
+    Mg = body.stiffness(poisson)
+    M = body.mass(lumped)
+    sets, bd = body.boundary(protocol.plate_width, protocol.plate_center, protocol.contact,
+                             protocol.floor)
 
     n_dof = 2 * mesh.n_nodes
     phases = protocol.phases
@@ -498,11 +487,10 @@ class _ContactRun:
     def __init__(self, body: Body, model: ParallelModel, poisson: float, protocol: Protocol,
                  run: _Run) -> None:
         mesh, lumped = body.mesh, run.solver.mass == "lumped"
-        J_lambda, J_mu = connection_matrices(mesh, body.thickness)
-        Mg = stiffness_per_modulus(J_lambda, J_mu, poisson)
-        M = mass_matrix(mesh, body.thickness, body.density, lumped=lumped)
-        sets = node_sets(mesh, protocol.plate_width, protocol.plate_center)
-        bd = boundary_dofs(mesh, sets, protocol.contact, protocol.floor, protocol.plate_center)
+        Mg = body.stiffness(poisson)
+        M = body.mass(lumped)
+        sets, bd = body.boundary(protocol.plate_width, protocol.plate_center, protocol.contact,
+                                 protocol.floor)
         n_dof = 2 * mesh.n_nodes
         need_rows = np.arange(n_dof) if run.layer_forces else np.setdiff1d(np.arange(n_dof),
                                                                             bd.floor)

@@ -76,7 +76,7 @@ def selfcheck(
 
     Parameters
     ----------
-    body : mesh, thickness (m) and density (kg/m³) (:class:`rheosim.fe.solver.Body`).
+    body : the discretised body (:class:`rheosim.fe.body.Body`).
     model, poisson : the fitted material on the body.
     time, force : measured force samples (s, N). markers : measured marker positions.
     protocol : the experiment's push-hold protocol and plate geometry (else ProtocolError); it is
@@ -101,7 +101,7 @@ def selfcheck(
     keep = (t >= 0) & (t <= (push_time + hold_time) * (1 + 1e-12))
     t, f = t[keep], f[keep]
     fe_f = sim.force_at(t)
-    quasi = QuasiStatic.for_protocol(mesh, body.thickness, protocol)
+    quasi = QuasiStatic.for_protocol(body, protocol)
     sur_f = surrogate_force(model, t, quasi.plate_force_factor(poisson), speed, push_time)
     W = marker_operator(mesh, project_markers(mesh, markers.initial).points)
     w = W @ quasi.push_velocity(poisson, 1.0)

@@ -53,7 +53,6 @@ from rheosim.errors import DataError, FitError
 from rheosim.fe.extrapolate import ORDERS, SAFETY, ContinuumPush, RefinementLevels, richardson
 from rheosim.fe.protocol import Protocol
 from rheosim.fe.quasistatic import QuasiStatic
-from rheosim.fe.refine import refine_uniform
 from rheosim.fit.markers import (
     GROSS_FRACTION,
     TOLERANCE_NOISE_FACTOR,
@@ -183,11 +182,7 @@ def mesh_check(quasi: QuasiStatic, poisson: float, g: float) -> dict:
     floor and thickness. Returns the ShapeFit fields ``g_refined`` (m), ``g_mesh_change``,
     ``g_extrapolated`` (m), ``mesh_systematic_rel`` and ``warnings`` (module docstring).
     """
-    xs = quasi.mesh.nodes[quasi.sets.plate, 0]
-    x0, _, x1, _ = quasi.mesh.bounding_box
-    width = max(float(xs.max() - xs.min()), 1e-9 * (x1 - x0))
-    fine = QuasiStatic.build(refine_uniform(quasi.mesh), quasi.thickness, width,
-                             0.5 * float(xs.max() + xs.min()), quasi.contact, quasi.floor)
+    fine = quasi.refined()
     g_ref = float(fine.plate_force_factor(poisson))
     change = g_ref / g - 1.0
     g_ext = 2.0 * g_ref - g

@@ -83,11 +83,47 @@ class Mesh(_Strict):
         return self
 
 
+SECTION_KINDS = ("plane-strain", "plane-stress", "axisymmetric")
+
+
 class Geometry(_Strict):
-    width: float = Field(..., gt=0, description="body width W along x (x from 0 to W), m")
+    section: Literal["plane-strain", "plane-stress", "axisymmetric"] = Field(
+        "plane-strain", description="what the 2D mesh stands for: plane-strain (a long block, "
+        "no strain along z), plane-stress (a thin slab, no stress along z) or axisymmetric (a "
+        "cylinder: x is the radius from the axis at x = 0, y the axis)")
+    width: float | None = Field(None, gt=0, description="body width W along x (x from 0 to W), "
+                                "m; plane sections")
+    radius: float | None = Field(None, gt=0, description="cylinder radius R (x = r from 0 to "
+                                 "R), m; axisymmetric, instead of width")
     height: float = Field(..., gt=0, description="body height H along y (floor y = 0), m")
-    thickness: float = Field(..., gt=0, description="out-of-plane thickness h, m")
-    mesh: Mesh = Field(..., description="{nx, ny, pattern} or {file: path}")
+    thickness: float | None = Field(None, gt=0, description="out-of-plane thickness h, m; "
+                                    "plane sections (not used axisymmetric)")
+    mesh: Mesh = Field(..., description="{nx, ny, pattern} (nx cells across the width or the "
+                       "radius) or {file: path}")
+
+    @model_validator(mode="after")
+    def _section_keys(self) -> Geometry:
+        if self.section == "axisymmetric":
+            for key in ("width", "thickness"):
+                if getattr(self, key) is not None:
+                    raise ValueError(f"an axisymmetric body takes no '{key}' (give 'radius', m: "
+                                     "the mesh spans x = r from 0 to R)")
+            if self.radius is None:
+                raise ValueError("an axisymmetric body needs 'radius' (m, the cylinder's)")
+            object.__setattr__(self, "width", self.radius)  # the mesh's x extent
+            return self
+        if self.radius is not None:
+            raise ValueError(f"a {self.section} body takes 'width', not 'radius' (radius is "
+                             "for section: axisymmetric)")
+        for key, what in (("width", "body width along x, m"),
+                          ("thickness", "out-of-plane thickness, m")):
+            if getattr(self, key) is None:
+                raise ValueError(f"a {self.section} body needs '{key}' ({what})")
+        return self
+
+    @property
+    def axisymmetric(self) -> bool:
+        return self.section == "axisymmetric"
 
 
 class Branch(_Strict):
@@ -144,8 +180,20 @@ class Material(_Strict):
 
 
 class Plate(_Strict):
-    width: float = Field(..., gt=0, description="plate width along x, m")
-    center: float | None = Field(None, description="x of the plate centre, m (default W/2)")
+    width: float | None = Field(None, gt=0, description="plate width along x, m (plane "
+                                "sections; at least the body's: a platen over the whole top)")
+    radius: float | None = Field(None, gt=0, description="plate radius, m (axisymmetric, "
+                                 "instead of width; >= the body's radius: a platen over the "
+                                 "whole top, smaller: a flat punch on the axis)")
+    center: float | None = Field(None, description="x of the plate centre, m (default W/2; "
+                                 "plane sections)")
+
+    @model_validator(mode="after")
+    def _width_or_radius(self) -> Plate:
+        if (self.width is None) == (self.radius is None):
+            raise ValueError("give the plate's 'width' (m, plane sections) or its 'radius' (m, "
+                             "axisymmetric), one of them")
+        return self
     contact: Literal["stick", "slip"] = Field("stick", description="stick (x fixed) or slip")
 
 
@@ -397,27 +445,55 @@ class LoadedConfig:
 
 # ------------------------------------------------------------------------------ cross checks
 def plate_center(cfg: RunConfig) -> float:
-    """x of the plate centre in m: ``protocol.plate.center``, default the middle of the body."""
+    """x of the plate centre in m: ``protocol.plate.center``, default the middle of the body
+    (0, the axis, for an axisymmetric body)."""
+    if cfg.geometry.axisymmetric:
+        return 0.0
     center = cfg.protocol.plate.center
     return cfg.geometry.width / 2 if center is None else center
+
+
+def plate_width(cfg: RunConfig) -> float:
+    """The plate's width along x in m: ``protocol.plate.width``, or twice its radius about the
+    axis (axisymmetric)."""
+    plate = cfg.protocol.plate
+    return 2.0 * plate.radius if plate.radius is not None else plate.width
+
+
+def _check_section(cfg: RunConfig, where) -> None:
+    """The plate's keys must match the section (width and center for plane sections, radius
+    for axisymmetric)."""
+    plate = cfg.protocol.plate
+    if cfg.geometry.axisymmetric:
+        for key in ("width", "center"):
+            if getattr(plate, key) is not None:
+                raise ConfigError(
+                    f"{where(('protocol', 'plate', key))}: an axisymmetric plate is centred on the "
+                    f"axis and takes no '{key}'; expected protocol.plate.radius, m")
+    elif plate.radius is not None:
+        raise ConfigError(
+            f"{where(('protocol', 'plate', 'radius'))}: plate.radius is for geometry.section: "
+            f"axisymmetric; a {cfg.geometry.section} body takes protocol.plate.width, m")
 
 
 def _cross_check(cfg: RunConfig, where) -> None:
     from rheosim.io.magnitudes import check_magnitudes
 
     g, p = cfg.geometry, cfg.protocol
+    _check_section(cfg, where)
     check_magnitudes(cfg, where)
-    plate = p.plate
     center = plate_center(cfg)
+    width = plate_width(cfg)
     tol = 1e-9 * g.width  # floating-point slack only
-    lo, hi = center - plate.width / 2, center + plate.width / 2
-    if plate.width >= g.width * (1 - 1e-12) and (lo > tol or hi < g.width - tol):
+    lo, hi = center - width / 2, center + width / 2
+    plane = not g.axisymmetric  # axisymmetric: any radius about the axis (platen or punch)
+    if plane and width >= g.width * (1 - 1e-12) and (lo > tol or hi < g.width - tol):
         raise ConfigError(
             f"{where(('protocol', 'plate', 'center'))}: the plate [{lo:g}, {hi:g}] m is wider "
             f"than the body [0, {g.width:g}] m (geometry.width) but does not cover its whole top; "
             "expected a platen over the whole top (center = width/2) or a plate on the body"
         )
-    if plate.width < g.width * (1 - 1e-12) and (lo < -tol or hi > g.width + tol):
+    if plane and width < g.width * (1 - 1e-12) and (lo < -tol or hi > g.width + tol):
         raise ConfigError(
             f"{where(('protocol', 'plate', 'center'))}: the plate [{lo:g}, {hi:g}] m is off the "
             f"body [0, {g.width:g}] m (geometry.width); expected center within "

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from rheosim.commands.common import build_mesh
+from rheosim.fe.body import Body
 from rheosim.fe.extrapolate import RefinementLevels
 from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fit.markers import project_markers
@@ -64,7 +65,7 @@ def test_readme_g_is_the_continuum_and_the_configs_extrapolation_agrees(sample: 
     g_cont, g_conf = (float(v) for v in re.search(r"\| (\d\.\d+) / (\d\.\d+) \(", row).groups())
     loaded = load_config(ROOT / "configs" / f"{sample}.yaml")
     p = loaded.config.protocol
-    quasi = QuasiStatic.build(build_mesh(loaded), 0.03, p.plate.width, 0.03)
+    quasi = QuasiStatic.build(Body(build_mesh(loaded), 0.03, 1000.0), p.plate.width, 0.03)
     assert quasi.plate_force_factor(GAMMA[sample]) == pytest.approx(g_conf, abs=1e-5)
     cp = RefinementLevels.build(quasi).push(GAMMA[sample])
     assert g_conf / g_cont - 1 > 0.01

@@ -89,7 +89,7 @@ def closed_form_setting():
     mesh = rectangle_mesh(W, H, 12, 4, "crossed")
     gamma, tp, th = 0.3, 2.0, 4.0
     protocol = push_hold_release(V, tp, th, 100.0, 0.02, W / 2)
-    qs = QuasiStatic.build(mesh, THICK, 0.02, W / 2, contact="stick", floor="fixed")
+    qs = QuasiStatic.build(Body(mesh, THICK, 1000.0), 0.02, W / 2, contact="stick", floor="fixed")
     runs = {name: simulate(Body(mesh, THICK, 1200.0), m, gamma, protocol)
             for name, m in MODELS.items()}
     return dict(gamma=gamma, tp=tp, th=th, qs=qs, runs=runs)
@@ -173,7 +173,7 @@ def test_no_ringing_after_the_velocity_jumps_with_a_parallel_dashpot():
     assert push.sum() > 5 and hold.sum() > 5
     assert np.all(second_divided(t[push], F[push]) < 0)
     assert np.all(second_divided(t[hold], F[hold]) > 0)
-    g = QuasiStatic.build(mesh, THICK, 0.02, W / 2).plate_force_factor(0.3)
+    g = QuasiStatic.build(Body(mesh, THICK, 1000.0), 0.02, W / 2).plate_force_factor(0.3)
     first_hold = np.flatnonzero(hold)[0]
     exact = surrogate_force(model, t[[first_hold - 1, first_hold]], g, V, tp)
     assert np.abs(F[[first_hold - 1, first_hold]] - exact).max() < 1e-3 * exact[0]

@@ -160,10 +160,11 @@ def test_plate_edges_between_nodes_raise_naming_edges_span_and_remedy():
     with pytest.raises(MeshError, match=msg):
         node_sets(mesh, PW, PC)
     # every engine entry point goes through node_sets
+    from rheosim.fe.body import Body
     from rheosim.fe.quasistatic import QuasiStatic
 
     with pytest.raises(MeshError, match="miss the mesh nodes"):
-        QuasiStatic.build(mesh, 0.03, PW, PC)
+        QuasiStatic.build(Body(mesh, 0.03, 1000.0), PW, PC)
     # one edge on a node, the other not: only the missing one is named
     with pytest.raises(MeshError, match=r"put top-surface nodes at x = 0\.0295 m,"):
         node_sets(mesh, 0.0145, 0.02225)  # edges 15 mm (a node) and 29.5 mm

@@ -5,6 +5,7 @@ import pytest
 from scipy.integrate import quad
 
 from rheosim.errors import ProtocolError
+from rheosim.fe.body import Body
 from rheosim.fe.mesh import rectangle_mesh
 from rheosim.fe.quasistatic import QuasiStatic, residual_scale
 from rheosim.physics.models import ParallelModel
@@ -25,7 +26,7 @@ def test_homogeneous_push_field_and_g_are_exact(pattern):
     """Full-width slip plate on a roller floor: uniaxial plane-strain compression,
     v_y = −V y/H, v_x = V γ/(1−γ)(x − x_c)/H, g = W h /(H (1−γ²)) (σ_xx = 0, plane strain)."""
     mesh = rectangle_mesh(W, H, 6, 3, pattern)
-    qs = QuasiStatic.build(mesh, THICK, W, W / 2, contact="slip", floor="rollers")
+    qs = QuasiStatic.build(Body(mesh, THICK, 1000.0), W, W / 2, contact="slip", floor="rollers")
     for gamma in (0.0, 0.29, 0.45):
         v = qs.push_velocity(gamma, speed=2e-3)
         x, y = mesh.nodes.T
@@ -74,7 +75,7 @@ def test_residual_scale_is_eq27_for_linear_and_weights_dual_moduli():
 
 def test_residual_shape_is_scalar_times_push_field():
     mesh = rectangle_mesh(W, H, 12, 4, "crossed")
-    qs = QuasiStatic.build(mesh, THICK, 0.02, W / 2)
+    qs = QuasiStatic.build(Body(mesh, THICK, 1000.0), 0.02, W / 2)
     g = qs.plate_force_factor(0.3)
     u = qs.residual_shape(0.3, force_integral=2.0, viscosity_sum=4e5)
     assert np.allclose(u, 2.0 / (4e5 * g) * qs.push_velocity(0.3, 1.0), rtol=1e-14)
@@ -85,8 +86,9 @@ def test_residual_shape_is_scalar_times_push_field():
 def test_plate_off_the_body_is_rejected():
     mesh = rectangle_mesh(W, H, 6, 2)
     with pytest.raises(ProtocolError, match="wider than the body"):
-        QuasiStatic.build(mesh, THICK, 0.07, W / 2 + 0.01)  # a platen off the whole top
+        # a platen off the whole top
+        QuasiStatic.build(Body(mesh, THICK, 1000.0), 0.07, W / 2 + 0.01)
     with pytest.raises(ProtocolError, match="off the body"):
-        QuasiStatic.build(mesh, THICK, 0.02, 0.055)
+        QuasiStatic.build(Body(mesh, THICK, 1000.0), 0.02, 0.055)
     with pytest.raises(ProtocolError, match="contact"):
-        QuasiStatic.build(mesh, THICK, 0.02, W / 2, contact="glue")
+        QuasiStatic.build(Body(mesh, THICK, 1000.0), 0.02, W / 2, contact="glue")

@@ -287,7 +287,7 @@ def _tpa(nx, ny, dt=None):
     protocol = Protocol(tuple(phases), plate, W / 2, contact="stick", floor="fixed",
                         unilateral=True)
     res = simulate(Body(mesh, THICK, RHO), CLAY, GAMMA, protocol, SolverOptions(dt=dt))
-    g = QuasiStatic.build(mesh, THICK, plate, W / 2).plate_force_factor(GAMMA)
+    g = QuasiStatic.build(Body(mesh, THICK, 1000.0), plate, W / 2).plate_force_factor(GAMMA)
     return res, g
 
 
@@ -346,7 +346,7 @@ def test_schedule_protocol_validation():
     mesh = rectangle_mesh(W, H, 4, 2, "crossed")
     deep = _homogeneous([Phase("in", 10.0, V), Phase("through", 15.0, V)])
     with pytest.raises(ProtocolError, match="'through'.*deep"):
-        deep.check_against(mesh)
+        deep.check_against(Body(mesh, THICK, RHO))
     # force step with the plate off the body: a run-time error naming the step and time
     off = _homogeneous([Phase("up", 1.0, -V), Phase("creep", 1.0, plate_force=1.0)])
     with pytest.raises(ProtocolError, match="'creep'.*t = 1 s.*move step"):

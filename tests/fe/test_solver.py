@@ -64,7 +64,7 @@ def paper_setting():
     mesh = rectangle_mesh(W, H, 12, 4, "crossed")
     gamma, tp, th, tr = 0.3, 2.0, 4.0, 100.0
     protocol = push_hold_release(V, tp, th, tr, 0.02, W / 2)
-    qs = QuasiStatic.build(mesh, THICK, 0.02, W / 2, contact="stick", floor="fixed")
+    qs = QuasiStatic.build(Body(mesh, THICK, 1000.0), 0.02, W / 2, contact="stick", floor="fixed")
     runs = {name: simulate(Body(mesh, THICK, RHO), m, gamma, protocol, SolverOptions(dt=0.01),
                            OutputOptions(every=20))
             for name, m in MODELS.items()}
@@ -172,7 +172,7 @@ def test_plate_force_factor_converges_under_mesh_refinement():
     gs = []
     for k in (1, 2, 4, 8):
         mesh = rectangle_mesh(W, H, 6 * k, 2 * k, "crossed")
-        gs.append(QuasiStatic.build(mesh, THICK, 0.02, W / 2).plate_force_factor(0.3))
+        gs.append(QuasiStatic.build(Body(mesh, THICK, 1000.0), 0.02, W / 2).plate_force_factor(0.3))
     d = np.abs(np.diff(gs))
     orders = np.log2(d[:-1] / d[1:])
     assert np.all(orders > 0.8) and np.all(orders < 1.5), orders
@@ -187,7 +187,7 @@ def test_parallel_spring_recovers_completely_and_adds_its_force():
     protocol = push_hold_release(V, 1.0, 1.0, 30.0, 0.02, W / 2)
     res = simulate(Body(mesh, THICK, RHO), model, 0.3, protocol, SolverOptions(dt=0.01),
                    OutputOptions(every=1000))
-    g = QuasiStatic.build(mesh, THICK, 0.02, W / 2).plate_force_factor(0.3)
+    g = QuasiStatic.build(Body(mesh, THICK, 1000.0), 0.02, W / 2).plate_force_factor(0.3)
     m = res.time <= 2.0
     exact = _plate_force(model, g, res.time[m], V, 1.0)
     assert np.abs(res.plate_force[m] - exact).max() < 1e-3 * exact.max()
@@ -210,7 +210,7 @@ def test_outputs_layer_forces_progress_and_solver_backends():
     assert res.layer_forces.shape == (res.output_time.size, 2, mesh.n_nodes, 2)
     assert 1 <= len(calls) <= 101 and calls[-1] == 1.0 and np.all(np.diff(calls) > 0)
     # during holding v ≈ 0, so the plate force is −Σ_plate-y of the layer forces (no inertia)
-    sets = QuasiStatic.build(mesh, THICK, 0.02, W / 2).sets
+    sets = QuasiStatic.build(Body(mesh, THICK, 1000.0), 0.02, W / 2).sets
     j = int(np.flatnonzero(np.isclose(res.output_time, 0.98))[0])
     i = int(np.flatnonzero(np.isclose(res.time, 0.98))[0])
     from_layers = -res.layer_forces[j][:, sets.plate, 1].sum()
@@ -291,7 +291,7 @@ def test_cyclic_protocol_value_with_several_phases():
     assert protocol.push_time == 2.0 and protocol.release_time == 4.0
     res = simulate(Body(mesh, THICK, RHO), model, 0.3, protocol, SolverOptions(dt=0.01),
                    OutputOptions(every=50))
-    g = QuasiStatic.build(mesh, THICK, 0.02, W / 2).plate_force_factor(0.3)
+    g = QuasiStatic.build(Body(mesh, THICK, 1000.0), 0.02, W / 2).plate_force_factor(0.3)
     t = res.time[res.time <= 4.0]
     first = _plate_force(model, g, t, V, 1.0)
     second = _plate_force(model, g, np.maximum(t - 2.0, 0.0), V, 1.0)
@@ -307,7 +307,7 @@ def test_plate_never_released_force_matches_eqs_31_32():
     mesh = rectangle_mesh(W, H, 6, 2, "crossed")
     model = ParallelModel(E=(1e4, 3e4), c=(1e6, 3e4))
     protocol = Protocol((Phase("push", 1.0, V), Phase("hold", 1.0)), 0.02, W / 2)
-    g = QuasiStatic.build(mesh, THICK, 0.02, W / 2).plate_force_factor(0.3)
+    g = QuasiStatic.build(Body(mesh, THICK, 1000.0), 0.02, W / 2).plate_force_factor(0.3)
     for store in (False, True):
         res = simulate(Body(mesh, THICK, RHO), model, 0.3, protocol, SolverOptions(dt=0.01),
                        OutputOptions(layer_forces=store))

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rheosim.fe.body import Body
 from rheosim.fe.grid import plate_edges
 from rheosim.fe.mesh import rectangle_mesh
 from rheosim.fe.protocol import push_hold_release
@@ -56,7 +57,8 @@ class Reference:
         """A fit's solver on an nx × ny mesh of the same body and plate."""
         mesh = rectangle_mesh(self.width, self.height, nx, ny, pattern,
                               x_breaks=plate_edges(self.plate_width, self.plate_center))
-        return QuasiStatic.build(mesh, self.thickness, self.plate_width, self.plate_center,
+        return QuasiStatic.build(Body(mesh, self.thickness, 1000.0), self.plate_width,
+                                 self.plate_center,
                                  self.contact, self.floor)
 
 

@@ -83,7 +83,8 @@ def simulate_experiment(model: ParallelModel, poisson: float, nx: int = 24, ny: 
         h_t = sim.output_time[after] - (T_P + T_H)
         h_d = -sim.displacement[after, top, 1]
     return Experiment(
-        mesh=mesh, quasi=QuasiStatic.build(mesh, THICKNESS, PLATE_WIDTH, PLATE_CENTER),
+        mesh=mesh, quasi=QuasiStatic.build(Body(mesh, THICKNESS, 1000.0), PLATE_WIDTH,
+                                           PLATE_CENTER),
         model=model, poisson=poisson, time=sim.time[keep], force=sim.plate_force[keep],
         initial=pts, held=pts + W @ (sim.held_shape - sim.initial_shape),
         final=pts + W @ (sim.final_shape - sim.initial_shape), dt=dt,

@@ -106,7 +106,7 @@ def fe_push_hold():
     fw = L.FEForward(body, 0.3, prot, solver, t, np.zeros(t.size, dtype=int))
     f = fw(TRUTH)
     y = f + 0.01 * f.max() * np.random.default_rng(5).standard_normal(t.size)
-    g = QuasiStatic.for_protocol(mesh, 0.03, prot).plate_force_factor(0.3)
+    g = QuasiStatic.for_protocol(Body(mesh, 0.03, 1000.0), prot).plate_force_factor(0.3)
     return fw, prot, t, y, g
 
 

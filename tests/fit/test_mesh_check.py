@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from rheosim.fe.body import Body
 from rheosim.fe.mesh import TriMesh, rectangle_mesh
 from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fe.refine import refine_uniform
@@ -57,7 +58,8 @@ def test_g_mesh_change_shrinks_under_refinement():
     predicts the next mesh's g much better than the mesh itself does."""
     changes, gs, ext = [], [], []
     for nx, ny in [(12, 4), (24, 8), (48, 16)]:
-        q = QuasiStatic.build(rectangle_mesh(0.06, 0.02, nx, ny, "crossed"), THICKNESS,
+        q = QuasiStatic.build(Body(rectangle_mesh(0.06, 0.02, nx, ny, "crossed"), THICKNESS,
+                                   1000.0),
                               PLATE_WIDTH, PLATE_CENTER)
         g = q.plate_force_factor(GAMMA)
         chk = mesh_check(q, GAMMA, g)
@@ -79,7 +81,7 @@ def test_g_mesh_change_shrinks_under_refinement():
 def coarse_shape_fit():
     """Markers from the quasi-static push field of a fine mesh, fitted on a coarse one."""
     coarse = rectangle_mesh(0.06, 0.02, 12, 4, "crossed")
-    q = QuasiStatic.build(coarse, THICKNESS, PLATE_WIDTH, PLATE_CENTER)
+    q = QuasiStatic.build(Body(coarse, THICKNESS, 1000.0), PLATE_WIDTH, PLATE_CENTER)
     pts = marker_points()
     w = marker_operator(coarse, pts) @ q.push_velocity(GAMMA, 1.0)
     md = MarkerData(pts, pts + V * T_P * w, pts + 0.4 * V * T_P * w)
@@ -105,7 +107,8 @@ def test_shape_fit_reports_the_mesh_systematic_beside_the_se(coarse_shape_fit):
 
 def test_unchecked_as_given_skips_the_check(coarse_shape_fit):
     pts = marker_points()
-    q = QuasiStatic.build(rectangle_mesh(0.06, 0.02, 12, 4, "crossed"), THICKNESS, PLATE_WIDTH,
+    q = QuasiStatic.build(Body(rectangle_mesh(0.06, 0.02, 12, 4, "crossed"), THICKNESS, 1000.0),
+                          PLATE_WIDTH,
                           PLATE_CENTER)
     w = marker_operator(q.mesh, pts) @ q.push_velocity(GAMMA, 1.0)
     md = MarkerData(pts, pts + V * T_P * w, pts + 0.4 * V * T_P * w)

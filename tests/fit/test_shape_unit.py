@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from rheosim.errors import DataError, FitError
+from rheosim.fe.body import Body
 from rheosim.fe.mesh import rectangle_mesh
 from rheosim.fe.protocol import push_hold_release
 from rheosim.fe.quasistatic import QuasiStatic, residual_scale
@@ -20,7 +21,7 @@ PROTOCOL = push_hold_release(V, T_P, T_H, 1.0, 1.0, 0.5)  # the fits read V, t_p
 MODEL = ParallelModel(E=(1.5e4, 4e4), c=(3e5, 4e4))
 GAMMA = 0.33
 MESH = rectangle_mesh(0.06, 0.02, 24, 8)
-QS = QuasiStatic.build(MESH, 0.03, 0.02, 0.03)
+QS = QuasiStatic.build(Body(MESH, 0.03, 1000.0), 0.02, 0.03)
 
 
 def marker_points():
