@@ -31,7 +31,7 @@ clean:
 # One file target per step under out/<sample>/, so `make -j2 demo` runs the samples in parallel
 # and an interrupted run resumes where it stopped. Copy this pattern for batch runs of your own.
 SAMPLES := clay sweets
-SCHEDULES := tpa creep  # texture-analyser tests: a two-cycle TPA, a creep test (no markers)
+SCHEDULES := tpa creep cylinder_tpa  # texture-analyser tests: a two-cycle TPA (block, cylinder), a creep test (no markers)
 RHEOSIM := $(BIN)/rheosim
 
 demo: $(SAMPLES:%=out/%/report/report.md) $(SCHEDULES:%=out/%/report/report.md)

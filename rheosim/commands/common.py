@@ -125,8 +125,23 @@ def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
             check_compressive(force)
     if exp is not None and exp.markers is not None:
         markers = read_markers(loaded.resolve(exp.markers))
+        if loaded.config.geometry.axisymmetric:
+            markers = silhouette(markers)
         check_marker_positions(markers, mesh, exp.marker_tolerance)
     return force, markers
+
+
+def silhouette(markers: MarkerFile) -> MarkerFile:
+    """Markers of a cylinder seen by a side camera, on the r–z section: x is the distance from
+    the axis, so markers on the left of the silhouette (x < 0) are mirrored to |x| — in every
+    state, so a marker keeps its side of the axis through the test."""
+    from dataclasses import replace
+
+    m = markers.markers
+    mirror = (m.initial[:, 0] < 0)[:, None]
+    flip = np.where(mirror, [-1.0, 1.0], [1.0, 1.0])
+    return replace(markers, markers=replace(m, initial=m.initial * flip, held=m.held * flip,
+                                            final=m.final * flip))
 
 
 def _aligned(loaded: LoadedConfig, force: ForceData) -> ForceData:
@@ -373,6 +388,7 @@ def write_plots(directory: Path | str, res: Results, stem: str = "") -> list[Pat
     d = Path(directory)
     p = res.protocol
     schedule = p.get("kind") == "schedule"
+    axisymmetric = res.section.get("kind") == "axisymmetric"
     extra = []
     if schedule:
         force = plot_schedule(d / f"{stem}force.png", res.time, res.plate_force,
@@ -392,10 +408,10 @@ def write_plots(directory: Path | str, res: Results, stem: str = "") -> list[Pat
                     _middle_shapes(res) if schedule else res.held_shape, res.final_shape,
                     res.markers, simulated_markers(res),
                     title="Initial, most compressed and final shapes" if schedule
-                    else "Initial, held and final shapes"),
+                    else "Initial, held and final shapes", axisymmetric=axisymmetric),
         plot_mesh(d / f"{stem}mesh.png", res.nodes, res.triangles,
                   plate=(p["plate_center"] - p["plate_width"] / 2,
-                         p["plate_center"] + p["plate_width"] / 2)),
+                         p["plate_center"] + p["plate_width"] / 2), axisymmetric=axisymmetric),
         *extra,
     ]
 

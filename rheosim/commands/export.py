@@ -19,11 +19,13 @@ from rheosim.errors import DataError
 FIELD_NAMES = ("fields.xdmf", "fields.h5", "curves.csv", "experiment.csv")
 
 
-def open_fields(staging: Path, nodes: np.ndarray, triangles: np.ndarray):
-    """A :class:`rheosim.io.xdmf.FieldWriter` into a staged output folder (the sink to feed)."""
+def open_fields(staging: Path, nodes: np.ndarray, triangles: np.ndarray, section=None,
+                poisson: float | None = None):
+    """A :class:`rheosim.io.xdmf.FieldWriter` into a staged output folder (the sink to feed);
+    ``section`` (rheosim.fe.assembly.Section) and ``poisson``: the body's."""
     from rheosim.io.xdmf import H5_NAME, FieldWriter
 
-    return FieldWriter(staging / H5_NAME, nodes, triangles)
+    return FieldWriter(staging / H5_NAME, nodes, triangles, section, poisson)
 
 
 def switch_schedule(ends, switches):
@@ -116,7 +118,11 @@ def run_export(results: Path | str, output: Path | str) -> Summary:
                             f"{res.output_time.size} output times; expected one per time")
         with OutputSet() as out:
             staging = out.folder(output)
-            writer = open_fields(staging, res.nodes, res.triangles)
+            from rheosim.fe.assembly import Section
+
+            section = Section(res.section["kind"], res.section.get("thickness"))
+            writer = open_fields(staging, res.nodes, res.triangles, section,
+                                 res.model.get("poisson"))
             try:
                 for j in range(frames.shape[0]):  # the same events as simulate's sink
                     writer(j, frames[j])

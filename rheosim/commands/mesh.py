@@ -34,26 +34,30 @@ def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = N
         if Path(plot).resolve() == Path(output).resolve():
             raise ConfigError(f"--plot {plot}: the same file as --output; expected a PNG path "
                               "of its own, e.g. mesh.png")
-    from rheosim.fe.mesh import node_sets
+    from rheosim.commands.common import build_body
     from rheosim.fe.mesh_io import write_mesh_h5
 
     check_mesh_size(loaded, None, steps=False, solve=False)
     protocol = build_protocol(loaded)
     mesh = build_mesh(loaded, protocol)
     check_mesh_size(loaded, mesh, steps=False, solve=False)
-    sets = node_sets(mesh, protocol.plate_width, protocol.plate_center)
+    body = build_body(loaded, mesh, protocol)
+    sets, _ = body.boundary(protocol.plate_width, protocol.plate_center, protocol.contact,
+                            protocol.floor)
     with OutputSet() as out:  # the PNG and the mesh file: both or neither
         if plot is not None:
             from rheosim.commands.plots import plot_mesh
 
             c, w = protocol.plate_center, protocol.plate_width
             plot_mesh(out.file(plot, "--plot"), mesh.nodes, mesh.triangles,
-                      plate=(c - w / 2, c + w / 2))
+                      plate=(c - w / 2, c + w / 2),
+                      axisymmetric=loaded.config.geometry.axisymmetric)
         tmp = out.file(output)
         write_mesh_h5(mesh, tmp)
         stamp_h5(tmp, loaded, input_files(loaded))
     outputs = [Path(output)] + ([Path(plot)] if plot is not None else [])
-    rows = [("nodes", str(mesh.n_nodes)), ("triangles", str(mesh.n_elements)),
+    rows = [("section", body.section_of.describe()),
+            ("nodes", str(mesh.n_nodes)), ("triangles", str(mesh.n_elements)),
             ("area", fmt(mesh.area, "m²")), ("plate nodes", str(len(sets.plate))),
             ("floor nodes", str(len(sets.floor)))]
     return Summary("mesh", rows, outputs)

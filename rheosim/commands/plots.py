@@ -140,7 +140,8 @@ def plot_shapes(path: Path | str, triangles: np.ndarray, initial: np.ndarray,
                 held: np.ndarray | Sequence[tuple[str, str, np.ndarray]], final: np.ndarray,
                 markers: dict[str, np.ndarray] | None = None,
                 simulated: dict[str, np.ndarray] | None = None,
-                title: str = "Initial, held and final shapes") -> Path:
+                title: str = "Initial, held and final shapes",
+                axisymmetric: bool = False) -> Path:
     """Outlines of the initial, held (or most compressed and held) and final shapes, with
     measured and simulated markers.
 
@@ -156,10 +157,16 @@ def plot_shapes(path: Path | str, triangles: np.ndarray, initial: np.ndarray,
     simulated : optional {'held', 'final'} → (M, 2) simulated positions of the same markers
         (the FE displacement interpolated at the measured initial positions), m; drawn as
         filled dots inside the measured (hollow) symbols, so a miss shows as a gap.
+    axisymmetric : the shapes are r–z half-sections: drawn with their mirror image as the
+        silhouette a side camera sees (the axis edges left out, the axis dash-dotted), axes
+        r and z.
     """
     fig = _new((6.4, 3.8))
     ax = fig.add_subplot()
     edges = boundary_edges(triangles)
+    if axisymmetric:  # the axis is not an outline: leave its edges out
+        on_axis = np.abs(initial[:, 0]) <= 1e-9 * float(np.ptp(initial))
+        edges = edges[~(on_axis[edges[:, 0]] & on_axis[edges[:, 1]])]
     middle = ([("held", "held (end of holding)", held)] if isinstance(held, np.ndarray)
               else list(held))
     outlines = [("initial", "initial", initial), *middle, ("final", "final", final)]
@@ -167,6 +174,9 @@ def plot_shapes(path: Path | str, triangles: np.ndarray, initial: np.ndarray,
         color, ls = SHAPE_STYLES[role]
         ax.add_collection(LineCollection(pos[edges] * _MM, colors=color, linestyles=ls,
                                          label=label))
+        if axisymmetric:
+            ax.add_collection(LineCollection(pos[edges] * _MM * [-1.0, 1.0], colors=color,
+                                             linestyles=ls))
     if markers is not None:
         kinds = [("initial", "o"), ("held", "s"), ("final", "^")]
         for key, marker in kinds:
@@ -181,12 +191,15 @@ def plot_shapes(path: Path | str, triangles: np.ndarray, initial: np.ndarray,
     every = [pos for _, _, pos in outlines]
     lo = np.min([x.min(0) for x in every], axis=0) * _MM
     hi = np.max([x.max(0) for x in every], axis=0) * _MM
+    if axisymmetric:
+        lo[0] = -hi[0]
+        ax.axvline(0.0, color="0.5", lw=0.6, ls="-.")
     pad = 0.04 * (hi - lo).max()
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
     ax.set_ylim(lo[1] - pad, hi[1] + pad)
     ax.set_aspect("equal")
-    ax.set_xlabel("x (mm)")
-    ax.set_ylabel("y (mm)")
+    ax.set_xlabel("r (mm, silhouette)" if axisymmetric else "x (mm)")
+    ax.set_ylabel("z (mm)" if axisymmetric else "y (mm)")
     ax.set_title(title)
     fig.legend(loc="outside lower center", ncols=3 if simulated is None else 4)
     return _save(fig, path)
@@ -194,13 +207,15 @@ def plot_shapes(path: Path | str, triangles: np.ndarray, initial: np.ndarray,
 
 @styled
 def plot_mesh(path: Path | str, nodes: np.ndarray, triangles: np.ndarray,
-              plate: tuple[float, float] | None = None, title: str | None = None) -> Path:
+              plate: tuple[float, float] | None = None, title: str | None = None,
+              axisymmetric: bool = False) -> Path:
     """The triangle mesh (mm), with the plate's extent on the top surface when given.
 
     Parameters
     ----------
     nodes : (n_nodes, 2) m. triangles : (n_tri, 3).
-    plate : (x_min, x_max) of the plate, m.
+    plate : (x_min, x_max) of the plate, m (axisymmetric: drawn from the axis out).
+    axisymmetric : the mesh is the r–z half-section (axes r, z; the axis dash-dotted).
     """
     fig = _new((6.4, 2.8))
     ax = fig.add_subplot()
@@ -208,12 +223,16 @@ def plot_mesh(path: Path | str, nodes: np.ndarray, triangles: np.ndarray,
     ax.triplot(p[:, 0], p[:, 1], triangles, color="0.3", lw=0.5)
     if plate is not None:
         top = p[:, 1].max()
-        ax.plot(np.array(plate) * _MM, [top, top], color=SIMULATED, lw=4, solid_capstyle="butt",
-                label="plate")
+        span = np.array(plate) * _MM
+        if axisymmetric:
+            span = np.array([0.0, span[1]])
+        ax.plot(span, [top, top], color=SIMULATED, lw=4, solid_capstyle="butt", label="plate")
         fig.legend(loc="outside lower center")
+    if axisymmetric:
+        ax.axvline(0.0, color="0.5", lw=0.6, ls="-.")
     ax.set_aspect("equal")
-    ax.set_xlabel("x (mm)")
-    ax.set_ylabel("y (mm)")
+    ax.set_xlabel("r (mm)" if axisymmetric else "x (mm)")
+    ax.set_ylabel("z (mm)" if axisymmetric else "y (mm)")
     ax.set_title(title or f"Mesh: {len(nodes)} nodes, {len(triangles)} triangles")
     return _save(fig, path)
 

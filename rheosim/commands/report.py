@@ -38,6 +38,24 @@ def sci(x: float | None, digits: int = 4) -> str:
     return uncertainty(x) if digits < 4 else value(x)
 
 
+SECTION_MEANING = {
+    "plane-strain": "a long block of this cross-section between walls that stop it from "
+                    "straining along its length (ε_zz = 0): stiffer than a free cylinder or "
+                    "block of the same shape, by about 1/(1−γ²) under slip platens",
+    "plane-stress": "a thin slab free on its faces (σ_zz = 0)",
+    "axisymmetric": "a cylinder (body of revolution): the mesh is its r–z half-section, x the "
+                    "radius from the axis",
+}
+
+
+def section_sentence(section: dict) -> str:
+    """The report's statement of the 2D assumption (results' /mesh attributes)."""
+    kind = section.get("kind", "plane-strain")
+    thick = section.get("thickness")
+    size = f", thickness {thick * 1e3:.4g} mm" if thick else ""
+    return f"\n**Section: {kind}**{size} — the model is {SECTION_MEANING[kind]}.\n"
+
+
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
@@ -448,6 +466,7 @@ def _write_report(results, res, loaded, out: Path, folder: Path, notes: list[str
           f"`{res.attrs.get('config_path', '?')}`"
           + (f" with material `{res.attrs['material_file']}`" if res.attrs.get("material_file")
              else "") + ".\n",
+          section_sentence(res.section),
           "## Simulated model\n",
           _table(["γ", "density (kg/m³)", "E_i (Pa)", "c_i (Pa·s)", "α_i (Pa·s)"],
                  [[f"{m['poisson']:.4f}", f"{m['density']:g}", ", ".join(map(sci, m["E"])),

@@ -13,6 +13,7 @@ from rheosim.commands.common import (
     PLOT_NAMES,
     Progress,
     Summary,
+    build_body,
     build_mesh,
     check_mesh_size,
     fmt,
@@ -83,7 +84,9 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
         with h5py.File(tmp, "w", libver=H5_LIBVER) as f:  # large runs (and --fields) stream
             streamed = size is not None and size.streamed
             sink = DisplacementSink(f, mesh.n_nodes) if streamed or field_dir else None
-            writer = open_fields(field_dir, mesh.nodes, mesh.triangles) if field_dir else None
+            body = build_body(loaded, mesh, protocol)
+            writer = (open_fields(field_dir, mesh.nodes, mesh.triangles, body.section_of,
+                                  loaded.config.material.poisson) if field_dir else None)
             try:
                 mesh, sim, model = simulate_config(loaded, mesh, progress,
                                                    sink=_tee(sink, writer), protocol=protocol)
@@ -108,6 +111,7 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
                 phase_shapes=None if sim.phase_shapes is None else dict(
                     zip(protocol.phase_names, sim.phase_shapes, strict=True)),
                 experiment_distance=None if force is None else force.distance,
+                section={"kind": body.section, "thickness": body.thickness},
             )
             write_results_into(f, res, config_path=str(loaded.path))
         if writer is not None:

@@ -4,7 +4,9 @@ The results file stores node displacements at the output times; strain and stres
 here, per element (cell data: the P1 triangle has constant strain), with the FE engine's own
 strain-displacement matrices B (:func:`rheosim.fe.assembly.strain_displacement`):
 
-* strain ε = B u_e (plane strain: ε_zz = ε_xz = ε_yz = 0), a symmetric 3 × 3 tensor;
+* strain ε = B u_e of the section (plane strain: ε_zz = 0; plane stress: ε_zz from σ_zz = 0;
+  axisymmetric: the hoop strain ε_θθ = u_r/r on the out-of-plane diagonal), a symmetric 3 × 3
+  tensor;
 * stress of Maxwell branch i (Eq. 29 per element): dσ_i/dt = −r_i σ_i + E_i D_γ ε̇, r_i = E_i/c_i
   (c_i ± α_i for dual-moduli branches, Eq. 36, by the phase's viscosity switch), with
   D_γ ε = λ/E tr(ε) I + 2 μ/E ε the plane-strain law per unit modulus
@@ -25,41 +27,74 @@ from __future__ import annotations
 import numpy as np
 
 from rheosim.fe.assembly import (
+    Section,
+    as_section,
     element_dofs,
     lame_per_modulus,
-    simplex_gradients,
-    strain_displacement,
+    section_strain_displacement,
 )
 from rheosim.physics.models import ParallelModel
 
 
-def strain_operator(nodes: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """B matrices and element dofs: ``(B (n_el, 3, 6) in 1/m, dofs (n_el, 6))``."""
-    grads, _ = simplex_gradients(np.asarray(nodes, float), np.asarray(triangles))
-    return strain_displacement(grads), element_dofs(np.asarray(triangles), 2)
+def strain_operator(nodes: np.ndarray, triangles: np.ndarray,
+                    section: Section | float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """B matrices and element dofs of the section: ``(B (n_el, k, 6) in 1/m, dofs (n_el, 6))``,
+    k = 3 rows (ε_xx, ε_yy, γ_xy) for plane sections, 4 (ε_rr, ε_zz, γ_rz, ε_θθ) axisymmetric."""
+    nodes, triangles = np.asarray(nodes, float), np.asarray(triangles)
+    B, _ = section_strain_displacement(nodes, triangles, as_section(
+        1.0 if section is None else section))
+    return B, element_dofs(triangles, 2)
 
 
 def element_strain(operator: tuple[np.ndarray, np.ndarray], u: np.ndarray) -> np.ndarray:
-    """Voigt strain (ε_xx, ε_yy, γ_xy) of every element, shape (n_el, 3), from node
-    displacements u in m, shape (n_nodes, 2)."""
+    """Voigt strain of every element, shape (n_el, k) (the rows of :func:`strain_operator`),
+    from node displacements u in m, shape (n_nodes, 2)."""
     B, dofs = operator
     return np.einsum("eij,ej->ei", B, np.asarray(u, float).reshape(-1)[dofs])
 
 
-def strain_tensor(voigt: np.ndarray) -> np.ndarray:
-    """Plane-strain tensors (n_el, 3, 3) from Voigt strains (engineering shear γ_xy = 2 ε_xy)."""
+def strain_tensor(voigt: np.ndarray, section: Section | float | None = None,
+                  poisson: float | None = None) -> np.ndarray:
+    """Strain tensors (n_el, 3, 3) from Voigt strains (engineering shear γ = 2 ε_xy).
+
+    Plane strain: ε_zz = 0. Plane stress: ε_zz = −γ/(1−γ)·(ε_xx + ε_yy) (σ_zz = 0 in every
+    branch of a model with one Poisson's ratio; needs ``poisson``). Axisymmetric (4 rows):
+    ε_θθ on the out-of-plane diagonal.
+    """
     out = np.zeros((voigt.shape[0], 3, 3))
     out[:, 0, 0], out[:, 1, 1] = voigt[:, 0], voigt[:, 1]
     out[:, 0, 1] = out[:, 1, 0] = 0.5 * voigt[:, 2]
+    kind = "plane-strain" if section is None else as_section(section).kind
+    if kind == "axisymmetric":
+        out[:, 2, 2] = voigt[:, 3]
+    elif kind == "plane-stress" and poisson is not None:
+        out[:, 2, 2] = -poisson / (1 - poisson) * (voigt[:, 0] + voigt[:, 1])
     return out
 
 
-def unit_stress(voigt: np.ndarray, poisson: float) -> np.ndarray:
-    """D_γ ε as tensors (n_el, 3, 3): the plane-strain stress per unit modulus of a Voigt strain
-    (1; times a modulus in Pa gives Pa)."""
-    lam, mu = lame_per_modulus(poisson)
-    eps = strain_tensor(voigt)
+def voigt_of(tensors: np.ndarray, section: Section | float | None = None) -> np.ndarray:
+    """The inverse of :func:`strain_tensor`: Voigt rows of the section from (n_el, 3, 3)."""
+    e = tensors
+    rows = [e[:, 0, 0], e[:, 1, 1], 2 * e[:, 0, 1]]
+    if section is not None and as_section(section).axisymmetric:
+        rows.append(e[:, 2, 2])
+    return np.stack(rows, axis=1)
+
+
+def unit_stress(voigt: np.ndarray, poisson: float,
+                section: Section | float | None = None) -> np.ndarray:
+    """D_γ ε as tensors (n_el, 3, 3): the section's stress per unit modulus of a Voigt strain
+    (1; times a modulus in Pa gives Pa). Plane strain: σ_zz = λ/E tr ε; plane stress: λ*/E =
+    γ/(1−γ²) in the plane, σ_zz = 0; axisymmetric: tr ε includes ε_θθ."""
+    sec = None if section is None else as_section(section)
+    lam, mu = lame_per_modulus(poisson, sec)
+    eps = strain_tensor(voigt, sec)
+    if sec is not None and sec.axisymmetric:
+        trace = voigt[:, 0] + voigt[:, 1] + voigt[:, 3]
+        return 2 * mu * eps + lam * trace[:, None, None] * np.eye(3)[None]
     trace = voigt[:, 0] + voigt[:, 1]
+    if sec is not None and sec.kind == "plane-stress":
+        return 2 * mu * eps + lam * trace[:, None, None] * np.diag([1.0, 1.0, 0.0])[None]
     return 2 * mu * eps + lam * trace[:, None, None] * np.eye(3)[None]
 
 
@@ -79,12 +114,15 @@ class StressIntegrator:
     ``spring`` when the model has them, and ``total``.
     """
 
-    def __init__(self, model: ParallelModel, poisson: float, n_elements: int) -> None:
+    def __init__(self, model: ParallelModel, poisson: float, n_elements: int,
+                 section: Section | float | None = None) -> None:
         self.model, self.poisson = model, float(poisson)
-        self.q = np.zeros((model.n, n_elements, 3))  # filtered strain of each layer (1)
+        self.section = None if section is None else as_section(section)
+        k = 4 if self.section is not None and self.section.axisymmetric else 3
+        self.q = np.zeros((model.n, n_elements, k))  # filtered strain of each layer (1)
         self.t: float | None = None
-        self.strain = np.zeros((n_elements, 3))
-        self.rate = np.zeros((n_elements, 3))
+        self.strain = np.zeros((n_elements, k))
+        self.rate = np.zeros((n_elements, k))
 
     def _rates(self, switch: bool) -> tuple[np.ndarray, float]:
         m = self.model.unloading() if switch else self.model.loading()
@@ -105,11 +143,12 @@ class StressIntegrator:
         elif self.t is None:  # the first state: the layers carry the initial strain elastically
             self.q[:] = strain[None]
         self.t, self.strain = float(t), strain
-        out = {f"branch{i + 1}": E * unit_stress(self.q[i], self.poisson)
+        sec = self.section
+        out = {f"branch{i + 1}": E * unit_stress(self.q[i], self.poisson, sec)
                for i, E in enumerate(self.model.E)}
         if self.model.dashpot > 0:
-            out["dashpot"] = dashpot * unit_stress(self.rate, self.poisson)
+            out["dashpot"] = dashpot * unit_stress(self.rate, self.poisson, sec)
         if self.model.spring > 0:
-            out["spring"] = self.model.spring * unit_stress(strain, self.poisson)
+            out["spring"] = self.model.spring * unit_stress(strain, self.poisson, sec)
         out["total"] = np.sum(list(out.values()), axis=0)
         return out

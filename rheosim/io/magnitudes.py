@@ -34,7 +34,8 @@ def check_magnitudes(cfg, where: Where) -> None:
     """ConfigError (file:line: key: value, the unit rheosim reads) for a value of a config
     (``rheosim.io.config.RunConfig``) that looks like a unit slip."""
     g = cfg.geometry
-    for key in ("width", "height", "thickness"):
+    keys = ("radius", "height") if g.axisymmetric else ("width", "height", "thickness")
+    for key in keys:
         value = getattr(g, key)
         if value > MAX_SIZE:
             raise ConfigError(f"{where(('geometry', key))}: {key} {value:g} m is larger than "

@@ -7,6 +7,8 @@ Layout of a results file (float64 everywhere, a ``units`` attribute on every dat
                            effective_config_sha256, provenance (JSON), created (UTC)
     /mesh/nodes            (n_nodes, 2)   m      initial node positions
     /mesh/triangles        (n_tri, 3)     1      node indices (int64)
+    /mesh                  attrs: kind (plane-strain | plane-stress | axisymmetric: x is the
+                                  radius), thickness (m, plane sections)
     /time                  (n_steps,)     s      time of every stored plate-force sample
     /plate_force           (n_steps,)     N      plate force, positive in compression
     /plate_position        (n_steps,)     m      plate displacement from first touch, positive
@@ -194,6 +196,7 @@ class Results:
     contact_width: np.ndarray | None = None
     phase_shapes: dict[str, np.ndarray] | None = None
     experiment_distance: np.ndarray | None = None
+    section: dict = field(default_factory=lambda: {"kind": "plane-strain"})
 
 
 def _put(group: h5py.Group, name: str, data, units: str, description: str = "") -> None:
@@ -258,6 +261,9 @@ def write_results_into(f: h5py.File, res: Results, config_text: str = "",
         f.attrs[key] = value
     _put(f, "mesh/nodes", res.nodes, "m", "initial node positions (x, y)")
     _put(f, "mesh/triangles", res.triangles, "1", "node indices of each triangle")
+    for key, value in res.section.items():  # kind; thickness (m) of a plane section
+        if value is not None:
+            f["mesh"].attrs[key] = value
     _put(f, "time", res.time, "s", "times of the plate-force samples")
     _put(f, "plate_force", res.plate_force, "N", "plate force, positive in compression")
     if res.force_grid_time is not None:
@@ -287,6 +293,15 @@ def write_results_into(f: h5py.File, res: Results, config_text: str = "",
         for key in ("initial", "held", "final"):
             _put(f, f"experiment/markers/{key}", res.markers[key], "m",
                  f"measured marker positions, {key} shape")
+
+
+def _section_attrs(group: h5py.Group) -> dict:
+    """/mesh's section attributes (files before sections were plane strain)."""
+    kind = group.attrs.get("kind", "plane-strain")
+    out = {"kind": kind.decode() if isinstance(kind, bytes) else str(kind)}
+    if "thickness" in group.attrs:
+        out["thickness"] = float(group.attrs["thickness"])
+    return out
 
 
 _JSON_ATTRS = ("phase_names", "phase_kinds", "phase_switches")
@@ -360,6 +375,7 @@ def read_results(path: Path | str, displacement: bool = True) -> Results:
                 if exp and "distance" in f["experiment"] else None,
                 contact_width=get("contact_width") if "contact_width" in f else None,
                 phase_shapes=_phase_shapes(f),
+                section=_section_attrs(f["mesh"]),
             )
     except (OSError, KeyError, ValueError, TypeError, AttributeError) as exc:
         why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__

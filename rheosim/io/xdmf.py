@@ -26,7 +26,13 @@ from xml.sax.saxutils import quoteattr
 import h5py
 import numpy as np
 
-from rheosim.fe.fields import StressIntegrator, element_strain, strain_operator, strain_tensor
+from rheosim.fe.fields import (
+    StressIntegrator,
+    element_strain,
+    strain_operator,
+    strain_tensor,
+    voigt_of,
+)
 from rheosim.physics.models import ParallelModel
 
 XDMF_NAME, H5_NAME = "fields.xdmf", "fields.h5"
@@ -44,16 +50,21 @@ class FieldWriter:
     ----------
     h5_path : the HDF5 file to write (a temporary of the output folder).
     nodes : initial node positions in m, (n_nodes, 2); triangles : (n_tri, 3).
+    section : the body's section (rheosim.fe.assembly.Section; default plane strain) and
+    poisson : its Poisson's ratio (the out-of-plane strain of a plane-stress section).
+    Axisymmetric results are the r–z half-section (x the radius).
     """
 
-    def __init__(self, h5_path: Path | str, nodes: np.ndarray, triangles: np.ndarray) -> None:
+    def __init__(self, h5_path: Path | str, nodes: np.ndarray, triangles: np.ndarray,
+                 section=None, poisson: float | None = None) -> None:
+        self.section, self.poisson = section, poisson
         self.f = h5py.File(h5_path, "w")
         self.n_nodes, self.n_tri = len(nodes), len(triangles)
         points = np.zeros((self.n_nodes, 3))
         points[:, :2] = nodes
         self._put("mesh/points", points, "m")
         self._put("mesh/triangles", np.asarray(triangles, np.int64), "1")
-        self.op = strain_operator(nodes, triangles)
+        self.op = strain_operator(nodes, triangles, section)
         self.frames = 0
         self.fields: list[tuple[str, str, str]] = [("displacement", "Vector", "Node"),
                                                    ("strain", "Tensor", "Cell")]
@@ -68,7 +79,8 @@ class FieldWriter:
         u3[:, :2] = np.asarray(u, float).reshape(-1, 2)
         self._put(f"displacement/{_frame(j)}", u3, "m")
         strain = element_strain(self.op, u)
-        self._put(f"strain/{_frame(j)}", strain_tensor(strain).reshape(-1, 9), "1")
+        self._put(f"strain/{_frame(j)}", strain_tensor(strain, self.section,
+                                                      self.poisson).reshape(-1, 9), "1")
         self.frames = max(self.frames, j + 1)
 
     def finish(self, times: np.ndarray, model: ParallelModel | None, poisson: float,
@@ -82,7 +94,7 @@ class FieldWriter:
         if times.size != self.frames:
             raise ValueError(f"{times.size} output times for {self.frames} frames")
         if model is not None:
-            integ = StressIntegrator(model, poisson, self.n_tri)
+            integ = StressIntegrator(model, poisson, self.n_tri, self.section)
             names = None
             for j, t in enumerate(times):
                 voigt = self._voigt(j)
@@ -98,8 +110,8 @@ class FieldWriter:
         self.f.close()
 
     def _voigt(self, j: int) -> np.ndarray:
-        e = np.asarray(self.f[f"strain/{_frame(j)}"]).reshape(-1, 3, 3)
-        return np.stack([e[:, 0, 0], e[:, 1, 1], 2 * e[:, 0, 1]], axis=1)
+        return voigt_of(np.asarray(self.f[f"strain/{_frame(j)}"]).reshape(-1, 3, 3),
+                        self.section)
 
     def close(self) -> None:
         """Close the HDF5 file (after a failure; :meth:`finish` closes it otherwise)."""
