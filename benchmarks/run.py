@@ -22,7 +22,8 @@ def _load(name: str):
 
 
 def main() -> int:
-    for name in ("bench_cli", "bench_fe", "bench_fit", "bench_schedule", "bench_schedule_fit"):
+    for name in ("bench_cli", "bench_fe", "bench_fit", "bench_schedule", "bench_schedule_fit",
+                 "bench_sections"):
         print(f"\n=== {name} ===", flush=True)
         _load(name).main()
     return 0

@@ -302,7 +302,7 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
     model = material_model(cfg.material) if model is None else model
     from rheosim.commands.feasibility import check_creep_depth
 
-    check_creep_depth(loaded, protocol, mesh, model,
+    check_creep_depth(loaded, protocol, build_body(loaded, mesh, protocol), model,
                       cfg.material.poisson if poisson is None else poisson)
     s = cfg.solver
     exp = cfg.experiment
@@ -407,8 +407,8 @@ def write_plots(directory: Path | str, res: Results, stem: str = "") -> list[Pat
         plot_shapes(d / f"{stem}shapes.png", res.triangles, res.initial_shape,
                     _middle_shapes(res) if schedule else res.held_shape, res.final_shape,
                     res.markers, simulated_markers(res),
-                    title="Initial, most compressed and final shapes" if schedule
-                    else "Initial, held and final shapes", axisymmetric=axisymmetric),
+                    title=("Initial, most compressed and final shapes" if schedule
+                           else "Initial, held and final shapes", axisymmetric)),
         plot_mesh(d / f"{stem}mesh.png", res.nodes, res.triangles,
                   plate=(p["plate_center"] - p["plate_width"] / 2,
                          p["plate_center"] + p["plate_width"] / 2), axisymmetric=axisymmetric),

@@ -20,18 +20,16 @@ from rheosim.io.config import LoadedConfig
 DEPTH_LIMIT = 0.9
 
 
-def check_creep_depth(loaded: LoadedConfig, protocol, mesh, model, poisson: float) -> None:
+def check_creep_depth(loaded: LoadedConfig, protocol, body, model, poisson: float) -> None:
     """ConfigError naming the step when a force step would push the plate (estimated) deeper
-    than DEPTH_LIMIT of the body height (m)."""
+    than DEPTH_LIMIT of the body height (m); ``body``: the run's rheosim.fe.body.Body."""
     if all(p.kind != "force" for p in protocol.phases):
         return
-    from rheosim.commands.common import build_body
     from rheosim.fe.quasistatic import QuasiStatic
     from rheosim.physics.creep import creep_strain
 
-    g = QuasiStatic.for_protocol(build_body(loaded, mesh, protocol),
-                                 protocol).plate_force_factor(poisson)
-    height = mesh.height
+    g = QuasiStatic.for_protocol(body, protocol).plate_force_factor(poisson)
+    height = body.height
     starts = protocol.phase_start_displacements()
     depth = 0.0
     for i, (ph, d0) in enumerate(zip(protocol.phases, starts, strict=True)):

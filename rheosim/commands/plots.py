@@ -140,8 +140,7 @@ def plot_shapes(path: Path | str, triangles: np.ndarray, initial: np.ndarray,
                 held: np.ndarray | Sequence[tuple[str, str, np.ndarray]], final: np.ndarray,
                 markers: dict[str, np.ndarray] | None = None,
                 simulated: dict[str, np.ndarray] | None = None,
-                title: str = "Initial, held and final shapes",
-                axisymmetric: bool = False) -> Path:
+                title: str | tuple[str, bool] = "Initial, held and final shapes") -> Path:
     """Outlines of the initial, held (or most compressed and held) and final shapes, with
     measured and simulated markers.
 
@@ -157,10 +156,11 @@ def plot_shapes(path: Path | str, triangles: np.ndarray, initial: np.ndarray,
     simulated : optional {'held', 'final'} → (M, 2) simulated positions of the same markers
         (the FE displacement interpolated at the measured initial positions), m; drawn as
         filled dots inside the measured (hollow) symbols, so a miss shows as a gap.
-    axisymmetric : the shapes are r–z half-sections: drawn with their mirror image as the
-        silhouette a side camera sees (the axis edges left out, the axis dash-dotted), axes
-        r and z.
+    title : the title, or (title, axisymmetric): axisymmetric shapes are r–z half-sections,
+        drawn with their mirror image as the silhouette a side camera sees (the axis edges left
+        out, the axis dash-dotted), axes r and z.
     """
+    title, axisymmetric = (title, False) if isinstance(title, str) else title
     fig = _new((6.4, 3.8))
     ax = fig.add_subplot()
     edges = boundary_edges(triangles)

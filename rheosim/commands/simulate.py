@@ -72,6 +72,7 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     size = check_mesh_size(loaded, None, output=output)
     protocol = build_protocol(loaded)
     mesh = build_mesh(loaded, protocol)
+    body = build_body(loaded, mesh, protocol)
     size = check_mesh_size(loaded, mesh, output=output) or size
     force, markers = load_experiment(loaded, mesh)  # data errors before the long run
     attrs = {"material_file": str(material or ""), **hdf5_attrs(loaded, inputs)}
@@ -84,7 +85,6 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
         with h5py.File(tmp, "w", libver=H5_LIBVER) as f:  # large runs (and --fields) stream
             streamed = size is not None and size.streamed
             sink = DisplacementSink(f, mesh.n_nodes) if streamed or field_dir else None
-            body = build_body(loaded, mesh, protocol)
             writer = (open_fields(field_dir, mesh.nodes, mesh.triangles, body.section_of,
                                   loaded.config.material.poisson) if field_dir else None)
             try:
@@ -123,7 +123,8 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     outputs = [Path(output)] + [Path(plots) / p.name for p in written]
     outputs += [Path(fields) / n for n in FIELD_NAMES[:3]] if fields else []
     top = np.max(mesh.nodes[:, 1])
-    rows = [("nodes / triangles", f"{mesh.n_nodes} / {mesh.n_elements}"),
+    rows = [("section", body.section_of.describe()),
+            ("nodes / triangles", f"{mesh.n_nodes} / {mesh.n_elements}"),
             ("time steps (rejected)", f"{sim.counts.accepted} ({sim.counts.rejected})"),
             ("peak plate force", fmt(float(np.max(sim.plate_force)), "N")),
             *(_step_rows(sim, protocol) if loaded.config.protocol.is_schedule

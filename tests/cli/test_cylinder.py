@@ -130,7 +130,8 @@ def test_sample_cylinder_tpa_config_fits(tmp_path):
     for i, b in enumerate(sorted(truth, key=lambda b: -b["c"] / b["E"]), start=1):
         for key in ("E", "c"):
             p = params[f"{key}{i}"]
-            assert abs(p["value"] / b[key] - 1) < max(0.01, 3 * p["standard_error"] / b[key]), (key, i, p)
+            tol = max(0.01, 3 * p["standard_error"] / b[key])
+            assert abs(p["value"] / b[key] - 1) < tol, (key, i, p)
 
 
 @pytest.mark.parametrize("geometry, plate, message", [
