@@ -58,7 +58,7 @@ import numpy as np
 from rheosim.errors import ProtocolError
 from rheosim.fe.integrate import PhaseIntegrator, lagrange_weights
 from rheosim.fe.protocol import Phase
-from rheosim.fe.stepping import Ordering, PhaseSystem, StepKernel, SystemLadder, make_ordering
+from rheosim.fe.stepping import Ordering, PhaseSystem, StepKernel, SystemLadder
 
 #: relative tolerance of the contact conditions (tensile reaction, penetration)
 CONTACT_RTOL = 1e-6
@@ -175,7 +175,7 @@ class ContactKernel(StepKernel):
 
     def _prescribe(self, system: PhaseSystem, d: float, hat_u: np.ndarray | None):
         """Write v_c for plate position d (hat_u None: the unit response, zero history)."""
-        nf, npy, nb, beta = self.order.nf, self.order.npy, self.n_blocks, system.beta
+        nf, npy, beta = self.order.nf, self.order.npy, system.beta
         vc = self.vc
         if hat_u is None:
             vc[:] = 0.0
@@ -185,7 +185,7 @@ class ContactKernel(StepKernel):
             vc[:npy] /= beta
             if self.x_pos.size:
                 vc[self.x_pos - nf] = (self.x_target - hat_u[self.x_pos]) / beta
-        self.work[nb + 1, nf:] = vc
+        self.v_new[nf:] = vc
         c0 = system.K_fc @ vc
         return c0, float(np.dot(self.m_plate, vc[:npy])) / beta
 
@@ -290,11 +290,17 @@ class SegmentIntegrator(PhaseIntegrator):
 
 
 class ContactSystems:
-    """Orderings and step-system ladders per (contact set, viscosity switch), LRU."""
+    """Orderings and step-system ladders per (contact set, viscosity switch), LRU.
 
-    def __init__(self, Mg, M, bd, cand: Candidates, contact: str, need_rows: np.ndarray,
-                 factory: Callable[[Ordering, bool], SystemLadder], lumped: bool) -> None:
-        self.Mg, self.M, self.bd, self.cand, self.stick = Mg, M, bd, cand, contact == "stick"
+    ordering(M, constrained, plate_y, need_rows, lumped) builds the ordering of a constraint set
+    (rheosim.fe.layers: one material's or several); factory(order, switch) its ladder.
+    """
+
+    def __init__(self, ordering: Callable[..., Ordering], M, bd, cand: Candidates, contact: str,
+                 need_rows: np.ndarray, factory: Callable[[Ordering, bool], SystemLadder],
+                 lumped: bool) -> None:
+        self.ordering, self.M, self.bd, self.cand = ordering, M, bd, cand
+        self.stick = contact == "stick"
         self.need_rows, self.factory, self.lumped = need_rows, factory, lumped
         self.entries: OrderedDict[tuple, tuple] = OrderedDict()
         self.factorizations = 0  # of the evicted ladders
@@ -312,7 +318,7 @@ class ContactSystems:
         constrained = np.union1d(self.bd.floor, plate_y)
         if self.stick:
             constrained = np.union1d(constrained, 2 * nodes)
-        order = make_ordering(self.Mg, self.M, constrained, plate_y, self.need_rows, self.lumped)
+        order = self.ordering(self.M, constrained, plate_y, self.need_rows, self.lumped)
         ladder = self.factory(order, switch)
         if len(self.entries) >= CACHE_SETS:
             _, (_, old) = self.entries.popitem(last=False)

@@ -35,7 +35,6 @@ from rheosim.fe.body import Body
 from rheosim.fe.contact import (
     Candidates,
     ContactEvent,
-    ContactKernel,
     ContactSystems,
     ContactWatch,
     PlateMotion,
@@ -49,13 +48,11 @@ from rheosim.fe.integrate import (
     ErrorNorm,
     PhaseIntegrator,
     StepCounts,
-    initial_step,
-    slowest_wave,
 )
+from rheosim.fe.layers import material_plan
 from rheosim.fe.linsys import single_threaded_blas
 from rheosim.fe.mesh import TriMesh
 from rheosim.fe.protocol import Protocol
-from rheosim.fe.stepping import StepKernel, SystemLadder, make_ordering
 from rheosim.physics.models import ParallelModel
 
 
@@ -351,7 +348,7 @@ class _Recorder:
 def _simulate(body: Body, model: ParallelModel, poisson: float, protocol: Protocol,
               run: _Run) -> SimulationResult:
     mesh, lumped = body.mesh, run.solver.mass == "lumped"
-    Mg = body.stiffness(poisson)
+    plan = material_plan(body, model, poisson)
     M = body.mass(lumped)
     sets, bd = body.boundary(protocol.plate_width, protocol.plate_center, protocol.contact,
                              protocol.floor)
@@ -360,9 +357,7 @@ def _simulate(body: Body, model: ParallelModel, poisson: float, protocol: Protoc
     phases = protocol.phases
     always = bd.constrained(True) if all(p.plate_attached for p in phases) else bd.floor
     need_rows = np.arange(n_dof) if run.layer_forces else np.setdiff1d(np.arange(n_dof), always)
-    n_lay = model.n
-    n_blocks = 2 + n_lay + (1 if model.spring > 0 else 0)
-    E_rows = np.append(np.asarray(model.E, dtype=float), [model.spring] if model.spring else [])
+    n_lay, n_blocks = plan.n_maxwell, plan.n_blocks
     rec = _Recorder(run, mesh.n_nodes, 1 + (n_lay if run.layer_forces else 0), n_dof)
     ladders: dict = {}  # SystemLadder by (attached, switch), dropped after its last phase
     wave_rate: dict = {}  # ω_min of the slowest elastic wave by (attached, switch), rad/s
@@ -378,19 +373,18 @@ def _simulate(body: Body, model: ParallelModel, poisson: float, protocol: Protoc
     for ip, p in enumerate(phases):
         key = (p.plate_attached, p.viscosity_switch)
         if key not in ladders:
-            order = make_ordering(Mg, M, bd.constrained(p.plate_attached),
+            order = plan.ordering(M, bd.constrained(p.plate_attached),
                                   bd.plate_y if p.plate_attached else np.zeros(0, np.int64),
                                   need_rows, lumped)
-            ladders[key] = SystemLadder(order, model, p.viscosity_switch,
-                                        run.solver.linear_solver)
+            ladders[key] = plan.ladder(order, p.viscosity_switch, run.solver.linear_solver)
         ladder = ladders[key]
         order = ladder.order
         later = phases[ip + 1 :]
         if all((q.plate_attached, q.viscosity_switch) == key for q in later):
-            Mg = M = None  # no other ordering will be needed (memory)
+            M = None  # no other ordering will be needed (memory)
         v_prescribed = np.zeros(n_dof - order.nf)
         v_prescribed[: order.npy] = -p.plate_velocity
-        kernel = StepKernel(order, n_blocks, v_prescribed, lumped)
+        kernel = plan.kernel(order, n_blocks, v_prescribed, lumped)
         duration = float(ends[ip] - t0)
         integ = PhaseIntegrator(kernel, ladder, state[:, order.perm], t0, duration, counts,
                                 rec.on_accept)
@@ -399,14 +393,12 @@ def _simulate(body: Body, model: ParallelModel, poisson: float, protocol: Protoc
             rec.time.extend(t_steps.tolist())
             rec.force.extend(f_steps.tolist())
         else:
-            to_m = np.ones((n_blocks - 1, n_dof))
-            to_m[1:] = 1.0 / (E_rows[:, None] * order.mg_diag[None, :])
+            to_m = plan.to_displacement(order)
             rtol, atol = run.solver.rtol, run.solver.atol
             base = _ladder_base(bases.setdefault(key, duration), duration)
-            h0 = initial_step(model, duration, base, rtol)
+            h0 = plan.initial_step(duration, base, rtol)
             if key not in wave_rate:  # slowest elastic wave, with the start's first system
-                e_inst = float(np.sum(model.E) + model.spring)
-                wave_rate[key] = slowest_wave(ladder.get(h0 / 6.0), e_inst)
+                wave_rate[key] = plan.slowest_wave(ladder.get(h0 / 6.0))
             h_floor = WAVE_DAMPING / wave_rate[key] if wave_rate[key] > 0 else 0.0
             integ.run_adaptive(h0, ErrorNorm(to_m, rtol, atol), h_floor)
         state = integ.current[:, order.inv]
@@ -487,7 +479,7 @@ class _ContactRun:
     def __init__(self, body: Body, model: ParallelModel, poisson: float, protocol: Protocol,
                  run: _Run) -> None:
         mesh, lumped = body.mesh, run.solver.mass == "lumped"
-        Mg = body.stiffness(poisson)
+        self.plan = plan = material_plan(body, model, poisson)
         M = body.mass(lumped)
         sets, bd = body.boundary(protocol.plate_width, protocol.plate_center, protocol.contact,
                                  protocol.floor)
@@ -499,12 +491,11 @@ class _ContactRun:
         self.cand = Candidates.build(mesh.nodes, sets.plate, sets.floor, mesh.bounding_box[3])
         backend = run.solver.linear_solver
         self.systems = ContactSystems(
-            Mg, M, bd, self.cand, protocol.contact, need_rows,
-            lambda order, switch: SystemLadder(order, model, switch, backend), lumped)
-        self.n_blocks = 2 + model.n + (1 if model.spring > 0 else 0)
-        self.E_rows = np.append(np.asarray(model.E, dtype=float),
-                                [model.spring] if model.spring else [])
-        self.rec = _Recorder(run, mesh.n_nodes, 1 + (model.n if run.layer_forces else 0), n_dof)
+            plan.ordering, M, bd, self.cand, protocol.contact, need_rows,
+            lambda order, switch: plan.ladder(order, switch, backend), lumped)
+        self.n_blocks = plan.n_blocks
+        self.rec = _Recorder(run, mesh.n_nodes, 1 + (plan.n_maxwell if run.layer_forces else 0),
+                             n_dof)
         self.counts = StepCounts()
         self.state = np.zeros((self.n_blocks, n_dof))
         self.mask = np.zeros(self.cand.n, dtype=bool)  # candidates in contact
@@ -543,7 +534,7 @@ class _ContactRun:
             t0 = float(ends[ip])
         self.counts.factorizations += self.systems.total_factorizations()
         return _result(self.mesh, self.rec, self.opts,
-                       (self.model.n, held, self.state, ends, self.counts), protocol)
+                       (self.plan.n_maxwell, held, self.state, ends, self.counts), protocol)
 
     def _piece(self, motion: PlateMotion, a: float, b: float) -> None:
         """Integrate [a, b] of one phase, restarting at every contact event."""
@@ -576,7 +567,7 @@ class _ContactRun:
                 f"phase {p.name!r} (force step) at t = {t:.6g} s: no node is in contact with "
                 "the plate; add a move step to bring the plate into contact first")
         order, ladder, key = systems.get(mask, p.viscosity_switch)
-        kernel = ContactKernel(order, self.n_blocks, self.lumped,
+        kernel = self.plan.contact_kernel(order, self.n_blocks, self.lumped,
                                systems.contact_data(order, mask, self.x_target), motion)
         duration = b - t
         integ = SegmentIntegrator(kernel, ladder, self.state[:, order.perm], t,
@@ -590,12 +581,10 @@ class _ContactRun:
             n = max(1, ceil(duration / solver.dt - 1e-9))
             integ.run_adaptive(duration / n, _AcceptAll())
             return integ
-        to_m = np.ones((self.n_blocks - 1, order.perm.size))
-        to_m[1:] = 1.0 / (self.E_rows[:, None] * order.mg_diag[None, :])
-        h0 = initial_step(self.model, duration, duration, solver.rtol)
+        to_m = self.plan.to_displacement(order)
+        h0 = self.plan.initial_step(duration, duration, solver.rtol)
         if key not in systems.wave:
-            e_inst = float(np.sum(self.model.E) + self.model.spring)
-            systems.wave[key] = slowest_wave(ladder.get(h0 / 6.0), e_inst)
+            systems.wave[key] = self.plan.slowest_wave(ladder.get(h0 / 6.0))
         wave = systems.wave[key]
         h_floor = WAVE_DAMPING / wave if wave > 0 else 0.0
         integ.run_adaptive(h0, ErrorNorm(to_m, solver.rtol, solver.atol), h_floor)

@@ -166,10 +166,14 @@ class SystemLadder:
 
         while self.systems and full():
             self.systems.popitem(last=False)  # before factorizing: peak memory
-        system = phase_system(self.order, self.model, self.switch, beta, self.backend)
+        system = self.build(beta)
         self.factorizations += 1
         self.systems[beta] = system
         return system
+
+    def build(self, beta: float) -> PhaseSystem:
+        """Assemble and factorize the system for β (s)."""
+        return phase_system(self.order, self.model, self.switch, beta, self.backend)
 
     def keep_only(self, beta: float) -> None:
         """Drop every kept system except β's (fixed steps after the phase start: memory)."""
