@@ -96,12 +96,14 @@ def build_body(loaded: LoadedConfig, mesh=None, protocol=None):
     material regions), built once per command and kept with the config."""
     body = loaded.derived.get("body")
     if body is None or (mesh is not None and body.mesh is not mesh):
+        from rheosim.commands.regions import build_regions
         from rheosim.fe.body import Body
 
         cfg = loaded.config
         mesh = build_mesh(loaded, protocol) if mesh is None else mesh
         g = cfg.geometry
-        body = Body(mesh, g.thickness, cfg.material.density, g.section)
+        body = Body(mesh, g.thickness, cfg.material.density, g.section,
+                    build_regions(loaded, mesh))
         loaded.derived["body"] = body
     return body
 

@@ -44,14 +44,15 @@ def close_fields(staging: Path, writer, times, material: tuple, curves: dict,
                  experiment: dict | None = None) -> None:
     """Finish the field writer (stresses, XDMF text) and write the curve CSVs into ``staging``.
 
-    ``material`` = (ParallelModel, poisson, switch_at); ``curves`` / ``experiment``: columns
-    name_unit → array (:func:`rheosim.io.xdmf.write_curves`).
+    ``material`` = (ParallelModel, poisson, switch_at[, regions]) with ``regions`` the
+    (elements, model, poisson) of every material of a body with regions; ``curves`` /
+    ``experiment``: columns name_unit → array (:func:`rheosim.io.xdmf.write_curves`).
     """
     from rheosim.io.xdmf import XDMF_NAME, write_curves
 
-    model, poisson, switch_at = material
+    model, poisson, switch_at, *regions = material
     try:
-        writer.finish(times, model, poisson, switch_at)
+        writer.finish(times, model, poisson, switch_at, *regions)
     finally:
         writer.close()
     (staging / XDMF_NAME).write_text(writer.xdmf(), encoding="utf-8")
@@ -78,20 +79,40 @@ def experiment_columns(res) -> dict[str, np.ndarray] | None:
     return out
 
 
-def results_material(res):
-    """(ParallelModel, poisson, switch_at) of a results object's ``/model`` and ``/protocol``."""
+def _model_of(m: dict):
     from rheosim.physics.models import ParallelModel
 
+    return ParallelModel(E=tuple(m["E"]), c=tuple(m["c"]), dashpot=m.get("dashpot", 0.0),
+                         spring=m.get("spring", 0.0), alpha=tuple(m.get("alpha", ())),
+                         dashpot_alpha=m.get("dashpot_alpha", 0.0))
+
+
+def results_material(res):
+    """(ParallelModel, poisson, switch_at, regions) of a results object's ``/model``,
+    ``/regions`` and ``/protocol``; regions: (elements, model, poisson) of every material of a
+    body with regions (the elements no region claims get ``/model``), () without."""
     m, p = res.model, res.protocol
-    model = ParallelModel(E=tuple(m["E"]), c=tuple(m["c"]), dashpot=m.get("dashpot", 0.0),
-                          spring=m.get("spring", 0.0), alpha=tuple(m.get("alpha", ())),
-                          dashpot_alpha=m.get("dashpot_alpha", 0.0))
+    model = _model_of(m)
     ends = p.get("phase_end_times", ())
     switches = p.get("phase_switches")
     if switches is None:  # files before phase_switches: push-hold switches after the hold
         release = p.get("push_time", np.inf) + p.get("hold_time", 0.0)
         switches = [float(e) > release * (1 + 1e-12) for e in ends]
-    return model, float(m["poisson"]), switch_schedule(ends, switches)
+    return (model, float(m["poisson"]), switch_schedule(ends, switches),
+            material_parts(model, float(m["poisson"]), res.regions, len(res.triangles)))
+
+
+def material_parts(model, poisson: float, regions, n_elements: int) -> tuple:
+    """(elements, model, poisson) per material: each region (dicts as in
+    ``rheosim.io.results.Results.regions``) and the rest with ``model``; () without regions."""
+    if not regions:
+        return ()
+    parts = [(np.asarray(r["elements"]), _model_of(r), float(r["poisson"])) for r in regions]
+    claimed = np.zeros(n_elements, dtype=bool)
+    for el, _, _ in parts:
+        claimed[el] = True
+    rest = np.flatnonzero(~claimed)
+    return tuple(parts + ([(rest, model, poisson)] if rest.size else []))
 
 
 def run_export(results: Path | str, output: Path | str) -> Summary:

@@ -23,8 +23,8 @@ DEPTH_LIMIT = 0.9
 def check_creep_depth(loaded: LoadedConfig, protocol, mesh, model, poisson: float) -> None:
     """ConfigError naming the step when a force step would push the plate (estimated) deeper
     than DEPTH_LIMIT of the body height (m)."""
-    if all(p.kind != "force" for p in protocol.phases):
-        return
+    if all(p.kind != "force" for p in protocol.phases) or loaded.config.material.regions:
+        return  # regions: no one g; the run stops a plate that passes the floor (fe.solver)
     from rheosim.commands.common import build_body
     from rheosim.fe.quasistatic import QuasiStatic
     from rheosim.physics.creep import creep_strain

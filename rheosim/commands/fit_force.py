@@ -54,6 +54,7 @@ from rheosim.commands.fitting import (
     prepare,
     sum_label,
 )
+from rheosim.commands.regions import refuse_regions
 from rheosim.errors import ConfigError, naming_the_config
 from rheosim.io.config import (
     LoadedConfig,
@@ -160,6 +161,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     AIC/BIC in ``fit.layer_selection``, in any mode.
     """
     loaded = load_config(config, overrides)
+    refuse_regions(loaded, "fit-force")
     check_output_file(output, "--output", input_files(loaded, shape_fit))
     check_mesh_size(loaded, None, steps=request.selfcheck)
     check_shape_fit_experiment(loaded, shape_fit)

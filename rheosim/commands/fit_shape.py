@@ -27,6 +27,7 @@ from rheosim.commands.fitting import (
     mesh_rows,
     prepare,
 )
+from rheosim.commands.regions import refuse_regions
 from rheosim.errors import MarkerOutsideError, naming_the_config
 from rheosim.io.config import (
     LoadedConfig,
@@ -48,6 +49,7 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
     from rheosim.fit.pipeline import shape_with_correction
 
     loaded = load_config(config, overrides)
+    refuse_regions(loaded, "fit-shape")
     check_output_file(output, "--output", input_files(loaded))
     cfg = loaded.config
     refine = 2 if cfg.fit.mesh == "continuum" else 1  # the levels / the as-given mesh check

@@ -13,6 +13,7 @@ from rheosim.commands.common import (
     PLOT_NAMES,
     Progress,
     Summary,
+    build_body,
     build_mesh,
     check_mesh_size,
     fmt,
@@ -29,10 +30,12 @@ from rheosim.commands.export import (
     close_fields,
     curve_columns,
     experiment_columns,
+    material_parts,
     open_fields,
     switch_schedule,
 )
 from rheosim.commands.protocol import build_protocol
+from rheosim.commands.regions import region_attrs
 from rheosim.errors import ConfigError, naming_the_config
 from rheosim.io.config import load_config
 from rheosim.io.outputs import OutputSet
@@ -108,12 +111,15 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
                 phase_shapes=None if sim.phase_shapes is None else dict(
                     zip(protocol.phase_names, sim.phase_shapes, strict=True)),
                 experiment_distance=None if force is None else force.distance,
+                regions=region_attrs(build_body(loaded, mesh, protocol)),
             )
             write_results_into(f, res, config_path=str(loaded.path))
         if writer is not None:
             close_fields(field_dir, writer, sim.output_time, (
                 model, loaded.config.material.poisson, switch_schedule(
-                    protocol.phase_end_times, [p.viscosity_switch for p in protocol.phases])),
+                    protocol.phase_end_times, [p.viscosity_switch for p in protocol.phases]),
+                material_parts(model, loaded.config.material.poisson, res.regions,
+                               mesh.n_elements)),
                 curve_columns(res), experiment_columns(res))
         written = write_plots(plot_dir, res) if plot_dir is not None else []
     outputs = [Path(output)] + [Path(plots) / p.name for p in written]

@@ -273,3 +273,16 @@ def check_plate_on_body(mesh: TriMesh, plate_width: float, plate_center: float,
             f"the plate spans x = {lo:.6g}..{hi:.6g} m, off the body's top x = "
             f"{x0:.6g}..{x1:.6g} m; expected the plate within the body"
         )
+
+
+def elements_in_box(mesh: TriMesh, x_min: float | None = None, x_max: float | None = None,
+                    y_min: float | None = None, y_max: float | None = None) -> np.ndarray:
+    """Indices of the elements whose centroid lies in the box (bounds in m, None: unbounded;
+    inclusive up to 1e-9 of the mesh size), sorted, int64."""
+    c = mesh.nodes[mesh.triangles].mean(axis=1)
+    tol = 1e-9 * max(mesh.width, mesh.height)
+    inside = np.ones(mesh.n_elements, dtype=bool)
+    for value, column, sign in ((x_min, 0, 1), (x_max, 0, -1), (y_min, 1, 1), (y_max, 1, -1)):
+        if value is not None:
+            inside &= sign * (c[:, column] - value) >= -tol
+    return np.flatnonzero(inside).astype(np.int64)

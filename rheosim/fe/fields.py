@@ -113,3 +113,37 @@ class StressIntegrator:
             out["spring"] = self.model.spring * unit_stress(strain, self.poisson)
         out["total"] = np.sum(list(out.values()), axis=0)
         return out
+
+
+class RegionStresses:
+    """Branch stresses of a body with regions: one :class:`StressIntegrator` per material, each
+    on its own elements with its own model and Poisson's ratio (per-element material).
+
+    Parameters
+    ----------
+    materials : (elements (int array), parallel model, Poisson's ratio) per material; together
+        they cover every element once.
+    n_elements : number of triangles.
+
+    ``step`` returns what :meth:`StressIntegrator.step` does, per element: ``branch<i>`` is the
+    i-th Maxwell branch of each element's own material (0 Pa where it has fewer), ``dashpot``
+    and ``spring`` where any material has one, ``total`` the sum.
+    """
+
+    def __init__(self, materials, n_elements: int) -> None:
+        self.parts = [(np.asarray(el), StressIntegrator(m, nu, len(el)))
+                      for el, m, nu in materials]
+        self.n_elements = n_elements
+
+    def step(self, t: float, strain: np.ndarray, switch: bool = False) -> dict[str, np.ndarray]:
+        """Advance to time t (s) with the element strain (n_el, 3); the stresses (Pa)."""
+        strain = np.asarray(strain, float)
+        results = [(el, integ.step(t, strain[el], switch)) for el, integ in self.parts]
+        names = sorted({k for _, r in results for k in r if k.startswith("branch")},
+                       key=lambda k: int(k[6:]))
+        names += [k for k in ("dashpot", "spring") if any(k in r for _, r in results)]
+        out = {k: np.zeros((self.n_elements, 3, 3)) for k in [*names, "total"]}
+        for el, r in results:
+            for k, s in r.items():
+                out[k][el] = s
+        return out

@@ -164,6 +164,43 @@ class Serial(_Strict):
     spring: float | None = Field(None, gt=0, description="series spring E_{n+1} (type 2), Pa")
 
 
+class Box(_Strict):
+    """An axis-aligned box in the section's coordinates (m): the elements whose centroid lies
+    in it (any subset of the bounds; a missing one is unbounded)."""
+
+    x_min: float | None = Field(None, description="smallest centroid x (r, axisymmetric), m")
+    x_max: float | None = Field(None, description="largest centroid x (r, axisymmetric), m")
+    y_min: float | None = Field(None, description="smallest centroid y (height), m")
+    y_max: float | None = Field(None, description="largest centroid y (height), m")
+
+    @model_validator(mode="after")
+    def _some_ordered_bounds(self) -> Box:
+        bounds = self.bounds()
+        if all(v is None for v in bounds):
+            raise ValueError("expected at least one of x_min, x_max, y_min, y_max (m)")
+        for lo, hi, axis in ((bounds[0], bounds[1], "x"), (bounds[2], bounds[3], "y")):
+            if lo is not None and hi is not None and not lo < hi:
+                raise ValueError(f"expected {axis}_min < {axis}_max, got {lo} and {hi}")
+        return self
+
+    def bounds(self) -> tuple[float | None, ...]:
+        """(x_min, x_max, y_min, y_max) in m, None where unbounded."""
+        return (self.x_min, self.x_max, self.y_min, self.y_max)
+
+
+class RegionMaterial(_Strict):
+    """A material region: the elements in ``where`` with their own parallel model, Poisson's
+    ratio and density (the base ``material`` keys apply to the elements no region claims)."""
+
+    name: str = Field(..., min_length=1, description="the region's name (unique), e.g. crust")
+    where: Box = Field(..., description="the box {x_min, x_max, y_min, y_max} (any subset, m) "
+                       "holding the centroids of the region's elements")
+    density: float = Field(..., gt=0, description="mass density, kg/m³")
+    poisson: float = Field(..., gt=0, lt=0.5, description="Poisson's ratio γ, 0 < γ < 0.5 (-)")
+    branches: list[Branch] = Field(
+        ..., min_length=1, description="parallel model: a list of {type, E, c, alpha}")
+
+
 class Material(_Strict):
     density: float = Field(..., gt=0, description="mass density, kg/m³")
     poisson: float = Field(..., gt=0, lt=0.5, description="Poisson's ratio γ, 0 < γ < 0.5 (-)")
@@ -171,6 +208,10 @@ class Material(_Strict):
         None, min_length=1, description="parallel model: a list of {type, E, c, alpha}"
     )
     serial: Serial | None = Field(None, description="serial model {E, c, dashpot, spring}")
+    regions: list[RegionMaterial] | None = Field(
+        None, min_length=1, description="material regions, each {name, where, density, poisson, "
+        "branches}; the keys above apply to the elements no region claims (a body with regions "
+        "is simulated; the quasi-static fits refuse it)")
 
     @model_validator(mode="after")
     def _one_model(self) -> Material:
@@ -476,11 +517,24 @@ def _check_section(cfg: RunConfig, where) -> None:
             f"axisymmetric; a {cfg.geometry.section} body takes protocol.plate.width, m")
 
 
+def _check_region_names(cfg: RunConfig, where) -> None:
+    """Region names are distinct (the elements they select are checked on the mesh:
+    ``rheosim.commands.regions``)."""
+    seen: dict[str, int] = {}
+    for k, r in enumerate(cfg.material.regions or ()):
+        if r.name in seen:
+            raise ConfigError(
+                f"{where(('material', 'regions', k, 'name'))}: region name {r.name!r} is also "
+                f"material.regions[{seen[r.name]}]'s; expected distinct names")
+        seen[r.name] = k
+
+
 def _cross_check(cfg: RunConfig, where) -> None:
     from rheosim.io.magnitudes import check_magnitudes
 
     g, p = cfg.geometry, cfg.protocol
     _check_section(cfg, where)
+    _check_region_names(cfg, where)
     check_magnitudes(cfg, where)
     center = plate_center(cfg)
     width = plate_width(cfg)
@@ -568,7 +622,7 @@ def material_model(material: Material):
     converted with ``rheosim.physics.conversion.to_parallel`` (Section II: every serial model has
     a parallel equivalent).
     """
-    from rheosim.physics.models import ParallelModel, SerialModel
+    from rheosim.physics.models import SerialModel
 
     if material.serial is not None:
         from rheosim.physics.conversion import to_parallel
@@ -576,9 +630,16 @@ def material_model(material: Material):
         s = material.serial
         return to_parallel(SerialModel(E=tuple(s.E), c=tuple(s.c), dashpot=s.dashpot,
                                        spring=s.spring))
-    maxwell = [b for b in material.branches if b.type == "maxwell"]
-    dashpots = [b for b in material.branches if b.type == "dashpot"]
-    springs = [b for b in material.branches if b.type == "spring"]
+    return branches_model(material.branches)
+
+
+def branches_model(branches: list[Branch]):
+    """The ``ParallelModel`` of a list of branches (``material.branches``, a region's)."""
+    from rheosim.physics.models import ParallelModel
+
+    maxwell = [b for b in branches if b.type == "maxwell"]
+    dashpots = [b for b in branches if b.type == "dashpot"]
+    springs = [b for b in branches if b.type == "spring"]
     return ParallelModel(
         E=tuple(b.E for b in maxwell),
         c=tuple(b.c for b in maxwell),
@@ -614,6 +675,7 @@ def reference_markdown() -> str:
     """
     sections = [("geometry", Geometry), ("geometry.mesh", Mesh), ("material", Material),
                 ("material.branches[i]", Branch), ("material.serial", Serial),
+                ("material.regions[i]", RegionMaterial), ("material.regions[i].where", Box),
                 ("protocol", Protocol), ("protocol.plate", Plate),
                 ("protocol.steps[i]", Step), ("protocol.steps[i].sine", Sine), ("solver", Solver),
                 ("experiment", Experiment), ("experiment.columns", Columns),

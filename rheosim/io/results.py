@@ -20,7 +20,11 @@ Layout of a results file (float64 everywhere, a ``units`` attribute on every dat
                                                   (attr end_time, s; names step1_move, … or
                                                   push, hold, release)
     /model/E, /model/c, /model/alpha (n,) Pa, Pa·s, Pa·s  attrs: dashpot, dashpot_alpha, spring,
-                                                  poisson, density (SI)
+                                                  poisson, density (SI); of the elements
+                                                  no region claims when there are regions
+    /regions/<k>/elements, E, c, alpha              material region k (k = 0, 1, …): its
+                           element indices (int64) and model; attrs: name, dashpot,
+                           dashpot_alpha, spring, poisson, density (SI)
     /protocol              attrs: kind (push-hold | schedule), plate_width, plate_center, and
                                   for push-hold speed, push_time, hold_time, recovery_time (SI);
                                   phase_names (JSON), phase_kinds (JSON), phase_end_times (s),
@@ -194,6 +198,27 @@ class Results:
     contact_width: np.ndarray | None = None
     phase_shapes: dict[str, np.ndarray] | None = None
     experiment_distance: np.ndarray | None = None
+    #: material regions: dicts {name, elements, E, c, alpha, dashpot, dashpot_alpha, spring,
+    #: poisson, density} (SI), () for one material
+    regions: tuple = ()
+
+
+_MODEL_ATTRS = ("dashpot", "dashpot_alpha", "spring", "poisson", "density")
+
+
+def _regions(f: h5py.File) -> tuple:
+    """The ``/regions`` groups in order (() when absent)."""
+    if "regions" not in f:
+        return ()
+    out = []
+    for k in sorted(f["regions"], key=int):
+        g = f["regions"][k]
+        a = g.attrs
+        name = a["name"].decode() if isinstance(a["name"], bytes) else str(a["name"])
+        out.append({"name": name, **{key: np.asarray(g[key]) for key in
+                                     ("elements", "E", "c", "alpha")},
+                    **{key: float(a[key]) for key in _MODEL_ATTRS}})
+    return tuple(out)
 
 
 def _put(group: h5py.Group, name: str, data, units: str, description: str = "") -> None:
@@ -274,8 +299,17 @@ def write_results_into(f: h5py.File, res: Results, config_text: str = "",
     _put(f, "model/E", m.get("E", ()), "Pa", "Maxwell spring moduli E_i")
     _put(f, "model/c", m.get("c", ()), "Pa*s", "Maxwell viscous moduli c_i")
     _put(f, "model/alpha", m.get("alpha", ()), "Pa*s", "dual-moduli offsets alpha_i")
-    for key in ("dashpot", "dashpot_alpha", "spring", "poisson", "density"):
+    for key in _MODEL_ATTRS:
         f["model"].attrs[key] = float(m.get(key, 0.0))
+    for k, r in enumerate(res.regions):
+        base = f"regions/{k}"
+        _put(f, f"{base}/elements", np.asarray(r["elements"], np.int64), "1",
+             "element indices of the region")
+        for key, unit in (("E", "Pa"), ("c", "Pa*s"), ("alpha", "Pa*s")):
+            _put(f, f"{base}/{key}", r.get(key, ()), unit)
+        f[base].attrs["name"] = str(r["name"])
+        for key in _MODEL_ATTRS:
+            f[base].attrs[key] = float(r.get(key, 0.0))
     g = f.create_group("protocol")
     for key, value in res.protocol.items():
         g.attrs[key] = json.dumps(list(value)) if key in _JSON_ATTRS else value
@@ -360,6 +394,7 @@ def read_results(path: Path | str, displacement: bool = True) -> Results:
                 if exp and "distance" in f["experiment"] else None,
                 contact_width=get("contact_width") if "contact_width" in f else None,
                 phase_shapes=_phase_shapes(f),
+                regions=_regions(f),
             )
     except (OSError, KeyError, ValueError, TypeError, AttributeError) as exc:
         why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__

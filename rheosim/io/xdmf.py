@@ -26,7 +26,13 @@ from xml.sax.saxutils import quoteattr
 import h5py
 import numpy as np
 
-from rheosim.fe.fields import StressIntegrator, element_strain, strain_operator, strain_tensor
+from rheosim.fe.fields import (
+    RegionStresses,
+    StressIntegrator,
+    element_strain,
+    strain_operator,
+    strain_tensor,
+)
 from rheosim.physics.models import ParallelModel
 
 XDMF_NAME, H5_NAME = "fields.xdmf", "fields.h5"
@@ -72,17 +78,20 @@ class FieldWriter:
         self.frames = max(self.frames, j + 1)
 
     def finish(self, times: np.ndarray, model: ParallelModel | None, poisson: float,
-               switch_at=None) -> None:
+               switch_at=None, regions: tuple = ()) -> None:
         """Stresses of every frame (from the stored strains, in time order), then close.
 
         ``times``: the output times in s, one per frame; ``switch_at(t)`` → True where the
-        unloading viscosities hold (dual moduli); ``model`` None: no stresses.
+        unloading viscosities hold (dual moduli); ``model`` None: no stresses; ``regions``:
+        (elements, model, poisson) of every material of a body with regions (then ``model`` and
+        ``poisson`` are unused: :class:`rheosim.fe.fields.RegionStresses`).
         """
         times = np.asarray(times, float)
         if times.size != self.frames:
             raise ValueError(f"{times.size} output times for {self.frames} frames")
         if model is not None:
-            integ = StressIntegrator(model, poisson, self.n_tri)
+            integ = (RegionStresses(regions, self.n_tri) if regions
+                     else StressIntegrator(model, poisson, self.n_tri))
             names = None
             for j, t in enumerate(times):
                 voigt = self._voigt(j)
