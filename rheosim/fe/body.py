@@ -195,10 +195,23 @@ class Body:
         if rest.size:
             parts.append(("rest", rest, model, float(poisson)))
         for name, el, m, nu in parts:
-            J_lambda, J_mu = self.connection(el)
-            out.append(Material(name, el, m, float(nu),
-                                stiffness_per_modulus(J_lambda, J_mu, nu, self.section_of)))
+            key = ("Mg", name, float(nu))  # the elements of a name are fixed per body
+            if key not in self._cache:
+                J_lambda, J_mu = self.connection(el)
+                self._cache[key] = stiffness_per_modulus(J_lambda, J_mu, nu, self.section_of)
+            out.append(Material(name, el, m, float(nu), self._cache[key]))
         return tuple(out)
+
+    def with_region_model(self, name: str, model: ParallelModel) -> Body:
+        """The same body with region ``name``'s parallel model replaced (an FE-in-the-loop fit
+        of that region). The matrices kept so far are shared: none depends on a model."""
+        names = [r.name for r in self.regions]
+        if name not in names:
+            raise ModelError(f"no region {name!r}; the body's regions are {names}")
+        regions = tuple(Region(r.name, r.elements, model, r.poisson, r.density)
+                        if r.name == name else r for r in self.regions)
+        return Body(self.mesh, self.thickness, self.density, self.section, regions,
+                    self._cache)
 
     def element_density(self) -> np.ndarray:
         """ρ of every element in kg/m³, shape (n_el,)."""

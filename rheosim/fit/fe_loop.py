@@ -123,6 +123,30 @@ class FEForward:
         return sampled_observables(sim, self.time, self.kind)
 
 
+@dataclass(frozen=True, eq=False)
+class RegionFEForward:
+    """Forward model of one material region's constants (the others held): ``model`` goes to
+    region ``region`` of ``body`` (``Body.with_region_model``) and the FE engine runs with
+    ``base`` and ``poisson`` on the elements no region claims; observables as
+    :class:`FEForward`'s."""
+
+    body: object
+    region: str
+    base: ParallelModel
+    poisson: float
+    protocol: object
+    solver: object
+    time: np.ndarray
+    kind: np.ndarray
+
+    def __call__(self, model: ParallelModel) -> np.ndarray:
+        from rheosim.fe.solver import OutputOptions, simulate
+
+        sim = simulate(self.body.with_region_model(self.region, model), self.base,
+                       self.poisson, self.protocol, self.solver, OutputOptions(every=10**9))
+        return sampled_observables(sim, self.time, self.kind)
+
+
 def sampled_observables(sim, time: np.ndarray, kind: np.ndarray) -> np.ndarray:
     """The observables of a SimulationResult at ``time``: plate force (N) where kind is FORCE,
     plate position (m, positive down) where POSITION (the extended engine's
