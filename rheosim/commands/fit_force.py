@@ -161,7 +161,13 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     AIC/BIC in ``fit.layer_selection``, in any mode.
     """
     loaded = load_config(config, overrides)
-    refuse_regions(loaded, "fit-force")
+    if loaded.config.fit.region is not None:  # one region's constants, FE in the loop
+        from rheosim.commands.fit_force_region import run_region_fit
+
+        check_output_file(output, "--output", input_files(loaded))
+        return run_region_fit(loaded, output, request, progress)
+    refuse_regions(loaded, "fit-force", "; set fit.region: NAME to fit one region's "
+                   "constants with the FE in the loop")
     check_output_file(output, "--output", input_files(loaded, shape_fit))
     check_mesh_size(loaded, None, steps=request.selfcheck)
     check_shape_fit_experiment(loaded, shape_fit)

@@ -135,11 +135,16 @@ def _why(protocol, analytic) -> str:
 
 
 def _observations(run: _ForceRun):
-    """The measured observables: force where the plate is displacement-controlled, plate
-    position where force-controlled; nothing after a release."""
+    """:func:`observations` of the run's protocol and force data."""
+    return observations(run.prep.protocol, run.prep.force)
+
+
+def observations(protocol, force):
+    """The measured observables (``rheosim.fit.fe_loop.Observations``) of a protocol's force
+    data: force where the plate is displacement-controlled, plate position where
+    force-controlled; nothing after a release."""
     from rheosim.fit.fe_loop import FORCE, POSITION, Observations
 
-    protocol, force = run.prep.protocol, run.prep.force
     t = force.time
     ends = protocol.phase_end_times
     k = np.minimum(np.searchsorted(ends, t * (1 - 1e-12), side="left"), ends.size - 1)

@@ -38,15 +38,15 @@ def build_regions(loaded: LoadedConfig, mesh) -> tuple:
     return tuple(out)
 
 
-def refuse_regions(loaded: LoadedConfig, command: str) -> None:
+def refuse_regions(loaded: LoadedConfig, command: str, remedy: str = "") -> None:
     """ConfigError when the config has material regions: ``command`` relies on the quasi-static
-    shortcuts (one material, one γ, one relaxation structure on the whole body)."""
+    shortcuts (one material, one γ, one relaxation structure on the whole body); ``remedy``
+    is appended to the message."""
     if loaded.config.material.regions:
         raise ConfigError(
             f"{loaded.where(('material', 'regions'))}: {command} needs one material on the "
             "whole body (its quasi-static shortcuts: v̂, g, Eq. 34); a body with regions needs "
-            "the FE-in-the-loop route; expected no material.regions here (rheosim simulate "
-            "and report take them)")
+            "the FE-in-the-loop route" + remedy)
 
 
 def region_attrs(body) -> tuple:

@@ -37,8 +37,10 @@ TPA_SOURCES = ("[B78] Bourne 1978, Food Technol. 32(7):62-66, 72; [SMS] Stable M
 
 
 def is_schedule_fit(fit: dict) -> bool:
-    """True for a fit-force file of a schedule experiment (``protocol.steps``)."""
-    return fit.get("kind") == "force" and fit.get("protocol") == "schedule"
+    """True for a fit-force file of a schedule experiment (``protocol.steps``) or of the FE in
+    the loop (a material region's constants, ``fit.region``): the loop fits' layout."""
+    return fit.get("kind") == "force" and (fit.get("protocol") == "schedule"
+                                           or fit.get("route") == "fe-in-the-loop")
 
 
 def schedule_fit_keys(fit: dict) -> list[tuple[str, ...]]:

@@ -345,16 +345,7 @@ def _result(layout: _Layout, x, r, J, data: Observations, run: dict) -> LoopFit:
                    warnings=warnings, n_starts=int(run["n_starts"]),
                    n_reached_best=int(run["reached"]), stop_reason=str(run["reason"]),
                    gradient=float(run["gradient"]), r_squared=r2,
-                   information_condition=_condition(J))
-
-
-def _condition(J: np.ndarray) -> float:
-    """Condition number of the column-scaled information matrix JᵀJ (inf when singular)."""
-    norms = np.linalg.norm(J, axis=0)
-    if np.any(norms == 0.0):
-        return float("inf")
-    sv = np.linalg.svd(J / norms, compute_uv=False)
-    return float((sv[0] / sv[-1]) ** 2) if sv[-1] > 0 else float("inf")
+                   information_condition=stats.information_condition(J))
 
 
 def creep_start(time: np.ndarray, position: np.ndarray, stress: float, n_layers: int,

@@ -402,7 +402,8 @@ def fit_force_fe(forward: Callable[[ParallelModel], np.ndarray], data: Observati
     if progress is not None:
         progress(1.0)
     x, r, J, it, converged = res.x, res.r, res.J, res.n_iter, res.converged
-    return _result(layout, x, r, J, (data, start, it, converged, ev.runs, t0))
+    fit = _result(layout, x, r, J, (data, start, it, converged, ev.runs, t0))
+    return replace(fit, stop_reason=res.reason, gradient=float(res.gradient))
 
 
 def _result(layout: _Layout, x, r, J, run: tuple) -> LoopFit:
@@ -423,7 +424,7 @@ def _result(layout: _Layout, x, r, J, run: tuple) -> LoopFit:
                    correlation=stats.correlation(cov), cost=cost, rmse=rmse, noise=noise,
                    n_samples=int(data.time.size), n_iterations=int(it), converged=converged,
                    n_fe_runs=int(runs), wall_time=_time.perf_counter() - t0, start=start,
-                   warnings=warnings)
+                   warnings=warnings, information_condition=stats.information_condition(J))
 
 
 def log_estimates(x_log: np.ndarray, cov_log: np.ndarray, n_samples: int):

@@ -56,6 +56,16 @@ def natural_covariance(values: np.ndarray, cov_log: np.ndarray) -> np.ndarray:
     return cov_log * np.outer(values, values)
 
 
+def information_condition(J: np.ndarray) -> float:
+    """Condition number of the column-scaled information matrix JᵀJ (inf when singular), J the
+    (N, p) Jacobian of the scaled residuals."""
+    norms = np.linalg.norm(J, axis=0)
+    if np.any(norms == 0.0):
+        return float("inf")
+    sv = np.linalg.svd(J / norms, compute_uv=False)
+    return float((sv[0] / sv[-1]) ** 2) if sv[-1] > 0 else float("inf")
+
+
 def correlation(cov: np.ndarray) -> np.ndarray:
     """Correlation matrix of a covariance matrix (zero-variance rows give 0 off-diagonal)."""
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))

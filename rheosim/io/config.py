@@ -442,6 +442,10 @@ class Fit(_Strict):
         "and Σc extrapolated to zero cell size from the mesh and two uniform refinements) | "
         "as-given: constants of the FE model on the given mesh (the paper's Tables I-II)"
     )
+    region: str | None = Field(
+        None, min_length=1, description="fit-force: fit this material region's branches (its "
+        "config values the start) with the FE in the loop on the given mesh, the other "
+        "materials held")
 
 
 class RunConfig(_Strict):
@@ -535,6 +539,9 @@ def _cross_check(cfg: RunConfig, where) -> None:
     g, p = cfg.geometry, cfg.protocol
     _check_section(cfg, where)
     _check_region_names(cfg, where)
+    if cfg.fit.region is not None and not cfg.material.regions:
+        raise ConfigError(f"{where(('fit', 'region'))}: fit.region {cfg.fit.region!r} names a "
+                          "material region, but the config has no material.regions")
     check_magnitudes(cfg, where)
     center = plate_center(cfg)
     width = plate_width(cfg)

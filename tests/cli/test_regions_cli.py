@@ -156,3 +156,52 @@ def test_fits_needing_one_material_refuse_regions(layered: Path, tmp_path: Path,
     msg = _error([command, layered, "-o", tmp_path / "fit.yaml", *TINY])
     for part in ("material.regions", command, "FE-in-the-loop", f"{layered.name}:"):
         assert part in msg, (part, msg)
+
+
+def test_fit_force_of_one_region_with_the_fe_in_the_loop(layered: Path, tmp_path: Path):
+    """``fit.region: base``: data simulated with the base's true constants (0.5 % force noise),
+    the config's base branches a start 40 % off; the fitted E, c lie within 3 SE of the truth,
+    and the fit file's material (with its regions) runs again through ``simulate --material``."""
+    import yaml
+
+    quick = ["--set", "geometry.mesh.nx=6", "--set", "geometry.mesh.ny=5",
+             "--set", "protocol.hold_time=20", "--set", "protocol.recovery_time=5",
+             "--set", "experiment.final_time=30", "--set", "solver.output_interval=5"]
+    edited(layered, "        - {type: spring, E: 3.0e4}\n", "")
+    res = tmp_path / "truth.h5"
+    assert runner.invoke(app, ["simulate", str(layered), "-o", str(res), "-q",
+                               *quick]).exit_code == 0
+    with h5py.File(res) as f:
+        t, force = f["time"][()], f["plate_force"][()]
+    grid = np.arange(0.0, 30.0, 0.1)
+    y = np.interp(grid, t, force)
+    y = y + 0.005 * y.max() * np.random.default_rng(1).standard_normal(grid.size)
+    data = tmp_path / "force.csv"
+    data.write_text("time_s,force_N\n" + "".join(f"{a:.6f},{b:.6e}\n" for a, b in zip(
+        grid, y, strict=True)))
+    edited(layered, "{type: maxwell, E: 2.0e5, c: 4.0e5}", "{type: maxwell, E: 1.2e5, c: 6.0e5}")
+    text = layered.read_text()
+    start = text.index("  force: ")
+    layered.write_text(text[:start] + f"  force: {data}\n" + text[text.index("\n", start) + 1:])
+    fit = tmp_path / "fit.yaml"
+    r = runner.invoke(app, ["fit-force", str(layered), "-o", str(fit), "-q", *quick,
+                            "--set", "fit.region=base", "--accept-poor"])
+    assert r.exit_code == 0, r.output
+    out = yaml.safe_load(fit.read_text())
+    assert out["fit"]["route"] == "fe-in-the-loop" and out["fit"]["region"] == "base"
+    params = out["fit"]["force"]["parameters"]
+    for key, truth in (("E1", 2.0e5), ("c1", 4.0e5)):
+        p = params[key]
+        assert abs(p["value"] - truth) < 3 * p["standard_error"], (key, p)
+    branches = out["material"]["regions"][0]["branches"]
+    assert branches[0]["E"] == pytest.approx(params["E1"]["value"])
+    r = runner.invoke(app, ["simulate", str(layered), "-o", str(tmp_path / "again.h5"), "-q",
+                            "--material", str(fit), *quick])
+    assert r.exit_code == 0, r.output
+
+
+def test_fit_region_needs_a_region(layered: Path, tmp_path: Path):
+    msg = _error(["fit-force", layered, "-o", tmp_path / "fit.yaml", *TINY,
+                  "--set", "fit.region=crust"])
+    assert "fit.region" in msg and "no region 'crust'" in msg
+
