@@ -198,6 +198,11 @@ def test_fit_force_of_one_region_with_the_fe_in_the_loop(layered: Path, tmp_path
     r = runner.invoke(app, ["simulate", str(layered), "-o", str(tmp_path / "again.h5"), "-q",
                             "--material", str(fit), *quick])
     assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["report", str(tmp_path / "again.h5"), str(fit), "-o",
+                            str(tmp_path / "rep"), "-q"])
+    assert r.exit_code == 0, r.output
+    text = (tmp_path / "rep" / "report.md").read_text()
+    assert "route fe-in-the-loop" in text and "region 'base'" in text
 
 
 def test_fit_region_needs_a_region(layered: Path, tmp_path: Path):
