@@ -20,6 +20,12 @@ P = M_γ v taken from the solved equations themselves ((M_γ v)_free = (rhs − 
 step costs one back-substitution, vector updates, and a small product for the plate rows only
 (rheosim.fe.stepping.StepKernel). The free-dof matrix M + βk M_γ is factorized once per
 (constraint set, viscosities, β) and kept while it is among the few most recently used.
+
+Bodies with material regions (rheosim.fe.body.Region: their own parallel model and Poisson's
+ratio) run the same integrators and contact engine on the step kernel of several materials
+(rheosim.fe.regions_step: one product P_r = M_γ^r v per material and step; rheosim.fe.layers
+chooses the kernel and scales the error control per material); one material keeps the fast
+kernel above unchanged.
 """
 
 from __future__ import annotations
@@ -68,7 +74,9 @@ class SimulationResult:
         at the release (t_p + t_h; the end for protocols without release) and at final_time.
     phase_end_times : s, shape (n_phases,).
     layer_forces : nodal forces F_i of the Maxwell layers in N, shape (n_out, n_layers,
-        n_nodes, 2), or None.
+        n_nodes, 2), or None; with regions, the layers of each material in turn (the order of
+        :meth:`rheosim.fe.body.Body.materials`: the regions, then the rest), each zero on the
+        nodes its material does not touch.
     counts : accepted and rejected steps and factorizations.
     final_time : time of final_shape, s.
     plate_position : plate displacement from first touch in m, positive down, at ``time``
