@@ -194,8 +194,8 @@ class Body:
         parts = [(r.name, r.elements, r.model, r.poisson) for r in self.regions]
         if rest.size:
             parts.append(("rest", rest, model, float(poisson)))
-        for name, el, m, nu in parts:
-            key = ("Mg", name, float(nu))  # the elements of a name are fixed per body
+        for k, (name, el, m, nu) in enumerate(parts):
+            key = ("Mg", k, float(nu))  # the elements of part k are fixed per body
             if key not in self._cache:
                 J_lambda, J_mu = self.connection(el)
                 self._cache[key] = stiffness_per_modulus(J_lambda, J_mu, nu, self.section_of)
