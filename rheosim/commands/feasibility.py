@@ -23,8 +23,8 @@ DEPTH_LIMIT = 0.9
 def check_creep_depth(loaded: LoadedConfig, protocol, body, model, poisson: float) -> None:
     """ConfigError naming the step when a force step would push the plate (estimated) deeper
     than DEPTH_LIMIT of the body height (m); ``body``: the run's rheosim.fe.body.Body."""
-    if all(p.kind != "force" for p in protocol.phases):
-        return
+    if all(p.kind != "force" for p in protocol.phases) or body.regions:
+        return  # regions: no one g; the run stops a plate that passes the floor (fe.solver)
     from rheosim.fe.quasistatic import QuasiStatic
     from rheosim.physics.creep import creep_strain
 

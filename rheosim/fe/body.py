@@ -194,11 +194,24 @@ class Body:
         parts = [(r.name, r.elements, r.model, r.poisson) for r in self.regions]
         if rest.size:
             parts.append(("rest", rest, model, float(poisson)))
-        for name, el, m, nu in parts:
-            J_lambda, J_mu = self.connection(el)
-            out.append(Material(name, el, m, float(nu),
-                                stiffness_per_modulus(J_lambda, J_mu, nu, self.section_of)))
+        for k, (name, el, m, nu) in enumerate(parts):
+            key = ("Mg", k, float(nu))  # the elements of part k are fixed per body
+            if key not in self._cache:
+                J_lambda, J_mu = self.connection(el)
+                self._cache[key] = stiffness_per_modulus(J_lambda, J_mu, nu, self.section_of)
+            out.append(Material(name, el, m, float(nu), self._cache[key]))
         return tuple(out)
+
+    def with_region_model(self, name: str, model: ParallelModel) -> Body:
+        """The same body with region ``name``'s parallel model replaced (an FE-in-the-loop fit
+        of that region). The matrices kept so far are shared: none depends on a model."""
+        names = [r.name for r in self.regions]
+        if name not in names:
+            raise ModelError(f"no region {name!r}; the body's regions are {names}")
+        regions = tuple(Region(r.name, r.elements, model, r.poisson, r.density)
+                        if r.name == name else r for r in self.regions)
+        return Body(self.mesh, self.thickness, self.density, self.section, regions,
+                    self._cache)
 
     def element_density(self) -> np.ndarray:
         """ρ of every element in kg/m³, shape (n_el,)."""
@@ -273,3 +286,16 @@ def check_plate_on_body(mesh: TriMesh, plate_width: float, plate_center: float,
             f"the plate spans x = {lo:.6g}..{hi:.6g} m, off the body's top x = "
             f"{x0:.6g}..{x1:.6g} m; expected the plate within the body"
         )
+
+
+def elements_in_box(mesh: TriMesh, x_min: float | None = None, x_max: float | None = None,
+                    y_min: float | None = None, y_max: float | None = None) -> np.ndarray:
+    """Indices of the elements whose centroid lies in the box (bounds in m, None: unbounded;
+    inclusive up to 1e-9 of the mesh size), sorted, int64."""
+    c = mesh.nodes[mesh.triangles].mean(axis=1)
+    tol = 1e-9 * max(mesh.width, mesh.height)
+    inside = np.ones(mesh.n_elements, dtype=bool)
+    for value, column, sign in ((x_min, 0, 1), (x_max, 0, -1), (y_min, 1, 1), (y_max, 1, -1)):
+        if value is not None:
+            inside &= sign * (c[:, column] - value) >= -tol
+    return np.flatnonzero(inside).astype(np.int64)

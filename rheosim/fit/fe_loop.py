@@ -123,6 +123,30 @@ class FEForward:
         return sampled_observables(sim, self.time, self.kind)
 
 
+@dataclass(frozen=True, eq=False)
+class RegionFEForward:
+    """Forward model of one material region's constants (the others held): ``model`` goes to
+    region ``region`` of ``body`` (``Body.with_region_model``) and the FE engine runs with
+    ``base`` and ``poisson`` on the elements no region claims; observables as
+    :class:`FEForward`'s."""
+
+    body: object
+    region: str
+    base: ParallelModel
+    poisson: float
+    protocol: object
+    solver: object
+    time: np.ndarray
+    kind: np.ndarray
+
+    def __call__(self, model: ParallelModel) -> np.ndarray:
+        from rheosim.fe.solver import OutputOptions, simulate
+
+        sim = simulate(self.body.with_region_model(self.region, model), self.base,
+                       self.poisson, self.protocol, self.solver, OutputOptions(every=10**9))
+        return sampled_observables(sim, self.time, self.kind)
+
+
 def sampled_observables(sim, time: np.ndarray, kind: np.ndarray) -> np.ndarray:
     """The observables of a SimulationResult at ``time``: plate force (N) where kind is FORCE,
     plate position (m, positive down) where POSITION (the extended engine's
@@ -378,7 +402,8 @@ def fit_force_fe(forward: Callable[[ParallelModel], np.ndarray], data: Observati
     if progress is not None:
         progress(1.0)
     x, r, J, it, converged = res.x, res.r, res.J, res.n_iter, res.converged
-    return _result(layout, x, r, J, (data, start, it, converged, ev.runs, t0))
+    fit = _result(layout, x, r, J, (data, start, it, converged, ev.runs, t0))
+    return replace(fit, stop_reason=res.reason, gradient=float(res.gradient))
 
 
 def _result(layout: _Layout, x, r, J, run: tuple) -> LoopFit:
@@ -399,7 +424,7 @@ def _result(layout: _Layout, x, r, J, run: tuple) -> LoopFit:
                    correlation=stats.correlation(cov), cost=cost, rmse=rmse, noise=noise,
                    n_samples=int(data.time.size), n_iterations=int(it), converged=converged,
                    n_fe_runs=int(runs), wall_time=_time.perf_counter() - t0, start=start,
-                   warnings=warnings)
+                   warnings=warnings, information_condition=stats.information_condition(J))
 
 
 def log_estimates(x_log: np.ndarray, cov_log: np.ndarray, n_samples: int):
