@@ -108,6 +108,9 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
                 phase_shapes=None if sim.phase_shapes is None else dict(
                     zip(protocol.phase_names, sim.phase_shapes, strict=True)),
                 experiment_distance=None if force is None else force.distance,
+                # the force's own interpolant at the measured times, not a chord: what the
+                # force RMSE over the whole run compares (here and in report)
+                simulated_force=None if force is None else sim.force_at(force.time),
             )
             write_results_into(f, res, config_path=str(loaded.path))
         if writer is not None:
@@ -131,9 +134,9 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
                      f"{size.memory / 2**20:.4g} MB"
                      + (" (displacements streamed to the file)" if size.streamed else "")))
     if force is not None:
-        f_sim = sim.force_at(force.time)  # the force's own interpolant, not a chord
-        rows.append(("force RMSE, whole run (vs experiment)",
-                     fmt(float(np.sqrt(np.mean((f_sim - force.force) ** 2))), "N")))
+        from rheosim.fit.stats import RMSE_NAMES, rmse
+
+        rows.append((RMSE_NAMES["force-run"], fmt(rmse(res.simulated_force, force.force), "N")))
     return Summary("simulate", [*rows, *import_rows(loaded)], outputs)
 
 

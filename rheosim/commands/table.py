@@ -75,8 +75,10 @@ def fit_row(fit: FitFile) -> dict[str, tuple[object, str]]:
     for name, (value, unit) in fit.statistics.items():
         if name != "viscosity_sum":
             row[f"stat {name}"] = (value, unit)
-    for name, (value, unit) in fit.texture.items():
-        row[f"tpa {name}"] = (value, unit)
+    for name, e in fit.texture.items():
+        row[f"tpa {name}"] = (e.value, e.unit)
+        if e.standard_error is not None:
+            row[f"tpa {name}_se"] = (e.standard_error, e.unit)
     p = fit.provenance
     row.update(config_file=(p.config_file, ""), config_sha256=(p.config_sha256, ""),
                data_files=(";".join(p.data_files), ""),

@@ -58,7 +58,9 @@ import numpy as np
 from scipy.optimize import least_squares, minimize
 
 from rheosim.errors import FitError
+from rheosim.fit.estimate import Estimate, to_block
 from rheosim.fit.force import ForceFit
+from rheosim.fit.stats import rmse
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import hold_end_viscous_strains, recovery_strain, residual_strain
 
@@ -109,6 +111,23 @@ class DualFit:
     alpha_se: tuple[float | None, ...] = ()
     se_note: str = ""
 
+    @property
+    def estimates(self) -> dict[str, Estimate]:
+        """α_i and the unloading viscosities c_i⁻ (``alpha1``…, ``unloading_c1``…; the
+        dashpot's ``alpha_d``, ``unloading_c_d`` when the model has one), Pa·s, with the SEs
+        of the delta method (None where none can be given, see ``se_note``); no intervals."""
+        n = self.model.n
+        names = [str(i) for i in range(1, n + 1)] + (["_d"] if self.unloading_c.size > n else [])
+        alpha = [*self.model.alpha, self.model.dashpot_alpha][:len(names)]
+        out = {}
+        for prefix, values, ses in (("alpha", alpha, self.alpha_se),
+                                    ("unloading_c", self.unloading_c, self.unloading_c_se)):
+            ses = tuple(ses) or (None,) * len(names)
+            for k, v, se in zip(names, values, ses, strict=False):
+                out[prefix + k] = Estimate(float(v), None if se is None else float(se), None,
+                                           "Pa·s")
+        return out
+
     def to_dict(self) -> dict:
         return {
             "E": [float(v) for v in self.model.E],
@@ -130,6 +149,7 @@ class DualFit:
             "unloading_c_se": [None if v is None else float(v) for v in self.unloading_c_se],
             "alpha_se": [None if v is None else float(v) for v in self.alpha_se],
             "se_note": self.se_note,
+            "parameters": to_block(self.estimates),
         }
 
 
@@ -192,7 +212,7 @@ def fit_dual(
                             bounds=(-MAX_LOG_CHANGE, MAX_LOG_CHANGE), method="trf",
                             x_scale=1.0, ftol=1e-12, xtol=1e-12, gtol=1e-12)
         z, rule = fit.x, "recovery-history"
-        hist_rmse = float(np.sqrt(np.mean((depth_at(z, tau) - obs) ** 2)))
+        hist_rmse = rmse(depth_at(z, tau), obs)  # RMSE_NAMES["recovery-history"]
     m = model_of(z)
     s_model = float(depth_at(z, final_time))
     s_inf = float(depth_at(z, None))

@@ -35,6 +35,7 @@ import numpy as np
 
 from rheosim.errors import DataError, FitError
 from rheosim.fit import stats
+from rheosim.fit.estimate import Estimate, from_arrays, to_block
 from rheosim.fit.force_model import LMSettings, levenberg_marquardt
 from rheosim.fit.options import FitOptions
 from rheosim.fit.schedule import DisplacementSchedule, as_schedule, schedule_force
@@ -216,16 +217,18 @@ class LoopFit:
     r_squared: dict = field(default_factory=dict)
     information_condition: float = float("nan")
 
+    @property
+    def estimates(self) -> dict[str, Estimate]:
+        """name → :class:`~rheosim.fit.estimate.Estimate` (SI, log-space 95 % intervals)."""
+        return from_arrays(self.parameter_names, self.values, self.standard_errors,
+                           self.ci95_low, self.ci95_high)
+
     def to_dict(self) -> dict:
         return {
             "route": self.route,
             "E": [float(v) for v in self.model.E], "c": [float(v) for v in self.model.c],
             "dashpot": float(self.model.dashpot), "spring": float(self.model.spring),
-            "parameters": {n: {"value": float(v), "standard_error": float(s),
-                               "ci95": [float(lo), float(hi)]}
-                           for n, v, s, lo, hi in zip(self.parameter_names, self.values,
-                                                      self.standard_errors, self.ci95_low,
-                                                      self.ci95_high, strict=True)},
+            "parameters": to_block(self.estimates),
             "correlation": np.asarray(self.correlation, dtype=float).tolist(),
             "cost_scaled": float(self.cost),
             "rmse": {("force_N" if k == FORCE else "position_m"): float(v)
@@ -420,7 +423,7 @@ def per_kind(r: np.ndarray, data: Observations) -> tuple[dict, dict, dict]:
     rmse, noise, r2 = {}, {}, {}
     for k in (int(v) for v in np.unique(data.kind)):
         sel = data.kind == k
-        rmse[k] = float(np.sqrt(np.mean(resid[sel] ** 2)))
+        rmse[k] = stats.rmse(resid[sel])
         noise[k] = float(data.sigma[sel][0])
         y = data.values[sel]
         ss = float(np.sum((y - y.mean()) ** 2))

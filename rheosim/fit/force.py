@@ -452,7 +452,7 @@ def _finish(prob: ForceProblem, x, run: tuple, meta: tuple,
         parameter_names=names, values=values, standard_errors=se,
         ci95_low=ci_low, ci95_high=ci_high,
         correlation=stats.correlation(cov),
-        cost=cost, rmse=float(np.sqrt(cost / prob.t.size)),
+        cost=cost, rmse=stats.rmse(resid),  # RMSE_NAMES["force-fit"]
         r_squared=1.0 - cost / sst if sst > 0 else float("nan"),
         n_samples=int(prob.t.size), n_free=int(n_free), aic=aic, bic=bic,
         n_starts=len(costs), n_reached_best=int(reached), start_costs=np.asarray(costs),

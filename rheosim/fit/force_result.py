@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rheosim.fit.estimate import Estimate, from_arrays, to_block
 from rheosim.fit.force_model import surrogate_force
 from rheosim.fit.schedule import ContactCheck, DisplacementSchedule, schedule_force
 from rheosim.physics.models import ParallelModel
@@ -82,6 +83,12 @@ class ForceFit:
             return surrogate_force(self.model, t, self.g, self.speed, self.push_time)
         return schedule_force(self.model, t, self.g, self.schedule)
 
+    @property
+    def estimates(self) -> dict[str, Estimate]:
+        """name → :class:`~rheosim.fit.estimate.Estimate` (SI, log-space 95 % intervals)."""
+        return from_arrays(self.parameter_names, self.values, self.standard_errors,
+                           self.ci95_low, self.ci95_high)
+
     def to_dict(self) -> dict:
         """Plain floats/lists for YAML output."""
         return {
@@ -90,21 +97,7 @@ class ForceFit:
             "E": [float(v) for v in self.model.E],
             "c": [float(v) for v in self.model.c],
             "dashpot": float(self.model.dashpot),
-            "parameters": {
-                name: {
-                    "value": float(v),
-                    "standard_error": float(se),
-                    "ci95": [float(lo), float(hi)],
-                }
-                for name, v, se, lo, hi in zip(
-                    self.parameter_names,
-                    self.values,
-                    self.standard_errors,
-                    self.ci95_low,
-                    self.ci95_high,
-                    strict=True,
-                )
-            },
+            "parameters": to_block(self.estimates),
             "correlation": np.asarray(self.correlation, dtype=float).tolist(),
             "cost_N2": float(self.cost),
             "rmse_N": float(self.rmse),

@@ -45,6 +45,7 @@ from scipy.optimize import least_squares
 
 from rheosim.errors import FitError
 from rheosim.fit import stats
+from rheosim.fit.estimate import Estimate, from_arrays, to_block
 from rheosim.fit.force import ForceFit, force_basis, surrogate_force
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import recovery_strain, residual_strain
@@ -85,6 +86,12 @@ class JointFit:
     residual_depth_se: float = 0.0
     g_se: float = 0.0
 
+    @property
+    def estimates(self) -> dict[str, Estimate]:
+        """name → :class:`~rheosim.fit.estimate.Estimate` (SI, log-space 95 % intervals)."""
+        return from_arrays(self.parameter_names, self.values, self.standard_errors,
+                           self.ci95_low, self.ci95_high)
+
     def to_dict(self) -> dict:
         return {
             "E": [float(v) for v in self.model.E],
@@ -99,13 +106,7 @@ class JointFit:
             "residual_depth_target_m": float(self.residual_depth_target),
             "residual_depth_error": float(self.residual_depth_error),
             "objective": float(self.objective),
-            "parameters": {
-                name: {"value": float(v), "standard_error": float(se),
-                       "ci95": [float(lo), float(hi)]}
-                for name, v, se, lo, hi in zip(self.parameter_names, self.values,
-                                               self.standard_errors, self.ci95_low,
-                                               self.ci95_high, strict=True)
-            },
+            "parameters": to_block(self.estimates),
             "correlation": np.asarray(self.correlation, dtype=float).tolist(),
             "ci95_method": "log-space",
             "se_method": "sandwich H^-1 K^T (A S_y A + s_log_g^2 b b^T) K H^-1 of the joint "
@@ -218,7 +219,7 @@ def fit_joint(
     sst = float(np.sum((f - f.mean()) ** 2))
     return JointFit(
         model=m, weight=float(weight), force_cost=float(r @ r),
-        force_rmse=float(np.sqrt(np.mean(r * r))), residual_depth_model=s,
+        force_rmse=stats.rmse(r), residual_depth_model=s,
         residual_depth_target=float(residual_depth),
         residual_depth_error=(s - residual_depth) / residual_depth, objective=2.0 * res.cost,
         parameter_names=names, values=values, standard_errors=se, ci95_low=lo_ci,

@@ -24,6 +24,7 @@ from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fe.solver import Body, OutputOptions, SolverOptions, simulate
 from rheosim.fit.force import surrogate_force
 from rheosim.fit.markers import MarkerData, marker_operator, project_markers, rms_distance
+from rheosim.fit.stats import rmse
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import recovery_strain
 
@@ -117,8 +118,8 @@ def selfcheck(
     e_fe, e_sur = fe_f - f, sur_f - f
     return SelfCheck(
         peak_force=float(np.max(np.abs(f))),
-        fe_force_rmse=float(np.sqrt(np.mean(e_fe**2))), fe_force_cost=float(e_fe @ e_fe),
-        surrogate_force_rmse=float(np.sqrt(np.mean(e_sur**2))),
+        fe_force_rmse=rmse(e_fe), fe_force_cost=float(e_fe @ e_fe),
+        surrogate_force_rmse=rmse(e_sur),
         surrogate_force_cost=float(e_sur @ e_sur),
         fe_held_rms=rms_distance(held_fe, markers.held),
         fe_final_rms=rms_distance(final_fe, markers.final),

@@ -54,6 +54,7 @@ from rheosim.fe.extrapolate import ORDERS, SAFETY, ContinuumPush, RefinementLeve
 from rheosim.fe.protocol import Protocol
 from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fe.refine import refine_uniform
+from rheosim.fit.estimate import Estimate, parameter_unit
 from rheosim.fit.markers import (
     GROSS_FRACTION,
     TOLERANCE_NOISE_FACTOR,
@@ -163,17 +164,23 @@ class ShapeFit:
         out["g_levels"] = [float(v) for v in self.g_levels]
         return out
 
+    @property
+    def estimates(self) -> dict[str, Estimate]:
+        """γ (``poisson``), Σc (``viscosity_sum``) and ``g`` as estimates (SI) with their 95 %
+        intervals by :meth:`~rheosim.fit.estimate.Estimate.normal` (SE and mesh uncertainty
+        in quadrature)."""
+        return {name: Estimate.normal(getattr(self, name), getattr(self, f"{name}_se"),
+                                      getattr(self, f"{name}_mesh_se"), parameter_unit(name))
+                for name in ("poisson", "viscosity_sum", "g")}
+
     def interval(self, name: str) -> tuple[float, float]:
-        """95 % interval of ``poisson`` or ``viscosity_sum`` with the mesh uncertainty.
+        """95 % interval of ``poisson``, ``viscosity_sum`` or ``g`` with the mesh uncertainty.
 
         Rule: value ± 1.96·√(SE² + u_mesh²), the statistical SE and the mesh's standard
         uncertainty (module docstring of ``rheosim.fe.extrapolate``) combined in quadrature.
         """
-        value = float(getattr(self, name))
-        se = float(getattr(self, f"{name}_se"))
-        mesh_se = float(getattr(self, f"{name}_mesh_se"))
-        half = 1.959964 * float(np.hypot(se, mesh_se))
-        return value - half, value + half
+        ci = self.estimates[name].ci95
+        return (float("nan"), float("nan")) if ci is None else ci
 
 
 def mesh_check(quasi: QuasiStatic, poisson: float, g: float) -> dict:

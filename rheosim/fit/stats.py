@@ -119,3 +119,30 @@ def noise_level(y, order: int = 1) -> float:
         return 0.0
     scale = np.sqrt(2.0) if order == 1 else np.sqrt(6.0)
     return float(1.4826 * np.median(np.abs(d - np.median(d))) / scale)
+
+
+#: The named RMSE definitions every command reports (one per observable and sample set): the
+#: key is what is compared over which samples; the label is what summaries and reports print.
+RMSE_NAMES = {
+    "force-fit": "force RMSE over the fitted samples",
+    "position-fit": "plate-position RMSE over the fitted samples",
+    "force-run": "force RMSE over the whole run (simulation vs experiment)",
+    "force-release": "force RMSE up to release",
+    "recovery-history": "residual-depth RMSE over the recovery history",
+}
+
+
+def rmse(model, data=None) -> float:
+    """Root-mean-square error √(mean((model − data)²)) (``data`` None: of the residuals
+    ``model``), in their unit; NaN for no samples.
+
+    The one RMSE of the fits and commands: each caller samples its model at the data's own
+    times (the fits: their forward model; an FE run: ``SimulationResult.force_at``, its BDF2
+    interpolant) and names the result with a key of :data:`RMSE_NAMES`.
+    """
+    r = np.asarray(model, dtype=float)
+    if data is not None:
+        r = r - np.asarray(data, dtype=float)
+    if r.size == 0:
+        return float("nan")
+    return float(np.sqrt(np.mean(r * r)))

@@ -53,6 +53,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rheosim.fit.estimate import Estimate, to_block
 from rheosim.fit.tpa_strokes import (
     TextureProfileError,
     crossing,
@@ -120,8 +121,18 @@ class TextureProfile:
         """Adhesiveness in g·s (grams-force × s)."""
         return self.adhesiveness * GRAMS_PER_NEWTON
 
+    @property
+    def estimates(self) -> dict[str, Estimate]:
+        """The figures of ``FIGURES`` as estimates (their unit; SE from ``se`` where given);
+        fracturability only where bite 1 has a fracture peak."""
+        return {name: Estimate(float(getattr(self, name)),
+                               None if self.se.get(name) is None else float(self.se[name]),
+                               None, UNITS[name])
+                for name in FIGURES if getattr(self, name) is not None}
+
     def to_dict(self) -> dict:
-        """Plain values, SEs and units (YAML/JSON-ready)."""
+        """Plain values, SEs and units (YAML/JSON-ready); ``estimates``: the figures as
+        :meth:`~rheosim.fit.estimate.Estimate.to_dict` mappings."""
         out = {name: getattr(self, name) for name in (*UNITS, "trigger_force", "force_noise",
                                                       "distance_noise", "fracture_time")}
         out["strokes"] = list(self.strokes)
@@ -130,6 +141,7 @@ class TextureProfile:
         out["units"] = dict(UNITS)
         if self.force_unit == "g":
             out["adhesiveness_g_s"] = self.adhesiveness_g_s
+        out["estimates"] = to_block(self.estimates)
         return out
 
 

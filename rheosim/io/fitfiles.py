@@ -3,8 +3,9 @@
 A fit file is YAML with a ``material:`` block and a ``fit:`` block (rheosim.commands.fit_shape,
 rheosim.commands.fit_force). :func:`read_fit_file` parses it into a frozen :class:`FitFile`:
 kind (shape | force), mode (shape; free | viscosity-sum | dual | joint; schedule fits: their
-mode) and route (analytic | fe-in-the-loop), the estimated parameters as :class:`Estimate`
-values (SI, with their units), the fit statistics, the status (``fit.status``,
+mode) and route (analytic | fe-in-the-loop), the estimated parameters as
+:class:`rheosim.fit.estimate.Estimate` values (SI, with their units: the one estimate type the
+fit results write), the fit statistics, the status (``fit.status``,
 ``fit.status_reasons`` when the file has them), TPA figures (``fit.texture_profile`` when
 present) and the provenance. A malformed or hand-edited file, a file of another rheosim version
 or of another kind raises one :class:`rheosim.errors.DataError` line naming the file and the key
@@ -23,70 +24,13 @@ from typing import Any
 
 from rheosim import __version__
 from rheosim.errors import DataError
+from rheosim.fit.estimate import UNITS, Estimate, FieldError, parameter_unit
+
+__all__ = ["KINDS", "FORCE_MODES", "UNITS", "Estimate", "FieldError", "FitFile", "Provenance",
+           "parameter_unit", "parse_fit", "read_fit_file"]
 
 KINDS = ("shape", "force")
 FORCE_MODES = ("free", "viscosity-sum", "dual", "joint")
-UNITS = {"E": "Pa", "c": "Pa·s", "alpha": "Pa·s", "c_d": "Pa·s", "E_s": "Pa", "poisson": "1",
-         "viscosity_sum": "Pa·s", "g": "m"}
-
-
-def parameter_unit(name: str) -> str:
-    """SI unit of a fit parameter name: E1 → Pa, c2 → Pa·s, alpha1 → Pa·s, c_d, E_s, g…"""
-    if name in UNITS:
-        return UNITS[name]
-    stem = name.rstrip("0123456789")
-    return UNITS.get(stem, "")
-
-
-@dataclass(frozen=True)
-class Estimate:
-    """An estimated parameter: value, standard error and 95 % interval (None: not given), unit.
-
-    ``to_dict()`` gives the fit files' ``{value, standard_error, ci95: [lo, hi]}`` mapping plus
-    ``unit``; ``from_dict`` reads it back (``unit`` optional).
-    """
-
-    value: float
-    standard_error: float | None = None
-    ci95: tuple[float, float] | None = None
-    unit: str = ""
-
-    def to_dict(self) -> dict:
-        out: dict[str, Any] = {"value": self.value, "standard_error": self.standard_error,
-                               "ci95": None if self.ci95 is None else list(self.ci95)}
-        if self.unit:
-            out["unit"] = self.unit
-        return out
-
-    @classmethod
-    def from_dict(cls, data: dict, unit: str = "") -> Estimate:
-        """From ``{value, standard_error?, ci95?: [lo, hi], unit?}`` (ValueError if malformed)."""
-        if not isinstance(data, dict) or "value" not in data:
-            raise FieldError("", "expected a mapping with a value")
-        se, ci = data.get("standard_error"), data.get("ci95")
-        if ci is not None and (not isinstance(ci, list | tuple) or len(ci) != 2):
-            raise FieldError("ci95", f"expected [low, high], got {ci!r}")
-
-        def number(field: str, v):
-            try:
-                return _number(v)
-            except (TypeError, ValueError):
-                raise FieldError(field, f"expected a number, got {v!r}") from None
-
-        return cls(value=number("value", data["value"]),
-                   standard_error=None if se is None else number("standard_error", se),
-                   ci95=None if ci is None else (number("ci95", ci[0]), number("ci95", ci[1])),
-                   unit=str(data.get("unit", unit)))
-
-
-class FieldError(ValueError):
-    """A malformed field of an estimate: ``field`` is its key ("" for the estimate itself)."""
-
-    def __init__(self, field: str, message: str):
-        super().__init__(message)
-        self.field = field
-
-
 @dataclass(frozen=True)
 class Provenance:
     """Where a fit came from: config file and its SHA-256, data files and theirs, experiment."""
@@ -112,7 +56,7 @@ class FitFile:
     statistics: dict[str, tuple[float, str]]
     status: str = ""
     status_reasons: tuple[str, ...] = ()
-    texture: dict[str, tuple[float, str]] = field(default_factory=dict)
+    texture: dict[str, Estimate] = field(default_factory=dict)
     provenance: Provenance = Provenance()
     created: str = ""
     version: str = ""
@@ -218,7 +162,15 @@ def read_fit_file(path: Path | str) -> FitFile:
         malformed key (one line: ``FILE: fit.KEY: what; expected …``).
     """
     path = Path(path)
-    fit = _load(path)["fit"]
+    return parse_fit(path, _load(path)["fit"])
+
+
+def parse_fit(path: Path, fit: dict) -> FitFile:
+    """The typed value of a ``fit:`` block already parsed from ``path`` (see
+    :func:`read_fit_file`; the report re-reads edited copies of a block to find a bad key)."""
+    if not isinstance(fit, dict):
+        raise DataError(f"{path}: no fit: block; expected a fit file written by rheosim "
+                        "fit-shape or fit-force")
     r = _Reader(path, fit)
     kind = r.node("kind")
     if kind not in KINDS:
@@ -234,10 +186,13 @@ def read_fit_file(path: Path | str) -> FitFile:
 
 
 def _shape(r: _Reader) -> dict:
+    """γ, Σc and g by the rule of ``ShapeFit.estimates`` (SE and mesh uncertainty in
+    quadrature; the mesh uncertainties are 0 in files without them)."""
     params = {}
-    for name, key in (("poisson", "poisson"), ("viscosity_sum", "viscosity_sum"), ("g", "g")):
-        params[name] = Estimate(r.number("shape", key), r.number("shape", f"{key}_se"),
-                                None, UNITS[name])
+    for name in ("poisson", "viscosity_sum", "g"):
+        mesh_se = r.number("shape", f"{name}_mesh_se", required=False)
+        params[name] = Estimate.normal(r.number("shape", name), r.number("shape", f"{name}_se"),
+                                       mesh_se or 0.0, UNITS[name])
     stats = {"rmse_held_shape": (r.number("shape", "held_rms"), "m"),
              "rmse_final_shape": (r.number("shape", "final_rms"), "m")}
     noise = r.number("shape", "marker_noise", required=False)
@@ -287,13 +242,16 @@ def _force(r: _Reader) -> dict:
 
 
 def _dual(r: _Reader) -> dict[str, Estimate]:
-    """α_i (with SEs where the fit gives them) of a dual-moduli fit."""
+    """α_i and c_i⁻ of a dual-moduli fit (``fit.dual.parameters``, ``DualFit.estimates``); a
+    file without that block: α_i (with SEs where the fit gives them) from ``alpha``/``alpha_se``."""
+    if r.node("dual", "parameters", required=False) is not None:
+        return r.estimates("dual", "parameters")
     alpha = r.node("dual", "alpha")
     se = r.node("dual", "alpha_se", required=False) or [None] * len(alpha)
-    if not isinstance(alpha, list) or len(se) != len(alpha):
+    if not isinstance(alpha, list) or len(se) < len(alpha):
         raise r.error(("dual", "alpha"), "expected one α_i (and SE) per layer")
     out = {}
-    for i, (a, s) in enumerate(zip(alpha, se, strict=True)):
+    for i, (a, s) in enumerate(zip(alpha, se, strict=False)):
         try:
             out[f"alpha{i + 1}"] = Estimate(_number(a), None if s is None else _number(s),
                                             None, "Pa·s")
@@ -302,18 +260,24 @@ def _dual(r: _Reader) -> dict[str, Estimate]:
     return out
 
 
-def _texture(r: _Reader) -> dict[str, tuple[float, str]]:
+def _texture(r: _Reader) -> dict[str, Estimate]:
+    """TPA figures: ``estimates`` (``TextureProfile.to_dict``) where given, else the plain
+    numbers with ``units`` (and an estimate mapping in place of a number)."""
     block = r.node("texture_profile", required=False)
     if not isinstance(block, dict):
         return {}
+    if isinstance(block.get("estimates"), dict):
+        return r.estimates("texture_profile", "estimates")
     units = block.get("units") if isinstance(block.get("units"), dict) else {}
     out = {}
     for key, value in block.items():
         if isinstance(value, int | float) and not isinstance(value, bool):
-            out[str(key)] = (float(value), str(units.get(key, "")))
+            out[str(key)] = Estimate(float(value), None, None, str(units.get(key, "")))
         elif isinstance(value, dict) and "value" in value:  # an estimate with its SE
-            est = Estimate.from_dict(value, str(units.get(key, "")))
-            out[str(key)] = (est.value, est.unit)
+            try:
+                out[str(key)] = Estimate.from_dict(value, str(units.get(key, "")))
+            except FieldError as exc:
+                raise r.error(("texture_profile", key), str(exc)) from None
     return out
 
 

@@ -27,6 +27,7 @@ Layout of a results file (float64 everywhere, a ``units`` attribute on every dat
                                   phase_switches (JSON: unloading viscosities, Eq. 36)
     /experiment/time, /experiment/force            s, N  (when the config gives a force file)
     /experiment/distance                           m     (when the force file has a distance)
+    /experiment/simulated_force                    N     the simulation at the measured times
     /experiment/markers/initial|held|final (M, 2)  m     (when the config gives markers)
 
 A failed run never leaves a partial file: everything is written to a temporary file in the target
@@ -194,6 +195,7 @@ class Results:
     contact_width: np.ndarray | None = None
     phase_shapes: dict[str, np.ndarray] | None = None
     experiment_distance: np.ndarray | None = None
+    simulated_force: np.ndarray | None = None
 
 
 def _put(group: h5py.Group, name: str, data, units: str, description: str = "") -> None:
@@ -282,6 +284,9 @@ def write_results_into(f: h5py.File, res: Results, config_text: str = "",
     if res.experiment_time is not None:
         _put(f, "experiment/time", res.experiment_time, "s", "measured force sample times")
         _put(f, "experiment/force", res.experiment_force, "N", "measured plate force")
+        if res.simulated_force is not None:
+            _put(f, "experiment/simulated_force", res.simulated_force, "N",
+                 "simulated plate force at the measured times (BDF2 interpolant)")
     _put_schedule(f, res)
     if res.markers is not None:
         for key in ("initial", "held", "final"):
@@ -358,6 +363,8 @@ def read_results(path: Path | str, displacement: bool = True) -> Results:
                 plate_position=get("plate_position") if "plate_position" in f else None,
                 experiment_distance=get("experiment/distance")
                 if exp and "distance" in f["experiment"] else None,
+                simulated_force=get("experiment/simulated_force")
+                if exp and "simulated_force" in f["experiment"] else None,
                 contact_width=get("contact_width") if "contact_width" in f else None,
                 phase_shapes=_phase_shapes(f),
             )
