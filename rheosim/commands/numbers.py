@@ -11,6 +11,8 @@ convention of the CODATA tables):
 * a zero SE (a fixed or exact value): the value alone, ``DIGITS`` significant digits;
 * |value| below ``resolution`` (e.g. rounding noise of a length, ``9.5e-18 m``): ``0``;
 * None, NaN: ``–``.
+* R² (:func:`r_squared`): to the decimal place of the second significant digit of 1 − R²
+  (``0.999876`` → ``0.99988``), at least 3 decimals;
 * :func:`quantity` picks an SI prefix for lengths and times (m → mm, µm; s → ms) of a row
   with its own unit,
   the same way in the command summaries and in the report, so both show the same units.
@@ -150,6 +152,16 @@ def percent(x, se=None, signed: bool = False) -> str:
     return f"{text} %"
 
 
+def r_squared(x) -> str:
+    """A coefficient of determination: decimals to the second significant digit of 1 − R²
+    (0.999876 → '0.99988', 0.93 → '0.930'), at least 3, at most 12."""
+    if not _finite(x):
+        return DASH
+    gap = 1.0 - float(x)
+    decimals = 3 if gap <= 0 or gap >= 1 else max(3, min(12, 1 - _order(gap)))
+    return _fixed(float(x), decimals)
+
+
 def uncertainty(se, exponent: int | None = None) -> str:
     """A standard error on its own, two significant digits (``3.005e5`` → ``3.0×10⁵``)."""
     if not _finite(se):
@@ -192,8 +204,8 @@ def rounded(x, se) -> str:
 
 def estimate(x, se, ci95) -> list[str]:
     """A fitted parameter's cells: 'value ± SE' (to the digit of its SE) and its 95 % interval
-    (``ci95`` = (lo, hi)), in one power of ten."""
-    lo, hi = ci95
+    (``ci95`` = (lo, hi); None: '–'), in one power of ten."""
+    lo, hi = (None, None) if ci95 is None else ci95
     big = max(abs(float(x)), abs(float(se)) if _finite(se) else 0.0) if _finite(x) else 0.0
     exp = power(big)
     return [value(x, se, exponent=exp), interval(lo, hi, se, exponent=exp)]

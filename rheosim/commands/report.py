@@ -15,7 +15,15 @@ import numpy as np
 
 from rheosim import __version__
 from rheosim.commands.common import PLOT_NAMES, Summary, write_plots
-from rheosim.commands.numbers import column, estimate, percent, quantity, uncertainty, value
+from rheosim.commands.numbers import (
+    column,
+    estimate,
+    percent,
+    quantity,
+    r_squared,
+    uncertainty,
+    value,
+)
 from rheosim.commands.report_schedule import (
     is_schedule_fit,
     schedule_fit_keys,
@@ -25,6 +33,7 @@ from rheosim.commands.report_schedule import (
 )
 from rheosim.errors import ConfigError
 from rheosim.io.config import load_fit_file
+from rheosim.io.fitfiles import FitFile
 from rheosim.io.outputs import OutputSet
 from rheosim.io.results import Results, check_output_dir, read_results
 
@@ -44,16 +53,23 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _load_fits(paths: Sequence[Path | str]) -> list[tuple[Path, dict, dict]]:
-    from rheosim.io.fitfiles import KINDS, read_fit_file
+def _load_fits(paths: Sequence[Path | str]) -> list[tuple[Path, dict, FitFile]]:
+    """(path, the ``fit:`` block as read, its typed value) of every fit file.
+
+    The typed value (:func:`rheosim.io.fitfiles.read_fit_file`: kind, version, estimates and
+    statistics) is read first: a fit file of another rheosim version or kind, or with a
+    malformed estimate, is one DataError line (exit 2). The parameter tables and RMSEs of the
+    report come from it; its detailed sections (dual rule, model selection, mesh check, FE
+    re-simulation, provenance) from the block (``FitFile.raw``).
+    """
+    from rheosim.io.fitfiles import read_fit_file
 
     fits = []
     for p in paths:
-        f = load_fit_file(p)
-        if f.fit.get("kind") in KINDS:
-            _check_fit_keys(Path(p), f.fit)  # the keys the report reads, named first
-        read_fit_file(p)  # kind, version and the typed fields: a one-line DataError
-        fits.append((Path(p), f.fit, f.material.model_dump(exclude_none=True)))
+        typed = read_fit_file(p)
+        f = load_fit_file(p)  # the material block too
+        _check_fit_keys(Path(p), f.fit)  # the keys of the detailed sections, named
+        fits.append((Path(p), f.fit, typed))
     return fits
 
 
@@ -73,7 +89,7 @@ def _check_fit_keys(path: Path, fit: dict) -> None:
     if kind == "force" and fit.get("mode") in ("dual", "joint"):
         need.append((fit["mode"],))
     need += [(kind, key) for key in _FIT_KEYS[kind]]
-    if is_schedule_fit(fit):
+    if fit.get("kind") == "force" and fit.get("protocol") == "schedule":
         need = schedule_fit_keys(fit)
     for keys in need:
         node = fit
@@ -104,7 +120,7 @@ def _columns(names_units: Sequence[tuple[str, str]], columns: Sequence[Sequence]
     return heads, [list(r) for r in zip(*cells, strict=True)]
 
 
-def table_one(force_fits: list[tuple[Path, dict, dict]]) -> str:
+def table_one(force_fits: list[tuple[Path, dict, FitFile]]) -> str:
     """Table I layout: one row per linear force fit (free, Σc fixed, joint), each column in one
     power of ten (in its header).
 
@@ -119,15 +135,15 @@ def table_one(force_fits: list[tuple[Path, dict, dict]]) -> str:
              *[(f"c{i}", "Pa·s") for i in range(1, n + 1)],
              *([("c_d", "Pa·s")] if has_cd else []), ("e(θ)", "N²")]
     labels, gammas, data = [], [], []
-    for (path, fit, _), c_d in zip(force_fits, dashpots, strict=True):
-        model = fit["joint"] if fit["mode"] == "joint" else fit["force"]
+    for (path, fit, typed), c_d in zip(force_fits, dashpots, strict=True):
+        model = fit["joint"] if typed.mode == "joint" else fit["force"]
         E, c = list(model["E"]), list(model["c"])
         E += [None] * (n - len(E))
         c += [None] * (n - len(c))
-        cost = fit["joint"]["force_cost_N2"] if fit["mode"] == "joint" else fit["force"]["cost_N2"]
+        cost = fit["joint"]["force_cost_N2"] if typed.mode == "joint" else fit["force"]["cost_N2"]
         total = sum(v for v in c if v is not None) + (c_d or 0.0)
-        labels.append(f"{MODE_TITLES.get(fit['mode'], fit['mode'])} `{path.name}`")
-        gammas.append(f"{fit['poisson']:.4f}")
+        labels.append(f"{MODE_TITLES.get(typed.mode, typed.mode)} `{path.name}`")
+        gammas.append(f"{typed.poisson:.4f}")
         data.append([total, *E, *c, *([c_d] if has_cd else []), cost])
     heads, cells = _columns(names, [list(col) for col in zip(*data, strict=True)])
     header = ["fit", heads[0], "γ", *heads[1:]]
@@ -194,30 +210,40 @@ def _mesh_row(block: dict | None) -> list[list[str]]:
              f"± {percent(block['mesh_systematic_rel'])}"]]
 
 
-def _joint_header(path: Path, fit: dict) -> str:
+def _rmse_r2(typed: FitFile) -> str:
+    """'force RMSE over the fitted samples = … N, R² = …' of a force fit (typed statistics)."""
+    from rheosim.fit.stats import RMSE_NAMES
+
+    rmse, unit = typed.statistics["rmse_force"]
+    return (f"{RMSE_NAMES['force-fit']} = {quantity(rmse, unit)}, "
+            f"R² = {r_squared(typed.statistics['r_squared'][0])}")
+
+
+def _joint_header(path: Path, fit: dict, typed: FitFile) -> str:
     """The joint fit's own errors (its model is the one written), then its free start's."""
     j, ff = fit["joint"], fit["force"]
     return (f"**{MODE_TITLES['joint']}** (`{path.name}`, weight λ = {j['weight']:.3g}): e(θ) = "
-            f"{sci(j['force_cost_N2'])} N², fit RMSE (its samples) = {value(j['force_rmse_N'])} N, "
-            "R² = "
-            f"{j['r_squared']:.6f}, residual depth error {100 * j['residual_depth_error']:+.2f} %"
+            f"{sci(j['force_cost_N2'])} N², {_rmse_r2(typed)}, "
+            f"residual depth error {percent(j['residual_depth_error'], signed=True)}"
             f"; standard errors from the joint Jacobian ({j['se_method']}). Free starting fit: "
             f"e(θ) = {sci(ff['cost_N2'])} N², {ff['n_reached_best']} of {ff['n_starts']} starts "
             "reached its best fit.\n\n")
 
 
-def _force_statistics(path: Path, fit: dict) -> str:
+#: Estimates of a dual-moduli fit file that are not its force fit's (``DualFit.estimates``).
+DUAL_ESTIMATES = ("alpha", "unloading_c")
+
+
+def _force_statistics(path: Path, fit: dict, typed: FitFile) -> str:
     ff = fit["force"]
-    dual = fit["mode"] == "dual"
-    joint = fit["mode"] == "joint" and "parameters" in fit.get("joint", {})
-    params = (fit["joint"] if joint else ff)["parameters"]
-    rows = [[_parameter_label(name, dual), *estimate(p["value"], p["standard_error"], p["ci95"])]
-            for name, p in params.items()]
-    what = " force fit of the loading viscosities c_i+α_i:" if fit["mode"] == "dual" else ""
-    out = _joint_header(path, fit) if joint else (
-           f"**{MODE_TITLES.get(fit['mode'], fit['mode'])}** (`{path.name}`):{what} e(θ) = "
-           f"{sci(ff['cost_N2'])} N², fit RMSE (its samples) = {value(ff['rmse_N'])} N, R² = "
-           f"{ff['r_squared']:.6f}, "
+    dual = typed.mode == "dual"
+    joint = typed.mode == "joint"
+    rows = [[_parameter_label(name, dual), *estimate(e.value, e.standard_error, e.ci95)]
+            for name, e in typed.parameters.items() if not name.startswith(DUAL_ESTIMATES)]
+    what = " force fit of the loading viscosities c_i+α_i:" if dual else ""
+    out = _joint_header(path, fit, typed) if joint else (
+           f"**{MODE_TITLES.get(typed.mode, typed.mode)}** (`{path.name}`):{what} e(θ) = "
+           f"{sci(ff['cost_N2'])} N², {_rmse_r2(typed)}, "
            f"{ff['n_samples']} samples, {ff['n_free_parameters']} free parameters; "
            f"{ff['n_reached_best']} of {ff['n_starts']} starts reached the best fit; "
            f"{ff['n_evaluations']} evaluations in {ff['wall_time_s'] * 1e3:.0f} ms.\n\n")
@@ -243,14 +269,15 @@ def _force_statistics(path: Path, fit: dict) -> str:
     return out + "\n"
 
 
-def _shape_statistics(path: Path, fit: dict) -> str:
+def _shape_statistics(path: Path, fit: dict, typed: FitFile) -> str:
     s = fit["shape"]
+    gamma, vsum, g = (typed.parameters[k] for k in ("poisson", "viscosity_sum", "g"))
 
     def um(x):
         return value((x or 0.0) * 1e6, resolution=1e-6)
 
-    rows = [["Poisson's ratio γ", value(s["poisson"], s["poisson_se"])],
-            ["Σc (Eq. 34), Pa·s", value(s["viscosity_sum"], s["viscosity_sum_se"])],
+    rows = [["Poisson's ratio γ", value(gamma.value, gamma.standard_error)],
+            ["Σc (Eq. 34), Pa·s", value(vsum.value, vsum.standard_error)],
             ["Σc before the finite-time correction, Pa·s", value(s["viscosity_sum_uncorrected"])],
             ["finite-time correction of Σc (its SE is in Σc's)",
              percent(s["correction"], s.get("correction_se"))],
@@ -263,19 +290,19 @@ def _shape_statistics(path: Path, fit: dict) -> str:
              f"{um(s.get('max_projection_distance'))})"],
             ["marker noise σ̂ / projection tolerance, µm",
              f"{um(s.get('marker_noise'))} / {um(s.get('marker_tolerance'))}"],
-            ["plate-force factor g", quantity(s["g"], "m", s.get("g_se"))],
+            ["plate-force factor g", quantity(g.value, g.unit, g.standard_error)],
             *_mesh_row(fit.get("mesh_check"))]
     return (f"**Shape fit** (`{path.name}`):\n\n"
             + _table(["quantity, unit", "value ± standard error"], rows) + "\n")
 
 
-def _selfcheck_table(force_fits: list[tuple[Path, dict, dict]]) -> str:
+def _selfcheck_table(force_fits: list[tuple[Path, dict, FitFile]]) -> str:
     rows = []
-    for _, fit, _ in force_fits:
+    for _, fit, typed in force_fits:
         c = fit.get("selfcheck")
         if not c:
             if fit.get("selfcheck_skipped"):
-                rows.append([MODE_TITLES.get(fit["mode"], fit["mode"]),
+                rows.append([MODE_TITLES.get(typed.mode, typed.mode),
                              "skipped (--no-check)", *["–"] * 6])
             continue
 
@@ -284,7 +311,7 @@ def _selfcheck_table(force_fits: list[tuple[Path, dict, dict]]) -> str:
                 return "–"
             return value(c[k] * scale) if fmt is None else fmt.format(c[k] * scale)
 
-        rows.append([f"{MODE_TITLES.get(fit['mode'], fit['mode'])}",
+        rows.append([f"{MODE_TITLES.get(typed.mode, typed.mode)}",
                      get("fe_force_rmse"), get("surrogate_force_rmse"),
                      get("fe_force_rmse_relative", 100, "{:.2f} %"),
                      get("fe_held_rms", 1e6), get("fe_final_rms", 1e6),
@@ -302,15 +329,18 @@ def results_errors(res: Results) -> list[tuple[str, str]]:
     """The results file's simulation against its experiment data (force; markers)."""
     from rheosim.fe.mesh import TriMesh
     from rheosim.fit.markers import marker_displacements
+    from rheosim.fit.stats import RMSE_NAMES, rmse
 
     rows = []
     if res.experiment_time is not None:
-        f = np.interp(res.experiment_time, res.time, res.plate_force)
-        err = f - res.experiment_force
         peak = float(np.max(np.abs(res.experiment_force)))
-        rmse = float(np.sqrt(np.mean(err**2)))
-        rows += [("force RMSE, whole run (this simulation)",
-                  f"{value(rmse)} N ({percent(rmse / peak)} of the peak)"),
+        if res.simulated_force is not None:  # written by simulate: its interpolant, once
+            err, label = rmse(res.simulated_force, res.experiment_force), RMSE_NAMES["force-run"]
+        else:  # a results file of an earlier build: chords between the stored steps
+            err = rmse(np.interp(res.experiment_time, res.time, res.plate_force),
+                       res.experiment_force)
+            label = RMSE_NAMES["force-run"] + " (linear between the stored steps)"
+        rows += [(label, f"{value(err)} N ({percent(err / peak)} of the peak)"),
                  ("peak force simulated / measured",
                   f"{value(np.max(res.plate_force))} / {value(peak)} N")]
     if res.markers is not None:
@@ -323,7 +353,7 @@ def results_errors(res: Results) -> list[tuple[str, str]]:
     return rows
 
 
-def fit_warnings(fits: Sequence[tuple[Path, dict, dict]]) -> dict[str, list[str]]:
+def fit_warnings(fits: Sequence[tuple[Path, dict, FitFile]]) -> dict[str, list[str]]:
     """Every distinct warning of the fit files → the names of the files that carry it."""
     out: dict[str, list[str]] = {}
     for path, fit, _ in fits:
@@ -343,13 +373,13 @@ def _experiment_of_results(res: Results) -> tuple[str | None, str]:
     return res.attrs.get("experiment_id") or None, str(res.attrs.get("config_path", "?"))
 
 
-def _experiment_of_fit(fit: dict) -> tuple[str | None, str]:
-    prov = fit.get("provenance") or {}
-    return prov.get("experiment_id"), str(prov.get("config_file", fit.get("config", "?")))
+def _experiment_of_fit(typed: FitFile) -> tuple[str | None, str]:
+    prov = typed.provenance
+    return prov.experiment_id or None, prov.config_file or "?"
 
 
 def check_same_experiment(results: Path | str, res: Results,
-                          fits: Sequence[tuple[Path, dict, dict]], mixed: bool) -> list[str]:
+                          fits: Sequence[tuple[Path, dict, FitFile]], mixed: bool) -> list[str]:
     """Refuse fit files of another experiment than the results file (ConfigError naming both).
 
     With ``mixed`` (``report --mixed``) they are reported side by side, with a warning.
@@ -357,8 +387,8 @@ def check_same_experiment(results: Path | str, res: Results,
     """
     ref, ref_cfg = _experiment_of_results(res)
     notes = []
-    for path, fit, _ in fits:
-        exp, cfg = _experiment_of_fit(fit)
+    for path, _, typed in fits:
+        exp, cfg = _experiment_of_fit(typed)
         if ref is None or exp is None or exp == ref:
             continue
         if not mixed:
@@ -372,7 +402,7 @@ def check_same_experiment(results: Path | str, res: Results,
 
 
 def _provenance_section(results: Path | str, res: Results,
-                        fits: Sequence[tuple[Path, dict, dict]]) -> str:
+                        fits: Sequence[tuple[Path, dict, FitFile]]) -> str:
     """Where each input came from: config, --set overrides, experiment id."""
     import json
 
@@ -437,11 +467,11 @@ def _not_around_cwd(out: Path) -> None:
 def _write_report(results, res, loaded, out: Path, folder: Path, notes: list[str],
                   staging: OutputSet) -> Summary:
     plots = [out / p.name for p in write_plots(folder, res)]
-    shape_fits = [f for f in loaded if f[1]["kind"] == "shape"]
-    schedule_fits = [f for f in loaded if is_schedule_fit(f[1])]
-    force_fits = [f for f in loaded if f[1]["kind"] == "force" and not is_schedule_fit(f[1])]
-    linear = [f for f in force_fits if f[1]["mode"] != "dual"]
-    dual = [f for f in force_fits if f[1]["mode"] == "dual"]
+    shape_fits = [f for f in loaded if f[2].kind == "shape"]
+    schedule_fits = [f for f in loaded if is_schedule_fit(f[2])]
+    force_fits = [f for f in loaded if f[2].kind == "force" and not is_schedule_fit(f[2])]
+    linear = [f for f in force_fits if f[2].mode != "dual"]
+    dual = [f for f in force_fits if f[2].mode == "dual"]
     m = res.model
     md = [f"# rheosim report: `{Path(results).name}`\n",
           f"rheosim {__version__}; results created {res.attrs.get('created', '?')} from "
@@ -474,8 +504,8 @@ def _write_report(results, res, loaded, out: Path, folder: Path, notes: list[str
         md += ["\n## Table II: dual-moduli fit\n", table_two(path, fit)]
     if shape_fits or force_fits:
         md.append("\n## Fit statistics\n")
-        md += [_shape_statistics(p, f) for p, f, _ in shape_fits]
-        md += [_force_statistics(p, f) for p, f, _ in force_fits]
+        md += [_shape_statistics(*entry) for entry in shape_fits]
+        md += [_force_statistics(*entry) for entry in force_fits]
     if force_fits:
         md += ["## FE re-simulation of every fit\n",
                "Each fitted model simulated with the full dynamic FE model beside the analytic "

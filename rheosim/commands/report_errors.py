@@ -1,9 +1,10 @@
 """``rheosim report``: a fit file whose content is malformed (hand-edited, truncated, of another
 tool) named in one line, never an internal error.
 
-A fit file's ``fit:`` block is free-form YAML; the report reads many of its keys. When reading
-them fails (a key missing, a list where a number belongs, text for a number), each fit file is
-rendered alone to find the one at fault, and the error names it and the key.
+A fit file's ``fit:`` block is free-form YAML; the report reads its estimates and statistics
+typed (:mod:`rheosim.io.fitfiles`) and many keys of its detailed sections from the block. When
+reading them fails (a key missing, a list where a number belongs, text for a number), each fit
+file is rendered alone to find the one at fault, and the error names it and the key.
 """
 
 from __future__ import annotations
@@ -29,17 +30,17 @@ def _render_one(entry: tuple) -> None:
     from rheosim.commands import report as r
     from rheosim.commands.report_schedule import is_schedule_fit, schedule_fit_section
 
-    path, fit, _ = entry
-    if is_schedule_fit(fit):
+    path, fit, typed = entry
+    if is_schedule_fit(typed):
         schedule_fit_section([entry], r.sci)
-    elif fit["kind"] == "shape":
-        r._shape_statistics(path, fit)
+    elif typed.kind == "shape":
+        r._shape_statistics(path, fit, typed)
     else:
-        if fit["mode"] == "dual":
+        if typed.mode == "dual":
             r.table_two(path, fit)
         else:
             r.table_one([entry])
-        r._force_statistics(path, fit)
+        r._force_statistics(path, fit, typed)
         r._selfcheck_table([entry])
     r.fit_warnings([entry])
 
@@ -74,7 +75,9 @@ def _replaced(node, loc: tuple, value):
 def _culprit(entry: tuple) -> str | None:
     """The key whose value breaks the report: a text where a number (or an interval) belongs,
     tried as 1.0 (or [1, 1]), or a list where one value belongs, tried as its first item."""
-    path, fit, material = entry
+    from rheosim.io.fitfiles import parse_fit
+
+    path, fit, _ = entry
     tried = 0
     for loc, value in _nodes(fit):
         if isinstance(value, str):
@@ -88,7 +91,8 @@ def _culprit(entry: tuple) -> str | None:
             if tried > MAX_TRIALS:
                 return None
             try:
-                _render_one((path, _replaced(fit, loc, trial), material))
+                edited = _replaced(fit, loc, trial)
+                _render_one((path, edited, parse_fit(path, edited)))
             except Exception:  # noqa: BLE001 -- still broken (or broken otherwise): not this one
                 continue
             return "fit." + ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in loc)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rheosim.io.fitfiles import FitFile
 from rheosim.io.results import Results
 
 #: (TextureProfile field, label, unit, definition with its source) — the report's definition
@@ -36,9 +37,9 @@ TPA_SOURCES = ("[B78] Bourne 1978, Food Technol. 32(7):62-66, 72; [SMS] Stable M
                "Sci. 28:390; Bourne, Food Texture and Viscosity, 2nd ed., 2002, ch. 4")
 
 
-def is_schedule_fit(fit: dict) -> bool:
+def is_schedule_fit(fit: FitFile) -> bool:
     """True for a fit-force file of a schedule experiment (``protocol.steps``)."""
-    return fit.get("kind") == "force" and fit.get("protocol") == "schedule"
+    return fit.kind == "force" and fit.protocol == "schedule"
 
 
 def schedule_fit_keys(fit: dict) -> list[tuple[str, ...]]:
@@ -135,7 +136,7 @@ def value_of(x: float) -> str:
     return value(x)
 
 
-def simulated_mesh_scale(res: Results, fits: list[tuple[Path, dict, dict]]) -> float | None:
+def simulated_mesh_scale(res: Results, fits: list[tuple[Path, dict, FitFile]]) -> float | None:
     """g_mesh/g of the schedule fit whose material the results file simulated, if any."""
     used = res.attrs.get("material_file") or ""
     for path, fit, _ in fits:
@@ -170,38 +171,35 @@ def _selfcheck_lines(check: dict | None) -> list[str]:
             + note + ".\n"]
 
 
-def schedule_fit_section(fits: list[tuple[Path, dict, dict]], sci=None) -> str:
+def schedule_fit_section(fits: list[tuple[Path, dict, FitFile]], sci=None) -> str:
     """One table per schedule fit: route (and why), γ, parameters with unit, value (to the digit
-    of its SE), SE and 95 % interval (``sci``: unused, kept for callers)."""
-    from rheosim.commands.numbers import estimate, quantity, value
+    of its SE), SE and 95 % interval (``sci``: unused, kept for callers). Estimates, RMSEs,
+    status: the typed fit file; route details and the FE re-simulation: its block."""
+    from rheosim.commands.numbers import estimate, quantity
+    from rheosim.fit.stats import RMSE_NAMES
 
     if not fits:
         return ""
     out = ["\n## Fits of the schedule experiment\n"]
-    for path, fit, _ in fits:
+    for path, fit, typed in fits:
         ff = fit["force"]
-        rmse = ff.get("rmse_N")
-        if rmse is None and isinstance(ff.get("rmse"), dict):
-            rmse = ff["rmse"].get("force_N")
-        pos = ff.get("rmse", {}).get("position_m") if isinstance(ff.get("rmse"), dict) else None
-        out.append(f"**{fit['mode']}, route {fit['route']}** (`{path.name}`): "
-                   f"{fit.get('why_route', '')}; γ = {fit['poisson']:.4f}"
-                   + (f"; fit force RMSE (its samples) {value(rmse)} N" if rmse is not None
-                      else "")
-                   + (f"; fit plate-position RMSE (its samples) {quantity(pos, 'm')}"
-                      if pos is not None else "")
-                   + (f"; {ff['n_forward_runs']} model runs in {value(ff['wall_time_s'])} s, "
+        stats = typed.statistics
+        rmse = [f"; {RMSE_NAMES[name]} {quantity(*stats[key])}"
+                for key, name in (("rmse_force", "force-fit"), ("rmse_position", "position-fit"))
+                if key in stats]
+        out.append(f"**{typed.mode}, route {typed.route}** (`{path.name}`): "
+                   f"{fit.get('why_route', '')}; γ = {typed.poisson:.4f}" + "".join(rmse)
+                   + (f"; {ff['n_forward_runs']} model runs in {quantity(ff['wall_time_s'], 's')}, "
                       f"{ff['n_starts_reaching_best']} of {ff['n_starts']} starts reaching the "
                       f"best fit, stopped by {ff['stop_reason']}"
                       if "n_forward_runs" in ff else "") + ".\n")
-        rows = [f"| {name} | {'Pa' if name.startswith('E') else 'Pa·s'} | "
-                + " | ".join(estimate(p["value"], p["standard_error"], p["ci95"])) + " |"
-                for name, p in ff["parameters"].items()]
+        rows = [f"| {name} | {e.unit} | "
+                + " | ".join(estimate(e.value, e.standard_error, e.ci95)) + " |"
+                for name, e in typed.parameters.items()]
         out += ["| parameter | unit | value ± standard error | 95 % interval |",
                 "|---|---|---|---|", *rows, ""]
         out += _selfcheck_lines(fit.get("selfcheck"))
-        status = fit.get("status")
-        if status:
-            out.append(f"Fit status: **{status}**" + ("" if status == "ok" else ": " + "; ".join(
-                fit.get("status_reasons", []))) + ".\n")
+        if typed.status:
+            out.append(f"Fit status: **{typed.status}**" + (
+                "" if typed.status == "ok" else ": " + "; ".join(typed.status_reasons)) + ".\n")
     return "\n".join(out) + "\n"

@@ -85,6 +85,7 @@ def test_joint_mode_shows_the_joint_fit(shape_fit: Path, tmp_path: Path) -> None
     free starting fit's (issue 8, §3)."""
     from rheosim.commands.fit_force import ForceRequest, run_fit_force
     from rheosim.commands.report import _force_statistics
+    from rheosim.io.fitfiles import read_fit_file
 
     out = tmp_path / "j.yaml"
     summary = run_fit_force(CLAY, out, shape_fit, ForceRequest(selfcheck=False),
@@ -102,7 +103,7 @@ def test_joint_mode_shows_the_joint_fit(shape_fit: Path, tmp_path: Path) -> None
     assert rows["c1"].startswith(value(joint["c1"]["value"], joint["c1"]["standard_error"]))
     assert rows["e(θ) (Eq. 33)"] == f"{doc['fit']['joint']['force_cost_N2']:.4g} N²"
     assert rows["free starting fit: e(θ)"] == f"{doc['fit']['force']['cost_N2']:.4g} N²"
-    md = _force_statistics(out, doc["fit"])
+    md = _force_statistics(out, doc["fit"], read_fit_file(out))  # typed: its estimates
     assert "joint Jacobian" in md
     # the report's one format (rheosim.commands.numbers): value ± SE of the joint fit
     assert value(joint["c1"]["value"], joint["c1"]["standard_error"]) in md

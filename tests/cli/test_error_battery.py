@@ -278,6 +278,8 @@ EDITS = {  # where to edit, the value put there (None: removed), the key the mes
     "a list for the mode": (("fit", "mode"), ["free"], "fit.mode"),
     "list for a mapping": (("fit", "force"), [1, 2], "fit.force"),
     "a key removed": (("fit", "force", "E"), None, "fit.force.E missing"),
+    "another version": (("fit", "rheosim_version"), "9.0.0",
+                        "fit.rheosim_version: a fit file of rheosim 9.0.0"),
 }
 
 

@@ -59,3 +59,16 @@ def test_percent():
     assert percent(-1e-6, signed=True) == "0.00 %"
     assert percent(0.0123, 0.003) == "1.23 ± 0.30 %"
     assert percent(math.nan) == "–"
+
+
+@pytest.mark.parametrize("x,text", [
+    (0.999876, "0.99988"),   # to the second significant digit of 1 − R² = 1.24e-4
+    (0.93, "0.930"),         # at least three decimals
+    (1.0, "1.000"),
+    (-0.2, "-0.200"),
+    (float("nan"), "–"),
+])
+def test_r_squared(x, text):
+    from rheosim.commands.numbers import r_squared
+
+    assert r_squared(x) == text
