@@ -52,6 +52,7 @@ from rheosim.commands.fitting import (
     mesh_rows,
     parameter_rows,
     prepare,
+    rmse_row,
     sum_label,
 )
 from rheosim.errors import ConfigError, naming_the_config
@@ -66,8 +67,8 @@ from rheosim.io.results import check_output_file, write_yaml
 MAX_SELECT_LAYERS = 4
 
 
-SELFCHECK_ROWS = (("fe_force_rmse", "force RMSE", "N"),
-                  ("fe_force_rmse_relative", "force RMSE / peak", ""),
+SELFCHECK_ROWS = (("fe_force_rmse", "force RMSE up to release", "N"),
+                  ("fe_force_rmse_relative", "force RMSE up to release / peak", ""),
                   ("fe_held_rms", "held-shape RMS marker error", "m"),
                   ("fe_final_rms", "final-shape RMS marker error", "m"),
                   ("fe_residual_depth_error", "residual depth error (relative)", ""))
@@ -310,15 +311,15 @@ def _force_rows(run: _ForceRun, fit: dict, ff, extra, selfcheck: bool) -> list:
     rows = [("mode", mode), ("Poisson's ratio γ (for g)", f"{run.gamma:.4f}"),
             ("plate-force factor g", fmt(run.g, "m")), *mesh_rows(ff)]
     # joint: the model written is the joint fit's, so are the parameters and errors shown
-    rows += parameter_rows(extra if mode == "joint" else ff, loading=mode == "dual")
+    rows += parameter_rows((extra if mode == "joint" else ff).estimates, loading=mode == "dual")
     if mode == "dual":
         rows += _dual_rows(model, extra, fit)
     rows.append((sum_label(model.dashpot > 0 or run.loaded.config.fit.dashpot),
                  fmt(model.viscosity_sum, "Pa·s")))
     if mode == "viscosity-sum":
-        used = f"{ff.viscosity_sum:.4e} ± {ff.viscosity_sum_se:.2e} Pa·s"
+        used = fmt(ff.viscosity_sum, "Pa·s", ff.viscosity_sum_se)
         if fit["viscosity_sum_shape"] is not None:
-            used += f" (shape file: {fit['viscosity_sum_shape']:.4e})"
+            used += f" (shape file: {fmt(fit['viscosity_sum_shape'], 'Pa·s')})"
         rows.append(("Σc used (fixed)", used))
     rows += _cost_rows(ff, extra if mode == "joint" else None)
     if "layer_selection" in fit:
@@ -339,11 +340,15 @@ def _force_rows(run: _ForceRun, fit: dict, ff, extra, selfcheck: bool) -> list:
 
 def _dual_rows(model, dual, fit: dict) -> list:
     """Summary rows of the dual-moduli fit: c_i, α_i with SEs, the rule, the SE note."""
+    from rheosim.commands.numbers import value
+
     rows = []
-    for i, (c, a) in enumerate(zip(model.c, model.alpha, strict=True), start=1):
-        a_se = dual.alpha_se[i - 1] if dual.alpha_se else None
-        rows.append((f"layer {i}: c{i}, α{i} (dual moduli)", f"{c:.4e}, {a:.4e}"
-                     + (f" ± {a_se:.2e}" if a_se is not None else " (no SE)") + " Pa·s"))
+    estimates = dual.estimates
+    for i, c in enumerate(model.c, start=1):
+        a = estimates[f"alpha{i}"]
+        rows.append((f"layer {i}: c{i}, α{i} (dual moduli)", f"{value(c)}, "
+                     f"{value(a.value, a.standard_error)}"
+                     + ("" if a.standard_error is not None else " (no SE)") + f" {a.unit}"))
     rows.append(("dual-moduli rule", fit["dual"]["rule"]))
     given = any(v is not None for v in dual.alpha_se)
     rows.append(("α standard errors", ("delta method through the residual constraint"
@@ -356,12 +361,12 @@ def _cost_rows(ff, joint) -> list:
     """Summary rows of the cost, RMSE, R² and the starts (of the joint fit when given)."""
     if joint is not None:
         rows = [("e(θ) (Eq. 33)", fmt(joint.force_cost, "N²")),
-                ("force RMSE / R²", f"{joint.force_rmse:.4g} N / {joint.r_squared:.6f}"),
+                rmse_row(joint.force_rmse, joint.r_squared),
                 ("residual depth error (relative)", f"{100 * joint.residual_depth_error:+.2f} %"),
                 ("free starting fit: e(θ)", fmt(ff.cost, "N²"))]
     else:
         rows = [("e(θ) (Eq. 33)", fmt(ff.cost, "N²")),
-                ("force RMSE / R²", f"{ff.rmse:.4g} N / {ff.r_squared:.6f}")]
+                rmse_row(ff.rmse, ff.r_squared)]
     rows.append(("starts reaching the best fit" + (" (free start)" if joint is not None else ""),
                  f"{ff.n_reached_best} of {ff.n_starts}"))
     return rows
@@ -389,12 +394,13 @@ def _selfcheck(run: _ForceRun, model, progress) -> dict:
                           solver_options(loaded))
         return check.to_dict()
     from rheosim.commands.common import simulate_config
+    from rheosim.fit import stats
 
     _, sim, _ = simulate_config(loaded, mesh, progress=progress, model=model, poisson=gamma,
                                 protocol=run.prep.protocol,
                                 sink=lambda j, u: None)  # only the force is compared
     keep = force.time <= run.prep.protocol.release_time
     err = sim.force_at(force.time[keep]) - force.force[keep]
-    rmse = float(np.sqrt(np.mean(err**2)))
+    rmse = stats.rmse(err)  # RMSE_NAMES["force-release"]
     return {"fe_force_rmse": rmse, "fe_force_cost": float(err @ err),
             "fe_force_rmse_relative": rmse / float(np.max(np.abs(force.force[keep])))}

@@ -44,6 +44,7 @@ from rheosim.commands.fitting import (
     fit_options,
     mesh_check_block,
     parameter_rows,
+    rmse_row,
 )
 from rheosim.errors import ConfigError, DataError, FitError
 from rheosim.io.config import LoadedConfig, material_block
@@ -176,6 +177,7 @@ def _selfcheck(run: _ForceRun, model, data) -> dict:
     mesh reproduces the specimen's plate-force factor: what is left of the misfit is the FE
     model's own (inertia, contact on the mesh), beside the fit's RMSE on the 1D model."""
     from rheosim.commands.common import simulate_config
+    from rheosim.fit import stats
     from rheosim.fit.fe_loop import FORCE, sampled_observables
 
     g_mesh = float(run.prep.quasi.plate_force_factor(run.gamma))
@@ -188,7 +190,7 @@ def _selfcheck(run: _ForceRun, model, data) -> dict:
     for kind, name in ((FORCE, "force"), (1 - FORCE, "position")):
         sel = data.kind == kind
         if sel.any():
-            rmse = float(np.sqrt(np.mean(err[sel] ** 2)))
+            rmse = stats.rmse(err[sel])
             out[f"fe_{name}_rmse"] = rmse
             out[f"fe_{name}_rmse_relative"] = rmse / float(np.max(np.abs(data.values[sel])))
             out[f"{name}_noise"] = float(data.sigma[sel][0])
@@ -200,13 +202,17 @@ def _selfcheck_rows(check: dict | None, asked: bool) -> list[tuple[str, str]]:
         return [("FE re-simulation", "skipped (--no-check)" if not asked else "none")]
     if "error" in check:
         return [("FE re-simulation", f"failed: {check['error']}")]
+    from rheosim.commands.numbers import percent
+    from rheosim.fit.stats import RMSE_NAMES
+
     rows = []
     if "fe_force_rmse" in check:
-        rows.append(("FE re-simulation: force RMSE",
+        rows.append((f"FE re-simulation: {RMSE_NAMES['force-fit']}",
                      f"{fmt(check['fe_force_rmse'], 'N')} "
-                     f"({100 * check['fe_force_rmse_relative']:.3g} % of the peak)"))
+                     f"({percent(check['fe_force_rmse_relative'])} of the peak)"))
     if "fe_position_rmse" in check:
-        rows.append(("FE re-simulation: plate-position RMSE", fmt(check["fe_position_rmse"], "m")))
+        rows.append((f"FE re-simulation: {RMSE_NAMES['position-fit']}",
+                     fmt(check["fe_position_rmse"], "m")))
     rows.append(("FE re-simulation on the given mesh",
                  f"moduli × {check['moduli_scale']:.6g} (the mesh is "
                  f"{100 * check['given_mesh_stiffness']:+.2f} % stiffer than the continuum)"))
@@ -227,7 +233,7 @@ def _analytic(run: _ForceRun, request: ForceRequest, n: int | None = None):
 
 
 def _analytic_result(run: _ForceRun, ff):
-    rows = [*parameter_rows(ff), ("force RMSE / R²", f"{ff.rmse:.4g} N / {ff.r_squared:.6f}"),
+    rows = [*parameter_rows(ff.estimates), rmse_row(ff.rmse, ff.r_squared),
             ("starts reaching the best fit", f"{ff.n_reached_best} of {ff.n_starts}")]
     block = ff.to_dict()
     check = mesh_check_block(ff)
@@ -353,7 +359,8 @@ def _creep_start(run: _ForceRun, n: int):
 def _contact_result(run: _ForceRun, loop):
     """Rows and the fit-file block of a 1D-contact fit: intervals widened by g's standard
     error (from γ) and its mesh uncertainty (every modulus scales as 1/g)."""
-    from rheosim.fit.stats import t_quantile
+    from rheosim.fit.estimate import from_arrays, to_block
+    from rheosim.fit.stats import RMSE_NAMES, t_quantile
 
     mesh_rel = run.g_mesh_se / run.g if run.g > 0 else 0.0
     values = loop.values
@@ -364,13 +371,11 @@ def _contact_result(run: _ForceRun, loop):
     with np.errstate(over="ignore", invalid="ignore"):
         width = np.exp(tq * np.hypot(rel, mesh_rel))
     lows, highs = values / width, values * width
-    rows = []
-    for name, v, r, lo, hi in zip(loop.parameter_names, values, rel, lows, highs, strict=True):
-        unit = "Pa" if name.startswith("E") else "Pa·s"
-        rows.append((name, f"{v:.4e} ± {r * v:.2e} {unit}  [95 %: {lo:.4e}, {hi:.4e}]"))
+    estimates = from_arrays(loop.parameter_names, values, rel * values, lows, highs)
+    rows = parameter_rows(estimates)
     for kind, value in loop.rmse.items():
-        label, unit = ("force", "N") if kind == 0 else ("plate-position", "m")
-        rows.append((f"{label} RMSE / noise", f"{fmt(value, unit)} / "
+        name, unit = ("force-fit", "N") if kind == 0 else ("position-fit", "m")
+        rows.append((f"{RMSE_NAMES[name]} / noise", f"{fmt(value, unit)} / "
                      f"{fmt(loop.noise[kind], unit)}"))
     rows += [("starts reaching the best fit", f"{loop.n_reached_best} of {loop.n_starts}"),
              ("stop", f"{loop.stop_reason} after {loop.n_iterations} iterations (scaled "
@@ -379,10 +384,7 @@ def _contact_result(run: _ForceRun, loop):
              ("1D runs / wall time", f"{loop.n_fe_runs} / {loop.wall_time:.3g} s")]
     block = loop.to_dict()
     block.update(mesh_rel_se=float(mesh_rel), g=float(run.g),
-                 parameters={n: {"value": float(v), "standard_error": float(r * v),
-                                 "ci95": [float(lo), float(hi)]}
-                             for n, v, r, lo, hi in zip(loop.parameter_names, values, rel, lows,
-                                                        highs, strict=True)},
+                 parameters=to_block(estimates),
                  note="the specimen's constants, fitted with its g to the exact 1D unilateral "
                       "model (lift-off, re-contact, force control); standard errors include "
                       "g's (from γ), intervals also g's mesh uncertainty")

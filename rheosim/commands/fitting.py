@@ -169,27 +169,36 @@ def sum_label(dashpot: bool) -> str:
     return "Σc = c₁+…+cₙ + c_d" if dashpot else "Σc = c₁+…+cₙ"
 
 
-def parameter_rows(ff, loading: bool = False) -> list[tuple[str, str]]:
+def parameter_rows(estimates, loading: bool = False) -> list[tuple[str, str]]:
     """One summary row per fitted parameter: value ± SE [95 % interval], with units, in the
     report's format (:func:`rheosim.commands.numbers.estimate`).
 
-    ``loading``: the c_i of a dual-moduli fit's force fit are the loading viscosities c_i+α_i.
+    ``estimates``: name → :class:`rheosim.fit.estimate.Estimate` (a fit result's
+    ``estimates``). ``loading``: the c_i of a dual-moduli fit's force fit are the loading
+    viscosities c_i+α_i.
     """
     from rheosim.commands.numbers import estimate
 
     rows = []
-    for name, v, se, lo, hi in zip(ff.parameter_names, ff.values, ff.standard_errors,
-                                   ff.ci95_low, ff.ci95_high, strict=True):
-        unit = "Pa" if name.startswith("E") else "Pa·s"
+    for name, e in estimates.items():
         if name == "c_d":
             label = "c_d (parallel dashpot)"
         elif loading and name.startswith("c"):
             label = f"{name}+α{name[1:]} (loading)"
         else:
             label = name
-        cell, ci = estimate(v, se, (lo, hi))  # the report's format (rheosim.commands.numbers)
-        rows.append((label, f"{cell} {unit}  [95 %: {ci}]"))
+        cell, ci = estimate(e.value, e.standard_error, e.ci95)  # the report's format
+        rows.append((label, f"{cell} {e.unit}  [95 %: {ci}]"))
     return rows
+
+
+def rmse_row(rmse: float, r2: float, label: str = "") -> tuple[str, str]:
+    """The summary row of a fit's force RMSE over its fitted samples and its R², in the one
+    number format (:mod:`rheosim.commands.numbers`); ``label`` prefixes the row's name."""
+    from rheosim.commands.numbers import quantity, r_squared
+    from rheosim.fit.stats import RMSE_NAMES
+
+    return (f"{label}{RMSE_NAMES['force-fit']} / R²", f"{quantity(rmse, 'N')} / {r_squared(r2)}")
 
 
 def finish_fit(fit: dict, loaded: LoadedConfig, inputs: list[Path], ff=None,

@@ -119,6 +119,35 @@ def test_estimate_round_trip() -> None:
     assert Estimate.from_dict(e.to_dict()) == e
 
 
+#: where each mode's fit file holds its estimates (written by the fit result's ``estimates``)
+BLOCKS = {"free": ("force",), "viscosity-sum": ("force",), "joint": ("joint",),
+          "dual": ("force", "dual"), "schedule-analytic": ("force",), "schedule-fe": ("force",)}
+
+
+@pytest.mark.parametrize("mode", ["shape", *BLOCKS])
+def test_estimates_round_trip_in_every_mode(fits: dict[str, Path], mode: str) -> None:
+    """The one estimate type both ways: what the fit wrote is ``Estimate.to_dict`` of what the
+    reader gives (same keys, same floats), and ``from_dict(to_dict(e)) == e`` for every one."""
+    from rheosim.fit.estimate import from_block, to_block
+
+    typed = read_fit_file(fits[mode])
+    assert typed.parameters
+    for e in typed.parameters.values():
+        assert isinstance(e, Estimate) and Estimate.from_dict(e.to_dict(), e.unit) == e
+    raw = yaml.safe_load(fits[mode].read_text())["fit"]
+    if mode == "shape":  # flat keys; the reader's rule is ShapeFit.estimates'
+        from rheosim.fit.shape import ShapeFit
+
+        assert ShapeFit(**raw["shape"]).estimates == typed.parameters
+        return
+    written = {}
+    for block in BLOCKS[mode]:
+        written.update(raw[block]["parameters"])
+    assert to_block(typed.parameters) == written
+    assert from_block(written) == typed.parameters
+    assert all(e.unit in ("Pa", "Pa·s") for e in typed.parameters.values())
+
+
 @pytest.mark.parametrize(("edit", "part"), [
     (lambda d: d["fit"]["force"]["parameters"]["E1"].pop("value"), "fit.force.parameters.E1"),
     (lambda d: d["fit"].update(rheosim_version="9.0.0"), "fit file of rheosim 9.0.0"),
