@@ -56,20 +56,22 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 def _load_fits(paths: Sequence[Path | str]) -> list[tuple[Path, dict, FitFile]]:
     """(path, the ``fit:`` block as read, its typed value) of every fit file.
 
-    The typed value (:func:`rheosim.io.fitfiles.read_fit_file`: kind, version, estimates and
-    statistics) is read first: a fit file of another rheosim version or kind, or with a
-    malformed estimate, is one DataError line (exit 2). The parameter tables and RMSEs of the
-    report come from it; its detailed sections (dual rule, model selection, mesh check, FE
-    re-simulation, provenance) from the block (``FitFile.raw``).
+    Kind and rheosim version are checked first (:func:`rheosim.io.fitfiles.read_fit_block`):
+    a fit file of another version or kind is one DataError line (exit 2). Then the material
+    block, the keys the report reads (named), and the typed value
+    (:func:`rheosim.io.fitfiles.parse_fit`: estimates, statistics; a malformed estimate is
+    one line too). The parameter tables and RMSEs of the report come from the typed value; its
+    detailed sections (dual rule, model selection, mesh check, FE re-simulation) from the
+    block (``FitFile.raw``).
     """
-    from rheosim.io.fitfiles import read_fit_file
+    from rheosim.io.fitfiles import parse_fit, read_fit_block
 
     fits = []
     for p in paths:
-        typed = read_fit_file(p)
+        read_fit_block(p)
         f = load_fit_file(p)  # the material block too
-        _check_fit_keys(Path(p), f.fit)  # the keys of the detailed sections, named
-        fits.append((Path(p), f.fit, typed))
+        _check_fit_keys(Path(p), f.fit)  # the keys of the detailed sections, named first
+        fits.append((Path(p), f.fit, parse_fit(Path(p), f.fit)))
     return fits
 
 

@@ -154,14 +154,16 @@ def _selfcheck_lines(check: dict | None) -> list[str]:
         return []
     if "error" in check:
         return [f"FE re-simulation of the fitted model failed: {check['error']}\n"]
-    from rheosim.commands.numbers import percent, quantity, value
+    from rheosim.commands.numbers import percent, quantity
+    from rheosim.fit.stats import RMSE_NAMES
 
     parts = []
     if "fe_force_rmse" in check:
-        parts.append(f"FE force RMSE {value(check['fe_force_rmse'])} N "
+        parts.append(f"{RMSE_NAMES['force-fit']} {quantity(check['fe_force_rmse'], 'N')} "
                      f"({percent(check['fe_force_rmse_relative'])} of the peak)")
     if "fe_position_rmse" in check:
-        parts.append(f"FE plate-position RMSE {quantity(check['fe_position_rmse'], 'm')}")
+        parts.append(f"{RMSE_NAMES['position-fit']} "
+                     f"{quantity(check['fe_position_rmse'], 'm')}")
     scale, stiff = check.get("moduli_scale"), check["given_mesh_stiffness"]
     note = (f"; moduli × {scale:.6g} so that the mesh, {percent(stiff, signed=True)} stiffer "
             "than the continuum, has the specimen's plate-force factor"

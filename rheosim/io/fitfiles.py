@@ -27,7 +27,7 @@ from rheosim.errors import DataError
 from rheosim.fit.estimate import UNITS, Estimate, FieldError, parameter_unit
 
 __all__ = ["KINDS", "FORCE_MODES", "UNITS", "Estimate", "FieldError", "FitFile", "Provenance",
-           "parameter_unit", "parse_fit", "read_fit_file"]
+           "parameter_unit", "parse_fit", "read_fit_block", "read_fit_file"]
 
 KINDS = ("shape", "force")
 FORCE_MODES = ("free", "viscosity-sum", "dual", "joint")
@@ -165,6 +165,22 @@ def read_fit_file(path: Path | str) -> FitFile:
     return parse_fit(path, _load(path)["fit"])
 
 
+def read_fit_block(path: Path | str) -> dict:
+    """The ``fit:`` block of a fit file after the checks of its kind and rheosim version (one
+    DataError line each), before any other key is read: what ``report`` checks first."""
+    path = Path(path)
+    fit = _load(path)["fit"]
+    _kind_and_version(_Reader(path, fit))
+    return fit
+
+
+def _kind_and_version(r: _Reader) -> tuple[str, str]:
+    kind = r.node("kind")
+    if kind not in KINDS:
+        raise r.error(("kind",), f"{kind!r} is not one of {', '.join(KINDS)}")
+    return kind, _check_version(r)
+
+
 def parse_fit(path: Path, fit: dict) -> FitFile:
     """The typed value of a ``fit:`` block already parsed from ``path`` (see
     :func:`read_fit_file`; the report re-reads edited copies of a block to find a bad key)."""
@@ -172,10 +188,7 @@ def parse_fit(path: Path, fit: dict) -> FitFile:
         raise DataError(f"{path}: no fit: block; expected a fit file written by rheosim "
                         "fit-shape or fit-force")
     r = _Reader(path, fit)
-    kind = r.node("kind")
-    if kind not in KINDS:
-        raise r.error(("kind",), f"{kind!r} is not one of {', '.join(KINDS)}")
-    version = _check_version(r)
+    kind, version = _kind_and_version(r)
     parts = _shape(r) if kind == "shape" else _force(r)
     reasons = fit.get("status_reasons") or []
     return FitFile(path=path, kind=kind, version=version, created=str(fit.get("created", "")),
