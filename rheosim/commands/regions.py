@@ -20,7 +20,13 @@ def build_regions(loaded: LoadedConfig, mesh) -> tuple:
     out = []
     for k, spec in enumerate(specs):
         key = ("material", "regions", k, "where")
-        elements = elements_in_box(mesh, *spec.where.bounds())
+        if spec.where.group is not None:
+            elements = _group(loaded, key, spec.where.group, mesh)
+        else:
+            elements = elements_in_box(mesh, *spec.where.bounds())
+        if elements.size == 0 and spec.where.group is not None:
+            raise ConfigError(f"{loaded.where(key)}: the Gmsh physical group "
+                              f"{spec.where.group!r} of region {spec.name!r} has no triangle")
         if elements.size == 0:
             x0, y0, x1, y1 = mesh.bounding_box
             raise ConfigError(
@@ -36,6 +42,28 @@ def build_regions(loaded: LoadedConfig, mesh) -> tuple:
         out.append(Region(spec.name, elements, branches_model(spec.branches), spec.poisson,
                           spec.density))
     return tuple(out)
+
+
+def _group(loaded: LoadedConfig, key: tuple, name: str, mesh) -> np.ndarray:
+    """The triangles of a Gmsh physical group of the config's mesh file (ConfigError naming
+    the key when there is no .msh file or no such group)."""
+    from rheosim.fe.mesh_io import read_physical_groups
+
+    file = loaded.config.geometry.mesh.file
+    if file is None or file.suffix.lower() != ".msh":
+        raise ConfigError(f"{loaded.where(key)}: {{group: {name}}} names a Gmsh physical group; "
+                          "expected geometry.mesh.file to be a Gmsh .msh file (or give a box "
+                          "{x_min, x_max, y_min, y_max})")
+    groups = read_physical_groups(loaded.resolve(file))
+    if name not in groups:
+        known = ", ".join(sorted(groups)) or "none"
+        raise ConfigError(f"{loaded.where(key)}: the mesh file has no 2D physical group {name!r}"
+                          f" (it has: {known})")
+    elements = groups[name]
+    if elements.size and elements.max() >= mesh.n_elements:
+        raise ConfigError(f"{loaded.where(key)}: the physical group {name!r} does not match "
+                          "the mesh's triangles")
+    return elements
 
 
 def refuse_regions(loaded: LoadedConfig, command: str, remedy: str = "") -> None:

@@ -68,6 +68,32 @@ def _read_msh(path: Path) -> TriMesh:
     return _compact(pts[:, :2], tris)
 
 
+def read_physical_groups(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """The 2D physical groups of a Gmsh ``.msh`` file: name → indices of its triangles in the
+    order :func:`read_mesh` numbers them (its triangle cells in file order).
+
+    Raises
+    ------
+    MeshError : not a readable Gmsh mesh, or meshio not installed.
+    """
+    path = Path(path)
+    try:
+        import meshio
+    except ImportError as exc:
+        raise MeshError(f"reading Gmsh file {path} needs meshio: {MESHIO_HINT}") from exc
+    try:
+        m = meshio.gmsh.read(str(path))
+        tags = m.cell_data.get("gmsh:physical")
+        names = {int(v[0]): str(k) for k, v in m.field_data.items() if int(v[1]) == 2}
+        blocks = [np.asarray(tags[i]).ravel() if tags is not None else
+                  np.full(len(c.data), -1) for i, c in enumerate(m.cells) if c.type == "triangle"]
+    except (Exception, SystemExit) as exc:
+        what = type(exc).__name__ if not str(exc) else str(exc).splitlines()[0][:80]
+        raise MeshError(f"{path}: not a readable Gmsh mesh ({what})") from None
+    tag = np.concatenate(blocks) if blocks else np.zeros(0, np.int64)
+    return {name: np.flatnonzero(tag == k) for k, name in names.items()}
+
+
 def _compact(nodes: np.ndarray, tris: np.ndarray) -> TriMesh:
     """Drop unused nodes, renumber, orient counter-clockwise if all triangles are clockwise."""
     used, inverse = np.unique(tris, return_inverse=True)

@@ -166,18 +166,27 @@ class Serial(_Strict):
 
 class Box(_Strict):
     """An axis-aligned box in the section's coordinates (m): the elements whose centroid lies
-    in it (any subset of the bounds; a missing one is unbounded)."""
+    in it (any subset of the bounds; a missing one is unbounded); or a Gmsh physical group of a
+    ``geometry.mesh.file`` (.msh)."""
 
     x_min: float | None = Field(None, description="smallest centroid x (r, axisymmetric), m")
     x_max: float | None = Field(None, description="largest centroid x (r, axisymmetric), m")
     y_min: float | None = Field(None, description="smallest centroid y (height), m")
     y_max: float | None = Field(None, description="largest centroid y (height), m")
+    group: str | None = Field(None, min_length=1, description="instead of a box: the name of a "
+                              "Gmsh physical group (2D) of the mesh file")
 
     @model_validator(mode="after")
     def _some_ordered_bounds(self) -> Box:
         bounds = self.bounds()
+        if self.group is not None:
+            if any(v is not None for v in bounds):
+                raise ValueError("give a box {x_min, x_max, y_min, y_max} or a Gmsh physical "
+                                 "group {group: NAME}, not both")
+            return self
         if all(v is None for v in bounds):
-            raise ValueError("expected at least one of x_min, x_max, y_min, y_max (m)")
+            raise ValueError("expected at least one of x_min, x_max, y_min, y_max (m), or "
+                             "{group: NAME} (a Gmsh physical group)")
         for lo, hi, axis in ((bounds[0], bounds[1], "x"), (bounds[2], bounds[3], "y")):
             if lo is not None and hi is not None and not lo < hi:
                 raise ValueError(f"expected {axis}_min < {axis}_max, got {lo} and {hi}")
@@ -194,7 +203,8 @@ class RegionMaterial(_Strict):
 
     name: str = Field(..., min_length=1, description="the region's name (unique), e.g. crust")
     where: Box = Field(..., description="the box {x_min, x_max, y_min, y_max} (any subset, m) "
-                       "holding the centroids of the region's elements")
+                       "holding the centroids of the region's elements, or {group: NAME}, a "
+                       "Gmsh physical group of the mesh file")
     density: float = Field(..., gt=0, description="mass density, kg/m³")
     poisson: float = Field(..., gt=0, lt=0.5, description="Poisson's ratio γ, 0 < γ < 0.5 (-)")
     branches: list[Branch] = Field(
