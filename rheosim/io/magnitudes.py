@@ -42,6 +42,22 @@ def check_magnitudes(cfg, where: Where) -> None:
                               f"{MAX_SIZE:g} m: did you mean mm? rheosim reads SI (m)")
     _check_material(cfg.material, where)
     _check_protocol(cfg.protocol, g.height, where)
+    _check_plate(cfg.protocol.plate, g, where)
+
+
+#: a plate (or punch) narrower than this fraction of the body's width (radius) is a unit slip:
+#: its grid column would be a sliver, its contact a point
+MIN_PLATE_FRACTION = 1e-3
+
+
+def _check_plate(plate, g, where: Where) -> None:
+    key, size = ("radius", plate.radius) if plate.radius is not None else ("width", plate.width)
+    body = g.radius if g.axisymmetric else g.width
+    if size < MIN_PLATE_FRACTION * body:
+        raise ConfigError(f"{where(('protocol', 'plate', key))}: a plate {key} of {size:g} m is "
+                          f"less than {MIN_PLATE_FRACTION:g} of the body's "
+                          f"({'radius' if g.axisymmetric else 'width'} {body:g} m): did you mean "
+                          "mm? rheosim reads SI (m)")
 
 
 def _speed(value: float, key: tuple, where: Where, what: str = "speed") -> None:

@@ -143,6 +143,9 @@ def test_sample_cylinder_tpa_config_fits(tmp_path):
      "plate.radius is for"),
     ({"section": "plane-stress", "width": 0.02}, {"width": 0.02}, "needs 'thickness'"),
     ({"section": "cylinder", "radius": 0.01}, {"radius": 0.02}, "section"),
+    ({"section": "axisymmetric", "radius": 0.01}, {"radius": 1e-9}, "did you mean mm"),
+    ({"section": "axisymmetric", "radius": 0.01}, {"radius": 0.02, "center": 0.005},
+     "takes no 'center'"),
 ])
 def test_section_mistakes_are_named(tmp_path, geometry, plate, message):
     geometry = {"height": 0.02, "mesh": {"nx": 4, "ny": 4}, **geometry}
