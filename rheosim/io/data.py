@@ -162,7 +162,7 @@ def _table_of_text(path: Path, text: str, names: tuple[str, ...],
                    ) -> tuple[dict[str, np.ndarray], list[int], dict[str, str]]:
     try:
         rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text, newline="")))
-                if r and not r[0].lstrip().startswith("#") and any(x.strip() for x in r)]
+                if r and _data_row(r)]
     except csv.Error as exc:  # e.g. a field over csv.field_size_limit()
         raise DataError(f"{path}: not a readable CSV file ({short(str(exc), 80)}); expected "
                         "comma-separated numbers") from None
@@ -173,13 +173,39 @@ def _table_of_text(path: Path, text: str, names: tuple[str, ...],
     header_line, header = rows[0]
     header = [h.strip() for h in header]
     index, factor, column = _columns(f"{path}:{header_line}", header, names, units, optional)
-    values = {name: np.empty(len(rows) - 1) for name in index}
-    lines = []
-    for k, (line, row) in enumerate(rows[1:]):
-        lines.append(line)
-        for name, col in index.items():
-            values[name][k] = _number(path, line, row, col, column[name]) * factor[name]
+    body = rows[1:]
+    lines = [line for line, _ in body]
+    values = {}
+    for name, col in index.items():
+        fast = _column_fast(body, col)
+        if fast is None:  # some cell is not a plain finite number: the cell-wise check names it
+            fast = np.array([_number(path, line, row, col, column[name]) for line, row in body],
+                            dtype=float)
+        values[name] = fast * factor[name]
     return values, lines, column
+
+
+def _data_row(row: list[str]) -> bool:
+    """Whether a non-empty CSV row holds data: not a ``#`` comment, not all blank cells (the
+    first cell decides for nearly every row, so the rest is looked at only when it is blank)."""
+    first = row[0].strip()
+    if first:
+        return not first.startswith("#")
+    return any(x.strip() for x in row)
+
+
+def _column_fast(body: list[tuple[int, list[str]]], col: int) -> np.ndarray | None:
+    """A column's numbers when every cell is a plain finite number (what :func:`_number`
+    accepts), else None. One ``float`` per cell in C, no per-cell Python checks: a 13 000-row
+    record reads in milliseconds instead of ~0.1 s."""
+    try:
+        cells = [row[col] for _, row in body]
+        numbers = np.array(list(map(float, cells)), dtype=float)
+    except (IndexError, ValueError):
+        return None
+    if not np.all(np.isfinite(numbers)) or "_" in "".join(cells):
+        return None
+    return numbers
 
 
 def _number(path: Path, line: int, row: list[str], col: int, column: str) -> float:
