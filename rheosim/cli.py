@@ -392,5 +392,16 @@ def table_cmd(
 
 
 def main() -> None:
-    """Console-script entry point."""
-    app()
+    """Console-script entry point.
+
+    The interpreter's exit runs full garbage collections over every object of NumPy, SciPy,
+    pydantic and h5py (~0.15 s of a run); :func:`gc.freeze` first moves them out of the
+    collector's sight. Exit handlers and reference-counted clean-up still run: outputs are
+    written and closed before ``app()`` returns.
+    """
+    import gc
+
+    try:
+        app()
+    finally:
+        gc.freeze()
