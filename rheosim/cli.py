@@ -127,9 +127,11 @@ def _run(work: Callable[[Callable[[float], None] | None], Any], quiet: bool,
                       TextColumn("{task.percentage:>5.1f}%"), TimeElapsedColumn(),
                       console=err, transient=True) as bar:
             task = bar.add_task(label, total=1.0)
+            reached = [0.0]  # the bar never moves back (a stage's first call may lag)
 
             def progress(fraction: float) -> None:
-                bar.update(task, completed=min(max(float(fraction), 0.0), 1.0))
+                reached[0] = max(reached[0], min(max(float(fraction), 0.0), 1.0))
+                bar.update(task, completed=reached[0])
 
             summary = _guarded(lambda: work(progress))
     if not quiet:

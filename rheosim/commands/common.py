@@ -27,6 +27,19 @@ from rheosim.io.textfiles import check_regular
 Progress = Callable[[float], None] | None
 
 
+def stage(progress: Progress, lo: float, hi: float) -> Progress:
+    """The share [lo, hi] of a command's progress that one long stage (an FE run, a fit's
+    starts) fills: the stage's own fraction f in [0, 1] is reported as lo + (hi − lo)·f, so
+    the bar moves through the stage instead of jumping at its end (None without progress)."""
+    if progress is None:
+        return None
+
+    def report(fraction: float) -> None:
+        progress(min(lo + (hi - lo) * min(max(float(fraction), 0.0), 1.0), hi))
+
+    return report
+
+
 PLOT_NAMES = ("force.png", "shapes.png", "mesh.png", "force_distance.png")  # the last: schedules
 
 

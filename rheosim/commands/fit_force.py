@@ -34,6 +34,7 @@ from rheosim.commands.common import (
     fmt,
     import_rows,
     input_files,
+    stage,
 )
 from rheosim.commands.fit_checks import (
     push_hold_status,
@@ -168,6 +169,8 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
 
         return run_schedule_fit(loaded, output, shape_fit, request, progress)
     run = _force_run(loaded, shape_fit, request)
+    if progress:
+        progress(0.1)
     cfg = loaded.config
     fit: dict = {**fit_header(loaded, "force"), "mode": run.mode, "poisson": float(run.gamma),
                  "poisson_source": str(shape_fit) if run.shape is not None else "config"}
@@ -183,7 +186,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     if progress:
         progress(0.3)
     if request.compare_layers:
-        fit["layer_selection"] = _layer_selection(run)
+        fit["layer_selection"] = _layer_selection(run, stage(progress, 0.3, 0.5))
     model, extra = ff.model, None
     if run.mode in _SHAPE_STEPS:
         key, extra = _SHAPE_STEPS[run.mode](run, ff)
@@ -192,7 +195,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     if progress:
         progress(0.5)
     if request.selfcheck:
-        fit["selfcheck"] = _selfcheck(run, model, progress)
+        fit["selfcheck"] = _selfcheck(run, model, stage(progress, 0.5, 1.0))
         given = getattr(run.shape, "g_given_mesh", None)
         if getattr(run.shape, "mesh", None) == "continuum" and given:
             # the check runs on the given mesh, whose g (hence force) is this much stiffer
@@ -266,13 +269,14 @@ def _free_fit(run: _ForceRun, request: ForceRequest):
 _FORCE_FITS = {"viscosity-sum": _sum_fit, "other": _free_fit}
 
 
-def _layer_selection(run: _ForceRun) -> dict:
+def _layer_selection(run: _ForceRun, progress: Progress = None) -> dict:
     """AIC/BIC of free fits with n = 1..MAX_SELECT_LAYERS layers."""
     from rheosim.fit.force import select_layers
 
     force = run.prep.force
     sel = select_layers(force.time, force.force, run.g, run.prep.protocol,
-                        fit_options(run.loaded, run.n), max_layers=MAX_SELECT_LAYERS)
+                        fit_options(run.loaded, run.n), max_layers=MAX_SELECT_LAYERS,
+                        progress=progress)
     return {k: v for k, v in sel.to_dict().items() if k != "fits"}
 
 
@@ -386,7 +390,7 @@ def _selfcheck(run: _ForceRun, model, progress) -> dict:
         check = selfcheck(Body(mesh, cfg.geometry.thickness, cfg.material.density), model,
                           gamma, force.time, force.force, markers,
                           run.prep.protocol.with_recovery(markers.final_time),
-                          solver_options(loaded))
+                          solver_options(loaded), progress=progress)
         return check.to_dict()
     from rheosim.commands.common import simulate_config
 

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rheosim.commands.common import Summary, fmt, import_rows, input_files
+from rheosim.commands.common import Summary, fmt, import_rows, input_files, stage
 from rheosim.commands.fit_checks import fit_quality, schedule_fit_facts
 from rheosim.commands.fit_force import ForceRequest, _force_run, _ForceRun
 from rheosim.commands.fitting import (
@@ -79,6 +79,8 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
     analytic = _analytic(run, request) if protocol.is_displacement_controlled else None
     if progress:
         progress(0.15)
+    # the shares of the bar: the fit, the layer comparison, the FE re-simulation
+    fitted, compared = (0.45, 0.65) if request.compare_layers else (0.6, 0.6)
     if analytic is not None and analytic.contact.full_contact:
         model, rows, force_block = _analytic_result(run, analytic)
         fit["route"] = "analytic"
@@ -88,7 +90,8 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
             raise ConfigError("--viscosity-sum: the plate lifts off or a step is force-"
                               "controlled, so the fit runs on the 1D contact model, which "
                               "fits Σc freely; drop --viscosity-sum")
-        loop, excluded = _contact_fit(run, data, analytic)
+        loop, excluded = _contact_fit(run, data, analytic,
+                                      progress=stage(progress, 0.15, fitted))
         model, rows, force_block = _contact_result(run, loop)
         fit["route"] = "1d-contact"
         facts = schedule_fit_facts(loop, data)
@@ -97,12 +100,14 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
             rows.append(("samples left out after force steps (ringing)",
                          f"{excluded['n_samples']} in {excluded['window_s']:.3g} s"))
     if progress:
-        progress(0.6)
+        progress(fitted)
     fit["force"] = force_block
     fit["why_route"] = _why(protocol, analytic)
     if request.compare_layers:
-        fit["layer_selection"] = _layer_selection(run, data, analytic)
-    fit["selfcheck"] = _checked(run, model, data) if request.selfcheck else None
+        fit["layer_selection"] = _layer_selection(run, data, analytic,
+                                                  stage(progress, fitted, compared))
+    fit["selfcheck"] = (_checked(run, model, data, stage(progress, compared, 0.95))
+                        if request.selfcheck else None)
     rows += _selfcheck_rows(fit["selfcheck"], request.selfcheck)
     if progress:
         progress(0.95)
@@ -159,19 +164,19 @@ def _observations(run: _ForceRun):
         raise DataError(f"{force.path}: {exc}") from None
 
 
-def _checked(run: _ForceRun, model, data) -> dict:
+def _checked(run: _ForceRun, model, data, progress=None) -> dict:
     """:func:`_selfcheck`, or the reason the FE model could not run the fitted model (the fit
     stands on the 1D model; the check's failure is reported, not fatal)."""
     from rheosim.errors import RheosimError
 
     try:
-        return _selfcheck(run, model, data)
+        return _selfcheck(run, model, data, progress)
     except RheosimError as exc:
         return {"error": str(exc).splitlines()[0][:300],
                 "moduli_scale": float("nan"), "given_mesh_stiffness": float("nan")}
 
 
-def _selfcheck(run: _ForceRun, model, data) -> dict:
+def _selfcheck(run: _ForceRun, model, data, progress=None) -> dict:
     """FE re-simulation of the fit on the given mesh, its moduli scaled by g/g_mesh so that the
     mesh reproduces the specimen's plate-force factor: what is left of the misfit is the FE
     model's own (inertia, contact on the mesh), beside the fit's RMSE on the 1D model."""
@@ -180,7 +185,7 @@ def _selfcheck(run: _ForceRun, model, data) -> dict:
 
     g_mesh = float(run.prep.quasi.plate_force_factor(run.gamma))
     scale = run.g / g_mesh
-    _, sim, _ = simulate_config(run.loaded, run.prep.mesh, model=_scaled(model, scale),
+    _, sim, _ = simulate_config(run.loaded, run.prep.mesh, progress, _scaled(model, scale),
                                 poisson=run.gamma, protocol=run.prep.protocol,
                                 sink=lambda j, u: None)
     err = sampled_observables(sim, data.time, data.kind) - data.values
@@ -236,7 +241,7 @@ def _analytic_result(run: _ForceRun, ff):
     return ff.model, rows, block
 
 
-def _contact_fit(run: _ForceRun, data, analytic, n: int | None = None):
+def _contact_fit(run: _ForceRun, data, analytic, n: int | None = None, progress=None):
     """The 1D-contact fit (``rheosim.fit.contact_fit``) with the specimen's g, multi-start over
     the whole relaxation-time range, warm-started also by the analytic fit before the first
     lift-off. Returns (LoopFit, the samples left out after force steps)."""
@@ -253,7 +258,7 @@ def _contact_fit(run: _ForceRun, data, analytic, n: int | None = None):
                              n_starts=min(int(cfg.fit.starts), CONTACT_STARTS_PER_LAYER * n),
                              seed=cfg.fit.seed, bounds=cfg.fit.bounds.relaxation_time,
                              starts=() if warm is None else (warm,))
-    return fit_contact(forward, data, options), excluded
+    return fit_contact(forward, data, options, progress), excluded
 
 
 def _instantaneous_modulus(run: _ForceRun, data, warm) -> float:
@@ -389,7 +394,7 @@ def _contact_result(run: _ForceRun, loop):
     return loop.model, rows, block
 
 
-def _layer_selection(run: _ForceRun, data, analytic) -> dict:
+def _layer_selection(run: _ForceRun, data, analytic, progress=None) -> dict:
     """``--compare-layers`` on a schedule: free fits of n = 1..MAX_COMPARE_LAYERS layers on
     the route the main fit took, with AIC/BIC on the noise-scaled residuals."""
     from rheosim.fit.stats import information_criteria
@@ -408,6 +413,9 @@ def _layer_selection(run: _ForceRun, data, analytic) -> dict:
         except (FitError, DataError) as exc:
             rows.append({"layers": n, "error": str(exc)})
             continue
+        finally:
+            if progress:
+                progress(n / MAX_COMPARE_LAYERS)
         aic, bic = information_criteria(cost, samples, k)
         rows.append({"layers": n, "cost": float(cost), "parameters": int(k),
                      "aic": aic, "bic": bic})

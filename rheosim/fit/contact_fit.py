@@ -57,6 +57,8 @@ FD_STEP = 1e-6
 #: A start "reached the best fit" with a stage cost within AGREE_RTOL of the best stage cost or
 #: every log E, log τ within AGREE_LOG of the best fit's (28 %: the stage stops early).
 AGREE_RTOL, AGREE_LOG = 1e-3, 0.25
+#: Share of the progress that the starts fill (the polish of the best end points the rest).
+STARTS_SHARE = 0.8
 
 
 @dataclass(frozen=True, eq=False)
@@ -155,7 +157,7 @@ class _Problem:
 
 
 def fit_contact(forward: ContactForward, data: Observations,
-                options: ContactOptions = ContactOptions()) -> LoopFit:
+                options: ContactOptions = ContactOptions(), progress=None) -> LoopFit:
     """Fit a parallel model to schedule observables with the 1D unilateral model (module doc).
 
     Parameters
@@ -163,6 +165,8 @@ def fit_contact(forward: ContactForward, data: Observations,
     forward : :class:`ContactForward` at the data's times and kinds.
     data : :class:`rheosim.fit.fe_loop.Observations` (values, kinds, noise SDs).
     options : :class:`ContactOptions`.
+    progress : optional callback receiving the completed fraction in [0, 1] after every start
+        (the starts fill 0 to 0.8) and every polished end point (0.8 to 1).
 
     Returns
     -------
@@ -185,6 +189,8 @@ def fit_contact(forward: ContactForward, data: Observations,
                                   LMSettings(FTOL, STAGE_ITER, gtol=GTOL, mu0=1e-2),
                                   jacobian=stage.jacobian)
         ends.append((res.cost, layout.canonical(res.x)))
+        if progress is not None:
+            progress(STARTS_SHARE * len(ends) / len(starts))
     ends.sort(key=lambda e: e[0])
     # polish the distinct end points that compete with the best (the others are far up the
     # misfit: a χ² margin of 50 and a factor 4 above the best stage cost)
@@ -192,7 +198,9 @@ def fit_contact(forward: ContactForward, data: Observations,
     polish = LMSettings(FTOL, MAX_ITER, gtol=GTOL, mu0=1e-3)
     best = levenberg_marquardt(full.residual, picked[0][1], lo, hi, polish,
                                jacobian=full.jacobian)
-    for _, x0 in picked[1:]:
+    for k, (_, x0) in enumerate(picked[1:], start=1):
+        if progress is not None:
+            progress(STARTS_SHARE + (1.0 - STARTS_SHARE) * k / len(picked))
         # a rival gets 2 × STAGE_ITER on all samples, and the full polish only if it then
         # undercuts the best (a flat valley would otherwise cost MAX_ITER iterations each)
         res = levenberg_marquardt(full.residual, x0, lo, hi,
@@ -211,6 +219,8 @@ def fit_contact(forward: ContactForward, data: Observations,
                                               and best.gradient <= GTOL_ACCEPT)
     r = full.residual(x)
     J = full.jacobian(x, r)
+    if progress is not None:
+        progress(1.0)
     return _result(layout, x, r, J, data, dict(
         converged=converged, iterations=best.n_iter, runs=full.runs + stage.runs,
         start=layout.model(starts[0]), n_starts=len(starts), reached=max(reached, 1),

@@ -470,13 +470,18 @@ def select_layers(
     options: FitOptions = FitOptions(),
     max_layers: int = 4,
     viscosity_sum: float | None = None,
+    progress=None,
 ) -> LayerSelection:
     """Fit n = 1..``max_layers`` Maxwell layers and report AIC/BIC (arguments as fit_force;
-    ``options.n_layers`` is ignored)."""
+    ``options.n_layers`` is ignored). ``progress`` (optional) receives the completed fraction
+    after each fit; the n = 3, 4 fits cost the most, so it is weighted by the layer count."""
     if int(max_layers) < 1:
         raise FitError(f"max_layers must be >= 1, got {max_layers!r}")
-    fits = tuple(
-        fit_force(time, force, g, protocol, replace(options, n_layers=k), viscosity_sum)
-        for k in range(1, int(max_layers) + 1)
-    )
+    fits = []
+    for k in range(1, int(max_layers) + 1):
+        fits.append(fit_force(time, force, g, protocol, replace(options, n_layers=k),
+                              viscosity_sum))
+        if progress is not None:
+            progress(k * (k + 1) / (int(max_layers) * (int(max_layers) + 1)))
+    fits = tuple(fits)
     return LayerSelection(fits, np.array([f.aic for f in fits]), np.array([f.bic for f in fits]))

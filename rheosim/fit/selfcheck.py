@@ -62,7 +62,7 @@ class SelfCheck:
         return out
 
 
-def selfcheck(
+def selfcheck(  # noqa: PLR0913 -- the data, the model and the run; progress for the CLI bar
     body: Body,
     model: ParallelModel,
     poisson: float,
@@ -71,6 +71,7 @@ def selfcheck(
     markers: MarkerData,
     protocol: Protocol,
     solver: SolverOptions = SolverOptions(),
+    progress=None,
 ) -> SelfCheck:
     """Simulate ``model`` with the FE engine and compare force and shapes with the data.
 
@@ -85,6 +86,7 @@ def selfcheck(
         its time after release.
     solver : fixed FE time step or error-controlled steps
         (:class:`rheosim.fe.solver.SolverOptions`).
+    progress : optional callback receiving the FE run's completed fraction (``simulate``).
     """
     t0 = _time.perf_counter()
     protocol.require_push_hold("selfcheck")
@@ -95,7 +97,7 @@ def selfcheck(
     speed, push_time, hold_time = protocol.speed, protocol.push_time, protocol.hold_time
     mesh = body.mesh
     sim = simulate(body, model, poisson, protocol, solver,
-                   OutputOptions(interval=protocol.total_time / 4))
+                   OutputOptions(interval=protocol.total_time / 4), progress=progress)
     t = np.asarray(time, dtype=float)
     f = np.asarray(force, dtype=float)
     keep = (t >= 0) & (t <= (push_time + hold_time) * (1 + 1e-12))
