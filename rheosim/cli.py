@@ -393,8 +393,19 @@ def table_cmd(
     _run(lambda progress: run_table(fits, output, fmt), quiet, "table")
 
 
+#: Variables that set the BLAS thread count; when none is set, a command runs one BLAS thread.
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                    "GOTO_NUM_THREADS")
+
+
 def main() -> None:
     """Console-script entry point.
+
+    BLAS runs one thread unless the environment sets a count (``BLAS_THREAD_VARS``, read when
+    NumPy loads, which no command has done yet): the FE engine solves single-threaded anyway
+    (``rheosim.fe.linsys``) and the fits' matrices are a few columns wide, so BLAS threads only
+    spin; beside a second process (``make -j2``) or on a busy machine they made a fit 2-4
+    times slower.
 
     The interpreter's exit runs full garbage collections over every object of NumPy, SciPy,
     pydantic and h5py (~0.15 s of a run); :func:`gc.freeze` first moves them out of the
@@ -403,6 +414,8 @@ def main() -> None:
     """
     import gc
 
+    if not any(os.environ.get(name) for name in BLAS_THREAD_VARS):
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
     try:
         app()
     finally:
