@@ -4,6 +4,11 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# rheosim's own bytecode, written once: an editable install compiles its sources at every
+# process start when the environment forbids writing .pyc (PYTHONDONTWRITEBYTECODE), ~0.1 s
+# of each of the demo's 20 commands; compileall writes them all the same
+BYTECODE := $(VENV)/.bytecode
+SOURCES  := $(wildcard rheosim/*.py rheosim/*/*.py)
 
 .PHONY: install test lint bench demo clean
 
@@ -14,6 +19,10 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
+
+$(BYTECODE): $(SOURCES) $(STAMP)
+	$(PY) -m compileall -q rheosim
+	touch $(BYTECODE)
 
 test: install
 	$(PY) -m pytest -q -n 2 tests
@@ -38,7 +47,7 @@ demo: $(SAMPLES:%=out/%/report/report.md) $(SCHEDULES:%=out/%/report/report.md)
 	@echo
 	@for s in $(SAMPLES) $(SCHEDULES); do echo "report: out/$$s/report/report.md"; done
 
-out/%/mesh.h5: configs/%.yaml $(STAMP)
+out/%/mesh.h5: configs/%.yaml $(STAMP) | $(BYTECODE)
 	$(RHEOSIM) mesh $< -o $@ --plot out/$*/mesh.png -q
 
 out/%/shape_fit.yaml: configs/%.yaml sample_data/%/force.csv sample_data/%/markers.csv out/%/mesh.h5
@@ -64,7 +73,7 @@ out/%/report/report.md: out/%/results.h5 out/%/shape_fit.yaml out/%/force_fit_fr
 
 # schedules: fit-force picks its route (analytic, or the FE model in the loop), simulate reruns
 # the fitted model, report adds the texture profile (measured beside simulated)
-$(SCHEDULES:%=out/%/fit.yaml): out/%/fit.yaml: configs/%.yaml $(STAMP)
+$(SCHEDULES:%=out/%/fit.yaml): out/%/fit.yaml: configs/%.yaml $(STAMP) | $(BYTECODE)
 	$(RHEOSIM) fit-force $< -o $@ -q
 
 $(SCHEDULES:%=out/%/results.h5): out/%/results.h5: configs/%.yaml out/%/fit.yaml
