@@ -11,18 +11,19 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rheosim.commands.protocol import build_protocol
-from rheosim.commands.runsize import RunSize, check_run_size
 from rheosim.errors import ConfigError, DataError
-from rheosim.io.config import LoadedConfig, material_model
-from rheosim.io.data import ForceData, MarkerFile, read_force, read_markers, read_options
-from rheosim.io.results import (
-    Results,
-)
 from rheosim.io.textfiles import check_regular
+
+if TYPE_CHECKING:  # the config schema (pydantic), the CSV readers (SciPy) and HDF5 are imported
+    # by the functions that use them: `table` and `export` need none of them
+    from rheosim.commands.runsize import RunSize
+    from rheosim.io.config import LoadedConfig
+    from rheosim.io.data import ForceData, MarkerFile
+    from rheosim.io.results import Results
 
 Progress = Callable[[float], None] | None
 
@@ -62,6 +63,7 @@ def build_mesh(loaded: LoadedConfig, protocol=None):
     A mesh file must span [0, W] × [0, H] of ``geometry`` (the protocol is placed on it).
     ``protocol``: the config's :func:`build_protocol` value when already resolved.
     """
+    from rheosim.commands.protocol import build_protocol
     from rheosim.errors import PlateEdgeError
     from rheosim.fe.grid import plate_edges
     from rheosim.fe.mesh import PATTERNS, node_sets, rectangle_mesh
@@ -107,6 +109,8 @@ def build_mesh(loaded: LoadedConfig, protocol=None):
 def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
                     need_markers: bool = False) -> tuple[ForceData | None, MarkerFile | None]:
     """Read and validate the experiment files named in the config (markers against the mesh)."""
+    from rheosim.io.data import read_force, read_markers, read_options
+
     exp = loaded.config.experiment
     for need, key in ((need_force, "force"), (need_markers, "markers")):
         if need and (exp is None or getattr(exp, key) is None):
@@ -242,6 +246,8 @@ def check_mesh_size(loaded: LoadedConfig, mesh=None, steps: bool = True,
     """The run-size check (:mod:`rheosim.commands.runsize`): from the grid before the mesh is built
     (``mesh`` None), from the node count of a mesh read from a file after; ``refine``: the
     solve is on that many uniform refinements (continuum fits)."""
+    from rheosim.commands.runsize import check_run_size
+
     from_file = loaded.config.geometry.mesh.file is not None
     if from_file != (mesh is not None):
         return None
@@ -277,7 +283,9 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
     ``sink`` receives the displacements instead of the result (``solver.simulate``);
     ``protocol``: the config's :func:`build_protocol` value when already resolved.
     """
+    from rheosim.commands.protocol import build_protocol
     from rheosim.fe.solver import Body, OutputOptions, simulate
+    from rheosim.io.config import material_model
 
     cfg = loaded.config
     protocol = build_protocol(loaded) if protocol is None else protocol

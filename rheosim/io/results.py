@@ -43,8 +43,8 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import h5py
 import numpy as np
 import yaml
 
@@ -52,6 +52,9 @@ from rheosim import __version__
 from rheosim.errors import ConfigError, DataError
 from rheosim.io.outputs import OutputSet, refuse_protected, refuse_special
 from rheosim.io.textfiles import short
+
+if TYPE_CHECKING:  # imported where a file is opened: fit files and tables need no HDF5
+    import h5py
 
 #: HDF5 file format of the files written: 1.8's, whose dense attribute storage holds attributes
 #: over 64 kB (a long config text, many steps' names); the oldest format refuses them after the
@@ -208,6 +211,8 @@ def _put(group: h5py.Group, name: str, data, units: str, description: str = "") 
 def write_results(path: Path | str, res: Results, config_text: str = "",
                   config_path: str = "") -> None:
     """Write a results file atomically (layout in the module docstring)."""
+    import h5py
+
     with atomic_output(path) as tmp, h5py.File(tmp, "w", libver=H5_LIBVER) as f:
         write_results_into(f, res, config_text, config_path)
 
@@ -329,9 +334,11 @@ def read_results(path: Path | str, displacement: bool = True) -> Results:
     DataError
         The file is missing or is not a rheosim results file.
     """
-    path = Path(path)
+    import h5py
+
     from rheosim.io.textfiles import check_regular
 
+    path = Path(path)
     check_regular(path, DataError, "results")
     try:
         with h5py.File(path, "r") as f:
