@@ -100,7 +100,8 @@ def shape_with_correction(
     The free fit carries g's SE (from γ̂) in its standard errors. ``progress`` (optional)
     receives the completed fraction after each step.
     """
-    shape = fit_shape(quasi, markers, time, force, protocol, shape_options)
+    shape = fit_shape(quasi, markers, time, force, protocol, shape_options,
+                      progress=None if progress is None else lambda f: progress(0.6 * f))
     if progress is not None:
         progress(0.6)
     free = fit_force(time, force, shape.g, protocol, options, shape=shape,

@@ -313,7 +313,7 @@ def _continuum_gamma(levels: RefinementLevels, gamma: float, points, fit_gamma):
     return gamma, best, alt, cp
 
 
-def fit_shape(
+def fit_shape(  # noqa: PLR0913 -- the data, the test, the options; progress for the CLI bar
     quasi: QuasiStatic,
     markers: MarkerData,
     time: np.ndarray,
@@ -322,6 +322,7 @@ def fit_shape(
     options: ShapeOptions = ShapeOptions(),
     recovery_model: ParallelModel | None = None,
     recovery_fit=None,
+    progress=None,
 ) -> ShapeFit:
     """Fit γ to the held shape and Σc to the residual shape (module docstring, steps 1-4).
 
@@ -337,6 +338,8 @@ def fit_shape(
         (``markers.final_time``); None = no correction (κ = 1).
     recovery_fit : the ForceFit whose model is ``recovery_model`` (its covariance gives
         ``correction_se``); None = correction treated as exact.
+    progress : optional callback receiving the completed fraction: after γ on the given mesh,
+        after the refinement levels' solves and after γ on them (continuum), at the end.
 
     The fields of ``options``:
 
@@ -388,8 +391,14 @@ def fit_shape(
     gamma = fit_gamma(best)
     cp = None
     if mesh == "continuum":
+        if progress is not None:
+            progress(0.15)
         levels = options.levels if options.levels is not None else RefinementLevels.build(quasi)
+        if progress is not None:
+            progress(0.4)
         gamma, best, alt, cp = _continuum_gamma(levels, gamma, proj.points, fit_gamma)
+    if progress is not None:
+        progress(0.8)
     s_min = sse(gamma, best)
     h = min(CURVATURE_STEP, 0.5 * (gamma - lo), 0.5 * (hi - gamma))
     curv = (sse(gamma + h, best) - 2.0 * s_min + sse(gamma - h, best)) / h**2

@@ -57,3 +57,16 @@ def test_simulate_progress_reaches_the_end(tmp_path: Path) -> None:
     run_simulate(ROOT / "configs" / "clay.yaml", tmp_path / "r.h5",
                  overrides=("solver.dt=0.5",), progress=seen.append)
     assert np.all(np.diff(seen) >= 0.0) and seen[-1] == 1.0 and len(seen) >= 10
+
+
+def test_fit_shape_progress_moves_through_the_continuum_fit(clay_copy: Path,
+                                                            tmp_path: Path) -> None:
+    """γ on the given mesh, the refinement levels' solves and γ on them each move the bar
+    (0.4 to 0.76: the shape fit's share before the free force fit)."""
+    from rheosim.commands.fit_shape import run_fit_shape
+
+    seen: list[float] = []
+    run_fit_shape(clay_copy, tmp_path / "shape.yaml",
+                  ("geometry.mesh.nx=20", "geometry.mesh.ny=10"), progress=seen.append)
+    assert np.all(np.diff(seen) >= 0.0) and seen[-1] == 1.0, seen
+    assert _within(seen, 0.4, 0.76) >= 3, seen
