@@ -300,6 +300,10 @@ def _projected_markers(quasi: QuasiStatic, markers: MarkerData, tolerance, size:
     return proj
 
 
+def _no_progress(fraction: float) -> None:
+    """The progress callback of a fit run without one."""
+
+
 def _continuum_gamma(levels: RefinementLevels, gamma: float, points, fit_gamma):
     """Refit γ on the continuum models until it moves less than CONTINUUM_REEVALUATE:
     (γ, best model, alternative model, ContinuumPush)."""
@@ -390,15 +394,13 @@ def fit_shape(  # noqa: PLR0913 -- the data, the test, the options; progress for
     best = alt = _HeldModel()
     gamma = fit_gamma(best)
     cp = None
+    tick = progress if progress is not None else _no_progress
     if mesh == "continuum":
-        if progress is not None:
-            progress(0.15)
+        tick(0.15)
         levels = options.levels if options.levels is not None else RefinementLevels.build(quasi)
-        if progress is not None:
-            progress(0.4)
+        tick(0.4)
         gamma, best, alt, cp = _continuum_gamma(levels, gamma, proj.points, fit_gamma)
-    if progress is not None:
-        progress(0.8)
+    tick(0.8)
     s_min = sse(gamma, best)
     h = min(CURVATURE_STEP, 0.5 * (gamma - lo), 0.5 * (hi - gamma))
     curv = (sse(gamma + h, best) - 2.0 * s_min + sse(gamma - h, best)) / h**2
