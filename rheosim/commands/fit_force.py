@@ -186,7 +186,8 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     if progress:
         progress(0.3)
     if request.compare_layers:
-        fit["layer_selection"] = _layer_selection(run, stage(progress, 0.3, 0.5))
+        free = (ff,) if run.mode != "viscosity-sum" else ()  # the main fit is the free one
+        fit["layer_selection"] = _layer_selection(run, stage(progress, 0.3, 0.5), free)
     model, extra = ff.model, None
     if run.mode in _SHAPE_STEPS:
         key, extra = _SHAPE_STEPS[run.mode](run, ff)
@@ -269,14 +270,15 @@ def _free_fit(run: _ForceRun, request: ForceRequest):
 _FORCE_FITS = {"viscosity-sum": _sum_fit, "other": _free_fit}
 
 
-def _layer_selection(run: _ForceRun, progress: Progress = None) -> dict:
-    """AIC/BIC of free fits with n = 1..MAX_SELECT_LAYERS layers."""
+def _layer_selection(run: _ForceRun, progress: Progress = None, known=()) -> dict:
+    """AIC/BIC of free fits with n = 1..MAX_SELECT_LAYERS layers (``known``: the free fit
+    already made, not repeated)."""
     from rheosim.fit.force import select_layers
 
     force = run.prep.force
     sel = select_layers(force.time, force.force, run.g, run.prep.protocol,
                         fit_options(run.loaded, run.n), max_layers=MAX_SELECT_LAYERS,
-                        progress=progress)
+                        progress=progress, known=known)
     return {k: v for k, v in sel.to_dict().items() if k != "fits"}
 
 

@@ -462,7 +462,7 @@ def _finish(prob: ForceProblem, x, run: tuple, meta: tuple,
     )
 
 
-def select_layers(
+def select_layers(  # noqa: PLR0913 -- fit_force's arguments, the count, progress and known fits
     time: np.ndarray,
     force: np.ndarray,
     g: float,
@@ -471,15 +471,21 @@ def select_layers(
     max_layers: int = 4,
     viscosity_sum: float | None = None,
     progress=None,
+    known: tuple[ForceFit, ...] = (),
 ) -> LayerSelection:
     """Fit n = 1..``max_layers`` Maxwell layers and report AIC/BIC (arguments as fit_force;
     ``options.n_layers`` is ignored). ``progress`` (optional) receives the completed fraction
-    after each fit; the n = 3, 4 fits cost the most, so it is weighted by the layer count."""
+    after each fit; the n = 3, 4 fits cost the most, so it is weighted by the layer count.
+    ``known``: fits already made of the same data, g, options and Σc (the command's main fit),
+    taken for their layer count instead of fitting it again (the fit's optimum and cost do not
+    depend on ``shape`` or ``errors``, which only widen its intervals)."""
     if int(max_layers) < 1:
         raise FitError(f"max_layers must be >= 1, got {max_layers!r}")
+    made = {int(f.model.n): f for f in known}
     fits = []
     for k in range(1, int(max_layers) + 1):
-        fits.append(fit_force(time, force, g, protocol, replace(options, n_layers=k),
+        fits.append(made[k] if k in made else
+                    fit_force(time, force, g, protocol, replace(options, n_layers=k),
                               viscosity_sum))
         if progress is not None:
             progress(k * (k + 1) / (int(max_layers) * (int(max_layers) + 1)))
