@@ -30,7 +30,7 @@ test: install
 lint: install
 	$(BIN)/ruff check rheosim tests scripts benchmarks
 
-bench: install
+bench: install $(BYTECODE)
 	$(PY) benchmarks/run.py
 
 clean:

@@ -8,7 +8,13 @@ For ``rheosim simulate configs/clay.yaml -o OUT.h5 -q`` (40 × 20 mesh):
 * whether the heavy optional packages are loaded (matplotlib, rich, scipy.optimize,
   scipy.spatial: none should be, without ``--plots``);
 * the whole process's wall time (best of 3) against the solve alone (``simulate_config`` in a
-  warm process, best of 3): the difference is what the CLI costs around the solve.
+  warm process, best of 3): the difference is what the CLI costs around the solve;
+* the overhead as issue 19 states it (target 0.3 s on a quiet machine): in one fresh process
+  running ``rheosim.cli.main``, its wall time (process start to exit, measured outside) minus
+  the time spent inside ``rheosim.fe.solver.simulate`` (best of 5).
+
+Without a writable bytecode cache (``PYTHONDONTWRITEBYTECODE``) every start also compiles
+rheosim's own modules (~0.1 s): ``make bench`` runs after ``python -m compileall rheosim``.
 
 Run alone with ``python benchmarks/bench_cli.py``.
 """
@@ -57,6 +63,42 @@ def _process_seconds(out: Path) -> float:
     return best
 
 
+_TIMED_MAIN = """
+import os, sys, time
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # what main() sets before NumPy loads
+import rheosim.fe.solver as solver
+from rheosim.cli import main
+inner, spent = solver.simulate, [0.0]
+def timed(*args, **kwargs):
+    start = time.perf_counter()
+    try:
+        return inner(*args, **kwargs)
+    finally:
+        spent[0] += time.perf_counter() - start
+solver.simulate = timed
+sys.argv = ["rheosim", *sys.argv[1:]]
+try:
+    main()
+except SystemExit as exc:
+    assert not exc.code, exc.code
+sys.stderr.write(f"solve {spent[0]!r}\\n")
+"""
+
+
+def _overhead_seconds(out: Path) -> tuple[float, float]:
+    """(process wall time - its time inside solver.simulate, that solve time): best of 5."""
+    best = (float("inf"), 0.0)
+    for _ in range(5):
+        start = time.perf_counter()
+        run = subprocess.run([sys.executable, "-c", _TIMED_MAIN, "simulate", str(CONFIG), "-o",
+                              str(out), "-q"], check=True, capture_output=True, text=True,
+                             cwd=ROOT)
+        wall = time.perf_counter() - start
+        solve = float(run.stderr.strip().splitlines()[-1].split()[1])
+        best = min(best, (wall - solve, solve))
+    return best
+
+
 def _solve_seconds() -> float:
     from rheosim.commands.common import simulate_config
     from rheosim.io.config import load_config
@@ -82,10 +124,13 @@ def main() -> None:
             ("solve alone (simulate_config, warm)", _solve_seconds()),
         ]
         optional = _loaded_optional(out)
+        overhead, solve = _overhead_seconds(out)
     width = max(len(r[0]) for r in rows)
     for name, seconds in rows:
         print(f"{name:<{width}}  {seconds:7.3f} s")
     print(f"{'around the solve (process - solve)':<{width}}  {rows[2][1] - rows[3][1]:7.3f} s")
+    print(f"{'one process: wall - inside solver.simulate':<{width}}  {overhead:7.3f} s "
+          f"(its solve {solve:.3f} s; target 0.3 s on a quiet machine)")
     print(f"{'optional packages loaded':<{width}}  {', '.join(optional) or 'none'}")
 
 
