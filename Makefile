@@ -42,13 +42,18 @@ clean:
 SAMPLES := clay sweets
 SCHEDULES := tpa creep  # texture-analyser tests: a two-cycle TPA, a creep test (no markers)
 RHEOSIM := $(BIN)/rheosim
+PLOT_PNGS := force.png force_distance.png shapes.png mesh.png  # what simulate --plots draws
 
 demo: $(SAMPLES:%=out/%/report/report.md) $(SCHEDULES:%=out/%/report/report.md)
 	@echo
 	@for s in $(SAMPLES) $(SCHEDULES); do echo "report: out/$$s/report/report.md"; done
 
+# Each PNG is drawn once: the report draws mesh.png (and a schedule's force, force-distance and
+# shapes PNGs) from the results file, byte for byte what `mesh --plot` and `simulate --plots`
+# draw, so the demo copies them to out/<sample>/mesh.png and out/<schedule>/plots/ instead of
+# starting matplotlib twice (~1 s a command)
 out/%/mesh.h5: configs/%.yaml $(STAMP) | $(BYTECODE)
-	$(RHEOSIM) mesh $< -o $@ --plot out/$*/mesh.png -q
+	$(RHEOSIM) mesh $< -o $@ -q
 
 out/%/shape_fit.yaml: configs/%.yaml sample_data/%/force.csv sample_data/%/markers.csv out/%/mesh.h5
 	$(RHEOSIM) fit-shape $< -o $@ -q
@@ -70,17 +75,21 @@ out/%/report/report.md: out/%/results.h5 out/%/shape_fit.yaml out/%/force_fit_fr
 		out/%/force_fit_sum.yaml out/%/dual_fit.yaml
 	$(RHEOSIM) report $< out/$*/shape_fit.yaml out/$*/force_fit_free.yaml \
 		out/$*/force_fit_sum.yaml out/$*/dual_fit.yaml -o out/$*/report -q
+	cp out/$*/report/mesh.png out/$*/mesh.png
 
 # schedules: fit-force picks its route (analytic, or the FE model in the loop), simulate reruns
-# the fitted model, report adds the texture profile (measured beside simulated)
+# the fitted model, report adds the texture profile (measured beside simulated); plots/ holds
+# the PNGs `simulate --plots out/<schedule>/plots` would draw (the report's, see above)
 $(SCHEDULES:%=out/%/fit.yaml): out/%/fit.yaml: configs/%.yaml $(STAMP) | $(BYTECODE)
 	$(RHEOSIM) fit-force $< -o $@ -q
 
 $(SCHEDULES:%=out/%/results.h5): out/%/results.h5: configs/%.yaml out/%/fit.yaml
-	$(RHEOSIM) simulate $< -o $@ --material out/$*/fit.yaml --plots out/$*/plots -q
+	$(RHEOSIM) simulate $< -o $@ --material out/$*/fit.yaml -q
 
 $(SCHEDULES:%=out/%/report/report.md): out/%/report/report.md: out/%/results.h5 out/%/fit.yaml
 	$(RHEOSIM) report $< out/$*/fit.yaml -o out/$*/report -q
+	mkdir -p out/$*/plots
+	cp $(PLOT_PNGS:%=out/$*/report/%) out/$*/plots/
 
 .PRECIOUS: out/%/mesh.h5 out/%/shape_fit.yaml out/%/force_fit_free.yaml out/%/force_fit_sum.yaml \
 	out/%/dual_fit.yaml out/%/results.h5 out/%/fit.yaml
