@@ -175,14 +175,14 @@ def _table_of_text(path: Path, text: str, names: tuple[str, ...],
     index, factor, column = _columns(f"{path}:{header_line}", header, names, units, optional)
     body = rows[1:]
     lines = [line for line, _ in body]
-    values = {}
-    for name, col in index.items():
-        fast = _column_fast(body, col)
-        if fast is None:  # some cell is not a plain finite number: the cell-wise check names it
-            fast = np.array([_number(path, line, row, col, column[name]) for line, row in body],
-                            dtype=float)
-        values[name] = fast * factor[name]
-    return values, lines, column
+    fast = {name: _column_fast(body, col) for name, col in index.items()}
+    if any(v is None for v in fast.values()):  # a cell that is not a plain finite number: the
+        # cell-wise check names the first one, row by row as the file reads
+        fast = {name: np.empty(len(body)) for name in index}
+        for k, (line, row) in enumerate(body):
+            for name, col in index.items():
+                fast[name][k] = _number(path, line, row, col, column[name])
+    return {name: fast[name] * factor[name] for name in index}, lines, column
 
 
 def _data_row(row: list[str]) -> bool:
