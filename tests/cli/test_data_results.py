@@ -192,3 +192,21 @@ def test_texture_analyser_export_units_and_plate_paths(tmp_path: Path) -> None:
     (tmp_path / "both.csv").write_text("time_s,distance_mm,displacement_mm\n0,0,0\n1,1,1\n")
     with pytest.raises(DataError, match="one plate column"):
         read_plate_path(tmp_path / "both.csv")
+
+
+def test_the_first_bad_cell_as_the_file_reads_is_named(tmp_path: Path) -> None:
+    """Columns are read whole (one float() per cell); a bad cell anywhere sends the table back
+    to the cell-wise check, row by row: the message names the first bad cell of the file, not
+    of the first column that has one."""
+    rows = _rows()
+    rows[20] = "x,21.000"  # time bad on line 22
+    rows[5] = "0.500,1_0"  # force bad on line 7: reported first
+    with pytest.raises(DataError, match=r"force\.csv:7: column force_N: expected a plain "
+                                        r"number, got '1_0'"):
+        read_force(_force_file(tmp_path, rows))
+    rows[5] = "0.500,6.000"
+    with pytest.raises(DataError, match=r"force\.csv:22: column time_s: expected a number"):
+        read_force(_force_file(tmp_path, rows))
+    rows[20] = "2.000"  # a short row: the force cell is missing
+    with pytest.raises(DataError, match=r"force\.csv:22: column force_N: value missing"):
+        read_force(_force_file(tmp_path, rows))
