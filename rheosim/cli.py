@@ -127,9 +127,11 @@ def _run(work: Callable[[Callable[[float], None] | None], Any], quiet: bool,
                       TextColumn("{task.percentage:>5.1f}%"), TimeElapsedColumn(),
                       console=err, transient=True) as bar:
             task = bar.add_task(label, total=1.0)
+            reached = [0.0]  # the bar never moves back (a stage's first call may lag)
 
             def progress(fraction: float) -> None:
-                bar.update(task, completed=min(max(float(fraction), 0.0), 1.0))
+                reached[0] = max(reached[0], min(max(float(fraction), 0.0), 1.0))
+                bar.update(task, completed=reached[0])
 
             summary = _guarded(lambda: work(progress))
     if not quiet:
@@ -391,6 +393,30 @@ def table_cmd(
     _run(lambda progress: run_table(fits, output, fmt), quiet, "table")
 
 
+#: Variables that set the BLAS thread count; when none is set, a command runs one BLAS thread.
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                    "GOTO_NUM_THREADS")
+
+
 def main() -> None:
-    """Console-script entry point."""
-    app()
+    """Console-script entry point.
+
+    BLAS runs one thread unless the environment sets a count (``BLAS_THREAD_VARS``, read when
+    NumPy loads, which no command has done yet): the FE engine solves single-threaded anyway
+    (``rheosim.fe.linsys``) and the fits' matrices are a few columns wide, so BLAS threads only
+    spin; beside a second process (``make -j2``) or on a busy machine they made a fit 2-4
+    times slower.
+
+    The interpreter's exit runs full garbage collections over every object of NumPy, SciPy,
+    pydantic and h5py (~0.15 s of a run); :func:`gc.freeze` first moves them out of the
+    collector's sight. Exit handlers and reference-counted clean-up still run: outputs are
+    written and closed before ``app()`` returns.
+    """
+    import gc
+
+    if not any(os.environ.get(name) for name in BLAS_THREAD_VARS):
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    try:
+        app()
+    finally:
+        gc.freeze()

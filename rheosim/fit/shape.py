@@ -302,6 +302,10 @@ def _projected_markers(quasi: QuasiStatic, markers: MarkerData, tolerance, size:
     return proj
 
 
+def _no_progress(fraction: float) -> None:
+    """The progress callback of a fit run without one."""
+
+
 def _continuum_gamma(levels: RefinementLevels, gamma: float, points, fit_gamma):
     """Refit γ on the continuum models until it moves less than CONTINUUM_REEVALUATE:
     (γ, best model, alternative model, ContinuumPush)."""
@@ -315,7 +319,7 @@ def _continuum_gamma(levels: RefinementLevels, gamma: float, points, fit_gamma):
     return gamma, best, alt, cp
 
 
-def fit_shape(
+def fit_shape(  # noqa: PLR0913 -- the data, the test, the options; progress for the CLI bar
     quasi: QuasiStatic,
     markers: MarkerData,
     time: np.ndarray,
@@ -324,6 +328,7 @@ def fit_shape(
     options: ShapeOptions = ShapeOptions(),
     recovery_model: ParallelModel | None = None,
     recovery_fit=None,
+    progress=None,
 ) -> ShapeFit:
     """Fit γ to the held shape and Σc to the residual shape (module docstring, steps 1-4).
 
@@ -339,6 +344,8 @@ def fit_shape(
         (``markers.final_time``); None = no correction (κ = 1).
     recovery_fit : the ForceFit whose model is ``recovery_model`` (its covariance gives
         ``correction_se``); None = correction treated as exact.
+    progress : optional callback receiving the completed fraction: after γ on the given mesh,
+        after the refinement levels' solves and after γ on them (continuum), at the end.
 
     The fields of ``options``:
 
@@ -389,9 +396,13 @@ def fit_shape(
     best = alt = _HeldModel()
     gamma = fit_gamma(best)
     cp = None
+    tick = progress if progress is not None else _no_progress
     if mesh == "continuum":
+        tick(0.15)
         levels = options.levels if options.levels is not None else RefinementLevels.build(quasi)
+        tick(0.4)
         gamma, best, alt, cp = _continuum_gamma(levels, gamma, proj.points, fit_gamma)
+    tick(0.8)
     s_min = sse(gamma, best)
     h = min(CURVATURE_STEP, 0.5 * (gamma - lo), 0.5 * (hi - gamma))
     curv = (sse(gamma + h, best) - 2.0 * s_min + sse(gamma - h, best)) / h**2
