@@ -160,3 +160,49 @@ def test_section_mistakes_are_named(tmp_path, geometry, plate, message):
     assert result.exit_code == 2, result.output
     assert message in result.output
     assert "Traceback" not in result.output
+
+
+def test_creep_of_a_cylinder_under_a_flat_punch(tmp_path):
+    """A force step on an axisymmetric dough cylinder under a flat punch (radius a < R), then
+    release: simulate, and the 1d-contact creep fit of the FE's own plate travel (given mesh,
+    fit.mesh: as-given) returns the constants within max(2 %, 3 SE)."""
+    model = ParallelModel(E=(8.0e3, 2.0e4), c=(4.0e6, 2.0e4))
+    r, a, force = 0.015, 0.005, 0.05
+    edges = [min(max(e, 0.0), r) for e in plate_edges(2 * a, 0.0)]
+    mesh = rectangle_mesh(r, H, 12, 8, "crossed", x_breaks=edges)
+    from rheosim.fe.protocol import Phase, Protocol
+
+    protocol = Protocol((Phase("step1_force", 60.0, 0.0, True, False, plate_force=force),
+                         Phase("step2_release", 30.0, 0.0, False, True)),
+                        plate_width=2 * a, plate_center=0.0, contact="stick", floor="fixed",
+                        unilateral=True)
+    sim = simulate(Body(mesh, None, RHO, "axisymmetric"), model, 0.4, protocol,
+                   SolverOptions(rtol=1e-7), OutputOptions(interval=90.0))
+    t = np.arange(0.0, 60.0 + 1e-9, 0.1)
+    d = np.interp(t, sim.time, sim.plate_position)
+    rng = np.random.default_rng(3)
+    f = force + rng.normal(0.0, 0.005 * force, t.size)
+    f[0] = rng.normal(0.0, 0.005 * force)  # the record starts at first touch, unloaded
+    d = d + rng.normal(0.0, 1e-6, t.size)
+    np.savetxt(tmp_path / "creep.csv", np.column_stack([t, 1e3 * d, f]), delimiter=",",
+               header="time_s,distance_mm,force_N", comments="", fmt="%.9e")
+    cfg = {
+        "geometry": {"section": "axisymmetric", "radius": r, "height": H,
+                     "mesh": {"nx": 12, "ny": 8, "pattern": "crossed"}},
+        "material": {"density": RHO, "poisson": 0.4, "branches": [
+            {"type": "maxwell", "E": e, "c": c} for e, c in zip(model.E, model.c, strict=True)]},
+        "protocol": {"plate": {"radius": a, "contact": "stick"}, "floor": "fixed",
+                     "steps": [{"force": force, "time": 60.0}, {"release": 30.0}]},
+        "experiment": {"force": str(tmp_path / "creep.csv")},
+        "fit": {"layers": 2, "mode": "free", "mesh": "as-given"},
+    }
+    path = tmp_path / "creep.yaml"
+    path.write_text(yaml.safe_dump(cfg), encoding="utf-8")
+    _run("fit-force", str(path), "-o", str(tmp_path / "fit.yaml"), "-q", "--no-check")
+    fit = yaml.safe_load((tmp_path / "fit.yaml").read_text())["fit"]
+    params = fit["force"]["parameters"]
+    for i, (e, c) in enumerate(zip(model.E, model.c, strict=True), start=1):
+        for name, true in ((f"E{i}", e), (f"c{i}", c)):
+            p = params[name]
+            tol = max(0.02, 3 * p["standard_error"] / true)
+            assert abs(p["value"] / true - 1) < tol, (name, p)
