@@ -22,7 +22,6 @@ Fit files are YAML with a ``material:`` block that a config can use as is (``sim
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -41,8 +40,6 @@ from rheosim.commands.fit_checks import (
     recording_numeric_warnings,
 )
 from rheosim.commands.fitting import (
-    Prepared,
-    _plate_force_factor,
     check_shape_fit_experiment,
     depth_rel_se,
     finish_fit,
@@ -52,16 +49,14 @@ from rheosim.commands.fitting import (
     mesh_check_block,
     mesh_rows,
     parameter_rows,
-    prepare,
     rmse_row,
     sum_label,
 )
+from rheosim.commands.force_run import ForceRequest, ForceRun, force_run
 from rheosim.commands.regions import refuse_regions
 from rheosim.errors import ConfigError, naming_the_config
 from rheosim.io.config import (
-    LoadedConfig,
     load_config,
-    load_fit_file,
     material_block,
 )
 from rheosim.io.results import check_output_file, write_yaml
@@ -78,71 +73,6 @@ SELFCHECK_ROWS = (("fe_force_rmse", "force RMSE up to release", "N"),
 
 SELFCHECK_SKIPPED = ("skipped (--no-check): the fitted model was not re-simulated with the FE "
                      "engine, so the surrogate's force and shape errors are unchecked")
-
-
-def _shape_from_file(path: Path | str):
-    from rheosim.fit.shape import ShapeFit
-
-    fit = load_fit_file(path).fit
-    if fit.get("kind") != "shape" or not isinstance(fit.get("shape"), dict):
-        raise ConfigError(f"{path}: not a fit-shape result (expected fit.kind: shape); write one "
-                          "with 'rheosim fit-shape CONFIG -o shape_fit.yaml'")
-    try:
-        return ShapeFit(**fit["shape"])
-    except TypeError as exc:
-        raise ConfigError(f"{path}: fit.shape does not match this rheosim version "
-                          f"({exc})") from None
-
-
-def resolve_mode(config_mode: str, shape_fit: Path | None, viscosity_sum: float | None,
-                 dual_moduli: bool, free: bool) -> str:
-    """The force-fit mode from the command-line options and the config's ``fit.mode``.
-
-    ``--dual-moduli``, ``--viscosity-sum`` and ``--free`` decide; else an explicit config
-    ``fit.mode``; else (``auto``) Σc fixed to the shape fit's value when ``--shape-fit`` is given
-    and free otherwise (the command line of the issue: ``[--shape-fit F | --viscosity-sum V]``).
-    """
-    if shape_fit is not None and viscosity_sum is not None:
-        raise ConfigError("--shape-fit and --viscosity-sum exclude each other: Σc comes either "
-                          "from a shape fit or from the given value")
-    if sum([dual_moduli, viscosity_sum is not None, free]) > 1:
-        raise ConfigError("give at most one of --dual-moduli, --viscosity-sum and --free")
-    if dual_moduli:
-        return "dual"
-    if viscosity_sum is not None:
-        return "viscosity-sum"
-    if free:
-        return "free"
-    if config_mode != "auto":
-        return config_mode
-    return "viscosity-sum" if shape_fit is not None else "free"
-
-
-@dataclass(frozen=True)
-class ForceRequest:
-    """The command-line choices of ``rheosim fit-force`` (see :func:`run_fit_force`)."""
-
-    viscosity_sum: float | None = None
-    layers: int | None = None
-    dual_moduli: bool = False
-    free: bool = False
-    selfcheck: bool = True
-    compare_layers: bool = False
-
-
-@dataclass(eq=False)
-class _ForceRun:
-    """One fit-force run: the config, its prepared data, the shape fit, mode, n, γ and g."""
-
-    loaded: LoadedConfig
-    prep: Prepared
-    shape: object
-    mode: str
-    n: int
-    gamma: float
-    g: float
-    g_mesh_se: float
-    g_se: float
 
 
 @recording_numeric_warnings
@@ -177,7 +107,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
         from rheosim.commands.fit_force_schedule import run_schedule_fit
 
         return run_schedule_fit(loaded, output, shape_fit, request, progress)
-    run = _force_run(loaded, shape_fit, request)
+    run = force_run(loaded, shape_fit, request)
     if progress:
         progress(0.1)
     cfg = loaded.config
@@ -228,31 +158,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
                    status=fit["status"])
 
 
-def _force_run(loaded: LoadedConfig, shape_fit, request: ForceRequest) -> _ForceRun:
-    """Check the request against the config, read the shape fit and the data; γ and g."""
-    cfg = loaded.config
-    mode = resolve_mode(cfg.fit.mode, None if shape_fit is None else Path(shape_fit),
-                        request.viscosity_sum, request.dual_moduli, request.free)
-    n = cfg.fit.layers if request.layers is None else int(request.layers)
-    if not 1 <= n <= 6:
-        raise ConfigError(f"--layers {n}: expected 1..6 Maxwell layers")
-    vs = request.viscosity_sum
-    if vs is not None and not (np.isfinite(vs) and vs > 0):
-        raise ConfigError(f"--viscosity-sum {vs}: expected a positive Σc in Pa·s")
-    shape = _shape_from_file(shape_fit) if shape_fit is not None else None
-    needs_shape = mode in ("dual", "joint") or (mode == "viscosity-sum" and vs is None)
-    if needs_shape and shape is None:
-        raise ConfigError(f"fit mode '{mode}' needs the residual shape: give --shape-fit "
-                          "shape_fit.yaml (from 'rheosim fit-shape')"
-                          + (" or --viscosity-sum VALUE" if mode == "viscosity-sum" else ""))
-    prep = prepare(loaded, need_markers=False)  # markers if given
-    gamma = shape.poisson if shape is not None else cfg.material.poisson
-    g, g_mesh_se = _plate_force_factor(prep.quasi, gamma, shape, cfg.fit.mesh)
-    g_se = float(shape.g_se) if shape is not None else 0.0  # γ given in the config: exact
-    return _ForceRun(loaded, prep, shape, mode, n, gamma, g, g_mesh_se, g_se)
-
-
-def _sum_fit(run: _ForceRun, request: ForceRequest):
+def _sum_fit(run: ForceRun, request: ForceRequest):
     """Σc fixed: to --viscosity-sum, or to the shape fit's Σc (iterated, see below)."""
     from rheosim.fit.force import ForceErrors
 
@@ -268,7 +174,7 @@ def _sum_fit(run: _ForceRun, request: ForceRequest):
     return fit_force_with_shape(force.time, force.force, run.shape, run.prep.protocol, options)
 
 
-def _free_fit(run: _ForceRun, request: ForceRequest):
+def _free_fit(run: ForceRun, request: ForceRequest):
     """The free force fit (modes free, dual and joint start from it)."""
     from rheosim.fit.force import ForceErrors
 
@@ -279,7 +185,7 @@ def _free_fit(run: _ForceRun, request: ForceRequest):
 _FORCE_FITS = {"viscosity-sum": _sum_fit, "other": _free_fit}
 
 
-def _layer_selection(run: _ForceRun, progress: Progress = None, known=()) -> dict:
+def _layer_selection(run: ForceRun, progress: Progress = None, known=()) -> dict:
     """AIC/BIC of free fits with n = 1..MAX_SELECT_LAYERS layers (``known``: the free fit
     already made, not repeated)."""
     from rheosim.fit.force import select_layers
@@ -291,7 +197,7 @@ def _layer_selection(run: _ForceRun, progress: Progress = None, known=()) -> dic
     return {k: v for k, v in sel.to_dict().items() if k != "fits"}
 
 
-def _dual_step(run: _ForceRun, ff):
+def _dual_step(run: ForceRun, ff):
     """Table II: c_i − α_i from the residual shape, after the free loading fit."""
     from rheosim.fit.dual import fit_dual
 
@@ -301,7 +207,7 @@ def _dual_step(run: _ForceRun, ff):
                             * shape.residual_depth_measured)
 
 
-def _joint_step(run: _ForceRun, ff):
+def _joint_step(run: ForceRun, ff):
     """Force and residual shape together, weighted by fit.weights."""
     from rheosim.fit.joint import JointErrors, fit_joint
 
@@ -318,7 +224,7 @@ def _joint_step(run: _ForceRun, ff):
 _SHAPE_STEPS = {"dual": _dual_step, "joint": _joint_step}
 
 
-def _force_rows(run: _ForceRun, fit: dict, ff, extra, selfcheck: bool) -> list:
+def _force_rows(run: ForceRun, fit: dict, ff, extra, selfcheck: bool) -> list:
     """The summary rows of fit-force."""
     mode = run.mode
     model = ff.model if extra is None else extra.model
@@ -386,7 +292,7 @@ def _cost_rows(ff, joint) -> list:
     return rows
 
 
-def _selfcheck(run: _ForceRun, model, progress) -> dict:
+def _selfcheck(run: ForceRun, model, progress) -> dict:
     """FE re-simulation of the fitted model: force and shape errors beside the surrogate's.
 
     With markers this is :func:`rheosim.fit.selfcheck.selfcheck` (the protocol run until the

@@ -37,7 +37,6 @@ import numpy as np
 
 from rheosim.commands.common import Summary, fmt, import_rows, input_files, stage
 from rheosim.commands.fit_checks import fit_quality, schedule_fit_facts
-from rheosim.commands.fit_force import ForceRequest, _force_run, _ForceRun
 from rheosim.commands.fitting import (
     finish_fit,
     fit_header,
@@ -46,6 +45,7 @@ from rheosim.commands.fitting import (
     parameter_rows,
     rmse_row,
 )
+from rheosim.commands.force_run import ForceRequest, ForceRun, force_run
 from rheosim.errors import ConfigError, DataError, FitError
 from rheosim.io.config import LoadedConfig, material_block
 from rheosim.io.results import write_yaml
@@ -66,7 +66,7 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
                      request: ForceRequest, progress=None) -> Summary:
     """The schedule branch of ``run_fit_force`` (module docstring); config already loaded and
     the output checked."""
-    run = _force_run(loaded, shape_fit, request)
+    run = force_run(loaded, shape_fit, request)
     if run.mode not in ("free", "viscosity-sum"):
         raise ConfigError(f"fit mode '{run.mode}' needs the paper's push-hold test (protocol "
                           "speed, push_time, hold_time, recovery_time); this config runs a "
@@ -140,7 +140,7 @@ def _why(protocol, analytic) -> str:
             + (f" at t = {when:.4g} s" if when is not None else "") + ": the plate lifts off")
 
 
-def _observations(run: _ForceRun):
+def _observations(run: ForceRun):
     """:func:`observations` of the run's protocol and force data."""
     return observations(run.prep.protocol, run.prep.force)
 
@@ -170,7 +170,7 @@ def observations(protocol, force):
         raise DataError(f"{force.path}: {exc}") from None
 
 
-def _checked(run: _ForceRun, model, data, progress=None) -> dict:
+def _checked(run: ForceRun, model, data, progress=None) -> dict:
     """:func:`_selfcheck`, or the reason the FE model could not run the fitted model (the fit
     stands on the 1D model; the check's failure is reported, not fatal)."""
     from rheosim.errors import RheosimError
@@ -182,7 +182,7 @@ def _checked(run: _ForceRun, model, data, progress=None) -> dict:
                 "moduli_scale": float("nan"), "given_mesh_stiffness": float("nan")}
 
 
-def _selfcheck(run: _ForceRun, model, data, progress=None) -> dict:
+def _selfcheck(run: ForceRun, model, data, progress=None) -> dict:
     """FE re-simulation of the fit on the given mesh, its moduli scaled by g/g_mesh so that the
     mesh reproduces the specimen's plate-force factor: what is left of the misfit is the FE
     model's own (inertia, contact on the mesh), beside the fit's RMSE on the 1D model."""
@@ -229,7 +229,7 @@ def _selfcheck_rows(check: dict | None, asked: bool) -> list[tuple[str, str]]:
     return rows
 
 
-def _analytic(run: _ForceRun, request: ForceRequest, n: int | None = None):
+def _analytic(run: ForceRun, request: ForceRequest, n: int | None = None):
     """The analytic route's fit (lift-off allowed: checked by the caller)."""
     from rheosim.fit.force import ForceErrors, fit_force_schedule
 
@@ -242,7 +242,7 @@ def _analytic(run: _ForceRun, request: ForceRequest, n: int | None = None):
                               allow_lift_off=True)
 
 
-def _analytic_result(run: _ForceRun, ff):
+def _analytic_result(run: ForceRun, ff):
     rows = [*parameter_rows(ff.estimates), rmse_row(ff.rmse, ff.r_squared),
             ("starts reaching the best fit", f"{ff.n_reached_best} of {ff.n_starts}")]
     block = ff.to_dict()
@@ -252,7 +252,7 @@ def _analytic_result(run: _ForceRun, ff):
     return ff.model, rows, block
 
 
-def _contact_fit(run: _ForceRun, data, analytic, n: int | None = None, progress=None):
+def _contact_fit(run: ForceRun, data, analytic, n: int | None = None, progress=None):
     """The 1D-contact fit (``rheosim.fit.contact_fit``) with the specimen's g, multi-start over
     the whole relaxation-time range, warm-started also by the analytic fit before the first
     lift-off. Returns (LoopFit, the samples left out after force steps)."""
@@ -272,7 +272,7 @@ def _contact_fit(run: _ForceRun, data, analytic, n: int | None = None, progress=
     return fit_contact(forward, data, options, progress), excluded
 
 
-def _instantaneous_modulus(run: _ForceRun, data, warm) -> float:
+def _instantaneous_modulus(run: ForceRun, data, warm) -> float:
     """E_inst (Pa) for the ringing window: the warm start's, else F/(g e) from the first plate
     positions of the first force step."""
     from rheosim.fit.fe_loop import POSITION
@@ -290,7 +290,7 @@ def _instantaneous_modulus(run: _ForceRun, data, warm) -> float:
     return force / (run.g * e) if e > 0 and force > 0 else 1e6
 
 
-def _without_ringing(run: _ForceRun, data, e_inst: float):
+def _without_ringing(run: ForceRun, data, e_inst: float):
     """The observations without the plate positions of the first RINGING_PERIODS periods of
     the lowest elastic mode after each force step's start (period from the instantaneous
     modulus ``e_inst``, Pa, and the density); (observations, {window_s, n_samples})."""
@@ -312,7 +312,7 @@ def _without_ringing(run: _ForceRun, data, e_inst: float):
                          f"{RINGING_PERIODS:g} periods of 4H/√(E_inst/ρ))"}
 
 
-def _start(run: _ForceRun, analytic, n: int):
+def _start(run: ForceRun, analytic, n: int):
     """A warm start for the 1D-contact fit: the analytic fit to the curve before the first
     lift-off (displacement-controlled schedules); for a schedule that reaches its first force
     step through displacement-controlled steps, the analytic fit to those; None when the test
@@ -347,7 +347,7 @@ def _push_start_possible(protocol, force, n: int) -> bool:
     return int(np.sum(force.time < t0)) >= 4 * n + 4
 
 
-def _creep_start(run: _ForceRun, n: int):
+def _creep_start(run: ForceRun, n: int):
     """The creep-compliance start (``rheosim.fit.contact_fit.creep_start``) from the plate
     positions of the first force step."""
     from rheosim.fit.contact_fit import creep_start
@@ -366,7 +366,7 @@ def _creep_start(run: _ForceRun, n: int):
                        run.loaded.config.fit.dashpot, e0)
 
 
-def _contact_result(run: _ForceRun, loop):
+def _contact_result(run: ForceRun, loop):
     """Rows and the fit-file block of a 1D-contact fit: intervals widened by g's standard
     error (from γ) and its mesh uncertainty (every modulus scales as 1/g)."""
     from rheosim.fit.estimate import from_arrays, to_block
@@ -401,7 +401,7 @@ def _contact_result(run: _ForceRun, loop):
     return loop.model, rows, block
 
 
-def _layer_selection(run: _ForceRun, data, analytic, progress=None) -> dict:
+def _layer_selection(run: ForceRun, data, analytic, progress=None) -> dict:
     """``--compare-layers`` on a schedule: free fits of n = 1..MAX_COMPARE_LAYERS layers on
     the route the main fit took, with AIC/BIC on the noise-scaled residuals."""
     from rheosim.fit.stats import information_criteria

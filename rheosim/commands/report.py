@@ -445,6 +445,23 @@ def _provenance_section(results: Path | str, res: Results,
             + _table(["file", "config", "overrides", "experiment"], rows))
 
 
+def render_fit_sections(entry: tuple) -> None:
+    """The report's sections of one fit file alone (raises what a malformed one raises)."""
+    path, fit, typed = entry
+    if is_schedule_fit(typed):
+        schedule_fit_section([entry], sci)
+    elif typed.kind == "shape":
+        _shape_statistics(path, fit, typed)
+    else:
+        if typed.mode == "dual":
+            table_two(path, fit)
+        else:
+            table_one([entry])
+        _force_statistics(path, fit, typed)
+        _selfcheck_table([entry])
+    fit_warnings([entry])
+
+
 def write_report(results: Path | str, fits: Sequence[Path | str], output: Path | str,
                  mixed: bool = False) -> Summary:
     """Write ``output/`` with force.png, shapes.png, mesh.png and report.md (as one unit: the
@@ -460,18 +477,18 @@ def write_report(results: Path | str, fits: Sequence[Path | str], output: Path |
     )
 
     loaded = load_fits_named(_load_fits, fits)
-    check_fits_render(loaded)  # a malformed fit file before the plots are drawn
+    check_fits_render(loaded, render_fit_sections)  # a malformed fit before the plots
     try:
         notes = check_same_experiment(results, res, loaded, mixed)
     except MALFORMED as exc:
-        raise malformed_fit_error(exc, loaded) from None
+        raise malformed_fit_error(exc, loaded, render_fit_sections) from None
     staging = OutputSet()
     folder = staging.folder(out)
     try:
         return _write_report(results, res, loaded, out, folder, notes, staging)
     except MALFORMED as exc:
         staging.abort()
-        raise malformed_fit_error(exc, loaded) from None
+        raise malformed_fit_error(exc, loaded, render_fit_sections) from None
     except BaseException:
         staging.abort()
         raise

@@ -25,26 +25,6 @@ def _what(exc: BaseException) -> str:
     return f"a value of the wrong type or form ({type(exc).__name__}: {short(str(exc), 80)})"
 
 
-def _render_one(entry: tuple) -> None:
-    """The report's sections of one fit file alone (raises what a malformed one raises)."""
-    from rheosim.commands import report as r
-    from rheosim.commands.report_schedule import is_schedule_fit, schedule_fit_section
-
-    path, fit, typed = entry
-    if is_schedule_fit(typed):
-        schedule_fit_section([entry], r.sci)
-    elif typed.kind == "shape":
-        r._shape_statistics(path, fit, typed)
-    else:
-        if typed.mode == "dual":
-            r.table_two(path, fit)
-        else:
-            r.table_one([entry])
-        r._force_statistics(path, fit, typed)
-        r._selfcheck_table([entry])
-    r.fit_warnings([entry])
-
-
 #: leaves of a fit block tried when looking for the one at fault (bounded work)
 MAX_TRIALS = 400
 
@@ -72,7 +52,7 @@ def _replaced(node, loc: tuple, value):
     return out
 
 
-def _culprit(entry: tuple) -> str | None:
+def _culprit(entry: tuple, render) -> str | None:
     """The key whose value breaks the report: a text where a number (or an interval) belongs,
     tried as 1.0 (or [1, 1]), or a list where one value belongs, tried as its first item."""
     from rheosim.io.fitfiles import parse_fit
@@ -92,29 +72,30 @@ def _culprit(entry: tuple) -> str | None:
                 return None
             try:
                 edited = _replaced(fit, loc, trial)
-                _render_one((path, edited, parse_fit(path, edited)))
+                render((path, edited, parse_fit(path, edited)))
             except Exception:  # noqa: BLE001 -- still broken (or broken otherwise): not this one
                 continue
             return "fit." + ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in loc)
     return None
 
 
-def check_fits_render(loaded: Sequence[tuple]) -> None:
-    """Render every fit file's sections alone before any work; a malformed one named."""
+def check_fits_render(loaded: Sequence[tuple], render) -> None:
+    """Render every fit file's sections alone before any work (``render(entry)``: the report's
+    sections of one fit file, raising what a malformed one raises); a malformed one named."""
     for entry in loaded:
         try:
-            _render_one(entry)
+            render(entry)
         except MALFORMED as exc:
-            raise malformed_fit_error(exc, [entry]) from None
+            raise malformed_fit_error(exc, [entry], render) from None
 
 
-def malformed_fit_error(exc: BaseException, loaded: Sequence[tuple]) -> ConfigError:
+def malformed_fit_error(exc: BaseException, loaded: Sequence[tuple], render) -> ConfigError:
     """A one-line ConfigError naming the fit file (and key) whose content broke the report."""
     for entry in loaded:
         try:
-            _render_one(entry)
+            render(entry)
         except MALFORMED as one:
-            key = _culprit(entry)
+            key = _culprit(entry, render)
             what = f"{key}: a value of the wrong type or form" if key else _what(one)
             return ConfigError(f"{entry[0]}: {what}; expected a fit file written by "
                                "rheosim fit-shape or fit-force (was it edited by hand?)")
@@ -134,4 +115,4 @@ def load_fits_named(load, fits: Sequence) -> list[tuple]:
             except MALFORMED as one:
                 raise ConfigError(f"{p}: {_what(one)}; expected a fit file written by rheosim "
                                   "fit-shape or fit-force (was it edited by hand?)") from None
-        raise malformed_fit_error(exc, []) from None
+        raise malformed_fit_error(exc, [], lambda entry: None) from None  # no entry to try
