@@ -141,11 +141,9 @@ class RegionFEForward:
     kind: np.ndarray
 
     def __call__(self, model: ParallelModel) -> np.ndarray:
-        from rheosim.fe.solver import OutputOptions, simulate
-
-        sim = simulate(self.body.with_region_model(self.region, model), self.base,
-                       self.poisson, self.protocol, self.solver, OutputOptions(every=10**9))
-        return sampled_observables(sim, self.time, self.kind)
+        body = self.body.with_region_model(self.region, model)
+        return FEForward(body, self.poisson, self.protocol, self.solver, self.time,
+                         self.kind)(self.base)
 
 
 def sampled_observables(sim, time: np.ndarray, kind: np.ndarray) -> np.ndarray:
