@@ -49,10 +49,12 @@ def schedule_fit_keys(fit: dict) -> list[tuple[str, ...]]:
             ("force", "parameters")]
 
 
-def _texture(time, distance, force, measured: bool = False, trigger: float | None = None):
+def _texture(time, distance, force, measured: bool = False, trigger: float | None = None,
+             force_unit: str = "N"):
     """The texture profile of a curve (None and why if it is not a two-cycle compression); a
     measured one with its force noise (robust SD of the sampled force) for the trigger, the
-    standard errors and what is 0 within noise."""
+    standard errors and what is 0 within noise; ``force_unit``: the export's ("g": also
+    adhesiveness in g·s)."""
     from rheosim.fit.stats import noise_level
     from rheosim.fit.texture_profile import TextureProfileError, texture_profile
 
@@ -60,9 +62,22 @@ def _texture(time, distance, force, measured: bool = False, trigger: float | Non
     noise = noise_level(force[ok]) if measured else 0.0
     try:
         return texture_profile(time[ok], distance[ok], force[ok], trigger_force=trigger,
-                               force_noise=noise), None
+                               force_noise=noise, force_unit=force_unit), None
     except TextureProfileError as exc:
         return None, str(exc)
+
+
+def export_force_unit(res: Results) -> str:
+    """The unit the measured force was exported in ("N" unless the results file's provenance
+    says the export was read in grams-force, "g")."""
+    import json
+
+    try:
+        source = json.loads(res.attrs.get("provenance", "{}"))["data_import"]["experiment.force"]
+        unit = str(source.get("units", {}).get("force", "N"))
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return "N"
+    return "g" if unit.lower() in ("g", "gf") else "N"
 
 
 def _measured_distance(res: Results) -> np.ndarray | None:
@@ -78,15 +93,21 @@ def _measured_distance(res: Results) -> np.ndarray | None:
 def _tpa_cells(key: str, meas, sim) -> list[str]:
     """Measured (± SE, or 0 within noise), simulated and their relative difference."""
     from rheosim.commands.numbers import DASH, percent, value
+    from rheosim.fit.texture_profile import GRAMS_PER_NEWTON
 
-    s = getattr(sim, key)
-    m = None if meas is None else getattr(meas, key)
+    # adhesiveness in g·s is the N·s figure scaled: its SE and "0 within noise" too
+    base, scale = ("adhesiveness", GRAMS_PER_NEWTON) if key == "adhesiveness_g_s" else (key, 1.0)
+    s = getattr(sim, base)
+    s = None if s is None else s * scale
+    m = None if meas is None else getattr(meas, base)
+    se = None if meas is None or meas.se.get(base) is None else meas.se[base] * scale
     if m is None:
         cell_m = DASH
-    elif key in meas.within_noise:
-        cell_m = f"{value(0.0, meas.se[key])} (0 within noise)"
+    elif base in meas.within_noise:
+        cell_m = f"{value(0.0, se)} (0 within noise)"
     else:
-        cell_m = value(m, meas.se.get(key))
+        m *= scale
+        cell_m = value(m, se)
     diff = DASH if m is None or s is None or m == 0 else percent(s / m - 1, signed=True)
     return [cell_m, value(s), diff]
 
@@ -102,12 +123,17 @@ def texture_section(res: Results, mesh_scale: float | None = None) -> str:
     meas, why = None, "no measured force in the results file"
     distance = _measured_distance(res) if res.experiment_time is not None else None
     if distance is not None:
-        meas, why = _texture(res.experiment_time, distance, res.experiment_force, measured=True)
+        meas, why = _texture(res.experiment_time, distance, res.experiment_force, measured=True,
+                             force_unit=export_force_unit(res))
     sim, _ = _texture(res.time, res.plate_position, res.plate_force,
                       trigger=None if meas is None else meas.trigger_force)
     if sim is None:
         return ""  # not a two-cycle compression: no texture profile
     rows = [[label, unit, *_tpa_cells(key, meas, sim)] for key, label, unit, _ in TPA_ROWS]
+    if meas is not None and meas.force_unit == "g":  # instruments' and tables' unit, beside
+        i = next(k for k, r in enumerate(TPA_ROWS) if r[0] == "adhesiveness")
+        rows.insert(i + 1, ["adhesiveness (the export's unit)", "g·s",
+                            *_tpa_cells("adhesiveness_g_s", meas, sim)])
     head = ("\n## Texture profile analysis\n\nThe two-bite compression's texture-profile "
             "figures as Bourne (1978) and instrument software define them: force-time areas, "
             "holds included. Measured values with their standard error from the measured noise "
