@@ -42,8 +42,7 @@ def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = N
     mesh = build_mesh(loaded, protocol)
     check_mesh_size(loaded, mesh, steps=False, solve=False)
     body = build_body(loaded, mesh, protocol)
-    sets, _ = body.boundary(protocol.plate_width, protocol.plate_center, protocol.contact,
-                            protocol.floor)
+    sets, _ = body.boundary_of(protocol)
     with OutputSet() as out:  # the PNG and the mesh file: both or neither
         if plot is not None:
             from rheosim.commands.plots import plot_mesh

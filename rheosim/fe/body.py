@@ -251,6 +251,12 @@ class Body:
             self._cache[key] = (sets, bd)
         return self._cache[key]
 
+    def boundary_of(self, protocol) -> tuple[NodeSets, BoundaryDofs]:
+        """:meth:`boundary` with the plate geometry, contact and floor of a protocol
+        (``rheosim.fe.protocol.Protocol``: the one value for which test)."""
+        return self.boundary(protocol.plate_width, protocol.plate_center, protocol.contact,
+                             protocol.floor)
+
     def axis_nodes(self) -> np.ndarray:
         """Nodes on the axis x = 0 (axisymmetric), sorted."""
         tol = 1e-6 * max(self.mesh.width, self.mesh.height)

@@ -358,8 +358,7 @@ def _simulate(body: Body, model: ParallelModel, poisson: float, protocol: Protoc
     mesh, lumped = body.mesh, run.solver.mass == "lumped"
     plan = material_plan(body, model, poisson)
     M = body.mass(lumped)
-    sets, bd = body.boundary(protocol.plate_width, protocol.plate_center, protocol.contact,
-                             protocol.floor)
+    sets, bd = body.boundary_of(protocol)
 
     n_dof = 2 * mesh.n_nodes
     phases = protocol.phases
@@ -489,8 +488,7 @@ class _ContactRun:
         mesh, lumped = body.mesh, run.solver.mass == "lumped"
         self.plan = plan = material_plan(body, model, poisson)
         M = body.mass(lumped)
-        sets, bd = body.boundary(protocol.plate_width, protocol.plate_center, protocol.contact,
-                                 protocol.floor)
+        sets, bd = body.boundary_of(protocol)
         n_dof = 2 * mesh.n_nodes
         need_rows = np.arange(n_dof) if run.layer_forces else np.setdiff1d(np.arange(n_dof),
                                                                             bd.floor)
