@@ -111,6 +111,37 @@ def force_fit_warnings(ff, time: np.ndarray, bounds: tuple[float, float] | None,
     if undetermined:
         out.append(f"{', '.join(undetermined)}: standard error over 10× the value or not "
                    "finite; the data do not determine them")
+    return out + determination_warnings(names, values, se, taus, time)
+
+
+#: A parameter is weakly determined when its SE exceeds this multiple of its value (a warning;
+#: above SE_POOR it is undetermined, and the fit poor).
+SE_WEAK = 1.0
+#: A layer whose relaxation time exceeds this multiple of the record relaxes too little in it
+#: for its viscosity to be measured: the record sees it as a spring.
+SLOW_LAYER = 10.0
+
+
+def determination_warnings(names, values, ses, taus, time) -> list[str]:
+    """Warnings for what the record determines only weakly: parameters whose SE exceeds
+    SE_WEAK × the value (but not SE_POOR ×: those are undetermined, a poor fit), and layers
+    whose relaxation time is over SLOW_LAYER × the record (their c_i is then bounded only from
+    below; their E_i is still measured). ``time``: the fitted samples, s."""
+    out = []
+    weak = [n for n, v, s in zip(names, values, ses, strict=True)
+            if math.isfinite(s) and SE_WEAK * abs(v) < s <= SE_POOR * abs(v)]
+    if weak:
+        out.append(f"{', '.join(weak)}: standard error above the value, weakly determined "
+                   "(the 95 % interval spans a wide range; see it before using the value)")
+    t = np.asarray(time, dtype=float)
+    record = float(t.max() - t.min()) if t.size else 0.0
+    for i, tau in enumerate(np.asarray(taus, dtype=float), start=1):
+        if record > 0 and tau > SLOW_LAYER * record:
+            out.append(f"layer {i} relaxes slowly against the record: τ{i} = c{i}/E{i} = "
+                       f"{tau:.3g} s, {tau / record:.0f}× the {record:.3g} s fitted; the record "
+                       f"sees it nearly as a spring, so E{i} is measured but c{i} is not: the "
+                       "data bound it only from below (a longer hold or the recovery would "
+                       "measure it)")
     return out
 
 
@@ -203,7 +234,8 @@ def fit_quality(facts: FitFacts, bounds: tuple[float, float] | None,
     if not math.isfinite(facts.condition) or facts.condition > COND_POOR:
         reasons.append(f"the information matrix is singular (condition {facts.condition:.3g}):"
                        " some combination of the parameters is not determined by the data")
-    warnings = list(reasons)
+    warnings = list(reasons) + determination_warnings(facts.names, facts.values, facts.ses,
+                                                      facts.taus, facts.times)
     if facts.n_starts > 1 and facts.n_reached == 1:
         warnings.append(f"only 1 of {facts.n_starts} starts reached the best fit: the misfit "
                         "has several minima; more starts (fit.starts) may find a lower one")

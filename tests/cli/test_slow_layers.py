@@ -1,0 +1,52 @@
+"""A layer far slower than the record: the fit measures its spring and says that its
+viscosity is not measured (a warning in the summary and the fit file), with an interval that
+covers the truth. Data: the exact ramp-hold closed form (Eqs. 20-21, ``physics.ramp_hold``)
+times the continuum g of the clay config's geometry, 1 % force noise, not the FE engine."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import yaml
+from typer.testing import CliRunner
+
+from rheosim.cli import app
+from rheosim.fe.body import Body
+from rheosim.fe.extrapolate import RefinementLevels
+from rheosim.fe.grid import plate_edges
+from rheosim.fe.mesh import rectangle_mesh
+from rheosim.fe.quasistatic import QuasiStatic
+from rheosim.physics.models import ParallelModel
+from rheosim.physics.ramp_hold import ramp_hold_stress
+
+from .conftest import ROOT
+
+SLOW = ParallelModel(E=(3.0e4, 7.0e4), c=(3.0e4 * 2.0e4, 7.0e4 * 5.0))  # τ = 20,000 s and 5 s
+
+
+def test_a_layer_slower_than_the_record_is_reported(tmp_path: Path):
+    mesh = rectangle_mesh(0.06, 0.02, 40, 20, "crossed", x_breaks=plate_edges(0.02, 0.03))
+    quasi = QuasiStatic.build(Body(mesh, 0.03, 1800.0), 0.02, 0.03, "stick", "fixed")
+    g = RefinementLevels.build(quasi).push(0.2902).g
+    t = np.arange(0.0, 65.0 + 1e-9, 0.02)
+    f = g * np.where(t > 0, ramp_hold_stress(SLOW, t, 1e-3, 5.0), 0.0)
+    f += np.random.default_rng(1).normal(0.0, 0.01 * f.max(), t.size)
+    np.savetxt(tmp_path / "force.csv", np.column_stack([t, f]), delimiter=",",
+               header="time_s,force_N", comments="", fmt="%.9e")
+    cfg = yaml.safe_load((ROOT / "configs" / "clay.yaml").read_text())
+    cfg["experiment"] = {"force": str(tmp_path / "force.csv")}
+    path = tmp_path / "slow.yaml"
+    path.write_text(yaml.safe_dump(cfg), encoding="utf-8")
+    out = tmp_path / "fit.yaml"
+    r = CliRunner().invoke(app, ["fit-force", str(path), "-o", str(out), "--free", "--no-check"])
+    assert r.exit_code == 0, r.output
+    fit = yaml.safe_load(out.read_text())["fit"]
+    slow = [w for w in fit["warnings"] if w.startswith("layer 1 relaxes slowly")]
+    assert slow and "c1 is not" in slow[0]
+    params = fit["force"]["parameters"]
+    for name, true in (("E1", 3.0e4), ("E2", 7.0e4), ("c1", 6.0e8), ("c2", 3.5e5)):
+        lo, hi = params[name]["ci95"]
+        assert lo <= true <= hi, (name, params[name])
+    assert params["E1"]["standard_error"] < 0.01 * params["E1"]["value"]  # the spring: measured
+    assert params["c1"]["standard_error"] > params["c1"]["value"]  # the viscosity: not
