@@ -59,9 +59,9 @@ def make(name: str) -> dict:
     protocol = build_protocol(loaded)
     g_, m_ = cfg.geometry, cfg.geometry.mesh
     # a platen wider than the body covers its whole top: its edges are the body's
-    edges = [min(max(e, 0.0), g_.width)
+    edges = [min(max(e, 0.0), g_.extent)
              for e in plate_edges(protocol.plate_width, protocol.plate_center)]
-    mesh = rectangle_mesh(g_.width, g_.height, FINE * m_.nx, FINE * m_.ny, "crossed",
+    mesh = rectangle_mesh(g_.extent, g_.height, FINE * m_.nx, FINE * m_.ny, "crossed",
                           x_breaks=edges)
     model, gamma = material_model(cfg.material), cfg.material.poisson
     body = Body(mesh, g_.thickness, cfg.material.density, g_.section)
@@ -71,7 +71,7 @@ def make(name: str) -> dict:
     g_fine = float(quasi.plate_force_factor(gamma))
     reference = REFERENCE_MESH if not g_.axisymmetric else (REFERENCE_MESH[1] // 2,
                                                             REFERENCE_MESH[1])
-    base = rectangle_mesh(g_.width, g_.height, *reference, "crossed", x_breaks=edges)
+    base = rectangle_mesh(g_.extent, g_.height, *reference, "crossed", x_breaks=edges)
     quasi_base = QuasiStatic.for_protocol(body.with_mesh(base), protocol)
     g_cont = RefinementLevels.build(quasi_base).push(gamma).g
     t = np.arange(int(round(protocol.total_time * RATE)) + 1) / RATE

@@ -71,7 +71,7 @@ def build_mesh(loaded: LoadedConfig, protocol=None):
     g = loaded.config.geometry
     protocol = build_protocol(loaded) if protocol is None else protocol
     # a platen wider than the body covers its whole top: its edges are the body's
-    edges = tuple(min(max(e, 0.0), g.width)
+    edges = tuple(min(max(e, 0.0), g.extent)
                   for e in plate_edges(protocol.plate_width, protocol.plate_center))
     if g.mesh.file is None:
         if g.mesh.pattern not in PATTERNS:
@@ -79,7 +79,7 @@ def build_mesh(loaded: LoadedConfig, protocol=None):
                               f"{', '.join(PATTERNS)}, got {g.mesh.pattern!r}")
         # grid lines through the plate edges: the discrete contact is then exactly the plate
         # (an edge between nodes would end the contact at the last node inside, changing g)
-        return rectangle_mesh(g.width, g.height, g.mesh.nx, g.mesh.ny, g.mesh.pattern,
+        return rectangle_mesh(g.extent, g.height, g.mesh.nx, g.mesh.ny, g.mesh.pattern,
                               x_breaks=edges)
     from rheosim.fe.mesh_io import read_mesh
 
@@ -90,11 +90,11 @@ def build_mesh(loaded: LoadedConfig, protocol=None):
         raise ConfigError(f"{loaded.where(('geometry', 'mesh', 'file'))}: {exc}") from None
     mesh = read_mesh(path)
     x0, y0, x1, y1 = mesh.bounding_box
-    tol = 1e-6 * max(g.width, g.height)
-    if max(abs(x0), abs(y0), abs(x1 - g.width), abs(y1 - g.height)) > tol:
+    tol = 1e-6 * max(g.extent, g.height)
+    if max(abs(x0), abs(y0), abs(x1 - g.extent), abs(y1 - g.height)) > tol:
         raise ConfigError(
             f"{loaded.where(('geometry', 'mesh', 'file'))}: the mesh spans "
-            f"[{x0:g}, {x1:g}] × [{y0:g}, {y1:g}] m, expected [0, geometry.width = {g.width:g}] "
+            f"[{x0:g}, {x1:g}] × [{y0:g}, {y1:g}] m, expected [0, {g.extent_key} = {g.extent:g}] "
             f"× [0, geometry.height = {g.height:g}] m"
         )
     try:  # an imported mesh must have top nodes at the plate edges (checked by node_sets)

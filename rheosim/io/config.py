@@ -110,7 +110,6 @@ class Geometry(_Strict):
                                      "the mesh spans x = r from 0 to R)")
             if self.radius is None:
                 raise ValueError("an axisymmetric body needs 'radius' (m, the cylinder's)")
-            object.__setattr__(self, "width", self.radius)  # the mesh's x extent
             return self
         if self.radius is not None:
             raise ValueError(f"a {self.section} body takes 'width', not 'radius' (radius is "
@@ -124,6 +123,16 @@ class Geometry(_Strict):
     @property
     def axisymmetric(self) -> bool:
         return self.section == "axisymmetric"
+
+    @property
+    def extent(self) -> float:
+        """The mesh's x extent in m: the width, or the radius of an axisymmetric body."""
+        return self.radius if self.axisymmetric else self.width
+
+    @property
+    def extent_key(self) -> str:
+        """The key that gives :attr:`extent` (for messages)."""
+        return "geometry.radius" if self.axisymmetric else "geometry.width"
 
 
 class Branch(_Strict):
@@ -555,7 +564,7 @@ def _cross_check(cfg: RunConfig, where) -> None:
     check_magnitudes(cfg, where)
     center = plate_center(cfg)
     width = plate_width(cfg)
-    tol = 1e-9 * g.width  # floating-point slack only
+    tol = 1e-9 * g.extent  # floating-point slack only
     lo, hi = center - width / 2, center + width / 2
     plane = not g.axisymmetric  # axisymmetric: any radius about the axis (platen or punch)
     if plane and width >= g.width * (1 - 1e-12) and (lo > tol or hi < g.width - tol):

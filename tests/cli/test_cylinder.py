@@ -206,3 +206,14 @@ def test_creep_of_a_cylinder_under_a_flat_punch(tmp_path):
             p = params[name]
             tol = max(0.02, 3 * p["standard_error"] / true)
             assert abs(p["value"] / true - 1) < tol, (name, p)
+
+
+def test_the_config_as_run_keeps_the_users_keys():
+    """The provenance's config of a cylinder names its radius, not a width it never had
+    (the fit files and results echo it; a width there would make it an invalid config)."""
+    from rheosim.io.config import load_config
+
+    geometry = load_config(ROOT / "configs" / "cylinder_tpa.yaml").config.geometry
+    dumped = geometry.model_dump(exclude_none=True)
+    assert "width" not in dumped and "thickness" not in dumped
+    assert geometry.extent == dumped["radius"] == 0.01
