@@ -23,12 +23,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from math import isfinite, pi
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rheosim.errors import ProtocolError
-from rheosim.fe.body import Body
 from rheosim.fe.constraints import check_contact_floor
+
+if TYPE_CHECKING:  # the protocol checks itself against a body, it does not build one
+    from rheosim.fe.body import Body
 
 
 @dataclass(frozen=True)
