@@ -43,7 +43,7 @@ def run_region_fit(loaded: LoadedConfig, output: Path | str, request, progress=N
     from dataclasses import replace
 
     from rheosim.commands.fit_force_schedule import observations
-    from rheosim.fit.fe_loop import LoopOptions, RegionFEForward, fit_force_fe
+    from rheosim.fit.fe_loop import FEForward, LoopOptions, RegionFEForward, fit_force_fe
 
     cfg = loaded.config
     name = cfg.fit.region
@@ -66,8 +66,8 @@ def run_region_fit(loaded: LoadedConfig, output: Path | str, request, progress=N
     if solver.dt is None:
         solver = replace(solver, dt=min(p.duration for p in protocol.phases) / DEFAULT_STEPS)
     start = branches_model(specs[index].branches)
-    forward = RegionFEForward(body, name, material_model(cfg.material), cfg.material.poisson,
-                              protocol, solver, data.time, data.kind)
+    forward = RegionFEForward(FEForward(body, cfg.material.poisson, protocol, solver, data.time,
+                                        data.kind), name, material_model(cfg.material))
     loop = fit_force_fe(forward, data, start, LoopOptions(), progress)
     fit: dict = {**fit_header(loaded, "force"), "mode": "free", "route": "fe-in-the-loop",
                  "region": name, "poisson": float(specs[index].poisson),

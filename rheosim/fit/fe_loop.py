@@ -127,23 +127,21 @@ class FEForward:
 @dataclass(frozen=True, eq=False)
 class RegionFEForward:
     """Forward model of one material region's constants (the others held): ``model`` goes to
-    region ``region`` of ``body`` (``Body.with_region_model``) and the FE engine runs with
-    ``base`` and ``poisson`` on the elements no region claims; observables as
-    :class:`FEForward`'s."""
+    region ``region`` of the body of ``forward`` (``Body.with_region_model``), and ``forward``
+    (:class:`FEForward`: its body, Poisson's ratio, protocol, solver and observation times)
+    runs with ``base`` on the elements no region claims."""
 
-    body: object
+    forward: FEForward
     region: str
     base: ParallelModel
-    poisson: float
-    protocol: object
-    solver: object
-    time: np.ndarray
-    kind: np.ndarray
+
+    @property
+    def body(self):
+        return self.forward.body
 
     def __call__(self, model: ParallelModel) -> np.ndarray:
         body = self.body.with_region_model(self.region, model)
-        return FEForward(body, self.poisson, self.protocol, self.solver, self.time,
-                         self.kind)(self.base)
+        return replace(self.forward, body=body)(self.base)
 
 
 def sampled_observables(sim, time: np.ndarray, kind: np.ndarray) -> np.ndarray:

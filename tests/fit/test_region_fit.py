@@ -27,8 +27,8 @@ def region_loop():
     body = Body(mesh, 0.03, 1200.0, regions=(Region("base", low, START, 0.2, 1500.0),))
     prot = Protocol((Phase("push", 5.0, 1e-3), Phase("hold", 30.0)), 0.02, 0.03)
     t = np.linspace(0.25, 35.0, 140)
-    fw = L.RegionFEForward(body, "base", CLAY, 0.3, prot, SolverOptions(dt=0.25), t,
-                           np.zeros(t.size, dtype=int))
+    fw = L.RegionFEForward(L.FEForward(body, 0.3, prot, SolverOptions(dt=0.25), t,
+                                       np.zeros(t.size, dtype=int)), "base", CLAY)
     return fw, t, fw(BASE)
 
 
