@@ -2,13 +2,47 @@
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
+from typer.testing import CliRunner
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
+CLAY = ROOT / "configs" / "clay.yaml"
+#: overrides that make the clay config's runs and fits take a fraction of a second
+TINY = ["--set", "solver.dt=0.25", "--set", "fit.starts=2", "--set", "geometry.mesh.nx=8",
+        "--set", "geometry.mesh.ny=4", "--set", "protocol.hold_time=10",
+        "--set", "protocol.recovery_time=10", "--set", "experiment.final_time=25", "-q"]
+
+
+def invoke(args: list, env: dict | None = None) -> tuple[int, str]:
+    """Run the CLI in-process: (exit code, stderr stripped)."""
+    from rheosim.cli import app
+
+    r = CliRunner().invoke(app, [str(a) for a in args], env=env)
+    return r.exit_code, r.stderr.strip()
+
+
+def start_simulate(tmp_path: Path, out: Path) -> subprocess.Popen:
+    """A ``simulate`` of the clay config in a subprocess, returned once its results file is
+    being written (a temporary exists: streamed, RHEOSIM_STREAM_MB=0), for signal tests."""
+    env = {**os.environ, "RHEOSIM_STREAM_MB": "0"}
+    args = [sys.executable, "-m", "rheosim", "simulate", str(CLAY), "-o", str(out),
+            "--set", "solver.dt=0.002", "--set", "geometry.mesh.nx=24",
+            "--set", "geometry.mesh.ny=8", "-q"]
+    proc = subprocess.Popen(args, env=env, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    deadline = time.time() + 60
+    while not any(p.name.endswith(".tmp") for p in tmp_path.iterdir()):
+        assert proc.poll() is None and time.time() < deadline, proc.stderr.read()
+        time.sleep(0.05)
+    time.sleep(0.3)
+    return proc
 
 
 @pytest.fixture

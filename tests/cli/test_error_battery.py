@@ -19,21 +19,13 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from rheosim.cli import app
-
-from .conftest import ROOT, copy_data
+from .conftest import ROOT, TINY, copy_data, invoke, start_simulate
 
 runner = CliRunner()
 MESH = ["--set", "geometry.mesh.nx=8", "--set", "geometry.mesh.ny=4", "--set", "solver.dt=0.25",
         "-q"]
-TINY = ["--set", "geometry.mesh.nx=8", "--set", "geometry.mesh.ny=4", "--set", "fit.starts=2",
-        "--set", "solver.dt=0.25", "--set", "protocol.hold_time=10",
-        "--set", "protocol.recovery_time=10", "--set", "experiment.final_time=25", "-q"]
 
 
-def invoke(args: list, env: dict | None = None) -> tuple[int, str]:
-    r = runner.invoke(app, [str(a) for a in args], env=env)
-    return r.exit_code, r.stderr.strip()
 
 
 def no_temporaries(folder: Path) -> bool:
@@ -304,16 +296,7 @@ def test_hand_edited_fit_files_in_report(made: Path, tmp_path: Path, keys: tuple
 
 # -------------------------------------------------------------------------------- signals
 def test_sighup_is_a_clean_interrupt(tmp_path: Path) -> None:
-    out = tmp_path / "r.h5"
-    env = {**os.environ, "RHEOSIM_STREAM_MB": "0"}
-    args = [sys.executable, "-m", "rheosim", "simulate", str(ROOT / "configs" / "clay.yaml"),
-            "-o", str(out), "--set", "solver.dt=0.002", "--set", "geometry.mesh.nx=24",
-            "--set", "geometry.mesh.ny=8", "-q"]
-    proc = subprocess.Popen(args, env=env, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-    deadline = time.time() + 60
-    while not any(p.name.endswith(".tmp") for p in tmp_path.iterdir()):
-        assert proc.poll() is None and time.time() < deadline, proc.stderr.read()
-        time.sleep(0.05)
+    proc = start_simulate(tmp_path, tmp_path / "r.h5")
     proc.send_signal(signal.SIGHUP)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 128 + signal.SIGHUP, err

@@ -15,18 +15,9 @@ from typer.testing import CliRunner
 
 from rheosim.cli import app
 
-from .conftest import ROOT, copy_data
+from .conftest import CLAY, ROOT, TINY, copy_data, invoke
 
 runner = CliRunner()
-CLAY = ROOT / "configs" / "clay.yaml"
-TINY = ["--set", "solver.dt=0.25", "--set", "fit.starts=2", "--set", "geometry.mesh.nx=8",
-        "--set", "geometry.mesh.ny=4", "--set", "protocol.hold_time=10",
-        "--set", "protocol.recovery_time=10", "--set", "experiment.final_time=25", "-q"]
-
-
-def invoke(args: list, env: dict | None = None) -> tuple[int, str]:
-    r = runner.invoke(app, [str(a) for a in args], env=env)
-    return r.exit_code, r.stderr.strip()
 
 
 def user_error(args: list, env: dict | None = None) -> str:

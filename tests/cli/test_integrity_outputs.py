@@ -10,7 +10,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import h5py
@@ -20,13 +19,9 @@ from typer.testing import CliRunner
 
 from rheosim.cli import app
 
-from .conftest import ROOT
+from .conftest import CLAY, ROOT, TINY, invoke, start_simulate
 
 runner = CliRunner()
-CLAY = ROOT / "configs" / "clay.yaml"
-TINY = ["--set", "solver.dt=0.25", "--set", "fit.starts=2", "--set", "geometry.mesh.nx=8",
-        "--set", "geometry.mesh.ny=4", "--set", "protocol.hold_time=10",
-        "--set", "protocol.recovery_time=10", "--set", "experiment.final_time=25", "-q"]
 
 
 def snapshot(folder: Path) -> dict[str, tuple[str, int]]:
@@ -34,11 +29,6 @@ def snapshot(folder: Path) -> dict[str, tuple[str, int]]:
     return {str(p.relative_to(folder)): (hashlib.sha256(p.read_bytes()).hexdigest(),
                                          p.stat().st_mode)
             for p in sorted(folder.rglob("*")) if p.is_file()}
-
-
-def invoke(args: list) -> tuple[int, str]:
-    r = runner.invoke(app, [str(a) for a in args])
-    return r.exit_code, r.stderr.strip()
 
 
 def user_error(args: list) -> str:
@@ -188,24 +178,10 @@ def test_mesh_file_records_provenance(tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------------------------- signals
-def _start(tmp_path: Path, out: Path) -> subprocess.Popen:
-    env = {**os.environ, "RHEOSIM_STREAM_MB": "0"}  # the results file exists during the run
-    args = [sys.executable, "-m", "rheosim", "simulate", str(CLAY), "-o", str(out),
-            "--set", "solver.dt=0.002", "--set", "geometry.mesh.nx=24",
-            "--set", "geometry.mesh.ny=8", "-q"]
-    proc = subprocess.Popen(args, env=env, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-    deadline = time.time() + 60
-    while not any(p.name.endswith(".tmp") for p in tmp_path.iterdir()):
-        assert proc.poll() is None and time.time() < deadline, proc.stderr.read()
-        time.sleep(0.05)
-    time.sleep(0.3)
-    return proc
-
-
 def test_sigterm_is_a_clean_interrupt(tmp_path: Path) -> None:
     (tmp_path / "r.h5").write_bytes(b"old results")
     before = snapshot(tmp_path)
-    proc = _start(tmp_path, tmp_path / "r.h5")
+    proc = start_simulate(tmp_path, tmp_path / "r.h5")
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143, err
@@ -214,7 +190,7 @@ def test_sigterm_is_a_clean_interrupt(tmp_path: Path) -> None:
 
 
 def test_stale_temporary_of_a_killed_run_is_removed(tmp_path: Path) -> None:
-    proc = _start(tmp_path, tmp_path / "r.h5")
+    proc = start_simulate(tmp_path, tmp_path / "r.h5")
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=60)
     stale = [p for p in tmp_path.iterdir() if p.name.startswith(".r.h5.")]
