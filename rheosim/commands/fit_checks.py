@@ -17,7 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from rheosim.commands.numbers import quantity as q
+from rheosim.commands.numbers import r_squared, value
 from rheosim.errors import FitError
+
+#: the unit of each fitted observable (the RMSE and noise in the warnings)
+UNITS = {"force": "N", "position": "m"}
 
 #: plausible ranges of a soft material's moduli (springs in Pa, dashpots in Pa·s)
 E_RANGE = (1e-2, 1e12)
@@ -78,7 +83,7 @@ def force_fit_warnings(ff, time: np.ndarray, bounds: tuple[float, float] | None,
         lo, hi = E_RANGE if name.startswith("E") else C_RANGE
         unit = "Pa" if name.startswith("E") else "Pa·s"
         if not lo <= v <= hi:
-            out.append(f"{name} = {v:.3g} {unit} is physically implausible (expected "
+            out.append(f"{name} = {q(v, unit)} is physically implausible (expected "
                        f"{lo:g}..{hi:g} {unit}): the force does not determine it")
     low, high = bounds if bounds is not None else _default_bounds(time)
     span = math.log(high) - math.log(low) if high > low > 0 else 1.0
@@ -87,23 +92,24 @@ def force_fit_warnings(ff, time: np.ndarray, bounds: tuple[float, float] | None,
     for i, tau in enumerate(taus, start=1):
         for b, side in ((low, "lower"), (high, "upper")):
             if tau > 0 and abs(math.log(tau) - math.log(b)) <= BOUND_REL * span:
-                out.append(f"τ{i} = c{i}/E{i} = {tau:.3g} s is at the {side} bound of "
-                           f"fit.bounds.relaxation_time ({b:.3g} s): widen the bounds or fit "
+                out.append(f"τ{i} = c{i}/E{i} = {q(tau, 's')} is at the {side} bound of "
+                           f"fit.bounds.relaxation_time ({q(b, 's')}): widen the bounds or fit "
                            "fewer layers")
     order = np.sort(taus)
     for k in range(order.size - 1):
         if order[k] > 0 and order[k + 1] / order[k] < 1.01:
-            out.append(f"two layers share the relaxation time {order[k]:.3g} s (a degenerate "
+            out.append(f"two layers share the relaxation time {q(order[k], 's')} (a degenerate "
                        "fit): fit one layer fewer")
             break
     r2 = float(ff.r_squared)
     if not math.isfinite(r2) or r2 < 0.5:
         if ff.viscosity_sum is not None:  # Σc fixed: the force-shape contradiction of §V
-            out.append(f"R² = {r2:.3g}: with Σc fixed to {ff.viscosity_sum:.4g} Pa·s the linear "
-                       "model cannot explain the force (the paper's force–shape contradiction, "
-                       "§V; a dual-moduli fit can do both)")
+            out.append(f"R² = {r_squared(r2)}: with Σc fixed to "
+                       f"{q(ff.viscosity_sum, 'Pa·s')} the linear model cannot explain the "
+                       "force (the paper's force–shape contradiction, §V; a dual-moduli fit "
+                       "can do both)")
         else:
-            out.append(f"R² = {r2:.3g}: the model does not explain the force (a degenerate "
+            out.append(f"R² = {r_squared(r2)}: the model does not explain the force (a degenerate "
                        "fit)")
     se = np.asarray(ff.standard_errors, dtype=float)
     undetermined = [n for n, v, s in zip(names, values, se, strict=True)
@@ -138,10 +144,10 @@ def determination_warnings(names, values, ses, taus, time) -> list[str]:
     for i, tau in enumerate(np.asarray(taus, dtype=float), start=1):
         if record > 0 and tau > SLOW_LAYER * record:
             out.append(f"layer {i} relaxes slowly against the record: τ{i} = c{i}/E{i} = "
-                       f"{tau:.3g} s, {tau / record:.0f}× the {record:.3g} s fitted; the record "
-                       f"sees it nearly as a spring, so E{i} is measured but c{i} is not: the "
-                       "data bound it only from below (a longer hold or the recovery would "
-                       "measure it)")
+                       f"{q(tau, 's')}, {tau / record:.0f}× the {q(record, 's')} fitted; the "
+                       f"record sees it nearly as a spring, so E{i} is measured but c{i} is "
+                       "not: the data bound it only from below (a longer hold or the "
+                       "recovery would measure it)")
     return out
 
 
@@ -232,7 +238,7 @@ def fit_quality(facts: FitFacts, bounds: tuple[float, float] | None,
                        "data that inform them: a longer record, the recovery)")
     reasons += _misfit_reasons(facts)
     if not math.isfinite(facts.condition) or facts.condition > COND_POOR:
-        reasons.append(f"the information matrix is singular (condition {facts.condition:.3g}):"
+        reasons.append(f"the information matrix is singular (condition {q(facts.condition, '')}):"
                        " some combination of the parameters is not determined by the data")
     warnings = list(reasons) + determination_warnings(facts.names, facts.values, facts.ses,
                                                       facts.taus, facts.times)
@@ -249,8 +255,8 @@ def _bound_reasons(facts: FitFacts, bounds) -> list[str]:
     for i, tau in enumerate(facts.taus, start=1):
         for b, side in ((low, "lower"), (high, "upper")):
             if tau > 0 and abs(math.log(tau) - math.log(b)) <= BOUND_REL * span:
-                out.append(f"τ{i} = {tau:.3g} s is at the {side} bound of the relaxation-"
-                           f"time search ({b:.3g} s): the data do not bound it; widen "
+                out.append(f"τ{i} = {q(tau, 's')} is at the {side} bound of the relaxation-"
+                           f"time search ({q(b, 's')}): the data do not bound it; widen "
                            "fit.bounds.relaxation_time or fit fewer layers")
     return out
 
@@ -260,12 +266,14 @@ def _misfit_reasons(facts: FitFacts) -> list[str]:
     for kind, rmse in facts.rmse.items():
         noise = facts.noise.get(kind, float("nan"))
         if math.isfinite(noise) and noise > 0 and rmse > RMSE_POOR * noise:
-            out.append(f"{kind} RMSE {rmse:.3g} is {rmse / noise:.1f}× the estimated noise "
-                       f"{noise:.3g}: the model does not explain the data (another layer "
-                       "count, a wrong protocol or units, or behaviour the linear model lacks)")
+            unit = UNITS.get(kind, "")
+            out.append(f"{kind} RMSE {q(rmse, unit)} is {rmse / noise:.1f}× the estimated "
+                       f"noise {q(noise, unit)}: the model does not explain the data "
+                       "(another layer count, a wrong protocol or units, or behaviour the "
+                       "linear model lacks)")
     for kind, r2 in facts.r2.items():
         if not math.isfinite(r2) or r2 < R2_POOR:
-            out.append(f"{kind} R² = {r2:.3g} < {R2_POOR:g}: the model does not explain the "
+            out.append(f"{kind} R² = {r_squared(r2)} < {R2_POOR:g}: the model does not explain the "
                        "data")
     return out
 
@@ -281,9 +289,10 @@ def _selfcheck_warnings(facts: FitFacts, selfcheck: dict | None) -> list[str]:
         fitted = facts.rmse.get(kind)
         if fe is not None and fitted is not None and noise and fe > max(RMSE_POOR * noise,
                                                                          2.0 * fitted):
-            out.append(f"the FE re-simulation's {kind} RMSE {fe:.3g} is far above the fit's "
-                       f"{fitted:.3g}: inertia or the mesh matter here (a finer mesh, slower "
-                       "steps)")
+            unit = UNITS[kind]
+            out.append(f"the FE re-simulation's {kind} RMSE {q(fe, unit)} is far above the "
+                       f"fit's {q(fitted, unit)}: inertia or the mesh matter here (a finer "
+                       "mesh, slower steps)")
     return out
 
 
@@ -306,8 +315,8 @@ def push_hold_status(ff, force, release_time: float, mode: str) -> list[str]:
         _, reasons = fit_quality(facts, None)
     dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
     if t.size and t[-1] < release_time - 2.0 * dt:
-        reasons.append(f"the force record ends at t = {t[-1]:.4g} s but the hold ends at "
-                       f"t_p + t_h = {release_time:.4g} s: a fit to part of the test (give the "
+        reasons.append(f"the force record ends at t = {q(t[-1], 's')} but the hold ends at "
+                       f"t_p + t_h = {q(release_time, 's')}: a fit to part of the test (give the "
                        "whole record, or a protocol that ends where the record does)")
     return reasons
 
@@ -332,14 +341,14 @@ def shape_fit_status(shape, markers) -> list[str]:
     if held.shape == x0.shape and held.size and noise > 0:
         signal = float(np.sqrt(np.mean(np.sum((held - x0) ** 2, axis=1))))
         if signal < 3.0 * noise:
-            out.append(f"the held-shape displacements (RMS {signal:.3g} m) are within 3× the "
-                       f"marker noise ({noise:.3g} m): the markers do not show the held shape")
+            out.append(f"the held-shape displacements (RMS {q(signal, 'm')}) are within 3× the "
+                       f"marker noise ({q(noise, 'm')}): the markers do not show the held shape")
     if noise > 0 and shape.final_rms > FINAL_POOR * max(noise, 1e-300):
-        out.append(f"final-shape RMS marker error {shape.final_rms:.3g} m is "
+        out.append(f"final-shape RMS marker error {q(shape.final_rms, 'm')} is "
                    f"{shape.final_rms / noise:.1f}× the marker noise: the residual shape is not "
                    "the model's (markers, final_time or the protocol)")
     if not (0.0 < shape.poisson < 0.4989) or not math.isfinite(shape.poisson_se) \
             or shape.poisson_se > 0.1:
-        out.append(f"γ = {shape.poisson:.4f} ± {shape.poisson_se:.3g} is at a bound of its "
+        out.append(f"γ = {value(shape.poisson, shape.poisson_se)} is at a bound of its "
                    "search or undetermined by the markers")
     return out

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from rheosim.commands import numbers
 from rheosim.commands.common import (
     Summary,
     build_body,
@@ -94,12 +95,12 @@ def run_region_fit(loaded: LoadedConfig, output: Path | str, request, progress=N
             ("why this route", fit["why_route"])]
     for pname, v, se in zip(loop.parameter_names, loop.values, loop.standard_errors,
                             strict=True):
-        rows.append((pname, f"{v:.4e} ± {se:.2e} {'Pa' if pname.startswith('E') else 'Pa·s'}"))
+        rows.append((pname, f"{numbers.value(v, se)} {'Pa' if pname.startswith('E') else 'Pa·s'}"))
     for kind, value in loop.rmse.items():
         label, unit = ("force", "N") if kind == 0 else ("plate-position", "m")
         rows.append((f"{label} RMSE / noise", f"{fmt(value, unit)} / "
                      f"{fmt(loop.noise[kind], unit)}"))
-    rows += [("FE runs / wall time", f"{loop.n_fe_runs} / {loop.wall_time:.3g} s"),
+    rows += [("FE runs / wall time", f"{loop.n_fe_runs} / {fmt(loop.wall_time, 's')}"),
              *import_rows(loaded),
              ("fit status", fit["status"] + (f" ({len(reasons)} reasons)" if reasons else ""))]
     return Summary(f"fit-force (region {name}, fe-in-the-loop)", rows, [Path(output)],

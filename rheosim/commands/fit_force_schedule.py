@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rheosim.commands import numbers
 from rheosim.commands.common import Summary, fmt, import_rows, input_files, stage
 from rheosim.commands.fit_checks import fit_quality, schedule_fit_facts
 from rheosim.commands.fitting import (
@@ -212,7 +213,7 @@ def _selfcheck_rows(check: dict | None, asked: bool) -> list[tuple[str, str]]:
         return [("FE re-simulation", "skipped (--no-check)" if not asked else "none")]
     if "error" in check:
         return [("FE re-simulation", f"failed: {check['error']}")]
-    from rheosim.commands.numbers import percent
+    percent = numbers.percent
     from rheosim.fit.stats import RMSE_NAMES
 
     rows = []
@@ -224,8 +225,9 @@ def _selfcheck_rows(check: dict | None, asked: bool) -> list[tuple[str, str]]:
         rows.append((f"FE re-simulation: {RMSE_NAMES['position-fit']}",
                      fmt(check["fe_position_rmse"], "m")))
     rows.append(("FE re-simulation on the given mesh",
-                 f"moduli × {check['moduli_scale']:.6g} (the mesh is "
-                 f"{100 * check['given_mesh_stiffness']:+.2f} % stiffer than the continuum)"))
+                 f"moduli × {numbers.value(check['moduli_scale'])} (the mesh is "
+                 f"{percent(check['given_mesh_stiffness'], signed=True)} stiffer than the "
+                 "continuum)"))
     return rows
 
 
@@ -389,9 +391,9 @@ def _contact_result(run: ForceRun, loop):
                      f"{fmt(loop.noise[kind], unit)}"))
     rows += [("starts reaching the best fit", f"{loop.n_reached_best} of {loop.n_starts}"),
              ("stop", f"{loop.stop_reason} after {loop.n_iterations} iterations (scaled "
-                      f"gradient {loop.gradient:.2g})" + ("" if loop.converged
+                      f"gradient {numbers.uncertainty(loop.gradient)})" + ("" if loop.converged
                                                           else ", NOT converged")),
-             ("1D runs / wall time", f"{loop.n_fe_runs} / {loop.wall_time:.3g} s")]
+             ("1D runs / wall time", f"{loop.n_fe_runs} / {fmt(loop.wall_time, 's')}")]
     block = loop.to_dict()
     block.update(mesh_rel_se=float(mesh_rel), g=float(run.g),
                  parameters=to_block(estimates),

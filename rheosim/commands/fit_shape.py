@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rheosim.commands import numbers
 from rheosim.commands.common import (
     Progress,
     Summary,
@@ -27,6 +28,7 @@ from rheosim.commands.fitting import (
     mesh_rows,
     prepare,
 )
+from rheosim.commands.numbers import percent, quantity
 from rheosim.commands.regions import refuse_regions
 from rheosim.errors import MarkerOutsideError, naming_the_config
 from rheosim.io.config import (
@@ -89,33 +91,47 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
     write_yaml(output, {"material": material, "fit": fit},
                header=f"rheosim fit-shape of {loaded.path} (material: config's branches with "
                       "the fitted Poisson's ratio)")
-    rows = [("Poisson's ratio γ", _with_mesh(shape, "poisson", "{:.4f}", "")),
-            ("Σc (Eq. 34)", _with_mesh(shape, "viscosity_sum", "{:.4e}", " Pa·s")),
+    rows = [("Poisson's ratio γ", _with_mesh(shape, "poisson", "")),
+            ("Σc (Eq. 34)", _with_mesh(shape, "viscosity_sum", "Pa·s")),
             ("finite-time correction of Σc",
-             f"{100 * shape.correction:+.2f} ± {100 * shape.correction_se:.2f} % (SE in Σc's)"),
+             f"{percent(shape.correction, shape.correction_se, signed=True)} (SE in Σc's)"),
             ("residual depth (measured → limit)",
-             f"{shape.residual_depth_measured:.4e} → {shape.residual_depth:.4e} m"),
-            ("held / final RMS marker error", f"{shape.held_rms:.3e} / {shape.final_rms:.3e} m"),
+             f"{quantity(shape.residual_depth_measured, 'm')} → "
+             f"{quantity(shape.residual_depth, 'm')}"),
+            ("held / final RMS marker error",
+             f"{quantity(shape.held_rms, 'm')} / {quantity(shape.final_rms, 'm')}"),
             ("markers (projected onto the outline; farthest)",
-             f"{shape.n_markers} ({shape.n_projected}; {shape.max_projection_distance:.2e} m)"),
+             f"{shape.n_markers} ({shape.n_projected}; "
+             f"{quantity(shape.max_projection_distance, 'm')})"),
             ("marker noise σ̂ / projection tolerance",
-             f"{shape.marker_noise:.2e} / {shape.marker_tolerance:.2e} m"),
-            ("plate-force factor g", _with_mesh(shape, "g", "{:.6g}", " m")),
+             f"{quantity(shape.marker_noise, 'm')} / {quantity(shape.marker_tolerance, 'm')}"),
+            ("plate-force factor g", _with_mesh(shape, "g", "m")),
             *mesh_rows(shape), ("fit status", fit["status"])]
     return Summary("fit-shape", rows, [Path(output)], list(fit["warnings"]),
                    status=fit["status"])
 
 
-def _with_mesh(shape, name: str, fmt: str, unit: str) -> str:
-    """"value ± SE (mesh ± u) [95 %: lo, hi]" of a continuum shape fit, else "value ± SE"."""
+def _with_mesh(shape, name: str, unit: str) -> str:
+    """"value ± SE, 95 % [lo, hi] (with the mesh's ± u)" of a continuum shape fit, else
+    "value ± SE", in the one number format (rheosim.commands.numbers: the value to the digit of
+    its SE; lengths with an SI prefix)."""
     value, se = getattr(shape, name), getattr(shape, f"{name}_se")
-    text = f"{fmt.format(value)} ± {se:.2e}{unit}"
+    scale, unit = numbers.si_prefix(max(abs(value), se), unit)
+    value, se = value / scale, se / scale
     if getattr(shape, "mesh", "as-given") != "continuum":
-        return text
-    mesh_se = getattr(shape, f"{name}_mesh_se")
-    half = 1.959964 * float(np.hypot(se, mesh_se))
-    return (f"{text}, mesh ± {mesh_se:.2e}  [95 %: {fmt.format(value - half)}, "
-            f"{fmt.format(value + half)}]")
+        return _unit(numbers.value(value, se), unit)
+    mesh_se = getattr(shape, f"{name}_mesh_se") / scale
+    total = float(np.hypot(se, mesh_se))
+    half = 1.959964 * total
+    exp = numbers.power(max(abs(value), se))
+    cell, ci = numbers.value(value, se, exponent=exp), numbers.interval(
+        value - half, value + half, total, exponent=exp)
+    return (f"{_unit(cell, unit)}, 95 % {ci} (with the mesh's ± "
+            f"{numbers.uncertainty(mesh_se, exponent=exp)})")
+
+
+def _unit(text: str, unit: str) -> str:
+    return f"{text} {unit}".strip()
 
 
 def _marker_file(loaded: LoadedConfig):

@@ -20,6 +20,7 @@ from rheosim.commands.fit_checks import (
     force_fit_warnings,
     numeric_warnings,
 )
+from rheosim.commands.numbers import quantity
 from rheosim.commands.protocol import build_protocol
 from rheosim.errors import ConfigError
 from rheosim.io.config import (
@@ -151,8 +152,8 @@ def mesh_rows(result) -> list[tuple[str, str]]:
     """Summary rows of the mesh check (none when it was not run)."""
     if getattr(result, "mesh", None) == "continuum":
         return [("g on the given mesh / continuum",
-                 f"{result.g_given_mesh:.6g} / {result.g:.6g} m (observed order "
-                 f"{result.g_order:.2f})"),
+                 f"{quantity(result.g_given_mesh, 'm')} / {quantity(result.g, 'm')} "
+                 f"(observed order {result.g_order:.2f})"),
                 ("mesh uncertainty of moduli (in the 95 % intervals)",
                  f"± {100 * result.mesh_systematic_rel:.3f} %")]
     if getattr(result, "mesh_rel_se", 0.0) > 0.0:
@@ -189,7 +190,7 @@ def parameter_rows(estimates, loading: bool = False) -> list[tuple[str, str]]:
         else:
             label = name
         cell, ci = estimate(e.value, e.standard_error, e.ci95)  # the report's format
-        rows.append((label, f"{cell} {e.unit}  [95 %: {ci}]"))
+        rows.append((label, f"{cell} {e.unit}, 95 % {ci}"))
     return rows
 
 

@@ -130,13 +130,20 @@ def quantity(x, unit: str, se=None, resolution: float = 0.0) -> str:
         x = 0.0
     if unit not in PREFIXABLE or x == 0 and se is None:
         return f"{value(x, se, resolution=resolution)} {unit}".strip()
-    big = max(abs(x), abs(float(se)) if _finite(se) else 0.0)
-    k = 3 * math.floor(_order(big) / 3) if big > 0 else 0
-    k = min(max(k, min(PREFIXES)), max(PREFIXES))
-    scale = 10.0**k
+    scale, prefixed = si_prefix(max(abs(x), abs(float(se)) if _finite(se) else 0.0), unit)
     text = value(x / scale, None if se is None else float(se) / scale, exponent=0,
                  resolution=resolution / scale)
-    return f"{text} {PREFIXES[k]}{unit}"
+    return f"{text} {prefixed}"
+
+
+def si_prefix(size: float, unit: str) -> tuple[float, str]:
+    """The scale and prefixed unit :func:`quantity` writes a value of this size in (units in
+    ``PREFIXABLE`` only; others: (1, unit)). ``0.0481, "m"`` → ``(1e-3, "mm")``."""
+    if unit not in PREFIXABLE or not _finite(size) or size <= 0:
+        return 1.0, unit
+    k = 3 * math.floor(_order(size) / 3)
+    k = min(max(k, min(PREFIXES)), max(PREFIXES))
+    return 10.0**k, f"{PREFIXES[k]}{unit}"
 
 
 def percent(x, se=None, signed: bool = False) -> str:

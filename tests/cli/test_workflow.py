@@ -10,6 +10,8 @@ for. The run is shared by the tests of one sample (module fixture).
 
 from __future__ import annotations
 
+import re
+
 import h5py
 import numpy as np
 import pytest
@@ -28,9 +30,10 @@ TRUTH = {  # the parameters that made the sample data (paper Table I clay set 1,
 }
 
 
-def _ok(args: list[str]) -> None:
+def _ok(args: list[str]) -> str:
     r = runner.invoke(app, [str(a) for a in args])
     assert r.exit_code == 0, r.output
+    return r.stdout
 
 
 @pytest.fixture(scope="module", params=["clay", "sweets"])
@@ -38,10 +41,11 @@ def workflow(request, tmp_path_factory):
     name = request.param
     out = tmp_path_factory.mktemp(name)
     cfg = ROOT / "configs" / f"{name}.yaml"
-    _ok(["fit-shape", cfg, "-o", out / "shape.yaml", "-q"])
+    summaries = {"fit-shape": _ok(["fit-shape", cfg, "-o", out / "shape.yaml"])}
     _ok(["fit-force", cfg, "-o", out / "free.yaml", "--shape-fit", out / "shape.yaml", "--free",
          "--compare-layers", "-q"])
-    _ok(["fit-force", cfg, "-o", out / "sum.yaml", "--shape-fit", out / "shape.yaml", "-q"])
+    summaries["fit-force"] = _ok(["fit-force", cfg, "-o", out / "sum.yaml", "--shape-fit",
+                                  out / "shape.yaml"])
     _ok(["fit-force", cfg, "-o", out / "dual.yaml", "--shape-fit", out / "shape.yaml",
          "--dual-moduli", "-q"])
     _ok(["simulate", cfg, "-o", out / "results.h5", "--material", out / "dual.yaml", "--plots",
@@ -52,7 +56,20 @@ def workflow(request, tmp_path_factory):
     assert r.exit_code == 0, r.output
     fits = {k: yaml.safe_load((out / f"{k}.yaml").read_text()) for k in
             ("shape", "free", "sum", "dual")}
-    return name, out, fits, r.stdout
+    summaries["report"] = r.stdout
+    return name, out, fits, summaries
+
+
+def test_summaries_use_the_one_number_format(workflow) -> None:
+    """Issue 19 §5: the command summaries write numbers as the report does (value to the digit
+    of its SE, powers of ten as ×10ⁿ, lengths with an SI prefix): no computer e-notation
+    (``1.3922e+07``) and no bare metres below a millimetre (``9.1589e-04 m``)."""
+    _, _, _, summaries = workflow
+    for command, text in summaries.items():
+        assert not re.search(r"\d[eE][+-]?\d", text), (command, text)
+    shape = summaries["fit-shape"]
+    assert re.search(r"\)×10[⁰¹²³⁴⁵⁶⁷⁸⁹]+ Pa·s", shape), shape  # Σc: (value ± SE)×10ⁿ
+    assert " µm / " in shape, shape  # the RMS marker errors, tens of µm
 
 
 def test_shape_fit_recovers_poisson_and_viscosity_sum(workflow) -> None:
@@ -125,7 +142,7 @@ def test_simulate_with_fitted_material_writes_documented_layout(workflow) -> Non
 
 
 def test_report_has_paper_tables_and_errors(workflow) -> None:
-    _, out, fits, stdout = workflow
+    _, out, fits, summaries = workflow
     md = (out / "report" / "report.md").read_text()
     for part in ("## Table I", "## Table II", "e(θ) (N²)", "c₁+…+cₙ (", "α_i ",
                  "## FE re-simulation", "Model selection", "force.png"):
@@ -134,7 +151,7 @@ def test_report_has_paper_tables_and_errors(workflow) -> None:
     assert gamma in md
     for png in ("force.png", "shapes.png", "mesh.png"):
         assert (out / "report" / png).stat().st_size > 10_000
-    assert "force RMSE" in stdout  # the summary table
+    assert "force RMSE" in summaries["report"]  # the summary table
 
 
 def test_fit_file_material_block_is_usable_in_a_config(workflow) -> None:
