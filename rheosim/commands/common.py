@@ -146,7 +146,7 @@ def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
         markers = read_markers(loaded.resolve(exp.markers))
         if loaded.config.geometry.axisymmetric:
             markers = silhouette(markers)
-        check_marker_positions(markers, mesh, exp.marker_tolerance)
+        markers = check_marker_positions(markers, mesh, exp.marker_tolerance)
     return force, markers
 
 
@@ -230,13 +230,17 @@ def marker_error(markers: MarkerFile, exc) -> DataError:
     return DataError(f"{markers.path}:{line}: columns x0,y0: marker at ({x:g}, {y:g}) m: {exc}")
 
 
-def check_marker_positions(markers: MarkerFile, mesh, tolerance: float | None) -> None:
-    """Refuse markers farther outside the body than ``experiment.marker_tolerance`` (m).
+def check_marker_positions(markers: MarkerFile, mesh, tolerance: float | None) -> MarkerFile:
+    """Project the markers onto the body once and refuse those farther outside than
+    ``experiment.marker_tolerance`` (m); returns the file with its ``projection`` set, which
+    every fit step of the command then uses.
 
     Without a configured tolerance only gross outliers (farther than ``GROSS_FRACTION`` of the
     body's smaller side: a unit or coordinate mistake) are refused here; fit-shape then applies
     the tolerance derived from the marker noise (``rheosim.fit.markers``).
     """
+    from dataclasses import replace
+
     from rheosim.errors import MarkerOutsideError
     from rheosim.fit.markers import GROSS_FRACTION, project_markers
 
@@ -250,6 +254,7 @@ def check_marker_positions(markers: MarkerFile, mesh, tolerance: float | None) -
                        f"{GROSS_FRACTION:g} of the body's smaller side")
     except MarkerOutsideError as exc:
         raise marker_error(markers, exc) from None
+    return replace(markers, projection=proj)
 
 
 def input_files(loaded: LoadedConfig, *extra: Path | str | None) -> list[Path]:
@@ -389,17 +394,20 @@ def simulated_markers(res: Results) -> dict[str, np.ndarray] | None:
     if res.markers is None:
         return None
     from rheosim.fe.mesh import TriMesh
-    from rheosim.fit.markers import marker_displacements
+    from rheosim.fit.markers import marker_operator, project_markers
 
     mesh = TriMesh(res.nodes, res.triangles)
     x0 = res.markers["initial"]
-    return {key: x0 + marker_displacements(mesh, shape - res.nodes, x0)
+    W = marker_operator(mesh, project_markers(mesh, x0).points)  # projected once, both shapes
+    return {key: x0 + W @ (shape - res.nodes)
             for key, shape in (("held", res.held_shape), ("final", res.final_shape))}
 
 
-def write_plots(directory: Path | str, res: Results, stem: str = "") -> list[Path]:
+def write_plots(directory: Path | str, res: Results, stem: str = "",
+                markers: dict[str, np.ndarray] | None = None) -> list[Path]:
     """Force (a schedule: force and plate position, and force against travel), shapes and mesh
-    PNGs of a results object into ``directory``; the paths written."""
+    PNGs of a results object into ``directory``; the paths written. ``markers``: the
+    simulated markers (:func:`simulated_markers`) when the caller has them already."""
     from rheosim.commands.plots import (
         plot_force,
         plot_force_distance,
@@ -429,7 +437,7 @@ def write_plots(directory: Path | str, res: Results, stem: str = "") -> list[Pat
         force,
         plot_shapes(d / f"{stem}shapes.png", res.triangles, res.initial_shape,
                     _middle_shapes(res) if schedule else res.held_shape, res.final_shape,
-                    res.markers, simulated_markers(res),
+                    res.markers, simulated_markers(res) if markers is None else markers,
                     title=("Initial, most compressed and final shapes" if schedule
                            else "Initial, held and final shapes", axisymmetric)),
         plot_mesh(d / f"{stem}mesh.png", res.nodes, res.triangles,

@@ -309,7 +309,8 @@ def _selfcheck(run: ForceRun, model, progress) -> dict:
         check = selfcheck(build_body(loaded, mesh), model,
                           gamma, force.time, force.force, markers,
                           run.prep.protocol.with_recovery(markers.final_time),
-                          solver_options(loaded), progress=progress)
+                          solver_options(loaded), progress=progress,
+                          projection=run.prep.projection)
         return check.to_dict()
     from rheosim.commands.common import simulate_config
     from rheosim.fit import stats

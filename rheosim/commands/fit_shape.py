@@ -69,7 +69,7 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
                                                 force.force, protocol, options,
                                                 fit_options(loaded, cfg.fit.layers),
                                                 (lambda f: progress(0.4 + 0.6 * f))
-                                                if progress else None)
+                                                if progress else None, prep.projection)
     except MarkerOutsideError as exc:
         raise marker_error(_marker_file(loaded), exc) from None
     if progress:

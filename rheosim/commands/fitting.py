@@ -39,8 +39,9 @@ def prepare(loaded: LoadedConfig, need_markers: bool):
     check_mesh_size(loaded, mesh, steps=False, refine=2 if cfg.fit.mesh == "continuum" else 0)
     force, markers = load_experiment(loaded, mesh, need_force=True, need_markers=need_markers)
     quasi = QuasiStatic.for_protocol(build_body(loaded, mesh, protocol), protocol)
-    fit_markers = None
+    fit_markers = projection = None
     if markers is not None:
+        projection = markers.projection
         t_final = cfg.experiment.final_time if cfg.experiment.final_time is not None \
             else protocol.total_time
         tau = t_final - protocol.release_time
@@ -49,19 +50,21 @@ def prepare(loaded: LoadedConfig, need_markers: bool):
                               f"must be measured after release (t_p + t_h = "
                               f"{protocol.release_time:g} s), got {t_final:g} s")
         fit_markers = replace(markers.markers, final_time=tau)
-    return Prepared(mesh, protocol, quasi, force, fit_markers)
+    return Prepared(mesh, protocol, quasi, force, fit_markers, projection)
 
 
 @dataclass(frozen=True, eq=False)
 class Prepared:
     """What the fit commands read from a config: mesh, protocol (resolved once, by
-    ``rheosim.commands.protocol.build_protocol``), quasi-static solver, force and marker data."""
+    ``rheosim.commands.protocol.build_protocol``), quasi-static solver, force and marker data,
+    and the markers' projection onto the body (made once, when they were read)."""
 
     mesh: object
     protocol: object
     quasi: object
     force: object
     markers: object
+    projection: object = None
 
 
 def fit_header(loaded: LoadedConfig, kind: str) -> dict:

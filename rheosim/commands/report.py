@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from rheosim import __version__
-from rheosim.commands.common import PLOT_NAMES, Summary, write_plots
+from rheosim.commands.common import PLOT_NAMES, Summary, simulated_markers, write_plots
 from rheosim.commands.numbers import (
     column,
     estimate,
@@ -346,10 +346,10 @@ def _selfcheck_table(force_fits: list[tuple[Path, dict, FitFile]]) -> str:
                    "surrogate residual depth error"], rows)
 
 
-def results_errors(res: Results) -> list[tuple[str, str]]:
-    """The results file's simulation against its experiment data (force; markers)."""
-    from rheosim.fe.mesh import TriMesh
-    from rheosim.fit.markers import marker_displacements
+def results_errors(res: Results, simulated: dict[str, np.ndarray] | None = None
+                   ) -> list[tuple[str, str]]:
+    """The results file's simulation against its experiment data (force; markers, whose
+    simulated positions ``simulated`` are :func:`rheosim.commands.common.simulated_markers`)."""
     from rheosim.fit.stats import RMSE_NAMES, rmse
 
     rows = []
@@ -365,10 +365,10 @@ def results_errors(res: Results) -> list[tuple[str, str]]:
                  ("peak force simulated / measured",
                   f"{value(np.max(res.plate_force))} / {value(peak)} N")]
     if res.markers is not None:
-        mesh = TriMesh(res.nodes, res.triangles)
-        ini = res.markers["initial"]
-        for key, shape in (("held", res.held_shape), ("final", res.final_shape)):
-            sim = ini + marker_displacements(mesh, shape - res.nodes, ini)
+        if simulated is None:
+            simulated = simulated_markers(res)
+        for key in ("held", "final"):
+            sim = simulated[key]
             rms = float(np.sqrt(np.mean(np.sum((sim - res.markers[key]) ** 2, axis=1))))
             rows.append((f"{key}-shape RMS marker error", quantity(rms, "m")))
     return rows
@@ -504,7 +504,8 @@ def _not_around_cwd(out: Path) -> None:
 
 def _write_report(results, res, loaded, out: Path, folder: Path, notes: list[str],
                   staging: OutputSet) -> Summary:
-    plots = [out / p.name for p in write_plots(folder, res)]
+    markers = simulated_markers(res)  # the markers projected once, for the plots and errors
+    plots = [out / p.name for p in write_plots(folder, res, markers=markers)]
     shape_fits = [f for f in loaded if f[2].kind == "shape"]
     schedule_fits = [f for f in loaded if is_schedule_fit(f[2])]
     force_fits = [f for f in loaded if f[2].kind == "force" and not is_schedule_fit(f[2])]
@@ -526,7 +527,7 @@ def _write_report(results, res, loaded, out: Path, folder: Path, notes: list[str
              if any(p.name == "force_distance.png" for p in plots) else "")
           + "![shapes](shapes.png)\n\n![mesh](mesh.png)\n",
           "## Simulation against the experiment\n"]
-    errs = results_errors(res)
+    errs = results_errors(res, markers)
     md.append(_table(["quantity", "value"], errs) if errs else "No experiment data in the "
               "results file.\n")
     warnings = fit_warnings(loaded)

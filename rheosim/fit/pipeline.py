@@ -28,7 +28,7 @@ from rheosim.fe.protocol import Protocol
 from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fit.dual import DualFit, fit_dual
 from rheosim.fit.force import ForceFit, fit_force
-from rheosim.fit.markers import MarkerData
+from rheosim.fit.markers import MarkerData, MarkerProjection
 from rheosim.fit.options import FitOptions, ForceErrors, ShapeOptions
 from rheosim.fit.shape import ShapeFit, correct_viscosity_sum, fit_shape
 
@@ -84,7 +84,7 @@ def fit_experiment(
                          n_iterations=n_iter)
 
 
-def shape_with_correction(
+def shape_with_correction(  # noqa: PLR0913 -- fit_shape's inputs and the force options
     quasi: QuasiStatic,
     markers: MarkerData,
     time: np.ndarray,
@@ -93,15 +93,17 @@ def shape_with_correction(
     shape_options: ShapeOptions = ShapeOptions(),
     options: FitOptions = FitOptions(),
     progress: Callable[[float], None] | None = None,
+    projection: MarkerProjection | None = None,
 ) -> tuple[ShapeFit, ForceFit]:
     """Steps 1-2: the shape fit and the free force fit whose recovery curve corrects Σc for the
     finite measurement time (``rheosim fit-shape``). Returns (corrected ShapeFit, free ForceFit).
 
     The free fit carries g's SE (from γ̂) in its standard errors. ``progress`` (optional)
-    receives the completed fraction after each step.
+    receives the completed fraction after each step; ``projection`` as in fit_shape.
     """
     shape = fit_shape(quasi, markers, time, force, protocol, shape_options,
-                      progress=None if progress is None else lambda f: progress(0.6 * f))
+                      progress=None if progress is None else lambda f: progress(0.6 * f),
+                      projection=projection)
     if progress is not None:
         progress(0.6)
     free = fit_force(time, force, shape.g, protocol, options, shape=shape,

@@ -23,7 +23,13 @@ from rheosim.fe.protocol import Protocol
 from rheosim.fe.quasistatic import QuasiStatic
 from rheosim.fe.solver import Body, OutputOptions, SolverOptions, simulate
 from rheosim.fit.force import surrogate_force
-from rheosim.fit.markers import MarkerData, marker_operator, project_markers, rms_distance
+from rheosim.fit.markers import (
+    MarkerData,
+    MarkerProjection,
+    marker_operator,
+    project_markers,
+    rms_distance,
+)
 from rheosim.fit.stats import rmse
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.ramp_hold import recovery_strain
@@ -73,6 +79,7 @@ def selfcheck(  # noqa: PLR0913 -- the data, the model and the run; progress for
     protocol: Protocol,
     solver: SolverOptions = SolverOptions(),
     progress=None,
+    projection: MarkerProjection | None = None,
 ) -> SelfCheck:
     """Simulate ``model`` with the FE engine and compare force and shapes with the data.
 
@@ -88,6 +95,8 @@ def selfcheck(  # noqa: PLR0913 -- the data, the model and the run; progress for
     solver : fixed FE time step or error-controlled steps
         (:class:`rheosim.fe.solver.SolverOptions`).
     progress : optional callback receiving the FE run's completed fraction (``simulate``).
+    projection : the markers projected onto the body's mesh
+        (:func:`rheosim.fit.markers.project_markers`) when the caller has made it; None: here.
     """
     t0 = _time.perf_counter()
     protocol.require_push_hold("selfcheck")
@@ -106,7 +115,9 @@ def selfcheck(  # noqa: PLR0913 -- the data, the model and the run; progress for
     fe_f = sim.force_at(t)
     quasi = QuasiStatic.for_protocol(body, protocol)
     sur_f = surrogate_force(model, t, quasi.plate_force_factor(poisson), speed, push_time)
-    W = marker_operator(mesh, project_markers(mesh, markers.initial).points)
+    if projection is None:
+        projection = project_markers(mesh, markers.initial)
+    W = marker_operator(mesh, projection.points)
     w = W @ quasi.push_velocity(poisson, 1.0)
     held_fe = markers.initial + W @ (sim.held_shape - sim.initial_shape)
     final_fe = markers.initial + W @ (sim.final_shape - sim.initial_shape)

@@ -291,9 +291,14 @@ def _check_shape_inputs(options: ShapeOptions, speed, push_time, hold_time):
     return lo, hi
 
 
-def _projected_markers(quasi: QuasiStatic, markers: MarkerData, tolerance, size: float):
-    """The markers' initial positions projected onto the body, grossly-outside ones refused."""
-    proj = project_markers(quasi.mesh, markers.initial)
+def _projected_markers(quasi: QuasiStatic, markers: MarkerData, tolerance, size: float,
+                       projection: MarkerProjection | None = None) -> MarkerProjection:
+    """The markers' initial positions projected onto the body (``projection`` if the caller
+    made it already), grossly-outside ones refused."""
+    proj = project_markers(quasi.mesh, markers.initial) if projection is None else projection
+    if proj.points.shape != markers.initial.shape:
+        raise FitError(f"the marker projection has {proj.points.shape[0]} markers, the data "
+                       f"{markers.initial.shape[0]}: a projection of other markers")
     if tolerance is not None:
         proj.check(float(tolerance), "experiment.marker_tolerance")
     else:
@@ -329,6 +334,7 @@ def fit_shape(  # noqa: PLR0913 -- the data, the test, the options; progress for
     recovery_model: ParallelModel | None = None,
     recovery_fit=None,
     progress=None,
+    projection: MarkerProjection | None = None,
 ) -> ShapeFit:
     """Fit γ to the held shape and Σc to the residual shape (module docstring, steps 1-4).
 
@@ -346,6 +352,8 @@ def fit_shape(  # noqa: PLR0913 -- the data, the test, the options; progress for
         ``correction_se``); None = correction treated as exact.
     progress : optional callback receiving the completed fraction: after γ on the given mesh,
         after the refinement levels' solves and after γ on them (continuum), at the end.
+    projection : the markers' initial positions projected onto ``quasi``'s mesh
+        (:func:`rheosim.fit.markers.project_markers`) when the caller has made it; None: made here.
 
     The fields of ``options``:
 
@@ -373,7 +381,7 @@ def fit_shape(  # noqa: PLR0913 -- the data, the test, the options; progress for
     xatol, mesh, marker_tolerance = options.xatol, options.mesh, options.marker_tolerance
     x0, y0, x1, y1 = quasi.mesh.bounding_box
     size = min(x1 - x0, y1 - y0)
-    proj = _projected_markers(quasi, markers, marker_tolerance, size)
+    proj = _projected_markers(quasi, markers, marker_tolerance, size, projection)
     W = marker_operator(quasi.mesh, proj.points)
     depth = speed * push_time
     held_disp = markers.held - markers.initial

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from rheosim.errors import DataError
-from rheosim.fit.markers import MarkerData
+from rheosim.fit.markers import MarkerData, MarkerProjection
 from rheosim.io.contact import Start, find_start
 from rheosim.io.exports import ImportOptions, read_export
 from rheosim.io.textfiles import column_list, read_data_text, short
@@ -100,11 +100,15 @@ class MarkerFile:
         ``final_time`` is not set here: it is a time of the config's protocol.
     path : the file.
     lines : the file's line number of each marker row (for messages).
+    projection : the initial positions projected onto the body
+        (``rheosim.fit.markers.MarkerProjection``), set once by the command that checks them
+        against its mesh and passed to every fit step (None until then).
     """
 
     markers: MarkerData
     path: Path
     lines: tuple[int, ...] = ()
+    projection: MarkerProjection | None = None
 
 
 def _separator_hint(header: list[str]) -> str:
