@@ -54,6 +54,7 @@ from rheosim.commands.fitting import (
 )
 from rheosim.commands.force_run import ForceRequest, ForceRun, force_run
 from rheosim.commands.regions import refuse_regions
+from rheosim.commands.strain import refuse_finite_strain
 from rheosim.errors import ConfigError, naming_the_config
 from rheosim.io.config import (
     load_config,
@@ -93,6 +94,8 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     AIC/BIC in ``fit.layer_selection``, in any mode.
     """
     loaded = load_config(config, overrides)
+    refuse_finite_strain(loaded, "fit-force", "has no finite-strain route yet",
+                         "fit with material.strain: small")
     if loaded.config.fit.region is not None:  # one region's constants, FE in the loop
         from rheosim.commands.fit_force_region import run_region_fit
 

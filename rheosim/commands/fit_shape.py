@@ -30,6 +30,7 @@ from rheosim.commands.fitting import (
 )
 from rheosim.commands.numbers import percent, quantity
 from rheosim.commands.regions import refuse_regions
+from rheosim.commands.strain import refuse_finite_strain
 from rheosim.errors import MarkerOutsideError, naming_the_config
 from rheosim.io.config import (
     LoadedConfig,
@@ -52,6 +53,9 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
 
     loaded = load_config(config, overrides)
     refuse_regions(loaded, "fit-shape")
+    refuse_finite_strain(loaded, "fit-shape", "estimates γ and Σc with the small-strain "
+                         "relations of the paper (Eqs. 31-34)", "run it with material.strain: "
+                         "small (the shape at small strain), then fit-force at finite strain")
     check_output_file(output, "--output", input_files(loaded))
     cfg = loaded.config
     refine = 2 if cfg.fit.mesh == "continuum" else 1  # the levels / the as-given mesh check

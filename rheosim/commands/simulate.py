@@ -36,6 +36,7 @@ from rheosim.commands.export import (
 )
 from rheosim.commands.protocol import build_protocol
 from rheosim.commands.regions import region_attrs
+from rheosim.commands.strain import refuse_finite_strain
 from rheosim.errors import ConfigError, naming_the_config
 from rheosim.io.config import load_config
 from rheosim.io.outputs import OutputSet
@@ -62,6 +63,8 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     from rheosim.io.provenance import hdf5_attrs
 
     loaded = load_config(config, overrides, material=material)
+    refuse_finite_strain(loaded, "simulate", "has no finite-strain engine in this build",
+                         "simulate with material.strain: small")
     inputs = input_files(loaded, material)
     check_output_file(output, "--output", inputs)
     if plots is not None:

@@ -220,7 +220,29 @@ class RegionMaterial(_Strict):
         ..., min_length=1, description="parallel model: a list of {type, E, c, alpha}")
 
 
+class Stiffening(_Strict):
+    """The elastic law of every spring at finite strain (material.strain: finite)."""
+
+    law: Literal["neo-hookean", "mooney-rivlin"] = Field(
+        "neo-hookean", description="neo-hookean (compressible, from E and γ) or mooney-rivlin "
+        "(a fraction w of the shear modulus on the second invariant: stiffer in compression)")
+    w: float = Field(0.0, ge=0, lt=1, description="Mooney–Rivlin fraction of the shear modulus "
+                     "on Ī₂ (0 = neo-Hookean), 0 <= w < 1 (-)")
+
+    @model_validator(mode="after")
+    def _w_of_law(self) -> Stiffening:
+        if self.law == "neo-hookean" and self.w != 0.0:
+            raise ValueError("w is the Mooney–Rivlin fraction: give law: mooney-rivlin, or w: 0")
+        return self
+
+
 class Material(_Strict):
+    strain: Literal["small", "finite"] = Field(
+        "small", description="small (the paper's linear model, Eq. 29) or finite (large "
+        "deformations: each Maxwell branch F = F_e F_v with a hyperelastic spring; for "
+        "compressions beyond a few % of the height)")
+    stiffening: Stiffening | None = Field(
+        None, description="finite strain only: the springs' law {law, w} (default neo-Hookean)")
     density: float = Field(..., gt=0, description="mass density, kg/m³")
     poisson: float = Field(..., gt=0, lt=0.5, description="Poisson's ratio γ, 0 < γ < 0.5 (-)")
     branches: list[Branch] | None = Field(
@@ -255,6 +277,16 @@ class Plate(_Strict):
                              "axisymmetric), one of them")
         return self
     contact: Literal["stick", "slip"] = Field("stick", description="stick (x fixed) or slip")
+    friction: float | None = Field(None, ge=0, description="Coulomb friction coefficient μ "
+                                   "between plate and body (material.strain: finite only; "
+                                   "instead of contact: stick while |tangential| <= μ·normal "
+                                   "force, else slip)")
+
+    @model_validator(mode="after")
+    def _contact_or_friction(self) -> Plate:
+        if self.friction is not None and "contact" in self.model_fields_set:
+            raise ValueError("give 'contact' (stick or slip) or 'friction' (Coulomb μ), not both")
+        return self
 
 
 class Sine(_Strict):
@@ -552,11 +584,29 @@ def _check_region_names(cfg: RunConfig, where) -> None:
         seen[r.name] = k
 
 
+def _check_strain(cfg: RunConfig, where) -> None:
+    """Finite-strain keys need material.strain: finite."""
+    m = cfg.material
+    if m.strain == "small":
+        if m.stiffening is not None:
+            raise ConfigError(f"{where(('material', 'stiffening'))}: a stiffening law is for "
+                              "large deformations; expected material.strain: finite with it")
+        if cfg.protocol.plate.friction is not None:
+            raise ConfigError(f"{where(('protocol', 'plate', 'friction'))}: Coulomb friction "
+                              "needs material.strain: finite (the small-strain model has "
+                              "contact: stick or slip)")
+    elif m.regions:
+        raise ConfigError(f"{where(('material', 'regions'))}: material regions are not "
+                          "available at finite strain yet; expected material.strain: small "
+                          "with regions, or one material")
+
+
 def _cross_check(cfg: RunConfig, where) -> None:
     from rheosim.io.magnitudes import check_magnitudes
 
     g, p = cfg.geometry, cfg.protocol
     _check_section(cfg, where)
+    _check_strain(cfg, where)
     _check_region_names(cfg, where)
     if cfg.fit.region is not None and not cfg.material.regions:
         raise ConfigError(f"{where(('fit', 'region'))}: fit.region {cfg.fit.region!r} names a "

@@ -9,6 +9,7 @@ import pytest
 from rheosim.errors import ConfigError
 from rheosim.io.config import format_loc, load_config, load_fit_file, material_model
 
+from .conftest import CLAY as ROOT_CLAY
 from .conftest import CONFIGS, edited
 
 
@@ -68,6 +69,23 @@ BAD = {
                                  "starts: 16\n  bounds: {relaxation_time: [1.0, .inf]}",
                                  ["fit.bounds.relaxation_time[1]", "a finite number"]),
     "negative infinite speed": ("speed: 1.0e-3", "speed: -.inf", ["protocol.speed", "finite"]),
+    # finite strain (issue 20): its keys need material.strain: finite, and are checked
+    "bad strain": ("  density: 1800.0", "  strain: large\n  density: 1800.0",
+                   ["material.strain", "'small'", "'finite'"]),
+    "stiffening at small strain": ("  density: 1800.0",
+                                   "  stiffening: {law: mooney-rivlin, w: 0.2}\n"
+                                   "  density: 1800.0",
+                                   ["material.stiffening", "material.strain: finite"]),
+    "w of neo-Hookean": ("  density: 1800.0", "  strain: finite\n  stiffening: {w: 0.2}\n"
+                         "  density: 1800.0", ["material.stiffening", "mooney-rivlin"]),
+    "w of one": ("  density: 1800.0", "  strain: finite\n  stiffening: {law: mooney-rivlin, "
+                 "w: 1.0}\n  density: 1800.0", ["material.stiffening.w", "< 1"]),
+    "friction at small strain": ("contact: stick}", "friction: 0.3}",
+                                 ["protocol.plate.friction", "material.strain: finite"]),
+    "friction and contact": ("contact: stick}", "contact: stick, friction: 0.3}",
+                             ["protocol.plate", "not both"]),
+    "negative friction": ("contact: stick}", "friction: -0.3}",
+                          ["protocol.plate.friction", ">= 0"]),
 }
 
 
@@ -142,3 +160,15 @@ def test_material_override_from_fit_file(clay_copy: Path, tmp_path: Path) -> Non
                    "    - {type: maxwell, E: -1.0e4, c: 1.0e6}\n")
     with pytest.raises(ConfigError, match=r"fit\.yaml:5: material\.branches\[0\]\.E"):
         load_config(clay_copy, material=fit)
+
+
+def test_finite_strain_keys_load(clay_copy: Path) -> None:
+    """material.strain: finite with a Mooney–Rivlin law and Coulomb friction validate."""
+    edited(clay_copy, "  density: 1800.0", "  strain: finite\n  stiffening: {law: mooney-rivlin, "
+           "w: 0.25}\n  density: 1800.0")
+    edited(clay_copy, "contact: stick}", "friction: 0.4}")
+    cfg = load_config(clay_copy).config
+    assert cfg.material.strain == "finite"
+    assert (cfg.material.stiffening.law, cfg.material.stiffening.w) == ("mooney-rivlin", 0.25)
+    assert cfg.protocol.plate.friction == 0.4
+    assert load_config(ROOT_CLAY).config.material.strain == "small"  # the default

@@ -144,7 +144,7 @@ def test_continuum_constants_are_shown_with_their_mesh_uncertainty(tmp_path) -> 
     assert block["method"].startswith("continuum") and len(block["g_levels"]) == 3
     assert block["g_given_mesh"] > block["g"]  # the 12 × 4 mesh is too stiff
     assert shape["mesh"] == "continuum" and shape["poisson_mesh_se"] > 0
-    assert "g on the given mesh / continuum" in stdout and "mesh ±" in stdout
+    assert "g on the given mesh / continuum" in stdout and "(with the mesh's ±" in stdout
     _run(["fit-force", CLAY, "-o", tmp_path / "free.yaml", "--shape-fit", tmp_path / "shape.yaml",
           "--free", "-q", *coarse])
     fit_force = yaml.safe_load((tmp_path / "free.yaml").read_text())["fit"]
