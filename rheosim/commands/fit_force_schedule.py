@@ -30,7 +30,7 @@ joint fits and Σc from a shape fit need the paper's push-hold test and are refu
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -78,32 +78,16 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
     fit: dict = {**fit_header(loaded, "force"), "mode": run.mode, "poisson": float(run.gamma),
                  "poisson_source": str(shape_fit) if run.shape is not None else "config",
                  "protocol": "schedule"}
-    analytic = _analytic(run, request) if protocol.is_displacement_controlled else None
-    if progress:
-        progress(0.15)
     # the shares of the bar: the fit, the layer comparison, the FE re-simulation
     fitted, compared = (0.45, 0.65) if request.compare_layers else (0.6, 0.6)
-    if analytic is not None and analytic.contact.full_contact:
-        model, rows, force_block = _analytic_result(run, analytic)
-        fit["route"] = "analytic"
-        facts = schedule_fit_facts(analytic, data)
-    else:
-        if request.viscosity_sum is not None:
-            raise ConfigError("--viscosity-sum: the plate lifts off or a step is force-"
-                              "controlled, so the fit runs on the 1D contact model, which "
-                              "fits Σc freely; drop --viscosity-sum")
-        loop, excluded = _contact_fit(run, data, analytic,
-                                      progress=stage(progress, 0.15, fitted))
-        model, rows, force_block = _contact_result(run, loop)
-        fit["route"] = "1d-contact"
-        facts = schedule_fit_facts(loop, data)
-        if excluded["n_samples"]:
-            fit["excluded_after_force_steps"] = excluded
-            rows.append(("samples left out after force steps (ringing)",
-                         f"{excluded['n_samples']} in {excluded['window_s']:.3g} s"))
+    small = small_strain_fit(run, request, data, stage(progress, 0.0, fitted))
+    model, rows, analytic, facts = small.model, list(small.rows), small.analytic, small.facts
+    fit["route"] = small.route
+    if small.excluded is not None:
+        fit["excluded_after_force_steps"] = small.excluded
     if progress:
         progress(fitted)
-    fit["force"] = force_block
+    fit["force"] = small.force_block
     fit["why_route"] = _why(protocol, analytic)
     if request.compare_layers:
         fit["layer_selection"] = _layer_selection(run, data, analytic,
@@ -128,6 +112,48 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
             ("fit status", fit["status"] + (f" ({len(reasons)} reasons)" if reasons else ""))]
     return Summary(f"fit-force ({run.mode}, {fit['route']})", rows, [Path(output)],
                    fit["warnings"], status=fit["status"])
+
+
+@dataclass(frozen=True, eq=False)
+class SmallStrainFit:
+    """The small-strain fit of a schedule by its route (module docstring): the fitted
+    ``model``, its summary ``rows``, the fit file's ``force_block``, the ``route``, the
+    analytic fit (None when not tried), the quality facts and the samples left out after
+    force steps (None when none)."""
+
+    model: object
+    rows: tuple
+    force_block: dict
+    route: str
+    analytic: object
+    facts: object
+    excluded: dict | None
+
+
+def small_strain_fit(run: ForceRun, request: ForceRequest, data, progress=None
+                     ) -> SmallStrainFit:
+    """The analytic or 1D-contact fit of the run's schedule (module docstring), what
+    ``fit-force`` writes at small strain and the finite-strain fit starts from."""
+    protocol = run.prep.protocol
+    analytic = _analytic(run, request) if protocol.is_displacement_controlled else None
+    if progress:
+        progress(0.25)
+    if analytic is not None and analytic.contact.full_contact:
+        model, rows, force_block = _analytic_result(run, analytic)
+        return SmallStrainFit(model, tuple(rows), force_block, "analytic", analytic,
+                              schedule_fit_facts(analytic, data), None)
+    if request.viscosity_sum is not None:
+        raise ConfigError("--viscosity-sum: the plate lifts off or a step is force-"
+                          "controlled, so the fit runs on the 1D contact model, which "
+                          "fits Σc freely; drop --viscosity-sum")
+    loop, excluded = _contact_fit(run, data, analytic, progress=stage(progress, 0.25, 1.0))
+    model, rows, force_block = _contact_result(run, loop)
+    if excluded["n_samples"]:
+        rows.append(("samples left out after force steps (ringing)",
+                     f"{excluded['n_samples']} in {fmt(excluded['window_s'], 's')}"))
+    return SmallStrainFit(model, tuple(rows), force_block, "1d-contact", analytic,
+                          schedule_fit_facts(loop, data),
+                          excluded if excluded["n_samples"] else None)
 
 
 def _why(protocol, analytic) -> str:
