@@ -70,6 +70,7 @@ from math import isfinite
 import numpy as np
 
 from rheosim.errors import ModelError
+from rheosim.physics import _finite_kernels as kern
 from rheosim.physics.models import ParallelModel
 
 _H = 1e-30                      # complex step: no subtraction, so any tiny h is exact
@@ -189,158 +190,60 @@ def initial_state(law: FiniteLaw, n: int) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------
-# complex-analytic kernels
+# complex-step plumbing on component arrays ("structure of arrays": one (D, n) array per
+# component, D the number of derivative directions; a loop over the 1–3 branches, never points)
 
-def _log(z):
-    """ln z for real z or a complex-step number z = a + i b (|b| ≪ a): ln a + i b/a.
-
-    The dropped terms are O(b²) ~ h² = 1e-60, so the derivative carried by Im is exact; NumPy's
-    complex log is ~100× slower than this.
-    """
-    if np.iscomplexobj(z):
-        re = z.real
-        return np.log(re) + 1j * (z.imag / re)
-    return np.log(z)
-
-
-def _exp(z):
-    """exp z for real z or a complex-step number (same first-order rule as :func:`_log`)."""
-    if np.iscomplexobj(z):
-        e = np.exp(z.real)
-        return e + 1j * (e * z.imag)
-    return np.exp(z)
+def _seed(values, first: int, n_dir: int):
+    """Components (arrays (n,)) as complex (n_dir, n) arrays, component k carrying i h in
+    direction first + k."""
+    out = []
+    for k, v in enumerate(values):
+        c = np.empty((n_dir,) + np.shape(v), dtype=complex)
+        c[:] = v
+        c[first + k] += 1j * _H
+        out.append(c)
+    return out
 
 
-# ---------------------------------------------------------------------------------------------
-# kernels on component arrays (any broadcastable shapes)
-
-def _kirchhoff(b, mu, lam, w, mr: bool):
-    """τ = 2 b ∂W/∂b of the neo-Hookean (+ Mooney–Rivlin term) for b = (xx, yy, zz, xy)."""
-    bxx, byy, bzz, bxy = b
-    lnI3 = _log((bxx * byy - bxy * bxy) * bzz)
-    vol = lam * (0.5 * lnI3) - mu
-    txx, tyy, tzz, txy = mu * bxx + vol, mu * byy + vol, mu * bzz + vol, mu * bxy
-    if mr:
-        sxx, syy, szz = bxx * bxx + bxy * bxy, byy * byy + bxy * bxy, bzz * bzz
-        sxy = bxy * (bxx + byy)
-        I1 = bxx + byy + bzz
-        I2 = 0.5 * (I1 * I1 - (sxx + syy + szz))
-        j13 = _exp(-lnI3 / 3.0)
-        j23 = j13 * j13
-        wm = w * mu
-        cb = wm * (j23 * I1 - j13)
-        cs = -wm * j23
-        c1 = wm * (j13 * I1 / 3.0 - (2.0 / 3.0) * j23 * I2)
-        txx = txx + cb * bxx + cs * sxx + c1
-        tyy = tyy + cb * byy + cs * syy + c1
-        tzz = tzz + cb * bzz + cs * szz + c1
-        txy = txy + cb * bxy + cs * sxy
-    return txx, tyy, tzz, txy
+def _along(values, tangents):
+    """Complex components values + i h · tangents (tangents (D, n) real per component)."""
+    return [v + (1j * _H) * t for v, t in zip(values, tangents, strict=True)]
 
 
-def _energy(b, mu, lam, w, mr: bool):
-    """W(b) in J/m³ of the reference volume."""
-    bxx, byy, bzz, bxy = b
-    lnI3 = _log((bxx * byy - bxy * bxy) * bzz)
-    I1 = bxx + byy + bzz
-    W = 0.5 * mu * (I1 - 3.0 - lnI3) + 0.125 * lam * lnI3 * lnI3
-    if mr:
-        I2 = 0.5 * (I1 * I1 - (bxx * bxx + byy * byy + bzz * bzz + 2 * bxy * bxy))
-        j13 = _exp(-lnI3 / 3.0)
-        W = W + 0.5 * w * mu * (j13 * j13 * I2 - j13 * I1)
-    return W
+def _value(c):
+    return [ck.real[0] for ck in c]
 
 
-def _piola(F, t):
-    """P = τ F⁻ᵀ for F = (xx, xy, yx, yy, zz), τ = (xx, yy, zz, xy)."""
-    a, b, c, d, z = F
-    txx, tyy, tzz, txy = t
-    det = a * d - b * c
-    return ((txx * d - txy * b) / det, (txy * a - txx * c) / det,
-            (txy * d - tyy * b) / det, (tyy * a - txy * c) / det, tzz / z)
+def _deriv(c):
+    return [ck.imag / _H for ck in c]
 
 
-def _elastic_b(F, x):
-    """FX = F C_v⁻¹ (2×2 in-plane) and b_e = F C_v⁻¹ Fᵀ = (xx, yy, zz, xy)."""
-    a, b, c, d, z = F
-    x0, x1, x2, x3 = x
-    p00, p01 = a * x0 + b * x3, a * x3 + b * x1
-    p10, p11 = c * x0 + d * x3, c * x3 + d * x1
-    be = (p00 * a + p01 * b, p10 * c + p11 * d, z * z * x2, p00 * c + p01 * d)
-    return (p00, p01, p10, p11), be
+def _stack(comps):
+    """List of m arrays (D, n) → (n, m, D)."""
+    return np.ascontiguousarray(np.stack(comps, axis=0).transpose(2, 0, 1))
 
 
-def _branch(F, x, mu, lam, w, mr, inv_c, gamma):
-    """(g = d/dt C_v⁻¹, P) of one Maxwell branch; see the module docstring."""
-    a, b, c, d, z = F
-    (p00, p01, p10, p11), be = _elastic_b(F, x)
-    t = _kirchhoff(be, mu, lam, w, mr)
-    txx, tyy, tzz, txy = t
-    tr = gamma * (txx + tyy + tzz)
-    k = inv_c * (1.0 + gamma)
-    gxx, gyy = k * txx - inv_c * tr, k * tyy - inv_c * tr
-    gzz, gxy = k * tzz - inv_c * tr, k * txy
-    m00, m01 = gxx * p00 + gxy * p10, gxx * p01 + gxy * p11
-    m10, m11 = gxy * p00 + gyy * p10, gxy * p01 + gyy * p11
-    s = -2.0 / (a * d - b * c)
-    g = (s * (d * m00 - b * m10), s * (a * m11 - c * m01), -2.0 * gzz * x[2],
-         0.5 * s * (d * m01 - b * m11 + a * m10 - c * m00))
-    return g, _piola(F, t)
+class _Branch:
+    """Constants of one Maxwell branch: μ, λ in Pa, 1/c in 1/(Pa·s), relaxation rate E/c in 1/s."""
 
-
-def _green(F):
-    a, b, c, d, z = F
-    return (0.5 * (a * a + c * c - 1.0), 0.5 * (b * b + d * d - 1.0), 0.5 * (z * z - 1.0),
-            0.5 * (a * b + c * d))
-
-
-def _dashpot(F, e_pred, coef, lam1, mu1):
-    """P_d = F S_d, S_d = coef C1:(E(F) − E_pred), coef = c_d/β."""
-    a, b, c, d, z = F
-    E = _green(F)
-    dE = [Ek - Pk for Ek, Pk in zip(E, e_pred, strict=True)]
-    tr = lam1 * (dE[0] + dE[1] + dE[2])
-    Sxx, Syy = coef * (tr + 2 * mu1 * dE[0]), coef * (tr + 2 * mu1 * dE[1])
-    Szz, Sxy = coef * (tr + 2 * mu1 * dE[2]), coef * (2 * mu1 * dE[3])
-    return (a * Sxx + b * Sxy, a * Sxy + b * Syy, c * Sxx + d * Sxy, c * Sxy + d * Syy, z * Szz)
-
-
-def _spring_P(F, mu, lam, w, mr):
-    a, b, c, d, z = F
-    bb = (a * a + b * b, c * c + d * d, z * z, a * c + b * d)
-    return _piola(F, _kirchhoff(bb, mu, lam, w, mr))
-
-
-# ---------------------------------------------------------------------------------------------
-
-def _perturbed(values, first: int, n_dir: int):
-    """Components of ``values`` (..., m) as complex arrays (..., n_dir), component k carrying
-    i h in direction first + k (directions outside [first, first+m) unperturbed)."""
-    m = values.shape[-1]
-    seed = np.zeros((m, n_dir))
-    seed[np.arange(m), first + np.arange(m)] = _H
-    return [values[..., k, None] + 1j * seed[k] for k in range(m)]
-
-
-def _split(out):
-    """Stack complex-step outputs (list of (..., D)) into (value (..., m), jac (..., m, D))."""
-    arr = np.stack(out, axis=-2)
-    return arr[..., 0].real.copy(), arr.imag / _H
-
-
-class _Consts:
-    """Per-branch constants as arrays (n_branches, 1) for broadcasting over (n, nb, D)."""
-
-    def __init__(self, law: FiniteLaw) -> None:
+    def __init__(self, law: FiniteLaw, i: int) -> None:
         lam1, mu1 = law.lame_per_modulus
-        E = np.asarray(law.model.E, dtype=float)[:, None]
-        self.lam1, self.mu1 = lam1, mu1
-        self.mu, self.lam = mu1 * E, lam1 * E
-        self.inv_c = 1.0 / np.asarray(law.model.c, dtype=float)[:, None]
-        self.rate = (E / np.asarray(law.model.c, dtype=float)[:, None])[:, 0]
-        self.w = law.stiffening.w
-        self.mr = law.stiffening.mooney_rivlin
-        self.gamma = law.poisson
+        E, c = law.model.E[i], law.model.c[i]
+        self.mu, self.lam, self.inv_c, self.rate = mu1 * E, lam1 * E, 1.0 / c, E / c
+        self.w, self.mr, self.gamma = law.stiffening.w, law.stiffening.mooney_rivlin, law.poisson
+
+    def flow(self, y, mu=None, lam=None, w=None, inv_c=None):
+        return kern.flow(y, self.mu if mu is None else mu, self.lam if lam is None else lam,
+                         self.w if w is None else w, self.mr,
+                         self.inv_c if inv_c is None else inv_c, self.gamma)
+
+    def jacobian(self, y, beta):
+        """(h(y), J = ∂R/∂y = I + 2β ∂h/∂y as nested lists of (n,) arrays)."""
+        hc = self.flow(_seed(y, 0, 4))
+        hy = _deriv(hc)
+        J = [[2.0 * beta * hy[m][k] + (1.0 if m == k else 0.0) for k in range(4)]
+             for m in range(4)]
+        return _value(hc), J
 
 
 def _check(law: FiniteLaw, f, s_pred, beta):
@@ -363,47 +266,104 @@ def _check(law: FiniteLaw, f, s_pred, beta):
     return f, s_pred, beta
 
 
-def _solve_branches(k: _Consts, f, pred, beta):
-    """Newton on r(x) = x − pred − β g(f, x) for every branch; pred (n, nb, 4)."""
-    Fr = [f[:, j, None, None] for j in range(5)]
-    a, b, c, d, z = (f[:, j] for j in range(5))
-    det = a * d - b * c
-    # small-strain closed form of the update toward C⁻¹ (full relaxation) as a first guess
-    cinv = np.stack([(b * b + d * d) / det**2, (a * a + c * c) / det**2, 1.0 / (z * z),
-                     -(a * b + c * d) / det**2], axis=-1)
-    q = (beta * k.rate)[None, :, None]
-    x = (pred + q * cinv[:, None, :]) / (1.0 + q)
-    eye = np.eye(4)
+def _block_size(law: FiniteLaw) -> int:
+    """Points per block so that a stacked complex array (n_branches, block) stays ≤ ~56 kB.
+
+    Larger arrays fall above glibc's dynamic mmap/trim thresholds and are mapped and unmapped at
+    every NumPy operation: on the development machine a 1600-point call was ~5× slower (see
+    benchmarks/bench_finite_law.py).
+    """
+    return max(256, 3500 // max(1, law.n_branches))
+
+
+class _Stack:
+    """The Maxwell branches stacked along a leading axis, constants as full (nb, n) arrays
+    (broadcasting a (nb, 1) constant against a complex array costs twice a same-shape op)."""
+
+    def __init__(self, law: FiniteLaw, n: int) -> None:
+        lam1, mu1 = law.lame_per_modulus
+        E = np.asarray(law.model.E, dtype=float)[:, None] * np.ones((1, n))
+        c = np.asarray(law.model.c, dtype=float)[:, None] * np.ones((1, n))
+        self.mu, self.lam, self.inv_c, self.rate = mu1 * E, lam1 * E, 1.0 / c, E / c
+        self.mu_c, self.lam_c = self.mu.astype(complex), self.lam.astype(complex)
+        self.gamma, self.w, self.mr = law.poisson, law.stiffening.w, law.stiffening.mooney_rivlin
+
+    def flow_jacobian(self, y):
+        """h(b_e) and ∂h/∂b_e (nested 4×4 lists of (nb, n) arrays).
+
+        Neo-Hookean, analytically: h = kμ b² + s b (in-plane b² by components), k = (1+γ)/c,
+        s = λ(1−2γ)/c ln J + μ(2γ−1)/c − γμ/c tr b, so ∂h_i/∂b_k = kμ ∂(b²)_i/∂b_k + b_i ∂s/∂b_k
+        + s δ_ik with ∂ln J/∂b = ½ b⁻¹ (components (b_yy, b_xx, ·, −2 b_xy)/(2 det₂) in-plane).
+        Mooney–Rivlin: by complex step, one direction at a time.
+        """
+        if self.mr:
+            yc = [yk.astype(complex) for yk in y]
+            cols = []
+            for k in range(4):
+                yk = list(yc)
+                yk[k] = y[k] + 1j * _H
+                out = kern.flow(yk, self.mu_c, self.lam_c, self.w, True, self.inv_c, self.gamma)
+                cols.append(_deriv1(out))
+            h = [o.real for o in out]
+            return h, [[cols[k][i] for k in range(4)] for i in range(4)]
+        u, v, zc, m = y
+        g, mu, ic = self.gamma, self.mu, self.inv_c
+        d2 = u * v - m * m
+        lnJ = 0.5 * np.log(d2 * zc)
+        kmu = (1.0 + g) * ic * mu
+        a1 = self.lam * (1.0 - 2.0 * g) * ic
+        a2 = g * mu * ic
+        s = a1 * lnJ + (2.0 * g - 1.0) * mu * ic - a2 * (u + v + zc)
+        h = [kmu * (u * u + m * m) + s * u, kmu * (v * v + m * m) + s * v,
+             (kmu * zc + s) * zc, (kmu * (u + v) + s) * m]
+        half = 0.5 * a1 / d2
+        ds = [half * v - a2, half * u - a2, 0.5 * a1 / zc - a2, -2.0 * half * m]
+        k2u, k2v, k2m = 2.0 * kmu * u, 2.0 * kmu * v, 2.0 * kmu * m
+        kmm = kmu * m
+        dsq = [[k2u, None, None, k2m], [None, k2v, None, k2m], [None, None, 2.0 * kmu * zc, None],
+               [kmm, kmm, None, kmu * (u + v)]]
+        J = [[None] * 4 for _ in range(4)]
+        for i in range(4):
+            for k in range(4):
+                e = ds[k] * y[i]
+                if dsq[i][k] is not None:
+                    e = e + dsq[i][k]
+                if i == k:
+                    e = e + s
+                J[i][k] = e
+        return h, J
+
+
+def _deriv1(c):
+    return [ck.imag / _H for ck in c]
+
+
+def _local_solve(st: _Stack, btr, beta):
+    """b_e from R(b_e) = b_e − b_tr + 2β h(b_e) = 0 by Newton (F·r·Fᵀ of the C_v⁻¹ residual,
+    r = C_v⁻¹ − s_pred − β d/dt C_v⁻¹), all branches at once.
+
+    Starts from the small-strain closed form b_e − 1 = (b_tr − 1)/(1 + β E/c). Returns b_e and the
+    LU factors of ∂R/∂b_e at the last iterate (within ~1e-13 of the solution, so the tangent built
+    on them is exact to that order).
+    """
+    q = beta * st.rate
+    y = [(bk + q * ik) / (1.0 + q) for bk, ik in zip(btr, (1.0, 1.0, 1.0, 0.0), strict=True)]
     for _ in range(_NEWTON_MAX):
-        g, gx = _split(_branch(Fr, _perturbed(x, 0, 4), k.mu, k.lam, k.w, k.mr, k.inv_c,
-                               k.gamma)[0])
-        r = x - pred - beta * g
-        dx = np.linalg.solve(eye - beta * gx, -r[..., None])[..., 0]
-        if not np.all(np.isfinite(dx)):
+        h, dh = st.flow_jacobian(y)
+        J = [[2.0 * beta * dh[i][k] + (1.0 if i == k else 0.0) for k in range(4)]
+             for i in range(4)]
+        LU = kern.lu_factor(J)
+        dy = kern.lu_solve(LU, [btr[i] - y[i] - 2.0 * beta * h[i] for i in range(4)])
+        size = max(float(np.max(np.abs(d))) for d in dy)
+        if not isfinite(size):
             break
-        x = x + dx
-        if np.max(np.abs(dx)) <= _NEWTON_TOL * max(1.0, np.max(np.abs(x))):
-            return x
+        y = [yk + dk for yk, dk in zip(y, dy, strict=True)]
+        if size <= _NEWTON_TOL * max(1.0, max(float(np.max(np.abs(yk))) for yk in y)):
+            return y, LU
     raise LocalUpdateError(
         f"the local flow update of the Maxwell branches did not converge in {_NEWTON_MAX} Newton "
-        f"iterations (beta = {beta!r} s); reduce the time step")
-
-
-def _branch_blocks(k: _Consts, f, x, beta):
-    """At the solution x (n, nb, 4): P (n, nb, 5), P_f (n,nb,5,5), P_x (n,nb,5,4), and the
-    implicit-function blocks dx_df (n,nb,4,5), dx_dpred (n,nb,4,4)."""
-    Fc = _perturbed(f[:, None, :], 4, 9)
-    xc = _perturbed(x, 0, 9)
-    g_out, P_out = _branch(Fc, xc, k.mu, k.lam, k.w, k.mr, k.inv_c, k.gamma)
-    _, gj = _split(g_out)
-    P, Pj = _split(P_out)
-    if beta == 0.0:
-        dx_dpred = np.broadcast_to(np.eye(4), gj.shape[:-2] + (4, 4))
-        dx_df = np.zeros(gj.shape[:-2] + (4, 5))
-    else:
-        dx_dpred = np.linalg.inv(np.eye(4) - beta * gj[..., :4])
-        dx_df = dx_dpred @ (beta * gj[..., 4:])
-    return P, Pj[..., 4:], Pj[..., :4], dx_df, dx_dpred
+        f"iterations (beta = {beta!r} s, max E/c = {float(np.max(st.rate))!r} 1/s); reduce the "
+        "time step")
 
 
 def respond(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, beta: float,
@@ -423,52 +383,132 @@ def respond(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, beta: float,
     :class:`Response`; P and A in Pa.
     """
     f, s_pred, beta = _check(law, f, s_pred, beta)
-    n, nb, S = f.shape[0], law.n_branches, law.state_size
-    k = _Consts(law)
-    P = np.zeros((n, 5))
-    A = np.zeros((n, 5, 5))
-    state = s_pred.copy()
-    if sensitivities:
-        dP_dpred = np.zeros((n, 5, S))
-        ds_df = np.zeros((n, S, 5))
-        ds_dpred = np.zeros((n, S, S))
-    if nb:
-        pred = s_pred[:, :4 * nb].reshape(n, nb, 4)
-        x = _solve_branches(k, f, pred, beta) if beta > 0.0 else pred
-        Pb, Pf, Px, dx_df, dx_dpred = _branch_blocks(k, f, x, beta)
-        P += Pb.sum(axis=1)
-        A += (Pf + Px @ dx_df).sum(axis=1)
-        state[:, :4 * nb] = x.reshape(n, 4 * nb)
+    n, block = f.shape[0], _block_size(law)
+    if n <= block:
+        return _respond_block(law, f, s_pred, beta, sensitivities)
+    parts = [_respond_block(law, f[j:j + block], s_pred[j:j + block], beta, sensitivities)
+             for j in range(0, n, block)]
+    fields = ("P", "A", "state") + (("dP_dpred", "dstate_df", "dstate_dpred")
+                                    if sensitivities else ())
+    return Response(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in fields})
+
+
+def _branches(law, F, pred, beta, sensitivities, out):
+    """All Maxwell branches at n points (F components (n,), pred (4 × (nb, n))); adds P and A
+    into ``out`` and fills the branch rows of the state and sensitivity blocks.
+
+    Tangent by the complex-step chain rule, one direction at a time: direction j perturbs
+    F_j by i h and b_e by i h db_e/dF_j, db_e/dF_j = J⁻¹ ∂b_tr/∂F_j (R depends on F only through
+    b_tr = F s_pred Fᵀ), so Im P/h and Im C_v⁻¹/h are total derivatives. For s_pred the maps are
+    linear: db_e/ds_k = J⁻¹ b_tr(e_k), dC_v⁻¹/ds_k = F⁻¹ db_e F⁻ᵀ.
+    """
+    nb, n = pred[0].shape
+    st = _Stack(law, n)
+    Fb = [np.repeat(Fk[None], nb, axis=0) for Fk in F]
+    Fbc = [Fk.astype(complex) for Fk in Fb]
+    btr = kern.elastic_b(Fb, pred)[1]
+    LU = None
+    if beta > 0.0:
+        y, LU = _local_solve(st, btr, beta)
+    else:
+        y = btr
+
+    def solve(rhs):
+        return rhs if LU is None else kern.lu_solve(LU, rhs)
+
+    def stress(Fc, yc):
+        return kern.piola(Fc, kern.kirchhoff(yc, st.mu_c, st.lam_c, st.w, st.mr))
+
+    predc = [p.astype(complex) for p in pred]
+    for j in range(5):
+        Fc = list(Fbc)
+        Fc[j] = Fb[j] + 1j * _H
+        dy = solve(_deriv1(kern.elastic_b(Fc, predc)[1]))
+        yc = _along(y, dy)
+        Pc = stress(Fc, yc)
+        out.A[:, :, j] += np.stack([p.imag.sum(axis=0) for p in Pc], axis=1) / _H
+        if sensitivities and beta > 0.0:
+            dx = _deriv1(kern.pull_back(Fc, yc))
+            for i in range(nb):
+                out.dstate_df[:, 4 * i:4 * i + 4, j] = np.stack([d[i] for d in dx], axis=1)
+    out.P += np.stack([p.real.sum(axis=0) for p in Pc], axis=1)
+    x = kern.pull_back(Fb, y) if beta > 0.0 else pred
+    for i in range(nb):
+        out.state[:, 4 * i:4 * i + 4] = np.stack([xk[i] for xk in x], axis=1)
+    if not sensitivities:
+        return
+    zero, one = np.zeros((nb, n)), np.ones((nb, n))
+    for k in range(4):
+        unit = [one if m == k else zero for m in range(4)]
+        dy = solve(list(kern.elastic_b(Fb, unit)[1]))
+        dP = _deriv1(stress(Fbc, _along(y, dy)))
+        dx = kern.pull_back(Fb, dy) if beta > 0.0 else unit
+        for i in range(nb):
+            c = 4 * i + k
+            out.dP_dpred[:, :, c] = np.stack([d[i] for d in dP], axis=1)
+            out.dstate_dpred[:, 4 * i:4 * i + 4, c] = np.stack([d[i] for d in dx], axis=1)
+
+
+class _Out:
+    """Output arrays of one block, filled part by part."""
+
+    def __init__(self, n: int, S: int, sensitivities: bool) -> None:
+        self.P, self.A, self.state = np.zeros((n, 5)), np.zeros((n, 5, 5)), np.zeros((n, S))
         if sensitivities:
-            for i in range(nb):                       # nb is 1–3: a loop over branches, not points
-                sl = slice(4 * i, 4 * i + 4)
-                dP_dpred[:, :, sl] = Px[:, i] @ dx_dpred[:, i]
-                ds_df[:, sl] = dx_df[:, i]
-                ds_dpred[:, sl, sl] = dx_dpred[:, i]
+            self.dP_dpred = np.zeros((n, 5, S))
+            self.dstate_df = np.zeros((n, S, 5))
+            self.dstate_dpred = np.zeros((n, S, S))
+
+
+def _respond_block(law: FiniteLaw, f, s_pred, beta, sensitivities) -> Response:
+    """:func:`respond` on one block of points."""
+    n, nb, S = f.shape[0], law.n_branches, law.state_size
+    F = [np.ascontiguousarray(f[:, j]) for j in range(5)]
+    out = _Out(n, S, sensitivities)
+    lam1, mu1 = law.lame_per_modulus
+    w, mr = law.stiffening.w, law.stiffening.mooney_rivlin
+    if nb:
+        pred = [np.ascontiguousarray(s_pred[:, k:4 * nb:4].T) for k in range(4)]   # (nb, n)
+        _branches(law, F, pred, beta, sensitivities, out)
+    Fc0 = [Fk.astype(complex) for Fk in F]
     if law.model.spring > 0.0:
-        E = law.model.spring
-        Ps, As = _split(_spring_P(_perturbed(f, 0, 5), k.mu1 * E, k.lam1 * E, k.w, k.mr))
-        P += Ps
-        A += As
+        Es = law.model.spring
+        for j in range(5):
+            Fc = list(Fc0)
+            Fc[j] = F[j] + 1j * _H
+            Pc = kern.spring(Fc, mu1 * Es, lam1 * Es, w, mr)
+            out.A[:, :, j] += np.stack(_deriv1(Pc), axis=1)
+        out.P += np.stack([p.real for p in Pc], axis=1)
     if law.has_dashpot:
         sl = slice(4 * nb, 4 * nb + 4)
+        e_pred = [np.ascontiguousarray(s_pred[:, 4 * nb + k]) for k in range(4)]
         if beta > 0.0:
             coef = law.model.dashpot / beta
-            Fc = _perturbed(np.concatenate([f, s_pred[:, sl]], axis=1), 0, 9)
-            Pd, Pdj = _split(_dashpot(Fc[:5], Fc[5:], coef, k.lam1, k.mu1))
-            P += Pd
-            A += Pdj[..., :5]
-            Ec, Ej = _split(_green(_perturbed(f, 0, 5)))
-            state[:, sl] = Ec
+            for j in range(5):
+                Fc = list(Fc0)
+                Fc[j] = F[j] + 1j * _H
+                Pc = kern.dashpot(Fc, e_pred, coef, lam1, mu1)
+                out.A[:, :, j] += np.stack(_deriv1(Pc), axis=1)
+                if sensitivities:
+                    out.dstate_df[:, sl, j] = np.stack(_deriv1(kern.green(Fc)), axis=1)
+            out.P += np.stack([p.real for p in Pc], axis=1)
+            out.state[:, sl] = np.stack(kern.green(F), axis=1)
             if sensitivities:
-                dP_dpred[:, :, sl] = Pdj[..., 5:]
-                ds_df[:, sl] = Ej
-        elif sensitivities:
-            ds_dpred[:, sl, sl] = np.eye(4)
+                # P_d is affine in E_pred and vanishes at E_pred = E(F):
+                # dP_d/dE_pred,k = P_d(F; E_pred = E(F) + e_k)
+                E, zero = kern.green(F), np.zeros(n)
+                for k in range(4):
+                    shifted = [E[m] + (1.0 if m == k else zero) for m in range(4)]
+                    out.dP_dpred[:, :, 4 * nb + k] = np.stack(
+                        kern.dashpot(F, shifted, coef, lam1, mu1), axis=1)
+        else:
+            out.state[:, sl] = s_pred[:, sl]
+            if sensitivities:
+                out.dstate_dpred[:, sl, sl] = np.eye(4)
     if not sensitivities:
-        return Response(P=P, A=A, state=state)
-    return Response(P=P, A=A, state=state, dP_dpred=dP_dpred, dstate_df=ds_df,
-                    dstate_dpred=ds_dpred)
+        return Response(P=out.P, A=out.A, state=out.state)
+    return Response(P=out.P, A=out.A, state=out.state, dP_dpred=out.dP_dpred,
+                    dstate_df=out.dstate_df, dstate_dpred=out.dstate_dpred)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -491,70 +531,67 @@ def parameter_names(law: FiniteLaw) -> tuple[str, ...]:
 
 def parameter_sensitivity(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, beta: float,
                           response: Response) -> tuple[np.ndarray, np.ndarray]:
-    """dP/dθ (n, 5, k) in Pa per unit θ and dstate/dθ (n, S, k) at fixed f and s_pred.
+    """dP/dθ (n, 5, k) in Pa per unit θ and dstate/dθ (n, S, k), at fixed f and s_pred.
 
-    By the implicit-function theorem on the branch residual, dx/dθ = (1 − β g_x)⁻¹ β g_θ and
-    dP/dθ = P_θ + P_x dx/dθ; θ in :func:`parameter_names` order (E_i in Pa, c_i in Pa·s, the
-    spring in Pa, the dashpot in Pa·s, w dimensionless). ``response`` is respond's at (f, s_pred,
-    beta) (its state is the solution x).
+    By the implicit-function theorem on the branch residual R(b_e; θ) = b_e − b_tr + 2β h(b_e; θ):
+    db_e/dθ = −J⁻¹ 2β ∂h/∂θ; then P(F, b_e(θ); θ) and C_v⁻¹ = F⁻¹ b_e F⁻ᵀ by the complex-step
+    chain rule. θ in :func:`parameter_names` order (E_i in Pa, c_i in Pa·s, the spring in Pa, the
+    dashpot in Pa·s, w dimensionless). ``response`` is respond's at (f, s_pred, beta).
     """
     f, s_pred, beta = _check(law, f, s_pred, beta)
     names = parameter_names(law)
-    n, nb, S = f.shape[0], law.n_branches, law.state_size
     col = {name: j for j, name in enumerate(names)}
+    n, nb = f.shape[0], law.n_branches
+    F = list(np.ascontiguousarray(f.T))
+    xT = np.ascontiguousarray(response.state.T)
+    lam1, mu1 = law.lame_per_modulus
+    mr = law.stiffening.mooney_rivlin
     dP = np.zeros((n, 5, len(names)))
-    ds = np.zeros((n, S, len(names)))
-    k = _Consts(law)
-    mr = k.mr
-    if nb:
-        x = response.state[:, :4 * nb].reshape(n, nb, 4)
-        seed = np.zeros(7)
-        E = np.asarray(law.model.E)[:, None] + 1j * _H * (np.arange(7) == 4)
-        c = np.asarray(law.model.c)[:, None] + 1j * _H * (np.arange(7) == 5)
-        w = k.w + 1j * _H * (np.arange(7) == 6) + 0 * seed
-        Fc = [np.broadcast_to(f[:, j, None, None], (n, nb, 7)) for j in range(5)]
-        g_out, P_out = _branch(Fc, _perturbed(x, 0, 7), k.mu1 * E, k.lam1 * E, w, mr, 1.0 / c,
-                               k.gamma)
-        _, gj = _split(g_out)
-        _, Pj = _split(P_out)
+    ds = np.zeros((n, law.state_size, len(names)))
+    seed = 1j * _H * np.eye(3)[:, :, None]          # directions E, c, w as (3, 3, 1)
+    for i in range(nb):
+        br = _Branch(law, i)
+        sl = slice(4 * i, 4 * i + 4)
+        E = law.model.E[i] + seed[0]
+        inv_c = 1.0 / (law.model.c[i] + seed[1])
+        w = br.w + seed[2]
+        y = list(kern.elastic_b(F, list(xT[sl]))[1])
         if beta > 0.0:
-            dx_dth = np.linalg.solve(np.eye(4) - beta * gj[..., :4], beta * gj[..., 4:])
+            h_th = _deriv(br.flow(y, mu1 * E, lam1 * E, w, inv_c))
+            _, J = br.jacobian(y, beta)
+            dy = kern.solve(J, [-2.0 * beta * hk for hk in h_th])
         else:
-            dx_dth = np.zeros(gj.shape[:-2] + (4, 3))
-        dP_dth = Pj[..., 4:] + Pj[..., :4] @ dx_dth            # (n, nb, 5, 3)
-        for i in range(nb):                                     # 1–3 branches
-            sl = slice(4 * i, 4 * i + 4)
-            for j, name in enumerate((f"E_{i + 1}", f"c_{i + 1}")):
-                dP[:, :, col[name]] = dP_dth[:, i, :, j]
-                ds[:, sl, col[name]] = dx_dth[:, i, :, j]
-            if mr:
-                dP[:, :, col["w"]] += dP_dth[:, i, :, 2]
-                ds[:, sl, col["w"]] = dx_dth[:, i, :, 2]
-    if law.model.spring > 0.0:
-        Es = law.model.spring
-        ws = k.w + 1j * _H * np.array([0.0, 1.0])
-        Ec = Es + 1j * _H * np.array([1.0, 0.0])
-        Fc = [np.broadcast_to(f[:, j, None], (n, 2)) for j in range(5)]
-        _, Psj = _split(_spring_P(Fc, k.mu1 * Ec, k.lam1 * Ec, ws, mr))
-        dP[:, :, col["spring"]] = Psj[..., 0]
+            dy = [np.zeros((3, n)) for _ in range(4)]
+        yc = _along(y, dy)
+        dPi = np.stack(_deriv(kern.piola(F, kern.kirchhoff(yc, mu1 * E, lam1 * E, w, mr))))
+        dxi = np.stack(_deriv(kern.pull_back(F, yc)))           # (4, 3, n)
+        for j, name in enumerate((f"E_{i + 1}", f"c_{i + 1}")):
+            dP[:, :, col[name]] = dPi[:, j].T
+            ds[:, sl, col[name]] = dxi[:, j].T
         if mr:
-            dP[:, :, col["w"]] += Psj[..., 1]
+            dP[:, :, col["w"]] += dPi[:, 2].T
+            ds[:, sl, col["w"]] = dxi[:, 2].T
+    if law.model.spring > 0.0:
+        Es = law.model.spring + seed[0, :2]
+        ws = law.stiffening.w + seed[1, :2]
+        dPs = np.stack(_deriv(kern.spring(F, mu1 * Es, lam1 * Es, ws, mr)))   # (5, 2, n)
+        dP[:, :, col["spring"]] = dPs[:, 0].T
+        if mr:
+            dP[:, :, col["w"]] += dPs[:, 1].T
     if law.has_dashpot and beta > 0.0:
         sl = slice(4 * nb, 4 * nb + 4)
-        Pd = _dashpot([f[:, j] for j in range(5)], [s_pred[:, sl][:, j] for j in range(4)],
-                      1.0 / beta, k.lam1, k.mu1)                # P_d per unit c_d: linear in c_d
-        dP[:, :, col["dashpot"]] = np.stack(Pd, axis=-1)
+        # P_d is linear in c_d: its derivative is P_d at c_d = 1
+        Pd = kern.dashpot(F, list(s_pred[:, sl].T), 1.0 / beta, lam1, mu1)
+        dP[:, :, col["dashpot"]] = np.stack(Pd, axis=1)
     return dP, ds
 
 
 # ---------------------------------------------------------------------------------------------
 # energy, dissipation, output
 
-def _branch_b(f, state, nb):
-    n = f.shape[0]
-    x = state[:, :4 * nb].reshape(n, nb, 4)
-    F = [f[:, j, None] for j in range(5)]
-    return _elastic_b(F, [x[..., j] for j in range(4)])[1]
+def _branch_b(law, f, state, i):
+    F = list(np.asarray(f, dtype=float).T)
+    return kern.elastic_b(F, list(np.asarray(state, dtype=float)[:, 4 * i:4 * i + 4].T))[1]
 
 
 def stored_energy(law: FiniteLaw, f: np.ndarray, state: np.ndarray) -> np.ndarray:
@@ -563,17 +600,15 @@ def stored_energy(law: FiniteLaw, f: np.ndarray, state: np.ndarray) -> np.ndarra
     W = Σ_i W_i(b_e,i) + W_s(F Fᵀ) (the dashpot stores nothing); P = ∂W/∂F at fixed state.
     """
     f = np.asarray(f, dtype=float)
-    state = np.asarray(state, dtype=float)
-    k = _Consts(law)
     W = np.zeros(f.shape[0])
-    if law.n_branches:
-        be = _branch_b(f, state, law.n_branches)
-        W += _energy(be, k.mu[:, 0], k.lam[:, 0], k.w, k.mr).sum(axis=1)
+    for i in range(law.n_branches):
+        br = _Branch(law, i)
+        W += kern.energy(_branch_b(law, f, state, i), br.mu, br.lam, br.w, br.mr)
     if law.model.spring > 0.0:
-        a, b, c, d, z = (f[:, j] for j in range(5))
-        bb = (a * a + b * b, c * c + d * d, z * z, a * c + b * d)
+        lam1, mu1 = law.lame_per_modulus
         Es = law.model.spring
-        W += _energy(bb, k.mu1 * Es, k.lam1 * Es, k.w, k.mr)
+        W += kern.energy(kern.left_cauchy_green(list(f.T)), mu1 * Es, lam1 * Es,
+                         law.stiffening.w, law.stiffening.mooney_rivlin)
     return W
 
 
@@ -582,39 +617,36 @@ def dissipation_rate(law: FiniteLaw, f: np.ndarray, state: np.ndarray,
     """(n,) dissipation rate D ≥ 0, W/m³ of reference volume.
 
     Branches: D_i = τ_e : V⁻¹ : τ_e = (1/c_i)[(1+γ) τ_e:τ_e − γ (tr τ_e)²]
-    (= (1+γ)|dev τ|² + 3(1−2γ) p² over c_i, ≥ 0 for −1 < γ < 0.5; Reese & Govindjee 1998 Eq. 29).
-    Dashpot (needs ``f_dot`` (n, 5), the rate of f in 1/s): D_d = S_d:Ė = c_d Ė:C1:Ė with
+    = ((1+γ)|dev τ_e|² + 3(1−2γ) p²)/c_i ≥ 0 for −1 < γ < 0.5 (Reese & Govindjee 1998 §3).
+    Dashpot (needs ``f_dot`` (n, 5), the rate of f in 1/s): D_d = S_d:Ė = c_d Ė:C1:Ė,
     Ė = sym(Fᵀ Ḟ).
     """
     f = np.asarray(f, dtype=float)
-    state = np.asarray(state, dtype=float)
-    k = _Consts(law)
     g = law.poisson
     D = np.zeros(f.shape[0])
-    if law.n_branches:
-        be = _branch_b(f, state, law.n_branches)
-        txx, tyy, tzz, txy = _kirchhoff(be, k.mu[:, 0], k.lam[:, 0], k.w, k.mr)
+    for i in range(law.n_branches):
+        br = _Branch(law, i)
+        txx, tyy, tzz, txy = kern.kirchhoff(_branch_b(law, f, state, i), br.mu, br.lam, br.w,
+                                            br.mr)
         tt = txx**2 + tyy**2 + tzz**2 + 2 * txy**2
-        D += (k.inv_c[:, 0] * ((1 + g) * tt - g * (txx + tyy + tzz) ** 2)).sum(axis=1)
+        D += br.inv_c * ((1 + g) * tt - g * (txx + tyy + tzz) ** 2)
     if law.has_dashpot:
         if f_dot is None:
             raise ModelError("the dashpot's dissipation needs f_dot, the rate of F")
-        fd = np.asarray(f_dot, dtype=float)
-        a, b, c, d, z = (f[:, j] for j in range(5))
-        ad, bd, cd, dd, zd = (fd[:, j] for j in range(5))
+        lam1, mu1 = law.lame_per_modulus
+        a, b, c, d, z = f.T
+        ad, bd, cd, dd, zd = np.asarray(f_dot, dtype=float).T
         Ed = (a * ad + c * cd, b * bd + d * dd, z * zd, 0.5 * (a * bd + ad * b + c * dd + cd * d))
         tr = Ed[0] + Ed[1] + Ed[2]
-        D += law.model.dashpot * (k.lam1 * tr**2 + 2 * k.mu1 * (Ed[0]**2 + Ed[1]**2 + Ed[2]**2
-                                                                 + 2 * Ed[3]**2))
+        D += law.model.dashpot * (lam1 * tr**2 + 2 * mu1 * (Ed[0]**2 + Ed[1]**2 + Ed[2]**2
+                                                              + 2 * Ed[3]**2))
     return D
 
 
 def cauchy_stress(f: np.ndarray, P: np.ndarray) -> np.ndarray:
     """σ = P Fᵀ / J as (n, 4) symmetric components (xx, yy, zz, xy), Pa."""
-    f = np.asarray(f, dtype=float)
-    P = np.asarray(P, dtype=float)
-    a, b, c, d, z = (f[:, j] for j in range(5))
-    pxx, pxy, pyx, pyy, pzz = (P[:, j] for j in range(5))
+    a, b, c, d, z = np.asarray(f, dtype=float).T
+    pxx, pxy, pyx, pyy, pzz = np.asarray(P, dtype=float).T
     J = (a * d - b * c) * z
     return np.stack([(pxx * a + pxy * b) / J, (pyx * c + pyy * d) / J, pzz * z / J,
                      0.5 * ((pxx * c + pxy * d) + (pyx * a + pyy * b)) / J], axis=1)
