@@ -357,13 +357,27 @@ def _local_solve(st: _Stack, btr, beta):
         size = max(float(np.max(np.abs(d))) for d in dy)
         if not isfinite(size):
             break
-        y = [yk + dk for yk, dk in zip(y, dy, strict=True)]
+        y = _positive_step(y, dy)
         if size <= _NEWTON_TOL * max(1.0, max(float(np.max(np.abs(yk))) for yk in y)):
             return y, LU
     raise LocalUpdateError(
         f"the local flow update of the Maxwell branches did not converge in {_NEWTON_MAX} Newton "
         f"iterations (beta = {beta!r} s, max E/c = {float(np.max(st.rate))!r} 1/s); reduce the "
         "time step")
+
+
+def _positive_step(y, dy):
+    """y + α dy with α = 1, ½, ¼, … per point until b_e stays positive definite (det₂ > 0,
+    b_zz > 0, b_xx > 0): a full Newton step from far away can leave the cone where ln J_e exists.
+    Near the solution α = 1, so quadratic convergence is untouched."""
+    alpha = np.ones_like(y[0])
+    for _ in range(60):
+        t = [yk + alpha * dk for yk, dk in zip(y, dy, strict=True)]
+        bad = ~((t[0] * t[1] - t[3] * t[3] > 0.0) & (t[2] > 0.0) & (t[0] > 0.0))
+        if not bad.any():
+            return t
+        alpha = np.where(bad, 0.5 * alpha, alpha)
+    return t
 
 
 def respond(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, beta: float,

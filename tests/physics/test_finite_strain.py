@@ -217,3 +217,302 @@ def test_dual_moduli_model_and_inverted_f_are_model_errors():
         fs.respond(law, f, fs.initial_state(law, 3), 0.1)
     with pytest.raises(ModelError, match="beta"):
         fs.respond(law, f[:1], fs.initial_state(law, 1), -0.1)
+
+
+# ---------------------------------------------------------------------------------------------
+# formulation checks
+
+@pytest.mark.parametrize("far", [False, True])
+def test_neo_hookean_flow_jacobian_matches_complex_step_of_the_flow(far):
+    """The analytic ∂h/∂b_e of the local Newton against complex step of the kernel h (an
+    independent derivative: exact to round-off, so 1e-12)."""
+    from rheosim.physics import _finite_kernels as kern
+    law = fs.FiniteLaw(MODEL, 0.3)
+    rng = np.random.default_rng(4)
+    f, pred = _near(rng, law, 5, far)
+    st = fs._Stack(law, 5)
+    F = [np.repeat(f[None, :, j], 2, axis=0) for j in range(5)]
+    y = list(kern.elastic_b(F, [np.ascontiguousarray(pred[:, k:8:4].T) for k in range(4)])[1])
+    h, J = st.flow_jacobian(y)
+    for k in range(4):
+        yc = [yy.astype(complex) for yy in y]
+        yc[k] = y[k] + 1e-30j
+        col = kern.flow(yc, st.mu, st.lam, 0.0, False, st.inv_c, st.gamma)
+        for i in range(4):
+            np.testing.assert_allclose(J[i][k], col[i].imag / 1e-30, rtol=1e-12,
+                                       atol=1e-12 * np.max(np.abs(col[i].imag / 1e-30)))
+            np.testing.assert_allclose(h[i], col[i].real, rtol=1e-13, atol=1e-18)
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+def test_updated_state_solves_the_material_cv_inverse_update(name):
+    """respond solves the spatial residual F r Fᵀ; its C_v⁻¹ satisfies the brief's material form
+    x − s_pred − β g(F, x) = 0 with g = −2 F⁻¹ (V⁻¹:τ_e) b_e F⁻ᵀ (written separately, kernel
+    cv_rate), to round-off relative to |β g|."""
+    from rheosim.physics import _finite_kernels as kern
+    law = LAWS[name]
+    rng = np.random.default_rng(5)
+    f, pred = _near(rng, law, 6, True)
+    beta = 0.7
+    r = fs.respond(law, f, pred, beta)
+    lam1, mu1 = law.lame_per_modulus
+    for i, (E, c) in enumerate(zip(MODEL.E, MODEL.c, strict=True)):
+        x = [r.state[:, 4 * i + k] for k in range(4)]
+        g = kern.cv_rate([f[:, j] for j in range(5)], x, mu1 * E, lam1 * E, law.stiffening.w,
+                         law.stiffening.mooney_rivlin, 1.0 / c, law.poisson)
+        for k in range(4):
+            res = x[k] - pred[:, 4 * i + k] - beta * g[k]
+            assert np.max(np.abs(res)) < 1e-12 * max(1.0, np.max(np.abs(beta * g[k])))
+
+
+def test_mooney_rivlin_with_w_zero_is_the_neo_hookean():
+    rng = np.random.default_rng(6)
+    nh, mr0 = LAWS["neo-hookean"], fs.FiniteLaw(MODEL, 0.3, fs.Stiffening("mooney-rivlin", 0.0))
+    f, pred = _near(rng, nh, 6, True)
+    a, b = fs.respond(nh, f, pred, 0.3), fs.respond(mr0, f, pred, 0.3)
+    np.testing.assert_allclose(b.P, a.P, rtol=1e-14, atol=1e-14 * np.max(np.abs(a.P)))
+    np.testing.assert_allclose(b.A, a.A, rtol=1e-12, atol=1e-12 * np.max(np.abs(a.A)))
+    np.testing.assert_allclose(b.state, a.state, rtol=1e-14, atol=1e-14)
+
+
+def test_extreme_time_steps_give_frozen_and_fully_relaxed_branches():
+    """β → 0⁺ tends to the elastic response with the state frozen (β = 0); β → ∞ at fixed F
+    relaxes every Maxwell branch completely: b_e → 1, C_v⁻¹ → C⁻¹ = F⁻¹F⁻ᵀ, branch stress → 0."""
+    law = fs.FiniteLaw(ParallelModel(E=(1.0e4, 3.0e4), c=(1.0e4, 3.0e5)), 0.3)
+    rng = np.random.default_rng(7)
+    f, pred = _near(rng, law, 6, True)
+    r0, r_small = fs.respond(law, f, pred, 0.0), fs.respond(law, f, pred, 1e-12)
+    np.testing.assert_allclose(r_small.P, r0.P, rtol=1e-9, atol=1e-9 * np.max(np.abs(r0.P)))
+    r_big = fs.respond(law, f, pred, 1e9)
+    F2 = f[:, [0, 1, 2, 3]].reshape(-1, 2, 2)
+    Cinv = np.linalg.inv(np.einsum("nki,nkj->nij", F2, F2))
+    expected = np.stack([Cinv[:, 0, 0], Cinv[:, 1, 1], f[:, 4] ** -2, Cinv[:, 0, 1]], axis=1)
+    # the remaining branch stress is τ ~ c/β: relative 1e-9·τ_relax, so 1e-8 on C_v⁻¹
+    np.testing.assert_allclose(r_big.state[:, :4], expected, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(r_big.state[:, 4:8], expected, rtol=1e-8, atol=1e-8)
+    assert np.max(np.abs(r_big.P)) < 1e-6 * np.max(np.abs(r0.P))
+
+
+# ---------------------------------------------------------------------------------------------
+# small-strain limit: Eq. 29 in closed form
+
+def _linear_ramp_hold(model, gamma, D, rate, t1, t):
+    """Eq. 29's stress (xx, yy, zz, xy) under ε(t) = rate·min(t, t1)·D (D symmetric, plane
+    strain, tensor shear), each layer σ̇_i = E_i C1:ε̇ − (E_i/c_i) σ_i from rest, in closed form:
+    ramp σ_i = c_i C1:ε̇ (1 − e^{−r_i t}); hold σ_i(t) = σ_i(t1) e^{−r_i (t − t1)}; spring
+    E_s C1:ε, dashpot c_d C1:ε̇."""
+    lam1, mu1 = gamma / ((1 + gamma) * (1 - 2 * gamma)), 1 / (2 * (1 + gamma))
+    C1D = lam1 * (D[0] + D[1] + D[2]) * np.array([1.0, 1.0, 1.0, 0.0]) + 2 * mu1 * np.asarray(D)
+    sig = np.zeros(4)
+    for E, c in zip(model.E, model.c, strict=True):
+        r = E / c
+        ramp = c * rate * (1 - np.exp(-r * min(t, t1)))
+        sig += C1D * ramp * np.exp(-r * max(t - t1, 0.0))
+    sig += model.spring * rate * min(t, t1) * C1D
+    sig += model.dashpot * (rate if t < t1 else 0.0) * C1D
+    return sig
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+def test_small_strain_limit_is_eq29_with_a_difference_proportional_to_strain(name):
+    """Ramp (1 s) and hold (0.5 s) of a mixed plane-strain strain ε = a·D at amplitudes
+    a = 1e-5, 1e-4, 1e-3; BDF2 with h = 2 ms (discretisation error ~ (h E/c)² ~ 1e-7 relative,
+    below the geometric nonlinearity even at the smallest amplitude); samples within 3 steps of
+    the ramp's end (a rate jump for the dashpot) are skipped. Observed: max difference / peak =
+    0.77 a (neo-Hookean), 0.91 a (Mooney–Rivlin w = 0.4), slope 1.00; asserted < 3a and slope in
+    [0.9, 1.1]."""
+    law = LAWS[name]
+    D = np.array([0.3, -1.0, 0.0, 0.4])
+    amps = np.array([1e-5, 1e-4, 1e-3])
+    t1, t_end, h = 1.0, 1.5, 2e-3
+    n_steps = int(round(t_end / h))
+    s_nm1 = s_n = fs.initial_state(law, 3)
+    err, peak = np.zeros(3), np.zeros(3)
+    for k in range(1, n_steps + 1):
+        t = k * h
+        eps = np.outer(amps, D) * min(t, t1)
+        # F = I + ε (symmetric displacement gradient): ½(F + Fᵀ) − I = ε exactly
+        f = np.stack([1 + eps[:, 0], eps[:, 3], eps[:, 3], 1 + eps[:, 1], np.ones(3)], axis=1)
+        pred, beta = ((4 * s_n - s_nm1) / 3, 2 * h / 3) if k > 1 else (s_n, h)
+        r = fs.respond(law, f, pred, beta)
+        s_nm1, s_n = s_n, r.state
+        # dashpot: the ramp's end is a rate jump; compare away from the two samples after it
+        if abs(t - t1) < 3 * h:
+            continue
+        sig = fs.cauchy_stress(f, r.P)
+        for j, a in enumerate(amps):
+            lin = _linear_ramp_hold(MODEL, 0.3, D, a, t1, t)
+            peak[j] = max(peak[j], np.max(np.abs(lin)))
+            err[j] = max(err[j], np.max(np.abs(sig[j] - lin)))
+    rel = err / peak
+    assert np.all(rel < 3 * amps), rel
+    slope = np.polyfit(np.log(amps), np.log(rel), 1)[0]
+    assert 0.9 <= slope <= 1.1, (rel, slope)
+
+
+# ---------------------------------------------------------------------------------------------
+# objectivity
+
+def _rotate(f, theta):
+    """Q(θ) F for in-plane rotations Q (F_zz unchanged)."""
+    Q = np.stack([_rotation(t) for t in theta])
+    F2 = np.einsum("nij,njk->nik", Q, f[:, :4].reshape(-1, 2, 2))
+    return _as_f(F2, f[:, 4]), Q
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+def test_superposed_rotations_rotate_the_stress_and_leave_the_state(name):
+    """Through a 6-step BDF2 history with a rotation Q(t) superposed at every step (angles up to
+    3 rad, changing each step): P(QF) = Q P(F) and the state (C_v⁻¹, E_d: Lagrangian) is the same,
+    to round-off (1e-12 relative); a pure rotation gives no stress."""
+    law = LAWS[name]
+    rng = np.random.default_rng(8)
+    f_at = _path(rng, 4, True)
+    sa_m1 = sa = sb_m1 = sb = fs.initial_state(law, 4)
+    h = 0.1
+    for k in range(1, 7):
+        f = f_at(k / 6)
+        fb, Q = _rotate(f, rng.uniform(-3, 3, 4))
+        pa, pb = ((4 * sa - sa_m1) / 3, (4 * sb - sb_m1) / 3) if k > 1 else (sa, sb)
+        beta = 2 * h / 3 if k > 1 else h
+        ra, rb = fs.respond(law, f, pa, beta), fs.respond(law, fb, pb, beta)
+        QP = np.einsum("nij,njk->nik", Q, ra.P[:, :4].reshape(-1, 2, 2)).reshape(-1, 4)
+        scale = np.max(np.abs(ra.P))
+        np.testing.assert_allclose(rb.P[:, :4], QP, atol=1e-12 * scale)
+        np.testing.assert_allclose(rb.P[:, 4], ra.P[:, 4], atol=1e-12 * scale)
+        np.testing.assert_allclose(rb.state, ra.state, atol=1e-12)
+        sa_m1, sa, sb_m1, sb = sa, ra.state, sb, rb.state
+    rigid, _ = _rotate(np.tile([1.0, 0.0, 0.0, 1.0, 1.0], (4, 1)), rng.uniform(-3, 3, 4))
+    r = fs.respond(law, rigid, fs.initial_state(law, 4), 0.1)
+    assert np.max(np.abs(r.P)) < 1e-10 * law.model.E[0]
+    np.testing.assert_allclose(r.state, fs.initial_state(law, 4), atol=1e-14)
+
+
+# ---------------------------------------------------------------------------------------------
+# time stepping against the independent ODE reference
+
+def _march(law, kind, stretch, t_end, n_steps, bdf2):
+    """Material-point uniaxial test stepped with respond (BE, or BDF2 after one BE step), the
+    lateral stretch from P_xx = 0 by Newton on the consistent tangent; returns P_yy(t_end)."""
+    h = t_end / n_steps
+    s_m1 = s = fs.initial_state(law, 1)
+    lat = 1.0
+    for k in range(1, n_steps + 1):
+        ly = stretch(k * h)
+        pred, beta = ((4 * s - s_m1) / 3, 2 * h / 3) if bdf2 and k > 1 else (s, h)
+        for _ in range(30):
+            f = np.array([[lat, 0.0, 0.0, ly, 1.0 if kind == "plane-strain" else lat]])
+            if kind == "plane-stress":
+                r, _ = fs.plane_stress_response(law, f[:, :4], pred, beta)
+                slope = r.A[0, 0, 0]
+            else:
+                r = fs.respond(law, f, pred, beta)
+                slope = r.A[0, 0, 0] + (r.A[0, 0, 4] if kind == "axisymmetric" else 0.0)
+            step = -r.P[0, 0] / slope
+            lat += step
+            if abs(step) < 1e-14:
+                break
+        s_m1, s = s, r.state
+    return r.P[0, 3]
+
+
+@pytest.mark.parametrize("kind", ["plane-strain", "axisymmetric"])
+def test_bdf2_and_backward_euler_converge_to_the_ode_reference_with_orders_2_and_1(kind):
+    """50 % compression (λ_y = 1 − t²/2 over 1 s, smooth so both schemes reach their order) of
+    the Mooney–Rivlin law with two branches, a spring and a dashpot; error of P_yy(1 s) against
+    finite_strain_reference (Radau, rtol 1e-10: its error is ≪ the finest step's) for 10…80
+    steps. Observed orders 1.02 (BE) and 1.91 (BDF2; successive ratios 3.6, 3.8, 3.9 → 4); at
+    80 steps BE is within 5e-3 and BDF2 within 1.3e-4 of the reference."""
+    from rheosim.physics import finite_strain_reference as ref
+    law = fs.FiniteLaw(ParallelModel(E=(1e4, 3e4), c=(1e4, 3e4), dashpot=2e3, spring=5e3), 0.3,
+                       fs.Stiffening("mooney-rivlin", 0.3))
+
+    def stretch(t):
+        return 1.0 - 0.5 * t * t
+
+    exact = ref.uniaxial_compression(law, kind, stretch, [0.0, 1.0], lambda t: -t).P_yy[-1]
+    steps = np.array([10, 20, 40, 80])
+    for bdf2, lo, hi, final in ((False, 0.9, 1.1, 1e-2), (True, 1.8, 2.2, 3e-4)):
+        err = [abs(_march(law, kind, stretch, 1.0, int(m), bdf2) - exact) for m in steps]
+        order = -np.polyfit(np.log(steps), np.log(err), 1)[0]
+        assert lo <= order <= hi, (bdf2, err, order)
+        assert err[-1] < final * abs(exact)
+
+
+def test_plane_stress_stepping_matches_the_ode_reference():
+    """The plane-stress condensation in a stepped uniaxial test: BDF2, 80 steps, within the BDF2
+    error seen in the axisymmetric run (the homogeneous plane-stress and 3D uniaxial tests are the
+    same state), 3e-4 relative."""
+    from rheosim.physics import finite_strain_reference as ref
+    law = fs.FiniteLaw(ParallelModel(E=(1e4,), c=(1e4,), dashpot=2e3, spring=5e3), 0.3)
+
+    def stretch(t):
+        return 1.0 - 0.5 * t * t
+
+    exact = ref.uniaxial_compression(law, "plane-stress", stretch, [0.0, 1.0], lambda t: -t)
+    got = _march(law, "plane-stress", stretch, 1.0, 80, True)
+    assert abs(got - exact.P_yy[-1]) < 3e-4 * abs(exact.P_yy[-1])
+
+
+# ---------------------------------------------------------------------------------------------
+# energy and dissipation
+
+@pytest.mark.parametrize("name", list(LAWS))
+def test_stress_is_the_derivative_of_the_stored_energy_with_the_state_frozen(name):
+    """β = 0 (state frozen, no dashpot stress): P = ∂W/∂F by central differences of
+    stored_energy (all branches at a non-trivial C_v⁻¹ + the spring), relative 1e-6."""
+    law = LAWS[name]
+    rng = np.random.default_rng(9)
+    f, pred = _near(rng, law, 6, True)
+    P = fs.respond(law, f, pred, 0.0).P
+    (dW,) = _central(lambda g: (fs.stored_energy(law, g, pred),), f)
+    assert _rel(P, dW) < TOL
+
+
+def test_dissipation_is_non_negative_on_random_histories():
+    """Random laws (γ ∈ (−0.9, 0.49), both elastic laws) along random 50 %-strain histories:
+    D ≥ 0 at every point and step (it is a positive-definite quadratic form in τ_e and Ė)."""
+    rng = np.random.default_rng(10)
+    for trial in range(6):
+        gamma = rng.uniform(-0.9, 0.49)
+        st = fs.Stiffening("mooney-rivlin", rng.uniform(0, 0.9)) if trial % 2 else fs.Stiffening()
+        law = fs.FiniteLaw(ParallelModel(E=rng.uniform(1e3, 1e5, 2), c=rng.uniform(1e3, 1e5, 2),
+                                         dashpot=rng.uniform(0, 1e4), spring=rng.uniform(0, 1e4)),
+                           gamma, st)
+        f_at = _path(rng, 20, True)
+        s = fs.initial_state(law, 20)
+        for k in range(1, 6):
+            f, f_old = f_at(k / 5), f_at((k - 1) / 5)
+            s = fs.respond(law, f, s, 0.2).state
+            D = fs.dissipation_rate(law, f, s, (f - f_old) / 0.2)
+            assert np.all(D >= 0.0)
+            assert np.max(D) > 0.0
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+def test_dissipation_equals_stress_power_minus_energy_rate_to_first_order(name):
+    """Thermodynamic consistency along a backward-Euler history: (P:ΔF − ΔW)/h − D → 0 like
+    O(h). The path is fast (50 % strain and up to a full turn in 1 s), so the constant is large:
+    observed relative errors 0.41, 0.21, 0.10 at h = 1/40, 1/80, 1/160 s, order 1.00; asserted
+    order in [0.9, 1.1] and < 0.15 at the finest h."""
+    law = LAWS[name]
+    rng = np.random.default_rng(11)
+    f_at = _path(rng, 3, True)
+    errs, hs = [], []
+    for n_steps in (40, 80, 160):
+        h = 1.0 / n_steps
+        s = fs.initial_state(law, 3)
+        # march to t = 0.5, then one measured step
+        for k in range(1, n_steps // 2 + 1):
+            s_old = s
+            r = fs.respond(law, f_at(k * h), s, h)
+            s = r.state
+        f_new, f_old = f_at(n_steps // 2 * h), f_at((n_steps // 2 - 1) * h)
+        power = np.sum(r.P * (f_new - f_old), axis=1) / h
+        dW = (fs.stored_energy(law, f_new, s) - fs.stored_energy(law, f_old, s_old)) / h
+        D = fs.dissipation_rate(law, f_new, s, (f_new - f_old) / h)
+        errs.append(np.max(np.abs(power - dW - D) / D))
+        hs.append(h)
+    order = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    assert 0.9 <= order <= 1.1, (errs, order)
+    assert errs[-1] < 0.15
