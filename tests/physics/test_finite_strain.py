@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 
 from rheosim.errors import ModelError
+from rheosim.physics import _finite_kernels as kern
 from rheosim.physics import finite_strain as fs
+from rheosim.physics._finite_update import _Stack
 from rheosim.physics.models import ParallelModel
 
 MODEL = ParallelModel(E=(1.0e4, 3.0e4), c=(1.0e4, 3.0e5), dashpot=2.0e3, spring=5.0e3)
@@ -226,11 +228,10 @@ def test_dual_moduli_model_and_inverted_f_are_model_errors():
 def test_neo_hookean_flow_jacobian_matches_complex_step_of_the_flow(far):
     """The analytic ∂h/∂b_e of the local Newton against complex step of the kernel h (an
     independent derivative: exact to round-off, so 1e-12)."""
-    from rheosim.physics import _finite_kernels as kern
     law = fs.FiniteLaw(MODEL, 0.3)
     rng = np.random.default_rng(4)
     f, pred = _near(rng, law, 5, far)
-    st = fs._Stack(law, 5)
+    st = _Stack(law, 5)
     F = [np.repeat(f[None, :, j], 2, axis=0) for j in range(5)]
     y = list(kern.elastic_b(F, [np.ascontiguousarray(pred[:, k:8:4].T) for k in range(4)])[1])
     h, J = st.flow_jacobian(y)
@@ -249,7 +250,6 @@ def test_updated_state_solves_the_material_cv_inverse_update(name):
     """respond solves the spatial residual F r Fᵀ; its C_v⁻¹ satisfies the brief's material form
     x − s_pred − β g(F, x) = 0 with g = −2 F⁻¹ (V⁻¹:τ_e) b_e F⁻ᵀ (written separately, kernel
     cv_rate), to round-off relative to |β g|."""
-    from rheosim.physics import _finite_kernels as kern
     law = LAWS[name]
     rng = np.random.default_rng(5)
     f, pred = _near(rng, law, 6, True)

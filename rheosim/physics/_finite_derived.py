@@ -1,0 +1,222 @@
+"""What follows from the law and its update: parameter sensitivities, plane stress, energy,
+dissipation and Cauchy stress (see :mod:`rheosim.physics.finite_strain`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rheosim.errors import ModelError
+from rheosim.physics import _finite_kernels as kern
+from rheosim.physics._finite_law import FiniteLaw, LocalUpdateError, Response
+from rheosim.physics._finite_update import _H, _NEWTON_MAX, _along, _check, _deriv1, _Stack, respond
+
+# ---------------------------------------------------------------------------------------------
+# parameter sensitivities (direct differentiation for fits)
+
+def parameter_names(law: FiniteLaw) -> tuple[str, ...]:
+    """Names of the law's parameters in the order of :func:`parameter_sensitivity`'s last axis:
+    E_1, c_1, …, E_n, c_n, then "spring" and "dashpot" when present, then "w" for Mooney–Rivlin."""
+    names: list[str] = []
+    for i in range(law.n_branches):
+        names += [f"E_{i + 1}", f"c_{i + 1}"]
+    if law.model.spring > 0.0:
+        names.append("spring")
+    if law.has_dashpot:
+        names.append("dashpot")
+    if law.stiffening.mooney_rivlin:
+        names.append("w")
+    return tuple(names)
+
+
+def parameter_sensitivity(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, beta: float,
+                          response: Response) -> tuple[np.ndarray, np.ndarray]:
+    """dP/dθ (n, 5, k) in Pa per unit θ and dstate/dθ (n, S, k), at fixed f and s_pred.
+
+    By the implicit-function theorem on the branch residual R(b_e; θ) = b_e − b_tr + 2β h(b_e; θ):
+    db_e/dθ = −J⁻¹ 2β ∂h/∂θ; then P(F, b_e(θ); θ) and C_v⁻¹ = F⁻¹ b_e F⁻ᵀ by the complex-step
+    chain rule. θ in :func:`parameter_names` order (E_i in Pa, c_i in Pa·s, the spring in Pa, the
+    dashpot in Pa·s, w dimensionless). ``response`` is respond's at (f, s_pred, beta).
+    """
+    f, s_pred, beta = _check(law, f, s_pred, beta)
+    names = parameter_names(law)
+    col = {name: j for j, name in enumerate(names)}
+    n, nb = f.shape[0], law.n_branches
+    F = [np.ascontiguousarray(f[:, j]) for j in range(5)]
+    lam1, mu1 = law.lame_per_modulus
+    w, mr = law.stiffening.w, law.stiffening.mooney_rivlin
+    dP = np.zeros((n, 5, len(names)))
+    ds = np.zeros((n, law.state_size, len(names)))
+    if nb:
+        st = _Stack(law, n)
+        Fb = [np.repeat(Fk[None], nb, axis=0) for Fk in F]
+        x = [np.ascontiguousarray(response.state[:, k:4 * nb:4].T) for k in range(4)]
+        y = list(kern.elastic_b(Fb, x)[1])
+        E = np.asarray(law.model.E, dtype=float)[:, None] * np.ones((1, n))
+        c = np.asarray(law.model.c, dtype=float)[:, None] * np.ones((1, n))
+        if beta > 0.0:
+            _, dh = st.flow_jacobian(y)
+            LU = kern.lu_factor([[2.0 * beta * dh[i][k] + (1.0 if i == k else 0.0)
+                                  for k in range(4)] for i in range(4)])
+        # directions: every branch's E, every branch's c (each branch sees only its own), and w
+        for key in ("E", "c", "w"):
+            if key == "w" and not mr:
+                continue
+            Ec = E + 1j * _H if key == "E" else E.astype(complex)
+            ic = 1.0 / (c + 1j * _H) if key == "c" else (1.0 / c).astype(complex)
+            wc = w + 1j * _H if key == "w" else w
+            if beta > 0.0:
+                yc = [yk.astype(complex) for yk in y]
+                h_th = _deriv1(kern.flow(yc, mu1 * Ec, lam1 * Ec, wc, mr, ic, st.gamma))
+                dy = kern.lu_solve(LU, [-2.0 * beta * hk for hk in h_th])
+            else:
+                dy = [np.zeros((nb, n)) for _ in range(4)]
+            yc = _along(y, dy)
+            dPi = _deriv1(kern.piola([Fk.astype(complex) for Fk in Fb],
+                                     kern.kirchhoff(yc, mu1 * Ec, lam1 * Ec, wc, mr)))
+            dxi = kern.pull_back(Fb, dy)                    # C_v⁻¹ = F⁻¹ b_e F⁻ᵀ, linear in b_e
+            for i in range(nb):
+                name = "w" if key == "w" else f"{key}_{i + 1}"
+                dP[:, :, col[name]] += np.stack([q[i] for q in dPi], axis=1)
+                ds[:, 4 * i:4 * i + 4, col[name]] = np.stack([q[i] for q in dxi], axis=1)
+    if law.model.spring > 0.0:
+        Es = law.model.spring
+        # P_s is linear in E_s; its w-derivative by complex step
+        dP[:, :, col["spring"]] = np.stack(kern.spring(F, mu1, lam1, w, mr), axis=1)
+        if mr:
+            Pc = kern.spring([Fk.astype(complex) for Fk in F], mu1 * Es, lam1 * Es,
+                             w + 1j * _H, mr)
+            dP[:, :, col["w"]] += np.stack(_deriv1(Pc), axis=1)
+    if law.has_dashpot and beta > 0.0:
+        sl = slice(4 * nb, 4 * nb + 4)
+        # P_d is linear in c_d: its derivative is P_d at c_d = 1
+        Pd = kern.dashpot(F, list(s_pred[:, sl].T), 1.0 / beta, lam1, mu1)
+        dP[:, :, col["dashpot"]] = np.stack(Pd, axis=1)
+    return dP, ds
+
+
+# ---------------------------------------------------------------------------------------------
+# energy, dissipation, output
+
+def _branch_parts(law: FiniteLaw, f, state):
+    """(b_e of every branch as 4 × (nb, n), μ (nb, 1), λ (nb, 1), 1/c (nb, 1))."""
+    nb = law.n_branches
+    lam1, mu1 = law.lame_per_modulus
+    Fb = [np.repeat(np.asarray(f, dtype=float)[None, :, j], nb, axis=0) for j in range(5)]
+    x = [np.asarray(state, dtype=float)[:, k:4 * nb:4].T for k in range(4)]
+    E = np.asarray(law.model.E, dtype=float)[:, None]
+    return (kern.elastic_b(Fb, x)[1], mu1 * E, lam1 * E,
+            1.0 / np.asarray(law.model.c, dtype=float)[:, None])
+
+
+def stored_energy(law: FiniteLaw, f: np.ndarray, state: np.ndarray) -> np.ndarray:
+    """(n,) elastic energy of all branches and the spring, J/m³ of reference volume.
+
+    W = Σ_i W_i(b_e,i) + W_s(F Fᵀ) (the dashpot stores nothing); P = ∂W/∂F at fixed state.
+    """
+    f = np.asarray(f, dtype=float)
+    w, mr = law.stiffening.w, law.stiffening.mooney_rivlin
+    W = np.zeros(f.shape[0])
+    if law.n_branches:
+        be, mu, lam, _ = _branch_parts(law, f, state)
+        W += kern.energy(be, mu, lam, w, mr).sum(axis=0)
+    if law.model.spring > 0.0:
+        lam1, mu1 = law.lame_per_modulus
+        Es = law.model.spring
+        W += kern.energy(kern.left_cauchy_green(list(f.T)), mu1 * Es, lam1 * Es, w, mr)
+    return W
+
+
+def dissipation_rate(law: FiniteLaw, f: np.ndarray, state: np.ndarray,
+                     f_dot: np.ndarray | None = None) -> np.ndarray:
+    """(n,) dissipation rate D ≥ 0, W/m³ of reference volume.
+
+    Branches: D_i = τ_e : V⁻¹ : τ_e = (1/c_i)[(1+γ) τ_e:τ_e − γ (tr τ_e)²]
+    = ((1+γ)|dev τ_e|² + 3(1−2γ) p²)/c_i ≥ 0 for −1 < γ < 0.5 (Reese & Govindjee 1998 §3).
+    Dashpot (needs ``f_dot`` (n, 5), the rate of f in 1/s): D_d = S_d:Ė = c_d Ė:C1:Ė,
+    Ė = sym(Fᵀ Ḟ).
+    """
+    f = np.asarray(f, dtype=float)
+    g = law.poisson
+    D = np.zeros(f.shape[0])
+    if law.n_branches:
+        be, mu, lam, inv_c = _branch_parts(law, f, state)
+        txx, tyy, tzz, txy = kern.kirchhoff(be, mu, lam, law.stiffening.w,
+                                            law.stiffening.mooney_rivlin)
+        tt = txx**2 + tyy**2 + tzz**2 + 2 * txy**2
+        D += (inv_c * ((1 + g) * tt - g * (txx + tyy + tzz) ** 2)).sum(axis=0)
+    if law.has_dashpot:
+        if f_dot is None:
+            raise ModelError("the dashpot's dissipation needs f_dot, the rate of F")
+        lam1, mu1 = law.lame_per_modulus
+        a, b, c, d, z = f.T
+        ad, bd, cd, dd, zd = np.asarray(f_dot, dtype=float).T
+        Ed = (a * ad + c * cd, b * bd + d * dd, z * zd, 0.5 * (a * bd + ad * b + c * dd + cd * d))
+        tr = Ed[0] + Ed[1] + Ed[2]
+        D += law.model.dashpot * (lam1 * tr**2 + 2 * mu1 * (Ed[0]**2 + Ed[1]**2 + Ed[2]**2
+                                                              + 2 * Ed[3]**2))
+    return D
+
+
+def cauchy_stress(f: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """σ = P Fᵀ / J as (n, 4) symmetric components (xx, yy, zz, xy), Pa."""
+    a, b, c, d, z = np.asarray(f, dtype=float).T
+    pxx, pxy, pyx, pyy, pzz = np.asarray(P, dtype=float).T
+    J = (a * d - b * c) * z
+    return np.stack([(pxx * a + pxy * b) / J, (pyx * c + pyy * d) / J, pzz * z / J,
+                     0.5 * ((pxx * c + pxy * d) + (pyx * a + pyy * b)) / J], axis=1)
+
+
+# ---------------------------------------------------------------------------------------------
+# plane stress
+
+def plane_stress_response(law: FiniteLaw, f_in: np.ndarray, s_pred: np.ndarray, beta: float,
+                          sensitivities: bool = False, fzz_guess: np.ndarray | None = None,
+                          ) -> tuple[Response, np.ndarray]:
+    """Plane stress: F_zz from P_zz(f, F_zz) = 0 per point (Newton), statically condensed.
+
+    Parameters
+    ----------
+    f_in : (n, 4) in-plane deformation gradient (F_xx, F_xy, F_yx, F_yy).
+    fzz_guess : (n,) starting F_zz (e.g. the previous step's); default the small-strain value
+        det(F_2D)^{−γ/(1−γ)}.
+
+    Returns
+    -------
+    (response, fzz): ``response`` with 4 in-plane components — P (n, 4), A (n, 4, 4) =
+    A_ii − A_iz A_zi / A_zz, dP_dpred (n, 4, S), dstate_df (n, S, 4), dstate_dpred (n, S, S)
+    (condensed by dF_zz = −(A_zi dF_i + ∂P_zz/∂s_pred ds_pred)/A_zz) — and F_zz (n,).
+    """
+    f_in = np.asarray(f_in, dtype=float)
+    if f_in.ndim != 2 or f_in.shape[1] != 4:
+        raise ModelError(f"f_in must have shape (n, 4), got {f_in.shape}")
+    det2 = f_in[:, 0] * f_in[:, 3] - f_in[:, 1] * f_in[:, 2]
+    if fzz_guess is None:
+        g = law.poisson
+        fzz = np.where(det2 > 0, np.abs(det2), 1.0) ** (-g / (1 - g))
+    else:
+        fzz = np.array(fzz_guess, dtype=float)
+    f = np.concatenate([f_in, fzz[:, None]], axis=1)
+    for _ in range(_NEWTON_MAX):
+        r = respond(law, f, s_pred, beta)
+        step = -r.P[:, 4] / r.A[:, 4, 4]
+        # keep F_zz > 0: at most halve it per iteration
+        step = np.maximum(step, -0.5 * f[:, 4])
+        f[:, 4] += step
+        if np.max(np.abs(step) / f[:, 4]) <= 1e-14:
+            break
+    else:
+        raise LocalUpdateError(f"plane stress: P_zz = 0 not reached in {_NEWTON_MAX} iterations")
+    r = respond(law, f, s_pred, beta, sensitivities)
+    A = r.A
+    Azz = A[:, 4, 4]
+    dfz_df = -A[:, 4, :4] / Azz[:, None]
+    A_red = A[:, :4, :4] + A[:, :4, 4, None] * dfz_df[:, None, :]
+    if not sensitivities:
+        return Response(P=r.P[:, :4], A=A_red, state=r.state), f[:, 4].copy()
+    dfz_dpred = -r.dP_dpred[:, 4, :] / Azz[:, None]
+    out = Response(
+        P=r.P[:, :4], A=A_red, state=r.state,
+        dP_dpred=r.dP_dpred[:, :4] + A[:, :4, 4, None] * dfz_dpred[:, None, :],
+        dstate_df=r.dstate_df[:, :, :4] + r.dstate_df[:, :, 4, None] * dfz_df[:, None, :],
+        dstate_dpred=r.dstate_dpred + r.dstate_df[:, :, 4, None] * dfz_dpred[:, None, :])
+    return out, f[:, 4].copy()

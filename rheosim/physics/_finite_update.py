@@ -1,0 +1,307 @@
+"""The material update of :mod:`rheosim.physics.finite_strain`: :func:`respond`.
+
+Local problem per Maxwell branch in the spatial variable b_e (the C_v⁻¹ residual pushed forward,
+F r Fᵀ), solved by Newton with the analytic neo-Hookean Jacobian (complex step for
+Mooney–Rivlin); the consistent tangent and the sensitivity blocks by the implicit-function
+theorem, evaluated with a complex-step chain rule one direction at a time. Arrays are
+"structure of arrays": one (n_branches, n) array per tensor component, so the only Python loops
+run over branches, components and directions, never over points.
+"""
+
+from __future__ import annotations
+
+from math import isfinite
+
+import numpy as np
+
+from rheosim.errors import ModelError
+from rheosim.physics import _finite_kernels as kern
+from rheosim.physics._finite_law import FiniteLaw, LocalUpdateError, Response
+
+_H = 1e-30                      # complex step: no subtraction, so any tiny h is exact
+_NEWTON_TOL = 1e-13             # relative update size at which the local Newton stops
+_NEWTON_MAX = 40
+
+
+def _along(values, tangents):
+    """Complex components values + i h · tangents (tangents (D, n) real per component)."""
+    return [v + (1j * _H) * t for v, t in zip(values, tangents, strict=True)]
+
+
+def _check(law: FiniteLaw, f, s_pred, beta):
+    f = np.asarray(f, dtype=float)
+    if f.ndim != 2 or f.shape[1] != 5:
+        raise ModelError(f"f must have shape (n, 5), got {f.shape}")
+    s_pred = np.asarray(s_pred, dtype=float)
+    if s_pred.shape != (f.shape[0], law.state_size):
+        raise ModelError(f"s_pred must have shape {(f.shape[0], law.state_size)}, "
+                         f"got {s_pred.shape}")
+    beta = float(beta)
+    if not isfinite(beta) or beta < 0.0:
+        raise ModelError(f"beta must be a finite number >= 0, got {beta!r}")
+    detF = (f[:, 0] * f[:, 3] - f[:, 1] * f[:, 2]) * f[:, 4]
+    bad = ~(detF > 0.0)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ModelError(f"det F must be > 0 at every point, got {detF[i]!r} at point {i} "
+                         f"({int(bad.sum())} points)")
+    return f, s_pred, beta
+
+
+def _block_size(law: FiniteLaw) -> int:
+    """Points per block so that a stacked complex array (n_branches, block) stays ≤ ~56 kB.
+
+    Larger arrays fall above glibc's dynamic mmap/trim thresholds and are mapped and unmapped at
+    every NumPy operation: on the development machine a 1600-point call was ~5× slower (see
+    benchmarks/bench_finite_law.py).
+    """
+    return max(256, 3500 // max(1, law.n_branches))
+
+
+class _Stack:
+    """The Maxwell branches stacked along a leading axis, constants as full (nb, n) arrays
+    (broadcasting a (nb, 1) constant against a complex array costs twice a same-shape op)."""
+
+    def __init__(self, law: FiniteLaw, n: int) -> None:
+        lam1, mu1 = law.lame_per_modulus
+        E = np.asarray(law.model.E, dtype=float)[:, None] * np.ones((1, n))
+        c = np.asarray(law.model.c, dtype=float)[:, None] * np.ones((1, n))
+        self.mu, self.lam, self.inv_c, self.rate = mu1 * E, lam1 * E, 1.0 / c, E / c
+        self.mu_c, self.lam_c = self.mu.astype(complex), self.lam.astype(complex)
+        self.gamma, self.w, self.mr = law.poisson, law.stiffening.w, law.stiffening.mooney_rivlin
+
+    def flow_jacobian(self, y):
+        """h(b_e) and ∂h/∂b_e (nested 4×4 lists of (nb, n) arrays).
+
+        Neo-Hookean, analytically: h = kμ b² + s b (in-plane b² by components), k = (1+γ)/c,
+        s = λ(1−2γ)/c ln J + μ(2γ−1)/c − γμ/c tr b, so ∂h_i/∂b_k = kμ ∂(b²)_i/∂b_k + b_i ∂s/∂b_k
+        + s δ_ik with ∂ln J/∂b = ½ b⁻¹ (components (b_yy, b_xx, ·, −2 b_xy)/(2 det₂) in-plane).
+        Mooney–Rivlin: by complex step, one direction at a time.
+        """
+        if self.mr:
+            yc = [yk.astype(complex) for yk in y]
+            cols = []
+            for k in range(4):
+                yk = list(yc)
+                yk[k] = y[k] + 1j * _H
+                out = kern.flow(yk, self.mu_c, self.lam_c, self.w, True, self.inv_c, self.gamma)
+                cols.append(_deriv1(out))
+            h = [o.real for o in out]
+            return h, [[cols[k][i] for k in range(4)] for i in range(4)]
+        u, v, zc, m = y
+        g, mu, ic = self.gamma, self.mu, self.inv_c
+        d2 = u * v - m * m
+        lnJ = 0.5 * np.log(d2 * zc)
+        kmu = (1.0 + g) * ic * mu
+        a1 = self.lam * (1.0 - 2.0 * g) * ic
+        a2 = g * mu * ic
+        s = a1 * lnJ + (2.0 * g - 1.0) * mu * ic - a2 * (u + v + zc)
+        h = [kmu * (u * u + m * m) + s * u, kmu * (v * v + m * m) + s * v,
+             (kmu * zc + s) * zc, (kmu * (u + v) + s) * m]
+        half = 0.5 * a1 / d2
+        ds = [half * v - a2, half * u - a2, 0.5 * a1 / zc - a2, -2.0 * half * m]
+        k2u, k2v, k2m = 2.0 * kmu * u, 2.0 * kmu * v, 2.0 * kmu * m
+        kmm = kmu * m
+        dsq = [[k2u, None, None, k2m], [None, k2v, None, k2m], [None, None, 2.0 * kmu * zc, None],
+               [kmm, kmm, None, kmu * (u + v)]]
+        J = [[None] * 4 for _ in range(4)]
+        for i in range(4):
+            for k in range(4):
+                e = ds[k] * y[i]
+                if dsq[i][k] is not None:
+                    e = e + dsq[i][k]
+                if i == k:
+                    e = e + s
+                J[i][k] = e
+        return h, J
+
+
+def _deriv1(c):
+    return [ck.imag / _H for ck in c]
+
+
+def _local_solve(st: _Stack, btr, beta):
+    """b_e from R(b_e) = b_e − b_tr + 2β h(b_e) = 0 by Newton (F·r·Fᵀ of the C_v⁻¹ residual,
+    r = C_v⁻¹ − s_pred − β d/dt C_v⁻¹), all branches at once.
+
+    Starts from the small-strain closed form b_e − 1 = (b_tr − 1)/(1 + β E/c). Returns b_e and the
+    LU factors of ∂R/∂b_e at the last iterate (within ~1e-13 of the solution, so the tangent built
+    on them is exact to that order).
+    """
+    q = beta * st.rate
+    y = [(bk + q * ik) / (1.0 + q) for bk, ik in zip(btr, (1.0, 1.0, 1.0, 0.0), strict=True)]
+    for _ in range(_NEWTON_MAX):
+        h, dh = st.flow_jacobian(y)
+        J = [[2.0 * beta * dh[i][k] + (1.0 if i == k else 0.0) for k in range(4)]
+             for i in range(4)]
+        LU = kern.lu_factor(J)
+        dy = kern.lu_solve(LU, [btr[i] - y[i] - 2.0 * beta * h[i] for i in range(4)])
+        size = max(float(np.max(np.abs(d))) for d in dy)
+        if not isfinite(size):
+            break
+        y = _positive_step(y, dy)
+        if size <= _NEWTON_TOL * max(1.0, max(float(np.max(np.abs(yk))) for yk in y)):
+            return y, LU
+    raise LocalUpdateError(
+        f"the local flow update of the Maxwell branches did not converge in {_NEWTON_MAX} Newton "
+        f"iterations (beta = {beta!r} s, max E/c = {float(np.max(st.rate))!r} 1/s); reduce the "
+        "time step")
+
+
+def _positive_step(y, dy):
+    """y + α dy with α = 1, ½, ¼, … per point until b_e stays positive definite (det₂ > 0,
+    b_zz > 0, b_xx > 0): a full Newton step from far away can leave the cone where ln J_e exists.
+    Near the solution α = 1, so quadratic convergence is untouched."""
+    alpha = np.ones_like(y[0])
+    for _ in range(60):
+        t = [yk + alpha * dk for yk, dk in zip(y, dy, strict=True)]
+        bad = ~((t[0] * t[1] - t[3] * t[3] > 0.0) & (t[2] > 0.0) & (t[0] > 0.0))
+        if not bad.any():
+            return t
+        alpha = np.where(bad, 0.5 * alpha, alpha)
+    return t
+
+
+def respond(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, beta: float,
+            sensitivities: bool = False) -> Response:
+    """Stress, consistent tangent and updated state at n points.
+
+    Parameters
+    ----------
+    law : the material.
+    f : (n, 5) deformation gradient at the new time (F_xx, F_xy, F_yx, F_yy, F_zz).
+    s_pred : (n, S) predictor of the internal variables (BDF2 (4 s_n − s_{n−1})/3, BE s_n).
+    beta : 2h/3 (BDF2), h (backward Euler) or 0 (elastic, state frozen), s.
+    sensitivities : also return dP_dpred, dstate_df, dstate_dpred.
+
+    Returns
+    -------
+    :class:`Response`; P and A in Pa.
+    """
+    f, s_pred, beta = _check(law, f, s_pred, beta)
+    n, block = f.shape[0], _block_size(law)
+    if n <= block:
+        return _respond_block(law, f, s_pred, beta, sensitivities)
+    parts = [_respond_block(law, f[j:j + block], s_pred[j:j + block], beta, sensitivities)
+             for j in range(0, n, block)]
+    fields = ("P", "A", "state") + (("dP_dpred", "dstate_df", "dstate_dpred")
+                                    if sensitivities else ())
+    return Response(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in fields})
+
+
+def _branches(law, F, pred, beta, sensitivities, out):
+    """All Maxwell branches at n points (F components (n,), pred (4 × (nb, n))); adds P and A
+    into ``out`` and fills the branch rows of the state and sensitivity blocks.
+
+    Tangent by the complex-step chain rule, one direction at a time: direction j perturbs
+    F_j by i h and b_e by i h db_e/dF_j, db_e/dF_j = J⁻¹ ∂b_tr/∂F_j (R depends on F only through
+    b_tr = F s_pred Fᵀ), so Im P/h and Im C_v⁻¹/h are total derivatives. For s_pred the maps are
+    linear: db_e/ds_k = J⁻¹ b_tr(e_k), dC_v⁻¹/ds_k = F⁻¹ db_e F⁻ᵀ.
+    """
+    nb, n = pred[0].shape
+    st = _Stack(law, n)
+    Fb = [np.repeat(Fk[None], nb, axis=0) for Fk in F]
+    Fbc = [Fk.astype(complex) for Fk in Fb]
+    btr = kern.elastic_b(Fb, pred)[1]
+    LU = None
+    if beta > 0.0:
+        y, LU = _local_solve(st, btr, beta)
+    else:
+        y = btr
+
+    def solve(rhs):
+        return rhs if LU is None else kern.lu_solve(LU, rhs)
+
+    def stress(Fc, yc):
+        return kern.piola(Fc, kern.kirchhoff(yc, st.mu_c, st.lam_c, st.w, st.mr))
+
+    predc = [p.astype(complex) for p in pred]
+    for j in range(5):
+        Fc = list(Fbc)
+        Fc[j] = Fb[j] + 1j * _H
+        dy = solve(_deriv1(kern.elastic_b(Fc, predc)[1]))
+        yc = _along(y, dy)
+        Pc = stress(Fc, yc)
+        out.A[:, :, j] += np.stack([p.imag.sum(axis=0) for p in Pc], axis=1) / _H
+        if sensitivities and beta > 0.0:
+            dx = _deriv1(kern.pull_back(Fc, yc))
+            for i in range(nb):
+                out.dstate_df[:, 4 * i:4 * i + 4, j] = np.stack([d[i] for d in dx], axis=1)
+    out.P += np.stack([p.real.sum(axis=0) for p in Pc], axis=1)
+    x = kern.pull_back(Fb, y) if beta > 0.0 else pred
+    for i in range(nb):
+        out.state[:, 4 * i:4 * i + 4] = np.stack([xk[i] for xk in x], axis=1)
+    if not sensitivities:
+        return
+    zero, one = np.zeros((nb, n)), np.ones((nb, n))
+    for k in range(4):
+        unit = [one if m == k else zero for m in range(4)]
+        dy = solve(list(kern.elastic_b(Fb, unit)[1]))
+        dP = _deriv1(stress(Fbc, _along(y, dy)))
+        dx = kern.pull_back(Fb, dy) if beta > 0.0 else unit
+        for i in range(nb):
+            c = 4 * i + k
+            out.dP_dpred[:, :, c] = np.stack([d[i] for d in dP], axis=1)
+            out.dstate_dpred[:, 4 * i:4 * i + 4, c] = np.stack([d[i] for d in dx], axis=1)
+
+
+class _Out:
+    """Output arrays of one block, filled part by part."""
+
+    def __init__(self, n: int, S: int, sensitivities: bool) -> None:
+        self.P, self.A, self.state = np.zeros((n, 5)), np.zeros((n, 5, 5)), np.zeros((n, S))
+        if sensitivities:
+            self.dP_dpred = np.zeros((n, 5, S))
+            self.dstate_df = np.zeros((n, S, 5))
+            self.dstate_dpred = np.zeros((n, S, S))
+
+
+def _respond_block(law: FiniteLaw, f, s_pred, beta, sensitivities) -> Response:
+    """:func:`respond` on one block of points."""
+    n, nb, S = f.shape[0], law.n_branches, law.state_size
+    F = [np.ascontiguousarray(f[:, j]) for j in range(5)]
+    out = _Out(n, S, sensitivities)
+    lam1, mu1 = law.lame_per_modulus
+    w, mr = law.stiffening.w, law.stiffening.mooney_rivlin
+    if nb:
+        pred = [np.ascontiguousarray(s_pred[:, k:4 * nb:4].T) for k in range(4)]   # (nb, n)
+        _branches(law, F, pred, beta, sensitivities, out)
+    Fc0 = [Fk.astype(complex) for Fk in F]
+    if law.model.spring > 0.0:
+        Es = law.model.spring
+        for j in range(5):
+            Fc = list(Fc0)
+            Fc[j] = F[j] + 1j * _H
+            Pc = kern.spring(Fc, mu1 * Es, lam1 * Es, w, mr)
+            out.A[:, :, j] += np.stack(_deriv1(Pc), axis=1)
+        out.P += np.stack([p.real for p in Pc], axis=1)
+    if law.has_dashpot:
+        sl = slice(4 * nb, 4 * nb + 4)
+        e_pred = [np.ascontiguousarray(s_pred[:, 4 * nb + k]) for k in range(4)]
+        if beta > 0.0:
+            coef = law.model.dashpot / beta
+            for j in range(5):
+                Fc = list(Fc0)
+                Fc[j] = F[j] + 1j * _H
+                Pc = kern.dashpot(Fc, e_pred, coef, lam1, mu1)
+                out.A[:, :, j] += np.stack(_deriv1(Pc), axis=1)
+                if sensitivities:
+                    out.dstate_df[:, sl, j] = np.stack(_deriv1(kern.green(Fc)), axis=1)
+            out.P += np.stack([p.real for p in Pc], axis=1)
+            out.state[:, sl] = np.stack(kern.green(F), axis=1)
+            if sensitivities:
+                # P_d is affine in E_pred and vanishes at E_pred = E(F):
+                # dP_d/dE_pred,k = P_d(F; E_pred = E(F) + e_k)
+                E, zero = kern.green(F), np.zeros(n)
+                for k in range(4):
+                    shifted = [E[m] + (1.0 if m == k else zero) for m in range(4)]
+                    out.dP_dpred[:, :, 4 * nb + k] = np.stack(
+                        kern.dashpot(F, shifted, coef, lam1, mu1), axis=1)
+        else:
+            out.state[:, sl] = s_pred[:, sl]
+            if sensitivities:
+                out.dstate_dpred[:, sl, sl] = np.eye(4)
+    if not sensitivities:
+        return Response(P=out.P, A=out.A, state=out.state)
+    return Response(P=out.P, A=out.A, state=out.state, dP_dpred=out.dP_dpred,
+                    dstate_df=out.dstate_df, dstate_dpred=out.dstate_dpred)
