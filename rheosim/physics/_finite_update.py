@@ -76,18 +76,10 @@ class _Stack:
         Neo-Hookean, analytically: h = kμ b² + s b (in-plane b² by components), k = (1+γ)/c,
         s = λ(1−2γ)/c ln J + μ(2γ−1)/c − γμ/c tr b, so ∂h_i/∂b_k = kμ ∂(b²)_i/∂b_k + b_i ∂s/∂b_k
         + s δ_ik with ∂ln J/∂b = ½ b⁻¹ (components (b_yy, b_xx, ·, −2 b_xy)/(2 det₂) in-plane).
-        Mooney–Rivlin: by complex step, one direction at a time.
+        Mooney–Rivlin: :meth:`_mooney_rivlin_jacobian`.
         """
         if self.mr:
-            yc = [yk.astype(complex) for yk in y]
-            cols = []
-            for k in range(4):
-                yk = list(yc)
-                yk[k] = y[k] + 1j * _H
-                out = kern.flow(yk, self.mu_c, self.lam_c, self.w, True, self.inv_c, self.gamma)
-                cols.append(_deriv1(out))
-            h = [o.real for o in out]
-            return h, [[cols[k][i] for k in range(4)] for i in range(4)]
+            return self._mooney_rivlin_jacobian(y)
         u, v, zc, m = y
         g, mu, ic = self.gamma, self.mu, self.inv_c
         d2 = u * v - m * m
@@ -114,6 +106,63 @@ class _Stack:
                     e = e + s
                 J[i][k] = e
         return h, J
+
+
+    def _mooney_rivlin_jacobian(self, y):
+        """h and ∂h/∂b_e for Mooney–Rivlin, analytically, one direction e_k at a time.
+
+        τ = α b + β₂ b² + γ₀ 1 with α = μ + wμ(J^{−4/3} I₁ − J^{−2/3}), β₂ = −wμ J^{−4/3},
+        γ₀ = λ ln J − μ + wμ(⅓ J^{−2/3} I₁ − ⅔ J^{−4/3} I₂) (kernels.kirchhoff); with
+        ∂I₁ = (1, 1, 1, 0), ∂I₂ = (I₁ − b_xx, I₁ − b_yy, I₁ − b_zz, −2 b_xy), ∂ln I₃ = b⁻¹
+        components: dτ_k = α e_k + b ∂α_k + β₂ ∂(b²)_k + b² ∂β₂_k + ∂γ₀_k 1, then
+        dG_k = k dτ_k − γ/c tr(dτ_k) 1 and dh_k = sym(dG_k b + G e_k).
+        """
+        u, v, zc, m = y
+        g, mu, lam, ic, wm = self.gamma, self.mu, self.lam, self.inv_c, self.w * self.mu
+        d2 = u * v - m * m
+        lnI3 = np.log(d2 * zc)
+        I1 = u + v + zc
+        sq = (u * u + m * m, v * v + m * m, zc * zc, m * (u + v))
+        I2 = 0.5 * (I1 * I1 - (sq[0] + sq[1] + sq[2]))          # tr b² = Σ (b²)_ii
+        j13 = np.exp(-lnI3 / 3.0)
+        j23 = j13 * j13
+        alpha = mu + wm * (j23 * I1 - j13)
+        beta2 = -wm * j23
+        gamma0 = 0.5 * lam * lnI3 - mu + wm * (j13 * I1 / 3.0 - (2.0 / 3.0) * j23 * I2)
+        tau = [alpha * y[i] + beta2 * sq[i] + (gamma0 if i < 3 else 0.0) for i in range(4)]
+        k = (1.0 + g) * ic
+        gic = g * ic
+        tr = gic * (tau[0] + tau[1] + tau[2])
+        G = [k * tau[0] - tr, k * tau[1] - tr, k * tau[2] - tr, k * tau[3]]
+        h = _sym_product(G, y)
+        dln = (v / d2, u / d2, 1.0 / zc, -2.0 * m / d2)
+        dI1 = (1.0, 1.0, 1.0, 0.0)
+        dI2 = (I1 - u, I1 - v, I1 - zc, -2.0 * m)
+        dsq = ((2 * u, 0.0, 0.0, m), (0.0, 2 * v, 0.0, m), (0.0, 0.0, 2 * zc, 0.0),
+               (2 * m, 2 * m, 0.0, u + v))                    # dsq[k][i] = ∂(b²)_i/∂b_k
+        cols = []
+        for kk in range(4):
+            dj13 = (-1.0 / 3.0) * j13 * dln[kk]
+            dj23 = (-2.0 / 3.0) * j23 * dln[kk]
+            da = wm * (dj23 * I1 + j23 * dI1[kk] - dj13)
+            db2 = -wm * dj23
+            dg0 = (0.5 * lam * dln[kk]
+                   + wm * ((dj13 * I1 + j13 * dI1[kk]) / 3.0
+                           - (2.0 / 3.0) * (dj23 * I2 + j23 * dI2[kk])))
+            dtau = [da * y[i] + beta2 * dsq[kk][i] + db2 * sq[i]
+                    + (alpha if i == kk else 0.0) + (dg0 if i < 3 else 0.0) for i in range(4)]
+            dtr = gic * (dtau[0] + dtau[1] + dtau[2])
+            dG = [k * dtau[0] - dtr, k * dtau[1] - dtr, k * dtau[2] - dtr, k * dtau[3]]
+            e = [1.0 if i == kk else 0.0 for i in range(4)]
+            cols.append([a + b for a, b in zip(_sym_product(dG, y), _sym_product(G, e),
+                                               strict=True)])
+        return h, [[cols[kk][i] for kk in range(4)] for i in range(4)]
+
+
+def _sym_product(A, B):
+    """Symmetric part of A·B for symmetric A, B as (xx, yy, zz, xy) components."""
+    return [A[0] * B[0] + A[3] * B[3], A[3] * B[3] + A[1] * B[1], A[2] * B[2],
+            0.5 * (A[0] * B[3] + A[3] * B[1] + A[3] * B[0] + A[1] * B[3])]
 
 
 def _deriv1(c):

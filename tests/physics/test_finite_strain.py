@@ -224,11 +224,12 @@ def test_dual_moduli_model_and_inverted_f_are_model_errors():
 # ---------------------------------------------------------------------------------------------
 # formulation checks
 
+@pytest.mark.parametrize("name", list(LAWS))
 @pytest.mark.parametrize("far", [False, True])
-def test_neo_hookean_flow_jacobian_matches_complex_step_of_the_flow(far):
-    """The analytic ∂h/∂b_e of the local Newton against complex step of the kernel h (an
-    independent derivative: exact to round-off, so 1e-12)."""
-    law = fs.FiniteLaw(MODEL, 0.3)
+def test_analytic_flow_jacobian_matches_complex_step_of_the_flow(name, far):
+    """The analytic ∂h/∂b_e of the local Newton (neo-Hookean and Mooney–Rivlin) against complex
+    step of the kernel h (an independent derivative: exact to round-off, so 1e-12)."""
+    law = LAWS[name]
     rng = np.random.default_rng(4)
     f, pred = _near(rng, law, 5, far)
     st = _Stack(law, 5)
@@ -238,7 +239,7 @@ def test_neo_hookean_flow_jacobian_matches_complex_step_of_the_flow(far):
     for k in range(4):
         yc = [yy.astype(complex) for yy in y]
         yc[k] = y[k] + 1e-30j
-        col = kern.flow(yc, st.mu, st.lam, 0.0, False, st.inv_c, st.gamma)
+        col = kern.flow(yc, st.mu, st.lam, st.w, st.mr, st.inv_c, st.gamma)
         for i in range(4):
             np.testing.assert_allclose(J[i][k], col[i].imag / 1e-30, rtol=1e-12,
                                        atol=1e-12 * np.max(np.abs(col[i].imag / 1e-30)))
