@@ -10,6 +10,7 @@ Run alone with ``python benchmarks/bench_finite_law.py``.
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -22,6 +23,8 @@ MODEL = ParallelModel(E=(1.0e4, 3.0e4), c=(1.0e4, 3.0e5), dashpot=2.0e3)
 
 
 def _best(fn, repeat=20):
+    """Best wall time of ``repeat`` calls, ms (the machine may be shared: best-of filters the
+    other processes' interference; the load average is printed with the figures)."""
     fn()
     times = []
     for _ in range(repeat):
@@ -40,6 +43,7 @@ def _gradients(rng, far):
 
 def main() -> None:
     rng = np.random.default_rng(0)
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     print(f"respond, n = {N} points, 2 branches + dashpot (target <= 10 ms), best of 20:")
     for law_name, st in (("neo-hookean", fs.Stiffening()),
                          ("mooney-rivlin", fs.Stiffening("mooney-rivlin", 0.3))):
@@ -55,9 +59,13 @@ def main() -> None:
             r = fs.respond(law, f, s, 0.05)
             tp = _best(lambda: fs.parameter_sensitivity(law, f, s, 0.05, r))  # noqa: B023
             tps = _best(lambda: fs.plane_stress_response(law, f[:, :4], s, 0.05), 5)  # noqa: B023
+            _, fzz = fs.plane_stress_response(law, f[:, :4], s, 0.05)
+            warm = fzz * (1 + 1e-6 * rng.standard_normal(N))     # a previous Newton iterate's
+            tpw = _best(lambda: fs.plane_stress_response(law, f[:, :4], s, 0.05,  # noqa: B023
+                                                         fzz_guess=warm), 5)  # noqa: B023
             print(f"  {law_name:13s} {label:16s}: respond {t:6.2f} ms, with sensitivities "
                   f"{ts:6.2f} ms, beta = 0 {t0:6.2f} ms; parameter_sensitivity {tp:6.2f} ms; "
-                  f"plane_stress_response {tps:6.2f} ms")
+                  f"plane_stress_response {tps:6.2f} ms (warm start {tpw:6.2f} ms)")
 
 
 if __name__ == "__main__":

@@ -202,7 +202,9 @@ def plane_stress_response(law: FiniteLaw, f_in: np.ndarray, s_pred: np.ndarray, 
         # keep F_zz > 0: at most halve it per iteration
         step = np.maximum(step, -0.5 * f[:, 4])
         f[:, 4] += step
-        if np.max(np.abs(step) / f[:, 4]) <= 1e-14:
+        # quadratic convergence: after a step of 1e-8 the error is ~1e-16, and the response at
+        # the updated F_zz (computed next, with the tangent) is the converged one
+        if np.max(np.abs(step) / f[:, 4]) <= 1e-8:
             break
     else:
         raise LocalUpdateError(f"plane stress: P_zz = 0 not reached in {_NEWTON_MAX} iterations")

@@ -128,6 +128,25 @@ def elastic_b(F, x):
                                   0.5 * (p00 * c + p01 * d + p10 * a + p11 * b))
 
 
+def elastic_b_derivatives(F, x):
+    """∂(F X Fᵀ)/∂F_j for the five components j of F, each as (xx, yy, zz, xy) (0.0 where zero).
+
+    With W = X Fᵀ: ∂b_pq/∂F_ab = δ_pa W_bq + δ_qa W_bp, e.g. ∂b/∂F_xx = (2W_xx, 0, 0, W_xy)."""
+    a, b, c, d, z = F
+    x0, x1, x2, x3 = x
+    wxx, wxy = x0 * a + x3 * b, x0 * c + x3 * d
+    wyx, wyy = x3 * a + x1 * b, x3 * c + x1 * d
+    return ([2.0 * wxx, 0.0, 0.0, wxy], [2.0 * wyx, 0.0, 0.0, wyy], [0.0, 2.0 * wxy, 0.0, wxx],
+            [0.0, 2.0 * wyy, 0.0, wyx], [0.0, 0.0, 2.0 * z * x2, 0.0])
+
+
+def push_forward_units(F):
+    """F E_k Fᵀ for the unit symmetric tensors E_k (xx, yy, zz, xy): ∂b_tr/∂s_pred,k."""
+    a, b, c, d, z = F
+    return ([a * a, c * c, 0.0, a * c], [b * b, d * d, 0.0, b * d], [0.0, 0.0, z * z, 0.0],
+            [2.0 * a * b, 2.0 * c * d, 0.0, a * d + b * c])
+
+
 def pull_back(F, y):
     """F⁻¹ Y F⁻ᵀ for a symmetric Y (C_v⁻¹ = F⁻¹ b_e F⁻ᵀ)."""
     a, b, c, d, z = F
@@ -151,6 +170,38 @@ def dashpot(F, e_pred, coef, lam1, mu1):
     Sxx, Syy = coef * (tr + 2 * mu1 * dE[0]), coef * (tr + 2 * mu1 * dE[1])
     Szz, Sxy = coef * (tr + 2 * mu1 * dE[2]), coef * (2 * mu1 * dE[3])
     return (a * Sxx + b * Sxy, a * Sxy + b * Syy, c * Sxx + d * Sxy, c * Sxy + d * Syy, z * Szz)
+
+
+def dashpot_tangent(F, e_pred, coef, lam1, mu1):
+    """(P_d, [∂P_d/∂F_j for j = 0..4]) of :func:`dashpot`, analytically.
+
+    ∂P_d/∂F_j = E_j S_d + F ∂S_d/∂F_j, ∂S_d = coef C1:∂E, ∂E/∂F_j = sym(Fᵀ E_j):
+    (a, 0, 0, b/2), (0, b, 0, a/2), (c, 0, 0, d/2), (0, d, 0, c/2), (0, 0, z, 0) for
+    F = (a, b, c, d, z)."""
+    a, b, c, d, z = F
+
+    def stress(dE):
+        tr = lam1 * (dE[0] + dE[1] + dE[2])
+        return (coef * (tr + 2 * mu1 * dE[0]), coef * (tr + 2 * mu1 * dE[1]),
+                coef * (tr + 2 * mu1 * dE[2]), coef * (2 * mu1 * dE[3]))
+
+    def times_f(S):
+        Sxx, Syy, Szz, Sxy = S
+        return [a * Sxx + b * Sxy, a * Sxy + b * Syy, c * Sxx + d * Sxy, c * Sxy + d * Syy,
+                z * Szz]
+
+    S = stress([Ek - Pk for Ek, Pk in zip(green(F), e_pred, strict=True)])
+    Sxx, Syy, Szz, Sxy = S
+    zero = 0.0 * a
+    dEs = ((a, zero, zero, 0.5 * b), (zero, b, zero, 0.5 * a), (c, zero, zero, 0.5 * d),
+           (zero, d, zero, 0.5 * c), (zero, zero, z, zero))
+    # E_j S for F_j = F_pq puts row q of S into row p of P
+    ES = ((Sxx, Sxy, zero, zero, zero), (Sxy, Syy, zero, zero, zero),
+          (zero, zero, Sxx, Sxy, zero), (zero, zero, Sxy, Syy, zero),
+          (zero, zero, zero, zero, Szz))
+    dP = [[e + fs for e, fs in zip(ES[j], times_f(stress(dEs[j])), strict=True)]
+          for j in range(5)]
+    return times_f(S), dP
 
 
 def left_cauchy_green(F):

@@ -264,11 +264,11 @@ def _branches(law, F, pred, beta, sensitivities, out):
     def stress(Fc, yc):
         return kern.piola(Fc, kern.kirchhoff(yc, st.mu_c, st.lam_c, st.w, st.mr))
 
-    predc = [p.astype(complex) for p in pred]
+    dB = kern.elastic_b_derivatives(Fb, pred)
     for j in range(5):
         Fc = list(Fbc)
         Fc[j] = Fb[j] + 1j * _H
-        dy = solve(_deriv1(kern.elastic_b(Fc, predc)[1]))
+        dy = solve([np.broadcast_to(d, (nb, n)) for d in dB[j]])
         yc = _along(y, dy)
         Pc = stress(Fc, yc)
         out.A[:, :, j] += np.stack([p.imag.sum(axis=0) for p in Pc], axis=1) / _H
@@ -283,9 +283,10 @@ def _branches(law, F, pred, beta, sensitivities, out):
     if not sensitivities:
         return
     zero, one = np.zeros((nb, n)), np.ones((nb, n))
+    dB = kern.push_forward_units(Fb)
     for k in range(4):
         unit = [one if m == k else zero for m in range(4)]
-        dy = solve(list(kern.elastic_b(Fb, unit)[1]))
+        dy = solve([np.broadcast_to(d, (nb, n)) for d in dB[k]])
         dP = _deriv1(stress(Fbc, _along(y, dy)))
         dx = kern.pull_back(Fb, dy) if beta > 0.0 else unit
         for i in range(nb):
@@ -329,14 +330,14 @@ def _respond_block(law: FiniteLaw, f, s_pred, beta, sensitivities) -> Response:
         e_pred = [np.ascontiguousarray(s_pred[:, 4 * nb + k]) for k in range(4)]
         if beta > 0.0:
             coef = law.model.dashpot / beta
+            Pd, dPd = kern.dashpot_tangent(F, e_pred, coef, lam1, mu1)
+            out.P += np.stack(Pd, axis=1)
             for j in range(5):
-                Fc = list(Fc0)
-                Fc[j] = F[j] + 1j * _H
-                Pc = kern.dashpot(Fc, e_pred, coef, lam1, mu1)
-                out.A[:, :, j] += np.stack(_deriv1(Pc), axis=1)
+                out.A[:, :, j] += np.stack(dPd[j], axis=1)
                 if sensitivities:
+                    Fc = list(Fc0)
+                    Fc[j] = F[j] + 1j * _H
                     out.dstate_df[:, sl, j] = np.stack(_deriv1(kern.green(Fc)), axis=1)
-            out.P += np.stack([p.real for p in Pc], axis=1)
             out.state[:, sl] = np.stack(kern.green(F), axis=1)
             if sensitivities:
                 # P_d is affine in E_pred and vanishes at E_pred = E(F):
