@@ -1,9 +1,9 @@
 """The material update of :mod:`rheosim.physics.finite_strain`: :func:`respond`.
 
 Local problem per Maxwell branch in the spatial variable b_e (the C_v⁻¹ residual pushed forward,
-F r Fᵀ), solved by Newton with the analytic neo-Hookean Jacobian (complex step for
-Mooney–Rivlin); the consistent tangent and the sensitivity blocks by the implicit-function
-theorem, evaluated with a complex-step chain rule one direction at a time. Arrays are
+F r Fᵀ), solved by Newton with analytic Jacobians (neo-Hookean and Mooney–Rivlin); the
+consistent tangent and the sensitivity blocks by the implicit-function theorem, evaluated with a
+complex-step chain rule one direction at a time. Arrays are
 "structure of arrays": one (n_branches, n) array per tensor component, so the only Python loops
 run over branches, components and directions, never over points.
 """
@@ -52,8 +52,8 @@ def _block_size(law: FiniteLaw) -> int:
     """Points per block so that a stacked complex array (n_branches, block) stays ≤ ~56 kB.
 
     Larger arrays fall above glibc's dynamic mmap/trim thresholds and are mapped and unmapped at
-    every NumPy operation: on the development machine a 1600-point call was ~5× slower (see
-    benchmarks/bench_finite_law.py).
+    every NumPy operation: an earlier version that stacked 9 derivative directions in one array
+    was ~5× slower on a 1600-point call for that reason alone.
     """
     return max(256, 3500 // max(1, law.n_branches))
 

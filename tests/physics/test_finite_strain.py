@@ -169,6 +169,10 @@ def test_plane_stress_solves_pzz_and_condenses_consistently(name, beta):
         rr, z = fs.plane_stress_response(law, g, s, beta)
         return rr.P, rr.state, z
 
+    # a warm start (e.g. the previous Newton iterate's F_zz) reaches the same solution
+    r_warm, fzz_warm = fs.plane_stress_response(law, f_in, pred, beta, fzz_guess=fzz * 1.001)
+    np.testing.assert_allclose(fzz_warm, fzz, rtol=1e-13)
+    np.testing.assert_allclose(r_warm.A, r.A, rtol=1e-9, atol=1e-9 * np.max(np.abs(r.A)))
     A_fd, ds_df_fd, _ = _central(ps, f_in)
     assert _rel(r.A, A_fd) < TOL
     dP_fd, ds_dp_fd, _ = _central(lambda s: ps(f_in, s), pred)
