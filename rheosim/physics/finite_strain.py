@@ -22,7 +22,7 @@ The model is :class:`rheosim.physics.models.ParallelModel` at finite strain:
   i.e. R&G's η_D = c_i/(2(1+γ)), η_V = c_i/(3(1−2γ)). With L_v b_e = F (d/dt C_v⁻¹) Fᵀ and
   b_e F⁻ᵀ = F C_v⁻¹ this is the ODE integrated here:
 
-      d/dt C_v⁻¹ = g(F, C_v⁻¹) = −2 F⁻¹ (V⁻¹:τ_e) F C_v⁻¹.
+      d/dt C_v⁻¹ = g(F, C_v⁻¹) = −2 F⁻¹ (V⁻¹:τ_e) b_e F⁻ᵀ = −2 F⁻¹ (V⁻¹:τ_e) F C_v⁻¹.
 
   Small-strain limit: b_e ≈ 1 + 2ε_e, τ_e ≈ σ = E C1:ε_e and −½(L_v b_e)b_e⁻¹ ≈ ε̇_v; since
   (1+γ)σ − γ tr(σ) 1 = E ε_e (isotropic compliance), ε̇_v = (E/c) ε_e, so
@@ -47,16 +47,18 @@ The model is :class:`rheosim.physics.models.ParallelModel` at finite strain:
 Time discretisation (rheosim's convention for every internal variable s, flat per point):
 s_new = s_pred + β ṡ(s_new); BDF2: s_pred = (4 s_n − s_{n−1})/3, β = 2h/3; backward Euler:
 s_pred = s_n, β = h; β = 0 is the elastic response with the state frozen (s_new = s_pred, no
-dashpot stress). The branch update solves r(x) = x − s_pred − β g(F, x) = 0 by Newton per point
-(vectorised), from the small-strain closed form x₀ = (s_pred + β r_i C⁻¹)/(1 + β r_i),
-r_i = E_i/c_i.
+dashpot stress). The branch update r(x) = x − s_pred − β g(F, x) = 0 (x = C_v⁻¹) is solved in
+its push-forward F r Fᵀ: R(b_e) = b_e − b_tr + 2β (V⁻¹:τ_e) b_e = 0 with b_tr = F s_pred Fᵀ, an
+isotropic equation in b_e alone, by Newton per point (vectorised, analytic Jacobians, a step
+halving that keeps b_e positive definite), from the small-strain closed form
+b_e − 1 = (b_tr − 1)/(1 + β E_i/c_i); then C_v⁻¹ = F⁻¹ b_e F⁻ᵀ. No eigen-decomposition.
 
-Derivatives are by complex-step differentiation (Squire & Trapp 1998; Martins et al. 2003):
-every kernel below is complex-analytic (log of a determinant, no abs/eigh), so
-∂φ/∂p = Im φ(p + i h)/h with h = 1e-30 is exact to round-off. The consistent tangent and the
-sensitivity blocks follow from the implicit-function theorem on r:
-dx/df = (1 − β g_x)⁻¹ β g_f, dx/ds_pred = (1 − β g_x)⁻¹, A = P_f + P_x dx/df (Simo & Hughes 1998
-§9.2 for the algorithmic tangent of the multiplicative split).
+Tangent and sensitivities by the implicit-function theorem on R (∂R/∂b_tr = −1):
+db_e/d· = J⁻¹ ∂b_tr/∂·, J = 1 + 2β ∂h/∂b_e, A = ∂P/∂f + ∂P/∂b_e db_e/df (the algorithmic
+tangent, Simo & Hughes 1998 §9.2). The explicit partials are exact: analytic, or by complex-step
+differentiation (Squire & Trapp 1998; Martins et al. 2003) through kernels that are
+complex-analytic (log of a determinant, no abs/eigh), ∂φ/∂p = Im φ(p + i h)/h, h = 1e-30.
+Details, limits and figures: docs/finite_strain.md.
 
 The state of a point is ``[C_v⁻¹ of branch 1 (4), …, C_v⁻¹ of branch n (4), E of the dashpot (4)]``
 (the dashpot's block only when ``dashpot > 0``).
