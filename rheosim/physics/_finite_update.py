@@ -173,24 +173,46 @@ def _local_solve(st: _Stack, btr, beta):
     """b_e from R(b_e) = b_e − b_tr + 2β h(b_e) = 0 by Newton (F·r·Fᵀ of the C_v⁻¹ residual,
     r = C_v⁻¹ − s_pred − β d/dt C_v⁻¹), all branches at once.
 
-    Starts from the small-strain closed form b_e − 1 = (b_tr − 1)/(1 + β E/c). Returns b_e and the
-    LU factors of ∂R/∂b_e at the last iterate (within ~1e-13 of the solution, so the tangent built
-    on them is exact to that order).
+    Starts from the small-strain closed form b_e − 1 = (b_tr − 1)/(1 + β E/c). Globalised per
+    point: the step is halved while it leaves the positive-definite cone (:func:`_positive_step`)
+    or does not decrease max|R| (Armijo, factor 1 − 1e-4 α; strongly auxetic γ ≈ −0.9 with
+    β E/c ≳ 1 made plain Newton cycle). Near the solution α = 1, so convergence stays quadratic.
+    Returns b_e and the LU factors of ∂R/∂b_e at the last iterate (within ~1e-13 of the solution,
+    so the tangent built on them is exact to that order).
     """
     q = beta * st.rate
     y = [(bk + q * ik) / (1.0 + q) for bk, ik in zip(btr, (1.0, 1.0, 1.0, 0.0), strict=True)]
-    for _ in range(_NEWTON_MAX):
+    floor = 1e-12 * (1.0 + np.maximum.reduce([np.abs(b) for b in btr]))   # round-off of R
+
+    def residual(y):
         h, dh = st.flow_jacobian(y)
-        J = [[2.0 * beta * dh[i][k] + (1.0 if i == k else 0.0) for k in range(4)]
-             for i in range(4)]
-        LU = kern.lu_factor(J)
-        dy = kern.lu_solve(LU, [btr[i] - y[i] - 2.0 * beta * h[i] for i in range(4)])
+        R = [btr[i] - y[i] - 2.0 * beta * h[i] for i in range(4)]
+        return R, np.maximum.reduce([np.abs(r) for r in R]), dh
+
+    R, rn, dh = residual(y)
+    for _ in range(_NEWTON_MAX):
+        LU = kern.lu_factor([[2.0 * beta * dh[i][k] + (1.0 if i == k else 0.0) for k in range(4)]
+                             for i in range(4)])
+        dy = kern.lu_solve(LU, R)
         size = max(float(np.max(np.abs(d))) for d in dy)
         if not isfinite(size):
             break
-        y = _positive_step(y, dy)
-        if size <= _NEWTON_TOL * max(1.0, max(float(np.max(np.abs(yk))) for yk in y)):
-            return y, LU
+        scale = max(1.0, max(float(np.max(np.abs(yk))) for yk in y))
+        if size <= _NEWTON_TOL * scale:
+            return [yk + dk for yk, dk in zip(y, dy, strict=True)], LU
+        if size <= 1e-6 * scale:            # quadratic regime: full steps, no line search
+            y = [yk + dk for yk, dk in zip(y, dy, strict=True)]
+            R, rn, dh = residual(y)
+            continue
+        alpha = np.ones_like(rn)
+        for _ in range(30):
+            trial = _positive_step(y, [alpha * d for d in dy])
+            R_t, rn_t, dh_t = residual(trial)
+            worse = (rn_t > (1.0 - 1e-4 * alpha) * rn) & (rn > floor)
+            if not worse.any():
+                break
+            alpha = np.where(worse, 0.5 * alpha, alpha)
+        y, R, rn, dh = trial, R_t, rn_t, dh_t
     raise LocalUpdateError(
         f"the local flow update of the Maxwell branches did not converge in {_NEWTON_MAX} Newton "
         f"iterations (beta = {beta!r} s, max E/c = {float(np.max(st.rate))!r} 1/s); reduce the "
