@@ -401,14 +401,14 @@ def _march(law, kind, stretch, t_end, n_steps, bdf2):
     lateral stretch from P_xx = 0 by Newton on the consistent tangent; returns P_yy(t_end)."""
     h = t_end / n_steps
     s_m1 = s = fs.initial_state(law, 1)
-    lat = 1.0
+    lat, fzz = 1.0, np.ones(1)
     for k in range(1, n_steps + 1):
         ly = stretch(k * h)
         pred, beta = ((4 * s - s_m1) / 3, 2 * h / 3) if bdf2 and k > 1 else (s, h)
         for _ in range(30):
             f = np.array([[lat, 0.0, 0.0, ly, 1.0 if kind == "plane-strain" else lat]])
             if kind == "plane-stress":
-                r, _ = fs.plane_stress_response(law, f[:, :4], pred, beta)
+                r, fzz = fs.plane_stress_response(law, f[:, :4], pred, beta, fzz_guess=fzz)
                 slope = r.A[0, 0, 0]
             else:
                 r = fs.respond(law, f, pred, beta)

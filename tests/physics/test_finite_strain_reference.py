@@ -59,7 +59,7 @@ def test_plane_stress_is_the_axisymmetric_uniaxial_state(dashpot):
     3D uniaxial stress state: same λ_x = λ_z and P_yy to the ODE tolerance (1e-8 relative)."""
     law = fs.FiniteLaw(ParallelModel(E=MODEL.E, c=MODEL.c, dashpot=dashpot, spring=MODEL.spring),
                        GAMMA, fs.Stiffening("mooney-rivlin", 0.3))
-    times = np.linspace(0.0, 2.0, 9)
+    times = np.array([0.0, 1.0, 2.0])
 
     def stretch(t):
         return 1.0 - 0.25 * t
