@@ -31,7 +31,7 @@ Z95 = 1.959964
 #: SI units of the fit parameters by name stem (E1 → E → Pa).
 UNITS = {"E": "Pa", "c": "Pa·s", "alpha": "Pa·s", "c_d": "Pa·s", "E_s": "Pa", "poisson": "1",
          "viscosity_sum": "Pa·s", "g": "m", "unloading_c": "Pa·s", "alpha_d": "Pa·s",
-         "unloading_c_d": "Pa·s"}
+         "unloading_c_d": "Pa·s", "w": "1"}
 
 
 def parameter_unit(name: str) -> str:

@@ -1,0 +1,273 @@
+"""Force fit of the finite-strain model (issue 20 §4): Levenberg-Marquardt with the FE model in
+the loop and its direct-differentiation sensitivities.
+
+The fitted parameters are those of a :class:`rheosim.physics.finite_strain.FiniteLaw` (its
+``parameter_names``: every Maxwell branch's E_i and c_i, the equilibrium spring, the parallel
+dashpot and the Mooney–Rivlin fraction w when the law has them), at a given Poisson's ratio.
+They are fitted in transformed variables x that keep them in their domain: x = log θ for the
+moduli and viscosities (θ > 0) and x = logit w = log(w/(1 − w)) for w ∈ (0, 1).
+
+The forward model returns the observables and their derivatives in one run:
+``forward(law) -> (f (N,), df/dθ (N, k))`` in the law's parameter order, natural units (N/Pa,
+N/(Pa·s), m/Pa, …). The FE forward model (:class:`rheosim.fe.finite.solver`) obtains df/dθ by
+direct differentiation: after each converged step, the sensitivity of the step's solution
+solves the step's tangent system with the parameter derivative of the residual as its right
+side — one back-substitution per parameter and step instead of one more nonlinear run per
+parameter (forward differences). So a Jacobian costs what a residual costs, plus k solves per
+step: LM evaluates the pair at every trial point and keeps the Jacobian of the accepted one.
+
+Residuals are scaled by the noise of their observable (``rheosim.fit.fe_loop.Observations``),
+standard errors from s² (JᵀJ)⁻¹ in x (``rheosim.fit.stats``), mapped to θ by the delta method
+(dθ/dx = θ; w(1 − w)), and the 95 % intervals built in x and mapped back (so a modulus's
+interval is log-symmetric and w's stays within (0, 1)).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from rheosim.errors import DataError, FitError
+from rheosim.fit import stats
+from rheosim.fit.fe_loop import LOG_RANGE, LoopFit, LoopOptions, Observations, per_kind
+from rheosim.fit.force_model import LMSettings, levenberg_marquardt
+from rheosim.physics.models import ParallelModel
+
+#: logit range of the Mooney–Rivlin fraction w: w ∈ [1.7e-4, 0.9998]
+LOGIT_RANGE = 8.5
+#: the start of w when a fit adds a Mooney–Rivlin law to a neo-Hookean start (w = 0 is on the
+#: boundary of its domain, where logit w is −∞)
+W_START = 0.2
+
+Forward = Callable[[object], tuple[np.ndarray, np.ndarray]]
+
+
+def _rheosim_name(law_name: str) -> str:
+    """The fit files' parameter names (E1, c1, E_s, c_d, w) for the law's (E_1, c_1, spring,
+    dashpot, w)."""
+    if law_name == "spring":
+        return "E_s"
+    if law_name == "dashpot":
+        return "c_d"
+    return law_name.replace("_", "")
+
+
+@dataclass(frozen=True)
+class FiniteLayout:
+    """The fitted parameters of a finite-strain law, in the law's order, and their variables."""
+
+    law_names: tuple[str, ...]
+
+    @classmethod
+    def of(cls, law) -> FiniteLayout:
+        from rheosim.physics.finite_strain import parameter_names
+
+        if law.model.is_dual_moduli:
+            raise FitError("the finite-strain fit takes a linear start model (no alpha)")
+        return cls(tuple(parameter_names(law)))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(_rheosim_name(n) for n in self.law_names)
+
+    @property
+    def is_fraction(self) -> np.ndarray:
+        """True for w (logit variable), False for the moduli and viscosities (log)."""
+        return np.array([n == "w" for n in self.law_names])
+
+    def values(self, law) -> np.ndarray:
+        """θ of ``law`` in the layout's order (SI; w dimensionless)."""
+        m = law.model
+        out = []
+        for name in self.law_names:
+            if name.startswith("E_"):
+                out.append(m.E[int(name[2:]) - 1])
+            elif name.startswith("c_"):
+                out.append(m.c[int(name[2:]) - 1])
+            elif name == "spring":
+                out.append(m.spring)
+            elif name == "dashpot":
+                out.append(m.dashpot)
+            else:
+                out.append(law.stiffening.w)
+        return np.asarray(out, dtype=float)
+
+    def vector(self, law) -> np.ndarray:
+        """x of ``law``: log θ, logit w."""
+        theta = self.values(law)
+        frac = self.is_fraction
+        if np.any(theta[~frac] <= 0) or np.any((theta[frac] <= 0) | (theta[frac] >= 1)):
+            raise FitError("the start law's moduli and viscosities must be > 0 and its "
+                           "Mooney–Rivlin fraction w within (0, 1)")
+        return np.where(frac, np.log(theta / np.where(frac, 1.0 - theta, 1.0)), np.log(theta))
+
+    def theta(self, x: np.ndarray) -> np.ndarray:
+        """θ of x (the inverse of :meth:`vector`)."""
+        x = np.asarray(x, dtype=float)
+        return np.where(self.is_fraction, 1.0 / (1.0 + np.exp(-x)), np.exp(x))
+
+    def dtheta_dx(self, x: np.ndarray) -> np.ndarray:
+        """dθ/dx per parameter: θ (log), w(1 − w) (logit)."""
+        th = self.theta(x)
+        return np.where(self.is_fraction, th * (1.0 - th), th)
+
+    def law(self, x: np.ndarray, start):
+        """The start law with the parameters θ(x)."""
+        from rheosim.physics.finite_strain import FiniteLaw, Stiffening
+
+        th = dict(zip(self.law_names, self.theta(x), strict=True))
+        m = start.model
+        n = m.n
+        model = ParallelModel(E=tuple(th.get(f"E_{i + 1}", m.E[i]) for i in range(n)),
+                              c=tuple(th.get(f"c_{i + 1}", m.c[i]) for i in range(n)),
+                              dashpot=th.get("dashpot", m.dashpot),
+                              spring=th.get("spring", m.spring))
+        stiff = start.stiffening
+        if "w" in th:
+            stiff = Stiffening(law=stiff.law, w=float(th["w"]))
+        return FiniteLaw(model=model, poisson=start.poisson, stiffening=stiff)
+
+
+def with_stiffening_start(law, w: float = W_START):
+    """``law`` with a Mooney–Rivlin law of fraction ``w`` (a fit that adds the stiffening
+    constant starts there; w = 0, neo-Hookean, is the boundary of its domain)."""
+    from rheosim.physics.finite_strain import FiniteLaw, Stiffening
+
+    return FiniteLaw(model=law.model, poisson=law.poisson,
+                     stiffening=Stiffening(law="mooney-rivlin", w=float(w)))
+
+
+class _Evaluator:
+    """Scaled residuals and their x-Jacobian from one forward run each; the Jacobian of the
+    last evaluated point is kept for LM's accepted-point call."""
+
+    def __init__(self, forward: Forward, data: Observations, layout: FiniteLayout, start,
+                 progress: Callable[[float], None] | None) -> None:
+        self.forward, self.data, self.layout, self.start = forward, data, layout, start
+        self.progress = progress
+        self.runs = 0
+        self._last: tuple[bytes, np.ndarray] | None = None
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        f, dfdth = self.forward(self.layout.law(x, self.start))
+        f, dfdth = np.asarray(f, dtype=float), np.asarray(dfdth, dtype=float)
+        if f.shape != self.data.values.shape or dfdth.shape != (f.size, x.size):
+            raise FitError(f"the forward model returned observables {f.shape} and "
+                           f"sensitivities {dfdth.shape}; expected {self.data.values.shape} and "
+                           f"({f.size}, {x.size})")
+        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(dfdth))):
+            raise FitError("the forward model returned non-finite observables or sensitivities")
+        self.runs += 1
+        J = dfdth * self.layout.dtheta_dx(x)[None, :] / self.data.sigma[:, None]
+        self._last = (np.asarray(x, dtype=float).tobytes(), J)
+        if self.progress is not None:
+            self.progress(1.0 - 1.0 / (1.0 + self.runs / 3.0))
+        return (f - self.data.values) / self.data.sigma
+
+    def jacobian(self, x: np.ndarray, r: np.ndarray) -> np.ndarray:
+        key = np.asarray(x, dtype=float).tobytes()
+        if self._last is None or self._last[0] != key:
+            self.residual(x)
+        return self._last[1]
+
+
+@dataclass(frozen=True, eq=False)
+class FiniteFit:
+    """A finite-strain fit: the fitted ``law`` (:class:`FiniteLaw`) and the fit statistics as
+    a :class:`rheosim.fit.fe_loop.LoopFit` (``loop``: parameter names E1.., c1.., E_s, c_d, w in
+    the law's order, values, SEs, intervals, cost, RMSE and noise per observable, …)."""
+
+    law: object
+    loop: LoopFit
+
+    def to_dict(self) -> dict:
+        out = self.loop.to_dict()
+        out["strain"] = "finite"
+        out["stiffening"] = {"law": self.law.stiffening.law, "w": float(self.law.stiffening.w)}
+        out["sensitivities"] = "direct differentiation"
+        return out
+
+
+def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions = LoopOptions(),
+               progress: Callable[[float], None] | None = None) -> FiniteFit:
+    """Fit a finite-strain law by LM with ``forward`` (observables and DD sensitivities) in the
+    loop (module docstring).
+
+    Parameters
+    ----------
+    forward : ``forward(law) -> (f (N,), df/dθ (N, k))`` in the layout of ``data`` and the order
+        of ``parameter_names(law)``.
+    data : the observations (values, kinds, noise SD of each residual).
+    start : the start law (e.g. the small-strain fit's model on the neo-Hookean law, with
+        :func:`with_stiffening_start` to fit w too); its parameters are the fitted ones, kept
+        within e^{±LOG_RANGE} of the start (w: logit ± LOGIT_RANGE).
+    options : LM iterations and tolerances (``LoopOptions``; ``fd_step`` and ``workers`` unused).
+    progress : optional callback receiving a fraction in [0, 1) after every forward run.
+    """
+    t0 = _time.perf_counter()
+    layout = FiniteLayout.of(start)
+    x0 = layout.vector(start)
+    p = x0.size
+    if data.time.size <= p:
+        raise DataError(f"need more than {p} observations to fit {p} parameters, "
+                        f"got {data.time.size}")
+    frac = layout.is_fraction
+    lo = np.where(frac, -LOGIT_RANGE, x0 - LOG_RANGE)
+    hi = np.where(frac, LOGIT_RANGE, x0 + LOG_RANGE)
+    ev = _Evaluator(forward, data, layout, start, progress)
+    settings = LMSettings(options.ftol, options.max_iter, xtol=options.xtol, mu0=1e-3,
+                          gtol=options.gtol)
+    res = levenberg_marquardt(ev.residual, x0, lo, hi, settings, jacobian=ev.jacobian)
+    if progress is not None:
+        progress(1.0)
+    law = layout.law(res.x, start)
+    loop = _loop_fit(layout, res, (data, start, ev.runs, t0))
+    return FiniteFit(law=law, loop=replace(loop, stop_reason=res.reason,
+                                           gradient=float(res.gradient)))
+
+
+def estimates_in_x(layout: FiniteLayout, x: np.ndarray, cov_x: np.ndarray, n_samples: int):
+    """(values θ, SEs, 95 % interval low, high, natural covariance) of parameters fitted in x:
+    delta method for the SEs, t intervals built in x and mapped back."""
+    theta = layout.theta(x)
+    d = layout.dtheta_dx(x)
+    cov = cov_x * np.outer(d, d)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    se_x = np.sqrt(np.clip(np.diag(cov_x), 0.0, None))
+    q = stats.t_quantile(max(n_samples - x.size, 1))
+    with np.errstate(over="ignore", invalid="ignore"):
+        lo, hi = layout.theta(x - q * se_x), layout.theta(x + q * se_x)
+    return theta, se, lo, hi, cov
+
+
+def _loop_fit(layout: FiniteLayout, res, run: tuple) -> LoopFit:
+    data, start, runs, t0 = run
+    x, r, J = res.x, res.r, res.J
+    cost = float(r @ r)
+    values, se, lo, hi, cov = estimates_in_x(layout, x, stats.covariance_log(J, cost),
+                                             data.time.size)
+    rmse, noise, r2 = per_kind(r, data)
+    law = layout.law(x, start)
+    warnings = () if res.converged else (f"LM did not converge in {res.n_iter} iterations",)
+    return LoopFit(model=law.model, parameter_names=layout.names, values=values,
+                   standard_errors=se, ci95_low=lo, ci95_high=hi,
+                   correlation=stats.correlation(cov), cost=cost, rmse=rmse, noise=noise,
+                   n_samples=int(data.time.size), n_iterations=int(res.n_iter),
+                   converged=bool(res.converged), n_fe_runs=int(runs),
+                   wall_time=_time.perf_counter() - t0, start=start.model,
+                   route="fe-in-the-loop", warnings=warnings, r_squared=r2,
+                   information_condition=stats.information_condition(J))
+
+
+def information_criteria(cost: float, n_samples: int, n_parameters: int) -> dict[str, float]:
+    """AIC and BIC of a fit whose noise-scaled residuals sum to ``cost`` = Σ(r/σ)² (Gaussian
+    noise of known SD σ): AIC = χ² + 2p, BIC = χ² + p ln N (Burnham & Anderson 2002, §2.2;
+    Schwarz 1978), so two fits of the same data (small and finite strain) compare directly:
+    the lower is better, a difference above ~10 decisive."""
+    if n_samples <= 0:
+        raise FitError("information criteria need at least one sample")
+    return {"aic": float(cost + 2.0 * n_parameters),
+            "bic": float(cost + n_parameters * np.log(n_samples))}

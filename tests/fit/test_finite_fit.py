@@ -1,0 +1,137 @@
+"""The finite-strain fit's LM with direct-differentiation Jacobians (rheosim.fit.finite_fit),
+on a forward model with closed-form observables and derivatives (no FE): what the fit adds to
+the forward model — the variables (log θ, logit w), the Jacobian chain dθ/dx, the scaling by
+the noise, the standard errors and intervals — is checked against independent computations.
+
+Forward model: a push at constant speed V to t_p, then a hold (the closed form of a parallel
+model's 1D stress under a ramp-hold, Eqs. 20-21: each layer σ_i = c_i V (e^{−s/τ_i} − e^{−t/τ_i}),
+s = max(t − t_p, 0); the spring E_s V min(t, t_p)), times a stiffening factor 1 + w·k·d(t) that
+grows with the push depth d; its derivatives are written out by hand.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rheosim.fit.fe_loop import LoopOptions, Observations
+from rheosim.fit.finite_fit import (
+    FiniteLayout,
+    estimates_in_x,
+    fit_finite,
+    information_criteria,
+    with_stiffening_start,
+)
+from rheosim.physics.finite_strain import FiniteLaw, Stiffening
+from rheosim.physics.models import ParallelModel
+
+G, V, K, TP = 0.05, 1e-3, 40.0, 2.0  # m, m/s, 1/m (stiffening per metre of depth), s
+T = np.linspace(0.02, 10.0, 250)
+
+
+def closed_form(law) -> tuple[np.ndarray, np.ndarray]:
+    """Observables and their derivatives in the law's parameter order (by hand)."""
+    m, w = law.model, law.stiffening.w
+    a, s = np.minimum(T, TP), np.maximum(T - TP, 0.0)
+    stiff = 1.0 + w * K * V * a
+    base = np.zeros_like(T)
+    cols = []
+    for E, c in zip(m.E, m.c, strict=True):
+        es, et = np.exp(-s * E / c), np.exp(-T * E / c)
+        base += G * c * V * (es - et)
+        dE = G * V * (T * et - s * es)
+        dc = G * V * (es - et) + G * V * E / c * (s * es - T * et)
+        cols += [dE * stiff, dc * stiff]
+    if m.spring > 0:
+        base += G * m.spring * V * a
+        cols.append(G * V * a * stiff)
+    if law.stiffening.law == "mooney-rivlin":
+        cols.append(base * K * V * a)
+    return base * stiff, np.column_stack(cols)
+
+
+TRUTH = FiniteLaw(ParallelModel(E=(2.0e4, 6.0e4), c=(1.0e5, 3.0e4), spring=5.0e3), 0.35,
+                  Stiffening("mooney-rivlin", 0.3))
+
+
+def test_closed_form_derivatives_are_right() -> None:
+    """The test's own forward model: its hand derivatives against central differences."""
+    layout = FiniteLayout.of(TRUTH)
+    x = layout.vector(TRUTH)
+    _, J = closed_form(TRUTH)
+    for j in range(x.size):
+        h = 1e-6
+        up, dn = (closed_form(layout.law(x + s * h * (np.arange(x.size) == j), TRUTH))[0]
+                  for s in (1, -1))
+        fd = (up - dn) / (2 * h) / layout.dtheta_dx(x)[j]
+        np.testing.assert_allclose(J[:, j], fd, rtol=1e-6, atol=1e-12 * np.abs(J).max())
+
+
+def test_layout_round_trip_and_names() -> None:
+    layout = FiniteLayout.of(TRUTH)
+    assert layout.names == ("E1", "c1", "E2", "c2", "E_s", "w")
+    x = layout.vector(TRUTH)
+    np.testing.assert_allclose(layout.theta(x), layout.values(TRUTH), rtol=1e-14)
+    back = layout.law(x, TRUTH)
+    np.testing.assert_allclose(layout.values(back), layout.values(TRUTH), rtol=1e-13)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_recovers_the_constants_from_far_starts_within_their_intervals(seed: int) -> None:
+    """Noisy data (0.5 % of the peak), a start 3-5× off in every modulus and viscosity and at
+    w = 0.2: the fit recovers every constant within 3 SE, and the SEs agree with the
+    spread of the estimates over noise draws (checked on the SE formula below)."""
+    rng = np.random.default_rng(seed)
+    f, _ = closed_form(TRUTH)
+    sigma = 0.005 * f.max()
+    data = Observations.build(T, f + rng.normal(0, sigma, T.size), noise={0: sigma})
+    far = FiniteLaw(ParallelModel(E=(6.0e4, 1.5e4), c=(4.0e5, 8.0e3), spring=1.5e4), 0.35)
+    fit = fit_finite(closed_form, data, with_stiffening_start(far), LoopOptions(max_iter=200))
+    loop = fit.loop
+    truth = FiniteLayout.of(TRUTH).values(TRUTH)
+    order = np.argsort(fit.law.model.c)[::-1]  # layers are interchangeable: match by c
+    got = FiniteLayout.of(fit.law).values(fit.law)
+    assert loop.converged, loop.stop_reason
+    n = fit.law.model.n
+    perm = np.concatenate([np.ravel([[2 * i, 2 * i + 1] for i in order]),
+                           np.arange(2 * n, truth.size)])
+    z = (got[perm] - truth) / loop.standard_errors[perm]
+    assert np.all(np.abs(z) < 3.0), dict(zip(loop.parameter_names, z, strict=True))
+    assert loop.rmse[0] == pytest.approx(sigma, rel=0.15)
+    assert all(lo <= v <= hi for lo, v, hi in
+               zip(loop.ci95_low, loop.values, loop.ci95_high, strict=True))
+    assert 0.0 < loop.ci95_low[-1] < loop.ci95_high[-1] < 1.0  # w's interval within (0, 1)
+    assert fit.to_dict()["sensitivities"] == "direct differentiation"
+
+
+def test_standard_errors_match_the_spread_over_noise() -> None:
+    """Monte Carlo: over 40 noise draws from the truth's start, the SD of each estimate is the
+    reported SE within the sampling error of an SD from 40 draws (±35 % at 3σ)."""
+    f, _ = closed_form(TRUTH)
+    sigma = 0.005 * f.max()
+    est, ses = [], []
+    for seed in range(40):
+        rng = np.random.default_rng(100 + seed)
+        data = Observations.build(T, f + rng.normal(0, sigma, T.size), noise={0: sigma})
+        loop = fit_finite(closed_form, data, TRUTH, LoopOptions(max_iter=100)).loop
+        est.append(loop.values)
+        ses.append(loop.standard_errors)
+    spread, se = np.std(est, axis=0, ddof=1), np.median(ses, axis=0)
+    np.testing.assert_allclose(spread, se, rtol=0.35)
+
+
+def test_estimates_in_x_is_the_delta_method() -> None:
+    layout = FiniteLayout.of(TRUTH)
+    x = layout.vector(TRUTH)
+    cov_x = np.diag(np.full(x.size, 1e-4))
+    theta, se, lo, hi, _ = estimates_in_x(layout, x, cov_x, 1000)
+    d = layout.dtheta_dx(x)
+    np.testing.assert_allclose(se, 1e-2 * d, rtol=1e-12)
+    np.testing.assert_allclose(np.log(hi / theta)[:-1], np.log(theta / lo)[:-1], rtol=1e-10)
+    w_lo, w_hi = lo[-1], hi[-1]
+    assert np.log(w_hi / (1 - w_hi)) - x[-1] == pytest.approx(x[-1] - np.log(w_lo / (1 - w_lo)))
+
+
+def test_information_criteria() -> None:
+    ic = information_criteria(cost=150.0, n_samples=100, n_parameters=4)
+    assert ic == {"aic": 158.0, "bic": pytest.approx(150.0 + 4 * np.log(100))}
