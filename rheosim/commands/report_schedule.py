@@ -200,6 +200,41 @@ def _selfcheck_lines(check: dict | None) -> list[str]:
             + note + ".\n"]
 
 
+def strain_comparison_lines(comparison: dict | None, force: dict) -> list[str]:
+    """The small- and finite-strain fits of one record side by side (a finite-strain fit
+    file's ``model_comparison``): parameters, χ², force RMSE, AIC, BIC, and which the criteria
+    prefer (Burnham & Anderson 2002: a difference above ~10 is decisive)."""
+    if not comparison:
+        return []
+    from rheosim.commands.numbers import quantity, value
+
+    stiff = force.get("stiffening") or {}
+    law = ("Mooney–Rivlin, w = " + value(stiff.get("w"))) if stiff.get("law") == \
+        "mooney-rivlin" else "neo-Hookean"
+    rows, names = [], {"small": "small strain (Eq. 29)", "finite": f"finite strain ({law})"}
+    for key in ("small", "finite"):
+        m = comparison[key]
+        rows.append(f"| {names[key]} | {int(m['n_parameters'])} | {value(m['chi2'])} | "
+                    f"{quantity(m['force_rmse_N'], 'N')} | {value(m['aic'])} | "
+                    f"{value(m['bic'])} |")
+    d_aic = comparison["small"]["aic"] - comparison["finite"]["aic"]
+    d_bic = comparison["small"]["bic"] - comparison["finite"]["bic"]
+    if d_aic > 10 and d_bic > 10:
+        verdict = ("both criteria prefer the finite-strain model decisively (ΔAIC = "
+                   f"{value(d_aic)}, ΔBIC = {value(d_bic)}): large deformation matters here")
+    elif d_aic < -10 and d_bic < -10:
+        verdict = ("both criteria prefer the small-strain model (its extra constants buy "
+                   "nothing): the linear model suffices at this strain")
+    else:
+        verdict = (f"the criteria do not separate the models decisively (ΔAIC = "
+                   f"{value(d_aic)}, ΔBIC = {value(d_bic)}, small − finite)")
+    return ["", f"Small and finite strain on the same {int(comparison['n_samples'])} samples "
+            "and mesh (χ² of the noise-scaled residuals; AIC = χ² + 2p, BIC = χ² + p ln N; "
+            "lower is better):", "",
+            "| model | parameters p | χ² | force RMSE | AIC | BIC |", "|---|---|---|---|---|---|",
+            *rows, "", f"So {verdict}.", ""]
+
+
 def schedule_fit_section(fits: list[tuple[Path, dict, FitFile]], sci=None) -> str:
     """One table per schedule fit: route (and why), γ, parameters with unit, value (to the digit
     of its SE), SE and 95 % interval (``sci``: unused, kept for callers). Estimates, RMSEs,
@@ -228,6 +263,7 @@ def schedule_fit_section(fits: list[tuple[Path, dict, FitFile]], sci=None) -> st
         out += ["| parameter | unit | value ± standard error | 95 % interval |",
                 "|---|---|---|---|", *rows, ""]
         out += _selfcheck_lines(fit.get("selfcheck"))
+        out += strain_comparison_lines(fit.get("model_comparison"), fit.get("force") or {})
         if typed.status:
             out.append(f"Fit status: **{typed.status}**" + (
                 "" if typed.status == "ok" else ": " + "; ".join(typed.status_reasons)) + ".\n")
