@@ -750,7 +750,8 @@ def reference_markdown() -> str:
     A test checks that the README holds exactly this text, so the docs follow the code.
     """
     sections = [("geometry", Geometry), ("geometry.mesh", Mesh), ("material", Material),
-                ("material.stiffening", Stiffening), ("material.branches[i]", Branch), ("material.serial", Serial),
+                ("material.stiffening", Stiffening), ("material.branches[i]", Branch),
+                ("material.serial", Serial),
                 ("material.regions[i]", RegionMaterial), ("material.regions[i].where", Box),
                 ("protocol", Protocol), ("protocol.plate", Plate),
                 ("protocol.steps[i]", Step), ("protocol.steps[i].sine", Sine), ("solver", Solver),
