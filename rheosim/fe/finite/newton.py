@@ -1,0 +1,128 @@
+"""Newton's method with the consistent tangent and a backtracking line search.
+
+Each step of the finite-strain engine solves r(x) = 0 for the free displacements x (m). One
+iteration: J Δx = −r (sparse LU, scipy.sparse.linalg.splu: the tangent of a viscoelastic law
+with friction rows is not symmetric in general), then x ← x + α Δx with α = 1, 1/2, 1/4, ...
+until ‖r(x + αΔx)‖ ≤ (1 − 10⁻⁴ α)‖r(x)‖ (Armijo on the residual norm, Dennis & Schnabel 1996
+§6.3) — robust at 50-75 % strain, where a full step may invert elements (the material then
+raises ModelError, which counts as a failed trial). With the exact tangent and α = 1 near the
+solution the residual falls quadratically: ‖r_{k+1}‖ ~ C‖r_k‖².
+
+Converged when both
+    ‖r‖_∞ ≤ residual_rtol · (force scale)          (reactions and internal forces, N)
+    ‖αΔx‖_∞ ≤ increment_rtol · ‖x‖_∞ + increment_atol   (m)
+so neither a tiny residual at a still-moving solution nor a stalled increment passes alone.
+The force scale is the largest of the caller's (the terms R is summed from) and
+max|diag J|·‖x‖_∞, the force of the whole displacement at the current stiffness: R's round-off
+grows with it (the inertia M/β² and dashpot c/β terms at small steps), and a residual at
+residual_rtol of it is a displacement error of ~residual_rtol·‖x‖.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from rheosim.errors import ModelError
+
+
+@dataclass(frozen=True)
+class NewtonOptions:
+    """residual_rtol (-) against the force scale; increment_rtol (-) and increment_atol (m);
+    max_iterations; max_backtracks (line-search halvings)."""
+
+    residual_rtol: float = 1e-10
+    increment_rtol: float = 1e-7
+    increment_atol: float = 1e-13
+    max_iterations: int = 20
+    max_backtracks: int = 8
+
+
+class Evaluation:
+    """What ``evaluate(x)`` returns: the residual r (N) of the free dofs, its force scale (N),
+    and the tangent J = dr/dx (N/m) built on demand (``jacobian()``); ``data`` anything the
+    caller needs from the converged point."""
+
+    def __init__(self, r: np.ndarray, scale: float, jacobian: Callable[[], sp.spmatrix],
+                 data: object = None) -> None:
+        self.r, self.scale, self._jacobian, self.data = r, scale, jacobian, data
+
+    def jacobian(self) -> sp.spmatrix:
+        return self._jacobian()
+
+
+@dataclass
+class NewtonResult:
+    """x (m), converged, iterations, the residual norms ‖r_k‖_∞ of every iterate (N), the last
+    evaluation, and the number of LU factorizations."""
+
+    x: np.ndarray
+    converged: bool
+    iterations: int
+    residuals: list = field(default_factory=list)
+    last: Evaluation | None = None
+    factorizations: int = 0
+
+
+def _try(evaluate: Callable[[np.ndarray], Evaluation], x: np.ndarray) -> Evaluation | None:
+    try:
+        ev = evaluate(x)
+    except ModelError:  # an inverted element or a failed local update: a rejected trial
+        return None
+    return ev if np.all(np.isfinite(ev.r)) else None
+
+
+def _scale(ev: Evaluation, stiffness: float, x: np.ndarray) -> float:
+    return max(ev.scale, stiffness * float(np.abs(x).max(initial=0.0)))
+
+
+def newton(evaluate: Callable[[np.ndarray], Evaluation], x0: np.ndarray,
+           options: NewtonOptions = NewtonOptions()) -> NewtonResult:
+    """Solve r(x) = 0 from x0 (module docstring). A failure (no convergence within the
+    iterations, or a line search that finds no decrease) is reported, not raised: the stepper
+    retries the step with h/2."""
+    x = np.array(x0, dtype=float)
+    ev = _try(evaluate, x)
+    out = NewtonResult(x, False, 0)
+    if ev is None:
+        return out
+    out.residuals.append(float(np.abs(ev.r).max(initial=0.0)))
+    if x.size == 0:
+        out.converged, out.last = True, ev
+        return out
+    stiffness = 0.0
+    for k in range(1, options.max_iterations + 1):
+        norm = out.residuals[-1]
+        J = sp.csc_matrix(ev.jacobian())
+        stiffness = max(stiffness, float(np.abs(J.diagonal()).max()))
+        lu = splu(J)
+        out.factorizations += 1
+        dx = -lu.solve(ev.r)
+        alpha, trial = 1.0, None
+        for _ in range(options.max_backtracks + 1):
+            trial = _try(evaluate, x + alpha * dx)
+            if trial is not None and float(np.abs(trial.r).max()) <= (1 - 1e-4 * alpha) * norm:
+                break
+            if trial is not None and float(np.abs(trial.r).max()) <= (
+                    options.residual_rtol * _scale(trial, stiffness, x + alpha * dx)):
+                break  # already converged: round-off may not decrease further
+            alpha *= 0.5
+            trial = None
+        if trial is None:
+            out.x, out.iterations, out.last = x, k, ev
+            return out
+        x = x + alpha * dx
+        ev = trial
+        out.residuals.append(float(np.abs(ev.r).max()))
+        step = alpha * float(np.abs(dx).max())
+        if (out.residuals[-1] <= options.residual_rtol * _scale(ev, stiffness, x)
+                and step <= options.increment_rtol * float(np.abs(x).max())
+                + options.increment_atol):
+            out.x, out.converged, out.iterations, out.last = x, True, k, ev
+            return out
+    out.x, out.iterations, out.last = x, options.max_iterations, ev
+    return out

@@ -1,0 +1,177 @@
+"""One implicit step of the finite-strain body: the balance residual, its tangent, the solve.
+
+Semi-discrete balance (dofs interleaved, all nodes): M v̇ = −f_int(u, s) + λ, u̇ = v, with λ
+the reactions of the held dofs (floor, plate). A step of either scheme of the stepper (BDF2:
+β = 2h/3 and y_pred = (4y_n − y_{n−1})/3; backward Euler: β = h, y_pred = y_n) makes u_{n+1}
+the unknown, with
+
+    v_{n+1} = (u_{n+1} − u_pred)/β,
+    R(u) = M (v_{n+1} − v_pred)/β + f_int(u, s(u)) = λ,
+    s(u) = s_pred + β ṡ(s(u))   (solved by the material at the points),
+    dR/du = M/β² + K,   K = Σ V Gᵀ A G (A the material's consistent tangent; the dashpot
+    parts of the law enter A through β).
+
+λ vanishes on the free dofs (R_f = 0, or R_x + μσR_y = 0 on sliding Coulomb nodes,
+rheosim.fe.finite.contact) and is read off R on the held ones: the plate force is −Σ R_y over
+the nodes in contact (N, positive compressing; V and M already carry the thickness or 2πR̄).
+The contact active set is iterated around the Newton solve until it no longer changes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from rheosim.fe.finite import contact as ct
+from rheosim.fe.finite.kinematics import (
+    IDENTITY,
+    Kinematics,
+    deformation_gradient,
+    internal_force,
+    tangent,
+)
+from rheosim.fe.finite.material import PointMaterial
+from rheosim.fe.finite.newton import Evaluation, NewtonOptions, newton
+
+#: the Newton force floor as a fraction of the unit-strain element force (elastic_tangent):
+#: with residual_rtol 1e-10 the residual is then converged to the force of a 1e-13 strain
+UNIT_FLOOR = 1e-3
+#: active-set passes per step before the step counts as failed (retried with h/2)
+MAX_SET_PASSES = 40
+
+
+@dataclass(frozen=True)
+class StepInput:
+    """What one implicit step needs: predictors u_pred, v_pred (n_dof,), s_pred (n_el, S),
+    β in s, the plate displacement d in m at the new time, whether the plate is there, the
+    contact status to start from, and the Newton guess (n_dof,)."""
+
+    u_pred: np.ndarray
+    v_pred: np.ndarray
+    s_pred: np.ndarray
+    beta: float
+    d: float
+    attached: bool
+    contact: ct.ContactState
+    guess: np.ndarray
+
+
+@dataclass(frozen=True)
+class StepSolution:
+    """A converged step: u, v (n_dof,), s (n_el, S), R (n_dof,) the balance residual (the
+    reactions on the held dofs, N), the contact status, Newton iterations over all
+    active-set passes, the residual norms of the last pass, LU factorizations."""
+
+    u: np.ndarray
+    v: np.ndarray
+    s: np.ndarray
+    R: np.ndarray
+    contact: ct.ContactState
+    iterations: int
+    residuals: list
+    factorizations: int
+
+
+class FiniteSystem:
+    """The discretised body's step problem (module docstring).
+
+    Parameters
+    ----------
+    kin : the body's kinematics; M : mass matrix, kg (CSR); floor : dofs held at 0 in every
+    phase; cand : plate contact candidates; tang : tangential law; unilateral : True for
+    unilateral contact of every candidate (else the plate nodes stay attached until the
+    release); force_floor : the smallest force scale of the Newton test, N.
+    """
+
+    def __init__(self, kin: Kinematics, M: sp.csr_matrix, floor: np.ndarray,
+                 cand: ct.Candidates, tang: ct.Tangential, unilateral: bool,
+                 force_floor: float, newton_options: NewtonOptions | None = None) -> None:
+        self.kin, self.M, self.floor, self.cand, self.tang = kin, M, floor, cand, tang
+        self.unilateral, self.force_floor = unilateral, force_floor
+        self.newton_options = newton_options if newton_options is not None else NewtonOptions()
+
+    def held(self, contact: ct.ContactState, d: float, attached: bool
+             ) -> tuple[np.ndarray, np.ndarray]:
+        """(dofs, values) of every held dof: the floor at 0 and the contact's."""
+        if not attached:
+            return self.floor, np.zeros(self.floor.size)
+        dofs, vals = ct.prescribed_dofs(self.cand, contact, self.tang, d)
+        return np.concatenate([self.floor, dofs]), np.concatenate([np.zeros(self.floor.size),
+                                                                   vals])
+
+    def balance(self, u: np.ndarray, inp: StepInput, material: PointMaterial
+                ) -> tuple[np.ndarray, np.ndarray, object, float]:
+        """(R, v, response, force scale in N) at u (module docstring); the scale is the
+        largest of the element nodal forces and the inertial forces, the terms whose
+        round-off R carries."""
+        v = (u - inp.u_pred) / inp.beta
+        resp = material.respond(deformation_gradient(self.kin, u), inp.s_pred, inp.beta)
+        inertia = self.M @ ((v - inp.v_pred) / inp.beta)
+        f_int, scale = internal_force(self.kin, resp.P)
+        scale = max(scale, float(np.abs(inertia).max()), self.force_floor)
+        return inertia + f_int, v, resp, scale
+
+    def solve(self, inp: StepInput, material: PointMaterial) -> StepSolution | None:
+        """The converged step, or None (Newton or the active set failed: retry with h/2)."""
+        contact, guess = inp.contact, inp.guess.copy()
+        iterations = factorizations = 0
+        for _ in range(MAX_SET_PASSES):
+            result = self._newton(inp, material, contact, guess)
+            iterations += result.iterations
+            factorizations += result.factorizations
+            if not result.converged:
+                return None
+            u, R, v, s = result.last.data
+            contact, changed = ct.update(self.cand, contact, self.tang, u, R, inp.d,
+                                         inp.attached, self.unilateral)
+            if not changed:
+                return StepSolution(u, v, s, R, contact, iterations, result.residuals,
+                                    factorizations)
+            guess = u
+        return None
+
+    def _newton(self, inp: StepInput, material: PointMaterial, contact: ct.ContactState,
+                guess: np.ndarray):
+        dofs, vals = self.held(contact, inp.d, inp.attached)
+        n = self.kin.n_dof
+        free_mask = np.ones(n, dtype=bool)
+        free_mask[dofs] = False
+        free = np.flatnonzero(free_mask)
+        base = guess.copy()
+        base[dofs] = vals
+        xs, ys, coef = (ct.friction_rows(self.cand, contact, self.tang) if inp.attached
+                        else (np.zeros(0, np.int64),) * 2 + (np.zeros(0),))
+        C = sp.csr_matrix((coef, (xs, ys)), shape=(n, n)) if xs.size else None
+        Mb = self.M / inp.beta**2
+
+        def evaluate(x: np.ndarray) -> Evaluation:
+            u = base.copy()
+            u[free] = x
+            R, v, resp, scale = self.balance(u, inp, material)
+            r = R.copy()
+            if C is not None:
+                r[xs] += coef * R[ys]
+
+            def jacobian():
+                K = (tangent(self.kin, resp.A) + Mb).tocsr()
+                if C is not None:
+                    K = (K + C @ K).tocsr()
+                return K[free][:, free]
+
+            return Evaluation(r[free], scale, jacobian, (u, R, v, resp.state))
+
+        return newton(evaluate, base[free], self.newton_options)
+
+
+def elastic_tangent(kin: Kinematics, material: PointMaterial) -> tuple[sp.csr_matrix, float]:
+    """K at the undeformed, relaxed body with the state frozen (β = 0): the instantaneous
+    elastic stiffness, N/m (for the slowest elastic wave), and the largest element nodal force
+    of a unit strain, max_e V_e·max|G_e|·max|A_e| in N: the round-off of f_int is ~1e-16 of it
+    whatever the stress, so the Newton test's force scale is never below UNIT_FLOOR of it."""
+    n = kin.n_elements
+    resp = material.respond(np.tile(IDENTITY, (n, 1)), material.initial_state(n), 0.0)
+    unit = float(np.max(kin.volume * np.abs(kin.G).max(axis=(1, 2))
+                        * np.abs(resp.A).max(axis=(1, 2))))
+    return tangent(kin, resp.A), unit
