@@ -104,8 +104,9 @@ class _Recorder:
     accepted step; displacements at the output times (quadratic dense output); final shape."""
 
     def __init__(self, outputs: _OutputPlan, n_dof: int, system: FiniteSystem,
-                 progress: Callable[[float], None] | None) -> None:
-        self.outputs, self.system, self.progress = outputs, system, progress
+                 progress: Callable[[float], None] | None, monitor=None) -> None:
+        self.outputs, self.system, self.progress, self.monitor = (outputs, system, progress,
+                                                                  monitor)
         self.grid = outputs.grid()
         self.time, self.force, self.position = [0.0], [0.0], [0.0]
         self.width, self.tension, self.penetration = [0.0], [0.0], [0.0]
@@ -138,6 +139,8 @@ class _Recorder:
         d = spec.plate(new.t) if spec.attached else float("nan")
         force, width, tension, depth = self.contact_figures(new, spec.attached, d)
         index = len(self.time)
+        if self.monitor is not None:
+            self.monitor(new.t, new.u, new.v, new.s)
         self.time.append(new.t)
         self.force.append(force)
         self.position.append(d)
@@ -170,6 +173,7 @@ def simulate_finite(
     output: OutputOptions = OutputOptions(),
     friction: float | None = None,
     progress: Callable[[float], None] | None = None,
+    monitor: Callable[[float, np.ndarray, np.ndarray, np.ndarray], None] | None = None,
 ) -> SimulationResult:
     """Simulate the finite-strain body under a protocol (module docstring).
 
@@ -187,6 +191,9 @@ def simulate_finite(
         (no nodal layer forces in a finite-strain law): the result's layer_forces is None.
     friction : Coulomb coefficient μ ≥ 0 between plate and body (None: ``protocol.contact``).
     progress : optional callback receiving the completed fraction (0..1].
+    monitor : optional ``monitor(t, u, v, s)`` at t = 0 and after every accepted step: time s,
+        displacement m and velocity m/s (n_dof,), internal variables (n_el, S) — e.g. for an
+        energy balance (the work of the plate against stored, dissipated and kinetic energy).
 
     Returns
     -------
@@ -215,7 +222,9 @@ def simulate_finite(
     s0 = materials[0].initial_state(kin.n_elements)
     contact = ct.ContactState.initial(cand, phases[0].plate_attached, kin.n_dof)
     point = Point(0.0, np.zeros(kin.n_dof), np.zeros(kin.n_dof), s0, contact, None)
-    rec = _Recorder(outputs, kin.n_dof, system, progress)
+    rec = _Recorder(outputs, kin.n_dof, system, progress, monitor)
+    if monitor is not None:
+        monitor(0.0, point.u, point.v, point.s)
     rec.start(point, phases[0].plate_attached)
     counts, waves = StepCounts(), {}
     ends = np.cumsum([p.duration for p in phases])

@@ -171,8 +171,10 @@ class PhaseStepper:
         D = spec.t1 - spec.t0
         if spec.n_fixed is not None:
             h = D / spec.n_fixed
-        else:
+        else:  # no first step below the wave floor (its error would stay there, > 1)
             h = spec.h0
+            while h < spec.h_floor and 2 * h <= D / 4 * (1 + 1e-9):
+                h *= 2
         h_min = D * 2.0**-MAX_HALVINGS
         starts_done = 0
         while self.points[-1].t < spec.t1 - 1e-9 * h:

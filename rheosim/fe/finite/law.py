@@ -1,0 +1,62 @@
+"""The physics law (rheosim.physics.finite_strain.FiniteLaw) as the engine's PointMaterial.
+
+Plane strain and axisymmetric sections pass f (n, 5) to ``respond`` as it is (F_zz = 1, or
+the hoop stretch from the kinematics). Plane stress: the law solves P_zz(f, F_zz) = 0 per point
+and returns the statically condensed in-plane tangent A_ii − A_iz A_zi/A_zz
+(``plane_stress_response``); here it is embedded in the 5-component convention with P_zz = 0
+and a zero zz row and column, so the kinematics (whose F_zz row is zero in plane stress) need
+not know. The last solved F_zz per point is the next call's starting guess (a cache, not a
+state: any guess converges; a good one saves local iterations).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rheosim.fe.finite.material import PointResponse
+from rheosim.physics.finite_strain import (
+    FiniteLaw,
+    initial_state,
+    plane_stress_response,
+    respond,
+)
+
+
+@dataclass(frozen=True, eq=False)
+class LawMaterial:
+    """A :class:`FiniteLaw` on a section ("plane-strain", "plane-stress", "axisymmetric")."""
+
+    law: FiniteLaw
+    section: str
+    _fzz: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def state_size(self) -> int:
+        return self.law.state_size
+
+    @property
+    def shortest_time(self) -> float:
+        """The shortest Maxwell relaxation time c_i/E_i in s (inf without branches)."""
+        tau = self.law.model.relaxation_times
+        return float(tau.min()) if tau.size else float("inf")
+
+    def initial_state(self, n: int) -> np.ndarray:
+        return initial_state(self.law, n)
+
+    def respond(self, f: np.ndarray, s_pred: np.ndarray, beta: float) -> PointResponse:
+        if self.section != "plane-stress":
+            r = respond(self.law, f, s_pred, beta)
+            return PointResponse(r.P, r.A, r.state)
+        guess = self._fzz.get("last")
+        if guess is not None and guess.shape[0] != f.shape[0]:
+            guess = None
+        r, fzz = plane_stress_response(self.law, f[:, :4], s_pred, beta, fzz_guess=guess)
+        self._fzz["last"] = fzz
+        n = f.shape[0]
+        P = np.zeros((n, 5))
+        P[:, :4] = r.P
+        A = np.zeros((n, 5, 5))
+        A[:, :4, :4] = r.A
+        return PointResponse(P, A, r.state, fzz)
