@@ -89,6 +89,9 @@ class SimulationResult:
         none; bounded by the contact tolerance, rheosim.fe.contact), (n_steps+1,).
     penetration : m, at ``time``: the deepest penetration of a free node under the plate into
         it (0 if none), (n_steps+1,).
+    plate_force_sensitivity : d plate_force/dθ at ``time`` for the parameters
+        ``sensitivity_names`` (N per unit θ), (n_steps+1, k), or None (the finite-strain
+        engine's direct differentiation, ``simulate_finite(..., sensitivities=True)``).
     """
 
     time: np.ndarray
@@ -108,6 +111,8 @@ class SimulationResult:
     phase_names: tuple[str, ...] = ()
     contact_tension: np.ndarray | None = None
     penetration: np.ndarray | None = None
+    plate_force_sensitivity: np.ndarray | None = None
+    sensitivity_names: tuple[str, ...] = ()
 
     def force_at(self, t: np.ndarray) -> np.ndarray:
         """Plate force in N at times t (s), by the quadratic through the nearest three samples

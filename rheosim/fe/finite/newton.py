@@ -66,6 +66,7 @@ class NewtonResult:
     residuals: list = field(default_factory=list)
     last: Evaluation | None = None
     factorizations: int = 0
+    lu: object = None  # the last factorization of J (direct-differentiation sensitivities)
 
 
 def _try(evaluate: Callable[[np.ndarray], Evaluation], x: np.ndarray) -> Evaluation | None:
@@ -102,6 +103,7 @@ def newton(evaluate: Callable[[np.ndarray], Evaluation], x0: np.ndarray,
         # minimum degree on the structure of J + Jᵀ (the FE graph): half COLAMD's fill here
         lu = splu(J, permc_spec="MMD_AT_PLUS_A")
         out.factorizations += 1
+        out.lu = lu
         dx = -lu.solve(ev.r)
         alpha, trial = 1.0, None
         for _ in range(options.max_backtracks + 1):

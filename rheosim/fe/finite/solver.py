@@ -18,6 +18,7 @@ re-contact). Force-controlled (creep) phases are not supported yet (ModelError).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from math import ceil, isfinite
 
 import numpy as np
@@ -29,6 +30,7 @@ from rheosim.fe.body import Body
 from rheosim.fe.finite import contact as ct
 from rheosim.fe.finite.kinematics import build_kinematics
 from rheosim.fe.finite.material import PointMaterial
+from rheosim.fe.finite.sensitivity import Sensitivities
 from rheosim.fe.finite.stepper import PhaseSpec, PhaseStepper, Point, interpolate
 from rheosim.fe.finite.system import UNIT_FLOOR, FiniteSystem, StepSolution, elastic_tangent
 from rheosim.fe.integrate import WAVE_DAMPING, StepCounts
@@ -104,7 +106,8 @@ class _Recorder:
     accepted step; displacements at the output times (quadratic dense output); final shape."""
 
     def __init__(self, outputs: _OutputPlan, n_dof: int, system: FiniteSystem,
-                 progress: Callable[[float], None] | None, monitor=None) -> None:
+                 progress: Callable[[float], None] | None, monitor=None,
+                 n_sens: int = 0) -> None:
         self.outputs, self.system, self.progress, self.monitor = (outputs, system, progress,
                                                                   monitor)
         self.grid = outputs.grid()
@@ -114,6 +117,14 @@ class _Recorder:
         self.final: np.ndarray | None = None
         self.reported = 0.0
         self.phase: PhaseSpec | None = None
+        self.dforce = [np.zeros(n_sens)]  # d force/dθ at every sample (sensitivities)
+
+    def force_sensitivity(self, p: Point, attached: bool) -> np.ndarray:
+        """d force/dθ (k,) of an accepted point: −Σ dR_y over the nodes in contact."""
+        if not attached or p.sens.dR is None:
+            return np.zeros(p.sens.du.shape[0])
+        cand = self.system.cand
+        return -p.sens.dR[:, cand.y_dofs[p.contact.active]].sum(axis=1)
 
     def contact_figures(self, p: Point, attached: bool, d: float) -> tuple:
         """(force N, width m, tension N, penetration m) of an accepted point."""
@@ -147,6 +158,8 @@ class _Recorder:
         self.width.append(width)
         self.tension.append(tension)
         self.penetration.append(depth)
+        if new.sens is not None:
+            self.dforce.append(self.force_sensitivity(new, spec.attached))
         o = self.outputs
         if o.interval is None:
             wanted = [new.t] if index % o.every == 0 or new.t == o.end else []
@@ -165,7 +178,7 @@ class _Recorder:
             self.progress(new.t / o.end)
 
 
-def simulate_finite(
+def simulate_finite(  # noqa: PLR0913 -- the run, its options and its three callbacks/flags
     body: Body,
     law_for_phase: Callable[[int], object] | Sequence,
     protocol: Protocol,
@@ -174,6 +187,7 @@ def simulate_finite(
     friction: float | None = None,
     progress: Callable[[float], None] | None = None,
     monitor: Callable[[float, np.ndarray, np.ndarray, np.ndarray], None] | None = None,
+    sensitivities: bool = False,
 ) -> SimulationResult:
     """Simulate the finite-strain body under a protocol (module docstring).
 
@@ -194,6 +208,10 @@ def simulate_finite(
     monitor : optional ``monitor(t, u, v, s)`` at t = 0 and after every accepted step: time s,
         displacement m and velocity m/s (n_dof,), internal variables (n_el, S) — e.g. for an
         energy balance (the work of the plate against stored, dissipated and kinetic energy).
+    sensitivities : also return d plate_force/dθ by direct differentiation
+        (rheosim.fe.finite.sensitivity) for θ the law's parameters
+        (``rheosim.physics.finite_strain.parameter_names``, the same in every phase): the
+        result's ``plate_force_sensitivity`` and ``sensitivity_names``.
 
     Returns
     -------
@@ -221,8 +239,11 @@ def simulate_finite(
                           protocol.unilateral, force_floor)
     s0 = materials[0].initial_state(kin.n_elements)
     contact = ct.ContactState.initial(cand, phases[0].plate_attached, kin.n_dof)
-    point = Point(0.0, np.zeros(kin.n_dof), np.zeros(kin.n_dof), s0, contact, None)
-    rec = _Recorder(outputs, kin.n_dof, system, progress, monitor)
+    names = _sensitivity_names(materials) if sensitivities else ()
+    sens0 = (Sensitivities.zeros(len(names), kin.n_dof, s0.shape, cand.n) if sensitivities
+             else None)
+    point = Point(0.0, np.zeros(kin.n_dof), np.zeros(kin.n_dof), s0, contact, None, sens0)
+    rec = _Recorder(outputs, kin.n_dof, system, progress, monitor, len(names))
     if monitor is not None:
         monitor(0.0, point.u, point.v, point.s)
     rec.start(point, phases[0].plate_attached)
@@ -234,7 +255,8 @@ def simulate_finite(
     for ip, p in enumerate(phases):
         mat = materials[ip]
         if not p.plate_attached:
-            point = Point(point.t, point.u, point.v, point.s, point.contact.released(), point.R)
+            point = Point(point.t, point.u, point.v, point.s, point.contact.released(), point.R,
+                          point.sens)
         key = p.plate_attached
         if key not in waves:
             held_dofs = system.held(point.contact, float(d_start[ip]) if key else 0.0, key)[0]
@@ -247,14 +269,31 @@ def simulate_finite(
                 a, b, (lambda t, p=p, t0=t0, ds=float(d_start[ip]):
                        float(p.displacement(t - t0, ds))),
                 p.plate_attached, mat, n_fixed, solver.rtol, solver.atol,
-                _first_step(mat, D, solver.rtol), floor, mesh.height, s0)
+                _first_step(mat, D, solver.rtol), floor, mesh.height, s0, sensitivities)
             rec.phase = spec
             point = PhaseStepper(system, spec, point, counts, rec.on_accept).run()
         phase_u.append(point.u.copy())
         if p.plate_attached:
             held = point.u.copy()
         t0 = float(ends[ip])
-    return _result(body, rec, outputs, protocol, (point, held, phase_u, ends, counts))
+    res = _result(body, rec, outputs, protocol, (point, held, phase_u, ends, counts))
+    if sensitivities:
+        res = replace(res, plate_force_sensitivity=np.array(rec.dforce),
+                      sensitivity_names=names)
+    return res
+
+
+def _sensitivity_names(materials: list) -> tuple[str, ...]:
+    """The law parameters every phase's material shares (ModelError otherwise)."""
+    from rheosim.physics.finite_strain import parameter_names
+
+    laws = [getattr(m, "law", None) for m in materials]
+    if any(law is None for law in laws):
+        raise ModelError("sensitivities need FiniteLaw materials in every phase")
+    names = {parameter_names(law) for law in laws}
+    if len(names) != 1:
+        raise ModelError("sensitivities need the same law parameters in every phase")
+    return names.pop()
 
 
 def _first_step(mat: PointMaterial, duration: float, rtol: float) -> float:

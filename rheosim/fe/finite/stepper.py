@@ -33,6 +33,7 @@ import numpy as np
 from rheosim.errors import ProtocolError
 from rheosim.fe.finite.contact import ContactState, settle_anchors
 from rheosim.fe.finite.material import PointMaterial
+from rheosim.fe.finite.sensitivity import Sensitivities
 from rheosim.fe.finite.system import FiniteSystem, StepInput, StepSolution
 from rheosim.fe.integrate import LTE_BDF2, SAFETY, StepCounts
 
@@ -51,6 +52,7 @@ class Point:
     s: np.ndarray
     contact: ContactState
     R: np.ndarray | None = None
+    sens: Sensitivities | None = None  # d/dθ of the state (direct differentiation)
 
 
 @dataclass(frozen=True)
@@ -73,6 +75,7 @@ class PhaseSpec:
     h_floor: float
     height: float
     s0: np.ndarray
+    sensitivities: bool = False
 
 
 def interpolate(points: list[Point], t: float) -> Point:
@@ -89,7 +92,10 @@ def interpolate(points: list[Point], t: float) -> Point:
     def mix(get):
         return sum(wi * get(p) for wi, p in zip(w, pts, strict=True))
 
-    return Point(t, mix(lambda p: p.u), mix(lambda p: p.v), mix(lambda p: p.s), pts[-1].contact)
+    sens = (Sensitivities.mix(w, [p.sens for p in pts])
+            if all(p.sens is not None for p in pts) else None)
+    return Point(t, mix(lambda p: p.u), mix(lambda p: p.v), mix(lambda p: p.s), pts[-1].contact,
+                 sens=sens)
 
 
 class PhaseStepper:
@@ -105,21 +111,27 @@ class PhaseStepper:
 
     # ----------------------------------------------------------------- single steps
     def _solve(self, base: Point, u_pred, v_pred, s_pred, beta: float, t: float,
-               guess: np.ndarray) -> StepSolution | None:
+               guess: np.ndarray, sens_pred: Sensitivities | None = None
+               ) -> StepSolution | None:
         spec = self.spec
         inp = StepInput(u_pred, v_pred, s_pred, beta, spec.plate(t) if spec.attached else 0.0,
                         spec.attached, base.contact, guess)
         sol = self.system.solve(inp, spec.material)
         if sol is not None:
             self.counts.factorizations += sol.factorizations
+            if spec.sensitivities and sens_pred is not None:
+                sol = replace(sol, sens=self.system.sensitivity(inp, sol, spec.material,
+                                                                sens_pred, base.contact))
         return sol
 
     def _point(self, t: float, sol: StepSolution) -> Point:
         contact = settle_anchors(self.system.cand, sol.contact, sol.u)
-        return Point(t, sol.u, sol.v, sol.s, contact, sol.R)
+        return Point(t, sol.u, sol.v, sol.s, contact, sol.R, sol.sens)
 
-    def _backward_euler(self, p: Point, h: float) -> tuple[Point, StepSolution] | None:
-        sol = self._solve(p, p.u, p.v, p.s, h, p.t + h, p.u + h * p.v)
+    def _backward_euler(self, p: Point, h: float, sens: bool = True
+                        ) -> tuple[Point, StepSolution] | None:
+        sol = self._solve(p, p.u, p.v, p.s, h, p.t + h, p.u + h * p.v,
+                          p.sens if sens else None)
         return None if sol is None else (self._point(p.t + h, sol), sol)
 
     def _start_step(self, h: float) -> tuple[Point, StepSolution, float] | None:
@@ -133,7 +145,7 @@ class PhaseStepper:
             return None
         if self.spec.n_fixed is not None:
             return two[0], two[1], 0.0
-        one = self._backward_euler(p, h)
+        one = self._backward_euler(p, h, sens=False)  # the error estimate's only
         eps = 0.0 if one is None else self._eps(two[0].u - one[0].u, two[0].s - one[0].s,
                                                  two[0])
         return two[0], two[1], eps
@@ -142,10 +154,12 @@ class PhaseStepper:
         p2, p1, p0 = self.points[-3], self.points[-2], self.points[-1]
         u_pred, v_pred = (4 * p0.u - p1.u) / 3, (4 * p0.v - p1.v) / 3
         s_pred = (4 * p0.s - p1.s) / 3
+        sens_pred = (Sensitivities.mix((4 / 3, -1 / 3), [p0.sens, p1.sens])
+                     if p0.sens is not None and p1.sens is not None else None)
         t = p0.t + h
         # quadratic extrapolation through the three points (equal spacing h): 3y0 − 3y1 + y2
         u_x = 3 * p0.u - 3 * p1.u + p2.u
-        sol = self._solve(p0, u_pred, v_pred, s_pred, 2 * h / 3, t, u_x)
+        sol = self._solve(p0, u_pred, v_pred, s_pred, 2 * h / 3, t, u_x, sens_pred)
         if sol is None:
             return None
         new = self._point(t, sol)

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from rheosim.errors import ModelError
 from rheosim.fe.finite import contact as ct
 from rheosim.fe.finite.kinematics import (
     IDENTITY,
@@ -72,6 +73,11 @@ class StepSolution:
     iterations: int
     residuals: list
     factorizations: int
+    lu: object = None          # the last pass's factorization of J_ff (sensitivities)
+    free: np.ndarray | None = None
+    held_dofs: np.ndarray | None = None
+    friction: tuple | None = None
+    sens: object = None        # rheosim.fe.finite.sensitivity.Sensitivities, when asked
 
 
 class FiniteSystem:
@@ -118,17 +124,18 @@ class FiniteSystem:
         contact, guess = inp.contact, inp.guess.copy()
         iterations = factorizations = 0
         for _ in range(MAX_SET_PASSES):
-            result = self._newton(inp, material, contact, guess)
+            result, free, dofs, rows = self._newton(inp, material, contact, guess)
             iterations += result.iterations
             factorizations += result.factorizations
             if not result.converged:
                 return None
             u, R, v, s = result.last.data
-            contact, changed = ct.update(self.cand, contact, self.tang, u, R, inp.d,
-                                         inp.attached, self.unilateral)
+            new, changed = ct.update(self.cand, contact, self.tang, u, R, inp.d,
+                                     inp.attached, self.unilateral)
             if not changed:
-                return StepSolution(u, v, s, R, contact, iterations, result.residuals,
-                                    factorizations)
+                return StepSolution(u, v, s, R, new, iterations, result.residuals,
+                                    factorizations, result.lu, free, dofs, rows)
+            contact = new
             guess = u
         return None
 
@@ -162,7 +169,32 @@ class FiniteSystem:
 
             return Evaluation(r[free], scale, jacobian, (u, R, v, resp.state))
 
-        return newton(evaluate, base[free], self.newton_options)
+        return newton(evaluate, base[free], self.newton_options), free, dofs, (xs, ys, coef)
+
+
+    def sensitivity(self, inp: StepInput, sol: StepSolution, material, pred, previous):
+        """The direct-differentiation sensitivities of a converged step
+        (rheosim.fe.finite.sensitivity) from its predictors' ``pred``; ``previous`` the
+        contact status the step started from."""
+        from rheosim.fe.finite import sensitivity as sv
+
+        law = getattr(material, "law", None)
+        if law is None:
+            raise ModelError("sensitivities need a FiniteLaw material (rheosim.fe.finite.law)")
+        section = material.section
+        f = deformation_gradient(self.kin, sol.u)
+        fzz = None
+        if section == "plane-stress":
+            from rheosim.physics.finite_strain import plane_stress_response
+
+            fzz = plane_stress_response(law, f[:, :4], inp.s_pred, inp.beta)[1]
+        blocks = sv.law_sensitivity(law, section, f, inp.s_pred, inp.beta, fzz)
+        n_floor = self.floor.size
+        anchors = (sv.held_anchors(self.cand, sol.contact, self.tang, n_floor) if inp.attached
+                   else np.full(n_floor, -1, dtype=np.int64))
+        return sv.step_sensitivity(self.kin, self.M, (sol.held_dofs, anchors), sol.lu,
+                                   sol.free, sol.friction, blocks, inp.beta, pred, self.cand,
+                                   sol.contact, previous)
 
 
 def elastic_tangent(kin: Kinematics, material: PointMaterial) -> tuple[sp.csr_matrix, float]:

@@ -1,0 +1,184 @@
+"""Direct differentiation of the finite-strain steps: d(state)/dθ for the law's parameters θ.
+
+A converged step (rheosim.fe.finite.system) solves, on its free dofs, the balance
+
+    T R(u; u_pred, v_pred, s_pred, θ) = 0,
+    R = M (u − u_pred)/β² − M v_pred/β + f_int(f(u), s_pred; θ),
+
+with the held dofs at their values (floor 0, the plate's y, a sticking node's x at its anchor)
+and T = 1 + C the friction rows of the sliding nodes (R_x + μσ R_y). Differentiating at the
+converged point with respect to one parameter θ_j (the predictors are linear combinations of
+earlier points, so their derivatives are the same combinations of those points' derivatives):
+
+    J du = −T [ −M du_pred/β² − M dv_pred/β + Σ_e V_e Gᵀ (∂P/∂s_pred ds_pred + ∂P/∂θ_j) ]
+           (free rows; du on the held dofs: 0, or a sticking node's anchor derivative),
+    J = T (M/β² + K),   K = Σ_e V_e Gᵀ A G,
+
+then dv = (du − du_pred)/β, ds = ∂s/∂f G du_e + ∂s/∂s_pred ds_pred + ∂s/∂θ_j (the law's
+sensitivity blocks, rheosim.physics.finite_strain), and the reactions' derivative dR (the
+plate force's: −Σ dR_y over the nodes in contact). J_ff is the matrix Newton factorized in
+its last iteration, at the previous iterate, so each parameter costs one back-substitution per
+step; the derivative is that of the discrete scheme for the step sequence taken (the active
+set and the step sizes held), exact to the Newton tolerance (the last iterate moved by at most
+the increment tolerance, ~1e-7 relative). References: Kleiber, Antúnez, Hien & Kowalczyk,
+Parameter Sensitivity in Nonlinear Mechanics (1997), ch. 4 (direct differentiation of
+path-dependent problems); Michaleris, Tortorelli & Vidal, IJNME 37 (1994) 2471.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from rheosim.fe.finite import contact as ct
+from rheosim.fe.finite.kinematics import Kinematics, deformation_gradient, tangent
+
+
+@dataclass(frozen=True)
+class Sensitivities:
+    """d/dθ_j of a point's state for k parameters: du, dv (k, n_dof) in m/θ and m/(s θ),
+    ds (k, n_el, S), dR (k, n_dof) the reactions' (N/θ; None for a predictor), danchor (k, n_cand)
+    the sticking nodes' anchors' (m/θ)."""
+
+    du: np.ndarray
+    dv: np.ndarray
+    ds: np.ndarray
+    dR: np.ndarray | None
+    danchor: np.ndarray
+
+    @classmethod
+    def zeros(cls, k: int, n_dof: int, state_shape: tuple, n_cand: int) -> Sensitivities:
+        return cls(np.zeros((k, n_dof)), np.zeros((k, n_dof)), np.zeros((k, *state_shape)),
+                   np.zeros((k, n_dof)), np.zeros((k, n_cand)))
+
+    @staticmethod
+    def mix(weights, items: list[Sensitivities]) -> Sensitivities:
+        """Σ w_i items_i (a predictor or an interpolated point); the anchors are the last's."""
+        def comb(get):
+            return sum(w * get(s) for w, s in zip(weights, items, strict=True))
+
+        return Sensitivities(comb(lambda s: s.du), comb(lambda s: s.dv), comb(lambda s: s.ds),
+                             None, items[-1].danchor)
+
+
+@dataclass(frozen=True)
+class MaterialSensitivity:
+    """The law's blocks at a converged point (n_el points, 5 components, S variables, k
+    parameters): A (n,5,5), dP_dpred (n,5,S), dstate_df (n,S,5), dstate_dpred (n,S,S),
+    dP_dth (n,5,k), dstate_dth (n,S,k). Plane stress: condensed on P_zz = 0 (zz row zero)."""
+
+    A: np.ndarray
+    dP_dpred: np.ndarray
+    dstate_df: np.ndarray
+    dstate_dpred: np.ndarray
+    dP_dth: np.ndarray
+    dstate_dth: np.ndarray
+
+
+def law_sensitivity(law, section: str, f: np.ndarray, s_pred: np.ndarray, beta: float,
+                    f_zz: np.ndarray | None = None) -> MaterialSensitivity:
+    """The blocks of a FiniteLaw at f (n, 5) (plane stress: F_zz = ``f_zz``, the solved one,
+    and the blocks statically condensed by dF_zz = −(A_zi df_i + ∂P_z/∂s ds + ∂P_z/∂θ)/A_zz)."""
+    from rheosim.physics.finite_strain import parameter_sensitivity, respond
+
+    f = np.array(f, dtype=float)
+    if section == "plane-stress":
+        f[:, 4] = f_zz
+    r = respond(law, f, s_pred, beta, sensitivities=True)
+    dP_dth, ds_dth = parameter_sensitivity(law, f, s_pred, beta, r)
+    A, dPp, dsf, dsp = r.A.copy(), r.dP_dpred.copy(), r.dstate_df.copy(), r.dstate_dpred.copy()
+    if section == "plane-stress":
+        azz = A[:, 4, 4][:, None]
+        a_iz, a_zi = A[:, :, 4].copy(), A[:, 4, :].copy()  # (n, 5)
+        pz_pred, pz_th = r.dP_dpred[:, 4, :] / azz, dP_dth[:, 4, :] / azz  # −dF_zz per unit
+        z_state = dsf[:, :, 4].copy()  # (n, S): ∂s/∂F_zz
+        dPp = dPp - a_iz[:, :, None] * pz_pred[:, None, :]
+        dP_dth = dP_dth - a_iz[:, :, None] * pz_th[:, None, :]
+        dsp = dsp - z_state[:, :, None] * pz_pred[:, None, :]
+        ds_dth = ds_dth - z_state[:, :, None] * pz_th[:, None, :]
+        dsf = dsf - z_state[:, :, None] * (a_zi / azz)[:, None, :]
+        A = A - a_iz[:, :, None] * (a_zi / azz)[:, None, :]
+        for X in (A, dPp, dP_dth):
+            X[:, 4, :] = 0.0
+        A[:, :, 4] = 0.0
+        dsf[:, :, 4] = 0.0
+    return MaterialSensitivity(A, dPp, dsf, dsp, dP_dth, ds_dth)
+
+
+def _element_force(kin: Kinematics, P_like: np.ndarray) -> np.ndarray:
+    """Σ_e V_e Gᵀ X for per-element stress-like X (k, n_el, 5) → (k, n_dof)."""
+    fe = np.einsum("eij,kei->kej", kin.G, P_like * kin.volume[None, :, None])
+    k = P_like.shape[0]
+    out = np.zeros((k, kin.n_dof))
+    for j in range(k):  # k parameters (a handful), each one bincount over the elements
+        out[j] = np.bincount(kin.dofs.ravel(), weights=fe[j].ravel(), minlength=kin.n_dof)
+    return out
+
+
+def step_sensitivity(  # noqa: PLR0913 -- the step's converged data, one each
+        kin: Kinematics, M: sp.csr_matrix, held: tuple, lu, free: np.ndarray,
+                     friction: tuple, blocks: MaterialSensitivity, beta: float,
+                     pred: Sensitivities, cand: ct.Candidates, contact: ct.ContactState,
+                     previous: ct.ContactState) -> Sensitivities:
+    """The sensitivities of a converged step (module docstring).
+
+    held : (dofs, kind) of the held dofs: kind 0 fixed value, 1 a sticking node's x (its
+    candidate index in ``held_cand``) — given as (dofs, anchor_candidate or −1) arrays;
+    lu : the factorization of J_ff; free : the free dofs; friction : (x dofs, y dofs, μσ) of
+    the sliding nodes; blocks : the law's blocks at the converged point; pred : the
+    predictors' sensitivities (du_pred, dv_pred, ds_pred); contact, previous : the step's
+    contact status and the previous point's (nodes that touched in this step anchor where they
+    are: their anchor's derivative is their du_x).
+    """
+    k = pred.du.shape[0]
+    h_dofs, h_anchor = held
+    Mb = M / beta**2
+    # explicit part of dR: −M du_pred/β² − M dv_pred/β + Σ V Gᵀ (∂P/∂s ds_pred + ∂P/∂θ)
+    dP = (np.einsum("nis,kns->kni", blocks.dP_dpred, pred.ds)
+          + np.moveaxis(blocks.dP_dth, 2, 0))
+    rhs = _element_force(kin, dP) - (Mb @ pred.du.T).T - (M @ pred.dv.T).T / beta
+    K = tangent(kin, blocks.A) + Mb  # the full tangent at the converged point
+    du = np.zeros((k, kin.n_dof))
+    stick = h_anchor >= 0
+    du[:, h_dofs[stick]] = pred.danchor[:, h_anchor[stick]]
+    # T (K du_h + rhs) on the free rows
+    res = (K @ du.T).T + rhs
+    xs, ys, coef = friction
+    tres = res.copy()
+    if xs.size:
+        tres[:, xs] += coef[None, :] * res[:, ys]
+    if lu is not None and free.size:
+        sol = lu.solve(np.ascontiguousarray(-tres[:, free].T))
+        du[:, free] = sol.T if sol.ndim == 2 else sol[None, :]
+    dR = (K @ du.T).T + rhs
+    dv = (du - pred.du) / beta
+    df = np.einsum("eij,kej->kei", kin.G, du[:, kin.dofs])  # (k, n_el, 5)
+    ds = (np.einsum("nsi,kni->kns", blocks.dstate_df, df)
+          + np.einsum("nst,knt->kns", blocks.dstate_dpred, pred.ds)
+          + np.moveaxis(blocks.dstate_dth, 2, 0))
+    danchor = pred.danchor.copy()
+    new = contact.active & ~previous.active  # touched in this step: anchored where they are
+    slide = contact.active & contact.sliding  # a sliding node's anchor follows it
+    moved = new | slide
+    if moved.any():
+        danchor[:, moved] = du[:, cand.x_dofs[moved]]
+    return Sensitivities(du, dv, ds, dR, danchor)
+
+
+def held_anchors(cand: ct.Candidates, contact: ct.ContactState, tang: ct.Tangential,
+                 n_floor: int) -> np.ndarray:
+    """For every held dof in the order of ``FiniteSystem.held`` (floor, then the contact's:
+    the y of every contact node, then the x of every sticking node): the candidate index of a
+    sticking node's x, −1 elsewhere."""
+    a = contact.active
+    parts = [np.full(n_floor, -1), np.full(int(a.sum()), -1)]
+    if tang.kind != "slip":
+        stick = a & ~contact.sliding
+        parts.append(np.flatnonzero(stick))
+    return np.concatenate(parts).astype(np.int64)
+
+
+__all__ = ["MaterialSensitivity", "Sensitivities", "deformation_gradient", "held_anchors",
+           "law_sensitivity", "step_sensitivity"]

@@ -1,0 +1,86 @@
+"""Direct-differentiation sensitivities of the finite-strain engine against central
+differences of whole runs.
+
+The derivative of the discrete scheme is what DD computes, so the difference quotients use the
+same fixed steps (a step sequence that does not change with θ). Central differences with a
+relative step 1e-5 have a truncation error ~1e-10 relative and a rounding error ~Newton's
+tolerance / 1e-5 ≈ 1e-5 relative (residual_rtol 1e-10 of the force scale); the tolerance,
+2e-4 of the largest derivative of each parameter's column, leaves a factor ~20 over that
+noise. Cases: a TPA-like bite with lift-off (stick platen, unilateral), Mooney–Rivlin springs,
+a parallel dashpot and an equilibrium spring, on plane strain, axisymmetric and plane stress;
+and a Coulomb platen (sliding nodes, their friction rows in the sensitivity system).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rheosim.fe.body import Body
+from rheosim.fe.finite import simulate_finite
+from rheosim.fe.mesh import rectangle_mesh
+from rheosim.fe.protocol import Phase, Protocol
+from rheosim.fe.solver import OutputOptions, SolverOptions
+from rheosim.physics.finite_strain import FiniteLaw, Stiffening, parameter_names
+from rheosim.physics.models import ParallelModel
+
+W, H, RHO = 0.02, 0.01, 1100.0
+SPEED = 0.01  # m/s
+
+
+def _law(theta: dict) -> FiniteLaw:
+    return FiniteLaw(ParallelModel(E=(theta["E_1"], theta["E_2"]),
+                                   c=(theta["c_1"], theta["c_2"]),
+                                   dashpot=theta["dashpot"], spring=theta["spring"]), 0.3,
+                     Stiffening("mooney-rivlin", theta["w"]))
+
+
+THETA = {"E_1": 2.0e4, "c_1": 4.0e4, "E_2": 5.0e4, "c_2": 2.5e3, "spring": 8.0e3,
+         "dashpot": 40.0, "w": 0.3}
+
+
+def _run(body, protocol, theta, friction=None, sens=False):
+    law = _law(theta)
+    return simulate_finite(body, (law, law), protocol, SolverOptions(dt=0.02),
+                           OutputOptions(every=10**9), friction=friction, sensitivities=sens)
+
+
+def _check(body, protocol, friction=None, until: float | None = None):
+    res = _run(body, protocol, THETA, friction, sens=True)
+    keep = res.time <= (until if until is not None else res.time[-1])
+    assert res.sensitivity_names == parameter_names(_law(THETA))
+    S = res.plate_force_sensitivity
+    assert S.shape == (res.time.size, len(THETA))
+    for j, name in enumerate(res.sensitivity_names):
+        h = 1e-5 * THETA[name]
+        up = _run(body, protocol, {**THETA, name: THETA[name] + h}, friction).plate_force
+        dn = _run(body, protocol, {**THETA, name: THETA[name] - h}, friction).plate_force
+        fd = (up - dn)[keep] / (2 * h)
+        scale = np.abs(fd).max()
+        assert scale > 0, name
+        np.testing.assert_allclose(S[keep, j], fd, atol=2e-4 * scale, rtol=0, err_msg=name)
+
+
+PUSH = 0.2 * H / SPEED  # 20 % compression, then back past the top: lift-off
+
+
+def _bite(floor="fixed", contact="stick", axisymmetric=False):
+    return Protocol((Phase("push", PUSH, SPEED), Phase("lift", 1.5 * PUSH, -SPEED)),
+                    plate_width=1.5 * W, plate_center=0.0 if axisymmetric else W / 2,
+                    contact=contact, floor=floor, unilateral=True)
+
+
+@pytest.mark.parametrize("section", ["plane-strain", "axisymmetric", "plane-stress"])
+def test_plate_force_sensitivities_equal_central_differences(section):
+    axi = section == "axisymmetric"
+    mesh = rectangle_mesh(W / 2 if axi else W, H, 3, 2, "crossed")
+    body = Body(mesh, None if axi else 0.01, RHO, section)
+    _check(body, _bite(axisymmetric=axi))
+
+
+def test_sensitivities_with_coulomb_friction():
+    """Over the push, where the platen's nodes slide outwards: at the turn they stick again,
+    a stick–slip event whose step (not a smooth function of θ) the difference quotients of
+    the lift straddle, so those samples are not compared."""
+    body = Body(rectangle_mesh(W, H, 3, 2, "crossed"), 0.01, RHO)
+    _check(body, _bite(contact="slip"), friction=0.15, until=PUSH * (1 - 1e-9))
