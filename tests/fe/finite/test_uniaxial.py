@@ -5,9 +5,10 @@ exact solution is homogeneous, F = diag(λ_x, λ_y, λ_z), which linear triangle
 exactly; the plate force is then −P_yy × the reference top area (W h, or π R²), and
 rheosim.physics.finite_strain_reference.uniaxial_compression integrates the same law as an ODE
 (Radau, rtol 1e-10; spatial rate form, no code shared with the law's implicit update or with
-the FE). What separates the two: the FE's BDF2 local error (rtol 1e-6 here; observed ~2e-5 of the peak)
-and inertia, made negligible by a tiny density (the inertial force ρ H² ε̇²-ish is < 1e-9 of
-the stress). Tolerance 1e-4 of the peak force (issue 20 §3), on every accepted step.
+the FE). What separates the two: the FE's BDF2 local error (rtol 1e-6 here; observed 1.4e-5
+of the peak) and inertia, made negligible by a tiny density (ρ = 1e-3 kg/m³: inertial
+stresses ~ρ H² ε̇² are < 1e-9 of the stress). Tolerance 1e-4 of the peak force (issue 20
+§3), on every accepted step.
 """
 
 from __future__ import annotations

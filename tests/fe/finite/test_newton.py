@@ -1,0 +1,52 @@
+"""Newton's method with the consistent tangent converges quadratically.
+
+One backward-Euler step of 10 % compression under a stick punch from rest (a far start: ~8
+iterations, the line search active in the first ones), the physics law with two Maxwell
+branches (β = 0.2 s: the viscous update and its algorithmic tangent matter). With e_k the
+residual relative to the force scale, quadratic convergence is e_{k+1} = C e_k²: the ratios
+log e_{k+1}/log e_k tend to 2 (from above, by log C < 0; observed 2.5, 2.2) and
+e_{k+1}/e_k² is constant (observed 0.051, 0.053) over the last iterations before round-off.
+A wrong tangent (e.g. the elastic one without the viscous part) gives linear convergence.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rheosim.fe.body import Body
+from rheosim.fe.finite import contact as ct
+from rheosim.fe.finite.kinematics import build_kinematics
+from rheosim.fe.finite.law import LawMaterial
+from rheosim.fe.finite.system import UNIT_FLOOR, FiniteSystem, StepInput, elastic_tangent
+from rheosim.fe.mesh import rectangle_mesh
+from rheosim.physics.finite_strain import FiniteLaw
+from rheosim.physics.models import ParallelModel
+
+W, H = 0.02, 0.01
+
+
+def test_newton_converges_quadratically():
+    body = Body(rectangle_mesh(W, H, 8, 4, "crossed"), 0.01, 1100.0)
+    law = FiniteLaw(ParallelModel(E=(2.0e4, 5.0e4), c=(2.0e5, 2.5e4)), 0.35)
+    mat = LawMaterial(law, "plane-strain")
+    kin = build_kinematics(body.mesh, body.section_of)
+    sets, bd = body.boundary(W / 2, W / 2, "stick", "fixed")
+    cand = ct.Candidates.build(body.mesh, sets.floor, sets.plate, W / 2, W / 2, False, True)
+    _, unit = elastic_tangent(kin, mat)
+    system = FiniteSystem(kin, body.mass(True), bd.floor, cand, ct.Tangential("stick"), False,
+                          UNIT_FLOOR * unit)
+    n = kin.n_dof
+    contact = ct.ContactState.initial(cand, True, n)
+    inp = StepInput(np.zeros(n), np.zeros(n), mat.initial_state(kin.n_elements), 0.2, 0.1 * H,
+                    True, contact, np.zeros(n))
+    sol = system.solve(inp, mat)
+    assert sol is not None
+    _, _, _, scale = system.balance(sol.u, inp, mat)
+    e = np.array(sol.residuals) / scale
+    assert e[-1] < 1e-12
+    tail = e[(e < 1e-2)]  # the quadratic regime: from 1e-2 down to round-off
+    assert tail.size >= 3
+    ratios = np.log(tail[1:]) / np.log(tail[:-1])
+    assert np.all((ratios > 1.8) & (ratios < 2.8))
+    C = tail[1:] / tail[:-1] ** 2
+    assert C.max() / C.min() < 3.0
