@@ -5,7 +5,7 @@ crossed mesh (3200 triangles), a stick platen wider than the body, fixed floor, 
 contact: push 30 % of the height at 1 mm/s, hold 5 s, lift the plate away (release) for 5 s.
 Prints wall time, steps, Newton factorizations and the peak force. Run:
 
-    .venv/bin/python benchmarks/bench_finite_fe.py [nx ny]
+    .venv/bin/python benchmarks/bench_finite_fe.py [nx ny [pattern]]
 """
 
 from __future__ import annotations
@@ -28,7 +28,8 @@ SPEED, STRAIN = 1e-3, 0.30
 
 def main() -> None:
     nx, ny = (int(sys.argv[1]), int(sys.argv[2])) if len(sys.argv) > 2 else (40, 20)
-    body = Body(rectangle_mesh(W, H, nx, ny, "crossed"), THICK, RHO)
+    pattern = sys.argv[3] if len(sys.argv) > 3 else "crossed"
+    body = Body(rectangle_mesh(W, H, nx, ny, pattern), THICK, RHO)
     push = STRAIN * H / SPEED
     protocol = Protocol((Phase("push", push, SPEED), Phase("hold", 5.0),
                          Phase("release", 5.0, 0.0, False, True)),
@@ -39,7 +40,7 @@ def main() -> None:
     res = simulate_finite(body, lambda i: law, protocol, SolverOptions(),
                           OutputOptions(interval=0.5))
     wall = time.perf_counter() - t0
-    print(f"finite-strain TPA push/hold/release, {nx} x {ny} crossed "
+    print(f"finite-strain TPA push/hold/release, {nx} x {ny} {pattern} "
           f"({body.mesh.n_elements} triangles), {STRAIN:.0%} strain")
     print(f"  wall {wall:.2f} s; steps {res.counts.accepted} accepted, "
           f"{res.counts.rejected} rejected, {res.counts.floored} floored; "
