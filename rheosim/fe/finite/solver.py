@@ -122,8 +122,10 @@ class _Recorder:
             return 0.0, 0.0, 0.0, 0.0
         a = p.contact.active
         lam_y = p.R[cand.y_dofs]
-        force = float(-lam_y[a].sum())
-        tension = max(0.0, float(lam_y[a].max())) if a.any() else 0.0
+        force = 0.0 - float(lam_y[a].sum())  # 0.0 − (−0.0): no negative zero when off
+        # tension only where contact is unilateral (attached plate nodes may pull, by design)
+        uni = a if self.system.unilateral else a & ~cand.bilateral
+        tension = max(0.0, float(lam_y[uni].max())) if uni.any() else 0.0
         gap = cand.gap(p.u, d)
         inside = ~a & cand.under_plate(p.u)
         depth = max(0.0, float(-gap[inside].min())) if inside.any() else 0.0
