@@ -8,11 +8,12 @@ rheosim.fe.finite.material.PointMaterial), the plate a rigid flat in unilateral 
 deformed configuration (rheosim.fe.finite.contact), and every phase is stepped by adaptive
 BDF2 with Newton iterations (rheosim.fe.finite.stepper, system, newton).
 
-Phases: move, hold, path (tabulated pieces restart at their kinks, like the small engine) and
-release. ``Protocol.unilateral = False`` keeps the top nodes under the plate attached (also in
-tension) until the release, as the small engine's shorthand does, while every other boundary
-node may still touch the plate; ``True`` makes every candidate unilateral (lift-off and
-re-contact). Force-controlled (creep) phases are not supported yet (ModelError).
+Phases: move, hold, path (tabulated pieces restart at their kinks, like the small engine),
+force (creep: the plate position d is one more unknown, with the plate's balance −Σ λ_y = F
+closing the system, rheosim.fe.finite.system) and release. ``Protocol.unilateral = False``
+keeps the top nodes under the plate attached (also in tension) until the release, as the
+small engine's shorthand does, while every other boundary node may still touch the plate;
+``True`` makes every candidate unilateral (lift-off and re-contact).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import eigsh
 
-from rheosim.errors import ModelError
+from rheosim.errors import ModelError, ProtocolError
 from rheosim.fe.body import Body
 from rheosim.fe.finite import contact as ct
 from rheosim.fe.finite.kinematics import build_kinematics
@@ -72,12 +73,6 @@ def _check(body: Body, protocol: Protocol, solver: SolverOptions) -> None:
     if body.regions:
         raise ModelError("finite strain: bodies with material regions are not supported yet; "
                          "expected one material")
-    for p in protocol.phases:
-        if p.kind == "force":
-            raise ModelError(
-                f"finite strain: force-controlled phases are not supported yet (phase "
-                f"{p.name!r} prescribes {p.plate_force:g} N); expected move, hold, path or "
-                "release phases")
     if solver.mass not in ("lumped", "consistent"):
         raise ModelError(f"mass must be 'lumped' or 'consistent', got {solver.mass!r}")
     _check_tolerances(solver.rtol, solver.atol)
@@ -114,6 +109,7 @@ class _Recorder:
         self.final: np.ndarray | None = None
         self.reported = 0.0
         self.phase: PhaseSpec | None = None
+        self.height = float("inf")  # the body's height, m (a creeping plate must stay above)
 
     def contact_figures(self, p: Point, attached: bool, d: float) -> tuple:
         """(force N, width m, tension N, penetration m) of an accepted point."""
@@ -138,7 +134,12 @@ class _Recorder:
     def on_accept(self, points: list[Point], sol: StepSolution) -> None:
         spec = self.phase
         new, prev = points[-1], points[-2]
-        d = spec.plate(new.t) if spec.attached else float("nan")
+        d = new.d if spec.attached else float("nan")
+        if spec.force is not None and not d < self.height:  # NaN too
+            raise ProtocolError(
+                f"finite strain: at t = {new.t:.4g} s the plate under {spec.force:g} N has sunk "
+                f"{d:.4g} m, through the body to the floor; expected a force the body can "
+                "carry (N) or a shorter time")
         force, width, tension, depth = self.contact_figures(new, spec.attached, d)
         index = len(self.time)
         if self.monitor is not None:
@@ -225,6 +226,7 @@ def simulate_finite(
     contact = ct.ContactState.initial(cand, phases[0].plate_attached, kin.n_dof)
     point = Point(0.0, np.zeros(kin.n_dof), np.zeros(kin.n_dof), s0, contact, None)
     rec = _Recorder(outputs, kin.n_dof, system, progress, monitor)
+    rec.height = mesh.height
     if monitor is not None:
         monitor(0.0, point.u, point.v, point.s)
     rec.start(point, phases[0].plate_attached)
@@ -239,17 +241,22 @@ def simulate_finite(
             point = Point(point.t, point.u, point.v, point.s, point.contact.released(), point.R)
         key = p.plate_attached
         if key not in waves:
-            held_dofs = system.held(point.contact, float(d_start[ip]) if key else 0.0, key)[0]
+            held_dofs = system.held(point.contact, 0.0, key)[0]  # (the dofs, not values)
             waves[key] = slowest_wave(K0, M, held_dofs)
         floor = WAVE_DAMPING / waves[key] if waves[key] > 0 else 0.0
+        start = float(d_start[ip]) if isfinite(d_start[ip]) else point.d  # after a creep
+        if p.kind == "force" and not point.contact.active.any():
+            raise ProtocolError(
+                f"phase {p.name!r} (force step) at t = {t0:.6g} s: no node is in contact with "
+                "the plate; add a move step to bring the plate into contact first")
+        plate = (None if p.kind == "force" else
+                 (lambda t, p=p, t0=t0, ds=start: float(p.displacement(t - t0, ds))))
         for a, b in _pieces(p, t0, float(ends[ip])):
             D = b - a
             n_fixed = (max(1, ceil(D / solver.dt - 1e-9)) if solver.dt is not None else None)
             spec = PhaseSpec(
-                a, b, (lambda t, p=p, t0=t0, ds=float(d_start[ip]):
-                       float(p.displacement(t - t0, ds))),
-                p.plate_attached, mat, n_fixed, solver.rtol, solver.atol,
-                _first_step(mat, D, solver.rtol), floor, mesh.height, s0)
+                a, b, plate, p.plate_attached, mat, p.plate_force, n_fixed, solver.rtol,
+                solver.atol, _first_step(mat, D, solver.rtol), floor, mesh.height, s0)
             rec.phase = spec
             point = PhaseStepper(system, spec, point, counts, rec.on_accept).run()
         phase_u.append(point.u.copy())

@@ -43,7 +43,8 @@ MAX_HALVINGS = 40
 @dataclass(frozen=True)
 class Point:
     """An accepted (or interpolated) state: time t (s), u and v (n_dof,), s (n_el, S), the
-    contact status and the balance residual R (n_dof, N; None when interpolated)."""
+    contact status, the balance residual R (n_dof, N; None when interpolated) and the plate
+    displacement d in m (NaN once the plate is gone)."""
 
     t: float
     u: np.ndarray
@@ -51,21 +52,24 @@ class Point:
     s: np.ndarray
     contact: ContactState
     R: np.ndarray | None = None
+    d: float = 0.0
 
 
 @dataclass(frozen=True)
 class PhaseSpec:
     """One phase (or piece of a phase) to integrate: [t0, t1] in s, the plate displacement
-    d(t) in m, whether the plate is there, the material, and the stepping controls: fixed
+    d(t) in m (None under force control), whether the plate is there, the material, and the
+    plate force in N of a force-controlled phase (None otherwise); the stepping controls: fixed
     steps n_fixed (None: adaptive with rtol, atol in m), the first step h0 and the wave floor
     h_floor in s, the body height in m (scale of the state tolerance) and s0, the relaxed
     internal variables (n_el, S)."""
 
     t0: float
     t1: float
-    plate: Callable[[float], float]
+    plate: Callable[[float], float] | None
     attached: bool
     material: PointMaterial
+    force: float | None
     n_fixed: int | None
     rtol: float
     atol: float
@@ -89,7 +93,8 @@ def interpolate(points: list[Point], t: float) -> Point:
     def mix(get):
         return sum(wi * get(p) for wi, p in zip(w, pts, strict=True))
 
-    return Point(t, mix(lambda p: p.u), mix(lambda p: p.v), mix(lambda p: p.s), pts[-1].contact)
+    return Point(t, mix(lambda p: p.u), mix(lambda p: p.v), mix(lambda p: p.s), pts[-1].contact,
+                 None, float(mix(lambda p: p.d)))
 
 
 class PhaseStepper:
@@ -105,10 +110,14 @@ class PhaseStepper:
 
     # ----------------------------------------------------------------- single steps
     def _solve(self, base: Point, u_pred, v_pred, s_pred, beta: float, t: float,
-               guess: np.ndarray) -> StepSolution | None:
+               guess: np.ndarray, d_guess: float) -> StepSolution | None:
         spec = self.spec
-        inp = StepInput(u_pred, v_pred, s_pred, beta, spec.plate(t) if spec.attached else 0.0,
-                        spec.attached, base.contact, guess)
+        if not spec.attached:
+            d = 0.0
+        else:
+            d = d_guess if spec.plate is None else spec.plate(t)
+        inp = StepInput(u_pred, v_pred, s_pred, beta, d, spec.attached, base.contact, guess,
+                        spec.force)
         sol = self.system.solve(inp, spec.material)
         if sol is not None:
             self.counts.factorizations += sol.factorizations
@@ -116,10 +125,11 @@ class PhaseStepper:
 
     def _point(self, t: float, sol: StepSolution) -> Point:
         contact = settle_anchors(self.system.cand, sol.contact, sol.u)
-        return Point(t, sol.u, sol.v, sol.s, contact, sol.R)
+        return Point(t, sol.u, sol.v, sol.s, contact, sol.R,
+                     sol.d if self.spec.attached else float("nan"))
 
     def _backward_euler(self, p: Point, h: float) -> tuple[Point, StepSolution] | None:
-        sol = self._solve(p, p.u, p.v, p.s, h, p.t + h, p.u + h * p.v)
+        sol = self._solve(p, p.u, p.v, p.s, h, p.t + h, p.u + h * p.v, p.d)
         return None if sol is None else (self._point(p.t + h, sol), sol)
 
     def _start_step(self, h: float) -> tuple[Point, StepSolution, float] | None:
@@ -145,7 +155,8 @@ class PhaseStepper:
         t = p0.t + h
         # quadratic extrapolation through the three points (equal spacing h): 3y0 − 3y1 + y2
         u_x = 3 * p0.u - 3 * p1.u + p2.u
-        sol = self._solve(p0, u_pred, v_pred, s_pred, 2 * h / 3, t, u_x)
+        sol = self._solve(p0, u_pred, v_pred, s_pred, 2 * h / 3, t, u_x,
+                          3 * p0.d - 3 * p1.d + p2.d)
         if sol is None:
             return None
         new = self._point(t, sol)

@@ -45,8 +45,9 @@ MAX_SET_PASSES = 40
 @dataclass(frozen=True)
 class StepInput:
     """What one implicit step needs: predictors u_pred, v_pred (n_dof,), s_pred (n_el, S),
-    β in s, the plate displacement d in m at the new time, whether the plate is there, the
-    contact status to start from, and the Newton guess (n_dof,)."""
+    β in s, the plate displacement d in m at the new time (its guess under force control),
+    whether the plate is there, the contact status to start from, the Newton guess (n_dof,),
+    and the plate force in N of a force-controlled step (None: d prescribed)."""
 
     u_pred: np.ndarray
     v_pred: np.ndarray
@@ -56,13 +57,15 @@ class StepInput:
     attached: bool
     contact: ct.ContactState
     guess: np.ndarray
+    force: float | None = None
 
 
 @dataclass(frozen=True)
 class StepSolution:
     """A converged step: u, v (n_dof,), s (n_el, S), R (n_dof,) the balance residual (the
     reactions on the held dofs, N), the contact status, Newton iterations over all
-    active-set passes, the residual norms of the last pass, LU factorizations."""
+    active-set passes, the residual norms of the last pass, LU factorizations, and the plate
+    displacement d in m (solved under force control)."""
 
     u: np.ndarray
     v: np.ndarray
@@ -72,6 +75,7 @@ class StepSolution:
     iterations: int
     residuals: list
     factorizations: int
+    d: float
 
 
 class FiniteSystem:
@@ -115,20 +119,27 @@ class FiniteSystem:
 
     def solve(self, inp: StepInput, material: PointMaterial) -> StepSolution | None:
         """The converged step, or None (Newton or the active set failed: retry with h/2)."""
-        contact, guess = inp.contact, inp.guess.copy()
+        contact, guess, d = inp.contact, inp.guess.copy(), inp.d
         iterations = factorizations = 0
         for _ in range(MAX_SET_PASSES):
-            result = self._newton(inp, material, contact, guess)
+            if inp.force is not None:
+                if not contact.active.any():
+                    return None  # no node to carry the force: a smaller step may touch one
+                result = self._newton_force(inp, material, contact, guess, d)
+            else:
+                result = self._newton(inp, material, contact, guess)
             iterations += result.iterations
             factorizations += result.factorizations
             if not result.converged:
                 return None
-            u, R, v, s = result.last.data
-            contact, changed = ct.update(self.cand, contact, self.tang, u, R, inp.d,
+            u, R, v, s = result.last.data[:4]
+            if inp.force is not None:
+                d = float(result.x[-1])
+            contact, changed = ct.update(self.cand, contact, self.tang, u, R, d,
                                          inp.attached, self.unilateral)
             if not changed:
                 return StepSolution(u, v, s, R, contact, iterations, result.residuals,
-                                    factorizations)
+                                    factorizations, d)
             guess = u
         return None
 
@@ -163,6 +174,58 @@ class FiniteSystem:
             return Evaluation(r[free], scale, jacobian, (u, R, v, resp.state))
 
         return newton(evaluate, base[free], self.newton_options)
+
+
+    def _newton_force(self, inp: StepInput, material: PointMaterial, contact: ct.ContactState,
+                      guess: np.ndarray, d0: float):
+        """Newton under force control: unknowns z = (free u, d); the contact nodes' y are tied
+        to the plate, u_y = H − d − Y, i.e. u = base + T z with T's d column −1 on them; the
+        equations are Tᵀ R̃ = (0, F) (R̃ with the friction rows), the last one the plate's
+        balance −Σ R_y = F; tangent Tᵀ K̃ T."""
+        n = self.kin.n_dof
+        dofs, vals = self.held(contact, 0.0, True)
+        cand, a = self.cand, contact.active
+        tied = cand.y_dofs[a]
+        keep = ~np.isin(dofs, tied)
+        dofs, vals = dofs[keep], vals[keep]
+        free_mask = np.ones(n, dtype=bool)
+        free_mask[dofs] = False
+        free_mask[tied] = False
+        free = np.flatnonzero(free_mask)
+        nf = free.size
+        base = guess.copy()
+        base[free] = 0.0  # T z carries them
+        base[dofs] = vals
+        base[tied] = cand.top - cand.Y[a]
+        T = sp.csr_matrix((np.concatenate([np.ones(nf), -np.ones(tied.size)]),
+                           (np.concatenate([free, tied]),
+                            np.concatenate([np.arange(nf), np.full(tied.size, nf)]))),
+                          shape=(n, nf + 1))
+        Tt = T.T.tocsr()
+        xs, ys, coef = ct.friction_rows(cand, contact, self.tang)
+        C = sp.csr_matrix((coef, (xs, ys)), shape=(n, n)) if xs.size else None
+        Mb = self.M / inp.beta**2
+        target = float(inp.force)
+
+        def evaluate(z: np.ndarray) -> Evaluation:
+            u = base + T @ z
+            R, v, resp, scale = self.balance(u, inp, material)
+            r = R.copy()
+            if C is not None:
+                r[xs] += coef * R[ys]
+            rz = Tt @ r
+            rz[-1] -= target
+
+            def jacobian():
+                K = (tangent(self.kin, resp.A) + Mb).tocsr()
+                if C is not None:
+                    K = (K + C @ K).tocsr()
+                return Tt @ K @ T
+
+            return Evaluation(rz, max(scale, abs(target)), jacobian, (u, R, v, resp.state))
+
+        z0 = np.append(guess[free], d0)
+        return newton(evaluate, z0, self.newton_options)
 
 
 def elastic_tangent(kin: Kinematics, material: PointMaterial) -> tuple[sp.csr_matrix, float]:

@@ -7,8 +7,12 @@
   0 while it is above the recovering top) and meets the body again in the second bite.
 * A tabulated path equal to a constant-speed move gives the same forces (fixed steps: the
   same time grid and the same prescribed positions, so to the Newton tolerance, 1e-8).
-* Refusals, never a wrong run: force-controlled phases, material regions, a negative friction
-  coefficient (ModelError naming the problem).
+* Creep (a force-controlled phase after a touch): the plate force equals the prescribed one at
+  every step (to the Newton tolerance, 1e-9 relative), and at small strain the plate position
+  equals today's engine's (rheosim.fe.solver.simulate, same steps) with a difference first
+  order in the strain (observed 1.2e-4 of the position at 1e-4 strain, 1.4e-3 at 1e-3).
+* Refusals, never a wrong run: material regions, a negative friction coefficient (ModelError
+  naming the problem); a force phase with no node on the plate (ProtocolError).
 """
 
 from __future__ import annotations
@@ -16,12 +20,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rheosim.errors import ModelError
+from rheosim.errors import ModelError, ProtocolError
 from rheosim.fe.body import Body, Region, elements_in_box
 from rheosim.fe.finite import simulate_finite
 from rheosim.fe.mesh import rectangle_mesh
 from rheosim.fe.protocol import Phase, PlatePath, Protocol, push_hold_release
-from rheosim.fe.solver import OutputOptions, SolverOptions
+from rheosim.fe.solver import OutputOptions, SolverOptions, simulate
 from rheosim.physics.finite_strain import FiniteLaw
 from rheosim.physics.models import ParallelModel
 
@@ -86,11 +90,38 @@ def test_a_tabulated_path_equals_the_constant_speed_move():
     assert np.allclose(a.plate_force, b.plate_force, rtol=1e-8, atol=1e-10)
 
 
+def test_creep_holds_the_force_and_matches_the_small_engine_at_small_strain():
+    body = _body(8, 4)
+    model = ParallelModel(E=(2e4, 5e4), c=(1e5, 1e5), spring=1e4)
+    law = FiniteLaw(model, 0.3)
+    diffs = []
+    for eps in (1e-4, 1e-3):
+        v = eps * H / 0.5
+
+        def protocol(phases):
+            return Protocol(tuple(phases), plate_width=W / 2, plate_center=W / 2,
+                            contact="stick", floor="fixed", unilateral=True)
+
+        touch = simulate(body, model, 0.3, protocol([Phase("touch", 0.5, v)]),
+                         SolverOptions(dt=0.01), OutputOptions())
+        F = float(touch.plate_force[-1])
+        p = protocol([Phase("touch", 0.5, v), Phase("creep", 2.0, plate_force=F)])
+        small = simulate(body, model, 0.3, p, SolverOptions(dt=0.01), OutputOptions())
+        big = simulate_finite(body, lambda i: law, p, SolverOptions(dt=0.01), OutputOptions())
+        creep = big.time > 0.5 + 1e-9
+        assert np.abs(big.plate_force[creep] - F).max() <= 1e-9 * F
+        assert np.all(np.diff(big.plate_position[creep]) > 0)  # it creeps down
+        ref = np.interp(big.time, small.time, small.plate_position)
+        diffs.append(np.abs(big.plate_position - ref).max() / np.abs(ref).max())
+    assert diffs[0] < 3e-4
+    assert np.log10(diffs[1] / diffs[0]) == pytest.approx(1.0, abs=0.1)
+
+
 def test_refusals():
     body = _body()
-    creep = Protocol((Phase("load", 1.0, plate_force=1.0),), plate_width=W,
-                     plate_center=W / 2)
-    with pytest.raises(ModelError, match="force-controlled"):
+    creep = Protocol((Phase("up", 0.5, -1e-3), Phase("load", 1.0, plate_force=1.0)),
+                     plate_width=W, plate_center=W / 2, unilateral=True)  # the plate left
+    with pytest.raises(ProtocolError, match="no node is in contact"):
         simulate_finite(body, lambda i: LAW, creep)
     region = Region("core", elements_in_box(body.mesh, y_max=H / 2), MODEL, 0.3, RHO)
     with pytest.raises(ModelError, match="regions"):
