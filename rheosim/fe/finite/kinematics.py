@@ -111,9 +111,41 @@ def internal_force(kin: Kinematics, P: np.ndarray) -> tuple[np.ndarray, float]:
     return f, float(np.abs(fe).max())
 
 
-def tangent(kin: Kinematics, A: np.ndarray) -> sp.csr_matrix:
-    """K = Σ_e V_e Gᵀ A G in N/m, CSR (n_dof, n_dof); A = dP/df, Pa, (n_el, 5, 5)."""
+def tangent_data(kin: Kinematics, A: np.ndarray) -> np.ndarray:
+    """The CSR data of K = Σ_e V_e Gᵀ A G in N/m on the pattern of ``kin``; A = dP/df, Pa,
+    (n_el, 5, 5)."""
     GT = np.swapaxes(kin.G, 1, 2)
     ke = (GT * kin.volume[:, None, None]) @ A @ kin.G  # (n_el, 6, 6)
-    data = np.bincount(kin.coo_to_csr, weights=ke.ravel(), minlength=kin.csr_indices.size)
+    return np.bincount(kin.coo_to_csr, weights=ke.ravel(), minlength=kin.csr_indices.size)
+
+
+def tangent(kin: Kinematics, A: np.ndarray) -> sp.csr_matrix:
+    """K = Σ_e V_e Gᵀ A G in N/m, CSR (n_dof, n_dof); A = dP/df, Pa, (n_el, 5, 5)."""
+    return pattern_matrix(kin, tangent_data(kin, A))
+
+
+def pattern_matrix(kin: Kinematics, data: np.ndarray) -> sp.csr_matrix:
+    """The CSR matrix of values ``data`` on the pattern of K."""
     return sp.csr_matrix((data, kin.csr_indices, kin.csr_indptr), shape=(kin.n_dof, kin.n_dof))
+
+
+def on_pattern(kin: Kinematics, M: sp.spmatrix) -> np.ndarray:
+    """The values of a matrix whose nonzeros lie in K's pattern (a lumped or consistent mass
+    matrix: every node's diagonal and element couplings), as data on that pattern."""
+    C = sp.coo_matrix(M)
+    rows = np.repeat(np.arange(kin.n_dof), np.diff(kin.csr_indptr))
+    keys = rows * kin.n_dof + kin.csr_indices
+    where = np.searchsorted(keys, C.row.astype(np.int64) * kin.n_dof + C.col)
+    if np.any(where >= keys.size) or np.any(keys[np.minimum(where, keys.size - 1)]
+                                             != C.row.astype(np.int64) * kin.n_dof + C.col):
+        raise ValueError("the matrix has entries outside the element pattern")
+    return np.bincount(where, weights=C.data, minlength=keys.size)
+
+
+def free_block(kin: Kinematics, free: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(indptr, indices, take) of the CSC matrix K[free][:, free]: its data is
+    ``data[take]`` for any data on K's pattern (built once per set of free dofs)."""
+    marker = pattern_matrix(kin, np.arange(1, kin.csr_indices.size + 1, dtype=float))
+    sub = sp.csc_matrix(marker[free][:, free])
+    sub.sort_indices()
+    return sub.indptr, sub.indices, sub.data.astype(np.int64) - 1

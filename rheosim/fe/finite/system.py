@@ -29,8 +29,11 @@ from rheosim.fe.finite.kinematics import (
     IDENTITY,
     Kinematics,
     deformation_gradient,
+    free_block,
     internal_force,
+    on_pattern,
     tangent,
+    tangent_data,
 )
 from rheosim.fe.finite.material import PointMaterial
 from rheosim.fe.finite.newton import Evaluation, NewtonOptions, newton
@@ -38,6 +41,8 @@ from rheosim.fe.finite.newton import Evaluation, NewtonOptions, newton
 #: the Newton force floor as a fraction of the unit-strain element force (elastic_tangent):
 #: with residual_rtol 1e-10 the residual is then converged to the force of a 1e-13 strain
 UNIT_FLOOR = 1e-3
+#: free-dof sets whose K[free][:, free] maps are kept (LRU): a contact set and its neighbours
+FREE_SETS = 8
 #: active-set passes per step before the step counts as failed (retried with h/2)
 MAX_SET_PASSES = 40
 
@@ -95,6 +100,19 @@ class FiniteSystem:
         self.kin, self.M, self.floor, self.cand, self.tang = kin, M, floor, cand, tang
         self.unilateral, self.force_floor = unilateral, force_floor
         self.newton_options = newton_options if newton_options is not None else NewtonOptions()
+        self.mass_data = on_pattern(kin, M)  # M on K's pattern: K + M/β² adds data arrays
+        self._blocks: dict = {}
+
+    def _block(self, free: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """free_block of a free set, kept for the FREE_SETS most recent sets."""
+        key = free.tobytes()
+        if key in self._blocks:
+            self._blocks[key] = self._blocks.pop(key)  # most recent last
+        else:
+            if len(self._blocks) >= FREE_SETS:
+                del self._blocks[next(iter(self._blocks))]
+            self._blocks[key] = free_block(self.kin, free)
+        return self._blocks[key]
 
     def held(self, contact: ct.ContactState, d: float, attached: bool
              ) -> tuple[np.ndarray, np.ndarray]:
@@ -166,9 +184,13 @@ class FiniteSystem:
                 r[xs] += coef * R[ys]
 
             def jacobian():
+                if C is None:  # the fast path: data on the cached free block (CSC)
+                    data = tangent_data(self.kin, resp.A) + self.mass_data / inp.beta**2
+                    indptr, indices, take = self._block(free)
+                    return sp.csc_matrix((data[take], indices, indptr),
+                                         shape=(free.size, free.size))
                 K = (tangent(self.kin, resp.A) + Mb).tocsr()
-                if C is not None:
-                    K = (K + C @ K).tocsr()
+                K = (K + C @ K).tocsr()
                 return K[free][:, free]
 
             return Evaluation(r[free], scale, jacobian, (u, R, v, resp.state))
