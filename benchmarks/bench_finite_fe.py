@@ -3,7 +3,8 @@
 The gel of configs/tpa.yaml (two Maxwell branches, γ = 0.35, ρ = 1100 kg/m³) on its 40 × 20
 crossed mesh (3200 triangles), a stick platen wider than the body, fixed floor, unilateral
 contact: push 30 % of the height at 1 mm/s, hold 5 s, lift the plate away (release) for 5 s.
-Prints wall time, steps, Newton factorizations and the peak force. Run:
+Prints wall and CPU time (the machine is shared: CPU time is the figure of the run itself
+when BLAS is single-threaded), steps, Newton factorizations and the peak force. Run:
 
     .venv/bin/python benchmarks/bench_finite_fe.py [nx ny [pattern]]
 """
@@ -36,13 +37,13 @@ def main() -> None:
                         plate_width=1.5 * W, plate_center=W / 2, contact="stick",
                         floor="fixed", unilateral=True)
     law = FiniteLaw(GEL, NU)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = simulate_finite(body, lambda i: law, protocol, SolverOptions(),
                           OutputOptions(interval=0.5))
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     print(f"finite-strain TPA push/hold/release, {nx} x {ny} {pattern} "
           f"({body.mesh.n_elements} triangles), {STRAIN:.0%} strain")
-    print(f"  wall {wall:.2f} s; steps {res.counts.accepted} accepted, "
+    print(f"  wall {wall:.2f} s, CPU {cpu:.2f} s; steps {res.counts.accepted} accepted, "
           f"{res.counts.rejected} rejected, {res.counts.floored} floored; "
           f"{res.counts.factorizations} LU factorizations")
     print(f"  peak force {res.plate_force.max():.4f} N; end of hold "

@@ -33,6 +33,7 @@ from rheosim.fe.finite.material import PointMaterial
 from rheosim.fe.finite.stepper import PhaseSpec, PhaseStepper, Point, interpolate
 from rheosim.fe.finite.system import UNIT_FLOOR, FiniteSystem, StepSolution, elastic_tangent
 from rheosim.fe.integrate import WAVE_DAMPING, StepCounts
+from rheosim.fe.linsys import single_threaded_blas
 from rheosim.fe.protocol import Phase, Protocol
 from rheosim.fe.solver import (
     OutputOptions,
@@ -202,6 +203,15 @@ def simulate_finite(
     -------
     rheosim.fe.solver.SimulationResult (layer_forces None).
     """
+    with single_threaded_blas():  # small dense kernels per point: threads only contend
+        return _simulate_finite(body, law_for_phase, protocol, solver, output, friction,
+                                (progress, monitor))
+
+
+def _simulate_finite(body: Body, law_for_phase, protocol: Protocol, solver: SolverOptions,
+                     output: OutputOptions, friction: float | None,
+                     callbacks: tuple) -> SimulationResult:
+    progress, monitor = callbacks
     _check(body, protocol, solver)
     if friction is not None and not (isfinite(friction) and friction >= 0):
         raise ModelError(f"friction must be a coefficient >= 0, got {friction!r}")
