@@ -8,10 +8,16 @@ until ‖r(x + αΔx)‖ ≤ (1 − 10⁻⁴ α)‖r(x)‖ (Armijo on the residu
 raises ModelError, which counts as a failed trial). With the exact tangent and α = 1 near the
 solution the residual falls quadratically: ‖r_{k+1}‖ ~ C‖r_k‖².
 
-Converged when both
-    ‖r‖_∞ ≤ residual_rtol · (force scale)          (reactions and internal forces, N)
-    ‖αΔx‖_∞ ≤ increment_rtol · ‖x‖_∞ + increment_atol   (m)
-so neither a tiny residual at a still-moving solution nor a stalled increment passes alone.
+Converged at an iterate x when both
+    ‖r(x)‖_∞ ≤ residual_rtol · (force scale)          (reactions and internal forces, N)
+    ‖Δx‖_∞ ≤ increment_rtol · ‖x‖_∞ + increment_atol   (m), Δx = −J(x)⁻¹ r(x)
+so neither a tiny residual at a still-moving solution nor a small correction alone passes; Δx
+is the correction that would follow, i.e. the error of x itself (quadratically small near the
+root), so x is kept with the state and reactions evaluated there (one material evaluation
+fewer than testing the step taken into x). After the first iteration Δx is first estimated
+with the previous factors, J(x) − J(x_prev) = O(‖Δx_prev‖) (a relative error of the estimate,
+not of x): when that passes, no new tangent is factorized. Every Newton step itself uses the
+tangent at its own iterate, so the iteration stays quadratic.
 The force scale is the largest of the caller's (the terms R is summed from) and
 max|diag J|·‖x‖_∞, the force of the whole displacement at the current stiffness: R's round-off
 grows with it (the inertia M/β² and dashpot c/β terms at small steps), and a residual at
@@ -94,15 +100,34 @@ def newton(evaluate: Callable[[np.ndarray], Evaluation], x0: np.ndarray,
     if x.size == 0:
         out.converged, out.last = True, ev
         return out
-    stiffness = 0.0
-    for k in range(1, options.max_iterations + 1):
+    stiffness, lu = 0.0, None
+
+    def converged(norm: float, dx: np.ndarray) -> bool:
+        return (norm <= options.residual_rtol * _scale(ev, stiffness, x)
+                and float(np.abs(dx).max()) <= options.increment_rtol * float(np.abs(x).max())
+                + options.increment_atol)
+
+    for k in range(options.max_iterations + 1):
         norm = out.residuals[-1]
+        # the correction estimated with the last factors (J changed by O(‖Δx‖) since): when it
+        # already passes, neither J(x) nor its factors are needed
+        if lu is not None and norm <= options.residual_rtol * _scale(ev, stiffness, x) and \
+                converged(norm, lu.solve(ev.r)):
+            out.x, out.converged, out.iterations, out.last = x, True, k, ev
+            return out
         J = sp.csc_matrix(ev.jacobian())
         stiffness = max(stiffness, float(np.abs(J.diagonal()).max()))
         # minimum degree on the structure of J + Jᵀ (the FE graph): half COLAMD's fill here
         lu = splu(J, permc_spec="MMD_AT_PLUS_A")
         out.factorizations += 1
         dx = -lu.solve(ev.r)
+        # converged at x: its residual is small and so is the correction that would follow
+        # (the error of x itself, ~C‖Δx_prev‖² near the root): x, its state and R stand
+        if converged(norm, dx):
+            out.x, out.converged, out.iterations, out.last = x, True, k, ev
+            return out
+        if k == options.max_iterations:
+            break
         alpha, trial = 1.0, None
         for _ in range(options.max_backtracks + 1):
             trial = _try(evaluate, x + alpha * dx)
@@ -119,11 +144,5 @@ def newton(evaluate: Callable[[np.ndarray], Evaluation], x0: np.ndarray,
         x = x + alpha * dx
         ev = trial
         out.residuals.append(float(np.abs(ev.r).max()))
-        step = alpha * float(np.abs(dx).max())
-        if (out.residuals[-1] <= options.residual_rtol * _scale(ev, stiffness, x)
-                and step <= options.increment_rtol * float(np.abs(x).max())
-                + options.increment_atol):
-            out.x, out.converged, out.iterations, out.last = x, True, k, ev
-            return out
     out.x, out.iterations, out.last = x, options.max_iterations, ev
     return out
