@@ -25,9 +25,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import eigsh
 
+import rheosim.fe.finite.contact as ct
 from rheosim.errors import ModelError, ProtocolError
 from rheosim.fe.body import Body
-from rheosim.fe.finite import contact as ct
 from rheosim.fe.finite.kinematics import build_kinematics
 from rheosim.fe.finite.material import PointMaterial
 from rheosim.fe.finite.stepper import PhaseSpec, PhaseStepper, Point, interpolate

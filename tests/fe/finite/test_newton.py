@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+import rheosim.fe.finite.contact as ct
 from rheosim.fe.body import Body
-from rheosim.fe.finite import contact as ct
 from rheosim.fe.finite.kinematics import build_kinematics
 from rheosim.fe.finite.law import LawMaterial
 from rheosim.fe.finite.system import UNIT_FLOOR, FiniteSystem, StepInput, elastic_tangent
