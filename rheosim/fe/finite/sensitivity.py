@@ -16,11 +16,11 @@ earlier points, so their derivatives are the same combinations of those points' 
 
 then dv = (du − du_pred)/β, ds = ∂s/∂f G du_e + ∂s/∂s_pred ds_pred + ∂s/∂θ_j (the law's
 sensitivity blocks, rheosim.physics.finite_strain), and the reactions' derivative dR (the
-plate force's: −Σ dR_y over the nodes in contact). J_ff is the matrix Newton factorized in
-its last iteration, at the previous iterate, so each parameter costs one back-substitution per
-step; the derivative is that of the discrete scheme for the step sequence taken (the active
-set and the step sizes held), exact to the Newton tolerance (the last iterate moved by at most
-the increment tolerance, ~1e-7 relative). References: Kleiber, Antúnez, Hien & Kowalczyk,
+plate force's: −Σ dR_y over the nodes in contact). J_ff is solved with the factors Newton made
+in its last iteration, at the previous iterate, plus one step of iterative refinement with the
+exact J_ff at the converged point, so each parameter costs two back-substitutions per step; the
+derivative is that of the discrete scheme for the step sequence taken (the active set and the
+step sizes held). References: Kleiber, Antúnez, Hien & Kowalczyk,
 Parameter Sensitivity in Nonlinear Mechanics (1997), ch. 4 (direct differentiation of
 path-dependent problems); Michaleris, Tortorelli & Vidal, IJNME 37 (1994) 2471.
 """
@@ -150,7 +150,14 @@ def step_sensitivity(  # noqa: PLR0913 -- the step's converged data, one each
     if xs.size:
         tres[:, xs] += coef[None, :] * res[:, ys]
     if lu is not None and free.size:
-        sol = lu.solve(np.ascontiguousarray(-tres[:, free].T))
+        # lu factorizes J at Newton's previous iterate (J − J(u) = O(its last increment)):
+        # one step of iterative refinement with the exact J_ff takes the error from that
+        # relative size to its square
+        TK = K if not xs.size else (K + sp.csr_matrix((coef, (xs, ys)), shape=K.shape) @ K)
+        J = TK.tocsr()[free][:, free]
+        b = np.ascontiguousarray(-tres[:, free].T)
+        sol = lu.solve(b)
+        sol = sol + lu.solve(b - J @ sol)
         du[:, free] = sol.T if sol.ndim == 2 else sol[None, :]
     dR = (K @ du.T).T + rhs
     dv = (du - pred.du) / beta

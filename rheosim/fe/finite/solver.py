@@ -8,11 +8,12 @@ rheosim.fe.finite.material.PointMaterial), the plate a rigid flat in unilateral 
 deformed configuration (rheosim.fe.finite.contact), and every phase is stepped by adaptive
 BDF2 with Newton iterations (rheosim.fe.finite.stepper, system, newton).
 
-Phases: move, hold, path (tabulated pieces restart at their kinks, like the small engine) and
-release. ``Protocol.unilateral = False`` keeps the top nodes under the plate attached (also in
-tension) until the release, as the small engine's shorthand does, while every other boundary
-node may still touch the plate; ``True`` makes every candidate unilateral (lift-off and
-re-contact). Force-controlled (creep) phases are not supported yet (ModelError).
+Phases: move, hold, path (tabulated pieces restart at their kinks, like the small engine),
+force (creep: the plate position d is one more unknown, with the plate's balance −Σ λ_y = F
+closing the system, rheosim.fe.finite.system) and release. ``Protocol.unilateral = False``
+keeps the top nodes under the plate attached (also in tension) until the release, as the
+small engine's shorthand does, while every other boundary node may still touch the plate;
+``True`` makes every candidate unilateral (lift-off and re-contact).
 """
 
 from __future__ import annotations
@@ -25,15 +26,16 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import eigsh
 
-from rheosim.errors import ModelError
+import rheosim.fe.finite.contact as ct
+from rheosim.errors import ModelError, ProtocolError
 from rheosim.fe.body import Body
-from rheosim.fe.finite import contact as ct
 from rheosim.fe.finite.kinematics import build_kinematics
 from rheosim.fe.finite.material import PointMaterial
 from rheosim.fe.finite.sensitivity import Sensitivities
 from rheosim.fe.finite.stepper import PhaseSpec, PhaseStepper, Point, interpolate
 from rheosim.fe.finite.system import UNIT_FLOOR, FiniteSystem, StepSolution, elastic_tangent
 from rheosim.fe.integrate import WAVE_DAMPING, StepCounts
+from rheosim.fe.linsys import single_threaded_blas
 from rheosim.fe.protocol import Phase, Protocol
 from rheosim.fe.solver import (
     OutputOptions,
@@ -74,12 +76,6 @@ def _check(body: Body, protocol: Protocol, solver: SolverOptions) -> None:
     if body.regions:
         raise ModelError("finite strain: bodies with material regions are not supported yet; "
                          "expected one material")
-    for p in protocol.phases:
-        if p.kind == "force":
-            raise ModelError(
-                f"finite strain: force-controlled phases are not supported yet (phase "
-                f"{p.name!r} prescribes {p.plate_force:g} N); expected move, hold, path or "
-                "release phases")
     if solver.mass not in ("lumped", "consistent"):
         raise ModelError(f"mass must be 'lumped' or 'consistent', got {solver.mass!r}")
     _check_tolerances(solver.rtol, solver.atol)
@@ -118,6 +114,7 @@ class _Recorder:
         self.reported = 0.0
         self.phase: PhaseSpec | None = None
         self.dforce = [np.zeros(n_sens)]  # d force/dθ at every sample (sensitivities)
+        self.height = float("inf")  # the body's height, m (a creeping plate must stay above)
 
     def force_sensitivity(self, p: Point, attached: bool) -> np.ndarray:
         """d force/dθ (k,) of an accepted point: −Σ dR_y over the nodes in contact."""
@@ -133,8 +130,10 @@ class _Recorder:
             return 0.0, 0.0, 0.0, 0.0
         a = p.contact.active
         lam_y = p.R[cand.y_dofs]
-        force = float(-lam_y[a].sum())
-        tension = max(0.0, float(lam_y[a].max())) if a.any() else 0.0
+        force = 0.0 - float(lam_y[a].sum())  # 0.0 − (−0.0): no negative zero when off
+        # tension only where contact is unilateral (attached plate nodes may pull, by design)
+        uni = a if self.system.unilateral else a & ~cand.bilateral
+        tension = max(0.0, float(lam_y[uni].max())) if uni.any() else 0.0
         gap = cand.gap(p.u, d)
         inside = ~a & cand.under_plate(p.u)
         depth = max(0.0, float(-gap[inside].min())) if inside.any() else 0.0
@@ -147,7 +146,12 @@ class _Recorder:
     def on_accept(self, points: list[Point], sol: StepSolution) -> None:
         spec = self.phase
         new, prev = points[-1], points[-2]
-        d = spec.plate(new.t) if spec.attached else float("nan")
+        d = new.d if spec.attached else float("nan")
+        if spec.force is not None and not d < self.height:  # NaN too
+            raise ProtocolError(
+                f"finite strain: at t = {new.t:.4g} s the plate under {spec.force:g} N has sunk "
+                f"{d:.4g} m, through the body to the floor; expected a force the body can "
+                "carry (N) or a shorter time")
         force, width, tension, depth = self.contact_figures(new, spec.attached, d)
         index = len(self.time)
         if self.monitor is not None:
@@ -178,7 +182,7 @@ class _Recorder:
             self.progress(new.t / o.end)
 
 
-def simulate_finite(  # noqa: PLR0913 -- the run, its options and its three callbacks/flags
+def simulate_finite(  # noqa: PLR0913 -- the run, its options, two callbacks and a flag
     body: Body,
     law_for_phase: Callable[[int], object] | Sequence,
     protocol: Protocol,
@@ -210,13 +214,23 @@ def simulate_finite(  # noqa: PLR0913 -- the run, its options and its three call
         energy balance (the work of the plate against stored, dissipated and kinetic energy).
     sensitivities : also return d plate_force/dθ by direct differentiation
         (rheosim.fe.finite.sensitivity) for θ the law's parameters
-        (``rheosim.physics.finite_strain.parameter_names``, the same in every phase): the
-        result's ``plate_force_sensitivity`` and ``sensitivity_names``.
+        (``rheosim.physics.finite_strain.parameter_names``, the same in every phase; no
+        force-controlled phases): the result's ``plate_force_sensitivity`` and
+        ``sensitivity_names``.
 
     Returns
     -------
     rheosim.fe.solver.SimulationResult (layer_forces None).
     """
+    with single_threaded_blas():  # small dense kernels per point: threads only contend
+        return _simulate_finite(body, law_for_phase, protocol, solver, output, friction,
+                                (progress, monitor, sensitivities))
+
+
+def _simulate_finite(body: Body, law_for_phase, protocol: Protocol, solver: SolverOptions,
+                     output: OutputOptions, friction: float | None,
+                     callbacks: tuple) -> SimulationResult:
+    progress, monitor, sensitivities = callbacks
     _check(body, protocol, solver)
     if friction is not None and not (isfinite(friction) and friction >= 0):
         raise ModelError(f"friction must be a coefficient >= 0, got {friction!r}")
@@ -239,11 +253,12 @@ def simulate_finite(  # noqa: PLR0913 -- the run, its options and its three call
                           protocol.unilateral, force_floor)
     s0 = materials[0].initial_state(kin.n_elements)
     contact = ct.ContactState.initial(cand, phases[0].plate_attached, kin.n_dof)
-    names = _sensitivity_names(materials) if sensitivities else ()
+    names = _sensitivity_names(materials, protocol) if sensitivities else ()
     sens0 = (Sensitivities.zeros(len(names), kin.n_dof, s0.shape, cand.n) if sensitivities
              else None)
-    point = Point(0.0, np.zeros(kin.n_dof), np.zeros(kin.n_dof), s0, contact, None, sens0)
+    point = Point(0.0, np.zeros(kin.n_dof), np.zeros(kin.n_dof), s0, contact, None, 0.0, sens0)
     rec = _Recorder(outputs, kin.n_dof, system, progress, monitor, len(names))
+    rec.height = mesh.height
     if monitor is not None:
         monitor(0.0, point.u, point.v, point.s)
     rec.start(point, phases[0].plate_attached)
@@ -256,20 +271,26 @@ def simulate_finite(  # noqa: PLR0913 -- the run, its options and its three call
         mat = materials[ip]
         if not p.plate_attached:
             point = Point(point.t, point.u, point.v, point.s, point.contact.released(), point.R,
-                          point.sens)
+                          point.d, point.sens)
         key = p.plate_attached
         if key not in waves:
-            held_dofs = system.held(point.contact, float(d_start[ip]) if key else 0.0, key)[0]
+            held_dofs = system.held(point.contact, 0.0, key)[0]  # (the dofs, not values)
             waves[key] = slowest_wave(K0, M, held_dofs)
         floor = WAVE_DAMPING / waves[key] if waves[key] > 0 else 0.0
+        start = float(d_start[ip]) if isfinite(d_start[ip]) else point.d  # after a creep
+        if p.kind == "force" and not point.contact.active.any():
+            raise ProtocolError(
+                f"phase {p.name!r} (force step) at t = {t0:.6g} s: no node is in contact with "
+                "the plate; add a move step to bring the plate into contact first")
+        plate = (None if p.kind == "force" else
+                 (lambda t, p=p, t0=t0, ds=start: float(p.displacement(t - t0, ds))))
         for a, b in _pieces(p, t0, float(ends[ip])):
             D = b - a
             n_fixed = (max(1, ceil(D / solver.dt - 1e-9)) if solver.dt is not None else None)
             spec = PhaseSpec(
-                a, b, (lambda t, p=p, t0=t0, ds=float(d_start[ip]):
-                       float(p.displacement(t - t0, ds))),
-                p.plate_attached, mat, n_fixed, solver.rtol, solver.atol,
-                _first_step(mat, D, solver.rtol), floor, mesh.height, s0, sensitivities)
+                a, b, plate, p.plate_attached, mat, p.plate_force, n_fixed, solver.rtol,
+                solver.atol, _first_step(mat, D, solver.rtol), floor, mesh.height, s0,
+                sensitivities)
             rec.phase = spec
             point = PhaseStepper(system, spec, point, counts, rec.on_accept).run()
         phase_u.append(point.u.copy())
@@ -283,10 +304,14 @@ def simulate_finite(  # noqa: PLR0913 -- the run, its options and its three call
     return res
 
 
-def _sensitivity_names(materials: list) -> tuple[str, ...]:
-    """The law parameters every phase's material shares (ModelError otherwise)."""
+def _sensitivity_names(materials: list, protocol: Protocol) -> tuple[str, ...]:
+    """The law parameters every phase's material shares (ModelError otherwise, and for
+    force-controlled phases, whose steps have no sensitivities)."""
     from rheosim.physics.finite_strain import parameter_names
 
+    if any(p.kind == "force" for p in protocol.phases):
+        raise ModelError("sensitivities of force-controlled (creep) phases are not available; "
+                         "expected displacement-controlled phases")
     laws = [getattr(m, "law", None) for m in materials]
     if any(law is None for law in laws):
         raise ModelError("sensitivities need FiniteLaw materials in every phase")

@@ -44,7 +44,8 @@ MAX_HALVINGS = 40
 @dataclass(frozen=True)
 class Point:
     """An accepted (or interpolated) state: time t (s), u and v (n_dof,), s (n_el, S), the
-    contact status and the balance residual R (n_dof, N; None when interpolated)."""
+    contact status, the balance residual R (n_dof, N; None when interpolated) and the plate
+    displacement d in m (NaN once the plate is gone)."""
 
     t: float
     u: np.ndarray
@@ -52,22 +53,25 @@ class Point:
     s: np.ndarray
     contact: ContactState
     R: np.ndarray | None = None
+    d: float = 0.0
     sens: Sensitivities | None = None  # d/dθ of the state (direct differentiation)
 
 
 @dataclass(frozen=True)
 class PhaseSpec:
     """One phase (or piece of a phase) to integrate: [t0, t1] in s, the plate displacement
-    d(t) in m, whether the plate is there, the material, and the stepping controls: fixed
+    d(t) in m (None under force control), whether the plate is there, the material, and the
+    plate force in N of a force-controlled phase (None otherwise); the stepping controls: fixed
     steps n_fixed (None: adaptive with rtol, atol in m), the first step h0 and the wave floor
     h_floor in s, the body height in m (scale of the state tolerance) and s0, the relaxed
     internal variables (n_el, S)."""
 
     t0: float
     t1: float
-    plate: Callable[[float], float]
+    plate: Callable[[float], float] | None
     attached: bool
     material: PointMaterial
+    force: float | None
     n_fixed: int | None
     rtol: float
     atol: float
@@ -75,7 +79,7 @@ class PhaseSpec:
     h_floor: float
     height: float
     s0: np.ndarray
-    sensitivities: bool = False
+    sensitivities: bool = False  # carry d/dθ of the state (rheosim.fe.finite.sensitivity)
 
 
 def interpolate(points: list[Point], t: float) -> Point:
@@ -95,7 +99,7 @@ def interpolate(points: list[Point], t: float) -> Point:
     sens = (Sensitivities.mix(w, [p.sens for p in pts])
             if all(p.sens is not None for p in pts) else None)
     return Point(t, mix(lambda p: p.u), mix(lambda p: p.v), mix(lambda p: p.s), pts[-1].contact,
-                 sens=sens)
+                 None, float(mix(lambda p: p.d)), sens)
 
 
 class PhaseStepper:
@@ -110,12 +114,16 @@ class PhaseStepper:
         self.eps_prev = 0.0
 
     # ----------------------------------------------------------------- single steps
-    def _solve(self, base: Point, u_pred, v_pred, s_pred, beta: float, t: float,
-               guess: np.ndarray, sens_pred: Sensitivities | None = None
+    def _solve(self, base: Point, u_pred, v_pred, s_pred, beta: float, t: float,  # noqa: PLR0913
+               guess: np.ndarray, d_guess: float, sens_pred: Sensitivities | None = None
                ) -> StepSolution | None:
         spec = self.spec
-        inp = StepInput(u_pred, v_pred, s_pred, beta, spec.plate(t) if spec.attached else 0.0,
-                        spec.attached, base.contact, guess)
+        if not spec.attached:
+            d = 0.0
+        else:
+            d = d_guess if spec.plate is None else spec.plate(t)
+        inp = StepInput(u_pred, v_pred, s_pred, beta, d, spec.attached, base.contact, guess,
+                        spec.force)
         sol = self.system.solve(inp, spec.material)
         if sol is not None:
             self.counts.factorizations += sol.factorizations
@@ -126,11 +134,12 @@ class PhaseStepper:
 
     def _point(self, t: float, sol: StepSolution) -> Point:
         contact = settle_anchors(self.system.cand, sol.contact, sol.u)
-        return Point(t, sol.u, sol.v, sol.s, contact, sol.R, sol.sens)
+        return Point(t, sol.u, sol.v, sol.s, contact, sol.R,
+                     sol.d if self.spec.attached else float("nan"), sol.sens)
 
     def _backward_euler(self, p: Point, h: float, sens: bool = True
                         ) -> tuple[Point, StepSolution] | None:
-        sol = self._solve(p, p.u, p.v, p.s, h, p.t + h, p.u + h * p.v,
+        sol = self._solve(p, p.u, p.v, p.s, h, p.t + h, p.u + h * p.v, p.d,
                           p.sens if sens else None)
         return None if sol is None else (self._point(p.t + h, sol), sol)
 
@@ -159,7 +168,8 @@ class PhaseStepper:
         t = p0.t + h
         # quadratic extrapolation through the three points (equal spacing h): 3y0 − 3y1 + y2
         u_x = 3 * p0.u - 3 * p1.u + p2.u
-        sol = self._solve(p0, u_pred, v_pred, s_pred, 2 * h / 3, t, u_x, sens_pred)
+        sol = self._solve(p0, u_pred, v_pred, s_pred, 2 * h / 3, t, u_x,
+                          3 * p0.d - 3 * p1.d + p2.d, sens_pred)
         if sol is None:
             return None
         new = self._point(t, sol)

@@ -24,14 +24,16 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from rheosim.errors import ModelError
-from rheosim.fe.finite import contact as ct
+import rheosim.fe.finite.contact as ct
 from rheosim.fe.finite.kinematics import (
     IDENTITY,
     Kinematics,
     deformation_gradient,
+    free_block,
     internal_force,
+    on_pattern,
     tangent,
+    tangent_data,
 )
 from rheosim.fe.finite.material import PointMaterial
 from rheosim.fe.finite.newton import Evaluation, NewtonOptions, newton
@@ -39,6 +41,8 @@ from rheosim.fe.finite.newton import Evaluation, NewtonOptions, newton
 #: the Newton force floor as a fraction of the unit-strain element force (elastic_tangent):
 #: with residual_rtol 1e-10 the residual is then converged to the force of a 1e-13 strain
 UNIT_FLOOR = 1e-3
+#: free-dof sets whose K[free][:, free] maps are kept (LRU): a contact set and its neighbours
+FREE_SETS = 8
 #: active-set passes per step before the step counts as failed (retried with h/2)
 MAX_SET_PASSES = 40
 
@@ -46,8 +50,9 @@ MAX_SET_PASSES = 40
 @dataclass(frozen=True)
 class StepInput:
     """What one implicit step needs: predictors u_pred, v_pred (n_dof,), s_pred (n_el, S),
-    β in s, the plate displacement d in m at the new time, whether the plate is there, the
-    contact status to start from, and the Newton guess (n_dof,)."""
+    β in s, the plate displacement d in m at the new time (its guess under force control),
+    whether the plate is there, the contact status to start from, the Newton guess (n_dof,),
+    and the plate force in N of a force-controlled step (None: d prescribed)."""
 
     u_pred: np.ndarray
     v_pred: np.ndarray
@@ -57,13 +62,15 @@ class StepInput:
     attached: bool
     contact: ct.ContactState
     guess: np.ndarray
+    force: float | None = None
 
 
 @dataclass(frozen=True)
 class StepSolution:
     """A converged step: u, v (n_dof,), s (n_el, S), R (n_dof,) the balance residual (the
     reactions on the held dofs, N), the contact status, Newton iterations over all
-    active-set passes, the residual norms of the last pass, LU factorizations."""
+    active-set passes, the residual norms of the last pass, LU factorizations, and the plate
+    displacement d in m (solved under force control)."""
 
     u: np.ndarray
     v: np.ndarray
@@ -73,6 +80,7 @@ class StepSolution:
     iterations: int
     residuals: list
     factorizations: int
+    d: float
     lu: object = None          # the last pass's factorization of J_ff (sensitivities)
     free: np.ndarray | None = None
     held_dofs: np.ndarray | None = None
@@ -97,6 +105,19 @@ class FiniteSystem:
         self.kin, self.M, self.floor, self.cand, self.tang = kin, M, floor, cand, tang
         self.unilateral, self.force_floor = unilateral, force_floor
         self.newton_options = newton_options if newton_options is not None else NewtonOptions()
+        self.mass_data = on_pattern(kin, M)  # M on K's pattern: K + M/β² adds data arrays
+        self._blocks: dict = {}
+
+    def _block(self, free: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """free_block of a free set, kept for the FREE_SETS most recent sets."""
+        key = free.tobytes()
+        if key in self._blocks:
+            self._blocks[key] = self._blocks.pop(key)  # most recent last
+        else:
+            if len(self._blocks) >= FREE_SETS:
+                del self._blocks[next(iter(self._blocks))]
+            self._blocks[key] = free_block(self.kin, free)
+        return self._blocks[key]
 
     def held(self, contact: ct.ContactState, d: float, attached: bool
              ) -> tuple[np.ndarray, np.ndarray]:
@@ -121,21 +142,29 @@ class FiniteSystem:
 
     def solve(self, inp: StepInput, material: PointMaterial) -> StepSolution | None:
         """The converged step, or None (Newton or the active set failed: retry with h/2)."""
-        contact, guess = inp.contact, inp.guess.copy()
+        contact, guess, d = inp.contact, inp.guess.copy(), inp.d
         iterations = factorizations = 0
         for _ in range(MAX_SET_PASSES):
-            result, free, dofs, rows = self._newton(inp, material, contact, guess)
+            held = None
+            if inp.force is not None:
+                if not contact.active.any():
+                    return None  # no node to carry the force: a smaller step may touch one
+                result = self._newton_force(inp, material, contact, guess, d)
+            else:
+                result, held = self._newton(inp, material, contact, guess)
             iterations += result.iterations
             factorizations += result.factorizations
             if not result.converged:
                 return None
-            u, R, v, s = result.last.data
-            new, changed = ct.update(self.cand, contact, self.tang, u, R, inp.d,
-                                     inp.attached, self.unilateral)
+            u, R, v, s = result.last.data[:4]
+            if inp.force is not None:
+                d = float(result.x[-1])
+            contact, changed = ct.update(self.cand, contact, self.tang, u, R, d,
+                                         inp.attached, self.unilateral)
             if not changed:
-                return StepSolution(u, v, s, R, new, iterations, result.residuals,
-                                    factorizations, result.lu, free, dofs, rows)
-            contact = new
+                return StepSolution(u, v, s, R, contact, iterations, result.residuals,
+                                    factorizations, d, result.lu,
+                                    *(held if held is not None else (None, None, None)))
             guess = u
         return None
 
@@ -162,25 +191,86 @@ class FiniteSystem:
                 r[xs] += coef * R[ys]
 
             def jacobian():
+                if C is None:  # the fast path: data on the cached free block (CSC)
+                    data = tangent_data(self.kin, resp.A) + self.mass_data / inp.beta**2
+                    indptr, indices, take = self._block(free)
+                    return sp.csc_matrix((data[take], indices, indptr),
+                                         shape=(free.size, free.size))
                 K = (tangent(self.kin, resp.A) + Mb).tocsr()
-                if C is not None:
-                    K = (K + C @ K).tocsr()
+                K = (K + C @ K).tocsr()
                 return K[free][:, free]
 
             return Evaluation(r[free], scale, jacobian, (u, R, v, resp.state))
 
-        return newton(evaluate, base[free], self.newton_options), free, dofs, (xs, ys, coef)
+        return (newton(evaluate, base[free], self.newton_options),
+                (free, dofs, (xs, ys, coef)))
+
+
+    def _newton_force(self, inp: StepInput, material: PointMaterial, contact: ct.ContactState,
+                      guess: np.ndarray, d0: float):
+        """Newton under force control: unknowns z = (free u, d); the contact nodes' y are tied
+        to the plate, u_y = H − d − Y, i.e. u = base + T z with T's d column −1 on them; the
+        equations are Tᵀ R̃ = (0, F) (R̃ with the friction rows), the last one the plate's
+        balance −Σ R_y = F; tangent Tᵀ K̃ T."""
+        n = self.kin.n_dof
+        dofs, vals = self.held(contact, 0.0, True)
+        cand, a = self.cand, contact.active
+        tied = cand.y_dofs[a]
+        keep = ~np.isin(dofs, tied)
+        dofs, vals = dofs[keep], vals[keep]
+        free_mask = np.ones(n, dtype=bool)
+        free_mask[dofs] = False
+        free_mask[tied] = False
+        free = np.flatnonzero(free_mask)
+        nf = free.size
+        base = guess.copy()
+        base[free] = 0.0  # T z carries them
+        base[dofs] = vals
+        base[tied] = cand.top - cand.Y[a]
+        T = sp.csr_matrix((np.concatenate([np.ones(nf), -np.ones(tied.size)]),
+                           (np.concatenate([free, tied]),
+                            np.concatenate([np.arange(nf), np.full(tied.size, nf)]))),
+                          shape=(n, nf + 1))
+        Tt = T.T.tocsr()
+        xs, ys, coef = ct.friction_rows(cand, contact, self.tang)
+        C = sp.csr_matrix((coef, (xs, ys)), shape=(n, n)) if xs.size else None
+        Mb = self.M / inp.beta**2
+        target = float(inp.force)
+
+        def evaluate(z: np.ndarray) -> Evaluation:
+            u = base + T @ z
+            R, v, resp, scale = self.balance(u, inp, material)
+            r = R.copy()
+            if C is not None:
+                r[xs] += coef * R[ys]
+            rz = Tt @ r
+            rz[-1] -= target
+
+            def jacobian():
+                K = (tangent(self.kin, resp.A) + Mb).tocsr()
+                if C is not None:
+                    K = (K + C @ K).tocsr()
+                return Tt @ K @ T
+
+            return Evaluation(rz, max(scale, abs(target)), jacobian, (u, R, v, resp.state))
+
+        z0 = np.append(guess[free], d0)
+        return newton(evaluate, z0, self.newton_options)
 
 
     def sensitivity(self, inp: StepInput, sol: StepSolution, material, pred, previous):
-        """The direct-differentiation sensitivities of a converged step
-        (rheosim.fe.finite.sensitivity) from its predictors' ``pred``; ``previous`` the
-        contact status the step started from."""
+        """The direct-differentiation sensitivities of a converged displacement-controlled step
+        (rheosim.fe.finite.sensitivity) from its predictors' ``pred``; ``previous`` the contact
+        status the step started from."""
+        from rheosim.errors import ModelError
         from rheosim.fe.finite import sensitivity as sv
 
         law = getattr(material, "law", None)
         if law is None:
             raise ModelError("sensitivities need a FiniteLaw material (rheosim.fe.finite.law)")
+        if inp.force is not None or sol.free is None:
+            raise ModelError("sensitivities of force-controlled (creep) steps are not "
+                             "available; expected displacement-controlled steps")
         section = material.section
         f = deformation_gradient(self.kin, sol.u)
         fzz = None
