@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from rheosim.fe.finite import contact as ct
+import rheosim.fe.finite.contact as ct
 from rheosim.fe.finite.kinematics import Kinematics, deformation_gradient, tangent
 
 

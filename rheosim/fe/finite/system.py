@@ -262,8 +262,8 @@ class FiniteSystem:
         """The direct-differentiation sensitivities of a converged displacement-controlled step
         (rheosim.fe.finite.sensitivity) from its predictors' ``pred``; ``previous`` the contact
         status the step started from."""
+        import rheosim.fe.finite.sensitivity as sv
         from rheosim.errors import ModelError
-        from rheosim.fe.finite import sensitivity as sv
 
         law = getattr(material, "law", None)
         if law is None:
