@@ -7,8 +7,9 @@ import numpy as np
 
 from rheosim.errors import ModelError
 from rheosim.physics import _finite_kernels as kern
+from rheosim.physics import _finite_tangent as tan
 from rheosim.physics._finite_law import FiniteLaw, LocalUpdateError, Response
-from rheosim.physics._finite_update import _H, _NEWTON_MAX, _along, _check, _deriv1, _Stack, respond
+from rheosim.physics._finite_update import _NEWTON_MAX, _check, _Geometry, _Stack, respond
 
 # ---------------------------------------------------------------------------------------------
 # parameter sensitivities (direct differentiation for fits)
@@ -33,65 +34,90 @@ def parameter_sensitivity(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, bet
     """dP/dθ (n, 5, k) in Pa per unit θ and dstate/dθ (n, S, k), at fixed f and s_pred.
 
     By the implicit-function theorem on the branch residual R(b_e; θ) = b_e − b_tr + 2β h(b_e; θ):
-    db_e/dθ = −J⁻¹ 2β ∂h/∂θ; then P(F, b_e(θ); θ) and C_v⁻¹ = F⁻¹ b_e F⁻ᵀ by the complex-step
-    chain rule. θ in :func:`parameter_names` order (E_i in Pa, c_i in Pa·s, the spring in Pa, the
-    dashpot in Pa·s, w dimensionless). ``response`` is respond's at (f, s_pred, beta).
+    db_e/dθ = −J⁻¹ 2β ∂h/∂θ, dτ/dθ = ∂τ/∂θ + T db_e/dθ, dP = dτ F⁻ᵀ, dC_v⁻¹ = F⁻¹ db_e F⁻ᵀ, all
+    analytic: τ and h are proportional to E_i (μ, λ, wμ ∝ E), h to 1/c_i, and ∂τ/∂w is the
+    Mooney–Rivlin term at w = 1. θ in :func:`parameter_names` order (E_i in Pa, c_i in Pa·s, the
+    spring in Pa, the dashpot in Pa·s, w dimensionless). ``response`` is respond's at
+    (f, s_pred, beta).
     """
     f, s_pred, beta = _check(law, f, s_pred, beta)
     names = parameter_names(law)
     col = {name: j for j, name in enumerate(names)}
     n, nb = f.shape[0], law.n_branches
-    F = [np.ascontiguousarray(f[:, j]) for j in range(5)]
+    geo = _Geometry(f)
+    F, Fi = geo.F, geo.Finv
     lam1, mu1 = law.lame_per_modulus
     w, mr = law.stiffening.w, law.stiffening.mooney_rivlin
     dP = np.zeros((n, 5, len(names)))
     ds = np.zeros((n, law.state_size, len(names)))
     if nb:
-        st = _Stack(law, n)
-        Fb = [np.repeat(Fk[None], nb, axis=0) for Fk in F]
-        x = [np.ascontiguousarray(response.state[:, k:4 * nb:4].T) for k in range(4)]
-        y = list(kern.elastic_b(Fb, x)[1])
-        E = np.asarray(law.model.E, dtype=float)[:, None] * np.ones((1, n))
-        c = np.asarray(law.model.c, dtype=float)[:, None] * np.ones((1, n))
-        if beta > 0.0:
-            _, dh = st.flow_jacobian(y)
-            LU = kern.lu_factor([[2.0 * beta * dh[i][k] + (1.0 if i == k else 0.0)
-                                  for k in range(4)] for i in range(4)])
-        # directions: every branch's E, every branch's c (each branch sees only its own), and w
-        for key in ("E", "c", "w"):
-            if key == "w" and not mr:
-                continue
-            Ec = E + 1j * _H if key == "E" else E.astype(complex)
-            ic = 1.0 / (c + 1j * _H) if key == "c" else (1.0 / c).astype(complex)
-            wc = w + 1j * _H if key == "w" else w
-            if beta > 0.0:
-                yc = [yk.astype(complex) for yk in y]
-                h_th = _deriv1(kern.flow(yc, mu1 * Ec, lam1 * Ec, wc, mr, ic, st.gamma))
-                dy = kern.lu_solve(LU, [-2.0 * beta * hk for hk in h_th])
-            else:
-                dy = [np.zeros((nb, n)) for _ in range(4)]
-            yc = _along(y, dy)
-            dPi = _deriv1(kern.piola([Fk.astype(complex) for Fk in Fb],
-                                     kern.kirchhoff(yc, mu1 * Ec, lam1 * Ec, wc, mr)))
-            dxi = kern.pull_back(Fb, dy)                    # C_v⁻¹ = F⁻¹ b_e F⁻ᵀ, linear in b_e
-            for i in range(nb):
-                name = "w" if key == "w" else f"{key}_{i + 1}"
-                dP[:, :, col[name]] += np.stack([q[i] for q in dPi], axis=1)
-                ds[:, 4 * i:4 * i + 4, col[name]] = np.stack([q[i] for q in dxi], axis=1)
+        _branch_parameter_sensitivity(law, geo, response.state, beta, col, dP, ds)
     if law.model.spring > 0.0:
-        Es = law.model.spring
-        # P_s is linear in E_s; its w-derivative by complex step
+        # P_s is linear in E_s; ∂τ_s/∂w is the Mooney–Rivlin term at w = 1
         dP[:, :, col["spring"]] = np.stack(kern.spring(F, mu1, lam1, w, mr), axis=1)
         if mr:
-            Pc = kern.spring([Fk.astype(complex) for Fk in F], mu1 * Es, lam1 * Es,
-                             w + 1j * _H, mr)
-            dP[:, :, col["w"]] += np.stack(_deriv1(Pc), axis=1)
+            dPw = tan.piola(Fi, tan.mooney_rivlin_term(kern.left_cauchy_green(F),
+                                                       mu1 * law.model.spring))
+            for a in range(5):
+                dP[:, a, col["w"]] += dPw[a]
     if law.has_dashpot and beta > 0.0:
         sl = slice(4 * nb, 4 * nb + 4)
         # P_d is linear in c_d: its derivative is P_d at c_d = 1
         Pd = kern.dashpot(F, list(s_pred[:, sl].T), 1.0 / beta, lam1, mu1)
         dP[:, :, col["dashpot"]] = np.stack(Pd, axis=1)
     return dP, ds
+
+
+def _branch_parameter_sensitivity(law, geo, state, beta, col, dP, ds):
+    """The E_i, c_i and w columns of the Maxwell branches (see :func:`parameter_sensitivity`)."""
+    n, nb = state.shape[0], law.n_branches
+    Fi = geo.Finv
+    st = _Stack(law, n)
+    x = [np.ascontiguousarray(state[:, k:4 * nb:4].T) for k in range(4)]
+    y = kern.elastic_b(geo.F, x)[1]
+    tau, T = tan.kirchhoff_tangent(y, st.mu, st.lam, st.wm, st.mr)
+    E = np.asarray(law.model.E, dtype=float)[:, None]
+    # (name, ∂τ/∂θ or None, ∂h/∂θ from h): τ ∝ E and h ∝ E/c per branch
+    directions = [("E", [t / E for t in tau], lambda h: [hk / E for hk in h]),
+                  ("c", None, lambda h: [-hk * st.inv_c for hk in h])]
+    if st.mr:
+        dtau_w = tan.mooney_rivlin_term(y, st.mu)
+        k_, g_ = (1.0 + st.gamma) * st.inv_c, st.gamma * st.inv_c
+        tr = g_ * (dtau_w[0] + dtau_w[1] + dtau_w[2])
+        dG = [k_ * dtau_w[0] - tr, k_ * dtau_w[1] - tr, k_ * dtau_w[2] - tr, k_ * dtau_w[3]]
+        directions.append(("w", dtau_w, lambda h: tan.sym_product(dG, y)))   # (V⁻¹:∂τ/∂w) b_e
+    if beta > 0.0:
+        h, dh = st.flow_jacobian(y)
+        LU = kern.lu_factor([[2.0 * beta * dh[i][k] + (1.0 if i == k else 0.0)
+                              for k in range(4)] for i in range(4)])
+    for key, dtau, dh_dtheta in directions:
+        dx = None
+        if beta > 0.0:
+            dy = kern.lu_solve(LU, [(-2.0 * beta) * d for d in dh_dtheta(h)])
+            dT = tan.apply(T, dy)
+            dtau = dT if dtau is None else [a + b for a, b in zip(dtau, dT, strict=True)]
+            dx = kern.elastic_b(Fi, dy)[1]              # C_v⁻¹ = F⁻¹ b_e F⁻ᵀ, linear in b_e
+        elif dtau is None:
+            continue                                     # c_i acts only through the flow
+        _put_branch_columns(key, nb, col, tan.piola(Fi, dtau), dx, dP, ds)
+
+
+def _put_branch_columns(key, nb, col, dPi, dx, dP, ds):
+    """Write one direction's (nb, n) derivatives: per-branch columns for E_i, c_i; the shared w
+    column sums the branches' dP (each branch's own C_v⁻¹ rows)."""
+    if key == "w":
+        for a in range(5):
+            dP[:, a, col["w"]] += dPi[a].sum(axis=0)
+        if dx is not None:
+            for k in range(4):
+                ds[:, k:4 * nb:4, col["w"]] = dx[k].T
+        return
+    cols = [col[f"{key}_{i + 1}"] for i in range(nb)]
+    for a in range(5):
+        dP[:, a, cols] = dPi[a].T
+    if dx is not None:
+        for k in range(4):
+            ds[:, range(k, 4 * nb, 4), cols] = dx[k].T
 
 
 # ---------------------------------------------------------------------------------------------

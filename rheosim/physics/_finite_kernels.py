@@ -235,18 +235,23 @@ def lu_factor(J):
 
 
 def lu_solve(LU, rhs):
-    """Solve with :func:`lu_factor`'s factors; rhs: m arrays (any shape broadcasting with LU's)."""
+    """Solve with :func:`lu_factor`'s factors; rhs: m arrays (any shape broadcasting with LU's),
+    ``None`` for an exact zero (skipped: the sparse right-hand sides of the tangent)."""
     m = len(rhs)
     z = list(rhs)
     for i in range(1, m):
         for j in range(i):
-            z[i] = z[i] - LU[i][j] * z[j]
+            if z[j] is not None:
+                t = LU[i][j] * z[j]
+                z[i] = -t if z[i] is None else z[i] - t
     x: list = [None] * m
     for i in range(m - 1, -1, -1):
         s = z[i]
         for j in range(i + 1, m):
-            s = s - LU[i][j] * x[j]
-        x[i] = s / LU[i][i]
+            if x[j] is not None:
+                t = LU[i][j] * x[j]
+                s = -t if s is None else s - t
+        x[i] = None if s is None else s / LU[i][i]
     return x
 
 

@@ -1,11 +1,17 @@
 """The material update of :mod:`rheosim.physics.finite_strain`: :func:`respond`.
 
 Local problem per Maxwell branch in the spatial variable b_e (the C_v⁻¹ residual pushed forward,
-F r Fᵀ), solved by Newton with analytic Jacobians (neo-Hookean and Mooney–Rivlin); the
-consistent tangent and the sensitivity blocks by the implicit-function theorem, evaluated with a
-complex-step chain rule one direction at a time. Arrays are
-"structure of arrays": one (n_branches, n) array per tensor component, so the only Python loops
-run over branches, components and directions, never over points.
+F r Fᵀ), solved by Newton with analytic Jacobians (neo-Hookean and Mooney–Rivlin). The consistent
+tangent and the sensitivity blocks follow from the implicit-function theorem with analytic
+partials (:mod:`rheosim.physics._finite_tangent`): every elastic part's Kirchhoff stress is summed
+before the one Piola map P = τ F⁻ᵀ, so the tangent is
+
+    A_j = (Σ_i T_i J_i⁻¹ ∂b_tr,i/∂F_j + T_s ∂b/∂F_j) F⁻ᵀ − P_el E_jᵀ F⁻ᵀ + ∂P_d/∂F_j,
+
+T = ∂τ/∂b_e, J = 1 + 2β ∂h/∂b_e. Arrays are "structure of arrays": one (n_branches, n) array per
+tensor component, so the only Python loops run over components and directions, never over
+points; per-branch constants are full (n_branches, n) arrays (broadcasting a (n_branches, 1)
+array costs 2–3× a same-shape operation).
 """
 
 from __future__ import annotations
@@ -16,16 +22,11 @@ import numpy as np
 
 from rheosim.errors import ModelError
 from rheosim.physics import _finite_kernels as kern
+from rheosim.physics import _finite_tangent as tan
 from rheosim.physics._finite_law import FiniteLaw, LocalUpdateError, Response
 
-_H = 1e-30                      # complex step: no subtraction, so any tiny h is exact
 _NEWTON_TOL = 1e-13             # relative update size at which the local Newton stops
 _NEWTON_MAX = 40
-
-
-def _along(values, tangents):
-    """Complex components values + i h · tangents (tangents (D, n) real per component)."""
-    return [v + (1j * _H) * t for v, t in zip(values, tangents, strict=True)]
 
 
 def _check(law: FiniteLaw, f, s_pred, beta):
@@ -49,26 +50,34 @@ def _check(law: FiniteLaw, f, s_pred, beta):
 
 
 def _block_size(law: FiniteLaw) -> int:
-    """Points per block so that a stacked complex array (n_branches, block) stays ≤ ~56 kB.
+    """Points per block so that a (n_branches, block) float array stays ≤ ~96 kB.
 
-    Larger arrays fall above glibc's dynamic mmap/trim thresholds and are mapped and unmapped at
-    every NumPy operation: an earlier version that stacked 9 derivative directions in one array
-    was ~5× slower on a 1600-point call for that reason alone.
-    """
-    return max(256, 3500 // max(1, law.n_branches))
+    Larger NumPy temporaries fall above glibc's mmap threshold (128 kB) and are mapped and
+    unmapped at every operation: an expression on 32 000 doubles measured ~30× slower than on
+    16 000 on this machine, so a 3200-point call with 2 branches (6400) is one block."""
+    return max(256, 12000 // max(1, law.n_branches))
 
 
 class _Stack:
-    """The Maxwell branches stacked along a leading axis, constants as full (nb, n) arrays
-    (broadcasting a (nb, 1) constant against a complex array costs twice a same-shape op)."""
+    """The Maxwell branches stacked along a leading axis, constants as full (nb, n) arrays;
+    with β the neo-Hookean Newton constants pre-scaled by 2β."""
 
-    def __init__(self, law: FiniteLaw, n: int) -> None:
+    def __init__(self, law: FiniteLaw, n: int, beta: float = 0.0) -> None:
         lam1, mu1 = law.lame_per_modulus
-        E = np.asarray(law.model.E, dtype=float)[:, None] * np.ones((1, n))
-        c = np.asarray(law.model.c, dtype=float)[:, None] * np.ones((1, n))
+        one = np.ones((1, n))
+        E = np.asarray(law.model.E, dtype=float)[:, None] * one
+        c = np.asarray(law.model.c, dtype=float)[:, None] * one
         self.mu, self.lam, self.inv_c, self.rate = mu1 * E, lam1 * E, 1.0 / c, E / c
-        self.mu_c, self.lam_c = self.mu.astype(complex), self.lam.astype(complex)
         self.gamma, self.w, self.mr = law.poisson, law.stiffening.w, law.stiffening.mooney_rivlin
+        self.wm = self.w * self.mu
+        self.beta = beta
+        if not self.mr:
+            # 2β h = kμ b² + (s − 1) b with s = a ln I₃ + c₀ − a₂ tr b (flow_jacobian's s·2β + 1)
+            g, ic2 = self.gamma, (2.0 * beta) * self.inv_c
+            self._kmu = (1.0 + g) * ic2 * self.mu
+            self._a1h = 0.5 * (1.0 - 2.0 * g) * ic2 * self.lam
+            self._c0 = (2.0 * g - 1.0) * ic2 * self.mu + 1.0
+            self._a2 = g * ic2 * self.mu
 
     def flow_jacobian(self, y):
         """h(b_e) and ∂h/∂b_e (nested 4×4 lists of (nb, n) arrays).
@@ -76,7 +85,8 @@ class _Stack:
         Neo-Hookean, analytically: h = kμ b² + s b (in-plane b² by components), k = (1+γ)/c,
         s = λ(1−2γ)/c ln J + μ(2γ−1)/c − γμ/c tr b, so ∂h_i/∂b_k = kμ ∂(b²)_i/∂b_k + b_i ∂s/∂b_k
         + s δ_ik with ∂ln J/∂b = ½ b⁻¹ (components (b_yy, b_xx, ·, −2 b_xy)/(2 det₂) in-plane).
-        Mooney–Rivlin: :meth:`_mooney_rivlin_jacobian`.
+        Mooney–Rivlin: dG_k = k T_k − γ/c tr(T_k) 1 and dh_k = sym(dG_k b + G e_k), with
+        T = ∂τ/∂b_e from :func:`rheosim.physics._finite_tangent.kirchhoff_tangent`.
         """
         if self.mr:
             return self._mooney_rivlin_jacobian(y)
@@ -92,81 +102,70 @@ class _Stack:
              (kmu * zc + s) * zc, (kmu * (u + v) + s) * m]
         half = 0.5 * a1 / d2
         ds = [half * v - a2, half * u - a2, 0.5 * a1 / zc - a2, -2.0 * half * m]
-        k2u, k2v, k2m = 2.0 * kmu * u, 2.0 * kmu * v, 2.0 * kmu * m
-        kmm = kmu * m
-        dsq = [[k2u, None, None, k2m], [None, k2v, None, k2m], [None, None, 2.0 * kmu * zc, None],
-               [kmm, kmm, None, kmu * (u + v)]]
-        J = [[None] * 4 for _ in range(4)]
-        for i in range(4):
-            for k in range(4):
-                e = ds[k] * y[i]
-                if dsq[i][k] is not None:
-                    e = e + dsq[i][k]
-                if i == k:
-                    e = e + s
-                J[i][k] = e
+        J = [[ds[k] * y[i] for k in range(4)] for i in range(4)]
+        for i, k, e in ((0, 0, 2.0 * kmu * u + s), (1, 1, 2.0 * kmu * v + s),
+                        (2, 2, 2.0 * kmu * zc + s), (3, 3, kmu * (u + v) + s),
+                        (0, 3, 2.0 * kmu * m), (1, 3, 2.0 * kmu * m), (3, 0, kmu * m),
+                        (3, 1, kmu * m)):
+            J[i][k] = J[i][k] + e
         return h, J
 
-
     def _mooney_rivlin_jacobian(self, y):
-        """h and ∂h/∂b_e for Mooney–Rivlin, analytically, one direction e_k at a time.
-
-        τ = α b + β₂ b² + γ₀ 1 with α = μ + wμ(J^{−4/3} I₁ − J^{−2/3}), β₂ = −wμ J^{−4/3},
-        γ₀ = λ ln J − μ + wμ(⅓ J^{−2/3} I₁ − ⅔ J^{−4/3} I₂) (kernels.kirchhoff); with
-        ∂I₁ = (1, 1, 1, 0), ∂I₂ = (I₁ − b_xx, I₁ − b_yy, I₁ − b_zz, −2 b_xy), ∂ln I₃ = b⁻¹
-        components: dτ_k = α e_k + b ∂α_k + β₂ ∂(b²)_k + b² ∂β₂_k + ∂γ₀_k 1, then
-        dG_k = k dτ_k − γ/c tr(dτ_k) 1 and dh_k = sym(dG_k b + G e_k).
-        """
-        u, v, zc, m = y
-        g, mu, lam, ic, wm = self.gamma, self.mu, self.lam, self.inv_c, self.w * self.mu
-        d2 = u * v - m * m
-        lnI3 = np.log(d2 * zc)
-        I1 = u + v + zc
-        sq = (u * u + m * m, v * v + m * m, zc * zc, m * (u + v))
-        I2 = 0.5 * (I1 * I1 - (sq[0] + sq[1] + sq[2]))          # tr b² = Σ (b²)_ii
-        j13 = np.exp(-lnI3 / 3.0)
-        j23 = j13 * j13
-        alpha = mu + wm * (j23 * I1 - j13)
-        beta2 = -wm * j23
-        gamma0 = 0.5 * lam * lnI3 - mu + wm * (j13 * I1 / 3.0 - (2.0 / 3.0) * j23 * I2)
-        tau = [alpha * y[i] + beta2 * sq[i] + (gamma0 if i < 3 else 0.0) for i in range(4)]
-        k = (1.0 + g) * ic
-        gic = g * ic
+        tau, T = tan.kirchhoff_tangent(y, self.mu, self.lam, self.wm, True)
+        k = (1.0 + self.gamma) * self.inv_c
+        gic = self.gamma * self.inv_c
         tr = gic * (tau[0] + tau[1] + tau[2])
         G = [k * tau[0] - tr, k * tau[1] - tr, k * tau[2] - tr, k * tau[3]]
-        h = _sym_product(G, y)
-        dln = (v / d2, u / d2, 1.0 / zc, -2.0 * m / d2)
-        dI1 = (1.0, 1.0, 1.0, 0.0)
-        dI2 = (I1 - u, I1 - v, I1 - zc, -2.0 * m)
-        dsq = ((2 * u, 0.0, 0.0, m), (0.0, 2 * v, 0.0, m), (0.0, 0.0, 2 * zc, 0.0),
-               (2 * m, 2 * m, 0.0, u + v))                    # dsq[k][i] = ∂(b²)_i/∂b_k
-        cols = []
+        h = tan.sym_product(G, y)
+        # sym(G e_k) for the unit symmetric tensors e_k
+        half = (0.5 * G[3], 0.5 * (G[0] + G[1]))
+        GE = ((G[0], None, None, half[0]), (None, G[1], None, half[0]), (None, None, G[2], None),
+              (G[3], G[3], None, half[1]))
+        J = [[None] * 4 for _ in range(4)]
         for kk in range(4):
-            dj13 = (-1.0 / 3.0) * j13 * dln[kk]
-            dj23 = (-2.0 / 3.0) * j23 * dln[kk]
-            da = wm * (dj23 * I1 + j23 * dI1[kk] - dj13)
-            db2 = -wm * dj23
-            dg0 = (0.5 * lam * dln[kk]
-                   + wm * ((dj13 * I1 + j13 * dI1[kk]) / 3.0
-                           - (2.0 / 3.0) * (dj23 * I2 + j23 * dI2[kk])))
-            dtau = [da * y[i] + beta2 * dsq[kk][i] + db2 * sq[i]
-                    + (alpha if i == kk else 0.0) + (dg0 if i < 3 else 0.0) for i in range(4)]
+            dtau = [T[i][kk] for i in range(4)]
             dtr = gic * (dtau[0] + dtau[1] + dtau[2])
             dG = [k * dtau[0] - dtr, k * dtau[1] - dtr, k * dtau[2] - dtr, k * dtau[3]]
-            e = [1.0 if i == kk else 0.0 for i in range(4)]
-            cols.append([a + b for a, b in zip(_sym_product(dG, y), _sym_product(G, e),
-                                               strict=True)])
-        return h, [[cols[kk][i] for kk in range(4)] for i in range(4)]
+            col = tan.sym_product(dG, y)
+            for i in range(4):
+                J[i][kk] = col[i] if GE[kk][i] is None else col[i] + GE[kk][i]
+        return h, J
+
+    def newton_system(self, btr, y):
+        """R = b_tr − b_e − 2β h(b_e) and ∂(−R)/∂b_e = 1 + 2β ∂h/∂b_e (nested 4×4 lists)."""
+        if self.mr:
+            h, dh = self._mooney_rivlin_jacobian(y)
+            b2 = 2.0 * self.beta
+            R = [btr[i] - y[i] - b2 * h[i] for i in range(4)]
+            J = [[b2 * dh[i][k] + 1.0 if i == k else b2 * dh[i][k] for k in range(4)]
+                 for i in range(4)]
+            return R, J
+        u, v, zc, m = y
+        kmu, a1h, a2 = self._kmu, self._a1h, self._a2
+        d2 = u * v - m * m
+        s = a1h * np.log(d2 * zc) + (self._c0 - a2 * (u + v + zc))
+        mm = m * m
+        kuv = kmu * (u + v)
+        R = [btr[0] - (kmu * (u * u + mm) + s * u), btr[1] - (kmu * (v * v + mm) + s * v),
+             btr[2] - (kmu * zc + s) * zc, btr[3] - (kuv + s) * m]
+        half = a1h / d2
+        ds = (half * v - a2, half * u - a2, a1h / zc - a2, (-2.0 * m) * half)
+        J = [[ds[k] * y[i] for k in range(4)] for i in range(4)]
+        k2 = 2.0 * kmu
+        km = kmu * m
+        J[0][0] += k2 * u + s
+        J[1][1] += k2 * v + s
+        J[2][2] += k2 * zc + s
+        J[3][3] += kuv + s
+        J[0][3] += 2.0 * km
+        J[1][3] += 2.0 * km
+        J[3][0] += km
+        J[3][1] += km
+        return R, J
 
 
-def _sym_product(A, B):
-    """Symmetric part of A·B for symmetric A, B as (xx, yy, zz, xy) components."""
-    return [A[0] * B[0] + A[3] * B[3], A[3] * B[3] + A[1] * B[1], A[2] * B[2],
-            0.5 * (A[0] * B[3] + A[3] * B[1] + A[3] * B[0] + A[1] * B[3])]
-
-
-def _deriv1(c):
-    return [ck.imag / _H for ck in c]
+def _max_abs(comps):
+    return np.maximum.reduce([np.abs(c) for c in comps])
 
 
 def _local_solve(st: _Stack, btr, beta):
@@ -176,43 +175,41 @@ def _local_solve(st: _Stack, btr, beta):
     Starts from the small-strain closed form b_e − 1 = (b_tr − 1)/(1 + β E/c). Globalised per
     point: the step is halved while it leaves the positive-definite cone (:func:`_positive_step`)
     or does not decrease max|R| (Armijo, factor 1 − 1e-4 α; strongly auxetic γ ≈ −0.9 with
-    β E/c ≳ 1 made plain Newton cycle). Near the solution α = 1, so convergence stays quadratic.
-    Returns b_e and the LU factors of ∂R/∂b_e at the last iterate (within ~1e-13 of the solution,
-    so the tangent built on them is exact to that order).
+    β E/c ≳ 1 made plain Newton cycle). Near the solution α = 1, so convergence stays quadratic
+    and the line search is skipped (steps ≤ 1e-6). Returns b_e and the LU factors of ∂R/∂b_e at
+    the last iterate (within ~1e-13 of the solution, so the tangent built on them is exact to
+    that order).
     """
     q = beta * st.rate
-    y = [(bk + q * ik) / (1.0 + q) for bk, ik in zip(btr, (1.0, 1.0, 1.0, 0.0), strict=True)]
-    floor = 1e-12 * (1.0 + np.maximum.reduce([np.abs(b) for b in btr]))   # round-off of R
-
-    def residual(y):
-        h, dh = st.flow_jacobian(y)
-        R = [btr[i] - y[i] - 2.0 * beta * h[i] for i in range(4)]
-        return R, np.maximum.reduce([np.abs(r) for r in R]), dh
-
-    R, rn, dh = residual(y)
+    iq = 1.0 / (1.0 + q)
+    y = [(btr[0] + q) * iq, (btr[1] + q) * iq, (btr[2] + q) * iq, btr[3] * iq]
+    # b_e entries stay O(|b_tr|): the scale of the relative stopping test
+    scale = max(1.0, max(float(np.abs(yk).max()) for yk in y))
+    R, J = st.newton_system(btr, y)
     for _ in range(_NEWTON_MAX):
-        LU = kern.lu_factor([[2.0 * beta * dh[i][k] + (1.0 if i == k else 0.0) for k in range(4)]
-                             for i in range(4)])
+        LU = kern.lu_factor(J)
         dy = kern.lu_solve(LU, R)
-        size = max(float(np.max(np.abs(d))) for d in dy)
+        size = max(float(np.abs(d).max()) for d in dy)
         if not isfinite(size):
             break
-        scale = max(1.0, max(float(np.max(np.abs(yk))) for yk in y))
         if size <= _NEWTON_TOL * scale:
             return [yk + dk for yk, dk in zip(y, dy, strict=True)], LU
         if size <= 1e-6 * scale:            # quadratic regime: full steps, no line search
             y = [yk + dk for yk, dk in zip(y, dy, strict=True)]
-            R, rn, dh = residual(y)
+            R, J = st.newton_system(btr, y)
             continue
+        rn = _max_abs(R)
+        floor = 1e-12 * (1.0 + _max_abs(btr))        # round-off of R
         alpha = np.ones_like(rn)
         for _ in range(30):
             trial = _positive_step(y, [alpha * d for d in dy])
-            R_t, rn_t, dh_t = residual(trial)
+            R_t, J_t = st.newton_system(btr, trial)
+            rn_t = _max_abs(R_t)
             worse = (rn_t > (1.0 - 1e-4 * alpha) * rn) & (rn > floor)
             if not worse.any():
                 break
             alpha = np.where(worse, 0.5 * alpha, alpha)
-        y, R, rn, dh = trial, R_t, rn_t, dh_t
+        y, R, J = trial, R_t, J_t
     raise LocalUpdateError(
         f"the local flow update of the Maxwell branches did not converge in {_NEWTON_MAX} Newton "
         f"iterations (beta = {beta!r} s, max E/c = {float(np.max(st.rate))!r} 1/s); reduce the "
@@ -260,119 +257,162 @@ def respond(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, beta: float,
     return Response(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in fields})
 
 
-def _branches(law, F, pred, beta, sensitivities, out):
-    """All Maxwell branches at n points (F components (n,), pred (4 × (nb, n))); adds P and A
-    into ``out`` and fills the branch rows of the state and sensitivity blocks.
-
-    Tangent by the complex-step chain rule, one direction at a time: direction j perturbs
-    F_j by i h and b_e by i h db_e/dF_j, db_e/dF_j = J⁻¹ ∂b_tr/∂F_j (R depends on F only through
-    b_tr = F s_pred Fᵀ), so Im P/h and Im C_v⁻¹/h are total derivatives. For s_pred the maps are
-    linear: db_e/ds_k = J⁻¹ b_tr(e_k), dC_v⁻¹/ds_k = F⁻¹ db_e F⁻ᵀ.
-    """
-    nb, n = pred[0].shape
-    st = _Stack(law, n)
-    Fb = [np.repeat(Fk[None], nb, axis=0) for Fk in F]
-    Fbc = [Fk.astype(complex) for Fk in Fb]
-    btr = kern.elastic_b(Fb, pred)[1]
-    LU = None
-    if beta > 0.0:
-        y, LU = _local_solve(st, btr, beta)
-    else:
-        y = btr
-
-    def solve(rhs):
-        return rhs if LU is None else kern.lu_solve(LU, rhs)
-
-    def stress(Fc, yc):
-        return kern.piola(Fc, kern.kirchhoff(yc, st.mu_c, st.lam_c, st.w, st.mr))
-
-    dB = kern.elastic_b_derivatives(Fb, pred)
-    for j in range(5):
-        Fc = list(Fbc)
-        Fc[j] = Fb[j] + 1j * _H
-        dy = solve([np.broadcast_to(d, (nb, n)) for d in dB[j]])
-        yc = _along(y, dy)
-        Pc = stress(Fc, yc)
-        out.A[:, :, j] += np.stack([p.imag.sum(axis=0) for p in Pc], axis=1) / _H
-        if sensitivities and beta > 0.0:
-            dx = _deriv1(kern.pull_back(Fc, yc))
-            for i in range(nb):
-                out.dstate_df[:, 4 * i:4 * i + 4, j] = np.stack([d[i] for d in dx], axis=1)
-    out.P += np.stack([p.real.sum(axis=0) for p in Pc], axis=1)
-    x = kern.pull_back(Fb, y) if beta > 0.0 else pred
-    for i in range(nb):
-        out.state[:, 4 * i:4 * i + 4] = np.stack([xk[i] for xk in x], axis=1)
-    if not sensitivities:
-        return
-    zero, one = np.zeros((nb, n)), np.ones((nb, n))
-    dB = kern.push_forward_units(Fb)
-    for k in range(4):
-        unit = [one if m == k else zero for m in range(4)]
-        dy = solve([np.broadcast_to(d, (nb, n)) for d in dB[k]])
-        dP = _deriv1(stress(Fbc, _along(y, dy)))
-        dx = kern.pull_back(Fb, dy) if beta > 0.0 else unit
-        for i in range(nb):
-            c = 4 * i + k
-            out.dP_dpred[:, :, c] = np.stack([d[i] for d in dP], axis=1)
-            out.dstate_dpred[:, 4 * i:4 * i + 4, c] = np.stack([d[i] for d in dx], axis=1)
-
-
 class _Out:
     """Output arrays of one block, filled part by part."""
 
     def __init__(self, n: int, S: int, sensitivities: bool) -> None:
-        self.P, self.A, self.state = np.zeros((n, 5)), np.zeros((n, 5, 5)), np.zeros((n, S))
+        self.P, self.A, self.state = np.empty((n, 5)), np.empty((n, 5, 5)), np.empty((n, S))
         if sensitivities:
             self.dP_dpred = np.zeros((n, 5, S))
             self.dstate_df = np.zeros((n, S, 5))
             self.dstate_dpred = np.zeros((n, S, S))
 
 
+def _branches(law, geo, s_pred, beta, sensitivities, out):
+    """All Maxwell branches at n points: fills the branch rows of the state and sensitivity
+    blocks, returns Σ_i τ_i and [Σ_i dτ_i/dF_j for j = 0..4] as (n,) components.
+
+    db_e/dF_j = J⁻¹ ∂b_tr/∂F_j (R depends on F only through b_tr = F s_pred Fᵀ, ∂R/∂b_tr = 1),
+    dτ/dF_j = T db_e/dF_j; dC_v⁻¹/dF_j = F⁻¹ (db_e/dF_j − sym₂(E_j F⁻¹ b_e)) F⁻ᵀ (the explicit
+    part from dF⁻¹ = −F⁻¹ dF F⁻¹). For s_pred the maps are linear: db_e/ds_k = J⁻¹ F e_k Fᵀ,
+    dC_v⁻¹/ds_k = F⁻¹ db_e F⁻ᵀ. F and F⁻¹ are repeated per branch: mixing (n,) and (nb, n)
+    operands costs 2–3× a same-shape operation.
+    """
+    nb = law.n_branches
+    n = s_pred.shape[0]
+    pred = [np.ascontiguousarray(s_pred[:, k:4 * nb:4].T) for k in range(4)]   # (nb, n)
+    F = [np.repeat(c[None], nb, axis=0) for c in geo.F]
+    Fi = [np.repeat(c[None], nb, axis=0) for c in geo.Finv]
+    st = _Stack(law, n, beta)
+    btr = kern.elastic_b(F, pred)[1]
+    if beta > 0.0:
+        y, LU = _local_solve(st, btr, beta)
+        x = kern.elastic_b(Fi, y)[1]                      # C_v⁻¹ = F⁻¹ b_e F⁻ᵀ
+    else:
+        y, LU, x = btr, None, pred
+    for k in range(4):
+        out.state[:, k:4 * nb:4] = x[k].T
+
+    def solve(rhs):
+        return rhs if LU is None else kern.lu_solve(LU, rhs)
+
+    tau, T = tan.kirchhoff_tangent(y, st.mu, st.lam, st.wm, st.mr)
+    dtau = []
+    Vb = tan.times_symmetric(Fi, y) if sensitivities and LU is not None else None
+    for j, rhs in enumerate(tan.elastic_b_derivatives(F, pred)):
+        dy = solve(rhs)
+        dtau.append([d.sum(axis=0) for d in tan.apply(T, dy)])
+        if Vb is not None:
+            dx = kern.elastic_b(Fi, tan.minus_sym_unit_product(dy, j, Vb))[1]
+            for k in range(4):
+                out.dstate_df[:, k:4 * nb:4, j] = dx[k].T
+    if sensitivities:
+        _pred_blocks(nb, Fi, tan.push_forward_units(F), solve, T, LU is None, out)
+    return [t.sum(axis=0) for t in tau], dtau
+
+
+def _pred_blocks(nb, Fi, units, solve, T, frozen, out):
+    """The branch columns of dP_dpred and dstate_dpred (block diagonal: each branch sees its
+    own s_pred only)."""
+    for k, rhs in enumerate(units):
+        dy = solve(rhs)
+        dP = tan.piola(Fi, tan.apply(T, dy))
+        cols = range(k, 4 * nb, 4)
+        for a in range(5):
+            out.dP_dpred[:, a, cols] = dP[a].T
+        if frozen:
+            out.dstate_dpred[:, cols, cols] = 1.0
+        else:
+            dx = kern.elastic_b(Fi, dy)[1]
+            for m in range(4):
+                out.dstate_dpred[:, range(m, 4 * nb, 4), cols] = dx[m].T
+
+
+class _Geometry:
+    """F and F⁻¹ (in-plane entries row-major, then 1/F_zz) as (n,) components."""
+
+    def __init__(self, f):
+        self.F = [np.ascontiguousarray(f[:, j]) for j in range(5)]
+        a, b, c, d, z = self.F
+        idet = 1.0 / (a * d - b * c)
+        self.Finv = (d * idet, -b * idet, -c * idet, a * idet, 1.0 / z)
+
+
+def _elastic(law, geo, s_pred, beta, sensitivities, out):
+    """P and A of the Maxwell branches and the spring (None if there are none): their
+    Kirchhoff stresses and derivatives summed, then one Piola map P = τ F⁻ᵀ."""
+    tau = dtau = None
+    if law.n_branches:
+        tau, dtau = _branches(law, geo, s_pred, beta, sensitivities, out)
+    if law.model.spring > 0.0:
+        lam1, mu1 = law.lame_per_modulus
+        Es, w = law.model.spring, law.stiffening.w
+        b = kern.left_cauchy_green(geo.F)
+        ts, Ts = tan.kirchhoff_tangent(b, mu1 * Es, lam1 * Es, w * mu1 * Es,
+                                       law.stiffening.mooney_rivlin)
+        dts = [tan.apply(Ts, rhs) for rhs in tan.elastic_b_derivatives_identity(geo.F)]
+        if tau is None:
+            tau, dtau = ts, dts
+        else:
+            tau = [t + u for t, u in zip(tau, ts, strict=True)]
+            dtau = [[t + u for t, u in zip(dt, du, strict=True)]
+                    for dt, du in zip(dtau, dts, strict=True)]
+    if tau is None:
+        return None
+    P = tan.piola(geo.Finv, tau)
+    return P, tan.piola_tangent(geo.Finv, P, [tan.piola(geo.Finv, d) for d in dtau])
+
+
+def _dashpot(law, geo, s_pred, beta, sensitivities, out):
+    """P and A of the parallel dashpot (None if absent or β = 0: no stress, state frozen);
+    fills its state rows and sensitivity blocks."""
+    nb = law.n_branches
+    sl = slice(4 * nb, 4 * nb + 4)
+    if beta == 0.0:
+        out.state[:, sl] = s_pred[:, sl]
+        if sensitivities:
+            out.dstate_dpred[:, sl, sl] = np.eye(4)
+        return None
+    lam1, mu1 = law.lame_per_modulus
+    F = geo.F
+    coef = law.model.dashpot / beta
+    P, A = tan.dashpot_response(F, [s_pred[:, 4 * nb + k] for k in range(4)], coef, lam1, mu1)
+    for k, Ek in enumerate(kern.green(F)):
+        out.state[:, 4 * nb + k] = Ek
+    if sensitivities:
+        for j, dE in enumerate(tan.green_derivatives(F)):
+            for k in range(4):
+                if dE[k] is not None:
+                    out.dstate_df[:, 4 * nb + k, j] = dE[k]
+        # P_d = F S_d(E(F) − E_pred), S_d linear: dP_d/dE_pred,k = −F (coef C1:e_k)
+        for k in range(4):
+            for a, Pa in enumerate(tan.times_f(F, tan.unit_stress(k, -coef, lam1, mu1))):
+                out.dP_dpred[:, a, 4 * nb + k] = Pa
+    return P, A
+
+
 def _respond_block(law: FiniteLaw, f, s_pred, beta, sensitivities) -> Response:
     """:func:`respond` on one block of points."""
-    n, nb, S = f.shape[0], law.n_branches, law.state_size
-    F = [np.ascontiguousarray(f[:, j]) for j in range(5)]
-    out = _Out(n, S, sensitivities)
-    lam1, mu1 = law.lame_per_modulus
-    w, mr = law.stiffening.w, law.stiffening.mooney_rivlin
-    if nb:
-        pred = [np.ascontiguousarray(s_pred[:, k:4 * nb:4].T) for k in range(4)]   # (nb, n)
-        _branches(law, F, pred, beta, sensitivities, out)
-    Fc0 = [Fk.astype(complex) for Fk in F]
-    if law.model.spring > 0.0:
-        Es = law.model.spring
-        for j in range(5):
-            Fc = list(Fc0)
-            Fc[j] = F[j] + 1j * _H
-            Pc = kern.spring(Fc, mu1 * Es, lam1 * Es, w, mr)
-            out.A[:, :, j] += np.stack(_deriv1(Pc), axis=1)
-        out.P += np.stack([p.real for p in Pc], axis=1)
+    n = f.shape[0]
+    geo = _Geometry(f)
+    out = _Out(n, law.state_size, sensitivities)
+    parts = [_elastic(law, geo, s_pred, beta, sensitivities, out)]
     if law.has_dashpot:
-        sl = slice(4 * nb, 4 * nb + 4)
-        e_pred = [np.ascontiguousarray(s_pred[:, 4 * nb + k]) for k in range(4)]
-        if beta > 0.0:
-            coef = law.model.dashpot / beta
-            Pd, dPd = kern.dashpot_tangent(F, e_pred, coef, lam1, mu1)
-            out.P += np.stack(Pd, axis=1)
+        parts.append(_dashpot(law, geo, s_pred, beta, sensitivities, out))
+    parts = [p for p in parts if p is not None]
+    if not parts:
+        out.P[:] = 0.0
+        out.A[:] = 0.0
+    else:
+        P, A = parts[0]
+        if len(parts) == 2:
+            P = [p + q for p, q in zip(P, parts[1][0], strict=True)]
+            A = [[p + q for p, q in zip(ra, rb, strict=True)]
+                 for ra, rb in zip(A, parts[1][1], strict=True)]
+        for a in range(5):
+            out.P[:, a] = P[a]
             for j in range(5):
-                out.A[:, :, j] += np.stack(dPd[j], axis=1)
-                if sensitivities:
-                    Fc = list(Fc0)
-                    Fc[j] = F[j] + 1j * _H
-                    out.dstate_df[:, sl, j] = np.stack(_deriv1(kern.green(Fc)), axis=1)
-            out.state[:, sl] = np.stack(kern.green(F), axis=1)
-            if sensitivities:
-                # P_d is affine in E_pred and vanishes at E_pred = E(F):
-                # dP_d/dE_pred,k = P_d(F; E_pred = E(F) + e_k)
-                E, zero = kern.green(F), np.zeros(n)
-                for k in range(4):
-                    shifted = [E[m] + (1.0 if m == k else zero) for m in range(4)]
-                    out.dP_dpred[:, :, 4 * nb + k] = np.stack(
-                        kern.dashpot(F, shifted, coef, lam1, mu1), axis=1)
-        else:
-            out.state[:, sl] = s_pred[:, sl]
-            if sensitivities:
-                out.dstate_dpred[:, sl, sl] = np.eye(4)
+                out.A[:, a, j] = A[a][j]
     if not sensitivities:
         return Response(P=out.P, A=out.A, state=out.state)
     return Response(P=out.P, A=out.A, state=out.state, dP_dpred=out.dP_dpred,
