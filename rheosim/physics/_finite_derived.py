@@ -9,7 +9,16 @@ from rheosim.errors import ModelError
 from rheosim.physics import _finite_kernels as kern
 from rheosim.physics import _finite_tangent as tan
 from rheosim.physics._finite_law import FiniteLaw, LocalUpdateError, Response
-from rheosim.physics._finite_update import _NEWTON_MAX, _check, _Geometry, _Stack, respond
+from rheosim.physics._finite_update import (
+    _NEWTON_MAX,
+    _block_size,
+    _check,
+    _Geometry,
+    _Stack,
+    prepare,
+    respond_and_be,
+    zz_response,
+)
 
 # ---------------------------------------------------------------------------------------------
 # parameter sensitivities (direct differentiation for fits)
@@ -220,11 +229,31 @@ def plane_stress_response(law: FiniteLaw, f_in: np.ndarray, s_pred: np.ndarray, 
         g = law.poisson
         fzz = np.where(det2 > 0, np.abs(det2), 1.0) ** (-g / (1 - g))
     else:
-        fzz = np.array(fzz_guess, dtype=float)
+        fzz = np.array(fzz_guess, dtype=float).reshape(f_in.shape[0])
     f = np.concatenate([f_in, fzz[:, None]], axis=1)
+    f, s_pred, beta = _check(law, f, s_pred, beta)
+    prepare()
+    n, block = f.shape[0], _block_size(law)
+    if n <= block:
+        return _plane_stress_block(law, f, s_pred, beta, sensitivities)
+    parts = [_plane_stress_block(law, f[j:j + block], s_pred[j:j + block], beta, sensitivities)
+             for j in range(0, n, block)]
+    fields = ("P", "A", "state") + (("dP_dpred", "dstate_df", "dstate_dpred")
+                                    if sensitivities else ())
+    return (Response(**{k: np.concatenate([getattr(p, k) for p, _ in parts]) for k in fields}),
+            np.concatenate([z for _, z in parts]))
+
+
+def _plane_stress_block(law, f, s_pred, beta, sensitivities):
+    """:func:`plane_stress_response` on one block of checked points (f's F_zz the start; it is
+    updated in place). The Newton iterations evaluate only P_zz and A_zz
+    (:func:`rheosim.physics._finite_update.zz_response`), each local solve starting from the
+    previous iteration's b_e. The final response starts cold, so that it is respond's at the
+    returned F_zz bit for bit (a warm start would agree only to the Newton tolerance)."""
+    be = None
     for _ in range(_NEWTON_MAX):
-        r = respond(law, f, s_pred, beta)
-        step = -r.P[:, 4] / r.A[:, 4, 4]
+        Pzz, Azz, be = zz_response(law, f, s_pred, beta, be)
+        step = -Pzz / Azz
         # keep F_zz > 0: at most halve it per iteration
         step = np.maximum(step, -0.5 * f[:, 4])
         f[:, 4] += step
@@ -234,7 +263,7 @@ def plane_stress_response(law: FiniteLaw, f_in: np.ndarray, s_pred: np.ndarray, 
             break
     else:
         raise LocalUpdateError(f"plane stress: P_zz = 0 not reached in {_NEWTON_MAX} iterations")
-    r = respond(law, f, s_pred, beta, sensitivities)
+    r, _ = respond_and_be(law, f, s_pred, beta, sensitivities)
     A = r.A
     Azz = A[:, 4, 4]
     dfz_df = -A[:, 4, :4] / Azz[:, None]

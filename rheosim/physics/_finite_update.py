@@ -16,6 +16,8 @@ array costs 2–3× a same-shape operation).
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 from math import isfinite
 
 import numpy as np
@@ -27,6 +29,33 @@ from rheosim.physics._finite_law import FiniteLaw, LocalUpdateError, Response
 
 _NEWTON_TOL = 1e-13             # relative update size at which the local Newton stops
 _NEWTON_MAX = 40
+
+
+_HEAP_KEPT = False
+
+
+def _keep_freed_heap() -> None:
+    """Stop glibc from returning freed heap to the OS after every NumPy temporary (once per
+    process; a no-op elsewhere).
+
+    glibc trims the heap top whenever more than M_TRIM_THRESHOLD (128 kB, or twice the largest
+    freed mmap chunk) is free there, and maps arrays above M_MMAP_THRESHOLD afresh: a
+    3200-point update holds a few MB of (nb, n) temporaries and its outputs are 0.6–4 MB, so
+    without this every call page-faults its working set back in. Measured on the 2-core
+    development machine, n = 3200: respond 11–16 ms → 6–7 ms, with sensitivities ~29 → ~14 ms.
+    The cost is that up to 256 MB of freed memory stays with the process.
+    """
+    global _HEAP_KEPT
+    _HEAP_KEPT = True
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name) if name else None
+        mallopt = libc.mallopt if libc is not None else None
+    except (OSError, AttributeError):
+        return
+    if mallopt is not None:
+        mallopt(-1, 256 << 20)      # M_TRIM_THRESHOLD
+        mallopt(-3, 32 << 20)       # M_MMAP_THRESHOLD (32 MB is glibc's own dynamic maximum)
 
 
 def _check(law: FiniteLaw, f, s_pred, beta):
@@ -168,7 +197,7 @@ def _max_abs(comps):
     return np.maximum.reduce([np.abs(c) for c in comps])
 
 
-def _local_solve(st: _Stack, btr, beta):
+def _local_solve(st: _Stack, btr, beta, y0=None):
     """b_e from R(b_e) = b_e − b_tr + 2β h(b_e) = 0 by Newton (F·r·Fᵀ of the C_v⁻¹ residual,
     r = C_v⁻¹ − s_pred − β d/dt C_v⁻¹), all branches at once.
 
@@ -178,11 +207,14 @@ def _local_solve(st: _Stack, btr, beta):
     β E/c ≳ 1 made plain Newton cycle). Near the solution α = 1, so convergence stays quadratic
     and the line search is skipped (steps ≤ 1e-6). Returns b_e and the LU factors of ∂R/∂b_e at
     the last iterate (within ~1e-13 of the solution, so the tangent built on them is exact to
-    that order).
+    that order). ``y0``: a start instead (e.g. b_e at a nearby F, from the plane-stress loop).
     """
-    q = beta * st.rate
-    iq = 1.0 / (1.0 + q)
-    y = [(btr[0] + q) * iq, (btr[1] + q) * iq, (btr[2] + q) * iq, btr[3] * iq]
+    if y0 is None:
+        q = beta * st.rate
+        iq = 1.0 / (1.0 + q)
+        y = [(btr[0] + q) * iq, (btr[1] + q) * iq, (btr[2] + q) * iq, btr[3] * iq]
+    else:
+        y = list(y0)
     # b_e entries stay O(|b_tr|): the scale of the relative stopping test
     scale = max(1.0, max(float(np.abs(yk).max()) for yk in y))
     R, J = st.newton_system(btr, y)
@@ -246,6 +278,7 @@ def respond(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, beta: float,
     -------
     :class:`Response`; P and A in Pa.
     """
+    prepare()
     f, s_pred, beta = _check(law, f, s_pred, beta)
     n, block = f.shape[0], _block_size(law)
     if n <= block:
@@ -258,7 +291,9 @@ def respond(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, beta: float,
 
 
 class _Out:
-    """Output arrays of one block, filled part by part."""
+    """Output arrays of one block, filled part by part (``be``: the branches' b_e)."""
+
+    be = None
 
     def __init__(self, n: int, S: int, sensitivities: bool) -> None:
         self.P, self.A, self.state = np.empty((n, 5)), np.empty((n, 5, 5)), np.empty((n, S))
@@ -268,7 +303,7 @@ class _Out:
             self.dstate_dpred = np.zeros((n, S, S))
 
 
-def _branches(law, geo, s_pred, beta, sensitivities, out):
+def _branches(law, geo, s_pred, beta, sensitivities, out, y0=None):
     """All Maxwell branches at n points: fills the branch rows of the state and sensitivity
     blocks, returns Σ_i τ_i and [Σ_i dτ_i/dF_j for j = 0..4] as (n,) components.
 
@@ -286,10 +321,11 @@ def _branches(law, geo, s_pred, beta, sensitivities, out):
     st = _Stack(law, n, beta)
     btr = kern.elastic_b(F, pred)[1]
     if beta > 0.0:
-        y, LU = _local_solve(st, btr, beta)
+        y, LU = _local_solve(st, btr, beta, y0)
         x = kern.elastic_b(Fi, y)[1]                      # C_v⁻¹ = F⁻¹ b_e F⁻ᵀ
     else:
         y, LU, x = btr, None, pred
+    out.be = y
     for k in range(4):
         out.state[:, k:4 * nb:4] = x[k].T
 
@@ -301,14 +337,24 @@ def _branches(law, geo, s_pred, beta, sensitivities, out):
     Vb = tan.times_symmetric(Fi, y) if sensitivities and LU is not None else None
     for j, rhs in enumerate(tan.elastic_b_derivatives(F, pred)):
         dy = solve(rhs)
-        dtau.append([d.sum(axis=0) for d in tan.apply(T, dy)])
+        dtau.append([_branch_sum(d) for d in tan.apply(T, dy)])
         if Vb is not None:
             dx = kern.elastic_b(Fi, tan.minus_sym_unit_product(dy, j, Vb))[1]
             for k in range(4):
                 out.dstate_df[:, k:4 * nb:4, j] = dx[k].T
     if sensitivities:
         _pred_blocks(nb, Fi, tan.push_forward_units(F), solve, T, LU is None, out)
-    return [t.sum(axis=0) for t in tau], dtau
+    return [_branch_sum(t) for t in tau], dtau
+
+
+def _branch_sum(d):
+    """Σ over the leading (branch) axis; a plain addition for ≤ 2 branches is ~3× cheaper than a
+    reduction at small n."""
+    if d.shape[0] == 1:
+        return d[0]
+    if d.shape[0] == 2:
+        return d[0] + d[1]
+    return d.sum(axis=0)
 
 
 def _pred_blocks(nb, Fi, units, solve, T, frozen, out):
@@ -338,12 +384,12 @@ class _Geometry:
         self.Finv = (d * idet, -b * idet, -c * idet, a * idet, 1.0 / z)
 
 
-def _elastic(law, geo, s_pred, beta, sensitivities, out):
+def _elastic(law, geo, s_pred, beta, sensitivities, out, y0=None):
     """P and A of the Maxwell branches and the spring (None if there are none): their
     Kirchhoff stresses and derivatives summed, then one Piola map P = τ F⁻ᵀ."""
     tau = dtau = None
     if law.n_branches:
-        tau, dtau = _branches(law, geo, s_pred, beta, sensitivities, out)
+        tau, dtau = _branches(law, geo, s_pred, beta, sensitivities, out, y0)
     if law.model.spring > 0.0:
         lam1, mu1 = law.lame_per_modulus
         Es, w = law.model.spring, law.stiffening.w
@@ -393,10 +439,16 @@ def _dashpot(law, geo, s_pred, beta, sensitivities, out):
 
 def _respond_block(law: FiniteLaw, f, s_pred, beta, sensitivities) -> Response:
     """:func:`respond` on one block of points."""
+    return respond_and_be(law, f, s_pred, beta, sensitivities)[0]
+
+
+def respond_and_be(law: FiniteLaw, f, s_pred, beta, sensitivities, y0=None):
+    """(:func:`respond` on one block of checked input, the branches' b_e as 4 × (nb, n) or
+    None); ``y0``: a start for the local Newton (b_e of a nearby F)."""
     n = f.shape[0]
     geo = _Geometry(f)
     out = _Out(n, law.state_size, sensitivities)
-    parts = [_elastic(law, geo, s_pred, beta, sensitivities, out)]
+    parts = [_elastic(law, geo, s_pred, beta, sensitivities, out, y0)]
     if law.has_dashpot:
         parts.append(_dashpot(law, geo, s_pred, beta, sensitivities, out))
     parts = [p for p in parts if p is not None]
@@ -414,6 +466,60 @@ def _respond_block(law: FiniteLaw, f, s_pred, beta, sensitivities) -> Response:
             for j in range(5):
                 out.A[:, a, j] = A[a][j]
     if not sensitivities:
-        return Response(P=out.P, A=out.A, state=out.state)
+        return Response(P=out.P, A=out.A, state=out.state), out.be
     return Response(P=out.P, A=out.A, state=out.state, dP_dpred=out.dP_dpred,
-                    dstate_df=out.dstate_df, dstate_dpred=out.dstate_dpred)
+                    dstate_df=out.dstate_df, dstate_dpred=out.dstate_dpred), out.be
+
+
+def zz_response(law: FiniteLaw, f, s_pred, beta, y0=None):
+    """(P_zz, ∂P_zz/∂F_zz, the branches' b_e or None) at n points of checked input: what the
+    plane-stress Newton on F_zz needs — one tangent direction of five, no state or blocks.
+
+    Elastic parts: P_zz = τ_zz/F_zz, ∂P_zz/∂F_zz = (dτ_zz/dF_zz − P_zz)/F_zz; dashpot:
+    P_zz = F_zz S_zz, ∂P_zz/∂F_zz = coef (λ/E + 2μ/E) F_zz² + S_zz.
+    """
+    geo = _Geometry(f)
+    F, iz = geo.F, geo.Finv[4]
+    z = F[4]
+    nb = law.n_branches
+    tzz = dtzz = be = None
+    if nb:
+        pred = [np.ascontiguousarray(s_pred[:, k:4 * nb:4].T) for k in range(4)]
+        Fb = [np.repeat(c[None], nb, axis=0) for c in F]
+        st = _Stack(law, f.shape[0], beta)
+        btr = kern.elastic_b(Fb, pred)[1]
+        y, LU = _local_solve(st, btr, beta, y0) if beta > 0.0 else (btr, None)
+        be = y
+        tau, T = tan.kirchhoff_tangent(y, st.mu, st.lam, st.wm, st.mr)
+        rhs = (None, None, (2.0 * Fb[4]) * pred[2], None)
+        dt = tan.apply(T, rhs if LU is None else kern.lu_solve(LU, rhs))
+        tzz, dtzz = _branch_sum(tau[2]), _branch_sum(dt[2])
+    if law.model.spring > 0.0:
+        lam1, mu1 = law.lame_per_modulus
+        Es = law.model.spring
+        ts, Ts = tan.kirchhoff_tangent(kern.left_cauchy_green(F), mu1 * Es, lam1 * Es,
+                                       law.stiffening.w * mu1 * Es, law.stiffening.mooney_rivlin)
+        ds = tan.apply(Ts, (None, None, 2.0 * z, None))[2]
+        tzz, dtzz = (ts[2], ds) if tzz is None else (tzz + ts[2], dtzz + ds)
+    if tzz is None:
+        Pzz, Azz = np.zeros_like(z), np.zeros_like(z)
+    else:
+        Pzz = tzz * iz
+        Azz = (dtzz - Pzz) * iz
+    if law.has_dashpot and beta > 0.0:
+        lam1, mu1 = law.lame_per_modulus
+        coef = law.model.dashpot / beta
+        a, b, c, d, _ = F
+        e = [s_pred[:, 4 * nb + k] for k in range(3)]
+        tr = (0.5 * (a * a + c * c - 1.0) - e[0] + 0.5 * (b * b + d * d - 1.0) - e[1]
+              + 0.5 * (z * z - 1.0) - e[2])
+        Szz = coef * (lam1 * tr + 2.0 * mu1 * (0.5 * (z * z - 1.0) - e[2]))
+        Pzz = Pzz + z * Szz
+        Azz = Azz + (coef * (lam1 + 2.0 * mu1)) * z * z + Szz
+    return Pzz, Azz, be
+
+
+def prepare() -> None:
+    """Once per process: :func:`_keep_freed_heap`."""
+    if not _HEAP_KEPT:
+        _keep_freed_heap()

@@ -55,10 +55,12 @@ b_e − 1 = (b_tr − 1)/(1 + β E_i/c_i); then C_v⁻¹ = F⁻¹ b_e F⁻ᵀ. N
 
 Tangent and sensitivities by the implicit-function theorem on R (∂R/∂b_tr = −1):
 db_e/d· = J⁻¹ ∂b_tr/∂·, J = 1 + 2β ∂h/∂b_e, A = ∂P/∂f + ∂P/∂b_e db_e/df (the algorithmic
-tangent, Simo & Hughes 1998 §9.2). The explicit partials are exact: analytic, or by complex-step
-differentiation (Squire & Trapp 1998; Martins et al. 2003) through kernels that are
-complex-analytic (log of a determinant, no abs/eigh), ∂φ/∂p = Im φ(p + i h)/h, h = 1e-30.
-Details, limits and figures: docs/finite_strain.md.
+tangent, Simo & Hughes 1998 §9.2). All partials are analytic (rheosim.physics._finite_tangent):
+with T = ∂τ/∂b_e, the Kirchhoff stresses of all branches and the spring are summed before the one
+Piola map P = τ F⁻ᵀ, so A_j = (Σ_i T_i J_i⁻¹ ∂b_tr,i/∂F_j + T_s ∂b/∂F_j) F⁻ᵀ − P E_jᵀ F⁻ᵀ +
+∂P_d/∂F_j. The kernels stay complex-analytic (log of a determinant, no abs/eigh): the tests check
+the analytic derivatives against the complex-step chain rule (Squire & Trapp 1998; Martins et
+al. 2003) they replaced. Details, limits and figures: docs/finite_strain.md.
 
 The state of a point is ``[C_v⁻¹ of branch 1 (4), …, C_v⁻¹ of branch n (4), E of the dashpot (4)]``
 (the dashpot's block only when ``dashpot > 0``).

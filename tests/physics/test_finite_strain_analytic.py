@@ -80,3 +80,25 @@ def test_blocks_of_points_join_seamlessly():
     for key in BLOCKS:
         np.testing.assert_allclose(getattr(a, key)[idx], getattr(b, key), rtol=1e-12,
                                    atol=1e-12 * np.max(np.abs(getattr(b, key))))
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+@pytest.mark.parametrize("beta", [0.0, 0.2])
+def test_plane_stress_iteration_values_are_the_full_responses(name, beta):
+    """zz_response (the plane-stress Newton's P_zz and A_zz, one tangent direction) equals
+    respond's P[:, 4] and A[:, 4, 4]; started from b_e at a nearby F_zz (the warm start of the
+    loop) it reaches the same b_e. Both to round-off of the Newton tolerance, 1e-12."""
+    from rheosim.physics import _finite_update as fu
+    law = LAWS[name]
+    rng = np.random.default_rng(24)
+    f, pred = _near(rng, law, 6, True)
+    r, be = fu.respond_and_be(law, f, pred, beta, False)
+    Pzz, Azz, be_zz = fu.zz_response(law, f, pred, beta)
+    np.testing.assert_allclose(Pzz, r.P[:, 4], rtol=1e-12, atol=1e-12 * np.max(np.abs(r.P)))
+    np.testing.assert_allclose(Azz, r.A[:, 4, 4], rtol=1e-12)
+    g = f.copy()
+    g[:, 4] *= 1.01
+    _, _, be_near = fu.zz_response(law, g, pred, beta)
+    _, _, be_warm = fu.zz_response(law, f, pred, beta, be_near)
+    for a, b in zip(be_warm, be, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
