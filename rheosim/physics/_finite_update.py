@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+from functools import lru_cache
 from math import isfinite
 
 import numpy as np
@@ -193,6 +194,17 @@ class _Stack:
         return R, J
 
 
+@lru_cache(maxsize=16)
+def _stack(law: FiniteLaw, n: int, beta: float) -> _Stack:
+    """:class:`_Stack` cached per (law, n, β): the engine calls respond with the same three
+    over and over; its arrays are made read-only, so a cached one cannot be changed)."""
+    st = _Stack(law, n, beta)
+    for value in vars(st).values():
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+    return st
+
+
 def _max_abs(comps):
     return np.maximum.reduce([np.abs(c) for c in comps])
 
@@ -291,12 +303,13 @@ def respond(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, beta: float,
 
 
 class _Out:
-    """Output arrays of one block, filled part by part (``be``: the branches' b_e)."""
+    """Output arrays of one block, filled part by part (``be``: the branches' b_e; P and A are
+    stacked at the end)."""
 
     be = None
 
     def __init__(self, n: int, S: int, sensitivities: bool) -> None:
-        self.P, self.A, self.state = np.empty((n, 5)), np.empty((n, 5, 5)), np.empty((n, S))
+        self.state = np.empty((n, S))
         if sensitivities:
             self.dP_dpred = np.zeros((n, 5, S))
             self.dstate_df = np.zeros((n, S, 5))
@@ -318,7 +331,7 @@ def _branches(law, geo, s_pred, beta, sensitivities, out, y0=None):
     pred = [np.ascontiguousarray(s_pred[:, k:4 * nb:4].T) for k in range(4)]   # (nb, n)
     F = [np.repeat(c[None], nb, axis=0) for c in geo.F]
     Fi = [np.repeat(c[None], nb, axis=0) for c in geo.Finv]
-    st = _Stack(law, n, beta)
+    st = _stack(law, n, beta)
     btr = kern.elastic_b(F, pred)[1]
     if beta > 0.0:
         y, LU = _local_solve(st, btr, beta, y0)
@@ -326,8 +339,7 @@ def _branches(law, geo, s_pred, beta, sensitivities, out, y0=None):
     else:
         y, LU, x = btr, None, pred
     out.be = y
-    for k in range(4):
-        out.state[:, k:4 * nb:4] = x[k].T
+    _put_blocks(out.state, [[xk] for xk in x])
 
     def solve(rhs):
         return rhs if LU is None else kern.lu_solve(LU, rhs)
@@ -335,16 +347,35 @@ def _branches(law, geo, s_pred, beta, sensitivities, out, y0=None):
     tau, T = tan.kirchhoff_tangent(y, st.mu, st.lam, st.wm, st.mr)
     dtau = []
     Vb = tan.times_symmetric(Fi, y) if sensitivities and LU is not None else None
+    dxs = []
     for j, rhs in enumerate(tan.elastic_b_derivatives(F, pred)):
         dy = solve(rhs)
         dtau.append([_branch_sum(d) for d in tan.apply(T, dy)])
         if Vb is not None:
-            dx = kern.elastic_b(Fi, tan.minus_sym_unit_product(dy, j, Vb))[1]
-            for k in range(4):
-                out.dstate_df[:, k:4 * nb:4, j] = dx[k].T
+            dxs.append(kern.elastic_b(Fi, tan.minus_sym_unit_product(dy, j, Vb))[1])
+    if dxs:
+        _put_blocks(out.dstate_df, [[dx[m] for dx in dxs] for m in range(4)], cols=False)
     if sensitivities:
         _pred_blocks(nb, Fi, tan.push_forward_units(F), solve, T, LU is None, out)
     return [_branch_sum(t) for t in tau], dtau
+
+
+def _put_blocks(target, comps, rows=True, cols=True):
+    """target[:, R_i, C_i] = comps[r][c][i] for every branch i (target (n, S) or (n, ·, ·)).
+
+    comps: nested lists of (nb, n) arrays, one per (row, column) of a branch's block; R_i (C_i)
+    is branch i's slice 4i … 4i + len when ``rows`` (``cols``), else the whole axis; a 2D target
+    takes comps[r][0] in its columns 4i + r. One stack and one strided copy per branch: ~10×
+    faster than a fancy-indexed assignment per component."""
+    nr, nc = len(comps), len(comps[0])
+    blk = np.stack([c for row in comps for c in row], axis=-1)      # (nb, n, nr·nc)
+    blk = blk.reshape(blk.shape[:2] + ((nr,) if target.ndim == 2 else (nr, nc)))
+    for i in range(blk.shape[0]):
+        r = slice(4 * i, 4 * i + nr) if rows else slice(None)
+        if target.ndim == 2:
+            target[:, r] = blk[i]
+        else:
+            target[:, r, slice(4 * i, 4 * i + nc) if cols else slice(None)] = blk[i]
 
 
 def _branch_sum(d):
@@ -360,18 +391,18 @@ def _branch_sum(d):
 def _pred_blocks(nb, Fi, units, solve, T, frozen, out):
     """The branch columns of dP_dpred and dstate_dpred (block diagonal: each branch sees its
     own s_pred only)."""
-    for k, rhs in enumerate(units):
+    dPs, dxs = [], []
+    for rhs in units:
         dy = solve(rhs)
-        dP = tan.piola(Fi, tan.apply(T, dy))
-        cols = range(k, 4 * nb, 4)
-        for a in range(5):
-            out.dP_dpred[:, a, cols] = dP[a].T
-        if frozen:
-            out.dstate_dpred[:, cols, cols] = 1.0
-        else:
-            dx = kern.elastic_b(Fi, dy)[1]
-            for m in range(4):
-                out.dstate_dpred[:, range(m, 4 * nb, 4), cols] = dx[m].T
+        dPs.append(tan.piola(Fi, tan.apply(T, dy)))
+        if not frozen:
+            dxs.append(kern.elastic_b(Fi, dy)[1])
+    _put_blocks(out.dP_dpred, [[dP[a] for dP in dPs] for a in range(5)], rows=False)
+    if frozen:
+        for i in range(nb):
+            out.dstate_dpred[:, 4 * i:4 * i + 4, 4 * i:4 * i + 4] = np.eye(4)
+    else:
+        _put_blocks(out.dstate_dpred, [[dx[m] for dx in dxs] for m in range(4)])
 
 
 class _Geometry:
@@ -453,18 +484,15 @@ def respond_and_be(law: FiniteLaw, f, s_pred, beta, sensitivities, y0=None):
         parts.append(_dashpot(law, geo, s_pred, beta, sensitivities, out))
     parts = [p for p in parts if p is not None]
     if not parts:
-        out.P[:] = 0.0
-        out.A[:] = 0.0
+        out.P, out.A = np.zeros((n, 5)), np.zeros((n, 5, 5))
     else:
         P, A = parts[0]
         if len(parts) == 2:
             P = [p + q for p, q in zip(P, parts[1][0], strict=True)]
             A = [[p + q for p, q in zip(ra, rb, strict=True)]
                  for ra, rb in zip(A, parts[1][1], strict=True)]
-        for a in range(5):
-            out.P[:, a] = P[a]
-            for j in range(5):
-                out.A[:, a, j] = A[a][j]
+        out.P = np.stack(P, axis=1)
+        out.A = np.stack([c for row in A for c in row], axis=1).reshape(n, 5, 5)
     if not sensitivities:
         return Response(P=out.P, A=out.A, state=out.state), out.be
     return Response(P=out.P, A=out.A, state=out.state, dP_dpred=out.dP_dpred,
@@ -486,7 +514,7 @@ def zz_response(law: FiniteLaw, f, s_pred, beta, y0=None):
     if nb:
         pred = [np.ascontiguousarray(s_pred[:, k:4 * nb:4].T) for k in range(4)]
         Fb = [np.repeat(c[None], nb, axis=0) for c in F]
-        st = _Stack(law, f.shape[0], beta)
+        st = _stack(law, f.shape[0], beta)
         btr = kern.elastic_b(Fb, pred)[1]
         y, LU = _local_solve(st, btr, beta, y0) if beta > 0.0 else (btr, None)
         be = y
