@@ -17,7 +17,6 @@ array costs 2–3× a same-shape operation).
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 from functools import lru_cache
 from math import isfinite
 
@@ -48,15 +47,12 @@ def _keep_freed_heap() -> None:
     """
     global _HEAP_KEPT
     _HEAP_KEPT = True
-    name = ctypes.util.find_library("c")
     try:
-        libc = ctypes.CDLL(name) if name else None
-        mallopt = libc.mallopt if libc is not None else None
-    except (OSError, AttributeError):
-        return
-    if mallopt is not None:
-        mallopt(-1, 256 << 20)      # M_TRIM_THRESHOLD
-        mallopt(-3, 32 << 20)       # M_MMAP_THRESHOLD (32 MB is glibc's own dynamic maximum)
+        mallopt = ctypes.CDLL(None).mallopt     # the process's C library (no ldconfig lookup)
+    except (OSError, AttributeError, TypeError):
+        return                                  # not glibc/musl: nothing to tune
+    mallopt(-1, 256 << 20)      # M_TRIM_THRESHOLD
+    mallopt(-3, 32 << 20)       # M_MMAP_THRESHOLD (32 MB is glibc's own dynamic maximum)
 
 
 def _check(law: FiniteLaw, f, s_pred, beta):
