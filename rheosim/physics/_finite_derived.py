@@ -8,14 +8,13 @@ import numpy as np
 from rheosim.errors import ModelError
 from rheosim.physics import _finite_kernels as kern
 from rheosim.physics import _finite_tangent as tan
+from rheosim.physics._finite_flow import _NEWTON_MAX, _Stack
+from rheosim.physics._finite_heap import prepare
 from rheosim.physics._finite_law import FiniteLaw, LocalUpdateError, Response
 from rheosim.physics._finite_update import (
-    _NEWTON_MAX,
     _block_size,
     _check,
     _Geometry,
-    _Stack,
-    prepare,
     respond_and_be,
     zz_response,
 )

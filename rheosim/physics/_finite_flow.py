@@ -1,0 +1,205 @@
+"""The local problem of :mod:`rheosim.physics.finite_strain`: the Maxwell branches' flow update.
+
+R(b_e) = b_e − b_tr + 2β h(b_e) = 0 per branch and point (the push-forward F r Fᵀ of the C_v⁻¹
+residual r = C_v⁻¹ − s_pred − β d/dt C_v⁻¹), h = (V⁻¹:τ_e) b_e, solved by Newton with analytic
+Jacobians (neo-Hookean and Mooney–Rivlin), all branches stacked along a leading axis.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from math import isfinite
+
+import numpy as np
+
+from rheosim.physics import _finite_kernels as kern
+from rheosim.physics import _finite_tangent as tan
+from rheosim.physics._finite_law import FiniteLaw, LocalUpdateError
+
+_NEWTON_TOL = 1e-13             # relative update size at which the local Newton stops
+_NEWTON_MAX = 40
+
+class _Stack:
+    """The Maxwell branches stacked along a leading axis, constants as full (nb, n) arrays;
+    with β the neo-Hookean Newton constants pre-scaled by 2β."""
+
+    def __init__(self, law: FiniteLaw, n: int, beta: float = 0.0) -> None:
+        lam1, mu1 = law.lame_per_modulus
+        one = np.ones((1, n))
+        E = np.asarray(law.model.E, dtype=float)[:, None] * one
+        c = np.asarray(law.model.c, dtype=float)[:, None] * one
+        self.mu, self.lam, self.inv_c, self.rate = mu1 * E, lam1 * E, 1.0 / c, E / c
+        self.gamma, self.w, self.mr = law.poisson, law.stiffening.w, law.stiffening.mooney_rivlin
+        self.wm = self.w * self.mu
+        self.beta = beta
+        if not self.mr:
+            # 2β h = kμ b² + (s − 1) b with s = a ln I₃ + c₀ − a₂ tr b (flow_jacobian's s·2β + 1)
+            g, ic2 = self.gamma, (2.0 * beta) * self.inv_c
+            self._kmu = (1.0 + g) * ic2 * self.mu
+            self._a1h = 0.5 * (1.0 - 2.0 * g) * ic2 * self.lam
+            self._c0 = (2.0 * g - 1.0) * ic2 * self.mu + 1.0
+            self._a2 = g * ic2 * self.mu
+
+    def flow_jacobian(self, y):
+        """h(b_e) and ∂h/∂b_e (nested 4×4 lists of (nb, n) arrays).
+
+        Neo-Hookean, analytically: h = kμ b² + s b (in-plane b² by components), k = (1+γ)/c,
+        s = λ(1−2γ)/c ln J + μ(2γ−1)/c − γμ/c tr b, so ∂h_i/∂b_k = kμ ∂(b²)_i/∂b_k + b_i ∂s/∂b_k
+        + s δ_ik with ∂ln J/∂b = ½ b⁻¹ (components (b_yy, b_xx, ·, −2 b_xy)/(2 det₂) in-plane).
+        Mooney–Rivlin: dG_k = k T_k − γ/c tr(T_k) 1 and dh_k = sym(dG_k b + G e_k), with
+        T = ∂τ/∂b_e from :func:`rheosim.physics._finite_tangent.kirchhoff_tangent`.
+        """
+        if self.mr:
+            return self._mooney_rivlin_jacobian(y)
+        u, v, zc, m = y
+        g, mu, ic = self.gamma, self.mu, self.inv_c
+        d2 = u * v - m * m
+        lnJ = 0.5 * np.log(d2 * zc)
+        kmu = (1.0 + g) * ic * mu
+        a1 = self.lam * (1.0 - 2.0 * g) * ic
+        a2 = g * mu * ic
+        s = a1 * lnJ + (2.0 * g - 1.0) * mu * ic - a2 * (u + v + zc)
+        h = [kmu * (u * u + m * m) + s * u, kmu * (v * v + m * m) + s * v,
+             (kmu * zc + s) * zc, (kmu * (u + v) + s) * m]
+        half = 0.5 * a1 / d2
+        ds = [half * v - a2, half * u - a2, 0.5 * a1 / zc - a2, -2.0 * half * m]
+        J = [[ds[k] * y[i] for k in range(4)] for i in range(4)]
+        for i, k, e in ((0, 0, 2.0 * kmu * u + s), (1, 1, 2.0 * kmu * v + s),
+                        (2, 2, 2.0 * kmu * zc + s), (3, 3, kmu * (u + v) + s),
+                        (0, 3, 2.0 * kmu * m), (1, 3, 2.0 * kmu * m), (3, 0, kmu * m),
+                        (3, 1, kmu * m)):
+            J[i][k] = J[i][k] + e
+        return h, J
+
+    def _mooney_rivlin_jacobian(self, y):
+        tau, T = tan.kirchhoff_tangent(y, self.mu, self.lam, self.wm, True)
+        k = (1.0 + self.gamma) * self.inv_c
+        gic = self.gamma * self.inv_c
+        tr = gic * (tau[0] + tau[1] + tau[2])
+        G = [k * tau[0] - tr, k * tau[1] - tr, k * tau[2] - tr, k * tau[3]]
+        h = tan.sym_product(G, y)
+        # sym(G e_k) for the unit symmetric tensors e_k
+        half = (0.5 * G[3], 0.5 * (G[0] + G[1]))
+        GE = ((G[0], None, None, half[0]), (None, G[1], None, half[0]), (None, None, G[2], None),
+              (G[3], G[3], None, half[1]))
+        J = [[None] * 4 for _ in range(4)]
+        for kk in range(4):
+            dtau = [T[i][kk] for i in range(4)]
+            dtr = gic * (dtau[0] + dtau[1] + dtau[2])
+            dG = [k * dtau[0] - dtr, k * dtau[1] - dtr, k * dtau[2] - dtr, k * dtau[3]]
+            col = tan.sym_product(dG, y)
+            for i in range(4):
+                J[i][kk] = col[i] if GE[kk][i] is None else col[i] + GE[kk][i]
+        return h, J
+
+    def newton_system(self, btr, y):
+        """R = b_tr − b_e − 2β h(b_e) and ∂(−R)/∂b_e = 1 + 2β ∂h/∂b_e (nested 4×4 lists)."""
+        if self.mr:
+            h, dh = self._mooney_rivlin_jacobian(y)
+            b2 = 2.0 * self.beta
+            R = [btr[i] - y[i] - b2 * h[i] for i in range(4)]
+            J = [[b2 * dh[i][k] + 1.0 if i == k else b2 * dh[i][k] for k in range(4)]
+                 for i in range(4)]
+            return R, J
+        u, v, zc, m = y
+        kmu, a1h, a2 = self._kmu, self._a1h, self._a2
+        d2 = u * v - m * m
+        s = a1h * np.log(d2 * zc) + (self._c0 - a2 * (u + v + zc))
+        mm = m * m
+        kuv = kmu * (u + v)
+        R = [btr[0] - (kmu * (u * u + mm) + s * u), btr[1] - (kmu * (v * v + mm) + s * v),
+             btr[2] - (kmu * zc + s) * zc, btr[3] - (kuv + s) * m]
+        half = a1h / d2
+        ds = (half * v - a2, half * u - a2, a1h / zc - a2, (-2.0 * m) * half)
+        J = [[ds[k] * y[i] for k in range(4)] for i in range(4)]
+        k2 = 2.0 * kmu
+        km = kmu * m
+        J[0][0] += k2 * u + s
+        J[1][1] += k2 * v + s
+        J[2][2] += k2 * zc + s
+        J[3][3] += kuv + s
+        J[0][3] += 2.0 * km
+        J[1][3] += 2.0 * km
+        J[3][0] += km
+        J[3][1] += km
+        return R, J
+
+
+@lru_cache(maxsize=16)
+def _stack(law: FiniteLaw, n: int, beta: float) -> _Stack:
+    """:class:`_Stack` cached per (law, n, β): the engine calls respond with the same three
+    over and over; its arrays are made read-only, so a cached one cannot be changed)."""
+    st = _Stack(law, n, beta)
+    for value in vars(st).values():
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+    return st
+
+
+def _max_abs(comps):
+    return np.maximum.reduce([np.abs(c) for c in comps])
+
+
+def _local_solve(st: _Stack, btr, beta, y0=None):
+    """b_e from R(b_e) = b_e − b_tr + 2β h(b_e) = 0 by Newton (F·r·Fᵀ of the C_v⁻¹ residual,
+    r = C_v⁻¹ − s_pred − β d/dt C_v⁻¹), all branches at once.
+
+    Starts from the small-strain closed form b_e − 1 = (b_tr − 1)/(1 + β E/c). Globalised per
+    point: the step is halved while it leaves the positive-definite cone (:func:`_positive_step`)
+    or does not decrease max|R| (Armijo, factor 1 − 1e-4 α; strongly auxetic γ ≈ −0.9 with
+    β E/c ≳ 1 made plain Newton cycle). Near the solution α = 1, so convergence stays quadratic
+    and the line search is skipped (steps ≤ 1e-6). Returns b_e and the LU factors of ∂R/∂b_e at
+    the last iterate (within ~1e-13 of the solution, so the tangent built on them is exact to
+    that order). ``y0``: a start instead (e.g. b_e at a nearby F, from the plane-stress loop).
+    """
+    if y0 is None:
+        q = beta * st.rate
+        iq = 1.0 / (1.0 + q)
+        y = [(btr[0] + q) * iq, (btr[1] + q) * iq, (btr[2] + q) * iq, btr[3] * iq]
+    else:
+        y = list(y0)
+    # b_e entries stay O(|b_tr|): the scale of the relative stopping test
+    scale = max(1.0, max(float(np.abs(yk).max()) for yk in y))
+    R, J = st.newton_system(btr, y)
+    for _ in range(_NEWTON_MAX):
+        LU = kern.lu_factor(J)
+        dy = kern.lu_solve(LU, R)
+        size = max(float(np.abs(d).max()) for d in dy)
+        if not isfinite(size):
+            break
+        if size <= _NEWTON_TOL * scale:
+            return [yk + dk for yk, dk in zip(y, dy, strict=True)], LU
+        if size <= 1e-6 * scale:            # quadratic regime: full steps, no line search
+            y = [yk + dk for yk, dk in zip(y, dy, strict=True)]
+            R, J = st.newton_system(btr, y)
+            continue
+        rn = _max_abs(R)
+        floor = 1e-12 * (1.0 + _max_abs(btr))        # round-off of R
+        alpha = np.ones_like(rn)
+        for _ in range(30):
+            trial = _positive_step(y, [alpha * d for d in dy])
+            R_t, J_t = st.newton_system(btr, trial)
+            rn_t = _max_abs(R_t)
+            worse = (rn_t > (1.0 - 1e-4 * alpha) * rn) & (rn > floor)
+            if not worse.any():
+                break
+            alpha = np.where(worse, 0.5 * alpha, alpha)
+        y, R, J = trial, R_t, J_t
+    raise LocalUpdateError(
+        f"the local flow update of the Maxwell branches did not converge in {_NEWTON_MAX} Newton "
+        f"iterations (beta = {beta!r} s, max E/c = {float(np.max(st.rate))!r} 1/s); reduce the "
+        "time step")
+
+
+def _positive_step(y, dy):
+    """y + α dy with α = 1, ½, ¼, … per point until b_e stays positive definite (det₂ > 0,
+    b_zz > 0, b_xx > 0): a full Newton step from far away can leave the cone where ln J_e exists.
+    Near the solution α = 1, so quadratic convergence is untouched."""
+    alpha = np.ones_like(y[0])
+    for _ in range(60):
+        t = [yk + alpha * dk for yk, dk in zip(y, dy, strict=True)]
+        bad = ~((t[0] * t[1] - t[3] * t[3] > 0.0) & (t[2] > 0.0) & (t[0] > 0.0))
+        if not bad.any():
+            return t
+        alpha = np.where(bad, 0.5 * alpha, alpha)
+    return t
