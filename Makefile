@@ -40,7 +40,7 @@ clean:
 # One file target per step under out/<sample>/, so `make -j2 demo` runs the samples in parallel
 # and an interrupted run resumes where it stopped. Copy this pattern for batch runs of your own.
 SAMPLES := clay sweets
-SCHEDULES := tpa creep cylinder_tpa  # texture-analyser tests: a two-cycle TPA (block, cylinder), a creep test (no markers)
+SCHEDULES := tpa creep cylinder_tpa tpa_large  # texture-analyser tests: a two-cycle TPA (block, cylinder), a creep test (no markers), a TPA at 35 % strain (finite strain)
 RHEOSIM := $(BIN)/rheosim
 PLOT_PNGS := force.png force_distance.png shapes.png mesh.png  # what simulate --plots draws
 

@@ -334,15 +334,19 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
                       cfg.material.poisson if poisson is None else poisson)
     s = cfg.solver
     exp = cfg.experiment
-    result = simulate(
-        build_body(loaded, mesh, protocol), model,
-        cfg.material.poisson if poisson is None else poisson, protocol,
-        solver_options(loaded),
-        OutputOptions(interval=s.output_interval,
-                      final_time=_final_time(loaded, protocol,
-                                             exp.final_time if exp is not None else None)),
-        progress=progress, displacement_sink=sink,
-    )
+    body = build_body(loaded, mesh, protocol)
+    gamma = cfg.material.poisson if poisson is None else poisson
+    output = OutputOptions(interval=s.output_interval,
+                           final_time=_final_time(loaded, protocol,
+                                                  exp.final_time if exp is not None else None))
+    if cfg.material.strain == "finite":
+        from rheosim.commands.strain import simulate_finite_config
+
+        result = simulate_finite_config(loaded, (body, model, gamma, protocol),
+                                        solver_options(loaded), output, progress, sink)
+        return mesh, result, model
+    result = simulate(body, model, gamma, protocol, solver_options(loaded), output,
+                      progress=progress, displacement_sink=sink)
     return mesh, result, model
 
 
@@ -379,10 +383,17 @@ def _kind(phase) -> str:
 
 
 def model_attrs(model, material) -> dict:
-    """A parallel model's parameters (SI) for results files."""
-    return {"E": list(model.E), "c": list(model.c), "alpha": list(model.alpha),
-            "dashpot": model.dashpot, "dashpot_alpha": model.dashpot_alpha,
-            "spring": model.spring, "poisson": material.poisson, "density": material.density}
+    """A parallel model's parameters (SI) for results files, with the strain measure it ran
+    at (``strain``: small | finite) and, at finite strain, the springs' law."""
+    out = {"E": list(model.E), "c": list(model.c), "alpha": list(model.alpha),
+           "dashpot": model.dashpot, "dashpot_alpha": model.dashpot_alpha,
+           "spring": model.spring, "poisson": material.poisson, "density": material.density,
+           "strain": material.strain}
+    if material.strain == "finite":
+        st = material.stiffening
+        out["stiffening_law"] = st.law if st is not None else "neo-hookean"
+        out["stiffening_w"] = float(st.w) if st is not None else 0.0
+    return out
 
 
 def simulated_markers(res: Results) -> dict[str, np.ndarray] | None:

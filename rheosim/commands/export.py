@@ -131,6 +131,10 @@ def run_export(results: Path | str, output: Path | str) -> Summary:
     from rheosim.io.results import check_output_dir, read_results
 
     res = read_results(results, displacement=False)
+    if res.model.get("strain") == "finite":  # the writers' strains and stresses are linear
+        raise DataError(f"{results}: a finite-strain run (material.strain: finite); export "
+                        "writes the small-strain model's strain and stress fields, which "
+                        "would misstate it; expected the results of a small-strain run")
     check_output_dir(output, "--output", FIELD_NAMES)
     with h5py.File(results, "r") as f:
         frames = f["displacement"]

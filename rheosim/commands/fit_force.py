@@ -54,7 +54,7 @@ from rheosim.commands.fitting import (
 )
 from rheosim.commands.force_run import ForceRequest, ForceRun, force_run
 from rheosim.commands.regions import refuse_regions
-from rheosim.commands.strain import refuse_finite_strain
+from rheosim.commands.strain import is_finite
 from rheosim.errors import ConfigError, naming_the_config
 from rheosim.io.config import (
     load_config,
@@ -94,8 +94,12 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     AIC/BIC in ``fit.layer_selection``, in any mode.
     """
     loaded = load_config(config, overrides)
-    refuse_finite_strain(loaded, "fit-force", "has no finite-strain route yet",
-                         "fit with material.strain: small")
+    if is_finite(loaded):  # the finite-strain FE model in the loop
+        from rheosim.commands.fit_force_finite import run_finite_fit
+
+        check_output_file(output, "--output", input_files(loaded, shape_fit))
+        check_shape_fit_experiment(loaded, shape_fit)
+        return run_finite_fit(loaded, output, shape_fit, request, progress)
     if loaded.config.fit.region is not None:  # one region's constants, FE in the loop
         from rheosim.commands.fit_force_region import run_region_fit
 

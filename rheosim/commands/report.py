@@ -502,6 +502,20 @@ def _not_around_cwd(out: Path) -> None:
                           "report folder of its own, e.g. report/")
 
 
+def strain_sentence(model: dict) -> str:
+    """What strain measure the results ran at (a results file's /model attrs)."""
+    if model.get("strain") != "finite":
+        return ("Small strain: the paper's linear model (Eq. 29), valid for compressions of a "
+                "few % of the height.\n")
+    law = model.get("stiffening_law", "neo-hookean")
+    spring = (f"Mooney–Rivlin springs (w = {value(model.get('stiffening_w', 0.0))})"
+              if law == "mooney-rivlin" else "compressible neo-Hookean springs")
+    return ("Finite strain: every Maxwell branch F = F_e F_v with " + spring + " from E_i and "
+            "γ, viscous flow with the paper's λ/μ split (Reese & Govindjee 1998; "
+            "docs/finite_strain.md), total-Lagrangian triangles and the plate in contact in "
+            "the deformed configuration.\n")
+
+
 def _write_report(results, res, loaded, out: Path, folder: Path, notes: list[str],
                   staging: OutputSet) -> Summary:
     markers = simulated_markers(res)  # the markers projected once, for the plots and errors
@@ -519,6 +533,7 @@ def _write_report(results, res, loaded, out: Path, folder: Path, notes: list[str
              else "") + ".\n",
           section_sentence(res.section),
           "## Simulated model\n",
+          strain_sentence(m),
           _table(["γ", "density (kg/m³)", "E_i (Pa)", "c_i (Pa·s)", "α_i (Pa·s)"],
                  [[f"{m['poisson']:.4f}", f"{m['density']:g}", ", ".join(map(sci, m["E"])),
                    ", ".join(map(sci, m["c"])), ", ".join(map(sci, m["alpha"]))]]),

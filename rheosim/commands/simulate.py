@@ -63,8 +63,10 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     from rheosim.io.provenance import hdf5_attrs
 
     loaded = load_config(config, overrides, material=material)
-    refuse_finite_strain(loaded, "simulate", "has no finite-strain engine in this build",
-                         "simulate with material.strain: small")
+    if fields is not None:  # the fields' stresses are the small-strain model's
+        refuse_finite_strain(loaded, "simulate --fields", "writes the small-strain model's "
+                             "strain and stress fields", "drop --fields (the results file "
+                             "keeps the finite-strain shapes and force)")
     inputs = input_files(loaded, material)
     check_output_file(output, "--output", inputs)
     if plots is not None:

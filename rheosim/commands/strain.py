@@ -17,3 +17,38 @@ def refuse_finite_strain(loaded: LoadedConfig, command: str, why: str, remedy: s
     ``why`` says what it relies on, ``remedy`` what to run instead."""
     if is_finite(loaded):
         raise ConfigError(f"{loaded.where(('material', 'strain'))}: {command} {why}; {remedy}")
+
+
+def finite_laws(material, model, poisson: float) -> tuple:
+    """The (loading, unloading) finite-strain laws of a config's material block and its
+    parallel model (dual-moduli viscosities c ± α by phase, Eq. 36, like the small engine)."""
+    from rheosim.physics.finite_strain import FiniteLaw, Stiffening
+
+    st = material.stiffening
+    stiffening = Stiffening(st.law, float(st.w)) if st is not None else Stiffening()
+    return (FiniteLaw(model.loading(), poisson, stiffening),
+            FiniteLaw(model.unloading(), poisson, stiffening))
+
+
+def simulate_finite_config(loaded: LoadedConfig, run: tuple, solver, output, progress=None,
+                           sink=None):
+    """The finite-strain run of a config (``rheosim.fe.finite.solver.simulate_finite``):
+    ``run`` = (body, parallel model, γ, protocol), the config's laws (:func:`finite_laws`),
+    ``solver`` options and plate friction. ``sink(j, u)`` receives the stored displacements
+    after the run (the engine keeps them; the result then has none, as the small engine's
+    streamed runs)."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from rheosim.fe.finite.solver import simulate_finite
+
+    body, model, poisson, protocol = run
+    cfg = loaded.config
+    sim = simulate_finite(body, finite_laws(cfg.material, model, poisson), protocol, solver,
+                          output, friction=cfg.protocol.plate.friction, progress=progress)
+    if sink is None:
+        return sim
+    for j, u in enumerate(sim.displacement):
+        sink(j, u)
+    return replace(sim, displacement=np.zeros((0, *sim.displacement.shape[1:])))

@@ -167,6 +167,23 @@ class _Evaluator:
             self.progress(1.0 - 1.0 / (1.0 + self.runs / 3.0))
         return (f - self.data.values) / self.data.sigma
 
+    def rescaled_start(self, x0: np.ndarray) -> np.ndarray:
+        """The start with every modulus and viscosity times the factor s that best fits the
+        data: the plate force is homogeneous of degree one in them together (P is linear in
+        each E_i at fixed b_e, and the flow depends on the ratios E_i/c_i only, so the stresses
+        scale by s and the relaxation times stay), up to inertia. So one run at x0 gives
+        s = Σ f y/σ² / Σ f²/σ² — a start already at the data's
+        force level (the small-strain constants underestimate or overestimate a large-strain
+        force by tens of %) for the price of one run (LM then runs x0 + log s itself, so
+        what it sees is exact, inertia included)."""
+        f0 = self.residual(x0) * self.data.sigma + self.data.values
+        w = 1.0 / self.data.sigma**2
+        den = float(np.sum(w * f0 * f0))
+        scale = float(np.sum(w * f0 * self.data.values)) / den if den > 0 else 1.0
+        if not (np.isfinite(scale) and scale > 0):
+            return x0
+        return np.where(self.layout.is_fraction, x0, x0 + np.log(scale))
+
     def jacobian(self, x: np.ndarray, r: np.ndarray) -> np.ndarray:
         key = np.asarray(x, dtype=float).tobytes()
         if self._last is None or self._last[0] != key:
@@ -218,6 +235,7 @@ def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions
     lo = np.where(frac, -LOGIT_RANGE, x0 - LOG_RANGE)
     hi = np.where(frac, LOGIT_RANGE, x0 + LOG_RANGE)
     ev = _Evaluator(forward, data, layout, start, progress)
+    x0 = ev.rescaled_start(x0)
     settings = LMSettings(options.ftol, options.max_iter, xtol=options.xtol, mu0=1e-3,
                           gtol=options.gtol)
     res = levenberg_marquardt(ev.residual, x0, lo, hi, settings, jacobian=ev.jacobian)

@@ -23,7 +23,9 @@ Layout of a results file (float64 everywhere, a ``units`` attribute on every dat
                                                   push, hold, release)
     /model/E, /model/c, /model/alpha (n,) Pa, Pa·s, Pa·s  attrs: dashpot, dashpot_alpha, spring,
                                                   poisson, density (SI); of the elements
-                                                  no region claims when there are regions
+                                                  no region claims when there are regions;
+                                                  strain (small | finite), and at finite
+                                                  strain stiffening_law, stiffening_w
     /regions/<k>/elements, E, c, alpha              material region k (k = 0, 1, …): its
                            element indices (int64) and model; attrs: name, dashpot,
                            dashpot_alpha, spring, poisson, density (SI)
@@ -329,6 +331,10 @@ def write_results_into(f: h5py.File, res: Results, config_text: str = "",
     _put(f, "model/alpha", m.get("alpha", ()), "Pa*s", "dual-moduli offsets alpha_i")
     for key in _MODEL_ATTRS:
         f["model"].attrs[key] = float(m.get(key, 0.0))
+    f["model"].attrs["strain"] = str(m.get("strain", "small"))
+    if m.get("strain") == "finite":
+        f["model"].attrs["stiffening_law"] = str(m.get("stiffening_law", "neo-hookean"))
+        f["model"].attrs["stiffening_w"] = float(m.get("stiffening_w", 0.0))
     g = f.create_group("protocol")
     for key, value in res.protocol.items():
         g.attrs[key] = json.dumps(list(value)) if key in _JSON_ATTRS else value
@@ -383,6 +389,13 @@ def _phase_shapes(f: h5py.File) -> dict[str, np.ndarray] | None:
     return {k: np.asarray(v) for k, v in items}
 
 
+def _model_attr(value):
+    """A /model attribute as read: text (strain, stiffening_law) as str, numbers as float."""
+    if isinstance(value, bytes | str):
+        return value.decode() if isinstance(value, bytes) else str(value)
+    return float(value)
+
+
 def read_results(path: Path | str, displacement: bool = True) -> Results:
     """Read a results file written by :func:`write_results`.
 
@@ -411,7 +424,7 @@ def read_results(path: Path | str, displacement: bool = True) -> Results:
                     (0, *f["displacement"].shape[1:])), initial_shape=get("shapes/initial"),
                 held_shape=get("shapes/held"), final_shape=get("shapes/final"),
                 model={**{k: get(f"model/{k}") for k in ("E", "c", "alpha")},
-                       **{k: float(v) for k, v in f["model"].attrs.items()}},
+                       **{k: _model_attr(v) for k, v in f["model"].attrs.items()}},
                 protocol=_protocol_attrs(f["protocol"]),
                 experiment_time=get("experiment/time") if exp and "time" in f["experiment"]
                 else None,

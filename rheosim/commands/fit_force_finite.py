@@ -1,0 +1,212 @@
+"""``rheosim fit-force`` with ``material.strain: finite``: every branch's constants (and the
+Mooney–Rivlin fraction w) fitted with the finite-strain FE model in the loop (issue 20 §4).
+
+Steps:
+
+1. the small-strain fit of the same record by its route (``fit_force_schedule.
+   small_strain_fit``: analytic, or the 1D contact model when the plate lifts off), which gives
+   the specimen's small-strain constants;
+2. both models on the given mesh: the FE plate force of the small-strain fit (moduli scaled by
+   g/g_mesh, so the mesh reproduces the specimen's plate-force factor, as the schedule fits'
+   FE re-simulation does) and the finite-strain fit started there
+   (``rheosim.fit.finite_fit``, Levenberg–Marquardt with direct-differentiation
+   sensitivities of the finite-strain engine);
+3. the finite-strain constants on the mesh scaled back by g_mesh/g (the specimen's), with the
+   model comparison: χ², RMSE, AIC and BIC of both models on the same samples and mesh, so
+   the report shows when large deformation matters.
+
+The linear elastic mesh factor corrects the mesh's stiffness to first order in the strain (at
+finite strain the mesh error changes a little with the deformation: stated in the fit file).
+Only the free mode: Σc from a shape fit, dual moduli and the joint fit rest on the paper's
+small-strain relations (Eqs. 31-37). Force-controlled (creep) steps are refused by the engine.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from rheosim.commands import numbers
+from rheosim.commands.common import Summary, fmt, import_rows, input_files, stage
+from rheosim.commands.fit_checks import fit_quality, schedule_fit_facts
+from rheosim.commands.fitting import finish_fit, fit_header, parameter_rows
+from rheosim.commands.force_run import ForceRequest, ForceRun, force_run
+from rheosim.errors import ConfigError
+from rheosim.io.config import LoadedConfig, material_block
+from rheosim.io.results import write_yaml
+
+#: the fit's steps: at most this relative local error (its rtol) whatever the config asks,
+#: so a forward run takes seconds (the step sequence then changes little with the constants)
+FIT_RTOL = 1e-4
+
+
+@dataclass(frozen=True, eq=False)
+class FiniteFEForward:
+    """The finite-strain FE forward model of the fit: ``simulate_finite`` with sensitivities
+    on ``body`` (the given mesh) under ``protocol``, sampled at the observation times:
+    ``forward(law) -> (plate force (N,), d force/dθ (N, k))``."""
+
+    body: object
+    protocol: object
+    solver: object
+    friction: float | None
+    time: np.ndarray
+    kind: np.ndarray
+
+    def __call__(self, law) -> tuple[np.ndarray, np.ndarray]:
+        from rheosim.fe.finite.solver import simulate_finite
+        from rheosim.fe.solver import OutputOptions
+        from rheosim.fit.fe_loop import sampled_observables
+
+        sim = simulate_finite(self.body, (law, law), self.protocol, self.solver,
+                              OutputOptions(every=10**9), friction=self.friction,
+                              sensitivities=True)
+        f = sampled_observables(sim, self.time, self.kind)
+        S = sim.plate_force_sensitivity
+        cols = [sampled_observables(replace(sim, plate_force=S[:, j]), self.time, self.kind)
+                for j in range(S.shape[1])]
+        return f, np.column_stack(cols)
+
+
+def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | str | None,
+                   request: ForceRequest, progress=None) -> Summary:
+    """The finite-strain branch of ``run_fit_force`` (module docstring)."""
+    from rheosim.commands.common import build_body, solver_options
+    from rheosim.commands.fit_force_schedule import observations, small_strain_fit
+    from rheosim.commands.strain import finite_laws
+    from rheosim.fit.fe_loop import FORCE, LoopOptions
+    from rheosim.fit.finite_fit import (
+        W_START,
+        fit_finite,
+        information_criteria,
+        with_stiffening_start,
+    )
+
+    if request.compare_layers:
+        raise ConfigError("--compare-layers compares layer counts on the small-strain routes; "
+                          f"at {loaded.where(('material', 'strain'))} finite fit each count "
+                          "with --layers N and compare the fits' AIC and BIC in the report")
+    run = force_run(loaded, shape_fit, request)
+    if run.mode != "free":
+        raise ConfigError(f"fit mode '{run.mode}' rests on the paper's small-strain relations "
+                          "(Σc from the residual shape, dual moduli: Eqs. 31-37); at "
+                          f"{loaded.where(('material', 'strain'))} finite the constants are "
+                          "fitted free: use --free (or material.strain: small)")
+    protocol = run.prep.protocol
+    data = observations(protocol, run.prep.force)
+    if np.any(data.kind != FORCE):
+        raise ConfigError(f"{loaded.where(('protocol', 'steps'))}: force-controlled (creep) "
+                          "steps are not available at finite strain yet; expected "
+                          "displacement-controlled steps, or material.strain: small")
+    small = small_strain_fit(run, request, data, stage(progress, 0.0, 0.1))
+    g_mesh = float(run.prep.quasi.plate_force_factor(run.gamma))
+    scale = run.g / g_mesh  # specimen → mesh constants
+    body = build_body(loaded, run.prep.mesh, protocol)
+    solver = replace(solver_options(loaded), rtol=max(solver_options(loaded).rtol, FIT_RTOL))
+    cfg = loaded.config
+    forward = FiniteFEForward(body, protocol, solver, cfg.protocol.plate.friction,
+                              data.time, data.kind)
+    small_fe = _small_strain_on_mesh(run, _scaled(small.model, scale), data,
+                                     stage(progress, 0.1, 0.2))
+    start = finite_laws(cfg.material, _scaled(small.model, scale), run.gamma)[0]
+    stiffening = cfg.material.stiffening
+    if stiffening is not None and stiffening.law == "mooney-rivlin":
+        start = with_stiffening_start(start, stiffening.w or W_START)
+    finite = fit_finite(forward, data, start, LoopOptions(max_iter=40),
+                        progress=stage(progress, 0.2, 0.98))
+    loop = _to_specimen(finite.loop, 1.0 / scale)
+    law = finite.law
+    p_small, p_finite = len(small.model.E) * 2 + (small.model.dashpot > 0) \
+        + (small.model.spring > 0), loop.values.size
+    comparison = {
+        "small": {"chi2": small_fe["chi2"], "force_rmse_N": small_fe["rmse"],
+                  "n_parameters": int(p_small),
+                  **information_criteria(small_fe["chi2"], data.time.size, p_small)},
+        "finite": {"chi2": float(loop.cost), "force_rmse_N": float(loop.rmse[FORCE]),
+                   "n_parameters": int(p_finite),
+                   **information_criteria(loop.cost, data.time.size, p_finite)},
+        "n_samples": int(data.time.size),
+        "note": "both on the given mesh (moduli × g/g_mesh), the same samples and noise: "
+                "χ² = Σ((F − F_measured)/σ)², AIC = χ² + 2p, BIC = χ² + p ln N",
+    }
+    fit: dict = {**fit_header(loaded, "force"), "mode": "free", "poisson": float(run.gamma),
+                 "poisson_source": str(shape_fit) if run.shape is not None else "config",
+                 "protocol": "schedule" if cfg.protocol.is_schedule else "push-hold",
+                 "route": "fe-in-the-loop", "strain": "finite",
+                 "why_route": "material.strain: finite (the finite-strain FE model in the "
+                              "loop, direct-differentiation sensitivities)",
+                 "force": {**finite.to_dict(), **_block(loop),
+                           "mesh_scale": float(1.0 / scale)},  # g_mesh/g, as the FE loop's
+                 "small_strain": {"route": small.route, **small.force_block},
+                 "model_comparison": comparison}
+    facts = schedule_fit_facts(loop, data)
+    warnings, reasons = fit_quality(facts, cfg.fit.bounds.relaxation_time, None)
+    fit["warnings"], fit["status"] = warnings, "poor" if reasons else "ok"
+    fit["status_reasons"] = reasons
+    finish_fit(fit, loaded, input_files(loaded, shape_fit))
+    material = material_block(loop.model, cfg.material.density, run.gamma)
+    material["strain"] = "finite"
+    if law.stiffening.law == "mooney-rivlin":
+        material["stiffening"] = {"law": "mooney-rivlin", "w": float(law.stiffening.w)}
+    write_yaml(output, {"material": material, "fit": fit},
+               header=f"rheosim fit-force (free, finite strain, fe-in-the-loop) of {loaded.path}")
+    rows = [("mode / route", "free / fe-in-the-loop (finite strain)"),
+            ("Poisson's ratio γ", f"{run.gamma:.4f}"), ("plate-force factor g", fmt(run.g, "m")),
+            *parameter_rows(loop.estimates),
+            ("force RMSE over the fitted samples / noise",
+             f"{fmt(loop.rmse[FORCE], 'N')} / {fmt(loop.noise[FORCE], 'N')}"),
+            ("small-strain fit on the mesh: force RMSE", fmt(small_fe["rmse"], "N")),
+            ("AIC small / finite strain", f"{numbers.value(comparison['small']['aic'])} / "
+                                          f"{numbers.value(comparison['finite']['aic'])}"),
+            ("stop", f"{loop.stop_reason} after {loop.n_iterations} iterations"
+                     + ("" if loop.converged else ", NOT converged")),
+            ("FE runs / wall time", f"{loop.n_fe_runs} / {fmt(loop.wall_time, 's')}"),
+            *import_rows(loaded),
+            ("fit status", fit["status"] + (f" ({len(reasons)} reasons)" if reasons else ""))]
+    return Summary("fit-force (free, finite strain)", rows, [Path(output)], fit["warnings"],
+                   status=fit["status"])
+
+
+def _scaled(model, scale: float):
+    """The model with every modulus (E_i, c_i, c_d, E_s) times ``scale``."""
+    return replace(model, E=tuple(scale * e for e in model.E),
+                   c=tuple(scale * c for c in model.c), dashpot=scale * model.dashpot,
+                   spring=scale * model.spring, alpha=tuple(scale * a for a in model.alpha),
+                   dashpot_alpha=scale * model.dashpot_alpha)
+
+
+def _to_specimen(loop, factor: float):
+    """A LoopFit of mesh constants as the specimen's: moduli, viscosities, their SEs and
+    intervals × ``factor`` (g_mesh/g); w unchanged."""
+    keep = np.array([n == "w" for n in loop.parameter_names])
+    f = np.where(keep, 1.0, factor)
+    return replace(loop, model=_scaled(loop.model, factor), values=loop.values * f,
+                   standard_errors=loop.standard_errors * f, ci95_low=loop.ci95_low * f,
+                   ci95_high=loop.ci95_high * f)
+
+
+def _block(loop) -> dict:
+    """The specimen's constants for the fit file's force block (overriding the mesh's)."""
+    from rheosim.fit.estimate import to_block
+
+    m = loop.model
+    return {"E": [float(v) for v in m.E], "c": [float(v) for v in m.c],
+            "dashpot": float(m.dashpot), "spring": float(m.spring),
+            "parameters": to_block(loop.estimates)}
+
+
+def _small_strain_on_mesh(run: ForceRun, mesh_model, data, progress=None) -> dict:
+    """χ² and RMSE of the small-strain model (its mesh constants) by the small-strain FE
+    engine on the given mesh, at the observation times."""
+    from rheosim.commands.common import build_body, solver_options
+    from rheosim.fe.solver import OutputOptions, simulate
+    from rheosim.fit import stats
+    from rheosim.fit.fe_loop import sampled_observables
+
+    body = build_body(run.loaded, run.prep.mesh, run.prep.protocol)
+    sim = simulate(body, mesh_model, run.gamma, run.prep.protocol, solver_options(run.loaded),
+                   OutputOptions(every=10**9), progress=progress)
+    err = sampled_observables(sim, data.time, data.kind) - data.values
+    return {"chi2": float(np.sum((err / data.sigma) ** 2)), "rmse": stats.rmse(err)}

@@ -1,0 +1,139 @@
+"""material.strain: finite from the command line (issue 20): simulate, fit-force, report, and
+the commands that refuse finite-strain results.
+
+The fit is checked on data the finite-strain engine made with known constants on the config's
+own mesh (a small cylinder, one 30 % bite held 2 s). The fit's constants are the specimen's,
+i.e. the mesh's × g_mesh/g (the fit file's ``force.mesh_scale``), so the mesh constants
+(fitted value / mesh_scale) must be the truth within 3 SE, from a start (the small-strain fit)
+that is not the truth. Small mesh and short record, so the file runs in about a minute.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+from rheosim.commands.protocol import build_protocol
+from rheosim.commands.strain import finite_laws
+from rheosim.fe.body import Body
+from rheosim.fe.finite import simulate_finite
+from rheosim.fe.mesh import rectangle_mesh
+from rheosim.fe.solver import OutputOptions, SolverOptions
+from rheosim.io.config import load_config, material_model
+
+from .conftest import invoke
+
+CONFIG = """\
+geometry:
+  section: axisymmetric
+  radius: 0.01
+  height: 0.01
+  mesh: {nx: 4, ny: 4, pattern: crossed}
+material:
+  strain: finite
+  stiffening: {law: mooney-rivlin, w: 0.3}
+  density: 1050.0
+  poisson: 0.45
+  branches:
+    - {type: maxwell, E: 3.0e4, c: 6.0e4}
+    - {type: maxwell, E: 6.0e4, c: 1.8e4}
+protocol:
+  plate: {radius: 0.025, contact: stick}
+  floor: fixed
+  steps:
+    - {move: 0.003, speed: 1.0e-3}
+    - {hold: 2.0}
+    - {move: -0.003, speed: 1.0e-3}
+solver:
+  rtol: 1.0e-5
+  output_interval: 0.5
+experiment:
+  force: data.csv
+fit:
+  layers: 2
+  mode: free
+"""
+TRUTH = {"E1": 3.0e4, "c1": 6.0e4, "E2": 6.0e4, "c2": 1.8e4, "w": 0.3}  # τ = 2 s, 0.3 s
+
+
+@pytest.fixture(scope="module")
+def case(tmp_path_factory) -> Path:
+    """The config and its data: the engine's force with 0.5 % noise at 50 Hz."""
+    d = tmp_path_factory.mktemp("finite")
+    cfg_path = d / "large.yaml"
+    cfg_path.write_text(CONFIG)
+    (d / "data.csv").write_text("time_s,distance_mm,force_N\n0,0,0\n0.1,0.1,1\n")
+    loaded = load_config(cfg_path)
+    cfg = loaded.config
+    protocol = build_protocol(loaded)
+    g, m = cfg.geometry, cfg.geometry.mesh
+    body = Body(rectangle_mesh(g.extent, g.height, m.nx, m.ny, m.pattern), None,
+                cfg.material.density, "axisymmetric")
+    sim = simulate_finite(body, finite_laws(cfg.material, material_model(cfg.material),
+                                            cfg.material.poisson),
+                          protocol, SolverOptions(rtol=1e-6), OutputOptions(every=10**9))
+    t = np.arange(0.0, protocol.total_time + 1e-9, 0.02)
+    f = sim.force_at(t)
+    f = f + np.random.default_rng(7).normal(0.0, 0.005 * f.max(), t.size)
+    rows = "\n".join(f"{a:.3f},{1e3 * b:.5f},{c:.6f}"
+                     for a, b, c in zip(t, protocol.plate_displacement(t), f, strict=True))
+    (d / "data.csv").write_text("time_s,distance_mm,force_N\n" + rows + "\n")
+    return cfg_path
+
+
+@pytest.fixture(scope="module")
+def fitted(case: Path) -> Path:
+    out = case.parent / "fit.yaml"
+    code, err = invoke(["fit-force", case, "-o", out, "-q"])
+    assert code == 0, err
+    return out
+
+
+def test_fit_recovers_the_constants_of_the_mesh(fitted: Path) -> None:
+    doc = yaml.safe_load(fitted.read_text())
+    fit, material = doc["fit"], doc["material"]
+    assert fit["strain"] == "finite" and fit["route"] == "fe-in-the-loop"
+    assert fit["force"]["sensitivities"] == "direct differentiation"
+    assert material["strain"] == "finite" and material["stiffening"]["law"] == "mooney-rivlin"
+    scale = fit["force"]["mesh_scale"]  # g_mesh/g: the specimen's constants = mesh's × this
+    assert 1.0 < scale < 1.3
+    for name, truth in TRUTH.items():
+        p = fit["force"]["parameters"][name]
+        on_mesh = p["value"] / (1.0 if name == "w" else scale)
+        se = p["standard_error"] / (1.0 if name == "w" else scale)
+        assert abs(on_mesh - truth) <= 3 * se + 1e-3 * truth, (name, on_mesh, se, truth)
+    cmp = fit["model_comparison"]
+    assert cmp["finite"]["aic"] < cmp["small"]["aic"] - 10  # 30 %: the finite model is needed
+    assert cmp["finite"]["force_rmse_N"] < cmp["small"]["force_rmse_N"]
+
+
+def test_simulate_report_and_refusals(case: Path, fitted: Path, tmp_path: Path) -> None:
+    res = tmp_path / "r.h5"
+    code, err = invoke(["simulate", case, "-o", res, "--material", fitted, "-q"])
+    assert code == 0, err
+    with h5py.File(res) as f:
+        assert f["model"].attrs["strain"] == "finite"
+        assert f["model"].attrs["stiffening_law"] == "mooney-rivlin"
+    code, err = invoke(["report", res, fitted, "-o", tmp_path / "rep", "-q"])
+    assert code == 0, err
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "Finite strain: every Maxwell branch" in md
+    assert "Small and finite strain on the same" in md
+    code, err = invoke(["export", res, "-o", tmp_path / "fields"])
+    assert code == 2 and "finite-strain run" in err, err
+    assert not (tmp_path / "fields").exists()
+    code, err = invoke(["simulate", case, "-o", tmp_path / "r2.h5", "--fields",
+                        tmp_path / "f2", "-q"])
+    assert code == 2 and "material.strain" in err, err
+    assert not (tmp_path / "r2.h5").exists()
+
+
+def test_small_strain_modes_are_refused_at_finite_strain(case: Path, tmp_path: Path) -> None:
+    code, err = invoke(["fit-force", case, "-o", tmp_path / "d.yaml", "--viscosity-sum", "1e5",
+                        "-q"])
+    assert code == 2 and "small-strain relations" in err, err
+    assert not (tmp_path / "d.yaml").exists()
