@@ -241,8 +241,8 @@ def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions
     res = levenberg_marquardt(ev.residual, x0, lo, hi, settings, jacobian=ev.jacobian)
     if progress is not None:
         progress(1.0)
-    law = layout.law(res.x, start)
     loop = _loop_fit(layout, res, (data, start, ev.runs, t0))
+    law = layout.law(res.x[_slowest_first(layout, res.x)], start)
     return FiniteFit(law=law, loop=replace(loop, stop_reason=res.reason,
                                            gradient=float(res.gradient)))
 
@@ -261,9 +261,26 @@ def estimates_in_x(layout: FiniteLayout, x: np.ndarray, cov_x: np.ndarray, n_sam
     return theta, se, lo, hi, cov
 
 
+def _slowest_first(layout: FiniteLayout, x: np.ndarray) -> np.ndarray:
+    """The permutation of x that orders the Maxwell branches slowest first (τ_i = c_i/E_i
+    descending, the small-strain fits' canonical order): the branches are interchangeable, so
+    a fit's layer 1 is always its slowest."""
+    names = layout.law_names
+    n = sum(1 for name in names if name.startswith("E_"))
+    theta = layout.theta(x)
+    e = [names.index(f"E_{i + 1}") for i in range(n)]
+    c = [names.index(f"c_{i + 1}") for i in range(n)]
+    order = np.argsort(-(theta[c] / theta[e]), kind="stable")
+    perm = np.arange(x.size)
+    for new, old in enumerate(order):
+        perm[e[new]], perm[c[new]] = e[old], c[old]
+    return perm
+
+
 def _loop_fit(layout: FiniteLayout, res, run: tuple) -> LoopFit:
     data, start, runs, t0 = run
-    x, r, J = res.x, res.r, res.J
+    perm = _slowest_first(layout, res.x)
+    x, r, J = res.x[perm], res.r, res.J[:, perm]
     cost = float(r @ r)
     values, se, lo, hi, cov = estimates_in_x(layout, x, stats.covariance_log(J, cost),
                                              data.time.size)

@@ -32,7 +32,7 @@ geometry:
   section: axisymmetric
   radius: 0.01
   height: 0.01
-  mesh: {nx: 4, ny: 4, pattern: crossed}
+  mesh: {nx: 3, ny: 3, pattern: crossed}
 material:
   strain: finite
   stiffening: {law: mooney-rivlin, w: 0.3}
@@ -62,7 +62,7 @@ TRUTH = {"E1": 3.0e4, "c1": 6.0e4, "E2": 6.0e4, "c2": 1.8e4, "w": 0.3}  # τ = 2
 
 @pytest.fixture(scope="module")
 def case(tmp_path_factory) -> Path:
-    """The config and its data: the engine's force with 0.5 % noise at 50 Hz."""
+    """The config and its data: the engine's force with 0.5 % noise at 25 Hz."""
     d = tmp_path_factory.mktemp("finite")
     cfg_path = d / "large.yaml"
     cfg_path.write_text(CONFIG)
@@ -76,7 +76,7 @@ def case(tmp_path_factory) -> Path:
     sim = simulate_finite(body, finite_laws(cfg.material, material_model(cfg.material),
                                             cfg.material.poisson),
                           protocol, SolverOptions(rtol=1e-6), OutputOptions(every=10**9))
-    t = np.arange(0.0, protocol.total_time + 1e-9, 0.02)
+    t = np.arange(0.0, protocol.total_time + 1e-9, 0.04)
     f = sim.force_at(t)
     f = f + np.random.default_rng(7).normal(0.0, 0.005 * f.max(), t.size)
     rows = "\n".join(f"{a:.3f},{1e3 * b:.5f},{c:.6f}"
@@ -85,15 +85,11 @@ def case(tmp_path_factory) -> Path:
     return cfg_path
 
 
-@pytest.fixture(scope="module")
-def fitted(case: Path) -> Path:
-    out = case.parent / "fit.yaml"
-    code, err = invoke(["fit-force", case, "-o", out, "-q"])
+def test_fit_simulate_report_and_refusals(case: Path, tmp_path: Path) -> None:
+    """One test, so that one worker runs the fit (a module fixture would run on each)."""
+    fitted = case.parent / "fit.yaml"
+    code, err = invoke(["fit-force", case, "-o", fitted, "-q"])
     assert code == 0, err
-    return out
-
-
-def test_fit_recovers_the_constants_of_the_mesh(fitted: Path) -> None:
     doc = yaml.safe_load(fitted.read_text())
     fit, material = doc["fit"], doc["material"]
     assert fit["strain"] == "finite" and fit["route"] == "fe-in-the-loop"
@@ -110,8 +106,6 @@ def test_fit_recovers_the_constants_of_the_mesh(fitted: Path) -> None:
     assert cmp["finite"]["aic"] < cmp["small"]["aic"] - 10  # 30 %: the finite model is needed
     assert cmp["finite"]["force_rmse_N"] < cmp["small"]["force_rmse_N"]
 
-
-def test_simulate_report_and_refusals(case: Path, fitted: Path, tmp_path: Path) -> None:
     res = tmp_path / "r.h5"
     code, err = invoke(["simulate", case, "-o", res, "--material", fitted, "-q"])
     assert code == 0, err

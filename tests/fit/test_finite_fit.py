@@ -92,6 +92,8 @@ def test_recovers_the_constants_from_far_starts_within_their_intervals(seed: int
     order = np.argsort(fit.law.model.c)[::-1]  # layers are interchangeable: match by c
     got = FiniteLayout.of(fit.law).values(fit.law)
     assert loop.converged, loop.stop_reason
+    tau = np.asarray(fit.law.model.c) / np.asarray(fit.law.model.E)
+    assert np.all(np.diff(tau) < 0)  # layer 1 the slowest, as the small-strain fits write them
     n = fit.law.model.n
     perm = np.concatenate([np.ravel([[2 * i, 2 * i + 1] for i in order]),
                            np.arange(2 * n, truth.size)])
