@@ -115,7 +115,11 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
     if stiffening is not None and stiffening.law == "mooney-rivlin":
         start = with_stiffening_start(start, stiffening.w or W_START)
     finite = fit_finite(forward, data, start, LoopOptions(max_iter=40),
-                        progress=stage(progress, 0.2, 0.98))
+                        progress=stage(progress, 0.2, 0.9))
+    mesh_block, mesh_warn = None, []
+    if cfg.fit.mesh == "continuum":
+        mesh_block, mesh_warn, finite = _mesh_check(run, body, forward, finite, data,
+                                                    stage(progress, 0.9, 0.99))
     loop = _to_specimen(finite.loop, 1.0 / scale)
     law = finite.law
     p_small, p_finite = len(small.model.E) * 2 + (small.model.dashpot > 0) \
@@ -140,10 +144,11 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
                  "force": {**finite.to_dict(), **_block(loop),
                            "mesh_scale": float(1.0 / scale)},  # g_mesh/g, as the FE loop's
                  "small_strain": {"route": small.route, **small.force_block},
+                 **({"mesh_check": mesh_block} if mesh_block is not None else {}),
                  "model_comparison": comparison}
     facts = schedule_fit_facts(loop, data)
     warnings, reasons = fit_quality(facts, cfg.fit.bounds.relaxation_time, None)
-    fit["warnings"], fit["status"] = warnings, "poor" if reasons else "ok"
+    fit["warnings"], fit["status"] = warnings + mesh_warn, "poor" if reasons else "ok"
     fit["status_reasons"] = reasons
     finish_fit(fit, loaded, input_files(loaded, shape_fit))
     material = material_block(loop.model, cfg.material.density, run.gamma)
@@ -167,6 +172,70 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
             ("fit status", fit["status"] + (f" ({len(reasons)} reasons)" if reasons else ""))]
     return Summary("fit-force (free, finite strain)", rows, [Path(output)], fit["warnings"],
                    status=fit["status"])
+
+
+def _mesh_check(run: ForceRun, body, forward: FiniteFEForward, finite, data, progress=None):
+    """The fit moved from the given mesh to the continuum (``fit.mesh: continuum``): the fitted
+    law run once on the uniformly refined mesh (its constants mapped to that mesh by the
+    small-strain factors g_mesh/g_refined), then refitted on the given mesh to the data less
+    twice the refinement's defect (a first-order mesh error;
+    ``rheosim.fit.finite_fit.to_continuum``), half the move added to the 95 % intervals.
+    The linear factor g_mesh/g removes the mesh's small-strain stiffness
+    exactly; this removes what is left of the mesh error at finite strain (the contact edge,
+    the bulge, the stiffening), which moved w by ~0.07 on the 10 × 10 cylinder of
+    configs/tpa_large.yaml. Returns (the fit file's ``mesh_check`` block, warnings, the
+    extrapolated fit)."""
+    from rheosim.fe.finite.solver import simulate_finite
+    from rheosim.fe.solver import OutputOptions
+    from rheosim.fit.fe_loop import LoopOptions, sampled_observables
+    from rheosim.fit.finite_fit import FiniteLayout, to_continuum
+    from rheosim.physics.finite_strain import FiniteLaw
+
+    g_mesh = float(run.prep.quasi.plate_force_factor(run.gamma))
+    g_fine = float(run.prep.quasi.refined().plate_force_factor(run.gamma))
+    law = finite.law
+    fine_law = FiniteLaw(_scaled(law.model, g_mesh / g_fine), law.poisson, law.stiffening)
+    sim = simulate_finite(body.refined(), (fine_law, fine_law), forward.protocol,
+                          forward.solver, OutputOptions(every=10**9),
+                          friction=forward.friction, progress=stage(progress, 0.0, 0.6))
+    f_fine = sampled_observables(sim, forward.time, forward.kind)
+    moved, _ = to_continuum(forward, data, finite, f_fine, LoopOptions(max_iter=8),
+                            stage(progress, 0.6, 1.0))
+    layout = FiniteLayout.of(law)
+    dtheta = layout.values(moved.law) - layout.values(law)
+    loop = finite.loop
+    names = loop.parameter_names
+    is_w = np.array([n == "w" for n in names])
+    spec = np.where(is_w, 1.0, g_mesh / run.g)  # mesh → specimen units
+    rel = np.where(is_w, dtheta, dtheta / loop.values)
+    warnings = []
+
+    def moved_by(name: str, r: float) -> str:
+        return (("+" if r > 0 else "") + numbers.value(r) if name == "w"
+                else numbers.percent(r, signed=True))
+
+    big = [f"{n} {moved_by(n, r)} ({abs(d) / se:.1f} SE)" for n, r, d, se in
+           zip(names, rel, dtheta, loop.standard_errors, strict=True) if abs(d) > 2 * se]
+    if big:
+        warnings.append("the given mesh is coarse for this strain: from it to the continuum "
+                        "(one uniform refinement, first-order extrapolation) the constants "
+                        "moved by " + ", ".join(big) + "; the fit gives the extrapolated "
+                        "constants with half the move in their 95 % intervals, a finer "
+                        "geometry.mesh makes them surer")
+    block = {"method": "the fitted law once on one uniform refinement of the mesh; the "
+                       "constants refitted to the data less twice that defect (first-order "
+                       "mesh error, defect correction); half the move is in the 95 % "
+                       "intervals",
+             "g_mesh": g_mesh, "g_refined": g_fine,
+             "given_mesh": {n: float(v * f) for n, v, f in
+                            zip(names, loop.values, spec, strict=True)},
+             "shift_to_continuum": {n: float(d * f) for n, d, f in
+                                    zip(names, dtheta, spec, strict=True)},
+             "refined_force_change_rms_N": float(np.sqrt(np.mean(
+                 (f_fine - (data.values + finite.residuals * data.sigma)) ** 2))),
+             "note": "constants in the specimen's units (the mesh's × g_mesh/g); the fit's "
+                     "RMSE, χ² and AIC are those of the given mesh at its own constants"}
+    return block, warnings, moved
 
 
 def _scaled(model, scale: float):

@@ -199,6 +199,8 @@ class FiniteFit:
 
     law: object
     loop: LoopFit
+    jacobian: np.ndarray | None = None  # (N, p) of the scaled residuals in x, loop's order
+    residuals: np.ndarray | None = None  # (N,) the scaled residuals at the fitted constants
 
     def to_dict(self) -> dict:
         out = self.loop.to_dict()
@@ -209,7 +211,8 @@ class FiniteFit:
 
 
 def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions = LoopOptions(),
-               progress: Callable[[float], None] | None = None) -> FiniteFit:
+               progress: Callable[[float], None] | None = None, rescale: bool = True
+               ) -> FiniteFit:
     """Fit a finite-strain law by LM with ``forward`` (observables and DD sensitivities) in the
     loop (module docstring).
 
@@ -223,6 +226,8 @@ def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions
         within e^{±LOG_RANGE} of the start (w: logit ± LOGIT_RANGE).
     options : LM iterations and tolerances (``LoopOptions``; ``fd_step`` and ``workers`` unused).
     progress : optional callback receiving a fraction in [0, 1) after every forward run.
+    rescale : start at the start's moduli and viscosities times the factor that best fits the
+        force level (one run; ``_Evaluator.rescaled_start``); False: at the start as given.
     """
     t0 = _time.perf_counter()
     layout = FiniteLayout.of(start)
@@ -235,16 +240,58 @@ def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions
     lo = np.where(frac, -LOGIT_RANGE, x0 - LOG_RANGE)
     hi = np.where(frac, LOGIT_RANGE, x0 + LOG_RANGE)
     ev = _Evaluator(forward, data, layout, start, progress)
-    x0 = ev.rescaled_start(x0)
+    if rescale:
+        x0 = ev.rescaled_start(x0)
     settings = LMSettings(options.ftol, options.max_iter, xtol=options.xtol, mu0=1e-3,
                           gtol=options.gtol)
     res = levenberg_marquardt(ev.residual, x0, lo, hi, settings, jacobian=ev.jacobian)
     if progress is not None:
         progress(1.0)
     loop = _loop_fit(layout, res, (data, start, ev.runs, t0))
-    law = layout.law(res.x[_slowest_first(layout, res.x)], start)
+    perm = _slowest_first(layout, res.x)
+    law = layout.law(res.x[perm], start)
     return FiniteFit(law=law, loop=replace(loop, stop_reason=res.reason,
-                                           gradient=float(res.gradient)))
+                                           gradient=float(res.gradient)),
+                     jacobian=res.J[:, perm], residuals=np.asarray(res.r, dtype=float))
+
+
+def to_continuum(forward: Forward, data: Observations, fit: FiniteFit,
+                 refined_force: np.ndarray, options: LoopOptions = LoopOptions(max_iter=8),
+                 progress: Callable[[float], None] | None = None
+                 ) -> tuple[FiniteFit, np.ndarray]:
+    """The fit moved from the mesh's model F_h to the continuum's, by defect correction from
+    one run of the fitted law on the uniformly refined mesh (``refined_force`` F_{h/2}(θ̂) at
+    the observation times, the law's constants mapped to that mesh).
+
+    With a first-order mesh error (the stick edges' singularity) the continuum model is
+    F_0(θ) ≈ F_h(θ) + 2 (F_{h/2} − F_h)(θ), and the defect D = F_{h/2} − F_h changes with θ
+    far more slowly than F does; so fitting F_0 to the data y is fitting F_h to y − 2 D(θ̂):
+    a few more LM iterations from θ̂ with the given mesh's forward model. (A single
+    Gauss–Newton step −2 J⁺D in the log variables overshoots where a weakly determined
+    constant must move by tens of % — tests/fit/test_finite_fit.py.)
+
+    Returns (the moved fit: law, values and statistical SEs at the continuum's constants, the
+    95 % intervals with the extrapolation's uncertainty u = |Δx|/2 added to each variance —
+    were the mesh error of order 0.6 or 2 rather than 1, the continuum would lie 0.45 |Δx|
+    further or 0.33 |Δx| nearer —; cost, RMSE and R² stay those of the given mesh's model
+    at its own constants, the curve actually computed), and Δx, the move in x (log θ,
+    logit w)."""
+    f_h = data.values + fit.residuals * data.sigma
+    defect = np.asarray(refined_force, dtype=float) - f_h
+    target = replace(data, values=data.values - 2.0 * defect)
+    moved = fit_finite(forward, target, fit.law, options, progress, rescale=False)
+    layout = FiniteLayout.of(fit.law)
+    x = layout.vector(moved.law)
+    dx = x - layout.vector(fit.law)
+    cov_x = stats.covariance_log(moved.jacobian, float(moved.residuals @ moved.residuals))
+    values, se, _, _, cov = estimates_in_x(layout, x, cov_x, data.time.size)
+    _, _, lo, hi, _ = estimates_in_x(layout, x, cov_x + np.diag((0.5 * dx) ** 2),
+                                     data.time.size)
+    loop = replace(fit.loop, model=moved.law.model, values=values, standard_errors=se,
+                   ci95_low=lo, ci95_high=hi, correlation=stats.correlation(cov),
+                   n_fe_runs=fit.loop.n_fe_runs + moved.loop.n_fe_runs,
+                   wall_time=fit.loop.wall_time + moved.loop.wall_time)
+    return replace(fit, law=moved.law, loop=loop), dx
 
 
 def estimates_in_x(layout: FiniteLayout, x: np.ndarray, cov_x: np.ndarray, n_samples: int):

@@ -2,10 +2,12 @@
 the commands that refuse finite-strain results.
 
 The fit is checked on data the finite-strain engine made with known constants on the config's
-own mesh (a small cylinder, one 30 % bite held 2 s). The fit's constants are the specimen's,
-i.e. the mesh's × g_mesh/g (the fit file's ``force.mesh_scale``), so the mesh constants
-(fitted value / mesh_scale) must be the truth within 3 SE, from a start (the small-strain fit)
-that is not the truth. Small mesh and short record, so the file runs in about a minute.
+own mesh (a small cylinder, one 30 % bite held 2 s), with ``fit.mesh: as-given``: the fit's
+constants are the mesh's (mesh_scale 1, no move to the continuum), so they must be the truth
+within 3 SE, from a start (the small-strain fit) that is not the truth. (The move to the
+continuum, ``fit.mesh: continuum``, is checked against an exact continuum fit in
+tests/fit/test_finite_fit.py and on configs/tpa_large.yaml by make demo.) Small mesh and short
+record, so the file runs in about two minutes.
 """
 
 from __future__ import annotations
@@ -56,6 +58,7 @@ experiment:
 fit:
   layers: 2
   mode: free
+  mesh: as-given
 """
 TRUTH = {"E1": 3.0e4, "c1": 6.0e4, "E2": 6.0e4, "c2": 1.8e4, "w": 0.3}  # τ = 2 s, 0.3 s
 
@@ -95,13 +98,12 @@ def test_fit_simulate_report_and_refusals(case: Path, tmp_path: Path) -> None:
     assert fit["strain"] == "finite" and fit["route"] == "fe-in-the-loop"
     assert fit["force"]["sensitivities"] == "direct differentiation"
     assert material["strain"] == "finite" and material["stiffening"]["law"] == "mooney-rivlin"
-    scale = fit["force"]["mesh_scale"]  # g_mesh/g: the specimen's constants = mesh's × this
-    assert 1.0 < scale < 1.3
+    assert fit["force"]["mesh_scale"] == 1.0 and "mesh_check" not in fit  # as-given
     for name, truth in TRUTH.items():
         p = fit["force"]["parameters"][name]
-        on_mesh = p["value"] / (1.0 if name == "w" else scale)
-        se = p["standard_error"] / (1.0 if name == "w" else scale)
-        assert abs(on_mesh - truth) <= 3 * se + 1e-3 * truth, (name, on_mesh, se, truth)
+        got, se = p["value"], p["standard_error"]
+        assert abs(got - truth) <= 3 * se + 1e-3 * truth, (name, got, se, truth)
+        assert p["ci95"][0] < got < p["ci95"][1]
     cmp = fit["model_comparison"]
     assert cmp["finite"]["aic"] < cmp["small"]["aic"] - 10  # 30 %: the finite model is needed
     assert cmp["finite"]["force_rmse_N"] < cmp["small"]["force_rmse_N"]

@@ -137,3 +137,39 @@ def test_estimates_in_x_is_the_delta_method() -> None:
 def test_information_criteria() -> None:
     ic = information_criteria(cost=150.0, n_samples=100, n_parameters=4)
     assert ic == {"aic": 158.0, "bic": pytest.approx(150.0 + 4 * np.log(100))}
+
+
+def test_to_continuum_moves_a_coarse_fit_to_the_continuum_fit() -> None:
+    """A coarse mesh's model = the continuum's + h·e(t) (a first-order mesh error, here a
+    force that grows with the push: the mesh is too stiff in compression, which the weakly
+    determined spring must absorb by a factor 2.6); its refinement has h/2. The fit on the
+    coarse model is biased by many SE; moved by ``to_continuum`` (one run of the refined
+    model, then LM on the defect-corrected data) it is the continuum model's fit of the same
+    data to within 0.01 SE (the defect here does not change with θ, so the correction is exact
+    but for LM's stopping), and the widened intervals hold it."""
+    from rheosim.fit.finite_fit import to_continuum
+
+    f, _ = closed_form(TRUTH)
+    sigma = 0.005 * f.max()
+    err = 0.08 * f.max() * np.minimum(T, TP) / TP  # the coarse mesh's error at h
+
+    def on_mesh(h):
+        def forward(law):
+            g, dg = closed_form(law)
+            return g + h * err, dg
+        return forward
+
+    data = Observations.build(T, f + np.random.default_rng(3).normal(0, sigma, T.size),
+                              noise={0: sigma})
+    coarse = fit_finite(on_mesh(1.0), data, TRUTH, LoopOptions(max_iter=100))
+    continuum = fit_finite(on_mesh(0.0), data, TRUTH, LoopOptions(max_iter=100)).loop
+    moved, dx = to_continuum(on_mesh(1.0), data, coarse, on_mesh(0.5)(coarse.law)[0])
+    got, se = moved.loop, continuum.standard_errors
+    assert np.max(np.abs(coarse.loop.values - continuum.values) / se) > 5.0  # the bias
+    assert np.all(np.abs(got.values - continuum.values) < 0.01 * se)
+    np.testing.assert_allclose(got.standard_errors, se, rtol=1e-3)  # statistical, kept
+    layout = FiniteLayout.of(coarse.law)
+    np.testing.assert_allclose(layout.vector(moved.law) - layout.vector(coarse.law), dx)
+    assert np.all((got.ci95_low < continuum.values) & (continuum.values < got.ci95_high))
+    assert got.cost == coarse.loop.cost  # the given mesh's curve's statistics
+    assert got.n_fe_runs > coarse.loop.n_fe_runs
