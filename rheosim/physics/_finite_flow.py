@@ -82,14 +82,14 @@ class _Stack:
         half = (0.5 * G[3], 0.5 * (G[0] + G[1]))
         GE = ((G[0], None, None, half[0]), (None, G[1], None, half[0]), (None, None, G[2], None),
               (G[3], G[3], None, half[1]))
-        J = [[None] * 4 for _ in range(4)]
+        # every column k at once: T[i] is (4 directions k, …)
+        dtr = gic * (T[0] + T[1] + T[2])
+        dG = [k * T[0] - dtr, k * T[1] - dtr, k * T[2] - dtr, k * T[3]]
+        J = np.stack(tan.sym_product(dG, y))          # J[i, k]
         for kk in range(4):
-            dtau = [T[i][kk] for i in range(4)]
-            dtr = gic * (dtau[0] + dtau[1] + dtau[2])
-            dG = [k * dtau[0] - dtr, k * dtau[1] - dtr, k * dtau[2] - dtr, k * dtau[3]]
-            col = tan.sym_product(dG, y)
             for i in range(4):
-                J[i][kk] = col[i] if GE[kk][i] is None else col[i] + GE[kk][i]
+                if GE[kk][i] is not None:
+                    J[i, kk] += GE[kk][i]
         return h, J
 
     def newton_system(self, btr, y):
@@ -98,8 +98,9 @@ class _Stack:
             h, dh = self._mooney_rivlin_jacobian(y)
             b2 = 2.0 * self.beta
             R = [btr[i] - y[i] - b2 * h[i] for i in range(4)]
-            J = [[b2 * dh[i][k] + 1.0 if i == k else b2 * dh[i][k] for k in range(4)]
-                 for i in range(4)]
+            J = b2 * dh
+            for i in range(4):
+                J[i, i] += 1.0
             return R, J
         u, v, zc, m = y
         kmu, a1h, a2 = self._kmu, self._a1h, self._a2
