@@ -42,6 +42,17 @@ from rheosim.io.results import write_yaml
 FIT_RTOL = 1e-4
 
 
+def loop_options(max_iter: int):
+    """LM's stops for the finite-strain fit: each iteration is an FE run of seconds, so it
+    stops at what the data can tell apart — a relative cost decrease below 1e-6 (Δχ² ~ 1e-3
+    on a 1000-sample record) or a scaled gradient below 2e-4 (the cosine between residual and
+    a Jacobian column: a step of ~0.01 SE for an uncorrelated parameter, cos·√N SE), not the
+    1e-8 the cheap 1D fits afford."""
+    from rheosim.fit.fe_loop import LoopOptions
+
+    return LoopOptions(max_iter=max_iter, ftol=1e-6, gtol=2e-4)
+
+
 @dataclass(frozen=True, eq=False)
 class FiniteFEForward:
     """The finite-strain FE forward model of the fit: ``simulate_finite`` with sensitivities
@@ -76,7 +87,7 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
     from rheosim.commands.common import build_body, solver_options
     from rheosim.commands.fit_force_schedule import observations, small_strain_fit
     from rheosim.commands.strain import finite_laws
-    from rheosim.fit.fe_loop import FORCE, LoopOptions
+    from rheosim.fit.fe_loop import FORCE
     from rheosim.fit.finite_fit import (
         W_START,
         fit_finite,
@@ -114,7 +125,7 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
     stiffening = cfg.material.stiffening
     if stiffening is not None and stiffening.law == "mooney-rivlin":
         start = with_stiffening_start(start, stiffening.w or W_START)
-    finite = fit_finite(forward, data, start, LoopOptions(max_iter=40),
+    finite = fit_finite(forward, data, start, loop_options(40),
                         progress=stage(progress, 0.2, 0.9))
     mesh_block, mesh_warn = None, []
     if cfg.fit.mesh == "continuum":
@@ -187,7 +198,7 @@ def _mesh_check(run: ForceRun, body, forward: FiniteFEForward, finite, data, pro
     extrapolated fit)."""
     from rheosim.fe.finite.solver import simulate_finite
     from rheosim.fe.solver import OutputOptions
-    from rheosim.fit.fe_loop import LoopOptions, sampled_observables
+    from rheosim.fit.fe_loop import sampled_observables
     from rheosim.fit.finite_fit import FiniteLayout, to_continuum
     from rheosim.physics.finite_strain import FiniteLaw
 
@@ -199,7 +210,7 @@ def _mesh_check(run: ForceRun, body, forward: FiniteFEForward, finite, data, pro
                           forward.solver, OutputOptions(every=10**9),
                           friction=forward.friction, progress=stage(progress, 0.0, 0.6))
     f_fine = sampled_observables(sim, forward.time, forward.kind)
-    moved, _ = to_continuum(forward, data, finite, f_fine, LoopOptions(max_iter=8),
+    moved, _ = to_continuum(forward, data, finite, f_fine, loop_options(8),
                             stage(progress, 0.6, 1.0))
     layout = FiniteLayout.of(law)
     dtheta = layout.values(moved.law) - layout.values(law)
