@@ -487,16 +487,21 @@ def _measured_travel(res: Results) -> tuple[np.ndarray | None, np.ndarray | None
 
 def most_compressed(res: Results) -> tuple[str, np.ndarray] | None:
     """(label, node positions m) of the most compressed stored shape of a schedule: the phase
-    end (``/shapes/steps``) with the largest plate displacement; without phase shapes, the
-    stored displacement frame at the largest plate displacement (the label says so); None if
-    neither is stored."""
+    end (``/shapes/steps``) with the largest plate displacement, if within 10 % of the
+    record's deepest; else the stored displacement frame at the largest plate displacement
+    (the label says so); None if neither is stored."""
     if res.plate_position is None:
         return None
     depth = np.where(np.isfinite(res.plate_position), res.plate_position, -np.inf)
-    if res.phase_shapes:
-        ends = [float(e) for e in res.protocol["phase_end_times"]]
-        at = np.interp(ends, res.time, depth)
-        k = int(np.flatnonzero(at >= np.max(at) * (1 - 1e-9))[0])  # the first of equal depths
+    ends = [float(e) for e in res.protocol["phase_end_times"]] if res.phase_shapes else []
+    at = np.interp(ends, res.time, depth) if ends else np.array([])
+    deepest = float(np.max(depth, initial=-np.inf))
+    # a phase end is the most compressed shape only near the deepest point of the record (a
+    # {file: ...} path is one phase, whose end may be the plate lifted clear of the top)
+    if at.size and np.isfinite(np.max(at)) and np.max(at) >= 0.9 * deepest > 0:
+        top = float(np.max(at))
+        # the first of equal depths (a path that ends above the top has every phase end < 0)
+        k = int(np.flatnonzero(at >= top - 1e-9 * max(abs(top), 1e-12))[0])
         name = list(res.phase_shapes)[k]
         return (f"most compressed (end of {name}, d = {1e3 * at[k]:.3g} mm)",
                 res.phase_shapes[name])

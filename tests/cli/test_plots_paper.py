@@ -91,3 +91,26 @@ def test_no_residual_panel_without_data_and_200_dpi(tmp_path, drawn):
     for p in paths:  # one style: every PNG at DPI (the pHYs chunk matplotlib writes)
         with Image.open(p) as img:
             assert img.info["dpi"] == pytest.approx((DPI, DPI), abs=0.01), p.name
+
+
+def test_most_compressed_of_a_path_that_ends_above_the_top() -> None:
+    """A {file: ...} path is one phase: its end, the plate lifted clear of the top, is not the
+    most compressed shape (the deepest stored frame is, or none); phase ends near the deepest
+    point are; no plate, none."""
+    from types import SimpleNamespace
+
+    shape = np.zeros((3, 2))
+    res = SimpleNamespace(plate_position=np.array([0.0, 0.003, -0.0005, np.nan]),
+                          time=np.array([0.0, 1.0, 2.0, 3.0]),
+                          phase_shapes={"step1_file": shape, "step2_release": shape},
+                          protocol={"phase_end_times": [2.0, 3.0]}, displacement=None,
+                          nodes=shape, output_time=np.array([0.0, 1.0, 2.0]))
+    assert most_compressed(res) is None
+    res.displacement = np.stack([shape, shape + 1.0, shape + 2.0])
+    label, got = most_compressed(res)
+    assert "t = 1 s" in label and "d = 3 mm" in label and np.all(got == 1.0)
+    res.protocol = {"phase_end_times": [1.0, 3.0]}
+    label, got = most_compressed(res)
+    assert "step1_file" in label and got is shape
+    res.plate_position = None
+    assert most_compressed(res) is None
