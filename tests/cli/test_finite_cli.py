@@ -2,7 +2,10 @@
 the commands that refuse finite-strain results.
 
 The fit is checked on data the finite-strain engine made with known constants on the config's
-own mesh (a small cylinder, one 30 % bite held 2 s), with ``fit.mesh: as-given``: the fit's
+own mesh (a small cylinder, one 30 % bite held 2 s, the plate then lifted 0.5 mm clear of the
+top), written as a texture analyser exports it (Stable Micro Systems Exponent: a title line,
+``Force (g)``, distance from the probe's start, 1 s of approach with a load-cell offset) and
+read as written — by the ``{file: ...}`` step too —, with ``fit.mesh: as-given``: the fit's
 constants are the mesh's (mesh_scale 1, no move to the continuum), so they must be the truth
 within 3 SE, from a start (the small-strain fit) that is not the truth. (The move to the
 continuum, ``fit.mesh: continuum``, is checked against an exact continuum fit in
@@ -47,14 +50,12 @@ protocol:
   plate: {radius: 0.025, contact: stick}
   floor: fixed
   steps:
-    - {move: 0.003, speed: 1.0e-3}
-    - {hold: 2.0}
-    - {move: -0.003, speed: 1.0e-3}
+    - {file: export.txt}
 solver:
   rtol: 1.0e-5
   output_interval: 0.5
 experiment:
-  force: data.csv
+  force: export.txt
 fit:
   layers: 2
   mode: free
@@ -63,28 +64,44 @@ fit:
 TRUTH = {"E1": 3.0e4, "c1": 6.0e4, "E2": 6.0e4, "c2": 1.8e4, "w": 0.3}  # τ = 2 s, 0.3 s
 
 
+GF = 9.80665e-3  # N per gram-force
+#: the sampling interval, s: 200 Hz, as texture analysers record (the contact found from the
+#: force is then within a sample, 5 µm of travel; at 25 Hz the 40 µm moved w by 0.4)
+DT = 0.005
+#: the plate's path from first touch (s, m, + down): 30 % in 3 s, held 2 s, 0.5 mm clear
+PATH = ((0.0, 0.0), (3.0, 0.003), (5.0, 0.003), (8.5, -0.0005), (9.0, -0.0005))
+
+
 @pytest.fixture(scope="module")
 def case(tmp_path_factory) -> Path:
-    """The config and its data: the engine's force with 0.5 % noise at 25 Hz."""
+    """The config and its export: the engine's force with 0.5 % noise at 200 Hz, after 1 s
+    of approach at 1 mm/s with a 0.04 N load-cell offset, in grams."""
     d = tmp_path_factory.mktemp("finite")
     cfg_path = d / "large.yaml"
     cfg_path.write_text(CONFIG)
-    (d / "data.csv").write_text("time_s,distance_mm,force_N\n0,0,0\n0.1,0.1,1\n")
-    loaded = load_config(cfg_path)
-    cfg = loaded.config
-    protocol = build_protocol(loaded)
+    (d / "path.csv").write_text("time_s,displacement_mm\n" + "\n".join(
+        f"{t},{1e3 * x}" for t, x in PATH) + "\n")
+    truth = load_config(cfg_path, ["protocol.steps=[{file: path.csv}]"])
+    cfg = truth.config
+    protocol = build_protocol(truth)
     g, m = cfg.geometry, cfg.geometry.mesh
     body = Body(rectangle_mesh(g.extent, g.height, m.nx, m.ny, m.pattern), None,
                 cfg.material.density, "axisymmetric")
     sim = simulate_finite(body, finite_laws(cfg.material, material_model(cfg.material),
                                             cfg.material.poisson),
                           protocol, SolverOptions(rtol=1e-6), OutputOptions(every=10**9))
-    t = np.arange(0.0, protocol.total_time + 1e-9, 0.04)
+    t = np.arange(0.0, protocol.total_time + 1e-9, DT)
     f = sim.force_at(t)
-    f = f + np.random.default_rng(7).normal(0.0, 0.005 * f.max(), t.size)
-    rows = "\n".join(f"{a:.3f},{1e3 * b:.5f},{c:.6f}"
-                     for a, b, c in zip(t, protocol.plate_displacement(t), f, strict=True))
-    (d / "data.csv").write_text("time_s,distance_mm,force_N\n" + rows + "\n")
+    rng = np.random.default_rng(7)
+    f = f + rng.normal(0.0, 0.005 * f.max(), t.size)
+    approach = np.arange(-1.0, 0.0, DT)            # s before first touch
+    time = np.concatenate([approach, t]) + 1.0
+    dist = np.concatenate([approach, 1e3 * protocol.plate_displacement(t)]) + 1.0  # mm
+    force = np.concatenate([rng.normal(0.0, 0.005 * f.max(), approach.size), f]) + 0.04
+    rows = "\r\n".join(f"{c / GF:.4f}\t{b:.5f}\t{a:.3f}"
+                        for a, b, c in zip(time, dist, force, strict=True))
+    (d / "export.txt").write_text("Gel cylinder TPA, 30 %\r\nForce (g)\tDistance (mm)\t"
+                                  "Time (sec)\r\n" + rows + "\r\n", newline="")
     return cfg_path
 
 
@@ -95,6 +112,8 @@ def test_fit_simulate_report_and_refusals(case: Path, tmp_path: Path) -> None:
     assert code == 0, err
     doc = yaml.safe_load(fitted.read_text())
     fit, material = doc["fit"], doc["material"]
+    start = fit["provenance"]["data_import"]["experiment.force"]["start"]
+    assert start["contact_time_s"] == pytest.approx(1.0, abs=0.05)  # the approach cut
     assert fit["strain"] == "finite" and fit["route"] == "fe-in-the-loop"
     assert fit["force"]["sensitivities"] == "direct differentiation"
     assert material["strain"] == "finite" and material["stiffening"]["law"] == "mooney-rivlin"
