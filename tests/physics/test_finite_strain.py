@@ -521,3 +521,23 @@ def test_dissipation_equals_stress_power_minus_energy_rate_to_first_order(name):
     order = np.polyfit(np.log(hs), np.log(errs), 1)[0]
     assert 0.9 <= order <= 1.1, (errs, order)
     assert errs[-1] < 0.15
+
+
+@pytest.mark.parametrize("name", sorted(LAWS))
+def test_respond_warm_is_respond_from_a_nearby_start(name: str) -> None:
+    """The local flow solve started at the b_e of a nearby F (the previous global Newton
+    iterate's) finds the same root as from the closed form: P, A and the state within 1e-12
+    of their size; a start of the wrong shape is ignored."""
+    law = LAWS[name]
+    rng = np.random.default_rng(5)
+    f_at = _path(rng, 40, far=True)
+    s = _history(law, f_at)
+    f = f_at(1.0)
+    cold = fs.respond(law, f, s, 0.3)
+    _, be = fs.respond_warm(law, f * (1.0 + 1e-3), s, 0.3)
+    for start in (be, [b[:, :5] for b in be]):
+        warm, be_next = fs.respond_warm(law, f, s, 0.3, start)
+        for key in ("P", "A", "state"):
+            a, b = getattr(cold, key), getattr(warm, key)
+            assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a)), key
+        assert be_next[0].shape == (law.n_branches, 40)

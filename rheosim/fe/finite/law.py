@@ -6,7 +6,9 @@ and returns the statically condensed in-plane tangent A_ii − A_iz A_zi/A_zz
 (``plane_stress_response``); here it is embedded in the 5-component convention with P_zz = 0
 and a zero zz row and column, so the kinematics (whose F_zz row is zero in plane stress) need
 not know. The last solved F_zz per point is the next call's starting guess (a cache, not a
-state: any guess converges; a good one saves local iterations).
+state: any guess converges; a good one saves local iterations); likewise, in every section,
+the branches' b_e of the last call starts the local flow solve of the next call with the same
+predictor (the next global Newton iterate of the same step).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from rheosim.physics.finite_strain import (
     FiniteLaw,
     initial_state,
     plane_stress_response,
-    respond,
+    respond_warm,
 )
 
 
@@ -31,6 +33,7 @@ class LawMaterial:
     law: FiniteLaw
     section: str
     _fzz: dict = field(default_factory=dict, repr=False)
+    _be: dict = field(default_factory=dict, repr=False)
 
     @property
     def state_size(self) -> int:
@@ -47,7 +50,13 @@ class LawMaterial:
 
     def respond(self, f: np.ndarray, s_pred: np.ndarray, beta: float) -> PointResponse:
         if self.section != "plane-stress":
-            r = respond(self.law, f, s_pred, beta)
+            # the global Newton iterations of one step share s_pred (the same array) and β:
+            # the last b_e starts the next local solve (held by reference, so never stale)
+            last = self._be.get("last")
+            warm = last[2] if last is not None and last[0] is s_pred and last[1] == beta \
+                else None
+            r, be = respond_warm(self.law, f, s_pred, beta, warm)
+            self._be["last"] = (s_pred, beta, be) if be is not None else None
             return PointResponse(r.P, r.A, r.state)
         guess = self._fzz.get("last")
         if guess is not None and guess.shape[0] != f.shape[0]:
