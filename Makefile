@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 # process start when the environment forbids writing .pyc (PYTHONDONTWRITEBYTECODE), ~0.1 s
 # of each of the demo's 20 commands; compileall writes them all the same
 BYTECODE := $(VENV)/.bytecode
-SOURCES  := $(wildcard rheosim/*.py rheosim/*/*.py)
+SOURCES  := $(wildcard rheosim/*.py rheosim/*/*.py rheosim/*/*/*.py)
 
 .PHONY: install test lint bench demo clean
 
