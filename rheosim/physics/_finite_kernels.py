@@ -128,18 +128,6 @@ def elastic_b(F, x):
                                   0.5 * (p00 * c + p01 * d + p10 * a + p11 * b))
 
 
-def elastic_b_derivatives(F, x):
-    """∂(F X Fᵀ)/∂F_j for the five components j of F, each as (xx, yy, zz, xy) (0.0 where zero).
-
-    With W = X Fᵀ: ∂b_pq/∂F_ab = δ_pa W_bq + δ_qa W_bp, e.g. ∂b/∂F_xx = (2W_xx, 0, 0, W_xy)."""
-    a, b, c, d, z = F
-    x0, x1, x2, x3 = x
-    wxx, wxy = x0 * a + x3 * b, x0 * c + x3 * d
-    wyx, wyy = x3 * a + x1 * b, x3 * c + x1 * d
-    return ([2.0 * wxx, 0.0, 0.0, wxy], [2.0 * wyx, 0.0, 0.0, wyy], [0.0, 2.0 * wxy, 0.0, wxx],
-            [0.0, 2.0 * wyy, 0.0, wyx], [0.0, 0.0, 2.0 * z * x2, 0.0])
-
-
 def push_forward_units(F):
     """F E_k Fᵀ for the unit symmetric tensors E_k (xx, yy, zz, xy): ∂b_tr/∂s_pred,k."""
     a, b, c, d, z = F

@@ -17,6 +17,7 @@ import numpy as np
 
 from rheosim.errors import ModelError
 from rheosim.physics import _finite_kernels as kern
+from rheosim.physics import _finite_tangent as tan
 from rheosim.physics import finite_strain as fs
 from rheosim.physics._finite_law import FiniteLaw, LocalUpdateError, Response
 
@@ -288,7 +289,8 @@ def _branches(law, F, pred, beta, sensitivities, out):
     def stress(Fc, yc):
         return kern.piola(Fc, kern.kirchhoff(yc, st.mu_c, st.lam_c, st.w, st.mr))
 
-    dB = kern.elastic_b_derivatives(Fb, pred)
+    dB = [[0.0 if c is None else c for c in dj]  # the production ∂b/∂F_j, None = 0
+          for dj in tan.elastic_b_derivatives(Fb, pred)]
     for j in range(5):
         Fc = list(Fbc)
         Fc[j] = Fb[j] + 1j * _H
