@@ -12,9 +12,10 @@ from rheosim.physics._finite_flow import _NEWTON_MAX, _Stack
 from rheosim.physics._finite_heap import prepare
 from rheosim.physics._finite_law import FiniteLaw, LocalUpdateError, Response
 from rheosim.physics._finite_update import (
-    _block_size,
     _check,
     _Geometry,
+    in_blocks,
+    joined,
     respond_and_be,
     zz_response,
 )
@@ -232,15 +233,11 @@ def plane_stress_response(law: FiniteLaw, f_in: np.ndarray, s_pred: np.ndarray, 
     f = np.concatenate([f_in, fzz[:, None]], axis=1)
     f, s_pred, beta = _check(law, f, s_pred, beta)
     prepare()
-    n, block = f.shape[0], _block_size(law)
-    if n <= block:
-        return _plane_stress_block(law, f, s_pred, beta, sensitivities)
-    parts = [_plane_stress_block(law, f[j:j + block], s_pred[j:j + block], beta, sensitivities)
-             for j in range(0, n, block)]
-    fields = ("P", "A", "state") + (("dP_dpred", "dstate_df", "dstate_dpred")
-                                    if sensitivities else ())
-    return (Response(**{k: np.concatenate([getattr(p, k) for p, _ in parts]) for k in fields}),
-            np.concatenate([z for _, z in parts]))
+    parts = in_blocks(law, f, s_pred,
+                      lambda fb, sb: _plane_stress_block(law, fb, sb, beta, sensitivities))
+    if len(parts) == 1:
+        return parts[0]
+    return joined([r for r, _ in parts], sensitivities), np.concatenate([z for _, z in parts])
 
 
 def _plane_stress_block(law, f, s_pred, beta, sensitivities):

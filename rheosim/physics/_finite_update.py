@@ -78,11 +78,22 @@ def respond(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, beta: float,
     """
     prepare()
     f, s_pred, beta = _check(law, f, s_pred, beta)
+    parts = in_blocks(law, f, s_pred,
+                      lambda fb, sb: _respond_block(law, fb, sb, beta, sensitivities))
+    return parts[0] if len(parts) == 1 else joined(parts, sensitivities)
+
+
+def in_blocks(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, one) -> list:
+    """``one(f_block, s_pred_block)`` on consecutive blocks of :func:`_block_size` points
+    (one block, the input itself, when it fits)."""
     n, block = f.shape[0], _block_size(law)
     if n <= block:
-        return _respond_block(law, f, s_pred, beta, sensitivities)
-    parts = [_respond_block(law, f[j:j + block], s_pred[j:j + block], beta, sensitivities)
-             for j in range(0, n, block)]
+        return [one(f, s_pred)]
+    return [one(f[j:j + block], s_pred[j:j + block]) for j in range(0, n, block)]
+
+
+def joined(parts: list, sensitivities: bool) -> Response:
+    """The Responses of consecutive blocks as one."""
     fields = ("P", "A", "state") + (("dP_dpred", "dstate_df", "dstate_dpred")
                                     if sensitivities else ())
     return Response(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in fields})

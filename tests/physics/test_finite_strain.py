@@ -541,3 +541,26 @@ def test_respond_warm_is_respond_from_a_nearby_start(name: str) -> None:
             a, b = getattr(cold, key), getattr(warm, key)
             assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a)), key
         assert be_next[0].shape == (law.n_branches, 40)
+
+
+def test_inputs_above_one_block_are_the_blocks_joined() -> None:
+    """respond and plane_stress_response split inputs above one block (_block_size points) and
+    join the parts: the same numbers as the points taken in two halves of one block each."""
+    from rheosim.physics._finite_update import _block_size
+
+    law = LAWS["mooney-rivlin"]
+    n = 2 * _block_size(law) + 7
+    rng = np.random.default_rng(11)
+    f = np.tile(np.array([1.0, 0.0, 0.0, 1.0, 1.0]), (n, 1)) + 0.05 * rng.standard_normal((n, 5))
+    s = np.tile(fs.initial_state(law, 1), (n, 1))
+    whole = fs.respond(law, f, s, 0.3, sensitivities=True)
+    ps, fzz = fs.plane_stress_response(law, f[:, :4], s, 0.3)
+    h = n // 2
+    for a, b in ((0, h), (h, n)):
+        part = fs.respond(law, f[a:b], s[a:b], 0.3, sensitivities=True)
+        for key in ("P", "A", "state", "dP_dpred", "dstate_df", "dstate_dpred"):
+            np.testing.assert_allclose(getattr(whole, key)[a:b], getattr(part, key),
+                                       rtol=1e-12, atol=1e-9)
+        p2, z2 = fs.plane_stress_response(law, f[a:b, :4], s[a:b], 0.3)
+        np.testing.assert_allclose(ps.P[a:b], p2.P, rtol=1e-10, atol=1e-7)
+        np.testing.assert_allclose(fzz[a:b], z2, rtol=1e-10)
