@@ -40,6 +40,13 @@ from rheosim.io.results import write_yaml
 #: the fit's steps: at most this relative local error (its rtol) whatever the config asks,
 #: so a forward run takes seconds (the step sequence then changes little with the constants)
 FIT_RTOL = 1e-4
+#: a move to the continuum beyond these (and beyond 2 SE) makes the fit poor: one refinement's
+#: first-order extrapolation is only trusted near the asymptotic range; on the cylinder of
+#: configs/tpa_large.yaml the 10 × 10 mesh moves the moduli by ≤ 4 % and w by 0.07, while 6 × 6
+#: and 4 × 4 moved them by 8-9 % and w by 0.26-0.40 and the extrapolated constants left their
+#: intervals
+MESH_MOVE_POOR = 0.05      # relative, moduli and viscosities
+MESH_MOVE_POOR_W = 0.1     # absolute, the Mooney–Rivlin fraction w
 
 
 def loop_options(max_iter: int):
@@ -127,9 +134,9 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
         start = with_stiffening_start(start, stiffening.w or W_START)
     finite = fit_finite(forward, data, start, loop_options(40),
                         progress=stage(progress, 0.2, 0.9))
-    mesh_block, mesh_warn = None, []
+    mesh_block, mesh_warn, mesh_reasons = None, [], []
     if cfg.fit.mesh == "continuum":
-        mesh_block, mesh_warn, finite = _mesh_check(run, body, forward, finite, data,
+        mesh_block, mesh_warn, mesh_reasons, finite = _mesh_check(run, body, forward, finite, data,
                                                     stage(progress, 0.9, 0.99))
     loop = _to_specimen(finite.loop, 1.0 / scale)
     law = finite.law
@@ -159,6 +166,7 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
                  "model_comparison": comparison}
     facts = schedule_fit_facts(loop, data)
     warnings, reasons = fit_quality(facts, cfg.fit.bounds.relaxation_time, None)
+    reasons = reasons + mesh_reasons
     fit["warnings"], fit["status"] = warnings + mesh_warn, "poor" if reasons else "ok"
     fit["status_reasons"] = reasons
     finish_fit(fit, loaded, input_files(loaded, shape_fit))
@@ -185,6 +193,20 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
                    status=fit["status"])
 
 
+def mesh_move_reasons(names, move, values, standard_errors) -> list[str]:
+    """The status reason (none or one) of a move to the continuum (``move``, in the units of
+    ``values``) beyond MESH_MOVE_POOR of a modulus or MESH_MOVE_POOR_W of w and beyond 2 SE
+    (a weakly determined constant, e.g. a layer far slower than the record, may move freely)."""
+    too_far = [n for n, d, v, se in zip(names, move, values, standard_errors, strict=True)
+               if abs(d) > 2 * se
+               and (abs(d) > MESH_MOVE_POOR_W if n == "w" else abs(d) > MESH_MOVE_POOR * abs(v))]
+    if not too_far:
+        return []
+    return [f"the mesh is too coarse for this strain: the move to the continuum of "
+            f"{', '.join(too_far)} exceeds what one refinement can extrapolate (5 % of a "
+            "modulus, 0.1 of w); refine geometry.mesh"]
+
+
 def _mesh_check(run: ForceRun, body, forward: FiniteFEForward, finite, data, progress=None):
     """The fit moved from the given mesh to the continuum (``fit.mesh: continuum``): the fitted
     law run once on the uniformly refined mesh (its constants mapped to that mesh by the
@@ -194,8 +216,8 @@ def _mesh_check(run: ForceRun, body, forward: FiniteFEForward, finite, data, pro
     The linear factor g_mesh/g removes the mesh's small-strain stiffness
     exactly; this removes what is left of the mesh error at finite strain (the contact edge,
     the bulge, the stiffening), which moved w by ~0.07 on the 10 × 10 cylinder of
-    configs/tpa_large.yaml. Returns (the fit file's ``mesh_check`` block, warnings, the
-    extrapolated fit)."""
+    configs/tpa_large.yaml. Returns (the fit file's ``mesh_check`` block, warnings, status
+    reasons — a move beyond MESH_MOVE_POOR —, the extrapolated fit)."""
     from rheosim.fe.finite.solver import simulate_finite
     from rheosim.fe.solver import OutputOptions
     from rheosim.fit.fe_loop import sampled_observables
@@ -227,6 +249,7 @@ def _mesh_check(run: ForceRun, body, forward: FiniteFEForward, finite, data, pro
 
     big = [f"{n} {moved_by(n, r)} ({abs(d) / se:.1f} SE)" for n, r, d, se in
            zip(names, rel, dtheta, loop.standard_errors, strict=True) if abs(d) > 2 * se]
+    reasons = mesh_move_reasons(names, dtheta, loop.values, loop.standard_errors)
     if big:
         warnings.append("the given mesh is coarse for this strain: from it to the continuum "
                         "(one uniform refinement, first-order extrapolation) the constants "
@@ -246,7 +269,7 @@ def _mesh_check(run: ForceRun, body, forward: FiniteFEForward, finite, data, pro
                  (f_fine - (data.values + finite.residuals * data.sigma)) ** 2))),
              "note": "constants in the specimen's units (the mesh's × g_mesh/g); the fit's "
                      "RMSE, χ² and AIC are those of the given mesh at its own constants"}
-    return block, warnings, moved
+    return block, warnings, reasons, moved
 
 
 def _scaled(model, scale: float):

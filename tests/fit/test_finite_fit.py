@@ -173,3 +173,22 @@ def test_to_continuum_moves_a_coarse_fit_to_the_continuum_fit() -> None:
     assert np.all((got.ci95_low < continuum.values) & (continuum.values < got.ci95_high))
     assert got.cost == coarse.loop.cost  # the given mesh's curve's statistics
     assert got.n_fe_runs > coarse.loop.n_fe_runs
+
+
+def test_a_move_to_the_continuum_beyond_one_refinement_is_poor() -> None:
+    """The status rule of the finite fit's mesh move: > 5 % of a modulus or > 0.1 of w, and
+    > 2 SE, makes the fit poor (naming the constants); within either bound it does not. The
+    figures are those of configs/tpa_large.yaml on 10 × 10 (ok) and of a 4 × 4 mesh (poor)."""
+    from rheosim.commands.fit_force_finite import mesh_move_reasons
+
+    names = ("E1", "c1", "E2", "c2", "w")
+    values = np.array([2.944e4, 6.049e5, 6.091e4, 2.925e4, 0.412])
+    se = np.array([118.0, 2527.0, 261.0, 112.0, 0.0138])
+    tpa_large = np.array([942.0, 1332.0, -724.0, 1192.0, -0.072])
+    assert mesh_move_reasons(names, tpa_large, values, se) == []
+    coarse = np.array([-0.055 * 2.944e4, 1332.0, 0.087 * 6.091e4, 1192.0, 0.40])
+    (reason,) = mesh_move_reasons(names, coarse, values, se)
+    assert "E1, E2, w" in reason and "too coarse" in reason
+    # a constant the data barely determine (SE of its own size) may move by 50 %
+    assert mesh_move_reasons(names, np.array([0, 3e5, 0, 0, 0.0]), values,
+                             np.array([1.0, 6e5, 1.0, 1.0, 1.0])) == []
