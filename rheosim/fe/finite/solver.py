@@ -31,6 +31,7 @@ from rheosim.errors import ModelError, ProtocolError
 from rheosim.fe.body import Body
 from rheosim.fe.finite.kinematics import build_kinematics
 from rheosim.fe.finite.material import PointMaterial
+from rheosim.fe.finite.newton import NewtonOptions
 from rheosim.fe.finite.sensitivity import Sensitivities
 from rheosim.fe.finite.stepper import PhaseSpec, PhaseStepper, Point, interpolate
 from rheosim.fe.finite.system import UNIT_FLOOR, FiniteSystem, StepSolution, elastic_tangent
@@ -249,8 +250,12 @@ def _simulate_finite(body: Body, law_for_phase, protocol: Protocol, solver: Solv
                                protocol.plate_center, body.axisymmetric, not protocol.unilateral)
     K0, unit_force = elastic_tangent(kin, materials[0])
     force_floor = UNIT_FLOOR * unit_force
+    # adaptive steps: Newton converges to a share of the step's own error (fixed steps keep
+    # the tight defaults: their time error alone is what convergence-order tests measure)
+    newton_options = (NewtonOptions.for_step_tolerance(solver.rtol) if solver.dt is None
+                      else NewtonOptions())
     system = FiniteSystem(kin, M, bd.floor, cand, ct.Tangential.of(protocol.contact, friction),
-                          protocol.unilateral, force_floor)
+                          protocol.unilateral, force_floor, newton_options)
     s0 = materials[0].initial_state(kin.n_elements)
     contact = ct.ContactState.initial(cand, phases[0].plate_attached, kin.n_dof)
     names = _sensitivity_names(materials, protocol) if sensitivities else ()

@@ -50,3 +50,42 @@ def test_newton_converges_quadratically():
     assert np.all((ratios > 1.8) & (ratios < 2.8))
     C = tail[1:] / tail[:-1] ** 2
     assert C.max() / C.min() < 3.0
+
+
+def test_adaptive_steps_stop_newton_at_a_share_of_their_own_error(monkeypatch):
+    """With error-controlled steps (rtol), Newton stops at 0.1·rtol of the displacement and
+    1e-3·rtol of the force scale (``NewtonOptions.for_step_tolerance``), as ODE codes stop their
+    nonlinear iteration at a fraction of the local-error test. A two-bite TPA at 30 % strain
+    with lift-off and re-contact (rtol 1e-3): the plate force is that of Newton converged to
+    the defaults (1e-10 / 1e-7) within 0.01·rtol of its peak (RMS over the record; the time
+    steps' own error is ~0.5·rtol of it), with 30 % fewer LU factorizations; fixed steps keep the
+    defaults (the convergence-order tests measure their time error alone)."""
+    from rheosim.fe.finite import simulate_finite
+    from rheosim.fe.finite.newton import NewtonOptions
+    from rheosim.fe.protocol import Phase, Protocol
+    from rheosim.fe.solver import OutputOptions, SolverOptions
+
+    assert NewtonOptions.for_step_tolerance(1e-3) == NewtonOptions(1e-6, 1e-4)
+    assert NewtonOptions.for_step_tolerance(1e-8) == NewtonOptions()
+    law = FiniteLaw(ParallelModel(E=(2.0e4, 5.0e4), c=(2.0e5, 2.5e4)), 0.35)
+    d, v = 0.3 * H, 0.01
+    t = d / v
+    protocol = Protocol((Phase("bite1", t, v), Phase("up1", t, -v), Phase("wait", 0.5),
+                         Phase("bite2", t, v), Phase("up2", t, -v)),
+                        plate_width=1.5 * W, plate_center=W / 2, contact="stick",
+                        floor="fixed", unilateral=True)
+    body = Body(rectangle_mesh(W, H, 6, 3, "crossed"), 0.01, 1100.0)
+
+    def run():
+        return simulate_finite(body, lambda i: law, protocol, SolverOptions(rtol=1e-3),
+                               OutputOptions())
+
+    loose = run()
+    monkeypatch.setattr(NewtonOptions, "for_step_tolerance", classmethod(lambda cls, r: cls()))
+    tight = run()
+    grid = np.linspace(0.0, protocol.total_time, 2001)
+    diff = np.interp(grid, loose.time, loose.plate_force) - np.interp(grid, tight.time,
+                                                                     tight.plate_force)
+    peak = tight.plate_force.max()
+    assert np.sqrt(np.mean(diff**2)) < 0.01 * 1e-3 * peak  # measured 5e-8 of the peak
+    assert loose.counts.factorizations < 0.9 * tight.counts.factorizations
