@@ -266,20 +266,20 @@ def _dashpot(law, geo, s_pred, beta, sensitivities, out):
 
 
 def respond_warm(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, beta: float,
-                 be_start=None) -> tuple[Response, object]:
-    """:func:`respond` without sensitivities, its local Newton started at ``be_start`` (the
-    branches' b_e, 4 × (nb, n), of a nearby F at the same s_pred and β: the previous global
-    Newton iterate's) instead of the small-strain closed form; returns (Response, b_e for the
-    next call). The solution is the same (the local problem has one root; the tolerance
-    1e-13), only ~2 of the ~3 local iterations are saved. Inputs above one block
-    (:func:`_block_size`) run as :func:`respond` and return b_e None."""
+                 be_start=None, sensitivities: bool = False) -> tuple[Response, object]:
+    """:func:`respond`, its local Newton started at ``be_start`` (the branches' b_e,
+    4 × (nb, n), of a nearby F at the same s_pred and β: the previous global Newton iterate's,
+    or the converged one's for the sensitivity blocks) instead of the small-strain closed form;
+    returns (Response, b_e for the next call). The solution is the same (the local problem has
+    one root; the tolerance 1e-13), only ~2 of the ~3 local iterations are saved. Inputs above
+    one block (:func:`_block_size`) run as :func:`respond` and return b_e None."""
     prepare()
     f, s_pred, beta = _check(law, f, s_pred, beta)
     if f.shape[0] > _block_size(law):
-        return respond(law, f, s_pred, beta), None
+        return respond(law, f, s_pred, beta, sensitivities), None
     if be_start is not None and np.shape(be_start[0]) != (law.n_branches, f.shape[0]):
         be_start = None
-    return respond_and_be(law, f, s_pred, beta, False, be_start)
+    return respond_and_be(law, f, s_pred, beta, sensitivities, be_start)
 
 
 def _respond_block(law: FiniteLaw, f, s_pred, beta, sensitivities) -> Response:

@@ -48,14 +48,17 @@ class LawMaterial:
     def initial_state(self, n: int) -> np.ndarray:
         return initial_state(self.law, n)
 
+    def last_be(self, s_pred: np.ndarray, beta: float):
+        """The branches' b_e of the last call if it had this s_pred (the same array) and β (a
+        start for the local solve of the same step), else None."""
+        last = self._be.get("last")
+        return last[2] if last is not None and last[0] is s_pred and last[1] == beta else None
+
     def respond(self, f: np.ndarray, s_pred: np.ndarray, beta: float) -> PointResponse:
         if self.section != "plane-stress":
             # the global Newton iterations of one step share s_pred (the same array) and β:
             # the last b_e starts the next local solve (held by reference, so never stale)
-            last = self._be.get("last")
-            warm = last[2] if last is not None and last[0] is s_pred and last[1] == beta \
-                else None
-            r, be = respond_warm(self.law, f, s_pred, beta, warm)
+            r, be = respond_warm(self.law, f, s_pred, beta, self.last_be(s_pred, beta))
             self._be["last"] = (s_pred, beta, be) if be is not None else None
             return PointResponse(r.P, r.A, r.state)
         guess = self._fzz.get("last")

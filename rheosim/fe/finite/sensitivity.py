@@ -78,15 +78,17 @@ class MaterialSensitivity:
 
 
 def law_sensitivity(law, section: str, f: np.ndarray, s_pred: np.ndarray, beta: float,
-                    f_zz: np.ndarray | None = None) -> MaterialSensitivity:
+                    f_zz: np.ndarray | None = None, be_start=None) -> MaterialSensitivity:
     """The blocks of a FiniteLaw at f (n, 5) (plane stress: F_zz = ``f_zz``, the solved one,
-    and the blocks statically condensed by dF_zz = −(A_zi df_i + ∂P_z/∂s ds + ∂P_z/∂θ)/A_zz)."""
-    from rheosim.physics.finite_strain import parameter_sensitivity, respond
+    and the blocks statically condensed by dF_zz = −(A_zi df_i + ∂P_z/∂s ds + ∂P_z/∂θ)/A_zz).
+    ``be_start``: the branches' b_e at the converged point (Newton's last law call), which
+    starts the local solve at its root (one local iteration instead of ~3)."""
+    from rheosim.physics.finite_strain import parameter_sensitivity, respond_warm
 
     f = np.array(f, dtype=float)
     if section == "plane-stress":
         f[:, 4] = f_zz
-    r = respond(law, f, s_pred, beta, sensitivities=True)
+    r = respond_warm(law, f, s_pred, beta, be_start, sensitivities=True)[0]
     dP_dth, ds_dth = parameter_sensitivity(law, f, s_pred, beta, r)
     A, dPp, dsf, dsp = r.A.copy(), r.dP_dpred.copy(), r.dstate_df.copy(), r.dstate_dpred.copy()
     if section == "plane-stress":
