@@ -150,8 +150,20 @@ class _Evaluator:
         self.progress = progress
         self.runs = 0
         self._last: tuple[bytes, np.ndarray] | None = None
+        self._known: tuple[bytes, np.ndarray, np.ndarray] | None = None
+
+    def know(self, x: np.ndarray, f: np.ndarray, J: np.ndarray) -> None:
+        """Take the forward run at x as done: observables f (N,) and the scaled residuals'
+        x-Jacobian J (N, p) (a refit to other data values from an earlier fit's end point,
+        whose run is the same)."""
+        self._known = (np.asarray(x, dtype=float).tobytes(), np.asarray(f, dtype=float),
+                       np.asarray(J, dtype=float))
 
     def residual(self, x: np.ndarray) -> np.ndarray:
+        key = np.asarray(x, dtype=float).tobytes()
+        if self._known is not None and self._known[0] == key:
+            self._last = (key, self._known[2])
+            return (self._known[1] - self.data.values) / self.data.sigma
         f, dfdth = self.forward(self.layout.law(x, self.start))
         f, dfdth = np.asarray(f, dtype=float), np.asarray(dfdth, dtype=float)
         if f.shape != self.data.values.shape or dfdth.shape != (f.size, x.size):
@@ -211,8 +223,8 @@ class FiniteFit:
 
 
 def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions = LoopOptions(),
-               progress: Callable[[float], None] | None = None, rescale: bool = True
-               ) -> FiniteFit:
+               progress: Callable[[float], None] | None = None, rescale: bool = True,
+               known: tuple[np.ndarray, np.ndarray] | None = None) -> FiniteFit:
     """Fit a finite-strain law by LM with ``forward`` (observables and DD sensitivities) in the
     loop (module docstring).
 
@@ -228,6 +240,8 @@ def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions
     progress : optional callback receiving a fraction in [0, 1) after every forward run.
     rescale : start at the start's moduli and viscosities times the factor that best fits the
         force level (one run; ``_Evaluator.rescaled_start``); False: at the start as given.
+    known : (f (N,), J (N, p)) of the run at the start, already made: the observables and the
+        scaled residuals' Jacobian in x (with ``rescale`` False; a refit from a fit's end).
     """
     t0 = _time.perf_counter()
     layout = FiniteLayout.of(start)
@@ -240,6 +254,8 @@ def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions
     lo = np.where(frac, -LOGIT_RANGE, x0 - LOG_RANGE)
     hi = np.where(frac, LOGIT_RANGE, x0 + LOG_RANGE)
     ev = _Evaluator(forward, data, layout, start, progress)
+    if known is not None:
+        ev.know(x0, *known)
     if rescale:
         x0 = ev.rescaled_start(x0)
     settings = LMSettings(options.ftol, options.max_iter, xtol=options.xtol, mu0=1e-3,
@@ -279,7 +295,9 @@ def to_continuum(forward: Forward, data: Observations, fit: FiniteFit,
     f_h = data.values + fit.residuals * data.sigma
     defect = np.asarray(refined_force, dtype=float) - f_h
     target = replace(data, values=data.values - 2.0 * defect)
-    moved = fit_finite(forward, target, fit.law, options, progress, rescale=False)
+    # the refit's first run (the fitted law on the given mesh) is the fit's last: reused
+    known = (f_h, fit.jacobian) if fit.jacobian is not None else None
+    moved = fit_finite(forward, target, fit.law, options, progress, rescale=False, known=known)
     layout = FiniteLayout.of(fit.law)
     x = layout.vector(moved.law)
     dx = x - layout.vector(fit.law)

@@ -163,8 +163,17 @@ def test_to_continuum_moves_a_coarse_fit_to_the_continuum_fit() -> None:
                               noise={0: sigma})
     coarse = fit_finite(on_mesh(1.0), data, TRUTH, LoopOptions(max_iter=100))
     continuum = fit_finite(on_mesh(0.0), data, TRUTH, LoopOptions(max_iter=100)).loop
-    moved, dx = to_continuum(on_mesh(1.0), data, coarse, on_mesh(0.5)(coarse.law)[0])
+    runs = []
+
+    def given_mesh(law):
+        runs.append(FiniteLayout.of(law).vector(law))
+        return on_mesh(1.0)(law)
+
+    moved, dx = to_continuum(given_mesh, data, coarse, on_mesh(0.5)(coarse.law)[0])
     got, se = moved.loop, continuum.standard_errors
+    # the refit starts from the coarse fit's last run (its curve and Jacobian), not a new one
+    start = FiniteLayout.of(coarse.law).vector(coarse.law)
+    assert runs and not any(np.array_equal(x, start) for x in runs)
     assert np.max(np.abs(coarse.loop.values - continuum.values) / se) > 5.0  # the bias
     assert np.all(np.abs(got.values - continuum.values) < 0.01 * se)
     np.testing.assert_allclose(got.standard_errors, se, rtol=1e-3)  # statistical, kept
