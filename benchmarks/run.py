@@ -23,7 +23,7 @@ def _load(name: str):
 
 def main() -> int:
     for name in ("bench_cli", "bench_fe", "bench_fit", "bench_schedule", "bench_schedule_fit",
-                 "bench_sections", "bench_finite_law", "bench_finite_fe"):
+                 "bench_sections", "bench_finite_law", "bench_finite_fe", "bench_finite_tolerance"):
         print(f"\n=== {name} ===", flush=True)
         _load(name).main()
     return 0

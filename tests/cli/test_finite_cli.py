@@ -52,7 +52,7 @@ protocol:
   steps:
     - {file: export.txt}
 solver:
-  rtol: 1.0e-5
+  rtol: 1.0e-4
   output_interval: 0.5
 experiment:
   force: export.txt
