@@ -19,7 +19,9 @@ step: LM evaluates the pair at every trial point and keeps the Jacobian of the a
 Residuals are scaled by the noise of their observable (``rheosim.fit.fe_loop.Observations``),
 standard errors from s² (JᵀJ)⁻¹ in x (``rheosim.fit.stats``), mapped to θ by the delta method
 (dθ/dx = θ; w(1 − w)), and the 95 % intervals built in x and mapped back (so a modulus's
-interval is log-symmetric and w's stays within (0, 1)).
+interval is log-symmetric and w's stays within (0, 1)). LM stops at the first accepted point
+whose Gauss–Newton step is within STOP_SE of every standard error (or by the loop's cost and
+gradient tests).
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import numpy as np
 from rheosim.errors import DataError, FitError
 from rheosim.fit import stats
 from rheosim.fit.fe_loop import LOG_RANGE, LoopFit, LoopOptions, Observations, per_kind
-from rheosim.fit.force_model import LMSettings, levenberg_marquardt
+from rheosim.fit.force_model import LMSettings, gauss_newton_within, levenberg_marquardt
 from rheosim.physics.models import ParallelModel
 
 #: logit range of the Mooney–Rivlin fraction w: w ∈ [1.7e-4, 0.9998]
@@ -41,6 +43,11 @@ LOGIT_RANGE = 8.5
 #: the start of w when a fit adds a Mooney–Rivlin law to a neo-Hookean start (w = 0 is on the
 #: boundary of its domain, where logit w is −∞)
 W_START = 0.2
+#: LM stops once the Gauss–Newton step from an accepted point is within this fraction of every
+#: standard error (``gauss_newton_within``): closer is below what the data tell apart, and the
+#: FE forward model's cost moves by ~1e-5 of itself with its step sequence, so a relative cost
+#: test alone kept LM taking steps of < 0.01 SE (6 of the 10 runs of tpa_large's continuum refit)
+STOP_SE = 0.05
 
 Forward = Callable[[object], tuple[np.ndarray, np.ndarray]]
 
@@ -260,7 +267,8 @@ def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions
         x0 = ev.rescaled_start(x0)
     settings = LMSettings(options.ftol, options.max_iter, xtol=options.xtol, mu0=1e-3,
                           gtol=options.gtol)
-    res = levenberg_marquardt(ev.residual, x0, lo, hi, settings, jacobian=ev.jacobian)
+    res = levenberg_marquardt(ev.residual, x0, lo, hi, settings, jacobian=ev.jacobian,
+                              stop=gauss_newton_within(STOP_SE))
     if progress is not None:
         progress(1.0)
     loop = _loop_fit(layout, res, (data, start, ev.runs, t0))

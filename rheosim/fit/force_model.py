@@ -337,8 +337,8 @@ def levenberg_marquardt(fun, x0, lo, hi, settings: LMSettings, known=(), jacobia
 
     ``fun(x)`` returns ``(residual, jacobian, ...)``, or, with ``jacobian`` given, the residual
     alone and ``jacobian(x, r)`` is called at accepted points only (each Jacobian of the
-    FE-in-the-loop fit costs p forward runs). ``stop(step, J, cost)`` may end the iteration
-    after an accepted step (e.g. a step small against the standard errors).
+    FE-in-the-loop fit costs p forward runs). ``stop(r, J)`` may end the iteration at an
+    accepted point, given its residual and Jacobian (e.g. :func:`gauss_newton_within`).
 
     Hand-written because it costs ~one residual evaluation per iteration, a few times less than
     scipy's general trust-region machinery on these 1-4 parameter problems. Damping μ starts at
@@ -395,15 +395,37 @@ def levenberg_marquardt(fun, x0, lo, hi, settings: LMSettings, known=(), jacobia
         if not improved:
             converged, reason = True, "no descent"  # no descent step left: a numerical minimum
             break
+        Jn = jacobian(xn, rn) if jacobian is not None else out[1]
         why = ("cost" if cost - cn <= settings.ftol * cost
                else "step" if np.max(np.abs(xn - x)) <= settings.xtol
-               else "stop rule" if stop is not None and stop(xn - x, J, cn) else "")
-        Jn = jacobian(xn, rn) if jacobian is not None else out[1]
+               else "stop rule" if stop is not None and stop(rn, Jn) else "")
         x, r, J, cost, mu = xn, rn, Jn, cn, max(mu / 10.0, 1e-12)
         if why:
             converged, reason = True, why
             break
     return LMResult(x, r, J, cost, nfev, it, converged, reason, scaled_gradient(J, r))
+
+
+def gauss_newton_within(fraction: float):
+    """A ``stop(r, J)`` rule for :func:`levenberg_marquardt`: True when the Gauss–Newton step
+    from the point, −J⁺r, is within ``fraction`` of every parameter's standard error
+    (√diag((JᵀJ)⁻¹)·s, s² = rᵀr/(N − p)) — the minimum is then that close, to linear order,
+    whatever LM's damping; an FE forward model whose cost moves by 1e-5 of itself with its
+    step sequence never meets a relative cost test of 1e-6 there."""
+    def stop(r: np.ndarray, J: np.ndarray) -> bool:
+        n, p = J.shape
+        if n <= p:
+            return False
+        try:
+            cov = np.linalg.inv(J.T @ J) * float(r @ r) / (n - p)
+            step = np.linalg.lstsq(J, -r, rcond=None)[0]
+        except np.linalg.LinAlgError:
+            return False
+        se = np.sqrt(np.diag(cov))
+        if not (np.all(np.isfinite(se)) and np.all(se > 0.0)):
+            return False
+        return bool(np.max(np.abs(step) / se) <= fraction)
+    return stop
 
 
 def scaled_gradient(J: np.ndarray, r: np.ndarray) -> float:

@@ -16,6 +16,7 @@ import pytest
 
 from rheosim.fit.fe_loop import LoopOptions, Observations
 from rheosim.fit.finite_fit import (
+    STOP_SE,
     FiniteLayout,
     estimates_in_x,
     fit_finite,
@@ -145,7 +146,7 @@ def test_to_continuum_moves_a_coarse_fit_to_the_continuum_fit() -> None:
     determined spring must absorb by a factor 2.6); its refinement has h/2. The fit on the
     coarse model is biased by many SE; moved by ``to_continuum`` (one run of the refined
     model, then LM on the defect-corrected data) it is the continuum model's fit of the same
-    data to within 0.01 SE (the defect here does not change with θ, so the correction is exact
+    data to within 2·STOP_SE (the defect here does not change with θ, so the correction is exact
     but for LM's stopping), and the widened intervals hold it."""
     from rheosim.fit.finite_fit import to_continuum
 
@@ -175,7 +176,8 @@ def test_to_continuum_moves_a_coarse_fit_to_the_continuum_fit() -> None:
     start = FiniteLayout.of(coarse.law).vector(coarse.law)
     assert runs and not any(np.array_equal(x, start) for x in runs)
     assert np.max(np.abs(coarse.loop.values - continuum.values) / se) > 5.0  # the bias
-    assert np.all(np.abs(got.values - continuum.values) < 0.01 * se)
+    # both fits stop within STOP_SE of their minimum (measured: 0.022 SE at most)
+    assert np.all(np.abs(got.values - continuum.values) < 2 * STOP_SE * se)
     np.testing.assert_allclose(got.standard_errors, se, rtol=1e-3)  # statistical, kept
     layout = FiniteLayout.of(coarse.law)
     np.testing.assert_allclose(layout.vector(moved.law) - layout.vector(coarse.law), dx)
@@ -201,3 +203,44 @@ def test_a_move_to_the_continuum_beyond_one_refinement_is_poor() -> None:
     # a constant the data barely determine (SE of its own size) may move by 50 %
     assert mesh_move_reasons(names, np.array([0, 3e5, 0, 0, 0.0]), values,
                              np.array([1.0, 6e5, 1.0, 1.0, 1.0])) == []
+
+
+def test_lm_stops_where_the_gauss_newton_step_is_a_fraction_of_the_standard_errors() -> None:
+    """``gauss_newton_within(q)`` on a linear model y = A x + noise (exact: the GN step from any
+    x is x̂ − x, the SEs √diag((AᵀA)⁻¹)·s): True at x̂ + 0.9 q·SE in each coordinate, False at
+    x̂ + 1.1 q·SE in one; and LM with it stops on a nonlinear fit (the finite fit's closed-form
+    forward model) at a point within q SE of the tightly converged minimum, in fewer
+    evaluations."""
+    from rheosim.fit.force_model import LMSettings, gauss_newton_within, levenberg_marquardt
+
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(200, 3)) * np.array([1.0, 10.0, 0.1])
+    x_true = np.array([1.0, -2.0, 3.0])
+    y = A @ x_true + rng.normal(0.0, 0.3, 200)
+    x_hat = np.linalg.lstsq(A, y, rcond=None)[0]
+    r_hat = A @ x_hat - y
+    se = np.sqrt(np.diag(np.linalg.inv(A.T @ A)) * (r_hat @ r_hat) / (200 - 3))
+    stop = gauss_newton_within(0.05)
+    assert stop(A @ (x_hat + 0.045 * se) - y, A)
+    off = x_hat + 0.045 * se
+    off[1] = x_hat[1] + 0.055 * se[1]
+    assert not stop(A @ off - y, A)
+
+    f, _ = closed_form(TRUTH)
+    data = Observations.build(T, f + rng.normal(0, 0.005 * f.max(), T.size),
+                              noise={0: 0.005 * f.max()})
+    layout = FiniteLayout.of(TRUTH)
+    x0 = layout.vector(TRUTH) + np.array([0.3, -0.3, 0.2, 0.2, -0.2, 0.5])
+
+    def fun(x):
+        g, dg = closed_form(layout.law(x, TRUTH))
+        return ((g - data.values) / data.sigma,
+                dg * layout.dtheta_dx(x)[None, :] / data.sigma[:, None])
+
+    tight = levenberg_marquardt(fun, x0, x0 - 5, x0 + 5, LMSettings(1e-14, 200, mu0=1e-3))
+    quick = levenberg_marquardt(fun, x0, x0 - 5, x0 + 5, LMSettings(1e-14, 200, mu0=1e-3),
+                                stop=gauss_newton_within(STOP_SE))
+    J = tight.J
+    se_x = np.sqrt(np.diag(np.linalg.inv(J.T @ J)) * tight.cost / (T.size - J.shape[1]))
+    assert quick.reason == "stop rule" and quick.n_eval < tight.n_eval
+    assert np.all(np.abs(quick.x - tight.x) <= 2 * STOP_SE * se_x)
