@@ -19,9 +19,11 @@ record into that start, once, at the edge:
    tared by the median of the approach; time and distance are zeroed at contact.
 
 ``experiment.contact`` chooses: ``auto`` (default) cuts only where the record has a flat
-pre-contact baseline of at least ``MIN_BASELINE`` samples, so a record that starts in contact
-(rheosim's own format: t = 0 at first touch, force ~0) is used exactly as written; ``trigger``
-always cuts at the trigger (no tare when there is no baseline); ``at-start``: never (sign only).
+pre-contact baseline of at least ``MIN_BASELINE`` samples whose slope is well below the rise's
+after it (a noisy slow rise from t = 0 is no approach), so a record that starts in contact
+(rheosim's own format: t = 0 at first touch, force ~0) is used exactly as written;
+``trigger`` always cuts at the trigger (no tare when there is no baseline); ``at-start``:
+never (sign only).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import numpy as np
 TRIGGER_NOISE = 5.0  # trigger = this × baseline noise (the largest of ~10³ Gaussian deviates)
 TRIGGER_STEPS = 3.0  # ... and at least this many quantisation steps
 MIN_BASELINE = 10  # samples of flat approach before the auto mode cuts
+RISE_TRIGGERS = 2.0  # the rise after contact, up to this × the trigger, gives its slope
 _LEVEL_SAMPLES = 10  # the first samples that give the pre-contact level
 _NOISE_SAMPLES = 50  # ... and its noise
 
@@ -113,12 +116,29 @@ def _contact(force: np.ndarray, trigger: float | None) -> tuple[int, int, float,
     return (int(below[-1]) if below.size else 0), k, level, trigger, noise
 
 
-def _flat(force: np.ndarray, c: int, trigger: float) -> bool:
-    """Whether force[:c] is a flat baseline (its two halves' medians within the trigger)."""
+def _flat(time: np.ndarray, force: np.ndarray, c: int, level: float, trigger: float) -> bool:
+    """Whether force[:c] is a flat baseline: its two halves' medians within the trigger, and
+    its slope less than half the rise's after it. A record that starts in contact under noise
+    looks flat until the force clears the trigger (5 noise SDs), which a slow rise takes a while
+    to do; but then the "baseline" rises as fast as the force after it (faster: a relaxing
+    rise is concave), and nothing is cut. The rise's slope: the line fitted from contact until
+    the force is RISE_TRIGGERS × the trigger above the level; a record whose force never gets
+    that far above its first samples (a creep loaded from t = 0: its "crossing" is a noise
+    spike) has no rise and is not cut either."""
     if c < MIN_BASELINE:
         return False
     h = c // 2
-    return abs(float(np.median(force[h:c])) - float(np.median(force[:h]))) <= trigger
+    if abs(float(np.median(force[h:c])) - float(np.median(force[:h]))) > trigger:
+        return False
+    high = np.flatnonzero(force[c:] - level > RISE_TRIGGERS * trigger)
+    if not high.size:
+        return False                              # no rise: a record loaded from its start
+    m = c + int(high[0])
+    if m - c < 3:
+        return True                               # an abrupt rise: the kink is at contact
+    rise = float(np.polyfit(time[c:m], force[c:m], 1)[0])
+    base = float(np.polyfit(time[:c], force[:c], 1)[0])
+    return bool(base < 0.5 * rise)
 
 
 def find_start(time: np.ndarray, force: np.ndarray, distance: np.ndarray | None,
@@ -145,7 +165,7 @@ def find_start(time: np.ndarray, force: np.ndarray, distance: np.ndarray | None,
                   force=float(force[0]) if force.size else 0.0, flipped_force=flip_f)
     if mode != "at-start" and force.size > 2:
         c, k, level, trig, noise = _contact(force, trigger_force)
-        if mode == "trigger" or (k >= 0 and _flat(force, c, trig)):
+        if mode == "trigger" or (k >= 0 and _flat(time, force, c, level, trig)):
             tare = float(np.median(force[:c])) if c >= 2 else 0.0
             t0, time, force = float(time[c]), time[c:] - time[c], force[c:] - tare
             d0 = None

@@ -20,7 +20,7 @@ from typer.testing import CliRunner
 
 from rheosim.cli import app
 from rheosim.errors import ConfigError, DataError
-from rheosim.io.contact import quantisation_step
+from rheosim.io.contact import find_start, quantisation_step
 from rheosim.io.data import ReadOptions, read_force, read_plate_path
 from rheosim.io.exports import ImportOptions
 
@@ -165,6 +165,23 @@ def test_own_format_read_exactly_as_written() -> None:
         assert not data.start.cut and not data.start.flipped_force
         np.testing.assert_array_equal(data.time, raw[:, 0])
         np.testing.assert_array_equal(data.force, raw[:, -1])
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_own_format_starting_in_contact_is_not_cut(tmp_path: Path, seed: int) -> None:
+    """Records that start at first touch, as rheosim's own format does, are not cut: a slow
+    relaxing rise under 5 % noise at 500 Hz (its first ~0.25 s look flat within the trigger,
+    and cutting them shifted t = 0 and tared the force: a push-hold fit then exited 0 with E1
+    14 % high, 30 SE off), and a 120 s creep loaded from t = 0 with 0.5 % noise (a constant
+    force: a noise spike was its "contact" and the whole load was tared away)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 140.0 + 1e-9, 0.002)
+    ramp = 3.6 * (1.0 - np.exp(-np.minimum(t, 5.0) / 2.0)) * np.exp(-np.maximum(t - 5, 0) / 2)
+    creep = np.where((t > 0) & (t <= 120.0), 0.09, 0.0)
+    for clean, sd in ((ramp, 0.05 * ramp.max()), (creep, 0.005 * creep.max())):
+        noisy = clean + rng.normal(0.0, sd, t.size)
+        start = find_start(t, noisy, None)[0]
+        assert not start.cut and start.time == 0.0
 
 
 def test_plate_path_shares_the_force_zero(exponent_tab: Path) -> None:
