@@ -171,7 +171,8 @@ class FitFacts:
     relaxation times ``taus`` (s), per observable ``rmse``/``noise``/``r2`` ({"force"|
     "position": value}), ``converged`` and ``stop`` (why it stopped), the multi-start
     (``n_starts``, ``n_reached``), the information matrix's ``condition`` and ``times`` (the
-    fitted samples, s: the default relaxation-time bounds)."""
+    fitted samples, s: the default relaxation-time bounds) and the fit's ``notes`` on what
+    the data do not bound (warnings)."""
 
     names: tuple[str, ...]
     values: np.ndarray
@@ -186,6 +187,7 @@ class FitFacts:
     n_reached: int
     condition: float
     times: np.ndarray
+    notes: tuple[str, ...] = ()
 
 
 def schedule_fit_facts(fit, data) -> FitFacts:
@@ -195,7 +197,8 @@ def schedule_fit_facts(fit, data) -> FitFacts:
     common = dict(names=tuple(fit.parameter_names), values=np.asarray(fit.values, float),
                   ses=np.asarray(fit.standard_errors, float), taus=c / E,
                   n_starts=int(fit.n_starts), n_reached=int(fit.n_reached_best),
-                  times=np.asarray(data.time, float))
+                  times=np.asarray(data.time, float),
+                  notes=tuple(getattr(fit, "bound_notes", ())))
     if hasattr(fit, "r_squared") and isinstance(fit.r_squared, dict):   # LoopFit
         name = {0: "force", 1: "position"}
         return FitFacts(**common, rmse={name[k]: v for k, v in fit.rmse.items()},
@@ -241,7 +244,7 @@ def fit_quality(facts: FitFacts, bounds: tuple[float, float] | None,
         reasons.append(f"the information matrix is singular (condition {q(facts.condition, '')}):"
                        " some combination of the parameters is not determined by the data")
     warnings = list(reasons) + determination_warnings(facts.names, facts.values, facts.ses,
-                                                      facts.taus, facts.times)
+                                                      facts.taus, facts.times) + list(facts.notes)
     if facts.n_starts > 1 and facts.n_reached == 1:
         warnings.append(f"only 1 of {facts.n_starts} starts reached the best fit: the misfit "
                         "has several minima; more starts (fit.starts) may find a lower one")

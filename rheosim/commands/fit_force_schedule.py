@@ -408,7 +408,9 @@ def _contact_result(run: ForceRun, loop):
     tq = t_quantile(max(loop.n_samples - values.size, 1))
     with np.errstate(over="ignore", invalid="ignore"):
         width = np.exp(tq * np.hypot(rel, mesh_rel))
-    lows, highs = values / width, values * width
+    # ... and never narrower than the fit's own (open above where the data do not bound it)
+    lows = np.minimum(values / width, loop.ci95_low)
+    highs = np.maximum(values * width, loop.ci95_high)
     estimates = from_arrays(loop.parameter_names, values, rel * values, lows, highs)
     rows = parameter_rows(estimates)
     for kind, value in loop.rmse.items():

@@ -219,12 +219,70 @@ def fit_contact(forward: ContactForward, data: Observations,
                                               and best.gradient <= GTOL_ACCEPT)
     r = full.residual(x)
     J = full.jacobian(x, r)
+    opened = _open_above(full, x, float(r @ r), lo, hi)
     if progress is not None:
         progress(1.0)
-    return _result(layout, x, r, J, data, dict(
+    fit = _result(layout, x, r, J, data, dict(
         converged=converged, iterations=best.n_iter, runs=full.runs + stage.runs,
         start=layout.model(starts[0]), n_starts=len(starts), reached=max(reached, 1),
         reason=best.reason, gradient=best.gradient, wall=_time.perf_counter() - t0))
+    if opened is None:
+        return fit
+    return _opened(fit, layout, *opened, tau_max=float(np.exp(hi[layout.n])))
+
+
+def _open_above(full: _Problem, x: np.ndarray, cost: float, lo, hi):
+    """The profile of the slowest layer's relaxation time at the top of its search: the fit
+    with τ_1 fixed at the upper bound (the others refitted, 2 × STAGE_ITER iterations). When
+    that raises the misfit by less than q² noise units (q the 95 % t quantile: the profile
+    likelihood's interval), the data do not bound τ_1 (so c_1) from above, however narrow the
+    delta-method interval (symmetric in log τ_1) is: (Δχ² in noise units, the end point x).
+    None when the data bound it, or τ_1 is at the bound already (a poor fit elsewhere)."""
+    n = full.layout.n
+    if n < 1 or x[n] >= hi[n] - 1e-9 * max(abs(hi[n]), 1.0):
+        return None
+    free = np.array([j for j in range(x.size) if j != n])
+
+    def fixed(y: np.ndarray) -> np.ndarray:
+        z = x.copy()
+        z[free], z[n] = y, hi[n]
+        return z
+
+    def residual(y: np.ndarray) -> np.ndarray:
+        return full.residual(fixed(y))
+
+    def jacobian(y: np.ndarray, r: np.ndarray) -> np.ndarray:
+        cols = []
+        for j in range(y.size):
+            yj = y.copy()
+            yj[j] += FD_STEP
+            cols.append((residual(yj) - r) / FD_STEP)
+        return np.column_stack(cols)
+
+    res = levenberg_marquardt(residual, x[free], lo[free], hi[free],
+                              LMSettings(FTOL, 2 * STAGE_ITER, gtol=GTOL, mu0=1e-3),
+                              jacobian=jacobian)
+    dof = max(full.data.time.size - x.size, 1)
+    rise = (float(res.cost) - cost) / max(cost / dof, 1e-300)
+    return (rise, fixed(res.x)) if rise < stats.t_quantile(dof) ** 2 else None
+
+
+def _opened(fit: LoopFit, layout: _Layout, rise: float, x_top: np.ndarray,
+            tau_max: float) -> LoopFit:
+    """``fit`` with c_1's interval open above and every interval stretched to the values of
+    the fit with τ_1 at the top of the search (:func:`_open_above`), and a note saying so."""
+    n = layout.n
+    T = np.eye(layout.size)
+    T[n:2 * n, :n] = np.eye(n)
+    top = np.exp(T @ x_top)                              # (E, c[, c_d][, E_s]) of that fit
+    low, high = np.minimum(fit.ci95_low, top), np.maximum(fit.ci95_high, top)
+    high[n] = np.inf
+    note = (f"c1 is bounded only from below: with τ1 = c1/E1 fixed at the top of the search "
+            f"({tau_max:.4g} s, nearly a spring) the misfit rises by only {rise:.2g} noise "
+            "units² (< the 95 % quantile²), so the data do not exclude a layer as slow as "
+            "that; c1's interval is open above and the others' include that fit (a longer "
+            "hold or the recovery would measure it)")
+    return replace(fit, ci95_low=low, ci95_high=high, bound_notes=(note,))
 
 
 def _stage_problem(forward, data: Observations, layout: _Layout) -> _Problem:

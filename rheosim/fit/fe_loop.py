@@ -236,6 +236,9 @@ class LoopFit:
     gradient: float = float("nan")
     r_squared: dict = field(default_factory=dict)
     information_condition: float = float("nan")
+    #: what the data do not bound (sentences for the fit's warnings, e.g. an interval open
+    #: above: ``rheosim.fit.contact_fit``)
+    bound_notes: tuple[str, ...] = field(default=())
 
     @property
     def estimates(self) -> dict[str, Estimate]:
@@ -267,6 +270,7 @@ class LoopFit:
             "start": {"E": list(self.start.E), "c": list(self.start.c),
                       "dashpot": self.start.dashpot, "spring": self.start.spring},
             "warnings": list(self.warnings),
+            "bound_notes": list(self.bound_notes),
         }
 
 

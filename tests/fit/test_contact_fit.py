@@ -118,3 +118,24 @@ def test_too_few_layers_is_called_poor():
     fit = fit_contact(forward, data, ContactOptions(n_layers=1))
     _, reasons = fit_quality(schedule_fit_facts(fit, data), None)
     assert any("RMSE" in r and "noise" in r for r in reasons), reasons
+
+
+def test_a_layer_the_record_cannot_bound_has_an_interval_open_above():
+    """τ1 = 2500 s, 100 × the 25 s TPA, under 5 % noise at 10 Hz: the data barely see the layer
+    relax (fixing τ1 at the top of the search costs Δχ² ≈ 1), but the delta-method interval,
+    symmetric in log τ1, was [0.8, 13.6] MPa·s for a true c1 = 75 MPa·s (and the fit "ok"). The
+    profile at the top of the search opens c1's interval above, and a warning says so."""
+    slow = ParallelModel(E=(3.0e4, 7.0e4), c=(3.0e4 * 2500.0, 7.0e4 * 5.0))
+    t = np.arange(1, 251) * 0.1                        # 10 Hz
+    sigma, _, _, _, _ = reference(slow, TPA, t)
+    f = G * sigma
+    y = f + np.random.default_rng(1).normal(0.0, 0.05 * f.max(), t.size)
+    kind = np.full(t.size, FORCE)
+    fit = fit_contact(ContactForward(G, TPA, t, kind), Observations.build(t, y, kind),
+                      ContactOptions(n_layers=2))
+    tv = _truth_vector(slow)
+    assert np.all((fit.ci95_low <= tv) & (tv <= fit.ci95_high)), (fit.ci95_low, fit.ci95_high)
+    assert fit.ci95_high[2] == np.inf and fit.bound_notes
+    assert "c1 is bounded only from below" in fit.bound_notes[0]
+    warnings, _ = fit_quality(schedule_fit_facts(fit, Observations.build(t, y, kind)), None)
+    assert any("bounded only from below" in w for w in warnings)
