@@ -128,7 +128,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
                                       and request.viscosity_sum is None else None)
     fit["force"] = ff.to_dict()
     fit["mesh_check"] = mesh_check_block(ff)
-    warnings = list(ff.warnings)
+    warnings = list(ff.warnings) + list(ff.bound_notes)
     if progress:
         progress(0.3)
     if request.compare_layers:

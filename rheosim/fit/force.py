@@ -245,7 +245,50 @@ def _fit_schedule(time, force, g, schedule: DisplacementSchedule, options: FitOp
                   else float(errors.viscosity_sum_se) / prob.fixed_sum)
     fit = _finish(prob, x_best, (costs, reached, n_eval, t0), (g, schedule),
                   (float(errors.g_se) / float(g), sum_sens, sum_rel_se))
-    return fit, prob
+    return _open_above(fit, prob, xv, lo, hi), prob
+
+
+def _open_above(fit: ForceFit, prob: ForceProblem, xv: np.ndarray, lo: float,
+                hi: float) -> ForceFit:
+    """The profile of the slowest layer at the top of the relaxation-time search (free mode):
+    the fit with its rate fixed at the lower rate bound (the other rates refitted, c by
+    VarPro). When that raises the misfit by less than q² noise units (q the 95 % t quantile:
+    the profile likelihood's interval), the data do not bound τ_1 (so c_1) from above, however
+    narrow the delta-method interval (symmetric in log τ_1) is: c_1's interval is opened above,
+    every interval stretched to that fit's values, and ``bound_notes`` says so."""
+    n = prob.n
+    k = int(np.argmin(xv[:n]))
+    if prob.fixed_sum is not None or xv[k] <= lo + 1e-9 * max(abs(lo), 1.0):
+        return fit
+    free = np.arange(n) != k
+
+    def fixed(y: np.ndarray) -> np.ndarray:
+        z = np.array(xv, dtype=float)
+        z[free], z[k] = y, lo
+        return z
+
+    def fun(y: np.ndarray):
+        r, J, c = prob.varpro(fixed(y))
+        return r, J[:, free], c
+
+    y = xv[free]
+    if free.any():
+        y = levenberg_marquardt(fun, y, lo, hi, LMSettings(STAGE_FTOL, 50)).x
+    r0 = prob.varpro(xv)[0]
+    r1, _, c1 = prob.varpro(fixed(y))
+    cost, dof = float(r0 @ r0), max(prob.t.size - fit.n_free, 1)
+    rise = (float(r1 @ r1) - cost) / max(cost / dof, 1e-300)
+    if not rise < stats.t_quantile(dof) ** 2:
+        return fit
+    top = _natural_values(prob, fixed(y), c1)
+    low, high = np.minimum(fit.ci95_low, top), np.maximum(fit.ci95_high, top)
+    high[n] = np.inf
+    note = (f"c1 is bounded only from below: with τ1 = c1/E1 fixed at the top of the search "
+            f"({np.exp(-lo):.4g} s, nearly a spring) the misfit rises by only {rise:.2g} noise "
+            "units² (< the 95 % quantile²), so the data do not exclude a layer as slow as "
+            "that; c1's interval is open above and the others' include that fit (a longer "
+            "hold or the recovery would measure it)")
+    return replace(fit, ci95_low=low, ci95_high=high, bound_notes=(note,))
 
 
 def _check_options(t: np.ndarray, options: FitOptions, viscosity_sum, errors: ForceErrors) -> int:
@@ -380,6 +423,8 @@ def with_mesh_uncertainty(fit: ForceFit, mesh_rel: float) -> ForceFit:
     total = np.hypot(np.asarray(fit.standard_errors, dtype=float), values * mesh_rel)
     q = stats.t_quantile(max(fit.n_samples - fit.n_free, 1))
     lo, hi = stats.log_interval(values, total, q)
+    # never narrower than the fit's own (open above where the data do not bound it)
+    lo, hi = np.minimum(lo, fit.ci95_low), np.maximum(hi, fit.ci95_high)
     return replace(fit, ci95_low=lo, ci95_high=hi, mesh_rel_se=float(mesh_rel))
 
 

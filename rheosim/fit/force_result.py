@@ -75,6 +75,9 @@ class ForceFit:
     route: str = "analytic"
     schedule: DisplacementSchedule | None = None
     contact: ContactCheck | None = None
+    #: what the data do not bound (sentences for the fit's warnings: a slow layer's c_i
+    #: open above, ``rheosim.fit.force``)
+    bound_notes: tuple[str, ...] = ()
 
     def predict(self, t: np.ndarray) -> np.ndarray:
         """Fitted plate force in N at times ``t`` (s, within the schedule: ≤ t_p + t_h for
@@ -114,6 +117,7 @@ class ForceFit:
             "mesh_systematic_rel": None if self.mesh_systematic_rel is None
             else float(self.mesh_systematic_rel),
             "warnings": [str(w) for w in self.warnings],
+            "bound_notes": list(self.bound_notes),
             "mesh_rel_se": float(self.mesh_rel_se),
             "ci95_rule": "exp(log θ ± q·√((SE/θ)² + mesh_rel_se²)), q the t quantile"
             if self.mesh_rel_se > 0 else "exp(log θ ± q·SE/θ), q the t quantile",

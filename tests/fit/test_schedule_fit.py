@@ -101,6 +101,28 @@ def test_interval_coverage_over_seeds():
     assert np.mean(hits) >= 0.8
 
 
+def test_a_layer_the_record_cannot_bound_has_an_interval_open_above():
+    """Relaxation at two depths (24 s) of a material whose slow layer has τ1 = 2400 s, 100 ×
+    the record, 5 % noise at 10 Hz: fixing τ1 at the top of the search costs Δχ² < q², but the
+    delta-method interval of c1, symmetric in log τ1, excluded the true 72 MPa·s in some draws
+    (and the fit was "ok"). The profile opens c1's interval above, with a note."""
+    slow = ParallelModel(E=(3e4, 7e4), c=(3e4 * 2400.0, 7e4 * 5.0))
+    sched = DisplacementSchedule(np.array([0, 2, 12, 14, 24.0]), 1e-3 * np.array([0, 2, 2, 4, 4]))
+    t = np.arange(1, 241) * 0.1
+    truth = np.concatenate([slow.E, slow.c])
+    f = schedule_force(slow, t, G, sched)
+    fits = [F.fit_force_schedule(t, f + 0.05 * f.max() * np.random.default_rng(seed)
+                                 .standard_normal(t.size), G, sched, FitOptions(n_layers=2))
+            for seed in range(6)]
+    missed = [k for k, fit in enumerate(fits)
+              if not np.all((fit.ci95_low <= truth) & (truth <= fit.ci95_high))]
+    assert missed == [], missed
+    opened = [fit for fit in fits if getattr(fit, "bound_notes", ())]
+    assert len(opened) >= 3
+    for fit in opened:
+        assert fit.ci95_high[2] == np.inf and "c1 is bounded only" in fit.bound_notes[0]
+
+
 def test_dashpot_column_is_the_plate_speed():
     model = ParallelModel(E=(1.5e4, 4e4), c=(3e5, 4e4), dashpot=2e4)
     t, y = _data(CYCLE, np.random.default_rng(0), model=model, noise=0.0)
