@@ -183,7 +183,12 @@ def uncertainty(se, exponent: int | None = None) -> str:
 
 def interval(lo, hi, se=None, exponent: int | None = None) -> str:
     """A 95 % interval ``[lo, hi]`` to the digit of the SE or of (hi − lo)/3.92, the larger (one
-    power of ten, that of the larger end unless given); else ``DIGITS`` significant digits."""
+    power of ten, that of the larger end unless given); else ``DIGITS`` significant digits.
+    An interval open above (hi = +∞: a parameter the data bound only from below) is
+    ``[lo, ∞)``."""
+    if _finite(lo) and hi is not None and float(hi) == float("inf"):
+        exp = power(abs(float(lo))) if exponent is None else exponent
+        return f"[{value(float(lo) / 10.0**exp)}, ∞){_times(exp)}"
     if not (_finite(lo) and _finite(hi)):
         return DASH
     lo, hi = float(lo), float(hi)

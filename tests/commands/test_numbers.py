@@ -5,7 +5,15 @@ import math
 
 import pytest
 
-from rheosim.commands.numbers import common_exponent, percent, quantity, round_se, value
+from rheosim.commands.numbers import (
+    common_exponent,
+    estimate,
+    interval,
+    percent,
+    quantity,
+    round_se,
+    value,
+)
 
 
 @pytest.mark.parametrize("x,se,text", [
@@ -72,3 +80,11 @@ def test_r_squared(x, text):
     from rheosim.commands.numbers import r_squared
 
     assert r_squared(x) == text
+
+
+def test_an_interval_open_above_is_shown_as_such():
+    """A parameter the data bound only from below (c1 of a layer too slow for the record:
+    ``rheosim.fit.force``) has the interval [lo, ∞), not a dash."""
+    assert interval(9.4e5, math.inf) == "[9.400, ∞)×10⁵"
+    assert estimate(2.6e6, 1.3e6, (9.4e5, math.inf))[1].endswith("∞)×10⁶")
+    assert interval(math.nan, 2.0) == "–"
