@@ -162,6 +162,10 @@ def apply_overrides(data: dict, overrides: typing.Sequence[str]) -> dict:
         parts = key.strip().split(".")
         if not sep or not all(parts):
             raise ConfigError(f"--set {short(item)}: expected KEY=VALUE, e.g. solver.dt=0.05")
+        if not raw.strip():  # 'solver.dt=' is a value forgotten, not a request to unset it
+            raise ConfigError(f"--set {short(key, 40)}: no value after '='; expected KEY=VALUE, "
+                              f"e.g. {short(key.strip(), 40)}=0.05 (or {short(key.strip(), 40)}"
+                              "=null to unset it)")
         node = data
         for part in parts[:-1]:
             node = node.setdefault(part, {})

@@ -371,3 +371,14 @@ def test_file_content_is_never_echoed(lab: Path, first: str) -> None:
     code, err = invoke(["fit-force", lab / "clay.yaml", "-o", lab / "f.yaml", *TINY])
     assert code == 2 and err.count("\n") <= 1, err
     assert "root:x" not in err and "far too long" not in err, err
+
+
+# ------------------------------------------------------------ the battery of issue 19 (found)
+def test_set_without_a_value(lab: Path) -> None:
+    """``--set solver.dt=`` (the value forgotten) was read as null and ran silently."""
+    one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY,
+                    "--set", "solver.dt="], "--set solver.dt", "no value after '='",
+                   folder=lab)
+    assert not (lab / "r.h5").exists()
+
+
