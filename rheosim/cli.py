@@ -20,12 +20,51 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from typer.core import TyperArgument, TyperCommand
+from typer.core import TyperArgument, TyperCommand, TyperGroup
 
 from rheosim import __version__
 from rheosim.errors import RheosimError, machine_error
 
+try:  # typer >= 0.16 carries its own copy of click
+    from typer._click.exceptions import NoArgsIsHelpError, UsageError
+except ImportError:  # pragma: no cover - older typer on click
+    from click.exceptions import NoArgsIsHelpError, UsageError
+
+
+class _UsageLine(UsageError):
+    """A usage mistake (a missing, unknown or bad option or argument) shown like every other
+    user error: one line ``error: ...`` naming the option and the command's --help, exit 2."""
+
+    def show(self, file=None) -> None:  # noqa: ARG002 (click's signature; always stderr)
+        hint = f" (see '{self.ctx.command_path} --help')" if self.ctx is not None else ""
+        typer.echo(f"error: {one_line(self.format_message()).rstrip('.')}{hint}", err=True)
+
+
+class _Group(TyperGroup):
+    """The command group: click's usage errors (usage text, a hint and ``Error: ...`` on four
+    lines) become :class:`_UsageLine`; a bare ``rheosim`` still prints the help."""
+
+    def make_context(self, *args: Any, **kwargs: Any):
+        try:
+            return super().make_context(*args, **kwargs)
+        except UsageError as exc:
+            raise _usage_line(exc) from None
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except UsageError as exc:
+            raise _usage_line(exc) from None
+
+
+def _usage_line(exc: UsageError) -> UsageError:
+    if isinstance(exc, NoArgsIsHelpError | _UsageLine):
+        return exc
+    return _UsageLine(exc.format_message(), exc.ctx)
+
+
 app = typer.Typer(
+    cls=_Group,
     name="rheosim",
     help="Rheological objects on 2D FE meshes: simulate push-hold-release tests and fit "
     "parameters (Wang & Hirai). Run 'rheosim COMMAND --help' for a worked example.",

@@ -382,3 +382,17 @@ def test_set_without_a_value(lab: Path) -> None:
     assert not (lab / "r.h5").exists()
 
 
+@pytest.mark.parametrize("args, words", [
+    (["simulate", "{cfg}"], ["Missing option '--output'", "simulate --help"]),
+    (["simulate", "{cfg}", "-o", "{out}", "--frobnicate"], ["No such option: --frobnicate"]),
+    (["fit-force", "{cfg}", "-o", "{out}", "--layers", "two"], ["'--layers'", "integer"]),
+    (["simulat", "{cfg}"], ["No such command 'simulat'"]),
+])
+def test_usage_mistakes_are_one_line(lab: Path, args: list, words: list) -> None:
+    """click's usage errors were four lines (usage, hint, blank, ``Error: ...``)."""
+    out = lab / "r.h5"
+    args = [str(a).format(cfg=lab / "clay.yaml", out=out) for a in args]
+    one_line_error(args, *words, folder=lab)
+    assert not out.exists()
+
+
