@@ -176,6 +176,20 @@ def temp_file(path: Path, suffix: str = ".tmp") -> Path:
     return Path(tmp)
 
 
+@contextlib.contextmanager
+def _creatable(path: Path, option: str) -> Iterator[None]:
+    """An existing folder in which no file can be created although its permissions allow it
+    (/proc, a pseudo file system: ENOENT) is the user's choice of output, not a bug."""
+    try:
+        yield
+    except FileNotFoundError:
+        if not path.parent.is_dir():
+            raise
+        raise ConfigError(f"{option} {path}: the folder {path.parent} takes no new files (a "
+                          "pseudo file system such as /proc?); expected a folder on a disk"
+                          ) from None
+
+
 # ------------------------------------------------------------------------------ exchanging
 _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
@@ -245,8 +259,9 @@ class OutputSet:
         refuse_protected(path, option)
         remove_stale(path)
         self._mkdir(path.parent)
-        staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".tmpdir",
-                                        dir=path.parent))
+        with _creatable(path, option):
+            staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.{os.getpid()}.",
+                                            suffix=".tmpdir", dir=path.parent))
         mode = stat.S_IMODE(path.stat().st_mode) if path.is_dir() else _umask_mode(0o777)
         os.chmod(staging, mode)
         self._folders.append((staging, path))
@@ -266,7 +281,8 @@ class OutputSet:
                 return tmp
         remove_stale(path)
         self._mkdir(path.parent)
-        tmp = temp_file(path)
+        with _creatable(path, option):
+            tmp = temp_file(path)
         self._files.append((tmp, path))
         return tmp
 

@@ -396,3 +396,9 @@ def test_usage_mistakes_are_one_line(lab: Path, args: list, words: list) -> None
     assert not out.exists()
 
 
+def test_output_in_a_pseudo_file_system(lab: Path) -> None:
+    """/proc lets root write by its mode but creates no file (ENOENT): was an internal error."""
+    one_line_error(["mesh", lab / "clay.yaml", "-o", "/proc/rheosim_mesh.h5", *MESH],
+                   "--output /proc/rheosim_mesh.h5", "takes no new files", folder=lab)
+
+
