@@ -417,7 +417,7 @@ def read_results(path: Path | str, displacement: bool = True) -> Results:
         with h5py.File(path, "r") as f:
             get = lambda name: np.asarray(f[name])  # noqa: E731
             exp = "experiment" in f
-            return Results(
+            res = Results(
                 nodes=get("mesh/nodes"), triangles=get("mesh/triangles"), time=get("time"),
                 plate_force=get("plate_force"), output_time=get("output_time"),
                 displacement=get("displacement") if displacement else np.zeros(
@@ -449,3 +449,48 @@ def read_results(path: Path | str, displacement: bool = True) -> Results:
         why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise DataError(f"{path}: not a rheosim results file, or a damaged one "
                         f"({short(why, 80)})") from None
+    _check_shapes(path, res)
+    return res
+
+
+def _check_shapes(path: Path, res: Results) -> None:
+    """The datasets' shapes fit together (DataError naming the two datasets): a results file
+    with a dataset removed or replaced by hand is refused here, not deep in a command."""
+    n = len(res.nodes) if res.nodes.ndim == 2 else -1
+    pairs = [  # (a, its values, b, its values, whether b is there exactly when a is)
+        ("/time", res.time, "/plate_force", res.plate_force, True),
+        ("/time", res.time, "/plate_position", res.plate_position, False),
+        ("/time", res.time, "/contact_width", res.contact_width, False),
+        ("/force_grid/time", res.force_grid_time, "/force_grid/plate_force", res.force_grid,
+         True),
+        ("/experiment/time", res.experiment_time, "/experiment/force", res.experiment_force,
+         True),
+        ("/experiment/time", res.experiment_time, "/experiment/simulated_force",
+         res.simulated_force, False),
+        ("/experiment/time", res.experiment_time, "/experiment/distance",
+         res.experiment_distance, False)]
+    for a, x, b, y, together in pairs:
+        if (x is None) != (y is None) and (together or x is None):
+            have, miss = (a, b) if y is None else (b, a)
+            raise DataError(f"{path}: has {have} but no {miss}; expected both (a damaged or "
+                            "hand-edited results file)")
+        if x is not None and y is not None and (x.ndim != 1 or np.shape(y) != x.shape):
+            raise DataError(f"{path}: {b} has shape {np.shape(y)}, {a} {x.shape}; expected one "
+                            "value per time (a damaged or hand-edited results file)")
+    expected = {"/mesh/nodes": (n, 2), "/shapes/initial": (n, 2), "/shapes/held": (n, 2),
+                "/shapes/final": (n, 2), "/output_time": (len(res.output_time),)}
+    if res.displacement.size:
+        expected["/displacement"] = (len(res.output_time), n, 2)
+    got = {"/mesh/nodes": res.nodes, "/shapes/initial": res.initial_shape,
+           "/shapes/held": res.held_shape, "/shapes/final": res.final_shape,
+           "/output_time": res.output_time, "/displacement": res.displacement}
+    for name, shape in expected.items():
+        if got[name].shape != shape or n < 1:
+            raise DataError(f"{path}: {name} has shape {got[name].shape}; expected {shape} ("
+                            f"{max(n, 0)} nodes, {len(res.output_time)} output times: a damaged "
+                            "or hand-edited results file)")
+    tri = res.triangles
+    if tri.ndim != 2 or tri.shape[1] != 3 or not np.issubdtype(tri.dtype, np.integer) or \
+            (tri.size and (tri.min() < 0 or tri.max() >= n)):
+        raise DataError(f"{path}: /mesh/triangles is not a list of node-index triples of the "
+                        f"{n} nodes (a damaged or hand-edited results file)")

@@ -402,3 +402,23 @@ def test_output_in_a_pseudo_file_system(lab: Path) -> None:
                    "--output /proc/rheosim_mesh.h5", "takes no new files", folder=lab)
 
 
+@pytest.mark.parametrize("edit, words", [
+    (lambda f: f.__delitem__("experiment/force"), ["/experiment/time", "no /experiment/force"]),
+    (lambda f: (f.__delitem__("plate_force"), f.create_dataset("plate_force", data=[1.0]))[0],
+     ["/plate_force has shape (1,)", "/time"]),
+    (lambda f: (f.__delitem__("shapes/held"), f.create_dataset("shapes/held", data=[[0.0]]))[0],
+     ["/shapes/held has shape (1, 1)"]),
+])
+def test_results_file_with_datasets_edited(made: Path, tmp_path: Path, edit, words) -> None:
+    """A results file whose datasets do not fit together was an internal error in export
+    (ValueError of np.column_stack) and blamed 'the fit files' in report."""
+    import shutil
+
+    res = tmp_path / "r.h5"
+    shutil.copy(made / "r.h5", res)
+    with h5py.File(res, "r+") as f:
+        edit(f)
+    for cmd in ("export", "report"):
+        one_line_error([cmd, res, "-o", tmp_path / cmd, "-q"], str(res), *words,
+                       folder=tmp_path)
+        assert not (tmp_path / cmd).exists()
