@@ -137,6 +137,7 @@ def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
     if exp is not None and exp.force is not None:
         force = read_force(loaded.resolve(exp.force), options=read_options(exp))
         force = _aligned(loaded, force)
+        _check_overlap(loaded, force)
         _check_height(loaded, force)
         loaded.derived.setdefault("data_import", {})["experiment.force"] = {
             "file": str(force.path), **force.source}
@@ -185,6 +186,20 @@ def _aligned(loaded: LoadedConfig, force: ForceData) -> ForceData:
                         "touch); expected the same time zero, or set experiment.time_offset "
                         f"(s added to the force times, e.g. {-force.time[0]:.6g})")
     return force
+
+
+def _check_overlap(loaded: LoadedConfig, force: ForceData) -> None:
+    """The force record must be on the protocol's clock: at least two samples within the
+    protocol's time span (t = 0 at first touch to its end)."""
+    from rheosim.commands.protocol import build_protocol
+
+    end = build_protocol(loaded).total_time
+    t = force.time
+    if np.count_nonzero((t >= 0.0) & (t <= end)) < 2:
+        raise DataError(f"{force.path}: the force record spans t = {t[0]:.6g} to {t[-1]:.6g} s, "
+                        f"the protocol of {loaded.path} 0 to {end:.6g} s: they do not overlap; "
+                        "expected the record on the protocol's clock (t = 0 at first touch), "
+                        "or set experiment.time_offset (s added to the force times)")
 
 
 def _check_height(loaded: LoadedConfig, force: ForceData) -> None:

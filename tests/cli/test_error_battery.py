@@ -422,3 +422,17 @@ def test_results_file_with_datasets_edited(made: Path, tmp_path: Path, edit, wor
         one_line_error([cmd, res, "-o", tmp_path / cmd, "-q"], str(res), *words,
                        folder=tmp_path)
         assert not (tmp_path / cmd).exists()
+
+
+@pytest.mark.parametrize("shift", [1.0e4])
+def test_force_record_off_the_protocol_clock(lab: Path, shift: float) -> None:
+    """A force record whose times miss the protocol's span was simulated and stored without a
+    word (fit-force said only 'got 0 samples')."""
+    force = lab / "clay" / "force.csv"
+    lines = force.read_text().splitlines()
+    force.write_text("\n".join([lines[0], *(f"{float(t) + shift!r},{f}" for t, f in
+                                            (line.split(",") for line in lines[1:]))]) + "\n")
+    for cmd, out in (("simulate", "r.h5"), ("fit-force", "f.yaml")):
+        one_line_error([cmd, lab / "clay.yaml", "-o", lab / out, *TINY], str(force),
+                       "do not overlap", "experiment.time_offset", folder=lab)
+        assert not (lab / out).exists()
