@@ -339,13 +339,23 @@ def read_force(path: Path | str, min_samples: int = MIN_FORCE_SAMPLES,
                      source=source, start=start, specimen_height=height)
 
 
+#: |value| in SI above which a sample is no measurement (s, N, m): 1e300 N would overflow the
+#: fits' squares into inf and NaN
+MAX_SAMPLE = 1e12
+
+
 def _check_values(path: Path, values: dict, lines: list[int], cols: dict) -> None:
-    """Finite values, strictly increasing times."""
+    """Finite values within MAX_SAMPLE, strictly increasing times."""
     for q, v in values.items():
         bad = np.flatnonzero(~np.isfinite(v))
         if bad.size:
             raise DataError(f"{path}:{lines[int(bad[0])]}: column {short(cols[q], 40)}: expected "
                             "a finite number")
+        bad = np.flatnonzero(np.abs(v) > MAX_SAMPLE)
+        if bad.size:
+            raise DataError(f"{path}:{lines[int(bad[0])]}: column {short(cols[q], 40)}: "
+                            f"{v[bad[0]]:.3g} (SI) is out of range; expected a measured value, "
+                            f"|value| <= {MAX_SAMPLE:.0e} s, N or m")
     _increasing_times(path, values["time"], lines, cols["time"])
 
 

@@ -162,7 +162,8 @@ def test_special_files_as_config_and_csv(lab: Path, kind: str) -> None:
 
 
 @pytest.mark.parametrize("cell, words", [("1_0", "digit separators"), ("nan", "finite"),
-                                         ("inf", "finite"), ("x" * 300, "300 characters")])
+                                         ("inf", "finite"), ("x" * 300, "300 characters"),
+                                         ("1e300", "out of range")])
 def test_csv_numbers_are_strict(lab: Path, cell: str, words: str) -> None:
     force = lab / "clay" / "force.csv"
     lines = force.read_text().splitlines()
