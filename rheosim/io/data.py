@@ -179,6 +179,7 @@ def _table_of_text(path: Path, text: str, names: tuple[str, ...],
     index, factor, column = _columns(f"{path}:{header_line}", header, names, units, optional)
     body = rows[1:]
     lines = [line for line, _ in body]
+    _no_extra_cells(path, header, body)
     fast = {name: _column_fast(body, col) for name, col in index.items()}
     if any(v is None for v in fast.values()):  # a cell that is not a plain finite number: the
         # cell-wise check names the first one, row by row as the file reads
@@ -187,6 +188,16 @@ def _table_of_text(path: Path, text: str, names: tuple[str, ...],
             for name, col in index.items():
                 fast[name][k] = _number(path, line, row, col, column[name])
     return {name: fast[name] * factor[name] for name in index}, lines, column
+
+
+def _no_extra_cells(path: Path, header: list[str], body: list[tuple[int, list[str]]]) -> None:
+    """A row with more values than the header has names (a merged or shifted line) is refused;
+    empty trailing cells (``1.0,2.0,``) are not values."""
+    n = len(header)
+    for line, row in body:
+        if len(row) > n and any(c.strip() for c in row[n:]):
+            raise DataError(f"{path}:{line}: {len(row)} values, but the header has {n} columns "
+                            f"({column_list(header)}); expected one value per column")
 
 
 def _data_row(row: list[str]) -> bool:

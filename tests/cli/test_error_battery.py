@@ -437,3 +437,15 @@ def test_force_record_off_the_protocol_clock(lab: Path, shift: float) -> None:
         one_line_error([cmd, lab / "clay.yaml", "-o", lab / out, *TINY], str(force),
                        "do not overlap", "experiment.time_offset", folder=lab)
         assert not (lab / out).exists()
+
+
+def test_csv_row_with_more_values_than_columns(lab: Path) -> None:
+    """A row with a value more than the header (two lines merged, a shifted row) was read
+    from its first columns, silently."""
+    force = lab / "clay" / "force.csv"
+    lines = force.read_text().splitlines()
+    lines[100] += ",7.5"
+    lines[101] += ","  # an empty trailing cell is no value
+    force.write_text("\n".join(lines) + "\n")
+    one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY],
+                   f"{force}:101: 3 values", "header has 2 columns", folder=lab)
