@@ -183,22 +183,9 @@ def layout(path: Path, lines: list[str], options: ImportOptions
     Raises DataError when no reading gives a header over a table of numbers, or two readings
     with different delimiters do.
     """
-    fits = []
-    for delimiter, decimal in _LAYOUTS:
-        if options.delimiter not in (None, delimiter) or options.decimal not in (None, decimal):
-            continue
-        if _block(lines[-(MAX_FOOTER + 50):], delimiter, decimal)[2] < 2:
-            continue  # the end of the file decides most layouts cheaply
-        first, end, n, k = _block(lines, delimiter, decimal)
-        head = _above(lines, first)
-        if n < 2 or head < 0:
-            continue
-        units = None
-        if _units_row(_cells(lines[head], delimiter)):
-            units, head = head, _above(lines, head)
-        if head >= 0 and len(_cells(lines[head], delimiter)) == k:
-            fits.append((n, delimiter, decimal, head, (first, end), units))
+    fits, headless = _readings(lines, options)
     if not fits:
+        _no_layout(path, lines, options, headless)
         raise DataError(f"{path}: no header line over rows of numbers found (with comma, "
                         "semicolon or tab delimiters and a decimal point or comma, as many "
                         "header names as numbers per row); expected an instrument's text export "
@@ -213,6 +200,53 @@ def layout(path: Path, lines: list[str], options: ImportOptions
                         "(point or comma)")
     _, delimiter, decimal, head, first, units = fits[0]  # same delimiter: decimal point first
     return delimiter, decimal, head, first, units
+
+
+def _readings(lines: list[str], options: ImportOptions) -> tuple[list[tuple], list[tuple]]:
+    """The layouts under which the file is a header over a table of numbers: (rows, delimiter,
+    decimal, header index, (first, end), units row index or None) each; and (rows, index of
+    the line above them) of the tables of numbers without a header of as many names."""
+    fits, headless = [], []
+    for delimiter, decimal in _LAYOUTS:
+        if options.delimiter not in (None, delimiter) or options.decimal not in (None, decimal):
+            continue
+        if _block(lines[-(MAX_FOOTER + 50):], delimiter, decimal)[2] < 2:
+            continue  # the end of the file decides most layouts cheaply
+        first, end, n, k = _block(lines, delimiter, decimal)
+        head = _above(lines, first)
+        if n < 2 or head < 0:
+            continue
+        units = None
+        if _units_row(_cells(lines[head], delimiter)):
+            units, head = head, _above(lines, head)
+        if head >= 0 and len(_cells(lines[head], delimiter)) == k:
+            fits.append((n, delimiter, decimal, head, (first, end), units))
+            continue
+        above = head if head >= 0 else units  # the line over the numbers (or their units)
+        if len(_cells(lines[above], delimiter)) <= 1:  # text, not names of another count
+            headless.append((n, above))
+    return fits, headless
+
+
+def _no_layout(path: Path, lines: list[str], options: ImportOptions,
+               headless: list[tuple[int, int]]) -> None:
+    """Name the line when no layout fits because the last row is cut short (a truncated
+    export) or a line of text splits the table (the rows below it have no header)."""
+    last = max((i for i, line in enumerate(lines) if not _skip(line)), default=-1)
+    fits = _readings(lines[:last], options)[0] if last > 0 else []
+    if fits:
+        _, delimiter, _, head, _, _ = max(fits, key=lambda f: f[0])
+        k = len(_cells(lines[head], delimiter))
+        m = len(_cells(lines[last], delimiter))
+        if m < k:
+            raise DataError(f"{path}:{last + 1}: the last row has {m} of the {k} values of the "
+                            "rows above it; expected complete rows (a truncated export? remove "
+                            "the line or export again)")
+    if headless:
+        n, head = max(headless)
+        raise DataError(f"{path}:{head + 1}: this line is no header of the {n} rows of numbers "
+                        "below it; expected one table: a header line, an optional units row, "
+                        "then the rows (text inside the table, or two exports joined?)")
 
 
 def split_header(cell: str) -> tuple[str, str | None, str]:
@@ -355,6 +389,9 @@ def _parse_rows(path: Path, lines: list[str], offset: int, delimiter: str, decim
     for i, line in enumerate(lines):
         if _skip(line):
             continue
+        if line.count('"') % 2:
+            raise DataError(f"{path}:{offset + i + 1}: a quote is not closed; expected complete "
+                            "rows (a truncated or damaged export?)")
         cells = _cells(line, delimiter)
         for q, j in cols.items():
             cell = cells[j] if j < len(cells) else ""

@@ -272,6 +272,21 @@ def test_cli_specimen_height_mismatch(tmp_path: Path) -> None:
     assert "specimen height of 30 mm" in err and "geometry.height" in err
 
 
+@pytest.mark.parametrize("cut, words", [
+    (lambda rows: [*rows[:-1], rows[-1][:-3]], ":42: a quote is not closed"),
+    (lambda rows: [*rows[:-1], rows[-1].rsplit(",", 2)[0]], ":42: the last row has 2 of the 4"),
+    (lambda rows: [*rows[:20], "Peak found", *rows[20:]], ":23: this line is no header"),
+])
+def test_cli_truncated_or_spliced_export(tmp_path: Path, cut, words: str) -> None:
+    """A Bluehill export cut inside its last row was read (the unclosed quote stripped, the
+    number cut short); a row cut before its last cells or a line of text inside the table was
+    'no header line found', naming no line."""
+    rows = [",".join(f'"{c}"' for c in r.split(",")) for r in _rows()]
+    err = _cli_error(tmp_path, ['"Time","Extension","Load","Strain"', '"(s)","(mm)","(N)","%"',
+                                *cut(rows)])
+    assert words in err, err
+
+
 def test_cli_shifted_force_clock(tmp_path: Path) -> None:
     plate = tmp_path / "plate.csv"
     _write(plate, ["time_s,distance_mm", *(f"{0.1 * k:.2f},{min(0.1 * k, 2.0):.3f}"
