@@ -111,6 +111,9 @@ class MarkerFile:
     projection: MarkerProjection | None = None
 
 
+_NUMBER_CELL = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
+
+
 def _separator_hint(header: list[str]) -> str:
     """A hint when the header looks separated by ';' or tabs (a spreadsheet's export)."""
     for sep, name in ((";", "semicolon"), ("\t", "tab")):
@@ -138,6 +141,11 @@ def _columns(where: str, header: list[str], names: tuple[str, ...],
                             "expected one unit per quantity")
         if not found and name in optional:
             continue
+        if not found and header and all(_NUMBER_CELL.fullmatch(h) for h in header):
+            want = ",".join(n + "_" + units[n][0] for n in names if n not in optional)
+            raise DataError(f"{where}: the file starts with rows of numbers, without a header "
+                            f"line; expected a header line naming the columns above them, e.g. "
+                            f"{want}")
         if not found:
             want = " or ".join(f"{name}_{u}" for u in units[name])
             raise DataError(f"{where}: missing column {want} (header has: "
@@ -223,6 +231,10 @@ def _column_fast(body: list[tuple[int, list[str]]], col: int) -> np.ndarray | No
     return numbers
 
 
+#: a number written with digit separators (``1_000``, ``2_5.0``), which float() would take
+_UNDERSCORED = re.compile(r"[+-]?[\d_.]*\d_\d[\d_.]*(?:[eE][+-]?[\d_]+)?")
+
+
 def _number(path: Path, line: int, row: list[str], col: int, column: str) -> float:
     """The finite number in a CSV cell (DataError naming file, line and column).
 
@@ -234,14 +246,17 @@ def _number(path: Path, line: int, row: list[str], col: int, column: str) -> flo
         raise DataError(f"{path}:{line}: column {column}: value missing")
     cell = row[col].strip()
     shown = repr(cell) if len(cell) <= 24 and cell.isprintable() else f"{len(cell)} characters"
-    if "_" in cell:
+    if _UNDERSCORED.fullmatch(cell):
         raise DataError(f"{path}:{line}: column {column}: expected a plain number, got {shown} "
                         "(digit separators '_' are not accepted)")
     try:
         v = float(cell)
+        if "_" in cell:  # float() takes separators anywhere between digits
+            raise ValueError(cell)
     except ValueError:
+        again = " (the header line again?)" if cell == column else ""
         raise DataError(f"{path}:{line}: column {column}: expected a number, got "
-                        f"{shown}") from None
+                        f"{shown}{again}") from None
     if not math.isfinite(v):
         raise DataError(f"{path}:{line}: column {column}: expected a finite number, got {shown} "
                         "(a missing or out-of-range sample: remove the row)")

@@ -205,7 +205,8 @@ def layout(path: Path, lines: list[str], options: ImportOptions
 def _readings(lines: list[str], options: ImportOptions) -> tuple[list[tuple], list[tuple]]:
     """The layouts under which the file is a header over a table of numbers: (rows, delimiter,
     decimal, header index, (first, end), units row index or None) each; and (rows, index of
-    the line above them) of the tables of numbers without a header of as many names."""
+    the line of text above them or -1 at the top of the file, index of their first row) of the
+    tables of numbers without a header of as many names."""
     fits, headless = [], []
     for delimiter, decimal in _LAYOUTS:
         if options.delimiter not in (None, delimiter) or options.decimal not in (None, decimal):
@@ -214,6 +215,8 @@ def _readings(lines: list[str], options: ImportOptions) -> tuple[list[tuple], li
             continue  # the end of the file decides most layouts cheaply
         first, end, n, k = _block(lines, delimiter, decimal)
         head = _above(lines, first)
+        if n >= 2 and head < 0:
+            headless.append((n, -1, first))  # numbers from the top: no header at all
         if n < 2 or head < 0:
             continue
         units = None
@@ -224,12 +227,12 @@ def _readings(lines: list[str], options: ImportOptions) -> tuple[list[tuple], li
             continue
         above = head if head >= 0 else units  # the line over the numbers (or their units)
         if len(_cells(lines[above], delimiter)) <= 1:  # text, not names of another count
-            headless.append((n, above))
+            headless.append((n, above, first))
     return fits, headless
 
 
 def _no_layout(path: Path, lines: list[str], options: ImportOptions,
-               headless: list[tuple[int, int]]) -> None:
+               headless: list[tuple[int, int, int]]) -> None:
     """Name the line when no layout fits because the last row is cut short (a truncated
     export) or a line of text splits the table (the rows below it have no header)."""
     last = max((i for i, line in enumerate(lines) if not _skip(line)), default=-1)
@@ -243,7 +246,11 @@ def _no_layout(path: Path, lines: list[str], options: ImportOptions,
                             "rows above it; expected complete rows (a truncated export? remove "
                             "the line or export again)")
     if headless:
-        n, head = max(headless)
+        n, head, first = max(headless)
+        if head < 0:
+            raise DataError(f"{path}:{first + 1}: the file starts with rows of numbers, without a "
+                            "header line; expected a header line naming the columns above "
+                            "them, e.g. time_s,force_N")
         raise DataError(f"{path}:{head + 1}: this line is no header of the {n} rows of numbers "
                         "below it; expected one table: a header line, an optional units row, "
                         "then the rows (text inside the table, or two exports joined?)")

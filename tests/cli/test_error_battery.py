@@ -449,3 +449,21 @@ def test_csv_row_with_more_values_than_columns(lab: Path) -> None:
     force.write_text("\n".join(lines) + "\n")
     one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY],
                    f"{force}:101: 3 values", "header has 2 columns", folder=lab)
+
+
+@pytest.mark.parametrize("name, edit, words", [
+    ("force.csv", lambda lines: lines[1:], [":1: the file starts with rows of numbers",
+                                            "time_s,force_N"]),
+    ("markers.csv", lambda lines: lines[1:], [":1: the file starts with rows of numbers",
+                                              "x0_m,y0_m"]),
+    ("force.csv", lambda lines: [*lines[:50], lines[0], *lines[50:]],
+     [":51: column time_s: expected a number, got 'time_s' (the header line again?)"]),
+])
+def test_csv_header_missing_or_repeated(lab: Path, name: str, edit, words: list) -> None:
+    """A CSV without its header line was 'no header line found' naming no line (markers:
+    'header has:' and the file's numbers); a header line repeated inside the rows was 'digit
+    separators are not accepted'."""
+    path = lab / "clay" / name
+    path.write_text("\n".join(edit(path.read_text().splitlines())) + "\n")
+    one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY], str(path),
+                   *words, folder=lab)
