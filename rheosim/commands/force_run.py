@@ -23,11 +23,38 @@ def shape_from_file(path: Path | str):
     if fit.get("kind") != "shape" or not isinstance(fit.get("shape"), dict):
         raise ConfigError(f"{path}: not a fit-shape result (expected fit.kind: shape); write one "
                           "with 'rheosim fit-shape CONFIG -o shape_fit.yaml'")
+    _check_shape_numbers(path, fit["shape"])
     try:
         return ShapeFit(**fit["shape"])
     except TypeError as exc:
         raise ConfigError(f"{path}: fit.shape does not match this rheosim version "
                           f"({exc})") from None
+
+
+def _check_shape_numbers(path: Path | str, shape: dict) -> None:
+    """Every number of a shape fit a number (a hand-edited ``fit.shape.g: big`` was an internal
+    error deep in the force fit), γ in (0, 0.5), g and Σc positive (ConfigError)."""
+    import dataclasses
+    import math
+
+    from rheosim.fit.shape import ShapeFit
+
+    for f in dataclasses.fields(ShapeFit):
+        kind, value = str(f.type), shape.get(f.name)
+        if f.name not in shape or not kind.startswith(("float", "int")) or (
+                value is None and "None" in kind):
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{path}: fit.shape.{f.name}: expected a number, got "
+                              f"{str(value)[:30]!r}; expected a shape fit written by rheosim "
+                              "fit-shape (edited by hand?)")
+    for name, low, high in (("poisson", 0.0, 0.5), ("g", 0.0, math.inf),
+                            ("viscosity_sum", 0.0, math.inf)):  # Σc = inf: no residual shape
+        value = shape.get(name)
+        if value is not None and not (low < value < high or value == high == math.inf):
+            raise ConfigError(f"{path}: fit.shape.{name}: {value!r} is outside ({low:g}, "
+                              f"{high:g}); expected a shape fit written by rheosim fit-shape "
+                              "(edited by hand?)")
 
 
 def resolve_mode(config_mode: str, shape_fit: Path | None, viscosity_sum: float | None,

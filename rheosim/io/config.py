@@ -685,9 +685,13 @@ def load_config(path: Path | str, overrides: typing.Sequence[str] = (),
 
 def load_fit_file(path: Path | str) -> FitFile:
     """Read a fit file written by ``fit-shape`` or ``fit-force`` (material + fit blocks)."""
+    from rheosim.io.fitfiles import check_version
+
     path = Path(path)
     data, marks, _ = read_yaml(path, "fit")
-    return validate_data(FitFile, data, marks, path)
+    fit = validate_data(FitFile, data, marks, path)
+    check_version(path, fit.fit)  # a hand-written file without fit: is this version's
+    return fit
 
 
 def material_model(material: Material):

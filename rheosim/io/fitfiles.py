@@ -27,7 +27,7 @@ from rheosim.errors import DataError
 from rheosim.fit.estimate import UNITS, Estimate, FieldError, parameter_unit
 
 __all__ = ["KINDS", "FORCE_MODES", "UNITS", "Estimate", "FieldError", "FitFile", "Provenance",
-           "parameter_unit", "parse_fit", "read_fit_block", "read_fit_file"]
+           "check_version", "parameter_unit", "parse_fit", "read_fit_block", "read_fit_file"]
 
 KINDS = ("shape", "force")
 FORCE_MODES = ("free", "viscosity-sum", "dual", "joint")
@@ -150,6 +150,12 @@ def _check_version(r: _Reader) -> str:
         raise DataError(f"{r.path}: fit.rheosim_version: a fit file of rheosim {version}; this "
                         f"is rheosim {__version__} (rerun the fit, or use that version)")
     return version
+
+
+def check_version(path: Path | str, fit: dict) -> str:
+    """The rheosim version of a ``fit:`` block (DataError for another major.minor): for the
+    commands that take a fit file's material or shape (``--material``, ``--shape-fit``)."""
+    return _check_version(_Reader(Path(path), fit))
 
 
 def read_fit_file(path: Path | str) -> FitFile:

@@ -477,3 +477,36 @@ def test_marker_row_twice(lab: Path) -> None:
     one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY],
                    f"{markers}:11: the same initial position (x0, y0) as line 6",
                    "duplicated row", folder=lab)
+
+
+SHAPE_EDITS = {  # fit.shape key, value, words
+    "text for γ": ("poisson", "abc", "fit.shape.poisson: expected a number, got 'abc'"),
+    "no g": ("g", None, "fit.shape.g: expected a number, got 'None'"),
+    "γ over 0.5": ("poisson", 0.7, "fit.shape.poisson: 0.7 is outside (0, 0.5)"),
+    "another version": ("rheosim_version", "9.0.0", "a fit file of rheosim 9.0.0"),
+}
+
+
+@pytest.mark.parametrize("key, value, words", SHAPE_EDITS.values(), ids=SHAPE_EDITS)
+def test_hand_edited_shape_fit(lab: Path, key: str, value, words: str) -> None:
+    """--shape-fit read fit.shape unchecked: text or null was an internal error (ValueError,
+    TypeError) deep in the force fit, γ = 0.7 or a fit file of another version was used."""
+    shape = {"poisson": 0.29, "g": 0.05, "viscosity_sum": 1.4e7}
+    fit = {"kind": "shape", "shape": shape}
+    (fit if key == "rheosim_version" else shape)[key] = value
+    material = yaml.safe_load((lab / "clay.yaml").read_text())["material"]
+    path = lab / "shape.yaml"
+    path.write_text(yaml.safe_dump({"material": material, "fit": fit}))
+    one_line_error(["fit-force", lab / "clay.yaml", "-o", lab / "f.yaml", *TINY, "--free",
+                    "--shape-fit", path], str(path), words, folder=lab)
+    assert not (lab / "f.yaml").exists()
+
+
+def test_material_from_a_fit_file_of_another_version(made: Path, lab: Path) -> None:
+    """simulate --material took the material of a fit file of any rheosim version."""
+    data = yaml.safe_load((made / "ff.yaml").read_text())
+    data["fit"]["rheosim_version"] = "9.0.0"
+    fit = lab / "ff.yaml"
+    fit.write_text(yaml.safe_dump(data))
+    one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY, "--material", fit],
+                   f"{fit}: fit.rheosim_version: a fit file of rheosim 9.0.0", folder=lab)
