@@ -481,14 +481,14 @@ def write_report(results: Path | str, fits: Sequence[Path | str], output: Path |
     try:
         notes = check_same_experiment(results, res, loaded, mixed)
     except MALFORMED as exc:
-        raise malformed_fit_error(exc, loaded, render_fit_sections) from None
+        raise malformed_fit_error(exc, loaded, render_fit_sections, results) from None
     staging = OutputSet()
     folder = staging.folder(out)
     try:
         return _write_report(results, res, loaded, out, folder, notes, staging)
     except MALFORMED as exc:
         staging.abort()
-        raise malformed_fit_error(exc, loaded, render_fit_sections) from None
+        raise malformed_fit_error(exc, loaded, render_fit_sections, results) from None
     except BaseException:
         staging.abort()
         raise

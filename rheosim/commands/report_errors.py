@@ -89,8 +89,10 @@ def check_fits_render(loaded: Sequence[tuple], render) -> None:
             raise malformed_fit_error(exc, [entry], render) from None
 
 
-def malformed_fit_error(exc: BaseException, loaded: Sequence[tuple], render) -> ConfigError:
-    """A one-line ConfigError naming the fit file (and key) whose content broke the report."""
+def malformed_fit_error(exc: BaseException, loaded: Sequence[tuple], render,
+                        results: Path | str | None = None) -> ConfigError:
+    """A one-line ConfigError naming the fit file (and key) whose content broke the report;
+    when no fit file alone breaks it, the results file is named too (alone without fits)."""
     for entry in loaded:
         try:
             render(entry)
@@ -100,6 +102,13 @@ def malformed_fit_error(exc: BaseException, loaded: Sequence[tuple], render) -> 
             return ConfigError(f"{entry[0]}: {what}; expected a fit file written by "
                                "rheosim fit-shape or fit-force (was it edited by hand?)")
     names = ", ".join(str(Path(p)) for p, _, _ in loaded) or "the fit files"
+    if results is not None:
+        what = _what(exc).replace("fit key", "key")
+        if not loaded:
+            return ConfigError(f"{results}: {what}; expected a results file written by rheosim "
+                               "simulate (edited by hand?)")
+        return ConfigError(f"{results} or {names}: {what}; expected files written by rheosim "
+                           "simulate, fit-shape or fit-force (edited by hand?)")
     return ConfigError(f"{names}: {_what(exc)}; expected fit files written by rheosim "
                        "fit-shape or fit-force (edited by hand?)")
 

@@ -415,7 +415,7 @@ def read_results(path: Path | str, displacement: bool = True) -> Results:
     check_regular(path, DataError, "results")
     try:
         with h5py.File(path, "r") as f:
-            get = lambda name: np.asarray(f[name])  # noqa: E731
+            get = lambda name: _numbers(path, f, name)  # noqa: E731
             exp = "experiment" in f
             res = Results(
                 nodes=get("mesh/nodes"), triangles=get("mesh/triangles"), time=get("time"),
@@ -451,6 +451,16 @@ def read_results(path: Path | str, displacement: bool = True) -> Results:
                         f"({short(why, 80)})") from None
     _check_shapes(path, res)
     return res
+
+
+def _numbers(path: Path, f, name: str) -> np.ndarray:
+    """A dataset of numbers (DataError for text or another kind of data in its place)."""
+    arr = np.asarray(f[name])
+    if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+        raise DataError(f"{path}: /{name} holds {arr.dtype.kind!r}-type data, not numbers; "
+                        "expected a results file written by rheosim simulate (a damaged or "
+                        "hand-edited one?)")
+    return arr
 
 
 def _check_shapes(path: Path, res: Results) -> None:
@@ -489,6 +499,26 @@ def _check_shapes(path: Path, res: Results) -> None:
             raise DataError(f"{path}: {name} has shape {got[name].shape}; expected {shape} ("
                             f"{max(n, 0)} nodes, {len(res.output_time)} output times: a damaged "
                             "or hand-edited results file)")
+    _check_values(path, res, n)
+
+
+def _check_values(path: Path, res: Results, n: int) -> None:
+    """Times that never go back, finite nodes, one marker set shape, triangles of the nodes."""
+    for name, t in (("/time", res.time), ("/output_time", res.output_time),
+                    ("/experiment/time", res.experiment_time)):
+        if t is not None and t.ndim == 1 and np.any(np.diff(t) < 0):
+            k = int(np.flatnonzero(np.diff(t) < 0)[0]) + 1
+            raise DataError(f"{path}: {name} goes back in time at sample {k} ({t[k]:g} s after "
+                            f"{t[k - 1]:g} s); expected increasing times (a damaged or "
+                            "hand-edited results file)")
+    if not np.all(np.isfinite(res.nodes)):
+        raise DataError(f"{path}: /mesh/nodes has a non-finite coordinate (a damaged or "
+                        "hand-edited results file)")
+    for key, xy in (res.markers or {}).items():
+        if xy.shape != res.markers["initial"].shape or xy.ndim != 2 or xy.shape[1] != 2:
+            raise DataError(f"{path}: /experiment/markers/{key} has shape {xy.shape}, "
+                            f"/experiment/markers/initial {res.markers['initial'].shape}; "
+                            "expected (markers, 2) each (a damaged or hand-edited results file)")
     tri = res.triangles
     if tri.ndim != 2 or tri.shape[1] != 3 or not np.issubdtype(tri.dtype, np.integer) or \
             (tri.size and (tri.min() < 0 or tri.max() >= n)):

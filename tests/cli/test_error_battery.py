@@ -403,12 +403,20 @@ def test_output_in_a_pseudo_file_system(lab: Path) -> None:
                    "--output /proc/rheosim_mesh.h5", "takes no new files", folder=lab)
 
 
+def _replaced(name: str, data):
+    def edit(f) -> None:
+        del f[name]
+        f[name] = data
+    return edit
+
+
 @pytest.mark.parametrize("edit, words", [
     (lambda f: f.__delitem__("experiment/force"), ["/experiment/time", "no /experiment/force"]),
-    (lambda f: (f.__delitem__("plate_force"), f.create_dataset("plate_force", data=[1.0]))[0],
-     ["/plate_force has shape (1,)", "/time"]),
-    (lambda f: (f.__delitem__("shapes/held"), f.create_dataset("shapes/held", data=[[0.0]]))[0],
-     ["/shapes/held has shape (1, 1)"]),
+    (_replaced("plate_force", [1.0]), ["/plate_force has shape (1,)", "/time"]),
+    (_replaced("shapes/held", [[0.0]]), ["/shapes/held has shape (1, 1)"]),
+    (_replaced("model/E", np.array([b"x", b"y"])), ["/model/E holds 'S'-type data, not numbers"]),
+    (lambda f: f["time"].write_direct(np.asarray(f["time"])[::-1].copy()),
+     ["/time goes back in time at sample 1"]),
 ])
 def test_results_file_with_datasets_edited(made: Path, tmp_path: Path, edit, words) -> None:
     """A results file whose datasets do not fit together was an internal error in export
@@ -423,6 +431,20 @@ def test_results_file_with_datasets_edited(made: Path, tmp_path: Path, edit, wor
         one_line_error([cmd, res, "-o", tmp_path / cmd, "-q"], str(res), *words,
                        folder=tmp_path)
         assert not (tmp_path / cmd).exists()
+
+
+def test_report_names_the_results_file_it_cannot_read(made: Path, tmp_path: Path) -> None:
+    """A results file without its protocol attributes: report blamed 'the fit files' (none
+    given)."""
+    import shutil
+
+    res = tmp_path / "r.h5"
+    shutil.copy(made / "r.h5", res)
+    with h5py.File(res, "r+") as f:
+        for key in list(f["protocol"].attrs):
+            del f["protocol"].attrs[key]
+    one_line_error(["report", res, "-o", tmp_path / "rep", "-q"], f"{res}: key push_time",
+                   "expected a results file written by rheosim simulate", folder=tmp_path)
 
 
 @pytest.mark.parametrize("shift", [1.0e4])
