@@ -9,9 +9,10 @@ name the key, its line and the unit::
     (at most 0.1 m/s): did you mean mm/s? rheosim reads SI (m/s)
 
 The limits are generous bounds of real tests, not of the physics: a body larger than 1 m, a
-plate faster than 0.1 m/s, a move deeper than the body, a modulus stiffer than diamond, a
-viscous modulus below 1e-9 Pa·s (water is 1e-3 Pa·s) or an elastic wave faster than in any
-solid (it would make the time steps absurdly small).
+plate (or platen) larger than 1 m or faster than 0.1 m/s, a move deeper than the body, a
+modulus stiffer than diamond, a viscous modulus below 1e-9 Pa·s (water is 1e-3 Pa·s), a density
+above any material's (osmium: 2.26e4 kg/m³) or an elastic wave faster than in any solid (it
+would make the time steps absurdly small).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ MAX_SPEED = 0.1  # m/s: plate speed
 MAX_MODULUS = 1e13  # Pa (diamond: 1.2e12 Pa)
 MIN_VISCOSITY = 1e-9  # Pa·s (water: 1e-3 Pa·s)
 MAX_WAVE_SPEED = 1e5  # m/s (the fastest sound in a solid is ~1.8e4 m/s)
+MAX_DENSITY = 1e5  # kg/m³ (osmium: 2.26e4 kg/m³)
 
 Where = Callable[[tuple], str]
 
@@ -53,6 +55,9 @@ MIN_PLATE_FRACTION = 1e-3
 def _check_plate(plate, g, where: Where) -> None:
     key, size = ("radius", plate.radius) if plate.radius is not None else ("width", plate.width)
     body = g.radius if g.axisymmetric else g.width
+    if size > MAX_SIZE:
+        raise ConfigError(f"{where(('protocol', 'plate', key))}: a plate {key} of {size:g} m is "
+                          f"larger than {MAX_SIZE:g} m: did you mean mm? rheosim reads SI (m)")
     if size < MIN_PLATE_FRACTION * body:
         raise ConfigError(f"{where(('protocol', 'plate', key))}: a plate {key} of {size:g} m is "
                           f"less than {MIN_PLATE_FRACTION:g} of the body's "
@@ -115,6 +120,10 @@ def _check_material(m, where: Where) -> None:
             raise ConfigError(f"{where(key)}: viscous modulus {c:g} Pa·s is numerically no "
                               f"dashpot (water: 1e-3 Pa·s); expected c >= {MIN_VISCOSITY:g} "
                               "Pa·s, or drop the element (rheosim reads SI: Pa·s)")
+    if m.density > MAX_DENSITY:
+        raise ConfigError(f"{where(('material', 'density'))}: density {m.density:g} kg/m³ is "
+                          f"denser than any material (osmium: 2.26e4 kg/m³; limit "
+                          f"{MAX_DENSITY:g} kg/m³); expected kg/m³ (rheosim reads SI)")
     total = sum(e for _, e in moduli)
     wave = sqrt(total / m.density)
     if wave > MAX_WAVE_SPEED:

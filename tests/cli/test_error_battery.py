@@ -76,6 +76,10 @@ CONFIG_CASES = {
                                                       "no dashpot"]),
     "absurd wave speed": ("density: 1800.0", "density: 1.0e-12", ["material.density",
                                                                   "wave speed"]),
+    "density 1e300": ("density: 1800.0", "density: 1.0e300", ["material.density",
+                                                              "denser than any material"]),
+    "platen of 60 m": ("{width: 0.02, center: 0.03", "{width: 60.0, center: 30.0",
+                       ["protocol.plate.width", "did you mean mm"]),
     "platen off the whole top": ("{width: 0.02, center: 0.03", "{width: 0.08, center: 0.015",
                                  ["protocol.plate.center", "whole top"]),
 }
