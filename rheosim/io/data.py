@@ -111,6 +111,9 @@ class MarkerFile:
     projection: MarkerProjection | None = None
 
 
+_NUMBER_CELL = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
+
+
 def _separator_hint(header: list[str]) -> str:
     """A hint when the header looks separated by ';' or tabs (a spreadsheet's export)."""
     for sep, name in ((";", "semicolon"), ("\t", "tab")):
@@ -138,6 +141,11 @@ def _columns(where: str, header: list[str], names: tuple[str, ...],
                             "expected one unit per quantity")
         if not found and name in optional:
             continue
+        if not found and header and all(_NUMBER_CELL.fullmatch(h) for h in header):
+            want = ",".join(n + "_" + units[n][0] for n in names if n not in optional)
+            raise DataError(f"{where}: the file starts with rows of numbers, without a header "
+                            f"line; expected a header line naming the columns above them, e.g. "
+                            f"{want}")
         if not found:
             want = " or ".join(f"{name}_{u}" for u in units[name])
             raise DataError(f"{where}: missing column {want} (header has: "
@@ -179,6 +187,7 @@ def _table_of_text(path: Path, text: str, names: tuple[str, ...],
     index, factor, column = _columns(f"{path}:{header_line}", header, names, units, optional)
     body = rows[1:]
     lines = [line for line, _ in body]
+    _no_extra_cells(path, header, body)
     fast = {name: _column_fast(body, col) for name, col in index.items()}
     if any(v is None for v in fast.values()):  # a cell that is not a plain finite number: the
         # cell-wise check names the first one, row by row as the file reads
@@ -187,6 +196,16 @@ def _table_of_text(path: Path, text: str, names: tuple[str, ...],
             for name, col in index.items():
                 fast[name][k] = _number(path, line, row, col, column[name])
     return {name: fast[name] * factor[name] for name in index}, lines, column
+
+
+def _no_extra_cells(path: Path, header: list[str], body: list[tuple[int, list[str]]]) -> None:
+    """A row with more values than the header has names (a merged or shifted line) is refused;
+    empty trailing cells (``1.0,2.0,``) are not values."""
+    n = len(header)
+    for line, row in body:
+        if len(row) > n and any(c.strip() for c in row[n:]):
+            raise DataError(f"{path}:{line}: {len(row)} values, but the header has {n} columns "
+                            f"({column_list(header)}); expected one value per column")
 
 
 def _data_row(row: list[str]) -> bool:
@@ -212,6 +231,10 @@ def _column_fast(body: list[tuple[int, list[str]]], col: int) -> np.ndarray | No
     return numbers
 
 
+#: a number written with digit separators (``1_000``, ``2_5.0``), which float() would take
+_UNDERSCORED = re.compile(r"[+-]?[\d_.]*\d_\d[\d_.]*(?:[eE][+-]?[\d_]+)?")
+
+
 def _number(path: Path, line: int, row: list[str], col: int, column: str) -> float:
     """The finite number in a CSV cell (DataError naming file, line and column).
 
@@ -223,14 +246,17 @@ def _number(path: Path, line: int, row: list[str], col: int, column: str) -> flo
         raise DataError(f"{path}:{line}: column {column}: value missing")
     cell = row[col].strip()
     shown = repr(cell) if len(cell) <= 24 and cell.isprintable() else f"{len(cell)} characters"
-    if "_" in cell:
+    if _UNDERSCORED.fullmatch(cell):
         raise DataError(f"{path}:{line}: column {column}: expected a plain number, got {shown} "
                         "(digit separators '_' are not accepted)")
     try:
         v = float(cell)
+        if "_" in cell:  # float() takes separators anywhere between digits
+            raise ValueError(cell)
     except ValueError:
+        again = " (the header line again?)" if cell == column else ""
         raise DataError(f"{path}:{line}: column {column}: expected a number, got "
-                        f"{shown}") from None
+                        f"{shown}{again}") from None
     if not math.isfinite(v):
         raise DataError(f"{path}:{line}: column {column}: expected a finite number, got {shown} "
                         "(a missing or out-of-range sample: remove the row)")
@@ -339,13 +365,23 @@ def read_force(path: Path | str, min_samples: int = MIN_FORCE_SAMPLES,
                      source=source, start=start, specimen_height=height)
 
 
+#: |value| in SI above which a sample is no measurement (s, N, m): 1e300 N would overflow the
+#: fits' squares into inf and NaN
+MAX_SAMPLE = 1e12
+
+
 def _check_values(path: Path, values: dict, lines: list[int], cols: dict) -> None:
-    """Finite values, strictly increasing times."""
+    """Finite values within MAX_SAMPLE, strictly increasing times."""
     for q, v in values.items():
         bad = np.flatnonzero(~np.isfinite(v))
         if bad.size:
             raise DataError(f"{path}:{lines[int(bad[0])]}: column {short(cols[q], 40)}: expected "
                             "a finite number")
+        bad = np.flatnonzero(np.abs(v) > MAX_SAMPLE)
+        if bad.size:
+            raise DataError(f"{path}:{lines[int(bad[0])]}: column {short(cols[q], 40)}: "
+                            f"{v[bad[0]]:.3g} (SI) is out of range; expected a measured value, "
+                            f"|value| <= {MAX_SAMPLE:.0e} s, N or m")
     _increasing_times(path, values["time"], lines, cols["time"])
 
 
@@ -391,9 +427,22 @@ def read_markers(path: Path | str) -> MarkerFile:
     values = np.column_stack([table[n] for n in MARKER_COLUMNS])
     if len(values) == 0:
         raise DataError(f"{path}: no markers; expected one row per marker after the header")
+    _distinct_markers(path, values, lines)
     markers = MarkerData(initial=values[:, 0:2].copy(), held=values[:, 2:4].copy(),
                          final=values[:, 4:6].copy())
     return MarkerFile(markers, path, tuple(lines))
+
+
+def _distinct_markers(path: Path, values: np.ndarray, lines: list[int]) -> None:
+    """Two rows with the same initial position are one marker twice (a row pasted again)."""
+    _, first, inverse = np.unique(values[:, 0:2], axis=0, return_index=True,
+                                  return_inverse=True)
+    again = np.flatnonzero(first[inverse.ravel()] != np.arange(len(values)))
+    if again.size:
+        k = int(again[0])
+        raise DataError(f"{path}:{lines[k]}: the same initial position (x0, y0) as line "
+                        f"{lines[int(first[inverse.ravel()[k]])]}; expected one row per marker "
+                        "(a duplicated row?)")
 
 
 def write_force_csv(path: Path | str, time: np.ndarray, force: np.ndarray) -> None:

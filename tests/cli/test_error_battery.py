@@ -76,6 +76,10 @@ CONFIG_CASES = {
                                                       "no dashpot"]),
     "absurd wave speed": ("density: 1800.0", "density: 1.0e-12", ["material.density",
                                                                   "wave speed"]),
+    "density 1e300": ("density: 1800.0", "density: 1.0e300", ["material.density",
+                                                              "denser than any material"]),
+    "platen of 60 m": ("{width: 0.02, center: 0.03", "{width: 60.0, center: 30.0",
+                       ["protocol.plate.width", "did you mean mm"]),
     "platen off the whole top": ("{width: 0.02, center: 0.03", "{width: 0.08, center: 0.015",
                                  ["protocol.plate.center", "whole top"]),
 }
@@ -162,7 +166,8 @@ def test_special_files_as_config_and_csv(lab: Path, kind: str) -> None:
 
 
 @pytest.mark.parametrize("cell, words", [("1_0", "digit separators"), ("nan", "finite"),
-                                         ("inf", "finite"), ("x" * 300, "300 characters")])
+                                         ("inf", "finite"), ("x" * 300, "300 characters"),
+                                         ("1e300", "out of range")])
 def test_csv_numbers_are_strict(lab: Path, cell: str, words: str) -> None:
     force = lab / "clay" / "force.csv"
     lines = force.read_text().splitlines()
@@ -371,3 +376,163 @@ def test_file_content_is_never_echoed(lab: Path, first: str) -> None:
     code, err = invoke(["fit-force", lab / "clay.yaml", "-o", lab / "f.yaml", *TINY])
     assert code == 2 and err.count("\n") <= 1, err
     assert "root:x" not in err and "far too long" not in err, err
+
+
+# ------------------------------------------------------------ the battery of issue 19 (found)
+def test_set_without_a_value(lab: Path) -> None:
+    """``--set solver.dt=`` (the value forgotten) was read as null and ran silently."""
+    one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY,
+                    "--set", "solver.dt="], "--set solver.dt", "no value after '='",
+                   folder=lab)
+    assert not (lab / "r.h5").exists()
+
+
+@pytest.mark.parametrize("args, words", [
+    (["simulate", "{cfg}"], ["Missing option '--output'", "simulate --help"]),
+    (["simulate", "{cfg}", "-o", "{out}", "--frobnicate"], ["No such option: --frobnicate"]),
+    (["fit-force", "{cfg}", "-o", "{out}", "--layers", "two"], ["'--layers'", "integer"]),
+    (["simulat", "{cfg}"], ["No such command 'simulat'"]),
+])
+def test_usage_mistakes_are_one_line(lab: Path, args: list, words: list) -> None:
+    """click's usage errors were four lines (usage, hint, blank, ``Error: ...``)."""
+    out = lab / "r.h5"
+    args = [str(a).format(cfg=lab / "clay.yaml", out=out) for a in args]
+    one_line_error(args, *words, folder=lab)
+    assert not out.exists()
+
+
+def test_output_in_a_pseudo_file_system(lab: Path) -> None:
+    """/proc lets root write by its mode but creates no file (ENOENT): was an internal error."""
+    one_line_error(["mesh", lab / "clay.yaml", "-o", "/proc/rheosim_mesh.h5", *MESH],
+                   "--output /proc/rheosim_mesh.h5", "takes no new files", folder=lab)
+
+
+def _replaced(name: str, data):
+    def edit(f) -> None:
+        del f[name]
+        f[name] = data
+    return edit
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda f: f.__delitem__("experiment/force"), ["/experiment/time", "no /experiment/force"]),
+    (_replaced("plate_force", [1.0]), ["/plate_force has shape (1,)", "/time"]),
+    (_replaced("shapes/held", [[0.0]]), ["/shapes/held has shape (1, 1)"]),
+    (_replaced("model/E", np.array([b"x", b"y"])), ["/model/E holds 'S'-type data, not numbers"]),
+    (lambda f: f["time"].write_direct(np.asarray(f["time"])[::-1].copy()),
+     ["/time goes back in time at sample 1"]),
+])
+def test_results_file_with_datasets_edited(made: Path, tmp_path: Path, edit, words) -> None:
+    """A results file whose datasets do not fit together was an internal error in export
+    (ValueError of np.column_stack) and blamed 'the fit files' in report."""
+    import shutil
+
+    res = tmp_path / "r.h5"
+    shutil.copy(made / "r.h5", res)
+    with h5py.File(res, "r+") as f:
+        edit(f)
+    for cmd in ("export", "report"):
+        one_line_error([cmd, res, "-o", tmp_path / cmd, "-q"], str(res), *words,
+                       folder=tmp_path)
+        assert not (tmp_path / cmd).exists()
+
+
+def test_report_names_the_results_file_it_cannot_read(made: Path, tmp_path: Path) -> None:
+    """A results file without its protocol attributes: report blamed 'the fit files' (none
+    given)."""
+    import shutil
+
+    res = tmp_path / "r.h5"
+    shutil.copy(made / "r.h5", res)
+    with h5py.File(res, "r+") as f:
+        for key in list(f["protocol"].attrs):
+            del f["protocol"].attrs[key]
+    one_line_error(["report", res, "-o", tmp_path / "rep", "-q"], f"{res}: key push_time",
+                   "expected a results file written by rheosim simulate", folder=tmp_path)
+
+
+@pytest.mark.parametrize("shift", [1.0e4])
+def test_force_record_off_the_protocol_clock(lab: Path, shift: float) -> None:
+    """A force record whose times miss the protocol's span was simulated and stored without a
+    word (fit-force said only 'got 0 samples')."""
+    force = lab / "clay" / "force.csv"
+    lines = force.read_text().splitlines()
+    force.write_text("\n".join([lines[0], *(f"{float(t) + shift!r},{f}" for t, f in
+                                            (line.split(",") for line in lines[1:]))]) + "\n")
+    for cmd, out in (("simulate", "r.h5"), ("fit-force", "f.yaml")):
+        one_line_error([cmd, lab / "clay.yaml", "-o", lab / out, *TINY], str(force),
+                       "do not overlap", "experiment.time_offset", folder=lab)
+        assert not (lab / out).exists()
+
+
+def test_csv_row_with_more_values_than_columns(lab: Path) -> None:
+    """A row with a value more than the header (two lines merged, a shifted row) was read
+    from its first columns, silently."""
+    force = lab / "clay" / "force.csv"
+    lines = force.read_text().splitlines()
+    lines[100] += ",7.5"
+    lines[101] += ","  # an empty trailing cell is no value
+    force.write_text("\n".join(lines) + "\n")
+    one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY],
+                   f"{force}:101: 3 values", "header has 2 columns", folder=lab)
+
+
+@pytest.mark.parametrize("name, edit, words", [
+    ("force.csv", lambda lines: lines[1:], [":1: the file starts with rows of numbers",
+                                            "time_s,force_N"]),
+    ("markers.csv", lambda lines: lines[1:], [":1: the file starts with rows of numbers",
+                                              "x0_m,y0_m"]),
+    ("force.csv", lambda lines: [*lines[:50], lines[0], *lines[50:]],
+     [":51: column time_s: expected a number, got 'time_s' (the header line again?)"]),
+])
+def test_csv_header_missing_or_repeated(lab: Path, name: str, edit, words: list) -> None:
+    """A CSV without its header line was 'no header line found' naming no line (markers:
+    'header has:' and the file's numbers); a header line repeated inside the rows was 'digit
+    separators are not accepted'."""
+    path = lab / "clay" / name
+    path.write_text("\n".join(edit(path.read_text().splitlines())) + "\n")
+    one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY], str(path),
+                   *words, folder=lab)
+
+
+def test_marker_row_twice(lab: Path) -> None:
+    """A marker row pasted twice was fitted as two markers (its residuals counted twice)."""
+    markers = lab / "clay" / "markers.csv"
+    lines = markers.read_text().splitlines()
+    markers.write_text("\n".join([*lines[:10], lines[5], *lines[10:]]) + "\n")
+    one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY],
+                   f"{markers}:11: the same initial position (x0, y0) as line 6",
+                   "duplicated row", folder=lab)
+
+
+SHAPE_EDITS = {  # fit.shape key, value, words
+    "text for γ": ("poisson", "abc", "fit.shape.poisson: expected a number, got 'abc'"),
+    "no g": ("g", None, "fit.shape.g: expected a number, got 'None'"),
+    "γ over 0.5": ("poisson", 0.7, "fit.shape.poisson: 0.7 is outside (0, 0.5)"),
+    "another version": ("rheosim_version", "9.0.0", "a fit file of rheosim 9.0.0"),
+}
+
+
+@pytest.mark.parametrize("key, value, words", SHAPE_EDITS.values(), ids=SHAPE_EDITS)
+def test_hand_edited_shape_fit(lab: Path, key: str, value, words: str) -> None:
+    """--shape-fit read fit.shape unchecked: text or null was an internal error (ValueError,
+    TypeError) deep in the force fit, γ = 0.7 or a fit file of another version was used."""
+    shape = {"poisson": 0.29, "g": 0.05, "viscosity_sum": 1.4e7}
+    fit = {"kind": "shape", "shape": shape}
+    (fit if key == "rheosim_version" else shape)[key] = value
+    material = yaml.safe_load((lab / "clay.yaml").read_text())["material"]
+    path = lab / "shape.yaml"
+    path.write_text(yaml.safe_dump({"material": material, "fit": fit}))
+    one_line_error(["fit-force", lab / "clay.yaml", "-o", lab / "f.yaml", *TINY, "--free",
+                    "--shape-fit", path], str(path), words, folder=lab)
+    assert not (lab / "f.yaml").exists()
+
+
+def test_material_from_a_fit_file_of_another_version(made: Path, lab: Path) -> None:
+    """simulate --material took the material of a fit file of any rheosim version."""
+    data = yaml.safe_load((made / "ff.yaml").read_text())
+    data["fit"]["rheosim_version"] = "9.0.0"
+    fit = lab / "ff.yaml"
+    fit.write_text(yaml.safe_dump(data))
+    one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY, "--material", fit],
+                   f"{fit}: fit.rheosim_version: a fit file of rheosim 9.0.0", folder=lab)
