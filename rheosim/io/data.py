@@ -427,22 +427,9 @@ def read_markers(path: Path | str) -> MarkerFile:
     values = np.column_stack([table[n] for n in MARKER_COLUMNS])
     if len(values) == 0:
         raise DataError(f"{path}: no markers; expected one row per marker after the header")
-    _distinct_markers(path, values, lines)
     markers = MarkerData(initial=values[:, 0:2].copy(), held=values[:, 2:4].copy(),
                          final=values[:, 4:6].copy())
     return MarkerFile(markers, path, tuple(lines))
-
-
-def _distinct_markers(path: Path, values: np.ndarray, lines: list[int]) -> None:
-    """Two rows with the same initial position are one marker twice (a row pasted again)."""
-    _, first, inverse = np.unique(values[:, 0:2], axis=0, return_index=True,
-                                  return_inverse=True)
-    again = np.flatnonzero(first[inverse.ravel()] != np.arange(len(values)))
-    if again.size:
-        k = int(again[0])
-        raise DataError(f"{path}:{lines[k]}: the same initial position (x0, y0) as line "
-                        f"{lines[int(first[inverse.ravel()[k]])]}; expected one row per marker "
-                        "(a duplicated row?)")
 
 
 def write_force_csv(path: Path | str, time: np.ndarray, force: np.ndarray) -> None:

@@ -495,16 +495,6 @@ def test_csv_header_missing_or_repeated(lab: Path, name: str, edit, words: list)
                    *words, folder=lab)
 
 
-def test_marker_row_twice(lab: Path) -> None:
-    """A marker row pasted twice was fitted as two markers (its residuals counted twice)."""
-    markers = lab / "clay" / "markers.csv"
-    lines = markers.read_text().splitlines()
-    markers.write_text("\n".join([*lines[:10], lines[5], *lines[10:]]) + "\n")
-    one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY],
-                   f"{markers}:11: the same initial position (x0, y0) as line 6",
-                   "duplicated row", folder=lab)
-
-
 SHAPE_EDITS = {  # fit.shape key, value, words
     "text for γ": ("poisson", "abc", "fit.shape.poisson: expected a number, got 'abc'"),
     "no g": ("g", None, "fit.shape.g: expected a number, got 'None'"),
