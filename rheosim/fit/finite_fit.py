@@ -35,7 +35,12 @@ import numpy as np
 from rheosim.errors import DataError, FitError
 from rheosim.fit import stats
 from rheosim.fit.fe_loop import LOG_RANGE, LoopFit, LoopOptions, Observations, per_kind
-from rheosim.fit.force_model import LMSettings, gauss_newton_within, levenberg_marquardt
+from rheosim.fit.force_model import (
+    LMSettings,
+    gauss_newton_within,
+    levenberg_marquardt,
+    scaled_gradient,
+)
 from rheosim.physics.models import ParallelModel
 
 #: logit range of the Mooney–Rivlin fraction w: w ∈ [1.7e-4, 0.9998]
@@ -158,13 +163,27 @@ class _Evaluator:
         self.runs = 0
         self._last: tuple[bytes, np.ndarray] | None = None
         self._known: tuple[bytes, np.ndarray, np.ndarray] | None = None
+        self.approximate = False
 
-    def know(self, x: np.ndarray, f: np.ndarray, J: np.ndarray) -> None:
+    def know(self, x: np.ndarray, f: np.ndarray, J: np.ndarray,
+             approximate: bool = False) -> None:
         """Take the forward run at x as done: observables f (N,) and the scaled residuals'
         x-Jacobian J (N, p) (a refit to other data values from an earlier fit's end point,
-        whose run is the same)."""
+        whose run is the same; ``approximate``: predicted, not run — see ``exact``)."""
         self._known = (np.asarray(x, dtype=float).tobytes(), np.asarray(f, dtype=float),
                        np.asarray(J, dtype=float))
+        self.approximate = approximate
+
+    def exact(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(r, J) of a real run at x when x is the predicted (approximate) known point, else
+        None: a fit's statistics are never those of a prediction."""
+        known = self._known
+        if known is None or not self.approximate or \
+                known[0] != np.asarray(x, dtype=float).tobytes():
+            return None
+        self._known = None
+        r = self.residual(x)
+        return r, self._last[1]
 
     def residual(self, x: np.ndarray) -> np.ndarray:
         key = np.asarray(x, dtype=float).tobytes()
@@ -193,15 +212,21 @@ class _Evaluator:
         scale by s and the relaxation times stay), up to inertia. So one run at x0 gives
         s = Σ f y/σ² / Σ f²/σ² — a start already at the data's
         force level (the small-strain constants underestimate or overestimate a large-strain
-        force by tens of %) for the price of one run (LM then runs x0 + log s itself, so
-        what it sees is exact, inertia included)."""
+        force by tens of %) for the price of one run. By the same homogeneity the run at
+        x0 + log s is s times the run at x0, its x-Jacobian too (every column: the shift
+        touches all moduli and viscosities together), so LM's first linearisation is taken
+        from it (``know``, marked approximate: inertia and the step sequence differ at the
+        forward model's own noise level); every trial LM then makes is a run, and should LM
+        end at x0 + log s itself, :func:`fit_finite` runs it."""
         f0 = self.residual(x0) * self.data.sigma + self.data.values
         w = 1.0 / self.data.sigma**2
         den = float(np.sum(w * f0 * f0))
         scale = float(np.sum(w * f0 * self.data.values)) / den if den > 0 else 1.0
         if not (np.isfinite(scale) and scale > 0):
             return x0
-        return np.where(self.layout.is_fraction, x0, x0 + np.log(scale))
+        x1 = np.where(self.layout.is_fraction, x0, x0 + np.log(scale))
+        self.know(x1, scale * f0, scale * self._last[1], approximate=True)
+        return x1
 
     def jacobian(self, x: np.ndarray, r: np.ndarray) -> np.ndarray:
         key = np.asarray(x, dtype=float).tobytes()
@@ -269,6 +294,10 @@ def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions
                           gtol=options.gtol)
     res = levenberg_marquardt(ev.residual, x0, lo, hi, settings, jacobian=ev.jacobian,
                               stop=gauss_newton_within(STOP_SE))
+    rerun = ev.exact(res.x)
+    if rerun is not None:  # LM never left the predicted start: its statistics from a run
+        r, J = rerun
+        res = replace(res, r=r, J=J, cost=float(r @ r), gradient=scaled_gradient(J, r))
     if progress is not None:
         progress(1.0)
     loop = _loop_fit(layout, res, (data, start, ev.runs, t0))

@@ -244,3 +244,36 @@ def test_lm_stops_where_the_gauss_newton_step_is_a_fraction_of_the_standard_erro
     se_x = np.sqrt(np.diag(np.linalg.inv(J.T @ J)) * tight.cost / (T.size - J.shape[1]))
     assert quick.reason == "stop rule" and quick.n_eval < tight.n_eval
     assert np.all(np.abs(quick.x - tight.x) <= 2 * STOP_SE * se_x)
+
+
+def test_the_rescaled_start_is_predicted_not_run_and_never_reported_unrun() -> None:
+    """The start rescaled to the data's force level (x0 + log s) is s times the run at x0 (the
+    force is homogeneous of degree one in the moduli and viscosities together; the test's
+    closed form exactly), so LM's first linearisation is that prediction, not a run; an LM
+    that never leaves it (max_iter 0) reports statistics of a real run there."""
+    layout = FiniteLayout.of(TRUTH)
+    xt = layout.vector(TRUTH)
+    start = layout.law(np.where(layout.is_fraction, xt, xt - np.log(2.0)), TRUTH)  # moduli / 2
+    f, _ = closed_form(TRUTH)
+    data = Observations.build(T, f + np.random.default_rng(4).normal(0, 0.005 * f.max(), T.size),
+                              noise={0: 0.005 * f.max()})
+    runs = []
+
+    def forward(law):
+        runs.append(FiniteLayout.of(law).vector(law))
+        return closed_form(law)
+
+    x0 = layout.vector(start)
+    fit = fit_finite(forward, data, start, LoopOptions(max_iter=100))
+    assert runs and np.array_equal(runs[0], x0)
+    f0 = closed_form(start)[0]
+    s = float(np.sum(f0 * data.values / data.sigma**2) / np.sum(f0**2 / data.sigma**2))
+    assert abs(s - 2.0) < 0.01
+    x1 = np.where(layout.is_fraction, x0, x0 + np.log(s))
+    assert not any(np.allclose(x, x1, rtol=0, atol=1e-12) for x in runs[1:])  # predicted
+    assert fit.loop.n_fe_runs == len(runs)
+    runs.clear()
+    stuck = fit_finite(forward, data, start, LoopOptions(max_iter=0))
+    assert len(runs) == 2  # x0, then x1 itself: the reported point is run
+    g, dg = closed_form(stuck.law)
+    np.testing.assert_allclose(stuck.residuals, (g - data.values) / data.sigma, rtol=1e-12)
