@@ -275,13 +275,7 @@ def _opened(fit: LoopFit, layout: _Layout, rise: float, x_top: np.ndarray,
     T = np.eye(layout.size)
     T[n:2 * n, :n] = np.eye(n)
     top = np.exp(T @ x_top)                              # (E, c[, c_d][, E_s]) of that fit
-    low, high = np.minimum(fit.ci95_low, top), np.maximum(fit.ci95_high, top)
-    high[n] = np.inf
-    note = (f"c1 is bounded only from below: with τ1 = c1/E1 fixed at the top of the search "
-            f"({tau_max:.4g} s, nearly a spring) the misfit rises by only {rise:.2g} noise "
-            "units² (< the 95 % quantile²), so the data do not exclude a layer as slow as "
-            "that; c1's interval is open above and the others' include that fit (a longer "
-            "hold or the recovery would measure it)")
+    low, high, note = stats.opened_above(fit.ci95_low, fit.ci95_high, top, n, rise, tau_max)
     return replace(fit, ci95_low=low, ci95_high=high, bound_notes=(note,))
 
 

@@ -281,13 +281,8 @@ def _open_above(fit: ForceFit, prob: ForceProblem, xv: np.ndarray, lo: float,
     if not rise < stats.t_quantile(dof) ** 2:
         return fit
     top = _natural_values(prob, fixed(y), c1)
-    low, high = np.minimum(fit.ci95_low, top), np.maximum(fit.ci95_high, top)
-    high[n] = np.inf
-    note = (f"c1 is bounded only from below: with τ1 = c1/E1 fixed at the top of the search "
-            f"({np.exp(-lo):.4g} s, nearly a spring) the misfit rises by only {rise:.2g} noise "
-            "units² (< the 95 % quantile²), so the data do not exclude a layer as slow as "
-            "that; c1's interval is open above and the others' include that fit (a longer "
-            "hold or the recovery would measure it)")
+    low, high, note = stats.opened_above(fit.ci95_low, fit.ci95_high, top, n, rise,
+                                         float(np.exp(-lo)))
     return replace(fit, ci95_low=low, ci95_high=high, bound_notes=(note,))
 
 

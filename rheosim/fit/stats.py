@@ -114,6 +114,22 @@ def log_interval(values: np.ndarray, se: np.ndarray, q: float) -> tuple[np.ndarr
     return low, high
 
 
+def opened_above(low: np.ndarray, high: np.ndarray, top: np.ndarray, k: int, rise: float,
+                 tau_max: float) -> tuple[np.ndarray, np.ndarray, str]:
+    """95 % intervals for a slowest layer the data do not bound: (low, high) stretched to the
+    values ``top`` of the profile fit with τ_1 fixed at the top of the search (tau_max, s),
+    parameter k (c_1) open above, and the note saying why (``rise``: that fit's misfit
+    increase in noise units², below the 95 % quantile²)."""
+    low, high = np.minimum(low, top), np.maximum(high, top)
+    high[k] = np.inf
+    note = (f"c1 is bounded only from below: with τ1 = c1/E1 fixed at the top of the search "
+            f"({tau_max:.4g} s, nearly a spring) the misfit rises by only {rise:.2g} noise "
+            "units² (< the 95 % quantile²), so the data do not exclude a layer as slow as "
+            "that; c1's interval is open above and the others' include that fit (a longer "
+            "hold or the recovery would measure it)")
+    return low, high, note
+
+
 def noise_level(y, order: int = 1) -> float:
     """Robust noise SD of a sampled curve: 1.4826 · MAD of its differences of ``order`` 1 or 2,
     divided by √2 or √6.
