@@ -20,8 +20,8 @@ Residuals are scaled by the noise of their observable (``rheosim.fit.fe_loop.Obs
 standard errors from s² (JᵀJ)⁻¹ in x (``rheosim.fit.stats``), mapped to θ by the delta method
 (dθ/dx = θ; w(1 − w)), and the 95 % intervals built in x and mapped back (so a modulus's
 interval is log-symmetric and w's stays within (0, 1)). LM stops at the first accepted point
-whose Gauss–Newton step is within STOP_SE of every standard error (or by the loop's cost and
-gradient tests).
+whose Gauss–Newton step is within STOP_SE of the one-SE confidence ellipsoid (or by the loop's
+cost and gradient tests).
 """
 
 from __future__ import annotations
@@ -48,10 +48,11 @@ LOGIT_RANGE = 8.5
 #: the start of w when a fit adds a Mooney–Rivlin law to a neo-Hookean start (w = 0 is on the
 #: boundary of its domain, where logit w is −∞)
 W_START = 0.2
-#: LM stops once the Gauss–Newton step from an accepted point is within this fraction of every
-#: standard error (``gauss_newton_within``): closer is below what the data tell apart, and the
-#: FE forward model's cost moves by ~1e-5 of itself with its step sequence, so a relative cost
-#: test alone kept LM taking steps of < 0.01 SE (6 of the 10 runs of tpa_large's continuum refit)
+#: LM stops once the Gauss–Newton step from an accepted point is within this fraction of the
+#: one-SE confidence ellipsoid (``gauss_newton_within``: predicted Δχ² ≤ STOP_SE²·s²): closer is
+#: below what the data tell apart, and the FE forward model's cost moves by ~1e-5 of itself with
+#: its step sequence, so a relative cost test alone kept LM taking steps of < 0.01 SE (6 of the
+#: 10 runs of tpa_large's continuum refit)
 STOP_SE = 0.05
 
 Forward = Callable[[object], tuple[np.ndarray, np.ndarray]]

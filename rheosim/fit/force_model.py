@@ -408,23 +408,25 @@ def levenberg_marquardt(fun, x0, lo, hi, settings: LMSettings, known=(), jacobia
 
 def gauss_newton_within(fraction: float):
     """A ``stop(r, J)`` rule for :func:`levenberg_marquardt`: True when the Gauss–Newton step
-    from the point, −J⁺r, is within ``fraction`` of every parameter's standard error
-    (√diag((JᵀJ)⁻¹)·s, s² = rᵀr/(N − p)) — the minimum is then that close, to linear order,
-    whatever LM's damping; an FE forward model whose cost moves by 1e-5 of itself with its
-    step sequence never meets a relative cost test of 1e-6 there."""
+    from the point, δ = −J⁺r, lies within ``fraction`` of the parameters' one-SE confidence
+    ellipsoid, i.e. its predicted decrease of Σr², ‖Jδ‖², is at most fraction²·s²
+    (s² = rᵀr/(N − p)). The minimum is then that close in the metric the data define, in
+    every direction at once (a well-determined combination of correlated parameters too,
+    which per-parameter SEs would hide; an undetermined direction costs nothing, and its
+    parameters' huge SEs are the fit's verdict on them) — whatever LM's damping; an FE forward
+    model whose cost moves by 1e-5 of itself with its step sequence never meets a relative
+    cost test of 1e-6 there."""
     def stop(r: np.ndarray, J: np.ndarray) -> bool:
         n, p = J.shape
         if n <= p:
             return False
         try:
-            cov = np.linalg.inv(J.T @ J) * float(r @ r) / (n - p)
             step = np.linalg.lstsq(J, -r, rcond=None)[0]
         except np.linalg.LinAlgError:
             return False
-        se = np.sqrt(np.diag(cov))
-        if not (np.all(np.isfinite(se)) and np.all(se > 0.0)):
-            return False
-        return bool(np.max(np.abs(step) / se) <= fraction)
+        decrease = float(np.sum((J @ step) ** 2))
+        s2 = float(r @ r) / (n - p)
+        return bool(np.isfinite(decrease) and decrease <= fraction**2 * s2)
     return stop
 
 

@@ -206,25 +206,31 @@ def test_a_move_to_the_continuum_beyond_one_refinement_is_poor() -> None:
 
 
 def test_lm_stops_where_the_gauss_newton_step_is_a_fraction_of_the_standard_errors() -> None:
-    """``gauss_newton_within(q)`` on a linear model y = A x + noise (exact: the GN step from any
-    x is x̂ − x, the SEs √diag((AᵀA)⁻¹)·s): True at x̂ + 0.9 q·SE in each coordinate, False at
-    x̂ + 1.1 q·SE in one; and LM with it stops on a nonlinear fit (the finite fit's closed-form
-    forward model) at a point within q SE of the tightly converged minimum, in fewer
+    """``gauss_newton_within(q)`` on a linear model y = A x + noise with two strongly
+    correlated parameters (exact: the GN step from any x is x̂ − x): True at x̂ + 0.9 q along
+    any direction of the one-SE ellipsoid, False at 1.1 q — also along the well-determined
+    sum of the correlated pair, where 1.1 q of the ellipsoid is 3e-4 of their
+    marginal SEs (a per-parameter test would stop there); and LM with it stops on a nonlinear
+    fit (the finite fit's closed-form forward model) within q of the tight minimum, in fewer
     evaluations."""
     from rheosim.fit.force_model import LMSettings, gauss_newton_within, levenberg_marquardt
 
     rng = np.random.default_rng(5)
-    A = rng.normal(size=(200, 3)) * np.array([1.0, 10.0, 0.1])
-    x_true = np.array([1.0, -2.0, 3.0])
-    y = A @ x_true + rng.normal(0.0, 0.3, 200)
+    base = rng.normal(size=(200, 3))
+    A = np.column_stack([base[:, 0], base[:, 0] + 0.01 * base[:, 1], base[:, 2]])
+    y = A @ np.array([1.0, -2.0, 3.0]) + rng.normal(0.0, 0.3, 200)
     x_hat = np.linalg.lstsq(A, y, rcond=None)[0]
     r_hat = A @ x_hat - y
-    se = np.sqrt(np.diag(np.linalg.inv(A.T @ A)) * (r_hat @ r_hat) / (200 - 3))
+    s2 = float(r_hat @ r_hat) / (200 - 3)
+    se = np.sqrt(np.diag(np.linalg.inv(A.T @ A)) * s2)
     stop = gauss_newton_within(0.05)
-    assert stop(A @ (x_hat + 0.045 * se) - y, A)
-    off = x_hat + 0.045 * se
-    off[1] = x_hat[1] + 0.055 * se[1]
-    assert not stop(A @ off - y, A)
+    for v in (np.array([1.0, 0.0, 0.0]), np.array([1.0, 1.0, 0.0]), rng.normal(size=3)):
+        v = v / np.sqrt(v @ (A.T @ A) @ v / s2)  # one SE of the ellipsoid along v
+        assert stop(A @ (x_hat + 0.045 * v) - y, A)
+        assert not stop(A @ (x_hat + 0.055 * v) - y, A)
+    v = np.array([1.0, 1.0, 0.0])  # the pair's sum: what the data determine
+    v = v / np.sqrt(v @ (A.T @ A) @ v / s2)
+    assert np.all(np.abs(0.055 * v[:2]) < 1e-3 * se[:2])  # marginal SEs hide it
 
     f, _ = closed_form(TRUTH)
     data = Observations.build(T, f + rng.normal(0, 0.005 * f.max(), T.size),
@@ -244,6 +250,8 @@ def test_lm_stops_where_the_gauss_newton_step_is_a_fraction_of_the_standard_erro
     se_x = np.sqrt(np.diag(np.linalg.inv(J.T @ J)) * tight.cost / (T.size - J.shape[1]))
     assert quick.reason == "stop rule" and quick.n_eval < tight.n_eval
     assert np.all(np.abs(quick.x - tight.x) <= 2 * STOP_SE * se_x)
+    d = quick.x - tight.x  # and within the ellipsoid: Δχ² ≤ (2 q)² s²
+    assert d @ (J.T @ J) @ d <= (2 * STOP_SE) ** 2 * tight.cost / (T.size - J.shape[1])
 
 
 def test_the_rescaled_start_is_predicted_not_run_and_never_reported_unrun() -> None:
