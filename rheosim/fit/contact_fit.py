@@ -25,9 +25,13 @@ convergence on all samples, and up to ``POLISH`` − 1 distinct rivals near its 
 how many starts reached the best cost.
 
 Stop rule (a stop that means a minimum): the scaled gradient max_j |J_jᵀr|/(‖J_j‖‖r‖) ≤
-``GTOL`` (stationary), or a relative cost decrease ≤ ``FTOL`` with a scaled gradient ≤
-``GTOL_ACCEPT``; otherwise the fit is not converged. Never a step measured in standard errors
-(those are huge exactly when a parameter is undetermined).
+``GTOL`` (stationary), or a relative cost decrease ≤ ``FTOL`` (or no descent step left) with a
+scaled gradient ≤ ``GTOL_ACCEPT`` or a Gauss–Newton step from the end point within
+``ELLIPSOID_ACCEPT`` of the one-SE confidence ellipsoid (its predicted decrease of the misfit
+≤ ELLIPSOID_ACCEPT² noise units²: the misfit's kinks at lift-off keep LM from a smaller
+gradient where the minimum is 0.2 SE away); otherwise the fit is not converged. Never a step
+measured in per-parameter standard errors (those are huge exactly when a parameter is
+undetermined; the ellipsoid's metric is the misfit's own).
 """
 
 from __future__ import annotations
@@ -40,7 +44,12 @@ import numpy as np
 from rheosim.errors import DataError, FitError, RheosimError
 from rheosim.fit import stats
 from rheosim.fit.fe_loop import FORCE, LoopFit, Observations, log_estimates, per_kind
-from rheosim.fit.force_model import LMSettings, levenberg_marquardt, log_rate_starts
+from rheosim.fit.force_model import (
+    LMSettings,
+    gauss_newton_within,
+    levenberg_marquardt,
+    log_rate_starts,
+)
 from rheosim.physics.models import ParallelModel
 from rheosim.physics.unilateral import unilateral_response
 
@@ -52,6 +61,8 @@ STAGE_ITER, STAGE_SAMPLES = 10, 300
 POLISH = 3
 #: Stop rules (module docstring) and the iteration limit of the polish.
 GTOL, FTOL, GTOL_ACCEPT, MAX_ITER = 1e-7, 1e-10, 1e-3, 100
+#: ... or a Gauss–Newton step within this fraction of the one-SE confidence ellipsoid
+ELLIPSOID_ACCEPT = 0.25
 #: Forward-difference step in the log-parameters.
 FD_STEP = 1e-6
 #: A start "reached the best fit" with a stage cost within AGREE_RTOL of the best stage cost or
@@ -215,8 +226,7 @@ def fit_contact(forward: ContactForward, data: Observations,
     x_stage = np.array([e[1] for e in ends])
     near = np.max(np.abs(x_stage[:, :2 * layout.n] - x[None, :2 * layout.n]), axis=1) < AGREE_LOG
     reached = int(np.sum(near | (stage_costs <= stage_costs[0] * (1 + AGREE_RTOL))))
-    converged = best.reason == "gradient" or (best.reason in ("cost", "no descent", "step")
-                                              and best.gradient <= GTOL_ACCEPT)
+    converged = accepted(best)
     r = full.residual(x)
     J = full.jacobian(x, r)
     opened = _open_above(full, x, float(r @ r), lo, hi)
@@ -229,6 +239,19 @@ def fit_contact(forward: ContactForward, data: Observations,
     if opened is None:
         return fit
     return _opened(fit, layout, *opened, tau_max=float(np.exp(hi[layout.n])))
+
+
+def accepted(res) -> bool:
+    """Whether an LM end point (:class:`rheosim.fit.force_model.LMResult`) is a minimum by the
+    module's stop rule."""
+    if res.reason == "gradient":
+        return True
+    if res.reason not in ("cost", "no descent", "step"):
+        return False
+    if res.gradient <= GTOL_ACCEPT:
+        return True
+    return (res.r is not None and res.J is not None
+            and gauss_newton_within(ELLIPSOID_ACCEPT)(res.r, res.J))
 
 
 def _open_above(full: _Problem, x: np.ndarray, cost: float, lo, hi):

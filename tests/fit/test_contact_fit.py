@@ -139,3 +139,31 @@ def test_a_layer_the_record_cannot_bound_has_an_interval_open_above():
     assert "c1 is bounded only from below" in fit.bound_notes[0]
     warnings, _ = fit_quality(schedule_fit_facts(fit, Observations.build(t, y, kind)), None)
     assert any("bounded only from below" in w for w in warnings)
+
+
+def test_a_stop_beside_a_kink_is_a_minimum_when_the_gauss_newton_step_is_inside_the_ellipsoid():
+    """The TPA misfit has kinks at lift-off, so LM can end ("no descent") with a scaled gradient
+    above GTOL_ACCEPT while the minimum is a fraction of an SE away: such an end point is a
+    minimum when its Gauss–Newton step lies within ELLIPSOID_ACCEPT of the one-SE ellipsoid
+    (predicted Δχ² ≤ ELLIPSOID_ACCEPT²·s²), not when it lies outside, and never after the
+    iteration limit. Linear residuals r = A(x − x̂) + e (the GN step is exact)."""
+    from rheosim.fit.contact_fit import ELLIPSOID_ACCEPT, GTOL_ACCEPT, accepted
+    from rheosim.fit.force_model import LMResult, scaled_gradient
+
+    rng = np.random.default_rng(2)
+    A = rng.normal(size=(400, 3))
+    e = rng.normal(size=400)
+    e -= A @ np.linalg.lstsq(A, e, rcond=None)[0]  # the residual at the minimum x̂ = 0
+    s2 = float(e @ e) / (400 - 3)
+    v = rng.normal(size=3)
+    v /= np.sqrt(v @ (A.T @ A) @ v / s2)  # one SE of the ellipsoid
+
+    def end(t, reason="no descent"):
+        r = A @ (t * v) + e
+        return LMResult(t * v, r, A, float(r @ r), 10, 10, False, reason, scaled_gradient(A, r))
+
+    near, far = end(0.9 * ELLIPSOID_ACCEPT), end(1.1 * ELLIPSOID_ACCEPT)
+    assert near.gradient > GTOL_ACCEPT and far.gradient > GTOL_ACCEPT  # the old rule: both not
+    assert accepted(near) and not accepted(far)
+    assert not accepted(end(0.9 * ELLIPSOID_ACCEPT, "max_iter"))
+    assert accepted(end(3.0, "gradient"))  # a stationary point by the gradient test
