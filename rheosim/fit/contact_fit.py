@@ -158,9 +158,11 @@ class _Problem:
         r = (f - self.data.values) / self.data.sigma
         return r if np.all(np.isfinite(r)) else np.full(r.size, 1e150)
 
-    def jacobian(self, x: np.ndarray, r: np.ndarray) -> np.ndarray:
+    def jacobian(self, x: np.ndarray, r: np.ndarray, columns=None) -> np.ndarray:
+        """Forward differences of the residual at x (r = residual(x)) in the coordinates
+        ``columns`` (default all)."""
         cols = []
-        for j in range(x.size):
+        for j in range(x.size) if columns is None else columns:
             xj = x.copy()
             xj[j] += FD_STEP
             cols.append((self.residual(xj) - r) / FD_STEP)
@@ -275,12 +277,7 @@ def _open_above(full: _Problem, x: np.ndarray, cost: float, lo, hi):
         return full.residual(fixed(y))
 
     def jacobian(y: np.ndarray, r: np.ndarray) -> np.ndarray:
-        cols = []
-        for j in range(y.size):
-            yj = y.copy()
-            yj[j] += FD_STEP
-            cols.append((residual(yj) - r) / FD_STEP)
-        return np.column_stack(cols)
+        return full.jacobian(fixed(y), r, free)
 
     res = levenberg_marquardt(residual, x[free], lo[free], hi[free],
                               LMSettings(FTOL, 2 * STAGE_ITER, gtol=GTOL, mu0=1e-3),

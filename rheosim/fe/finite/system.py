@@ -278,9 +278,9 @@ class FiniteSystem:
             from rheosim.physics.finite_strain import plane_stress_response
 
             fzz = plane_stress_response(law, f[:, :4], inp.s_pred, inp.beta)[1]
-        last_be = getattr(material, "last_be", None)
-        warm = last_be(inp.s_pred, inp.beta) if last_be is not None else None
-        blocks = sv.law_sensitivity(law, section, f, inp.s_pred, inp.beta, fzz, warm)
+        # a material with a law is a LawMaterial: its last b_e starts the local solve
+        blocks = sv.law_sensitivity(law, section, f, inp.s_pred, inp.beta, fzz,
+                                    material.last_be(inp.s_pred, inp.beta))
         n_floor = self.floor.size
         anchors = (sv.held_anchors(self.cand, sol.contact, self.tang, n_floor) if inp.attached
                    else np.full(n_floor, -1, dtype=np.int64))
