@@ -12,7 +12,7 @@ import functools
 import math
 import warnings as _warnings
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -163,6 +163,19 @@ SE_POOR = 10.0
 #: noise (from the held shape): looser than RMSE_POOR, since a linear model's residual shape
 #: differs from a dual-moduli material's by design (§V) and a coarse mesh adds its own error.
 FINAL_POOR = 5.0
+#: A systematic misfit: an observable's RMSE above what a correct model's scatters to,
+#: 1 + MISFIT_Z · MAD_SCATTER/√N over N samples (below RMSE_POOR; above it the fit is poor).
+#: The noise σ̂ is 1.4826 · MAD of first differences (rheosim.fit.stats.noise_level); for a
+#: correct model and white Gaussian noise RMSE/σ̂ has mean 1 and SD 1.06-1.11/√N (measured,
+#: 400 draws at each of N = 250, 1,000, 6,000). Such a misfit is tested with one more layer (a
+#: second fit, so a 3-SD trigger: 0.1 % of correct fits pay it); it is a warning when that fit
+#: is decisively better (BIC_STRONG, every constant determined) or the ratio exceeds MISFIT_WARN
+#: (a misfit the eye sees in the residuals), not otherwise (filtered or heavy-tailed noise alone
+#: raises the ratio a little).
+MISFIT_WARN, MISFIT_Z, MAD_SCATTER = 1.2, 3.0, 1.1
+#: One more layer "explains the data better" when its fit lowers BIC by more than this (Kass &
+#: Raftery 1995: a BIC difference above 10 is very strong evidence).
+BIC_STRONG = 10.0
 
 
 @dataclass(frozen=True)
@@ -188,6 +201,8 @@ class FitFacts:
     condition: float
     times: np.ndarray
     notes: tuple[str, ...] = ()
+    #: samples per observable ({"force"|"position": N}); empty: all of ``times``
+    samples: dict = field(default_factory=dict)
 
 
 def schedule_fit_facts(fit, data) -> FitFacts:
@@ -201,7 +216,9 @@ def schedule_fit_facts(fit, data) -> FitFacts:
                   notes=tuple(getattr(fit, "bound_notes", ())))
     if hasattr(fit, "r_squared") and isinstance(fit.r_squared, dict):   # LoopFit
         name = {0: "force", 1: "position"}
+        kinds = np.asarray(data.kind)
         return FitFacts(**common, rmse={name[k]: v for k, v in fit.rmse.items()},
+                        samples={name[k]: int(np.sum(kinds == k)) for k in fit.rmse},
                         noise={name[k]: v for k, v in fit.noise.items()},
                         r2={name[k]: v for k, v in fit.r_squared.items()},
                         converged=bool(fit.converged), stop=fit.stop_reason,
@@ -281,6 +298,71 @@ def _misfit_reasons(facts: FitFacts) -> list[str]:
     return out
 
 
+def systematic_misfit(facts: FitFacts) -> dict[str, float]:
+    """{observable: RMSE/noise} of the observables whose misfit is systematic but below
+    RMSE_POOR (there the fit is poor already): RMSE/σ̂ above 1 + MISFIT_Z·MAD_SCATTER/√N, the
+    scatter of a correct model's ratio (constants above)."""
+    out = {}
+    for kind, rmse in facts.rmse.items():
+        noise = facts.noise.get(kind, float("nan"))
+        if not (math.isfinite(noise) and noise > 0 and math.isfinite(rmse)):
+            continue
+        n = int(facts.samples.get(kind, np.size(facts.times)))
+        ratio = rmse / noise
+        if 1.0 + MISFIT_Z * MAD_SCATTER / math.sqrt(max(n, 1)) < ratio <= RMSE_POOR:
+            out[kind] = ratio
+    return out
+
+
+@dataclass(frozen=True)
+class LayerCheck:
+    """A free fit with ``layers`` layers of the same data and route, against the main fit:
+    ``delta_bic`` its BIC minus the main fit's (negative: better), ``rmse`` per observable,
+    ``determined`` whether every constant's SE is at most its value."""
+
+    layers: int
+    delta_bic: float
+    rmse: dict
+    determined: bool
+
+
+def misfit_warnings(facts: FitFacts, n_layers: int, more: LayerCheck | None = None
+                    ) -> list[str]:
+    """Warnings for a systematic misfit (:func:`systematic_misfit`): the constants are the best
+    of an n-layer model that does not explain the data to their noise, so they need not be
+    the material's. ``more``: the fit with one more layer, which says whether the layer count
+    is the cause (BIC lower by over BIC_STRONG with every constant determined) or not."""
+    out = []
+    decisive = more is not None and more.delta_bic < -BIC_STRONG and more.determined
+    for kind, ratio in systematic_misfit(facts).items():
+        if ratio < MISFIT_WARN and not decisive:
+            continue
+        unit = UNITS.get(kind, "")
+        text = (f"{kind} RMSE {q(facts.rmse[kind], unit)} is {ratio:.2f}× the estimated noise "
+                f"{q(facts.noise[kind], unit)}, beyond what the noise estimate's scatter "
+                "allows: the residuals are systematic, so these are the best constants of a "
+                f"{n_layers}-layer model that does not explain the data, not necessarily the "
+                "material's")
+        if decisive:
+            text += (f"; a free fit with {more.layers} layers lowers BIC by "
+                     f"{-more.delta_bic:.0f} ({kind} RMSE {q(more.rmse.get(kind, math.nan), unit)})"
+                     f" with every constant determined: fit {more.layers} layers (fit.layers: "
+                     f"{more.layers})")
+        elif more is not None:
+            weak = "" if more.determined else ", constants undetermined"
+            text += (f"; a free fit with {more.layers} layers does not resolve it (BIC "
+                     f"{more.delta_bic:+.0f}{weak})"
+                     ": behaviour the linear model lacks (strain stiffening: material.strain: "
+                     "finite), a protocol that is not the test's, or noise correlated between "
+                     "samples (a filtered signal) or with outliers, which the difference-based "
+                     "estimate misses")
+        else:
+            text += ("; try one more layer (fit.layers, or --compare-layers), or the noise is "
+                     "correlated between samples (a filtered signal) or has outliers")
+        out.append(text)
+    return out
+
+
 def _selfcheck_warnings(facts: FitFacts, selfcheck: dict | None) -> list[str]:
     if selfcheck and "error" in selfcheck:
         return [f"the FE re-simulation of the fitted model failed ({selfcheck['error']}); the "
@@ -299,20 +381,28 @@ def _selfcheck_warnings(facts: FitFacts, selfcheck: dict | None) -> list[str]:
     return out
 
 
+def push_hold_facts(ff, force, release_time: float) -> FitFacts | None:
+    """FitFacts of a push-hold force fit (ForceFit ``ff``) on the force data's samples up to
+    the release (rheosim.io.data.ForceData), None with 3 samples or fewer."""
+    from rheosim.fit.fe_loop import Observations
+
+    t, f = np.asarray(force.time, float), np.asarray(force.force, float)
+    keep = (t > 0) & (t <= release_time * (1 + 1e-12))
+    if keep.sum() <= 3:
+        return None
+    return schedule_fit_facts(ff, Observations.build(t[keep], f[keep]))
+
+
 def push_hold_status(ff, force, release_time: float, mode: str) -> list[str]:
     """Poor reasons of a push-hold force fit (ForceFit ``ff`` of the force data ``force``,
     rheosim.io.data.ForceData): the checks of :func:`fit_quality` on the force, and a record
     that stops before the hold ends (its intervals describe the part, not the test). With Σc
     fixed (``mode`` viscosity-sum) the misfit is the constraint's (the paper's force-shape
     contradiction, §V) and stays a warning."""
-    from rheosim.fit.fe_loop import Observations
-
-    t, f = np.asarray(force.time, float), np.asarray(force.force, float)
-    keep = (t > 0) & (t <= release_time * (1 + 1e-12))
-    data = Observations.build(t[keep], f[keep]) if keep.sum() > 3 else None
+    t = np.asarray(force.time, float)
+    facts = push_hold_facts(ff, force, release_time)
     reasons = []
-    if data is not None:
-        facts = schedule_fit_facts(ff, data)
+    if facts is not None:
         if mode == "viscosity-sum":
             facts = FitFacts(**{**facts.__dict__, "rmse": {}, "r2": {}})
         _, reasons = fit_quality(facts, None)

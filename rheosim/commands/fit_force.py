@@ -36,8 +36,12 @@ from rheosim.commands.common import (
     stage,
 )
 from rheosim.commands.fit_checks import (
+    LayerCheck,
+    misfit_warnings,
+    push_hold_facts,
     push_hold_status,
     recording_numeric_warnings,
+    systematic_misfit,
 )
 from rheosim.commands.fitting import (
     check_shape_fit_experiment,
@@ -55,7 +59,7 @@ from rheosim.commands.fitting import (
 from rheosim.commands.force_run import ForceRequest, ForceRun, force_run
 from rheosim.commands.regions import refuse_regions
 from rheosim.commands.strain import is_finite
-from rheosim.errors import ConfigError, naming_the_config
+from rheosim.errors import ConfigError, FitError, naming_the_config
 from rheosim.io.config import (
     load_config,
     material_block,
@@ -154,6 +158,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     fit["warnings"] = warnings
     finish_fit(fit, loaded, input_files(loaded, shape_fit), ff, run.prep.force)
     reasons = push_hold_status(ff, run.prep.force, run.prep.protocol.release_time, run.mode)
+    fit["warnings"] += _misfit(run, ff)
     fit["warnings"] += [r for r in reasons if r not in fit["warnings"]]
     fit["status"], fit["status_reasons"] = ("poor" if reasons else "ok"), reasons
     material = material_block(model, cfg.material.density, run.gamma)
@@ -163,6 +168,29 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
             ("fit status", fit["status"])]
     return Summary(f"fit-force ({run.mode})", rows, [Path(output)], fit["warnings"],
                    status=fit["status"])
+
+
+def _misfit(run: ForceRun, ff) -> list[str]:
+    """Warnings of a systematic misfit of the free force fit (fit_checks.misfit_warnings),
+    with the free fit of one layer more that says whether the layer count is the cause (run
+    only then). None with Σc fixed: the constraint's misfit is the paper's force-shape
+    contradiction (§V)."""
+    if run.mode == "viscosity-sum":
+        return []
+    facts = push_hold_facts(ff, run.prep.force, run.prep.protocol.release_time)
+    if facts is None or not systematic_misfit(facts):
+        return []
+    more = None
+    if run.n < MAX_SELECT_LAYERS:
+        try:
+            f2 = force_fit(run.prep, fit_options(run.loaded, run.n + 1), run.g)
+        except FitError:
+            f2 = None
+        if f2 is not None and f2.n_samples == ff.n_samples:
+            se, v = np.asarray(f2.standard_errors, float), np.asarray(f2.values, float)
+            more = LayerCheck(run.n + 1, float(f2.bic - ff.bic), {"force": float(f2.rmse)},
+                              bool(np.all(np.isfinite(se) & (se <= np.abs(v)))))
+    return misfit_warnings(facts, run.n, more)
 
 
 def _sum_fit(run: ForceRun, request: ForceRequest):

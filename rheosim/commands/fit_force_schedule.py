@@ -37,7 +37,13 @@ import numpy as np
 
 from rheosim.commands import numbers
 from rheosim.commands.common import Summary, fmt, import_rows, input_files, stage
-from rheosim.commands.fit_checks import fit_quality, schedule_fit_facts
+from rheosim.commands.fit_checks import (
+    LayerCheck,
+    fit_quality,
+    misfit_warnings,
+    schedule_fit_facts,
+    systematic_misfit,
+)
 from rheosim.commands.fitting import (
     finish_fit,
     fit_header,
@@ -99,6 +105,8 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
         progress(0.95)
     warnings, reasons = fit_quality(facts, loaded.config.fit.bounds.relaxation_time,
                                     fit["selfcheck"])
+    if systematic_misfit(facts):  # is one more layer the cause? (one more fit, only here)
+        warnings += misfit_warnings(facts, run.n, _one_more_layer(run, data, small))
     fit["warnings"] = warnings
     fit["status"] = "poor" if reasons else "ok"
     fit["status_reasons"] = reasons
@@ -128,6 +136,8 @@ class SmallStrainFit:
     analytic: object
     facts: object
     excluded: dict | None
+    #: (cost, free parameters, samples) of the fit: its information criteria
+    information: tuple = ()
 
 
 def small_strain_fit(run: ForceRun, request: ForceRequest, data, progress=None
@@ -141,7 +151,8 @@ def small_strain_fit(run: ForceRun, request: ForceRequest, data, progress=None
     if analytic is not None and analytic.contact.full_contact:
         model, rows, force_block = _analytic_result(run, analytic)
         return SmallStrainFit(model, tuple(rows), force_block, "analytic", analytic,
-                              schedule_fit_facts(analytic, data), None)
+                              schedule_fit_facts(analytic, data), None,
+                              (analytic.cost, analytic.n_free, analytic.n_samples))
     if request.viscosity_sum is not None:
         raise ConfigError("--viscosity-sum: the plate lifts off or a step is force-"
                           "controlled, so the fit runs on the 1D contact model, which "
@@ -153,7 +164,8 @@ def small_strain_fit(run: ForceRun, request: ForceRequest, data, progress=None
                      f"{excluded['n_samples']} in {fmt(excluded['window_s'], 's')}"))
     return SmallStrainFit(model, tuple(rows), force_block, "1d-contact", analytic,
                           schedule_fit_facts(loop, data),
-                          excluded if excluded["n_samples"] else None)
+                          excluded if excluded["n_samples"] else None,
+                          (loop.cost, loop.values.size, loop.n_samples))
 
 
 def _why(protocol, analytic) -> str:
@@ -280,17 +292,19 @@ def _analytic_result(run: ForceRun, ff):
     return ff.model, rows, block
 
 
-def _contact_fit(run: ForceRun, data, analytic, n: int | None = None, progress=None):
+def _contact_fit(run: ForceRun, data, analytic, n: int | None = None, progress=None,
+                 window: float | None = None):
     """The 1D-contact fit (``rheosim.fit.contact_fit``) with the specimen's g, multi-start over
     the whole relaxation-time range, warm-started also by the analytic fit before the first
-    lift-off. Returns (LoopFit, the samples left out after force steps)."""
+    lift-off. Returns (LoopFit, the samples left out after force steps); ``window``: the
+    ringing window (s) instead of the warm start's (another fit's samples exactly)."""
     from rheosim.fit.contact_fit import ContactForward, ContactOptions, fit_contact
     from rheosim.fit.schedule import plate_segments
 
     cfg = run.loaded.config
     n = run.n if n is None else n
     warm = _start(run, analytic, n)
-    data, excluded = _without_ringing(run, data, _instantaneous_modulus(run, data, warm))
+    data, excluded = _without_ringing(run, data, _instantaneous_modulus(run, data, warm), window)
     forward = ContactForward(run.g, tuple(plate_segments(run.prep.protocol, run.g)),
                              data.time, data.kind)
     options = ContactOptions(n_layers=n, dashpot=cfg.fit.dashpot,
@@ -318,15 +332,16 @@ def _instantaneous_modulus(run: ForceRun, data, warm) -> float:
     return force / (run.g * e) if e > 0 and force > 0 else 1e6
 
 
-def _without_ringing(run: ForceRun, data, e_inst: float):
+def _without_ringing(run: ForceRun, data, e_inst: float, window: float | None = None):
     """The observations without the plate positions of the first RINGING_PERIODS periods of
     the lowest elastic mode after each force step's start (period from the instantaneous
-    modulus ``e_inst``, Pa, and the density); (observations, {window_s, n_samples})."""
+    modulus ``e_inst``, Pa, and the density, or the given ``window``, s); (observations,
+    {window_s, n_samples})."""
     from rheosim.fit.fe_loop import POSITION, Observations
 
     cfg = run.loaded.config
     period = 4.0 * cfg.geometry.height / np.sqrt(max(e_inst, 1e-30) / cfg.material.density)
-    window = RINGING_PERIODS * period
+    window = RINGING_PERIODS * period if window is None else float(window)
     protocol = run.prep.protocol
     starts = np.concatenate([[0.0], protocol.phase_end_times[:-1]])
     drop = np.zeros(data.time.size, dtype=bool)
@@ -431,6 +446,46 @@ def _contact_result(run: ForceRun, loop):
     return loop.model, rows, block
 
 
+def _free_fit_of(run: ForceRun, data, analytic, n: int, window: float | None = None):
+    """(cost, free parameters, samples, fit) of a free n-layer fit on the route the main fit
+    took (the analytic one when ``analytic`` kept full contact); ``window`` as _contact_fit."""
+    if analytic is not None and analytic.contact.full_contact:
+        ff = _analytic(run, ForceRequest(), n)
+        return ff.cost, ff.n_free, ff.n_samples, ff
+    an = (_analytic(run, ForceRequest(), n)
+          if run.prep.protocol.is_displacement_controlled else None)
+    loop, _ = _contact_fit(run, data, an, n, window=window)
+    return loop.cost, loop.values.size, loop.n_samples, loop
+
+
+def _one_more_layer(run: ForceRun, data, small: SmallStrainFit) -> LayerCheck | None:
+    """The free fit with one layer more than the main fit's, on its route and samples, as a
+    :class:`LayerCheck` (None past MAX_COMPARE_LAYERS, on a failed fit, or when the two fits
+    did not see the same samples: their BICs would not compare)."""
+    from rheosim.fit.fe_loop import FORCE
+    from rheosim.fit.stats import information_criteria
+
+    n = run.n + 1
+    if n > MAX_COMPARE_LAYERS:
+        return None
+    try:
+        # the main fit's ringing window (none when it dropped no sample): the same samples
+        window = small.excluded["window_s"] if small.excluded is not None else 0.0
+        cost, k, samples, more = _free_fit_of(run, data, small.analytic, n, window)
+    except (FitError, DataError):
+        return None
+    cost0, k0, samples0 = small.information
+    if samples != samples0:
+        return None
+    delta = information_criteria(cost, samples, k)[1] - information_criteria(cost0, samples0,
+                                                                             k0)[1]
+    rmse = (more.rmse if isinstance(more.rmse, dict) else {FORCE: more.rmse})
+    se, v = np.asarray(more.standard_errors, float), np.asarray(more.values, float)
+    return LayerCheck(n, float(delta), {("force" if key == FORCE else "position"): float(val)
+                                        for key, val in rmse.items()},
+                      bool(np.all(np.isfinite(se) & (se <= np.abs(v)))))
+
+
 def _layer_selection(run: ForceRun, data, analytic, progress=None) -> dict:
     """``--compare-layers`` on a schedule: free fits of n = 1..MAX_COMPARE_LAYERS layers on
     the route the main fit took, with AIC/BIC on the noise-scaled residuals."""
@@ -439,14 +494,7 @@ def _layer_selection(run: ForceRun, data, analytic, progress=None) -> dict:
     rows = []
     for n in range(1, MAX_COMPARE_LAYERS + 1):
         try:
-            if analytic is not None and analytic.contact.full_contact:
-                ff = _analytic(run, ForceRequest(), n)
-                cost, k, samples = ff.cost, ff.n_free, ff.n_samples
-            else:
-                an = (_analytic(run, ForceRequest(), n)
-                      if run.prep.protocol.is_displacement_controlled else None)
-                loop, _ = _contact_fit(run, data, an, n)
-                cost, k, samples = loop.cost, loop.values.size, loop.n_samples
+            cost, k, samples = _free_fit_of(run, data, analytic, n)[:3]
         except (FitError, DataError) as exc:
             rows.append({"layers": n, "error": str(exc)})
             continue
