@@ -58,7 +58,7 @@ from rheosim.commands.fitting import (
 )
 from rheosim.commands.force_run import ForceRequest, ForceRun, force_run
 from rheosim.commands.regions import refuse_regions
-from rheosim.commands.strain import is_finite
+from rheosim.commands.strain import is_finite, small_strain_warnings
 from rheosim.errors import ConfigError, FitError, naming_the_config
 from rheosim.io.config import (
     load_config,
@@ -158,7 +158,7 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     fit["warnings"] = warnings
     finish_fit(fit, loaded, input_files(loaded, shape_fit), ff, run.prep.force)
     reasons = push_hold_status(ff, run.prep.force, run.prep.protocol.release_time, run.mode)
-    fit["warnings"] += _misfit(run, ff)
+    fit["warnings"] += _misfit(run, ff) + small_strain_warnings(loaded, run.prep.protocol)
     fit["warnings"] += [r for r in reasons if r not in fit["warnings"]]
     fit["status"], fit["status_reasons"] = ("poor" if reasons else "ok"), reasons
     material = material_block(model, cfg.material.density, run.gamma)

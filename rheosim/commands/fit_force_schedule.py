@@ -53,6 +53,7 @@ from rheosim.commands.fitting import (
     rmse_row,
 )
 from rheosim.commands.force_run import ForceRequest, ForceRun, force_run
+from rheosim.commands.strain import small_strain_warnings
 from rheosim.errors import ConfigError, DataError, FitError
 from rheosim.io.config import LoadedConfig, material_block
 from rheosim.io.results import write_yaml
@@ -107,6 +108,7 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
                                     fit["selfcheck"])
     if systematic_misfit(facts):  # is one more layer the cause? (one more fit, only here)
         warnings += misfit_warnings(facts, run.n, _one_more_layer(run, data, small))
+    warnings += small_strain_warnings(loaded, protocol)
     fit["warnings"] = warnings
     fit["status"] = "poor" if reasons else "ok"
     fit["status_reasons"] = reasons

@@ -152,7 +152,10 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
         from rheosim.fit.stats import RMSE_NAMES, rmse
 
         rows.append((RMSE_NAMES["force-run"], fmt(rmse(res.simulated_force, force.force), "N")))
-    return Summary("simulate", [*rows, *import_rows(loaded)], outputs)
+    from rheosim.commands.strain import small_strain_warnings
+
+    return Summary("simulate", [*rows, *import_rows(loaded)], outputs,
+                   small_strain_warnings(loaded, protocol))
 
 
 def _tee(*sinks):

@@ -19,6 +19,29 @@ def refuse_finite_strain(loaded: LoadedConfig, command: str, why: str, remedy: s
         raise ConfigError(f"{loaded.where(('material', 'strain'))}: {command} {why}; {remedy}")
 
 
+#: Nominal compression (plate depth / height) above which a small-strain run or fit warns: the
+#: paper's tests press 25 % (its Eq. 29 is linear in the strain); tpa_large.yaml at 35 % is
+#: where the linear fit's force RMSE is ~8 × the finite one's (README, large deformations).
+SMALL_STRAIN_WARN = 0.3
+
+
+def small_strain_warnings(loaded: LoadedConfig, protocol) -> list[str]:
+    """A warning when the small-strain model (``material.strain: small``) runs a protocol that
+    presses deeper than SMALL_STRAIN_WARN of the body's height (``protocol``:
+    rheosim.fe.protocol.Protocol); none for the finite model or force-controlled depths."""
+    if is_finite(loaded):
+        return []
+    height = float(loaded.config.geometry.height)
+    depth = float(protocol.deepest_displacement)
+    if not (height > 0 and depth > SMALL_STRAIN_WARN * height):
+        return []
+    return [f"the plate presses {depth * 1e3:.4g} mm into a body {height * 1e3:.4g} mm high "
+            f"({100 * depth / height:.0f} % of its height) with the small-strain model "
+            "(material.strain: small, the paper's Eq. 29, linear in the strain): past ~30 % "
+            "the strain stiffening, the bulging and the growing contact are not in it; set "
+            "material.strain: finite (README, 'Large deformations')"]
+
+
 def finite_laws(material, model, poisson: float) -> tuple:
     """The (loading, unloading) finite-strain laws of a config's material block and its
     parallel model (dual-moduli viscosities c ± α by phase, Eq. 36, like the small engine)."""

@@ -374,20 +374,32 @@ class Protocol:
         release = Phase("release", float(recovery_time), 0.0, False, True)
         return replace(self, phases=attached + (release,))
 
+    def _deepest_by_phase(self) -> list[tuple[Phase, float]]:
+        """(phase, its deepest plate displacement in m) of the displacement-controlled phases
+        (a force-controlled phase's depth is the body's answer, not the protocol's)."""
+        out = []
+        for p, d in zip(self.phases, self.phase_start_displacements(), strict=True):
+            if not p.is_displacement_controlled or not isfinite(d):
+                continue
+            if p.plate_path is not None:
+                out.append((p, p.plate_path.extremes(d, p.duration)[1]))
+            else:
+                out.append((p, max(d, p.end_displacement(d))))
+        return out
+
+    @property
+    def deepest_displacement(self) -> float:
+        """The deepest plate displacement of the displacement-controlled phases, m (0 if
+        none)."""
+        return max((d for _, d in self._deepest_by_phase()), default=0.0)
+
     def check_against(self, body: Body) -> None:
         """ProtocolError if the plate is off the body (a platen wider than the body must cover its
         whole top: full contact), or pushes through it (a displacement-controlled phase
         reaching displacement >= height, named). ``body``: rheosim.fe.body.Body."""
         body.check_plate(self.plate_width, self.plate_center)
         mesh = body.mesh
-        d0 = self.phase_start_displacements()
-        for p, d in zip(self.phases, d0, strict=True):
-            if not p.is_displacement_controlled or not isfinite(d):
-                continue
-            if p.plate_path is not None:
-                deepest = p.plate_path.extremes(d, p.duration)[1]
-            else:
-                deepest = max(d, p.end_displacement(d))
+        for p, deepest in self._deepest_by_phase():
             if deepest >= mesh.height:
                 raise ProtocolError(
                     f"phase {p.name!r}: the plate pushes {deepest:.6g} m deep into a body "
