@@ -83,7 +83,8 @@ AcceptPoor = Annotated[bool, typer.Option(
 Sets = Annotated[
     list[str] | None,
     typer.Option("--set", metavar="KEY=VALUE",
-                 help="Override a config value, e.g. --set solver.dt=0.1 (repeatable)."),
+                 help="Override a config value, e.g. --set solver.dt=0.1, a list item by "
+                      "index: --set material.branches.0.E=4e4 (repeatable)."),
 ]
 
 

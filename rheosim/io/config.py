@@ -29,6 +29,7 @@ from rheosim.io.yaml_marks import (  # noqa: F401  (format_loc, line_of: part of
     apply_overrides,
     format_loc,
     line_of,
+    override_key,
     place,
     read_yaml,
     validate_data,
@@ -665,12 +666,12 @@ def load_config(path: Path | str, overrides: typing.Sequence[str] = (),
     if isinstance(data, dict):
         data = apply_overrides(data, overrides)
         for item in overrides:  # errors at or below an overridden key name the --set
-            key = tuple(item.partition("=")[0].strip().split("."))
+            key = override_key(item.partition("=")[0]) or ()
             for old in [m for m in marks if m[: len(key)] == key]:
                 del marks[old]
             for k in range(1, len(key) + 1):
                 if key[:k] not in marks or k == len(key):
-                    marks[key[:k]] = f"--set {'.'.join(key)}"  # type: ignore[assignment]
+                    marks[key[:k]] = f"--set {format_loc(key)}"  # type: ignore[assignment]
     if material is not None:
         fit = load_fit_file(material)
         if isinstance(data, dict):

@@ -152,30 +152,71 @@ def read_yaml(path: Path, what: str = "config") -> tuple[Any, dict[Loc, int], st
     return data, marks, text
 
 
+_INDEXED = re.compile(r"^([^\[\]]*)((?:\[\d+\])+)$")
+
+
+def override_key(key: str) -> tuple[Any, ...] | None:
+    """The YAML path of a ``--set`` key: dotted names, a list item by its index as a dotted
+    integer or in brackets (``material.branches.0.E`` = ``material.branches[0].E``); None when
+    a part is empty or a bracket is malformed."""
+    parts: list[Any] = []
+    for part in key.strip().split("."):
+        m = _INDEXED.match(part)
+        if m:
+            if m.group(1):
+                parts.append(m.group(1))
+            parts += [int(i) for i in re.findall(r"\d+", m.group(2))]
+        elif not part or "[" in part or "]" in part:
+            return None
+        else:
+            parts.append(int(part) if part.isdigit() else part)
+    return tuple(parts) if parts else None
+
+
 def apply_overrides(data: dict, overrides: typing.Sequence[str]) -> dict:
     """Apply ``dotted.key=value`` overrides (the value parsed as YAML) to a config mapping.
 
-    Used by ``--set solver.dt=0.05`` on the command line, e.g. for quick smoke runs.
+    Used by ``--set solver.dt=0.05`` on the command line, e.g. for quick smoke runs; a list
+    item by its index: ``--set material.branches.1.E=4e4`` or ``protocol.steps[0].speed=2e-3``.
     """
     for item in overrides:
         key, sep, raw = item.partition("=")
-        parts = key.strip().split(".")
-        if not sep or not all(parts):
-            raise ConfigError(f"--set {short(item)}: expected KEY=VALUE, e.g. solver.dt=0.05")
+        parts = override_key(key)
+        if not sep or parts is None:
+            raise ConfigError(f"--set {short(item)}: expected KEY=VALUE, e.g. solver.dt=0.05 "
+                              "(a list item by index: material.branches.0.E=4e4)")
         if not raw.strip():  # 'solver.dt=' is a value forgotten, not a request to unset it
             raise ConfigError(f"--set {short(key, 40)}: no value after '='; expected KEY=VALUE, "
                               f"e.g. {short(key.strip(), 40)}=0.05 (or {short(key.strip(), 40)}"
                               "=null to unset it)")
-        node = data
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"--set {short(key, 40)}: '{short(part, 30)}' is not a section")
         why = number_trap(raw.strip())
         if why:
             raise ConfigError(f"--set {short(key, 40)}: {why}")
-        node[parts[-1]] = _override_value(key, raw)
+        node: Any = data
+        for depth, part in enumerate(parts[:-1]):
+            node = _child(node, part, parts[:depth], key, create=True)
+        _child(node, parts[-1], parts[:-1], key, create=False)  # checks the place
+        if isinstance(node, list):
+            node[parts[-1]] = _override_value(key, raw)
+        else:
+            node[str(parts[-1])] = _override_value(key, raw)
     return data
+
+
+def _child(node: Any, part: Any, where: tuple, key: str, create: bool) -> Any:
+    """``node[part]`` of a ``--set`` path (a section made when ``create`` and missing); a
+    ConfigError naming the path when ``node`` is not a section or a list index is out of
+    range (an override replaces an item, it does not append one)."""
+    if isinstance(node, list):
+        if not isinstance(part, int) or part >= len(node):
+            raise ConfigError(f"--set {short(key, 40)}: '{short(format_loc(where), 40)}' is a "
+                              f"list of {len(node)} item(s); expected an index 0 to "
+                              f"{len(node) - 1}, got '{part}'")
+        return node[part]
+    if not isinstance(node, dict):
+        raise ConfigError(f"--set {short(key, 40)}: '{short(format_loc(where), 30)}' is not a "
+                          "section")
+    return node.setdefault(str(part), {}) if create else node.get(str(part))
 
 
 def _override_value(key: str, raw: str) -> Any:

@@ -135,6 +135,23 @@ def test_overrides_apply_and_are_validated(clay_copy: Path) -> None:
         load_config(clay_copy, overrides=["solver.dt"])
 
 
+def test_overrides_reach_list_items_by_index(clay_copy: Path) -> None:
+    """A list item by its index, dotted or bracketed; an index past the list, a name where an
+    index is expected and a malformed bracket are refused naming the list and its size; an
+    error in the item's value names the --set with the item's path."""
+    cfg = load_config(clay_copy, overrides=["material.branches.1.E=4e4",
+                                            "material.branches[0].c=2e7"]).config
+    assert cfg.material.branches[1].E == 4e4 and cfg.material.branches[0].c == 2e7
+    assert cfg.material.branches[0].E == 3.1753e4  # the rest of the item kept
+    for bad, what in (("material.branches.2.E=1", r"list of 2 item\(s\); expected an index 0 "
+                       "to 1, got '2'"),
+                      ("material.branches.E=1", "list of 2 item"),
+                      ("material.branches[0.E=1", "KEY=VALUE"),
+                      ("material.branches[1].E=-4", r"--set material\.branches\[1\]\.E .*> 0")):
+        with pytest.raises(ConfigError, match=what):
+            load_config(clay_copy, overrides=[bad])
+
+
 def test_serial_model_is_converted(clay_copy: Path) -> None:
     """A serial type-1 model with one Kelvin element is a 3-element model; its parallel
     equivalent must have the same total viscosity seen by a slow creep (c_dashpot) – we only
