@@ -63,7 +63,12 @@ DEFAULT_RTOL = 1e-5
 #: default absolute tolerance of the local error in m (displacement and layer-force images)
 DEFAULT_ATOL = 1e-9
 SAFETY = 0.9
-LTE_BDF2 = 2.0 / 7.0  # LTE ≈ (2/7)(y_{n+1} − predictor): BDF2 error constant −2/9 vs 1
+#: BDF2's local error ≈ LTE_BDF2 · (y_{n+1} − the quadratic extrapolation of the last three
+#: points), equal steps: on y = t³ (y‴ constant, both errors exact) BDF2 errs by +(2/9)h³y‴
+#: and the extrapolation by −h³y‴ (opposite signs), so their difference is (11/9)h³y‴ and the
+#: error 2/11 of it (Milne's device; the 2/7 used before took the signs as equal: errors
+#: 11/7 × too large, steps (7/11)^(1/3) = 0.86 × too small). Test: tests/fe/test_adaptive.py.
+LTE_BDF2 = 2.0 / 11.0
 
 
 #: smallest |λh| of the slowest elastic wave a step may take (damping floor, see below)

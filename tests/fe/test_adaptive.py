@@ -209,3 +209,22 @@ def test_tolerance_and_time_errors():
         simulate(Body(mesh, THICK, 1200.0), model, 0.3, ok, output=OutputOptions(final_time=4.0))
     with pytest.raises(ProtocolError, match="output_interval"):
         simulate(Body(mesh, THICK, 1200.0), model, 0.3, ok, output=OutputOptions(interval=0.0))
+
+
+def test_the_bdf2_error_constant_is_exact_on_a_cubic():
+    """y' = 3t² (y = t³, y‴ = 6 constant): from exact y at t = 0, h, 2h, BDF2's step to 3h and
+    the quadratic extrapolation of the three points; their difference times LTE_BDF2 is BDF2's
+    true error (exactly: the error terms of both formulas are exact for a cubic)."""
+    from fractions import Fraction
+
+    from rheosim.fe.integrate import LTE_BDF2
+
+    for h in (Fraction(1), Fraction(1, 7), Fraction(3, 2)):
+        y = [(k * h) ** 3 for k in range(3)]
+        bdf2 = (Fraction(4, 3) * y[2] - Fraction(1, 3) * y[1]
+                + Fraction(2, 3) * h * 3 * (3 * h) ** 2)
+        extrapolated = 3 * y[2] - 3 * y[1] + y[0]
+        error = bdf2 - (3 * h) ** 3
+        assert error == Fraction(2, 9) * h**3 * 6          # BDF2's error constant
+        assert error / (bdf2 - extrapolated) == Fraction(2, 11)
+    assert abs(LTE_BDF2 - 2.0 / 11.0) < 1e-16
