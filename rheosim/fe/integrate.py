@@ -21,8 +21,8 @@ allowed only where the phase time is a multiple of 2h, so every phase ends exact
 time; halving takes y(t_n − h/2) from the quadratic through the last three points (O(h³)).
 
 Error control. The local error of a BDF2 step is estimated from the predictor, the quadratic
-extrapolation y_p of the last three points: LTE ≈ (2/7)(y_{n+1} − y_p) (BDF2's error constant
-−2/9 against the extrapolation's 1); that of a start step by BE(h/6)⁶ − BE(h/3)³, the error of
+extrapolation y_p of the last three points: LTE ≈ (2/11)(y_{n+1} − y_p) (BDF2's error +2/9 h³y‴
+against the extrapolation's −h³y‴: LTE_BDF2); that of a start step by BE(h/6)⁶ − BE(h/3)³, the error of
 the first-order part (conservative: small steps at phase starts). The error is measured on the
 displacement u (m) and on every layer force F_i (and S) converted to displacement units by
 1/(E_i·diag M_γ) (its elastic displacement image, m); the velocity is excluded, because its

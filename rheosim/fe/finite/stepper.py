@@ -7,7 +7,7 @@ second order). Every phase (where the plate velocity jumps) restarts with two st
 backward Euler, each taken as two sub-steps BE(h/2)² with the error estimate BE(h/2)² − BE(h)
 (the first-order error, conservative), so the BDF2 history lies after the jump.
 
-Error control. The local error of a BDF2 step is (2/7)(y_{n+1} − y_p), y_p the quadratic
+Error control. The local error of a BDF2 step is (2/11)(y_{n+1} − y_p), y_p the quadratic
 extrapolation of the last three points (BDF2's error constant −2/9 against the extrapolation's
 1). It is measured on u (m) against atol + rtol·max|u| and on the internal variables' departure
 from the relaxed state, s − s₀, against atol/H + rtol·max|s − s₀| (s is strain-like, so atol/H
