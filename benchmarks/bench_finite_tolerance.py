@@ -1,7 +1,7 @@
 """Time-step tolerance of the finite-strain TPA: cost against the plate force's error.
 
 configs/tpa_large.yaml (axisymmetric cylinder, two 35 % bites with lift-off and re-contact,
-Mooney–Rivlin) on its mesh, run at rtol = 1e-4, 1e-3, 3e-3 and compared with rtol = 1e-6 on
+Mooney–Rivlin) on its mesh, run at rtol = 1e-4, 5e-4, 1e-3, 3e-3 and compared with rtol = 1e-6 on
 the same mesh (the time error alone): CPU time, steps, LU factorizations, and the force error
 (RMS and largest over the record, on a 4001-point grid) against the sample's noise SD
 (0.047 N). The config's rtol is chosen from this table: the largest whose RMS force error is
@@ -41,7 +41,7 @@ def main() -> None:
     print(f"tpa_large on {nx} x {ny}: reference rtol 1e-6, {ref.counts.accepted} steps, "
           f"CPU {cpu:.1f} s, peak {f_ref.max():.3f} N")
     print("   rtol   CPU s  steps    LU   RMS error N  max error N  RMS/noise")
-    for rtol in (1e-4, 1e-3, 3e-3):
+    for rtol in (1e-4, 5e-4, 1e-3, 3e-3):
         res, cpu = _run(nx, ny, rtol)
         err = np.interp(grid, res.time, res.plate_force) - f_ref
         rms = float(np.sqrt(np.mean(err**2)))

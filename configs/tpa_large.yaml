@@ -30,9 +30,9 @@ protocol:            # the texture analyser's program: two bites 3.5 mm deep at 
     - {move: -0.0035, speed: 1.0e-3}
 
 solver:
-  # the force's time error at 1e-3 is 0.0023 N RMS on 10 x 10, 5 % of the data's noise
-  # (benchmarks/bench_finite_tolerance.py: 1e-4 costs twice the time for 0.0009 N)
-  rtol: 1.0e-3
+  # the force's time error at 5e-4 is 0.0022 N RMS on 10 x 10, 5 % of the data's noise
+  # (benchmarks/bench_finite_tolerance.py: 1e-3 gives 0.0068 N, 1e-4 0.0018 N at 1.6 x the time)
+  rtol: 5.0e-4
   output_interval: 0.5  # s
 
 experiment:
