@@ -80,8 +80,11 @@ FD_STEP = 1e-6
 #: (``rheosim.fit.force_model.LMSettings``): a creep record's misfit has its minimum at the end
 #: of a long curved valley (a fast layer the record barely sees trades its modulus against the
 #: slow layers'), along which plain LM crawled ~1e-3 in log-parameters per iteration, two runs
-#: each (M3 creep at 1 % / 50 Hz: 736 iterations to the minimum, 39 with these).
-GEODESIC, MU_UP, MU_DOWN = 0.75, 2.0, 3.0
+#: each (M3 creep at 1 % / 50 Hz: 736 iterations to the minimum, 31 with these). μ × 2 on a
+#: rejected step keeps it from cycling between two values a factor 10 apart; ÷ 10 on an
+#: accepted one, not Transtrum's ÷ 3, which took 30-50 % more runs to converge where the misfit
+#: is well-behaved (and no fewer along the valleys: 18-54 polish iterations either way).
+GEODESIC, MU_UP, MU_DOWN = 0.75, 2.0, 10.0
 #: A start "reached the best fit" with a stage cost within AGREE_RTOL of the best stage cost or
 #: every log E, log τ within AGREE_LOG of the best fit's (28 %: the stage stops early).
 AGREE_RTOL, AGREE_LOG = 1e-3, 0.25
@@ -284,7 +287,7 @@ def accepted(res) -> bool:
 
 def _open_above(full: _Problem, x: np.ndarray, cost: float, lo, hi):
     """The profile of the slowest layer's relaxation time at the top of its search: the fit
-    with τ_1 fixed at the upper bound (the others refitted, 2 × STAGE_ITER iterations). When
+    with τ_1 fixed at the upper bound (the others refitted, :func:`_profile_at`). When
     that raises the misfit by less than q² noise units (q the 95 % t quantile: the profile
     likelihood's interval), the data do not bound τ_1 (so c_1) from above, however narrow the
     delta-method interval (symmetric in log τ_1) is: (Δχ² in noise units, the end point x).
@@ -314,9 +317,9 @@ def _open_below(full: _Problem, x: np.ndarray, cost: float, lo, hi):
 
 
 def _profile_at(full: _Problem, x: np.ndarray, cost: float, j: int, value: float, box):
-    """The fit from x with coordinate j fixed at ``value``, the others refitted (2 ×
-    STAGE_ITER iterations) within ``box`` = (lo, hi): (Δχ² over ``cost`` in noise units, the
-    end point) when below q² (q the 95 % t quantile), else None."""
+    """The fit from x with coordinate j fixed at ``value``, the others refitted within ``box``
+    = (lo, hi): (Δχ² over ``cost`` in noise units, the end point) when below q² (q the 95 % t
+    quantile), else None."""
     lo, hi = box
     free = np.array([k for k in range(x.size) if k != j])
 
@@ -331,11 +334,18 @@ def _profile_at(full: _Problem, x: np.ndarray, cost: float, j: int, value: float
     def jacobian(y: np.ndarray, r: np.ndarray) -> np.ndarray:
         return full.jacobian(fixed(y), r, free)
 
-    res = levenberg_marquardt(residual, x[free], lo[free], hi[free],
-                              _settings(2 * STAGE_ITER, 1e-3), jacobian=jacobian)
     dof = max(full.data.time.size - x.size, 1)
-    rise = (float(res.cost) - cost) / max(cost / dof, 1e-300)
-    return (rise, fixed(res.x)) if rise < stats.t_quantile(dof) ** 2 else None
+    s2, q2 = max(cost / dof, 1e-300), stats.t_quantile(dof) ** 2
+
+    def within(r: np.ndarray, J: np.ndarray) -> bool:
+        return float(r @ r) < cost + q2 * s2        # the verdict is in: not bounded
+
+    # to the profile's minimum (an end short of it would take a valley the data do not bound
+    # for a bounded one), or until it is within q² of the best
+    res = levenberg_marquardt(residual, x[free], lo[free], hi[free],
+                              _settings(MAX_ITER, 1e-3), jacobian=jacobian, stop=within)
+    rise = (float(res.cost) - cost) / s2
+    return (rise, fixed(res.x)) if rise < q2 else None
 
 
 def _opened(fit: LoopFit, layout: _Layout, rise: float, x_top: np.ndarray,

@@ -310,12 +310,13 @@ class LMSettings:
     residual's second directional derivative along the step by one extra residual run, so the
     step follows the valley's bend instead of leaving it; a step whose acceleration exceeds
     ``geodesic`` × its velocity, in the Marquardt metric, is rejected as too long: 0.75 theirs),
-    ``mu_up``/``mu_down`` the damping's factors on a rejected/accepted step (×10/÷10 here; 2/3,
-    "delayed gratification", keeps μ from cycling between two values a factor 10 apart, two
-    runs per iteration, on such a valley), and ``active_set``: a coordinate at a bound whose
-    descent direction points out of the box is held there and the step solved in the others
-    (a clipped step is not the constrained minimiser's; LM then crawls along the bound), the
-    scaled gradient then taken over the free coordinates (stationary on the box)."""
+    ``mu_up``/``mu_down`` the damping's factors on a rejected/accepted step (×10/÷10 by
+    default; a smaller ``mu_up``, e.g. 2, keeps μ from cycling between two values a factor 10
+    apart, two runs per iteration, on such a valley), and ``active_set``: a coordinate at a
+    bound whose descent direction points out of the box is held there and the step solved in
+    the others (a clipped step is not the constrained minimiser's; LM then crawls along the
+    bound), the scaled gradient then taken over the free coordinates (stationary on the
+    box)."""
 
     ftol: float
     max_iter: int = 100

@@ -48,13 +48,13 @@ def creep(E, tau, t: np.ndarray) -> np.ndarray:
     return Q * (j0 + t / eta + (je - j0) * -np.expm1(-t / lam))
 
 
-def _creep_fit(noise: float, first: float, E=(4e4, 2e4), tau=(0.05, 5.0), dt=0.02):
+def _creep_fit(noise: float, first: float, E=(4e4, 2e4), tau=(0.05, 5.0), dt=0.02, seed=1):
     """Fit of the creep of E (Pa), τ (s), fast layer first, sampled every ``dt`` s from
-    ``first`` s to 120 s, noise ``noise`` × the final depth (seed 1); (fit, data, truth
+    ``first`` s to 120 s, noise ``noise`` × the final depth (``seed``); (fit, data, truth
     slowest first)."""
     t = np.arange(first, HOLD + 1e-9, dt)
     e = creep(E, tau, t)
-    y = e + np.random.default_rng(1).normal(0.0, noise * e.max(), t.size)
+    y = e + np.random.default_rng(seed).normal(0.0, noise * e.max(), t.size)
     kind = np.full(t.size, POSITION)
     data = Observations.build(t, y, kind)
     segments = (PlateSegment(HOLD, FORCE_STEP, load=Q), PlateSegment(20.0, FREE))
@@ -67,8 +67,9 @@ def test_creep_fit_follows_the_curved_valley_to_its_minimum():
     """0.3 % noise from the first sample (0.02 s): the data determine all four constants. Plain
     LM stopped at its 100 iterations 160 noise units² above the minimum with intervals that
     missed E2 and c2 (z −4.4, +4.0); with the geodesic acceleration the polish stops at a
-    stationary point in 23 iterations. Tolerances: every constant within max(2 %, 3 SE) and
-    inside its 95 % interval (the statistical allowance), no poor reason."""
+    stationary point in 9 iterations (z within ±0.8). Tolerances: every constant within
+    max(2 %, 3 SE) and inside its 95 % interval (the statistical allowance), no poor
+    reason."""
     fit, data, truth = _creep_fit(0.003, 0.02)
     assert fit.converged and fit.stop_reason in ("gradient", "cost"), fit.stop_reason
     assert fit.n_iterations < MAX_ITER // 2
@@ -83,10 +84,10 @@ def test_a_fast_layer_the_creep_cannot_tell_from_a_dashpot_makes_the_fit_poor():
     """1 % noise from 0.18 s (the samples after a force step's ringing): the fast layer
     (τ = 0.05 s) has relaxed before the record starts, and the misfit's valley runs from two
     slow layers (its minimum) to a slow layer and a dashpot (τ2 at the 0.02 s sample spacing)
-    within ~3 noise units². Plain LM stopped at 100 iterations in that valley; now the polish
-    reaches the minimum, whose delta-method intervals miss the truth's E2 and c2 (the valley is
-    flat, not the ellipsoid: that fit's c2 is 2.4 kPa·s, the interval 59-149 kPa·s), so the fit
-    must be poor, saying why."""
+    within 3.1 noise units². Plain LM stopped at 100 iterations in that valley; now the polish
+    reaches the minimum (51 iterations), whose delta-method intervals miss the truth's E2 and
+    c2 (z −12, +30: the valley is flat, not the ellipsoid; that fit's c2 is 1.7 kPa·s, the
+    interval 75-125 kPa·s), so the fit must be poor, saying why."""
     fit, data, truth = _creep_fit(0.01, 0.18)
     assert fit.converged, fit.stop_reason
     inside = (fit.ci95_low <= truth) & (truth <= fit.ci95_high)
@@ -98,7 +99,7 @@ def test_a_fast_layer_the_creep_cannot_tell_from_a_dashpot_makes_the_fit_poor():
 
 def test_a_fast_layer_whose_dashpot_end_the_intervals_cover_gets_e_open_above():
     """E = (50, 20) kPa, τ = (0.5, 10) s at 5 % noise and 10 Hz: τ2 fixed at the 0.1 s sample
-    spacing raises the misfit by < 3 noise units², but the delta-method intervals at the
+    spacing raises the misfit by 2.0 noise units², but the delta-method intervals at the
     minimum are wide enough to hold that fit's E1, c1, c2: E2's interval is opened above (the
     data do not exclude a faster, stiffer layer 2) with a note, the fit not poor, and every
     interval holds the truth."""

@@ -38,7 +38,7 @@ def test_lm_active_set_reaches_the_minimum_on_a_bound():
 def test_lm_geodesic_acceleration_follows_a_curved_valley():
     """Rosenbrock's valley x2 = x1² (residuals 100(x2 − x1²), 1 − x1; minimum (1, 1)) from
     (−1.2, 1): plain LM needs 136 iterations, with the geodesic acceleration (α = 0.75) and
-    damping factors ×2/÷3 29. Tolerance 1e-8 on x (both reach it)."""
+    the damping × 2 / ÷ 10 of the contact fit 24. Tolerance 1e-8 on x (both reach it)."""
     def fun(x):
         return (np.array([100.0 * (x[1] - x[0] ** 2), 1.0 - x[0]]),
                 np.array([[-200.0 * x[0], 100.0], [-1.0, 0.0]]))
@@ -47,7 +47,7 @@ def test_lm_geodesic_acceleration_follows_a_curved_valley():
     plain = levenberg_marquardt(fun, x0, lo, hi, LMSettings(1e-30, 1000, gtol=1e-12, mu0=1e-3))
     geo = levenberg_marquardt(fun, x0, lo, hi,
                               LMSettings(1e-30, 1000, gtol=1e-12, mu0=1e-3, geodesic=0.75,
-                                         mu_up=2.0, mu_down=3.0))
+                                         mu_up=2.0, mu_down=10.0))
     for res in (plain, geo):
         np.testing.assert_allclose(res.x, [1.0, 1.0], atol=1e-8)
     assert plain.n_iter > 100 and geo.n_iter < 40
