@@ -219,7 +219,7 @@ def fit_contact(forward: ContactForward, data: Observations,
     ends = []
     for x0 in starts:
         res = levenberg_marquardt(stage.residual, x0, lo, hi,
-                                  _settings(STAGE_ITER, 1e-2),
+                                  _settings(STAGE_ITER, 1e-2, geodesic=False),
                                   jacobian=stage.jacobian)
         ends.append((res.cost, layout.canonical(res.x)))
         if progress is not None:
@@ -265,9 +265,14 @@ def fit_contact(forward: ContactForward, data: Observations,
     return fit
 
 
-def _settings(max_iter: int, mu0: float) -> LMSettings:
-    """The LM settings of every contact-fit run: the module's stop rules, ``max_iter``
-    iterations, first damping ``mu0``, geodesic acceleration and the active set."""
+def _settings(max_iter: int, mu0: float, geodesic: bool = True) -> LMSettings:
+    """The LM settings of the contact-fit runs: the module's stop rules, ``max_iter``
+    iterations, first damping ``mu0``, the active set, and the geodesic acceleration with its
+    damping factors (``GEODESIC``) unless ``geodesic`` is False: the stage's ten iterations
+    per start only rank the starts, and plain LM ranks them as well for fewer runs (the same
+    minima on the audit's creep cases; the sample TPA's fit 594 runs against 681)."""
+    if not geodesic:
+        return LMSettings(FTOL, max_iter, gtol=GTOL, mu0=mu0, active_set=True)
     return LMSettings(FTOL, max_iter, gtol=GTOL, mu0=mu0, geodesic=GEODESIC, mu_up=MU_UP,
                       mu_down=MU_DOWN, active_set=True)
 

@@ -67,7 +67,7 @@ def test_creep_fit_follows_the_curved_valley_to_its_minimum():
     """0.3 % noise from the first sample (0.02 s): the data determine all four constants. Plain
     LM stopped at its 100 iterations 160 noise units² above the minimum with intervals that
     missed E2 and c2 (z −4.4, +4.0); with the geodesic acceleration the polish stops at a
-    stationary point in 9 iterations (z within ±0.8). Tolerances: every constant within
+    stationary point in 26 iterations (z within ±0.8). Tolerances: every constant within
     max(2 %, 3 SE) and inside its 95 % interval (the statistical allowance), no poor
     reason."""
     fit, data, truth = _creep_fit(0.003, 0.02)
@@ -85,7 +85,7 @@ def test_a_fast_layer_the_creep_cannot_tell_from_a_dashpot_makes_the_fit_poor():
     (τ = 0.05 s) has relaxed before the record starts, and the misfit's valley runs from two
     slow layers (its minimum) to a slow layer and a dashpot (τ2 at the 0.02 s sample spacing)
     within 3.1 noise units². Plain LM stopped at 100 iterations in that valley; now the polish
-    reaches the minimum (51 iterations), whose delta-method intervals miss the truth's E2 and
+    reaches the minimum (45 iterations), whose delta-method intervals miss the truth's E2 and
     c2 (z −12, +30: the valley is flat, not the ellipsoid; that fit's c2 is 1.7 kPa·s, the
     interval 75-125 kPa·s), so the fit must be poor, saying why."""
     fit, data, truth = _creep_fit(0.01, 0.18)
