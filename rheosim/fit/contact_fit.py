@@ -372,14 +372,22 @@ def _dashpot_like(fit: LoopFit, layout: _Layout, rise: float, x_bottom: np.ndarr
     10 Hz). When some lie outside, the valley runs beyond the confidence ellipsoid — a creep
     whose fast layer relaxed before the record starts: the minimum is two slow layers, c_n a
     factor 40 from that fit's — and no interval from the minimum says what the data admit:
-    the fit is poor (``poor_notes``), naming them."""
+    the fit is poor (``poor_notes``), naming them. Poor too when that fit's misfit is lower
+    than the reported one (the search's best is then not the minimum, which lies at the bound:
+    2 of 8 seeds of a 1 % creep at 40 and 25 Hz, by 1.9 and 1.7 noise units²)."""
     n = layout.n
+    where = (f"with τ{n} = c{n}/E{n} fixed at the bottom of the search ({tau_min:.4g} s, "
+             f"relaxed within a sample: nearly a dashpot of viscosity c{n})")
+    if rise < 0.0:
+        note = (f"layer {n} cannot be told from a dashpot: {where} the misfit is lower than at "
+                f"the constants given, by {-rise:.2g} noise units², so the best fit lies at the "
+                "bound of the search (fit one layer fewer, or with fit.dashpot; or data that "
+                "resolve the fast response)")
+        return replace(fit, poor_notes=fit.poor_notes + (note,))
     bottom = _natural(layout, x_bottom)
     covered = (fit.ci95_low <= bottom) & (bottom <= fit.ci95_high)
     covered[n - 1] = True
-    head = (f"with τ{n} = c{n}/E{n} fixed at the bottom of the search ({tau_min:.4g} s, "
-            f"relaxed within a sample: nearly a dashpot of viscosity c{n}) the misfit rises "
-            f"by only {rise:.2g} noise units² (< the 95 % quantile²)")
+    head = f"{where} the misfit rises by only {rise:.2g} noise units² (< the 95 % quantile²)"
     if covered.all():
         high = fit.ci95_high.copy()
         high[n - 1] = np.inf

@@ -97,6 +97,19 @@ def test_a_fast_layer_the_creep_cannot_tell_from_a_dashpot_makes_the_fit_poor():
     assert any("cannot be told from a dashpot" in r for r in reasons), reasons
 
 
+def test_a_dashpot_end_below_the_reported_misfit_makes_the_fit_poor():
+    """The same creep at 25 Hz, another noise draw (seed 2): the polish ends at a stationary
+    point, but the fit with τ2 fixed at the 0.04 s sample spacing has a misfit 1.7 noise units²
+    lower: the best fit lies at the bound of the search, and the fit must say so (poor), not
+    report the stationary point's intervals."""
+    fit, data, _ = _creep_fit(0.01, 0.18, dt=0.04, seed=2)
+    assert fit.converged, fit.stop_reason
+    assert fit.poor_notes and "the misfit is lower than at the constants given" in \
+        fit.poor_notes[0]
+    _, reasons = fit_quality(schedule_fit_facts(fit, data), None)
+    assert any("best fit lies at the bound" in r for r in reasons), reasons
+
+
 def test_a_fast_layer_whose_dashpot_end_the_intervals_cover_gets_e_open_above():
     """E = (50, 20) kPa, τ = (0.5, 10) s at 5 % noise and 10 Hz: τ2 fixed at the 0.1 s sample
     spacing raises the misfit by 2.0 noise units², but the delta-method intervals at the
