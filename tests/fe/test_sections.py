@@ -189,12 +189,17 @@ def test_plane_stress_viscoelastic_force():
     assert np.max(np.abs(res.force_at(t) - exact)) < 2e-3 * exact.max()
 
 
-def test_plane_strain_configs_are_unchanged():
+def test_plane_strain_configs_are_unchanged(monkeypatch):
     """The sample push-hold (bilateral path) and TPA (contact path) configs give the forces and
     shapes of the engine before the discretised body, to 1e-12 (tests/data, made by the
-    commit before it: the same arithmetic, so only rounding-order differences are allowed)."""
+    commit before it: the same arithmetic, so only rounding-order differences are allowed).
+    That engine estimated the local error with 2/7 (the constant is 2/11 since: the same
+    arithmetic needs the same step sequence, so the old constant is put back here)."""
+    import rheosim.fe.integrate as integrate
     from rheosim.commands.common import simulate_config
     from rheosim.io.config import load_config
+
+    monkeypatch.setattr(integrate, "LTE_BDF2", 2.0 / 7.0)
 
     root = Path(__file__).resolve().parents[2]
     ref = np.load(root / "tests" / "data" / "plane_strain_reference.npz")
