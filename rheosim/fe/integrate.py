@@ -22,17 +22,17 @@ time; halving takes y(t_n − h/2) from the quadratic through the last three poi
 
 Error control. The local error of a BDF2 step is estimated from the predictor, the quadratic
 extrapolation y_p of the last three points: LTE ≈ (2/11)(y_{n+1} − y_p) (BDF2's error +2/9 h³y‴
-against the extrapolation's −h³y‴: LTE_BDF2); that of a start step by BE(h/6)⁶ − BE(h/3)³, the error of
-the first-order part (conservative: small steps at phase starts). The error is measured on the
-displacement u (m) and on every layer force F_i (and S) converted to displacement units by
+against the extrapolation's −h³y‴: LTE_BDF2); that of a start step by BE(h/6)⁶ − BE(h/3)³, the
+error of the first-order part (conservative: small steps at phase starts). The error is measured on
+the displacement u (m) and on every layer force F_i (and S) converted to displacement units by
 1/(E_i·diag M_γ) (its elastic displacement image, m); the velocity is excluded, because its
-inertial transients are the fast modes the L-stable steps damp, not resolve. A step is
-accepted when, in every field, max |LTE| ≤ atol + rtol·max |value| (the field's largest current
-magnitude). Step control on the ladder: f = 0.9·max(ε_n, ε_{n−1})^(−1/3) (the elementary
-controller on the larger of the last two errors, so one lucky step does not double h); h doubles
-when f ≥ 2, i.e. when the doubled step's error, 8ε, is expected below 0.73; a rejected step is
-retried with h·2^(−k), 2^(−k) <= f. (A PI controller's smoothing, e.g. Gustafsson's, needs
-continuous step ratios: on a ladder of doublings it only delays them.)
+inertial transients are the fast modes the L-stable steps damp, not resolve. A step is accepted
+when, in every field, max |LTE| ≤ atol + rtol·max |value| (the field's largest current magnitude).
+Step control on the ladder: f = 0.9·max(ε_n, ε_{n−1})^(−1/3) (the elementary controller on the
+larger of the last two errors, so one lucky step does not double h); h doubles when f ≥ 2, i.e.
+when the doubled step's error, 8ε, is expected below 0.73; a rejected step is retried with
+h·2^(−k), 2^(−k) <= f. (A PI controller's smoothing, e.g. Gustafsson's, needs continuous step
+ratios: on a ladder of doublings it only delays them.)
 
 Wave-damping floor. The elastic waves (kHz for ρ = 1200-1800 kg/m³) are damped by the steps,
 not resolved: a step far above their period (|λh| ≫ 1) damps them by ~1/|λh| (BDF2) or 27/|λh|³
