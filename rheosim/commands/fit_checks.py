@@ -325,6 +325,13 @@ class LayerCheck:
     rmse: dict
     determined: bool
 
+    @classmethod
+    def of(cls, layers: int, delta_bic: float, rmse: dict, fit) -> LayerCheck:
+        """The check of a fit result with ``values`` and ``standard_errors`` (SI)."""
+        se, v = np.asarray(fit.standard_errors, float), np.asarray(fit.values, float)
+        return cls(layers, float(delta_bic), rmse,
+                   bool(np.all(np.isfinite(se) & (se <= np.abs(v)))))
+
 
 def misfit_warnings(facts: FitFacts, n_layers: int, more: LayerCheck | None = None
                     ) -> list[str]:

@@ -187,9 +187,7 @@ def _misfit(run: ForceRun, ff) -> list[str]:
         except FitError:
             f2 = None
         if f2 is not None and f2.n_samples == ff.n_samples:
-            se, v = np.asarray(f2.standard_errors, float), np.asarray(f2.values, float)
-            more = LayerCheck(run.n + 1, float(f2.bic - ff.bic), {"force": float(f2.rmse)},
-                              bool(np.all(np.isfinite(se) & (se <= np.abs(v)))))
+            more = LayerCheck.of(run.n + 1, f2.bic - ff.bic, {"force": float(f2.rmse)}, f2)
     return misfit_warnings(facts, run.n, more)
 
 

@@ -482,10 +482,8 @@ def _one_more_layer(run: ForceRun, data, small: SmallStrainFit) -> LayerCheck | 
     delta = information_criteria(cost, samples, k)[1] - information_criteria(cost0, samples0,
                                                                              k0)[1]
     rmse = (more.rmse if isinstance(more.rmse, dict) else {FORCE: more.rmse})
-    se, v = np.asarray(more.standard_errors, float), np.asarray(more.values, float)
-    return LayerCheck(n, float(delta), {("force" if key == FORCE else "position"): float(val)
-                                        for key, val in rmse.items()},
-                      bool(np.all(np.isfinite(se) & (se <= np.abs(v)))))
+    return LayerCheck.of(n, delta, {("force" if key == FORCE else "position"): float(val)
+                                    for key, val in rmse.items()}, more)
 
 
 def _layer_selection(run: ForceRun, data, analytic, progress=None) -> dict:

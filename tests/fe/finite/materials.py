@@ -109,3 +109,17 @@ def unpack4(s: np.ndarray) -> np.ndarray:
     T[:, 0, 0], T[:, 1, 1], T[:, 2, 2] = s[:, 0], s[:, 1], s[:, 2]
     T[:, 0, 1] = T[:, 1, 0] = s[:, 3]
     return T
+
+
+def two_bite_tpa(width: float, height: float, strain: float, speed: float, contact: str,
+                 floor: str):
+    """A two-bite TPA under a platen 1.5 × the body's width: down ``strain`` × height at
+    ``speed`` (m/s), back up, a 0.5 s wait, again; unilateral, so the top lifts off and comes
+    back (the finite tests' shared protocol)."""
+    from rheosim.fe.protocol import Phase, Protocol
+
+    t = strain * height / speed
+    return Protocol((Phase("bite1", t, speed), Phase("up1", t, -speed), Phase("wait", 0.5),
+                     Phase("bite2", t, speed), Phase("up2", t, -speed)),
+                    plate_width=1.5 * width, plate_center=width / 2, contact=contact,
+                    floor=floor, unilateral=True)

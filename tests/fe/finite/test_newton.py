@@ -62,18 +62,14 @@ def test_adaptive_steps_stop_newton_at_a_share_of_their_own_error(monkeypatch):
     defaults (the convergence-order tests measure their time error alone)."""
     from rheosim.fe.finite import simulate_finite
     from rheosim.fe.finite.newton import NewtonOptions
-    from rheosim.fe.protocol import Phase, Protocol
     from rheosim.fe.solver import OutputOptions, SolverOptions
+
+    from .materials import two_bite_tpa
 
     assert NewtonOptions.for_step_tolerance(1e-3) == NewtonOptions(1e-6, 1e-4)
     assert NewtonOptions.for_step_tolerance(1e-8) == NewtonOptions()
     law = FiniteLaw(ParallelModel(E=(2.0e4, 5.0e4), c=(2.0e5, 2.5e4)), 0.35)
-    d, v = 0.3 * H, 0.01
-    t = d / v
-    protocol = Protocol((Phase("bite1", t, v), Phase("up1", t, -v), Phase("wait", 0.5),
-                         Phase("bite2", t, v), Phase("up2", t, -v)),
-                        plate_width=1.5 * W, plate_center=W / 2, contact="stick",
-                        floor="fixed", unilateral=True)
+    protocol = two_bite_tpa(W, H, 0.3, 0.01, "stick", "fixed")
     body = Body(rectangle_mesh(W, H, 6, 3, "crossed"), 0.01, 1100.0)
 
     def run():

@@ -29,6 +29,8 @@ from rheosim.fe.solver import OutputOptions, SolverOptions, simulate
 from rheosim.physics.finite_strain import FiniteLaw
 from rheosim.physics.models import ParallelModel
 
+from .materials import two_bite_tpa
+
 W, H, THICK, RHO = 0.02, 0.01, 0.01, 1100.0
 MODEL = ParallelModel(E=(2e4, 5e4), c=(2e5, 2.5e4))
 LAW = FiniteLaw(MODEL, 0.35)
@@ -62,12 +64,8 @@ def test_the_result_has_the_small_engines_fields_and_shapes():
 
 
 def test_two_bite_tpa_lifts_off_and_meets_the_body_again():
-    d, v = 0.2 * H, 0.01
-    t = d / v
-    protocol = Protocol((Phase("bite1", t, v), Phase("up1", t, -v), Phase("wait", 0.5),
-                         Phase("bite2", t, v), Phase("up2", t, -v)),
-                        plate_width=1.5 * W, plate_center=W / 2, contact="slip",
-                        floor="rollers", unilateral=True)
+    t = 0.2 * H / 0.01
+    protocol = two_bite_tpa(W, H, 0.2, 0.01, "slip", "rollers")
     res = simulate_finite(_body(), lambda i: LAW, protocol, SolverOptions(dt=t / 20),
                           OutputOptions())
     wait = (res.time > 2 * t + 1e-9) & (res.time < 2 * t + 0.5 - 1e-9)
