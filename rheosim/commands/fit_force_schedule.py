@@ -398,19 +398,19 @@ def _contact_result(run: ForceRun, loop):
     """Rows and the fit-file block of a 1D-contact fit: intervals widened by g's standard
     error (from γ) and its mesh uncertainty (every modulus scales as 1/g)."""
     from rheosim.fit.estimate import from_arrays, to_block
-    from rheosim.fit.stats import RMSE_NAMES, t_quantile
+    from rheosim.fit.stats import RMSE_NAMES, t_quantile, widened
 
     mesh_rel = run.g_mesh_se / run.g if run.g > 0 else 0.0
     values = loop.values
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.hypot(loop.standard_errors / values, run.g_se / run.g)
-    # log-normal intervals (the fit is in log θ), widened by the mesh uncertainty of g
+    # each side of the fit's own interval (log space: delta-method, or the profile likelihood
+    # of a weakly determined constant, open where the data do not bound it) widened by g's
+    # standard error and its mesh uncertainty in quadrature: exp(log θ ± q·√((SE/θ)² +
+    # (s_g/g)² + u²)) for a delta-method one
     tq = t_quantile(max(loop.n_samples - values.size, 1))
-    with np.errstate(over="ignore", invalid="ignore"):
-        width = np.exp(tq * np.hypot(rel, mesh_rel))
-    # ... and never narrower than the fit's own (open above where the data do not bound it)
-    lows = np.minimum(values / width, loop.ci95_low)
-    highs = np.maximum(values * width, loop.ci95_high)
+    lows, highs = widened(values, loop.ci95_low, loop.ci95_high, tq,
+                          np.hypot(run.g_se / run.g, mesh_rel))
     estimates = from_arrays(loop.parameter_names, values, rel * values, lows, highs)
     rows = parameter_rows(estimates)
     for kind, value in loop.rmse.items():

@@ -269,6 +269,8 @@ def _force_statistics(path: Path, fit: dict, typed: FitFile) -> str:
            f"{ff['n_reached_best']} of {ff['n_starts']} starts reached the best fit; "
            f"{ff['n_evaluations']} evaluations in {ff['wall_time_s'] * 1e3:.0f} ms.\n\n")
     method = ff.get("ci95_method")
+    if method and ff.get("ci95_profiled"):
+        method += f"; profile likelihood for {', '.join(ff['ci95_profiled'])}"
     out += _table(["parameter, unit", "value ± standard error",
                    "95 % interval" + (f" ({method})" if method else "")], rows)
     extra = []

@@ -228,19 +228,13 @@ def fit_contact(forward: ContactForward, data: Observations,
     x_stage = np.array([e[1] for e in ends])
     near = np.max(np.abs(x_stage[:, :2 * layout.n] - x[None, :2 * layout.n]), axis=1) < AGREE_LOG
     reached = int(np.sum(near | (stage_costs <= stage_costs[0] * (1 + AGREE_RTOL))))
-    converged = accepted(best)
-    r = full.residual(x)
-    J = full.jacobian(x, r)
-    opened = _open_above(full, x, float(r @ r), lo, hi)
+    run = dict(converged=accepted(best), iterations=best.n_iter, runs=0,
+               start=layout.model(starts[0]), n_starts=len(starts), reached=max(reached, 1),
+               reason=best.reason, gradient=best.gradient, wall=0.0)
+    fit = _profiled(full, layout, x, (lo, hi), run, polish, options.bounds is None)
     if progress is not None:
         progress(1.0)
-    fit = _result(layout, x, r, J, data, dict(
-        converged=converged, iterations=best.n_iter, runs=full.runs + stage.runs,
-        start=layout.model(starts[0]), n_starts=len(starts), reached=max(reached, 1),
-        reason=best.reason, gradient=best.gradient, wall=_time.perf_counter() - t0))
-    if opened is None:
-        return fit
-    return _opened(fit, layout, *opened, tau_max=float(np.exp(hi[layout.n])))
+    return replace(fit, n_fe_runs=full.runs + stage.runs, wall_time=_time.perf_counter() - t0)
 
 
 def accepted(res) -> bool:
@@ -256,47 +250,53 @@ def accepted(res) -> bool:
             and gauss_newton_within(ELLIPSOID_ACCEPT)(res.r, res.J))
 
 
-def _open_above(full: _Problem, x: np.ndarray, cost: float, lo, hi):
-    """The profile of the slowest layer's relaxation time at the top of its search: the fit
-    with τ_1 fixed at the upper bound (the others refitted, 2 × STAGE_ITER iterations). When
-    that raises the misfit by less than q² noise units (q the 95 % t quantile: the profile
-    likelihood's interval), the data do not bound τ_1 (so c_1) from above, however narrow the
-    delta-method interval (symmetric in log τ_1) is: (Δχ² in noise units, the end point x).
-    None when the data bound it, or τ_1 is at the bound already (a poor fit elsewhere)."""
-    n = full.layout.n
-    if n < 1 or x[n] >= hi[n] - 1e-9 * max(abs(hi[n]), 1.0):
-        return None
-    free = np.array([j for j in range(x.size) if j != n])
+def _profiled(full: _Problem, layout: _Layout, x: np.ndarray, box: tuple, run: dict,
+              polish: LMSettings, sampling: bool) -> LoopFit:
+    """The LoopFit of the end point x with profile-likelihood intervals for its weakly
+    determined constants (:mod:`rheosim.fit.profile_likelihood`): each E_i, c_i, c_d, E_s
+    held in turn, the others refitted by LM in x = (log E, log τ, …) with forward differences,
+    each τ_i free within its search bounds (``sampling``: the lower one is the sample
+    spacing). A layer too slow for the record (τ_1 reaches the top of the search, c_1 open
+    above) and one too fast for the sampling (τ_i reaches the bottom, E_i open above) are
+    cases of it. A profile point below the fit's misfit restarts the polish there (``run``:
+    the statistics' bookkeeping, updated), at most RESTARTS times; after that a note says so
+    and the intervals stay delta-method."""
+    from rheosim.fit import profile_likelihood as pl
 
-    def fixed(y: np.ndarray) -> np.ndarray:
-        z = x.copy()
-        z[free], z[n] = y, hi[n]
-        return z
+    lo, hi = box
+    n, p, names = layout.n, layout.size, layout.names()
+    coords = [pl.Coordinate(names[i], np.eye(p)[i], i, i) for i in range(n)]
+    coords += [pl.Coordinate(names[n + i], np.eye(p)[i] + np.eye(p)[n + i], i, i)
+               for i in range(n)]
+    coords += [pl.Coordinate(names[k], np.eye(p)[k], k) for k in range(2 * n, p)]
 
-    def residual(y: np.ndarray) -> np.ndarray:
-        return full.residual(fixed(y))
+    def limit(k: int, side: int) -> tuple[str, str]:
+        if n <= k < 2 * n:
+            tau = float(np.exp(lo[k] if side < 0 else hi[k]))
+            return pl.relaxation_limit(k - n + 1, side, tau, sampling)
+        return pl.box_limit(names[k] if k < n or k >= 2 * n else names[k - n])
 
-    def jacobian(y: np.ndarray, r: np.ndarray) -> np.ndarray:
-        return full.jacobian(fixed(y), r, free)
-
-    res = levenberg_marquardt(residual, x[free], lo[free], hi[free],
-                              LMSettings(FTOL, 2 * STAGE_ITER, gtol=GTOL, mu0=1e-3),
-                              jacobian=jacobian)
-    dof = max(full.data.time.size - x.size, 1)
-    rise = (float(res.cost) - cost) / max(cost / dof, 1e-300)
-    return (rise, fixed(res.x)) if rise < stats.t_quantile(dof) ** 2 else None
-
-
-def _opened(fit: LoopFit, layout: _Layout, rise: float, x_top: np.ndarray,
-            tau_max: float) -> LoopFit:
-    """``fit`` with c_1's interval open above and every interval stretched to the values of
-    the fit with τ_1 at the top of the search (:func:`_open_above`), and a note saying so."""
-    n = layout.n
-    T = np.eye(layout.size)
-    T[n:2 * n, :n] = np.eye(n)
-    top = np.exp(T @ x_top)                              # (E, c[, c_d][, E_s]) of that fit
-    low, high, note = stats.opened_above(fit.ci95_low, fit.ci95_high, top, n, rise, tau_max)
-    return replace(fit, ci95_low=low, ci95_high=high, bound_notes=(note,))
+    misfit = pl.Misfit(full.residual, lo, hi, limit, fd_step=FD_STEP,
+                       log_tau=np.eye(p)[n:2 * n])
+    for attempt in range(pl.RESTARTS + 1):
+        r = full.residual(x)
+        J = full.jacobian(x, r)
+        fit = _result(layout, x, r, J, full.data, run)
+        dof = max(full.data.time.size - p, 1)
+        wald = pl.Wald(fit.values, fit.standard_errors, fit.ci95_low, fit.ci95_high, dof,
+                       stats.t_quantile(dof))
+        out = pl.profiled_intervals(misfit, x, J, coords, wald)
+        if out.better is None:
+            return replace(fit, ci95_low=out.low, ci95_high=out.high, bound_notes=out.notes,
+                           profiled=out.profiled)
+        if attempt == pl.RESTARTS:
+            break
+        res = levenberg_marquardt(full.residual, np.clip(out.better, lo, hi), lo, hi, polish,
+                                  jacobian=full.jacobian)
+        x = layout.canonical(res.x)
+        run = {**run, "converged": accepted(res), "iterations": run["iterations"] + res.n_iter,
+               "reason": res.reason, "gradient": res.gradient}
+    return replace(fit, bound_notes=(pl.not_minimum_note(),))
 
 
 def _stage_problem(forward, data: Observations, layout: _Layout) -> _Problem:

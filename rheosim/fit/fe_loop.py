@@ -239,6 +239,9 @@ class LoopFit:
     #: what the data do not bound (sentences for the fit's warnings, e.g. an interval open
     #: above: ``rheosim.fit.contact_fit``)
     bound_notes: tuple[str, ...] = field(default=())
+    #: the constants whose 95 % interval is the profile-likelihood one (the 1D-contact
+    #: route, ``rheosim.fit.profile_likelihood``), the others' the delta-method one
+    profiled: tuple[str, ...] = field(default=())
 
     @property
     def estimates(self) -> dict[str, Estimate]:
@@ -271,6 +274,7 @@ class LoopFit:
                       "dashpot": self.start.dashpot, "spring": self.start.spring},
             "warnings": list(self.warnings),
             "bound_notes": list(self.bound_notes),
+            "ci95_profiled": list(self.profiled),
         }
 
 

@@ -243,47 +243,118 @@ def _fit_schedule(time, force, g, schedule: DisplacementSchedule, options: FitOp
         n_eval += ne
     sum_rel_se = (0.0 if prob.fixed_sum is None
                   else float(errors.viscosity_sum_se) / prob.fixed_sum)
-    fit = _finish(prob, x_best, (costs, reached, n_eval, t0), (g, schedule),
-                  (float(errors.g_se) / float(g), sum_sens, sum_rel_se))
-    return _open_above(fit, prob, xv, lo, hi), prob
+    run, meta = (costs, reached, n_eval, t0), (g, schedule)
+    extra = (float(errors.g_se) / float(g), sum_sens, sum_rel_se)
+    fit = _finish(prob, x_best, run, meta, extra)
+    if prob.fixed_sum is None:
+        fit = _profiled(fit, prob, x_best, (lb, ub), (lo, hi), extra[0],
+                        lambda x: _finish(prob, x, run, meta, extra))
+    return fit, prob
 
 
-def _open_above(fit: ForceFit, prob: ForceProblem, xv: np.ndarray, lo: float,
-                hi: float) -> ForceFit:
-    """The profile of the slowest layer at the top of the relaxation-time search (free mode):
-    the fit with its rate fixed at the lower rate bound (the other rates refitted, c by
-    VarPro). When that raises the misfit by less than q² noise units (q the 95 % t quantile:
-    the profile likelihood's interval), the data do not bound τ_1 (so c_1) from above, however
-    narrow the delta-method interval (symmetric in log τ_1) is: c_1's interval is opened above,
-    every interval stretched to that fit's values, and ``bound_notes`` says so."""
-    n = prob.n
-    k = int(np.argmin(xv[:n]))
-    if prob.fixed_sum is not None or xv[k] <= lo + 1e-9 * max(abs(lo), 1.0):
-        return fit
-    free = np.arange(n) != k
+def _profiled(fit: ForceFit, prob: ForceProblem, x, box: tuple, rate_box: tuple,
+              g_rel_se: float, finish) -> ForceFit:
+    """``fit`` with profile-likelihood intervals for its weakly determined constants (free
+    mode; :mod:`rheosim.fit.profile_likelihood`) on the full problem in x = (log r_i, log c_i,
+    log c_d) with the analytic Jacobian, each relaxation rate free within its search bounds.
+    g's relative SE ``g_rel_se`` (every log θ moves by −log g in the free mode) is combined
+    into each side in quadrature, as in the delta-method intervals. A profile point below
+    the fit's misfit restarts the fit there (``finish``: the ForceFit of an end point), at
+    most ``RESTARTS`` times; after that a note says so."""
+    from rheosim.fit import profile_likelihood as pl
 
-    def fixed(y: np.ndarray) -> np.ndarray:
-        z = np.array(xv, dtype=float)
-        z[free], z[k] = y, lo
-        return z
+    lb, ub = box
+    for attempt in range(pl.RESTARTS + 1):
+        n = prob.n
+        order = np.argsort(prob.rates(x[:n]))              # canonical: slowest first
+        coords = [pl.Coordinate(f"E{i + 1}", _unit(x.size, k, n + k), n + k, int(k))
+                  for i, k in enumerate(order)]
+        coords += [pl.Coordinate(f"c{i + 1}", _unit(x.size, n + k), n + k, int(k))
+                   for i, k in enumerate(order)]
+        if prob.dashpot:
+            coords.append(pl.Coordinate("c_d", _unit(x.size, 2 * n), 2 * n))
+        # the model clips its log-rates to their bounds before exp(): the profile's widened
+        # refits (profile_likelihood.WIDEN beyond the search) need them unclipped there
+        full = _SharedDesign(replace(prob, log_rate_bounds=(rate_box[0] - 2 * pl.WIDEN,
+                                                            rate_box[1] + 2 * pl.WIDEN)))
+        misfit = pl.Misfit(full.residual, lb, ub, _limits(prob, order, rate_box),
+                           jacobian=full.jacobian, log_tau=-np.eye(x.size)[:n])
+        dof = max(prob.t.size - fit.n_free, 1)
+        wald = pl.Wald(fit.values, fit.standard_errors, fit.ci95_low, fit.ci95_high, dof,
+                       stats.t_quantile(dof))
+        out = pl.profiled_intervals(misfit, x, prob.jacobian(x), coords, wald,
+                                    np.full(len(coords), g_rel_se**2))
+        if out.better is None:
+            return replace(fit, ci95_low=out.low, ci95_high=out.high, bound_notes=out.notes,
+                           profiled=out.profiled)
+        if attempt == pl.RESTARTS:
+            break
+        x = _repolished(prob, out.better, lb, ub, rate_box)
+        fit = finish(x)
+    return replace(fit, bound_notes=(pl.not_minimum_note(),))
 
-    def fun(y: np.ndarray):
-        r, J, c = prob.varpro(fixed(y))
-        return r, J[:, free], c
 
-    y = xv[free]
-    if free.any():
-        y = levenberg_marquardt(fun, y, lo, hi, LMSettings(STAGE_FTOL, 50)).x
-    r0 = prob.varpro(xv)[0]
-    r1, _, c1 = prob.varpro(fixed(y))
-    cost, dof = float(r0 @ r0), max(prob.t.size - fit.n_free, 1)
-    rise = (float(r1 @ r1) - cost) / max(cost / dof, 1e-300)
-    if not rise < stats.t_quantile(dof) ** 2:
-        return fit
-    top = _natural_values(prob, fixed(y), c1)
-    low, high, note = stats.opened_above(fit.ci95_low, fit.ci95_high, top, n, rise,
-                                         float(np.exp(-lo)))
-    return replace(fit, ci95_low=low, ci95_high=high, bound_notes=(note,))
+class _SharedDesign:
+    """The full problem's residual and analytic Jacobian (free mode) sharing one design matrix:
+    the profile's LM asks for the Jacobian right after the residual at the same point, and
+    the design (the branches' φ_i at every sample) is what an evaluation costs."""
+
+    def __init__(self, prob: ForceProblem):
+        self.prob, self.at, self.parts = prob, None, None
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        p = self.prob
+        A, dphi = p.design(p.rates(x[: p.n]))
+        c = p.coefficients(x)
+        self.at, self.parts = np.array(x, dtype=float), (A, dphi, c)
+        return (p.gs * (A @ c) - p.y) / p.scale
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        if self.at is None or not np.array_equal(self.at, x):
+            self.residual(x)
+        (A, dphi, c), n = self.parts, self.prob.n
+        return np.column_stack([dphi * c[:n], A * c]) * (self.prob.gs / self.prob.scale)
+
+
+def _unit(size: int, *k: int) -> np.ndarray:
+    w = np.zeros(size)
+    w[list(k)] = 1.0
+    return w
+
+
+def _limits(prob: ForceProblem, order: np.ndarray, rate_box: tuple):
+    """The notes' phrases of the coordinates' bounds: log-rates (the relaxation-time search)
+    and log c (the box)."""
+    from rheosim.fit import profile_likelihood as pl
+
+    n, (lo, hi) = prob.n, rate_box
+    layer = {int(k): i + 1 for i, k in enumerate(order)}
+    sampling = bool(np.isclose(np.exp(-hi), float(np.min(np.diff(prob.t)))))
+
+    def limit(k: int, side: int) -> tuple[str, str]:
+        if k < n:   # a rate at its lower bound is τ at the top of the search
+            return pl.relaxation_limit(layer[k], -side, float(np.exp(-lo if side < 0 else -hi)),
+                                       sampling)
+        return pl.box_limit(f"c{layer[k - n]}" if k - n < n else "c_d")
+    return limit
+
+
+def _repolished(prob: ForceProblem, x, lb, ub, rate_box: tuple) -> np.ndarray:
+    """The fit polished again from x (a profile point below its misfit): variable projection
+    over the log-rates, the full problem where a c turns ≤ 0 or it undercuts that."""
+    n, (lo, hi) = prob.n, rate_box
+    res = levenberg_marquardt(prob.varpro, x[:n], lo, hi, LMSettings(1e-14))
+    c = prob.varpro(res.x)[2]
+    tiny = 1e-9 * (hi - lo)
+    xv = np.clip(prob.initial_x(res.x, c), lb + tiny, ub - tiny)
+    if np.any(c <= 0.0) or _cost(prob, x) < _cost(prob, xv):
+        xv = _polish_full(prob, xv if _cost(prob, xv) <= _cost(prob, x) else x, lb, ub)[0]
+    return xv
+
+
+def _cost(prob: ForceProblem, x) -> float:
+    r = prob.residual(x)
+    return float(r @ r)
 
 
 def _check_options(t: np.ndarray, options: FitOptions, viscosity_sum, errors: ForceErrors) -> int:
@@ -411,15 +482,15 @@ def with_mesh_uncertainty(fit: ForceFit, mesh_rel: float) -> ForceFit:
     as 1/g too), so a relative mesh uncertainty u of g (``rheosim.fe.extrapolate``) gives each
     parameter the mesh standard uncertainty θ·u, fully correlated between parameters. Rule of
     the reported 95 % intervals: log space, exp(log θ ± q·√((SE/θ)² + u²)), q the t quantile of
-    the fit — the statistical SE and the mesh uncertainty combined in quadrature. The SEs
+    the fit — the statistical SE and the mesh uncertainty combined in quadrature (a profiled
+    constant's sides: √(h² + (q·u)²), h its log half-width; ``stats.widened``). The SEs
     themselves stay statistical; ``mesh_rel_se`` = u is reported beside them.
     """
-    values = np.asarray(fit.values, dtype=float)
-    total = np.hypot(np.asarray(fit.standard_errors, dtype=float), values * mesh_rel)
     q = stats.t_quantile(max(fit.n_samples - fit.n_free, 1))
-    lo, hi = stats.log_interval(values, total, q)
-    # never narrower than the fit's own (open above where the data do not bound it)
-    lo, hi = np.minimum(lo, fit.ci95_low), np.maximum(hi, fit.ci95_high)
+    # each side of the fit's own interval (delta-method, or profile likelihood where the
+    # constant is weakly determined; open where the data do not bound it) widened in log
+    # space: for a delta-method one exactly the rule above
+    lo, hi = stats.widened(fit.values, fit.ci95_low, fit.ci95_high, q, mesh_rel)
     return replace(fit, ci95_low=lo, ci95_high=hi, mesh_rel_se=float(mesh_rel))
 
 

@@ -78,6 +78,9 @@ class ForceFit:
     #: what the data do not bound (sentences for the fit's warnings: a slow layer's c_i
     #: open above, ``rheosim.fit.force``)
     bound_notes: tuple[str, ...] = ()
+    #: the constants whose 95 % interval is the profile-likelihood one (weakly determined;
+    #: ``rheosim.fit.profile_likelihood``), the others' the delta-method one
+    profiled: tuple[str, ...] = ()
 
     def predict(self, t: np.ndarray) -> np.ndarray:
         """Fitted plate force in N at times ``t`` (s, within the schedule: ≤ t_p + t_h for
@@ -110,6 +113,7 @@ class ForceFit:
             "aic": float(self.aic),
             "bic": float(self.bic),
             "ci95_method": "log-space",
+            "ci95_profiled": list(self.profiled),
             "viscosity_sum_se": float(self.viscosity_sum_se),
             "viscosity_sum_shape": None if self.viscosity_sum_shape is None
             else float(self.viscosity_sum_shape),
@@ -119,8 +123,7 @@ class ForceFit:
             "warnings": [str(w) for w in self.warnings],
             "bound_notes": list(self.bound_notes),
             "mesh_rel_se": float(self.mesh_rel_se),
-            "ci95_rule": "exp(log θ ± q·√((SE/θ)² + mesh_rel_se²)), q the t quantile"
-            if self.mesh_rel_se > 0 else "exp(log θ ± q·SE/θ), q the t quantile",
+            "ci95_rule": _ci95_rule(self.mesh_rel_se > 0, self.profiled),
             "n_starts": int(self.n_starts),
             "start_costs_N2": [float(v) for v in self.start_costs],
             "n_reached_best": int(self.n_reached_best),
@@ -134,6 +137,17 @@ class ForceFit:
             "schedule": None if self.schedule is None else self.schedule.to_dict(),
             "contact": None if self.contact is None else self.contact.to_dict(),
         }
+
+
+def _ci95_rule(mesh: bool, profiled: tuple[str, ...]) -> str:
+    """The fit file's sentence on how the 95 % intervals were built."""
+    rule = ("exp(log θ ± q·√((SE/θ)² + mesh_rel_se²)), q the t quantile" if mesh
+            else "exp(log θ ± q·SE/θ), q the t quantile")
+    if not profiled:
+        return rule
+    mesh_part = ", each side's log half-width h as √(h² + (q·mesh_rel_se)²)" if mesh else ""
+    return (f"{rule}; for {', '.join(profiled)} the profile likelihood (the other constants "
+            f"refitted until the misfit rises by q² s²){mesh_part}")
 
 
 @dataclass(frozen=True)

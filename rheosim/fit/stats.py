@@ -114,20 +114,21 @@ def log_interval(values: np.ndarray, se: np.ndarray, q: float) -> tuple[np.ndarr
     return low, high
 
 
-def opened_above(low: np.ndarray, high: np.ndarray, top: np.ndarray, k: int, rise: float,
-                 tau_max: float) -> tuple[np.ndarray, np.ndarray, str]:
-    """95 % intervals for a slowest layer the data do not bound: (low, high) stretched to the
-    values ``top`` of the profile fit with τ_1 fixed at the top of the search (tau_max, s),
-    parameter k (c_1) open above, and the note saying why (``rise``: that fit's misfit
-    increase in noise units², below the 95 % quantile²)."""
-    low, high = np.minimum(low, top), np.maximum(high, top)
-    high[k] = np.inf
-    note = (f"c1 is bounded only from below: with τ1 = c1/E1 fixed at the top of the search "
-            f"({tau_max:.4g} s, nearly a spring) the misfit rises by only {rise:.2g} noise "
-            "units² (< the 95 % quantile²), so the data do not exclude a layer as slow as "
-            "that; c1's interval is open above and the others' include that fit (a longer "
-            "hold or the recovery would measure it)")
-    return low, high, note
+def widened(values, low, high, q: float, rel) -> tuple[np.ndarray, np.ndarray]:
+    """An interval [low, high] of θ > 0 widened by an independent relative standard
+    uncertainty ``rel`` (of a fixed input, e.g. g or its mesh) in log space: each side's log
+    half-width h becomes √(h² + (q·rel)²); an open side (0 or inf) stays open. For a Wald
+    interval (h = q·SE/θ) this is exp(log θ ± q·√((SE/θ)² + rel²)); for a profile-likelihood
+    one it keeps the asymmetry the misfit gave it."""
+    v = np.asarray(values, dtype=float)
+    low, high = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+    extra = q * np.broadcast_to(np.asarray(rel, dtype=float), v.shape)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        h_lo = np.where((low > 0) & (v > 0), np.log(v / low), np.inf)
+        h_hi = np.where(np.isfinite(high) & (v > 0), np.log(high / v), np.inf)
+        lo = np.where(np.isfinite(h_lo), v * np.exp(-np.hypot(h_lo, extra)), 0.0)
+        hi = np.where(np.isfinite(h_hi), v * np.exp(np.hypot(h_hi, extra)), np.inf)
+    return lo, hi
 
 
 def noise_level(y, order: int = 1) -> float:

@@ -126,9 +126,15 @@ def test_log_space_intervals_and_dual_rule(run) -> None:
     for name in ("free", "sum", "dual"):
         force = run[f"{name}.yaml"]["fit"]["force"]
         assert force["ci95_method"] == "log-space"
-        for p in force["parameters"].values():  # log-space intervals stay positive
-            assert 0 < p["ci95"][0] <= p["value"] <= p["ci95"][1]
+        for key, p in force["parameters"].items():  # log-space intervals stay positive
+            assert 0 <= p["ci95"][0] <= p["value"] <= p["ci95"][1]
+            # ... and reach 0 only where the profile likelihood opens them below (the free
+            # fit's c_d, undetermined: SE ≈ 5 × its value)
+            assert p["ci95"][0] > 0 or (key in force["ci95_profiled"] and any(
+                f"{key} is bounded only from above" in w
+                for w in run[f"{name}.yaml"]["fit"]["warnings"]))
     assert "95 % interval (log-space)" in run["md"]
+    assert "95 % interval (log-space; profile likelihood for" in run["md"]
     dual = run["dual.yaml"]["fit"]["dual"]
     assert dual["rule"] in run["md"] and "Rule splitting c_i+α_i" in run["md"]
     assert dual["rule_description"] in run["md"]

@@ -74,18 +74,30 @@ def test_start_costs_are_on_all_samples():
 
 def test_intervals_are_built_in_log_space():
     """A slow layer (τ ≫ t_h) has a large relative SE: the natural-units interval θ ± q·se
-    would include negative moduli; the log-space one is positive and asymmetric."""
+    would include negative moduli; the log-space one is positive and asymmetric. The
+    constants determined to within PROFILE_LOG_SE in log keep the delta-method interval
+    exp(log θ ± q·SE/θ) exactly; the weaker ones get the profile-likelihood interval
+    (``rheosim.fit.profile_likelihood``), also positive and around the value."""
+    from rheosim.fit.profile_likelihood import PROFILE_LOG_SE
+
     model = ParallelModel(E=(2e4, 6e4), c=(8e6, 6e5))  # τ1 = 400 s, hold 40 s
     t = np.linspace(0, 44.0, 881)[1:]
     y = _noisy(model, np.random.default_rng(4), 0.03, t=t, push_time=4.0, speed=1.5e-3)
     fit = F.fit_force(t, y, G, PROTOCOL_QA)
     q = t_quantile(fit.n_samples - fit.n_free)
     rel = fit.standard_errors / fit.values
-    np.testing.assert_allclose(fit.ci95_low, fit.values * np.exp(-q * rel), rtol=1e-12)
-    np.testing.assert_allclose(fit.ci95_high, fit.values * np.exp(q * rel), rtol=1e-12)
-    assert np.all(fit.ci95_low > 0) and np.all(fit.ci95_low < fit.values)
+    tight = rel <= PROFILE_LOG_SE
+    assert tight.any() and not tight.all()
+    assert set(fit.profiled) == {n for n, k in zip(fit.parameter_names, tight) if not k}
+    np.testing.assert_allclose(fit.ci95_low[tight], (fit.values * np.exp(-q * rel))[tight],
+                               rtol=1e-12)
+    np.testing.assert_allclose(fit.ci95_high[tight], (fit.values * np.exp(q * rel))[tight],
+                               rtol=1e-12)
+    assert np.all(fit.ci95_low >= 0) and np.all(fit.ci95_low < fit.values)
+    assert np.all(fit.ci95_high > fit.values)
     assert np.any(fit.values - q * fit.standard_errors < 0)  # the old interval's defect
     assert fit.to_dict()["ci95_method"] == "log-space"
+    assert fit.to_dict()["ci95_profiled"] == list(fit.profiled)
 
 
 def test_sum_se_is_propagated_into_the_constrained_fit():
