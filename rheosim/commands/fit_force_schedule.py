@@ -257,14 +257,17 @@ def _selfcheck_rows(check: dict | None, asked: bool) -> list[tuple[str, str]]:
     return rows
 
 
-def _analytic(run: ForceRun, request: ForceRequest, n: int | None = None):
-    """The analytic route's fit (lift-off allowed: checked by the caller)."""
+def _analytic(run: ForceRun, request: ForceRequest, n: int | None = None,
+              profile: bool = True):
+    """The analytic route's fit (lift-off allowed: checked by the caller; ``profile``: the
+    profile-likelihood intervals, off for a fit used only for its cost)."""
     from rheosim.fit.force import ForceErrors, fit_force_schedule
 
     force = run.prep.force
     keep = force.time <= run.prep.protocol.release_time
+    options = replace(fit_options(run.loaded, run.n if n is None else n), profile=profile)
     return fit_force_schedule(force.time[keep], force.force[keep], run.g, run.prep.protocol,
-                              fit_options(run.loaded, run.n if n is None else n),
+                              options,
                               request.viscosity_sum,
                               ForceErrors(g_se=run.g_se, g_mesh_se=run.g_mesh_se),
                               allow_lift_off=True)
@@ -280,10 +283,12 @@ def _analytic_result(run: ForceRun, ff):
     return ff.model, rows, block
 
 
-def _contact_fit(run: ForceRun, data, analytic, n: int | None = None, progress=None):
+def _contact_fit(run: ForceRun, data, analytic, n: int | None = None, progress=None,
+                 profile: bool = True):
     """The 1D-contact fit (``rheosim.fit.contact_fit``) with the specimen's g, multi-start over
     the whole relaxation-time range, warm-started also by the analytic fit before the first
-    lift-off. Returns (LoopFit, the samples left out after force steps)."""
+    lift-off (``profile`` as in :func:`_analytic`). Returns (LoopFit, the samples left out
+    after force steps)."""
     from rheosim.fit.contact_fit import ContactForward, ContactOptions, fit_contact
     from rheosim.fit.schedule import plate_segments
 
@@ -296,7 +301,7 @@ def _contact_fit(run: ForceRun, data, analytic, n: int | None = None, progress=N
     options = ContactOptions(n_layers=n, dashpot=cfg.fit.dashpot,
                              n_starts=min(int(cfg.fit.starts), CONTACT_STARTS_PER_LAYER * n),
                              seed=cfg.fit.seed, bounds=cfg.fit.bounds.relaxation_time,
-                             starts=() if warm is None else (warm,))
+                             starts=() if warm is None else (warm,), profile=profile)
     return fit_contact(forward, data, options, progress), excluded
 
 
@@ -439,13 +444,14 @@ def _layer_selection(run: ForceRun, data, analytic, progress=None) -> dict:
     rows = []
     for n in range(1, MAX_COMPARE_LAYERS + 1):
         try:
+            # (only their costs count: no profile-likelihood intervals)
             if analytic is not None and analytic.contact.full_contact:
-                ff = _analytic(run, ForceRequest(), n)
+                ff = _analytic(run, ForceRequest(), n, profile=False)
                 cost, k, samples = ff.cost, ff.n_free, ff.n_samples
             else:
-                an = (_analytic(run, ForceRequest(), n)
+                an = (_analytic(run, ForceRequest(), n, profile=False)
                       if run.prep.protocol.is_displacement_controlled else None)
-                loop, _ = _contact_fit(run, data, an, n)
+                loop, _ = _contact_fit(run, data, an, n, profile=False)
                 cost, k, samples = loop.cost, loop.values.size, loop.n_samples
         except (FitError, DataError) as exc:
             rows.append({"layers": n, "error": str(exc)})

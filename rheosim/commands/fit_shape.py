@@ -4,6 +4,7 @@ Eq. 34)."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -69,9 +70,11 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
     options = ShapeOptions(poisson_bounds=cfg.fit.bounds.poisson, mesh=cfg.fit.mesh,
                            marker_tolerance=cfg.experiment.marker_tolerance)
     try:  # the paper's steps 1-2, as rheosim.fit.pipeline runs them
+        # (the correction model's intervals are not reported: no profile likelihood)
         shape, recovery = shape_with_correction(prep.quasi, prep.markers, force.time,
                                                 force.force, protocol, options,
-                                                fit_options(loaded, cfg.fit.layers),
+                                                replace(fit_options(loaded, cfg.fit.layers),
+                                                        profile=False),
                                                 (lambda f: progress(0.4 + 0.6 * f))
                                                 if progress else None, prep.projection)
     except MarkerOutsideError as exc:

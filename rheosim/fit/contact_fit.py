@@ -95,7 +95,9 @@ class ContactForward:
 class ContactOptions:
     """What to fit (``n_layers``, ``dashpot``, ``spring``) and the search (``n_starts``,
     ``seed``, relaxation-time ``bounds`` (s) or None = (sample spacing, TAU_RANGE × record),
-    extra ``starts``: models tried as starts too, e.g. warm starts)."""
+    extra ``starts``: models tried as starts too, e.g. warm starts); ``profile``: profile-
+    likelihood intervals for the weakly determined constants (False: delta-method only, for
+    a fit used for its cost or as a start)."""
 
     n_layers: int = 2
     dashpot: bool = False
@@ -104,6 +106,7 @@ class ContactOptions:
     seed: int = 0
     bounds: tuple[float, float] | None = None
     starts: tuple[ParallelModel, ...] = ()
+    profile: bool = True
 
 
 @dataclass(frozen=True)
@@ -231,7 +234,11 @@ def fit_contact(forward: ContactForward, data: Observations,
     run = dict(converged=accepted(best), iterations=best.n_iter, runs=0,
                start=layout.model(starts[0]), n_starts=len(starts), reached=max(reached, 1),
                reason=best.reason, gradient=best.gradient, wall=0.0)
-    fit = _profiled(full, layout, x, (lo, hi), run, polish, options.bounds is None)
+    if options.profile:
+        fit = _profiled(full, layout, x, (lo, hi), run, polish, options.bounds is None)
+    else:
+        r = full.residual(x)
+        fit = _result(layout, x, r, full.jacobian(x, r), data, run)
     if progress is not None:
         progress(1.0)
     return replace(fit, n_fe_runs=full.runs + stage.runs, wall_time=_time.perf_counter() - t0)

@@ -488,5 +488,6 @@ def warm_start(time, force, g: float, schedule, options: FitOptions = FitOptions
     if t_end is not None and t_end < sched.end:
         sched = sched.truncated(t_end)
     keep = t <= sched.end
-    fit = fit_force_schedule(t[keep], f[keep], g, sched, options, allow_lift_off=True)
+    fit = fit_force_schedule(t[keep], f[keep], g, sched, replace(options, profile=False),
+                             allow_lift_off=True)
     return replace(fit.model)

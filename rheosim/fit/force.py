@@ -146,7 +146,9 @@ def fit_force(
     """
     t0 = _time.perf_counter()
     schedule = _push_hold_schedule(protocol)
-    fit, prob = _fit_schedule(time, force, g, schedule, options, viscosity_sum, errors, t0)
+    fit, prob, profiled = _fit_schedule(time, force, g, schedule, options, viscosity_sum, errors,
+                                        t0)
+    fit = profiled(fit) if options.profile else fit
     fit = replace(fit, speed=float(protocol.speed), push_time=float(protocol.push_time),
                   hold_time=float(protocol.hold_time))
     return _with_shape_check(fit, prob, g, shape, errors.g_mesh_se)
@@ -190,8 +192,12 @@ def fit_force_schedule(
     """
     t0 = _time.perf_counter()
     sched = as_schedule(schedule)
-    fit, prob = _fit_schedule(time, force, g, sched, options, viscosity_sum, errors, t0)
+    fit, prob, profiled = _fit_schedule(time, force, g, sched, options, viscosity_sum, errors,
+                                        t0)
     contact = check_full_contact(fit.model, sched, prob.t)
+    # profile-likelihood intervals only where the route applies (a fit that lifts off is a
+    # start for the 1D-contact route, whose intervals are its own)
+    fit = profiled(fit) if options.profile and contact.full_contact else fit
     fit = replace(fit, contact=contact)
     if not contact.full_contact:
         msg = (f"the analytic force route does not apply: for the fitted model {contact.reason}; "
@@ -205,8 +211,9 @@ def fit_force_schedule(
 
 
 def _fit_schedule(time, force, g, schedule: DisplacementSchedule, options: FitOptions,
-                  viscosity_sum, errors: ForceErrors, t0: float) -> tuple[ForceFit, ForceProblem]:
-    """The one code path of the analytic force fits: (ForceFit, its ForceProblem)."""
+                  viscosity_sum, errors: ForceErrors, t0: float):
+    """The one code path of the analytic force fits: (ForceFit with delta-method intervals,
+    its ForceProblem, the function giving that fit its profile-likelihood intervals)."""
     t, y = _validate(time, force, g, schedule)
     n = _check_options(t, options, viscosity_sum, errors)
     scale = float(np.max(np.abs(y))) or 1.0
@@ -246,10 +253,14 @@ def _fit_schedule(time, force, g, schedule: DisplacementSchedule, options: FitOp
     run, meta = (costs, reached, n_eval, t0), (g, schedule)
     extra = (float(errors.g_se) / float(g), sum_sens, sum_rel_se)
     fit = _finish(prob, x_best, run, meta, extra)
-    if prob.fixed_sum is None:
+
+    def profiled(fit: ForceFit) -> ForceFit:
+        if prob.fixed_sum is not None:          # the fixed-Σc mode keeps the delta method
+            return fit
         fit = _profiled(fit, prob, x_best, (lb, ub), (lo, hi), extra[0],
                         lambda x: _finish(prob, x, run, meta, extra))
-    return fit, prob
+        return replace(fit, wall_time=_time.perf_counter() - t0)   # the profile included
+    return fit, prob, profiled
 
 
 def _profiled(fit: ForceFit, prob: ForceProblem, x, box: tuple, rate_box: tuple,
@@ -263,7 +274,7 @@ def _profiled(fit: ForceFit, prob: ForceProblem, x, box: tuple, rate_box: tuple,
     most ``RESTARTS`` times; after that a note says so."""
     from rheosim.fit import profile_likelihood as pl
 
-    lb, ub = box
+    lb, ub, spent = box[0], box[1], 0
     for attempt in range(pl.RESTARTS + 1):
         n = prob.n
         order = np.argsort(prob.rates(x[:n]))              # canonical: slowest first
@@ -284,14 +295,16 @@ def _profiled(fit: ForceFit, prob: ForceProblem, x, box: tuple, rate_box: tuple,
                        stats.t_quantile(dof))
         out = pl.profiled_intervals(misfit, x, prob.jacobian(x), coords, wald,
                                     np.full(len(coords), g_rel_se**2))
+        spent += out.evaluations
         if out.better is None:
             return replace(fit, ci95_low=out.low, ci95_high=out.high, bound_notes=out.notes,
-                           profiled=out.profiled)
+                           profiled=out.profiled, n_evaluations=fit.n_evaluations + spent)
         if attempt == pl.RESTARTS:
             break
         x = _repolished(prob, out.better, lb, ub, rate_box)
         fit = finish(x)
-    return replace(fit, bound_notes=(pl.not_minimum_note(),))
+    return replace(fit, bound_notes=(pl.not_minimum_note(),),
+                   n_evaluations=fit.n_evaluations + spent)
 
 
 class _SharedDesign:
@@ -595,9 +608,10 @@ def select_layers(  # noqa: PLR0913 -- fit_force's arguments, the count, progres
     made = {int(f.model.n): f for f in known}
     fits = []
     for k in range(1, int(max_layers) + 1):
+        # (only their costs count here: no profile-likelihood intervals)
         fits.append(made[k] if k in made else
-                    fit_force(time, force, g, protocol, replace(options, n_layers=k),
-                              viscosity_sum))
+                    fit_force(time, force, g, protocol,
+                              replace(options, n_layers=k, profile=False), viscosity_sum))
         if progress is not None:
             progress(k * (k + 1) / (int(max_layers) * (int(max_layers) + 1)))
     fits = tuple(fits)

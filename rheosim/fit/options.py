@@ -22,6 +22,9 @@ class FitOptions:
     bounds : (τ_min, τ_max) relaxation-time bounds in s; None = (smallest sample spacing,
         1000 × last sample time).
     initial : optional initial guess (its rates and viscous moduli), tried as an extra start.
+    profile : profile-likelihood 95 % intervals for the weakly determined constants
+        (``rheosim.fit.profile_likelihood``); False for a fit used only as a start or for its
+        cost (delta-method intervals).
     """
 
     n_layers: int = 2
@@ -30,6 +33,7 @@ class FitOptions:
     n_starts: int = 8
     bounds: tuple[float, float] | None = None
     initial: ParallelModel | None = None
+    profile: bool = True
 
 
 @dataclass(frozen=True)

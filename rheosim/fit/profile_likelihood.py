@@ -67,6 +67,10 @@ POINT_ITER, STOP_SE, CONFIRM = 10, 0.1, 0.1
 #: A held constant's layer leaving its rank among the relaxation times costs this many noise
 #: units per unit of log τ (a penalty residual: the profile keeps the layer's identity).
 RANK_WEIGHT = 1e3
+#: ... and keeps them this far apart in log τ (1 %, or half their distance at the optimum):
+#: two equal relaxation times make the 1D model's free-recovery modes degenerate, and 1 %
+#: apart the layers are merged to the data
+RANK_GAP = 0.01
 #: A profile point this many noise units² below the fit's misfit: the fit was not at its minimum.
 BETTER = 0.1
 #: Restarts of a fit from such a point (each followed by the profile again).
@@ -113,36 +117,40 @@ class Misfit:
 class End:
     """One end of a profile interval: ``value`` (0 or inf when open), the misfit's rise there
     in noise units² (``rise``; below q² when open), ``why`` (open: (where, meaning) of the
-    limit reached, or None), ``points`` (profile refits)."""
+    limit reached, or None)."""
 
     value: float
     rise: float
     why: tuple[str, str] | None = None
-    points: int = 0
 
 
 @dataclass(frozen=True, eq=False)
 class Profile:
     """The profile interval of one constant (``low``, ``high``: :class:`End`), or ``better``: a
-    point x with a misfit below the fit's (then the ends are None)."""
+    point x with a misfit below the fit's (then the ends are None); ``points`` (refits) and
+    ``evaluations`` (residuals) it cost."""
 
     name: str
     low: End | None
     high: End | None
     better: np.ndarray | None = None
+    points: int = 0
+    evaluations: int = 0
 
 
 @dataclass(frozen=True, eq=False)
 class Intervals:
     """The 95 % intervals after profiling: ``low``/``high`` per constant, ``profiled`` names,
-    ``notes`` (one per open side, in the user's terms), ``points`` (profile refits),
-    ``better`` (see :class:`Profile`; then the intervals are the ones given)."""
+    ``notes`` (one per open side, in the user's terms), ``points`` (profile refits) and
+    ``evaluations`` (residuals), ``better`` (see :class:`Profile`; then the intervals are the
+    ones given)."""
 
     low: np.ndarray
     high: np.ndarray
     profiled: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
     points: int = 0
+    evaluations: int = 0
     better: np.ndarray | None = field(default=None)
 
 
@@ -179,8 +187,10 @@ class _Path:
             others = [j for j in range(L.shape[0]) if j != coord.branch]
             if others:
                 T = L[others] - L[coord.branch]
-                sign = np.where(T @ self.x_hat >= 0.0, 1.0, -1.0)
-                self.rank = (T, sign, RANK_WEIGHT * np.sqrt(self.s2))
+                gap = T @ self.x_hat
+                sign = np.where(gap >= 0.0, 1.0, -1.0)
+                self.rank = (T, sign, RANK_WEIGHT * np.sqrt(self.s2),
+                             np.minimum(RANK_GAP, 0.5 * np.abs(gap)))
         # the profile path's tangent at the optimum: dy/dv = −J_y⁺ J_v (J_v = ∂r/∂v at fixed y)
         J_hat = np.asarray(J_hat, dtype=float)
         if self.rank is not None:
@@ -200,16 +210,16 @@ class _Path:
         r = self.m.residual(x)
         if self.rank is None:
             return r
-        T, sign, weight = self.rank
-        gap = sign * (T @ x)                  # ≥ 0 while the order holds
+        T, sign, weight, margin = self.rank
+        gap = sign * (T @ x) - margin         # ≥ 0 while the order holds
         return np.concatenate([r, weight * np.minimum(gap, 0.0)])
 
     def jacobian_x(self, x: np.ndarray) -> np.ndarray:
         J = self.m.jacobian(x)
         if self.rank is None:
             return J
-        T, sign, weight = self.rank
-        gap = sign * (T @ x)
+        T, sign, weight, margin = self.rank
+        gap = sign * (T @ x) - margin
         return np.vstack([J, weight * np.where(gap[:, None] < 0.0, sign[:, None] * T, 0.0)])
 
     def _split(self, J):
@@ -404,9 +414,9 @@ def profile_constant(misfit: Misfit, x_hat: np.ndarray, J_hat: np.ndarray, coord
         path.jac_path = path.jac_hat
         end = _side(path, side, se_log, q)
         if isinstance(end, np.ndarray):
-            return Profile(coord.name, None, None, better=end)
+            return Profile(coord.name, None, None, end, path.points, path.evaluations)
         ends.append(end)
-    return Profile(coord.name, ends[0], ends[1])
+    return Profile(coord.name, ends[0], ends[1], None, path.points, path.evaluations)
 
 
 def _side(path: _Path, side: int, se_log: float, q: float):
@@ -431,7 +441,7 @@ def _side(path: _Path, side: int, se_log: float, q: float):
             return End(0.0 if side < 0 else np.inf, p.effective,
                        (f"at {CAP:.0e} × its fitted value" if side > 0 else
                         f"at 1/{CAP:.0e} of its fitted value",
-                        "the data do not bound it on that side"), path.points)
+                        "the data do not bound it on that side"))
         else:
             inner = p
             grow = np.clip(1.1 * q / np.sqrt(max(p.effective, 1e-12)), *GROW)
@@ -464,7 +474,7 @@ def _side(path: _Path, side: int, se_log: float, q: float):
             inner = m
             kept.append("outer")
     d = float(np.clip(_crossing(inner, outer, q), inner.delta, outer.delta))
-    return End(float(np.exp(path.v0 + side * d)), thr, None, path.points)
+    return End(float(np.exp(path.v0 + side * d)), thr, None)
 
 
 def _warm(path: _Path, points: list, side: int, d: float) -> np.ndarray:
@@ -503,9 +513,14 @@ def _excess(p: _Point, q: float) -> float:
 
 
 def _open(path: _Path, side: int, p: _Point) -> End:
-    k, s = p.limits[0]
-    return End(0.0 if side < 0 else np.inf, max(p.effective, 0.0), path.m.limit(k, s),
-               path.points)
+    """The open End at a point where the box holds the misfit up. Its note names the bound
+    of the held constant's own coordinates first (its layer's τ: c1 open above with τ1 at
+    the top), then any other."""
+    own = np.abs(np.asarray(path.coord.weights, dtype=float)) > 0
+    if path.m.log_tau is not None and path.coord.branch is not None:
+        own |= np.abs(np.asarray(path.m.log_tau, dtype=float)[path.coord.branch]) > 0
+    k, s = min(p.limits, key=lambda lim: not own[lim[0]])
+    return End(0.0 if side < 0 else np.inf, max(p.effective, 0.0), path.m.limit(k, s))
 
 
 @dataclass(frozen=True, eq=False)
@@ -538,17 +553,18 @@ def profiled_intervals(misfit: Misfit, x_hat, J_hat, coords, wald: Wald,
     extra = np.zeros(values.size) if extra_var is None else np.asarray(extra_var, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         se_log = np.where(values > 0, se / values, np.inf)
-    names, notes, points = [], [], 0
+    names, notes, points, evaluations = [], [], 0, 0
     for j, coord in enumerate(coords):
         if not (values[j] > 0) or se_log[j] <= PROFILE_LOG_SE:
             continue
         prof = profile_constant(misfit, x_hat, J_hat, coord, float(se_log[j]), dof, q)
+        points, evaluations = points + prof.points, evaluations + prof.evaluations
         if prof.better is not None:
-            return Intervals(low, high, tuple(names), tuple(notes), points, prof.better)
+            return Intervals(low, high, tuple(names), tuple(notes), points, evaluations,
+                             prof.better)
         names.append(coord.name)
         lv = float(np.log(values[j]))
         for end, k in ((prof.low, 0), (prof.high, 1)):
-            points += end.points
             if end.why is not None:
                 notes.append(_note(coord.name, k, end, q))
             h = abs(np.log(end.value) - lv) if 0.0 < end.value < np.inf else np.inf
@@ -557,7 +573,7 @@ def profiled_intervals(misfit: Misfit, x_hat, J_hat, coords, wald: Wald,
                 low[j] = np.exp(lv - h) if np.isfinite(h) else 0.0
             else:
                 high[j] = np.exp(lv + h) if np.isfinite(h) else np.inf
-    return Intervals(low, high, tuple(names), tuple(notes), points)
+    return Intervals(low, high, tuple(names), tuple(notes), points, evaluations)
 
 
 def _note(name: str, k: int, end: End, q: float) -> str:

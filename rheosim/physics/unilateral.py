@@ -174,8 +174,10 @@ class _Modes:
         return x + (q - sigma) / self.stiffness
 
 
-class _Degenerate(Exception):
-    pass
+class _Degenerate(ArithmeticError):
+    """The free-recovery modes are numerically degenerate (equal relaxation times, or moduli
+    so far apart that the eigenvectors are ill-conditioned). An ArithmeticError: a fit's
+    residual treats such a model as one the 1D run cannot take."""
 
 
 _SERIES_TERMS = 10

@@ -88,7 +88,8 @@ def test_intervals_are_built_in_log_space():
     rel = fit.standard_errors / fit.values
     tight = rel <= PROFILE_LOG_SE
     assert tight.any() and not tight.all()
-    assert set(fit.profiled) == {n for n, k in zip(fit.parameter_names, tight) if not k}
+    assert set(fit.profiled) == {n for n, k in zip(fit.parameter_names, tight, strict=True)
+                                if not k}
     np.testing.assert_allclose(fit.ci95_low[tight], (fit.values * np.exp(-q * rel))[tight],
                                rtol=1e-12)
     np.testing.assert_allclose(fit.ci95_high[tight], (fit.values * np.exp(q * rel))[tight],
