@@ -272,8 +272,8 @@ def _profiled(full: _Problem, layout: _Layout, x: np.ndarray, box: tuple, run: d
 
     lo, hi = box
     n, p, names = layout.n, layout.size, layout.names()
-    coords = [pl.Coordinate(names[i], np.eye(p)[i], i, i) for i in range(n)]
-    coords += [pl.Coordinate(names[n + i], np.eye(p)[i] + np.eye(p)[n + i], i, i)
+    coords = [pl.Coordinate(names[i], np.eye(p)[i], i, i, "E") for i in range(n)]
+    coords += [pl.Coordinate(names[n + i], np.eye(p)[i] + np.eye(p)[n + i], i, i, "c")
                for i in range(n)]
     coords += [pl.Coordinate(names[k], np.eye(p)[k], k) for k in range(2 * n, p)]
 

@@ -278,9 +278,9 @@ def _profiled(fit: ForceFit, prob: ForceProblem, x, box: tuple, rate_box: tuple,
     for attempt in range(pl.RESTARTS + 1):
         n = prob.n
         order = np.argsort(prob.rates(x[:n]))              # canonical: slowest first
-        coords = [pl.Coordinate(f"E{i + 1}", _unit(x.size, k, n + k), n + k, int(k))
+        coords = [pl.Coordinate(f"E{i + 1}", _unit(x.size, k, n + k), n + k, int(k), "E")
                   for i, k in enumerate(order)]
-        coords += [pl.Coordinate(f"c{i + 1}", _unit(x.size, n + k), n + k, int(k))
+        coords += [pl.Coordinate(f"c{i + 1}", _unit(x.size, n + k), n + k, int(k), "c")
                    for i, k in enumerate(order)]
         if prob.dashpot:
             coords.append(pl.Coordinate("c_d", _unit(x.size, 2 * n), 2 * n))

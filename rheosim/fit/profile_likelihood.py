@@ -15,24 +15,37 @@ delta-method ones (a profile gives an interval, not an SE).
 
 How each end is found (:func:`profile_constant`): from the Wald end, step outward in log θ_j
 geometrically (× 1.25 to 4, guided by the secant of √ΔS, which is linear in log θ_j for a
-quadratic misfit), each point an LM refit of the other coordinates warm-started on the profile
-path's extrapolated tangent, until ΔS ≥ q² s² brackets the end; then a few regula-falsi steps
-on √ΔS. The search stops short of an end, and the interval is open on that side (0 or ∞), when
+quadratic misfit) until ΔS ≥ q² s² brackets the end, then interpolate √ΔS = q in the bracket
+on a power law (at most ``REFINE`` more points). Each point is an LM refit of the other
+coordinates (the fit's own ``levenberg_marquardt``), warm-started on the path (the tangent at
+the optimum, then linear through the nearest points), its Jacobian carried along the path and
+Broyden-updated (an iteration costs one residual; the exact Jacobian at the end must confirm
+the minimum), with an active set on the fit's box. The held constant's layer keeps its rank
+among the relaxation times (E1 is the slowest layer's modulus; a path on which that layer
+turned fast would measure another layer's). An end is open (0 or ∞, with a note saying which
+constant and why, in the user's terms) when
 
 * the profile reaches the fit's search box (a relaxation time at a bound of its search, a
-  modulus at the edge of its box) and the box, not the data, holds the misfit up: the
-  Gauss-Newton step with the box lifted predicts more than ``BOX_SHARE`` of q² s² back, and
-  the misfit without that share has not risen q² s² (a layer as fast as the sampling allows,
-  i.e. a dashpot, or as slow as the search allows, i.e. a spring, fits as well); or
+  modulus at the edge of its box) and the box, not the data, holds the misfit up: the refit
+  with those bounds widened by a factor 100 gives back more than ``BOX_SHARE`` of q² s², and
+  leaves ΔS < q² s² (a layer as fast as the sampling allows, i.e. a dashpot, or as slow as
+  the search allows, i.e. a spring, fits as well);
+* the fit's optimum itself sits on such a bound (the data prefer beyond it): a layer's c is
+  open above with τ at the top of the search, its E with τ at the bottom; the bounds the
+  optimum sits on are part of the fit for the other constants' profiles; or
 * log θ_j has moved ``CAP`` (a factor 10⁴) from the value with ΔS < q² s².
 
-Cost: only constants whose delta-method SE of log θ exceeds ``PROFILE_LOG_SE`` are profiled
-(below it the profile and Wald ends agree to within a few % of the interval's half-width:
-measured in the module's tests and the fit audit), each side a handful of refits.
+Cost: only constants whose delta-method SE of log θ exceeds ``PROFILE_LOG_SE`` (0.05) are
+profiled. Evidence: on an exponential decay whose profile is exact on a grid, the Wald ends of
+log τ are off by 3 % of the half-width at SE 0.04, 6 % at 0.07, 10 % at 0.12 (the module's
+tests); over the fit audit's 167 profiled constants (SE 0.05-0.1: median 5 %, SE 0.1-0.2: median
+18 % off), the large differences near the threshold were fits whose optimum leans on the τ
+box, where the Wald intervals are too wide (profiling every constant of three such fits: 0.4-1
+of the Wald half-widths below SE 0.05). Each side costs 2-5 refits.
 
 A profile point with a lower misfit than the fit's end point (by more than ``BETTER`` noise
 units²) shows that the fit was not at its minimum; the profile stops and returns that point,
-and the caller restarts its fit there.
+and the caller restarts its fit there (at most ``RESTARTS`` times, then a note says so).
 """
 
 from __future__ import annotations
@@ -83,12 +96,15 @@ class Coordinate:
     the coordinate ``eliminated`` (weights[eliminated] ≠ 0) is solved from the others, so that
     the relaxation times stay free coordinates within their search bounds. ``branch``: the
     row of ``Misfit.log_tau`` of its layer (its rank among the relaxation times is kept
-    while it is held), None for c_d and E_s."""
+    while it is held), None for c_d and E_s; ``kind`` "E" or "c" for a layer's modulus or
+    viscosity (a layer whose τ sits at the top of the search at the optimum has c open above,
+    one at the bottom E open above: the data prefer a spring, a dashpot)."""
 
     name: str
     weights: np.ndarray
     eliminated: int
     branch: int | None = None
+    kind: str = ""
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,6 +194,10 @@ class _Path:
         self.ta, self.tf = float(w[a]), w[self.free]
         self.v0 = float(w @ self.x_hat)
         self.points = self.evaluations = 0
+        lo, hi = misfit.lo[self.free], misfit.hi[self.free]
+        span = 1e-9 * np.maximum(np.abs(hi - lo), 1.0)
+        y_hat = self.x_hat[self.free]
+        self.binding = (y_hat <= lo + span, y_hat >= hi - span)     # on the box at the optimum
         # the held constant's layer keeps its rank among the relaxation times (E1 is the
         # slowest layer's modulus: a path on which that layer turns fast measures another
         # constant): rows (log τ_j − log τ_k) · sign at the optimum, penalised when < 0
@@ -254,10 +274,15 @@ class _Path:
         if not limits or rise < self.thr:
             # inside the interval either way (a held box shows further out, as ΔS ≥ q² s²)
             return _Point(delta, rise, rise, False, y, tuple(limits))
+        # bounds on which the fit's optimum itself sits are part of the fit (the data prefer
+        # beyond them: a spring-like layer at the top): only the others are widened
+        low, high = low & ~self.binding[0], high & ~self.binding[1]
+        if not (low.any() or high.any()):
+            return _Point(delta, rise, rise, False, y, tuple(limits))
+        wlo, whi = np.where(low, lo - WIDEN, lo), np.where(high, hi + WIDEN, hi)
         # the widened refit may stop once it shows the box holding S up and S below q² s²;
         # it starts from the better of the in-box end and the path's own extrapolation
         target = self.cost + self.s2 * min(self.thr, rise - BOX_SHARE * self.thr)
-        wlo, whi = np.where(low, lo - WIDEN, lo), np.where(high, hi + WIDEN, hi)
         y1 = np.clip(y0, wlo, whi)
         r1 = self.residual(self.x(y1, v))
         self.evaluations += 1
@@ -412,11 +437,31 @@ def profile_constant(misfit: Misfit, x_hat: np.ndarray, J_hat: np.ndarray, coord
     ends = []
     for side in (-1, 1):
         path.jac_path = path.jac_hat
-        end = _side(path, side, se_log, q)
+        end = _at_the_bound(path) if side > 0 else None
+        end = _side(path, side, se_log, q) if end is None else end
         if isinstance(end, np.ndarray):
             return Profile(coord.name, None, None, end, path.points, path.evaluations)
         ends.append(end)
     return Profile(coord.name, ends[0], ends[1], None, path.points, path.evaluations)
+
+
+def _at_the_bound(path: _Path) -> End | None:
+    """The upper End, open, of a layer's c whose τ sits at the top of the search at the
+    optimum, or of its E when τ sits at the bottom (the fit's optimum already leans on the
+    bound: a spring, a dashpot); None otherwise."""
+    c, m = path.coord, path.m
+    if c.branch is None or m.log_tau is None or c.kind not in ("E", "c"):
+        return None
+    row = np.asarray(m.log_tau, dtype=float)[c.branch]
+    for k in np.flatnonzero(row):
+        if k == c.eliminated or k not in path.free:
+            continue
+        i = int(np.flatnonzero(path.free == k)[0])
+        for on, side in ((path.binding[0][i], -1), (path.binding[1][i], 1)):
+            top = side * row[k] > 0                # that bound is τ's top
+            if on and ((top and c.kind == "c") or (not top and c.kind == "E")):
+                return End(np.inf, 0.0, m.limit(int(k), side))
+    return None
 
 
 def _side(path: _Path, side: int, se_log: float, q: float):

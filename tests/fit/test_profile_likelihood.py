@@ -246,6 +246,29 @@ def test_the_slow_layer_profile_opens_c1_above():
         assert 0 < fit.ci95_low[0] <= E[0] <= fit.ci95_high[0] < np.inf
 
 
+def test_a_true_spring_opens_c1_above_inside_or_at_the_top_of_the_search():
+    """A spring E_s = 10 kPa (τ = ∞: its force g E_s d(t)) beside a Maxwell layer, fitted with
+    two layers at 1 % noise: the slow layer's τ1 ends inside the search (draws 0, 2: c1's
+    profile reaches the top, where the box holds the misfit up) or at its top (draws 1, 3:
+    the fit's optimum itself leans on the bound, so c1 is open above by that alone; E1 is
+    profiled within the box). Either way c1 is open above with the note, and E1 has a
+    two-sided interval containing E_s."""
+    t = np.arange(1, 301) * 0.05
+    E_s = 1e4
+    f0 = _ramp_hold(t, (4e4,), (2.0,)) + G * E_s * V * np.minimum(t, TP)
+    protocol = push_hold_release(V, TP, TH, 1.0, 1.0, 0.5)
+    at_top = []
+    for seed in range(4):
+        y = f0 + 0.01 * f0.max() * np.random.default_rng(seed).standard_normal(t.size)
+        fit = F.fit_force(t, y, G, protocol, FitOptions(n_layers=2))
+        at_top.append(fit.values[2] / fit.values[0] > 0.999 * 1e3 * t.max())
+        assert fit.ci95_high[2] == np.inf
+        assert any(n.startswith("c1 is bounded only from below: with τ1 = c1/E1 at the top")
+                   for n in fit.bound_notes)
+        assert 0 < fit.ci95_low[0] <= E_s <= fit.ci95_high[0] < np.inf
+    assert any(at_top) and not all(at_top)
+
+
 @pytest.mark.parametrize("route", ["analytic"])
 def test_tight_constants_keep_the_delta_method_interval(route):
     """Well-determined constants (SE of log θ ≤ PROFILE_LOG_SE) are not profiled: their
