@@ -194,6 +194,9 @@ class _Path:
         self.ta, self.tf = float(w[a]), w[self.free]
         self.v0 = float(w @ self.x_hat)
         self.points = self.evaluations = 0
+        # per side: the bounds (as index tuples) the box was found not to hold the misfit up
+        # on, and the farthest |Δ log θ_j| where that was seen
+        self.free_of: dict = {}
         lo, hi = misfit.lo[self.free], misfit.hi[self.free]
         span = 1e-9 * np.maximum(np.abs(hi - lo), 1.0)
         y_hat = self.x_hat[self.free]
@@ -277,7 +280,9 @@ class _Path:
         # bounds on which the fit's optimum itself sits are part of the fit (the data prefer
         # beyond them: a spring-like layer at the top): only the others are widened
         low, high = low & ~self.binding[0], high & ~self.binding[1]
-        if not (low.any() or high.any()):
+        key = (tuple(np.flatnonzero(low)), tuple(np.flatnonzero(high)))
+        if not (low.any() or high.any()) or delta < self.free_of.get(key, -1.0):
+            # (closer in than a point with these bounds that the box did not hold up)
             return _Point(delta, rise, rise, False, y, tuple(limits))
         wlo, whi = np.where(low, lo - WIDEN, lo), np.where(high, hi + WIDEN, hi)
         # the widened refit may stop once it shows the box holding S up and S below q² s²;
@@ -289,6 +294,8 @@ class _Path:
         wide = self._refit(v, y1 if float(r1 @ r1) < cost else y, wlo, whi, target)
         lifted = min((wide[1] - self.cost) / self.s2, rise)
         held = rise - lifted > BOX_SHARE * self.thr
+        if not held:
+            self.free_of[key] = max(self.free_of.get(key, -1.0), delta)
         return _Point(delta, rise, lifted if held else rise, held, wide[0] if held else y,
                       tuple(limits))
 
@@ -304,7 +311,8 @@ class _Path:
         previous point (the path is smooth) and updates it by Broyden's rank-one rule, so an
         iteration costs one residual; the exact Jacobian at its end (forward differences:
         p − 1 residuals) must then confirm the minimum — its Gauss-Newton step predicts less
-        than STOP_SE² s² — or another pass starts from it."""
+        than STOP_SE² s² — or another pass starts from it (not needed far from the end:
+        :meth:`_far`)."""
         tol = 1e-9 * np.maximum(np.abs(hi - lo), 1.0)
         y = np.clip(np.asarray(y0, dtype=float), lo, hi)
         on = (y <= lo + tol) | (y >= hi - tol)
@@ -314,7 +322,7 @@ class _Path:
             if sub.size:
                 res = self._lm(v, y, sub, lo, hi, J[:, sub], (target, outside))
                 y[sub], r = res.x, res.r
-                if res.cost <= target:
+                if res.cost <= target or self._far(res, on | (y <= lo + tol) | (y >= hi - tol)):
                     return y, float(res.cost), r
             else:
                 r = self.residual(self.x(y, v))
@@ -344,6 +352,16 @@ class _Path:
             on = nxt
         # the rest of the way to the minimum, by the Gauss-Newton step (< CONFIRM s²)
         return y, float(r @ r) - min(left, CONFIRM) * self.s2, r
+
+    def _far(self, res, on: np.ndarray) -> bool:
+        """Whether a forward-difference problem's LM end (Broyden Jacobian) may stand without
+        the exact Jacobian's confirmation: off the box, stopped by its own rule, and well
+        inside the interval (√ΔS < q/2: its misfit, an upper bound of the profile's, only
+        shows that the end lies further out; it brackets nothing wrongly)."""
+        if self.m.jacobian is not None or on.any() or res.reason not in ("stop rule", "cost"):
+            return False
+        rise = (float(res.cost) - self.cost) / self.s2
+        return rise < 0.25 * self.thr
 
     def _to_bounds(self, v, y, r, on, step, lo, hi):
         """The coordinates off the bounds (``~on``) whose Gauss-Newton ``step`` leaves the box
@@ -378,11 +396,15 @@ class _Path:
         def fun(z):
             return self.residual(self.x(full(z), v))
 
+        lo_s, hi_s = lo[sub], hi[sub]
+        tol = 1e-9 * np.maximum(np.abs(hi_s - lo_s), 1.0)
+
         def jac(z, r):
+            state["hit"] = bool(np.any((z <= lo_s + tol) | (z >= hi_s - tol)))
             if m.jacobian is not None:
                 return self._split(self.jacobian_x(self.x(full(z), v)))[0][:, sub]
             J = J0
-            if state:
+            if "z" in state:
                 dz, dr, Jp = z - state["z"], r - state["r"], state["J"]
                 nz = float(dz @ dz)
                 J = Jp + np.outer(dr - Jp @ dz, dz) / nz if nz > 0 else Jp
@@ -392,11 +414,12 @@ class _Path:
         near = gauss_newton_within(STOP_SE)
 
         def stop(r, J):
+            # (a coordinate reaching a bound ends the pass: the active set takes it from there)
             cost = float(r @ r)
-            return (cost <= target or near(r, J)
+            return (cost <= target or state.get("hit", False) or near(r, J)
                     or (cost >= outside and cost - _gauss_newton(r, J)[1] >= outside))
 
-        res = levenberg_marquardt(fun, y[sub], lo[sub], hi[sub],
+        res = levenberg_marquardt(fun, y[sub], lo_s, hi_s,
                                   LMSettings(1e-3 / self.dof, POINT_ITER, mu0=1e-3),
                                   jacobian=jac, stop=stop)
         self.evaluations += res.n_eval
@@ -436,7 +459,7 @@ def profile_constant(misfit: Misfit, x_hat: np.ndarray, J_hat: np.ndarray, coord
     path = _Path(misfit, x_hat, J_hat, coord, float(r_hat @ r_hat), dof, q)
     ends = []
     for side in (-1, 1):
-        path.jac_path = path.jac_hat
+        path.jac_path, path.free_of = path.jac_hat, {}
         end = _at_the_bound(path) if side > 0 else None
         end = _side(path, side, se_log, q) if end is None else end
         if isinstance(end, np.ndarray):
