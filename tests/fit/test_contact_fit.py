@@ -167,3 +167,25 @@ def test_a_stop_beside_a_kink_is_a_minimum_when_the_gauss_newton_step_is_inside_
     assert accepted(near) and not accepted(far)
     assert not accepted(end(0.9 * ELLIPSOID_ACCEPT, "max_iter"))
     assert accepted(end(3.0, "gradient"))  # a stationary point by the gradient test
+
+
+def test_a_layer_as_fast_as_the_sampling_has_e2_open_above():
+    """The fast layer of the audit's M3 (τ2 = c2/E2 = 0.05 s) in the TPA sampled at 25 Hz
+    (0.04 s) with 3 % noise, data from the independent integration: the layer acts as a
+    dashpot, so c2 is measured and E2 is bounded only from below. The profile likelihood opens
+    E2's interval above with a note naming τ2 at the bottom of the relaxation-time search
+    (the delta-method interval, symmetric in log E2, was [1.8e4, 1.4e5] Pa); every constant's
+    interval covers the truth (E2's lower end 2.2e4 Pa)."""
+    fast = ParallelModel(E=(2e4, 4e4), c=(2e4 * 5.0, 4e4 * 0.05))
+    t = np.arange(1, 626) * 0.04
+    sigma, _, _, _, _ = reference(fast, TPA, t)
+    f = G * sigma
+    y = f + np.random.default_rng(1).normal(0.0, 0.03 * f.max(), t.size)
+    kind = np.full(t.size, FORCE)
+    fit = fit_contact(ContactForward(G, TPA, t, kind), Observations.build(t, y, kind),
+                      ContactOptions(n_layers=2))
+    tv = _truth_vector(fast)
+    assert np.all((fit.ci95_low <= tv) & (tv <= fit.ci95_high)), (fit.ci95_low, fit.ci95_high)
+    assert "E2" in fit.profiled and fit.ci95_high[1] == np.inf
+    note = [n for n in fit.bound_notes if n.startswith("E2 is bounded only from below")]
+    assert note and "τ2 = c2/E2 at the bottom of the relaxation-time search" in note[0]
