@@ -291,7 +291,12 @@ def _profiled(fit: ForceFit, prob: ForceProblem, x, box: tuple, rate_box: tuple,
         misfit = pl.Misfit(full.residual, lb, ub, _limits(prob, order, rate_box),
                            jacobian=full.jacobian, log_tau=-np.eye(x.size)[:n])
         dof = max(prob.t.size - fit.n_free, 1)
-        wald = pl.Wald(fit.values, fit.standard_errors, fit.ci95_low, fit.ci95_high, dof,
+        # the statistical SE (g's part, (s_g/g)² in every log variance, is added back to each
+        # side after the profile): which constants are weak, and the first step
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = np.sqrt(np.clip((fit.standard_errors / fit.values) ** 2 - g_rel_se**2, 0.0,
+                                  None))
+        wald = pl.Wald(fit.values, rel * fit.values, fit.ci95_low, fit.ci95_high, dof,
                        stats.t_quantile(dof))
         out = pl.profiled_intervals(misfit, x, prob.jacobian(x), coords, wald,
                                     np.full(len(coords), g_rel_se**2))
