@@ -21,6 +21,7 @@ Fit files are YAML with a ``material:`` block that a config can use as is (``sim
 
 from __future__ import annotations
 
+from dataclasses import replace
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -183,7 +184,9 @@ def _misfit(run: ForceRun, ff) -> list[str]:
     more = None
     if run.n < MAX_SELECT_LAYERS:
         try:
-            f2 = force_fit(run.prep, fit_options(run.loaded, run.n + 1), run.g)
+            # a check, never reported: its delta-method SEs suffice (no profile likelihood)
+            f2 = force_fit(run.prep, replace(fit_options(run.loaded, run.n + 1), profile=False),
+                           run.g)
         except FitError:
             f2 = None
         if f2 is not None and f2.n_samples == ff.n_samples:

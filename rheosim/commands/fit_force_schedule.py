@@ -271,14 +271,17 @@ def _selfcheck_rows(check: dict | None, asked: bool) -> list[tuple[str, str]]:
     return rows
 
 
-def _analytic(run: ForceRun, request: ForceRequest, n: int | None = None):
-    """The analytic route's fit (lift-off allowed: checked by the caller)."""
+def _analytic(run: ForceRun, request: ForceRequest, n: int | None = None,
+              profile: bool = True):
+    """The analytic route's fit (lift-off allowed: checked by the caller; ``profile``: the
+    profile-likelihood intervals, off for a fit used only for its cost)."""
     from rheosim.fit.force import ForceErrors, fit_force_schedule
 
     force = run.prep.force
     keep = force.time <= run.prep.protocol.release_time
+    options = replace(fit_options(run.loaded, run.n if n is None else n), profile=profile)
     return fit_force_schedule(force.time[keep], force.force[keep], run.g, run.prep.protocol,
-                              fit_options(run.loaded, run.n if n is None else n),
+                              options,
                               request.viscosity_sum,
                               ForceErrors(g_se=run.g_se, g_mesh_se=run.g_mesh_se),
                               allow_lift_off=True)
@@ -295,11 +298,12 @@ def _analytic_result(run: ForceRun, ff):
 
 
 def _contact_fit(run: ForceRun, data, analytic, n: int | None = None, progress=None,
-                 window: float | None = None):
+                 window: float | None = None, profile: bool = True):
     """The 1D-contact fit (``rheosim.fit.contact_fit``) with the specimen's g, multi-start over
     the whole relaxation-time range, warm-started also by the analytic fit before the first
-    lift-off. Returns (LoopFit, the samples left out after force steps); ``window``: the
-    ringing window (s) instead of the warm start's (another fit's samples exactly)."""
+    lift-off (``profile`` as in :func:`_analytic`). Returns (LoopFit, the samples left out
+    after force steps); ``window``: the ringing window (s) instead of the warm start's (another
+    fit's samples exactly)."""
     from rheosim.fit.contact_fit import ContactForward, ContactOptions, fit_contact
     from rheosim.fit.schedule import plate_segments
 
@@ -312,7 +316,7 @@ def _contact_fit(run: ForceRun, data, analytic, n: int | None = None, progress=N
     options = ContactOptions(n_layers=n, dashpot=cfg.fit.dashpot,
                              n_starts=min(int(cfg.fit.starts), CONTACT_STARTS_PER_LAYER * n),
                              seed=cfg.fit.seed, bounds=cfg.fit.bounds.relaxation_time,
-                             starts=() if warm is None else (warm,))
+                             starts=() if warm is None else (warm,), profile=profile)
     return fit_contact(forward, data, options, progress), excluded
 
 
@@ -415,19 +419,19 @@ def _contact_result(run: ForceRun, loop):
     """Rows and the fit-file block of a 1D-contact fit: intervals widened by g's standard
     error (from γ) and its mesh uncertainty (every modulus scales as 1/g)."""
     from rheosim.fit.estimate import from_arrays, to_block
-    from rheosim.fit.stats import RMSE_NAMES, t_quantile
+    from rheosim.fit.stats import RMSE_NAMES, t_quantile, widened
 
     mesh_rel = run.g_mesh_se / run.g if run.g > 0 else 0.0
     values = loop.values
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.hypot(loop.standard_errors / values, run.g_se / run.g)
-    # log-normal intervals (the fit is in log θ), widened by the mesh uncertainty of g
+    # each side of the fit's own interval (log space: delta-method, or the profile likelihood
+    # of a weakly determined constant, open where the data do not bound it) widened by g's
+    # standard error and its mesh uncertainty in quadrature: exp(log θ ± q·√((SE/θ)² +
+    # (s_g/g)² + u²)) for a delta-method one
     tq = t_quantile(max(loop.n_samples - values.size, 1))
-    with np.errstate(over="ignore", invalid="ignore"):
-        width = np.exp(tq * np.hypot(rel, mesh_rel))
-    # ... and never narrower than the fit's own (open above where the data do not bound it)
-    lows = np.minimum(values / width, loop.ci95_low)
-    highs = np.maximum(values * width, loop.ci95_high)
+    lows, highs = widened(values, loop.ci95_low, loop.ci95_high, tq,
+                          np.hypot(run.g_se / run.g, mesh_rel))
     estimates = from_arrays(loop.parameter_names, values, rel * values, lows, highs)
     rows = parameter_rows(estimates)
     for kind, value in loop.rmse.items():
@@ -450,13 +454,15 @@ def _contact_result(run: ForceRun, loop):
 
 def _free_fit_of(run: ForceRun, data, analytic, n: int, window: float | None = None):
     """(cost, free parameters, samples, fit) of a free n-layer fit on the route the main fit
-    took (the analytic one when ``analytic`` kept full contact); ``window`` as _contact_fit."""
+    took (the analytic one when ``analytic`` kept full contact); ``window`` as _contact_fit.
+    Its intervals are the delta method's: the fit is a check (its cost, whether every constant
+    is determined), never reported, so the profile likelihood's runs would buy nothing."""
     if analytic is not None and analytic.contact.full_contact:
-        ff = _analytic(run, ForceRequest(), n)
+        ff = _analytic(run, ForceRequest(), n, profile=False)
         return ff.cost, ff.n_free, ff.n_samples, ff
-    an = (_analytic(run, ForceRequest(), n)
+    an = (_analytic(run, ForceRequest(), n, profile=False)
           if run.prep.protocol.is_displacement_controlled else None)
-    loop, _ = _contact_fit(run, data, an, n, window=window)
+    loop, _ = _contact_fit(run, data, an, n, window=window, profile=False)
     return loop.cost, loop.values.size, loop.n_samples, loop
 
 
@@ -494,6 +500,7 @@ def _layer_selection(run: ForceRun, data, analytic, progress=None) -> dict:
     rows = []
     for n in range(1, MAX_COMPARE_LAYERS + 1):
         try:
+            # (only their costs count: no profile-likelihood intervals)
             cost, k, samples = _free_fit_of(run, data, analytic, n)[:3]
         except (FitError, DataError) as exc:
             rows.append({"layers": n, "error": str(exc)})

@@ -239,6 +239,9 @@ class LoopFit:
     #: what the data do not bound (sentences for the fit's warnings, e.g. an interval open
     #: above: ``rheosim.fit.contact_fit``)
     bound_notes: tuple[str, ...] = field(default=())
+    #: the constants whose 95 % interval is the profile-likelihood one (the 1D-contact
+    #: route, ``rheosim.fit.profile_likelihood``), the others' the delta-method one
+    profiled: tuple[str, ...] = field(default=())
 
     @property
     def estimates(self) -> dict[str, Estimate]:
@@ -271,6 +274,7 @@ class LoopFit:
                       "dashpot": self.start.dashpot, "spring": self.start.spring},
             "warnings": list(self.warnings),
             "bound_notes": list(self.bound_notes),
+            "ci95_profiled": list(self.profiled),
         }
 
 
@@ -484,5 +488,6 @@ def warm_start(time, force, g: float, schedule, options: FitOptions = FitOptions
     if t_end is not None and t_end < sched.end:
         sched = sched.truncated(t_end)
     keep = t <= sched.end
-    fit = fit_force_schedule(t[keep], f[keep], g, sched, options, allow_lift_off=True)
+    fit = fit_force_schedule(t[keep], f[keep], g, sched, replace(options, profile=False),
+                             allow_lift_off=True)
     return replace(fit.model)
