@@ -21,8 +21,8 @@ Fit files are YAML with a ``material:`` block that a config can use as is (``sim
 
 from __future__ import annotations
 
-from dataclasses import replace
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
