@@ -184,8 +184,9 @@ class FitFacts:
     relaxation times ``taus`` (s), per observable ``rmse``/``noise``/``r2`` ({"force"|
     "position": value}), ``converged`` and ``stop`` (why it stopped), the multi-start
     (``n_starts``, ``n_reached``), the information matrix's ``condition`` and ``times`` (the
-    fitted samples, s: the default relaxation-time bounds) and the fit's ``notes`` on what
-    the data do not bound (warnings)."""
+    fitted samples, s: the default relaxation-time bounds), the fit's ``notes`` on what
+    the data do not bound (warnings) and its ``poor`` notes on what they do not determine at
+    all (reasons for a poor fit)."""
 
     names: tuple[str, ...]
     values: np.ndarray
@@ -203,6 +204,7 @@ class FitFacts:
     notes: tuple[str, ...] = ()
     #: samples per observable ({"force"|"position": N}); empty: all of ``times``
     samples: dict = field(default_factory=dict)
+    poor: tuple[str, ...] = ()
 
 
 def schedule_fit_facts(fit, data) -> FitFacts:
@@ -213,7 +215,8 @@ def schedule_fit_facts(fit, data) -> FitFacts:
                   ses=np.asarray(fit.standard_errors, float), taus=c / E,
                   n_starts=int(fit.n_starts), n_reached=int(fit.n_reached_best),
                   times=np.asarray(data.time, float),
-                  notes=tuple(getattr(fit, "bound_notes", ())))
+                  notes=tuple(getattr(fit, "bound_notes", ())),
+                  poor=tuple(getattr(fit, "poor_notes", ())))
     if hasattr(fit, "r_squared") and isinstance(fit.r_squared, dict):   # LoopFit
         name = {0: "force", 1: "position"}
         kinds = np.asarray(data.kind)
@@ -243,8 +246,9 @@ def fit_quality(facts: FitFacts, bounds: tuple[float, float] | None,
     """(warnings, poor reasons) of a fit: every reason is also a warning; a fit with reasons
     is ``fit.status: poor`` (exit 3 unless --accept-poor). The checks: non-convergence, a
     relaxation time at a bound, a parameter with SE > SE_POOR × value (undetermined), an RMSE
-    above RMSE_POOR × the noise, R² < R2_POOR, a singular information matrix; the FE check's
-    misfit far above the 1D model's is a warning (inertia or the mesh matter)."""
+    above RMSE_POOR × the noise, R² < R2_POOR, what the fit found the data do not determine
+    (``poor`` notes), a singular information matrix; the FE check's misfit far above the 1D
+    model's is a warning (inertia or the mesh matter)."""
     reasons = []
     if not facts.converged:
         reasons.append(f"the fit did not converge (stopped by '{facts.stop}'): the constants "
@@ -256,7 +260,7 @@ def fit_quality(facts: FitFacts, bounds: tuple[float, float] | None,
         reasons.append(f"{', '.join(loose)}: standard error over {SE_POOR:g}× the value or "
                        "not finite; the data do not determine them (fit fewer layers or add "
                        "data that inform them: a longer record, the recovery)")
-    reasons += _misfit_reasons(facts)
+    reasons += _misfit_reasons(facts) + list(facts.poor)
     if not math.isfinite(facts.condition) or facts.condition > COND_POOR:
         reasons.append(f"the information matrix is singular (condition {q(facts.condition, '')}):"
                        " some combination of the parameters is not determined by the data")

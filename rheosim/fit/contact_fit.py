@@ -10,7 +10,9 @@ few ms. The FE model then checks the result once (inertia, mesh: the command's j
 
 Parameters x = (log E_i, log τ_i[, log c_d][, log E_s]), τ_i = c_i/E_i, fitted by the one
 Levenberg-Marquardt (``rheosim.fit.force_model``) with forward-difference Jacobians (1D runs
-are cheap; events move smoothly with the parameters, located to ~1e-13 of a segment).
+are cheap; events move smoothly with the parameters, located to ~1e-13 of a segment), with its
+geodesic acceleration and an active set at the bounds (``GEODESIC``): a creep record's misfit
+has its minimum at the end of a long curved valley, along which plain LM crawled.
 
 Search (why it finds the best constants from any start): the relaxation times of the starts
 span the whole range the data can inform — from the sample spacing to ``TAU_RANGE`` × the
@@ -31,7 +33,16 @@ scaled gradient ≤ ``GTOL_ACCEPT`` or a Gauss–Newton step from the end point 
 ≤ ELLIPSOID_ACCEPT² noise units²: the misfit's kinks at lift-off keep LM from a smaller
 gradient where the minimum is 0.2 SE away); otherwise the fit is not converged. Never a step
 measured in per-parameter standard errors (those are huge exactly when a parameter is
-undetermined; the ellipsoid's metric is the misfit's own).
+undetermined; the ellipsoid's metric is the misfit's own). An end by the iteration limit is not
+a minimum, whatever its Gauss–Newton step: in a curved valley that step understates what is
+left (a creep fit crawling at 100 iterations had a predicted decrease inside 0.25 of the
+ellipsoid, Δχ² ≤ 0.06, with 0.21 left and log E₁ 2.2 from the minimum's).
+
+What the data do not bound (profiles at the ends of the relaxation-time search, from the
+minimum): the slowest layer's τ at the top (``_open_above``: c_1's interval opened above, a
+warning) and the fastest layer's τ at the bottom (``_open_below``: a layer the data cannot
+tell from a dashpot; E_n's interval opened above, a warning, where the intervals cover that
+fit's other constants, else a reason for a poor fit).
 """
 
 from __future__ import annotations
@@ -65,6 +76,15 @@ GTOL, FTOL, GTOL_ACCEPT, MAX_ITER = 1e-7, 1e-10, 1e-3, 100
 ELLIPSOID_ACCEPT = 0.25
 #: Forward-difference step in the log-parameters.
 FD_STEP = 1e-6
+#: LM's geodesic acceleration (acceptance ratio), damping factors and active set
+#: (``rheosim.fit.force_model.LMSettings``): a creep record's misfit has its minimum at the end
+#: of a long curved valley (a fast layer the record barely sees trades its modulus against the
+#: slow layers'), along which plain LM crawled ~1e-3 in log-parameters per iteration, two runs
+#: each (M3 creep at 1 % / 50 Hz: 736 iterations to the minimum, 31 with these). μ × 2 on a
+#: rejected step keeps it from cycling between two values a factor 10 apart; ÷ 10 on an
+#: accepted one, not Transtrum's ÷ 3, which took 30-50 % more runs to converge where the misfit
+#: is well-behaved (and no fewer along the valleys: 18-54 polish iterations either way).
+GEODESIC, MU_UP, MU_DOWN = 0.75, 2.0, 10.0
 #: A start "reached the best fit" with a stage cost within AGREE_RTOL of the best stage cost or
 #: every log E, log τ within AGREE_LOG of the best fit's (28 %: the stage stops early).
 AGREE_RTOL, AGREE_LOG = 1e-3, 0.25
@@ -199,7 +219,7 @@ def fit_contact(forward: ContactForward, data: Observations,
     ends = []
     for x0 in starts:
         res = levenberg_marquardt(stage.residual, x0, lo, hi,
-                                  LMSettings(FTOL, STAGE_ITER, gtol=GTOL, mu0=1e-2),
+                                  _settings(STAGE_ITER, 1e-2, geodesic=False),
                                   jacobian=stage.jacobian)
         ends.append((res.cost, layout.canonical(res.x)))
         if progress is not None:
@@ -208,7 +228,7 @@ def fit_contact(forward: ContactForward, data: Observations,
     # polish the distinct end points that compete with the best (the others are far up the
     # misfit: a χ² margin of 50 and a factor 4 above the best stage cost)
     picked = [e for e in _distinct(ends, POLISH) if e[0] <= 4.0 * ends[0][0] + 50.0]
-    polish = LMSettings(FTOL, MAX_ITER, gtol=GTOL, mu0=1e-3)
+    polish = _settings(MAX_ITER, 1e-3)
     best = levenberg_marquardt(full.residual, picked[0][1], lo, hi, polish,
                                jacobian=full.jacobian)
     for k, (_, x0) in enumerate(picked[1:], start=1):
@@ -217,8 +237,7 @@ def fit_contact(forward: ContactForward, data: Observations,
         # a rival gets 2 × STAGE_ITER on all samples, and the full polish only if it then
         # undercuts the best (a flat valley would otherwise cost MAX_ITER iterations each)
         res = levenberg_marquardt(full.residual, x0, lo, hi,
-                                  LMSettings(FTOL, 2 * STAGE_ITER, gtol=GTOL, mu0=1e-3),
-                                  jacobian=full.jacobian)
+                                  _settings(2 * STAGE_ITER, 1e-3), jacobian=full.jacobian)
         if res.cost < best.cost * (1.0 - 1e-9):
             res = levenberg_marquardt(full.residual, res.x, lo, hi, polish,
                                       jacobian=full.jacobian)
@@ -232,15 +251,30 @@ def fit_contact(forward: ContactForward, data: Observations,
     r = full.residual(x)
     J = full.jacobian(x, r)
     opened = _open_above(full, x, float(r @ r), lo, hi)
+    dashpot = _open_below(full, x, float(r @ r), lo, hi)
     if progress is not None:
         progress(1.0)
     fit = _result(layout, x, r, J, data, dict(
         converged=converged, iterations=best.n_iter, runs=full.runs + stage.runs,
         start=layout.model(starts[0]), n_starts=len(starts), reached=max(reached, 1),
         reason=best.reason, gradient=best.gradient, wall=_time.perf_counter() - t0))
-    if opened is None:
-        return fit
-    return _opened(fit, layout, *opened, tau_max=float(np.exp(hi[layout.n])))
+    if opened is not None:
+        fit = _opened(fit, layout, *opened, tau_max=float(np.exp(hi[layout.n])))
+    if dashpot is not None:
+        fit = _dashpot_like(fit, layout, *dashpot, tau_min=float(np.exp(lo[2 * layout.n - 1])))
+    return fit
+
+
+def _settings(max_iter: int, mu0: float, geodesic: bool = True) -> LMSettings:
+    """The LM settings of the contact-fit runs: the module's stop rules, ``max_iter``
+    iterations, first damping ``mu0``, the active set, and the geodesic acceleration with its
+    damping factors (``GEODESIC``) unless ``geodesic`` is False: the stage's ten iterations
+    per start only rank the starts, and plain LM ranks them as well for fewer runs (the same
+    minima on the audit's creep cases; the sample TPA's fit 594 runs against 681)."""
+    if not geodesic:
+        return LMSettings(FTOL, max_iter, gtol=GTOL, mu0=mu0, active_set=True)
+    return LMSettings(FTOL, max_iter, gtol=GTOL, mu0=mu0, geodesic=GEODESIC, mu_up=MU_UP,
+                      mu_down=MU_DOWN, active_set=True)
 
 
 def accepted(res) -> bool:
@@ -258,7 +292,7 @@ def accepted(res) -> bool:
 
 def _open_above(full: _Problem, x: np.ndarray, cost: float, lo, hi):
     """The profile of the slowest layer's relaxation time at the top of its search: the fit
-    with τ_1 fixed at the upper bound (the others refitted, 2 × STAGE_ITER iterations). When
+    with τ_1 fixed at the upper bound (the others refitted, :func:`_profile_at`). When
     that raises the misfit by less than q² noise units (q the 95 % t quantile: the profile
     likelihood's interval), the data do not bound τ_1 (so c_1) from above, however narrow the
     delta-method interval (symmetric in log τ_1) is: (Δχ² in noise units, the end point x).
@@ -266,11 +300,37 @@ def _open_above(full: _Problem, x: np.ndarray, cost: float, lo, hi):
     n = full.layout.n
     if n < 1 or x[n] >= hi[n] - 1e-9 * max(abs(hi[n]), 1.0):
         return None
-    free = np.array([j for j in range(x.size) if j != n])
+    return _profile_at(full, x, cost, n, hi[n], (lo, hi))
+
+
+def _open_below(full: _Problem, x: np.ndarray, cost: float, lo, hi):
+    """The profile of the fastest layer's relaxation time at the bottom of its search (the
+    sample spacing by default): the fit with τ_n fixed at the lower bound, the others refitted.
+    There the layer is nearly a dashpot of viscosity c_n (it relaxes within a sample), and
+    E_n → ∞ costs nothing; when that fit's misfit is within q² noise units of the best (as
+    :func:`_open_above`) the data cannot tell the layer from a dashpot, whatever the
+    delta-method interval at the minimum says (:func:`_dashpot_like` then): a creep record
+    whose fast layer relaxes within the first samples lies in a valley that runs from two slow
+    layers to a slow layer and a dashpot within ~2 noise units (M3 at 1 % / 50 Hz: 1.5).
+    (Δχ², the end point x), or None when the data bound τ_n from below or τ_n is at the bound
+    already (a poor fit by the bound check)."""
+    n = full.layout.n
+    j = 2 * n - 1
+    if n < 1 or x[j] <= lo[j] + 1e-9 * max(abs(lo[j]), 1.0):
+        return None
+    return _profile_at(full, x, cost, j, lo[j], (lo, hi))
+
+
+def _profile_at(full: _Problem, x: np.ndarray, cost: float, j: int, value: float, box):
+    """The fit from x with coordinate j fixed at ``value``, the others refitted within ``box``
+    = (lo, hi): (Δχ² over ``cost`` in noise units, the end point) when below q² (q the 95 % t
+    quantile), else None."""
+    lo, hi = box
+    free = np.array([k for k in range(x.size) if k != j])
 
     def fixed(y: np.ndarray) -> np.ndarray:
         z = x.copy()
-        z[free], z[n] = y, hi[n]
+        z[free], z[j] = y, value
         return z
 
     def residual(y: np.ndarray) -> np.ndarray:
@@ -279,24 +339,76 @@ def _open_above(full: _Problem, x: np.ndarray, cost: float, lo, hi):
     def jacobian(y: np.ndarray, r: np.ndarray) -> np.ndarray:
         return full.jacobian(fixed(y), r, free)
 
-    res = levenberg_marquardt(residual, x[free], lo[free], hi[free],
-                              LMSettings(FTOL, 2 * STAGE_ITER, gtol=GTOL, mu0=1e-3),
-                              jacobian=jacobian)
     dof = max(full.data.time.size - x.size, 1)
-    rise = (float(res.cost) - cost) / max(cost / dof, 1e-300)
-    return (rise, fixed(res.x)) if rise < stats.t_quantile(dof) ** 2 else None
+    s2, q2 = max(cost / dof, 1e-300), stats.t_quantile(dof) ** 2
+
+    def within(r: np.ndarray, J: np.ndarray) -> bool:
+        return float(r @ r) < cost + q2 * s2        # the verdict is in: not bounded
+
+    # to the profile's minimum (an end short of it would take a valley the data do not bound
+    # for a bounded one), or until it is within q² of the best
+    res = levenberg_marquardt(residual, x[free], lo[free], hi[free],
+                              _settings(MAX_ITER, 1e-3), jacobian=jacobian, stop=within)
+    rise = (float(res.cost) - cost) / s2
+    return (rise, fixed(res.x)) if rise < q2 else None
 
 
 def _opened(fit: LoopFit, layout: _Layout, rise: float, x_top: np.ndarray,
             tau_max: float) -> LoopFit:
     """``fit`` with c_1's interval open above and every interval stretched to the values of
     the fit with τ_1 at the top of the search (:func:`_open_above`), and a note saying so."""
+    top = _natural(layout, x_top)
+    low, high, note = stats.opened_above(fit.ci95_low, fit.ci95_high, top, layout.n, rise,
+                                         tau_max)
+    return replace(fit, ci95_low=low, ci95_high=high, bound_notes=fit.bound_notes + (note,))
+
+
+def _dashpot_like(fit: LoopFit, layout: _Layout, rise: float, x_bottom: np.ndarray,
+                  tau_min: float) -> LoopFit:
+    """``fit`` for a fastest layer the data cannot tell from a dashpot (:func:`_open_below`:
+    the fit with τ_n at the bottom of the search within q² of the best). When the intervals
+    already cover that fit's constants (E_n aside: it goes up as τ_n goes down), E_n's interval
+    is opened above, with a note (a wide valley the delta method spans: M2 creep at 5 % /
+    10 Hz). When some lie outside, the valley runs beyond the confidence ellipsoid — a creep
+    whose fast layer relaxed before the record starts: the minimum is two slow layers, c_n a
+    factor 40 from that fit's — and no interval from the minimum says what the data admit:
+    the fit is poor (``poor_notes``), naming them. Poor too when that fit's misfit is lower
+    than the reported one (the search's best is then not the minimum, which lies at the bound:
+    2 of 8 seeds of a 1 % creep at 40 and 25 Hz, by 1.9 and 1.7 noise units²)."""
+    n = layout.n
+    where = (f"with τ{n} = c{n}/E{n} fixed at the bottom of the search ({tau_min:.4g} s, "
+             f"relaxed within a sample: nearly a dashpot of viscosity c{n})")
+    if rise < 0.0:
+        note = (f"layer {n} cannot be told from a dashpot: {where} the misfit is lower than at "
+                f"the constants given, by {-rise:.2g} noise units², so the best fit lies at the "
+                "bound of the search (fit one layer fewer, or with fit.dashpot; or data that "
+                "resolve the fast response)")
+        return replace(fit, poor_notes=fit.poor_notes + (note,))
+    bottom = _natural(layout, x_bottom)
+    covered = (fit.ci95_low <= bottom) & (bottom <= fit.ci95_high)
+    covered[n - 1] = True
+    head = f"{where} the misfit rises by only {rise:.2g} noise units² (< the 95 % quantile²)"
+    if covered.all():
+        high = fit.ci95_high.copy()
+        high[n - 1] = np.inf
+        note = (f"E{n} is bounded only from below: {head}, so the data do not exclude a "
+                f"faster, stiffer layer {n}; E{n}'s interval is open above (the others "
+                "include that fit; faster sampling of the fast response would measure it)")
+        return replace(fit, ci95_high=high, bound_notes=fit.bound_notes + (note,))
+    outside = ", ".join(fit.parameter_names[k] for k in np.flatnonzero(~covered))
+    note = (f"layer {n} cannot be told from a dashpot: {head}, and that fit's {outside} lie "
+            "outside their 95 % intervals, so the intervals do not cover what the data admit "
+            f"and E{n} is not determined (fit one layer fewer, or with fit.dashpot; or data "
+            "that resolve the fast response)")
+    return replace(fit, poor_notes=fit.poor_notes + (note,))
+
+
+def _natural(layout: _Layout, x: np.ndarray) -> np.ndarray:
+    """(E, c[, c_d][, E_s]) of the fit vector x (log c = log E + log τ)."""
     n = layout.n
     T = np.eye(layout.size)
     T[n:2 * n, :n] = np.eye(n)
-    top = np.exp(T @ x_top)                              # (E, c[, c_d][, E_s]) of that fit
-    low, high, note = stats.opened_above(fit.ci95_low, fit.ci95_high, top, n, rise, tau_max)
-    return replace(fit, ci95_low=low, ci95_high=high, bound_notes=(note,))
+    return np.exp(T @ x)
 
 
 def _stage_problem(forward, data: Observations, layout: _Layout) -> _Problem:

@@ -239,6 +239,9 @@ class LoopFit:
     #: what the data do not bound (sentences for the fit's warnings, e.g. an interval open
     #: above: ``rheosim.fit.contact_fit``)
     bound_notes: tuple[str, ...] = field(default=())
+    #: what the data do not determine at all (reasons for a poor fit, e.g. a layer the data
+    #: cannot tell from a dashpot: ``rheosim.fit.contact_fit``)
+    poor_notes: tuple[str, ...] = field(default=())
 
     @property
     def estimates(self) -> dict[str, Estimate]:
@@ -271,6 +274,7 @@ class LoopFit:
                       "dashpot": self.start.dashpot, "spring": self.start.spring},
             "warnings": list(self.warnings),
             "bound_notes": list(self.bound_notes),
+            "poor_notes": list(self.poor_notes),
         }
 
 

@@ -301,7 +301,22 @@ class LMSettings:
     by less than this fraction), ``max_iter``, ``merge_tol`` (see ``known``), ``xtol`` (stop
     when no parameter moves by more), ``mu0`` (the first damping), ``gtol`` (stop when the
     scaled gradient, max_j |J_jᵀ r| / (‖J_j‖ ‖r‖), the cosine between the residual and each
-    Jacobian column, is at most this: a stationary point; 0 = off)."""
+    Jacobian column, is at most this: a stationary point; 0 = off).
+
+    For a misfit whose minimum lies at the end of a long curved valley (the 1D contact fit of a
+    creep record: a fast layer that the record barely sees trades its modulus against the slow
+    layers' along a banana-shaped valley), three options of Transtrum & Sethna (2012,
+    arXiv:1201.5885): ``geodesic`` > 0 adds the geodesic acceleration to each step (the
+    residual's second directional derivative along the step by one extra residual run, so the
+    step follows the valley's bend instead of leaving it; a step whose acceleration exceeds
+    ``geodesic`` × its velocity, in the Marquardt metric, is rejected as too long: 0.75 theirs),
+    ``mu_up``/``mu_down`` the damping's factors on a rejected/accepted step (×10/÷10 by
+    default; a smaller ``mu_up``, e.g. 2, keeps μ from cycling between two values a factor 10
+    apart, two runs per iteration, on such a valley), and ``active_set``: a coordinate at a
+    bound whose descent direction points out of the box is held there and the step solved in
+    the others (a clipped step is not the constrained minimiser's; LM then crawls along the
+    bound), the scaled gradient then taken over the free coordinates (stationary on the
+    box)."""
 
     ftol: float
     max_iter: int = 100
@@ -309,6 +324,10 @@ class LMSettings:
     xtol: float = 1e-12
     mu0: float = 1e-2
     gtol: float = 0.0
+    geodesic: float = 0.0
+    mu_up: float = 10.0
+    mu_down: float = 10.0
+    active_set: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -365,6 +384,7 @@ def levenberg_marquardt(fun, x0, lo, hi, settings: LMSettings, known=(), jacobia
         # Sorted: the layers are interchangeable, so a permuted end point is the same fit.
         K = np.sort(np.array([k[0] for k in known]), axis=1)
         Kc = np.array([k[1] for k in known])
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     converged, it, reason = False, 0, "max_iter"
     while it < settings.max_iter:
         it += 1
@@ -373,25 +393,19 @@ def levenberg_marquardt(fun, x0, lo, hi, settings: LMSettings, known=(), jacobia
             if near.any():
                 j = int(np.flatnonzero(near)[0])
                 return LMResult(known[j][0], None, None, known[j][1], nfev, it, True, "merged")
-        if settings.gtol > 0.0 and scaled_gradient(J, r) <= settings.gtol:
+        free = _free(settings, x, J.T @ r, lo, hi)
+        if settings.gtol > 0.0 and scaled_gradient(J[:, free], r) <= settings.gtol:
             converged, reason = True, "gradient"
             break
-        g = J.T @ r
-        H = J.T @ J
-        d = np.diag(H).copy()
-        d[d <= 0] = 1.0
         improved = False
         while mu < 1e12:
-            step = np.linalg.solve(H + mu * np.diag(d), -g)
-            xn = np.clip(x + step, lo, hi)
-            out = trial(xn)
-            nfev += 1
-            rn = out if jacobian is not None else out[0]
-            cn = float(rn @ rn)
+            xn, out, rn, cn, runs = _trial_step(settings, trial, jacobian is not None, (x, r, J),
+                                                free, mu, (lo, hi))
+            nfev += runs
             if cn < cost:
                 improved = True
                 break
-            mu *= 10.0
+            mu *= settings.mu_up
         if not improved:
             converged, reason = True, "no descent"  # no descent step left: a numerical minimum
             break
@@ -399,11 +413,74 @@ def levenberg_marquardt(fun, x0, lo, hi, settings: LMSettings, known=(), jacobia
         why = ("cost" if cost - cn <= settings.ftol * cost
                else "step" if np.max(np.abs(xn - x)) <= settings.xtol
                else "stop rule" if stop is not None and stop(rn, Jn) else "")
-        x, r, J, cost, mu = xn, rn, Jn, cn, max(mu / 10.0, 1e-12)
+        x, r, J, cost, mu = xn, rn, Jn, cn, max(mu / settings.mu_down, 1e-12)
         if why:
             converged, reason = True, why
             break
-    return LMResult(x, r, J, cost, nfev, it, converged, reason, scaled_gradient(J, r))
+    free = _free(settings, x, J.T @ r, lo, hi)
+    return LMResult(x, r, J, cost, nfev, it, converged, reason, scaled_gradient(J[:, free], r))
+
+
+def _free(settings: LMSettings, x, g, lo, hi) -> np.ndarray:
+    """The coordinates an LM step may move (boolean mask): all, or with the active set those
+    not at a bound that the descent direction −g points out of."""
+    if not settings.active_set:
+        return np.ones(x.size, dtype=bool)
+    return ~(((x <= lo) & (g > 0.0)) | ((x >= hi) & (g < 0.0)))
+
+
+def _trial_step(settings: LMSettings, trial, residual_only: bool, point, free, mu, box):
+    """One trial of LM from ``point`` = (x, r, J) at damping ``mu``: the step on the ``free``
+    coordinates (Marquardt scaling), plus half its geodesic acceleration when
+    ``settings.geodesic`` (:func:`_geodesic_acceleration`), clipped to ``box`` = (lo, hi), and
+    the residual there: (x_new, ``trial``'s output, residual, Σr², residual runs spent). Σr² is
+    inf, and the point not run, when the acceleration exceeds ``geodesic`` × the step in the
+    Marquardt metric (the valley bends within the step: a shorter one is needed)."""
+    x, r, J = point
+    g, H = J.T @ r, J.T @ J
+    d = np.diag(H).copy()
+    d[d <= 0] = 1.0
+    A = (H + mu * np.diag(d))[np.ix_(free, free)]
+    step = np.zeros(x.size)
+    step[free] = np.linalg.solve(A, -g[free])
+    runs = 0
+    if settings.geodesic > 0.0:
+        accel, runs = _geodesic_acceleration(trial, residual_only, point, step, A, free, box)
+        if accel is None or np.linalg.norm(np.sqrt(d) * accel) > \
+                settings.geodesic * np.linalg.norm(np.sqrt(d) * step):
+            return x, None, r, np.inf, runs
+        step = step + 0.5 * accel
+    xn = np.clip(x + step, *box)
+    out = trial(xn)
+    rn = out if residual_only else out[0]
+    return xn, out, rn, float(rn @ rn), runs + 1
+
+
+#: Finite-difference length of the geodesic acceleration's directional second derivative, as a
+#: fraction of the step (Transtrum & Sethna's 0.1).
+GEODESIC_H = 0.1
+
+
+def _geodesic_acceleration(trial, residual_only: bool, point, v, A, free, box):
+    """The geodesic acceleration a of the LM step v from ``point`` = (x, r, J):
+    r_vv ≈ (2/h)((r(x + h v) − r)/h − J v) (the residual's second derivative along v),
+    a = −A⁻¹ Jᵀ r_vv on the free coordinates (A the damped normal matrix of v); (a, residual
+    runs spent). a = 0 without a run when x + h v leaves ``box`` (the step is clipped at a face
+    of the box, where the valley's bend is not what limits it; and the model is not run where
+    the fit's parameters may not go); None when the residual there is not finite."""
+    x, r, J = point
+    h = GEODESIC_H
+    probe = x + h * v
+    if np.any(probe < box[0]) or np.any(probe > box[1]):
+        return np.zeros(x.size), 0
+    out = trial(probe)
+    rh = out if residual_only else out[0]
+    rvv = (2.0 / h) * ((rh - r) / h - J @ v)
+    if not np.all(np.isfinite(rvv)):
+        return None, 1
+    a = np.zeros(x.size)
+    a[free] = np.linalg.solve(A, -(J.T @ rvv)[free])
+    return a, 1
 
 
 def gauss_newton_within(fraction: float):

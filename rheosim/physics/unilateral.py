@@ -211,10 +211,18 @@ def _modes(model: ParallelModel) -> _Modes:
     try:
         return _Modes(model)
     except _Degenerate:
-        # Two equal relaxation times make A defective; 1e-7 apart changes the response by ~1e-7.
-        c = np.asarray(model.c, dtype=float) * (1.0 + 1e-7 * np.arange(len(model.c)))
+        pass
+    # Two equal relaxation times make A defective; 1e-7 apart changes the response by ~1e-7.
+    c = np.asarray(model.c, dtype=float) * (1.0 + 1e-7 * np.arange(len(model.c)))
+    try:
         return _Modes(ParallelModel(E=model.E, c=tuple(c), dashpot=model.dashpot,
                                     spring=model.spring))
+    except _Degenerate:
+        # still ill-conditioned: moduli ~1e12 apart (a fit's trial point at the edge of its
+        # search, E = 1e15 Pa beside 1.6 kPa), not a network this integration can resolve
+        raise ModelError(f"the 1D dynamics of E = {model.E} Pa, c = {model.c} Pa·s is "
+                         "numerically degenerate (moduli or relaxation times too far apart "
+                         "for its modal form)") from None
 
 
 def _root(fun, a: float, b: float, fa: float) -> float:
