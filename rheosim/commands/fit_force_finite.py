@@ -99,6 +99,7 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
         W_START,
         fit_finite,
         information_criteria,
+        separated_layers,
         with_stiffening_start,
     )
 
@@ -128,7 +129,9 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
                               data.time, data.kind)
     small_fe = _small_strain_on_mesh(run, _scaled(small.model, scale), data,
                                      stage(progress, 0.1, 0.2))
-    start = finite_laws(cfg.material, _scaled(small.model, scale), run.gamma)[0]
+    # the small-strain fit's layers, made distinct where it collapsed them (one start only)
+    start = finite_laws(cfg.material, _scaled(separated_layers(
+        small.model, cfg.fit.bounds.relaxation_time), scale), run.gamma)[0]
     stiffening = cfg.material.stiffening
     if stiffening is not None and stiffening.law == "mooney-rivlin":
         start = with_stiffening_start(start, stiffening.w or W_START)

@@ -55,7 +55,57 @@ W_START = 0.2
 #: 10 runs of tpa_large's continuum refit)
 STOP_SE = 0.05
 
+#: a start's layer is dead when its modulus is below this share of ΣE_i (a small-strain fit
+#: that put a layer on its lower bound, 1e-6 Pa: d(force)/d(log E) vanishes with E there, so LM
+#: in log θ never moves it) ...
+MIN_LAYER_SHARE = 0.02
+#: ... and two layers are one when their relaxation times are within this factor (equal τ:
+#: the force depends on their sum only, the split between them is undetermined at the start)
+MIN_TAU_RATIO = 2.0
+#: the spacing of the separated start's relaxation times (a decade: far enough apart that LM
+#: sees each layer's own time scale, near enough that both stay within the record)
+START_TAU_SPACING = 10.0
+
 Forward = Callable[[object], tuple[np.ndarray, np.ndarray]]
+
+
+def separated_layers(model: ParallelModel,
+                     tau_bounds: tuple[float, float] | None = None) -> ParallelModel:
+    """The Maxwell layers of a start made distinct, so that a local fit can move each.
+
+    The finite fit starts from the small-strain fit (one start: its FE runs are costly). At
+    large strain the small-strain model often finds one time scale only, and then returns its
+    layers collapsed — one with E_i on the search's floor (a dead coordinate in log θ) or two
+    with the same τ_i (an undetermined split) — so the start the finite fit receives has fewer
+    layers than it is asked to fit, and LM cannot bring one back. When any layer is below
+    MIN_LAYER_SHARE of ΣE_i or two relaxation times are within MIN_TAU_RATIO, the layers are
+    re-spread: the same instantaneous modulus ΣE_i (the force level at the start), equal
+    shares, relaxation times START_TAU_SPACING apart about the modulus-weighted log-mean τ of
+    the fit (its dominant time scale), kept within ``tau_bounds`` (s). The equilibrium spring
+    and the parallel dashpot are kept. A model with distinct, live layers is returned as it is.
+    """
+    E, c = np.asarray(model.E, dtype=float), np.asarray(model.c, dtype=float)
+    n = E.size
+    if n < 2:
+        return model
+    total = float(E.sum())
+    tau = c / np.maximum(E, np.finfo(float).tiny)
+    order = np.sort(tau)
+    live = bool(np.all(E >= MIN_LAYER_SHARE * total))
+    if live and bool(np.all(order[1:] >= MIN_TAU_RATIO * order[:-1])):
+        return model
+    centre = float(np.exp(np.sum(E * np.log(tau)) / total))
+    k = np.arange(n, dtype=float) - 0.5 * (n - 1)
+    taus = centre * START_TAU_SPACING ** k
+    if tau_bounds is not None:
+        lo, hi = float(tau_bounds[0]), float(tau_bounds[1])
+        # shift the whole ladder inside the bounds (keeping its spacing where it fits)
+        taus = taus * min(1.0, hi / taus[-1]) * max(1.0, lo / taus[0])
+        taus = np.clip(taus, lo, hi)
+    Es = np.full(n, total / n)
+    return replace(model, E=tuple(float(v) for v in Es),
+                   c=tuple(float(v) for v in Es * taus),
+                   alpha=tuple(0.0 for _ in range(n)) if model.alpha else model.alpha)
 
 
 def _rheosim_name(law_name: str) -> str:
