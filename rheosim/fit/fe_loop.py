@@ -242,6 +242,9 @@ class LoopFit:
     #: the constants whose 95 % interval is the profile-likelihood one (the 1D-contact
     #: route, ``rheosim.fit.profile_likelihood``), the others' the delta-method one
     profiled: tuple[str, ...] = field(default=())
+    #: what the data do not determine at all (reasons for a poor fit, e.g. a layer the data
+    #: cannot tell from a dashpot: ``rheosim.fit.contact_fit``)
+    poor_notes: tuple[str, ...] = field(default=())
 
     @property
     def estimates(self) -> dict[str, Estimate]:
@@ -275,6 +278,7 @@ class LoopFit:
             "warnings": list(self.warnings),
             "bound_notes": list(self.bound_notes),
             "ci95_profiled": list(self.profiled),
+            "poor_notes": list(self.poor_notes),
         }
 
 
