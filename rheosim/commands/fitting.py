@@ -193,7 +193,8 @@ def parameter_rows(estimates, loading: bool = False) -> list[tuple[str, str]]:
         else:
             label = name
         cell, ci = estimate(e.value, e.standard_error, e.ci95)  # the report's format
-        rows.append((label, f"{cell} {e.unit}, 95 % {ci}"))
+        unit = "" if e.unit == "1" else f" {e.unit}"   # a ratio (γ, w) has no unit to print
+        rows.append((label, f"{cell}{unit}, 95 % {ci}"))
     return rows
 
 

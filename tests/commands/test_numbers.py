@@ -88,3 +88,15 @@ def test_an_interval_open_above_is_shown_as_such():
     assert interval(9.4e5, math.inf) == "[9.400, ∞)×10⁵"
     assert estimate(2.6e6, 1.3e6, (9.4e5, math.inf))[1].endswith("∞)×10⁶")
     assert interval(math.nan, 2.0) == "–"
+
+
+def test_summary_rows_print_a_unit_but_not_the_unit_of_a_ratio() -> None:
+    """γ and the Mooney–Rivlin w carry unit '1' in the fit files (a ratio); the summary row
+    prints no '1' after them ('0.300 ± 0.019 1, 95 %' read as a number)."""
+    from rheosim.commands.fitting import parameter_rows
+    from rheosim.fit.estimate import Estimate
+
+    rows = dict(parameter_rows({"w": Estimate(0.3, 0.019, (0.264, 0.337), "1"),
+                                "E1": Estimate(2.998e4, 220.0, (2.955e4, 3.042e4), "Pa")}))
+    assert rows["w"] == "0.300 ± 0.019, 95 % [0.264, 0.337]"
+    assert rows["E1"].startswith("(2.998 ± 0.022)×10⁴ Pa, 95 %")
