@@ -76,7 +76,9 @@ app = typer.Typer(
 
 EXIT_USER, EXIT_INTERNAL, EXIT_POOR = 2, 1, 3
 
-Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars and no summary.")]
+Quiet = Annotated[bool, typer.Option(
+    "--quiet", "-q", help="No progress bars, no summary and no warnings (a poor fit still "
+                          "prints its reasons).")]
 AcceptPoor = Annotated[bool, typer.Option(
     "--accept-poor", help="Exit 0 also when the fit fails its checks (fit.status: poor; the "
     "fit file and its reasons are written either way). Default: exit 3.")]
@@ -174,9 +176,13 @@ def _run(work: Callable[[Callable[[float], None] | None], Any], quiet: bool,
                 bar.update(task, completed=reached[0])
 
             summary = _guarded(lambda: work(progress))
+    poor = getattr(summary, "status", "ok") == "poor"
     if not quiet:
         _print_summary(summary)
-    if getattr(summary, "status", "ok") == "poor":
+    elif poor:  # quiet keeps stderr empty, but a fit that exits 3 says why in the log
+        for text in summary.warnings:
+            typer.echo(f"warning: {one_line(text)}", err=True)
+    if poor:
         where = ", ".join(str(p) for p in summary.outputs)
         typer.echo(f"fit status: poor (the reasons are the warnings above and fit."
                    f"status_reasons in {where})"

@@ -32,6 +32,9 @@ def test_too_few_layers_exit_3_and_accept_poor(tmp_path: Path) -> None:
     fit = yaml.safe_load(out.read_text())["fit"]
     assert fit["status"] == "poor" and any("RMSE" in s for s in fit["status_reasons"])
     assert "fit status: poor" in r.stderr
+    # -q keeps stderr clear of the summary and warnings, but not of why the fit is poor
+    reasons = [ln for ln in r.stderr.splitlines() if ln.startswith("warning: ")]
+    assert any("RMSE" in ln for ln in reasons), r.stderr
     r = runner.invoke(app, ["fit-force", str(cfg), "-o", str(out), "--layers", "1",
                             "--accept-poor", *FAST])
     assert r.exit_code == 0, r.output
