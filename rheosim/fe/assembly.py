@@ -10,12 +10,16 @@ so tetrahedra only need a mesh type with (n_el, 4) cells.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from rheosim.errors import MeshError, ModelError
 from rheosim.fe.mesh import TriMesh
+
+if TYPE_CHECKING:  # SciPy is imported where a matrix is built: `mesh` and `export` use this
+    # module's sections and element geometry only (SciPy's import is ~0.2 s of their start)
+    import scipy.sparse as sp
 
 
 def simplex_gradients(nodes: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -78,6 +82,8 @@ def element_dofs(cells: np.ndarray, d: int) -> np.ndarray:
 
 def assemble(element_matrices: np.ndarray, dofs: np.ndarray, n_dofs: int) -> sp.csr_matrix:
     """Sum element matrices (n_el, k, k) into a CSR matrix (n_dofs, n_dofs) in one COO build."""
+    import scipy.sparse as sp
+
     k = dofs.shape[1]
     rows = np.repeat(dofs, k, axis=1).ravel()
     cols = np.tile(dofs, (1, k)).ravel()
@@ -250,6 +256,8 @@ def mass_matrix(
     if lumped:
         diag = np.bincount(mesh.triangles.ravel(), weights=node_block.sum(axis=2).ravel(),
                            minlength=mesh.n_nodes)
+        import scipy.sparse as sp
+
         return sp.diags(np.repeat(diag, d)).tocsr()
     me = np.einsum("eab,ij->eaibj", node_block, np.eye(d)).reshape(len(area), n_en * d, n_en * d)
     return assemble(me, element_dofs(mesh.triangles, d), n)

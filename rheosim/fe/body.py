@@ -20,9 +20,9 @@ apply to the elements no region claims. One material (no regions) is the paper's
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from rheosim.errors import MeshError, ModelError, ProtocolError
 from rheosim.fe.assembly import (
@@ -34,6 +34,10 @@ from rheosim.fe.assembly import (
 from rheosim.fe.constraints import BoundaryDofs, boundary_dofs
 from rheosim.fe.mesh import NodeSets, TriMesh, node_sets
 from rheosim.physics.models import ParallelModel
+
+if TYPE_CHECKING:  # only in annotations: `mesh` builds a Body without SciPy (its matrices are
+    # built by rheosim.fe.assembly, which imports SciPy when it builds one)
+    import scipy.sparse as sp
 
 
 @dataclass(frozen=True, eq=False)
