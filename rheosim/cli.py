@@ -7,9 +7,10 @@ failed its checks (``fit.status: poor``; its fit file is written, the reasons pr
 ``--accept-poor`` makes it 0); 1 an internal error (a bug: a short message, and the traceback
 only with ``RHEOSIM_DEBUG=1``). :func:`_guarded` is the one place that maps exceptions to
 messages and exit codes.
-"""
 
-from __future__ import annotations
+No ``from __future__ import annotations`` here: typer reads every command's signature at each
+start, and string annotations it would evaluate (twice, ~200 ``eval`` calls: ~10 ms a start).
+"""
 
 import os
 import signal
