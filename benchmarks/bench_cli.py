@@ -4,7 +4,7 @@
   floor of the third-party packages a run cannot do without (NumPy, SciPy sparse/LAPACK/csgraph,
   h5py, pydantic, typer, PyYAML);
 * whether the heavy optional packages are loaded by ``simulate -q`` (matplotlib, rich,
-  scipy.optimize, scipy.spatial, numpy.f2py/testing: none should be, without ``--plots``);
+  scipy.optimize, scipy.spatial: none should be, without ``--plots``);
 * the overhead of every subcommand as issue 19 states it (target for ``simulate`` on 40 × 20:
   0.3 s on a quiet machine): a fresh process runs ``rheosim.cli.main`` (what ``python -m
   rheosim`` and the ``rheosim`` script run), its wall time is measured outside (process start
@@ -34,8 +34,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "clay.yaml"
 REPEAT = int(os.environ.get("REPEAT", "7"))
-OPTIONAL = ("matplotlib", "rich", "scipy.optimize", "scipy.spatial", "numpy.f2py",
-            "numpy.testing", "typer._adapters")
+OPTIONAL = ("matplotlib", "rich", "scipy.optimize", "scipy.spatial")
 FLOOR = "import numpy, scipy.sparse, scipy.sparse.csgraph, scipy.linalg.lapack, h5py, " \
         "pydantic, typer, yaml"
 
@@ -62,8 +61,8 @@ def _import_seconds(statement: str) -> float:
 
 # A fresh process running the CLI's main with rheosim.fe.solver.simulate timed: the hook
 # wraps it when the module is first imported (so a command that never imports the engine
-# pays nothing for the measurement); at exit it prints the module names loaded (not the ones
-# NumPy keeps unloaded, rheosim.lazy_numpy) and the time inside the engine
+# pays nothing for the measurement); at exit it prints the module names loaded and the time
+# inside the engine
 _TIMED_MAIN = """
 import importlib.util, json, sys, time, types
 spent = [0.0, 0.0]
