@@ -7,6 +7,7 @@ no wall time is measured.
 * ``simulate -q`` without ``--plots``: no matplotlib, rich, scipy.optimize / spatial /
   interpolate; with ``--plots`` matplotlib is loaded (the check is not vacuous).
 * ``table``: no SciPy, h5py or the config schema; ``export``: no config schema.
+* ``mesh`` and ``export``: no SciPy (they use the element geometry, not a matrix).
 """
 
 from __future__ import annotations
@@ -74,4 +75,9 @@ def test_table_and_export_import_no_config_schema(tmp_path: Path) -> None:
     _loaded_after(["simulate", str(CLAY), "-o", str(results), "-q", *SMALL])
     export = _loaded_after(["export", str(results), "-o", str(tmp_path / "fields"), "-q"])
     assert "h5py" in export and not export & {"rheosim.io.config", "matplotlib",
-                                              "scipy.optimize"}, export
+                                              "scipy", "scipy.optimize"}, export
+
+
+def test_mesh_imports_no_scipy(tmp_path: Path) -> None:
+    mesh = _loaded_after(["mesh", str(CLAY), "-o", str(tmp_path / "m.h5"), "-q", *SMALL])
+    assert {"numpy", "h5py"} <= mesh and not mesh & {"scipy", "matplotlib"}, mesh
