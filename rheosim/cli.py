@@ -421,14 +421,15 @@ def report_cmd(
 @app.command("table", cls=_Command, short_help=SHORT["table"], epilog=_examples(
     "rheosim table out/clay/shape_fit.yaml out/clay/force_fit_free.yaml \\",
     "    out/clay/force_fit_sum.yaml -o out/clay/fits.csv",
-    "rheosim table out/*/*fit*.yaml -o out/fits.json --format json"))
+    "rheosim table out/*/*fit*.yaml -o out/fits.json"))
 def table_cmd(
     fits: Annotated[list[Path], typer.Argument(
         help="Fit files from fit-shape / fit-force (any number; a shell glob works).",
         metavar="FIT.yaml", show_default=False)],
     output: Annotated[Path, _output("TABLE.csv", "Table to write (CSV, or JSON).")],
-    fmt: Annotated[str, typer.Option("--format", metavar="csv|json",
-                                     help="Output format.")] = "csv",
+    fmt: Annotated[str | None, typer.Option(
+        "--format", metavar="csv|json", show_default=False,
+        help="Output format [default: by the output's name: .json JSON, else CSV].")] = None,
     quiet: Quiet = False,
 ) -> None:
     """One row per fit file: every parameter's value, standard error and 95 % interval (units

@@ -102,17 +102,17 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     if is_finite(loaded):  # the finite-strain FE model in the loop
         from rheosim.commands.fit_force_finite import run_finite_fit
 
-        check_output_file(output, "--output", input_files(loaded, shape_fit))
+        check_output_file(output, "--output", input_files(loaded, shape_fit), kind="yaml")
         check_shape_fit_experiment(loaded, shape_fit)
         return run_finite_fit(loaded, output, shape_fit, request, progress)
     if loaded.config.fit.region is not None:  # one region's constants, FE in the loop
         from rheosim.commands.fit_force_region import run_region_fit
 
-        check_output_file(output, "--output", input_files(loaded))
+        check_output_file(output, "--output", input_files(loaded), kind="yaml")
         return run_region_fit(loaded, output, request, progress)
     refuse_regions(loaded, "fit-force", "; set fit.region: NAME to fit one region's "
                    "constants with the FE in the loop")
-    check_output_file(output, "--output", input_files(loaded, shape_fit))
+    check_output_file(output, "--output", input_files(loaded, shape_fit), kind="yaml")
     check_mesh_size(loaded, None, steps=request.selfcheck)
     check_shape_fit_experiment(loaded, shape_fit)
     if loaded.config.protocol.is_schedule:  # any plate schedule: its own routes

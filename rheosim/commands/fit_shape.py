@@ -57,7 +57,7 @@ def run_fit_shape(config: Path | str, output: Path | str, overrides: Sequence[st
     refuse_finite_strain(loaded, "fit-shape", "estimates γ and Σc with the small-strain "
                          "relations of the paper (Eqs. 31-34)", "run it with material.strain: "
                          "small (the shape at small strain), then fit-force at finite strain")
-    check_output_file(output, "--output", input_files(loaded))
+    check_output_file(output, "--output", input_files(loaded), kind="yaml")
     cfg = loaded.config
     refine = 2 if cfg.fit.mesh == "continuum" else 1  # the levels / the as-given mesh check
     check_mesh_size(loaded, None, steps=False, refine=refine)

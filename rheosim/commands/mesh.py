@@ -28,9 +28,9 @@ def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = N
              overrides: Sequence[str] = ()) -> Summary:
     """``rheosim mesh``: build the mesh of a config and write it as an HDF5 mesh (+ a PNG)."""
     loaded = load_config(config, overrides)
-    check_output_file(output, "--output", input_files(loaded))
+    check_output_file(output, "--output", input_files(loaded), kind="hdf5")
     if plot is not None:
-        check_output_file(plot, "--plot", input_files(loaded))
+        check_output_file(plot, "--plot", input_files(loaded), kind="png")
         if Path(plot).resolve() == Path(output).resolve():
             raise ConfigError(f"--plot {plot}: the same file as --output; expected a PNG path "
                               "of its own, e.g. mesh.png")

@@ -68,7 +68,7 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
                              "strain and stress fields", "drop --fields (the results file "
                              "keeps the finite-strain shapes and force)")
     inputs = input_files(loaded, material)
-    check_output_file(output, "--output", inputs)
+    check_output_file(output, "--output", inputs, kind="hdf5")
     if plots is not None:
         check_output_dir(plots, "--plots", PLOT_NAMES)
         if os.path.realpath(plots) == os.path.realpath(output):

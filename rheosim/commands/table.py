@@ -139,9 +139,9 @@ def write_table(rows: list[dict], path: Path, fmt: str) -> None:
         tmp.write_text(text, encoding="utf-8")
 
 
-def run_table(fits: Sequence[Path | str], output: Path | str, fmt: str = "csv") -> Summary:
+def run_table(fits: Sequence[Path | str], output: Path | str, fmt: str | None = None) -> Summary:
     """``rheosim table``: read every fit file (typed, :mod:`rheosim.io.fitfiles`), write one row
-    per file (CSV or JSON).
+    per file (CSV or JSON; ``fmt`` None: by the output's suffix, .json JSON, else CSV).
 
     Raises
     ------
@@ -155,9 +155,11 @@ def run_table(fits: Sequence[Path | str], output: Path | str, fmt: str = "csv") 
     if not fits:
         raise ConfigError("table: no fit files given; expected FIT.yaml... (a shell glob such "
                           "as out/*/*fit*.yaml works)")
+    if fmt is None:
+        fmt = "json" if Path(output).suffix.lower() == ".json" else "csv"
     if fmt not in FORMATS:
         raise ConfigError(f"--format {fmt}: expected one of {', '.join(FORMATS)}")
-    check_output_file(output, "--output", list(fits))
+    check_output_file(output, "--output", list(fits), kind=fmt)
     rows = [fit_row(read_fit_file(p)) for p in fits]
     write_table(rows, Path(output), fmt)
     kinds = sorted({r["mode"][0] for r in rows})

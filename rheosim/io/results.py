@@ -104,13 +104,24 @@ def _writable_parent(path: Path, option: str) -> None:
         raise ConfigError(f"{option} {path}: the folder {parent} is not writable")
 
 
+#: what each kind of output file is, by the suffixes its name may end with (the first is the
+#: one the message suggests): a results file named o.txt, or a fit file named fit.h5, is a
+#: mix-up of arguments (the next command that reads it by its name would be refused)
+OUTPUT_KINDS = {"hdf5": ((".h5", ".hdf5"), "an HDF5 file"),
+                "yaml": ((".yaml", ".yml"), "a YAML fit file"),
+                "png": ((".png",), "a PNG image"),
+                "csv": ((".csv",), "a CSV table"),
+                "json": ((".json",), "a JSON table")}
+
+
 def check_output_file(path: Path | str, option: str = "--output",
-                      inputs: Sequence[Path | str | None] = ()) -> Path:
+                      inputs: Sequence[Path | str | None] = (), kind: str | None = None) -> Path:
     """Check, before any work, that ``path`` can be written as a file; return it as a Path.
 
     Refused: an existing folder at ``path``, a file where a parent folder should be, a folder
     that is not writable, and any of the command's ``inputs`` (an output must never overwrite
-    the config or data it is made from). An existing file at ``path`` is replaced.
+    the config or data it is made from); with ``kind`` (a key of OUTPUT_KINDS), a name whose
+    suffix is not that kind's. An existing file at ``path`` is replaced.
 
     Raises
     ------
@@ -120,8 +131,14 @@ def check_output_file(path: Path | str, option: str = "--output",
     path = Path(path)
     _name_fits(path, option)
     if path.is_dir():
+        suffix = OUTPUT_KINDS[kind][0][0] if kind is not None else (path.suffix or ".h5")
         raise ConfigError(f"{option} {path}: is an existing folder; expected a file name, "
-                          f"e.g. {path / ('output' + (path.suffix or '.h5'))}")
+                          f"e.g. {path / ('output' + suffix)}")
+    if kind is not None and path.suffix.lower() not in OUTPUT_KINDS[kind][0]:
+        suffixes, what = OUTPUT_KINDS[kind]
+        raise ConfigError(f"{option} {path}: expected a name ending {' or '.join(suffixes)} "
+                          f"(this command writes {what}), e.g. "
+                          f"{path.with_suffix(suffixes[0]).name}")
     for given in inputs:  # realpath: never raises (a symlink loop is the reader's message)
         if given is not None and os.path.realpath(path) == os.path.realpath(given):
             raise ConfigError(f"{option} {path}: is also an input of this command; expected a "

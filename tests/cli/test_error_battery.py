@@ -232,6 +232,24 @@ def test_output_names_and_plot_folders(lab: Path, monkeypatch) -> None:
     assert not out.exists()
 
 
+@pytest.mark.parametrize("args, words", [
+    (["simulate", "clay.yaml", "-o", "r.txt"], ["--output r.txt", ".h5 or .hdf5", "r.h5"]),
+    (["mesh", "clay.yaml", "-o", "m.csv"], ["--output m.csv", "HDF5", "m.h5"]),
+    (["mesh", "clay.yaml", "-o", "m.h5", "--plot", "m.jpg"], ["--plot m.jpg", ".png"]),
+    (["fit-force", "clay.yaml", "-o", "fit.h5"], ["--output fit.h5", ".yaml or .yml"]),
+    (["fit-shape", "clay.yaml", "-o", "shape.csv"], ["--output shape.csv", "fit file"]),
+    (["table", "clay.yaml", "-o", "fits.txt"], ["--output fits.txt", ".csv"]),
+    (["table", "clay.yaml", "-o", "fits.csv", "--format", "json"], ["fits.csv", ".json"]),
+])
+def test_an_output_named_as_another_kind_of_file(lab: Path, monkeypatch, args: list,
+                                                 words: list) -> None:
+    """A results file named r.txt or a fit file named fit.h5 is a mix-up of arguments (the next
+    command reading it by name would refuse it): refused before any work, nothing written."""
+    monkeypatch.chdir(lab)
+    one_line_error([*args, "-q"], *words, folder=lab)
+    assert not any((lab / a).exists() for a in args if "." in a and a != "clay.yaml")
+
+
 def test_output_onto_a_fifo_is_refused(lab: Path) -> None:
     fifo = _fifo(lab / "out.h5")
     one_line_error(["simulate", lab / "clay.yaml", "-o", fifo, *TINY], f"--output {fifo}",

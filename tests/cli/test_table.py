@@ -93,7 +93,7 @@ def test_json_and_status(fits: dict[str, Path], tmp_path: Path) -> None:
     data["fit"].update(status="poor", status_reasons=["RMSE > 3 × noise", "E1 at its bound"])
     edited.write_text(yaml.safe_dump(data, sort_keys=False))
     out = tmp_path / "fits.json"
-    _ok(["table", edited, fits["dual"], "-o", out, "--format", "json", "-q"])
+    _ok(["table", edited, fits["dual"], "-o", out, "-q"])  # JSON by the name
     table = json.loads(out.read_text())
     units = {c["name"]: c["unit"] for c in table["columns"]}
     assert units["E1"] == "Pa" and units["c1_se"] == "Pa·s"
