@@ -30,10 +30,10 @@ def run_mesh(config: Path | str, output: Path | str, plot: Path | str | None = N
     loaded = load_config(config, overrides)
     check_output_file(output, "--output", input_files(loaded), kind="hdf5")
     if plot is not None:
-        check_output_file(plot, "--plot", input_files(loaded), kind="png")
         if Path(plot).resolve() == Path(output).resolve():
             raise ConfigError(f"--plot {plot}: the same file as --output; expected a PNG path "
                               "of its own, e.g. mesh.png")
+        check_output_file(plot, "--plot", input_files(loaded), kind="png")
     from rheosim.commands.common import build_body
     from rheosim.fe.mesh_io import write_mesh_h5
 

@@ -134,11 +134,6 @@ def check_output_file(path: Path | str, option: str = "--output",
         suffix = OUTPUT_KINDS[kind][0][0] if kind is not None else (path.suffix or ".h5")
         raise ConfigError(f"{option} {path}: is an existing folder; expected a file name, "
                           f"e.g. {path / ('output' + suffix)}")
-    if kind is not None and path.suffix.lower() not in OUTPUT_KINDS[kind][0]:
-        suffixes, what = OUTPUT_KINDS[kind]
-        raise ConfigError(f"{option} {path}: expected a name ending {' or '.join(suffixes)} "
-                          f"(this command writes {what}), e.g. "
-                          f"{path.with_suffix(suffixes[0]).name}")
     for given in inputs:  # realpath: never raises (a symlink loop is the reader's message)
         if given is not None and os.path.realpath(path) == os.path.realpath(given):
             raise ConfigError(f"{option} {path}: is also an input of this command; expected a "
@@ -146,6 +141,12 @@ def check_output_file(path: Path | str, option: str = "--output",
     _writable_parent(path, option)
     refuse_special(path, option)
     refuse_protected(path, option)
+    # last: an input, a read-only file or a missing folder is the more telling message
+    if kind is not None and path.suffix.lower() not in OUTPUT_KINDS[kind][0]:
+        suffixes, what = OUTPUT_KINDS[kind]
+        raise ConfigError(f"{option} {path}: expected a name ending {' or '.join(suffixes)} "
+                          f"(this command writes {what}), e.g. "
+                          f"{path.with_suffix(suffixes[0]).name}")
     return path
 
 

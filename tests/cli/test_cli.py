@@ -192,8 +192,8 @@ def test_imported_mesh_with_misaligned_plate_edges(tmp_path: Path, clay_copy: Pa
 
     write_mesh_h5(rectangle_mesh(0.06, 0.02, 10, 4), tmp_path / "mesh.h5")  # 6 mm columns
     edited(clay_copy, "mesh: {nx: 40, ny: 20, pattern: crossed}", "mesh: {file: mesh.h5}")
-    for cmd in ("mesh", "simulate", "fit-shape"):
-        out = tmp_path / f"{cmd}.out"
+    for cmd, suffix in (("mesh", ".h5"), ("simulate", ".h5"), ("fit-shape", ".yaml")):
+        out = tmp_path / f"{cmd}_out{suffix}"
         err = _one_line_error(runner.invoke(app, [cmd, str(clay_copy), "-o", str(out)]))
         assert f"{clay_copy}:" in err and "geometry.mesh.file" in err, err
         assert "plate edges" in err and "x_breaks" not in err, err
