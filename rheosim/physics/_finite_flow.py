@@ -31,6 +31,7 @@ class _Stack:
         self.mu, self.lam, self.inv_c, self.rate = mu1 * E, lam1 * E, 1.0 / c, E / c
         self.gamma, self.w, self.mr = law.poisson, law.stiffening.w, law.stiffening.mooney_rivlin
         self.wm = self.w * self.mu
+        self._k, self._g = (1.0 + self.gamma) * self.inv_c, self.gamma * self.inv_c
         self.beta = beta
         if not self.mr:
             # 2β h = kμ b² + (s − 1) b with s = a ln I₃ + c₀ − a₂ tr b (flow_jacobian's s·2β + 1)
@@ -46,8 +47,7 @@ class _Stack:
         Neo-Hookean, analytically: h = kμ b² + s b (in-plane b² by components), k = (1+γ)/c,
         s = λ(1−2γ)/c ln J + μ(2γ−1)/c − γμ/c tr b, so ∂h_i/∂b_k = kμ ∂(b²)_i/∂b_k + b_i ∂s/∂b_k
         + s δ_ik with ∂ln J/∂b = ½ b⁻¹ (components (b_yy, b_xx, ·, −2 b_xy)/(2 det₂) in-plane).
-        Mooney–Rivlin: dG_k = k T_k − γ/c tr(T_k) 1 and dh_k = sym(dG_k b + G e_k), with
-        T = ∂τ/∂b_e from :func:`rheosim.physics._finite_tangent.kirchhoff_tangent`.
+        Mooney–Rivlin: in the invariants' closed form of :meth:`_mooney_rivlin_jacobian`.
         """
         if self.mr:
             return self._mooney_rivlin_jacobian(y)
@@ -71,36 +71,63 @@ class _Stack:
             J[i][k] = J[i][k] + e
         return h, J
 
-    def _mooney_rivlin_jacobian(self, y):
-        tau, T = tan.kirchhoff_tangent(y, self.mu, self.lam, self.wm, True)
-        k = (1.0 + self.gamma) * self.inv_c
-        gic = self.gamma * self.inv_c
-        tr = gic * (tau[0] + tau[1] + tau[2])
-        G = [k * tau[0] - tr, k * tau[1] - tr, k * tau[2] - tr, k * tau[3]]
-        h = tan.sym_product(G, y)
-        # sym(G e_k) for the unit symmetric tensors e_k
-        half = (0.5 * G[3], 0.5 * (G[0] + G[1]))
-        GE = ((G[0], None, None, half[0]), (None, G[1], None, half[0]), (None, None, G[2], None),
-              (G[3], G[3], None, half[1]))
-        # every column k at once: T[i] is (4 directions k, …)
-        dtr = gic * (T[0] + T[1] + T[2])
-        dG = [k * T[0] - dtr, k * T[1] - dtr, k * T[2] - dtr, k * T[3]]
-        J = np.stack(tan.sym_product(dG, y))          # J[i, k]
-        for kk in range(4):
-            for i in range(4):
-                if GE[kk][i] is not None:
-                    J[i, kk] += GE[kk][i]
+    def _mooney_rivlin_jacobian(self, y, scale=1.0):
+        """scale·h and scale·∂h/∂b_e (nested 4×4 lists) for Mooney–Rivlin, in closed form.
+
+        With τ_in = A b_in + B 1₂, τ_zz = Z (functions of t = tr b_in, d = det b_in, z = b_zz:
+        :func:`rheosim.physics._finite_tangent.isotropic_parts`), G = V⁻¹:τ = k τ − (γ/c) tr τ 1 is
+        G_in = kA b_in + (kB − γ/c S) 1₂ (S = tr τ = A t + 2B + Z), so by Cayley–Hamilton again
+        h = G b_e is h_in = p b_in + q 1₂, h_zz = r with
+
+            p = kA t + kB − (γ/c) S,   q = −kA d,   r = (kZ − (γ/c) S) z,
+
+        and ∂h_i/∂b_k = b_i ∂p/∂b_k + δ_i∈{xx,yy} ∂q/∂b_k + p δ_ik (in-plane i), ∂h_zz/∂b_k =
+        ∂r/∂b_k, with ∂f/∂b = (f_t + f_d b_yy, f_t + f_d b_xx, f_z, −2 b_xy f_d). ``scale`` (2β in
+        the Newton system) is folded into k and γ/c.
+        """
+        u, v, z, m = y
+        A, B, Z, dA, dB, dZ = tan.isotropic_parts(y, self.mu, self.lam, self.wm)
+        k = self._k if scale == 1.0 else scale * self._k
+        g = self._g if scale == 1.0 else scale * self._g
+        t = u + v
+        d = u * v - m * m
+        kA = k * A
+        S = A * t + 2.0 * B + Z
+        zr = k * Z - g * S
+        p = kA * t + k * B - g * S
+        h = [p * u - kA * d, p * v - kA * d, zr * z, p * m]
+        grads = []
+        for x in range(3):                 # x = t, d, z
+            Sx = dA[x] * t + 2.0 * dB[x] + dZ[x]
+            px = k * (dA[x] * t + dB[x]) - g * Sx
+            qx = (-k * dA[x]) * d
+            rx = (k * dZ[x] - g * Sx) * z
+            if x == 0:                     # the explicit t in S, p
+                Sxx = g * A
+                px = px + kA - Sxx
+                rx = rx - Sxx * z
+            elif x == 1:                   # the explicit d in q
+                qx = qx - kA
+            else:                          # the explicit z in r
+                rx = rx + zr
+            grads.append((px, qx, rx))
+        (pt, qt, rt), (pd, qd, rd), (pz, qz, rz) = grads
+        gp = (pt + pd * v, pt + pd * u, pz, (-2.0 * m) * pd)
+        gq = (qt + qd * v, qt + qd * u, qz, (-2.0 * m) * qd)
+        J = [[u * gp[c] + gq[c] for c in range(4)], [v * gp[c] + gq[c] for c in range(4)],
+             [rt + rd * v, rt + rd * u, rz, (-2.0 * m) * rd], [m * gp[c] for c in range(4)]]
+        J[0][0] = J[0][0] + p
+        J[1][1] = J[1][1] + p
+        J[3][3] = J[3][3] + p
         return h, J
 
     def newton_system(self, btr, y):
         """R = b_tr − b_e − 2β h(b_e) and ∂(−R)/∂b_e = 1 + 2β ∂h/∂b_e (nested 4×4 lists)."""
         if self.mr:
-            h, dh = self._mooney_rivlin_jacobian(y)
-            b2 = 2.0 * self.beta
-            R = [btr[i] - y[i] - b2 * h[i] for i in range(4)]
-            J = b2 * dh
+            h, J = self._mooney_rivlin_jacobian(y, 2.0 * self.beta)
+            R = [btr[i] - y[i] - h[i] for i in range(4)]
             for i in range(4):
-                J[i, i] += 1.0
+                J[i][i] = J[i][i] + 1.0
             return R, J
         u, v, zc, m = y
         kmu, a1h, a2 = self._kmu, self._a1h, self._a2

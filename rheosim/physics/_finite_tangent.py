@@ -24,77 +24,108 @@ class _NeoHookeanT:
         self.mu, self.g = mu, g
 
 
+class _IsotropicT:
+    """T = ∂τ/∂b of τ in its in-plane Cayley–Hamilton form (:func:`isotropic_parts`): with
+    (t, d, z) = (tr b_in, det b_in, b_zz), τ_in = A b_in + B 1₂, τ_zz = Z, the derivative in a
+    direction x is T x = b_in dA + dB 1₂ + A x_in, (T x)_zz = dZ, where dA = A_t dt + A_d dd +
+    A_z dz and dt = x_xx + x_yy, dd = b_yy x_xx + b_xx x_yy − 2 b_xy x_xy, dz = x_zz."""
+
+    __slots__ = ("b", "A", "dA", "dB", "dZ")
+
+    def __init__(self, b, A, dA, dB, dZ):
+        self.b, self.A, self.dA, self.dB, self.dZ = b, A, dA, dB, dZ
+
+
+def isotropic_parts(b, mu, lam, wm):
+    """The Mooney–Rivlin τ(b) as three scalar functions of the invariants and their partials.
+
+    In-plane, b_in² = t b_in − d 1₂ (Cayley–Hamilton, t = tr b_in, d = det b_in), so the
+    τ = α b + β₂ b² + γ₀ 1 of :func:`kirchhoff_tangent` is τ_in = A b_in + B 1₂, τ_zz = Z with
+
+        A = α + β₂ t,   B = γ₀ − β₂ d,   Z = α z + β₂ z² + γ₀,
+
+    functions of (t, d, z) only (I₁ = t + z, I₂ = t z + d, ln I₃ = ln d + ln z; α, β₂, γ₀ as
+    there). Returns (A, B, Z, (A_t, A_d, A_z), (B_t, B_d, B_z), (Z_t, Z_d, Z_z)). One T costs
+    ~40 array operations this way instead of a (4, 4, …) array (the local Newton builds one
+    per iteration)."""
+    u, v, z, m = b
+    t = u + v
+    d = u * v - m * m
+    ell = np.log(d * z)
+    j1 = np.exp(ell / -3.0)                 # J^{−2/3}
+    wj1 = wm * j1
+    wj2 = wm * (j1 * j1)                    # wm J^{−4/3}
+    I1 = t + z
+    I2 = t * z + d
+    alpha = mu + wj2 * I1 - wj1
+    beta2 = -wj2
+    gamma0 = (0.5 * lam) * ell - mu + wj1 * I1 / 3.0 - (2.0 / 3.0) * wj2 * I2
+    # ∂/∂ln I₃ of α, β₂, γ₀ (∂J^{−2/3} = −⅓ J^{−2/3} ∂ln I₃, ∂J^{−4/3} = −⅔ J^{−4/3} ∂ln I₃);
+    # ∂ln I₃/∂d = 1/d, ∂ln I₃/∂z = 1/z
+    al = wj1 / 3.0 - (2.0 / 3.0) * wj2 * I1
+    bl = (2.0 / 3.0) * wj2
+    gl = 0.5 * lam + (4.0 / 9.0) * wj2 * I2 - wj1 * I1 / 9.0
+    id_, iz = 1.0 / d, 1.0 / z
+    a_d, a_z = al * id_, al * iz + wj2      # α_t = wj2 (∂I₁/∂t = ∂I₁/∂z = 1)
+    b_d, b_z = bl * id_, bl * iz            # β₂_t = 0
+    g_t = wj1 / 3.0 - (2.0 / 3.0) * wj2 * z   # ∂I₂ = (z, 1, t)
+    g_d = gl * id_ - (2.0 / 3.0) * wj2
+    g_z = gl * iz + wj1 / 3.0 - (2.0 / 3.0) * wj2 * t
+    A = alpha + beta2 * t
+    B = gamma0 - beta2 * d
+    az = alpha + beta2 * z
+    Z = az * z + gamma0
+    dA = (wj2 + beta2, a_d + b_d * t, a_z + b_z * t)
+    dB = (g_t, g_d - b_d * d - beta2, g_z - b_z * d)
+    dZ = (wj2 * z + g_t, (a_d + b_d * z) * z + g_d, (a_z + b_z * z) * z + g_z + az + beta2 * z)
+    return A, B, Z, dA, dB, dZ
+
+
+def invariant_increments(b, x):
+    """(dt, dd, dz) of the invariants of :func:`isotropic_parts` in a direction x (``None`` = 0
+    entries skipped; a None result is an exact zero)."""
+    u, v, _, m = b
+    xu, xv, xz, xm = x
+    dt = _sum([xu, xv])
+    dd = _sum([None if xu is None else v * xu, None if xv is None else u * xv,
+               None if xm is None else (-2.0 * m) * xm])
+    return dt, dd, xz
+
+
+def _sum(terms):
+    s = None
+    for term in terms:
+        if term is not None:
+            s = term if s is None else s + term
+    return s
+
+
+def _along(grad, inc):
+    """grad · inc for partials (f_t, f_d, f_z) and increments (dt, dd, dz), None = 0."""
+    return _sum([None if i is None else g * i for g, i in zip(grad, inc, strict=True)])
+
+
 def kirchhoff_tangent(b, mu, lam, wm, mr: bool):
     """(τ, T) at b = (xx, yy, zz, xy): the Kirchhoff stress of
-    :func:`rheosim.physics._finite_kernels.kirchhoff` and its derivative T[i][k] = ∂τ_i/∂b_k
-    (b_k the stored component; k = xy moves both shear entries).
+    :func:`rheosim.physics._finite_kernels.kirchhoff` and its derivative T = ∂τ/∂b (b_k the
+    stored component; k = xy moves both shear entries), in a compact form that
+    :func:`apply` applies to directions.
 
-    ∂ln I₃/∂b = (b_yy/det₂, b_xx/det₂, 1/b_zz, −2 b_xy/det₂). Neo-Hookean: T is returned in the
-    compact form of :class:`_NeoHookeanT`. Mooney–Rivlin (``mr``, wm = w μ): τ = α b + β₂ b² + γ₀ 1
+    ∂ln I₃/∂b = (b_yy/det₂, b_xx/det₂, 1/b_zz, −2 b_xy/det₂). Neo-Hookean: T = μ I + ½ λ 1 ⊗
+    ∂ln I₃/∂b (:class:`_NeoHookeanT`). Mooney–Rivlin (``mr``, wm = w μ): τ = α b + β₂ b² + γ₀ 1
     with α = μ + wm (J^{−4/3} I₁ − J^{−2/3}), β₂ = −wm J^{−4/3}, γ₀ = ½ λ ln I₃ − μ +
-    wm (⅓ J^{−2/3} I₁ − ⅔ J^{−4/3} I₂), so with ∂I₁ = (1, 1, 1, 0),
-    ∂I₂ = (I₁ − b_xx, I₁ − b_yy, I₁ − b_zz, −2 b_xy): T_k = α e_k + b ∂α_k + β₂ ∂(b²)_k +
-    b² ∂β₂_k + ∂γ₀_k 1, a (4, 4, …) array (indexed T[i][k] as a nested list).
+    wm (⅓ J^{−2/3} I₁ − ⅔ J^{−4/3} I₂), taken in its in-plane Cayley–Hamilton form
+    (:func:`isotropic_parts`, :class:`_IsotropicT`).
     """
     u, v, zc, m = b
-    d2 = u * v - m * m
-    lnI3 = np.log(d2 * zc)
-    id2 = 1.0 / d2
     if not mr:
-        vol = (0.5 * lam) * lnI3 - mu
+        d2 = u * v - m * m
+        vol = (0.5 * lam) * np.log(d2 * zc) - mu
         tau = [mu * u + vol, mu * v + vol, mu * zc + vol, mu * m]
-        hl = (0.5 * lam) * id2
+        hl = (0.5 * lam) / d2
         return tau, _NeoHookeanT(mu, (hl * v, hl * u, (0.5 * lam) / zc, (-2.0 * m) * hl))
-    I1 = u + v + zc
-    sq = (u * u + m * m, v * v + m * m, zc * zc, m * (u + v))
-    I2 = 0.5 * (I1 * I1 - (sq[0] + sq[1] + sq[2]))          # tr b² = Σ (b²)_ii
-    j13 = np.exp(-lnI3 / 3.0)
-    j23 = j13 * j13
-    alpha = mu + wm * (j23 * I1 - j13)
-    beta2 = -wm * j23
-    gamma0 = 0.5 * lam * lnI3 - mu + wm * (j13 * I1 / 3.0 - (2.0 / 3.0) * j23 * I2)
-    tau = [alpha * u + beta2 * sq[0] + gamma0, alpha * v + beta2 * sq[1] + gamma0,
-           alpha * zc + beta2 * sq[2] + gamma0, alpha * m + beta2 * sq[3]]
-    # T_ik = α δ_ik + P_i ∂lnI₃_k + Q_i ∂I₁_k + e_i C₃ ∂I₂_k + β₂ ∂(b²)_i/∂b_k, e = (1, 1, 1, 0),
-    # from ∂α = A₁ ∂lnI₃ + A₂ ∂I₁, ∂β₂ = B₁ ∂lnI₃, ∂γ₀ = C₁ ∂lnI₃ + C₂ ∂I₁ + C₃ ∂I₂, as outer
-    # products on one (4, 4, …) array: 2.2× faster than the 16 entries one by one at 6400
-    # points (memory traffic), the same at 300
-    wj23 = wm * j23
-    a1 = wm * (j13 / 3.0) - (2.0 / 3.0) * wj23 * I1
-    b1 = (2.0 / 3.0) * wj23
-    c1 = 0.5 * lam - wm * (j13 * I1 / 9.0) + (4.0 / 9.0) * wj23 * I2
-    c2 = wm * j13 / 3.0
-    c3 = (-2.0 / 3.0) * wj23
-    shape = np.broadcast_shapes(np.shape(u), np.shape(alpha), np.shape(c1))
-    bv = np.empty((4, *shape))
-    bv[0], bv[1], bv[2], bv[3] = u, v, zc, m
-    P = np.empty((4, *shape))
-    for i in range(4):
-        P[i] = a1 * bv[i] + b1 * sq[i]
-    P[:3] += c1
-    Q = wj23 * bv
-    Q[:3] += c2
-    dln = np.empty((4, *shape))
-    dln[0], dln[1], dln[2], dln[3] = v * id2, u * id2, 1.0 / zc, (-2.0 * m) * id2
-    dI2 = np.empty((4, *shape))
-    dI2[:3] = I1 - bv[:3]
-    dI2[3] = -2.0 * m
-    T = P[:, None] * dln[None, :]          # T[i, k] = P_i ∂lnI₃_k
-    T[:, :3] += Q[:, None]                 # ∂I₁ = (1, 1, 1, 0)
-    T[:3] += c3 * dI2[None, :]
-    for i in range(4):
-        T[i, i] += alpha
-    # β₂ ∂(b²)_i/∂b_k: ∂(b²)/∂b_xx = (2u, 0, 0, m), ∂/∂b_yy = (0, 2v, 0, m),
-    # ∂/∂b_zz = (0, 0, 2 zc, 0), ∂/∂b_xy = (2m, 2m, 0, u + v)
-    T[0, 0] += beta2 * (2.0 * u)
-    T[3, 0] += beta2 * m
-    T[1, 1] += beta2 * (2.0 * v)
-    T[3, 1] += beta2 * m
-    T[2, 2] += beta2 * (2.0 * zc)
-    T[0, 3] += beta2 * (2.0 * m)
-    T[1, 3] += beta2 * (2.0 * m)
-    T[3, 3] += beta2 * (u + v)
-    return tau, T
+    A, B, Z, dA, dB, dZ = isotropic_parts(b, mu, lam, wm)
+    return [A * u + B, A * v + B, Z, A * m], _IsotropicT(b, A, dA, dB, dZ)
 
 
 def apply(T, x):
@@ -107,6 +138,19 @@ def apply(T, x):
         mu = T.mu
         out = [s if xk is None else mu * xk + s for xk in x[:3]]
         out.append(np.zeros_like(s) if x[3] is None else mu * x[3])
+        return out
+    if isinstance(T, _IsotropicT):
+        inc = invariant_increments(T.b, x)
+        dA, dB = _along(T.dA, inc), _along(T.dB, inc)
+        u, v, _, m = T.b
+        out = []
+        for bk, xk in ((u, x[0]), (v, x[1])):
+            e = _sum([None if dA is None else bk * dA, dB, None if xk is None else T.A * xk])
+            out.append(np.zeros_like(T.A) if e is None else e)
+        dZ = _along(T.dZ, inc)
+        out.append(np.zeros_like(T.A) if dZ is None else dZ)
+        e = _sum([None if dA is None else m * dA, None if x[3] is None else T.A * x[3]])
+        out.append(np.zeros_like(T.A) if e is None else e)
         return out
     out = []
     for row in T:

@@ -247,7 +247,9 @@ def test_analytic_flow_jacobian_matches_complex_step_of_the_flow(name, far):
         for i in range(4):
             np.testing.assert_allclose(J[i][k], col[i].imag / 1e-30, rtol=1e-12,
                                        atol=1e-12 * np.max(np.abs(col[i].imag / 1e-30)))
-            np.testing.assert_allclose(h[i], col[i].real, rtol=1e-13, atol=1e-18)
+            # round-off relative to the largest entry (the closed forms cancel differently)
+            np.testing.assert_allclose(h[i], col[i].real, rtol=1e-13,
+                                       atol=1e-13 * np.max(np.abs(col[i].real)))
 
 
 @pytest.mark.parametrize("name", list(LAWS))
