@@ -35,6 +35,11 @@ import scipy.sparse as sp
 import rheosim.fe.finite.contact as ct
 from rheosim.fe.finite.kinematics import Kinematics, deformation_gradient, tangent
 
+#: iterative refinement of the sensitivity solves (refined_solve): the residual relative to the
+#: right-hand side's, and the most refinement steps before J is factorized itself
+REFINE_RTOL = 1e-10
+REFINE_STEPS = 4
+
 
 @dataclass(frozen=True)
 class Sensitivities:
@@ -152,14 +157,9 @@ def step_sensitivity(  # noqa: PLR0913 -- the step's converged data, one each
     if xs.size:
         tres[:, xs] += coef[None, :] * res[:, ys]
     if lu is not None and free.size:
-        # lu factorizes J at Newton's previous iterate (J − J(u) = O(its last increment)):
-        # one step of iterative refinement with the exact J_ff takes the error from that
-        # relative size to its square
         TK = K if not xs.size else (K + sp.csr_matrix((coef, (xs, ys)), shape=K.shape) @ K)
         J = TK.tocsr()[free][:, free]
-        b = np.ascontiguousarray(-tres[:, free].T)
-        sol = lu.solve(b)
-        sol = sol + lu.solve(b - J @ sol)
+        sol = refined_solve(lu, J, np.ascontiguousarray(-tres[:, free].T))
         du[:, free] = sol.T if sol.ndim == 2 else sol[None, :]
     dR = (K @ du.T).T + rhs
     dv = (du - pred.du) / beta
@@ -174,6 +174,28 @@ def step_sensitivity(  # noqa: PLR0913 -- the step's converged data, one each
     if moved.any():
         danchor[:, moved] = du[:, cand.x_dofs[moved]]
     return Sensitivities(du, dv, ds, dR, danchor)
+
+
+def refined_solve(lu, J: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
+    """J x = b with the factors ``lu`` of a nearby matrix, by iterative refinement.
+
+    lu factorizes J at Newton's previous iterate, or (chord steps, rheosim.fe.finite.newton)
+    at an earlier iterate or step whose J Newton found within CHORD_RATE: each refinement step
+    multiplies the error by ‖I − lu⁻¹ J‖ (≤ ~0.1, ~1e-4 and below right after a Newton step).
+    Refined until the residual is REFINE_RTOL of b's (at most REFINE_STEPS steps); if that
+    fails, J itself is factorized."""
+    scale = float(np.abs(b).max(initial=0.0))
+    x = lu.solve(b)
+    for _ in range(REFINE_STEPS):
+        res = b - J @ x
+        if float(np.abs(res).max(initial=0.0)) <= REFINE_RTOL * scale:
+            return x
+        x = x + lu.solve(res)
+    if float(np.abs(b - J @ x).max(initial=0.0)) <= REFINE_RTOL * scale:
+        return x
+    from rheosim.fe.finite.newton import factorize
+
+    return factorize(J).solve(b)
 
 
 def held_anchors(cand: ct.Candidates, contact: ct.ContactState, tang: ct.Tangential,

@@ -107,6 +107,7 @@ class FiniteSystem:
         self.newton_options = newton_options if newton_options is not None else NewtonOptions()
         self.mass_data = on_pattern(kin, M)  # M on K's pattern: K + M/β² adds data arrays
         self._blocks: dict = {}
+        self._factors: dict = {}  # newton.Factors of the last solve per free set (FREE_SETS)
 
     def _block(self, free: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """free_block of a free set, kept for the FREE_SETS most recent sets."""
@@ -202,8 +203,14 @@ class FiniteSystem:
 
             return Evaluation(r[free], scale, jacobian, (u, R, v, resp.state))
 
-        return (newton(evaluate, base[free], self.newton_options),
-                (free, dofs, (xs, ys, coef)))
+        # the last factors of this free set start the solve (chord steps while they contract)
+        key = free.tobytes()
+        result = newton(evaluate, base[free], self.newton_options, self._factors.pop(key, None))
+        if result.factors is not None:
+            if len(self._factors) >= FREE_SETS:
+                del self._factors[next(iter(self._factors))]
+            self._factors[key] = result.factors
+        return result, (free, dofs, (xs, ys, coef))
 
 
     def _newton_force(self, inp: StepInput, material: PointMaterial, contact: ct.ContactState,

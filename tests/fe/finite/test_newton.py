@@ -66,8 +66,8 @@ def test_adaptive_steps_stop_newton_at_a_share_of_their_own_error(monkeypatch):
 
     from .materials import two_bite_tpa
 
-    assert NewtonOptions.for_step_tolerance(1e-3) == NewtonOptions(1e-6, 1e-4)
-    assert NewtonOptions.for_step_tolerance(1e-8) == NewtonOptions()
+    assert NewtonOptions.for_step_tolerance(1e-3) == NewtonOptions(1e-6, 1e-4, reuse=True)
+    assert NewtonOptions.for_step_tolerance(1e-8) == NewtonOptions(reuse=True)
     law = FiniteLaw(ParallelModel(E=(2.0e4, 5.0e4), c=(2.0e5, 2.5e4)), 0.35)
     protocol = two_bite_tpa(W, H, 0.3, 0.01, "stick", "fixed")
     body = Body(rectangle_mesh(W, H, 6, 3, "crossed"), 0.01, 1100.0)
@@ -85,3 +85,41 @@ def test_adaptive_steps_stop_newton_at_a_share_of_their_own_error(monkeypatch):
     peak = tight.plate_force.max()
     assert np.sqrt(np.mean(diff**2)) < 0.01 * 1e-3 * peak  # measured 5e-8 of the peak
     assert loose.counts.factorizations < 0.9 * tight.counts.factorizations
+
+
+def test_chord_steps_with_kept_factors_give_the_newton_solution():
+    """Chord steps (``NewtonOptions.reuse``: the factors of an earlier iterate or step while
+    they contract 10× per step) stop at the same tests as full Newton, so the two-bite TPA at
+    rtol 1e-3 has the same steps and a plate force within 1e-3·rtol of its peak (RMS; the test
+    bounds the iteration error by 1e-3·rtol of the force scale), with a third of the LU
+    factorizations or fewer."""
+    import dataclasses
+
+    from rheosim.fe.finite import simulate_finite
+    from rheosim.fe.finite.newton import NewtonOptions
+    from rheosim.fe.solver import OutputOptions, SolverOptions
+
+    from .materials import two_bite_tpa
+
+    law = FiniteLaw(ParallelModel(E=(2.0e4, 5.0e4), c=(2.0e5, 2.5e4)), 0.35)
+    protocol = two_bite_tpa(W, H, 0.3, 0.01, "stick", "fixed")
+    body = Body(rectangle_mesh(W, H, 6, 3, "crossed"), 0.01, 1100.0)
+
+    def run():
+        return simulate_finite(body, lambda i: law, protocol, SolverOptions(rtol=1e-3),
+                               OutputOptions())
+
+    chord = run()
+    full_newton = classmethod(lambda cls, r: dataclasses.replace(
+        NewtonOptions(1e-6, 1e-4), reuse=False))
+    import pytest
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(NewtonOptions, "for_step_tolerance", full_newton)
+        newton = run()
+    assert chord.counts.accepted == newton.counts.accepted
+    grid = np.linspace(0.0, protocol.total_time, 2001)
+    diff = np.interp(grid, chord.time, chord.plate_force) - np.interp(grid, newton.time,
+                                                                      newton.plate_force)
+    assert np.sqrt(np.mean(diff**2)) < 1e-3 * 1e-3 * newton.plate_force.max()
+    assert chord.counts.factorizations < newton.counts.factorizations / 3

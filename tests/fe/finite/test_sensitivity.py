@@ -84,3 +84,50 @@ def test_sensitivities_with_coulomb_friction():
     the lift straddle, so those samples are not compared."""
     body = Body(rectangle_mesh(W, H, 3, 2, "crossed"), 0.01, RHO)
     _check(body, _bite(contact="slip"), friction=0.15, until=PUSH * (1 - 1e-9))
+
+
+def test_sensitivities_with_chord_steps_equal_those_of_full_newton(monkeypatch):
+    """With chord steps (kept factors, ``NewtonOptions.reuse``) a step's sensitivity system is
+    solved with factors of an earlier iterate or step, iteratively refined
+    (rheosim.fe.finite.sensitivity.refined_solve): the plate-force sensitivities equal those of
+    full Newton (every iterate factorized) to 1e-7 of each column's largest (both Newton
+    solutions within residual_rtol 1e-10 of the force scale)."""
+    import dataclasses
+
+    import rheosim.fe.finite.solver as solver
+    from rheosim.fe.finite.newton import NewtonOptions
+
+    axi = True
+    mesh = rectangle_mesh(W / 2, H, 3, 2, "crossed")
+    body = Body(mesh, None, RHO, "axisymmetric")
+    protocol = _bite(axisymmetric=axi)
+    full = _run(body, protocol, THETA, sens=True)
+    monkeypatch.setattr(solver, "NewtonOptions",
+                        lambda: dataclasses.replace(NewtonOptions(), reuse=True))
+    chord = _run(body, protocol, THETA, sens=True)
+    assert chord.counts.factorizations < full.counts.factorizations / 2
+    S, S_full = chord.plate_force_sensitivity, full.plate_force_sensitivity
+    scale = np.abs(S_full).max(axis=0)
+    assert np.all(np.abs(S - S_full).max(axis=0) <= 1e-7 * scale)
+
+
+def test_refined_solve_with_nearby_factors_is_the_exact_solve():
+    """refined_solve against a direct solve: factors of J·(1 + 1e-2 noise) are refined to the
+    solution of J (1e-10 of it); factors of a matrix far from J (no contraction) fall back to
+    factorizing J."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu, spsolve
+
+    from rheosim.fe.finite.sensitivity import refined_solve
+
+    rng = np.random.default_rng(3)
+    n = 60
+    J = sp.random(n, n, 0.1, random_state=4) + sp.diags(4.0 + rng.random(n))
+    J = sp.csr_matrix(J)
+    b = rng.standard_normal((n, 3))
+    exact = np.column_stack([spsolve(J.tocsc(), b[:, j]) for j in range(3)])
+    near = sp.csc_matrix(J.multiply(1.0 + 1e-2 * rng.standard_normal(J.shape)))
+    far = sp.csc_matrix(sp.diags(1.0 + rng.random(n)))
+    for factors in (splu(near), splu(far)):
+        x = refined_solve(factors, J, b)
+        assert np.abs(x - exact).max() <= 1e-9 * np.abs(exact).max()
