@@ -50,7 +50,7 @@ class _Stack:
         Mooney–Rivlin: in the invariants' closed form of :meth:`_mooney_rivlin_jacobian`.
         """
         if self.mr:
-            return self._mooney_rivlin_jacobian(y)
+            return self._mooney_rivlin_jacobian(y)[:2]
         u, v, zc, m = y
         g, mu, ic = self.gamma, self.mu, self.inv_c
         d2 = u * v - m * m
@@ -72,7 +72,8 @@ class _Stack:
         return h, J
 
     def _mooney_rivlin_jacobian(self, y, scale=1.0):
-        """scale·h and scale·∂h/∂b_e (nested 4×4 lists) for Mooney–Rivlin, in closed form.
+        """scale·h, scale·∂h/∂b_e (nested 4×4 lists) and τ's invariant parts (for τ and T at
+        y: :func:`rheosim.physics._finite_tangent.from_parts`) for Mooney–Rivlin, in closed form.
 
         With τ_in = A b_in + B 1₂, τ_zz = Z (functions of t = tr b_in, d = det b_in, z = b_zz:
         :func:`rheosim.physics._finite_tangent.isotropic_parts`), G = V⁻¹:τ = k τ − (γ/c) tr τ 1 is
@@ -86,7 +87,8 @@ class _Stack:
         the Newton system) is folded into k and γ/c.
         """
         u, v, z, m = y
-        A, B, Z, dA, dB, dZ = tan.isotropic_parts(y, self.mu, self.lam, self.wm)
+        parts = tan.isotropic_parts(y, self.mu, self.lam, self.wm)
+        A, B, Z, dA, dB, dZ = parts
         k = self._k if scale == 1.0 else scale * self._k
         g = self._g if scale == 1.0 else scale * self._g
         t = u + v
@@ -119,16 +121,17 @@ class _Stack:
         J[0][0] = J[0][0] + p
         J[1][1] = J[1][1] + p
         J[3][3] = J[3][3] + p
-        return h, J
+        return h, J, parts
 
     def newton_system(self, btr, y):
-        """R = b_tr − b_e − 2β h(b_e) and ∂(−R)/∂b_e = 1 + 2β ∂h/∂b_e (nested 4×4 lists)."""
+        """R = b_tr − b_e − 2β h(b_e), ∂(−R)/∂b_e = 1 + 2β ∂h/∂b_e (nested 4×4 lists), and
+        τ's invariant parts at y (Mooney–Rivlin; None for the neo-Hookean, whose T is cheap)."""
         if self.mr:
-            h, J = self._mooney_rivlin_jacobian(y, 2.0 * self.beta)
+            h, J, parts = self._mooney_rivlin_jacobian(y, 2.0 * self.beta)
             R = [btr[i] - y[i] - h[i] for i in range(4)]
             for i in range(4):
                 J[i][i] = J[i][i] + 1.0
-            return R, J
+            return R, J, parts
         u, v, zc, m = y
         kmu, a1h, a2 = self._kmu, self._a1h, self._a2
         d2 = u * v - m * m
@@ -150,7 +153,7 @@ class _Stack:
         J[1][3] += 2.0 * km
         J[3][0] += km
         J[3][1] += km
-        return R, J
+        return R, J, None
 
 
 @lru_cache(maxsize=16)
@@ -168,7 +171,38 @@ def _max_abs(comps):
     return np.maximum.reduce([np.abs(c) for c in comps])
 
 
+class LocalStart(list):
+    """A start for the local solve (:func:`_local_solve`): the branches' b_e (the list itself,
+    4 × (nb, n)) of a solved nearby call with the same s_pred and β, with its b_tr and the LU
+    factors of its ∂R/∂b_e there. The start is then the Newton step from it,
+    b_e + (∂R/∂b_e)⁻¹ (b_tr − b_tr,prev) (R(b_e) = 0 at b_tr,prev and ∂R/∂b_tr = 1), whose error
+    is O(|Δb_tr|²): the global Newton's chord iterates move b_tr by ~1e-6, so the local solve
+    converges at its first check."""
+
+    def __init__(self, y, btr, LU) -> None:
+        super().__init__(y)
+        self.btr, self.LU = btr, LU
+
+
+def _start(st: _Stack, btr, beta, y0):
+    """The local Newton's first iterate (:func:`_local_solve`)."""
+    if y0 is None:
+        q = beta * st.rate
+        iq = 1.0 / (1.0 + q)
+        return [(btr[0] + q) * iq, (btr[1] + q) * iq, (btr[2] + q) * iq, btr[3] * iq]
+    y = list(y0)
+    if isinstance(y0, LocalStart) and y0.LU is not None and np.shape(y0.btr[0]) == np.shape(y[0]):
+        dy = kern.lu_solve(y0.LU, [b - p for b, p in zip(btr, y0.btr, strict=True)])
+        y = _positive_step(y, dy)        # a far start is halved back into the cone
+    return y
+
+
 def _local_solve(st: _Stack, btr, beta, y0=None):
+    """(b_e, LU factors of ∂R/∂b_e there) of :func:`_local_solve_parts`."""
+    return _local_solve_parts(st, btr, beta, y0)[:2]
+
+
+def _local_solve_parts(st: _Stack, btr, beta, y0=None):
     """b_e from R(b_e) = b_e − b_tr + 2β h(b_e) = 0 by Newton (F·r·Fᵀ of the C_v⁻¹ residual,
     r = C_v⁻¹ − s_pred − β d/dt C_v⁻¹), all branches at once.
 
@@ -176,19 +210,16 @@ def _local_solve(st: _Stack, btr, beta, y0=None):
     point: the step is halved while it leaves the positive-definite cone (:func:`_positive_step`)
     or does not decrease max|R| (Armijo, factor 1 − 1e-4 α; strongly auxetic γ ≈ −0.9 with
     β E/c ≳ 1 made plain Newton cycle). Near the solution α = 1, so convergence stays quadratic
-    and the line search is skipped (steps ≤ 1e-6). Returns b_e and the LU factors of ∂R/∂b_e at
-    the last iterate (within ~1e-13 of the solution, so the tangent built on them is exact to
-    that order). ``y0``: a start instead (e.g. b_e at a nearby F, from the plane-stress loop).
+    and the line search is skipped (steps ≤ 1e-6). Returns the last iterate b_e, whose Newton
+    correction is below 1e-13 (its distance to the solution), the LU factors of ∂R/∂b_e and τ's
+    invariant parts (Mooney–Rivlin, else None) at that same b_e: the tangent built on them is
+    exactly consistent with the returned state. ``y0``: a start instead (b_e at a nearby F, or
+    a :class:`LocalStart`).
     """
-    if y0 is None:
-        q = beta * st.rate
-        iq = 1.0 / (1.0 + q)
-        y = [(btr[0] + q) * iq, (btr[1] + q) * iq, (btr[2] + q) * iq, btr[3] * iq]
-    else:
-        y = list(y0)
+    y = _start(st, btr, beta, y0)
     # b_e entries stay O(|b_tr|): the scale of the relative stopping test
     scale = max(1.0, max(float(np.abs(yk).max()) for yk in y))
-    R, J = st.newton_system(btr, y)
+    R, J, parts = st.newton_system(btr, y)
     for _ in range(_NEWTON_MAX):
         LU = kern.lu_factor(J)
         dy = kern.lu_solve(LU, R)
@@ -196,23 +227,23 @@ def _local_solve(st: _Stack, btr, beta, y0=None):
         if not isfinite(size):
             break
         if size <= _NEWTON_TOL * scale:
-            return [yk + dk for yk, dk in zip(y, dy, strict=True)], LU
+            return y, LU, parts
         if size <= 1e-6 * scale:            # quadratic regime: full steps, no line search
             y = [yk + dk for yk, dk in zip(y, dy, strict=True)]
-            R, J = st.newton_system(btr, y)
+            R, J, parts = st.newton_system(btr, y)
             continue
         rn = _max_abs(R)
         floor = 1e-12 * (1.0 + _max_abs(btr))        # round-off of R
         alpha = np.ones_like(rn)
         for _ in range(30):
             trial = _positive_step(y, [alpha * d for d in dy])
-            R_t, J_t = st.newton_system(btr, trial)
+            R_t, J_t, parts_t = st.newton_system(btr, trial)
             rn_t = _max_abs(R_t)
             worse = (rn_t > (1.0 - 1e-4 * alpha) * rn) & (rn > floor)
             if not worse.any():
                 break
             alpha = np.where(worse, 0.5 * alpha, alpha)
-        y, R, J = trial, R_t, J_t
+        y, R, J, parts = trial, R_t, J_t, parts_t
     raise LocalUpdateError(
         f"the local flow update of the Maxwell branches did not converge in {_NEWTON_MAX} Newton "
         f"iterations (beta = {beta!r} s, max E/c = {float(np.max(st.rate))!r} 1/s); reduce the "

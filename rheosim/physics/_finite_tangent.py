@@ -124,7 +124,13 @@ def kirchhoff_tangent(b, mu, lam, wm, mr: bool):
         tau = [mu * u + vol, mu * v + vol, mu * zc + vol, mu * m]
         hl = (0.5 * lam) / d2
         return tau, _NeoHookeanT(mu, (hl * v, hl * u, (0.5 * lam) / zc, (-2.0 * m) * hl))
-    A, B, Z, dA, dB, dZ = isotropic_parts(b, mu, lam, wm)
+    return from_parts(b, isotropic_parts(b, mu, lam, wm))
+
+
+def from_parts(b, parts):
+    """(τ, T) of Mooney–Rivlin at b from its :func:`isotropic_parts` there."""
+    u, v, _, m = b
+    A, B, Z, dA, dB, dZ = parts
     return [A * u + B, A * v + B, Z, A * m], _IsotropicT(b, A, dA, dB, dZ)
 
 

@@ -24,7 +24,7 @@ import numpy as np
 from rheosim.errors import ModelError
 from rheosim.physics import _finite_kernels as kern
 from rheosim.physics import _finite_tangent as tan
-from rheosim.physics._finite_flow import _local_solve, _stack
+from rheosim.physics._finite_flow import LocalStart, _local_solve, _local_solve_parts, _stack
 from rheosim.physics._finite_flow import _Stack as _Stack  # re-exported for the tests
 from rheosim.physics._finite_heap import prepare
 from rheosim.physics._finite_law import FiniteLaw, Response
@@ -113,7 +113,7 @@ class _Out:
             self.dstate_dpred = np.zeros((n, S, S))
 
 
-def _branches(law, geo, s_pred, beta, sensitivities, out, y0=None):
+def _branches(law, geo, s_pred, beta, sensitivities, out, y0=None, deferred=False):
     """All Maxwell branches at n points: fills the branch rows of the state and sensitivity
     blocks, returns Σ_i τ_i and [Σ_i dτ_i/dF_j for j = 0..4] as (n,) components.
 
@@ -130,20 +130,33 @@ def _branches(law, geo, s_pred, beta, sensitivities, out, y0=None):
     Fi = [np.repeat(c[None], nb, axis=0) for c in geo.Finv]
     st = _stack(law, n, beta)
     btr = kern.elastic_b(F, pred)[1]
+    parts = None
     if beta > 0.0:
-        y, LU = _local_solve(st, btr, beta, y0)
+        y, LU, parts = _local_solve_parts(st, btr, beta, y0)
         x = kern.elastic_b(Fi, y)[1]                      # C_v⁻¹ = F⁻¹ b_e F⁻ᵀ
     else:
         y, LU, x = btr, None, pred
-    out.be = y
+    out.be = LocalStart(y, btr, LU)
     _put_blocks(out.state, [[xk] for xk in x])
 
     def solve(rhs):
         return rhs if LU is None else kern.lu_solve(LU, rhs)
 
-    tau, T = tan.kirchhoff_tangent(y, st.mu, st.lam, st.wm, st.mr)
+    # τ and T at b_e: from the local solve's last system when it has them
+    tau, T = (tan.from_parts(y, parts) if parts is not None
+              else tan.kirchhoff_tangent(y, st.mu, st.lam, st.wm, st.mr))
+    tau_sum = [_branch_sum(t) for t in tau]
+
+    def dtau_of_f():
+        return [[_branch_sum(d) for d in tan.apply(T, solve(rhs))]
+                for rhs in tan.elastic_b_derivatives(F, pred)]
+
+    if deferred and not sensitivities:
+        return tau_sum, dtau_of_f
+    if not sensitivities:
+        return tau_sum, dtau_of_f()
     dtau = []
-    Vb = tan.times_symmetric(Fi, y) if sensitivities and LU is not None else None
+    Vb = tan.times_symmetric(Fi, y) if LU is not None else None
     dxs = []
     for j, rhs in enumerate(tan.elastic_b_derivatives(F, pred)):
         dy = solve(rhs)
@@ -152,9 +165,8 @@ def _branches(law, geo, s_pred, beta, sensitivities, out, y0=None):
             dxs.append(kern.elastic_b(Fi, tan.minus_sym_unit_product(dy, j, Vb))[1])
     if dxs:
         _put_blocks(out.dstate_df, [[dx[m] for dx in dxs] for m in range(4)], cols=False)
-    if sensitivities:
-        _pred_blocks(nb, Fi, tan.push_forward_units(F), solve, T, LU is None, out)
-    return [_branch_sum(t) for t in tau], dtau
+    _pred_blocks(nb, Fi, tan.push_forward_units(F), solve, T, LU is None, out)
+    return tau_sum, dtau
 
 
 def _put_blocks(target, comps, rows=True, cols=True):
@@ -212,29 +224,35 @@ class _Geometry:
         self.Finv = (d * idet, -b * idet, -c * idet, a * idet, 1.0 / z)
 
 
-def _elastic(law, geo, s_pred, beta, sensitivities, out, y0=None):
+def _elastic(law, geo, s_pred, beta, sensitivities, out, y0=None, deferred=False):
     """P and A of the Maxwell branches and the spring (None if there are none): their
-    Kirchhoff stresses and derivatives summed, then one Piola map P = τ F⁻ᵀ."""
+    Kirchhoff stresses and derivatives summed, then one Piola map P = τ F⁻ᵀ. ``deferred``: A
+    as a function computing it (the branches' factors and T kept), not an array."""
     tau = dtau = None
     if law.n_branches:
-        tau, dtau = _branches(law, geo, s_pred, beta, sensitivities, out, y0)
+        tau, dtau = _branches(law, geo, s_pred, beta, sensitivities, out, y0, deferred)
+    spring = None
     if law.model.spring > 0.0:
         lam1, mu1 = law.lame_per_modulus
         Es, w = law.model.spring, law.stiffening.w
         b = kern.left_cauchy_green(geo.F)
         ts, Ts = tan.kirchhoff_tangent(b, mu1 * Es, lam1 * Es, w * mu1 * Es,
                                        law.stiffening.mooney_rivlin)
-        dts = [tan.apply(Ts, rhs) for rhs in tan.elastic_b_derivatives_identity(geo.F)]
-        if tau is None:
-            tau, dtau = ts, dts
-        else:
-            tau = [t + u for t, u in zip(tau, ts, strict=True)]
-            dtau = [[t + u for t, u in zip(dt, du, strict=True)]
-                    for dt, du in zip(dtau, dts, strict=True)]
+        spring = Ts
+        tau = ts if tau is None else [t + u for t, u in zip(tau, ts, strict=True)]
     if tau is None:
         return None
     P = tan.piola(geo.Finv, tau)
-    return P, tan.piola_tangent(geo.Finv, P, [tan.piola(geo.Finv, d) for d in dtau])
+
+    def tangent():
+        d = dtau() if callable(dtau) else dtau
+        if spring is not None:
+            dts = [tan.apply(spring, rhs) for rhs in tan.elastic_b_derivatives_identity(geo.F)]
+            d = dts if d is None else [[t + u for t, u in zip(dt, du, strict=True)]
+                                       for dt, du in zip(d, dts, strict=True)]
+        return tan.piola_tangent(geo.Finv, P, [tan.piola(geo.Finv, dk) for dk in d])
+
+    return P, (tangent if deferred and not sensitivities else tangent())
 
 
 def _dashpot(law, geo, s_pred, beta, sensitivities, out):
@@ -287,30 +305,58 @@ def _respond_block(law: FiniteLaw, f, s_pred, beta, sensitivities) -> Response:
     return respond_and_be(law, f, s_pred, beta, sensitivities)[0]
 
 
-def respond_and_be(law: FiniteLaw, f, s_pred, beta, sensitivities, y0=None):
+def respond_and_be(law: FiniteLaw, f, s_pred, beta, sensitivities, y0=None, deferred=False):
     """(:func:`respond` on one block of checked input, the branches' b_e as 4 × (nb, n) or
-    None); ``y0``: a start for the local Newton (b_e of a nearby F)."""
+    None); ``y0``: a start for the local Newton (b_e of a nearby F). ``deferred`` (no
+    sensitivities): the Response's A is None and a third item, a function returning A, follows
+    (the tangent directions cost ~40 % of an update; a Newton iterate may never need them)."""
     n = f.shape[0]
     geo = _Geometry(f)
     out = _Out(n, law.state_size, sensitivities)
-    parts = [_elastic(law, geo, s_pred, beta, sensitivities, out, y0)]
+    lazy = deferred and not sensitivities
+    parts = [_elastic(law, geo, s_pred, beta, sensitivities, out, y0, lazy)]
     if law.has_dashpot:
         parts.append(_dashpot(law, geo, s_pred, beta, sensitivities, out))
     parts = [p for p in parts if p is not None]
-    if not parts:
-        out.P, out.A = np.zeros((n, 5)), np.zeros((n, 5, 5))
-    else:
-        P, A = parts[0]
+
+    def tangent():
+        if not parts:
+            return np.zeros((n, 5, 5))
+        A = parts[0][1]() if callable(parts[0][1]) else parts[0][1]
         if len(parts) == 2:
-            P = [p + q for p, q in zip(P, parts[1][0], strict=True)]
             A = [[p + q for p, q in zip(ra, rb, strict=True)]
                  for ra, rb in zip(A, parts[1][1], strict=True)]
+        return np.stack([c for row in A for c in row], axis=1).reshape(n, 5, 5)
+
+    if not parts:
+        out.P = np.zeros((n, 5))
+    else:
+        P = parts[0][0]
+        if len(parts) == 2:
+            P = [p + q for p, q in zip(P, parts[1][0], strict=True)]
         out.P = np.stack(P, axis=1)
-        out.A = np.stack([c for row in A for c in row], axis=1).reshape(n, 5, 5)
+    if lazy:
+        return Response(P=out.P, A=None, state=out.state), out.be, tangent
+    out.A = tangent()
     if not sensitivities:
         return Response(P=out.P, A=out.A, state=out.state), out.be
     return Response(P=out.P, A=out.A, state=out.state, dP_dpred=out.dP_dpred,
                     dstate_df=out.dstate_df, dstate_dpred=out.dstate_dpred), out.be
+
+
+def respond_deferred(law: FiniteLaw, f: np.ndarray, s_pred: np.ndarray, beta: float,
+                     be_start=None) -> tuple[Response, object, object]:
+    """:func:`respond_warm` with the tangent deferred: (Response with A None, b_e for the next
+    call, a function returning A — the same array :func:`respond` gives). Inputs above one
+    block (:func:`_block_size`) run as :func:`respond` (A computed, the function returns it)."""
+    prepare()
+    f, s_pred, beta = _check(law, f, s_pred, beta)
+    if f.shape[0] > _block_size(law):
+        r = respond(law, f, s_pred, beta)
+        return r, None, lambda: r.A
+    if be_start is not None and np.shape(be_start[0]) != (law.n_branches, f.shape[0]):
+        be_start = None
+    return respond_and_be(law, f, s_pred, beta, False, be_start, deferred=True)
 
 
 def zz_response(law: FiniteLaw, f, s_pred, beta, y0=None):

@@ -82,10 +82,10 @@ from rheosim.physics._finite_law import (
     Stiffening,
     initial_state,
 )
-from rheosim.physics._finite_update import respond, respond_warm
+from rheosim.physics._finite_update import respond, respond_deferred, respond_warm
 
 __all__ = [
     "LAWS", "FiniteLaw", "LocalUpdateError", "Response", "Stiffening", "cauchy_stress",
     "dissipation_rate", "initial_state", "parameter_names", "parameter_sensitivity",
-    "plane_stress_response", "respond", "respond_warm", "stored_energy",
+    "plane_stress_response", "respond", "respond_deferred", "respond_warm", "stored_energy",
 ]

@@ -528,8 +528,9 @@ def test_dissipation_equals_stress_power_minus_energy_rate_to_first_order(name):
 @pytest.mark.parametrize("name", sorted(LAWS))
 def test_respond_warm_is_respond_from_a_nearby_start(name: str) -> None:
     """The local flow solve started at the b_e of a nearby F (the previous global Newton
-    iterate's) finds the same root as from the closed form: P, A and the state within 1e-12
-    of their size; a start of the wrong shape is ignored."""
+    iterate's, with its b_tr and factors: the start is a Newton step from it) finds the same
+    root as from the closed form: P, A and the state within 1e-12 of their size; a start of the
+    wrong shape is ignored."""
     law = LAWS[name]
     rng = np.random.default_rng(5)
     f_at = _path(rng, 40, far=True)
@@ -537,7 +538,10 @@ def test_respond_warm_is_respond_from_a_nearby_start(name: str) -> None:
     f = f_at(1.0)
     cold = fs.respond(law, f, s, 0.3)
     _, be = fs.respond_warm(law, f * (1.0 + 1e-3), s, 0.3)
-    for start in (be, [b[:, :5] for b in be]):
+    # a start from another s_pred with the same β (the local problem depends on s_pred only
+    # through b_tr: the previous step's call) finds the same root too
+    _, be_other = fs.respond_warm(law, f, s * (1.0 + 1e-3), 0.3)
+    for start in (be, be_other, [b[:, :5] for b in be]):
         warm, be_next = fs.respond_warm(law, f, s, 0.3, start)
         for key in ("P", "A", "state"):
             a, b = getattr(cold, key), getattr(warm, key)
@@ -566,3 +570,23 @@ def test_inputs_above_one_block_are_the_blocks_joined() -> None:
         p2, z2 = fs.plane_stress_response(law, f[a:b, :4], s[a:b], 0.3)
         np.testing.assert_allclose(ps.P[a:b], p2.P, rtol=1e-10, atol=1e-7)
         np.testing.assert_allclose(fzz[a:b], z2, rtol=1e-10)
+
+
+@pytest.mark.parametrize("name", sorted(LAWS))
+def test_deferred_tangent_is_the_tangent_of_respond(name: str) -> None:
+    """respond_deferred (the engine's call: the tangent computed on demand from the kept local
+    factors) gives respond's P, state and, when asked, A — to 1e-12 of their size (the same
+    arithmetic), with and without a warm start."""
+    law = LAWS[name]
+    rng = np.random.default_rng(6)
+    f_at = _path(rng, 30, far=True)
+    s = _history(law, f_at)
+    f = f_at(1.0)
+    ref = fs.respond(law, f, s, 0.3)
+    _, be = fs.respond_warm(law, f * (1.0 + 1e-4), s, 0.3)
+    for start in (None, be):
+        r, _, tangent = fs.respond_deferred(law, f, s, 0.3, start)
+        assert r.A is None
+        for key, value in (("P", r.P), ("state", r.state), ("A", tangent())):
+            a = getattr(ref, key)
+            assert np.max(np.abs(value - a)) <= 1e-12 * np.max(np.abs(a)), key

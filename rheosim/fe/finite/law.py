@@ -7,8 +7,8 @@ and returns the statically condensed in-plane tangent A_ii − A_iz A_zi/A_zz
 and a zero zz row and column, so the kinematics (whose F_zz row is zero in plane stress) need
 not know. The last solved F_zz per point is the next call's starting guess (a cache, not a
 state: any guess converges; a good one saves local iterations); likewise, in every section,
-the branches' b_e of the last call starts the local flow solve of the next call with the same
-predictor (the next global Newton iterate of the same step).
+the branches' b_e of the last call with the same β starts the local flow solve of the next
+(the next global Newton iterate, or the next step), by a Newton step from it in b_tr.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from rheosim.physics.finite_strain import (
     FiniteLaw,
     initial_state,
     plane_stress_response,
-    respond_warm,
+    respond_deferred,
 )
 
 
@@ -49,18 +49,23 @@ class LawMaterial:
         return initial_state(self.law, n)
 
     def last_be(self, s_pred: np.ndarray, beta: float):
-        """The branches' b_e of the last call if it had this s_pred (the same array) and β (a
-        start for the local solve of the same step), else None."""
+        """The branches' b_e of the last call if it had this β, else None: a start for the local
+        solve (a rheosim.physics._finite_flow.LocalStart, with its b_tr and factors). The local
+        problem R(b_e; b_tr, β) = 0 depends on s_pred only through b_tr = F s_pred Fᵀ, so a call
+        of an earlier step with the same β starts it as well as the previous Newton iterate's
+        (``s_pred`` is kept in the signature for the callers)."""
         last = self._be.get("last")
-        return last[2] if last is not None and last[0] is s_pred and last[1] == beta else None
+        return last[2] if last is not None and last[1] == beta else None
 
     def respond(self, f: np.ndarray, s_pred: np.ndarray, beta: float) -> PointResponse:
         if self.section != "plane-stress":
-            # the global Newton iterations of one step share s_pred (the same array) and β:
-            # the last b_e starts the next local solve (held by reference, so never stale)
-            r, be = respond_warm(self.law, f, s_pred, beta, self.last_be(s_pred, beta))
+            # the last b_e with this β starts the next local solve (held by reference, so
+            # never stale)
+            # the tangent is deferred: only the iterates Newton factorizes need it
+            r, be, tangent = respond_deferred(self.law, f, s_pred, beta,
+                                              self.last_be(s_pred, beta))
             self._be["last"] = (s_pred, beta, be) if be is not None else None
-            return PointResponse(r.P, r.A, r.state)
+            return PointResponse(r.P, None, r.state, deferred=tangent)
         guess = self._fzz.get("last")
         if guess is not None and guess.shape[0] != f.shape[0]:
             guess = None

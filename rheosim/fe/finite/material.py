@@ -14,22 +14,33 @@ hyperelastic neo-Hookean with an analytic tangent).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 
-@dataclass(frozen=True)
 class PointResponse:
     """Stress P (n, 5) in Pa, consistent tangent A = dP/df (n, 5, 5) in Pa (at fixed s_pred),
     and the updated internal variables (n, S). Plane stress: P_zz = 0, A condensed onto the
-    in-plane components (its zz row and column zero), ``f_zz`` the solved F_zz (n,); else None."""
+    in-plane components (its zz row and column zero), ``f_zz`` the solved F_zz (n,); else None.
 
-    P: np.ndarray
-    A: np.ndarray
-    state: np.ndarray
-    f_zz: np.ndarray | None = None
+    ``deferred``: a function computing A on first use instead (A None): a Newton iterate whose
+    tangent is never factorized (chord steps, the convergence test, line-search trials) then
+    costs the stress alone."""
+
+    __slots__ = ("P", "_A", "state", "f_zz", "_deferred")
+
+    def __init__(self, P: np.ndarray, A: np.ndarray | None, state: np.ndarray,
+                 f_zz: np.ndarray | None = None,
+                 deferred: Callable[[], np.ndarray] | None = None) -> None:
+        self.P, self._A, self.state, self.f_zz, self._deferred = P, A, state, f_zz, deferred
+
+    @property
+    def A(self) -> np.ndarray:
+        if self._A is None:
+            self._A, self._deferred = self._deferred(), None
+        return self._A
 
 
 @runtime_checkable
