@@ -188,6 +188,12 @@ def _aligned(loaded: LoadedConfig, force: ForceData) -> ForceData:
     return force
 
 
+#: a force record covering less than this share of its protocol is a time-unit mix-up (a record
+#: in s read as ms covers 0.1 %, in min read as s 1.7 %), not a test stopped early: a record cut
+#: short is judged by the fits (poor: "the force record ends at ... but the hold ends at ...")
+MIN_RECORD_SHARE = 0.025
+
+
 def _check_overlap(loaded: LoadedConfig, force: ForceData) -> None:
     """The force record must be on the protocol's clock: at least two samples within the
     protocol's time span (t = 0 at first touch to its end)."""
@@ -200,6 +206,14 @@ def _check_overlap(loaded: LoadedConfig, force: ForceData) -> None:
                         f"the protocol of {loaded.path} 0 to {end:.6g} s: they do not overlap; "
                         "expected the record on the protocol's clock (t = 0 at first touch), "
                         "or set experiment.time_offset (s added to the force times)")
+    covered = min(float(t[-1]), end) - max(float(t[0]), 0.0)
+    if covered < MIN_RECORD_SHARE * end:
+        column = (force.source.get("columns") or {}).get("time", "time")
+        raise DataError(f"{force.path}: the force record covers {covered:.4g} s of the "
+                        f"{end:.6g} s protocol of {loaded.path} ({covered / end:.2%}): its time "
+                        f"column '{column}' in other units (ms for s, min for s)? Expected a "
+                        "record of the test the protocol describes, times in the unit the "
+                        "header names (time_s, time_ms, time_min)")
 
 
 def _check_height(loaded: LoadedConfig, force: ForceData) -> None:
