@@ -210,10 +210,9 @@ def _check_overlap(loaded: LoadedConfig, force: ForceData) -> None:
     if covered < MIN_RECORD_SHARE * end:
         column = (force.source.get("columns") or {}).get("time", "time")
         raise DataError(f"{force.path}: the force record covers {covered:.4g} s of the "
-                        f"{end:.6g} s protocol of {loaded.path} ({covered / end:.2%}): its time "
-                        f"column '{column}' in other units (ms for s, min for s)? Expected a "
-                        "record of the test the protocol describes, times in the unit the "
-                        "header names (time_s, time_ms, time_min)")
+                        f"{end:.6g} s protocol ({covered / end:.2%}): is '{column}' in other "
+                        "units? Expected times in the unit the header names (time_s, time_ms "
+                        "or time_min)")
 
 
 def _check_height(loaded: LoadedConfig, force: ForceData) -> None:
