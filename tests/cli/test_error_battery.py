@@ -484,14 +484,15 @@ def test_force_record_off_the_protocol_clock(lab: Path, shift: float) -> None:
 
 
 def test_force_record_in_other_time_units(lab: Path) -> None:
-    """A record in s whose header says ms covers 0.1 % of the test: fit-force went on to a
-    poor fit ('RMSE 60 × the noise'), simulate stored it without a word."""
+    """A record in s whose header says ms covers 0.1 % of the test (1 % of the shortened one
+    here): fit-force went on to a poor fit ('RMSE 60 × the noise'), simulate stored it without
+    a word."""
     force = lab / "clay" / "force.csv"
     text = force.read_text()
     force.write_text(text.replace("time_s", "time_ms", 1))
     for cmd, out in (("simulate", "r.h5"), ("fit-force", "f.yaml")):
         one_line_error([cmd, lab / "clay.yaml", "-o", lab / out, *TINY], str(force),
-                       "covers 0.265 s of the 265 s protocol", "'time_ms'", folder=lab)
+                       "covers 0.265 s of the 25 s protocol", "'time_ms'", folder=lab)
         assert not (lab / out).exists()
 
 
