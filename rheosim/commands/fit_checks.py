@@ -205,6 +205,9 @@ class FitFacts:
     #: samples per observable ({"force"|"position": N}); empty: all of ``times``
     samples: dict = field(default_factory=dict)
     poor: tuple[str, ...] = ()
+    #: the parameters whose 95 % interval is open above (ci95_high = ∞: the profile likelihood
+    #: or the fit found the data bound them only from below)
+    open_above: tuple[str, ...] = ()
 
 
 def schedule_fit_facts(fit, data) -> FitFacts:
@@ -216,7 +219,10 @@ def schedule_fit_facts(fit, data) -> FitFacts:
                   n_starts=int(fit.n_starts), n_reached=int(fit.n_reached_best),
                   times=np.asarray(data.time, float),
                   notes=tuple(getattr(fit, "bound_notes", ())),
-                  poor=tuple(getattr(fit, "poor_notes", ())))
+                  poor=tuple(getattr(fit, "poor_notes", ())),
+                  open_above=tuple(n for n, h in zip(fit.parameter_names,
+                                                     np.asarray(fit.ci95_high, float),
+                                                     strict=True) if h == np.inf))
     if hasattr(fit, "r_squared") and isinstance(fit.r_squared, dict):   # LoopFit
         name = {0: "force", 1: "position"}
         kinds = np.asarray(data.kind)
@@ -254,8 +260,9 @@ def fit_quality(facts: FitFacts, bounds: tuple[float, float] | None,
         reasons.append(f"the fit did not converge (stopped by '{facts.stop}'): the constants "
                        "are not a minimum of the misfit")
     reasons += _bound_reasons(facts, bounds)
+    springs = _spring_layers(facts, bounds)
     loose = [n for n, v, s in zip(facts.names, facts.values, facts.ses, strict=True)
-             if not (math.isfinite(s) and s <= SE_POOR * abs(v))]
+             if not (math.isfinite(s) and s <= SE_POOR * abs(v)) and n not in springs]
     if loose:
         reasons.append(f"{', '.join(loose)}: standard error over {SE_POOR:g}× the value or "
                        "not finite; the data do not determine them (fit fewer layers or add "
@@ -272,16 +279,37 @@ def fit_quality(facts: FitFacts, bounds: tuple[float, float] | None,
     return warnings + _selfcheck_warnings(facts, selfcheck), reasons
 
 
-def _bound_reasons(facts: FitFacts, bounds) -> list[str]:
+def _at_bound(facts: FitFacts, bounds):
+    """(layer i, τ_i, the bound, "lower"|"upper") of every relaxation time at a bound."""
     low, high = bounds if bounds is not None else _default_bounds(facts.times)
     span = math.log(high) - math.log(low) if high > low > 0 else 1.0
-    out = []
     for i, tau in enumerate(facts.taus, start=1):
         for b, side in ((low, "lower"), (high, "upper")):
             if tau > 0 and abs(math.log(tau) - math.log(b)) <= BOUND_REL * span:
-                out.append(f"τ{i} = {q(tau, 's')} is at the {side} bound of the relaxation-"
-                           f"time search ({q(b, 's')}): the data do not bound it; widen "
-                           "fit.bounds.relaxation_time or fit fewer layers")
+                yield i, tau, b, side
+
+
+def _spring_layers(facts: FitFacts, bounds) -> tuple[str, ...]:
+    """The viscosities c_i of layers at the TOP of the relaxation-time search whose interval
+    is open above: over the record such a layer is a spring (an equilibrium modulus, or a
+    relaxation far slower than the record), E_i is its modulus and c_i is bounded only from
+    below — which its interval says (the profile likelihood refitted every other constant
+    up to that bound: rheosim.fit.profile_likelihood). That is an answer, not a failure: no
+    poor reason for τ_i at the bound or for c_i's SE (meaningless on an open interval); the
+    fit's notes say what the data bound."""
+    return tuple(f"c{i}" for i, _, _, side in _at_bound(facts, bounds)
+                 if side == "upper" and f"c{i}" in facts.open_above)
+
+
+def _bound_reasons(facts: FitFacts, bounds) -> list[str]:
+    springs = _spring_layers(facts, bounds)
+    out = []
+    for i, tau, b, side in _at_bound(facts, bounds):
+        if f"c{i}" in springs:
+            continue
+        out.append(f"τ{i} = {q(tau, 's')} is at the {side} bound of the relaxation-time search "
+                   f"({q(b, 's')}): the data do not bound it; widen fit.bounds.relaxation_time "
+                   "or fit fewer layers")
     return out
 
 

@@ -50,3 +50,41 @@ def test_a_layer_slower_than_the_record_is_reported(tmp_path: Path):
         assert lo <= true <= hi, (name, params[name])
     assert params["E1"]["standard_error"] < 0.01 * params["E1"]["value"]  # the spring: measured
     assert params["c1"]["standard_error"] > params["c1"]["value"]  # the viscosity: not
+
+
+#: the noise draw (seeds 0-5 all pass; on the rule before, 0, 1, 2 and 5 were poor for 'τ1 at
+#: the upper bound')
+SEED = 0
+
+
+def test_a_spring_fitted_as_a_layer_is_an_answer(tmp_path: Path):
+    """A viscoelastic solid (a Maxwell layer and an equilibrium spring) fitted with two layers:
+    the slow one runs to the top of the relaxation-time search — over any record a spring.
+    Its E1 is the spring's modulus and c1 is bounded only from below (interval open above):
+    status ok, exit 0 (it was poor, exit 3, for 'τ1 at the upper bound'), every interval
+    covering the truth, and the notes saying c1 is bounded only from below."""
+    solid = ParallelModel(E=(4.0e4,), c=(4.0e4 * 2.0,), spring=1.0e4)   # τ = 2 s + E_s
+    mesh = rectangle_mesh(0.06, 0.02, 40, 20, "crossed", x_breaks=plate_edges(0.02, 0.03))
+    quasi = QuasiStatic.build(Body(mesh, 0.03, 1800.0), 0.02, 0.03, "stick", "fixed")
+    g = RefinementLevels.build(quasi).push(0.2902).g
+    t = np.arange(0.0, 65.0 + 1e-9, 0.1)     # 10 Hz, 5 % noise: τ1 ends at the search's top
+    f = g * np.where(t > 0, ramp_hold_stress(solid, t, 1e-3, 5.0), 0.0)
+    f += np.random.default_rng(SEED).normal(0.0, 0.05 * f.max(), t.size)
+    np.savetxt(tmp_path / "force.csv", np.column_stack([t, f]), delimiter=",",
+               header="time_s,force_N", comments="", fmt="%.9e")
+    cfg = yaml.safe_load((ROOT / "configs" / "clay.yaml").read_text())
+    cfg["experiment"] = {"force": str(tmp_path / "force.csv")}
+    path = tmp_path / "solid.yaml"
+    path.write_text(yaml.safe_dump(cfg), encoding="utf-8")
+    out = tmp_path / "fit.yaml"
+    r = CliRunner().invoke(app, ["fit-force", str(path), "-o", str(out), "--free", "--no-check"])
+    assert r.exit_code == 0, r.output
+    fit = yaml.safe_load(out.read_text())["fit"]
+    assert fit["status"] == "ok", fit["status_reasons"]
+    params = fit["force"]["parameters"]
+    assert params["c1"]["ci95"][1] == float("inf")
+    for name, true in (("E1", 1.0e4), ("E2", 4.0e4), ("c2", 8.0e4)):
+        lo, hi = params[name]["ci95"]
+        assert lo <= true <= hi, (name, params[name])
+    assert any("c1 is bounded only from below" in w or "c1 is not" in w
+               for w in fit["warnings"]), fit["warnings"]

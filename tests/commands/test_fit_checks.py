@@ -1,0 +1,39 @@
+"""The status rules of rheosim.commands.fit_checks.fit_quality on hand-made FitFacts: a layer
+at the top of the relaxation-time search whose viscosity's interval is open above is a spring
+over the record (an answer, not a poor fit); at the bottom, or with a closed interval, the
+bound stays a reason."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rheosim.commands.fit_checks import FitFacts, fit_quality
+
+TIMES = np.linspace(0.0, 25.0, 251)          # 10 Hz: the search is 0.1 s to 25,000 s
+
+
+def facts(taus, open_above=(), ses=None) -> FitFacts:
+    E = np.array([1.0e4, 4.0e4])
+    values = np.concatenate([E, E * np.asarray(taus)])
+    ses = np.array([50.0, 200.0, 1e12, 1e3]) if ses is None else np.asarray(ses)
+    return FitFacts(names=("E1", "E2", "c1", "c2"), values=values, ses=ses,
+                    taus=np.asarray(taus, float), rmse={"force": 0.01}, noise={"force": 0.01},
+                    r2={"force": 0.99}, converged=True, stop="gradient", n_starts=8,
+                    n_reached=8, condition=1e3, times=TIMES, open_above=tuple(open_above))
+
+
+def test_a_spring_layer_with_its_viscosity_open_above_is_ok() -> None:
+    _, reasons = fit_quality(facts([25000.0, 2.0], open_above=("c1",)), None)
+    assert reasons == []
+
+
+def test_a_layer_at_the_top_with_a_closed_interval_is_poor() -> None:
+    _, reasons = fit_quality(facts([25000.0, 2.0]), None)
+    assert any("τ1" in r and "upper bound" in r for r in reasons), reasons
+    assert any(r.startswith("c1: standard error") for r in reasons), reasons
+
+
+def test_a_layer_at_the_bottom_stays_poor_whatever_its_interval() -> None:
+    _, reasons = fit_quality(facts([2.0, 0.1], open_above=("E2", "c2"),
+                                   ses=[50.0, 200.0, 1e3, 1e3]), None)
+    assert any("τ2" in r and "lower bound" in r for r in reasons), reasons
