@@ -279,6 +279,11 @@ def fit_quality(facts: FitFacts, bounds: tuple[float, float] | None,
     return warnings + _selfcheck_warnings(facts, selfcheck), reasons
 
 
+#: a layer at the top of the τ search passes for a spring while the relaxation it keeps there
+#: over the record (E_i·T/τ_i) is at most this many SEs of E_i (_spring_layers)
+SPRING_BIAS_SE = 0.5
+
+
 def _at_bound(facts: FitFacts, bounds):
     """(layer i, τ_i, the bound, "lower"|"upper") of every relaxation time at a bound."""
     low, high = bounds if bounds is not None else _default_bounds(facts.times)
@@ -296,9 +301,21 @@ def _spring_layers(facts: FitFacts, bounds) -> tuple[str, ...]:
     below — which its interval says (the profile likelihood refitted every other constant
     up to that bound: rheosim.fit.profile_likelihood). That is an answer, not a failure: no
     poor reason for τ_i at the bound or for c_i's SE (meaningless on an open interval); the
-    fit's notes say what the data bound."""
-    return tuple(f"c{i}" for i, _, _, side in _at_bound(facts, bounds)
-                 if side == "upper" and f"c{i}" in facts.open_above)
+    fit's notes say what the data bound. Only while the box's top costs less than half an SE
+    of E_i: at τ_i = the top the layer still relaxes by ~T/τ_i over the record T, which E_i
+    and the other constants make up for (0.1 % at the default top, 1000 × T: 2.3 SE of E1 on a
+    0.1 %-noise, 500 Hz TPA of a solid); beyond, the bound stays a reason (widen the search)."""
+    t = np.asarray(facts.times, float)
+    record = float(t.max() - t.min()) if t.size else 0.0
+    out = []
+    for i, tau, _, side in _at_bound(facts, bounds):
+        name = f"E{i}"
+        if side != "upper" or f"c{i}" not in facts.open_above or name not in facts.names:
+            continue
+        k = facts.names.index(name)
+        if abs(facts.values[k]) * record / tau <= SPRING_BIAS_SE * facts.ses[k]:
+            out.append(f"c{i}")
+    return tuple(out)
 
 
 def _bound_reasons(facts: FitFacts, bounds) -> list[str]:

@@ -37,3 +37,11 @@ def test_a_layer_at_the_bottom_stays_poor_whatever_its_interval() -> None:
     _, reasons = fit_quality(facts([2.0, 0.1], open_above=("E2", "c2"),
                                    ses=[50.0, 200.0, 1e3, 1e3]), None)
     assert any("τ2" in r and "lower bound" in r for r in reasons), reasons
+
+
+def test_a_spring_layer_too_precise_for_the_box_stays_poor() -> None:
+    """At τ1 = 25,000 s a layer still relaxes by 25/25,000 = 0.1 % over the record: 10 Pa of
+    E1 = 10 kPa, which the data see when SE(E1) is 2.7 Pa (a 0.1 %-noise, 500 Hz TPA)."""
+    precise = facts([25000.0, 2.0], open_above=("c1",), ses=[2.7, 2.6, 1e12, 7.0])
+    _, reasons = fit_quality(precise, None)
+    assert any("τ1" in r and "upper bound" in r for r in reasons), reasons
