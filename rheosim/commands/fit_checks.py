@@ -324,9 +324,12 @@ def _bound_reasons(facts: FitFacts, bounds) -> list[str]:
     for i, tau, b, side in _at_bound(facts, bounds):
         if f"c{i}" in springs:
             continue
+        hint = (" (a layer at the top acts as a spring over the record: an equilibrium "
+                f"modulus, or relaxation far slower than the test; E{i} is then its modulus)"
+                if side == "upper" else "")
         out.append(f"τ{i} = {q(tau, 's')} is at the {side} bound of the relaxation-time search "
                    f"({q(b, 's')}): the data do not bound it; widen fit.bounds.relaxation_time "
-                   "or fit fewer layers")
+                   f"or fit fewer layers{hint}")
     return out
 
 
