@@ -25,23 +25,30 @@ from .conftest import ROOT
 SLOW = ParallelModel(E=(3.0e4, 7.0e4), c=(3.0e4 * 2.0e4, 7.0e4 * 5.0))  # τ = 20,000 s and 5 s
 
 
-def test_a_layer_slower_than_the_record_is_reported(tmp_path: Path):
+def _free_fit(tmp_path: Path, model: ParallelModel, dt: float, noise: float, seed: int) -> dict:
+    """The free fit (fit-force --free, exit 0 asserted) of the clay config to the closed-form
+    ramp-hold force of ``model`` (times the continuum g) sampled every ``dt`` s with white noise
+    of ``noise`` × its peak: the fit file's ``fit`` block."""
     mesh = rectangle_mesh(0.06, 0.02, 40, 20, "crossed", x_breaks=plate_edges(0.02, 0.03))
     quasi = QuasiStatic.build(Body(mesh, 0.03, 1800.0), 0.02, 0.03, "stick", "fixed")
     g = RefinementLevels.build(quasi).push(0.2902).g
-    t = np.arange(0.0, 65.0 + 1e-9, 0.02)
-    f = g * np.where(t > 0, ramp_hold_stress(SLOW, t, 1e-3, 5.0), 0.0)
-    f += np.random.default_rng(1).normal(0.0, 0.01 * f.max(), t.size)
+    t = np.arange(0.0, 65.0 + 1e-9, dt)
+    f = g * np.where(t > 0, ramp_hold_stress(model, t, 1e-3, 5.0), 0.0)
+    f += np.random.default_rng(seed).normal(0.0, noise * f.max(), t.size)
     np.savetxt(tmp_path / "force.csv", np.column_stack([t, f]), delimiter=",",
                header="time_s,force_N", comments="", fmt="%.9e")
     cfg = yaml.safe_load((ROOT / "configs" / "clay.yaml").read_text())
     cfg["experiment"] = {"force": str(tmp_path / "force.csv")}
-    path = tmp_path / "slow.yaml"
+    path = tmp_path / "case.yaml"
     path.write_text(yaml.safe_dump(cfg), encoding="utf-8")
     out = tmp_path / "fit.yaml"
     r = CliRunner().invoke(app, ["fit-force", str(path), "-o", str(out), "--free", "--no-check"])
     assert r.exit_code == 0, r.output
-    fit = yaml.safe_load(out.read_text())["fit"]
+    return yaml.safe_load(out.read_text())["fit"]
+
+
+def test_a_layer_slower_than_the_record_is_reported(tmp_path: Path):
+    fit = _free_fit(tmp_path, SLOW, 0.02, 0.01, 1)
     slow = [w for w in fit["warnings"] if w.startswith("layer 1 relaxes slowly")]
     assert slow and "c1 is not" in slow[0]
     params = fit["force"]["parameters"]
@@ -64,22 +71,7 @@ def test_a_spring_fitted_as_a_layer_is_an_answer(tmp_path: Path):
     status ok, exit 0 (it was poor, exit 3, for 'τ1 at the upper bound'), every interval
     covering the truth, and the notes saying c1 is bounded only from below."""
     solid = ParallelModel(E=(4.0e4,), c=(4.0e4 * 2.0,), spring=1.0e4)   # τ = 2 s + E_s
-    mesh = rectangle_mesh(0.06, 0.02, 40, 20, "crossed", x_breaks=plate_edges(0.02, 0.03))
-    quasi = QuasiStatic.build(Body(mesh, 0.03, 1800.0), 0.02, 0.03, "stick", "fixed")
-    g = RefinementLevels.build(quasi).push(0.2902).g
-    t = np.arange(0.0, 65.0 + 1e-9, 0.1)     # 10 Hz, 5 % noise: τ1 ends at the search's top
-    f = g * np.where(t > 0, ramp_hold_stress(solid, t, 1e-3, 5.0), 0.0)
-    f += np.random.default_rng(SEED).normal(0.0, 0.05 * f.max(), t.size)
-    np.savetxt(tmp_path / "force.csv", np.column_stack([t, f]), delimiter=",",
-               header="time_s,force_N", comments="", fmt="%.9e")
-    cfg = yaml.safe_load((ROOT / "configs" / "clay.yaml").read_text())
-    cfg["experiment"] = {"force": str(tmp_path / "force.csv")}
-    path = tmp_path / "solid.yaml"
-    path.write_text(yaml.safe_dump(cfg), encoding="utf-8")
-    out = tmp_path / "fit.yaml"
-    r = CliRunner().invoke(app, ["fit-force", str(path), "-o", str(out), "--free", "--no-check"])
-    assert r.exit_code == 0, r.output
-    fit = yaml.safe_load(out.read_text())["fit"]
+    fit = _free_fit(tmp_path, solid, 0.1, 0.05, SEED)   # 10 Hz, 5 %: τ1 ends at the top
     assert fit["status"] == "ok", fit["status_reasons"]
     params = fit["force"]["parameters"]
     assert params["c1"]["ci95"][1] == float("inf")

@@ -25,6 +25,25 @@ from rheosim.physics.models import ParallelModel
 W, H = 0.02, 0.01
 
 
+def _two_bite_run():
+    """(run, protocol): the two-bite TPA at 30 % on a 6 × 3 stick-platen block at rtol 1e-3,
+    run() simulating it with the NewtonOptions in force when it is called."""
+    from rheosim.fe.finite import simulate_finite
+    from rheosim.fe.solver import OutputOptions, SolverOptions
+
+    from .materials import two_bite_tpa
+
+    law = FiniteLaw(ParallelModel(E=(2.0e4, 5.0e4), c=(2.0e5, 2.5e4)), 0.35)
+    protocol = two_bite_tpa(W, H, 0.3, 0.01, "stick", "fixed")
+    body = Body(rectangle_mesh(W, H, 6, 3, "crossed"), 0.01, 1100.0)
+
+    def run():
+        return simulate_finite(body, lambda i: law, protocol, SolverOptions(rtol=1e-3),
+                               OutputOptions())
+
+    return run, protocol
+
+
 def test_newton_converges_quadratically():
     body = Body(rectangle_mesh(W, H, 8, 4, "crossed"), 0.01, 1100.0)
     law = FiniteLaw(ParallelModel(E=(2.0e4, 5.0e4), c=(2.0e5, 2.5e4)), 0.35)
@@ -60,22 +79,11 @@ def test_adaptive_steps_stop_newton_at_a_share_of_their_own_error(monkeypatch):
     the defaults (1e-10 / 1e-7) within 0.01·rtol of its peak (RMS over the record; the time
     steps' own error is ~0.5·rtol of it), with 30 % fewer LU factorizations; fixed steps keep the
     defaults (the convergence-order tests measure their time error alone)."""
-    from rheosim.fe.finite import simulate_finite
     from rheosim.fe.finite.newton import NewtonOptions
-    from rheosim.fe.solver import OutputOptions, SolverOptions
-
-    from .materials import two_bite_tpa
 
     assert NewtonOptions.for_step_tolerance(1e-3) == NewtonOptions(1e-6, 1e-4, reuse=True)
     assert NewtonOptions.for_step_tolerance(1e-8) == NewtonOptions(reuse=True)
-    law = FiniteLaw(ParallelModel(E=(2.0e4, 5.0e4), c=(2.0e5, 2.5e4)), 0.35)
-    protocol = two_bite_tpa(W, H, 0.3, 0.01, "stick", "fixed")
-    body = Body(rectangle_mesh(W, H, 6, 3, "crossed"), 0.01, 1100.0)
-
-    def run():
-        return simulate_finite(body, lambda i: law, protocol, SolverOptions(rtol=1e-3),
-                               OutputOptions())
-
+    run, protocol = _two_bite_run()
     loose = run()
     monkeypatch.setattr(NewtonOptions, "for_step_tolerance", classmethod(lambda cls, r: cls()))
     tight = run()
@@ -95,20 +103,9 @@ def test_chord_steps_with_kept_factors_give_the_newton_solution():
     factorizations or fewer."""
     import dataclasses
 
-    from rheosim.fe.finite import simulate_finite
     from rheosim.fe.finite.newton import NewtonOptions
-    from rheosim.fe.solver import OutputOptions, SolverOptions
 
-    from .materials import two_bite_tpa
-
-    law = FiniteLaw(ParallelModel(E=(2.0e4, 5.0e4), c=(2.0e5, 2.5e4)), 0.35)
-    protocol = two_bite_tpa(W, H, 0.3, 0.01, "stick", "fixed")
-    body = Body(rectangle_mesh(W, H, 6, 3, "crossed"), 0.01, 1100.0)
-
-    def run():
-        return simulate_finite(body, lambda i: law, protocol, SolverOptions(rtol=1e-3),
-                               OutputOptions())
-
+    run, protocol = _two_bite_run()
     chord = run()
     full_newton = classmethod(lambda cls, r: dataclasses.replace(
         NewtonOptions(1e-6, 1e-4), reuse=False))
