@@ -360,6 +360,7 @@ def read_force(path: Path | str, min_samples: int = MIN_FORCE_SAMPLES,
         cut = f" from contact (line {lines[0]})" if start is not None and start.cut else ""
         raise DataError(f"{path}: {len(t)} force samples{cut}; expected at least {min_samples} "
                         "to fit the force")
+    _refuse_spikes(path, values["force"], lines, cols["force"])
     source["start"] = start.describe() if start is not None else None
     return ForceData(time=t, force=values["force"], path=path, distance=values.get("distance"),
                      source=source, start=start, specimen_height=height)
@@ -383,6 +384,41 @@ def _check_values(path: Path, values: dict, lines: list[int], cols: dict) -> Non
                             f"{v[bad[0]]:.3g} (SI) is out of range; expected a measured value, "
                             f"|value| <= {MAX_SAMPLE:.0e} s, N or m")
     _increasing_times(path, values["time"], lines, cols["time"])
+
+
+#: a force sample this many noise SDs off the mean of its two neighbours, which agree with
+#: each other and with their own neighbours, is a spike (_refuse_spikes)
+SPIKE_SDS = 100.0
+
+
+def _refuse_spikes(path: Path, force: np.ndarray, lines: list[int], col: str) -> None:
+    """DataError at a single-sample spike: a glitch or a mistyped value (a force 20 × its
+    neighbours made the TPA fit poor, 'RMSE 35 × the noise: another layer count...', a
+    misleading diagnosis, with every constant biased). A spike is a sample i whose second
+    difference d_i = f_i − (f_{i−1} + f_{i+1})/2 exceeds SPIKE_SDS noise SDs (the MAD of the
+    first differences / (0.6745·√2), floored at 1e-4 of the largest |force|: a quantised flat
+    record) and 1 % of the largest |force|, while its neighbours agree (|f_{i+1} − f_{i−1}| ≤
+    d_i/5) and the curve around is smooth (|d_{i±2}| ≤ d_i/10): a kink at contact, lift-off or
+    fracture has neighbours that disagree, ringing has large d_{i±2}."""
+    f = np.asarray(force, dtype=float)
+    if f.size < 7:
+        return
+    peak = float(np.max(np.abs(f)))
+    sd = float(np.median(np.abs(np.diff(f) - np.median(np.diff(f))))) / (0.6745 * np.sqrt(2.0))
+    sd = max(sd, 1e-4 * peak)
+    d = np.zeros_like(f)
+    d[1:-1] = f[1:-1] - 0.5 * (f[:-2] + f[2:])
+    a = np.abs(d)
+    i = np.arange(2, f.size - 2)
+    spike = ((a[i] > SPIKE_SDS * sd) & (a[i] > 0.01 * peak)
+             & (np.abs(f[i + 1] - f[i - 1]) <= 0.2 * a[i])
+             & (a[i - 2] <= 0.1 * a[i]) & (a[i + 2] <= 0.1 * a[i]))
+    if np.any(spike):
+        k = int(i[np.flatnonzero(spike)[0]])
+        raise DataError(f"{path}:{lines[k]}: column {short(col, 40)}: {f[k]:.6g} N is "
+                        f"{a[k] / sd:,.0f} noise SDs off its neighbours ({f[k - 1]:.6g} and "
+                        f"{f[k + 1]:.6g} N), a single-sample spike (a glitch or a mistyped "
+                        "value); expected a measured curve: delete or correct that row")
 
 
 def read_plate_path(path: Path | str, options: ReadOptions | None = None) -> PlatePathData:

@@ -496,6 +496,38 @@ def test_force_record_in_other_time_units(lab: Path) -> None:
         assert not (lab / out).exists()
 
 
+def test_a_single_sample_spike_in_the_force_is_refused(lab: Path) -> None:
+    """A force 20 × its neighbours (a glitch, a mistyped row) made fits poor with a misleading
+    diagnosis ('RMSE 35 × the noise: another layer count ...') and biased every constant: it is
+    named by its line before any work."""
+    force = lab / "clay" / "force.csv"
+    lines = force.read_text().splitlines()
+    t, f = lines[1001].split(",")
+    lines[1001] = f"{t},{20 * float(f)!r}"
+    force.write_text("\n".join(lines) + "\n")
+    for cmd, out in (("simulate", "r.h5"), ("fit-force", "f.yaml")):
+        one_line_error([cmd, lab / "clay.yaml", "-o", lab / out, *TINY], f"{force}:1002",
+                       "single-sample spike", "noise SDs off its neighbours", folder=lab)
+        assert not (lab / out).exists()
+
+
+@pytest.mark.parametrize("shape", ["kink", "fracture", "ringing", "step"])
+def test_sharp_but_real_force_features_are_not_spikes(shape: str) -> None:
+    """What a real curve has that a spike check must let pass: a contact kink, a fracture drop
+    (a peak, then a fall within a sample), ringing after an impact, a step in the force."""
+    from rheosim.io.data import _refuse_spikes
+
+    t = np.arange(0.0, 2.0, 0.002)
+    rng = np.random.default_rng(0)
+    f = {"kink": np.maximum(t - 1.0, 0.0) * 20.0,
+         "fracture": np.where(t < 1.0, 20.0 * t, 2.0),
+         "ringing": np.where(t < 1.0, 0.0, 10.0 + 5.0 * np.cos(2 * np.pi * 250.0 * (t - 1.0))
+                             * np.exp(-(t - 1.0) / 0.02)),
+         "step": np.where(t < 1.0, 1.0, 15.0)}[shape]
+    f = f + rng.normal(0.0, 0.002, t.size)
+    _refuse_spikes(Path("curve.csv"), f, list(range(2, t.size + 2)), "force_N")
+
+
 def test_csv_row_with_more_values_than_columns(lab: Path) -> None:
     """A row with a value more than the header (two lines merged, a shifted row) was read
     from its first columns, silently."""
