@@ -280,8 +280,12 @@ def fit_quality(facts: FitFacts, bounds: tuple[float, float] | None,
 
 
 #: a layer at the top of the τ search passes for a spring while the relaxation it keeps there
-#: over the record (E_i·T/τ_i) is at most this many SEs of E_i (_spring_layers)
+#: over the record (E_i·T/τ_i) is at most this many SEs of E_i (_spring_layers) ...
 SPRING_BIAS_SE = 0.5
+#: ... and its modulus is measured: SE(E_i) at most this share of E_i (a layer that vanishes,
+#: E_i ≈ 0 with an interval [0, ∞), is not a spring but a layer the data do not need: one-layer
+#: data fitted with two put E1 = 0.9 Pa at the top of the search)
+SPRING_E_SE = 0.25
 
 
 def _at_bound(facts: FitFacts, bounds):
@@ -301,10 +305,11 @@ def _spring_layers(facts: FitFacts, bounds) -> tuple[str, ...]:
     below — which its interval says (the profile likelihood refitted every other constant
     up to that bound: rheosim.fit.profile_likelihood). That is an answer, not a failure: no
     poor reason for τ_i at the bound or for c_i's SE (meaningless on an open interval); the
-    fit's notes say what the data bound. Only while the box's top costs less than half an SE
-    of E_i: at τ_i = the top the layer still relaxes by ~T/τ_i over the record T, which E_i
-    and the other constants make up for (0.1 % at the default top, 1000 × T: 2.3 SE of E1 on a
-    0.1 %-noise, 500 Hz TPA of a solid); beyond, the bound stays a reason (widen the search)."""
+    fit's notes say what the data bound. Only for a measured E_i (SPRING_E_SE), and while the
+    box's top costs less than half an SE of E_i: at τ_i = the top the layer still relaxes by
+    ~T/τ_i over the record T, which E_i and the other constants make up for (0.1 % at the
+    default top, 1000 × T: 2.3 SE of E1 on a 0.1 %-noise, 500 Hz TPA of a solid); beyond, the
+    bound stays a reason (widen the search)."""
     t = np.asarray(facts.times, float)
     record = float(t.max() - t.min()) if t.size else 0.0
     out = []
@@ -313,7 +318,8 @@ def _spring_layers(facts: FitFacts, bounds) -> tuple[str, ...]:
         if side != "upper" or f"c{i}" not in facts.open_above or name not in facts.names:
             continue
         k = facts.names.index(name)
-        if abs(facts.values[k]) * record / tau <= SPRING_BIAS_SE * facts.ses[k]:
+        measured = facts.ses[k] <= SPRING_E_SE * abs(facts.values[k])
+        if measured and abs(facts.values[k]) * record / tau <= SPRING_BIAS_SE * facts.ses[k]:
             out.append(f"c{i}")
     return tuple(out)
 

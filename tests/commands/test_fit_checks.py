@@ -45,3 +45,13 @@ def test_a_spring_layer_too_precise_for_the_box_stays_poor() -> None:
     precise = facts([25000.0, 2.0], open_above=("c1",), ses=[2.7, 2.6, 1e12, 7.0])
     _, reasons = fit_quality(precise, None)
     assert any("τ1" in r and "upper bound" in r for r in reasons), reasons
+
+
+def test_a_vanishing_layer_at_the_top_is_not_a_spring() -> None:
+    """One-layer data fitted with two: layer 1 runs to the top with E1 = 0.9 Pa, its interval
+    [0, ∞) — a layer the data do not need, not a spring: the bound stays a reason."""
+    vanishing = facts([25000.0, 2.0], open_above=("E1", "c1"), ses=[1e3, 200.0, 1e12, 1e3])
+    vanishing = FitFacts(**{**vanishing.__dict__,
+                            "values": np.array([0.9, 4.0e4, 0.9 * 25000.0, 8.0e4])})
+    _, reasons = fit_quality(vanishing, None)
+    assert any("τ1" in r and "upper bound" in r for r in reasons), reasons
