@@ -120,6 +120,19 @@ def test_too_few_layers_is_called_poor():
     assert any("RMSE" in r and "noise" in r for r in reasons), reasons
 
 
+
+def _two_layer_fit(model: ParallelModel, t: np.ndarray, noise: float):
+    """(fit, data, kinds): the two-layer 1D-contact fit of the TPA force of ``model`` (the
+    independent reference integration) at times ``t`` with white noise of ``noise`` × its
+    peak (seed 1)."""
+    sigma, _, _, _, _ = reference(model, TPA, t)
+    f = G * sigma
+    y = f + np.random.default_rng(1).normal(0.0, noise * f.max(), t.size)
+    kind = np.full(t.size, FORCE)
+    fit = fit_contact(ContactForward(G, TPA, t, kind), Observations.build(t, y, kind),
+                      ContactOptions(n_layers=2))
+    return fit, y, kind
+
 def test_a_layer_the_record_cannot_bound_has_an_interval_open_above():
     """τ1 = 2500 s, 100 × the 25 s TPA, under 5 % noise at 10 Hz: the data barely see the layer
     relax (fixing τ1 at the top of the search costs Δχ² ≈ 1), but the delta-method interval,
@@ -127,12 +140,7 @@ def test_a_layer_the_record_cannot_bound_has_an_interval_open_above():
     profile at the top of the search opens c1's interval above, and a warning says so."""
     slow = ParallelModel(E=(3.0e4, 7.0e4), c=(3.0e4 * 2500.0, 7.0e4 * 5.0))
     t = np.arange(1, 251) * 0.1                        # 10 Hz
-    sigma, _, _, _, _ = reference(slow, TPA, t)
-    f = G * sigma
-    y = f + np.random.default_rng(1).normal(0.0, 0.05 * f.max(), t.size)
-    kind = np.full(t.size, FORCE)
-    fit = fit_contact(ContactForward(G, TPA, t, kind), Observations.build(t, y, kind),
-                      ContactOptions(n_layers=2))
+    fit, y, kind = _two_layer_fit(slow, t, 0.05)
     tv = _truth_vector(slow)
     assert np.all((fit.ci95_low <= tv) & (tv <= fit.ci95_high)), (fit.ci95_low, fit.ci95_high)
     assert fit.ci95_high[2] == np.inf and fit.bound_notes
@@ -178,12 +186,7 @@ def test_a_layer_as_fast_as_the_sampling_has_e2_open_above():
     interval covers the truth (E2's lower end 2.2e4 Pa)."""
     fast = ParallelModel(E=(2e4, 4e4), c=(2e4 * 5.0, 4e4 * 0.05))
     t = np.arange(1, 626) * 0.04
-    sigma, _, _, _, _ = reference(fast, TPA, t)
-    f = G * sigma
-    y = f + np.random.default_rng(1).normal(0.0, 0.03 * f.max(), t.size)
-    kind = np.full(t.size, FORCE)
-    fit = fit_contact(ContactForward(G, TPA, t, kind), Observations.build(t, y, kind),
-                      ContactOptions(n_layers=2))
+    fit, y, kind = _two_layer_fit(fast, t, 0.03)
     tv = _truth_vector(fast)
     assert np.all((fit.ci95_low <= tv) & (tv <= fit.ci95_high)), (fit.ci95_low, fit.ci95_high)
     assert "E2" in fit.profiled and fit.ci95_high[1] == np.inf
