@@ -17,6 +17,11 @@ from rheosim.physics import _finite_tangent as tan
 from rheosim.physics._finite_law import FiniteLaw, LocalUpdateError
 
 _NEWTON_TOL = 1e-13             # relative update size at which the local Newton stops
+#: a relative update this small is taken and the solve stops: quadratic convergence leaves
+#: ~1e-18 after it (below _NEWTON_TOL), and only τ's invariant parts are rebuilt there — the
+#: Jacobian's factors stay those at the iterate before, 1e-9 away (the tangent's relative
+#: error), which saves a Jacobian, its factorization and a solve per call
+_ACCEPT_TOL = 1e-9
 _NEWTON_MAX = 40
 
 class _Stack:
@@ -123,6 +128,10 @@ class _Stack:
         J[3][3] = J[3][3] + p
         return h, J, parts
 
+    def parts(self, y):
+        """τ's invariant parts at y (Mooney–Rivlin; None for the neo-Hookean)."""
+        return tan.isotropic_parts(y, self.mu, self.lam, self.wm) if self.mr else None
+
     def newton_system(self, btr, y):
         """R = b_tr − b_e − 2β h(b_e), ∂(−R)/∂b_e = 1 + 2β ∂h/∂b_e (nested 4×4 lists), and
         τ's invariant parts at y (Mooney–Rivlin; None for the neo-Hookean, whose T is cheap)."""
@@ -211,9 +220,11 @@ def _local_solve_parts(st: _Stack, btr, beta, y0=None):
     or does not decrease max|R| (Armijo, factor 1 − 1e-4 α; strongly auxetic γ ≈ −0.9 with
     β E/c ≳ 1 made plain Newton cycle). Near the solution α = 1, so convergence stays quadratic
     and the line search is skipped (steps ≤ 1e-6). Returns the last iterate b_e, whose Newton
-    correction is below 1e-13 (its distance to the solution), the LU factors of ∂R/∂b_e and τ's
-    invariant parts (Mooney–Rivlin, else None) at that same b_e: the tangent built on them is
-    exactly consistent with the returned state. ``y0``: a start instead (b_e at a nearby F, or
+    correction is below 1e-13 (its distance to the solution) — or, when the correction is below
+    1e-9, the iterate after it (~1e-18 away, by quadratic convergence) —, the LU factors of
+    ∂R/∂b_e at the last iterate factorized (the returned b_e, or 1e-9 from it: the tangent's
+    relative error) and τ's invariant parts (Mooney–Rivlin, else None) at the returned b_e, so
+    the stress is exactly that of the returned state. ``y0``: a start instead (b_e at a nearby F, or
     a :class:`LocalStart`).
     """
     y = _start(st, btr, beta, y0)
@@ -228,6 +239,9 @@ def _local_solve_parts(st: _Stack, btr, beta, y0=None):
             break
         if size <= _NEWTON_TOL * scale:
             return y, LU, parts
+        if size <= _ACCEPT_TOL * scale:
+            y = [yk + dk for yk, dk in zip(y, dy, strict=True)]
+            return y, LU, st.parts(y)
         if size <= 1e-6 * scale:            # quadratic regime: full steps, no line search
             y = [yk + dk for yk, dk in zip(y, dy, strict=True)]
             R, J, parts = st.newton_system(btr, y)
