@@ -27,6 +27,7 @@ path-dependent problems); Michaleris, Tortorelli & Vidal, IJNME 37 (1994) 2471.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -128,7 +129,9 @@ def step_sensitivity(  # noqa: PLR0913 -- the step's converged data, one each
         kin: Kinematics, M: sp.csr_matrix, held: tuple, lu, free: np.ndarray,
                      friction: tuple, blocks: MaterialSensitivity, beta: float,
                      pred: Sensitivities, cand: ct.Candidates, contact: ct.ContactState,
-                     previous: ct.ContactState) -> Sensitivities:
+                     previous: ct.ContactState,
+                     on_factorized: Callable[[object, sp.spmatrix], None] | None = None
+                     ) -> Sensitivities:
     """The sensitivities of a converged step (module docstring).
 
     held : (dofs, kind) of the held dofs: kind 0 fixed value, 1 a sticking node's x (its
@@ -137,7 +140,8 @@ def step_sensitivity(  # noqa: PLR0913 -- the step's converged data, one each
     the sliding nodes; blocks : the law's blocks at the converged point; pred : the
     predictors' sensitivities (du_pred, dv_pred, ds_pred); contact, previous : the step's
     contact status and the previous point's (nodes that touched in this step anchor where they
-    are: their anchor's derivative is their du_x).
+    are: their anchor's derivative is their du_x); on_factorized : receives J_ff's own factors
+    when :func:`refined_solve` makes them.
     """
     k = pred.du.shape[0]
     h_dofs, h_anchor = held
@@ -159,7 +163,7 @@ def step_sensitivity(  # noqa: PLR0913 -- the step's converged data, one each
     if lu is not None and free.size:
         TK = K if not xs.size else (K + sp.csr_matrix((coef, (xs, ys)), shape=K.shape) @ K)
         J = TK.tocsr()[free][:, free]
-        sol = refined_solve(lu, J, np.ascontiguousarray(-tres[:, free].T))
+        sol = refined_solve(lu, J, np.ascontiguousarray(-tres[:, free].T), on_factorized)
         du[:, free] = sol.T if sol.ndim == 2 else sol[None, :]
     dR = (K @ du.T).T + rhs
     dv = (du - pred.du) / beta
@@ -176,26 +180,43 @@ def step_sensitivity(  # noqa: PLR0913 -- the step's converged data, one each
     return Sensitivities(du, dv, ds, dR, danchor)
 
 
-def refined_solve(lu, J: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
+def refined_solve(lu, J: sp.csr_matrix, b: np.ndarray,
+                  on_factorized: Callable[[object, sp.spmatrix], None] | None = None) -> np.ndarray:
     """J x = b with the factors ``lu`` of a nearby matrix, by iterative refinement.
 
     lu factorizes J at Newton's previous iterate, or (chord steps, rheosim.fe.finite.newton)
     at an earlier iterate or step whose J Newton found within CHORD_RATE: each refinement step
     multiplies the error by ‖I − lu⁻¹ J‖ (≤ ~0.1, ~1e-4 and below right after a Newton step).
-    Refined until the residual is REFINE_RTOL of b's (at most REFINE_STEPS steps); if that
-    fails, J itself is factorized."""
+    Refined until the residual is REFINE_RTOL of b's, within REFINE_STEPS steps; J itself is
+    factorized as soon as the rate of the first step shows the rest would not get there (a
+    chord rate of 0.1 needs 10 steps for 1e-10: refining on would cost more solves than the
+    factorization), and those factors (with J) are passed to ``on_factorized`` (the Newton solve of the
+    next step starts from them: they are J's at the converged point)."""
     scale = float(np.abs(b).max(initial=0.0))
+    target = REFINE_RTOL * scale
     x = lu.solve(b)
-    for _ in range(REFINE_STEPS):
+    res_prev = None
+    for k in range(REFINE_STEPS):
         res = b - J @ x
-        if float(np.abs(res).max(initial=0.0)) <= REFINE_RTOL * scale:
+        size = float(np.abs(res).max(initial=0.0))
+        if size <= target:
             return x
+        if res_prev is not None and size > 0.0:
+            rate = size / res_prev
+            left = REFINE_STEPS - k
+            if rate >= 1.0 or size * rate**left > target:
+                break
+        res_prev = size
         x = x + lu.solve(res)
-    if float(np.abs(b - J @ x).max(initial=0.0)) <= REFINE_RTOL * scale:
-        return x
+    else:
+        if float(np.abs(b - J @ x).max(initial=0.0)) <= target:
+            return x
     from rheosim.fe.finite.newton import factorize
 
-    return factorize(J).solve(b)
+    fresh = factorize(J)
+    if on_factorized is not None:
+        on_factorized(fresh, J)
+    return fresh.solve(b)
 
 
 def held_anchors(cand: ct.Candidates, contact: ct.ContactState, tang: ct.Tangential,

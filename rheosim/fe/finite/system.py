@@ -36,7 +36,7 @@ from rheosim.fe.finite.kinematics import (
     tangent_data,
 )
 from rheosim.fe.finite.material import PointMaterial
-from rheosim.fe.finite.newton import Evaluation, NewtonOptions, newton
+from rheosim.fe.finite.newton import Evaluation, Factors, NewtonOptions, newton
 
 #: the Newton force floor as a fraction of the unit-strain element force (elastic_tangent):
 #: with residual_rtol 1e-10 the residual is then converged to the force of a 1e-13 strain
@@ -291,9 +291,18 @@ class FiniteSystem:
         n_floor = self.floor.size
         anchors = (sv.held_anchors(self.cand, sol.contact, self.tang, n_floor) if inp.attached
                    else np.full(n_floor, -1, dtype=np.int64))
+        key = sol.free.tobytes()
+
+        def keep(lu, J) -> None:  # J_ff's factors at the converged point start the next solve
+            old = self._factors.pop(key, None)
+            if old is None and len(self._factors) >= FREE_SETS:
+                del self._factors[next(iter(self._factors))]
+            stiffness = float(np.abs(J.diagonal()).max(initial=0.0))
+            self._factors[key] = Factors(lu, max(stiffness, old.stiffness if old else 0.0))
+
         return sv.step_sensitivity(self.kin, self.M, (sol.held_dofs, anchors), sol.lu,
                                    sol.free, sol.friction, blocks, inp.beta, pred, self.cand,
-                                   sol.contact, previous)
+                                   sol.contact, previous, keep)
 
 
 def elastic_tangent(kin: Kinematics, material: PointMaterial) -> tuple[sp.csr_matrix, float]:
