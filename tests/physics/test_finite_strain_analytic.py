@@ -2,11 +2,11 @@
 chain rule they replaced (tests/physics/finite_complex_step_reference.py, the previous
 implementation kept verbatim).
 
-Both are exact derivatives of the same discrete update, differing only by round-off: the
-complex step (h = 1e-30) has no truncation error, and both linearise at the same Newton iterate,
-so the agreement is asserted at 1e-10 relative to each block's largest entry (observed ~1e-15,
-~1e-13 for the Mooney–Rivlin parameter sensitivities at β = 50 s). A wrong term is O(1)
-relative. Central differences of the whole update stay in test_finite_strain.py.
+Both are exact derivatives of the same discrete update: the complex step (h = 1e-30) has no
+truncation error, and they linearise at the same Newton iterate or, when the local solve takes
+its last correction without a new Jacobian (below 1e-9 relative, _finite_flow._ACCEPT_TOL), at
+iterates up to 1e-9 apart; so the agreement is asserted at 1e-8 relative to each block's
+largest entry (observed ≤ 4e-10, ~1e-15 at a shared iterate). A wrong term is O(1) relative. Central differences of the whole update stay in test_finite_strain.py.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from rheosim.physics.models import ParallelModel
 from . import finite_complex_step_reference as cs
 from .test_finite_strain import LAWS, _near
 
-TOL = 1e-10
+TOL = 1e-8
 BLOCKS = ("P", "A", "state", "dP_dpred", "dstate_df", "dstate_dpred")
 
 
