@@ -590,3 +590,39 @@ def test_deferred_tangent_is_the_tangent_of_respond(name: str) -> None:
         for key, value in (("P", r.P), ("state", r.state), ("A", tangent())):
             a = getattr(ref, key)
             assert np.max(np.abs(value - a)) <= 1e-12 * np.max(np.abs(a)), key
+
+
+def test_local_solve_that_takes_its_last_correction_returns_a_consistent_state(monkeypatch):
+    """A warm local flow solve (a LocalStart 1e-5 away in b_tr: its predictor is ~1e-10 off)
+    takes the correction below _ACCEPT_TOL without a second Newton system: one system is
+    built, the returned b_e solves R = 0 as tightly as a cold solve (1e-13 of |b_e|, the
+    cold solve's own test), and τ's invariant parts are those of the returned b_e exactly (the
+    stress is the returned state's)."""
+    from rheosim.physics import _finite_flow as flow
+    from rheosim.physics import _finite_tangent as tan
+
+    law = LAWS["mooney-rivlin"]
+    rng = np.random.default_rng(7)
+    f, pred = _near(rng, law, 6, True)
+    beta, nb, n = 0.7, law.n_branches, f.shape[0]
+    s4 = [np.ascontiguousarray(pred[:, k:4 * nb:4].T) for k in range(4)]
+    F = [np.repeat(f[:, j][None], nb, axis=0) for j in range(5)]
+    btr = kern.elastic_b(F, s4)[1]
+    st = flow._stack(law, n, beta)
+    y, LU, _ = flow._local_solve_parts(st, btr, beta)
+    btr2 = [b * (1.0 + 1e-5 * rng.standard_normal(b.shape)) for b in btr]
+    cold = flow._local_solve_parts(st, btr2, beta)[0]
+    calls = []
+    system = flow._Stack.newton_system
+    monkeypatch.setattr(flow._Stack, "newton_system",
+                        lambda self, *a: calls.append(1) or system(self, *a))
+    y2, _, parts2 = flow._local_solve_parts(st, btr2, beta, flow.LocalStart(y, btr, LU))
+    assert len(calls) == 1
+    R = system(st, btr2, y2)[0]
+    assert max(float(np.abs(r).max()) for r in R) <= 1e-13 * max(float(np.abs(c).max())
+                                                                for c in y2)
+    for a, b in zip(y2, cold, strict=True):
+        assert np.abs(a - b).max() <= 1e-13 * np.abs(b).max()
+    exact = tan.isotropic_parts(y2, st.mu, st.lam, st.wm)
+    for a, b in zip(parts2[:3], exact[:3], strict=True):
+        assert np.array_equal(a, b)

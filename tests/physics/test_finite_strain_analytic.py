@@ -6,7 +6,8 @@ Both are exact derivatives of the same discrete update: the complex step (h = 1e
 truncation error, and they linearise at the same Newton iterate or, when the local solve takes
 its last correction without a new Jacobian (below 1e-9 relative, _finite_flow._ACCEPT_TOL), at
 iterates up to 1e-9 apart; so the agreement is asserted at 1e-8 relative to each block's
-largest entry (observed ≤ 4e-10, ~1e-15 at a shared iterate). A wrong term is O(1) relative. Central differences of the whole update stay in test_finite_strain.py.
+largest entry (observed ≤ 4e-10, ~1e-15 at a shared iterate). A wrong term is O(1) relative.
+Central differences of the whole update stay in test_finite_strain.py.
 """
 
 from __future__ import annotations

@@ -190,8 +190,8 @@ def refined_solve(lu, J: sp.csr_matrix, b: np.ndarray,
     Refined until the residual is REFINE_RTOL of b's, within REFINE_STEPS steps; J itself is
     factorized as soon as the rate of the first step shows the rest would not get there (a
     chord rate of 0.1 needs 10 steps for 1e-10: refining on would cost more solves than the
-    factorization), and those factors (with J) are passed to ``on_factorized`` (the Newton solve of the
-    next step starts from them: they are J's at the converged point)."""
+    factorization), and those factors (with J) are passed to ``on_factorized`` (the Newton
+    solve of the next step starts from them: they are J's at the converged point)."""
     scale = float(np.abs(b).max(initial=0.0))
     target = REFINE_RTOL * scale
     x = lu.solve(b)

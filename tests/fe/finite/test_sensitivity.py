@@ -131,3 +131,41 @@ def test_refined_solve_with_nearby_factors_is_the_exact_solve():
     for factors in (splu(near), splu(far)):
         x = refined_solve(factors, J, b)
         assert np.abs(x - exact).max() <= 1e-9 * np.abs(exact).max()
+
+
+def test_refined_solve_factorizes_early_and_hands_the_factors_on():
+    """Factors whose refinement contracts too slowly to reach 1e-10 within REFINE_STEPS (J·(1 +
+    0.3 noise): rate ~0.3, 1e-10 needs ~20 steps) are given up after the first step shows the
+    rate: J is factorized (at most two solves with the slow factors), the solution is
+    J's, and ``on_factorized`` receives factors that solve J; fast-contracting factors
+    (J·(1 + 1e-6 noise)) are refined and hand nothing on."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu, spsolve
+
+    from rheosim.fe.finite.sensitivity import refined_solve
+
+    rng = np.random.default_rng(5)
+    n = 60
+    J = sp.csr_matrix(sp.random(n, n, 0.1, random_state=6) + sp.diags(4.0 + rng.random(n)))
+    b = rng.standard_normal((n, 2))
+    exact = np.column_stack([spsolve(J.tocsc(), b[:, j]) for j in range(2)])
+    solves = []
+
+    class Counted:  # the slow factors, counting their solves (the refinement steps taken)
+        def __init__(self, lu):
+            self.lu = lu
+
+        def solve(self, rhs):
+            solves.append(1)
+            return self.lu.solve(rhs)
+
+    handed = []
+    slow = splu(sp.csc_matrix(J.multiply(1.0 + 0.3 * rng.standard_normal(J.shape))))
+    x = refined_solve(Counted(slow), J, b, lambda lu, M: handed.append(lu))
+    assert np.abs(x - exact).max() <= 1e-9 * np.abs(exact).max()
+    assert len(solves) <= 2 and len(handed) == 1
+    assert np.abs(handed[0].solve(b) - exact).max() <= 1e-9 * np.abs(exact).max()
+    handed.clear()
+    fast = splu(sp.csc_matrix(J.multiply(1.0 + 1e-6 * rng.standard_normal(J.shape))))
+    x = refined_solve(fast, J, b, lambda lu, M: handed.append(lu))
+    assert np.abs(x - exact).max() <= 1e-9 * np.abs(exact).max() and not handed
