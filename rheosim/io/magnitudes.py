@@ -79,10 +79,15 @@ def _check_protocol(p, height: float, where: Where) -> None:
         key = ("protocol", "steps", i)
         if step.speed is not None:
             _speed(step.speed, (*key, "speed"), where)
-        if step.move is not None and abs(step.move) > height:
+        if step.move is not None and step.move > height:
             raise ConfigError(f"{where((*key, 'move'))}: a move of {step.move:g} m goes deeper "
                               f"than the body height ({height:g} m, 100 % strain): did you mean "
                               "mm? rheosim reads SI (m)")
+        # a retract may end far above the body (an instrument's return distance), not a metre
+        if step.move is not None and -step.move > MAX_SIZE:
+            raise ConfigError(f"{where((*key, 'move'))}: a retract of {-step.move:g} m lifts "
+                              f"the plate more than {MAX_SIZE:g} m: did you mean mm? rheosim "
+                              "reads SI (m)")
         if step.sine is not None:
             s = step.sine
             if s.amplitude > height:

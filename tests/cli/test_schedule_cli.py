@@ -231,6 +231,19 @@ def test_bad_steps_are_one_line_errors_naming_the_step(tmp_path: Path, steps: st
     assert "protocol.steps" in err, err
 
 
+def test_a_retract_beyond_the_body_height_is_an_instruments_return_not_a_unit_slip(
+        tmp_path: Path) -> None:
+    """A texture analyser returns its probe well above the sample (a return distance of 20 mm
+    over a 10 mm sample): a move up longer than the body is simulated — the plate leaves the
+    body and the force falls to 0 —, while a move down longer than the body (or up by more than
+    1 m) is the mm-for-m slip refused above."""
+    cfg = _config(tmp_path, f"    - {{move: {0.1 * H}, speed: 1.0e-3}}\n"
+                            f"    - {{move: {-3 * H}, speed: 1.0e-3}}\n")
+    r = _simulate(cfg, tmp_path / "r.h5")
+    assert r["plate_position"].min() == pytest.approx(-2.9 * H, rel=1e-9)
+    assert abs(r["plate_force"][-1]) <= 1e-9 * np.abs(r["plate_force"]).max()
+
+
 def test_bad_plate_files_and_schedules(tmp_path: Path) -> None:
     (tmp_path / "back.csv").write_text("time_s,displacement_mm\n0,0\n1,1\n0.5,2\n")
     err = _error(_config(tmp_path, "    - {file: back.csv}\n"), tmp_path)
@@ -240,6 +253,9 @@ def test_bad_plate_files_and_schedules(tmp_path: Path) -> None:
     assert "starts at 0.001 m" in err and "protocol.steps[0]" in err
     err = _error(_config(tmp_path, "    - {move: 0.03, speed: 1.0e-3}\n"), tmp_path)
     assert "protocol.steps[0].move" in err and "deeper" in err and "did you mean mm" in err
+    err = _error(_config(tmp_path, "    - {move: 0.002, speed: 1.0e-3}\n"
+                                   "    - {move: -2.0, speed: 1.0e-3}\n"), tmp_path)
+    assert "protocol.steps[1].move" in err and "retract" in err and "did you mean mm" in err
     text = _config(tmp_path, "    - {hold: 1.0}\n").read_text()
     (tmp_path / "both.yaml").write_text(text.replace("  steps:", "  speed: 1.0e-3\n  steps:"))
     err = _error(tmp_path / "both.yaml", tmp_path)
