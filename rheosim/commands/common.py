@@ -138,6 +138,7 @@ def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
         force = read_force(loaded.resolve(exp.force), options=read_options(exp))
         force = _aligned(loaded, force)
         _check_overlap(loaded, force)
+        _check_travel(loaded, force)
         _check_height(loaded, force)
         loaded.derived.setdefault("data_import", {})["experiment.force"] = {
             "file": str(force.path), **force.source}
@@ -213,6 +214,47 @@ def _check_overlap(loaded: LoadedConfig, force: ForceData) -> None:
                         f"{end:.6g} s protocol ({covered / end:.2%}): is '{column}' in other "
                         "units? Expected times in the unit the header names (time_s, time_ms "
                         "or time_min)")
+
+
+#: a record whose distance column leaves the protocol's plate path by more than this share of
+#: the deepest travel (at least TRAVEL_FLOOR m) at over TRAVEL_SAMPLES of its samples is the
+#: record of another program (a stroke reversed, another depth): a fit would fit a test that
+#: was not run. The share leaves room for a clock ~1 s off at 1 mm/s over 3.5 mm, frame
+#: compliance and a contact found a few samples early or late.
+TRAVEL_SHARE = 0.25
+TRAVEL_FLOOR = 5e-5
+TRAVEL_SAMPLES = 0.01
+
+
+def _check_travel(loaded: LoadedConfig, force: ForceData) -> None:
+    """The record's plate travel (its distance column) must follow the protocol's plate path
+    where the plate is displacement-controlled."""
+    from rheosim.commands.protocol import build_protocol
+
+    if force.distance is None:
+        return
+    protocol = build_protocol(loaded)
+    t = force.time
+    inside = (t >= 0.0) & (t <= protocol.total_time)
+    planned = protocol.plate_displacement(t[inside])
+    measured = force.distance[inside]
+    known = np.isfinite(planned)       # force and release phases have no prescribed position
+    if np.count_nonzero(known) < 2:
+        return
+    deepest = max(float(np.max(np.abs(planned[known]))), protocol.deepest_displacement)
+    tol = max(TRAVEL_SHARE * deepest, TRAVEL_FLOOR)
+    gap = np.abs(measured[known] - planned[known])
+    off = gap > tol
+    if np.count_nonzero(off) <= TRAVEL_SAMPLES * gap.size:
+        return
+    k = int(np.argmax(gap))
+    at = t[inside][known][k]
+    column = (force.source.get("columns") or {}).get("distance", "distance")
+    raise DataError(f"{force.path}: column {column}: at t = {at:.6g} s the record's plate is at "
+                    f"{measured[known][k] * 1e3:.4g} mm, but the protocol of {loaded.path} puts it "
+                    f"at {planned[known][k] * 1e3:.4g} mm ({np.count_nonzero(off) / gap.size:.0%} "
+                    f"of the samples differ by more than {tol * 1e3:.3g} mm); expected the "
+                    "protocol the test ran (protocol.steps: depths, speeds, holds, their order)")
 
 
 def _check_height(loaded: LoadedConfig, force: ForceData) -> None:

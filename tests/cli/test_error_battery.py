@@ -589,3 +589,55 @@ def test_material_from_a_fit_file_of_another_version(made: Path, lab: Path) -> N
     fit.write_text(yaml.safe_dump(data))
     one_line_error(["simulate", lab / "clay.yaml", "-o", lab / "r.h5", *TINY, "--material", fit],
                    f"{fit}: fit.rheosim_version: a fit file of rheosim 9.0.0", folder=lab)
+
+
+SMALL_TPA = ["--set", "geometry.mesh.nx=6", "--set", "geometry.mesh.ny=3", "--set",
+             "solver.dt=0.25", "-q"]
+
+
+def _tpa_with(tmp_path: Path, old: str, new: str, record=None) -> Path:
+    """configs/tpa.yaml in tmp_path with one protocol line edited (and its record rewritten by
+    ``record(time, distance_mm, force)`` when given)."""
+    data = ROOT / "sample_data" / "tpa" / "tpa.csv"
+    if record is not None:
+        t, d, f = np.loadtxt(data, delimiter=",", skiprows=1, unpack=True)
+        t, d, f = record(t, d, f)
+        data = tmp_path / "tpa.csv"
+        np.savetxt(data, np.column_stack([t, d, f]), delimiter=",", fmt="%.6f",
+                   header="time_s,distance_mm,force_N", comments="")
+    text = (ROOT / "configs" / "tpa.yaml").read_text().replace("../sample_data/tpa/tpa.csv",
+                                                               str(data))
+    assert old in text, old
+    cfg = tmp_path / "tpa.yaml"
+    cfg.write_text(text.replace(old, new, 1))
+    return cfg
+
+
+@pytest.mark.parametrize(("old", "new"), [
+    ("    - {move: -0.005, speed: 1.0e-3}\n\n", "    - {move: 0.002, speed: 1.0e-3}\n\n"),
+    ("    - {move: 0.005, speed: 1.0e-3}    # first", "    - {move: 0.008, speed: 1.0e-3}  #"),
+])
+def test_a_record_of_another_program_is_refused(tmp_path: Path, old: str, new: str) -> None:
+    """A protocol whose plate path the record's distance column does not follow (the last
+    stroke reversed: the plate 7 mm deep where the record has it back at the top; a first bite
+    of 8 mm over a record of 5 mm) was simulated and fitted as if run — in finite strain a
+    fit-force of 80 s ending 'poor' for the wrong reason."""
+    cfg = _tpa_with(tmp_path, old, new)
+    for cmd, out in (("simulate", "r.h5"), ("fit-force", "f.yaml")):
+        one_line_error([cmd, cfg, "-o", tmp_path / out, *SMALL_TPA], "tpa.csv", "distance_mm",
+                       "puts it at", "expected the protocol the test ran", folder=tmp_path)
+        assert not (tmp_path / out).exists()
+
+
+def test_a_record_near_its_protocol_is_used(tmp_path: Path) -> None:
+    """What a real export adds to the planned path is not a different program: distance noise
+    of 20 µm, a clock 0.4 s late (0.4 mm at 1 mm/s, 8 % of the depth) and a frame compliance
+    of 3 % of the travel."""
+    rng = np.random.default_rng(2)
+
+    def real(t, d, f):
+        return t + 0.4, 0.97 * d + 0.02 * rng.standard_normal(d.size), f
+
+    cfg = _tpa_with(tmp_path, "speed: 1.0e-3}    # first", "speed: 1.0e-3}  # first", real)
+    code, err = invoke(["simulate", cfg, "-o", tmp_path / "r.h5", *SMALL_TPA])
+    assert code == 0, err

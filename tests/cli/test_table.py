@@ -49,7 +49,7 @@ def fits(tmp_path_factory) -> dict[str, Path]:
     _ok(["fit-force", CLAY, "-o", out["dual"], "--dual-moduli", *shape, *TINY])
     _ok(["fit-force", CLAY, "-o", out["joint"], "--set", "fit.mode=joint", *shape, *TINY])
     _ok(["fit-force", TPA, "-o", out["schedule-analytic"], "--no-check", "--set",
-         "protocol.steps=[{move: 0.005, speed: 1.0e-3}, {hold: 5.0}]", *TPA_TINY])
+         "protocol.steps=[{move: 0.005, speed: 1.0e-3}]", *TPA_TINY])  # the first push
     _ok(["fit-force", TPA, "-o", out["schedule-fe"], *TPA_TINY])
     return out
 
