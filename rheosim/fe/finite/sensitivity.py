@@ -115,9 +115,16 @@ def law_sensitivity(law, section: str, f: np.ndarray, s_pred: np.ndarray, beta: 
     return MaterialSensitivity(A, dPp, dsf, dsp, dP_dth, ds_dth)
 
 
+def _batched(A: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """out[k, n] = A[n] @ X[k, n] for A (n, p, q) and X (k, n, q): one matrix per point applied
+    to every parameter's column — np.einsum("npq,knq->knp") as a batched matmul, 3–5× faster
+    at these sizes (einsum loops over the k·n small products itself)."""
+    return np.matmul(A, X.transpose(1, 2, 0)).transpose(2, 0, 1)
+
+
 def _element_force(kin: Kinematics, P_like: np.ndarray) -> np.ndarray:
     """Σ_e V_e Gᵀ X for per-element stress-like X (k, n_el, 5) → (k, n_dof)."""
-    fe = np.einsum("eij,kei->kej", kin.G, P_like * kin.volume[None, :, None])
+    fe = _batched(kin.G.transpose(0, 2, 1), P_like * kin.volume[None, :, None])
     k = P_like.shape[0]
     out = np.zeros((k, kin.n_dof))
     for j in range(k):  # k parameters (a handful), each one bincount over the elements
@@ -147,7 +154,7 @@ def step_sensitivity(  # noqa: PLR0913 -- the step's converged data, one each
     h_dofs, h_anchor = held
     Mb = M / beta**2
     # explicit part of dR: −M du_pred/β² − M dv_pred/β + Σ V Gᵀ (∂P/∂s ds_pred + ∂P/∂θ)
-    dP = (np.einsum("nis,kns->kni", blocks.dP_dpred, pred.ds)
+    dP = (_batched(blocks.dP_dpred, pred.ds)
           + np.moveaxis(blocks.dP_dth, 2, 0))
     rhs = _element_force(kin, dP) - (Mb @ pred.du.T).T - (M @ pred.dv.T).T / beta
     K = tangent(kin, blocks.A) + Mb  # the full tangent at the converged point
@@ -167,9 +174,9 @@ def step_sensitivity(  # noqa: PLR0913 -- the step's converged data, one each
         du[:, free] = sol.T if sol.ndim == 2 else sol[None, :]
     dR = (K @ du.T).T + rhs
     dv = (du - pred.du) / beta
-    df = np.einsum("eij,kej->kei", kin.G, du[:, kin.dofs])  # (k, n_el, 5)
-    ds = (np.einsum("nsi,kni->kns", blocks.dstate_df, df)
-          + np.einsum("nst,knt->kns", blocks.dstate_dpred, pred.ds)
+    df = _batched(kin.G, du[:, kin.dofs])  # (k, n_el, 5)
+    ds = (_batched(blocks.dstate_df, df)
+          + _batched(blocks.dstate_dpred, pred.ds)
           + np.moveaxis(blocks.dstate_dth, 2, 0))
     danchor = pred.danchor.copy()
     new = contact.active & ~previous.active  # touched in this step: anchored where they are
