@@ -641,3 +641,27 @@ def test_a_record_near_its_protocol_is_used(tmp_path: Path) -> None:
     cfg = _tpa_with(tmp_path, "speed: 1.0e-3}    # first", "speed: 1.0e-3}  # first", real)
     code, err = invoke(["simulate", cfg, "-o", tmp_path / "r.h5", *SMALL_TPA])
     assert code == 0, err
+
+
+def test_a_step_shorter_than_the_clock_resolves_is_nothing(tmp_path: Path) -> None:
+    """A 1e-30 s hold between two bites at finite strain (after 7 s the clock cannot tell it
+    from none) ended in 'internal error: ZeroDivisionError' (its first step was 0/0): it is run
+    as the protocol without it."""
+    cfg = yaml.safe_load((ROOT / "configs" / "tpa_large.yaml").read_text())
+    cfg.pop("experiment")
+    small = ["--set", "geometry.mesh.nx=4", "--set", "geometry.mesh.ny=4", "-q"]
+    runs = {}
+    for name, steps in (("tiny", [*cfg["protocol"]["steps"][:2], {"hold": 1e-30},
+                                  *cfg["protocol"]["steps"][3:]]),
+                        ("none", [*cfg["protocol"]["steps"][:2],
+                                  *cfg["protocol"]["steps"][3:]])):
+        cfg["protocol"]["steps"] = steps
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(yaml.safe_dump(cfg))
+        code, err = invoke(["simulate", path, "-o", tmp_path / f"{name}.h5", *small])
+        assert code == 0, err
+        with h5py.File(tmp_path / f"{name}.h5") as f:
+            runs[name] = (np.asarray(f["time"]), np.asarray(f["plate_force"]))
+    (t1, f1), (t0, f0) = runs["tiny"], runs["none"]
+    assert t1[-1] == pytest.approx(t0[-1], rel=1e-12)
+    assert np.interp(t0, t1, f1) == pytest.approx(f0, abs=1e-9 * np.abs(f0).max())

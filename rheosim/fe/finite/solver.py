@@ -291,6 +291,8 @@ def _simulate_finite(body: Body, law_for_phase, protocol: Protocol, solver: Solv
                  (lambda t, p=p, t0=t0, ds=start: float(p.displacement(t - t0, ds))))
         for a, b in _pieces(p, t0, float(ends[ip])):
             D = b - a
+            if D <= 1e-12 * max(1.0, abs(b)):  # shorter than the clock resolves (a 1e-30 s
+                continue                       # hold): nothing moves in it
             n_fixed = (max(1, ceil(D / solver.dt - 1e-9)) if solver.dt is not None else None)
             spec = PhaseSpec(
                 a, b, plate, p.plate_attached, mat, p.plate_force, n_fixed, solver.rtol,
