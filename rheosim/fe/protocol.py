@@ -399,7 +399,16 @@ class Protocol:
         reaching displacement >= height, named). ``body``: rheosim.fe.body.Body."""
         body.check_plate(self.plate_width, self.plate_center)
         mesh = body.mesh
-        for p, deepest in self._deepest_by_phase():
+        deepest_by_phase = self._deepest_by_phase()
+        if deepest_by_phase and all(p.kind != "force" for p in self.phases) and max(
+                d for _, d in deepest_by_phase) <= 0.0:
+            # nothing would load the body: a sign slip (moves are positive down), not a test
+            raise ProtocolError(
+                "the plate never presses the body: it never goes below the body's top (its "
+                f"deepest position {max(d for _, d in deepest_by_phase):.6g} m; 0 is the top at "
+                "first touch, moves are positive down); expected a first move down into the "
+                "body")
+        for p, deepest in deepest_by_phase:
             if deepest >= mesh.height:
                 raise ProtocolError(
                     f"phase {p.name!r}: the plate pushes {deepest:.6g} m deep into a body "

@@ -244,6 +244,14 @@ def test_a_retract_beyond_the_body_height_is_an_instruments_return_not_a_unit_sl
     assert abs(r["plate_force"][-1]) <= 1e-9 * np.abs(r["plate_force"]).max()
 
 
+def test_a_protocol_that_never_presses_the_body_is_refused(tmp_path: Path) -> None:
+    """A first move up (a sign slip: moves are positive down) left the plate above the body
+    for the whole run: 'peak plate force 0 N', exit 0."""
+    err = _error(_config(tmp_path, "    - {move: -0.002, speed: 1.0e-3}\n"
+                                   "    - {hold: 2.0}\n"), tmp_path)
+    assert "never presses the body" in err and "positive down" in err and "s.yaml" in err
+
+
 def test_bad_plate_files_and_schedules(tmp_path: Path) -> None:
     (tmp_path / "back.csv").write_text("time_s,displacement_mm\n0,0\n1,1\n0.5,2\n")
     err = _error(_config(tmp_path, "    - {file: back.csv}\n"), tmp_path)
