@@ -525,6 +525,15 @@ def test_dissipation_equals_stress_power_minus_energy_rate_to_first_order(name):
     assert errs[-1] < 0.15
 
 
+def _warm_case(law, seed: int, n: int, nudge: float):
+    """(f, s_pred, respond at β = 0.3 from the closed form, the local start respond_warm leaves
+    at f·(1 + nudge)): n far points of a random path (seed)."""
+    f_at = _path(np.random.default_rng(seed), n, far=True)
+    s = _history(law, f_at)
+    f = f_at(1.0)
+    return f, s, fs.respond(law, f, s, 0.3), fs.respond_warm(law, f * (1.0 + nudge), s, 0.3)[1]
+
+
 @pytest.mark.parametrize("name", sorted(LAWS))
 def test_respond_warm_is_respond_from_a_nearby_start(name: str) -> None:
     """The local flow solve started at the b_e of a nearby F (the previous global Newton
@@ -532,12 +541,7 @@ def test_respond_warm_is_respond_from_a_nearby_start(name: str) -> None:
     root as from the closed form: P, A and the state within 1e-12 of their size; a start of the
     wrong shape is ignored."""
     law = LAWS[name]
-    rng = np.random.default_rng(5)
-    f_at = _path(rng, 40, far=True)
-    s = _history(law, f_at)
-    f = f_at(1.0)
-    cold = fs.respond(law, f, s, 0.3)
-    _, be = fs.respond_warm(law, f * (1.0 + 1e-3), s, 0.3)
+    f, s, cold, be = _warm_case(law, 5, 40, 1e-3)
     # a start from another s_pred with the same β (the local problem depends on s_pred only
     # through b_tr: the previous step's call) finds the same root too
     _, be_other = fs.respond_warm(law, f, s * (1.0 + 1e-3), 0.3)
@@ -578,12 +582,7 @@ def test_deferred_tangent_is_the_tangent_of_respond(name: str) -> None:
     factors) gives respond's P, state and, when asked, A — to 1e-12 of their size (the same
     arithmetic), with and without a warm start."""
     law = LAWS[name]
-    rng = np.random.default_rng(6)
-    f_at = _path(rng, 30, far=True)
-    s = _history(law, f_at)
-    f = f_at(1.0)
-    ref = fs.respond(law, f, s, 0.3)
-    _, be = fs.respond_warm(law, f * (1.0 + 1e-4), s, 0.3)
+    f, s, ref, be = _warm_case(law, 6, 30, 1e-4)
     for start in (None, be):
         r, _, tangent = fs.respond_deferred(law, f, s, 0.3, start)
         assert r.A is None
