@@ -313,7 +313,8 @@ def export_cmd(
     quiet: Quiet = False,
 ) -> None:
     """Export a results file for ParaView and spreadsheets: fields.xdmf + fields.h5 (mesh,
-    displacement, strain, stress and each branch's stress at every output time) and
+    displacement, strain, stress and each branch's stress at every output time; a
+    finite-strain run: F, J, Hencky strain, Cauchy stresses and each branch's b_e) and
     curves.csv (time, plate force, plate position, contact width; units in the header)."""
     from rheosim.commands.export import run_export
 

@@ -61,7 +61,9 @@ def build_mesh(loaded: LoadedConfig, protocol=None):
     """The body's triangle mesh (``rheosim.fe.mesh.TriMesh``) from ``geometry.mesh``.
 
     A mesh file must span [0, W] × [0, H] of ``geometry`` (the protocol is placed on it).
-    ``protocol``: the config's :func:`build_protocol` value when already resolved.
+    ``protocol``: the config's :func:`build_protocol` value when already resolved;
+    ``state_sink``: the finite-strain engine's output events (``simulate_finite``; unused at
+    small strain).
     """
     from rheosim.commands.protocol import build_protocol
     from rheosim.errors import PlateEdgeError
@@ -383,7 +385,7 @@ def solver_options(loaded: LoadedConfig):
 
 
 def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, model=None,
-                    poisson: float | None = None, sink=None, protocol=None):
+                    poisson: float | None = None, sink=None, protocol=None, state_sink=None):
     """Run the FE simulation of a loaded config; return (mesh, SimulationResult, model).
 
     ``model`` (a ParallelModel) and ``poisson`` replace the config's material when given;
@@ -413,7 +415,8 @@ def simulate_config(loaded: LoadedConfig, mesh=None, progress: Progress = None, 
         from rheosim.commands.strain import simulate_finite_config
 
         result = simulate_finite_config(loaded, (body, model, gamma, protocol),
-                                        solver_options(loaded), output, progress, sink)
+                                        solver_options(loaded), output, progress, sink,
+                                        state_sink)
         return mesh, result, model
     result = simulate(body, model, gamma, protocol, solver_options(loaded), output,
                       progress=progress, displacement_sink=sink)

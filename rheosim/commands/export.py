@@ -63,6 +63,66 @@ def close_fields(staging: Path, writer, times, material: tuple, curves: dict,
         write_curves(staging / "experiment.csv", experiment)
 
 
+class FiniteOutputs:
+    """The finite-strain engine's output events (rheosim.fe.finite.solver.StateOutput) into
+    the results file's stored states (``f``: an open results file, or None) and a fields
+    writer (:class:`rheosim.io.xdmf.FiniteFieldWriter`, or None): one path for both."""
+
+    def __init__(self, f=None, writer=None) -> None:
+        self.f, self.writer, self.sink = f, writer, None
+
+    def __call__(self, out) -> None:
+        from rheosim.fe.finite.fields import dashpot_rate
+        from rheosim.io.results import StateSink
+
+        law = out.material.law
+        rate = dashpot_rate(law, out.s_rate)
+        if self.f is not None:
+            if self.sink is None:
+                self.sink = StateSink(self.f, out.s.shape[0], out.s.shape[1], law.has_dashpot)
+            self.sink(out.index, out.s, rate)
+        if self.writer is not None:
+            self.writer(out.index, out.time, out.u, out.s, rate, law)
+
+
+def open_finite_fields(staging: Path, mesh, section):
+    """A :class:`rheosim.io.xdmf.FiniteFieldWriter` into a staged output folder."""
+    from rheosim.fe.finite.kinematics import build_kinematics
+    from rheosim.io.xdmf import H5_NAME, FiniteFieldWriter
+
+    return FiniteFieldWriter(staging / H5_NAME, mesh.nodes, mesh.triangles,
+                             build_kinematics(mesh, section))
+
+
+def close_finite_fields(staging: Path, writer, curves: dict,
+                        experiment: dict | None = None) -> None:
+    """Finish a finite-strain field writer and write the XDMF text and the curve CSVs."""
+    from rheosim.io.xdmf import XDMF_NAME, write_curves
+
+    try:
+        writer.finish()
+    finally:
+        writer.close()
+    (staging / XDMF_NAME).write_text(writer.xdmf(), encoding="utf-8")
+    write_curves(staging / "curves.csv", curves)
+    if experiment:
+        write_curves(staging / "experiment.csv", experiment)
+
+
+def results_finite_laws(res):
+    """``t → FiniteLaw``: the law of a finite-strain results file's ``/model`` in force at
+    output time t (the unloading viscosities c − α where the phase switches them, Eq. 36)."""
+    from rheosim.physics.finite_strain import FiniteLaw, Stiffening
+
+    m = res.model
+    model, poisson, switch_at, _ = results_material(res)
+    law = str(m.get("stiffening_law", "neo-hookean"))
+    stiffening = Stiffening(law, float(m.get("stiffening_w", 0.0)))
+    laws = (FiniteLaw(model.loading(), poisson, stiffening),
+            FiniteLaw(model.unloading(), poisson, stiffening))
+    return lambda t: laws[1] if switch_at(t) else laws[0]
+
+
 def curve_columns(res) -> dict[str, np.ndarray]:
     """The simulated curves of a results object, columns with units in their names."""
     nan = np.full(res.time.shape, np.nan)
@@ -131,11 +191,9 @@ def run_export(results: Path | str, output: Path | str) -> Summary:
     from rheosim.io.results import check_output_dir, read_results
 
     res = read_results(results, displacement=False)
-    if res.model.get("strain") == "finite":  # the writers' strains and stresses are linear
-        raise DataError(f"{results}: a finite-strain run (material.strain: finite); export "
-                        "writes the small-strain model's strain and stress fields, which "
-                        "would misstate it; expected the results of a small-strain run")
     check_output_dir(output, "--output", FIELD_NAMES)
+    if res.model.get("strain") == "finite":
+        return _export_finite(Path(results), Path(output), res)
     with h5py.File(results, "r") as f:
         frames = f["displacement"]
         if frames.shape[0] != res.output_time.size:
@@ -161,3 +219,49 @@ def run_export(results: Path | str, output: Path | str) -> Summary:
             ("nodes / triangles", f"{len(res.nodes)} / {len(res.triangles)}"),
             ("fields", ", ".join(n for n, _, _ in writer.fields))]
     return Summary("export", rows, [Path(output) / n for n in names])
+
+
+def _export_finite(results: Path, output: Path, res) -> Summary:
+    """``export`` of a finite-strain results file: its stored states (``/internal_state``,
+    ``/dashpot_strain_rate``) through the fields writer of ``simulate --fields``."""
+    import h5py
+
+    from rheosim.fe.assembly import Section
+    from rheosim.fe.mesh import TriMesh
+    from rheosim.io.outputs import OutputSet
+
+    law_at = results_finite_laws(res)
+    with h5py.File(results, "r") as f:
+        if "internal_state" not in f:
+            raise DataError(f"{results}: a finite-strain run without /internal_state (written "
+                            "before rheosim stored the finite-strain state); expected the "
+                            "results of a newer run: simulate the config again")
+        frames, states = f["displacement"], f["internal_state"]
+        rates = f["dashpot_strain_rate"] if "dashpot_strain_rate" in f else None
+        n = res.output_time.size
+        law0 = law_at(0.0)
+        want = (len(res.triangles), law0.state_size)
+        if frames.shape[0] != n or states.shape != (n, *want) or \
+                (law0.has_dashpot and (rates is None or rates.shape != (n, want[0], 4))):
+            raise DataError(f"{results}: /displacement {frames.shape}, /internal_state "
+                            f"{states.shape} for {n} output times of {want[0]} triangles with "
+                            f"{want[1]} internal variables; expected one frame of each per "
+                            "output time (a damaged or hand-edited file?)")
+        with OutputSet() as out:
+            staging = out.folder(output)
+            section = Section(res.section["kind"], res.section.get("thickness"))
+            writer = open_finite_fields(staging, TriMesh(res.nodes, res.triangles), section)
+            try:
+                for j, t in enumerate(res.output_time):  # the events of simulate --fields
+                    law = law_at(float(t))
+                    writer(j, float(t), frames[j], states[j],
+                           None if rates is None else rates[j], law)
+            except BaseException:
+                writer.close()
+                raise
+            close_finite_fields(staging, writer, curve_columns(res), experiment_columns(res))
+    names = [n for n in FIELD_NAMES if n != "experiment.csv" or res.experiment_time is not None]
+    rows = [("output times", str(res.output_time.size)),
+            ("nodes / triangles", f"{len(res.nodes)} / {len(res.triangles)}"),
+            ("fields", ", ".join(n for n, _, _ in writer.fields))]
+    return Summary("export (finite strain)", rows, [output / n for n in names])

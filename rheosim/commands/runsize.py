@@ -54,6 +54,7 @@ class RunSize:
     seconds: float  # a lower bound of the stepping time (README's per-step figures)
     steps_estimate: int = 0  # time steps expected (adaptive: the estimate of the docstring)
     force_grid: int = 0  # samples of /force_grid
+    states: float = 0.0  # bytes of the finite-strain states the results file stores
 
 
 def _megabytes_from_env(name: str) -> float | None:
@@ -162,7 +163,21 @@ def estimate(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool = Tru
     memory += 25.0 * n_steps + 48.0 * grid + 24.0 * n_out  # the force and output grids' times
     memory += 0.0 if streamed else disp
     seconds = expected * 5.3e-9 * max(n_dof, 1) ** 1.34
-    return RunSize(n, n_steps, n_out, memory, disp, streamed, seconds, expected, grid)
+    return RunSize(n, n_steps, n_out, memory, disp, streamed, seconds, expected, grid,
+                   _state_bytes(cfg.material, n, n_out))
+
+
+def _state_bytes(material, n_nodes: int, n_out: int) -> float:
+    """Bytes of /internal_state and /dashpot_strain_rate of a finite-strain run: ~2 triangles
+    a node (structured patterns), 4 numbers a Maxwell branch and 4 (+ 4 of rate) for the
+    dashpot, per stored output (0 at small strain: its stresses are rebuilt from strains)."""
+    if material.strain != "finite":
+        return 0.0
+    from rheosim.io.config import material_model
+
+    model = material_model(material)
+    per_element = 4 * model.n + (8 if model.dashpot > 0 else 0)
+    return 8.0 * 2 * n_nodes * n_out * per_element
 
 
 def _check_steps(loaded: LoadedConfig, size: RunSize) -> None:
@@ -249,9 +264,11 @@ def check_run_size(loaded: LoadedConfig, n_nodes: int | None = None, steps: bool
         while not folder.exists():
             folder = folder.parent
         free = shutil.disk_usage(folder).free
-        if size.displacement > free:
+        if size.displacement + size.states > free:
+            states = " and their finite-strain states" if size.states else ""
             raise ConfigError(
                 f"{where(('solver', 'output_interval'))}: {size.n_out:,} stored shapes of "
-                f"{size.n_nodes:,} nodes need ~{_fmt_bytes(size.displacement)}, but {folder} has "
+                f"{size.n_nodes:,} nodes{states} need "
+                f"~{_fmt_bytes(size.displacement + size.states)}, but {folder} has "
                 f"{_fmt_bytes(free)} free; expected a longer output_interval or a coarser mesh")
     return size

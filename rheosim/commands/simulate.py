@@ -27,16 +27,19 @@ from rheosim.commands.common import (
 )
 from rheosim.commands.export import (
     FIELD_NAMES,
+    FiniteOutputs,
     close_fields,
+    close_finite_fields,
     curve_columns,
     experiment_columns,
     material_parts,
     open_fields,
+    open_finite_fields,
     switch_schedule,
 )
 from rheosim.commands.protocol import build_protocol
 from rheosim.commands.regions import region_attrs
-from rheosim.commands.strain import refuse_finite_strain
+from rheosim.commands.strain import is_finite
 from rheosim.errors import ConfigError, naming_the_config
 from rheosim.io.config import load_config
 from rheosim.io.outputs import OutputSet
@@ -63,10 +66,7 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
     from rheosim.io.provenance import hdf5_attrs
 
     loaded = load_config(config, overrides, material=material)
-    if fields is not None:  # the fields' stresses are the small-strain model's
-        refuse_finite_strain(loaded, "simulate --fields", "writes the small-strain model's "
-                             "strain and stress fields", "drop --fields (the results file "
-                             "keeps the finite-strain shapes and force)")
+    finite = is_finite(loaded)
     inputs = input_files(loaded, material)
     check_output_file(output, "--output", inputs, kind="hdf5")
     if plots is not None:
@@ -91,12 +91,20 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
         tmp = out.file(output)
         with h5py.File(tmp, "w", libver=H5_LIBVER) as f:  # large runs (and --fields) stream
             streamed = size is not None and size.streamed
-            sink = DisplacementSink(f, mesh.n_nodes) if streamed or field_dir else None
-            writer = (open_fields(field_dir, mesh.nodes, mesh.triangles, body.section_of,
-                                  loaded.config.material.poisson) if field_dir else None)
+            writer, states = None, None
+            if finite:  # the states behind the shapes, for export; the fields as they come
+                sink = DisplacementSink(f, mesh.n_nodes) if streamed else None
+                writer = (open_finite_fields(field_dir, mesh, body.section_of) if field_dir
+                          else None)
+                states = FiniteOutputs(f, writer)
+            else:
+                sink = DisplacementSink(f, mesh.n_nodes) if streamed or field_dir else None
+                writer = (open_fields(field_dir, mesh.nodes, mesh.triangles, body.section_of,
+                                      loaded.config.material.poisson) if field_dir else None)
             try:
                 mesh, sim, model = simulate_config(loaded, mesh, progress,
-                                                   sink=_tee(sink, writer), protocol=protocol)
+                                                   sink=_tee(sink, None if finite else writer),
+                                                   protocol=protocol, state_sink=states)
             except BaseException:
                 if writer is not None:
                     writer.close()
@@ -125,7 +133,9 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
                 simulated_force=None if force is None else sim.force_at(force.time),
             )
             write_results_into(f, res, config_path=str(loaded.path))
-        if writer is not None:
+        if writer is not None and finite:
+            close_finite_fields(field_dir, writer, curve_columns(res), experiment_columns(res))
+        elif writer is not None:
             close_fields(field_dir, writer, sim.output_time, (
                 model, loaded.config.material.poisson, switch_schedule(
                     protocol.phase_end_times, [p.viscosity_switch for p in protocol.phases]),

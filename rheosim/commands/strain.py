@@ -54,12 +54,12 @@ def finite_laws(material, model, poisson: float) -> tuple:
 
 
 def simulate_finite_config(loaded: LoadedConfig, run: tuple, solver, output, progress=None,
-                           sink=None):
+                           sink=None, state_sink=None):
     """The finite-strain run of a config (``rheosim.fe.finite.solver.simulate_finite``):
     ``run`` = (body, parallel model, γ, protocol), the config's laws (:func:`finite_laws`),
     ``solver`` options and plate friction. ``sink(j, u)`` receives the stored displacements
     after the run (the engine keeps them; the result then has none, as the small engine's
-    streamed runs)."""
+    streamed runs); ``state_sink(StateOutput)`` the engine's output events as they come."""
     from dataclasses import replace
 
     import numpy as np
@@ -69,7 +69,8 @@ def simulate_finite_config(loaded: LoadedConfig, run: tuple, solver, output, pro
     body, model, poisson, protocol = run
     cfg = loaded.config
     sim = simulate_finite(body, finite_laws(cfg.material, model, poisson), protocol, solver,
-                          output, friction=cfg.protocol.plate.friction, progress=progress)
+                          output, friction=cfg.protocol.plate.friction, progress=progress,
+                          state_sink=state_sink)
     if sink is None:
         return sim
     for j, u in enumerate(sim.displacement):

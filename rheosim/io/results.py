@@ -33,6 +33,11 @@ Layout of a results file (float64 everywhere, a ``units`` attribute on every dat
                                   for push-hold speed, push_time, hold_time, recovery_time (SI);
                                   phase_names (JSON), phase_kinds (JSON), phase_end_times (s),
                                   phase_switches (JSON: unloading viscosities, Eq. 36)
+    /internal_state        (n_out, n_tri, S) 1   finite strain: every triangle's internal
+                                                  variables at output_time — C_v⁻¹ of each
+                                                  Maxwell branch (xx, yy, zz, xy), then the
+                                                  dashpot's Green–Lagrange strain E
+    /dashpot_strain_rate   (n_out, n_tri, 4) 1/s  finite strain with a dashpot: its Ė there
     /experiment/time, /experiment/force            s, N  (when the config gives a force file)
     /experiment/distance                           m     (when the force file has a distance)
     /experiment/simulated_force                    N     the simulation at the measured times
@@ -282,6 +287,37 @@ class DisplacementSink:
         if j >= self.ds.shape[0]:
             self.ds.resize(j + 1, axis=0)
         self.ds[j] = u
+
+
+class StateSink:
+    """``/internal_state`` and ``/dashpot_strain_rate`` of a finite-strain run written one
+    stored output at a time (``sink(j, s, rate)``: s (n_tri, S), rate (n_tri, 4) in 1/s or
+    None) into an open results file: with the displacements, what ``export`` needs to draw
+    the run's stresses."""
+
+    def __init__(self, f: h5py.File, n_tri: int, n_state: int, dashpot: bool) -> None:
+        self.state = self._dataset(f, "internal_state", n_tri, n_state, "1",
+                                   "internal variables per triangle at output_time: C_v^-1 "
+                                   "of each Maxwell branch (xx, yy, zz, xy), then the "
+                                   "dashpot's Green-Lagrange strain")
+        self.rate = (self._dataset(f, "dashpot_strain_rate", n_tri, 4, "1/s",
+                                   "the dashpot's Green-Lagrange strain rate (xx, yy, zz, xy)")
+                     if dashpot else None)
+
+    @staticmethod
+    def _dataset(f: h5py.File, name: str, n: int, k: int, units: str, description: str):
+        ds = f.create_dataset(name, shape=(0, n, k), maxshape=(None, n, k), chunks=(1, n, k),
+                              dtype=np.float64)
+        ds.attrs["units"], ds.attrs["description"] = units, description
+        return ds
+
+    def __call__(self, j: int, s: np.ndarray, rate: np.ndarray | None) -> None:
+        for ds, value in ((self.state, s), (self.rate, rate)):
+            if ds is None:
+                continue
+            if j >= ds.shape[0]:
+                ds.resize(j + 1, axis=0)
+            ds[j] = value
 
 
 def _put_schedule(f: h5py.File, res: Results) -> None:

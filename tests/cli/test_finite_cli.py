@@ -1,5 +1,5 @@
-"""material.strain: finite from the command line (issue 20): simulate, fit-force, report, and
-the commands that refuse finite-strain results.
+"""material.strain: finite from the command line (issue 20): simulate, fit-force, report,
+export, and the modes that refuse finite strain.
 
 The fit is checked on data the finite-strain engine made with known constants on the config's
 own mesh (a small cylinder, one 30 % bite held 2 s, the plate then lifted 0.5 mm clear of the
@@ -138,13 +138,10 @@ def test_fit_simulate_report_and_refusals(case: Path, tmp_path: Path) -> None:
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "Finite strain: every Maxwell branch" in md
     assert "Small and finite strain on the same" in md
-    code, err = invoke(["export", res, "-o", tmp_path / "fields"])
-    assert code == 2 and "finite-strain run" in err, err
-    assert not (tmp_path / "fields").exists()
-    code, err = invoke(["simulate", case, "-o", tmp_path / "r2.h5", "--fields",
-                        tmp_path / "f2", "-q"])
-    assert code == 2 and "material.strain" in err, err
-    assert not (tmp_path / "r2.h5").exists()
+    # the finite-strain fields (tests/cli/test_export_finite.py checks them)
+    code, err = invoke(["export", res, "-o", tmp_path / "fields", "-q"])
+    assert code == 0, err
+    assert (tmp_path / "fields" / "fields.xdmf").exists()
 
 
 def test_small_strain_modes_are_refused_at_finite_strain(case: Path, tmp_path: Path) -> None:

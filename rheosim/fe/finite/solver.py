@@ -19,7 +19,7 @@ small engine's shorthand does, while every other boundary node may still touch t
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from math import ceil, isfinite
 
 import numpy as np
@@ -33,7 +33,7 @@ from rheosim.fe.finite.kinematics import build_kinematics
 from rheosim.fe.finite.material import PointMaterial
 from rheosim.fe.finite.newton import NewtonOptions
 from rheosim.fe.finite.sensitivity import Sensitivities
-from rheosim.fe.finite.stepper import PhaseSpec, PhaseStepper, Point, interpolate
+from rheosim.fe.finite.stepper import PhaseSpec, PhaseStepper, Point, interpolate, state_rate
 from rheosim.fe.finite.system import UNIT_FLOOR, FiniteSystem, StepSolution, elastic_tangent
 from rheosim.fe.integrate import WAVE_DAMPING, StepCounts
 from rheosim.fe.linsys import single_threaded_blas
@@ -98,6 +98,22 @@ def slowest_wave(K: sp.csr_matrix, M: sp.csr_matrix, held: np.ndarray) -> float:
     return float(np.sqrt(max(float(w[0]), 0.0)))
 
 
+@dataclass(frozen=True, eq=False)
+class StateOutput:
+    """One stored output of a finite-strain run, the event of ``simulate_finite``'s
+    ``state_sink``: its index j (the j-th stored displacement), time t in s, displacement u in
+    m (n_dof,), internal variables s (n_el, S) and their rate ds/dt in 1/s (the step's own rate
+    at a step time, the dense output's derivative between steps), and the material in force
+    (a PointMaterial: the phase's law)."""
+
+    index: int
+    time: float
+    u: np.ndarray
+    s: np.ndarray
+    s_rate: np.ndarray
+    material: PointMaterial
+
+
 class _Recorder:
     """Plate force, position, contact width, tension and penetration at t = 0 and every
     accepted step; displacements at the output times (quadratic dense output); final shape."""
@@ -116,6 +132,7 @@ class _Recorder:
         self.phase: PhaseSpec | None = None
         self.dforce = [np.zeros(n_sens)]  # d force/dθ at every sample (sensitivities)
         self.height = float("inf")  # the body's height, m (a creeping plate must stay above)
+        self.state_sink = None      # state_sink(StateOutput) at every stored output
 
     def force_sensitivity(self, p: Point, attached: bool) -> np.ndarray:
         """d force/dθ (k,) of an accepted point: −Σ dR_y over the nodes in contact."""
@@ -172,8 +189,12 @@ class _Recorder:
             i0, i1 = np.searchsorted(self.grid, [prev.t, new.t], side="right")
             wanted = list(self.grid[i0:i1])
         for t in wanted:
+            at = new if t == new.t else interpolate(points, t)
             self.out_t.append(t)
-            self.out_u.append(new.u.copy() if t == new.t else interpolate(points, t).u)
+            self.out_u.append(at.u.copy())
+            if self.state_sink is not None:
+                self.state_sink(StateOutput(len(self.out_t) - 1, float(t), self.out_u[-1],
+                                            at.s.copy(), state_rate(points, t), spec.material))
         if prev.t < o.final_time <= new.t:
             self.final = (new.u.copy() if o.final_time == new.t
                           else interpolate(points, o.final_time).u)
@@ -193,6 +214,7 @@ def simulate_finite(  # noqa: PLR0913 -- the run, its options, two callbacks and
     progress: Callable[[float], None] | None = None,
     monitor: Callable[[float, np.ndarray, np.ndarray, np.ndarray], None] | None = None,
     sensitivities: bool = False,
+    state_sink: Callable[[StateOutput], None] | None = None,
 ) -> SimulationResult:
     """Simulate the finite-strain body under a protocol (module docstring).
 
@@ -218,6 +240,9 @@ def simulate_finite(  # noqa: PLR0913 -- the run, its options, two callbacks and
         (``rheosim.physics.finite_strain.parameter_names``, the same in every phase; no
         force-controlled phases): the result's ``plate_force_sensitivity`` and
         ``sensitivity_names``.
+    state_sink : optional ``state_sink(StateOutput)`` at every stored output (t = 0 first,
+        then in time order, as they are made): the state behind each stored displacement, for
+        writers of fields (rheosim.fe.finite.fields) — the engine keeps none of it.
 
     Returns
     -------
@@ -225,13 +250,13 @@ def simulate_finite(  # noqa: PLR0913 -- the run, its options, two callbacks and
     """
     with single_threaded_blas():  # small dense kernels per point: threads only contend
         return _simulate_finite(body, law_for_phase, protocol, solver, output, friction,
-                                (progress, monitor, sensitivities))
+                                (progress, monitor, sensitivities, state_sink))
 
 
 def _simulate_finite(body: Body, law_for_phase, protocol: Protocol, solver: SolverOptions,
                      output: OutputOptions, friction: float | None,
                      callbacks: tuple) -> SimulationResult:
-    progress, monitor, sensitivities = callbacks
+    progress, monitor, sensitivities, state_sink = callbacks
     _check(body, protocol, solver)
     if friction is not None and not (isfinite(friction) and friction >= 0):
         raise ModelError(f"friction must be a coefficient >= 0, got {friction!r}")
@@ -266,6 +291,10 @@ def _simulate_finite(body: Body, law_for_phase, protocol: Protocol, solver: Solv
     rec.height = mesh.height
     if monitor is not None:
         monitor(0.0, point.u, point.v, point.s)
+    if state_sink is not None:
+        rec.state_sink = state_sink
+        state_sink(StateOutput(0, 0.0, point.u.copy(), s0.copy(), np.zeros_like(s0),
+                               materials[0]))
     rec.start(point, phases[0].plate_attached)
     counts, waves = StepCounts(), {}
     ends = np.cumsum([p.duration for p in phases])

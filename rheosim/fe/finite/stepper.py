@@ -102,6 +102,27 @@ def interpolate(points: list[Point], t: float) -> Point:
                  None, float(mix(lambda p: p.d)), sens)
 
 
+def state_rate(points: list[Point], t: float) -> np.ndarray:
+    """ds/dt at t of the same quadratic (or linear) through the last points as
+    :func:`interpolate`: at an accepted step's own time, the rate its BDF2 (or backward Euler)
+    formula used, (s − s_pred)/β."""
+    pts = points[-3:]
+    ts = np.array([p.t for p in pts])
+    rate = np.zeros_like(pts[-1].s)
+    for i in range(ts.size):
+        wi = 0.0
+        for k in range(ts.size):
+            if k == i:
+                continue
+            term = 1.0 / (ts[i] - ts[k])
+            for j in range(ts.size):
+                if j not in (i, k):
+                    term *= (t - ts[j]) / (ts[i] - ts[j])
+            wi += term
+        rate += wi * pts[i].s
+    return rate
+
+
 class PhaseStepper:
     """Integrates one :class:`PhaseSpec` from a start point (module docstring), calling
     ``on_accept(points, solution)`` after every accepted step (``points`` the phase's recent

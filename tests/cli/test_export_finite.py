@@ -1,0 +1,121 @@
+"""Finite-strain fields for ParaView: ``simulate --fields`` and ``export`` of a finite-strain
+results file (issue 19 §1 for ``material.strain: finite``).
+
+configs/tpa_large.yaml on a 4 × 4 mesh (two 35 % bites of a cylinder, lift-off between them):
+
+* both paths write the same files — the engine's output events (``--fields``) and the states the
+  results file stores (``export``) go through one writer — and meshio reads them back;
+* the stresses balance the plate: for any body between a flat plate at height h and the floor
+  (y = 0), Σ_a f_int,a,y · y_a = Σ_e V_e (P Fᵀ)_yy = Σ_e V_e J_e σ_yy,e exactly for linear
+  triangles (the axisymmetric hoop row has no y part), and at equilibrium the internal forces
+  at the plate's nodes are the plate force, so Σ_e V_e J_e σ_yy,e = −F (H − d). Checked at the
+  output times that are step times to 1e-4 of the peak (inertia and the Newton tolerance;
+  observed ≤ 4e-6) and at every output time to 2e-3 (the quadratic dense output between steps
+  against the force's linear interpolant; observed 4e-4) — an independent check of the
+  exported Cauchy stress by the balance, not by the law;
+* a finite-strain results file without its states is refused in one line, exit 2.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import meshio
+import numpy as np
+import pytest
+
+from rheosim.fe.assembly import Section, element_volumes
+
+from .conftest import ROOT, invoke
+
+SMALL = ["--set", "geometry.mesh.nx=4", "--set", "geometry.mesh.ny=4", "-q"]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory) -> tuple[Path, Path]:
+    d = tmp_path_factory.mktemp("finite_fields")
+    res = d / "r.h5"
+    code, err = invoke(["simulate", ROOT / "configs" / "tpa_large.yaml", "-o", res,
+                        "--fields", d / "sim_fields", *SMALL])
+    assert code == 0, err
+    return res, d / "sim_fields"
+
+
+def _datasets(path: Path) -> dict[str, np.ndarray]:
+    out = {}
+    with h5py.File(path) as f:
+        f.visititems(lambda n, o: out.__setitem__(n, o[()]) if isinstance(o, h5py.Dataset)
+                     else None)
+    return out
+
+
+def test_simulate_fields_and_export_write_the_same_files(run, tmp_path: Path) -> None:
+    res, sim_fields = run
+    code, err = invoke(["export", res, "-o", tmp_path / "fields", "-q"])
+    assert code == 0, err
+    a, b = _datasets(sim_fields / "fields.h5"), _datasets(tmp_path / "fields" / "fields.h5")
+    assert a.keys() == b.keys()
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    assert (sim_fields / "fields.xdmf").read_text() == \
+        (tmp_path / "fields" / "fields.xdmf").read_text()
+    assert (sim_fields / "curves.csv").read_text() == \
+        (tmp_path / "fields" / "curves.csv").read_text()
+
+
+def test_fields_read_back_with_meshio_and_balance_the_plate(run) -> None:
+    res, folder = run
+    reader = meshio.xdmf.TimeSeriesReader(str(folder / "fields.xdmf"))
+    points, cells = reader.read_points_cells()
+    with h5py.File(res) as f:
+        nodes, tri = f["mesh/nodes"][()], f["mesh/triangles"][()]
+        u, out_t = f["displacement"][()], f["output_time"][()]
+        t, force, d = f["time"][()], f["plate_force"][()], f["plate_position"][()]
+    np.testing.assert_allclose(points[:, :2], nodes, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(cells[0].data, tri)
+    assert reader.num_steps == out_t.size > 30
+    volume = element_volumes(nodes, tri, Section("axisymmetric", None))
+    height = nodes[:, 1].max()
+    peak = float(np.max(force)) * height
+    at_steps = 0
+    for j in range(reader.num_steps):
+        time, point_data, cell_data = reader.read_data(j)
+        assert time == out_t[j]
+        np.testing.assert_array_equal(point_data["displacement"][:, :2], u[j])
+        sigma = cell_data["stress"][0].reshape(-1, 3, 3)
+        np.testing.assert_array_equal(sigma, np.swapaxes(sigma, 1, 2))  # symmetric
+        parts = [k for k in cell_data if k.startswith("stress_branch")]
+        assert len(parts) == 2
+        np.testing.assert_allclose(sum(cell_data[k][0] for k in parts), cell_data["stress"][0],
+                                   rtol=1e-12, atol=1e-9)
+        J = cell_data["volume_ratio"][0]
+        F = cell_data["deformation_gradient"][0].reshape(-1, 3, 3)
+        np.testing.assert_allclose(J, np.linalg.det(F), rtol=1e-12)
+        lhs = float(np.sum(volume * J * sigma[:, 1, 1]))
+        k = int(np.searchsorted(t, time))
+        exact = k < t.size and t[k] == time
+        if exact:
+            f_j, d_j = force[k], d[k]
+            at_steps += 1
+        else:
+            f_j, d_j = np.interp(time, t, force), np.interp(time, t, np.nan_to_num(d))
+        rhs = -f_j * (height - (0.0 if np.isnan(d_j) else d_j))
+        assert abs(lhs - rhs) <= (1e-4 if exact else 2e-3) * peak, (time, lhs, rhs)
+    assert at_steps >= 5
+    # at the deepest point the cylinder is compressed: J < 1 somewhere, true strain ~ ln 0.65
+    with h5py.File(folder / "fields.h5") as f:
+        deepest = int(np.argmin(np.abs(out_t - 3.5)))
+        eps = f[f"strain/{deepest:06d}"][()].reshape(-1, 3, 3)
+    assert eps[:, 1, 1].min() < np.log(0.75)
+
+
+def test_export_of_a_finite_results_file_without_its_states_is_refused(run, tmp_path: Path):
+    res, _ = run
+    copy = tmp_path / "old.h5"
+    copy.write_bytes(res.read_bytes())
+    with h5py.File(copy, "a") as f:
+        del f["internal_state"]
+    code, err = invoke(["export", copy, "-o", tmp_path / "fields"])
+    assert code == 2 and "/internal_state" in err and "\n" not in err, err
+    assert not (tmp_path / "fields").exists()
