@@ -208,7 +208,9 @@ def run_export(results: Path | str, output: Path | str) -> Summary:
                                  res.model.get("poisson"))
             try:
                 for j in range(frames.shape[0]):  # the same events as simulate's sink
-                    writer(j, frames[j])
+                    u = frames[j]
+                    _check_frame(Path(results), j, float(res.output_time[j]), u, None, None)
+                    writer(j, u)
             except BaseException:
                 writer.close()
                 raise
@@ -226,11 +228,16 @@ def _export_finite(results: Path, output: Path, res) -> Summary:
     ``/dashpot_strain_rate``) through the fields writer of ``simulate --fields``."""
     import h5py
 
+    from rheosim.errors import ModelError
     from rheosim.fe.assembly import Section
     from rheosim.fe.mesh import TriMesh
     from rheosim.io.outputs import OutputSet
 
-    law_at = results_finite_laws(res)
+    try:
+        law_at = results_finite_laws(res)
+    except ModelError as exc:
+        raise DataError(f"{results}: /model: {exc}; expected the model of a rheosim run (a "
+                        "damaged or hand-edited file?)") from None
     with h5py.File(results, "r") as f:
         if "internal_state" not in f:
             raise DataError(f"{results}: a finite-strain run without /internal_state (written "
@@ -253,9 +260,14 @@ def _export_finite(results: Path, output: Path, res) -> Summary:
             writer = open_finite_fields(staging, TriMesh(res.nodes, res.triangles), section)
             try:
                 for j, t in enumerate(res.output_time):  # the events of simulate --fields
-                    law = law_at(float(t))
-                    writer(j, float(t), frames[j], states[j],
-                           None if rates is None else rates[j], law)
+                    u, s, rate = frames[j], states[j], None if rates is None else rates[j]
+                    _check_frame(results, j, float(t), u, s, rate)
+                    try:
+                        writer(j, float(t), u, s, rate, law_at(float(t)))
+                    except ModelError as exc:
+                        raise DataError(f"{results}: output {j} (t = {float(t):.6g} s): {exc}; "
+                                        "expected the state of a rheosim run (a damaged or "
+                                        "hand-edited file?)") from None
             except BaseException:
                 writer.close()
                 raise
@@ -265,3 +277,12 @@ def _export_finite(results: Path, output: Path, res) -> Summary:
             ("nodes / triangles", f"{len(res.nodes)} / {len(res.triangles)}"),
             ("fields", ", ".join(n for n, _, _ in writer.fields))]
     return Summary("export (finite strain)", rows, [output / n for n in names])
+
+
+def _check_frame(results: Path, j: int, t: float, u, s, rate) -> None:
+    """DataError naming the dataset and output when a stored frame holds NaN or inf."""
+    for name, value in (("displacement", u), ("internal_state", s),
+                        ("dashpot_strain_rate", rate)):
+        if value is not None and not np.all(np.isfinite(value)):
+            raise DataError(f"{results}: /{name} output {j} (t = {t:.6g} s) holds NaN or inf; "
+                            "expected finite numbers (a damaged or hand-edited file?)")

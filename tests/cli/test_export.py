@@ -86,3 +86,15 @@ def test_export_of_a_missing_file_is_one_line(tmp_path: Path):
     assert r.exit_code == 2
     assert "results file not found" in r.output
     assert not (tmp_path / "d").exists()
+
+
+def test_export_of_a_results_file_with_a_nan_shape_is_one_line(clay_copy: Path, tmp_path: Path):
+    """A damaged frame (NaN) would have made NaN strains and stresses, exit 0."""
+    res = _simulate(clay_copy, tmp_path)
+    with h5py.File(res, "a") as f:
+        f["displacement"][2] = np.nan
+    r = runner.invoke(app, ["export", str(res), "-o", str(tmp_path / "d")])
+    assert r.exit_code == 2
+    assert "/displacement output 2" in r.stderr and "NaN" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "d").exists()

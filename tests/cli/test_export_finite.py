@@ -119,3 +119,31 @@ def test_export_of_a_finite_results_file_without_its_states_is_refused(run, tmp_
     code, err = invoke(["export", copy, "-o", tmp_path / "fields"])
     assert code == 2 and "/internal_state" in err and "\n" not in err, err
     assert not (tmp_path / "fields").exists()
+
+
+def _nan_state(f):
+    f["internal_state"][3] = np.nan
+
+
+def _crushed(f):
+    f["displacement"][3] = 1e4 * f["displacement"][3]  # triangles turned inside out
+
+
+def _unknown_law(f):
+    f["model"].attrs["stiffening_law"] = "ogden"
+
+
+@pytest.mark.parametrize(("damage", "words"), [
+    (_nan_state, "/internal_state output 3"), (_crushed, "det F > 0"),
+    (_unknown_law, "/model: stiffening law")])
+def test_export_of_a_damaged_finite_results_file_is_one_line(run, tmp_path: Path, damage,
+                                                             words: str) -> None:
+    """Each would have exported NaN fields or stopped with the law's bare message."""
+    res, _ = run
+    copy = tmp_path / "damaged.h5"
+    copy.write_bytes(res.read_bytes())
+    with h5py.File(copy, "a") as f:
+        damage(f)
+    code, err = invoke(["export", copy, "-o", tmp_path / "fields"])
+    assert code == 2 and words in err and str(copy) in err and "\n" not in err, err
+    assert not (tmp_path / "fields").exists()
