@@ -23,6 +23,10 @@ _NEWTON_TOL = 1e-13             # relative update size at which the local Newton
 #: error), which saves a Jacobian, its factorization and a solve per call
 _ACCEPT_TOL = 1e-9
 _NEWTON_MAX = 40
+#: chord iterations (:func:`_local_solve_chord`) contracting slower than this per step, or more
+#: than CHORD_MAX of them, give way to Newton
+CHORD_RATE = 0.05
+CHORD_MAX = 6
 
 class _Stack:
     """The Maxwell branches stacked along a leading axis, constants as full (nb, n) arrays;
@@ -38,6 +42,7 @@ class _Stack:
         self.wm = self.w * self.mu
         self._k, self._g = (1.0 + self.gamma) * self.inv_c, self.gamma * self.inv_c
         self.beta = beta
+        self._k2, self._g2 = (2.0 * beta) * self._k, (2.0 * beta) * self._g
         if not self.mr:
             # 2β h = kμ b² + (s − 1) b with s = a ln I₃ + c₀ − a₂ tr b (flow_jacobian's s·2β + 1)
             g, ic2 = self.gamma, (2.0 * beta) * self.inv_c
@@ -128,9 +133,34 @@ class _Stack:
         J[3][3] = J[3][3] + p
         return h, J, parts
 
+    def residual(self, btr, y):
+        """R = b_tr − b_e − 2β h(b_e) alone, and τ's values (A, B, Z) at y (Mooney–Rivlin;
+        None for the neo-Hookean): :meth:`newton_system` without the Jacobian, for the chord
+        iterations of :func:`_local_solve_chord`."""
+        if not self.mr:
+            u, v, zc, m = y
+            kmu, a1h, a2 = self._kmu, self._a1h, self._a2
+            s = a1h * np.log((u * v - m * m) * zc) + (self._c0 - a2 * (u + v + zc))
+            mm = m * m
+            return [btr[0] - (kmu * (u * u + mm) + s * u), btr[1] - (kmu * (v * v + mm) + s * v),
+                    btr[2] - (kmu * zc + s) * zc, btr[3] - (kmu * (u + v) + s) * m], None
+        u, v, z, m = y
+        A, B, Z = values = tan.isotropic_values(y, self.mu, self.lam, self.wm)
+        k, g = self._k2, self._g2
+        t = u + v
+        kAd = (k * A) * (u * v - m * m)
+        S = A * t + 2.0 * B + Z
+        p = (k * A) * t + k * B - g * S
+        return [btr[0] - y[0] - (p * u - kAd), btr[1] - y[1] - (p * v - kAd),
+                btr[2] - y[2] - (k * Z - g * S) * z, btr[3] - y[3] - p * m], values
+
     def parts(self, y):
         """τ's invariant parts at y (Mooney–Rivlin; None for the neo-Hookean)."""
         return tan.isotropic_parts(y, self.mu, self.lam, self.wm) if self.mr else None
+
+    def values(self, y):
+        """τ's values (A, B, Z) at y (Mooney–Rivlin; None for the neo-Hookean)."""
+        return tan.isotropic_values(y, self.mu, self.lam, self.wm) if self.mr else None
 
     def newton_system(self, btr, y):
         """R = b_tr − b_e − 2β h(b_e), ∂(−R)/∂b_e = 1 + 2β ∂h/∂b_e (nested 4×4 lists), and
@@ -262,6 +292,42 @@ def _local_solve_parts(st: _Stack, btr, beta, y0=None):
         f"the local flow update of the Maxwell branches did not converge in {_NEWTON_MAX} Newton "
         f"iterations (beta = {beta!r} s, max E/c = {float(np.max(st.rate))!r} 1/s); reduce the "
         "time step")
+
+
+def _local_solve_chord(st: _Stack, btr, beta, y0):
+    """(b_e, None, τ's values (A, B, Z) or None) of the local problem by chord iterations on
+    the factors of a :class:`LocalStart` — a warm start's own ∂R/∂b_e, not the one at the
+    returned b_e (hence None: a caller that needs J(b_e)'s factors or τ's partials builds them
+    there, and only the iterates whose tangent is used do). A chord step costs the residual
+    alone (no Jacobian, no factorization: ~a quarter of a Newton system). The iterates contract
+    by ρ ≈ |b_e − b_e,start| (the factors' error), ~1e-3 for a global Newton iterate's move;
+    the solve stops when the correction is below 1e-13 (as :func:`_local_solve_parts`) or when
+    the error after taking it, ρ·|correction| with ρ the last observed ratio, is; a contraction
+    slower than CHORD_RATE, a correction above 1e-2, or CHORD_MAX steps fall back to
+    :func:`_local_solve_parts` from the last iterate (Newton, exact factors). Returns None when
+    ``y0`` carries no factors."""
+    if not (isinstance(y0, LocalStart) and y0.LU is not None
+            and np.shape(y0.btr[0]) == np.shape(btr[0])):
+        return None
+    LU = y0.LU
+    y = _start(st, btr, beta, y0)
+    scale = max(1.0, max(float(np.abs(yk).max()) for yk in y))
+    last = None
+    for _ in range(CHORD_MAX):
+        R, values = st.residual(btr, y)
+        dy = kern.lu_solve(LU, R)
+        size = max(float(np.abs(d).max()) for d in dy)
+        if not isfinite(size) or size > 1e-2 * scale or \
+                (last is not None and size > CHORD_RATE * last):
+            break
+        if size <= _NEWTON_TOL * scale:
+            return y, None, values
+        y = ([yk + dk for yk, dk in zip(y, dy, strict=True)] if size <= 1e-6 * scale
+             else _positive_step(y, dy))     # a far iterate is halved back into the cone
+        if last is not None and (size / last) * size <= _NEWTON_TOL * scale:
+            return y, None, st.values(y)
+        last = size
+    return _local_solve_parts(st, btr, beta, y)
 
 
 def _positive_step(y, dy):

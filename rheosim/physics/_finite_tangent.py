@@ -81,6 +81,21 @@ def isotropic_parts(b, mu, lam, wm):
     return A, B, Z, dA, dB, dZ
 
 
+def isotropic_values(b, mu, lam, wm):
+    """(A, B, Z) of :func:`isotropic_parts` alone (τ_in = A b_in + B 1₂, τ_zz = Z): the stress
+    without its partials, ~a third of the operations (a residual needs no more)."""
+    u, v, z, m = b
+    t = u + v
+    d = u * v - m * m
+    ell = np.log(d * z)
+    j1 = np.exp(ell / -3.0)                 # J^{−2/3}
+    wj1 = wm * j1
+    wj2 = wm * (j1 * j1)                    # wm J^{−4/3}
+    alpha = mu + wj2 * (t + z) - wj1
+    gamma0 = (0.5 * lam) * ell - mu + wj1 * (t + z) / 3.0 - (2.0 / 3.0) * wj2 * (t * z + d)
+    return alpha - wj2 * t, gamma0 + wj2 * d, (alpha - wj2 * z) * z + gamma0
+
+
 def invariant_increments(b, x):
     """(dt, dd, dz) of the invariants of :func:`isotropic_parts` in a direction x (``None`` = 0
     entries skipped; a None result is an exact zero)."""
@@ -132,6 +147,13 @@ def from_parts(b, parts):
     u, v, _, m = b
     A, B, Z, dA, dB, dZ = parts
     return [A * u + B, A * v + B, Z, A * m], _IsotropicT(b, A, dA, dB, dZ)
+
+
+def from_values(b, values):
+    """τ of Mooney–Rivlin at b from its :func:`isotropic_values` there."""
+    u, v, _, m = b
+    A, B, Z = values
+    return [A * u + B, A * v + B, Z, A * m]
 
 
 def apply(T, x):

@@ -24,7 +24,13 @@ import numpy as np
 from rheosim.errors import ModelError
 from rheosim.physics import _finite_kernels as kern
 from rheosim.physics import _finite_tangent as tan
-from rheosim.physics._finite_flow import LocalStart, _local_solve, _local_solve_parts, _stack
+from rheosim.physics._finite_flow import (
+    LocalStart,
+    _local_solve,
+    _local_solve_chord,
+    _local_solve_parts,
+    _stack,
+)
 from rheosim.physics._finite_flow import _Stack as _Stack  # re-exported for the tests
 from rheosim.physics._finite_heap import prepare
 from rheosim.physics._finite_law import FiniteLaw, Response
@@ -130,14 +136,36 @@ def _branches(law, geo, s_pred, beta, sensitivities, out, y0=None, deferred=Fals
     Fi = [np.repeat(c[None], nb, axis=0) for c in geo.Finv]
     st = _stack(law, n, beta)
     btr = kern.elastic_b(F, pred)[1]
-    parts = None
+    parts = chord = None
     if beta > 0.0:
-        y, LU, parts = _local_solve_parts(st, btr, beta, y0)
+        if deferred and not sensitivities:   # the tangent may never be asked for: chord
+            chord = _local_solve_chord(st, btr, beta, y0)
+        y, LU, parts = chord if chord is not None else _local_solve_parts(st, btr, beta, y0)
         x = kern.elastic_b(Fi, y)[1]                      # C_v⁻¹ = F⁻¹ b_e F⁻ᵀ
     else:
         y, LU, x = btr, None, pred
-    out.be = LocalStart(y, btr, LU)
     _put_blocks(out.state, [[xk] for xk in x])
+    if chord is not None and LU is None:
+        # chord iterations ended on the start's factors: τ from its values, T and J(b_e)'s
+        # factors built at b_e only if the tangent is asked for (they then also start the next
+        # call's predictor)
+        out.be = LocalStart(y, btr, y0.LU)
+        tau = (tan.from_values(y, parts) if parts is not None
+               else tan.kirchhoff_tangent(y, st.mu, st.lam, st.wm, st.mr)[0])
+        tau_sum = [_branch_sum(t) for t in tau]
+        start = out.be
+
+        def dtau_of_f():
+            _, J, full = st.newton_system(btr, y)
+            factors = kern.lu_factor(J)
+            start.LU = factors
+            T = (tan.from_parts(y, full) if full is not None
+                 else tan.kirchhoff_tangent(y, st.mu, st.lam, st.wm, st.mr))[1]
+            return [[_branch_sum(d) for d in tan.apply(T, kern.lu_solve(factors, rhs))]
+                    for rhs in tan.elastic_b_derivatives(F, pred)]
+
+        return tau_sum, dtau_of_f
+    out.be = LocalStart(y, btr, LU)
 
     def solve(rhs):
         return rhs if LU is None else kern.lu_solve(LU, rhs)

@@ -625,3 +625,47 @@ def test_local_solve_that_takes_its_last_correction_returns_a_consistent_state(m
     exact = tan.isotropic_parts(y2, st.mu, st.lam, st.wm)
     for a, b in zip(parts2[:3], exact[:3], strict=True):
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize(("name", "move"), [("mooney-rivlin", 1e-4), ("neo-hookean", 1e-4),
+                                            ("mooney-rivlin", 3e-2)])
+def test_chord_local_solve_builds_no_system_and_solves_as_newton(monkeypatch, name: str,
+                                                                 move: float) -> None:
+    """The chord iterations on a warm start's factors (the engine's deferred call): for a
+    start 1e-4 away in b_tr (a global Newton iterate's move) no Jacobian is built and nothing
+    is factorized, and the b_e is within 1e-13 of |b_e| of the root (its Newton correction
+    J⁻¹R there: the Newton solve's own tolerance; the chord stops at an estimated error of
+    1e-13, Newton's quadratic step at ~1e-18) and equals the cold Newton solve's to 2e-13
+    (both within 1e-13 of the root); 3e-2 away (a new step's first
+    iterate) the contraction is slower and it may end in Newton, with the same accuracy. Its
+    stress is τ of the returned b_e exactly."""
+    from rheosim.physics import _finite_flow as flow
+    from rheosim.physics import _finite_tangent as tan
+
+    law = LAWS[name]
+    rng = np.random.default_rng(5)
+    f, pred = _near(rng, law, 6, True)
+    beta, nb, n = 0.7, law.n_branches, f.shape[0]
+    s4 = [np.ascontiguousarray(pred[:, k:4 * nb:4].T) for k in range(4)]
+    F = [np.repeat(f[:, j][None], nb, axis=0) for j in range(5)]
+    btr = kern.elastic_b(F, s4)[1]
+    st = flow._stack(law, n, beta)
+    y, LU, _ = flow._local_solve_parts(st, btr, beta)
+    btr2 = [b * (1.0 + move * rng.standard_normal(b.shape)) for b in btr]
+    cold = flow._local_solve_parts(st, btr2, beta)[0]
+    calls = []
+    system = flow._Stack.newton_system
+    monkeypatch.setattr(flow._Stack, "newton_system",
+                        lambda self, *a: calls.append(1) or system(self, *a))
+    y2, factors, values = flow._local_solve_chord(st, btr2, beta, flow.LocalStart(y, btr, LU))
+    if move < 1e-3:
+        assert calls == [] and factors is None
+    R, J, _ = system(st, btr2, y2)
+    error = kern.lu_solve(kern.lu_factor(J), R)   # the Newton correction there: the error
+    size = max(float(np.abs(c).max()) for c in y2)
+    assert max(float(np.abs(e).max()) for e in error) <= 1e-13 * size
+    for a, b in zip(y2, cold, strict=True):  # both within 1e-13 of the root
+        assert np.abs(a - b).max() <= 2e-13 * np.abs(b).max()
+    if law.stiffening.mooney_rivlin and factors is None:
+        exact = tan.isotropic_values(y2, st.mu, st.lam, st.wm)
+        assert all(np.array_equal(a, b) for a, b in zip(values, exact, strict=True))
