@@ -92,6 +92,8 @@ class SimulationResult:
     plate_force_sensitivity : d plate_force/dθ at ``time`` for the parameters
         ``sensitivity_names`` (N per unit θ), (n_steps+1, k), or None (the finite-strain
         engine's direct differentiation, ``simulate_finite(..., sensitivities=True)``).
+    plate_position_sensitivity : d plate_position/dθ at ``time`` (m per unit θ), the same
+        shape: nonzero in force-controlled (creep) phases, where the position is the response.
     """
 
     time: np.ndarray
@@ -113,6 +115,7 @@ class SimulationResult:
     penetration: np.ndarray | None = None
     plate_force_sensitivity: np.ndarray | None = None
     sensitivity_names: tuple[str, ...] = ()
+    plate_position_sensitivity: np.ndarray | None = None
 
     def force_at(self, t: np.ndarray) -> np.ndarray:
         """Plate force in N at times t (s), by the quadratic through the nearest three samples

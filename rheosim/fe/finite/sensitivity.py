@@ -53,6 +53,7 @@ class Sensitivities:
     ds: np.ndarray
     dR: np.ndarray | None
     danchor: np.ndarray
+    dd: np.ndarray | None = None  # (k,) the plate position's, m/θ (force-controlled steps)
 
     @classmethod
     def zeros(cls, k: int, n_dof: int, state_shape: tuple, n_cand: int) -> Sensitivities:
@@ -137,8 +138,8 @@ def step_sensitivity(  # noqa: PLR0913 -- the step's converged data, one each
                      friction: tuple, blocks: MaterialSensitivity, beta: float,
                      pred: Sensitivities, cand: ct.Candidates, contact: ct.ContactState,
                      previous: ct.ContactState,
-                     on_factorized: Callable[[object, sp.spmatrix], None] | None = None
-                     ) -> Sensitivities:
+                     on_factorized: Callable[[object, sp.spmatrix], None] | None = None,
+                     tied: np.ndarray | None = None) -> Sensitivities:
     """The sensitivities of a converged step (module docstring).
 
     held : (dofs, kind) of the held dofs: kind 0 fixed value, 1 a sticking node's x (its
@@ -148,7 +149,12 @@ def step_sensitivity(  # noqa: PLR0913 -- the step's converged data, one each
     predictors' sensitivities (du_pred, dv_pred, ds_pred); contact, previous : the step's
     contact status and the previous point's (nodes that touched in this step anchor where they
     are: their anchor's derivative is their du_x); on_factorized : receives J_ff's own factors
-    when :func:`refined_solve` makes them.
+    when :func:`refined_solve` makes them; tied : under force control, the y dofs of the
+    contact nodes, tied to the plate (u_y = H − d − Y): the unknowns are then z = (u_free, d),
+    u = u_held + T z (T's d column −1 on the tied dofs), and the sensitivities solve the
+    Newton matrix's system Tᵀ K̃ T dz = −Tᵀ (K̃ du_held + rhs̃) (K̃, rhs̃ with the friction
+    rows; the plate's balance −Σ R_y = F, its last row, has no θ in it), ``lu`` the
+    factorization of Tᵀ K̃ T; the result's ``dd`` is d's.
     """
     k = pred.du.shape[0]
     h_dofs, h_anchor = held
@@ -167,7 +173,26 @@ def step_sensitivity(  # noqa: PLR0913 -- the step's converged data, one each
     tres = res.copy()
     if xs.size:
         tres[:, xs] += coef[None, :] * res[:, ys]
-    if lu is not None and free.size:
+    dd = None
+    if tied is not None:
+        TK = K if not xs.size else (K + sp.csr_matrix((coef, (xs, ys)), shape=K.shape) @ K)
+        nf = free.size
+        T = sp.csr_matrix((np.concatenate([np.ones(nf), -np.ones(tied.size)]),
+                           (np.concatenate([free, tied]),
+                            np.concatenate([np.arange(nf), np.full(tied.size, nf)]))),
+                          shape=(kin.n_dof, nf + 1))
+        Tt = T.T.tocsr()
+        Jz = (Tt @ TK.tocsr() @ T).tocsr()
+        b = np.ascontiguousarray(-(Tt @ tres.T))
+        if lu is None:
+            from rheosim.fe.finite.newton import factorize
+
+            lu = factorize(Jz)
+        dz = refined_solve(lu, Jz, b)
+        dz = dz if dz.ndim == 2 else dz[:, None]
+        du = du + (T @ dz).T
+        dd = dz[nf].copy()
+    elif lu is not None and free.size:
         TK = K if not xs.size else (K + sp.csr_matrix((coef, (xs, ys)), shape=K.shape) @ K)
         J = TK.tocsr()[free][:, free]
         sol = refined_solve(lu, J, np.ascontiguousarray(-tres[:, free].T), on_factorized)
@@ -184,7 +209,7 @@ def step_sensitivity(  # noqa: PLR0913 -- the step's converged data, one each
     moved = new | slide
     if moved.any():
         danchor[:, moved] = du[:, cand.x_dofs[moved]]
-    return Sensitivities(du, dv, ds, dR, danchor)
+    return Sensitivities(du, dv, ds, dR, danchor, dd)
 
 
 def refined_solve(lu, J: sp.csr_matrix, b: np.ndarray,

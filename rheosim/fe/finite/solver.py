@@ -131,6 +131,7 @@ class _Recorder:
         self.reported = 0.0
         self.phase: PhaseSpec | None = None
         self.dforce = [np.zeros(n_sens)]  # d force/dθ at every sample (sensitivities)
+        self.dposition = [np.zeros(n_sens)]  # d plate position/dθ (nonzero under force control)
         self.height = float("inf")  # the body's height, m (a creeping plate must stay above)
         self.state_sink = None      # state_sink(StateOutput) at every stored output
 
@@ -182,6 +183,8 @@ class _Recorder:
         self.penetration.append(depth)
         if new.sens is not None:
             self.dforce.append(self.force_sensitivity(new, spec.attached))
+            dd = new.sens.dd if spec.force is not None else None
+            self.dposition.append(np.zeros_like(self.dforce[-1]) if dd is None else dd.copy())
         o = self.outputs
         if o.interval is None:
             wanted = [new.t] if index % o.every == 0 or new.t == o.end else []
@@ -235,11 +238,11 @@ def simulate_finite(  # noqa: PLR0913 -- the run, its options, two callbacks and
     monitor : optional ``monitor(t, u, v, s)`` at t = 0 and after every accepted step: time s,
         displacement m and velocity m/s (n_dof,), internal variables (n_el, S) — e.g. for an
         energy balance (the work of the plate against stored, dissipated and kinetic energy).
-    sensitivities : also return d plate_force/dθ by direct differentiation
-        (rheosim.fe.finite.sensitivity) for θ the law's parameters
+    sensitivities : also return d plate_force/dθ and d plate_position/dθ by direct
+        differentiation (rheosim.fe.finite.sensitivity) for θ the law's parameters
         (``rheosim.physics.finite_strain.parameter_names``, the same in every phase; no
-        force-controlled phases): the result's ``plate_force_sensitivity`` and
-        ``sensitivity_names``.
+        plate path that starts where a force-controlled phase left it): the result's
+        ``plate_force_sensitivity``, ``plate_position_sensitivity`` and ``sensitivity_names``.
     state_sink : optional ``state_sink(StateOutput)`` at every stored output (t = 0 first,
         then in time order, as they are made): the state behind each stored displacement, for
         writers of fields (rheosim.fe.finite.fields) — the engine keeps none of it.
@@ -336,18 +339,29 @@ def _simulate_finite(body: Body, law_for_phase, protocol: Protocol, solver: Solv
     res = _result(body, rec, outputs, protocol, (point, held, phase_u, ends, counts))
     if sensitivities:
         res = replace(res, plate_force_sensitivity=np.array(rec.dforce),
+                      plate_position_sensitivity=np.array(rec.dposition),
                       sensitivity_names=names)
     return res
 
 
 def _sensitivity_names(materials: list, protocol: Protocol) -> tuple[str, ...]:
-    """The law parameters every phase's material shares (ModelError otherwise, and for
-    force-controlled phases, whose steps have no sensitivities)."""
+    """The law parameters every phase's material shares (ModelError otherwise, and for a
+    plate path that starts where a force-controlled phase left the plate)."""
     from rheosim.physics.finite_strain import parameter_names
 
-    if any(p.kind == "force" for p in protocol.phases):
-        raise ModelError("sensitivities of force-controlled (creep) phases are not available; "
-                         "expected displacement-controlled phases")
+    after_creep, crept = [], False
+    for p in protocol.phases:
+        if p.plate_path is not None and not p.plate_path.is_sine:
+            crept = False                     # an absolute path: its own start
+        if p.kind == "force":
+            crept = True
+        elif crept and p.plate_attached:
+            after_creep.append(p.name)
+    if after_creep:  # its plate path starts where the creep left it: a θ-dependent start
+        raise ModelError(f"sensitivities of a displacement-controlled step that starts where a "
+                         f"force-controlled one left the plate ({after_creep[0]}) are not "
+                         "available; expected the plate taken away (a release) after a creep "
+                         "step, or a tabulated path")
     laws = [getattr(m, "law", None) for m in materials]
     if any(law is None for law in laws):
         raise ModelError("sensitivities need FiniteLaw materials in every phase")

@@ -86,6 +86,8 @@ class StepSolution:
     held_dofs: np.ndarray | None = None
     friction: tuple | None = None
     sens: object = None        # rheosim.fe.finite.sensitivity.Sensitivities, when asked
+    tied: np.ndarray | None = None  # force control: the y dofs tied to the plate (u_y = H − d − Y)
+    held_keep: np.ndarray | None = None  # force control: which of held()'s dofs are held_dofs
 
 
 class FiniteSystem:
@@ -150,7 +152,7 @@ class FiniteSystem:
             if inp.force is not None:
                 if not contact.active.any():
                     return None  # no node to carry the force: a smaller step may touch one
-                result = self._newton_force(inp, material, contact, guess, d)
+                result, held = self._newton_force(inp, material, contact, guess, d)
             else:
                 result, held = self._newton(inp, material, contact, guess)
             iterations += result.iterations
@@ -262,7 +264,10 @@ class FiniteSystem:
             return Evaluation(rz, max(scale, abs(target)), jacobian, (u, R, v, resp.state))
 
         z0 = np.append(guess[free], d0)
-        return newton(evaluate, z0, self.newton_options)
+        # (free, held dofs, friction rows) as _newton's, then the sensitivities' extras: the
+        # tied dofs and which of held()'s dofs stay held (field order of StepSolution)
+        return newton(evaluate, z0, self.newton_options), (free, dofs, (xs, ys, coef), None,
+                                                           tied, keep)
 
 
     def sensitivity(self, inp: StepInput, sol: StepSolution, material, pred, previous):
@@ -275,9 +280,9 @@ class FiniteSystem:
         law = getattr(material, "law", None)
         if law is None:
             raise ModelError("sensitivities need a FiniteLaw material (rheosim.fe.finite.law)")
-        if inp.force is not None or sol.free is None:
-            raise ModelError("sensitivities of force-controlled (creep) steps are not "
-                             "available; expected displacement-controlled steps")
+        if sol.free is None:
+            raise ModelError("sensitivities of this step are not available: its solution "
+                             "carries no free set")
         section = material.section
         f = deformation_gradient(self.kin, sol.u)
         fzz = None
@@ -291,6 +296,8 @@ class FiniteSystem:
         n_floor = self.floor.size
         anchors = (sv.held_anchors(self.cand, sol.contact, self.tang, n_floor) if inp.attached
                    else np.full(n_floor, -1, dtype=np.int64))
+        if sol.tied is not None:  # force control: the tied y dofs are unknowns through d
+            anchors = anchors[sol.held_keep]
         key = sol.free.tobytes()
 
         def keep(lu, J) -> None:  # J_ff's factors at the converged point start the next solve
@@ -300,9 +307,11 @@ class FiniteSystem:
             stiffness = float(np.abs(J.diagonal()).max(initial=0.0))
             self._factors[key] = Factors(lu, max(stiffness, old.stiffness if old else 0.0))
 
+        if sol.tied is not None:  # the Newton matrix is Tᵀ K̃ T, not J_ff: its own factors
+            keep = None
         return sv.step_sensitivity(self.kin, self.M, (sol.held_dofs, anchors), sol.lu,
                                    sol.free, sol.friction, blocks, inp.beta, pred, self.cand,
-                                   sol.contact, previous, keep)
+                                   sol.contact, previous, keep, sol.tied)
 
 
 def elastic_tangent(kin: Kinematics, material: PointMaterial) -> tuple[sp.csr_matrix, float]:

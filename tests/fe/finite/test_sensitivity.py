@@ -169,3 +169,52 @@ def test_refined_solve_factorizes_early_and_hands_the_factors_on():
     fast = splu(sp.csc_matrix(J.multiply(1.0 + 1e-6 * rng.standard_normal(J.shape))))
     x = refined_solve(fast, J, b, lambda lu, M: handed.append(lu))
     assert np.abs(x - exact).max() <= 1e-9 * np.abs(exact).max() and not handed
+
+
+def _creep(axisymmetric=False, contact="stick"):
+    """A plate force held 0.6 s (the body creeps), then the plate taken away."""
+    return Protocol((Phase("creep", 0.6, plate_force=2.0),
+                     Phase("release", 0.4, 0.0, False, True)),
+                    plate_width=1.5 * W, plate_center=0.0 if axisymmetric else W / 2,
+                    contact=contact, floor="fixed", unilateral=True)
+
+
+@pytest.mark.parametrize(("section", "contact"), [("plane-strain", "stick"),
+                                                  ("axisymmetric", "slip")])
+def test_plate_position_sensitivities_of_a_creep_step_equal_central_differences(section,
+                                                                                contact):
+    """Under force control the plate position d is the response (an unknown of the step, the
+    contact nodes' y tied to it): its direct-differentiation sensitivity solves the Newton
+    matrix Tᵀ K̃ T of (u_free, d). Against central differences as above (2e-4 of each column's
+    largest; observed ≤ 2e-8), over the creep (the release's NaN positions not compared); the
+    force's sensitivity is 0 there (prescribed; observed ≤ 1e-12 of F/θ)."""
+    axi = section == "axisymmetric"
+    mesh = rectangle_mesh(W / 2 if axi else W, H, 4, 2, "crossed")
+    body = Body(mesh, None if axi else 0.01, RHO, section)
+    protocol = _creep(axi, contact)
+    res = _run(body, protocol, THETA, sens=True)
+    S = res.plate_position_sensitivity
+    assert S.shape == (res.time.size, len(THETA))
+    creep = res.time <= 0.6
+    for j, name in enumerate(res.sensitivity_names):
+        h = 1e-5 * THETA[name]
+        up = _run(body, protocol, {**THETA, name: THETA[name] + h}).plate_position
+        dn = _run(body, protocol, {**THETA, name: THETA[name] - h}).plate_position
+        fd = (up - dn)[creep] / (2 * h)
+        scale = np.abs(fd).max()
+        assert scale > 0, name
+        np.testing.assert_allclose(S[creep, j], fd, atol=2e-4 * scale, rtol=0, err_msg=name)
+        # d F/dθ of a prescribed 2 N: 0, to 1e-9 of F/θ
+        assert np.abs(res.plate_force_sensitivity[creep, j]).max() <= 1e-9 * 2.0 / THETA[name]
+    assert not S[~creep].any()  # the plate away: no position to differentiate
+
+
+def test_sensitivities_of_a_move_that_starts_where_a_creep_left_the_plate_are_refused():
+    from rheosim.errors import ModelError
+
+    body = Body(rectangle_mesh(W, H, 3, 2, "crossed"), 0.01, RHO)
+    protocol = Protocol((Phase("creep", 0.4, plate_force=2.0), Phase("lift", 0.2, -SPEED)),
+                        plate_width=1.5 * W, plate_center=W / 2, contact="stick",
+                        floor="fixed", unilateral=True)
+    with pytest.raises(ModelError, match="where a force-controlled one left the plate"):
+        _run(body, protocol, THETA, sens=True)
