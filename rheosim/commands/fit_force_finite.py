@@ -82,9 +82,9 @@ class FiniteFEForward:
                               OutputOptions(every=10**9), friction=self.friction,
                               sensitivities=True)
         f = sampled_observables(sim, self.time, self.kind)
-        S = sim.plate_force_sensitivity
-        cols = [sampled_observables(replace(sim, plate_force=S[:, j]), self.time, self.kind)
-                for j in range(S.shape[1])]
+        S, D = sim.plate_force_sensitivity, sim.plate_position_sensitivity
+        cols = [sampled_observables(replace(sim, plate_force=S[:, j], plate_position=D[:, j]),
+                                    self.time, self.kind) for j in range(S.shape[1])]
         return f, np.column_stack(cols)
 
 
@@ -94,7 +94,7 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
     from rheosim.commands.common import build_body, solver_options
     from rheosim.commands.fit_force_schedule import observations, small_strain_fit
     from rheosim.commands.strain import finite_laws
-    from rheosim.fit.fe_loop import FORCE
+    from rheosim.fit.fe_loop import FORCE, POSITION
     from rheosim.fit.finite_fit import (
         W_START,
         fit_finite,
@@ -115,10 +115,6 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
                           "fitted free: use --free (or material.strain: small)")
     protocol = run.prep.protocol
     data = observations(protocol, run.prep.force)
-    if np.any(data.kind != FORCE):
-        raise ConfigError(f"{loaded.where(('protocol', 'steps'))}: force-controlled (creep) "
-                          "steps are not available at finite strain yet; expected "
-                          "displacement-controlled steps, or material.strain: small")
     small = small_strain_fit(run, request, data, stage(progress, 0.0, 0.1))
     g_mesh = float(run.prep.quasi.plate_force_factor(run.gamma))
     scale = run.g / g_mesh  # specimen → mesh constants
@@ -145,11 +141,14 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
     law = finite.law
     p_small, p_finite = len(small.model.E) * 2 + (small.model.dashpot > 0) \
         + (small.model.spring > 0), loop.values.size
+    # the record's observable: the plate force, or under force control (creep) its position
+    kind = FORCE if FORCE in loop.rmse else POSITION
+    rmse_key, unit = ("force_rmse_N", "N") if kind == FORCE else ("position_rmse_m", "m")
     comparison = {
-        "small": {"chi2": small_fe["chi2"], "force_rmse_N": small_fe["rmse"],
+        "small": {"chi2": small_fe["chi2"], rmse_key: small_fe["rmse"],
                   "n_parameters": int(p_small),
                   **information_criteria(small_fe["chi2"], data.time.size, p_small)},
-        "finite": {"chi2": float(loop.cost), "force_rmse_N": float(loop.rmse[FORCE]),
+        "finite": {"chi2": float(loop.cost), rmse_key: float(loop.rmse[kind]),
                    "n_parameters": int(p_finite),
                    **information_criteria(loop.cost, data.time.size, p_finite)},
         "n_samples": int(data.time.size),
@@ -182,9 +181,10 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
     rows = [("mode / route", "free / fe-in-the-loop (finite strain)"),
             ("Poisson's ratio γ", f"{run.gamma:.4f}"), ("plate-force factor g", fmt(run.g, "m")),
             *parameter_rows(loop.estimates),
-            ("force RMSE over the fitted samples / noise",
-             f"{fmt(loop.rmse[FORCE], 'N')} / {fmt(loop.noise[FORCE], 'N')}"),
-            ("small-strain fit on the mesh: force RMSE", fmt(small_fe["rmse"], "N")),
+            (f"{rmse_key.split('_')[0]} RMSE over the fitted samples / noise",
+             f"{fmt(loop.rmse[kind], unit)} / {fmt(loop.noise[kind], unit)}"),
+            (f"small-strain fit on the mesh: {rmse_key.split('_')[0]} RMSE",
+             fmt(small_fe["rmse"], unit)),
             ("AIC small / finite strain", f"{numbers.value(comparison['small']['aic'])} / "
                                           f"{numbers.value(comparison['finite']['aic'])}"),
             ("stop", f"{loop.stop_reason} after {loop.n_iterations} iterations"

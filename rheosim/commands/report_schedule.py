@@ -202,8 +202,9 @@ def _selfcheck_lines(check: dict | None) -> list[str]:
 
 def strain_comparison_lines(comparison: dict | None, force: dict) -> list[str]:
     """The small- and finite-strain fits of one record side by side (a finite-strain fit
-    file's ``model_comparison``): parameters, χ², force RMSE, AIC, BIC, and which the criteria
-    prefer (Burnham & Anderson 2002: a difference above ~10 is decisive)."""
+    file's ``model_comparison``): parameters, χ², force (or creep position) RMSE, AIC, BIC,
+    and which the criteria prefer (Burnham & Anderson 2002: a difference above ~10 is
+    decisive)."""
     if not comparison:
         return []
     from rheosim.commands.numbers import quantity, value
@@ -212,10 +213,14 @@ def strain_comparison_lines(comparison: dict | None, force: dict) -> list[str]:
     law = ("Mooney–Rivlin, w = " + value(stiff.get("w"))) if stiff.get("law") == \
         "mooney-rivlin" else "neo-Hookean"
     rows, names = [], {"small": "small strain (Eq. 29)", "finite": f"finite strain ({law})"}
+    # the record's observable: the plate force, or under force control (creep) its position
+    what, key_rmse, unit = (("position", "position_rmse_m", "m")
+                            if "position_rmse_m" in comparison["finite"]
+                            else ("force", "force_rmse_N", "N"))
     for key in ("small", "finite"):
         m = comparison[key]
         rows.append(f"| {names[key]} | {int(m['n_parameters'])} | {value(m['chi2'])} | "
-                    f"{quantity(m['force_rmse_N'], 'N')} | {value(m['aic'])} | "
+                    f"{quantity(m[key_rmse], unit)} | {value(m['aic'])} | "
                     f"{value(m['bic'])} |")
     d_aic = comparison["small"]["aic"] - comparison["finite"]["aic"]
     d_bic = comparison["small"]["bic"] - comparison["finite"]["bic"]
@@ -223,15 +228,19 @@ def strain_comparison_lines(comparison: dict | None, force: dict) -> list[str]:
         verdict = ("both criteria prefer the finite-strain model decisively (ΔAIC = "
                    f"{value(d_aic)}, ΔBIC = {value(d_bic)}): large deformation matters here")
     elif d_aic < -10 and d_bic < -10:
-        verdict = ("both criteria prefer the small-strain model (its extra constants buy "
-                   "nothing): the linear model suffices at this strain")
+        extra = comparison["finite"]["n_parameters"] > comparison["small"]["n_parameters"]
+        verdict = ("both criteria prefer the small-strain model"
+                   + (" (its extra constants buy nothing)" if extra else
+                      " (it fits these data better with as many constants)")
+                   + ": the linear model suffices at this strain")
     else:
         verdict = (f"the criteria do not separate the models decisively (ΔAIC = "
                    f"{value(d_aic)}, ΔBIC = {value(d_bic)}, small − finite)")
     return ["", f"Small and finite strain on the same {int(comparison['n_samples'])} samples "
             "and mesh (χ² of the noise-scaled residuals; AIC = χ² + 2p, BIC = χ² + p ln N; "
             "lower is better):", "",
-            "| model | parameters p | χ² | force RMSE | AIC | BIC |", "|---|---|---|---|---|---|",
+            f"| model | parameters p | χ² | {what} RMSE | AIC | BIC |",
+            "|---|---|---|---|---|---|",
             *rows, "", f"So {verdict}.", ""]
 
 

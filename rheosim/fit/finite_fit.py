@@ -34,7 +34,14 @@ import numpy as np
 
 from rheosim.errors import DataError, FitError
 from rheosim.fit import stats
-from rheosim.fit.fe_loop import LOG_RANGE, LoopFit, LoopOptions, Observations, per_kind
+from rheosim.fit.fe_loop import (
+    FORCE,
+    LOG_RANGE,
+    LoopFit,
+    LoopOptions,
+    Observations,
+    per_kind,
+)
 from rheosim.fit.force_model import (
     LMSettings,
     gauss_newton_within,
@@ -305,6 +312,10 @@ class FiniteFit:
         return out
 
 
+#: LM's damping factor on a rejected step for records with creep positions (fit_finite)
+CREEP_MU_UP = 2.0
+
+
 def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions = LoopOptions(),
                progress: Callable[[float], None] | None = None, rescale: bool = True,
                known: tuple[np.ndarray, np.ndarray] | None = None) -> FiniteFit:
@@ -322,7 +333,8 @@ def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions
     options : LM iterations and tolerances (``LoopOptions``; ``fd_step`` and ``workers`` unused).
     progress : optional callback receiving a fraction in [0, 1) after every forward run.
     rescale : start at the start's moduli and viscosities times the factor that best fits the
-        force level (one run; ``_Evaluator.rescaled_start``); False: at the start as given.
+        force level (one run; ``_Evaluator.rescaled_start``; force observations only: a creep
+        position has no such homogeneity); False: at the start as given.
     known : (f (N,), J (N, p)) of the run at the start, already made: the observables and the
         scaled residuals' Jacobian in x (with ``rescale`` False; a refit from a fit's end).
     """
@@ -339,10 +351,19 @@ def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions
     ev = _Evaluator(forward, data, layout, start, progress)
     if known is not None:
         ev.know(x0, *known)
-    if rescale:
+    # the force is homogeneous of degree one in the moduli under prescribed motion only: a
+    # plate position under a prescribed force (creep) is not (d(sθ; F) = d(θ; F/s), nonlinear
+    # at finite strain), so such data start at the start as given
+    if rescale and np.all(data.kind == FORCE):
         x0 = ev.rescaled_start(x0)
     settings = LMSettings(options.ftol, options.max_iter, xtol=options.xtol, mu0=1e-3,
                           gtol=options.gtol)
+    if np.any(data.kind != FORCE):
+        # a creep position with stiffening: w trades against the moduli along a curved valley,
+        # where μ × 10 / ÷ 10 cycled between two values, every other run rejected, ~0.1 of χ²
+        # an iteration (40 iterations short of the minimum); × 2 on a rejected step does not
+        # (rheosim.fit.contact_fit's creep valleys: the same cure)
+        settings = replace(settings, mu_up=CREEP_MU_UP)
     res = levenberg_marquardt(ev.residual, x0, lo, hi, settings, jacobian=ev.jacobian,
                               stop=gauss_newton_within(STOP_SE))
     rerun = ev.exact(res.x)
