@@ -18,7 +18,9 @@ Steps:
 The linear elastic mesh factor corrects the mesh's stiffness to first order in the strain (at
 finite strain the mesh error changes a little with the deformation: stated in the fit file).
 Only the free mode: Σc from a shape fit, dual moduli and the joint fit rest on the paper's
-small-strain relations (Eqs. 31-37). Force-controlled (creep) steps are refused by the engine.
+small-strain relations (Eqs. 31-37). Creep records (force-controlled steps) fit their plate
+position (its sensitivities from the engine's force-controlled steps; no rescaled start, LM
+damping × 2 on a rejected step: ``rheosim.fit.finite_fit``).
 """
 
 from __future__ import annotations
