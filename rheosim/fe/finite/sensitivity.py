@@ -25,8 +25,9 @@ nodes' y are tied to it (u_y = H − d − Y), the unknowns are z = (u_free, d) 
 and the equations Tᵀ R̃ = (0, F) — the last the plate's balance −Σ R_y = F, free of θ — so
 dz solves the step's own Newton matrix Tᵀ (1 + C)(M/β² + K) T, and dd/dθ = dz's last entry
 is the plate position's sensitivity (the creep record's observable). References: Kleiber,
-Antúnez, Hien & Kowalczyk, Parameter Sensitivity in Nonlinear Mechanics (1997), ch. 4 (direct differentiation of
-path-dependent problems); Michaleris, Tortorelli & Vidal, IJNME 37 (1994) 2471.
+Antúnez, Hien & Kowalczyk, Parameter Sensitivity in Nonlinear Mechanics (1997), ch. 4
+(direct differentiation of path-dependent problems); Michaleris, Tortorelli & Vidal, IJNME 37
+(1994) 2471.
 """
 
 from __future__ import annotations
