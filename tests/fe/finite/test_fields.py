@@ -10,7 +10,9 @@ dashpot and spring, so the dashpot stress (from the state's rate at the output t
 output's derivative) and plane stress's F_zz from the dashpot state are checked too. Tolerance
 2e-4 of the peak stress and 2e-5 in the stretches: the FE's BDF2 local error at rtol 1e-6 (the
 force of the same run agrees to 1.4e-5 of its peak there) plus the interpolation between steps
-(second order: outputs between steps every 0.25 s).
+(second order: outputs between steps every 0.25 s). Observed: 1.7e-5 of the peak stress and
+3.6e-6 in the stretches (the three sections); without the dashpot's stress the error would be
+~450 Pa, 0.01 of the peak.
 """
 
 from __future__ import annotations
