@@ -141,6 +141,7 @@ def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
         force = _aligned(loaded, force)
         _check_overlap(loaded, force)
         _check_travel(loaded, force)
+        _check_creep_force(loaded, force)
         _check_height(loaded, force)
         loaded.derived.setdefault("data_import", {})["experiment.force"] = {
             "file": str(force.path), **force.source}
@@ -257,6 +258,38 @@ def _check_travel(loaded: LoadedConfig, force: ForceData) -> None:
                     f"at {planned[known][k] * 1e3:.4g} mm ({np.count_nonzero(off) / gap.size:.0%} "
                     f"of the samples differ by more than {tol * 1e3:.3g} mm); expected the "
                     "protocol the test ran (protocol.steps: depths, speeds, holds, their order)")
+
+
+#: a creep step's recorded force (its median over the step: robust to the instrument's ramp to
+#: the set force and to spikes) may differ from the protocol's by this share at most: the
+#: engine applies the protocol's force, so the fitted moduli scale with any mismatch (5 %
+#: passes a set force of 100 g written as 1 N, 2 %; a unit slip is 9.8 × or 1000 ×)
+CREEP_FORCE_SHARE = 0.05
+
+
+def _check_creep_force(loaded: LoadedConfig, force: ForceData) -> None:
+    """The record's force must be the protocol's where the plate is force-controlled (creep):
+    a protocol that holds 10 N over a record at 1 N fits constants 10 × too stiff, exit 0."""
+    from rheosim.commands.protocol import build_protocol
+
+    protocol = build_protocol(loaded)
+    ends = protocol.phase_end_times
+    starts = np.concatenate([[0.0], ends[:-1]])
+    for phase, t0, t1 in zip(protocol.phases, starts, ends, strict=True):
+        if phase.kind != "force":
+            continue
+        inside = (force.time > t0) & (force.time <= t1)
+        if np.count_nonzero(inside) < 3:
+            continue
+        held = float(np.median(force.force[inside]))
+        target = float(phase.plate_force)
+        if abs(held - target) <= CREEP_FORCE_SHARE * abs(target):
+            continue
+        column = (force.source.get("columns") or {}).get("force", "force")
+        raise DataError(f"{force.path}: column {column}: over {phase.name} ({t0:.6g}-{t1:.6g} s) "
+                        f"the record's force is {held:.4g} N (median), but the protocol of "
+                        f"{loaded.path} holds {target:.4g} N there; expected the force the test "
+                        "held (protocol.steps: force, N, and the steps' order and times)")
 
 
 def _check_height(loaded: LoadedConfig, force: ForceData) -> None:

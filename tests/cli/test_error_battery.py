@@ -110,8 +110,10 @@ SET_CASES = {
                                          "speed: 0.001}, {sine: {amplitude: 1.0e-4, frequency: "
                                          "10, cycles: 1.0e4}}]}", "solver.dt=1.0e-5"],
                                         ["solver.dt", "time steps", "larger dt"]),
+    # (without the clay record: its force is not the creep step's 1e9 N, which the data
+    # check would refuse first)
     "creep through the body": (["protocol={plate: {width: 0.02}, steps: [{force: 1.0e9, time: "
-                                "120}, {release: 10}]}"],
+                                "120}, {release: 10}]}", "experiment=null"],
                                ["protocol.steps[0].force", "would push the plate", "90%"]),
     "move in mm": (["protocol={plate: {width: 0.02}, steps: [{move: 5, speed: 0.001}]}"],
                    ["protocol.steps[0].move", "did you mean mm"]),
@@ -640,6 +642,32 @@ def test_a_record_near_its_protocol_is_used(tmp_path: Path) -> None:
 
     cfg = _tpa_with(tmp_path, "speed: 1.0e-3}    # first", "speed: 1.0e-3}  # first", real)
     code, err = invoke(["simulate", cfg, "-o", tmp_path / "r.h5", *SMALL_TPA])
+    assert code == 0, err
+
+
+CREEP_SMALL = ["--set", "geometry.mesh.nx=8", "--set", "geometry.mesh.ny=4", "-q"]
+
+
+@pytest.mark.parametrize("held", [10.0, 0.5, 1.2])
+def test_a_creep_protocol_holding_another_force_than_the_record_is_refused(tmp_path: Path,
+                                                                           held: float):
+    """configs/creep.yaml's record holds 1 N: a protocol holding 10 N (or 0.5, or 1.2) made
+    the fit's constants 10 × (2 ×, 1.2 ×) too stiff with exit 0 (the engine applies the
+    protocol's force, not the record's; the finite-strain creep fuzz)."""
+    steps = f"protocol.steps=[{{force: {held}, time: 120.0}}, {{release: 60.0}}]"
+    for cmd, out in (("simulate", "r.h5"), ("fit-force", "f.yaml")):
+        one_line_error([cmd, ROOT / "configs" / "creep.yaml", "-o", tmp_path / out, "--set",
+                        steps, *CREEP_SMALL], "creep.csv", "force_N", f"holds {held:.4g} N",
+                       "the record's force is 1 N", folder=tmp_path)
+        assert not (tmp_path / out).exists()
+
+
+def test_a_creep_protocol_within_5_percent_of_the_record_is_used(tmp_path: Path) -> None:
+    """A protocol of 1.02 N over the 1 N record (a set force of 104 g read as 1.02 N, 2 %) is
+    the same test."""
+    steps = "protocol.steps=[{force: 1.02, time: 120.0}, {release: 60.0}]"
+    code, err = invoke(["simulate", ROOT / "configs" / "creep.yaml", "-o", tmp_path / "r.h5",
+                        "--set", steps, *CREEP_SMALL])
     assert code == 0, err
 
 
