@@ -147,3 +147,24 @@ def test_export_of_a_damaged_finite_results_file_is_one_line(run, tmp_path: Path
     code, err = invoke(["export", copy, "-o", tmp_path / "fields"])
     assert code == 2 and words in err and str(copy) in err and "\n" not in err, err
     assert not (tmp_path / "fields").exists()
+
+
+def test_export_takes_each_phase_law_as_the_run_did(tmp_path: Path) -> None:
+    """Dual moduli with a parallel dashpot (c_d ± α_d by phase, Eq. 36): the dashpot's stress
+    is the only field the phase's law changes, and export (the law from /model and the
+    protocol's phase switches) writes what the run's own events did."""
+    res = tmp_path / "r.h5"
+    dual = ("material.branches=[{type: maxwell, E: 3.0e4, c: 6.0e5, alpha: 2.0e5}, "
+            "{type: maxwell, E: 6.0e4, c: 3.0e4}, {type: dashpot, c: 3000, alpha: 2000}]")
+    code, err = invoke(["simulate", ROOT / "configs" / "tpa_large.yaml", "-o", res, "--fields",
+                        tmp_path / "live", "--set", dual, *SMALL])
+    assert code == 0, err
+    code, err = invoke(["export", res, "-o", tmp_path / "again", "-q"])
+    assert code == 0, err
+    a, b = _datasets(tmp_path / "live" / "fields.h5"), _datasets(tmp_path / "again" / "fields.h5")
+    assert any(k.startswith("stress_dashpot/") for k in a)
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    with h5py.File(res) as f:
+        switches = f["protocol"].attrs["phase_switches"]
+    assert "true" in str(switches).lower()  # the unloading viscosities do hold somewhere
