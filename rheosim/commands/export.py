@@ -50,13 +50,18 @@ def close_fields(staging: Path, writer, times, material: tuple, curves: dict,
     (elements, model, poisson) of every material of a body with regions; ``curves`` /
     ``experiment``: columns name_unit → array (:func:`rheosim.io.xdmf.write_curves`).
     """
-    from rheosim.io.xdmf import XDMF_NAME, write_curves
-
     model, poisson, switch_at, *regions = material
     try:
         writer.finish(times, model, poisson, switch_at, *regions)
     finally:
         writer.close()
+    _write_texts(staging, writer, curves, experiment)
+
+
+def _write_texts(staging: Path, writer, curves: dict, experiment: dict | None) -> None:
+    """The XDMF text of a finished writer and the curve CSVs, into ``staging``."""
+    from rheosim.io.xdmf import XDMF_NAME, write_curves
+
     (staging / XDMF_NAME).write_text(writer.xdmf(), encoding="utf-8")
     write_curves(staging / "curves.csv", curves)
     if experiment:
@@ -97,16 +102,11 @@ def open_finite_fields(staging: Path, mesh, section):
 def close_finite_fields(staging: Path, writer, curves: dict,
                         experiment: dict | None = None) -> None:
     """Finish a finite-strain field writer and write the XDMF text and the curve CSVs."""
-    from rheosim.io.xdmf import XDMF_NAME, write_curves
-
     try:
         writer.finish()
     finally:
         writer.close()
-    (staging / XDMF_NAME).write_text(writer.xdmf(), encoding="utf-8")
-    write_curves(staging / "curves.csv", curves)
-    if experiment:
-        write_curves(staging / "experiment.csv", experiment)
+    _write_texts(staging, writer, curves, experiment)
 
 
 def results_finite_laws(res):

@@ -48,18 +48,9 @@ def isotropic_parts(b, mu, lam, wm):
     there). Returns (A, B, Z, (A_t, A_d, A_z), (B_t, B_d, B_z), (Z_t, Z_d, Z_z)). One T costs
     ~40 array operations this way instead of a (4, 4, …) array (the local Newton builds one
     per iteration)."""
-    u, v, z, m = b
-    t = u + v
-    d = u * v - m * m
-    ell = np.log(d * z)
-    j1 = np.exp(ell / -3.0)                 # J^{−2/3}
-    wj1 = wm * j1
-    wj2 = wm * (j1 * j1)                    # wm J^{−4/3}
-    I1 = t + z
-    I2 = t * z + d
-    alpha = mu + wj2 * I1 - wj1
+    _, _, z, _ = b
+    t, d, ell, wj1, wj2, I1, I2, alpha, gamma0 = _invariant_terms(b, mu, lam, wm)
     beta2 = -wj2
-    gamma0 = (0.5 * lam) * ell - mu + wj1 * I1 / 3.0 - (2.0 / 3.0) * wj2 * I2
     # ∂/∂ln I₃ of α, β₂, γ₀ (∂J^{−2/3} = −⅓ J^{−2/3} ∂ln I₃, ∂J^{−4/3} = −⅔ J^{−4/3} ∂ln I₃);
     # ∂ln I₃/∂d = 1/d, ∂ln I₃/∂z = 1/z
     al = wj1 / 3.0 - (2.0 / 3.0) * wj2 * I1
@@ -83,7 +74,16 @@ def isotropic_parts(b, mu, lam, wm):
 
 def isotropic_values(b, mu, lam, wm):
     """(A, B, Z) of :func:`isotropic_parts` alone (τ_in = A b_in + B 1₂, τ_zz = Z): the stress
-    without its partials, ~a third of the operations (a residual needs no more)."""
+    without its partials, ~a third of the operations (a residual needs no more); the same
+    arithmetic as there, so the values are equal to the last bit."""
+    z = b[2]
+    t, d, _, _, wj2, _, _, alpha, gamma0 = _invariant_terms(b, mu, lam, wm)
+    return alpha - wj2 * t, gamma0 + wj2 * d, (alpha - wj2 * z) * z + gamma0
+
+
+def _invariant_terms(b, mu, lam, wm):
+    """(t, d, ln I₃, wm J^{−2/3}, wm J^{−4/3}, I₁, I₂, α, γ₀) at b = (xx, yy, zz, xy): what
+    :func:`isotropic_parts` and :func:`isotropic_values` share."""
     u, v, z, m = b
     t = u + v
     d = u * v - m * m
@@ -91,9 +91,11 @@ def isotropic_values(b, mu, lam, wm):
     j1 = np.exp(ell / -3.0)                 # J^{−2/3}
     wj1 = wm * j1
     wj2 = wm * (j1 * j1)                    # wm J^{−4/3}
-    alpha = mu + wj2 * (t + z) - wj1
-    gamma0 = (0.5 * lam) * ell - mu + wj1 * (t + z) / 3.0 - (2.0 / 3.0) * wj2 * (t * z + d)
-    return alpha - wj2 * t, gamma0 + wj2 * d, (alpha - wj2 * z) * z + gamma0
+    I1 = t + z
+    I2 = t * z + d
+    alpha = mu + wj2 * I1 - wj1
+    gamma0 = (0.5 * lam) * ell - mu + wj1 * I1 / 3.0 - (2.0 / 3.0) * wj2 * I2
+    return t, d, ell, wj1, wj2, I1, I2, alpha, gamma0
 
 
 def invariant_increments(b, x):

@@ -591,6 +591,29 @@ def test_deferred_tangent_is_the_tangent_of_respond(name: str) -> None:
             assert np.max(np.abs(value - a)) <= 1e-12 * np.max(np.abs(a)), key
 
 
+def _flow_case(monkeypatch, law, seed: int, move: float):
+    """A local flow problem near a solved one: (stack, β, (b_e, b_tr, LU) solved, b_tr moved by
+    ``move`` relative, its cold Newton solution, the list newton_system calls append to, the
+    unpatched newton_system)."""
+    from rheosim.physics import _finite_flow as flow
+
+    rng = np.random.default_rng(seed)
+    f, pred = _near(rng, law, 6, True)
+    beta, nb, n = 0.7, law.n_branches, f.shape[0]
+    s4 = [np.ascontiguousarray(pred[:, k:4 * nb:4].T) for k in range(4)]
+    F = [np.repeat(f[:, j][None], nb, axis=0) for j in range(5)]
+    btr = kern.elastic_b(F, s4)[1]
+    st = flow._stack(law, n, beta)
+    y, LU, _ = flow._local_solve_parts(st, btr, beta)
+    btr2 = [b * (1.0 + move * rng.standard_normal(b.shape)) for b in btr]
+    cold = flow._local_solve_parts(st, btr2, beta)[0]
+    calls = []
+    system = flow._Stack.newton_system
+    monkeypatch.setattr(flow._Stack, "newton_system",
+                        lambda self, *a: calls.append(1) or system(self, *a))
+    return st, beta, (y, btr, LU), btr2, cold, calls, system
+
+
 def test_local_solve_that_takes_its_last_correction_returns_a_consistent_state(monkeypatch):
     """A warm local flow solve (a LocalStart 1e-5 away in b_tr: its predictor is ~1e-10 off)
     takes the correction below _ACCEPT_TOL without a second Newton system: one system is
@@ -600,21 +623,8 @@ def test_local_solve_that_takes_its_last_correction_returns_a_consistent_state(m
     from rheosim.physics import _finite_flow as flow
     from rheosim.physics import _finite_tangent as tan
 
-    law = LAWS["mooney-rivlin"]
-    rng = np.random.default_rng(7)
-    f, pred = _near(rng, law, 6, True)
-    beta, nb, n = 0.7, law.n_branches, f.shape[0]
-    s4 = [np.ascontiguousarray(pred[:, k:4 * nb:4].T) for k in range(4)]
-    F = [np.repeat(f[:, j][None], nb, axis=0) for j in range(5)]
-    btr = kern.elastic_b(F, s4)[1]
-    st = flow._stack(law, n, beta)
-    y, LU, _ = flow._local_solve_parts(st, btr, beta)
-    btr2 = [b * (1.0 + 1e-5 * rng.standard_normal(b.shape)) for b in btr]
-    cold = flow._local_solve_parts(st, btr2, beta)[0]
-    calls = []
-    system = flow._Stack.newton_system
-    monkeypatch.setattr(flow._Stack, "newton_system",
-                        lambda self, *a: calls.append(1) or system(self, *a))
+    st, beta, (y, btr, LU), btr2, cold, calls, system = _flow_case(
+        monkeypatch, LAWS["mooney-rivlin"], 7, 1e-5)
     y2, _, parts2 = flow._local_solve_parts(st, btr2, beta, flow.LocalStart(y, btr, LU))
     assert len(calls) == 1
     R = system(st, btr2, y2)[0]
@@ -643,20 +653,7 @@ def test_chord_local_solve_builds_no_system_and_solves_as_newton(monkeypatch, na
     from rheosim.physics import _finite_tangent as tan
 
     law = LAWS[name]
-    rng = np.random.default_rng(5)
-    f, pred = _near(rng, law, 6, True)
-    beta, nb, n = 0.7, law.n_branches, f.shape[0]
-    s4 = [np.ascontiguousarray(pred[:, k:4 * nb:4].T) for k in range(4)]
-    F = [np.repeat(f[:, j][None], nb, axis=0) for j in range(5)]
-    btr = kern.elastic_b(F, s4)[1]
-    st = flow._stack(law, n, beta)
-    y, LU, _ = flow._local_solve_parts(st, btr, beta)
-    btr2 = [b * (1.0 + move * rng.standard_normal(b.shape)) for b in btr]
-    cold = flow._local_solve_parts(st, btr2, beta)[0]
-    calls = []
-    system = flow._Stack.newton_system
-    monkeypatch.setattr(flow._Stack, "newton_system",
-                        lambda self, *a: calls.append(1) or system(self, *a))
+    st, beta, (y, btr, LU), btr2, cold, calls, system = _flow_case(monkeypatch, law, 5, move)
     y2, factors, values = flow._local_solve_chord(st, btr2, beta, flow.LocalStart(y, btr, LU))
     if move < 1e-3:
         assert calls == [] and factors is None

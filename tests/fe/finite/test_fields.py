@@ -20,32 +20,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rheosim.fe.body import Body
 from rheosim.fe.finite import simulate_finite
 from rheosim.fe.finite.fields import dashpot_rate, element_fields
 from rheosim.fe.finite.kinematics import build_kinematics
-from rheosim.fe.mesh import rectangle_mesh
-from rheosim.fe.protocol import Phase, Protocol
 from rheosim.fe.solver import OutputOptions, SolverOptions
 from rheosim.physics.finite_fields import field_names, point_fields
 from rheosim.physics.finite_strain import FiniteLaw, Stiffening, cauchy_stress, respond
 from rheosim.physics.finite_strain_reference import uniaxial_compression
 from rheosim.physics.models import ParallelModel
 
-W, H, THICK = 0.02, 0.01, 0.01
+from .test_uniaxial import PUSH, STRAIN, homogeneous_compression
+
 LAW = FiniteLaw(ParallelModel(E=(2.0e4, 5.0e4), c=(2.0e5, 2.5e4), spring=5e3, dashpot=2e3),
                 0.35, Stiffening("mooney-rivlin", 0.3))
-PUSH, HOLD, STRAIN = 2.0, 1.0, 0.5
 
 
 def _run(section: str):
-    axi = section == "axisymmetric"
-    mesh = rectangle_mesh(W, H, 3, 2, "crossed")
-    body = Body(mesh, None if axi else THICK, 1e-3, section)
-    speed = STRAIN * H / PUSH
-    protocol = Protocol((Phase("push", PUSH, speed), Phase("hold", HOLD)),
-                        plate_width=3 * W, plate_center=0.0 if axi else W / 2,
-                        contact="slip", floor="rollers")
+    body, protocol = homogeneous_compression(section)
     events = []
     res = simulate_finite(body, lambda i: LAW, protocol, SolverOptions(rtol=1e-6, atol=1e-12),
                           OutputOptions(interval=0.25), state_sink=events.append)

@@ -30,8 +30,9 @@ LAW = FiniteLaw(ParallelModel(E=(2.0e4, 5.0e4), c=(2.0e5, 2.5e4), spring=5e3), 0
 PUSH, HOLD, STRAIN = 2.0, 1.0, 0.5
 
 
-@pytest.mark.parametrize("section", ["plane-strain", "axisymmetric", "plane-stress"])
-def test_homogeneous_compression_to_half_height_matches_the_ode(section):
+def homogeneous_compression(section: str) -> tuple[Body, Protocol]:
+    """The body and protocol of the homogeneous test (module docstring): a 3 × 2 crossed mesh,
+    a slip platen over the whole top pushing 50 % in PUSH s, then a hold, floor on rollers."""
     axi = section == "axisymmetric"
     mesh = rectangle_mesh(W, H, 3, 2, "crossed")
     body = Body(mesh, None if axi else THICK, 1e-3, section)
@@ -39,6 +40,13 @@ def test_homogeneous_compression_to_half_height_matches_the_ode(section):
     protocol = Protocol((Phase("push", PUSH, speed), Phase("hold", HOLD)),
                         plate_width=3 * W, plate_center=0.0 if axi else W / 2,
                         contact="slip", floor="rollers")
+    return body, protocol
+
+
+@pytest.mark.parametrize("section", ["plane-strain", "axisymmetric", "plane-stress"])
+def test_homogeneous_compression_to_half_height_matches_the_ode(section):
+    axi = section == "axisymmetric"
+    body, protocol = homogeneous_compression(section)
     res = simulate_finite(body, lambda i: LAW, protocol, SolverOptions(rtol=1e-6, atol=1e-12),
                           OutputOptions())
     t = res.time
