@@ -68,3 +68,27 @@ def copy_data(tmp_path: Path, sample: str = "clay") -> Path:
     dst = tmp_path / sample
     shutil.copytree(ROOT / "sample_data" / sample, dst)
     return dst
+
+
+def engine_record(cfg_path: Path, overrides: tuple = ()):
+    """The finite-strain engine's own run of an axisymmetric config (its mesh, material and
+    protocol; rtol 1e-6, the plate force and position at every step): (protocol, result) —
+    synthetic records that the fits must give the config's constants back from."""
+    from rheosim.commands.protocol import build_protocol
+    from rheosim.commands.strain import finite_laws
+    from rheosim.fe.body import Body
+    from rheosim.fe.finite import simulate_finite
+    from rheosim.fe.mesh import rectangle_mesh
+    from rheosim.fe.solver import OutputOptions, SolverOptions
+    from rheosim.io.config import load_config, material_model
+
+    truth = load_config(cfg_path, list(overrides))
+    cfg = truth.config
+    protocol = build_protocol(truth)
+    g, m = cfg.geometry, cfg.geometry.mesh
+    body = Body(rectangle_mesh(g.extent, g.height, m.nx, m.ny, m.pattern), None,
+                cfg.material.density, "axisymmetric")
+    sim = simulate_finite(body, finite_laws(cfg.material, material_model(cfg.material),
+                                            cfg.material.poisson),
+                          protocol, SolverOptions(rtol=1e-6), OutputOptions(every=10**9))
+    return protocol, sim

@@ -22,15 +22,7 @@ import numpy as np
 import pytest
 import yaml
 
-from rheosim.commands.protocol import build_protocol
-from rheosim.commands.strain import finite_laws
-from rheosim.fe.body import Body
-from rheosim.fe.finite import simulate_finite
-from rheosim.fe.mesh import rectangle_mesh
-from rheosim.fe.solver import OutputOptions, SolverOptions
-from rheosim.io.config import load_config, material_model
-
-from .conftest import invoke
+from .conftest import engine_record, invoke
 
 CONFIG = """\
 geometry:
@@ -81,15 +73,7 @@ def case(tmp_path_factory) -> Path:
     cfg_path.write_text(CONFIG)
     (d / "path.csv").write_text("time_s,displacement_mm\n" + "\n".join(
         f"{t},{1e3 * x}" for t, x in PATH) + "\n")
-    truth = load_config(cfg_path, ["protocol.steps=[{file: path.csv}]"])
-    cfg = truth.config
-    protocol = build_protocol(truth)
-    g, m = cfg.geometry, cfg.geometry.mesh
-    body = Body(rectangle_mesh(g.extent, g.height, m.nx, m.ny, m.pattern), None,
-                cfg.material.density, "axisymmetric")
-    sim = simulate_finite(body, finite_laws(cfg.material, material_model(cfg.material),
-                                            cfg.material.poisson),
-                          protocol, SolverOptions(rtol=1e-6), OutputOptions(every=10**9))
+    protocol, sim = engine_record(cfg_path, ("protocol.steps=[{file: path.csv}]",))
     t = np.arange(0.0, protocol.total_time + 1e-9, DT)
     f = sim.force_at(t)
     rng = np.random.default_rng(7)

@@ -23,15 +23,7 @@ import numpy as np
 import pytest
 import yaml
 
-from rheosim.commands.protocol import build_protocol
-from rheosim.commands.strain import finite_laws
-from rheosim.fe.body import Body
-from rheosim.fe.finite import simulate_finite
-from rheosim.fe.mesh import rectangle_mesh
-from rheosim.fe.solver import OutputOptions, SolverOptions
-from rheosim.io.config import load_config, material_model
-
-from .conftest import invoke
+from .conftest import engine_record, invoke
 
 CONFIG = """\
 geometry:
@@ -71,15 +63,7 @@ def case(tmp_path_factory) -> Path:
     cfg_path = d / "creep.yaml"
     cfg_path.write_text(CONFIG)
     (d / "creep.csv").write_text("time_s,distance_mm,force_N\n0,0,0\n1,0,0\n")  # replaced
-    truth = load_config(cfg_path)
-    cfg = truth.config
-    protocol = build_protocol(truth)
-    g, m = cfg.geometry, cfg.geometry.mesh
-    body = Body(rectangle_mesh(g.extent, g.height, m.nx, m.ny, m.pattern), None,
-                cfg.material.density, "axisymmetric")
-    sim = simulate_finite(body, finite_laws(cfg.material, material_model(cfg.material),
-                                            cfg.material.poisson),
-                          protocol, SolverOptions(rtol=1e-6), OutputOptions(every=10**9))
+    protocol, sim = engine_record(cfg_path, ())
     t = np.arange(0.0, protocol.total_time + 1e-9, DT)
     pos = np.interp(t, sim.time, np.nan_to_num(sim.plate_position))  # 0 once the plate is off
     force = np.where((t > 0.0) & (t <= 4.0), 3.0, 0.0)  # at rest at t = 0, as recorded
@@ -89,7 +73,8 @@ def case(tmp_path_factory) -> Path:
     rows = "\n".join(f"{a:.3f},{1e3 * b:.6f},{c:.5f}" for a, b, c in zip(t, pos, force,
                                                                        strict=True))
     (d / "creep.csv").write_text("time_s,distance_mm,force_N\n" + rows + "\n")
-    assert 0.2 * g.height < float(np.nanmax(sim.plate_position)) < 0.4 * g.height
+    height = 0.01  # m, the config's
+    assert 0.2 * height < float(np.nanmax(sim.plate_position)) < 0.4 * height
     return cfg_path
 
 
