@@ -233,6 +233,10 @@ def _export_finite(results: Path, output: Path, res) -> Summary:
     from rheosim.fe.mesh import TriMesh
     from rheosim.io.outputs import OutputSet
 
+    if res.regions:
+        raise DataError(f"{results}: a finite-strain run with material regions; export of its "
+                        "fields is not available yet (the regions' laws differ in their "
+                        "internal variables): expected a run of one material")
     try:
         law_at = results_finite_laws(res)
     except ModelError as exc:

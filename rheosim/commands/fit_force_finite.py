@@ -105,6 +105,11 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
         with_stiffening_start,
     )
 
+    if loaded.config.material.regions:
+        raise ConfigError(f"{loaded.where(('material', 'regions'))}: fit-force at finite strain "
+                          "fits one material; with material regions it is not available yet "
+                          "(simulate runs them): expected one material, or material.strain: "
+                          "small with fit.region")
     if request.compare_layers:
         raise ConfigError("--compare-layers compares layer counts on the small-strain routes; "
                           f"at {loaded.where(('material', 'strain'))} finite fit each count "

@@ -53,6 +53,28 @@ def finite_laws(material, model, poisson: float) -> tuple:
             FiniteLaw(model.unloading(), poisson, stiffening))
 
 
+def region_materials(material, body, laws: tuple) -> tuple:
+    """(loading, unloading) RegionMaterials of a body with regions (rheosim.fe.finite.regions):
+    each region's parallel model and γ at finite strain, the config's stiffening law shared
+    by all, and ``laws`` (the config's own pair) on the elements no region claims."""
+    import numpy as np
+
+    from rheosim.fe.finite.law import LawMaterial
+    from rheosim.fe.finite.regions import RegionMaterial
+
+    n = body.mesh.n_elements
+    claimed = np.zeros(n, dtype=bool)
+    pairs = []
+    for r in body.regions:
+        claimed[r.elements] = True
+        pairs.append((r.elements, finite_laws(material, r.model, r.poisson)))
+    rest = np.flatnonzero(~claimed)
+    if rest.size:
+        pairs.append((rest, laws))
+    return tuple(RegionMaterial(tuple((el, LawMaterial(pair[k], body.section))
+                                      for el, pair in pairs), n) for k in (0, 1))
+
+
 def simulate_finite_config(loaded: LoadedConfig, run: tuple, solver, output, progress=None,
                            sink=None, state_sink=None):
     """The finite-strain run of a config (``rheosim.fe.finite.solver.simulate_finite``):
@@ -68,7 +90,10 @@ def simulate_finite_config(loaded: LoadedConfig, run: tuple, solver, output, pro
 
     body, model, poisson, protocol = run
     cfg = loaded.config
-    sim = simulate_finite(body, finite_laws(cfg.material, model, poisson), protocol, solver,
+    laws = finite_laws(cfg.material, model, poisson)
+    if body.regions:
+        laws = region_materials(cfg.material, body, laws)
+    sim = simulate_finite(body, laws, protocol, solver,
                           output, friction=cfg.protocol.plate.friction, progress=progress,
                           state_sink=state_sink)
     if sink is None:

@@ -596,10 +596,6 @@ def _check_strain(cfg: RunConfig, where) -> None:
             raise ConfigError(f"{where(('protocol', 'plate', 'friction'))}: Coulomb friction "
                               "needs material.strain: finite (the small-strain model has "
                               "contact: stick or slip)")
-    elif m.regions:
-        raise ConfigError(f"{where(('material', 'regions'))}: material regions are not "
-                          "available at finite strain yet; expected material.strain: small "
-                          "with regions, or one material")
 
 
 def _cross_check(cfg: RunConfig, where) -> None:

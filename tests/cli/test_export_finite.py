@@ -168,3 +168,34 @@ def test_export_takes_each_phase_law_as_the_run_did(tmp_path: Path) -> None:
     with h5py.File(res) as f:
         switches = f["protocol"].attrs["phase_switches"]
     assert "true" in str(switches).lower()  # the unloading viscosities do hold somewhere
+
+
+CRUST = ("material.regions=[{name: crust, where: {y_min: 0.008}, density: 1100, poisson: 0.4, "
+         "branches: [{type: maxwell, E: 9.0e4, c: 9.0e5}]}]")
+
+
+def test_finite_regions_simulate_and_report_and_what_is_refused(tmp_path: Path) -> None:
+    """A crust region on tpa_large's cylinder at finite strain: simulate and report run (the
+    crust stiffens it); --fields, export and fit-force say in one line that they do not
+    handle regions at finite strain yet, exit 2, nothing written."""
+    cfg = ROOT / "configs" / "tpa_large.yaml"
+    res = tmp_path / "r.h5"
+    code, err = invoke(["simulate", cfg, "-o", res, "--set", CRUST, *SMALL])
+    assert code == 0, err
+    plain = tmp_path / "plain.h5"
+    code, err = invoke(["simulate", cfg, "-o", plain, *SMALL])
+    assert code == 0, err
+    with h5py.File(res) as a, h5py.File(plain) as b:
+        assert "regions" in a and "internal_state" not in a
+        assert a["plate_force"][()].max() > 1.05 * b["plate_force"][()].max()
+    code, err = invoke(["report", res, "-o", tmp_path / "rep", "-q"])
+    assert code == 0, err
+    for args, words in (
+            (["simulate", cfg, "-o", tmp_path / "r2.h5", "--fields", tmp_path / "f", "--set",
+              CRUST], "--fields of a finite-strain run with material regions"),
+            (["export", res, "-o", tmp_path / "x"], "with material regions"),
+            (["fit-force", cfg, "-o", tmp_path / "fit.yaml", "--set", CRUST],
+             "fit-force at finite strain fits one material")):
+        code, err = invoke([*args, *SMALL[:-1]] if args[0] != "export" else args)
+        assert code == 2 and words in err and "\n" not in err, err
+    assert not any((tmp_path / n).exists() for n in ("r2.h5", "f", "x", "fit.yaml"))

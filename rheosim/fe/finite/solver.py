@@ -73,10 +73,13 @@ def _pieces(p: Phase, t0: float, t1: float) -> list[tuple[float, float]]:
     return list(zip(cuts[:-1], cuts[1:], strict=True))
 
 
-def _check(body: Body, protocol: Protocol, solver: SolverOptions) -> None:
-    if body.regions:
-        raise ModelError("finite strain: bodies with material regions are not supported yet; "
-                         "expected one material")
+def _check(body: Body, protocol: Protocol, solver: SolverOptions, materials: list) -> None:
+    from rheosim.fe.finite.regions import RegionMaterial
+
+    if body.regions and not all(isinstance(m, RegionMaterial) for m in materials):
+        raise ModelError("finite strain: a body with material regions needs a RegionMaterial "
+                         "(rheosim.fe.finite.regions) in every phase; expected one, or a body "
+                         "of one material")
     if solver.mass not in ("lumped", "consistent"):
         raise ModelError(f"mass must be 'lumped' or 'consistent', got {solver.mass!r}")
     _check_tolerances(solver.rtol, solver.atol)
@@ -260,7 +263,6 @@ def _simulate_finite(body: Body, law_for_phase, protocol: Protocol, solver: Solv
                      output: OutputOptions, friction: float | None,
                      callbacks: tuple) -> SimulationResult:
     progress, monitor, sensitivities, state_sink = callbacks
-    _check(body, protocol, solver)
     if friction is not None and not (isfinite(friction) and friction >= 0):
         raise ModelError(f"friction must be a coefficient >= 0, got {friction!r}")
     end = protocol.total_time
@@ -271,6 +273,7 @@ def _simulate_finite(body: Body, law_for_phase, protocol: Protocol, solver: Solv
     mesh, phases = body.mesh, protocol.phases
     materials = [as_point_material(law, body.section) for law in _laws(law_for_phase,
                                                                        len(phases), protocol)]
+    _check(body, protocol, solver, materials)
     kin = build_kinematics(mesh, body.section_of)
     M = body.mass(solver.mass == "lumped")
     sets, bd = body.boundary_of(protocol)
