@@ -157,7 +157,7 @@ def find_start(time: np.ndarray, force: np.ndarray, distance: np.ndarray | None,
     (Start, time, force, distance) — the arrays cut, tared and zeroed as ``Start`` says; with no
     cut they are the input arrays (sign flips aside), untouched.
     """
-    flip_f = bool(force.size) and _negative(force - force[0])
+    flip_f = bool(force.size) and _compression_negative(force)
     if flip_f:
         force = -force
     start = Start(time=float(time[0]) if time.size else 0.0,
@@ -180,6 +180,23 @@ def find_start(time: np.ndarray, force: np.ndarray, distance: np.ndarray | None,
             start = replace(start, flipped_distance=True,
                             distance=None if start.distance is None else -start.distance)
     return start, time, force, distance
+
+
+def _compression_negative(force: np.ndarray) -> bool:
+    """Whether a record writes compression as negative force: its dominant excursion from the
+    first sample is negative when it starts at its baseline (a load-cell offset of any size
+    then cancels), or — when it starts under load, the first sample over LOADED_START of the
+    largest |force| (a creep recorded from the moment the set force is reached) — its dominant
+    value is: from a loaded start, the unloading that follows is a negative excursion whatever
+    the sign convention, which flipped such records and tared their load away."""
+    first, big = abs(float(force[0])), float(np.max(np.abs(force)))
+    if big > 0 and first > LOADED_START * big:
+        return _negative(force)
+    return _negative(force - force[0])
+
+
+#: a record whose first force sample exceeds this share of its largest |force| starts under load
+LOADED_START = 0.1
 
 
 def _negative(excursion: np.ndarray) -> bool:

@@ -184,6 +184,24 @@ def test_own_format_starting_in_contact_is_not_cut(tmp_path: Path, seed: int) ->
         assert not start.cut and start.time == 0.0
 
 
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_a_record_that_starts_under_load_keeps_its_load(sign: float) -> None:
+    """A creep recorded from the moment the set force was reached (its first sample at the full
+    3 N), then unloaded: the unloading is a negative excursion from the first sample whatever
+    the convention, which flipped the force, cut the record at the unloading and tared the
+    3 N away (a finite-strain creep fit then ended poor for the wrong reason). Compression
+    written as negative (sign −1) is still flipped."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 5.0 + 1e-9, 0.005)
+    force = sign * (np.where(t <= 4.0, 3.0, 0.0) + rng.normal(0.0, 0.015, t.size))
+    distance = np.where(t <= 4.0, 3.0 * (1.0 - np.exp(-t)), 0.0)  # mm
+    start, time, f, _ = find_start(t, force, distance)
+    assert not start.cut and start.time == 0.0 and start.tare == 0.0
+    assert start.flipped_force == (sign < 0)
+    assert np.median(f[t <= 4.0]) == pytest.approx(3.0, abs=0.01)
+    assert time.size == t.size
+
+
 def test_plate_path_shares_the_force_zero(exponent_tab: Path) -> None:
     path = read_plate_path(exponent_tab)
     force = read_force(exponent_tab)
