@@ -77,14 +77,19 @@ class FiniteOutputs:
         self.f, self.writer, self.sink = f, writer, None
 
     def __call__(self, out) -> None:
-        from rheosim.fe.finite.fields import dashpot_rate
+        from rheosim.fe.finite.fields import dashpot_rate, dashpot_rates
         from rheosim.io.results import StateSink
 
-        law = out.material.law
-        rate = dashpot_rate(law, out.s_rate)
+        parts = getattr(out.material, "parts", None)  # a body with regions: (el, material)…
+        if parts is not None:
+            law = tuple((el, m.law) for el, m in parts)
+            rate = dashpot_rates(law, out.s_rate)
+        else:
+            law = out.material.law
+            rate = dashpot_rate(law, out.s_rate)
         if self.f is not None:
             if self.sink is None:
-                self.sink = StateSink(self.f, out.s.shape[0], out.s.shape[1], law.has_dashpot)
+                self.sink = StateSink(self.f, out.s.shape[0], out.s.shape[1], rate is not None)
             self.sink(out.index, out.s, rate)
         if self.writer is not None:
             self.writer(out.index, out.time, out.u, out.s, rate, law)
@@ -111,15 +116,24 @@ def close_finite_fields(staging: Path, writer, curves: dict,
 
 def results_finite_laws(res):
     """``t → FiniteLaw``: the law of a finite-strain results file's ``/model`` in force at
-    output time t (the unloading viscosities c − α where the phase switches them, Eq. 36)."""
+    output time t (the unloading viscosities c − α where the phase switches them, Eq. 36); with
+    material regions ``t → ((elements, FiniteLaw), …)``, each region's and the rest's."""
     from rheosim.physics.finite_strain import FiniteLaw, Stiffening
 
     m = res.model
-    model, poisson, switch_at, _ = results_material(res)
+    model, poisson, switch_at, regions = results_material(res)
     law = str(m.get("stiffening_law", "neo-hookean"))
     stiffening = Stiffening(law, float(m.get("stiffening_w", 0.0)))
-    laws = (FiniteLaw(model.loading(), poisson, stiffening),
-            FiniteLaw(model.unloading(), poisson, stiffening))
+
+    def pair(mdl, nu):
+        return (FiniteLaw(mdl.loading(), nu, stiffening), FiniteLaw(mdl.unloading(), nu,
+                                                                   stiffening))
+
+    if regions:  # (elements, model, poisson) of every region and of the rest
+        parts = [(el, pair(mdl, nu)) for el, mdl, nu in regions]
+        return lambda t: tuple((el, laws[1] if switch_at(t) else laws[0])
+                               for el, laws in parts)
+    laws = pair(model, poisson)
     return lambda t: laws[1] if switch_at(t) else laws[0]
 
 
@@ -233,10 +247,6 @@ def _export_finite(results: Path, output: Path, res) -> Summary:
     from rheosim.fe.mesh import TriMesh
     from rheosim.io.outputs import OutputSet
 
-    if res.regions:
-        raise DataError(f"{results}: a finite-strain run with material regions; export of its "
-                        "fields is not available yet (the regions' laws differ in their "
-                        "internal variables): expected a run of one material")
     try:
         law_at = results_finite_laws(res)
     except ModelError as exc:
@@ -250,10 +260,12 @@ def _export_finite(results: Path, output: Path, res) -> Summary:
         frames, states = f["displacement"], f["internal_state"]
         rates = f["dashpot_strain_rate"] if "dashpot_strain_rate" in f else None
         n = res.output_time.size
-        law0 = law_at(0.0)
-        want = (len(res.triangles), law0.state_size)
+        laws0 = law_at(0.0)
+        laws0 = laws0 if isinstance(laws0, tuple) else ((None, laws0),)
+        dashpot = any(law.has_dashpot for _, law in laws0)
+        want = (len(res.triangles), max(law.state_size for _, law in laws0))
         if frames.shape[0] != n or states.shape != (n, *want) or \
-                (law0.has_dashpot and (rates is None or rates.shape != (n, want[0], 4))):
+                (dashpot and (rates is None or rates.shape != (n, want[0], 4))):
             raise DataError(f"{results}: /displacement {frames.shape}, /internal_state "
                             f"{states.shape} for {n} output times of {want[0]} triangles with "
                             f"{want[1]} internal variables; expected one frame of each per "

@@ -67,11 +67,6 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
 
     loaded = load_config(config, overrides, material=material)
     finite = is_finite(loaded)
-    if finite and fields is not None and loaded.config.material.regions:
-        raise ConfigError(f"{loaded.where(('material', 'regions'))}: --fields of a "
-                          "finite-strain run with material regions is not available yet (the "
-                          "regions' laws differ in their internal variables); drop --fields, "
-                          "or run one material")
     inputs = input_files(loaded, material)
     check_output_file(output, "--output", inputs, kind="hdf5")
     if plots is not None:
@@ -101,8 +96,7 @@ def run_simulate(config: Path | str, output: Path | str, plots: Path | str | Non
                 sink = DisplacementSink(f, mesh.n_nodes) if streamed else None
                 writer = (open_finite_fields(field_dir, mesh, body.section_of) if field_dir
                           else None)
-                # (a body with regions: its states have no one law to read them by)
-                states = None if body.regions else FiniteOutputs(f, writer)
+                states = FiniteOutputs(f, writer)
             else:
                 sink = DisplacementSink(f, mesh.n_nodes) if streamed or field_dir else None
                 writer = (open_fields(field_dir, mesh.nodes, mesh.triangles, body.section_of,

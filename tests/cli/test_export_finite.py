@@ -174,28 +174,39 @@ CRUST = ("material.regions=[{name: crust, where: {y_min: 0.008}, density: 1100, 
          "branches: [{type: maxwell, E: 9.0e4, c: 9.0e5}]}]")
 
 
-def test_finite_regions_simulate_and_report_and_what_is_refused(tmp_path: Path) -> None:
-    """A crust region on tpa_large's cylinder at finite strain: simulate and report run (the
-    crust stiffens it); --fields, export and fit-force say in one line that they do not
-    handle regions at finite strain yet, exit 2, nothing written."""
+def test_finite_regions_simulate_export_report_and_the_fit_refused(tmp_path: Path) -> None:
+    """A crust region (one Maxwell branch) on tpa_large's cylinder (two) at finite strain:
+    simulate (the crust stiffens it), --fields and export write the same files — each
+    element's fields by its region's law, a branch the crust lacks NaN there —, report runs;
+    fit-force says in one line that it fits one material at finite strain, exit 2."""
     cfg = ROOT / "configs" / "tpa_large.yaml"
     res = tmp_path / "r.h5"
-    code, err = invoke(["simulate", cfg, "-o", res, "--set", CRUST, *SMALL])
+    code, err = invoke(["simulate", cfg, "-o", res, "--fields", tmp_path / "live", "--set",
+                        CRUST, *SMALL])
     assert code == 0, err
     plain = tmp_path / "plain.h5"
     code, err = invoke(["simulate", cfg, "-o", plain, *SMALL])
     assert code == 0, err
     with h5py.File(res) as a, h5py.File(plain) as b:
-        assert "regions" in a and "internal_state" not in a
+        assert "regions" in a and a["internal_state"].shape[2] == 8
         assert a["plate_force"][()].max() > 1.05 * b["plate_force"][()].max()
+        crust = a["regions/0/elements"][()]
+    code, err = invoke(["export", res, "-o", tmp_path / "again", "-q"])
+    assert code == 0, err
+    live, again = _datasets(tmp_path / "live" / "fields.h5"), \
+        _datasets(tmp_path / "again" / "fields.h5")
+    assert live.keys() == again.keys()
+    for name in live:
+        np.testing.assert_array_equal(live[name], again[name], err_msg=name)
+    last = max(k for k in live if k.startswith("stress_branch2/"))
+    b2 = live[last]
+    assert np.isnan(b2[crust]).all() and np.isfinite(np.delete(b2, crust, axis=0)).all()
+    total = live[last.replace("stress_branch2", "stress")]
+    parts = live[last.replace("stress_branch2", "stress_branch1")] + np.nan_to_num(b2)
+    np.testing.assert_allclose(total, parts, rtol=1e-12, atol=1e-9)
     code, err = invoke(["report", res, "-o", tmp_path / "rep", "-q"])
     assert code == 0, err
-    for args, words in (
-            (["simulate", cfg, "-o", tmp_path / "r2.h5", "--fields", tmp_path / "f", "--set",
-              CRUST], "--fields of a finite-strain run with material regions"),
-            (["export", res, "-o", tmp_path / "x"], "with material regions"),
-            (["fit-force", cfg, "-o", tmp_path / "fit.yaml", "--set", CRUST],
-             "fit-force at finite strain fits one material")):
-        code, err = invoke([*args, *SMALL[:-1]] if args[0] != "export" else args)
-        assert code == 2 and words in err and "\n" not in err, err
-    assert not any((tmp_path / n).exists() for n in ("r2.h5", "f", "x", "fit.yaml"))
+    code, err = invoke(["fit-force", cfg, "-o", tmp_path / "fit.yaml", "--set", CRUST,
+                        *SMALL[:-1]])
+    assert code == 2 and "fit-force at finite strain fits one material" in err, err
+    assert "\n" not in err and not (tmp_path / "fit.yaml").exists()
