@@ -568,6 +568,20 @@ def _check_values(path: Path, res: Results, n: int) -> None:
     if not np.all(np.isfinite(res.nodes)):
         raise DataError(f"{path}: /mesh/nodes has a non-finite coordinate (a damaged or "
                         "hand-edited results file)")
+    # what a run always writes finite (the plate position is NaN once the plate is away, by
+    # design; /displacement is checked frame by frame where it is read, by export)
+    for name, x in (("/time", res.time), ("/plate_force", res.plate_force),
+                    ("/output_time", res.output_time), ("/shapes/initial", res.initial_shape),
+                    ("/shapes/held", res.held_shape), ("/shapes/final", res.final_shape),
+                    ("/contact_width", res.contact_width),
+                    ("/force_grid/plate_force", res.force_grid),
+                    ("/experiment/time", res.experiment_time),
+                    ("/experiment/force", res.experiment_force),
+                    ("/experiment/simulated_force", res.simulated_force)):
+        if x is not None and not np.all(np.isfinite(x)):
+            bad = int(np.count_nonzero(~np.isfinite(x)))
+            raise DataError(f"{path}: {name} holds NaN or inf ({bad} of {x.size} values); "
+                            "expected finite numbers (a damaged or hand-edited results file)")
     for key, xy in (res.markers or {}).items():
         if xy.shape != res.markers["initial"].shape or xy.ndim != 2 or xy.shape[1] != 2:
             raise DataError(f"{path}: /experiment/markers/{key} has shape {xy.shape}, "

@@ -441,6 +441,10 @@ def _replaced(name: str, data):
     (_replaced("model/E", np.array([b"x", b"y"])), ["/model/E holds 'S'-type data, not numbers"]),
     (lambda f: f["time"].write_direct(np.asarray(f["time"])[::-1].copy()),
      ["/time goes back in time at sample 1"]),
+    # a NaN force drew a report with NaN figures, exit 0; an inf node position stopped in
+    # matplotlib ("Axis limits cannot be NaN or Inf")
+    (lambda f: f["plate_force"].__setitem__(5, np.nan), ["/plate_force holds NaN or inf"]),
+    (lambda f: f["shapes/held"].__setitem__((3, 0), np.inf), ["/shapes/held holds NaN"]),
 ])
 def test_results_file_with_datasets_edited(made: Path, tmp_path: Path, edit, words) -> None:
     """A results file whose datasets do not fit together was an internal error in export
