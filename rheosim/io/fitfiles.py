@@ -100,7 +100,10 @@ class _Reader:
         except (TypeError, ValueError):
             raise self.error(keys, f"expected a number, got {value!r}") from None
 
-    def estimates(self, *keys) -> dict[str, Estimate]:
+    def estimates(self, *keys, finite: bool = True) -> dict[str, Estimate]:
+        """The estimates under ``keys``; ``finite``: each value must be a finite number (a
+        fitted constant always is; an SE or an interval end may be inf where the data do not
+        bound it — a texture figure may be NaN where it is undefined: finite=False)."""
         block = self.node(*keys)
         if not isinstance(block, dict) or not block:
             raise self.error(keys, "expected a mapping of parameters")
@@ -113,6 +116,10 @@ class _Reader:
                 raise self.error(where, str(exc)) from None
             except (TypeError, ValueError) as exc:
                 raise self.error((*keys, name), str(exc)) from None
+            if finite and not math.isfinite(out[str(name)].value):
+                raise self.error((*keys, name, "value"),
+                                 f"expected a finite number, got {out[str(name)].value!r} (a "
+                                 "damaged or hand-edited fit file?)")
         return out
 
 
@@ -286,7 +293,7 @@ def _texture(r: _Reader) -> dict[str, Estimate]:
     if not isinstance(block, dict):
         return {}
     if isinstance(block.get("estimates"), dict):
-        return r.estimates("texture_profile", "estimates")
+        return r.estimates("texture_profile", "estimates", finite=False)
     units = block.get("units") if isinstance(block.get("units"), dict) else {}
     out = {}
     for key, value in block.items():

@@ -155,7 +155,11 @@ def test_estimates_round_trip_in_every_mode(fits: dict[str, Path], mode: str) ->
     (lambda d: d["fit"]["force"].update(rmse_N="about 0.1"), "fit.force.rmse_N: expected a "
      "number"),
     (lambda d: d.pop("fit"), "no fit: block"),
-], ids=["no value", "other version", "other kind", "text for a number", "a config"])
+    # a NaN constant was tabulated and reported as a number, exit 0
+    (lambda d: d["fit"]["force"]["parameters"]["E1"].update(value=float("nan")),
+     "fit.force.parameters.E1.value: expected a finite number"),
+], ids=["no value", "other version", "other kind", "text for a number", "a config",
+        "NaN value"])
 def test_malformed_files_are_one_line_errors(fits, tmp_path: Path, edit, part) -> None:
     data = yaml.safe_load(fits["free"].read_text())
     edit(data)
