@@ -230,11 +230,16 @@ def run_export(results: Path | str, output: Path | str) -> Summary:
                 raise
             close_fields(staging, writer, res.output_time, results_material(res),
                          curve_columns(res), experiment_columns(res))
+    return _summary("export", res, writer, Path(output))
+
+
+def _summary(title: str, res, writer, output: Path) -> Summary:
+    """The export's summary: output times, mesh size, the fields written, the files."""
     names = [n for n in FIELD_NAMES if n != "experiment.csv" or res.experiment_time is not None]
     rows = [("output times", str(res.output_time.size)),
             ("nodes / triangles", f"{len(res.nodes)} / {len(res.triangles)}"),
             ("fields", ", ".join(n for n, _, _ in writer.fields))]
-    return Summary("export", rows, [Path(output) / n for n in names])
+    return Summary(title, rows, [output / n for n in names])
 
 
 def _export_finite(results: Path, output: Path, res) -> Summary:
@@ -288,11 +293,7 @@ def _export_finite(results: Path, output: Path, res) -> Summary:
                 writer.close()
                 raise
             close_finite_fields(staging, writer, curve_columns(res), experiment_columns(res))
-    names = [n for n in FIELD_NAMES if n != "experiment.csv" or res.experiment_time is not None]
-    rows = [("output times", str(res.output_time.size)),
-            ("nodes / triangles", f"{len(res.nodes)} / {len(res.triangles)}"),
-            ("fields", ", ".join(n for n, _, _ in writer.fields))]
-    return Summary("export (finite strain)", rows, [output / n for n in names])
+    return _summary("export (finite strain)", res, writer, output)
 
 
 def _check_frame(results: Path, j: int, t: float, u, s, rate) -> None:
