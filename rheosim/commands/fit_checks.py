@@ -128,11 +128,16 @@ SE_WEAK = 1.0
 SLOW_LAYER = 10.0
 
 
-def determination_warnings(names, values, ses, taus, time) -> list[str]:
+def determination_warnings(names, values, ses, taus, time,
+                           open_above: tuple[str, ...] | None = None) -> list[str]:
     """Warnings for what the record determines only weakly: parameters whose SE exceeds
     SE_WEAK × the value (but not SE_POOR ×: those are undetermined, a poor fit), and layers
-    whose relaxation time is over SLOW_LAYER × the record (their c_i is then bounded only from
-    below; their E_i is still measured). ``time``: the fitted samples, s."""
+    whose relaxation time is over SLOW_LAYER × the record (the record sees them nearly as
+    springs: their E_i is measured; their c_i is bounded only from below when its interval is
+    open above (``open_above``: the parameters whose 95 % interval is; None: not known, as for
+    the analytic route) or its SE exceeds its value — otherwise c_i rests on the start of the
+    layer's relaxation the record sees, and the warning says so with its SE). ``time``: the
+    fitted samples, s."""
     out = []
     weak = [n for n, v, s in zip(names, values, ses, strict=True)
             if math.isfinite(s) and SE_WEAK * abs(v) < s <= SE_POOR * abs(v)]
@@ -141,13 +146,24 @@ def determination_warnings(names, values, ses, taus, time) -> list[str]:
                    "(the 95 % interval spans a wide range; see it before using the value)")
     t = np.asarray(time, dtype=float)
     record = float(t.max() - t.min()) if t.size else 0.0
+    spread = dict(zip(names, zip(values, ses, strict=True), strict=True))
     for i, tau in enumerate(np.asarray(taus, dtype=float), start=1):
-        if record > 0 and tau > SLOW_LAYER * record:
-            out.append(f"layer {i} relaxes slowly against the record: τ{i} = c{i}/E{i} = "
-                       f"{q(tau, 's')}, {tau / record:.0f}× the {q(record, 's')} fitted; the "
-                       f"record sees it nearly as a spring, so E{i} is measured but c{i} is "
-                       "not: the data bound it only from below (a longer hold or the "
-                       "recovery would measure it)")
+        if not (record > 0 and tau > SLOW_LAYER * record):
+            continue
+        head = (f"layer {i} relaxes slowly against the record: τ{i} = c{i}/E{i} = "
+                f"{q(tau, 's')}, {tau / record:.0f}× the {q(record, 's')} fitted; the record "
+                f"sees it nearly as a spring, so E{i} is measured but c{i}")
+        value, se = spread.get(f"c{i}", (float("nan"), float("inf")))
+        bounded = (open_above is not None and f"c{i}" not in open_above
+                   and math.isfinite(se) and se <= SE_WEAK * abs(value))
+        if bounded:
+            out.append(f"{head} only through the start of its relaxation (SE "
+                       f"{100 * se / abs(value):.0f} % of c{i}; its 95 % interval is bounded "
+                       "by the record, but a longer hold or the recovery would measure it "
+                       "better)")
+        else:
+            out.append(f"{head} is not: the data bound it only from below (a longer hold or "
+                       "the recovery would measure it)")
     return out
 
 
@@ -272,7 +288,8 @@ def fit_quality(facts: FitFacts, bounds: tuple[float, float] | None,
         reasons.append(f"the information matrix is singular (condition {q(facts.condition, '')}):"
                        " some combination of the parameters is not determined by the data")
     warnings = list(reasons) + determination_warnings(facts.names, facts.values, facts.ses,
-                                                      facts.taus, facts.times) + list(facts.notes)
+                                                      facts.taus, facts.times,
+                                                      facts.open_above) + list(facts.notes)
     if facts.n_starts > 1 and facts.n_reached == 1:
         warnings.append(f"only 1 of {facts.n_starts} starts reached the best fit: the misfit "
                         "has several minima; more starts (fit.starts) may find a lower one")

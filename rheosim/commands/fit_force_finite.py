@@ -101,6 +101,7 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
         W_START,
         fit_finite,
         information_criteria,
+        open_above,
         separated_layers,
         with_stiffening_start,
     )
@@ -139,11 +140,14 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
     if stiffening is not None and stiffening.law == "mooney-rivlin":
         start = with_stiffening_start(start, stiffening.w or W_START)
     finite = fit_finite(forward, data, start, loop_options(40),
-                        progress=stage(progress, 0.2, 0.9))
+                        progress=stage(progress, 0.2, 0.8))
+    limits = slow_layer_limits(forward, data, finite, stage(progress, 0.8, 0.9))
     mesh_block, mesh_warn, mesh_reasons = None, [], []
     if cfg.fit.mesh == "continuum":
         mesh_block, mesh_warn, mesh_reasons, finite = _mesh_check(run, body, forward, finite, data,
                                                     stage(progress, 0.9, 0.99))
+    for limit in limits:
+        finite = open_above(finite, limit)
     loop = _to_specimen(finite.loop, 1.0 / scale)
     law = finite.law
     p_small, p_finite = len(small.model.E) * 2 + (small.model.dashpot > 0) \
@@ -201,6 +205,21 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
             ("fit status", fit["status"] + (f" ({len(reasons)} reasons)" if reasons else ""))]
     return Summary("fit-force (free, finite strain)", rows, [Path(output)], fit["warnings"],
                    status=fit["status"])
+
+
+def slow_layer_limits(forward: FiniteFEForward, data, fit, progress=None) -> list:
+    """The spring limit (``rheosim.fit.finite_fit.spring_limit``) of every Maxwell layer whose
+    relaxation time exceeds SLOW_LAYER × the record (the layers the record sees nearly as
+    springs, whose c_i the data may bound from below only), on the given mesh and data."""
+    from rheosim.commands.fit_checks import SLOW_LAYER
+    from rheosim.fit.finite_fit import spring_limit
+
+    m = fit.law.model
+    record = float(data.time.max() - data.time.min())
+    slow = [i + 1 for i in range(m.n) if m.c[i] / m.E[i] > SLOW_LAYER * record]
+    return [spring_limit(forward, data, fit, i, loop_options(8),
+                         stage(progress, k / len(slow), (k + 1) / len(slow)))
+            for k, i in enumerate(slow)]
 
 
 def mesh_move_reasons(names, move, values, standard_errors) -> list[str]:

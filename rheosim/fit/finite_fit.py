@@ -318,7 +318,8 @@ CREEP_MU_UP = 2.0
 
 def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions = LoopOptions(),
                progress: Callable[[float], None] | None = None, rescale: bool = True,
-               known: tuple[np.ndarray, np.ndarray] | None = None) -> FiniteFit:
+               known: tuple[np.ndarray, np.ndarray] | None = None,
+               within: float | None = None) -> FiniteFit:
     """Fit a finite-strain law by LM with ``forward`` (observables and DD sensitivities) in the
     loop (module docstring).
 
@@ -337,6 +338,8 @@ def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions
         position has no such homogeneity); False: at the start as given.
     known : (f (N,), J (N, p)) of the run at the start, already made: the observables and the
         scaled residuals' Jacobian in x (with ``rescale`` False; a refit from a fit's end).
+    within : stop as soon as an accepted point's Σr² is below this (a profile's verdict is
+        in: :func:`spring_limit`), besides the usual stops.
     """
     t0 = _time.perf_counter()
     layout = FiniteLayout.of(start)
@@ -364,8 +367,13 @@ def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions
         # an iteration (40 iterations short of the minimum); × 2 on a rejected step does not
         # (rheosim.fit.contact_fit's creep valleys: the same cure)
         settings = replace(settings, mu_up=CREEP_MU_UP)
+    near = gauss_newton_within(STOP_SE)
+
+    def stop(r: np.ndarray, J: np.ndarray) -> bool:
+        return (within is not None and float(r @ r) < within) or near(r, J)
+
     res = levenberg_marquardt(ev.residual, x0, lo, hi, settings, jacobian=ev.jacobian,
-                              stop=gauss_newton_within(STOP_SE))
+                              stop=stop)
     rerun = ev.exact(res.x)
     if rerun is not None:  # LM never left the predicted start: its statistics from a run
         r, J = rerun
@@ -378,6 +386,75 @@ def fit_finite(forward: Forward, data: Observations, start, options: LoopOptions
     return FiniteFit(law=law, loop=replace(loop, stop_reason=res.reason,
                                            gradient=float(res.gradient)),
                      jacobian=res.J[:, perm], residuals=np.asarray(res.r, dtype=float))
+
+
+@dataclass(frozen=True)
+class SpringLimit:
+    """The profile of a slow layer's viscosity at its end c_i → ∞ (:func:`spring_limit`):
+    ``layer`` (1-based, slowest first), ``rise`` = (Σr² there − the fit's)/s² in noise units²,
+    ``bounded``: rise ≥ q² (the data exclude a spring, so c_i's interval is bounded above), and
+    ``runs``, the FE runs it took."""
+
+    layer: int
+    rise: float
+    bounded: bool
+    runs: int
+
+    def note(self) -> str:
+        i = self.layer
+        where = (f"with layer {i} a spring (c{i} → ∞, the finite-strain model refitted with "
+                 f"E{i} as its equilibrium spring)")
+        if self.rise < 0:
+            return (f"c{i} is bounded only from below: {where} the misfit is lower than at the "
+                    f"constants given, by {-self.rise:.2g} noise units²; c{i}'s interval is open "
+                    "above (a longer hold or the recovery would measure it)")
+        return (f"c{i} is bounded only from below: {where} the misfit rises by only "
+                f"{self.rise:.2g} noise units² (< the 95 % quantile²), so the data do not "
+                f"exclude a layer as slow as that; c{i}'s interval is open above (a longer "
+                "hold or the recovery would measure it)")
+
+
+def spring_limit(forward: Forward, data: Observations, fit: FiniteFit, layer: int,
+                 options: LoopOptions = LoopOptions(max_iter=8),
+                 progress: Callable[[float], None] | None = None) -> SpringLimit:
+    """Whether the data bound the viscosity of Maxwell layer ``layer`` (1-based, in the fit's
+    slowest-first order) from above: the law refitted with that layer as a spring — its
+    modulus added to the equilibrium spring, the limit c_i → ∞ of the profile likelihood —
+    from the fit's own constants. The delta-method interval, symmetric in log c_i, is closed
+    whatever the data; a layer far slower than the record changes the force by only the start
+    of its relaxation, and when the spring's misfit is within q² noise units² of the best
+    (q the 95 % t quantile, the likelihood-ratio test of one constraint, s² = Σr²/(N − p) as
+    the noise scale), no upper end exists (rheosim.fit.contact_fit's profile at the top of the
+    relaxation-time search, here at its limit). LM stops as soon as the verdict is in."""
+    from rheosim.physics.finite_strain import FiniteLaw
+
+    law = fit.law
+    m = law.model
+    k = layer - 1
+    keep = [j for j in range(m.n) if j != k]
+    spring = ParallelModel(E=tuple(m.E[j] for j in keep), c=tuple(m.c[j] for j in keep),
+                           dashpot=m.dashpot, spring=m.spring + m.E[k])
+    start = FiniteLaw(model=spring, poisson=law.poisson, stiffening=law.stiffening)
+    n, p = data.time.size, fit.loop.values.size
+    cost = float(fit.loop.cost)
+    s2 = max(cost / max(n - p, 1), 1e-300)
+    q2 = stats.t_quantile(max(n - p, 1)) ** 2
+    limited = fit_finite(forward, data, start, options, progress, rescale=False,
+                         within=cost + q2 * s2)
+    rise = (float(limited.loop.cost) - cost) / s2
+    return SpringLimit(layer, rise, rise >= q2, int(limited.loop.n_fe_runs))
+
+
+def open_above(fit: FiniteFit, limit: SpringLimit) -> FiniteFit:
+    """``fit`` with c_i's 95 % interval open above and the note, for a layer the data do not
+    bound from above (``limit.bounded`` False); its FE runs counted either way."""
+    loop = replace(fit.loop, n_fe_runs=fit.loop.n_fe_runs + limit.runs)
+    if limit.bounded:
+        return replace(fit, loop=loop)
+    high = np.asarray(loop.ci95_high, dtype=float).copy()
+    high[list(loop.parameter_names).index(f"c{limit.layer}")] = np.inf
+    return replace(fit, loop=replace(loop, ci95_high=high,
+                                     bound_notes=tuple(loop.bound_notes) + (limit.note(),)))
 
 
 def to_continuum(forward: Forward, data: Observations, fit: FiniteFit,

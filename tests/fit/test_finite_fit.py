@@ -285,3 +285,72 @@ def test_the_rescaled_start_is_predicted_not_run_and_never_reported_unrun() -> N
     assert len(runs) == 2  # x0, then x1 itself: the reported point is run
     g, dg = closed_form(stuck.law)
     np.testing.assert_allclose(stuck.residuals, (g - data.values) / data.sigma, rtol=1e-12)
+
+
+def _slow_layer_fit(tau1: float, noise: float, seed: int):
+    """(fit, data) of the closed form with a layer of relaxation time ``tau1`` (s) beside a
+    0.5 s one (neo-Hookean: no w), white noise of ``noise`` × the peak, fitted from the
+    truth: the slow layer's c1 is what the 10 s record may or may not bound from above."""
+    truth = FiniteLaw(ParallelModel(E=(2.0e4, 6.0e4), c=(2.0e4 * tau1, 3.0e4)), 0.35)
+    f, _ = closed_form(truth)
+    sigma = noise * f.max()
+    rng = np.random.default_rng(seed)
+    data = Observations.build(T, f + rng.normal(0, sigma, T.size), noise={0: sigma})
+    return fit_finite(closed_form, data, truth, LoopOptions(max_iter=100)), data
+
+
+def _spring_model_misfit(data) -> float:
+    """The least Σr² of the spring model (layer 1 → a spring: E_s, E2, c2) by SciPy's
+    trust-region least squares from several starts — an independent minimiser of the same
+    closed form, for the spring limit's rise."""
+    from scipy.optimize import least_squares
+
+    def resid(x):
+        law = FiniteLaw(ParallelModel(E=(np.exp(x[1]),), c=(np.exp(x[2]),),
+                                      spring=np.exp(x[0])), 0.35)
+        return (closed_form(law)[0] - data.values) / data.sigma
+
+    best = np.inf
+    for x0 in ([np.log(2e4), np.log(6e4), np.log(3e4)], [np.log(1e4), np.log(1e5),
+                                                          np.log(1e4)]):
+        res = least_squares(resid, x0, xtol=1e-14, ftol=1e-14, gtol=1e-14)
+        best = min(best, float(res.fun @ res.fun))
+    return best
+
+
+def test_a_layer_far_slower_than_the_record_has_its_viscosity_open_above() -> None:
+    """τ1 = 10⁵ s, 10⁴ × the 10 s record, 0.5 % noise: the record sees layer 1 as a spring.
+    The delta-method interval of c1 (symmetric in log c1) is closed; the spring limit —
+    the model refitted with layer 1 a spring — is within q² noise units² of the fit, so c1's
+    interval opens above, with a note, and the truth stays inside every interval."""
+    from rheosim.fit.finite_fit import open_above, spring_limit
+
+    fit, data = _slow_layer_fit(1e5, 0.005, 3)
+    assert np.isfinite(fit.loop.ci95_high[1])  # the delta method alone: closed
+    limit = spring_limit(closed_form, data, fit, 1)
+    assert not limit.bounded and limit.rise < 3.84
+    opened = open_above(fit, limit).loop
+    assert opened.ci95_high[1] == np.inf
+    assert "c1 is bounded only from below" in opened.bound_notes[-1]
+    truth = np.array([2.0e4, 2.0e9, 6.0e4, 3.0e4])
+    assert np.all((opened.ci95_low <= truth) & (truth <= opened.ci95_high))
+    np.testing.assert_array_equal(opened.ci95_high[[0, 2, 3]], fit.loop.ci95_high[[0, 2, 3]])
+
+
+def test_a_slow_layer_the_record_measures_stays_bounded() -> None:
+    """τ1 = 150 s, 15 × the record, 0.5 % noise: the record sees enough of the relaxation to
+    exclude a spring (Δχ² ≈ 280). The spring limit runs to its own minimum, whose rise equals
+    the one from SciPy's least squares on the spring model (1e-3 relative: both minimise the
+    same Σr²; the LM's stop within 0.05 SE of the minimum leaves less than that), and the
+    interval stays."""
+    from rheosim.fit.finite_fit import open_above, spring_limit
+
+    fit, data = _slow_layer_fit(150.0, 0.005, 4)
+    limit = spring_limit(closed_form, data, fit, 1)
+    s2 = fit.loop.cost / (data.time.size - 4)
+    rise = (_spring_model_misfit(data) - fit.loop.cost) / s2
+    assert limit.bounded and rise > 3.84
+    assert limit.rise == pytest.approx(rise, rel=1e-3)
+    kept = open_above(fit, limit).loop
+    np.testing.assert_array_equal(kept.ci95_high, fit.loop.ci95_high)
+    assert kept.n_fe_runs == fit.loop.n_fe_runs + limit.runs
