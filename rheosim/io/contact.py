@@ -8,9 +8,12 @@ record into that start, once, at the edge:
 1. **Sign.** Compression recorded as negative force (the dominant excursion from the first
    sample is negative) is flipped; so is a distance that goes negative as the plate goes down
    (negative at the force peak). Both are noted.
-2. **Noise and quantisation.** The baseline noise is the robust second-difference SD
-   (``rheosim.fit.stats.noise_level``) of the first samples, at least the channel's
-   quantisation step (:func:`quantisation_step`): a quantised channel is never noise-free.
+2. **Noise and quantisation.** The baseline noise of the first samples is the larger of their
+   robust second-difference SD (``rheosim.fit.stats.noise_level``) and the robust SD of their
+   scatter about a line (:func:`baseline_noise`: mains hum at a quarter of the sampling rate
+   has half its second differences zero, and their MAD took an Exponent record's 1.1 mN hum
+   for 0.14 mN), at least the channel's quantisation step (:func:`quantisation_step`): a
+   quantised channel is never noise-free.
 3. **Trigger.** The trigger force is ``experiment.trigger_force`` (N) or
    ``TRIGGER_NOISE`` (5) × that noise, at least ``TRIGGER_STEPS`` (3) quantisation steps, above
    the level of the first samples. Contact is the last sample before the first crossing that is
@@ -65,6 +68,22 @@ def quantisation_step(y: np.ndarray) -> float:
     return 0.0
 
 
+def baseline_noise(y: np.ndarray) -> float:
+    """The noise SD of a baseline segment: the larger of the robust second-difference SD
+    (white noise) and 1.4826 · MAD of the residuals of a straight line fitted to it (any
+    noise, periodic too: a sine of amplitude A gives ~1.05 A, its SD being 0.71 A — on the
+    safe side for a trigger)."""
+    from rheosim.fit.stats import noise_level
+
+    y = np.asarray(y, dtype=float)
+    white = noise_level(y, order=2)
+    if y.size < 4:
+        return white
+    x = np.arange(y.size, dtype=float)
+    resid = y - np.polyval(np.polyfit(x, y, 1), x)
+    return max(white, float(1.4826 * np.median(np.abs(resid - np.median(resid)))))
+
+
 def channel_noise(y: np.ndarray, noise: float) -> float:
     """A noise estimate of a channel raised to at least its quantisation step."""
     return max(float(noise), quantisation_step(y))
@@ -100,20 +119,59 @@ class Start:
                 "distance_sign_flipped": self.flipped_distance}
 
 
-def _contact(force: np.ndarray, trigger: float | None) -> tuple[int, int, float, float, float]:
-    """(contact index, crossing index or -1, level, trigger, noise) of a force record."""
-    from rheosim.fit.stats import noise_level
+def _chunk_noise(y: np.ndarray) -> float:
+    """The median over consecutive chunks of _NOISE_SAMPLES samples of each chunk's
+    :func:`baseline_noise` (white noise, hum, a slow drift: each chunk detrended by its line):
+    the noise of a whole approach, whose first samples may be quieter than the rest (an
+    Exponent record: 0.39 mN in its first 0.25 s, at rest, 1.1 mN once the probe moves)."""
+    n = _NOISE_SAMPLES
+    m = y.size // n
+    if m < 2:
+        return baseline_noise(y)
+    return float(np.median([baseline_noise(y[i * n:(i + 1) * n]) for i in range(m)]))
 
+
+def _contact(force: np.ndarray, trigger: float | None) -> tuple[int, int, float, float, float]:
+    """(contact index, crossing index or -1, level, trigger, noise) of a force record.
+
+    The crossing is the first sample over level + trigger. Without a given trigger the noise is
+    first that of the first _NOISE_SAMPLES samples, then raised to the :func:`_chunk_noise` of
+    the samples before the crossing — and past it by _NOISE_SAMPLES when the crossing does not
+    persist (the median of the next _NOISE_SAMPLES samples less than half the trigger above the
+    level: a burst of hum, not a touch) — and the crossing is found again, until the noise no
+    longer grows (the trigger only grows, so this ends). A quiet start then does not set a
+    trigger that the approach's own noise crosses. A crossing that does not persist when the
+    noise cannot grow (a lone spike) gives way to the first one that does."""
     level = float(np.median(force[:_LEVEL_SAMPLES]))
-    noise = channel_noise(force[:_NOISE_SAMPLES], noise_level(force[:_NOISE_SAMPLES], order=2))
-    if trigger is None:
-        trigger = max(TRIGGER_NOISE * noise, TRIGGER_STEPS * quantisation_step(force))
-    above = np.flatnonzero(force - level > trigger)
-    if above.size == 0:
-        return 0, -1, level, trigger, noise
-    k = int(above[0])
+    step = quantisation_step(force)
+    n = _NOISE_SAMPLES
+    noise = channel_noise(force[:n], baseline_noise(force[:n]))
+
+    def trig_of(noise: float) -> float:
+        return trigger if trigger is not None else max(TRIGGER_NOISE * noise, TRIGGER_STEPS * step)
+
+    def persists(k: int, trig: float) -> bool:
+        return float(np.median(force[k:k + n])) - level > 0.5 * trig
+
+    for _ in range(40):
+        trig = trig_of(noise)
+        above = np.flatnonzero(force - level > trig)
+        if above.size == 0:
+            return 0, -1, level, trig, noise
+        k = int(above[0])
+        if trigger is not None:
+            break
+        lasting = persists(k, trig)
+        window = force[:k] if lasting else force[:k + n]
+        wider = channel_noise(window, _chunk_noise(window)) if window.size >= 2 else 0.0
+        if wider > noise * (1.0 + 1e-9):
+            noise = wider
+            continue
+        if not lasting:  # a lone spike: the first crossing that lasts (else the first)
+            k = next((int(j) for j in above[:2000] if persists(int(j), trig)), k)
+        break
     below = np.flatnonzero(force[:k] - level <= 0.0)
-    return (int(below[-1]) if below.size else 0), k, level, trigger, noise
+    return (int(below[-1]) if below.size else 0), k, level, trig, noise
 
 
 def _flat(time: np.ndarray, force: np.ndarray, c: int, level: float, trigger: float) -> bool:

@@ -184,6 +184,31 @@ def test_own_format_starting_in_contact_is_not_cut(tmp_path: Path, seed: int) ->
         assert not start.cut and start.time == 0.0
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_mains_hum_during_a_long_approach_is_not_contact(tmp_path: Path, seed: int) -> None:
+    """An Exponent record as a real cryogel export has it (tbgitoo/textureAnalyzerGels): 200 Hz,
+    the probe at rest for 0.25 s (0.4 mN of noise), then 50 s of approach at 0.01 mm/s with
+    mains hum (50 Hz, 1.5 mN amplitude) and a slow drift, then contact at 0.5 mm. The hum at
+    a quarter of the sampling rate has half its second differences zero, so their MAD, over
+    the quiet first samples, set a trigger the hum crossed at once: "contact" at t < 1 s and
+    0.5 mm too much travel, silently. Contact must be within 0.01 mm (1 s) of the truth."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 100.0, 0.005)
+    d = np.where(t < 0.25, 0.0, 0.01 * (t - 0.25))                        # mm
+    hum = np.where(t < 0.25, 0.0, 1.5e-3 * np.sin(2 * np.pi * 50.0 * t + rng.uniform(0, 6)))
+    d_touch = 0.5
+    force = (1.3e-3 + 1.5e-5 * d / 0.01 / 50.0 + hum + rng.normal(0.0, 4e-4, t.size)
+             + np.where(d > d_touch, 0.5 * (d - d_touch), 0.0))          # N: 0.5 N/mm
+    rows = [f"{fi / GF:.4f}\t{di:.4f}\t{ti:.3f}" for ti, fi, di in zip(t, force, d, strict=True)]
+    path = _write(tmp_path / "gel.tab", ["gel_from_2_251\tgel_from_2_251\tgel_from_2_251",
+                                         "Force\tDistance\tTime", "g\tmm\tsec", "", *rows],
+                  newline="\r\n")
+    data = read_force(path)
+    assert data.start.cut
+    assert data.start.distance == pytest.approx(d_touch * 1e-3, abs=1e-5)
+    assert data.distance[-1] == pytest.approx((d[-1] - d_touch) * 1e-3, abs=1e-5)
+
+
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_a_record_that_starts_under_load_keeps_its_load(sign: float) -> None:
     """A creep recorded from the moment the set force was reached (its first sample at the full
