@@ -431,6 +431,9 @@ class Experiment(_Strict):
         None, description="the export's delimiter (default: detected)")
     decimal: Literal["point", "comma"] | None = Field(
         None, description="the export's decimal mark (default: detected)")
+    encoding: Literal["utf-8", "utf-16", "windows-1252", "latin-1", "gbk", "shift-jis"] | None = (
+        Field(None, description="the export's text encoding (default: detected — UTF-8, "
+              "UTF-16 with its byte-order mark, GBK, Windows-1252)"))
     contact: Literal["auto", "trigger", "at-start"] = Field(
         "auto", description="where the test starts in a record: auto (at the trigger when the "
         "record begins with a flat pre-contact baseline of >= 10 samples, else at the first "

@@ -284,6 +284,7 @@ class ReadOptions:
     imports: ImportOptions = field(default_factory=ImportOptions)
     contact: str = "auto"
     trigger_force: float | None = None
+    encoding: str | None = None  # experiment.encoding (None: detected)
 
 
 def _own_format(text: str) -> bool:
@@ -302,7 +303,7 @@ def _record(path: Path, kind: str, options: ReadOptions, own: tuple, required: t
 
     ``own``: (names, optional names) in rheosim's format; ``required``: quantities of an export.
     """
-    text, encoding = read_data_text(path, DataError, kind, MAX_CSV_BYTES)
+    text, encoding = read_data_text(path, DataError, kind, MAX_CSV_BYTES, options.encoding)
     if _own_format(text) and not options.imports.columns:
         names, optional = own
         values, lines, cols = _table_of_text(path, text, names, _ALLOWED_UNITS, kind, optional)
@@ -387,8 +388,12 @@ def _check_values(path: Path, values: dict, lines: list[int], cols: dict) -> Non
 
 
 #: a force sample this many noise SDs off the mean of its two neighbours, which agree with
-#: each other and with their own neighbours, is a spike (_refuse_spikes)
+#: each other and with their own neighbours, is a spike (_refuse_spikes) ...
 SPIKE_SDS = 100.0
+#: ... when it is also more than this many steps of a quantised channel off them (one count of
+#: a coarse load channel between zeros is its resolution, not a glitch: a Mecmesin peel test in
+#: 2 gf steps was refused at its first count)
+SPIKE_STEPS = 5.0
 
 
 def _refuse_spikes(path: Path, force: np.ndarray, lines: list[int], col: str) -> None:
@@ -399,18 +404,22 @@ def _refuse_spikes(path: Path, force: np.ndarray, lines: list[int], col: str) ->
     first differences / (0.6745·√2), floored at 1e-4 of the largest |force|: a quantised flat
     record) and 1 % of the largest |force|, while its neighbours agree (|f_{i+1} − f_{i−1}| ≤
     d_i/5) and the curve around is smooth (|d_{i±2}| ≤ d_i/10): a kink at contact, lift-off or
-    fracture has neighbours that disagree, ringing has large d_{i±2}."""
+    fracture has neighbours that disagree, ringing has large d_{i±2}; and d_i exceeds
+    SPIKE_STEPS steps of a quantised channel."""
+    from rheosim.io.contact import quantisation_step
+
     f = np.asarray(force, dtype=float)
     if f.size < 7:
         return
     peak = float(np.max(np.abs(f)))
+    step = quantisation_step(f)
     sd = float(np.median(np.abs(np.diff(f) - np.median(np.diff(f))))) / (0.6745 * np.sqrt(2.0))
     sd = max(sd, 1e-4 * peak)
     d = np.zeros_like(f)
     d[1:-1] = f[1:-1] - 0.5 * (f[:-2] + f[2:])
     a = np.abs(d)
     i = np.arange(2, f.size - 2)
-    spike = ((a[i] > SPIKE_SDS * sd) & (a[i] > 0.01 * peak)
+    spike = ((a[i] > SPIKE_SDS * sd) & (a[i] > 0.01 * peak) & (a[i] > SPIKE_STEPS * step)
              & (np.abs(f[i + 1] - f[i - 1]) <= 0.2 * a[i])
              & (a[i - 2] <= 0.1 * a[i]) & (a[i + 2] <= 0.1 * a[i]))
     if np.any(spike):
@@ -499,5 +508,5 @@ def read_options(experiment) -> ReadOptions:
     units = {q: v for q, v in experiment.units.model_dump().items() if v is not None}
     return ReadOptions(ImportOptions(cols, units, names[experiment.delimiter],
                                      names[experiment.decimal]),
-                       experiment.contact, experiment.trigger_force)
+                       experiment.contact, experiment.trigger_force, experiment.encoding)
 

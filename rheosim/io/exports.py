@@ -23,6 +23,7 @@ line and what to set; they quote column names only, never other file content.
 
 from __future__ import annotations
 
+import csv
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,7 +38,8 @@ _GF = 9.80665e-3  # N: 1 gram-force (texture analysers report "g" for gram-force
 UNITS = {
     "time": {"s": 1.0, "sec": 1.0, "secs": 1.0, "ms": 1e-3, "min": 60.0},
     "force": {"n": 1.0, "mn": 1e-3, "kn": 1e3, "g": _GF, "gf": _GF, "kg": 1e3 * _GF,
-              "kgf": 1e3 * _GF, "lbf": 4.4482216152605},
+              "kgf": 1e3 * _GF, "lbf": 4.4482216152605, "lbs": 4.4482216152605,
+              "lb": 4.4482216152605},
     "distance": {"m": 1.0, "mm": 1e-3, "um": 1e-6, "µm": 1e-6, "μm": 1e-6, "cm": 1e-2,
                  "in": 0.0254},
 }
@@ -72,10 +74,16 @@ INSTRUMENTS = (
         "force": ("standardkraft|standard force", "prüfkraft|kraft|force"),
         "distance": ("standardweg|standard travel", "traversenweg|traverse|crosshead travel",
                      "dehnung|strain|weg")}),
-    Instrument("Instron Bluehill", {"time": ("time",), "force": ("load", "force"),
-                                    "distance": ("extension",)}),
+    # Bluehill in a Chinese locale writes 时间 (time), 载荷 (load), 位移 (displacement)
+    Instrument("Instron Bluehill", {"time": ("time|时间",), "force": ("load|载荷", "force|力"),
+                                    "distance": ("extension|位移",)}),
     Instrument("Mecmesin VectorPro", {"time": ("time",), "force": ("load",),
-                                      "distance": ("travel",)}),
+                                      "distance": ("travel", "displacement")}),
+    # Shimadzu Trapezium: 時間 (time), 試験力 (test force), ストローク (stroke), or in English
+    Instrument("Shimadzu Trapezium", {"time": ("time|時間",), "force": ("試験力|test force|force",),
+                                      "distance": ("ストローク|stroke",)}),
+    Instrument("Instron WaveMatrix", {"time": ("total time",), "force": ("force",),
+                                      "distance": ("position",)}),
     Instrument("Brookfield CT3", {"time": ("time",), "force": ("load",),
                                   "distance": ("distance",)}),
 )
@@ -122,17 +130,48 @@ class ExportTable:
                 "specimen_height_m": self.specimen_height}
 
 
+def _raw_cells(line: str, delimiter: str) -> list[str]:
+    """The cells of a line, empty trailing ones included: quoted cells (Bluehill quotes every
+    value) read as CSV quoting has it, so a delimiter inside quotes — "1,000.06200", a
+    thousands separator — stays in its cell; a line with an unclosed quote is split as it
+    stands (the row check names it)."""
+    if '"' in line and line.count('"') % 2 == 0:
+        try:
+            raw = next(csv.reader([line], delimiter=delimiter))
+        except csv.Error:
+            raw = line.split(delimiter)
+    else:
+        raw = line.split(delimiter)
+    return [c.strip().strip('"').strip() for c in raw]
+
+
 def _cells(line: str, delimiter: str) -> list[str]:
-    cells = [c.strip().strip('"').strip() for c in line.split(delimiter)]
+    cells = _raw_cells(line, delimiter)
     while cells and not cells[-1]:
         cells.pop()
     return cells
 
 
+#: a number with thousands separators and its decimal mark: 1,000.062 (decimal point) or
+#: 1.000,062 (decimal comma) — both marks, so that 0,100 (a decimal comma's 0.1) is never
+#: read as a grouped 100
+_GROUPED = {".": re.compile(r"[+-]?\d{1,3}(?:,\d{3})+\.\d*(?:[eE][+-]?\d+)?"),
+            ",": re.compile(r"[+-]?\d{1,3}(?:\.\d{3})+,\d*(?:[eE][+-]?\d+)?")}
+
+
+def number_text(cell: str, decimal: str) -> str:
+    """A cell's number as Python reads it: the decimal comma made a point, thousands separators
+    (the other mark, in groups of three before the decimal mark: Bluehill writes times from
+    1000 s on as "1,000.06200") dropped."""
+    if _GROUPED[decimal].fullmatch(cell):
+        cell = cell.replace("," if decimal == "." else ".", "")
+    return cell.replace(",", ".") if decimal == "," else cell
+
+
 def _numbers(cells: list[str], decimal: str) -> bool:
     if len(cells) < 2:
         return False
-    return all(not c or _NUMBER.fullmatch(c.replace(",", ".") if decimal == "," else c)
+    return all(not c or _NUMBER.fullmatch(number_text(c, decimal))
                for c in cells) and sum(1 for c in cells if c) >= 2
 
 
@@ -222,13 +261,21 @@ def _readings(lines: list[str], options: ImportOptions) -> tuple[list[tuple], li
         units = None
         if _units_row(_cells(lines[head], delimiter)):
             units, head = head, _above(lines, head)
-        if head >= 0 and len(_cells(lines[head], delimiter)) == k:
+        if head >= 0 and _names_fit(_cells(lines[head], delimiter), lines[first], delimiter,
+                                    k):
             fits.append((n, delimiter, decimal, head, (first, end), units))
             continue
         above = head if head >= 0 else units  # the line over the numbers (or their units)
         if len(_cells(lines[above], delimiter)) <= 1:  # text, not names of another count
             headless.append((n, above, first))
     return fits, headless
+
+
+def _names_fit(names: list[str], row: str, delimiter: str, k: int) -> bool:
+    """Whether a header of ``names`` heads rows of ``k`` numbers: as many names, or more names
+    when the rows carry that many cells, the last ones empty (an export that writes every
+    column of its header and fills only the first k: ``0.12,-0.0072,…,0,,,,,,,,``)."""
+    return len(names) == k or (len(names) > k and len(_raw_cells(row, delimiter)) >= len(names))
 
 
 def _no_layout(path: Path, lines: list[str], options: ImportOptions,
@@ -270,11 +317,17 @@ def split_header(cell: str) -> tuple[str, str | None, str]:
     return text.lower(), None, "none"
 
 
+#: a channel prefix before a column's name (``S:Load``, ``Ch:Position``: sensor and computed
+#: channels of an Instron export), ignored when names are matched
+_CHANNEL = re.compile(r"^[a-z]{1,3}:\s*")
+
+
 def _candidates(inst: Instrument, heads: list[tuple], quantity: str) -> list[int]:
     """Columns an instrument's patterns take for a quantity (the first pattern that matches)."""
     for pattern in inst.patterns.get(quantity, ()):
         found = [j for j, (name, unit, style) in enumerate(heads)
-                 if name and re.fullmatch(pattern, name)
+                 if name and (re.fullmatch(pattern, name)
+                              or re.fullmatch(pattern, _CHANNEL.sub("", name)))
                  and (inst.style is None or style in inst.style)
                  and unit not in _OTHER_UNITS]
         if found:
@@ -365,6 +418,7 @@ def read_export(path: Path, text: str, encoding: str, options: ImportOptions,
     """
     lines = text.splitlines()
     delimiter, decimal, head, first, units_at = layout(path, lines, options)
+    _one_table(path, lines[:head], delimiter, decimal)
     header = _cells(lines[head], delimiter)
     where = f"{path}:{head + 1}"
     instrument, cols = recognise(path, where, header, options, wanted)
@@ -388,6 +442,22 @@ def read_export(path: Path, text: str, encoding: str, options: ImportOptions,
                        unit_of, encoding, delimiter, decimal, specimen_height(lines[:head]))
 
 
+#: rows of numbers above the table's header that make it a file of several tables
+EARLIER_ROWS = 10
+
+
+def _one_table(path: Path, above: list[str], delimiter: str, decimal: str) -> None:
+    """DataError when the lines above the table's header hold another table of numbers (at
+    least EARLIER_ROWS rows): tests exported one after another into one file, of which only the
+    last would be read, silently."""
+    rows = [i for i, line in enumerate(above)
+            if not _skip(line) and _numbers(_cells(line, delimiter), decimal)]
+    if len(rows) >= EARLIER_ROWS:
+        raise DataError(f"{path}:{rows[0] + 1}-{rows[-1] + 1}: {len(rows)} rows of numbers above "
+                        f"the table that starts at line {len(above) + 1}: the file holds more than "
+                        "one test (exports joined?); expected one test per file: split it")
+
+
 def _parse_rows(path: Path, lines: list[str], offset: int, delimiter: str, decimal: str,
                 cols: dict[str, int], header: list[str]) -> tuple[dict, list[int]]:
     """The numbers of the used columns, by quantity, and the file line of each row."""
@@ -401,9 +471,7 @@ def _parse_rows(path: Path, lines: list[str], offset: int, delimiter: str, decim
                             "rows (a truncated or damaged export?)")
         cells = _cells(line, delimiter)
         for q, j in cols.items():
-            cell = cells[j] if j < len(cells) else ""
-            if decimal == ",":
-                cell = cell.replace(",", ".")
+            cell = number_text(cells[j], decimal) if j < len(cells) else ""
             if not _NUMBER.fullmatch(cell):
                 what = "value missing" if not cell else "expected a number"
                 raise DataError(f"{path}:{offset + i + 1}: column {short(header[j], 40)!r}: "

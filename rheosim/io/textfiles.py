@@ -1,13 +1,13 @@
 """Reading the text inputs (YAML configs and fit files, CSV data) with limits and encodings named.
 
 Configs (:func:`read_text`): UTF-8, with or without the byte-order mark that spreadsheet
-programs write; data exports (:func:`read_data_text`) also UTF-16 with its BOM and latin-1 /
-Windows-1252, as instruments write them. Refused
+programs write; data exports (:func:`read_data_text`) also UTF-16 with its BOM, GBK and latin-1
+/ Windows-1252, as instruments write them (or the one ``experiment.encoding`` names). Refused
 with one line naming the file and what is expected: UTF-16/UTF-32 (by their byte-order mark),
-other encodings such as latin-1 (the first byte that is not UTF-8, with its line), NUL bytes
-(a binary file), files over a size limit, and anything but a regular file: folders, FIFOs
-(named pipes, which would block forever), devices (/dev/zero), sockets and symlink loops, each
-named for what it is (checked with ``stat`` before the file is opened).
+other encodings such as latin-1 (the first byte that is not UTF-8, with its line), NUL bytes (a
+binary file), files over a size limit, and anything but a regular file: folders, FIFOs (named
+pipes, which would block forever), devices (/dev/zero), sockets and symlink loops, each named
+for what it is (checked with ``stat`` before the file is opened).
 """
 
 from __future__ import annotations
@@ -93,20 +93,32 @@ def _read_bytes(path: Path, error: type[Exception], what: str, limit: int) -> by
     return data
 
 
-def read_data_text(path: Path, error: type[Exception], what: str, limit: int
-                   ) -> tuple[str, str]:
+#: experiment.encoding's names and the codecs that read them
+ENCODINGS = {"utf-8": "utf-8-sig", "utf-16": "utf-16", "windows-1252": "cp1252",
+             "latin-1": "latin-1", "gbk": "gb18030", "shift-jis": "cp932"}
+_ENCODING_NAMES = {"utf-8": "UTF-8", "utf-16": "UTF-16", "windows-1252": "Windows-1252",
+                   "latin-1": "latin-1", "gbk": "GBK", "shift-jis": "Shift-JIS"}
+
+
+def read_data_text(path: Path, error: type[Exception], what: str, limit: int,
+                   encoding: str | None = None) -> tuple[str, str]:
     """The text of a data export and the encoding it was read in (``error``: one line).
 
     Instruments write what their PC's locale gives: UTF-8 (with or without a byte-order mark),
-    UTF-16 with its byte-order mark (Windows "Unicode"), or latin-1 / Windows-1252 (testXpert's
-    German headers ``Prüfzeit``). Detected in that order: a BOM decides; else UTF-8 if the bytes
-    are valid UTF-8; else Windows-1252 (latin-1 where a byte is undefined there). NUL bytes
+    UTF-16 with its byte-order mark (Windows "Unicode"), GBK (a Chinese Windows: Bluehill's
+    ``时间,位移,载荷``) or latin-1 / Windows-1252 (testXpert's German headers ``Prüfzeit``).
+    Detected in that order: a BOM decides; else UTF-8 if the bytes are valid UTF-8; else GBK when
+    the bytes look like it (:func:`_looks_gbk`); else Windows-1252 (latin-1 where a byte is
+    undefined there). ``encoding`` (``experiment.encoding``, a key of ENCODINGS) reads the file
+    in that one instead, strictly (a byte it cannot decode is named with its line). NUL bytes
     without a BOM (a binary file) and UTF-32 are refused.
     """
     data = _read_bytes(path, error, what, limit)
     for bom, name in _BOMS[:2]:
         if data.startswith(bom):
             raise error(f"{path}: is {name} encoded; expected UTF-8, UTF-16 or latin-1 text")
+    if encoding is not None:
+        return _decode_as(data, path, error, encoding), _ENCODING_NAMES[encoding]
     for bom, codec in ((codecs.BOM_UTF16_LE, "utf-16"), (codecs.BOM_UTF16_BE, "utf-16")):
         if data.startswith(bom):
             try:
@@ -119,13 +131,45 @@ def read_data_text(path: Path, error: type[Exception], what: str, limit: int
         return data.decode("utf-8-sig"), "UTF-8"
     except UnicodeDecodeError:
         pass
+    if _looks_gbk(data):
+        return data.decode("gb18030"), "GBK"
     try:
         return data.decode("cp1252"), "Windows-1252"
     except UnicodeDecodeError:
         return data.decode("latin-1"), "latin-1"
 
 
-_COLUMN_NAME = re.compile(r"^[\w .,;:()\[\]/%°µ·²³+\-#\"'*]{1,40}$")
+def _decode_as(data: bytes, path: Path, error: type[Exception], encoding: str) -> str:
+    try:
+        return data.decode(ENCODINGS[encoding])
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise error(f"{path}:{line}: byte 0x{data[exc.start]:02x} is not {encoding} text "
+                    "(experiment.encoding); expected the encoding the file was written in, or "
+                    "no experiment.encoding (detected)") from None
+    except UnicodeError as exc:  # a UTF-16 file without its byte-order mark, cut short
+        raise error(f"{path}: is not {encoding} text (experiment.encoding: {exc}); expected "
+                    "the encoding the file was written in") from None
+
+
+_HIGH_RUN = re.compile(rb"[\x80-\xff]+")
+
+
+def _looks_gbk(data: bytes) -> bool:
+    """Whether non-UTF-8 bytes are GBK (GB18030) text rather than Windows-1252: every run of
+    bytes ≥ 0x80 has an even length within 0x81–0xFE (a Chinese character is two such bytes;
+    German or French text has lone ones: ``Prüfzeit``, ``°C``, ``µm``), at least two runs,
+    and the strict GB18030 decoding holds at least two CJK ideographs."""
+    runs = _HIGH_RUN.findall(data[:1 << 20])
+    if len(runs) < 2 or any(len(r) % 2 or min(r) < 0x81 or max(r) > 0xFE for r in runs):
+        return False
+    try:
+        text = data.decode("gb18030")
+    except UnicodeDecodeError:
+        return False
+    return sum(1 for ch in text[:200000] if "\u4e00" <= ch <= "\u9fff") >= 2
+
+_COLUMN_NAME = re.compile(r"^[\w .,;:()\[\]/%°µ·²³+\-#\"'*&]{1,40}$")
 
 
 def column_list(header: list[str], joiner: str = ",", limit: int = 20) -> str:

@@ -428,3 +428,121 @@ def test_time_offset_aligns_a_shifted_force_clock(tmp_path: Path) -> None:
                                       "  force: force.csv\n  time_offset: -10.0\n"))
     force, _ = load_experiment(load_config(cfg), None, need_force=True)
     assert force.time[0] == pytest.approx(0.0, abs=1e-9)
+
+
+# ---- layouts of real exports (each reproduced from a public file's layout; the files' own
+# rows are not copied: tbgitoo/textureAnalyzerGels, cduartec/biomech_IFEA_lecture,
+# StephenQiu628/Cyclic-compression-quick-data, ekiyotake/Compressive-Moduli-App)
+
+def _relaxation(n: int = 1500, dt: float = 1.0):
+    """(time s, load N, extension mm) of a slow stress relaxation reaching 1499 s."""
+    t = np.arange(n) * dt
+    ext = np.minimum(t, 15.0) * 0.033
+    load = 0.06 * np.minimum(t, 15.0) / 15.0 * np.exp(-np.maximum(t - 15.0, 0.0) / 400.0)
+    return t, load, ext
+
+
+def _grouped(v: float, decimals: int) -> str:
+    return f"{v:,.{decimals}f}"
+
+
+def test_bluehill_quoted_thousands_separators(tmp_path: Path) -> None:
+    """Bluehill quotes every value and writes times from 1000 s on as "1,000.06200": the comma
+    inside the quotes was a delimiter, and a relaxation test past 1000 s was refused as 'no
+    header line over rows of numbers' (no option could read it)."""
+    t, load, ext = _relaxation()
+    rows = [f'"{_grouped(ti, 5)}","{-ei:.5f}","{-fi:.5f}"' for ti, fi, ei in
+            zip(t, load, ext, strict=True)]
+    p = _write(tmp_path / "relax.csv", ['Strain : Tensile strain (Extension) gauge length,'
+                                        '"100.00000",mm', "", "Time,Extension,Load",
+                                        "(s),(mm),(N)", *rows])
+    data = read_force(p, options=ReadOptions(contact="at-start"))
+    assert data.source["instrument"] == "Instron Bluehill"
+    np.testing.assert_allclose(data.time, t)
+    np.testing.assert_allclose(data.force, load, atol=1e-5)
+    assert data.time[-1] == pytest.approx(1499.0)
+
+
+def test_decimal_comma_with_three_decimals_is_no_thousands_separator(tmp_path: Path) -> None:
+    """testXpert with decimal commas: 0,100 is 0.1 (a grouped 100 needs a decimal mark too)."""
+    rows = [f"{0.1 * k:.3f};{0.25 * k:.3f}".replace(".", ",") for k in range(40)]
+    data = read_force(_write(tmp_path / "z.txt", ["Prüfzeit [s];Standardkraft [N]", *rows],
+                             "latin-1"), options=ReadOptions(contact="at-start"))
+    assert data.source["decimal"] == "comma"
+    np.testing.assert_allclose(data.force, 0.25 * np.arange(40), atol=1e-12)
+
+
+def test_a_header_wider_than_its_filled_columns(tmp_path: Path) -> None:
+    """An export writing 16 header names and 8 values + 8 empty cells per row was refused as
+    'no header line'; it is read, and a channel prefix (S:, Ch:) is no part of the name: two
+    load channels are then named in one line."""
+    t, f, d = _record()
+    names = ["Time (sec)", "S:Load (lbs)", "S:Position (in)", "Cycles ()",
+             "Time_P&V ()", "S:Load_P&V ()", "S:Position_P&V ()", "Cycles_P&V ()"]
+    rows = [f"{ti:.3f},{fi / 4.4482216152605:.6f},{di / 25.4:.6f},0,,,," for ti, fi, di in
+            zip(t, f, d, strict=True)]
+    data = read_force(_write(tmp_path / "lbs.csv", [",".join(names), *rows]))
+    assert data.source["units"]["force"] == "lbs"
+    assert data.force[-1] == pytest.approx(2.0, abs=0.02)
+    two = [",".join(names[:3] + ["Ch:Load (lbs)"]), *[r.replace(",0,", ",0.1,", 1) for r in rows]]
+    with pytest.raises(DataError, match="two candidate force columns, 'S:Load"):
+        read_force(_write(tmp_path / "two.csv", two))
+
+
+def test_stacked_tests_in_one_file_are_refused(tmp_path: Path) -> None:
+    """Two Exponent exports joined in one file: the first 300 rows were taken for a preamble and
+    only the second test was read, silently."""
+    t, f, d = _record()
+    rows = [f"{fi / GF:.3f}\t{di:.4f}\t{ti:.3f}" for ti, fi, di in zip(t, f, d, strict=True)]
+    block = ["Gel 1", "Force\tDistance\tTime", "g\tmm\tsec", *rows]
+    p = _write(tmp_path / "two.tab", [*block, "", *block])
+    with pytest.raises(DataError, match=r"two\.tab:4-303: 300 rows of numbers above the table"):
+        read_force(p)
+
+
+def test_one_count_of_a_coarse_load_channel_is_no_spike(tmp_path: Path) -> None:
+    """A Mecmesin peel test: load in 2 gf steps, decimal comma, tabs, zeros with a lone count of
+    2 gf — refused as a '1,667 noise SDs' spike. A lone count is the channel's resolution; a
+    real glitch (50 counts) is still refused. Its Displacement column is the distance."""
+    t = np.arange(600) * 0.015
+    counts = np.where(t > 5.0, np.round(6 * (t - 5.0)), 0.0)
+    counts[200] = 1.0                                              # a lone count, t = 3 s
+    rows = [f"{ti:.3f}\t{2 * c:g}\t{0.1 * ti:.3f}".replace(".", ",") for ti, c in
+            zip(t, counts, strict=True)]
+    head = "Time (s)\tLoad (gf)\tDisplacement (mm)"
+    data = read_force(_write(tmp_path / "peel.txt", [head, *rows], newline="\r\n"),
+                      options=ReadOptions(contact="at-start"))
+    assert data.source["columns"]["distance"] == "Displacement (mm)"
+    assert data.force[200] == pytest.approx(2 * GF)
+    counts[200] = 50.0
+    rows[200] = f"{t[200]:.3f}\t100\t{0.1 * t[200]:.3f}".replace(".", ",")
+    with pytest.raises(DataError, match="peel2.txt:202: column Load .* single-sample spike"):
+        read_force(_write(tmp_path / "peel2.txt", [head, *rows], newline="\r\n"),
+                   options=ReadOptions(contact="at-start"))
+
+
+def test_gbk_export_detected_and_encodings_named(tmp_path: Path) -> None:
+    """A Bluehill export from a Chinese Windows (GBK: 时间, 位移, 载荷) was decoded as
+    Windows-1252 ('Ê±¼ä') without a word, its columns then found only by the garbled names; a
+    Shimadzu export in Shift-JIS is read with experiment.encoding, and an encoding that does
+    not fit the bytes is named with its line."""
+    t, f, d = _record()
+    rows = [f"{ti:.3f},{di:.4f},{fi:.5f},{100 * di / 10:.3f}" for ti, fi, di in
+            zip(t, f, d, strict=True)]
+    p = _write(tmp_path / "cn.csv", ["时间,位移,载荷,压缩应变 (位移)", "(s),(mm),(N),(%)",
+                                     *rows], "gbk", "\r\n")
+    data = read_force(p)
+    assert data.source["encoding"] == "GBK" and data.source["instrument"] == "Instron Bluehill"
+    assert data.source["columns"] == {"time": "时间", "force": "载荷", "distance": "位移"}
+    _check_started(data)
+    rows = [f"{ti:.3f}\t{fi:.5f}\t{di:.4f}" for ti, fi, di in zip(t, f, d, strict=True)]
+    jp = _write(tmp_path / "jp.txt", ["時間\t試験力\tストローク", "sec\tN\tmm", *rows], "cp932")
+    data = read_force(jp, options=ReadOptions(encoding="shift-jis"))
+    assert data.source["instrument"] == "Shimadzu Trapezium"
+    assert data.source["encoding"] == "Shift-JIS"
+    _check_started(data)
+    with pytest.raises(DataError, match=r"cn\.csv:1: byte 0x[0-9a-f]{2} is not shift-jis text"):
+        read_force(p, options=ReadOptions(encoding="shift-jis"))
+    latin = _write(tmp_path / "de.txt", ["Prüfzeit [s];Standardkraft [N];Standardweg [mm]",
+                                         *[r.replace("\t", ";") for r in rows]], "latin-1")
+    assert read_force(latin).source["encoding"] == "Windows-1252"
