@@ -28,6 +28,13 @@ if TYPE_CHECKING:  # the config schema (pydantic), the CSV readers (SciPy) and H
 Progress = Callable[[float], None] | None
 
 
+def status_text(status: str, reasons: list[str]) -> str:
+    """A fit's status for a summary row: ``ok``, or ``poor (1 reason)`` / ``poor (3 reasons)``."""
+    if not reasons:
+        return status
+    return f"{status} ({len(reasons)} reason{'' if len(reasons) == 1 else 's'})"
+
+
 def stage(progress: Progress, lo: float, hi: float) -> Progress:
     """The share [lo, hi] of a command's progress that one long stage (an FE run, a fit's
     starts) fills: the stage's own fraction f in [0, 1] is reported as lo + (hi − lo)·f, so

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from rheosim.commands import numbers
-from rheosim.commands.common import Summary, fmt, import_rows, input_files, stage
+from rheosim.commands.common import Summary, fmt, import_rows, input_files, stage, status_text
 from rheosim.commands.fit_checks import fit_quality, schedule_fit_facts
 from rheosim.commands.fitting import finish_fit, fit_header, parameter_rows
 from rheosim.commands.force_run import ForceRequest, ForceRun, force_run
@@ -202,7 +202,7 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
                      + ("" if loop.converged else ", NOT converged")),
             ("FE runs / wall time", f"{loop.n_fe_runs} / {fmt(loop.wall_time, 's')}"),
             *import_rows(loaded),
-            ("fit status", fit["status"] + (f" ({len(reasons)} reasons)" if reasons else ""))]
+            ("fit status", status_text(fit["status"], reasons))]
     return Summary("fit-force (free, finite strain)", rows, [Path(output)], fit["warnings"],
                    status=fit["status"])
 

@@ -26,6 +26,7 @@ from rheosim.commands.common import (
     input_files,
     load_experiment,
     solver_options,
+    status_text,
 )
 from rheosim.commands.fit_checks import fit_quality, schedule_fit_facts
 from rheosim.commands.fitting import finish_fit, fit_header
@@ -102,6 +103,6 @@ def run_region_fit(loaded: LoadedConfig, output: Path | str, request, progress=N
                      f"{fmt(loop.noise[kind], unit)}"))
     rows += [("FE runs / wall time", f"{loop.n_fe_runs} / {fmt(loop.wall_time, 's')}"),
              *import_rows(loaded),
-             ("fit status", fit["status"] + (f" ({len(reasons)} reasons)" if reasons else ""))]
+             ("fit status", status_text(fit["status"], reasons))]
     return Summary(f"fit-force (region {name}, fe-in-the-loop)", rows, [Path(output)],
                    fit["warnings"], status=fit["status"])

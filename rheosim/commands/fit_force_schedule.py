@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from rheosim.commands import numbers
-from rheosim.commands.common import Summary, fmt, import_rows, input_files, stage
+from rheosim.commands.common import Summary, fmt, import_rows, input_files, stage, status_text
 from rheosim.commands.fit_checks import (
     LayerCheck,
     fit_quality,
@@ -119,7 +119,7 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
     rows = [("mode / route", f"{run.mode} / {fit['route']}"), ("why this route", fit["why_route"]),
             ("Poisson's ratio γ", f"{run.gamma:.4f}"), ("plate-force factor g", fmt(run.g, "m")),
             *rows, *import_rows(loaded),
-            ("fit status", fit["status"] + (f" ({len(reasons)} reasons)" if reasons else ""))]
+            ("fit status", status_text(fit["status"], reasons))]
     return Summary(f"fit-force ({run.mode}, {fit['route']})", rows, [Path(output)],
                    fit["warnings"], status=fit["status"])
 
