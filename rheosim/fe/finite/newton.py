@@ -50,8 +50,10 @@ from rheosim.errors import ModelError
 
 #: the Newton increment's share of a step's relative error tolerance (for_step_tolerance)
 INCREMENT_SHARE = 0.1
-#: the Newton residual's share of it (force scale): the reactions carry it into the force
-RESIDUAL_SHARE = 1e-3
+#: the Newton residual's share of it (force scale): the reactions carry it into the force —
+#: 10× tighter than the increment; 1e-3 cost 13 % more material evaluations on configs/
+#: tpa_large.yaml 40 × 20 for a force within 3e-4 N (the time error: 2.4e-3 N)
+RESIDUAL_SHARE = 1e-2
 #: a chord step (kept factors) is taken while its correction is at most this fraction of the
 #: step before: the kept J is then close enough that the iteration contracts at least 10×
 CHORD_RATE = 0.1
@@ -77,13 +79,14 @@ class NewtonOptions:
         (CVODE's nonlinear test is 0.1 of its local-error norm, Hindmarsh et al. 2005 §2.1):
         increment ≤ INCREMENT_SHARE·rtol·‖x‖, residual ≤ RESIDUAL_SHARE·rtol of the force
         scale (the reactions, i.e. the plate force, carry the residual's error directly, so
-        it is held 100× tighter than the increment), never tighter than the defaults (fixed
+        it is held 10× tighter than the increment), never tighter than the defaults (fixed
         steps and rtol ≤ 1e-6 keep them); with chord steps (``reuse``), which the same tests
         stop. Measured: on a two-bite TPA at 30 % strain
-        (tests/fe/finite/test_newton.py, rtol 1e-3) the plate force moves by 5e-8 of its peak
-        (RMS) against the defaults, with 30 % fewer LU factorizations; configs/tpa_large.yaml
-        on 10 × 10 at rtol 1e-3: 796 → 560 factorizations, 30-40 % less CPU, the force's RMS
-        error against rtol 1e-6 unchanged (0.0023 N)."""
+        (tests/fe/finite/test_newton.py, rtol 1e-3) the plate force moves by 0.006·rtol of
+        its peak (RMS; 0.0008·rtol with a 1e-3 residual share) against the defaults — the
+        time steps' own error is ~0.5·rtol —, with 16 × fewer LU factorizations;
+        configs/tpa_large.yaml 40 × 20 at rtol 5e-4: 2,380 → 2,074 material evaluations
+        against the 1e-3 share, the force within 3e-4 N RMS of it (its time error 2.4e-3 N)."""
         return cls(residual_rtol=max(cls.residual_rtol, RESIDUAL_SHARE * rtol),
                    increment_rtol=max(cls.increment_rtol, INCREMENT_SHARE * rtol), reuse=True)
 

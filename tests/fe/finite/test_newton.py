@@ -73,15 +73,16 @@ def test_newton_converges_quadratically():
 
 def test_adaptive_steps_stop_newton_at_a_share_of_their_own_error(monkeypatch):
     """With error-controlled steps (rtol), Newton stops at 0.1·rtol of the displacement and
-    1e-3·rtol of the force scale (``NewtonOptions.for_step_tolerance``), as ODE codes stop their
+    1e-2·rtol of the force scale (``NewtonOptions.for_step_tolerance``), as ODE codes stop their
     nonlinear iteration at a fraction of the local-error test. A two-bite TPA at 30 % strain
     with lift-off and re-contact (rtol 1e-3): the plate force is that of Newton converged to
-    the defaults (1e-10 / 1e-7) within 0.01·rtol of its peak (RMS over the record; the time
-    steps' own error is ~0.5·rtol of it), with 30 % fewer LU factorizations; fixed steps keep the
-    defaults (the convergence-order tests measure their time error alone)."""
+    the defaults (1e-10 / 1e-7) within 0.01·rtol of its peak (RMS over the record, measured
+    0.006·rtol; the time steps' own error is ~0.5·rtol of it), with fewer LU factorizations
+    (measured 15 against 246); fixed steps keep the defaults (the convergence-order tests
+    measure their time error alone)."""
     from rheosim.fe.finite.newton import NewtonOptions
 
-    assert NewtonOptions.for_step_tolerance(1e-3) == NewtonOptions(1e-6, 1e-4, reuse=True)
+    assert NewtonOptions.for_step_tolerance(1e-3) == NewtonOptions(1e-5, 1e-4, reuse=True)
     assert NewtonOptions.for_step_tolerance(1e-8) == NewtonOptions(reuse=True)
     run, protocol = _two_bite_run()
     loose = run()
@@ -91,32 +92,33 @@ def test_adaptive_steps_stop_newton_at_a_share_of_their_own_error(monkeypatch):
     diff = np.interp(grid, loose.time, loose.plate_force) - np.interp(grid, tight.time,
                                                                      tight.plate_force)
     peak = tight.plate_force.max()
-    assert np.sqrt(np.mean(diff**2)) < 0.01 * 1e-3 * peak  # measured 5e-8 of the peak
+    assert np.sqrt(np.mean(diff**2)) < 0.01 * 1e-3 * peak  # measured 5.9e-6 of the peak
     assert loose.counts.factorizations < 0.9 * tight.counts.factorizations
 
 
 def test_chord_steps_with_kept_factors_give_the_newton_solution():
     """Chord steps (``NewtonOptions.reuse``: the factors of an earlier iterate or step while
     they contract 10× per step) stop at the same tests as full Newton, so the two-bite TPA at
-    rtol 1e-3 has the same steps and a plate force within 1e-3·rtol of its peak (RMS; the test
-    bounds the iteration error by 1e-3·rtol of the force scale), with a third of the LU
-    factorizations or fewer."""
+    rtol 1e-3 has the same steps (within one: the two iterations' ends differ within the
+    tests, which can tip one step's acceptance) and a plate force within RESIDUAL_SHARE·rtol of
+    its peak (RMS; the test bounds the iteration error by that share of the force scale),
+    with a third of the LU factorizations or fewer."""
     import dataclasses
 
-    from rheosim.fe.finite.newton import NewtonOptions
+    from rheosim.fe.finite.newton import RESIDUAL_SHARE, NewtonOptions
 
     run, protocol = _two_bite_run()
     chord = run()
-    full_newton = classmethod(lambda cls, r: dataclasses.replace(
-        NewtonOptions(1e-6, 1e-4), reuse=False))
+    same_tests = NewtonOptions.for_step_tolerance(1e-3)  # the chord run's (rtol 1e-3)
+    full_newton = classmethod(lambda cls, r: dataclasses.replace(same_tests, reuse=False))
     import pytest
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(NewtonOptions, "for_step_tolerance", full_newton)
         newton = run()
-    assert chord.counts.accepted == newton.counts.accepted
+    assert abs(chord.counts.accepted - newton.counts.accepted) <= 1
     grid = np.linspace(0.0, protocol.total_time, 2001)
     diff = np.interp(grid, chord.time, chord.plate_force) - np.interp(grid, newton.time,
                                                                       newton.plate_force)
-    assert np.sqrt(np.mean(diff**2)) < 1e-3 * 1e-3 * newton.plate_force.max()
+    assert np.sqrt(np.mean(diff**2)) < RESIDUAL_SHARE * 1e-3 * newton.plate_force.max()
     assert chord.counts.factorizations < newton.counts.factorizations / 3
