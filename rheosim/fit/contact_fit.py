@@ -560,7 +560,8 @@ def _result(layout: _Layout, x, r, J, data: Observations, run: dict) -> LoopFit:
     T[n:2 * n, :n] = np.eye(n)                           # (log E, log c) = T (log E, log τ)
     cost = float(r @ r)
     cov_x = stats.covariance_log(J, cost)
-    values, se, lo, hi, cov = log_estimates(T @ x, T @ cov_x @ T.T, data.time.size)
+    values, se, lo, hi, cov = log_estimates(T @ x, stats.linear_covariance(T, cov_x),
+                                            data.time.size)
     rmse, noise, r2 = per_kind(r, data)
     warnings = () if run["converged"] else (
         f"the fit did not reach a stationary point (stopped by '{run['reason']}' after "

@@ -58,6 +58,7 @@ import numpy as np
 from scipy.optimize import least_squares, minimize
 
 from rheosim.errors import FitError
+from rheosim.fit import stats
 from rheosim.fit.estimate import Estimate, to_block
 from rheosim.fit.force import ForceFit
 from rheosim.fit.stats import rmse
@@ -324,7 +325,7 @@ def _rule_standard_errors(force_fit: ForceFit, z: np.ndarray, s_target: float, s
             "no standard errors: the set of branches on the bound alpha_i = 0 (or the "
             f"reachability of the residual depth) changes within a step of {SE_STEP:g} in the "
             "log inputs, so the rule's member is not differentiable there")
-    se = np.sqrt(np.clip(np.diag(G @ cov_p @ G.T), 0.0, None))
+    se = np.sqrt(np.clip(np.diag(stats.linear_covariance(G, cov_p)), 0.0, None))
     c_se = tuple(float(v) for v in se[:z.size])  # c⁻ = c⁺ on the bound: smooth, SE valid
     a_se = tuple(None if b else float(v) for b, v in zip(on_bound, se[z.size:], strict=True))
     note = ("delta method through the residual constraint: Cov(c-, alpha) = G Cov(p) G^T, "

@@ -53,6 +53,7 @@ from rheosim.errors import DataError, FitError
 from rheosim.fe.extrapolate import ORDERS, SAFETY, ContinuumPush, RefinementLevels, richardson
 from rheosim.fe.protocol import Protocol
 from rheosim.fe.quasistatic import QuasiStatic
+from rheosim.fit import stats
 from rheosim.fit.estimate import Estimate, parameter_unit
 from rheosim.fit.markers import (
     GROSS_FRACTION,
@@ -587,5 +588,5 @@ def kappa_log_se(recovery_fit, push_time: float, hold_time: float, final_time: f
         step[k] = KAPPA_STEP
         grad[k] = (log_kappa(lv + step) - log_kappa(lv - step)) / (2 * KAPPA_STEP)
     rel = se / values
-    cov_log = np.asarray(recovery_fit.correlation, dtype=float) * np.outer(rel, rel)
-    return float(np.sqrt(max(float(grad @ cov_log @ grad), 0.0)))
+    cov_log = stats.covariance_from(recovery_fit.correlation, rel)
+    return float(np.sqrt(max(float(stats.linear_covariance(grad, cov_log)[0, 0]), 0.0)))

@@ -14,6 +14,14 @@ from __future__ import annotations
 
 import numpy as np
 
+#: an eigenvalue of the column-scaled information matrix at most this share of the largest is
+#: an undetermined direction (infinite variance): below 1/COND_POOR (1e-14, fit_checks), so a
+#: fit with one is also called poor for its singular matrix
+SINGULAR_RCOND = 1e-15
+#: a parameter whose unit vector has more than this squared share in undetermined directions
+#: is undetermined (round-off leaves ~1e-30 in the others)
+UNDETERMINED_SHARE = 1e-12
+
 
 def covariance_log(
     jac_log: np.ndarray, cost: float, constraint: np.ndarray | None = None
@@ -28,8 +36,12 @@ def covariance_log(
 
     Returns
     -------
-    (p, p) covariance of log θ (dimensionless). Unidentifiable directions get a pseudo-inverse
-    (rank-deficient JᵀJ), which the caller sees as enormous standard errors rather than a crash.
+    (p, p) covariance of log θ (dimensionless). A direction the data do not determine (an
+    eigenvalue of the column-scaled JᵀJ at most SINGULAR_RCOND of the largest, or a zero
+    column: a layer on its search bound) has infinite variance: every parameter with a share
+    in it gets an infinite variance (and no covariance with the others) — a pseudo-inverse
+    gave such a parameter zero variance, a standard error of 1e-19 of its value beside a
+    singular information matrix.
     """
     n_res, p = jac_log.shape
     p_free = p - (0 if constraint is None else 1)
@@ -45,9 +57,53 @@ def covariance_log(
     JZ = jac_log @ Z
     scale = np.linalg.norm(JZ, axis=0)
     scale[scale == 0.0] = 1.0
+    zero = np.linalg.norm(JZ, axis=0) == 0.0
     normal = (JZ / scale).T @ (JZ / scale)
-    inv = np.linalg.pinv(normal, rcond=1e-13, hermitian=True) / np.outer(scale, scale)
-    return s2 * (Z @ inv @ Z.T)
+    w, V = np.linalg.eigh(normal)
+    dropped = w <= SINGULAR_RCOND * max(float(w.max(initial=0.0)), 0.0)
+    inv_w = np.where(dropped, 0.0, 1.0 / np.where(dropped, 1.0, w))
+    inv = (V * inv_w) @ V.T / np.outer(scale, scale)
+    cov = s2 * (Z @ inv @ Z.T)
+    # the parameters with a share in an undetermined direction (or a zero column)
+    share = (Z @ V[:, dropped]) ** 2 if dropped.any() else np.zeros((Z.shape[0], 0))
+    lost = share.sum(axis=1) > UNDETERMINED_SHARE if share.size else np.zeros(Z.shape[0], bool)
+    if constraint is None:
+        lost |= zero
+    if lost.any():
+        cov[lost, :] = 0.0
+        cov[:, lost] = 0.0
+        cov[lost, lost] = np.inf
+    return cov
+
+
+def linear_covariance(T: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """T Cov Tᵀ for a covariance whose undetermined parameters have infinite variance (and no
+    covariance: :func:`covariance_log`): a combination that involves one (T_ij ≠ 0) is
+    undetermined too, the others are T's map of the finite part (0 · ∞ would make them NaN)."""
+    T = np.atleast_2d(np.asarray(T, dtype=float))
+    cov = np.asarray(cov, dtype=float)
+    lost = ~np.isfinite(np.diag(cov))
+    if not lost.any():
+        return T @ cov @ T.T
+    finite = np.where(np.outer(~lost, ~lost), cov, 0.0)
+    out = T @ finite @ T.T
+    hit = np.any(T[:, lost] != 0.0, axis=1)
+    out[hit, :] = 0.0
+    out[:, hit] = 0.0
+    out[hit, hit] = np.inf
+    return out
+
+
+def covariance_from(correlation_matrix: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    """The covariance of standard deviations ``sd`` (∞: undetermined) and their correlations."""
+    sd = np.asarray(sd, dtype=float)
+    lost = ~np.isfinite(sd)
+    finite_sd = np.where(lost, 0.0, sd)
+    cov = np.asarray(correlation_matrix, dtype=float) * np.outer(finite_sd, finite_sd)
+    cov[lost, :] = 0.0
+    cov[:, lost] = 0.0
+    cov[lost, lost] = np.inf
+    return cov
 
 
 def natural_covariance(values: np.ndarray, cov_log: np.ndarray) -> np.ndarray:
