@@ -69,6 +69,11 @@ def covariance_log(
     lost = share.sum(axis=1) > UNDETERMINED_SHARE if share.size else np.zeros(Z.shape[0], bool)
     if constraint is None:
         lost |= zero
+    return _undetermined(cov, lost)
+
+
+def _undetermined(cov: np.ndarray, lost: np.ndarray) -> np.ndarray:
+    """``cov`` with the ``lost`` parameters' variances ∞ and their covariances 0 (in place)."""
     if lost.any():
         cov[lost, :] = 0.0
         cov[:, lost] = 0.0
@@ -86,12 +91,7 @@ def linear_covariance(T: np.ndarray, cov: np.ndarray) -> np.ndarray:
     if not lost.any():
         return T @ cov @ T.T
     finite = np.where(np.outer(~lost, ~lost), cov, 0.0)
-    out = T @ finite @ T.T
-    hit = np.any(T[:, lost] != 0.0, axis=1)
-    out[hit, :] = 0.0
-    out[:, hit] = 0.0
-    out[hit, hit] = np.inf
-    return out
+    return _undetermined(T @ finite @ T.T, np.any(T[:, lost] != 0.0, axis=1))
 
 
 def covariance_from(correlation_matrix: np.ndarray, sd: np.ndarray) -> np.ndarray:
@@ -100,10 +100,7 @@ def covariance_from(correlation_matrix: np.ndarray, sd: np.ndarray) -> np.ndarra
     lost = ~np.isfinite(sd)
     finite_sd = np.where(lost, 0.0, sd)
     cov = np.asarray(correlation_matrix, dtype=float) * np.outer(finite_sd, finite_sd)
-    cov[lost, :] = 0.0
-    cov[:, lost] = 0.0
-    cov[lost, lost] = np.inf
-    return cov
+    return _undetermined(cov, lost)
 
 
 def natural_covariance(values: np.ndarray, cov_log: np.ndarray) -> np.ndarray:
