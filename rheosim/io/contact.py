@@ -73,15 +73,25 @@ def baseline_noise(y: np.ndarray) -> float:
     (white noise) and 1.4826 · MAD of the residuals of a straight line fitted to it (any
     noise, periodic too: a sine of amplitude A gives ~1.05 A, its SD being 0.71 A — on the
     safe side for a trigger)."""
-    from rheosim.fit.stats import noise_level
-
     y = np.asarray(y, dtype=float)
-    white = noise_level(y, order=2)
     if y.size < 4:
-        return white
-    x = np.arange(y.size, dtype=float)
-    resid = y - np.polyval(np.polyfit(x, y, 1), x)
-    return max(white, float(1.4826 * np.median(np.abs(resid - np.median(resid)))))
+        from rheosim.fit.stats import noise_level
+
+        return noise_level(y, order=2)
+    return float(_segment_noise(y[None, :])[0])
+
+
+def _segment_noise(Y: np.ndarray) -> np.ndarray:
+    """:func:`baseline_noise` of every row of Y (m, n ≥ 4) at once."""
+    n = Y.shape[1]
+    d2 = np.diff(Y, n=2, axis=1)
+    white = 1.4826 * np.median(np.abs(d2 - np.median(d2, axis=1, keepdims=True)), axis=1) \
+        / np.sqrt(6.0)
+    x = np.arange(n, dtype=float) - 0.5 * (n - 1)           # centred: the line's two terms
+    slope = (Y @ x) / float(x @ x)
+    resid = Y - Y.mean(axis=1, keepdims=True) - slope[:, None] * x[None, :]
+    spread = 1.4826 * np.median(np.abs(resid - np.median(resid, axis=1, keepdims=True)), axis=1)
+    return np.maximum(white, spread)
 
 
 def channel_noise(y: np.ndarray, noise: float) -> float:
@@ -128,7 +138,7 @@ def _chunk_noise(y: np.ndarray) -> float:
     m = y.size // n
     if m < 2:
         return baseline_noise(y)
-    return float(np.median([baseline_noise(y[i * n:(i + 1) * n]) for i in range(m)]))
+    return float(np.median(_segment_noise(np.asarray(y[:m * n], dtype=float).reshape(m, n))))
 
 
 def _contact(force: np.ndarray, trigger: float | None) -> tuple[int, int, float, float, float]:
