@@ -37,6 +37,11 @@ HANDLED_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", 
                         if hasattr(signal, name))
 _COMMITTING = False
 _PENDING: list[int] = []
+#: the signals raised as Terminated in this block: one raised inside a weakref callback or a
+#: __del__ is printed ("Exception ignored in ...") and lost, so the commit and the block's end
+#: look here too (a SIGHUP inside a WeakValueDictionary callback let simulate run on and write
+#: its output, exit 0)
+_RECEIVED: list[int] = []
 
 
 class Terminated(KeyboardInterrupt):
@@ -52,6 +57,7 @@ def _on_signal(signum: int, frame) -> None:  # noqa: ARG001 (signal handler sign
     if _COMMITTING:
         _PENDING.append(signum)  # finish the renames first: old or new, never half
         return
+    _RECEIVED.append(signum)
     raise Terminated(signum)
 
 
@@ -62,6 +68,9 @@ def handle_signals() -> Iterator[None]:
 
     Only in the main thread (elsewhere Python cannot install handlers; the block runs as is).
     A SIGHUP that is ignored when the command starts (``nohup rheosim ...``) stays ignored.
+    A signal whose Terminated was swallowed (raised where Python ignores exceptions: a weakref
+    callback, a __del__) still stops the block: no output is committed after it
+    (:meth:`OutputSet.commit`), and the block ends with it.
     """
     import threading
 
@@ -69,10 +78,13 @@ def handle_signals() -> Iterator[None]:
         yield
         return
     hup = getattr(signal, "SIGHUP", None)
+    _RECEIVED.clear()
     old = {s: signal.signal(s, _on_signal) for s in HANDLED_SIGNALS
            if not (s == hup and signal.getsignal(s) == signal.SIG_IGN)}
     try:
         yield
+        if _RECEIVED:
+            raise Terminated(_RECEIVED[-1])
     finally:
         for s, handler in old.items():
             signal.signal(s, handler)
@@ -302,6 +314,8 @@ class OutputSet:
             return
         _COMMITTING = True
         try:
+            if _RECEIVED:  # a signal whose Terminated was swallowed: nothing is committed
+                raise Terminated(_RECEIVED[-1])
             mode = _umask_mode(0o666)
             for tmp, _ in self._files:
                 os.chmod(tmp, mode)

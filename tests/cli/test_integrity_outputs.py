@@ -189,6 +189,38 @@ def test_sigterm_is_a_clean_interrupt(tmp_path: Path) -> None:
     assert snapshot(tmp_path) == before  # no temporary, the old file untouched
 
 
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the point
+def test_a_swallowed_signal_still_stops_the_command(tmp_path: Path) -> None:
+    """A signal whose Terminated is raised where Python ignores exceptions (a weakref callback,
+    a __del__: "Exception ignored in ...") was lost — a SIGHUP during a WeakValueDictionary
+    callback let simulate run on, write its output and exit 0. The staged output is not
+    committed after it, and the block ends with it."""
+    import weakref
+
+    from rheosim.io.outputs import OutputSet, Terminated, handle_signals
+
+    class Node:
+        pass
+
+    def swallow_a_signal() -> None:
+        # the handler runs inside a weakref callback: its exception is printed and dropped
+        node = Node()
+        weakref.finalize(node, lambda: os.kill(os.getpid(), signal.SIGHUP))
+        del node
+
+    target = tmp_path / "out.txt"
+    with pytest.raises(Terminated) as caught, handle_signals():
+        swallow_a_signal()
+        with OutputSet() as out:
+            out.file(target).write_text("half a result")
+    assert caught.value.signum == signal.SIGHUP and not caught.value.written
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(Terminated), handle_signals():
+        swallow_a_signal()          # no output at all: the block still ends with the signal
+    with handle_signals():          # the next command starts clean
+        pass
+
+
 def test_stale_temporary_of_a_killed_run_is_removed(tmp_path: Path) -> None:
     proc = start_simulate(tmp_path, tmp_path / "r.h5")
     proc.send_signal(signal.SIGKILL)
