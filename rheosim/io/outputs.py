@@ -77,15 +77,25 @@ def handle_signals() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    import sys
+
     hup = getattr(signal, "SIGHUP", None)
     _RECEIVED.clear()
     old = {s: signal.signal(s, _on_signal) for s in HANDLED_SIGNALS
            if not (s == hup and signal.getsignal(s) == signal.SIG_IGN)}
+    previous_hook = sys.unraisablehook
+
+    def quiet(unraisable) -> None:  # a swallowed Terminated is in _RECEIVED: no traceback
+        if not isinstance(unraisable.exc_value, Terminated):
+            previous_hook(unraisable)
+
+    sys.unraisablehook = quiet
     try:
         yield
         if _RECEIVED:
             raise Terminated(_RECEIVED[-1])
     finally:
+        sys.unraisablehook = previous_hook
         for s, handler in old.items():
             signal.signal(s, handler)
 

@@ -189,12 +189,12 @@ def test_sigterm_is_a_clean_interrupt(tmp_path: Path) -> None:
     assert snapshot(tmp_path) == before  # no temporary, the old file untouched
 
 
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the point
-def test_a_swallowed_signal_still_stops_the_command(tmp_path: Path) -> None:
+def test_a_swallowed_signal_still_stops_the_command(tmp_path: Path, capsys) -> None:
     """A signal whose Terminated is raised where Python ignores exceptions (a weakref callback,
     a __del__: "Exception ignored in ...") was lost — a SIGHUP during a WeakValueDictionary
     callback let simulate run on, write its output and exit 0. The staged output is not
-    committed after it, and the block ends with it."""
+    committed after it, the block ends with it, and no "Exception ignored" traceback is
+    printed."""
     import weakref
 
     from rheosim.io.outputs import OutputSet, Terminated, handle_signals
@@ -219,6 +219,7 @@ def test_a_swallowed_signal_still_stops_the_command(tmp_path: Path) -> None:
         swallow_a_signal()          # no output at all: the block still ends with the signal
     with handle_signals():          # the next command starts clean
         pass
+    assert "Traceback" not in capsys.readouterr().err
 
 
 def test_stale_temporary_of_a_killed_run_is_removed(tmp_path: Path) -> None:
