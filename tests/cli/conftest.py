@@ -70,6 +70,17 @@ def copy_data(tmp_path: Path, sample: str = "clay") -> Path:
     return dst
 
 
+#: the small finite-strain test cylinder's geometry block (a config starts with it): 20 mm
+#: across, 10 mm high, the r–z half-section on 3 × 3 crossed cells
+CYLINDER_3X3 = """\
+geometry:
+  section: axisymmetric
+  radius: 0.01
+  height: 0.01
+  mesh: {nx: 3, ny: 3, pattern: crossed}
+"""
+
+
 def engine_record(cfg_path: Path, overrides: tuple = ()):
     """The finite-strain engine's own run of an axisymmetric config (its mesh, material and
     protocol; rtol 1e-6, the plate force and position at every step): (protocol, result) —

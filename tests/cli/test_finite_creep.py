@@ -23,14 +23,9 @@ import numpy as np
 import pytest
 import yaml
 
-from .conftest import engine_record, invoke
+from .conftest import CYLINDER_3X3, engine_record, invoke
 
-CONFIG = """\
-geometry:
-  section: axisymmetric
-  radius: 0.01
-  height: 0.01
-  mesh: {nx: 3, ny: 3, pattern: crossed}
+CONFIG = CYLINDER_3X3 + """\
 material:
   strain: finite
   stiffening: {law: mooney-rivlin, w: 0.3}
