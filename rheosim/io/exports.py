@@ -424,10 +424,15 @@ def read_export(path: Path, text: str, encoding: str, options: ImportOptions,
     instrument, cols = recognise(path, where, header, options, wanted)
     for q in required:
         if q not in cols:
+            # names decoded by the fallback with letters beyond ASCII: perhaps another encoding
+            garbled = (encoding in ("Windows-1252", "latin-1")
+                       and any(ord(ch) > 127 for h in header for ch in h))
+            hint = (f"; the header was read as {encoding}: if its names look garbled, set "
+                    "experiment.encoding (e.g. shift-jis, gbk)") if garbled else ""
             raise DataError(f"{where}: no {q} column recognised (header: "
                             f"{column_list(header, ' | ')}); expected an export of "
                             f"{', '.join(i.name for i in INSTRUMENTS[1:])}, or set "
-                            f"experiment.columns.{q} (and experiment.units.{q})")
+                            f"experiment.columns.{q} (and experiment.units.{q}){hint}")
     row_units = _cells(lines[units_at], delimiter) if units_at is not None else []
     values, unit_of, name_of = {}, {}, {}
     for q, j in cols.items():

@@ -543,6 +543,9 @@ def test_gbk_export_detected_and_encodings_named(tmp_path: Path) -> None:
     _check_started(data)
     with pytest.raises(DataError, match=r"cn\.csv:1: byte 0x[0-9a-f]{2} is not shift-jis text"):
         read_force(p, options=ReadOptions(encoding="shift-jis"))
+    with pytest.raises(DataError, match="read as latin-1: if its names look garbled, set "
+                                        "experiment.encoding"):
+        read_force(jp)  # Shift-JIS without experiment.encoding: names garbled
     latin = _write(tmp_path / "de.txt", ["Prüfzeit [s];Standardkraft [N];Standardweg [mm]",
                                          *[r.replace("\t", ";") for r in rows]], "latin-1")
     assert read_force(latin).source["encoding"] == "Windows-1252"
