@@ -31,6 +31,11 @@ __all__ = ["KINDS", "FORCE_MODES", "UNITS", "Estimate", "FieldError", "FitFile",
 
 KINDS = ("shape", "force")
 FORCE_MODES = ("free", "viscosity-sum", "dual", "joint")
+ROUTES = ("analytic", "fe-in-the-loop", "1d-contact")
+PROTOCOLS = ("push-hold", "schedule")
+STATUSES = ("ok", "poor")
+#: units whose quantities are never negative (moduli, viscosities, lengths)
+_NON_NEGATIVE = ("Pa", "Pa·s", "m")
 @dataclass(frozen=True)
 class Provenance:
     """Where a fit came from: config file and its SHA-256, data files and theirs, experiment."""
@@ -91,14 +96,44 @@ class _Reader:
             node = node[k]
         return node
 
-    def number(self, *keys, required: bool = True) -> float | None:
+    def number(self, *keys, required: bool = True, low: float = -math.inf,
+               high: float = math.inf, strict: bool = False) -> float | None:
+        """A finite number within [low, high] ((low, high) when ``strict``): every number a
+        fit writes outside the estimates' SEs and intervals is one (a NaN or an infinity there
+        is a damaged or hand-edited file, which must not reach a table)."""
         value = self.node(*keys, required=required)
         if value is None and not required:
             return None
         try:
-            return _number(value)
+            out = _number(value)
         except (TypeError, ValueError):
             raise self.error(keys, f"expected a number, got {value!r}") from None
+        if not math.isfinite(out):
+            raise self.error(keys, f"expected a finite number, got {value!r} (a damaged or "
+                                   "hand-edited fit file?)")
+        inside = (low < out < high) if strict else (low <= out <= high)
+        if not inside:
+            span = (f"{'(' if strict else '['}{low:g}, {high:g}{')' if strict else ']'}"
+                    if math.isfinite(high) else f"{'>' if strict else '≥'} {low:g}")
+            raise self.error(keys, f"expected a number {span}, got {value!r}")
+        return out
+
+    def count(self, *keys, least: int = 1) -> int:
+        """A whole number ≥ ``least`` (samples, markers)."""
+        value = self.number(*keys, low=least)
+        if value != int(value):
+            raise self.error(keys, f"expected a whole number, got {self.node(*keys)!r}")
+        return int(value)
+
+    def text(self, *keys, choices: tuple[str, ...], required: bool = True,
+             default: str | None = None) -> str:
+        """One of ``choices`` (a missing optional key: ``default``)."""
+        value = self.node(*keys, required=required)
+        if value is None and not required:
+            return default if default is not None else ""
+        if not isinstance(value, str) or value not in choices:
+            raise self.error(keys, f"{value!r} is not one of {', '.join(choices)}")
+        return value
 
     def estimates(self, *keys, finite: bool = True) -> dict[str, Estimate]:
         """The estimates under ``keys``; ``finite``: each value must be a finite number (a
@@ -120,7 +155,62 @@ class _Reader:
                 raise self.error((*keys, name, "value"),
                                  f"expected a finite number, got {out[str(name)].value!r} (a "
                                  "damaged or hand-edited fit file?)")
+            if finite:
+                bad = _implausible(str(name), out[str(name)])
+                if bad is not None:
+                    raise self.error((*keys, name, bad[0]), bad[1])
         return out
+
+
+def _implausible(name: str, est: Estimate) -> tuple[str, str] | None:
+    """(field, what is wrong) of a fitted parameter no fit writes, else None: another unit
+    than the parameter's SI unit (a table would mix them), a negative modulus, viscosity or
+    length, γ outside (−1, ½), w outside [0, 1], a NaN or negative SE (∞ is written where the
+    data do not determine a parameter), a NaN interval end or low > high (∞ ends are open
+    intervals)."""
+    unit = parameter_unit(name)
+    if unit and est.unit != unit:
+        return "unit", f"expected {unit!r} (SI, as rheosim writes it), got {est.unit!r}"
+    v = est.value
+    if unit in _NON_NEGATIVE and v < 0:
+        return "value", f"expected a value ≥ 0 {unit}, got {v!r}"
+    if name == "poisson" and not -1.0 < v < 0.5:
+        return "value", f"expected Poisson's ratio within (-1, 0.5), got {v!r}"
+    if name == "w" and not 0.0 <= v <= 1.0:
+        return "value", f"expected the Mooney–Rivlin fraction within [0, 1], got {v!r}"
+    se = est.standard_error
+    if se is not None and not se >= 0:  # NaN fails too
+        return "standard_error", f"expected a number ≥ 0 (inf where undetermined), got {se!r}"
+    if est.ci95 is not None:
+        lo, hi = est.ci95
+        if not lo <= hi:  # NaN fails too
+            return "ci95", f"expected [low, high] with low ≤ high, got [{lo!r}, {hi!r}]"
+    return None
+
+
+def _no_repeated_keys(node, path: Path, keys: tuple = ()) -> None:
+    """A DataError at the first mapping key that appears twice (YAML keeps the last silently:
+    a hand-edited file's second value would win unnoticed)."""
+    import yaml
+
+    stack, seen_nodes = [(node, keys)], set()
+    while stack:
+        node, keys = stack.pop()
+        if id(node) in seen_nodes:  # an alias: its node is checked once (no alias bomb)
+            continue
+        seen_nodes.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            seen: set = set()
+            for key, value in node.value:
+                name = key.value if isinstance(key, yaml.ScalarNode) else None
+                if name is not None and name in seen:
+                    where = ".".join(str(k) for k in (*keys, name))
+                    raise DataError(f"{path}:{key.start_mark.line + 1}: {where}: the key appears "
+                                    "twice; expected each key once (a hand-edited fit file?)")
+                seen.add(name)
+                stack.append((value, (*keys, name)))
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend((item, (*keys, i)) for i, item in enumerate(node.value))
 
 
 def _load(path: Path) -> dict:
@@ -134,11 +224,21 @@ def _load(path: Path) -> dict:
     except (OSError, UnicodeDecodeError) as exc:
         raise DataError(f"{path}: cannot read the fit file ({type(exc).__name__})") from None
     try:
-        data = yaml.load(text, Loader=loader)  # noqa: S506 -- a safe loader
+        parser = loader(text)
+        try:
+            node = parser.get_single_node()
+            if node is not None:
+                _no_repeated_keys(node, path)
+            data = parser.construct_document(node) if node is not None else None
+        finally:
+            parser.dispose()
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f":{mark.line + 1}" if mark is not None else ""
         raise DataError(f"{path}{where}: not valid YAML; expected a fit file written by "
+                        "rheosim fit-shape or fit-force") from None
+    except RecursionError:
+        raise DataError(f"{path}: YAML nested too deeply; expected a fit file written by "
                         "rheosim fit-shape or fit-force") from None
     if not isinstance(data, dict) or not isinstance(data.get("fit"), dict):
         raise DataError(f"{path}: no fit: block; expected a fit file written by rheosim "
@@ -203,12 +303,24 @@ def parse_fit(path: Path, fit: dict) -> FitFile:
     r = _Reader(path, fit)
     kind, version = _kind_and_version(r)
     parts = _shape(r) if kind == "shape" else _force(r)
-    reasons = fit.get("status_reasons") or []
+    status, reasons = _status(r)
     return FitFile(path=path, kind=kind, version=version, created=str(fit.get("created", "")),
-                   poisson=r.number("poisson"), status=str(fit.get("status") or ""),
-                   status_reasons=tuple(str(x) for x in (
-                       reasons if isinstance(reasons, list) else [reasons])),
-                   texture=_texture(r), provenance=_provenance(r), raw=fit, **parts)
+                   poisson=r.number("poisson", low=-1.0, high=0.5, strict=True), status=status,
+                   status_reasons=reasons, texture=_texture(r), provenance=_provenance(r),
+                   raw=fit, **parts)
+
+
+def _status(r: _Reader) -> tuple[str, tuple[str, ...]]:
+    """``fit.status`` and its reasons, which every fit writes last (so a file cut short has
+    neither): ok with no reason, or poor with at least one."""
+    status = r.text("status", choices=STATUSES)
+    reasons = r.node("status_reasons")
+    if not isinstance(reasons, list) or not all(isinstance(x, str) for x in reasons):
+        raise r.error(("status_reasons",), "expected a list of reasons (text)")
+    if (status == "poor") != bool(reasons):
+        raise r.error(("status_reasons",), f"status {status} with {len(reasons)} reason(s); "
+                      "expected ok with none or poor with at least one")
+    return status, tuple(reasons)
 
 
 def _shape(r: _Reader) -> dict:
@@ -216,26 +328,28 @@ def _shape(r: _Reader) -> dict:
     quadrature; the mesh uncertainties are 0 in files without them)."""
     params = {}
     for name in ("poisson", "viscosity_sum", "g"):
-        mesh_se = r.number("shape", f"{name}_mesh_se", required=False)
-        params[name] = Estimate.normal(r.number("shape", name), r.number("shape", f"{name}_se"),
+        mesh_se = r.number("shape", f"{name}_mesh_se", required=False, low=0.0)
+        value = (r.number("shape", name, low=-1.0, high=0.5, strict=True) if name == "poisson"
+                 else r.number("shape", name, low=0.0, strict=True))
+        params[name] = Estimate.normal(value, r.number("shape", f"{name}_se", low=0.0),
                                        mesh_se or 0.0, UNITS[name])
-    stats = {"rmse_held_shape": (r.number("shape", "held_rms"), "m"),
-             "rmse_final_shape": (r.number("shape", "final_rms"), "m")}
-    noise = r.number("shape", "marker_noise", required=False)
+    stats = {"rmse_held_shape": (r.number("shape", "held_rms", low=0.0), "m"),
+             "rmse_final_shape": (r.number("shape", "final_rms", low=0.0), "m")}
+    noise = r.number("shape", "marker_noise", required=False, low=0.0)
     if noise is not None:
         stats["noise_markers"] = (noise, "m")
-    stats["n_markers"] = (int(r.number("shape", "n_markers")), "1")
+    stats["n_markers"] = (r.count("shape", "n_markers"), "1")
     return {"mode": "shape", "route": "", "protocol": "push-hold", "parameters": params,
             "statistics": stats}
 
 
 def _force(r: _Reader) -> dict:
-    fit = r.fit
-    mode = str(r.node("mode"))
-    protocol = str(fit.get("protocol", "push-hold"))
-    route = str(r.node("force", "route", required=False) or fit.get("route") or "analytic")
-    if protocol != "schedule" and mode not in FORCE_MODES:
-        raise r.error(("mode",), f"{mode!r} is not one of {', '.join(FORCE_MODES)}")
+    mode = r.text("mode", choices=FORCE_MODES)
+    protocol = r.text("protocol", choices=PROTOCOLS, required=False, default="push-hold")
+    if r.node("force", "route", required=False) is not None:
+        route = r.text("force", "route", choices=ROUTES)
+    else:
+        route = r.text("route", choices=ROUTES, required=False, default="analytic")
     block = ("joint",) if mode == "joint" else ("force",)
     params = r.estimates(*block, "parameters")
     stats: dict[str, tuple[float, str]] = {}
@@ -248,20 +362,20 @@ def _force(r: _Reader) -> dict:
                 raise r.error(("force", group), "expected a mapping observable_unit: value")
             for key in values:
                 name, _, unit = str(key).rpartition("_")
-                stats[f"{group}_{name}"] = (r.number("force", group, key), unit)
+                stats[f"{group}_{name}"] = (r.number("force", group, key, low=0.0), unit)
     elif mode == "joint":
-        stats["rmse_force"] = (r.number("joint", "force_rmse_N"), "N")
-        stats["noise_force"] = (r.number("joint", "force_noise_N"), "N")
-        stats["r_squared"] = (r.number("joint", "r_squared"), "1")
+        stats["rmse_force"] = (r.number("joint", "force_rmse_N", low=0.0), "N")
+        stats["noise_force"] = (r.number("joint", "force_noise_N", low=0.0), "N")
+        stats["r_squared"] = (r.number("joint", "r_squared", high=1.0), "1")
     else:
-        stats["rmse_force"] = (r.number("force", "rmse_N"), "N")
-        stats["r_squared"] = (r.number("force", "r_squared"), "1")
-    stats["n_samples"] = (int(r.number(*block, "n_samples")), "1")
-    fe = r.number("selfcheck", "fe_force_rmse", required=False)
+        stats["rmse_force"] = (r.number("force", "rmse_N", low=0.0), "N")
+        stats["r_squared"] = (r.number("force", "r_squared", high=1.0), "1")
+    stats["n_samples"] = (r.count(*block, "n_samples"), "1")
+    fe = r.number("selfcheck", "fe_force_rmse", required=False, low=0.0)
     if fe is not None:
         stats["rmse_force_fe_check"] = (fe, "N")
     c = [e.value for k, e in params.items() if k.startswith("c") and k[1:].isdigit()]
-    total = r.number("viscosity_sum_used", required=False)
+    total = r.number("viscosity_sum_used", required=False, low=0.0, strict=True)
     stats["viscosity_sum"] = (total if total is not None else float(math.fsum(c)), "Pa·s")
     return {"mode": mode, "route": route, "protocol": protocol, "parameters": params,
             "statistics": stats}

@@ -158,8 +158,31 @@ def test_estimates_round_trip_in_every_mode(fits: dict[str, Path], mode: str) ->
     # a NaN constant was tabulated and reported as a number, exit 0
     (lambda d: d["fit"]["force"]["parameters"]["E1"].update(value=float("nan")),
      "fit.force.parameters.E1.value: expected a finite number"),
+    # each of these was an internal error (exit 1) or tabulated as written, exit 0 (a battery
+    # of 2,000 mutated fit files through table and report)
+    (lambda d: d["fit"]["force"].update(n_samples=float("inf")),
+     "fit.force.n_samples: expected a finite number"),
+    (lambda d: d["fit"]["force"].update(n_samples=12.5), "fit.force.n_samples: expected a "
+     "whole number"),
+    (lambda d: d["fit"].update(poisson=float("nan")), "fit.poisson: expected a finite number"),
+    (lambda d: d["fit"].update(poisson=0.7), "fit.poisson: expected a number (-1, 0.5)"),
+    (lambda d: d["fit"]["force"].update(rmse_N=-0.1), "fit.force.rmse_N: expected a number ≥ 0"),
+    (lambda d: d["fit"]["force"]["parameters"]["E1"].update(value=-3.0e4),
+     "fit.force.parameters.E1.value: expected a value ≥ 0 Pa"),
+    (lambda d: d["fit"]["force"]["parameters"]["E1"].update(standard_error=float("nan")),
+     "fit.force.parameters.E1.standard_error: expected a number ≥ 0"),
+    (lambda d: d["fit"]["force"]["parameters"]["E1"].update(ci95=[2.0, 1.0]),
+     "fit.force.parameters.E1.ci95: expected [low, high] with low ≤ high"),
+    (lambda d: d["fit"]["force"]["parameters"]["c1"].update(unit="kPa·s"),
+     "fit.force.parameters.c1.unit: expected 'Pa·s'"),
+    (lambda d: d["fit"].update(mode=None), "fit.mode: None is not one of"),
+    (lambda d: d["fit"].update(status=[1, 2]), "fit.status: [1, 2] is not one of ok, poor"),
+    (lambda d: d["fit"].update(status="poor"), "fit.status_reasons: status poor with 0"),
+    (lambda d: d["fit"].pop("status_reasons"), "fit.status_reasons: missing"),
 ], ids=["no value", "other version", "other kind", "text for a number", "a config",
-        "NaN value"])
+        "NaN value", "infinite count", "fractional count", "NaN poisson", "poisson 0.7",
+        "negative RMSE", "negative modulus", "NaN SE", "reversed interval", "other unit",
+        "no mode", "status a list", "poor without reasons", "no reasons"])
 def test_malformed_files_are_one_line_errors(fits, tmp_path: Path, edit, part) -> None:
     data = yaml.safe_load(fits["free"].read_text())
     edit(data)
@@ -170,6 +193,28 @@ def test_malformed_files_are_one_line_errors(fits, tmp_path: Path, edit, part) -
     r = runner.invoke(app, ["table", str(fits["free"]), str(bad), "-o", str(tmp_path / "t.csv")])
     assert r.exit_code == 2 and part in r.stderr and r.stderr.strip().count("\n") == 0
     assert not (tmp_path / "t.csv").exists()
+
+
+def test_repeated_keys_and_a_file_cut_short(fits, tmp_path: Path) -> None:
+    """YAML keeps a repeated key's last value silently (a hand-edited RMSE of 99 N was
+    tabulated); a file cut short after its parameters parsed and was tabulated with an empty
+    status, exit 0."""
+    text = fits["free"].read_text()
+    dup = tmp_path / "dup.yaml"
+    dup.write_text(text.replace("\n  mode: free\n", "\n  mode: free\n  mode: dual\n", 1))
+    line = dup.read_text().splitlines().index("  mode: dual") + 1
+    with pytest.raises(DataError, match=rf"dup.yaml:{line}: fit.mode: the key appears twice"):
+        read_fit_file(dup)
+    cut = tmp_path / "cut.yaml"
+    cut.write_text(text[: text.index("  provenance:")])
+    with pytest.raises(DataError, match="cut.yaml: fit.status: missing"):
+        read_fit_file(cut)
+    bomb = tmp_path / "bomb.yaml"  # aliases are walked once each, not expanded
+    levels = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"] + [
+        f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]" for i in range(1, 9)]
+    bomb.write_text("\n".join(levels) + "\nfit: {kind: force}\n")
+    with pytest.raises(DataError, match="bomb.yaml: fit"):  # 10⁹ leaves if expanded: a hang
+        read_fit_file(bomb)
 
 
 def test_not_yaml(tmp_path: Path) -> None:
