@@ -522,6 +522,14 @@ def shape_fit_status(shape, markers) -> list[str]:
         out.append(f"final-shape RMS marker error {q(shape.final_rms, 'm')} is "
                    f"{shape.final_rms / noise:.1f}× the marker noise: the residual shape is not "
                    "the model's (markers, final_time or the protocol)")
+    from rheosim.fit.shape import POISSON_MESH_POOR
+
+    mesh_se = float(getattr(shape, "poisson_mesh_se", 0.0) or 0.0)
+    if mesh_se > POISSON_MESH_POOR:
+        given = getattr(shape, "poisson_given_mesh", None)
+        moved = f" (γ {given:.3f} on it, {shape.poisson:.3f} extrapolated)" if given else ""
+        out.append(f"the mesh is too coarse for the held shape: γ's mesh uncertainty is "
+                   f"{mesh_se:.3f}{moved}, above {POISSON_MESH_POOR}; refine geometry.mesh")
     if not (0.0 < shape.poisson < 0.4989) or not math.isfinite(shape.poisson_se) \
             or shape.poisson_se > 0.1:
         out.append(f"γ = {value(shape.poisson, shape.poisson_se)} is at a bound of its "

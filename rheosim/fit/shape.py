@@ -88,6 +88,11 @@ CONTINUUM_REEVALUATE = 0.01
 CONTINUUM_MAX_EVALUATIONS = 3
 #: Chance that pure marker noise triggers the projection warning.
 WARN_PROBABILITY = 0.01
+#: γ's mesh uncertainty above this (and above its SE from the markers) warns that the mesh
+#: dominates it; above POISSON_MESH_POOR the fit is poor (γ ± 0.04 at 95 % from the mesh alone
+#: says little of a material whose γ lies in [0, 0.5))
+POISSON_MESH_WARN = 0.005
+POISSON_MESH_POOR = 0.02
 #: Observed orders of g outside this range warn that the levels are not yet asymptotic.
 ORDER_RANGE = (0.3, 2.5)
 
@@ -138,6 +143,7 @@ class ShapeFit:
     g_mesh_se: float = 0.0
     viscosity_sum_mesh_se: float = 0.0
     g_given_mesh: float | None = None
+    poisson_given_mesh: float | None = None
     g_levels: tuple[float, ...] = ()
     g_order: float | None = None
     marker_noise: float | None = None
@@ -404,6 +410,7 @@ def fit_shape(  # noqa: PLR0913 -- the data, the test, the options; progress for
 
     best = alt = _HeldModel()
     gamma = fit_gamma(best)
+    gamma_given = gamma  # the given mesh's γ (its move to the continuum bounds the mesh error)
     cp = None
     tick = progress if progress is not None else _no_progress
     if mesh == "continuum":
@@ -467,7 +474,8 @@ def fit_shape(  # noqa: PLR0913 -- the data, the test, the options; progress for
         g_alt = alt.g_ratio * float(quasi.plate_force_factor(gamma_alt))
         sum_alt = F_int / (g_alt * depth_of(unit_field(gamma_alt, alt)))
         fit = replace(fit, **_continuum_fields(fit, cp, gamma_alt, g_alt, sum_alt,
-                                               float(quasi.plate_force_factor(gamma))))
+                                               float(quasi.plate_force_factor(gamma)),
+                                               gamma_given))
     elif mesh == "as-given":
         check = mesh_check(quasi, gamma, g)
         fit = replace(fit, **{**check, "warnings": fit.warnings + check["warnings"]})
@@ -499,11 +507,26 @@ def _projection_fields(proj: MarkerProjection, tolerance: float | None, noise: f
 
 
 def _continuum_fields(fit: ShapeFit, cp: ContinuumPush, gamma_alt: float, g_alt: float,
-                      sum_alt: float, g_given: float) -> dict:
-    """Mesh uncertainties (two-term vs first-order extrapolation) and the levels' figures."""
+                      sum_alt: float, g_given: float, gamma_given: float) -> dict:
+    """Mesh uncertainties and the levels' figures. g's: SAFETY × (two-term − first-order
+    extrapolation), which tests/fit/test_continuum.py bounds against references 4-16 × finer.
+    γ's: that and the whole move of γ from the given mesh to the continuum in quadrature. The
+    marker field converges far less regularly than g: on a 3 × 20 mesh of the clay block (cells
+    13 × 1 mm) the three levels look asymptotic (observed orders 1.1 for v̂ and 1.0 for g), yet
+    the extrapolation moved γ from 0.314 to 0.358, away from the continuum's 0.290, with a
+    two-term spread of 0.001; with the move as its uncertainty the interval holds the
+    continuum's γ on every mesh from 3 to 40 cells across (tests/fit/test_shape_coarse.py),
+    and on a mesh fine enough the move is small anyway (0.007 on 20 × 20)."""
     g_mesh = SAFETY * abs(fit.g - g_alt)
+    poisson_mesh = float(np.hypot(SAFETY * abs(fit.poisson - gamma_alt),
+                                  fit.poisson - gamma_given))
     order = cp.g_order
     warn = list(fit.warnings)
+    if poisson_mesh > POISSON_MESH_WARN and poisson_mesh > fit.poisson_se:
+        warn.append("the mesh dominates γ's uncertainty: γ moved by "
+                    f"{fit.poisson - gamma_given:+.3f} from the given mesh to the continuum "
+                    "(γ's SE from the markers "
+                    f"{fit.poisson_se:.2g}); refine the config's mesh")
     if g_mesh > MESH_WARN * fit.g:
         warn.append(f"the continuum extrapolation of g is uncertain by {100 * g_mesh / fit.g:.1f}%"
                     " (moduli and Σc scale as 1/g): refine the config's mesh")
@@ -511,7 +534,8 @@ def _continuum_fields(fit: ShapeFit, cp: ContinuumPush, gamma_alt: float, g_alt:
         warn.append(f"g's observed convergence order over the mesh levels is {order:.2f}, "
                     f"outside [{ORDER_RANGE[0]}, {ORDER_RANGE[1]}]: the mesh may be too coarse "
                     "for the extrapolation; refine the config's mesh")
-    return {"poisson_mesh_se": SAFETY * abs(fit.poisson - gamma_alt), "g_mesh_se": g_mesh,
+    return {"poisson_mesh_se": poisson_mesh, "poisson_given_mesh": gamma_given,
+            "g_mesh_se": g_mesh,
             "viscosity_sum_mesh_se": SAFETY * abs(fit.viscosity_sum - sum_alt),
             "mesh_systematic_rel": g_mesh / fit.g, "g_given_mesh": g_given,
             "g_levels": cp.g_levels, "g_order": order,
