@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from rheosim.commands.common import Summary
-from rheosim.errors import DataError
+from rheosim.errors import ConfigError, DataError, MeshError, ModelError
 
 FIELD_NAMES = ("fields.xdmf", "fields.h5", "curves.csv", "experiment.csv")
 
@@ -217,19 +217,28 @@ def run_export(results: Path | str, output: Path | str) -> Summary:
             staging = out.folder(output)
             from rheosim.fe.assembly import Section
 
-            section = Section(res.section["kind"], res.section.get("thickness"))
-            writer = open_fields(staging, res.nodes, res.triangles, section,
-                                 res.model.get("poisson"))
+            try:
+                section = Section(res.section["kind"], res.section.get("thickness"))
+                writer = open_fields(staging, res.nodes, res.triangles, section,
+                                     res.model.get("poisson"))
+            except (MeshError, ConfigError, ValueError) as exc:
+                raise _mesh_error(Path(results), exc) from None
+            size = _size(res.nodes)
             try:
                 for j in range(frames.shape[0]):  # the same events as simulate's sink
                     u = frames[j]
-                    _check_frame(Path(results), j, float(res.output_time[j]), u, None, None)
+                    _check_frame(Path(results), j, float(res.output_time[j]), u, None, None,
+                                 size)
                     writer(j, u)
             except BaseException:
                 writer.close()
                 raise
-            close_fields(staging, writer, res.output_time, results_material(res),
-                         curve_columns(res), experiment_columns(res))
+            try:
+                close_fields(staging, writer, res.output_time, results_material(res),
+                             curve_columns(res), experiment_columns(res))
+            except ModelError as exc:
+                raise DataError(f"{results}: {exc}; expected the results of a rheosim run (a "
+                                "damaged or hand-edited file?)") from None
     return _summary("export", res, writer, Path(output))
 
 
@@ -277,12 +286,17 @@ def _export_finite(results: Path, output: Path, res) -> Summary:
                             "output time (a damaged or hand-edited file?)")
         with OutputSet() as out:
             staging = out.folder(output)
-            section = Section(res.section["kind"], res.section.get("thickness"))
-            writer = open_finite_fields(staging, TriMesh(res.nodes, res.triangles), section)
+            try:
+                section = Section(res.section["kind"], res.section.get("thickness"))
+                writer = open_finite_fields(staging, TriMesh(res.nodes, res.triangles),
+                                            section)
+            except (MeshError, ConfigError, ValueError) as exc:
+                raise _mesh_error(results, exc) from None
+            size = _size(res.nodes)
             try:
                 for j, t in enumerate(res.output_time):  # the events of simulate --fields
                     u, s, rate = frames[j], states[j], None if rates is None else rates[j]
-                    _check_frame(results, j, float(t), u, s, rate)
+                    _check_frame(results, j, float(t), u, s, rate, size)
                     try:
                         writer(j, float(t), u, s, rate, law_at(float(t)))
                     except ModelError as exc:
@@ -296,10 +310,35 @@ def _export_finite(results: Path, output: Path, res) -> Summary:
     return _summary("export (finite strain)", res, writer, output)
 
 
-def _check_frame(results: Path, j: int, t: float, u, s, rate) -> None:
-    """DataError naming the dataset and output when a stored frame holds NaN or inf."""
+#: the largest magnitude a stored frame's values take in any run (displacement in units of
+#: the body's size, the finite-strain b_e components, dashpot strain rates in 1/s): far beyond
+#: them a frame is damaged, and its fields would overflow to inf/NaN with exit 0
+PLAUSIBLE = {"displacement": 1e3, "internal_state": 1e6, "dashpot_strain_rate": 1e12}
+
+
+def _check_frame(results: Path, j: int, t: float, u, s, rate, size: float = 1.0) -> None:
+    """DataError naming the dataset and output when a stored frame holds NaN, inf, or values
+    no run gives (PLAUSIBLE; the displacement against the body's size ``size`` in m)."""
     for name, value in (("displacement", u), ("internal_state", s),
                         ("dashpot_strain_rate", rate)):
-        if value is not None and not np.all(np.isfinite(value)):
+        if value is None:
+            continue
+        value = np.asarray(value)
+        if not np.all(np.isfinite(value)):
             raise DataError(f"{results}: /{name} output {j} (t = {t:.6g} s) holds NaN or inf; "
                             "expected finite numbers (a damaged or hand-edited file?)")
+        limit = PLAUSIBLE[name] * (size if name == "displacement" else 1.0)
+        if value.size and float(np.abs(value).max()) > limit:
+            raise DataError(f"{results}: /{name} output {j} (t = {t:.6g} s) holds "
+                            f"{float(np.abs(value).max()):.3g}, beyond any run's {limit:.3g}; "
+                            "expected the state of a rheosim run (a damaged or hand-edited "
+                            "file?)")
+
+
+def _size(nodes: np.ndarray) -> float:
+    """The body's size in m: the larger side of its bounding box."""
+    return float(np.ptp(np.asarray(nodes, float), axis=0).max()) if len(nodes) else 1.0
+
+
+def _mesh_error(results: Path, exc: Exception) -> DataError:
+    return DataError(f"{results}: /mesh: {exc} (a damaged or hand-edited results file?)")

@@ -499,12 +499,91 @@ def read_results(path: Path | str, displacement: bool = True) -> Results:
                 section=_section_attrs(f["mesh"]),
                 regions=_regions(f),
             )
-    except (OSError, KeyError, ValueError, TypeError, AttributeError) as exc:
+            _check_written_by(path, f, res)
+    except DataError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, AttributeError, RuntimeError) as exc:
+        # RuntimeError: HDF5's own damage reports ("incorrect metadata checksum")
         why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise DataError(f"{path}: not a rheosim results file, or a damaged one "
                         f"({short(why, 80)})") from None
     _check_shapes(path, res)
     return res
+
+
+_STRAINS = ("small", "finite")
+_STIFFENING = ("neo-hookean", "mooney-rivlin")
+_SECTIONS = ("plane-strain", "plane-stress", "axisymmetric")
+
+
+def _check_written_by(path: Path, f, res: Results) -> None:
+    """What every results file of this rheosim version has, checked before a command uses it
+    (DataError naming the file and the item): its version (another major.minor is refused, as
+    for fit files), the material of ``/model`` (:func:`_check_model`), the section, 1-D and
+    strictly increasing times, and numbers in the frames."""
+    version = res.attrs.get("rheosim_version")
+    if version is not None and str(version).split(".")[:2] != __version__.split(".")[:2]:
+        raise DataError(f"{path}: a results file of rheosim {version}; this is rheosim "
+                        f"{__version__} (simulate the config again, or use that version)")
+    _check_model(path, f, res.model)
+    kind, thickness = res.section.get("kind"), res.section.get("thickness")
+    if kind not in _SECTIONS:
+        raise _damaged(path, f"/mesh's section kind is {kind!r}; expected one of "
+                             f"{', '.join(_SECTIONS)}")
+    if thickness is not None and not (np.isfinite(thickness) and thickness > 0):
+        raise _damaged(path, f"/mesh's thickness is {thickness!r}; expected a positive length "
+                             "in m")
+    for name, t in (("/time", res.time), ("/output_time", res.output_time)):
+        if t.ndim != 1 or t.size == 0:
+            raise _damaged(path, f"{name} has shape {t.shape}; expected a list of times")
+        if np.any(np.diff(t) <= 0):
+            k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+            how = "goes back in time" if t[k] < t[k - 1] else "repeats a time"
+            raise _damaged(path, f"{name} {how} at sample {k} ({t[k]:g} s after {t[k - 1]:g} "
+                                 "s); expected increasing times")
+    for name in ("displacement", "internal_state", "dashpot_strain_rate"):
+        if name in f and not np.issubdtype(f[name].dtype, np.number):
+            raise _damaged(path, f"/{name} holds {f[name].dtype.kind!r}-type data; expected "
+                                 "numbers")
+
+
+def _damaged(path: Path, what: str) -> DataError:
+    return DataError(f"{path}: {what} (a damaged or hand-edited results file?)")
+
+
+def _check_model(path: Path, f, m: dict) -> None:
+    """/model: one finite E_i and c_i ≥ 0 per layer (and α_i), its numeric attributes finite,
+    γ within (−1, ½), the strain model (a finite-strain file without it would be exported as
+    small strain) and, at finite strain, the stiffening law and its w."""
+    E, c, alpha = (np.asarray(m[k], dtype=float) for k in ("E", "c", "alpha"))
+    if E.ndim != 1 or c.shape != E.shape or alpha.ndim != 1 or alpha.size not in (0, E.size):
+        raise _damaged(path, f"/model/E {E.shape}, /model/c {c.shape}, /model/alpha "
+                             f"{alpha.shape}; expected one E_i and c_i (and α_i) per layer")
+    if not (np.all(np.isfinite(np.concatenate([E, c, alpha]))) and np.all(E >= 0)
+            and np.all(c >= 0)):
+        raise _damaged(path, "/model/E or /model/c holds a negative, NaN or infinite modulus; "
+                             "expected finite moduli ≥ 0")
+    for key in _MODEL_ATTRS:
+        if key not in m:
+            raise _damaged(path, f"/model has no {key} attribute")
+        if not (isinstance(m[key], float) and np.isfinite(m[key])):
+            raise _damaged(path, f"/model's {key} is {m[key]!r}; expected a finite number")
+    if not -1.0 < m["poisson"] < 0.5:
+        raise _damaged(path, f"/model's poisson is {m['poisson']!r}; expected a value within "
+                             "(-1, 0.5)")
+    finite_data = "internal_state" in f or "stiffening_law" in m
+    if "strain" not in m and finite_data:
+        raise _damaged(path, "/model has finite-strain data (/internal_state or a stiffening "
+                             "law) but no strain attribute; expected strain = finite")
+    strain = m.get("strain", "small")
+    if strain not in _STRAINS:
+        raise _damaged(path, f"/model's strain is {strain!r}; expected one of "
+                             f"{', '.join(_STRAINS)}")
+    law, w = m.get("stiffening_law"), m.get("stiffening_w")
+    if strain == "finite" and (law not in _STIFFENING
+                               or not (isinstance(w, float) and 0.0 <= w <= 1.0)):
+        raise _damaged(path, f"/model: stiffening law {law!r} with w = {w!r}; expected one of "
+                             f"{', '.join(_STIFFENING)} with w within [0, 1]")
 
 
 def _numbers(path: Path, f, name: str) -> np.ndarray:

@@ -31,6 +31,7 @@ from xml.sax.saxutils import quoteattr
 import h5py
 import numpy as np
 
+from rheosim.errors import ModelError
 from rheosim.fe.fields import (
     RegionStresses,
     StressIntegrator,
@@ -197,6 +198,12 @@ FINITE_UNITS = {"deformation_gradient": "1", "volume_ratio": "1", "strain": "1"}
 
 
 def _put(f: h5py.File, name: str, data: np.ndarray, units: str) -> None:
+    """One field dataset; an infinite value is refused (ModelError): no state of a run gives
+    one, so it is an overflow from a damaged input, and ParaView would show it as data (NaN
+    stays: a branch's field on the elements of a region without that branch)."""
+    data = np.asarray(data)
+    if np.issubdtype(data.dtype, np.floating) and np.isinf(data).any():
+        raise ModelError(f"the field {name} overflows to infinity")
     ds = f.create_dataset(name, data=data)
     ds.attrs["units"] = units
 

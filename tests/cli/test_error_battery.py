@@ -445,6 +445,20 @@ def _replaced(name: str, data):
     # matplotlib ("Axis limits cannot be NaN or Inf")
     (lambda f: f["plate_force"].__setitem__(5, np.nan), ["/plate_force holds NaN or inf"]),
     (lambda f: f["shapes/held"].__setitem__((3, 0), np.inf), ["/shapes/held holds NaN"]),
+    # each of these was an internal error in export (KeyError, TypeError of a 0-d array or of
+    # text frames) or exported as if nothing were wrong, exit 0 (a battery of 2,000 inputs)
+    (lambda f: f["model"].attrs.__delitem__("poisson"), ["/model has no poisson attribute"]),
+    (_replaced("model/E", 1.0), ["/model/E ()", "one E_i and c_i"]),
+    (_replaced("output_time", 1.0), ["/output_time has shape ()"]),
+    (lambda f: _replaced("displacement", np.asarray(f["displacement"]).astype("S12"))(f),
+     ["/displacement holds 'S'-type data"]),
+    (lambda f: f["model"].attrs.__setitem__("strain", "bogus"), ["/model's strain is 'bogus'"]),
+    (lambda f: f["model"].attrs.__setitem__("poisson", 0.7), ["/model's poisson is 0.7"]),
+    (lambda f: f["output_time"].__setitem__(2, f["output_time"][1]),
+     ["/output_time repeats a time at sample 2"]),
+    (lambda f: f.attrs.__setitem__("rheosim_version", "9.0.0"),
+     ["a results file of rheosim 9.0.0"]),
+    (lambda f: f["mesh"].attrs.__setitem__("thickness", -1.0), ["/mesh's thickness is -1.0"]),
 ])
 def test_results_file_with_datasets_edited(made: Path, tmp_path: Path, edit, words) -> None:
     """A results file whose datasets do not fit together was an internal error in export

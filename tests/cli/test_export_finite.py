@@ -126,16 +126,31 @@ def _nan_state(f):
 
 
 def _crushed(f):
-    f["displacement"][3] = 1e4 * f["displacement"][3]  # triangles turned inside out
+    # triangles turned inside out (within PLAUSIBLE: 1e4 × is refused as no run's state)
+    f["displacement"][3] = 1e2 * f["displacement"][3]
 
 
 def _unknown_law(f):
     f["model"].attrs["stiffening_law"] = "ogden"
 
 
+def _no_strain(f):  # was exported as a small-strain run: strain fields of zeros, exit 0
+    del f["model"].attrs["strain"]
+
+
+def _huge_state(f):  # overflowed to inf/NaN fields with two warnings, exit 0
+    f["internal_state"][3, 5, 0] = 1e300
+
+
+def _flat_mesh(f):  # the mesh's own message, naming no file
+    f["mesh/nodes"][...] = 0.0
+
+
 @pytest.mark.parametrize(("damage", "words"), [
     (_nan_state, "/internal_state output 3"), (_crushed, "det F > 0"),
-    (_unknown_law, "/model: stiffening law")])
+    (_unknown_law, "/model: stiffening law"), (_no_strain, "no strain attribute"),
+    (_huge_state, "/internal_state output 3 (t = 1.5 s) holds 1e+300"),
+    (_flat_mesh, "/mesh: triangle 0")])
 def test_export_of_a_damaged_finite_results_file_is_one_line(run, tmp_path: Path, damage,
                                                              words: str) -> None:
     """Each would have exported NaN fields or stopped with the law's bare message."""

@@ -302,7 +302,7 @@ def test_failed_run_leaves_no_new_folder(tmp_path: Path, monkeypatch) -> None:
 
 def test_fit_force_refuses_a_shape_fit_of_another_experiment(made: Path, tmp_path: Path) -> None:
     shape = tmp_path / "shape.yaml"
-    code, err = invoke(["fit-shape", CLAY, "-o", shape, *TINY])
+    code, err = invoke(["fit-shape", CLAY, "-o", shape, *TINY, "--accept-poor"])  # 8 × 4: poor γ
     assert code == 0, err
     before = snapshot(tmp_path)
     err = user_error(["fit-force", CLAY, "-o", tmp_path / "f.yaml", "--shape-fit", shape,

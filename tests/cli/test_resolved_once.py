@@ -31,7 +31,8 @@ def projections(monkeypatch) -> list[int]:
 
 
 def test_each_command_projects_the_markers_once(tmp_path, projections) -> None:
-    code, err = invoke(["fit-shape", CLAY, "-o", tmp_path / "shape.yaml", *TINY])
+    code, err = invoke(["fit-shape", CLAY, "-o", tmp_path / "shape.yaml", *TINY,
+                        "--accept-poor"])  # 8 × 4: a poor γ
     assert code == 0, err
     assert projections == [37]  # the sample's 37 outline markers, once
     projections.clear()
