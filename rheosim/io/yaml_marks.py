@@ -58,8 +58,16 @@ OCTAL = re.compile(r"^[-+]?0[0-7_]+$")  # YAML 1.1 reads 012 as 10
 SEXAGESIMAL = re.compile(r"^[-+]?[0-9][0-9_]*(:[0-5]?[0-9])+(\.[0-9_]*)?$")  # 1:30 is 90
 
 
+#: digits a number may have (a float carries 17; Python refuses to read integers of more than
+#: 4,300 digits, which was an internal error)
+MAX_NUMBER_CHARS = 100
+
+
 def number_trap(value: str) -> str | None:
     """Why a plain YAML scalar would not read as the decimal number it looks like (or None)."""
+    if len(value) > MAX_NUMBER_CHARS and re.fullmatch(r"[-+]?[0-9_.eE+-]+", value):
+        return (f"a number of {len(value)} characters; expected a number such as 0.05 or "
+                "4.0e4 (at most 100 characters)")
     if OCTAL.match(value):
         return (f"{value} is read by YAML as the octal number {yaml.safe_load(value)}; expected a "
                 f"decimal number without leading zeros ({value.lstrip('+-0_') or '0'})")
@@ -139,6 +147,9 @@ def read_yaml(path: Path, what: str = "config") -> tuple[Any, dict[Loc, int], st
             _expanded_size(node, path)
             _collect_marks(node, (), marks, path)
         data = loader.construct_document(node) if node is not None else None
+    except ValueError as exc:  # a value YAML parses but Python cannot hold (e.g. a huge int)
+        raise ConfigError(f"{path}: a value cannot be read ({short(str(exc), 80)}); expected "
+                          "plain numbers and text") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
         line = mark.line + 1 if mark is not None else "?"
@@ -234,6 +245,9 @@ def _override_value(key: str, raw: str) -> Any:
                               f"than {MAX_YAML_NODES} values (an alias bomb?); expected a plain "
                               "value") from None
         return loader.construct_document(node)
+    except ValueError as exc:  # e.g. an integer of more than 4,300 digits in a flow list
+        raise ConfigError(f"--set {short(key, 40)}: the value cannot be read "
+                          f"({short(str(exc), 60)}); expected plain numbers and text") from None
     except yaml.YAMLError:
         raise ConfigError(f"--set {short(key, 40)}: the value is not valid YAML "
                           f"({short(raw, 40)})") from None

@@ -146,6 +146,21 @@ def test_octal_looking_integer(lab: Path) -> None:
     assert err.startswith("error: --set fit.layers: 02 is read by YAML as the octal")
 
 
+def test_a_number_of_thousands_of_digits(lab: Path) -> None:
+    """Python refuses to read an integer of more than 4,300 digits: an internal error (exit 1)
+    from a config or a --set."""
+    cfg = lab / "clay.yaml"
+    text = cfg.read_text()
+    cfg.write_text(text.replace("seed: 0", "seed: " + "9" * 5000))
+    err = _simulate_error(cfg)
+    assert f"{cfg}:41: fit.seed: a number of 5000 characters" in err
+    cfg.write_text(text)
+    err = _simulate_error(cfg, "--set", "fit.seed=" + "9" * 5000)
+    assert err.startswith("error: --set fit.seed: a number of 5000 characters")
+    err = _simulate_error(cfg, "--set", "fit.layers=[" + "9" * 5000 + "]")
+    assert err.startswith("error: --set fit.layers: the value cannot be read")
+
+
 def test_negative_seed_names_the_set(lab: Path) -> None:
     err = _simulate_error(lab / "clay.yaml", "--set", "fit.seed=-1")
     assert err.startswith("error: --set fit.seed (over ") and "expected a number >= 0" in err
