@@ -406,14 +406,17 @@ def check_same_experiment(results: Path | str, res: Results,
     """Refuse fit files of another experiment than the results file (ConfigError naming both).
 
     With ``mixed`` (``report --mixed``) they are reported side by side, with a warning.
-    Files written before provenance was recorded are not compared.
+    Every fit file records its experiment (rheosim.io.fitfiles); a results file without one
+    (its provenance removed) is compared as of an unknown experiment: refused beside fits.
     """
     ref, ref_cfg = _experiment_of_results(res)
     notes = []
     for path, _, typed in fits:
         exp, cfg = _experiment_of_fit(typed)
-        if ref is None or exp is None or exp == ref:
+        if exp is None or exp == ref:
             continue
+        if ref is None:
+            ref = "not recorded"
         if not mixed:
             raise ConfigError(
                 f"{path}: fit of experiment {exp} (config {cfg}), but {results} is of "

@@ -422,9 +422,15 @@ def _texture(r: _Reader) -> dict[str, Estimate]:
 
 
 def _provenance(r: _Reader) -> Provenance:
-    prov = r.node("provenance", required=False)
+    """Where the fit came from. Every fit of this version records it; the experiment id is
+    required (``report`` compares it with the results file's: a file without one was reported
+    beside the results of another experiment, exit 0)."""
+    prov = r.node("provenance")
     if not isinstance(prov, dict):
-        return Provenance(config_file=str(r.fit.get("config", "")))
+        raise r.error(("provenance",), "expected a mapping (config_file, experiment_id, …)")
+    if not isinstance(prov.get("experiment_id"), str) or not prov["experiment_id"]:
+        raise r.error(("provenance", "experiment_id"),
+                      f"expected the experiment's id (text), got {prov.get('experiment_id')!r}")
     config = str(prov.get("config_file") or r.fit.get("config", ""))
     inputs = prov.get("inputs") if isinstance(prov.get("inputs"), dict) else {}
     data = {str(p): str(h) for p, h in inputs.items()

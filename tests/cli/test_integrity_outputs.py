@@ -150,6 +150,28 @@ def test_report_refuses_inputs_of_two_experiments(made: Path, tmp_path: Path) ->
     assert "another experiment" in md and "(--mixed)" in md
 
 
+def test_report_refuses_inputs_whose_experiment_id_was_removed(made: Path,
+                                                                tmp_path: Path) -> None:
+    """A fit file or a results file without its experiment id was not compared: the clay fit
+    was reported beside the TPA's results, exit 0."""
+    import h5py
+    import yaml
+
+    fit = yaml.safe_load((made / "ff.yaml").read_text())
+    del fit["fit"]["provenance"]["experiment_id"]
+    bare_fit = tmp_path / "bare_fit.yaml"
+    bare_fit.write_text(yaml.safe_dump(fit, allow_unicode=True))
+    err = user_error(["report", made / "r.h5", bare_fit, "-o", tmp_path / "rep", "-q"])
+    assert f"{bare_fit}: fit.provenance.experiment_id" in err
+    bare_res = tmp_path / "bare.h5"
+    bare_res.write_bytes((made / "r.h5").read_bytes())
+    with h5py.File(bare_res, "a") as f:
+        del f.attrs["experiment_id"]
+    err = user_error(["report", bare_res, made / "ff.yaml", "-o", tmp_path / "rep", "-q"])
+    assert "fit of experiment" in err and "not recorded" in err
+    assert not (tmp_path / "rep").exists()
+
+
 # -------------------------------------------------------------------------------- provenance
 def test_overrides_recorded_in_every_output(made: Path, tmp_path: Path) -> None:
     sets = [a.split("=", 1)[0] + "=" + a.split("=", 1)[1] for a in TINY[1:-1:2]]
