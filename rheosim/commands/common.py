@@ -358,6 +358,7 @@ def check_marker_positions(markers: MarkerFile, mesh, tolerance: float | None) -
 
     proj = project_markers(mesh, markers.markers.initial)
     x0, y0, x1, y1 = mesh.bounding_box
+    _check_marker_span(markers, (x1 - x0, y1 - y0))
     try:
         if tolerance is not None:
             proj.check(float(tolerance), "experiment.marker_tolerance")
@@ -367,6 +368,29 @@ def check_marker_positions(markers: MarkerFile, mesh, tolerance: float | None) -
     except MarkerOutsideError as exc:
         raise marker_error(markers, exc) from None
     return replace(markers, projection=proj)
+
+
+#: the markers' initial positions must span at least this share of the body's width or
+#: height: markers in metres under a header in millimetres sat in a 60 µm × 20 µm patch of a
+#: 60 × 20 mm block, all "inside" it, and fit-shape ran on them
+MIN_MARKER_SPAN = 0.01
+
+
+def _check_marker_span(markers: MarkerFile, body: tuple[float, float]) -> None:
+    """DataError when the markers cover less than MIN_MARKER_SPAN of the body both across and
+    up (two or more markers): a unit mistake, not a marker layout."""
+    from rheosim.commands.numbers import quantity
+
+    xy = np.asarray(markers.markers.initial, dtype=float)
+    if xy.shape[0] < 2:
+        return
+    span = np.ptp(xy, axis=0)
+    if np.all(span < MIN_MARKER_SPAN * np.asarray(body)):
+        raise DataError(f"{markers.path}: the markers' initial positions span "
+                        f"{quantity(float(span[0]), 'm')} × {quantity(float(span[1]), 'm')} of "
+                        f"a {quantity(body[0], 'm')} × {quantity(body[1], 'm')} body; expected "
+                        "them spread over it — are the columns' units right (a header in mm "
+                        "over values in m?)")
 
 
 def input_files(loaded: LoadedConfig, *extra: Path | str | None) -> list[Path]:

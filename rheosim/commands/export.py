@@ -226,7 +226,7 @@ def run_export(results: Path | str, output: Path | str) -> Summary:
             size = _size(res.nodes)
             try:
                 for j in range(frames.shape[0]):  # the same events as simulate's sink
-                    u = frames[j]
+                    u = _read(Path(results), frames, j)
                     _check_frame(Path(results), j, float(res.output_time[j]), u, None, None,
                                  size)
                     writer(j, u)
@@ -295,7 +295,8 @@ def _export_finite(results: Path, output: Path, res) -> Summary:
             size = _size(res.nodes)
             try:
                 for j, t in enumerate(res.output_time):  # the events of simulate --fields
-                    u, s, rate = frames[j], states[j], None if rates is None else rates[j]
+                    u, s = _read(results, frames, j), _read(results, states, j)
+                    rate = None if rates is None else _read(results, rates, j)
                     _check_frame(results, j, float(t), u, s, rate, size)
                     try:
                         writer(j, float(t), u, s, rate, law_at(float(t)))
@@ -333,6 +334,17 @@ def _check_frame(results: Path, j: int, t: float, u, s, rate, size: float = 1.0)
                             f"{float(np.abs(value).max()):.3g}, beyond any run's {limit:.3g}; "
                             "expected the state of a rheosim run (a damaged or hand-edited "
                             "file?)")
+
+
+def _read(results: Path, dataset, j: int) -> np.ndarray:
+    """Frame j of a results dataset; a chunk HDF5 cannot read (its checksum fails: bytes
+    changed on disk) is a DataError naming it."""
+    try:
+        return dataset[j]
+    except OSError as exc:
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise DataError(f"{results}: {dataset.name} output {j} cannot be read ({why}); a "
+                        "damaged results file (simulate the config again)") from None
 
 
 def _size(nodes: np.ndarray) -> float:

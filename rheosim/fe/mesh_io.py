@@ -150,9 +150,12 @@ def write_mesh_h5(mesh: TriMesh, path: str | os.PathLike) -> Path:
     try:
         with h5py.File(tmp, "w", libver=("v108", "latest")) as f:  # attributes > 64 kB
             g = f.create_group("mesh")
-            d = g.create_dataset("nodes", data=np.asarray(mesh.nodes, dtype=np.float64))
+            # Fletcher-32 checksums: a changed byte is a read error, not another mesh
+            d = g.create_dataset("nodes", data=np.asarray(mesh.nodes, dtype=np.float64),
+                                 fletcher32=mesh.n_nodes > 0)
             d.attrs["unit"] = "m"
-            g.create_dataset("triangles", data=np.asarray(mesh.triangles, dtype=np.int64))
+            g.create_dataset("triangles", data=np.asarray(mesh.triangles, dtype=np.int64),
+                             fletcher32=len(mesh.triangles) > 0)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -352,6 +352,7 @@ def _force(r: _Reader) -> dict:
         route = r.text("route", choices=ROUTES, required=False, default="analytic")
     block = ("joint",) if mode == "joint" else ("force",)
     params = r.estimates(*block, "parameters")
+    _layers_complete(r, (*block, "parameters"), params)
     stats: dict[str, tuple[float, str]] = {}
     if mode == "dual":
         params.update(_dual(r))
@@ -379,6 +380,20 @@ def _force(r: _Reader) -> dict:
     stats["viscosity_sum"] = (total if total is not None else float(math.fsum(c)), "Pa·s")
     return {"mode": mode, "route": route, "protocol": protocol, "parameters": params,
             "statistics": stats}
+
+
+def _layers_complete(r: _Reader, keys: tuple, params: dict) -> None:
+    """Every Maxwell layer has its E_i and c_i, numbered 1..n (a deleted E1 left a table
+    with c1, E2, c2 and no word)."""
+    index = {p: sorted(int(k[len(p):]) for k in params if k.startswith(p) and k[len(p):].isdigit())
+             for p in ("E", "c")}
+    n = max(len(index["E"]), len(index["c"]))
+    want = list(range(1, n + 1))
+    for p in ("E", "c"):
+        missing = sorted(set(want) - set(index[p]))
+        if missing or index[p] != want:
+            name = f"{p}{missing[0]}" if missing else p
+            raise r.error((*keys, name), f"missing; expected E_i and c_i for every layer 1..{n}")
 
 
 def _dual(r: _Reader) -> dict[str, Estimate]:

@@ -254,10 +254,20 @@ def _regions(f: h5py.File) -> tuple:
     return tuple(out)
 
 
+def checksummed(shape: tuple) -> dict:
+    """create_dataset's options for a Fletcher-32 checksum of every chunk: HDF5 then refuses
+    to read a chunk whose bytes changed (one byte overwritten in a results file was exported
+    as different numbers, exit 0). Scalars and empty datasets cannot be chunked: none."""
+    return {"fletcher32": True} if len(shape) and int(np.prod(shape)) > 0 else {}
+
+
 def _put(group: h5py.Group, name: str, data, units: str, description: str = "") -> None:
     arr = np.asarray(data)
-    arr = arr.astype(np.int64) if np.issubdtype(arr.dtype, np.integer) else arr.astype(np.float64)
-    ds = group.create_dataset(name, data=arr)
+    # node indices as int64, every quantity as float64 (a modulus given as an int is a number:
+    # the reader refuses integers in place of quantities)
+    index = units == "1" and np.issubdtype(arr.dtype, np.integer)
+    arr = arr.astype(np.int64) if index else arr.astype(np.float64)
+    ds = group.create_dataset(name, data=arr, **checksummed(arr.shape))
     ds.attrs["units"] = units
     if description:
         ds.attrs["description"] = description
@@ -279,7 +289,7 @@ class DisplacementSink:
     def __init__(self, f: h5py.File, n_nodes: int) -> None:
         self.ds = f.create_dataset("displacement", shape=(0, n_nodes, 2),
                                    maxshape=(None, n_nodes, 2), chunks=(1, n_nodes, 2),
-                                   dtype=np.float64)
+                                   dtype=np.float64, fletcher32=True)
         self.ds.attrs["units"] = "m"
         self.ds.attrs["description"] = "node displacements (time, node, xy)"
 
@@ -307,7 +317,7 @@ class StateSink:
     @staticmethod
     def _dataset(f: h5py.File, name: str, n: int, k: int, units: str, description: str):
         ds = f.create_dataset(name, shape=(0, n, k), maxshape=(None, n, k), chunks=(1, n, k),
-                              dtype=np.float64)
+                              dtype=np.float64, fletcher32=True)
         ds.attrs["units"], ds.attrs["description"] = units, description
         return ds
 
@@ -589,10 +599,17 @@ def _check_model(path: Path, f, m: dict) -> None:
 def _numbers(path: Path, f, name: str) -> np.ndarray:
     """A dataset of numbers (DataError for text or another kind of data in its place)."""
     arr = np.asarray(f[name])
+    # rheosim writes float64 (int64 for the triangles): integers in place of times or forces
+    # were read truncated (an int8 /plate_force exported as 0 N, exit 0)
+    kind = np.integer if name == "mesh/triangles" else np.floating
     if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
         raise DataError(f"{path}: /{name} holds {arr.dtype.kind!r}-type data, not numbers; "
                         "expected a results file written by rheosim simulate (a damaged or "
                         "hand-edited one?)")
+    if not np.issubdtype(arr.dtype, kind):
+        raise DataError(f"{path}: /{name} holds {arr.dtype} numbers; expected "
+                        f"{'integer node indices' if kind is np.integer else 'float64'}, as "
+                        "rheosim simulate writes them (a damaged or hand-edited file?)")
     return arr
 
 

@@ -459,6 +459,8 @@ def _replaced(name: str, data):
     (lambda f: f.attrs.__setitem__("rheosim_version", "9.0.0"),
      ["a results file of rheosim 9.0.0"]),
     (lambda f: f["mesh"].attrs.__setitem__("thickness", -1.0), ["/mesh's thickness is -1.0"]),
+    (lambda f: _replaced("plate_force", np.asarray(f["plate_force"]).astype(np.int8))(f),
+     ["/plate_force holds int8 numbers; expected float64"]),  # was exported truncated to 0 N
 ])
 def test_results_file_with_datasets_edited(made: Path, tmp_path: Path, edit, words) -> None:
     """A results file whose datasets do not fit together was an internal error in export

@@ -121,6 +121,28 @@ def test_export_of_a_finite_results_file_without_its_states_is_refused(run, tmp_
     assert not (tmp_path / "fields").exists()
 
 
+@pytest.mark.parametrize("name", ["internal_state", "plate_force"])
+def test_one_changed_byte_is_refused(run, tmp_path: Path, name: str) -> None:
+    """Every dataset carries a Fletcher-32 checksum: one byte flipped on disk in a stored state
+    was exported as other numbers, exit 0 (in the force: reported)."""
+    res, _ = run
+    copy = tmp_path / "flipped.h5"
+    copy.write_bytes(res.read_bytes())
+    with h5py.File(copy, "r") as f:
+        ds = f[name]
+        assert ds.fletcher32
+        offset = ds.id.get_chunk_info(ds.id.get_num_chunks() - 1).byte_offset
+    data = bytearray(copy.read_bytes())
+    data[offset + 17] ^= 0x04
+    copy.write_bytes(bytes(data))
+    for cmd in ("export", "report"):
+        code, err = invoke([cmd, copy, "-o", tmp_path / cmd, "-q"])
+        if cmd == "report" and name == "internal_state":
+            continue  # the report reads no stored states
+        assert code == 2 and str(copy) in err and "\n" not in err, err
+        assert not (tmp_path / cmd).exists()
+
+
 def _nan_state(f):
     f["internal_state"][3] = np.nan
 

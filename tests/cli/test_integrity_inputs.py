@@ -128,6 +128,19 @@ def test_repeated_csv_column(lab: Path) -> None:
     assert f"{force}:1: column time_s appears twice (columns 1 and 3)" in err
 
 
+def test_markers_in_metres_under_a_millimetre_header(lab: Path) -> None:
+    """All 37 markers then sat in a 60 µm × 18 µm patch of the 60 × 20 mm block, inside it:
+    fit-shape ran on them (γ = 0.052 at the search's floor, exit 0; later exit 3 for a 'too
+    coarse mesh')."""
+    markers = lab / "clay" / "markers.csv"
+    lines = markers.read_text().splitlines()
+    markers.write_text("\n".join([lines[0].replace("_m", "_mm")] + lines[1:]) + "\n")
+    out = lab / "shape.yaml"
+    err = user_error(["fit-shape", lab / "clay.yaml", "-o", out, *TINY])
+    assert f"{markers}: the markers' initial positions span 60.07 µm × 18.07 µm" in err
+    assert "units" in err and not out.exists()
+
+
 def test_repeated_yaml_key(lab: Path) -> None:
     cfg = lab / "clay.yaml"
     cfg.write_text(cfg.read_text().replace("  mass: lumped", "  mass: lumped\n  mass: consistent"))

@@ -180,11 +180,12 @@ def test_estimates_round_trip_in_every_mode(fits: dict[str, Path], mode: str) ->
     (lambda d: d["fit"].update(status="poor"), "fit.status_reasons: status poor with 0"),
     (lambda d: d["fit"].pop("status_reasons"), "fit.status_reasons: missing"),
     (lambda d: d["fit"]["provenance"].pop("experiment_id"), "fit.provenance.experiment_id"),
+    (lambda d: d["fit"]["force"]["parameters"].pop("E1"), "fit.force.parameters.E1: missing"),
 ], ids=["no value", "other version", "other kind", "text for a number", "a config",
         "NaN value", "infinite count", "fractional count", "NaN poisson", "poisson 0.7",
         "negative RMSE", "negative modulus", "NaN SE", "reversed interval", "other unit",
         "no mode", "status a list", "poor without reasons", "no reasons",
-        "no experiment id"])
+        "no experiment id", "a layer without E"])
 def test_malformed_files_are_one_line_errors(fits, tmp_path: Path, edit, part) -> None:
     data = yaml.safe_load(fits["free"].read_text())
     edit(data)
