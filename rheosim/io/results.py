@@ -531,6 +531,8 @@ def _check_written_by(path: Path, f, res: Results) -> None:
     (DataError naming the file and the item): its version (another major.minor is refused, as
     for fit files), the material of ``/model`` (:func:`_check_model`), the section, 1-D and
     strictly increasing times, and numbers in the frames."""
+    import h5py
+
     version = res.attrs.get("rheosim_version")
     if version is not None and str(version).split(".")[:2] != __version__.split(".")[:2]:
         raise DataError(f"{path}: a results file of rheosim {version}; this is rheosim "
@@ -552,7 +554,13 @@ def _check_written_by(path: Path, f, res: Results) -> None:
             raise _damaged(path, f"{name} {how} at sample {k} ({t[k]:g} s after {t[k - 1]:g} "
                                  "s); expected increasing times")
     for name in ("displacement", "internal_state", "dashpot_strain_rate"):
-        if name in f and not np.issubdtype(f[name].dtype, np.number):
+        if name not in f:
+            continue
+        if not isinstance(f[name], h5py.Dataset) or f[name].ndim != 3:
+            shape = getattr(f[name], "shape", "a group")
+            raise _damaged(path, f"/{name} has shape {shape}; expected (output times, "
+                                 f"{'nodes, 2' if name == 'displacement' else 'triangles, k'})")
+        if not np.issubdtype(f[name].dtype, np.number):
             raise _damaged(path, f"/{name} holds {f[name].dtype.kind!r}-type data; expected "
                                  "numbers")
 

@@ -450,6 +450,7 @@ def _replaced(name: str, data):
     (lambda f: f["model"].attrs.__delitem__("poisson"), ["/model has no poisson attribute"]),
     (_replaced("model/E", 1.0), ["/model/E ()", "one E_i and c_i"]),
     (_replaced("output_time", 1.0), ["/output_time has shape ()"]),
+    (_replaced("displacement", 1.0), ["/displacement has shape ()"]),
     (lambda f: _replaced("displacement", np.asarray(f["displacement"]).astype("S12"))(f),
      ["/displacement holds 'S'-type data"]),
     (lambda f: f["model"].attrs.__setitem__("strain", "bogus"), ["/model's strain is 'bogus'"]),
