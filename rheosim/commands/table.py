@@ -160,8 +160,20 @@ def run_table(fits: Sequence[Path | str], output: Path | str, fmt: str | None = 
     if fmt not in FORMATS:
         raise ConfigError(f"--format {fmt}: expected one of {', '.join(FORMATS)}")
     check_output_file(output, "--output", list(fits), kind=fmt)
-    rows = [fit_row(read_fit_file(p)) for p in fits]
+    # a file given twice (overlapping globs: out/*/fit.yaml out/tpa/fit.yaml) is one fit: a
+    # second row would count it twice in any statistic over the table
+    unique, seen, twice = [], set(), []
+    for p in fits:
+        key = Path(p).resolve()
+        if key in seen:
+            twice.append(str(p))
+            continue
+        seen.add(key)
+        unique.append(p)
+    rows = [fit_row(read_fit_file(p)) for p in unique]
     write_table(rows, Path(output), fmt)
     kinds = sorted({r["mode"][0] for r in rows})
+    warnings = [f"{len(twice)} fit file(s) given more than once, tabulated once: "
+                f"{', '.join(twice[:3])}{' …' if len(twice) > 3 else ''}"] if twice else []
     return Summary("table", [("fit files", str(len(rows))), ("modes", ", ".join(kinds)),
-                             ("columns", str(len(_columns(rows))))], [Path(output)])
+                             ("columns", str(len(_columns(rows))))], [Path(output)], warnings)

@@ -220,6 +220,17 @@ def test_repeated_keys_and_a_file_cut_short(fits, tmp_path: Path) -> None:
         read_fit_file(bomb)
 
 
+def test_a_file_given_twice_is_one_row(fits, tmp_path: Path) -> None:
+    """Overlapping globs gave the same fit two rows, exit 0 without a word."""
+    out = tmp_path / "t.csv"
+    same = fits["free"].parent / ".." / fits["free"].parent.name / fits["free"].name
+    r = runner.invoke(app, ["table", str(fits["free"]), str(fits["dual"]), str(same), "-o",
+                            str(out)])
+    assert r.exit_code == 0, r.output
+    _, rows = _rows(out)
+    assert len(rows) == 2 and "1 fit file(s) given more than once, tabulated once" in r.stderr
+
+
 def test_not_yaml(tmp_path: Path) -> None:
     bad = tmp_path / "x.yaml"
     bad.write_text("fit: [unclosed\n")
