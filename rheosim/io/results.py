@@ -662,8 +662,9 @@ def _check_shapes(path: Path, res: Results) -> None:
 
 def _check_values(path: Path, res: Results, n: int) -> None:
     """Times that never go back, finite nodes, one marker set shape, triangles of the nodes."""
-    for name, t in (("/time", res.time), ("/output_time", res.output_time),
-                    ("/experiment/time", res.experiment_time)):
+    # /time and /output_time: strictly increasing, checked with the file (_check_written_by);
+    # a measured record may repeat a time stamp, not go back
+    for name, t in (("/experiment/time", res.experiment_time),):
         if t is not None and t.ndim == 1 and np.any(np.diff(t) < 0):
             k = int(np.flatnonzero(np.diff(t) < 0)[0]) + 1
             raise DataError(f"{path}: {name} goes back in time at sample {k} ({t[k]:g} s after "
