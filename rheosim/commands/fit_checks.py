@@ -445,6 +445,24 @@ def misfit_warnings(facts: FitFacts, n_layers: int, more: LayerCheck | None = No
     return out
 
 
+def layer_count_reasons(facts: FitFacts, n_layers: int, more: LayerCheck | None) -> list[str]:
+    """The status reason (none or one) of a systematic misfit that one more layer resolves
+    decisively (BIC lower by over BIC_STRONG, every constant determined): the constants are
+    then those of a model the data reject, with intervals as tight as a right one's. A
+    3-layer material fitted with 2 layers at 0.5 % noise (RMSE 2.5 × the noise, BIC −2,257
+    with 3) exited 0 with status ok."""
+    if more is None or not (more.delta_bic < -BIC_STRONG and more.determined):
+        return []
+    ratios = systematic_misfit(facts)
+    if not ratios:
+        return []
+    kind, ratio = max(ratios.items(), key=lambda kv: kv[1])
+    return [f"{n_layers} layers do not explain the data: the {kind} RMSE is {ratio:.2f}× the "
+            f"noise and a free fit with {more.layers} layers lowers BIC by "
+            f"{-more.delta_bic:.0f} with every constant determined; fit {more.layers} layers "
+            f"(fit.layers: {more.layers})"]
+
+
 def _selfcheck_warnings(facts: FitFacts, selfcheck: dict | None) -> list[str]:
     if selfcheck and "error" in selfcheck:
         return [f"the FE re-simulation of the fitted model failed ({selfcheck['error']}); the "

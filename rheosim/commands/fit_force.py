@@ -38,6 +38,7 @@ from rheosim.commands.common import (
 )
 from rheosim.commands.fit_checks import (
     LayerCheck,
+    layer_count_reasons,
     misfit_warnings,
     push_hold_facts,
     push_hold_status,
@@ -159,7 +160,9 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
     fit["warnings"] = warnings
     finish_fit(fit, loaded, input_files(loaded, shape_fit), ff, run.prep.force)
     reasons = push_hold_status(ff, run.prep.force, run.prep.protocol.release_time, run.mode)
-    fit["warnings"] += _misfit(run, ff) + small_strain_warnings(loaded, run.prep.protocol)
+    misfit, layer_reasons = _misfit(run, ff)
+    reasons = reasons + layer_reasons
+    fit["warnings"] += misfit + small_strain_warnings(loaded, run.prep.protocol)
     fit["warnings"] += [r for r in reasons if r not in fit["warnings"]]
     fit["status"], fit["status_reasons"] = ("poor" if reasons else "ok"), reasons
     material = material_block(model, cfg.material.density, run.gamma)
@@ -171,16 +174,16 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
                    status=fit["status"])
 
 
-def _misfit(run: ForceRun, ff) -> list[str]:
-    """Warnings of a systematic misfit of the free force fit (fit_checks.misfit_warnings),
-    with the free fit of one layer more that says whether the layer count is the cause (run
-    only then). None with Σc fixed: the constraint's misfit is the paper's force-shape
-    contradiction (§V)."""
+def _misfit(run: ForceRun, ff) -> tuple[list[str], list[str]]:
+    """(warnings, status reasons) of a systematic misfit of the free force fit
+    (fit_checks.misfit_warnings, layer_count_reasons), with the free fit of one layer more
+    that says whether the layer count is the cause (run only then). None with Σc fixed: the
+    constraint's misfit is the paper's force-shape contradiction (§V)."""
     if run.mode == "viscosity-sum":
-        return []
+        return [], []
     facts = push_hold_facts(ff, run.prep.force, run.prep.protocol.release_time)
     if facts is None or not systematic_misfit(facts):
-        return []
+        return [], []
     more = None
     if run.n < MAX_SELECT_LAYERS:
         try:
@@ -191,7 +194,7 @@ def _misfit(run: ForceRun, ff) -> list[str]:
             f2 = None
         if f2 is not None and f2.n_samples == ff.n_samples:
             more = LayerCheck.of(run.n + 1, f2.bic - ff.bic, {"force": float(f2.rmse)}, f2)
-    return misfit_warnings(facts, run.n, more)
+    return misfit_warnings(facts, run.n, more), layer_count_reasons(facts, run.n, more)
 
 
 def _sum_fit(run: ForceRun, request: ForceRequest):

@@ -94,7 +94,11 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
                    request: ForceRequest, progress=None) -> Summary:
     """The finite-strain branch of ``run_fit_force`` (module docstring)."""
     from rheosim.commands.common import build_body, solver_options
-    from rheosim.commands.fit_force_schedule import observations, small_strain_fit
+    from rheosim.commands.fit_force_schedule import (
+        dated_contact,
+        observations,
+        small_strain_fit,
+    )
     from rheosim.commands.strain import finite_laws
     from rheosim.fit.fe_loop import FORCE, POSITION
     from rheosim.fit.finite_fit import (
@@ -124,6 +128,11 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
     protocol = run.prep.protocol
     data = observations(protocol, run.prep.force)
     small = small_strain_fit(run, request, data, stage(progress, 0.0, 0.1))
+    # a cut approach's contact instant, profiled on the small-strain route: the finite fit
+    # runs on the re-dated record, and its constants take the small-strain profile's relative
+    # dθ/dδ·σ_δ (w, which the small-strain model lacks, none: an approximation)
+    run, data, small = dated_contact(run, request, data, small, stage(progress, 0.0, 0.1))
+    protocol = run.prep.protocol
     g_mesh = float(run.prep.quasi.plate_force_factor(run.gamma))
     scale = run.g / g_mesh  # specimen → mesh constants
     body = build_body(loaded, run.prep.mesh, protocol)
@@ -177,6 +186,18 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
                  "small_strain": {"route": small.route, **small.force_block},
                  **({"mesh_check": mesh_block} if mesh_block is not None else {}),
                  "model_comparison": comparison}
+    estimates = loop.estimates
+    dating = small.force_block.get("contact_dating")
+    if dating is not None:
+        from rheosim.commands.contact_dating import widened_estimates
+        from rheosim.fit.estimate import to_block
+        from rheosim.fit.stats import t_quantile
+
+        estimates = widened_estimates(estimates, dating["relative_systematic"],
+                                      t_quantile(max(data.time.size - len(estimates), 1)))
+        fit["force"]["parameters"] = to_block(estimates)
+        fit["force"]["contact_dating"] = {**dating, "note": dating["note"] + "; from the "
+                                          "small-strain fit's profile (w: none)"}
     facts = schedule_fit_facts(loop, data)
     warnings, reasons = fit_quality(facts, cfg.fit.bounds.relaxation_time, None)
     reasons = reasons + mesh_reasons
@@ -191,7 +212,7 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
                header=f"rheosim fit-force (free, finite strain, fe-in-the-loop) of {loaded.path}")
     rows = [("mode / route", "free / fe-in-the-loop (finite strain)"),
             ("Poisson's ratio γ", f"{run.gamma:.4f}"), ("plate-force factor g", fmt(run.g, "m")),
-            *parameter_rows(loop.estimates),
+            *parameter_rows(estimates),
             (f"{rmse_key.split('_')[0]} RMSE over the fitted samples / noise",
              f"{fmt(loop.rmse[kind], unit)} / {fmt(loop.noise[kind], unit)}"),
             (f"small-strain fit on the mesh: {rmse_key.split('_')[0]} RMSE",

@@ -40,6 +40,7 @@ from rheosim.commands.common import Summary, fmt, import_rows, input_files, stag
 from rheosim.commands.fit_checks import (
     LayerCheck,
     fit_quality,
+    layer_count_reasons,
     misfit_warnings,
     schedule_fit_facts,
     systematic_misfit,
@@ -88,6 +89,7 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
     # the shares of the bar: the fit, the layer comparison, the FE re-simulation
     fitted, compared = (0.45, 0.65) if request.compare_layers else (0.6, 0.6)
     small = small_strain_fit(run, request, data, stage(progress, 0.0, fitted))
+    run, data, small = dated_contact(run, request, data, small, stage(progress, 0.0, fitted))
     model, rows, analytic, facts = small.model, list(small.rows), small.analytic, small.facts
     fit["route"] = small.route
     if small.excluded is not None:
@@ -99,7 +101,11 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
     if request.compare_layers:
         fit["layer_selection"] = _layer_selection(run, data, analytic,
                                                   stage(progress, fitted, compared))
-    fit["selfcheck"] = (_checked(run, model, data, stage(progress, compared, 0.95))
+    # the re-simulation is judged on the fit's own samples: with the ringing after a force
+    # step kept, a near noise-free creep's check blamed "inertia or the mesh" for it
+    checked = (data if small.excluded is None
+               else _without_ringing(run, data, 0.0, small.excluded["window_s"])[0])
+    fit["selfcheck"] = (_checked(run, model, checked, stage(progress, compared, 0.95))
                         if request.selfcheck else None)
     rows += _selfcheck_rows(fit["selfcheck"], request.selfcheck)
     if progress:
@@ -107,7 +113,10 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
     warnings, reasons = fit_quality(facts, loaded.config.fit.bounds.relaxation_time,
                                     fit["selfcheck"])
     if systematic_misfit(facts):  # is one more layer the cause? (one more fit, only here)
-        warnings += misfit_warnings(facts, run.n, _one_more_layer(run, data, small))
+        more = _one_more_layer(run, data, small)
+        warnings += misfit_warnings(facts, run.n, more)
+        layer = layer_count_reasons(facts, run.n, more)
+        reasons, warnings = reasons + layer, warnings + layer
     warnings += small_strain_warnings(loaded, protocol)
     fit["warnings"] = warnings
     fit["status"] = "poor" if reasons else "ok"
@@ -168,6 +177,101 @@ def small_strain_fit(run: ForceRun, request: ForceRequest, data, progress=None
                           schedule_fit_facts(loop, data),
                           excluded if excluded["n_samples"] else None,
                           (loop.cost, loop.values.size, loop.n_samples))
+
+
+def dated_contact(run: ForceRun, request: ForceRequest, data, small: SmallStrainFit,
+                  progress=None) -> tuple[ForceRun, object, SmallStrainFit]:
+    """(run, observations, fit) with the contact instant of a cut approach profiled
+    (``rheosim.commands.contact_dating``): the record re-dated by δ̂ and refitted there, the
+    constants' SEs and intervals widened by dθ/dδ·σ_δ; unchanged for a record read as
+    written."""
+    from rheosim.commands.contact_dating import (
+        GUARD_PRIOR,
+        needs_dating,
+        profile_contact,
+        shifted_force,
+        widened_estimates,
+    )
+    from rheosim.fit.contact_fit import ContactForward
+    from rheosim.fit.estimate import Estimate, to_block
+    from rheosim.fit.fe_loop import POSITION
+    from rheosim.fit.schedule import plate_segments
+    from rheosim.fit.stats import t_quantile
+
+    force = run.prep.force
+    steps = run.loaded.config.protocol.steps or []
+    if not needs_dating(force) or any(getattr(st, "file", None) is not None for st in steps):
+        # a {file: ...} plate path has its own cut: re-dating the force alone would move it
+        # against the path (not profiled; the path's and the force's zero are the same)
+        return run, data, small
+    prior = float(force.start.time_se)
+    fixed = _fixed_samples(run, data, small, GUARD_PRIOR * prior)
+    if fixed is None:
+        return run, data, small
+    t_fix, y_fix, kind_fix, sigma_fix = fixed
+    speed = float(force.start.approach_speed)
+
+    def re_dated(delta: float) -> ForceRun:
+        return replace(run, prep=replace(run.prep, force=shifted_force(force, delta)))
+
+    def chi2_at(delta: float) -> tuple[float, dict]:
+        run_d = re_dated(delta)
+        fit = _refit(run_d, request, small)
+        forward = ContactForward(run.g, tuple(plate_segments(run.prep.protocol, run.g)),
+                                 t_fix - delta, kind_fix)
+        y = np.where(kind_fix == POSITION, y_fix - speed * delta, y_fix)
+        r = (forward(fit.model) - y) / sigma_fix
+        return float(r @ r), dict(zip(fit.parameter_names, np.asarray(fit.values, float),
+                                      strict=True))
+
+    dating = profile_contact(chi2_at, prior)
+    if dating.shift != 0.0:
+        run = re_dated(dating.shift)
+        data = _observations(run)
+        small = small_strain_fit(run, request, data, progress)
+    block = dict(small.force_block)
+    estimates = {k: Estimate.from_dict(v) for k, v in block["parameters"].items()}
+    n_free = len(estimates)
+    wide = widened_estimates(estimates, dating.systematic,
+                             t_quantile(max(int(data.time.size) - n_free, 1)))
+    block["parameters"] = to_block(wide)
+    block["contact_dating"] = dating.to_dict()
+    rows = list(small.rows)
+    rows[:n_free] = parameter_rows(wide)
+    rows.append(("contact instant (approach cut)",
+                 f"shifted {fmt(dating.shift, 's')} ± {fmt(dating.se, 's')} from the "
+                 f"dating's ± {fmt(prior, 's')} (profiled, {dating.refits} refits); in the SEs"))
+    return run, data, replace(small, rows=tuple(rows), force_block=block)
+
+
+def _fixed_samples(run: ForceRun, data, small: SmallStrainFit, guard: float):
+    """(times, values, kinds, sigmas) of the observations every shift within ``guard`` (s)
+    keeps: after ``guard``, before the record's last observation − guard, outside each force
+    step's ringing window ± guard (None when fewer than 10 are left)."""
+    protocol = run.prep.protocol
+    t = data.time
+    keep = (t > guard) & (t < float(t.max()) - guard)
+    window = small.excluded["window_s"] if small.excluded is not None else 0.0
+    starts = np.concatenate([[0.0], protocol.phase_end_times[:-1]])
+    kinds = [p.kind for p in protocol.phases]
+    for k, (kind, t0) in enumerate(zip(kinds, starts, strict=True)):
+        if kind == "force":
+            keep &= ~((t >= t0 - guard) & (t < t0 + window + guard))
+        if k > 0 and (kind in ("force", "release")) != (kinds[k - 1] in ("force", "release")):
+            keep &= np.abs(t - t0) > guard  # samples would change between force and position
+    if int(keep.sum()) < 10:
+        return None
+    return t[keep], data.values[keep], data.kind[keep], data.sigma[keep]
+
+
+def _refit(run: ForceRun, request: ForceRequest, small: SmallStrainFit):
+    """The main fit's route again on a re-dated record, without profile-likelihood
+    intervals: its constants and model."""
+    if small.route == "analytic":
+        return _analytic(run, request, profile=False)
+    window = small.excluded["window_s"] if small.excluded is not None else None
+    return _contact_fit(run, _observations(run), None, window=window, profile=False,
+                        near=small.model)[0]
 
 
 def _why(protocol, analytic) -> str:
@@ -298,23 +402,25 @@ def _analytic_result(run: ForceRun, ff):
 
 
 def _contact_fit(run: ForceRun, data, analytic, n: int | None = None, progress=None,
-                 window: float | None = None, profile: bool = True):
+                 window: float | None = None, profile: bool = True, near=None):
     """The 1D-contact fit (``rheosim.fit.contact_fit``) with the specimen's g, multi-start over
     the whole relaxation-time range, warm-started also by the analytic fit before the first
     lift-off (``profile`` as in :func:`_analytic`). Returns (LoopFit, the samples left out
     after force steps); ``window``: the ringing window (s) instead of the warm start's (another
-    fit's samples exactly)."""
+    fit's samples exactly); ``near``: a fitted model of nearly the same data, the one start
+    (a refit of a re-dated record)."""
     from rheosim.fit.contact_fit import ContactForward, ContactOptions, fit_contact
     from rheosim.fit.schedule import plate_segments
 
     cfg = run.loaded.config
     n = run.n if n is None else n
-    warm = _start(run, analytic, n)
+    warm = _start(run, analytic, n) if near is None else near
     data, excluded = _without_ringing(run, data, _instantaneous_modulus(run, data, warm), window)
     forward = ContactForward(run.g, tuple(plate_segments(run.prep.protocol, run.g)),
                              data.time, data.kind)
     options = ContactOptions(n_layers=n, dashpot=cfg.fit.dashpot,
-                             n_starts=min(int(cfg.fit.starts), CONTACT_STARTS_PER_LAYER * n),
+                             n_starts=(min(int(cfg.fit.starts), CONTACT_STARTS_PER_LAYER * n)
+                                       if near is None else 0),
                              seed=cfg.fit.seed, bounds=cfg.fit.bounds.relaxation_time,
                              starts=() if warm is None else (warm,), profile=profile)
     return fit_contact(forward, data, options, progress), excluded

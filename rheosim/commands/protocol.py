@@ -130,6 +130,12 @@ def _file_phase(loaded: LoadedConfig, which: tuple, depth: float):
     loaded.derived.setdefault("data_import", {})[f"protocol.steps[{i}].file"] = {
         "file": str(path), **table.source}
     tau, d = table.time - table.time[0], table.displacement.copy()
+    start = (table.source or {}).get("start") or {}
+    if start.get("approach_cut") and start.get("contact_dating") and table.time[0] > 0:
+        # cut at a contact instant between samples: the record's time zero and travel zero
+        # are that instant, a fraction of a sample before its first sample kept
+        tau = np.concatenate([[0.0], table.time])
+        d = np.concatenate([[0.0], d])
     # a measured path (many samples per stroke) has noise to smooth; a table of its knots
     # alone has second differences that are all kinks, not noise
     noise = channel_noise(d, noise_level(d, order=2)) if d.size >= MIN_MEASURED_SAMPLES else 0.0

@@ -16,10 +16,24 @@ record into that start, once, at the edge:
    quantised channel is never noise-free.
 3. **Trigger.** The trigger force is ``experiment.trigger_force`` (N) or
    ``TRIGGER_NOISE`` (5) × that noise, at least ``TRIGGER_STEPS`` (3) quantisation steps, above
-   the level of the first samples. Contact is the last sample before the first crossing that is
-   still at or below that level (first touch, not the trigger's late crossing).
-4. **Cut, tare, zero.** The samples before contact are the approach: cut off; the load cell is
-   tared by the median of the approach; time and distance are zeroed at contact.
+   the level of the first samples.
+4. **Contact instant** (:func:`contact_instant`), between samples: the baseline before it and
+   the rise after the trigger's crossing, up to ``RISE_FIT`` (4) × the trigger (at least 5
+   samples, at most half the peak), are fitted by a hinge: flat, then a quadratic from the
+   contact instant (first touch of a flat plate, where the force starts rising linearly).
+   An abrupt rise (fewer than 3 samples below half the peak: a creep's force step) puts
+   contact halfway between the last sample under the trigger and the first over it, uniform in
+   between. Both give a standard uncertainty ``time_se``. The last sample at baseline level before
+   the crossing, used before, lay 1-2 samples early under noise: 20-40 µm of travel at 1 mm/s.
+   With the distance zeroed there, a creep fit on such a record came out with E1 629 SEs off,
+   exit 0.
+5. **Cut, tare, zero.** The samples up to the contact instant are the approach: cut off. The
+   load cell is tared by the median of the approach. Time is zeroed at the contact instant, so
+   the first sample kept is a fraction of a sample after 0. The distance is zeroed at the
+   approach's travel there: a line through the last ``APPROACH_SAMPLES`` samples before contact,
+   not one noisy sample (a 5 % distance noise put one sample's zero 0.42 mm off). The fits
+   carry ``time_se`` into their standard errors
+   (``rheosim.commands.contact_uncertainty``).
 
 ``experiment.contact`` chooses: ``auto`` (default) cuts only where the record has a flat
 pre-contact baseline of at least ``MIN_BASELINE`` samples whose slope is well below the rise's
@@ -39,6 +53,13 @@ TRIGGER_NOISE = 5.0  # trigger = this × baseline noise (the largest of ~10³ Ga
 TRIGGER_STEPS = 3.0  # ... and at least this many quantisation steps
 MIN_BASELINE = 10  # samples of flat approach before the auto mode cuts
 RISE_TRIGGERS = 2.0  # the rise after contact, up to this × the trigger, gives its slope
+RISE_FIT = 4.0  # the rise up to this × the trigger is the line that dates the contact
+RISE_MAX = 30  # ... at most this many samples of it
+RISE_MIN = 5  # ... at least this many (a rise steep against the noise)
+RISE_PEAK = 0.5  # ... and never past this share of the record's peak force
+HINGE_BASELINE = 20  # baseline samples before the rise in the contact's hinge fit
+HINGE_GRID = 400  # candidate contact instants of the hinge fit
+APPROACH_SAMPLES = 50  # the approach's last samples whose line zeroes the distance
 _LEVEL_SAMPLES = 10  # the first samples that give the pre-contact level
 _NOISE_SAMPLES = 50  # ... and its noise
 
@@ -119,11 +140,19 @@ class Start:
     cut: bool = False
     flipped_force: bool = False
     flipped_distance: bool = False
+    #: the contact instant's standard uncertainty, s (0: read as written), how it was found
+    #: ("rise line" | "abrupt rise" | ""), and the approach's speed there, m/s (downward;
+    #: 0 without a distance channel): a later contact zeroes the distance v·δt lower
+    time_se: float = 0.0
+    dating: str = ""
+    approach_speed: float = 0.0
 
     def describe(self) -> dict:
         """Plain types for the provenance and the fit file."""
         return {"approach_cut": self.cut, "contact_sample": self.index,
-                "contact_time_s": self.time, "contact_distance_m": self.distance,
+                "contact_time_s": self.time, "contact_time_se_s": self.time_se,
+                "contact_dating": self.dating, "approach_speed_m_per_s": self.approach_speed,
+                "contact_distance_m": self.distance,
                 "contact_force_N": self.force, "tare_N": self.tare,
                 "trigger_force_N": self.trigger, "force_sign_flipped": self.flipped_force,
                 "distance_sign_flipped": self.flipped_distance}
@@ -172,7 +201,11 @@ def _contact(force: np.ndarray, trigger: float | None) -> tuple[int, int, float,
         if trigger is not None:
             break
         lasting = persists(k, trig)
-        window = force[:k] if lasting else force[:k + n]
+        # the approach's noise up to the last sample at its level: the rise before the
+        # crossing is no noise (counted, a 2 % noise's trigger grew to 17 SDs, and the rise
+        # it then took for the contact's line ran to the peak)
+        below = np.flatnonzero(force[:k] - level <= 0.0)
+        window = force[:int(below[-1]) + 1 if below.size else k] if lasting else force[:k + n]
         wider = channel_noise(window, _chunk_noise(window)) if window.size >= 2 else 0.0
         if wider > noise * (1.0 + 1e-9):
             noise = wider
@@ -180,11 +213,86 @@ def _contact(force: np.ndarray, trigger: float | None) -> tuple[int, int, float,
         if not lasting:  # a lone spike: the first crossing that lasts (else the first)
             k = next((int(j) for j in above[:2000] if persists(int(j), trig)), k)
         break
-    below = np.flatnonzero(force[:k] - level <= 0.0)
+    # the last sample within one noise SD of the level: "at or below the level" strayed a
+    # dozen samples back when the first samples' median sat a noise fifth low
+    below = np.flatnonzero(force[:k] - level <= noise)
     return (int(below[-1]) if below.size else 0), k, level, trig, noise
 
 
-def _flat(time: np.ndarray, force: np.ndarray, c: int, level: float, trigger: float) -> bool:
+def contact_instant(time: np.ndarray, force: np.ndarray, c: int, k: int, level: float,
+                    trigger: float, noise: float) -> tuple[float, float, str]:
+    """(t_c, its standard uncertainty in s, how) of first touch, between samples (module
+    docstring, step 4): ``c`` the last sample at baseline level before the crossing ``k`` of
+    level + trigger.
+
+    Rise (a hinge fit): over the last HINGE_BASELINE baseline samples and the rise from k
+    (while the force is at most RISE_FIT × the trigger above the level, at least RISE_MIN and
+    at most RISE_MAX samples, never past RISE_PEAK of the peak), F = level before t_c and
+    level + a·τ + b·τ² after it (τ = t − t_c: a flat plate's force rises linearly from touch,
+    curved by relaxation or stiffening), a and b linear least squares for each t_c on a grid
+    between the window's first sample and t_k; t_c minimises the sum of squares S and its SE is
+    √(2σ²/S'') from the parabola through the minimum (σ the baseline noise). A straight line
+    through the rise alone, followed back, put a convex rise's contact 3 samples late.
+    Abrupt rise (fewer than 3 samples below half the peak: a creep's force step): t_c is
+    halfway between t_{k−1} and t_k, SE (t_k − t_{k−1})/√12 (uniform)."""
+    k = max(int(k), 1)
+    end, last = k, min(force.size, k + RISE_MAX)
+    peak = float(np.max(force)) - level
+    while end < last and force[end] - level <= RISE_PEAK * peak and (
+            force[end] - level <= RISE_FIT * trigger or end - k < RISE_MIN):
+        end += 1
+    prev, hi = float(time[k - 1]), float(time[k])
+    if end - k < 3:
+        return 0.5 * (prev + hi), (hi - prev) / np.sqrt(12.0), "abrupt rise"
+    i0 = max(0, min(c, k - 1) - HINGE_BASELINE)
+    t, y = time[i0:end], force[i0:end] - level
+    grid = np.linspace(float(t[0]), hi, HINGE_GRID)
+    tau = np.clip(t[None, :] - grid[:, None], 0.0, None)          # (grid, samples)
+    # per candidate: the 2 × 2 normal equations of (τ, τ²)
+    s11, s12, s22 = (tau**2).sum(1), (tau**3).sum(1), (tau**4).sum(1)
+    r1, r2 = tau @ y, (tau**2) @ y
+    det = s11 * s22 - s12**2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(det > 0, (s22 * r1 - s12 * r2) / det, 0.0)
+        b = np.where(det > 0, (s11 * r2 - s12 * r1) / det, 0.0)
+    ss = ((y[None, :] - a[:, None] * tau - b[:, None] * tau**2) ** 2).sum(1)
+    ss = np.where((det > 0) & (a >= 0), ss, np.inf)               # a rise, not a dip
+    j = int(np.argmin(ss))
+    if not np.isfinite(ss[j]):
+        return 0.5 * (prev + hi), (hi - prev) / np.sqrt(12.0), "abrupt rise"
+    h = grid[1] - grid[0]
+    j = min(max(j, 1), grid.size - 2)
+    curv = (ss[j + 1] - 2.0 * ss[j] + ss[j - 1]) / h**2
+    lo3 = ss[j - 1:j + 2]
+    tc = float(grid[j])
+    if np.all(np.isfinite(lo3)) and curv > 0:
+        tc = float(grid[j] - 0.5 * h * (ss[j + 1] - ss[j - 1]) / (ss[j + 1] - 2 * ss[j]
+                                                                  + ss[j - 1]))
+        se = float(np.sqrt(2.0 * max(noise, 1e-300) ** 2 / curv))
+    else:
+        se = (hi - prev) / np.sqrt(12.0)
+    tc = min(max(tc, float(t[0])), hi)
+    return tc, max(se, h), "rise line"
+
+
+def approach_at(time: np.ndarray, distance: np.ndarray, c: int, t_c: float
+                ) -> tuple[float, float]:
+    """(the travel at t_c, the approach's speed in m/s): the least-squares line of the last
+    APPROACH_SAMPLES samples up to the last baseline sample ``c``, at t_c (the sample itself
+    with fewer than 3)."""
+    i0 = max(0, c + 1 - APPROACH_SAMPLES)
+    t, d = time[i0:c + 1], distance[i0:c + 1]
+    if t.size < 3:
+        return float(distance[max(c, 0)]), 0.0
+    tm = float(np.mean(t))
+    x = t - tm
+    sxx = float(x @ x)
+    v = float(x @ (d - np.mean(d))) / sxx if sxx > 0 else 0.0
+    return float(np.mean(d) + v * (t_c - tm)), v
+
+
+def _flat(time: np.ndarray, force: np.ndarray, c: int, level: float, trigger: float,
+          k: int | None = None) -> bool:
     """Whether force[:c] is a flat baseline: its two halves' medians within the trigger, and
     its slope less than half the rise's after it. A record that starts in contact under noise
     looks flat until the force clears the trigger (5 noise SDs), which a slow rise takes a while
@@ -204,6 +312,9 @@ def _flat(time: np.ndarray, force: np.ndarray, c: int, level: float, trigger: fl
     m = c + int(high[0])
     if m - c < 3:
         return True                               # an abrupt rise: the kink is at contact
+    # the line runs past the crossing k by a few samples: [c, m) may be all baseline noise
+    # when the rise clears 2 × the trigger in its first sample
+    m = max(m, min(force.size, (k if k is not None else c) + 4))
     rise = float(np.polyfit(time[c:m], force[c:m], 1)[0])
     base = float(np.polyfit(time[:c], force[:c], 1)[0])
     return bool(base < 0.5 * rise)
@@ -233,20 +344,28 @@ def find_start(time: np.ndarray, force: np.ndarray, distance: np.ndarray | None,
                   force=float(force[0]) if force.size else 0.0, flipped_force=flip_f)
     if mode != "at-start" and force.size > 2:
         c, k, level, trig, noise = _contact(force, trigger_force)
-        if mode == "trigger" or (k >= 0 and _flat(time, force, c, level, trig)):
+        if mode == "trigger" or (k >= 0 and _flat(time, force, c, level, trig, k)):
             tare = float(np.median(force[:c])) if c >= 2 else 0.0
-            t0, time, force = float(time[c]), time[c:] - time[c], force[c:] - tare
-            d0 = None
+            if k >= 1 and c >= 1:
+                t0, se, dating = contact_instant(time, force, c, k, level, trig, noise)
+            else:  # contact at the first sample: nothing to date it between
+                t0, se, dating = float(time[c]), 0.0, ""
+            i0 = int(np.searchsorted(time, t0, side="right")) if dating else c
+            d0, speed = None, 0.0
             if distance is not None:
-                d0, distance = float(distance[c]), distance[c:] - distance[c]
-            start = Start(c, t0, d0, float(force[0]), tare, float(trig), float(noise), c > 0,
-                          flip_f)
+                d0, speed = (approach_at(time, distance, c, t0) if dating
+                             else (float(distance[c]), 0.0))
+                distance = distance[i0:] - d0
+            time, force = time[i0:] - t0, force[i0:] - tare
+            start = Start(i0, t0, d0, float(force[0]), tare, float(trig), float(noise), c > 0,
+                          flip_f, time_se=float(se), dating=dating, approach_speed=speed)
     if distance is not None and distance.size and force.size:
         peak = int(np.argmax(force))
         if distance[peak] - distance[0] < 0:
             distance = -distance
             start = replace(start, flipped_distance=True,
-                            distance=None if start.distance is None else -start.distance)
+                            distance=None if start.distance is None else -start.distance,
+                            approach_speed=-start.approach_speed)
     return start, time, force, distance
 
 

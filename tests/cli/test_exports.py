@@ -45,8 +45,15 @@ def _record(seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _check_started(data, force_unit: float = 1.0) -> None:
     """The approach cut at t = 1 s, tared, time and distance zeroed there (SI)."""
     assert data.start is not None and data.start.cut
-    assert data.start.time == pytest.approx(1.0, abs=2 * DT)
-    assert data.time[0] == 0.0 and data.distance[0] == 0.0
+    # the contact instant between samples (the rise's line back to the baseline), to a tenth
+    # of a sample here (2 N/s over 2 mN of noise: 1 ms per sample's noise, 5 samples of the
+    # rise); the first sample kept is after it
+    assert data.start.time == pytest.approx(1.0, abs=0.1 * DT)
+    assert data.start.dating == "rise line" and 0 < data.start.time_se < 0.2 * DT
+    assert 0.0 < data.time[0] <= DT * (1 + 1e-9)
+    # the distance zeroed on the approach's line at contact: 1 mm/s since then
+    assert data.distance[0] == pytest.approx(1e-3 * data.time[0], abs=2e-6)
+    assert data.start.approach_speed == pytest.approx(1e-3, rel=1e-3)
     assert data.start.tare == pytest.approx(TARE, abs=5 * NOISE / force_unit * force_unit)
     assert data.force[-1] == pytest.approx(2.0, abs=0.02)
     assert data.distance[-1] == pytest.approx(1e-3, abs=2e-5)

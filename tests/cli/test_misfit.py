@@ -47,12 +47,19 @@ def _config(tmp_path: Path, t, f, layers: int, steps=None) -> Path:
     return path
 
 
-def _fit(path: Path, tmp_path: Path) -> dict:
+def _fit(path: Path, tmp_path: Path, code: int = 0) -> dict:
     out = tmp_path / (path.stem + ".out.yaml")
     r = CliRunner().invoke(app, ["fit-force", str(path), "-o", str(out), "--free",
                                  "--no-check"])
-    assert r.exit_code == 0, r.output
+    assert r.exit_code == code, r.output
     return yaml.safe_load(out.read_text())["fit"]
+
+
+def _too_few(fit: dict, n: int) -> None:
+    """A fit of n layers that n + 1 explain decisively is poor, with the count to fit."""
+    assert fit["status"] == "poor"
+    assert any(f"{n} layers do not explain the data" in r and f"fit.layers: {n + 1}" in r
+               for r in fit["status_reasons"]), fit["status_reasons"]
 
 
 def _systematic(fit: dict) -> list[str]:
@@ -66,10 +73,13 @@ def _noisy(f: np.ndarray, seed: int) -> np.ndarray:
 def test_a_push_hold_fit_with_a_layer_too_few_says_so_and_names_the_count(tmp_path: Path):
     t = np.arange(0.0, 65.0 + 1e-9, 0.02)
     f = _noisy(G * np.where(t > 0, ramp_hold_stress(THREE, t, 1e-3, 5.0), 0.0), 3)
-    two = _systematic(_fit(_config(tmp_path, t, f, 2), tmp_path))
+    fit2 = _fit(_config(tmp_path, t, f, 2), tmp_path, code=3)
+    two = _systematic(fit2)
     assert len(two) == 1 and "2-layer model" in two[0], two
     assert "a free fit with 3 layers lowers BIC" in two[0] and "fit.layers: 3" in two[0]
-    assert not _systematic(_fit(_config(tmp_path, t, f, 3), tmp_path))
+    _too_few(fit2, 2)
+    fit3 = _fit(_config(tmp_path, t, f, 3), tmp_path)
+    assert not _systematic(fit3) and fit3["status"] == "ok"
 
 
 def test_a_schedule_fit_with_a_layer_too_few_says_so(tmp_path: Path):
@@ -82,9 +92,12 @@ def test_a_schedule_fit_with_a_layer_too_few_says_so(tmp_path: Path):
     f = _noisy(G * (step(t) + step(t - 12.0)), 5)
     steps = [{"move": 0.002, "speed": 1e-3}, {"hold": 10.0},
              {"move": 0.002, "speed": 1e-3}, {"hold": 10.0}]
-    two = _systematic(_fit(_config(tmp_path, t, f, 2, steps), tmp_path))
+    fit2 = _fit(_config(tmp_path, t, f, 2, steps), tmp_path, code=3)
+    two = _systematic(fit2)
     assert len(two) == 1 and "fit.layers: 3" in two[0], two
-    assert not _systematic(_fit(_config(tmp_path, t, f, 3, steps), tmp_path))
+    _too_few(fit2, 2)
+    fit3 = _fit(_config(tmp_path, t, f, 3, steps), tmp_path)
+    assert not _systematic(fit3) and fit3["status"] == "ok"
 
 
 def _facts(rmse: float, noise: float, n: int) -> FitFacts:

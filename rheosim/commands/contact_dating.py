@@ -1,0 +1,153 @@
+"""The contact instant of a record with an approach, as a nuisance parameter of the force fit.
+
+A record that starts with the probe above the sample is cut at first touch
+(``rheosim.io.contact``). That instant is known only to a fraction of a sample or worse: under
+5 % force noise the rise dates it to ±0.16 s, and a creep's force step to ±Δt/√12. The fitted
+constants depend on it. A later contact shifts the force record against the protocol's plate
+path, and it zeroes the distance v·δ lower (v the approach speed), which a creep fit reads as
+a softer instantaneous compliance. Fitted at the cut instant alone, a creep's E1 came out
+8,025 ± 0.14 Pa against 8,000 Pa (a 20 µm zero error, 170 SEs), with exit 0.
+
+Here the shift δ of the contact instant is profiled (Bates & Watts 1988 §6; a nuisance
+parameter with a prior). Its prior is N(0, σ_t²), σ_t the dating's ``time_se``. The record is
+re-cut at t_c + δ (times − δ, distances − v·δ) and refitted. The profile is
+
+    T(δ) = χ²(δ) + (δ/σ_t)²,
+
+where χ² is Σ((model − data)/σ̂)² of the refit with the main fit's noise σ̂, on a fixed set of
+samples every shift keeps (none within 4σ_t of the record's ends or of a force step's ringing
+window, so no sample enters or leaves with δ). T is fitted by a parabola through δ̂ − h,
+δ̂, δ̂ + h, starting from h = σ_t and refined once when the data pin δ much better than the
+prior. That gives δ̂ = −T'/T'' and σ_δ = √(2/T''). The record is then re-dated by δ̂
+(the main fit runs on it). Each constant's standard error gains the profile's slope in
+quadrature:
+
+    SE_θ² → SE_θ² + (dθ/dδ · σ_δ)²,
+
+which is the marginal covariance of a linearised model. Intervals widen in log space, as for g
+(``rheosim.fit.stats.widened``). This costs 3-6 refits without intervals, and only on records
+whose approach was cut.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+#: δ is moved at most this many prior SDs (the parabola's vertex beyond is clamped)
+MAX_SHIFT_PRIOR = 3.0
+#: the profile is refined once, around δ̂ with a step 2σ_δ, when σ_δ < this share of the step
+REFINE_SHARE = 0.25
+#: a shift below this share of σ_δ is not applied (the fit on the record as cut stands)
+APPLY_SHARE = 0.2
+
+
+@dataclass(frozen=True)
+class Dating:
+    """The profiled contact instant: ``shift`` δ̂ (s, applied to the record), its standard
+    uncertainty ``se`` (s), the dating's own ``prior_se`` (s), the profile's ``slope`` dlnθ/dδ
+    (1/s) and the resulting relative standard uncertainty ``systematic`` of each constant by
+    name, and the refits made."""
+
+    shift: float
+    se: float
+    prior_se: float
+    slope: dict
+    systematic: dict
+    refits: int
+
+    def to_dict(self) -> dict:
+        return {"shift_s": float(self.shift), "shift_se_s": float(self.se),
+                "prior_se_s": float(self.prior_se),
+                "relative_systematic": {k: float(v) for k, v in self.systematic.items()},
+                "refits": int(self.refits),
+                "note": "the contact instant of the cut approach profiled as a nuisance "
+                        "parameter (prior: the dating's SE); each constant's SE includes "
+                        "dθ/dδ·σ_δ in quadrature, its interval likewise (log space)"}
+
+
+def shifted_force(force, delta: float):
+    """The force record re-cut at the contact instant + δ (s): times − δ, the approach's
+    distance zero v·δ further (distances − v·δ), the samples after the new 0."""
+    start = force.start
+    t = force.time - delta
+    keep = t > 0.0
+    speed = float(start.approach_speed) if start is not None else 0.0
+    distance = None if force.distance is None else (force.distance - speed * delta)[keep]
+    if start is not None:
+        d0 = None if start.distance is None else start.distance + speed * delta
+        start = replace(start, time=start.time + delta, distance=d0,
+                        index=start.index + int(np.argmax(keep)) if keep.any() else start.index)
+    return replace(force, time=t[keep], force=force.force[keep], distance=distance, start=start)
+
+
+def needs_dating(force) -> bool:
+    """Whether the record's start was cut at a dated contact instant with an uncertainty."""
+    start = getattr(force, "start", None)
+    return bool(start is not None and start.cut and start.dating and start.time_se > 0)
+
+
+#: the fixed samples of the profile keep this many prior SDs from the record's ends and from
+#: a force step's ringing window (the largest shift the profile may try, MAX_SHIFT_PRIOR, and
+#: a step beyond it)
+GUARD_PRIOR = 4.0
+
+
+def profile_contact(chi2_at: Callable[[float], tuple[float, dict]], prior_se: float
+                    ) -> Dating:
+    """The profile of the module docstring. ``chi2_at(δ)``: the χ² of the refit at δ on the
+    fixed samples, and its constants by name."""
+    refits = 0
+    center, h = 0.0, float(prior_se)
+    best = None
+    for _round in range(2):
+        deltas = (center - h, center, center + h)
+        points = [chi2_at(d) for d in deltas]
+        refits += 3
+        T = [c + (d / prior_se) ** 2 for (c, _), d in zip(points, deltas, strict=True)]
+        curv = (T[2] - 2.0 * T[1] + T[0]) / h**2
+        grad = (T[2] - T[0]) / (2.0 * h)
+        lim = MAX_SHIFT_PRIOR * prior_se
+        if curv > 0 and np.isfinite(curv):
+            shift = float(np.clip(center - grad / curv, -lim, lim))
+            se = float(np.sqrt(2.0 / curv))
+        else:  # no curvature: the prior alone
+            shift, se = center, float(prior_se)
+        slope = {}
+        for name in points[1][1]:
+            lo, hi = points[0][1].get(name), points[2][1].get(name)
+            if lo is not None and hi is not None and lo > 0 and hi > 0:
+                slope[name] = float(np.log(hi / lo) / (2.0 * h))
+        best = (shift, se, slope)
+        if not se < REFINE_SHARE * h:
+            break
+        center, h = shift, 2.0 * se
+    shift, se, slope = best
+    if abs(shift) < APPLY_SHARE * se:
+        shift = 0.0
+    systematic = {name: abs(s) * se for name, s in slope.items()}
+    return Dating(shift, se, float(prior_se), slope, systematic, refits)
+
+
+def widened_estimates(estimates: dict, systematic: dict, q: float) -> dict:
+    """Each Estimate (name → rheosim.fit.estimate.Estimate) with the relative systematic of
+    its name: SE in quadrature, the interval widened in log space."""
+    from rheosim.fit.estimate import Estimate
+    from rheosim.fit.stats import widened
+
+    out = {}
+    for name, e in estimates.items():
+        rel = float(systematic.get(name, 0.0))
+        if rel <= 0 or not (e.value > 0):
+            out[name] = e
+            continue
+        se = None if e.standard_error is None else float(np.hypot(e.standard_error,
+                                                                  rel * e.value))
+        ci = e.ci95
+        if ci is not None:
+            lo, hi = widened(np.array([e.value]), np.array([ci[0]]), np.array([ci[1]]), q, rel)
+            ci = (float(lo[0]), float(hi[0]))
+        out[name] = Estimate(e.value, se, ci, e.unit)
+    return out
