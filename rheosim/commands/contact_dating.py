@@ -57,20 +57,27 @@ class Dating:
     slope: dict
     systematic: dict
     refits: int
+    #: the tare's standard error, N, and each constant's relative systematic from it alone
+    tare_se: float = 0.0
+    tare: dict | None = None
 
     def to_dict(self) -> dict:
         return {"shift_s": float(self.shift), "shift_se_s": float(self.se),
                 "prior_se_s": float(self.prior_se),
                 "relative_systematic": {k: float(v) for k, v in self.systematic.items()},
+                "tare_se_N": float(self.tare_se),
+                "tare_relative_systematic": {k: float(v) for k, v in (self.tare or {}).items()},
                 "refits": int(self.refits),
                 "note": "the contact instant of the cut approach profiled as a nuisance "
                         "parameter (prior: the dating's SE); each constant's SE includes "
-                        "dθ/dδ·σ_δ in quadrature, its interval likewise (log space)"}
+                        "dθ/dδ·σ_δ and the tare's dθ/db·σ_b in quadrature, its interval "
+                        "likewise (log space)"}
 
 
-def shifted_force(force, delta: float):
+def shifted_force(force, delta: float, tare: float = 0.0):
     """The force record re-cut at the contact instant + δ (s): times − δ, the approach's
-    distance zero v·δ further (distances − v·δ), the samples after the new 0."""
+    distance zero v·δ further (distances − v·δ), the samples after the new 0; and its force
+    less ``tare`` (N) more."""
     start = force.start
     t = force.time - delta
     keep = t > 0.0
@@ -80,7 +87,36 @@ def shifted_force(force, delta: float):
         d0 = None if start.distance is None else start.distance + speed * delta
         start = replace(start, time=start.time + delta, distance=d0,
                         index=start.index + int(np.argmax(keep)) if keep.any() else start.index)
-    return replace(force, time=t[keep], force=force.force[keep], distance=distance, start=start)
+    return replace(force, time=t[keep], force=force.force[keep] - tare, distance=distance,
+                   start=start)
+
+
+def tare_se(force) -> float:
+    """The standard error of the load cell's tare, N: the median of the approach's samples,
+    1.2533 σ/√n (σ the baseline noise, n the approach's samples)."""
+    start = force.start
+    n = max(int(start.index), 1)
+    return float(1.2533 * start.noise / np.sqrt(n))
+
+
+def with_tare(dating: Dating, refit: Callable[[float], dict], sigma: float) -> Dating:
+    """The dating with the tare's uncertainty added to each constant's relative systematic:
+    refits of the re-dated record with the force less ±σ_b (``refit(b)``: its constants by
+    name), |ln θ(+σ_b) − ln θ(−σ_b)|/2 in quadrature. A constant offset of the force is what
+    a long hold's slow layer reads as its modulus: on a push-hold with an approach at 2 %
+    noise the tare's 0.35 % of the peak put E1 6 SEs off, with status ok."""
+    if not sigma > 0:
+        return dating
+    up, down = refit(sigma), refit(-sigma)
+    systematic = dict(dating.systematic)
+    tare = {}
+    for name, hi in up.items():
+        lo = down.get(name)
+        if lo is not None and lo > 0 and hi > 0:
+            tare[name] = abs(float(np.log(hi / lo))) / 2.0
+            systematic[name] = float(np.hypot(systematic.get(name, 0.0), tare[name]))
+    return replace(dating, systematic=systematic, tare_se=float(sigma), tare=tare,
+                   refits=dating.refits + 2)
 
 
 def needs_dating(force) -> bool:

@@ -121,18 +121,21 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
 
         return run_schedule_fit(loaded, output, shape_fit, request, progress)
     run = force_run(loaded, shape_fit, request)
+    run, dating = _dated_contact(run)
     if progress:
         progress(0.1)
     cfg = loaded.config
     fit: dict = {**fit_header(loaded, "force"), "mode": run.mode, "poisson": float(run.gamma),
                  "poisson_source": str(shape_fit) if run.shape is not None else "config"}
-    ff = _FORCE_FITS[run.mode if run.mode == "viscosity-sum" else "other"](run, request)
+    ff = _with_dating(_FORCE_FITS[run.mode if run.mode == "viscosity-sum" else "other"](
+        run, request), dating)
     if run.mode == "viscosity-sum":
         fit["viscosity_sum_used"] = float(ff.viscosity_sum)
         fit["viscosity_sum_used_se"] = float(ff.viscosity_sum_se)
         fit["viscosity_sum_shape"] = (float(run.shape.viscosity_sum) if run.shape is not None
                                       and request.viscosity_sum is None else None)
-    fit["force"] = ff.to_dict()
+    fit["force"] = {**ff.to_dict(),
+                    **({"contact_dating": dating.to_dict()} if dating is not None else {})}
     fit["mesh_check"] = mesh_check_block(ff)
     warnings = list(ff.warnings) + list(ff.bound_notes)
     if progress:
@@ -211,6 +214,73 @@ def _sum_fit(run: ForceRun, request: ForceRequest):
     # recovery curve; the constrained model recovers differently: this iterates the two
     force = run.prep.force
     return fit_force_with_shape(force.time, force.force, run.shape, run.prep.protocol, options)
+
+
+def _dated_contact(run: ForceRun):
+    """(run, Dating or None): a cut approach's contact instant profiled with free fits
+    (``rheosim.commands.contact_dating``; the schedule routes' rule), the run re-dated by δ̂;
+    the force samples every shift keeps are those within (4σ_t, release − 4σ_t)."""
+    from rheosim.commands.contact_dating import (
+        GUARD_PRIOR,
+        needs_dating,
+        profile_contact,
+        shifted_force,
+        tare_se,
+        with_tare,
+    )
+    from rheosim.fit.contact_fit import ContactForward
+    from rheosim.fit.fe_loop import FORCE, observed_noise
+    from rheosim.fit.schedule import plate_segments
+
+    force = run.prep.force
+    if not needs_dating(force):
+        return run, None
+    prior = float(force.start.time_se)
+    guard = GUARD_PRIOR * prior
+    release = float(run.prep.protocol.release_time)
+    keep = (force.time > guard) & (force.time < release - guard)
+    if int(keep.sum()) < 10:
+        return run, None
+    t_fix, y_fix = force.time[keep], force.force[keep]
+    sigma = observed_noise(force.force[force.time <= release])
+    segments = tuple(plate_segments(run.prep.protocol, run.g))
+    options = replace(fit_options(run.loaded, run.n), profile=False)
+
+    def re_dated(delta: float) -> ForceRun:
+        return replace(run, prep=replace(run.prep, force=shifted_force(force, delta)))
+
+    def chi2_at(delta: float):
+        fit = force_fit(re_dated(delta).prep, options, run.g)
+        model = ContactForward(run.g, segments, t_fix - delta,
+                               np.full(t_fix.size, FORCE))(fit.model)
+        r = (model - y_fix) / sigma
+        return float(r @ r), dict(zip(fit.parameter_names, np.asarray(fit.values, float),
+                                      strict=True))
+
+    dating = profile_contact(chi2_at, prior)
+    run = re_dated(dating.shift) if dating.shift != 0.0 else run
+
+    def refit(tare: float) -> dict:
+        fit = force_fit(replace(run.prep, force=shifted_force(force, dating.shift, tare)),
+                        options, run.g)
+        return dict(zip(fit.parameter_names, np.asarray(fit.values, float), strict=True))
+
+    return run, with_tare(dating, refit, tare_se(force))
+
+
+def _with_dating(ff, dating):
+    """The ForceFit with each constant's SE and interval widened by the profile's relative
+    dθ/dδ·σ_δ (``rheosim.commands.contact_dating``); as it is without a dating."""
+    from rheosim.fit.stats import t_quantile, widened
+
+    if dating is None:
+        return ff
+    rel = np.array([dating.systematic.get(n, 0.0) for n in ff.parameter_names])
+    v = np.asarray(ff.values, float)
+    q = t_quantile(max(int(ff.n_samples) - int(ff.n_free), 1))
+    lo, hi = widened(v, ff.ci95_low, ff.ci95_high, q, rel)
+    return replace(ff, standard_errors=np.hypot(ff.standard_errors, rel * np.abs(v)),
+                   ci95_low=lo, ci95_high=hi)
 
 
 def _free_fit(run: ForceRun, request: ForceRequest):

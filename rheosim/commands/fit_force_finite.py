@@ -149,7 +149,9 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
     if stiffening is not None and stiffening.law == "mooney-rivlin":
         start = with_stiffening_start(start, stiffening.w or W_START)
     finite = fit_finite(forward, data, start, loop_options(40),
-                        progress=stage(progress, 0.2, 0.8))
+                        progress=stage(progress, 0.2, 0.75))
+    finite, data, time_block = _time_step_check(forward, data, finite,
+                                                stage(progress, 0.75, 0.8))
     limits = slow_layer_limits(forward, data, finite, stage(progress, 0.8, 0.9))
     mesh_block, mesh_warn, mesh_reasons = None, [], []
     if cfg.fit.mesh == "continuum":
@@ -182,7 +184,8 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
                  "why_route": "material.strain: finite (the finite-strain FE model in the "
                               "loop, direct-differentiation sensitivities)",
                  "force": {**finite.to_dict(), **_block(loop),
-                           "mesh_scale": float(1.0 / scale)},  # g_mesh/g, as the FE loop's
+                           "mesh_scale": float(1.0 / scale),  # g_mesh/g, as the FE loop's
+                           "time_step_check": time_block},
                  "small_strain": {"route": small.route, **small.force_block},
                  **({"mesh_check": mesh_block} if mesh_block is not None else {}),
                  "model_comparison": comparison}
@@ -226,6 +229,57 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
             ("fit status", status_text(fit["status"], reasons))]
     return Summary("fit-force (free, finite strain)", rows, [Path(output)], fit["warnings"],
                    status=fit["status"])
+
+
+#: the time steps' error of a finite fit is measured by one run at this fraction of its rtol
+#: (BDF2 with error-per-step control: the global error scales with rtol, so the converged
+#: model is F + (F_tight − F)/(1 − TIME_CHECK_RTOL)) ...
+TIME_CHECK_RTOL = 0.1
+#: ... and corrected when that defect's RMS exceeds this share of the noise
+TIME_DEFECT_MIN = 0.02
+#: the correction's own standard uncertainty, a share of its move (tolerance proportionality
+#: holds only roughly), in the 95 % intervals
+TIME_SHARE = 0.2
+
+
+def _time_step_check(forward: FiniteFEForward, data, finite, progress=None):
+    """(fit, observations, the fit file's ``time_step_check`` block): the fitted law run once
+    at TIME_CHECK_RTOL × the fit's rtol; where the steps' error, so measured, exceeds
+    TIME_DEFECT_MIN of the noise, the fit is refitted to the data less it
+    (``rheosim.fit.finite_fit.defect_corrected``) and the observations returned are those
+    less it (what the fit's residuals are against). Measured by an independent check
+    (homogeneous compression, 0.1 % noise, rtol 5e-4): the constants were 0.25-0.44 % off,
+    4-9 SEs with status ok, four of five intervals missing the truth."""
+    from rheosim.fe.finite.solver import simulate_finite
+    from rheosim.fe.solver import OutputOptions
+    from rheosim.fit.fe_loop import sampled_observables
+    from rheosim.fit.finite_fit import FiniteLayout, defect_corrected
+
+    tight = replace(forward.solver, rtol=forward.solver.rtol * TIME_CHECK_RTOL)
+    sim = simulate_finite(forward.body, (finite.law, finite.law), forward.protocol, tight,
+                          OutputOptions(every=10**9), friction=forward.friction,
+                          progress=stage(progress, 0.0, 0.5))
+    f_tight = sampled_observables(sim, forward.time, forward.kind)
+    f_fit = data.values + finite.residuals * data.sigma
+    defect = (f_tight - f_fit) / (1.0 - TIME_CHECK_RTOL)
+    rms = float(np.sqrt(np.mean((defect / data.sigma) ** 2)))
+    block = {"rtol": float(forward.solver.rtol), "check_rtol": float(tight.rtol),
+             "defect_rms_in_noise": rms, "corrected": False,
+             "note": "the fitted law rerun at a tenth of the fit's rtol; the fit is refitted "
+                     "to the data less the steps' error when it exceeds "
+                     f"{TIME_DEFECT_MIN:g} of the noise (RMS), {TIME_SHARE:g} of the move "
+                     "in the 95 % intervals"}
+    if not rms > TIME_DEFECT_MIN:
+        return finite, data, block
+    moved, _ = defect_corrected(forward, data, finite, defect, TIME_SHARE, loop_options(8),
+                                stage(progress, 0.5, 1.0))
+    layout = FiniteLayout.of(finite.law)
+    before, after = layout.values(finite.law), layout.values(moved.law)
+    names = finite.loop.parameter_names
+    block.update(corrected=True, move={
+        n: float(a - b) if n == "w" else float(a / b - 1.0)
+        for n, a, b in zip(names, after, before, strict=True)})
+    return moved, replace(data, values=data.values - defect), block
 
 
 def slow_layer_limits(forward: FiniteFEForward, data, fit, progress=None) -> list:

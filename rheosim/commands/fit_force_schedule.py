@@ -190,7 +190,9 @@ def dated_contact(run: ForceRun, request: ForceRequest, data, small: SmallStrain
         needs_dating,
         profile_contact,
         shifted_force,
+        tare_se,
         widened_estimates,
+        with_tare,
     )
     from rheosim.fit.contact_fit import ContactForward
     from rheosim.fit.estimate import Estimate, to_block
@@ -229,6 +231,13 @@ def dated_contact(run: ForceRun, request: ForceRequest, data, small: SmallStrain
         run = re_dated(dating.shift)
         data = _observations(run)
         small = small_strain_fit(run, request, data, progress)
+
+    def refit(tare: float) -> dict:
+        fit = _refit(replace(run, prep=replace(run.prep, force=shifted_force(
+            force, dating.shift, tare))), request, small)
+        return dict(zip(fit.parameter_names, np.asarray(fit.values, float), strict=True))
+
+    dating = with_tare(dating, refit, tare_se(force))
     block = dict(small.force_block)
     estimates = {k: Estimate.from_dict(v) for k, v in block["parameters"].items()}
     n_free = len(estimates)

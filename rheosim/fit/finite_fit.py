@@ -457,6 +457,38 @@ def open_above(fit: FiniteFit, limit: SpringLimit) -> FiniteFit:
                                      bound_notes=tuple(loop.bound_notes) + (limit.note(),)))
 
 
+def defect_corrected(forward: Forward, data: Observations, fit: FiniteFit,
+                     defect: np.ndarray, share: float,
+                     options: LoopOptions = LoopOptions(max_iter=8),
+                     progress: Callable[[float], None] | None = None
+                     ) -> tuple[FiniteFit, np.ndarray]:
+    """The fit refitted to the data less ``defect`` (N, the model's error at the fitted
+    constants: the converged model is F + defect), from its own end with the given forward
+    model (a few LM iterations; the move is small against the fit's). Returns (the moved fit:
+    values and statistical SEs at the moved constants, the 95 % intervals with (share·|Δx|)²
+    added to each variance — the correction's own uncertainty —, cost, RMSE and R² those of
+    the given model at its own constants), and Δx, the move in x (log θ, logit w). The fit's
+    residuals stay those against the data less the defect (what it was refitted to)."""
+    f_h = data.values + fit.residuals * data.sigma
+    target = replace(data, values=data.values - np.asarray(defect, dtype=float))
+    # the refit's first run (the fitted law on the given forward) is the fit's last: reused
+    known = (f_h, fit.jacobian) if fit.jacobian is not None else None
+    moved = fit_finite(forward, target, fit.law, options, progress, rescale=False, known=known)
+    layout = FiniteLayout.of(fit.law)
+    x = layout.vector(moved.law)
+    dx = x - layout.vector(fit.law)
+    cov_x = stats.covariance_log(moved.jacobian, float(moved.residuals @ moved.residuals))
+    values, se, _, _, cov = estimates_in_x(layout, x, cov_x, data.time.size)
+    _, _, lo, hi, _ = estimates_in_x(layout, x, cov_x + np.diag((share * dx) ** 2),
+                                     data.time.size)
+    loop = replace(fit.loop, model=moved.law.model, values=values, standard_errors=se,
+                   ci95_low=lo, ci95_high=hi, correlation=stats.correlation(cov),
+                   n_fe_runs=fit.loop.n_fe_runs + moved.loop.n_fe_runs,
+                   wall_time=fit.loop.wall_time + moved.loop.wall_time)
+    return replace(fit, law=moved.law, loop=loop, jacobian=moved.jacobian,
+                   residuals=moved.residuals), dx
+
+
 def to_continuum(forward: Forward, data: Observations, fit: FiniteFit,
                  refined_force: np.ndarray, options: LoopOptions = LoopOptions(max_iter=8),
                  progress: Callable[[float], None] | None = None
@@ -480,22 +512,9 @@ def to_continuum(forward: Forward, data: Observations, fit: FiniteFit,
     logit w)."""
     f_h = data.values + fit.residuals * data.sigma
     defect = np.asarray(refined_force, dtype=float) - f_h
-    target = replace(data, values=data.values - 2.0 * defect)
-    # the refit's first run (the fitted law on the given mesh) is the fit's last: reused
-    known = (f_h, fit.jacobian) if fit.jacobian is not None else None
-    moved = fit_finite(forward, target, fit.law, options, progress, rescale=False, known=known)
-    layout = FiniteLayout.of(fit.law)
-    x = layout.vector(moved.law)
-    dx = x - layout.vector(fit.law)
-    cov_x = stats.covariance_log(moved.jacobian, float(moved.residuals @ moved.residuals))
-    values, se, _, _, cov = estimates_in_x(layout, x, cov_x, data.time.size)
-    _, _, lo, hi, _ = estimates_in_x(layout, x, cov_x + np.diag((0.5 * dx) ** 2),
-                                     data.time.size)
-    loop = replace(fit.loop, model=moved.law.model, values=values, standard_errors=se,
-                   ci95_low=lo, ci95_high=hi, correlation=stats.correlation(cov),
-                   n_fe_runs=fit.loop.n_fe_runs + moved.loop.n_fe_runs,
-                   wall_time=fit.loop.wall_time + moved.loop.wall_time)
-    return replace(fit, law=moved.law, loop=loop), dx
+    moved, dx = defect_corrected(forward, data, fit, 2.0 * defect, 0.5, options, progress)
+    # the given mesh's residuals at the fit's constants (the curve actually computed)
+    return replace(moved, jacobian=fit.jacobian, residuals=fit.residuals), dx
 
 
 def estimates_in_x(layout: FiniteLayout, x: np.ndarray, cov_x: np.ndarray, n_samples: int):

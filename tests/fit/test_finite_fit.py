@@ -354,3 +354,43 @@ def test_a_slow_layer_the_record_measures_stays_bounded() -> None:
     kept = open_above(fit, limit).loop
     np.testing.assert_array_equal(kept.ci95_high, fit.loop.ci95_high)
     assert kept.n_fe_runs == fit.loop.n_fe_runs + limit.runs
+
+
+def test_defect_correction_removes_a_forward_models_lag() -> None:
+    """A forward model with a systematic error, as an FE run's time steps have one: here the
+    closed form 0.01 s late (its derivatives too; a defect of a few noise SDs, RMS). At 0.1 %
+    noise the fit on it is biased by many SEs. Refitted to the data less its defect at the
+    fitted constants (the exact model minus the lagged one,
+    ``finite_fit.defect_corrected``), every constant is within 3 SE of the truth, and the
+    bias shrinks at least 5-fold."""
+    from rheosim.fit.finite_fit import defect_corrected
+
+    lag = 0.01
+
+    def lagged(law):
+        f, J = closed_form(law)
+        shift = T - lag
+        return (np.interp(shift, T, f, left=0.0),
+                np.column_stack([np.interp(shift, T, J[:, j], left=0.0)
+                                 for j in range(J.shape[1])]))
+
+    rng = np.random.default_rng(3)
+    f, _ = closed_form(TRUTH)
+    sigma = 0.001 * f.max()
+    data = Observations.build(T, f + rng.normal(0, sigma, T.size), noise={0: sigma})
+    start = with_stiffening_start(TRUTH)
+    biased = fit_finite(lagged, data, start, LoopOptions(max_iter=200))
+    layout = FiniteLayout.of(TRUTH)
+    truth = layout.values(TRUTH)
+    z_biased = (layout.values(biased.law) - truth) / biased.loop.standard_errors
+    assert np.max(np.abs(z_biased)) > 5.0, z_biased  # the lag matters at this noise
+    f_fit = data.values + biased.residuals * data.sigma
+    defect = closed_form(biased.law)[0] - f_fit
+    assert 0.5 < np.sqrt(np.mean((defect / sigma) ** 2)) < 5.0  # a few noise SDs
+    moved, dx = defect_corrected(lagged, data, biased, defect, 0.2, LoopOptions(max_iter=20))
+    z = (layout.values(moved.law) - truth) / moved.loop.standard_errors
+    assert np.all(np.abs(z) < 3.0), dict(zip(moved.loop.parameter_names, z, strict=True))
+    assert np.max(np.abs(z)) < np.max(np.abs(z_biased)) / 5.0
+    # the correction's share widens the intervals, which still hold the values
+    assert all(lo <= v <= hi for lo, v, hi in zip(moved.loop.ci95_low, moved.loop.values,
+                                                   moved.loop.ci95_high, strict=True))
