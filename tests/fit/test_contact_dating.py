@@ -109,18 +109,21 @@ material:
 protocol:
   plate: {{width: {W}, center: {half}, contact: slip}}
   floor: rollers
-  steps:
-{steps}
+{protocol}
 solver: {{rtol: 1.0e-5, output_interval: 0.5}}
 experiment: {{force: {csv}}}
 fit: {{layers: 2, mode: free}}
 """
 
 
-def _fit(tmp_path: Path, csv: Path, gamma: float, steps: str) -> dict:
+def _fit(tmp_path: Path, csv: Path, gamma: float, steps: str | None = None) -> dict:
+    """fit-force on the block with a schedule of ``steps`` (YAML list items), or the paper's
+    push-hold (5 mm at 1 mm/s, a 60 s hold) without."""
+    protocol = (f"  steps:\n{steps}" if steps is not None else
+                "  speed: 1.0e-3\n  push_time: 5.0\n  hold_time: 60.0\n  recovery_time: 1.0")
     cfg = tmp_path / "c.yaml"
-    cfg.write_text(CONFIG.format(W=W, H=H, T=THICK, half=W / 2, gamma=gamma, steps=steps,
-                                 csv=csv.name))
+    cfg.write_text(CONFIG.format(W=W, H=H, T=THICK, half=W / 2, gamma=gamma,
+                                 protocol=protocol, csv=csv.name))
     out = tmp_path / "fit.yaml"
     res = runner.invoke(app, ["fit-force", str(cfg), "-o", str(out), "-q", "--no-check"])
     assert res.exit_code == 0, res.output
@@ -210,27 +213,6 @@ def test_ramp_hold_record_with_an_approach(tmp_path: Path) -> None:
     _within(fit, E, c)
 
 
-PUSH_HOLD = """
-geometry: {{width: {W}, height: {H}, thickness: {T}, mesh: {{nx: 8, ny: 4, pattern: crossed}}}}
-material:
-  density: 1100.0
-  poisson: {gamma}
-  branches:
-    - {{type: maxwell, E: 1.0e5, c: 1.0e6}}
-    - {{type: maxwell, E: 1.0e3, c: 1.0e3}}
-protocol:
-  plate: {{width: {W}, center: {half}, contact: slip}}
-  floor: rollers
-  speed: 1.0e-3
-  push_time: 5.0
-  hold_time: 60.0
-  recovery_time: 1.0
-solver: {{rtol: 1.0e-5}}
-experiment: {{force: {csv}}}
-fit: {{layers: 2, mode: free}}
-"""
-
-
 def test_push_hold_record_with_an_approach(tmp_path: Path) -> None:
     """The paper's push-hold (5 mm at 1 mm/s, 60 s hold) recorded with an approach, 2 %
     force noise, contact 13 ms into a sample. Cut at the profiled instant alone, E1 (τ = 250 s,
@@ -247,13 +229,7 @@ def test_push_hold_record_with_an_approach(tmp_path: Path) -> None:
     peak = float(np.max(_block(E, c, gamma, np.linspace(0.01, 65.0, 400), "ramp", 0.0,
                                t_ramp=5.0)[0]))
     csv = _record(tmp_path / "ph.csv", t_contact, after, 0.02 * peak, 2e-6, 2, 66.0)
-    cfg = tmp_path / "ph.yaml"
-    cfg.write_text(PUSH_HOLD.format(W=W, H=H, T=THICK, half=W / 2, gamma=gamma,
-                                    csv=csv.name))
-    out = tmp_path / "fit.yaml"
-    res = runner.invoke(app, ["fit-force", str(cfg), "-o", str(out), "-q", "--no-check"])
-    assert res.exit_code == 0, res.output
-    fit = yaml.safe_load(out.read_text())["fit"]
+    fit = _fit(tmp_path, csv, gamma)
     dating = fit["force"]["contact_dating"]
     assert dating["tare_se_N"] > 0 and dating["tare_relative_systematic"]["E1"] > 0
     _within(fit, E, c)
