@@ -91,6 +91,31 @@ def shifted_force(force, delta: float, tare: float = 0.0):
                    start=start)
 
 
+def shifted_protocol(protocol, delta: float, speed: float):
+    """The protocol of a record re-cut δ (s) later whose first phase is the record's own
+    measured plate path (a ``{file: ...}`` step cut at the same contact instant): that path
+    re-zeroed there, P'(τ) = P(τ + δ) − v·δ, with P(τ) = v·τ before the first contact (the
+    approach at ``speed``, m/s) and the phase δ shorter; the other phases as they are."""
+    first = protocol.phases[0]
+    path = first.plate_path
+    times, values = np.asarray(path.times, float), np.asarray(path.displacements, float)
+
+    def travel(tau):
+        tau = np.asarray(tau, float)
+        return np.where(tau < 0.0, speed * tau, np.interp(tau, times, values))
+
+    later = times - delta
+    keep = later > 1e-12
+    new_t = np.concatenate([[0.0], later[keep]])
+    new_d = travel(new_t + delta) - speed * delta
+    new_d[0] = 0.0   # the plate just touches the top at the new contact, by definition
+    from rheosim.fe.protocol import PlatePath
+
+    phase = replace(first, duration=float(first.duration - delta),
+                    plate_path=PlatePath.tabulated(new_t, new_d))
+    return replace(protocol, phases=(phase, *protocol.phases[1:]))
+
+
 def tare_se(force) -> float:
     """The standard error of the load cell's tare, N: the median of the approach's samples,
     1.2533 σ/√n (σ the baseline noise, n the approach's samples)."""

@@ -94,11 +94,7 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
                    request: ForceRequest, progress=None) -> Summary:
     """The finite-strain branch of ``run_fit_force`` (module docstring)."""
     from rheosim.commands.common import build_body, solver_options
-    from rheosim.commands.fit_force_schedule import (
-        dated_contact,
-        observations,
-        small_strain_fit,
-    )
+    from rheosim.commands.fit_force_schedule import observations, small_strain_fit
     from rheosim.commands.strain import finite_laws
     from rheosim.fit.fe_loop import FORCE, POSITION
     from rheosim.fit.finite_fit import (
@@ -128,11 +124,6 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
     protocol = run.prep.protocol
     data = observations(protocol, run.prep.force)
     small = small_strain_fit(run, request, data, stage(progress, 0.0, 0.1))
-    # a cut approach's contact instant, profiled on the small-strain route: the finite fit
-    # runs on the re-dated record, and its constants take the small-strain profile's relative
-    # dθ/dδ·σ_δ (w, which the small-strain model lacks, none: an approximation)
-    run, data, small = dated_contact(run, request, data, small, stage(progress, 0.0, 0.1))
-    protocol = run.prep.protocol
     g_mesh = float(run.prep.quasi.plate_force_factor(run.gamma))
     scale = run.g / g_mesh  # specimen → mesh constants
     body = build_body(loaded, run.prep.mesh, protocol)
@@ -190,7 +181,7 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
                  **({"mesh_check": mesh_block} if mesh_block is not None else {}),
                  "model_comparison": comparison}
     estimates = loop.estimates
-    dating = small.force_block.get("contact_dating")
+    dating = _contact_systematic(run, data, finite)
     if dating is not None:
         from rheosim.commands.contact_dating import widened_estimates
         from rheosim.fit.estimate import to_block
@@ -199,8 +190,7 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
         estimates = widened_estimates(estimates, dating["relative_systematic"],
                                       t_quantile(max(data.time.size - len(estimates), 1)))
         fit["force"]["parameters"] = to_block(estimates)
-        fit["force"]["contact_dating"] = {**dating, "note": dating["note"] + "; from the "
-                                          "small-strain fit's profile (w: none)"}
+        fit["force"]["contact_dating"] = dating
     facts = schedule_fit_facts(loop, data)
     warnings, reasons = fit_quality(facts, cfg.fit.bounds.relaxation_time, None)
     reasons = reasons + mesh_reasons
@@ -229,6 +219,57 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
             ("fit status", status_text(fit["status"], reasons))]
     return Summary("fit-force (free, finite strain)", rows, [Path(output)], fit["warnings"],
                    status=fit["status"])
+
+
+def _contact_systematic(run: ForceRun, data, finite) -> dict | None:
+    """The fit file's ``contact_dating`` block of a finite fit whose record had its approach
+    cut (None otherwise): the contact instant's and the tare's uncertainty carried into the
+    constants linearly, with the fit's own Jacobian J (scaled residuals in x = log θ, logit w):
+    δx = J⁺ ∂r/∂ν · σ_ν for ν the instant (∂y/∂δ = the fitted curve's slope, less the approach
+    speed for a plate position) and the tare (∂y/∂b = −1 for a force). The record is not
+    re-dated: the small-strain route's profile would take the stiffening that a linear model
+    misses for a later contact (on a 30 % bite it moved contact 3 prior SDs, w then 5 SEs off);
+    a ``{file: ...}`` path cut at the same instant moves with the record, so only the tare
+    counts there."""
+    from rheosim.commands.contact_dating import needs_dating, tare_se
+    from rheosim.fit.fe_loop import POSITION
+    from rheosim.fit.finite_fit import FiniteLayout
+
+    force = run.prep.force
+    if not needs_dating(force) or finite.jacobian is None:
+        return None
+    start = force.start
+    steps = run.loaded.config.protocol.steps or []
+    own_path = any(getattr(st, "file", None) is not None for st in steps)
+    f_fit = data.values + finite.residuals * data.sigma
+    slope = np.gradient(f_fit, data.time)
+    is_pos = data.kind == POSITION
+    d_delta = np.where(is_pos, slope - start.approach_speed, slope)   # ∂y/∂δ
+    d_tare = np.where(is_pos, 0.0, -1.0)                               # ∂y/∂b
+    J = finite.jacobian
+    pinv = np.linalg.pinv(J)
+    layout = FiniteLayout.of(finite.law)
+    theta = layout.values(finite.law)
+    rel_of_x = layout.dtheta_dx(layout.vector(finite.law)) / np.where(theta != 0, theta, 1.0)
+    parts = {}
+    for name, dy, sigma in (("instant", d_delta, 0.0 if own_path else start.time_se),
+                            ("tare", d_tare, tare_se(force))):
+        # r = (f − y)/σ: a data change dy·σ_ν moves the fit by J⁺ (dy/σ) σ_ν
+        parts[name] = np.abs(pinv @ (dy / data.sigma) * sigma * rel_of_x)
+    total = np.hypot(parts["instant"], parts["tare"])
+    names = finite.loop.parameter_names
+    return {"shift_s": 0.0, "prior_se_s": float(start.time_se),
+            "tare_se_N": float(tare_se(force)),
+            "relative_systematic": {n: float(v) for n, v in zip(names, total, strict=True)},
+            "instant_relative_systematic": {n: float(v) for n, v in
+                                            zip(names, parts["instant"], strict=True)},
+            "tare_relative_systematic": {n: float(v) for n, v in
+                                         zip(names, parts["tare"], strict=True)},
+            "note": "the cut approach's contact instant (its dating's SE) and the tare carried "
+                    "into the constants linearly with the fit's Jacobian, in quadrature with "
+                    "the SEs; the record is not re-dated at finite strain"
+                    + (" (the plate path is the record's own: only the tare)" if own_path
+                       else "")}
 
 
 #: the time steps' error of a finite fit is measured by one run at this fraction of its rtol

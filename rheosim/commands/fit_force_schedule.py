@@ -190,6 +190,7 @@ def dated_contact(run: ForceRun, request: ForceRequest, data, small: SmallStrain
         needs_dating,
         profile_contact,
         shifted_force,
+        shifted_protocol,
         tare_se,
         widened_estimates,
         with_tare,
@@ -201,10 +202,8 @@ def dated_contact(run: ForceRun, request: ForceRequest, data, small: SmallStrain
     from rheosim.fit.stats import t_quantile
 
     force = run.prep.force
-    steps = run.loaded.config.protocol.steps or []
-    if not needs_dating(force) or any(getattr(st, "file", None) is not None for st in steps):
-        # a {file: ...} plate path has its own cut: re-dating the force alone would move it
-        # against the path (not profiled; the path's and the force's zero are the same)
+    path_too = _record_path_first(run)
+    if not needs_dating(force) or path_too is None:
         return run, data, small
     prior = float(force.start.time_se)
     fixed = _fixed_samples(run, data, small, GUARD_PRIOR * prior)
@@ -213,13 +212,18 @@ def dated_contact(run: ForceRun, request: ForceRequest, data, small: SmallStrain
     t_fix, y_fix, kind_fix, sigma_fix = fixed
     speed = float(force.start.approach_speed)
 
-    def re_dated(delta: float) -> ForceRun:
-        return replace(run, prep=replace(run.prep, force=shifted_force(force, delta)))
+    base = run  # the record as cut; every shift is from it (run is rebound below)
+
+    def re_dated(delta: float, tare: float = 0.0) -> ForceRun:
+        protocol = (shifted_protocol(base.prep.protocol, delta, speed) if path_too
+                    else base.prep.protocol)
+        return replace(base, prep=replace(base.prep, force=shifted_force(force, delta, tare),
+                                          protocol=protocol))
 
     def chi2_at(delta: float) -> tuple[float, dict]:
         run_d = re_dated(delta)
         fit = _refit(run_d, request, small)
-        forward = ContactForward(run.g, tuple(plate_segments(run.prep.protocol, run.g)),
+        forward = ContactForward(base.g, tuple(plate_segments(run_d.prep.protocol, base.g)),
                                  t_fix - delta, kind_fix)
         y = np.where(kind_fix == POSITION, y_fix - speed * delta, y_fix)
         r = (forward(fit.model) - y) / sigma_fix
@@ -233,8 +237,7 @@ def dated_contact(run: ForceRun, request: ForceRequest, data, small: SmallStrain
         small = small_strain_fit(run, request, data, progress)
 
     def refit(tare: float) -> dict:
-        fit = _refit(replace(run, prep=replace(run.prep, force=shifted_force(
-            force, dating.shift, tare))), request, small)
+        fit = _refit(re_dated(dating.shift, tare), request, small)
         return dict(zip(fit.parameter_names, np.asarray(fit.values, float), strict=True))
 
     dating = with_tare(dating, refit, tare_se(force))
@@ -251,6 +254,22 @@ def dated_contact(run: ForceRun, request: ForceRequest, data, small: SmallStrain
                  f"shifted {fmt(dating.shift, 's')} ± {fmt(dating.se, 's')} from the "
                  f"dating's ± {fmt(prior, 's')} (profiled, {dating.refits} refits); in the SEs"))
     return run, data, replace(small, rows=tuple(rows), force_block=block)
+
+
+def _record_path_first(run: ForceRun) -> bool | None:
+    """Whether the protocol's plate path is the record's own, cut at the same contact (a first
+    ``{file: ...}`` step whose record had its approach cut: True; it is re-zeroed with the
+    force), no file step at all (False), or another file step (None: not profiled; its
+    path has a zero of its own)."""
+    steps = run.loaded.config.protocol.steps or []
+    files = [i for i, st in enumerate(steps) if getattr(st, "file", None) is not None]
+    if not files:
+        return False
+    if files != [0] or run.prep.protocol.phases[0].kind != "path":
+        return None
+    source = run.loaded.derived.get("data_import", {}).get("protocol.steps[0].file", {})
+    start = source.get("start") or {}
+    return True if start.get("approach_cut") and start.get("contact_dating") else None
 
 
 def _fixed_samples(run: ForceRun, data, small: SmallStrainFit, guard: float):

@@ -190,10 +190,13 @@ def test_creep_record_with_an_approach(tmp_path: Path) -> None:
     assert params["E1"]["standard_error"] / params["E1"]["value"] > 5e-4
 
 
-def test_ramp_hold_record_with_an_approach(tmp_path: Path) -> None:
+@pytest.mark.parametrize("path", ["steps", "file"])
+def test_ramp_hold_record_with_an_approach(tmp_path: Path, path: str) -> None:
     """A 5 mm stroke at 1 mm/s then a 20 s hold (the plate never lifts off: the analytic route)
-    under 2 % force noise, contact 13 ms into a sample: the rise's line dates it, the profile
-    refines it against the whole record, and the constants are within 3 SE."""
+    under 2 % force noise, contact 13 ms into a sample: the hinge dates it, the profile
+    refines it against the whole record, and the constants are within 3 SE. With the record's
+    own travel as the plate path (``{file: ...}``, cut at the same instant) the path is
+    re-zeroed with the force at every shift."""
     E, c, gamma = (2e4, 5e4), (5e6, 2.5e4), 0.35
     t_contact = 1.0 + 0.65 * DT
 
@@ -203,8 +206,9 @@ def test_ramp_hold_record_with_an_approach(tmp_path: Path) -> None:
     peak = float(np.max(_block(E, c, gamma, np.linspace(0.01, 25.0, 200), "ramp", 0.0,
                                t_ramp=5.0)[0]))
     csv = _record(tmp_path / "ramp.csv", t_contact, after, 0.02 * peak, 2e-6, 5, 25.0)
-    fit = _fit(tmp_path, csv, gamma, "    - {move: 0.005, speed: 1.0e-3}\n"
-                                     "    - {hold: 20.0}")
+    steps = ("    - {move: 0.005, speed: 1.0e-3}\n    - {hold: 20.0}" if path == "steps"
+             else f"    - {{file: {csv.name}}}")
+    fit = _fit(tmp_path, csv, gamma, steps)
     assert fit["route"] == "analytic"
     dating = fit["force"]["contact_dating"]
     start = fit["provenance"]["data_import"]["experiment.force"]["start"]
