@@ -250,9 +250,11 @@ def dated_contact(run: ForceRun, request: ForceRequest, data, small: SmallStrain
     block["contact_dating"] = dating.to_dict()
     rows = list(small.rows)
     rows[:n_free] = parameter_rows(wide)
+    t0 = float(force.start.time)
     rows.append(("contact instant (approach cut)",
-                 f"shifted {fmt(dating.shift, 's')} ± {fmt(dating.se, 's')} from the "
-                 f"dating's ± {fmt(prior, 's')} (profiled, {dating.refits} refits); in the SEs"))
+                 f"t = {t0 + dating.shift:.6g} s ± {fmt(dating.se, 's')} in the record (dated "
+                 f"{t0:.6g} s ± {fmt(prior, 's')}, then profiled: {dating.refits} refits); its "
+                 "and the tare's uncertainty are in the SEs"))
     return run, data, replace(small, rows=tuple(rows), force_block=block)
 
 
