@@ -189,6 +189,10 @@ FINAL_POOR = 5.0
 #: (a misfit the eye sees in the residuals), not otherwise (filtered or heavy-tailed noise alone
 #: raises the ratio a little).
 MISFIT_WARN, MISFIT_Z, MAD_SCATTER = 1.2, 3.0, 1.1
+#: w whose interval starts at 0 is a finding (no stiffening seen) only when its upper end says
+#: something: at w's floor the logit delta method gives [0, 1], and the moduli's intervals then
+#: miss w's freedom (a neo-Hookean truth at 3 % noise: E1 +4.2 %, its interval past the truth)
+W_AT_ZERO_HIGH = 0.5
 #: One more layer "explains the data better" when its fit lowers BIC by more than this (Kass &
 #: Raftery 1995: a BIC difference above 10 is very strong evidence).
 BIC_STRONG = 10.0
@@ -224,6 +228,9 @@ class FitFacts:
     #: the parameters whose 95 % interval is open above (ci95_high = ∞: the profile likelihood
     #: or the fit found the data bound them only from below)
     open_above: tuple[str, ...] = ()
+    #: the fractions (w) whose 95 % interval starts at 0: their end there was tested and the
+    #: data do not exclude it
+    at_zero: tuple[str, ...] = ()
 
 
 def schedule_fit_facts(fit, data) -> FitFacts:
@@ -238,7 +245,12 @@ def schedule_fit_facts(fit, data) -> FitFacts:
                   poor=tuple(getattr(fit, "poor_notes", ())),
                   open_above=tuple(n for n, h in zip(fit.parameter_names,
                                                      np.asarray(fit.ci95_high, float),
-                                                     strict=True) if h == np.inf))
+                                                     strict=True) if h == np.inf),
+                  at_zero=tuple(n for n, lo, hi in zip(fit.parameter_names,
+                                                       np.asarray(fit.ci95_low, float),
+                                                       np.asarray(fit.ci95_high, float),
+                                                       strict=True)
+                                if n == "w" and lo == 0.0 and hi < W_AT_ZERO_HIGH))
     if hasattr(fit, "r_squared") and isinstance(fit.r_squared, dict):   # LoopFit
         name = {0: "force", 1: "position"}
         kinds = np.asarray(data.kind)
@@ -277,8 +289,11 @@ def fit_quality(facts: FitFacts, bounds: tuple[float, float] | None,
                        "are not a minimum of the misfit")
     reasons += _bound_reasons(facts, bounds)
     springs = _spring_layers(facts, bounds)
+    # w whose interval starts at 0 (the neo-Hookean end tested: the data admit no stiffening)
+    # is a finding, not an undetermined constant
     loose = [n for n, v, s in zip(facts.names, facts.values, facts.ses, strict=True)
-             if not (math.isfinite(s) and s <= SE_POOR * abs(v)) and n not in springs]
+             if not (math.isfinite(s) and s <= SE_POOR * abs(v)) and n not in springs
+             and n not in facts.at_zero]
     if loose:
         reasons.append(f"{', '.join(loose)}: standard error over {SE_POOR:g}× the value or "
                        "not finite; the data do not determine them (fit fewer layers or add "

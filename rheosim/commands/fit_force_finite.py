@@ -146,10 +146,20 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
     limits = slow_layer_limits(forward, data, finite, stage(progress, 0.8, 0.9))
     mesh_block, mesh_warn, mesh_reasons = None, [], []
     if cfg.fit.mesh == "continuum":
+        converged = bool(finite.loop.converged)
         mesh_block, mesh_warn, mesh_reasons, finite = _mesh_check(run, body, forward, finite, data,
                                                     stage(progress, 0.9, 0.99))
+        if not converged and mesh_reasons:
+            # from an unconverged fit the refit to the continuum moves on along the valley the
+            # fit stopped in: that move is not the mesh's (a 2 × 2 mesh exact for homogeneous
+            # compression "moved" 15-82 % and was told to refine); the fit is poor for not
+            # converging (fit_quality)
+            mesh_reasons = []
+            mesh_warn = [w + " (but the fit on the given mesh did not converge: the move is "
+                         "the unconverged fit's, not the mesh's)" for w in mesh_warn]
     for limit in limits:
         finite = open_above(finite, limit)
+    finite = _w_at_zero(forward, data, finite, stage(progress, 0.99, 1.0))
     loop = _to_specimen(finite.loop, 1.0 / scale)
     law = finite.law
     p_small, p_finite = len(small.model.E) * 2 + (small.model.dashpot > 0) \
@@ -219,6 +229,19 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
             ("fit status", status_text(fit["status"], reasons))]
     return Summary("fit-force (free, finite strain)", rows, [Path(output)], fit["warnings"],
                    status=fit["status"])
+
+
+def _w_at_zero(forward: FiniteFEForward, data, finite, progress=None):
+    """The fit with w's interval from 0 when its interval starts below W_ZERO_TEST and the
+    neo-Hookean law (w = 0) fits the data within the 95 % quantile²
+    (``rheosim.fit.finite_fit.neo_hookean_limit``); as it is otherwise."""
+    from rheosim.fit.finite_fit import W_ZERO_TEST, neo_hookean_limit, open_at_zero
+
+    names = list(finite.loop.parameter_names)
+    if "w" not in names or not finite.loop.ci95_low[names.index("w")] < W_ZERO_TEST:
+        return finite
+    return open_at_zero(finite, neo_hookean_limit(forward, data, finite, loop_options(8),
+                                                  progress))
 
 
 def _contact_systematic(run: ForceRun, data, finite) -> dict | None:

@@ -445,6 +445,60 @@ def spring_limit(forward: Forward, data: Observations, fit: FiniteFit, layer: in
     return SpringLimit(layer, rise, rise >= q2, int(limited.loop.n_fe_runs))
 
 
+#: w's neo-Hookean end (w → 0) is tested when its 95 % interval starts below this
+W_ZERO_TEST = 0.05
+
+
+@dataclass(frozen=True)
+class NeoHookeanLimit:
+    """The profile of w at its end w = 0 (:func:`neo_hookean_limit`): ``rise`` = (Σr² there −
+    the fit's)/s² in noise units², ``excluded``: rise ≥ q² (the data exclude a neo-Hookean
+    law, so w's interval is bounded away from 0), and ``runs``, the FE runs it took."""
+
+    rise: float
+    excluded: bool
+    runs: int
+
+    def note(self) -> str:
+        return (f"w is consistent with 0 (no stiffening): with the neo-Hookean law (w = 0) "
+                f"refitted, the misfit rises by only {max(self.rise, 0.0):.2g} noise units² "
+                "(< the 95 % quantile²); w's interval starts at 0 (fitted in logit space, its "
+                "delta-method interval could not)")
+
+
+def neo_hookean_limit(forward: Forward, data: Observations, fit: FiniteFit,
+                      options: LoopOptions = LoopOptions(max_iter=8),
+                      progress: Callable[[float], None] | None = None) -> NeoHookeanLimit:
+    """Whether the data bound w away from 0: the law refitted neo-Hookean (w = 0, the other
+    constants free) from the fit's own, as :func:`spring_limit` does for a slow layer. In logit
+    space w's interval never contains 0: on neo-Hookean data a Mooney–Rivlin fit gave
+    w = 0.026 [0.010, 0.066] with exit 0, or ran to the floor and was called undetermined."""
+    from rheosim.physics.finite_strain import FiniteLaw, Stiffening
+
+    law = fit.law
+    start = FiniteLaw(model=law.model, poisson=law.poisson, stiffening=Stiffening())
+    n, p = data.time.size, fit.loop.values.size
+    cost = float(fit.loop.cost)
+    s2 = max(cost / max(n - p, 1), 1e-300)
+    q2 = stats.t_quantile(max(n - p, 1)) ** 2
+    limited = fit_finite(forward, data, start, options, progress, rescale=False,
+                         within=cost + q2 * s2)
+    rise = (float(limited.loop.cost) - cost) / s2
+    return NeoHookeanLimit(rise, rise >= q2, int(limited.loop.n_fe_runs))
+
+
+def open_at_zero(fit: FiniteFit, limit: NeoHookeanLimit) -> FiniteFit:
+    """``fit`` with w's 95 % interval from 0 and the note, when the data do not exclude
+    w = 0 (``limit.excluded`` False); its FE runs counted either way."""
+    loop = replace(fit.loop, n_fe_runs=fit.loop.n_fe_runs + limit.runs)
+    if limit.excluded:
+        return replace(fit, loop=loop)
+    low = np.asarray(loop.ci95_low, dtype=float).copy()
+    low[list(loop.parameter_names).index("w")] = 0.0
+    return replace(fit, loop=replace(loop, ci95_low=low,
+                                     bound_notes=tuple(loop.bound_notes) + (limit.note(),)))
+
+
 def open_above(fit: FiniteFit, limit: SpringLimit) -> FiniteFit:
     """``fit`` with c_i's 95 % interval open above and the note, for a layer the data do not
     bound from above (``limit.bounded`` False); its FE runs counted either way."""

@@ -394,3 +394,33 @@ def test_defect_correction_removes_a_forward_models_lag() -> None:
     # the correction's share widens the intervals, which still hold the values
     assert all(lo <= v <= hi for lo, v, hi in zip(moved.loop.ci95_low, moved.loop.values,
                                                    moved.loop.ci95_high, strict=True))
+
+
+@pytest.mark.parametrize("w_true", [0.0, 0.3])
+def test_w_at_its_neo_hookean_end(w_true: float) -> None:
+    """Neo-Hookean data (w = 0) fitted with Mooney–Rivlin: in logit space w's delta-method
+    interval cannot contain 0; the neo-Hookean refit fits within the 95 % quantile², so w's
+    interval is opened to 0 with a note. Stiffening data (w = 0.3) exclude w = 0."""
+    from rheosim.fit.finite_fit import neo_hookean_limit, open_at_zero
+
+    truth = replace_w(TRUTH, w_true)
+    rng = np.random.default_rng(11)
+    f, _ = closed_form(truth)
+    sigma = 0.005 * f.max()
+    data = Observations.build(T, f + rng.normal(0, sigma, T.size), noise={0: sigma})
+    fit = fit_finite(closed_form, data, with_stiffening_start(replace_w(TRUTH, 0.0), 0.2),
+                     LoopOptions(max_iter=200))
+    limit = neo_hookean_limit(closed_form, data, fit, LoopOptions(max_iter=20))
+    opened = open_at_zero(fit, limit)
+    k = list(fit.loop.parameter_names).index("w")
+    if w_true == 0.0:
+        assert not limit.excluded and opened.loop.ci95_low[k] == 0.0
+        assert any("consistent with 0" in n for n in opened.loop.bound_notes)
+    else:
+        assert limit.excluded and opened.loop.ci95_low[k] == fit.loop.ci95_low[k] > 0.1
+
+
+def replace_w(law, w: float):
+    """The law with stiffening w (Mooney–Rivlin; neo-Hookean at w = 0)."""
+    return FiniteLaw(law.model, law.poisson,
+                     Stiffening("mooney-rivlin", w) if w > 0 else Stiffening())
