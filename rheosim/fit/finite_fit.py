@@ -435,14 +435,22 @@ def spring_limit(forward: Forward, data: Observations, fit: FiniteFit, layer: in
     spring = ParallelModel(E=tuple(m.E[j] for j in keep), c=tuple(m.c[j] for j in keep),
                            dashpot=m.dashpot, spring=m.spring + m.E[k])
     start = FiniteLaw(model=spring, poisson=law.poisson, stiffening=law.stiffening)
+    rise, q2, runs = _constrained_rise(forward, data, fit, start, options, progress)
+    return SpringLimit(layer, rise, rise >= q2, runs)
+
+
+def _constrained_rise(forward: Forward, data: Observations, fit: FiniteFit, start, options,
+                      progress) -> tuple[float, float, int]:
+    """(rise, q², FE runs): the law ``start`` (the fit with one constraint) refitted from it,
+    its misfit's rise over the fit's in noise units² (s² = Σr²/(N − p)), the likelihood-ratio
+    test's q² (95 % t quantile²); LM stops as soon as the verdict is in."""
     n, p = data.time.size, fit.loop.values.size
     cost = float(fit.loop.cost)
     s2 = max(cost / max(n - p, 1), 1e-300)
     q2 = stats.t_quantile(max(n - p, 1)) ** 2
     limited = fit_finite(forward, data, start, options, progress, rescale=False,
                          within=cost + q2 * s2)
-    rise = (float(limited.loop.cost) - cost) / s2
-    return SpringLimit(layer, rise, rise >= q2, int(limited.loop.n_fe_runs))
+    return (float(limited.loop.cost) - cost) / s2, q2, int(limited.loop.n_fe_runs)
 
 
 #: w's neo-Hookean end (w → 0) is tested when its 95 % interval starts below this
@@ -477,14 +485,8 @@ def neo_hookean_limit(forward: Forward, data: Observations, fit: FiniteFit,
 
     law = fit.law
     start = FiniteLaw(model=law.model, poisson=law.poisson, stiffening=Stiffening())
-    n, p = data.time.size, fit.loop.values.size
-    cost = float(fit.loop.cost)
-    s2 = max(cost / max(n - p, 1), 1e-300)
-    q2 = stats.t_quantile(max(n - p, 1)) ** 2
-    limited = fit_finite(forward, data, start, options, progress, rescale=False,
-                         within=cost + q2 * s2)
-    rise = (float(limited.loop.cost) - cost) / s2
-    return NeoHookeanLimit(rise, rise >= q2, int(limited.loop.n_fe_runs))
+    rise, q2, runs = _constrained_rise(forward, data, fit, start, options, progress)
+    return NeoHookeanLimit(rise, rise >= q2, runs)
 
 
 def open_at_zero(fit: FiniteFit, limit: NeoHookeanLimit) -> FiniteFit:
