@@ -96,6 +96,8 @@ def shifted_protocol(protocol, delta: float, speed: float):
     measured plate path (a ``{file: ...}`` step cut at the same contact instant): that path
     re-zeroed there, P'(τ) = P(τ + δ) − v·δ, with P(τ) = v·τ before the first contact (the
     approach at ``speed``, m/s) and the phase δ shorter; the other phases as they are."""
+    from rheosim.fe.protocol import PlatePath
+
     first = protocol.phases[0]
     path = first.plate_path
     times, values = np.asarray(path.times, float), np.asarray(path.displacements, float)
@@ -109,8 +111,6 @@ def shifted_protocol(protocol, delta: float, speed: float):
     new_t = np.concatenate([[0.0], later[keep]])
     new_d = travel(new_t + delta) - speed * delta
     new_d[0] = 0.0   # the plate just touches the top at the new contact, by definition
-    from rheosim.fe.protocol import PlatePath
-
     phase = replace(first, duration=float(first.duration - delta),
                     plate_path=PlatePath.tabulated(new_t, new_d))
     return replace(protocol, phases=(phase, *protocol.phases[1:]))
@@ -132,16 +132,58 @@ def with_tare(dating: Dating, refit: Callable[[float], dict], sigma: float) -> D
     noise the tare's 0.35 % of the peak put E1 6 SEs off, with status ok."""
     if not sigma > 0:
         return dating
-    up, down = refit(sigma), refit(-sigma)
+    tare = {name: abs(v) for name, v in _half_log_ratios(refit(-sigma), refit(sigma)).items()}
     systematic = dict(dating.systematic)
-    tare = {}
-    for name, hi in up.items():
-        lo = down.get(name)
-        if lo is not None and lo > 0 and hi > 0:
-            tare[name] = abs(float(np.log(hi / lo))) / 2.0
-            systematic[name] = float(np.hypot(systematic.get(name, 0.0), tare[name]))
+    for name, v in tare.items():
+        systematic[name] = float(np.hypot(systematic.get(name, 0.0), v))
     return replace(dating, systematic=systematic, tare_se=float(sigma), tare=tare,
                    refits=dating.refits + 2)
+
+
+def _half_log_ratios(low: dict, high: dict) -> dict:
+    """½ ln(high/low) of each constant positive in both (a central difference in log θ)."""
+    return {name: float(np.log(hi / low[name])) / 2.0 for name, hi in high.items()
+            if low.get(name) is not None and low[name] > 0 and hi > 0}
+
+
+def constants(fit) -> dict:
+    """A fit's constants by name (its ``parameter_names`` and ``values``)."""
+    return dict(zip(fit.parameter_names, np.asarray(fit.values, float), strict=True))
+
+
+def date_contact(force, refit: Callable[[float, float], object],
+                 chi2_of: Callable[[object, float], float]) -> Dating:
+    """The profile of the contact instant and the tare's share (module docstring) of a
+    record cut at a dated contact: ``refit(δ, b)`` fits the record re-cut δ (s) later with
+    the force less b (N); ``chi2_of(fit, δ)`` is that fit's χ² on the fixed samples
+    (:func:`fixed_chi2`)."""
+    def at(delta: float) -> tuple[float, dict]:
+        fit = refit(delta, 0.0)
+        return chi2_of(fit, delta), constants(fit)
+
+    dating = profile_contact(at, float(force.start.time_se))
+    return with_tare(dating, lambda b: constants(refit(dating.shift, b)), tare_se(force))
+
+
+def fixed_chi2(g: float, protocol_at: Callable[[float], object], time: np.ndarray,
+               values: np.ndarray, kind: np.ndarray, sigma: np.ndarray, speed: float
+               ) -> Callable[[object, float], float]:
+    """``chi2_of(fit, δ)`` for :func:`date_contact`: the fitted model on the exact 1D model
+    (``rheosim.fit.contact_fit.ContactForward``, the plate path of ``protocol_at(δ)``, g in m)
+    at the fixed samples' times − δ, against their values (a plate position's zero v·δ
+    lower), scaled by ``sigma``."""
+    from rheosim.fit.contact_fit import ContactForward
+    from rheosim.fit.fe_loop import POSITION
+    from rheosim.fit.schedule import plate_segments
+
+    def chi2_of(fit, delta: float) -> float:
+        forward = ContactForward(g, tuple(plate_segments(protocol_at(delta), g)),
+                                 time - delta, kind)
+        y = np.where(kind == POSITION, values - speed * delta, values)
+        r = (forward(fit.model) - y) / sigma
+        return float(r @ r)
+
+    return chi2_of
 
 
 def needs_dating(force) -> bool:
@@ -176,11 +218,7 @@ def profile_contact(chi2_at: Callable[[float], tuple[float, dict]], prior_se: fl
             se = float(np.sqrt(2.0 / curv))
         else:  # no curvature: the prior alone
             shift, se = center, float(prior_se)
-        slope = {}
-        for name in points[1][1]:
-            lo, hi = points[0][1].get(name), points[2][1].get(name)
-            if lo is not None and hi is not None and lo > 0 and hi > 0:
-                slope[name] = float(np.log(hi / lo) / (2.0 * h))
+        slope = {name: v / h for name, v in _half_log_ratios(points[0][1], points[2][1]).items()}
         best = (shift, se, slope)
         if not se < REFINE_SHARE * h:
             break

@@ -222,50 +222,35 @@ def _dated_contact(run: ForceRun):
     the force samples every shift keeps are those within (4σ_t, release − 4σ_t)."""
     from rheosim.commands.contact_dating import (
         GUARD_PRIOR,
+        date_contact,
+        fixed_chi2,
         needs_dating,
-        profile_contact,
         shifted_force,
-        tare_se,
-        with_tare,
     )
-    from rheosim.fit.contact_fit import ContactForward
     from rheosim.fit.fe_loop import FORCE, observed_noise
-    from rheosim.fit.schedule import plate_segments
 
     force = run.prep.force
     if not needs_dating(force):
         return run, None
-    prior = float(force.start.time_se)
-    guard = GUARD_PRIOR * prior
+    guard = GUARD_PRIOR * float(force.start.time_se)
     release = float(run.prep.protocol.release_time)
     keep = (force.time > guard) & (force.time < release - guard)
     if int(keep.sum()) < 10:
         return run, None
-    t_fix, y_fix = force.time[keep], force.force[keep]
-    sigma = observed_noise(force.force[force.time <= release])
-    segments = tuple(plate_segments(run.prep.protocol, run.g))
+    t_fix = force.time[keep]
+    sigma = np.full(t_fix.size, observed_noise(force.force[force.time <= release]))
     options = replace(fit_options(run.loaded, run.n), profile=False)
 
-    def re_dated(delta: float) -> ForceRun:
-        return replace(run, prep=replace(run.prep, force=shifted_force(force, delta)))
+    def refit(delta: float, tare: float):
+        return force_fit(replace(run.prep, force=shifted_force(force, delta, tare)), options,
+                         run.g)
 
-    def chi2_at(delta: float):
-        fit = force_fit(re_dated(delta).prep, options, run.g)
-        model = ContactForward(run.g, segments, t_fix - delta,
-                               np.full(t_fix.size, FORCE))(fit.model)
-        r = (model - y_fix) / sigma
-        return float(r @ r), dict(zip(fit.parameter_names, np.asarray(fit.values, float),
-                                      strict=True))
-
-    dating = profile_contact(chi2_at, prior)
-    run = re_dated(dating.shift) if dating.shift != 0.0 else run
-
-    def refit(tare: float) -> dict:
-        fit = force_fit(replace(run.prep, force=shifted_force(force, dating.shift, tare)),
-                        options, run.g)
-        return dict(zip(fit.parameter_names, np.asarray(fit.values, float), strict=True))
-
-    return run, with_tare(dating, refit, tare_se(force))
+    dating = date_contact(force, refit, fixed_chi2(
+        run.g, lambda d: run.prep.protocol, t_fix, force.force[keep],
+        np.full(t_fix.size, FORCE), sigma, 0.0))
+    if dating.shift == 0.0:
+        return run, dating
+    return replace(run, prep=replace(run.prep, force=shifted_force(force, dating.shift))), dating
 
 
 def _with_dating(ff, dating):

@@ -187,18 +187,14 @@ def dated_contact(run: ForceRun, request: ForceRequest, data, small: SmallStrain
     written."""
     from rheosim.commands.contact_dating import (
         GUARD_PRIOR,
+        date_contact,
+        fixed_chi2,
         needs_dating,
-        profile_contact,
         shifted_force,
         shifted_protocol,
-        tare_se,
         widened_estimates,
-        with_tare,
     )
-    from rheosim.fit.contact_fit import ContactForward
     from rheosim.fit.estimate import Estimate, to_block
-    from rheosim.fit.fe_loop import POSITION
-    from rheosim.fit.schedule import plate_segments
     from rheosim.fit.stats import t_quantile
 
     force = run.prep.force
@@ -209,9 +205,7 @@ def dated_contact(run: ForceRun, request: ForceRequest, data, small: SmallStrain
     fixed = _fixed_samples(run, data, small, GUARD_PRIOR * prior)
     if fixed is None:
         return run, data, small
-    t_fix, y_fix, kind_fix, sigma_fix = fixed
     speed = float(force.start.approach_speed)
-
     base = run  # the record as cut; every shift is from it (run is rebound below)
 
     def re_dated(delta: float, tare: float = 0.0) -> ForceRun:
@@ -220,27 +214,13 @@ def dated_contact(run: ForceRun, request: ForceRequest, data, small: SmallStrain
         return replace(base, prep=replace(base.prep, force=shifted_force(force, delta, tare),
                                           protocol=protocol))
 
-    def chi2_at(delta: float) -> tuple[float, dict]:
-        run_d = re_dated(delta)
-        fit = _refit(run_d, request, small)
-        forward = ContactForward(base.g, tuple(plate_segments(run_d.prep.protocol, base.g)),
-                                 t_fix - delta, kind_fix)
-        y = np.where(kind_fix == POSITION, y_fix - speed * delta, y_fix)
-        r = (forward(fit.model) - y) / sigma_fix
-        return float(r @ r), dict(zip(fit.parameter_names, np.asarray(fit.values, float),
-                                      strict=True))
-
-    dating = profile_contact(chi2_at, prior)
+    dating = date_contact(force, lambda d, b: _refit(re_dated(d, b), request, small),
+                          fixed_chi2(base.g, lambda d: re_dated(d).prep.protocol, *fixed,
+                                     speed))
     if dating.shift != 0.0:
         run = re_dated(dating.shift)
         data = _observations(run)
         small = small_strain_fit(run, request, data, progress)
-
-    def refit(tare: float) -> dict:
-        fit = _refit(re_dated(dating.shift, tare), request, small)
-        return dict(zip(fit.parameter_names, np.asarray(fit.values, float), strict=True))
-
-    dating = with_tare(dating, refit, tare_se(force))
     block = dict(small.force_block)
     estimates = {k: Estimate.from_dict(v) for k, v in block["parameters"].items()}
     n_free = len(estimates)
