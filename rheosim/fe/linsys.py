@@ -11,6 +11,10 @@ Two back ends:
   on the 51,246-dof level of a 40 × 20 crossed mesh refined twice, COLAMD factors and solves
   in 1.5 s with a 107 MB factor where the band (615 wide) needs 252 MB and 2.0 s (both with
   another process on the cores); MMD_AT_PLUS_A took 4.8 s.
+
+And for the finite-strain Newton matrices, which are not symmetric but nearly so (the viscous
+flow's algorithmic tangent: max|J − Jᵀ| ~1e-8 to 1e-3 of max|J|), the banded Cholesky of their
+symmetric part as approximate Newton factors (:func:`symmetric_part_factor`).
 """
 
 from __future__ import annotations
@@ -104,6 +108,88 @@ class SPDFactor:
         kernel = partial(dpbtrs, self._cb, b, lower=0, overwrite_b=1)
         x, info = kernel()
         return kernel if (x is b or np.shares_memory(x, b)) and info == 0 else None
+
+
+#: the largest max|J − Jᵀ| / max|diag J| for which the symmetric part stands in for J's LU
+#: (the chord steps' factors already differ from J by CHORD_RATE; this is ~100 × less)
+MAX_ASYMMETRY = 1e-2
+_PLANS: dict = {}
+_PLANS_KEPT = 64  # one per contact set; a long run meets a few dozen
+
+
+class SymmetricPartFactor:
+    """Banded Cholesky of S = (J + Jᵀ)/2 in RCM order, ``solve(b)`` = S⁻¹ b, for a matrix J
+    whose asymmetry is small (:func:`symmetric_part_factor`).
+
+    S⁻¹ is an approximate inverse of J: S⁻¹J = I + S⁻¹(J − S), a relative error of the order of
+    the asymmetry. A Newton iteration with it contracts by that factor each step (it converges
+    to the same root: the tests are on the residual), and an iterative refinement against J
+    (rheosim.fe.finite.sensitivity.refined_solve) gains that factor per step. Measured on
+    the 3,139 free dofs of configs/tpa_large.yaml on 40 × 20 (2 branches, Mooney–Rivlin), one
+    thread: factor 2.6 ms vs SuperLU's (MMD on J + Jᵀ) 4.7 ms, solve 0.14 ms vs 0.37 ms.
+    """
+
+    def __init__(self, perm: np.ndarray, cb: np.ndarray) -> None:
+        self.perm, self._cb = perm, cb
+        self.nbytes = cb.nbytes
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """S⁻¹ b, b of shape (n,) or (n, k)."""
+        x, info = dpbtrs(self._cb, np.asarray(b, dtype=float)[self.perm], lower=0,
+                         overwrite_b=1)
+        out = np.empty_like(x)
+        out[self.perm] = x
+        return out
+
+
+def _band_plan(J: sp.csc_matrix) -> tuple:
+    """(RCM permutation, half bandwidth kd, each entry's slot in the (kd+1, n) upper band,
+    each entry's sign in J − Jᵀ's band) for J's sparsity pattern, cached by the pattern (the
+    Newton matrices of one contact set share it)."""
+    key = (J.shape[0], J.nnz, hash(J.indptr.tobytes()), hash(J.indices.tobytes()))
+    plan = _PLANS.get(key)
+    if plan is None:
+        n = J.shape[0]
+        pattern = sp.csc_matrix((np.ones(J.nnz), J.indices, J.indptr), shape=J.shape)
+        perm = rcm_order((pattern + pattern.T).tocsr())
+        inverse = np.empty(n, dtype=np.int64)
+        inverse[perm] = np.arange(n)
+        row = inverse[J.indices]
+        col = inverse[np.repeat(np.arange(n), np.diff(J.indptr))]
+        lo, hi = np.minimum(row, col), np.maximum(row, col)
+        kd = int((hi - lo).max(initial=0))
+        slot = hi * (kd + 1) + (kd + lo - hi)   # ab[kd + i − j, j], i ≤ j, Fortran order
+        sign = np.sign(col - row).astype(float)  # + above the diagonal, − below, 0 on it
+        if len(_PLANS) >= _PLANS_KEPT:
+            _PLANS.clear()
+        plan = _PLANS[key] = (perm, kd, slot, sign)
+    return plan
+
+
+def symmetric_part_factor(J: sp.spmatrix, max_asymmetry: float = MAX_ASYMMETRY
+                          ) -> SymmetricPartFactor | None:
+    """The banded Cholesky of J's symmetric part (:class:`SymmetricPartFactor`), or None when
+    J is too asymmetric for it (max|J − Jᵀ| > max_asymmetry · max|diag J|: friction rows),
+    its band too wide (``BANDED_MAX_ENTRIES``), or the symmetric part is not positive definite
+    (then an LU of J is needed)."""
+    J = sp.csc_matrix(J)
+    if not J.has_sorted_indices:
+        J = J.sorted_indices()
+    n = J.shape[0]
+    perm, kd, slot, sign = _band_plan(J)
+    size = (kd + 1) * n
+    if size > BANDED_MAX_ENTRIES or n == 0:
+        return None
+    diag = np.abs(J.diagonal()).max(initial=0.0)
+    skew = np.bincount(slot, weights=J.data * sign, minlength=size)
+    if not np.abs(skew).max(initial=0.0) <= max_asymmetry * diag:
+        return None
+    band = np.bincount(slot, weights=J.data, minlength=size)
+    ab = band.reshape(n, kd + 1).T   # Fortran-ordered (kd+1, n): J_ij + J_ji in each slot
+    ab *= 0.5
+    ab[kd] *= 2.0                    # the diagonal was counted once
+    cb, info = dpbtrf(ab, lower=0, overwrite_ab=1)
+    return SymmetricPartFactor(perm, cb) if info == 0 else None
 
 
 def solve_spd(A: sp.spmatrix, b: np.ndarray, backend: str = "auto") -> np.ndarray:

@@ -120,9 +120,18 @@ class NewtonResult:
     factors: Factors | None = None  # the last factors, to start the next solve with (reuse)
 
 
-def factorize(J: sp.spmatrix):
-    """The sparse LU of J (SuperLU): minimum degree on the structure of J + Jᵀ (the FE graph),
-    half COLAMD's fill here."""
+def factorize(J: sp.spmatrix, exact: bool = True):
+    """Factors of J with a ``solve(b)``: the sparse LU of J (SuperLU: minimum degree on the
+    structure of J + Jᵀ, the FE graph, half COLAMD's fill here); or, not ``exact``, the banded
+    Cholesky of J's symmetric part where J is nearly symmetric and that part positive definite
+    (rheosim.fe.linsys.symmetric_part_factor: an approximate inverse, a relative error of the
+    order of J's asymmetry, for chord-step Newton and refined solves; the LU otherwise)."""
+    if not exact:
+        from rheosim.fe.linsys import symmetric_part_factor
+
+        factors = symmetric_part_factor(J)
+        if factors is not None:
+            return factors
     return splu(sp.csc_matrix(J), permc_spec="MMD_AT_PLUS_A")
 
 
@@ -225,7 +234,8 @@ def newton(evaluate: Callable[[np.ndarray], Evaluation], x0: np.ndarray,
                 continue
         J = sp.csc_matrix(ev.jacobian())
         stiffness = max(stiffness, float(np.abs(J.diagonal()).max()))
-        lu = factorize(J)
+        # with chord steps the factors are approximate anyway: J's symmetric part will do
+        lu = factorize(J, exact=not options.reuse)
         out.factorizations += 1
         out.lu = lu
         dx = -lu.solve(ev.r)
