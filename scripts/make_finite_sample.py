@@ -6,9 +6,13 @@ two compressions of 3.5 mm (35 %) at 1 mm/s, 5 s apart: the config's finite-stra
 finite-strain FE engine on a 3 × finer crossed mesh (30 × 30 across the radius and height)
 with tight error control (rtol 1e-6). Unlike the small-strain samples the data are not brought
 to the continuum (there is no exact mesh scaling at finite strain): they carry the fine mesh's
-own error, ~1/9 of the config mesh's, which the fit's linear mesh factor (g_mesh/g of the
-small-strain continuum) does not remove — the fit's constants are those of the continuum
-within that.
+own error, which the fit's continuum extrapolation does not know of. Measured at the config's
+constants (this script's model with rtol 2e-4 on n × n crossed meshes, peak force): 10.056 /
+9.926 / 9.839 / 9.796 / 9.751 N for n = 10 / 20 / 30 / 40 / 60, first order in 1/n from 20 on
+(F = F0 + C n^−p fitted on 20-60: F0 = 9.660 N, p = 0.97, residuals ≤ 6e-4 N); so the data's
+30 × 30 mesh is 1.85 % stiff at the peak against the continuum, 45 % of the 10 × 10 config
+mesh's 4.1 % (not the 1/9 a second-order error would give) — the fit's continuum constants
+differ from the ones that made the data by about that much.
 
 Measurement model, as a texture analyser exports it (``time_s,distance_mm,force_N``, 50 Hz):
 force noise σ = 0.5 % of the peak force, distance noise σ = 2 µm; seeded, so the file is
