@@ -149,6 +149,7 @@ def run_finite_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path | s
         converged = bool(finite.loop.converged)
         mesh_block, mesh_warn, mesh_reasons, finite = _mesh_check(run, body, forward, finite, data,
                                                     stage(progress, 0.9, 0.99))
+        mesh_warn = [w + _cell_shape_note(loaded) for w in mesh_warn]
         if not converged and mesh_reasons:
             # from an unconverged fit the refit to the continuum moves on along the valley the
             # fit stopped in: that move is not the mesh's (a 2 × 2 mesh exact for homogeneous
@@ -317,7 +318,7 @@ def _time_step_check(forward: FiniteFEForward, data, finite, progress=None):
     from rheosim.fe.finite.solver import simulate_finite
     from rheosim.fe.solver import OutputOptions
     from rheosim.fit.fe_loop import sampled_observables
-    from rheosim.fit.finite_fit import FiniteLayout, defect_corrected
+    from rheosim.fit.finite_fit import LINEAR_MOVE_SE, FiniteLayout, defect_corrected
 
     tight = replace(forward.solver, rtol=forward.solver.rtol * TIME_CHECK_RTOL)
     sim = simulate_finite(forward.body, (finite.law, finite.law), forward.protocol, tight,
@@ -335,12 +336,17 @@ def _time_step_check(forward: FiniteFEForward, data, finite, progress=None):
                      "in the 95 % intervals"}
     if not rms > TIME_DEFECT_MIN:
         return finite, data, block
+    # a move within LINEAR_MOVE_SE is one Gauss–Newton step on the fit's Jacobian (no FE run:
+    # configs/tpa_large.yaml's moved ≤ 0.5 SE, where the LM refit took two runs, ~9 s)
     moved, _ = defect_corrected(forward, data, finite, defect, TIME_SHARE, loop_options(8),
-                                stage(progress, 0.5, 1.0))
+                                stage(progress, 0.5, 1.0), linear_within=LINEAR_MOVE_SE)
     layout = FiniteLayout.of(finite.law)
     before, after = layout.values(finite.law), layout.values(moved.law)
     names = finite.loop.parameter_names
-    block.update(corrected=True, move={
+    linear = moved.loop.n_fe_runs == finite.loop.n_fe_runs
+    block.update(corrected=True, by=("one Gauss-Newton step on the fit's Jacobian (every "
+                                     f"move within {LINEAR_MOVE_SE:g} SE)") if linear
+                 else "a refit (Levenberg-Marquardt, FE runs with sensitivities)", move={
         n: float(a - b) if n == "w" else float(a / b - 1.0)
         for n, a, b in zip(names, after, before, strict=True)})
     return moved, replace(data, values=data.values - defect), block
@@ -438,6 +444,29 @@ def _mesh_check(run: ForceRun, body, forward: FiniteFEForward, finite, data, pro
              "note": "constants in the specimen's units (the mesh's × g_mesh/g); the fit's "
                      "RMSE, χ² and AIC are those of the given mesh at its own constants"}
     return block, warnings, reasons, moved
+
+
+#: cells longer than this in one direction than in the other get the note below
+CELL_ASPECT_NOTE = 1.5
+
+
+def _cell_shape_note(loaded: LoadedConfig) -> str:
+    """A sentence for the coarse-mesh warning when the structured mesh's cells are far from
+    square: at finite strain such cells converge slower than square ones (measured on
+    configs/tpa_large.yaml's cylinder, benchmarks/bench_finite_mesh.py: the peak force of
+    40 × 20, cells 1 : 2, 4.3 % from the continuum, as far as 10 × 10's 4.1 %, where 20 × 20 is
+    2.75 %); '' otherwise (and for a mesh file)."""
+    geo = loaded.config.geometry
+    if geo.mesh.nx is None or geo.mesh.ny is None:
+        return ""
+    dx, dy = geo.extent / geo.mesh.nx, geo.height / geo.mesh.ny
+    aspect = max(dx, dy) / min(dx, dy)
+    if aspect <= CELL_ASPECT_NOTE:
+        return ""
+    return (f"; its cells are {dx * 1e3:.3g} × {dy * 1e3:.3g} mm ({aspect:.1f} : 1), and at "
+            "finite strain cells far from square converge slower than square ones (README, "
+            f"mesh convergence): {loaded.where(('geometry', 'mesh'))} with nx : ny ≈ "
+            f"{geo.extent / geo.height:.3g} gives about square cells")
 
 
 def _scaled(model, scale: float):

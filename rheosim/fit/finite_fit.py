@@ -513,23 +513,68 @@ def open_above(fit: FiniteFit, limit: SpringLimit) -> FiniteFit:
                                      bound_notes=tuple(loop.bound_notes) + (limit.note(),)))
 
 
+#: a defect correction whose Gauss–Newton move is at most this many SEs in every parameter is
+#: taken as that step, without FE runs (linear_move)
+LINEAR_MOVE_SE = 1.0
+
+
+def linear_move(fit: FiniteFit, data: Observations, defect: np.ndarray,
+                within: float = LINEAR_MOVE_SE) -> FiniteFit | None:
+    """The fit moved to the data less ``defect`` by one Gauss–Newton step on its own Jacobian,
+    when that step is at most ``within`` SEs in every parameter (x: log θ, logit w); else None.
+
+    Why no FE run is needed there: the step's error is second order in the move, ~|Δx|² times
+    the residuals' curvature in x, and in log variables that curvature is of order one, so a
+    move of one SE (~0.4 % here) errs by ~1e-5 in x, under 0.01 SE — far below LM's own stop
+    at STOP_SE = 0.05 SE, which the refit it replaces would have needed one or two FE runs with
+    sensitivities (~4 s each on 10 × 10) to reach. The Jacobian, and so the SEs, are the fit's
+    (their change is first order in that move). Not when the step would reorder the layers or
+    leave the search box (LM then)."""
+    J = fit.jacobian
+    if J is None or not np.all(np.isfinite(J)):
+        return None
+    r = fit.residuals + np.asarray(defect, dtype=float) / data.sigma  # against the data less it
+    dx = -np.linalg.lstsq(J, r, rcond=None)[0]
+    cov_x = stats.covariance_log(J, float(fit.residuals @ fit.residuals))
+    se_x = np.sqrt(np.diag(cov_x))
+    if not (np.all(np.isfinite(se_x)) and np.all(np.abs(dx) <= within * se_x)):
+        return None
+    layout = FiniteLayout.of(fit.law)
+    x = layout.vector(fit.law) + dx
+    if not np.array_equal(_slowest_first(layout, x), np.arange(x.size)):
+        return None
+    law = layout.law(x, fit.law)
+    values = layout.values(law)
+    loop = replace(fit.loop, model=law.model, values=values)
+    return replace(fit, law=law, loop=loop, residuals=r + J @ dx)
+
+
 def defect_corrected(forward: Forward, data: Observations, fit: FiniteFit,
                      defect: np.ndarray, share: float,
                      options: LoopOptions = LoopOptions(max_iter=8),
-                     progress: Callable[[float], None] | None = None
+                     progress: Callable[[float], None] | None = None,
+                     linear_within: float | None = None
                      ) -> tuple[FiniteFit, np.ndarray]:
     """The fit refitted to the data less ``defect`` (N, the model's error at the fitted
     constants: the converged model is F + defect), from its own end with the given forward
-    model (a few LM iterations; the move is small against the fit's). Returns (the moved fit:
-    values and statistical SEs at the moved constants, the 95 % intervals with (share·|Δx|)²
-    added to each variance — the correction's own uncertainty —, cost, RMSE and R² those of
-    the given model at its own constants), and Δx, the move in x (log θ, logit w). The fit's
-    residuals stay those against the data less the defect (what it was refitted to)."""
+    model (a few LM iterations; the move is small against the fit's), or, with
+    ``linear_within``, by one Gauss–Newton step when that moves no parameter by more than so
+    many SEs (:func:`linear_move`). Returns (the moved fit: values and statistical SEs at the
+    moved constants, the 95 % intervals with (share·|Δx|)² added to each variance — the
+    correction's own uncertainty —, cost, RMSE and R² those of the given model at its own
+    constants), and Δx, the move in x (log θ, logit w). The fit's residuals stay those
+    against the data less the defect (what it was refitted to)."""
     f_h = data.values + fit.residuals * data.sigma
     target = replace(data, values=data.values - np.asarray(defect, dtype=float))
-    # the refit's first run (the fitted law on the given forward) is the fit's last: reused
-    known = (f_h, fit.jacobian) if fit.jacobian is not None else None
-    moved = fit_finite(forward, target, fit.law, options, progress, rescale=False, known=known)
+    moved = (linear_move(fit, data, defect, linear_within) if linear_within is not None
+             else None)
+    runs, wall = 0, 0.0  # the linear move's: none
+    if moved is None:
+        # the refit's first run (the fitted law on the given forward) is the fit's last: reused
+        known = (f_h, fit.jacobian) if fit.jacobian is not None else None
+        moved = fit_finite(forward, target, fit.law, options, progress, rescale=False,
+                           known=known)
+        runs, wall = moved.loop.n_fe_runs, moved.loop.wall_time
     layout = FiniteLayout.of(fit.law)
     x = layout.vector(moved.law)
     dx = x - layout.vector(fit.law)
@@ -539,8 +584,7 @@ def defect_corrected(forward: Forward, data: Observations, fit: FiniteFit,
                                      data.time.size)
     loop = replace(fit.loop, model=moved.law.model, values=values, standard_errors=se,
                    ci95_low=lo, ci95_high=hi, correlation=stats.correlation(cov),
-                   n_fe_runs=fit.loop.n_fe_runs + moved.loop.n_fe_runs,
-                   wall_time=fit.loop.wall_time + moved.loop.wall_time)
+                   n_fe_runs=fit.loop.n_fe_runs + runs, wall_time=fit.loop.wall_time + wall)
     return replace(fit, law=moved.law, loop=loop, jacobian=moved.jacobian,
                    residuals=moved.residuals), dx
 

@@ -42,3 +42,21 @@ def test_the_finite_model_is_not_warned(tmp_path: Path):
 
     assert build_protocol(loaded).deepest_displacement > 0.3 * loaded.config.geometry.height
     assert not small_strain_warnings(loaded, build_protocol(loaded))
+
+
+@pytest.mark.parametrize(("nx", "ny", "noted"), [(10, 10, False), (14, 10, False),
+                                                 (40, 20, True), (10, 20, True)])
+def test_a_finite_fits_coarse_mesh_warning_names_oblong_cells(nx: int, ny: int, noted: bool):
+    """tpa_large's 10 × 10 mm section: 40 × 20 cells are 0.25 × 0.5 mm (2 : 1), which at finite
+    strain were as far from the continuum as 10 × 10's (README, mesh convergence); 14 × 10
+    (1.4 : 1) is within CELL_ASPECT_NOTE."""
+    from rheosim.commands.fit_force_finite import _cell_shape_note
+
+    loaded = load_config(ROOT / "configs" / "tpa_large.yaml",
+                         [f"geometry.mesh.nx={nx}", f"geometry.mesh.ny={ny}"])
+    note = _cell_shape_note(loaded)
+    assert bool(note) is noted, note
+    if noted:
+        assert "2.0 : 1" in note and "geometry.mesh" in note and "square" in note, note
+        if nx == 40:
+            assert "0.25 × 0.5 mm" in note, note

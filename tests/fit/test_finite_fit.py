@@ -396,6 +396,63 @@ def test_defect_correction_removes_a_forward_models_lag() -> None:
                                                    moved.loop.ci95_high, strict=True))
 
 
+def test_a_small_defect_correction_is_one_gauss_newton_step() -> None:
+    """A defect of 5 % of the noise SD (RMS; a smooth time-step-like error: the closed form
+    5e-4 s late, lag × dF/dt) moves every constant by under one SE (measured ≤ 0.49 SE): the
+    Gauss–Newton step on the
+    fit's own Jacobian (``linear_within``, no forward runs) lands within 0.02 SE of the
+    corrected data's minimum (measured ≤ 0.0015 SE: its error is second order in the move),
+    nearer than the LM refit it replaces, which stops within STOP_SE (measured ≤ 0.047 SE); a
+    defect that moves some constant by more than LINEAR_MOVE_SE is left to LM (the same result
+    as without the option)."""
+    from rheosim.fit.finite_fit import LINEAR_MOVE_SE, defect_corrected, linear_move
+
+    rng = np.random.default_rng(5)
+    f, _ = closed_form(TRUTH)
+    sigma = 0.003 * f.max()
+    data = Observations.build(T, f + rng.normal(0, sigma, T.size), noise={0: sigma})
+    fit = fit_finite(closed_form, data, with_stiffening_start(TRUTH), LoopOptions(max_iter=200))
+    rate = np.gradient(closed_form(fit.law)[0], T)
+    for lag, linear in ((5e-4, True), (0.01, False)):  # the second moves E2 by ~10 SE
+        defect = lag * rate
+        counted = []
+
+        def forward(law, counted=counted):
+            counted.append(1)
+            return closed_form(law)
+
+        by_lm, dx_lm = defect_corrected(forward, data, fit, defect, 0.2,
+                                        LoopOptions(max_iter=50))
+        lm_runs = len(counted)
+        by_gn, dx_gn = defect_corrected(forward, data, fit, defect, 0.2,
+                                        LoopOptions(max_iter=50), linear_within=LINEAR_MOVE_SE)
+        assert (linear_move(fit, data, defect) is not None) is linear
+        se = fit.loop.standard_errors
+        if linear:
+            assert len(counted) == lm_runs  # no forward run
+            moved = np.abs(by_lm.loop.values - fit.loop.values) / se
+            assert 0.05 < moved.max() < LINEAR_MOVE_SE, moved  # a move that matters, < 1 SE
+            # against the target's minimum itself (LM to 1e-6 SE): the step is within 0.02 SE
+            # of it, where LM's own stop (STOP_SE) leaves the refit up to 0.05 SE away
+            import dataclasses
+
+            import rheosim.fit.finite_fit as ff
+
+            target = dataclasses.replace(data, values=data.values - defect)
+            with pytest.MonkeyPatch.context() as mp:
+                mp.setattr(ff, "STOP_SE", 1e-6)
+                best = fit_finite(closed_form, target, fit.law, LoopOptions(max_iter=200),
+                                  rescale=False)
+            assert np.max(np.abs(by_gn.loop.values - best.loop.values) / se) < 0.02
+            assert np.max(np.abs(by_lm.loop.values - best.loop.values) / se) < 0.06
+            np.testing.assert_allclose(by_gn.loop.standard_errors, by_lm.loop.standard_errors,
+                                       rtol=0.02)
+            assert by_gn.loop.n_fe_runs == fit.loop.n_fe_runs
+        else:
+            assert len(counted) > lm_runs
+            np.testing.assert_allclose(by_gn.loop.values, by_lm.loop.values, rtol=1e-12)
+
+
 @pytest.mark.parametrize("w_true", [0.0, 0.3])
 def test_w_at_its_neo_hookean_end(w_true: float) -> None:
     """Neo-Hookean data (w = 0) fitted with Mooney–Rivlin: in logit space w's delta-method
