@@ -602,7 +602,8 @@ def to_continuum(forward: Forward, data: Observations, fit: FiniteFit,
     far more slowly than F does; so fitting F_0 to the data y is fitting F_h to y − 2 D(θ̂):
     a few more LM iterations from θ̂ with the given mesh's forward model. (A single
     Gauss–Newton step −2 J⁺D in the log variables overshoots where a weakly determined
-    constant must move by tens of % — tests/fit/test_finite_fit.py.)
+    constant must move by tens of % — tests/fit/test_finite_fit.py —; it is taken only where
+    every constant moves within LINEAR_MOVE_SE, :func:`linear_move`.)
 
     Returns (the moved fit: law, values and statistical SEs at the continuum's constants, the
     95 % intervals with the extrapolation's uncertainty u = |Δx|/2 added to each variance —
@@ -612,7 +613,9 @@ def to_continuum(forward: Forward, data: Observations, fit: FiniteFit,
     logit w)."""
     f_h = data.values + fit.residuals * data.sigma
     defect = np.asarray(refined_force, dtype=float) - f_h
-    moved, dx = defect_corrected(forward, data, fit, 2.0 * defect, 0.5, options, progress)
+    # a move within LINEAR_MOVE_SE (a fine mesh) is one Gauss–Newton step, no FE run
+    moved, dx = defect_corrected(forward, data, fit, 2.0 * defect, 0.5, options, progress,
+                                 linear_within=LINEAR_MOVE_SE)
     # the given mesh's residuals at the fit's constants (the curve actually computed)
     return replace(moved, jacobian=fit.jacobian, residuals=fit.residuals), dx
 
