@@ -114,7 +114,9 @@ class SPDFactor:
 #: (the chord steps' factors already differ from J by CHORD_RATE; this is ~100 × less)
 MAX_ASYMMETRY = 1e-2
 _PLANS: dict = {}
-_PLANS_KEPT = 64  # one per contact set; a long run meets a few dozen
+#: plans kept, one per contact set: a 40 × 20 TPA meets 53 in 221 factorizations, a set coming
+#: back after up to 45 others; bounded in memory too (~0.2 MB a plan there)
+_PLANS_KEPT, _PLANS_BYTES = 64, 32_000_000
 
 
 class SymmetricPartFactor:
@@ -159,10 +161,15 @@ def _band_plan(J: sp.csc_matrix) -> tuple:
         lo, hi = np.minimum(row, col), np.maximum(row, col)
         kd = int((hi - lo).max(initial=0))
         slot = hi * (kd + 1) + (kd + lo - hi)   # ab[kd + i − j, j], i ≤ j, Fortran order
-        sign = np.sign(col - row).astype(float)  # + above the diagonal, − below, 0 on it
-        if len(_PLANS) >= _PLANS_KEPT:
-            _PLANS.clear()
-        plan = _PLANS[key] = (perm, kd, slot, sign)
+        if (kd + 1) * n < np.iinfo(np.int32).max:
+            slot = slot.astype(np.int32)
+        sign = np.sign(col - row).astype(np.int8)  # + above the diagonal, − below, 0 on it
+        plan = (perm, kd, slot, sign)
+        _PLANS[key] = plan
+        while len(_PLANS) > _PLANS_KEPT or (len(_PLANS) > 1 and sum(
+                sum(a.nbytes for a in p if isinstance(a, np.ndarray))
+                for p in _PLANS.values()) > _PLANS_BYTES):
+            del _PLANS[next(iter(_PLANS))]  # the oldest
     return plan
 
 

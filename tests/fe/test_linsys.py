@@ -15,7 +15,15 @@ import pytest
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
-from rheosim.fe.linsys import MAX_ASYMMETRY, symmetric_part_factor
+from rheosim.fe.linsys import MAX_ASYMMETRY, single_threaded_blas, symmetric_part_factor
+
+
+@pytest.fixture(autouse=True)
+def _one_blas_thread():
+    """As the engine runs them (rheosim.fe.finite.solver): a threaded dpbtrf with other
+    processes on the cores took 6.8 s here instead of 25 ms."""
+    with single_threaded_blas():
+        yield
 
 
 def _laplacian(nx: int = 30, ny: int = 20, shift: float = 0.1) -> sp.csc_matrix:
