@@ -44,7 +44,11 @@ SCHEDULES := tpa creep cylinder_tpa tpa_large  # texture-analyser tests: a two-c
 RHEOSIM := $(BIN)/rheosim
 PLOT_PNGS := force.png force_distance.png shapes.png mesh.png  # what simulate --plots draws
 
-demo: $(SAMPLES:%=out/%/report/report.md) $(SCHEDULES:%=out/%/report/report.md)
+# the finite-strain fit (~45 s) is the longest chain: listed first, `make -j2` starts it at once
+# and runs every other chain beside it on the second core
+LONGEST := tpa_large
+demo: $(LONGEST:%=out/%/report/report.md) $(SAMPLES:%=out/%/report/report.md) \
+		$(SCHEDULES:%=out/%/report/report.md)
 	@echo
 	@for s in $(SAMPLES) $(SCHEDULES); do echo "report: out/$$s/report/report.md"; done
 
