@@ -461,21 +461,26 @@ def misfit_warnings(facts: FitFacts, n_layers: int, more: LayerCheck | None = No
 
 
 def layer_count_reasons(facts: FitFacts, n_layers: int, more: LayerCheck | None) -> list[str]:
-    """The status reason (none or one) of a systematic misfit that one more layer resolves
-    decisively (BIC lower by over BIC_STRONG, every constant determined): the constants are
-    then those of a model the data reject, with intervals as tight as a right one's. A
-    3-layer material fitted with 2 layers at 0.5 % noise (RMSE 2.5 × the noise, BIC −2,257
-    with 3) exited 0 with status ok."""
+    """The status reason (none or one) of a fit that one more layer improves decisively (BIC
+    lower by over BIC_STRONG, every constant determined), whether or not its RMSE stands out
+    from the noise: the constants are then those of a model the data reject, with intervals
+    as tight as a right one's. A 3-layer material fitted with 2 layers at 0.5 % noise (RMSE
+    2.5 × the noise, BIC −2,257 with 3) exited 0 with status ok; at 2 % noise (RMSE within
+    the noise estimate's scatter, BIC −185) too."""
     if more is None or not (more.delta_bic < -BIC_STRONG and more.determined):
         return []
-    ratios = systematic_misfit(facts)
-    if not ratios:
-        return []
-    kind, ratio = max(ratios.items(), key=lambda kv: kv[1])
-    return [f"{n_layers} layers do not explain the data: the {kind} RMSE is {ratio:.2f}× the "
-            f"noise and a free fit with {more.layers} layers lowers BIC by "
-            f"{-more.delta_bic:.0f} with every constant determined; fit {more.layers} layers "
-            f"(fit.layers: {more.layers})"]
+    # decisive whatever the RMSE ratio: at 2 % noise a 3-layer material's 2-layer fit had
+    # RMSE 1.003-1.07 × the estimated noise, within that estimate's scatter, while 3 layers
+    # lowered χ² by 185 (an independent check: constants 12-22 SE off, status ok)
+    ratios = {kind: rmse / facts.noise[kind] for kind, rmse in facts.rmse.items()
+              if math.isfinite(facts.noise.get(kind, math.nan)) and facts.noise[kind] > 0}
+    misfit = ""
+    if ratios:
+        kind, ratio = max(ratios.items(), key=lambda kv: kv[1])
+        misfit = f"the {kind} RMSE is {ratio:.2f}× the noise and "
+    return [f"{n_layers} layers do not explain the data: {misfit}a free fit with "
+            f"{more.layers} layers lowers BIC by {-more.delta_bic:.0f} with every constant "
+            f"determined; fit {more.layers} layers (fit.layers: {more.layers})"]
 
 
 def _selfcheck_warnings(facts: FitFacts, selfcheck: dict | None) -> list[str]:

@@ -180,14 +180,15 @@ def run_fit_force(config: Path | str, output: Path | str, shape_fit: Path | str 
 def _misfit(run: ForceRun, ff) -> tuple[list[str], list[str]]:
     """(warnings, status reasons) of a systematic misfit of the free force fit
     (fit_checks.misfit_warnings, layer_count_reasons), with the free fit of one layer more
-    that says whether the layer count is the cause (run only then). None with Σc fixed: the
+    that says whether the layer count is the cause (always run: it is decisive also where the
+    RMSE does not stand out from the noise). None with Σc fixed: the
     constraint's misfit is the paper's force-shape contradiction (§V)."""
     if run.mode == "viscosity-sum":
         return [], []
     facts = push_hold_facts(ff, run.prep.force, run.prep.protocol.release_time)
-    if facts is None or not systematic_misfit(facts):
+    if facts is None:
         return [], []
-    more = None
+    more = None  # always tried: decisive also where the RMSE does not stand out (fit_checks)
     if run.n < MAX_SELECT_LAYERS:
         try:
             # a check, never reported: its delta-method SEs suffice (no profile likelihood)
@@ -197,7 +198,8 @@ def _misfit(run: ForceRun, ff) -> tuple[list[str], list[str]]:
             f2 = None
         if f2 is not None and f2.n_samples == ff.n_samples:
             more = LayerCheck.of(run.n + 1, f2.bic - ff.bic, {"force": float(f2.rmse)}, f2)
-    return misfit_warnings(facts, run.n, more), layer_count_reasons(facts, run.n, more)
+    return (misfit_warnings(facts, run.n, more) if systematic_misfit(facts) else [],
+            layer_count_reasons(facts, run.n, more))
 
 
 def _sum_fit(run: ForceRun, request: ForceRequest):

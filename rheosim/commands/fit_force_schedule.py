@@ -112,11 +112,12 @@ def run_schedule_fit(loaded: LoadedConfig, output: Path | str, shape_fit: Path |
         progress(0.95)
     warnings, reasons = fit_quality(facts, loaded.config.fit.bounds.relaxation_time,
                                     fit["selfcheck"])
-    if systematic_misfit(facts):  # is one more layer the cause? (one more fit, only here)
-        more = _one_more_layer(run, data, small)
-        warnings += misfit_warnings(facts, run.n, more)
-        layer = layer_count_reasons(facts, run.n, more)
-        reasons, warnings = reasons + layer, warnings + layer
+    # one more layer, always (one more fit): it is decisive also where the RMSE does not stand
+    # out from the noise (layer_count_reasons), and says whether it is the cause where it does
+    more = _one_more_layer(run, data, small)
+    warnings += misfit_warnings(facts, run.n, more) if systematic_misfit(facts) else []
+    layer = layer_count_reasons(facts, run.n, more)
+    reasons, warnings = reasons + layer, warnings + layer
     warnings += small_strain_warnings(loaded, protocol)
     fit["warnings"] = warnings
     fit["status"] = "poor" if reasons else "ok"

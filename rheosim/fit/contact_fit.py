@@ -264,6 +264,11 @@ def fit_contact(forward: ContactForward, data: Observations,
         if dashpot is not None:
             fit = _dashpot_like(fit, layout, *dashpot,
                                 tau_min=float(np.exp(lo[2 * layout.n - 1])))
+        # and the slowest against a spring (_open_above), its mirror
+        spring = _open_above(full, x, float(r @ r), lo, hi)
+        if spring is not None:
+            fit = _spring_like(fit, layout, *spring, tau_max=float(np.exp(hi[layout.n])),
+                               q2=stats.t_quantile(max(data.time.size - x.size, 1)) ** 2)
     else:
         r = full.residual(x)
         fit = _result(layout, x, r, full.jacobian(x, r), data, run)
@@ -362,6 +367,98 @@ def _open_below(full: _Problem, x: np.ndarray, cost: float, lo, hi):
     if n < 1 or x[j] <= lo[j] + 1e-9 * max(abs(lo[j]), 1.0):
         return None
     return _profile_at(full, x, cost, j, lo[j], (lo, hi))
+
+
+#: the slowest layer is tried as a spring (:func:`_open_above`) when its τ is at least this
+#: share of the record
+SPRING_CHECK_TAU = 0.2
+
+
+def _open_above(full: _Problem, x: np.ndarray, cost: float, lo, hi):
+    """The mirror of :func:`_open_below` for the slowest layer: the fit with τ_1 fixed at the
+    top of its search, the others refitted from the minimum. There layer 1 is nearly a spring
+    of modulus E_1 over the record and c_1 → ∞ costs nothing; when that fit's misfit is within
+    q² noise units of the best, the data cannot tell the layer from a spring
+    (:func:`_spring_like`). The profile of c_1 from the minimum need not get there: an
+    independent check's TPA of a spring and two layers, fitted with three, had the spring as
+    its truth 2.07 noise units² above the minimum, yet c_1's profile stopped at a ridge between
+    (c_1 [1.3e6, 3.6e6] Pa·s for ∞, E_1 1.57e4 [1.49e4, 2.18e4] Pa for the spring's 1e4), status
+    ok. (Δχ², the end point x), or None when the data bound τ_1 from above, τ_1 is below
+    SPRING_CHECK_TAU of the record (the check would cost a refit for nothing) or at the bound
+    already (the profile's own case), or the model has a spring (fit.spring)."""
+    n = full.layout.n
+    j = n  # log τ_1: the layers are canonical, slowest first
+    span = float(np.ptp(full.data.time)) if full.data.time.size else 0.0
+    if (n < 1 or full.layout.spring or x[j] >= hi[j] - 1e-9 * max(abs(hi[j]), 1.0)
+            or not np.exp(x[j]) >= SPRING_CHECK_TAU * span):
+        return None
+    found = _profile_at(full, x, cost, j, hi[j], (lo, hi))
+    if found is None:
+        return None
+    # on to that valley's own minimum (the profile stops as soon as it is within q²), and its
+    # local quadratic: the constants its remaining budget q² − rise admits there
+    free = np.array([k for k in range(x.size) if k != j])
+    x_top = found[1]
+
+    def fixed(y: np.ndarray) -> np.ndarray:
+        z = x_top.copy()
+        z[free] = y
+        return z
+
+    res = levenberg_marquardt(lambda y: full.residual(fixed(y)), x_top[free], lo[free],
+                              hi[free], _settings(MAX_ITER, 1e-3),
+                              jacobian=lambda y, r: full.jacobian(fixed(y), r, free))
+    x_top = fixed(res.x)
+    r = full.residual(x_top)
+    cov = np.zeros((x.size, x.size))
+    cov[np.ix_(free, free)] = stats.covariance_log(full.jacobian(x_top, r, free), cost)
+    dof = max(full.data.time.size - x.size, 1)
+    return (float(r @ r) - cost) / max(cost / dof, 1e-300), x_top, cov
+
+
+def _spring_like(fit: LoopFit, layout: _Layout, rise: float, x_top: np.ndarray,
+                 cov_top: np.ndarray, tau_max: float, q2: float) -> LoopFit:
+    """``fit`` for a slowest layer the data cannot tell from a spring (:func:`_open_above`):
+    c_1's interval opened above and every other interval widened to hold what that valley
+    admits — its minimum x_top (rise noise units² above the best) and, in its local quadratic
+    (``cov_top``, the log covariance with τ_1 fixed), the constants within the remaining
+    q² − rise —, with a note (a point within q² of the minimum lies inside each constant's 95 %
+    profile region, which the profile from the minimum, stopped at a ridge, did not reach);
+    poor when that valley's misfit is lower than the reported one (the best fit then lies at
+    the bound of the search)."""
+    n = layout.n
+    where = (f"with τ1 = c1/E1 fixed at the top of the search ({tau_max:.4g} s, nearly a "
+             "spring of modulus E1 over the record)")
+    if rise < 0.0:
+        note = (f"layer 1 cannot be told from a spring: {where} the misfit is lower than at "
+                f"the constants given, by {-rise:.2g} noise units², so the best fit lies at the "
+                "bound of the search (a longer hold or the recovery would measure c1)")
+        return replace(fit, poor_notes=fit.poor_notes + (note,))
+    top = _natural(layout, x_top)
+    T = np.eye(layout.size)
+    T[n:2 * n, :n] = np.eye(n)       # log c = log E + log τ
+    half = np.sqrt(max(q2 - rise, 0.0) * np.clip(np.diag(T @ cov_top @ T.T), 0.0, None))
+    with np.errstate(over="ignore"):
+        top_low, top_high = top * np.exp(-half), top * np.exp(half)
+    low, high = np.array(fit.ci95_low, dtype=float), np.array(fit.ci95_high, dtype=float)
+    names = list(fit.parameter_names)
+    others = [k for k in range(top.size) if k != n]
+    outside = [names[k] for k in others
+               if not (low[k] <= top_low[k] and top_high[k] <= high[k])]
+    if np.isinf(high[n]) and not outside:
+        return fit  # the profile likelihood opened c1 already, and covers that valley
+    low[others] = np.minimum(low[others], top_low[others])
+    high[others] = np.maximum(high[others], top_high[others])
+    high[n] = np.inf
+    note = (f"c1 is bounded only from below: {where} the misfit rises by only {rise:.2g} noise "
+            "units² (< the 95 % quantile²), so the data do not exclude a layer as slow as "
+            "that; c1's interval is open above")
+    if outside:
+        note += (f", and the intervals of {', '.join(outside)} are widened to hold what that "
+                 "valley admits (the way to it passes a ridge the profile from the minimum "
+                 "stopped at)")
+    note += " (a longer hold or the recovery would measure it)"
+    return replace(fit, ci95_low=low, ci95_high=high, bound_notes=fit.bound_notes + (note,))
 
 
 def _profile_at(full: _Problem, x: np.ndarray, cost: float, j: int, value: float, box):

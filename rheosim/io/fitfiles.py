@@ -165,7 +165,7 @@ class _Reader:
 def _implausible(name: str, est: Estimate) -> tuple[str, str] | None:
     """(field, what is wrong) of a fitted parameter no fit writes, else None: another unit
     than the parameter's SI unit (a table would mix them), a negative modulus, viscosity or
-    length, γ outside (−1, ½), w outside [0, 1], a NaN or negative SE (∞ is written where the
+    length, γ outside (−1, ½), w outside [0, 1), a NaN or negative SE (∞ is written where the
     data do not determine a parameter), a NaN interval end or low > high (∞ ends are open
     intervals)."""
     unit = parameter_unit(name)
@@ -176,8 +176,8 @@ def _implausible(name: str, est: Estimate) -> tuple[str, str] | None:
         return "value", f"expected a value ≥ 0 {unit}, got {v!r}"
     if name == "poisson" and not -1.0 < v < 0.5:
         return "value", f"expected Poisson's ratio within (-1, 0.5), got {v!r}"
-    if name == "w" and not 0.0 <= v <= 1.0:
-        return "value", f"expected the Mooney–Rivlin fraction within [0, 1], got {v!r}"
+    if name == "w" and not 0.0 <= v < 1.0:  # as material.stiffening.w (1 is no spring left)
+        return "value", f"expected the Mooney–Rivlin fraction within [0, 1), got {v!r}"
     se = est.standard_error
     if se is not None and not se >= 0:  # NaN fails too
         return "standard_error", f"expected a number ≥ 0 (inf where undetermined), got {se!r}"

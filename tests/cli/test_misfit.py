@@ -135,3 +135,25 @@ def test_the_warning_follows_the_evidence():
     assert "does not resolve it" in misfit_warnings(large, 2, LayerCheck(3, 4.0, {}, True))[0]
     assert "try one more layer" in misfit_warnings(large, 4)[0]
     assert not misfit_warnings(_facts(3.5, 1.0, 6000), 2)
+
+
+def test_a_decisive_extra_layer_is_a_reason_even_when_the_rmse_is_within_the_noise():
+    """At 2 % noise a 3-layer material's 2-layer fit had an RMSE 1.003-1.07 × the estimated
+    noise, within that estimate's scatter, while a free 3-layer fit lowered BIC by 185 with
+    every constant determined (an independent check: constants 12-22 SE off, status ok). The
+    extra layer's verdict is a status reason whatever the ratio; a BIC gain short of
+    BIC_STRONG, or undetermined constants, is not."""
+    import numpy as np
+
+    from rheosim.commands.fit_checks import BIC_STRONG, FitFacts, LayerCheck, layer_count_reasons
+
+    facts = FitFacts(names=("E1", "c1", "E2", "c2"), values=np.ones(4), ses=np.full(4, 0.01),
+                     taus=np.array([60.0, 0.3]), rmse={"force": 1.02}, noise={"force": 1.0},
+                     r2={"force": 0.999}, converged=True, stop="cost", n_starts=8,
+                     n_reached=8, condition=10.0, times=np.linspace(0.0, 25.0, 1250))
+    decisive = LayerCheck(3, -185.0, {"force": 0.99}, True)
+    reasons = layer_count_reasons(facts, 2, decisive)
+    assert len(reasons) == 1 and "1.02× the noise" in reasons[0] and "fit.layers: 3" in reasons[0]
+    assert layer_count_reasons(facts, 2, LayerCheck(3, -0.5 * BIC_STRONG, {}, True)) == []
+    assert layer_count_reasons(facts, 2, LayerCheck(3, -185.0, {}, False)) == []
+    assert layer_count_reasons(facts, 2, None) == []

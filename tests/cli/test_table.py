@@ -236,3 +236,18 @@ def test_not_yaml(tmp_path: Path) -> None:
     bad.write_text("fit: [unclosed\n")
     with pytest.raises(DataError, match="x.yaml:.*not valid YAML"):
         read_fit_file(bad)
+
+
+@pytest.mark.parametrize(("w", "ok"), [(0.0, True), (0.35, True), (1.0, False), (1.5, False),
+                                       (-0.1, False)])
+def test_a_fit_files_w_is_a_fraction_below_one(w: float, ok: bool) -> None:
+    """w = 1 (no neo-Hookean part left) is refused by material.stiffening.w and never fitted
+    (logit), yet a fit file with it was tabulated and reported (``1.000 ± 0.013`` beside its
+    interval [0.270, 0.416]), exit 0."""
+    from rheosim.fit.estimate import Estimate
+    from rheosim.io.fitfiles import _implausible
+
+    bad = _implausible("w", Estimate(w, 0.013, (0.27, 0.416), ""))
+    assert (bad is None) is ok, bad
+    if not ok:
+        assert bad[0] == "value" and "[0, 1)" in bad[1]

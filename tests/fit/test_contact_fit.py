@@ -192,3 +192,26 @@ def test_a_layer_as_fast_as_the_sampling_has_e2_open_above():
     assert "E2" in fit.profiled and fit.ci95_high[1] == np.inf
     note = [n for n in fit.bound_notes if n.startswith("E2 is bounded only from below")]
     assert note and "τ2 = c2/E2 at the bottom of the relaxation-time search" in note[0]
+
+
+def test_a_spring_fitted_as_a_third_layer_gets_c1_open_and_intervals_that_hold_it():
+    """A spring E_s = 1e4 Pa and two layers (τ 20 s, 0.5 s) fitted with three layers, data of
+    the independent integration at 0.5 % noise: the spring is the slowest layer with c1 → ∞,
+    which the data admit (its misfit within q² of the minimum), but the profile of c1 from the
+    minimum stopped at a ridge: c1 [1.3e6, 3.6e6] Pa·s and E1 [1.49e4, 2.18e4] Pa for the
+    spring's 1e4, status ok (an independent check). With τ1 tried at the top of the search
+    (contact_fit._open_above) and that valley's local quadratic added, c1's interval is open
+    above and every interval holds the truth within 2 %, the note saying why."""
+    truth = ParallelModel(E=(2.0e4, 5.0e4), c=(2.0e4 * 20.0, 5.0e4 * 0.5), spring=1.0e4)
+    # noise seeds 2 and 6 left E1, E2 and c1 (2) or c1 (6) missing the truth by 5-25 % before
+    forward, data, sd = _tpa_data(truth, seed=2)
+    fit = fit_contact(forward, data, ContactOptions(n_layers=3, n_starts=8, seed=0))
+    names = list(fit.parameter_names)
+    as_layers = {"E1": 1.0e4, "E2": 2.0e4, "E3": 5.0e4, "c1": np.inf, "c2": 4.0e5, "c3": 2.5e4}
+    assert np.isinf(fit.ci95_high[names.index("c1")])
+    for name, value in as_layers.items():
+        k = names.index(name)
+        lo, hi = fit.ci95_low[k], fit.ci95_high[k]
+        assert lo <= 1.02 * value and (np.isinf(value) or value <= 1.02 * hi), (name, lo, hi)
+    assert any("c1 is bounded only from below" in note for note in fit.bound_notes)
+    assert fit.rmse[FORCE] < 1.2 * sd
