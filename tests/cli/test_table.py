@@ -247,7 +247,7 @@ def test_a_fit_files_w_is_a_fraction_below_one(w: float, ok: bool) -> None:
     from rheosim.fit.estimate import Estimate
     from rheosim.io.fitfiles import _implausible
 
-    bad = _implausible("w", Estimate(w, 0.013, (0.27, 0.416), ""))
+    bad = _implausible("w", Estimate(w, 0.013, (0.27, 0.416), "1"))
     assert (bad is None) is ok, bad
     if not ok:
         assert bad[0] == "value" and "[0, 1)" in bad[1]
