@@ -154,6 +154,14 @@ def load_experiment(loaded: LoadedConfig, mesh, need_force: bool = False,
             "file": str(force.path), **force.source}
         if need_force:
             check_compressive(force)
+            from rheosim.commands.protocol import build_protocol
+
+            if build_protocol(loaded).is_displacement_controlled:
+                # the force is the observable: noise alone is no test (under force control the
+                # applied force is flat by design and the plate position is observed)
+                from rheosim.io.data import refuse_noise_only
+
+                refuse_noise_only(force.path, force.force)
     if exp is not None and exp.markers is not None:
         markers = read_markers(loaded.resolve(exp.markers))
         if loaded.config.geometry.axisymmetric:

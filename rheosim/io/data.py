@@ -396,6 +396,39 @@ SPIKE_SDS = 100.0
 SPIKE_STEPS = 5.0
 
 
+#: a force record whose range is at most this many noise SDs is noise alone: the range of
+#: 10⁵ Gaussian samples is ~9 SDs, a test's peak at 8 % noise 12.5
+MIN_SIGNAL_SDS = 12.0
+
+
+def refuse_noise_only(path: Path, force: np.ndarray) -> None:
+    """DataError for a force record a fit cannot use because it is noise alone (the fits' check
+    under displacement control, ``rheosim.commands.common.load_experiment``): its range
+    max − min at most
+    MIN_SIGNAL_SDS noise SDs (the MAD of the first differences / (0.6745·√2), floored at a
+    quantised channel's step/√12). The probe never touched the sample in the samples kept (or
+    the column is in other units than its header says): a TPA of ±3 mN noise was fitted, E ≈
+    1e-6 Pa, 293 lines of fit file and exit 3 instead of a one-line refusal."""
+    from rheosim.io.contact import quantisation_step
+
+    f = np.asarray(force, dtype=float)
+    if f.size < 7:
+        return
+    dif = np.diff(f)
+    sd = float(np.median(np.abs(dif - np.median(dif)))) / (0.6745 * np.sqrt(2.0))
+    sd = max(sd, quantisation_step(f) / np.sqrt(12.0))
+    spread = float(f.max() - f.min())
+    if sd > 0 and spread <= MIN_SIGNAL_SDS * sd:
+        raise DataError(f"{path}: the force spans {spread:.3g} N, "
+                        f"{spread / sd:.1f} noise SDs ({sd:.3g} N): noise alone, no contact "
+                        "in the record; expected a test whose force rises clearly above its "
+                        "noise (the probe touching the sample; a column in the units its "
+                        "header names)")
+    if spread == 0.0:
+        raise DataError(f"{path}: the force is {f[0]:.6g} N throughout: no contact in the "
+                        "record; expected a measured test")
+
+
 def _refuse_spikes(path: Path, force: np.ndarray, lines: list[int], col: str) -> None:
     """DataError at a single-sample spike: a glitch or a mistyped value (a force 20 × its
     neighbours made the TPA fit poor, 'RMSE 35 × the noise: another layer count...', a

@@ -714,3 +714,32 @@ def test_a_step_shorter_than_the_clock_resolves_is_nothing(tmp_path: Path) -> No
     (t1, f1), (t0, f0) = runs["tiny"], runs["none"]
     assert t1[-1] == pytest.approx(t0[-1], rel=1e-12)
     assert np.interp(t0, t1, f1) == pytest.approx(f0, abs=1e-9 * np.abs(f0).max())
+
+
+@pytest.mark.parametrize(("peak_sds", "refused"), [(0.0, True), (6.0, True), (40.0, False)])
+def test_a_tpa_record_of_noise_alone_is_refused(tmp_path: Path, peak_sds: float,
+                                                refused: bool) -> None:
+    """A TPA whose force is noise alone (±3 mN, the probe never touching) was fitted: E ≈ 1e-6
+    Pa, 293 lines of fit file and exit 3. Refused in one line (exit 2) while the force's
+    range is within MIN_SIGNAL_SDS noise SDs; a weak test rising 40 SDs is fitted."""
+    import numpy as np
+
+    cfg_text = (ROOT / "configs" / "tpa.yaml").read_text()
+    data = tmp_path / "tpa.csv"
+    # the sample TPA's own time and distance columns, its force replaced
+    t, d = np.loadtxt(ROOT / "sample_data" / "tpa" / "tpa.csv", delimiter=",", skiprows=1,
+                      usecols=(0, 1), unpack=True)
+    rng = np.random.default_rng(2)
+    sd = 1e-3
+    f = peak_sds * sd * np.clip(d, 0.0, None) / d.max() + rng.normal(0.0, sd, t.size)
+    data.write_text("time_s,distance_mm,force_N\n" + "".join(
+        f"{a:.3f},{b:.5f},{c:.6f}\n" for a, b, c in zip(t, d, f, strict=True)))
+    cfg = tmp_path / "tpa.yaml"
+    cfg.write_text(cfg_text.replace("../sample_data/tpa/tpa.csv", str(data)))
+    code, err = invoke(["fit-force", str(cfg), "-o", str(tmp_path / "f.yaml"), "--no-check",
+                        "--set", "geometry.mesh.nx=4", "--set", "geometry.mesh.ny=2", "-q"])
+    if refused:
+        assert code == 2 and "noise alone" in err, err
+        assert err.strip().count("\n") == 0 and not (tmp_path / "f.yaml").exists()
+    else:
+        assert "noise alone" not in err and code in (0, 3), err
