@@ -145,6 +145,18 @@ def _file_phase(loaded: LoadedConfig, which: tuple, depth: float):
                           f"starts at {d[0]:.6g} m, but the plate is at {depth:.6g} m when the "
                           "step begins; expected the file's first displacement to be the "
                           "current plate position (m, positive down from first touch)")
+    height = loaded.config.geometry.height
+    deepest = float(np.max(d))
+    if height is not None and deepest >= height:
+        # named here, with the file and its column: the body's own check (rheosim.fe.protocol)
+        # says only "speed·push_time", which a file step has not (a path in mm under a
+        # displacement_m header pushed "2 m deep")
+        column = (table.source or {}).get("columns", {}).get("distance", "its displacement")
+        raise ConfigError(f"{loaded.where(('protocol', 'steps', i))}: the plate path {path} "
+                          f"goes {deepest:.6g} m deep (column {column}), beyond the body's "
+                          f"height {height:.6g} m ({loaded.where(('geometry', 'height'))}); "
+                          "expected the plate's travel within the height, in the unit the "
+                          "column's header names (mm written under a _m header?)")
     if d.size >= MIN_MEASURED_SAMPLES:
         check_resolved(tau, d, quantisation_step(d),
                        f"{loaded.where(('protocol', 'steps', i))}: the plate path {path}")

@@ -743,3 +743,25 @@ def test_a_tpa_record_of_noise_alone_is_refused(tmp_path: Path, peak_sds: float,
         assert err.strip().count("\n") == 0 and not (tmp_path / "f.yaml").exists()
     else:
         assert "noise alone" not in err and code in (0, 3), err
+
+
+def test_a_plate_path_deeper_than_the_body_names_its_file_and_column(tmp_path: Path) -> None:
+    """A {file: ...} step written in mm under a displacement_m header pushed "2 m deep" with a
+    hint about speed·push_time, keys a file step has not, naming neither file nor column."""
+    import numpy as np
+
+    t = np.arange(0.0, 10.01, 0.05)
+    d_mm = 2.0 * np.minimum(t, 10.0 - t) / 5.0   # up to 2: mm meant, written as m
+    path = tmp_path / "path.csv"
+    path.write_text("time_s,displacement_m\n" + "".join(
+        f"{a:.3f},{b:.6f}\n" for a, b in zip(t, d_mm, strict=True)))
+    text = (ROOT / "configs" / "tpa.yaml").read_text()
+    start = text.index("  steps:")
+    end = text.index("\n\n", start)
+    cfg = tmp_path / "tpa.yaml"
+    cfg.write_text(text[:start] + f"  steps:\n    - {{file: {path}}}" + text[end:])
+    code, err = invoke(["simulate", str(cfg), "-o", str(tmp_path / "r.h5"), "-q",
+                        "--set", "geometry.mesh.nx=4", "--set", "geometry.mesh.ny=2"])
+    assert code == 2 and err.strip().count("\n") == 0, err
+    assert "path.csv" in err and "displacement_m" in err and "geometry.height" in err, err
+    assert not (tmp_path / "r.h5").exists()
