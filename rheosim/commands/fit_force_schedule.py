@@ -412,14 +412,16 @@ def _analytic_result(run: ForceRun, ff):
     return ff.model, rows, block
 
 
-def _contact_fit(run: ForceRun, data, analytic, n: int | None = None, progress=None,
-                 window: float | None = None, profile: bool = True, near=None):
+def _contact_fit(run: ForceRun, data, analytic, n: int | None = None, progress=None,  # noqa: PLR0913
+                 window: float | None = None, profile: bool = True, near=None,
+                 extra_starts: tuple = (), n_random: int | None = None):
     """The 1D-contact fit (``rheosim.fit.contact_fit``) with the specimen's g, multi-start over
     the whole relaxation-time range, warm-started also by the analytic fit before the first
     lift-off (``profile`` as in :func:`_analytic`). Returns (LoopFit, the samples left out
     after force steps); ``window``: the ringing window (s) instead of the warm start's (another
     fit's samples exactly); ``near``: a fitted model of nearly the same data, the one start
-    (a refit of a re-dated record)."""
+    (a refit of a re-dated record); ``extra_starts`` more warm starts and ``n_random`` the
+    number of random ones (default: CONTACT_STARTS_PER_LAYER per layer, at most fit.starts)."""
     from rheosim.fit.contact_fit import ContactForward, ContactOptions, fit_contact
     from rheosim.fit.schedule import plate_segments
 
@@ -429,11 +431,13 @@ def _contact_fit(run: ForceRun, data, analytic, n: int | None = None, progress=N
     data, excluded = _without_ringing(run, data, _instantaneous_modulus(run, data, warm), window)
     forward = ContactForward(run.g, tuple(plate_segments(run.prep.protocol, run.g)),
                              data.time, data.kind)
+    random = (min(int(cfg.fit.starts), CONTACT_STARTS_PER_LAYER * n) if n_random is None
+              else n_random)
     options = ContactOptions(n_layers=n, dashpot=cfg.fit.dashpot,
-                             n_starts=(min(int(cfg.fit.starts), CONTACT_STARTS_PER_LAYER * n)
-                                       if near is None else 0),
+                             n_starts=random if near is None else 0,
                              seed=cfg.fit.seed, bounds=cfg.fit.bounds.relaxation_time,
-                             starts=() if warm is None else (warm,), profile=profile)
+                             starts=(() if warm is None else (warm,)) + tuple(extra_starts),
+                             profile=profile)
     return fit_contact(forward, data, options, progress), excluded
 
 
@@ -569,7 +573,8 @@ def _contact_result(run: ForceRun, loop):
     return loop.model, rows, block
 
 
-def _free_fit_of(run: ForceRun, data, analytic, n: int, window: float | None = None):
+def _free_fit_of(run: ForceRun, data, analytic, n: int, window: float | None = None,
+                 grown_from=None):
     """(cost, free parameters, samples, fit) of a free n-layer fit on the route the main fit
     took (the analytic one when ``analytic`` kept full contact); ``window`` as _contact_fit.
     Its intervals are the delta method's: the fit is a check (its cost, whether every constant
@@ -577,10 +582,36 @@ def _free_fit_of(run: ForceRun, data, analytic, n: int, window: float | None = N
     if analytic is not None and analytic.contact.full_contact:
         ff = _analytic(run, ForceRequest(), n, profile=False)
         return ff.cost, ff.n_free, ff.n_samples, ff
-    an = (_analytic(run, ForceRequest(), n, profile=False)
-          if run.prep.protocol.is_displacement_controlled else None)
-    loop, _ = _contact_fit(run, data, an, n, window=window, profile=False)
+    if grown_from is None:
+        an = (_analytic(run, ForceRequest(), n, profile=False)
+              if run.prep.protocol.is_displacement_controlled else None)
+        loop, _ = _contact_fit(run, data, an, n, window=window, profile=False)
+    else:
+        # a check: the fit's own layers with one more as its starts (no analytic warm start:
+        # 1.2 s of a TPA's), one layer's random ones — the 3-layer check of a 2-layer TPA fit
+        # 5.4 → ~3 s, the same verdicts on the 2 %-noise records that needed it
+        loop, _ = _contact_fit(run, data, None, n, window=window, profile=False,
+                               extra_starts=_grown(grown_from),
+                               n_random=min(int(run.loaded.config.fit.starts),
+                                            CONTACT_STARTS_PER_LAYER))
     return loop.cost, loop.values.size, loop.n_samples, loop
+
+
+def _grown(model) -> tuple:
+    """Starts for a fit with one layer more than ``model``: its layers and a new one of a tenth
+    of its total modulus, 10 × slower than its slowest, 10 × faster than its fastest, or
+    between two neighbours (geometric mean of their τ)."""
+    from rheosim.physics.models import ParallelModel
+
+    E, c = np.asarray(model.E, dtype=float), np.asarray(model.c, dtype=float)
+    if E.size == 0 or not np.all(E > 0):
+        return ()
+    tau = np.sort(c / E)
+    taus = [10.0 * tau[-1], 0.1 * tau[0]] + [float(np.sqrt(a * b)) for a, b in
+                                             zip(tau[:-1], tau[1:], strict=True)]
+    e_new = 0.1 * float(E.sum())
+    return tuple(ParallelModel(E=(*E, e_new), c=(*c, e_new * t), dashpot=model.dashpot,
+                               spring=model.spring) for t in taus)
 
 
 def _one_more_layer(run: ForceRun, data, small: SmallStrainFit) -> LayerCheck | None:
@@ -596,7 +627,8 @@ def _one_more_layer(run: ForceRun, data, small: SmallStrainFit) -> LayerCheck | 
     try:
         # the main fit's ringing window (none when it dropped no sample): the same samples
         window = small.excluded["window_s"] if small.excluded is not None else 0.0
-        cost, k, samples, more = _free_fit_of(run, data, small.analytic, n, window)
+        cost, k, samples, more = _free_fit_of(run, data, small.analytic, n, window,
+                                              grown_from=small.model)
     except (FitError, DataError):
         return None
     cost0, k0, samples0 = small.information
