@@ -397,18 +397,8 @@ def _open_above(full: _Problem, x: np.ndarray, cost: float, lo, hi):
         return None
     # on to that valley's own minimum (the profile stops as soon as it is within q²), and its
     # local quadratic: the constants its remaining budget q² − rise admits there
+    _, x_top = _profile_at(full, found[1], cost, j, hi[j], (lo, hi), early=False)
     free = np.array([k for k in range(x.size) if k != j])
-    x_top = found[1]
-
-    def fixed(y: np.ndarray) -> np.ndarray:
-        z = x_top.copy()
-        z[free] = y
-        return z
-
-    res = levenberg_marquardt(lambda y: full.residual(fixed(y)), x_top[free], lo[free],
-                              hi[free], _settings(MAX_ITER, 1e-3),
-                              jacobian=lambda y, r: full.jacobian(fixed(y), r, free))
-    x_top = fixed(res.x)
     r = full.residual(x_top)
     cov = np.zeros((x.size, x.size))
     cov[np.ix_(free, free)] = stats.covariance_log(full.jacobian(x_top, r, free), cost)
@@ -461,10 +451,12 @@ def _spring_like(fit: LoopFit, layout: _Layout, rise: float, x_top: np.ndarray,
     return replace(fit, ci95_low=low, ci95_high=high, bound_notes=fit.bound_notes + (note,))
 
 
-def _profile_at(full: _Problem, x: np.ndarray, cost: float, j: int, value: float, box):
+def _profile_at(full: _Problem, x: np.ndarray, cost: float, j: int, value: float, box,
+                early: bool = True):
     """The fit from x with coordinate j fixed at ``value``, the others refitted within ``box``
     = (lo, hi): (Δχ² over ``cost`` in noise units, the end point) when below q² (q the 95 % t
-    quantile), else None."""
+    quantile), else None; ``early``: stopped as soon as it is below q² (False: on to the
+    minimum)."""
     lo, hi = box
     free = np.array([k for k in range(x.size) if k != j])
 
@@ -488,7 +480,8 @@ def _profile_at(full: _Problem, x: np.ndarray, cost: float, j: int, value: float
     # to the profile's minimum (an end short of it would take a valley the data do not bound
     # for a bounded one), or until it is within q² of the best
     res = levenberg_marquardt(residual, x[free], lo[free], hi[free],
-                              _settings(MAX_ITER, 1e-3), jacobian=jacobian, stop=within)
+                              _settings(MAX_ITER, 1e-3), jacobian=jacobian,
+                              stop=within if early else None)
     rise = (float(res.cost) - cost) / s2
     return (rise, fixed(res.x)) if rise < q2 else None
 
